@@ -1,0 +1,7 @@
+"""``python -m flexauto.cli``."""
+
+import sys
+
+from flexauto.cli import main
+
+sys.exit(main())

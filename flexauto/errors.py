@@ -1,0 +1,46 @@
+"""The exception hierarchy of flexauto.
+
+Every error raised on bad input derives from :class:`FlexautoError`. Its message names the bad
+value, where it came from (file, row, module, frame) and what would be accepted. The CLI turns
+any of them into one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "AssemblyError",
+    "DemoError",
+    "FlexautoError",
+    "ModelError",
+    "ModuleError",
+    "PbdError",
+    "SceneError",
+]
+
+
+class FlexautoError(Exception):
+    """Root of all flexauto errors."""
+
+
+class ModuleError(FlexautoError):
+    """A module file, module database or module set is invalid."""
+
+
+class AssemblyError(FlexautoError):
+    """An assembly string or module sequence cannot be built."""
+
+
+class ModelError(FlexautoError):
+    """MuJoCo or pinocchio rejected a model built from module data."""
+
+
+class DemoError(FlexautoError):
+    """A demonstration folder or file is invalid."""
+
+
+class PbdError(FlexautoError):
+    """A task model cannot be learned or reproduced."""
+
+
+class SceneError(FlexautoError):
+    """A scene folder or task configuration is invalid."""

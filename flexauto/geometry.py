@@ -1,0 +1,126 @@
+"""Rigid-body transforms shared by every stage.
+
+:class:`SE3` is a small immutable value on top of numpy and scipy's ``Rotation``; quaternions
+are always ``(w, x, y, z)`` (MuJoCo and the demonstration files use this order).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial.transform import Rotation
+
+__all__ = ["SE3", "quat_to_matrix", "matrix_to_quat", "rot_x", "rot_z"]
+
+
+def quat_to_matrix(q: npt.ArrayLike) -> np.ndarray:
+    """Rotation matrix of a unit quaternion ``(w, x, y, z)``.  # (3, 3)"""
+    w, x, y, z = np.asarray(q, dtype=float)
+    return Rotation.from_quat([x, y, z, w]).as_matrix()
+
+
+def matrix_to_quat(R: npt.ArrayLike) -> np.ndarray:
+    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix.  # (4,)"""
+    x, y, z, w = Rotation.from_matrix(np.asarray(R, dtype=float)).as_quat()
+    q = np.array([w, x, y, z])
+    return -q if q[0] < 0 else q
+
+
+def rot_x(angle: float) -> np.ndarray:
+    """Rotation matrix about x by ``angle`` [rad].  # (3, 3)"""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_z(angle: float) -> np.ndarray:
+    """Rotation matrix about z by ``angle`` [rad].  # (3, 3)"""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True, eq=False)
+class SE3:
+    """A rigid transform ``x_parent = rotation @ x_child + translation``.
+
+    Attributes:
+        rotation: Rotation matrix.  # (3, 3)
+        translation: Translation [m].  # (3,)
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+
+    def __post_init__(self) -> None:
+        R = np.array(self.rotation, dtype=float).reshape(3, 3)
+        p = np.array(self.translation, dtype=float).reshape(3)
+        R.setflags(write=False)
+        p.setflags(write=False)
+        object.__setattr__(self, "rotation", R)
+        object.__setattr__(self, "translation", p)
+
+    @classmethod
+    def identity(cls) -> SE3:
+        """The identity transform."""
+        return cls(np.eye(3), np.zeros(3))
+
+    @classmethod
+    def from_matrix(cls, T: npt.ArrayLike) -> SE3:
+        """From a homogeneous matrix.  # (4, 4)"""
+        M = np.asarray(T, dtype=float)
+        return cls(M[:3, :3], M[:3, 3])
+
+    @classmethod
+    def from_pos_quat(cls, pos: npt.ArrayLike, quat: npt.ArrayLike) -> SE3:
+        """From a position [m] and a quaternion ``(w, x, y, z)``."""
+        q = np.asarray(quat, dtype=float)
+        return cls(quat_to_matrix(q / np.linalg.norm(q)), pos)
+
+    @classmethod
+    def from_translation(cls, pos: npt.ArrayLike) -> SE3:
+        """A pure translation [m]."""
+        return cls(np.eye(3), pos)
+
+    @classmethod
+    def from_rotation(cls, R: npt.ArrayLike) -> SE3:
+        """A pure rotation."""
+        return cls(R, np.zeros(3))
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """Rotation as ``(w, x, y, z)`` with ``w >= 0``.  # (4,)"""
+        return matrix_to_quat(self.rotation)
+
+    def as_matrix(self) -> np.ndarray:
+        """Homogeneous matrix.  # (4, 4)"""
+        T = np.eye(4)
+        T[:3, :3] = self.rotation
+        T[:3, 3] = self.translation
+        return T
+
+    def inverse(self) -> SE3:
+        """The inverse transform."""
+        Rt = self.rotation.T
+        return SE3(Rt, -Rt @ self.translation)
+
+    def __matmul__(self, other: SE3) -> SE3:
+        return SE3(
+            self.rotation @ other.rotation, self.rotation @ other.translation + self.translation
+        )
+
+    def apply(self, points: npt.ArrayLike) -> np.ndarray:
+        """Transform points ``(..., 3)`` from the child into the parent frame."""
+        return np.asarray(points, dtype=float) @ self.rotation.T + self.translation
+
+    def is_close(self, other: SE3, tol: float = 1e-9) -> bool:
+        """Whether both parts agree within ``tol`` (rotation entries, translation [m])."""
+        return bool(
+            np.allclose(self.rotation, other.rotation, atol=tol, rtol=0)
+            and np.allclose(self.translation, other.translation, atol=tol, rtol=0)
+        )
+
+    def __repr__(self) -> str:
+        p = np.array2string(self.translation, precision=4, suppress_small=True)
+        q = np.array2string(self.quaternion, precision=4, suppress_small=True)
+        return f"SE3(translation={p}, quaternion_wxyz={q})"
