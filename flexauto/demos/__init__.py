@@ -1,0 +1,23 @@
+"""Demonstrations: file I/O with validation, trimming, time rescaling, a synthetic demonstrator.
+
+Entry point: :meth:`DemoSet.from_folder`.
+"""
+
+from flexauto.demos.demoset import DemoSet, Demonstration, parse_trim
+from flexauto.demos.io import read_csv, read_frames_json, write_csv, write_frames_json
+from flexauto.demos.preprocess import motion_bounds, sign_continuous
+from flexauto.demos.synthetic import HumanVariation, demonstrate
+
+__all__ = [
+    "DemoSet",
+    "Demonstration",
+    "HumanVariation",
+    "demonstrate",
+    "motion_bounds",
+    "parse_trim",
+    "read_csv",
+    "read_frames_json",
+    "sign_continuous",
+    "write_csv",
+    "write_frames_json",
+]

@@ -1,0 +1,182 @@
+"""A validated, preprocessed set of demonstrations from one folder."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flexauto.demos.io import REQUIRED_COLUMNS, read_csv, read_frames_json
+from flexauto.demos.preprocess import align_sign, motion_bounds, resample, sign_continuous
+from flexauto.errors import DemoError
+from flexauto.geometry import SE3
+
+__all__ = ["DemoSet", "Demonstration", "parse_trim"]
+
+
+@dataclass(frozen=True, eq=False)
+class Demonstration:
+    """One demonstration after trimming and time rescaling.
+
+    Attributes:
+        name: File stem.
+        s: Normalised time in [0, 1].  # (M,)
+        position: Tool (tcp) positions, world [m].  # (M, 3)
+        quaternion: Tool orientations ``(w, x, y, z)``, sign-continuous.  # (M, 4)
+        extras: Extra columns by name, e.g. ``grip``.  # each (M,)
+        frames: Task frame poses (world) during this demonstration.
+        bounds: Kept interval of the recording ``(t0, t1)`` [s].
+        auto_trimmed: Whether ``bounds`` came from the motion threshold.
+    """
+
+    name: str
+    s: np.ndarray
+    position: np.ndarray
+    quaternion: np.ndarray
+    extras: dict[str, np.ndarray]
+    frames: dict[str, SE3]
+    bounds: tuple[float, float]
+    auto_trimmed: bool = True
+
+    @property
+    def duration(self) -> float:
+        """Length of the kept interval [s]."""
+        return self.bounds[1] - self.bounds[0]
+
+    def __repr__(self) -> str:
+        return (
+            f"Demonstration({self.name!r}, samples={self.s.size}, "
+            f"kept={self.bounds[0]:.3f}:{self.bounds[1]:.3f} s, extras={list(self.extras)}, "
+            f"frames={list(self.frames)})"
+        )
+
+
+def parse_trim(items: list[str] | None) -> dict[str, tuple[float, float]]:
+    """Parse ``name=t0:t1`` strings (the ``--trim`` option) into bounds [s]."""
+    out: dict[str, tuple[float, float]] = {}
+    for item in items or []:
+        name, sep, rng = item.partition("=")
+        a, sep2, b = rng.partition(":")
+        try:
+            if not (sep and sep2 and name):
+                raise ValueError
+            out[name] = (float(a), float(b))
+        except ValueError:
+            raise DemoError(f"--trim {item!r}: expected NAME=T0:T1 with times in seconds") from None
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class DemoSet:
+    """Demonstrations sharing frame names and extra columns.
+
+    Attributes:
+        demos: The demonstrations, sorted by name.
+        frame_names: Task frame names, in the order of the first file.
+        extra_names: Extra column names, in file order.
+        folder: Where they were read from.
+    """
+
+    demos: tuple[Demonstration, ...]
+    frame_names: tuple[str, ...]
+    extra_names: tuple[str, ...]
+    folder: Path | None = field(default=None)
+
+    @classmethod
+    def from_folder(
+        cls,
+        path: str | Path,
+        trim: Mapping[str, tuple[float, float]] | None = None,
+        samples: int = 200,
+        rel_threshold: float = 0.05,
+    ) -> DemoSet:
+        """Load, validate and preprocess every ``<name>.csv`` + ``<name>.frames.json``.
+
+        Args:
+            path: The folder.
+            trim: Explicit kept interval [s] per demonstration name, instead of the
+                automatic motion threshold.
+            samples: Points per demonstration after resampling.
+            rel_threshold: Motion threshold as a fraction of the peak speed.
+
+        Raises:
+            DemoError: not a folder, no demonstration, a CSV without frames file, differing
+                frame names or extra columns, an unknown name in ``trim``, bad file content.
+        """
+        folder = Path(path)
+        if not folder.is_dir():
+            raise DemoError(f"{folder}: not a folder of demonstrations")
+        csvs = sorted(folder.glob("*.csv"))
+        if not csvs:
+            raise DemoError(f"{folder}: empty, no <name>.csv + <name>.frames.json demonstration")
+        trim = dict(trim or {})
+        unknown = sorted(set(trim) - {p.stem for p in csvs})
+        if unknown:
+            raise DemoError(
+                f"--trim names unknown demonstration(s) {unknown}; "
+                f"known: {[p.stem for p in csvs]}"
+            )
+        demos: list[Demonstration] = []
+        frame_names: tuple[str, ...] = ()
+        extra_names: tuple[str, ...] = ()
+        ref_q: np.ndarray | None = None
+        for csv_path in csvs:
+            fj = csv_path.with_name(csv_path.stem + ".frames.json")
+            if not fj.is_file():
+                raise DemoError(f"{csv_path}: no frames file {fj.name} next to it")
+            header, data = read_csv(csv_path)
+            frames = read_frames_json(fj)
+            extras = tuple(c for c in header if c not in REQUIRED_COLUMNS)
+            if not demos:
+                frame_names, extra_names = tuple(frames), extras
+            elif set(frames) != set(frame_names):
+                raise DemoError(
+                    f"{fj}: frame names {sorted(frames)} differ from {sorted(frame_names)} "
+                    f"in {demos[0].name}.frames.json"
+                )
+            elif set(extras) != set(extra_names):
+                raise DemoError(
+                    f"{csv_path}: extra columns {list(extras)} differ from {list(extra_names)} "
+                    f"in {demos[0].name}.csv"
+                )
+            col = {c: data[:, header.index(c)] for c in header}
+            t = col["t"]
+            pos = np.column_stack([col["x"], col["y"], col["z"]])
+            q = sign_continuous(np.column_stack([col[c] for c in ("qw", "qx", "qy", "qz")]))
+            if ref_q is None:
+                ref_q = q[0] if q[0][np.flatnonzero(q[0])[0]] > 0 else -q[0]
+            q = align_sign(q, ref_q)
+            ext = np.column_stack([col[c] for c in extra_names]) if extra_names else np.zeros((t.size, 0))
+            auto = csv_path.stem not in trim
+            bounds = motion_bounds(t, pos, q, rel_threshold) if auto else trim[csv_path.stem]
+            s, p2, q2, e2 = resample(t, pos, q, ext, bounds, samples, source=str(csv_path))
+            demos.append(
+                Demonstration(
+                    name=csv_path.stem,
+                    s=s,
+                    position=p2,
+                    quaternion=q2,
+                    extras={n: e2[:, i] for i, n in enumerate(extra_names)},
+                    frames={n: frames[n] for n in frame_names},
+                    bounds=(float(bounds[0]), float(bounds[1])),
+                    auto_trimmed=auto,
+                )
+            )
+        return cls(tuple(demos), frame_names, extra_names, folder)
+
+    @property
+    def mean_duration(self) -> float:
+        """Mean kept duration of the demonstrations [s]."""
+        return float(np.mean([d.duration for d in self.demos]))
+
+    def __len__(self) -> int:
+        return len(self.demos)
+
+    def __repr__(self) -> str:
+        return (
+            f"DemoSet({len(self.demos)} demonstrations from {self.folder}, frames="
+            f"{list(self.frame_names)}, extras={list(self.extra_names)}, "
+            f"mean duration {self.mean_duration:.2f} s)"
+        )

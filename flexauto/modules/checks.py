@@ -1,0 +1,110 @@
+"""Checks shared by every module source (MJCF fragments, timor JSON databases).
+
+Each check raises :class:`~flexauto.errors.ModuleError` whose message starts with ``where``
+(file and module), names the field and the bad value, and says what would be accepted.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from flexauto.errors import ModuleError
+
+__all__ = [
+    "check_inertia",
+    "check_joint_limits",
+    "check_mass",
+    "check_mesh_path",
+    "triangle_violation",
+]
+
+_TOL = 1e-12
+
+
+def check_mass(mass: float, where: str, *, allow_zero: bool = False) -> None:
+    """Reject a non-positive (or, with ``allow_zero``, a negative) mass [kg]."""
+    if not np.isfinite(mass) or mass < 0 or (mass == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ModuleError(f"{where}: field 'mass' = {mass!r} kg must be {bound}")
+
+
+def triangle_violation(inertia: npt.ArrayLike) -> tuple[int, float] | None:
+    """Index and excess of a principal moment larger than the sum of the other two, or None."""
+    moments = np.linalg.eigvalsh(np.asarray(inertia, dtype=float))
+    for i in range(3):
+        others = moments.sum() - moments[i]
+        if moments[i] > others + _TOL * max(1.0, moments.max()):
+            return i, float(moments[i] - others)
+    return None
+
+
+def check_inertia(inertia: npt.ArrayLike, where: str, *, allow_zero: bool = False) -> None:
+    """Reject an inertia tensor [kg m^2] that is not symmetric positive definite or violates
+    the triangle inequality of principal moments (``I1 + I2 >= I3``).
+
+    ``allow_zero`` accepts an all-zero tensor (a massless, frame-only body).
+    """
+    J = np.asarray(inertia, dtype=float)
+    shown = np.array2string(J, precision=6, separator=",").replace("\n", "")
+    if J.shape != (3, 3) or not np.all(np.isfinite(J)):
+        raise ModuleError(f"{where}: field 'inertia' = {shown} must be a finite 3x3 matrix")
+    if allow_zero and not np.any(J):
+        return
+    if not np.allclose(J, J.T, atol=1e-12, rtol=1e-9):
+        raise ModuleError(f"{where}: field 'inertia' = {shown} is not symmetric")
+    moments = np.linalg.eigvalsh(J)
+    if moments.min() <= 0:
+        raise ModuleError(
+            f"{where}: field 'inertia' = {shown} is not positive definite "
+            f"(principal moments {np.round(moments, 9).tolist()}); every moment must be > 0"
+        )
+    bad = triangle_violation(J)
+    if bad is not None:
+        i, excess = bad
+        raise ModuleError(
+            f"{where}: field 'inertia' = {shown} violates the triangle inequality: principal "
+            f"moment {moments[i]:.6g} exceeds the sum of the other two by {excess:.3g} kg m^2 "
+            "(accepted: I1 + I2 >= I3 for every ordering; use --repair-inertia to fix it)"
+        )
+
+
+def check_joint_limits(
+    lower: float,
+    upper: float,
+    peak_torque: float,
+    velocity: float,
+    where: str,
+    *,
+    passive: bool,
+) -> None:
+    """Reject an inverted range and, for actuated joints, non-positive torque / velocity."""
+    if not (np.isfinite(lower) and np.isfinite(upper)) or lower >= upper:
+        raise ModuleError(
+            f"{where}: field 'range' = [{lower!r}, {upper!r}] is inverted or empty; "
+            "lower must be < upper"
+        )
+    if not passive and not (np.isfinite(peak_torque) and peak_torque > 0):
+        raise ModuleError(
+            f"{where}: field 'peak_torque' = {peak_torque!r} must be > 0 for an actuated joint"
+        )
+    if not passive and not (np.isfinite(velocity) and velocity > 0):
+        raise ModuleError(
+            f"{where}: field 'velocity' = {velocity!r} must be > 0 for an actuated joint"
+        )
+
+
+def check_mesh_path(path: Path, root: Path, where: str) -> Path:
+    """Resolve a mesh path and reject one that leaves ``root`` or does not exist."""
+    resolved = path.resolve()
+    root = root.resolve()
+    if not resolved.is_relative_to(root):
+        raise ModuleError(
+            f"{where}: mesh file '{path}' leaves the library folder '{root}'; "
+            "mesh paths must stay inside it"
+        )
+    if not resolved.is_file():
+        raise ModuleError(f"{where}: mesh file '{path}' does not exist")
+    return resolved

@@ -1,0 +1,141 @@
+"""Module sets (``modules_xml/sets/<name>.toml``): which modules, how many, and the rules."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flexauto.errors import ModuleError
+from flexauto.modules.library import ModuleLibrary, default_library_dir
+
+__all__ = ["AssemblyRules", "ModuleSet"]
+
+_KINDS = ("base", "joint", "link", "eef")
+
+
+@dataclass(frozen=True)
+class AssemblyRules:
+    """Which module kinds may stand where in an assembly.
+
+    Attributes:
+        first: Kinds allowed as the first module.
+        last: Kinds allowed as the last module.
+        after_base: Kinds allowed right after the first module.
+        before_eef: Kinds allowed right before the last module.
+        no_adjacent: Pairs of kinds that may not follow each other (either order).
+    """
+
+    first: frozenset[str] = frozenset({"base"})
+    last: frozenset[str] = frozenset({"eef"})
+    after_base: frozenset[str] = frozenset({"joint"})
+    before_eef: frozenset[str] = frozenset({"joint"})
+    no_adjacent: frozenset[tuple[str, str]] = frozenset()
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any], where: str) -> AssemblyRules:
+        """From the ``[rules]`` table of a set file."""
+
+        def kinds(key: str, default: frozenset[str]) -> frozenset[str]:
+            vals = raw.get(key)
+            if vals is None:
+                return default
+            bad = [v for v in vals if v not in _KINDS]
+            if bad or not isinstance(vals, list):
+                raise ModuleError(f"{where}: rules.{key} = {vals!r}; kinds must be in {_KINDS}")
+            return frozenset(vals)
+
+        pairs = raw.get("no_adjacent", [])
+        for pair in pairs:
+            if len(pair) != 2 or any(k not in _KINDS for k in pair):
+                raise ModuleError(f"{where}: rules.no_adjacent entry {pair!r} must be two kinds")
+        unknown = set(raw) - {"first", "last", "after_base", "before_eef", "no_adjacent"}
+        if unknown:
+            raise ModuleError(f"{where}: unknown rule(s) {sorted(unknown)}")
+        d = cls()
+        return cls(
+            kinds("first", d.first),
+            kinds("last", d.last),
+            kinds("after_base", d.after_base),
+            kinds("before_eef", d.before_eef),
+            frozenset((a, b) for a, b in pairs) | frozenset((b, a) for a, b in pairs),
+        )
+
+
+@dataclass(frozen=True)
+class ModuleSet:
+    """A box of physical modules and the rules for assembling them.
+
+    Attributes:
+        name: Set name.
+        counts: Physical modules by name, the chosen end-effector included.
+        library: Library the module names refer to.
+        rules: Assembly rules.
+        end_effector: The end-effector chosen for this set (None if the set names none).
+        source: The set file.
+    """
+
+    name: str
+    counts: dict[str, int]
+    library: ModuleLibrary
+    rules: AssemblyRules
+    end_effector: str | None
+    source: Path
+
+    @classmethod
+    def load(
+        cls, name_or_path: str | Path, library: ModuleLibrary | None = None, ee: str | None = None
+    ) -> ModuleSet:
+        """Read a set by name (``lwa4p_paper``) from the library's ``sets/`` or from a path.
+
+        Args:
+            name_or_path: Set name or path of a set TOML file.
+            library: Module library; default: the shipped ``modules_xml/``.
+            ee: End-effector to close the chain (one of the set's ``end_effectors``).
+
+        Raises:
+            ModuleError: The file is missing or invalid, names an unknown module, or ``ee``
+                is not one of the set's end-effectors.
+        """
+        library = library or ModuleLibrary.from_folder()
+        path = Path(name_or_path)
+        if path.suffix != ".toml":
+            folder = library.root if library.root.is_dir() else default_library_dir()
+            path = folder / "sets" / f"{name_or_path}.toml"
+        if not path.is_file():
+            sets = sorted(p.stem for p in (library.root / "sets").glob("*.toml"))
+            raise ModuleError(f"module set {str(name_or_path)!r} not found at {path}; known: {sets}")
+        try:
+            raw = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ModuleError(f"{path}: not valid TOML: {exc}") from None
+        counts: dict[str, int] = {}
+        for mname, count in raw.get("modules", {}).items():
+            if not isinstance(count, int) or count < 0:
+                raise ModuleError(f"{path}: modules.{mname} = {count!r} must be a count >= 0")
+            counts[mname] = count
+        ees = list(raw.get("end_effectors", []))
+        if ee is not None and ee not in ees and ee not in counts:
+            raise ModuleError(f"{path}: end-effector {ee!r} is not in this set; choose from {ees}")
+        chosen = ee if ee is not None else (ees[0] if ees else None)
+        if chosen is not None and chosen not in counts:
+            counts[chosen] = 1
+        for mname in counts:
+            if mname not in library:
+                raise ModuleError(
+                    f"{path}: unknown module {mname!r}; the library {library.root} has "
+                    f"{', '.join(sorted(library))}"
+                )
+            library[mname]  # raises for a defective module
+        rules = AssemblyRules.from_dict(raw.get("rules", {}), str(path))
+        return cls(str(raw.get("name", path.stem)), counts, library, rules, chosen, path)
+
+    @property
+    def size(self) -> int:
+        """Number of physical modules."""
+        return sum(self.counts.values())
+
+    def __repr__(self) -> str:
+        parts = ", ".join(f"{n} x{c}" for n, c in self.counts.items() if c)
+        return f"ModuleSet({self.name!r}: {parts})"

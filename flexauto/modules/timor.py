@@ -1,0 +1,204 @@
+"""Import of timor-python / CoBRA module databases (``modules.json``).
+
+Conventions of the format (see timor-python's ``Module.py``): bodies carry mass, inertia about
+the centre of mass and ``r_com``; joints are placed by ``poseParent`` (joint frame in the
+parent body) and ``poseChild`` (child body in the joint frame) and move about their z axis;
+connectors are 4x4 poses in their body whose z points out of the module; a female connector
+is a module's proximal side, a male one its distal side; a ``base`` connector mounts to the
+world and an ``eef`` connector is the tool centre point. Bodies with zero mass and inertia are
+frame-only bodies and are accepted.
+
+Collision meshes in formats MuJoCo cannot read (VRML ``.wrl`` convex decompositions) are
+replaced by the body's visual mesh (MuJoCo then collides with its convex hull).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexauto.errors import ModuleError
+from flexauto.geometry import SE3
+from flexauto.modules.checks import check_mesh_path, triangle_violation
+from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
+
+__all__ = ["read_timor_json", "repair_inertia"]
+
+_MESH_FORMATS = (".stl", ".obj", ".msh")
+
+
+def _pose(raw: Any, where: str) -> SE3:
+    T = np.asarray(raw, dtype=float)
+    if T.shape != (4, 4):
+        raise ModuleError(f"{where}: pose must be a 4x4 matrix, got shape {T.shape}")
+    return SE3.from_matrix(T)
+
+
+def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: str) -> list[Geom]:
+    out = []
+    for g in entries:
+        kind, p = g.get("type"), g.get("parameters", {})
+        pose = _pose(g.get("pose", np.eye(4).tolist()), where)
+        if kind == "box":
+            out.append(Geom("box", (p["x"] / 2, p["y"] / 2, p["z"] / 2), pose, collision))
+        elif kind == "cylinder":
+            out.append(Geom("cylinder", (p["r"], p["z"] / 2), pose, collision))
+        elif kind == "sphere":
+            out.append(Geom("sphere", (p["r"],), pose, collision))
+        elif kind == "mesh":
+            path = db_dir / p["file"]
+            if path.suffix.lower() not in _MESH_FORMATS:
+                continue  # replaced by the visual mesh below
+            mesh = check_mesh_path(path, db_dir, where)
+            scale = tuple(float(s) for s in p.get("scale", (1.0, 1.0, 1.0)))
+            out.append(Geom("mesh", (), pose, collision, mesh, scale))  # type: ignore[arg-type]
+        elif kind is not None:
+            raise ModuleError(f"{where}: geometry type {kind!r}; accepted: box, cylinder, sphere, mesh")
+    return out
+
+
+def _module(raw: dict[str, Any], db_path: Path) -> ModuleData:
+    header = raw.get("header", {})
+    mid = str(header.get("ID", ""))
+    where = f"{db_path}: module '{mid}' ({header.get('name', '?')})"
+    if not mid:
+        raise ModuleError(f"{db_path}: a module has no header.ID")
+    bodies, connectors, tcp = [], [], None
+    kind = "link"
+    for b in raw.get("bodies", []):
+        bwhere = f"{where}, body '{b.get('ID')}'"
+        inertial = Inertial(
+            float(b.get("mass", 0.0)),
+            np.asarray(b.get("r_com", [0, 0, 0]), dtype=float),
+            np.asarray(b.get("inertia", np.zeros((3, 3))), dtype=float),
+        )
+        visual = _geoms(b.get("visual", []), False, db_path.parent, bwhere)
+        collision = _geoms(b.get("collision", []), True, db_path.parent, bwhere)
+        if not collision and any(c.get("type") == "mesh" for c in b.get("collision", [])):
+            collision = [Geom(g.kind, g.size, g.pose, True, g.mesh, g.scale) for g in visual]
+        bodies.append(Body(str(b["ID"]), inertial, tuple(visual + collision)))
+        for c in b.get("connectors", []):
+            pose = _pose(c["pose"], f"{bwhere}, connector '{c.get('ID')}'")
+            ctype, gender = str(c.get("type", "default")), str(c.get("gender", "h"))
+            size = float(np.prod(c.get("size") or [0.0]))
+            if ctype == "base":
+                kind = "base"
+                connectors.append(Connector("base", str(b["ID"]), pose, ctype, gender, size))
+            elif ctype == "eef":
+                kind = "eef"
+                tcp = (str(b["ID"]), pose)
+            else:
+                name = "proximal" if gender == "f" else "distal"
+                connectors.append(Connector(name, str(b["ID"]), pose, ctype, gender, size))
+    joints = []
+    for j in raw.get("joints", []):
+        jwhere = f"{where}, joint '{j.get('ID')}'"
+        jtype = j.get("type", "revolute")
+        if jtype not in ("revolute", "prismatic"):
+            raise ModuleError(f"{jwhere}: field 'type' = {jtype!r}; accepted: revolute, prismatic")
+        lim = j.get("limits", {})
+        joints.append(
+            Joint(
+                name=str(j["ID"]),
+                kind=jtype,
+                parent=str(j["parent"]),
+                child=str(j["child"]),
+                pose_parent=_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
+                pose_child=_pose(j.get("poseChild", np.eye(4).tolist()), jwhere),
+                lower=float(lim.get("positionLower", -np.pi)),
+                upper=float(lim.get("positionUpper", np.pi)),
+                peak_torque=float(lim.get("peakTorque", 0.0)),
+                velocity=float(lim.get("velocity", 0.0)),
+                acceleration=float(lim.get("acceleration", 0.0)),
+                gear_ratio=float(j.get("gearRatio", 1.0) or 1.0),
+                motor_inertia=float(j.get("motorInertia", 0.0)),
+                friction_coulomb=float(j.get("frictionCoulomb", 0.0)),
+                friction_viscous=float(j.get("frictionViscous", 0.0)),
+                passive=bool(j.get("passive", False)),
+            )
+        )
+    if joints:
+        kind = "joint" if kind == "link" else kind
+    # Order bodies so that the root (the one no joint moves) comes first.
+    moved = {j.child for j in joints}
+    bodies.sort(key=lambda b: b.name in moved)
+    try:
+        type_id = int(mid)
+    except ValueError:
+        type_id = 0
+    return ModuleData(
+        name=mid,
+        kind=kind,  # type: ignore[arg-type]
+        bodies=tuple(bodies),
+        joints=tuple(joints),
+        connectors=tuple(connectors),
+        identity=Identity(type_id=type_id),
+        source=db_path,
+        tcp=tcp,
+        description=f"timor module {header.get('name', mid)}",
+        alias=str(header.get("name", "")),
+    )
+
+
+def read_timor_json(path: Path) -> list[ModuleData]:
+    """Read every module of a timor ``modules.json`` (unvalidated).
+
+    Raises:
+        ModuleError: The file is missing, not JSON, or a module is malformed.
+    """
+    try:
+        raw = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ModuleError(f"{path}: module database not found") from None
+    except json.JSONDecodeError as exc:
+        raise ModuleError(f"{path}: not valid JSON: {exc}") from None
+    entries = raw.get("modules") if isinstance(raw, dict) else raw
+    if not isinstance(entries, list):
+        raise ModuleError(f"{path}: expected {{'modules': [...]}}")
+    out = []
+    for entry in entries:
+        try:
+            out.append(_module(entry, path))
+        except (KeyError, TypeError, ValueError) as exc:
+            mid = entry.get("header", {}).get("ID", "?") if isinstance(entry, dict) else "?"
+            raise ModuleError(f"{path}: module '{mid}' is malformed: {exc!r}") from None
+    return out
+
+
+def repair_inertia(module: ModuleData) -> tuple[ModuleData, list[str]]:
+    """Raise the smaller principal moments of bodies that violate the triangle inequality
+    just enough to satisfy it (same principal axes); returns the module and what changed."""
+    changes, bodies = [], []
+    for body in module.bodies:
+        I = body.inertial.inertia
+        if body.inertial.mass > 0 and triangle_violation(I) is not None:
+            w, V = np.linalg.eigh(I)
+            big = int(np.argmax(w))
+            small = [i for i in range(3) if i != big]
+            factor = w[big] / w[small].sum() * (1 + 1e-6)  # strictly inside the bound
+            w2 = w.copy()
+            w2[small] *= factor
+            fixed = V @ np.diag(w2) @ V.T
+            changes.append(
+                f"module '{module.label}', body '{body.name}': principal "
+                f"moments {np.round(w, 8).tolist()} -> {np.round(w2, 8).tolist()} kg m^2"
+            )
+            body = Body(body.name, Inertial(body.inertial.mass, body.inertial.com, fixed), body.geoms)
+        bodies.append(body)
+    if not changes:
+        return module, []
+    return ModuleData(
+        module.name,
+        module.kind,
+        tuple(bodies),
+        module.joints,
+        module.connectors,
+        module.identity,
+        module.source,
+        module.tcp,
+        module.description,
+        module.alias,
+    ), changes

@@ -1,0 +1,200 @@
+"""Product manifolds of Euclidean spaces and unit quaternions (S^3).
+
+A point is one flat ambient vector, e.g. ``[t, x, y, z, qw, qx, qy, qz, grip]`` (9 numbers), and
+its tangent vectors have one coordinate per degree of freedom, e.g. ``[t, x, y, z, r1, r2, r3,
+grip]`` (8 numbers). Tangent coordinates of S^3 at ``g`` use the basis ``g ⊗ (0, e_i)``, so the
+coordinates ``w`` of ``Log_g(x)`` are half the rotation vector of ``g* ⊗ x`` expressed in the
+body axes of ``g``: ``x = g ⊗ exp(w)``. Quaternions are treated as rotations: ``x`` and ``-x``
+give the same logarithm (the shorter geodesic is taken).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Manifold", "qconj", "qexp", "qlog", "qmul", "sphere_transport"]
+
+
+def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of quaternions ``(..., 4)`` (w first), broadcasting."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def qconj(q: np.ndarray) -> np.ndarray:
+    """Conjugate (inverse of a unit quaternion).  # (..., 4)"""
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def qlog(u: np.ndarray) -> np.ndarray:
+    """Logarithm of unit quaternions ``(..., 4)`` -> ``(..., 3)`` [half rotation vector].
+
+    ``u`` and ``-u`` give the same result (``|result| <= pi/2``).
+    """
+    u = np.where(u[..., :1] < 0.0, -u, u)
+    v = u[..., 1:]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    theta = np.arctan2(s, u[..., :1])
+    scale = np.where(s > 1e-12, theta / np.where(s > 1e-12, s, 1.0), 1.0)
+    return v * scale
+
+
+def qexp(w: np.ndarray) -> np.ndarray:
+    """Exponential of pure quaternions ``(..., 3)`` -> unit quaternions ``(..., 4)``."""
+    theta = np.linalg.norm(w, axis=-1, keepdims=True)
+    sinc = np.where(theta > 1e-12, np.sin(theta) / np.where(theta > 1e-12, theta, 1.0), 1.0)
+    return np.concatenate([np.cos(theta), w * sinc], axis=-1)
+
+
+def _basis(g: np.ndarray) -> np.ndarray:
+    """Tangent basis ``g ⊗ (0, e_i)`` of S^3 at ``g`` as columns.  # (..., 4, 3)"""
+    e = np.eye(4)[1:]  # (3, 4) pure unit quaternions
+    return np.moveaxis(qmul(g[..., None, :], e), -2, -1)
+
+
+def sphere_transport(g: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Parallel transport of S^3 tangent coordinates from ``g`` to ``h`` along the geodesic.
+
+    Args:
+        g: Start quaternions.  # (..., 4)
+        h: End quaternions (the hemisphere of ``g`` is used).  # (..., 4)
+
+    Returns:
+        Matrices ``M`` with ``w_h = M @ w_g``.  # (..., 3, 3)
+    """
+    dot = np.sum(g * h, axis=-1, keepdims=True)
+    h = np.where(dot < 0.0, -h, h)
+    dot = np.abs(dot)
+    gh = g + h
+    P = np.eye(4) - gh[..., :, None] * h[..., None, :] / (1.0 + dot[..., None])
+    return np.swapaxes(_basis(h), -1, -2) @ P @ _basis(g)
+
+
+@dataclass(frozen=True)
+class Manifold:
+    """A product of Euclidean blocks and S^3 blocks, in a fixed order.
+
+    Attributes:
+        kinds: One entry per block, ``"R"`` (Euclidean) or ``"S3"`` (unit quaternion).
+        sizes: Ambient size of each block (4 for ``"S3"``).
+    """
+
+    kinds: tuple[str, ...]
+    sizes: tuple[int, ...]
+
+    @classmethod
+    def pose(cls, n_extra: int = 0, time: bool = True) -> Manifold:
+        """``[time] x R^3 x S^3 [x R^n_extra]``."""
+        kinds = (("R",) if time else ()) + ("R", "S3") + (("R",) if n_extra else ())
+        sizes = ((1,) if time else ()) + (3, 4) + ((n_extra,) if n_extra else ())
+        return cls(kinds, sizes)
+
+    @classmethod
+    def euclidean(cls, *sizes: int) -> Manifold:
+        """A product of Euclidean blocks of the given sizes."""
+        return cls(("R",) * len(sizes), tuple(sizes))
+
+    @property
+    def ambient_dim(self) -> int:
+        return sum(self.sizes)
+
+    @property
+    def tangent_dim(self) -> int:
+        return sum(3 if k == "S3" else n for k, n in zip(self.kinds, self.sizes, strict=True))
+
+    def blocks(self) -> list[tuple[str, slice, slice]]:
+        """``(kind, ambient slice, tangent slice)`` of every block."""
+        out, a, d = [], 0, 0
+        for kind, n in zip(self.kinds, self.sizes, strict=True):
+            m = 3 if kind == "S3" else n
+            out.append((kind, slice(a, a + n), slice(d, d + m)))
+            a, d = a + n, d + m
+        return out
+
+    def split(self, first: int) -> tuple[Manifold, Manifold]:
+        """The manifolds of the first ``first`` blocks and of the remaining ones."""
+        return (
+            Manifold(self.kinds[:first], self.sizes[:first]),
+            Manifold(self.kinds[first:], self.sizes[first:]),
+        )
+
+    def log(self, base: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Logarithmic map ``Log_base(x)``, broadcasting.  # (..., A) -> (..., d)"""
+        shape = np.broadcast_shapes(base.shape, x.shape)[:-1]
+        out = np.empty((*shape, self.tangent_dim))
+        for kind, a, d in self.blocks():
+            if kind == "S3":
+                out[..., d] = qlog(qmul(qconj(base[..., a]), x[..., a]))
+            else:
+                out[..., d] = x[..., a] - base[..., a]
+        return out
+
+    def exp(self, base: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Exponential map ``Exp_base(v)``, broadcasting.  # (..., d) -> (..., A)"""
+        shape = np.broadcast_shapes(base.shape[:-1], v.shape[:-1])
+        out = np.empty((*shape, self.ambient_dim))
+        for kind, a, d in self.blocks():
+            if kind == "S3":
+                out[..., a] = qmul(base[..., a], qexp(v[..., d]))
+            else:
+                out[..., a] = base[..., a] + v[..., d]
+        return out
+
+    def transport(self, g: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """Parallel transport matrices from the tangent space at ``g`` to that at ``h``.
+
+        Returns:
+            Block-diagonal matrices, identity on the Euclidean blocks.  # (..., d, d)
+        """
+        shape = np.broadcast_shapes(g.shape, h.shape)[:-1]
+        P = np.zeros((*shape, self.tangent_dim, self.tangent_dim))
+        for kind, a, d in self.blocks():
+            if kind == "S3":
+                P[..., d, d] = sphere_transport(g[..., a], h[..., a])
+            else:
+                idx = np.arange(d.start, d.stop)
+                P[..., idx, idx] = 1.0
+        return P
+
+    def has_sphere(self) -> bool:
+        return "S3" in self.kinds
+
+    def mean(self, x: np.ndarray, w: np.ndarray, init: np.ndarray, iters: int = 10) -> np.ndarray:
+        """Weighted Karcher means of the points for several weight vectors.
+
+        Args:
+            x: Points.  # (N, A)
+            w: Weights, each row summing to one.  # (K, N)
+            init: Starting means.  # (K, A)
+            iters: Most Gauss-Newton steps (Euclidean blocks are exact in one).
+
+        Returns:
+            The means.  # (K, A)
+        """
+        mu = np.array(init, dtype=float)
+        for kind, a, _d in self.blocks():
+            if kind == "R":
+                mu[:, a] = w @ x[:, a]
+        if not self.has_sphere():
+            return mu
+        for _ in range(iters):
+            step = np.zeros((mu.shape[0], self.tangent_dim))
+            for kind, a, d in self.blocks():
+                if kind == "S3":
+                    L = qlog(qmul(qconj(mu[:, None, a]), x[None, :, a]))  # (K, N, 3)
+                    step[:, d] = np.einsum("kn,knj->kj", w, L)
+                    mu[:, a] = qmul(mu[:, a], qexp(step[:, d]))
+            if np.max(np.abs(step)) < 1e-12:
+                break
+        return mu

@@ -1,0 +1,188 @@
+"""Task-parameterized Gaussian mixture model, fitted by EM in tangent spaces.
+
+One mixture per task frame over the data seen from that frame; all frames share the priors and
+the responsibilities (the E-step multiplies the frames' likelihoods). The first block of the
+manifold is time, the input of the regression.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexauto.errors import PbdError
+from flexauto.pbd.frames import TaskFrame
+from flexauto.pbd.gmr import gmr
+from flexauto.pbd.manifold import Manifold
+from flexauto.pbd.product import gaussian_product
+
+__all__ = ["TPGMM"]
+
+
+def _log_gauss(L: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Log densities of tangent vectors ``L (K, N, d)`` under ``N(0, cov (K, d, d))``."""
+    try:
+        C = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError as exc:
+        raise PbdError(f"a covariance lost positive definiteness during EM ({exc})") from exc
+    Ci = np.linalg.inv(C)  # (K, d, d)
+    z = L @ np.swapaxes(Ci, -1, -2)  # (K, N, d)
+    logdet = 2.0 * np.log(np.diagonal(C, axis1=-2, axis2=-1)).sum(axis=-1)  # (K,)
+    d = L.shape[-1]
+    return -0.5 * (np.sum(z * z, axis=-1) + logdet[:, None] + d * np.log(2.0 * np.pi))
+
+
+@dataclass(frozen=True, eq=False)
+class TPGMM:
+    """A fitted TP-GMM.
+
+    Attributes:
+        manifold: Manifold of one data point, time block first.
+        priors: Mixing weights.  # (K,)
+        means: Component means in every frame.  # (P, K, A)
+        covariances: Component covariances (tangent space at the mean).  # (P, K, d, d)
+        log_likelihood: Total log-likelihood of the training data [nats].
+        n_iter: EM iterations used.
+        n_samples: Training points ``N``.
+    """
+
+    manifold: Manifold
+    priors: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    log_likelihood: float = float("nan")
+    n_iter: int = 0
+    n_samples: int = 0
+
+    @property
+    def n_components(self) -> int:
+        return int(self.priors.size)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.means.shape[0])
+
+    @property
+    def n_parameters(self) -> int:
+        """Free parameters: priors, and a mean and covariance per component and frame."""
+        d = self.manifold.tangent_dim
+        return self.n_components - 1 + self.n_components * self.n_frames * (d + d * (d + 1) // 2)
+
+    @property
+    def bic(self) -> float:
+        """Bayesian information criterion (smaller is better)."""
+        return -2.0 * self.log_likelihood + self.n_parameters * np.log(max(self.n_samples, 1))
+
+    @classmethod
+    def fit(
+        cls,
+        data: np.ndarray,
+        manifold: Manifold,
+        components: int,
+        reg: float = 1e-5,
+        reg_abs: float = 0.0,
+        max_iter: int = 200,
+        tol: float = 1e-6,
+    ) -> TPGMM:
+        """Fit by EM with k-bins initialisation over time.
+
+        Args:
+            data: The training points seen from each frame.  # (P, N, A)
+            manifold: Manifold of a point (block 0 is time).
+            components: Number of Gaussians ``K``.
+            reg: Covariance regularisation, relative to each tangent dimension's data variance,
+                added after every M-step.
+            reg_abs: Absolute regularisation added to every diagonal entry as well.
+            max_iter: Most EM iterations.
+            tol: Stop when the mean log-likelihood per point changes by less [nats].
+        """
+        X = np.asarray(data, dtype=float)
+        P, N, A = X.shape
+        if A != manifold.ambient_dim:
+            raise PbdError(f"data has {A} columns, the manifold needs {manifold.ambient_dim}")
+        if not 1 <= components <= N // 2:
+            raise PbdError(f"components={components} must be between 1 and {N // 2} for N={N}")
+        K, d = components, manifold.tangent_dim
+        # k-bins: equal-count slices of the points sorted by time
+        order = np.argsort(X[0, :, 0], kind="stable")
+        gamma = np.zeros((N, K))
+        for k, idx in enumerate(np.array_split(order, K)):
+            gamma[idx, k] = 1.0
+        means = np.repeat(X[:, :1, :], K, axis=1)  # (P, K, A) starting points
+        regs = np.empty((P, d))
+        for j in range(P):
+            g = manifold.mean(X[j], np.full((1, N), 1.0 / N), X[j, :1], iters=20)
+            var = np.var(manifold.log(g, X[j]), axis=0)
+            regs[j] = reg * np.maximum(var, 1e-6 * var.max()) + reg_abs
+        covs = np.empty((P, K, d, d))
+        priors = np.full(K, 1.0 / K)
+        ll_prev, ll, it = -np.inf, -np.inf, 0
+        for it in range(1, max_iter + 1):  # noqa: B007 - the count is kept
+            # M-step (first pass uses the k-bins responsibilities)
+            nk = gamma.sum(axis=0) + 1e-300
+            priors = nk / N
+            W = (gamma / nk).T  # (K, N)
+            for j in range(P):
+                means[j] = manifold.mean(X[j], W, means[j], iters=20 if it == 1 else 3)
+                L = manifold.log(means[j][:, None, :], X[j][None])  # (K, N, d)
+                covs[j] = np.swapaxes(L * W[:, :, None], 1, 2) @ L
+                covs[j] += np.diag(regs[j])[None]
+            # E-step
+            logp = np.log(priors)[None, :] + sum(
+                _log_gauss(manifold.log(means[j][:, None, :], X[j][None]), covs[j]).T
+                for j in range(P)
+            )  # (N, K)
+            top = logp.max(axis=1, keepdims=True)
+            lse = top[:, 0] + np.log(np.exp(logp - top).sum(axis=1))
+            gamma = np.exp(logp - lse[:, None])
+            ll = float(lse.sum())
+            if abs(ll - ll_prev) < tol * N:
+                break
+            ll_prev = ll
+        return cls(manifold, priors, means, covs, ll, it, N)
+
+    @classmethod
+    def fit_auto(
+        cls, data: np.ndarray, manifold: Manifold, candidates: Sequence[int], **kwargs: float
+    ) -> TPGMM:
+        """Fit every count in ``candidates`` and keep the smallest BIC."""
+        models = [cls.fit(data, manifold, k, **kwargs) for k in candidates]  # type: ignore[arg-type]
+        return min(models, key=lambda m: m.bic)
+
+    def regress(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """GMR on time in every frame: local means ``(P, T, A_out)``, covariances ``(P, T, d, d)``."""
+        _, out = self.manifold.split(1)
+        res = [gmr(out, self.priors, self.means[j], self.covariances[j], t) for j in range(self.n_frames)]
+        return np.stack([r[0] for r in res]), np.stack([r[1] for r in res])
+
+    def reproduce(
+        self, frames: Sequence[TaskFrame], t: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Trajectory for new frames.
+
+        Args:
+            frames: One frame per model frame, in order.
+            t: Query times (same scale as training, e.g. [0, 1]).  # (T,)
+
+        Returns:
+            Fused mean ``(T, A_out)`` and covariance ``(T, d, d)``, and the per-frame world
+            Gaussians ``(P, T, A_out)``, ``(P, T, d, d)`` before the product.
+        """
+        if len(frames) != self.n_frames:
+            raise PbdError(f"model has {self.n_frames} frames, got {len(frames)}")
+        _, out = self.manifold.split(1)
+        mu_l, sig_l = self.regress(np.asarray(t, dtype=float))
+        world = [f.to_world(out, mu_l[j], sig_l[j]) for j, f in enumerate(frames)]
+        mu_w = np.stack([w[0] for w in world])
+        sig_w = np.stack([w[1] for w in world])
+        mu, sigma = gaussian_product(out, mu_w, sig_w)
+        return mu, sigma, mu_w, sig_w
+
+    def __repr__(self) -> str:
+        return (
+            f"TPGMM(components={self.n_components}, frames={self.n_frames}, "
+            f"manifold={self.manifold.kinds}/{self.manifold.sizes}, "
+            f"log_likelihood={self.log_likelihood:.6g}, n_iter={self.n_iter})"
+        )
