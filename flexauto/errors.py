@@ -9,12 +9,15 @@ from __future__ import annotations
 
 __all__ = [
     "AssemblyError",
+    "BackendError",
+    "ControlError",
     "DemoError",
     "FlexautoError",
     "ModelError",
     "ModuleError",
     "PbdError",
     "SceneError",
+    "SynthesisError",
 ]
 
 
@@ -44,3 +47,15 @@ class PbdError(FlexautoError):
 
 class SceneError(FlexautoError):
     """A scene folder or task configuration is invalid."""
+
+
+class SynthesisError(FlexautoError):
+    """A synthesis task or its configuration is invalid (an infeasible task is a result)."""
+
+
+class ControlError(FlexautoError):
+    """A controller cannot be generated or a run is misconfigured."""
+
+
+class BackendError(FlexautoError):
+    """A plant (MuJoCo, CAN twin, CAN hardware) is misconfigured or failed."""

@@ -145,15 +145,19 @@ def module_spec(module: ModuleData) -> mujoco.MjSpec:
     return cached[1].copy()
 
 
-def assembly_spec(assembly: Assembly, base_pose: SE3 | None = None) -> mujoco.MjSpec:
+def assembly_spec(
+    assembly: Assembly, base_pose: SE3 | None = None, into: mujoco.MjSpec | None = None
+) -> mujoco.MjSpec:
     """Attach the fragments of ``assembly`` into one spec (not compiled).
 
     Args:
         assembly: The module sequence.
         base_pose: Pose of the base module's mounting frame in the world (default: origin).
+        into: A spec to build the robot into (a scene, in radians); default: a new spec.
     """
-    spec = _new_spec()
-    spec.modelname = assembly.sequence.replace(",", "-")
+    spec = into if into is not None else _new_spec()
+    if into is None:
+        spec.modelname = assembly.sequence.replace(",", "-")
     spec.option.timestep = PHYSICS_TIMESTEP
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     mount = spec.worldbody.add_frame()
@@ -170,8 +174,10 @@ def assembly_spec(assembly: Assembly, base_pose: SE3 | None = None) -> mujoco.Mj
             else:
                 parent_site.attach_body(root, prefix, "")
         except Exception as exc:  # MuJoCo raises plain ValueError / mujoco.FatalError
-            raise ModelError(f"assembly {assembly.sequence!r}: attaching module {k} "
-                             f"'{module.label}' failed: {exc}") from exc
+            raise ModelError(
+                f"assembly {assembly.sequence!r}: attaching module {k} '{module.label}' "
+                f"failed: {exc}"
+            ) from exc
         parent_site = spec.site(prefix + "distal")
         module_bodies.append([prefix + b.name for b in module.bodies])
     tcp = spec.site(assembly.prefix(len(assembly.modules) - 1) + "tcp")
@@ -207,18 +213,23 @@ def compile_spec(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
 
 
 def place_in_scene(
-    assembly: Assembly, scene_xml: Path, base_pose: SE3 | None = None
+    assembly: Assembly, scene_xml: Path | str, base_pose: SE3 | None = None
 ) -> mujoco.MjSpec:
-    """The scene's spec with the robot attached at ``base_pose`` (robot names unchanged).
+    """The scene's spec with the robot built into it at ``base_pose``.
 
-    Contacts between the base module and the scene are excluded (the base stands on it).
+    The scene keeps its names; the robot's are those of :func:`assembly_spec`. The scene
+    must declare ``<compiler angle="radian"/>``: attaching radian fragments into a degree
+    spec rescales their joint ranges (mujoco #2480).
+
+    Raises:
+        ModelError: The scene cannot be read or is not in radians.
     """
     try:
         scene = mujoco.MjSpec.from_file(str(scene_xml))
     except Exception as exc:
         raise ModelError(f"{scene_xml}: MuJoCo cannot read the scene: {exc}") from exc
-    robot = assembly_spec(assembly)
-    frame = scene.worldbody.add_frame()
-    _set_pose(frame, base_pose or SE3.identity())
-    frame.attach_body(robot.worldbody.first_body(), "", "")
-    return scene
+    if scene.compiler.degree:
+        raise ModelError(
+            f"{scene_xml}: the scene reads angles in degrees; add <compiler angle=\"radian\"/>"
+        )
+    return assembly_spec(assembly, base_pose, into=scene)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import pkgutil
 import sys
 from collections.abc import Sequence
 
@@ -18,12 +19,14 @@ __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 
 EXIT_BAD_INPUT = 2
 
-# Modules that define `register(subparsers)`; each adds its subcommands.
-_COMMAND_MODULES = (
-    "flexauto.cli.modules_cmds",
-    "flexauto.cli.pbd_cmds",
-    "flexauto.cli.demo_cmd",
-)
+
+def _command_modules() -> list[str]:
+    """Modules of this package named ``*_cmds`` / ``*_cmd``; each defines ``register(sub)``."""
+    return sorted(
+        f"{__name__}.{info.name}"
+        for info in pkgutil.iter_modules(__path__)
+        if info.name.endswith(("_cmds", "_cmd"))
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in _COMMAND_MODULES:
+    for name in _command_modules():
         importlib.import_module(name).register(sub)
     return parser
 

@@ -1,0 +1,96 @@
+"""A robot folder (``flexauto assemble --out DIR``): models plus what rebuilds them.
+
+``assembly.json`` records the sequence and where its module data came from, so every later
+command (``check``, ``run``, ``discover``) rebuilds the same :class:`Assembly` from module
+data instead of trusting the exported files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.errors import AssemblyError
+from flexauto.modules.library import ModuleLibrary
+
+__all__ = ["assembly_summary", "load_robot", "write_atomic"]
+
+
+def write_atomic(path: Path, data: bytes | str) -> None:
+    """Write ``path`` via a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data.encode() if isinstance(data, str) else data)
+    os.replace(tmp, path)
+
+
+def assembly_summary(assembly: Assembly, library: ModuleLibrary) -> dict[str, Any]:
+    """The content of ``assembly.json``: sequence, DOF, mass [kg], reach [m], joints."""
+    return {
+        "sequence": assembly.sequence,
+        "library": str(Path(library.root).resolve()),
+        "repair_inertia": bool(library.repairs),
+        "dof": assembly.dof,
+        "n_joints": len(assembly.joints),
+        "mass": round(assembly.mass, 6),
+        "reach": round(assembly.reach, 6),
+        "modules": [
+            {"name": m.name, "kind": m.kind, "type_id": m.identity.type_id, "mass": m.mass}
+            for m in assembly.modules
+        ],
+        "joints": [
+            {
+                "name": info.name,
+                "module": info.module_index,
+                "kind": info.joint.kind,
+                "lower": info.joint.lower,
+                "upper": info.joint.upper,
+                "velocity": info.joint.velocity,
+                "acceleration": info.joint.acceleration,
+                "peak_torque": info.joint.peak_torque,
+                "passive": info.joint.passive,
+                "on_tcp_chain": info.on_tcp_chain,
+            }
+            for info in assembly.joints
+        ],
+    }
+
+
+def load_robot(folder: Path | str) -> tuple[Assembly, ModuleLibrary]:
+    """Rebuild the assembly of a robot folder from its module data.
+
+    Raises:
+        AssemblyError: ``assembly.json`` is missing or malformed.
+        ModuleError: Its module library can no longer be read.
+    """
+    path = Path(folder) / "assembly.json"
+    try:
+        raw = json.loads(path.read_text())
+        sequence, lib_path = raw["sequence"], raw["library"]
+    except FileNotFoundError:
+        raise AssemblyError(f"{folder}: not a robot folder (no assembly.json); "
+                            "make one with `flexauto assemble --out DIR`") from None
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise AssemblyError(f"{path}: malformed ({exc!r})") from None
+    library = ModuleLibrary.load(lib_path, repair=bool(raw.get("repair_inertia", False)))
+    return Assembly.from_string(sequence, library), library
+
+
+def copy_meshes(assembly: Assembly, out: Path) -> dict[Path, str]:
+    """Copy every mesh of ``assembly`` into ``out/meshes``; returns source -> relative path."""
+    mapping: dict[Path, str] = {}
+    for module in assembly.modules:
+        for body in module.bodies:
+            for geom in body.geoms:
+                if geom.mesh is not None and geom.mesh not in mapping:
+                    rel = f"meshes/{module.name}_{geom.mesh.name}"
+                    (out / "meshes").mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(geom.mesh, out / rel)
+                    mapping[geom.mesh] = rel
+    return mapping
