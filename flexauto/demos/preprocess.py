@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexauto.errors import DemoError
-from flexauto.pbd.manifold import qconj, qexp, qlog, qmul
+from flexauto.demos.quaternion import qconj, qexp, qlog, qmul
 
 __all__ = ["align_sign", "motion_bounds", "resample", "sign_continuous"]
 
@@ -57,11 +57,17 @@ def motion_bounds(
     Returns:
         ``(t0, t1)``; the whole range when the tool never exceeds the threshold.
     """
-    dt = np.diff(t)
-    lin = np.linalg.norm(np.diff(position, axis=0), axis=1) / dt
-    ang = 2.0 * np.linalg.norm(qlog(qmul(qconj(quaternion[:-1]), quaternion[1:])), axis=1) / dt
+    dt = np.diff(t)[:, None]
+    vel = np.diff(position, axis=0) / dt  # (N-1, 3)
+    omega = 2.0 * qlog(qmul(qconj(quaternion[:-1]), quaternion[1:])) / dt  # (N-1, 3)
     n = max(1, round(window / float(np.median(dt))))
-    speed = _smooth(lin + angular_scale * ang, n)
+    # smooth the velocity vectors (twice: a triangular window) before taking norms, so that
+    # tremor averages out instead of being rectified
+    vel = np.column_stack([_smooth(_smooth(vel[:, i], n), n) for i in range(3)])
+    omega = np.column_stack([_smooth(_smooth(omega[:, i], n), n) for i in range(3)])
+    speed = np.linalg.norm(vel, axis=1) + angular_scale * np.linalg.norm(omega, axis=1)
+    if speed.size > 2 * n + 1:  # the edge padding repeats unsmoothed samples: hold the ends
+        speed[:n], speed[-n:] = speed[n], speed[-n - 1]
     moving = np.flatnonzero(speed > rel_threshold * speed.max())
     if moving.size == 0:
         return float(t[0]), float(t[-1])
@@ -96,7 +102,9 @@ def resample(
         raise DemoError(f"{source}: trim bounds {t0:g}:{t1:g} keep fewer than two samples")
     tq = np.linspace(t0, t1, samples)
     pos = np.column_stack([np.interp(tq, t, position[:, i]) for i in range(3)])
-    ext = np.column_stack([np.interp(tq, t, extras[:, i]) for i in range(extras.shape[1])])
+    ext = np.empty((samples, extras.shape[1]))
+    for k in range(extras.shape[1]):
+        ext[:, k] = np.interp(tq, t, extras[:, k])
     i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
     a = ((tq - t[i]) / (t[i + 1] - t[i]))[:, None]
     rel = qlog(qmul(qconj(quaternion[i]), quaternion[i + 1]))
@@ -105,4 +113,4 @@ def resample(
     if np.dot(quat[0], quaternion[i[0]]) < 0:
         quat = -quat
     s = (tq - t0) / (t1 - t0)
-    return s, pos, quat, ext.reshape(samples, extras.shape[1])
+    return s, pos, quat, ext

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexauto.pbd.manifold import qexp, qmul
+from flexauto.demos.quaternion import qexp, qmul
 
 __all__ = ["GroundTruth", "HumanVariation", "demonstrate"]
 

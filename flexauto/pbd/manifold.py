@@ -14,47 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexauto.demos.quaternion import left_matrix, qconj, qexp, qlog, qmul
+
 __all__ = ["Manifold", "qconj", "qexp", "qlog", "qmul", "sphere_transport"]
-
-
-def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of quaternions ``(..., 4)`` (w first), broadcasting."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def qconj(q: np.ndarray) -> np.ndarray:
-    """Conjugate (inverse of a unit quaternion).  # (..., 4)"""
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def qlog(u: np.ndarray) -> np.ndarray:
-    """Logarithm of unit quaternions ``(..., 4)`` -> ``(..., 3)`` [half rotation vector].
-
-    ``u`` and ``-u`` give the same result (``|result| <= pi/2``).
-    """
-    u = np.where(u[..., :1] < 0.0, -u, u)
-    v = u[..., 1:]
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    theta = np.arctan2(s, u[..., :1])
-    scale = np.where(s > 1e-12, theta / np.where(s > 1e-12, s, 1.0), 1.0)
-    return v * scale
-
-
-def qexp(w: np.ndarray) -> np.ndarray:
-    """Exponential of pure quaternions ``(..., 3)`` -> unit quaternions ``(..., 4)``."""
-    theta = np.linalg.norm(w, axis=-1, keepdims=True)
-    sinc = np.where(theta > 1e-12, np.sin(theta) / np.where(theta > 1e-12, theta, 1.0), 1.0)
-    return np.concatenate([np.cos(theta), w * sinc], axis=-1)
 
 
 def _basis(g: np.ndarray) -> np.ndarray:
@@ -166,6 +128,24 @@ class Manifold:
                 idx = np.arange(d.start, d.stop)
                 P[..., idx, idx] = 1.0
         return P
+
+    def log_all(self, means: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``Log_{means[k]}(x[n])`` for every pair, faster than :meth:`log`.  # (K, N, d)
+
+        Args:
+            means: Base points.  # (K, A)
+            x: Points.  # (N, A)
+        """
+        K, N = means.shape[0], x.shape[0]
+        out = np.empty((K, N, self.tangent_dim))
+        for kind, a, d in self.blocks():
+            if kind == "S3":
+                M = left_matrix(qconj(means[:, a]))  # (K, 4, 4)
+                rel = np.swapaxes(M @ x[:, a].T, 1, 2)  # (K, N, 4)
+                out[..., d] = qlog(rel)
+            else:
+                out[..., d] = x[None, :, a] - means[:, None, a]
+        return out
 
     def has_sphere(self) -> bool:
         return "S3" in self.kinds

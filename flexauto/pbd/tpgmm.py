@@ -118,22 +118,23 @@ class TPGMM:
             regs[j] = reg * np.maximum(var, 1e-6 * var.max()) + reg_abs
         covs = np.empty((P, K, d, d))
         priors = np.full(K, 1.0 / K)
+        L = np.empty((P, K, N, d))  # logs of the data at the current means
         ll_prev, ll, it = -np.inf, -np.inf, 0
         for it in range(1, max_iter + 1):  # noqa: B007 - the count is kept
-            # M-step (first pass uses the k-bins responsibilities)
+            # M-step (the first pass uses the k-bins responsibilities)
             nk = gamma.sum(axis=0) + 1e-300
             priors = nk / N
             W = (gamma / nk).T  # (K, N)
             for j in range(P):
-                means[j] = manifold.mean(X[j], W, means[j], iters=20 if it == 1 else 3)
-                L = manifold.log(means[j][:, None, :], X[j][None])  # (K, N, d)
-                covs[j] = np.swapaxes(L * W[:, :, None], 1, 2) @ L
+                if it == 1:
+                    means[j] = manifold.mean(X[j], W, means[j], iters=30)
+                else:  # one Gauss-Newton step of the weighted Karcher mean per EM iteration
+                    means[j] = manifold.exp(means[j], np.einsum("kn,knd->kd", W, L[j]))
+                L[j] = manifold.log_all(means[j], X[j])
+                covs[j] = np.swapaxes(L[j] * W[:, :, None], 1, 2) @ L[j]
                 covs[j] += np.diag(regs[j])[None]
             # E-step
-            logp = np.log(priors)[None, :] + sum(
-                _log_gauss(manifold.log(means[j][:, None, :], X[j][None]), covs[j]).T
-                for j in range(P)
-            )  # (N, K)
+            logp = np.log(priors)[None, :] + sum(_log_gauss(L[j], covs[j]).T for j in range(P))
             top = logp.max(axis=1, keepdims=True)
             lse = top[:, 0] + np.log(np.exp(logp - top).sum(axis=1))
             gamma = np.exp(logp - lse[:, None])

@@ -1,0 +1,29 @@
+"""Programming by demonstration: Riemannian TP-GMM, GMR and product of Gaussians.
+
+Entry points: :meth:`TaskModel.fit`, :meth:`TaskModel.reproduce`, :class:`TaskTrajectory`;
+the generic layer (:class:`TPGMM`, :class:`TaskFrame`, :class:`Manifold`) also handles
+Euclidean data with general affine frames.
+"""
+
+from flexauto.pbd.frames import TaskFrame, frames_from_poses
+from flexauto.pbd.gmr import gmr
+from flexauto.pbd.manifold import Manifold, qconj, qexp, qlog, qmul
+from flexauto.pbd.model import TaskModel
+from flexauto.pbd.product import gaussian_product
+from flexauto.pbd.tpgmm import TPGMM
+from flexauto.pbd.trajectory import TaskTrajectory
+
+__all__ = [
+    "TPGMM",
+    "Manifold",
+    "TaskFrame",
+    "TaskModel",
+    "TaskTrajectory",
+    "frames_from_poses",
+    "gaussian_product",
+    "gmr",
+    "qconj",
+    "qexp",
+    "qlog",
+    "qmul",
+]

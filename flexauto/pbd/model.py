@@ -1,0 +1,211 @@
+"""The task model: a Riemannian TP-GMM of pose demonstrations, and its reproduction.
+
+Points are ``[s, x, y, z, qw, qx, qy, qz, extras...]`` with ``s`` the normalised time; every
+demonstration is seen from every task frame (``p_local = R_fᵀ (p - b_f)``,
+``q_local = q_f* ⊗ q``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from flexauto.demos.demoset import DemoSet
+from flexauto.demos.io import frames_to_json, read_frames_json
+from flexauto.demos.preprocess import sign_continuous
+from flexauto.errors import PbdError
+from flexauto.geometry import SE3
+from flexauto.pbd.frames import TaskFrame, frames_from_poses
+from flexauto.pbd.manifold import Manifold
+from flexauto.pbd.tpgmm import TPGMM
+from flexauto.pbd.trajectory import TaskTrajectory, atomic_savez
+
+__all__ = ["DEFAULT_CANDIDATES", "TaskModel", "canonical_sign"]
+
+DEFAULT_CANDIDATES = tuple(range(3, 13))
+_FORMAT = "flexauto.pbd.TaskModel/1"
+
+
+def canonical_sign(q: np.ndarray) -> np.ndarray:
+    """A sign-continuous sequence ``(N, 4)`` whose first element's first nonzero entry is > 0."""
+    q = sign_continuous(q)
+    first = q[0][np.flatnonzero(q[0])[0]]
+    return -q if first < 0 else q
+
+
+def _project(demos: DemoSet, manifold: Manifold) -> np.ndarray:
+    """Training data seen from every frame, quaternions sign-aligned per frame.  # (P, N, A)"""
+    out = []
+    for name in demos.frame_names:
+        seqs = []
+        for d in demos.demos:
+            ext = [d.extras[n][:, None] for n in demos.extra_names]
+            X = np.hstack([d.s[:, None], d.position, d.quaternion, *ext])
+            seqs.append(TaskFrame.from_se3(d.frames[name]).to_local(manifold, X))
+        ref = canonical_sign(seqs[0][:, 4:8])
+        for X in seqs:
+            q = sign_continuous(X[:, 4:8])
+            X[:, 4:8] = -q if np.sum(q * ref) < 0 else q
+        out.append(np.concatenate(seqs))
+    return np.stack(out)
+
+
+@dataclass(frozen=True, eq=False)
+class TaskModel:
+    """A learned task.
+
+    Attributes:
+        gmm: The TP-GMM (frames in ``frame_names`` order).
+        frame_names: Task frame names.
+        extra_names: Extra dimensions after the pose, e.g. ``("grip",)``.
+        duration: Mean demonstrated duration [s], the default reproduction duration.
+        data: Training data seen from each frame (for figures).  # (P, N, A)
+        demo_names: Names of the training demonstrations.
+    """
+
+    gmm: TPGMM
+    frame_names: tuple[str, ...]
+    extra_names: tuple[str, ...]
+    duration: float
+    data: np.ndarray
+    demo_names: tuple[str, ...]
+
+    @classmethod
+    def fit(
+        cls,
+        demos: DemoSet,
+        components: int | str = "auto",
+        candidates: Sequence[int] = DEFAULT_CANDIDATES,
+        reg: float = 1e-5,
+    ) -> TaskModel:
+        """Fit a TP-GMM with ``components`` Gaussians, or by BIC over ``candidates`` (``"auto"``)."""
+        manifold = Manifold.pose(n_extra=len(demos.extra_names))
+        data = _project(demos, manifold)
+        if components == "auto":
+            n_max = data.shape[1] // 10
+            cands = [k for k in candidates if k <= n_max] or [1]
+            gmm = TPGMM.fit_auto(data, manifold, cands, reg=reg)
+        elif isinstance(components, int) and not isinstance(components, bool):
+            gmm = TPGMM.fit(data, manifold, components, reg=reg)
+        else:
+            raise PbdError(f"components must be a positive integer or 'auto', got {components!r}")
+        return cls(
+            gmm, demos.frame_names, demos.extra_names, demos.mean_duration, data,
+            tuple(d.name for d in demos.demos),
+        )  # fmt: skip
+
+    @property
+    def n_components(self) -> int:
+        return self.gmm.n_components
+
+    def importance(self) -> np.ndarray:
+        """How invariant each component is in each frame, normalised over frames.  # (K, P)
+
+        ``det(Σ_pose)^(-1/6)`` of the position-and-rotation block, i.e. the inverse geometric
+        mean standard deviation; 1 for a frame means the motion is fixed in that frame.
+        """
+        cov = self.gmm.covariances[:, :, 1:7, 1:7]  # (P, K, 6, 6)
+        prec = np.exp(-np.linalg.slogdet(cov)[1] / 6.0).T  # (K, P)
+        return prec / prec.sum(axis=1, keepdims=True)
+
+    def spread(self) -> tuple[np.ndarray, np.ndarray]:
+        """RMS position [m] and rotation [rad] standard deviation per component and frame.
+
+        Returns:
+            Two ``(K, P)`` arrays.
+        """
+        c = self.gmm.covariances
+        pos = np.sqrt(np.trace(c[:, :, 1:4, 1:4], axis1=-2, axis2=-1) / 3.0).T
+        rot = 2.0 * np.sqrt(np.trace(c[:, :, 4:7, 4:7], axis1=-2, axis2=-1) / 3.0).T
+        return pos, rot
+
+    def reproduce(
+        self,
+        frames: Mapping[str, SE3] | str | Path,
+        samples: int = 200,
+        duration: float | None = None,
+    ) -> TaskTrajectory:
+        """The task trajectory for new frame poses.
+
+        Args:
+            frames: Frame poses (world) by name, or a ``frames.json`` path.
+            samples: Time steps ``T``.
+            duration: Total duration [s]; default the mean demonstrated duration.
+        """
+        poses = read_frames_json(frames) if isinstance(frames, str | Path) else dict(frames)
+        if samples < 2:
+            raise PbdError(f"samples={samples}: need at least 2 time steps")
+        dur = self.duration if duration is None else float(duration)
+        if not dur > 0:
+            raise PbdError(f"duration={duration}: must be positive [s]")
+        s = np.linspace(0.0, 1.0, samples)
+        mu, sigma, _, _ = self.gmm.reproduce(frames_from_poses(poses, self.frame_names), s)
+        q = canonical_sign(mu[:, 3:7] / np.linalg.norm(mu[:, 3:7], axis=1, keepdims=True))
+        J = np.zeros((samples, 6, sigma.shape[-1]))
+        J[:, :3, :3] = np.eye(3)
+        J[:, 3:, 3:6] = 2.0 * np.stack([SE3.from_pos_quat(np.zeros(3), qi).rotation for qi in q])
+        cov = J @ sigma @ np.swapaxes(J, -1, -2)
+        extras = {n: mu[:, 7 + i] for i, n in enumerate(self.extra_names)}
+        ext_var = {n: sigma[:, 6 + i, 6 + i] for i, n in enumerate(self.extra_names)}
+        return TaskTrajectory(
+            t=s * dur,
+            position=mu[:, :3],
+            quaternion=q,
+            covariance=0.5 * (cov + np.swapaxes(cov, -1, -2)),
+            extras=extras,
+            extras_variance=ext_var,
+            frames_json=frames_to_json({n: poses[n] for n in self.frame_names}),
+        )
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model as ``.npz`` atomically."""
+        g = self.gmm
+        meta = {
+            "format": _FORMAT,
+            "kinds": g.manifold.kinds,
+            "sizes": g.manifold.sizes,
+            "frame_names": self.frame_names,
+            "extra_names": self.extra_names,
+            "demo_names": self.demo_names,
+            "duration": self.duration,
+            "log_likelihood": g.log_likelihood,
+            "n_iter": g.n_iter,
+            "n_samples": g.n_samples,
+        }
+        return atomic_savez(
+            path, meta=np.array(json.dumps(meta)), priors=g.priors, means=g.means,
+            covariances=g.covariances, data=self.data,
+        )  # fmt: skip
+
+    @classmethod
+    def load(cls, path: str | Path) -> TaskModel:
+        """Read a model written by :meth:`save`."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+            meta = json.loads(str(arrays["meta"]))
+            if meta.get("format") != _FORMAT:
+                raise KeyError("format")
+            manifold = Manifold(tuple(meta["kinds"]), tuple(meta["sizes"]))
+            gmm = TPGMM(
+                manifold, arrays["priors"], arrays["means"], arrays["covariances"],
+                float(meta["log_likelihood"]), int(meta["n_iter"]), int(meta["n_samples"]),
+            )  # fmt: skip
+            return cls(
+                gmm, tuple(meta["frame_names"]), tuple(meta["extra_names"]),
+                float(meta["duration"]), arrays["data"], tuple(meta["demo_names"]),
+            )  # fmt: skip
+        except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+            raise PbdError(f"{path}: not a flexauto task model ({exc!s})") from exc
+
+    def __repr__(self) -> str:
+        return (
+            f"TaskModel(components={self.n_components}, frames={list(self.frame_names)}, "
+            f"extras={list(self.extra_names)}, demos={len(self.demo_names)}, "
+            f"duration={self.duration:.2f} s, log_likelihood={self.gmm.log_likelihood:.6g})"
+        )
