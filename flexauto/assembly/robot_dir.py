@@ -89,7 +89,9 @@ def copy_meshes(assembly: Assembly, out: Path) -> dict[Path, str]:
         for body in module.bodies:
             for geom in body.geoms:
                 if geom.mesh is not None and geom.mesh not in mapping:
-                    rel = f"meshes/{module.name}_{geom.mesh.name}"
+                    rel = f"meshes/{geom.mesh.name}"
+                    if rel in mapping.values():  # same file name from another folder
+                        rel = f"meshes/{module.name}_{geom.mesh.name}"
                     (out / "meshes").mkdir(parents=True, exist_ok=True)
                     shutil.copyfile(geom.mesh, out / rel)
                     mapping[geom.mesh] = rel

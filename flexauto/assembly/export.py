@@ -1,0 +1,59 @@
+"""Writing a robot folder: ``robot.xml``, ``robot.urdf``, ``dh.json``, ``assembly.json``."""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.dh import dh_table
+from flexauto.assembly.mjcf import assembly_spec, compile_spec
+from flexauto.assembly.pinocchio_model import build_pinocchio
+from flexauto.assembly.robot_dir import assembly_summary, copy_meshes, write_atomic
+from flexauto.assembly.urdf import urdf_string
+from flexauto.modules.library import ModuleLibrary
+
+__all__ = ["write_robot_dir"]
+
+
+def _relocate_meshes(xml: str, meshes: dict[Path, str]) -> str:
+    """Point the MJCF's mesh files at the copies inside the robot folder.
+
+    (``MjSpec.to_xml`` compiles the spec, so the paths must stay absolute until then.)
+    """
+    root = ET.fromstring(xml)
+    for mesh in root.iter("mesh"):
+        file = mesh.get("file")
+        if file is not None and Path(file) in meshes:
+            mesh.set("file", meshes[Path(file)])
+    for compiler in root.iter("compiler"):
+        compiler.attrib.pop("meshdir", None)
+    return ET.tostring(root, encoding="unicode")
+
+
+def write_robot_dir(assembly: Assembly, library: ModuleLibrary, out: Path | str) -> dict[str, Path]:
+    """Write the models of ``assembly`` into ``out`` (meshes copied to ``out/meshes``).
+
+    Every file is written atomically; the MJCF is compiled before it is written.
+
+    Returns:
+        The written files by kind (``mjcf``, ``urdf``, ``dh``, ``assembly``).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    meshes = copy_meshes(assembly, out)
+    spec = assembly_spec(assembly)
+    compile_spec(spec, f"assembly {assembly.sequence!r}")
+    robot = build_pinocchio(assembly)
+    files = {
+        "mjcf": out / "robot.xml",
+        "urdf": out / "robot.urdf",
+        "dh": out / "dh.json",
+        "assembly": out / "assembly.json",
+    }
+    write_atomic(files["mjcf"], _relocate_meshes(spec.to_xml(), meshes))
+    write_atomic(files["urdf"], urdf_string(robot, meshes))
+    write_atomic(files["dh"], json.dumps(dh_table(robot).to_dict(), indent=2))
+    write_atomic(files["assembly"], json.dumps(assembly_summary(assembly, library), indent=2))
+    return files

@@ -1,0 +1,147 @@
+"""``flexauto assemblies | assemble | describe``: module sets, assemblies and robot models."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import Counter
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.dh import dh_table
+from flexauto.assembly.enumerate import count_assemblies, iter_assemblies, raw_orderings
+from flexauto.assembly.export import write_robot_dir
+from flexauto.assembly.pinocchio_model import build_pinocchio
+from flexauto.assembly.robot_dir import load_robot
+from flexauto.errors import AssemblyError
+from flexauto.modules.library import ModuleLibrary
+from flexauto.modules.sets import ModuleSet
+
+__all__ = ["register"]
+
+
+def _library_args(p: argparse.ArgumentParser, *, set_required: bool = False) -> None:
+    src = p.add_mutually_exclusive_group(required=set_required)
+    src.add_argument("--modules", metavar="SET", help="module set name or TOML file (modules_xml/sets/)")
+    src.add_argument(
+        "--module-db", metavar="PATH", type=Path,
+        help="timor/CoBRA modules.json, or a folder of MJCF module fragments",
+    )
+    p.add_argument("--repair-inertia", action="store_true",
+                   help="fix inertias that violate the triangle inequality (and say what changed)")
+
+
+def _library(args: argparse.Namespace) -> ModuleLibrary:
+    library = ModuleLibrary.load(args.module_db, repair=args.repair_inertia)
+    for line in library.repairs:
+        print(f"repaired inertia: {line}", file=sys.stderr)
+    return library
+
+
+def _check_against_set(assembly: Assembly, module_set: ModuleSet) -> None:
+    need = Counter(assembly.names)
+    for name, count in need.items():
+        have = module_set.counts.get(name, 0)
+        if count > have:
+            raise AssemblyError(
+                f"sequence {assembly.sequence!r} uses {count} x {name!r} but module set "
+                f"{module_set.name!r} has {have}"
+            )
+
+
+def _assemblies(args: argparse.Namespace) -> int:
+    library = _library(args)
+    module_set = ModuleSet.load(args.modules, library, ee=args.ee)
+    raw = raw_orderings(module_set)
+    if args.count:
+        n = count_assemblies(module_set)
+        listing = None
+    else:
+        listing = [",".join(a) for a in iter_assemblies(module_set)]
+        n = len(listing)
+    if args.json:
+        out: dict[str, object] = {"raw_orderings": raw, "assemblies": n}
+        if listing is not None:
+            out["list"] = listing
+        print(json.dumps(out))
+        return 0
+    print(f"module set {module_set.name} ({module_set.size} physical modules, "
+          f"end-effector {module_set.end_effector})")
+    print(f"raw orderings: {raw:,}")
+    print(f"assemblies:    {n:,}")
+    for line in listing or []:
+        print(f"  {line}")
+    return 0
+
+
+def _build(args: argparse.Namespace) -> tuple[Assembly, ModuleLibrary]:
+    library = _library(args)
+    assembly = Assembly.from_string(args.sequence, library)
+    if args.modules:
+        _check_against_set(assembly, ModuleSet.load(args.modules, library, ee=assembly.names[-1]))
+    return assembly, library
+
+
+def _assemble(args: argparse.Namespace) -> int:
+    assembly, library = _build(args)
+    files = write_robot_dir(assembly, library, args.out)
+    print(f"{assembly.sequence}: {assembly.dof} DOF, {assembly.mass:.3f} kg, "
+          f"reach {assembly.reach:.3f} m")
+    for kind, path in files.items():
+        print(f"  {kind:9s} {path}")
+    return 0
+
+
+def _describe(args: argparse.Namespace) -> int:
+    if args.robot is not None:
+        assembly, _ = load_robot(args.robot)
+    elif args.sequence is not None:
+        assembly, _ = _build(args)
+    else:
+        raise AssemblyError("describe needs --sequence (with --modules or --module-db) or --robot DIR")
+    console = Console(width=120)
+    console.print(f"[bold]{assembly.sequence}[/]  {assembly.dof} DOF, {assembly.mass:.3f} kg, "
+                  f"reach {assembly.reach:.3f} m")
+    joints = Table("joint", "kind", "lower", "upper", "peak", "velocity", "coulomb", "viscous",
+                   "armature", title="joints")
+    for info in assembly.joints:
+        j = info.joint
+        joints.add_row(info.name, j.kind + (" (passive)" if j.passive else ""), f"{j.lower:.4f}",
+                       f"{j.upper:.4f}", f"{j.peak_torque:.2f}", f"{j.velocity:.4f}",
+                       f"{j.friction_coulomb:.2f}", f"{j.friction_viscous:.2f}", f"{j.armature:.4f}")
+    console.print(joints)
+    table = dh_table(build_pinocchio(assembly))
+    dh = Table("joint", "alpha \\[rad]", "a \\[m]", "theta \\[rad]", "d \\[m]",
+               title="D-H table (modified, Craig) with base and tool transforms")
+    for row in table.rows:
+        dh.add_row(row.joint, f"{row.alpha:.6f}", f"{row.a:.6f}", f"{row.theta:.6f}", f"{row.d:.6f}")
+    console.print(dh)
+    console.print(f"base: {table.base}\ntool: {table.tool}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``assemblies``, ``assemble`` and ``describe``."""
+    p = sub.add_parser("assemblies", help="count and list the assemblies of a module set")
+    _library_args(p)
+    p.set_defaults(modules="lwa4p_paper")
+    p.add_argument("--ee", help="end-effector that closes the chain (default: the set's first)")
+    p.add_argument("--count", action="store_true", help="only count, do not list")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_assemblies)
+
+    p = sub.add_parser("assemble", help="build an assembly's MJCF, URDF, D-H table and summary")
+    _library_args(p)
+    p.add_argument("--sequence", required=True, help="e.g. base,pb145,link350,pb145,link350,pb115,pen")
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.set_defaults(func=_assemble)
+
+    p = sub.add_parser("describe", help="print an assembly's joints and D-H table")
+    _library_args(p)
+    p.add_argument("--sequence", help="assembly string")
+    p.add_argument("--robot", type=Path, help="robot folder written by `flexauto assemble`")
+    p.set_defaults(func=_describe)
