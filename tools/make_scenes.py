@@ -66,8 +66,8 @@ def door_surface(y: np.ndarray, z: np.ndarray) -> np.ndarray:
 
 def door_local(s: np.ndarray) -> dict[str, np.ndarray]:
     """Ground truth in the door frame: approach, press along the curved path, retreat."""
-    a0, a1 = 0.15, 0.85  # contact phase
-    u = minjerk((s - a0) / (a1 - a0))
+    a0, a1 = 0.15, 0.85  # contact phase; the path starts moving while the pen comes down
+    u = minjerk((s - 0.8 * a0) / (a1 - a0 + 0.4 * a0))
     y = -0.15 + 0.30 * u
     z = -0.07 + 0.13 * np.sin(np.pi * u)
     x = door_surface(y, z)
@@ -190,7 +190,7 @@ def make_door(root: Path, rng: np.random.Generator) -> None:
 # ---------------------------------------------------------------- pick and place
 
 
-PP_DURATION = 7.0
+PP_DURATION = 8.0
 GRASP = np.array([0.0, 0.0, 0.02])  # tcp at the cube centre, in the pick/place frame [m]
 GRASP_Q = np.array([0.0, 1.0, 0.0, 0.0])  # tcp z down (rotation by pi about frame x)
 ABOVE = 0.12  # approach height above the grasp [m]
@@ -209,19 +209,20 @@ PICK_SHIPPED, PLACE_SHIPPED = pad(0.48, -0.27, 10.0), pad(0.48, 0.24, -5.0)
 
 
 def pp_motion(pick: SE3, place: SE3) -> Callable[[np.ndarray], dict[str, np.ndarray]]:
-    """Above pick -> grasp (grip rises at s=0.2) -> lift -> transit -> place (grip falls at 0.8)."""
+    """Above pick -> grasp, hold (grip rises at s=0.22) -> lift -> transit -> place, hold (grip
+    falls at s=0.78) -> lift."""
     gp, gq = transform(pick, GRASP[None], GRASP_Q[None])
     lp, lq = transform(place, GRASP[None], GRASP_Q[None])
     up = np.array([0.0, 0.0, 1.0])
 
     def motion(s: np.ndarray) -> dict[str, np.ndarray]:
-        h = ABOVE * (1 - minjerk(s / 0.15)) + ABOVE * minjerk((s - 0.25) / 0.13)
-        h2 = ABOVE * (1 - minjerk((s - 0.62) / 0.13)) + ABOVE * minjerk((s - 0.85) / 0.15)
-        a = minjerk((s - 0.38) / 0.24)[:, None]
+        h = ABOVE * (1 - minjerk(s / 0.14)) + ABOVE * minjerk((s - 0.30) / 0.12)
+        h2 = ABOVE * (1 - minjerk((s - 0.58) / 0.12)) + ABOVE * minjerk((s - 0.86) / 0.14)
+        a = minjerk((s - 0.42) / 0.16)[:, None]
         pos = (1 - a) * (gp + h[:, None] * up) + a * (lp + h2[:, None] * up)
         rel = qlog(qmul(qconj(gq), lq))
         q = qmul(gq, qexp(a * rel))
-        grip = ((s >= 0.2) & (s < 0.8)).astype(float)
+        grip = ((s >= 0.22) & (s < 0.78)).astype(float)
         return {"position": pos, "quaternion": q, "grip": grip}
 
     return motion

@@ -43,6 +43,7 @@ def motion_bounds(
     rel_threshold: float = 0.05,
     window: float = 0.2,
     angular_scale: float = 0.1,
+    margin: float = 0.2,
 ) -> tuple[float, float]:
     """First and last time [s] the tool moves, from a threshold on the smoothed speed.
 
@@ -53,6 +54,8 @@ def motion_bounds(
         rel_threshold: Threshold as a fraction of the peak smoothed speed.
         window: Moving-average window [s] (removes tremor at 8-12 Hz).
         angular_scale: Metres per radian when adding angular to linear speed.
+        margin: Rest kept before the first and after the last motion [s], so that the
+            trimmed demonstration starts and ends at rest.
 
     Returns:
         ``(t0, t1)``; the whole range when the tool never exceeds the threshold.
@@ -71,7 +74,8 @@ def motion_bounds(
     moving = np.flatnonzero(speed > rel_threshold * speed.max())
     if moving.size == 0:
         return float(t[0]), float(t[-1])
-    return float(t[moving[0]]), float(t[min(moving[-1] + 1, t.size - 1)])
+    t0, t1 = float(t[moving[0]]), float(t[min(moving[-1] + 1, t.size - 1)])
+    return max(float(t[0]), t0 - margin), min(float(t[-1]), t1 + margin)
 
 
 def resample(

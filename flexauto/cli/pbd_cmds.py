@@ -1,0 +1,131 @@
+"""``flexauto learn`` and ``flexauto reproduce``: the trajectory generator on the command line."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from flexauto.demos.demoset import DemoSet, parse_trim
+from flexauto.errors import PbdError
+from flexauto.pbd.model import DEFAULT_CANDIDATES, TaskModel
+
+__all__ = ["register"]
+
+
+def _components(text: str) -> int | str:
+    if text == "auto":
+        return "auto"
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer or 'auto', got {text!r}") from None
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer or 'auto', got {text!r}")
+    return k
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add the ``learn`` and ``reproduce`` subcommands."""
+    p = sub.add_parser(
+        "learn",
+        help="learn a task model (Riemannian TP-GMM) from a folder of demonstrations",
+        description="Learn a task model from DEMOS_DIR (<name>.csv + <name>.frames.json pairs). "
+        "Writes the model (.npz) and a figure next to it (<out>.png).",
+    )
+    p.add_argument("demos_dir", type=Path, help="folder of demonstrations")
+    p.add_argument("--out", type=Path, default=Path("model.npz"), help="model file (.npz)")
+    p.add_argument(
+        "--components",
+        type=_components,
+        default="auto",
+        help=f"number of Gaussians, or 'auto' (BIC over {DEFAULT_CANDIDATES[0]}.."
+        f"{DEFAULT_CANDIDATES[-1]}; default)",
+    )
+    p.add_argument(
+        "--trim",
+        action="append",
+        metavar="NAME=T0:T1",
+        help="keep only T0..T1 [s] of demonstration NAME instead of the automatic motion "
+        "threshold (repeatable)",
+    )
+    p.add_argument("--resample", type=int, default=200, help="points per demonstration")
+    p.add_argument("--rerun", type=Path, metavar="FILE.rrd", help="also write a rerun recording")
+    p.set_defaults(func=_learn)
+
+    r = sub.add_parser(
+        "reproduce",
+        help="generate the task trajectory for new frame poses",
+        description="Reproduce a learned task for the frame poses in FRAMES (frames.json "
+        "format). Writes traj.npz (t, position, quaternion, covariance, extras) and <out>.png.",
+    )
+    r.add_argument("model", type=Path, help="model file written by `flexauto learn`")
+    r.add_argument("--frames", type=Path, required=True, help="frames.json of the new situation")
+    r.add_argument("--out", type=Path, default=Path("traj.npz"), help="trajectory file (.npz)")
+    r.add_argument("--samples", type=int, default=200, help="time steps (default 200)")
+    r.add_argument(
+        "--duration", type=float, help="duration [s] (default: mean demonstrated duration)"
+    )
+    r.add_argument("--rerun", type=Path, metavar="FILE.rrd", help="also write a rerun recording")
+    r.set_defaults(func=_reproduce)
+
+
+def _learn(args: argparse.Namespace) -> int:
+    from flexauto.viz.pbd_plots import plot_model
+
+    t0 = time.perf_counter()
+    demos = DemoSet.from_folder(args.demos_dir, trim=parse_trim(args.trim), samples=args.resample)
+    print(f"loaded {len(demos)} demonstrations from {args.demos_dir} "
+          f"(frames {list(demos.frame_names)}, extras {list(demos.extra_names)})")  # fmt: skip
+    for d in demos.demos:
+        how = "motion threshold" if d.auto_trimmed else "--trim"
+        print(f"  {d.name}: kept {d.bounds[0]:.2f}..{d.bounds[1]:.2f} s ({how})")
+    print(f"fitting (components={args.components}) ...", flush=True)
+    model = TaskModel.fit(demos, components=args.components)
+    g = model.gmm
+    print(f"components: {model.n_components}  log-likelihood: {g.log_likelihood:.6g}  "
+          f"BIC: {g.bic:.6g}  EM iterations: {g.n_iter}")  # fmt: skip
+    imp = model.importance()
+    pos, rot = model.spread()
+    print("importance per component and frame (1 = motion fixed in that frame; "
+          "position / rotation spread):")  # fmt: skip
+    head = "  comp  time  " + "".join(f"{n:>28}" for n in model.frame_names)
+    print(head)
+    order = np.argsort(g.means[0, :, 0])
+    for k in order:
+        cells = "".join(
+            f"{imp[k, j]:>10.2f} {1e3 * pos[k, j]:>7.1f} mm {np.degrees(rot[k, j]):>5.1f} deg"
+            for j in range(len(model.frame_names))
+        )
+        print(f"  {k:>4}  {g.means[0, k, 0]:.2f}  {cells}")
+    out = model.save(args.out)
+    png = plot_model(model, out.with_suffix(".png"))
+    print(f"wrote {out} and {png}")
+    if args.rerun:
+        from flexauto.viz.pbd_rerun import record
+
+        print(f"wrote {record(args.rerun, model)}")
+    print(f"done in {time.perf_counter() - t0:.2f} s")
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from flexauto.viz.pbd_plots import plot_trajectory
+
+    model = TaskModel.load(args.model)
+    if args.samples < 2:
+        raise PbdError(f"--samples {args.samples}: need at least 2 time steps")
+    traj = model.reproduce(args.frames, samples=args.samples, duration=args.duration)
+    out = traj.save(args.out)
+    png = plot_trajectory(model, traj, out.with_suffix(".png"))
+    sd = np.sqrt(np.trace(traj.covariance[:, :3, :3], axis1=1, axis2=2) / 3.0)
+    print(f"{len(traj)} steps over {traj.duration:.2f} s; position std "
+          f"{1e3 * sd.min():.1f}..{1e3 * sd.max():.1f} mm; extras {list(traj.extras)}")  # fmt: skip
+    print(f"wrote {out} and {png}")
+    if args.rerun:
+        from flexauto.viz.pbd_rerun import record
+
+        print(f"wrote {record(args.rerun, model, traj)}")
+    return 0

@@ -1,0 +1,1 @@
+"""Figures and rerun recordings of every stage."""
