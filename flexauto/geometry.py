@@ -12,7 +12,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
-__all__ = ["SE3", "quat_to_matrix", "matrix_to_quat", "rot_x", "rot_z"]
+__all__ = ["SE3", "matrix_to_quat", "quat_to_matrix", "rot_x", "rot_z"]
 
 
 def quat_to_matrix(q: npt.ArrayLike) -> np.ndarray:
@@ -75,17 +75,17 @@ class SE3:
     def from_pos_quat(cls, pos: npt.ArrayLike, quat: npt.ArrayLike) -> SE3:
         """From a position [m] and a quaternion ``(w, x, y, z)``."""
         q = np.asarray(quat, dtype=float)
-        return cls(quat_to_matrix(q / np.linalg.norm(q)), pos)
+        return cls(quat_to_matrix(q / np.linalg.norm(q)), np.asarray(pos, dtype=float))
 
     @classmethod
     def from_translation(cls, pos: npt.ArrayLike) -> SE3:
         """A pure translation [m]."""
-        return cls(np.eye(3), pos)
+        return cls(np.eye(3), np.asarray(pos, dtype=float))
 
     @classmethod
     def from_rotation(cls, R: npt.ArrayLike) -> SE3:
         """A pure rotation."""
-        return cls(R, np.zeros(3))
+        return cls(np.asarray(R, dtype=float), np.zeros(3))
 
     @property
     def quaternion(self) -> np.ndarray:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -88,7 +89,7 @@ class Assembly:
         mods = self.modules
         if len(mods) < 2:
             raise AssemblyError(f"assembly {self.sequence!r} needs at least a base and a tool")
-        for i, (a, b) in enumerate(zip(mods, mods[1:], strict=False)):
+        for i, (a, b) in enumerate(pairwise(mods)):
             out, into = a.connector("distal"), b.connector("proximal")
             if out is None:
                 raise AssemblyError(
@@ -205,30 +206,23 @@ def _tcp_chain(module: ModuleData) -> set[str]:
 
 
 def _module_length(module: ModuleData, first: bool) -> float:
-    end = module.connector("distal")
-    target = (end.body, end.pose) if end is not None else module.tcp
-    assert target is not None
-    parent_joint = {j.child: j for j in module.joints}
-    # Walk from the target body back to the root, collecting joint frames.
-    points: list[np.ndarray] = []
-    body, pose = target[0], target[1]  # pose of the current point in `body`
-    travel = 0.0
-    chain: list[tuple[Joint, SE3]] = []
-    while body in parent_joint:
-        joint = parent_joint[body]
-        chain.append((joint, pose))
-        body, pose = joint.parent, joint.pose_parent
-        if joint.kind == "prismatic":
-            travel += max(abs(joint.lower), abs(joint.upper))
-    # Express every point in the root frame at q = 0.
-    start = module.connector("proximal") or module.connector("base")
-    root_points = [start.pose.translation if start is not None and not first else np.zeros(3)]
-    frame_of: dict[str, SE3] = {module.root.name: SE3.identity()}
-    for body_, joint in module_tree(module):
+    """Length along the module from its entry point to its exit point (see ``reach``)."""
+    exit_conn = module.connector("distal")
+    exit_point = (exit_conn.body, exit_conn.pose) if exit_conn is not None else module.tcp
+    assert exit_point is not None
+    frame_of: dict[str, SE3] = {module.root.name: SE3.identity()}  # body frames at q = 0
+    for body, joint in module_tree(module):
         if joint is not None:
-            frame_of[body_.name] = frame_of[joint.parent] @ joint.pose_parent @ joint.pose_child
-    for joint, _ in reversed(chain):
-        root_points.append((frame_of[joint.parent] @ joint.pose_parent).translation)
-    root_points.append((frame_of[target[0]] @ target[1]).translation)
-    points = root_points
-    return float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:], strict=False))) + travel
+            frame_of[body.name] = frame_of[joint.parent] @ joint.pose_parent @ joint.pose_child
+    parent_joint = {j.child: j for j in module.joints}
+    chain: list[Joint] = []  # joints from the exit body back to the root
+    name = exit_point[0]
+    while name in parent_joint:
+        chain.append(parent_joint[name])
+        name = parent_joint[name].parent
+    entry = module.connector("proximal") or module.connector("base")
+    points = [entry.pose.translation if entry is not None and not first else np.zeros(3)]
+    points += [(frame_of[j.parent] @ j.pose_parent).translation for j in reversed(chain)]
+    points.append((frame_of[exit_point[0]] @ exit_point[1]).translation)
+    travel = sum(max(abs(j.lower), abs(j.upper)) for j in chain if j.kind == "prismatic")
+    return float(sum(np.linalg.norm(b - a) for a, b in pairwise(points))) + travel

@@ -136,15 +136,21 @@ def _frames(points: list[np.ndarray], axes: list[np.ndarray]) -> list[SE3]:
                 c1, c2 = p + s * z, p2 + t * z2
                 o = c1
                 gap = c2 - c1
-                x = gap / np.linalg.norm(gap) if np.linalg.norm(gap) > _EPS else cross / np.linalg.norm(cross)
+                x = (
+                    gap / np.linalg.norm(gap)
+                    if np.linalg.norm(gap) > _EPS
+                    else cross / np.linalg.norm(cross)
+                )
             else:  # parallel or coincident
                 o = p + ((prev_o - p) @ z) * z
-                x = _perp(p2 - o, z)
-                if x is None:
-                    x = _carry(prev_x, z)
+                normal = _perp(p2 - o, z)
+                x = normal if normal is not None else _carry(prev_x, z)
         origins.append(o)
         xs.append(x)
-    return [SE3(np.column_stack([x, np.cross(z, x), z]), o) for x, z, o in zip(xs, axes, origins, strict=True)]
+    return [
+        SE3(np.column_stack([x, np.cross(z, x), z]), o)
+        for x, z, o in zip(xs, axes, origins, strict=True)
+    ]
 
 
 def _angle(u: np.ndarray, v: np.ndarray, about: np.ndarray) -> float:
@@ -170,7 +176,14 @@ def dh_table(robot: RobotModel) -> DHTable:
         xp, zp, x, z = P.rotation[:, 0], P.rotation[:, 2], F.rotation[:, 0], F.rotation[:, 2]
         delta = F.translation - P.translation
         rows.append(
-            DHRow(info.name, info.joint.kind, _angle(zp, z, xp), float(delta @ xp), _angle(xp, x, z), float(delta @ z))
+            DHRow(
+                info.name,
+                info.joint.kind,
+                _angle(zp, z, xp),
+                float(delta @ xp),
+                _angle(xp, x, z),
+                float(delta @ z),
+            )
         )
     tcp0 = data.oMf[robot.tcp_frame]
     tool = frames[-1].inverse() @ SE3(tcp0.rotation, tcp0.translation)

@@ -9,7 +9,7 @@ assembly. Counts use a memoised recursion over (remaining counts, previous modul
 from __future__ import annotations
 
 from collections.abc import Iterator
-from functools import lru_cache
+from functools import cache
 from math import perm
 
 from flexauto.modules.sets import ModuleSet
@@ -34,8 +34,10 @@ class _Tables:
         kinds = [m.kind for m in mods]
         self.counts = [module_set.counts[n] for n in self.names]
         n = len(mods)
-        self.first = [k in rules.first and m.connector("distal") is not None
-                      for k, m in zip(kinds, mods, strict=True)]
+        self.first = [
+            k in rules.first and m.connector("distal") is not None
+            for k, m in zip(kinds, mods, strict=True)
+        ]
         self.last = [k in rules.last for k in kinds]
         self.after_base = [k in rules.after_base for k in kinds]
         self.before_eef = [k in rules.before_eef for k in kinds]
@@ -84,8 +86,8 @@ def iter_assemblies(module_set: ModuleSet) -> Iterator[tuple[str, ...]]:
                         remaining[j] -= 1
                         seq.append(j)
                         choice.append(0)
-                        if t.last[j] and t.before_eef[prev] and depth >= 1:
-                            yield tuple(names[k] for k in seq)
+                        if t.last[j] and t.before_eef[prev]:
+                            yield tuple(map(names.__getitem__, seq))
                         advanced = True
                         break
                     j += 1
@@ -100,14 +102,14 @@ def count_assemblies(module_set: ModuleSet) -> int:
     t = _Tables(module_set)
     n = len(t.names)
 
-    @lru_cache(maxsize=None)
+    @cache
     def completions(remaining: tuple[int, ...], prev: int, depth: int) -> int:
         if not t.extendable[prev]:
             return 0
         total = 0
         for j in range(n):
             if remaining[j] and t.follows[prev][j] and (depth != 1 or t.after_base[j]):
-                rest = remaining[:j] + (remaining[j] - 1,) + remaining[j + 1 :]
+                rest = (*remaining[:j], remaining[j] - 1, *remaining[j + 1 :])
                 if t.last[j] and t.before_eef[prev]:
                     total += 1
                 total += completions(rest, j, depth + 1)

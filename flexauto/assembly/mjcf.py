@@ -230,6 +230,6 @@ def place_in_scene(
         raise ModelError(f"{scene_xml}: MuJoCo cannot read the scene: {exc}") from exc
     if scene.compiler.degree:
         raise ModelError(
-            f"{scene_xml}: the scene reads angles in degrees; add <compiler angle=\"radian\"/>"
+            f'{scene_xml}: the scene reads angles in degrees; add <compiler angle="radian"/>'
         )
     return assembly_spec(assembly, base_pose, into=scene)

@@ -91,7 +91,11 @@ def build_pinocchio(assembly: Assembly, base_pose: SE3 | None = None) -> RobotMo
         where: dict[str, tuple[int, int, SE3]] = {}
         for body, joint in module_tree(module):
             if joint is None:
-                jid, parent_frame, placement = attach_joint, attach_frame, attach_pose @ mating(module)
+                jid, parent_frame, placement = (
+                    attach_joint,
+                    attach_frame,
+                    attach_pose @ mating(module),
+                )
             else:
                 pj, pframe, ppose = where[joint.parent]
                 jmodel = pin.JointModelRZ() if joint.kind == "revolute" else pin.JointModelPZ()
@@ -114,14 +118,22 @@ def build_pinocchio(assembly: Assembly, base_pose: SE3 | None = None) -> RobotMo
                 armature.append(joint.armature)
             inertial = body.inertial
             if inertial.mass > 0:
-                inertia = pin.Inertia(inertial.mass, np.array(inertial.com), np.array(inertial.inertia))
+                inertia = pin.Inertia(
+                    inertial.mass, np.array(inertial.com), np.array(inertial.inertia)
+                )
                 model.appendBodyToJoint(jid, inertia, _pin(placement))
             fid = model.addBodyFrame(prefix + body.name, jid, _pin(placement), parent_frame)
             where[body.name] = (jid, fid, placement)
         for conn in module.connectors:
             jid, fid, placement = where[conn.body]
             model.addFrame(
-                pin.Frame(prefix + conn.name, jid, fid, _pin(placement @ conn.pose), pin.FrameType.OP_FRAME)
+                pin.Frame(
+                    prefix + conn.name,
+                    jid,
+                    fid,
+                    _pin(placement @ conn.pose),
+                    pin.FrameType.OP_FRAME,
+                )
             )
         if module.tcp is not None and k == len(assembly.modules) - 1:
             jid, fid, placement = where[module.tcp[0]]

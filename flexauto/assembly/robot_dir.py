@@ -74,8 +74,10 @@ def load_robot(folder: Path | str) -> tuple[Assembly, ModuleLibrary]:
         raw = json.loads(path.read_text())
         sequence, lib_path = raw["sequence"], raw["library"]
     except FileNotFoundError:
-        raise AssemblyError(f"{folder}: not a robot folder (no assembly.json); "
-                            "make one with `flexauto assemble --out DIR`") from None
+        raise AssemblyError(
+            f"{folder}: not a robot folder (no assembly.json); "
+            "make one with `flexauto assemble --out DIR`"
+        ) from None
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
         raise AssemblyError(f"{path}: malformed ({exc!r})") from None
     library = ModuleLibrary.load(lib_path, repair=bool(raw.get("repair_inertia", False)))

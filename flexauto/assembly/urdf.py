@@ -36,7 +36,9 @@ def _origin(parent: ET.Element, T: SE3 | pin.SE3) -> None:
     ET.SubElement(parent, "origin", xyz=_fmt(p), rpy=_fmt(rpy))
 
 
-def _shape(parent: ET.Element, tag: str, geom: Geom, placement: SE3, meshes: dict[Path, str]) -> None:
+def _shape(
+    parent: ET.Element, tag: str, geom: Geom, placement: SE3, meshes: dict[Path, str]
+) -> None:
     el = ET.SubElement(parent, tag)
     _origin(el, placement @ geom.pose)
     g = ET.SubElement(el, "geometry")
@@ -45,9 +47,16 @@ def _shape(parent: ET.Element, tag: str, geom: Geom, placement: SE3, meshes: dic
     elif geom.kind == "sphere":
         ET.SubElement(g, "sphere", radius=f"{geom.size[0]:.17g}")
     elif geom.kind in ("cylinder", "capsule"):  # URDF has no capsule: cylinder of the same core
-        ET.SubElement(g, "cylinder", radius=f"{geom.size[0]:.17g}", length=f"{2 * geom.size[1]:.17g}")
+        ET.SubElement(
+            g, "cylinder", radius=f"{geom.size[0]:.17g}", length=f"{2 * geom.size[1]:.17g}"
+        )
     elif geom.mesh is not None:
-        ET.SubElement(g, "mesh", filename=meshes.get(geom.mesh, str(geom.mesh)), scale=_fmt(np.array(geom.scale)))
+        ET.SubElement(
+            g,
+            "mesh",
+            filename=meshes.get(geom.mesh, str(geom.mesh)),
+            scale=_fmt(np.array(geom.scale)),
+        )
 
 
 def urdf_string(robot: RobotModel, meshes: dict[Path, str] | None = None) -> str:
@@ -70,15 +79,23 @@ def urdf_string(robot: RobotModel, meshes: dict[Path, str] | None = None) -> str
             el = ET.SubElement(link, "inertial")
             ET.SubElement(el, "origin", xyz=_fmt(inertia.lever), rpy="0 0 0")
             ET.SubElement(el, "mass", value=f"{inertia.mass:.17g}")
-            I = inertia.inertia
+            I = inertia.inertia  # noqa: E741 (the inertia tensor)
             ET.SubElement(
-                el, "inertia", ixx=f"{I[0, 0]:.17g}", ixy=f"{I[0, 1]:.17g}", ixz=f"{I[0, 2]:.17g}",
-                iyy=f"{I[1, 1]:.17g}", iyz=f"{I[1, 2]:.17g}", izz=f"{I[2, 2]:.17g}",
+                el,
+                "inertia",
+                ixx=f"{I[0, 0]:.17g}",
+                ixy=f"{I[0, 1]:.17g}",
+                ixz=f"{I[0, 2]:.17g}",
+                iyy=f"{I[1, 1]:.17g}",
+                iyz=f"{I[1, 2]:.17g}",
+                izz=f"{I[2, 2]:.17g}",
             )
     # Shapes of each module body, placed by the body frames of the pinocchio model.
     for k, module in enumerate(assembly.modules):
         for body in module.bodies:
-            frame = model.frames[model.getFrameId(assembly.prefix(k) + body.name, pin.FrameType.BODY)]
+            frame = model.frames[
+                model.getFrameId(assembly.prefix(k) + body.name, pin.FrameType.BODY)
+            ]
             placement = SE3(frame.placement.rotation, frame.placement.translation)
             for geom in body.geoms:
                 tag = "collision" if geom.collision else "visual"
@@ -93,11 +110,17 @@ def urdf_string(robot: RobotModel, meshes: dict[Path, str] | None = None) -> str
         ET.SubElement(el, "child", link=link_of[j])
         ET.SubElement(el, "axis", xyz="0 0 1")
         ET.SubElement(
-            el, "limit", lower=f"{info.joint.lower:.17g}", upper=f"{info.joint.upper:.17g}",
-            effort=f"{info.joint.peak_torque:.17g}", velocity=f"{info.joint.velocity:.17g}",
+            el,
+            "limit",
+            lower=f"{info.joint.lower:.17g}",
+            upper=f"{info.joint.upper:.17g}",
+            effort=f"{info.joint.peak_torque:.17g}",
+            velocity=f"{info.joint.velocity:.17g}",
         )
         ET.SubElement(
-            el, "dynamics", damping=f"{info.joint.friction_viscous:.17g}",
+            el,
+            "dynamics",
+            damping=f"{info.joint.friction_viscous:.17g}",
             friction=f"{info.joint.friction_coulomb:.17g}",
         )
     tcp = model.frames[robot.tcp_frame]

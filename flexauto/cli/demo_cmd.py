@@ -60,17 +60,23 @@ def _demo(args: argparse.Namespace) -> int:
         module_set = ModuleSet.load("lwa4p_paper", library, ee=ee)
         summary[f"assemblies_{ee}"] = count_assemblies(module_set)
         summary["raw_orderings"] = raw_orderings(module_set)
-    print(f"[1/3] lwa4p_paper: {summary['raw_orderings']:,} raw orderings, "
-          f"{summary['assemblies_pen']} assemblies with the pen, "
-          f"{summary['assemblies_gripper']} with the gripper")
+    print(
+        f"[1/3] lwa4p_paper: {summary['raw_orderings']:,} raw orderings, "
+        f"{summary['assemblies_pen']} assemblies with the pen, "
+        f"{summary['assemblies_gripper']} with the gripper"
+    )
     assembly = Assembly.from_string(PAPER_ROBOT, library)
     files = write_robot_dir(assembly, library, out / "robot")
-    print(f"[2/3] assembled {assembly.sequence}: {assembly.dof} DOF, {assembly.mass:.2f} kg, "
-          f"reach {assembly.reach:.3f} m -> {files['mjcf'].parent}")
+    print(
+        f"[2/3] assembled {assembly.sequence}: {assembly.dof} DOF, {assembly.mass:.2f} kg, "
+        f"reach {assembly.reach:.3f} m -> {files['mjcf'].parent}"
+    )
     sim = hold_pose(assembly)
     summary.update(sequence=assembly.sequence, dof=assembly.dof, mass=assembly.mass, **sim)
-    print(f"[3/3] MuJoCo, 2 s holding a pose with pinocchio gravity feed-forward: tcp drift "
-          f"{sim['tcp_drift_max_mm']:.3f} mm, {sim['real_time_factor']:.1f}x real time")
+    print(
+        f"[3/3] MuJoCo, 2 s holding a pose with pinocchio gravity feed-forward: tcp drift "
+        f"{sim['tcp_drift_max_mm']:.3f} mm, {sim['real_time_factor']:.1f}x real time"
+    )
     write_atomic(out / "summary.json", json.dumps(summary, indent=2))
     print(f"summary: {out / 'summary.json'}")
     return 0

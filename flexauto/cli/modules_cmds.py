@@ -26,13 +26,20 @@ __all__ = ["register"]
 
 def _library_args(p: argparse.ArgumentParser, *, set_required: bool = False) -> None:
     src = p.add_mutually_exclusive_group(required=set_required)
-    src.add_argument("--modules", metavar="SET", help="module set name or TOML file (modules_xml/sets/)")
     src.add_argument(
-        "--module-db", metavar="PATH", type=Path,
+        "--modules", metavar="SET", help="module set name or TOML file (modules_xml/sets/)"
+    )
+    src.add_argument(
+        "--module-db",
+        metavar="PATH",
+        type=Path,
         help="timor/CoBRA modules.json, or a folder of MJCF module fragments",
     )
-    p.add_argument("--repair-inertia", action="store_true",
-                   help="fix inertias that violate the triangle inequality (and say what changed)")
+    p.add_argument(
+        "--repair-inertia",
+        action="store_true",
+        help="fix inertias that violate the triangle inequality (and say what changed)",
+    )
 
 
 def _library(args: argparse.Namespace) -> ModuleLibrary:
@@ -69,8 +76,10 @@ def _assemblies(args: argparse.Namespace) -> int:
             out["list"] = listing
         print(json.dumps(out))
         return 0
-    print(f"module set {module_set.name} ({module_set.size} physical modules, "
-          f"end-effector {module_set.end_effector})")
+    print(
+        f"module set {module_set.name} ({module_set.size} physical modules, "
+        f"end-effector {module_set.end_effector})"
+    )
     print(f"raw orderings: {raw:,}")
     print(f"assemblies:    {n:,}")
     for line in listing or []:
@@ -89,8 +98,10 @@ def _build(args: argparse.Namespace) -> tuple[Assembly, ModuleLibrary]:
 def _assemble(args: argparse.Namespace) -> int:
     assembly, library = _build(args)
     files = write_robot_dir(assembly, library, args.out)
-    print(f"{assembly.sequence}: {assembly.dof} DOF, {assembly.mass:.3f} kg, "
-          f"reach {assembly.reach:.3f} m")
+    print(
+        f"{assembly.sequence}: {assembly.dof} DOF, {assembly.mass:.3f} kg, "
+        f"reach {assembly.reach:.3f} m"
+    )
     for kind, path in files.items():
         print(f"  {kind:9s} {path}")
     return 0
@@ -102,23 +113,53 @@ def _describe(args: argparse.Namespace) -> int:
     elif args.sequence is not None:
         assembly, _ = _build(args)
     else:
-        raise AssemblyError("describe needs --sequence (with --modules or --module-db) or --robot DIR")
+        raise AssemblyError(
+            "describe needs --sequence (with --modules or --module-db) or --robot DIR"
+        )
     console = Console(width=120)
-    console.print(f"[bold]{assembly.sequence}[/]  {assembly.dof} DOF, {assembly.mass:.3f} kg, "
-                  f"reach {assembly.reach:.3f} m")
-    joints = Table("joint", "kind", "lower", "upper", "peak", "velocity", "coulomb", "viscous",
-                   "armature", title="joints")
+    console.print(
+        f"[bold]{assembly.sequence}[/]  {assembly.dof} DOF, {assembly.mass:.3f} kg, "
+        f"reach {assembly.reach:.3f} m"
+    )
+    joints = Table(
+        "joint",
+        "kind",
+        "lower",
+        "upper",
+        "peak",
+        "velocity",
+        "coulomb",
+        "viscous",
+        "armature",
+        title="joints",
+    )
     for info in assembly.joints:
         j = info.joint
-        joints.add_row(info.name, j.kind + (" (passive)" if j.passive else ""), f"{j.lower:.4f}",
-                       f"{j.upper:.4f}", f"{j.peak_torque:.2f}", f"{j.velocity:.4f}",
-                       f"{j.friction_coulomb:.2f}", f"{j.friction_viscous:.2f}", f"{j.armature:.4f}")
+        joints.add_row(
+            info.name,
+            j.kind + (" (passive)" if j.passive else ""),
+            f"{j.lower:.4f}",
+            f"{j.upper:.4f}",
+            f"{j.peak_torque:.2f}",
+            f"{j.velocity:.4f}",
+            f"{j.friction_coulomb:.2f}",
+            f"{j.friction_viscous:.2f}",
+            f"{j.armature:.4f}",
+        )
     console.print(joints)
     table = dh_table(build_pinocchio(assembly))
-    dh = Table("joint", "alpha \\[rad]", "a \\[m]", "theta \\[rad]", "d \\[m]",
-               title="D-H table (modified, Craig) with base and tool transforms")
+    dh = Table(
+        "joint",
+        "alpha \\[rad]",
+        "a \\[m]",
+        "theta \\[rad]",
+        "d \\[m]",
+        title="D-H table (modified, Craig) with base and tool transforms",
+    )
     for row in table.rows:
-        dh.add_row(row.joint, f"{row.alpha:.6f}", f"{row.a:.6f}", f"{row.theta:.6f}", f"{row.d:.6f}")
+        dh.add_row(
+            row.joint, f"{row.alpha:.6f}", f"{row.a:.6f}", f"{row.theta:.6f}", f"{row.d:.6f}"
+        )
     console.print(dh)
     console.print(f"base: {table.base}\ntool: {table.tool}")
     return 0
@@ -136,7 +177,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("assemble", help="build an assembly's MJCF, URDF, D-H table and summary")
     _library_args(p)
-    p.add_argument("--sequence", required=True, help="e.g. base,pb145,link350,pb145,link350,pb115,pen")
+    p.add_argument(
+        "--sequence", required=True, help="e.g. base,pb145,link350,pb145,link350,pb115,pen"
+    )
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.set_defaults(func=_assemble)
 

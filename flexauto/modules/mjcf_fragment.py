@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from flexauto.errors import ModuleError
-from flexauto.geometry import SE3, quat_to_matrix
+from flexauto.geometry import SE3
 from flexauto.modules.checks import check_inertia, check_mass, check_mesh_path
 from flexauto.modules.data import (
     Body,
@@ -245,7 +245,10 @@ class _Reader:
             return mass * (d @ d * np.eye(3) - np.outer(d, d))
 
         inertia = (
-            base.inertial.inertia + shift(base.inertial.mass, c1 - com) + I2 + shift(add.mass, c2 - com)
+            base.inertial.inertia
+            + shift(base.inertial.mass, c1 - com)
+            + I2
+            + shift(add.mass, c2 - com)
         )
         geoms = base.geoms + tuple(self._geom(g, bname, offset) for g in el.findall("geom"))
         self.bodies[i] = Body(owner, Inertial(m, com, inertia), geoms)

@@ -105,7 +105,9 @@ class ModuleSet:
             path = folder / "sets" / f"{name_or_path}.toml"
         if not path.is_file():
             sets = sorted(p.stem for p in (library.root / "sets").glob("*.toml"))
-            raise ModuleError(f"module set {str(name_or_path)!r} not found at {path}; known: {sets}")
+            raise ModuleError(
+                f"module set {str(name_or_path)!r} not found at {path}; known: {sets}"
+            )
         try:
             raw = tomllib.loads(path.read_text())
         except tomllib.TOMLDecodeError as exc:

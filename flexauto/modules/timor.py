@@ -56,7 +56,9 @@ def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: 
             scale = tuple(float(s) for s in p.get("scale", (1.0, 1.0, 1.0)))
             out.append(Geom("mesh", (), pose, collision, mesh, scale))  # type: ignore[arg-type]
         elif kind is not None:
-            raise ModuleError(f"{where}: geometry type {kind!r}; accepted: box, cylinder, sphere, mesh")
+            raise ModuleError(
+                f"{where}: geometry type {kind!r}; accepted: box, cylinder, sphere, mesh"
+            )
     return out
 
 
@@ -173,7 +175,7 @@ def repair_inertia(module: ModuleData) -> tuple[ModuleData, list[str]]:
     just enough to satisfy it (same principal axes); returns the module and what changed."""
     changes, bodies = [], []
     for body in module.bodies:
-        I = body.inertial.inertia
+        I = body.inertial.inertia  # noqa: E741 (the inertia tensor)
         if body.inertial.mass > 0 and triangle_violation(I) is not None:
             w, V = np.linalg.eigh(I)
             big = int(np.argmax(w))
@@ -186,7 +188,9 @@ def repair_inertia(module: ModuleData) -> tuple[ModuleData, list[str]]:
                 f"module '{module.label}', body '{body.name}': principal "
                 f"moments {np.round(w, 8).tolist()} -> {np.round(w2, 8).tolist()} kg m^2"
             )
-            body = Body(body.name, Inertial(body.inertial.mass, body.inertial.com, fixed), body.geoms)
+            body = Body(
+                body.name, Inertial(body.inertial.mass, body.inertial.com, fixed), body.geoms
+            )
         bodies.append(body)
     if not changes:
         return module, []

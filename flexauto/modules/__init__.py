@@ -1,0 +1,19 @@
+"""Module data, module libraries (MJCF fragments, timor databases) and module sets."""
+
+from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
+from flexauto.modules.library import ModuleLibrary, default_library_dir
+from flexauto.modules.sets import AssemblyRules, ModuleSet
+
+__all__ = [
+    "AssemblyRules",
+    "Body",
+    "Connector",
+    "Geom",
+    "Identity",
+    "Inertial",
+    "Joint",
+    "ModuleData",
+    "ModuleLibrary",
+    "ModuleSet",
+    "default_library_dir",
+]

@@ -1,0 +1,52 @@
+"""Shared fixtures: the shipped module library and the published data in ``../shared/data``."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from flexauto.modules.library import ModuleLibrary
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _shared_data() -> Path:
+    env = os.environ.get("FLEXAUTO_SHARED_DATA")
+    return Path(env) if env else REPO.parent / "shared" / "data"
+
+
+SHARED_DATA = _shared_data()
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    """The repository root."""
+    return REPO
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """``../shared/data`` (published data sets: timor IMPROV, Calinon TP-GMM)."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"published data folder {SHARED_DATA} is not present")
+    return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def library() -> ModuleLibrary:
+    """The shipped module library (``modules_xml/``)."""
+    return ModuleLibrary.from_folder(REPO / "modules_xml")
+
+
+@pytest.fixture(scope="session")
+def improv_db(shared_data: Path) -> Path:
+    """The IMPROV ``modules.json`` of timor-python."""
+    return shared_data / "timor_improv" / "modules.json"
+
+
+@pytest.fixture(scope="session")
+def improv(improv_db: Path) -> ModuleLibrary:
+    """The IMPROV database as a module library (L5 stays defective)."""
+    return ModuleLibrary.from_timor_json(improv_db)

@@ -1,0 +1,76 @@
+"""Our reading of the MJCF fragments agrees with MuJoCo's own compiler."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from flexauto.assembly.mjcf import module_spec
+from flexauto.modules.library import ModuleLibrary
+
+MODULES = ["base", "pb145", "pb115", "link350", "pen", "gripper"]
+
+
+def _root_frame(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+    return data.xmat[1].reshape(3, 3), data.xpos[1]
+
+
+def _summary(model: mujoco.MjModel) -> dict[str, object]:
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    R0, p0 = _root_frame(model, data)
+    sites = {
+        model.site(i).name.split("_")[-1]
+        if model.site(i).name.endswith(("proximal", "distal", "tcp"))
+        else model.site(i).name: R0.T @ (data.site_xpos[i] - p0)
+        for i in range(model.nsite)
+    }
+    return {
+        "mass": {model.body(i).name: model.body_mass[i] for i in range(1, model.nbody)},
+        "moments": {
+            model.body(i).name: np.sort(model.body_inertia[i]) for i in range(1, model.nbody)
+        },
+        "range": {model.joint(i).name: model.jnt_range[i] for i in range(model.njnt)},
+        "armature": {model.joint(i).name: model.dof_armature[i] for i in range(model.njnt)},
+        "damping": {model.joint(i).name: model.dof_damping[i] for i in range(model.njnt)},
+        "frictionloss": {model.joint(i).name: model.dof_frictionloss[i] for i in range(model.njnt)},
+        "sites": sites,
+    }
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_fragment_reading_matches_mujoco(
+    library: ModuleLibrary, repo_root: Path, name: str
+) -> None:
+    reference = mujoco.MjModel.from_xml_path(str(repo_root / "modules_xml" / f"{name}.xml"))
+    ours = module_spec(library[name]).compile()
+    ref, got = _summary(reference), _summary(ours)
+    for key in ("mass", "moments", "range", "armature", "damping", "frictionloss"):
+        assert ref[key].keys() == got[key].keys(), key  # type: ignore[attr-defined]
+        for k in ref[key]:  # type: ignore[attr-defined]
+            assert np.allclose(ref[key][k], got[key][k], atol=1e-12), (key, k)  # type: ignore[index]
+    for site, pos in ref["sites"].items():  # type: ignore[attr-defined]
+        assert np.allclose(pos, got["sites"][site], atol=1e-12), site  # type: ignore[index]
+
+
+def test_paper_module_data(library: ModuleLibrary) -> None:
+    pb145, pb115, link = library["pb145"], library["pb115"], library["link350"]
+    assert pb145.mass == pytest.approx(3.9) and pb115.mass == pytest.approx(1.8)
+    j = pb145.joints[0]
+    assert (j.upper, j.peak_torque, j.velocity, j.acceleration) == (2.9671, 75.504, 1.2566, 2.618)
+    assert j.gear_ratio == 160 and j.motor_inertia == pytest.approx(5.23e-5)
+    assert (j.friction_coulomb, j.friction_viscous) == (7.14, 15.68)
+    assert pb115.joints[0].peak_torque == 40.0 and pb115.joints[0].gear_ratio == 100
+    assert link.mass == pytest.approx(1.62)
+    distal = link.connector("distal")
+    assert distal is not None and np.allclose(distal.pose.translation, [0, -0.35, 0])
+
+
+def test_pen_spring_is_20_newton_at_mid_travel(library: ModuleLibrary) -> None:
+    slide = library["pen"].joints[0]
+    mid = 0.5 * (slide.lower + slide.upper)
+    assert slide.passive and slide.kind == "prismatic"
+    assert -slide.stiffness * (mid - slide.spring_ref) == pytest.approx(20.0)
