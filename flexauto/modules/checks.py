@@ -6,6 +6,7 @@ Each check raises :class:`~flexauto.errors.ModuleError` whose message starts wit
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -98,8 +99,9 @@ def check_joint_limits(
 
 def check_mesh_path(path: Path, root: Path, where: str) -> Path:
     """Resolve a mesh path and reject one that leaves ``root`` or does not exist."""
-    resolved = path.resolve()
-    root = root.resolve()
+    # Lexical containment: '..' may not climb out; links inside the folder are the owner's.
+    resolved = Path(os.path.abspath(path))
+    root = Path(os.path.abspath(root))
     if not resolved.is_relative_to(root):
         raise ModuleError(
             f"{where}: mesh file '{path}' leaves the library folder '{root}'; "

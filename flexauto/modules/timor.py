@@ -8,13 +8,18 @@ is a module's proximal side, a male one its distal side; a ``base`` connector mo
 world and an ``eef`` connector is the tool centre point. Bodies with zero mass and inertia are
 frame-only bodies and are accepted.
 
-Collision meshes in formats MuJoCo cannot read (VRML ``.wrl`` convex decompositions) are
-replaced by the body's visual mesh (MuJoCo then collides with its convex hull).
+Collision meshes given as VRML ``.wrl`` convex decompositions (MuJoCo cannot read VRML) are
+split into their convex pieces, each written once as an STL file into a cache folder
+(``$FLEXAUTO_CACHE`` or ``~/.cache/flexauto``, keyed by the file's content hash); other
+unreadable formats fall back to the body's visual mesh, whose convex hull MuJoCo collides.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -25,9 +30,40 @@ from flexauto.geometry import SE3
 from flexauto.modules.checks import check_mesh_path, triangle_violation
 from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
 
-__all__ = ["read_timor_json", "repair_inertia"]
+__all__ = ["read_timor_json", "repair_inertia", "vrml_convex_pieces"]
 
 _MESH_FORMATS = (".stl", ".obj", ".msh")
+_VRML_POINTS = re.compile(r"point\s*\[([^\]]*)\]")
+
+
+def _cache_dir() -> Path:
+    env = os.environ.get("FLEXAUTO_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "flexauto"
+
+
+def vrml_convex_pieces(path: Path) -> list[Path]:
+    """STL files of the convex pieces of a VRML convex decomposition (cached).
+
+    Each ``point [...]`` block of the file is one piece; its convex hull (trimesh) is what
+    MuJoCo collides with anyway. Hand-written: no maintained Python VRML reader exists.
+    """
+    import trimesh  # local: only databases with VRML pieces need it
+
+    text = path.read_text(errors="replace")
+    digest = hashlib.sha1(text.encode()).hexdigest()[:16]
+    folder = _cache_dir() / "convex" / f"{path.stem}-{digest}"
+    blocks = _VRML_POINTS.findall(text)
+    pieces = [folder / f"piece{i}.stl" for i in range(len(blocks))]
+    if all(p.is_file() for p in pieces):
+        return pieces
+    folder.mkdir(parents=True, exist_ok=True)
+    for block, target in zip(blocks, pieces, strict=True):
+        points = np.array(block.replace(",", " ").split(), dtype=float).reshape(-1, 3)
+        hull = trimesh.convex.convex_hull(points)
+        tmp = target.with_suffix(f".{os.getpid()}.tmp")
+        hull.export(tmp, file_type="stl")
+        os.replace(tmp, target)
+    return pieces
 
 
 def _pose(raw: Any, where: str) -> SE3:
@@ -50,10 +86,15 @@ def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: 
             out.append(Geom("sphere", (p["r"],), pose, collision))
         elif kind == "mesh":
             path = db_dir / p["file"]
+            scale = tuple(float(s) for s in p.get("scale", (1.0, 1.0, 1.0)))
+            if path.suffix.lower() == ".wrl":
+                check_mesh_path(path, db_dir, where)
+                for piece in vrml_convex_pieces(path.resolve()):
+                    out.append(Geom("mesh", (), pose, collision, piece, scale))  # type: ignore[arg-type]
+                continue
             if path.suffix.lower() not in _MESH_FORMATS:
                 continue  # replaced by the visual mesh below
             mesh = check_mesh_path(path, db_dir, where)
-            scale = tuple(float(s) for s in p.get("scale", (1.0, 1.0, 1.0)))
             out.append(Geom("mesh", (), pose, collision, mesh, scale))  # type: ignore[arg-type]
         elif kind is not None:
             raise ModuleError(
