@@ -88,7 +88,7 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
     if bad.size:
         r = int(bad[0])
         raise DemoError(
-            f"{path}: row {r + 3}: time {t[r + 1]!r} does not increase (previous {t[r]!r})"
+            f"{path}: row {r + 3}: time {float(t[r + 1])!r} does not increase (previous {float(t[r])!r})"
         )
     qi = [header.index(c) for c in ("qw", "qx", "qy", "qz")]
     norm = np.linalg.norm(data[:, qi], axis=1)

@@ -1,0 +1,66 @@
+"""``flexauto learn`` / ``flexauto reproduce`` through their argparse registration."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexauto.cli import pbd_cmds
+from flexauto.errors import DemoError, FlexautoError, PbdError
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+
+
+def run(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="flexauto")
+    sub = parser.add_subparsers(dest="command", required=True)
+    pbd_cmds.register(sub)
+    args = parser.parse_args(argv)
+    return int(args.func(args))
+
+
+def test_learn_and_reproduce(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model = tmp_path / "model.npz"
+    assert run(["learn", str(SCENES / "door" / "demos"), "--out", str(model), "--components", "8"]) == 0
+    out = capsys.readouterr().out
+    assert "components: 8" in out and "log-likelihood:" in out and "importance" in out
+    assert model.is_file() and model.with_suffix(".png").stat().st_size > 10_000
+    traj = tmp_path / "traj.npz"
+    rrd = tmp_path / "traj.rrd"
+    argv = ["reproduce", str(model), "--frames", str(SCENES / "door" / "frames.json"),
+            "--out", str(traj), "--samples", "50", "--duration", "6", "--rerun", str(rrd)]  # fmt: skip
+    assert run(argv) == 0
+    with np.load(traj) as z:
+        assert z["t"].shape == (50,) and np.isclose(z["t"][-1], 6.0)
+        assert z["position"].shape == (50, 3) and z["quaternion"].shape == (50, 4)
+        assert z["covariance"].shape == (50, 6, 6) and "door" in str(z["frames_json"])
+    assert traj.with_suffix(".png").is_file() and rrd.stat().st_size > 1000
+
+
+def test_learn_with_trim_and_grip(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    demos = tmp_path / "demos"
+    shutil.copytree(SCENES / "pick_place" / "demos", demos)
+    t0 = float((demos / "pp_11.csv").read_text().splitlines()[1].split(",")[0])
+    argv = ["learn", str(demos), "--out", str(tmp_path / "m.npz"), "--components", "6",
+            "--trim", f"pp_11={t0 + 0.5}:{t0 + 7.0}"]  # fmt: skip
+    assert run(argv) == 0
+    assert "pp_11: kept" in (out := capsys.readouterr().out) and "(--trim)" in out
+    assert run(["reproduce", str(tmp_path / "m.npz"), "--frames",
+                str(SCENES / "pick_place" / "frames.json"), "--out", str(tmp_path / "t.npz")]) == 0  # fmt: skip
+    with np.load(tmp_path / "t.npz") as z:
+        assert z["grip"].shape == (200,) and z["grip"].max() > 0.9
+
+
+def test_bad_input_raises_flexauto_errors(tmp_path: Path) -> None:
+    with pytest.raises(DemoError, match="not a folder"):
+        run(["learn", str(tmp_path / "none"), "--out", str(tmp_path / "m.npz")])
+    with pytest.raises(PbdError, match="not a flexauto task model"):
+        run(["reproduce", str(tmp_path / "none.npz"), "--frames", "f.json"])
+    with pytest.raises(SystemExit):
+        run(["learn", str(tmp_path), "--components", "zero"])
+    with pytest.raises(FlexautoError, match=r"--trim 'x': expected NAME=T0:T1"):
+        run(["learn", str(SCENES / "door" / "demos"), "--trim", "x"])
