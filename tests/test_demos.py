@@ -173,7 +173,7 @@ def test_trim_option(folder: Path) -> None:
         parse_trim(["d0:1:2"])
     with pytest.raises(DemoError, match=r"--trim names unknown demonstration\(s\) \['zz'\]"):
         DemoSet.from_folder(folder, trim={"zz": (0.0, 1.0)})
-    header, data = read_csv(folder / "d0.csv")
+    _, data = read_csv(folder / "d0.csv")
     t0 = float(data[0, 0])
     ds = DemoSet.from_folder(folder, trim={"d0": (t0 + 0.5, t0 + 2.5)})
     d = ds.demos[0]

@@ -25,14 +25,18 @@ def run(argv: list[str]) -> int:
 
 def test_learn_and_reproduce(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     model = tmp_path / "model.npz"
-    assert run(["learn", str(SCENES / "door" / "demos"), "--out", str(model), "--components", "8"]) == 0
+    assert (
+        run(["learn", str(SCENES / "door" / "demos"), "--out", str(model), "--components", "8"])
+        == 0
+    )
     out = capsys.readouterr().out
     assert "components: 8" in out and "log-likelihood:" in out and "importance" in out
     assert model.is_file() and model.with_suffix(".png").stat().st_size > 10_000
     traj = tmp_path / "traj.npz"
     rrd = tmp_path / "traj.rrd"
     argv = ["reproduce", str(model), "--frames", str(SCENES / "door" / "frames.json"),
-            "--out", str(traj), "--samples", "50", "--duration", "6", "--rerun", str(rrd)]  # fmt: skip
+            "--out", str(traj), "--samples", "50", "--duration", "6",
+            "--rerun", str(rrd)]  # fmt: skip
     assert run(argv) == 0
     with np.load(traj) as z:
         assert z["t"].shape == (50,) and np.isclose(z["t"][-1], 6.0)
@@ -50,7 +54,8 @@ def test_learn_with_trim_and_grip(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert run(argv) == 0
     assert "pp_11: kept" in (out := capsys.readouterr().out) and "(--trim)" in out
     assert run(["reproduce", str(tmp_path / "m.npz"), "--frames",
-                str(SCENES / "pick_place" / "frames.json"), "--out", str(tmp_path / "t.npz")]) == 0  # fmt: skip
+                str(SCENES / "pick_place" / "frames.json"),
+                "--out", str(tmp_path / "t.npz")]) == 0  # fmt: skip
     with np.load(tmp_path / "t.npz") as z:
         assert z["grip"].shape == (200,) and z["grip"].max() > 0.9
 

@@ -47,8 +47,15 @@ def test_door_shipped_pose_within_2mm_rms(door_model: TaskModel, ground_truth) -
     traj = door_model.reproduce(DOOR / "frames.json", samples=200)
     d, idx = path_distance(traj.position, ground_truth["position"])
     assert np.sqrt(np.mean(d**2)) < 0.002
-    ang = np.degrees(np.arccos(np.clip(np.sum(
-        tool_axis(traj.quaternion) * tool_axis(ground_truth["quaternion"][idx]), 1), -1, 1)))
+    ang = np.degrees(
+        np.arccos(
+            np.clip(
+                np.sum(tool_axis(traj.quaternion) * tool_axis(ground_truth["quaternion"][idx]), 1),
+                -1,
+                1,
+            )
+        )
+    )
     assert np.sqrt(np.mean(ang**2)) < 3.0  # the pen axis follows the surface normal
     assert traj.t[0] == 0 and np.isclose(traj.t[-1], door_model.duration)
 
@@ -56,7 +63,9 @@ def test_door_shipped_pose_within_2mm_rms(door_model: TaskModel, ground_truth) -
 def test_door_moved_rigidly(door_model: TaskModel, ground_truth) -> None:
     door = read_frames_json(DOOR / "frames.json")["door"]
     axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
-    move = SE3(Rotation.from_rotvec(np.deg2rad(20) * axis).as_matrix(), 0.2 * np.array([0.6, 0.8, 0]))
+    move = SE3(
+        Rotation.from_rotvec(np.deg2rad(20) * axis).as_matrix(), 0.2 * np.array([0.6, 0.8, 0])
+    )
     traj = door_model.reproduce({"door": move @ door}, samples=200)
     d, _ = path_distance(traj.position, move.apply(ground_truth["position"]))
     assert np.sqrt(np.mean(d**2)) < 0.002

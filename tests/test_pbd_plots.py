@@ -21,7 +21,10 @@ def model() -> TaskModel:
 
 def test_png_figures(model: TaskModel, tmp_path: Path) -> None:
     traj = model.reproduce(PP / "frames.json", samples=60)
-    for path in (plot_model(model, tmp_path / "m.png"), plot_trajectory(model, traj, tmp_path / "t.png")):
+    for path in (
+        plot_model(model, tmp_path / "m.png"),
+        plot_trajectory(model, traj, tmp_path / "t.png"),
+    ):
         data = path.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
     assert not list(tmp_path.glob(".*.tmp"))

@@ -89,13 +89,16 @@ def test_door_path_on_the_mesh_with_the_pen_into_it() -> None:
     assert np.all(inside.any(axis=1))
     tri = inside.argmax(axis=1)
     x = (1 - u - v)[np.arange(len(pts)), tri] * tris[tri, 0, 0]
-    x += u[np.arange(len(pts)), tri] * tris[tri, 1, 0] + v[np.arange(len(pts)), tri] * tris[tri, 2, 0]
+    x += (
+        u[np.arange(len(pts)), tri] * tris[tri, 1, 0]
+        + v[np.arange(len(pts)), tri] * tris[tri, 2, 0]
+    )
     assert np.max(np.abs(x - pts[:, 0])) < 5e-4  # on the surface (facets are 12 mm wide)
     normals = mesh.face_normals[front][tri]  # outward: towards the robot
     z_local = (door.rotation.T @ _axes(q[contact][::20])[:, :, 2].T).T
     assert np.min(np.sum(z_local * -normals, axis=1)) > 0.99
-    assert 0.5 <= pos[contact][:, 0].min() and pos[contact][:, 0].max() <= 0.65
-    assert 0.25 <= pos[contact][:, 2].min() and pos[contact][:, 2].max() <= 0.5
+    assert pos[contact][:, 0].min() >= 0.5 and pos[contact][:, 0].max() <= 0.65
+    assert pos[contact][:, 2].min() >= 0.25 and pos[contact][:, 2].max() <= 0.5
     assert np.ptp(pos[contact][:, 1]) > 0.28
 
 
@@ -108,8 +111,8 @@ def test_reproduction_for_the_shipped_frames_is_reachable(name: str) -> None:
 
 
 def test_generator_reproduces_the_committed_files(tmp_path: Path) -> None:
-    subprocess.run([sys.executable, str(ROOT / "tools" / "make_scenes.py"), "--root", str(tmp_path)],
-                   check=True, capture_output=True)  # fmt: skip
+    cmd = [sys.executable, str(ROOT / "tools" / "make_scenes.py"), "--root", str(tmp_path)]
+    subprocess.run(cmd, check=True, capture_output=True)
     for rel in ("door/demos/door_2.csv", "door/task.toml", "door/scene.xml",
                 "pick_place/demos/pp_23.csv", "pick_place/demos/pp_23.frames.json",
                 "pick_place/frames.json", "pick_place/task.toml"):  # fmt: skip

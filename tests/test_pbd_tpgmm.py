@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +52,7 @@ def test_calinon_start_and_end_points(calinon) -> None:
 def test_em_improves_the_likelihood(calinon) -> None:
     data, _, _ = calinon
     lls = [TPGMM.fit(data, M, 4, max_iter=n, tol=0.0).log_likelihood for n in (1, 3, 10, 30)]
-    assert all(b >= a - 1e-6 for a, b in zip(lls, lls[1:], strict=False))
+    assert all(b >= a - 1e-6 for a, b in itertools.pairwise(lls))
 
 
 def test_bic_auto(calinon) -> None:

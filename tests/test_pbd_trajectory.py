@@ -15,7 +15,9 @@ from flexauto.pbd.trajectory import TaskTrajectory
 
 def _traj(T: int = 10) -> TaskTrajectory:
     q = np.tile([1.0, 0, 0, 0], (T, 1))
-    frames = json.dumps({"frames": {"door": {"position": [0.5, 0, 0.3], "quaternion": [1, 0, 0, 0]}}})
+    frames = json.dumps(
+        {"frames": {"door": {"position": [0.5, 0, 0.3], "quaternion": [1, 0, 0, 0]}}}
+    )
     return TaskTrajectory(
         t=np.linspace(0, 2, T), position=np.zeros((T, 3)), quaternion=q,
         covariance=np.tile(np.eye(6), (T, 1, 1)), extras={"grip": np.ones(T)},
@@ -33,7 +35,9 @@ def test_save_load_roundtrip(tmp_path: Path) -> None:
     assert np.array_equal(back.position, tr.position) and back.extras.keys() == {"grip"}
     assert back.frames()["door"].is_close(SE3.from_translation([0.5, 0, 0.3]))
     assert back.pose(3).is_close(SE3.identity()) and len(back) == 10 and back.duration == 2.0
-    assert repr(back) == "TaskTrajectory(steps=10, duration=2.000 s, extras=['grip'], frames=['door'])"
+    assert (
+        repr(back) == "TaskTrajectory(steps=10, duration=2.000 s, extras=['grip'], frames=['door'])"
+    )
     assert not list(path.parent.glob("*.tmp"))  # atomic write leaves no temp file
 
 

@@ -3,7 +3,7 @@
 Entry point: :meth:`DemoSet.from_folder`.
 """
 
-from flexauto.demos.demoset import DemoSet, Demonstration, parse_trim
+from flexauto.demos.demoset import Demonstration, DemoSet, parse_trim
 from flexauto.demos.io import read_csv, read_frames_json, write_csv, write_frames_json
 from flexauto.demos.preprocess import motion_bounds, sign_continuous
 from flexauto.demos.synthetic import HumanVariation, demonstrate

@@ -115,8 +115,7 @@ class DemoSet:
         unknown = sorted(set(trim) - {p.stem for p in csvs})
         if unknown:
             raise DemoError(
-                f"--trim names unknown demonstration(s) {unknown}; "
-                f"known: {[p.stem for p in csvs]}"
+                f"--trim names unknown demonstration(s) {unknown}; known: {[p.stem for p in csvs]}"
             )
         demos: list[Demonstration] = []
         frame_names: tuple[str, ...] = ()
@@ -148,7 +147,11 @@ class DemoSet:
             if ref_q is None:
                 ref_q = q[0] if q[0][np.flatnonzero(q[0])[0]] > 0 else -q[0]
             q = align_sign(q, ref_q)
-            ext = np.column_stack([col[c] for c in extra_names]) if extra_names else np.zeros((t.size, 0))
+            ext = (
+                np.column_stack([col[c] for c in extra_names])
+                if extra_names
+                else np.zeros((t.size, 0))
+            )
             auto = csv_path.stem not in trim
             bounds = motion_bounds(t, pos, q, rel_threshold) if auto else trim[csv_path.stem]
             s, p2, q2, e2 = resample(t, pos, q, ext, bounds, samples, source=str(csv_path))

@@ -25,9 +25,9 @@ __all__ = [
     "MIN_SAMPLES",
     "QUAT_TOL",
     "REQUIRED_COLUMNS",
+    "frames_to_json",
     "read_csv",
     "read_frames_json",
-    "frames_to_json",
     "write_csv",
     "write_frames_json",
 ]
@@ -88,7 +88,8 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
     if bad.size:
         r = int(bad[0])
         raise DemoError(
-            f"{path}: row {r + 3}: time {float(t[r + 1])!r} does not increase (previous {float(t[r])!r})"
+            f"{path}: row {r + 3}: time {float(t[r + 1])!r} does not increase "
+            f"(previous {float(t[r])!r})"
         )
     qi = [header.index(c) for c in ("qw", "qx", "qy", "qz")]
     norm = np.linalg.norm(data[:, qi], axis=1)
@@ -108,7 +109,9 @@ def _vector(path: Path, frame: str, key: str, value: object, n: int) -> np.ndarr
     except (TypeError, ValueError):
         v = np.empty(0)
     if v.shape != (n,) or not np.all(np.isfinite(v)):
-        raise DemoError(f"{path}: frame '{frame}': '{key}' must be {n} finite numbers, got {value!r}")
+        raise DemoError(
+            f"{path}: frame '{frame}': '{key}' must be {n} finite numbers, got {value!r}"
+        )
     return v
 
 
@@ -128,7 +131,7 @@ def read_frames_json(path: str | Path) -> dict[str, SE3]:
         raise DemoError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from exc
     frames = doc.get("frames") if isinstance(doc, dict) else None
     if not isinstance(frames, dict) or not frames:
-        raise DemoError(f"{path}: expected {{\"frames\": {{\"<name>\": {{...}}}}}} with a frame")
+        raise DemoError(f'{path}: expected {{"frames": {{"<name>": {{...}}}}}} with a frame')
     out: dict[str, SE3] = {}
     for name, spec in frames.items():
         if not isinstance(spec, dict):

@@ -79,7 +79,7 @@ def demonstrate(
     a, b = rng.uniform(-1, 1, size=2)
     a, b = v.speed * a / (abs(a) + abs(b)) * 0.999, v.speed * b / (abs(a) + abs(b)) * 0.999
     i0, i1 = rng.uniform(*v.idle, size=2)
-    n = int(round((i0 + D + i1) * v.rate)) + 1
+    n = round((i0 + D + i1) * v.rate) + 1
     t_rel = np.arange(n) / v.rate
     tau = np.clip((t_rel - i0) / D, 0.0, 1.0)
     # ds/dtau = 1 + a cos(2 pi tau) + b cos(4 pi tau), within 1 +- speed

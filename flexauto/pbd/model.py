@@ -82,7 +82,14 @@ class TaskModel:
         candidates: Sequence[int] = DEFAULT_CANDIDATES,
         reg: float = 1e-5,
     ) -> TaskModel:
-        """Fit a TP-GMM with ``components`` Gaussians, or by BIC over ``candidates`` (``"auto"``)."""
+        """Fit a TP-GMM with ``components`` Gaussians, or by BIC over ``candidates``.
+
+        Args:
+            demos: The preprocessed demonstrations.
+            components: Number of Gaussians, or ``"auto"`` (smallest BIC over ``candidates``).
+            candidates: Counts tried by ``"auto"``.
+            reg: Covariance regularisation relative to the data variance per dimension.
+        """
         manifold = Manifold.pose(n_extra=len(demos.extra_names))
         data = _project(demos, manifold)
         if components == "auto":

@@ -100,7 +100,7 @@ class TPGMM:
         """
         X = np.asarray(data, dtype=float)
         P, N, A = X.shape
-        if A != manifold.ambient_dim:
+        if manifold.ambient_dim != A:
             raise PbdError(f"data has {A} columns, the manifold needs {manifold.ambient_dim}")
         if not 1 <= components <= N // 2:
             raise PbdError(f"components={components} must be between 1 and {N // 2} for N={N}")
@@ -120,7 +120,7 @@ class TPGMM:
         priors = np.full(K, 1.0 / K)
         L = np.empty((P, K, N, d))  # logs of the data at the current means
         ll_prev, ll, it = -np.inf, -np.inf, 0
-        for it in range(1, max_iter + 1):  # noqa: B007 - the count is kept
+        for it in range(1, max_iter + 1):
             # M-step (the first pass uses the k-bins responsibilities)
             nk = gamma.sum(axis=0) + 1e-300
             priors = nk / N
@@ -153,9 +153,16 @@ class TPGMM:
         return min(models, key=lambda m: m.bic)
 
     def regress(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """GMR on time in every frame: local means ``(P, T, A_out)``, covariances ``(P, T, d, d)``."""
+        """GMR on time in every frame.
+
+        Returns:
+            Local means ``(P, T, A_out)`` and covariances ``(P, T, d, d)``.
+        """
         _, out = self.manifold.split(1)
-        res = [gmr(out, self.priors, self.means[j], self.covariances[j], t) for j in range(self.n_frames)]
+        res = [
+            gmr(out, self.priors, self.means[j], self.covariances[j], t)
+            for j in range(self.n_frames)
+        ]
         return np.stack([r[0] for r in res]), np.stack([r[1] for r in res])
 
     def reproduce(

@@ -133,14 +133,14 @@ def plot_trajectory(model: TaskModel, traj: TaskTrajectory, path: str | Path) ->
     ax_w.set_aspect("equal", adjustable="datalim")
     ax_w.legend(loc="best", fontsize=8)
     ax_w.set_title("product of the frames' Gaussians (tube: 2σ)")
-    for c in range(3):
-        sd = np.sqrt(np.maximum(traj.covariance[:, c, c], 0.0))
-        ax_t.plot(traj.t, traj.position[:, c], color=_COLORS[c + 1], label=_AX[c])
+    for ci in range(3):
+        sd = np.sqrt(np.maximum(traj.covariance[:, ci, ci], 0.0))
+        ax_t.plot(traj.t, traj.position[:, ci], color=_COLORS[ci + 1], label=_AX[ci])
         ax_t.fill_between(
             traj.t,
-            traj.position[:, c] - 2 * sd,
-            traj.position[:, c] + 2 * sd,
-            color=_COLORS[c + 1],
+            traj.position[:, ci] - 2 * sd,
+            traj.position[:, ci] + 2 * sd,
+            color=_COLORS[ci + 1],
             alpha=0.2,
         )
     for name, v in traj.extras.items():

@@ -41,7 +41,9 @@ def record(path: str | Path, model: TaskModel, traj: TaskTrajectory | None = Non
         n_demo = len(model.demo_names)
         for j, name in enumerate(model.frame_names):
             X = model.data[j]
-            for d, idx in zip(model.demo_names, np.array_split(np.arange(X.shape[0]), n_demo), strict=True):
+            for d, idx in zip(
+                model.demo_names, np.array_split(np.arange(X.shape[0]), n_demo), strict=True
+            ):
                 rec.log(f"demos/{name}/{d}", rr.LineStrips3D([X[idx, 1:4]], radii=0.001))
             c, h, q = _ellipsoids(model.gmm.means[j, :, 1:4], model.gmm.covariances[j, :, 1:4, 1:4])
             rec.log(f"gmm/{name}", rr.Ellipsoids3D(centers=c, half_sizes=h, quaternions=q))
