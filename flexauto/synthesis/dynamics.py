@@ -1,0 +1,122 @@
+"""Dynamic feasibility in MuJoCo: the time-scaled trajectory replayed with ``mj_inverse``.
+
+The candidate's MJCF, placed in the scene, is set to ``(q, q̇, q̈)`` of every sample and
+``mj_inverse`` gives the generalised forces (mass matrix with rotor armature, bias forces,
+joint damping and springs — the pen's spring included). The contact with the workpiece is
+the task wrench: the tool pushes on the workpiece with ``F`` (the pen's 20 N), so the joints
+must also supply ``Jᵀ F`` (MuJoCo's tcp Jacobian). MuJoCo's soft contacts and its frictionloss
+constraint are switched off for the inverse (their forces would depend on penetration and on
+the constraint solver); the Coulomb friction ``τ_c sign(q̇)`` is added instead. The resulting
+actuator torques must stay within every actuator's ``ctrlrange``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.synthesis.candidate import Candidate, Elimination, StageOutcome
+from flexauto.synthesis.collision import SceneModel
+from flexauto.synthesis.task import SynthesisTask
+
+__all__ = ["DynamicReplayStage", "mujoco_torques"]
+
+
+def mujoco_torques(
+    sm: SceneModel, task: SynthesisTask, traj: dict[str, np.ndarray], coulomb: np.ndarray
+) -> np.ndarray:
+    """Generalised forces of the robot joints along ``traj``, from ``mj_inverse``.
+
+    Args:
+        sm: The candidate in its scene.
+        task: The task (for the wrench at each sample's step).
+        traj: ``q, qd, qdd`` (robot joints, model order) and ``step`` per sample.
+        coulomb: Coulomb friction per robot joint [N m] / [N].  # (nq_robot,)
+
+    Returns:
+        Forces the joints must provide [N m] / [N].  # (N, nq_robot)
+    """
+    m = sm.model
+    saved = m.opt.disableflags
+    m.opt.disableflags = saved | int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(
+        mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    )
+    try:
+        d = mujoco.MjData(m)
+        site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        q, qd, qdd = traj["q"], traj["qd"], traj["qdd"]
+        out = np.empty_like(q)
+        for i in range(q.shape[0]):
+            d.qpos[sm.qpos] = q[i]
+            d.qvel[sm.dof] = qd[i]
+            mujoco.mj_forward(m, d)  # positions, velocities, passive forces
+            d.qacc[:] = 0.0
+            d.qacc[sm.dof] = qdd[i]  # after mj_forward, which overwrites qacc
+            mujoco.mj_inverse(m, d)
+            mujoco.mj_jacSite(m, d, jacp, jacr, site)
+            F = task.world_wrench(int(traj["step"][i]), d.site_xmat[site].reshape(3, 3))
+            tau = d.qfrc_inverse + jacp.T @ F[:3] + jacr.T @ F[3:]
+            out[i] = tau[sm.dof] + coulomb * np.sign(qd[i])
+        return out
+    finally:
+        m.opt.disableflags = saved
+
+
+def actuator_violation(sm: SceneModel, tau: np.ndarray, traj: dict[str, np.ndarray]) -> str:
+    """Empty if every actuator's torque stays in its ``ctrlrange``, else the worst one."""
+    m = sm.model
+    dof_index = {int(a): k for k, a in enumerate(sm.dof)}
+    worst, why = 1.0 + 1e-6, ""
+    for a in range(m.nu):
+        jnt = int(m.actuator_trnid[a, 0])
+        k = dof_index.get(int(m.jnt_dofadr[jnt]))
+        if k is None:
+            continue
+        lo, hi = m.actuator_ctrlrange[a]
+        limit = max(abs(lo), abs(hi))
+        i = int(np.argmax(np.abs(tau[:, k])))
+        ratio = abs(tau[i, k]) / limit
+        if ratio > worst:
+            worst = ratio
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+            why = (
+                f"actuator {name} needs {abs(tau[i, k]):.2f} > {limit:.2f} (mj_inverse) "
+                f"at t={traj['t'][i]:.3f} s"
+            )
+    return why
+
+
+class DynamicReplayStage:
+    """Replay the time-scaled trajectory in MuJoCo and check the actuator limits."""
+
+    name = "dynamics"
+
+    def apply(self, candidates: list[Candidate], task: SynthesisTask, library: object) -> StageOutcome:
+        """Keep the candidates whose MuJoCo torques fit; store them as the trajectory's ``tau``."""
+        survivors, eliminated = [], []
+        for cand in candidates:
+            res = self.replay(cand, task, library)
+            (eliminated if isinstance(res, Elimination) else survivors).append(res)
+        return StageOutcome(survivors, eliminated)
+
+    def replay(self, cand: Candidate, task: SynthesisTask, library: object) -> Candidate | Elimination:
+        """The candidate with MuJoCo's torques, or why it is infeasible."""
+        assert cand.trajectory is not None, "the time scaling stage runs first"
+        assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
+        sm = SceneModel.build(assembly, task.scene_xml, task.base_pose, task.collision_bodies)
+        coulomb = np.array([info.joint.friction_coulomb for info in assembly.joints])
+        tau = mujoco_torques(sm, task, cand.trajectory, coulomb)
+        why = actuator_violation(sm, tau, cand.trajectory)
+        if why:
+            return Elimination(cand.sequence, self.name, why)
+        dev = float(np.max(np.abs(tau - cand.trajectory["tau"])))
+        traj = dict(cand.trajectory, tau=tau)
+        dt = np.diff(traj["t"])
+        power = np.abs(tau * traj["qd"]).sum(axis=1)
+        energy = float(np.sum(0.5 * (power[1:] + power[:-1]) * dt))
+        metrics = dict(cand.metrics, energy=energy, torque_model_gap=dev)
+        return replace(cand, trajectory=traj, metrics=metrics)

@@ -1,0 +1,244 @@
+"""Inverse kinematics: adaptive Levenberg–Marquardt from seeded starts.
+
+Written for synthesis, where one solver is built per candidate assembly and then solves a few
+hundred poses: the solver precomputes a table of forward-kinematics samples (batched FK in
+numpy, seeded by the assembly string) and starts from the nearest table entries of a target
+(a k-d tree over position and scaled orientation), then iterates damped least squares with
+the damping adapted to the error (Sugihara's rule ``λ = μ (½ eᵀWe) + λ₀``; ``μ`` grows on a
+rejected step and shrinks on an accepted one). Joint limits are enforced by clipping each
+step. Along a path, each solve is warm-started from the previous solution.
+
+With ``free_axis`` (an axially symmetric tool) only the tcp position and the direction of the
+tcp z axis are constrained: the orientation residual is ``z × z_d`` scaled to the angle, and
+the Jacobian rows are projected orthogonally to ``z``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+from scipy.spatial import cKDTree
+
+from flexauto.geometry import SE3
+from flexauto.synthesis.candidate import ArmModel, candidate_seed
+
+__all__ = ["IKResult", "IKSolver", "POSITION_TOL", "ROTATION_TOL", "fk_batch"]
+
+POSITION_TOL = 1e-4  # [m], 0.1 mm
+ROTATION_TOL = np.deg2rad(0.1)  # [rad], 0.1 deg
+_ROT_WEIGHT = 0.3  # [m/rad]: orientation error counts like this length in the residual
+
+
+class IKResult(NamedTuple):
+    """One IK solve.
+
+    Attributes:
+        q: Arm joint positions [rad] (best found, also on failure).  # (n,)
+        success: Whether both tolerances were met.
+        position_error: Remaining tcp position error [m].
+        rotation_error: Remaining orientation (or tool-axis) error [rad].
+        iterations: LM iterations used.
+    """
+
+    q: np.ndarray
+    success: bool
+    position_error: float
+    rotation_error: float
+    iterations: int
+
+
+def _homogeneous(M: pin.SE3) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = M.rotation
+    T[:3, 3] = M.translation
+    return T
+
+
+def fk_batch(arm: ArmModel, q: npt.ArrayLike) -> np.ndarray:
+    """Tcp poses for many full joint vectors, as homogeneous matrices.
+
+    Args:
+        arm: The arm model.
+        q: Joint positions, model order.  # (N, nq)
+
+    Returns:
+        Tcp poses in the world.  # (N, 4, 4)
+    """
+    model = arm.robot.model
+    Q = np.atleast_2d(np.asarray(q, dtype=float))
+    N = Q.shape[0]
+    frames: list[np.ndarray] = [np.broadcast_to(np.eye(4), (N, 4, 4))]
+    for j in range(1, model.njoints):
+        T = frames[model.parents[j]] @ _homogeneous(model.jointPlacements[j])
+        x = Q[:, model.idx_qs[j]]
+        M = np.zeros((N, 4, 4))
+        M[:, 3, 3] = 1.0
+        if model.joints[j].shortname() == "JointModelRZ":
+            c, s = np.cos(x), np.sin(x)
+            M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1], M[:, 2, 2] = c, -s, s, c, 1.0
+        else:  # JointModelPZ
+            M[:, 0, 0] = M[:, 1, 1] = M[:, 2, 2] = 1.0
+            M[:, 2, 3] = x
+        frames.append(T @ M)
+    f = model.frames[arm.robot.tcp_frame]
+    return frames[f.parentJoint] @ _homogeneous(f.placement)
+
+
+class IKSolver:
+    """Seeded multi-start adaptive-LM IK for one assembly.
+
+    Args:
+        arm: The arm model (placed at the task's base pose).
+        free_axis: Leave rotation about the tcp z axis free.
+        table_size: Forward-kinematics samples in the seed table.
+        max_iter: LM iterations per start.
+        seed: Seed of the table (default: from the assembly string).
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        free_axis: bool = False,
+        table_size: int = 4096,
+        max_iter: int = 40,
+        seed: int | None = None,
+    ) -> None:
+        self.arm = arm
+        self.free_axis = free_axis
+        self.max_iter = max_iter
+        self._model = arm.robot.model
+        self._data = self._model.createData()
+        self._fid = arm.robot.tcp_frame
+        rng = np.random.default_rng(candidate_seed(arm.assembly.sequence) if seed is None else seed)
+        qa = rng.uniform(arm.lower, arm.upper, size=(table_size, arm.n))
+        T = fk_batch(arm, arm.full_path(qa))
+        self._table_q = qa
+        self._tree = cKDTree(self._features(T[:, :3, :3], T[:, :3, 3]))
+
+    def _features(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
+        if self.free_axis:
+            return np.hstack([p, _ROT_WEIGHT * R[..., :, 2]])
+        return np.hstack([p, _ROT_WEIGHT * R.reshape(-1, 9)])
+
+    def seeds(self, target: SE3, k: int) -> np.ndarray:
+        """Arm joint positions of the ``k`` table samples nearest to ``target``.  # (k, n)"""
+        feat = self._features(target.rotation[None], target.translation[None])
+        _, idx = self._tree.query(feat[0], k=min(k, len(self._table_q)))
+        return self._table_q[np.atleast_1d(idx)]
+
+    def _residual(self, target: SE3, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Weighted residual, its Jacobian (arm columns), position and rotation errors."""
+        J6 = pin.computeFrameJacobian(
+            self._model, self._data, q, self._fid, pin.LOCAL_WORLD_ALIGNED
+        )
+        M = self._data.oMf[self._fid]
+        R = M.rotation
+        e = np.empty(6)
+        e[:3] = self._target_p - M.translation
+        J = J6[:, self.arm.arm]
+        if self.free_axis:
+            z = R[:, 2]
+            c = np.cross(z, self._target_z)
+            s, co = float(np.sqrt(c @ c)), float(z @ self._target_z)
+            ang = float(np.arctan2(s, co))
+            if s > 1e-12:
+                e[3:] = c * (ang / s)
+            else:
+                e[3:] = 0.0 if co > 0 else np.cross(z, R[:, 0]) * np.pi
+            J[3:] -= np.outer(z, z @ J[3:])
+        else:
+            w = pin.log3(self._target_R @ R.T)
+            e[3:] = w
+            ang = float(np.sqrt(w @ w))
+        pos = float(np.sqrt(e[:3] @ e[:3]))
+        e[3:] *= _ROT_WEIGHT
+        J[3:] *= _ROT_WEIGHT
+        return e, J, pos, ang
+
+    def solve(
+        self,
+        target: SE3,
+        q0: npt.ArrayLike,
+        closed: bool = False,
+        max_iter: int | None = None,
+        precision: float = 1.0,
+    ) -> IKResult:
+        """Solve for ``target`` from the arm start ``q0``.
+
+        Args:
+            target: Desired tcp pose in the world.
+            q0: Start [rad].  # (n,)
+            closed: Gripper fingers closed (they do not move the tcp; kept for completeness).
+            max_iter: Iteration limit (default: the solver's).
+            precision: Factor on both tolerances (below 1 for a smooth joint path).
+        """
+        arm = self.arm
+        self._target_p = target.translation
+        self._target_R = target.rotation
+        self._target_z = target.rotation[:, 2].copy()
+        q = arm.full(np.clip(np.asarray(q0, dtype=float), arm.lower, arm.upper), closed)
+        idx, lo, hi = arm.arm, arm.lower, arm.upper
+        e, J, pos, ang = self._residual(target, q)
+        cost = 0.5 * float(e @ e)
+        mu, lam0 = 1.0, 1e-9
+        eye = np.eye(arm.n)
+        it = 0
+        limit = self.max_iter if max_iter is None else max_iter
+        ptol, rtol = POSITION_TOL * precision, ROTATION_TOL * precision
+        while it < limit:
+            if pos <= ptol and ang <= rtol:
+                return IKResult(q[idx].copy(), True, pos, ang, it)
+            it += 1
+            damp = (mu * cost + lam0) * eye
+            dq = np.linalg.solve(J.T @ J + damp, J.T @ e)
+            qa = q[idx] + dq
+            out = (qa < lo) | (qa > hi)
+            if out.any():  # hold the joints that would leave their range at the limit
+                Jf = J.copy()
+                Jf[:, out] = 0.0
+                step = np.clip(qa, lo, hi) - q[idx]
+                dq = np.linalg.solve(Jf.T @ Jf + damp, Jf.T @ (e - J[:, out] @ step[out]))
+                dq[out] = step[out]
+                qa = np.clip(q[idx] + dq, lo, hi)
+            q_new = q.copy()
+            q_new[idx] = qa
+            e2, J2, pos2, ang2 = self._residual(target, q_new)
+            cost2 = 0.5 * float(e2 @ e2)
+            if cost2 < cost:
+                q, e, J, pos, ang, cost = q_new, e2, J2, pos2, ang2, cost2
+                mu = max(mu * 0.3, 1e-3)
+            else:
+                mu *= 6.0
+                if mu > 1e6:
+                    break
+        ok = pos <= POSITION_TOL and ang <= ROTATION_TOL
+        return IKResult(q[idx].copy(), ok, pos, ang, it)
+
+    def solve_seeded(self, target: SE3, starts: int = 8, closed: bool = False) -> IKResult:
+        """Solve from the nearest table samples, one after the other, until one succeeds.
+
+        Returns:
+            The first successful result, else the one with the smallest position error.
+        """
+        best: IKResult | None = None
+        for q0 in self.seeds(target, starts):
+            res = self.solve(target, q0, closed)
+            if res.success:
+                return res
+            if best is None or res.position_error < best.position_error:
+                best = res
+        assert best is not None
+        return best
+
+    def tcp(self, q_arm: npt.ArrayLike, closed: bool = False) -> SE3:
+        """Tcp pose for arm positions ``q_arm``."""
+        return self.arm.robot.tcp_pose(self.arm.full(q_arm, closed), self._data)
+
+    def __repr__(self) -> str:
+        return (
+            f"IKSolver({self.arm.assembly.sequence!r}, free_axis={self.free_axis}, "
+            f"table={len(self._table_q)})"
+        )

@@ -1,0 +1,289 @@
+"""The synthesis task: a task trajectory plus the scene's ``task.toml``.
+
+A :class:`SynthesisTask` holds everything the stages need and nothing they would have to load
+again: the tcp path in the world, where the robot's base stands, how many DOF the task needs,
+whether rotation about the tool axis is free, the task wrench along the path, the scene MJCF
+and the names of the bodies the robot must not hit, and which path samples the kinematic tests
+use. It is a plain picklable value, so worker processes receive it once.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from flexauto.errors import FlexautoError, SynthesisError
+from flexauto.geometry import SE3
+
+__all__ = ["DEFAULT_WAYPOINTS", "SynthesisTask", "scenes_dir"]
+
+DEFAULT_WAYPOINTS = 100  # joint-path waypoints along the task (toppra wants about 100)
+
+
+def scenes_dir() -> Path:
+    """The shipped ``scenes/`` folder of the repository."""
+    return Path(__file__).resolve().parents[2] / "scenes"
+
+
+def _vec(raw: dict[str, Any], key: str, n: int, where: str, default: Any = None) -> np.ndarray:
+    val = raw.get(key, default)
+    try:
+        arr = np.asarray(val, dtype=float).reshape(n)
+    except (TypeError, ValueError):
+        raise SynthesisError(f"{where}: {key} = {val!r} must be {n} numbers") from None
+    if not np.all(np.isfinite(arr)):
+        raise SynthesisError(f"{where}: {key} = {val!r} must be finite")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesisTask:
+    """What the robot must do, in the world frame.
+
+    Attributes:
+        name: Task name (from ``task.toml``).
+        t: Time of the task trajectory [s].  # (T,)
+        position: Tcp position [m].  # (T, 3)
+        quaternion: Tcp orientation ``(w, x, y, z)``, unit.  # (T, 4)
+        grip: Gripper command in [0, 1] (1 = closed), or None.  # (T,)
+        base_pose: Pose of the robot's mounting frame in the world.
+        required_dof: Actuated arm joints the task needs.
+        free_tool_axis: Whether rotation about the tcp z axis is free (an axially symmetric tool).
+        wrench: What the tool exerts on the workpiece, tcp frame [N, N m].  # (6,)
+        wrench_active: Where along the path the wrench acts.  # (T,) bool
+        sample_indices: Indices of the poses the kinematic tests sample.  # (S,)
+        waypoint_indices: Indices of the joint-path waypoints (a superset of the samples).  # (W,)
+        scene_xml: Scene MJCF (radians), or None for an empty world.
+        collision_bodies: Scene bodies the robot must not hit.
+        source: Where the task came from (for reports).
+    """
+
+    name: str
+    t: np.ndarray
+    position: np.ndarray
+    quaternion: np.ndarray
+    grip: np.ndarray | None
+    base_pose: SE3
+    required_dof: int
+    free_tool_axis: bool
+    wrench: np.ndarray
+    wrench_active: np.ndarray
+    sample_indices: np.ndarray
+    waypoint_indices: np.ndarray
+    scene_xml: Path | None
+    collision_bodies: tuple[str, ...]
+    source: str = ""
+
+    @classmethod
+    def from_arrays(
+        cls,
+        t: npt.ArrayLike,
+        position: npt.ArrayLike,
+        quaternion: npt.ArrayLike,
+        config: dict[str, Any],
+        *,
+        grip: npt.ArrayLike | None = None,
+        root: Path | None = None,
+        source: str = "",
+        waypoints: int = DEFAULT_WAYPOINTS,
+    ) -> SynthesisTask:
+        """From trajectory arrays and the parsed content of a ``task.toml``.
+
+        Args:
+            t: Time [s].  # (T,)
+            position: Tcp position [m].  # (T, 3)
+            quaternion: Tcp quaternion ``(w, x, y, z)``.  # (T, 4)
+            config: ``task.toml`` as a dict (tables ``task``, ``robot``, ``scene``).
+            grip: Optional gripper command.  # (T,)
+            root: Folder that relative paths in ``config`` refer to.
+            source: Description for reports (e.g. the file names).
+            waypoints: Joint-path waypoints to use along the task.
+
+        Raises:
+            SynthesisError: A missing or malformed entry, naming it and ``source``.
+        """
+        where = source or "task configuration"
+        t = np.asarray(t, dtype=float).reshape(-1)
+        pos = np.asarray(position, dtype=float)
+        quat = np.asarray(quaternion, dtype=float)
+        T = t.size
+        if T < 2 or pos.shape != (T, 3) or quat.shape != (T, 4):
+            raise SynthesisError(
+                f"{where}: trajectory needs t (T,), position (T, 3), quaternion (T, 4) with "
+                f"T >= 2; got {t.shape}, {pos.shape}, {quat.shape}"
+            )
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
+            raise SynthesisError(f"{where}: trajectory contains NaN or infinite values")
+        norms = np.linalg.norm(quat, axis=1)
+        if np.any(norms < 0.5):
+            k = int(np.argmin(norms))
+            raise SynthesisError(f"{where}: quaternion at step {k} has norm {norms[k]:.3g}")
+        quat = quat / norms[:, None]
+        task = config.get("task", {})
+        robot = config.get("robot", {})
+        scene = config.get("scene", {})
+        dof = task.get("required_dof", 6)
+        if not isinstance(dof, int) or isinstance(dof, bool) or not 1 <= dof <= 6:
+            raise SynthesisError(f"{where}: task.required_dof = {dof!r} must be an integer 1..6")
+        samples = task.get("samples", 20)
+        if not isinstance(samples, int) or isinstance(samples, bool) or samples < 2:
+            raise SynthesisError(f"{where}: task.samples = {samples!r} must be an integer >= 2")
+        wrench = _vec(task, "wrench", 6, f"{where}: task", [0.0] * 6)
+        g = None if grip is None else np.asarray(grip, dtype=float).reshape(-1)
+        if g is not None and g.size != T:
+            raise SynthesisError(f"{where}: grip has {g.size} steps, the trajectory {T}")
+        active = np.ones(T, dtype=bool)
+        wrench_while = task.get("wrench_while")
+        if wrench_while is not None:
+            if wrench_while != "grip":
+                raise SynthesisError(f"{where}: task.wrench_while = {wrench_while!r}; only 'grip'")
+            if g is None:
+                raise SynthesisError(
+                    f"{where}: task.wrench_while = 'grip' but the trajectory has no grip array"
+                )
+            active = g > 0.5
+        base = SE3.from_pos_quat(
+            _vec(robot, "base_position", 3, f"{where}: robot", [0.0, 0.0, 0.0]),
+            _vec(robot, "base_quaternion", 4, f"{where}: robot", [1.0, 0.0, 0.0, 0.0]),
+        )
+        scene_xml: Path | None = None
+        if "mjcf" in scene:
+            scene_xml = Path(scene["mjcf"])
+            if not scene_xml.is_absolute() and root is not None:
+                scene_xml = root / scene_xml
+            if not scene_xml.is_file():
+                raise SynthesisError(f"{where}: scene.mjcf = {scene['mjcf']!r}: no file {scene_xml}")
+        bodies = scene.get("collision_bodies", [])
+        if not isinstance(bodies, list) or not all(isinstance(b, str) for b in bodies):
+            raise SynthesisError(f"{where}: scene.collision_bodies = {bodies!r} must be names")
+        s_idx = np.unique(np.round(np.linspace(0, T - 1, min(samples, T))).astype(int))
+        w_idx = np.unique(
+            np.concatenate([np.round(np.linspace(0, T - 1, min(waypoints, T))).astype(int), s_idx])
+        )
+        return cls(
+            name=str(task.get("name", "task")),
+            t=t,
+            position=pos,
+            quaternion=quat,
+            grip=g,
+            base_pose=base,
+            required_dof=dof,
+            free_tool_axis=bool(task.get("free_tool_axis_rotation", False)),
+            wrench=wrench,
+            wrench_active=active,
+            sample_indices=s_idx,
+            waypoint_indices=w_idx,
+            scene_xml=scene_xml,
+            collision_bodies=tuple(bodies),
+            source=source,
+        )
+
+    @classmethod
+    def from_files(cls, traj: Path | str, config: Path | str | None = None) -> SynthesisTask:
+        """From a ``traj.npz`` and a ``task.toml`` (defaults when ``config`` is None).
+
+        Raises:
+            SynthesisError: A file is missing or malformed (the message names it).
+        """
+        traj, raw, root = Path(traj), {}, None
+        if config is not None:
+            raw, root = read_task_toml(config), Path(config).resolve().parent
+        try:
+            with np.load(traj, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as exc:
+            raise SynthesisError(f"{traj}: not a readable traj.npz ({exc})") from None
+        missing = [k for k in ("t", "position", "quaternion") if k not in data]
+        if missing:
+            raise SynthesisError(f"{traj}: missing array(s) {missing}; written by flexauto reproduce?")
+        return cls.from_arrays(
+            data["t"], data["position"], data["quaternion"], raw,
+            grip=data.get("grip"), root=root, source=f"{traj} + {config or 'defaults'}",
+        )  # fmt: skip
+
+    @classmethod
+    def from_scene(cls, name: str, folder: Path | None = None) -> SynthesisTask:
+        """The task of a shipped scene (``scenes/<name>/``).
+
+        Uses the scene's ``traj.npz`` when it has one, else reproduces the trajectory from the
+        scene's demonstrations for its ``frames.json`` with the trajectory generator
+        (:class:`flexauto.pbd.TaskModel`).
+
+        Raises:
+            SynthesisError: No such scene, or its files are invalid.
+        """
+        base = folder or scenes_dir()
+        root = base / name
+        cfg_path = root / "task.toml"
+        if not cfg_path.is_file():
+            known = sorted(p.parent.name for p in base.glob("*/task.toml")) if base.is_dir() else []
+            raise SynthesisError(f"scene {name!r}: no {cfg_path}; known scenes: {known}")
+        if (root / "traj.npz").is_file():
+            return cls.from_files(root / "traj.npz", cfg_path)
+        raw = read_task_toml(cfg_path)
+        task = raw.get("task", {})
+        from flexauto.demos.demoset import DemoSet
+        from flexauto.pbd import TaskModel
+
+        try:
+            demos = DemoSet.from_folder(root / str(task.get("demos", "demos")))
+            model = TaskModel.fit(demos)
+            traj = model.reproduce(
+                root / str(task.get("frames", "frames.json")),
+                samples=200,
+                duration=task.get("duration"),
+            )
+        except FlexautoError as exc:
+            raise SynthesisError(f"scene {name!r}: cannot reproduce its trajectory: {exc}") from exc
+        return cls.from_arrays(
+            traj.t, traj.position, traj.quaternion, raw, grip=traj.extras.get("grip"),
+            root=root, source=f"scenes/{name} (reproduced from {len(demos)} demonstrations)",
+        )  # fmt: skip
+
+    @property
+    def n_steps(self) -> int:
+        """Trajectory steps ``T``."""
+        return int(self.t.size)
+
+    def pose(self, k: int) -> SE3:
+        """The tcp pose at step ``k``."""
+        return SE3.from_pos_quat(self.position[k], self.quaternion[k])
+
+    def world_wrench(self, k: int, rotation: npt.ArrayLike | None = None) -> np.ndarray:
+        """The wrench the tool exerts at step ``k``, world axes ``(f, m)`` [N, N m].  # (6,)
+
+        Args:
+            k: Step index.
+            rotation: Tcp orientation to express it with (default: the task's at ``k``).
+        """
+        if not self.wrench_active[k]:
+            return np.zeros(6)
+        R = self.pose(k).rotation if rotation is None else np.asarray(rotation, dtype=float)
+        return np.concatenate([R @ self.wrench[:3], R @ self.wrench[3:]])
+
+    def __repr__(self) -> str:
+        return (
+            f"SynthesisTask({self.name!r}, steps={self.n_steps}, samples={self.sample_indices.size}, "
+            f"dof>={self.required_dof}, free_axis={self.free_tool_axis}, "
+            f"wrench={np.round(self.wrench, 3).tolist()}, scene={self.scene_xml})"
+        )
+
+
+def read_task_toml(path: Path | str) -> dict[str, Any]:
+    """Parse a ``task.toml``.
+
+    Raises:
+        SynthesisError: Missing or not valid TOML.
+    """
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SynthesisError(f"{path}: task configuration not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SynthesisError(f"{path}: not valid TOML: {exc}") from None

@@ -1,0 +1,237 @@
+"""Joint trajectory and time-optimal scaling (toppra).
+
+The IK waypoints of the arm joints are parameterised by the task's own (demonstrated) time,
+which is smooth through the stops where the tool reverses (a joint-length parameter would put
+a cusp there, toppra #183), splined with zero end slopes, and scaled with toppra's reachability
+algorithm (``seidel`` solver, 100 grid points) under joint velocity, acceleration and torque
+limits. Torques come from the pinocchio model (RNEA with rotor inertia), with Coulomb friction
+(toppra's dry-friction term ``sign(q'(s)) τ_c``) and the task wrench ``Jᵀ F`` in the custom
+term. Viscous friction does not fit the convex form (toppra #32): a first solve gives ``ṡ(s)``,
+the viscous torque ``B q'(s) ṡ(s)`` is added to the custom term and the problem is solved
+again. The result is sampled at ``dt`` and checked against the exact limits; on a violation
+(the constraints hold at the grid points only) the limits given to toppra are tightened by the
+ratio of the violation and it is solved again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import toppra
+import toppra.algorithm
+import toppra.constraint
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.synthesis.candidate import ArmModel, Candidate, Elimination, StageOutcome
+from flexauto.synthesis.task import SynthesisTask
+
+__all__ = ["TimeScalingStage", "joint_torques"]
+
+_FIRST_MARGIN = 0.97  # fraction of each limit given to toppra at first
+_ATTEMPTS = 4  # solves with tightened limits before giving up
+GRID_POINTS = 400
+
+
+def joint_torques(
+    arm: ArmModel, task: SynthesisTask, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+    steps: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """Generalised forces the joints must provide along a trajectory (pinocchio).
+
+    ``τ = RNEA(q, q̇, q̈) − spring(q) + B q̇ + τ_c sign(q̇) + Jᵀ F`` with ``F`` the wrench the tool
+    exerts at the task step of each sample (for the passive pen slide this is the spring's
+    imbalance, about 0 while pressing).
+
+    Args:
+        arm: The arm model.
+        task: The task (for the wrench).
+        q: Positions, model order.  # (N, nq)
+        qd: Velocities.  # (N, nq)
+        qdd: Accelerations.  # (N, nq)
+        steps: Task step of each sample.  # (N,)
+
+    Returns:
+        Torques [N m] / forces [N].  # (N, nq)
+    """
+    r = arm.robot
+    model, data = r.model, r.data()
+    out = np.empty_like(q)
+    for i in range(q.shape[0]):
+        tau = pin.rnea(model, data, q[i], qd[i], qdd[i]).copy()
+        J = pin.computeFrameJacobian(model, data, q[i], r.tcp_frame, pin.LOCAL_WORLD_ALIGNED)
+        F = task.world_wrench(int(steps[i]), data.oMf[r.tcp_frame].rotation)
+        out[i] = tau - r.spring(q[i]) + r.viscous * qd[i] + r.coulomb * np.sign(qd[i]) + J.T @ F
+    return out
+
+
+class _Problem:
+    """The scaling problem of one candidate (its spline and dynamics callbacks)."""
+
+    def __init__(self, arm: ArmModel, task: SynthesisTask, q_path: np.ndarray) -> None:
+        self.arm, self.task = arm, task
+        qa = q_path[:, arm.arm]
+        d = task.t[task.waypoint_indices] - task.t[task.waypoint_indices[0]]
+        keep = np.concatenate([[True], np.diff(d) > 1e-6])
+        self.ss = d[keep]
+        self.steps = task.waypoint_indices[keep]
+        self.path = toppra.SplineInterpolator(self.ss, qa[keep], bc_type="clamped")
+        self.length = float(self.ss[-1])
+        # Uniform in s: the constraints hold at the grid points only, so the grid must be
+        # fine enough for sharp turns of the joint path near its stops (checked afterwards).
+        self.grid = np.linspace(0.0, self.length, GRID_POINTS + 1)
+        self.model, self.data = arm.robot.model, arm.robot.model.createData()
+        self.viscous = arm.robot.viscous[arm.arm]
+        self.coulomb = arm.robot.coulomb[arm.arm]
+        self.sd_prev: tuple[np.ndarray, np.ndarray] | None = None
+
+    def step_at(self, s: np.ndarray) -> np.ndarray:
+        """Task step nearest to path positions ``s``."""
+        i = np.clip(np.searchsorted(self.ss, s), 1, len(self.ss) - 1)
+        left = np.abs(s - self.ss[i - 1]) <= np.abs(self.ss[i] - s)
+        return np.where(left, self.steps[i - 1], self.steps[i])
+
+    def inv_dyn(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        arm = self.arm
+        tau = pin.rnea(self.model, self.data, arm.full(q), _pad(arm, qd), _pad(arm, qdd))
+        return np.asarray(tau[arm.arm])
+
+    def custom(self, path: Any, s: float) -> np.ndarray:
+        arm = self.arm
+        q, qs = arm.full(path(s)), path(s, 1)
+        J = pin.computeFrameJacobian(self.model, self.data, q, arm.robot.tcp_frame,
+                                     pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
+        F = self.task.world_wrench(int(self.step_at(np.array([s]))[0]),
+                                   self.data.oMf[arm.robot.tcp_frame].rotation)  # fmt: skip
+        c = self.coulomb * np.sign(qs) + (J.T @ F)[arm.arm]
+        if self.sd_prev is not None:
+            c = c + self.viscous * qs * np.interp(s, *self.sd_prev)
+        return c
+
+    def solve(self, margin: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Grid points and ``ṡ`` at them, or None when infeasible."""
+        arm = self.arm
+        v = margin * arm.velocity
+        a = margin * arm.acceleration
+        t = margin * arm.peak_torque
+        n = arm.n
+        cons = [
+            toppra.constraint.JointVelocityConstraint(np.column_stack([-v, v])),
+            toppra.constraint.JointAccelerationConstraint(np.column_stack([-a, a])),
+            toppra.constraint.SecondOrderConstraint(
+                self.inv_dyn, lambda q: np.vstack([np.eye(n), -np.eye(n)]),
+                lambda q: np.concatenate([t, t]), n, custom_term=self.custom,
+                discretization_scheme=toppra.constraint.DiscretizationType.Interpolation,
+            ),
+        ]  # fmt: skip
+        grid = self.grid
+        algo = toppra.algorithm.TOPPRA(cons, self.path, gridpoints=grid, solver_wrapper="seidel")
+        if algo.compute_trajectory(0.0, 0.0) is None:
+            return None
+        pd = algo.problem_data
+        return np.asarray(pd.gridpoints, dtype=float), np.maximum(np.asarray(pd.sd_vec), 0.0)
+
+    def sample(self, grid: np.ndarray, sd: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+        """Sample the constant-path-acceleration parameterisation every ``dt`` [s]."""
+        ds = np.diff(grid)
+        seg_t = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
+        t_grid = np.concatenate([[0.0], np.cumsum(seg_t)])
+        sdd_seg = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
+        t = np.arange(0.0, t_grid[-1], dt)
+        t = np.append(t, t_grid[-1]) if t_grid[-1] - t[-1] > 1e-9 else t
+        i = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(ds) - 1)
+        tau = t - t_grid[i]
+        s = np.minimum(grid[i] + sd[i] * tau + 0.5 * sdd_seg[i] * tau**2, self.length)
+        s_dot = sd[i] + sdd_seg[i] * tau
+        s_ddot = sdd_seg[i]
+        p, p1, p2 = self.path(s), self.path(s, 1), self.path(s, 2)
+        steps = self.step_at(s)
+        flags = None if self.task.grip is None else self.task.grip[steps] > 0.5
+        arm = self.arm
+        q = arm.full_path(p, flags)
+        qd = np.zeros_like(q)
+        qdd = np.zeros_like(q)
+        qd[:, arm.arm] = p1 * s_dot[:, None]
+        qdd[:, arm.arm] = p2 * (s_dot**2)[:, None] + p1 * s_ddot[:, None]
+        tau_all = joint_torques(arm, self.task, q, qd, qdd, steps)
+        return {"t": t, "q": q, "qd": qd, "qdd": qdd, "tau": tau_all, "s": s, "step": steps}
+
+
+def _pad(arm: ArmModel, x: np.ndarray) -> np.ndarray:
+    out = np.zeros(arm.nq)
+    out[arm.arm] = x
+    return out
+
+
+def limit_violation(arm: ArmModel, traj: dict[str, np.ndarray], rtol: float = 1e-6) -> str:
+    """Empty if velocities, accelerations and arm torques are within the limits, else which."""
+    ratio, why = limit_ratio(arm, traj)
+    return why if ratio > 1.0 + rtol else ""
+
+
+def limit_ratio(arm: ArmModel, traj: dict[str, np.ndarray]) -> tuple[float, str]:
+    """Largest ratio of a velocity, acceleration or arm torque to its limit, and where."""
+    worst, why = 0.0, ""
+    checks = (
+        ("velocity", traj["qd"][:, arm.arm], arm.velocity, "rad/s"),
+        ("acceleration", traj["qdd"][:, arm.arm], arm.acceleration, "rad/s^2"),
+        ("torque", traj["tau"][:, arm.arm], arm.peak_torque, "N m"),
+    )
+    for what, x, lim, unit in checks:
+        ratio = np.abs(x) / lim
+        k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        if ratio[k, j] > worst:
+            worst = float(ratio[k, j])
+            why = (
+                f"{what} of joint {arm.names[j]} reaches {abs(x[k, j]):.3f} {unit} > limit "
+                f"{lim[j]:.3f} {unit} at t={traj['t'][k]:.3f} s"
+            )
+    return worst, why
+
+
+class TimeScalingStage:
+    """Time-optimal scaling of the joint path; infeasible scaling eliminates the candidate.
+
+    Args:
+        dt: Sampling period of the joint trajectory [s].
+    """
+
+    name = "time scaling"
+
+    def __init__(self, dt: float = 0.004) -> None:
+        self.dt = dt
+
+    def apply(self, candidates: list[Candidate], task: SynthesisTask, library: object) -> StageOutcome:
+        """Keep the candidates with a feasible scaling; store ``trajectory`` and ``duration``."""
+        survivors, eliminated = [], []
+        for cand in candidates:
+            res = self.scale(cand, task, library)
+            (eliminated if isinstance(res, Elimination) else survivors).append(res)
+        return StageOutcome(survivors, eliminated)
+
+    def scale(self, cand: Candidate, task: SynthesisTask, library: object) -> Candidate | Elimination:
+        """The time-scaled trajectory of one candidate, or why there is none."""
+        assert cand.q_path is not None, "the kinematic stage runs first"
+        arm = ArmModel.build(Assembly.from_names(cand.names, library), task.base_pose)  # type: ignore[arg-type]
+        prob = _Problem(arm, task, cand.q_path)
+        why, margin = "", _FIRST_MARGIN
+        for _ in range(_ATTEMPTS):
+            prob.sd_prev = None
+            first = prob.solve(margin)
+            if first is None:
+                why = "no time scaling meets the velocity, acceleration and torque limits"
+                break
+            prob.sd_prev = first
+            second = prob.solve(margin)
+            if second is None:
+                why = "no time scaling meets the torque limits with viscous friction"
+                break
+            traj = prob.sample(*second, self.dt)
+            ratio, why = limit_ratio(arm, traj)
+            if ratio <= 1.0:
+                metrics = dict(cand.metrics, duration=float(traj["t"][-1]), margin=margin)
+                return replace(cand, trajectory=traj, metrics=metrics)
+            margin *= 0.98 / ratio  # between grid points the limits were exceeded: tighten
+        return Elimination(cand.sequence, self.name, why)
