@@ -65,7 +65,7 @@ def track_path(
     q = np.asarray(q_start, dtype=float)
     for i, step in enumerate(task.waypoint_indices):
         res = ik.solve(
-            task.pose(step), q, bool(closed[step]), max_iter=None if i == 0 else 25, precision=0.01
+            task.pose(step), q, bool(closed[step]), max_iter=100 if i == 0 else 25, precision=0.01
         )
         if not res.success:
             return BranchResult(np.array(out), False, _miss(task, step, res), int(step))
@@ -115,7 +115,7 @@ class KinematicStaticStage:
 
     name = "kinematic+static"
 
-    def __init__(self, starts: int = 8, table_size: int = 2048, max_jump: float = 0.35) -> None:
+    def __init__(self, starts: int = 12, table_size: int = 2048, max_jump: float = 0.35) -> None:
         self.starts = starts
         self.table_size = table_size
         self.max_jump = max_jump

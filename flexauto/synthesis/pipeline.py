@@ -1,0 +1,226 @@
+"""The hierarchical synthesis: candidates stream through increasingly expensive stages.
+
+The rules stage (the enumerator) streams candidates; the cheap stages (DOF, reach) filter them
+in this process; the survivors go to the executor, where each candidate runs the expensive
+stages in order (kinematic + static, collision, time scaling, dynamics) until one eliminates it.
+Funnel counts and eliminations are collected as results come back (in input order), feasible
+candidates are ranked. Memory stays bounded: candidates are never listed, at most a few per
+worker are in flight, and at most ``max_listed`` eliminations are kept by name (the funnel
+counts every one).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flexauto.modules.library import ModuleLibrary
+from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis.candidate import Candidate, Elimination
+from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
+from flexauto.synthesis.closed_loop import closed_loop_stage
+from flexauto.synthesis.collision import CollisionStage
+from flexauto.synthesis.dynamics import DynamicReplayStage
+from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor
+from flexauto.synthesis.kinematic import KinematicStaticStage
+from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank
+from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.timing import TimeScalingStage
+
+__all__ = ["EXPENSIVE_STAGES", "FunnelRow", "SynthesisResult", "evaluate", "synthesize"]
+
+EXPENSIVE_STAGES = ("kinematic+static", "collision", "time scaling", "dynamics")
+MAX_LISTED = 100_000
+_libraries: dict[tuple[str, bool], ModuleLibrary] = {}
+
+
+@dataclass(frozen=True)
+class FunnelRow:
+    """One stage of the funnel: ``entered = eliminated + survived``."""
+
+    stage: str
+    entered: int
+    eliminated: int
+    survived: int
+
+
+@dataclass(frozen=True)
+class EvalContext:
+    """What a worker needs to evaluate candidates (sent once per worker).
+
+    Attributes:
+        task: The task.
+        library_root: Module library folder or database (reloaded in each process).
+        repair: Whether the library repairs inertias.
+    """
+
+    task: SynthesisTask
+    library_root: str
+    repair: bool
+
+    def library(self) -> ModuleLibrary:
+        """The module library, loaded once per process."""
+        key = (self.library_root, self.repair)
+        if key not in _libraries:
+            _libraries[key] = ModuleLibrary.load(self.library_root, repair=self.repair)
+        return _libraries[key]
+
+
+def evaluate(ctx: EvalContext, names: tuple[str, ...]) -> Candidate | Elimination:
+    """Run the expensive stages on one candidate; a pure function of (candidate, task)."""
+    library = ctx.library()
+    stages: list[Any] = [
+        KinematicStaticStage(), CollisionStage(), TimeScalingStage(), DynamicReplayStage(),
+    ]  # fmt: skip
+    cand = Candidate(names)
+    for stage in stages:
+        out = stage.apply([cand], ctx.task, library)
+        if out.eliminated:
+            return out.eliminated[0]
+        cand = out.survivors[0]
+    return cand
+
+
+@dataclass
+class SynthesisResult:
+    """The outcome of a synthesis (also when nothing is feasible).
+
+    Attributes:
+        raw_orderings: Orderings of all subsets of the set's physical modules.
+        candidates: Assemblies the rules allow.
+        funnel: One row per stage, in order.
+        eliminated: Assembly -> (stage, reason), for up to ``MAX_LISTED`` assemblies.
+        eliminated_truncated: Whether more eliminations happened than are listed.
+        ranking: Feasible assemblies, best first.
+        objective: The ranking objective.
+        feasible: Feasible candidates by assembly string (with trajectories).
+        elapsed: Wall time of the synthesis [s].
+        executor: Description of the executor.
+        notes: Remarks for the report (e.g. stages not run).
+    """
+
+    raw_orderings: int
+    candidates: int
+    funnel: list[FunnelRow]
+    eliminated: dict[str, tuple[str, str]]
+    eliminated_truncated: bool
+    ranking: list[RankEntry]
+    objective: str
+    feasible: dict[str, Candidate] = field(default_factory=dict)
+    elapsed: float = 0.0
+    executor: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def best(self) -> str | None:
+        """The best assembly string, or None when no assembly is feasible."""
+        return self.ranking[0].assembly if self.ranking else None
+
+
+Progress = Callable[[str, int, int], None]  # (stage, entered, survived)
+
+
+def synthesize(
+    task: SynthesisTask,
+    module_set: ModuleSet,
+    objective: str = "time",
+    executor: SerialExecutor | LocalExecutor | RayExecutor | None = None,
+    progress: Progress | None = None,
+    max_listed: int = MAX_LISTED,
+) -> SynthesisResult:
+    """Find every assembly of ``module_set`` that can do ``task`` and rank them.
+
+    Args:
+        task: The task.
+        module_set: Modules and rules.
+        objective: ``time``, ``energy``, ``modules`` or ``mass``.
+        executor: Where the expensive stages run (default: in this process).
+        progress: Called with (stage, entered, survived) as counts change.
+        max_listed: Eliminations kept by name.
+
+    Raises:
+        SynthesisError: Unknown objective, or a stage rejects the task configuration.
+    """
+    from flexauto.errors import SynthesisError
+
+    if objective not in OBJECTIVES:
+        raise SynthesisError(f"objective {objective!r}; choose one of {sorted(OBJECTIVES)}")
+    start = time.perf_counter()
+    executor = executor or SerialExecutor()
+    library = module_set.library
+    rules = RulesStage(module_set)
+    table = ModuleTable.of(module_set)
+    cheap = [DofStage(table, task), ReachStage(table, task)]
+    names = ["rules", *[s.name for s in cheap], *EXPENSIVE_STAGES]
+    entered = dict.fromkeys(names, 0)
+    out = dict.fromkeys(names, 0)
+    eliminated: dict[str, tuple[str, str]] = {}
+    truncated = False
+
+    def drop(e: Elimination) -> None:
+        nonlocal truncated
+        out[e.stage] += 1
+        if len(eliminated) < max_listed:
+            eliminated[e.sequence] = (e.stage, e.reason)
+        else:
+            truncated = True
+
+    def report(stage: str) -> None:
+        if progress is not None:
+            progress(stage, entered[stage], entered[stage] - out[stage])
+
+    def stream() -> Iterator[tuple[str, ...]]:
+        for n, names_ in enumerate(rules.stream(), 1):
+            entered["rules"] = n
+            for stage in cheap:
+                entered[stage.name] += 1
+                why = stage.reason(names_)
+                if why:
+                    drop(Elimination(",".join(names_), stage.name, why))
+                    break
+            else:
+                entered[EXPENSIVE_STAGES[0]] += 1
+                yield names_
+            if progress is not None and n % 4096 == 0:
+                for s in cheap:
+                    report(s.name)
+
+    ctx = EvalContext(task, str(Path(library.root)), bool(library.repairs))
+    feasible: dict[str, Candidate] = {}
+    for res in executor.map(evaluate, ctx, stream()):
+        if isinstance(res, Elimination):
+            drop(res)
+            k = EXPENSIVE_STAGES.index(res.stage)
+        else:
+            feasible[res.sequence] = res
+            k = len(EXPENSIVE_STAGES)
+        for s in EXPENSIVE_STAGES[1 : k + 1]:
+            entered[s] += 1
+        for s in (*[c.name for c in cheap], *EXPENSIVE_STAGES):
+            report(s)
+    candidates = entered["rules"]
+    raw = rules.raw_orderings
+    funnel = [FunnelRow("rules", raw, raw - candidates, candidates)]
+    funnel += [FunnelRow(s, entered[s], out[s], entered[s] - out[s]) for s in names[1:]]
+    notes = []
+    hook = closed_loop_stage()
+    if hook is None:
+        notes.append(
+            "simulation in the loop not run: flexauto.control exposes no closed-loop runner yet"
+        )
+    return SynthesisResult(
+        raw_orderings=raw,
+        candidates=candidates,
+        funnel=funnel,
+        eliminated=eliminated,
+        eliminated_truncated=truncated,
+        ranking=rank(list(feasible.values()), objective, library),
+        objective=objective,
+        feasible=feasible,
+        elapsed=time.perf_counter() - start,
+        executor=repr(executor),
+        notes=notes,
+    )
