@@ -1,0 +1,115 @@
+"""Pressing into a surface with a spring-loaded tool: the reference offset.
+
+The learned path lies on the surface (the pen tip touching it). To press with the task's
+force the tool must go deeper by the spring's compression beyond its preload:
+``depth = (F − k (q_ref − q_upper)) / k`` (the pen: ``(20 − 10) / 1000 = 10 mm``). Along the
+path, the signed distance ``s`` from each reference tcp to the scene surface along the tool
+axis (MuJoCo ray cast, robot geoms excluded) sets the offset ``o = w(s) (s + depth)``, where
+the contact weight ``w`` is 1 in contact (``s ≤ 0``) and falls smoothly to 0 at
+``s = window``; the offset reference is ``p + o z_tool``. ``w`` is logged as the ``contact``
+signal and weights the wrench feed-forward.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.errors import BackendError
+from flexauto.geometry import quat_to_matrix
+
+__all__ = ["ContactPlan", "plan_contact", "press_depth"]
+
+_SCENE_GROUPS = np.array([1, 1, 0, 0, 1, 1], dtype=np.uint8)  # robot geoms: groups 2, 3
+
+
+def press_depth(assembly: Assembly, force: float) -> float:
+    """Compression beyond first touch [m] for which the tool's spring pushes ``force`` [N].
+
+    Returns 0 when the tool has no passive spring joint (a rigid tool: no offset).
+
+    Raises:
+        BackendError: The force is outside what the spring can give over its travel.
+    """
+    last = len(assembly.modules) - 1
+    for info in assembly.joints:
+        j = info.joint
+        if info.module_index == last and j.passive and j.kind == "prismatic" and j.stiffness > 0:
+            preload = j.stiffness * (j.spring_ref - j.upper)
+            depth = (force - preload) / j.stiffness
+            travel = j.upper - j.lower
+            if not 0.0 <= depth <= travel:
+                raise BackendError(
+                    f"tool {assembly.modules[last].name!r}: {force:g} N needs "
+                    f"{depth * 1e3:.1f} mm of compression; its spring gives "
+                    f"{preload:g}..{preload + j.stiffness * travel:g} N"
+                )
+            return float(depth)
+    return 0.0
+
+
+class ContactPlan(NamedTuple):
+    """Offset of the reference into the surface.
+
+    Attributes:
+        distance: Signed distance from the reference tcp to the surface along z [m].  # (T,)
+        weight: Contact weight ``w`` in [0, 1].  # (T,)
+        offset: Offset along the tool axis [m].  # (T,)
+        position: Offset reference positions [m].  # (T, 3)
+        depth: Compression beyond first touch [m].
+    """
+
+    distance: np.ndarray
+    weight: np.ndarray
+    offset: np.ndarray
+    position: np.ndarray
+    depth: float
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x**3 * (10 - 15 * x + 6 * x * x)
+
+
+def plan_contact(
+    model: mujoco.MjModel,
+    position: npt.ArrayLike,
+    quaternion: npt.ArrayLike,
+    depth: float,
+    window: float = 0.01,
+    back: float = 0.05,
+) -> ContactPlan:
+    """Ray-cast the tool axis of every reference pose and offset the pressing part.
+
+    Args:
+        model: The compiled world.
+        position: Reference tcp positions [m].  # (T, 3)
+        quaternion: Reference orientations (w, x, y, z).  # (T, 4)
+        depth: Compression beyond first touch [m] (:func:`press_depth`).
+        window: Distance over which the contact weight fades in [m].
+        back: The ray starts this far behind the tcp [m] (catches a path slightly inside).
+    """
+    P = np.asarray(position, dtype=float)
+    Q = np.asarray(quaternion, dtype=float)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    geomid = np.zeros(1, dtype=np.int32)
+    dist = np.full(len(P), np.inf)
+    axes = np.empty_like(P)
+    for k, (p, q) in enumerate(zip(P, Q, strict=True)):
+        R = quat_to_matrix(q)
+        z = R[:, 2]
+        axes[k] = z
+        # three rays 0.1 mm apart: a ray through a mesh edge can slip past the front face
+        for shift in (0.0, 1e-4, -1e-4):
+            start = p - back * z + shift * (R[:, 0] + R[:, 1])
+            hit = mujoco.mj_ray(model, data, start, z, _SCENE_GROUPS, 1, -1, geomid)
+            if hit >= 0:
+                dist[k] = min(dist[k], hit - back)
+    weight = np.where(np.isfinite(dist), 1.0 - _smoothstep(dist / window), 0.0)
+    offset = np.where(weight > 0, weight * (np.where(np.isfinite(dist), dist, 0.0) + depth), 0.0)
+    return ContactPlan(dist, weight, offset, P + offset[:, None] * axes, depth)

@@ -1,0 +1,218 @@
+"""The MuJoCo digital twin as a :class:`Plant`.
+
+Physics at the model's timestep (2 kHz), control at 500 Hz: each :meth:`advance` holds the
+last torques for ``control_period / timestep`` physics steps (zero-order hold). Joint
+damping, friction loss and armature in the model come from the module data, so the plant has
+the friction the controller must compensate. Options add what a real robot does: encoder
+quantisation (0.001 deg, as Schunk PowerBall drives report), measurement noise, one period
+of measurement delay and external force pulses on the tool.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.base import JointState, Plant
+from flexauto.backends.disturbance import ForcePulse
+from flexauto.errors import BackendError
+
+__all__ = ["ENCODER_RESOLUTION", "MujocoPlant", "PlantOptions"]
+
+ENCODER_RESOLUTION = np.deg2rad(0.001)  # [rad] per tick
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Realism options of the MuJoCo plant.
+
+    Attributes:
+        control_period: Control period [s] (500 Hz).
+        quantization: Encoder resolution of revolute joints [rad] (0: exact).
+        noise_q: Standard deviation of position noise [rad].
+        noise_qd: Standard deviation of velocity noise [rad/s].
+        delay: Measurement delay in control periods (0 or 1).
+        pulses: External force pulses on the tool.
+        seed: Noise seed.
+    """
+
+    control_period: float = 0.002
+    quantization: float = ENCODER_RESOLUTION
+    noise_q: float = 0.0
+    noise_qd: float = 0.0
+    delay: int = 0
+    pulses: tuple[ForcePulse, ...] = field(default_factory=tuple)
+    seed: int = 0
+
+    @classmethod
+    def ideal(cls) -> PlantOptions:
+        """No quantisation, noise or delay."""
+        return cls(quantization=0.0)
+
+    @classmethod
+    def realistic(cls, pulses: tuple[ForcePulse, ...] = ()) -> PlantOptions:
+        """Quantisation 0.001 deg, small noise (0.0005 deg, 0.002 rad/s), one period delay."""
+        return cls(noise_q=np.deg2rad(0.0005), noise_qd=0.002, delay=1, pulses=tuple(pulses))
+
+
+class MujocoPlant(Plant):
+    """The assembly in a compiled MuJoCo model (robot alone or placed in a scene).
+
+    Args:
+        model: Compiled model holding the assembly's joints (``m<k>_<joint>``) and ``tcp``.
+        assembly: The assembly (joint order and the tool's bodies).
+        options: Realism options.
+        q0: Initial robot joint positions, model order (default: zero, the pen's slide at its
+            spring-loaded rest).  # (nv,)
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        assembly: Assembly,
+        options: PlantOptions | None = None,
+        q0: npt.ArrayLike | None = None,
+    ) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.options = options or PlantOptions()
+        self.assembly = assembly
+        self.joint_names = tuple(info.name for info in assembly.joints)
+        self.control_period = self.options.control_period
+        ratio = self.control_period / model.opt.timestep
+        self.substeps = round(ratio)
+        if self.substeps < 1 or abs(ratio - self.substeps) > 1e-6:
+            raise BackendError(
+                f"control period {self.control_period} s is not a multiple of the physics "
+                f"timestep {model.opt.timestep} s"
+            )
+        try:
+            jids = [model.joint(n).id for n in self.joint_names]
+        except KeyError as exc:
+            raise BackendError(f"model lacks robot joint {exc}") from None
+        self._qadr = np.array([model.jnt_qposadr[j] for j in jids])
+        self._dadr = np.array([model.jnt_dofadr[j] for j in jids])
+        names = [model.actuator(i).name for i in range(model.nu)]
+        self._act = np.array([names.index(n) if n in names else -1 for n in self.joint_names])
+        self._revolute = np.array([info.joint.kind == "revolute" for info in assembly.joints])
+        last = len(assembly.modules) - 1
+        prefix = assembly.prefix(last)
+        tool_bodies = {model.body(prefix + b.name).id for b in assembly.modules[last].bodies}
+        self._tool_root = model.body(prefix + assembly.modules[last].root.name).id
+        robot_bodies = {
+            model.body(assembly.prefix(k) + b.name).id
+            for k, m in enumerate(assembly.modules)
+            for b in m.bodies
+        }
+        self._tool_geoms = np.isin(model.geom_bodyid, list(tool_bodies))
+        self._robot_geoms = np.isin(model.geom_bodyid, list(robot_bodies))
+        self._tcp = model.site("tcp").id
+        try:
+            self._object = model.body("object").id
+        except KeyError:
+            self._object = -1
+        self._rng = np.random.default_rng(self.options.seed)
+        self.task_start: float | None = None
+        self._f6 = np.zeros(6)
+        if q0 is not None:
+            self.data.qpos[self._qadr] = np.asarray(q0, dtype=float)
+        else:
+            for i, info in enumerate(assembly.joints):
+                if info.joint.passive:
+                    self.data.qpos[self._qadr[i]] = info.joint.upper
+        mujoco.mj_forward(model, self.data)
+        self._last = self._measure()
+
+    @property
+    def time(self) -> float:
+        """Plant time [s]."""
+        return float(self.data.time)
+
+    def _measure(self) -> JointState:
+        o = self.options
+        q = self.data.qpos[self._qadr].copy()
+        qd = self.data.qvel[self._dadr].copy()
+        if o.noise_q > 0:
+            q += self._rng.normal(0.0, o.noise_q, q.shape)
+        if o.noise_qd > 0:
+            qd += self._rng.normal(0.0, o.noise_qd, qd.shape)
+        if o.quantization > 0:
+            r = self._revolute
+            q[r] = np.round(q[r] / o.quantization) * o.quantization
+        return JointState(float(self.data.time), q, qd)
+
+    def read(self) -> JointState:
+        """Measured joint state (one period old when ``delay = 1``)."""
+        return self._last if self.options.delay else self._measure()
+
+    def true_state(self) -> JointState:
+        """The simulator's exact joint state (for logs and tests)."""
+        return JointState(
+            float(self.data.time),
+            self.data.qpos[self._qadr].copy(),
+            self.data.qvel[self._dadr].copy(),
+        )
+
+    def apply(self, tau: npt.ArrayLike) -> None:
+        """Set actuator controls from model-order torques (clipped by MuJoCo's ctrlrange)."""
+        tau = np.asarray(tau, dtype=float)
+        mask = self._act >= 0
+        self.data.ctrl[self._act[mask]] = tau[mask]
+
+    def advance(self) -> None:
+        """Hold the controls for one control period of physics steps."""
+        if self.options.delay:
+            self._last = self._measure()
+        force = np.zeros(3)
+        if self.task_start is not None:
+            t_task = self.data.time - self.task_start
+            for pulse in self.options.pulses:
+                force = force + pulse.force_at(t_task)
+        self.data.xfrc_applied[self._tool_root, :3] = force
+        for _ in range(self.substeps):
+            mujoco.mj_step(self.model, self.data)
+
+    def external_force(self) -> np.ndarray:
+        """The pulse force applied now [N], world axes.  # (3,)"""
+        return self.data.xfrc_applied[self._tool_root, :3].copy()
+
+    def contact_force(self) -> float:
+        """Total normal contact force between the tool and anything outside the robot [N]."""
+        d, m = self.data, self.model
+        total = 0.0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = c.geom1, c.geom2
+            if (self._tool_geoms[g1] and not self._robot_geoms[g2]) or (
+                self._tool_geoms[g2] and not self._robot_geoms[g1]
+            ):
+                mujoco.mj_contactForce(m, d, i, self._f6)
+                total += float(self._f6[0])
+        return total
+
+    def observe(self) -> dict[str, np.ndarray]:
+        """``tcp_position (3,)``, ``tcp_quaternion (4,)`` of the real tool, ``force ()`` on
+        the environment [N], ``pulse (3,)`` [N] and ``object_pose (7,)`` when present."""
+        d = self.data
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
+        out = {
+            "tcp_position": d.site_xpos[self._tcp].copy(),
+            "tcp_quaternion": quat,
+            "force": np.array(self.contact_force()),
+            "pulse": self.external_force(),
+        }
+        if self._object >= 0:
+            out["object_pose"] = np.concatenate([d.xpos[self._object], d.xquat[self._object]])
+        return out
+
+    def __repr__(self) -> str:
+        return (
+            f"MujocoPlant({self.assembly.sequence!r}, "
+            f"physics={1 / self.model.opt.timestep:.0f} Hz, "
+            f"control={1 / self.control_period:.0f} Hz, delay={self.options.delay})"
+        )

@@ -1,0 +1,153 @@
+"""Scenes for the twin: ``scenes/<name>/`` with ``scene.xml`` and ``task.toml``.
+
+A scene is moved to a new task situation by its frames: a body named like a frame (the
+``door``), or the body holding a site of that name (the ``pick`` / ``place`` pads), is put
+at the frame's pose; the task's ``object`` follows the ``pick`` frame rigidly.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.mjcf import assembly_spec, compile_spec
+from flexauto.errors import BackendError
+from flexauto.geometry import SE3
+
+__all__ = ["SCENES_ROOT", "SceneSetup", "build_world", "find_scene"]
+
+SCENES_ROOT = Path(__file__).resolve().parents[2] / "scenes"
+
+
+def find_scene(name: str | Path) -> Path:
+    """The folder of scene ``name`` (a shipped scene name or a folder path).
+
+    Raises:
+        BackendError: No such scene.
+    """
+    path = Path(name)
+    for candidate in (path, SCENES_ROOT / str(name)):
+        if (candidate / "scene.xml").is_file():
+            return candidate
+    shipped = sorted(p.name for p in SCENES_ROOT.glob("*") if (p / "scene.xml").is_file())
+    raise BackendError(
+        f"unknown scene {str(name)!r}; shipped scenes: {shipped} (or a folder with scene.xml)"
+    )
+
+
+def _pose(table: dict[str, Any], pos: str, quat: str) -> SE3:
+    return SE3.from_pos_quat(table.get(pos, [0.0, 0.0, 0.0]), table.get(quat, [1.0, 0.0, 0.0, 0.0]))
+
+
+@dataclass(frozen=True, eq=False)
+class SceneSetup:
+    """A scene folder's task settings.
+
+    Attributes:
+        folder: The scene folder (None: the robot alone).
+        name: Task name.
+        tool: Tool module the task needs (``pen``, ``gripper``).
+        base_pose: Robot base pose in the world.
+        wrench: Wrench the tool exerts, tcp axes ``[N, N m]``.  # (6,)
+        object_name: Body of the manipulated object ("" if none).
+        frames: Task frames of the shipped situation.
+        raw: The parsed ``task.toml``.
+    """
+
+    folder: Path | None
+    name: str = "none"
+    tool: str = ""
+    base_pose: SE3 = field(default_factory=SE3.identity)
+    wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    object_name: str = ""
+    frames: dict[str, SE3] = field(default_factory=dict)
+    raw: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def load(cls, name: str | Path | None) -> SceneSetup:
+        """Read ``scene.xml`` + ``task.toml`` of scene ``name`` (None: no scene)."""
+        if name is None:
+            return cls(None)
+        folder = find_scene(name)
+        toml_path = folder / "task.toml"
+        raw: dict[str, Any] = {}
+        if toml_path.is_file():
+            try:
+                raw = tomllib.loads(toml_path.read_text())
+            except tomllib.TOMLDecodeError as exc:
+                raise BackendError(f"{toml_path}: {exc}") from None
+        task, robot = raw.get("task", {}), raw.get("robot", {})
+        wrench = np.array(task.get("wrench", [0.0] * 6), dtype=float)
+        if wrench.shape != (6,):
+            raise BackendError(
+                f"{toml_path}: [task] wrench must have 6 entries, got {wrench.shape}"
+            )
+        frames = {n: _pose(f, "position", "quaternion") for n, f in raw.get("frames", {}).items()}
+        return cls(
+            folder,
+            str(task.get("name", folder.name)),
+            str(task.get("tool", "")),
+            _pose(robot, "base_position", "base_quaternion"),
+            wrench,
+            str(task.get("object", "")),
+            frames,
+            raw,
+        )
+
+    @property
+    def xml(self) -> Path | None:
+        """The scene MJCF."""
+        return None if self.folder is None else self.folder / "scene.xml"
+
+    def __repr__(self) -> str:
+        return f"SceneSetup({self.name!r}, tool={self.tool!r}, frames={list(self.frames)})"
+
+
+def _set_pose(element: Any, pose: SE3) -> None:
+    element.pos = pose.translation
+    element.quat = pose.quaternion
+
+
+def _body_pose(body: Any) -> SE3:
+    return SE3.from_pos_quat(np.array(body.pos), np.array(body.quat))
+
+
+def build_world(
+    assembly: Assembly, scene: SceneSetup, frames: dict[str, SE3] | None = None
+) -> mujoco.MjModel:
+    """Compile the robot placed in ``scene``, moved to ``frames`` (default: the scene's).
+
+    Frame poses replace top-level body poses (world axes); the object follows ``pick``.
+
+    Raises:
+        BackendError: A frame matches no body or site of the scene.
+    """
+    if scene.xml is None:
+        spec = assembly_spec(assembly, scene.base_pose)
+        return compile_spec(spec, f"assembly {assembly.sequence!r}")
+    spec = mujoco.MjSpec.from_file(str(scene.xml))
+    if spec.compiler.degree:
+        raise BackendError(
+            f'{scene.xml}: the scene reads angles in degrees; add <compiler angle="radian"/>'
+        )
+    new = frames or {}
+    obj = spec.body(scene.object_name) if scene.object_name else None
+    for name, pose in new.items():
+        body = spec.body(name)
+        if body is None:
+            site = spec.site(name)
+            if site is None:
+                raise BackendError(f"{scene.xml}: frame {name!r} matches no body or site")
+            body = site.parent
+        old = _body_pose(body)
+        _set_pose(body, pose)
+        if name == "pick" and obj is not None:
+            _set_pose(obj, pose @ old.inverse() @ _body_pose(obj))
+    spec = assembly_spec(assembly, scene.base_pose, into=spec)
+    return compile_spec(spec, f"assembly {assembly.sequence!r} in scene {scene.name!r}")

@@ -1,0 +1,225 @@
+"""The generated controller: start-up, CLIK and passivity-based tracking, one tick at a time.
+
+Phases (the paper's start-up, footnote 1): ``ik`` holds the rest pose while eq. (1) runs at
+the first reference pose until it converges; ``p2p`` moves in joint space from rest to that
+solution; ``track`` runs the online CLIK on the reference and the passivity-based law on its
+output; after the reference ends the last pose is held. A tripped position or velocity guard
+switches to ``stopped``: the arm holds where it was (no further motion commanded).
+
+The controller only sees joint positions and velocities, so the same object drives the
+MuJoCo plant or CAN drives (:class:`flexauto.backends.Plant`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.control.clik import Clik, ClikState
+from flexauto.control.gains import Gains
+from flexauto.control.model import ArmModel
+from flexauto.control.reference import TaskReference
+from flexauto.control.startup import PointToPoint
+from flexauto.control.tracker import GripperLaw, PassivityTracker
+from flexauto.geometry import SE3, quat_to_matrix
+
+__all__ = ["PHASES", "Command", "Controller"]
+
+PHASES = ("ik", "p2p", "track", "hold", "stopped")
+
+
+class Command(NamedTuple):
+    """One control tick's output.
+
+    Attributes:
+        tau: Torques / forces for every model joint (0 for passive ones) [N m], [N].  # (nv,)
+        q_d, qd_d, qdd_d: Arm joint reference [rad], [rad/s], [rad/s²].  # (n,)
+        phase: Index into :data:`PHASES`.
+        ref_index: Reference tick (−1 before tracking).
+        saturated: Whether a joint torque was clipped at its peak torque.
+    """
+
+    tau: np.ndarray
+    q_d: np.ndarray
+    qd_d: np.ndarray
+    qdd_d: np.ndarray
+    phase: int
+    ref_index: int
+    saturated: bool
+
+
+class Controller:
+    """Generated from module data: ``Controller.from_assembly(assembly, reference)``.
+
+    Args:
+        arm: The controller's model.
+        reference: The task-space reference on the control grid.
+        gains: Gains (defaults documented in :class:`Gains`).
+        wrench_tcp: Wrench the tool exerts on the environment, tcp axes, weighted by the
+            reference's ``contact`` signal and fed forward through ``Jᵀ``.  # (6,)
+        free_tool_axis: See :class:`Clik`.
+        guard_margin: Allowed excursion beyond a position limit [rad] before stopping.
+        guard_velocity: Stop when a speed exceeds this factor times its limit.
+        ik_seed: Where the start-up IK starts (default: the measured rest pose); a
+            :class:`~flexauto.control.planner.StartPlan` picks it.  # (n,)
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        reference: TaskReference,
+        gains: Gains | None = None,
+        wrench_tcp: npt.ArrayLike | None = None,
+        free_tool_axis: bool | None = None,
+        guard_margin: float = 0.05,
+        guard_velocity: float = 1.5,
+        ik_seed: npt.ArrayLike | None = None,
+    ) -> None:
+        self.arm = arm
+        self.reference = reference
+        self.gains = gains or Gains()
+        self.dt = reference.dt
+        self.clik = Clik(arm, self.gains, free_tool_axis)
+        self.tracker = PassivityTracker(arm, self.gains)
+        self.gripper = GripperLaw(arm, self.gains)
+        self.wrench_tcp = None if wrench_tcp is None else np.asarray(wrench_tcp, dtype=float)
+        idx = arm.arm
+        self._lo = arm.lower - guard_margin
+        self._hi = arm.upper + guard_margin
+        self._vmax = guard_velocity * arm.velocity
+        self._guarded = np.zeros(arm.nv, dtype=bool)
+        self._guarded[idx] = True
+        self.phase = 0
+        self.fault = ""
+        self.ik_steps = 0
+        self.ik_error = float("nan")
+        self.p2p: PointToPoint | None = None
+        self.ik_seed = None if ik_seed is None else np.asarray(ik_seed, dtype=float)
+        self._tick = 0
+        self._phase_start = 0
+        self._q_rest = np.zeros(arm.n)
+        self._ik = ClikState.at_rest(np.zeros(arm.n))
+        self._state = self._ik
+
+    @classmethod
+    def from_assembly(
+        cls,
+        assembly: Assembly,
+        reference: TaskReference,
+        gains: Gains | None = None,
+        base_pose: SE3 | None = None,
+        payload_error: float = 0.0,
+        friction_error: float = 0.0,
+        **kwargs: object,
+    ) -> Controller:
+        """Generate the controller of ``assembly`` (no user step; see :class:`ArmModel`)."""
+        arm = ArmModel.from_assembly(assembly, base_pose, payload_error, friction_error)
+        return cls(arm, reference, gains, **kwargs)  # type: ignore[arg-type]
+
+    @property
+    def phase_name(self) -> str:
+        """The current phase."""
+        return PHASES[self.phase]
+
+    def reset(self, q: npt.ArrayLike) -> None:
+        """Start from the measured rest configuration ``q`` (all model joints)."""
+        self._q_rest = np.asarray(q, dtype=float)[self.arm.arm].copy()
+        self._ik = ClikState.at_rest(self._q_rest if self.ik_seed is None else self.ik_seed)
+        self._state = ClikState.at_rest(self._q_rest)
+        self.phase, self._tick, self._phase_start, self.fault = 0, 0, 0, ""
+        self.ik_steps = 0
+
+    def step(self, q: npt.ArrayLike, qd: npt.ArrayLike, ik_iterations: int = 200) -> Command:
+        """One control period from measured full-model ``q`` [rad], ``q̇`` [rad/s]."""
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        if self._tick == 0 and self.ik_steps == 0 and self.phase == 0:
+            self.reset(q)
+        if self.phase < 4:
+            self._check_guards(q, qd)
+        ref_index = -1
+        name = PHASES[self.phase]
+        if name == "ik":
+            self._advance_ik(ik_iterations)
+            state = ClikState.at_rest(self._q_rest)
+        elif name == "p2p":
+            assert self.p2p is not None
+            t = (self._tick - self._phase_start + 1) * self.dt
+            state = ClikState(*self.p2p(t))
+            if t >= self.p2p.duration:
+                self._enter(2)
+                self._state = ClikState.at_rest(self.p2p.q1)
+        elif name in ("track", "hold"):
+            ref_index = self._tick - self._phase_start
+            s = self.reference.sample(ref_index)
+            if ref_index >= len(self.reference) - 1:
+                s = s._replace(v=0 * s.v, a=0 * s.a, w=0 * s.w, wd=0 * s.wd)
+                self.phase = 3
+            self._state = self.clik.step(self._state, self.dt, *s)
+            state = self._state
+        else:  # stopped: hold the configuration where the guard tripped
+            state = self._state
+        wrench = self._wrench(ref_index) if ref_index >= 0 else None
+        out = self.tracker(q, qd, state.q, state.qd, state.qdd, wrench)
+        tau = np.zeros(self.arm.nv)
+        tau[self.arm.arm] = out.tau
+        grip = self.reference.signal("grip", max(ref_index, 0))
+        tau[self.arm.grippers] = self.gripper(q, qd, grip)
+        self._tick += 1
+        return Command(tau, state.q, state.qd, state.qdd, self.phase, ref_index, out.saturated)
+
+    def _enter(self, phase: int) -> None:
+        self.phase = phase
+        self._phase_start = self._tick + 1
+
+    def _advance_ik(self, iterations: int) -> None:
+        s = self.reference.sample(0)
+        z = np.zeros(3)
+        tol = self.gains.ik_tolerance
+        for _ in range(iterations):
+            self._ik = self.clik.step(self._ik, self.dt, s.p, z, z, s.quat, z, z)
+            self.ik_steps += 1
+            if self.ik_steps % 10 == 0:
+                self.ik_error = self.clik.task_error(self._ik.q, s.p, s.quat)
+                if self.ik_error < tol and float(np.abs(self._ik.qd).max()) < 1e-4:
+                    g = self.gains
+                    self.p2p = PointToPoint.within_limits(
+                        self._q_rest,
+                        self._ik.q,
+                        self.arm.velocity[self.arm.arm],
+                        self.arm.acceleration[self.arm.arm],
+                        g.p2p_speed_scale,
+                    )
+                    self._enter(1)
+                    return
+
+    def _wrench(self, k: int) -> np.ndarray | None:
+        if self.wrench_tcp is None or not self.gains.contact_feedforward:
+            return None
+        weight = self.reference.signal("contact", k)
+        if weight == 0.0:
+            return None
+        R = quat_to_matrix(self.reference.quat[min(k, len(self.reference) - 1)])
+        w = self.wrench_tcp * weight
+        return np.concatenate([R @ w[:3], R @ w[3:]])
+
+    def _check_guards(self, q: np.ndarray, qd: np.ndarray) -> None:
+        g = self._guarded
+        bad_q = g & ((q < self._lo) | (q > self._hi))
+        bad_v = g & (np.abs(qd) > self._vmax)
+        if bad_q.any() or bad_v.any():
+            names = [info.name for info in self.arm.robot.assembly.joints]
+            j = int(np.flatnonzero(bad_q | bad_v)[0])
+            what = "position" if bad_q[j] else "velocity"
+            value = q[j] if bad_q[j] else qd[j]
+            self.fault = (
+                f"{what} guard on joint {names[j]} ({value:.4f}) in phase {self.phase_name}"
+            )
+            self._state = ClikState.at_rest(q[self.arm.arm])
+            self.phase = 4
+
+    def __repr__(self) -> str:
+        return f"Controller({self.arm!r}, phase={self.phase_name}, dt={self.dt:g} s)"

@@ -1,0 +1,115 @@
+"""Run metrics, computed from a run log (``log.npz`` arrays) alone.
+
+Position error is the distance between the controller's tcp (forward kinematics of the
+measured arm joints, tool joints nominal: the pen's housing frame) and the commanded
+reference (offset into the surface where the tool presses); orientation error is the angle
+of ``o_r ⊗ o⁻¹`` (or, for a free tool axis, the angle between the tool axes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["angle_between", "orientation_errors", "run_metrics", "stats"]
+
+
+def orientation_errors(
+    quat_ref: npt.ArrayLike, quat: npt.ArrayLike, free_tool_axis: bool = False
+) -> np.ndarray:
+    """Rotation angle between each pair of quaternions (w, x, y, z) [rad].  # (K,)"""
+    a = np.asarray(quat_ref, dtype=float)
+    b = np.asarray(quat, dtype=float)
+    if free_tool_axis:
+        return angle_between(_z_axis(a), _z_axis(b))
+    dot = np.abs(np.sum(a * b, axis=-1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def angle_between(u: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
+    """Angle between rows of unit vectors [rad].  # (K,)"""
+    u, v = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
+    c = np.sum(u * v, axis=-1)
+    s = np.linalg.norm(np.cross(u, v), axis=-1)
+    return np.arctan2(s, c)
+
+
+def _z_axis(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+
+
+def stats(values: npt.ArrayLike, scale: float = 1.0) -> dict[str, float]:
+    """``{"rms", "max", "mean"}`` of ``values * scale`` (NaN when empty)."""
+    v = np.asarray(values, dtype=float) * scale
+    if v.size == 0:
+        return {"rms": float("nan"), "max": float("nan"), "mean": float("nan")}
+    return {
+        "rms": float(np.sqrt(np.mean(v**2))),
+        "max": float(np.max(np.abs(v))),
+        "mean": float(np.mean(v)),
+    }
+
+
+def run_metrics(
+    log: Mapping[str, np.ndarray],
+    peak_torque: npt.ArrayLike,
+    target_force: float = 0.0,
+    force_tolerance: float = 5.0,
+    free_tool_axis: bool = False,
+) -> dict[str, Any]:
+    """Tracking, torque and contact metrics of a run log.
+
+    Args:
+        log: Arrays ``phase, ref_index, tcp_position, tcp_quaternion, ref_position,
+            ref_quaternion, tau, force, contact`` as :class:`~flexauto.control.run.RunResult`
+            logs them.
+        peak_torque: Limit per model joint [N m] (0: passive).  # (nv,)
+        target_force: Pressing force [N] (0: no pressing phase).
+        force_tolerance: Accepted deviation from ``target_force`` [N].
+        free_tool_axis: Orientation error without the rotation about the tool axis.
+    """
+    ref_index = np.asarray(log["ref_index"])
+    track = ref_index >= 0
+    pos_err = np.linalg.norm(log["tcp_position"] - log["ref_position"], axis=1)
+    ori_err = orientation_errors(log["ref_quaternion"], log["tcp_quaternion"], free_tool_axis)
+    pressing = track & (np.asarray(log["contact"]) >= 0.999)
+    peak = np.asarray(peak_torque, dtype=float)
+    active = peak > 0
+    tau_peak = np.max(np.abs(log["tau"]), axis=0)
+    out: dict[str, Any] = {
+        "tracking": {
+            "ticks": int(track.sum()),
+            "position_error_mm": stats(pos_err[track], 1e3),
+            "orientation_error_deg": stats(ori_err[track], np.rad2deg(1.0)),
+        },
+        "torque": {
+            "peak_nm": tau_peak.round(4).tolist(),
+            "limit_nm": peak.tolist(),
+            "peak_over_limit": np.where(active, tau_peak / np.where(active, peak, 1.0), 0.0)
+            .round(4)
+            .tolist(),
+            "above_limit": bool(np.any(tau_peak[active] > peak[active] * (1 + 1e-9))),
+        },
+    }
+    if pressing.any():
+        f = np.asarray(log["force"])[pressing]
+        within = np.abs(f - target_force) <= force_tolerance
+        out["pressing"] = {
+            "ticks": int(pressing.sum()),
+            "position_error_mm": stats(pos_err[pressing], 1e3),
+            "orientation_error_deg": stats(ori_err[pressing], np.rad2deg(1.0)),
+        }
+        out["contact_force"] = {
+            "target_n": target_force,
+            "tolerance_n": force_tolerance,
+            "mean_n": float(f.mean()),
+            "min_n": float(f.min()),
+            "max_n": float(f.max()),
+            "std_n": float(f.std()),
+            "fraction_within": float(within.mean()),
+        }
+    return out

@@ -1,0 +1,203 @@
+"""Choosing the start-up IK branch before the robot moves (no user step).
+
+The CLIK of eq. (1) converges to whichever IK branch its start lies in. From a handful of
+deterministic seeds (the rest pose first), the planner solves the first pose, then dry-runs
+the CLIK kinematically along the whole reference (at a coarser period) and rates each
+branch: it must stay inside the position limits, keep ``σ_min`` above zero, and need no more
+than the peak torques (inverse dynamics along the dry run and the start-up motion, gravity,
+friction and the expected contact wrench). An optional collision callback vetoes branches
+whose start-up motion or task path collides. The branch with the smallest peak torque ratio
+wins; ties go to the one nearer the rest pose.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from flexauto.control.clik import Clik, ClikState
+from flexauto.control.gains import Gains
+from flexauto.control.model import ArmModel
+from flexauto.control.reference import TaskReference
+from flexauto.control.startup import PointToPoint
+from flexauto.errors import ControlError
+
+__all__ = ["BranchRating", "StartPlan", "plan_start"]
+
+CollisionCheck = Callable[[np.ndarray], bool]  # full-model q (nv,) -> collides?
+
+
+@dataclass(frozen=True)
+class BranchRating:
+    """How one IK branch does along the task.
+
+    Attributes:
+        seed: The seed the start-up IK starts from [rad].  # (n,)
+        q_start: The converged first pose [rad].  # (n,)
+        torque_ratio: Largest ``|τ| / τ_peak`` over the dry run and start-up motion.
+        limited: Whether the dry run hit a position or velocity limit.
+        collides: Whether the collision check vetoed it.
+        sigma_min: Smallest singular value met.
+        distance: Joint-space distance from the rest pose [rad].
+    """
+
+    seed: np.ndarray
+    q_start: np.ndarray
+    torque_ratio: float
+    limited: bool
+    collides: bool
+    sigma_min: float
+    distance: float
+
+    @property
+    def feasible(self) -> bool:
+        """Within limits, torques and collision-free."""
+        return not self.limited and not self.collides and self.torque_ratio <= 0.9
+
+    def score(self) -> tuple[int, float, float]:
+        """Sort key: feasible first, then torque ratio, then distance."""
+        return (0 if self.feasible else 1, round(self.torque_ratio, 2), self.distance)
+
+
+@dataclass(frozen=True)
+class StartPlan:
+    """The chosen start-up branch and every branch rated.
+
+    Attributes:
+        seed: Seed for the controller's start-up IK.  # (n,)
+        chosen: Rating of the chosen branch.
+        ratings: All distinct branches rated.
+    """
+
+    seed: np.ndarray
+    chosen: BranchRating
+    ratings: tuple[BranchRating, ...]
+
+    def __repr__(self) -> str:
+        c = self.chosen
+        return (
+            f"StartPlan(branches={len(self.ratings)}, torque_ratio={c.torque_ratio:.2f}, "
+            f"feasible={c.feasible}, q_start={np.round(c.q_start, 3)})"
+        )
+
+
+def _seeds(arm: ArmModel, q_rest: np.ndarray, count: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(7)
+    lo, hi = arm.lower[arm.arm], arm.upper[arm.arm]
+    seeds = [q_rest.copy()]
+    for _ in range(count - 1):
+        seeds.append(rng.uniform(0.6 * lo, 0.6 * hi))
+    return seeds
+
+
+def plan_start(
+    arm: ArmModel,
+    reference: TaskReference,
+    q_rest: npt.ArrayLike,
+    gains: Gains | None = None,
+    wrench_tcp: npt.ArrayLike | None = None,
+    collides: CollisionCheck | None = None,
+    n_seeds: int = 24,
+    dry_dt: float = 0.01,
+) -> StartPlan:
+    """Rate the IK branches of the first pose and pick the best (see the module doc).
+
+    Args:
+        arm: The controller's model.
+        reference: The task reference.
+        q_rest: Arm rest configuration [rad].  # (n,)
+        gains: Controller gains.
+        wrench_tcp: Expected tool wrench, tcp axes, weighted by the ``contact`` signal.
+        collides: Optional veto on arm configurations.
+        n_seeds: Seeds tried (the rest pose is the first).
+        dry_dt: Period of the kinematic dry run [s].
+
+    Raises:
+        ControlError: No seed converged at the first pose.
+    """
+    gains = gains or Gains()
+    clik = Clik(arm, gains)
+    q_rest = np.asarray(q_rest, dtype=float)
+    s0 = reference.sample(0)
+    starts: list[tuple[np.ndarray, np.ndarray]] = []
+    for seed in _seeds(arm, q_rest, n_seeds):
+        q, err = clik.newton(seed, s0.p, s0.quat)
+        if err > 1e-5:
+            continue
+        if any(np.abs(q - other).max() < 1e-2 for _, other in starts):
+            continue
+        starts.append((q, q))
+    if not starts:
+        raise ControlError(
+            f"the start-up IK found no solution for the first pose {np.round(s0.p, 4)} m "
+            f"of the task with assembly {arm.robot.assembly.sequence!r}"
+        )
+    ratings = [
+        _rate(arm, clik, reference, q_rest, seed, q, gains, wrench_tcp, collides, dry_dt)
+        for seed, q in starts
+    ]
+    best = min(ratings, key=BranchRating.score)
+    return StartPlan(best.seed, best, tuple(ratings))
+
+
+def _rate(
+    arm: ArmModel,
+    clik: Clik,
+    reference: TaskReference,
+    q_rest: np.ndarray,
+    seed: np.ndarray,
+    q_start: np.ndarray,
+    gains: Gains,
+    wrench_tcp: npt.ArrayLike | None,
+    collides: CollisionCheck | None,
+    dry_dt: float,
+) -> BranchRating:
+    model, data = arm.model, arm.model.createData()
+    idx, peak = arm.arm, arm.peak_torque[arm.arm]
+    wrench = None if wrench_tcp is None else np.asarray(wrench_tcp, dtype=float)
+    fric = arm.robot
+    stride = max(1, round(dry_dt / reference.dt))
+    dt = stride * reference.dt
+    ratio, limited, hit, smin = 0.0, False, False, np.inf
+
+    def torque(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, k: int) -> float:
+        qf = arm.full_q(q)
+        vf, af = np.zeros(arm.nv), np.zeros(arm.nv)
+        vf[idx], af[idx] = qd, qdd
+        tau = pin.rnea(model, data, qf, vf, af)[idx] + fric.friction(vf)[idx]
+        if wrench is not None and k >= 0:
+            weight = reference.signal("contact", k)
+            if weight:
+                J = pin.computeFrameJacobian(
+                    model, data, qf, arm.robot.tcp_frame, pin.LOCAL_WORLD_ALIGNED
+                )
+                pose = arm.robot.tcp_pose(qf, data)
+                R = pose.rotation
+                w = weight * wrench
+                tau = tau + J[:, idx].T @ np.concatenate([R @ w[:3], R @ w[3:]])
+        return float(np.max(np.abs(tau) / peak))
+
+    p2p = PointToPoint.within_limits(
+        q_rest, q_start, arm.velocity[idx], arm.acceleration[idx], gains.p2p_speed_scale
+    )
+    for t in np.linspace(0.0, p2p.duration, 25):
+        q, qd, qdd = p2p(float(t))
+        ratio = max(ratio, torque(q, qd, qdd, -1))
+        if collides is not None and not hit and collides(arm.full_q(q)):
+            hit = True
+    state = ClikState.at_rest(q_start)
+    for k in range(0, len(reference), stride):
+        state = clik.step(state, dt, *reference.sample(k))
+        limited = limited or state.limited
+        smin = min(smin, state.sigma_min)
+        if (k // stride) % 5 == 0:
+            ratio = max(ratio, torque(state.q, state.qd, state.qdd, k))
+            if collides is not None and not hit and collides(arm.full_q(state.q)):
+                hit = True
+    return BranchRating(
+        seed, q_start, ratio, limited, hit, smin, float(np.linalg.norm(q_start - q_rest))
+    )

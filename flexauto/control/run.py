@@ -1,0 +1,312 @@
+"""One run of a task on a plant: ``run_task(assembly, trajectory, scene=...) -> RunResult``.
+
+Set-up, all from data: the scene is moved to the trajectory's task frames, the pressing
+part of the reference is offset into the surface (:mod:`flexauto.backends.contact`), the
+controller is generated from the module data, the start-up branch is planned, then the loop
+reads the plant, steps the controller and applies its torques every 2 ms until the
+reference has ended and ``settle`` seconds have passed (or a guard tripped).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.robot_dir import write_atomic
+from flexauto.backends.collision import CollisionCheck
+from flexauto.backends.contact import plan_contact, press_depth
+from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
+from flexauto.backends.scene import SceneSetup, build_world
+from flexauto.control.controller import PHASES, Controller
+from flexauto.control.gains import Gains
+from flexauto.control.metrics import run_metrics
+from flexauto.control.model import ArmModel
+from flexauto.control.placement import object_target, placement_error
+from flexauto.control.planner import plan_start
+from flexauto.control.reference import TaskReference, load_traj
+from flexauto.errors import ControlError
+from flexauto.geometry import SE3
+
+__all__ = ["RunOptions", "RunResult", "run_task"]
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run a task.
+
+    Attributes:
+        gains: Controller gains.
+        plant: MuJoCo plant options (quantisation, noise, delay, force pulses).
+        payload_error: Controller's end-effector mass error (0.3: 30 % too heavy).
+        friction_error: Controller's friction error.
+        settle: Time the last pose is held after the reference ends [s].
+        frames: Task frames to move the scene to (default: the trajectory's, else the
+            scene's).
+        press_force: Pressing force [N] (default: the scene wrench's tool-axis force when
+            the tool has a spring, else no pressing).
+        q_rest: Initial arm configuration [rad] (default zero).
+        max_time: Abort after this much plant time [s].
+    """
+
+    gains: Gains = field(default_factory=Gains)
+    plant: PlantOptions = field(default_factory=PlantOptions)
+    payload_error: float = 0.0
+    friction_error: float = 0.0
+    settle: float = 0.5
+    frames: Mapping[str, SE3] | None = None
+    press_force: float | None = None
+    q_rest: tuple[float, ...] | None = None
+    max_time: float = 120.0
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """A finished run: its log arrays and its metrics.
+
+    Attributes:
+        log: ``t, q, qd, tau, q_d, qd_d, tcp_position, tcp_quaternion, ref_position,
+            ref_quaternion, force`` and ``phase, ref_index, contact, tip_position, pulse,
+            object_pose, joint_names, arm_index, q_tool_nominal``.
+        metrics: The content of ``run.json``.
+    """
+
+    log: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+
+    @property
+    def ok(self) -> bool:
+        """No guard tripped and no torque above its limit."""
+        return not self.metrics["fault"] and not self.metrics["torque"]["above_limit"]
+
+    def save(self, out: Path | str, plots: bool = True, rerun: bool = False) -> Path:
+        """Write ``run.json``, ``log.npz``, ``tracking.png`` and optionally ``run.rrd``."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        buffer = io.BytesIO()
+        np.savez(buffer, **self.log)  # type: ignore[arg-type]
+        write_atomic(out / "log.npz", buffer.getvalue())
+        if plots:
+            from flexauto.viz.run_plots import plot_run
+
+            plot_run(self, out / "tracking.png")
+        if rerun:
+            from flexauto.viz.run_rerun import log_run
+
+            log_run(self, out / "run.rrd")
+        write_atomic(out / "run.json", json.dumps(self.metrics, indent=2, default=_json) + "\n")
+        return out
+
+    def __repr__(self) -> str:
+        tr = self.metrics["tracking"]["position_error_mm"]
+        return (
+            f"RunResult({self.metrics['sequence']!r}, ticks={self.log['t'].size}, "
+            f"rms={tr['rms']:.3f} mm, max={tr['max']:.3f} mm, fault={self.metrics['fault']!r})"
+        )
+
+
+def _json(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(type(value).__name__)
+
+
+def _trajectory_arrays(trajectory: Any) -> dict[str, Any]:
+    if isinstance(trajectory, str | Path):
+        return load_traj(trajectory)
+    if isinstance(trajectory, Mapping):
+        return dict(trajectory)
+    data = {k: getattr(trajectory, k) for k in ("t", "position", "quaternion")}
+    data.update(getattr(trajectory, "extras", {}))
+    data["frames_json"] = getattr(trajectory, "frames_json", '{"frames": {}}')
+    return data
+
+
+def _frames(data: Mapping[str, Any]) -> dict[str, SE3]:
+    raw = data.get("frames_json")
+    if raw is None:
+        return {}
+    doc = json.loads(str(raw)).get("frames", {})
+    return {n: SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in doc.items()}
+
+
+def run_task(
+    assembly: Assembly,
+    trajectory: Any,
+    scene: str | Path | SceneSetup | None = None,
+    options: RunOptions | None = None,
+) -> RunResult:
+    """Run ``trajectory`` (a ``traj.npz`` path, a mapping of its arrays or a
+    ``TaskTrajectory``) with the controller generated for ``assembly`` on the MuJoCo twin.
+
+    Raises:
+        ControlError: Bad trajectory or no start-up solution.
+        BackendError: Bad scene or plant options.
+    """
+    opts = options or RunOptions()
+    setup = scene if isinstance(scene, SceneSetup) else SceneSetup.load(scene)
+    data = _trajectory_arrays(trajectory)
+    frames = dict(opts.frames) if opts.frames is not None else (_frames(data) or setup.frames)
+    world = build_world(assembly, setup, frames)
+    dt = opts.plant.control_period
+    position = np.asarray(data["position"], dtype=float)
+    signals: dict[str, Any] = {}
+    if "grip" in data:
+        signals["grip"] = np.asarray(data["grip"], dtype=float)
+    force = opts.press_force if opts.press_force is not None else float(setup.wrench[2])
+    depth = press_depth(assembly, force) if force > 0 else 0.0
+    if depth > 0 and setup.folder is not None:
+        plan = plan_contact(world, position, data["quaternion"], depth)
+        position, signals["contact"] = plan.position, plan.weight
+    else:
+        force = 0.0
+    reference = TaskReference.from_arrays(data["t"], position, data["quaternion"], dt, signals)
+    arm = ArmModel.from_assembly(assembly, setup.base_pose, opts.payload_error, opts.friction_error)
+    q_rest = np.zeros(arm.n) if opts.q_rest is None else np.asarray(opts.q_rest, dtype=float)
+    if q_rest.shape != (arm.n,):
+        raise ControlError(f"q_rest has {q_rest.size} entries; the arm has {arm.n} joints")
+    wrench = setup.wrench if force > 0 else None
+    start = plan_start(arm, reference, q_rest, opts.gains, wrench, CollisionCheck(world, assembly))
+    ctl = Controller(arm, reference, opts.gains, wrench, ik_seed=start.seed)
+    plant = MujocoPlant(world, assembly, opts.plant, arm.full_q(q_rest))
+    log, wall, ticks = _loop(plant, ctl, reference, opts)
+    result_log = _finish_log(log, arm, reference)
+    metrics = run_metrics(
+        result_log, arm.peak_torque, force, free_tool_axis=ctl.clik.free_tool_axis
+    )
+    sim_time = float(result_log["t"][-1])
+    metrics.update(
+        sequence=assembly.sequence,
+        scene=setup.name,
+        backend="sim",
+        fault=ctl.fault,
+        task_duration_s=reference.duration,
+        sim_time_s=sim_time,
+        phases_s={p: float(np.sum(result_log["phase"] == i) * dt) for i, p in enumerate(PHASES)},
+        timing={
+            "tick_us_median": float(np.median(ticks) * 1e6),
+            "tick_us_p99": float(np.percentile(ticks, 99) * 1e6),
+            "real_time_factor": sim_time / wall,
+        },
+        start_plan={
+            "branches": len(start.ratings),
+            "q_start": start.chosen.q_start.round(5).tolist(),
+            "torque_ratio": start.chosen.torque_ratio,
+            "feasible": start.chosen.feasible,
+            "ik_steps": ctl.ik_steps,
+            "p2p_s": None if ctl.p2p is None else ctl.p2p.duration,
+        },
+        gains=opts.gains.as_dict(),
+        model_error={"payload": opts.payload_error, "friction": opts.friction_error},
+        plant={
+            "quantization_rad": opts.plant.quantization,
+            "noise_q": opts.plant.noise_q,
+            "noise_qd": opts.plant.noise_qd,
+            "delay": opts.plant.delay,
+            "pulses": [repr(p) for p in opts.plant.pulses],
+        },
+        frames={
+            n: {"position": f.translation.tolist(), "quaternion": f.quaternion.tolist()}
+            for n, f in frames.items()
+        },
+    )
+    if "object_pose" in result_log and setup.object_name and {"pick", "place"} <= set(frames):
+        target = object_target(result_log["object_pose"][0], frames["pick"], frames["place"])
+        metrics["placement"] = placement_error(result_log["object_pose"][-1], target)
+    return RunResult(result_log, metrics)
+
+
+def _loop(
+    plant: MujocoPlant, ctl: Controller, reference: TaskReference, opts: RunOptions
+) -> tuple[dict[str, list[Any]], float, np.ndarray]:
+    log: dict[str, list[Any]] = {
+        k: []
+        for k in (
+            "t",
+            "q",
+            "qd",
+            "tau",
+            "q_d",
+            "qd_d",
+            "phase",
+            "ref_index",
+            "force",
+            "tip_position",
+            "tip_quaternion",
+            "pulse",
+            "object_pose",
+        )
+    }
+    ticks: list[float] = []
+    end_tick = len(reference) + round(opts.settle / reference.dt)
+    max_ticks = round(opts.max_time / reference.dt)
+    wall0 = time.perf_counter()
+    for _ in range(max_ticks):
+        state = plant.read()
+        c0 = time.perf_counter()
+        cmd = ctl.step(state.q, state.qd)
+        ticks.append(time.perf_counter() - c0)
+        if cmd.ref_index == 0:
+            plant.task_start = plant.time
+        plant.apply(cmd.tau)
+        true = plant.true_state()
+        obs = plant.observe()
+        log["t"].append(true.t)
+        log["q"].append(true.q)
+        log["qd"].append(true.qd)
+        log["tau"].append(cmd.tau)
+        log["q_d"].append(cmd.q_d)
+        log["qd_d"].append(cmd.qd_d)
+        log["phase"].append(cmd.phase)
+        log["ref_index"].append(cmd.ref_index)
+        log["force"].append(obs["force"])
+        log["tip_position"].append(obs["tcp_position"])
+        log["tip_quaternion"].append(obs["tcp_quaternion"])
+        log["pulse"].append(obs["pulse"])
+        if "object_pose" in obs:
+            log["object_pose"].append(obs["object_pose"])
+        plant.advance()
+        if cmd.ref_index >= end_tick or (PHASES[cmd.phase] == "stopped" and len(ticks) > 1):
+            if PHASES[cmd.phase] == "stopped":
+                for _ in range(round(opts.settle / reference.dt)):
+                    s = plant.read()
+                    plant.apply(ctl.step(s.q, s.qd).tau)
+                    plant.advance()
+            break
+    wall = time.perf_counter() - wall0
+    return log, wall, np.array(ticks)
+
+
+def _finish_log(
+    log: dict[str, list[Any]], arm: ArmModel, reference: TaskReference
+) -> dict[str, np.ndarray]:
+    out = {k: np.array(v) for k, v in log.items() if v}
+    idx = np.clip(out["ref_index"], 0, len(reference) - 1)
+    out["ref_position"] = reference.p[idx]
+    out["ref_quaternion"] = reference.quat[idx]
+    out["contact"] = reference.signals.get("contact", np.zeros(len(reference)))[idx]
+    out["contact"] = np.where(out["ref_index"] >= 0, out["contact"], 0.0)
+    pos, quat = [], []
+    for q in out["q"]:
+        pose = arm.tcp_pose(q[arm.arm])
+        pos.append(pose.translation)
+        quat.append(pose.quaternion)
+    out["tcp_position"] = np.array(pos)
+    quat_arr = np.array(quat)
+    # same hemisphere as the reference, for plots
+    flip = np.sum(quat_arr * out["ref_quaternion"], axis=1) < 0
+    quat_arr[flip] *= -1
+    out["tcp_quaternion"] = quat_arr
+    out["joint_names"] = np.array([info.name for info in arm.robot.assembly.joints])
+    out["arm_index"] = arm.arm
+    out["q_tool_nominal"] = arm.q_tool_nominal
+    return out
