@@ -32,6 +32,7 @@ def test_exp_log_inverse(g: np.ndarray, w: np.ndarray) -> None:
 @given(vec4, vec4)
 def test_log_exp_and_antipodes(g: np.ndarray, x: np.ndarray) -> None:
     g, x = unit(g), unit(x)
+    assume(abs(g @ x) > 1e-9)  # off the cut locus (rotation by exactly pi)
     w = qlog(qmul(qconj(g), x))
     assert np.linalg.norm(w) <= np.pi / 2 + 1e-12
     back = qmul(g, qexp(w))

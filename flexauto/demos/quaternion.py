@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["left_matrix", "qconj", "qexp", "qlog", "qmul"]
+__all__ = ["left_matrix", "qconj", "qexp", "qlog", "qmatrix", "qmul"]
 
 
 def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -33,10 +33,11 @@ def qconj(q: np.ndarray) -> np.ndarray:
 def qlog(u: np.ndarray) -> np.ndarray:
     """Logarithm of unit quaternions ``(..., 4)`` -> ``(..., 3)`` [half rotation vector].
 
-    ``u`` and ``-u`` give the same result (``|result| <= pi/2``).
+    ``u`` and ``-u`` give the same result (``|result| <= pi/2``), except on the cut locus
+    (rotations by exactly pi, ``w = ±0``), where both ``±v·pi/2`` are logarithms.
     """
     w = u[..., :1]
-    v = np.where(w < 0.0, -u[..., 1:], u[..., 1:])
+    v = np.where(np.signbit(w), -u[..., 1:], u[..., 1:])
     s = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
     theta = np.arctan2(s, np.abs(w))
     safe = s > 1e-12
@@ -62,3 +63,16 @@ def qexp(w: np.ndarray) -> np.ndarray:
     theta = np.linalg.norm(w, axis=-1, keepdims=True)
     sinc = np.where(theta > 1e-12, np.sin(theta) / np.where(theta > 1e-12, theta, 1.0), 1.0)
     return np.concatenate([np.cos(theta), w * sinc], axis=-1)
+
+
+def qmatrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices of unit quaternions.  # (..., 4) -> (..., 3, 3)"""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )

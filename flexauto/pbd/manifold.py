@@ -35,12 +35,23 @@ def sphere_transport(g: np.ndarray, h: np.ndarray) -> np.ndarray:
     Returns:
         Matrices ``M`` with ``w_h = M @ w_g``.  # (..., 3, 3)
     """
-    dot = np.sum(g * h, axis=-1, keepdims=True)
-    h = np.where(dot < 0.0, -h, h)
-    dot = np.abs(dot)
-    gh = g + h
-    P = np.eye(4) - gh[..., :, None] * h[..., None, :] / (1.0 + dot[..., None])
-    return np.swapaxes(_basis(h), -1, -2) @ P @ _basis(g)
+    # In the ambient space the transport is v -> v - <h, v> (g + h) / (1 + <g, h>). With the
+    # bases E(g) = [g ⊗ e_i] this becomes, for r = (w, u) = h* ⊗ g (w >= 0 after choosing the
+    # hemisphere of h): M = E(h)ᵀ P E(g) = w I + [u]x + u uᵀ / (1 + w).
+    r = qmul(qconj(h), g)
+    r = np.where(r[..., :1] < 0.0, -r, r)
+    w, u = r[..., 0, None, None], r[..., 1:]
+    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+    zero = np.zeros_like(ux)
+    skew = np.stack(
+        [
+            np.stack([zero, -uz, uy], -1),
+            np.stack([uz, zero, -ux], -1),
+            np.stack([-uy, ux, zero], -1),
+        ],
+        axis=-2,
+    )
+    return w * np.eye(3) + skew + u[..., :, None] * u[..., None, :] / (1.0 + w)
 
 
 @dataclass(frozen=True)

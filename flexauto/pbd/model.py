@@ -17,6 +17,7 @@ import numpy as np
 from flexauto.demos.demoset import DemoSet
 from flexauto.demos.io import frames_to_json, read_frames_json
 from flexauto.demos.preprocess import sign_continuous
+from flexauto.demos.quaternion import qmatrix
 from flexauto.errors import PbdError
 from flexauto.geometry import SE3
 from flexauto.pbd.frames import TaskFrame, frames_from_poses
@@ -24,7 +25,7 @@ from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.tpgmm import TPGMM
 from flexauto.pbd.trajectory import TaskTrajectory, atomic_savez
 
-__all__ = ["DEFAULT_CANDIDATES", "TaskModel", "canonical_sign"]
+__all__ = ["DEFAULT_CANDIDATES", "TaskModel", "canonical_sign", "project_demos"]
 
 DEFAULT_CANDIDATES = tuple(range(3, 13))
 _FORMAT = "flexauto.pbd.TaskModel/1"
@@ -37,7 +38,7 @@ def canonical_sign(q: np.ndarray) -> np.ndarray:
     return -q if first < 0 else q
 
 
-def _project(demos: DemoSet, manifold: Manifold) -> np.ndarray:
+def project_demos(demos: DemoSet, manifold: Manifold) -> np.ndarray:
     """Training data seen from every frame, quaternions sign-aligned per frame.  # (P, N, A)"""
     out = []
     for name in demos.frame_names:
@@ -91,7 +92,7 @@ class TaskModel:
             reg: Covariance regularisation relative to the data variance per dimension.
         """
         manifold = Manifold.pose(n_extra=len(demos.extra_names))
-        data = _project(demos, manifold)
+        data = project_demos(demos, manifold)
         if components == "auto":
             n_max = data.shape[1] // 10
             cands = [k for k in candidates if k <= n_max] or [1]
@@ -154,7 +155,7 @@ class TaskModel:
         q = canonical_sign(mu[:, 3:7] / np.linalg.norm(mu[:, 3:7], axis=1, keepdims=True))
         J = np.zeros((samples, 6, sigma.shape[-1]))
         J[:, :3, :3] = np.eye(3)
-        J[:, 3:, 3:6] = 2.0 * np.stack([SE3.from_pos_quat(np.zeros(3), qi).rotation for qi in q])
+        J[:, 3:, 3:6] = 2.0 * qmatrix(q)
         cov = J @ sigma @ np.swapaxes(J, -1, -2)
         extras = {n: mu[:, 7 + i] for i, n in enumerate(self.extra_names)}
         ext_var = {n: sigma[:, 6 + i, 6 + i] for i, n in enumerate(self.extra_names)}

@@ -1,0 +1,94 @@
+"""Speed of the trajectory generator (issue 3): learn, reproduce, and EM against ``gmr``.
+
+Run from the repository root: ``python benchmarks/bench_pbd.py [--repeat N]``. Prints
+medians of wall-clock times on this machine; the targets are ``learn`` <= 1 s on the
+pick-and-place set (9 demonstrations, 2 frames, 7-D pose + grip), ``reproduce`` with 200 steps
+<= 20 ms, and a fit no more than 2x slower than the ``gmr`` package fitting the same number of
+Gaussians to the same data treated as Euclidean in a single frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+from importlib.metadata import version
+from pathlib import Path
+
+import numpy as np
+
+from flexauto.demos import DemoSet, read_frames_json
+from flexauto.pbd import TaskModel
+from flexauto.pbd.manifold import Manifold
+from flexauto.pbd.model import project_demos
+from flexauto.pbd.tpgmm import TPGMM
+
+ROOT = Path(__file__).resolve().parents[1]
+PP = ROOT / "scenes" / "pick_place"
+
+
+def median_time(fn: Callable[[], object], repeat: int) -> float:
+    """Median wall-clock time [s] of ``repeat`` calls (after one warm-up call)."""
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5, help="timed runs per figure")
+    parser.add_argument("--components", type=int, default=12, help="Gaussians (default 12)")
+    args = parser.parse_args()
+    K, n = args.components, args.repeat
+
+    demos = DemoSet.from_folder(PP / "demos")
+    frames = read_frames_json(PP / "frames.json")
+    t_load = median_time(lambda: DemoSet.from_folder(PP / "demos"), n)
+    t_fit = median_time(lambda: TaskModel.fit(demos, components=K), n)
+    model = TaskModel.fit(demos, components=K)
+    print(f"pick_place: {len(demos)} demonstrations x 200 samples, frames "
+          f"{list(demos.frame_names)}, 7-D pose + {list(demos.extra_names)}, K={K}")  # fmt: skip
+    print(f"learn:     load+validate+trim {1e3 * t_load:7.1f} ms + fit {1e3 * t_fit:7.1f} ms "
+          f"= {t_load + t_fit:.3f} s ({model.gmm.n_iter} EM iterations; "
+          "target <= 1 s)")  # fmt: skip
+    t_auto = median_time(lambda: TaskModel.fit(demos, components="auto"), max(1, n // 2))
+    auto = TaskModel.fit(demos, components="auto")
+    print(f"learn --components auto: {t_auto:.3f} s (BIC chose {auto.n_components})")
+    t_rep = median_time(lambda: model.reproduce(frames, samples=200), 10 * n)
+    print(f"reproduce: 200 steps {1e3 * t_rep:.2f} ms (target <= 20 ms)")
+
+    try:
+        from gmr import GMM
+    except ImportError:  # pragma: no cover - gmr is in the dev extra
+        print("gmr not installed (pip install gmr): no comparison")
+        return
+    X = np.concatenate(
+        [np.column_stack([d.s, d.position, d.quaternion, d.extras["grip"]]) for d in demos.demos]
+    )  # (1800, 9) world data, quaternions as 4 plain numbers
+    t_gmr = median_time(lambda: GMM(n_components=K, random_state=0).from_samples(X), n)
+    print(f"gmr {version('gmr')}: GMM.from_samples, K={K}, single frame, Euclidean 9-D: "
+          f"{1e3 * t_gmr:.1f} ms (its defaults: random init, R_diff=1e-4, "
+          "n_iter<=100)")  # fmt: skip
+    print(f"ours: TP-GMM, 2 frames, Riemannian (time x R^3 x S^3 x grip): {1e3 * t_fit:.1f} ms")
+    print(f"ratio ours/gmr (whole fit): {t_fit / t_gmr:.2f} (target <= 2)")
+    data = project_demos(demos, Manifold.pose(n_extra=1))
+    man = Manifold.pose(n_extra=1)
+    it = 50
+    t_ours_it = median_time(lambda: TPGMM.fit(data, man, K, max_iter=it, tol=0.0), n) / it
+    t_gmr_it = (
+        median_time(
+            lambda: GMM(n_components=K, random_state=0).from_samples(X, R_diff=0.0, n_iter=it), n
+        )
+        / it
+    )
+    print(f"per EM iteration ({it} forced iterations each): ours {1e3 * t_ours_it:.2f} ms, "
+          f"gmr {1e3 * t_gmr_it:.2f} ms, ratio {t_ours_it / t_gmr_it:.2f}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
