@@ -1,0 +1,117 @@
+"""``flexauto synthesize`` and ``flexauto check``.
+
+Exit codes: 0 a feasible assembly was found (``synthesize``) / the task is feasible
+(``check``); 3 none is feasible — a result, with a report saying which stage stopped each
+candidate; 2 bad input (from the dispatcher).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from flexauto.errors import SynthesisError
+
+__all__ = ["EXIT_INFEASIBLE", "register"]
+
+EXIT_INFEASIBLE = 3
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``synthesize`` and ``check`` to the subcommands."""
+    p = sub.add_parser(
+        "synthesize",
+        help="find the best modular robot assembly for a task",
+        description="Hierarchical synthesis: rules -> DOF -> reach -> kinematic+static -> "
+        "collision -> time scaling -> dynamics -> rank. Exit code 3: no feasible assembly.",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--scene", help="a shipped scene under scenes/ (door, pick_place)")
+    src.add_argument("--task", type=Path, help="traj.npz written by `flexauto reproduce`")
+    p.add_argument("--task-config", type=Path, help="task.toml to go with --task")
+    p.add_argument("--modules", default="lwa4p_paper", help="module set name or TOML path")
+    p.add_argument("--ee", help="end-effector of the set (default: the scene's tool)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--objective", default="time", choices=["time", "energy", "modules", "mass"])
+    p.add_argument("--executor", default="local", choices=["local", "ray"])
+    p.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_synthesize)
+
+    c = sub.add_parser(
+        "check",
+        help="check a fixed robot against a (new) task: kinematics, statics, collisions",
+        description="Runs the kinematic, static and collision stages for one assembly and "
+        "says which sampled poses fail and why. Exit code 3: infeasible.",
+    )
+    c.add_argument("--robot", type=Path, required=True, help="robot folder (assembly.json)")
+    c.add_argument("--task", type=Path, required=True, help="traj.npz")
+    c.add_argument("--task-config", type=Path, help="task.toml (base pose, wrench, scene)")
+    c.add_argument("--json", action="store_true", help="print the result as JSON")
+    c.set_defaults(func=_check)
+
+
+def _load_task(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from flexauto.synthesis.task import SynthesisTask
+
+    if getattr(args, "scene", None):
+        return SynthesisTask.from_scene(args.scene)
+    return SynthesisTask.from_files(args.task, args.task_config)
+
+
+def _synthesize(args: argparse.Namespace) -> int:
+    from flexauto.modules.sets import ModuleSet
+    from flexauto.synthesis.executor import make_executor
+    from flexauto.synthesis.pipeline import synthesize
+    from flexauto.synthesis.progress import StageProgress
+    from flexauto.synthesis.report import write_outputs
+    from flexauto.synthesis.task import read_task_toml, scenes_dir
+
+    if args.task_config is not None and args.task is None:
+        raise SynthesisError("--task-config goes with --task traj.npz")
+    ee = args.ee
+    if ee is None:
+        cfg = (scenes_dir() / args.scene / "task.toml") if args.scene else args.task_config
+        if cfg is not None and Path(cfg).is_file():
+            ee = read_task_toml(cfg).get("task", {}).get("tool")
+    module_set = ModuleSet.load(args.modules, ee=ee)
+    task = _load_task(args)
+    executor = make_executor(args.executor, args.workers, args.address)
+    with StageProgress(enabled=not args.quiet) as progress:
+        result = synthesize(task, module_set, args.objective, executor, progress.update)
+    write_outputs(result, task, module_set, args.out)
+    counts = " -> ".join(str(f.survived) for f in result.funnel)
+    print(f"funnel {result.raw_orderings} -> {counts}; best: {result.best or 'none'} "
+          f"({result.elapsed:.2f} s); wrote {args.out}/synthesis.json, report.md")  # fmt: skip
+    return 0 if result.best is not None else EXIT_INFEASIBLE
+
+
+def _check(args: argparse.Namespace) -> int:
+    from flexauto.assembly.robot_dir import load_robot
+    from flexauto.synthesis.check import check_assembly
+
+    assembly, library = load_robot(args.robot)
+    task = _load_task(args)
+    rep = check_assembly(assembly, library, task)
+    if args.json:
+        doc = {
+            "assembly": rep.assembly, "feasible": rep.feasible, "branch": rep.branch,
+            "collision": rep.collision,
+            "poses": [p.__dict__ for p in rep.poses],
+        }  # fmt: skip
+        print(json.dumps(doc, indent=2))
+    else:
+        print(f"{rep.assembly}: {'feasible' if rep.feasible else 'NOT feasible'}")
+        for p in rep.poses:
+            status = p.problem or (f"ok ({p.position_error * 1e3:.3f} mm, "
+                                   f"torque {p.torque_ratio:.0%} of peak)")  # fmt: skip
+            print(f"  pose step {p.step:4d} t={p.t:7.3f} s: {status}")
+        if rep.branch:
+            print(f"  branch: {rep.branch}")
+        if rep.collision:
+            print(f"  collision: {rep.collision}")
+        sys.stdout.flush()
+    return 0 if rep.feasible else EXIT_INFEASIBLE

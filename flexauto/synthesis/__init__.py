@@ -1,0 +1,63 @@
+"""Robot generator: hierarchical synthesis of the optimal modular assembly for a task.
+
+Stages, in order: rules (the enumerator) -> DOF -> reach -> kinematic + static (seeded
+adaptive-LM IK along the path, static torques) -> collision (MuJoCo contacts) -> time scaling
+(toppra) -> dynamics (``mj_inverse`` replay) -> rank. Entry points: :class:`SynthesisTask`,
+:func:`synthesize`, :func:`write_outputs`, :func:`check_assembly`, :class:`IKSolver`.
+"""
+
+from flexauto.synthesis.candidate import ArmModel, Candidate, Elimination, StageOutcome
+from flexauto.synthesis.check import FeasibilityReport, PoseCheck, check_assembly
+from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
+from flexauto.synthesis.closed_loop import ClosedLoopStage, closed_loop_stage
+from flexauto.synthesis.collision import CollisionStage, SceneModel
+from flexauto.synthesis.dynamics import DynamicReplayStage, mujoco_torques
+from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor, make_executor
+from flexauto.synthesis.ik import IKResult, IKSolver, fk_batch
+from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
+from flexauto.synthesis.pipeline import FunnelRow, SynthesisResult, evaluate, synthesize
+from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank
+from flexauto.synthesis.report import result_json, write_outputs
+from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.timing import TimeScalingStage, joint_torques
+
+__all__ = [
+    "OBJECTIVES",
+    "ArmModel",
+    "Candidate",
+    "ClosedLoopStage",
+    "CollisionStage",
+    "DofStage",
+    "DynamicReplayStage",
+    "Elimination",
+    "FeasibilityReport",
+    "FunnelRow",
+    "IKResult",
+    "IKSolver",
+    "KinematicStaticStage",
+    "LocalExecutor",
+    "ModuleTable",
+    "PoseCheck",
+    "RankEntry",
+    "RayExecutor",
+    "ReachStage",
+    "RulesStage",
+    "SceneModel",
+    "SerialExecutor",
+    "StageOutcome",
+    "SynthesisResult",
+    "SynthesisTask",
+    "TimeScalingStage",
+    "check_assembly",
+    "closed_loop_stage",
+    "evaluate",
+    "fk_batch",
+    "joint_torques",
+    "make_executor",
+    "mujoco_torques",
+    "rank",
+    "result_json",
+    "static_torques",
+    "synthesize",
+    "write_outputs",
+]

@@ -1,0 +1,102 @@
+"""Feasibility in advance: the kinematic, static and collision stages for one fixed assembly.
+
+The paper checks new pick/place combinations this way before executing them. Unlike the
+synthesis, which stops at a candidate's first failure, this reports every sampled pose: whether
+IK reaches it (on the continuous branch when there is one, else from seeded starts), its static
+torques, and the first collision along the joint path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.modules.library import ModuleLibrary
+from flexauto.synthesis.candidate import ArmModel, Candidate
+from flexauto.synthesis.collision import CollisionStage
+from flexauto.synthesis.ik import IKSolver
+from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
+from flexauto.synthesis.task import SynthesisTask
+
+__all__ = ["FeasibilityReport", "PoseCheck", "check_assembly"]
+
+
+@dataclass(frozen=True)
+class PoseCheck:
+    """One sampled pose.
+
+    Attributes:
+        step: Trajectory step.
+        t: Time [s].
+        reached: IK within 0.1 mm / 0.1 deg.
+        position_error: Remaining error [m].
+        rotation_error: Remaining error [rad].
+        torque_ratio: Largest |static torque| / peak torque over the arm joints.
+        problem: Empty when fine, else why not.
+    """
+
+    step: int
+    t: float
+    reached: bool
+    position_error: float
+    rotation_error: float
+    torque_ratio: float
+    problem: str
+
+
+@dataclass(frozen=True)
+class FeasibilityReport:
+    """Result of :func:`check_assembly`.
+
+    Attributes:
+        assembly: The assembly string.
+        poses: One entry per sampled pose.
+        branch: Empty if one continuous IK branch passes the kinematic and static stage, else why not.
+        collision: Empty if the joint path is collision free (or was not checked), else the contact.
+    """
+
+    assembly: str
+    poses: list[PoseCheck]
+    branch: str
+    collision: str
+
+    @property
+    def feasible(self) -> bool:
+        """Every pose fine, a continuous branch and no collision."""
+        return not self.branch and not self.collision and all(not p.problem for p in self.poses)
+
+
+def check_assembly(assembly: Assembly, library: ModuleLibrary, task: SynthesisTask) -> FeasibilityReport:
+    """Run the kinematic, static and collision tests of ``assembly`` on ``task``."""
+    stage = KinematicStaticStage()
+    res = stage.apply([Candidate(assembly.names)], task, library)
+    cand = res.survivors[0] if res.survivors else None
+    branch = "" if cand is not None else res.eliminated[0].reason
+    arm = ArmModel.build(assembly, task.base_pose)
+    ik = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size)
+    data = arm.robot.model.createData()
+    closed = task.grip > 0.5 if task.grip is not None else np.zeros(task.n_steps, dtype=bool)
+    poses = []
+    for i, step in enumerate(task.sample_indices):
+        step = int(step)
+        if cand is not None and cand.q_samples is not None:
+            q = cand.q_samples[i]
+            r = ik.solve(task.pose(step), q[arm.arm], bool(closed[step]))
+        else:
+            r = ik.solve_seeded(task.pose(step), stage.starts, bool(closed[step]))
+            q = arm.full(r.q, bool(closed[step]))
+        tau = static_torques(arm, task, q, step, data)
+        ratio = float(np.max(np.abs(tau) / arm.peak_torque))
+        problem = ""
+        if not r.success:
+            problem = (f"not reached: {r.position_error * 1e3:.2f} mm / "
+                       f"{np.rad2deg(r.rotation_error):.3f} deg left")  # fmt: skip
+        elif ratio > 1.0:
+            j = int(np.argmax(np.abs(tau) / arm.peak_torque))
+            problem = f"static torque of {arm.names[j]} {abs(tau[j]):.2f} N m > peak {arm.peak_torque[j]:.2f}"
+        poses.append(PoseCheck(step, float(task.t[step]), r.success, r.position_error,
+                               r.rotation_error, ratio, problem))  # fmt: skip
+    collision = CollisionStage().check(cand, task, library) if cand is not None else ""
+    return FeasibilityReport(assembly.sequence, poses, branch, collision)

@@ -1,0 +1,124 @@
+"""Synthesis outputs: ``synthesis.json``, ``report.md`` and the best robot's folder.
+
+``DIR/synthesis.json`` keys: ``raw_orderings``, ``candidates`` (after rules), ``funnel``
+(list of ``{stage, entered, eliminated, survived}``), ``eliminated`` (assembly ->
+``{stage, reason}``), ``eliminated_truncated``, ``ranking`` (list of ``{assembly, objective,
+value, duration}``), ``best`` (assembly string or null), ``objective``, ``task``,
+``module_set``, ``notes``. Its content depends only on the inputs (no timings, no executor),
+so runs with different executors give identical files. ``DIR/best/`` holds ``robot.xml``,
+``robot.urdf``, ``dh.json``, ``assembly.json`` and ``joint_trajectory.npz`` (``t (N,)``
+[s], ``q, qd, qdd (N, nq)`` in model joint order, ``tau (N, nq)`` from ``mj_inverse`` [N m]
+/ [N], ``joint_names``, ``q_samples (S, nq)``, ``sample_steps (S,)``, ``sample_position (S,
+3)``, ``sample_quaternion (S, 4)``).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.robot_dir import write_atomic
+from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis.pipeline import SynthesisResult
+from flexauto.synthesis.rank import OBJECTIVES
+from flexauto.synthesis.task import SynthesisTask
+
+__all__ = ["result_json", "write_outputs"]
+
+
+def result_json(result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet) -> dict[str, Any]:
+    """The content of ``synthesis.json``."""
+    return {
+        "raw_orderings": result.raw_orderings,
+        "candidates": result.candidates,
+        "funnel": [
+            {"stage": f.stage, "entered": f.entered, "eliminated": f.eliminated, "survived": f.survived}
+            for f in result.funnel
+        ],
+        "eliminated": {
+            seq: {"stage": st, "reason": why} for seq, (st, why) in sorted(result.eliminated.items())
+        },
+        "eliminated_truncated": result.eliminated_truncated,
+        "ranking": [
+            {"assembly": e.assembly, "objective": result.objective, "value": round(e.value, 9),
+             "duration": round(e.duration, 9)}
+            for e in result.ranking
+        ],  # fmt: skip
+        "best": result.best,
+        "objective": result.objective,
+        "task": {"name": task.name, "source": task.source, "required_dof": task.required_dof,
+                 "samples": int(task.sample_indices.size)},  # fmt: skip
+        "module_set": {"name": module_set.name, "end_effector": module_set.end_effector},
+        "notes": result.notes,
+    }
+
+
+def report_markdown(result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet) -> str:
+    """The content of ``report.md``: funnel, ranking, and what stopped each candidate."""
+    out = io.StringIO()
+    w = out.write
+    w(f"# Synthesis: task `{task.name}`, module set `{module_set.name}`\n\n")
+    w(f"Task: {task.source}. Objective: {result.objective} [{OBJECTIVES[result.objective]}].\n\n")
+    w("## Funnel\n\n| stage | entered | eliminated | survived |\n|---|---:|---:|---:|\n")
+    for f in result.funnel:
+        w(f"| {f.stage} | {f.entered:,} | {f.eliminated:,} | {f.survived:,} |\n")
+    counts = [result.funnel[0].entered] + [f.survived for f in result.funnel]
+    w("\nFunnel: " + " -> ".join(f"{n:,}" for n in counts) + "\n\n")
+    w("## Ranking\n\n")
+    if result.ranking:
+        w(f"| # | assembly | {result.objective} [{OBJECTIVES[result.objective]}] | duration [s] |\n")
+        w("|---:|---|---:|---:|\n")
+        for i, e in enumerate(result.ranking, 1):
+            w(f"| {i} | `{e.assembly}` | {e.value:.4g} | {e.duration:.3f} |\n")
+        w(f"\nBest: `{result.best}`.\n\n")
+    else:
+        w("**No feasible assembly.** Every candidate was eliminated; the stage and reason of "
+          "each are listed below.\n\n")  # fmt: skip
+    w("## Eliminated\n\n")
+    by_stage: dict[str, int] = {}
+    for st, _ in result.eliminated.values():
+        by_stage[st] = by_stage.get(st, 0) + 1
+    for st, n in by_stage.items():
+        w(f"- {st}: {n}\n")
+    w("\n| assembly | stage | reason |\n|---|---|---|\n")
+    for seq, (st, why) in sorted(result.eliminated.items())[:500]:
+        w(f"| `{seq}` | {st} | {why} |\n")
+    if len(result.eliminated) > 500 or result.eliminated_truncated:
+        w("\n(more eliminations in synthesis.json / the funnel counts)\n")
+    for note in result.notes:
+        w(f"\nNote: {note}\n")
+    return out.getvalue()
+
+
+def write_outputs(
+    result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet, out: Path | str
+) -> dict[str, Path]:
+    """Write ``synthesis.json``, ``report.md`` and, when there is one, ``best/``."""
+    out = Path(out)
+    files = {"json": out / "synthesis.json", "report": out / "report.md"}
+    write_atomic(files["json"], json.dumps(result_json(result, task, module_set), indent=2))
+    write_atomic(files["report"], report_markdown(result, task, module_set))
+    if result.best is not None:
+        cand = result.feasible[result.best]
+        assembly = Assembly.from_string(result.best, module_set.library)
+        from flexauto.assembly.export import write_robot_dir
+
+        files.update(write_robot_dir(assembly, module_set.library, out / "best"))
+        traj = cand.trajectory
+        assert traj is not None and cand.q_samples is not None
+        buf = io.BytesIO()
+        np.savez(
+            buf, t=traj["t"], q=traj["q"], qd=traj["qd"], qdd=traj["qdd"], tau=traj["tau"],
+            joint_names=np.array([j.name for j in assembly.joints]),
+            q_samples=cand.q_samples, sample_steps=task.sample_indices,
+            sample_position=task.position[task.sample_indices],
+            sample_quaternion=task.quaternion[task.sample_indices],
+        )  # fmt: skip
+        files["trajectory"] = out / "best" / "joint_trajectory.npz"
+        write_atomic(files["trajectory"], buf.getvalue())
+    return files
