@@ -138,6 +138,13 @@ def test_frame_names_differ(folder: Path) -> None:
         DemoSet.from_folder(folder)
 
 
+def test_bad_resampling_options(folder: Path) -> None:
+    with pytest.raises(DemoError, match="samples=5: resample to at least 10"):
+        DemoSet.from_folder(folder, samples=5)
+    with pytest.raises(DemoError, match=r"motion threshold 1\.5: must be between 0 and 1"):
+        DemoSet.from_folder(folder, rel_threshold=1.5)
+
+
 def test_empty_folder_and_not_a_folder(tmp_path: Path) -> None:
     with pytest.raises(DemoError, match=r"empty, no <name>\.csv"):
         DemoSet.from_folder(tmp_path)

@@ -81,7 +81,7 @@ def _event_targets(frames: dict[str, SE3]) -> list[tuple[str, SE3]]:
     ]
 
 
-@pytest.mark.parametrize("left_out", ["pp_11", "pp_22", "pp_32"])
+@pytest.mark.parametrize("left_out", [f"pp_{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)])
 def test_pick_place_leave_one_out(tmp_path: Path, left_out: str) -> None:
     for p in (PP / "demos").iterdir():
         if not p.name.startswith(left_out + "."):

@@ -11,6 +11,7 @@ import numpy as np
 from flexauto.demos.demoset import DemoSet, parse_trim
 from flexauto.errors import PbdError
 from flexauto.pbd.model import DEFAULT_CANDIDATES, TaskModel
+from flexauto.pbd.tpgmm import TPGMM
 
 __all__ = ["register"]
 
@@ -54,6 +55,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "threshold (repeatable)",
     )
     p.add_argument("--resample", type=int, default=200, help="points per demonstration")
+    p.add_argument(
+        "--motion-threshold",
+        type=float,
+        default=0.05,
+        help="automatic trimming: speed threshold as a fraction of the peak (default 0.05)",
+    )
     p.add_argument("--rerun", type=Path, metavar="FILE.rrd", help="also write a rerun recording")
     p.set_defaults(func=_learn)
 
@@ -78,14 +85,24 @@ def _learn(args: argparse.Namespace) -> int:
     from flexauto.viz.pbd_plots import plot_model
 
     t0 = time.perf_counter()
-    demos = DemoSet.from_folder(args.demos_dir, trim=parse_trim(args.trim), samples=args.resample)
+    demos = DemoSet.from_folder(
+        args.demos_dir,
+        trim=parse_trim(args.trim),
+        samples=args.resample,
+        rel_threshold=args.motion_threshold,
+    )
     print(f"loaded {len(demos)} demonstrations from {args.demos_dir} "
           f"(frames {list(demos.frame_names)}, extras {list(demos.extra_names)})")  # fmt: skip
     for d in demos.demos:
         how = "motion threshold" if d.auto_trimmed else "--trim"
         print(f"  {d.name}: kept {d.bounds[0]:.2f}..{d.bounds[1]:.2f} s ({how})")
     print(f"fitting (components={args.components}) ...", flush=True)
-    model = TaskModel.fit(demos, components=args.components)
+
+    def progress(g: TPGMM) -> None:
+        print(f"  K={g.n_components:>2}: log-likelihood {g.log_likelihood:.6g}, BIC {g.bic:.6g}",
+              flush=True)  # fmt: skip
+
+    model = TaskModel.fit(demos, components=args.components, progress=progress)
     g = model.gmm
     print(f"components: {model.n_components}  log-likelihood: {g.log_likelihood:.6g}  "
           f"BIC: {g.bic:.6g}  EM iterations: {g.n_iter}")  # fmt: skip

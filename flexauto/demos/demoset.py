@@ -106,6 +106,10 @@ class DemoSet:
                 frame names or extra columns, an unknown name in ``trim``, bad file content.
         """
         folder = Path(path)
+        if samples < 10:
+            raise DemoError(f"samples={samples}: resample to at least 10 points per demonstration")
+        if not 0.0 < rel_threshold < 1.0:
+            raise DemoError(f"motion threshold {rel_threshold}: must be between 0 and 1 (of peak)")
         if not folder.is_dir():
             raise DemoError(f"{folder}: not a folder of demonstrations")
         csvs = sorted(folder.glob("*.csv"))

@@ -8,7 +8,7 @@ demonstration is seen from every task frame (``p_local = R_fᵀ (p - b_f)``,
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -82,6 +82,7 @@ class TaskModel:
         components: int | str = "auto",
         candidates: Sequence[int] = DEFAULT_CANDIDATES,
         reg: float = 1e-5,
+        progress: Callable[[TPGMM], None] | None = None,
     ) -> TaskModel:
         """Fit a TP-GMM with ``components`` Gaussians, or by BIC over ``candidates``.
 
@@ -90,13 +91,14 @@ class TaskModel:
             components: Number of Gaussians, or ``"auto"`` (smallest BIC over ``candidates``).
             candidates: Counts tried by ``"auto"``.
             reg: Covariance regularisation relative to the data variance per dimension.
+            progress: Called with every fitted candidate of ``"auto"``.
         """
         manifold = Manifold.pose(n_extra=len(demos.extra_names))
         data = project_demos(demos, manifold)
         if components == "auto":
             n_max = data.shape[1] // 10
             cands = [k for k in candidates if k <= n_max] or [1]
-            gmm = TPGMM.fit_auto(data, manifold, cands, reg=reg)
+            gmm = TPGMM.fit_auto(data, manifold, cands, progress=progress, reg=reg)
         elif isinstance(components, int) and not isinstance(components, bool):
             gmm = TPGMM.fit(data, manifold, components, reg=reg)
         else:

@@ -7,7 +7,7 @@ manifold is time, the input of the regression.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,10 +146,24 @@ class TPGMM:
 
     @classmethod
     def fit_auto(
-        cls, data: np.ndarray, manifold: Manifold, candidates: Sequence[int], **kwargs: float
+        cls,
+        data: np.ndarray,
+        manifold: Manifold,
+        candidates: Sequence[int],
+        progress: Callable[[TPGMM], None] | None = None,
+        reg: float = 1e-5,
     ) -> TPGMM:
-        """Fit every count in ``candidates`` and keep the smallest BIC."""
-        models = [cls.fit(data, manifold, k, **kwargs) for k in candidates]  # type: ignore[arg-type]
+        """Fit every count in ``candidates`` and keep the smallest BIC.
+
+        ``progress`` is called with each fitted candidate.
+        """
+        if not candidates:
+            raise PbdError("no candidate component count for 'auto'")
+        models = []
+        for k in candidates:
+            models.append(cls.fit(data, manifold, k, reg=reg))
+            if progress is not None:
+                progress(models[-1])
         return min(models, key=lambda m: m.bic)
 
     def regress(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
