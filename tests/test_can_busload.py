@@ -51,3 +51,13 @@ def test_max_rate_and_axes() -> None:
     assert load.max_rate() == pytest.approx(0.8e6 / 1435)
     with pytest.raises(BackendError, match="positive"):
         BusLoad.of(6, [4], [8], 0.0, 1_000_000)
+
+
+def test_gripper_fingers_at_a_tenth_of_the_rate_fit() -> None:
+    full = BusLoad.of(8, [4], [8], 500.0, 1_000_000)
+    with pytest.raises(BackendError):
+        check_busload(full)
+    load = check_busload(BusLoad.of(6, [4], [8], 500.0, 1_000_000, 2, 10))
+    assert load.bits_per_cycle == pytest.approx(1435 + 2 * 230 / 10)
+    assert load.busiest_cycle_bits == 55 + 8 * 230
+    assert "2 tool axes at 1/10" in load.summary()

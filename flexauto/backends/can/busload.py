@@ -38,6 +38,9 @@ class BusLoad:
         tpdo_bytes: Data bytes of each transmit PDO of one axis.
         rate: Control (SYNC) rate [Hz].
         bitrate: Bus bitrate [bit/s].
+        tool_axes: Further axes (tool, e.g. gripper fingers) whose PDOs go every
+            ``tool_divider``-th SYNC only (transmission type ``tool_divider``).
+        tool_divider: SYNC divider of the tool axes.
     """
 
     axes: int
@@ -45,6 +48,8 @@ class BusLoad:
     tpdo_bytes: tuple[int, ...]
     rate: float
     bitrate: int
+    tool_axes: int = 0
+    tool_divider: int = 1
 
     @classmethod
     def of(
@@ -54,11 +59,24 @@ class BusLoad:
         tpdo_bytes: Sequence[int],
         rate: float,
         bitrate: int,
+        tool_axes: int = 0,
+        tool_divider: int = 1,
     ) -> BusLoad:
-        """Build and validate one (positive rate and bitrate)."""
-        if rate <= 0 or bitrate <= 0:
-            raise BackendError(f"rate {rate} Hz and bitrate {bitrate} bit/s must be positive")
-        return cls(axes, tuple(rpdo_bytes), tuple(tpdo_bytes), float(rate), int(bitrate))
+        """Build and validate one (positive rate, bitrate and divider)."""
+        if rate <= 0 or bitrate <= 0 or tool_divider < 1:
+            raise BackendError(
+                f"rate {rate} Hz, bitrate {bitrate} bit/s and divider {tool_divider} must be "
+                "positive"
+            )
+        return cls(
+            axes,
+            tuple(rpdo_bytes),
+            tuple(tpdo_bytes),
+            float(rate),
+            int(bitrate),
+            tool_axes,
+            tool_divider,
+        )
 
     @property
     def axis_bits(self) -> int:
@@ -66,9 +84,15 @@ class BusLoad:
         return sum(frame_bits(n) for n in (*self.rpdo_bytes, *self.tpdo_bytes))
 
     @property
-    def bits_per_cycle(self) -> int:
-        """SYNC + every axis's PDOs, worst case [bit]."""
-        return frame_bits(0) + self.axes * self.axis_bits
+    def bits_per_cycle(self) -> float:
+        """SYNC + every axis's PDOs, worst-case stuffing, averaged over the tool divider [bit]."""
+        tool = self.tool_axes * self.axis_bits / self.tool_divider
+        return frame_bits(0) + self.axes * self.axis_bits + tool
+
+    @property
+    def busiest_cycle_bits(self) -> int:
+        """Bits of the cycle in which the tool axes send too [bit]."""
+        return frame_bits(0) + (self.axes + self.tool_axes) * self.axis_bits
 
     @property
     def bits_per_second(self) -> float:
@@ -82,8 +106,8 @@ class BusLoad:
 
     @property
     def cycle_time(self) -> float:
-        """Time the cycle's frames occupy the bus [s]."""
-        return self.bits_per_cycle / self.bitrate
+        """Time the busiest cycle's frames occupy the bus [s]."""
+        return self.busiest_cycle_bits / self.bitrate
 
     def max_rate(self, limit: float = LOAD_LIMIT) -> float:
         """Highest control rate within ``limit`` at this bitrate [Hz]."""
@@ -91,13 +115,17 @@ class BusLoad:
 
     def max_axes(self, limit: float = LOAD_LIMIT) -> int:
         """Most axes with this PDO set within ``limit`` at this rate and bitrate."""
-        budget = limit * self.bitrate / self.rate - frame_bits(0)
+        budget = limit * self.bitrate / self.rate - (
+            self.bits_per_cycle - self.axes * self.axis_bits
+        )
         return max(0, math.floor(budget / self.axis_bits)) if self.axis_bits else 0
 
     def to_dict(self) -> dict[str, float | int | list[int]]:
         """Machine-readable summary (for ``run.json``)."""
         return {
             "axes": self.axes,
+            "tool_axes": self.tool_axes,
+            "tool_divider": self.tool_divider,
             "rpdo_bytes": list(self.rpdo_bytes),
             "tpdo_bytes": list(self.tpdo_bytes),
             "rate_hz": self.rate,
@@ -111,7 +139,9 @@ class BusLoad:
         """One line for people."""
         return (
             f"bus load {100 * self.load:.1f} % of {self.bitrate / 1000:g} kbit/s: "
-            f"{self.axes} axes at {self.rate:g} Hz, {self.bits_per_cycle} bit/cycle worst case "
+            f"{self.axes} axes at {self.rate:g} Hz"
+            + (f" + {self.tool_axes} tool axes at 1/{self.tool_divider}" if self.tool_axes else "")
+            + f", {self.bits_per_cycle:.0f} bit/cycle worst case "
             f"= {self.bits_per_second / 1000:.1f} kbit/s"
         )
 
@@ -126,7 +156,7 @@ def check_busload(load: BusLoad, limit: float = LOAD_LIMIT) -> BusLoad:
         BackendError: The worst-case load exceeds ``limit``; the message names the figures
             and the alternatives (higher bitrate, lower rate, second bus, fewer objects).
     """
-    if load.load <= limit:
+    if load.load <= limit and load.cycle_time <= 1.0 / load.rate:
         return load
     options = []
     for bitrate in (500_000, 800_000, 1_000_000):

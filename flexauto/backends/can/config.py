@@ -1,0 +1,132 @@
+"""The CAN configuration (TOML): bus, rate, node ids, drive mode, supervision limits.
+
+Example (``configs/can_twin.toml``)::
+
+    [can]
+    interface = "virtual"     # python-can interface name: socketcan, pcan, kvaser, virtual ...
+    channel = "flexauto-twin"
+    bitrate = 1000000         # [bit/s]
+    rate = 500.0              # control / SYNC rate [Hz]
+    mode = "torque"           # torque (CST, 0x6071) | position (CSP, 0x607A + 0x60B2)
+    node_ids = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]   # bus order; empty: scan 1..127
+    heartbeat_ms = 50         # producer heartbeat time written to 0x1017 [ms]
+    heartbeat_misses = 3      # heartbeat lost after this many periods without one
+    missed_pdo_limit = 10     # this many consecutive cycles without a node's TPDO: fault
+    sdo_timeout = 0.3         # [s]
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any, Literal
+
+from flexauto.errors import BackendError
+
+__all__ = ["CanConfig"]
+
+_MODES = ("torque", "position")
+
+
+@dataclass(frozen=True)
+class CanConfig:
+    """Everything the CAN backend needs to know about the bus and its supervision.
+
+    Attributes:
+        interface: python-can interface name (``virtual`` for the twin and tests).
+        channel: Channel name of that interface (``can0``, ``PCAN_USBBUS1``, any name).
+        bitrate: Bitrate [bit/s].
+        rate: Control and SYNC rate [Hz].
+        mode: ``torque`` (cyclic synchronous torque, mode 10) or ``position`` (mode 8).
+        node_ids: Node ids in bus order (every module answers; passive ones identity only);
+            empty: discovery scans all ids 1..127.
+        heartbeat_ms: Producer heartbeat time of every node [ms].
+        heartbeat_misses: Heartbeat periods without one after which a node counts as lost.
+        missed_pdo_limit: Consecutive cycles without a node's transmit PDO that are a fault.
+        sdo_timeout: SDO response timeout [s].
+        source: File the configuration came from (for messages).
+    """
+
+    interface: str = "virtual"
+    channel: str = "flexauto-twin"
+    bitrate: int = 1_000_000
+    rate: float = 500.0
+    mode: Literal["torque", "position"] = "torque"
+    node_ids: tuple[int, ...] = ()
+    heartbeat_ms: int = 50
+    heartbeat_misses: int = 3
+    missed_pdo_limit: int = 10
+    sdo_timeout: float = 0.3
+    source: str = "<defaults>"
+
+    def __post_init__(self) -> None:
+        where = f"CAN config {self.source}"
+        if self.mode not in _MODES:
+            raise BackendError(f"{where}: mode {self.mode!r} is not one of {_MODES}")
+        if not 10_000 <= self.bitrate <= 1_000_000:
+            raise BackendError(f"{where}: bitrate {self.bitrate} is outside 10k..1M bit/s")
+        if not 1.0 <= self.rate <= 4000.0:
+            raise BackendError(f"{where}: rate {self.rate} Hz is outside 1..4000 Hz")
+        bad = [n for n in self.node_ids if not 1 <= n <= 127]
+        if bad or len(set(self.node_ids)) != len(self.node_ids):
+            raise BackendError(
+                f"{where}: node_ids {list(self.node_ids)} must be distinct ids in 1..127"
+            )
+        if self.heartbeat_ms < 0 or self.heartbeat_misses < 1 or self.missed_pdo_limit < 1:
+            raise BackendError(
+                f"{where}: heartbeat_ms >= 0, heartbeat_misses >= 1 and missed_pdo_limit >= 1"
+            )
+
+    @property
+    def period(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.rate
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], source: str = "<mapping>") -> CanConfig:
+        """From the ``[can]`` table of a TOML file (unknown keys are refused)."""
+        names = {f.name for f in fields(cls)} - {"source"}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise BackendError(
+                f"CAN config {source}: unknown key(s) {unknown}; known: {sorted(names)}"
+            )
+        kw: dict[str, Any] = dict(values)
+        if "node_ids" in kw:
+            kw["node_ids"] = tuple(int(n) for n in kw["node_ids"])
+        try:
+            return cls(**kw, source=source)
+        except TypeError as exc:
+            raise BackendError(f"CAN config {source}: {exc}") from None
+
+    @classmethod
+    def load(cls, path: Path | str) -> CanConfig:
+        """Read a TOML file with a ``[can]`` table."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise BackendError(f"CAN config {path} does not exist") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise BackendError(f"CAN config {path}: {exc}") from None
+        if "can" not in data:
+            raise BackendError(f"CAN config {path} has no [can] table")
+        return cls.from_mapping(data["can"], str(path))
+
+    def with_(self, **changes: Any) -> CanConfig:
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Machine-readable form (for ``run.json``)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["node_ids"] = list(self.node_ids)
+        return out
+
+    def __repr__(self) -> str:
+        return (
+            f"CanConfig({self.interface}:{self.channel}, {self.bitrate // 1000} kbit/s, "
+            f"{self.rate:g} Hz, {self.mode}, nodes={list(self.node_ids) or 'scan'})"
+        )
