@@ -8,7 +8,7 @@ value, duration}``), ``best`` (assembly string or null), ``objective``, ``task``
 so runs with different executors give identical files. ``DIR/best/`` holds ``robot.xml``,
 ``robot.urdf``, ``dh.json``, ``assembly.json`` and ``joint_trajectory.npz`` (``t (N,)``
 [s], ``q, qd, qdd (N, nq)`` in model joint order, ``tau (N, nq)`` from ``mj_inverse`` [N m]
-/ [N], ``joint_names``, ``q_samples (S, nq)``, ``sample_steps (S,)``, ``sample_position (S,
+/ [N], ``joint_names``, ``step (N,)`` (task step of each sample), ``q_samples (S, nq)``, ``sample_steps (S,)``, ``sample_position (S,
 3)``, ``sample_quaternion (S, 4)``).
 """
 
@@ -114,6 +114,7 @@ def write_outputs(
         buf = io.BytesIO()
         np.savez(
             buf, t=traj["t"], q=traj["q"], qd=traj["qd"], qdd=traj["qdd"], tau=traj["tau"],
+            step=traj["step"],
             joint_names=np.array([j.name for j in assembly.joints]),
             q_samples=cand.q_samples, sample_steps=task.sample_indices,
             sample_position=task.position[task.sample_indices],
