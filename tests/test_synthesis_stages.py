@@ -1,0 +1,123 @@
+"""Stages on hand-made tasks: infeasible results, error messages, tables and IK."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.enumerate import iter_assemblies
+from flexauto.cli import main
+from flexauto.errors import SynthesisError
+from flexauto.geometry import SE3
+from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis import IKSolver, ModuleTable, SynthesisTask, fk_batch, make_executor
+from flexauto.synthesis.candidate import ArmModel
+from flexauto.synthesis.task import scenes_dir
+
+DOOR = scenes_dir() / "door"
+
+
+def _door_traj(tmp_path: Path, offset: tuple[float, float, float] = (0, 0, 0)) -> Path:
+    gt = np.load(DOOR / "ground_truth.npz")
+    path = tmp_path / "traj.npz"
+    np.savez(path, t=gt["t"], position=gt["position"] + np.array(offset), quaternion=gt["quaternion"])
+    return path
+
+
+def _config(tmp_path: Path, **task: object) -> Path:
+    base = (DOOR / "task.toml").read_text()
+    for key, val in task.items():
+        lines = [ln for ln in base.splitlines() if not ln.startswith(f"{key} ")]
+        idx = lines.index("[task]") + 1
+        lines.insert(idx, f"{key} = {json.dumps(val)}")
+        base = "\n".join(lines)
+    base = base.replace('mjcf = "scene.xml"', f'mjcf = "{DOOR / "scene.xml"}"')
+    path = tmp_path / "task.toml"
+    path.write_text(base)
+    return path
+
+
+def test_out_of_reach_is_a_result_naming_reach(tmp_path: Path) -> None:
+    traj = _door_traj(tmp_path, (3.0, 0.0, 0.0))
+    cfg = _config(tmp_path)
+    out = tmp_path / "out"
+    code = main(["synthesize", "--task", str(traj), "--task-config", str(cfg), "--out", str(out),
+                 "--workers", "1", "--quiet"])  # fmt: skip
+    assert code == 3
+    doc = json.loads((out / "synthesis.json").read_text())
+    assert doc["best"] is None and doc["ranking"] == []
+    assert {v["stage"] for v in doc["eliminated"].values()} == {"dof", "reach"}
+    report = (out / "report.md").read_text()
+    assert "No feasible assembly" in report and "reach" in report
+    assert not (out / "best").exists()
+
+
+@pytest.mark.slow
+def test_too_large_wrench_names_the_static_stage(tmp_path: Path) -> None:
+    traj = _door_traj(tmp_path)
+    cfg = _config(tmp_path, wrench=[0.0, 0.0, 2000.0, 0.0, 0.0, 0.0])
+    out = tmp_path / "out"
+    code = main(["synthesize", "--task", str(traj), "--task-config", str(cfg), "--out", str(out),
+                 "--workers", "1", "--quiet"])  # fmt: skip
+    assert code == 3
+    doc = json.loads((out / "synthesis.json").read_text())
+    reasons = [v["reason"] for v in doc["eliminated"].values() if v["stage"] == "kinematic+static"]
+    assert any("static torque" in r for r in reasons)
+    assert "static torque" in (out / "report.md").read_text()
+
+
+def test_bad_inputs_raise_errors_naming_the_value(tmp_path: Path) -> None:
+    traj = _door_traj(tmp_path)
+    with pytest.raises(SynthesisError, match="required_dof = 9"):
+        SynthesisTask.from_files(traj, _config(tmp_path, required_dof=9))
+    with pytest.raises(SynthesisError, match="no_such_scene"):
+        SynthesisTask.from_scene("no_such_scene")
+    with pytest.raises(SynthesisError, match="missing array"):
+        bad = tmp_path / "bad.npz"
+        np.savez(bad, t=np.arange(3.0))
+        SynthesisTask.from_files(bad)
+    with pytest.raises(SynthesisError, match="'bogus'"):
+        make_executor("bogus")
+    code = main(["synthesize", "--scene", "nowhere", "--out", str(tmp_path / "x"), "--quiet"])
+    assert code == 2
+
+
+def test_module_table_matches_assemblies() -> None:
+    s = ModuleSet.load("lwa4p_paper", ee="gripper")
+    table = ModuleTable.of(s)
+    for names in iter_assemblies(s):
+        a = Assembly.from_names(names, s.library)
+        assert table.assembly_dof(names) == a.dof
+        assert table.assembly_reach(names) == pytest.approx(a.reach, abs=1e-12)
+
+
+def test_ik_reaches_random_reachable_poses_within_tolerance() -> None:
+    s = ModuleSet.load("lwa4p_paper", ee="pen")
+    arm = ArmModel.build(Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen", s.library))
+    ik = IKSolver(arm, table_size=4096)
+    rng = np.random.default_rng(7)
+    qs = rng.uniform(arm.lower, arm.upper, size=(40, arm.n))
+    T = fk_batch(arm, arm.full_path(qs))
+    np.testing.assert_allclose(T[3], arm.robot.tcp_pose(arm.full(qs[3])).as_matrix(), atol=1e-12)
+    ok = 0
+    for k in range(len(qs)):
+        r = ik.solve_seeded(SE3.from_matrix(T[k]), starts=16)
+        if r.success:
+            ok += 1
+            got = ik.tcp(r.q)
+            assert np.linalg.norm(got.translation - T[k, :3, 3]) <= 1e-4
+            assert np.all(r.q >= arm.lower) and np.all(r.q <= arm.upper)
+    assert ok >= 36
+
+
+def test_ik_is_deterministic() -> None:
+    s = ModuleSet.load("lwa4p_paper", ee="pen")
+    a = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen", s.library)
+    target = ArmModel.build(a).robot.tcp_pose(ArmModel.build(a).full(np.full(6, 0.3)))
+    r1 = IKSolver(ArmModel.build(a), free_axis=True).solve_seeded(target)
+    r2 = IKSolver(ArmModel.build(a), free_axis=True).solve_seeded(target)
+    assert r1.success and np.array_equal(r1.q, r2.q)
