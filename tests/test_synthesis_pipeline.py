@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -22,7 +23,9 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def door_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("door")
-    assert main(["synthesize", "--scene", "door", "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert (
+        main(["synthesize", "--scene", "door", "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    )
     return out
 
 
@@ -34,7 +37,7 @@ def test_door_funnel(door_run: Path) -> None:
     assert [f["stage"] for f in funnel][:3] == ["rules", "dof", "reach"]
     for f in funnel:
         assert f["entered"] == f["eliminated"] + f["survived"]
-    for a, b in zip(funnel[:-1], funnel[1:], strict=True):
+    for a, b in itertools.pairwise(funnel):
         assert b["entered"] == a["survived"]
     assert funnel[0]["survived"] == 83
     assert doc["best"] is not None and doc["ranking"][0]["assembly"] == doc["best"]
@@ -59,7 +62,9 @@ def _verify_best(out: Path, task: SynthesisTask) -> None:
     dof = [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in names]
     site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp")
     # 1. every sampled pose reached with the reported q (0.1 mm, 0.1 deg on the constrained axes)
-    for q, p, quat in zip(tr["q_samples"], tr["sample_position"], tr["sample_quaternion"], strict=True):
+    for q, p, quat in zip(
+        tr["q_samples"], tr["sample_position"], tr["sample_quaternion"], strict=True
+    ):
         d.qpos[adr] = q
         mujoco.mj_kinematics(m, d)
         assert np.linalg.norm(d.site_xpos[site] - p) <= 1e-4
@@ -100,14 +105,18 @@ def _verify_best(out: Path, task: SynthesisTask) -> None:
         mujoco.mj_inverse(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, site)
         F = task.world_wrench(int(tr["step"][i]), d.site_xmat[site].reshape(3, 3))
-        tau = (d.qfrc_inverse + jacp.T @ F[:3] + jacr.T @ F[3:])[dof] + coulomb * np.sign(tr["qd"][i])
+        tau = (d.qfrc_inverse + jacp.T @ F[:3] + jacr.T @ F[3:])[dof] + coulomb * np.sign(
+            tr["qd"][i]
+        )
         np.testing.assert_allclose(tr["tau"][i], tau, atol=1e-6)
         for k, n in enumerate(names):
             j = joints[n]
             if j["passive"]:
                 continue
             assert abs(tr["qd"][i][k]) <= j["velocity"] * (1 + 1e-6)
-            assert abs(tr["qdd"][i][k]) <= j["acceleration"] * (1 + 1e-6) or j["kind"] == "prismatic"
+            assert (
+                abs(tr["qdd"][i][k]) <= j["acceleration"] * (1 + 1e-6) or j["kind"] == "prismatic"
+            )
             assert abs(tr["tau"][i][k]) <= j["peak_torque"] * (1 + 1e-6)
 
 
@@ -117,7 +126,9 @@ def test_door_best_verified_in_mujoco(door_run: Path) -> None:
 
 def test_same_inputs_same_result_any_executor(door_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "pool"
-    assert main(["synthesize", "--scene", "door", "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    assert (
+        main(["synthesize", "--scene", "door", "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    )
     assert (out / "synthesis.json").read_text() == (door_run / "synthesis.json").read_text()
 
 
@@ -133,7 +144,9 @@ def test_ray_gives_the_same_result(door_run: Path, tmp_path: Path) -> None:
     assert (out / "synthesis.json").read_text() == (door_run / "synthesis.json").read_text()
 
 
-def test_check_fixed_robot(door_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_check_fixed_robot(
+    door_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     gt = np.load(DOOR / "ground_truth.npz")
     traj = tmp_path / "traj.npz"
     np.savez(traj, t=gt["t"], position=gt["position"], quaternion=gt["quaternion"])
@@ -152,13 +165,17 @@ def test_check_fixed_robot(door_run: Path, tmp_path: Path, capsys: pytest.Captur
 
 def test_pick_and_place_with_gripper(tmp_path: Path) -> None:
     out = tmp_path / "pp"
-    code = main(["synthesize", "--scene", "pick_place", "--out", str(out), "--workers", "1", "--quiet"])
+    code = main(
+        ["synthesize", "--scene", "pick_place", "--out", str(out), "--workers", "1", "--quiet"]
+    )
     doc = json.loads((out / "synthesis.json").read_text())
     assert doc["raw_orderings"] == 9_864_100 and doc["candidates"] == 83
     for f in doc["funnel"]:
         assert f["entered"] == f["eliminated"] + f["survived"]
     if code == 3:
         stages = {v["stage"] for v in doc["eliminated"].values()}
-        pytest.xfail(f"no lwa4p_paper assembly reaches the shipped pick_place poses (stages {stages})")
+        pytest.xfail(
+            f"no lwa4p_paper assembly reaches the shipped pick_place poses (stages {stages})"
+        )
     assert code == 0
     _verify_best(out, SynthesisTask.from_scene("pick_place"))

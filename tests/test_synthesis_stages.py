@@ -24,7 +24,9 @@ DOOR = scenes_dir() / "door"
 def _door_traj(tmp_path: Path, offset: tuple[float, float, float] = (0, 0, 0)) -> Path:
     gt = np.load(DOOR / "ground_truth.npz")
     path = tmp_path / "traj.npz"
-    np.savez(path, t=gt["t"], position=gt["position"] + np.array(offset), quaternion=gt["quaternion"])
+    np.savez(
+        path, t=gt["t"], position=gt["position"] + np.array(offset), quaternion=gt["quaternion"]
+    )
     return path
 
 
@@ -97,7 +99,9 @@ def test_module_table_matches_assemblies() -> None:
 
 def test_ik_reaches_random_reachable_poses_within_tolerance() -> None:
     s = ModuleSet.load("lwa4p_paper", ee="pen")
-    arm = ArmModel.build(Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen", s.library))
+    arm = ArmModel.build(
+        Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen", s.library)
+    )
     ik = IKSolver(arm, table_size=4096)
     rng = np.random.default_rng(7)
     qs = rng.uniform(arm.lower, arm.upper, size=(40, arm.n))

@@ -13,13 +13,14 @@ import sys
 from pathlib import Path
 
 from flexauto.errors import SynthesisError
+from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["EXIT_INFEASIBLE", "register"]
 
 EXIT_INFEASIBLE = 3
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``synthesize`` and ``check`` to the subcommands."""
     p = sub.add_parser(
         "synthesize",
@@ -54,9 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     c.set_defaults(func=_check)
 
 
-def _load_task(args: argparse.Namespace):  # type: ignore[no-untyped-def]
-    from flexauto.synthesis.task import SynthesisTask
-
+def _load_task(args: argparse.Namespace) -> SynthesisTask:
     if getattr(args, "scene", None):
         return SynthesisTask.from_scene(args.scene)
     return SynthesisTask.from_files(args.task, args.task_config)

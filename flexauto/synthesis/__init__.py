@@ -7,8 +7,8 @@ adaptive-LM IK along the path, static torques) -> collision (MuJoCo contacts) ->
 """
 
 from flexauto.synthesis.candidate import ArmModel, Candidate, Elimination, StageOutcome
-from flexauto.synthesis.check import FeasibilityReport, PoseCheck, check_assembly
 from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
+from flexauto.synthesis.check import FeasibilityReport, PoseCheck, check_assembly
 from flexauto.synthesis.closed_loop import ClosedLoopStage, closed_loop_stage
 from flexauto.synthesis.collision import CollisionStage, SceneModel
 from flexauto.synthesis.dynamics import DynamicReplayStage, mujoco_torques

@@ -53,7 +53,8 @@ class FeasibilityReport:
     Attributes:
         assembly: The assembly string.
         poses: One entry per sampled pose.
-        branch: Empty if one continuous IK branch passes the kinematic and static stage, else why not.
+        branch: Empty if one continuous IK branch passes the kinematic and static stage,
+            else why not.
         collision: Empty if the joint path is collision free (or was not checked), else the contact.
     """
 
@@ -68,7 +69,9 @@ class FeasibilityReport:
         return not self.branch and not self.collision and all(not p.problem for p in self.poses)
 
 
-def check_assembly(assembly: Assembly, library: ModuleLibrary, task: SynthesisTask) -> FeasibilityReport:
+def check_assembly(
+    assembly: Assembly, library: ModuleLibrary, task: SynthesisTask
+) -> FeasibilityReport:
     """Run the kinematic, static and collision tests of ``assembly`` on ``task``."""
     stage = KinematicStaticStage()
     res = stage.apply([Candidate(assembly.names)], task, library)
@@ -95,7 +98,10 @@ def check_assembly(assembly: Assembly, library: ModuleLibrary, task: SynthesisTa
                        f"{np.rad2deg(r.rotation_error):.3f} deg left")  # fmt: skip
         elif ratio > 1.0:
             j = int(np.argmax(np.abs(tau) / arm.peak_torque))
-            problem = f"static torque of {arm.names[j]} {abs(tau[j]):.2f} N m > peak {arm.peak_torque[j]:.2f}"
+            problem = (
+                f"static torque of {arm.names[j]} {abs(tau[j]):.2f} N m "
+                f"> peak {arm.peak_torque[j]:.2f}"
+            )
         poses.append(PoseCheck(step, float(task.t[step]), r.success, r.position_error,
                                r.rotation_error, ratio, problem))  # fmt: skip
     collision = CollisionStage().check(cand, task, library) if cand is not None else ""

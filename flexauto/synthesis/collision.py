@@ -14,6 +14,7 @@ workpiece is the task itself: it may penetrate as deep as the tool's remaining s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 import mujoco
@@ -80,7 +81,9 @@ class SceneModel:
         for body in collision_bodies:
             b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
             if b < 0:
-                raise SynthesisError(f"scene.collision_bodies names {body!r}, not a body of {scene_xml}")
+                raise SynthesisError(
+                    f"scene.collision_bodies names {body!r}, not a body of {scene_xml}"
+                )
             scene[b] = True
         for b in range(1, model.nbody):  # bodies below a collision body count as it
             scene[b] |= scene[model.body_parentid[b]] and module_of[b] < 0
@@ -105,7 +108,7 @@ def dense_path(q_path: np.ndarray, resolution: float) -> tuple[np.ndarray, np.nd
         Configurations ``(M, nq)`` and, for each, the index of the waypoint it ends at.
     """
     out, seg = [q_path[:1]], [np.zeros(1, dtype=int)]
-    for k, (a, b) in enumerate(zip(q_path[:-1], q_path[1:], strict=True)):
+    for k, (a, b) in enumerate(pairwise(q_path)):
         n = max(1, int(np.ceil(np.max(np.abs(b - a)) / resolution)))
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
         out.append(a + s * (b - a))
@@ -125,7 +128,8 @@ def find_collision(sm: SceneModel, q: np.ndarray, data: mujoco.MjData) -> str:
         depth = -float(c.dist)
         if r1 and r2:
             if depth > TOUCH_TOLERANCE:
-                return f"self-collision between {_body(m, b1)} and {_body(m, b2)} ({depth * 1e3:.1f} mm)"
+                pair = f"{_body(m, b1)} and {_body(m, b2)}"
+                return f"self-collision between {pair} ({depth * 1e3:.1f} mm)"
             continue
         robot, other = (b1, b2) if r1 else (b2, b1)
         if not (r1 or r2) or not sm.scene_body[other] or m.body_weldid[robot] == 0:
@@ -152,7 +156,9 @@ class CollisionStage:
     def __init__(self, resolution: float = 0.02) -> None:
         self.resolution = resolution
 
-    def apply(self, candidates: list[Candidate], task: SynthesisTask, library: object) -> StageOutcome:
+    def apply(
+        self, candidates: list[Candidate], task: SynthesisTask, library: object
+    ) -> StageOutcome:
         """Keep the collision-free candidates."""
         survivors, eliminated = [], []
         for cand in candidates:

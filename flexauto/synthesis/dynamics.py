@@ -41,8 +41,10 @@ def mujoco_torques(
     """
     m = sm.model
     saved = m.opt.disableflags
-    m.opt.disableflags = saved | int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(
-        mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    m.opt.disableflags = (
+        saved
+        | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        | int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS)
     )
     try:
         d = mujoco.MjData(m)
@@ -95,15 +97,23 @@ class DynamicReplayStage:
 
     name = "dynamics"
 
-    def apply(self, candidates: list[Candidate], task: SynthesisTask, library: object) -> StageOutcome:
+    def apply(
+        self, candidates: list[Candidate], task: SynthesisTask, library: object
+    ) -> StageOutcome:
         """Keep the candidates whose MuJoCo torques fit; store them as the trajectory's ``tau``."""
-        survivors, eliminated = [], []
+        survivors: list[Candidate] = []
+        eliminated: list[Elimination] = []
         for cand in candidates:
             res = self.replay(cand, task, library)
-            (eliminated if isinstance(res, Elimination) else survivors).append(res)
+            if isinstance(res, Elimination):
+                eliminated.append(res)
+            else:
+                survivors.append(res)
         return StageOutcome(survivors, eliminated)
 
-    def replay(self, cand: Candidate, task: SynthesisTask, library: object) -> Candidate | Elimination:
+    def replay(
+        self, cand: Candidate, task: SynthesisTask, library: object
+    ) -> Candidate | Elimination:
         """The candidate with MuJoCo's torques, or why it is infeasible."""
         assert cand.trajectory is not None, "the time scaling stage runs first"
         assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]

@@ -62,7 +62,9 @@ class LocalExecutor:
     def map(self, fn: Work, context: Any, items: Iterable[Any]) -> Iterator[Any]:
         """``fn(context, item)`` for each item, in input order, at most a few in flight."""
         limit = _IN_FLIGHT_PER_WORKER * self.workers
-        with ProcessPoolExecutor(self.workers, initializer=_init_worker, initargs=(context,)) as pool:
+        with ProcessPoolExecutor(
+            self.workers, initializer=_init_worker, initargs=(context,)
+        ) as pool:
             pending: deque[Future[Any]] = deque()
             for item in items:
                 pending.append(pool.submit(_run_in_worker, fn, item))

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from flexauto.geometry import SE3
 from flexauto.synthesis.candidate import ArmModel, candidate_seed
 
-__all__ = ["IKResult", "IKSolver", "POSITION_TOL", "ROTATION_TOL", "fk_batch"]
+__all__ = ["POSITION_TOL", "ROTATION_TOL", "IKResult", "IKSolver", "fk_batch"]
 
 POSITION_TOL = 1e-4  # [m], 0.1 mm
 ROTATION_TOL = np.deg2rad(0.1)  # [rad], 0.1 deg

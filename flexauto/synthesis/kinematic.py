@@ -120,15 +120,23 @@ class KinematicStaticStage:
         self.table_size = table_size
         self.max_jump = max_jump
 
-    def apply(self, candidates: list[Candidate], task: SynthesisTask, library: object) -> StageOutcome:
+    def apply(
+        self, candidates: list[Candidate], task: SynthesisTask, library: object
+    ) -> StageOutcome:
         """Keep the candidates with a feasible branch; store ``q_samples`` and ``q_path``."""
-        survivors, eliminated = [], []
+        survivors: list[Candidate] = []
+        eliminated: list[Elimination] = []
         for cand in candidates:
             result = self._one(cand, task, library)
-            (eliminated if isinstance(result, Elimination) else survivors).append(result)
+            if isinstance(result, Elimination):
+                eliminated.append(result)
+            else:
+                survivors.append(result)
         return StageOutcome(survivors, eliminated)
 
-    def _one(self, cand: Candidate, task: SynthesisTask, library: object) -> Candidate | Elimination:
+    def _one(
+        self, cand: Candidate, task: SynthesisTask, library: object
+    ) -> Candidate | Elimination:
         assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
         arm = ArmModel.build(assembly, task.base_pose)
         ik = IKSolver(arm, task.free_tool_axis, table_size=self.table_size)
@@ -154,9 +162,7 @@ class KinematicStaticStage:
         if static_fail:
             return Elimination(cand.sequence, self.name, static_fail)
         reason = best_kin.failure if best_kin is not None else "no seed"
-        return Elimination(
-            cand.sequence, self.name, f"{reason} (best of {self.starts} starts)"
-        )
+        return Elimination(cand.sequence, self.name, f"{reason} (best of {self.starts} starts)")
 
     def _static(
         self, arm: ArmModel, task: SynthesisTask, q_samples: np.ndarray, data: pin.Data

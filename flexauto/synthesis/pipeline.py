@@ -153,7 +153,7 @@ def synthesize(
     library = module_set.library
     rules = RulesStage(module_set)
     table = ModuleTable.of(module_set)
-    cheap = [DofStage(table, task), ReachStage(table, task)]
+    cheap: list[DofStage | ReachStage] = [DofStage(table, task), ReachStage(table, task)]
     names = ["rules", *[s.name for s in cheap], *EXPENSIVE_STAGES]
     entered = dict.fromkeys(names, 0)
     out = dict.fromkeys(names, 0)

@@ -8,7 +8,8 @@ value, duration}``), ``best`` (assembly string or null), ``objective``, ``task``
 so runs with different executors give identical files. ``DIR/best/`` holds ``robot.xml``,
 ``robot.urdf``, ``dh.json``, ``assembly.json`` and ``joint_trajectory.npz`` (``t (N,)``
 [s], ``q, qd, qdd (N, nq)`` in model joint order, ``tau (N, nq)`` from ``mj_inverse`` [N m]
-/ [N], ``joint_names``, ``step (N,)`` (task step of each sample), ``q_samples (S, nq)``, ``sample_steps (S,)``, ``sample_position (S,
+/ [N], ``joint_names``, ``step (N,)`` (task step of each sample), ``q_samples (S, nq)``,
+``sample_steps (S,)``, ``sample_position (S,
 3)``, ``sample_quaternion (S, 4)``).
 """
 
@@ -31,28 +32,44 @@ from flexauto.synthesis.task import SynthesisTask
 __all__ = ["result_json", "write_outputs"]
 
 
-def result_json(result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet) -> dict[str, Any]:
+def result_json(
+    result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet
+) -> dict[str, Any]:
     """The content of ``synthesis.json``."""
     return {
         "raw_orderings": result.raw_orderings,
         "candidates": result.candidates,
         "funnel": [
-            {"stage": f.stage, "entered": f.entered, "eliminated": f.eliminated, "survived": f.survived}
+            {
+                "stage": f.stage,
+                "entered": f.entered,
+                "eliminated": f.eliminated,
+                "survived": f.survived,
+            }
             for f in result.funnel
         ],
         "eliminated": {
-            seq: {"stage": st, "reason": why} for seq, (st, why) in sorted(result.eliminated.items())
+            seq: {"stage": st, "reason": why}
+            for seq, (st, why) in sorted(result.eliminated.items())
         },
         "eliminated_truncated": result.eliminated_truncated,
         "ranking": [
-            {"assembly": e.assembly, "objective": result.objective, "value": round(e.value, 9),
-             "duration": round(e.duration, 9)}
+            {
+                "assembly": e.assembly,
+                "objective": result.objective,
+                "value": round(e.value, 9),
+                "duration": round(e.duration, 9),
+            }
             for e in result.ranking
-        ],  # fmt: skip
+        ],
         "best": result.best,
         "objective": result.objective,
-        "task": {"name": task.name, "source": task.source, "required_dof": task.required_dof,
-                 "samples": int(task.sample_indices.size)},  # fmt: skip
+        "task": {
+            "name": task.name,
+            "source": task.source,
+            "required_dof": task.required_dof,
+            "samples": int(task.sample_indices.size),
+        },
         "module_set": {"name": module_set.name, "end_effector": module_set.end_effector},
         "notes": result.notes,
     }
@@ -71,7 +88,10 @@ def report_markdown(result: SynthesisResult, task: SynthesisTask, module_set: Mo
     w("\nFunnel: " + " -> ".join(f"{n:,}" for n in counts) + "\n\n")
     w("## Ranking\n\n")
     if result.ranking:
-        w(f"| # | assembly | {result.objective} [{OBJECTIVES[result.objective]}] | duration [s] |\n")
+        w(
+            f"| # | assembly | {result.objective} [{OBJECTIVES[result.objective]}] "
+            "| duration [s] |\n"
+        )
         w("|---:|---|---:|---:|\n")
         for i, e in enumerate(result.ranking, 1):
             w(f"| {i} | `{e.assembly}` | {e.value:.4g} | {e.duration:.3f} |\n")

@@ -157,7 +157,9 @@ class SynthesisTask:
             if not scene_xml.is_absolute() and root is not None:
                 scene_xml = root / scene_xml
             if not scene_xml.is_file():
-                raise SynthesisError(f"{where}: scene.mjcf = {scene['mjcf']!r}: no file {scene_xml}")
+                raise SynthesisError(
+                    f"{where}: scene.mjcf = {scene['mjcf']!r}: no file {scene_xml}"
+                )
         bodies = scene.get("collision_bodies", [])
         if not isinstance(bodies, list) or not all(isinstance(b, str) for b in bodies):
             raise SynthesisError(f"{where}: scene.collision_bodies = {bodies!r} must be names")
@@ -200,7 +202,9 @@ class SynthesisTask:
             raise SynthesisError(f"{traj}: not a readable traj.npz ({exc})") from None
         missing = [k for k in ("t", "position", "quaternion") if k not in data]
         if missing:
-            raise SynthesisError(f"{traj}: missing array(s) {missing}; written by flexauto reproduce?")
+            raise SynthesisError(
+                f"{traj}: missing array(s) {missing}; written by flexauto reproduce?"
+            )
         return cls.from_arrays(
             data["t"], data["position"], data["quaternion"], raw,
             grip=data.get("grip"), root=root, source=f"{traj} + {config or 'defaults'}",
@@ -268,7 +272,8 @@ class SynthesisTask:
 
     def __repr__(self) -> str:
         return (
-            f"SynthesisTask({self.name!r}, steps={self.n_steps}, samples={self.sample_indices.size}, "
+            f"SynthesisTask({self.name!r}, steps={self.n_steps}, "
+            f"samples={self.sample_indices.size}, "
             f"dof>={self.required_dof}, free_axis={self.free_tool_axis}, "
             f"wrench={np.round(self.wrench, 3).tolist()}, scene={self.scene_xml})"
         )

@@ -203,15 +203,23 @@ class TimeScalingStage:
     def __init__(self, dt: float = 0.004) -> None:
         self.dt = dt
 
-    def apply(self, candidates: list[Candidate], task: SynthesisTask, library: object) -> StageOutcome:
+    def apply(
+        self, candidates: list[Candidate], task: SynthesisTask, library: object
+    ) -> StageOutcome:
         """Keep the candidates with a feasible scaling; store ``trajectory`` and ``duration``."""
-        survivors, eliminated = [], []
+        survivors: list[Candidate] = []
+        eliminated: list[Elimination] = []
         for cand in candidates:
             res = self.scale(cand, task, library)
-            (eliminated if isinstance(res, Elimination) else survivors).append(res)
+            if isinstance(res, Elimination):
+                eliminated.append(res)
+            else:
+                survivors.append(res)
         return StageOutcome(survivors, eliminated)
 
-    def scale(self, cand: Candidate, task: SynthesisTask, library: object) -> Candidate | Elimination:
+    def scale(
+        self, cand: Candidate, task: SynthesisTask, library: object
+    ) -> Candidate | Elimination:
         """The time-scaled trajectory of one candidate, or why there is none."""
         assert cand.q_path is not None, "the kinematic stage runs first"
         arm = ArmModel.build(Assembly.from_names(cand.names, library), task.base_pose)  # type: ignore[arg-type]
