@@ -217,6 +217,20 @@ def test_motion_threshold_finds_motion() -> None:
     assert abs(t0 - (t[0] + 1.0)) < 0.15 and abs(t1 - (t[0] + 3.0)) < 0.15
 
 
+def test_quaternion_helpers() -> None:
+    from flexauto.demos.quaternion import left_matrix, qmatrix, qmul
+    from flexauto.geometry import quat_to_matrix
+
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(6, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    p = rng.normal(size=(6, 4))
+    assert np.allclose(qmatrix(q), np.stack([quat_to_matrix(x) for x in q]), atol=1e-12)
+    assert np.allclose(np.einsum("nij,nj->ni", left_matrix(q), p), qmul(q, p), atol=1e-12)
+    u = p / np.linalg.norm(p, axis=1, keepdims=True)
+    assert np.allclose(qmatrix(qmul(q, u)), qmatrix(q) @ qmatrix(u), atol=1e-12)
+
+
 def test_synthetic_demonstrator_statistics() -> None:
     rng = np.random.default_rng(0)
     cols = demonstrate(_motion, 3.0, rng)

@@ -63,6 +63,16 @@ def test_learn_with_trim_and_grip(tmp_path: Path, capsys: pytest.CaptureFixture[
         assert z["grip"].shape == (200,) and z["grip"].max() > 0.9
 
 
+def test_dispatcher_turns_bad_input_into_exit_code_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from flexauto.cli import main
+
+    assert main(["learn", str(tmp_path / "none")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "flexauto learn: error:" in err and "not a folder" in err
+
+
 def test_bad_input_raises_flexauto_errors(tmp_path: Path) -> None:
     with pytest.raises(DemoError, match="not a folder"):
         run(["learn", str(tmp_path / "none"), "--out", str(tmp_path / "m.npz")])

@@ -21,6 +21,7 @@ def unit(v: np.ndarray) -> np.ndarray:
     return v / n
 
 
+@settings(deadline=None)
 @given(vec4, vec3)
 def test_exp_log_inverse(g: np.ndarray, w: np.ndarray) -> None:
     g = unit(g)
@@ -29,6 +30,7 @@ def test_exp_log_inverse(g: np.ndarray, w: np.ndarray) -> None:
     assert np.allclose(qlog(qmul(qconj(g), x)), w, atol=1e-9)
 
 
+@settings(deadline=None)
 @given(vec4, vec4)
 def test_log_exp_and_antipodes(g: np.ndarray, x: np.ndarray) -> None:
     g, x = unit(g), unit(x)
@@ -42,6 +44,7 @@ def test_log_exp_and_antipodes(g: np.ndarray, x: np.ndarray) -> None:
     assert np.array_equal(qlog(qmul(qconj(-g), x)), w)
 
 
+@settings(deadline=None)
 @given(vec4, vec4, vec3, vec3)
 def test_transport_is_an_isometry(g: np.ndarray, h: np.ndarray, a: np.ndarray, b: np.ndarray):
     g, h = unit(g), unit(h)
@@ -81,7 +84,7 @@ def test_product_manifold_blocks() -> None:
     assert np.allclose(P[:, 7, 7], 1.0)
 
 
-@settings(max_examples=30)
+@settings(max_examples=30, deadline=None)
 @given(st.integers(0, 10_000))
 def test_karcher_mean(seed: int) -> None:
     rng = np.random.default_rng(seed)

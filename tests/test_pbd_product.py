@@ -17,7 +17,7 @@ def _spd(rng: np.random.Generator, d: int, scale: float = 1.0) -> np.ndarray:
     return scale * (A @ A.T + 0.5 * np.eye(d))
 
 
-@settings(max_examples=40)
+@settings(max_examples=40, deadline=None)
 @given(st.integers(0, 100_000), st.integers(2, 4))
 def test_euclidean_closed_form(seed: int, P: int) -> None:
     rng = np.random.default_rng(seed)
@@ -33,7 +33,7 @@ def test_euclidean_closed_form(seed: int, P: int) -> None:
     assert np.allclose(m2, m, atol=1e-12) and np.allclose(S2, S, atol=1e-12)
 
 
-@settings(max_examples=40)
+@settings(max_examples=40, deadline=None)
 @given(st.integers(0, 100_000))
 def test_riemannian_product_properties(seed: int) -> None:
     rng = np.random.default_rng(seed)

@@ -20,8 +20,8 @@ def gaussian_product(
     manifold: Manifold,
     means: np.ndarray,
     covariances: np.ndarray,
-    iters: int = 30,
-    tol: float = 1e-12,
+    iters: int = 100,
+    tol: float = 1e-11,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fuse ``P`` Gaussians at each of ``T`` steps.
 
@@ -29,7 +29,8 @@ def gaussian_product(
         manifold: Manifold of the means.
         means: Means.  # (P, T, A)
         covariances: Covariances in the tangent space at each mean.  # (P, T, d, d)
-        iters: Most iterations.
+        iters: Most iterations (the fixed-point iteration converges linearly; far-apart
+            rotations, about 1 rad, need tens of iterations, close ones a few).
         tol: Stop when the largest step coordinate is below this.
 
     Returns:
