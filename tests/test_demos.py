@@ -152,6 +152,12 @@ def test_empty_folder_and_not_a_folder(tmp_path: Path) -> None:
         DemoSet.from_folder(tmp_path / "nope")
 
 
+def test_frames_file_without_csv(folder: Path) -> None:
+    (folder / "d1.csv").unlink()
+    with pytest.raises(DemoError, match=r"frames file\(s\) \['d1\.frames\.json'\] without a"):
+        DemoSet.from_folder(folder)
+
+
 def test_missing_frames_file(folder: Path) -> None:
     (folder / "d1.frames.json").unlink()
     with pytest.raises(DemoError, match=r"d1\.csv: no frames file d1\.frames\.json"):

@@ -102,7 +102,8 @@ class DemoSet:
             rel_threshold: Motion threshold as a fraction of the peak speed.
 
         Raises:
-            DemoError: not a folder, no demonstration, a CSV without frames file, differing
+            DemoError: not a folder, no demonstration, a CSV without frames file or a frames
+                file without CSV, differing
                 frame names or extra columns, an unknown name in ``trim``, bad file content.
         """
         folder = Path(path)
@@ -115,6 +116,14 @@ class DemoSet:
         csvs = sorted(folder.glob("*.csv"))
         if not csvs:
             raise DemoError(f"{folder}: empty, no <name>.csv + <name>.frames.json demonstration")
+        stems = {p.stem for p in csvs}
+        orphans = sorted(
+            p.name
+            for p in folder.glob("*.frames.json")
+            if p.name[: -len(".frames.json")] not in stems
+        )
+        if orphans:
+            raise DemoError(f"{folder}: frames file(s) {orphans} without a matching <name>.csv")
         trim = dict(trim or {})
         unknown = sorted(set(trim) - {p.stem for p in csvs})
         if unknown:
