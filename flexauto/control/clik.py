@@ -51,9 +51,16 @@ def orientation_error(quat_ref: npt.ArrayLike, quat_fk: npt.ArrayLike) -> np.nda
     qf = np.asarray(quat_fk, dtype=float)
     if float(qr @ qf) < 0.0:
         qr = -qr
-    eta_r, eps_r = qr[0], qr[1:]
-    eta_f, eps_f = qf[0], qf[1:]
-    return eta_f * eps_r - eta_r * eps_f - np.cross(eps_r, eps_f)
+    eta_r, rx, ry, rz = qr
+    eta_f, fx, fy, fz = qf
+    # S(ε_r) ε_f = ε_r × ε_f, written out (np.cross costs more than the rest of e_o)
+    return np.array(
+        [
+            eta_f * rx - eta_r * fx - (ry * fz - rz * fy),
+            eta_f * ry - eta_r * fy - (rz * fx - rx * fz),
+            eta_f * rz - eta_r * fz - (rx * fy - ry * fx),
+        ]
+    )
 
 
 def dls_inverse(J: npt.ArrayLike, sigma0: float, lambda_max: float) -> tuple[np.ndarray, float]:
@@ -201,11 +208,15 @@ class Clik:
         quat_r: np.ndarray,
         w_r: np.ndarray,
         wd_r: np.ndarray,
+        guard: bool = True,
     ) -> ClikState:
-        """Integrate eq. (1) over ``dt`` [s] (semi-implicit Euler), guarding the limits."""
+        """Integrate eq. (1) over ``dt`` [s] (semi-implicit Euler), guarding the limits
+        (``guard=False``: unclipped, for dry runs that measure what the task needs)."""
         qdd, smin, _ = self.acceleration(state, p_r, v_r, a_r, quat_r, w_r, wd_r)
         qd = state.qd + dt * qdd
         limited = False
+        if not guard:
+            return ClikState(state.q + dt * qd, qd, qdd, smin, False)
         if np.any(np.abs(qd) > self._vmax):
             qd = np.clip(qd, -self._vmax, self._vmax)
             limited = True
@@ -243,31 +254,43 @@ class Clik:
         return ClikState.at_rest(state.q), max_steps, self.task_error(state.q, p_r, quat_r)
 
     def newton(
-        self, q0: npt.ArrayLike, p_r: npt.ArrayLike, quat_r: npt.ArrayLike, iterations: int = 60
+        self, q0: npt.ArrayLike, p_r: npt.ArrayLike, quat_r: npt.ArrayLike, iterations: int = 100
     ) -> tuple[np.ndarray, float]:
-        """First-order damped Newton IK ``q ← q + J⁺ [p_r − p; e_o]`` (step-limited, clipped
-        to the limits); fast seeds for the planner. Returns ``(q, error)``."""
-        g = self.gains
-        q = np.array(q0, dtype=float)
+        """Levenberg-Marquardt IK on ``[p_r − p; e_o]`` within the position limits (adaptive
+        damping: halved after a step that lowers the error, quadrupled after one that does
+        not); fast seeds for the planner. Returns ``(q, error)``."""
+        q = np.clip(np.array(q0, dtype=float), self._lo, self._hi)
         p_r, quat_r = np.asarray(p_r, dtype=float), np.asarray(quat_r, dtype=float)
-        zero = np.zeros(self.arm.n)
-        err = np.inf
+        lam, tol = 1e-2, self.gains.ik_tolerance
+        e, J = self._residual(q, p_r, quat_r)
+        err = float(np.linalg.norm(e))
         for _ in range(iterations):
-            p, quat, J, _ = self.kinematics(q, zero)
-            e = np.concatenate([p_r - p, orientation_error(quat_r, quat)])
-            if self.free_tool_axis:
-                z = self._tool_axis(quat)
-                e[3:] -= (e[3:] @ z) * z
-            err = float(np.linalg.norm(e))
-            if err < g.ik_tolerance:
+            if err < tol:
                 break
-            Jinv, _ = dls_inverse(J, g.dls_sigma, g.dls_lambda)
-            dq = Jinv @ e
-            step = float(np.abs(dq).max())
-            if step > 0.3:
-                dq *= 0.3 / step
-            q = np.clip(q + dq, self._lo, self._hi)
+            A = J @ J.T + lam * np.eye(J.shape[0])
+            trial = np.clip(q + J.T @ np.linalg.solve(A, e), self._lo, self._hi)
+            e_t, J_t = self._residual(trial, p_r, quat_r)
+            err_t = float(np.linalg.norm(e_t))
+            if err_t < err:
+                q, e, J, err = trial, e_t, J_t, err_t
+                lam = max(lam * 0.5, 1e-9)
+            else:
+                lam *= 4.0
+                if lam > 1e4:
+                    break
         return q, err
+
+    def _residual(
+        self, q: np.ndarray, p_r: np.ndarray, quat_r: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        p, quat, J, _ = self.kinematics(q, np.zeros(self.arm.n))
+        e = np.concatenate([p_r - p, orientation_error(quat_r, quat)])
+        if self.free_tool_axis:
+            z = self._tool_axis(quat)
+            P = np.eye(3) - np.outer(z, z)
+            e[3:] = P @ e[3:]
+            J = np.vstack([J[:3], P @ J[3:]])
+        return e, J
 
     def task_error(self, q: npt.ArrayLike, p_r: npt.ArrayLike, quat_r: npt.ArrayLike) -> float:
         """Norm of ``[p_r − p_fk; e_o]`` at arm ``q`` (tool axis part dropped if free)."""

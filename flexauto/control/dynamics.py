@@ -57,6 +57,7 @@ class ModifiedNewtonEuler:
         self._data = arm.model.createData()
         self._coulomb = arm.robot.coulomb
         self._viscous = arm.robot.viscous
+        self._lower = np.tril_indices(arm.nv, -1)
 
     def friction(self, qd: npt.ArrayLike) -> np.ndarray:
         """Viscous + smoothed Coulomb friction [N m].  # (nv,)"""
@@ -65,8 +66,9 @@ class ModifiedNewtonEuler:
 
     def mass_matrix(self, q: npt.ArrayLike) -> np.ndarray:
         """Symmetric ``M(q)`` [kg m²] (pinocchio's CRBA fills the upper triangle).  # (nv, nv)"""
-        M = pin.crba(self.arm.model, self._data, np.asarray(q, dtype=float))
-        return np.triu(M) + np.triu(M, 1).T
+        M = np.array(pin.crba(self.arm.model, self._data, np.asarray(q, dtype=float)))
+        M[self._lower] = M.T[self._lower]
+        return M
 
     def terms(
         self, q: npt.ArrayLike, qd: npt.ArrayLike, qd_a: npt.ArrayLike, qdd_a: npt.ArrayLike

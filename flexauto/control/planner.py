@@ -43,6 +43,7 @@ class BranchRating:
         collides: Whether the collision check vetoed it.
         sigma_min: Smallest singular value met.
         distance: Joint-space distance from the rest pose [rad].
+        speed_ratio: Largest ``|q̇_d| / q̇_max`` the unclipped dry run needed.
     """
 
     seed: np.ndarray
@@ -52,15 +53,21 @@ class BranchRating:
     collides: bool
     sigma_min: float
     distance: float
+    speed_ratio: float = 0.0
 
     @property
     def feasible(self) -> bool:
-        """Within limits, torques and collision-free."""
+        """Within position limits, torques and collision-free (speed is fixed by re-timing)."""
         return not self.limited and not self.collides and self.torque_ratio <= 0.9
 
-    def score(self) -> tuple[int, float, float]:
-        """Sort key: feasible first, then torque ratio, then distance."""
-        return (0 if self.feasible else 1, round(self.torque_ratio, 2), self.distance)
+    def score(self) -> tuple[int, float, float, float]:
+        """Sort key: feasible first, then torque ratio, speed ratio and distance."""
+        return (
+            0 if self.feasible else 1,
+            round(self.torque_ratio, 1),
+            round(self.speed_ratio, 1),
+            self.distance,
+        )
 
 
 @dataclass(frozen=True)
@@ -162,7 +169,8 @@ def _rate(
     fric = arm.robot
     stride = max(1, round(dry_dt / reference.dt))
     dt = stride * reference.dt
-    ratio, limited, hit, smin = 0.0, False, False, np.inf
+    ratio, limited, hit, smin, speed = 0.0, False, False, np.inf, 0.0
+    lo, hi, vmax = arm.lower[idx], arm.upper[idx], arm.velocity[idx]
 
     def torque(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, k: int) -> float:
         qf = arm.full_q(q)
@@ -191,13 +199,14 @@ def _rate(
             hit = True
     state = ClikState.at_rest(q_start)
     for k in range(0, len(reference), stride):
-        state = clik.step(state, dt, *reference.sample(k))
-        limited = limited or state.limited
+        state = clik.step(state, dt, *reference.sample(k), guard=False)
+        limited = limited or bool(np.any(state.q < lo) or np.any(state.q > hi))
+        speed = max(speed, float(np.max(np.abs(state.qd) / vmax)))
         smin = min(smin, state.sigma_min)
         if (k // stride) % 5 == 0:
             ratio = max(ratio, torque(state.q, state.qd, state.qdd, k))
             if collides is not None and not hit and collides(arm.full_q(state.q)):
                 hit = True
     return BranchRating(
-        seed, q_start, ratio, limited, hit, smin, float(np.linalg.norm(q_start - q_rest))
+        seed, q_start, ratio, limited, hit, smin, float(np.linalg.norm(q_start - q_rest)), speed
     )

@@ -17,7 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
+import pinocchio as pin
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.robot_dir import write_atomic
@@ -35,7 +37,9 @@ from flexauto.control.reference import TaskReference, load_traj
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3
 
-__all__ = ["RunOptions", "RunResult", "run_task"]
+__all__ = ["SPEED_MARGIN", "RunOptions", "RunResult", "run_task"]
+
+SPEED_MARGIN = 0.85  # the task is re-timed when it needs more of a joint's velocity limit
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,8 @@ class RunOptions:
             the tool has a spring, else no pressing).
         q_rest: Initial arm configuration [rad] (default zero).
         max_time: Abort after this much plant time [s].
+        retime: Stretch the task in time when its joint speeds exceed ``SPEED_MARGIN`` of
+            the limits.
     """
 
     gains: Gains = field(default_factory=Gains)
@@ -65,6 +71,7 @@ class RunOptions:
     press_force: float | None = None
     q_rest: tuple[float, ...] | None = None
     max_time: float = 120.0
+    retime: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,10 +83,12 @@ class RunResult:
             ref_quaternion, force`` and ``phase, ref_index, contact, tip_position, pulse,
             object_pose, joint_names, arm_index, q_tool_nominal``.
         metrics: The content of ``run.json``.
+        world: The compiled world the run used (for recordings; not saved).
     """
 
     log: dict[str, np.ndarray]
     metrics: dict[str, Any]
+    world: mujoco.MjModel | None = None
 
     @property
     def ok(self) -> bool:
@@ -102,6 +111,8 @@ class RunResult:
 
             log_run(self, out / "run.rrd")
         write_atomic(out / "run.json", json.dumps(self.metrics, indent=2, default=_json) + "\n")
+        for name in ("log.npz", "run.json"):
+            (out / name).chmod(0o644)
         return out
 
     def __repr__(self) -> str:
@@ -169,13 +180,23 @@ def run_task(
         position, signals["contact"] = plan.position, plan.weight
     else:
         force = 0.0
-    reference = TaskReference.from_arrays(data["t"], position, data["quaternion"], dt, signals)
+    t = np.asarray(data["t"], dtype=float)
+    reference = TaskReference.from_arrays(t, position, data["quaternion"], dt, signals)
     arm = ArmModel.from_assembly(assembly, setup.base_pose, opts.payload_error, opts.friction_error)
     q_rest = np.zeros(arm.n) if opts.q_rest is None else np.asarray(opts.q_rest, dtype=float)
     if q_rest.shape != (arm.n,):
         raise ControlError(f"q_rest has {q_rest.size} entries; the arm has {arm.n} joints")
     wrench = setup.wrench if force > 0 else None
-    start = plan_start(arm, reference, q_rest, opts.gains, wrench, CollisionCheck(world, assembly))
+    collides = CollisionCheck(world, assembly)
+    start = plan_start(arm, reference, q_rest, opts.gains, wrench, collides)
+    time_scale = 1.0
+    if opts.retime and start.chosen.speed_ratio > SPEED_MARGIN:
+        # too fast for the joints' velocity limits: stretch the task uniformly in time
+        time_scale = start.chosen.speed_ratio / SPEED_MARGIN
+        reference = TaskReference.from_arrays(
+            t[0] + (t - t[0]) * time_scale, position, data["quaternion"], dt, signals
+        )
+        start = plan_start(arm, reference, q_rest, opts.gains, wrench, collides)
     ctl = Controller(arm, reference, opts.gains, wrench, ik_seed=start.seed)
     plant = MujocoPlant(world, assembly, opts.plant, arm.full_q(q_rest))
     log, wall, ticks = _loop(plant, ctl, reference, opts)
@@ -190,6 +211,7 @@ def run_task(
         backend="sim",
         fault=ctl.fault,
         task_duration_s=reference.duration,
+        time_scale=time_scale,
         sim_time_s=sim_time,
         phases_s={p: float(np.sum(result_log["phase"] == i) * dt) for i, p in enumerate(PHASES)},
         timing={
@@ -202,6 +224,7 @@ def run_task(
             "q_start": start.chosen.q_start.round(5).tolist(),
             "torque_ratio": start.chosen.torque_ratio,
             "feasible": start.chosen.feasible,
+            "speed_ratio": start.chosen.speed_ratio,
             "ik_steps": ctl.ik_steps,
             "p2p_s": None if ctl.p2p is None else ctl.p2p.duration,
         },
@@ -222,7 +245,10 @@ def run_task(
     if "object_pose" in result_log and setup.object_name and {"pick", "place"} <= set(frames):
         target = object_target(result_log["object_pose"][0], frames["pick"], frames["place"])
         metrics["placement"] = placement_error(result_log["object_pose"][-1], target)
-    return RunResult(result_log, metrics)
+    if "covariance" in data:
+        result_log["task_position"] = np.asarray(data["position"], dtype=float)
+        result_log["task_covariance"] = np.asarray(data["covariance"], dtype=float)
+    return RunResult(result_log, metrics, world)
 
 
 def _loop(
@@ -295,13 +321,16 @@ def _finish_log(
     out["ref_quaternion"] = reference.quat[idx]
     out["contact"] = reference.signals.get("contact", np.zeros(len(reference)))[idx]
     out["contact"] = np.where(out["ref_index"] >= 0, out["contact"], 0.0)
-    pos, quat = [], []
-    for q in out["q"]:
-        pose = arm.tcp_pose(q[arm.arm])
-        pos.append(pose.translation)
-        quat.append(pose.quaternion)
-    out["tcp_position"] = np.array(pos)
-    quat_arr = np.array(quat)
+    model, data, fid = arm.model, arm.model.createData(), arm.robot.tcp_frame
+    pos, quat = np.empty((len(out["q"]), 3)), np.empty((len(out["q"]), 4))
+    for k, q in enumerate(out["q"]):
+        pin.framesForwardKinematics(model, data, arm.full_q(q[arm.arm]))
+        M = data.oMf[fid]
+        pos[k] = M.translation
+        h = pin.Quaternion(M.rotation)
+        quat[k] = (h.w, h.x, h.y, h.z)
+    out["tcp_position"] = pos
+    quat_arr = quat
     # same hemisphere as the reference, for plots
     flip = np.sum(quat_arr * out["ref_quaternion"], axis=1) < 0
     quat_arr[flip] *= -1

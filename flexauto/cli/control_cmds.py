@@ -1,0 +1,135 @@
+"""``flexauto run``: execute a task with the generated controller on a plant."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from flexauto.errors import BackendError, ControlError
+
+__all__ = ["register"]
+
+
+def _gain(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        if not sep:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected NAME=VALUE, e.g. k_v=40, got {text!r}"
+        ) from None
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``run``."""
+    p = sub.add_parser(
+        "run",
+        help="run a task trajectory with the generated controller on the MuJoCo twin",
+        description="Generate the controller of the robot in DIR from its module data and run "
+        "the task trajectory at 500 Hz on the plant. Writes run.json, log.npz, tracking.png "
+        "(and run.rrd with --rerun) into --out.",
+    )
+    p.add_argument("--robot", type=Path, required=True, help="robot folder (flexauto assemble)")
+    p.add_argument("--task", type=Path, required=True, help="traj.npz (flexauto reproduce)")
+    p.add_argument("--scene", help="scene name (door, pick_place) or folder; default: none")
+    p.add_argument("--frames", type=Path, help="frames.json moving the scene (default: traj's)")
+    p.add_argument("--backend", default="sim", help="plant: sim (MuJoCo; default)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--rerun", action="store_true", help="also write run.rrd")
+    p.add_argument(
+        "--disturb",
+        action="append",
+        default=[],
+        metavar="F@T[:D[:AXIS]]",
+        help="force pulse on the tool: F [N] at task time T [s] for D [s] (default 0.1) along "
+        "AXIS (x, y, z, -y, or ax,ay,az; default y); repeatable",
+    )
+    p.add_argument(
+        "--payload-error",
+        type=float,
+        default=0.0,
+        help="controller's end-effector mass error, e.g. 0.3 = 30 %% too heavy",
+    )
+    p.add_argument("--friction-error", type=float, default=0.0, help="controller's friction error")
+    p.add_argument(
+        "--realistic",
+        action="store_true",
+        help="measurement noise and one period of delay (quantisation is always on)",
+    )
+    p.add_argument(
+        "--gain",
+        type=_gain,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a controller gain (see flexauto.control.Gains); repeatable",
+    )
+    p.add_argument("--settle", type=float, default=0.5, help="hold after the task [s]")
+    p.add_argument("--quiet", action="store_true", help="print only the summary line")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from flexauto.assembly.robot_dir import load_robot
+    from flexauto.backends import ForcePulse, PlantOptions
+    from flexauto.control import Gains, RunOptions, run_task
+    from flexauto.geometry import SE3
+
+    if args.backend != "sim":
+        raise BackendError(
+            f"backend {args.backend!r} is not available here; this build runs --backend sim"
+        )
+    if not args.task.is_file():
+        raise ControlError(f"{args.task}: no such trajectory file")
+    assembly, _ = load_robot(args.robot)
+    pulses = tuple(ForcePulse.parse(text) for text in args.disturb)
+    plant = PlantOptions.realistic(pulses) if args.realistic else PlantOptions(pulses=pulses)
+    gains = Gains.from_mapping(dict(args.gain)) if args.gain else Gains()
+    frames = None
+    if args.frames is not None:
+        try:
+            doc = json.loads(args.frames.read_text())["frames"]
+            frames = {n: SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in doc.items()}
+        except (OSError, KeyError, TypeError, ValueError) as exc:
+            raise ControlError(f"{args.frames}: not a frames.json ({exc!r})") from None
+    options = RunOptions(
+        gains=gains,
+        plant=plant,
+        payload_error=args.payload_error,
+        friction_error=args.friction_error,
+        settle=args.settle,
+        frames=frames,
+    )
+    result = run_task(assembly, args.task, scene=args.scene, options=options)
+    result.save(args.out, plots=True, rerun=args.rerun)
+    m = result.metrics
+    if not args.quiet:
+        tr = m["tracking"]
+        print(
+            f"robot {m['sequence']} in scene {m['scene']}: task {m['task_duration_s']:.2f} s "
+            f"(time scale {m['time_scale']:.2f}), start-up {m['phases_s']['p2p']:.2f} s"
+        )
+        print(f"tracking: position RMS {tr['position_error_mm']['rms']:.3f} mm, max "
+              f"{tr['position_error_mm']['max']:.3f} mm; orientation RMS "
+              f"{tr['orientation_error_deg']['rms']:.3f} deg")  # fmt: skip
+        if "contact_force" in m:
+            cf = m["contact_force"]
+            print(f"pressing: force {cf['mean_n']:.1f} N (min {cf['min_n']:.1f}, max "
+                  f"{cf['max_n']:.1f}), {100 * cf['fraction_within']:.1f} % within "
+                  f"{cf['target_n']:g} +- {cf['tolerance_n']:g} N")  # fmt: skip
+        if "placement" in m:
+            pl = m["placement"]
+            print(f"placement: {pl['position_error_mm']:.2f} mm, {pl['angle_error_deg']:.2f} deg")
+        ratio = np.max(m["torque"]["peak_over_limit"])
+        print(f"peak torque {100 * ratio:.0f} % of limit; tick median "
+              f"{m['timing']['tick_us_median']:.0f} us, p99 {m['timing']['tick_us_p99']:.0f} us; "
+              f"{m['timing']['real_time_factor']:.1f}x real time")  # fmt: skip
+    status = "ok" if result.ok else f"FAILED ({m['fault'] or 'torque above limit'})"
+    print(f"run {status}; wrote {args.out}/run.json, log.npz, tracking.png"
+          + (", run.rrd" if args.rerun else ""))  # fmt: skip
+    return 0 if result.ok else 3
