@@ -169,7 +169,7 @@ quaternion = {quat}
 """
 
 
-def make_door(root: Path, rng: np.random.Generator) -> None:
+def make_door(root: Path, rng: np.random.Generator, seed: int = SEED) -> None:
     out = root / "scenes" / "door"
     demo_poses = [
         DOOR_POSE,
@@ -207,7 +207,7 @@ def make_door(root: Path, rng: np.random.Generator) -> None:
     write_text(
         out / "task.toml",
         DOOR_TOML.format(
-            seed=SEED, duration=DOOR_DURATION, pos=toml_vec(DOOR_POSE.translation), quat=toml_vec(q)
+            seed=seed, duration=DOOR_DURATION, pos=toml_vec(DOOR_POSE.translation), quat=toml_vec(q)
         ),
     )
 
@@ -339,7 +339,7 @@ quaternion = {place_quat}
 """
 
 
-def make_pick_place(root: Path, rng: np.random.Generator) -> None:
+def make_pick_place(root: Path, rng: np.random.Generator, seed: int = SEED) -> None:
     out = root / "scenes" / "pick_place"
     for i, pick in enumerate(PICKS, start=1):
         for j, place in enumerate(PLACES, start=1):
@@ -374,7 +374,7 @@ def make_pick_place(root: Path, rng: np.random.Generator) -> None:
     write_text(
         out / "task.toml",
         PP_TOML.format(
-            seed=SEED,
+            seed=seed,
             mass=MASS,
             wrench=toml_vec([0, 0, -MASS * 9.81, 0, 0, 0]),
             duration=PP_DURATION,
@@ -391,9 +391,12 @@ def make_pick_place(root: Path, rng: np.random.Generator) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--root", type=Path, default=ROOT, help="repository root")
+    parser.add_argument(
+        "--seed", type=int, default=SEED, help=f"random seed (the shipped files use {SEED})"
+    )
     args = parser.parse_args()
-    make_door(args.root, np.random.default_rng(SEED))
-    make_pick_place(args.root, np.random.default_rng(SEED + 1))
+    make_door(args.root, np.random.default_rng(args.seed), args.seed)
+    make_pick_place(args.root, np.random.default_rng(args.seed + 1), args.seed)
     print(f"wrote {args.root / 'scenes' / 'door'} and {args.root / 'scenes' / 'pick_place'}")
 
 

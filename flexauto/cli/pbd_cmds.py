@@ -44,8 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--components",
         type=_components,
         default="auto",
-        help=f"number of Gaussians, or 'auto' (BIC over {DEFAULT_CANDIDATES[0]}.."
-        f"{DEFAULT_CANDIDATES[-1]}; default)",
+        help=f"number of Gaussians, or 'auto' (default): BIC over {DEFAULT_CANDIDATES[0]}.."
+        f"{DEFAULT_CANDIDATES[-1]}, checked against larger counts on held-out demonstrations",
     )
     p.add_argument(
         "--trim",

@@ -22,6 +22,7 @@ from flexauto.errors import PbdError
 from flexauto.geometry import SE3
 from flexauto.pbd.frames import TaskFrame, frames_from_poses
 from flexauto.pbd.manifold import Manifold
+from flexauto.pbd.selection import select_components
 from flexauto.pbd.tpgmm import TPGMM
 from flexauto.pbd.trajectory import TaskTrajectory, atomic_savez
 
@@ -88,7 +89,8 @@ class TaskModel:
 
         Args:
             demos: The preprocessed demonstrations.
-            components: Number of Gaussians, or ``"auto"`` (smallest BIC over ``candidates``).
+            components: Number of Gaussians, or ``"auto"``: the best of ``candidates`` by BIC,
+                checked on held-out demonstrations (:func:`select_components`).
             candidates: Counts tried by ``"auto"``.
             reg: Covariance regularisation relative to the data variance per dimension.
             progress: Called with every fitted candidate of ``"auto"``.
@@ -98,7 +100,10 @@ class TaskModel:
         if components == "auto":
             n_max = data.shape[1] // 10
             cands = [k for k in candidates if k <= n_max] or [1]
-            gmm = TPGMM.fit_auto(data, manifold, cands, progress=progress, reg=reg)
+            sel = select_components(
+                demos, data, manifold, cands, project_demos, reg, progress=progress
+            )
+            gmm = sel.model
         elif isinstance(components, int) and not isinstance(components, bool):
             gmm = TPGMM.fit(data, manifold, components, reg=reg)
         else:
