@@ -179,3 +179,59 @@ def test_pick_and_place_with_gripper(tmp_path: Path) -> None:
         )
     assert code == 0
     _verify_best(out, SynthesisTask.from_scene("pick_place"))
+
+
+def _handmade_pick_place(folder: Path) -> tuple[Path, Path]:
+    """A reachable pick-and-place task in the shipped pick_place scene: the tcp path is the
+    forward kinematics of a minimum-jerk joint motion of a 6-DOF gripper arm; the gripper
+    closes (grip = 1) between t = 1 s and 5 s and holds the 0.1 kg object meanwhile."""
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.geometry import matrix_to_quat
+    from flexauto.modules.sets import ModuleSet
+    from flexauto.synthesis import fk_batch
+    from flexauto.synthesis.candidate import ArmModel
+
+    s = ModuleSet.load("lwa4p_paper", ee="gripper")
+    seq = "base,pb145,link350,pb145,link350,pb115,gripper"
+    arm = ArmModel.build(Assembly.from_string(seq, s.library))
+    qa, qb = np.array([-0.6, 0.5, 1.2, 0.0, 1.0, 0.0]), np.array([0.6, 0.5, 1.2, 0.0, 1.0, 0.3])
+    t = np.linspace(0.0, 6.0, 241)
+    x = t / 6.0
+    T = fk_batch(arm, arm.full_path(qa + (qb - qa) * (x**3 * (10 - 15 * x + 6 * x**2))[:, None]))
+    quat = np.array([matrix_to_quat(R) for R in T[:, :3, :3]])
+    for k in range(1, len(quat)):
+        quat[k] *= np.sign(quat[k] @ quat[k - 1])
+    grip = ((t > 1.0) & (t < 5.0)).astype(float)
+    traj = folder / "traj.npz"
+    np.savez(traj, t=t, position=T[:, :3, 3], quaternion=quat, grip=grip)
+    cfg = folder / "task.toml"
+    scene = scenes_dir() / "pick_place" / "scene.xml"
+    cfg.write_text(
+        '[task]\nname = "handmade_pick_place"\ntool = "gripper"\nrequired_dof = 6\n'
+        "free_tool_axis_rotation = false\nwrench = [0, 0, -0.981, 0, 0, 0]\n"
+        'wrench_while = "grip"\nsamples = 20\n[robot]\nbase_position = [0.0, 0.0, 0.0]\n'
+        f'base_quaternion = [1.0, 0.0, 0.0, 0.0]\n[scene]\nmjcf = "{scene}"\n'
+        'collision_bodies = ["table", "pick_shelf", "place_shelf"]\n'
+    )
+    return traj, cfg
+
+
+def test_handmade_pick_and_place_with_gripper(tmp_path: Path) -> None:
+    traj, cfg = _handmade_pick_place(tmp_path)
+    out = tmp_path / "out"
+    code = main(["synthesize", "--task", str(traj), "--task-config", str(cfg), "--out", str(out),
+                 "--workers", "1", "--quiet"])  # fmt: skip
+    assert code == 0
+    doc = json.loads((out / "synthesis.json").read_text())
+    assert doc["raw_orderings"] == 9_864_100 and doc["candidates"] == 83
+    for f in doc["funnel"]:
+        assert f["entered"] == f["eliminated"] + f["survived"]
+    assert doc["best"].endswith(",gripper")
+    task = SynthesisTask.from_files(traj, cfg)
+    assert task.wrench_active.any() and not task.wrench_active.all()
+    _verify_best(out, task)
+    tr = np.load(out / "best" / "joint_trajectory.npz")
+    names = [str(n) for n in tr["joint_names"]]
+    finger = names.index(next(n for n in names if n.endswith("finger_l")))
+    closed = task.grip[tr["step"]] > 0.5
+    assert np.all(tr["q"][closed, finger] > tr["q"][~closed, finger].max())

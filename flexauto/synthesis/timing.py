@@ -1,8 +1,10 @@
 """Joint trajectory and time-optimal scaling (toppra).
 
-The IK waypoints of the arm joints are parameterised by the task's own (demonstrated) time,
-which is smooth through the stops where the tool reverses (a joint-length parameter would put
-a cusp there, toppra #183), splined with zero end slopes, and scaled with toppra's reachability
+The IK waypoints of the arm joints are parameterised by the task's own time, which is smooth
+through the stops where the tool reverses; when toppra reports that parameterisation
+uncontrollable (``q'(s) ~ 0`` where the task starts and ends at rest, toppra #183, #226), by
+their joint-space length plus a small multiple of the task time (``ds = |dq| + 0.05 rad/s dt``).
+The waypoints are splined with zero end slopes and scaled with toppra's reachability
 algorithm (``seidel`` solver, 100 grid points) under joint velocity, acceleration and torque
 limits. Torques come from the pinocchio model (RNEA with rotor inertia), with Coulomb friction
 (toppra's dry-friction term ``sign(q'(s)) τ_c``) and the task wrench ``Jᵀ F`` in the custom
@@ -32,6 +34,8 @@ __all__ = ["TimeScalingStage", "joint_torques"]
 
 _FIRST_MARGIN = 0.97  # fraction of each limit given to toppra at first
 _ATTEMPTS = 4  # solves with tightened limits before giving up
+# Path parameters tried in turn: task time (0), then joint length + 0.05 rad/s x task time.
+_PARAMETERS = (0.0, 0.05)
 GRID_POINTS = 400
 
 
@@ -70,11 +74,16 @@ def joint_torques(
 class _Problem:
     """The scaling problem of one candidate (its spline and dynamics callbacks)."""
 
-    def __init__(self, arm: ArmModel, task: SynthesisTask, q_path: np.ndarray) -> None:
+    def __init__(
+        self, arm: ArmModel, task: SynthesisTask, q_path: np.ndarray, blend: float
+    ) -> None:
         self.arm, self.task = arm, task
         qa = q_path[:, arm.arm]
-        d = task.t[task.waypoint_indices] - task.t[task.waypoint_indices[0]]
-        keep = np.concatenate([[True], np.diff(d) > 1e-6])
+        dt = np.diff(task.t[task.waypoint_indices])
+        length = np.linalg.norm(np.diff(qa, axis=0), axis=1)
+        step = length + blend * dt if blend > 0 else dt
+        d = np.concatenate([[0.0], np.cumsum(step)])
+        keep = np.concatenate([[True], np.diff(d) > 1e-7])
         self.ss = d[keep]
         self.steps = task.waypoint_indices[keep]
         self.path = toppra.SplineInterpolator(self.ss, qa[keep], bc_type="clamped")
@@ -223,23 +232,33 @@ class TimeScalingStage:
         """The time-scaled trajectory of one candidate, or why there is none."""
         assert cand.q_path is not None, "the kinematic stage runs first"
         arm = ArmModel.build(Assembly.from_names(cand.names, library), task.base_pose)  # type: ignore[arg-type]
-        prob = _Problem(arm, task, cand.q_path)
+        why = ""
+        for blend in _PARAMETERS:
+            prob = _Problem(arm, task, cand.q_path, blend)
+            result = self._scale(prob, arm)
+            if isinstance(result, str):
+                why = why or result
+                continue
+            traj, margin = result
+            metrics = dict(cand.metrics, duration=float(traj["t"][-1]), margin=margin)
+            return replace(cand, trajectory=traj, metrics=metrics)
+        return Elimination(cand.sequence, self.name, why)
+
+    def _scale(self, prob: _Problem, arm: ArmModel) -> tuple[dict[str, np.ndarray], float] | str:
+        """The sampled trajectory and the limit fraction used, or why there is none."""
         why, margin = "", _FIRST_MARGIN
         for _ in range(_ATTEMPTS):
             prob.sd_prev = None
             first = prob.solve(margin)
             if first is None:
-                why = "no time scaling meets the velocity, acceleration and torque limits"
-                break
+                return "no time scaling meets the velocity, acceleration and torque limits"
             prob.sd_prev = first
             second = prob.solve(margin)
             if second is None:
-                why = "no time scaling meets the torque limits with viscous friction"
-                break
+                return "no time scaling meets the torque limits with viscous friction"
             traj = prob.sample(*second, self.dt)
             ratio, why = limit_ratio(arm, traj)
             if ratio <= 1.0:
-                metrics = dict(cand.metrics, duration=float(traj["t"][-1]), margin=margin)
-                return replace(cand, trajectory=traj, metrics=metrics)
+                return traj, margin
             margin *= 0.98 / ratio  # between grid points the limits were exceeded: tighten
-        return Elimination(cand.sequence, self.name, why)
+        return why
