@@ -58,7 +58,7 @@ def main() -> None:
           "target <= 1 s)")  # fmt: skip
     t_auto = median_time(lambda: TaskModel.fit(demos, components="auto"), max(1, n // 2))
     auto = TaskModel.fit(demos, components="auto")
-    print(f"learn --components auto: {t_auto:.3f} s (BIC chose {auto.n_components})")
+    print(f"learn --components auto: {t_auto:.3f} s (chose {auto.n_components})")
     t_rep = median_time(lambda: model.reproduce(frames, samples=200), 10 * n)
     print(f"reproduce: 200 steps {1e3 * t_rep:.2f} ms (target <= 20 ms)")
 
