@@ -1,8 +1,41 @@
-"""CAN backend: CiA 402 drives over python-can + canopen, module discovery and a CAN twin."""
+"""CAN backend: CiA 402 drives over python-can + canopen, module discovery and a CAN twin.
+
+``make_can_plant(assembly, config, backend="can-twin")`` gives a
+:class:`~flexauto.backends.base.Plant` that a controller drives exactly like the MuJoCo
+plant; faults during a run raise :class:`CanFault` (exit code 4) after a safe stop.
+"""
 
 from __future__ import annotations
 
 from flexauto.backends.can.busload import BusLoad, check_busload, frame_bits
+from flexauto.backends.can.config import CanConfig
+from flexauto.backends.can.discovery import AssemblyMismatch, check_plan, discover
+from flexauto.backends.can.factory import HARDWARE_REFUSAL, make_can_plant, make_twin
+from flexauto.backends.can.faults import EXIT_FAULT, CanFault
+from flexauto.backends.can.inject import Injection, parse_injections
+from flexauto.backends.can.layout import BusNode, bus_layout
+from flexauto.backends.can.plant import CanPlant
+from flexauto.backends.can.twin import CanTwin
 from flexauto.backends.can.units import AxisUnits
 
-__all__ = ["AxisUnits", "BusLoad", "check_busload", "frame_bits"]
+__all__ = [
+    "EXIT_FAULT",
+    "HARDWARE_REFUSAL",
+    "AssemblyMismatch",
+    "AxisUnits",
+    "BusLoad",
+    "BusNode",
+    "CanConfig",
+    "CanFault",
+    "CanPlant",
+    "CanTwin",
+    "Injection",
+    "bus_layout",
+    "check_busload",
+    "check_plan",
+    "discover",
+    "frame_bits",
+    "make_can_plant",
+    "make_twin",
+    "parse_injections",
+]

@@ -1,0 +1,285 @@
+"""The cyclic exchange of a :class:`~flexauto.backends.can.plant.CanPlant` and its supervision."""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import TYPE_CHECKING
+
+import can
+import numpy as np
+
+from flexauto.backends.base import JointState
+from flexauto.backends.can import ds402
+from flexauto.backends.can.clamp import clamp_position_target, clamp_torque
+from flexauto.backends.can.faults import CanFault, FaultKind
+from flexauto.backends.can.inject import Injection
+from flexauto.backends.can.layout import AxisLimits
+from flexauto.backends.can.pdo import TPDO_STATE
+
+if TYPE_CHECKING:
+    from flexauto.backends.can.plant import CanPlant
+
+__all__ = ["OVERRUN_LIMIT", "Cyclic"]
+
+OVERRUN_LIMIT = 2.0  # a cycle starting this many periods past its deadline is a SYNC overrun
+SAFE_STOP_CYCLES = 3
+
+
+class Cyclic:
+    """PDO and SYNC exchange, state estimate and fault supervision (one per plant)."""
+
+    def __init__(
+        self,
+        plant: CanPlant,
+        limits: dict[int, AxisLimits],
+        q0: np.ndarray,
+        inject: tuple[Injection, ...],
+    ) -> None:
+        self.p, cfg = plant, plant.config
+        self.period = cfg.period
+        self.drives = plant.drives
+        self.idx = np.array([d.joint_index for d in self.drives], dtype=int)
+        self.units = [d.units for d in self.drives]
+        lim = [limits[d.node_id] for d in self.drives]
+        self.lower = np.array([x.lower for x in lim])
+        self.upper = np.array([x.upper for x in lim])
+        self.vmax = np.array([x.velocity for x in lim])
+        self.tmax = np.array([x.torque for x in lim])
+        self.hold = np.array([not d.brake for d in self.drives])
+        self.k, self.t = 0, 0.0
+        self.q, self.qd = q0.copy(), np.zeros_like(q0)
+        self.tau = np.zeros(len(self.drives))
+        self.position_target: np.ndarray | None = None
+        self._pos_prev = self.q[self.idx].copy()
+        self.rx_k = {d.node_id: 0 for d in self.drives}
+        self.sw = {d.node_id: 0 for d in self.drives}
+        self.missed = {d.node_id: 0 for d in self.drives}
+        self.missed_total = 0
+        self.hb = {n.node_id: 0.0 for n in plant.nodes}
+        self.emcy: list[tuple[int, int]] = []
+        self.overruns = sorted(i.t for i in inject if i.kind == "overrun")
+        self._slot = {d.node_id: i for i, d in enumerate(self.drives)}
+        self._got = 0
+        self._expect = 0
+        self._event = threading.Event()
+        self._t0 = time.monotonic()
+        self._deadline = self._t0 + self.period
+        self.sync_times: list[float] = []
+        self.deadline_misses = 0
+        self.stopped = False
+        net = plant.network
+        for d in self.drives:
+            net.subscribe(0x180 + d.node_id, self._on_tpdo)
+        for n in plant.nodes:
+            net.subscribe(0x700 + n.node_id, self._on_heartbeat)
+            net.subscribe(0x80 + n.node_id, self._on_emcy)
+
+    # -- reception (lock-step: from pump(); real time: on the receive thread) ---------------
+    def _now(self) -> float:
+        return time.monotonic() - self._t0 if self.p.realtime else self.t
+
+    def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        nid = can_id - 0x180
+        i = self._slot[nid]
+        sw, pos, _ = TPDO_STATE.unpack(data)
+        j = self.idx[i]
+        u = self.units[i]
+        assert u is not None
+        q = u.ticks_to_position(pos)
+        dk = self.k - self.rx_k[nid]
+        if self.rx_k[nid] and dk > 0:
+            self.qd[j] = (q - self.q[j]) / (dk * self.period)
+        self.q[j] = q
+        self.sw[nid] = sw
+        self.rx_k[nid] = self.k
+        self._got += 1
+        if self._got >= self._expect:
+            self._event.set()
+
+    def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        self.hb[can_id - 0x700] = self._now()
+
+    def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        code = int.from_bytes(bytes(data[:2]), "little")
+        if code:
+            self.emcy.append((can_id - 0x80, code))
+
+    def _pump(self) -> None:
+        bus = self.p.network.bus
+        assert bus is not None
+        while (msg := bus.recv(0.0)) is not None:
+            if msg.is_error_frame:
+                self.p.bus_errors.count += 1
+            elif not msg.is_remote_frame:
+                self.p.network.notify(msg.arbitration_id, msg.data, msg.timestamp)
+
+    # -- commands ---------------------------------------------------------------------------
+    def command(self, tau: np.ndarray) -> None:
+        """Clamp and keep the torques for the next cycle (drive order)."""
+        self.tau = clamp_torque(
+            tau[self.idx],
+            self.q[self.idx],
+            self.qd[self.idx],
+            self.lower,
+            self.upper,
+            self.vmax,
+            self.tmax,
+        )
+
+    def _frames(self, stop: bool) -> list[tuple[int, bytes]]:
+        rp = self.p.rpdo
+        out = []
+        pos = None
+        if rp.size == 8:
+            want = self.position_target[self.idx] if self.position_target is not None else None
+            pos = clamp_position_target(
+                self.q[self.idx] if want is None else want,
+                self._pos_prev,
+                self.lower,
+                self.upper,
+                self.vmax,
+                self.period,
+            )
+            self._pos_prev = pos
+        for i, d in enumerate(self.drives):
+            if self.k % d.divider:
+                continue
+            u = self.units[i]
+            assert u is not None
+            quick = stop and not self.hold[i]
+            cw = ds402.CW_QUICK_STOP if quick else ds402.CW_ENABLE_OPERATION
+            trq = 0 if quick else u.torque_to_permille(float(self.tau[i]))
+            if pos is None:
+                out.append((0x200 + d.node_id, rp.pack(cw, trq)))
+            else:
+                out.append((0x200 + d.node_id, rp.pack(cw, u.position_to_ticks(pos[i]), trq)))
+        return out
+
+    def _exchange(self, stop: bool = False) -> None:
+        self.k += 1
+        frames = self._frames(stop)
+        self._expect = sum(1 for d in self.drives if self.k % d.divider == 0)
+        self._got = 0
+        self._event.clear()
+        net = self.p.network
+        try:
+            for cob, data in frames:
+                net.send_message(cob, data)
+            net.send_message(0x80, b"")
+        except can.CanError as exc:
+            if not stop:
+                self._fault("bus-error", 0, f"sending failed: {exc}")
+        self.sync_times.append(time.monotonic())
+        if self.p.realtime:
+            if not self._event.wait(max(0.0, self._deadline + self.period - time.monotonic())):
+                self.deadline_misses += 1
+        else:
+            assert self.p.twin is not None
+            self.p.twin.pump()
+            self._pump()
+        self.t = self.k * self.period
+
+    def cycle(self) -> None:
+        """One control cycle and its supervision; raises CanFault after a safe stop."""
+        if self.stopped:
+            raise CanFault("sync-overrun", 0, self.t, "the plant is stopped after a fault")
+        late = 0.0
+        if self.p.realtime:
+            now = time.monotonic()
+            if now < self._deadline:
+                time.sleep(self._deadline - now)
+            else:
+                late = now - self._deadline
+            self._deadline += self.period
+            if late > self.period / 2:
+                self.deadline_misses += 1
+        if self.overruns and self.t + 1e-9 >= self.overruns[0]:
+            self.overruns.pop(0)
+            late = 3 * self.period  # injected: this cycle ends 3 periods past its deadline
+        if late > OVERRUN_LIMIT * self.period:
+            self._fault(
+                "sync-overrun",
+                0,
+                f"cycle {self.k + 1} started {1000 * late:.1f} ms after its "
+                f"deadline (limit {OVERRUN_LIMIT:g} periods of {1000 * self.period:g} ms)",
+            )
+        self._exchange()
+        self._supervise()
+
+    def _supervise(self) -> None:
+        cfg = self.p.config
+        if self.p.bus_errors.count:
+            self._fault("bus-error", 0, f"{self.p.bus_errors.count} error frame(s) on the bus")
+        for node_id, code in self.emcy:
+            self._fault("drive-fault", node_id, f"EMCY error code 0x{code:04X} (drive fault)")
+        now = self._now()
+        hb_limit = cfg.heartbeat_misses * cfg.heartbeat_ms / 1000.0
+        for d in self.drives:
+            nid = d.node_id
+            if self.k % d.divider:
+                continue
+            if self.rx_k[nid] == self.k:
+                self.missed[nid] = 0
+                if self.sw[nid] & ds402.SW_FAULT:
+                    self._fault(
+                        "drive-fault", nid, f"statusword 0x{self.sw[nid]:04X} has the fault bit"
+                    )
+                continue
+            self.missed[nid] += 1
+            self.missed_total += 1
+            if self.missed[nid] > cfg.missed_pdo_limit:
+                age = now - self.hb[nid]
+                silent = cfg.heartbeat_ms and age > cfg.heartbeat_ms / 1000.0 + self.period
+                kind: FaultKind = "node-timeout" if silent else "missed-pdo"
+                self._fault(
+                    kind,
+                    nid,
+                    f"no transmit PDO for {self.missed[nid]} consecutive cycles (limit "
+                    f"{cfg.missed_pdo_limit}), last heartbeat {1000 * age:.0f} ms ago",
+                )
+        if cfg.heartbeat_ms:
+            for nid, last in self.hb.items():
+                if now - last > hb_limit:
+                    self._fault(
+                        "heartbeat",
+                        nid,
+                        f"no heartbeat for {1000 * (now - last):.0f} ms (limit "
+                        f"{cfg.heartbeat_misses} x {cfg.heartbeat_ms} ms)",
+                    )
+
+    # -- stopping ---------------------------------------------------------------------------
+    def _safe_stop(self) -> str:
+        hold = self.tau.copy()
+        for _ in range(SAFE_STOP_CYCLES):
+            self.tau = np.where(self.hold, hold, 0.0)
+            self._exchange(stop=True)
+        self.stopped = True
+        quick = [d.node_id for d, h in zip(self.drives, self.hold, strict=True) if not h]
+        held = [d.node_id for d, h in zip(self.drives, self.hold, strict=True) if h]
+        return f"quick stop on nodes {quick}" + (f", holding torque on {held}" if held else "")
+
+    def _fault(self, kind: FaultKind, node: int, detail: str) -> None:
+        action = self._safe_stop()
+        raise CanFault(kind, node, self.t, f"{detail}; {action}")
+
+    def shutdown(self) -> None:
+        """Quick stop on every drive (close)."""
+        if not self.stopped:
+            self.hold[:] = False
+            self._safe_stop()
+
+    def read(self) -> JointState:
+        """The current estimate (model order)."""
+        return JointState(self.t, self.q.copy(), self.qd.copy())
+
+    def stats(self) -> dict[str, float | int]:
+        """Cycle statistics: cycles, missed PDOs, deadline misses, p99 SYNC period [s]."""
+        periods = np.diff(self.sync_times) if len(self.sync_times) > 1 else np.zeros(1)
+        return {
+            "cycles": self.k,
+            "missed_pdos": self.missed_total,
+            "deadline_misses": self.deadline_misses,
+            "p99_period_s": float(np.percentile(periods, 99)),
+            "mean_period_s": float(np.mean(periods)),
+        }

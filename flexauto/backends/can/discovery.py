@@ -1,0 +1,139 @@
+"""Module discovery: read every node's identity over SDO and rebuild the assembly.
+
+Runs before any drive is enabled (no SDO traffic during cyclic operation). Each node
+reports 0x1000 device type, 0x1018 identity, 0x2000 module type ID, 0x2001 axis index and
+0x2002 axis count; drive axes of one module are consecutive nodes with the module's serial
+number; every other module has one identity-only node. Modules are matched to the library
+by type ID, vendor ID and product code.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Sequence
+
+import canopen
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.can.od import DEVICE_TYPE_DRIVE, NodeIdentity, build_od
+from flexauto.errors import BackendError
+from flexauto.modules.library import ModuleLibrary
+
+__all__ = ["AssemblyMismatch", "check_plan", "discover", "modules_from_nodes", "read_identity"]
+
+_PROBE_OD = build_od(NodeIdentity(1, DEVICE_TYPE_DRIVE, 0, 0, 0, 0, 0, 0, 0))
+
+
+class AssemblyMismatch(BackendError):  # noqa: N818
+    """The modules on the bus are not the planned assembly; drives stay disabled."""
+
+
+def read_identity(network: canopen.Network, node_id: int, timeout: float) -> NodeIdentity:
+    """Read one node's identity objects over SDO.
+
+    Raises:
+        BackendError: The node does not answer or aborts.
+    """
+    node = network.nodes.get(node_id)
+    if not isinstance(node, canopen.RemoteNode):
+        node = canopen.RemoteNode(node_id, _PROBE_OD)
+        network.add_node(node)
+    node.sdo.RESPONSE_TIMEOUT = timeout
+
+    def up(index: int, sub: int = 0) -> int:
+        return int.from_bytes(node.sdo.upload(index, sub), "little")
+
+    try:
+        return NodeIdentity(
+            node_id,
+            up(0x1000),
+            up(0x1018, 1),
+            up(0x1018, 2),
+            up(0x1018, 3),
+            up(0x1018, 4),
+            up(0x2000),
+            up(0x2001),
+            up(0x2002),
+        )
+    except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
+        raise BackendError(f"node {node_id} did not report its identity: {exc}") from None
+
+
+def discover(
+    network: canopen.Network, node_ids: Sequence[int], timeout: float = 0.3
+) -> tuple[NodeIdentity, ...]:
+    """Identities of ``node_ids`` in bus order (empty: scan 1..127 and take who answers)."""
+    if not node_ids:
+        network.scanner.reset()
+        network.scanner.search()
+        time.sleep(max(0.2, timeout))
+        node_ids = sorted(network.scanner.nodes)
+        if not node_ids:
+            raise BackendError("no node answered the scan of node ids 1..127")
+    return tuple(read_identity(network, n, timeout) for n in node_ids)
+
+
+def _match(ident: NodeIdentity, library: ModuleLibrary) -> str:
+    for name in library:
+        m = library[name].identity
+        if (m.type_id, m.vendor_id, m.product_code) == (
+            ident.type_id,
+            ident.vendor_id,
+            ident.product_code,
+        ):
+            return name
+    raise BackendError(
+        f"node {ident.node_id} reports module type {ident.type_id} (vendor 0x{ident.vendor_id:X}, "
+        f"product {ident.product_code}), which no module of the library has"
+    )
+
+
+def modules_from_nodes(
+    idents: Iterable[NodeIdentity], library: ModuleLibrary
+) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """Group nodes into modules in bus order: ``((module name, node ids), ...)``."""
+    out: list[tuple[str, list[int]]] = []
+    expect_more = 0
+    last: NodeIdentity | None = None
+    for ident in idents:
+        if expect_more:
+            assert last is not None
+            same = (ident.serial, ident.type_id) == (last.serial, last.type_id)
+            if not (same and ident.axis == last.axis + 1):
+                raise BackendError(
+                    f"node {ident.node_id} should be axis {last.axis + 2} of the module at node "
+                    f"{out[-1][1][0]} but reports {ident!r}"
+                )
+            out[-1][1].append(ident.node_id)
+            expect_more -= 1
+        else:
+            if ident.axis != 0:
+                raise BackendError(f"node {ident.node_id} starts a module but is {ident!r}")
+            out.append((_match(ident, library), [ident.node_id]))
+            expect_more = max(0, ident.axes - 1)
+        last = ident
+    if expect_more:
+        raise BackendError(f"the bus ends {expect_more} axis node(s) short of module {out[-1][0]}")
+    return tuple((name, tuple(ids)) for name, ids in out)
+
+
+def check_plan(planned: Assembly, found: Sequence[str]) -> None:
+    """Refuse when the discovered module sequence differs from the planned one.
+
+    Raises:
+        AssemblyMismatch: Naming both sequences and the first position where they differ.
+    """
+    plan = list(planned.names)
+    got = list(found)
+    if plan == got:
+        return
+    k = next((i for i, (a, b) in enumerate(zip(plan, got, strict=False)) if a != b), None)
+    if k is None:
+        k = min(len(plan), len(got))
+    a = plan[k] if k < len(plan) else "(nothing)"
+    b = got[k] if k < len(got) else "(nothing)"
+    raise AssemblyMismatch(
+        f"discovered assembly differs from the plan; drives not enabled. planned: "
+        f"{','.join(plan)}; discovered: {','.join(got)}; first difference at module {k}: "
+        f"planned {a}, found {b}"
+    )

@@ -1,0 +1,111 @@
+"""Factories the CLI and ``flexauto run`` call: a CAN plant on the twin or on hardware."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Literal
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.base import Plant
+from flexauto.backends.can.config import CanConfig
+from flexauto.backends.can.inject import Injection, parse_injections
+from flexauto.backends.can.layout import bus_layout
+from flexauto.backends.can.plant import CanPlant
+from flexauto.backends.can.twin import CanTwin
+from flexauto.errors import BackendError
+from flexauto.modules.library import ModuleLibrary
+
+__all__ = ["HARDWARE_REFUSAL", "make_can_plant", "make_twin"]
+
+HARDWARE_REFUSAL = "--backend can drives real motors; add --hardware to confirm (no bus was opened)"
+
+
+def make_twin(
+    assembly: Assembly,
+    config: CanConfig,
+    plant: Plant | None = None,
+    inject: Iterable[str | Injection] | str | None = (),
+    seed: int = 0,
+) -> CanTwin:
+    """The CAN twin of ``assembly`` (``plant`` default: a fresh ``MujocoPlant`` of it)."""
+    if plant is None:
+        from flexauto.assembly.mjcf import build_mjmodel
+        from flexauto.backends.mujoco_plant import MujocoPlant
+
+        plant = MujocoPlant(build_mjmodel(assembly), assembly)
+    if abs(plant.control_period - config.period) > 1e-12:
+        raise BackendError(
+            f"twin plant period {plant.control_period} s differs from the CAN rate "
+            f"{config.rate:g} Hz"
+        )
+    return CanTwin(
+        bus_layout(assembly, config.node_ids), plant, config, parse_injections(inject), seed
+    )
+
+
+def make_can_plant(
+    assembly: Assembly,
+    config: CanConfig,
+    *,
+    backend: Literal["can-twin", "can"] = "can-twin",
+    twin_plant: Plant | None = None,
+    twin_assembly: Assembly | None = None,
+    realtime: bool = False,
+    inject: Iterable[str | Injection] | str | None = (),
+    hardware: bool = False,
+    enable: bool = True,
+    library: ModuleLibrary | None = None,
+    seed: int = 0,
+) -> CanPlant:
+    """A ready (discovered, configured, enabled) :class:`CanPlant` for ``assembly``.
+
+    Args:
+        assembly: The planned assembly; discovery must find exactly it.
+        config: Bus configuration (``CanConfig.load("configs/can_twin.toml")``).
+        backend: ``can-twin`` (simulated drives on the virtual bus) or ``can`` (real bus).
+        twin_plant: Physics behind the twin (default: a ``MujocoPlant`` of ``assembly``;
+            pass the scene's plant to run a task). Closed with the CAN plant.
+        twin_assembly: What the twin's modules really are (default ``assembly``); a
+            different one shows the refusal of a mismatching bus.
+        realtime: Wall-clock SYNC pacing (hardware is always real time); else lock-step.
+        inject: Faults to inject (``drop:0.01``, ``fault:3@1.5s`` ...; twin only, except
+            ``overrun@T``).
+        hardware: Required for ``backend="can"``.
+        enable: False: discover and stop before enabling (``--dry-run``).
+        library: Module library for discovery.
+        seed: Frame-loss seed of the twin.
+
+    Raises:
+        BackendError: Refused (hardware flag, bus load, discovery mismatch, setup failure).
+    """
+    injections = parse_injections(inject)
+    if backend == "can":
+        if not hardware:
+            raise BackendError(HARDWARE_REFUSAL)
+        if any(i.kind != "overrun" for i in injections):
+            raise BackendError("faults other than overrun@T can only be injected into the twin")
+        return CanPlant(
+            assembly, config, realtime=True, inject=injections, library=library, enable=enable
+        )
+    if backend != "can-twin":
+        raise BackendError(f"CAN backend {backend!r} is not one of 'can-twin', 'can'")
+    twin = make_twin(
+        twin_assembly or assembly,
+        config,
+        twin_plant,
+        [i for i in injections if i.kind != "overrun"],
+        seed,
+    )
+    try:
+        return CanPlant(
+            assembly,
+            config,
+            twin=twin,
+            realtime=realtime,
+            inject=tuple(i for i in injections if i.kind == "overrun"),
+            library=library,
+            enable=enable,
+        )
+    except BaseException:
+        twin.close()
+        raise

@@ -1,0 +1,215 @@
+"""``CanPlant``: the :class:`~flexauto.backends.base.Plant` interface over CiA 402 drives.
+
+A controller runs unchanged on ``MujocoPlant`` or ``CanPlant``. Opening the plant connects,
+checks the bus-load budget, discovers the modules (refusing a different assembly), reads
+limits, maps PDOs, starts NMT and enables the drives, all before the first SYNC. Each
+:meth:`advance` sends one receive PDO per drive (commands clamped before they are encoded),
+then SYNC; the drives answer with their transmit PDO. Supervision after every cycle: drive
+fault bit, EMCY, heartbeat age, consecutive missed PDOs, SYNC overrun, bus errors; any of
+them triggers a safe stop (quick stop on braked drives, holding torque on the others) and
+raises :class:`~flexauto.backends.can.faults.CanFault` (exit code 4).
+
+Velocities are the backward difference of the 0.001 deg positions over the SYNC period
+(the 8-byte transmit PDO carries statusword, position and torque; a velocity PDO would not
+fit the 1 Mbit/s budget of six axes at 500 Hz). Passive joints without a drive (the pen's
+slide) are not measured on the bus and read as their rest position.
+"""
+
+from __future__ import annotations
+
+import can
+import canopen
+import numpy as np
+import numpy.typing as npt
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.base import JointState, Plant
+from flexauto.backends.can import ds402
+from flexauto.backends.can.bus import FastNetwork
+from flexauto.backends.can.busload import BusLoad, check_busload
+from flexauto.backends.can.config import CanConfig
+from flexauto.backends.can.cyclic import Cyclic
+from flexauto.backends.can.discovery import check_plan, discover, modules_from_nodes
+from flexauto.backends.can.inject import Injection
+from flexauto.backends.can.layout import bus_layout
+from flexauto.backends.can.od import build_od
+from flexauto.backends.can.pdo import RPDO_POSITION, RPDO_TORQUE, TPDO_STATE
+from flexauto.backends.can.setup import configure_drive, enable_drive, read_limits, start_all
+from flexauto.backends.can.twin import CanTwin
+from flexauto.modules.library import ModuleLibrary
+
+__all__ = ["CanPlant"]
+
+
+class _BusErrors(can.Listener):
+    """Collects error frames (canopen's own listener drops them)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_error_frame:
+            self.count += 1
+
+
+class CanPlant(Plant):
+    """Joint torques in, encoder positions out, over CAN (twin or hardware).
+
+    Args:
+        assembly: The planned assembly (discovery must find exactly this).
+        config: Bus configuration.
+        twin: The CAN twin on the same virtual channel (None: real drives).
+        realtime: Pace SYNC from the wall clock (always for hardware); else lock-step.
+        inject: Master-side injections (``overrun@T``).
+        library: Module library for discovery (default: the shipped ``modules_xml/``).
+        enable: False: connect, discover and configure only (``--dry-run``).
+    """
+
+    def __init__(
+        self,
+        assembly: Assembly,
+        config: CanConfig,
+        *,
+        twin: CanTwin | None = None,
+        realtime: bool = False,
+        inject: tuple[Injection, ...] = (),
+        library: ModuleLibrary | None = None,
+        enable: bool = True,
+    ) -> None:
+        self.assembly, self.config, self.twin = assembly, config, twin
+        self.realtime = realtime or twin is None
+        self.nodes = bus_layout(assembly, config.node_ids)
+        self.drives = tuple(n for n in self.nodes if n.is_drive)
+        arm = [d for d in self.drives if d.divider == 1]
+        tool = [d for d in self.drives if d.divider > 1]
+        self.rpdo = RPDO_TORQUE if config.mode == "torque" else RPDO_POSITION
+        self.busload = check_busload(
+            BusLoad.of(
+                len(arm),
+                [self.rpdo.size],
+                [TPDO_STATE.size],
+                config.rate,
+                config.bitrate,
+                len(tool),
+                tool[0].divider if tool else 1,
+            )
+        )
+        self.joint_names = tuple(info.name for info in assembly.joints)
+        self.control_period = config.period
+        self._closed = False
+        self.bus_errors = _BusErrors()
+        self.network = FastNetwork()
+        self.network.listeners.append(self.bus_errors)  # type: ignore[arg-type]
+        self.network.connect(
+            interface=config.interface,
+            channel=config.channel,
+            bitrate=config.bitrate,
+            receive_own_messages=False,
+        )
+        try:
+            if twin is not None:
+                twin.start_thread()
+            self.identities = discover(
+                self.network, [n.node_id for n in self.nodes], config.sdo_timeout
+            )
+            lib = library or ModuleLibrary.from_folder()
+            self.discovered = modules_from_nodes(self.identities, lib)
+            check_plan(assembly, [name for name, _ in self.discovered])
+            self.enabled = False
+            if enable:
+                self._bring_up(inject)
+        except BaseException:
+            self.close()
+            raise
+
+    def _bring_up(self, inject: tuple[Injection, ...]) -> None:
+        cfg = self.config
+        remotes = {}
+        for n in self.nodes:
+            node = canopen.RemoteNode(n.node_id, build_od(n.identity))
+            self.network.add_node(node)  # replaces the discovery probe
+            node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
+            remotes[n.node_id] = node
+        for n in self.nodes:
+            if not n.is_drive:
+                remotes[n.node_id].sdo[0x1017].raw = cfg.heartbeat_ms
+        limits, q0 = {}, np.zeros(len(self.joint_names))
+        for i, info in enumerate(self.assembly.joints):
+            if info.joint.passive:
+                q0[i] = info.joint.upper
+        mode = ds402.MODE_CST if cfg.mode == "torque" else ds402.MODE_CSP
+        for d in self.drives:
+            node = remotes[d.node_id]
+            limits[d.node_id] = read_limits(node, d)
+            assert d.units is not None and d.joint_index is not None
+            q0[d.joint_index] = d.units.ticks_to_position(
+                int.from_bytes(node.sdo.upload(0x6064, 0), "little", signed=True)
+            )
+            configure_drive(node, d, self.rpdo, mode, cfg.heartbeat_ms)
+        start_all(self.network, [n.node_id for n in self.nodes], 10 * cfg.sdo_timeout)
+        for d in self.drives:
+            enable_drive(remotes[d.node_id], d.node_id, 10 * cfg.sdo_timeout)
+        self.cyclic = Cyclic(self, limits, q0, inject)
+        if not self.realtime and self.twin is not None:
+            self.twin.stop_thread()
+            if self.network.notifier is not None:
+                self.network.notifier.stop(2.0)
+                self.network.notifier = None
+        self.enabled = True
+
+    # -- the Plant interface ----------------------------------------------------------------
+    def read(self) -> JointState:
+        """The joint state from the last transmit PDOs (model order)."""
+        return self.cyclic.read()
+
+    def apply(self, tau: npt.ArrayLike) -> None:
+        """Set the torques sent with the next SYNC (clamped there, before encoding)."""
+        self.cyclic.command(np.asarray(tau, dtype=float))
+
+    def set_position_target(self, q: npt.ArrayLike) -> None:
+        """Position mode: joint targets for 0x607A (torques of :meth:`apply` go to 0x60B2)."""
+        self.cyclic.position_target = np.asarray(q, dtype=float).copy()
+
+    def advance(self) -> None:
+        """One cycle: receive PDOs, SYNC, transmit PDOs, supervision.
+
+        Raises:
+            CanFault: A fault was detected; the safe stop is done.
+        """
+        self.cyclic.cycle()
+
+    def info(self) -> dict[str, object]:
+        """Summary for ``run.json``: bus load, config, discovered modules, statistics."""
+        out: dict[str, object] = {
+            "busload": self.busload.to_dict(),
+            "config": self.config.to_dict(),
+            "discovered": [[name, list(ids)] for name, ids in self.discovered],
+            "mode": "realtime" if self.realtime else "lockstep",
+        }
+        if self.enabled:
+            out["stats"] = self.cyclic.stats()
+        return out
+
+    def close(self) -> None:
+        """Quick stop every enabled drive, leave the bus, close an owned twin. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        if getattr(self, "enabled", False):
+            self.cyclic.shutdown()
+        if self.network.notifier is not None:
+            self.network.notifier.stop(2.0)
+            self.network.notifier = None
+        if self.network.bus is not None:
+            self.network.bus.shutdown()
+        self.network.bus = None
+        if self.twin is not None:
+            self.twin.close()
+
+    def __repr__(self) -> str:
+        how = "realtime" if self.realtime else "lock-step"
+        where = "twin" if self.twin is not None else self.config.interface
+        return (
+            f"CanPlant({self.assembly.sequence!r}, {len(self.drives)} drives, {where}, {how}, "
+            f"{self.busload.summary()})"
+        )

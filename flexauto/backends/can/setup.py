@@ -1,0 +1,118 @@
+"""Bringing drives up before cyclic operation: parameters, PDO mapping, NMT, CiA 402.
+
+Everything here uses SDO and runs before the first SYNC (SDO during cyclic operation would
+delay PDOs). Order per the drive profile: read parameters, write heartbeat time and mode,
+remap PDOs (canopen disables the PDO and clears mapping sub-index 0 before writing the new
+entries), NMT OPERATIONAL for all nodes, then the state machine shutdown -> switch on ->
+enable operation; after a fault reset the statusword is read back to confirm.
+"""
+
+from __future__ import annotations
+
+import time
+
+import canopen
+
+from flexauto.backends.can import ds402
+from flexauto.backends.can.layout import AxisLimits, BusNode
+from flexauto.backends.can.pdo import TPDO_STATE, PdoLayout
+from flexauto.errors import BackendError
+
+__all__ = ["configure_drive", "enable_drive", "read_limits", "start_all"]
+
+
+def _up(node: canopen.RemoteNode, index: int, sub: int = 0, signed: bool = False) -> int:
+    return int.from_bytes(node.sdo.upload(index, sub), "little", signed=signed)
+
+
+def read_limits(node: canopen.RemoteNode, bus_node: BusNode) -> AxisLimits:
+    """The drive's own limits (0x607D, 0x607F, 0x6072) intersected with the module data."""
+    u, lim = bus_node.units, bus_node.limits
+    assert u is not None and lim is not None
+    rated = _up(node, 0x6076) / 1000.0
+    if abs(rated - u.rated_torque) > 1e-3 * max(1.0, u.rated_torque):
+        raise BackendError(
+            f"node {bus_node.node_id}: rated torque 0x6076 = {rated:g} differs from the module "
+            f"data's {u.rated_torque:g} of {bus_node.module}"
+        )
+    lo = u.ticks_to_position(_up(node, 0x607D, 1, signed=True))
+    hi = u.ticks_to_position(_up(node, 0x607D, 2, signed=True))
+    vmax = u.ticks_to_velocity(_up(node, 0x607F)) or lim.velocity
+    tmax = u.permille_to_torque(_up(node, 0x6072)) or lim.torque
+    if hi <= lo:  # drive without software limits
+        lo, hi = lim.lower, lim.upper
+    return AxisLimits(
+        max(lo, lim.lower), min(hi, lim.upper), min(vmax, lim.velocity), min(tmax, lim.torque)
+    )
+
+
+def configure_drive(
+    node: canopen.RemoteNode, bus_node: BusNode, rpdo: PdoLayout, mode: int, heartbeat_ms: int
+) -> None:
+    """Heartbeat, mode, and PDO 1 each way mapped (PDOs 2..4 disabled).
+
+    Written entry by entry: canopen's ``PdoMap.save`` iterates the mapping array by its
+    remote count, which is 0 right after the clear, and would write no entries.
+    """
+    nid = bus_node.node_id
+    sdo = node.sdo
+    sdo.download(0x1017, 0, heartbeat_ms.to_bytes(2, "little"))
+    sdo.download(0x6060, 0, mode.to_bytes(1, "little", signed=True))
+    for com, mapping, layout, base in (
+        (0x1400, 0x1600, rpdo, 0x200),
+        (0x1800, 0x1A00, TPDO_STATE, 0x180),
+    ):
+        cob = base + nid
+        # disable, clear sub-index 0, write the entries, set the count, enable
+        sdo.download(com, 1, (cob | 0x8000_0000).to_bytes(4, "little"))
+        sdo.download(mapping, 0, b"\x00")
+        for sub, entry in enumerate(layout.entries, start=1):
+            sdo.download(mapping, sub, entry.to_bytes(4, "little"))
+        sdo.download(mapping, 0, bytes([len(layout.entries)]))
+        sdo.download(com, 2, bytes([bus_node.divider]))
+        sdo.download(com, 1, cob.to_bytes(4, "little"))
+        for k in (1, 2, 3):
+            other = (base + 0x100 * k + nid) | 0x8000_0000
+            sdo.download(com + k, 1, other.to_bytes(4, "little"))
+
+
+def start_all(network: canopen.Network, node_ids: list[int], timeout: float) -> None:
+    """NMT start (broadcast) and wait until every node's heartbeat says OPERATIONAL."""
+    network.nmt.state = "OPERATIONAL"
+    deadline = time.monotonic() + timeout
+    for nid in node_ids:
+        nmt = network.nodes[nid].nmt
+        while nmt.state != "OPERATIONAL":
+            if time.monotonic() > deadline:
+                raise BackendError(
+                    f"node {nid} did not report NMT OPERATIONAL within {timeout:g} s "
+                    f"(state {nmt.state})"
+                )
+            time.sleep(0.002)
+
+
+def enable_drive(node: canopen.RemoteNode, node_id: int, timeout: float) -> ds402.State:
+    """Walk the CiA 402 state machine to OPERATION ENABLED over SDO (reset a fault once).
+
+    Raises:
+        BackendError: The drive stays in FAULT after one reset, or does not get there.
+    """
+    cw_prev = 0
+    resets = 0
+    deadline = time.monotonic() + timeout
+    while True:
+        state = ds402.decode_statusword(_up(node, 0x6041))
+        if state is ds402.State.OPERATION_ENABLED:
+            return state
+        if state is ds402.State.FAULT and not cw_prev & 0x80:
+            resets += 1
+            if resets > 2:
+                raise BackendError(f"node {node_id} stays in FAULT after a fault reset")
+        if time.monotonic() > deadline:
+            raise BackendError(f"node {node_id} did not reach OPERATION ENABLED (now {state})")
+        cw = ds402.next_controlword(state, cw_prev)
+        if cw is None:
+            time.sleep(0.002)
+            continue
+        node.sdo[0x6040].raw = cw
+        cw_prev = cw

@@ -1,0 +1,234 @@
+"""The CAN digital twin: simulated CiA 402 drives on python-can's virtual bus.
+
+One ``canopen.LocalNode`` per bus node (:func:`~flexauto.backends.can.layout.bus_layout`),
+each with the identity of its real module, answering SDO and NMT like a drive. A LocalNode
+sends no PDOs by itself, so the twin subscribes to SYNC and to its drives' receive PDOs:
+received PDOs set the drives' targets; on SYNC every drive applies its target through its
+state machine, the MuJoCo plant advances one period (torques -> physics -> positions) and
+each drive transmits its transmit PDOs, packed from the mapping the master wrote over SDO.
+
+Lock-step (default): the master calls :meth:`CanTwin.pump` after each SYNC, so the run is
+deterministic and as fast as the host allows. Real time: :meth:`CanTwin.start_thread` runs
+the twin on its own receive thread and the master paces SYNC from a monotonic clock.
+The twin keeps the bus timing: transmit PDOs that would not fit into the cycle at the
+configured bitrate are sent one cycle late. Heartbeats run on the twin's clock.
+"""
+
+from __future__ import annotations
+
+import can
+import canopen
+import numpy as np
+
+from flexauto.backends.base import Plant
+from flexauto.backends.can import ds402
+from flexauto.backends.can.bus import FastNetwork
+from flexauto.backends.can.busload import frame_bits
+from flexauto.backends.can.config import CanConfig
+from flexauto.backends.can.inject import Injection
+from flexauto.backends.can.layout import BusNode
+from flexauto.backends.can.od import build_od
+from flexauto.backends.can.pdo import PdoLayout
+from flexauto.backends.can.twin_drive import TwinDrive
+from flexauto.errors import BackendError
+
+__all__ = ["EMCY_DRIVE_FAULT", "CanTwin"]
+
+EMCY_DRIVE_FAULT = 0x2310  # continuous over-current (device output side)
+
+
+class CanTwin:
+    """Simulated drives of an assembly, backed by a plant.
+
+    Args:
+        nodes: The bus layout (what each node is and drives).
+        plant: The physics (normally a ``MujocoPlant`` of the same assembly).
+        config: Bus configuration (``interface`` must be ``virtual``).
+        inject: Faults to inject.
+        seed: Seed of the frame-loss draws.
+    """
+
+    def __init__(
+        self,
+        nodes: tuple[BusNode, ...],
+        plant: Plant,
+        config: CanConfig,
+        inject: tuple[Injection, ...] = (),
+        seed: int = 0,
+    ) -> None:
+        if config.interface != "virtual":
+            raise BackendError(
+                f"the CAN twin runs on python-can's virtual interface, not {config.interface!r}"
+            )
+        self.nodes, self.plant, self.config = nodes, plant, config
+        self.drop = max((i.probability for i in inject if i.kind == "drop"), default=0.0)
+        self._events = sorted((i for i in inject if i.kind != "drop"), key=lambda i: i.t)
+        self._rng = np.random.default_rng(seed)
+        self.bus = can.Bus(interface="virtual", channel=config.channel, receive_own_messages=False)
+        self.network = FastNetwork(self.bus)
+        self.drives: list[TwinDrive] = []
+        self._locals: dict[int, canopen.LocalNode] = {}
+        for node in nodes:
+            od = build_od(
+                node.identity,
+                rated_torque_od=node.units.rated_torque_od if node.units else 1000,
+                max_torque=_max_torque_permille(node),
+                limits_ticks=_limit_ticks(node),
+                max_velocity_ticks=(
+                    node.units.velocity_to_ticks(node.limits.velocity)
+                    if node.units and node.limits
+                    else 0
+                ),
+            )
+            local = canopen.LocalNode(node.node_id, od)
+            self.network[node.node_id] = local
+            self._locals[node.node_id] = local
+            self.drives.append(TwinDrive(node, local, self))
+        self.network.subscribe(0x80, self._on_sync)
+        self._tau = np.zeros(len(plant.joint_names))
+        self._late: list[tuple[int, bytes]] = []
+        self._rx_bits = 0
+        self.cycles = 0
+        self.frames_dropped = 0
+        self.frames_late = 0
+        state = plant.read()
+        for drive in self.drives:
+            if drive.node.joint_index is not None:
+                drive.q = float(state.q[drive.node.joint_index])
+            drive.boot()
+
+    # -- time and bus ---------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Twin (plant) time [s]."""
+        return self.plant.read().t
+
+    def send(self, cob_id: int, data: bytes | bytearray | list[int], *, pdo: bool = False) -> None:
+        """Put a frame on the bus (PDOs subject to loss and the cycle's bit budget)."""
+        payload = bytes(data)
+        if pdo:
+            if self.drop and self._rng.random() < self.drop:
+                self.frames_dropped += 1
+                return
+            self._rx_bits += frame_bits(len(payload))
+            if self._rx_bits > self.config.bitrate * self.config.period:
+                self._late.append((cob_id, payload))
+                self.frames_late += 1
+                return
+        self.network.send_message(cob_id, payload)
+
+    def lose_rpdo(self) -> bool:
+        """Whether a received PDO is lost (frame loss applies to both directions)."""
+        if self.drop and self._rng.random() < self.drop:
+            self.frames_dropped += 1
+            return True
+        return False
+
+    def count_rx(self, n_bytes: int) -> None:
+        """Book a frame the master sent into this cycle's bit budget."""
+        self._rx_bits += frame_bits(n_bytes)
+
+    def pump(self) -> int:
+        """Lock-step: handle every frame waiting on the twin's bus; returns how many."""
+        n = 0
+        while (msg := self.bus.recv(0.0)) is not None:
+            n += 1
+            if not (msg.is_error_frame or msg.is_remote_frame):
+                self.network.notify(msg.arbitration_id, msg.data, msg.timestamp)
+        return n
+
+    def start_thread(self) -> None:
+        """Answer on a receive thread of its own (setup over SDO, or real-time runs)."""
+        if self.network.notifier is None:
+            self.network.connect()
+
+    def stop_thread(self) -> None:
+        """Back to lock-step pumping."""
+        if self.network.notifier is not None:
+            self.network.notifier.stop(2.0)
+            self.network.notifier = None
+
+    # -- the cycle ------------------------------------------------------------------------
+    def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        t = self.plant.read().t
+        while self._events and self._events[0].t <= t + 1e-9:
+            self._trigger(self._events.pop(0))
+        late, self._late = self._late, []
+        self._rx_bits = frame_bits(0) + sum(frame_bits(len(p)) for _, p in late)
+        for cob_id, payload in late:
+            self.network.send_message(cob_id, payload)
+        state = self.plant.read()
+        tau = self._tau
+        tau[:] = 0.0
+        for drive in self.drives:
+            if drive.node.joint_index is not None:
+                j = drive.node.joint_index
+                tau[j] = drive.torque(float(state.q[j]), float(state.qd[j]))
+        self.plant.apply(tau)
+        self.plant.advance()
+        self.cycles += 1
+        state = self.plant.read()
+        for drive in self.drives:
+            drive.on_sync(state, self.cycles)
+        self._rx_bits = 0
+
+    def _trigger(self, event: Injection) -> None:
+        if event.kind == "bus-error":
+            self.bus.send(can.Message(is_error_frame=True, arbitration_id=0, data=b""))
+            return
+        drive = self.drive(event.node)
+        if event.kind == "fault":
+            drive.set_fault(EMCY_DRIVE_FAULT)
+        elif event.kind == "node-timeout":
+            drive.go_silent()
+        elif event.kind == "heartbeat":
+            drive.heartbeat_on = False
+
+    def drive(self, node_id: int) -> TwinDrive:
+        """The simulated node with ``node_id``."""
+        for d in self.drives:
+            if d.node.node_id == node_id:
+                return d
+        raise BackendError(
+            f"no twin node {node_id}; nodes are {[d.node.node_id for d in self.drives]}"
+        )
+
+    def layout_of(self, node_id: int) -> PdoLayout | None:
+        """The transmit PDO 1 layout node ``node_id`` uses now (None before mapping)."""
+        tp = self.drive(node_id).tpdo
+        return tp[0][1] if tp else None
+
+    def states(self) -> dict[int, ds402.State]:
+        """CiA 402 state of every drive node."""
+        return {d.node.node_id: d.state for d in self.drives if d.node.is_drive}
+
+    def close(self) -> None:
+        """Stop the thread, leave the bus, close the plant. Idempotent."""
+        self.stop_thread()
+        for d in self.drives:
+            d.close()
+        if self.bus is not None:
+            self.bus.shutdown()
+        self.plant.close()
+
+    def __repr__(self) -> str:
+        drives = sum(1 for n in self.nodes if n.is_drive)
+        return (
+            f"CanTwin({len(self.nodes)} nodes, {drives} drives, channel {self.config.channel!r}, "
+            f"drop={self.drop:g})"
+        )
+
+
+def _max_torque_permille(node: BusNode) -> int:
+    if node.units is None or node.limits is None:
+        return 1000
+    return min(65535, abs(node.units.torque_to_permille(node.limits.torque)))
+
+
+def _limit_ticks(node: BusNode) -> tuple[int, int]:
+    if node.units is None or node.limits is None:
+        return (0, 0)
+    return (
+        node.units.position_to_ticks(node.limits.lower),
+        node.units.position_to_ticks(node.limits.upper),
+    )

@@ -1,0 +1,231 @@
+"""One simulated node of the CAN twin: a CiA 402 drive axis or an identity-only node.
+
+The drive keeps its state machine, mode and targets as plain values; SDO reads of the live
+objects (statusword, actual values) are answered by a read callback, SDO writes of the
+controlword and mode by a write callback, so SDO and PDO access see the same drive.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import canopen
+
+from flexauto.backends.base import JointState
+from flexauto.backends.can import ds402
+from flexauto.backends.can.layout import BusNode
+from flexauto.backends.can.od import N_PDO
+from flexauto.backends.can.pdo import PdoLayout
+
+if TYPE_CHECKING:
+    from flexauto.backends.can.twin import CanTwin
+
+__all__ = ["TwinDrive"]
+
+NMT_OPERATIONAL = 5
+NMT_PRE_OPERATIONAL = 127
+HOLD_STIFFNESS = 40.0  # drive-internal position loop and holding: kp = 40 x peak [N m/rad]
+HOLD_DAMPING = 2.0  # kd = 2 x peak [N m s/rad]
+_PDO_OBJECTS = range(0x1400, 0x1A00 + N_PDO)
+
+
+class TwinDrive:
+    """A simulated node (see module docstring)."""
+
+    def __init__(self, node: BusNode, local: canopen.LocalNode, twin: CanTwin) -> None:
+        self.node, self.local, self.twin = node, local, twin
+        self.state = ds402.State.NOT_READY_TO_SWITCH_ON
+        self.cw_prev = 0
+        self.mode = 0
+        self.torque_cmd = 0  # [per mille]
+        self.position_cmd: int | None = None  # [ticks]
+        self.offset_cmd = 0  # [per mille]
+        self.q = 0.0
+        self.qd = 0.0
+        self.tau = 0.0
+        self.hold_q: float | None = None
+        self.fault = False
+        self.alive = True
+        self.heartbeat_on = True
+        self.heartbeat_ms = 0
+        self._last_hb = 0.0
+        self._dirty = True
+        self.tpdo: list[tuple[int, PdoLayout, int]] = []  # (cob id, layout, sync divider)
+        self.rpdo: list[tuple[int, PdoLayout]] = []
+        local.add_read_callback(self._on_read)
+        local.add_write_callback(self._on_write)
+        nmt = local.nmt  # heartbeats run on the twin's clock, not on timer threads
+        nmt.start_heartbeat = lambda *_: None  # type: ignore[method-assign]
+        nmt.stop_heartbeat = lambda *_: None  # type: ignore[method-assign]
+        nmt.update_heartbeat = self._on_nmt  # type: ignore[method-assign]
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def boot(self) -> None:
+        """Power on: boot-up message, NMT pre-operational, drive SWITCH ON DISABLED."""
+        self.local.nmt._state = NMT_PRE_OPERATIONAL
+        self.twin.network.send_message(0x700 + self.node.node_id, b"\x00")
+        if self.node.is_drive:
+            self.state = ds402.drive_transition(self.state, 0)
+
+    def go_silent(self) -> None:
+        """Stop answering anything (a node that dropped off the bus)."""
+        self.alive = False
+        net = self.twin.network
+        net.unsubscribe(self.local.sdo.rx_cobid, self.local.sdo.on_request)
+        for cob, _ in self.rpdo:
+            net.unsubscribe(cob, self._on_rpdo)
+        self.rpdo = []
+
+    def set_fault(self, code: int) -> None:
+        """Enter FAULT and send an EMCY with error ``code``."""
+        self.fault = True
+        self._set_state(ds402.drive_transition(self.state, self.cw_prev, fault=True))
+        if self.alive:
+            self.local.emcy.send(code, 0x01)
+
+    def close(self) -> None:
+        """Nothing to release (the twin owns the bus)."""
+
+    # -- NMT, SDO callbacks -------------------------------------------------------------------
+    def _send_heartbeat(self) -> None:
+        if self.alive and self.heartbeat_on:
+            self.twin.network.send_message(
+                0x700 + self.node.node_id, bytes([self.local.nmt._state])
+            )
+
+    def _on_nmt(self) -> None:
+        if self.alive and self.node.is_drive and self.local.nmt._state == NMT_OPERATIONAL:
+            self._load_mapping()
+        self._send_heartbeat()
+
+    def _on_read(self, index: int, subindex: int, od: object) -> int | None:
+        u = self.node.units
+        if index == 0x6041:
+            return ds402.statusword(self.state)
+        if index == 0x6061:
+            return self.mode
+        if u is None:
+            return None
+        if index == 0x6064:
+            return u.position_to_ticks(self.q)
+        if index == 0x606C:
+            return u.velocity_to_ticks(self.qd)
+        if index == 0x6077:
+            return u.torque_to_permille(self.tau)
+        return None
+
+    def _on_write(self, index: int, subindex: int, od: object, data: bytes) -> None:
+        if index == 0x6040:
+            self.controlword(int.from_bytes(data, "little"))
+        elif index == 0x6060:
+            self.mode = int.from_bytes(data, "little", signed=True)
+        elif index == 0x1017:
+            self.heartbeat_ms = int.from_bytes(data, "little")
+        elif index in _PDO_OBJECTS:
+            self._dirty = True
+
+    # -- state machine ----------------------------------------------------------------------
+    def _set_state(self, new: ds402.State) -> None:
+        enabled = (ds402.State.OPERATION_ENABLED,)
+        if new is not ds402.State.OPERATION_ENABLED and self.state in enabled:
+            self.hold_q = self.q  # quick stop / brake: hold where the drive stopped
+        if new is ds402.State.OPERATION_ENABLED:
+            self.hold_q = None
+            self.position_cmd = None
+        self.state = new
+
+    def controlword(self, cw: int) -> None:
+        """Apply a received controlword (SDO or PDO)."""
+        if not self.node.is_drive:
+            return
+        self._set_state(ds402.drive_transition(self.state, cw, self.cw_prev, fault=self.fault))
+        self.cw_prev = cw
+
+    def torque(self, q: float, qd: float) -> float:
+        """The joint torque the drive produces this cycle [N m] or [N]."""
+        self.q, self.qd = q, qd
+        u, lim = self.node.units, self.node.limits
+        if u is None or lim is None:
+            return 0.0
+        peak = lim.torque
+        kp, kd = HOLD_STIFFNESS * peak, HOLD_DAMPING * peak
+        S = ds402.State
+        if self.state is S.OPERATION_ENABLED and self.mode == ds402.MODE_CST:
+            tau = u.permille_to_torque(self.torque_cmd)
+        elif self.state is S.OPERATION_ENABLED and self.mode == ds402.MODE_CSP:
+            target = q if self.position_cmd is None else u.ticks_to_position(self.position_cmd)
+            tau = kp * (target - q) - kd * qd + u.permille_to_torque(self.offset_cmd)
+        elif self.state is S.QUICK_STOP_ACTIVE or self.node.brake:
+            if self.hold_q is None:
+                self.hold_q = q
+            tau = kp * (self.hold_q - q) - kd * qd  # quick-stop ramp / brake engaged
+        else:
+            tau = 0.0
+        self.tau = max(-peak, min(peak, tau))
+        return self.tau
+
+    # -- PDOs -------------------------------------------------------------------------------
+    def _load_mapping(self) -> None:
+        """Read the PDO mapping the master wrote into this node's dictionary."""
+        get = self.local.get_data
+        net = self.twin.network
+        for cob, _ in self.rpdo:
+            net.unsubscribe(cob, self._on_rpdo)
+        self.rpdo, self.tpdo = [], []
+        for k in range(N_PDO):
+            for com, mapping, rx in ((0x1400, 0x1600, True), (0x1800, 0x1A00, False)):
+                cob = int.from_bytes(get(com + k, 1), "little")
+                n = get(mapping + k, 0)[0]
+                if cob & 0x8000_0000 or n == 0:
+                    continue
+                entries = [int.from_bytes(get(mapping + k, s), "little") for s in range(1, n + 1)]
+                layout = PdoLayout.from_entries(entries)
+                if rx:
+                    self.rpdo.append((cob & 0x7FF, layout))
+                    net.subscribe(cob & 0x7FF, self._on_rpdo)
+                else:
+                    div = get(com + k, 2)[0]
+                    self.tpdo.append((cob & 0x7FF, layout, max(1, min(div, 240))))
+        self._dirty = False
+
+    def _on_rpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        self.twin.count_rx(len(data))
+        if not self.alive or self.local.nmt._state != NMT_OPERATIONAL or self.twin.lose_rpdo():
+            return
+        for cob, layout in self.rpdo:
+            if cob == can_id and len(data) == layout.size:
+                for index, value in zip(layout.objects, layout.unpack(data), strict=True):
+                    if index == 0x6040:
+                        self.controlword(value)
+                    elif index == 0x6071:
+                        self.torque_cmd = value
+                    elif index == 0x607A:
+                        self.position_cmd = value
+                    elif index == 0x60B2:
+                        self.offset_cmd = value
+
+    def on_sync(self, state: JointState, cycle: int) -> None:
+        """After physics: send transmit PDOs and, when due, the heartbeat."""
+        if not self.alive:
+            return
+        t = state.t
+        if self.heartbeat_ms and t - self._last_hb >= self.heartbeat_ms / 1000.0 - 1e-9:
+            self._last_hb = t
+            self._send_heartbeat()
+        if self.local.nmt._state != NMT_OPERATIONAL or not self.node.is_drive:
+            return
+        if self._dirty:
+            self._load_mapping()
+        j = self.node.joint_index
+        assert j is not None and self.node.units is not None
+        self.q, self.qd = float(state.q[j]), float(state.qd[j])
+        u = self.node.units
+        values = {
+            0x6041: ds402.statusword(self.state),
+            0x6064: u.position_to_ticks(self.q),
+            0x606C: u.velocity_to_ticks(self.qd),
+            0x6077: u.torque_to_permille(self.tau),
+        }
+        for cob, layout, div in self.tpdo:
+            if cycle % div == 0:
+                self.twin.send(cob, layout.pack(*(values[i] for i in layout.objects)), pdo=True)
