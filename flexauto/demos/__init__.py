@@ -4,7 +4,13 @@ Entry point: :meth:`DemoSet.from_folder`.
 """
 
 from flexauto.demos.demoset import Demonstration, DemoSet, parse_trim
-from flexauto.demos.io import read_csv, read_frames_json, write_csv, write_frames_json
+from flexauto.demos.io import (
+    frames_to_json,
+    read_csv,
+    read_frames_json,
+    write_csv,
+    write_frames_json,
+)
 from flexauto.demos.preprocess import motion_bounds, sign_continuous
 from flexauto.demos.synthetic import HumanVariation, demonstrate
 
@@ -13,6 +19,7 @@ __all__ = [
     "Demonstration",
     "HumanVariation",
     "demonstrate",
+    "frames_to_json",
     "motion_bounds",
     "parse_trim",
     "read_csv",

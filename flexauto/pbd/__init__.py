@@ -10,12 +10,14 @@ from flexauto.pbd.gmr import gmr
 from flexauto.pbd.manifold import Manifold, qconj, qexp, qlog, qmul
 from flexauto.pbd.model import TaskModel
 from flexauto.pbd.product import gaussian_product
+from flexauto.pbd.selection import Selection, select_components
 from flexauto.pbd.tpgmm import TPGMM
 from flexauto.pbd.trajectory import TaskTrajectory
 
 __all__ = [
     "TPGMM",
     "Manifold",
+    "Selection",
     "TaskFrame",
     "TaskModel",
     "TaskTrajectory",
@@ -26,4 +28,5 @@ __all__ = [
     "qexp",
     "qlog",
     "qmul",
+    "select_components",
 ]
