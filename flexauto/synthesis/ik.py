@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
+from scipy.linalg import lapack
 from scipy.spatial import cKDTree
 
 from flexauto.geometry import SE3
@@ -30,6 +31,8 @@ __all__ = ["POSITION_TOL", "ROTATION_TOL", "IKResult", "IKSolver", "fk_batch"]
 POSITION_TOL = 1e-4  # [m], 0.1 mm
 ROTATION_TOL = np.deg2rad(0.1)  # [rad], 0.1 deg
 _ROT_WEIGHT = 0.3  # [m/rad]: orientation error counts like this length in the residual
+_STALL_ITER = 15  # after this many iterations ...
+_STALL_COST = 5e-5  # ... a start whose ½|e|² is still above this (about 1 cm) is given up
 
 
 class IKResult(NamedTuple):
@@ -55,6 +58,12 @@ def _homogeneous(M: pin.SE3) -> np.ndarray:
     T[:3, :3] = M.rotation
     T[:3, 3] = M.translation
     return T
+
+
+def _spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``A x = b`` for a symmetric positive definite ``A`` (LAPACK ``dposv``)."""
+    _, x, info = lapack.dposv(A, b)
+    return x if info == 0 else np.linalg.lstsq(A, b, rcond=None)[0]
 
 
 def fk_batch(arm: ArmModel, q: npt.ArrayLike) -> np.ndarray:
@@ -188,27 +197,30 @@ class IKSolver:
         it = 0
         limit = self.max_iter if max_iter is None else max_iter
         ptol, rtol = POSITION_TOL * precision, ROTATION_TOL * precision
+        qa_cur = q[idx].copy()
         while it < limit:
             if pos <= ptol and ang <= rtol:
-                return IKResult(q[idx].copy(), True, pos, ang, it)
+                return IKResult(qa_cur, True, pos, ang, it)
+            if it >= _STALL_ITER and cost > _STALL_COST:
+                break  # still far away after many steps: a poor start, let the next one try
             it += 1
             damp = (mu * cost + lam0) * eye
-            dq = np.linalg.solve(J.T @ J + damp, J.T @ e)
-            qa = q[idx] + dq
+            dq = _spd_solve(J.T @ J + damp, J.T @ e)
+            qa = qa_cur + dq
             out = (qa < lo) | (qa > hi)
             if out.any():  # hold the joints that would leave their range at the limit
                 Jf = J.copy()
                 Jf[:, out] = 0.0
-                step = np.clip(qa, lo, hi) - q[idx]
-                dq = np.linalg.solve(Jf.T @ Jf + damp, Jf.T @ (e - J[:, out] @ step[out]))
+                step = np.minimum(np.maximum(qa, lo), hi) - qa_cur
+                dq = _spd_solve(Jf.T @ Jf + damp, Jf.T @ (e - J[:, out] @ step[out]))
                 dq[out] = step[out]
-                qa = np.clip(q[idx] + dq, lo, hi)
+                qa = np.minimum(np.maximum(qa_cur + dq, lo), hi)
             q_new = q.copy()
             q_new[idx] = qa
             e2, J2, pos2, ang2 = self._residual(target, q_new)
             cost2 = 0.5 * float(e2 @ e2)
             if cost2 < cost:
-                q, e, J, pos, ang, cost = q_new, e2, J2, pos2, ang2, cost2
+                q, e, J, pos, ang, cost, qa_cur = q_new, e2, J2, pos2, ang2, cost2, qa
                 mu = max(mu * 0.3, 1e-3)
             else:
                 mu *= 6.0
