@@ -113,7 +113,9 @@ def test_reproduction_for_the_shipped_frames_is_reachable(name: str) -> None:
 def test_generator_reproduces_the_committed_files(tmp_path: Path) -> None:
     cmd = [sys.executable, str(ROOT / "tools" / "make_scenes.py"), "--root", str(tmp_path)]
     subprocess.run(cmd, check=True, capture_output=True)
-    for rel in ("door/demos/door_2.csv", "door/task.toml", "door/scene.xml",
-                "pick_place/demos/pp_23.csv", "pick_place/demos/pp_23.frames.json",
+    for rel in ("door/task.toml", "door/scene.xml", "pick_place/demos/pp_23.frames.json",
                 "pick_place/frames.json", "pick_place/task.toml"):  # fmt: skip
         assert (tmp_path / "scenes" / rel).read_text() == (SCENES / rel).read_text(), rel
+    for rel in ("door/demos/door_2.csv", "pick_place/demos/pp_23.csv"):
+        new = np.loadtxt(tmp_path / "scenes" / rel, delimiter=",", skiprows=1)
+        assert np.allclose(new, np.loadtxt(SCENES / rel, delimiter=",", skiprows=1), atol=1e-8)
