@@ -13,7 +13,7 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import build_mjmodel
 from flexauto.assembly.pinocchio_model import build_pinocchio
 from flexauto.backends.base import Plant
-from flexauto.backends.can import AssemblyMismatch, CanConfig, CanFault, ds402, make_can_plant
+from flexauto.backends.can import AssemblyMismatch, CanConfig, ds402, make_can_plant
 from flexauto.backends.mujoco_plant import MujocoPlant
 
 DOOR = "base,pb145,link350,pb145,link350,pb115,pen"
@@ -137,8 +137,13 @@ def test_gripper_fingers_are_drives_at_a_tenth_of_the_rate() -> None:
         assert plant.info()["stats"]["missed_pdos"] == 0  # type: ignore[index]
 
 
-def test_fault_is_a_can_fault_with_exit_code_4(door: Assembly) -> None:
-    with make_can_plant(door, config(), twin_plant=twin_plant(door), inject="fault:5@0.1s") as p:
+def test_frames_that_do_not_fit_the_cycle_arrive_late(door: Assembly) -> None:
+    from flexauto.backends.can import CanFault
+
+    with make_can_plant(door, config(), twin_plant=twin_plant(door)) as plant:
+        assert plant.twin is not None
+        plant.twin.config = plant.twin.config.with_(bitrate=500_000)  # a slower real bus
         with pytest.raises(CanFault) as err:
-            run_pd(p, door, 1.0)
-    assert err.value.exit_code == 4 and err.value.node == 5
+            run_pd(plant, door, 0.5)
+        assert plant.twin.frames_late > 0
+    assert err.value.kind == "missed-pdo" and err.value.node in (2, 3, 5, 6, 8, 9)

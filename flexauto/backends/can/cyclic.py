@@ -260,8 +260,9 @@ class Cyclic:
         return f"quick stop on nodes {quick}" + (f", holding torque on {held}" if held else "")
 
     def _fault(self, kind: FaultKind, node: int, detail: str) -> None:
+        t = self.t
         action = self._safe_stop()
-        raise CanFault(kind, node, self.t, f"{detail}; {action}")
+        raise CanFault(kind, node, t, f"{detail}; {action}")
 
     def shutdown(self) -> None:
         """Quick stop on every drive (close)."""

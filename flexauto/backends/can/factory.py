@@ -5,17 +5,22 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Literal
 
+import can
+
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import Plant
+from flexauto.backends.can.bus import FastNetwork
 from flexauto.backends.can.config import CanConfig
+from flexauto.backends.can.discovery import discover, modules_from_nodes
 from flexauto.backends.can.inject import Injection, parse_injections
 from flexauto.backends.can.layout import bus_layout
+from flexauto.backends.can.od import NodeIdentity
 from flexauto.backends.can.plant import CanPlant
 from flexauto.backends.can.twin import CanTwin
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
 
-__all__ = ["HARDWARE_REFUSAL", "make_can_plant", "make_twin"]
+__all__ = ["HARDWARE_REFUSAL", "discover_bus", "make_can_plant", "make_twin"]
 
 HARDWARE_REFUSAL = "--backend can drives real motors; add --hardware to confirm (no bus was opened)"
 
@@ -109,3 +114,53 @@ def make_can_plant(
     except BaseException:
         twin.close()
         raise
+
+
+def discover_bus(
+    config: CanConfig,
+    *,
+    backend: Literal["can-twin", "can"] = "can-twin",
+    twin_assembly: Assembly | None = None,
+    hardware: bool = False,
+    library: ModuleLibrary | None = None,
+) -> tuple[Assembly, tuple[NodeIdentity, ...], tuple[tuple[str, tuple[int, ...]], ...]]:
+    """Connect, read every node's identity and rebuild the assembly; enables nothing.
+
+    Args:
+        config: Bus configuration (its ``node_ids`` are scanned; empty: all ids).
+        backend: ``can-twin`` (a twin of ``twin_assembly`` answers) or ``can``.
+        twin_assembly: The modules the twin simulates (required for ``can-twin``).
+        hardware: Required for ``backend="can"``.
+        library: Module library to match identities against.
+
+    Returns:
+        The discovered assembly, the identities in bus order and the module grouping.
+    """
+    if backend == "can" and not hardware:
+        raise BackendError(HARDWARE_REFUSAL)
+    twin = None
+    if backend == "can-twin":
+        if twin_assembly is None:
+            raise BackendError("discovery on the twin needs the twin's assembly (--sequence)")
+        twin = make_twin(twin_assembly, config)
+        twin.start_thread()
+    lib = library or ModuleLibrary.from_folder()
+    network = FastNetwork()
+    try:
+        network.connect(
+            interface=config.interface,
+            channel=config.channel,
+            bitrate=config.bitrate,
+            receive_own_messages=False,
+        )
+        idents = discover(network, config.node_ids, config.sdo_timeout)
+        modules = modules_from_nodes(idents, lib)
+        assembly = Assembly.from_names([name for name, _ in modules], lib)
+    except can.CanError as exc:
+        raise BackendError(f"cannot open CAN {config.interface}:{config.channel}: {exc}") from None
+    finally:
+        if network.bus is not None:
+            network.disconnect()
+        if twin is not None:
+            twin.close()
+    return assembly, idents, modules

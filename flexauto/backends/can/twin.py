@@ -11,7 +11,8 @@ Lock-step (default): the master calls :meth:`CanTwin.pump` after each SYNC, so t
 deterministic and as fast as the host allows. Real time: :meth:`CanTwin.start_thread` runs
 the twin on its own receive thread and the master paces SYNC from a monotonic clock.
 The twin keeps the bus timing: transmit PDOs that would not fit into the cycle at the
-configured bitrate are sent one cycle late. Heartbeats run on the twin's clock.
+configured bitrate wait for the next cycle's bus time (a full transmit queue loses the
+oldest). Heartbeats run on the twin's clock.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from flexauto.errors import BackendError
 __all__ = ["EMCY_DRIVE_FAULT", "CanTwin"]
 
 EMCY_DRIVE_FAULT = 0x2310  # continuous over-current (device output side)
+TX_QUEUE = 8  # frames the drives' transmit buffers hold before the oldest is lost
 
 
 class CanTwin:
@@ -86,8 +88,9 @@ class CanTwin:
             self.drives.append(TwinDrive(node, local, self))
         self.network.subscribe(0x80, self._on_sync)
         self._tau = np.zeros(len(plant.joint_names))
-        self._late: list[tuple[int, bytes]] = []
-        self._rx_bits = 0
+        self._backlog: list[tuple[int, bytes]] = []  # frames waiting for bus time
+        self._rx_bits = 0  # bits on the bus in the current cycle
+        self._rx_pending = 0  # bits of receive PDOs since the last SYNC
         self.cycles = 0
         self.frames_dropped = 0
         self.frames_late = 0
@@ -110,12 +113,31 @@ class CanTwin:
             if self.drop and self._rng.random() < self.drop:
                 self.frames_dropped += 1
                 return
-            self._rx_bits += frame_bits(len(payload))
-            if self._rx_bits > self.config.bitrate * self.config.period:
-                self._late.append((cob_id, payload))
-                self.frames_late += 1
+            bits = frame_bits(len(payload))
+            if self._backlog or self._rx_bits + bits > self.config.bitrate * self.config.period:
+                self._queue_late(cob_id, payload)
                 return
+            self._rx_bits += bits
         self.network.send_message(cob_id, payload)
+
+    def _queue_late(self, cob_id: int, payload: bytes) -> None:
+        """A frame that missed this cycle's bus time waits; a full transmit queue drops."""
+        self.frames_late += 1
+        self._backlog.append((cob_id, payload))
+        if len(self._backlog) > TX_QUEUE:
+            self._backlog.pop(0)
+            self.frames_dropped += 1
+
+    def _flush_backlog(self) -> None:
+        budget = self.config.bitrate * self.config.period
+        while self._backlog:
+            cob_id, payload = self._backlog[0]
+            bits = frame_bits(len(payload))
+            if self._rx_bits + bits > budget:
+                return
+            self._rx_bits += bits
+            self._backlog.pop(0)
+            self.network.send_message(cob_id, payload)
 
     def lose_rpdo(self) -> bool:
         """Whether a received PDO is lost (frame loss applies to both directions)."""
@@ -126,7 +148,7 @@ class CanTwin:
 
     def count_rx(self, n_bytes: int) -> None:
         """Book a frame the master sent into this cycle's bit budget."""
-        self._rx_bits += frame_bits(n_bytes)
+        self._rx_pending += frame_bits(n_bytes)
 
     def pump(self) -> int:
         """Lock-step: handle every frame waiting on the twin's bus; returns how many."""
@@ -153,10 +175,8 @@ class CanTwin:
         t = self.plant.read().t
         while self._events and self._events[0].t <= t + 1e-9:
             self._trigger(self._events.pop(0))
-        late, self._late = self._late, []
-        self._rx_bits = frame_bits(0) + sum(frame_bits(len(p)) for _, p in late)
-        for cob_id, payload in late:
-            self.network.send_message(cob_id, payload)
+        self._rx_bits, self._rx_pending = self._rx_pending + frame_bits(0), 0
+        self._flush_backlog()
         state = self.plant.read()
         tau = self._tau
         tau[:] = 0.0
@@ -170,7 +190,6 @@ class CanTwin:
         state = self.plant.read()
         for drive in self.drives:
             drive.on_sync(state, self.cycles)
-        self._rx_bits = 0
 
     def _trigger(self, event: Injection) -> None:
         if event.kind == "bus-error":

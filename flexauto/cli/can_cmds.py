@@ -1,0 +1,136 @@
+"""``flexauto discover``: read the modules on a CAN bus (twin or hardware) and print the robot.
+
+The model is derived from the electronically transmitted module data, as in the paper
+(II-C): every node's identity (0x1018 and the module type object 0x2000) is read over SDO
+before anything is enabled, matched against the module library in bus order, and the D-H
+table is generated from the resulting assembly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.dh import dh_table
+from flexauto.assembly.pinocchio_model import build_pinocchio
+from flexauto.backends.can.config import CanConfig
+from flexauto.backends.can.discovery import check_plan
+from flexauto.backends.can.factory import HARDWARE_REFUSAL, discover_bus
+from flexauto.errors import BackendError
+from flexauto.modules.library import ModuleLibrary
+
+__all__ = ["add_can_arguments", "register"]
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "can_twin.toml"
+
+
+def add_can_arguments(p: argparse.ArgumentParser) -> None:
+    """The CAN options shared by ``discover`` and (for the lead) ``run``."""
+    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="CAN config (TOML)")
+    p.add_argument(
+        "--backend",
+        choices=("can-twin", "can"),
+        default="can-twin",
+        help="can-twin: simulated drives on the virtual bus; can: a real bus (needs --hardware)",
+    )
+    p.add_argument("--hardware", action="store_true", help="confirm that real drives are used")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="connect, discover and print the assembly without enabling drives",
+    )
+
+
+def _discover(args: argparse.Namespace) -> int:
+    if args.backend == "can" and not args.hardware:
+        raise BackendError(HARDWARE_REFUSAL)  # before any config is read or bus opened
+    config = CanConfig.load(args.config)
+    library = ModuleLibrary.load(args.module_db)
+    twin = Assembly.from_string(args.sequence, library) if args.sequence else None
+    if args.backend == "can-twin" and twin is None:
+        raise BackendError(
+            "discover --backend can-twin needs --sequence: the modules the twin simulates, "
+            "e.g. base,pb145,link350,pb145,link350,pb115,pen"
+        )
+    assembly, idents, modules = discover_bus(
+        config,
+        backend=args.backend,
+        twin_assembly=twin,
+        hardware=args.hardware,
+        library=library,
+    )
+    if args.plan:
+        check_plan(Assembly.from_string(args.plan, library), assembly.names)
+    table = dh_table(build_pinocchio(assembly))
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "assembly": assembly.sequence,
+                    "modules": [{"module": m, "nodes": list(ids)} for m, ids in modules],
+                    "nodes": [vars(i) for i in idents],
+                    "dh": table.to_dict(),
+                }
+            )
+        )
+        return 0
+    console = Console(width=120)
+    console.print(
+        f"[bold]discovered[/] {assembly.sequence}  ({assembly.dof} DOF, "
+        f"{len(idents)} nodes on {config.interface}:{config.channel})"
+    )
+    nodes = Table(
+        "node",
+        "module",
+        "type ID",
+        "vendor",
+        "product",
+        "serial",
+        "axis",
+        title="nodes in bus order",
+    )
+    by_node = {nid: name for name, ids in modules for nid in ids}
+    for i in idents:
+        nodes.add_row(
+            str(i.node_id),
+            by_node[i.node_id],
+            str(i.type_id),
+            f"0x{i.vendor_id:X}",
+            str(i.product_code),
+            str(i.serial),
+            f"{i.axis + 1}/{i.axes}" if i.is_drive else "-",
+        )
+    console.print(nodes)
+    dh = Table(
+        "joint",
+        "alpha \\[rad]",
+        "a \\[m]",
+        "theta \\[rad]",
+        "d \\[m]",
+        title="D-H table (modified, Craig) with base and tool transforms",
+    )
+    for row in table.rows:
+        dh.add_row(
+            row.joint, f"{row.alpha:.6f}", f"{row.a:.6f}", f"{row.theta:.6f}", f"{row.d:.6f}"
+        )
+    console.print(dh)
+    console.print(f"base: {table.base}\ntool: {table.tool}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``discover``."""
+    p = sub.add_parser(
+        "discover", help="read the modules on a CAN bus and print the assembly and D-H table"
+    )
+    add_can_arguments(p)
+    p.add_argument("--sequence", help="can-twin: the modules the twin simulates")
+    p.add_argument("--plan", help="planned assembly; refuse (exit 2) if the bus differs")
+    p.add_argument("--module-db", type=Path, help="module library (default modules_xml/)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_discover)

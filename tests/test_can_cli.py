@@ -1,0 +1,78 @@
+"""``flexauto discover`` and the hardware flag."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import can
+import pytest
+from test_can_twin import config
+
+from flexauto.cli import main
+
+DOOR = "base,pb145,link350,pb145,link350,pb115,pen"
+
+
+def _toml(tmp_path: Path, **kw: object) -> Path:
+    cfg = config(**kw)
+    lines = ["[can]"] + [
+        f"{k} = {json.dumps(v)}" for k, v in cfg.to_dict().items() if k != "source"
+    ]
+    path = tmp_path / "can.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_discover_on_the_twin_prints_assembly_and_dh_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["discover", "--config", str(_toml(tmp_path)), "--sequence", DOOR]) == 0
+    out = capsys.readouterr().out
+    assert f"discovered {DOOR}" in out and "D-H table" in out and "m5_j2" in out
+    assert main(["discover", "--config", str(_toml(tmp_path)), "--sequence", DOOR, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["assembly"] == DOOR and data["modules"][1] == {"module": "pb145", "nodes": [2, 3]}
+    assert len(data["dh"]["rows"]) == 7
+
+
+def test_discover_refuses_a_different_plan(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    swapped = "base,pb115,link350,pb145,link350,pb145,pen"
+    code = main(
+        ["discover", "--config", str(_toml(tmp_path)), "--sequence", swapped, "--plan", DOOR]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and DOOR in err and swapped in err and len(err.strip().splitlines()) == 1
+
+
+def test_backend_can_without_hardware_exits_2_and_opens_no_bus(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def no_bus(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a bus was opened")
+
+    monkeypatch.setattr(can, "Bus", no_bus)
+    monkeypatch.setattr(can.interface, "Bus", no_bus)
+    assert main(["discover", "--config", str(_toml(tmp_path)), "--backend", "can"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--hardware" in err and len(err.splitlines()) == 1
+
+
+def test_hardware_without_drives_on_the_bus_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _toml(tmp_path, node_ids=(1, 2), sdo_timeout=0.05)
+    assert main(["discover", "--config", str(path), "--backend", "can", "--hardware"]) == 2
+    assert "node 1 did not report its identity" in capsys.readouterr().err
+
+
+def test_bad_config_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[can]\nmode = "velocity"\n')
+    assert main(["discover", "--config", str(bad), "--sequence", DOOR]) == 2
+    assert "mode 'velocity'" in capsys.readouterr().err
+    bad.write_text("[can]\nbitrat = 5\n")
+    assert main(["discover", "--config", str(bad), "--sequence", DOOR]) == 2
+    assert "unknown key(s) ['bitrat']" in capsys.readouterr().err

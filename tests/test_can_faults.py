@@ -1,0 +1,68 @@
+"""Every injected fault ends in a safe stop, a message naming node and fault, exit code 4."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_can_twin import config, run_pd, twin_plant
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.can import CanFault, Injection, ds402, make_can_plant, parse_injections
+from flexauto.errors import BackendError
+
+DOOR = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen")
+Q = ds402.State.QUICK_STOP_ACTIVE
+
+
+@pytest.mark.parametrize(
+    ("inject", "kind", "node", "words"),
+    [
+        ("fault:3@0.2s", "drive-fault", 3, "EMCY error code 0x2310"),
+        ("node-timeout:5@0.2s", "missed-pdo", 5, "no transmit PDO for 11 consecutive"),
+        ("node-timeout:4@0.2s", "heartbeat", 4, "no heartbeat for"),
+        ("heartbeat:6@0.2s", "heartbeat", 6, "limit 3 x 50 ms"),
+        ("drop:0.9", "missed-pdo", 0, "consecutive cycles (limit 10)"),
+        ("bus-error@0.2s", "bus-error", 0, "error frame"),
+        ("overrun@0.2s", "sync-overrun", 0, "after its deadline"),
+    ],
+)
+def test_injected_fault_stops_safely_with_exit_code_4(
+    inject: str, kind: str, node: int, words: str, tmp_path: Path
+) -> None:
+    log = tmp_path / "log.npz"
+    with make_can_plant(DOOR, config(), twin_plant=twin_plant(DOOR), inject=inject) as plant:
+        with pytest.raises(CanFault) as err:
+            run_pd(plant, DOOR, 1.5, log)
+        twin = plant.twin
+        assert twin is not None
+        states = twin.states()
+    fault = err.value
+    assert fault.exit_code == 4 and fault.kind == kind
+    if node:
+        assert fault.node == node and f"node {node}" in str(fault)
+    assert words in str(fault) and "quick stop on nodes [2, 3, 5, 6, 8, 9]" in str(fault)
+    if kind != "missed-pdo":
+        assert 0.2 <= fault.t < 0.5
+    # every braked drive that still listens is in QUICK STOP ACTIVE (or FAULT, the faulted one)
+    silent = {node} if "timeout" in inject or kind == "heartbeat" else set()
+    for nid, state in states.items():
+        if nid not in silent and kind != "missed-pdo":
+            assert state in (Q, ds402.State.FAULT), (nid, state)
+    saved = np.load(log)
+    assert len(saved["t"]) == pytest.approx(fault.t / 0.002, abs=3)
+
+
+def test_injection_texts() -> None:
+    got = parse_injections("drop:0.01,fault:3@1.5s,node-timeout:5@2.0s,bus-error@1s")
+    assert [str(i) for i in got] == [
+        "drop:0.01",
+        "fault:3@1.5s",
+        "node-timeout:5@2s",
+        "bus-error@1s",
+    ]
+    assert Injection.parse("overrun@0.5s") == Injection("overrun", 0, 0.5)
+    for bad in ("drop:2", "fault@1s", "bus-error:3@1s", "melt:1@2s", "fault:3"):
+        with pytest.raises(BackendError):
+            Injection.parse(bad)
