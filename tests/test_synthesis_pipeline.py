@@ -235,3 +235,19 @@ def test_handmade_pick_and_place_with_gripper(tmp_path: Path) -> None:
     finger = names.index(next(n for n in names if n.endswith("finger_l")))
     closed = task.grip[tr["step"]] > 0.5
     assert np.all(tr["q"][closed, finger] > tr["q"][~closed, finger].max())
+
+
+def test_closed_loop_stage_in_the_twin(door_run: Path, tmp_path: Path) -> None:
+    doc = json.loads((door_run / "synthesis.json").read_text())
+    assert doc["funnel"][-1]["stage"] == "closed loop"
+    runs = doc["closed_loop"]
+    assert doc["best"] in runs and all(r["max_position_error_mm"] <= 1.0 for r in runs.values())
+    out = tmp_path / "tight"
+    code = main(["synthesize", "--scene", "door", "--out", str(out), "--workers", "1", "--quiet",
+                 "--closed-loop", "1", "--tolerance", "0.001"])  # fmt: skip
+    tight = json.loads((out / "synthesis.json").read_text())
+    first = doc["ranking"][0]["assembly"]
+    assert tight["eliminated"][first]["stage"] == "closed loop"
+    assert "closed-loop tracking error" in tight["eliminated"][first]["reason"]
+    assert tight["best"] != first
+    assert code == (0 if tight["best"] else 3)

@@ -39,6 +39,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--executor", default="local", choices=["local", "ray"])
     p.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
     p.add_argument("--address", help="Ray cluster address (with --executor ray)")
+    p.add_argument(
+        "--closed-loop", type=int, default=2, metavar="N",
+        help="run the best N feasible assemblies closed loop in the MuJoCo twin (0: skip)",
+    )  # fmt: skip
+    p.add_argument(
+        "--tolerance", type=float, default=1.0,
+        help="largest closed-loop tcp position error [mm] (default 1.0)",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_synthesize)
 
@@ -69,6 +77,11 @@ def _synthesize(args: argparse.Namespace) -> int:
     from flexauto.synthesis.report import write_outputs
     from flexauto.synthesis.task import read_task_toml, scenes_dir
 
+    if args.closed_loop < 0 or not args.tolerance > 0:
+        raise SynthesisError(
+            f"--closed-loop {args.closed_loop} / --tolerance {args.tolerance}: need N >= 0 "
+            "and a positive tolerance [mm]"
+        )
     if args.task_config is not None and args.task is None:
         raise SynthesisError("--task-config goes with --task traj.npz")
     ee = args.ee
@@ -80,7 +93,10 @@ def _synthesize(args: argparse.Namespace) -> int:
     task = _load_task(args)
     executor = make_executor(args.executor, args.workers, args.address)
     with StageProgress(enabled=not args.quiet) as progress:
-        result = synthesize(task, module_set, args.objective, executor, progress.update)
+        result = synthesize(
+            task, module_set, args.objective, executor, progress.update,
+            closed_loop=args.closed_loop, tolerance=args.tolerance * 1e-3,
+        )  # fmt: skip
     write_outputs(result, task, module_set, args.out)
     counts = " -> ".join(str(f.survived) for f in result.funnel)
     print(f"funnel {result.raw_orderings} -> {counts}; best: {result.best or 'none'} "

@@ -1,51 +1,97 @@
-"""Hook for the last stage, simulation in the loop (the controller of issue "Controller
-Generator and the MuJoCo digital twin").
+"""Simulation in the loop: the best candidates run closed loop in the MuJoCo twin.
 
-When ``flexauto.control`` exposes ``closed_loop_error(assembly, task, trajectory) -> float``
-(the largest tcp tracking error [m] of a closed-loop run in the twin), the best few candidates
-are run through it and any whose error exceeds the tolerance is eliminated with the measured
-error as the reason. Until then :func:`closed_loop_stage` returns None and the synthesis
-report says the stage was not run.
+Each of the best few feasible assemblies runs the task with the controller generated for it
+(:func:`flexauto.control.run_task`: CLIK + passivity-based tracking at 500 Hz, start-up move,
+the pen pressing on the door) in the task's scene; an assembly whose largest tcp position error
+while tracking exceeds the tolerance is eliminated with the measured error as the reason. The
+controller package is imported only here and only when the stage runs; when it is missing, or
+the task has no scene folder (``scene.xml`` + ``task.toml``), the stage is skipped and the
+report says so.
 """
 
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["HOOK_NAME", "ClosedLoopStage", "closed_loop_stage"]
+from flexauto.assembly.assembly import Assembly
+from flexauto.errors import FlexautoError
 
-HOOK_NAME = "closed_loop_error"
+__all__ = ["ClosedLoopOutcome", "ClosedLoopStage", "closed_loop_available", "closed_loop_stage"]
+
+DEFAULT_TOLERANCE = 1e-3  # [m]: largest tcp position error while tracking
+
+
+@dataclass(frozen=True)
+class ClosedLoopOutcome:
+    """One closed-loop run.
+
+    Attributes:
+        sequence: The assembly string.
+        max_error: Largest tcp position error while tracking [m] (nan if it did not run).
+        rms_error: RMS tcp position error while tracking [m].
+        reason: Empty if it tracks within the tolerance, else why not.
+    """
+
+    sequence: str
+    max_error: float
+    rms_error: float
+    reason: str
+
+
+def closed_loop_available() -> bool:
+    """Whether ``flexauto.control`` provides ``run_task``."""
+    try:
+        control = importlib.import_module("flexauto.control")
+    except Exception:  # the controller package is optional here
+        return False
+    return callable(getattr(control, "run_task", None))
 
 
 class ClosedLoopStage:
-    """Run candidates closed loop with the generated controller.
+    """Run one candidate closed loop and compare its tracking error with the tolerance.
 
     Args:
-        runner: ``closed_loop_error(assembly, task, trajectory) -> float`` [m].
-        tolerance: Largest accepted tracking error [m].
+        tolerance: Largest accepted tcp position error while tracking [m].
     """
 
     name = "closed loop"
 
-    def __init__(self, runner: Callable[..., float], tolerance: float = 1e-3) -> None:
-        self.runner = runner
+    def __init__(self, tolerance: float = DEFAULT_TOLERANCE) -> None:
         self.tolerance = tolerance
 
-    def reason(self, assembly: Any, task: Any, trajectory: dict[str, Any]) -> str:
-        """Empty if the closed-loop run tracks within the tolerance, else the measured error."""
-        err = float(self.runner(assembly, task, trajectory))
-        if err > self.tolerance:
-            return f"closed-loop tracking error {err * 1e3:.2f} mm > {self.tolerance * 1e3:.2f} mm"
-        return ""
-
-
-def closed_loop_stage(tolerance: float = 1e-3) -> ClosedLoopStage | None:
-    """The stage, if ``flexauto.control`` provides the runner; else None."""
-    try:
+    def run(self, names: tuple[str, ...], task: Any, library: Any) -> ClosedLoopOutcome:
+        """The closed-loop outcome of the assembly ``names`` on ``task``."""
         control = importlib.import_module("flexauto.control")
-    except Exception:  # the controller package is optional here and may be incomplete
-        return None
-    runner = getattr(control, HOOK_NAME, None)
-    return ClosedLoopStage(runner, tolerance) if callable(runner) else None
+        seq = ",".join(names)
+        arrays: dict[str, Any] = {"t": task.t, "position": task.position,
+                                  "quaternion": task.quaternion}  # fmt: skip
+        if task.grip is not None:
+            arrays["grip"] = task.grip
+        try:
+            result = control.run_task(Assembly.from_names(names, library), arrays, task.folder)
+        except FlexautoError as exc:
+            return ClosedLoopOutcome(seq, float("nan"), float("nan"), f"closed loop failed: {exc}")
+        err = result.metrics["tracking"]["position_error_mm"]
+        worst, rms = float(err["max"]) * 1e-3, float(err["rms"]) * 1e-3
+        why = ""
+        if worst > self.tolerance:
+            why = (
+                f"closed-loop tracking error {worst * 1e3:.3f} mm > {self.tolerance * 1e3:.3f} mm "
+                "(MuJoCo twin, generated controller)"
+            )
+        return ClosedLoopOutcome(seq, worst, rms, why)
+
+
+def closed_loop_stage(task: Any, tolerance: float = DEFAULT_TOLERANCE) -> ClosedLoopStage | str:
+    """The stage for ``task``, or why it cannot run."""
+    if not closed_loop_available():
+        return "simulation in the loop not run: flexauto.control.run_task is not available"
+    folder = getattr(task, "folder", None)
+    if folder is None or not (folder / "scene.xml").is_file():
+        return (
+            "simulation in the loop not run: the task has no scene folder "
+            "(scene.xml next to task.toml) for the twin"
+        )
+    return ClosedLoopStage(tolerance)

@@ -21,7 +21,12 @@ from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.candidate import Candidate, Elimination
 from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
-from flexauto.synthesis.closed_loop import closed_loop_stage
+from flexauto.synthesis.closed_loop import (
+    DEFAULT_TOLERANCE,
+    ClosedLoopOutcome,
+    ClosedLoopStage,
+    closed_loop_stage,
+)
 from flexauto.synthesis.collision import CollisionStage
 from flexauto.synthesis.dynamics import DynamicReplayStage
 from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor
@@ -100,6 +105,7 @@ class SynthesisResult:
         elapsed: Wall time of the synthesis [s].
         executor: Description of the executor.
         notes: Remarks for the report (e.g. stages not run).
+        closed_loop: Closed-loop outcomes by assembly string (the best few).
     """
 
     raw_orderings: int
@@ -113,6 +119,7 @@ class SynthesisResult:
     elapsed: float = 0.0
     executor: str = ""
     notes: list[str] = field(default_factory=list)
+    closed_loop: dict[str, ClosedLoopOutcome] = field(default_factory=dict)
 
     @property
     def best(self) -> str | None:
@@ -130,6 +137,8 @@ def synthesize(
     executor: SerialExecutor | LocalExecutor | RayExecutor | None = None,
     progress: Progress | None = None,
     max_listed: int = MAX_LISTED,
+    closed_loop: int = 0,
+    tolerance: float = DEFAULT_TOLERANCE,
 ) -> SynthesisResult:
     """Find every assembly of ``module_set`` that can do ``task`` and rank them.
 
@@ -140,6 +149,9 @@ def synthesize(
         executor: Where the expensive stages run (default: in this process).
         progress: Called with (stage, entered, survived) as counts change.
         max_listed: Eliminations kept by name.
+        closed_loop: Run this many of the best feasible assemblies closed loop in the twin
+            (0: skip the stage).
+        tolerance: Largest closed-loop tcp position error [m].
 
     Raises:
         SynthesisError: Unknown objective, or a stage rejects the task configuration.
@@ -162,7 +174,7 @@ def synthesize(
 
     def drop(e: Elimination) -> None:
         nonlocal truncated
-        out[e.stage] += 1
+        out[e.stage] = out.get(e.stage, 0) + 1
         if len(eliminated) < max_listed:
             eliminated[e.sequence] = (e.stage, e.reason)
         else:
@@ -205,22 +217,50 @@ def synthesize(
     raw = rules.raw_orderings
     funnel = [FunnelRow("rules", raw, raw - candidates, candidates)]
     funnel += [FunnelRow(s, entered[s], out[s], entered[s] - out[s]) for s in names[1:]]
-    notes = []
-    hook = closed_loop_stage()
-    if hook is None:
-        notes.append(
-            "simulation in the loop not run: flexauto.control exposes no closed-loop runner yet"
-        )
+    notes: list[str] = []
+    ranking = rank(list(feasible.values()), objective, library)
+    closed: dict[str, ClosedLoopOutcome] = {}
+    if closed_loop > 0 and ranking:
+        stage = closed_loop_stage(task, tolerance)
+        if isinstance(stage, str):
+            notes.append(stage)
+        else:
+            top = [tuple(e.assembly.split(",")) for e in ranking[:closed_loop]]
+            for res in executor.map(_closed_loop, (ctx, stage), top):
+                closed[res.sequence] = res
+                if res.reason:
+                    drop(Elimination(res.sequence, stage.name, res.reason))
+                    del feasible[res.sequence]
+            k = sum(1 for r in closed.values() if r.reason)
+            n_before = len(ranking)
+            funnel.append(FunnelRow(stage.name, n_before, k, n_before - k))
+            ranking = [e for e in ranking if e.assembly in feasible]
+            if n_before > len(top):
+                notes.append(
+                    f"closed loop run for the best {len(top)} feasible assemblies; "
+                    "the others are kept without it"
+                )
+    elif closed_loop == 0:
+        notes.append("simulation in the loop not run (--closed-loop 0)")
     return SynthesisResult(
         raw_orderings=raw,
         candidates=candidates,
         funnel=funnel,
         eliminated=eliminated,
         eliminated_truncated=truncated,
-        ranking=rank(list(feasible.values()), objective, library),
+        ranking=ranking,
         objective=objective,
         feasible=feasible,
         elapsed=time.perf_counter() - start,
         executor=repr(executor),
         notes=notes,
+        closed_loop=closed,
     )
+
+
+def _closed_loop(
+    ctx_stage: tuple[EvalContext, ClosedLoopStage], names: tuple[str, ...]
+) -> ClosedLoopOutcome:
+    """One closed-loop run (a pure function of the candidate and the task)."""
+    ctx, stage = ctx_stage
+    return stage.run(names, ctx.task, ctx.library())

@@ -4,7 +4,9 @@
 (list of ``{stage, entered, eliminated, survived}``), ``eliminated`` (assembly ->
 ``{stage, reason}``), ``eliminated_truncated``, ``ranking`` (list of ``{assembly, objective,
 value, duration}``), ``best`` (assembly string or null), ``objective``, ``task``,
-``module_set``, ``notes``. Its content depends only on the inputs (no timings, no executor),
+``module_set``, ``closed_loop`` (assembly -> ``{max_position_error_mm,
+rms_position_error_mm, eliminated}`` for the best few run in the twin), ``notes``. Its content
+depends only on the inputs (no timings, no executor),
 so runs with different executors give identical files. ``DIR/best/`` holds ``robot.xml``,
 ``robot.urdf``, ``dh.json``, ``assembly.json`` and ``joint_trajectory.npz`` (``t (N,)``
 [s], ``q, qd, qdd (N, nq)`` in model joint order, ``tau (N, nq)`` from ``mj_inverse`` [N m]
@@ -71,6 +73,14 @@ def result_json(
             "samples": int(task.sample_indices.size),
         },
         "module_set": {"name": module_set.name, "end_effector": module_set.end_effector},
+        "closed_loop": {
+            seq: {
+                "max_position_error_mm": round(r.max_error * 1e3, 6),
+                "rms_position_error_mm": round(r.rms_error * 1e3, 6),
+                "eliminated": bool(r.reason),
+            }
+            for seq, r in sorted(result.closed_loop.items())
+        },
         "notes": result.notes,
     }
 
@@ -96,6 +106,13 @@ def report_markdown(result: SynthesisResult, task: SynthesisTask, module_set: Mo
         for i, e in enumerate(result.ranking, 1):
             w(f"| {i} | `{e.assembly}` | {e.value:.4g} | {e.duration:.3f} |\n")
         w(f"\nBest: `{result.best}`.\n\n")
+    if result.closed_loop:
+        w("## Closed loop (MuJoCo twin, generated controller)\n\n")
+        w("| assembly | max tcp error [mm] | RMS [mm] | result |\n|---|---:|---:|---|\n")
+        for seq, r in sorted(result.closed_loop.items()):
+            verdict = "eliminated" if r.reason else "tracks"
+            w(f"| `{seq}` | {r.max_error * 1e3:.3f} | {r.rms_error * 1e3:.3f} | {verdict} |\n")
+        w("\n")
     else:
         w("**No feasible assembly.** Every candidate was eliminated; the stage and reason of "
           "each are listed below.\n\n")  # fmt: skip

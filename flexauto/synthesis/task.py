@@ -61,6 +61,7 @@ class SynthesisTask:
         scene_xml: Scene MJCF (radians), or None for an empty world.
         collision_bodies: Scene bodies the robot must not hit.
         source: Where the task came from (for reports).
+        folder: Folder of the ``task.toml`` (the scene folder for the closed-loop run), if any.
     """
 
     name: str
@@ -78,6 +79,7 @@ class SynthesisTask:
     scene_xml: Path | None
     collision_bodies: tuple[str, ...]
     source: str = ""
+    folder: Path | None = None
 
     @classmethod
     def from_arrays(
@@ -183,6 +185,7 @@ class SynthesisTask:
             scene_xml=scene_xml,
             collision_bodies=tuple(bodies),
             source=source,
+            folder=root,
         )
 
     @classmethod
