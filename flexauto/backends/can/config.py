@@ -12,6 +12,7 @@ Example (``configs/can_twin.toml``)::
     heartbeat_ms = 50         # producer heartbeat time written to 0x1017 [ms]
     heartbeat_misses = 3      # heartbeat lost after this many periods without one
     missed_pdo_limit = 10     # this many consecutive cycles without a node's TPDO: fault
+    overrun_periods = 5.0     # a cycle starting this many periods late is a SYNC overrun
     sdo_timeout = 0.3         # [s]
 """
 
@@ -45,6 +46,8 @@ class CanConfig:
         heartbeat_ms: Producer heartbeat time of every node [ms].
         heartbeat_misses: Heartbeat periods without one after which a node counts as lost.
         missed_pdo_limit: Consecutive cycles without a node's transmit PDO that are a fault.
+        overrun_periods: A cycle that starts this many periods after its deadline is a SYNC
+            overrun (real time only; lock-step has no deadline).
         sdo_timeout: SDO response timeout [s].
         source: File the configuration came from (for messages).
     """
@@ -58,6 +61,7 @@ class CanConfig:
     heartbeat_ms: int = 50
     heartbeat_misses: int = 3
     missed_pdo_limit: int = 10
+    overrun_periods: float = 5.0
     sdo_timeout: float = 0.3
     source: str = "<defaults>"
 
@@ -74,6 +78,8 @@ class CanConfig:
             raise BackendError(
                 f"{where}: node_ids {list(self.node_ids)} must be distinct ids in 1..127"
             )
+        if self.overrun_periods <= 1.0:
+            raise BackendError(f"{where}: overrun_periods {self.overrun_periods} must exceed 1")
         if self.heartbeat_ms < 0 or self.heartbeat_misses < 1 or self.missed_pdo_limit < 1:
             raise BackendError(
                 f"{where}: heartbeat_ms >= 0, heartbeat_misses >= 1 and missed_pdo_limit >= 1"

@@ -20,10 +20,10 @@ from flexauto.backends.can.pdo import TPDO_STATE
 if TYPE_CHECKING:
     from flexauto.backends.can.plant import CanPlant
 
-__all__ = ["OVERRUN_LIMIT", "Cyclic"]
+__all__ = ["Cyclic"]
 
-OVERRUN_LIMIT = 2.0  # a cycle starting this many periods past its deadline is a SYNC overrun
 SAFE_STOP_CYCLES = 3
+INJECTED_OVERRUN = 10.0  # periods an injected overrun makes a cycle late
 
 
 class Cyclic:
@@ -44,7 +44,7 @@ class Cyclic:
         lim = [limits[d.node_id] for d in self.drives]
         self.lower = np.array([x.lower for x in lim])
         self.upper = np.array([x.upper for x in lim])
-        self.vmax = np.array([x.velocity for x in lim])
+        self.vmax = np.array([x.velocity for x in lim]) * plant.speed_scale
         self.tmax = np.array([x.torque for x in lim])
         self.hold = np.array([not d.brake for d in self.drives])
         self.k, self.t = 0, 0.0
@@ -67,6 +67,7 @@ class Cyclic:
         self._deadline = self._t0 + self.period
         self.sync_times: list[float] = []
         self.deadline_misses = 0
+        self._missed_deadline = False
         self.stopped = False
         net = plant.network
         for d in self.drives:
@@ -172,8 +173,11 @@ class Cyclic:
                 self._fault("bus-error", 0, f"sending failed: {exc}")
         self.sync_times.append(time.monotonic())
         if self.p.realtime:
-            if not self._event.wait(max(0.0, self._deadline + self.period - time.monotonic())):
-                self.deadline_misses += 1
+            # the cycle's transmit PDOs must be in before the next SYNC is due
+            if not self._event.wait(max(0.0, self._deadline - time.monotonic())):
+                self._missed_deadline = True
+            self.deadline_misses += self._missed_deadline
+            self._missed_deadline = False
         else:
             assert self.p.twin is not None
             self.p.twin.pump()
@@ -185,6 +189,9 @@ class Cyclic:
         if self.stopped:
             raise CanFault("sync-overrun", 0, self.t, "the plant is stopped after a fault")
         late = 0.0
+        if self.p.realtime and self.k == 0:  # the clock starts with the first cycle
+            self._t0 = self._deadline = time.monotonic()
+            self.hb = dict.fromkeys(self.hb, 0.0)
         if self.p.realtime:
             now = time.monotonic()
             if now < self._deadline:
@@ -192,17 +199,17 @@ class Cyclic:
             else:
                 late = now - self._deadline
             self._deadline += self.period
-            if late > self.period / 2:
-                self.deadline_misses += 1
+            self._missed_deadline = late > self.period / 2
         if self.overruns and self.t + 1e-9 >= self.overruns[0]:
             self.overruns.pop(0)
-            late = 3 * self.period  # injected: this cycle ends 3 periods past its deadline
-        if late > OVERRUN_LIMIT * self.period:
+            late = INJECTED_OVERRUN * self.period
+        limit = self.p.config.overrun_periods
+        if late > limit * self.period:
             self._fault(
                 "sync-overrun",
                 0,
-                f"cycle {self.k + 1} started {1000 * late:.1f} ms after its "
-                f"deadline (limit {OVERRUN_LIMIT:g} periods of {1000 * self.period:g} ms)",
+                f"cycle {self.k + 1} started {1000 * late:.1f} ms after its deadline (limit "
+                f"{limit:g} periods of {1000 * self.period:g} ms)",
             )
         self._exchange()
         self._supervise()

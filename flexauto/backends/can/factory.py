@@ -20,7 +20,13 @@ from flexauto.backends.can.twin import CanTwin
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
 
-__all__ = ["HARDWARE_REFUSAL", "discover_bus", "make_can_plant", "make_twin"]
+__all__ = [
+    "HARDWARE_REFUSAL",
+    "HARDWARE_SPEED_SCALE",
+    "discover_bus",
+    "make_can_plant",
+    "make_twin",
+]
 
 HARDWARE_REFUSAL = "--backend can drives real motors; add --hardware to confirm (no bus was opened)"
 
@@ -61,6 +67,7 @@ def make_can_plant(
     enable: bool = True,
     library: ModuleLibrary | None = None,
     seed: int = 0,
+    speed_scale: float | None = None,
 ) -> CanPlant:
     """A ready (discovered, configured, enabled) :class:`CanPlant` for ``assembly``.
 
@@ -79,6 +86,7 @@ def make_can_plant(
         enable: False: discover and stop before enabling (``--dry-run``).
         library: Module library for discovery.
         seed: Frame-loss seed of the twin.
+        speed_scale: Factor on the velocity limits (default 0.25 on hardware, 1 on the twin).
 
     Raises:
         BackendError: Refused (hardware flag, bus load, discovery mismatch, setup failure).
@@ -110,6 +118,7 @@ def make_can_plant(
             inject=tuple(i for i in injections if i.kind == "overrun"),
             library=library,
             enable=enable,
+            speed_scale=1.0 if speed_scale is None else speed_scale,
         )
     except BaseException:
         twin.close()

@@ -6,7 +6,7 @@
 ``node-timeout:5@2.0s``   node 5 stops answering at 2.0 s (no PDOs, no heartbeat)
 ``heartbeat:5@2.0s``      node 5 stops its heartbeat at 2.0 s (PDOs continue)
 ``bus-error@1.0s``        an error frame appears on the bus at 1.0 s
-``overrun@1.0s``          the master's cycle at 1.0 s ends 3 periods past its deadline
+``overrun@1.0s``          the master's cycle at 1.0 s starts 10 periods past its deadline
 ========================  ===========================================================
 
 Times are plant time [s] (the twin's clock, which advances with SYNC).

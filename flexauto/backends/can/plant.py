@@ -13,9 +13,14 @@ Velocities are the backward difference of the 0.001 deg positions over the SYNC 
 (the 8-byte transmit PDO carries statusword, position and torque; a velocity PDO would not
 fit the 1 Mbit/s budget of six axes at 500 Hz). Passive joints without a drive (the pen's
 slide) are not measured on the bus and read as their rest position.
+
+In real time the interpreter's thread switch interval is set to 1 ms while the plant is open
+(the receive thread must get the GIL within a cycle), and restored by :meth:`close`.
 """
 
 from __future__ import annotations
+
+import sys
 
 import can
 import canopen
@@ -36,9 +41,12 @@ from flexauto.backends.can.od import build_od
 from flexauto.backends.can.pdo import RPDO_POSITION, RPDO_TORQUE, TPDO_STATE
 from flexauto.backends.can.setup import configure_drive, enable_drive, read_limits, start_all
 from flexauto.backends.can.twin import CanTwin
+from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
 
 __all__ = ["CanPlant"]
+
+REALTIME_SWITCH_INTERVAL = 0.001  # [s] measured best of 5, 1 and 0.2 ms on the 2-core host
 
 
 class _BusErrors(can.Listener):
@@ -63,6 +71,8 @@ class CanPlant(Plant):
         inject: Master-side injections (``overrun@T``).
         library: Module library for discovery (default: the shipped ``modules_xml/``).
         enable: False: connect, discover and configure only (``--dry-run``).
+        speed_scale: Factor (0, 1] on every velocity limit the commands are clamped to
+            (hardware starts at 0.25).
     """
 
     def __init__(
@@ -75,7 +85,11 @@ class CanPlant(Plant):
         inject: tuple[Injection, ...] = (),
         library: ModuleLibrary | None = None,
         enable: bool = True,
+        speed_scale: float = 1.0,
     ) -> None:
+        if not 0.0 < speed_scale <= 1.0:
+            raise BackendError(f"speed scale {speed_scale} must be in (0, 1]")
+        self.speed_scale = speed_scale
         self.assembly, self.config, self.twin = assembly, config, twin
         self.realtime = realtime or twin is None
         self.nodes = bus_layout(assembly, config.node_ids)
@@ -97,6 +111,7 @@ class CanPlant(Plant):
         self.joint_names = tuple(info.name for info in assembly.joints)
         self.control_period = config.period
         self._closed = False
+        self._switch_interval: float | None = None
         self.bus_errors = _BusErrors()
         self.network = FastNetwork()
         self.network.listeners.append(self.bus_errors)  # type: ignore[arg-type]
@@ -150,6 +165,9 @@ class CanPlant(Plant):
         for d in self.drives:
             enable_drive(remotes[d.node_id], d.node_id, 10 * cfg.sdo_timeout)
         self.cyclic = Cyclic(self, limits, q0, inject)
+        if self.realtime:  # hand the GIL between the control and receive threads every 1 ms
+            self._switch_interval = sys.getswitchinterval()
+            sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
         if not self.realtime and self.twin is not None:
             self.twin.stop_thread()
             if self.network.notifier is not None:
@@ -205,6 +223,8 @@ class CanPlant(Plant):
         self.network.bus = None
         if self.twin is not None:
             self.twin.close()
+        if self._switch_interval is not None:
+            sys.setswitchinterval(self._switch_interval)
 
     def __repr__(self) -> str:
         how = "realtime" if self.realtime else "lock-step"
