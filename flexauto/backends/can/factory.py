@@ -28,6 +28,7 @@ __all__ = [
     "make_twin",
 ]
 
+HARDWARE_SPEED_SCALE = 0.25  # hardware starts at a quarter of the velocity limits
 HARDWARE_REFUSAL = "--backend can drives real motors; add --hardware to confirm (no bus was opened)"
 
 
