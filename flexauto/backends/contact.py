@@ -5,8 +5,8 @@ force the tool must go deeper by the spring's compression beyond its preload:
 ``depth = (F − k (q_ref − q_upper)) / k`` (the pen: ``(20 − 10) / 1000 = 10 mm``). Along the
 path, the signed distance ``s`` from each reference tcp to the scene surface along the tool
 axis (MuJoCo ray cast, robot geoms excluded) sets the offset ``o = w(s) (s + depth)``, where
-the contact weight ``w`` is 1 in contact (``s ≤ 0``) and falls smoothly to 0 at
-``s = window``; the offset reference is ``p + o z_tool``. ``w`` is logged as the ``contact``
+the contact weight ``w`` is 1 in contact (``s ≤ touch``, 1 mm) and falls smoothly to 0
+at ``s = window``; the offset reference is ``p + o z_tool``. ``w`` is logged as the ``contact``
 signal and weights the wrench feed-forward.
 """
 
@@ -82,6 +82,7 @@ def plan_contact(
     depth: float,
     window: float = 0.01,
     back: float = 0.05,
+    touch: float = 1e-3,
 ) -> ContactPlan:
     """Ray-cast the tool axis of every reference pose and offset the pressing part.
 
@@ -92,6 +93,8 @@ def plan_contact(
         depth: Compression beyond first touch [m] (:func:`press_depth`).
         window: Distance over which the contact weight fades in [m].
         back: The ray starts this far behind the tcp [m] (catches a path slightly inside).
+        touch: Distances up to this count as touching, ``w = 1`` [m] (a learned path and a
+            faceted mesh differ by a fraction of a millimetre).
     """
     P = np.asarray(position, dtype=float)
     Q = np.asarray(quaternion, dtype=float)
@@ -110,6 +113,7 @@ def plan_contact(
             hit = mujoco.mj_ray(model, data, start, z, _SCENE_GROUPS, 1, -1, geomid)
             if hit >= 0:
                 dist[k] = min(dist[k], hit - back)
-    weight = np.where(np.isfinite(dist), 1.0 - _smoothstep(dist / window), 0.0)
+    fade = (dist - touch) / (window - touch)
+    weight = np.where(np.isfinite(dist), 1.0 - _smoothstep(fade), 0.0)
     offset = np.where(weight > 0, weight * (np.where(np.isfinite(dist), dist, 0.0) + depth), 0.0)
     return ContactPlan(dist, weight, offset, P + offset[:, None] * axes, depth)

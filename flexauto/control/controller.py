@@ -158,8 +158,19 @@ class Controller:
             if ref_index >= len(self.reference) - 1:
                 s = s._replace(v=0 * s.v, a=0 * s.a, w=0 * s.w, wd=0 * s.wd)
                 self.phase = 3
-            self._state = self.clik.step(self._state, self.dt, *s)
-            state = self._state
+            # the CLIK state is aligned with reference tick k; eq. (1) at k gives q̈_d(t_k)
+            # and integrates to the state of tick k + 1. The torque is held for the whole
+            # period, so the tracker gets the reference half a period ahead (ZOH delay).
+            old, new = self._state, self.clik.step(self._state, self.dt, *s)
+            h = 0.5 * self.dt
+            state = ClikState(
+                old.q + h * old.qd + 0.5 * h * h * new.qdd,
+                old.qd + h * new.qdd,
+                new.qdd,
+                new.sigma_min,
+                new.limited,
+            )
+            self._state = new
         else:  # stopped: hold the configuration where the guard tripped
             state = self._state
         wrench = self._wrench(ref_index) if ref_index >= 0 else None

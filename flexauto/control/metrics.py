@@ -25,8 +25,11 @@ def orientation_errors(
     b = np.asarray(quat, dtype=float)
     if free_tool_axis:
         return angle_between(_z_axis(a), _z_axis(b))
-    dot = np.abs(np.sum(a * b, axis=-1))
-    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+    # relative rotation a ⊗ b*: angle = 2 atan2(|vec|, |w|) (arccos of the dot product loses
+    # half the digits near zero)
+    w = np.abs(np.sum(a * b, axis=-1))
+    vec = -a[..., :1] * b[..., 1:] + b[..., :1] * a[..., 1:] - np.cross(a[..., 1:], b[..., 1:])
+    return 2.0 * np.arctan2(np.linalg.norm(vec, axis=-1), w)
 
 
 def angle_between(u: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:

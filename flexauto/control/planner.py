@@ -60,10 +60,12 @@ class BranchRating:
         """Within position limits, torques and collision-free (speed is fixed by re-timing)."""
         return not self.limited and not self.collides and self.torque_ratio <= 0.9
 
-    def score(self) -> tuple[int, float, float, float]:
-        """Sort key: feasible first, then torque ratio, speed ratio and distance."""
+    def score(self, sigma0: float = 0.02) -> tuple[int, int, float, float, float]:
+        """Sort key: feasible first, then clear of singularities (``σ_min ≥ sigma0``: the
+        pseudo-inverse never damps), then torque ratio, speed ratio and distance."""
         return (
             0 if self.feasible else 1,
+            0 if self.sigma_min >= sigma0 else 1,
             round(self.torque_ratio, 1),
             round(self.speed_ratio, 1),
             self.distance,
@@ -147,7 +149,7 @@ def plan_start(
         _rate(arm, clik, reference, q_rest, seed, q, gains, wrench_tcp, collides, dry_dt)
         for seed, q in starts
     ]
-    best = min(ratings, key=BranchRating.score)
+    best = min(ratings, key=lambda r: r.score(gains.dls_sigma))
     return StartPlan(best.seed, best, tuple(ratings))
 
 
