@@ -133,3 +133,20 @@ def test_realtime_twin_runs_on_the_wall_clock() -> None:
     assert 0.28 <= elapsed < 0.6
     assert stats["cycles"] == 150  # type: ignore[index]
     assert stats["mean_period_s"] == pytest.approx(0.002, rel=0.1)  # type: ignore[index]
+
+
+def test_hardware_path_against_a_separate_twin_starts_at_quarter_speed() -> None:
+    from flexauto.backends.can import make_twin
+
+    cfg = config()
+    with pytest.raises(BackendError, match="--hardware"):
+        make_can_plant(DOOR, cfg, backend="can")
+    twin = make_twin(DOOR, cfg, twin_plant(DOOR))
+    twin.start_thread()  # stands in for real drives: answers on its own thread
+    try:
+        with make_can_plant(DOOR, cfg, backend="can", hardware=True) as plant:
+            assert plant.realtime and plant.speed_scale == 0.25
+            run_pd(plant, DOOR, 0.1)
+            assert plant.twin is None
+    finally:
+        twin.close()

@@ -98,8 +98,15 @@ def make_can_plant(
             raise BackendError(HARDWARE_REFUSAL)
         if any(i.kind != "overrun" for i in injections):
             raise BackendError("faults other than overrun@T can only be injected into the twin")
+        scale = HARDWARE_SPEED_SCALE if speed_scale is None else speed_scale
         return CanPlant(
-            assembly, config, realtime=True, inject=injections, library=library, enable=enable
+            assembly,
+            config,
+            realtime=True,
+            inject=injections,
+            library=library,
+            enable=enable,
+            speed_scale=scale,
         )
     if backend != "can-twin":
         raise BackendError(f"CAN backend {backend!r} is not one of 'can-twin', 'can'")
