@@ -125,3 +125,25 @@ def test_ik_is_deterministic() -> None:
     r1 = IKSolver(ArmModel.build(a), free_axis=True).solve_seeded(target)
     r2 = IKSolver(ArmModel.build(a), free_axis=True).solve_seeded(target)
     assert r1.success and np.array_equal(r1.q, r2.q)
+
+
+def test_rank_objectives_and_ties() -> None:
+    from flexauto.synthesis import Candidate, rank
+
+    s = ModuleSet.load("lwa4p_paper", ee="pen")
+    a = Candidate(
+        ("base", "pb145", "link350", "pb145", "pen"), metrics={"duration": 2.0, "energy": 5.0}
+    )
+    b = Candidate(("base", "pb145", "pb115", "pen"), metrics={"duration": 1.0, "energy": 9.0})
+    c = Candidate(("base", "pb115", "pb145", "pen"), metrics={"duration": 1.0, "energy": 9.0})
+    assert [e.assembly for e in rank([a, b, c], "time", s.library)] == [
+        b.sequence,
+        c.sequence,
+        a.sequence,
+    ]
+    assert rank([a, b], "energy", s.library)[0].assembly == a.sequence
+    assert rank([a, b], "modules", s.library)[0].assembly == b.sequence
+    mass = rank([a, b], "mass", s.library)
+    assert mass[0].value == pytest.approx(sum(s.library[n].mass for n in b.names))
+    with pytest.raises(SynthesisError, match="'speed'"):
+        rank([a], "speed", s.library)

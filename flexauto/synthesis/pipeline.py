@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -101,7 +101,7 @@ class SynthesisResult:
         eliminated_truncated: Whether more eliminations happened than are listed.
         ranking: Feasible assemblies, best first.
         objective: The ranking objective.
-        feasible: Feasible candidates by assembly string (with trajectories).
+        feasible: Feasible candidates by assembly string (arrays kept for the best few).
         elapsed: Wall time of the synthesis [s].
         executor: Description of the executor.
         notes: Remarks for the report (e.g. stages not run).
@@ -202,12 +202,14 @@ def synthesize(
 
     ctx = EvalContext(task, str(Path(library.root)), bool(library.repairs))
     feasible: dict[str, Candidate] = {}
+    keep = max(closed_loop, 0) + 1  # candidates whose arrays are kept (the best ones)
     for res in executor.map(evaluate, ctx, stream()):
         if isinstance(res, Elimination):
             drop(res)
             k = EXPENSIVE_STAGES.index(res.stage)
         else:
             feasible[res.sequence] = res
+            _keep_best(feasible, keep, objective, library)
             k = len(EXPENSIVE_STAGES)
         for s in EXPENSIVE_STAGES[1 : k + 1]:
             entered[s] += 1
@@ -264,3 +266,15 @@ def _closed_loop(
     """One closed-loop run (a pure function of the candidate and the task)."""
     ctx, stage = ctx_stage
     return stage.run(names, ctx.task, ctx.library())
+
+
+def _keep_best(
+    feasible: dict[str, Candidate], keep: int, objective: str, library: ModuleLibrary
+) -> None:
+    """Drop the arrays of all but the ``keep`` best feasible candidates (bounded memory)."""
+    with_arrays = [c for c in feasible.values() if c.trajectory is not None]
+    if len(with_arrays) <= keep:
+        return
+    for entry in rank(with_arrays, objective, library)[keep:]:
+        c = feasible[entry.assembly]
+        feasible[entry.assembly] = replace(c, q_samples=None, q_path=None, trajectory=None)

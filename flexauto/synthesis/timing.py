@@ -17,6 +17,7 @@ ratio of the violation and it is solved again.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 from typing import Any
 
@@ -31,6 +32,9 @@ from flexauto.synthesis.candidate import ArmModel, Candidate, Elimination, Stage
 from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["TimeScalingStage", "joint_torques"]
+
+# An infeasible scaling is a result reported per candidate; toppra's own warnings are noise here.
+logging.getLogger("toppra").setLevel(logging.ERROR)
 
 _FIRST_MARGIN = 0.97  # fraction of each limit given to toppra at first
 _ATTEMPTS = 4  # solves with tightened limits before giving up
