@@ -136,11 +136,8 @@ def test_rank_objectives_and_ties() -> None:
     )
     b = Candidate(("base", "pb145", "pb115", "pen"), metrics={"duration": 1.0, "energy": 9.0})
     c = Candidate(("base", "pb115", "pb145", "pen"), metrics={"duration": 1.0, "energy": 9.0})
-    assert [e.assembly for e in rank([a, b, c], "time", s.library)] == [
-        b.sequence,
-        c.sequence,
-        a.sequence,
-    ]
+    order = [e.assembly for e in rank([a, b, c], "time", s.library)]
+    assert order == [c.sequence, b.sequence, a.sequence]  # ties by duration, then by name
     assert rank([a, b], "energy", s.library)[0].assembly == a.sequence
     assert rank([a, b], "modules", s.library)[0].assembly == b.sequence
     mass = rank([a, b], "mass", s.library)
