@@ -18,9 +18,11 @@ from rich.table import Table
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.dh import dh_table
 from flexauto.assembly.pinocchio_model import build_pinocchio
+from flexauto.backends.can.busload import LOAD_LIMIT
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.discovery import check_plan
 from flexauto.backends.can.factory import HARDWARE_REFUSAL, discover_bus
+from flexauto.backends.can.layout import bus_layout, layout_busload
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
 
@@ -67,6 +69,7 @@ def _discover(args: argparse.Namespace) -> int:
     if args.plan:
         check_plan(Assembly.from_string(args.plan, library), assembly.names)
     table = dh_table(build_pinocchio(assembly))
+    load = layout_busload(bus_layout(assembly, config.node_ids), config)
     if args.json:
         print(
             json.dumps(
@@ -75,6 +78,7 @@ def _discover(args: argparse.Namespace) -> int:
                     "modules": [{"module": m, "nodes": list(ids)} for m, ids in modules],
                     "nodes": [vars(i) for i in idents],
                     "dh": table.to_dict(),
+                    "busload": load.to_dict(),
                 }
             )
         )
@@ -106,6 +110,8 @@ def _discover(args: argparse.Namespace) -> int:
             f"{i.axis + 1}/{i.axes}" if i.is_drive else "-",
         )
     console.print(nodes)
+    verdict = "fits" if load.load <= LOAD_LIMIT else "over the 80 % limit"
+    console.print(f"cyclic {load.summary()} ({verdict})")
     dh = Table(
         "joint",
         "alpha \\[rad]",

@@ -13,11 +13,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.backends.can.busload import BusLoad
+from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.od import DEVICE_TYPE_DRIVE, NodeIdentity
+from flexauto.backends.can.pdo import RPDO_POSITION, RPDO_TORQUE, TPDO_STATE
 from flexauto.backends.can.units import AxisUnits
 from flexauto.errors import BackendError
 
-__all__ = ["AxisLimits", "BusNode", "bus_layout"]
+__all__ = ["AxisLimits", "BusNode", "bus_layout", "layout_busload"]
 
 SERIAL_BASE = 0x00F1_0000
 TOOL_DIVIDER = 10  # tool axes (gripper fingers) exchange PDOs every 10th SYNC (50 Hz)
@@ -134,3 +137,19 @@ def bus_layout(assembly: Assembly, node_ids: Sequence[int] = ()) -> tuple[BusNod
             )
         )
     return tuple(out)
+
+
+def layout_busload(nodes: Sequence[BusNode], config: CanConfig) -> BusLoad:
+    """Worst-case cyclic load of these nodes' PDOs at the configured rate and bitrate."""
+    arm = [n for n in nodes if n.is_drive and n.divider == 1]
+    tool = [n for n in nodes if n.is_drive and n.divider > 1]
+    rpdo = RPDO_TORQUE if config.mode == "torque" else RPDO_POSITION
+    return BusLoad.of(
+        len(arm),
+        [rpdo.size],
+        [TPDO_STATE.size],
+        config.rate,
+        config.bitrate,
+        len(tool),
+        tool[0].divider if tool else 1,
+    )

@@ -31,14 +31,14 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import JointState, Plant
 from flexauto.backends.can import ds402
 from flexauto.backends.can.bus import FastNetwork
-from flexauto.backends.can.busload import BusLoad, check_busload
+from flexauto.backends.can.busload import check_busload
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.cyclic import Cyclic
 from flexauto.backends.can.discovery import check_plan, discover, modules_from_nodes
 from flexauto.backends.can.inject import Injection
-from flexauto.backends.can.layout import bus_layout
+from flexauto.backends.can.layout import bus_layout, layout_busload
 from flexauto.backends.can.od import build_od
-from flexauto.backends.can.pdo import RPDO_POSITION, RPDO_TORQUE, TPDO_STATE
+from flexauto.backends.can.pdo import RPDO_POSITION, RPDO_TORQUE
 from flexauto.backends.can.setup import configure_drive, enable_drive, read_limits, start_all
 from flexauto.backends.can.twin import CanTwin
 from flexauto.errors import BackendError
@@ -94,20 +94,8 @@ class CanPlant(Plant):
         self.realtime = realtime or twin is None
         self.nodes = bus_layout(assembly, config.node_ids)
         self.drives = tuple(n for n in self.nodes if n.is_drive)
-        arm = [d for d in self.drives if d.divider == 1]
-        tool = [d for d in self.drives if d.divider > 1]
         self.rpdo = RPDO_TORQUE if config.mode == "torque" else RPDO_POSITION
-        self.busload = check_busload(
-            BusLoad.of(
-                len(arm),
-                [self.rpdo.size],
-                [TPDO_STATE.size],
-                config.rate,
-                config.bitrate,
-                len(tool),
-                tool[0].divider if tool else 1,
-            )
-        )
+        self.busload = check_busload(layout_busload(self.nodes, config))
         self.joint_names = tuple(info.name for info in assembly.joints)
         self.control_period = config.period
         self._closed = False
