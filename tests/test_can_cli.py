@@ -76,3 +76,14 @@ def test_bad_config_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     bad.write_text("[can]\nbitrat = 5\n")
     assert main(["discover", "--config", str(bad), "--sequence", DOOR]) == 2
     assert "unknown key(s) ['bitrat']" in capsys.readouterr().err
+
+
+def test_discover_scans_all_ids_when_the_config_lists_none(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    grip = "base,pb145,link350,pb145,link350,pb115,gripper"
+    path = _toml(tmp_path, node_ids=())
+    assert main(["discover", "--config", str(path), "--sequence", grip, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["assembly"] == grip and len(data["nodes"]) == 11
+    assert data["busload"]["tool_axes"] == 2

@@ -122,7 +122,9 @@ def test_speed_scale_clamps_velocity(tmp_path: Path) -> None:
 
 
 def test_realtime_twin_runs_on_the_wall_clock() -> None:
-    with make_can_plant(DOOR, config(), twin_plant=twin_plant(DOOR), realtime=True) as plant:
+    # supervision relaxed: this checks the pacing, and other processes share the 2 cores
+    cfg = config(overrun_periods=100.0, missed_pdo_limit=100, heartbeat_misses=20)
+    with make_can_plant(DOOR, cfg, twin_plant=twin_plant(DOOR), realtime=True) as plant:
         import time
 
         t0 = time.monotonic()

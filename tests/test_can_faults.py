@@ -66,3 +66,10 @@ def test_injection_texts() -> None:
     for bad in ("drop:2", "fault@1s", "bus-error:3@1s", "melt:1@2s", "fault:3"):
         with pytest.raises(BackendError):
             Injection.parse(bad)
+
+
+def test_drives_in_fault_at_power_on_are_reset_and_enabled() -> None:
+    with make_can_plant(DOOR, config(), twin_plant=twin_plant(DOOR), inject="boot-fault") as p:
+        assert p.twin is not None and p.twin.boot_fault
+        assert set(p.twin.states().values()) == {ds402.State.OPERATION_ENABLED}
+        run_pd(p, DOOR, 0.1)

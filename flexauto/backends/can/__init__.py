@@ -10,10 +10,16 @@ from __future__ import annotations
 from flexauto.backends.can.busload import BusLoad, check_busload, frame_bits
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.discovery import AssemblyMismatch, check_plan, discover
-from flexauto.backends.can.factory import HARDWARE_REFUSAL, make_can_plant, make_twin
+from flexauto.backends.can.factory import (
+    HARDWARE_REFUSAL,
+    HARDWARE_SPEED_SCALE,
+    discover_bus,
+    make_can_plant,
+    make_twin,
+)
 from flexauto.backends.can.faults import EXIT_FAULT, CanFault
 from flexauto.backends.can.inject import Injection, parse_injections
-from flexauto.backends.can.layout import BusNode, bus_layout
+from flexauto.backends.can.layout import AxisLimits, BusNode, bus_layout, layout_busload
 from flexauto.backends.can.plant import CanPlant
 from flexauto.backends.can.twin import CanTwin
 from flexauto.backends.can.units import AxisUnits
@@ -21,7 +27,9 @@ from flexauto.backends.can.units import AxisUnits
 __all__ = [
     "EXIT_FAULT",
     "HARDWARE_REFUSAL",
+    "HARDWARE_SPEED_SCALE",
     "AssemblyMismatch",
+    "AxisLimits",
     "AxisUnits",
     "BusLoad",
     "BusNode",
@@ -34,7 +42,9 @@ __all__ = [
     "check_busload",
     "check_plan",
     "discover",
+    "discover_bus",
     "frame_bits",
+    "layout_busload",
     "make_can_plant",
     "make_twin",
     "parse_injections",

@@ -83,6 +83,8 @@ class Cyclic:
     def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         nid = can_id - 0x180
         i = self._slot[nid]
+        if len(data) != TPDO_STATE.size:
+            return  # malformed: counts as missed (never raise on the receive thread)
         sw, pos, _ = TPDO_STATE.unpack(data)
         j = self.idx[i]
         u = self.units[i]

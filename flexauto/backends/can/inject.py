@@ -7,6 +7,7 @@
 ``heartbeat:5@2.0s``      node 5 stops its heartbeat at 2.0 s (PDOs continue)
 ``bus-error@1.0s``        an error frame appears on the bus at 1.0 s
 ``overrun@1.0s``          the master's cycle at 1.0 s starts 10 periods past its deadline
+``boot-fault``            every drive powers up in FAULT (as PowerBalls often do); a reset clears it
 ========================  ===========================================================
 
 Times are plant time [s] (the twin's clock, which advances with SYNC).
@@ -23,7 +24,7 @@ from flexauto.errors import BackendError
 
 __all__ = ["Injection", "parse_injections"]
 
-Kind = Literal["drop", "fault", "node-timeout", "heartbeat", "bus-error", "overrun"]
+Kind = Literal["drop", "fault", "node-timeout", "heartbeat", "bus-error", "overrun", "boot-fault"]
 _NODE_KINDS = ("fault", "node-timeout", "heartbeat")
 _TIMED = re.compile(r"^(?P<kind>[a-z-]+)(?::(?P<node>\d+))?@(?P<t>[0-9.]+)s?$")
 
@@ -52,7 +53,12 @@ class Injection:
             BackendError: The text matches none of the forms.
         """
         s = text.strip().lower()
-        forms = "drop:P, fault:N@Ts, node-timeout:N@Ts, heartbeat:N@Ts, bus-error@Ts, overrun@Ts"
+        forms = (
+            "drop:P, fault:N@Ts, node-timeout:N@Ts, heartbeat:N@Ts, bus-error@Ts, overrun@Ts, "
+            "boot-fault"
+        )
+        if s == "boot-fault":
+            return cls("boot-fault")
         if s.startswith("drop:"):
             try:
                 p = float(s[5:])
@@ -76,6 +82,8 @@ class Injection:
     def __str__(self) -> str:
         if self.kind == "drop":
             return f"drop:{self.probability:g}"
+        if self.kind == "boot-fault":
+            return "boot-fault"
         node = f":{self.node}" if self.kind in _NODE_KINDS else ""
         return f"{self.kind}{node}@{self.t:g}s"
 

@@ -64,7 +64,9 @@ class CanTwin:
             )
         self.nodes, self.plant, self.config = nodes, plant, config
         self.drop = max((i.probability for i in inject if i.kind == "drop"), default=0.0)
-        self._events = sorted((i for i in inject if i.kind != "drop"), key=lambda i: i.t)
+        self.boot_fault = any(i.kind == "boot-fault" for i in inject)
+        timed = ("fault", "node-timeout", "heartbeat", "bus-error")
+        self._events = sorted((i for i in inject if i.kind in timed), key=lambda i: i.t)
         self._rng = np.random.default_rng(seed)
         self.bus = can.Bus(interface="virtual", channel=config.channel, receive_own_messages=False)
         self.network = FastNetwork(self.bus)

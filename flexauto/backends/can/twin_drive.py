@@ -66,6 +66,8 @@ class TwinDrive:
         self.twin.network.send_message(0x700 + self.node.node_id, b"\x00")
         if self.node.is_drive:
             self.state = ds402.drive_transition(self.state, 0)
+            if self.twin.boot_fault:  # the condition is gone; a fault reset clears the state
+                self.state = ds402.State.FAULT
 
     def go_silent(self) -> None:
         """Stop answering anything (a node that dropped off the bus)."""
