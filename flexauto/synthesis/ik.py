@@ -121,6 +121,10 @@ class IKSolver:
         self._model = arm.robot.model
         self._data = self._model.createData()
         self._fid = arm.robot.tcp_frame
+        a = arm.arm
+        contiguous = a.size > 0 and bool(np.all(np.diff(a) == 1))
+        # a slice (a view, no copy) when the arm joints come first, as they do before a tool
+        self._cols: slice | np.ndarray = slice(int(a[0]), int(a[-1]) + 1) if contiguous else a
         rng = np.random.default_rng(candidate_seed(arm.assembly.sequence) if seed is None else seed)
         qa = rng.uniform(arm.lower, arm.upper, size=(table_size, arm.n))
         T = fk_batch(arm, arm.full_path(qa))
@@ -147,7 +151,7 @@ class IKSolver:
         R = M.rotation
         e = np.empty(6)
         e[:3] = self._target_p - M.translation
-        J = J6[:, self.arm.arm]
+        J = J6[:, self._cols]
         if self.free_axis:
             z = R[:, 2]
             c = np.cross(z, self._target_z)
@@ -189,7 +193,7 @@ class IKSolver:
         self._target_R = target.rotation
         self._target_z = target.rotation[:, 2].copy()
         q = arm.full(np.clip(np.asarray(q0, dtype=float), arm.lower, arm.upper), closed)
-        idx, lo, hi = arm.arm, arm.lower, arm.upper
+        idx, lo, hi = self._cols, arm.lower, arm.upper
         e, J, pos, ang = self._residual(target, q)
         cost = 0.5 * float(e @ e)
         mu, lam0 = 1.0, 1e-9
@@ -207,8 +211,8 @@ class IKSolver:
             damp = (mu * cost + lam0) * eye
             dq = _spd_solve(J.T @ J + damp, J.T @ e)
             qa = qa_cur + dq
-            out = (qa < lo) | (qa > hi)
-            if out.any():  # hold the joints that would leave their range at the limit
+            if (qa < lo).any() or (qa > hi).any():  # hold joints that would leave their range
+                out = (qa < lo) | (qa > hi)
                 Jf = J.copy()
                 Jf[:, out] = 0.0
                 step = np.minimum(np.maximum(qa, lo), hi) - qa_cur
