@@ -73,3 +73,12 @@ def test_drives_in_fault_at_power_on_are_reset_and_enabled() -> None:
         assert p.twin is not None and p.twin.boot_fault
         assert set(p.twin.states().values()) == {ds402.State.OPERATION_ENABLED}
         run_pd(p, DOOR, 0.1)
+
+
+def test_a_stopped_plant_keeps_reporting_its_fault() -> None:
+    with make_can_plant(DOOR, config(), twin_plant=twin_plant(DOOR), inject="fault:2@0.01s") as p:
+        with pytest.raises(CanFault) as first:
+            run_pd(p, DOOR, 0.5)
+        with pytest.raises(CanFault) as again:
+            p.advance()
+    assert again.value is first.value and first.value.kind == "drive-fault"

@@ -147,3 +147,9 @@ def test_frames_that_do_not_fit_the_cycle_arrive_late(door: Assembly) -> None:
             run_pd(plant, door, 0.5)
         assert plant.twin.frames_late > 0
     assert err.value.kind == "missed-pdo" and err.value.node in (2, 3, 5, 6, 8, 9)
+
+
+def test_observe_forwards_the_twin_simulation(door: Assembly) -> None:
+    with make_can_plant(door, config(), twin_plant=twin_plant(door)) as plant:
+        obs = plant.observe()
+    assert obs["tcp_position"].shape == (3,) and "force" in obs

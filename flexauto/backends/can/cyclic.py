@@ -69,6 +69,7 @@ class Cyclic:
         self.deadline_misses = 0
         self._missed_deadline = False
         self.stopped = False
+        self.fault: CanFault | None = None
         net = plant.network
         for d in self.drives:
             net.subscribe(0x180 + d.node_id, self._on_tpdo)
@@ -188,8 +189,8 @@ class Cyclic:
 
     def cycle(self) -> None:
         """One control cycle and its supervision; raises CanFault after a safe stop."""
-        if self.stopped:
-            raise CanFault("sync-overrun", 0, self.t, "the plant is stopped after a fault")
+        if self.fault is not None:
+            raise self.fault  # stopped: every later cycle reports the fault that stopped it
         late = 0.0
         if self.p.realtime and self.k == 0:  # the clock starts with the first cycle
             self._t0 = self._deadline = time.monotonic()
@@ -263,6 +264,8 @@ class Cyclic:
         for _ in range(SAFE_STOP_CYCLES):
             self.tau = np.where(self.hold, hold, 0.0)
             self._exchange(stop=True)
+            if self.p.realtime:
+                time.sleep(self.period)  # one command per SYNC period
         self.stopped = True
         quick = [d.node_id for d, h in zip(self.drives, self.hold, strict=True) if not h]
         held = [d.node_id for d, h in zip(self.drives, self.hold, strict=True) if h]
@@ -271,7 +274,8 @@ class Cyclic:
     def _fault(self, kind: FaultKind, node: int, detail: str) -> None:
         t = self.t
         action = self._safe_stop()
-        raise CanFault(kind, node, t, f"{detail}; {action}")
+        self.fault = CanFault(kind, node, t, f"{detail}; {action}")
+        raise self.fault
 
     def shutdown(self) -> None:
         """Quick stop on every drive (close)."""

@@ -172,6 +172,11 @@ class CanPlant(Plant):
         """Set the torques sent with the next SYNC (clamped there, before encoding)."""
         self.cyclic.command(np.asarray(tau, dtype=float))
 
+    def observe(self) -> dict[str, np.ndarray]:
+        """On the twin: what its simulation measures (tcp pose, contact force ...); the bus
+        itself carries none of it, so on hardware this is empty."""
+        return self.twin.plant.observe() if self.twin is not None else {}
+
     def set_position_target(self, q: npt.ArrayLike) -> None:
         """Position mode: joint targets for 0x607A (torques of :meth:`apply` go to 0x60B2)."""
         self.cyclic.position_target = np.asarray(q, dtype=float).copy()
