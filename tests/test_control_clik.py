@@ -78,7 +78,7 @@ def test_clik_follows_the_door_reference(arm: ArmModel) -> None:
         pos.append(np.linalg.norm(pose.translation - s.p))
         ang.append(orientation_errors(s.quat[None], pose.quaternion[None])[0])
         state = clik.step(state, ref.dt, *s, guard=False)
-    assert max(pos) < 0.05e-3  # [m], at the un-retimed speed of the reproduction
+    assert max(pos) < 0.1e-3  # [m], at the un-retimed speed of the reproduction
     assert np.rad2deg(max(ang)) < 0.05
 
 

@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
+from scipy.linalg.lapack import dgesdd as _gesdd  # numpy's svd wrapper costs twice the SVD
 
 from flexauto.control.gains import Gains
 from flexauto.control.model import ArmModel
@@ -74,7 +75,9 @@ def dls_inverse(J: npt.ArrayLike, sigma0: float, lambda_max: float) -> tuple[np.
     Returns:
         ``(J⁺, σ_min)``: the (damped) inverse  # (n, m)  and the smallest singular value.
     """
-    U, s, Vt = np.linalg.svd(np.asarray(J, dtype=float), full_matrices=False)
+    U, s, Vt, info = _gesdd(np.asarray(J, dtype=float), full_matrices=0)
+    if info != 0:  # LAPACK did not converge (never seen on finite input): numpy's path
+        U, s, Vt = np.linalg.svd(np.asarray(J, dtype=float), full_matrices=False)
     smin = float(s[-1])
     lam2 = 0.0 if smin >= sigma0 else (1.0 - (smin / sigma0) ** 2) * lambda_max**2
     return (Vt.T * (s / (s * s + lam2))) @ U.T, smin
@@ -217,12 +220,12 @@ class Clik:
         limited = False
         if not guard:
             return ClikState(state.q + dt * qd, qd, qdd, smin, False)
-        if np.any(np.abs(qd) > self._vmax):
-            qd = np.clip(qd, -self._vmax, self._vmax)
+        if (np.abs(qd) > self._vmax).any():
+            qd = qd.clip(-self._vmax, self._vmax)
             limited = True
         q = state.q + dt * qd
-        if np.any(q < self._lo) or np.any(q > self._hi):
-            clipped = np.clip(q, self._lo, self._hi)
+        if (q < self._lo).any() or (q > self._hi).any():
+            clipped = q.clip(self._lo, self._hi)
             qd = np.where(clipped != q, 0.0, qd)
             q, limited = clipped, True
         return ClikState(q, qd, (qd - state.qd) / dt, smin, limited)

@@ -97,6 +97,7 @@ class Controller:
         self.ik_steps = 0
         self.ik_error = float("nan")
         self.p2p: PointToPoint | None = None
+        self.ik_max_steps = 20000
         self.ik_seed = None if ik_seed is None else np.asarray(ik_seed, dtype=float)
         self._tick = 0
         self._phase_start = 0
@@ -187,6 +188,13 @@ class Controller:
         self._phase_start = self._tick + 1
 
     def _advance_ik(self, iterations: int) -> None:
+        if self.ik_steps >= self.ik_max_steps:
+            self.fault = (
+                f"start-up IK did not converge in {self.ik_steps} steps (error "
+                f"{self.ik_error:.2e}); plan the start with flexauto.control.plan_start"
+            )
+            self.phase = 4
+            return
         s = self.reference.sample(0)
         z = np.zeros(3)
         tol = self.gains.ik_tolerance

@@ -42,10 +42,10 @@ class Gains:
         contact_feedforward: Add ``Jᵀ`` times the task's expected contact wrench.
     """
 
-    kp: float = 2500.0
-    kv: float = 100.0
-    ko: float = 2500.0
-    kw: float = 100.0
+    kp: float = 900.0
+    kv: float = 60.0
+    ko: float = 900.0
+    kw: float = 60.0
     kappa: float = 10.0
     dls_sigma: float = 0.02
     dls_lambda: float = 0.05
