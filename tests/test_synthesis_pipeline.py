@@ -173,7 +173,7 @@ def test_pick_and_place_with_gripper(tmp_path: Path) -> None:
     for f in doc["funnel"]:
         assert f["entered"] == f["eliminated"] + f["survived"]
     if code == 3:
-        stages = {v["stage"] for v in doc["eliminated"].values()}
+        stages = sorted({v["stage"] for v in doc["eliminated"].values()})
         pytest.xfail(
             f"no lwa4p_paper assembly reaches the shipped pick_place poses (stages {stages})"
         )
@@ -241,7 +241,7 @@ def test_closed_loop_stage_in_the_twin(door_run: Path, tmp_path: Path) -> None:
     doc = json.loads((door_run / "synthesis.json").read_text())
     assert doc["funnel"][-1]["stage"] == "closed loop"
     runs = doc["closed_loop"]
-    assert doc["best"] in runs and all(r["max_position_error_mm"] <= 1.0 for r in runs.values())
+    assert list(runs) == [doc["best"]] and runs[doc["best"]]["max_position_error_mm"] <= 1.0
     out = tmp_path / "tight"
     code = main(["synthesize", "--scene", "door", "--out", str(out), "--workers", "1", "--quiet",
                  "--closed-loop", "1", "--tolerance", "0.001"])  # fmt: skip

@@ -40,8 +40,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
     p.add_argument("--address", help="Ray cluster address (with --executor ray)")
     p.add_argument(
-        "--closed-loop", type=int, default=2, metavar="N",
-        help="run the best N feasible assemblies closed loop in the MuJoCo twin (0: skip)",
+        "--closed-loop", type=int, default=3, metavar="N",
+        help="run up to N of the best feasible assemblies closed loop in the MuJoCo twin, "
+        "best first, until one tracks (default 3; 0: skip)",
     )  # fmt: skip
     p.add_argument(
         "--tolerance", type=float, default=1.0,

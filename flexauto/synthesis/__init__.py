@@ -9,7 +9,12 @@ adaptive-LM IK along the path, static torques) -> collision (MuJoCo contacts) ->
 from flexauto.synthesis.candidate import ArmModel, Candidate, Elimination, StageOutcome
 from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
 from flexauto.synthesis.check import FeasibilityReport, PoseCheck, check_assembly
-from flexauto.synthesis.closed_loop import ClosedLoopStage, closed_loop_stage
+from flexauto.synthesis.closed_loop import (
+    ClosedLoopOutcome,
+    ClosedLoopStage,
+    closed_loop_available,
+    closed_loop_stage,
+)
 from flexauto.synthesis.collision import CollisionStage, SceneModel
 from flexauto.synthesis.dynamics import DynamicReplayStage, mujoco_torques
 from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor, make_executor
@@ -25,6 +30,7 @@ __all__ = [
     "OBJECTIVES",
     "ArmModel",
     "Candidate",
+    "ClosedLoopOutcome",
     "ClosedLoopStage",
     "CollisionStage",
     "DofStage",
@@ -49,6 +55,7 @@ __all__ = [
     "SynthesisTask",
     "TimeScalingStage",
     "check_assembly",
+    "closed_loop_available",
     "closed_loop_stage",
     "evaluate",
     "fk_batch",

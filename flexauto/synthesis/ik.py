@@ -15,6 +15,7 @@ the Jacobian rows are projected orthogonally to ``z``.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -154,14 +155,18 @@ class IKSolver:
         J = J6[:, self._cols]
         if self.free_axis:
             z = R[:, 2]
-            c = np.cross(z, self._target_z)
-            s, co = float(np.sqrt(c @ c)), float(z @ self._target_z)
-            ang = float(np.arctan2(s, co))
+            x0, x1, x2 = z.tolist()
+            y0, y1, y2 = self._target_zl
+            c = (x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0)  # z × z_d
+            s = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+            co = x0 * y0 + x1 * y1 + x2 * y2
+            ang = math.atan2(s, co)
             if s > 1e-12:
-                e[3:] = c * (ang / s)
+                k = ang / s
+                e[3], e[4], e[5] = c[0] * k, c[1] * k, c[2] * k
             else:
                 e[3:] = 0.0 if co > 0 else np.cross(z, R[:, 0]) * np.pi
-            J[3:] -= np.outer(z, z @ J[3:])
+            J[3:] -= z[:, None] * (z @ J[3:])[None, :]
         else:
             w = pin.log3(self._target_R @ R.T)
             e[3:] = w
@@ -192,6 +197,7 @@ class IKSolver:
         self._target_p = target.translation
         self._target_R = target.rotation
         self._target_z = target.rotation[:, 2].copy()
+        self._target_zl = self._target_z.tolist()
         q = arm.full(np.clip(np.asarray(q0, dtype=float), arm.lower, arm.upper), closed)
         idx, lo, hi = self._cols, arm.lower, arm.upper
         e, J, pos, ang = self._residual(target, q)

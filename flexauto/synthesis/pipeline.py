@@ -24,7 +24,6 @@ from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesSta
 from flexauto.synthesis.closed_loop import (
     DEFAULT_TOLERANCE,
     ClosedLoopOutcome,
-    ClosedLoopStage,
     closed_loop_stage,
 )
 from flexauto.synthesis.collision import CollisionStage
@@ -149,8 +148,8 @@ def synthesize(
         executor: Where the expensive stages run (default: in this process).
         progress: Called with (stage, entered, survived) as counts change.
         max_listed: Eliminations kept by name.
-        closed_loop: Run this many of the best feasible assemblies closed loop in the twin
-            (0: skip the stage).
+        closed_loop: Run up to this many of the best feasible assemblies closed loop in the
+            twin, best first, until one tracks within ``tolerance`` (0: skip the stage).
         tolerance: Largest closed-loop tcp position error [m].
 
     Raises:
@@ -227,20 +226,22 @@ def synthesize(
         if isinstance(stage, str):
             notes.append(stage)
         else:
-            top = [tuple(e.assembly.split(",")) for e in ranking[:closed_loop]]
-            for res in executor.map(_closed_loop, (ctx, stage), top):
+            # Best first, until one tracks within the tolerance or ``closed_loop`` have run.
+            for entry in ranking[:closed_loop]:
+                res = stage.run(tuple(entry.assembly.split(",")), task, library)
                 closed[res.sequence] = res
-                if res.reason:
-                    drop(Elimination(res.sequence, stage.name, res.reason))
-                    del feasible[res.sequence]
+                if not res.reason:
+                    break
+                drop(Elimination(res.sequence, stage.name, res.reason))
+                del feasible[res.sequence]
             k = sum(1 for r in closed.values() if r.reason)
             n_before = len(ranking)
             funnel.append(FunnelRow(stage.name, n_before, k, n_before - k))
             ranking = [e for e in ranking if e.assembly in feasible]
-            if n_before > len(top):
+            if n_before > len(closed):
                 notes.append(
-                    f"closed loop run for the best {len(top)} feasible assemblies; "
-                    "the others are kept without it"
+                    f"closed loop run for the best {len(closed)} of {n_before} feasible "
+                    "assemblies (best first, until one tracks); the others are kept untested"
                 )
     elif closed_loop == 0:
         notes.append("simulation in the loop not run (--closed-loop 0)")
@@ -258,14 +259,6 @@ def synthesize(
         notes=notes,
         closed_loop=closed,
     )
-
-
-def _closed_loop(
-    ctx_stage: tuple[EvalContext, ClosedLoopStage], names: tuple[str, ...]
-) -> ClosedLoopOutcome:
-    """One closed-loop run (a pure function of the candidate and the task)."""
-    ctx, stage = ctx_stage
-    return stage.run(names, ctx.task, ctx.library())
 
 
 def _keep_best(
