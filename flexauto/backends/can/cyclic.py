@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import threading
 import time
 from typing import TYPE_CHECKING
 
@@ -62,7 +61,6 @@ class Cyclic:
         self._slot = {d.node_id: i for i, d in enumerate(self.drives)}
         self._got = 0
         self._expect = 0
-        self._event = threading.Event()
         self._t0 = time.monotonic()
         self._deadline = self._t0 + self.period
         self.sync_times: list[float] = []
@@ -77,7 +75,7 @@ class Cyclic:
             net.subscribe(0x700 + n.node_id, self._on_heartbeat)
             net.subscribe(0x80 + n.node_id, self._on_emcy)
 
-    # -- reception (lock-step: from pump(); real time: on the receive thread) ---------------
+    # -- reception (from _pump(): the cyclic loop is single-threaded on the master) ----------
     def _now(self) -> float:
         return time.monotonic() - self._t0 if self.p.realtime else self.t
 
@@ -98,8 +96,6 @@ class Cyclic:
         self.sw[nid] = sw
         self.rx_k[nid] = self.k
         self._got += 1
-        if self._got >= self._expect:
-            self._event.set()
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         self.hb[can_id - 0x700] = self._now()
@@ -109,10 +105,24 @@ class Cyclic:
         if code:
             self.emcy.append((can_id - 0x80, code))
 
-    def _pump(self) -> None:
+    def _pump(self, until: float | None = None) -> None:
+        """Handle received frames: those waiting (``until`` None), or, in real time, every
+        frame until the monotonic time ``until`` or until this cycle's PDOs are all in."""
         bus = self.p.network.bus
         assert bus is not None
-        while (msg := bus.recv(0.0)) is not None:
+        while True:
+            wait = 0.0
+            if until is not None:
+                if self._got >= self._expect > 0:
+                    return
+                wait = until - time.monotonic()
+                if wait <= 0.0:
+                    return
+            msg = bus.recv(wait)
+            if msg is None:
+                if until is None:
+                    return
+                continue
             if msg.is_error_frame:
                 self.p.bus_errors.count += 1
             elif not msg.is_remote_frame:
@@ -165,7 +175,6 @@ class Cyclic:
         frames = self._frames(stop)
         self._expect = sum(1 for d in self.drives if self.k % d.divider == 0)
         self._got = 0
-        self._event.clear()
         net = self.p.network
         try:
             for cob, data in frames:
@@ -177,7 +186,8 @@ class Cyclic:
         self.sync_times.append(time.monotonic())
         if self.p.realtime:
             # the cycle's transmit PDOs must be in before the next SYNC is due
-            if not self._event.wait(max(0.0, self._deadline - time.monotonic())):
+            self._pump(until=self._deadline)
+            if self._got < self._expect:
                 self._missed_deadline = True
             self.deadline_misses += self._missed_deadline
             self._missed_deadline = False
@@ -196,11 +206,9 @@ class Cyclic:
             self._t0 = self._deadline = time.monotonic()
             self.hb = dict.fromkeys(self.hb, 0.0)
         if self.p.realtime:
-            now = time.monotonic()
-            if now < self._deadline:
-                time.sleep(self._deadline - now)
-            else:
-                late = now - self._deadline
+            self._expect = 0
+            self._pump(until=self._deadline)  # heartbeats, EMCY, late PDOs while waiting
+            late = max(0.0, time.monotonic() - self._deadline)
             self._deadline += self.period
             self._missed_deadline = late > self.period / 2
         if self.overruns and self.t + 1e-9 >= self.overruns[0]:

@@ -14,8 +14,11 @@ Velocities are the backward difference of the 0.001 deg positions over the SYNC 
 fit the 1 Mbit/s budget of six axes at 500 Hz). Passive joints without a drive (the pen's
 slide) are not measured on the bus and read as their rest position.
 
-In real time the interpreter's thread switch interval is set to 1 ms while the plant is open
-(the receive thread must get the GIL within a cycle), and restored by :meth:`close`.
+During cyclic operation the master is single-threaded: it receives on the calling thread
+while it waits for the PDOs of a cycle and for the next SYNC deadline (monotonic clock), so
+no receive thread competes with the controller. A real-time twin runs on its own thread in
+this process; while such a plant is open the interpreter's thread switch interval is 1 ms
+(restored by :meth:`close`), so the twin waits at most that long for the GIL.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ from flexauto.modules.library import ModuleLibrary
 
 __all__ = ["CanPlant"]
 
-REALTIME_SWITCH_INTERVAL = 0.001  # [s] measured best of 5, 1 and 0.2 ms on the 2-core host
+REALTIME_SWITCH_INTERVAL = 0.001  # [s] bounds the twin thread's wait for the GIL (default 5)
 
 
 class _BusErrors(can.Listener):
@@ -153,14 +156,14 @@ class CanPlant(Plant):
         for d in self.drives:
             enable_drive(remotes[d.node_id], d.node_id, 10 * cfg.sdo_timeout)
         self.cyclic = Cyclic(self, limits, q0, inject)
-        if self.realtime:  # hand the GIL between the control and receive threads every 1 ms
+        if self.realtime and self.twin is not None:  # twin thread and control loop share a GIL
             self._switch_interval = sys.getswitchinterval()
             sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
         if not self.realtime and self.twin is not None:
             self.twin.stop_thread()
-            if self.network.notifier is not None:
-                self.network.notifier.stop(2.0)
-                self.network.notifier = None
+        if self.network.notifier is not None:  # the cyclic loop receives on its own thread
+            self.network.notifier.stop(2.0)
+            self.network.notifier = None
         self.enabled = True
 
     # -- the Plant interface ----------------------------------------------------------------
