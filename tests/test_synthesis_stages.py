@@ -144,3 +144,31 @@ def test_rank_objectives_and_ties() -> None:
     assert mass[0].value == pytest.approx(sum(s.library[n].mass for n in b.names))
     with pytest.raises(SynthesisError, match="'speed'"):
         rank([a], "speed", s.library)
+
+
+def test_ray_missing_gives_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` raise ImportError
+    with pytest.raises(SynthesisError, match=r"pip install flexauto\[ray\]"):
+        make_executor("ray")
+
+
+def test_pen_spring_balances_the_contact_in_the_replay(tmp_path: Path) -> None:
+    from flexauto.synthesis import (
+        Candidate,
+        DynamicReplayStage,
+        KinematicStaticStage,
+        TimeScalingStage,
+    )
+
+    s = ModuleSet.load("lwa4p_paper", ee="pen")
+    task = SynthesisTask.from_files(_door_traj(tmp_path), DOOR / "task.toml")
+    cand = Candidate(tuple(["base", "pb145", "link350", "pb145", "link350", "pb115", "pen"]))
+    for stage in (KinematicStaticStage(), TimeScalingStage(), DynamicReplayStage()):
+        out = stage.apply([cand], task, s.library)
+        assert out.survivors, out.eliminated
+        cand = out.survivors[0]
+    # the slide's spring (20 N at mid travel) carries the task's 20 N pressing force
+    assert cand.metrics["passive_residual"] < 0.5
+    assert cand.metrics["torque_model_gap"] < 1e-6  # pinocchio and MuJoCo agree

@@ -124,9 +124,17 @@ class DynamicReplayStage:
         if why:
             return Elimination(cand.sequence, self.name, why)
         dev = float(np.max(np.abs(tau - cand.trajectory["tau"])))
+        # The pen's spring (MuJoCo passive force) against the contact force: ~0 while pressing.
+        passive = np.array([info.joint.passive for info in assembly.joints])
+        active = task.wrench_active[cand.trajectory["step"]]
+        balance = (
+            float(np.max(np.abs(tau[np.ix_(active, passive)])))
+            if passive.any() and active.any()
+            else 0.0
+        )
         traj = dict(cand.trajectory, tau=tau)
         dt = np.diff(traj["t"])
         power = np.abs(tau * traj["qd"]).sum(axis=1)
         energy = float(np.sum(0.5 * (power[1:] + power[:-1]) * dt))
-        metrics = dict(cand.metrics, energy=energy, torque_model_gap=dev)
+        metrics = dict(cand.metrics, energy=energy, torque_model_gap=dev, passive_residual=balance)
         return replace(cand, trajectory=traj, metrics=metrics)
