@@ -14,6 +14,7 @@ Usage: ``python benchmarks/bench_can.py [--seconds 10] [--realtime-seconds 10]``
 from __future__ import annotations
 
 import argparse
+import os
 import time
 import uuid
 
@@ -68,6 +69,7 @@ def main() -> None:
     scene = SceneSetup.load("door")
     step, q0 = controller(assembly, scene)
     cfg = CanConfig().with_(channel=f"bench-{uuid.uuid4().hex[:6]}")
+    print(f"host: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} (1 min) at start")
 
     def twin_plant() -> MujocoPlant:
         return MujocoPlant(build_world(assembly, scene), assembly, q0=q0)

@@ -1,5 +1,10 @@
-"""A canopen ``Network`` whose frames are cheap to copy (python-can's virtual bus deep-copies
-every frame for every receiver; our frames are never modified after sending)."""
+"""A canopen ``Network`` whose frames cost nothing to copy.
+
+python-can's virtual bus deep-copies every frame for every receiver, which is most of the
+cost of a lock-step cycle. Frames sent here are never modified after sending and the
+virtual bus only sets ``timestamp``, ``channel`` and ``is_rx`` on the copy (the same values
+for every receiver), so a frame may safely be its own copy.
+"""
 
 from __future__ import annotations
 
@@ -8,17 +13,12 @@ import canopen
 
 __all__ = ["FastNetwork"]
 
-_SLOTS = [s for s in can.Message.__slots__ if s != "__weakref__"]
-
 
 class _Frame(can.Message):
     __slots__ = ()
 
     def __deepcopy__(self, memo: dict[int, object] | None = None) -> _Frame:
-        new = _Frame.__new__(_Frame)
-        for name in _SLOTS:
-            setattr(new, name, getattr(self, name))
-        return new
+        return self
 
 
 class FastNetwork(canopen.Network):
