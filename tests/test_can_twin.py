@@ -15,6 +15,8 @@ from flexauto.assembly.pinocchio_model import build_pinocchio
 from flexauto.backends.base import Plant
 from flexauto.backends.can import AssemblyMismatch, CanConfig, ds402, make_can_plant
 from flexauto.backends.mujoco_plant import MujocoPlant
+from flexauto.backends.scene import SceneSetup, build_world
+from flexauto.geometry import SE3
 
 DOOR = "base,pb145,link350,pb145,link350,pb115,pen"
 Q0 = np.array([0.0, 0.6, 0.0, 0.9, 0.0, 0.5, 0.0])
@@ -32,9 +34,15 @@ def q_start(assembly: Assembly) -> np.ndarray:
     return q
 
 
-def run_pd(plant: Plant, assembly: Assembly, seconds: float, out: Path | None = None) -> dict:
+def run_pd(
+    plant: Plant,
+    assembly: Assembly,
+    seconds: float,
+    out: Path | None = None,
+    base: SE3 | None = None,
+) -> dict:
     """Gravity compensation + PD along a short joint trajectory; writes ``log.npz``."""
-    robot = build_pinocchio(assembly)
+    robot = build_pinocchio(assembly, base)
     data = robot.data()
     active = np.array([not i.joint.passive for i in assembly.joints])
     kp, kd = 300.0, 30.0
@@ -75,15 +83,22 @@ def twin_plant(assembly: Assembly) -> MujocoPlant:
     return MujocoPlant(build_mjmodel(assembly), assembly, q0=q_start(assembly))
 
 
-def test_lockstep_twin_tracks_like_the_mujoco_plant(door: Assembly, tmp_path: Path) -> None:
-    ref = twin_plant(door)
-    run_pd(ref, door, 2.0, tmp_path / "mujoco.npz")
-    with make_can_plant(door, config(), twin_plant=twin_plant(door)) as plant:
-        run_pd(plant, door, 2.0, tmp_path / "can.npz")
+@pytest.mark.parametrize("scene", [None, "door"])
+def test_lockstep_twin_tracks_like_the_mujoco_plant(
+    door: Assembly, scene: str | None, tmp_path: Path
+) -> None:
+    setup = SceneSetup.load(scene)
+
+    def world() -> MujocoPlant:
+        return MujocoPlant(build_world(door, setup), door, q0=q_start(door))
+
+    run_pd(world(), door, 2.0, tmp_path / "mujoco.npz", setup.base_pose)
+    with make_can_plant(door, config(), twin_plant=world()) as plant:
+        run_pd(plant, door, 2.0, tmp_path / "can.npz", setup.base_pose)
         stats = plant.info()["stats"]
     rms_mj, rms_can = tracking_rms(tmp_path / "mujoco.npz"), tracking_rms(tmp_path / "can.npz")
     print(f"tracking RMS: MuJoCo {rms_mj:.5f} rad, CAN twin {rms_can:.5f} rad")
-    assert rms_mj < 0.02
+    assert rms_mj < (0.02 if scene is None else 0.1)  # in the door scene the pen touches
     assert rms_can <= 1.5 * rms_mj, (rms_can, rms_mj)
     assert stats["missed_pdos"] == 0  # type: ignore[index]
 
