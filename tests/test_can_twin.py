@@ -98,7 +98,7 @@ def test_lockstep_twin_tracks_like_the_mujoco_plant(
         stats = plant.info()["stats"]
     rms_mj, rms_can = tracking_rms(tmp_path / "mujoco.npz"), tracking_rms(tmp_path / "can.npz")
     print(f"tracking RMS: MuJoCo {rms_mj:.5f} rad, CAN twin {rms_can:.5f} rad")
-    assert rms_mj < (0.02 if scene is None else 0.1)  # in the door scene the pen touches
+    assert rms_mj < (0.02 if scene is None else 0.1)  # a link touches the door here
     assert rms_can <= 1.5 * rms_mj, (rms_can, rms_mj)
     assert stats["missed_pdos"] == 0  # type: ignore[index]
 
