@@ -15,6 +15,7 @@ from flexauto.backends.can.faults import CanFault, FaultKind
 from flexauto.backends.can.inject import Injection
 from flexauto.backends.can.layout import AxisLimits
 from flexauto.backends.can.pdo import TPDO_STATE
+from flexauto.backends.can.supervise import first_fault
 
 if TYPE_CHECKING:
     from flexauto.backends.can.plant import CanPlant
@@ -76,7 +77,8 @@ class Cyclic:
             net.subscribe(0x80 + n.node_id, self._on_emcy)
 
     # -- reception (from _pump(): the cyclic loop is single-threaded on the master) ----------
-    def _now(self) -> float:
+    def now(self) -> float:
+        """Supervision clock [s]: plant time in lock-step, monotonic time in real time."""
         return time.monotonic() - self._t0 if self.p.realtime else self.t
 
     def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
@@ -98,7 +100,7 @@ class Cyclic:
         self._got += 1
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        self.hb[can_id - 0x700] = self._now()
+        self.hb[can_id - 0x700] = self.now()
 
     def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
         code = int.from_bytes(bytes(data[:2]), "little")
@@ -226,45 +228,9 @@ class Cyclic:
         self._supervise()
 
     def _supervise(self) -> None:
-        cfg = self.p.config
-        if self.p.bus_errors.count:
-            self._fault("bus-error", 0, f"{self.p.bus_errors.count} error frame(s) on the bus")
-        for node_id, code in self.emcy:
-            self._fault("drive-fault", node_id, f"EMCY error code 0x{code:04X} (drive fault)")
-        now = self._now()
-        hb_limit = cfg.heartbeat_misses * cfg.heartbeat_ms / 1000.0
-        for d in self.drives:
-            nid = d.node_id
-            if self.k % d.divider:
-                continue
-            if self.rx_k[nid] == self.k:
-                self.missed[nid] = 0
-                if self.sw[nid] & ds402.SW_FAULT:
-                    self._fault(
-                        "drive-fault", nid, f"statusword 0x{self.sw[nid]:04X} has the fault bit"
-                    )
-                continue
-            self.missed[nid] += 1
-            self.missed_total += 1
-            if self.missed[nid] > cfg.missed_pdo_limit:
-                age = now - self.hb[nid]
-                silent = cfg.heartbeat_ms and age > cfg.heartbeat_ms / 1000.0 + self.period
-                kind: FaultKind = "node-timeout" if silent else "missed-pdo"
-                self._fault(
-                    kind,
-                    nid,
-                    f"no transmit PDO for {self.missed[nid]} consecutive cycles (limit "
-                    f"{cfg.missed_pdo_limit}), last heartbeat {1000 * age:.0f} ms ago",
-                )
-        if cfg.heartbeat_ms:
-            for nid, last in self.hb.items():
-                if now - last > hb_limit:
-                    self._fault(
-                        "heartbeat",
-                        nid,
-                        f"no heartbeat for {1000 * (now - last):.0f} ms (limit "
-                        f"{cfg.heartbeat_misses} x {cfg.heartbeat_ms} ms)",
-                    )
+        found = first_fault(self)
+        if found is not None:
+            self._fault(*found)
 
     # -- stopping ---------------------------------------------------------------------------
     def _safe_stop(self) -> str:
