@@ -182,28 +182,37 @@ class MujocoPlant(Plant):
 
     def contact_force(self) -> float:
         """Total normal contact force between the tool and anything outside the robot [N]."""
+        return self._contacts()[0]
+
+    def _contacts(self) -> tuple[float, int]:
+        """Tool contact force [N] and the number of other contacts of robot geoms (arm
+        against the scene or itself: collisions)."""
         d, m = self.data, self.model
-        total = 0.0
+        total, collisions = 0.0, 0
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = c.geom1, c.geom2
-            if (self._tool_geoms[g1] and not self._robot_geoms[g2]) or (
-                self._tool_geoms[g2] and not self._robot_geoms[g1]
-            ):
+            r1, r2 = self._robot_geoms[g1], self._robot_geoms[g2]
+            if (self._tool_geoms[g1] and not r2) or (self._tool_geoms[g2] and not r1):
                 mujoco.mj_contactForce(m, d, i, self._f6)
                 total += float(self._f6[0])
-        return total
+            elif r1 or r2:
+                collisions += 1
+        return total, collisions
 
     def observe(self) -> dict[str, np.ndarray]:
         """``tcp_position (3,)``, ``tcp_quaternion (4,)`` of the real tool, ``force ()`` on
-        the environment [N], ``pulse (3,)`` [N] and ``object_pose (7,)`` when present."""
+        the environment [N], ``collisions ()`` (robot contacts other than the tool's),
+        ``pulse (3,)`` [N] and ``object_pose (7,)`` when present."""
         d = self.data
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
+        force, collisions = self._contacts()
         out = {
             "tcp_position": d.site_xpos[self._tcp].copy(),
             "tcp_quaternion": quat,
-            "force": np.array(self.contact_force()),
+            "force": np.array(force),
+            "collisions": np.array(collisions),
             "pulse": self.external_force(),
         }
         if self._object >= 0:

@@ -73,6 +73,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="print only the summary line")
     p.set_defaults(func=_run)
 
+    v = sub.add_parser(
+        "validate",
+        help="run N random new task contexts through reproduce -> check -> run",
+        description="Learn the scene's task from its demonstrations, draw N new task "
+        "contexts inside the demonstrated region, reproduce, check and run each on one "
+        "fixed assembly; report the success rate and the error distribution "
+        "(validation.json in --out).",
+    )
+    v.add_argument("--scene", required=True, help="scene name (door, pick_place) or folder")
+    v.add_argument("--contexts", type=int, default=10, help="number of contexts (default 10)")
+    v.add_argument("--robot", type=Path, help="robot folder (default: the 6-DOF paper arm)")
+    v.add_argument("--executor", choices=["local", "ray"], default="local")
+    v.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    v.add_argument("--seed", type=int, default=0, help="context sampler seed")
+    v.add_argument("--out", type=Path, required=True, help="output folder")
+    v.set_defaults(func=_validate)
+
 
 def _run(args: argparse.Namespace) -> int:
     from flexauto.assembly.robot_dir import load_robot
@@ -133,3 +150,28 @@ def _run(args: argparse.Namespace) -> int:
     print(f"run {status}; wrote {args.out}/run.json, log.npz, tracking.png"
           + (", run.rrd" if args.rerun else ""))  # fmt: skip
     return 0 if result.ok else 3
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from flexauto.control.validate import ContextResult, validate
+
+    sequence = None
+    if args.robot is not None:
+        from flexauto.assembly.robot_dir import load_robot
+
+        sequence = load_robot(args.robot)[0].sequence
+
+    def progress(r: ContextResult) -> None:
+        status = "ok  " if r.success else "FAIL"
+        figs = ", ".join(f"{k} {v:.3g}" for k, v in r.metrics.items())
+        note = f" ({r.reason})" if r.reason else ""
+        print(f"  context {r.index:3d}: {status} {figs}{note}", flush=True)
+
+    report = validate(args.scene, args.contexts, sequence, args.executor, args.workers,
+                      args.seed, progress)  # fmt: skip
+    path = report.save(args.out)
+    doc = report.as_dict()
+    print(f"{doc['successes']}/{doc['contexts']} contexts succeeded "
+          f"({100 * report.success_rate:.0f} %) with {report.sequence} in {report.scene}; "
+          f"wrote {path}")  # fmt: skip
+    return 0

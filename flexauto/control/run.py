@@ -92,8 +92,9 @@ class RunResult:
 
     @property
     def ok(self) -> bool:
-        """No guard tripped and no torque above its limit."""
-        return not self.metrics["fault"] and not self.metrics["torque"]["above_limit"]
+        """No guard tripped, no torque above its limit and no arm collision."""
+        m = self.metrics
+        return not m["fault"] and not m["torque"]["above_limit"] and not m["collision_ticks"]
 
     def save(self, out: Path | str, plots: bool = True, rerun: bool = False) -> Path:
         """Write ``run.json``, ``log.npz``, ``tracking.png`` and optionally ``run.rrd``."""
@@ -210,6 +211,7 @@ def run_task(
         scene=setup.name,
         backend="sim",
         fault=ctl.fault,
+        collision_ticks=int(np.count_nonzero(result_log["collisions"])),
         task_duration_s=reference.duration,
         time_scale=time_scale,
         sim_time_s=sim_time,
@@ -266,6 +268,7 @@ def _loop(
             "phase",
             "ref_index",
             "force",
+            "collisions",
             "tip_position",
             "tip_quaternion",
             "pulse",
@@ -295,6 +298,7 @@ def _loop(
         log["phase"].append(cmd.phase)
         log["ref_index"].append(cmd.ref_index)
         log["force"].append(obs["force"])
+        log["collisions"].append(obs["collisions"])
         log["tip_position"].append(obs["tcp_position"])
         log["tip_quaternion"].append(obs["tcp_quaternion"])
         log["pulse"].append(obs["pulse"])

@@ -1,0 +1,264 @@
+"""Validation runs: N random new task contexts through reproduce -> check -> run.
+
+The task model is learned once from the scene's demonstrations; each context moves the task
+frames to a random pose inside the demonstrated region (the door: its shipped pose ± 2 cm and
+± 5° of yaw; pick and place: pick and place pads anywhere in the box spanned by the
+demonstrated pads, yaw within the demonstrated range), reproduces the trajectory, checks it
+on the fixed assembly (kinematics, statics, collisions: :func:`flexauto.synthesis.check`)
+and runs it on the twin. A context succeeds when its run meets the task's bar: pressing RMS
+<= 1 mm with >= 90 % of the force within 20 ± 5 N (door), or the object placed within 10 mm
+and 5° (pick and place), with no guard trip, torque above its limit or arm collision. The
+check's verdict is recorded alongside; it judges the scene as shipped (the synthesis task
+loader does not move the scene to a trajectory's frames), so it does not gate the run.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexauto.backends.scene import SceneSetup
+from flexauto.errors import ControlError
+from flexauto.geometry import SE3, rot_z
+
+__all__ = ["ContextResult", "ValidationReport", "sample_contexts", "validate"]
+
+DEFAULT_ROBOTS = {
+    "pen": "base,pb145,link350,pb145,link350,pb115,pen",
+    "gripper": "base,pb145,link350,pb145,link350,pb115,gripper",
+}
+
+
+@dataclass(frozen=True)
+class ContextResult:
+    """One validation context.
+
+    Attributes:
+        index: Context number.
+        frames: Frame poses ``{name: {"position", "quaternion"}}``.
+        feasible: Whether the check passed (advisory: see ``reason``).
+        success: Whether the run met the task's bar.
+        reason: Why not ("" on success).
+        metrics: The run's key figures (errors [mm], [deg], force fraction, placement).
+    """
+
+    index: int
+    frames: dict[str, dict[str, list[float]]]
+    feasible: bool
+    success: bool
+    reason: str
+    metrics: dict[str, float]
+
+
+@dataclass(frozen=True)
+class ValidationReport:
+    """All contexts of a validation on one assembly."""
+
+    scene: str
+    sequence: str
+    results: tuple[ContextResult, ...]
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of successful contexts."""
+        return float(np.mean([r.success for r in self.results])) if self.results else 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        """Machine-readable summary (``validation.json``)."""
+        keys = sorted({k for r in self.results for k in r.metrics})
+        dist = {
+            k: {
+                "median": float(np.median(v)),
+                "p90": float(np.percentile(v, 90)),
+                "max": float(np.max(v)),
+            }
+            for k in keys
+            if (v := [r.metrics[k] for r in self.results if k in r.metrics])
+        }
+        return {
+            "scene": self.scene,
+            "sequence": self.sequence,
+            "contexts": len(self.results),
+            "successes": int(sum(r.success for r in self.results)),
+            "success_rate": self.success_rate,
+            "distribution": dist,
+            "results": [asdict(r) for r in self.results],
+        }
+
+    def save(self, out: Path | str) -> Path:
+        """Write ``validation.json`` into ``out``."""
+        from flexauto.assembly.robot_dir import write_atomic
+
+        path = Path(out) / "validation.json"
+        write_atomic(path, json.dumps(self.as_dict(), indent=2) + "\n")
+        path.chmod(0o644)
+        return path
+
+
+def _frames_doc(frames: dict[str, SE3]) -> dict[str, dict[str, list[float]]]:
+    return {
+        n: {"position": f.translation.tolist(), "quaternion": f.quaternion.tolist()}
+        for n, f in frames.items()
+    }
+
+
+def _yaw(R: np.ndarray) -> float:
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def sample_contexts(setup: SceneSetup, n: int, seed: int = 0) -> list[dict[str, SE3]]:
+    """``n`` random frame sets inside the demonstrated region of ``setup``'s task."""
+    rng = np.random.default_rng(seed)
+    assert setup.folder is not None
+    demo_frames = []
+    for path in sorted((setup.folder / "demos").glob("*.frames.json")):
+        doc = json.loads(path.read_text())["frames"]
+        demo_frames.append(
+            {k: SE3.from_pos_quat(v["position"], v["quaternion"]) for k, v in doc.items()}
+        )
+    names = sorted(setup.frames)
+    out = []
+    for _ in range(n):
+        frames = {}
+        for name in names:
+            seen = [d[name] for d in demo_frames if name in d]
+            pos = np.array([f.translation for f in seen])
+            yaws = np.array([_yaw(f.rotation) for f in seen])
+            base = setup.frames[name]
+            if len(seen) < 2 or np.ptp(pos, axis=0).max() < 1e-3:  # one demonstrated pose
+                p = base.translation + rng.uniform(-0.02, 0.02, 3)
+                yaw = _yaw(base.rotation) + np.deg2rad(rng.uniform(-5.0, 5.0))
+            else:
+                p = rng.uniform(pos.min(0), pos.max(0))
+                p[2] = base.translation[2]  # pads stay on their shelf
+                yaw = rng.uniform(yaws.min(), yaws.max())
+            frames[name] = SE3(rot_z(yaw), p)
+        out.append(frames)
+    return out
+
+
+def _run_context(job: dict[str, Any]) -> ContextResult:
+    """Check and run one context (a process-pool / ray task; plain data in, plain data out)."""
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.control.run import RunOptions, run_task
+    from flexauto.modules.library import ModuleLibrary
+    from flexauto.synthesis.check import check_assembly
+    from flexauto.synthesis.task import SynthesisTask
+
+    library = ModuleLibrary.from_folder()
+    assembly = Assembly.from_string(job["sequence"], library)
+    frames = {
+        n: SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in job["frames"].items()
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        traj_path = Path(tmp) / "traj.npz"
+        np.savez(traj_path, **job["traj"])
+        task = SynthesisTask.from_files(traj_path, Path(job["scene_folder"]) / "task.toml")
+        report = check_assembly(assembly, library, task)
+    check_note = ""
+    if not report.feasible:
+        # the check loads the scene as shipped (it does not move it to the context's frames),
+        # so its verdict is recorded and the twin decides
+        bad = [p.problem for p in report.poses if p.problem]
+        check_note = "check: " + (report.branch or report.collision or (bad[0] if bad else "no"))
+    result = run_task(assembly, job["traj"], scene=job["scene_folder"],
+                      options=RunOptions(frames=frames, settle=1.0))  # fmt: skip
+    m = result.metrics
+    figures = {
+        "rms_mm": m["tracking"]["position_error_mm"]["rms"],
+        "max_mm": m["tracking"]["position_error_mm"]["max"],
+        "orientation_rms_deg": m["tracking"]["orientation_error_deg"]["rms"],
+    }
+    ok, reason = result.ok, m["fault"] or ("" if result.ok else "torque above limit")
+    if "pressing" in m:
+        figures["pressing_rms_mm"] = m["pressing"]["position_error_mm"]["rms"]
+        figures["force_within"] = m["contact_force"]["fraction_within"]
+        if figures["pressing_rms_mm"] > 1.0 or figures["force_within"] < 0.9:
+            ok, reason = False, reason or "pressing outside 1 mm / 20 +- 5 N"
+    if "placement" in m:
+        figures["placement_mm"] = m["placement"]["position_error_mm"]
+        figures["placement_deg"] = m["placement"]["angle_error_deg"]
+        if figures["placement_mm"] > 10.0 or figures["placement_deg"] > 5.0:
+            ok, reason = False, reason or "object placed outside 10 mm / 5 deg"
+    if check_note:
+        reason = f"{reason}; {check_note}" if reason else check_note
+    return ContextResult(job["index"], job["frames"], report.feasible, ok, reason, figures)
+
+
+def validate(
+    scene: str,
+    contexts: int,
+    sequence: str | None = None,
+    executor: str = "local",
+    workers: int = 2,
+    seed: int = 0,
+    progress: Callable[[ContextResult], None] | None = None,
+) -> ValidationReport:
+    """Validate one assembly on ``contexts`` random new situations of ``scene``.
+
+    Args:
+        scene: Shipped scene name or folder (with ``demos/`` and ``task.toml``).
+        contexts: Number of contexts.
+        sequence: Assembly string (default: the 6-DOF paper arm with the scene's tool).
+        executor: ``local`` (process pool) or ``ray`` (optional extra).
+        workers: Processes of the local pool (1: in this process).
+        seed: Seed of the context sampler.
+        progress: Called with each finished context.
+
+    Raises:
+        ControlError: Bad arguments, or ray requested but not installed.
+    """
+    from flexauto.demos.demoset import DemoSet
+    from flexauto.pbd.model import TaskModel
+
+    if contexts < 1:
+        raise ControlError(f"--contexts {contexts}: need at least one context")
+    setup = SceneSetup.load(scene)
+    assert setup.folder is not None
+    sequence = sequence or DEFAULT_ROBOTS.get(setup.tool, DEFAULT_ROBOTS["pen"])
+    model = TaskModel.fit(DemoSet.from_folder(setup.folder / "demos"))
+    jobs = []
+    for i, frames in enumerate(sample_contexts(setup, contexts, seed)):
+        traj = model.reproduce(frames)
+        arrays: dict[str, Any] = {"t": traj.t, "position": traj.position,
+                                  "quaternion": traj.quaternion, "covariance": traj.covariance,
+                                  "frames_json": np.array(traj.frames_json)}  # fmt: skip
+        arrays.update(traj.extras)
+        jobs.append({"index": i, "frames": _frames_doc(frames), "traj": arrays,
+                     "sequence": sequence, "scene_folder": str(setup.folder)})  # fmt: skip
+    results: list[ContextResult] = []
+    if executor == "ray":
+        try:
+            import ray
+        except ImportError:
+            raise ControlError(
+                "--executor ray needs the ray extra: pip install flexauto[ray]"
+            ) from None
+        remote = ray.remote(_run_context)
+        for res in ray.get([remote.remote(j) for j in jobs]):
+            results.append(res)
+            if progress:
+                progress(res)
+    elif executor == "local":
+        if workers <= 1:
+            mapped = map(_run_context, jobs)
+            for res in mapped:
+                results.append(res)
+                if progress:
+                    progress(res)
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                for res in pool.map(_run_context, jobs):
+                    results.append(res)
+                    if progress:
+                        progress(res)
+    else:
+        raise ControlError(f"--executor {executor!r}: choose local or ray")
+    return ValidationReport(setup.name, sequence, tuple(results))

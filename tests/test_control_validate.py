@@ -1,0 +1,52 @@
+"""``flexauto validate``: random new contexts, each reproduced, checked and run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexauto.backends import SceneSetup
+from flexauto.cli import main
+from flexauto.control.validate import sample_contexts
+
+
+def test_contexts_stay_in_the_demonstrated_region() -> None:
+    setup = SceneSetup.load("pick_place")
+    assert setup.folder is not None
+    demos = [
+        json.loads(p.read_text())["frames"] for p in (setup.folder / "demos").glob("*.frames.json")
+    ]
+    for frames in sample_contexts(setup, 20, seed=3):
+        for name in ("pick", "place"):
+            seen = np.array([d[name]["position"] for d in demos])
+            p = frames[name].translation
+            assert np.all(p[:2] >= seen[:, :2].min(0) - 1e-12)
+            assert np.all(p[:2] <= seen[:, :2].max(0) + 1e-12)
+    door_setup = SceneSetup.load("door")
+    assert door_setup.folder is not None
+    seen = np.array([json.loads(p.read_text())["frames"]["door"]["position"]
+                     for p in (door_setup.folder / "demos").glob("*.frames.json")])  # fmt: skip
+    door = sample_contexts(door_setup, 5, seed=1)
+    lo, hi = seen.min(0) - 0.02, seen.max(0) + 0.02
+    assert all(np.all((f["door"].translation >= lo) & (f["door"].translation <= hi)) for f in door)
+    assert len({tuple(f["door"].translation) for f in door}) == 5
+
+
+@pytest.mark.slow
+def test_validate_door_contexts(tmp_path: Path, capsys) -> None:
+    code = main(["validate", "--scene", "door", "--contexts", "2", "--workers", "2",
+                 "--out", str(tmp_path)])  # fmt: skip
+    assert code == 0
+    doc = json.loads((tmp_path / "validation.json").read_text())
+    assert doc["contexts"] == 2 and doc["successes"] == 2
+    for r in doc["results"]:
+        assert r["metrics"]["pressing_rms_mm"] <= 1.0 and r["metrics"]["force_within"] >= 0.9
+    assert "2/2 contexts succeeded" in capsys.readouterr().out
+
+
+def test_validate_rejects_bad_arguments(tmp_path: Path, capsys) -> None:
+    assert main(["validate", "--scene", "door", "--contexts", "0", "--out", str(tmp_path)]) == 2
+    assert main(["validate", "--scene", "nowhere", "--out", str(tmp_path)]) == 2
