@@ -10,6 +10,7 @@ import pytest
 from test_can_twin import config
 
 from flexauto.cli import main
+from flexauto.errors import BackendError
 
 DOOR = "base,pb145,link350,pb145,link350,pb115,pen"
 
@@ -87,3 +88,30 @@ def test_discover_scans_all_ids_when_the_config_lists_none(
     data = json.loads(capsys.readouterr().out)
     assert data["assembly"] == grip and len(data["nodes"]) == 11
     assert data["busload"]["tool_axes"] == 2
+
+
+def test_run_arguments_build_a_plant(tmp_path: Path) -> None:
+    import argparse
+
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.backends.can import CanFault
+    from flexauto.cli.can_cmds import add_can_arguments, plant_from_args
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--backend", default="mujoco")
+    add_can_arguments(p, run=True)
+    door = Assembly.from_string(DOOR)
+    cfg = str(_toml(tmp_path))
+    args = p.parse_args(["--backend", "can-twin", "--config", cfg, "--inject", "fault:2@0.01s"])
+    with plant_from_args(args, door) as plant:
+        s = plant.read()
+        with pytest.raises(CanFault):
+            for _ in range(20):
+                plant.apply(s.q * 0.0)
+                plant.advance()
+    args = p.parse_args(["--backend", "can", "--config", cfg])
+    with pytest.raises(BackendError, match="--hardware"):
+        plant_from_args(args, door)
+    args = p.parse_args(["--backend", "can-twin", "--config", cfg, "--dry-run"])
+    with plant_from_args(args, door) as plant:
+        assert not plant.enabled

@@ -18,33 +18,80 @@ from rich.table import Table
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.dh import dh_table
 from flexauto.assembly.pinocchio_model import build_pinocchio
+from flexauto.backends.base import Plant
 from flexauto.backends.can.busload import LOAD_LIMIT
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.discovery import check_plan
-from flexauto.backends.can.factory import HARDWARE_REFUSAL, discover_bus
+from flexauto.backends.can.factory import HARDWARE_REFUSAL, discover_bus, make_can_plant
 from flexauto.backends.can.layout import bus_layout, layout_busload
+from flexauto.backends.can.plant import CanPlant
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
 
-__all__ = ["add_can_arguments", "register"]
+__all__ = ["add_can_arguments", "plant_from_args", "register"]
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "can_twin.toml"
 
 
-def add_can_arguments(p: argparse.ArgumentParser) -> None:
-    """The CAN options shared by ``discover`` and (for the lead) ``run``."""
+def add_can_arguments(p: argparse.ArgumentParser, *, run: bool = False) -> None:
+    """The CAN options of ``discover``; with ``run=True`` those ``flexauto run`` adds.
+
+    ``run=True`` leaves ``--backend`` (mujoco|can-twin|can) to the run command and adds
+    ``--realtime``, ``--inject`` (repeatable) and ``--speed-scale``.
+    """
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="CAN config (TOML)")
-    p.add_argument(
-        "--backend",
-        choices=("can-twin", "can"),
-        default="can-twin",
-        help="can-twin: simulated drives on the virtual bus; can: a real bus (needs --hardware)",
-    )
+    if not run:
+        p.add_argument(
+            "--backend",
+            choices=("can-twin", "can"),
+            default="can-twin",
+            help="can-twin: simulated drives on the virtual bus; can: a real bus (--hardware)",
+        )
     p.add_argument("--hardware", action="store_true", help="confirm that real drives are used")
     p.add_argument(
         "--dry-run",
         action="store_true",
         help="connect, discover and print the assembly without enabling drives",
+    )
+    if run:
+        p.add_argument("--realtime", action="store_true", help="twin: wall-clock SYNC pacing")
+        p.add_argument(
+            "--inject",
+            action="append",
+            default=[],
+            metavar="FAULT",
+            help="twin fault: drop:0.01, fault:3@1.5s, node-timeout:5@2.0s, heartbeat:5@2s, "
+            "bus-error@1s, overrun@1s, boot-fault (repeatable)",
+        )
+        p.add_argument(
+            "--speed-scale",
+            type=float,
+            default=None,
+            help="factor on the velocity limits (default 0.25 on hardware, 1 on the twin)",
+        )
+
+
+def plant_from_args(
+    args: argparse.Namespace, assembly: Assembly, twin_plant: Plant | None = None
+) -> CanPlant:
+    """The CAN plant ``flexauto run --backend can-twin|can`` asks for (see add_can_arguments).
+
+    Raises:
+        BackendError: ``--backend can`` without ``--hardware`` (before any bus is opened),
+            a bad config, the bus-load budget, or a discovered assembly that differs.
+    """
+    if args.backend == "can" and not args.hardware:
+        raise BackendError(HARDWARE_REFUSAL)
+    return make_can_plant(
+        assembly,
+        CanConfig.load(args.config),
+        backend=args.backend,
+        twin_plant=twin_plant,
+        realtime=getattr(args, "realtime", False),
+        inject=getattr(args, "inject", ()),
+        hardware=args.hardware,
+        enable=not args.dry_run,
+        speed_scale=getattr(args, "speed_scale", None),
     )
 
 

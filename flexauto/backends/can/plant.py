@@ -23,6 +23,7 @@ this process; while such a plant is open the interpreter's thread switch interva
 
 from __future__ import annotations
 
+import logging
 import sys
 
 import can
@@ -49,6 +50,7 @@ from flexauto.modules.library import ModuleLibrary
 
 __all__ = ["CanPlant"]
 
+_log = logging.getLogger(__name__)
 REALTIME_SWITCH_INTERVAL = 0.001  # [s] bounds the twin thread's wait for the GIL (default 5)
 
 
@@ -99,6 +101,7 @@ class CanPlant(Plant):
         self.drives = tuple(n for n in self.nodes if n.is_drive)
         self.rpdo = RPDO_TORQUE if config.mode == "torque" else RPDO_POSITION
         self.busload = check_busload(layout_busload(self.nodes, config))
+        _log.info("%s", self.busload.summary())
         self.joint_names = tuple(info.name for info in assembly.joints)
         self.control_period = config.period
         self._closed = False
