@@ -172,3 +172,33 @@ def test_pen_spring_balances_the_contact_in_the_replay(tmp_path: Path) -> None:
     # the slide's spring (20 N at mid travel) carries the task's 20 N pressing force
     assert cand.metrics["passive_residual"] < 0.5
     assert cand.metrics["torque_model_gap"] < 1e-6  # pinocchio and MuJoCo agree
+
+
+def test_collision_detection_self_and_scene() -> None:
+    import mujoco
+
+    from flexauto.synthesis.collision import SceneModel, find_collision
+
+    s = ModuleSet.load("lwa4p_paper", ee="pen")
+    a = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen", s.library)
+    sm = SceneModel.build(a, DOOR / "scene.xml", SE3.identity(), ("door", "door_stand"))
+    d = mujoco.MjData(sm.model)
+    free = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.01]
+    assert find_collision(sm, np.array(free), d) == ""
+    folded = [0.813, -1.366, -2.724, -2.869, 1.859, 2.449, -0.01]  # the links fold onto each other
+    assert find_collision(sm, np.array(folded), d).startswith(
+        "self-collision between m2_link and m4_link"
+    )
+    into_door = [-0.506, 1.391, 1.253, 2.564, -2.285, 1.359, -0.01]
+    assert "m4_link hits scene body door" in find_collision(sm, np.array(into_door), d)
+    with pytest.raises(SynthesisError, match="'wall'"):
+        SceneModel.build(a, DOOR / "scene.xml", SE3.identity(), ("wall",))
+
+
+def test_bounded_elimination_list_keeps_the_counts(tmp_path: Path) -> None:
+    from flexauto.synthesis import synthesize
+
+    task = SynthesisTask.from_files(_door_traj(tmp_path, (3.0, 0.0, 0.0)), _config(tmp_path))
+    result = synthesize(task, ModuleSet.load("lwa4p_paper", ee="pen"), max_listed=5)
+    assert result.best is None and result.eliminated_truncated and len(result.eliminated) == 5
+    assert sum(f.eliminated for f in result.funnel[1:]) == 83
