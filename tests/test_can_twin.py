@@ -168,3 +168,40 @@ def test_observe_forwards_the_twin_simulation(door: Assembly) -> None:
     with make_can_plant(door, config(), twin_plant=twin_plant(door)) as plant:
         obs = plant.observe()
     assert obs["tcp_position"].shape == (3,) and "force" in obs
+
+
+def test_no_sdo_during_cyclic_operation(door: Assembly) -> None:
+    with make_can_plant(door, config(), twin_plant=twin_plant(door)) as plant:
+        run_pd(plant, door, 0.2)
+        assert plant.twin is not None
+        assert plant.twin.cycles == 100 and plant.twin.sdo_during_cyclic == 0
+        assert plant.twin.remap_refusals == 0  # the master cleared sub-index 0 first
+
+
+def test_twin_drive_refuses_remapping_without_clearing(door: Assembly) -> None:
+    import canopen
+
+    from flexauto.backends.can import make_twin
+    from flexauto.backends.can.bus import FastNetwork
+    from flexauto.backends.can.od import build_od
+
+    cfg = config()
+    twin = make_twin(door, cfg, twin_plant(door))
+    twin.start_thread()
+    net = FastNetwork()
+    net.connect(interface="virtual", channel=cfg.channel)
+    try:
+        node = canopen.RemoteNode(2, build_od(twin.nodes[1].identity))
+        net.add_node(node)
+        with pytest.raises(canopen.SdoAbortedError):  # PDO still enabled
+            node.sdo.download(0x1A00, 1, (0x60410010).to_bytes(4, "little"))
+        node.sdo.download(0x1800, 1, (0x182 | 0x8000_0000).to_bytes(4, "little"))
+        node.sdo.download(0x1A00, 0, b"\x01")
+        with pytest.raises(canopen.SdoAbortedError):  # count not cleared
+            node.sdo.download(0x1A00, 1, (0x60410010).to_bytes(4, "little"))
+        node.sdo.download(0x1A00, 0, b"\x00")
+        node.sdo.download(0x1A00, 1, (0x60410010).to_bytes(4, "little"))
+        assert twin.remap_refusals == 2
+    finally:
+        net.disconnect()
+        twin.close()

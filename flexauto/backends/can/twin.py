@@ -96,6 +96,8 @@ class CanTwin:
         self.cycles = 0
         self.frames_dropped = 0
         self.frames_late = 0
+        self.sdo_during_cyclic = 0  # SDO requests after the first SYNC (should stay 0)
+        self.remap_refusals = 0  # mapping writes refused (PDO enabled or count not cleared)
         state = plant.read()
         for drive in self.drives:
             if drive.node.joint_index is not None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import canopen
+from canopen.sdo import SdoAbortedError
 
 from flexauto.backends.base import JointState
 from flexauto.backends.can import ds402
@@ -54,6 +55,7 @@ class TwinDrive:
         self.rpdo: list[tuple[int, PdoLayout]] = []
         local.add_read_callback(self._on_read)
         local.add_write_callback(self._on_write)
+        twin.network.subscribe(0x600 + node.node_id, self._on_sdo_request)
         nmt = local.nmt  # heartbeats run on the twin's clock, not on timer threads
         nmt.start_heartbeat = lambda *_: None  # type: ignore[method-assign]
         nmt.stop_heartbeat = lambda *_: None  # type: ignore[method-assign]
@@ -100,6 +102,10 @@ class TwinDrive:
             self._load_mapping()
         self._send_heartbeat()
 
+    def _on_sdo_request(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if self.twin.cycles:
+            self.twin.sdo_during_cyclic += 1  # drives answer, but PDO timing suffers
+
     def _on_read(self, index: int, subindex: int, od: object) -> int | None:
         u = self.node.units
         if index == 0x6041:
@@ -124,7 +130,20 @@ class TwinDrive:
         elif index == 0x1017:
             self.heartbeat_ms = int.from_bytes(data, "little")
         elif index in _PDO_OBJECTS:
+            self._check_remap(index, subindex, data)
             self._dirty = True
+
+    def _check_remap(self, index: int, subindex: int, data: bytes) -> None:
+        """Refuse mapping changes as drives do: entries only while sub-index 0 is 0 and the
+        PDO is disabled (COB-ID bit 31 set); abort 0x06040043 otherwise."""
+        mapping = 0x1600 <= index < 0x1600 + N_PDO or 0x1A00 <= index < 0x1A00 + N_PDO
+        if not mapping or (subindex == 0 and data == b"\x00"):
+            return
+        cob = int.from_bytes(self.local.get_data(index - 0x200, 1), "little")
+        count = self.local.get_data(index, 0)[0]
+        if not cob & 0x8000_0000 or (subindex and count):
+            self.twin.remap_refusals += 1
+            raise SdoAbortedError(0x06040043)
 
     # -- state machine ----------------------------------------------------------------------
     def _set_state(self, new: ds402.State) -> None:
