@@ -53,6 +53,13 @@ class Plant(ABC):
     def advance(self) -> None:
         """Advance one control period."""
 
+    def true_state(self) -> JointState:
+        """The exact joint state for logs (a simulation knows it; hardware: the reading)."""
+        return self.read()
+
+    def mark_task_start(self) -> None:  # noqa: B027 - optional hook, a no-op by default
+        """Called at the first tracking tick (task time 0, e.g. for scheduled disturbances)."""
+
     def observe(self) -> dict[str, np.ndarray]:
         """Signals only a simulation can measure (contact force, object pose); default none."""
         return {}

@@ -157,6 +157,10 @@ class MujocoPlant(Plant):
             self.data.qvel[self._dadr].copy(),
         )
 
+    def mark_task_start(self) -> None:
+        """Task time 0 is now: force pulses are scheduled from here."""
+        self.task_start = float(self.data.time)
+
     def apply(self, tau: npt.ArrayLike) -> None:
         """Set actuator controls from model-order torques (clipped by MuJoCo's ctrlrange)."""
         tau = np.asarray(tau, dtype=float)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import io
 import json
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,6 +23,7 @@ import pinocchio as pin
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.robot_dir import write_atomic
+from flexauto.backends.base import Plant
 from flexauto.backends.collision import CollisionCheck
 from flexauto.backends.contact import plan_contact, press_depth
 from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
@@ -60,6 +61,9 @@ class RunOptions:
         max_time: Abort after this much plant time [s].
         retime: Stretch the task in time when its joint speeds exceed ``SPEED_MARGIN`` of
             the limits.
+        plant_factory: ``(world, assembly, plant_options, q0) -> Plant`` (default
+            :class:`MujocoPlant`): another backend (the CAN twin) runs the same controller
+            and task code.
     """
 
     gains: Gains = field(default_factory=Gains)
@@ -72,6 +76,9 @@ class RunOptions:
     q_rest: tuple[float, ...] | None = None
     max_time: float = 120.0
     retime: bool = True
+    plant_factory: Callable[[mujoco.MjModel, Assembly, PlantOptions, np.ndarray], Plant] | None = (
+        None
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,8 +206,12 @@ def run_task(
         )
         start = plan_start(arm, reference, q_rest, opts.gains, wrench, collides)
     ctl = Controller(arm, reference, opts.gains, wrench, ik_seed=start.seed)
-    plant = MujocoPlant(world, assembly, opts.plant, arm.full_q(q_rest))
-    log, wall, ticks = _loop(plant, ctl, reference, opts)
+    factory = opts.plant_factory or MujocoPlant
+    plant = factory(world, assembly, opts.plant, arm.full_q(q_rest))
+    try:
+        log, wall, ticks = _loop(plant, ctl, reference, opts)
+    finally:
+        plant.close()
     result_log = _finish_log(log, arm, reference)
     metrics = run_metrics(
         result_log, arm.peak_torque, force, free_tool_axis=ctl.clik.free_tool_axis
@@ -253,8 +264,11 @@ def run_task(
     return RunResult(result_log, metrics, world)
 
 
+_NAN3, _NAN4, _ZERO3 = np.full(3, np.nan), np.full(4, np.nan), np.zeros(3)
+
+
 def _loop(
-    plant: MujocoPlant, ctl: Controller, reference: TaskReference, opts: RunOptions
+    plant: Plant, ctl: Controller, reference: TaskReference, opts: RunOptions
 ) -> tuple[dict[str, list[Any]], float, np.ndarray]:
     log: dict[str, list[Any]] = {
         k: []
@@ -285,7 +299,7 @@ def _loop(
         cmd = ctl.step(state.q, state.qd)
         ticks.append(time.perf_counter() - c0)
         if cmd.ref_index == 0:
-            plant.task_start = plant.time
+            plant.mark_task_start()
         plant.apply(cmd.tau)
         true = plant.true_state()
         obs = plant.observe()
@@ -297,11 +311,11 @@ def _loop(
         log["qd_d"].append(cmd.qd_d)
         log["phase"].append(cmd.phase)
         log["ref_index"].append(cmd.ref_index)
-        log["force"].append(obs["force"])
-        log["collisions"].append(obs["collisions"])
-        log["tip_position"].append(obs["tcp_position"])
-        log["tip_quaternion"].append(obs["tcp_quaternion"])
-        log["pulse"].append(obs["pulse"])
+        log["force"].append(obs.get("force", 0.0))
+        log["collisions"].append(obs.get("collisions", 0))
+        log["tip_position"].append(obs.get("tcp_position", _NAN3))
+        log["tip_quaternion"].append(obs.get("tcp_quaternion", _NAN4))
+        log["pulse"].append(obs.get("pulse", _ZERO3))
         if "object_pose" in obs:
             log["object_pose"].append(obs["object_pose"])
         plant.advance()
