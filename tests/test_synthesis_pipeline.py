@@ -74,6 +74,16 @@ def _verify_best(out: Path, task: SynthesisTask) -> None:
         else:
             ang = np.arccos(np.clip((np.trace(Rd.T @ R) - 1) / 2, -1, 1))
         assert np.rad2deg(ang) <= 0.1 + 1e-9
+    # 1b. the exported robot.xml itself (robot alone, base at the origin) gives the same tcp
+    if np.allclose(task.base_pose.as_matrix(), np.eye(4)):
+        alone = mujoco.MjModel.from_xml_path(str(best / "robot.xml"))
+        da = mujoco.MjData(alone)
+        ids = [mujoco.mj_name2id(alone, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
+        tcp = mujoco.mj_name2id(alone, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+        for q, p in zip(tr["q_samples"], tr["sample_position"], strict=True):
+            da.qpos[[alone.jnt_qposadr[i] for i in ids]] = q
+            mujoco.mj_kinematics(alone, da)
+            assert np.linalg.norm(da.site_xpos[tcp] - p) <= 1e-4
     # 2. no contact between non-adjacent modules or with the scene bodies along the trajectory
     module = {}
     for b in range(m.nbody):
