@@ -216,7 +216,7 @@ def make_door(root: Path, rng: np.random.Generator, seed: int = SEED) -> None:
 
 
 PP_DURATION = 8.0
-GRASP = np.array([0.0, 0.0, 0.02])  # tcp at the cube centre, in the pick/place frame [m]
+GRASP = np.array([0.0, 0.0, 0.025])  # tcp 5 mm above the cube centre (finger tips clear) [m]
 GRASP_Q = np.array([0.0, 1.0, 0.0, 0.0])  # tcp z down (rotation by pi about frame x)
 ABOVE = 0.12  # approach height above the grasp [m]
 CUBE = 0.04  # cube edge [m]
@@ -228,9 +228,11 @@ def pad(x: float, y: float, yaw_deg: float) -> SE3:
     return SE3(rot_z(np.deg2rad(yaw_deg)), [x, y, SHELF_TOP])
 
 
-PICKS = [pad(0.42, -0.18, 0.0), pad(0.52, -0.24, 20.0), pad(0.46, -0.33, -25.0)]
-PLACES = [pad(0.42, 0.18, 10.0), pad(0.53, 0.27, -15.0), pad(0.44, 0.33, 30.0)]
-PICK_SHIPPED, PLACE_SHIPPED = pad(0.48, -0.27, 10.0), pad(0.48, 0.24, -5.0)
+# Within 0.35-0.44 m of the base axis: with the gripper pointing down at shelf height the
+# paper's 6-DOF arm reaches about 0.26-0.51 m horizontally.
+PICKS = [pad(0.32, -0.15, 0.0), pad(0.39, -0.19, 20.0), pad(0.34, -0.25, -25.0)]
+PLACES = [pad(0.32, 0.15, 10.0), pad(0.39, 0.20, -15.0), pad(0.33, 0.26, 30.0)]
+PICK_SHIPPED, PLACE_SHIPPED = pad(0.36, -0.21, 10.0), pad(0.36, 0.20, -5.0)
 
 
 def pp_motion(pick: SE3, place: SE3) -> Callable[[np.ndarray], dict[str, np.ndarray]]:
@@ -265,11 +267,11 @@ PP_XML = """<mujoco model="pick_place_scene">
     <body name="table" pos="0.25 0 -0.025">
       <geom name="table" type="box" size="0.6 0.7 0.025" rgba="0.6 0.5 0.4 1"/>
     </body>
-    <body name="pick_shelf" pos="0.48 -0.255 0.08">
-      <geom name="pick_shelf" type="box" size="0.13 0.15 0.08" rgba="0.7 0.3 0.3 1"/>
+    <body name="pick_shelf" pos="0.355 -0.205 0.08">
+      <geom name="pick_shelf" type="box" size="0.105 0.11 0.08" rgba="0.7 0.3 0.3 1"/>
     </body>
-    <body name="place_shelf" pos="0.48 0.255 0.08">
-      <geom name="place_shelf" type="box" size="0.13 0.15 0.08" rgba="0.3 0.7 0.3 1"/>
+    <body name="place_shelf" pos="0.355 0.205 0.08">
+      <geom name="place_shelf" type="box" size="0.105 0.11 0.08" rgba="0.3 0.7 0.3 1"/>
     </body>
     <body name="pick_pad" pos="{pick_pos}" quat="{pick_quat}">
       <geom name="pick_pad" type="mesh" mesh="pad" contype="0" conaffinity="0" rgba="1 0 0 1"/>
@@ -359,7 +361,7 @@ def make_pick_place(root: Path, rng: np.random.Generator, seed: int = SEED) -> N
         transform=trimesh.transformations.translation_matrix([0, 0, 0.001]),
     ).export(out / "meshes" / "pad.stl")
     f = lambda v: " ".join(f"{x:.9g}" for x in v)  # noqa: E731
-    obj = PICK_SHIPPED.apply(GRASP)
+    obj = PICK_SHIPPED.apply(np.array([0.0, 0.0, CUBE / 2]))  # cube resting on the pad
     write_text(
         out / "scene.xml",
         PP_XML.format(
