@@ -196,6 +196,7 @@ def synthesize(
                 entered[EXPENSIVE_STAGES[0]] += 1
                 yield names_
             if progress is not None and n % 4096 == 0:
+                progress("rules", n, n)
                 for s in cheap:
                     report(s.name)
 
@@ -212,6 +213,8 @@ def synthesize(
             k = len(EXPENSIVE_STAGES)
         for s in EXPENSIVE_STAGES[1 : k + 1]:
             entered[s] += 1
+        if progress is not None:
+            progress("rules", entered["rules"], entered["rules"])
         for s in (*[c.name for c in cheap], *EXPENSIVE_STAGES):
             report(s)
     candidates = entered["rules"]
@@ -230,6 +233,9 @@ def synthesize(
             for entry in ranking[:closed_loop]:
                 res = stage.run(tuple(entry.assembly.split(",")), task, library)
                 closed[res.sequence] = res
+                if progress is not None:
+                    ran = len(closed)
+                    progress(stage.name, ran, ran - sum(1 for r in closed.values() if r.reason))
                 if not res.reason:
                     break
                 drop(Elimination(res.sequence, stage.name, res.reason))
