@@ -13,6 +13,7 @@ from flexauto.backends.can.discovery import AssemblyMismatch, check_plan, discov
 from flexauto.backends.can.factory import (
     HARDWARE_REFUSAL,
     HARDWARE_SPEED_SCALE,
+    can_plant_factory,
     discover_bus,
     make_can_plant,
     make_twin,
@@ -39,6 +40,7 @@ __all__ = [
     "CanTwin",
     "Injection",
     "bus_layout",
+    "can_plant_factory",
     "check_busload",
     "check_plan",
     "discover",

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-from typing import Literal
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Literal
 
 import can
+import mujoco
+import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import Plant
@@ -20,9 +22,13 @@ from flexauto.backends.can.twin import CanTwin
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
 
+if TYPE_CHECKING:
+    from flexauto.backends.mujoco_plant import PlantOptions
+
 __all__ = [
     "HARDWARE_REFUSAL",
     "HARDWARE_SPEED_SCALE",
+    "can_plant_factory",
     "discover_bus",
     "make_can_plant",
     "make_twin",
@@ -181,3 +187,43 @@ def discover_bus(
         if twin is not None:
             twin.close()
     return assembly, idents, modules
+
+
+def can_plant_factory(
+    config: CanConfig,
+    *,
+    backend: Literal["can-twin", "can"] = "can-twin",
+    realtime: bool = False,
+    inject: Iterable[str | Injection] | str | None = (),
+    hardware: bool = False,
+    speed_scale: float | None = None,
+    seed: int = 0,
+) -> Callable[[mujoco.MjModel, Assembly, PlantOptions, np.ndarray], Plant]:
+    """A ``RunOptions.plant_factory`` for ``run_task``: the CAN plant instead of MuJoCo.
+
+    On the twin the factory's world, plant options and start pose make the simulation
+    behind the drives; on hardware only the assembly is used.
+    """
+    parse_injections(inject)  # refuse bad texts before any run starts
+    if backend == "can" and not hardware:
+        raise BackendError(HARDWARE_REFUSAL)
+
+    def factory(
+        world: mujoco.MjModel, assembly: Assembly, options: PlantOptions, q0: np.ndarray
+    ) -> Plant:
+        from flexauto.backends.mujoco_plant import MujocoPlant
+
+        twin = MujocoPlant(world, assembly, options, q0) if backend == "can-twin" else None
+        return make_can_plant(
+            assembly,
+            config,
+            backend=backend,
+            twin_plant=twin,
+            realtime=realtime,
+            inject=inject,
+            hardware=hardware,
+            speed_scale=speed_scale,
+            seed=seed,
+        )
+
+    return factory

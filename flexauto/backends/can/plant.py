@@ -178,6 +178,17 @@ class CanPlant(Plant):
         """Set the torques sent with the next SYNC (clamped there, before encoding)."""
         self.cyclic.command(np.asarray(tau, dtype=float))
 
+    def true_state(self) -> JointState:
+        """Lock-step twin: the simulator's exact state; else the bus reading."""
+        if self.twin is not None and not self.realtime:
+            return self.twin.plant.true_state()
+        return self.read()
+
+    def mark_task_start(self) -> None:
+        """Forwarded to the twin's simulation (scheduled disturbances start here)."""
+        if self.twin is not None:
+            self.twin.plant.mark_task_start()
+
     def observe(self) -> dict[str, np.ndarray]:
         """On the twin: what its simulation measures (tcp pose, contact force ...); the bus
         itself carries none of it, so on hardware this is empty."""

@@ -1,0 +1,69 @@
+"""The door task through the full CAN path (lead's controller, run_task): the CAN twin in
+lock-step tracks within 1.5 x of the MuJoCo plant; the logs are read back from log.npz."""
+
+from __future__ import annotations
+
+import json
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.can import CanConfig, CanFault, can_plant_factory
+from flexauto.control import RunOptions, RunResult, run_task
+
+REPO = Path(__file__).resolve().parents[1]
+TRAJ = REPO / "tests" / "fixtures" / "control" / "door_traj.npz"
+DOOR = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen")
+
+pytestmark = pytest.mark.slow
+
+
+def _config() -> CanConfig:
+    cfg = CanConfig.load(REPO / "configs" / "can_twin.toml")
+    return cfg.with_(channel=f"door-{uuid.uuid4().hex[:8]}")
+
+
+def _saved(result: RunResult, folder: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """Save the run and read ``run.json`` and ``log.npz`` back."""
+    result.save(folder, plots=False)
+    with np.load(folder / "log.npz") as z:
+        log = {k: z[k] for k in z.files}
+    return json.loads((folder / "run.json").read_text()), log
+
+
+@pytest.fixture(scope="module")
+def mujoco_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict[str, np.ndarray]]:
+    return _saved(run_task(DOOR, TRAJ, scene="door"), tmp_path_factory.mktemp("mujoco"))
+
+
+def test_door_task_on_the_can_twin_tracks_like_mujoco(mujoco_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    sim, sim_log = mujoco_run
+    options = RunOptions(plant_factory=can_plant_factory(_config()))
+    can, can_log = _saved(run_task(DOOR, TRAJ, scene="door", options=options), tmp_path)
+    rms_sim = sim["tracking"]["position_error_mm"]["rms"]
+    rms_can = can["tracking"]["position_error_mm"]["rms"]
+    print(f"door task tracking RMS: MuJoCo {rms_sim:.4f} mm, CAN twin {rms_can:.4f} mm")
+    assert not can["fault"] and rms_can <= 1.5 * rms_sim
+    assert can_log["t"].shape == sim_log["t"].shape  # the same task, tick for tick
+    joint_rms = np.sqrt(np.mean((can_log["q"] - sim_log["q"]) ** 2))
+    assert joint_rms < 1e-3  # [rad]: the CAN path changes the motion by quantisation only
+    assert can["timing"]["real_time_factor"] >= 2.0
+
+
+def test_door_task_with_one_percent_frame_loss_completes(mujoco_run) -> None:  # type: ignore[no-untyped-def]
+    sim, _ = mujoco_run
+    options = RunOptions(plant_factory=can_plant_factory(_config(), inject="drop:0.01"))
+    can = run_task(DOOR, TRAJ, scene="door", options=options)
+    assert not can.metrics["fault"]
+    rms_sim = sim["tracking"]["position_error_mm"]["rms"]
+    assert can.metrics["tracking"]["position_error_mm"]["rms"] <= 1.5 * rms_sim
+
+
+def test_door_task_drive_fault_raises_can_fault() -> None:
+    options = RunOptions(plant_factory=can_plant_factory(_config(), inject="fault:3@1.5s"))
+    with pytest.raises(CanFault) as err:
+        run_task(DOOR, TRAJ, scene="door", options=options)
+    assert err.value.exit_code == 4 and err.value.node == 3
