@@ -17,7 +17,7 @@ import numpy as np
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends import MujocoPlant, PlantOptions, SceneSetup, build_world, plan_contact
 from flexauto.backends.collision import CollisionCheck
-from flexauto.control import ArmModel, Controller, Gains, RunOptions, TaskReference, run_task
+from flexauto.control import Controller, ControlModel, Gains, RunOptions, TaskReference, run_task
 from flexauto.control.planner import plan_start
 from flexauto.control.reference import load_traj
 
@@ -36,7 +36,7 @@ def bare_loop() -> tuple[np.ndarray, float, float]:
     t = data["t"] * 1.5  # re-timed as run_task does for this arm (speed margin)
     ref = TaskReference.from_arrays(t, contact.position, data["quaternion"], 0.002,
                                     {"contact": contact.weight})  # fmt: skip
-    arm = ArmModel.from_assembly(assembly, scene.base_pose)
+    arm = ControlModel.from_assembly(assembly, scene.base_pose)
     plan = plan_start(arm, ref, np.zeros(6), Gains(), scene.wrench,
                       CollisionCheck(world, assembly))  # fmt: skip
     ctl = Controller(arm, ref, Gains(), scene.wrench, ik_seed=plan.seed)

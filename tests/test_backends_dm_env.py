@@ -9,7 +9,7 @@ import pytest
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.dm_env import make_environment
-from flexauto.control import ArmModel, Controller, TaskReference, plan_start
+from flexauto.control import Controller, ControlModel, TaskReference, plan_start
 
 FIX = Path(__file__).parent / "fixtures" / "control"
 SEQ = "base,pb145,link350,pb145,link350,pb115,pen"
@@ -30,7 +30,7 @@ def test_specs_reset_and_step() -> None:
 def test_controller_drives_the_environment() -> None:
     assembly = Assembly.from_string(SEQ)
     ref = TaskReference.from_npz(FIX / "door_traj.npz")
-    arm = ArmModel.from_assembly(assembly)
+    arm = ControlModel.from_assembly(assembly)
     plan = plan_start(arm, ref, np.zeros(6))
     ctl = Controller(arm, ref, ik_seed=plan.seed)
     env = make_environment(assembly, None)

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.control import ArmModel, Clik, ClikState, Gains, TaskReference
+from flexauto.control import Clik, ClikState, ControlModel, Gains, TaskReference
 from flexauto.control.clik import dls_inverse, orientation_error, quat_mul
 from flexauto.control.metrics import orientation_errors
 from flexauto.control.planner import plan_start
@@ -26,8 +26,8 @@ unit_quat = (
 
 
 @pytest.fixture(scope="module")
-def arm() -> ArmModel:
-    return ArmModel.from_assembly(Assembly.from_string(SEQ))
+def arm() -> ControlModel:
+    return ControlModel.from_assembly(Assembly.from_string(SEQ))
 
 
 @settings(max_examples=60, deadline=None)
@@ -63,7 +63,7 @@ def test_dls_is_the_pseudo_inverse_away_from_singularities_and_bounded_near_them
     np.testing.assert_allclose(a, b, atol=1e-6)
 
 
-def test_clik_follows_the_door_reference(arm: ArmModel) -> None:
+def test_clik_follows_the_door_reference(arm: ControlModel) -> None:
     ref = TaskReference.from_npz(FIX / "door_traj.npz")
     clik = Clik(arm, Gains())
     plan = plan_start(arm, ref, np.zeros(6))
@@ -82,7 +82,7 @@ def test_clik_follows_the_door_reference(arm: ArmModel) -> None:
     assert np.rad2deg(max(ang)) < 0.05
 
 
-def test_start_up_ik_converges_at_the_first_pose(arm: ArmModel) -> None:
+def test_start_up_ik_converges_at_the_first_pose(arm: ControlModel) -> None:
     ref = TaskReference.from_npz(FIX / "door_traj.npz")
     clik = Clik(arm, Gains())
     seed, _ = clik.newton(np.zeros(6), ref.p[0], ref.quat[0])
@@ -91,7 +91,7 @@ def test_start_up_ik_converges_at_the_first_pose(arm: ArmModel) -> None:
     np.testing.assert_allclose(state.qd, 0.0)
 
 
-def test_null_space_damping_stops_self_motion(arm: ArmModel) -> None:
+def test_null_space_damping_stops_self_motion(arm: ControlModel) -> None:
     """A 5-D task (tool axis free) on 6 joints: κ damps motion in the null space."""
     p = arm.tcp_pose(np.array([0.3, 1.0, 0.8, -0.4, 1.2, 0.3]))
     zero = np.zeros(3)
@@ -113,7 +113,7 @@ def test_null_space_damping_stops_self_motion(arm: ArmModel) -> None:
     assert speeds[1e-9] > 0.1  # without damping the self-motion floats on
 
 
-def test_limits_are_guarded(arm: ArmModel) -> None:
+def test_limits_are_guarded(arm: ControlModel) -> None:
     clik = Clik(arm, Gains())
     far = arm.tcp_pose(np.array([0.3, 1.0, 0.8, -0.4, 1.2, 0.3]))
     zero = np.zeros(3)

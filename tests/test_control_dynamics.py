@@ -9,23 +9,23 @@ import pytest
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import build_mjmodel
-from flexauto.control import ArmModel, Gains, ModifiedNewtonEuler, PassivityTracker
+from flexauto.control import ControlModel, Gains, ModifiedNewtonEuler, PassivityTracker
 
 SEQ = "base,pb145,link350,pb145,link350,pb115,pen"
 
 
 @pytest.fixture(scope="module")
-def arm() -> ArmModel:
-    return ArmModel.from_assembly(Assembly.from_string(SEQ))
+def arm() -> ControlModel:
+    return ControlModel.from_assembly(Assembly.from_string(SEQ))
 
 
-def test_arm_joints_exclude_tool(arm: ArmModel) -> None:
+def test_arm_joints_exclude_tool(arm: ControlModel) -> None:
     assert arm.n == 6 and list(arm.arm) == [0, 1, 2, 3, 4, 5]
     assert list(arm.passive) == [6] and arm.grippers.size == 0
     assert arm.q_tool_nominal[6] == 0.0  # pen slide fully extended
 
 
-def test_ne_star_reduces_to_inverse_dynamics(arm: ArmModel) -> None:
+def test_ne_star_reduces_to_inverse_dynamics(arm: ControlModel) -> None:
     ne = ModifiedNewtonEuler(arm, coulomb_smoothing=0.01)
     data = arm.model.createData()
     rng = np.random.default_rng(0)
@@ -35,7 +35,7 @@ def test_ne_star_reduces_to_inverse_dynamics(arm: ArmModel) -> None:
         np.testing.assert_allclose(ne(q, qd, qd, qdd), expected, atol=1e-10)
 
 
-def test_ne_star_is_affine_in_the_auxiliary_velocity(arm: ArmModel) -> None:
+def test_ne_star_is_affine_in_the_auxiliary_velocity(arm: ControlModel) -> None:
     ne = ModifiedNewtonEuler(arm)
     rng = np.random.default_rng(1)
     q, qd = rng.uniform(-2, 2, 7), rng.uniform(-1, 1, 7)
@@ -46,7 +46,7 @@ def test_ne_star_is_affine_in_the_auxiliary_velocity(arm: ArmModel) -> None:
     np.testing.assert_allclose(lhs, ta.C @ (a - b), atol=1e-10)
 
 
-def test_coriolis_matrix_makes_mdot_minus_2c_skew(arm: ArmModel) -> None:
+def test_coriolis_matrix_makes_mdot_minus_2c_skew(arm: ControlModel) -> None:
     ne = ModifiedNewtonEuler(arm)
     rng = np.random.default_rng(2)
     q, qd = rng.uniform(-2, 2, 7), rng.uniform(-1, 1, 7)
@@ -56,7 +56,7 @@ def test_coriolis_matrix_makes_mdot_minus_2c_skew(arm: ArmModel) -> None:
     np.testing.assert_allclose(S, -S.T, atol=1e-6)
 
 
-def test_mass_matrix_matches_mujoco_with_armature(arm: ArmModel) -> None:
+def test_mass_matrix_matches_mujoco_with_armature(arm: ControlModel) -> None:
     model = build_mjmodel(Assembly.from_string(SEQ))
     data = mujoco.MjData(model)
     q = np.random.default_rng(3).uniform(-2, 2, 7)
@@ -69,14 +69,14 @@ def test_mass_matrix_matches_mujoco_with_armature(arm: ArmModel) -> None:
 
 def test_payload_error_makes_the_tool_heavier() -> None:
     a = Assembly.from_string(SEQ)
-    nominal = ArmModel.from_assembly(a)
-    heavy = ArmModel.from_assembly(a, payload_error=0.3)
+    nominal = ControlModel.from_assembly(a)
+    heavy = ControlModel.from_assembly(a, payload_error=0.3)
     tool_mass = a.modules[-1].mass
     added = sum(i.mass for i in heavy.model.inertias) - sum(i.mass for i in nominal.model.inertias)
     assert added == pytest.approx(0.3 * tool_mass, rel=1e-9)
 
 
-def test_passivity_v_decreases_in_free_motion(arm: ArmModel) -> None:
+def test_passivity_v_decreases_in_free_motion(arm: ControlModel) -> None:
     """Exact model, no saturation: V = ½ rᵀ M r is non-increasing, V̇ ≈ −rᵀ K r."""
     gains = Gains(tracker_bandwidth=40.0, k_v=10.0)
     tracker = PassivityTracker(arm, gains)

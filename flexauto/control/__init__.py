@@ -11,7 +11,7 @@ from flexauto.control.controller import PHASES, Command, Controller
 from flexauto.control.dynamics import DynamicsTerms, ModifiedNewtonEuler
 from flexauto.control.gains import Gains
 from flexauto.control.metrics import run_metrics
-from flexauto.control.model import ArmModel, arm_joint_mask
+from flexauto.control.model import ControlModel, arm_joint_mask
 from flexauto.control.planner import StartPlan, plan_start
 from flexauto.control.reference import TaskReference, load_traj
 from flexauto.control.run import RunOptions, RunResult, run_task
@@ -20,10 +20,10 @@ from flexauto.control.tracker import GripperLaw, PassivityTracker
 
 __all__ = [
     "PHASES",
-    "ArmModel",
     "Clik",
     "ClikState",
     "Command",
+    "ControlModel",
     "Controller",
     "DynamicsTerms",
     "Gains",

@@ -24,7 +24,7 @@ import pinocchio as pin
 from scipy.linalg.lapack import dgesdd as _gesdd  # numpy's svd wrapper costs twice the SVD
 
 from flexauto.control.gains import Gains
-from flexauto.control.model import ArmModel
+from flexauto.control.model import ControlModel
 
 __all__ = ["Clik", "ClikState", "dls_inverse", "orientation_error", "quat_mul"]
 
@@ -120,7 +120,7 @@ class Clik:
 
     def __init__(
         self,
-        arm: ArmModel,
+        arm: ControlModel,
         gains: Gains,
         free_tool_axis: bool | None = None,
         limit_margin: float = 0.02,

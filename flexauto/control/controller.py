@@ -20,7 +20,7 @@ import numpy.typing as npt
 from flexauto.assembly.assembly import Assembly
 from flexauto.control.clik import Clik, ClikState
 from flexauto.control.gains import Gains
-from flexauto.control.model import ArmModel
+from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
 from flexauto.control.startup import PointToPoint
 from flexauto.control.tracker import GripperLaw, PassivityTracker
@@ -69,7 +69,7 @@ class Controller:
 
     def __init__(
         self,
-        arm: ArmModel,
+        arm: ControlModel,
         reference: TaskReference,
         gains: Gains | None = None,
         wrench_tcp: npt.ArrayLike | None = None,
@@ -116,8 +116,8 @@ class Controller:
         friction_error: float = 0.0,
         **kwargs: object,
     ) -> Controller:
-        """Generate the controller of ``assembly`` (no user step; see :class:`ArmModel`)."""
-        arm = ArmModel.from_assembly(assembly, base_pose, payload_error, friction_error)
+        """Generate the controller of ``assembly`` (no user step; see :class:`ControlModel`)."""
+        arm = ControlModel.from_assembly(assembly, base_pose, payload_error, friction_error)
         return cls(arm, reference, gains, **kwargs)  # type: ignore[arg-type]
 
     @property

@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from flexauto.control.model import ArmModel
+from flexauto.control.model import ControlModel
 
 __all__ = ["DynamicsTerms", "ModifiedNewtonEuler"]
 
@@ -51,7 +51,7 @@ class ModifiedNewtonEuler:
         coulomb_smoothing: Velocity scale of the tanh Coulomb term [rad/s].
     """
 
-    def __init__(self, arm: ArmModel, coulomb_smoothing: float = 0.01) -> None:
+    def __init__(self, arm: ControlModel, coulomb_smoothing: float = 0.01) -> None:
         self.arm = arm
         self.smoothing = float(coulomb_smoothing)
         self._data = arm.model.createData()

@@ -20,7 +20,7 @@ from flexauto.assembly.pinocchio_model import RobotModel, build_pinocchio
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3
 
-__all__ = ["ArmModel", "arm_joint_mask"]
+__all__ = ["ControlModel", "arm_joint_mask"]
 
 
 def arm_joint_mask(assembly: Assembly) -> np.ndarray:
@@ -35,7 +35,7 @@ def arm_joint_mask(assembly: Assembly) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class ArmModel:
+class ControlModel:
     """Pinocchio model of an assembly plus the index sets the controller needs.
 
     Attributes:
@@ -74,7 +74,7 @@ class ArmModel:
         base_pose: SE3 | None = None,
         payload_error: float = 0.0,
         friction_error: float = 0.0,
-    ) -> ArmModel:
+    ) -> ControlModel:
         """Generate the controller's model from module data, no user step.
 
         Args:
@@ -162,7 +162,7 @@ class ArmModel:
 
     def __repr__(self) -> str:
         return (
-            f"ArmModel({self.robot.assembly.sequence!r}, arm={self.n}, "
+            f"ControlModel({self.robot.assembly.sequence!r}, arm={self.n}, "
             f"grippers={self.grippers.size}, passive={self.passive.size}, "
             f"payload_error={self.payload_error:g}, friction_error={self.friction_error:g})"
         )

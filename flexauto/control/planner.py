@@ -21,7 +21,7 @@ import pinocchio as pin
 
 from flexauto.control.clik import Clik, ClikState
 from flexauto.control.gains import Gains
-from flexauto.control.model import ArmModel
+from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
 from flexauto.control.startup import PointToPoint
 from flexauto.errors import ControlError
@@ -94,7 +94,7 @@ class StartPlan:
         )
 
 
-def _seeds(arm: ArmModel, q_rest: np.ndarray, count: int) -> list[np.ndarray]:
+def _seeds(arm: ControlModel, q_rest: np.ndarray, count: int) -> list[np.ndarray]:
     rng = np.random.default_rng(7)
     lo, hi = arm.lower[arm.arm], arm.upper[arm.arm]
     seeds = [q_rest.copy()]
@@ -104,7 +104,7 @@ def _seeds(arm: ArmModel, q_rest: np.ndarray, count: int) -> list[np.ndarray]:
 
 
 def plan_start(
-    arm: ArmModel,
+    arm: ControlModel,
     reference: TaskReference,
     q_rest: npt.ArrayLike,
     gains: Gains | None = None,
@@ -154,7 +154,7 @@ def plan_start(
 
 
 def _rate(
-    arm: ArmModel,
+    arm: ControlModel,
     clik: Clik,
     reference: TaskReference,
     q_rest: np.ndarray,

@@ -31,7 +31,7 @@ from flexauto.backends.scene import SceneSetup, build_world
 from flexauto.control.controller import PHASES, Controller
 from flexauto.control.gains import Gains
 from flexauto.control.metrics import run_metrics
-from flexauto.control.model import ArmModel
+from flexauto.control.model import ControlModel
 from flexauto.control.placement import object_target, placement_error
 from flexauto.control.planner import plan_start
 from flexauto.control.reference import TaskReference, load_traj
@@ -190,7 +190,9 @@ def run_task(
         force = 0.0
     t = np.asarray(data["t"], dtype=float)
     reference = TaskReference.from_arrays(t, position, data["quaternion"], dt, signals)
-    arm = ArmModel.from_assembly(assembly, setup.base_pose, opts.payload_error, opts.friction_error)
+    arm = ControlModel.from_assembly(
+        assembly, setup.base_pose, opts.payload_error, opts.friction_error
+    )
     q_rest = np.zeros(arm.n) if opts.q_rest is None else np.asarray(opts.q_rest, dtype=float)
     if q_rest.shape != (arm.n,):
         raise ControlError(f"q_rest has {q_rest.size} entries; the arm has {arm.n} joints")
@@ -331,7 +333,7 @@ def _loop(
 
 
 def _finish_log(
-    log: dict[str, list[Any]], arm: ArmModel, reference: TaskReference
+    log: dict[str, list[Any]], arm: ControlModel, reference: TaskReference
 ) -> dict[str, np.ndarray]:
     out = {k: np.array(v) for k, v in log.items() if v}
     idx = np.clip(out["ref_index"], 0, len(reference) - 1)

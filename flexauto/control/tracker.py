@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from flexauto.control.dynamics import ModifiedNewtonEuler
 from flexauto.control.gains import Gains
-from flexauto.control.model import ArmModel
+from flexauto.control.model import ControlModel
 
 __all__ = ["GripperLaw", "PassivityTracker", "TrackerOutput"]
 
@@ -48,7 +48,9 @@ class PassivityTracker:
             (default: tool nominal, arm zero).  # (nv,)
     """
 
-    def __init__(self, arm: ArmModel, gains: Gains, q_rest: npt.ArrayLike | None = None) -> None:
+    def __init__(
+        self, arm: ControlModel, gains: Gains, q_rest: npt.ArrayLike | None = None
+    ) -> None:
         self.arm = arm
         self.ne = ModifiedNewtonEuler(arm, gains.coulomb_smoothing)
         q0 = arm.q_tool_nominal if q_rest is None else np.asarray(q_rest, dtype=float)
@@ -115,7 +117,7 @@ class GripperLaw:
     closing on an object the fingers stall on it and squeeze with that force [N].
     """
 
-    def __init__(self, arm: ArmModel, gains: Gains) -> None:
+    def __init__(self, arm: ControlModel, gains: Gains) -> None:
         self.idx = arm.grippers
         self.lower = arm.lower[self.idx]
         self.upper = arm.upper[self.idx]
