@@ -34,15 +34,16 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     qs = rng.uniform(arm.lower, arm.upper, size=(args.poses, arm.n))
     T = fk_batch(arm, arm.full_path(qs))
-    times, iters, ok = [], [], 0
+    times, cpu, iters, ok = [], [], [], 0
     for k in range(args.poses):
         target = SE3.from_matrix(T[k])
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = ik.solve_seeded(target, starts=args.starts)
-        dt = time.perf_counter() - t
+        dt, dc = time.perf_counter() - t, time.process_time() - c
         if r.success:
             ok += 1
             times.append(dt)
+            cpu.append(dc)
             iters.append(r.iterations)
     print(f"assembly {args.assembly} ({arm.n} DOF), full 6-D pose, 0.1 mm / 0.1 deg")
     print(f"seed table {args.table} FK samples built in {build * 1e3:.1f} ms")
@@ -50,6 +51,8 @@ def main() -> None:
     print(f"median time per successful solve {np.median(times) * 1e3:.3f} ms "
           f"(mean {np.mean(times) * 1e3:.3f} ms, p90 {np.percentile(times, 90) * 1e3:.3f} ms); "
           f"median LM iterations of the final start {np.median(iters):.0f}")  # fmt: skip
+    print(f"median CPU time per successful solve {np.median(cpu) * 1e3:.3f} ms "
+          "(process CPU time, which excludes time spent waiting for a core)")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -122,6 +122,7 @@ class IKSolver:
         self._model = arm.robot.model
         self._data = self._model.createData()
         self._fid = arm.robot.tcp_frame
+        self._diag = np.arange(arm.n) * (arm.n + 1)  # flat indices of a diagonal
         a = arm.arm
         contiguous = a.size > 0 and bool(np.all(np.diff(a) == 1))
         # a slice (a view, no copy) when the arm joints come first, as they do before a tool
@@ -139,8 +140,10 @@ class IKSolver:
 
     def seeds(self, target: SE3, k: int) -> np.ndarray:
         """Arm joint positions of the ``k`` table samples nearest to ``target``.  # (k, n)"""
-        feat = self._features(target.rotation[None], target.translation[None])
-        _, idx = self._tree.query(feat[0], k=min(k, len(self._table_q)))
+        R = target.rotation
+        rot = R[:, 2] if self.free_axis else R.ravel()
+        feat = np.concatenate([target.translation, _ROT_WEIGHT * rot])
+        _, idx = self._tree.query(feat, k=min(k, len(self._table_q)))
         return self._table_q[np.atleast_1d(idx)]
 
     def _residual(self, target: SE3, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -198,12 +201,14 @@ class IKSolver:
         self._target_R = target.rotation
         self._target_z = target.rotation[:, 2].copy()
         self._target_zl = self._target_z.tolist()
-        q = arm.full(np.clip(np.asarray(q0, dtype=float), arm.lower, arm.upper), closed)
+        q = arm.full(
+            np.minimum(np.maximum(np.asarray(q0, dtype=float), arm.lower), arm.upper), closed
+        )
         idx, lo, hi = self._cols, arm.lower, arm.upper
         e, J, pos, ang = self._residual(target, q)
         cost = 0.5 * float(e @ e)
         mu, lam0 = 1.0, 1e-9
-        eye = np.eye(arm.n)
+        diag = self._diag
         it = 0
         limit = self.max_iter if max_iter is None else max_iter
         ptol, rtol = POSITION_TOL * precision, ROTATION_TOL * precision
@@ -214,15 +219,19 @@ class IKSolver:
             if it >= _STALL_ITER and cost > _STALL_COST:
                 break  # still far away after many steps: a poor start, let the next one try
             it += 1
-            damp = (mu * cost + lam0) * eye
-            dq = _spd_solve(J.T @ J + damp, J.T @ e)
+            lam = mu * cost + lam0
+            A = J.T @ J
+            A.flat[diag] += lam
+            dq = _spd_solve(A, J.T @ e)
             qa = qa_cur + dq
             if (qa < lo).any() or (qa > hi).any():  # hold joints that would leave their range
                 out = (qa < lo) | (qa > hi)
                 Jf = J.copy()
                 Jf[:, out] = 0.0
                 step = np.minimum(np.maximum(qa, lo), hi) - qa_cur
-                dq = _spd_solve(Jf.T @ Jf + damp, Jf.T @ (e - J[:, out] @ step[out]))
+                Af = Jf.T @ Jf
+                Af.flat[diag] += lam
+                dq = _spd_solve(Af, Jf.T @ (e - J[:, out] @ step[out]))
                 dq[out] = step[out]
                 qa = np.minimum(np.maximum(qa_cur + dq, lo), hi)
             q_new = q.copy()
