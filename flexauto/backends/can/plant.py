@@ -18,11 +18,14 @@ During cyclic operation the master is single-threaded: it receives on the callin
 while it waits for the PDOs of a cycle and for the next SYNC deadline (monotonic clock), so
 no receive thread competes with the controller. A real-time twin runs on its own thread in
 this process; while such a plant is open the interpreter's thread switch interval is 1 ms
-(restored by :meth:`close`), so the twin waits at most that long for the GIL.
+(restored by :meth:`close`), so the twin waits at most that long for the GIL. In real time
+the garbage collector is off while the plant is open (a full collection over a long run's
+log takes tens of milliseconds); :meth:`close` turns it back on.
 """
 
 from __future__ import annotations
 
+import gc
 import logging
 import sys
 
@@ -106,6 +109,7 @@ class CanPlant(Plant):
         self.control_period = config.period
         self._closed = False
         self._switch_interval: float | None = None
+        self._gc_was_enabled: bool | None = None
         self.bus_errors = _BusErrors()
         self.network = FastNetwork()
         self.network.listeners.append(self.bus_errors)  # type: ignore[arg-type]
@@ -159,9 +163,14 @@ class CanPlant(Plant):
         for d in self.drives:
             enable_drive(remotes[d.node_id], d.node_id, 10 * cfg.sdo_timeout)
         self.cyclic = Cyclic(self, limits, q0, inject)
-        if self.realtime and self.twin is not None:  # twin thread and control loop share a GIL
-            self._switch_interval = sys.getswitchinterval()
-            sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
+        if self.realtime:
+            if self.twin is not None:  # twin thread and control loop share a GIL
+                self._switch_interval = sys.getswitchinterval()
+                sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
+            gc.collect()  # no collector pauses (tens of ms with large logs) during the run
+            gc.freeze()
+            self._gc_was_enabled = gc.isenabled()
+            gc.disable()
         if not self.realtime and self.twin is not None:
             self.twin.stop_thread()
         if self.network.notifier is not None:  # the cyclic loop receives on its own thread
@@ -235,6 +244,10 @@ class CanPlant(Plant):
             self.twin.close()
         if self._switch_interval is not None:
             sys.setswitchinterval(self._switch_interval)
+        if self._gc_was_enabled is not None:
+            gc.unfreeze()
+            if self._gc_was_enabled:
+                gc.enable()
 
     def __repr__(self) -> str:
         how = "realtime" if self.realtime else "lock-step"
