@@ -182,12 +182,8 @@ def test_pick_and_place_with_gripper(tmp_path: Path) -> None:
     assert doc["raw_orderings"] == 9_864_100 and doc["candidates"] == 83
     for f in doc["funnel"]:
         assert f["entered"] == f["eliminated"] + f["survived"]
-    if code == 3:
-        stages = sorted({v["stage"] for v in doc["eliminated"].values()})
-        pytest.xfail(
-            f"no lwa4p_paper assembly reaches the shipped pick_place poses (stages {stages})"
-        )
-    assert code == 0
+    assert code == 0, (out / "report.md").read_text()
+    assert doc["best"].endswith(",gripper")
     _verify_best(out, SynthesisTask.from_scene("pick_place"))
 
 
