@@ -5,7 +5,7 @@
 2. Cheap-filter throughput (rules = streaming enumerator, DOF, reach) on an enlarged module
    set with more than 10 million candidates.
 
-Run: ``python benchmarks/bench_synthesis.py [--skip-e2e] [--limit N]``.
+Run: ``python benchmarks/bench_synthesis.py [--skip-e2e] [--skip-cheap] [--limit N]``.
 """
 
 from __future__ import annotations
@@ -65,11 +65,13 @@ def cheap_filters(limit: int | None) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--skip-e2e", action="store_true")
+    ap.add_argument("--skip-cheap", action="store_true")
     ap.add_argument("--limit", type=int, default=None, help="stop the stream after N candidates")
     args = ap.parse_args()
     if not args.skip_e2e:
         end_to_end()
-    cheap_filters(args.limit)
+    if not args.skip_cheap:
+        cheap_filters(args.limit)
 
 
 if __name__ == "__main__":
