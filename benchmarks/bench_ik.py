@@ -15,7 +15,7 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.geometry import SE3
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis import IKSolver, fk_batch
-from flexauto.synthesis.candidate import ArmModel
+from flexauto.synthesis.candidate import CandidateArm
 
 
 def main() -> None:
@@ -27,7 +27,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
     s = ModuleSet.load("lwa4p_paper", ee="pen")
-    arm = ArmModel.build(Assembly.from_string(args.assembly, s.library))
+    arm = CandidateArm.build(Assembly.from_string(args.assembly, s.library))
     t0 = time.perf_counter()
     ik = IKSolver(arm, table_size=args.table, max_iter=80)
     build = time.perf_counter() - t0

@@ -195,11 +195,11 @@ def _handmade_pick_place(folder: Path) -> tuple[Path, Path]:
     from flexauto.geometry import matrix_to_quat
     from flexauto.modules.sets import ModuleSet
     from flexauto.synthesis import fk_batch
-    from flexauto.synthesis.candidate import ArmModel
+    from flexauto.synthesis.candidate import CandidateArm
 
     s = ModuleSet.load("lwa4p_paper", ee="gripper")
     seq = "base,pb145,link350,pb145,link350,pb115,gripper"
-    arm = ArmModel.build(Assembly.from_string(seq, s.library))
+    arm = CandidateArm.build(Assembly.from_string(seq, s.library))
     qa, qb = np.array([-0.6, 0.5, 1.2, 0.0, 1.0, 0.0]), np.array([0.6, 0.5, 1.2, 0.0, 1.0, 0.3])
     t = np.linspace(0.0, 6.0, 241)
     x = t / 6.0

@@ -15,7 +15,7 @@ from flexauto.errors import SynthesisError
 from flexauto.geometry import SE3
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis import IKSolver, ModuleTable, SynthesisTask, fk_batch, make_executor
-from flexauto.synthesis.candidate import ArmModel
+from flexauto.synthesis.candidate import CandidateArm
 from flexauto.synthesis.task import scenes_dir
 
 DOOR = scenes_dir() / "door"
@@ -99,7 +99,7 @@ def test_module_table_matches_assemblies() -> None:
 
 def test_ik_reaches_random_reachable_poses_within_tolerance() -> None:
     s = ModuleSet.load("lwa4p_paper", ee="pen")
-    arm = ArmModel.build(
+    arm = CandidateArm.build(
         Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen", s.library)
     )
     ik = IKSolver(arm, table_size=4096)
@@ -121,9 +121,9 @@ def test_ik_reaches_random_reachable_poses_within_tolerance() -> None:
 def test_ik_is_deterministic() -> None:
     s = ModuleSet.load("lwa4p_paper", ee="pen")
     a = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen", s.library)
-    target = ArmModel.build(a).robot.tcp_pose(ArmModel.build(a).full(np.full(6, 0.3)))
-    r1 = IKSolver(ArmModel.build(a), free_axis=True).solve_seeded(target)
-    r2 = IKSolver(ArmModel.build(a), free_axis=True).solve_seeded(target)
+    target = CandidateArm.build(a).robot.tcp_pose(CandidateArm.build(a).full(np.full(6, 0.3)))
+    r1 = IKSolver(CandidateArm.build(a), free_axis=True).solve_seeded(target)
+    r2 = IKSolver(CandidateArm.build(a), free_axis=True).solve_seeded(target)
     assert r1.success and np.array_equal(r1.q, r2.q)
 
 

@@ -6,7 +6,7 @@ adaptive-LM IK along the path, static torques) -> collision (MuJoCo contacts) ->
 :func:`synthesize`, :func:`write_outputs`, :func:`check_assembly`, :class:`IKSolver`.
 """
 
-from flexauto.synthesis.candidate import ArmModel, Candidate, Elimination, StageOutcome
+from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
 from flexauto.synthesis.check import FeasibilityReport, PoseCheck, check_assembly
 from flexauto.synthesis.closed_loop import (
@@ -28,8 +28,8 @@ from flexauto.synthesis.timing import TimeScalingStage, joint_torques
 
 __all__ = [
     "OBJECTIVES",
-    "ArmModel",
     "Candidate",
+    "CandidateArm",
     "ClosedLoopOutcome",
     "ClosedLoopStage",
     "CollisionStage",

@@ -2,7 +2,7 @@
 
 A :class:`Candidate` is an assembly (its module names) plus what the stages have computed for
 it so far; each stage returns a new candidate (``dataclasses.replace``) or an
-:class:`Elimination` with the reason. The :class:`ArmModel` splits the joints of an assembly
+:class:`Elimination` with the reason. The :class:`CandidateArm` splits the joints of an assembly
 into the arm variables (actuated joints of the non-tool modules) and the tool joints, which are
 held fixed: a passive spring slide (the pen) at mid travel, gripper fingers open or closed.
 """
@@ -20,7 +20,7 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.pinocchio_model import RobotModel, build_pinocchio
 from flexauto.geometry import SE3
 
-__all__ = ["ArmModel", "Candidate", "Elimination", "StageOutcome", "candidate_seed"]
+__all__ = ["Candidate", "CandidateArm", "Elimination", "StageOutcome", "candidate_seed"]
 
 
 def candidate_seed(sequence: str) -> int:
@@ -85,7 +85,7 @@ class StageOutcome:
 
 
 @dataclass(frozen=True, eq=False)
-class ArmModel:
+class CandidateArm:
     """The pinocchio model of an assembly with its arm variables singled out.
 
     Attributes:
@@ -115,7 +115,7 @@ class ArmModel:
     names: tuple[str, ...]
 
     @classmethod
-    def build(cls, assembly: Assembly, base_pose: SE3 | None = None) -> ArmModel:
+    def build(cls, assembly: Assembly, base_pose: SE3 | None = None) -> CandidateArm:
         """Split the joints of ``assembly`` and build its pinocchio model."""
         robot = build_pinocchio(assembly, base_pose)
         arm, q_open, q_closed = [], [], []
@@ -168,4 +168,4 @@ class ArmModel:
         return out
 
     def __repr__(self) -> str:
-        return f"ArmModel({self.assembly.sequence!r}, arm={list(self.names)})"
+        return f"CandidateArm({self.assembly.sequence!r}, arm={list(self.names)})"

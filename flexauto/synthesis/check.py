@@ -14,7 +14,7 @@ import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.modules.library import ModuleLibrary
-from flexauto.synthesis.candidate import ArmModel, Candidate
+from flexauto.synthesis.candidate import Candidate, CandidateArm
 from flexauto.synthesis.collision import CollisionStage
 from flexauto.synthesis.ik import IKSolver
 from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
@@ -77,7 +77,7 @@ def check_assembly(
     res = stage.apply([Candidate(assembly.names)], task, library)
     cand = res.survivors[0] if res.survivors else None
     branch = "" if cand is not None else res.eliminated[0].reason
-    arm = ArmModel.build(assembly, task.base_pose)
+    arm = CandidateArm.build(assembly, task.base_pose)
     ik = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size)
     data = arm.robot.model.createData()
     closed = task.grip > 0.5 if task.grip is not None else np.zeros(task.n_steps, dtype=bool)

@@ -25,7 +25,7 @@ from scipy.linalg import lapack
 from scipy.spatial import cKDTree
 
 from flexauto.geometry import SE3
-from flexauto.synthesis.candidate import ArmModel, candidate_seed
+from flexauto.synthesis.candidate import CandidateArm, candidate_seed
 
 __all__ = ["POSITION_TOL", "ROTATION_TOL", "IKResult", "IKSolver", "fk_batch"]
 
@@ -67,7 +67,7 @@ def _spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x if info == 0 else np.linalg.lstsq(A, b, rcond=None)[0]
 
 
-def fk_batch(arm: ArmModel, q: npt.ArrayLike) -> np.ndarray:
+def fk_batch(arm: CandidateArm, q: npt.ArrayLike) -> np.ndarray:
     """Tcp poses for many full joint vectors, as homogeneous matrices.
 
     Args:
@@ -110,7 +110,7 @@ class IKSolver:
 
     def __init__(
         self,
-        arm: ArmModel,
+        arm: CandidateArm,
         free_axis: bool = False,
         table_size: int = 4096,
         max_iter: int = 40,

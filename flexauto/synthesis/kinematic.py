@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.synthesis.candidate import ArmModel, Candidate, Elimination, StageOutcome
+from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.ik import IKResult, IKSolver
 from flexauto.synthesis.task import SynthesisTask
 
@@ -90,7 +90,11 @@ def _closed(task: SynthesisTask) -> np.ndarray:
 
 
 def static_torques(
-    arm: ArmModel, task: SynthesisTask, q_full: np.ndarray, step: int, data: pin.Data | None = None
+    arm: CandidateArm,
+    task: SynthesisTask,
+    q_full: np.ndarray,
+    step: int,
+    data: pin.Data | None = None,
 ) -> np.ndarray:
     """Arm torques that hold ``q_full`` against gravity and the task wrench at ``step`` [N m].
 
@@ -138,7 +142,7 @@ class KinematicStaticStage:
         self, cand: Candidate, task: SynthesisTask, library: object
     ) -> Candidate | Elimination:
         assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
-        arm = ArmModel.build(assembly, task.base_pose)
+        arm = CandidateArm.build(assembly, task.base_pose)
         ik = IKSolver(arm, task.free_tool_axis, table_size=self.table_size)
         first = task.pose(int(task.waypoint_indices[0]))
         closed = _closed(task)
@@ -165,7 +169,7 @@ class KinematicStaticStage:
         return Elimination(cand.sequence, self.name, f"{reason} (best of {self.starts} starts)")
 
     def _static(
-        self, arm: ArmModel, task: SynthesisTask, q_samples: np.ndarray, data: pin.Data
+        self, arm: CandidateArm, task: SynthesisTask, q_samples: np.ndarray, data: pin.Data
     ) -> str:
         for step, q in zip(task.sample_indices, q_samples, strict=True):
             tau = static_torques(arm, task, q, int(step), data)

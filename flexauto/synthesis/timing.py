@@ -28,7 +28,7 @@ import toppra.algorithm
 import toppra.constraint
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.synthesis.candidate import ArmModel, Candidate, Elimination, StageOutcome
+from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["TimeScalingStage", "joint_torques"]
@@ -44,7 +44,7 @@ GRID_POINTS = 400
 
 
 def joint_torques(
-    arm: ArmModel, task: SynthesisTask, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+    arm: CandidateArm, task: SynthesisTask, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
     steps: np.ndarray,
 ) -> np.ndarray:  # fmt: skip
     """Generalised forces the joints must provide along a trajectory (pinocchio).
@@ -79,7 +79,7 @@ class _Problem:
     """The scaling problem of one candidate (its spline and dynamics callbacks)."""
 
     def __init__(
-        self, arm: ArmModel, task: SynthesisTask, q_path: np.ndarray, blend: float
+        self, arm: CandidateArm, task: SynthesisTask, q_path: np.ndarray, blend: float
     ) -> None:
         self.arm, self.task = arm, task
         qa = q_path[:, arm.arm]
@@ -172,19 +172,19 @@ class _Problem:
         return {"t": t, "q": q, "qd": qd, "qdd": qdd, "tau": tau_all, "s": s, "step": steps}
 
 
-def _pad(arm: ArmModel, x: np.ndarray) -> np.ndarray:
+def _pad(arm: CandidateArm, x: np.ndarray) -> np.ndarray:
     out = np.zeros(arm.nq)
     out[arm.arm] = x
     return out
 
 
-def limit_violation(arm: ArmModel, traj: dict[str, np.ndarray], rtol: float = 1e-6) -> str:
+def limit_violation(arm: CandidateArm, traj: dict[str, np.ndarray], rtol: float = 1e-6) -> str:
     """Empty if velocities, accelerations and arm torques are within the limits, else which."""
     ratio, why = limit_ratio(arm, traj)
     return why if ratio > 1.0 + rtol else ""
 
 
-def limit_ratio(arm: ArmModel, traj: dict[str, np.ndarray]) -> tuple[float, str]:
+def limit_ratio(arm: CandidateArm, traj: dict[str, np.ndarray]) -> tuple[float, str]:
     """Largest ratio of a velocity, acceleration or arm torque to its limit, and where."""
     worst, why = 0.0, ""
     checks = (
@@ -235,7 +235,7 @@ class TimeScalingStage:
     ) -> Candidate | Elimination:
         """The time-scaled trajectory of one candidate, or why there is none."""
         assert cand.q_path is not None, "the kinematic stage runs first"
-        arm = ArmModel.build(Assembly.from_names(cand.names, library), task.base_pose)  # type: ignore[arg-type]
+        arm = CandidateArm.build(Assembly.from_names(cand.names, library), task.base_pose)  # type: ignore[arg-type]
         why = ""
         for blend in _PARAMETERS:
             prob = _Problem(arm, task, cand.q_path, blend)
@@ -248,7 +248,9 @@ class TimeScalingStage:
             return replace(cand, trajectory=traj, metrics=metrics)
         return Elimination(cand.sequence, self.name, why)
 
-    def _scale(self, prob: _Problem, arm: ArmModel) -> tuple[dict[str, np.ndarray], float] | str:
+    def _scale(
+        self, prob: _Problem, arm: CandidateArm
+    ) -> tuple[dict[str, np.ndarray], float] | str:
         """The sampled trajectory and the limit fraction used, or why there is none."""
         why, margin = "", _FIRST_MARGIN
         for _ in range(_ATTEMPTS):
