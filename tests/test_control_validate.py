@@ -50,3 +50,15 @@ def test_validate_door_contexts(tmp_path: Path, capsys) -> None:
 def test_validate_rejects_bad_arguments(tmp_path: Path, capsys) -> None:
     assert main(["validate", "--scene", "door", "--contexts", "0", "--out", str(tmp_path)]) == 2
     assert main(["validate", "--scene", "nowhere", "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.slow
+def test_validate_pick_and_place_contexts(tmp_path: Path) -> None:
+    scene = Path(__file__).parent / "fixtures" / "control" / "pp_scene"
+    code = main(["validate", "--scene", str(scene), "--contexts", "2", "--workers", "2",
+                 "--seed", "5", "--out", str(tmp_path)])  # fmt: skip
+    assert code == 0
+    doc = json.loads((tmp_path / "validation.json").read_text())
+    assert doc["successes"] == 2
+    for r in doc["results"]:
+        assert r["metrics"]["placement_mm"] <= 10.0 and r["metrics"]["placement_deg"] <= 5.0

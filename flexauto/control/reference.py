@@ -10,18 +10,20 @@ interpolated linearly.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 from scipy.interpolate import CubicSpline
 
 from flexauto.errors import ControlError
+from flexauto.geometry import SE3
 
-__all__ = ["RefSample", "TaskReference", "load_traj"]
+__all__ = ["RefSample", "TaskReference", "load_traj", "trajectory_arrays", "trajectory_frames"]
 
 
 class RefSample(NamedTuple):
@@ -162,3 +164,24 @@ def _vec_mul_conj(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     aw, av = a[:, :1], a[:, 1:]
     bw, bv = b[:, :1], b[:, 1:]
     return -aw * bv + bw * av - np.cross(av, bv)
+
+
+def trajectory_arrays(trajectory: Any) -> dict[str, Any]:
+    """The arrays of a ``traj.npz`` path, a mapping of its arrays or a ``TaskTrajectory``."""
+    if isinstance(trajectory, str | Path):
+        return load_traj(trajectory)
+    if isinstance(trajectory, Mapping):
+        return dict(trajectory)
+    data = {k: getattr(trajectory, k) for k in ("t", "position", "quaternion")}
+    data.update(getattr(trajectory, "extras", {}))
+    data["frames_json"] = getattr(trajectory, "frames_json", '{"frames": {}}')
+    return data
+
+
+def trajectory_frames(data: Mapping[str, Any]) -> dict[str, SE3]:
+    """The task frames a trajectory was reproduced for (its ``frames_json``; may be empty)."""
+    raw = data.get("frames_json")
+    if raw is None:
+        return {}
+    doc = json.loads(str(raw)).get("frames", {})
+    return {n: SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in doc.items()}

@@ -9,8 +9,6 @@ reference has ended and ``settle`` seconds have passed (or a guard tripped).
 
 from __future__ import annotations
 
-import io
-import json
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -22,7 +20,6 @@ import numpy as np
 import pinocchio as pin
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.robot_dir import write_atomic
 from flexauto.backends.base import Plant
 from flexauto.backends.collision import CollisionCheck
 from flexauto.backends.contact import plan_contact, press_depth
@@ -34,7 +31,8 @@ from flexauto.control.metrics import run_metrics
 from flexauto.control.model import ControlModel
 from flexauto.control.placement import object_target, placement_error
 from flexauto.control.planner import plan_start
-from flexauto.control.reference import TaskReference, load_traj
+from flexauto.control.reference import TaskReference, trajectory_arrays, trajectory_frames
+from flexauto.control.result import RunResult
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3
 
@@ -81,83 +79,6 @@ class RunOptions:
     )
 
 
-@dataclass(frozen=True, eq=False)
-class RunResult:
-    """A finished run: its log arrays and its metrics.
-
-    Attributes:
-        log: ``t, q, qd, tau, q_d, qd_d, tcp_position, tcp_quaternion, ref_position,
-            ref_quaternion, force`` and ``phase, ref_index, contact, tip_position, pulse,
-            object_pose, joint_names, arm_index, q_tool_nominal``.
-        metrics: The content of ``run.json``.
-        world: The compiled world the run used (for recordings; not saved).
-    """
-
-    log: dict[str, np.ndarray]
-    metrics: dict[str, Any]
-    world: mujoco.MjModel | None = None
-
-    @property
-    def ok(self) -> bool:
-        """No guard tripped, no torque above its limit and no arm collision."""
-        m = self.metrics
-        return not m["fault"] and not m["torque"]["above_limit"] and not m["collision_ticks"]
-
-    def save(self, out: Path | str, plots: bool = True, rerun: bool = False) -> Path:
-        """Write ``run.json``, ``log.npz``, ``tracking.png`` and optionally ``run.rrd``."""
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        buffer = io.BytesIO()
-        np.savez(buffer, **self.log)  # type: ignore[arg-type]
-        write_atomic(out / "log.npz", buffer.getvalue())
-        if plots:
-            from flexauto.viz.run_plots import plot_run
-
-            plot_run(self, out / "tracking.png")
-        if rerun:
-            from flexauto.viz.run_rerun import log_run
-
-            log_run(self, out / "run.rrd")
-        write_atomic(out / "run.json", json.dumps(self.metrics, indent=2, default=_json) + "\n")
-        for name in ("log.npz", "run.json"):
-            (out / name).chmod(0o644)
-        return out
-
-    def __repr__(self) -> str:
-        tr = self.metrics["tracking"]["position_error_mm"]
-        return (
-            f"RunResult({self.metrics['sequence']!r}, ticks={self.log['t'].size}, "
-            f"rms={tr['rms']:.3f} mm, max={tr['max']:.3f} mm, fault={self.metrics['fault']!r})"
-        )
-
-
-def _json(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(type(value).__name__)
-
-
-def _trajectory_arrays(trajectory: Any) -> dict[str, Any]:
-    if isinstance(trajectory, str | Path):
-        return load_traj(trajectory)
-    if isinstance(trajectory, Mapping):
-        return dict(trajectory)
-    data = {k: getattr(trajectory, k) for k in ("t", "position", "quaternion")}
-    data.update(getattr(trajectory, "extras", {}))
-    data["frames_json"] = getattr(trajectory, "frames_json", '{"frames": {}}')
-    return data
-
-
-def _frames(data: Mapping[str, Any]) -> dict[str, SE3]:
-    raw = data.get("frames_json")
-    if raw is None:
-        return {}
-    doc = json.loads(str(raw)).get("frames", {})
-    return {n: SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in doc.items()}
-
-
 def run_task(
     assembly: Assembly,
     trajectory: Any,
@@ -173,8 +94,10 @@ def run_task(
     """
     opts = options or RunOptions()
     setup = scene if isinstance(scene, SceneSetup) else SceneSetup.load(scene)
-    data = _trajectory_arrays(trajectory)
-    frames = dict(opts.frames) if opts.frames is not None else (_frames(data) or setup.frames)
+    data = trajectory_arrays(trajectory)
+    frames = (
+        dict(opts.frames) if opts.frames is not None else (trajectory_frames(data) or setup.frames)
+    )
     world = build_world(assembly, setup, frames)
     dt = opts.plant.control_period
     position = np.asarray(data["position"], dtype=float)

@@ -1,0 +1,74 @@
+"""The record of a finished run: log arrays, metrics, and how they are written to disk."""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from flexauto.assembly.robot_dir import write_atomic
+
+__all__ = ["RunResult"]
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """A finished run: its log arrays and its metrics.
+
+    Attributes:
+        log: ``t, q, qd, tau, q_d, qd_d, tcp_position, tcp_quaternion, ref_position,
+            ref_quaternion, force`` and ``phase, ref_index, contact, tip_position, pulse,
+            object_pose, joint_names, arm_index, q_tool_nominal``.
+        metrics: The content of ``run.json``.
+        world: The compiled world the run used (for recordings; not saved).
+    """
+
+    log: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    world: mujoco.MjModel | None = None
+
+    @property
+    def ok(self) -> bool:
+        """No guard tripped, no torque above its limit and no arm collision."""
+        m = self.metrics
+        return not m["fault"] and not m["torque"]["above_limit"] and not m["collision_ticks"]
+
+    def save(self, out: Path | str, plots: bool = True, rerun: bool = False) -> Path:
+        """Write ``run.json``, ``log.npz``, ``tracking.png`` and optionally ``run.rrd``."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        buffer = io.BytesIO()
+        np.savez(buffer, **self.log)  # type: ignore[arg-type]
+        write_atomic(out / "log.npz", buffer.getvalue())
+        if plots:
+            from flexauto.viz.run_plots import plot_run
+
+            plot_run(self, out / "tracking.png")
+        if rerun:
+            from flexauto.viz.run_rerun import log_run
+
+            log_run(self, out / "run.rrd")
+        write_atomic(out / "run.json", json.dumps(self.metrics, indent=2, default=_json) + "\n")
+        for name in ("log.npz", "run.json"):
+            (out / name).chmod(0o644)
+        return out
+
+    def __repr__(self) -> str:
+        tr = self.metrics["tracking"]["position_error_mm"]
+        return (
+            f"RunResult({self.metrics['sequence']!r}, ticks={self.log['t'].size}, "
+            f"rms={tr['rms']:.3f} mm, max={tr['max']:.3f} mm, fault={self.metrics['fault']!r})"
+        )
+
+
+def _json(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(type(value).__name__)
