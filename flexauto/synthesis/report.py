@@ -117,13 +117,13 @@ def report_markdown(result: SynthesisResult, task: SynthesisTask, module_set: Mo
         w("**No feasible assembly.** Every candidate was eliminated; the stage and reason of "
           "each are listed below.\n\n")  # fmt: skip
     w("## Eliminated\n\n")
-    by_stage: dict[str, int] = {}
-    for st, _ in result.eliminated.values():
-        by_stage[st] = by_stage.get(st, 0) + 1
-    for st, n in by_stage.items():
-        w(f"- {st}: {n}\n")
+    order = {f.stage: i for i, f in enumerate(result.funnel)}
+    rows = sorted(result.eliminated.items(), key=lambda kv: (order.get(kv[1][0], 99), kv[0]))
+    for f in result.funnel[1:]:
+        if f.eliminated:
+            w(f"- {f.stage}: {f.eliminated:,}\n")
     w("\n| assembly | stage | reason |\n|---|---|---|\n")
-    for seq, (st, why) in sorted(result.eliminated.items())[:500]:
+    for seq, (st, why) in rows[:500]:
         w(f"| `{seq}` | {st} | {why} |\n")
     if len(result.eliminated) > 500 or result.eliminated_truncated:
         w("\n(more eliminations in synthesis.json / the funnel counts)\n")
