@@ -96,18 +96,10 @@ def log_run(result: Any, path: Path | str, rate: float = 25.0) -> Path:
 
 def _log_geometry(rec: rr.RecordingStream, model: mujoco.MjModel, joints: list[str]) -> list[int]:
     """Static geometry; returns the ids of the robot's moving bodies."""
-    robot = {model.jnt_bodyid[model.joint(n).id] for n in joints}
-    # every body below a robot joint, plus the base bodies named m0_*
-    bodies = set(robot)
-    for b in range(model.nbody):
-        if model.body(b).name.startswith("m0_"):
-            bodies.add(b)
-        parent = b
-        while parent > 0:
-            if parent in robot:
-                bodies.add(b)
-                break
-            parent = model.body_parentid[parent]
+    # the assembler names every robot body m<k>_<body> (k: module index)
+    last = max(int(n.split("_", 1)[0][1:]) for n in joints)  # the tool module's index
+    prefixes = tuple(f"m{k}_" for k in range(last + 1))
+    bodies = {b for b in range(model.nbody) if model.body(b).name.startswith(prefixes)}
     free = {
         b
         for b in range(model.nbody)
