@@ -5,7 +5,7 @@ through the stops where the tool reverses; when toppra reports that parameterisa
 uncontrollable (``q'(s) ~ 0`` where the task starts and ends at rest, toppra #183, #226), by
 their joint-space length plus a small multiple of the task time (``ds = |dq| + 0.05 rad/s dt``).
 The waypoints are splined with zero end slopes and scaled with toppra's reachability
-algorithm (``seidel`` solver, 100 grid points) under joint velocity, acceleration and torque
+algorithm (``seidel`` solver) under joint velocity, acceleration and torque
 limits. Torques come from the pinocchio model (RNEA with rotor inertia), with Coulomb friction
 (toppra's dry-friction term ``sign(q'(s)) τ_c``) and the task wrench ``Jᵀ F`` in the custom
 term. Viscous friction does not fit the convex form (toppra #32): a first solve gives ``ṡ(s)``,
@@ -40,7 +40,11 @@ _FIRST_MARGIN = 0.97  # fraction of each limit given to toppra at first
 _ATTEMPTS = 4  # solves with tightened limits before giving up
 # Path parameters tried in turn: task time (0), then joint length + 0.05 rad/s x task time.
 _PARAMETERS = (0.0, 0.05)
-GRID_POINTS = 400
+# Grid points, uniform in s. PITFALLS suggests about 100 for seidel; the constraints hold at the
+# grid points only, and on the door path 400 points leave violations between them that cost 19 %
+# of the limits (margin 0.81), 800 points 9 % (margin 0.91, 7 % shorter trajectories) for about
+# twice the solve time (0.7 s of CPU for three candidates). Every result is checked afterwards.
+GRID_POINTS = 800
 
 
 def joint_torques(
