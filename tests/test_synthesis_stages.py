@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.enumerate import iter_assemblies
@@ -202,3 +205,18 @@ def test_bounded_elimination_list_keeps_the_counts(tmp_path: Path) -> None:
     result = synthesize(task, ModuleSet.load("lwa4p_paper", ee="pen"), max_listed=5)
     assert result.best is None and result.eliminated_truncated and len(result.eliminated) == 5
     assert sum(f.eliminated for f in result.funnel[1:]) == 83
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    arrays(np.float64, st.tuples(st.integers(2, 6), st.just(4)),
+           elements=st.floats(-3.0, 3.0, allow_nan=False)),
+    st.floats(0.005, 0.5),
+)  # fmt: skip
+def test_dense_path_steps_are_bounded(q_path: np.ndarray, resolution: float) -> None:
+    from flexauto.synthesis.collision import dense_path
+
+    configs, segment = dense_path(q_path, resolution)
+    assert np.array_equal(configs[0], q_path[0]) and np.allclose(configs[-1], q_path[-1])
+    assert np.all(np.abs(np.diff(configs, axis=0)) <= resolution + 1e-12)
+    assert np.all(np.diff(segment) >= 0) and segment[-1] == len(q_path) - 1
