@@ -117,3 +117,11 @@ def test_collision_check_sees_the_floor(assembly: Assembly) -> None:
 def test_unknown_scene_is_a_backend_error() -> None:
     with pytest.raises(BackendError, match="unknown scene"):
         find_scene("moon_base")
+
+
+def test_payload_is_carried_by_the_tool(assembly: Assembly) -> None:
+    model = build_world(assembly, SceneSetup.load(None))
+    plain = MujocoPlant(model, assembly, PlantOptions())
+    loaded = MujocoPlant(model, assembly, PlantOptions(payload_mass=1.5))
+    assert loaded.model is not model  # a private copy; the shared world is untouched
+    assert loaded.model.body_subtreemass[0] == pytest.approx(plain.model.body_subtreemass[0] + 1.5)

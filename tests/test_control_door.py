@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import mujoco
@@ -38,7 +39,7 @@ def nominal(tmp_path_factory: pytest.TempPathFactory):
 
 @pytest.fixture(scope="module")
 def disturbed(tmp_path_factory: pytest.TempPathFactory):
-    plant = PlantOptions.realistic(pulses=(PULSE,))
+    plant = dataclasses.replace(PlantOptions.realistic(pulses=(PULSE,)), payload_mass=1.0)
     return _run(
         tmp_path_factory.mktemp("door_mismatch"), RunOptions(plant=plant, payload_error=0.3)
     )

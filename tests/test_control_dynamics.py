@@ -74,6 +74,11 @@ def test_payload_error_makes_the_tool_heavier() -> None:
     tool_mass = a.modules[-1].mass
     added = sum(i.mass for i in heavy.model.inertias) - sum(i.mass for i in nominal.model.inertias)
     assert added == pytest.approx(0.3 * tool_mass, rel=1e-9)
+    carried = ControlModel.from_assembly(a, payload_error=0.3, payload_mass=2.0)
+    total = sum(i.mass for i in carried.model.inertias) - sum(
+        i.mass for i in nominal.model.inertias
+    )
+    assert total == pytest.approx(0.3 * tool_mass + 1.3 * 2.0, rel=1e-9)
 
 
 def test_passivity_v_decreases_in_free_motion(arm: ControlModel) -> None:

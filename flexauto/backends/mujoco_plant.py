@@ -10,6 +10,7 @@ of measurement delay and external force pulses on the tool.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import mujoco
@@ -36,6 +37,8 @@ class PlantOptions:
         noise_q: Standard deviation of position noise [rad].
         noise_qd: Standard deviation of velocity noise [rad/s].
         delay: Measurement delay in control periods (0 or 1).
+        payload_mass: Mass carried by the tool [kg], added at the centre of mass of the
+            tool's root body.
         pulses: External force pulses on the tool.
         seed: Noise seed.
     """
@@ -45,6 +48,7 @@ class PlantOptions:
     noise_q: float = 0.0
     noise_qd: float = 0.0
     delay: int = 0
+    payload_mass: float = 0.0
     pulses: tuple[ForcePulse, ...] = field(default_factory=tuple)
     seed: int = 0
 
@@ -77,9 +81,11 @@ class MujocoPlant(Plant):
         options: PlantOptions | None = None,
         q0: npt.ArrayLike | None = None,
     ) -> None:
+        self.options = options or PlantOptions()
+        if self.options.payload_mass > 0:  # the payload changes the model: use a private copy
+            model = copy.deepcopy(model)
         self.model = model
         self.data = mujoco.MjData(model)
-        self.options = options or PlantOptions()
         self.assembly = assembly
         self.joint_names = tuple(info.name for info in assembly.joints)
         self.control_period = self.options.control_period
@@ -103,6 +109,9 @@ class MujocoPlant(Plant):
         prefix = assembly.prefix(last)
         tool_bodies = {model.body(prefix + b.name).id for b in assembly.modules[last].bodies}
         self._tool_root = model.body(prefix + assembly.modules[last].root.name).id
+        if self.options.payload_mass > 0:
+            model.body_mass[self._tool_root] += self.options.payload_mass
+            mujoco.mj_setConst(model, self.data)
         robot_bodies = {
             model.body(assembly.prefix(k) + b.name).id
             for k, m in enumerate(assembly.modules)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -55,6 +56,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=0.0,
         help="controller's end-effector mass error, e.g. 0.3 = 30 %% too heavy",
     )
+    p.add_argument(
+        "--payload",
+        type=float,
+        default=0.0,
+        metavar="KG",
+        help="mass the tool carries in the plant [kg] (the controller knows it, up to "
+        "--payload-error)",
+    )
     p.add_argument("--friction-error", type=float, default=0.0, help="controller's friction error")
     p.add_argument(
         "--realistic",
@@ -106,6 +115,8 @@ def _run(args: argparse.Namespace) -> int:
     assembly, _ = load_robot(args.robot)
     pulses = tuple(ForcePulse.parse(text) for text in args.disturb)
     plant = PlantOptions.realistic(pulses) if args.realistic else PlantOptions(pulses=pulses)
+    if args.payload:
+        plant = dataclasses.replace(plant, payload_mass=args.payload)
     gains = Gains.from_mapping(dict(args.gain)) if args.gain else Gains()
     frames = None
     if args.frames is not None:

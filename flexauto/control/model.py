@@ -74,16 +74,20 @@ class ControlModel:
         base_pose: SE3 | None = None,
         payload_error: float = 0.0,
         friction_error: float = 0.0,
+        payload_mass: float = 0.0,
     ) -> ControlModel:
         """Generate the controller's model from module data, no user step.
 
         Args:
             assembly: The module sequence.
             base_pose: Pose of the base in the world (the scene's ``[robot]`` pose).
-            payload_error: The controller believes the end-effector is ``1 + payload_error``
-                times as heavy as it is (``0.3``: 30 % too heavy).
+            payload_error: The controller believes the end-effector and its payload are
+                ``1 + payload_error`` times as heavy as they are (``0.3``: 30 % too heavy).
             friction_error: The controller's friction is ``1 + friction_error`` times the
                 module data.
+            payload_mass: A payload carried by the tool [kg], a point mass at the centre of
+                mass of the tool's root body (where :class:`~flexauto.backends.MujocoPlant`
+                puts it).
         """
         if payload_error <= -1.0 or friction_error <= -1.0:
             raise ControlError(
@@ -104,8 +108,18 @@ class ControlModel:
             nominal[i] = infos[i].joint.upper
         for i in grippers:
             nominal[i] = infos[i].joint.lower
+        last = len(assembly.modules) - 1
         if payload_error != 0.0:
-            _scale_module_inertia(robot, assembly, len(assembly.modules) - 1, payload_error)
+            _scale_module_inertia(robot, assembly, last, payload_error)
+        if payload_mass < 0.0:
+            raise ControlError(f"payload_mass={payload_mass} kg must not be negative")
+        if payload_mass > 0.0:
+            root = assembly.modules[last].root
+            frame = robot.model.frames[robot.model.getFrameId(assembly.prefix(last) + root.name)]
+            point = pin.Inertia(
+                (1.0 + payload_error) * payload_mass, np.array(root.inertial.com), np.zeros((3, 3))
+            )
+            robot.model.inertias[frame.parentJoint] += frame.placement.act(point)
         if friction_error != 0.0:
             robot = RobotModel(
                 robot.assembly,

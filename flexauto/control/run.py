@@ -114,7 +114,7 @@ def run_task(
     t = np.asarray(data["t"], dtype=float)
     reference = TaskReference.from_arrays(t, position, data["quaternion"], dt, signals)
     arm = ControlModel.from_assembly(
-        assembly, setup.base_pose, opts.payload_error, opts.friction_error
+        assembly, setup.base_pose, opts.payload_error, opts.friction_error, opts.plant.payload_mass
     )
     q_rest = np.zeros(arm.n) if opts.q_rest is None else np.asarray(opts.q_rest, dtype=float)
     if q_rest.shape != (arm.n,):
@@ -167,7 +167,11 @@ def run_task(
             "p2p_s": None if ctl.p2p is None else ctl.p2p.duration,
         },
         gains=opts.gains.as_dict(),
-        model_error={"payload": opts.payload_error, "friction": opts.friction_error},
+        model_error={
+            "payload": opts.payload_error,
+            "friction": opts.friction_error,
+            "payload_mass_kg": opts.plant.payload_mass,
+        },
         plant={
             "quantization_rad": opts.plant.quantization,
             "noise_q": opts.plant.noise_q,
