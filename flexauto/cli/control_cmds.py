@@ -164,7 +164,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from flexauto.control.validate import ContextResult, validate
+    from flexauto.control.validate import ContextResult, validate_scene
 
     sequence = None
     if args.robot is not None:
@@ -178,7 +178,7 @@ def _validate(args: argparse.Namespace) -> int:
         note = f" ({r.reason})" if r.reason else ""
         print(f"  context {r.index:3d}: {status} {figs}{note}", flush=True)
 
-    report = validate(args.scene, args.contexts, sequence, args.executor, args.workers,
+    report = validate_scene(args.scene, args.contexts, sequence, args.executor, args.workers,
                       args.seed, progress)  # fmt: skip
     path = report.save(args.out)
     doc = report.as_dict()

@@ -28,7 +28,7 @@ from flexauto.backends.scene import SceneSetup
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3, rot_z
 
-__all__ = ["ContextResult", "ValidationReport", "sample_contexts", "validate"]
+__all__ = ["ContextResult", "ValidationReport", "sample_contexts", "validate_scene"]
 
 DEFAULT_ROBOTS = {
     "pen": "base,pb145,link350,pb145,link350,pb115,pen",
@@ -192,7 +192,7 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
     return ContextResult(job["index"], job["frames"], report.feasible, ok, reason, figures)
 
 
-def validate(
+def validate_scene(
     scene: str,
     contexts: int,
     sequence: str | None = None,
