@@ -53,11 +53,15 @@ def test_max_rate_and_axes() -> None:
         BusLoad.of(6, [4], [8], 0.0, 1_000_000)
 
 
-def test_gripper_fingers_at_a_tenth_of_the_rate_fit() -> None:
-    full = BusLoad.of(8, [4], [8], 500.0, 1_000_000)
+def test_a_tool_node_beside_six_axes_fits_only_with_6_byte_transmit_pdos() -> None:
+    per_finger = BusLoad.of(8, [4], [8], 500.0, 1_000_000)  # fingers as two more axes
+    assert per_finger.bits_per_cycle == 55 + 8 * 230
     with pytest.raises(BackendError):
-        check_busload(full)
-    load = check_busload(BusLoad.of(6, [4], [8], 500.0, 1_000_000, 2, 10))
-    assert load.bits_per_cycle == pytest.approx(1435 + 2 * 230 / 10)
-    assert load.busiest_cycle_bits == 55 + 8 * 230
-    assert "2 tool axes at 1/10" in load.summary()
+        check_busload(per_finger)
+    tool = (6, 6)  # one tool node: both fingers in one 6-byte PDO each way
+    with pytest.raises(BackendError, match="torque_actual = false"):
+        check_busload(BusLoad.of(6, [4], [8], 500.0, 1_000_000, tool))  # 83.25 %
+    load = check_busload(BusLoad.of(6, [4], [6], 500.0, 1_000_000, tool))
+    assert load.bits_per_cycle == 55 + 6 * (95 + 115) + 2 * 115  # 1545
+    assert load.load == pytest.approx(0.7725)
+    assert "2 tool-node frames" in load.summary()

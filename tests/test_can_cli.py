@@ -83,11 +83,12 @@ def test_discover_scans_all_ids_when_the_config_lists_none(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     grip = "base,pb145,link350,pb145,link350,pb115,gripper"
-    path = _toml(tmp_path, node_ids=())
+    path = _toml(tmp_path, node_ids=(), torque_actual=False)
     assert main(["discover", "--config", str(path), "--sequence", grip, "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["assembly"] == grip and len(data["nodes"]) == 11
-    assert data["busload"]["tool_axes"] == 2
+    assert data["assembly"] == grip and len(data["nodes"]) == 10  # one tool node
+    assert data["nodes"][-1]["node_axes"] == 2
+    assert data["busload"]["extra_bytes"] == [6, 6]
 
 
 def test_run_arguments_build_a_plant(tmp_path: Path) -> None:

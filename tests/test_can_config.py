@@ -70,10 +70,14 @@ def test_layout_gives_every_module_a_node_in_bus_order() -> None:
     ]
     drives = [n for n in nodes if n.is_drive]
     assert [n.joint_index for n in drives] == [0, 1, 2, 3, 4, 5]
-    assert all(n.brake and n.divider == 1 for n in drives)
+    assert all(n.brake and not n.is_tool for n in drives)
     assert nodes[1].identity.serial == nodes[2].identity.serial != nodes[4].identity.serial
     with pytest.raises(BackendError, match="only 3 node ids"):
         bus_layout(DOOR, [1, 2, 3])
+    grip = bus_layout(Assembly.from_string("base,pb145,link350,pb145,link350,pb115,gripper"))
+    fingers = [n for n in grip if n.module == "gripper"]
+    assert [(n.node_id, n.slot, n.is_tool) for n in fingers] == [(10, 0, True), (10, 1, True)]
+    assert fingers[0].identity.node_axes == 2 and fingers[0].units.kind == "prismatic"  # type: ignore[union-attr]
 
 
 def test_object_dictionary_holds_identity_limits_and_pdos() -> None:

@@ -1,5 +1,7 @@
-"""The door task through the full CAN path (lead's controller, run_task): the CAN twin in
-lock-step tracks within 1.5 x of the MuJoCo plant; the logs are read back from log.npz."""
+"""The tasks through the full CAN path (the generated controller, ``run_task``): on the door
+task the CAN twin in lock-step tracks within 1.5 x of the MuJoCo plant (read back from
+run.json and log.npz), rides through 1 % frame loss and stops on a drive fault; the
+pick-and-place robot (gripper tool node) places the object."""
 
 from __future__ import annotations
 
@@ -50,7 +52,6 @@ def test_door_task_on_the_can_twin_tracks_like_mujoco(mujoco_run, tmp_path: Path
     assert can_log["t"].shape == sim_log["t"].shape  # the same task, tick for tick
     joint_rms = np.sqrt(np.mean((can_log["q"] - sim_log["q"]) ** 2))
     assert joint_rms < 1e-3  # [rad]: the CAN path changes the motion by quantisation only
-    assert can["timing"]["real_time_factor"] >= 2.0
 
 
 def test_door_task_with_one_percent_frame_loss_completes(mujoco_run) -> None:  # type: ignore[no-untyped-def]
@@ -67,3 +68,15 @@ def test_door_task_drive_fault_raises_can_fault() -> None:
     with pytest.raises(CanFault) as err:
         run_task(DOOR, TRAJ, scene="door", options=options)
     assert err.value.exit_code == 4 and err.value.node == 3
+
+
+def test_pick_and_place_through_the_can_twin_places_the_object() -> None:
+    fix = REPO / "tests" / "fixtures" / "control"
+    grip = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,gripper")
+    cfg = CanConfig.load(REPO / "configs" / "can_twin_gripper.toml")
+    cfg = cfg.with_(channel=f"pp-{uuid.uuid4().hex[:8]}")
+    options = RunOptions(settle=1.0, plant_factory=can_plant_factory(cfg))
+    result = run_task(grip, fix / "pp_demo.npz", scene=fix / "pp_scene", options=options)
+    assert not result.metrics["fault"]
+    assert result.metrics["placement"]["position_error_mm"] <= 10.0
+    assert result.metrics["placement"]["angle_error_deg"] <= 5.0

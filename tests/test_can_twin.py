@@ -16,6 +16,7 @@ from flexauto.backends.base import Plant
 from flexauto.backends.can import AssemblyMismatch, CanConfig, ds402, make_can_plant
 from flexauto.backends.mujoco_plant import MujocoPlant
 from flexauto.backends.scene import SceneSetup, build_world
+from flexauto.errors import BackendError
 from flexauto.geometry import SE3
 
 DOOR = "base,pb145,link350,pb145,link350,pb115,pen"
@@ -140,16 +141,27 @@ def test_swapped_modules_are_refused_with_both_sequences(door: Assembly) -> None
     assert "module 1: planned pb145, found pb115" in msg
 
 
-def test_gripper_fingers_are_drives_at_a_tenth_of_the_rate() -> None:
+def test_gripper_tool_node_carries_both_fingers_at_the_full_rate() -> None:
     grip = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,gripper")
-    cfg = config(node_ids=tuple(range(1, 12)))
-    with make_can_plant(grip, cfg) as plant:
-        assert plant.busload.tool_axes == 2 and plant.busload.load < 0.8
+    with pytest.raises(BackendError, match="torque_actual = false"):
+        make_can_plant(grip, config())  # 8-byte arm PDOs + the tool node: 83.2 %
+    with make_can_plant(grip, config(torque_actual=False)) as plant:
+        assert plant.busload.bits_per_cycle == 55 + 6 * (95 + 115) + 2 * 115
+        assert plant.busload.load < 0.8
+        nodes = {n.node_id for n in plant.nodes}
+        assert nodes == set(range(1, 11)) and plant.drives[-1].node_id == 10
+        assert [n for n, _ in plant.discovered][-1] == "gripper"
+        q0 = plant.read().q
         for _ in range(20):
             s = plant.read()
-            plant.apply(np.zeros(len(s.q)))
+            tau = np.zeros(len(s.q))
+            tau[6:] = [10.0, -10.0]  # open one finger, close the other
+            plant.apply(tau)
             plant.advance()
-        assert plant.info()["stats"]["missed_pdos"] == 0  # type: ignore[index]
+        stats = plant.info()["stats"]
+        q = plant.read().q
+    assert stats["missed_pdos"] == 0  # type: ignore[index]
+    assert q[6] > q0[6] + 1e-4 and q[7] <= q0[7] + 1e-6  # both fingers moved every cycle
 
 
 def test_frames_that_do_not_fit_the_cycle_arrive_late(door: Assembly) -> None:

@@ -38,9 +38,7 @@ class BusLoad:
         tpdo_bytes: Data bytes of each transmit PDO of one axis.
         rate: Control (SYNC) rate [Hz].
         bitrate: Bus bitrate [bit/s].
-        tool_axes: Further axes (tool, e.g. gripper fingers) whose PDOs go every
-            ``tool_divider``-th SYNC only (transmission type ``tool_divider``).
-        tool_divider: SYNC divider of the tool axes.
+        extra_bytes: Data bytes of further frames per cycle (a tool node's PDOs).
     """
 
     axes: int
@@ -48,8 +46,7 @@ class BusLoad:
     tpdo_bytes: tuple[int, ...]
     rate: float
     bitrate: int
-    tool_axes: int = 0
-    tool_divider: int = 1
+    extra_bytes: tuple[int, ...] = ()
 
     @classmethod
     def of(
@@ -59,23 +56,18 @@ class BusLoad:
         tpdo_bytes: Sequence[int],
         rate: float,
         bitrate: int,
-        tool_axes: int = 0,
-        tool_divider: int = 1,
+        extra_bytes: Sequence[int] = (),
     ) -> BusLoad:
-        """Build and validate one (positive rate, bitrate and divider)."""
-        if rate <= 0 or bitrate <= 0 or tool_divider < 1:
-            raise BackendError(
-                f"rate {rate} Hz, bitrate {bitrate} bit/s and divider {tool_divider} must be "
-                "positive"
-            )
+        """Build and validate one (positive rate and bitrate)."""
+        if rate <= 0 or bitrate <= 0:
+            raise BackendError(f"rate {rate} Hz and bitrate {bitrate} bit/s must be positive")
         return cls(
             axes,
             tuple(rpdo_bytes),
             tuple(tpdo_bytes),
             float(rate),
             int(bitrate),
-            tool_axes,
-            tool_divider,
+            tuple(extra_bytes),
         )
 
     @property
@@ -84,15 +76,10 @@ class BusLoad:
         return sum(frame_bits(n) for n in (*self.rpdo_bytes, *self.tpdo_bytes))
 
     @property
-    def bits_per_cycle(self) -> float:
-        """SYNC + every axis's PDOs, worst-case stuffing, averaged over the tool divider [bit]."""
-        tool = self.tool_axes * self.axis_bits / self.tool_divider
-        return frame_bits(0) + self.axes * self.axis_bits + tool
-
-    @property
-    def busiest_cycle_bits(self) -> int:
-        """Bits of the cycle in which the tool axes send too [bit]."""
-        return frame_bits(0) + (self.axes + self.tool_axes) * self.axis_bits
+    def bits_per_cycle(self) -> int:
+        """SYNC + every axis's PDOs + the extra frames, worst-case stuffing [bit]."""
+        extra = sum(frame_bits(n) for n in self.extra_bytes)
+        return frame_bits(0) + self.axes * self.axis_bits + extra
 
     @property
     def bits_per_second(self) -> float:
@@ -106,8 +93,8 @@ class BusLoad:
 
     @property
     def cycle_time(self) -> float:
-        """Time the busiest cycle's frames occupy the bus [s]."""
-        return self.busiest_cycle_bits / self.bitrate
+        """Time the cycle's frames occupy the bus [s]."""
+        return self.bits_per_cycle / self.bitrate
 
     def max_rate(self, limit: float = LOAD_LIMIT) -> float:
         """Highest control rate within ``limit`` at this bitrate [Hz]."""
@@ -124,8 +111,7 @@ class BusLoad:
         """Machine-readable summary (for ``run.json``)."""
         return {
             "axes": self.axes,
-            "tool_axes": self.tool_axes,
-            "tool_divider": self.tool_divider,
+            "extra_bytes": list(self.extra_bytes),
             "rpdo_bytes": list(self.rpdo_bytes),
             "tpdo_bytes": list(self.tpdo_bytes),
             "rate_hz": self.rate,
@@ -139,9 +125,9 @@ class BusLoad:
         """One line for people."""
         return (
             f"bus load {100 * self.load:.1f} % of {self.bitrate / 1000:g} kbit/s: "
-            f"{self.axes} axes at {self.rate:g} Hz"
-            + (f" + {self.tool_axes} tool axes at 1/{self.tool_divider}" if self.tool_axes else "")
-            + f", {self.bits_per_cycle:.0f} bit/cycle worst case "
+            f"{self.axes} axes"
+            + (f" + {len(self.extra_bytes)} tool-node frames" if self.extra_bytes else "")
+            + f" at {self.rate:g} Hz, {self.bits_per_cycle} bit/cycle worst case "
             f"= {self.bits_per_second / 1000:.1f} kbit/s"
         )
 
@@ -156,7 +142,7 @@ def check_busload(load: BusLoad, limit: float = LOAD_LIMIT) -> BusLoad:
         BackendError: The worst-case load exceeds ``limit``; the message names the figures
             and the alternatives (higher bitrate, lower rate, second bus, fewer objects).
     """
-    if load.load <= limit and load.cycle_time <= 1.0 / load.rate:
+    if load.load <= limit:
         return load
     options = []
     for bitrate in (500_000, 800_000, 1_000_000):
@@ -170,6 +156,8 @@ def check_busload(load: BusLoad, limit: float = LOAD_LIMIT) -> BusLoad:
         options.append(f"{buses} buses with at most {per_bus} axes each")
     if len(load.tpdo_bytes) + len(load.rpdo_bytes) > 2:
         options.append("fewer mapped objects (one receive and one transmit PDO per axis)")
+    elif max(load.tpdo_bytes, default=0) == 8:
+        options.append("fewer mapped objects (torque_actual = false: 6-byte transmit PDOs)")
     raise BackendError(
         f"{load.summary()} exceeds the {100 * limit:.0f} % limit; would fit: "
         + "; or ".join(options)

@@ -13,6 +13,7 @@ Example (``configs/can_twin.toml``)::
     heartbeat_misses = 3      # heartbeat lost after this many periods without one
     missed_pdo_limit = 10     # this many consecutive cycles without a node's TPDO: fault
     overrun_periods = 5.0     # a cycle starting this many periods late is a SYNC overrun
+    torque_actual = true      # map torque actual 0x6077 into the drives' transmit PDO
     sdo_timeout = 0.3         # [s]
 """
 
@@ -48,6 +49,9 @@ class CanConfig:
         missed_pdo_limit: Consecutive cycles without a node's transmit PDO that are a fault.
         overrun_periods: A cycle that starts this many periods after its deadline is a SYNC
             overrun (real time only; lock-step has no deadline).
+        torque_actual: Map torque actual (0x6077) into each drive's transmit PDO (8 bytes);
+            false: statusword and position only (6 bytes), which lets a gripper's tool node
+            fit beside six arm axes at 500 Hz on 1 Mbit/s.
         sdo_timeout: SDO response timeout [s].
         source: File the configuration came from (for messages).
     """
@@ -62,6 +66,7 @@ class CanConfig:
     heartbeat_misses: int = 3
     missed_pdo_limit: int = 10
     overrun_periods: float = 5.0
+    torque_actual: bool = True
     sdo_timeout: float = 0.3
     source: str = "<defaults>"
 

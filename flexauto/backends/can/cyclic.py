@@ -13,8 +13,7 @@ from flexauto.backends.can import ds402
 from flexauto.backends.can.clamp import clamp_position_target, clamp_torque
 from flexauto.backends.can.faults import CanFault, FaultKind
 from flexauto.backends.can.inject import Injection
-from flexauto.backends.can.layout import AxisLimits
-from flexauto.backends.can.pdo import TPDO_STATE
+from flexauto.backends.can.layout import AxisLimits, node_pdos
 from flexauto.backends.can.supervise import first_fault
 
 if TYPE_CHECKING:
@@ -32,7 +31,7 @@ class Cyclic:
     def __init__(
         self,
         plant: CanPlant,
-        limits: dict[int, AxisLimits],
+        limits: list[AxisLimits],
         q0: np.ndarray,
         inject: tuple[Injection, ...],
     ) -> None:
@@ -41,7 +40,7 @@ class Cyclic:
         self.drives = plant.drives
         self.idx = np.array([d.joint_index for d in self.drives], dtype=int)
         self.units = [d.units for d in self.drives]
-        lim = [limits[d.node_id] for d in self.drives]
+        lim = limits  # drive (axis) order
         self.lower = np.array([x.lower for x in lim])
         self.upper = np.array([x.upper for x in lim])
         self.vmax = np.array([x.velocity for x in lim]) * plant.speed_scale
@@ -59,7 +58,11 @@ class Cyclic:
         self.hb = {n.node_id: 0.0 for n in plant.nodes}
         self.emcy: list[tuple[int, int]] = []
         self.overruns = sorted(i.t for i in inject if i.kind == "overrun")
-        self._slot = {d.node_id: i for i, d in enumerate(self.drives)}
+        self._slots: dict[int, list[int]] = {}  # node id -> its axes (drive order)
+        for i, d in enumerate(self.drives):
+            self._slots.setdefault(d.node_id, []).append(i)
+        self.node_ids = list(self._slots)
+        self._pdos = {nid: node_pdos(self.drives[s[0]], cfg) for nid, s in self._slots.items()}
         self._got = 0
         self._expect = 0
         self._t0 = time.monotonic()
@@ -70,8 +73,8 @@ class Cyclic:
         self.stopped = False
         self.fault: CanFault | None = None
         net = plant.network
-        for d in self.drives:
-            net.subscribe(0x180 + d.node_id, self._on_tpdo)
+        for nid in self.node_ids:
+            net.subscribe(0x180 + nid, self._on_tpdo)
         for n in plant.nodes:
             net.subscribe(0x700 + n.node_id, self._on_heartbeat)
             net.subscribe(0x80 + n.node_id, self._on_emcy)
@@ -83,18 +86,19 @@ class Cyclic:
 
     def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         nid = can_id - 0x180
-        i = self._slot[nid]
-        if len(data) != TPDO_STATE.size:
-            return  # malformed: counts as missed (never raise on the receive thread)
-        sw, pos, _ = TPDO_STATE.unpack(data)
-        j = self.idx[i]
-        u = self.units[i]
-        assert u is not None
-        q = u.ticks_to_position(pos)
+        tpdo = self._pdos[nid][1]
+        if len(data) != tpdo.size:
+            return  # malformed: counts as missed
+        sw, *positions = tpdo.unpack(data)
         dk = self.k - self.rx_k[nid]
-        if self.rx_k[nid] and dk > 0:
-            self.qd[j] = (q - self.q[j]) / (dk * self.period)
-        self.q[j] = q
+        for i, pos in zip(self._slots[nid], positions, strict=False):  # torque actual unused
+            j = self.idx[i]
+            u = self.units[i]
+            assert u is not None
+            q = u.ticks_to_position(pos)
+            if self.rx_k[nid] and dk > 0:
+                self.qd[j] = (q - self.q[j]) / (dk * self.period)
+            self.q[j] = q
         self.sw[nid] = sw
         self.rx_k[nid] = self.k
         self._got += 1
@@ -144,10 +148,8 @@ class Cyclic:
         )
 
     def _frames(self, stop: bool) -> list[tuple[int, bytes]]:
-        rp = self.p.rpdo
-        out = []
         pos = None
-        if rp.size == 8:
+        if self.p.config.mode == "position":
             want = self.position_target[self.idx] if self.position_target is not None else None
             pos = clamp_position_target(
                 self.q[self.idx] if want is None else want,
@@ -158,24 +160,29 @@ class Cyclic:
                 self.period,
             )
             self._pos_prev = pos
-        for i, d in enumerate(self.drives):
-            if self.k % d.divider:
-                continue
-            u = self.units[i]
-            assert u is not None
-            quick = stop and not self.hold[i]
+        out = []
+        for nid, slots in self._slots.items():
+            rp = self._pdos[nid][0]
+            quick = stop and not self.hold[slots[0]]
             cw = ds402.CW_QUICK_STOP if quick else ds402.CW_ENABLE_OPERATION
-            trq = 0 if quick else u.torque_to_permille(float(self.tau[i]))
-            if pos is None:
-                out.append((0x200 + d.node_id, rp.pack(cw, trq)))
+            trq = []
+            for i in slots:
+                u = self.units[i]
+                assert u is not None
+                trq.append(0 if quick else u.torque_to_permille(float(self.tau[i])))
+            if self.drives[slots[0]].is_tool or pos is None:
+                out.append((0x200 + nid, rp.pack(cw, *trq)))
             else:
-                out.append((0x200 + d.node_id, rp.pack(cw, u.position_to_ticks(pos[i]), trq)))
+                u = self.units[slots[0]]
+                assert u is not None
+                ticks = u.position_to_ticks(pos[slots[0]])
+                out.append((0x200 + nid, rp.pack(cw, ticks, trq[0])))
         return out
 
     def _exchange(self, stop: bool = False) -> None:
         self.k += 1
         frames = self._frames(stop)
-        self._expect = sum(1 for d in self.drives if self.k % d.divider == 0)
+        self._expect = len(self.node_ids)
         self._got = 0
         net = self.p.network
         try:

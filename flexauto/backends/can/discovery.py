@@ -54,6 +54,7 @@ def read_identity(network: canopen.Network, node_id: int, timeout: float) -> Nod
             up(0x2000),
             up(0x2001),
             up(0x2002),
+            up(0x2003),
         )
     except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
         raise BackendError(f"node {node_id} did not report its identity: {exc}") from None
@@ -93,27 +94,27 @@ def modules_from_nodes(
 ) -> tuple[tuple[str, tuple[int, ...]], ...]:
     """Group nodes into modules in bus order: ``((module name, node ids), ...)``."""
     out: list[tuple[str, list[int]]] = []
-    expect_more = 0
+    next_axis = 0  # axis the next node must serve while a module is incomplete
     last: NodeIdentity | None = None
     for ident in idents:
-        if expect_more:
+        served = ident.node_axes if ident.is_drive else 0
+        if next_axis:
             assert last is not None
             same = (ident.serial, ident.type_id) == (last.serial, last.type_id)
-            if not (same and ident.axis == last.axis + 1):
+            if not (same and ident.axis == next_axis):
                 raise BackendError(
-                    f"node {ident.node_id} should be axis {last.axis + 2} of the module at node "
+                    f"node {ident.node_id} should be axis {next_axis + 1} of the module at node "
                     f"{out[-1][1][0]} but reports {ident!r}"
                 )
             out[-1][1].append(ident.node_id)
-            expect_more -= 1
         else:
             if ident.axis != 0:
                 raise BackendError(f"node {ident.node_id} starts a module but is {ident!r}")
             out.append((_match(ident, library), [ident.node_id]))
-            expect_more = max(0, ident.axes - 1)
+        next_axis = ident.axis + served if ident.axis + served < ident.axes else 0
         last = ident
-    if expect_more:
-        raise BackendError(f"the bus ends {expect_more} axis node(s) short of module {out[-1][0]}")
+    if next_axis:
+        raise BackendError(f"the bus ends before the last axes of module {out[-1][0]}")
     return tuple((name, tuple(ids)) for name, ids in out)
 
 

@@ -1,10 +1,13 @@
 """Which CAN nodes an assembly has, in bus order, and what each one drives.
 
 Every module carries at least one node so that discovery sees the whole module sequence:
-a module with drive axes (PowerBall joints, the gripper's two finger slides) has one
-CiA 402 drive node per actuated joint; a module without (base, links, the pen with its
-passive spring slide) has one identity-only node. Axes of one module share its serial
-number, so a scan can tell two adjacent identical modules apart.
+a joint module (PowerBall) has one CiA 402 drive node per actuated joint; an end-effector
+with several actuated joints (the gripper's two finger slides) has one *tool node* serving
+all of them, so the fingers run at the full rate for the bus time of one arm axis; a module
+without actuated joints (base, links, the pen with its passive spring slide) has one
+identity-only node. Nodes of one module share its serial number, so a scan can tell two
+adjacent identical modules apart. A :class:`BusNode` is one axis (or one identity-only
+node); the axes of a tool node share its node id and differ by ``slot``.
 """
 
 from __future__ import annotations
@@ -16,14 +19,21 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.backends.can.busload import BusLoad
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.od import DEVICE_TYPE_DRIVE, NodeIdentity
-from flexauto.backends.can.pdo import RPDO_POSITION, RPDO_TORQUE, TPDO_STATE
+from flexauto.backends.can.pdo import (
+    RPDO_POSITION,
+    RPDO_TORQUE,
+    TOOL_RPDO,
+    TOOL_TPDO,
+    TPDO_COMPACT,
+    TPDO_STATE,
+    PdoLayout,
+)
 from flexauto.backends.can.units import AxisUnits
 from flexauto.errors import BackendError
 
-__all__ = ["AxisLimits", "BusNode", "bus_layout", "layout_busload"]
+__all__ = ["AxisLimits", "BusNode", "bus_layout", "layout_busload", "node_pdos"]
 
 SERIAL_BASE = 0x00F1_0000
-TOOL_DIVIDER = 10  # tool axes (gripper fingers) exchange PDOs every 10th SYNC (50 Hz)
 
 
 @dataclass(frozen=True)
@@ -56,7 +66,7 @@ class BusNode:
         limits: Limits from the module data (None: identity only).
         brake: Whether the axis has a holding brake (module data ``can.brake``); drives
             without one hold with torque in a safe stop.
-        divider: The axis exchanges PDOs every ``divider``-th SYNC (tool axes: 10).
+        slot: Index of the axis on its node (tool node: 0, 1, ...; else 0).
     """
 
     identity: NodeIdentity
@@ -66,7 +76,7 @@ class BusNode:
     units: AxisUnits | None = None
     limits: AxisLimits | None = None
     brake: bool = False
-    divider: int = 1
+    slot: int = 0
 
     @property
     def node_id(self) -> int:
@@ -77,6 +87,11 @@ class BusNode:
     def is_drive(self) -> bool:
         """Whether this node is a drive axis."""
         return self.joint_index is not None
+
+    @property
+    def is_tool(self) -> bool:
+        """Whether the axis is served by a tool node (with other axes)."""
+        return self.identity.node_axes > 1
 
     def __repr__(self) -> str:
         what = f"drives joint {self.joint_index}" if self.is_drive else "identity only"
@@ -94,10 +109,13 @@ def bus_layout(assembly: Assembly, node_ids: Sequence[int] = ()) -> tuple[BusNod
         BackendError: ``node_ids`` has fewer entries than the assembly has nodes.
     """
     joint_index = {info.name: i for i, info in enumerate(assembly.joints)}
-    plan: list[tuple[int, int, int]] = []  # (module index, axis, axis count)
+    plan: list[tuple[int, int, int, int]] = []  # (module, first axis, axis count, node axes)
     for k, module in enumerate(assembly.modules):
-        active = module.active_joints
-        plan += [(k, a, len(active)) for a in range(max(1, len(active)))]
+        n = len(module.active_joints)
+        if n > 1 and module.kind == "eef":
+            plan.append((k, 0, n, n))
+        else:
+            plan += [(k, a, n, min(n, 1)) for a in range(max(1, n))]
     ids = list(node_ids) or list(range(1, len(plan) + 1))
     if len(ids) < len(plan):
         raise BackendError(
@@ -105,7 +123,7 @@ def bus_layout(assembly: Assembly, node_ids: Sequence[int] = ()) -> tuple[BusNod
             f"only {len(ids)} node ids {ids}"
         )
     out = []
-    for node_id, (k, axis, count) in zip(ids, plan, strict=False):
+    for node_id, (k, axis, count, served) in zip(ids, plan, strict=False):
         module = assembly.modules[k]
         ident = module.identity
         nid = NodeIdentity(
@@ -118,38 +136,41 @@ def bus_layout(assembly: Assembly, node_ids: Sequence[int] = ()) -> tuple[BusNod
             type_id=ident.type_id,
             axis=axis,
             axes=count,
+            node_axes=served,
         )
         if not count:
             out.append(BusNode(nid, k, module.name))
             continue
-        joint = module.active_joints[axis]
-        limits = AxisLimits(joint.lower, joint.upper, joint.velocity, joint.peak_torque)
-        out.append(
-            BusNode(
-                nid,
-                k,
-                module.name,
-                joint_index[assembly.prefix(k) + joint.name],
-                AxisUnits.for_joint(joint, ident, axis),
-                limits,
-                bool(ident.can.get("brake", False)),
-                TOOL_DIVIDER if module.kind == "eef" else 1,
+        for slot in range(served):
+            joint = module.active_joints[axis + slot]
+            limits = AxisLimits(joint.lower, joint.upper, joint.velocity, joint.peak_torque)
+            out.append(
+                BusNode(
+                    nid,
+                    k,
+                    module.name,
+                    joint_index[assembly.prefix(k) + joint.name],
+                    AxisUnits.for_joint(joint, ident, axis + slot),
+                    limits,
+                    bool(ident.can.get("brake", False)),
+                    slot,
+                )
             )
-        )
     return tuple(out)
+
+
+def node_pdos(node: BusNode, config: CanConfig) -> tuple[PdoLayout, PdoLayout]:
+    """``(receive PDO, transmit PDO)`` of a drive or tool node under ``config``."""
+    if node.is_tool:
+        return TOOL_RPDO, TOOL_TPDO
+    rpdo = RPDO_TORQUE if config.mode == "torque" else RPDO_POSITION
+    return rpdo, TPDO_STATE if config.torque_actual else TPDO_COMPACT
 
 
 def layout_busload(nodes: Sequence[BusNode], config: CanConfig) -> BusLoad:
     """Worst-case cyclic load of these nodes' PDOs at the configured rate and bitrate."""
-    arm = [n for n in nodes if n.is_drive and n.divider == 1]
-    tool = [n for n in nodes if n.is_drive and n.divider > 1]
-    rpdo = RPDO_TORQUE if config.mode == "torque" else RPDO_POSITION
-    return BusLoad.of(
-        len(arm),
-        [rpdo.size],
-        [TPDO_STATE.size],
-        config.rate,
-        config.bitrate,
-        len(tool),
-        tool[0].divider if tool else 1,
-    )
+    axes = [n for n in nodes if n.is_drive and not n.is_tool]
+    tools = {n.node_id: n for n in nodes if n.is_tool}
+    rpdo, tpdo = node_pdos(axes[0], config) if axes else (RPDO_TORQUE, TPDO_STATE)
+    extra = [size for t in tools.values() for size in (p.size for p in node_pdos(t, config))]
+    return BusLoad.of(len(axes), [rpdo.size], [tpdo.size], config.rate, config.bitrate, extra)

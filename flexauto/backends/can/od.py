@@ -1,11 +1,14 @@
 """The object dictionary of one CAN node, built in code (no EDS file).
 
-Two kinds of node: a CiA 402 drive axis (device type 0x00020192) and an identity-only node
+Three kinds of node: a CiA 402 drive axis (device type 0x00020192), the tool node of a
+gripper (the same profile, one state machine for all fingers, finger forces and positions
+in 0x2100 / 0x2110, see :mod:`~flexauto.backends.can.pdo`) and an identity-only node
 (device type 0) that a passive module (base, link, pen) carries so that discovery sees every
-module in bus order. Both hold the CiA 301 identity 0x1018 and the manufacturer objects
-0x2000 (module type ID of our module data), 0x2001 (axis index in the module) and 0x2002
-(number of drive axes in the module). A drive adds the CiA 402 objects and four PDOs each
-way (communication 0x1400+ / 0x1800+, mapping 0x1600+ / 0x1A00+).
+module in bus order. All hold the CiA 301 identity 0x1018 and the manufacturer objects
+0x2000 (module type ID of our module data), 0x2001 (axis index in the module), 0x2002
+(number of drive axes in the module) and 0x2003 (axes on this node). A drive adds the
+CiA 402 objects and four PDOs each way (communication 0x1400+ / 0x1800+, mapping 0x1600+ /
+0x1A00+).
 """
 
 from __future__ import annotations
@@ -40,6 +43,8 @@ class NodeIdentity:
         type_id: 0x2000, the module type ID of the module data.
         axis: 0x2001, index of this axis in its module (0 for identity-only nodes).
         axes: 0x2002, number of drive axes in the module (0 for passive modules).
+        node_axes: 0x2003, axes this node serves from ``axis`` on: 1 for a drive axis, all
+            of the tool's for the tool node (the gripper's fingers), 0 for identity-only.
     """
 
     node_id: int
@@ -51,6 +56,7 @@ class NodeIdentity:
     type_id: int
     axis: int
     axes: int
+    node_axes: int = 1
 
     @property
     def is_drive(self) -> bool:
@@ -58,7 +64,12 @@ class NodeIdentity:
         return self.device_type & 0xFFFF == 0x0192
 
     def __repr__(self) -> str:
-        what = f"axis {self.axis + 1}/{self.axes}" if self.is_drive else "identity only"
+        if not self.is_drive:
+            what = "identity only"
+        elif self.node_axes > 1:
+            what = f"tool node, axes {self.axis + 1}..{self.axis + self.node_axes}/{self.axes}"
+        else:
+            what = f"axis {self.axis + 1}/{self.axes}"
         return (
             f"NodeIdentity(node {self.node_id}, type {self.type_id}, vendor 0x{self.vendor_id:X}, "
             f"product {self.product_code}, serial {self.serial}, {what})"
@@ -150,6 +161,7 @@ def build_od(
         _var("module type ID", 0x2000, 0, u32, "ro", ident.type_id),
         _var("axis index", 0x2001, 0, u8, "ro", ident.axis),
         _var("axis count", 0x2002, 0, u8, "ro", ident.axes),
+        _var("axes on this node", 0x2003, 0, u8, "ro", ident.node_axes),
     )
     _record(
         od,
@@ -189,5 +201,15 @@ def build_od(
             _var("max position limit", 0x607D, 2, i32, "rw", limits_ticks[1]),
         ],
     )
+    if ident.node_axes > 1:
+        for index, name, access in (
+            (0x2100, "finger force target", "rw"),
+            (0x2110, "finger position", "ro"),
+        ):
+            arr = ODArray(f"{name}s", index)
+            arr.add_member(_var(f"{name} count", index, 0, u8, "ro", ident.node_axes))
+            for sub in range(1, ident.node_axes + 1):
+                arr.add_member(_var(f"{name} {sub}", index, sub, i16, access, 0))
+            od.add_object(arr)
     _pdo_objects(od, ident.node_id)
     return od

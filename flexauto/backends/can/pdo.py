@@ -1,5 +1,10 @@
 """PDO layouts: which objects a PDO carries and how its bytes pack (little endian).
 
+A drive axis maps statusword, position and (optionally) torque actual; the gripper's tool
+node carries both fingers in one PDO each way with 16-bit manufacturer objects (0x2100
+finger forces in per mille, 0x2110 finger positions in µm), so two fingers cost the bus no
+more than one arm axis.
+
 canopen configures the mappings over SDO (and clears sub-index 0 before remapping); the
 cyclic exchange then packs and unpacks the 8 bytes with one precompiled ``struct`` per PDO,
 on both the master and the twin, so a 500 Hz cycle costs microseconds, not milliseconds.
@@ -16,10 +21,16 @@ from flexauto.errors import BackendError
 __all__ = [
     "RPDO_POSITION",
     "RPDO_TORQUE",
+    "TOOL_RPDO",
+    "TOOL_TPDO",
+    "TPDO_COMPACT",
     "TPDO_STATE",
+    "Key",
     "PdoLayout",
     "mapping_entry",
 ]
+
+Key = tuple[int, int]  # (index, sub-index)
 
 # object index -> struct code of its data type
 _CODES = {
@@ -31,8 +42,15 @@ _CODES = {
     0x6077: "h",  # torque actual [per mille]
     0x607A: "i",  # target position [ticks]
     0x60B2: "h",  # torque offset [per mille]
+    0x2100: "h",  # tool node: finger force targets, sub 1..n [per mille of rated force]
+    0x2110: "h",  # tool node: finger positions, sub 1..n [position ticks]
 }
 _BITS = {"H": 16, "h": 16, "i": 32}
+_RANGE = {"H": (0, 2**16 - 1), "h": (-(2**15), 2**15 - 1), "i": (-(2**31), 2**31 - 1)}
+
+
+def _key(obj: int | Key) -> Key:
+    return obj if isinstance(obj, tuple) else (obj, 0)
 
 
 def mapping_entry(index: int, subindex: int = 0) -> int:
@@ -45,13 +63,18 @@ class PdoLayout:
     """The objects of one PDO, in order.
 
     Attributes:
-        objects: Object indices (sub-index 0), in mapping order.
+        objects: ``(index, sub-index)`` of each object in mapping order (a bare index
+            means sub-index 0).
     """
 
-    objects: tuple[int, ...]
+    objects: tuple[Key, ...]
+
+    def __init__(self, objects: tuple[int | Key, ...]) -> None:
+        object.__setattr__(self, "objects", tuple(_key(o) for o in objects))
+        self.__post_init__()
 
     def __post_init__(self) -> None:
-        unknown = [hex(i) for i in self.objects if i not in _CODES]
+        unknown = [hex(i) for i, _ in self.objects if i not in _CODES]
         if unknown:
             raise BackendError(f"objects {unknown} cannot be mapped to a PDO here")
         if self.size > 8:
@@ -61,27 +84,30 @@ class PdoLayout:
     @classmethod
     def from_entries(cls, entries: Sequence[int]) -> PdoLayout:
         """From the raw values of mapping sub-indices 1..n (see :func:`mapping_entry`)."""
-        return cls(tuple(e >> 16 for e in entries if e >> 16))
+        return cls(tuple((e >> 16, (e >> 8) & 0xFF) for e in entries if e >> 16))
 
     @property
     def codes(self) -> str:
         """struct codes."""
-        return "".join(_CODES[i] for i in self.objects)
+        return "".join(_CODES[i] for i, _ in self.objects)
 
     @property
     def size(self) -> int:
         """Data bytes."""
-        return sum(_BITS[_CODES[i]] for i in self.objects) // 8
+        return sum(_BITS[_CODES[i]] for i, _ in self.objects) // 8
 
     @property
     def entries(self) -> tuple[int, ...]:
         """Mapping sub-index values."""
-        return tuple(mapping_entry(i) for i in self.objects)
+        return tuple(mapping_entry(i, s) for i, s in self.objects)
 
     def pack(self, *values: int) -> bytes:
-        """Values in mapping order -> frame data."""
+        """Values in mapping order -> frame data (each saturated to its data type)."""
         packer: struct.Struct = self._struct  # type: ignore[attr-defined]
-        return packer.pack(*values)
+        ranges = [_RANGE[c] for c in self.codes]
+        return packer.pack(
+            *(min(max(v, lo), hi) for v, (lo, hi) in zip(values, ranges, strict=True))
+        )
 
     def unpack(self, data: bytes | bytearray) -> tuple[int, ...]:
         """Frame data -> values in mapping order (short frames raise BackendError)."""
@@ -91,9 +117,12 @@ class PdoLayout:
         return packer.unpack(bytes(data))
 
     def __str__(self) -> str:
-        return "+".join(f"0x{i:04X}" for i in self.objects)
+        return "+".join(f"0x{i:04X}" + (f":{s}" if s else "") for i, s in self.objects)
 
 
 TPDO_STATE = PdoLayout((0x6041, 0x6064, 0x6077))  # 8 bytes, drive -> master
+TPDO_COMPACT = PdoLayout((0x6041, 0x6064))  # 6 bytes: without torque actual
+TOOL_RPDO = PdoLayout((0x6040, (0x2100, 1), (0x2100, 2)))  # 6 bytes: both finger forces
+TOOL_TPDO = PdoLayout((0x6041, (0x2110, 1), (0x2110, 2)))  # 6 bytes: both finger positions
 RPDO_TORQUE = PdoLayout((0x6040, 0x6071))  # 4 bytes, master -> drive (CST)
 RPDO_POSITION = PdoLayout((0x6040, 0x607A, 0x60B2))  # 8 bytes, master -> drive (CSP)

@@ -43,10 +43,15 @@ from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.cyclic import Cyclic
 from flexauto.backends.can.discovery import check_plan, discover, modules_from_nodes
 from flexauto.backends.can.inject import Injection
-from flexauto.backends.can.layout import bus_layout, layout_busload
+from flexauto.backends.can.layout import bus_layout, layout_busload, node_pdos
 from flexauto.backends.can.od import build_od
-from flexauto.backends.can.pdo import RPDO_POSITION, RPDO_TORQUE
-from flexauto.backends.can.setup import configure_drive, enable_drive, read_limits, start_all
+from flexauto.backends.can.setup import (
+    configure_drive,
+    enable_drive,
+    read_limits,
+    read_position,
+    start_all,
+)
 from flexauto.backends.can.twin import CanTwin
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
@@ -102,7 +107,6 @@ class CanPlant(Plant):
         self.realtime = realtime or twin is None
         self.nodes = bus_layout(assembly, config.node_ids)
         self.drives = tuple(n for n in self.nodes if n.is_drive)
-        self.rpdo = RPDO_TORQUE if config.mode == "torque" else RPDO_POSITION
         self.busload = check_busload(layout_busload(self.nodes, config))
         _log.info("%s", self.busload.summary())
         self.joint_names = tuple(info.name for info in assembly.joints)
@@ -122,9 +126,8 @@ class CanPlant(Plant):
         try:
             if twin is not None:
                 twin.start_thread()
-            self.identities = discover(
-                self.network, [n.node_id for n in self.nodes], config.sdo_timeout
-            )
+            node_ids = list(dict.fromkeys(n.node_id for n in self.nodes))  # bus order, unique
+            self.identities = discover(self.network, node_ids, config.sdo_timeout)
             lib = library or ModuleLibrary.from_folder()
             self.discovered = modules_from_nodes(self.identities, lib)
             check_plan(assembly, [name for name, _ in self.discovered])
@@ -137,8 +140,10 @@ class CanPlant(Plant):
 
     def _bring_up(self, inject: tuple[Injection, ...]) -> None:
         cfg = self.config
-        remotes = {}
+        remotes: dict[int, canopen.RemoteNode] = {}
         for n in self.nodes:
+            if n.node_id in remotes:
+                continue  # a tool node serves several axes
             node = canopen.RemoteNode(n.node_id, build_od(n.identity))
             self.network.add_node(node)  # replaces the discovery probe
             node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
@@ -146,22 +151,22 @@ class CanPlant(Plant):
         for n in self.nodes:
             if not n.is_drive:
                 remotes[n.node_id].sdo[0x1017].raw = cfg.heartbeat_ms
-        limits, q0 = {}, np.zeros(len(self.joint_names))
+        limits, q0 = [], np.zeros(len(self.joint_names))
         for i, info in enumerate(self.assembly.joints):
             if info.joint.passive:
                 q0[i] = info.joint.upper
         mode = ds402.MODE_CST if cfg.mode == "torque" else ds402.MODE_CSP
         for d in self.drives:
             node = remotes[d.node_id]
-            limits[d.node_id] = read_limits(node, d)
-            assert d.units is not None and d.joint_index is not None
-            q0[d.joint_index] = d.units.ticks_to_position(
-                int.from_bytes(node.sdo.upload(0x6064, 0), "little", signed=True)
-            )
-            configure_drive(node, d, self.rpdo, mode, cfg.heartbeat_ms)
-        start_all(self.network, [n.node_id for n in self.nodes], 10 * cfg.sdo_timeout)
+            limits.append(read_limits(node, d))
+            assert d.joint_index is not None
+            q0[d.joint_index] = read_position(node, d)
+            if d.slot == 0:
+                configure_drive(node, *node_pdos(d, cfg), mode, cfg.heartbeat_ms)
+        start_all(self.network, list(remotes), 10 * cfg.sdo_timeout)
         for d in self.drives:
-            enable_drive(remotes[d.node_id], d.node_id, 10 * cfg.sdo_timeout)
+            if d.slot == 0:
+                enable_drive(remotes[d.node_id], d.node_id, 10 * cfg.sdo_timeout)
         self.cyclic = Cyclic(self, limits, q0, inject)
         if self.realtime:
             if self.twin is not None:  # twin thread and control loop share a GIL

@@ -15,10 +15,10 @@ import canopen
 
 from flexauto.backends.can import ds402
 from flexauto.backends.can.layout import AxisLimits, BusNode
-from flexauto.backends.can.pdo import TPDO_STATE, PdoLayout
+from flexauto.backends.can.pdo import PdoLayout
 from flexauto.errors import BackendError
 
-__all__ = ["configure_drive", "enable_drive", "read_limits", "start_all"]
+__all__ = ["configure_drive", "enable_drive", "read_limits", "read_position", "start_all"]
 
 
 def _up(node: canopen.RemoteNode, index: int, sub: int = 0, signed: bool = False) -> int:
@@ -26,7 +26,10 @@ def _up(node: canopen.RemoteNode, index: int, sub: int = 0, signed: bool = False
 
 
 def read_limits(node: canopen.RemoteNode, bus_node: BusNode) -> AxisLimits:
-    """The drive's own limits (0x607D, 0x607F, 0x6072) intersected with the module data."""
+    """The drive's own limits (0x607D, 0x607F, 0x6072) intersected with the module data.
+
+    A tool node's parameter objects describe each of its (identical) finger axes.
+    """
     u, lim = bus_node.units, bus_node.limits
     assert u is not None and lim is not None
     rated = _up(node, 0x6076) / 1000.0
@@ -46,21 +49,31 @@ def read_limits(node: canopen.RemoteNode, bus_node: BusNode) -> AxisLimits:
     )
 
 
+def read_position(node: canopen.RemoteNode, bus_node: BusNode) -> float:
+    """The axis position now [rad] or [m] (0x6064; a tool node's axis: 0x2110)."""
+    u = bus_node.units
+    assert u is not None
+    if bus_node.is_tool:
+        return u.ticks_to_position(_up(node, 0x2110, bus_node.slot + 1, signed=True))
+    return u.ticks_to_position(_up(node, 0x6064, signed=True))
+
+
 def configure_drive(
-    node: canopen.RemoteNode, bus_node: BusNode, rpdo: PdoLayout, mode: int, heartbeat_ms: int
+    node: canopen.RemoteNode, rpdo: PdoLayout, tpdo: PdoLayout, mode: int, heartbeat_ms: int
 ) -> None:
     """Heartbeat, mode, and PDO 1 each way mapped (PDOs 2..4 disabled).
 
     Written entry by entry: canopen's ``PdoMap.save`` iterates the mapping array by its
     remote count, which is 0 right after the clear, and would write no entries.
     """
-    nid = bus_node.node_id
+    assert node.id is not None
+    nid = node.id
     sdo = node.sdo
     sdo.download(0x1017, 0, heartbeat_ms.to_bytes(2, "little"))
     sdo.download(0x6060, 0, mode.to_bytes(1, "little", signed=True))
     for com, mapping, layout, base in (
         (0x1400, 0x1600, rpdo, 0x200),
-        (0x1800, 0x1A00, TPDO_STATE, 0x180),
+        (0x1800, 0x1A00, tpdo, 0x180),
     ):
         cob = base + nid
         # disable, clear sub-index 0, write the entries, set the count, enable
@@ -69,7 +82,7 @@ def configure_drive(
         for sub, entry in enumerate(layout.entries, start=1):
             sdo.download(mapping, sub, entry.to_bytes(4, "little"))
         sdo.download(mapping, 0, bytes([len(layout.entries)]))
-        sdo.download(com, 2, bytes([bus_node.divider]))
+        sdo.download(com, 2, b"\x01")  # synchronous, every SYNC
         sdo.download(com, 1, cob.to_bytes(4, "little"))
         for k in (1, 2, 3):
             other = (base + 0x100 * k + nid) | 0x8000_0000

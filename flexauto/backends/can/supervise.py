@@ -33,10 +33,7 @@ def first_fault(c: Cyclic) -> tuple[FaultKind, int, str] | None:
         return "drive-fault", node_id, f"EMCY error code 0x{code:04X} (drive fault)"
     now = c.now()
     found: tuple[FaultKind, int, str] | None = None
-    for d in c.drives:
-        nid = d.node_id
-        if c.k % d.divider:
-            continue
+    for nid in c.node_ids:
         if c.rx_k[nid] == c.k:
             c.missed[nid] = 0
             if c.sw[nid] & ds402.SW_FAULT and found is None:

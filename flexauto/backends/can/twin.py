@@ -72,7 +72,11 @@ class CanTwin:
         self.network = FastNetwork(self.bus)
         self.drives: list[TwinDrive] = []
         self._locals: dict[int, canopen.LocalNode] = {}
+        by_id: dict[int, list[BusNode]] = {}
         for node in nodes:
+            by_id.setdefault(node.node_id, []).append(node)
+        for axes in by_id.values():
+            node = axes[0]
             od = build_od(
                 node.identity,
                 rated_torque_od=node.units.rated_torque_od if node.units else 1000,
@@ -87,7 +91,7 @@ class CanTwin:
             local = canopen.LocalNode(node.node_id, od)
             self.network[node.node_id] = local
             self._locals[node.node_id] = local
-            self.drives.append(TwinDrive(node, local, self))
+            self.drives.append(TwinDrive(axes, local, self))
         self.network.subscribe(0x80, self._on_sync)
         self._tau = np.zeros(len(plant.joint_names))
         self._backlog: list[tuple[int, bytes]] = []  # frames waiting for bus time
@@ -100,8 +104,9 @@ class CanTwin:
         self.remap_refusals = 0  # mapping writes refused (PDO enabled or count not cleared)
         state = plant.read()
         for drive in self.drives:
-            if drive.node.joint_index is not None:
-                drive.q = float(state.q[drive.node.joint_index])
+            for slot, axis in enumerate(drive.axes):
+                if axis.joint_index is not None:
+                    drive.q[slot] = float(state.q[axis.joint_index])
             drive.boot()
 
     # -- time and bus ---------------------------------------------------------------------
@@ -185,15 +190,16 @@ class CanTwin:
         tau = self._tau
         tau[:] = 0.0
         for drive in self.drives:
-            if drive.node.joint_index is not None:
-                j = drive.node.joint_index
-                tau[j] = drive.torque(float(state.q[j]), float(state.qd[j]))
+            for slot, axis in enumerate(drive.axes):
+                j = axis.joint_index
+                if j is not None:
+                    tau[j] = drive.torque(slot, float(state.q[j]), float(state.qd[j]))
         self.plant.apply(tau)
         self.plant.advance()
         self.cycles += 1
         state = self.plant.read()
         for drive in self.drives:
-            drive.on_sync(state, self.cycles)
+            drive.on_sync(state)
 
     def _trigger(self, event: Injection) -> None:
         if event.kind == "bus-error":
@@ -219,7 +225,7 @@ class CanTwin:
     def layout_of(self, node_id: int) -> PdoLayout | None:
         """The transmit PDO 1 layout node ``node_id`` uses now (None before mapping)."""
         tp = self.drive(node_id).tpdo
-        return tp[0][1] if tp else None
+        return tp[0][1] if tp else None  # (cob id, layout)
 
     def states(self) -> dict[int, ds402.State]:
         """CiA 402 state of every drive node."""
@@ -228,8 +234,6 @@ class CanTwin:
     def close(self) -> None:
         """Stop the thread, leave the bus, close the plant. Idempotent."""
         self.stop_thread()
-        for d in self.drives:
-            d.close()
         if self.bus is not None:
             self.bus.shutdown()
         self.plant.close()
