@@ -154,7 +154,13 @@ def _discover(args: argparse.Namespace) -> int:
             f"0x{i.vendor_id:X}",
             str(i.product_code),
             str(i.serial),
-            f"{i.axis + 1}/{i.axes}" if i.is_drive else "-",
+            (
+                f"{i.axis + 1}-{i.axis + i.node_axes}/{i.axes}"
+                if i.node_axes > 1
+                else f"{i.axis + 1}/{i.axes}"
+            )
+            if i.is_drive
+            else "-",
         )
     console.print(nodes)
     verdict = "fits" if load.load <= LOAD_LIMIT else "over the 80 % limit"
