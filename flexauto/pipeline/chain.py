@@ -1,0 +1,168 @@
+"""learn -> reproduce -> synthesize -> run, for one shipped scene.
+
+Every stage writes its usual files into the scene's output folder, so each result can be
+inspected (and each stage rerun) with the stage's own command.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.control.run import RunOptions, run_task
+from flexauto.demos.demoset import DemoSet
+from flexauto.errors import SceneError
+from flexauto.geometry import SE3, rot_z
+from flexauto.modules.sets import ModuleSet
+from flexauto.pbd.model import TaskModel
+from flexauto.synthesis.check import check_assembly
+from flexauto.synthesis.executor import make_executor
+from flexauto.synthesis.pipeline import synthesize
+from flexauto.synthesis.report import write_outputs
+from flexauto.synthesis.task import SynthesisTask, read_task_toml, scenes_dir
+
+__all__ = ["NEW_PICK_PLACE", "SceneOutcome", "run_chain"]
+
+Say = Callable[[str], None]
+
+
+def _pad(x: float, y: float, yaw_deg: float) -> SE3:
+    return SE3(rot_z(np.deg2rad(yaw_deg)), [x, y, 0.16])  # pad on the 0.16 m shelves
+
+
+# Two pick/place combinations inside the demonstrated region that no demonstration used.
+NEW_PICK_PLACE: tuple[dict[str, SE3], ...] = (
+    {"pick": _pad(0.37, -0.22, 15.0), "place": _pad(0.35, 0.19, 5.0)},
+    {"pick": _pad(0.34, -0.21, -5.0), "place": _pad(0.36, 0.22, -10.0)},
+)
+
+
+@dataclass
+class SceneOutcome:
+    """What the chain produced for one scene (also written as files)."""
+
+    scene: str
+    demonstrations: int
+    components: int
+    log_likelihood: float
+    funnel: list[int]
+    best: str | None
+    task_time_s: float | None
+    runs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    checks: dict[str, bool] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return dict(vars(self))
+
+
+def _run_summary(metrics: dict[str, Any]) -> dict[str, Any]:
+    keep = ("tracking", "pressing", "contact_force", "placement", "fault", "task_duration_s")
+    out = {k: metrics[k] for k in keep if k in metrics}
+    out["real_time_factor"] = metrics.get("timing", {}).get("real_time_factor")
+    out["torque_above_limit"] = metrics.get("torque", {}).get("above_limit")
+    return out
+
+
+def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = None) -> SceneOutcome:
+    """Run the whole chain on the shipped scene ``scene`` into ``out``.
+
+    Raises:
+        SceneError: The scene does not exist.
+    """
+    t0 = time.perf_counter()
+    folder = scenes_dir() / scene
+    if not (folder / "task.toml").is_file():
+        raise SceneError(f"scene {scene!r} not found under {scenes_dir()}")
+    config = read_task_toml(folder / "task.toml")
+    tool = config.get("task", {}).get("tool")
+    out.mkdir(parents=True, exist_ok=True)
+
+    demos = DemoSet.from_folder(folder / config.get("task", {}).get("demos", "demos"))
+    model = TaskModel.fit(demos)
+    model.save(out / "model.npz")
+    say(
+        f"  [{scene}] learned {model.n_components} Gaussians from {len(demos.demos)} demonstrations"
+    )
+    frames_file = folder / config.get("task", {}).get("frames", "frames.json")
+    duration = config.get("task", {}).get("duration")
+    traj = model.reproduce(frames_file, duration=duration)
+    traj_path = traj.save(out / "traj.npz")
+
+    module_set = ModuleSet.load("lwa4p_paper", ee=tool)
+    task = SynthesisTask.from_files(traj_path, folder / "task.toml")
+    result = synthesize(task, module_set, "time", make_executor("local", workers), closed_loop=1)
+    write_outputs(result, task, module_set, out / "synthesis")
+    funnel = [result.raw_orderings, *[f.survived for f in result.funnel]]
+    say(
+        f"  [{scene}] synthesis funnel {' -> '.join(f'{n:,}' for n in funnel)}; best: "
+        f"{result.best or 'none'}"
+    )
+    outcome = SceneOutcome(
+        scene, len(demos.demos), model.n_components, float(model.gmm.log_likelihood),
+        funnel, result.best,
+        result.ranking[0].duration if result.ranking else None,
+    )  # fmt: skip
+    if result.best is None:
+        outcome.seconds = time.perf_counter() - t0
+        return outcome
+    assembly = Assembly.from_string(result.best, module_set.library)
+    run = run_task(assembly, traj_path, scene=scene)
+    run.save(out / "run")
+    outcome.runs["shipped"] = _run_summary(run.metrics)
+    say(
+        f"  [{scene}] ran the generated controller in the twin: "
+        f"{_describe(outcome.runs['shipped'])}"
+    )
+    if scene == "pick_place":
+        for i, frames in enumerate(NEW_PICK_PLACE, 1):
+            name = f"new_{i}"
+            new = model.reproduce(frames, duration=duration)
+            path = new.save(out / name / "traj.npz")
+            report = check_assembly(
+                assembly, module_set.library, SynthesisTask.from_files(path, folder / "task.toml")
+            )
+            outcome.checks[name] = report.feasible
+            if not report.feasible:
+                say(f"  [{scene}] {name}: checked in advance, NOT feasible; not run")
+                continue
+            res = run_task(assembly, path, scene=scene, options=RunOptions(frames=frames))
+            res.save(out / name / "run")
+            outcome.runs[name] = _run_summary(res.metrics)
+            say(
+                f"  [{scene}] {name} (never demonstrated): checked, ran: "
+                f"{_describe(outcome.runs[name])}"
+            )
+    outcome.seconds = time.perf_counter() - t0
+    return outcome
+
+
+def _describe(run: dict[str, Any]) -> str:
+    parts = []
+    phase = run.get("pressing") or run.get("tracking")
+    if phase:
+        pe, oe = phase["position_error_mm"], phase["orientation_error_deg"]
+        label = "pressing" if "pressing" in run else "tracking"
+        parts.append(
+            f"{label} error RMS {pe['rms']:.2f} mm / {oe['rms']:.2f} deg (max {pe['max']:.2f} mm)"
+        )
+    if run.get("contact_force"):
+        cf = run["contact_force"]
+        parts.append(
+            f"contact force {cf['mean_n']:.1f} N "
+            f"({cf['fraction_within']:.0%} within ±{cf['tolerance_n']:g} N)"
+        )
+    if run.get("placement"):
+        pl = run["placement"]
+        parts.append(
+            f"object placed within {pl['position_error_mm']:.1f} mm / "
+            f"{pl['angle_error_deg']:.1f} deg"
+        )
+    return ", ".join(parts) or "done"
