@@ -78,6 +78,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="NAME=VALUE",
         help="override a controller gain (see flexauto.control.Gains); repeatable",
     )
+    p.add_argument(
+        "--press-force",
+        type=float,
+        metavar="N",
+        help="pressing force of a spring-loaded tool [N] (default: the scene's task wrench)",
+    )
     p.add_argument("--settle", type=float, default=0.5, help="hold after the task [s]")
     p.add_argument("--quiet", action="store_true", help="print only the summary line")
     p.set_defaults(func=_run)
@@ -132,6 +138,7 @@ def _run(args: argparse.Namespace) -> int:
         friction_error=args.friction_error,
         settle=args.settle,
         frames=frames,
+        press_force=args.press_force,
     )
     result = run_task(assembly, args.task, scene=args.scene, options=options)
     result.save(args.out, plots=True, rerun=args.rerun)
