@@ -1,9 +1,10 @@
 """Module discovery: read every node's identity over SDO and rebuild the assembly.
 
 Runs before any drive is enabled (no SDO traffic during cyclic operation). Each node
-reports 0x1000 device type, 0x1018 identity, 0x2000 module type ID, 0x2001 axis index and
-0x2002 axis count; drive axes of one module are consecutive nodes with the module's serial
-number; every other module has one identity-only node. Modules are matched to the library
+reports 0x1000 device type, 0x1018 identity, 0x2000 module type ID, 0x2001 axis index,
+0x2002 axis count and 0x2003 axes on the node; the drive axes of one module are consecutive
+nodes with the module's serial number (a tool node serves all of its module's axes), every
+other module has one identity-only node. Modules are matched to the library
 by type ID, vendor ID and product code.
 """
 
