@@ -9,10 +9,11 @@ fault bit, EMCY, heartbeat age, consecutive missed PDOs, SYNC overrun, bus error
 them triggers a safe stop (quick stop on braked drives, holding torque on the others) and
 raises :class:`~flexauto.backends.can.faults.CanFault` (exit code 4).
 
-Velocities are the backward difference of the 0.001 deg positions over the SYNC period
-(the 8-byte transmit PDO carries statusword, position and torque; a velocity PDO would not
-fit the 1 Mbit/s budget of six axes at 500 Hz). Passive joints without a drive (the pen's
-slide) are not measured on the bus and read as their rest position.
+Velocities are the backward difference of the 0.001 deg positions over the SYNC period (the
+transmit PDO carries statusword, position and, when ``torque_actual`` is set, torque; a
+velocity PDO would not fit the 1 Mbit/s budget of six axes at 500 Hz). Passive joints
+without a drive (the pen's slide) are not measured on the bus and read as their rest
+position. A gripper's fingers are served by one tool node (see ``layout``).
 
 During cyclic operation the master is single-threaded: it receives on the calling thread
 while it waits for the PDOs of a cycle and for the next SYNC deadline (monotonic clock), so
