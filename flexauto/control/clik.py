@@ -103,6 +103,11 @@ class Clik:
         self._hi = arm.upper[idx] - limit_margin
         self._vmax = arm.velocity[idx]
 
+    @property
+    def limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Arm position limits the guarded step keeps to (module limits minus the margin)."""
+        return self._lo, self._hi
+
     def kinematics(
         self, q: npt.ArrayLike, qd: npt.ArrayLike
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

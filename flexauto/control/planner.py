@@ -12,7 +12,7 @@ wins; ties go to the one nearer the rest pose.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,11 +60,14 @@ class BranchRating:
         """Within position limits, torques and collision-free (speed is fixed by re-timing)."""
         return not self.limited and not self.collides and self.torque_ratio <= 0.9
 
-    def score(self, sigma0: float = 0.02) -> tuple[int, int, float, float, float]:
-        """Sort key: feasible first, then clear of singularities (``σ_min ≥ sigma0``: the
+    def score(self, sigma0: float = 0.02) -> tuple[int, int, int, float, float, float]:
+        """Sort key: feasible first; among infeasible branches those that stay inside the
+        position limits and collision-free (a torque excess is recoverable by re-timing, a
+        clipped joint loses the task); then clear of singularities (``σ_min ≥ sigma0``: the
         pseudo-inverse never damps), then torque ratio, speed ratio and distance."""
         return (
             0 if self.feasible else 1,
+            int(self.limited) + int(self.collides),
             0 if self.sigma_min >= sigma0 else 1,
             round(self.torque_ratio, 1),
             round(self.speed_ratio, 1),
@@ -112,6 +115,7 @@ def plan_start(
     collides: CollisionCheck | None = None,
     n_seeds: int = 24,
     dry_dt: float = 0.01,
+    extra_seeds: Sequence[npt.ArrayLike] = (),
 ) -> StartPlan:
     """Rate the IK branches of the first pose and pick the best (see the module doc).
 
@@ -124,6 +128,8 @@ def plan_start(
         collides: Optional veto on arm configurations.
         n_seeds: Seeds tried (the rest pose is the first).
         dry_dt: Period of the kinematic dry run [s].
+        extra_seeds: Arm configurations tried first, e.g. the start of a joint path that
+            synthesis verified along the whole task.  # each (n,)
 
     Raises:
         ControlError: No seed converged at the first pose.
@@ -133,7 +139,8 @@ def plan_start(
     q_rest = np.asarray(q_rest, dtype=float)
     s0 = reference.sample(0)
     starts: list[tuple[np.ndarray, np.ndarray]] = []
-    for seed in _seeds(arm, q_rest, n_seeds):
+    seeds = [np.asarray(s, dtype=float) for s in extra_seeds]
+    for seed in [*seeds, *_seeds(arm, q_rest, n_seeds)]:
         q, err = clik.newton(seed, s0.p, s0.quat)
         if err > 1e-5:
             continue
@@ -172,7 +179,9 @@ def _rate(
     stride = max(1, round(dry_dt / reference.dt))
     dt = stride * reference.dt
     ratio, limited, hit, smin, speed = 0.0, False, False, np.inf, 0.0
-    lo, hi, vmax = arm.lower[idx], arm.upper[idx], arm.velocity[idx]
+    # The guarded run clips at the limits minus the CLIK's margin: a branch that needs that
+    # margin loses tracking there, so it counts as limited.
+    (lo, hi), vmax = clik.limits, arm.velocity[idx]
 
     def torque(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, k: int) -> float:
         qf = arm.full_q(q)
