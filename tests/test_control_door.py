@@ -92,6 +92,9 @@ def test_door_nominal_tracking_and_force(nominal) -> None:
     assert metrics["pressing"]["position_error_mm"]["rms"] == pytest.approx(rms * 1e3, rel=1e-6)
     force = log["force"][pressing]
     assert np.mean(np.abs(force - 20.0) <= 5.0) >= 0.9
+    # the press-depth calibration took the contact's softness out: about 20 N, not 17.6 N
+    assert abs(float(np.mean(force)) - 20.0) < 1.0
+    assert metrics["press"]["correction_mm"] > 0.5
     assert np.all(log["force"][log["ref_index"] < 0] == 0.0)  # no contact during start-up
     assert not metrics["fault"]
 

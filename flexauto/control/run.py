@@ -25,6 +25,7 @@ from flexauto.backends.collision import CollisionCheck
 from flexauto.backends.contact import plan_contact, press_depth
 from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
 from flexauto.backends.scene import SceneSetup, build_world
+from flexauto.control.calibrate import press_correction
 from flexauto.control.controller import PHASES, Controller
 from flexauto.control.gains import Gains
 from flexauto.control.metrics import run_metrics
@@ -59,6 +60,10 @@ class RunOptions:
         max_time: Abort after this much plant time [s].
         retime: Stretch the task in time when its joint speeds exceed ``SPEED_MARGIN`` of
             the limits.
+        calibrate_press: Correct the press depth for the contact's softness with one static
+            hold before the run (:mod:`flexauto.control.calibrate`).
+        start_seeds: Arm configurations the start-up IK tries first (e.g. ``q[0]`` of the
+            joint path that synthesis verified for this task) [rad].
         plant_factory: ``(world, assembly, plant_options, q0) -> Plant`` (default
             :class:`MujocoPlant`): another backend (the CAN twin) runs the same controller
             and task code.
@@ -74,6 +79,8 @@ class RunOptions:
     q_rest: tuple[float, ...] | None = None
     max_time: float = 120.0
     retime: bool = True
+    calibrate_press: bool = True
+    start_seeds: tuple[tuple[float, ...], ...] = ()
     plant_factory: Callable[[mujoco.MjModel, Assembly, PlantOptions, np.ndarray], Plant] | None = (
         None
     )
@@ -106,9 +113,10 @@ def run_task(
         signals["grip"] = np.asarray(data["grip"], dtype=float)
     force = opts.press_force if opts.press_force is not None else float(setup.wrench[2])
     depth = press_depth(assembly, force) if force > 0 else 0.0
+    contact = None
     if depth > 0 and setup.folder is not None:
-        plan = plan_contact(world, position, data["quaternion"], depth)
-        position, signals["contact"] = plan.position, plan.weight
+        contact = plan_contact(world, position, data["quaternion"], depth)
+        position, signals["contact"] = contact.position, contact.weight
     else:
         force = 0.0
     t = np.asarray(data["t"], dtype=float)
@@ -121,7 +129,8 @@ def run_task(
         raise ControlError(f"q_rest has {q_rest.size} entries; the arm has {arm.n} joints")
     wrench = setup.wrench if force > 0 else None
     collides = CollisionCheck(world, assembly)
-    start = plan_start(arm, reference, q_rest, opts.gains, wrench, collides)
+    seeds = opts.start_seeds
+    start = plan_start(arm, reference, q_rest, opts.gains, wrench, collides, extra_seeds=seeds)
     time_scale = 1.0
     if opts.retime and start.chosen.speed_ratio > SPEED_MARGIN:
         # too fast for the joints' velocity limits: stretch the task uniformly in time
@@ -129,7 +138,22 @@ def run_task(
         reference = TaskReference.from_arrays(
             t[0] + (t - t[0]) * time_scale, position, data["quaternion"], dt, signals
         )
-        start = plan_start(arm, reference, q_rest, opts.gains, wrench, collides)
+        start = plan_start(arm, reference, q_rest, opts.gains, wrench, collides, extra_seeds=seeds)
+    press = {"depth_mm": 0.0, "correction_mm": 0.0, "held_force_n": float("nan")}
+    if contact is not None and wrench is not None:
+        press["depth_mm"] = contact.depth * 1e3
+        if opts.calibrate_press:
+            extra, held = press_correction(world, assembly, arm, opts.gains, contact,
+                                           data["quaternion"], force, wrench,
+                                           start.chosen.q_start)  # fmt: skip
+            press.update(correction_mm=extra * 1e3, held_force_n=held)
+            if extra != 0.0:
+                depth = contact.depth + extra
+                contact = plan_contact(world, data["position"], data["quaternion"], depth)
+                reference = TaskReference.from_arrays(
+                    t[0] + (t - t[0]) * time_scale, contact.position, data["quaternion"], dt,
+                    {**signals, "contact": contact.weight},
+                )  # fmt: skip
     ctl = Controller(arm, reference, opts.gains, wrench, ik_seed=start.seed)
     factory = opts.plant_factory or MujocoPlant
     plant = factory(world, assembly, opts.plant, arm.full_q(q_rest))
@@ -150,6 +174,7 @@ def run_task(
         collision_ticks=int(np.count_nonzero(result_log["collisions"])),
         task_duration_s=reference.duration,
         time_scale=time_scale,
+        press=press,
         sim_time_s=sim_time,
         phases_s={p: float(np.sum(result_log["phase"] == i) * dt) for i, p in enumerate(PHASES)},
         timing={

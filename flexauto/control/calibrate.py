@@ -1,0 +1,92 @@
+"""Press-depth calibration: make the pressing force what the task asks for.
+
+:func:`~flexauto.backends.press_depth` assumes a rigid surface. MuJoCo's contacts are soft:
+at 20 N the pen tip sinks about 2 mm into the door, so the spring is compressed less and
+pushes less (about 17.6 N). Before the run, one static hold in a private copy of the world
+measures it: the arm is put at the IK solution of a mid-contact reference pose (the slide
+compressed so that the tip just touches), the passivity-based law holds it for
+``hold`` seconds, and the force deficit divided by the spring rate is added to the depth.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.contact import ContactPlan
+from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
+from flexauto.control.clik import Clik
+from flexauto.control.gains import Gains
+from flexauto.control.model import ControlModel
+from flexauto.control.tracker import PassivityTracker
+from flexauto.geometry import quat_to_matrix
+
+__all__ = ["press_correction"]
+
+
+def press_correction(
+    world: mujoco.MjModel,
+    assembly: Assembly,
+    arm: ControlModel,
+    gains: Gains,
+    contact: ContactPlan,
+    quaternion: npt.ArrayLike,
+    force: float,
+    wrench_tcp: npt.ArrayLike,
+    seed: npt.ArrayLike,
+    hold: float = 0.4,
+) -> tuple[float, float]:
+    """Extra depth [m] that brings the held contact force to ``force`` [N].
+
+    Args:
+        world: The compiled world (not modified).
+        assembly: The assembly.
+        arm: The controller's model.
+        gains: Controller gains.
+        contact: The contact plan (rigid-surface depth).
+        quaternion: Reference orientations.  # (T, 4)
+        force: Target pressing force [N].
+        wrench_tcp: Expected tool wrench, tcp axes (fed forward as in the run).  # (6,)
+        seed: Arm configuration near the task (the planned start) [rad].  # (n,)
+        hold: Length of the static hold [s].
+
+    Returns:
+        ``(extra_depth, measured_force)``; ``(0, nan)`` when the tool has no spring, no
+        reference pose is fully in contact or the IK of that pose fails.
+    """
+    slide = [i for i in arm.passive if assembly.joints[i].joint.stiffness > 0]
+    touching = np.flatnonzero(contact.weight >= 1.0)
+    if not slide or touching.size == 0:
+        return 0.0, float("nan")
+    k = int(touching[touching.size // 2])
+    Q = np.asarray(quaternion, dtype=float)
+    clik = Clik(arm, gains)
+    q, err = clik.newton(seed, contact.position[k], Q[k], iterations=200)
+    if err > 1e-5:
+        return 0.0, float("nan")
+    j = slide[0]
+    info = assembly.joints[j].joint
+    q0 = arm.full_q(q)
+    q0[j] = info.upper - contact.depth  # the tip just touches the surface
+    plant = MujocoPlant(copy.deepcopy(world), assembly, PlantOptions(quantization=0.0), q0)
+    tracker = PassivityTracker(arm, gains)
+    R = quat_to_matrix(Q[k])
+    w = np.asarray(wrench_tcp, dtype=float)
+    wrench = np.concatenate([R @ w[:3], R @ w[3:]])
+    zero = np.zeros(arm.n)
+    ticks = max(2, round(hold / plant.control_period))
+    forces = []
+    for i in range(ticks):
+        s = plant.read()
+        tau = np.zeros(arm.nv)
+        tau[arm.arm] = tracker(s.q, s.qd, q, zero, zero, wrench).tau
+        plant.apply(tau)
+        plant.advance()
+        if i >= ticks // 2:
+            forces.append(plant.contact_force())
+    measured = float(np.mean(forces))
+    return (force - measured) / info.stiffness, measured
