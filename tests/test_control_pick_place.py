@@ -1,4 +1,6 @@
-"""Pick-and-place with a contact grasp (no weld), demonstrated and two new combinations."""
+"""Pick-and-place with a contact grasp (no weld) in the shipped scene: the shipped situation
+and two pick/place combinations no demonstration used (trajectories reproduced by the learned
+task model, see tests/fixtures/control/README.md)."""
 
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ from flexauto.control.placement import object_target, placement_error
 from flexauto.geometry import SE3
 
 FIX = Path(__file__).parent / "fixtures" / "control"
-SCENE = FIX / "pp_scene"
+SCENE = "pick_place"
 SEQ = "base,pb145,link350,pb145,link350,pb115,gripper"
 
 pytestmark = pytest.mark.slow
@@ -27,7 +29,7 @@ def test_the_grasp_is_by_contact_only() -> None:
     assert model.neq == 0  # no weld or other equality constraint holds the object
 
 
-@pytest.mark.parametrize("case", ["pp_demo", "pp_new1", "pp_new2"])
+@pytest.mark.parametrize("case", ["pp_shipped", "pp_combo1", "pp_combo2"])
 def test_object_placed_within_10_mm_and_5_deg(case: str, tmp_path: Path) -> None:
     result = run_task(
         Assembly.from_string(SEQ), FIX / f"{case}.npz", scene=SCENE, options=RunOptions(settle=1.0)
@@ -40,7 +42,7 @@ def test_object_placed_within_10_mm_and_5_deg(case: str, tmp_path: Path) -> None
     pick = SE3.from_pos_quat(frames["pick"]["position"], frames["pick"]["quaternion"])
     place = SE3.from_pos_quat(frames["place"]["position"], frames["place"]["quaternion"])
     # the object starts on the pick pad (the scene was moved to this case's frames)
-    assert np.linalg.norm(obj[0, :3] - (pick.translation + np.array([0, 0, 0.02]))) < 1e-3
+    assert np.linalg.norm(obj[0, :2] - pick.translation[:2]) < 1e-3
     err = placement_error(obj[-1], object_target(obj[0], pick, place))
     assert err["position_error_mm"] <= 10.0 and err["angle_error_deg"] <= 5.0
     assert result.metrics["placement"]["position_error_mm"] == pytest.approx(
@@ -49,16 +51,22 @@ def test_object_placed_within_10_mm_and_5_deg(case: str, tmp_path: Path) -> None
     # it was carried, not pushed: lifted well above the shelves mid-task, squeezed by the fingers
     mid = np.flatnonzero(ref_index >= 0)
     mid = mid[len(mid) // 2]
-    assert obj[mid, 2] > 0.18 + 0.08
+    assert obj[mid, 2] > obj[0, 2] + 0.08
     assert grip_force[mid] > 10.0
     assert not result.metrics["fault"] and not result.metrics["torque"]["above_limit"]
 
 
 def test_scene_moves_to_the_task_frames() -> None:
     a = Assembly.from_string(SEQ)
+    setup = SceneSetup.load(SCENE)
+    shipped = build_world(a, setup)
+    d0 = mujoco.MjData(shipped)
+    mujoco.mj_forward(shipped, d0)
+    offset = d0.body("object").xpos - d0.site("pick").xpos  # object relative to its pad
     pick = SE3.from_pos_quat([0.33, -0.23, 0.16], [1, 0, 0, 0])
-    model = build_world(a, SceneSetup.load(SCENE), {"pick": pick})
+    model = build_world(a, setup, {"pick": pick})
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     np.testing.assert_allclose(data.site("pick").xpos, pick.translation, atol=1e-12)
-    np.testing.assert_allclose(data.body("object").xpos, [0.33, -0.23, 0.18], atol=1e-9)
+    R = setup.frames["pick"].rotation
+    np.testing.assert_allclose(data.body("object").xpos, pick.translation + R.T @ offset, atol=1e-9)

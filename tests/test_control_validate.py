@@ -54,8 +54,7 @@ def test_validate_rejects_bad_arguments(tmp_path: Path, capsys) -> None:
 
 @pytest.mark.slow
 def test_validate_pick_and_place_contexts(tmp_path: Path) -> None:
-    scene = Path(__file__).parent / "fixtures" / "control" / "pp_scene"
-    code = main(["validate", "--scene", str(scene), "--contexts", "2", "--workers", "2",
+    code = main(["validate", "--scene", "pick_place", "--contexts", "2", "--workers", "2",
                  "--seed", "5", "--out", str(tmp_path)])  # fmt: skip
     assert code == 0
     doc = json.loads((tmp_path / "validation.json").read_text())
