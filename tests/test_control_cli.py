@@ -59,7 +59,7 @@ def test_run_writes_every_output(robot: Path, tmp_path: Path, capsys) -> None:
     ("extra", "message"),
     [
         (["--scene", "moon"], "unknown scene"),
-        (["--backend", "can"], "backend 'can'"),
+        (["--backend", "can"], "--hardware"),
         (["--disturb", "lots"], "F@T"),
         (["--gain", "kq=3"], "unknown gain"),
     ],
@@ -80,3 +80,17 @@ def test_missing_files_are_bad_input(robot: Path, tmp_path: Path, capsys) -> Non
     np.savez(bad, t=np.arange(3.0))
     assert main(["run", "--robot", str(robot), "--task", str(bad), "--out", str(tmp_path)]) == 2
     assert "missing array" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_plant_fault_stops_the_run_with_its_exit_code_and_the_log(robot: Path, tmp_path: Path):
+    pytest.importorskip("flexauto.backends.can.factory")
+    out = tmp_path / "can"
+    code = main(["run", "--robot", str(robot), "--task", str(FIX / "door_traj.npz"),
+                 "--scene", "door", "--backend", "can-twin", "--inject", "fault:3@1.5s",
+                 "--out", str(out), "--quiet"])  # fmt: skip
+    assert code == 4
+    doc = json.loads((out / "run.json").read_text())
+    assert "drive-fault" in doc["fault"] and doc["sim_time_s"] == pytest.approx(1.5, abs=0.01)
+    with np.load(out / "log.npz") as z:
+        assert z["t"][-1] == pytest.approx(1.5, abs=0.01)

@@ -5,13 +5,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from flexauto.backends.base import Plant
 from flexauto.errors import BackendError, ControlError
 
-__all__ = ["register"]
+__all__ = ["BACKENDS", "register"]
+
+BACKENDS = ("sim", "mujoco", "can-twin", "can")
 
 
 def _gain(text: str) -> tuple[str, float]:
@@ -39,7 +44,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--task", type=Path, required=True, help="traj.npz (flexauto reproduce)")
     p.add_argument("--scene", help="scene name (door, pick_place) or folder; default: none")
     p.add_argument("--frames", type=Path, help="frames.json moving the scene (default: traj's)")
-    p.add_argument("--backend", default="sim", help="plant: sim (MuJoCo; default)")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="sim",
+        help="plant: sim (= mujoco, the MuJoCo twin; default), can-twin (the same twin behind "
+        "simulated CiA 402 drives on a virtual CAN bus) or can (real drives, needs --hardware)",
+    )
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--rerun", action="store_true", help="also write run.rrd")
     p.add_argument(
@@ -86,6 +97,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--settle", type=float, default=0.5, help="hold after the task [s]")
     p.add_argument("--quiet", action="store_true", help="print only the summary line")
+    try:  # the CAN backend adds its options (--config, --hardware, --inject, ...)
+        from flexauto.cli.can_cmds import add_can_arguments
+    except ImportError:  # pragma: no cover - the CAN extra is not installed
+        pass
+    else:
+        add_can_arguments(p, run=True)
     p.set_defaults(func=_run)
 
     v = sub.add_parser(
@@ -112,10 +129,6 @@ def _run(args: argparse.Namespace) -> int:
     from flexauto.control import Gains, RunOptions, run_task
     from flexauto.geometry import SE3
 
-    if args.backend != "sim":
-        raise BackendError(
-            f"backend {args.backend!r} is not available here; this build runs --backend sim"
-        )
     if not args.task.is_file():
         raise ControlError(f"{args.task}: no such trajectory file")
     assembly, _ = load_robot(args.robot)
@@ -131,6 +144,7 @@ def _run(args: argparse.Namespace) -> int:
             frames = {n: SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in doc.items()}
         except (OSError, KeyError, TypeError, ValueError) as exc:
             raise ControlError(f"{args.frames}: not a frames.json ({exc!r})") from None
+    factory = _plant_factory(args)
     options = RunOptions(
         gains=gains,
         plant=plant,
@@ -139,6 +153,7 @@ def _run(args: argparse.Namespace) -> int:
         settle=args.settle,
         frames=frames,
         press_force=args.press_force,
+        plant_factory=factory,
     )
     result = run_task(assembly, args.task, scene=args.scene, options=options)
     result.save(args.out, plots=True, rerun=args.rerun)
@@ -164,10 +179,34 @@ def _run(args: argparse.Namespace) -> int:
         print(f"peak torque {100 * ratio:.0f} % of limit; tick median "
               f"{m['timing']['tick_us_median']:.0f} us, p99 {m['timing']['tick_us_p99']:.0f} us; "
               f"{m['timing']['real_time_factor']:.1f}x real time")  # fmt: skip
-    status = "ok" if result.ok else f"FAILED ({m['fault'] or 'torque above limit'})"
+    status = "ok" if result.ok else f"FAILED ({m['fault'] or 'torque above limit or collision'})"
     print(f"run {status}; wrote {args.out}/run.json, log.npz, tracking.png"
           + (", run.rrd" if args.rerun else ""))  # fmt: skip
+    if result.error is not None:  # a plant fault stopped the run; the log up to it is saved
+        print(f"flexauto run: {m['fault']}", file=sys.stderr)
+        return int(getattr(result.error, "exit_code", 4))
     return 0 if result.ok else 3
+
+
+def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:
+    """``RunOptions.plant_factory`` for ``--backend`` (None: the MuJoCo plant)."""
+    if args.backend in ("sim", "mujoco"):
+        return None
+    try:
+        from flexauto.backends.can.config import CanConfig
+        from flexauto.backends.can.factory import can_plant_factory
+    except ImportError:
+        raise BackendError(
+            f"--backend {args.backend}: the CAN backend is not available in this installation"
+        ) from None
+    return can_plant_factory(
+        CanConfig.load(args.config),
+        backend=args.backend,
+        realtime=getattr(args, "realtime", False),
+        inject=getattr(args, "inject", ()),
+        hardware=getattr(args, "hardware", False),
+        speed_scale=getattr(args, "speed_scale", None),
+    )
 
 
 def _validate(args: argparse.Namespace) -> int:

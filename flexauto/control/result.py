@@ -26,11 +26,14 @@ class RunResult:
             object_pose, joint_names, arm_index, q_tool_nominal``.
         metrics: The content of ``run.json``.
         world: The compiled world the run used (for recordings; not saved).
+        error: The exception a plant raised mid-run (a CAN fault), after which the run
+            stopped; the log holds everything up to it (``metrics["fault"]`` says what).
     """
 
     log: dict[str, np.ndarray]
     metrics: dict[str, Any]
     world: mujoco.MjModel | None = None
+    error: Exception | None = None
 
     @property
     def ok(self) -> bool:

@@ -158,9 +158,11 @@ def run_task(
     factory = opts.plant_factory or MujocoPlant
     plant = factory(world, assembly, opts.plant, arm.full_q(q_rest))
     try:
-        log, wall, ticks = _loop(plant, ctl, reference, opts)
+        log, wall, ticks, error = _loop(plant, ctl, reference, opts)
     finally:
         plant.close()
+    if error is not None and not log["t"]:
+        raise error
     result_log = _finish_log(log, arm, reference)
     metrics = run_metrics(
         result_log, arm.peak_torque, force, free_tool_axis=ctl.clik.free_tool_axis
@@ -170,7 +172,7 @@ def run_task(
         sequence=assembly.sequence,
         scene=setup.name,
         backend="sim",
-        fault=ctl.fault,
+        fault=ctl.fault or ("" if error is None else f"{type(error).__name__}: {error}"),
         collision_ticks=int(np.count_nonzero(result_log["collisions"])),
         task_duration_s=reference.duration,
         time_scale=time_scale,
@@ -215,7 +217,7 @@ def run_task(
     if "covariance" in data:
         result_log["task_position"] = np.asarray(data["position"], dtype=float)
         result_log["task_covariance"] = np.asarray(data["covariance"], dtype=float)
-    return RunResult(result_log, metrics, world)
+    return RunResult(result_log, metrics, world, error)
 
 
 _NAN3, _NAN4, _ZERO3 = np.full(3, np.nan), np.full(4, np.nan), np.zeros(3)
@@ -223,7 +225,7 @@ _NAN3, _NAN4, _ZERO3 = np.full(3, np.nan), np.full(4, np.nan), np.zeros(3)
 
 def _loop(
     plant: Plant, ctl: Controller, reference: TaskReference, opts: RunOptions
-) -> tuple[dict[str, list[Any]], float, np.ndarray]:
+) -> tuple[dict[str, list[Any]], float, np.ndarray, Exception | None]:
     log: dict[str, list[Any]] = {
         k: []
         for k in (
@@ -247,6 +249,25 @@ def _loop(
     end_tick = len(reference) + round(opts.settle / reference.dt)
     max_ticks = round(opts.max_time / reference.dt)
     wall0 = time.perf_counter()
+    try:
+        _ticks(plant, ctl, opts, log, ticks, end_tick, max_ticks, reference.dt)
+        error = None
+    except Exception as exc:  # a plant fault (e.g. a CAN drive): keep the log up to here
+        error = exc
+    wall = time.perf_counter() - wall0
+    return log, wall, np.array(ticks), error
+
+
+def _ticks(
+    plant: Plant,
+    ctl: Controller,
+    opts: RunOptions,
+    log: dict[str, list[Any]],
+    ticks: list[float],
+    end_tick: int,
+    max_ticks: int,
+    dt: float,
+) -> None:
     for _ in range(max_ticks):
         state = plant.read()
         c0 = time.perf_counter()
@@ -275,13 +296,11 @@ def _loop(
         plant.advance()
         if cmd.ref_index >= end_tick or (PHASES[cmd.phase] == "stopped" and len(ticks) > 1):
             if PHASES[cmd.phase] == "stopped":
-                for _ in range(round(opts.settle / reference.dt)):
+                for _ in range(round(opts.settle / dt)):
                     s = plant.read()
                     plant.apply(ctl.step(s.q, s.qd).tau)
                     plant.advance()
             break
-    wall = time.perf_counter() - wall0
-    return log, wall, np.array(ticks)
 
 
 def _finish_log(
