@@ -155,7 +155,13 @@ def _run(args: argparse.Namespace) -> int:
         press_force=args.press_force,
         plant_factory=factory,
     )
-    result = run_task(assembly, args.task, scene=args.scene, options=options)
+    try:
+        result = run_task(assembly, args.task, scene=args.scene, options=options)
+    except Exception as exc:  # a plant fault mid-run carries the run up to it
+        partial = getattr(exc, "result", None)
+        if partial is None:
+            raise
+        result = partial
     result.save(args.out, plots=True, rerun=args.rerun)
     m = result.metrics
     if not args.quiet:

@@ -9,6 +9,7 @@ reference has ended and ``settle`` seconds have passed (or a guard tripped).
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -94,6 +95,9 @@ def run_task(
 ) -> RunResult:
     """Run ``trajectory`` (a ``traj.npz`` path, a mapping of its arrays or a
     ``TaskTrajectory``) with the controller generated for ``assembly`` on the MuJoCo twin.
+
+    A fault the plant raises mid-run (a CAN drive fault) stops the run and is re-raised with
+    the run up to that moment attached as ``exc.result`` (a :class:`RunResult`).
 
     Raises:
         ControlError: Bad trajectory or no start-up solution.
@@ -217,7 +221,14 @@ def run_task(
     if "covariance" in data:
         result_log["task_position"] = np.asarray(data["position"], dtype=float)
         result_log["task_covariance"] = np.asarray(data["covariance"], dtype=float)
-    return RunResult(result_log, metrics, world, error)
+    result = RunResult(result_log, metrics, world, error)
+    if error is not None:
+        # the plant's fault propagates (callers that stop on it keep working); the run up to
+        # the fault rides along as ``error.result`` so the log can still be saved
+        with contextlib.suppress(AttributeError):  # exceptions with __slots__ cannot carry it
+            error.result = result  # type: ignore[attr-defined]
+        raise error
+    return result
 
 
 _NAN3, _NAN4, _ZERO3 = np.full(3, np.nan), np.full(4, np.nan), np.zeros(3)
