@@ -33,7 +33,7 @@ Say = Callable[[str], None]
 
 
 def _pad(x: float, y: float, yaw_deg: float) -> SE3:
-    return SE3(rot_z(np.deg2rad(yaw_deg)), [x, y, 0.16])  # pad on the 0.16 m shelves
+    return SE3(rot_z(np.deg2rad(yaw_deg)), np.array([x, y, 0.16]))  # pad on the 0.16 m shelves
 
 
 # Two pick/place combinations inside the demonstrated region that no demonstration used.
@@ -114,7 +114,15 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
         outcome.seconds = time.perf_counter() - t0
         return outcome
     assembly = Assembly.from_string(result.best, module_set.library)
-    run = run_task(assembly, traj_path, scene=scene)
+    # Start the controller on the IK branch that synthesis verified along the whole task.
+    joint_path = np.load(out / "synthesis" / "best" / "joint_trajectory.npz")
+    arm = [
+        i
+        for i, info in enumerate(assembly.joints)
+        if not info.joint.passive and assembly.modules[info.module_index].kind != "eef"
+    ]
+    seeds = (tuple(float(v) for v in joint_path["q"][0][arm]),)
+    run = run_task(assembly, traj_path, scene=scene, options=RunOptions(start_seeds=seeds))
     run.save(out / "run")
     outcome.runs["shipped"] = _run_summary(run.metrics)
     say(
@@ -133,7 +141,8 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
             if not report.feasible:
                 say(f"  [{scene}] {name}: checked in advance, NOT feasible; not run")
                 continue
-            res = run_task(assembly, path, scene=scene, options=RunOptions(frames=frames))
+            options = RunOptions(frames=frames, start_seeds=seeds)
+            res = run_task(assembly, path, scene=scene, options=options)
             res.save(out / name / "run")
             outcome.runs[name] = _run_summary(res.metrics)
             say(

@@ -1,0 +1,76 @@
+"""``flexauto demo`` end to end on the shipped scenes (the README's main command)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from flexauto.assembly.robot_dir import load_robot
+from flexauto.cli import main
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def demo_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("demo")
+    assert main(["demo", "--out", str(out)]) == 0
+    return out
+
+
+def test_summary_and_report(demo_out: Path) -> None:
+    summary = json.loads((demo_out / "summary.json").read_text())
+    scenes = {s["scene"]: s for s in summary["scenes"]}
+    assert set(scenes) == {"door", "pick_place"}
+    for s in scenes.values():
+        assert s["funnel"][:2] == [9_864_100, 83]
+        assert all(a >= b for a, b in zip(s["funnel"][1:], s["funnel"][2:], strict=False))
+        assert s["best"] is not None and s["task_time_s"] > 0
+    report = (demo_out / "report.md").read_text()
+    assert "9,864,100 -> 83" in report and scenes["door"]["best"] in report
+    assert scenes["door"]["demonstrations"] == 3 and scenes["pick_place"]["demonstrations"] == 9
+
+
+def test_door_run_presses_20_newton(demo_out: Path) -> None:
+    run = json.loads((demo_out / "door" / "run" / "run.json").read_text())
+    assert run["pressing"]["position_error_mm"]["rms"] <= 1.0
+    assert run["pressing"]["position_error_mm"]["max"] <= 3.0
+    assert run["contact_force"]["fraction_within"] >= 0.9
+    assert not run["torque"]["above_limit"] and not run["fault"]
+
+
+def test_pick_place_new_combinations(demo_out: Path) -> None:
+    summary = json.loads((demo_out / "summary.json").read_text())
+    pp = next(s for s in summary["scenes"] if s["scene"] == "pick_place")
+    assert pp["checks"] == {"new_1": True, "new_2": True}
+    for name in ("run", "new_1/run", "new_2/run"):
+        run = json.loads((demo_out / "pick_place" / name / "run.json").read_text())
+        assert run["placement"]["position_error_mm"] <= 10.0, name
+        assert run["placement"]["angle_error_deg"] <= 5.0, name
+
+
+def test_best_robot_replays_its_log(demo_out: Path) -> None:
+    """The chosen robot's MJCF, driven through the logged q, puts the tool where the log says:
+    the pen tip as measured in the twin, and the tracked tcp (pen slide at its nominal
+    compression) as the controller reports it."""
+    best = demo_out / "door" / "synthesis" / "best"
+    model = mujoco.MjModel.from_xml_path(str(best / "robot.xml"))
+    assert (
+        load_robot(best)[0].sequence == json.loads((best / "assembly.json").read_text())["sequence"]
+    )
+    log = np.load(demo_out / "door" / "run" / "log.npz")
+    data = mujoco.MjData(model)
+    tool = [i for i in range(model.nq) if i not in set(log["arm_index"].tolist())]
+    assert tool == [model.nq - 1]  # the pen's slide
+    for k in range(0, len(log["t"]), 500):
+        data.qpos[:] = log["q"][k]
+        mujoco.mj_kinematics(model, data)
+        # the log holds encoder readings (0.001 deg ticks): ~2e-5 m per joint at 1 m reach
+        assert np.allclose(data.site("tcp").xpos, log["tip_position"][k], atol=2e-4)
+        data.qpos[tool] = log["q_tool_nominal"][tool]
+        mujoco.mj_kinematics(model, data)
+        assert np.allclose(data.site("tcp").xpos, log["tcp_position"][k], atol=1e-6)
