@@ -18,6 +18,9 @@ from flexauto.assembly import (
     raw_orderings,
     write_robot_dir,
 )
+from flexauto.backends import JointState, MujocoPlant, Plant, PlantOptions
+from flexauto.control import Controller, Gains, RunOptions, RunResult, run_task, validate_scene
+from flexauto.demos import Demonstration, DemoSet
 from flexauto.errors import (
     AssemblyError,
     BackendError,
@@ -32,35 +35,74 @@ from flexauto.errors import (
 )
 from flexauto.geometry import SE3
 from flexauto.modules import ModuleData, ModuleLibrary, ModuleSet
+from flexauto.pbd import TPGMM, Manifold, TaskFrame, TaskModel, TaskTrajectory, gaussian_product
+from flexauto.pipeline import run_chain
+from flexauto.synthesis import (
+    FeasibilityReport,
+    IKSolver,
+    SynthesisResult,
+    SynthesisTask,
+    check_assembly,
+    make_executor,
+    synthesize,
+    write_outputs,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "SE3",
+    "TPGMM",
     "Assembly",
     "AssemblyError",
     "BackendError",
     "ControlError",
+    "Controller",
     "DHTable",
     "DemoError",
+    "DemoSet",
+    "Demonstration",
+    "FeasibilityReport",
     "FlexautoError",
+    "Gains",
+    "IKSolver",
+    "JointState",
+    "Manifold",
     "ModelError",
     "ModuleData",
     "ModuleError",
     "ModuleLibrary",
     "ModuleSet",
+    "MujocoPlant",
     "PbdError",
+    "Plant",
+    "PlantOptions",
     "RobotModel",
+    "RunOptions",
+    "RunResult",
     "SceneError",
     "SynthesisError",
+    "SynthesisResult",
+    "SynthesisTask",
+    "TaskFrame",
+    "TaskModel",
+    "TaskTrajectory",
     "__version__",
     "build_mjmodel",
     "build_pinocchio",
+    "check_assembly",
     "count_assemblies",
     "dh_table",
+    "gaussian_product",
     "iter_assemblies",
     "load_robot",
+    "make_executor",
     "place_in_scene",
     "raw_orderings",
+    "run_chain",
+    "run_task",
+    "synthesize",
+    "validate_scene",
+    "write_outputs",
     "write_robot_dir",
 ]
