@@ -13,7 +13,7 @@ from flexauto.geometry import SE3, rot_x
 from flexauto.modules.data import Body, Joint, ModuleData
 from flexauto.modules.library import ModuleLibrary
 
-__all__ = ["Assembly", "JointInfo", "mating", "module_tree"]
+__all__ = ["Assembly", "JointInfo", "mating", "module_length", "module_tree"]
 
 _FLIP = SE3.from_rotation(rot_x(np.pi))
 
@@ -182,7 +182,7 @@ class Assembly:
         """
         total = 0.0
         for k, module in enumerate(self.modules):
-            total += _module_length(module, first=k == 0)
+            total += module_length(module, first=k == 0)
         return total
 
     def prefix(self, index: int) -> str:
@@ -205,8 +205,12 @@ def _tcp_chain(module: ModuleData) -> set[str]:
         body = parent[body]
 
 
-def _module_length(module: ModuleData, first: bool) -> float:
-    """Length along the module from its entry point to its exit point (see ``reach``)."""
+def module_length(module: ModuleData, first: bool) -> float:
+    """Upper bound of the distance the module spans, entry to exit, at any configuration [m].
+
+    Entry: the proximal connector (the base frame origin for the ``first`` module); exit: the
+    distal connector or the tcp. Summed over modules this is :attr:`Assembly.reach`.
+    """
     exit_conn = module.connector("distal")
     exit_point = (exit_conn.body, exit_conn.pose) if exit_conn is not None else module.tcp
     assert exit_point is not None

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexauto.assembly.assembly import _module_length  # the foundation's reach bound per module
+from flexauto.assembly.assembly import module_length
 from flexauto.assembly.enumerate import count_assemblies, iter_assemblies, raw_orderings
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.candidate import Candidate, Elimination, StageOutcome
@@ -43,9 +43,9 @@ class ModuleTable:
             m = module_set.library[name]
             dof[name] = 0 if m.kind == "eef" else sum(1 for j in m.joints if not j.passive)
             if m.connector("proximal") is not None:
-                length[name] = _module_length(m, first=False)
+                length[name] = module_length(m, first=False)
             if m.connector("distal") is not None:
-                first[name] = _module_length(m, first=True)
+                first[name] = module_length(m, first=True)
         return cls(dof, length, first)
 
     def assembly_dof(self, names: tuple[str, ...]) -> int:
