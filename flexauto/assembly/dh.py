@@ -154,7 +154,12 @@ def _frames(points: list[np.ndarray], axes: list[np.ndarray]) -> list[SE3]:
 
 
 def _angle(u: np.ndarray, v: np.ndarray, about: np.ndarray) -> float:
-    return float(np.arctan2(np.cross(u, v) @ about, u @ v))
+    return _clean(float(np.arctan2(np.cross(u, v) @ about, u @ v)))
+
+
+def _clean(x: float) -> float:
+    """Round-off (below 1e-12) to an exact zero, so tables read 0 rather than -0.000000."""
+    return 0.0 if abs(x) < 1e-12 else x
 
 
 def dh_table(robot: RobotModel) -> DHTable:
@@ -180,9 +185,9 @@ def dh_table(robot: RobotModel) -> DHTable:
                 info.name,
                 info.joint.kind,
                 _angle(zp, z, xp),
-                float(delta @ xp),
+                _clean(float(delta @ xp)),
                 _angle(xp, x, z),
-                float(delta @ z),
+                _clean(float(delta @ z)),
             )
         )
     tcp0 = data.oMf[robot.tcp_frame]

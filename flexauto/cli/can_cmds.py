@@ -25,6 +25,7 @@ from flexauto.backends.can.discovery import check_plan
 from flexauto.backends.can.factory import HARDWARE_REFUSAL, discover_bus, make_can_plant
 from flexauto.backends.can.layout import bus_layout, layout_busload
 from flexauto.backends.can.plant import CanPlant
+from flexauto.cli.tables import print_dh
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
 
@@ -165,20 +166,7 @@ def _discover(args: argparse.Namespace) -> int:
     console.print(nodes)
     verdict = "fits" if load.load <= LOAD_LIMIT else "over the 80 % limit"
     console.print(f"cyclic {load.summary()} ({verdict})")
-    dh = Table(
-        "joint",
-        "alpha \\[rad]",
-        "a \\[m]",
-        "theta \\[rad]",
-        "d \\[m]",
-        title="D-H table (modified, Craig) with base and tool transforms",
-    )
-    for row in table.rows:
-        dh.add_row(
-            row.joint, f"{row.alpha:.6f}", f"{row.a:.6f}", f"{row.theta:.6f}", f"{row.d:.6f}"
-        )
-    console.print(dh)
-    console.print(f"base: {table.base}\ntool: {table.tool}")
+    print_dh(console, table)
     return 0
 
 

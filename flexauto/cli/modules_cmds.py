@@ -17,6 +17,7 @@ from flexauto.assembly.enumerate import count_assemblies, iter_assemblies, raw_o
 from flexauto.assembly.export import write_robot_dir
 from flexauto.assembly.pinocchio_model import build_pinocchio
 from flexauto.assembly.robot_dir import load_robot
+from flexauto.cli.tables import print_dh
 from flexauto.errors import AssemblyError
 from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
@@ -148,20 +149,7 @@ def _describe(args: argparse.Namespace) -> int:
         )
     console.print(joints)
     table = dh_table(build_pinocchio(assembly))
-    dh = Table(
-        "joint",
-        "alpha \\[rad]",
-        "a \\[m]",
-        "theta \\[rad]",
-        "d \\[m]",
-        title="D-H table (modified, Craig) with base and tool transforms",
-    )
-    for row in table.rows:
-        dh.add_row(
-            row.joint, f"{row.alpha:.6f}", f"{row.a:.6f}", f"{row.theta:.6f}", f"{row.d:.6f}"
-        )
-    console.print(dh)
-    console.print(f"base: {table.base}\ntool: {table.tool}")
+    print_dh(console, table)
     return 0
 
 

@@ -10,6 +10,7 @@ held fixed: a passive spring slide (the pen) at mid travel, gripper fingers open
 from __future__ import annotations
 
 import zlib
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -82,6 +83,22 @@ class StageOutcome:
 
     survivors: list[Candidate]
     eliminated: list[Elimination]
+
+    @classmethod
+    def partition(
+        cls, candidates: Iterable[Candidate], judge: Callable[[Candidate], Candidate | Elimination]
+    ) -> StageOutcome:
+        """Split ``candidates`` by ``judge``: an updated candidate survives, an elimination
+        does not; input order is kept."""
+        survivors: list[Candidate] = []
+        eliminated: list[Elimination] = []
+        for cand in candidates:
+            res = judge(cand)
+            if isinstance(res, Elimination):
+                eliminated.append(res)
+            else:
+                survivors.append(res)
+        return cls(survivors, eliminated)
 
 
 @dataclass(frozen=True, eq=False)

@@ -101,15 +101,7 @@ class DynamicReplayStage:
         self, candidates: list[Candidate], task: SynthesisTask, library: object
     ) -> StageOutcome:
         """Keep the candidates whose MuJoCo torques fit; store them as the trajectory's ``tau``."""
-        survivors: list[Candidate] = []
-        eliminated: list[Elimination] = []
-        for cand in candidates:
-            res = self.replay(cand, task, library)
-            if isinstance(res, Elimination):
-                eliminated.append(res)
-            else:
-                survivors.append(res)
-        return StageOutcome(survivors, eliminated)
+        return StageOutcome.partition(candidates, lambda c: self.replay(c, task, library))
 
     def replay(
         self, cand: Candidate, task: SynthesisTask, library: object

@@ -128,15 +128,7 @@ class KinematicStaticStage:
         self, candidates: list[Candidate], task: SynthesisTask, library: object
     ) -> StageOutcome:
         """Keep the candidates with a feasible branch; store ``q_samples`` and ``q_path``."""
-        survivors: list[Candidate] = []
-        eliminated: list[Elimination] = []
-        for cand in candidates:
-            result = self._one(cand, task, library)
-            if isinstance(result, Elimination):
-                eliminated.append(result)
-            else:
-                survivors.append(result)
-        return StageOutcome(survivors, eliminated)
+        return StageOutcome.partition(candidates, lambda c: self._one(c, task, library))
 
     def _one(
         self, cand: Candidate, task: SynthesisTask, library: object

@@ -224,15 +224,7 @@ class TimeScalingStage:
         self, candidates: list[Candidate], task: SynthesisTask, library: object
     ) -> StageOutcome:
         """Keep the candidates with a feasible scaling; store ``trajectory`` and ``duration``."""
-        survivors: list[Candidate] = []
-        eliminated: list[Elimination] = []
-        for cand in candidates:
-            res = self.scale(cand, task, library)
-            if isinstance(res, Elimination):
-                eliminated.append(res)
-            else:
-                survivors.append(res)
-        return StageOutcome(survivors, eliminated)
+        return StageOutcome.partition(candidates, lambda c: self.scale(c, task, library))
 
     def scale(
         self, cand: Candidate, task: SynthesisTask, library: object
