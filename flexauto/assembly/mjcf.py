@@ -13,6 +13,7 @@ collisions off; a torque (motor) actuator per active joint with ``ctrlrange`` = 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from itertools import combinations
 from pathlib import Path
 
@@ -24,7 +25,15 @@ from flexauto.errors import ModelError
 from flexauto.geometry import SE3
 from flexauto.modules.data import Geom, ModuleData
 
-__all__ = ["PHYSICS_TIMESTEP", "assembly_spec", "build_mjmodel", "module_spec", "place_in_scene"]
+__all__ = [
+    "PHYSICS_TIMESTEP",
+    "assembly_spec",
+    "build_mjmodel",
+    "compile_spec",
+    "module_spec",
+    "move_frames",
+    "place_in_scene",
+]
 
 PHYSICS_TIMESTEP = 0.0005  # [s], 2 kHz
 _GEOM_TYPES = {
@@ -212,8 +221,43 @@ def compile_spec(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
         raise ModelError(f"{what}: MuJoCo rejected the model: {exc}") from exc
 
 
+def move_frames(
+    spec: mujoco.MjSpec,
+    frames: Mapping[str, SE3],
+    follower: str | None = None,
+    where: str = "scene",
+) -> None:
+    """Move the scene's task frames: each frame's pose (world) replaces the pose of the body
+    of that name, or of the body carrying a site of that name (top-level bodies). The body
+    ``follower`` (an object lying on the ``pick`` frame) keeps its pose relative to ``pick``.
+
+    Raises:
+        ModelError: A frame matches no body or site of the scene.
+    """
+    obj = spec.body(follower) if follower else None
+    for name, pose in frames.items():
+        body = spec.body(name)
+        if body is None:
+            site = spec.site(name)
+            if site is None:
+                raise ModelError(
+                    f"{where}: frame {name!r} matches no body or site; name a body or site "
+                    "of the scene MJCF after each task frame"
+                )
+            body = site.parent
+        old = SE3.from_pos_quat(np.array(body.pos), np.array(body.quat))
+        _set_pose(body, pose)
+        if name == "pick" and obj is not None:
+            obj_pose = SE3.from_pos_quat(np.array(obj.pos), np.array(obj.quat))
+            _set_pose(obj, pose @ old.inverse() @ obj_pose)
+
+
 def place_in_scene(
-    assembly: Assembly, scene_xml: Path | str, base_pose: SE3 | None = None
+    assembly: Assembly,
+    scene_xml: Path | str,
+    base_pose: SE3 | None = None,
+    frames: Mapping[str, SE3] | None = None,
+    follower: str | None = None,
 ) -> mujoco.MjSpec:
     """The scene's spec with the robot built into it at ``base_pose``.
 
@@ -221,8 +265,15 @@ def place_in_scene(
     must declare ``<compiler angle="radian"/>``: attaching radian fragments into a degree
     spec rescales their joint ranges (mujoco #2480).
 
+    Args:
+        assembly: The robot.
+        scene_xml: The scene MJCF.
+        base_pose: Pose of the robot's mounting frame (default: world origin).
+        frames: Task frame poses that move the scene's bodies (see :func:`move_frames`).
+        follower: Body that follows the ``pick`` frame (the object to pick).
+
     Raises:
-        ModelError: The scene cannot be read or is not in radians.
+        ModelError: The scene cannot be read, is not in radians, or a frame matches nothing.
     """
     try:
         scene = mujoco.MjSpec.from_file(str(scene_xml))
@@ -232,4 +283,6 @@ def place_in_scene(
         raise ModelError(
             f'{scene_xml}: the scene reads angles in degrees; add <compiler angle="radian"/>'
         )
+    if frames:
+        move_frames(scene, frames, follower, str(scene_xml))
     return assembly_spec(assembly, base_pose, into=scene)

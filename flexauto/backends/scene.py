@@ -16,8 +16,8 @@ import mujoco
 import numpy as np
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.mjcf import assembly_spec, compile_spec
-from flexauto.errors import BackendError
+from flexauto.assembly.mjcf import assembly_spec, compile_spec, place_in_scene
+from flexauto.errors import BackendError, ModelError
 from flexauto.geometry import SE3
 
 __all__ = ["SCENES_ROOT", "SceneSetup", "build_world", "find_scene"]
@@ -109,15 +109,6 @@ class SceneSetup:
         return f"SceneSetup({self.name!r}, tool={self.tool!r}, frames={list(self.frames)})"
 
 
-def _set_pose(element: Any, pose: SE3) -> None:
-    element.pos = pose.translation
-    element.quat = pose.quaternion
-
-
-def _body_pose(body: Any) -> SE3:
-    return SE3.from_pos_quat(np.array(body.pos), np.array(body.quat))
-
-
 def build_world(
     assembly: Assembly, scene: SceneSetup, frames: dict[str, SE3] | None = None
 ) -> mujoco.MjModel:
@@ -131,23 +122,8 @@ def build_world(
     if scene.xml is None:
         spec = assembly_spec(assembly, scene.base_pose)
         return compile_spec(spec, f"assembly {assembly.sequence!r}")
-    spec = mujoco.MjSpec.from_file(str(scene.xml))
-    if spec.compiler.degree:
-        raise BackendError(
-            f'{scene.xml}: the scene reads angles in degrees; add <compiler angle="radian"/>'
-        )
-    new = frames or {}
-    obj = spec.body(scene.object_name) if scene.object_name else None
-    for name, pose in new.items():
-        body = spec.body(name)
-        if body is None:
-            site = spec.site(name)
-            if site is None:
-                raise BackendError(f"{scene.xml}: frame {name!r} matches no body or site")
-            body = site.parent
-        old = _body_pose(body)
-        _set_pose(body, pose)
-        if name == "pick" and obj is not None:
-            _set_pose(obj, pose @ old.inverse() @ _body_pose(obj))
-    spec = assembly_spec(assembly, scene.base_pose, into=spec)
+    try:
+        spec = place_in_scene(assembly, scene.xml, scene.base_pose, frames, scene.object_name)
+    except ModelError as exc:
+        raise BackendError(str(exc)) from None
     return compile_spec(spec, f"assembly {assembly.sequence!r} in scene {scene.name!r}")

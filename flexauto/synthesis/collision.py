@@ -57,9 +57,10 @@ class SceneModel:
     @classmethod
     def build(
         cls, assembly: Assembly, scene_xml: Path | None, base_pose: SE3,
-        collision_bodies: tuple[str, ...] = (),
+        collision_bodies: tuple[str, ...] = (), frames: dict[str, SE3] | None = None,
     ) -> SceneModel:  # fmt: skip
-        """Compile ``assembly`` into ``scene_xml`` (or an empty world) at ``base_pose``.
+        """Compile ``assembly`` into ``scene_xml`` (or an empty world) at ``base_pose``, the
+        scene's bodies moved to the task ``frames``.
 
         Raises:
             SynthesisError: A collision body is not in the scene.
@@ -67,7 +68,7 @@ class SceneModel:
         if scene_xml is None:
             model = build_mjmodel(assembly, base_pose)
         else:
-            spec = place_in_scene(assembly, scene_xml, base_pose)
+            spec = place_in_scene(assembly, scene_xml, base_pose, frames)
             model = compile_spec(spec, f"assembly {assembly.sequence!r} in {scene_xml}")
         names = [info.name for info in assembly.joints]
         jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
@@ -173,7 +174,9 @@ class CollisionStage:
         """Empty if ``cand``'s joint path is collision free, else the first collision."""
         assert cand.q_path is not None, "the kinematic stage runs first"
         assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
-        sm = SceneModel.build(assembly, task.scene_xml, task.base_pose, task.collision_bodies)
+        sm = SceneModel.build(
+            assembly, task.scene_xml, task.base_pose, task.collision_bodies, task.frames
+        )
         data = mujoco.MjData(sm.model)
         configs, segment = dense_path(cand.q_path, self.resolution)
         for q, w in zip(configs, segment, strict=True):

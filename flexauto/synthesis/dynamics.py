@@ -109,7 +109,9 @@ class DynamicReplayStage:
         """The candidate with MuJoCo's torques, or why it is infeasible."""
         assert cand.trajectory is not None, "the time scaling stage runs first"
         assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
-        sm = SceneModel.build(assembly, task.scene_xml, task.base_pose, task.collision_bodies)
+        sm = SceneModel.build(
+            assembly, task.scene_xml, task.base_pose, task.collision_bodies, task.frames
+        )
         coulomb = np.array([info.joint.friction_coulomb for info in assembly.joints])
         tau = mujoco_torques(sm, task, cand.trajectory, coulomb)
         why = actuator_violation(sm, tau, cand.trajectory)

@@ -9,8 +9,9 @@ use. It is a plain picklable value, so worker processes receive it once.
 
 from __future__ import annotations
 
+import json
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,18 @@ from flexauto.geometry import SE3
 __all__ = ["DEFAULT_WAYPOINTS", "SynthesisTask", "scenes_dir"]
 
 DEFAULT_WAYPOINTS = 100  # joint-path waypoints along the task (toppra wants about 100)
+
+
+def _frames(text: str, where: str) -> dict[str, SE3]:
+    """The ``frames.json`` content stored in a ``traj.npz`` (``frames_json``)."""
+    try:
+        raw = json.loads(text)
+        frames = raw.get("frames", raw)
+        return {
+            str(n): SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in frames.items()
+        }
+    except (json.JSONDecodeError, AttributeError, KeyError, TypeError, ValueError) as exc:
+        raise SynthesisError(f"{where}: frames_json is malformed ({exc!r})") from None
 
 
 def scenes_dir() -> Path:
@@ -62,6 +75,8 @@ class SynthesisTask:
         collision_bodies: Scene bodies the robot must not hit.
         source: Where the task came from (for reports).
         folder: Folder of the ``task.toml`` (the scene folder for the closed-loop run), if any.
+        frames: Task frame poses (world) the trajectory was reproduced for; they move the
+            scene's bodies of the same names (a new door pose, new pick/place locations).
     """
 
     name: str
@@ -80,6 +95,7 @@ class SynthesisTask:
     collision_bodies: tuple[str, ...]
     source: str = ""
     folder: Path | None = None
+    frames: dict[str, SE3] | None = None
 
     @classmethod
     def from_arrays(
@@ -208,10 +224,13 @@ class SynthesisTask:
             raise SynthesisError(
                 f"{traj}: missing array(s) {missing}; written by flexauto reproduce?"
             )
-        return cls.from_arrays(
+        task = cls.from_arrays(
             data["t"], data["position"], data["quaternion"], raw,
             grip=data.get("grip"), root=root, source=f"{traj} + {config or 'defaults'}",
         )  # fmt: skip
+        if "frames_json" in data:
+            task = replace(task, frames=_frames(str(data["frames_json"]), str(traj)))
+        return task
 
     @classmethod
     def from_scene(cls, name: str, folder: Path | None = None) -> SynthesisTask:
