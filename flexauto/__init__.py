@@ -18,8 +18,19 @@ from flexauto.assembly import (
     raw_orderings,
     write_robot_dir,
 )
-from flexauto.backends import JointState, MujocoPlant, Plant, PlantOptions
-from flexauto.control import Controller, Gains, RunOptions, RunResult, run_task, validate_scene
+from flexauto.backends import ForcePulse, JointState, MujocoPlant, Plant, PlantOptions
+from flexauto.backends.can import CanConfig, CanFault, CanPlant, CanTwin, make_can_plant
+from flexauto.control import (
+    Controller,
+    ControlModel,
+    Gains,
+    RunOptions,
+    RunResult,
+    TaskReference,
+    ValidationReport,
+    run_task,
+    validate_scene,
+)
 from flexauto.demos import Demonstration, DemoSet
 from flexauto.errors import (
     AssemblyError,
@@ -35,7 +46,15 @@ from flexauto.errors import (
 )
 from flexauto.geometry import SE3
 from flexauto.modules import ModuleData, ModuleLibrary, ModuleSet
-from flexauto.pbd import TPGMM, Manifold, TaskFrame, TaskModel, TaskTrajectory, gaussian_product
+from flexauto.pbd import (
+    TPGMM,
+    Manifold,
+    TaskFrame,
+    TaskModel,
+    TaskTrajectory,
+    gaussian_product,
+    select_components,
+)
 from flexauto.pipeline import run_chain
 from flexauto.synthesis import (
     FeasibilityReport,
@@ -56,7 +75,12 @@ __all__ = [
     "Assembly",
     "AssemblyError",
     "BackendError",
+    "CanConfig",
+    "CanFault",
+    "CanPlant",
+    "CanTwin",
     "ControlError",
+    "ControlModel",
     "Controller",
     "DHTable",
     "DemoError",
@@ -64,6 +88,7 @@ __all__ = [
     "Demonstration",
     "FeasibilityReport",
     "FlexautoError",
+    "ForcePulse",
     "Gains",
     "IKSolver",
     "JointState",
@@ -86,7 +111,9 @@ __all__ = [
     "SynthesisTask",
     "TaskFrame",
     "TaskModel",
+    "TaskReference",
     "TaskTrajectory",
+    "ValidationReport",
     "__version__",
     "build_mjmodel",
     "build_pinocchio",
@@ -96,11 +123,13 @@ __all__ = [
     "gaussian_product",
     "iter_assemblies",
     "load_robot",
+    "make_can_plant",
     "make_executor",
     "place_in_scene",
     "raw_orderings",
     "run_chain",
     "run_task",
+    "select_components",
     "synthesize",
     "validate_scene",
     "write_outputs",
