@@ -9,8 +9,6 @@ force, torques) on the ``time`` timeline. Meshes are in metres (MuJoCo has scale
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +17,7 @@ import numpy as np
 import rerun as rr
 
 from flexauto.control.metrics import orientation_errors
+from flexauto.viz.rrd import ellipsoids, recording
 
 __all__ = ["log_run"]
 
@@ -56,41 +55,21 @@ def _visual(model: mujoco.MjModel, g: int, robot: bool) -> bool:
     return model.geom_group[g] == 2 if robot else model.geom_group[g] < 3
 
 
-def _ellipsoids(mu: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    from scipy.spatial.transform import Rotation
-
-    w, v = np.linalg.eigh(cov)
-    v = v * np.where(np.linalg.det(v) < 0, -1.0, 1.0)[:, None, None]
-    return mu, 2.0 * np.sqrt(np.maximum(w, 0.0)), Rotation.from_matrix(v).as_quat()
-
-
 def log_run(result: Any, path: Path | str, rate: float = 25.0) -> Path:
     """Write the recording of ``result`` (a :class:`~flexauto.control.run.RunResult` with
     its ``world`` model) atomically to ``path``; robot frames at ``rate`` [Hz]."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     log, model = result.log, result.world
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    rec = rr.RecordingStream("flexauto_run")
-    try:
-        rec.save(tmp)
+    with recording(path, "flexauto_run") as rec:
         robot_bodies = _log_geometry(rec, model, [str(n) for n in log["joint_names"]])
         rec.log("world/reference", rr.LineStrips3D([log["ref_position"]], radii=0.001), static=True)
         rec.log("world/actual", rr.LineStrips3D([log["tcp_position"]], radii=0.0015), static=True)
         if "task_position" in log and "task_covariance" in log:
             sel = slice(None, None, max(1, len(log["task_position"]) // 40))
-            c, h, q = _ellipsoids(log["task_position"][sel], log["task_covariance"][sel, :3, :3])
+            c, h, q = ellipsoids(log["task_position"][sel], log["task_covariance"][sel, :3, :3])
             rec.log("world/task_gaussians", rr.Ellipsoids3D(centers=c, half_sizes=h, quaternions=q),
                     static=True)  # fmt: skip
         _log_motion(rec, model, log, robot_bodies, rate)
-        rec.flush()
-        rec.disconnect()
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 
