@@ -33,6 +33,10 @@ def test_summary_and_report(demo_out: Path) -> None:
     report = (demo_out / "report.md").read_text()
     assert "9,864,100 -> 83" in report and scenes["door"]["best"] in report
     assert scenes["door"]["demonstrations"] == 3 and scenes["pick_place"]["demonstrations"] == 9
+    for scene in scenes:
+        for png in ("model.png", "traj.png", "run/tracking.png"):
+            assert (demo_out / scene / png).stat().st_size > 10_000, png
+            assert f"{scene}/{png}" in report
 
 
 def test_door_run_presses_20_newton(demo_out: Path) -> None:

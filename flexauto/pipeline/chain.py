@@ -26,6 +26,7 @@ from flexauto.synthesis.executor import make_executor
 from flexauto.synthesis.pipeline import synthesize
 from flexauto.synthesis.report import write_outputs
 from flexauto.synthesis.task import SynthesisTask, read_task_toml, scenes_dir
+from flexauto.viz.pbd_plots import plot_model, plot_trajectory
 
 __all__ = ["NEW_PICK_PLACE", "SceneOutcome", "run_chain"]
 
@@ -88,6 +89,7 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
     demos = DemoSet.from_folder(folder / config.get("task", {}).get("demos", "demos"))
     model = TaskModel.fit(demos)
     model.save(out / "model.npz")
+    plot_model(model, out / "model.png")
     say(
         f"  [{scene}] learned {model.n_components} Gaussians from {len(demos.demos)} demonstrations"
     )
@@ -95,6 +97,7 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
     duration = config.get("task", {}).get("duration")
     traj = model.reproduce(frames_file, duration=duration)
     traj_path = traj.save(out / "traj.npz")
+    plot_trajectory(model, traj, out / "traj.png")
 
     module_set = ModuleSet.load("lwa4p_paper", ee=tool)
     task = SynthesisTask.from_files(traj_path, folder / "task.toml")
