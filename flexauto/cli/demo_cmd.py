@@ -41,8 +41,11 @@ def _report(outcomes: list[SceneOutcome], seconds: float) -> str:
             lines.append(f"- checked in advance `{name}`: {'feasible' if ok else 'NOT feasible'}")
         lines += [
             "",
+            f"![task model]({o.scene}/model.png) ![trajectory]({o.scene}/traj.png) "
+            f"![tracking]({o.scene}/run/tracking.png)",
+            "",
             f"Files: `{o.scene}/` (model.npz, traj.npz, synthesis/report.md, "
-            "synthesis/best/, run/run.json, run/tracking.png)",
+            "synthesis/best/, run/run.json, run/log.npz)",
             "",
         ]
     return "\n".join(lines)
