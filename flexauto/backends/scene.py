@@ -19,10 +19,11 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import assembly_spec, compile_spec, place_in_scene
 from flexauto.errors import BackendError, ModelError
 from flexauto.geometry import SE3
+from flexauto.paths import data_dir
 
 __all__ = ["SCENES_ROOT", "SceneSetup", "build_world", "find_scene"]
 
-SCENES_ROOT = Path(__file__).resolve().parents[2] / "scenes"
+SCENES_ROOT = data_dir("scenes")
 
 
 def find_scene(name: str | Path) -> Path:

@@ -28,10 +28,11 @@ from flexauto.backends.can.plant import CanPlant
 from flexauto.cli.tables import print_dh
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
+from flexauto.paths import data_dir
 
 __all__ = ["add_can_arguments", "plant_from_args", "register"]
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "can_twin.toml"
+DEFAULT_CONFIG = data_dir("configs") / "can_twin.toml"
 
 
 def add_can_arguments(p: argparse.ArgumentParser, *, run: bool = False) -> None:

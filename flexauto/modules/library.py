@@ -12,6 +12,7 @@ from flexauto.modules.data import ModuleData
 from flexauto.modules.mjcf_fragment import load_fragment
 from flexauto.modules.timor import read_timor_json, repair_inertia
 from flexauto.modules.validate import validate_module
+from flexauto.paths import data_dir
 
 __all__ = ["ModuleLibrary", "default_library_dir"]
 
@@ -19,7 +20,7 @@ __all__ = ["ModuleLibrary", "default_library_dir"]
 def default_library_dir() -> Path:
     """``$FLEXAUTO_MODULES`` or the ``modules_xml/`` folder shipped beside the package."""
     env = os.environ.get("FLEXAUTO_MODULES")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "modules_xml"
+    return Path(env) if env else data_dir("modules_xml")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ import numpy.typing as npt
 
 from flexauto.errors import FlexautoError, SynthesisError
 from flexauto.geometry import SE3
+from flexauto.paths import data_dir
 
 __all__ = ["DEFAULT_WAYPOINTS", "SynthesisTask", "scenes_dir"]
 
@@ -40,7 +41,7 @@ def _frames(text: str, where: str) -> dict[str, SE3]:
 
 def scenes_dir() -> Path:
     """The shipped ``scenes/`` folder of the repository."""
-    return Path(__file__).resolve().parents[2] / "scenes"
+    return data_dir("scenes")
 
 
 def _vec(raw: dict[str, Any], key: str, n: int, where: str, default: Any = None) -> np.ndarray:
