@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import mujoco
@@ -74,3 +75,55 @@ def test_pen_spring_is_20_newton_at_mid_travel(library: ModuleLibrary) -> None:
     mid = 0.5 * (slide.lower + slide.upper)
     assert slide.passive and slide.kind == "prismatic"
     assert -slide.stiffness * (mid - slide.spring_ref) == pytest.approx(20.0)
+
+
+def test_alternative_orientations_match_mujoco(repo_root: Path, tmp_path: Path) -> None:
+    """Degrees, euler with a custom sequence, axisangle, xyaxes and zaxis read as MuJoCo does."""
+    lib = tmp_path / "lib"
+    shutil.copytree(repo_root / "modules_xml", lib)
+    pen = lib / "pen.xml"
+    text = pen.read_text()
+    for old, new in (
+        ('<compiler angle="radian"/>', '<compiler angle="degree" eulerseq="zyX"/>'),
+        ('<body name="tip" pos="0 0 0.12">', '<body name="tip" pos="0 0 0.12" euler="10 20 30">'),
+        (
+            '<site name="tcp" pos="0 0 0.02"/>',
+            '<site name="tcp" pos="0 0 0.02" axisangle="1 1 0 40"/>',
+        ),
+        (
+            '<inertial pos="0 0 0.05" mass="0.35"',
+            '<inertial pos="0 0 0.05" xyaxes="0 1 0 -1 0 0" mass="0.35"',
+        ),
+        ('size="0.02 0.06" pos="0 0 0.06"', 'size="0.02 0.06" pos="0 0 0.06" zaxis="0 1 1"'),
+    ):
+        assert old in text, old
+        text = text.replace(old, new)
+    pen.write_text(text)
+    reference = mujoco.MjModel.from_xml_path(str(pen))
+    ours = module_spec(ModuleLibrary.from_folder(lib)["pen"]).compile()
+    for model in (reference, ours):
+        model.opt.gravity[:] = 0
+    d_ref, d_ours = mujoco.MjData(reference), mujoco.MjData(ours)
+    mujoco.mj_kinematics(reference, d_ref)
+    mujoco.mj_kinematics(ours, d_ours)
+
+    def relative(model: mujoco.MjModel, data: mujoco.MjData, name: str) -> np.ndarray:
+        R0, p0 = data.xmat[1].reshape(3, 3), data.xpos[1]
+        i = model.site(name).id
+        T = np.eye(4)
+        T[:3, :3] = R0.T @ data.site_xmat[i].reshape(3, 3)
+        T[:3, 3] = R0.T @ (data.site_xpos[i] - p0)
+        return T
+
+    for name in ("tcp", "proximal"):
+        assert np.allclose(
+            relative(reference, d_ref, name), relative(ours, d_ours, name), atol=1e-12
+        )
+    assert np.allclose(
+        np.sort(reference.body_inertia[1]), np.sort(ours.body_inertia[1]), atol=1e-12
+    )
+    geom_ref = [reference.geom(i) for i in range(reference.ngeom) if reference.geom(i).contype[0]]
+    geom_ours = [ours.geom(i) for i in range(ours.ngeom) if ours.geom(i).contype[0]]
+    assert np.allclose(geom_ref[0].quat, geom_ours[0].quat, atol=1e-12) or np.allclose(
+        geom_ref[0].quat, -geom_ours[0].quat, atol=1e-12
+    )

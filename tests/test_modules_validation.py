@@ -120,14 +120,11 @@ def test_bad_rule_kind(repo_root: Path, tmp_path: Path) -> None:
         ModuleSet.load("lwa4p_paper", ModuleLibrary.from_folder(lib))
 
 
-def test_unsupported_orientation_is_named(repo_root: Path, tmp_path: Path) -> None:
+def test_orientation_given_twice_is_named(repo_root: Path, tmp_path: Path) -> None:
     lib = _library_copy(repo_root, tmp_path)
-    _edit(
-        lib / "pen.xml",
-        '<body name="tip" pos="0 0 0.12">',
-        '<body name="tip" pos="0 0 0.12" euler="0 0 90">',
-    )
-    with pytest.raises(ModuleError, match="orientation 'euler' is not supported"):
+    _edit(lib / "pen.xml", '<body name="tip" pos="0 0 0.12">',
+          '<body name="tip" pos="0 0 0.12" euler="0 0 90" quat="1 0 0 0">')  # fmt: skip
+    with pytest.raises(ModuleError, match=r"orientation given twice \(quat, euler\)"):
         ModuleLibrary.from_folder(lib)
 
 

@@ -4,7 +4,9 @@ A fragment (``modules_xml/<name>.xml``) holds one body tree under ``<worldbody>`
 ``<inertial>`` on every body, ``hinge`` / ``slide`` joints with ``range`` and, when actuated,
 ``actuatorfrcrange``; ``damping`` is the viscous friction, ``frictionloss`` the Coulomb
 friction, ``armature`` the reflected rotor inertia. Sites named ``proximal``, ``distal`` and
-``tcp`` are the connectors and the tool centre point. Poses are ``pos`` + ``quat`` (w, x, y, z).
+``tcp`` are the connectors and the tool centre point. Poses are ``pos`` plus ``quat`` (w, x, y,
+z), ``axisangle``, ``euler`` (the compiler's ``eulerseq``), ``xyaxes`` or ``zaxis``, angles in
+the compiler's unit (MJCF's default is degrees).
 
 The sidecar ``<name>.toml`` holds what MJCF cannot: kind, identity, per-joint velocity,
 acceleration and gear ratio, connector types. Both files together are one module's single
@@ -23,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from flexauto.errors import ModuleError
 from flexauto.geometry import SE3
@@ -41,7 +44,7 @@ __all__ = ["load_fragment"]
 
 _KINDS = ("base", "joint", "link", "eef")
 _GEOM_KINDS = ("box", "cylinder", "sphere", "capsule", "mesh")
-_UNSUPPORTED_ORIENTATION = ("euler", "axisangle", "xyaxes", "zaxis")
+_ALT_ORIENTATION = ("axisangle", "euler", "xyaxes", "zaxis")
 
 
 def _floats(el: ET.Element, attr: str, n: int | None, where: str, default: Any = None) -> Any:
@@ -57,15 +60,50 @@ def _floats(el: ET.Element, attr: str, n: int | None, where: str, default: Any =
     return vals
 
 
-def _pose(el: ET.Element, where: str) -> SE3:
-    for attr in _UNSUPPORTED_ORIENTATION:
-        if el.get(attr) is not None:
-            raise ModuleError(f"{where}: orientation '{attr}' is not supported; use quat (w x y z)")
+def _pose(el: ET.Element, where: str, degree: bool = False, eulerseq: str = "xyz") -> SE3:
+    """``pos`` plus one of MuJoCo's orientations: ``quat``, ``axisangle``, ``euler``,
+    ``xyaxes`` or ``zaxis`` (angles in degrees when the fragment's compiler says so)."""
+    given = [a for a in ("quat", *_ALT_ORIENTATION) if el.get(a) is not None]
+    if len(given) > 1:
+        raise ModuleError(f"{where}: orientation given twice ({', '.join(given)}); give one")
     pos = _floats(el, "pos", 3, where, (0.0, 0.0, 0.0))
+    unit = np.pi / 180 if degree else 1.0
+    if el.get("axisangle") is not None:
+        *axis, angle = _floats(el, "axisangle", 4, where)
+        if np.linalg.norm(axis) < 1e-9:
+            raise ModuleError(f"{where}: field 'axisangle' has a zero axis")
+        rotvec = np.asarray(axis) / np.linalg.norm(axis) * angle * unit
+        return SE3(Rotation.from_rotvec(rotvec).as_matrix(), np.asarray(pos))
+    if el.get("euler") is not None:
+        angles = np.asarray(_floats(el, "euler", 3, where)) * unit
+        return SE3(_euler(eulerseq, angles), np.asarray(pos))
+    if el.get("xyaxes") is not None:
+        v = np.asarray(_floats(el, "xyaxes", 6, where))
+        x = v[:3] / np.linalg.norm(v[:3])
+        y = v[3:] - (v[3:] @ x) * x
+        if np.linalg.norm(y) < 1e-9:
+            raise ModuleError(f"{where}: field 'xyaxes' has parallel axes")
+        y = y / np.linalg.norm(y)
+        return SE3(np.column_stack([x, y, np.cross(x, y)]), np.asarray(pos))
+    if el.get("zaxis") is not None:
+        z = np.asarray(_floats(el, "zaxis", 3, where))
+        if np.linalg.norm(z) < 1e-9:
+            raise ModuleError(f"{where}: field 'zaxis' is zero")
+        return SE3(_frame_with_z(z), np.asarray(pos))
     quat = _floats(el, "quat", 4, where, (1.0, 0.0, 0.0, 0.0))
     if np.linalg.norm(quat) < 1e-9:
         raise ModuleError(f"{where}: field 'quat' = {quat} is zero")
     return SE3.from_pos_quat(pos, quat)
+
+
+def _euler(seq: str, angles: np.ndarray) -> np.ndarray:
+    """MuJoCo's Euler convention, letter by letter: a lowercase axis rotates with the frame
+    (post-multiplied), an uppercase one is fixed (pre-multiplied); scipy cannot mix them."""
+    R = np.eye(3)
+    for letter, angle in zip(seq, angles, strict=True):
+        step = Rotation.from_rotvec(np.eye(3)["xyz".index(letter.lower())] * angle).as_matrix()
+        R = R @ step if letter.islower() else step @ R
+    return R
 
 
 def _frame_with_z(axis: np.ndarray) -> np.ndarray:
@@ -90,6 +128,9 @@ class _Reader:
         self.name = self.xml.get("model") or path.stem
         compiler = self.xml.find("compiler")
         self.degree = compiler is None or compiler.get("angle", "degree") == "degree"
+        self.eulerseq = "xyz" if compiler is None else compiler.get("eulerseq", "xyz")
+        if len(self.eulerseq) != 3 or set(self.eulerseq.lower()) - set("xyz"):
+            raise ModuleError(f"{path}: compiler eulerseq = {self.eulerseq!r}; e.g. 'xyz', 'XYZ'")
         meshdir = compiler.get("meshdir", "") if compiler is not None else ""
         self.meshes: dict[str, tuple[Path, tuple[float, float, float]]] = {}
         for mesh in self.xml.iter("mesh"):
@@ -103,6 +144,10 @@ class _Reader:
         self.bodies: list[Body] = []
         self.joints: list[Joint] = []
         self.sites: dict[str, tuple[str, SE3]] = {}
+
+    def pose(self, el: ET.Element, where: str) -> SE3:
+        """The element's pose under this fragment's angle unit and Euler sequence."""
+        return _pose(el, where, self.degree, self.eulerseq)
 
     def where(self, what: str) -> str:
         return f"{self.path}: module '{self.name}', {what}"
@@ -125,7 +170,7 @@ class _Reader:
             raise ModuleError(f"{where}: has no <inertial>; give mass and inertia explicitly")
         mass = _floats(inertial, "mass", 1, where, (float("nan"),))[0]
         check_mass(mass, where)
-        frame = _pose(inertial, where)
+        frame = self.pose(inertial, where)
         diag = _floats(inertial, "diaginertia", 3, where)
         full = _floats(inertial, "fullinertia", 6, where)
         if diag is not None:
@@ -158,7 +203,7 @@ class _Reader:
         return Geom(
             kind,  # type: ignore[arg-type]
             size,
-            offset @ _pose(el, where),
+            offset @ self.pose(el, where),
             collision=bool(contype or conaffinity),
             mesh=mesh,
             scale=scale,
@@ -227,9 +272,9 @@ class _Reader:
             self._merge(owner, el, bname, offset)
         for site in el.findall("site"):
             sname = site.get("name", "")
-            self.sites[sname] = (owner, offset @ _pose(site, self.where(f"site '{sname}'")))
+            self.sites[sname] = (owner, offset @ self.pose(site, self.where(f"site '{sname}'")))
         for child in el.findall("body"):
-            pose = offset @ _pose(child, self.where(f"body '{child.get('name')}'"))
+            pose = offset @ self.pose(child, self.where(f"body '{child.get('name')}'"))
             self._body(child, owner, pose, owner)
 
     def _merge(self, owner: str, el: ET.Element, bname: str, offset: SE3) -> None:
