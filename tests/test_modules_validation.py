@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -118,6 +119,24 @@ def test_bad_rule_kind(repo_root: Path, tmp_path: Path) -> None:
     _edit(lib / "sets" / "lwa4p_paper.toml", 'after_base = ["joint"]', 'after_base = ["wheel"]')
     with pytest.raises(ModuleError, match=r"rules.after_base = \['wheel'\]"):
         ModuleSet.load("lwa4p_paper", ModuleLibrary.from_folder(lib))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [
+        ("<worldbody>", '<default><joint damping="3"/></default><worldbody>', "uses <default>"),
+        ('<geom name="tip_collision" type="capsule" size="0.008 0.012" pos="0 0 0.0"',
+         '<geom name="tip_collision" type="capsule" size="0.008" fromto="0 0 0 0 0 0.02"',
+         "<geom name='tip_collision'> uses ['fromto']"),
+    ],
+)  # fmt: skip
+def test_unsupported_mjcf_features_are_named(
+    repo_root: Path, tmp_path: Path, old: str, new: str, needle: str
+) -> None:
+    lib = _library_copy(repo_root, tmp_path)
+    _edit(lib / "pen.xml", old, new)
+    with pytest.raises(ModuleError, match=re.escape(needle)):
+        ModuleLibrary.from_folder(lib)
 
 
 def test_orientation_given_twice_is_named(repo_root: Path, tmp_path: Path) -> None:

@@ -126,6 +126,19 @@ class _Reader:
         except ET.ParseError as exc:
             raise ModuleError(f"{path}: not valid XML: {exc}") from None
         self.name = self.xml.get("model") or path.stem
+        for tag in ("default", "include", "frame", "replicate"):
+            if self.xml.find(f".//{tag}") is not None:
+                raise ModuleError(
+                    f"{path}: module '{self.name}' uses <{tag}>, which module fragments do not "
+                    "support; write the attributes on each body, joint, geom and site"
+                )
+        for el in self.xml.iter():
+            bad = {"class", "childclass", "fromto"} & set(el.attrib)
+            if bad:
+                raise ModuleError(
+                    f"{path}: module '{self.name}', <{el.tag} name={el.get('name')!r}> uses "
+                    f"{sorted(bad)}; give pos and an orientation (and explicit sizes) instead"
+                )
         compiler = self.xml.find("compiler")
         self.degree = compiler is None or compiler.get("angle", "degree") == "degree"
         self.eulerseq = "xyz" if compiler is None else compiler.get("eulerseq", "xyz")
