@@ -108,22 +108,35 @@ def module_spec(module: ModuleData) -> mujoco.MjSpec:
                 )
                 j.pos = to_joint.translation
                 j.axis = to_joint.rotation[:, 2]
-                j.range = (joint.lower, joint.upper)
-                j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+                bounded = bool(np.isfinite(joint.lower) and np.isfinite(joint.upper))
+                j.range = (joint.lower, joint.upper) if bounded else (0.0, 0.0)
+                j.limited = (
+                    mujoco.mjtLimited.mjLIMITED_TRUE
+                    if bounded
+                    else mujoco.mjtLimited.mjLIMITED_FALSE
+                )
                 j.damping = (joint.friction_viscous, 0.0, 0.0)  # mujoco 4: polynomial coefficients
                 j.frictionloss = joint.friction_coulomb
                 j.armature = joint.armature
                 j.stiffness = (joint.stiffness, 0.0, 0.0)
                 j.springref = joint.spring_ref
                 if not joint.passive:
-                    j.actfrcrange = (-joint.peak_torque, joint.peak_torque)
-                    j.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+                    capped = bool(np.isfinite(joint.peak_torque))  # inf: an unlimited drive
+                    on = (
+                        mujoco.mjtLimited.mjLIMITED_TRUE
+                        if capped
+                        else mujoco.mjtLimited.mjLIMITED_FALSE
+                    )
+                    if capped:
+                        j.actfrcrange = (-joint.peak_torque, joint.peak_torque)
+                    j.actfrclimited = on
                     act = spec.add_actuator()
                     act.name = joint.name
                     act.target = joint.name
                     act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-                    act.ctrlrange = (-joint.peak_torque, joint.peak_torque)
-                    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+                    if capped:
+                        act.ctrlrange = (-joint.peak_torque, joint.peak_torque)
+                    act.ctrllimited = on
             mj_body.name = body.name
             inertial = body.inertial
             mj_body.explicitinertial = True

@@ -24,6 +24,13 @@ from flexauto.modules.data import Geom
 __all__ = ["urdf_string"]
 
 
+_UNLIMITED = 1e300  # URDF parsers reject 'inf'; an unlimited drive or joint is written so
+
+
+def _limit(value: float) -> str:
+    return f"{float(np.clip(value, -_UNLIMITED, _UNLIMITED)):.17g}"
+
+
 def _fmt(values: np.ndarray) -> str:
     return " ".join(f"{v:.17g}" for v in np.asarray(values, dtype=float).ravel())
 
@@ -112,10 +119,10 @@ def urdf_string(robot: RobotModel, meshes: dict[Path, str] | None = None) -> str
         ET.SubElement(
             el,
             "limit",
-            lower=f"{info.joint.lower:.17g}",
-            upper=f"{info.joint.upper:.17g}",
-            effort=f"{info.joint.peak_torque:.17g}",
-            velocity=f"{info.joint.velocity:.17g}",
+            lower=_limit(info.joint.lower),
+            upper=_limit(info.joint.upper),
+            effort=_limit(info.joint.peak_torque),
+            velocity=_limit(info.joint.velocity),
         )
         ET.SubElement(
             el,

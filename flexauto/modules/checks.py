@@ -82,16 +82,17 @@ def check_joint_limits(
     passive: bool,
 ) -> None:
     """Reject an inverted range and, for actuated joints, non-positive torque / velocity."""
-    if not (np.isfinite(lower) and np.isfinite(upper)) or lower >= upper:
+    # NaN fails every comparison below; +-inf means "no limit" (timor databases use it).
+    if not lower < upper:
         raise ModuleError(
             f"{where}: field 'range' = [{lower!r}, {upper!r}] is inverted or empty; "
             "lower must be < upper"
         )
-    if not passive and not (np.isfinite(peak_torque) and peak_torque > 0):
+    if not passive and not peak_torque > 0:
         raise ModuleError(
             f"{where}: field 'peak_torque' = {peak_torque!r} must be > 0 for an actuated joint"
         )
-    if not passive and not (np.isfinite(velocity) and velocity > 0):
+    if not passive and not velocity > 0:
         raise ModuleError(
             f"{where}: field 'velocity' = {velocity!r} must be > 0 for an actuated joint"
         )

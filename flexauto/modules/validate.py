@@ -21,8 +21,8 @@ def validate_module(module: ModuleData, *, allow_massless_bodies: bool = False) 
 
     Args:
         module: The module to check.
-        allow_massless_bodies: Accept bodies with zero mass and zero inertia (timor
-            databases use them as connector frames); their module must still have mass.
+        allow_massless_bodies: Accept bodies (and modules) with zero mass and zero inertia
+            (timor databases use them as frames, e.g. a frame-only end-effector).
     """
     where = f"{module.source}: module '{module.label}'"
     for name in _REQUIRED[module.kind]:
@@ -40,7 +40,7 @@ def validate_module(module: ModuleData, *, allow_massless_bodies: bool = False) 
         bwhere = f"{where}, body '{body.name}'"
         check_mass(body.inertial.mass, bwhere, allow_zero=allow_massless_bodies)
         check_inertia(body.inertial.inertia, bwhere, allow_zero=body.inertial.mass == 0)
-    if module.kind != "base" and module.mass <= 0:
+    if module.kind != "base" and module.mass <= 0 and not allow_massless_bodies:
         raise ModuleError(f"{where}: field 'mass' = {module.mass} kg in total must be > 0")
     for joint in module.joints:
         jwhere = f"{where}, joint '{joint.name}'"

@@ -1,0 +1,83 @@
+"""A timor-format database unlike IMPROV: a top-level list, unlimited (Infinity) drives, a
+prismatic joint, frame-only (massless) base and tool, 'default' connectors with a size."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from test_models_agree import _check_agreement  # tests/ is on sys.path (rootdir)
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.mjcf import build_mjmodel
+from flexauto.assembly.pinocchio_model import build_pinocchio
+from flexauto.modules.library import ModuleLibrary
+
+FLIP = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]]
+
+
+def _at(z: float) -> list[list[float]]:
+    return [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, z], [0, 0, 0, 1]]
+
+
+def _conn(cid: str, pose: list[list[float]], gender: str, ctype: str = "default") -> dict:
+    return {"ID": cid, "pose": pose, "gender": gender, "type": ctype, "size": [0.08]}
+
+
+def _body(bid: str, mass: float, conns: list[dict], half: float) -> dict:
+    inertia = np.diag([mass * 0.01, mass * 0.01, mass * 0.005]).tolist()
+    cyl = {"type": "cylinder", "parameters": {"r": 0.04, "z": 2 * half}, "pose": _at(half)}
+    return {"ID": bid, "mass": mass, "inertia": inertia, "r_com": [0, 0, half],
+            "connectors": conns, "collision": [cyl] if mass else []}  # fmt: skip
+
+
+def _joint(jid: str, kind: str, parent: str, child: str, limits: dict) -> dict:
+    return {"ID": jid, "parent": parent, "child": child, "type": kind, "passive": False,
+            "poseParent": _at(0.05), "poseChild": _at(0.0), "limits": limits,
+            "gearRatio": 1.0, "motorInertia": 0.0, "frictionCoulomb": 0.0,
+            "frictionViscous": 0.0}  # fmt: skip
+
+
+def _module(mid: str, bodies: list[dict], joints: list[dict] | None = None) -> dict:
+    return {"header": {"ID": mid, "name": mid.upper()}, "bodies": bodies, "joints": joints or []}
+
+
+@pytest.fixture
+def db(tmp_path: Path) -> Path:
+    rev_lim = {"positionLower": -2.5, "positionUpper": 2.5, "peakTorque": 60.0,
+               "velocity": 2.0, "acceleration": 5.0}  # fmt: skip
+    pri_lim = {"positionLower": 0.0, "positionUpper": 0.1, "peakTorque": float("inf"),
+               "velocity": float("inf"), "acceleration": float("inf")}  # fmt: skip
+    modules = [
+        _module("base", [_body("base", 0.0, [_conn("b", FLIP, "f", "base"),
+                                            _conn("out", _at(0.05), "m")], 0.025)]),
+        _module("rev", [_body("rev_p", 0.5, [_conn("in", FLIP, "f")], 0.025),
+                        _body("rev_d", 0.5, [_conn("out", _at(0.1), "m")], 0.05)],
+                [_joint("rz", "revolute", "rev_p", "rev_d", rev_lim)]),
+        _module("pri", [_body("pri_p", 0.4, [_conn("in", FLIP, "f")], 0.025),
+                        _body("pri_d", 0.3, [_conn("out", _at(0.08), "m")], 0.04)],
+                [_joint("pz", "prismatic", "pri_p", "pri_d", pri_lim)]),
+        _module("tube", [_body("tube", 1.0, [_conn("in", FLIP, "f"),
+                                            _conn("out", _at(0.3), "m")], 0.15)]),
+        _module("tip", [_body("tip", 0.0, [_conn("in", FLIP, "f"),
+                                          _conn("tcp", _at(0.04), "m", "eef")], 0.02)]),
+    ]  # fmt: skip
+    path = tmp_path / "modules.json"
+    path.write_text(json.dumps(modules))  # json writes inf as Infinity, as timor's files do
+    return path
+
+
+def test_imports_builds_and_agrees(db: Path) -> None:
+    library = ModuleLibrary.from_timor_json(db)
+    assert not library.defects, library.defects
+    assert library["tip"].kind == "eef" and library["base"].kind == "base"
+    assembly = Assembly.from_string("base,rev,tube,rev,pri,tip", library)
+    assert assembly.dof == 3 and assembly.mass == pytest.approx(3.7)
+    model = build_mjmodel(assembly)
+    pri = model.actuator("m4_pz").id
+    assert not model.actuator_ctrllimited[pri] and model.actuator_ctrllimited[0]
+    assert model.jnt_type[2] == mujoco.mjtJoint.mjJNT_SLIDE
+    _check_agreement(assembly, build_pinocchio(assembly), configs=5, seed=3)
