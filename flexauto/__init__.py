@@ -18,7 +18,14 @@ from flexauto.assembly import (
     raw_orderings,
     write_robot_dir,
 )
-from flexauto.backends import ForcePulse, JointState, MujocoPlant, Plant, PlantOptions
+from flexauto.backends import (
+    ForcePulse,
+    JointState,
+    MujocoPlant,
+    Plant,
+    PlantOptions,
+    find_scene,
+)
 from flexauto.backends.can import CanConfig, CanFault, CanPlant, CanTwin, make_can_plant
 from flexauto.control import (
     Controller,
@@ -120,6 +127,7 @@ __all__ = [
     "check_assembly",
     "count_assemblies",
     "dh_table",
+    "find_scene",
     "gaussian_product",
     "iter_assemblies",
     "load_robot",
