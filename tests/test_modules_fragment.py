@@ -38,6 +38,8 @@ def _summary(model: mujoco.MjModel) -> dict[str, object]:
         "armature": {model.joint(i).name: model.dof_armature[i] for i in range(model.njnt)},
         "damping": {model.joint(i).name: model.dof_damping[i] for i in range(model.njnt)},
         "frictionloss": {model.joint(i).name: model.dof_frictionloss[i] for i in range(model.njnt)},
+        "geom_friction": {i: model.geom_friction[i] for i in range(model.ngeom)},
+        "geom_solref": {i: model.geom_solref[i] for i in range(model.ngeom)},
         "sites": sites,
     }
 
@@ -49,7 +51,8 @@ def test_fragment_reading_matches_mujoco(
     reference = mujoco.MjModel.from_xml_path(str(repo_root / "modules_xml" / f"{name}.xml"))
     ours = module_spec(library[name]).compile()
     ref, got = _summary(reference), _summary(ours)
-    for key in ("mass", "moments", "range", "armature", "damping", "frictionloss"):
+    for key in ("mass", "moments", "range", "armature", "damping", "frictionloss",
+                "geom_friction", "geom_solref"):  # fmt: skip
         assert ref[key].keys() == got[key].keys(), key  # type: ignore[attr-defined]
         for k in ref[key]:  # type: ignore[attr-defined]
             assert np.allclose(ref[key][k], got[key][k], atol=1e-12), (key, k)  # type: ignore[index]

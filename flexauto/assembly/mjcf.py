@@ -64,6 +64,12 @@ def _add_geom(spec: mujoco.MjSpec, body: mujoco.MjsBody, geom: Geom, name: str) 
     g.type = _GEOM_TYPES[geom.kind]
     _set_pose(g, geom.pose)
     g.rgba = geom.rgba
+    if geom.friction is not None:
+        friction = np.array([1.0, 0.005, 0.0001])  # MuJoCo's defaults fill missing entries
+        friction[: len(geom.friction)] = geom.friction
+        g.friction = friction
+    if geom.solref is not None:
+        g.solref = geom.solref
     if geom.kind == "mesh":
         assert geom.mesh is not None
         mesh_name = f"{name}_mesh"

@@ -72,6 +72,8 @@ class Geom:
         mesh: Absolute path of the mesh file (STL) for ``mesh`` shapes.
         scale: Mesh scale per axis (0.001 for a mesh drawn in millimetres).
         rgba: Colour.
+        friction: Contact friction (sliding, torsional, rolling), MuJoCo's default if None.
+        solref: Contact stiffness and damping (MuJoCo ``solref``), default if None.
     """
 
     kind: GeomKind
@@ -81,6 +83,8 @@ class Geom:
     mesh: Path | None = None
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.75, 1.0)
+    friction: tuple[float, ...] | None = None
+    solref: tuple[float, ...] | None = None
 
     def __repr__(self) -> str:
         what = self.mesh.name if self.mesh else self.size

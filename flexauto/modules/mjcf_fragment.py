@@ -213,6 +213,8 @@ class _Reader:
         contype = int(el.get("contype", "1"))
         conaffinity = int(el.get("conaffinity", "1"))
         rgba = _floats(el, "rgba", 4, where, (0.7, 0.7, 0.75, 1.0))
+        friction = _floats(el, "friction", None, where)
+        solref = _floats(el, "solref", 2, where)
         return Geom(
             kind,  # type: ignore[arg-type]
             size,
@@ -221,6 +223,8 @@ class _Reader:
             mesh=mesh,
             scale=scale,
             rgba=rgba,
+            friction=friction,
+            solref=solref,
         )
 
     def _joint(self, el: ET.Element, parent: str, child: str, body_pose: SE3) -> Joint:
