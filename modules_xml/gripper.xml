@@ -16,13 +16,13 @@
         <joint name="finger_l" type="slide" axis="-1 0 0" range="0 0.025" actuatorfrcrange="-40 40" damping="2" armature="0.01"/>
         <inertial pos="0 0 0.03" mass="0.05" diaginertia="1.8e-05 1.6e-05 3e-06"/>
         <geom name="finger_l_visual" type="mesh" mesh="gripper_finger" contype="0" conaffinity="0" group="2" rgba="0.75 0.2 0.2 1"/>
-        <geom name="finger_l_collision" type="box" size="0.006 0.012 0.03" pos="0 0 0.03" group="3" friction="1.5 0.01 0.001"/>
+        <geom name="finger_l_collision" type="box" size="0.006 0.012 0.03" pos="0 0 0.03" group="3"/>
       </body>
       <body name="finger_r" pos="-0.03 0 0.05">
         <joint name="finger_r" type="slide" axis="1 0 0" range="0 0.025" actuatorfrcrange="-40 40" damping="2" armature="0.01"/>
         <inertial pos="0 0 0.03" mass="0.05" diaginertia="1.8e-05 1.6e-05 3e-06"/>
         <geom name="finger_r_visual" type="mesh" mesh="gripper_finger" contype="0" conaffinity="0" group="2" rgba="0.75 0.2 0.2 1"/>
-        <geom name="finger_r_collision" type="box" size="0.006 0.012 0.03" pos="0 0 0.03" group="3" friction="1.5 0.01 0.001"/>
+        <geom name="finger_r_collision" type="box" size="0.006 0.012 0.03" pos="0 0 0.03" group="3"/>
       </body>
       <site name="tcp" pos="0 0 0.09"/>
     </body>

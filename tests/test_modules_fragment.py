@@ -98,6 +98,10 @@ def test_alternative_orientations_match_mujoco(repo_root: Path, tmp_path: Path) 
             '<inertial pos="0 0 0.05" xyaxes="0 1 0 -1 0 0" mass="0.35"',
         ),
         ('size="0.02 0.06" pos="0 0 0.06"', 'size="0.02 0.06" pos="0 0 0.06" zaxis="0 1 1"'),
+        (
+            'size="0.008 0.012" pos="0 0 0.0"',
+            'size="0.008 0.012" pos="0 0 0.0" friction="0.8" solref="0.005 1"',
+        ),
     ):
         assert old in text, old
         text = text.replace(old, new)
