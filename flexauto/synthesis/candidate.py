@@ -100,6 +100,19 @@ class StageOutcome:
                 survivors.append(res)
         return cls(survivors, eliminated)
 
+    @classmethod
+    def by_reason(
+        cls, candidates: Iterable[Candidate], stage: str, reason: Callable[[Candidate], str]
+    ) -> StageOutcome:
+        """Split ``candidates`` by ``reason``: empty keeps the candidate, else it is
+        eliminated by ``stage`` with that reason."""
+
+        def judge(cand: Candidate) -> Candidate | Elimination:
+            why = reason(cand)
+            return Elimination(cand.sequence, stage, why) if why else cand
+
+        return cls.partition(candidates, judge)
+
 
 @dataclass(frozen=True, eq=False)
 class CandidateArm:

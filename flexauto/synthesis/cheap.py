@@ -148,11 +148,4 @@ class ReachStage:
 
 
 def _split(stage: DofStage | ReachStage, candidates: Iterable[Candidate]) -> StageOutcome:
-    survivors, eliminated = [], []
-    for cand in candidates:
-        why = stage.reason(cand.names)
-        if why:
-            eliminated.append(Elimination(cand.sequence, stage.name, why))
-        else:
-            survivors.append(cand)
-    return StageOutcome(survivors, eliminated)
+    return StageOutcome.by_reason(candidates, stage.name, lambda c: stage.reason(c.names))

@@ -24,7 +24,7 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import build_mjmodel, compile_spec, place_in_scene
 from flexauto.errors import SynthesisError
 from flexauto.geometry import SE3
-from flexauto.synthesis.candidate import Candidate, Elimination, StageOutcome
+from flexauto.synthesis.candidate import Candidate, StageOutcome
 from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["CollisionStage", "SceneModel", "dense_path", "find_collision"]
@@ -161,14 +161,7 @@ class CollisionStage:
         self, candidates: list[Candidate], task: SynthesisTask, library: object
     ) -> StageOutcome:
         """Keep the collision-free candidates."""
-        survivors, eliminated = [], []
-        for cand in candidates:
-            why = self.check(cand, task, library)
-            if why:
-                eliminated.append(Elimination(cand.sequence, self.name, why))
-            else:
-                survivors.append(cand)
-        return StageOutcome(survivors, eliminated)
+        return StageOutcome.by_reason(candidates, self.name, lambda c: self.check(c, task, library))
 
     def check(self, cand: Candidate, task: SynthesisTask, library: object) -> str:
         """Empty if ``cand``'s joint path is collision free, else the first collision."""
