@@ -9,15 +9,19 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
+import traceback
 from collections.abc import Sequence
+from typing import NoReturn
 
 from flexauto.errors import FlexautoError
 
-__all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_BUG", "build_parser", "main"]
 
 EXIT_BAD_INPUT = 2
+EXIT_BUG = 1
 
 
 def _command_modules() -> list[str]:
@@ -31,10 +35,13 @@ def _command_modules() -> list[str]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="flexauto",
         description="Flexible automation by demonstration: learn a task, synthesise the best "
         "modular robot for it, generate its controller and prove it in a MuJoCo twin.",
+    )
+    parser.add_argument(
+        "--debug", action="store_true", help="print the traceback of an internal error"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -43,18 +50,83 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(text: str) -> str:
+    """``text`` with its line breaks folded, so that an error is one stderr line."""
+    return " ".join(part.strip() for part in str(text).splitlines() if part.strip())
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line: ``flexauto CMD: error: ...`` (exit 2).
+
+    ``add_subparsers`` builds the subcommand parsers with the same class, so every subcommand
+    reports its usage errors this way too.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(
+            EXIT_BAD_INPUT,
+            f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n",
+        )
+
+
+def _quiet_stdout() -> None:
+    """After a closed stdout (``| head``): point it at /dev/null so exit flushes quietly."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a real file (tests capture it)
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``flexauto`` console script; returns the exit code."""
+    """Entry point of the ``flexauto`` console script; returns the exit code.
+
+    Bad input (a :class:`~flexauto.errors.FlexautoError` or a usage error) is one stderr line
+    and exit 2; a closed stdout ends quietly; anything else is a bug: one line naming the
+    command and asking for a report, exit 1, with the traceback only under ``--debug``
+    (accepted anywhere on the command line, or ``FLEXAUTO_DEBUG=1``).
+    """
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    cut = args_list.index("--") if "--" in args_list else len(args_list)
+    debug = "--debug" in args_list[:cut] or os.environ.get("FLEXAUTO_DEBUG", "") not in ("", "0")
+    args_list = [a for i, a in enumerate(args_list) if i >= cut or a != "--debug"]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args, extra = parser.parse_known_args(args_list)
+    except SystemExit as exc:  # usage error (one line, see _Parser) or --help
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    command = f"flexauto {args.command}"
+    if extra:
+        print(
+            f"{command}: error: unrecognized arguments: {' '.join(extra)} (see {command} --help)",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     try:
         code = args.func(args)
+        sys.stdout.flush()
     except FlexautoError as exc:
-        print(f"flexauto {args.command}: error: {exc}", file=sys.stderr)
+        if debug:
+            traceback.print_exc()
+        print(f"{command}: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # the reader of stdout went away (``| head``): not an error
+        _quiet_stdout()
+        return 0
     except KeyboardInterrupt:
-        print(f"flexauto {args.command}: interrupted", file=sys.stderr)
+        print(f"{command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if debug:
+            traceback.print_exc()
+        what = _one_line(f"{type(exc).__name__}: {exc}")[:300]
+        print(
+            f"{command}: internal error ({what}); this is a bug in flexauto, please report it "
+            "with the command line"
+            + ("" if debug else " and the traceback from rerunning with --debug"),
+            file=sys.stderr,
+        )
+        return EXIT_BUG
     return int(code or 0)
 
 
