@@ -4,78 +4,84 @@ Demonstrations -> Riemannian TP-GMM task model -> the best modular robot for the
 its generated controller, proven in a MuJoCo digital twin and run over CAN.
 """
 
-from flexauto.assembly import (
-    Assembly,
-    DHTable,
-    RobotModel,
-    build_mjmodel,
-    build_pinocchio,
-    count_assemblies,
-    dh_table,
-    iter_assemblies,
-    load_robot,
-    place_in_scene,
-    raw_orderings,
-    write_robot_dir,
-)
-from flexauto.backends import (
-    ForcePulse,
-    JointState,
-    MujocoPlant,
-    Plant,
-    PlantOptions,
-    find_scene,
-)
-from flexauto.backends.can import CanConfig, CanFault, CanPlant, CanTwin, make_can_plant
-from flexauto.control import (
-    Controller,
-    ControlModel,
-    Gains,
-    RunOptions,
-    RunResult,
-    TaskReference,
-    ValidationReport,
-    run_task,
-    validate_scene,
-)
-from flexauto.demos import Demonstration, DemoSet
-from flexauto.errors import (
-    AssemblyError,
-    BackendError,
-    ControlError,
-    DemoError,
-    FlexautoError,
-    ModelError,
-    ModuleError,
-    PbdError,
-    SceneError,
-    SynthesisError,
-)
-from flexauto.geometry import SE3
-from flexauto.modules import ModuleData, ModuleLibrary, ModuleSet
-from flexauto.pbd import (
-    TPGMM,
-    Manifold,
-    TaskFrame,
-    TaskModel,
-    TaskTrajectory,
-    gaussian_product,
-    select_components,
-)
-from flexauto.pipeline import run_chain
-from flexauto.synthesis import (
-    FeasibilityReport,
-    IKSolver,
-    SynthesisResult,
-    SynthesisTask,
-    check_assembly,
-    make_executor,
-    synthesize,
-    write_outputs,
-)
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from flexauto._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from flexauto.assembly import (
+        Assembly,
+        DHTable,
+        RobotModel,
+        build_mjmodel,
+        build_pinocchio,
+        count_assemblies,
+        dh_table,
+        iter_assemblies,
+        load_robot,
+        place_in_scene,
+        raw_orderings,
+        write_robot_dir,
+    )
+    from flexauto.backends import (
+        ForcePulse,
+        JointState,
+        MujocoPlant,
+        Plant,
+        PlantOptions,
+        find_scene,
+    )
+    from flexauto.backends.can import CanConfig, CanFault, CanPlant, CanTwin, make_can_plant
+    from flexauto.control import (
+        Controller,
+        ControlModel,
+        Gains,
+        RunOptions,
+        RunResult,
+        TaskReference,
+        ValidationReport,
+        run_task,
+        validate_scene,
+    )
+    from flexauto.demos import Demonstration, DemoSet
+    from flexauto.errors import (
+        AssemblyError,
+        BackendError,
+        ControlError,
+        DemoError,
+        FlexautoError,
+        ModelError,
+        ModuleError,
+        PbdError,
+        SceneError,
+        SynthesisError,
+    )
+    from flexauto.geometry import SE3
+    from flexauto.modules import ModuleData, ModuleLibrary, ModuleSet
+    from flexauto.pbd import (
+        TPGMM,
+        Manifold,
+        TaskFrame,
+        TaskModel,
+        TaskTrajectory,
+        gaussian_product,
+        select_components,
+    )
+    from flexauto.pipeline import run_chain
+    from flexauto.synthesis import (
+        FeasibilityReport,
+        IKSolver,
+        SynthesisResult,
+        SynthesisTask,
+        check_assembly,
+        make_executor,
+        synthesize,
+        write_outputs,
+    )
 
 __version__ = "0.1.0"
-
 __all__ = [
     "SE3",
     "TPGMM",
@@ -143,3 +149,5 @@ __all__ = [
     "write_outputs",
     "write_robot_dir",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)

@@ -7,18 +7,25 @@ runs a whole task on the MuJoCo twin (or any :class:`~flexauto.backends.Plant`);
 :func:`validate_scene` runs many new task contexts.
 """
 
-from flexauto.control.clik import Clik, ClikState, dls_inverse, orientation_error
-from flexauto.control.controller import PHASES, Command, Controller
-from flexauto.control.dynamics import DynamicsTerms, ModifiedNewtonEuler
-from flexauto.control.gains import Gains
-from flexauto.control.metrics import run_metrics
-from flexauto.control.model import ControlModel, arm_joint_mask
-from flexauto.control.planner import StartPlan, plan_start
-from flexauto.control.reference import TaskReference, load_traj
-from flexauto.control.run import RunOptions, RunResult, run_task
-from flexauto.control.startup import PointToPoint
-from flexauto.control.tracker import GripperLaw, PassivityTracker
-from flexauto.control.validate import ContextResult, ValidationReport, validate_scene
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from flexauto._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from flexauto.control.clik import Clik, ClikState, dls_inverse, orientation_error
+    from flexauto.control.controller import PHASES, Command, Controller
+    from flexauto.control.dynamics import DynamicsTerms, ModifiedNewtonEuler
+    from flexauto.control.gains import Gains
+    from flexauto.control.metrics import run_metrics
+    from flexauto.control.model import ControlModel, arm_joint_mask
+    from flexauto.control.planner import StartPlan, plan_start
+    from flexauto.control.reference import TaskReference, load_traj
+    from flexauto.control.run import RunOptions, RunResult, run_task
+    from flexauto.control.startup import PointToPoint
+    from flexauto.control.tracker import GripperLaw, PassivityTracker
+    from flexauto.control.validate import ContextResult, ValidationReport, validate_scene
 
 __all__ = [
     "PHASES",
@@ -48,3 +55,5 @@ __all__ = [
     "run_task",
     "validate_scene",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)

@@ -3,16 +3,23 @@
 Entry point: :meth:`DemoSet.from_folder`.
 """
 
-from flexauto.demos.demoset import Demonstration, DemoSet, parse_trim
-from flexauto.demos.io import (
-    frames_to_json,
-    read_csv,
-    read_frames_json,
-    write_csv,
-    write_frames_json,
-)
-from flexauto.demos.preprocess import motion_bounds, sign_continuous
-from flexauto.demos.synthetic import HumanVariation, demonstrate
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from flexauto._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from flexauto.demos.demoset import Demonstration, DemoSet, parse_trim
+    from flexauto.demos.io import (
+        frames_to_json,
+        read_csv,
+        read_frames_json,
+        write_csv,
+        write_frames_json,
+    )
+    from flexauto.demos.preprocess import motion_bounds, sign_continuous
+    from flexauto.demos.synthetic import HumanVariation, demonstrate
 
 __all__ = [
     "DemoSet",
@@ -28,3 +35,5 @@ __all__ = [
     "write_csv",
     "write_frames_json",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)

@@ -1,8 +1,15 @@
 """Module data, module libraries (MJCF fragments, timor databases) and module sets."""
 
-from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
-from flexauto.modules.library import ModuleLibrary, default_library_dir
-from flexauto.modules.sets import AssemblyRules, ModuleSet
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from flexauto._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
+    from flexauto.modules.library import ModuleLibrary, default_library_dir
+    from flexauto.modules.sets import AssemblyRules, ModuleSet
 
 __all__ = [
     "AssemblyRules",
@@ -17,3 +24,5 @@ __all__ = [
     "ModuleSet",
     "default_library_dir",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)

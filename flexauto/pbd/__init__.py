@@ -5,14 +5,21 @@ the generic layer (:class:`TPGMM`, :class:`TaskFrame`, :class:`Manifold`) also h
 Euclidean data with general affine frames.
 """
 
-from flexauto.pbd.frames import TaskFrame, frames_from_poses
-from flexauto.pbd.gmr import gmr
-from flexauto.pbd.manifold import Manifold, qconj, qexp, qlog, qmul
-from flexauto.pbd.model import TaskModel
-from flexauto.pbd.product import gaussian_product
-from flexauto.pbd.selection import Selection, select_components
-from flexauto.pbd.tpgmm import TPGMM
-from flexauto.pbd.trajectory import TaskTrajectory
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from flexauto._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from flexauto.pbd.frames import TaskFrame, frames_from_poses
+    from flexauto.pbd.gmr import gmr
+    from flexauto.pbd.manifold import Manifold, qconj, qexp, qlog, qmul
+    from flexauto.pbd.model import TaskModel
+    from flexauto.pbd.product import gaussian_product
+    from flexauto.pbd.selection import Selection, select_components
+    from flexauto.pbd.tpgmm import TPGMM
+    from flexauto.pbd.trajectory import TaskTrajectory
 
 __all__ = [
     "TPGMM",
@@ -30,3 +37,5 @@ __all__ = [
     "qmul",
     "select_components",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)

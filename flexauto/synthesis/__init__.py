@@ -6,25 +6,37 @@ adaptive-LM IK along the path, static torques) -> collision (MuJoCo contacts) ->
 :func:`synthesize`, :func:`write_outputs`, :func:`check_assembly`, :class:`IKSolver`.
 """
 
-from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
-from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
-from flexauto.synthesis.check import FeasibilityReport, PoseCheck, check_assembly
-from flexauto.synthesis.closed_loop import (
-    ClosedLoopOutcome,
-    ClosedLoopStage,
-    closed_loop_available,
-    closed_loop_stage,
-)
-from flexauto.synthesis.collision import CollisionStage, SceneModel
-from flexauto.synthesis.dynamics import DynamicReplayStage, mujoco_torques
-from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor, make_executor
-from flexauto.synthesis.ik import IKResult, IKSolver, fk_batch
-from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
-from flexauto.synthesis.pipeline import FunnelRow, SynthesisResult, evaluate, synthesize
-from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank
-from flexauto.synthesis.report import result_json, write_outputs
-from flexauto.synthesis.task import SynthesisTask
-from flexauto.synthesis.timing import TimeScalingStage, joint_torques
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from flexauto._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
+    from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
+    from flexauto.synthesis.check import FeasibilityReport, PoseCheck, check_assembly
+    from flexauto.synthesis.closed_loop import (
+        ClosedLoopOutcome,
+        ClosedLoopStage,
+        closed_loop_available,
+        closed_loop_stage,
+    )
+    from flexauto.synthesis.collision import CollisionStage, SceneModel
+    from flexauto.synthesis.dynamics import DynamicReplayStage, mujoco_torques
+    from flexauto.synthesis.executor import (
+        LocalExecutor,
+        RayExecutor,
+        SerialExecutor,
+        make_executor,
+    )
+    from flexauto.synthesis.ik import IKResult, IKSolver, fk_batch
+    from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
+    from flexauto.synthesis.pipeline import FunnelRow, SynthesisResult, evaluate, synthesize
+    from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank
+    from flexauto.synthesis.report import result_json, write_outputs
+    from flexauto.synthesis.task import SynthesisTask
+    from flexauto.synthesis.timing import TimeScalingStage, joint_torques
 
 __all__ = [
     "OBJECTIVES",
@@ -68,3 +80,5 @@ __all__ = [
     "synthesize",
     "write_outputs",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)

@@ -7,23 +7,28 @@ plant; faults during a run raise :class:`CanFault` (exit code 4) after a safe st
 
 from __future__ import annotations
 
-from flexauto.backends.can.busload import BusLoad, check_busload, frame_bits
-from flexauto.backends.can.config import CanConfig
-from flexauto.backends.can.discovery import AssemblyMismatch, check_plan, discover
-from flexauto.backends.can.factory import (
-    HARDWARE_REFUSAL,
-    HARDWARE_SPEED_SCALE,
-    can_plant_factory,
-    discover_bus,
-    make_can_plant,
-    make_twin,
-)
-from flexauto.backends.can.faults import EXIT_FAULT, CanFault
-from flexauto.backends.can.inject import Injection, parse_injections
-from flexauto.backends.can.layout import AxisLimits, BusNode, bus_layout, layout_busload
-from flexauto.backends.can.plant import CanPlant
-from flexauto.backends.can.twin import CanTwin
-from flexauto.backends.can.units import AxisUnits
+from typing import TYPE_CHECKING
+
+from flexauto._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from flexauto.backends.can.busload import BusLoad, check_busload, frame_bits
+    from flexauto.backends.can.config import CanConfig
+    from flexauto.backends.can.discovery import AssemblyMismatch, check_plan, discover
+    from flexauto.backends.can.factory import (
+        HARDWARE_REFUSAL,
+        HARDWARE_SPEED_SCALE,
+        can_plant_factory,
+        discover_bus,
+        make_can_plant,
+        make_twin,
+    )
+    from flexauto.backends.can.faults import EXIT_FAULT, CanFault
+    from flexauto.backends.can.inject import Injection, parse_injections
+    from flexauto.backends.can.layout import AxisLimits, BusNode, bus_layout, layout_busload
+    from flexauto.backends.can.plant import CanPlant
+    from flexauto.backends.can.twin import CanTwin
+    from flexauto.backends.can.units import AxisUnits
 
 __all__ = [
     "EXIT_FAULT",
@@ -51,3 +56,5 @@ __all__ = [
     "make_twin",
     "parse_injections",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, __file__)
