@@ -1,0 +1,89 @@
+"""The optimised controller equals the straightforward reference law (tests/reference_law.py)
+to 1e-12 over a recorded closed-loop door run: every phase (start-up IK, point-to-point,
+tracking with contact feedforward, hold) and both CLIK branches (pseudo-inverse and damped)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reference_law import ReferenceClik, ReferenceController
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends import MujocoPlant, PlantOptions, SceneSetup, build_world, plan_contact
+from flexauto.control import Clik, ClikState, Controller, ControlModel, Gains, TaskReference
+from flexauto.control.reference import load_traj
+from flexauto.geometry import matrix_to_quat
+
+FIX = Path(__file__).parent / "fixtures" / "control"
+SEQ = "base,pb145,link350,pb145,link350,pb115,pen"
+SEED = np.array([0.0, 0.6, -1.2, 0.0, -0.9, 0.0])  # a start near the door's first pose
+
+
+@pytest.fixture(scope="module")
+def door_run() -> dict[str, np.ndarray]:
+    """A recorded closed-loop door run: the measurements, the library's torques and the
+    reference law's torques on the same measurements, tick by tick."""
+    assembly = Assembly.from_string(SEQ)
+    scene = SceneSetup.load("door")
+    world = build_world(assembly, scene)
+    data = load_traj(FIX / "door_traj.npz")
+    contact = plan_contact(world, data["position"], data["quaternion"], 0.01)
+    # 0.75 of the 1.5 x re-timing run_task uses: a faster task, nearer the limits
+    ref = TaskReference.from_arrays(
+        data["t"] * 1.2, contact.position, data["quaternion"], 0.002, {"contact": contact.weight}
+    )
+    arm = ControlModel.from_assembly(assembly, scene.base_pose)
+    ctl = Controller(arm, ref, Gains(), scene.wrench, ik_seed=SEED)
+    law = ReferenceController(arm, ref, Gains(), scene.wrench, SEED)
+    plant = MujocoPlant(world, assembly, PlantOptions())
+    qs, taus, ref_taus, phases = [], [], [], []
+    while True:
+        s = plant.read()
+        cmd = ctl.step(s.q, s.qd)
+        qs.append(np.concatenate([s.q, s.qd]))
+        taus.append(cmd.tau)
+        ref_taus.append(law.step(np.array(s.q), np.array(s.qd)))
+        phases.append(cmd.phase)
+        plant.apply(cmd.tau)
+        plant.advance()
+        if cmd.ref_index >= len(ref) + 50:
+            break
+    return {
+        "x": np.array(qs),
+        "tau": np.array(taus),
+        "tau_ref": np.array(ref_taus),
+        "phase": np.array(phases),
+    }
+
+
+def test_torques_equal_the_reference_law_over_a_recorded_run(door_run) -> None:
+    tau, tau_ref = door_run["tau"], door_run["tau_ref"]
+    assert set(np.unique(door_run["phase"])) == {0, 1, 2, 3}  # every phase ran
+    assert np.abs(tau).max() > 1.0  # a real run, not all zeros
+    np.testing.assert_allclose(tau, tau_ref, rtol=0, atol=1e-12)
+
+
+def test_the_clik_equals_the_reference_in_both_inverse_branches() -> None:
+    """Near a singularity (wrist aligned) the damped branch, elsewhere the pseudo-inverse."""
+    arm = ControlModel.from_assembly(Assembly.from_string(SEQ))
+    clik, ref = Clik(arm, Gains()), ReferenceClik(arm, Gains())
+    rng = np.random.default_rng(3)
+    branches = set()
+    for k in range(60):
+        q = rng.uniform(-1.0, 1.0, 6)
+        if k % 2:
+            q[4] = 1e-3 * rng.normal()  # wrist nearly singular
+        qd = rng.normal(size=6)
+        target = arm.tcp_pose(q + 0.05 * rng.normal(size=6))
+        quat = matrix_to_quat(target.rotation)
+        v, a, w, wd = (rng.normal(size=3) for _ in range(4))
+        new = clik.step(ClikState(q, qd, np.zeros(6)), 0.002, target.translation, v, a, quat, w, wd)
+        q1, qd1, qdd1, smin = ref.step(q, qd, 0.002, target.translation, v, a, quat, w, wd)
+        branches.add(smin < Gains().dls_sigma)
+        np.testing.assert_allclose(new.q, q1, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(new.qd, qd1, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(new.qdd, qdd1, rtol=0, atol=1e-9)  # (qd1 - qd) / dt
+        assert new.sigma_min == pytest.approx(smin, abs=1e-12)
+    assert branches == {True, False}
