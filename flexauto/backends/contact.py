@@ -18,8 +18,9 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from flexauto.assembly.arm import press_depth as arm_press_depth
 from flexauto.assembly.assembly import Assembly
-from flexauto.errors import BackendError
+from flexauto.errors import BackendError, ControlError
 from flexauto.geometry import quat_to_matrix
 
 __all__ = ["ContactPlan", "plan_contact", "press_depth"]
@@ -28,28 +29,18 @@ _SCENE_GROUPS = np.array([1, 1, 0, 0, 1, 1], dtype=np.uint8)  # robot geoms: gro
 
 
 def press_depth(assembly: Assembly, force: float) -> float:
-    """Compression beyond first touch [m] for which the tool's spring pushes ``force`` [N].
+    """Compression beyond first touch [m] for which the tool's spring pushes ``force`` [N]
+    (the arm model's spring law, :func:`flexauto.assembly.arm.press_depth`).
 
     Returns 0 when the tool has no passive spring joint (a rigid tool: no offset).
 
     Raises:
         BackendError: The force is outside what the spring can give over its travel.
     """
-    last = len(assembly.modules) - 1
-    for info in assembly.joints:
-        j = info.joint
-        if info.module_index == last and j.passive and j.kind == "prismatic" and j.stiffness > 0:
-            preload = j.stiffness * (j.spring_ref - j.upper)
-            depth = (force - preload) / j.stiffness
-            travel = j.upper - j.lower
-            if not 0.0 <= depth <= travel:
-                raise BackendError(
-                    f"tool {assembly.modules[last].name!r}: {force:g} N needs "
-                    f"{depth * 1e3:.1f} mm of compression; its spring gives "
-                    f"{preload:g}..{preload + j.stiffness * travel:g} N"
-                )
-            return float(depth)
-    return 0.0
+    try:
+        return arm_press_depth(assembly, force)
+    except ControlError as exc:
+        raise BackendError(str(exc)) from None
 
 
 class ContactPlan(NamedTuple):

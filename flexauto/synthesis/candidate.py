@@ -2,9 +2,9 @@
 
 A :class:`Candidate` is an assembly (its module names) plus what the stages have computed for
 it so far; each stage returns a new candidate (``dataclasses.replace``) or an
-:class:`Elimination` with the reason. The :class:`CandidateArm` splits the joints of an assembly
-into the arm variables (actuated joints of the non-tool modules) and the tool joints, which are
-held fixed: a passive spring slide (the pen) at mid travel, gripper fingers open or closed.
+:class:`Elimination` with the reason. The :class:`CandidateArm` is synthesis' view of the one arm
+model (:mod:`flexauto.assembly.arm`): arm variables, and the tool joints held as the task holds
+them (a pressing spring tool compressed by the task's force, fingers open or closed).
 """
 
 from __future__ import annotations
@@ -17,11 +17,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from flexauto.assembly.arm import ArmModel
 from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.pinocchio_model import RobotModel, build_pinocchio
+from flexauto.assembly.pinocchio_model import RobotModel
 from flexauto.geometry import SE3
 
-__all__ = ["Candidate", "CandidateArm", "Elimination", "StageOutcome", "candidate_seed"]
+__all__ = [
+    "Candidate", "CandidateArm", "Elimination", "StageOutcome", "candidate_seed",
+    "task_press_force",
+]  # fmt: skip
 
 
 def candidate_seed(sequence: str) -> int:
@@ -116,72 +120,92 @@ class StageOutcome:
 
 @dataclass(frozen=True, eq=False)
 class CandidateArm:
-    """The pinocchio model of an assembly with its arm variables singled out.
+    """Synthesis' view of the one arm model: arm-only limits, the tool as the task holds it.
+
+    A thin view of :class:`~flexauto.assembly.arm.ArmModel` (nothing is decided here): the
+    tool joints sit at the arm model's values, a spring tool compressed by the task's press
+    force (the pen at 20 N: mid travel), fingers open or closed.
 
     Attributes:
-        assembly: The assembly.
-        robot: Its pinocchio model (placed at the task's base pose).
-        arm: Indices of the arm variables in ``q``.  # (n,)
-        q_open: Full ``q`` with the tool joints at their fixed open value.  # (nq,)
+        model: The arm model.
+        press: The task's pressing force along the tool axis [N] (0: none).
+        q_open: Full ``q`` with the tool open (pressing when the task presses).  # (nq,)
         q_closed: Same with gripper fingers closed.  # (nq,)
-        lower: Arm position limits [rad].  # (n,)
-        upper: Arm position limits [rad].  # (n,)
-        peak_torque: Arm peak torques [N m].  # (n,)
-        velocity: Arm velocity limits [rad/s].  # (n,)
-        acceleration: Arm acceleration limits [rad/s^2].  # (n,)
-        names: Arm joint names (``m<k>_<joint>``).
     """
 
-    assembly: Assembly
-    robot: RobotModel
-    arm: np.ndarray
+    model: ArmModel
+    press: float
     q_open: np.ndarray
     q_closed: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    peak_torque: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    names: tuple[str, ...]
 
     @classmethod
-    def build(cls, assembly: Assembly, base_pose: SE3 | None = None) -> CandidateArm:
-        """Split the joints of ``assembly`` and build its pinocchio model."""
-        robot = build_pinocchio(assembly, base_pose)
-        arm, q_open, q_closed = [], [], []
-        for i, info in enumerate(assembly.joints):
-            j = info.joint
-            tool = assembly.modules[info.module_index].kind == "eef"
-            if not j.passive and not tool:
-                arm.append(i)
-                q_open.append(0.0)
-                q_closed.append(0.0)
-            elif j.passive:
-                mid = 0.5 * (j.lower + j.upper)  # the pen: mid travel, about 20 N of spring
-                q_open.append(mid)
-                q_closed.append(mid)
-            else:  # gripper finger: open at the lower, closed at the upper limit
-                q_open.append(j.lower)
-                q_closed.append(j.upper)
-        joints = [assembly.joints[i] for i in arm]
-        return cls(
-            assembly, robot, np.array(arm, dtype=int), np.array(q_open), np.array(q_closed),
-            np.array([x.joint.lower for x in joints]), np.array([x.joint.upper for x in joints]),
-            np.array([x.joint.peak_torque for x in joints]),
-            np.array([x.joint.velocity for x in joints]),
-            np.array([x.joint.acceleration for x in joints]),
-            tuple(x.name for x in joints),
-        )  # fmt: skip
+    def build(
+        cls, assembly: Assembly, base_pose: SE3 | None = None, press: float = 0.0
+    ) -> CandidateArm:
+        """The view of ``assembly``'s arm model; ``press`` [N] compresses a spring tool."""
+        model = ArmModel.from_assembly(assembly, base_pose)
+        return cls(model, press, model.tool_q(False, press), model.tool_q(True, press))
+
+    @classmethod
+    def for_task(cls, assembly: Assembly, task: Any) -> CandidateArm:
+        """The view for a :class:`~flexauto.synthesis.task.SynthesisTask`: its base pose and
+        the tool-axis force of its wrench (a spring tool presses with it)."""
+        return cls.build(assembly, task.base_pose, task_press_force(task))
+
+    @property
+    def assembly(self) -> Assembly:
+        """The assembly."""
+        return self.model.assembly
+
+    @property
+    def robot(self) -> RobotModel:
+        """Its pinocchio model (at the task's base pose)."""
+        return self.model.robot
+
+    @property
+    def arm(self) -> np.ndarray:
+        """Indices of the arm variables in ``q``.  # (n,)"""
+        return self.model.arm
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Arm joint names (``m<k>_<joint>``)."""
+        return self.model.names
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Arm position limits [rad].  # (n,)"""
+        return self.model.arm_lower
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Arm position limits [rad].  # (n,)"""
+        return self.model.arm_upper
+
+    @property
+    def peak_torque(self) -> np.ndarray:
+        """Arm peak torques [N m].  # (n,)"""
+        return self.model.arm_peak_torque
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Arm velocity limits [rad/s].  # (n,)"""
+        return self.model.arm_velocity
+
+    @property
+    def acceleration(self) -> np.ndarray:
+        """Arm acceleration limits [rad/s^2].  # (n,)"""
+        return self.model.arm_acceleration
 
     @property
     def n(self) -> int:
         """Number of arm variables."""
-        return int(self.arm.size)
+        return self.model.n
 
     @property
     def nq(self) -> int:
         """Number of model joints (arm and tool)."""
-        return int(self.robot.model.nq)
+        return self.model.nq
 
     def full(self, q_arm: npt.ArrayLike, closed: bool = False) -> np.ndarray:
         """Full ``q`` from arm values, tool joints at their fixed value.  # (nq,)"""
@@ -198,4 +222,13 @@ class CandidateArm:
         return out
 
     def __repr__(self) -> str:
-        return f"CandidateArm({self.assembly.sequence!r}, arm={list(self.names)})"
+        seq, names = self.assembly.sequence, list(self.names)
+        return f"CandidateArm({seq!r}, arm={names}, press={self.press:g} N)"
+
+
+def task_press_force(task: Any) -> float:
+    """The force a spring tool presses with on ``task``: the tool-axis force of its wrench
+    where it is active (0 when it pulls or never acts) [N]."""
+    active = np.asarray(getattr(task, "wrench_active", [True]), dtype=bool)
+    force = float(np.asarray(task.wrench, dtype=float)[2])
+    return force if force > 0 and active.any() else 0.0

@@ -77,7 +77,7 @@ def check_assembly(
     res = stage.apply([Candidate(assembly.names)], task, library)
     cand = res.survivors[0] if res.survivors else None
     branch = "" if cand is not None else res.eliminated[0].reason
-    arm = CandidateArm.build(assembly, task.base_pose)
+    arm = CandidateArm.for_task(assembly, task)
     ik = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size)
     data = arm.robot.model.createData()
     closed = task.grip > 0.5 if task.grip is not None else np.zeros(task.n_steps, dtype=bool)

@@ -134,7 +134,7 @@ class KinematicStaticStage:
         self, cand: Candidate, task: SynthesisTask, library: object
     ) -> Candidate | Elimination:
         assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
-        arm = CandidateArm.build(assembly, task.base_pose)
+        arm = CandidateArm.for_task(assembly, task)
         ik = IKSolver(arm, task.free_tool_axis, table_size=self.table_size)
         first = task.pose(int(task.waypoint_indices[0]))
         closed = _closed(task)

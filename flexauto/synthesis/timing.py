@@ -231,7 +231,7 @@ class TimeScalingStage:
     ) -> Candidate | Elimination:
         """The time-scaled trajectory of one candidate, or why there is none."""
         assert cand.q_path is not None, "the kinematic stage runs first"
-        arm = CandidateArm.build(Assembly.from_names(cand.names, library), task.base_pose)  # type: ignore[arg-type]
+        arm = CandidateArm.for_task(Assembly.from_names(cand.names, library), task)  # type: ignore[arg-type]
         why = ""
         for blend in _PARAMETERS:
             prob = _Problem(arm, task, cand.q_path, blend)
