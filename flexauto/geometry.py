@@ -1,7 +1,8 @@
 """Rigid-body transforms shared by every stage.
 
-:class:`SE3` is a small immutable value on top of numpy and scipy's ``Rotation``; quaternions
-are always ``(w, x, y, z)`` (MuJoCo and the demonstration files use this order).
+:class:`SE3` is a small immutable value on top of numpy (no scipy: every stage imports this
+module); quaternions are always ``(w, x, y, z)`` (MuJoCo and the demonstration files use this
+order).
 """
 
 from __future__ import annotations
@@ -10,21 +11,45 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial.transform import Rotation
 
 __all__ = ["SE3", "matrix_to_quat", "quat_to_matrix", "rot_x", "rot_z"]
 
 
 def quat_to_matrix(q: npt.ArrayLike) -> np.ndarray:
-    """Rotation matrix of a unit quaternion ``(w, x, y, z)``.  # (3, 3)"""
-    w, x, y, z = np.asarray(q, dtype=float)
-    return Rotation.from_quat([x, y, z, w]).as_matrix()
+    """Rotation matrix of a quaternion ``(w, x, y, z)`` (normalised first).  # (3, 3)"""
+    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def matrix_to_quat(R: npt.ArrayLike) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix.  # (4,)"""
-    x, y, z, w = Rotation.from_matrix(np.asarray(R, dtype=float)).as_quat()
-    q = np.array([w, x, y, z])
+    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix.  # (4,)
+
+    Shepperd's method: the largest of ``w, x, y, z`` is taken from the diagonal, the others
+    from the off-diagonal sums, so no branch divides by a small number.
+    """
+    m = np.asarray(R, dtype=float).reshape(3, 3)
+    t = np.trace(m)
+    d = np.array([t, m[0, 0], m[1, 1], m[2, 2]])
+    k = int(np.argmax(d))
+    if k == 0:
+        r = np.sqrt(1.0 + t)
+        q = np.array([r, (m[2, 1] - m[1, 2]) / r, (m[0, 2] - m[2, 0]) / r,
+                      (m[1, 0] - m[0, 1]) / r])  # fmt: skip
+    else:
+        i, j, n = k - 1, k % 3, (k + 1) % 3
+        r = np.sqrt(1.0 + 2.0 * m[i, i] - t)
+        q = np.empty(4)
+        q[0] = (m[n, j] - m[j, n]) / r
+        q[1 + i] = r
+        q[1 + j] = (m[j, i] + m[i, j]) / r
+        q[1 + n] = (m[n, i] + m[i, n]) / r
+    q /= np.linalg.norm(q)
     return -q if q[0] < 0 else q
 
 

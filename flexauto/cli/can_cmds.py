@@ -11,24 +11,15 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from rich.console import Console
-from rich.table import Table
-
-from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.dh import dh_table
-from flexauto.assembly.pinocchio_model import build_pinocchio
-from flexauto.backends.base import Plant
-from flexauto.backends.can.busload import LOAD_LIMIT
-from flexauto.backends.can.config import CanConfig
-from flexauto.backends.can.discovery import check_plan
-from flexauto.backends.can.factory import HARDWARE_REFUSAL, discover_bus, make_can_plant
-from flexauto.backends.can.layout import bus_layout, layout_busload
-from flexauto.backends.can.plant import CanPlant
-from flexauto.cli.tables import print_dh
 from flexauto.errors import BackendError
-from flexauto.modules.library import ModuleLibrary
 from flexauto.paths import data_dir
+
+if TYPE_CHECKING:
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.backends.base import Plant
+    from flexauto.backends.can.plant import CanPlant
 
 __all__ = ["add_can_arguments", "plant_from_args", "register"]
 
@@ -82,6 +73,9 @@ def plant_from_args(
         BackendError: ``--backend can`` without ``--hardware`` (before any bus is opened),
             a bad config, the bus-load budget, or a discovered assembly that differs.
     """
+    from flexauto.backends.can.config import CanConfig
+    from flexauto.backends.can.factory import HARDWARE_REFUSAL, make_can_plant
+
     if args.backend == "can" and not args.hardware:
         raise BackendError(HARDWARE_REFUSAL)
     return make_can_plant(
@@ -98,6 +92,20 @@ def plant_from_args(
 
 
 def _discover(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.assembly.dh import dh_table
+    from flexauto.assembly.pinocchio_model import build_pinocchio
+    from flexauto.backends.can.busload import LOAD_LIMIT
+    from flexauto.backends.can.config import CanConfig
+    from flexauto.backends.can.discovery import check_plan
+    from flexauto.backends.can.factory import HARDWARE_REFUSAL, discover_bus
+    from flexauto.backends.can.layout import bus_layout, layout_busload
+    from flexauto.cli.tables import print_dh
+    from flexauto.modules.library import ModuleLibrary
+
     if args.backend == "can" and not args.hardware:
         raise BackendError(HARDWARE_REFUSAL)  # before any config is read or bus opened
     config = CanConfig.load(args.config)

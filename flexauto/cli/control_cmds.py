@@ -8,11 +8,12 @@ import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from flexauto.backends.base import Plant
 from flexauto.errors import BackendError, ControlError
+
+if TYPE_CHECKING:
+    from flexauto.backends.base import Plant
 
 __all__ = ["BACKENDS", "register"]
 
@@ -181,7 +182,7 @@ def _run(args: argparse.Namespace) -> int:
         if "placement" in m:
             pl = m["placement"]
             print(f"placement: {pl['position_error_mm']:.2f} mm, {pl['angle_error_deg']:.2f} deg")
-        ratio = np.max(m["torque"]["peak_over_limit"])
+        ratio = max(m["torque"]["peak_over_limit"])
         print(f"peak torque {100 * ratio:.0f} % of limit; tick median "
               f"{m['timing']['tick_us_median']:.0f} us, p99 {m['timing']['tick_us_p99']:.0f} us; "
               f"{m['timing']['real_time_factor']:.1f}x real time")  # fmt: skip

@@ -7,12 +7,10 @@ import argparse
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from flexauto.assembly.enumerate import raw_orderings
-from flexauto.assembly.robot_dir import write_atomic
-from flexauto.modules.sets import ModuleSet
-from flexauto.pipeline.chain import SceneOutcome, run_chain
+if TYPE_CHECKING:
+    from flexauto.pipeline.chain import SceneOutcome
 
 __all__ = ["register"]
 
@@ -52,6 +50,11 @@ def _report(outcomes: list[SceneOutcome], seconds: float) -> str:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from flexauto.assembly.enumerate import raw_orderings
+    from flexauto.assembly.robot_dir import write_atomic
+    from flexauto.modules.sets import ModuleSet
+    from flexauto.pipeline.chain import run_chain
+
     out: Path = args.out
     scenes = ["door", "pick_place"] if args.scene == "all" else [args.scene]
     t0 = time.perf_counter()

@@ -7,20 +7,14 @@ import json
 import sys
 from collections import Counter
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from rich.console import Console
-from rich.table import Table
-
-from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.dh import dh_table
-from flexauto.assembly.enumerate import count_assemblies, iter_assemblies, raw_orderings
-from flexauto.assembly.export import write_robot_dir
-from flexauto.assembly.pinocchio_model import build_pinocchio
-from flexauto.assembly.robot_dir import load_robot
-from flexauto.cli.tables import print_dh
 from flexauto.errors import AssemblyError
-from flexauto.modules.library import ModuleLibrary
-from flexauto.modules.sets import ModuleSet
+
+if TYPE_CHECKING:  # the handlers import what they use: `flexauto --help` stays light
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.modules.library import ModuleLibrary
+    from flexauto.modules.sets import ModuleSet
 
 __all__ = ["register"]
 
@@ -44,6 +38,8 @@ def _library_args(p: argparse.ArgumentParser, *, set_required: bool = False) -> 
 
 
 def _library(args: argparse.Namespace) -> ModuleLibrary:
+    from flexauto.modules.library import ModuleLibrary
+
     library = ModuleLibrary.load(args.module_db, repair=args.repair_inertia)
     for line in library.repairs:
         print(f"repaired inertia: {line}", file=sys.stderr)
@@ -62,6 +58,9 @@ def _check_against_set(assembly: Assembly, module_set: ModuleSet) -> None:
 
 
 def _assemblies(args: argparse.Namespace) -> int:
+    from flexauto.assembly.enumerate import count_assemblies, iter_assemblies, raw_orderings
+    from flexauto.modules.sets import ModuleSet
+
     library = _library(args)
     module_set = ModuleSet.load(args.modules, library, ee=args.ee)
     raw = raw_orderings(module_set)
@@ -89,6 +88,9 @@ def _assemblies(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> tuple[Assembly, ModuleLibrary]:
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.modules.sets import ModuleSet
+
     library = _library(args)
     assembly = Assembly.from_string(args.sequence, library)
     if args.modules:
@@ -97,6 +99,8 @@ def _build(args: argparse.Namespace) -> tuple[Assembly, ModuleLibrary]:
 
 
 def _assemble(args: argparse.Namespace) -> int:
+    from flexauto.assembly.export import write_robot_dir
+
     assembly, library = _build(args)
     files = write_robot_dir(assembly, library, args.out)
     print(
@@ -109,6 +113,14 @@ def _assemble(args: argparse.Namespace) -> int:
 
 
 def _describe(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from flexauto.assembly.dh import dh_table
+    from flexauto.assembly.pinocchio_model import build_pinocchio
+    from flexauto.assembly.robot_dir import load_robot
+    from flexauto.cli.tables import print_dh
+
     if args.robot is not None:
         assembly, _ = load_robot(args.robot)
     elif args.sequence is not None:

@@ -11,9 +11,12 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from flexauto.errors import SynthesisError
-from flexauto.synthesis.task import SynthesisTask
+
+if TYPE_CHECKING:
+    from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["EXIT_INFEASIBLE", "register"]
 
@@ -65,6 +68,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _load_task(args: argparse.Namespace) -> SynthesisTask:
+    from flexauto.synthesis.task import SynthesisTask
+
     if getattr(args, "scene", None):
         return SynthesisTask.from_scene(args.scene)
     return SynthesisTask.from_files(args.task, args.task_config)
