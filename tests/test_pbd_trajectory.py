@@ -47,7 +47,7 @@ def test_errors(tmp_path: Path) -> None:
     with pytest.raises(PbdError, match=r"extra dimension name\(s\) \['t'\] clash"):
         bad.save(tmp_path / "x.npz")
     np.savez(tmp_path / "y.npz", t=np.zeros(3))
-    with pytest.raises(PbdError, match=r"y\.npz: missing trajectory array\(s\) \['position'"):
+    with pytest.raises(PbdError, match=r"y\.npz: missing array\(s\) \['position'"):
         TaskTrajectory.load(tmp_path / "y.npz")
-    with pytest.raises(PbdError, match=r"z\.npz: not a readable trajectory"):
+    with pytest.raises(PbdError, match=r"z\.npz: no such file"):
         TaskTrajectory.load(tmp_path / "z.npz")

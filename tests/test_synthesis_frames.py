@@ -83,5 +83,5 @@ def test_unknown_frame_and_bad_frames_json(
     t = np.linspace(0, 1, 5)
     np.savez(bad, t=t, position=np.zeros((5, 3)), quaternion=np.tile([1.0, 0, 0, 0], (5, 1)),
              frames_json=np.array("{not json"))  # fmt: skip
-    with pytest.raises(SynthesisError, match="frames_json is malformed"):
+    with pytest.raises(SynthesisError, match=r"bad\.npz: frames_json: invalid JSON"):
         SynthesisTask.from_files(bad, repo_root / "scenes" / "door" / "task.toml")

@@ -22,6 +22,7 @@ from scipy.interpolate import CubicSpline
 
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3
+from flexauto.pbd.traj_file import read_traj
 
 __all__ = ["RefSample", "TaskReference", "load_traj", "trajectory_arrays", "trajectory_frames"]
 
@@ -41,23 +42,10 @@ def load_traj(path: Path | str) -> dict[str, np.ndarray]:
     """Read a ``traj.npz`` (``t, position, quaternion`` required; extras kept).
 
     Raises:
-        ControlError: Unreadable file, missing arrays or inconsistent shapes.
+        ControlError: Anything :func:`flexauto.pbd.traj_file.read_traj` refuses (unreadable,
+            missing arrays, shapes, NaN/inf, time not increasing, zero quaternions).
     """
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: np.asarray(z[k]) for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise ControlError(f"{path}: not a readable traj.npz ({exc})") from None
-    missing = [k for k in ("t", "position", "quaternion") if k not in data]
-    if missing:
-        raise ControlError(f"{path}: missing array(s) {missing}; expected t, position, quaternion")
-    T = data["t"].shape[0]
-    if data["position"].shape != (T, 3) or data["quaternion"].shape != (T, 4):
-        raise ControlError(
-            f"{path}: position {data['position'].shape} / quaternion "
-            f"{data['quaternion'].shape} do not match t ({T},); expected (T, 3) and (T, 4)"
-        )
+    data = read_traj(path, ControlError)
     return data
 
 

@@ -9,6 +9,7 @@ Every problem raises :class:`~flexauto.errors.DemoError` naming the file and the
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -18,13 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from flexauto.errors import DemoError
+from flexauto.errors import DemoError, FlexautoError
+from flexauto.files import QUAT_TOL, check_keys, float_array, read_json, read_text, unit_quaternions
 from flexauto.geometry import SE3
 
 __all__ = [
+    "MAX_ABS",
     "MIN_SAMPLES",
     "QUAT_TOL",
     "REQUIRED_COLUMNS",
+    "frames_from_doc",
     "frames_to_json",
     "read_csv",
     "read_frames_json",
@@ -34,7 +38,7 @@ __all__ = [
 
 REQUIRED_COLUMNS = ("t", "x", "y", "z", "qw", "qx", "qy", "qz")
 MIN_SAMPLES = 20
-QUAT_TOL = 1e-3  # largest accepted deviation of a quaternion norm from 1
+MAX_ABS = 1e6  # largest accepted magnitude of a cell (time [s], position [m], extras)
 
 
 def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
@@ -51,10 +55,9 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
     """
     path = Path(path)
     try:
-        with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as exc:
-        raise DemoError(f"{path}: cannot read ({exc.strerror})") from exc
+        rows = list(csv.reader(io.StringIO(read_text(path, DemoError), newline="")))
+    except csv.Error as exc:
+        raise DemoError(f"{path}: not a CSV file ({exc})") from None
     if not rows:
         raise DemoError(f"{path}: empty file, expected a header {','.join(REQUIRED_COLUMNS)}")
     header = [h.strip() for h in rows[0]]
@@ -78,8 +81,11 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
                 raise DemoError(
                     f"{path}: row {line}, column '{header[c]}': not a number: {cell!r}"
                 ) from None
-            if not math.isfinite(v):
-                raise DemoError(f"{path}: row {line}, column '{header[c]}': value {cell} (NaN/inf)")
+            if not math.isfinite(v) or abs(v) > MAX_ABS:
+                raise DemoError(
+                    f"{path}: row {line}, column '{header[c]}': value {cell.strip()} is out of "
+                    f"range; accepted finite numbers with |value| <= {MAX_ABS:g}"
+                )
             data[i, c] = v
     if data.shape[0] < MIN_SAMPLES:
         raise DemoError(f"{path}: {data.shape[0]} samples, at least {MIN_SAMPLES} are needed")
@@ -103,48 +109,49 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
     return header, data
 
 
-def _vector(path: Path, frame: str, key: str, value: object, n: int) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        v = np.empty(0)
-    if v.shape != (n,) or not np.all(np.isfinite(v)):
-        raise DemoError(
-            f"{path}: frame '{frame}': '{key}' must be {n} finite numbers, got {value!r}"
-        )
-    return v
+def frames_from_doc(
+    doc: object, source: str, error: type[FlexautoError] = DemoError
+) -> dict[str, SE3]:
+    """Frame poses from a parsed ``frames.json`` document, in file order.
+
+    Args:
+        doc: The parsed JSON.
+        source: Where it came from (a file, or ``traj.npz: frames_json``), for messages.
+        error: Error class to raise.
+
+    Raises:
+        error: No ``frames`` object, an unknown key, no frame, or a bad position or quaternion
+            (not 3/4 finite numbers within 1e6 m, or a norm off by more than ``QUAT_TOL``);
+            the message names the source and the frame.
+    """
+    frames = doc.get("frames") if isinstance(doc, dict) else None
+    if not isinstance(frames, dict) or not frames:
+        raise error(f'{source}: expected {{"frames": {{"<name>": {{...}}}}}} with a frame')
+    check_keys(doc, ("frames",), source, error)  # type: ignore[arg-type]
+    out: dict[str, SE3] = {}
+    for name, spec in frames.items():
+        where = f"{source}: frame '{name}'"
+        if not isinstance(spec, dict):
+            raise error(f"{where} must be an object with position, quaternion")
+        check_keys(spec, ("position", "quaternion"), where, error)
+        for key in ("position", "quaternion"):
+            if key not in spec:
+                raise error(f"{where}: missing '{key}'")
+        p = float_array(spec["position"], f"{where}: 'position'", error, shape=(3,), max_abs=1e6)
+        q = float_array(spec["quaternion"], f"{where}: 'quaternion'", error, shape=(4,))
+        q = unit_quaternions(q, f"{where}: 'quaternion'", error, tol=QUAT_TOL)
+        out[str(name)] = SE3.from_pos_quat(p, q)
+    return out
 
 
 def read_frames_json(path: str | Path) -> dict[str, SE3]:
     """Read a ``frames.json`` file into frame poses (world), in file order.
 
     Raises:
-        DemoError: unreadable JSON, no ``frames`` object, no frame, or a bad position or
-            quaternion (norm off by more than ``QUAT_TOL``); the message names file and frame.
+        DemoError: Unreadable, not UTF-8, invalid or too deeply nested JSON, no ``frames``
+            object, no frame, or a bad position or quaternion; naming the file and frame.
     """
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except OSError as exc:
-        raise DemoError(f"{path}: cannot read ({exc.strerror})") from exc
-    except json.JSONDecodeError as exc:
-        raise DemoError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from exc
-    frames = doc.get("frames") if isinstance(doc, dict) else None
-    if not isinstance(frames, dict) or not frames:
-        raise DemoError(f'{path}: expected {{"frames": {{"<name>": {{...}}}}}} with a frame')
-    out: dict[str, SE3] = {}
-    for name, spec in frames.items():
-        if not isinstance(spec, dict):
-            raise DemoError(f"{path}: frame '{name}' must be an object with position, quaternion")
-        p = _vector(path, name, "position", spec.get("position"), 3)
-        q = _vector(path, name, "quaternion", spec.get("quaternion"), 4)
-        if abs(np.linalg.norm(q) - 1.0) > QUAT_TOL:
-            raise DemoError(
-                f"{path}: frame '{name}': quaternion norm {np.linalg.norm(q):.6g} is off by "
-                f"more than {QUAT_TOL}"
-            )
-        out[str(name)] = SE3.from_pos_quat(p, q)
-    return out
+    return frames_from_doc(read_json(path, DemoError, max_bytes=2**20), str(path))
 
 
 def _atomic_write(path: Path, text: str) -> None:

@@ -198,25 +198,23 @@ class TaskModel:
 
     @classmethod
     def load(cls, path: str | Path) -> TaskModel:
-        """Read a model written by :meth:`save`."""
-        path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-            meta = json.loads(str(arrays["meta"]))
-            if meta.get("format") != _FORMAT:
-                raise KeyError("format")
-            manifold = Manifold(tuple(meta["kinds"]), tuple(meta["sizes"]))
-            gmm = TPGMM(
-                manifold, arrays["priors"], arrays["means"], arrays["covariances"],
-                float(meta["log_likelihood"]), int(meta["n_iter"]), int(meta["n_samples"]),
-            )  # fmt: skip
-            return cls(
-                gmm, tuple(meta["frame_names"]), tuple(meta["extra_names"]),
-                float(meta["duration"]), arrays["data"], tuple(meta["demo_names"]),
-            )  # fmt: skip
-        except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
-            raise PbdError(f"{path}: not a flexauto task model ({exc!s})") from exc
+        """Read a model written by :meth:`save`.
+
+        Raises:
+            PbdError: Anything :func:`flexauto.pbd.model_file.read_model` refuses.
+        """
+        from flexauto.pbd.model_file import read_model
+
+        f = read_model(path)
+        meta = f.meta
+        gmm = TPGMM(
+            f.manifold, f.priors, f.means, f.covariances,
+            float(meta["log_likelihood"]), int(meta["n_iter"]), int(meta["n_samples"]),
+        )  # fmt: skip
+        return cls(
+            gmm, tuple(meta["frame_names"]), tuple(meta["extra_names"]),
+            float(meta["duration"]), f.data, tuple(str(n) for n in meta["demo_names"]),
+        )  # fmt: skip
 
     def __repr__(self) -> str:
         return (

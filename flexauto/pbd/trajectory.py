@@ -12,6 +12,7 @@ import numpy as np
 
 from flexauto.errors import PbdError
 from flexauto.geometry import SE3
+from flexauto.pbd.traj_file import read_traj
 
 __all__ = ["TaskTrajectory", "atomic_savez"]
 
@@ -94,16 +95,15 @@ class TaskTrajectory:
 
     @classmethod
     def load(cls, path: str | Path) -> TaskTrajectory:
-        """Read a ``traj.npz`` written by :meth:`save`."""
-        path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise PbdError(f"{path}: not a readable trajectory .npz ({exc})") from exc
-        missing = [k for k in _CORE[:4] if k not in data]
-        if missing:
-            raise PbdError(f"{path}: missing trajectory array(s) {missing}")
+        """Read a ``traj.npz`` written by :meth:`save`.
+
+        Raises:
+            PbdError: Anything :func:`flexauto.pbd.traj_file.read_traj` refuses, or no
+                ``covariance`` array.
+        """
+        data = read_traj(path, PbdError)
+        if "covariance" not in data:
+            raise PbdError(f"{path}: missing array 'covariance' (T, 6, 6); it has {sorted(data)}")
         names = json.loads(str(data.get("extra_names", "[]")))
         return cls(
             t=data["t"],

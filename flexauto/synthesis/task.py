@@ -21,6 +21,7 @@ import numpy.typing as npt
 from flexauto.errors import FlexautoError, SynthesisError
 from flexauto.geometry import SE3
 from flexauto.paths import data_dir
+from flexauto.pbd.traj_file import read_traj
 
 __all__ = ["DEFAULT_WAYPOINTS", "SynthesisTask", "scenes_dir"]
 
@@ -215,16 +216,7 @@ class SynthesisTask:
         traj, raw, root = Path(traj), {}, None
         if config is not None:
             raw, root = read_task_toml(config), Path(config).resolve().parent
-        try:
-            with np.load(traj, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise SynthesisError(f"{traj}: not a readable traj.npz ({exc})") from None
-        missing = [k for k in ("t", "position", "quaternion") if k not in data]
-        if missing:
-            raise SynthesisError(
-                f"{traj}: missing array(s) {missing}; written by flexauto reproduce?"
-            )
+        data = read_traj(traj, SynthesisError)
         task = cls.from_arrays(
             data["t"], data["position"], data["quaternion"], raw,
             grip=data.get("grip"), root=root, source=f"{traj} + {config or 'defaults'}",
