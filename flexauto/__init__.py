@@ -41,9 +41,7 @@ if TYPE_CHECKING:
         RunOptions,
         RunResult,
         TaskReference,
-        ValidationReport,
         run_task,
-        validate_scene,
     )
     from flexauto.demos import Demonstration, DemoSet
     from flexauto.errors import (
@@ -69,7 +67,7 @@ if TYPE_CHECKING:
         gaussian_product,
         select_components,
     )
-    from flexauto.pipeline import run_chain
+    from flexauto.pipeline import ValidationReport, run_chain, validate_scene
     from flexauto.synthesis import (
         FeasibilityReport,
         IKSolver,
@@ -80,6 +78,7 @@ if TYPE_CHECKING:
         synthesize,
         write_outputs,
     )
+    from flexauto.viz import save_run
 
 __version__ = "0.1.0"
 __all__ = [
@@ -143,6 +142,7 @@ __all__ = [
     "raw_orderings",
     "run_chain",
     "run_task",
+    "save_run",
     "select_components",
     "synthesize",
     "validate_scene",

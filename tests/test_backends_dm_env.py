@@ -10,6 +10,7 @@ import pytest
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.dm_env import make_environment
 from flexauto.control import Controller, ControlModel, TaskReference, plan_start
+from flexauto.errors import BackendError
 
 FIX = Path(__file__).parent / "fixtures" / "control"
 SEQ = "base,pb145,link350,pb145,link350,pb115,pen"
@@ -44,3 +45,23 @@ def test_controller_drives_the_environment() -> None:
             worst = max(worst, float(np.abs(cmd.q_d - ts.observation["q"][arm.arm]).max()))
     assert ctl.phase_name == "p2p" and not ctl.fault
     assert 0.0 < worst < 2e-3  # [rad]
+
+
+def test_reward_follows_a_position_reference() -> None:
+    assembly = Assembly.from_string(SEQ)
+    env = make_environment(assembly, None)
+    ts = env.reset()
+    here = ts.observation["tcp_position"]
+    far = here + np.array([0.0, 0.0, 0.01])  # 10 mm away: reward exp(-10)
+    env = make_environment(assembly, None, reference=np.stack([here, far]))
+    env.reset()
+    ts = env.step(np.zeros(6))
+    assert 0.0 < ts.reward < 1.0  # the arm sags a little under gravity within 2 ms
+    ts = env.step(np.zeros(6))
+    assert ts.reward == pytest.approx(np.exp(-10.0), rel=0.2)
+    assert ts.last()  # the reference has run out
+
+
+def test_reference_of_the_wrong_shape_is_refused() -> None:
+    with pytest.raises(BackendError, match=r"\(T, 3\) tcp positions"):
+        make_environment(Assembly.from_string(SEQ), None, reference=np.zeros((5, 4)))

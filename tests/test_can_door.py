@@ -30,7 +30,7 @@ def _config() -> CanConfig:
 
 def _saved(result: RunResult, folder: Path) -> tuple[dict, dict[str, np.ndarray]]:
     """Save the run and read ``run.json`` and ``log.npz`` back."""
-    result.save(folder, plots=False)
+    result.save(folder)
     with np.load(folder / "log.npz") as z:
         log = {k: z[k] for k in z.files}
     return json.loads((folder / "run.json").read_text()), log

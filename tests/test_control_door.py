@@ -26,7 +26,7 @@ pytestmark = pytest.mark.slow
 def _run(tmp: Path, options: RunOptions) -> tuple[dict[str, np.ndarray], dict, Assembly]:
     assembly = Assembly.from_string(SEQ)
     result = run_task(assembly, FIX / "door_traj.npz", scene="door", options=options)
-    result.save(tmp, plots=False)
+    result.save(tmp)
     with np.load(tmp / "log.npz") as z:
         log = {k: z[k] for k in z.files}
     return log, result.metrics, assembly

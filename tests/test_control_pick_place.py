@@ -34,7 +34,7 @@ def test_object_placed_within_10_mm_and_5_deg(case: str, tmp_path: Path) -> None
     result = run_task(
         Assembly.from_string(SEQ), FIX / f"{case}.npz", scene=SCENE, options=RunOptions(settle=1.0)
     )
-    result.save(tmp_path, plots=False)
+    result.save(tmp_path)
     with np.load(tmp_path / "log.npz") as z:
         obj, grip_force, ref_index = z["object_pose"], z["force"], z["ref_index"]
     with np.load(FIX / f"{case}.npz") as z:

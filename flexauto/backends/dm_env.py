@@ -4,8 +4,9 @@
 wraps it in ``dm_control.mujoco.Physics`` and returns an environment whose action is the
 torque of every actuated joint (bounded by the peak torques) and whose observation holds the
 joint state, the tool pose and the contact force. Control runs at 500 Hz over 2 kHz physics
-(``n_sub_steps = 4``), as in :class:`MujocoPlant`. With a reference (a
-:class:`~flexauto.control.TaskReference`) the reward is ``exp(−|p_tcp − p_r| / 1 mm)``.
+(``n_sub_steps = 4``), as in :class:`MujocoPlant`. With a reference (tcp positions, one per
+control tick, e.g. ``TaskReference.p``) the reward is ``exp(−|p_tcp − p_r| / 1 mm)``.
+The plants know nothing of the controller: the reference is plain arrays.
 """
 
 from __future__ import annotations
@@ -15,13 +16,14 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 from dm_control import mujoco as dm_mujoco
 from dm_control.rl import control
 from dm_env import specs
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.scene import SceneSetup, build_world
-from flexauto.control.reference import TaskReference
+from flexauto.errors import BackendError
 from flexauto.geometry import SE3
 
 __all__ = ["TwinTask", "make_environment"]
@@ -33,7 +35,8 @@ class TwinTask(control.Task):
     Args:
         assembly: The assembly (joint names and order).
         q0: Initial robot joint positions, model order.  # (nv,)
-        reference: Optional task reference for the reward (one reference tick per step).
+        reference: Optional reference tcp positions for the reward, one per control tick
+            (step) [m].  # (T, 3)
         random: Seed or ``RandomState`` (dm_control convention).
     """
 
@@ -41,14 +44,20 @@ class TwinTask(control.Task):
         self,
         assembly: Assembly,
         q0: np.ndarray | None = None,
-        reference: TaskReference | None = None,
+        reference: npt.ArrayLike | None = None,
         random: Any = None,
     ) -> None:
         super().__init__()
         self.random = np.random.RandomState(random) if not hasattr(random, "rand") else random
         self.joint_names = [info.name for info in assembly.joints]
         self.q0 = q0
-        self.reference = reference
+        self.reference = None if reference is None else np.asarray(reference, dtype=float)
+        if self.reference is not None and (
+            self.reference.ndim != 2 or self.reference.shape[1] != 3
+        ):
+            raise BackendError(
+                f"dm_env reference: shape {self.reference.shape}, expected (T, 3) tcp positions [m]"
+            )
         self._step = 0
         self._last = len(assembly.modules) - 1
         self._tool_geoms: np.ndarray | None = None
@@ -111,7 +120,7 @@ class TwinTask(control.Task):
         """``exp(−e / 1 mm)`` of the tcp position error to the reference (0 without one)."""
         if self.reference is None:
             return 0.0
-        p_r = self.reference.sample(self._step).p
+        p_r = self.reference[min(self._step, len(self.reference) - 1)]
         e = float(np.linalg.norm(physics.named.data.site_xpos["tcp"] - p_r))
         return float(np.exp(-e / 1e-3))
 
@@ -127,7 +136,7 @@ def make_environment(
     scene: str | SceneSetup | None = None,
     frames: dict[str, SE3] | None = None,
     q0: np.ndarray | None = None,
-    reference: TaskReference | None = None,
+    reference: npt.ArrayLike | None = None,
     time_limit: float = float("inf"),
 ) -> control.Environment:
     """A dm_env environment of ``assembly`` in ``scene`` (control period 2 ms)."""

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from flexauto.errors import BackendError, ControlError
+from flexauto.errors import ControlError
 
 if TYPE_CHECKING:
     from flexauto.backends.base import Plant
@@ -98,12 +98,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--settle", type=float, default=0.5, help="hold after the task [s]")
     p.add_argument("--quiet", action="store_true", help="print only the summary line")
-    try:  # the CAN backend adds its options (--config, --hardware, --inject, ...)
-        from flexauto.cli.can_cmds import add_can_arguments
-    except ImportError:  # pragma: no cover - the CAN extra is not installed
-        pass
-    else:
-        add_can_arguments(p, run=True)
+    # the CAN backend adds its options (--config, --hardware, --inject, ...); python-can and
+    # canopen are dependencies, and can_cmds imports them only inside its handlers
+    from flexauto.cli.can_cmds import add_can_arguments
+
+    add_can_arguments(p, run=True)
     p.set_defaults(func=_run)
 
     v = sub.add_parser(
@@ -129,6 +128,7 @@ def _run(args: argparse.Namespace) -> int:
     from flexauto.backends import ForcePulse, PlantOptions
     from flexauto.control import Gains, RunOptions, run_task
     from flexauto.geometry import SE3
+    from flexauto.viz import save_run
 
     if not args.task.is_file():
         raise ControlError(f"{args.task}: no such trajectory file")
@@ -163,7 +163,7 @@ def _run(args: argparse.Namespace) -> int:
         if partial is None:
             raise
         result = partial
-    result.save(args.out, plots=True, rerun=args.rerun)
+    save_run(result, args.out, plots=True, rerun=args.rerun)
     m = result.metrics
     if not args.quiet:
         tr = m["tracking"]
@@ -199,13 +199,9 @@ def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:
     """``RunOptions.plant_factory`` for ``--backend`` (None: the MuJoCo plant)."""
     if args.backend in ("sim", "mujoco"):
         return None
-    try:
-        from flexauto.backends.can.config import CanConfig
-        from flexauto.backends.can.factory import can_plant_factory
-    except ImportError:
-        raise BackendError(
-            f"--backend {args.backend}: the CAN backend is not available in this installation"
-        ) from None
+    from flexauto.backends.can.config import CanConfig
+    from flexauto.backends.can.factory import can_plant_factory
+
     return can_plant_factory(
         CanConfig.load(args.config),
         backend=args.backend,
@@ -217,7 +213,7 @@ def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from flexauto.control.validate import ContextResult, validate_scene
+    from flexauto.pipeline.validate import ContextResult, validate_scene
 
     sequence = None
     if args.robot is not None:

@@ -3,8 +3,8 @@
 The second-order CLIK of eqs. (1)-(2) turns the task-space reference into ``q_d, q̇_d, q̈_d``
 online; the passivity-based law ``u = NE*(q, q̇, q̇_a, q̈_a) + K r`` tracks them; the
 start-up solves the IK at the first pose and moves there point-to-point. :func:`run_task`
-runs a whole task on the MuJoCo twin (or any :class:`~flexauto.backends.Plant`);
-:func:`validate_scene` runs many new task contexts.
+runs a whole task on the MuJoCo twin (or any :class:`~flexauto.backends.Plant`); campaigns
+over many runs (:func:`~flexauto.pipeline.validate_scene`) live in :mod:`flexauto.pipeline`.
 """
 
 from __future__ import annotations
@@ -25,14 +25,12 @@ if TYPE_CHECKING:
     from flexauto.control.run import RunOptions, RunResult, run_task
     from flexauto.control.startup import PointToPoint
     from flexauto.control.tracker import GripperLaw, PassivityTracker
-    from flexauto.control.validate import ContextResult, ValidationReport, validate_scene
 
 __all__ = [
     "PHASES",
     "Clik",
     "ClikState",
     "Command",
-    "ContextResult",
     "ControlModel",
     "Controller",
     "DynamicsTerms",
@@ -45,7 +43,6 @@ __all__ = [
     "RunResult",
     "StartPlan",
     "TaskReference",
-    "ValidationReport",
     "arm_joint_mask",
     "dls_inverse",
     "load_traj",
@@ -53,7 +50,6 @@ __all__ = [
     "plan_start",
     "run_metrics",
     "run_task",
-    "validate_scene",
 ]
 
 __getattr__, __dir__ = lazy_exports(__name__, __file__)

@@ -41,21 +41,17 @@ class RunResult:
         m = self.metrics
         return not m["fault"] and not m["torque"]["above_limit"] and not m["collision_ticks"]
 
-    def save(self, out: Path | str, plots: bool = True, rerun: bool = False) -> Path:
-        """Write ``run.json``, ``log.npz``, ``tracking.png`` and optionally ``run.rrd``."""
+    def save(self, out: Path | str) -> Path:
+        """Write ``log.npz`` and then ``run.json`` into ``out`` (created).
+
+        The figure and the rerun recording are drawn by :func:`flexauto.viz.save_run`, which
+        calls this last.
+        """
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         buffer = io.BytesIO()
         np.savez(buffer, **self.log)  # type: ignore[arg-type]
         write_atomic(out / "log.npz", buffer.getvalue())
-        if plots:
-            from flexauto.viz.run_plots import plot_run
-
-            plot_run(self, out / "tracking.png")
-        if rerun:
-            from flexauto.viz.run_rerun import log_run
-
-            log_run(self, out / "run.rrd")
         write_atomic(out / "run.json", json.dumps(self.metrics, indent=2, default=_json) + "\n")
         for name in ("log.npz", "run.json"):
             (out / name).chmod(0o644)

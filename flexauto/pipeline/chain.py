@@ -27,6 +27,7 @@ from flexauto.synthesis.pipeline import synthesize
 from flexauto.synthesis.report import write_outputs
 from flexauto.synthesis.task import SynthesisTask, read_task_toml, scenes_dir
 from flexauto.viz.pbd_plots import plot_model, plot_trajectory
+from flexauto.viz.run_record import save_run
 
 __all__ = ["NEW_PICK_PLACE", "SceneOutcome", "run_chain"]
 
@@ -126,7 +127,7 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
     ]
     seeds = (tuple(float(v) for v in joint_path["q"][0][arm]),)
     run = run_task(assembly, traj_path, scene=scene, options=RunOptions(start_seeds=seeds))
-    run.save(out / "run")
+    save_run(run, out / "run")
     outcome.runs["shipped"] = _run_summary(run.metrics)
     say(
         f"  [{scene}] ran the generated controller in the twin: "
@@ -146,7 +147,7 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
                 continue
             options = RunOptions(frames=frames, start_seeds=seeds)
             res = run_task(assembly, path, scene=scene, options=options)
-            res.save(out / name / "run")
+            save_run(res, out / name / "run")
             outcome.runs[name] = _run_summary(res.metrics)
             say(
                 f"  [{scene}] {name} (never demonstrated): checked, ran: "

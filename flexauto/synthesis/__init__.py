@@ -19,7 +19,6 @@ if TYPE_CHECKING:
     from flexauto.synthesis.closed_loop import (
         ClosedLoopOutcome,
         ClosedLoopStage,
-        closed_loop_available,
         closed_loop_stage,
     )
     from flexauto.synthesis.collision import CollisionStage, SceneModel
@@ -67,7 +66,6 @@ __all__ = [
     "SynthesisTask",
     "TimeScalingStage",
     "check_assembly",
-    "closed_loop_available",
     "closed_loop_stage",
     "evaluate",
     "fk_batch",

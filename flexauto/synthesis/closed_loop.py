@@ -3,22 +3,21 @@
 Each of the best few feasible assemblies runs the task with the controller generated for it
 (:func:`flexauto.control.run_task`: CLIK + passivity-based tracking at 500 Hz, start-up move,
 the pen pressing on the door) in the task's scene; an assembly whose largest tcp position error
-while tracking exceeds the tolerance is eliminated with the measured error as the reason. The
-controller package is imported only here and only when the stage runs; when it is missing, or
-the task has no scene folder (``scene.xml`` + ``task.toml``), the stage is skipped and the
+while tracking exceeds the tolerance is eliminated with the measured error as the reason. When
+the task has no scene folder (``scene.xml`` + ``task.toml``) the stage is skipped and the
 report says so.
 """
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from typing import Any
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.control.run import run_task
 from flexauto.errors import FlexautoError
 
-__all__ = ["ClosedLoopOutcome", "ClosedLoopStage", "closed_loop_available", "closed_loop_stage"]
+__all__ = ["ClosedLoopOutcome", "ClosedLoopStage", "closed_loop_stage"]
 
 DEFAULT_TOLERANCE = 1e-3  # [m]: largest tcp position error while tracking
 
@@ -40,15 +39,6 @@ class ClosedLoopOutcome:
     reason: str
 
 
-def closed_loop_available() -> bool:
-    """Whether ``flexauto.control`` provides ``run_task``."""
-    try:
-        control = importlib.import_module("flexauto.control")
-    except Exception:  # the controller package is optional here
-        return False
-    return callable(getattr(control, "run_task", None))
-
-
 class ClosedLoopStage:
     """Run one candidate closed loop and compare its tracking error with the tolerance.
 
@@ -63,14 +53,13 @@ class ClosedLoopStage:
 
     def run(self, names: tuple[str, ...], task: Any, library: Any) -> ClosedLoopOutcome:
         """The closed-loop outcome of the assembly ``names`` on ``task``."""
-        control = importlib.import_module("flexauto.control")
         seq = ",".join(names)
         arrays: dict[str, Any] = {"t": task.t, "position": task.position,
                                   "quaternion": task.quaternion}  # fmt: skip
         if task.grip is not None:
             arrays["grip"] = task.grip
         try:
-            result = control.run_task(Assembly.from_names(names, library), arrays, task.folder)
+            result = run_task(Assembly.from_names(names, library), arrays, task.folder)
         except FlexautoError as exc:
             return ClosedLoopOutcome(seq, float("nan"), float("nan"), f"closed loop failed: {exc}")
         err = result.metrics["tracking"]["position_error_mm"]
@@ -86,8 +75,6 @@ class ClosedLoopStage:
 
 def closed_loop_stage(task: Any, tolerance: float = DEFAULT_TOLERANCE) -> ClosedLoopStage | str:
     """The stage for ``task``, or why it cannot run."""
-    if not closed_loop_available():
-        return "simulation in the loop not run: flexauto.control.run_task is not available"
     folder = getattr(task, "folder", None)
     if folder is None or not (folder / "scene.xml").is_file():
         return (

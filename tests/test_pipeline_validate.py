@@ -10,7 +10,7 @@ import pytest
 
 from flexauto.backends import SceneSetup
 from flexauto.cli import main
-from flexauto.control.validate import sample_contexts
+from flexauto.pipeline.validate import sample_contexts
 
 
 def test_contexts_stay_in_the_demonstrated_region() -> None:

@@ -24,9 +24,17 @@ from typing import Any
 
 import numpy as np
 
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.robot_dir import write_atomic
 from flexauto.backends.scene import SceneSetup
+from flexauto.control.run import RunOptions, run_task
+from flexauto.demos.demoset import DemoSet
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3, rot_z
+from flexauto.modules.library import ModuleLibrary
+from flexauto.pbd.model import TaskModel
+from flexauto.synthesis.check import check_assembly
+from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["ContextResult", "ValidationReport", "sample_contexts", "validate_scene"]
 
@@ -94,8 +102,6 @@ class ValidationReport:
 
     def save(self, out: Path | str) -> Path:
         """Write ``validation.json`` into ``out``."""
-        from flexauto.assembly.robot_dir import write_atomic
-
         path = Path(out) / "validation.json"
         write_atomic(path, json.dumps(self.as_dict(), indent=2) + "\n")
         path.chmod(0o644)
@@ -146,12 +152,6 @@ def sample_contexts(setup: SceneSetup, n: int, seed: int = 0) -> list[dict[str, 
 
 def _run_context(job: dict[str, Any]) -> ContextResult:
     """Check and run one context (a process-pool / ray task; plain data in, plain data out)."""
-    from flexauto.assembly.assembly import Assembly
-    from flexauto.control.run import RunOptions, run_task
-    from flexauto.modules.library import ModuleLibrary
-    from flexauto.synthesis.check import check_assembly
-    from flexauto.synthesis.task import SynthesisTask
-
     library = ModuleLibrary.from_folder()
     assembly = Assembly.from_string(job["sequence"], library)
     frames = {
@@ -215,9 +215,6 @@ def validate_scene(
     Raises:
         ControlError: Bad arguments, or ray requested but not installed.
     """
-    from flexauto.demos.demoset import DemoSet
-    from flexauto.pbd.model import TaskModel
-
     if contexts < 1:
         raise ControlError(f"--contexts {contexts}: need at least one context")
     setup = SceneSetup.load(scene)
