@@ -2,7 +2,8 @@
 
 The order, bottom to top (each layer may import only layers below it, and itself)::
 
-    errors, geometry, paths, files, _lazy   plain values and file primitives, no flexauto deps
+    errors, geometry, paths, files,         plain values and file readers; they import only
+    task_toml, _lazy                        each other
     modules                                 module data and libraries
     assembly                                assemblies, MJCF / pinocchio / URDF models, arm model
     demos                                   demonstration files
@@ -41,7 +42,7 @@ import flexauto
 ROOT = Path(flexauto.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("errors", "geometry", "paths", "files", "_lazy"),
+    ("errors", "geometry", "paths", "files", "task_toml", "_lazy"),
     ("modules",),
     ("assembly",),
     ("demos",),
