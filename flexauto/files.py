@@ -168,10 +168,11 @@ def read_json(
     *,
     max_bytes: int = MAX_TEXT_BYTES,
     max_depth: int = MAX_JSON_DEPTH,
+    allow_nan: bool = False,
 ) -> Any:
     """Read and parse a JSON file (see :func:`parse_json`)."""
     return parse_json(read_text(path, error, max_bytes=max_bytes), str(path), error,
-                      max_depth=max_depth)  # fmt: skip
+                      max_depth=max_depth, allow_nan=allow_nan)  # fmt: skip
 
 
 def read_toml(path: str | Path, error: Error, *, max_bytes: int = MAX_TEXT_BYTES) -> dict[str, Any]:

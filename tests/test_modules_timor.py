@@ -60,7 +60,7 @@ def test_collision_uses_convex_pieces(improv: ModuleLibrary) -> None:
 def test_malformed_database(tmp_path: Path) -> None:
     bad = tmp_path / "modules.json"
     bad.write_text("{not json")
-    with pytest.raises(ModuleError, match="not valid JSON"):
+    with pytest.raises(ModuleError, match="invalid JSON at line 1"):
         ModuleLibrary.from_timor_json(bad)
     bad.write_text('{"modules": [{"header": {"ID": "9"}, "bodies": [{"ID": "b", "mass": "x"}]}]}')
     with pytest.raises(ModuleError, match="module '9' is malformed"):
@@ -82,7 +82,7 @@ def test_negative_mass_is_named(improv_db: Path, tmp_path: Path) -> None:
     text = improv_db.read_text().replace('"mass": 1.62', '"mass": -1.62', 1)
     db = tmp_path / "modules.json"
     db.write_text(text)
-    (tmp_path / "STLfiles").symlink_to(improv_db.parent / "STLfiles")  # a link inside is fine
+    shutil.copytree(improv_db.parent / "STLfiles", tmp_path / "STLfiles")
     library = ModuleLibrary.from_timor_json(db)
     bad = [k for k, e in library.defects.items() if "'mass' = -1.62" in str(e)]
     assert bad, library.defects

@@ -7,7 +7,6 @@ data instead of trusting the exported files.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import tempfile
@@ -16,6 +15,7 @@ from typing import Any
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.errors import AssemblyError
+from flexauto.files import read_json, table
 from flexauto.modules.library import ModuleLibrary
 
 __all__ = ["assembly_summary", "load_robot", "write_atomic"]
@@ -70,16 +70,20 @@ def load_robot(folder: Path | str) -> tuple[Assembly, ModuleLibrary]:
         ModuleError: Its module library can no longer be read.
     """
     path = Path(folder) / "assembly.json"
-    try:
-        raw = json.loads(path.read_text())
-        sequence, lib_path = raw["sequence"], raw["library"]
-    except FileNotFoundError:
+    if not path.is_file():
         raise AssemblyError(
             f"{folder}: not a robot folder (no assembly.json); "
             "make one with `flexauto assemble --out DIR`"
-        ) from None
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise AssemblyError(f"{path}: malformed ({exc!r})") from None
+        )
+    raw = table(read_json(path, AssemblyError), str(path), AssemblyError)
+    for key, kind in (("sequence", str), ("library", str), ("repair_inertia", bool)):
+        if key not in raw and key != "repair_inertia":
+            raise AssemblyError(f"{path}: missing key '{key}'")
+        if key in raw and not isinstance(raw[key], kind):
+            raise AssemblyError(
+                f"{path}: '{key}' = {str(raw[key])[:60]!r} must be a {kind.__name__}"
+            )
+    sequence, lib_path = raw["sequence"], raw["library"]
     library = ModuleLibrary.load(lib_path, repair=bool(raw.get("repair_inertia", False)))
     return Assembly.from_string(sequence, library), library
 

@@ -7,7 +7,6 @@ at the frame's pose; the task's ``object`` follows the ``pick`` frame rigidly.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ from flexauto.assembly.mjcf import assembly_spec, compile_spec, place_in_scene
 from flexauto.errors import BackendError, ModelError
 from flexauto.geometry import SE3
 from flexauto.paths import data_dir
+from flexauto.task_toml import read_task_toml
 
 __all__ = ["SCENES_ROOT", "SceneSetup", "build_world", "find_scene"]
 
@@ -79,10 +79,7 @@ class SceneSetup:
         toml_path = folder / "task.toml"
         raw: dict[str, Any] = {}
         if toml_path.is_file():
-            try:
-                raw = tomllib.loads(toml_path.read_text())
-            except tomllib.TOMLDecodeError as exc:
-                raise BackendError(f"{toml_path}: {exc}") from None
+            raw = read_task_toml(toml_path, BackendError)
         task, robot = raw.get("task", {}), raw.get("robot", {})
         wrench = np.array(task.get("wrench", [0.0] * 6), dtype=float)
         if wrench.shape != (6,):

@@ -100,7 +100,7 @@ def check_joint_limits(
 
 def check_mesh_path(path: Path, root: Path, where: str) -> Path:
     """Resolve a mesh path and reject one that leaves ``root`` or does not exist."""
-    # Lexical containment: '..' may not climb out; links inside the folder are the owner's.
+    # '..' may not climb out, and neither may a symbolic link (its target must lie inside).
     resolved = Path(os.path.abspath(path))
     root = Path(os.path.abspath(root))
     if not resolved.is_relative_to(root):
@@ -110,4 +110,10 @@ def check_mesh_path(path: Path, root: Path, where: str) -> Path:
         )
     if not resolved.is_file():
         raise ModuleError(f"{where}: mesh file '{path}' does not exist")
+    real = resolved.resolve()
+    if not real.is_relative_to(root.resolve()):  # a symbolic link pointing out of the folder
+        raise ModuleError(
+            f"{where}: mesh file '{path}' is a link to '{real}' outside the library folder "
+            f"'{root}'; mesh files must stay inside it"
+        )
     return resolved

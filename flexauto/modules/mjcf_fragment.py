@@ -19,7 +19,6 @@ inertia before we could name the field); tests check it against MuJoCo's compile
 
 from __future__ import annotations
 
-import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from flexauto.errors import ModuleError
+from flexauto.files import read_text, read_toml
 from flexauto.geometry import SE3
 from flexauto.modules.checks import check_inertia, check_mass, check_mesh_path
 from flexauto.modules.data import (
@@ -117,14 +117,31 @@ def _frame_with_z(axis: np.ndarray) -> np.ndarray:
     return np.eye(3) + vx + vx @ vx / (1 + c)
 
 
+MAX_XML_DEPTH = 64  # deepest accepted element nesting of a fragment
+
+
+def _check_depth(root: ET.Element, path: Path) -> None:
+    """Refuse element nesting deeper than ``MAX_XML_DEPTH`` (iteratively)."""
+    stack = [(root, 1)]
+    while stack:
+        el, d = stack.pop()
+        if d > MAX_XML_DEPTH:
+            raise ModuleError(f"{path}: elements nested deeper than {MAX_XML_DEPTH} levels")
+        stack.extend((c, d + 1) for c in el)
+
+
 class _Reader:
     def __init__(self, path: Path, library_root: Path) -> None:
         self.path = path
         self.root_dir = library_root
+        text = read_text(path, ModuleError)
+        if "<!DOCTYPE" in text or "<!ENTITY" in text:
+            raise ModuleError(f"{path}: DOCTYPE/ENTITY declarations are not accepted in MJCF")
         try:
-            self.xml = ET.parse(path).getroot()
+            self.xml = ET.fromstring(text)
         except ET.ParseError as exc:
             raise ModuleError(f"{path}: not valid XML: {exc}") from None
+        _check_depth(self.xml, path)
         self.name = self.xml.get("model") or path.stem
         for tag in ("default", "include", "frame", "replicate"):
             if self.xml.find(f".//{tag}") is not None:
@@ -336,10 +353,7 @@ def load_fragment(path: Path, library_root: Path) -> ModuleData:
     sidecar_path = path.with_suffix(".toml")
     if not sidecar_path.is_file():
         raise ModuleError(f"{path}: sidecar file '{sidecar_path.name}' is missing")
-    try:
-        sidecar = tomllib.loads(sidecar_path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ModuleError(f"{sidecar_path}: not valid TOML: {exc}") from None
+    sidecar = read_toml(sidecar_path, ModuleError)
     reader = _Reader(path, library_root)
     reader.read(sidecar)
     kind = sidecar.get("kind")

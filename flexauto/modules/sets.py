@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from flexauto.errors import ModuleError
+from flexauto.files import read_toml
 from flexauto.modules.library import ModuleLibrary, default_library_dir
 
 __all__ = ["AssemblyRules", "ModuleSet"]
 
 _KINDS = ("base", "joint", "link", "eef")
+
+MAX_SET_SIZE = 32  # most physical modules of a set (and of one module)
 
 
 @dataclass(frozen=True)
@@ -108,14 +110,18 @@ class ModuleSet:
             raise ModuleError(
                 f"module set {str(name_or_path)!r} not found at {path}; known: {sets}"
             )
-        try:
-            raw = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ModuleError(f"{path}: not valid TOML: {exc}") from None
+        raw = read_toml(path, ModuleError)
         counts: dict[str, int] = {}
         for mname, count in raw.get("modules", {}).items():
-            if not isinstance(count, int) or count < 0:
-                raise ModuleError(f"{path}: modules.{mname} = {count!r} must be a count >= 0")
+            if (
+                not isinstance(count, int)
+                or isinstance(count, bool)
+                or not 0 <= count <= MAX_SET_SIZE
+            ):
+                raise ModuleError(
+                    f"{path}: modules.{mname} = {count!r}: out of range; accepted a count "
+                    f"0..{MAX_SET_SIZE}"
+                )
             counts[mname] = count
         ees = list(raw.get("end_effectors", []))
         if ee is not None and ee not in ees and ee not in counts:
@@ -130,6 +136,11 @@ class ModuleSet:
                     f"{', '.join(sorted(library))}"
                 )
             library[mname]  # raises for a defective module
+        if sum(counts.values()) > MAX_SET_SIZE:
+            raise ModuleError(
+                f"{path}: {sum(counts.values())} physical modules in all; accepted at most "
+                f"{MAX_SET_SIZE} (their orderings are counted and enumerated)"
+            )
         rules = AssemblyRules.from_dict(raw.get("rules", {}), str(path))
         return cls(str(raw.get("name", path.stem)), counts, library, rules, chosen, path)
 

@@ -17,7 +17,6 @@ unreadable formats fall back to the body's visual mesh, whose convex hull MuJoCo
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import re
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from flexauto.errors import ModuleError
+from flexauto.files import read_json
 from flexauto.geometry import SE3
 from flexauto.modules.checks import check_mesh_path, triangle_violation
 from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
@@ -192,12 +192,9 @@ def read_timor_json(path: Path) -> list[ModuleData]:
     Raises:
         ModuleError: The file is missing, not JSON, or a module is malformed.
     """
-    try:
-        raw = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ModuleError(f"{path}: module database not found") from None
-    except json.JSONDecodeError as exc:
-        raise ModuleError(f"{path}: not valid JSON: {exc}") from None
+    if not Path(path).exists():
+        raise ModuleError(f"{path}: module database not found")
+    raw = read_json(path, ModuleError, max_depth=64, allow_nan=True)  # Infinity: unlimited
     entries = raw.get("modules") if isinstance(raw, dict) else raw
     if not isinstance(entries, list):
         raise ModuleError(f"{path}: expected {{'modules': [...]}}")
@@ -205,8 +202,9 @@ def read_timor_json(path: Path) -> list[ModuleData]:
     for entry in entries:
         try:
             out.append(_module(entry, path))
-        except (KeyError, TypeError, ValueError) as exc:
-            mid = entry.get("header", {}).get("ID", "?") if isinstance(entry, dict) else "?"
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+            header = entry.get("header") if isinstance(entry, dict) else None
+            mid = header.get("ID", "?") if isinstance(header, dict) else "?"
             raise ModuleError(f"{path}: module '{mid}' is malformed: {exc!r}") from None
     return out
 

@@ -10,7 +10,6 @@ use. It is a plain picklable value, so worker processes receive it once.
 from __future__ import annotations
 
 import json
-import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -19,9 +18,11 @@ import numpy as np
 import numpy.typing as npt
 
 from flexauto.errors import FlexautoError, SynthesisError
+from flexauto.files import unit_quaternions
 from flexauto.geometry import SE3
 from flexauto.paths import data_dir
 from flexauto.pbd.traj_file import read_traj
+from flexauto.task_toml import read_task_toml as _read_task_toml
 
 __all__ = ["DEFAULT_WAYPOINTS", "SynthesisTask", "scenes_dir"]
 
@@ -169,7 +170,11 @@ class SynthesisTask:
             active = g > 0.5
         base = SE3.from_pos_quat(
             _vec(robot, "base_position", 3, f"{where}: robot", [0.0, 0.0, 0.0]),
-            _vec(robot, "base_quaternion", 4, f"{where}: robot", [1.0, 0.0, 0.0, 0.0]),
+            unit_quaternions(
+                _vec(robot, "base_quaternion", 4, f"{where}: robot", [1.0, 0.0, 0.0, 0.0]),
+                f"{where}: robot.base_quaternion",
+                SynthesisError,
+            ),
         )
         scene_xml: Path | None = None
         if "mjcf" in scene:
@@ -295,15 +300,9 @@ class SynthesisTask:
 
 
 def read_task_toml(path: Path | str) -> dict[str, Any]:
-    """Parse a ``task.toml``.
+    """Parse and check a ``task.toml`` (see :func:`flexauto.task_toml.read_task_toml`).
 
     Raises:
-        SynthesisError: Missing or not valid TOML.
+        SynthesisError: Missing, not valid TOML, an unknown key, a bad pose or quaternion.
     """
-    path = Path(path)
-    try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SynthesisError(f"{path}: task configuration not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SynthesisError(f"{path}: not valid TOML: {exc}") from None
+    return _read_task_toml(path, SynthesisError)

@@ -19,13 +19,13 @@ Example (``configs/can_twin.toml``)::
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
 from flexauto.errors import BackendError
+from flexauto.files import read_toml
 
 __all__ = ["CanConfig"]
 
@@ -116,12 +116,9 @@ class CanConfig:
     def load(cls, path: Path | str) -> CanConfig:
         """Read a TOML file with a ``[can]`` table."""
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise BackendError(f"CAN config {path} does not exist") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise BackendError(f"CAN config {path}: {exc}") from None
+        if not path.exists():
+            raise BackendError(f"CAN config {path} does not exist")
+        data = read_toml(path, BackendError)
         if "can" not in data:
             raise BackendError(f"CAN config {path} has no [can] table")
         return cls.from_mapping(data["can"], str(path))
