@@ -1,63 +1,252 @@
-"""Collision checks of robot configurations in the twin's world (for start-up planning)."""
+"""The one collision rule set: a robot configuration has one verdict everywhere.
+
+Synthesis' collision stage, ``flexauto check``, the start-up planner and the run's collision
+metric all ask :class:`CollisionRules` about a configuration of the robot in its world (the
+robot placed in the scene at the task's frames). MuJoCo's collision detection finds the
+contacts; the rules decide which of them are collisions:
+
+- **Pairs.** Robot against robot (the assembler already excludes pairs within a module and
+  between neighbouring modules, so these are non-adjacent modules): self-collision. A moving
+  robot body against a scene collision body: collision. Bodies welded to the world (the base,
+  mounted on the scene) are not checked against the scene. Everything else (scene against
+  scene, the manipulated object) is not a collision.
+- **Scene collision bodies.** The task's ``[scene] collision_bodies`` and the bodies below
+  them, plus the world body's own geoms (the floor); without a list, every body that is not
+  the robot's or the manipulated object's.
+- **Tolerances.** A contact is a collision when the bodies penetrate deeper than
+  ``TOUCH_TOLERANCE`` (1 mm: touching is not colliding). The tool's tip touching the workpiece
+  is the task itself: it may penetrate as deep as the tool's spring slide can still travel at
+  that configuration (``q_slide − lower``).
+
+A check costs one ``mj_kinematics`` + ``mj_collision`` and a few array look-ups: contacts are
+read from MuJoCo's contact arrays (``data.contact.geom`` / ``dist``), never by iterating
+``data.contact`` objects (about 180 µs even when empty in mujoco 4.0.1).
+"""
 
 from __future__ import annotations
 
-import copy
+import functools
+from collections.abc import Iterable
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 import numpy.typing as npt
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.errors import BackendError
 
-__all__ = ["CollisionCheck"]
+__all__ = ["TOUCH_TOLERANCE", "CollisionCheck", "CollisionRules"]
+
+TOUCH_TOLERANCE = 1e-3  # [m]: contacts shallower than this are touching, not colliding
+
+IGNORED, ROBOT, WELDED, SCENE = 0, 1, 2, 3  # geom roles
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionRules:
+    """The collision verdict of robot configurations in one compiled world.
+
+    Attributes:
+        model: The compiled world (robot in scene).
+        qpos: qpos address of each robot joint, model order.  # (nq_robot,)
+        role: Role of each geom: 0 ignored, 1 moving robot, 2 robot welded to the world,
+            3 scene collision body.  # (ngeom,)
+        tip: Whether each geom belongs to the tool's tip body (the body of the ``tcp`` site).
+            # (ngeom,)
+        spring: Index of the tool's spring slide in the robot ``q`` (-1: rigid tool).
+        spring_lower: Its lower limit [m] (the end of its travel).
+    """
+
+    model: mujoco.MjModel
+    qpos: np.ndarray
+    role: np.ndarray
+    tip: np.ndarray
+    spring: int
+    spring_lower: float
+
+    @classmethod
+    def build(
+        cls,
+        model: mujoco.MjModel,
+        assembly: Assembly,
+        scene_bodies: Iterable[str] | None = None,
+        exclude: Iterable[str] = (),
+    ) -> CollisionRules:
+        """The rules for ``assembly`` in the compiled ``model``.
+
+        Args:
+            model: The world holding the assembly's bodies and joints (``m<k>_...``).
+            assembly: The assembly.
+            scene_bodies: The scene's collision bodies (``[scene] collision_bodies``); None:
+                every body that is neither the robot's nor in ``exclude``.
+            exclude: Bodies (with the bodies below them) that are never collision bodies when
+                no list is given, e.g. the task's manipulated ``object``.
+
+        Raises:
+            BackendError: A named body is not in the model.
+        """
+        robot_body = np.zeros(model.nbody, dtype=bool)
+        for k, module in enumerate(assembly.modules):
+            for b in module.bodies:
+                robot_body[_body_id(model, assembly.prefix(k) + b.name, "robot body")] = True
+        scene = _scene_bodies(model, robot_body, scene_bodies, exclude)
+        gb = model.geom_bodyid
+        role = np.full(model.ngeom, IGNORED, dtype=np.int8)
+        role[scene[gb]] = SCENE
+        role[robot_body[gb]] = ROBOT
+        role[robot_body[gb] & (model.body_weldid[gb] == 0)] = WELDED
+        tcp = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+        tip = gb == (model.site_bodyid[tcp] if tcp >= 0 else -1)
+        spring, lower = -1, 0.0
+        for i, info in enumerate(assembly.joints):
+            j = info.joint
+            if j.passive and j.kind == "prismatic" and info.on_tcp_chain:
+                spring, lower = i, float(j.lower)
+        jid = [_joint_id(model, info.name) for info in assembly.joints]
+        qpos = np.array([model.jnt_qposadr[j] for j in jid], dtype=int)
+        return cls(model, qpos, role, tip, spring, lower)
+
+    def tip_tolerance(self, q: np.ndarray) -> float:
+        """How deep the tool's tip may press into the scene at robot configuration ``q`` [m]."""
+        if self.spring < 0:
+            return TOUCH_TOLERANCE
+        return max(float(q[self.spring]) - self.spring_lower, TOUCH_TOLERANCE)
+
+    def verdict(self, q: npt.ArrayLike, data: mujoco.MjData) -> str:
+        """Empty if robot configuration ``q`` (model order, tool joints included) is free,
+        else the first collision, named.  # q: (nq_robot,)
+
+        ``data`` is a scratch ``MjData`` of :attr:`model` (its ``qpos`` is overwritten).
+        """
+        qv = np.asarray(q, dtype=float)
+        m = self.model
+        data.qpos[self.qpos] = qv
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_collision(m, data)
+        if data.ncon == 0:
+            return ""
+        role, tip = self._role, self._tip
+        tip_tol = -1.0
+        # plain lists: with a handful of contacts a scalar loop beats numpy's per-call cost
+        for i, ((g1, g2), dist) in enumerate(
+            zip(data.contact.geom.tolist(), data.contact.dist.tolist(), strict=True)
+        ):
+            depth = -dist
+            if depth <= TOUCH_TOLERANCE:
+                continue
+            r1, r2 = role[g1], role[g2]
+            if r1 != SCENE and r2 != SCENE:
+                if r1 != IGNORED and r2 != IGNORED:
+                    return self._say(i, data, "self")
+                continue
+            if r1 == ROBOT or r2 == ROBOT:  # the other is a scene body
+                if tip[g1] or tip[g2]:
+                    if tip_tol < 0:
+                        tip_tol = self.tip_tolerance(qv)
+                    if depth <= tip_tol:
+                        continue
+                return self._say(i, data, "scene")
+        return ""
+
+    def _say(self, i: int, data: mujoco.MjData, kind: str) -> str:
+        m = self.model
+        g1, g2 = (int(g) for g in data.contact.geom[i])
+        b1, b2 = int(m.geom_bodyid[g1]), int(m.geom_bodyid[g2])
+        mm = f"({-float(data.contact.dist[i]) * 1e3:.1f} mm)"
+        if kind == "self":
+            return f"self-collision between {_name(m, b1)} and {_name(m, b2)} {mm}"
+        robot, other = (b1, b2) if self.role[g1] == ROBOT else (b2, b1)
+        return f"{_name(m, robot)} hits scene body {_name(m, other)} {mm}"
+
+    @property
+    def _role(self) -> list[int]:
+        return self._lists[0]
+
+    @property
+    def _tip(self) -> list[bool]:
+        return self._lists[1]
+
+    @functools.cached_property
+    def _lists(self) -> tuple[list[int], list[bool]]:
+        return self.role.tolist(), self.tip.tolist()
 
 
 class CollisionCheck:
-    """Whether a robot configuration touches the scene or itself (tool contacts allowed).
-
-    A private copy of the model with every geom's margin set to ``clearance`` reports
-    contacts closer than that; contacts of the end-effector's geoms with the scene are
-    allowed (the task presses or grasps with them).
+    """``CollisionRules`` as a callable veto for the start-up planner (its own ``MjData``).
 
     Args:
         model: Compiled world (robot in scene).
         assembly: The assembly in it.
-        clearance: Required distance [m].
+        scene_bodies: The scene's collision bodies (None: every non-robot body but
+            ``exclude``).
+        exclude: Bodies never counted when no list is given (the task's object).
     """
 
-    def __init__(self, model: mujoco.MjModel, assembly: Assembly, clearance: float = 0.01) -> None:
-        self.model = copy.deepcopy(model)
-        self.model.geom_margin[:] = clearance
-        self.data = mujoco.MjData(self.model)
-        jids = [self.model.joint(info.name).id for info in assembly.joints]
-        self._qadr = np.array([self.model.jnt_qposadr[j] for j in jids])
-        last = len(assembly.modules) - 1
-        tool = {
-            self.model.body(assembly.prefix(last) + b.name).id
-            for b in assembly.modules[last].bodies
-        }
-        robot = {
-            self.model.body(assembly.prefix(k) + b.name).id
-            for k, m in enumerate(assembly.modules)
-            for b in m.bodies
-        }
-        self._tool = np.isin(self.model.geom_bodyid, list(tool))
-        self._robot = np.isin(self.model.geom_bodyid, list(robot))
-        self.last_pair: tuple[str, str] | None = None
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        assembly: Assembly,
+        scene_bodies: Iterable[str] | None = None,
+        exclude: Iterable[str] = (),
+    ) -> None:
+        self.rules = CollisionRules.build(model, assembly, scene_bodies, exclude)
+        self.data = mujoco.MjData(model)
+        self.last: str = ""
+
+    def verdict(self, q: npt.ArrayLike) -> str:
+        """Empty if robot configuration ``q`` is free, else the collision.  # (nq_robot,)"""
+        self.last = self.rules.verdict(q, self.data)
+        return self.last
 
     def __call__(self, q: npt.ArrayLike) -> bool:
-        """Whether full-model configuration ``q`` collides.  # (nv,)"""
-        m, d = self.model, self.data
-        d.qpos[self._qadr] = np.asarray(q, dtype=float)
-        mujoco.mj_fwdPosition(m, d)
-        for i in range(d.ncon):
-            g1, g2 = d.contact[i].geom1, d.contact[i].geom2
-            r1, r2 = self._robot[g1], self._robot[g2]
-            if not (r1 or r2):
-                continue
-            if (self._tool[g1] and not r2) or (self._tool[g2] and not r1):
-                continue
-            self.last_pair = (m.geom(g1).name, m.geom(g2).name)
-            return True
-        return False
+        """Whether robot configuration ``q`` collides.  # (nq_robot,)"""
+        return bool(self.verdict(q))
+
+
+def _scene_bodies(
+    model: mujoco.MjModel,
+    robot_body: np.ndarray,
+    names: Iterable[str] | None,
+    exclude: Iterable[str],
+) -> np.ndarray:
+    """Which bodies are scene collision bodies.  # (nbody,) bool"""
+    parent = model.body_parentid
+    if names is None:
+        out = ~robot_body
+        out[0] = True
+        for name in exclude:
+            b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+            if b > 0:
+                out[b] = False
+        for b in range(1, model.nbody):  # below an excluded body: excluded too
+            if not out[parent[b]] and parent[b] != 0 and not robot_body[b]:
+                out[b] = False
+        out[robot_body] = False
+        return out
+    out = np.zeros(model.nbody, dtype=bool)
+    out[0] = True  # the world's own geoms: the floor
+    for name in names:
+        out[_body_id(model, name, "scene collision body")] = True
+    for b in range(1, model.nbody):  # bodies below a collision body count as it
+        out[b] |= out[parent[b]] and parent[b] != 0 and not robot_body[b]
+    out[robot_body] = False
+    return out
+
+
+def _body_id(model: mujoco.MjModel, name: str, what: str) -> int:
+    b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+    if b < 0:
+        raise BackendError(f"{what} {name!r} is not a body of the compiled world")
+    return int(b)
+
+
+def _joint_id(model: mujoco.MjModel, name: str) -> int:
+    j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+    if j < 0:
+        raise BackendError(f"robot joint {name!r} is not a joint of the compiled world")
+    return int(j)
+
+
+def _name(m: mujoco.MjModel, b: int) -> str:
+    return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body {b}"

@@ -1,14 +1,12 @@
-"""The collision stage: MuJoCo contacts along the joint path.
+"""The collision stage: the one collision rule set along the joint path.
 
-The candidate's MJCF is built into the scene at the task's base pose; the joint path (the IK
-solutions at the waypoints and the straight joint-space segments between them, subdivided so
-that no joint moves more than ``resolution`` between checks) is set configuration by
-configuration and MuJoCo's collision detection runs. A contact is a collision when the bodies
-penetrate deeper than ``tolerance`` and either both belong to the robot (the assembler already
-excludes pairs within a module and between neighbouring modules, so these are non-adjacent
-modules) or one is a scene collision body (or a body below it). Bodies welded to the world
-(the base, mounted on the scene) are not checked against the scene. The tool's tip touching the
-workpiece is the task itself: it may penetrate as deep as the tool's remaining spring travel.
+The candidate's MJCF is built into the scene at the task's base pose, the scene's bodies moved
+to the task frames; the joint path (the IK solutions at the waypoints and the straight
+joint-space segments between them, subdivided so that no joint moves more than ``resolution``
+between checks) is checked configuration by configuration with
+:class:`~flexauto.backends.collision.CollisionRules` -- the same rules ``check``, the
+start-up planner and the run's collision metric apply (pairs, scene bodies, tolerances: see
+there).
 """
 
 from __future__ import annotations
@@ -22,14 +20,13 @@ import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import build_mjmodel, compile_spec, place_in_scene
-from flexauto.errors import SynthesisError
+from flexauto.backends.collision import TOUCH_TOLERANCE, CollisionRules
+from flexauto.errors import BackendError, SynthesisError
 from flexauto.geometry import SE3
 from flexauto.synthesis.candidate import Candidate, StageOutcome
 from flexauto.synthesis.task import SynthesisTask
 
-__all__ = ["CollisionStage", "SceneModel", "dense_path", "find_collision"]
-
-TOUCH_TOLERANCE = 1e-3  # [m]: contacts shallower than this are touching, not colliding
+__all__ = ["TOUCH_TOLERANCE", "CollisionStage", "SceneModel", "dense_path", "find_collision"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,19 +37,13 @@ class SceneModel:
         model: The compiled MuJoCo model.
         qpos: qpos address of each robot joint, model order.  # (nq_robot,)
         dof: dof address of each robot joint.  # (nq_robot,)
-        module_of_body: Module index of each body, -1 for scene bodies.  # (nbody,)
-        scene_body: Whether each body is a scene collision body.  # (nbody,)
-        tip_body: Body id carrying the tcp site.
-        tip_tolerance: Allowed penetration of the tip into the scene [m].
+        rules: The collision rules in this world.
     """
 
     model: mujoco.MjModel
     qpos: np.ndarray
     dof: np.ndarray
-    module_of_body: np.ndarray
-    scene_body: np.ndarray
-    tip_body: int
-    tip_tolerance: float
+    rules: CollisionRules
 
     @classmethod
     def build(
@@ -70,35 +61,15 @@ class SceneModel:
         else:
             spec = place_in_scene(assembly, scene_xml, base_pose, frames)
             model = compile_spec(spec, f"assembly {assembly.sequence!r} in {scene_xml}")
+        try:
+            rules = CollisionRules.build(model, assembly, collision_bodies)
+        except BackendError as exc:
+            raise SynthesisError(f"scene.collision_bodies of {scene_xml}: {exc}") from None
         names = [info.name for info in assembly.joints]
         jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
-        module_of = np.full(model.nbody, -1)
-        for b in range(model.nbody):
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or ""
-            head = name.split("_", 1)[0]
-            if head[:1] == "m" and head[1:].isdigit():
-                module_of[b] = int(head[1:])
-        scene = np.zeros(model.nbody, dtype=bool)
-        for body in collision_bodies:
-            b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
-            if b < 0:
-                raise SynthesisError(
-                    f"scene.collision_bodies names {body!r}, not a body of {scene_xml}"
-                )
-            scene[b] = True
-        for b in range(1, model.nbody):  # bodies below a collision body count as it
-            scene[b] |= scene[model.body_parentid[b]] and module_of[b] < 0
-        site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
-        tip = int(model.site_bodyid[site])
-        travel = 0.0
-        for info in assembly.joints:
-            j = info.joint
-            if j.passive and j.kind == "prismatic" and info.on_tcp_chain:
-                travel = max(travel, 0.5 * (j.upper - j.lower))  # held at mid travel
         return cls(
             model, np.array([model.jnt_qposadr[j] for j in jid]),
-            np.array([model.jnt_dofadr[j] for j in jid]), module_of, scene, tip,
-            max(travel, TOUCH_TOLERANCE),
+            np.array([model.jnt_dofadr[j] for j in jid]), rules,
         )  # fmt: skip
 
 
@@ -119,30 +90,7 @@ def dense_path(q_path: np.ndarray, resolution: float) -> tuple[np.ndarray, np.nd
 
 def find_collision(sm: SceneModel, q: np.ndarray, data: mujoco.MjData) -> str:
     """Empty if configuration ``q`` (robot joints, model order) is free, else the contact."""
-    m = sm.model
-    data.qpos[sm.qpos] = q
-    mujoco.mj_kinematics(m, data)
-    mujoco.mj_collision(m, data)
-    for c in data.contact[: data.ncon]:
-        b1, b2 = int(m.geom_bodyid[c.geom[0]]), int(m.geom_bodyid[c.geom[1]])
-        r1, r2 = sm.module_of_body[b1] >= 0, sm.module_of_body[b2] >= 0
-        depth = -float(c.dist)
-        if r1 and r2:
-            if depth > TOUCH_TOLERANCE:
-                pair = f"{_body(m, b1)} and {_body(m, b2)}"
-                return f"self-collision between {pair} ({depth * 1e3:.1f} mm)"
-            continue
-        robot, other = (b1, b2) if r1 else (b2, b1)
-        if not (r1 or r2) or not sm.scene_body[other] or m.body_weldid[robot] == 0:
-            continue
-        tol = sm.tip_tolerance if robot == sm.tip_body else TOUCH_TOLERANCE
-        if depth > tol:
-            return f"{_body(m, robot)} hits scene body {_body(m, other)} ({depth * 1e3:.1f} mm)"
-    return ""
-
-
-def _body(m: mujoco.MjModel, b: int) -> str:
-    return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body {b}"
+    return sm.rules.verdict(q, data)
 
 
 class CollisionStage:

@@ -1,0 +1,110 @@
+"""The one collision rule set against a straightforward reference implementation."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from flexauto.assembly.arm import ArmModel
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.collision import TOUCH_TOLERANCE, CollisionCheck, CollisionRules
+from flexauto.backends.scene import SceneSetup, build_world
+from flexauto.errors import BackendError
+
+WORLDS = {
+    "door": "base,pb145,link350,pb145,link350,pb115,pen",
+    "pick_place": "base,pb145,link350,pb145,link350,pb115,gripper",
+}
+
+
+def _reference(
+    m: mujoco.MjModel, d: mujoco.MjData, assembly: Assembly, listed: list[str], q: np.ndarray
+) -> str:
+    """The rules of flexauto.backends.collision, written out contact by contact."""
+    robot = {
+        mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, assembly.prefix(k) + b.name)
+        for k, mod in enumerate(assembly.modules)
+        for b in mod.bodies
+    }
+    roots = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in listed}
+
+    def is_scene(b: int) -> bool:
+        if b == 0:
+            return True  # the world's own geoms (the floor)
+        while b != 0:
+            if b in robot:
+                return False
+            if b in roots:
+                return True
+            b = int(m.body_parentid[b])
+        return False
+
+    tip_body = int(m.site_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp")])
+    travel = TOUCH_TOLERANCE
+    for i, info in enumerate(assembly.joints):
+        if info.joint.passive and info.joint.kind == "prismatic" and info.on_tcp_chain:
+            travel = max(float(q[i]) - info.joint.lower, TOUCH_TOLERANCE)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+        depth = -float(c.dist)
+        name1, name2 = m.body(b1).name, m.body(b2).name
+        if b1 in robot and b2 in robot:
+            if depth > TOUCH_TOLERANCE:
+                return f"self-collision between {name1} and {name2} ({depth * 1e3:.1f} mm)"
+            continue
+        for r, o, rn, on in ((b1, b2, name1, name2), (b2, b1, name2, name1)):
+            if r in robot and is_scene(o) and m.body_weldid[r] != 0:
+                tol = travel if r == tip_body else TOUCH_TOLERANCE
+                if depth > tol:
+                    return f"{rn} hits scene body {on} ({depth * 1e3:.1f} mm)"
+    return ""
+
+
+@pytest.mark.parametrize("scene_name", sorted(WORLDS))
+def test_verdicts_equal_the_reference_on_1000_configurations(scene_name: str) -> None:
+    assembly = Assembly.from_string(WORLDS[scene_name])
+    scene = SceneSetup.load(scene_name)
+    world = build_world(assembly, scene, scene.frames)
+    listed = list(scene.raw["scene"]["collision_bodies"])
+    rules = CollisionRules.build(world, assembly, listed)
+    arm = ArmModel.from_assembly(assembly)
+    rng = np.random.default_rng(11)
+    qs = arm.full_path(rng.uniform(arm.arm_lower, arm.arm_upper, size=(1000, arm.n)))
+    tool = [*arm.passive, *arm.grippers]
+    qs[:, tool] = rng.uniform(arm.lower[tool], arm.upper[tool], size=(1000, len(tool)))
+    d1, d2 = mujoco.MjData(world), mujoco.MjData(world)
+    kinds = {"free": 0, "self": 0, "scene": 0}
+    for q in qs:
+        got = rules.verdict(q, d1)
+        d2.qpos[rules.qpos] = q
+        mujoco.mj_kinematics(world, d2)
+        mujoco.mj_collision(world, d2)
+        assert got == _reference(world, d2, assembly, listed, q), q
+        kinds["free" if not got else "self" if got.startswith("self") else "scene"] += 1
+    assert min(kinds.values()) >= 20, kinds  # every kind of verdict is exercised
+
+
+def test_the_pen_tip_may_press_as_deep_as_its_spring_travels() -> None:
+    assembly = Assembly.from_string(WORLDS["door"])
+    scene = SceneSetup.load("door")
+    world = build_world(assembly, scene, scene.frames)
+    rules = CollisionRules.build(world, assembly, ["door", "door_stand"])
+    slide = assembly.joints[-1].joint
+    q = np.zeros(len(assembly.joints))
+    q[-1] = slide.upper
+    assert rules.tip_tolerance(q) == pytest.approx(slide.upper - slide.lower)
+    q[-1] = slide.lower
+    assert rules.tip_tolerance(q) == TOUCH_TOLERANCE
+
+
+def test_check_is_the_rules_as_a_callable_and_unknown_bodies_are_named() -> None:
+    assembly = Assembly.from_string(WORLDS["door"])
+    world = build_world(assembly, SceneSetup.load("door"))
+    check = CollisionCheck(world, assembly, ["door", "door_stand"])
+    assert not check(np.zeros(7)) and check.last == ""
+    folded = np.array([0.813, -1.366, -2.724, -2.869, 1.859, 2.449, -0.01])
+    assert check(folded) and check.last.startswith("self-collision between m2_link and m4_link")
+    with pytest.raises(BackendError, match="'wall'"):
+        CollisionRules.build(world, assembly, ["wall"])
