@@ -97,6 +97,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="pressing force of a spring-loaded tool [N] (default: the scene's task wrench)",
     )
     p.add_argument("--settle", type=float, default=0.5, help="hold after the task [s]")
+    p.add_argument(
+        "--timing",
+        choices=("ranked", "task"),
+        default="ranked",
+        help="ranked (default): the time law and start configuration synthesis ranked the "
+        "robot with (DIR/joint_trajectory.npz, when DIR is a synthesis' best/ and the task is "
+        "the one it was ranked for); task: the trajectory's own timing",
+    )
     p.add_argument("--quiet", action="store_true", help="print only the summary line")
     # the CAN backend adds its options (--config, --hardware, --inject, ...); python-can and
     # canopen are dependencies, and can_cmds imports them only inside its handlers
@@ -146,6 +154,15 @@ def _run(args: argparse.Namespace) -> int:
         except (OSError, KeyError, TypeError, ValueError) as exc:
             raise ControlError(f"{args.frames}: not a frames.json ({exc!r})") from None
     factory = _plant_factory(args)
+    law, why = None, "--timing task"
+    if args.timing == "ranked":
+        from flexauto.control.reference import load_traj
+        from flexauto.control.time_law import ranked_time_law
+
+        traj = load_traj(args.task)
+        law, why = ranked_time_law(args.robot, traj["t"], traj["position"])
+    if law is None and not args.quiet:
+        print(f"timing: the task's own ({why})")
     options = RunOptions(
         gains=gains,
         plant=plant,
@@ -155,6 +172,7 @@ def _run(args: argparse.Namespace) -> int:
         frames=frames,
         press_force=args.press_force,
         plant_factory=factory,
+        time_law=law,
     )
     try:
         result = run_task(assembly, args.task, scene=args.scene, options=options)
@@ -171,6 +189,16 @@ def _run(args: argparse.Namespace) -> int:
             f"robot {m['sequence']} in scene {m['scene']}: task {m['task_duration_s']:.2f} s "
             f"(time scale {m['time_scale']:.2f}), start-up {m['phases_s']['p2p']:.2f} s"
         )
+        tl = m["time_law"]
+        if tl["ranked_duration_s"] is not None:
+            start = (
+                "from the ranked start" if tl["from_ranked_start"] else "NOT from the ranked start"
+            )
+            print(f"timing: the ranked time law ({tl['ranked_duration_s']:.2f} s), {start}")
+        if m["retime"]["limit"]:
+            print(f"slower than ranked/planned: {m['retime']['limit']}")
+        if m["collision"]:
+            print(f"collision: {m['collision']}")
         print(f"tracking: position RMS {tr['position_error_mm']['rms']:.3f} mm, max "
               f"{tr['position_error_mm']['max']:.3f} mm; orientation RMS "
               f"{tr['orientation_error_deg']['rms']:.3f} deg")  # fmt: skip

@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from flexauto.assembly.arm import TORQUE_FRACTION
 from flexauto.control.clik import Clik, ClikState
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
@@ -44,6 +45,7 @@ class BranchRating:
         sigma_min: Smallest singular value met.
         distance: Joint-space distance from the rest pose [rad].
         speed_ratio: Largest ``|q̇_d| / q̇_max`` the unclipped dry run needed.
+        speed_joint: Arm joint (index into the arm joints) where it was needed.
     """
 
     seed: np.ndarray
@@ -54,11 +56,13 @@ class BranchRating:
     sigma_min: float
     distance: float
     speed_ratio: float = 0.0
+    speed_joint: int = 0
 
     @property
     def feasible(self) -> bool:
-        """Within position limits, torques and collision-free (speed is fixed by re-timing)."""
-        return not self.limited and not self.collides and self.torque_ratio <= 0.9
+        """Within position limits, the enforced torques (``TORQUE_FRACTION`` of the peaks)
+        and collision-free (speed is fixed by re-timing)."""
+        return not self.limited and not self.collides and self.torque_ratio <= TORQUE_FRACTION
 
     def score(self, sigma0: float = 0.02) -> tuple[int, int, int, float, float, float]:
         """Sort key: feasible first; among infeasible branches those that stay inside the
@@ -116,6 +120,7 @@ def plan_start(
     n_seeds: int = 24,
     dry_dt: float = 0.01,
     extra_seeds: Sequence[npt.ArrayLike] = (),
+    preferred: npt.ArrayLike | None = None,
 ) -> StartPlan:
     """Rate the IK branches of the first pose and pick the best (see the module doc).
 
@@ -130,6 +135,9 @@ def plan_start(
         dry_dt: Period of the kinematic dry run [s].
         extra_seeds: Arm configurations tried first, e.g. the start of a joint path that
             synthesis verified along the whole task.  # each (n,)
+        preferred: The start configuration synthesis ranked the task with [rad]: its branch
+            is chosen whenever it is feasible (what synthesis ranks is what runs); the
+            others only when it is not.  # (n,)
 
     Raises:
         ControlError: No seed converged at the first pose.
@@ -140,6 +148,8 @@ def plan_start(
     s0 = reference.sample(0)
     starts: list[tuple[np.ndarray, np.ndarray]] = []
     seeds = [np.asarray(s, dtype=float) for s in extra_seeds]
+    if preferred is not None:
+        seeds.insert(0, np.asarray(preferred, dtype=float))
     for seed in [*seeds, *_seeds(arm, q_rest, n_seeds)]:
         q, err = clik.newton(seed, s0.p, s0.quat)
         if err > 1e-5:
@@ -157,6 +167,11 @@ def plan_start(
         for seed, q in starts
     ]
     best = min(ratings, key=lambda r: r.score(gains.dls_sigma))
+    if preferred is not None:
+        pref = np.asarray(preferred, dtype=float)
+        same = [r for r in ratings if np.abs(r.q_start - pref).max() < 1e-2 and r.feasible]
+        if same:
+            best = same[0]
     return StartPlan(best.seed, best, tuple(ratings))
 
 
@@ -178,7 +193,7 @@ def _rate(
     fric = arm.robot
     stride = max(1, round(dry_dt / reference.dt))
     dt = stride * reference.dt
-    ratio, limited, hit, smin, speed = 0.0, False, False, np.inf, 0.0
+    ratio, limited, hit, smin, speed, speed_joint = 0.0, False, False, np.inf, 0.0, 0
     # The guarded run clips at the limits minus the CLIK's margin: a branch that needs that
     # margin loses tracking there, so it counts as limited.
     (lo, hi), vmax = clik.limits, arm.velocity[idx]
@@ -212,12 +227,13 @@ def _rate(
     for k in range(0, len(reference), stride):
         state = clik.step(state, dt, *reference.sample(k), guard=False)
         limited = limited or bool(np.any(state.q < lo) or np.any(state.q > hi))
-        speed = max(speed, float(np.max(np.abs(state.qd) / vmax)))
+        need = np.abs(state.qd) / vmax
+        if need.max() > speed:
+            speed, speed_joint = float(need.max()), int(np.argmax(need))
         smin = min(smin, state.sigma_min)
         if (k // stride) % 5 == 0:
             ratio = max(ratio, torque(state.q, state.qd, state.qdd, k))
             if collides is not None and not hit and collides(arm.full_q(state.q)):
                 hit = True
-    return BranchRating(
-        seed, q_start, ratio, limited, hit, smin, float(np.linalg.norm(q_start - q_rest)), speed
-    )
+    distance = float(np.linalg.norm(q_start - q_rest))
+    return BranchRating(seed, q_start, ratio, limited, hit, smin, distance, speed, speed_joint)

@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from flexauto.assembly.arm import VELOCITY_FRACTION
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import Plant
 from flexauto.backends.collision import CollisionCheck
@@ -32,15 +33,16 @@ from flexauto.control.gains import Gains
 from flexauto.control.metrics import run_metrics
 from flexauto.control.model import ControlModel
 from flexauto.control.placement import object_target, placement_error
-from flexauto.control.planner import plan_start
+from flexauto.control.planner import StartPlan, plan_start
 from flexauto.control.reference import TaskReference, trajectory_arrays, trajectory_frames
 from flexauto.control.result import RunResult
+from flexauto.control.time_law import TimeLaw
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3
 
 __all__ = ["SPEED_MARGIN", "RunOptions", "RunResult", "run_task"]
 
-SPEED_MARGIN = 0.85  # the task is re-timed when it needs more of a joint's velocity limit
+SPEED_MARGIN = VELOCITY_FRACTION  # the task is re-timed when it needs more of a joint's limit
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,10 @@ class RunOptions:
         q_rest: Initial arm configuration [rad] (default zero).
         max_time: Abort after this much plant time [s].
         retime: Stretch the task in time when its joint speeds exceed ``SPEED_MARGIN`` of
-            the limits.
+            the limits (``run.json`` ``retime`` says which joint forced it and by how much).
+        time_law: The timing to execute (default: the trajectory's own): the time law
+            synthesis ranked (:meth:`TimeLaw.from_joint_trajectory` of ``best/``), whose
+            start configuration is then the preferred start-up branch.
         calibrate_press: Correct the press depth for the contact's softness with one static
             hold before the run (:mod:`flexauto.control.calibrate`).
         start_seeds: Arm configurations the start-up IK tries first (e.g. ``q[0]`` of the
@@ -82,6 +87,7 @@ class RunOptions:
     retime: bool = True
     calibrate_press: bool = True
     start_seeds: tuple[tuple[float, ...], ...] = ()
+    time_law: TimeLaw | None = None
     plant_factory: Callable[[mujoco.MjModel, Assembly, PlantOptions, np.ndarray], Plant] | None = (
         None
     )
@@ -124,25 +130,40 @@ def run_task(
     else:
         force = 0.0
     t = np.asarray(data["t"], dtype=float)
-    reference = TaskReference.from_arrays(t, position, data["quaternion"], dt, signals)
+    law = opts.time_law or TimeLaw.uniform(float(t[-1] - t[0]))
     arm = ControlModel.from_assembly(
         assembly, setup.base_pose, opts.payload_error, opts.friction_error, opts.plant.payload_mass
     )
+    reference = _reference(law, t, position, data["quaternion"], dt, signals, arm)
     q_rest = np.zeros(arm.n) if opts.q_rest is None else np.asarray(opts.q_rest, dtype=float)
     if q_rest.shape != (arm.n,):
         raise ControlError(f"q_rest has {q_rest.size} entries; the arm has {arm.n} joints")
     wrench = setup.wrench if force > 0 else None
-    collides = CollisionCheck(world, assembly)
+    bodies = setup.raw.get("scene", {}).get("collision_bodies")
+    exclude = (setup.object_name,) if setup.object_name else ()
+    collides = CollisionCheck(world, assembly, bodies, exclude)
     seeds = opts.start_seeds
-    start = plan_start(arm, reference, q_rest, opts.gains, wrench, collides, extra_seeds=seeds)
-    time_scale = 1.0
+    preferred = None if law.q_start is None else law.q_start[arm.arm]
+
+    def plan(ref: TaskReference) -> StartPlan:
+        return plan_start(arm, ref, q_rest, opts.gains, wrench, collides, extra_seeds=seeds,
+                          preferred=preferred)  # fmt: skip
+
+    start = plan(reference)
+    retime: dict[str, Any] = {"factor": 1.0, "limit": ""}
     if opts.retime and start.chosen.speed_ratio > SPEED_MARGIN:
         # too fast for the joints' velocity limits: stretch the task uniformly in time
-        time_scale = start.chosen.speed_ratio / SPEED_MARGIN
-        reference = TaskReference.from_arrays(
-            t[0] + (t - t[0]) * time_scale, position, data["quaternion"], dt, signals
-        )
-        start = plan_start(arm, reference, q_rest, opts.gains, wrench, collides, extra_seeds=seeds)
+        factor = start.chosen.speed_ratio / SPEED_MARGIN
+        joint = arm.names[start.chosen.speed_joint]
+        retime = {
+            "factor": factor,
+            "limit": f"velocity of joint {joint} needs {start.chosen.speed_ratio:.3f} of its "
+            f"limit {arm.arm_velocity[start.chosen.speed_joint]:.4g} rad/s > {SPEED_MARGIN:g}: "
+            f"task {factor:.3f}x slower",
+        }
+        law = law.stretched(factor)
+        reference = _reference(law, t, position, data["quaternion"], dt, signals, arm)
+        start = plan(reference)
     press = {"depth_mm": 0.0, "correction_mm": 0.0, "held_force_n": float("nan")}
     if contact is not None and wrench is not None:
         press["depth_mm"] = contact.depth * 1e3
@@ -154,10 +175,9 @@ def run_task(
             if extra != 0.0:
                 depth = contact.depth + extra
                 contact = plan_contact(world, data["position"], data["quaternion"], depth)
-                reference = TaskReference.from_arrays(
-                    t[0] + (t - t[0]) * time_scale, contact.position, data["quaternion"], dt,
-                    {**signals, "contact": contact.weight},
-                )  # fmt: skip
+                reference = _reference(law, t, contact.position, data["quaternion"], dt,
+                                       {**signals, "contact": contact.weight}, arm,
+                                       extra)  # fmt: skip
     ctl = Controller(arm, reference, opts.gains, wrench, ik_seed=start.seed)
     factory = opts.plant_factory or MujocoPlant
     plant = factory(world, assembly, opts.plant, arm.full_q(q_rest))
@@ -168,6 +188,10 @@ def run_task(
     if error is not None and not log["t"]:
         raise error
     result_log = _finish_log(log, arm, reference)
+    # the one collision rule set on every measured configuration (the plant's own contact
+    # count stays in the log as ``robot_contacts``)
+    result_log["robot_contacts"] = result_log["collisions"]
+    result_log["collisions"] = np.array([collides(q) for q in result_log["q"]], dtype=bool)
     metrics = run_metrics(
         result_log, arm.peak_torque, force, free_tool_axis=ctl.clik.free_tool_axis
     )
@@ -178,8 +202,16 @@ def run_task(
         backend="sim",
         fault=ctl.fault or ("" if error is None else f"{type(error).__name__}: {error}"),
         collision_ticks=int(np.count_nonzero(result_log["collisions"])),
+        collision=_first_collision(result_log, collides),
         task_duration_s=reference.duration,
-        time_scale=time_scale,
+        time_scale=reference.duration / float(t[-1] - t[0]),
+        time_law={
+            "source": law.source,
+            "ranked_duration_s": None if opts.time_law is None else opts.time_law.duration,
+            "from_ranked_start": preferred is not None
+            and bool(np.abs(start.chosen.q_start - preferred).max() < 1e-2),
+        },
+        retime=retime,
         press=press,
         sim_time_s=sim_time,
         phases_s={p: float(np.sum(result_log["phase"] == i) * dt) for i, p in enumerate(PHASES)},
@@ -215,6 +247,9 @@ def run_task(
             for n, f in frames.items()
         },
     )
+    backend_info = getattr(plant, "run_info", None)  # a CAN plant: backend, mode, bus stats
+    if callable(backend_info):
+        metrics.update(backend_info())
     if "object_pose" in result_log and setup.object_name and {"pick", "place"} <= set(frames):
         target = object_target(result_log["object_pose"][0], frames["pick"], frames["place"])
         metrics["placement"] = placement_error(result_log["object_pose"][-1], target)
@@ -279,6 +314,7 @@ def _ticks(
     max_ticks: int,
     dt: float,
 ) -> None:
+    follow = getattr(plant, "follow_reference", None)
     for _ in range(max_ticks):
         state = plant.read()
         c0 = time.perf_counter()
@@ -287,6 +323,8 @@ def _ticks(
         if cmd.ref_index == 0:
             plant.mark_task_start()
         plant.apply(cmd.tau)
+        if follow is not None:  # a position-mode plant (CAN drives in mode 7/8) follows q_d
+            follow(ctl.arm.full_q(cmd.q_d))
         true = plant.true_state()
         obs = plant.observe()
         log["t"].append(true.t)
@@ -309,9 +347,50 @@ def _ticks(
             if PHASES[cmd.phase] == "stopped":
                 for _ in range(round(opts.settle / dt)):
                     s = plant.read()
-                    plant.apply(ctl.step(s.q, s.qd).tau)
+                    c = ctl.step(s.q, s.qd)
+                    plant.apply(c.tau)
+                    if follow is not None:
+                        follow(ctl.arm.full_q(c.q_d))
                     plant.advance()
             break
+
+
+def _reference(
+    law: TimeLaw, t: np.ndarray, position: Any, quaternion: Any, dt: float,
+    signals: dict[str, Any], arm: ControlModel, press_extra: float = 0.0,
+) -> TaskReference:  # fmt: skip
+    """The task reference on the control grid, timed by ``law``.
+
+    A ranked law (one with a joint path) is followed exactly: the reference is the forward
+    kinematics of the ranked joint path (the tool unloaded; where synthesis held the spring
+    tool pressed, this is the pressing offset of :mod:`flexauto.backends.contact`), moved a
+    further ``press_extra`` [m] along the tool axis where the ``contact`` signal is on.
+    """
+    if law.t.size == 2:  # uniform: the trajectory's own samples, stretched
+        scale = law.duration / float(t[-1] - t[0])
+        return TaskReference.from_arrays(t[0] + (t - t[0]) * scale, position, quaternion, dt,
+                                         signals)  # fmt: skip
+    grid, pos, quat, sig = law.apply(t, position, quaternion, signals)
+    q = law.joint_path(grid)
+    if q is not None:
+        poses = [arm.tcp_pose(qk[arm.arm]) for qk in q]
+        pos = np.array([T.translation for T in poses])
+        ranked = np.array([T.quaternion for T in poses])
+        ranked[np.sum(ranked * quat, axis=1) < 0] *= -1
+        quat = ranked
+        if press_extra and "contact" in sig:
+            axis = np.array([T.rotation[:, 2] for T in poses])
+            pos = pos + (press_extra * sig["contact"])[:, None] * axis
+    return TaskReference.from_arrays(grid, pos, quat, dt, sig)
+
+
+def _first_collision(log: dict[str, np.ndarray], collides: CollisionCheck) -> str:
+    """The first collision the rules find in the run (empty: none), with its time."""
+    hits = np.flatnonzero(log["collisions"])
+    if hits.size == 0:
+        return ""
+    k = int(hits[0])
+    return f"{collides.verdict(log['q'][k])} at t={float(log['t'][k]):.3f} s"
 
 
 def _finish_log(

@@ -10,8 +10,10 @@ depends only on the inputs (no timings, no executor),
 so runs with different executors give identical files. ``DIR/best/`` holds ``robot.xml``,
 ``robot.urdf``, ``dh.json``, ``assembly.json`` and ``joint_trajectory.npz`` (``t (N,)``
 [s], ``q, qd, qdd (N, nq)`` in model joint order, ``tau (N, nq)`` from ``mj_inverse`` [N m]
-/ [N], ``joint_names``, ``step (N,)`` (task step of each sample), ``q_samples (S, nq)``,
-``sample_steps (S,)``, ``sample_position (S,
+/ [N], ``joint_names``, ``step (N,)`` (task step of each sample), ``task_time (N,)`` (the
+task's own time at each sample: the time law ``flexauto run`` executes), ``task_span (2,)``
+(first and last task time [s]), ``q_start (nq,)`` (the start configuration), ``q_samples (S, nq)``,
+``sample_steps (S,)``, ``sample_time (S,)``, ``sample_position (S,
 3)``, ``sample_quaternion (S, 4)``).
 """
 
@@ -151,9 +153,11 @@ def write_outputs(
         buf = io.BytesIO()
         np.savez(
             buf, t=traj["t"], q=traj["q"], qd=traj["qd"], qdd=traj["qdd"], tau=traj["tau"],
-            step=traj["step"],
+            step=traj["step"], task_time=traj["task_time"],
+            task_span=np.array([task.t[0], task.t[-1]]), q_start=traj["q"][0],
             joint_names=np.array([j.name for j in assembly.joints]),
             q_samples=cand.q_samples, sample_steps=task.sample_indices,
+            sample_time=task.t[task.sample_indices],
             sample_position=task.position[task.sample_indices],
             sample_quaternion=task.quaternion[task.sample_indices],
         )  # fmt: skip

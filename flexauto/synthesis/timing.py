@@ -6,7 +6,9 @@ uncontrollable (``q'(s) ~ 0`` where the task starts and ends at rest, toppra #18
 their joint-space length plus a small multiple of the task time (``ds = |dq| + 0.05 rad/s dt``).
 The waypoints are splined with zero end slopes and scaled with toppra's reachability
 algorithm (``seidel`` solver) under joint velocity, acceleration and torque
-limits. Torques come from the pinocchio model (RNEA with rotor inertia), with Coulomb friction
+limits -- the limits the run enforces (:func:`enforced_limits`: the arm model's velocity and
+torque fractions), so the ranked duration is the duration that runs. Torques come from the
+pinocchio model (RNEA with rotor inertia), with Coulomb friction
 (toppra's dry-friction term ``sign(q'(s)) τ_c``) and the task wrench ``Jᵀ F`` in the custom
 term. Viscous friction does not fit the convex form (toppra #32): a first solve gives ``ṡ(s)``,
 the viscous torque ``B q'(s) ṡ(s)`` is added to the custom term and the problem is solved
@@ -27,11 +29,12 @@ import toppra
 import toppra.algorithm
 import toppra.constraint
 
+from flexauto.assembly.arm import TORQUE_FRACTION, VELOCITY_FRACTION
 from flexauto.assembly.assembly import Assembly
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.task import SynthesisTask
 
-__all__ = ["TimeScalingStage", "joint_torques"]
+__all__ = ["TimeScalingStage", "enforced_limits", "joint_torques", "limit_ratio"]
 
 # An infeasible scaling is a result reported per candidate; toppra's own warnings are noise here.
 logging.getLogger("toppra").setLevel(logging.ERROR)
@@ -130,9 +133,7 @@ class _Problem:
     def solve(self, margin: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Grid points and ``ṡ`` at them, or None when infeasible."""
         arm = self.arm
-        v = margin * arm.velocity
-        a = margin * arm.acceleration
-        t = margin * arm.peak_torque
+        v, a, t = (margin * x for x in enforced_limits(arm))
         n = arm.n
         cons = [
             toppra.constraint.JointVelocityConstraint(np.column_stack([-v, v])),
@@ -165,6 +166,8 @@ class _Problem:
         s_ddot = sdd_seg[i]
         p, p1, p2 = self.path(s), self.path(s, 1), self.path(s, 2)
         steps = self.step_at(s)
+        # the task's own time at each sample: the time law the run executes
+        task_time = np.interp(s, self.ss, self.task.t[self.steps])
         flags = None if self.task.grip is None else self.task.grip[steps] > 0.5
         arm = self.arm
         q = arm.full_path(p, flags)
@@ -173,7 +176,8 @@ class _Problem:
         qd[:, arm.arm] = p1 * s_dot[:, None]
         qdd[:, arm.arm] = p2 * (s_dot**2)[:, None] + p1 * s_ddot[:, None]
         tau_all = joint_torques(arm, self.task, q, qd, qdd, steps)
-        return {"t": t, "q": q, "qd": qd, "qdd": qdd, "tau": tau_all, "s": s, "step": steps}
+        return {"t": t, "q": q, "qd": qd, "qdd": qdd, "tau": tau_all, "s": s, "step": steps,
+                "task_time": task_time}  # fmt: skip
 
 
 def _pad(arm: CandidateArm, x: np.ndarray) -> np.ndarray:
@@ -182,19 +186,25 @@ def _pad(arm: CandidateArm, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def limit_violation(arm: CandidateArm, traj: dict[str, np.ndarray], rtol: float = 1e-6) -> str:
-    """Empty if velocities, accelerations and arm torques are within the limits, else which."""
-    ratio, why = limit_ratio(arm, traj)
-    return why if ratio > 1.0 + rtol else ""
+def enforced_limits(arm: CandidateArm) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The arm's velocity [rad/s], acceleration [rad/s^2] and torque [N m] limits as the run
+    enforces them (:data:`~flexauto.assembly.arm.VELOCITY_FRACTION` of each velocity limit,
+    :data:`~flexauto.assembly.arm.TORQUE_FRACTION` of each peak torque): the ranking's limits.
+    # each (n,)"""
+    return (
+        VELOCITY_FRACTION * arm.velocity, arm.acceleration, TORQUE_FRACTION * arm.peak_torque
+    )  # fmt: skip
 
 
 def limit_ratio(arm: CandidateArm, traj: dict[str, np.ndarray]) -> tuple[float, str]:
-    """Largest ratio of a velocity, acceleration or arm torque to its limit, and where."""
+    """Largest ratio of a velocity, acceleration or arm torque to its enforced limit
+    (:func:`enforced_limits`), and where."""
     worst, why = 0.0, ""
+    v, a, t = enforced_limits(arm)
     checks = (
-        ("velocity", traj["qd"][:, arm.arm], arm.velocity, "rad/s"),
-        ("acceleration", traj["qdd"][:, arm.arm], arm.acceleration, "rad/s^2"),
-        ("torque", traj["tau"][:, arm.arm], arm.peak_torque, "N m"),
+        ("velocity", traj["qd"][:, arm.arm], v, "rad/s"),
+        ("acceleration", traj["qdd"][:, arm.arm], a, "rad/s^2"),
+        ("torque", traj["tau"][:, arm.arm], t, "N m"),
     )
     for what, x, lim, unit in checks:
         ratio = np.abs(x) / lim
@@ -202,8 +212,8 @@ def limit_ratio(arm: CandidateArm, traj: dict[str, np.ndarray]) -> tuple[float, 
         if ratio[k, j] > worst:
             worst = float(ratio[k, j])
             why = (
-                f"{what} of joint {arm.names[j]} reaches {abs(x[k, j]):.3f} {unit} > limit "
-                f"{lim[j]:.3f} {unit} at t={traj['t'][k]:.3f} s"
+                f"{what} of joint {arm.names[j]} reaches {abs(x[k, j]):.3f} {unit} > enforced "
+                f"limit {lim[j]:.3f} {unit} at t={traj['t'][k]:.3f} s"
             )
     return worst, why
 
