@@ -1,58 +1,149 @@
-"""IK benchmark: median time per successful solve and success rate over 200 random reachable
-poses (forward kinematics of uniform random joint positions) on a 6-DOF assembly.
+"""IK speed against timor-python 1.1.1 ``jacobian_cpp`` on the same targets (issue 13).
 
-Run: ``python benchmarks/bench_ik.py [--assembly base,pb145,link350,pb145,link350,pb115,pen]``.
+    python benchmarks/bench_ik.py [--peer-python /path/to/timor-env/bin/python] [--runs 3]
+
+For each assembly of the IMPROV database (``1,21,14,22,6,23,15,101`` and the repaired-L5
+``1,21,4,21,5,23,7,12``): 200 reachable targets (FK of uniform random joint positions, seeded),
+solved by flexauto's IK core (seed table + adaptive LM, :mod:`flexauto.assembly.ik`) and by
+timor's C++ Jacobian IK (random restarts, self-collision checks off: IK alone). Every
+solution of both is checked by flexauto's FK (position < 1e-4 m, rotation < 1e-3 rad); the
+two models are first checked to agree. Prints per assembly one line: flexauto median and p90
+per solve, timor's, the ratios, success rates, and the load average.
+
+timor needs pinocchio 2.x and cannot share flexauto's environment: it runs in its own
+interpreter (``--peer-python``, default ``$FLEXAUTO_PEER_PYTHON``), set up with
+``python -m venv /tmp/timorenv``, then ``/tmp/timorenv/bin/pip install -r
+benchmarks/peers-requirements.txt`` (no extra of pyproject.toml can hold it: timor 1.1.1
+needs pinocchio < 3, flexauto pinocchio 4). Without it the peer is skipped with
+a message and only flexauto's figures are printed.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.geometry import SE3
-from flexauto.modules.sets import ModuleSet
-from flexauto.synthesis import IKSolver, fk_batch
+from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.candidate import CandidateArm
+from flexauto.synthesis.ik import IKSolver, fk_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+DB = ROOT.parent / "shared" / "data" / "timor_improv" / "modules.json"
+ASSEMBLIES = ("1,21,14,22,6,23,15,101", "1,21,4,21,5,23,7,12")
+POS_TOL, ROT_TOL = 1e-4, 1e-3  # [m], [rad]: the check applied to both solvers
+
+
+def fk_errors(arm: CandidateArm, q: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position [m] and rotation [rad] errors of arm solutions ``q (N, n)`` to ``T (N, 4, 4)``."""
+    got = fk_batch(arm, arm.full_path(q))
+    pos = np.linalg.norm(got[:, :3, 3] - T[:, :3, 3], axis=1)
+    R = np.einsum("nji,njk->nik", got[:, :3, :3], T[:, :3, :3])
+    ang = np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0))
+    return pos, ang
+
+
+def run_flexauto(ik: IKSolver, T: np.ndarray, starts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Solutions (N, n) and wall time per solve [s] (N,)."""
+    q = np.zeros((len(T), ik.arm.n))
+    sec = np.zeros(len(T))
+    targets = [SE3.from_matrix(t) for t in T]
+    for k, target in enumerate(targets):
+        t0 = time.perf_counter()
+        r = ik.solve_seeded(target, starts=starts)
+        sec[k] = time.perf_counter() - t0
+        q[k] = r.q
+    return q, sec
+
+
+def run_timor(python: str, seq: str, T: np.ndarray, q_check: np.ndarray, seed: int) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
+        np.savez(src, modules_json=str(DB), sequence=np.array(seq.split(",")), targets=T,
+                 q_check=q_check, seed=seed)  # fmt: skip
+        proc = subprocess.run(
+            [python, str(ROOT / "benchmarks" / "peer_timor.py"), str(src), str(dst)],
+            capture_output=True,
+            text=True,
+        )
+        if proc.returncode != 0:
+            raise RuntimeError(f"timor peer failed: {proc.stderr.strip().splitlines()[-1:]}")
+        with np.load(dst) as z:
+            return {k: np.array(z[k]) for k in z.files}
+
+
+def peer_python(arg: str | None) -> str | None:
+    """The timor interpreter, or None (with the reason printed) when it is not usable."""
+    python = arg or os.environ.get("FLEXAUTO_PEER_PYTHON")
+    if not python:
+        print("timor peer skipped: no --peer-python / $FLEXAUTO_PEER_PYTHON (an environment "
+              "with timor-python==1.1.1; see this script's docstring)")  # fmt: skip
+        return None
+    probe = subprocess.run([python, "-c", "import importlib.util as u; "
+                            "print(u.find_spec('timor') is not None)"],
+                           capture_output=True, text=True)  # fmt: skip
+    if probe.stdout.strip() != "True":
+        print(f"timor peer skipped: {python} has no timor-python installed")
+        return None
+    return python
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--assembly", default="base,pb145,link350,pb145,link350,pb115,pen")
+    ap.add_argument("--peer-python", default=None)
     ap.add_argument("--poses", type=int, default=200)
     ap.add_argument("--table", type=int, default=16384)
     ap.add_argument("--starts", type=int, default=16)
+    ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
-    s = ModuleSet.load("lwa4p_paper", ee="pen")
-    arm = CandidateArm.build(Assembly.from_string(args.assembly, s.library))
-    t0 = time.perf_counter()
-    ik = IKSolver(arm, table_size=args.table, max_iter=80)
-    build = time.perf_counter() - t0
-    rng = np.random.default_rng(args.seed)
-    qs = rng.uniform(arm.lower, arm.upper, size=(args.poses, arm.n))
-    T = fk_batch(arm, arm.full_path(qs))
-    times, cpu, iters, ok = [], [], [], 0
-    for k in range(args.poses):
-        target = SE3.from_matrix(T[k])
-        t, c = time.perf_counter(), time.process_time()
-        r = ik.solve_seeded(target, starts=args.starts)
-        dt, dc = time.perf_counter() - t, time.process_time() - c
-        if r.success:
-            ok += 1
-            times.append(dt)
-            cpu.append(dc)
-            iters.append(r.iterations)
-    print(f"assembly {args.assembly} ({arm.n} DOF), full 6-D pose, 0.1 mm / 0.1 deg")
-    print(f"seed table {args.table} FK samples built in {build * 1e3:.1f} ms")
-    print(f"success {ok}/{args.poses} = {100.0 * ok / args.poses:.1f} %")
-    print(f"median time per successful solve {np.median(times) * 1e3:.3f} ms "
-          f"(mean {np.mean(times) * 1e3:.3f} ms, p90 {np.percentile(times, 90) * 1e3:.3f} ms); "
-          f"median LM iterations of the final start {np.median(iters):.0f}")  # fmt: skip
-    print(f"median CPU time per successful solve {np.median(cpu) * 1e3:.3f} ms "
-          "(process CPU time, which excludes time spent waiting for a core)")  # fmt: skip
+    python = peer_python(args.peer_python)
+    library = ModuleLibrary.load(DB, repair=True)
+    for seq in ASSEMBLIES:
+        arm = CandidateArm.build(Assembly.from_string(seq, library))
+        t0 = time.perf_counter()
+        ik = IKSolver(arm, table_size=args.table, max_iter=80)
+        build = time.perf_counter() - t0
+        rng = np.random.default_rng(args.seed)
+        qs = rng.uniform(arm.lower, arm.upper, size=(args.poses, arm.n))
+        T = fk_batch(arm, arm.full_path(qs))
+        med, p90, succ, tmed, tp90, tsucc = [], [], [], [], [], []
+        for run in range(args.runs):
+            q, sec = run_flexauto(ik, T, args.starts)
+            pos, ang = fk_errors(arm, q, T)
+            med.append(np.median(sec))
+            p90.append(np.percentile(sec, 90))
+            succ.append(np.mean((pos < POS_TOL) & (ang < ROT_TOL)))
+            if python is None:
+                continue
+            peer = run_timor(python, seq, T, arm.full(qs[0]), args.seed + run)
+            agree = np.abs(peer["tcp_check"] - T[0]).max()
+            if agree > 1e-9:
+                raise RuntimeError(f"timor and flexauto models differ by {agree:.2e} at q_check")
+            tpos, tang = fk_errors(arm, peer["q"], T)
+            tmed.append(np.median(peer["seconds"]))
+            tp90.append(np.percentile(peer["seconds"], 90))
+            tsucc.append(np.mean((tpos < POS_TOL) & (tang < ROT_TOL)))
+        load = os.getloadavg()
+        line = (f"IK {seq} ({arm.n} DOF, {args.poses} targets, median of {args.runs} runs): "
+                f"flexauto median {np.median(med) * 1e3:.3f} ms p90 {np.median(p90) * 1e3:.3f} ms "
+                f"success {100 * np.median(succ):.1f} %")  # fmt: skip
+        if tmed:
+            line += (f" | timor jacobian_cpp median {np.median(tmed) * 1e3:.3f} ms p90 "
+                     f"{np.median(tp90) * 1e3:.3f} ms success {100 * np.median(tsucc):.1f} % | "
+                     f"ratio median {np.median(tmed) / np.median(med):.1f}x faster, "
+                     f"p90 {np.median(tp90) / np.median(p90):.1f}x")  # fmt: skip
+        line += f" | table {args.table} built in {build * 1e3:.0f} ms | load {load[0]:.2f}"
+        print(line, flush=True)
+    sys.stdout.flush()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,92 @@
+"""The timor-python 1.1.1 side of ``bench_ik.py``, run offline in timor's own interpreter.
+
+timor 1.1.1 needs pinocchio 2.x, flexauto pinocchio 4.x: they cannot share an environment (or
+a process), so ``bench_ik.py`` writes the targets to an ``.npz`` and runs this script with the
+interpreter of a separate environment holding timor (``benchmarks/peers-requirements.txt``).
+Not a flexauto module: it imports only timor, numpy and the standard
+library.
+
+    python peer_timor.py IN.npz OUT.npz
+
+``IN.npz``: ``modules_json`` (path), ``sequence`` (module ids), ``targets (N, 4, 4)``,
+``q_check (nq,)``, ``seed``. ``OUT.npz``: ``q (N, nq)`` solutions, ``success (N,)`` timor's
+own flag, ``seconds (N,)`` wall time per solve, ``tcp_check (4, 4)`` timor's FK at ``q_check``
+(to confirm both libraries model the same robot), ``version``.
+
+Offline (../shared/PITFALLS.md): HOME points to a temporary folder (timor and cobra write
+config and cache files there), cobra's module-database listing is replaced by an empty set
+before timor is imported, and stub JSON schemas are put where timor looks for its schema
+cache.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _offline(home: Path) -> None:
+    os.environ["HOME"] = str(home)
+    schemata = home / "timor_schemata"
+    schemata.mkdir(parents=True, exist_ok=True)
+    for name in ("PoseSchema", "TaskSchema", "ModuleSchema", "SolutionSchema"):
+        stub = {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": name}
+        (schemata / f"{name}.json").write_text(json.dumps(stub))
+    config = home / ".config"
+    config.mkdir(parents=True, exist_ok=True)
+    (config / "timor.config").write_text(f"[FILE_LOCATIONS]\nschema_dir = {schemata}\n")
+    import cobra  # noqa: F401  (cobra's __init__ hides the submodule; patch the loaded object)
+
+    sys.modules["cobra.robot.robot"].get_available_module_dbs = lambda *a, **k: set()  # type: ignore[attr-defined]
+
+
+def main() -> None:
+    src, dst = Path(sys.argv[1]), Path(sys.argv[2])
+    with np.load(src, allow_pickle=False) as z:
+        modules_json = str(z["modules_json"])
+        sequence = [str(s) for s in z["sequence"]]
+        targets = np.array(z["targets"])
+        q_check = np.array(z["q_check"])
+        seed = int(z["seed"])
+    with tempfile.TemporaryDirectory() as home:
+        _offline(Path(home))
+        import timor
+        from timor import ModuleAssembly, ModulesDB
+        from timor.utilities.tolerated_pose import ToleratedPose
+        from timor.utilities.transformation import Transformation
+
+        db = ModulesDB.from_json_file(Path(modules_json))
+        assembly = ModuleAssembly.from_serial_modules(db, sequence)
+        robot = assembly.to_pin_robot()
+        robot._rng = np.random.default_rng(seed)
+        tcp_check = np.array(robot.fk(q_check).homogeneous)
+        q_out = np.zeros((len(targets), robot.dof))
+        ok = np.zeros(len(targets), dtype=bool)
+        seconds = np.zeros(len(targets))
+        for k, T in enumerate(targets):
+            pose = ToleratedPose(Transformation(T))
+            t0 = time.perf_counter()
+            q, success = robot.ik(
+                pose, ik_method="jacobian_cpp", ignore_self_collisions=True,
+                check_self_collisions=False,  # IK alone: flexauto's IK checks no collisions
+            )  # fmt: skip
+            seconds[k] = time.perf_counter() - t0
+            q_out[k], ok[k] = q, success
+    np.savez(
+        dst,
+        q=q_out,
+        success=ok,
+        seconds=seconds,
+        tcp_check=tcp_check,
+        version=np.array(getattr(timor, "__version__", "1.1.1")),
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,360 @@
+"""The one inverse-kinematics core: adaptive Levenberg–Marquardt on the tcp pose.
+
+Used by synthesis (every pose of a task, warm-started along a path or from a table of
+forward-kinematics samples) and by the controller's start-up planner (the IK branches of the
+first reference pose). One :class:`PoseIK` per arm model; :meth:`PoseIK.solve` iterates damped
+least squares on the weighted residual ``[p_d − p; w · log(R_d Rᵀ)]`` (world axes, ``w`` m/rad)
+with the damping adapted to the error (Sugihara's rule ``λ = μ · ½ eᵀe + λ₀``; ``μ`` shrinks on
+an accepted step and grows on a rejected one). A step that would leave a joint range holds
+that joint at its limit and re-solves for the others. :class:`SeedTable` gives starts: the
+table samples nearest to a target (a k-d tree over position and scaled orientation).
+
+With ``free_axis`` (an axially symmetric tool) only the tcp position and the direction of the
+tcp z axis are constrained: the orientation residual is ``z × z_d`` scaled to the angle and
+the Jacobian's angular rows are projected orthogonally to ``z``.
+
+Speed: one pinocchio call per iteration (``computeFrameJacobian``, which also places the tcp
+frame), a 6x6 (n x n) Cholesky solve, and no per-iteration allocations beyond the Jacobian
+pinocchio returns.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+from scipy.linalg import lapack
+from scipy.spatial import cKDTree
+
+from flexauto.assembly.arm import ArmModel
+from flexauto.geometry import SE3
+
+__all__ = ["POSITION_TOL", "ROTATION_TOL", "IKResult", "PoseIK", "SeedTable", "fk_batch"]
+
+POSITION_TOL = 1e-4  # [m], 0.1 mm
+ROTATION_TOL = float(np.deg2rad(0.1))  # [rad], 0.1 deg
+ROT_WEIGHT = 0.3  # [m/rad]: orientation error counts like this length in the residual
+_STALL_ITER = 8  # after this many iterations ...
+_STALL_COST = 1e-6  # ... a start whose ½|e|² is still above this (about 1.4 mm) is given up
+_LOCAL = pin.LOCAL
+_WORLD = pin.LOCAL_WORLD_ALIGNED
+
+
+class IKResult(NamedTuple):
+    """One IK solve.
+
+    Attributes:
+        q: Arm joint positions [rad] (best found, also on failure).  # (n,)
+        success: Whether both tolerances were met.
+        position_error: Remaining tcp position error [m].
+        rotation_error: Remaining orientation (or tool-axis) error [rad].
+        iterations: LM iterations used.
+    """
+
+    q: np.ndarray
+    success: bool
+    position_error: float
+    rotation_error: float
+    iterations: int
+
+
+def _homogeneous(M: pin.SE3) -> np.ndarray:
+    return np.array(M.homogeneous)
+
+
+def fk_batch(robot_model: pin.Model, tcp_frame: int, q: npt.ArrayLike) -> np.ndarray:
+    """Tcp poses for many full joint vectors, as homogeneous matrices (vectorised numpy).
+
+    Args:
+        robot_model: A pinocchio model of revolute-z / prismatic-z joints.
+        tcp_frame: Frame id of the tcp.
+        q: Joint positions, model order.  # (N, nq)
+
+    Returns:
+        Tcp poses in the world.  # (N, 4, 4)
+    """
+    model = robot_model
+    Q = np.atleast_2d(np.asarray(q, dtype=float))
+    N = Q.shape[0]
+    frames: list[np.ndarray] = [np.broadcast_to(np.eye(4), (N, 4, 4))]
+    for j in range(1, model.njoints):
+        T = frames[model.parents[j]] @ _homogeneous(model.jointPlacements[j])
+        x = Q[:, model.idx_qs[j]]
+        M = np.zeros((N, 4, 4))
+        M[:, 3, 3] = 1.0
+        if model.joints[j].shortname() == "JointModelRZ":
+            c, s = np.cos(x), np.sin(x)
+            M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1], M[:, 2, 2] = c, -s, s, c, 1.0
+        else:  # JointModelPZ
+            M[:, 0, 0] = M[:, 1, 1] = M[:, 2, 2] = 1.0
+            M[:, 2, 3] = x
+        frames.append(T @ M)
+    f = model.frames[tcp_frame]
+    return frames[f.parentJoint] @ _homogeneous(f.placement)
+
+
+class PoseIK:
+    """Adaptive-LM IK of the tcp of one arm model on its arm joints.
+
+    Args:
+        arm: The arm model (its pinocchio model placed at the base pose).
+        free_axis: Leave rotation about the tcp z axis free.
+        max_iter: LM iterations per solve (default of :meth:`solve`).
+        margin: Kept from each position limit [rad] (the CLIK's guard margin).
+        q_tool: Tool joint values the tcp is computed with (default: the arm model's
+            unloaded tool, ``arm.q_open``).  # (nq,)
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        free_axis: bool = False,
+        max_iter: int = 40,
+        margin: float = 0.0,
+        q_tool: npt.ArrayLike | None = None,
+    ) -> None:
+        self.arm = arm
+        self.free_axis = bool(free_axis)
+        self.max_iter = int(max_iter)
+        self.lower = arm.arm_lower + margin  # (n,)
+        self.upper = arm.arm_upper - margin  # (n,)
+        self._mid = 0.5 * (self.lower + self.upper)  # (n,)
+        self._half = 0.5 * (self.upper - self.lower)  # (n,)
+        self.q_tool = np.array(arm.q_open if q_tool is None else q_tool, dtype=float)
+        self._model = arm.robot.model
+        self._data = self._model.createData()
+        self._fid = arm.robot.tcp_frame
+        a = arm.arm
+        contiguous = a.size > 0 and bool(np.all(np.diff(a) == 1))
+        # a slice (a view, no copy) when the arm joints come first, as they do before a tool
+        self._cols: slice | np.ndarray = slice(int(a[0]), int(a[-1]) + 1) if contiguous else a
+        self._w = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])  # (6,)
+
+    @property
+    def n(self) -> int:
+        """Number of arm joints."""
+        return self.arm.n
+
+    def tcp(self, q_arm: npt.ArrayLike, q_tool: npt.ArrayLike | None = None) -> SE3:
+        """Tcp pose at arm positions ``q_arm`` [rad] (tool at ``q_tool``, default the solver's)."""
+        q = np.array(self.q_tool if q_tool is None else q_tool, dtype=float)
+        q[self.arm.arm] = np.asarray(q_arm, dtype=float)
+        return self.arm.robot.tcp_pose(q, self._data)
+
+    def _residual(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, object]:
+        """Weighted residual (6,), its Jacobian in the arm columns (6, n), ``½ eᵀe`` and what
+        :meth:`_errors` needs (the pose error, or the tool-axis angle).
+
+        Full pose: ``e = W log6(M_d⁻¹ M(q))`` (tcp axes) with the exact Jacobian
+        ``W Jlog6 J_local``; the step is ``−(JᵀJ + λI)⁻¹ Jᵀ e``. Free tool axis: see
+        :meth:`_residual_axis`.
+        """
+        if self.free_axis:
+            return self._residual_axis(q)
+        m, d, fid = self._model, self._data, self._fid
+        pin.computeJointJacobians(m, d, q)  # (computeFrameJacobian in LOCAL axes places nothing)
+        dM = self._Md_inv * pin.updateFramePlacement(m, d, fid)
+        J = pin.getFrameJacobian(m, d, fid, _LOCAL)
+        e = pin.log6(dM).vector
+        e *= self._w
+        Jw = pin.Jlog6(dM) @ J[:, self._cols]
+        Jw[3:] *= ROT_WEIGHT  # (a row slice: a broadcast multiply costs several times more)
+        return e, Jw, 0.5 * float(e @ e), dM
+
+    def _residual_axis(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, object]:
+        """Tool-axis residual ``[p − p_d; −w θ (z × z_d)/|z × z_d|]`` (world axes) and its
+        Jacobian (angular rows projected orthogonally to ``z``)."""
+        J = pin.computeFrameJacobian(self._model, self._data, q, self._fid, _WORLD)
+        H = self._data.oMf[self._fid].homogeneous
+        e = np.empty(6)
+        np.subtract(H[:3, 3], self._p_d, out=e[:3])
+        J = J[:, self._cols]
+        z = H[:3, 2]
+        x0, x1, x2 = z.tolist()
+        y0, y1, y2 = self._z_d
+        c0, c1, c2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0  # z × z_d
+        s = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        co = x0 * y0 + x1 * y1 + x2 * y2
+        ang = math.atan2(s, co)
+        if s > 1e-12:
+            k = -ROT_WEIGHT * ang / s
+            e[3], e[4], e[5] = c0 * k, c1 * k, c2 * k
+        else:
+            e[3:] = 0.0 if co > 0 else -ROT_WEIGHT * np.pi * np.cross(z, H[:3, 0])
+        Jw = J[3:]
+        Jw -= np.outer(z, z @ Jw)
+        Jw *= ROT_WEIGHT
+        return e, J, 0.5 * float(e @ e), ang
+
+    def _errors(self, e: np.ndarray, aux: object) -> tuple[float, float]:
+        """Position [m] and rotation [rad] errors of a residual ``e`` and its ``aux``."""
+        if isinstance(aux, float):
+            return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), aux
+        t = aux.translation  # type: ignore[attr-defined]
+        w = e[3:]
+        return math.sqrt(float(t @ t)), math.sqrt(float(w @ w)) / ROT_WEIGHT
+
+    def solve(
+        self,
+        target: SE3,
+        q0: npt.ArrayLike,
+        q_tool: npt.ArrayLike | None = None,
+        max_iter: int | None = None,
+        position_tol: float = POSITION_TOL,
+        rotation_tol: float = ROTATION_TOL,
+    ) -> IKResult:
+        """Solve for ``target`` from the arm start ``q0``.
+
+        Args:
+            target: Desired tcp pose in the world.
+            q0: Start [rad] (clipped into the limits).  # (n,)
+            q_tool: Tool joint values for this solve (default: the solver's).  # (nq,)
+            max_iter: Iteration limit (default: the solver's).
+            position_tol: Position tolerance [m].
+            rotation_tol: Orientation (or tool-axis) tolerance [rad].
+        """
+        R = target.rotation
+        self._p_d = target.translation
+        self._z_d = R[:, 2].tolist()
+        self._Md_inv = pin.SE3(R.T, -R.T @ target.translation)
+        lo, hi, cols, diag = self.lower, self.upper, self._cols, self.n + 1
+        mid, half = self._mid, self._half
+        q = np.array(self.q_tool if q_tool is None else q_tool, dtype=float)
+        q_trial = q.copy()
+        qa = np.minimum(np.maximum(np.asarray(q0, dtype=float), lo), hi)
+        q[cols] = qa
+        e, J, cost, aux = self._residual(q)
+        # below this cost both tolerances may hold: only then are the errors computed
+        near = 0.5 * (position_tol**2 + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0
+        pos = ang = math.inf
+        mu = 1.0
+        limit = self.max_iter if max_iter is None else max_iter
+        it = 0
+        while it < limit:
+            if cost < near:
+                pos, ang = self._errors(e, aux)
+                if pos <= position_tol and ang <= rotation_tol:
+                    return IKResult(qa, True, pos, ang, it)
+            if it >= _STALL_ITER and cost > _STALL_COST:
+                break  # still far away after many steps: a poor start, let the next one try
+            it += 1
+            lam = mu * cost + 1e-9
+            Jt = J.T
+            A = Jt @ J
+            A.ravel()[::diag] += lam  # the diagonal (A is contiguous: ravel is a view)
+            _, dq, info = lapack.dposv(A, Jt @ e)
+            step = qa - dq
+            if info != 0 or (np.abs(step - mid) > half).any():
+                step = self._held_step(J, e, qa, step, lam)
+            q_trial[cols] = step
+            e2, J2, cost2, aux2 = self._residual(q_trial)
+            if cost2 < cost:
+                q, q_trial = q_trial, q
+                e, J, cost, aux, qa = e2, J2, cost2, aux2, step
+                mu = max(mu * 0.3, 1e-3)
+            else:
+                mu *= 6.0
+                if mu > 1e6:
+                    break
+        pos, ang = self._errors(e, aux)
+        ok = pos <= position_tol and ang <= rotation_tol
+        return IKResult(qa.copy(), ok, pos, ang, it)
+
+    def _held_step(
+        self, J: np.ndarray, e: np.ndarray, qa: np.ndarray, step: np.ndarray, lam: float
+    ) -> np.ndarray:
+        """Re-solve with the joints that would leave their range held at the limit."""
+        lo, hi = self.lower, self.upper
+        out = (step < lo) | (step > hi)
+        held = np.minimum(np.maximum(step, lo), hi) - qa  # the held joints' move
+        Jf = J.copy()
+        Jf[:, out] = 0.0
+        A = Jf.T @ Jf
+        A.ravel()[:: self.n + 1] += lam
+        b = Jf.T @ (e + J[:, out] @ held[out])
+        _, dq, info = lapack.dposv(A, b)
+        if info != 0:
+            dq = np.linalg.lstsq(A, b, rcond=None)[0]
+        dq = -dq
+        dq[out] = held[out]
+        return np.minimum(np.maximum(qa + dq, lo), hi)
+
+    def solve_from(
+        self,
+        target: SE3,
+        starts: npt.ArrayLike,
+        q_tool: npt.ArrayLike | None = None,
+        position_tol: float = POSITION_TOL,
+        rotation_tol: float = ROTATION_TOL,
+    ) -> IKResult:
+        """Solve from each start in turn until one succeeds.
+
+        Args:
+            target: Desired tcp pose.
+            starts: Arm starts [rad], tried in order.  # (k, n)
+
+        Returns:
+            The first successful result, else the one with the smallest position error.
+        """
+        best: IKResult | None = None
+        for q0 in np.atleast_2d(np.asarray(starts, dtype=float)):
+            res = self.solve(target, q0, q_tool, None, position_tol, rotation_tol)
+            if res.success:
+                return res
+            if best is None or res.position_error < best.position_error:
+                best = res
+        if best is None:
+            raise ValueError("solve_from needs at least one start")
+        return best
+
+    def __repr__(self) -> str:
+        return (
+            f"PoseIK({self.arm.assembly.sequence!r}, n={self.n}, free_axis={self.free_axis}, "
+            f"max_iter={self.max_iter})"
+        )
+
+
+class SeedTable:
+    """Forward-kinematics samples of an arm, searchable by tcp pose.
+
+    Args:
+        ik: The solver whose arm (limits, tool values) is sampled.
+        size: Number of uniform random samples within the limits.
+        seed: Random seed.
+    """
+
+    def __init__(self, ik: PoseIK, size: int, seed: int) -> None:
+        self.free_axis = ik.free_axis
+        rng = np.random.default_rng(seed)
+        qa = rng.uniform(ik.lower, ik.upper, size=(size, ik.n))  # (size, n)
+        Q = np.repeat(ik.q_tool[None, :], size, axis=0)
+        Q[:, ik.arm.arm] = qa
+        T = fk_batch(ik.arm.robot.model, ik.arm.robot.tcp_frame, Q)
+        self.q = qa
+        self._tree = cKDTree(self._features(T[:, :3, :3], T[:, :3, 3]))
+        self._feat = np.empty(6 if self.free_axis else 12)
+
+    def _features(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
+        if self.free_axis:
+            return np.hstack([p, ROT_WEIGHT * R[..., :, 2]])
+        return np.hstack([p, ROT_WEIGHT * R.reshape(-1, 9)])
+
+    def nearest(self, target: SE3, k: int) -> np.ndarray:
+        """Arm positions of the ``k`` samples nearest to ``target``, nearest first.  # (k, n)"""
+        R = target.rotation
+        feat = self._feat
+        feat[:3] = target.translation
+        np.multiply(R[:, 2] if self.free_axis else R.ravel(), ROT_WEIGHT, out=feat[3:])
+        if k == 1:
+            return self.q[self._tree.query(feat)[1]][None, :]
+        _, idx = self._tree.query(feat, k=min(k, len(self.q)))
+        return self.q[idx]
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    def __repr__(self) -> str:
+        return f"SeedTable(samples={len(self.q)}, free_axis={self.free_axis})"
