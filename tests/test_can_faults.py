@@ -20,12 +20,13 @@ Q = ds402.State.QUICK_STOP_ACTIVE
     ("inject", "kind", "node", "words"),
     [
         ("fault:3@0.2s", "drive-fault", 3, "EMCY error code 0x2310"),
-        ("node-timeout:5@0.2s", "missed-pdo", 5, "no transmit PDO for 11 consecutive"),
+        ("node-timeout:5@0.2s", "node-timeout", 5, "no transmit PDO for 11 consecutive"),
         ("node-timeout:4@0.2s", "heartbeat", 4, "no heartbeat for"),
         ("heartbeat:6@0.2s", "heartbeat", 6, "limit 3 x 50 ms"),
         ("drop:0.9", "missed-pdo", 0, "consecutive cycles (limit 10)"),
-        ("bus-error@0.2s", "bus-error", 0, "error frame"),
+        ("error-burst@0.2s", "bus-error", 0, "error frames within 100 ms"),
         ("overrun@0.2s", "sync-overrun", 0, "after its deadline"),
+        ("master-silent@0.2s", "master-silent", 0, "master-loss reaction"),
     ],
 )
 def test_injected_fault_stops_safely_with_exit_code_4(
@@ -38,20 +39,40 @@ def test_injected_fault_stops_safely_with_exit_code_4(
         twin = plant.twin
         assert twin is not None
         states = twin.states()
+        true_qd = twin.plant.true_state().qd
     fault = err.value
     assert fault.exit_code == 4 and fault.kind == kind
     if node:
         assert fault.node == node and f"node {node}" in str(fault)
-    assert words in str(fault) and "quick stop on nodes [2, 3, 5, 6, 8, 9]" in str(fault)
+    assert words in str(fault)
+    if kind != "master-silent":
+        assert "quick stop on nodes [2, 3, 5, 6, 8, 9]" in str(fault)
     if kind != "missed-pdo":
         assert 0.2 <= fault.t < 0.5
-    # every braked drive that still listens is in QUICK STOP ACTIVE (or FAULT, the faulted one)
+    # every braked drive that still listens is in QUICK STOP ACTIVE (or FAULT: the faulted
+    # one, and with a silent master every drive, by its heartbeat consumer)
     silent = {node} if "timeout" in inject or kind == "heartbeat" else set()
     for nid, state in states.items():
         if nid not in silent and kind != "missed-pdo":
             assert state in (Q, ds402.State.FAULT), (nid, state)
+    if kind == "master-silent":
+        assert set(states.values()) == {ds402.State.FAULT}  # each drive lost its master
+    # the log goes on past the fault until every axis is at rest, within 0.3 s of the fault
+    stop = fault.stop
+    assert stop is not None and stop["at_rest"] and stop["time_to_rest_s"] <= 0.3
+    assert np.max(np.abs(true_qd[:6])) < 0.01
     saved = np.load(log)
-    assert len(saved["t"]) == pytest.approx(fault.t / 0.002, abs=3)
+    after = saved["t"] >= fault.t
+    assert after.sum() >= 5  # logged after the fault
+    assert saved["t"][-1] <= fault.t + 0.3 + 0.05
+
+
+def test_a_single_error_frame_is_counted_not_fatal() -> None:
+    with make_can_plant(
+        DOOR, config(), twin_plant=twin_plant(DOOR), inject="bus-error@0.1s"
+    ) as plant:
+        run_pd(plant, DOOR, 0.3)
+        assert plant.info()["stats"]["error_frames"] == 1  # type: ignore[index]
 
 
 def test_injection_texts() -> None:

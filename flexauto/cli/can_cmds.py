@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from flexauto.errors import BackendError
 from flexauto.paths import data_dir
@@ -21,7 +21,13 @@ if TYPE_CHECKING:
     from flexauto.backends.base import Plant
     from flexauto.backends.can.plant import CanPlant
 
-__all__ = ["add_can_arguments", "plant_from_args", "register"]
+__all__ = [
+    "add_can_arguments",
+    "dry_run",
+    "plant_from_args",
+    "register",
+    "run_plant_factory",
+]
 
 DEFAULT_CONFIG = data_dir("configs") / "can_twin.toml"
 
@@ -44,7 +50,15 @@ def add_can_arguments(p: argparse.ArgumentParser, *, run: bool = False) -> None:
     p.add_argument(
         "--dry-run",
         action="store_true",
-        help="connect, discover and print the assembly without enabling drives",
+        help="connect, discover, check the plan and the bus budget, print what would be "
+        "enabled, and enable nothing",
+    )
+    p.add_argument(
+        "--mode",
+        choices=("auto", "ip", "csp", "cst"),
+        default=None,
+        help="drive mode (default: the config's): auto = the best every drive supports "
+        "(cst > csp > ip); ip/csp stream the joint reference, cst the controller's torques",
     )
     if run:
         p.add_argument("--realtime", action="store_true", help="twin: wall-clock SYNC pacing")
@@ -54,7 +68,8 @@ def add_can_arguments(p: argparse.ArgumentParser, *, run: bool = False) -> None:
             default=[],
             metavar="FAULT",
             help="twin fault: drop:0.01, fault:3@1.5s, node-timeout:5@2.0s, heartbeat:5@2s, "
-            "bus-error@1s, overrun@1s, boot-fault (repeatable)",
+            "bus-error@1s, error-burst@1s, master-silent@1s, overrun@1s, boot-fault "
+            "(repeatable)",
         )
         p.add_argument(
             "--speed-scale",
@@ -80,7 +95,7 @@ def plant_from_args(
         raise BackendError(HARDWARE_REFUSAL)
     return make_can_plant(
         assembly,
-        CanConfig.load(args.config),
+        _config(args, CanConfig),
         backend=args.backend,
         twin_plant=twin_plant,
         realtime=getattr(args, "realtime", False),
@@ -89,6 +104,89 @@ def plant_from_args(
         enable=not args.dry_run,
         speed_scale=getattr(args, "speed_scale", None),
     )
+
+
+def _config(args: argparse.Namespace, cls: Any) -> Any:
+    """The CAN config of ``--config`` with ``--mode`` applied (``cls``: CanConfig)."""
+    cfg = cls.load(args.config)
+    mode = getattr(args, "mode", None)
+    return cfg.with_(mode=mode) if mode else cfg
+
+
+_CAN_ONLY = ("inject", "hardware", "dry_run", "realtime", "speed_scale", "mode")
+
+
+def run_plant_factory(args: argparse.Namespace) -> object:
+    """``RunOptions.plant_factory`` of ``flexauto run`` (None: the MuJoCo plant).
+
+    Everything that can be refused is refused here, in one line (exit 2) before any bus
+    traffic: CAN options with a non-CAN backend, ``--backend can`` without ``--hardware``,
+    a bad config or injection, an ``--inject`` naming a node the bus does not have, and
+    ``--hardware`` without a usable CAN interface.
+    """
+    from flexauto.backends.can.config import CanConfig
+    from flexauto.backends.can.factory import (
+        HARDWARE_REFUSAL,
+        can_plant_factory,
+        check_injections,
+        probe_interface,
+    )
+
+    if args.backend in ("sim", "mujoco"):
+        used = [
+            "--" + name.replace("_", "-")
+            for name in _CAN_ONLY
+            if getattr(args, name, None) not in (None, False, [], ())
+        ]
+        if used:
+            raise BackendError(
+                f"{', '.join(used)}: CAN options, but --backend is {args.backend}; use "
+                "--backend can-twin or can"
+            )
+        return None
+    if args.backend == "can" and not args.hardware:
+        raise BackendError(HARDWARE_REFUSAL)
+    config = _config(args, CanConfig)
+    assert isinstance(config, CanConfig)
+    check_injections(config, getattr(args, "inject", ()))
+    if args.backend == "can":
+        probe_interface(config)
+    return can_plant_factory(
+        config,
+        backend=args.backend,
+        realtime=getattr(args, "realtime", False),
+        inject=getattr(args, "inject", ()),
+        hardware=getattr(args, "hardware", False),
+        speed_scale=getattr(args, "speed_scale", None),
+    )
+
+
+def dry_run(args: argparse.Namespace, assembly: Assembly) -> int:
+    """``flexauto run --dry-run`` on a CAN backend: discover, check the plan, the objects
+    and the bus budget, print what would be enabled; enable nothing (every drive stays
+    SWITCH ON DISABLED)."""
+    run_plant_factory(args)  # the same refusals as a real run
+    plant = plant_from_args(args, assembly)
+    try:
+        _print_plan(plant)
+    finally:
+        plant.close()
+    return 0
+
+
+def _print_plan(plant: CanPlant) -> None:
+    drives = [d.node_id for d in plant.drives]
+    print(
+        f"dry run: discovered {','.join(name for name, _ in plant.discovered)} on "
+        f"{plant.config.interface}:{plant.config.channel}"
+    )
+    for d in plant.drives:
+        where = d.profile.where() if d.profile else "built-in dictionary"
+        print(f"  node {d.node_id}: {d.module} axis {d.slot + 1}, joint {d.joint_index}, {where}")
+    print(f"would enable nodes {drives} in mode {plant.mode} ({plant.mode_name})")
+    for line in plant.skipped:
+        print(f"  skipped: {line}")
+    print(f"cyclic {plant.busload.summary()}; nothing was enabled")
 
 
 def _discover(args: argparse.Namespace) -> int:
@@ -108,7 +206,8 @@ def _discover(args: argparse.Namespace) -> int:
 
     if args.backend == "can" and not args.hardware:
         raise BackendError(HARDWARE_REFUSAL)  # before any config is read or bus opened
-    config = CanConfig.load(args.config)
+    config = _config(args, CanConfig)
+    assert isinstance(config, CanConfig)
     library = ModuleLibrary.load(args.module_db)
     twin = Assembly.from_string(args.sequence, library) if args.sequence else None
     if args.backend == "can-twin" and twin is None:
@@ -126,7 +225,15 @@ def _discover(args: argparse.Namespace) -> int:
     if args.plan:
         check_plan(Assembly.from_string(args.plan, library), assembly.names)
     table = dh_table(build_pinocchio(assembly))
-    load = layout_busload(bus_layout(assembly, config.node_ids), config)
+    from flexauto.backends.can.factory import twin_layout
+
+    layout = (
+        twin_layout(assembly, config)
+        if config.uses_profiles
+        else bus_layout(assembly, config.node_ids)
+    )
+    load = layout_busload(layout, config)
+    axis_of = {n.node_id: f"{n.identity.axis + 1}/{n.identity.axes}" for n in layout}
     if args.json:
         print(
             json.dumps(
@@ -157,6 +264,17 @@ def _discover(args: argparse.Namespace) -> int:
     )
     by_node = {nid: name for name, ids in modules for nid in ids}
     for i in idents:
+        if config.uses_profiles:  # CiA 301 identity only: no vendor objects were read
+            nodes.add_row(
+                str(i.node_id),
+                by_node[i.node_id],
+                "-",
+                f"0x{i.vendor_id:X}",
+                str(i.product_code),
+                str(i.serial),
+                axis_of.get(i.node_id, "?"),
+            )
+            continue
         nodes.add_row(
             str(i.node_id),
             by_node[i.node_id],
@@ -173,14 +291,65 @@ def _discover(args: argparse.Namespace) -> int:
             else "-",
         )
     console.print(nodes)
+    passive = [name for name, ids in modules if not ids]
+    if passive:
+        console.print(f"modules without a CAN node (from the config): {', '.join(passive)}")
+    if args.dry_run:
+        console.print("dry run: nothing was configured or enabled")
     verdict = "fits" if load.load <= LOAD_LIMIT else "over the 80 % limit"
     console.print(f"cyclic {load.summary()} ({verdict})")
     print_dh(console, table)
     return 0
 
 
+def _twin(args: argparse.Namespace) -> int:
+    """``flexauto twin``: serve the twin's drives until SIGINT / SIGTERM."""
+    import signal
+    import threading
+
+    from flexauto.backends.can.config import CanConfig
+    from flexauto.backends.can.serve import serve_twin
+
+    config = CanConfig.load(args.config)
+    if args.interface:
+        config = config.with_(interface=args.interface)
+    if args.channel:
+        config = config.with_(channel=args.channel)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    with serve_twin(config, robot=args.robot, sequence=args.sequence) as twin:
+        drives = [d.node.node_id for d in twin.drives if d.node.is_drive]
+        print(
+            f"twin serving {len(twin.drives)} nodes {[d.node.node_id for d in twin.drives]} "
+            f"(drives {drives}) on {config.interface}:{config.channel} at {config.rate:g} Hz; "
+            "SIGINT/SIGTERM stops",
+            flush=True,
+        )
+        while not stop.wait(0.2):
+            pass
+    print("twin stopped", flush=True)
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``discover``."""
+    """Add ``discover`` and ``twin``."""
+    t = sub.add_parser(
+        "twin",
+        help="serve the CAN twin's drives on a python-can interface for any master",
+        description="Serve the twin of a robot (its drives as their EDS/DCF describe them) "
+        "in real time on any python-can interface until SIGINT/SIGTERM, e.g. "
+        "--interface udp_multicast --channel 239.74.163.2 between processes, or socketcan on "
+        "a vcan device.",
+    )
+    t.add_argument("--config", type=Path, required=True, help="CAN config (TOML)")
+    g = t.add_mutually_exclusive_group(required=True)
+    g.add_argument("--robot", type=Path, help="robot folder (robot.json)")
+    g.add_argument("--sequence", help="module sequence, e.g. base,pb145,link350,...")
+    t.add_argument("--interface", help="python-can interface (default: the config's)")
+    t.add_argument("--channel", help="channel of that interface (default: the config's)")
+    t.set_defaults(func=_twin)
+
     p = sub.add_parser(
         "discover", help="read the modules on a CAN bus and print the assembly and D-H table"
     )

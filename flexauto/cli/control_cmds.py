@@ -141,6 +141,10 @@ def _run(args: argparse.Namespace) -> int:
     if not args.task.is_file():
         raise ControlError(f"{args.task}: no such trajectory file")
     assembly, _ = load_robot(args.robot)
+    if getattr(args, "dry_run", False) and args.backend in ("can-twin", "can"):
+        from flexauto.cli.can_cmds import dry_run
+
+        return dry_run(args, assembly)  # discovers and checks; enables no drive
     pulses = tuple(ForcePulse.parse(text) for text in args.disturb)
     plant = PlantOptions.realistic(pulses) if args.realistic else PlantOptions(pulses=pulses)
     if args.payload:
@@ -224,20 +228,11 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:
-    """``RunOptions.plant_factory`` for ``--backend`` (None: the MuJoCo plant)."""
-    if args.backend in ("sim", "mujoco"):
-        return None
-    from flexauto.backends.can.config import CanConfig
-    from flexauto.backends.can.factory import can_plant_factory
+    """``RunOptions.plant_factory`` for ``--backend`` (None: the MuJoCo plant); the CAN
+    options are checked there (one line, exit 2, before any bus traffic)."""
+    from flexauto.cli.can_cmds import run_plant_factory
 
-    return can_plant_factory(
-        CanConfig.load(args.config),
-        backend=args.backend,
-        realtime=getattr(args, "realtime", False),
-        inject=getattr(args, "inject", ()),
-        hardware=getattr(args, "hardware", False),
-        speed_scale=getattr(args, "speed_scale", None),
-    )
+    return run_plant_factory(args)  # type: ignore[return-value]
 
 
 def _validate(args: argparse.Namespace) -> int:

@@ -91,11 +91,6 @@ class BusLoad:
         """Fraction of the bitrate used (may exceed 1)."""
         return self.bits_per_second / self.bitrate
 
-    @property
-    def cycle_time(self) -> float:
-        """Time the cycle's frames occupy the bus [s]."""
-        return self.bits_per_cycle / self.bitrate
-
     def max_rate(self, limit: float = LOAD_LIMIT) -> float:
         """Highest control rate within ``limit`` at this bitrate [Hz]."""
         return limit * self.bitrate / self.bits_per_cycle

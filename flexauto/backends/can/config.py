@@ -7,7 +7,7 @@ Example (``configs/can_twin.toml``)::
     channel = "flexauto-twin"
     bitrate = 1000000         # [bit/s]
     rate = 500.0              # control / SYNC rate [Hz]
-    mode = "torque"           # torque (CST, 0x6071) | position (CSP, 0x607A + 0x60B2)
+    mode = "torque"           # auto | ip (7) | csp (8) | cst (10); torque = cst, position = csp
     node_ids = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]   # bus order; empty: scan 1..127
     heartbeat_ms = 50         # producer heartbeat time written to 0x1017 [ms]
     heartbeat_misses = 3      # heartbeat lost after this many periods without one
@@ -15,6 +15,21 @@ Example (``configs/can_twin.toml``)::
     overrun_periods = 5.0     # a cycle starting this many periods late is a SYNC overrun
     torque_actual = true      # map torque actual 0x6077 into the drives' transmit PDO
     sdo_timeout = 0.3         # [s]
+    master_id = 127           # the master's node id in the drives' heartbeat consumer 0x1016
+    consumer_heartbeat_ms = 0 # drives lose the master after this [ms]; 0: misses x period
+    error_burst = 10          # this many error frames within error_window_ms are fatal
+    error_window_ms = 100
+
+    [drives]                  # optional: module -> drive profile TOML (EDS/DCF + units)
+    pb145 = "profiles/powerball.toml"
+    pb115 = "profiles/powerball.toml"
+
+    [assembly]                # optional: the modules without a CAN node come from here
+    sequence = "base,pb145,link350,pb145,link350,pb115,pen"
+
+Without ``[drives]`` every module carries a node with the dictionary built in code
+(:mod:`~flexauto.backends.can.od`, identity-only nodes for passive modules); with it the
+drive modules' nodes are what their device files describe and passive modules have none.
 """
 
 from __future__ import annotations
@@ -29,7 +44,9 @@ from flexauto.files import read_toml
 
 __all__ = ["CanConfig"]
 
-_MODES = ("torque", "position")
+_MODES = ("auto", "ip", "csp", "cst", "torque", "position")
+MODE_NUMBERS = {"ip": 7, "csp": 8, "cst": 10, "torque": 10, "position": 8}
+ModeName = Literal["auto", "ip", "csp", "cst", "torque", "position"]
 
 
 @dataclass(frozen=True)
@@ -41,7 +58,9 @@ class CanConfig:
         channel: Channel name of that interface (``can0``, ``PCAN_USBBUS1``, any name).
         bitrate: Bitrate [bit/s].
         rate: Control and SYNC rate [Hz].
-        mode: ``torque`` (cyclic synchronous torque, mode 10) or ``position`` (mode 8).
+        mode: ``auto`` (the best mode every drive supports: cst > csp > ip), ``ip``
+            (interpolated position, 7), ``csp`` (8) or ``cst`` (10); ``torque`` and
+            ``position`` are the older names of ``cst`` and ``csp``.
         node_ids: Node ids in bus order (every module answers; passive ones identity only);
             empty: discovery scans all ids 1..127.
         heartbeat_ms: Producer heartbeat time of every node [ms].
@@ -53,6 +72,14 @@ class CanConfig:
             false: statusword and position only (6 bytes), which lets a gripper's tool node
             fit beside six arm axes at 500 Hz on 1 Mbit/s.
         sdo_timeout: SDO response timeout [s].
+        master_id: The master's node id (its heartbeat, consumed by the drives via 0x1016).
+        consumer_heartbeat_ms: Master heartbeat timeout written to the drives' 0x1016 [ms]
+            (0: ``heartbeat_misses * heartbeat_ms``).
+        error_burst: Error frames within ``error_window_ms`` that stop the run (fewer are
+            counted only).
+        error_window_ms: Window of the error-frame burst rule [ms].
+        profiles: ``(module name, profile TOML)`` pairs of ``[drives]`` (paths resolved).
+        sequence: ``[assembly] sequence``: the declared modules (passive ones have no node).
         source: File the configuration came from (for messages).
     """
 
@@ -60,7 +87,7 @@ class CanConfig:
     channel: str = "flexauto-twin"
     bitrate: int = 1_000_000
     rate: float = 500.0
-    mode: Literal["torque", "position"] = "torque"
+    mode: ModeName = "torque"
     node_ids: tuple[int, ...] = ()
     heartbeat_ms: int = 50
     heartbeat_misses: int = 3
@@ -68,6 +95,12 @@ class CanConfig:
     overrun_periods: float = 5.0
     torque_actual: bool = True
     sdo_timeout: float = 0.3
+    master_id: int = 127
+    consumer_heartbeat_ms: int = 0
+    error_burst: int = 10
+    error_window_ms: int = 100
+    profiles: tuple[tuple[str, str], ...] = ()
+    sequence: str = ""
     source: str = "<defaults>"
 
     def __post_init__(self) -> None:
@@ -90,6 +123,30 @@ class CanConfig:
                 f"{where}: heartbeat_ms >= 0, heartbeat_misses >= 1 and missed_pdo_limit >= 1"
             )
 
+        if not 1 <= self.master_id <= 127 or self.master_id in self.node_ids:
+            raise BackendError(
+                f"{where}: master_id {self.master_id} must be in 1..127 and no drive's node id"
+            )
+        if self.error_burst < 1 or self.error_window_ms < 1 or self.consumer_heartbeat_ms < 0:
+            raise BackendError(
+                f"{where}: error_burst >= 1, error_window_ms >= 1, consumer_heartbeat_ms >= 0"
+            )
+
+    @property
+    def mode_number(self) -> int | None:
+        """The CiA 402 mode of operation asked for (None: ``auto``)."""
+        return MODE_NUMBERS.get(self.mode)
+
+    @property
+    def consumer_ms(self) -> int:
+        """Master heartbeat timeout the drives are given (0x1016) [ms]."""
+        return self.consumer_heartbeat_ms or self.heartbeat_misses * self.heartbeat_ms
+
+    @property
+    def uses_profiles(self) -> bool:
+        """Whether drives are described by EDS/DCF profiles (``[drives]``)."""
+        return bool(self.profiles)
+
     @property
     def period(self) -> float:
         """Control period [s]."""
@@ -98,7 +155,7 @@ class CanConfig:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str = "<mapping>") -> CanConfig:
         """From the ``[can]`` table of a TOML file (unknown keys are refused)."""
-        names = {f.name for f in fields(cls)} - {"source"}
+        names = {f.name for f in fields(cls)} - {"source", "profiles", "sequence"}
         unknown = sorted(set(values) - names)
         if unknown:
             raise BackendError(
@@ -121,7 +178,22 @@ class CanConfig:
         data = read_toml(path, BackendError)
         if "can" not in data:
             raise BackendError(f"CAN config {path} has no [can] table")
-        return cls.from_mapping(data["can"], str(path))
+        extra = sorted(set(data) - {"can", "drives", "assembly"})
+        if extra:
+            raise BackendError(
+                f"CAN config {path}: unknown table(s) {extra}; known: can, drives, assembly"
+            )
+        cfg = cls.from_mapping(data["can"], str(path))
+        drives = data.get("drives", {})
+        if not isinstance(drives, dict) or not all(isinstance(v, str) for v in drives.values()):
+            raise BackendError(
+                f"CAN config {path}: [drives] maps module names to profile TOML paths"
+            )
+        profiles = tuple((m, str((path.parent / f).resolve())) for m, f in drives.items())
+        assembly = data.get("assembly", {})
+        if set(assembly) - {"sequence"}:
+            raise BackendError(f"CAN config {path}: [assembly] knows only 'sequence'")
+        return cfg.with_(profiles=profiles, sequence=str(assembly.get("sequence", "")))
 
     def with_(self, **changes: Any) -> CanConfig:
         """A copy with some fields changed."""
@@ -131,6 +203,7 @@ class CanConfig:
         """Machine-readable form (for ``run.json``)."""
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         out["node_ids"] = list(self.node_ids)
+        del out["profiles"], out["sequence"]  # [drives] and [assembly], not [can] keys
         return out
 
     def __repr__(self) -> str:

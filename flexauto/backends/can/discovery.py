@@ -6,6 +6,12 @@ reports 0x1000 device type, 0x1018 identity, 0x2000 module type ID, 0x2001 axis 
 nodes with the module's serial number (a tool node serves all of its module's axes), every
 other module has one identity-only node. Modules are matched to the library
 by type ID, vendor ID and product code.
+
+With drive profiles (``[drives]`` of the config, real devices) only CiA 301 objects are read:
+0x1000 and 0x1018 (vendor, product, revision, serial) - the vendor's 0x2000.. objects mean
+something else on a PowerBall. Consecutive nodes whose vendor and product code are a joint
+module's make that module (as many nodes as it has drives); the modules without a node
+(base, links, tools without electronics) come from the declared sequence (``[assembly]``).
 """
 
 from __future__ import annotations
@@ -20,7 +26,15 @@ from flexauto.backends.can.od import DEVICE_TYPE_DRIVE, NodeIdentity, build_od
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
 
-__all__ = ["AssemblyMismatch", "check_plan", "discover", "modules_from_nodes", "read_identity"]
+__all__ = [
+    "AssemblyMismatch",
+    "check_plan",
+    "discover",
+    "discover_drives",
+    "modules_from_drives",
+    "modules_from_nodes",
+    "read_identity",
+]
 
 _PROBE_OD = build_od(NodeIdentity(1, DEVICE_TYPE_DRIVE, 0, 0, 0, 0, 0, 0, 0))
 
@@ -138,4 +152,101 @@ def check_plan(planned: Assembly, found: Sequence[str]) -> None:
         f"discovered assembly differs from the plan; drives not enabled. planned: "
         f"{','.join(plan)}; discovered: {','.join(got)}; first difference at module {k}: "
         f"planned {a}, found {b}"
+    )
+
+
+def discover_drives(
+    network: canopen.Network, node_ids: Sequence[int], timeout: float = 0.3
+) -> tuple[NodeIdentity, ...]:
+    """CiA 301 identities (0x1000, 0x1018) of ``node_ids`` (empty: scan); nothing else is
+    read (vendor-specific objects are not assumed to mean anything)."""
+    if not node_ids:
+        network.scanner.reset()
+        network.scanner.search()
+        time.sleep(max(0.2, timeout))
+        node_ids = sorted(network.scanner.nodes)
+        if not node_ids:
+            raise BackendError("no node answered the scan of node ids 1..127")
+    out = []
+    for nid in node_ids:
+        node = network.nodes.get(nid)
+        if not isinstance(node, canopen.RemoteNode):
+            node = canopen.RemoteNode(nid, _PROBE_OD)
+            network.add_node(node)
+        node.sdo.RESPONSE_TIMEOUT = timeout
+
+        def up(index: int, sub: int = 0, node: canopen.RemoteNode = node) -> int:
+            return int.from_bytes(node.sdo.upload(index, sub), "little")
+
+        try:
+            dtype, vendor, product = up(0x1000), up(0x1018, 1), up(0x1018, 2)
+            revision, serial = up(0x1018, 3), up(0x1018, 4)
+        except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
+            raise BackendError(f"node {nid} did not report its identity 0x1018: {exc}") from None
+        out.append(NodeIdentity(nid, dtype, vendor, product, revision, serial, 0, 0, 0))
+    return tuple(out)
+
+
+def modules_from_drives(
+    idents: Sequence[NodeIdentity], library: ModuleLibrary, declared: Sequence[str]
+) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """Joint modules from the drives' identities, passive modules from ``declared``.
+
+    Returns:
+        ``((module name, node ids), ...)`` in assembly order; passive modules have no ids.
+
+    Raises:
+        BackendError: A node matches no joint module, a module's drives are incomplete.
+        AssemblyMismatch: The drives found are not the declared sequence's joint modules.
+    """
+    found: list[tuple[str, tuple[int, ...]]] = []
+    k = 0
+    while k < len(idents):
+        ident = idents[k]
+        name = _match_drive(ident, library)
+        n = len(library[name].active_joints)
+        group = idents[k : k + n]
+        if len(group) < n or any(
+            (g.vendor_id, g.product_code) != (ident.vendor_id, ident.product_code) for g in group
+        ):
+            raise BackendError(
+                f"module {name} at node {ident.node_id} has {n} drives but the next nodes are "
+                f"{[g.node_id for g in group]} with other identities"
+            )
+        found.append((name, tuple(g.node_id for g in group)))
+        k += n
+    out: list[tuple[str, tuple[int, ...]]] = []
+    drives = iter(found)
+    for name in declared:
+        if not library[name].active_joints:
+            out.append((name, ()))
+            continue
+        got = next(drives, None)
+        if got is None or got[0] != name:
+            raise AssemblyMismatch(
+                f"the drives on the bus ({', '.join(m for m, _ in found)}) are not the joint "
+                f"modules of the declared sequence {','.join(declared)}: expected {name}, found "
+                f"{got[0] if got else '(nothing)'}; drives not enabled"
+            )
+        out.append(got)
+    rest = [m for m, _ in drives]
+    if rest:
+        raise AssemblyMismatch(
+            f"more drives on the bus than the declared sequence {','.join(declared)} has: "
+            f"{rest}; drives not enabled"
+        )
+    return tuple(out)
+
+
+def _match_drive(ident: NodeIdentity, library: ModuleLibrary) -> str:
+    for name in library:
+        m = library[name]
+        if m.active_joints and (m.identity.vendor_id, m.identity.product_code) == (
+            ident.vendor_id,
+            ident.product_code,
+        ):
+            return name
+    raise BackendError(
+        f"node {ident.node_id} reports vendor 0x{ident.vendor_id:X}, product "
+        f"{ident.product_code} (0x1018), which no joint module of the library has"
     )

@@ -19,6 +19,7 @@ __all__ = [
     "CW_SWITCH_ON",
     "MODE_CSP",
     "MODE_CST",
+    "MODE_IP",
     "SW_FAULT",
     "Command",
     "State",
@@ -31,6 +32,7 @@ __all__ = [
 
 MODE_CSP = 8  # cyclic synchronous position (0x6060)
 MODE_CST = 10  # cyclic synchronous torque
+MODE_IP = 7  # interpolated position (setpoints in 0x60C1:1)
 
 CW_SHUTDOWN = 0x0006
 CW_SWITCH_ON = 0x0007

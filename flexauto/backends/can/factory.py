@@ -13,11 +13,17 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import Plant
 from flexauto.backends.can.bus import FastNetwork
 from flexauto.backends.can.config import CanConfig
-from flexauto.backends.can.discovery import discover, modules_from_nodes
+from flexauto.backends.can.discovery import (
+    discover,
+    discover_drives,
+    modules_from_drives,
+    modules_from_nodes,
+)
 from flexauto.backends.can.inject import Injection, parse_injections
-from flexauto.backends.can.layout import bus_layout
+from flexauto.backends.can.layout import BusNode, bus_layout
 from flexauto.backends.can.od import NodeIdentity
 from flexauto.backends.can.plant import CanPlant
+from flexauto.backends.can.profile import load_profiles
 from flexauto.backends.can.twin import CanTwin
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
@@ -29,11 +35,15 @@ __all__ = [
     "HARDWARE_REFUSAL",
     "HARDWARE_SPEED_SCALE",
     "can_plant_factory",
+    "check_injections",
     "discover_bus",
     "make_can_plant",
     "make_twin",
+    "probe_interface",
+    "twin_layout",
 ]
 
+_MASTER_SIDE = ("overrun", "master-silent")  # injected by the master, not the twin
 HARDWARE_SPEED_SCALE = 0.25  # hardware starts at a quarter of the velocity limits
 HARDWARE_REFUSAL = "--backend can drives real motors; add --hardware to confirm (no bus was opened)"
 
@@ -56,9 +66,53 @@ def make_twin(
             f"twin plant period {plant.control_period} s differs from the CAN rate "
             f"{config.rate:g} Hz"
         )
-    return CanTwin(
-        bus_layout(assembly, config.node_ids), plant, config, parse_injections(inject), seed
-    )
+    return CanTwin(twin_layout(assembly, config), plant, config, parse_injections(inject), seed)
+
+
+def twin_layout(assembly: Assembly, config: CanConfig) -> tuple[BusNode, ...]:
+    """The bus nodes of ``assembly`` under ``config`` (drive profiles where it names them)."""
+    profiles = load_profiles(config.profiles) if config.uses_profiles else None
+    return bus_layout(assembly, config.node_ids, profiles)
+
+
+def probe_interface(config: CanConfig) -> None:
+    """Open and close the configured interface (no frame is sent).
+
+    Raises:
+        BackendError: The interface cannot be opened (no such device, driver missing ...).
+    """
+    try:
+        bus = can.Bus(interface=config.interface, channel=config.channel, bitrate=config.bitrate)
+    except Exception as exc:  # python-can raises CanError, OSError, ImportError, ValueError
+        raise BackendError(
+            f"--hardware: cannot open CAN interface {config.interface}:{config.channel} "
+            f"(config {config.source}): {type(exc).__name__}: {exc}; no bus traffic, no drive "
+            "enabled"
+        ) from None
+    bus.shutdown()
+
+
+def check_injections(
+    config: CanConfig,
+    inject: Iterable[str | Injection] | str | None,
+    assembly: Assembly | None = None,
+) -> tuple[Injection, ...]:
+    """Parse injections and refuse one naming a node the bus does not have.
+
+    Raises:
+        BackendError: A bad text or an unknown node id (the message lists the node ids).
+    """
+    parsed = parse_injections(inject)
+    ids = set(config.node_ids)
+    if assembly is not None:
+        ids = {n.node_id for n in twin_layout(assembly, config)}
+    for i in parsed:
+        if i.node and ids and i.node not in ids:
+            raise BackendError(
+                f"--inject {i}: node {i.node} is not on the bus; node ids are {sorted(ids)} "
+                f"(config {config.source})"
+            )
+    return parsed
 
 
 def make_can_plant(
@@ -98,12 +152,14 @@ def make_can_plant(
     Raises:
         BackendError: Refused (hardware flag, bus load, discovery mismatch, setup failure).
     """
-    injections = parse_injections(inject)
+    injections = check_injections(config, inject, assembly)
     if backend == "can":
         if not hardware:
             raise BackendError(HARDWARE_REFUSAL)
-        if any(i.kind != "overrun" for i in injections):
-            raise BackendError("faults other than overrun@T can only be injected into the twin")
+        if any(i.kind not in _MASTER_SIDE for i in injections):
+            raise BackendError(
+                "faults other than overrun@T and master-silent@T can only be injected into the twin"
+            )
         scale = HARDWARE_SPEED_SCALE if speed_scale is None else speed_scale
         return CanPlant(
             assembly,
@@ -120,7 +176,7 @@ def make_can_plant(
         twin_assembly or assembly,
         config,
         twin_plant,
-        [i for i in injections if i.kind != "overrun"],
+        [i for i in injections if i.kind not in _MASTER_SIDE],
         seed,
     )
     try:
@@ -129,7 +185,7 @@ def make_can_plant(
             config,
             twin=twin,
             realtime=realtime,
-            inject=tuple(i for i in injections if i.kind == "overrun"),
+            inject=tuple(i for i in injections if i.kind in _MASTER_SIDE),
             library=library,
             enable=enable,
             speed_scale=1.0 if speed_scale is None else speed_scale,
@@ -170,17 +226,31 @@ def discover_bus(
     lib = library or ModuleLibrary.from_folder()
     network = FastNetwork()
     try:
-        network.connect(
-            interface=config.interface,
-            channel=config.channel,
-            bitrate=config.bitrate,
-            receive_own_messages=False,
-        )
-        idents = discover(network, config.node_ids, config.sdo_timeout)
-        modules = modules_from_nodes(idents, lib)
+        try:
+            network.connect(
+                interface=config.interface,
+                channel=config.channel,
+                bitrate=config.bitrate,
+                receive_own_messages=False,
+            )
+        except Exception as exc:  # python-can: CanError, OSError, ImportError, ValueError
+            raise BackendError(
+                f"cannot open CAN {config.interface}:{config.channel} (config {config.source}): "
+                f"{type(exc).__name__}: {exc}"
+            ) from None
+        if config.uses_profiles:
+            declared = config.sequence or (twin_assembly.sequence if twin_assembly else "")
+            if not declared:
+                raise BackendError(
+                    f"CAN config {config.source}: [assembly] sequence is needed to place the "
+                    "modules without a CAN node"
+                )
+            idents = discover_drives(network, config.node_ids, config.sdo_timeout)
+            modules = modules_from_drives(idents, lib, declared.split(","))
+        else:
+            idents = discover(network, config.node_ids, config.sdo_timeout)
+            modules = modules_from_nodes(idents, lib)
         assembly = Assembly.from_names([name for name, _ in modules], lib)
-    except can.CanError as exc:
-        raise BackendError(f"cannot open CAN {config.interface}:{config.channel}: {exc}") from None
     finally:
         if network.bus is not None:
             network.disconnect()

@@ -9,7 +9,14 @@ __all__ = ["EXIT_FAULT", "CanFault", "FaultKind"]
 EXIT_FAULT = 4
 
 FaultKind = Literal[
-    "drive-fault", "emcy", "heartbeat", "node-timeout", "missed-pdo", "sync-overrun", "bus-error"
+    "drive-fault",
+    "emcy",
+    "heartbeat",
+    "node-timeout",
+    "missed-pdo",
+    "sync-overrun",
+    "bus-error",
+    "master-silent",
 ]
 
 
@@ -25,9 +32,12 @@ class CanFault(Exception):  # noqa: N818 - the name the run command and users se
         t: Plant time of detection [s].
         detail: One line naming the node and the fault.
         exit_code: 4.
+        stop: The stop's record once every axis came to rest (time to rest, largest speed
+            after the fault, drift per axis), else None.
     """
 
     exit_code = EXIT_FAULT
+    stop: dict[str, object] | None = None
 
     def __init__(self, kind: FaultKind, node: int, t: float, detail: str) -> None:
         self.kind, self.node, self.t, self.detail = kind, node, t, detail

@@ -5,7 +5,9 @@
 ``fault:3@1.5s``          node 3 enters FAULT at 1.5 s (statusword fault bit + EMCY 0x2310)
 ``node-timeout:5@2.0s``   node 5 stops answering at 2.0 s (no PDOs, no heartbeat)
 ``heartbeat:5@2.0s``      node 5 stops its heartbeat at 2.0 s (PDOs continue)
-``bus-error@1.0s``        an error frame appears on the bus at 1.0 s
+``bus-error@1.0s``        one error frame appears on the bus at 1.0 s (counted, not fatal)
+``error-burst@1.0s``      a burst of error frames (twice the config's ``error_burst``) at 1.0 s
+``master-silent@1.0s``    the master stops sending anything at 1.0 s (SYNC, PDOs, heartbeat)
 ``overrun@1.0s``          the master's cycle at 1.0 s starts 10 periods past its deadline
 ``boot-fault``            every drive powers up in FAULT (as PowerBalls often do); a reset clears it
 ========================  ===========================================================
@@ -24,7 +26,18 @@ from flexauto.errors import BackendError
 
 __all__ = ["Injection", "parse_injections"]
 
-Kind = Literal["drop", "fault", "node-timeout", "heartbeat", "bus-error", "overrun", "boot-fault"]
+Kind = Literal[
+    "drop",
+    "fault",
+    "node-timeout",
+    "heartbeat",
+    "bus-error",
+    "error-burst",
+    "master-silent",
+    "overrun",
+    "boot-fault",
+]
+_BUS_KINDS = ("bus-error", "error-burst", "master-silent", "overrun")
 _NODE_KINDS = ("fault", "node-timeout", "heartbeat")
 _TIMED = re.compile(r"^(?P<kind>[a-z-]+)(?::(?P<node>\d+))?@(?P<t>[0-9.]+)s?$")
 
@@ -54,8 +67,8 @@ class Injection:
         """
         s = text.strip().lower()
         forms = (
-            "drop:P, fault:N@Ts, node-timeout:N@Ts, heartbeat:N@Ts, bus-error@Ts, overrun@Ts, "
-            "boot-fault"
+            "drop:P, fault:N@Ts, node-timeout:N@Ts, heartbeat:N@Ts, bus-error@Ts, "
+            "error-burst@Ts, master-silent@Ts, overrun@Ts, boot-fault"
         )
         if s == "boot-fault":
             return cls("boot-fault")
@@ -68,7 +81,7 @@ class Injection:
                 raise BackendError(f"--inject {text!r}: drop probability must be in [0, 1]")
             return cls("drop", probability=p)
         m = _TIMED.match(s)
-        if m is None or m["kind"] not in (*_NODE_KINDS, "bus-error", "overrun"):
+        if m is None or m["kind"] not in (*_NODE_KINDS, *_BUS_KINDS):
             raise BackendError(f"--inject {text!r} is not one of {forms}")
         kind = m["kind"]
         if (kind in _NODE_KINDS) != (m["node"] is not None):

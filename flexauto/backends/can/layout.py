@@ -12,7 +12,7 @@ node); the axes of a tool node share its node id and differ by ``slot``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from flexauto.assembly.assembly import Assembly
@@ -20,6 +20,8 @@ from flexauto.backends.can.busload import BusLoad
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.od import DEVICE_TYPE_DRIVE, NodeIdentity
 from flexauto.backends.can.pdo import (
+    RPDO_CSP,
+    RPDO_IP,
     RPDO_POSITION,
     RPDO_TORQUE,
     TOOL_RPDO,
@@ -28,10 +30,19 @@ from flexauto.backends.can.pdo import (
     TPDO_STATE,
     PdoLayout,
 )
+from flexauto.backends.can.profile import DriveProfile
 from flexauto.backends.can.units import AxisUnits
 from flexauto.errors import BackendError
 
-__all__ = ["AxisLimits", "BusNode", "bus_layout", "layout_busload", "node_pdos"]
+__all__ = [
+    "CYCLIC_MODES",
+    "AxisLimits",
+    "BusNode",
+    "best_mode",
+    "bus_layout",
+    "layout_busload",
+    "node_pdos",
+]
 
 SERIAL_BASE = 0x00F1_0000
 
@@ -67,6 +78,7 @@ class BusNode:
         brake: Whether the axis has a holding brake (module data ``can.brake``); drives
             without one hold with torque in a safe stop.
         slot: Index of the axis on its node (tool node: 0, 1, ...; else 0).
+        profile: The drive's EDS/DCF profile (None: the dictionary built in code).
     """
 
     identity: NodeIdentity
@@ -77,6 +89,7 @@ class BusNode:
     limits: AxisLimits | None = None
     brake: bool = False
     slot: int = 0
+    profile: DriveProfile | None = None
 
     @property
     def node_id(self) -> int:
@@ -98,21 +111,36 @@ class BusNode:
         return f"BusNode({self.node_id}, module {self.module_index} {self.module!r}, {what})"
 
 
-def bus_layout(assembly: Assembly, node_ids: Sequence[int] = ()) -> tuple[BusNode, ...]:
+def bus_layout(
+    assembly: Assembly,
+    node_ids: Sequence[int] = (),
+    profiles: Mapping[str, DriveProfile] | None = None,
+) -> tuple[BusNode, ...]:
     """The nodes of ``assembly`` in bus order (base first).
 
     Args:
         assembly: The module sequence.
         node_ids: Node ids in bus order; empty: 1, 2, 3, ...
+        profiles: Module name -> drive profile (``[drives]``): then each actuated joint of
+            those modules is one node as its device file describes it, and modules without
+            actuated joints have no node (as on a real LWA-4P).
 
     Raises:
-        BackendError: ``node_ids`` has fewer entries than the assembly has nodes.
+        BackendError: ``node_ids`` has fewer entries than the assembly has nodes, or a
+            module with drives has no profile.
     """
     joint_index = {info.name: i for i, info in enumerate(assembly.joints)}
     plan: list[tuple[int, int, int, int]] = []  # (module, first axis, axis count, node axes)
     for k, module in enumerate(assembly.modules):
         n = len(module.active_joints)
-        if n > 1 and module.kind == "eef":
+        if profiles is not None:
+            if n and module.name not in profiles:
+                raise BackendError(
+                    f"module {module.name} (position {k} of {assembly.sequence!r}) has drives "
+                    f"but no drive profile in [drives]; profiles are given for {sorted(profiles)}"
+                )
+            plan += [(k, a, n, 1) for a in range(n)]
+        elif n > 1 and module.kind == "eef":
             plan.append((k, 0, n, n))
         else:
             plan += [(k, a, n, min(n, 1)) for a in range(max(1, n))]
@@ -126,13 +154,14 @@ def bus_layout(assembly: Assembly, node_ids: Sequence[int] = ()) -> tuple[BusNod
     for node_id, (k, axis, count, served) in zip(ids, plan, strict=False):
         module = assembly.modules[k]
         ident = module.identity
+        profile = profiles.get(module.name) if profiles is not None else None
         nid = NodeIdentity(
             node_id=node_id,
             device_type=DEVICE_TYPE_DRIVE if count else 0,
             vendor_id=ident.vendor_id,
             product_code=ident.product_code,
             revision=1,
-            serial=SERIAL_BASE + k,
+            serial=SERIAL_BASE + (k if profile is None else 0x100 * k + axis),
             type_id=ident.type_id,
             axis=axis,
             axes=count,
@@ -144,33 +173,89 @@ def bus_layout(assembly: Assembly, node_ids: Sequence[int] = ()) -> tuple[BusNod
         for slot in range(served):
             joint = module.active_joints[axis + slot]
             limits = AxisLimits(joint.lower, joint.upper, joint.velocity, joint.peak_torque)
+            units = AxisUnits.for_joint(joint, ident, axis + slot)
+            if profile is not None:
+                units = AxisUnits(
+                    units.kind, profile.position_unit, profile.velocity_unit, units.rated_torque
+                )
             out.append(
                 BusNode(
                     nid,
                     k,
                     module.name,
                     joint_index[assembly.prefix(k) + joint.name],
-                    AxisUnits.for_joint(joint, ident, axis + slot),
+                    units,
                     limits,
                     bool(ident.can.get("brake", False)),
                     slot,
+                    profile,
                 )
             )
     return tuple(out)
 
 
-def node_pdos(node: BusNode, config: CanConfig) -> tuple[PdoLayout, PdoLayout]:
-    """``(receive PDO, transmit PDO)`` of a drive or tool node under ``config``."""
+def node_pdos(
+    node: BusNode, config: CanConfig, mode: int | None = None
+) -> tuple[PdoLayout, PdoLayout]:
+    """``(receive PDO, transmit PDO)`` of a drive or tool node in ``mode`` (default: the
+    config's mode; ``auto`` there means the best mode of the node's profile).
+
+    A profile drive maps only what its dictionary has: torque actual 0x6077 only where
+    present (and ``torque_actual`` is set); position modes carry no torque offset.
+    """
     if node.is_tool:
         return TOOL_RPDO, TOOL_TPDO
-    rpdo = RPDO_TORQUE if config.mode == "torque" else RPDO_POSITION
-    return rpdo, TPDO_STATE if config.torque_actual else TPDO_COMPACT
+    if mode is None:
+        mode = config.mode_number or best_mode([node])
+    p = node.profile
+    if p is None:
+        rpdo = RPDO_TORQUE if mode == 10 else RPDO_POSITION
+        return rpdo, TPDO_STATE if config.torque_actual else TPDO_COMPACT
+    rpdo = {7: RPDO_IP, 8: RPDO_CSP, 10: RPDO_TORQUE}[mode]
+    obj = p.od.get(0x6077)
+    full = config.torque_actual and bool(getattr(obj, "pdo_mappable", False))
+    return rpdo, TPDO_STATE if full else TPDO_COMPACT
 
 
-def layout_busload(nodes: Sequence[BusNode], config: CanConfig) -> BusLoad:
+CYCLIC_MODES = (10, 8, 7)  # best first: torque (the generated controller), CSP, IP
+
+
+def best_mode(
+    nodes: Sequence[BusNode], supported: Mapping[int, Sequence[int]] | None = None
+) -> int:
+    """The best cyclic mode every drive supports (cst > csp > ip).
+
+    Args:
+        nodes: Drive axes.
+        supported: Node id -> modes it reports (0x6502); default: the profiles' (built-in
+            dictionaries support 8 and 10).
+
+    Raises:
+        BackendError: No cyclic mode is common to all drives; names each drive's modes.
+    """
+    modes = {}
+    for n in nodes:
+        if not n.is_drive:
+            continue
+        if supported is not None and n.node_id in supported:
+            modes[n.node_id] = tuple(supported[n.node_id])
+        else:
+            modes[n.node_id] = n.profile.modes if n.profile is not None else (8, 10)
+    for m in CYCLIC_MODES:
+        if all(m in ms for ms in modes.values()):
+            return m
+    raise BackendError(
+        "no cyclic mode (ip 7, csp 8, cst 10) is supported by every drive: "
+        + ", ".join(f"node {nid}: {list(ms)}" for nid, ms in modes.items())
+    )
+
+
+def layout_busload(nodes: Sequence[BusNode], config: CanConfig, mode: int | None = None) -> BusLoad:
     """Worst-case cyclic load of these nodes' PDOs at the configured rate and bitrate."""
     axes = [n for n in nodes if n.is_drive and not n.is_tool]
     tools = {n.node_id: n for n in nodes if n.is_tool}
-    rpdo, tpdo = node_pdos(axes[0], config) if axes else (RPDO_TORQUE, TPDO_STATE)
+    if mode is None and axes:
+        mode = config.mode_number or best_mode(axes)
+    rpdo, tpdo = node_pdos(axes[0], config, mode) if axes else (RPDO_TORQUE, TPDO_STATE)
     extra = [size for t in tools.values() for size in (p.size for p in node_pdos(t, config))]
     return BusLoad.of(len(axes), [rpdo.size], [tpdo.size], config.rate, config.bitrate, extra)

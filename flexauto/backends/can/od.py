@@ -191,7 +191,13 @@ def build_od(
         _var("target position", 0x607A, 0, i32, "rw", 0),
         _var("max profile velocity", 0x607F, 0, u32, "rw", max_velocity_ticks),
         _var("torque offset", 0x60B2, 0, i16, "rw", 0),
+        _var("abort connection option code", 0x6007, 0, i16, "rw", 1),
+        _var("supported drive modes", 0x6502, 0, u32, "ro", 1 << 7 | 1 << 9),
     )
+    arr = ODArray("consumer heartbeat time", 0x1016)
+    arr.add_member(_var("number of entries", 0x1016, 0, u8, "ro", 1))
+    arr.add_member(_var("consumer heartbeat time 1", 0x1016, 1, u32, "rw", 0))
+    od.add_object(arr)
     _record(
         od,
         "software position limit",
@@ -212,4 +218,13 @@ def build_od(
                 arr.add_member(_var(f"{name} {sub}", index, sub, i16, access, 0))
             od.add_object(arr)
     _pdo_objects(od, ident.node_id)
+    for index in _MAPPABLE:
+        if index in od:
+            obj = od[index]
+            for v in obj.subindices.values() if hasattr(obj, "subindices") else [obj]:
+                v.pdo_mappable = v.subindex != 0 or not hasattr(obj, "subindices")
     return od
+
+
+_MAPPABLE = (0x6040, 0x6041, 0x6060, 0x6061, 0x6064, 0x606C, 0x6071, 0x6077, 0x607A, 0x60B2,
+             0x2100, 0x2110)  # fmt: skip

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from flexauto.errors import BackendError
 
 __all__ = [
+    "RPDO_CSP",
+    "RPDO_IP",
     "RPDO_POSITION",
     "RPDO_TORQUE",
     "TOOL_RPDO",
@@ -41,12 +43,23 @@ _CODES = {
     0x6071: "h",  # target torque [per mille]
     0x6077: "h",  # torque actual [per mille]
     0x607A: "i",  # target position [ticks]
+    0x60C1: "i",  # interpolation data record, sub 1: the setpoint [position ticks]
+    0x6060: "b",  # modes of operation
+    0x6061: "b",  # modes of operation display
     0x60B2: "h",  # torque offset [per mille]
     0x2100: "h",  # tool node: finger force targets, sub 1..n [per mille of rated force]
     0x2110: "h",  # tool node: finger positions, sub 1..n [position ticks]
 }
-_BITS = {"H": 16, "h": 16, "i": 32}
-_RANGE = {"H": (0, 2**16 - 1), "h": (-(2**15), 2**15 - 1), "i": (-(2**31), 2**31 - 1)}
+_BITS = {"H": 16, "h": 16, "i": 32, "b": 8, "B": 8, "I": 32}
+_RANGE = {
+    "H": (0, 2**16 - 1),
+    "h": (-(2**15), 2**15 - 1),
+    "i": (-(2**31), 2**31 - 1),
+    "b": (-128, 127),
+    "B": (0, 255),
+    "I": (0, 2**32 - 1),
+}
+_GENERIC = {8: "B", 16: "H", 32: "I"}  # objects of a device's own default mappings
 
 
 def _key(obj: int | Key) -> Key:
@@ -68,38 +81,54 @@ class PdoLayout:
     """
 
     objects: tuple[Key, ...]
+    codes: str = ""
 
-    def __init__(self, objects: tuple[int | Key, ...]) -> None:
+    def __init__(self, objects: tuple[int | Key, ...], codes: str = "") -> None:
         object.__setattr__(self, "objects", tuple(_key(o) for o in objects))
+        if not codes:
+            unknown = [hex(i) for i, _ in self.objects if i not in _CODES]
+            if unknown:
+                raise BackendError(f"objects {unknown} cannot be mapped to a PDO here")
+            codes = "".join(_CODES[i] for i, _ in self.objects)
+        object.__setattr__(self, "codes", codes)
         self.__post_init__()
 
     def __post_init__(self) -> None:
-        unknown = [hex(i) for i, _ in self.objects if i not in _CODES]
-        if unknown:
-            raise BackendError(f"objects {unknown} cannot be mapped to a PDO here")
         if self.size > 8:
             raise BackendError(f"PDO {self} has {self.size} bytes; a CAN frame holds 8")
         object.__setattr__(self, "_struct", struct.Struct("<" + self.codes))
 
     @classmethod
     def from_entries(cls, entries: Sequence[int]) -> PdoLayout:
-        """From the raw values of mapping sub-indices 1..n (see :func:`mapping_entry`)."""
-        return cls(tuple((e >> 16, (e >> 8) & 0xFF) for e in entries if e >> 16))
+        """From the raw values of mapping sub-indices 1..n (see :func:`mapping_entry`);
+        objects this module does not know (a device's own default mappings) pack by their
+        bit length as unsigned integers.
 
-    @property
-    def codes(self) -> str:
-        """struct codes."""
-        return "".join(_CODES[i] for i, _ in self.objects)
+        Raises:
+            BackendError: A bit length other than 8, 16 or 32.
+        """
+        objects, codes = [], ""
+        for e in entries:
+            if not e >> 16:
+                continue
+            index, bits = e >> 16, e & 0xFF
+            if index not in _CODES and bits not in _GENERIC:
+                raise BackendError(f"mapping entry 0x{e:08X}: {bits}-bit objects not supported")
+            objects.append((index, (e >> 8) & 0xFF))
+            codes += _CODES.get(index) or _GENERIC[bits]
+        return cls(tuple(objects), codes)
 
     @property
     def size(self) -> int:
         """Data bytes."""
-        return sum(_BITS[_CODES[i]] for i, _ in self.objects) // 8
+        return sum(_BITS[c] for c in self.codes) // 8
 
     @property
     def entries(self) -> tuple[int, ...]:
         """Mapping sub-index values."""
-        return tuple(mapping_entry(i, s) for i, s in self.objects)
+        return tuple(
+            i << 16 | s << 8 | _BITS[c] for (i, s), c in zip(self.objects, self.codes, strict=True)
+        )
 
     def pack(self, *values: int) -> bytes:
         """Values in mapping order -> frame data (each saturated to its data type)."""
@@ -126,3 +155,5 @@ TOOL_RPDO = PdoLayout((0x6040, (0x2100, 1), (0x2100, 2)))  # 6 bytes: both finge
 TOOL_TPDO = PdoLayout((0x6041, (0x2110, 1), (0x2110, 2)))  # 6 bytes: both finger positions
 RPDO_TORQUE = PdoLayout((0x6040, 0x6071))  # 4 bytes, master -> drive (CST)
 RPDO_POSITION = PdoLayout((0x6040, 0x607A, 0x60B2))  # 8 bytes, master -> drive (CSP)
+RPDO_IP = PdoLayout((0x6040, (0x60C1, 1)))  # 6 bytes: interpolated position setpoint (mode 7)
+RPDO_CSP = PdoLayout((0x6040, 0x607A))  # 6 bytes: target position (mode 8, no offset)

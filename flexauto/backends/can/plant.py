@@ -42,15 +42,26 @@ from flexauto.backends.can.bus import FastNetwork
 from flexauto.backends.can.busload import check_busload
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.cyclic import Cyclic
-from flexauto.backends.can.discovery import check_plan, discover, modules_from_nodes
+from flexauto.backends.can.discovery import (
+    check_plan,
+    discover,
+    discover_drives,
+    modules_from_drives,
+    modules_from_nodes,
+)
 from flexauto.backends.can.inject import Injection
-from flexauto.backends.can.layout import bus_layout, layout_busload, node_pdos
+from flexauto.backends.can.layout import best_mode, bus_layout, layout_busload, node_pdos
+from flexauto.backends.can.objects import DrivePlan, check_objects, skipped_lines
 from flexauto.backends.can.od import build_od
+from flexauto.backends.can.profile import MODE_NAMES, load_profiles
 from flexauto.backends.can.setup import (
     configure_drive,
+    configure_profile_drive,
     enable_drive,
     read_limits,
+    read_modes,
     read_position,
+    read_profile_limits,
     start_all,
 )
 from flexauto.backends.can.twin import CanTwin
@@ -106,9 +117,12 @@ class CanPlant(Plant):
         self.speed_scale = speed_scale
         self.assembly, self.config, self.twin = assembly, config, twin
         self.realtime = realtime or twin is None
-        self.nodes = bus_layout(assembly, config.node_ids)
+        profiles = load_profiles(config.profiles) if config.uses_profiles else None
+        self.nodes = bus_layout(assembly, config.node_ids, profiles)
         self.drives = tuple(n for n in self.nodes if n.is_drive)
-        self.busload = check_busload(layout_busload(self.nodes, config))
+        self.mode = config.mode_number or best_mode(self.drives)
+        self.plans = self._check_objects(self.mode)  # before any bus traffic
+        self.busload = check_busload(layout_busload(self.nodes, config, self.mode))
         _log.info("%s", self.busload.summary())
         self.joint_names = tuple(info.name for info in assembly.joints)
         self.control_period = config.period
@@ -118,37 +132,109 @@ class CanPlant(Plant):
         self.bus_errors = _BusErrors()
         self.network = FastNetwork()
         self.network.listeners.append(self.bus_errors)  # type: ignore[arg-type]
-        self.network.connect(
-            interface=config.interface,
-            channel=config.channel,
-            bitrate=config.bitrate,
-            receive_own_messages=False,
-        )
+        try:
+            self.network.connect(
+                interface=config.interface,
+                channel=config.channel,
+                bitrate=config.bitrate,
+                receive_own_messages=False,
+            )
+        except Exception as exc:  # python-can: CanError, OSError, ImportError, ValueError
+            raise BackendError(
+                f"cannot open CAN interface {config.interface}:{config.channel} (config "
+                f"{config.source}): {type(exc).__name__}: {exc}; no drive was enabled"
+            ) from None
         try:
             if twin is not None:
                 twin.start_thread()
             node_ids = list(dict.fromkeys(n.node_id for n in self.nodes))  # bus order, unique
-            self.identities = discover(self.network, node_ids, config.sdo_timeout)
             lib = library or ModuleLibrary.from_folder()
-            self.discovered = modules_from_nodes(self.identities, lib)
+            if profiles is None:
+                self.identities = discover(self.network, node_ids, config.sdo_timeout)
+                self.discovered = modules_from_nodes(self.identities, lib)
+            else:
+                self.identities = discover_drives(self.network, node_ids, config.sdo_timeout)
+                self.discovered = modules_from_drives(self.identities, lib, assembly.names)
             check_plan(assembly, [name for name, _ in self.discovered])
             self.enabled = False
+            self.remotes = self._remotes()
+            if profiles is not None:
+                self._choose_mode()
             if enable:
                 self._bring_up(inject)
         except BaseException:
             self.close()
             raise
 
-    def _bring_up(self, inject: tuple[Injection, ...]) -> None:
-        cfg = self.config
+    def _check_objects(self, mode: int) -> dict[int, DrivePlan]:
+        """Every drive's dictionary has what ``mode`` needs (raises naming what is not)."""
+        plans = {}
+        for d in self.drives:
+            if d.slot or d.is_tool:
+                continue
+            if d.profile is not None:
+                plans[d.node_id] = check_objects(d.profile.od, d.node_id, d.profile.file.name, mode)
+            else:
+                plans[d.node_id] = check_objects(
+                    build_od(d.identity), d.node_id, "<built-in>", mode
+                )
+        return plans
+
+    def _remotes(self) -> dict[int, canopen.RemoteNode]:
         remotes: dict[int, canopen.RemoteNode] = {}
         for n in self.nodes:
             if n.node_id in remotes:
                 continue  # a tool node serves several axes
-            node = canopen.RemoteNode(n.node_id, build_od(n.identity))
+            od = n.profile.od_for(n.node_id) if n.profile is not None else build_od(n.identity)
+            node = canopen.RemoteNode(n.node_id, od)
             self.network.add_node(node)  # replaces the discovery probe
-            node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout
+            node.sdo.RESPONSE_TIMEOUT = self.config.sdo_timeout
             remotes[n.node_id] = node
+        return remotes
+
+    def _choose_mode(self) -> None:
+        """The mode from what each drive reports in 0x6502 (SDO reads only)."""
+        reported = {
+            d.node_id: read_modes(self.remotes[d.node_id], d, self.plans[d.node_id])
+            for d in self.drives
+        }
+        wanted = self.config.mode_number
+        if wanted is None:
+            mode = best_mode(self.drives, reported)
+        else:
+            bad = {nid: list(m) for nid, m in reported.items() if wanted not in m}
+            if bad:
+                raise BackendError(
+                    f"mode {wanted} ({MODE_NAMES[wanted]}, config {self.config.source}) is not "
+                    f"supported by every drive; 0x6502 reports {bad}"
+                )
+            mode = wanted
+        if mode != self.mode:
+            self.mode = mode
+            self.plans = self._check_objects(mode)
+            self.busload = check_busload(layout_busload(self.nodes, self.config, mode))
+
+    @property
+    def skipped(self) -> list[str]:
+        """Optional objects some drives lack (each line once)."""
+        return skipped_lines(list(self.plans.values()))
+
+    @property
+    def mode_name(self) -> str:
+        """The cyclic mode in words."""
+        return MODE_NAMES[self.mode]
+
+    @property
+    def position_mode(self) -> bool:
+        """Whether the drives close the position loop (modes 7, 8): the master streams the
+        controller's joint reference instead of its torques."""
+        return self.mode != ds402.MODE_CST
+
+    def _bring_up(self, inject: tuple[Injection, ...]) -> None:
+        cfg = self.config
+        remotes = self.remotes
+        for line in self.skipped:
+            _log.warning("%s", line)
         for n in self.nodes:
             if not n.is_drive:
                 remotes[n.node_id].sdo[0x1017].raw = cfg.heartbeat_ms
@@ -156,14 +242,33 @@ class CanPlant(Plant):
         for i, info in enumerate(self.assembly.joints):
             if info.joint.passive:
                 q0[i] = info.joint.upper
-        mode = ds402.MODE_CST if cfg.mode == "torque" else ds402.MODE_CSP
+        mode = self.mode
         for d in self.drives:
             node = remotes[d.node_id]
-            limits.append(read_limits(node, d))
+            plan = self.plans.get(d.node_id)
+            if d.profile is not None and plan is not None:
+                limits.append(read_profile_limits(node, d, plan))
+            else:
+                limits.append(read_limits(node, d))
             assert d.joint_index is not None
             q0[d.joint_index] = read_position(node, d)
-            if d.slot == 0:
-                configure_drive(node, *node_pdos(d, cfg), mode, cfg.heartbeat_ms)
+            if d.slot == 0 and d.profile is not None and plan is not None:
+                configure_profile_drive(
+                    node,
+                    d,
+                    plan,
+                    node_pdos(d, cfg, mode),
+                    heartbeat_ms=cfg.heartbeat_ms,
+                    master_id=cfg.master_id,
+                    consumer_ms=cfg.consumer_ms,
+                    period=cfg.period,
+                )
+            elif d.slot == 0:
+                configure_drive(node, *node_pdos(d, cfg, mode), mode, cfg.heartbeat_ms)
+                if not d.is_tool:
+                    node.sdo.download(
+                        0x1016, 1, (cfg.master_id << 16 | cfg.consumer_ms).to_bytes(4, "little")
+                    )
         start_all(self.network, list(remotes), 10 * cfg.sdo_timeout)
         for d in self.drives:
             if d.slot == 0:
@@ -210,8 +315,15 @@ class CanPlant(Plant):
         return self.twin.plant.observe() if self.twin is not None else {}
 
     def set_position_target(self, q: npt.ArrayLike) -> None:
-        """Position mode: joint targets for 0x607A (torques of :meth:`apply` go to 0x60B2)."""
+        """Position mode: joint targets (model order) for 0x607A / 0x60C1:1 (built-in
+        dictionaries: the torques of :meth:`apply` go to 0x60B2)."""
         self.cyclic.position_target = np.asarray(q, dtype=float).copy()
+
+    def follow_reference(self, q: npt.ArrayLike) -> None:
+        """The controller's joint reference (model order): streamed as position targets in
+        a position mode (modes 7, 8); ignored in torque mode."""
+        if self.position_mode and getattr(self, "enabled", False):
+            self.set_position_target(q)
 
     def advance(self) -> None:
         """One cycle: receive PDOs, SYNC, transmit PDOs, supervision.
@@ -228,10 +340,30 @@ class CanPlant(Plant):
             "config": self.config.to_dict(),
             "discovered": [[name, list(ids)] for name, ids in self.discovered],
             "mode": "realtime" if self.realtime else "lockstep",
+            "drive_mode": self.mode,
+            "drive_mode_name": self.mode_name,
+            "control": (
+                "joint reference streamed, drives close the position loop"
+                if self.position_mode
+                else "joint torques from the passivity-based controller"
+            ),
+            "profiles": {str(d.node_id): d.profile.where() for d in self.drives if d.profile},
+            "drives": dict(self.config.profiles),
+            "declared_sequence": self.config.sequence,
+            "skipped_objects": self.skipped,
         }
         if self.enabled:
             out["stats"] = self.cyclic.stats()
+            if self.cyclic.stop is not None:
+                out["stop"] = self.cyclic.stop
         return out
+
+    def run_info(self) -> dict[str, object]:
+        """What ``run.json`` says of this backend: its name, the drive mode and the bus."""
+        return {
+            "backend": "can-twin" if self.twin is not None else "can",
+            "can": self.info(),
+        }
 
     def close(self) -> None:
         """Quick stop every enabled drive, leave the bus, close an owned twin. Idempotent."""

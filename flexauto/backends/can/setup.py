@@ -15,10 +15,21 @@ import canopen
 
 from flexauto.backends.can import ds402
 from flexauto.backends.can.layout import AxisLimits, BusNode
+from flexauto.backends.can.objects import DrivePlan
 from flexauto.backends.can.pdo import PdoLayout
+from flexauto.backends.can.profile import modes_from_bits
 from flexauto.errors import BackendError
 
-__all__ = ["configure_drive", "enable_drive", "read_limits", "read_position", "start_all"]
+__all__ = [
+    "configure_drive",
+    "configure_profile_drive",
+    "enable_drive",
+    "read_limits",
+    "read_modes",
+    "read_position",
+    "read_profile_limits",
+    "start_all",
+]
 
 
 def _up(node: canopen.RemoteNode, index: int, sub: int = 0, signed: bool = False) -> int:
@@ -129,3 +140,83 @@ def enable_drive(node: canopen.RemoteNode, node_id: int, timeout: float) -> ds40
             continue
         node.sdo[0x6040].raw = cw
         cw_prev = cw
+
+
+def read_modes(node: canopen.RemoteNode, bus_node: BusNode, plan: DrivePlan) -> tuple[int, ...]:
+    """The modes the drive reports in 0x6502 (its profile's where the object is missing)."""
+    assert bus_node.profile is not None
+    if plan.has_skipped(0x6502):
+        return bus_node.profile.modes
+    return modes_from_bits(_up(node, 0x6502))
+
+
+def read_profile_limits(node: canopen.RemoteNode, bus_node: BusNode, plan: DrivePlan) -> AxisLimits:
+    """The limits of a profile drive: 0x6076 / 0x607D / 0x607F / 0x6072 where the
+    dictionary has them, intersected with the module data; the module data elsewhere.
+
+    Raises:
+        BackendError: The drive's rated torque differs from the module data's.
+    """
+    u, lim = bus_node.units, bus_node.limits
+    assert u is not None and lim is not None
+    lo, hi, vmax, tmax = lim.lower, lim.upper, lim.velocity, lim.torque
+    if not plan.has_skipped(0x6076):
+        rated = _up(node, 0x6076) / 1000.0 * (bus_node.profile.gear if bus_node.profile else 1)
+        if rated and abs(rated - u.rated_torque) > 2e-3 * max(1.0, u.rated_torque):
+            raise BackendError(
+                f"node {bus_node.node_id}: rated torque 0x6076 = {rated:g} N m at the joint "
+                f"differs from the module data's {u.rated_torque:g} of {bus_node.module}"
+            )
+    if not plan.has_skipped(0x607D):
+        a = u.ticks_to_position(_up(node, 0x607D, 1, signed=True))
+        b = u.ticks_to_position(_up(node, 0x607D, 2, signed=True))
+        if b > a:
+            lo, hi = max(a, lo), min(b, hi)
+    if not plan.has_skipped(0x607F):
+        vmax = min(vmax, u.ticks_to_velocity(_up(node, 0x607F)) or vmax)
+    if not plan.has_skipped(0x6072):
+        tmax = min(tmax, u.permille_to_torque(_up(node, 0x6072)) or tmax)
+    return AxisLimits(lo, hi, vmax, tmax)
+
+
+def configure_profile_drive(
+    node: canopen.RemoteNode,
+    bus_node: BusNode,
+    plan: DrivePlan,
+    pdos: tuple[PdoLayout, PdoLayout],
+    *,
+    heartbeat_ms: int,
+    master_id: int,
+    consumer_ms: int,
+    period: float,
+) -> None:
+    """Heartbeat, master-loss reaction, mode, interpolation period and PDO 1 each way (the
+    drive's other PDOs disabled), writing only objects its dictionary has."""
+    assert node.id is not None and bus_node.profile is not None
+    nid, sdo = node.id, node.sdo
+    if not plan.has_skipped(0x1017):
+        sdo.download(0x1017, 0, heartbeat_ms.to_bytes(2, "little"))
+    if not plan.has_skipped(0x1016):
+        sdo.download(0x1016, 1, (master_id << 16 | consumer_ms).to_bytes(4, "little"))
+    if not plan.has_skipped(0x6007):
+        sdo.download(0x6007, 0, (1).to_bytes(2, "little", signed=True))  # fault on loss
+    sdo.download(0x6060, 0, plan.mode.to_bytes(1, "little", signed=True))
+    if plan.mode == 7 and not plan.has_skipped(0x60C2):
+        ms = round(period * 1000)
+        sdo.download(0x60C2, 1, ms.to_bytes(1, "little"))
+        sdo.download(0x60C2, 2, (-3).to_bytes(1, "little", signed=True))
+    n_pdo = (bus_node.profile.n_rpdo, bus_node.profile.n_tpdo)
+    for (com, mapping, base), layout, count in zip(
+        ((0x1400, 0x1600, 0x200), (0x1800, 0x1A00, 0x180)), pdos, n_pdo, strict=True
+    ):
+        cob = base + nid
+        sdo.download(com, 1, (cob | 0x8000_0000).to_bytes(4, "little"))
+        sdo.download(mapping, 0, b"\x00")
+        for sub, entry in enumerate(layout.entries, start=1):
+            sdo.download(mapping, sub, entry.to_bytes(4, "little"))
+        sdo.download(mapping, 0, bytes([len(layout.entries)]))
+        sdo.download(com, 2, b"\x01")  # synchronous, every SYNC
+        sdo.download(com, 1, cob.to_bytes(4, "little"))
+        for k in range(1, count):
+            current = int.from_bytes(sdo.upload(com + k, 1), "little")
+            sdo.download(com + k, 1, (current | 0x8000_0000).to_bytes(4, "little"))

@@ -1,6 +1,7 @@
 """Fault detection after each cycle: which supervised condition, if any, has tripped.
 
-Checked in this order, first hit wins: error frames on the bus, EMCY messages, per drive
+Checked in this order, first hit wins: a burst of error frames (``error_burst`` within
+``error_window_ms``; single error frames are counted only), EMCY messages, per drive
 (expected in this cycle) the statusword fault bit or more than ``missed_pdo_limit``
 consecutive cycles without its transmit PDO (a *node timeout* when its heartbeat is late
 too), and per node a heartbeat older than ``heartbeat_misses`` periods. A silent drive is
@@ -27,11 +28,18 @@ def first_fault(c: Cyclic) -> tuple[FaultKind, int, str] | None:
     Updates the per-drive missed-PDO counters of ``c`` for the current cycle.
     """
     cfg = c.p.config
-    if c.p.bus_errors.count:
-        return "bus-error", 0, f"{c.p.bus_errors.count} error frame(s) on the bus"
+    now = c.now()
+    window = cfg.error_window_ms / 1000.0
+    recent = sum(1 for t in c.error_times if now - t <= window + 1e-9)
+    if recent >= cfg.error_burst:
+        return (
+            "bus-error",
+            0,
+            f"{recent} error frames within {cfg.error_window_ms} ms (limit {cfg.error_burst}; "
+            f"{len(c.error_times)} in all)",
+        )
     for node_id, code in c.emcy:
         return "drive-fault", node_id, f"EMCY error code 0x{code:04X} (drive fault)"
-    now = c.now()
     found: tuple[FaultKind, int, str] | None = None
     for nid in c.node_ids:
         if c.rx_k[nid] == c.k:

@@ -13,13 +13,26 @@ the twin on its own receive thread and the master paces SYNC from a monotonic cl
 The twin keeps the bus timing: transmit PDOs that would not fit into the cycle at the
 configured bitrate wait for the next cycle's bus time (a full transmit queue loses the
 oldest). Heartbeats run on the twin's clock.
+
+Serving (:meth:`CanTwin.serve`, ``flexauto twin``): on any python-can interface, the twin
+runs on its own wall clock (physics, heartbeats and the drives' heartbeat consumers every
+period, whether or not a master sends SYNC); SYNC only triggers the synchronous transmit
+PDOs, so any master (a PLC, ros2_canopen, a canopen script) can drive it.
+
+Nodes with a drive profile are built from their EDS/DCF (canopen's importer): the file's
+dictionary, PDO counts and default mappings, with the identity (0x1018), rated torque
+(0x6076), limits and supported modes set as the commissioned device would report them.
 """
 
 from __future__ import annotations
 
+import threading
+import time
+
 import can
 import canopen
 import numpy as np
+from canopen import objectdictionary as odm
 
 from flexauto.backends.base import Plant
 from flexauto.backends.can import ds402
@@ -29,7 +42,7 @@ from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.inject import Injection
 from flexauto.backends.can.layout import BusNode
 from flexauto.backends.can.od import build_od
-from flexauto.backends.can.pdo import PdoLayout
+from flexauto.backends.can.profile import has_object
 from flexauto.backends.can.twin_drive import TwinDrive
 from flexauto.errors import BackendError
 
@@ -48,6 +61,7 @@ class CanTwin:
         config: Bus configuration (``interface`` must be ``virtual``).
         inject: Faults to inject.
         seed: Seed of the frame-loss draws.
+        bus: Serve on this bus instead of a virtual one of ``config.channel``.
     """
 
     def __init__(
@@ -57,19 +71,30 @@ class CanTwin:
         config: CanConfig,
         inject: tuple[Injection, ...] = (),
         seed: int = 0,
+        bus: can.BusABC | None = None,
     ) -> None:
-        if config.interface != "virtual":
+        if bus is None and config.interface != "virtual":
             raise BackendError(
-                f"the CAN twin runs on python-can's virtual interface, not {config.interface!r}"
+                f"the lock-step CAN twin runs on python-can's virtual interface, not "
+                f"{config.interface!r} (flexauto twin serves on any interface)"
             )
         self.nodes, self.plant, self.config = nodes, plant, config
         self.drop = max((i.probability for i in inject if i.kind == "drop"), default=0.0)
         self.boot_fault = any(i.kind == "boot-fault" for i in inject)
-        timed = ("fault", "node-timeout", "heartbeat", "bus-error")
+        timed = ("fault", "node-timeout", "heartbeat", "bus-error", "error-burst")
         self._events = sorted((i for i in inject if i.kind in timed), key=lambda i: i.t)
         self._rng = np.random.default_rng(seed)
-        self.bus = can.Bus(interface="virtual", channel=config.channel, receive_own_messages=False)
+        self.bus = bus or can.Bus(
+            interface="virtual", channel=config.channel, receive_own_messages=False
+        )
         self.network = FastNetwork(self.bus)
+        self.lock = threading.RLock()
+        self.clocked = False  # serving: the twin's own clock steps physics, not SYNC
+        self._t0 = time.monotonic()
+        self._serve_thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self.comm_losses: list[tuple[int, float]] = []  # (node id, twin time)
+        self.syncs = 0
         self.drives: list[TwinDrive] = []
         self._locals: dict[int, canopen.LocalNode] = {}
         by_id: dict[int, list[BusNode]] = {}
@@ -77,18 +102,24 @@ class CanTwin:
             by_id.setdefault(node.node_id, []).append(node)
         for axes in by_id.values():
             node = axes[0]
-            od = build_od(
-                node.identity,
-                rated_torque_od=node.units.rated_torque_od if node.units else 1000,
-                max_torque=_max_torque_permille(node),
-                limits_ticks=_limit_ticks(node),
-                max_velocity_ticks=(
-                    node.units.velocity_to_ticks(node.limits.velocity)
-                    if node.units and node.limits
-                    else 0
-                ),
+            max_velocity = (
+                node.units.velocity_to_ticks(node.limits.velocity)
+                if node.units and node.limits
+                else 0
             )
+            if node.profile is None:
+                od = build_od(
+                    node.identity,
+                    rated_torque_od=node.units.rated_torque_od if node.units else 1000,
+                    max_torque=_max_torque_permille(node),
+                    limits_ticks=_limit_ticks(node),
+                    max_velocity_ticks=max_velocity,
+                )
+            else:
+                od = node.profile.od_for(node.node_id)
             local = canopen.LocalNode(node.node_id, od)
+            if node.profile is not None:
+                _commission(local, node, max_velocity)
             self.network[node.node_id] = local
             self._locals[node.node_id] = local
             self.drives.append(TwinDrive(axes, local, self))
@@ -114,6 +145,10 @@ class CanTwin:
     def time(self) -> float:
         """Twin (plant) time [s]."""
         return self.plant.read().t
+
+    def now(self) -> float:
+        """The twin's clock [s]: plant time in lock-step, wall time since start when serving."""
+        return time.monotonic() - self._t0 if self.clocked else self.plant.read().t
 
     def send(self, cob_id: int, data: bytes | bytearray | list[int], *, pdo: bool = False) -> None:
         """Put a frame on the bus (PDOs subject to loss and the cycle's bit budget)."""
@@ -168,6 +203,51 @@ class CanTwin:
                 self.network.notify(msg.arbitration_id, msg.data, msg.timestamp)
         return n
 
+    def idle(self) -> None:
+        """Lock-step: one period passes without SYNC (a silent master): physics, heartbeats
+        and the drives' heartbeat consumers run, no transmit PDO is triggered."""
+        self.pump()
+        with self.lock:
+            self._step()
+            state = self.plant.read()
+            for drive in self.drives:
+                drive.on_tick(state, state.t)
+
+    def serve(self) -> None:
+        """Serve in real time on the twin's own clock until :meth:`stop_serving`."""
+        self.clocked = True
+        self._t0 = time.monotonic()
+        if self.network.notifier is None:
+            self.network.connect()
+        self._stop.clear()
+        self._serve_thread = threading.Thread(target=self._serve_loop, daemon=True)
+        self._serve_thread.start()
+
+    def _serve_loop(self) -> None:
+        period = self.config.period
+        deadline = time.monotonic()
+        while not self._stop.is_set():
+            deadline += period
+            with self.lock:
+                self._step()
+                state = self.plant.read()
+                t = self.now()
+                for drive in self.drives:
+                    drive.on_tick(state, t)
+                    drive.send_tpdos(False)
+            wait = deadline - time.monotonic()
+            if wait > 0:
+                self._stop.wait(wait)
+            else:
+                deadline = time.monotonic()  # fell behind: no burst of catch-up steps
+
+    def stop_serving(self) -> None:
+        """Stop the serving thread (the bus stays open until :meth:`close`)."""
+        self._stop.set()
+        if self._serve_thread is not None:
+            self._serve_thread.join(2.0)
+            self._serve_thread = None
+
     def start_thread(self) -> None:
         """Answer on a receive thread of its own (setup over SDO, or real-time runs)."""
         if self.network.notifier is None:
@@ -181,11 +261,24 @@ class CanTwin:
 
     # -- the cycle ------------------------------------------------------------------------
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        t = self.plant.read().t
+        with self.lock:
+            self.syncs += 1
+            self._rx_bits, self._rx_pending = self._rx_pending + frame_bits(0), 0
+            self._flush_backlog()
+            if self.clocked:
+                for drive in self.drives:
+                    drive.send_tpdos(True)
+                return
+            self._step()
+            state = self.plant.read()
+            for drive in self.drives:
+                drive.on_sync(state)
+
+    def _step(self) -> None:
+        """Injections due, every axis's torque, one physics period."""
+        t = self.now()
         while self._events and self._events[0].t <= t + 1e-9:
             self._trigger(self._events.pop(0))
-        self._rx_bits, self._rx_pending = self._rx_pending + frame_bits(0), 0
-        self._flush_backlog()
         state = self.plant.read()
         tau = self._tau
         tau[:] = 0.0
@@ -197,13 +290,12 @@ class CanTwin:
         self.plant.apply(tau)
         self.plant.advance()
         self.cycles += 1
-        state = self.plant.read()
-        for drive in self.drives:
-            drive.on_sync(state)
 
     def _trigger(self, event: Injection) -> None:
-        if event.kind == "bus-error":
-            self.bus.send(can.Message(is_error_frame=True, arbitration_id=0, data=b""))
+        if event.kind in ("bus-error", "error-burst"):
+            n = 1 if event.kind == "bus-error" else 2 * self.config.error_burst
+            for _ in range(n):
+                self.bus.send(can.Message(is_error_frame=True, arbitration_id=0, data=b""))
             return
         drive = self.drive(event.node)
         if event.kind == "fault":
@@ -222,20 +314,17 @@ class CanTwin:
             f"no twin node {node_id}; nodes are {[d.node.node_id for d in self.drives]}"
         )
 
-    def layout_of(self, node_id: int) -> PdoLayout | None:
-        """The transmit PDO 1 layout node ``node_id`` uses now (None before mapping)."""
-        tp = self.drive(node_id).tpdo
-        return tp[0][1] if tp else None  # (cob id, layout)
-
     def states(self) -> dict[int, ds402.State]:
         """CiA 402 state of every drive node."""
         return {d.node.node_id: d.state for d in self.drives if d.node.is_drive}
 
     def close(self) -> None:
-        """Stop the thread, leave the bus, close the plant. Idempotent."""
+        """Stop the threads, leave the bus, close the plant. Idempotent."""
+        self.stop_serving()
         self.stop_thread()
         if self.bus is not None:
             self.bus.shutdown()
+            self.bus = None  # type: ignore[assignment]
         self.plant.close()
 
     def __repr__(self) -> str:
@@ -259,3 +348,36 @@ def _limit_ticks(node: BusNode) -> tuple[int, int]:
         node.units.position_to_ticks(node.limits.lower),
         node.units.position_to_ticks(node.limits.upper),
     )
+
+
+def _commission(local: canopen.LocalNode, node: BusNode, max_velocity: int) -> None:
+    """What a commissioned device reports beyond its file: identity, rated torque, limits,
+    supported modes (only objects the dictionary has)."""
+    od = local.object_dictionary
+    ident = node.identity
+    values: list[tuple[int, int, int]] = [
+        (0x1018, 1, ident.vendor_id),
+        (0x1018, 2, ident.product_code),
+        (0x1018, 3, ident.revision),
+        (0x1018, 4, ident.serial),
+    ]
+    if _empty(od, 0x1000):
+        values.append((0x1000, 0, ident.device_type))
+    if node.units is not None:
+        gear = node.profile.gear if node.profile is not None else 1.0
+        values.append((0x6076, 0, round(node.units.rated_torque_od / gear)))
+        values.append((0x6072, 0, _max_torque_permille(node)))
+        lo, hi = _limit_ticks(node)
+        values += [(0x607D, 1, lo), (0x607D, 2, hi), (0x607F, 0, max_velocity)]
+    if node.profile is not None and _empty(od, 0x6502):
+        values.append((0x6502, 0, node.profile.supported_bits))
+    for index, sub, value in values:
+        if has_object(od, index, sub):
+            obj = od[index]
+            var = obj if isinstance(obj, odm.ODVariable) else obj[sub]
+            local.data_store.setdefault(index, {})[sub] = var.encode_raw(value)
+
+
+def _empty(od: odm.ObjectDictionary, index: int) -> bool:
+    obj = od.get(index)
+    return isinstance(obj, odm.ODVariable) and obj.value is None and obj.default is None

@@ -121,17 +121,6 @@ class AxisUnits:
         """The rated torque as object 0x6076 holds it (``UNSIGNED32``, mN m or mN)."""
         return round(self.rated_torque * 1000.0)
 
-    @classmethod
-    def from_od(
-        cls,
-        kind: Literal["revolute", "prismatic"],
-        rated_od: int,
-        position_unit: float,
-        velocity_unit: float,
-    ) -> AxisUnits:
-        """Units from a drive's rated torque object 0x6076 [mN m] and known tick sizes."""
-        return cls(kind, position_unit, velocity_unit, rated_od / 1000.0)
-
     def __repr__(self) -> str:
         if self.kind == "revolute":
             return (
