@@ -12,19 +12,125 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["SE3", "matrix_to_quat", "quat_to_matrix", "rot_x", "rot_z"]
+__all__ = [
+    "SE3",
+    "left_matrix",
+    "matrix_to_quat",
+    "orientation_error",
+    "qconj",
+    "qexp",
+    "qlog",
+    "qmatrix",
+    "qmul",
+    "quat_to_matrix",
+    "rot_x",
+    "rot_z",
+]
+
+
+# -- unit-quaternion algebra, (w, x, y, z), vectorised over leading axes --------------------
+
+
+def qmul(a: npt.ArrayLike, b: npt.ArrayLike) -> np.ndarray:
+    """Hamilton product ``a ⊗ b`` of quaternions ``(..., 4)`` (w first), broadcasting."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def qconj(q: npt.ArrayLike) -> np.ndarray:
+    """Conjugate (the inverse of a unit quaternion).  # (..., 4)"""
+    return np.asarray(q, dtype=float) * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def qlog(u: npt.ArrayLike) -> np.ndarray:
+    """Logarithm of unit quaternions ``(..., 4)`` -> ``(..., 3)`` [half rotation vector].
+
+    ``u`` and ``-u`` give the same result (``|result| <= pi/2``), except on the cut locus
+    (rotations by exactly pi, ``w = ±0``), where both ``±v·pi/2`` are logarithms.
+    """
+    u = np.asarray(u, dtype=float)
+    w = u[..., :1]
+    v = np.where(np.signbit(w), -u[..., 1:], u[..., 1:])
+    s = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
+    theta = np.arctan2(s, np.abs(w))
+    safe = s > 1e-12
+    return v * np.where(safe, theta / np.where(safe, s, 1.0), 1.0)
+
+
+def qexp(w: npt.ArrayLike) -> np.ndarray:
+    """Exponential of pure quaternions ``(..., 3)`` -> unit quaternions ``(..., 4)``."""
+    w = np.asarray(w, dtype=float)
+    theta = np.linalg.norm(w, axis=-1, keepdims=True)
+    sinc = np.where(theta > 1e-12, np.sin(theta) / np.where(theta > 1e-12, theta, 1.0), 1.0)
+    return np.concatenate([np.cos(theta), w * sinc], axis=-1)
+
+
+def left_matrix(q: npt.ArrayLike) -> np.ndarray:
+    """Matrices ``M (..., 4, 4)`` with ``q ⊗ p = M @ p``."""
+    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    return np.stack(
+        [
+            np.stack([w, -x, -y, -z], axis=-1),
+            np.stack([x, w, -z, y], axis=-1),
+            np.stack([y, z, w, -x], axis=-1),
+            np.stack([z, -y, x, w], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def qmatrix(q: npt.ArrayLike) -> np.ndarray:
+    """Rotation matrices of unit quaternions.  # (..., 4) -> (..., 3, 3)"""
+    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+
+
+def orientation_error(quat_ref: npt.ArrayLike, quat_fk: npt.ArrayLike) -> np.ndarray:
+    """The paper's ``e_o = η_fk ε_r − η_r ε_fk − S(ε_r) ε_fk`` (world axes).  # (3,)
+
+    The vector part of ``quat_ref ⊗ conj(quat_fk)`` (for unit quaternions), with the sign
+    chosen for the shorter rotation (``o_r`` and ``−o_r`` are the same pose). Written out
+    for single quaternions ``(4,)``: the CLIK calls it every tick.
+    """
+    qr = np.asarray(quat_ref, dtype=float)
+    qf = np.asarray(quat_fk, dtype=float)
+    if float(qr @ qf) < 0.0:
+        qr = -qr
+    eta_r, rx, ry, rz = qr
+    eta_f, fx, fy, fz = qf
+    # S(ε_r) ε_f = ε_r × ε_f, written out (np.cross costs more than the rest of e_o)
+    return np.array(
+        [
+            eta_f * rx - eta_r * fx - (ry * fz - rz * fy),
+            eta_f * ry - eta_r * fy - (rz * fx - rx * fz),
+            eta_f * rz - eta_r * fz - (rx * fy - ry * fx),
+        ]
+    )
+
+
+# -- rotation matrices and rigid transforms ------------------------------------------------
 
 
 def quat_to_matrix(q: npt.ArrayLike) -> np.ndarray:
     """Rotation matrix of a quaternion ``(w, x, y, z)`` (normalised first).  # (3, 3)"""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    q = np.asarray(q, dtype=float)
+    return qmatrix(q / np.linalg.norm(q))
 
 
 def matrix_to_quat(R: npt.ArrayLike) -> np.ndarray:

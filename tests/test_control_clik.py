@@ -11,9 +11,10 @@ from hypothesis import strategies as st
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.control import Clik, ClikState, ControlModel, Gains, TaskReference
-from flexauto.control.clik import dls_inverse, orientation_error, quat_mul
+from flexauto.control.clik import dls_inverse, orientation_error
 from flexauto.control.metrics import orientation_errors
 from flexauto.control.planner import plan_start
+from flexauto.geometry import qmul
 
 FIX = Path(__file__).parent / "fixtures" / "control"
 SEQ = "base,pb145,link350,pb145,link350,pb115,pen"
@@ -34,7 +35,7 @@ def arm() -> ControlModel:
 @given(unit_quat, unit_quat)
 def test_orientation_error_is_the_vector_part_of_the_relative_rotation(a, b) -> None:
     e = orientation_error(a, b)
-    rel = quat_mul(a, b * [1, -1, -1, -1])
+    rel = qmul(a, b * [1, -1, -1, -1])
     rel = rel if rel[0] >= 0 else -rel
     np.testing.assert_allclose(e, rel[1:], atol=1e-12)
     if abs(a @ b) > 1e-6:  # at exactly 180° both signs are the shorter rotation

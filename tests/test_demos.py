@@ -224,8 +224,7 @@ def test_motion_threshold_finds_motion() -> None:
 
 
 def test_quaternion_helpers() -> None:
-    from flexauto.demos.quaternion import left_matrix, qmatrix, qmul
-    from flexauto.geometry import quat_to_matrix
+    from flexauto.geometry import left_matrix, qmatrix, qmul, quat_to_matrix
 
     rng = np.random.default_rng(5)
     q = rng.normal(size=(6, 4))

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexauto.geometry import qconj, qexp, qlog, qmul
 from flexauto.pbd.gmr import gmr, time_weights
-from flexauto.pbd.manifold import Manifold, qconj, qexp, qlog, qmul
+from flexauto.pbd.manifold import Manifold
 
 
 def test_single_component_is_the_conditional_gaussian() -> None:

@@ -7,7 +7,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from flexauto.pbd.manifold import Manifold, qconj, qexp, qlog, qmul, sphere_transport
+from flexauto.geometry import qconj, qexp, qlog, qmul
+from flexauto.pbd.manifold import Manifold, sphere_transport
 
 finite = st.floats(-1.0, 1.0, allow_nan=False)
 vec4 = arrays(np.float64, 4, elements=finite)

@@ -6,7 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flexauto.pbd.manifold import Manifold, qexp, qlog, qmul
+from flexauto.geometry import qexp, qlog, qmul
+from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.product import gaussian_product
 
 POSE = Manifold.pose(time=False)  # R^3 x S^3

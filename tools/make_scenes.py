@@ -19,9 +19,8 @@ from scipy.spatial.transform import Rotation
 
 from flexauto.demos.io import frames_to_json, write_csv
 from flexauto.demos.preprocess import sign_continuous
-from flexauto.demos.quaternion import qconj, qexp, qlog, qmul
 from flexauto.demos.synthetic import demonstrate
-from flexauto.geometry import SE3, rot_z
+from flexauto.geometry import SE3, qconj, qexp, qlog, qmul, rot_z
 
 SEED = 20240613
 ROOT = Path(__file__).resolve().parents[1]

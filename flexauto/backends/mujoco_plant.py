@@ -53,11 +53,6 @@ class PlantOptions:
     seed: int = 0
 
     @classmethod
-    def ideal(cls) -> PlantOptions:
-        """No quantisation, noise or delay."""
-        return cls(quantization=0.0)
-
-    @classmethod
     def realistic(cls, pulses: tuple[ForcePulse, ...] = ()) -> PlantOptions:
         """Quantisation 0.001 deg, small noise (0.0005 deg, 0.002 rad/s), one period delay."""
         return cls(noise_q=np.deg2rad(0.0005), noise_qd=0.002, delay=1, pulses=tuple(pulses))

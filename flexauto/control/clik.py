@@ -25,9 +25,9 @@ from scipy.linalg.lapack import dgesdd as _gesdd  # numpy's svd wrapper costs tw
 
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
-from flexauto.control.quaternion import orientation_error, quat_mul
+from flexauto.geometry import orientation_error
 
-__all__ = ["Clik", "ClikState", "dls_inverse", "orientation_error", "quat_mul"]
+__all__ = ["Clik", "ClikState", "dls_inverse", "orientation_error"]
 
 
 def dls_inverse(J: npt.ArrayLike, sigma0: float, lambda_max: float) -> tuple[np.ndarray, float]:

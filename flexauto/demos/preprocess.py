@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexauto.demos.quaternion import qconj, qexp, qlog, qmul
 from flexauto.errors import DemoError
+from flexauto.geometry import qconj, qexp, qlog, qmul
 
 __all__ = ["align_sign", "motion_bounds", "resample", "sign_continuous"]
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexauto.demos.quaternion import qexp, qmul
+from flexauto.geometry import qexp, qmul
 
 __all__ = ["GroundTruth", "HumanVariation", "demonstrate"]
 

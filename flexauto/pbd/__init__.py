@@ -12,9 +12,10 @@ from typing import TYPE_CHECKING
 from flexauto._lazy import lazy_exports
 
 if TYPE_CHECKING:
+    from flexauto.geometry import qconj, qexp, qlog, qmul
     from flexauto.pbd.frames import TaskFrame, frames_from_poses
     from flexauto.pbd.gmr import gmr
-    from flexauto.pbd.manifold import Manifold, qconj, qexp, qlog, qmul
+    from flexauto.pbd.manifold import Manifold
     from flexauto.pbd.model import TaskModel
     from flexauto.pbd.product import gaussian_product
     from flexauto.pbd.selection import Selection, select_components

@@ -16,8 +16,8 @@ import numpy as np
 import numpy.typing as npt
 
 from flexauto.errors import PbdError
-from flexauto.geometry import SE3
-from flexauto.pbd.manifold import Manifold, qconj, qmul
+from flexauto.geometry import SE3, qconj, qmul
+from flexauto.pbd.manifold import Manifold
 
 __all__ = ["TaskFrame", "frames_from_poses"]
 

@@ -14,15 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexauto.demos.quaternion import left_matrix, qconj, qexp, qlog, qmul
+from flexauto.geometry import left_matrix, qconj, qexp, qlog, qmul
 
-__all__ = ["Manifold", "qconj", "qexp", "qlog", "qmul", "sphere_transport"]
-
-
-def _basis(g: np.ndarray) -> np.ndarray:
-    """Tangent basis ``g ⊗ (0, e_i)`` of S^3 at ``g`` as columns.  # (..., 4, 3)"""
-    e = np.eye(4)[1:]  # (3, 4) pure unit quaternions
-    return np.moveaxis(qmul(g[..., None, :], e), -2, -1)
+__all__ = ["Manifold", "sphere_transport"]
 
 
 def sphere_transport(g: np.ndarray, h: np.ndarray) -> np.ndarray:

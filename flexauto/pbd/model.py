@@ -17,9 +17,8 @@ import numpy as np
 from flexauto.demos.demoset import DemoSet
 from flexauto.demos.io import frames_to_json, read_frames_json
 from flexauto.demos.preprocess import sign_continuous
-from flexauto.demos.quaternion import qmatrix
 from flexauto.errors import PbdError
-from flexauto.geometry import SE3
+from flexauto.geometry import SE3, qmatrix
 from flexauto.pbd.frames import TaskFrame, frames_from_poses
 from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.selection import select_components

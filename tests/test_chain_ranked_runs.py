@@ -1,0 +1,119 @@
+"""What synthesis ranks is what runs; ``check`` and ``run`` give one collision verdict.
+
+For the door and pick-and-place, on the shipped task frames and on two new contexts each (the
+frames perturbed, the task reproduced by the learned model): one assembly is ranked by the
+synthesis' expensive stages (:func:`flexauto.synthesis.pipeline.evaluate`), checked with
+``check_assembly`` and run closed loop with the ranked time law. The run's task duration is
+within 2 % of the ranked duration, it starts from the ranked start configuration, and its
+collision outcome (the one rule set on every measured configuration) equals ``check``'s.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.control import RunOptions, run_task
+from flexauto.control.time_law import TimeLaw
+from flexauto.demos.demoset import DemoSet
+from flexauto.geometry import SE3
+from flexauto.modules.sets import ModuleSet
+from flexauto.pbd import TaskModel
+from flexauto.synthesis.candidate import Elimination
+from flexauto.synthesis.check import check_assembly
+from flexauto.synthesis.pipeline import EvalContext, evaluate
+from flexauto.synthesis.task import SynthesisTask, scenes_dir
+
+pytestmark = pytest.mark.slow
+
+ROBOT = {"door": "pen", "pick_place": "gripper"}
+ARM = "base,pb145,link350,pb115,link350,pb145,"
+
+
+def _rot_z(deg: float) -> np.ndarray:
+    c, s = np.cos(np.deg2rad(deg)), np.sin(np.deg2rad(deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+# (dx, dy [m], yaw [deg]) applied to every task frame of the shipped situation
+CONTEXTS = {"shipped": (0.0, 0.0, 0.0), "moved": (-0.02, 0.0, -3.0), "turned": (0.0, -0.02, -4.0)}
+
+
+@functools.cache
+def _task_model(scene: str) -> TaskModel:
+    return TaskModel.fit(DemoSet.from_folder(scenes_dir() / scene / "demos"))
+
+
+def _context(scene: str, model: TaskModel, name: str, folder: Path) -> Path:
+    doc = json.loads((scenes_dir() / scene / "frames.json").read_text())["frames"]
+    dx, dy, yaw = CONTEXTS[name]
+    frames = {}
+    for n, f in doc.items():
+        T = SE3.from_pos_quat(f["position"], f["quaternion"])
+        frames[n] = SE3(_rot_z(yaw) @ T.rotation, T.translation + np.array([dx, dy, 0.0]))
+    traj = model.reproduce(frames, samples=200, duration=8.0)
+    return traj.save(folder / f"{scene}_{name}.npz")
+
+
+def _rank_check_run(scene: str, traj: Path) -> dict[str, Any]:
+    module_set = ModuleSet.load("lwa4p_paper", ee=ROBOT[scene])
+    library = module_set.library
+    task = SynthesisTask.from_files(traj, scenes_dir() / scene / "task.toml")
+    names = tuple((ARM + ROBOT[scene]).split(","))
+    ranked = evaluate(EvalContext(task, str(library.root), bool(library.repairs)), names)
+    assembly = Assembly.from_names(names, library)
+    report = check_assembly(assembly, library, task)
+    out: dict[str, Any] = {"check": report}
+    if isinstance(ranked, Elimination):
+        out["ranked"] = ranked
+        return out
+    tr = ranked.trajectory
+    assert tr is not None
+    law = TimeLaw.from_joint_trajectory({
+        "t": tr["t"], "task_time": tr["task_time"], "q": tr["q"],
+        "task_span": np.array([task.t[0], task.t[-1]]),
+        "sample_time": task.t[task.sample_indices],
+        "sample_position": task.position[task.sample_indices],
+    })  # fmt: skip
+    assert law.mismatch(task.t, task.position) < 1e-9
+    result = run_task(assembly, traj, scene=scene, options=RunOptions(time_law=law))
+    out.update(ranked=ranked, run=result.metrics, duration=float(ranked.metrics["duration"]))
+    return out
+
+
+@pytest.fixture(scope="session")
+def outcome(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str, str], dict[str, Any]]:
+    """Ranked, checked and run once per (scene, context), on the worker that needs it."""
+    folder = tmp_path_factory.mktemp("contexts")
+
+    @functools.cache
+    def get(scene: str, name: str) -> dict[str, Any]:
+        return _rank_check_run(scene, _context(scene, _task_model(scene), name, folder))
+
+    return get
+
+
+@pytest.mark.parametrize("scene", sorted(ROBOT))
+@pytest.mark.parametrize("context", sorted(CONTEXTS))
+def test_check_and_run_agree_and_the_ranked_timing_runs(
+    outcome: Callable[[str, str], dict[str, Any]], scene: str, context: str
+) -> None:
+    o = outcome(scene, context)
+    assert not isinstance(o["ranked"], Elimination), o["ranked"]
+    run = o["run"]
+    # one collision verdict: check's along the ranked joint path, the run's on every tick
+    assert bool(o["check"].collision) == bool(run["collision_ticks"]), (
+        o["check"].collision, run["collision"],
+    )  # fmt: skip
+    # what synthesis ranks is what runs: its duration (2 %), from its start
+    assert run["task_duration_s"] == pytest.approx(o["duration"], rel=0.02), run["retime"]
+    assert run["retime"]["factor"] == 1.0 and run["retime"]["limit"] == ""
+    assert run["time_law"]["from_ranked_start"]
+    assert run["tracking"]["position_error_mm"]["max"] < 2.0
