@@ -91,6 +91,8 @@ def test_a_plant_fault_stops_the_run_with_its_exit_code_and_the_log(robot: Path,
                  "--out", str(out), "--quiet"])  # fmt: skip
     assert code == 4
     doc = json.loads((out / "run.json").read_text())
-    assert "drive-fault" in doc["fault"] and doc["sim_time_s"] == pytest.approx(1.5, abs=0.01)
+    # the log goes on after the fault until every axis is at rest (within 0.3 s)
+    assert "drive-fault" in doc["fault"] and 1.5 <= doc["sim_time_s"] <= 1.8
+    assert doc["backend"] == "can-twin" and doc["can"]["stop"]["at_rest"]
     with np.load(out / "log.npz") as z:
-        assert z["t"][-1] == pytest.approx(1.5, abs=0.01)
+        assert 1.5 <= z["t"][-1] <= 1.8
