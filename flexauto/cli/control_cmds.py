@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from flexauto.cli.outputs import StagedOutput
 from flexauto.errors import ControlError
+from flexauto.files import int_in_range
 
 if TYPE_CHECKING:
     from flexauto.backends.base import Plant
@@ -18,6 +19,7 @@ if TYPE_CHECKING:
 __all__ = ["BACKENDS", "register"]
 
 BACKENDS = ("sim", "mujoco", "can-twin", "can")
+MAX_CONTEXTS = 10_000  # most contexts `validate` draws
 
 
 def _gain(text: str) -> tuple[str, float]:
@@ -132,14 +134,21 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    with StagedOutput.folder(args.out) as out:  # --out is as it was unless the run finishes
+        return _run_into(args, out)
+
+
+def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     from flexauto.assembly.robot_dir import load_robot
     from flexauto.backends import ForcePulse, PlantOptions
     from flexauto.control import Gains, RunOptions, run_task
-    from flexauto.geometry import SE3
+    from flexauto.control.reference import load_traj
+    from flexauto.demos.io import read_frames_json
     from flexauto.viz import save_run
 
     if not args.task.is_file():
         raise ControlError(f"{args.task}: no such trajectory file")
+    load_traj(args.task)  # every input is read (and refused) before anything is written
     assembly, _ = load_robot(args.robot)
     if getattr(args, "dry_run", False) and args.backend in ("can-twin", "can"):
         from flexauto.cli.can_cmds import dry_run
@@ -152,15 +161,10 @@ def _run(args: argparse.Namespace) -> int:
     gains = Gains.from_mapping(dict(args.gain)) if args.gain else Gains()
     frames = None
     if args.frames is not None:
-        try:
-            doc = json.loads(args.frames.read_text())["frames"]
-            frames = {n: SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in doc.items()}
-        except (OSError, KeyError, TypeError, ValueError) as exc:
-            raise ControlError(f"{args.frames}: not a frames.json ({exc!r})") from None
+        frames = read_frames_json(args.frames)
     factory = _plant_factory(args)
     law, why = None, "--timing task"
     if args.timing == "ranked":
-        from flexauto.control.reference import load_traj
         from flexauto.control.time_law import ranked_time_law
 
         traj = load_traj(args.task)
@@ -185,7 +189,7 @@ def _run(args: argparse.Namespace) -> int:
         if partial is None:
             raise
         result = partial
-    save_run(result, args.out, plots=True, rerun=args.rerun)
+    save_run(result, out.path, plots=True, rerun=args.rerun)
     m = result.metrics
     if not args.quiet:
         tr = m["tracking"]
@@ -236,6 +240,15 @@ def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:
 
 
 def _validate(args: argparse.Namespace) -> int:
+    int_in_range(args.contexts, "--contexts", 1, MAX_CONTEXTS, ControlError)
+    from flexauto.synthesis.executor import check_workers
+
+    check_workers(args.workers)
+    with StagedOutput.folder(args.out) as out:
+        return _validate_into(args, out)
+
+
+def _validate_into(args: argparse.Namespace, out: StagedOutput) -> int:
     from flexauto.pipeline.validate import ContextResult, validate_scene
 
     sequence = None
@@ -252,7 +265,7 @@ def _validate(args: argparse.Namespace) -> int:
 
     report = validate_scene(args.scene, args.contexts, sequence, args.executor, args.workers,
                       args.seed, progress)  # fmt: skip
-    path = report.save(args.out)
+    path = out.final(report.save(out.path))
     doc = report.as_dict()
     print(f"{doc['successes']}/{doc['contexts']} contexts succeeded "
           f"({100 * report.success_rate:.0f} %) with {report.sequence} in {report.scene}; "

@@ -9,6 +9,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from flexauto.cli.outputs import StagedOutput
+
 if TYPE_CHECKING:
     from flexauto.pipeline.chain import SceneOutcome
 
@@ -50,18 +52,26 @@ def _report(outcomes: list[SceneOutcome], seconds: float) -> str:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from flexauto.synthesis.executor import check_workers
+
+    check_workers(args.workers)  # before anything runs or is written
+    with StagedOutput.folder(args.out) as staged:  # --out is as it was unless the demo ends
+        return _demo_into(args, staged)
+
+
+def _demo_into(args: argparse.Namespace, staged: StagedOutput) -> int:
     from flexauto.assembly.enumerate import raw_orderings
     from flexauto.assembly.robot_dir import write_atomic
     from flexauto.modules.sets import ModuleSet
     from flexauto.pipeline.chain import run_chain
 
-    out: Path = args.out
+    out: Path = staged.path
     scenes = ["door", "pick_place"] if args.scene == "all" else [args.scene]
     t0 = time.perf_counter()
     paper = ModuleSet.load("lwa4p_paper")
     print(
         f"flexauto demo: module set lwa4p_paper ({raw_orderings(paper):,} raw orderings), "
-        f"scenes {', '.join(scenes)} -> {out}/"
+        f"scenes {', '.join(scenes)} -> {args.out}/"
     )
     outcomes = []
     for i, scene in enumerate(scenes, 1):
@@ -71,7 +81,7 @@ def _demo(args: argparse.Namespace) -> int:
     summary: dict[str, Any] = {"seconds": seconds, "scenes": [o.as_dict() for o in outcomes]}
     write_atomic(out / "summary.json", json.dumps(summary, indent=2, default=float))
     write_atomic(out / "report.md", _report(outcomes, seconds))
-    print(f"done in {seconds:.1f} s: {out / 'report.md'}, {out / 'summary.json'}")
+    print(f"done in {seconds:.1f} s: {args.out / 'report.md'}, {args.out / 'summary.json'}")
     return 0 if all(o.best is not None for o in outcomes) else 3
 
 

@@ -9,6 +9,7 @@ from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from flexauto.cli.outputs import StagedOutput
 from flexauto.errors import AssemblyError
 
 if TYPE_CHECKING:  # the handlers import what they use: `flexauto --help` stays light
@@ -101,14 +102,15 @@ def _build(args: argparse.Namespace) -> tuple[Assembly, ModuleLibrary]:
 def _assemble(args: argparse.Namespace) -> int:
     from flexauto.assembly.export import write_robot_dir
 
-    assembly, library = _build(args)
-    files = write_robot_dir(assembly, library, args.out)
+    with StagedOutput.folder(args.out) as out:
+        assembly, library = _build(args)
+        files = write_robot_dir(assembly, library, out.path)
     print(
         f"{assembly.sequence}: {assembly.dof} DOF, {assembly.mass:.3f} kg, "
         f"reach {assembly.reach:.3f} m"
     )
     for kind, path in files.items():
-        print(f"  {kind:9s} {path}")
+        print(f"  {kind:9s} {out.final(path)}")
     return 0
 
 

@@ -4,16 +4,23 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from flexauto.cli.outputs import StagedOutput
 from flexauto.demos.demoset import DemoSet, parse_trim
 from flexauto.errors import PbdError
+from flexauto.files import float_in_range, int_in_range
 from flexauto.pbd.model import DEFAULT_CANDIDATES, TaskModel
 from flexauto.pbd.tpgmm import TPGMM
+from flexauto.pbd.trajectory import TaskTrajectory
 
-__all__ = ["register"]
+__all__ = ["MAX_DURATION", "MAX_SAMPLES", "register"]
+
+MAX_SAMPLES = 100_000  # most time steps `reproduce` writes
+MAX_DURATION = 1e5  # longest task duration `reproduce` accepts [s]
 
 
 def _components(text: str) -> int | str:
@@ -82,9 +89,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _learn(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    int_in_range(args.resample, "--resample", 2, MAX_SAMPLES, PbdError)
+    float_in_range(args.motion_threshold, "--motion-threshold", 0.0, 1.0, PbdError,
+                   open_low=True)  # fmt: skip
+    with StagedOutput.files(args.out, args.rerun) as stage:
+        _learn_into(args, stage)
+    print(f"done in {time.perf_counter() - t0:.2f} s")
+    return 0
+
+
+def _learn_into(args: argparse.Namespace, stage: StagedOutput) -> None:
     from flexauto.viz.pbd_plots import plot_model
 
-    t0 = time.perf_counter()
     demos = DemoSet.from_folder(
         args.demos_dir,
         trim=parse_trim(args.trim),
@@ -119,26 +136,42 @@ def _learn(args: argparse.Namespace) -> int:
             for j in range(len(model.frame_names))
         )
         print(f"  {k:>4}  {g.means[0, k, 0]:.2f}  {cells}")
-    out = model.save(args.out)
-    png = plot_model(model, out.with_suffix(".png"))
+    out, png = Path(args.out), Path(args.out).with_suffix(".png")
+    model.save(stage.file(out))
+    plot_model(model, stage.file(png))
     print(f"wrote {out} and {png}")
     if args.rerun:
         from flexauto.viz.pbd_rerun import record
 
-        print(f"wrote {record(args.rerun, model)}")
-    print(f"done in {time.perf_counter() - t0:.2f} s")
-    return 0
+        record(stage.file(args.rerun), model)
+        print(f"wrote {args.rerun}")
 
 
 def _reproduce(args: argparse.Namespace) -> int:
     from flexauto.viz.pbd_plots import plot_trajectory
 
-    model = TaskModel.load(args.model)
-    if args.samples < 2:
-        raise PbdError(f"--samples {args.samples}: need at least 2 time steps")
-    traj = model.reproduce(args.frames, samples=args.samples, duration=args.duration)
-    out = traj.save(args.out)
-    png = plot_trajectory(model, traj, out.with_suffix(".png"))
+    int_in_range(args.samples, "--samples", 2, MAX_SAMPLES, PbdError)
+    if args.duration is not None:
+        float_in_range(args.duration, "--duration", 0.0, MAX_DURATION, PbdError, open_low=True)
+    with StagedOutput.files(args.out, args.rerun) as stage:
+        model = TaskModel.load(args.model)
+        traj = model.reproduce(args.frames, samples=args.samples, duration=args.duration)
+        _reproduce_outputs(args, stage, model, traj, plot_trajectory)
+    return 0
+
+
+def _reproduce_outputs(
+    args: argparse.Namespace,
+    stage: StagedOutput,
+    model: TaskModel,
+    traj: TaskTrajectory,
+    plot: Callable[[TaskModel, TaskTrajectory, Path], Path],
+) -> None:
+    out, png = Path(args.out), Path(args.out).with_suffix(".png")
+    if not (np.all(np.isfinite(traj.position)) and np.all(np.isfinite(traj.covariance))):
+        raise PbdError(f"{args.model}: the model reproduces NaN/inf poses; relearn it")
+    traj.save(stage.file(out))
+    plot(model, traj, stage.file(png))
     sd = np.sqrt(np.trace(traj.covariance[:, :3, :3], axis1=1, axis2=2) / 3.0)
     print(f"{len(traj)} steps over {traj.duration:.2f} s; position std "
           f"{1e3 * sd.min():.1f}..{1e3 * sd.max():.1f} mm; extras {list(traj.extras)}")  # fmt: skip
@@ -146,5 +179,5 @@ def _reproduce(args: argparse.Namespace) -> int:
     if args.rerun:
         from flexauto.viz.pbd_rerun import record
 
-        print(f"wrote {record(args.rerun, model, traj)}")
-    return 0
+        record(stage.file(args.rerun), model, traj)
+        print(f"wrote {args.rerun}")

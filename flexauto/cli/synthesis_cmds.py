@@ -13,7 +13,9 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from flexauto.cli.outputs import StagedOutput
 from flexauto.errors import SynthesisError
+from flexauto.files import float_in_range, int_in_range
 
 if TYPE_CHECKING:
     from flexauto.synthesis.task import SynthesisTask
@@ -76,6 +78,16 @@ def _load_task(args: argparse.Namespace) -> SynthesisTask:
 
 
 def _synthesize(args: argparse.Namespace) -> int:
+    from flexauto.synthesis.executor import check_workers
+
+    check_workers(args.workers)
+    int_in_range(args.closed_loop, "--closed-loop", 0, 1000, SynthesisError)
+    float_in_range(args.tolerance, "--tolerance", 0.0, 1000.0, SynthesisError, open_low=True)
+    with StagedOutput.folder(args.out) as out:  # --out is as it was unless synthesis finishes
+        return _synthesize_into(args, out)
+
+
+def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
     from flexauto.modules.sets import ModuleSet
     from flexauto.synthesis.executor import make_executor
     from flexauto.synthesis.pipeline import synthesize
@@ -83,11 +95,6 @@ def _synthesize(args: argparse.Namespace) -> int:
     from flexauto.synthesis.report import write_outputs
     from flexauto.synthesis.task import read_task_toml, scenes_dir
 
-    if args.closed_loop < 0 or not args.tolerance > 0:
-        raise SynthesisError(
-            f"--closed-loop {args.closed_loop} / --tolerance {args.tolerance}: need N >= 0 "
-            "and a positive tolerance [mm]"
-        )
     if args.task_config is not None and args.task is None:
         raise SynthesisError("--task-config goes with --task traj.npz")
     ee = args.ee
@@ -103,7 +110,7 @@ def _synthesize(args: argparse.Namespace) -> int:
             task, module_set, args.objective, executor, progress.update,
             closed_loop=args.closed_loop, tolerance=args.tolerance * 1e-3,
         )  # fmt: skip
-    write_outputs(result, task, module_set, args.out)
+    write_outputs(result, task, module_set, out.path)
     counts = " -> ".join(str(f.survived) for f in result.funnel)
     print(f"funnel {result.raw_orderings} -> {counts}; best: {result.best or 'none'} "
           f"({result.elapsed:.2f} s); wrote {args.out}/synthesis.json, report.md")  # fmt: skip

@@ -17,7 +17,10 @@ from typing import Any
 
 from flexauto.errors import SynthesisError
 
-__all__ = ["LocalExecutor", "RayExecutor", "SerialExecutor", "make_executor"]
+__all__ = ["MAX_WORKERS", "LocalExecutor", "RayExecutor", "SerialExecutor", "check_workers",
+           "make_executor"]  # fmt: skip
+
+MAX_WORKERS = 1024  # most processes --workers asks for
 
 Work = Callable[[Any, Any], Any]
 _IN_FLIGHT_PER_WORKER = 4
@@ -55,9 +58,8 @@ class LocalExecutor:
     """
 
     def __init__(self, workers: int | None = None) -> None:
+        check_workers(workers)
         self.workers = workers or os.cpu_count() or 1
-        if self.workers < 1:
-            raise SynthesisError(f"--workers {workers}: need at least 1")
 
     def map(self, fn: Work, context: Any, items: Iterable[Any]) -> Iterator[Any]:
         """``fn(context, item)`` for each item, in input order, at most a few in flight."""
@@ -122,14 +124,28 @@ class RayExecutor:
         return f"RayExecutor(cpus={self.workers})"
 
 
+def check_workers(workers: int | None) -> None:
+    """``--workers``: omitted (None, all cores) or 1..``MAX_WORKERS``; 0 and -1 are refused alike.
+
+    Raises:
+        SynthesisError: Out of range, naming the value and the accepted range.
+    """
+    if workers is not None and (isinstance(workers, bool) or not 1 <= workers <= MAX_WORKERS):
+        raise SynthesisError(
+            f"--workers {workers}: out of range; accepted 1..{MAX_WORKERS}, or leave it out for "
+            "one process per core"
+        )
+
+
 def make_executor(
     kind: str = "local", workers: int | None = None, address: str | None = None
 ) -> SerialExecutor | LocalExecutor | RayExecutor:
     """The executor for ``--executor`` / ``--workers`` / ``--address``.
 
     Raises:
-        SynthesisError: Unknown kind, or Ray missing.
+        SynthesisError: Unknown kind, ``workers`` out of range, or Ray missing.
     """
+    check_workers(workers)
     if kind == "local":
         return SerialExecutor() if workers == 1 else LocalExecutor(workers)
     if kind == "ray":
