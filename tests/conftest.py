@@ -50,3 +50,31 @@ def improv_db(shared_data: Path) -> Path:
 def improv(improv_db: Path) -> ModuleLibrary:
     """The IMPROV database as a module library (L5 stays defective)."""
     return ModuleLibrary.from_timor_json(improv_db)
+
+
+@pytest.fixture(scope="session")
+def portable_mjcf():
+    """``portable_mjcf(path)``: dm_control's ``mjcf.from_path`` and MuJoCo both read ``path``
+    (no ``<frame>``); returns the compiled ``MjModel`` (see ``tests/model_files.py``)."""
+    from model_files import assert_portable_mjcf
+
+    return assert_portable_mjcf
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _every_written_robot_xml_is_portable(tmp_path_factory: pytest.TempPathFactory):
+    """At the end of the session: every ``robot.xml`` a test wrote under its temporary
+    folders that MuJoCo reads also parses with dm_control (issue 9: portable model files).
+    Files MuJoCo rejects are deliberately broken inputs of error tests and are left out."""
+    yield
+    paths = sorted(tmp_path_factory.getbasetemp().rglob("robot.xml"))
+    if paths:
+        import mujoco
+        from model_files import assert_portable_mjcf
+
+        for path in paths:
+            try:
+                mujoco.MjModel.from_xml_path(str(path))
+            except ValueError:
+                continue
+            assert_portable_mjcf(path)

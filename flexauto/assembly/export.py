@@ -1,4 +1,9 @@
-"""Writing a robot folder: ``robot.xml``, ``robot.urdf``, ``dh.json``, ``assembly.json``."""
+"""Writing a robot folder: ``robot.xml``, ``robot.urdf``, ``dh.json``, ``assembly.json``.
+
+``robot.xml`` is portable and exact (:func:`~flexauto.assembly.mjcf_xml.portable_xml`): no
+``<frame>`` elements (dm_control's ``mjcf.from_path`` reads it) and every mass, inertia and
+pose at full double precision, so it compiles to the in-memory model.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ from pathlib import Path
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.dh import dh_table
 from flexauto.assembly.mjcf import assembly_spec, compile_spec
+from flexauto.assembly.mjcf_xml import portable_xml
 from flexauto.assembly.pinocchio_model import build_pinocchio
 from flexauto.assembly.robot_dir import assembly_summary, copy_meshes, write_atomic
 from flexauto.assembly.urdf import urdf_string
@@ -20,7 +26,7 @@ __all__ = ["write_robot_dir"]
 def _relocate_meshes(xml: str, meshes: dict[Path, str]) -> str:
     """Point the MJCF's mesh files at the copies inside the robot folder.
 
-    (``MjSpec.to_xml`` compiles the spec, so the paths must stay absolute until then.)
+    (Writing the spec compiles it, so the paths must stay absolute until then.)
     """
     root = ET.fromstring(xml)
     for mesh in root.iter("mesh"):
@@ -29,7 +35,7 @@ def _relocate_meshes(xml: str, meshes: dict[Path, str]) -> str:
             mesh.set("file", meshes[Path(file)])
     for compiler in root.iter("compiler"):
         compiler.attrib.pop("meshdir", None)
-    return ET.tostring(root, encoding="unicode")
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def write_robot_dir(assembly: Assembly, library: ModuleLibrary, out: Path | str) -> dict[str, Path]:
@@ -44,7 +50,8 @@ def write_robot_dir(assembly: Assembly, library: ModuleLibrary, out: Path | str)
     out.mkdir(parents=True, exist_ok=True)
     meshes = copy_meshes(assembly, out)
     spec = assembly_spec(assembly)
-    compile_spec(spec, f"assembly {assembly.sequence!r}")
+    what = f"assembly {assembly.sequence!r}"
+    compile_spec(spec, what)
     robot = build_pinocchio(assembly)
     files = {
         "mjcf": out / "robot.xml",
@@ -52,7 +59,7 @@ def write_robot_dir(assembly: Assembly, library: ModuleLibrary, out: Path | str)
         "dh": out / "dh.json",
         "assembly": out / "assembly.json",
     }
-    write_atomic(files["mjcf"], _relocate_meshes(spec.to_xml(), meshes))
+    write_atomic(files["mjcf"], _relocate_meshes(portable_xml(spec, what), meshes))
     write_atomic(files["urdf"], urdf_string(robot, meshes))
     write_atomic(files["dh"], json.dumps(dh_table(robot).to_dict(), indent=2))
     write_atomic(files["assembly"], json.dumps(assembly_summary(assembly, library), indent=2))
