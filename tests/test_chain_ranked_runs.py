@@ -27,7 +27,7 @@ from flexauto.geometry import SE3
 from flexauto.modules.sets import ModuleSet
 from flexauto.pbd import TaskModel
 from flexauto.synthesis.candidate import Elimination
-from flexauto.synthesis.check import check_assembly
+from flexauto.synthesis.feasibility import check_assembly
 from flexauto.synthesis.pipeline import EvalContext, evaluate
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
 

@@ -119,7 +119,7 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     from flexauto.assembly.robot_dir import load_robot
-    from flexauto.synthesis.check import check_assembly
+    from flexauto.synthesis.feasibility import check_assembly
 
     assembly, library = load_robot(args.robot)
     task = _load_task(args)

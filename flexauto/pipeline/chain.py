@@ -21,8 +21,8 @@ from flexauto.errors import SceneError
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.sets import ModuleSet
 from flexauto.pbd.model import TaskModel
-from flexauto.synthesis.check import check_assembly
 from flexauto.synthesis.executor import make_executor
+from flexauto.synthesis.feasibility import check_assembly
 from flexauto.synthesis.pipeline import synthesize
 from flexauto.synthesis.report import write_outputs
 from flexauto.synthesis.task import SynthesisTask, read_task_toml, scenes_dir

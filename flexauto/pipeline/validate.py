@@ -4,7 +4,7 @@ The task model is learned once from the scene's demonstrations; each context mov
 frames to a random pose inside the demonstrated region (the door: its shipped pose ± 2 cm and
 ± 5° of yaw; pick and place: pick and place pads anywhere in the box spanned by the
 demonstrated pads, yaw within the demonstrated range), reproduces the trajectory, checks it
-on the fixed assembly (kinematics, statics, collisions: :func:`flexauto.synthesis.check`)
+on the fixed assembly (kinematics, statics, collisions: :func:`flexauto.synthesis.check_assembly`)
 and runs it on the twin. A context succeeds when its run meets the task's bar: pressing RMS
 <= 1 mm with >= 90 % of the force within 20 ± 5 N (door), or the object placed within 10 mm
 and 5° (pick and place), with no guard trip, torque above its limit or arm collision. The
@@ -33,7 +33,7 @@ from flexauto.errors import ControlError
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.library import ModuleLibrary
 from flexauto.pbd.model import TaskModel
-from flexauto.synthesis.check import check_assembly
+from flexauto.synthesis.feasibility import check_assembly
 from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["ContextResult", "ValidationReport", "sample_contexts", "validate_scene"]

@@ -15,7 +15,6 @@ from flexauto._lazy import lazy_exports
 if TYPE_CHECKING:
     from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
     from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
-    from flexauto.synthesis.check import FeasibilityReport, PoseCheck, check_assembly
     from flexauto.synthesis.closed_loop import (
         ClosedLoopOutcome,
         ClosedLoopStage,
@@ -29,6 +28,7 @@ if TYPE_CHECKING:
         SerialExecutor,
         make_executor,
     )
+    from flexauto.synthesis.feasibility import FeasibilityReport, PoseCheck, check_assembly
     from flexauto.synthesis.ik import IKResult, IKSolver, fk_batch
     from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
     from flexauto.synthesis.pipeline import FunnelRow, SynthesisResult, evaluate, synthesize
