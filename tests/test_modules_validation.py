@@ -190,7 +190,7 @@ def test_improv_l5_defect_named_and_repaired(
     assert code == 2 and "7 (L5)" in capsys.readouterr().err
     repaired = ModuleLibrary.from_timor_json(improv_db, repair=True)
     assert len(repaired.repairs) == 1 and "7 (L5)" in repaired.repairs[0]
-    from flexauto.modules.checks import triangle_violation
+    from flexauto.modules.plausibility import triangle_violation
 
     assert triangle_violation(repaired["7"].bodies[0].inertial.inertia) is None
     code = main(

@@ -10,8 +10,8 @@ from pathlib import Path
 from flexauto.errors import ModuleError
 from flexauto.modules.data import ModuleData
 from flexauto.modules.mjcf_fragment import load_fragment
+from flexauto.modules.plausibility import check_module
 from flexauto.modules.timor import read_timor_json, repair_inertia
-from flexauto.modules.validate import validate_module
 from flexauto.paths import data_dir
 
 __all__ = ["ModuleLibrary", "default_library_dir"]
@@ -55,7 +55,7 @@ class ModuleLibrary:
         modules: dict[str, ModuleData] = {}
         for path in sorted(root.glob("*.xml")):
             module = load_fragment(path, root)
-            validate_module(module)
+            check_module(module)
             if module.name in modules:
                 raise ModuleError(
                     f"{path}: duplicate module name '{module.name}' "
@@ -88,7 +88,7 @@ class ModuleLibrary:
                 module, changed = repair_inertia(module)
                 repairs.extend(changed)
             try:
-                validate_module(module, allow_massless_bodies=True)
+                check_module(module, allow_massless_bodies=True)
             except ModuleError as exc:
                 defects[module.name] = exc
                 continue

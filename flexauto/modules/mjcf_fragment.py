@@ -29,7 +29,6 @@ from scipy.spatial.transform import Rotation
 from flexauto.errors import ModuleError
 from flexauto.files import read_text, read_toml
 from flexauto.geometry import SE3
-from flexauto.modules.checks import check_inertia, check_mass, check_mesh_path
 from flexauto.modules.data import (
     Body,
     Connector,
@@ -39,6 +38,7 @@ from flexauto.modules.data import (
     Joint,
     ModuleData,
 )
+from flexauto.modules.plausibility import check_inertia, check_mass, check_mesh_path
 
 __all__ = ["load_fragment"]
 

@@ -27,8 +27,8 @@ import numpy as np
 from flexauto.errors import ModuleError
 from flexauto.files import read_json
 from flexauto.geometry import SE3
-from flexauto.modules.checks import check_mesh_path, triangle_violation
 from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
+from flexauto.modules.plausibility import check_mesh_path, triangle_violation
 
 __all__ = ["read_timor_json", "repair_inertia", "vrml_convex_pieces"]
 

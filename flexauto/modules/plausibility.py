@@ -1,4 +1,6 @@
-"""Checks shared by every module source (MJCF fragments, timor JSON databases).
+"""Plausibility of module data: its values (mass, inertia, joint limits, mesh paths) and the
+whole module (connectors, body tree, friction), for every module source (MJCF fragments,
+timor JSON databases).
 
 Each check raises :class:`~flexauto.errors.ModuleError` whose message starts with ``where``
 (file and module), names the field and the bad value, and says what would be accepted.
@@ -13,12 +15,14 @@ import numpy as np
 import numpy.typing as npt
 
 from flexauto.errors import ModuleError
+from flexauto.modules.data import ModuleData
 
 __all__ = [
     "check_inertia",
     "check_joint_limits",
     "check_mass",
     "check_mesh_path",
+    "check_module",
     "triangle_violation",
 ]
 
@@ -117,3 +121,63 @@ def check_mesh_path(path: Path, root: Path, where: str) -> Path:
             f"'{root}'; mesh files must stay inside it"
         )
     return resolved
+
+
+_REQUIRED = {
+    "base": ("distal",),
+    "joint": ("proximal", "distal"),
+    "link": ("proximal", "distal"),
+    "eef": ("proximal",),
+}
+
+
+def check_module(module: ModuleData, *, allow_massless_bodies: bool = False) -> None:
+    """Raise :class:`ModuleError` naming the file, module and field of the first defect.
+
+    Args:
+        module: The module to check.
+        allow_massless_bodies: Accept bodies (and modules) with zero mass and zero inertia
+            (timor databases use them as frames, e.g. a frame-only end-effector).
+    """
+    where = f"{module.source}: module '{module.label}'"
+    for name in _REQUIRED[module.kind]:
+        if module.connector(name) is None:
+            raise ModuleError(
+                f"{where}: connector site '{name}' is missing "
+                f"(a {module.kind} module needs {', '.join(_REQUIRED[module.kind])})"
+            )
+    if module.kind == "eef" and module.tcp is None:
+        raise ModuleError(f"{where}: site 'tcp' is missing (an end-effector needs one)")
+    names = [b.name for b in module.bodies]
+    if len(set(names)) != len(names):
+        raise ModuleError(f"{where}: body names repeat: {names}")
+    for body in module.bodies:
+        bwhere = f"{where}, body '{body.name}'"
+        check_mass(body.inertial.mass, bwhere, allow_zero=allow_massless_bodies)
+        check_inertia(body.inertial.inertia, bwhere, allow_zero=body.inertial.mass == 0)
+    if module.kind != "base" and module.mass <= 0 and not allow_massless_bodies:
+        raise ModuleError(f"{where}: field 'mass' = {module.mass} kg in total must be > 0")
+    for joint in module.joints:
+        jwhere = f"{where}, joint '{joint.name}'"
+        for end in (joint.parent, joint.child):
+            if end not in names:
+                raise ModuleError(f"{jwhere}: body {end!r} does not exist; bodies: {names}")
+        check_joint_limits(
+            joint.lower,
+            joint.upper,
+            joint.peak_torque,
+            joint.velocity,
+            jwhere,
+            passive=joint.passive,
+        )
+        if joint.gear_ratio <= 0:
+            raise ModuleError(f"{jwhere}: field 'gear_ratio' = {joint.gear_ratio} must be > 0")
+        if min(joint.friction_coulomb, joint.friction_viscous, joint.motor_inertia) < 0:
+            raise ModuleError(
+                f"{jwhere}: friction and rotor inertia must be >= 0 (coulomb "
+                f"{joint.friction_coulomb}, viscous {joint.friction_viscous}, "
+                f"rotor {joint.motor_inertia})"
+            )
+    children = [j.child for j in module.joints]
+    if len(set(children)) != len(children) or module.root.name in children:
+        raise ModuleError(f"{where}: the bodies do not form a tree rooted at '{module.root.name}'")
