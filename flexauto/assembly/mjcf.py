@@ -23,7 +23,7 @@ import numpy as np
 from flexauto.assembly.assembly import Assembly, mating, module_tree
 from flexauto.errors import ModelError
 from flexauto.geometry import SE3
-from flexauto.modules.data import Geom, ModuleData
+from flexauto.modules.data import Geom, Inertial, Joint, ModuleData
 
 __all__ = [
     "PHYSICS_TIMESTEP",
@@ -90,86 +90,89 @@ def _add_geom(spec: mujoco.MjSpec, body: mujoco.MjsBody, geom: Geom, name: str) 
         g.density = 0.0
 
 
+def _on(flag: bool) -> mujoco.mjtLimited:
+    return mujoco.mjtLimited.mjLIMITED_TRUE if flag else mujoco.mjtLimited.mjLIMITED_FALSE
+
+
+def _add_joint(spec: mujoco.MjSpec, mj_body: mujoco.MjsBody, joint: Joint) -> None:
+    """The joint into ``mj_body`` (child frame) and, unless passive, its torque actuator."""
+    to_joint = joint.pose_child.inverse()
+    j = mj_body.add_joint()
+    j.name = joint.name
+    revolute = joint.kind == "revolute"
+    j.type = mujoco.mjtJoint.mjJNT_HINGE if revolute else mujoco.mjtJoint.mjJNT_SLIDE
+    j.pos = to_joint.translation
+    j.axis = to_joint.rotation[:, 2]
+    bounded = bool(np.isfinite(joint.lower) and np.isfinite(joint.upper))
+    j.range = (joint.lower, joint.upper) if bounded else (0.0, 0.0)
+    j.limited = _on(bounded)
+    j.damping = (joint.friction_viscous, 0.0, 0.0)  # mujoco 4: polynomial coefficients
+    j.frictionloss = joint.friction_coulomb
+    j.armature = joint.armature
+    j.stiffness = (joint.stiffness, 0.0, 0.0)
+    j.springref = joint.spring_ref
+    if joint.passive:
+        return
+    capped = bool(np.isfinite(joint.peak_torque))  # inf: an unlimited drive
+    if capped:
+        j.actfrcrange = (-joint.peak_torque, joint.peak_torque)
+    j.actfrclimited = _on(capped)
+    act = spec.add_actuator()
+    act.name = joint.name
+    act.target = joint.name
+    act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+    if capped:
+        act.ctrlrange = (-joint.peak_torque, joint.peak_torque)
+    act.ctrllimited = _on(capped)
+
+
+def _set_inertial(mj_body: mujoco.MjsBody, inertial: Inertial) -> None:
+    """Mass, centre of mass and the inertia tensor as principal moments and axes."""
+    mj_body.explicitinertial = True
+    mj_body.mass = inertial.mass
+    mj_body.ipos = inertial.com
+    if inertial.mass > 0:
+        moments, axes = np.linalg.eigh(inertial.inertia)
+        if np.linalg.det(axes) < 0:
+            axes[:, 0] = -axes[:, 0]
+        mj_body.iquat = SE3.from_rotation(axes).quaternion
+        mj_body.inertia = moments
+    else:
+        mj_body.inertia = np.zeros(3)
+
+
+def _build_fragment(module: ModuleData) -> mujoco.MjSpec:
+    spec = _new_spec()
+    bodies: dict[str, mujoco.MjsBody] = {}
+    for body, joint in module_tree(module):
+        if joint is None:
+            mj_body = spec.worldbody.add_body()
+            _set_pose(mj_body, mating(module))
+        else:
+            mj_body = bodies[joint.parent].add_body()
+            _set_pose(mj_body, joint.pose_parent @ joint.pose_child)
+            _add_joint(spec, mj_body, joint)
+        mj_body.name = body.name
+        _set_inertial(mj_body, body.inertial)
+        for i, geom in enumerate(body.geoms):
+            _add_geom(spec, mj_body, geom, f"{body.name}_g{i}")
+        bodies[body.name] = mj_body
+    sites = [(conn.body, conn.name, conn.pose) for conn in module.connectors]
+    if module.tcp is not None:
+        sites.append((module.tcp[0], "tcp", module.tcp[1]))
+    for body_name, name, pose in sites:
+        site = bodies[body_name].add_site()
+        site.name = name
+        _set_pose(site, pose)
+    return spec
+
+
 def module_spec(module: ModuleData) -> mujoco.MjSpec:
     """The fragment spec of one module (cached per module object; returns a copy)."""
     cached = _fragment_cache.get(id(module))
     if cached is None or cached[0] is not module:
-        spec = _new_spec()
-        frames: dict[str, SE3] = {}
-        bodies: dict[str, mujoco.MjsBody] = {}
-        for body, joint in module_tree(module):
-            if joint is None:
-                mj_body = spec.worldbody.add_body()
-                _set_pose(mj_body, mating(module))
-            else:
-                mj_body = bodies[joint.parent].add_body()
-                _set_pose(mj_body, joint.pose_parent @ joint.pose_child)
-                to_joint = joint.pose_child.inverse()
-                j = mj_body.add_joint()
-                j.name = joint.name
-                j.type = (
-                    mujoco.mjtJoint.mjJNT_HINGE
-                    if joint.kind == "revolute"
-                    else mujoco.mjtJoint.mjJNT_SLIDE
-                )
-                j.pos = to_joint.translation
-                j.axis = to_joint.rotation[:, 2]
-                bounded = bool(np.isfinite(joint.lower) and np.isfinite(joint.upper))
-                j.range = (joint.lower, joint.upper) if bounded else (0.0, 0.0)
-                j.limited = (
-                    mujoco.mjtLimited.mjLIMITED_TRUE
-                    if bounded
-                    else mujoco.mjtLimited.mjLIMITED_FALSE
-                )
-                j.damping = (joint.friction_viscous, 0.0, 0.0)  # mujoco 4: polynomial coefficients
-                j.frictionloss = joint.friction_coulomb
-                j.armature = joint.armature
-                j.stiffness = (joint.stiffness, 0.0, 0.0)
-                j.springref = joint.spring_ref
-                if not joint.passive:
-                    capped = bool(np.isfinite(joint.peak_torque))  # inf: an unlimited drive
-                    on = (
-                        mujoco.mjtLimited.mjLIMITED_TRUE
-                        if capped
-                        else mujoco.mjtLimited.mjLIMITED_FALSE
-                    )
-                    if capped:
-                        j.actfrcrange = (-joint.peak_torque, joint.peak_torque)
-                    j.actfrclimited = on
-                    act = spec.add_actuator()
-                    act.name = joint.name
-                    act.target = joint.name
-                    act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-                    if capped:
-                        act.ctrlrange = (-joint.peak_torque, joint.peak_torque)
-                    act.ctrllimited = on
-            mj_body.name = body.name
-            inertial = body.inertial
-            mj_body.explicitinertial = True
-            mj_body.mass = inertial.mass
-            mj_body.ipos = inertial.com
-            if inertial.mass > 0:
-                moments, axes = np.linalg.eigh(inertial.inertia)
-                if np.linalg.det(axes) < 0:
-                    axes[:, 0] = -axes[:, 0]
-                mj_body.iquat = SE3.from_rotation(axes).quaternion
-                mj_body.inertia = moments
-            else:
-                mj_body.inertia = np.zeros(3)
-            for i, geom in enumerate(body.geoms):
-                _add_geom(spec, mj_body, geom, f"{body.name}_g{i}")
-            bodies[body.name] = mj_body
-            frames[body.name] = SE3.identity()
-        for conn in module.connectors:
-            site = bodies[conn.body].add_site()
-            site.name = conn.name
-            _set_pose(site, conn.pose)
-        if module.tcp is not None:
-            site = bodies[module.tcp[0]].add_site()
-            site.name = "tcp"
-            _set_pose(site, module.tcp[1])
-        _fragment_cache[id(module)] = (module, spec)
-        cached = (module, spec)
+        cached = (module, _build_fragment(module))
+        _fragment_cache[id(module)] = cached
     return cached[1].copy()
 
 
