@@ -123,6 +123,9 @@ def statusword(state: State, *, target_reached: bool = False, warning: bool = Fa
 _TRANSITIONS: dict[tuple[State, Command], State] = {
     (State.SWITCH_ON_DISABLED, Command.SHUTDOWN): State.READY_TO_SWITCH_ON,  # 2
     (State.READY_TO_SWITCH_ON, Command.SWITCH_ON): State.SWITCHED_ON,  # 3
+    # 3 + 4: "enable operation" from READY TO SWITCH ON (bits 0..3 set) switches on and
+    # enables at once, as drives do (canopen's BaseNode402 relies on it)
+    (State.READY_TO_SWITCH_ON, Command.ENABLE_OPERATION): State.OPERATION_ENABLED,
     (State.SWITCHED_ON, Command.ENABLE_OPERATION): State.OPERATION_ENABLED,  # 4
     (State.OPERATION_ENABLED, Command.SWITCH_ON): State.SWITCHED_ON,  # 5
     (State.SWITCHED_ON, Command.SHUTDOWN): State.READY_TO_SWITCH_ON,  # 6

@@ -371,6 +371,11 @@ def _commission(local: canopen.LocalNode, node: BusNode, max_velocity: int) -> N
         values += [(0x607D, 1, lo), (0x607D, 2, hi), (0x607F, 0, max_velocity)]
     if node.profile is not None and _empty(od, 0x6502):
         values.append((0x6502, 0, node.profile.supported_bits))
+    for obj in od.values():  # a device answers every object: zero where the file is blank
+        for var in [obj] if isinstance(obj, odm.ODVariable) else list(obj.subindices.values()):
+            if var.value is None and var.default is None and var.data_type in odm.INTEGER_TYPES:
+                zero = min(max(0, var.min or 0), 0 if var.max is None else var.max)
+                local.data_store.setdefault(var.index, {})[var.subindex] = var.encode_raw(zero)
     for index, sub, value in values:
         if has_object(od, index, sub):
             obj = od[index]
