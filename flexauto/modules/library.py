@@ -97,7 +97,14 @@ class ModuleLibrary:
 
     @classmethod
     def load(cls, module_db: Path | str | None = None, *, repair: bool = False) -> ModuleLibrary:
-        """A timor database when ``module_db`` is a ``.json`` file, else a fragment folder."""
+        """A timor database when ``module_db`` is a ``.json`` file, the library a module set
+        names when it is a ``.toml`` set file (``DB::set.toml``: that set over ``DB``, see
+        :mod:`flexauto.modules.inventory`), else a fragment folder."""
+        if module_db is not None and str(module_db).endswith(".toml"):
+            from flexauto.modules.inventory import SEPARATOR, inventory_library
+
+            db, _, toml = str(module_db).rpartition(SEPARATOR)
+            return inventory_library(toml, db or None)
         if module_db is not None and Path(module_db).suffix == ".json":
             return cls.from_timor_json(module_db, repair=repair)
         return cls.from_folder(module_db)

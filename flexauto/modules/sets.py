@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from flexauto.errors import ModuleError
-from flexauto.files import read_toml
+from flexauto.modules.inventory import inventory_library, read_set_toml
 from flexauto.modules.library import ModuleLibrary, default_library_dir
 
 __all__ = ["AssemblyRules", "ModuleSet"]
@@ -87,18 +87,29 @@ class ModuleSet:
 
     @classmethod
     def load(
-        cls, name_or_path: str | Path, library: ModuleLibrary | None = None, ee: str | None = None
+        cls,
+        name_or_path: str | Path,
+        library: ModuleLibrary | None = None,
+        ee: str | None = None,
+        module_db: Path | str | None = None,
     ) -> ModuleSet:
-        """Read a set by name (``lwa4p_paper``) from the library's ``sets/`` or from a path.
+        """Read a set by name (``lwa4p_paper``, ``improv_kit``) from the library's ``sets/``
+        or from a path.
+
+        A set that names its own ``library`` (a timor ``modules.json`` or a fragment folder,
+        see :mod:`flexauto.modules.inventory`) is read over that library; ``module_db``
+        replaces it (``--module-db PATH --inventory counts.toml``). Counts may name a module
+        by its name or ID (``21``) or by a database's header name (``PB21``).
 
         Args:
             name_or_path: Set name or path of a set TOML file.
-            library: Module library; default: the shipped ``modules_xml/``.
+            library: Module library of a set that names none; default: ``modules_xml/``.
             ee: End-effector to close the chain (one of the set's ``end_effectors``).
+            module_db: Database or folder that replaces the set's own library.
 
         Raises:
-            ModuleError: The file is missing or invalid, names an unknown module, or ``ee``
-                is not one of the set's end-effectors.
+            ModuleError: The file is missing or invalid, names an unknown module (or one
+                twice), or ``ee`` is not one of the set's end-effectors.
         """
         library = library or ModuleLibrary.from_folder()
         path = Path(name_or_path)
@@ -110,7 +121,9 @@ class ModuleSet:
             raise ModuleError(
                 f"module set {str(name_or_path)!r} not found at {path}; known: {sets}"
             )
-        raw = read_toml(path, ModuleError)
+        raw = read_set_toml(path)
+        if "library" in raw or module_db is not None:
+            library = inventory_library(path, module_db)
         counts: dict[str, int] = {}
         for mname, count in raw.get("modules", {}).items():
             if (
@@ -122,20 +135,26 @@ class ModuleSet:
                     f"{path}: modules.{mname} = {count!r}: out of range; accepted a count "
                     f"0..{MAX_SET_SIZE}"
                 )
-            counts[mname] = count
-        ees = list(raw.get("end_effectors", []))
+            key = library.resolve(str(mname))
+            if key in counts:
+                raise ModuleError(f"{path}: modules.{mname} names module {key!r} a second time")
+            counts[key] = count
+        ees = [library.resolve(str(e)) for e in raw.get("end_effectors", [])]
+        if ee is not None:
+            ee = library.resolve(ee)
         if ee is not None and ee not in ees and ee not in counts:
             raise ModuleError(f"{path}: end-effector {ee!r} is not in this set; choose from {ees}")
         chosen = ee if ee is not None else (ees[0] if ees else None)
         if chosen is not None and chosen not in counts:
             counts[chosen] = 1
-        for mname in counts:
-            if mname not in library:
+        for mname, count in counts.items():
+            if mname not in library and mname not in library.defects:
                 raise ModuleError(
                     f"{path}: unknown module {mname!r}; the library {library.root} has "
                     f"{', '.join(sorted(library))}"
                 )
-            library[mname]  # raises for a defective module
+            if count:
+                library[mname]  # raises for a defective module in use
         if sum(counts.values()) > MAX_SET_SIZE:
             raise ModuleError(
                 f"{path}: {sum(counts.values())} physical modules in all; accepted at most "

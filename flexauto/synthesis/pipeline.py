@@ -20,7 +20,7 @@ from typing import Any
 from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.candidate import Candidate, Elimination
-from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage, RulesStage
+from flexauto.synthesis.cheap import RulesStage
 from flexauto.synthesis.closed_loop import (
     DEFAULT_TOLERANCE,
     ClosedLoopOutcome,
@@ -29,12 +29,16 @@ from flexauto.synthesis.closed_loop import (
 from flexauto.synthesis.collision import CollisionStage
 from flexauto.synthesis.dynamics import DynamicReplayStage
 from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor
+from flexauto.synthesis.journal import Journal, read_journal
 from flexauto.synthesis.kinematic import KinematicStaticStage
 from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank
+from flexauto.synthesis.search import PrunedSearch, SearchStats
 from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.timing import TimeScalingStage
 
-__all__ = ["EXPENSIVE_STAGES", "FunnelRow", "SynthesisResult", "evaluate", "synthesize"]
+__all__ = [
+    "EXPENSIVE_STAGES", "FunnelRow", "SynthesisResult", "evaluate", "evaluate_timed", "synthesize",
+]  # fmt: skip
 
 EXPENSIVE_STAGES = ("kinematic+static", "collision", "time scaling", "dynamics")
 MAX_LISTED = 100_000
@@ -88,6 +92,26 @@ def evaluate(ctx: EvalContext, names: tuple[str, ...]) -> Candidate | Eliminatio
     return cand
 
 
+def evaluate_timed(
+    ctx: EvalContext, names: tuple[str, ...]
+) -> tuple[Candidate | Elimination, dict[str, float]]:
+    """:func:`evaluate` with the wall time each stage took [s] (the stage results are the same)."""
+    library = ctx.library()
+    stages: list[Any] = [
+        KinematicStaticStage(), CollisionStage(), TimeScalingStage(), DynamicReplayStage(),
+    ]  # fmt: skip
+    cand = Candidate(names)
+    times: dict[str, float] = {}
+    for stage in stages:
+        t0 = time.perf_counter()
+        out = stage.apply([cand], ctx.task, library)
+        times[stage.name] = time.perf_counter() - t0
+        if out.eliminated:
+            return out.eliminated[0], times
+        cand = out.survivors[0]
+    return cand, times
+
+
 @dataclass
 class SynthesisResult:
     """The outcome of a synthesis (also when nothing is feasible).
@@ -105,6 +129,10 @@ class SynthesisResult:
         executor: Description of the executor.
         notes: Remarks for the report (e.g. stages not run).
         closed_loop: Closed-loop outcomes by assembly string (the best few).
+        search: The pruned tree search: nodes explored, cuts per reason, candidates
+            eliminated per stage.
+        stage_times: Stage -> (candidates it ran on, wall time [s]) in this run.
+        resumed: Candidates whose outcome came from the partial results of an earlier run.
     """
 
     raw_orderings: int
@@ -119,6 +147,9 @@ class SynthesisResult:
     executor: str = ""
     notes: list[str] = field(default_factory=list)
     closed_loop: dict[str, ClosedLoopOutcome] = field(default_factory=dict)
+    search: SearchStats = field(default_factory=SearchStats)
+    stage_times: dict[str, tuple[int, float]] = field(default_factory=dict)
+    resumed: int = 0
 
     @property
     def best(self) -> str | None:
@@ -138,6 +169,8 @@ def synthesize(
     max_listed: int = MAX_LISTED,
     closed_loop: int = 0,
     tolerance: float = DEFAULT_TOLERANCE,
+    journal: Path | None = None,
+    resume: bool = False,
 ) -> SynthesisResult:
     """Find every assembly of ``module_set`` that can do ``task`` and rank them.
 
@@ -151,9 +184,13 @@ def synthesize(
         closed_loop: Run up to this many of the best feasible assemblies closed loop in the
             twin, best first, until one tracks within ``tolerance`` (0: skip the stage).
         tolerance: Largest closed-loop tcp position error [m].
+        journal: File the expensive stages' outcomes are appended to as they come back
+            (see :mod:`flexauto.synthesis.journal`); None: none.
+        resume: Take the outcomes already in ``journal`` instead of evaluating them again.
 
     Raises:
-        SynthesisError: Unknown objective, or a stage rejects the task configuration.
+        SynthesisError: Unknown objective, a stage rejects the task configuration, or the
+            journal to resume belongs to another run.
     """
     from flexauto.errors import SynthesisError
 
@@ -163,13 +200,20 @@ def synthesize(
     executor = executor or SerialExecutor()
     library = module_set.library
     rules = RulesStage(module_set)
-    table = ModuleTable.of(module_set)
-    cheap: list[DofStage | ReachStage] = [DofStage(table, task), ReachStage(table, task)]
-    names = ["rules", *[s.name for s in cheap], *EXPENSIVE_STAGES]
+    search = PrunedSearch(module_set, task)
+    names = ["rules", "dof", "reach", *EXPENSIVE_STAGES]
     entered = dict.fromkeys(names, 0)
     out = dict.fromkeys(names, 0)
     eliminated: dict[str, tuple[str, str]] = {}
     truncated = False
+    times: dict[str, list[float]] = {s: [0, 0.0] for s in ("search", *EXPENSIVE_STAGES)}
+    run_id = {
+        "task": task.name, "module_set": module_set.name,
+        "end_effector": module_set.end_effector, "objective": objective,
+    }  # fmt: skip
+    done = read_journal(journal, run_id) if journal is not None and resume else {}
+    log = Journal(journal, run_id, append=resume) if journal is not None else None
+    resumed = 0
 
     def drop(e: Elimination) -> None:
         nonlocal truncated
@@ -183,27 +227,48 @@ def synthesize(
         if progress is not None:
             progress(stage, entered[stage], entered[stage] - out[stage])
 
+    def show_search() -> None:
+        if progress is None:
+            return
+        st = search.stats
+        progress("search", st.explored, st.complete)
+        for why, n in st.cuts.items():
+            progress(f"cut {why}", n, 0)
+        progress("settled", st.done + sum(out[s] for s in EXPENSIVE_STAGES), st.total)
+
+    def named(seq: str, stage: str, why: str) -> None:
+        nonlocal truncated
+        if len(eliminated) < max_listed:
+            eliminated[seq] = (stage, why)
+        else:
+            truncated = True
+
+    search.name_limit = max_listed
+
     def stream() -> Iterator[tuple[str, ...]]:
-        for n, names_ in enumerate(rules.stream(), 1):
-            entered["rules"] = n
-            for stage in cheap:
-                entered[stage.name] += 1
-                why = stage.reason(names_)
-                if why:
-                    drop(Elimination(",".join(names_), stage.name, why))
-                    break
-            else:
-                entered[EXPENSIVE_STAGES[0]] += 1
-                yield names_
-            if progress is not None and n % 4096 == 0:
-                progress("rules", n, n)
-                for s in cheap:
-                    report(s.name)
+        nonlocal resumed
+        walk = search.stream(named)
+        while True:
+            t0 = time.perf_counter()
+            names_ = next(walk, None)
+            times["search"][1] += time.perf_counter() - t0
+            if names_ is None:
+                break
+            seq = ",".join(names_)
+            if seq in done:  # evaluated by the run being resumed
+                resumed += 1
+                settle(done[seq])
+                continue
+            yield names_
+            if progress is not None and search.stats.explored % 4096 == 0:
+                show_search()
 
     ctx = EvalContext(task, str(Path(library.root)), bool(library.repairs))
     feasible: dict[str, Candidate] = {}
     keep = max(closed_loop, 0) + 1  # candidates whose arrays are kept (the best ones)
-    for res in executor.map(evaluate, ctx, stream()):
+
+    def settle(res: Candidate | Elimination) -> None:
+        entered[EXPENSIVE_STAGES[0]] += 1
         if isinstance(res, Elimination):
             drop(res)
             k = EXPENSIVE_STAGES.index(res.stage)
@@ -213,16 +278,44 @@ def synthesize(
             k = len(EXPENSIVE_STAGES)
         for s in EXPENSIVE_STAGES[1 : k + 1]:
             entered[s] += 1
-        if progress is not None:
-            progress("rules", entered["rules"], entered["rules"])
-        for s in (*[c.name for c in cheap], *EXPENSIVE_STAGES):
-            report(s)
+
+    try:
+        for res, spent in executor.map(evaluate_timed, ctx, stream()):
+            settle(res)
+            if log is not None:
+                log.record(res)
+            for s, sec in spent.items():
+                times[s][0] += 1
+                times[s][1] += sec
+            if progress is not None:
+                show_search()
+                for s in EXPENSIVE_STAGES:
+                    report(s)
+    finally:
+        if log is not None:
+            log.close()
+    st = search.stats
+    times["search"][0] = st.explored
+    entered["rules"] = st.total
+    entered["dof"] = st.total
+    out["dof"] = st.eliminated["dof"]
+    entered["reach"] = st.total - out["dof"]
+    out["reach"] = st.eliminated["reach"]
+    listed = sum(1 for stage, _ in eliminated.values() if stage in ("dof", "reach"))
+    truncated = truncated or listed < out["dof"] + out["reach"]
+    if progress is not None:
+        show_search()
     candidates = entered["rules"]
     raw = rules.raw_orderings
     funnel = [FunnelRow("rules", raw, raw - candidates, candidates)]
     funnel += [FunnelRow(s, entered[s], out[s], entered[s] - out[s]) for s in names[1:]]
     notes: list[str] = []
     ranking = rank(list(feasible.values()), objective, library)
+    for entry in ranking[:keep]:  # arrays of the best few, when a resumed run lacks them
+        if feasible[entry.assembly].trajectory is None:
+            again = evaluate(ctx, tuple(entry.assembly.split(",")))
+            assert isinstance(again, Candidate), "stages are deterministic"
+            feasible[entry.assembly] = again
     closed: dict[str, ClosedLoopOutcome] = {}
     if closed_loop > 0 and ranking:
         stage = closed_loop_stage(task, tolerance)
@@ -264,6 +357,9 @@ def synthesize(
         executor=repr(executor),
         notes=notes,
         closed_loop=closed,
+        search=search.stats,
+        stage_times={k: (int(n), float(sec)) for k, (n, sec) in times.items()},
+        resumed=resumed,
     )
 
 

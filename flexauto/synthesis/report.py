@@ -6,7 +6,7 @@
 value, duration}``), ``best`` (assembly string or null), ``objective``, ``task``,
 ``module_set``, ``closed_loop`` (assembly -> ``{max_position_error_mm,
 rms_position_error_mm, eliminated}`` for the best few run in the twin), ``notes``. Its content
-depends only on the inputs (no timings, no executor),
+depends only on the inputs, apart from ``timings`` (below),
 so runs with different executors give identical files. ``DIR/best/`` holds ``robot.xml``,
 ``robot.urdf``, ``dh.json``, ``assembly.json`` and ``joint_trajectory.npz`` (``t (N,)``
 [s], ``q, qd, qdd (N, nq)`` in model joint order, ``tau (N, nq)`` from ``mj_inverse`` [N m]
@@ -33,7 +33,7 @@ from flexauto.synthesis.pipeline import SynthesisResult
 from flexauto.synthesis.rank import OBJECTIVES
 from flexauto.synthesis.task import SynthesisTask
 
-__all__ = ["result_json", "write_outputs"]
+__all__ = ["funnel_figure", "result_json", "search_json", "timings_json", "write_outputs"]
 
 
 def result_json(
@@ -84,7 +84,68 @@ def result_json(
             for seq, r in sorted(result.closed_loop.items())
         },
         "notes": result.notes,
+        "search": search_json(result),
+        "top10": [
+            {"rank": i, "assembly": e.assembly, "value": round(e.value, 9)}
+            for i, e in enumerate(result.ranking[:10], 1)
+        ],
+        "timings": timings_json(result),
     }
+
+
+def search_json(result: SynthesisResult) -> dict[str, Any]:
+    """The tree search: nodes explored, cuts per reason, candidates eliminated per stage."""
+    st = result.search
+    return {
+        "explored": st.explored,
+        "complete": st.complete,
+        "rule_candidates": st.total,
+        "cuts": dict(st.cuts),
+        "eliminated_by_stage": dict(st.eliminated),
+        "example_reasons": dict(sorted(st.reasons.items())),
+        "resumed": result.resumed,
+    }
+
+
+def timings_json(result: SynthesisResult) -> dict[str, Any]:
+    """Per stage: candidates (tree nodes for ``search``), wall time [s] and per item [ms].
+
+    The only part of ``synthesis.json`` that depends on the machine and the executor.
+    """
+    out: dict[str, Any] = {"elapsed_s": round(result.elapsed, 3), "executor": result.executor}
+    for stage, (n, sec) in result.stage_times.items():
+        out[stage] = {
+            "n": n, "seconds": round(sec, 4), "ms_each": round(1e3 * sec / n, 4) if n else None,
+        }  # fmt: skip
+    return out
+
+
+def funnel_figure(result: SynthesisResult, path: Path) -> Path:
+    """``funnel.png``: candidates left after each stage (log scale) with the eliminations."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows = result.funnel
+    labels = ["orderings"] + [f.stage for f in rows]
+    left = [rows[0].entered] + [f.survived for f in rows]
+    fig = Figure(figsize=(7.5, 0.45 * len(labels) + 1.2))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    y = list(range(len(labels)))[::-1]
+    ax.barh(y, [max(n, 0.8) for n in left], color="#4c72b0", log=True)
+    for yi, n in zip(y, left, strict=True):
+        ax.text(max(n, 1), yi, f" {n:,}", va="center", fontsize=8)
+    ax.set_yticks(y, labels, fontsize=8)
+    ax.set_xlabel("candidates left (log scale)")
+    st = result.search
+    cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items() if v)
+    ax.set_title(f"funnel: {st.explored:,} tree nodes explored; cuts: {cuts or 'none'}", fontsize=9)
+    ax.set_xlim(0.5, max([*left, 1]) * 30)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    write_atomic(path, buf.getvalue())
+    return path
 
 
 def report_markdown(result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet) -> str:
@@ -98,6 +159,21 @@ def report_markdown(result: SynthesisResult, task: SynthesisTask, module_set: Mo
         w(f"| {f.stage} | {f.entered:,} | {f.eliminated:,} | {f.survived:,} |\n")
     counts = [result.funnel[0].entered] + [f.survived for f in result.funnel]
     w("\nFunnel: " + " -> ".join(f"{n:,}" for n in counts) + "\n\n")
+    w("![funnel](funnel.png)\n\n")
+    tree = result.search
+    w(f"## Search\n\nPruned tree: {tree.explored:,} nodes explored, {tree.complete:,} "
+      f"complete candidates reached the expensive stages, of {tree.total:,} the rules "
+      "allow.\n\n")  # fmt: skip
+    w("| cut | branches |\n|---|---:|\n")
+    for why, n in tree.cuts.items():
+        w(f"| {why} | {n:,} |\n")
+    w("\n| stage | candidates | seconds | ms each |\n|---|---:|---:|---:|\n")
+    for stage, (n, sec) in result.stage_times.items():
+        each = f"{1e3 * sec / n:.3f}" if n else "-"
+        w(f"| {stage} | {n:,} | {sec:.2f} | {each} |\n")
+    if result.resumed:
+        w(f"\n{result.resumed:,} outcomes were taken from the partial results of an earlier run.\n")
+    w("\n")
     w("## Ranking\n\n")
     if result.ranking:
         w(
@@ -141,6 +217,7 @@ def write_outputs(
     out = Path(out)
     files = {"json": out / "synthesis.json", "report": out / "report.md"}
     write_atomic(files["json"], json.dumps(result_json(result, task, module_set), indent=2))
+    files["funnel"] = funnel_figure(result, out / "funnel.png")
     write_atomic(files["report"], report_markdown(result, task, module_set))
     if result.best is not None:
         cand = result.feasible[result.best]

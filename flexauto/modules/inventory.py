@@ -1,0 +1,164 @@
+"""Inventories over any module library: a module set TOML that names its own library.
+
+A set file may say where its modules come from::
+
+    library = "../../../shared/data/timor_improv/modules.json"   # or a fragment folder
+    repair_inertia = true
+    end_effectors = ["pen", "gripper"]
+
+    [tools]                    # tools from another library, mounted on the database's flange
+    library = "modules_xml"    # the shipped fragments (default), or a folder path
+    mount = "eef"              # connector type of the flange the tools sit on
+    size = 1                   # connector size the tools fit
+
+Paths are relative to the TOML file (``$VARS`` and ``~`` are expanded). The modules of the
+database keep their connectors (type, gender, size), which decide what mates with what. When
+``[tools]`` is given, every database module whose ``eef`` connector has that type and size
+becomes a flange link (its ``eef`` connector a distal connector, ``tcp`` removed), and every
+tool gets a proximal connector of that type and size: only flanges take tools, and an ``eef``
+connector of another size (IMPROV's L7, size 3) takes none.
+
+The combined library's ``root`` is the set file itself, so :meth:`ModuleLibrary.load` of the
+TOML path rebuilds it in worker processes and from a robot folder's ``assembly.json``. With
+``--module-db PATH --inventory counts.toml`` the root is ``PATH::counts.toml``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexauto.errors import ModuleError
+from flexauto.files import read_json, read_toml
+from flexauto.modules.data import Connector, ModuleData
+from flexauto.modules.library import ModuleLibrary, default_library_dir
+
+__all__ = ["SEPARATOR", "inventory_library", "read_set_toml", "resolve_path"]
+
+SEPARATOR = "::"  # between a --module-db override and the inventory file in a library root
+_TOOL_KEYS = {"library", "mount", "size"}
+
+
+def read_set_toml(path: Path) -> dict[str, Any]:
+    """The content of a set file.
+
+    Raises:
+        ModuleError: The file is unreadable, not UTF-8 or not valid TOML.
+    """
+    return read_toml(path, ModuleError)
+
+
+def resolve_path(value: object, base: Path, where: str) -> Path:
+    """A path from a set file: ``$VARS`` and ``~`` expanded, relative to ``base``.
+
+    Raises:
+        ModuleError: ``value`` is not a string.
+    """
+    if not isinstance(value, str) or not value:
+        raise ModuleError(f"{where} = {value!r} must be a path (string)")
+    path = Path(os.path.expanduser(os.path.expandvars(value)))
+    return path if path.is_absolute() else (base / path).resolve()
+
+
+def _eef_connectors(db: Path) -> dict[str, tuple[str, float]]:
+    """Module ID -> (gender, size) of its ``eef`` connector, read from a timor database."""
+    out: dict[str, tuple[str, float]] = {}
+    raw = read_json(db, ModuleError, max_depth=64, allow_nan=True)
+    for entry in raw.get("modules", []) if isinstance(raw, dict) else raw:
+        mid = str(entry.get("header", {}).get("ID", ""))
+        for body in entry.get("bodies", []):
+            for c in body.get("connectors", []):
+                if c.get("type") == "eef":
+                    out[mid] = (str(c.get("gender", "h")), float(np.prod(c.get("size") or [0.0])))
+    return out
+
+
+def _flange(module: ModuleData, mount: str, gender: str, size: float) -> ModuleData:
+    """``module`` with its tcp turned into a distal connector tools mate with."""
+    assert module.tcp is not None
+    body, pose = module.tcp
+    distal = Connector("distal", body, pose, mount, gender, size)
+    return replace(module, kind="link", connectors=(*module.connectors, distal), tcp=None)
+
+
+def _tool(module: ModuleData, mount: str, size: float, where: str) -> ModuleData:
+    """``module`` (an end-effector) with a proximal connector of the flange's type and size."""
+    old = module.connector("proximal")
+    if module.kind != "eef" or old is None:
+        raise ModuleError(
+            f"{where}: tool {module.name!r} is a {module.kind} module"
+            f"{'' if old else ' without a proximal connector'}; tools must be end-effectors"
+        )
+    new = Connector("proximal", old.body, old.pose, mount, "f", size)
+    others = tuple(c for c in module.connectors if c.name != "proximal")
+    return replace(module, connectors=(new, *others))
+
+
+def inventory_library(path: Path | str, module_db: Path | str | None = None) -> ModuleLibrary:
+    """The library a set file names (with its tools mounted), or None when it names none.
+
+    Args:
+        path: The set TOML.
+        module_db: A database or folder that replaces the file's ``library`` (``--module-db``).
+
+    Raises:
+        ModuleError: The file names no library and none is given, the library cannot be read,
+            a tool is unknown or not an end-effector, or ``[tools]`` has unknown keys.
+    """
+    path = Path(path).resolve()
+    raw = read_set_toml(path)
+    if module_db is not None:
+        db = Path(module_db).resolve()
+    elif "library" in raw:
+        db = resolve_path(raw["library"], path.parent, f"{path}: library")
+    else:
+        raise ModuleError(
+            f'{path}: names no module library; add library = "<modules.json or folder>" '
+            "or give --module-db PATH"
+        )
+    if not db.exists():
+        raise ModuleError(f"{path}: library {db} not found")
+    repair = raw.get("repair_inertia", False)
+    if not isinstance(repair, bool):
+        raise ModuleError(f"{path}: repair_inertia = {repair!r} must be true or false")
+    base = ModuleLibrary.load(db, repair=repair)
+    tools = raw.get("tools")
+    if tools is None:
+        return base
+    if not isinstance(tools, dict) or set(tools) - _TOOL_KEYS:
+        bad = sorted(set(tools) - _TOOL_KEYS) if isinstance(tools, dict) else tools
+        raise ModuleError(f"{path}: [tools] has {bad!r}; accepted keys: {sorted(_TOOL_KEYS)}")
+    mount = str(tools.get("mount", "eef"))
+    size = tools.get("size", 1)
+    if not isinstance(size, int | float) or isinstance(size, bool):
+        raise ModuleError(f"{path}: tools.size = {size!r} must be a number")
+    lib_value = tools.get("library", "modules_xml")
+    folder = (
+        default_library_dir()
+        if lib_value == "modules_xml"
+        else resolve_path(lib_value, path.parent, f"{path}: tools.library")
+    )
+    tool_lib = ModuleLibrary.load(folder)
+    eefs = _eef_connectors(db) if db.suffix == ".json" else {}
+    modules: dict[str, ModuleData] = {}
+    for name, module in base.modules.items():
+        gender, csize = eefs.get(name, ("m", float(size)))
+        if module.kind == "eef" and module.tcp is not None and csize == float(size):
+            module = _flange(module, mount, gender, csize)
+        modules[name] = module
+    names = raw.get("end_effectors", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ModuleError(f"{path}: end_effectors = {names!r} must be a list of tool names")
+    for name in names:
+        key = tool_lib.resolve(name)
+        if key in modules:
+            raise ModuleError(
+                f"{path}: tool {name!r} of {tool_lib.root} has the name of a module of {db}"
+            )
+        modules[key] = _tool(tool_lib[name], mount, float(size), str(path))
+    root = Path(f"{db}{SEPARATOR}{path}") if module_db is not None else path
+    return ModuleLibrary(root, modules, dict(base.defects), base.repairs)
