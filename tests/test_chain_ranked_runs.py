@@ -21,12 +21,12 @@ import pytest
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.control import RunOptions, run_task
-from flexauto.control.time_law import TimeLaw
 from flexauto.demos.demoset import DemoSet
 from flexauto.geometry import SE3
 from flexauto.modules.sets import ModuleSet
 from flexauto.pbd import TaskModel
 from flexauto.synthesis.candidate import Elimination
+from flexauto.synthesis.closed_loop import ranked_law
 from flexauto.synthesis.feasibility import check_assembly
 from flexauto.synthesis.pipeline import EvalContext, evaluate
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
@@ -76,12 +76,7 @@ def _rank_check_run(scene: str, traj: Path) -> dict[str, Any]:
         return out
     tr = ranked.trajectory
     assert tr is not None
-    law = TimeLaw.from_joint_trajectory({
-        "t": tr["t"], "task_time": tr["task_time"], "q": tr["q"],
-        "task_span": np.array([task.t[0], task.t[-1]]),
-        "sample_time": task.t[task.sample_indices],
-        "sample_position": task.position[task.sample_indices],
-    })  # fmt: skip
+    law = ranked_law(tr, task)
     assert law.mismatch(task.t, task.position) < 1e-9
     result = run_task(assembly, traj, scene=scene, options=RunOptions(time_law=law))
     out.update(ranked=ranked, run=result.metrics, duration=float(ranked.metrics["duration"]))

@@ -15,7 +15,9 @@ from typing import Any
 import numpy as np
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.control.reference import load_traj
 from flexauto.control.run import RunOptions, run_task
+from flexauto.control.time_law import ranked_time_law
 from flexauto.demos.demoset import DemoSet
 from flexauto.errors import SceneError
 from flexauto.geometry import SE3, rot_z
@@ -126,7 +128,10 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
         if not info.joint.passive and assembly.modules[info.module_index].kind != "eef"
     ]
     seeds = (tuple(float(v) for v in joint_path["q"][0][arm]),)
-    run = run_task(assembly, traj_path, scene=scene, options=RunOptions(start_seeds=seeds))
+    # ... and on the schedule it was ranked with (what synthesis ranks is what runs)
+    arrays = load_traj(traj_path)
+    law, _ = ranked_time_law(out / "synthesis" / "best", arrays["t"], arrays["position"])
+    run = run_task(assembly, traj_path, scene=scene, options=RunOptions(time_law=law))
     save_run(run, out / "run")
     outcome.runs["shipped"] = _run_summary(run.metrics)
     say(

@@ -13,11 +13,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from flexauto.assembly.assembly import Assembly
-from flexauto.control.run import run_task
+from flexauto.control.run import RunOptions, run_task
+from flexauto.control.time_law import TimeLaw
 from flexauto.errors import FlexautoError
 
-__all__ = ["ClosedLoopOutcome", "ClosedLoopStage", "closed_loop_stage"]
+__all__ = ["ClosedLoopOutcome", "ClosedLoopStage", "closed_loop_stage", "ranked_law"]
 
 DEFAULT_TOLERANCE = 1e-3  # [m]: largest tcp position error while tracking
 
@@ -51,15 +54,22 @@ class ClosedLoopStage:
     def __init__(self, tolerance: float = DEFAULT_TOLERANCE) -> None:
         self.tolerance = tolerance
 
-    def run(self, names: tuple[str, ...], task: Any, library: Any) -> ClosedLoopOutcome:
-        """The closed-loop outcome of the assembly ``names`` on ``task``."""
+    def run(
+        self, names: tuple[str, ...], task: Any, library: Any,
+        trajectory: dict[str, np.ndarray] | None = None,
+    ) -> ClosedLoopOutcome:  # fmt: skip
+        """The closed-loop outcome of the assembly ``names`` on ``task``, run on the time law
+        of its ranked ``trajectory`` when given (what synthesis ranks is what runs)."""
         seq = ",".join(names)
         arrays: dict[str, Any] = {"t": task.t, "position": task.position,
                                   "quaternion": task.quaternion}  # fmt: skip
         if task.grip is not None:
             arrays["grip"] = task.grip
         try:
-            result = run_task(Assembly.from_names(names, library), arrays, task.folder)
+            options = RunOptions(
+                time_law=None if trajectory is None else ranked_law(trajectory, task)
+            )
+            result = run_task(Assembly.from_names(names, library), arrays, task.folder, options)
         except FlexautoError as exc:
             return ClosedLoopOutcome(seq, float("nan"), float("nan"), f"closed loop failed: {exc}")
         err = result.metrics["tracking"]["position_error_mm"]
@@ -71,6 +81,16 @@ class ClosedLoopStage:
                 "(MuJoCo twin, generated controller)"
             )
         return ClosedLoopOutcome(seq, worst, rms, why)
+
+
+def ranked_law(trajectory: dict[str, np.ndarray], task: Any) -> TimeLaw:
+    """The time law of a candidate's time-scaled ``trajectory`` on ``task``."""
+    return TimeLaw.from_joint_trajectory({
+        "t": trajectory["t"], "task_time": trajectory["task_time"], "q": trajectory["q"],
+        "task_span": np.array([task.t[0], task.t[-1]]),
+        "sample_time": task.t[task.sample_indices],
+        "sample_position": task.position[task.sample_indices],
+    })  # fmt: skip
 
 
 def closed_loop_stage(task: Any, tolerance: float = DEFAULT_TOLERANCE) -> ClosedLoopStage | str:

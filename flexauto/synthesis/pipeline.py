@@ -324,7 +324,8 @@ def synthesize(
         else:
             # Best first, until one tracks within the tolerance or ``closed_loop`` have run.
             for entry in ranking[:closed_loop]:
-                res = stage.run(tuple(entry.assembly.split(",")), task, library)
+                ranked = feasible[entry.assembly].trajectory
+                res = stage.run(tuple(entry.assembly.split(",")), task, library, ranked)
                 closed[res.sequence] = res
                 if progress is not None:
                     ran = len(closed)
