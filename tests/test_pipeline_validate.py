@@ -61,3 +61,11 @@ def test_validate_pick_and_place_contexts(tmp_path: Path) -> None:
     assert doc["successes"] == 2
     for r in doc["results"]:
         assert r["metrics"]["placement_mm"] <= 10.0 and r["metrics"]["placement_deg"] <= 5.0
+
+
+def test_unknown_executor_is_refused_before_any_work() -> None:
+    from flexauto.errors import ControlError
+    from flexauto.pipeline.validate import validate_scene
+
+    with pytest.raises(ControlError, match=r"--executor 'dask': choose local or ray"):
+        validate_scene("door", 1, executor="dask")

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -192,6 +192,39 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
     return ContextResult(job["index"], job["frames"], report.feasible, ok, reason, figures)
 
 
+def _job(
+    index: int, frames: dict[str, SE3], model: TaskModel, sequence: str, folder: Path
+) -> dict[str, Any]:
+    """One context as plain data: its frames and reproduced trajectory (picklable)."""
+    traj = model.reproduce(frames)
+    arrays: dict[str, Any] = {"t": traj.t, "position": traj.position,
+                              "quaternion": traj.quaternion, "covariance": traj.covariance,
+                              "frames_json": np.array(traj.frames_json)}  # fmt: skip
+    arrays.update(traj.extras)
+    return {"index": index, "frames": _frames_doc(frames), "traj": arrays,
+            "sequence": sequence, "scene_folder": str(folder)}  # fmt: skip
+
+
+def _map_contexts(
+    jobs: list[dict[str, Any]], executor: str, workers: int
+) -> Iterator[ContextResult]:
+    """Run the jobs on ray, a local process pool, or (``workers <= 1``) in this process."""
+    if executor == "ray":
+        try:
+            import ray
+        except ImportError:
+            raise ControlError(
+                "--executor ray needs the ray extra: pip install flexauto[ray]"
+            ) from None
+        remote = ray.remote(_run_context)
+        yield from ray.get([remote.remote(j) for j in jobs])
+    elif workers <= 1:
+        yield from map(_run_context, jobs)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            yield from pool.map(_run_context, jobs)
+
+
 def validate_scene(
     scene: str,
     contexts: int,
@@ -217,45 +250,19 @@ def validate_scene(
     """
     if contexts < 1:
         raise ControlError(f"--contexts {contexts}: need at least one context")
+    if executor not in ("local", "ray"):
+        raise ControlError(f"--executor {executor!r}: choose local or ray")
     setup = SceneSetup.load(scene)
     assert setup.folder is not None
     sequence = sequence or DEFAULT_ROBOTS.get(setup.tool, DEFAULT_ROBOTS["pen"])
     model = TaskModel.fit(DemoSet.from_folder(setup.folder / "demos"))
-    jobs = []
-    for i, frames in enumerate(sample_contexts(setup, contexts, seed)):
-        traj = model.reproduce(frames)
-        arrays: dict[str, Any] = {"t": traj.t, "position": traj.position,
-                                  "quaternion": traj.quaternion, "covariance": traj.covariance,
-                                  "frames_json": np.array(traj.frames_json)}  # fmt: skip
-        arrays.update(traj.extras)
-        jobs.append({"index": i, "frames": _frames_doc(frames), "traj": arrays,
-                     "sequence": sequence, "scene_folder": str(setup.folder)})  # fmt: skip
+    jobs = [
+        _job(i, frames, model, sequence, setup.folder)
+        for i, frames in enumerate(sample_contexts(setup, contexts, seed))
+    ]
     results: list[ContextResult] = []
-    if executor == "ray":
-        try:
-            import ray
-        except ImportError:
-            raise ControlError(
-                "--executor ray needs the ray extra: pip install flexauto[ray]"
-            ) from None
-        remote = ray.remote(_run_context)
-        for res in ray.get([remote.remote(j) for j in jobs]):
-            results.append(res)
-            if progress:
-                progress(res)
-    elif executor == "local":
-        if workers <= 1:
-            mapped = map(_run_context, jobs)
-            for res in mapped:
-                results.append(res)
-                if progress:
-                    progress(res)
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                for res in pool.map(_run_context, jobs):
-                    results.append(res)
-                    if progress:
-                        progress(res)
-    else:
-        raise ControlError(f"--executor {executor!r}: choose local or ray")
+    for res in _map_contexts(jobs, executor, workers):
+        results.append(res)
+        if progress:
+            progress(res)
     return ValidationReport(setup.name, sequence, tuple(results))
