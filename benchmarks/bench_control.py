@@ -1,18 +1,34 @@
-"""Controller and closed-loop speed figures (issue 5). Prints; not a test.
+"""Controller tick against its library floor, and the closed loop's real-time factor (issue 13).
 
-    python benchmarks/bench_control.py
+    python benchmarks/bench_control.py [--runs 3]
 
-Targets: controller tick (CLIK + passivity-based law, Python) median <= 150 us, p99 <= 400 us
-(under 10 % of the 2 ms period); closed loop with the MuJoCo plant >= 10x real time headless.
-The door task (pen, contact) runs on base,pb145,link350,pb145,link350,pb115,pen.
+The door task (pen, contact feedforward) on base,pb145,link350,pb145,link350,pb115,pen with
+the MuJoCo plant, headless. Per run:
+
+- **tick**: the controller's ``step`` while tracking, median and p99 [us];
+- **floor**: the library calls the law needs, called bare from Python on the same recorded
+  states (forward kinematics with velocities, joint Jacobians, the tcp placement, Jacobian and
+  classical acceleration, one LAPACK SVD of the 6x6 task Jacobian, CRBA, the Coriolis matrix,
+  gravity, and the tcp Jacobian at the measured joints for the contact feedforward);
+- **closed loop**: simulated time / wall time of the whole loop (start-up IK, point-to-point,
+  tracking), controller + plant;
+- **run_task**: the logged loop's real-time factor of ``run_task`` (set-up and planning apart).
+
+Prints one line per figure with the median over the runs, the reference measured in the same
+run, the ratio and the load average. Targets: tick median <= 3x floor, p99 <= 2x median,
+closed loop >= 25x real time.
 """
 
 from __future__ import annotations
 
+import argparse
+import os
 import time
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dgesdd
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends import MujocoPlant, PlantOptions, SceneSetup, build_world, plan_contact
@@ -26,8 +42,8 @@ TRAJ = ROOT / "tests" / "fixtures" / "control" / "door_traj.npz"
 SEQ = "base,pb145,link350,pb145,link350,pb115,pen"
 
 
-def bare_loop() -> tuple[np.ndarray, float, float]:
-    """Controller ticks [s] while tracking, and the loop's plant and wall time [s]."""
+def door_setup() -> tuple[Controller, MujocoPlant]:
+    """The door controller and plant as ``run_task`` builds them (planned start)."""
     assembly = Assembly.from_string(SEQ)
     scene = SceneSetup.load("door")
     world = build_world(assembly, scene)
@@ -37,12 +53,16 @@ def bare_loop() -> tuple[np.ndarray, float, float]:
     ref = TaskReference.from_arrays(t, contact.position, data["quaternion"], 0.002,
                                     {"contact": contact.weight})  # fmt: skip
     arm = ControlModel.from_assembly(assembly, scene.base_pose)
-    plan = plan_start(arm, ref, np.zeros(6), Gains(), scene.wrench,
+    plan = plan_start(arm, ref, np.zeros(arm.n), Gains(), scene.wrench,
                       CollisionCheck(world, assembly))  # fmt: skip
     ctl = Controller(arm, ref, Gains(), scene.wrench, ik_seed=plan.seed)
-    plant = MujocoPlant(world, assembly, PlantOptions())
-    ticks = []
-    n = 0
+    return ctl, MujocoPlant(world, assembly, PlantOptions())
+
+
+def closed_loop() -> dict[str, object]:
+    """One door run: tick times while tracking, the states seen, plant and wall time."""
+    ctl, plant = door_setup()
+    ticks, states = [], []
     wall0 = time.perf_counter()
     while True:
         s = plant.read()
@@ -51,30 +71,71 @@ def bare_loop() -> tuple[np.ndarray, float, float]:
         c1 = time.perf_counter()
         if cmd.phase == 2:
             ticks.append(c1 - c0)
+            states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
         plant.apply(cmd.tau)
         plant.advance()
-        n += 1
-        if cmd.ref_index >= len(ref) - 1:
+        if cmd.ref_index >= len(ctl.reference) - 1:
             break
     wall = time.perf_counter() - wall0
-    return np.array(ticks), plant.time, wall
+    return {"ticks": np.array(ticks), "states": states, "sim": plant.time, "wall": wall,
+            "ctl": ctl}  # fmt: skip
+
+
+def floor(ctl: Controller, states: list) -> np.ndarray:
+    """Per tick [s]: the bare library calls of the law on the recorded states."""
+    arm = ctl.arm
+    m, fid, idx = arm.model, arm.robot.tcp_frame, arm.arm
+    d1, d2, d3 = m.createData(), m.createData(), m.createData()
+    zero = np.zeros(arm.nv)
+    qc, vc = arm.q_tool_nominal.copy(), np.zeros(arm.nv)
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    out = np.zeros(len(states))
+    for k, (q, qd, q_d, qd_d) in enumerate(states):
+        qc[idx], vc[idx] = q_d, qd_d
+        t0 = time.perf_counter()
+        pin.forwardKinematics(m, d1, qc, vc, zero)
+        pin.computeJointJacobians(m, d1)
+        pin.updateFramePlacement(m, d1, fid)
+        J = pin.getFrameJacobian(m, d1, fid, lwa)
+        pin.getFrameClassicalAcceleration(m, d1, fid, lwa)
+        dgesdd(J[:, idx], full_matrices=0)
+        pin.crba(m, d2, q)
+        pin.computeCoriolisMatrix(m, d2, q, qd)
+        pin.computeGeneralizedGravity(m, d2, q)
+        pin.computeFrameJacobian(m, d3, q, fid, lwa)
+        out[k] = time.perf_counter() - t0
+    return out
 
 
 def main() -> None:
-    ticks, sim, wall = bare_loop()
-    print(f"controller tick while tracking (door, {ticks.size} ticks): "
-          f"median {np.median(ticks) * 1e6:.0f} us, p99 {np.percentile(ticks, 99) * 1e6:.0f} us "
-          f"(targets <= 150 / <= 400 us)")  # fmt: skip
-    print(f"closed loop, controller + MuJoCo plant: {sim:.2f} s simulated in {wall:.2f} s wall "
-          f"= {sim / wall:.1f}x real time (target >= 10x)")  # fmt: skip
-    t0 = time.perf_counter()
-    result = run_task(Assembly.from_string(SEQ), TRAJ, scene="door", options=RunOptions())
-    total = time.perf_counter() - t0
-    m = result.metrics
-    print(f"run_task door (set-up, planning, logged loop, metrics): {total:.2f} s wall for "
-          f"{m['sim_time_s']:.2f} s simulated; logged loop {m['timing']['real_time_factor']:.1f}x "
-          f"real time; tick median {m['timing']['tick_us_median']:.0f} us, p99 "
-          f"{m['timing']['tick_us_p99']:.0f} us")  # fmt: skip
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--runs", type=int, default=3)
+    args = ap.parse_args()
+    med, p99, flo, rtf, logged = [], [], [], [], []
+    for _ in range(args.runs):
+        r = closed_loop()
+        ticks = r["ticks"]
+        assert isinstance(ticks, np.ndarray)
+        med.append(np.median(ticks))
+        p99.append(np.percentile(ticks, 99))
+        flo.append(np.median(floor(r["ctl"], r["states"])))  # type: ignore[arg-type]
+        rtf.append(float(r["sim"]) / float(r["wall"]))  # type: ignore[arg-type]
+    for _ in range(args.runs):
+        res = run_task(Assembly.from_string(SEQ), TRAJ, scene="door", options=RunOptions())
+        logged.append(res.metrics["timing"]["real_time_factor"])
+    load = os.getloadavg()[0]
+    tick, p, f = np.median(med) * 1e6, np.median(p99) * 1e6, np.median(flo) * 1e6
+    n = args.runs
+    print(
+        f"controller tick (door, tracking, median of {n} runs): median {tick:.1f} us | "
+        f"library floor {f:.1f} us | ratio {tick / f:.2f}x (target <= 3x) | load {load:.2f}"
+    )
+    print(f"controller tick p99 {p:.1f} us | median {tick:.1f} us | ratio {p / tick:.2f}x "
+          f"(target <= 2x) | load {load:.2f}")  # fmt: skip
+    print(f"closed loop door (controller + MuJoCo plant, whole run): {np.median(rtf):.1f}x real "
+          f"time | reference 1x | target >= 25x | load {load:.2f}")  # fmt: skip
+    print(f"run_task door, logged loop: {np.median(logged):.1f}x real time | reference 1x | "
+          f"load {load:.2f}")  # fmt: skip
 
 
 if __name__ == "__main__":

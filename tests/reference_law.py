@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesdd
 
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
@@ -30,7 +31,7 @@ def orientation_error(qr: np.ndarray, qf: np.ndarray) -> np.ndarray:
 
 
 def dls_inverse(J: np.ndarray, sigma0: float, lambda_max: float) -> tuple[np.ndarray, float]:
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    U, s, Vt, _ = dgesdd(J, full_matrices=0)  # scipy's LAPACK, as the law has always used
     smin = float(s[-1])
     lam2 = 0.0 if smin >= sigma0 else (1.0 - (smin / sigma0) ** 2) * lambda_max**2
     return (Vt.T * (s / (s * s + lam2))) @ U.T, smin

@@ -69,7 +69,7 @@ def test_clik_follows_the_door_reference(arm: ControlModel) -> None:
     clik = Clik(arm, Gains())
     plan = plan_start(arm, ref, np.zeros(6))
     assert plan.chosen.sigma_min > Gains().dls_sigma  # a branch clear of singularities
-    q0, err = clik.newton(plan.seed, ref.p[0], ref.quat[0])
+    q0, err = clik.pose_ik(plan.seed, ref.p[0], ref.quat[0])
     assert err < 1e-6
     state = ClikState.at_rest(q0)
     pos, ang = [], []
@@ -86,10 +86,13 @@ def test_clik_follows_the_door_reference(arm: ControlModel) -> None:
 def test_start_up_ik_converges_at_the_first_pose(arm: ControlModel) -> None:
     ref = TaskReference.from_npz(FIX / "door_traj.npz")
     clik = Clik(arm, Gains())
-    seed, _ = clik.newton(np.zeros(6), ref.p[0], ref.quat[0])
-    state, steps, err = clik.solve_pose(seed + 0.05, ref.p[0], ref.quat[0])
-    assert err < Gains().ik_tolerance and steps < 5000
-    np.testing.assert_allclose(state.qd, 0.0)
+    seed, err0 = clik.pose_ik(np.zeros(6), ref.p[0], ref.quat[0])
+    q, err = clik.pose_ik(seed + 0.05, ref.p[0], ref.quat[0])
+    assert err0 < 2 * Gains().ik_tolerance and err < 2 * Gains().ik_tolerance
+    pose = arm.tcp_pose(q)  # checked by forward kinematics
+    assert np.linalg.norm(pose.translation - ref.p[0]) < 1e-6
+    lo, hi = clik.limits
+    assert np.all(q >= lo) and np.all(q <= hi)
 
 
 def test_null_space_damping_stops_self_motion(arm: ControlModel) -> None:

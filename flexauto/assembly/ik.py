@@ -104,6 +104,8 @@ class PoseIK:
         free_axis: Leave rotation about the tcp z axis free.
         max_iter: LM iterations per solve (default of :meth:`solve`).
         margin: Kept from each position limit [rad] (the CLIK's guard margin).
+        give_up: Abandon a start still about 1.4 mm away after 8 iterations (for multi-start
+            use, where the next start is cheaper; off: use all ``max_iter``).
         q_tool: Tool joint values the tcp is computed with (default: the arm model's
             unloaded tool, ``arm.q_open``).  # (nq,)
     """
@@ -115,10 +117,12 @@ class PoseIK:
         max_iter: int = 40,
         margin: float = 0.0,
         q_tool: npt.ArrayLike | None = None,
+        give_up: bool = True,
     ) -> None:
         self.arm = arm
         self.free_axis = bool(free_axis)
         self.max_iter = int(max_iter)
+        self._stall_iter = _STALL_ITER if give_up else 1 << 30
         self.lower = arm.arm_lower + margin  # (n,)
         self.upper = arm.arm_upper - margin  # (n,)
         self._mid = 0.5 * (self.lower + self.upper)  # (n,)
@@ -238,7 +242,7 @@ class PoseIK:
                 pos, ang = self._errors(e, aux)
                 if pos <= position_tol and ang <= rotation_tol:
                     return IKResult(qa, True, pos, ang, it)
-            if it >= _STALL_ITER and cost > _STALL_COST:
+            if it >= self._stall_iter and cost > _STALL_COST:
                 break  # still far away after many steps: a poor start, let the next one try
             it += 1
             lam = mu * cost + 1e-9

@@ -65,7 +65,7 @@ def press_correction(
     k = int(touching[touching.size // 2])
     Q = np.asarray(quaternion, dtype=float)
     clik = Clik(arm, gains)
-    q, err = clik.newton(seed, contact.position[k], Q[k], iterations=200)
+    q, err = clik.pose_ik(seed, contact.position[k], Q[k], iterations=200)
     if err > 1e-5:
         return 0.0, float("nan")
     j = slide[0]

@@ -12,10 +12,20 @@ singular value ``σ_min ≥ σ_0`` and the damped least-squares inverse with
 ``λ² = (1 − (σ_min/σ_0)²) λ_max²`` below (Maciejewski-Klein variable damping), so it is
 continuous at the switch. When the tool axis rotation is free (a 5-DOF task), the angular
 rows are projected onto the plane normal to the tool axis.
+
+Speed (issue 13): one tick is the library calls the law needs (forward kinematics with
+velocities, joint Jacobians, the tcp placement, Jacobian and classical acceleration, one
+LAPACK SVD) plus a few fused numpy operations on preallocated buffers; the reference-only
+terms of ``ν`` are stacked once per reference. The arithmetic is the same, operation by
+operation, as the plain transcription kept in ``tests/reference_law.py`` (equal to 1e-12).
+
+The start-up IK (the branches of the first pose) is the one IK core,
+:class:`~flexauto.assembly.ik.PoseIK`, on the CLIK's guarded limits: :attr:`Clik.ik`.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -23,9 +33,10 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.linalg.lapack import dgesdd as _gesdd  # numpy's svd wrapper costs twice the SVD
 
+from flexauto.assembly.ik import PoseIK
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
-from flexauto.geometry import orientation_error
+from flexauto.geometry import SE3, orientation_error
 
 __all__ = ["Clik", "ClikState", "dls_inverse", "orientation_error"]
 
@@ -47,6 +58,41 @@ def dls_inverse(J: npt.ArrayLike, sigma0: float, lambda_max: float) -> tuple[np.
     smin = float(s[-1])
     lam2 = 0.0 if smin >= sigma0 else (1.0 - (smin / sigma0) ** 2) * lambda_max**2
     return (Vt.T * (s / (s * s + lam2))) @ U.T, smin
+
+
+_max = np.maximum.reduce  # the ufunc reduction itself (ndarray.max adds a Python wrapper)
+
+
+def _quaternion(
+    row0: list[float], row1: list[float], row2: list[float]
+) -> tuple[float, float, float, float]:
+    """``(x, y, z, w)`` of a rotation matrix given by rows, bit for bit what
+    ``pin.Quaternion(R)`` (Eigen's trace-first Shepperd method) returns, on Python floats."""
+    r00, r01, r02 = row0[0], row0[1], row0[2]
+    r10, r11, r12 = row1[0], row1[1], row1[2]
+    r20, r21, r22 = row2[0], row2[1], row2[2]
+    t = r00 + (r11 + r22)
+    if t > 0.0:
+        t = math.sqrt(t + 1.0)
+        w = 0.5 * t
+        t = 0.5 / t
+        return (r21 - r12) * t, (r02 - r20) * t, (r10 - r01) * t, w
+    m = (row0, row1, row2)
+    i = 0
+    if r11 > r00:
+        i = 1
+    if r22 > m[i][i]:
+        i = 2
+    j = (i + 1) % 3
+    k = (j + 1) % 3
+    t = math.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
+    c = [0.0, 0.0, 0.0]
+    c[i] = 0.5 * t
+    t = 0.5 / t
+    w = (m[k][j] - m[j][k]) * t
+    c[j] = (m[j][i] + m[i][j]) * t
+    c[k] = (m[k][i] + m[i][k]) * t
+    return c[0], c[1], c[2], w
 
 
 class ClikState(NamedTuple):
@@ -82,6 +128,9 @@ class Clik:
         free_tool_axis: Ignore rotation about the tool (tcp z) axis (default: only when the
             arm has fewer than six joints).
         limit_margin: Margin kept from position limits [rad].
+
+    Attributes:
+        ik: The start-up IK (the one IK core) within the guarded limits.
     """
 
     def __init__(
@@ -94,42 +143,53 @@ class Clik:
         self.arm = arm
         self.gains = gains
         self.free_tool_axis = arm.n < 6 if free_tool_axis is None else bool(free_tool_axis)
+        self.ik = PoseIK(arm, self.free_tool_axis, 100, limit_margin, give_up=False)
+        self._model = arm.model
         self._data = arm.model.createData()
+        self._fid = arm.robot.tcp_frame
         self._q = arm.q_tool_nominal.copy()
         self._v = np.zeros(arm.nv)
         self._zero = np.zeros(arm.nv)
         idx = arm.arm
+        contiguous = bool(np.all(np.diff(idx) == 1))
+        self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
         self._lo = arm.lower[idx] + limit_margin
         self._hi = arm.upper[idx] - limit_margin
+        self._mid = 0.5 * (self._lo + self._hi)
+        self._half = 0.5 * (self._hi - self._lo)
         self._vmax = arm.velocity[idx]
+        g = gains
+        self._kv6 = np.array([g.kv, g.kv, g.kv, g.kw, g.kw, g.kw])  # (6,)
+        self._kp6 = np.array([g.kp, g.kp, g.kp, g.ko, g.ko, g.ko])  # (6,)
 
     @property
     def limits(self) -> tuple[np.ndarray, np.ndarray]:
         """Arm position limits the guarded step keeps to (module limits minus the margin)."""
         return self._lo, self._hi
 
+    def _forward(self, q: np.ndarray, qd: np.ndarray) -> tuple[pin.SE3, np.ndarray]:
+        """Kinematics at arm ``q, q̇``: the tcp placement and its Jacobian (world-aligned)."""
+        m, d, fid = self._model, self._data, self._fid
+        self._q[self._cols] = q
+        self._v[self._cols] = qd
+        pin.forwardKinematics(m, d, self._q, self._v, self._zero)
+        pin.computeJointJacobians(m, d)
+        M = pin.updateFramePlacement(m, d, fid)
+        # a copy of the arm columns (not a strided view): BLAS then sums J q̇ and the SVD
+        # sees J exactly as the law always has, bit for bit
+        J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[:, self.arm.arm]
+        return M, J
+
     def kinematics(
         self, q: npt.ArrayLike, qd: npt.ArrayLike
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Tcp position [m], quaternion, Jacobian (6, n) and ``J̇ q̇`` (6,) at arm ``q, q̇``."""
-        m, d, arm = self.arm.model, self._data, self.arm.arm
-        self._q[arm] = q
-        self._v[arm] = qd
-        pin.forwardKinematics(m, d, self._q, self._v, self._zero)
-        pin.computeJointJacobians(m, d)
-        pin.updateFramePlacements(m, d)
-        fid = self.arm.robot.tcp_frame
-        frame = pin.LOCAL_WORLD_ALIGNED
-        J = pin.getFrameJacobian(m, d, fid, frame)[:, arm]
-        acc = pin.getFrameClassicalAcceleration(m, d, fid, frame)
-        M = d.oMf[fid]
-        quat = pin.Quaternion(M.rotation)
-        return (
-            np.array(M.translation),
-            np.array([quat.w, quat.x, quat.y, quat.z]),
-            J,
-            np.concatenate([acc.linear, acc.angular]),
+        M, J = self._forward(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
+        acc = pin.getFrameClassicalAcceleration(
+            self._model, self._data, self._fid, pin.LOCAL_WORLD_ALIGNED
         )
+        x, y, z, w = pin.Quaternion(M.rotation).coeffs().tolist()
+        return np.array(M.translation), np.array([w, x, y, z]), J, acc.vector
 
     def acceleration(
         self,
@@ -142,30 +202,66 @@ class Clik:
         wd_r: np.ndarray,
     ) -> tuple[np.ndarray, float, np.ndarray]:
         """Eq. (1): ``q̈_d`` (n,), ``σ_min`` and the task error ``[p_r − p; e_o]`` (6,)."""
+        qdd, smin, err = self._acceleration(
+            state.q,
+            state.qd,
+            np.asarray(p_r, dtype=float),
+            np.concatenate([a_r, wd_r]),
+            np.concatenate([v_r, w_r]),
+            np.asarray(quat_r, dtype=float),
+        )
+        return qdd, smin, err
+
+    def _acceleration(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        p_r: np.ndarray,
+        acc_r: np.ndarray,
+        vel_r: np.ndarray,
+        quat_r: np.ndarray,
+    ) -> tuple[np.ndarray, float, np.ndarray]:
+        """Eq. (1) with the reference stacked: ``acc_r = [p̈_r; ω̇_r]``, ``vel_r = [ṗ_r; ω_r]``"""
         g = self.gains
-        p, quat, J, Jdqd = self.kinematics(state.q, state.qd)
-        e_p = p_r - p
-        e_o = orientation_error(quat_r, quat)
-        twist = J @ state.qd
-        nu = np.concatenate(
+        M, J = self._forward(q, qd)
+        m, d, fid = self._model, self._data, self._fid
+        Jdqd = pin.getFrameClassicalAcceleration(m, d, fid, pin.LOCAL_WORLD_ALIGNED).vector
+        row0, row1, row2, _ = M.homogeneous.tolist()
+        x, y, z, w = _quaternion(row0, row1, row2)
+        px, py, pz = p_r.tolist()
+        rw, rx, ry, rz = quat_r.tolist()
+        if rw * w + rx * x + ry * y + rz * z < 0.0:  # the shorter rotation
+            rw, rx, ry, rz = -rw, -rx, -ry, -rz
+        err = np.array(
             [
-                a_r + g.kv * (v_r - twist[:3]) + g.kp * e_p,
-                wd_r + g.kw * (w_r - twist[3:]) + g.ko * e_o,
+                px - row0[3],
+                py - row1[3],
+                pz - row2[3],
+                # e_o = η_fk ε_r − η_r ε_fk − ε_r × ε_fk
+                w * rx - rw * x - (ry * z - rz * y),
+                w * ry - rw * y - (rz * x - rx * z),
+                w * rz - rw * z - (rx * y - ry * x),
             ]
         )
-        rhs = nu - Jdqd
+        twist = J @ qd
+        rhs = acc_r + self._kv6 * (vel_r - twist) + self._kp6 * err - Jdqd
         if self.free_tool_axis:
-            z = self._tool_axis(quat)
-            basis = np.linalg.svd(np.eye(3) - np.outer(z, z))[0][:, :2]  # (3, 2)
+            zax = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+            basis = np.linalg.svd(np.eye(3) - np.outer(zax, zax))[0][:, :2]  # (3, 2)
             P = np.zeros((5, 6))
             P[:3, :3] = np.eye(3)
             P[3:, 3:] = basis.T
             J, rhs = P @ J, P @ rhs
-        Jinv, smin = dls_inverse(J, g.dls_sigma, g.dls_lambda)
+        U, s, Vt, info = _gesdd(J, full_matrices=0)
+        if info != 0:  # LAPACK did not converge (never seen on finite input): numpy's path
+            U, s, Vt = np.linalg.svd(J, full_matrices=False)
+        smin = float(s[-1])
+        lam2 = 0.0 if smin >= g.dls_sigma else (1.0 - (smin / g.dls_sigma) ** 2) * g.dls_lambda**2
+        Jinv = (Vt.T * (s / (s * s + lam2))) @ U.T  # (n, m)
         qdd = Jinv @ rhs
         if J.shape[0] < J.shape[1]:
-            qdd -= g.kappa * (state.qd - Jinv @ (J @ state.qd))
-        return qdd, smin, np.concatenate([e_p, e_o])
+            qdd -= g.kappa * (qd - Jinv @ (J @ qd))
+        return qdd, smin, err
 
     @staticmethod
     def _tool_axis(quat: np.ndarray) -> np.ndarray:
@@ -186,85 +282,53 @@ class Clik:
     ) -> ClikState:
         """Integrate eq. (1) over ``dt`` [s] (semi-implicit Euler), guarding the limits
         (``guard=False``: unclipped, for dry runs that measure what the task needs)."""
-        qdd, smin, _ = self.acceleration(state, p_r, v_r, a_r, quat_r, w_r, wd_r)
+        return self.step_stacked(
+            state,
+            dt,
+            np.asarray(p_r, dtype=float),
+            np.concatenate([a_r, wd_r]),
+            np.concatenate([v_r, w_r]),
+            np.asarray(quat_r, dtype=float),
+            guard,
+        )
+
+    def step_stacked(
+        self,
+        state: ClikState,
+        dt: float,
+        p_r: np.ndarray,
+        acc_r: np.ndarray,
+        vel_r: np.ndarray,
+        quat_r: np.ndarray,
+        guard: bool = True,
+    ) -> ClikState:
+        """:meth:`step` with the reference stacked: ``acc_r = [p̈_r; ω̇_r]`` (6,),
+        ``vel_r = [ṗ_r; ω_r]`` (6,) (what the controller keeps per reference tick)."""
+        qdd, smin, _ = self._acceleration(state.q, state.qd, p_r, acc_r, vel_r, quat_r)
         qd = state.qd + dt * qdd
-        limited = False
         if not guard:
             return ClikState(state.q + dt * qd, qd, qdd, smin, False)
-        if (np.abs(qd) > self._vmax).any():
+        limited = False
+        # (a > b).any() as one reduction: the sign of a − b is exact in floating point
+        if _max(np.abs(qd) - self._vmax) > 0.0:
             qd = qd.clip(-self._vmax, self._vmax)
             limited = True
         q = state.q + dt * qd
-        if (q < self._lo).any() or (q > self._hi).any():
+        if _max(np.abs(q - self._mid) - self._half) > 0.0:
             clipped = q.clip(self._lo, self._hi)
             qd = np.where(clipped != q, 0.0, qd)
             q, limited = clipped, True
         return ClikState(q, qd, (qd - state.qd) / dt, smin, limited)
 
-    def solve_pose(
-        self,
-        q0: npt.ArrayLike,
-        p_r: npt.ArrayLike,
-        quat_r: npt.ArrayLike,
-        dt: float = 0.002,
-        max_steps: int = 5000,
-    ) -> tuple[ClikState, int, float]:
-        """Run eq. (1) at a fixed pose from rest until it converges (the start-up IK).
-
-        Returns:
-            ``(state, steps, error)``: the converged state, the steps taken and the final
-            task error norm ([m] and [rad] combined).
-        """
-        p_r, quat_r = np.asarray(p_r, dtype=float), np.asarray(quat_r, dtype=float)
-        zero = np.zeros(3)
-        state = ClikState.at_rest(q0)
-        err = np.inf
-        for k in range(1, max_steps + 1):
-            state = self.step(state, dt, p_r, zero, zero, quat_r, zero, zero)
-            if k % 10 == 0:
-                err = self.task_error(state.q, p_r, quat_r)
-                if err < self.gains.ik_tolerance and float(np.abs(state.qd).max()) < 1e-4:
-                    return ClikState.at_rest(state.q), k, err
-        return ClikState.at_rest(state.q), max_steps, self.task_error(state.q, p_r, quat_r)
-
-    def newton(
+    def pose_ik(
         self, q0: npt.ArrayLike, p_r: npt.ArrayLike, quat_r: npt.ArrayLike, iterations: int = 100
     ) -> tuple[np.ndarray, float]:
-        """Levenberg-Marquardt IK on ``[p_r − p; e_o]`` within the position limits (adaptive
-        damping: halved after a step that lowers the error, quadrupled after one that does
-        not); fast seeds for the planner. Returns ``(q, error)``."""
-        q = np.clip(np.array(q0, dtype=float), self._lo, self._hi)
-        p_r, quat_r = np.asarray(p_r, dtype=float), np.asarray(quat_r, dtype=float)
-        lam, tol = 1e-2, self.gains.ik_tolerance
-        e, J = self._residual(q, p_r, quat_r)
-        err = float(np.linalg.norm(e))
-        for _ in range(iterations):
-            if err < tol:
-                break
-            A = J @ J.T + lam * np.eye(J.shape[0])
-            trial = np.clip(q + J.T @ np.linalg.solve(A, e), self._lo, self._hi)
-            e_t, J_t = self._residual(trial, p_r, quat_r)
-            err_t = float(np.linalg.norm(e_t))
-            if err_t < err:
-                q, e, J, err = trial, e_t, J_t, err_t
-                lam = max(lam * 0.5, 1e-9)
-            else:
-                lam *= 4.0
-                if lam > 1e4:
-                    break
-        return q, err
-
-    def _residual(
-        self, q: np.ndarray, p_r: np.ndarray, quat_r: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        p, quat, J, _ = self.kinematics(q, np.zeros(self.arm.n))
-        e = np.concatenate([p_r - p, orientation_error(quat_r, quat)])
-        if self.free_tool_axis:
-            z = self._tool_axis(quat)
-            P = np.eye(3) - np.outer(z, z)
-            e[3:] = P @ e[3:]
-            J = np.vstack([J[:3], P @ J[3:]])
-        return e, J
+        """The start-up IK at one pose, from ``q0`` [rad], by the one IK core (:attr:`ik`,
+        within the guarded limits, to ``ik_tolerance``). Returns ``(q, task_error)``."""
+        tol = self.gains.ik_tolerance
+        target = SE3.from_pos_quat(p_r, quat_r)
+        res = self.ik.solve(target, q0, None, iterations, tol, 2.0 * tol)  # |e_o| ≈ θ/2
+        return res.q, self.task_error(res.q, p_r, quat_r)
 
     def task_error(self, q: npt.ArrayLike, p_r: npt.ArrayLike, quat_r: npt.ArrayLike) -> float:
         """Norm of ``[p_r − p_fk; e_o]`` at arm ``q`` (tool axis part dropped if free)."""

@@ -92,6 +92,20 @@ class Controller:
         self._vmax = guard_velocity * arm.velocity
         self._guarded = np.zeros(arm.nv, dtype=bool)
         self._guarded[idx] = True
+        # the guard in one comparison each: |q − mid| > half, |q̇| > vmax (unguarded: never)
+        big = 1e300
+        self._gmid = np.where(self._guarded, 0.5 * (self._lo + self._hi), 0.0)
+        self._ghalf = np.where(self._guarded, 0.5 * (self._hi - self._lo), big)
+        self._gvmax = np.where(self._guarded, self._vmax, big)
+        contiguous = bool(np.all(np.diff(idx) == 1))
+        self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
+        # the reference stacked once for eq. (1): [p̈; ω̇], [ṗ; ω] per tick (zero when held)
+        self._acc6 = np.hstack([reference.a, reference.wd])  # (K, 6)
+        self._vel6 = np.hstack([reference.v, reference.w])  # (K, 6)
+        self._zero6 = np.zeros(6)
+        self._world_wrench = self._wrench_table()  # (K, 6) or None
+        grip = reference.signals.get("grip")
+        self._grip = None if grip is None else np.asarray(grip, dtype=float)
         self.phase = 0
         self.fault = ""
         self.ik_steps = 0
@@ -155,33 +169,42 @@ class Controller:
                 self._state = ClikState.at_rest(self.p2p.q1)
         elif name in ("track", "hold"):
             ref_index = self._tick - self._phase_start
-            s = self.reference.sample(ref_index)
-            if ref_index >= len(self.reference) - 1:
-                s = s._replace(v=0 * s.v, a=0 * s.a, w=0 * s.w, wd=0 * s.wd)
-                self.phase = 3
-            # the CLIK state is aligned with reference tick k; eq. (1) at k gives q̈_d(t_k)
-            # and integrates to the state of tick k + 1. The torque is held for the whole
-            # period, so the tracker gets the reference half a period ahead (ZOH delay).
-            old, new = self._state, self.clik.step(self._state, self.dt, *s)
-            h = 0.5 * self.dt
-            state = ClikState(
-                old.q + h * old.qd + 0.5 * h * h * new.qdd,
-                old.qd + h * new.qdd,
-                new.qdd,
-                new.sigma_min,
-                new.limited,
-            )
-            self._state = new
+            state = self._track(ref_index)
         else:  # stopped: hold the configuration where the guard tripped
             state = self._state
         wrench = self._wrench(ref_index) if ref_index >= 0 else None
-        out = self.tracker(q, qd, state.q, state.qd, state.qdd, wrench)
+        tau_arm, tau_raw, _ = self.tracker.torque(q, qd, state.q, state.qd, state.qdd, wrench)
         tau = np.zeros(self.arm.nv)
-        tau[self.arm.arm] = out.tau
-        grip = self.reference.signal("grip", max(ref_index, 0))
-        tau[self.arm.grippers] = self.gripper(q, qd, grip)
+        tau[self._cols] = tau_arm
+        if self.arm.grippers.size:
+            grip = self.reference.signal("grip", max(ref_index, 0))
+            tau[self.arm.grippers] = self.gripper(q, qd, grip)
         self._tick += 1
-        return Command(tau, state.q, state.qd, state.qdd, self.phase, ref_index, out.saturated)
+        saturated = bool((tau_arm != tau_raw).any())
+        return Command(tau, state.q, state.qd, state.qdd, self.phase, ref_index, saturated)
+
+    def _track(self, k: int) -> ClikState:
+        """Eq. (1) at reference tick ``k``; the state handed to the tracker (ZOH-shifted)."""
+        ref, last = self.reference, len(self.reference) - 1
+        if k >= last:
+            kk, acc, vel = last, self._zero6, self._zero6
+            self.phase = 3
+        else:
+            kk, acc, vel = k, self._acc6[k], self._vel6[k]
+        # the CLIK state is aligned with reference tick k; eq. (1) at k gives q̈_d(t_k)
+        # and integrates to the state of tick k + 1. The torque is held for the whole
+        # period, so the tracker gets the reference half a period ahead (ZOH delay).
+        old = self._state
+        new = self.clik.step_stacked(old, self.dt, ref.p[kk], acc, vel, ref.quat[kk])
+        h = 0.5 * self.dt
+        self._state = new
+        return ClikState(
+            old.q + h * old.qd + 0.5 * h * h * new.qdd,
+            old.qd + h * new.qdd,
+            new.qdd,
+            new.sigma_min,
+            new.limited,
+        )
 
     def _enter(self, phase: int) -> None:
         self.phase = phase
@@ -215,17 +238,35 @@ class Controller:
                     self._enter(1)
                     return
 
-    def _wrench(self, k: int) -> np.ndarray | None:
+    def _wrench_table(self) -> np.ndarray | None:
+        """The fed-forward wrench in world axes per reference tick (NaN rows: none).  # (K, 6)"""
         if self.wrench_tcp is None or not self.gains.contact_feedforward:
             return None
-        weight = self.reference.signal("contact", k)
-        if weight == 0.0:
+        weight = self.reference.signals.get("contact")
+        if weight is None:
             return None
-        R = quat_to_matrix(self.reference.quat[min(k, len(self.reference) - 1)])
-        w = self.wrench_tcp * weight
-        return np.concatenate([R @ w[:3], R @ w[3:]])
+        table = np.full((len(self.reference), 6), np.nan)
+        for k in np.flatnonzero(np.asarray(weight) != 0.0):
+            R = quat_to_matrix(self.reference.quat[k])
+            w = self.wrench_tcp * float(weight[k])
+            table[k, :3] = R @ w[:3]
+            table[k, 3:] = R @ w[3:]
+        return table
+
+    def _wrench(self, k: int) -> np.ndarray | None:
+        table = self._world_wrench
+        if table is None:
+            return None
+        row = table[min(k, len(table) - 1)]
+        return None if row[0] != row[0] else row  # NaN: no contact at this tick
 
     def _check_guards(self, q: np.ndarray, qd: np.ndarray) -> None:
+        # (a > b).any() as one ufunc reduction each: the sign of a − b is exact
+        if (
+            np.maximum.reduce(np.abs(q - self._gmid) - self._ghalf) <= 0.0
+            and np.maximum.reduce(np.abs(qd) - self._gvmax) <= 0.0
+        ):
+            return
         g = self._guarded
         bad_q = g & ((q < self._lo) | (q > self._hi))
         bad_v = g & (np.abs(qd) > self._vmax)

@@ -85,6 +85,21 @@ class ModifiedNewtonEuler:
         f = self.friction(qd_a)
         return DynamicsTerms(M, C, g, f, M @ qdd_a + C @ qd_a + g + f)
 
+    def tau_fast(
+        self, q: np.ndarray, qd: np.ndarray, qd_a: np.ndarray, qdd_a: np.ndarray
+    ) -> np.ndarray:
+        """``NE*`` on float arrays, the terms not kept (the controller's tick).  # (nv,)
+
+        The same operations as :meth:`terms` in the same order; ``crba``'s binding returns
+        the full symmetric ``M`` (pinocchio 4), so no triangle is copied.
+        """
+        m, d = self.arm.model, self._data
+        M = pin.crba(m, d, q)
+        C = pin.computeCoriolisMatrix(m, d, q, qd)
+        g = pin.computeGeneralizedGravity(m, d, q)
+        f = self._viscous * qd_a + self._coulomb * np.tanh(qd_a / self.smoothing)
+        return M @ qdd_a + C @ qd_a + g + f
+
     def __call__(
         self, q: npt.ArrayLike, qd: npt.ArrayLike, qd_a: npt.ArrayLike, qdd_a: npt.ArrayLike
     ) -> np.ndarray:

@@ -151,7 +151,7 @@ def plan_start(
     if preferred is not None:
         seeds.insert(0, np.asarray(preferred, dtype=float))
     for seed in [*seeds, *_seeds(arm, q_rest, n_seeds)]:
-        q, err = clik.newton(seed, s0.p, s0.quat)
+        q, err = clik.pose_ik(seed, s0.p, s0.quat)
         if err > 1e-5:
             continue
         if any(np.abs(q - other).max() < 1e-2 for _, other in starts):

@@ -59,7 +59,40 @@ class PassivityTracker:
         self.limit = arm.peak_torque[arm.arm]  # (n,)
         self._data = arm.model.createData()
         self._qd_a = np.zeros(arm.nv)
-        self._qdd_a = np.zeros(arm.nv)
+        self._qdd_a = np.zeros(arm.nv)  # tool entries stay 0
+        self._qn = arm.q_tool_nominal.copy()  # the tcp Jacobian's configuration
+        idx = arm.arm
+        contiguous = bool(np.all(np.diff(idx) == 1))
+        self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
+
+    def torque(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        q_d: np.ndarray,
+        qd_d: np.ndarray,
+        qdd_d: np.ndarray,
+        wrench: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The law on float arrays (no conversions): ``(tau, tau_raw, r)``, each (n,).
+
+        Args as :meth:`__call__`. ``M`` comes from pinocchio's ``crba`` binding, which
+        returns the full symmetric matrix (the test against ``tests/reference_law.py``
+        checks it over a recorded run).
+        """
+        c, K_V = self._cols, self.K_V
+        e = q_d - q[c]
+        ed = qd_d - qd[c]
+        r = ed + K_V * e
+        qd_a, qdd_a = self._qd_a, self._qdd_a
+        qd_a[:] = qd
+        qd_a[c] = qd_d + K_V * e
+        qdd_a[c] = qdd_d + K_V * ed
+        tau = self.ne.tau_fast(q, qd, qd_a, qdd_a)[c] + self.K * r
+        if wrench is not None:
+            tau += self._jacobian(q).T @ wrench
+        sat = np.minimum(np.maximum(tau, -self.limit), self.limit)  # (n,)
+        return sat, tau, r
 
     def __call__(
         self,
@@ -79,28 +112,23 @@ class PassivityTracker:
             wrench: Expected wrench the tool exerts on the environment, world axes
                 ``[f (N); τ (N m)]`` at the tcp; ``Jᵀ wrench`` is added.  # (6,)
         """
-        idx = self.arm.arm
-        q = np.asarray(q, dtype=float)
-        qd = np.asarray(qd, dtype=float)
-        e = np.asarray(q_d, dtype=float) - q[idx]
-        ed = np.asarray(qd_d, dtype=float) - qd[idx]
-        r = ed + self.K_V * e
-        qd_a, qdd_a = self._qd_a, self._qdd_a
-        qd_a[:] = qd
-        qd_a[idx] = np.asarray(qd_d, dtype=float) + self.K_V * e
-        qdd_a[:] = 0.0
-        qdd_a[idx] = np.asarray(qdd_d, dtype=float) + self.K_V * ed
-        tau = self.ne(q, qd, qd_a, qdd_a)[idx] + self.K * r
-        if wrench is not None:
-            tau = tau + self._jacobian(q).T @ np.asarray(wrench, dtype=float)
-        sat = np.clip(tau, -self.limit, self.limit)  # (n,)
-        return TrackerOutput(sat, tau, r, bool(np.any(sat != tau)))
+        sat, tau, r = self.torque(
+            np.asarray(q, dtype=float),
+            np.asarray(qd, dtype=float),
+            np.asarray(q_d, dtype=float),
+            np.asarray(qd_d, dtype=float),
+            np.asarray(qdd_d, dtype=float),
+            None if wrench is None else np.asarray(wrench, dtype=float),
+        )
+        return TrackerOutput(sat, tau, r, bool((sat != tau).any()))
 
     def _jacobian(self, q: np.ndarray) -> np.ndarray:
-        m, d = self.arm.model, self._data
-        qn = self.arm.full_q(q[self.arm.arm])
-        J = pin.computeFrameJacobian(m, d, qn, self.arm.robot.tcp_frame, pin.LOCAL_WORLD_ALIGNED)
-        return J[:, self.arm.arm]
+        """Tcp Jacobian (world-aligned, arm columns) at the measured arm joints, tool nominal."""
+        qn, c = self._qn, self._cols
+        qn[c] = q[c]
+        m, fid = self.arm.model, self.arm.robot.tcp_frame
+        J = pin.computeFrameJacobian(m, self._data, qn, fid, pin.LOCAL_WORLD_ALIGNED)
+        return J[:, self.arm.arm]  # (a copy: BLAS then sums as it always has, bit for bit)
 
     def lyapunov(self, q: npt.ArrayLike, r: npt.ArrayLike) -> float:
         """``V = ½ rᵀ M_arm(q) r`` [J] for the passivity check (full-model ``q``)."""

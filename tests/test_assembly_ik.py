@@ -1,0 +1,124 @@
+"""The one IK core (flexauto/assembly/ik.py): every solution checked by forward kinematics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from flexauto.assembly.arm import ArmModel
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.ik import POSITION_TOL, ROTATION_TOL, PoseIK, SeedTable, fk_batch
+from flexauto.geometry import SE3
+
+SEQ = "base,pb145,link350,pb145,link350,pb115,pen"
+
+
+@pytest.fixture(scope="module")
+def arm() -> ArmModel:
+    return ArmModel.from_assembly(Assembly.from_string(SEQ))
+
+
+@pytest.fixture(scope="module")
+def solver(arm: ArmModel) -> tuple[PoseIK, SeedTable]:
+    ik = PoseIK(arm, max_iter=80)
+    return ik, SeedTable(ik, 4096, seed=3)
+
+
+def _rotation_error(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1.0, 1.0)))
+
+
+def test_fk_batch_equals_pinocchio(arm: ArmModel) -> None:
+    rng = np.random.default_rng(0)
+    Q = arm.full_path(rng.uniform(arm.arm_lower, arm.arm_upper, size=(20, arm.n)))
+    T = fk_batch(arm.robot.model, arm.robot.tcp_frame, Q)
+    for k in range(len(Q)):
+        np.testing.assert_allclose(T[k], arm.robot.tcp_pose(Q[k]).as_matrix(), atol=1e-12)
+
+
+def test_random_reachable_poses_are_solved_and_verified_by_fk(arm, solver) -> None:
+    ik, table = solver
+    rng = np.random.default_rng(7)
+    qs = rng.uniform(arm.arm_lower, arm.arm_upper, size=(60, arm.n))
+    ok = 0
+    for q in qs:
+        target = arm.tcp_pose(q)
+        res = ik.solve_from(target, table.nearest(target, 16))
+        pose = arm.tcp_pose(res.q)  # independent check: the arm model's FK
+        pos = float(np.linalg.norm(pose.translation - target.translation))
+        ang = _rotation_error(pose.rotation, target.rotation)
+        if res.success:
+            ok += 1
+            assert pos <= POSITION_TOL and ang <= ROTATION_TOL
+            assert res.position_error == pytest.approx(pos, abs=1e-9)
+            assert res.rotation_error == pytest.approx(ang, abs=1e-6)
+        assert np.all(res.q >= ik.lower) and np.all(res.q <= ik.upper)
+    assert ok >= 59  # >= 98 % (the benchmark's 200 IMPROV targets: 100 %)
+
+
+_away = st.floats(0.3, 1.5)  # keeps shoulder, elbow and wrist clear of their singularities
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.tuples(st.floats(-2.0, 2.0), _away, _away, st.floats(-2.0, 2.0), _away,
+                 st.floats(-2.0, 2.0)))  # fmt: skip
+def test_a_near_start_converges_to_tight_tolerances(q_list: tuple[float, ...]) -> None:
+    """Away from singularities LM converges quadratically: 1e-9 m and rad within 100 steps
+    (at a singular wrist it is only linear and may stop near 1e-7)."""
+    arm = ArmModel.from_assembly(Assembly.from_string(SEQ))
+    ik = PoseIK(arm, max_iter=100, give_up=False)
+    q = np.array(q_list)
+    target = arm.tcp_pose(q)
+    res = ik.solve(target, q + 0.05, position_tol=1e-9, rotation_tol=1e-9)
+    pose = arm.tcp_pose(res.q)
+    assert res.success
+    assert np.linalg.norm(pose.translation - target.translation) <= 1e-9
+    assert _rotation_error(pose.rotation, target.rotation) <= 1e-7  # arccos' own resolution
+
+
+def test_free_axis_constrains_position_and_tool_axis_only(arm) -> None:
+    ik = PoseIK(arm, free_axis=True, max_iter=80)
+    table = SeedTable(ik, 2048, seed=1)
+    q = np.array([0.3, 1.0, 0.8, -0.4, 1.2, 0.3])
+    T = arm.tcp_pose(q)
+    spun = SE3(T.rotation @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+               T.translation)  # fmt: skip
+    res = ik.solve_from(spun, table.nearest(spun, 8))
+    pose = arm.tcp_pose(res.q)
+    assert res.success
+    assert np.linalg.norm(pose.translation - T.translation) <= POSITION_TOL
+    z_err = np.arccos(np.clip(pose.rotation[:, 2] @ T.rotation[:, 2], -1.0, 1.0))
+    assert z_err <= ROTATION_TOL
+
+
+def test_limits_and_margin_hold_even_when_the_target_needs_more(arm) -> None:
+    ik = PoseIK(arm, max_iter=60, margin=0.3)
+    q = arm.arm_upper - 0.05  # reachable only beyond the margin
+    res = ik.solve(arm.tcp_pose(q), np.zeros(arm.n))
+    assert np.all(res.q >= arm.arm_lower + 0.3 - 1e-12)
+    assert np.all(res.q <= arm.arm_upper - 0.3 + 1e-12)
+
+
+def test_unreachable_target_fails_with_its_error(arm, solver) -> None:
+    ik, table = solver
+    far = SE3.from_translation([5.0, 0.0, 0.5])
+    res = ik.solve_from(far, table.nearest(far, 4))
+    assert not res.success and res.position_error > 3.0
+
+
+def test_solve_from_needs_a_start(solver) -> None:
+    ik, _ = solver
+    with pytest.raises(ValueError, match="at least one start"):
+        ik.solve_from(SE3.identity(), np.zeros((0, 6)))
+
+
+def test_seed_table_returns_nearest_first(arm, solver) -> None:
+    ik, table = solver
+    q = table.q[17]
+    target = ik.tcp(q)
+    near = table.nearest(target, 3)
+    np.testing.assert_array_equal(near[0], q)
+    np.testing.assert_array_equal(table.nearest(target, 1)[0], q)
+    assert len(table) == 4096 and "4096" in repr(table)
