@@ -33,7 +33,9 @@ def test_learn_and_reproduce(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "components: 8" in out and "log-likelihood:" in out and "importance" in out
     assert run(["learn", str(SCENES / "door" / "demos"), "--out", str(tmp_path / "a.npz")]) == 0
     out = capsys.readouterr().out
-    assert "K= 3: log-likelihood" in out and "K=12: log-likelihood" in out
+    assert "K= 4: held-out error" in out and "K=16: held-out error" in out
+    assert "generalization, each demonstration left out" in out and "door_2" in out
+    assert "inside the 2σ tube" in out
     assert model.is_file() and model.with_suffix(".png").stat().st_size > 10_000
     traj = tmp_path / "traj.npz"
     rrd = tmp_path / "traj.rrd"

@@ -1,14 +1,15 @@
-"""Choosing the number of Gaussians: BIC with a held-out check."""
+"""Choosing the number of Gaussians on held-out demonstrations; the search never ends silently."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from flexauto.demos import DemoSet
-from flexauto.pbd.manifold import Manifold
-from flexauto.pbd.model import project_demos
+from flexauto.errors import PbdError
+from flexauto.pbd.model import TaskModel
 from flexauto.pbd.selection import path_rms, select_components
 
 DOOR = Path(__file__).resolve().parents[1] / "scenes" / "door" / "demos"
@@ -26,21 +27,56 @@ def test_path_rms() -> None:
     assert path_rms(a, a[:25]) > 0.1
 
 
-def test_select_components() -> None:
-    demos = DemoSet.from_folder(DOOR, samples=120)
-    man = Manifold.pose()
-    data = project_demos(demos, man)
-    seen = []
-    sel = select_components(demos, data, man, (4, 6, 8), project_demos, progress=seen.append)
-    assert [m.n_components for m in seen] == [4, 6, 8]
-    best = min(sel.bic, key=sel.bic.__getitem__)
-    if best == 8:  # the largest count: nothing larger to check
-        assert sel.heldout == {} and sel.model.n_components == 8
-    sel = select_components(demos, data, man, (12, 14, 16), project_demos)
-    best = min(sel.bic, key=sel.bic.__getitem__)
-    larger = [k for k in (12, 14, 16) if k > best]
-    assert set(sel.heldout) == ({best, *larger} if larger else set())
-    h = sel.heldout
-    k = sel.model.n_components
-    assert k == best or (k in larger and h[k] < 0.9 * h[best])
-    assert all(0 < v < 0.01 for v in h.values())  # held-out path errors of a few mm
+@pytest.fixture(scope="module")
+def door() -> DemoSet:
+    return DemoSet.from_folder(DOOR, samples=80)
+
+
+def _fit(d: DemoSet, k: int) -> TaskModel:
+    return TaskModel.fit(d, components=k)
+
+
+def test_select_components_scores_held_out_demos(door: DemoSet) -> None:
+    seen: list[tuple[int, float]] = []
+    sel = select_components(
+        door, _fit, (2, 4, 6), limit=24, progress=lambda k, s: seen.append((k, s))
+    )
+    assert [k for k, _ in seen][:3] == [2, 4, 6]
+    assert set(sel.scores) == {k for k, _ in seen}
+    best = min(sel.scores.values())
+    assert sel.scores[sel.components] <= 1.05 * best  # within the parsimony margin
+    assert sel.components == min(k for k, v in sel.scores.items() if v <= 1.05 * best)
+    assert all(0 < v < 0.2 for v in sel.scores.values()) and best < 0.01  # mm at the best
+    assert sel.folds == (0, 1, 2) and len(sel.heldout[sel.components]) == 3
+    # a best at the largest candidate is extended, never returned silently
+    if max(sel.scores, key=lambda k: -sel.scores[k]) == 6:
+        assert max(sel.scores) > 6
+
+
+def test_range_end_is_said(door: DemoSet) -> None:
+    """With the limit at the top of the range and the error still falling, the note says so."""
+    sel = select_components(door, _fit, (1, 2), limit=2)
+    assert sel.scores[2] < sel.scores[1]  # 2 Gaussians beat 1 on the door wipe
+    assert sel.components == 2 and sel.at_range_end
+    assert "largest count allowed (2" in sel.note and "--components" in sel.note
+    model = TaskModel.fit(door, components="auto", candidates=(1, 2))
+    assert model.n_components > 2  # the search went past (1, 2): the error kept falling
+    at_end = model.report["selection"]["at_range_end"]
+    assert any("largest count allowed" in n for n in model.notes) == at_end
+
+
+def test_auto_extends_past_the_candidates(door: DemoSet) -> None:
+    sel = select_components(door, _fit, (2, 3), limit=40)
+    assert max(sel.scores) > 3 and not sel.at_range_end and sel.note == ""
+
+
+def test_two_demonstrations_use_bic_and_say_so() -> None:
+    two = DemoSet.from_folder(DOOR, samples=60)
+    two = type(two)(two.demos[:2], two.frame_names, two.extra_names, two.folder)
+    sel = select_components(two, _fit, (2, 3), limit=12)
+    assert sel.scores == {} and set(sel.bic) == {2, 3} and "no held-out check" in sel.note
+
+
+def test_no_candidate_in_range(door: DemoSet) -> None:
+    with pytest.raises(PbdError, match=r"no candidate component count in \[50\]"):
+        select_components(door, _fit, (50,), limit=12)

@@ -7,9 +7,10 @@ demonstration is seen from every task frame (``p_local = R_fᵀ (p - b_f)``,
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,15 +20,22 @@ from flexauto.demos.io import frames_to_json, read_frames_json
 from flexauto.demos.preprocess import sign_continuous
 from flexauto.errors import PbdError
 from flexauto.geometry import SE3, qmatrix
+from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.frames import TaskFrame, frames_from_poses
 from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.selection import select_components
 from flexauto.pbd.tpgmm import TPGMM
 from flexauto.pbd.trajectory import TaskTrajectory, atomic_savez
+from flexauto.pbd.validation import (
+    TUBE_QUANTILE,
+    frame_coverage,
+    leave_one_out,
+    thin,
+)
 
-__all__ = ["DEFAULT_CANDIDATES", "TaskModel", "canonical_sign", "project_demos"]
+__all__ = ["DEFAULT_CANDIDATES", "TaskModel", "canonical_sign", "demo_ids", "project_demos"]
 
-DEFAULT_CANDIDATES = tuple(range(3, 13))
+DEFAULT_CANDIDATES = (4, 8, 12, 16)
 _FORMAT = "flexauto.pbd.TaskModel/1"
 
 
@@ -36,6 +44,11 @@ def canonical_sign(q: np.ndarray) -> np.ndarray:
     q = sign_continuous(q)
     first = q[0][np.flatnonzero(q[0])[0]]
     return -q if first < 0 else q
+
+
+def demo_ids(demos: DemoSet) -> np.ndarray:
+    """Demonstration index of every training point, in :func:`project_demos` order.  # (N,)"""
+    return np.concatenate([np.full(d.s.size, i) for i, d in enumerate(demos.demos)])
 
 
 def project_demos(demos: DemoSet, manifold: Manifold) -> np.ndarray:
@@ -66,6 +79,10 @@ class TaskModel:
         duration: Mean demonstrated duration [s], the default reproduction duration.
         data: Training data seen from each frame (for figures).  # (P, N, A)
         demo_names: Names of the training demonstrations.
+        notes: Warnings for the engineer (EM cap, component search at its end, frames that
+            the demonstrations did not move relative to each other).
+        report: JSON-ready facts about the fit: estimator, component scores, leave-one-out
+            errors per demonstration (after :meth:`validate`).
     """
 
     gmm: TPGMM
@@ -74,6 +91,8 @@ class TaskModel:
     duration: float
     data: np.ndarray
     demo_names: tuple[str, ...]
+    notes: tuple[str, ...] = ()
+    report: dict = field(default_factory=dict)
 
     @classmethod
     def fit(
@@ -82,35 +101,99 @@ class TaskModel:
         components: int | str = "auto",
         candidates: Sequence[int] = DEFAULT_CANDIDATES,
         reg: float = 1e-5,
-        progress: Callable[[TPGMM], None] | None = None,
+        progress: Callable[[int, float], None] | None = None,
+        estimator: CovarianceEstimator | None = None,
     ) -> TaskModel:
-        """Fit a TP-GMM with ``components`` Gaussians, or by BIC over ``candidates``.
+        """Fit a TP-GMM with ``components`` Gaussians, or choose the count on held-out demos.
 
         Args:
             demos: The preprocessed demonstrations.
-            components: Number of Gaussians, or ``"auto"``: the best of ``candidates`` by BIC,
-                checked on held-out demonstrations (:func:`select_components`).
+            components: Number of Gaussians, or ``"auto"``: the count of ``candidates`` (extended
+                when the best is the largest) that best reproduces held-out demonstrations
+                (:func:`select_components`).
             candidates: Counts tried by ``"auto"``.
             reg: Covariance regularisation relative to the data variance per dimension.
-            progress: Called with every fitted candidate of ``"auto"``.
+            progress: Called with ``(count, held-out score [m])`` for every count tried.
+            estimator: How local covariances are estimated (default
+                :class:`CovarianceEstimator`: shrinkage by demonstrations and a sensor floor).
         """
-        manifold = Manifold.pose(n_extra=len(demos.extra_names))
-        data = project_demos(demos, manifold)
+        est = CovarianceEstimator() if estimator is None else estimator
+        notes: list[str] = []
+        report: dict = {"estimator": dataclasses.asdict(est)}
         if components == "auto":
-            n_max = data.shape[1] // 10
-            cands = [k for k in candidates if k <= n_max] or [1]
+            n_max = max(1, len(demos.demos[0].s) * len(demos) // 10)
             sel = select_components(
-                demos, data, manifold, cands, project_demos, reg, progress=progress
-            )
-            gmm = sel.model
+                demos, lambda d, k: cls._fit_k(d, k, reg, est), candidates,
+                limit=n_max, progress=progress,
+            )  # fmt: skip
+            k = sel.components
+            report["selection"] = {
+                "scores_mm": {str(c): round(1e3 * v, 3) for c, v in sel.scores.items()},
+                "folds": [demos.demos[i].name for i in sel.folds],
+                "at_range_end": sel.at_range_end,
+            }
+            if sel.note:
+                notes.append(sel.note)
         elif isinstance(components, int) and not isinstance(components, bool):
-            gmm = TPGMM.fit(data, manifold, components, reg=reg)
+            k = components
         else:
             raise PbdError(f"components must be a positive integer or 'auto', got {components!r}")
+        model = cls._fit_k(demos, k, reg, est)
+        g = model.gmm
+        if not g.converged:
+            notes.append(
+                f"EM stopped at its iteration cap ({g.n_iter} iterations) before the "
+                "log-likelihood settled; the model may be under-fitted"
+            )
+        notes += [c.advice() for c in frame_coverage(demos) if c.advice()]
+        return dataclasses.replace(model, notes=tuple(notes), report=report)
+
+    @classmethod
+    def _fit_k(cls, demos: DemoSet, k: int, reg: float, est: CovarianceEstimator) -> TaskModel:
+        manifold = Manifold.pose(n_extra=len(demos.extra_names))
+        data = project_demos(demos, manifold)
+        gmm = TPGMM.fit(data, manifold, k, reg=reg, estimator=est, demo_ids=demo_ids(demos))
         return cls(
             gmm, demos.frame_names, demos.extra_names, demos.mean_duration, data,
             tuple(d.name for d in demos.demos),
         )  # fmt: skip
+
+    def validate(self, demos: DemoSet, every: int = 4) -> TaskModel:
+        """Leave-one-demonstration-out errors (same count and estimator) added to the report.
+
+        The folds are fitted on every ``every``-th sample (:func:`thin`), the comparison is
+        with the full demonstration.
+
+        Returns:
+            A copy whose ``report["heldout"]`` lists per demonstration the start/end errors
+            [mm, deg], path error [mm] and tube fraction, and ``report["tube"]`` the fraction of
+            all held-out points inside the 2σ tube before calibration, and
+            ``report["tube_scale"]`` the covariance factor :meth:`reproduce` applies: 1 when
+            that fraction is within 90-99 %, else the factor that brings it to the nearer bound.
+            (Scaling to exactly 95 % over-fits the few held-out folds: measured on new
+            demonstrations of the generated family it made the tube far too narrow.)
+        """
+        if len(demos) < 2:
+            return self
+        est_d = self.report.get("estimator")
+        est = CovarianceEstimator(**est_d) if est_d else CovarianceEstimator()
+        k = self.n_components
+        small = thin(demos, every)
+        res = leave_one_out(demos, lambda d: self._fit_k(d, k, 1e-5, est), fit_on=small)
+        report = dict(self.report)
+        report["heldout"] = [r.as_dict() for r in res]
+        report["tube"] = round(float(np.mean([r.tube for r in res])), 4)
+        pooled = np.concatenate([r.distances for r in res])
+        inside = float(np.mean(pooled <= TUBE_QUANTILE))
+        level = 0.99 if inside > 0.99 else 0.90 if inside < 0.90 else None
+        scale = 1.0 if level is None else float(np.quantile(pooled, level)) / TUBE_QUANTILE
+        report["tube_scale"] = round(scale, 4)
+        return dataclasses.replace(self, report=report)
+
+    @property
+    def tube_scale(self) -> float:
+        """Factor on the reproduced covariance, calibrated by :meth:`validate` (else 1)."""
+        return float(self.report.get("tube_scale", 1.0))
 
     @property
     def n_components(self) -> int:
@@ -162,7 +245,7 @@ class TaskModel:
         J = np.zeros((samples, 6, sigma.shape[-1]))
         J[:, :3, :3] = np.eye(3)
         J[:, 3:, 3:6] = 2.0 * qmatrix(q)
-        cov = J @ sigma @ np.swapaxes(J, -1, -2)
+        cov = self.tube_scale * (J @ sigma @ np.swapaxes(J, -1, -2))
         extras = {n: mu[:, 7 + i] for i, n in enumerate(self.extra_names)}
         ext_var = {n: sigma[:, 6 + i, 6 + i] for i, n in enumerate(self.extra_names)}
         return TaskTrajectory(
@@ -189,6 +272,10 @@ class TaskModel:
             "log_likelihood": g.log_likelihood,
             "n_iter": g.n_iter,
             "n_samples": g.n_samples,
+            "converged": g.converged,
+            "n_demos": g.n_demos,
+            "notes": list(self.notes),
+            "report": self.report,
         }
         return atomic_savez(
             path, meta=np.array(json.dumps(meta)), priors=g.priors, means=g.means,
@@ -209,10 +296,15 @@ class TaskModel:
         gmm = TPGMM(
             f.manifold, f.priors, f.means, f.covariances,
             float(meta["log_likelihood"]), int(meta["n_iter"]), int(meta["n_samples"]),
+            bool(meta.get("converged", True)), int(meta.get("n_demos", 0) or 0),
         )  # fmt: skip
+        notes = meta.get("notes", [])
+        report = meta.get("report", {})
         return cls(
             gmm, tuple(meta["frame_names"]), tuple(meta["extra_names"]),
             float(meta["duration"]), f.data, tuple(str(n) for n in meta["demo_names"]),
+            tuple(str(n) for n in notes) if isinstance(notes, list) else (),
+            report if isinstance(report, dict) else {},
         )  # fmt: skip
 
     def __repr__(self) -> str:

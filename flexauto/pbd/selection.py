@@ -1,25 +1,26 @@
-"""Choosing the number of Gaussians: BIC, checked against held-out demonstrations.
+"""Choosing the number of Gaussians by how well the model predicts demonstrations it never saw.
 
-BIC alone can pick the wrong count on elongated, trajectory-like clusters: on our scenes it
-stops short, and the reproduction then cuts corners. So the BIC choice is checked against the
-next larger counts by how well a model fitted without one demonstration reproduces that
-demonstration for its own frames (RMS distance between the two paths, both ways), over a few
-held-out folds; a larger count replaces it only if its held-out error is clearly smaller.
-The check never lowers the count: with few demonstrations the held-out error of unrelated
-parts of the motion (e.g. a free transit) would otherwise decide.
+Samples within one demonstration are strongly correlated, so a criterion that counts samples
+(BIC over 600 points of 3 demonstrations) barely penalises complexity and keeps adding
+Gaussians. Here every candidate count is fitted without one demonstration and asked for that
+demonstration's frames, over a few held-out folds spread over the set; the score is the mean
+path error plus the mean start/end error [m] (:mod:`flexauto.pbd.validation`). The smallest
+count whose score is within ``margin`` of the best wins (parsimony). When the best count is the
+largest one tried, the search extends by factors of 1.5 up to ``limit``; if it still ends
+there, :attr:`Selection.at_range_end` says so and :attr:`Selection.note` explains it in words.
+With fewer than 3 demonstrations no fold is possible: the BIC with the demonstration count as
+sample size decides, and the note says that.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from flexauto.demos.demoset import DemoSet
-from flexauto.pbd.frames import frames_from_poses
-from flexauto.pbd.manifold import Manifold
-from flexauto.pbd.tpgmm import TPGMM
+from flexauto.errors import PbdError
 
 __all__ = ["Selection", "path_rms", "select_components"]
 
@@ -42,69 +43,88 @@ class Selection:
     """Outcome of :func:`select_components`.
 
     Attributes:
-        model: The chosen TP-GMM (fitted on all demonstrations).
-        bic: BIC of every candidate count.
-        heldout: Mean held-out path error [m] of the counts that were checked.
+        components: The chosen count.
+        scores: Held-out score [m] of every count tried (path + start/end error).
+        bic: BIC (demonstrations as sample size) of the full-data fits that were made.
+        at_range_end: The best count was the largest allowed (``limit``).
+        folds: The held-out demonstrations' indices.
+        note: A sentence for the engineer (empty when nothing needs saying).
+        heldout: Per count, the held-out results (:class:`~flexauto.pbd.validation.HeldOut`).
     """
 
-    model: TPGMM
-    bic: dict[int, float]
-    heldout: dict[int, float]
+    components: int
+    scores: dict[int, float]
+    bic: dict[int, float] = field(default_factory=dict)
+    at_range_end: bool = False
+    folds: tuple[int, ...] = ()
+    note: str = ""
+    heldout: dict[int, list] = field(default_factory=dict)
 
 
 def select_components(
     demos: DemoSet,
-    data: np.ndarray,
-    manifold: Manifold,
+    fit: Callable[[DemoSet, int], object],
     candidates: Sequence[int],
-    project: Callable[[DemoSet, Manifold], np.ndarray],
-    reg: float = 1e-5,
-    check: int = 2,
+    limit: int,
     folds: int = 3,
-    margin: float = 0.1,
-    progress: Callable[[TPGMM], None] | None = None,
+    margin: float = 0.05,
+    progress: Callable[[int, float], None] | None = None,
+    every: int = 4,
 ) -> Selection:
-    """Fit every candidate count; check the BIC choice against larger counts on held-out demos.
+    """Pick a component count by held-out reproduction error.
 
     Args:
-        demos: The demonstrations (for the held-out folds).
-        data: Their projection into every frame.  # (P, N, A)
-        manifold: Manifold of a point.
-        candidates: Component counts to try.
-        project: The function that made ``data`` from ``demos``.
-        reg: Covariance regularisation (see :meth:`TPGMM.fit`).
-        check: How many larger counts (the next ones) to compare with the BIC choice.
-        folds: Held-out demonstrations (evenly spread); no check with fewer than 3 demos.
-        margin: Relative held-out improvement a larger count needs to replace the BIC choice.
-        progress: Called with every fitted candidate.
-
-    Returns:
-        The chosen model and the scores.
+        demos: The demonstrations.
+        fit: ``fit(demos, k)`` makes a model with ``reproduce(frames, samples=...)`` and a
+            ``gmm`` (:class:`~flexauto.pbd.tpgmm.TPGMM`).
+        candidates: Counts to try, increasing (the search extends by factors of 1.5).
+        limit: Largest count allowed (e.g. a tenth of the points per frame).
+        folds: Held-out demonstrations, evenly spread over the set.
+        margin: Relative score margin within which the smaller count wins.
+        progress: Called with ``(k, score)`` for every count tried.
+        every: The folds are fitted on every ``every``-th sample of each demonstration
+            (:func:`~flexauto.pbd.validation.thin`).
     """
-    models = {}
-    for k in candidates:
-        models[k] = TPGMM.fit(data, manifold, k, reg=reg)
+    from flexauto.pbd.validation import leave_one_out, thin
+
+    cands = sorted({int(k) for k in candidates if 1 <= k <= limit})
+    if not cands:
+        raise PbdError(f"no candidate component count in {list(candidates)} is within 1..{limit}")
+    n = len(demos)
+    if n < 3:
+        bic = {k: float(fit(demos, k).gmm.bic) for k in cands}  # type: ignore[attr-defined]
+        best = min(bic, key=bic.__getitem__)
+        end = best == cands[-1]
+        note = f"only {n} demonstration(s): no held-out check possible, K={best} chosen by BIC" + (
+            f", the largest count tried ({best})" if end else ""
+        )
+        return Selection(best, {}, bic, end, (), note)
+    held = tuple(sorted({round(i) for i in np.linspace(0, n - 1, min(folds, n))}))
+    scores: dict[int, float] = {}
+    results: dict[int, list] = {}
+
+    def score(k: int) -> float:
+        res = leave_one_out(thin(demos, every), lambda d: fit(d, k), list(held))
+        results[k] = res
+        s = float(np.mean([r.path_mm + 0.5 * (r.start_mm + r.end_mm) for r in res])) / 1e3
+        scores[k] = s
         if progress is not None:
-            progress(models[k])
-    bic = {k: m.bic for k, m in models.items()}
-    best = min(bic, key=bic.__getitem__)
-    larger = sorted(k for k in bic if k > best)[:check]
-    n = len(demos.demos)
-    if n < 3 or not larger:
-        return Selection(models[best], bic, {})
-    held = sorted({round(i) for i in np.linspace(0, n - 1, min(folds, n))})
-    errors: dict[int, list[float]] = {k: [] for k in [best, *larger]}
-    s = np.linspace(0.0, 1.0, 100)
-    for i in held:
-        rest = replace(demos, demos=tuple(d for j, d in enumerate(demos.demos) if j != i))
-        train = project(rest, manifold)
-        out = demos.demos[i]
-        frames = frames_from_poses(out.frames, demos.frame_names)
-        for k in errors:
-            m = TPGMM.fit(train, manifold, k, reg=reg)
-            mu = m.reproduce(frames, s)[0]
-            errors[k].append(path_rms(mu[:, :3], out.position))
-    heldout = {k: float(np.mean(v)) for k, v in errors.items()}
-    alt = min(larger, key=heldout.__getitem__)
-    chosen = alt if heldout[alt] < (1.0 - margin) * heldout[best] else best
-    return Selection(models[chosen], bic, heldout)
+            progress(k, s)
+        return s
+
+    for k in cands:
+        score(k)
+    while min(scores, key=scores.__getitem__) == max(scores) and max(scores) < limit:
+        score(min(max(max(scores) + 2, round(1.5 * max(scores))), limit))
+    best_score = min(scores.values())
+    chosen = min(k for k, s in scores.items() if s <= (1.0 + margin) * best_score)
+    top = max(scores)
+    end = min(scores, key=scores.__getitem__) == top and chosen == top
+    note = ""
+    if end:
+        note = (
+            f"K={chosen} is the largest count allowed ({limit}: a tenth of the points per "
+            "frame) and the held-out error was still falling; resample the demonstrations "
+            "with more points (--resample) or give the count (--components)"
+        )
+    return Selection(chosen, scores, {}, end, held, note, results)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexauto.errors import PbdError
+from flexauto.pbd.estimator import CovarianceEstimator, effective_demos
 from flexauto.pbd.frames import TaskFrame
 from flexauto.pbd.gmr import gmr
 from flexauto.pbd.manifold import Manifold
@@ -46,6 +47,8 @@ class TPGMM:
         log_likelihood: Total log-likelihood of the training data [nats].
         n_iter: EM iterations used.
         n_samples: Training points ``N``.
+        converged: Whether EM met its tolerance (``False``: it stopped at ``max_iter``).
+        n_demos: Independent demonstrations behind the data (``n_samples`` when unknown).
     """
 
     manifold: Manifold
@@ -55,6 +58,8 @@ class TPGMM:
     log_likelihood: float = float("nan")
     n_iter: int = 0
     n_samples: int = 0
+    converged: bool = True
+    n_demos: int = 0
 
     @property
     def n_components(self) -> int:
@@ -72,8 +77,15 @@ class TPGMM:
 
     @property
     def bic(self) -> float:
-        """Bayesian information criterion (smaller is better)."""
-        return -2.0 * self.log_likelihood + self.n_parameters * np.log(max(self.n_samples, 1))
+        """Bayesian information criterion (smaller is better).
+
+        The penalty counts independent demonstrations (``n_demos``) where they are known, not
+        the strongly correlated samples within them; the likelihood is rescaled to the same
+        count (``log L * n_demos / n_samples``).
+        """
+        n = self.n_demos or self.n_samples
+        ll = self.log_likelihood * n / max(self.n_samples, 1)
+        return -2.0 * ll + self.n_parameters * np.log(max(n, 1))
 
     @classmethod
     def fit(
@@ -85,6 +97,8 @@ class TPGMM:
         reg_abs: float = 0.0,
         max_iter: int = 200,
         tol: float = 1e-6,
+        estimator: CovarianceEstimator | None = None,
+        demo_ids: np.ndarray | None = None,
     ) -> TPGMM:
         """Fit by EM with k-bins initialisation over time.
 
@@ -97,6 +111,10 @@ class TPGMM:
             reg_abs: Absolute regularisation added to every diagonal entry as well.
             max_iter: Most EM iterations.
             tol: Stop when the mean log-likelihood per point changes by less [nats].
+            estimator: How the local covariances are estimated from the weighted samples
+                (:class:`~flexauto.pbd.estimator.CovarianceEstimator`); ``None``: plain EM.
+            demo_ids: Demonstration index of every point (``(N,)`` ints), for the effective
+                number of demonstrations per component and the BIC penalty.
         """
         X = np.asarray(data, dtype=float)
         P, N, A = X.shape
@@ -105,6 +123,9 @@ class TPGMM:
         if not 1 <= components <= N // 2:
             raise PbdError(f"components={components} must be between 1 and {N // 2} for N={N}")
         K, d = components, manifold.tangent_dim
+        ids = None if demo_ids is None else np.asarray(demo_ids, dtype=int).reshape(-1)
+        if ids is not None and (ids.size != N or ids.min() < 0):
+            raise PbdError(f"demo_ids has {ids.size} entries, need {N} non-negative indices")
         # k-bins: equal-count slices of the points sorted by time
         order = np.argsort(X[0, :, 0], kind="stable")
         gamma = np.zeros((N, K))
@@ -119,12 +140,13 @@ class TPGMM:
         covs = np.empty((P, K, d, d))
         priors = np.full(K, 1.0 / K)
         L = np.empty((P, K, N, d))  # logs of the data at the current means
-        ll_prev, ll, it = -np.inf, -np.inf, 0
+        ll_prev, ll, it, converged = -np.inf, -np.inf, 0, False
         for it in range(1, max_iter + 1):
             # M-step (the first pass uses the k-bins responsibilities)
             nk = gamma.sum(axis=0) + 1e-300
             priors = nk / N
             W = (gamma / nk).T  # (K, N)
+            n_eff = effective_demos(gamma, ids) if estimator is not None else nk
             for j in range(P):
                 if it == 1:
                     means[j] = manifold.mean(X[j], W, means[j], iters=30)
@@ -132,6 +154,8 @@ class TPGMM:
                     means[j] = manifold.exp(means[j], np.einsum("kn,knd->kd", W, L[j]))
                 L[j] = manifold.log_all(means[j], X[j])
                 covs[j] = np.swapaxes(L[j] * W[:, :, None], 1, 2) @ L[j]
+                if estimator is not None:
+                    covs[j] = estimator.apply(covs[j], n_eff, manifold)
                 covs[j] += np.diag(regs[j])[None]
             # E-step
             logp = np.log(priors)[None, :] + sum(_log_gauss(L[j], covs[j]).T for j in range(P))
@@ -140,9 +164,11 @@ class TPGMM:
             gamma = np.exp(logp - lse[:, None])
             ll = float(lse.sum())
             if abs(ll - ll_prev) < tol * N:
+                converged = True
                 break
             ll_prev = ll
-        return cls(manifold, priors, means, covs, ll, it, N)
+        n_demos = N if ids is None else int(np.unique(ids).size)
+        return cls(manifold, priors, means, covs, ll, it, N, converged, n_demos)
 
     @classmethod
     def fit_auto(

@@ -1,0 +1,135 @@
+"""Generalization to situations nobody showed, on the generated task family (issue 10).
+
+Six demonstrations of each task shape with frames moving and turning independently (up to
+60 deg about the vertical, 10 deg about the horizontal axes, 1 mm / 1 deg noise); the model is
+asked for new situations from the same distribution and compared with the motion that
+generated them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexauto.demos import DemoSet
+from flexauto.demos.taskfamily import SHAPES, TaskFamily
+from flexauto.errors import DemoError
+from flexauto.pbd.estimator import CovarianceEstimator
+from flexauto.pbd.model import TaskModel
+from flexauto.pbd.validation import tube_fraction
+
+N_DEMOS, N_CONTEXTS = 6, 8
+
+
+def _one_way(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance of every point ``(N, 3)`` to the polyline ``(M, 3)``."""
+    s, ab = poly[:-1], np.diff(poly, axis=0)
+    den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    u = np.clip(np.einsum("nmi,mi->nm", p[:, None] - s, ab) / den, 0.0, 1.0)
+    return np.min(np.linalg.norm(s + u[..., None] * ab - p[:, None], axis=2), axis=1)
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(2 * np.arccos(np.clip(abs(np.dot(a, b)), 0.0, 1.0))))
+
+
+def _errors(fam: TaskFamily, model: TaskModel, rng: np.random.Generator) -> dict[str, float]:
+    """Worst start/end [mm, deg], fixed-part path RMS [mm] and full path RMS [mm]."""
+    s = np.linspace(0.0, 1.0, 400)
+    ends, angles, fixed, full = [], [], [], []
+    for _ in range(N_CONTEXTS):
+        frames = fam.context(rng)
+        gt = fam.ground_truth(frames)(s)
+        traj = model.reproduce(frames, samples=300)
+        for i, j in ((0, 0), (-1, -1)):
+            ends.append(np.linalg.norm(traj.position[i] - gt["position"][j]))
+            angles.append(_angle(traj.quaternion[i], gt["quaternion"][j]))
+        d = _one_way(gt["position"], traj.position)
+        fixed.append(np.sqrt(np.mean(d[fam.fixed(s)] ** 2)))
+        full.append(np.sqrt(np.mean(d**2)))
+    return {
+        "end_mm": 1e3 * max(ends),
+        "end_deg": max(angles),
+        "fixed_mm": 1e3 * float(np.median(fixed)),
+        "path_mm": 1e3 * float(np.median(full)),
+    }
+
+
+_TASKS: dict[str, tuple[TaskFamily, DemoSet, np.random.Generator]] = {}
+
+
+def _task(shape: str, tmp: pytest.TempPathFactory):
+    """Six demonstrations of ``shape`` (made once per test session and worker)."""
+    if shape not in _TASKS:
+        fam = TaskFamily(shape)
+        rng = np.random.default_rng(SHAPES.index(shape))
+        folder = tmp.mktemp(shape)
+        fam.write_demos(folder, N_DEMOS, rng)
+        _TASKS[shape] = (fam, DemoSet.from_folder(folder), rng)
+    return _TASKS[shape]
+
+
+@pytest.fixture(params=SHAPES)
+def task(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
+    return _task(request.param, tmp_path_factory)
+
+
+def test_new_situations_within_5_mm_and_3_deg(task) -> None:
+    fam, demos, rng = task
+    e = _errors(fam, TaskModel.fit(demos, components=16), rng)
+    print(fam.shape, {k: round(v, 2) for k, v in e.items()})
+    assert e["end_mm"] <= 5.0 and e["end_deg"] <= 3.0, e
+    assert e["fixed_mm"] <= 5.0, e  # the frame-fixed parts of the motion
+    # the free transit between two independently moving frames: a product of Gaussians
+    # bends the straight line (documented in flexauto/pbd/estimator.py)
+    assert e["path_mm"] <= 20.0, e
+
+
+def test_plain_em_misses_the_same_situations(task) -> None:
+    """The failure of issue 10, reproduced: full covariances read unexplored directions as
+    invariances."""
+    fam, demos, rng = task
+    plain = TaskModel.fit(demos, components=16, estimator=CovarianceEstimator.full())
+    assert _errors(fam, plain, rng)["end_mm"] > 15.0
+
+
+@pytest.mark.parametrize("shape", ["reach", "place"])
+def test_tube_is_calibrated_on_new_demonstrations(
+    shape: str, tmp_path: Path, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """Calibrated on the left-out demonstrations, checked on demonstrations made afterwards."""
+    fam, demos, rng = _task(shape, tmp_path_factory)
+    model = TaskModel.fit(demos, components="auto").validate(demos)
+    assert len(model.report["heldout"]) == N_DEMOS and 0.1 < model.tube_scale < 10.0
+    assert max(max(h["start_mm"], h["end_mm"]) for h in model.report["heldout"]) < 5.0
+    fam.write_demos(tmp_path, 4, rng, prefix="new")
+    fresh = DemoSet.from_folder(tmp_path)
+    inside = [
+        tube_fraction(model.reproduce(d.frames, samples=300), d.position) for d in fresh.demos
+    ]
+    print(fam.shape, model.n_components, model.report["tube"], model.tube_scale, inside)
+    # left-out demonstrations: inside the 2σ tube 90-99 % (the scale is 1 when already so)
+    loo = model.report["tube"]
+    assert 0.90 <= loo <= 0.99 or model.tube_scale != 1.0
+    # demonstrations made afterwards, of a model fitted on one demonstration more
+    assert 0.88 <= float(np.mean(inside)) <= 1.0
+
+
+def test_family_draws_and_errors(tmp_path: Path) -> None:
+    fam = TaskFamily("place")
+    assert fam.frame_names == ("A", "B", "C") and "place" in repr(fam)
+    rng = np.random.default_rng(5)
+    ctx = [fam.context(rng) for _ in range(200)]
+    yaw = [np.degrees(np.arctan2(c["B"].rotation[1, 0], c["B"].rotation[0, 0])) for c in ctx]
+    assert 55 < max(yaw) <= 60.5 and -60.5 <= min(yaw) < -55
+    gt = fam.ground_truth(ctx[0])(np.array([0.0, 0.6, 1.0]))
+    start = ctx[0]["A"].apply(np.array([0.05, 0.0, 0.02]))
+    assert np.allclose(gt["position"][0], start) and gt["grip"].tolist() == [0.0, 1.0, 0.0]
+    assert np.allclose(np.linalg.norm(gt["quaternion"], axis=1), 1.0)
+    assert fam.fixed(np.array([0.1, 0.3, 0.9])).tolist() == [True, False, True]
+    frames = fam.write_demos(tmp_path, 2, rng)
+    assert len(DemoSet.from_folder(tmp_path)) == 2 and set(frames[0]) == {"A", "B", "C"}
+    with pytest.raises(DemoError, match="task shape 'wave' is unknown"):
+        TaskFamily("wave")
