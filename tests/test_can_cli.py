@@ -116,3 +116,78 @@ def test_run_arguments_build_a_plant(tmp_path: Path) -> None:
     args = p.parse_args(["--backend", "can-twin", "--config", cfg, "--dry-run"])
     with plant_from_args(args, door) as plant:
         assert not plant.enabled
+
+
+# -- flexauto run / twin with the shipped drive-profile configs ------------------------------
+REPO = Path(__file__).resolve().parents[1]
+POWERBALL = REPO / "configs" / "lwa4p_powerball.toml"
+TRAJ = REPO / "tests" / "fixtures" / "control" / "door_traj.npz"
+
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.assembly.robot_dir import assembly_summary
+    from flexauto.modules.library import ModuleLibrary
+
+    folder = tmp_path_factory.mktemp("robot")
+    library = ModuleLibrary.from_folder()
+    summary = assembly_summary(Assembly.from_string(DOOR, library), library)
+    (folder / "assembly.json").write_text(json.dumps(summary))
+    return folder
+
+
+def _run(robot: Path, out: Path, *extra: str) -> int:
+    return main(["run", "--robot", str(robot), "--task", str(TRAJ), "--scene", "door",
+                 "--out", str(out), "--quiet", *extra])  # fmt: skip
+
+
+def test_run_dry_run_discovers_and_enables_nothing(
+    robot: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = str(POWERBALL)
+    code = _run(robot, tmp_path / "dry", "--backend", "can-twin", "--config", cfg, "--dry-run")
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "would enable nodes [3, 4, 5, 6, 7, 8] in mode 7 (interpolated position)" in out
+    assert "nothing was enabled" in out and "0x6007" in out
+    assert not (tmp_path / "dry" / "run.json").exists()  # no task ran
+
+
+def test_run_hardware_without_a_usable_interface_is_one_line_exit_2(
+    robot: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    body = POWERBALL.read_text().replace('interface = "virtual"', 'interface = "socketcan"')
+    body = body.replace('channel = "flexauto-lwa4p"', 'channel = "flexauto-no-can9"')
+    path = tmp_path / "hw.toml"
+    path.write_text(body.replace("profiles/", str(REPO / "configs" / "profiles") + "/"))
+    code = _run(robot, tmp_path / "hw", "--backend", "can", "--hardware", "--config", str(path))
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "cannot open CAN interface socketcan:flexauto-no-can9" in err
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["--backend", "can-twin", "--inject", "fault:42@1s"], "node 42 is not on the bus"),
+        (["--backend", "sim", "--inject", "fault:3@1s"], "--inject: CAN options"),
+        (["--backend", "mujoco", "--hardware"], "--hardware: CAN options"),
+        (["--backend", "can-twin", "--inject", "melt:3@1s"], "is not one of"),
+    ],
+)
+def test_run_refuses_fault_options_before_any_bus_traffic(
+    robot: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    extra: list[str],
+    words: str,
+) -> None:
+    code = _run(robot, tmp_path / "x", "--config", str(POWERBALL), *extra)
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and words in err, err
+
+
+def test_twin_needs_a_robot_or_a_sequence(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["twin", "--config", str(POWERBALL)]) == 2
+    assert "--robot" in capsys.readouterr().err

@@ -80,3 +80,32 @@ def test_pick_and_place_through_the_can_twin_places_the_object() -> None:
     assert not result.metrics["fault"]
     assert result.metrics["placement"]["position_error_mm"] <= 10.0
     assert result.metrics["placement"]["angle_error_deg"] <= 5.0
+
+
+@pytest.mark.parametrize(
+    ("config", "mode", "ratio"),
+    [("lwa4p_powerball.toml", 7, 4.0), ("lwa4p_elmo.toml", 10, 1.5)],
+)
+def test_door_task_with_drive_profiles_completes_beside_mujoco(  # type: ignore[no-untyped-def]
+    mujoco_run, tmp_path: Path, config: str, mode: int, ratio: float
+) -> None:
+    sim, _ = mujoco_run
+    cfg = CanConfig.load(REPO / "configs" / config).with_(channel=f"p-{uuid.uuid4().hex[:8]}")
+    options = RunOptions(plant_factory=can_plant_factory(cfg))
+    can, _ = _saved(run_task(DOOR, TRAJ, scene="door", options=options), tmp_path)
+    rms_sim = sim["tracking"]["position_error_mm"]["rms"]
+    rms_can = can["tracking"]["position_error_mm"]["rms"]
+    print(
+        f"door task, {config} (mode {mode}): tracking RMS {rms_can:.4f} mm; MuJoCo {rms_sim:.4f} mm"
+    )
+    assert not can["fault"] and rms_can <= ratio * rms_sim
+    assert can["backend"] == "can-twin" and can["can"]["drive_mode"] == mode
+    assert ("streamed" in can["can"]["control"]) is (mode != 10)
+    stats = can["can"]["stats"]
+    assert stats["missed_cycles"] == 0 and stats["cycles"] > 1000
+    assert set(stats["frames"]) == {str(n) for n in cfg.node_ids}
+    assert all(
+        f["lost"] == 0 and f["received"] == stats["cycles"] for f in stats["frames"].values()
+    )
+    assert {"p50", "p99", "max"} <= set(stats["sync_jitter_s"])
+    assert 0.5 < can["can"]["busload"]["load"] < 0.8

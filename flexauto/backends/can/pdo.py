@@ -97,6 +97,7 @@ class PdoLayout:
         if self.size > 8:
             raise BackendError(f"PDO {self} has {self.size} bytes; a CAN frame holds 8")
         object.__setattr__(self, "_struct", struct.Struct("<" + self.codes))
+        object.__setattr__(self, "_ranges", tuple(_RANGE[c] for c in self.codes))
 
     @classmethod
     def from_entries(cls, entries: Sequence[int]) -> PdoLayout:
@@ -133,7 +134,7 @@ class PdoLayout:
     def pack(self, *values: int) -> bytes:
         """Values in mapping order -> frame data (each saturated to its data type)."""
         packer: struct.Struct = self._struct  # type: ignore[attr-defined]
-        ranges = [_RANGE[c] for c in self.codes]
+        ranges: tuple[tuple[int, int], ...] = self._ranges  # type: ignore[attr-defined]
         return packer.pack(
             *(min(max(v, lo), hi) for v, (lo, hi) in zip(values, ranges, strict=True))
         )

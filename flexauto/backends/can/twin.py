@@ -94,6 +94,7 @@ class CanTwin:
         self._serve_thread: threading.Thread | None = None
         self._stop = threading.Event()
         self.comm_losses: list[tuple[int, float]] = []  # (node id, twin time)
+        self.sdo_requests: list[tuple[int, int, int]] = []  # (node, index, sub) asked for
         self.syncs = 0
         self.drives: list[TwinDrive] = []
         self._locals: dict[int, canopen.LocalNode] = {}

@@ -158,6 +158,9 @@ class TwinDrive:
         self._send_heartbeat()
 
     def _on_sdo_request(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if len(data) >= 4 and data[0] & 0xE0 in (0x20, 0x40):  # initiate download / upload
+            index = int.from_bytes(bytes(data[1:3]), "little")
+            self.twin.sdo_requests.append((self.node.node_id, index, data[3]))
         if self.twin.cycles:
             self.twin.sdo_during_cyclic += 1  # drives answer, but PDO timing suffers
 
@@ -458,18 +461,20 @@ class TwinDrive:
             self._last_hb = t
             self._send_heartbeat()
 
-    def send_tpdos(self, sync: bool) -> None:
+    def send_tpdos(self, sync: bool | None) -> None:
         """Transmit PDOs: synchronous ones (types 1..240, every n-th SYNC) on ``sync``,
-        asynchronous ones (254, 255) otherwise."""
+        asynchronous ones (254, 255) otherwise; ``None``: both (lock-step SYNC)."""
         if not self.alive or self.local.nmt._state != NMT_OPERATIONAL or not self.node.is_drive:
             return
         if self._dirty:
             self._load_mapping()
-        if sync:
+        if sync is not False:
             self._sync_count += 1
         for cob, layout, trans in self.tpdo:
             synchronous = 1 <= trans <= 240
-            if synchronous != sync or (synchronous and self._sync_count % trans):
+            if sync is not None and synchronous != sync:
+                continue
+            if synchronous and self._sync_count % trans:
                 continue
             values = [self._value(key) or 0 for key in layout.objects]
             self.twin.send(cob, layout.pack(*values), pdo=True)
@@ -477,5 +482,4 @@ class TwinDrive:
     def on_sync(self, state: JointState) -> None:
         """Lock-step: after physics, the tick and every transmit PDO."""
         self.on_tick(state, state.t)
-        self.send_tpdos(True)
-        self.send_tpdos(False)
+        self.send_tpdos(None)
