@@ -38,6 +38,13 @@ def _library_args(p: argparse.ArgumentParser, *, set_required: bool = False) -> 
     )
 
 
+def _inventory_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--inventory", type=Path, metavar="TOML",
+        help="module counts, rules and tools over --module-db (instead of --modules)",
+    )  # fmt: skip
+
+
 def _library(args: argparse.Namespace) -> ModuleLibrary:
     from flexauto.modules.library import ModuleLibrary
 
@@ -60,10 +67,10 @@ def _check_against_set(assembly: Assembly, module_set: ModuleSet) -> None:
 
 def _assemblies(args: argparse.Namespace) -> int:
     from flexauto.assembly.enumerate import count_assemblies, iter_assemblies, raw_orderings
-    from flexauto.modules.sets import ModuleSet
 
-    library = _library(args)
-    module_set = ModuleSet.load(args.modules, library, ee=args.ee)
+    module_set = _module_set(args, args.ee)
+    for line in module_set.library.repairs:
+        print(f"repaired inertia: {line}", file=sys.stderr)
     raw = raw_orderings(module_set)
     if args.count:
         n = count_assemblies(module_set)
@@ -88,14 +95,28 @@ def _assemblies(args: argparse.Namespace) -> int:
     return 0
 
 
-def _build(args: argparse.Namespace) -> tuple[Assembly, ModuleLibrary]:
-    from flexauto.assembly.assembly import Assembly
+def _module_set(args: argparse.Namespace, ee: str | None) -> ModuleSet:
+    """The set of ``--modules`` (over its own library, if it names one, else over
+    ``--module-db`` / ``modules_xml/``) or of ``--module-db PATH --inventory TOML``."""
     from flexauto.modules.sets import ModuleSet
 
-    library = _library(args)
+    inventory = getattr(args, "inventory", None)
+    if inventory is not None:
+        return ModuleSet.load(inventory, ee=ee, module_db=args.module_db)
+    return ModuleSet.load(args.modules, _library(args), ee=ee)
+
+
+def _build(args: argparse.Namespace) -> tuple[Assembly, ModuleLibrary]:
+    from flexauto.assembly.assembly import Assembly
+
+    if not args.modules and getattr(args, "inventory", None) is None:
+        library = _library(args)
+        return Assembly.from_string(args.sequence, library), library
+    library = _module_set(args, None).library
+    for line in library.repairs:
+        print(f"repaired inertia: {line}", file=sys.stderr)
     assembly = Assembly.from_string(args.sequence, library)
-    if args.modules:
-        _check_against_set(assembly, ModuleSet.load(args.modules, library, ee=assembly.names[-1]))
+    _check_against_set(assembly, _module_set(args, assembly.names[-1]))
     return assembly, library
 
 
@@ -171,6 +192,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``assemblies``, ``assemble`` and ``describe``."""
     p = sub.add_parser("assemblies", help="count and list the assemblies of a module set")
     _library_args(p)
+    _inventory_arg(p)
     p.set_defaults(modules="lwa4p_paper")
     p.add_argument("--ee", help="end-effector that closes the chain (default: the set's first)")
     p.add_argument("--count", action="store_true", help="only count, do not list")
@@ -179,6 +201,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("assemble", help="build an assembly's MJCF, URDF, D-H table and summary")
     _library_args(p)
+    _inventory_arg(p)
     p.add_argument(
         "--sequence", required=True, help="e.g. base,pb145,link350,pb145,link350,pb115,pen"
     )
@@ -187,6 +210,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("describe", help="print an assembly's joints and D-H table")
     _library_args(p)
+    _inventory_arg(p)
     p.add_argument("--sequence", help="assembly string")
     p.add_argument("--robot", type=Path, help="robot folder written by `flexauto assemble`")
     p.set_defaults(func=_describe)

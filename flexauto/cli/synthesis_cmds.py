@@ -18,9 +18,10 @@ from flexauto.errors import SynthesisError
 from flexauto.files import float_in_range, int_in_range
 
 if TYPE_CHECKING:
+    from flexauto.modules.sets import ModuleSet
     from flexauto.synthesis.task import SynthesisTask
 
-__all__ = ["EXIT_INFEASIBLE", "register"]
+__all__ = ["EXIT_INFEASIBLE", "load_inventory", "register"]
 
 EXIT_INFEASIBLE = 3
 
@@ -37,9 +38,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     src.add_argument("--scene", help="a shipped scene under scenes/ (door, pick_place)")
     src.add_argument("--task", type=Path, help="traj.npz written by `flexauto reproduce`")
     p.add_argument("--task-config", type=Path, help="task.toml to go with --task")
-    p.add_argument("--modules", default="lwa4p_paper", help="module set name or TOML path")
+    _inventory_args(p)
     p.add_argument("--ee", help="end-effector of the set (default: the scene's tool)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument(
+        "--resume", action="store_true",
+        help="take the outcomes an interrupted run left in OUT.partial.jsonl instead of "
+        "evaluating those candidates again",
+    )  # fmt: skip
     p.add_argument("--objective", default="time", choices=["time", "energy", "modules", "mass"])
     p.add_argument("--executor", default="local", choices=["local", "ray"])
     p.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
@@ -62,11 +68,51 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         description="Runs the kinematic, static and collision stages for one assembly and "
         "says which sampled poses fail and why. Exit code 3: infeasible.",
     )
-    c.add_argument("--robot", type=Path, required=True, help="robot folder (assembly.json)")
+    what = c.add_mutually_exclusive_group(required=True)
+    what.add_argument("--robot", type=Path, help="robot folder (assembly.json)")
+    what.add_argument(
+        "--sequence", help="assembly string over --modules / --module-db + --inventory"
+    )
+    _inventory_args(c)
     c.add_argument("--task", type=Path, required=True, help="traj.npz")
     c.add_argument("--task-config", type=Path, help="task.toml (base pose, wrench, scene)")
     c.add_argument("--json", action="store_true", help="print the result as JSON")
     c.set_defaults(func=_check)
+
+
+def _inventory_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--modules", default="lwa4p_paper",
+        help="module set name (lwa4p_paper, improv_kit) or TOML path; a set may name its "
+        "own library (a timor modules.json or a fragment folder)",
+    )  # fmt: skip
+    p.add_argument(
+        "--module-db", type=Path, metavar="PATH",
+        help="timor modules.json or fragment folder the --inventory counts refer to",
+    )  # fmt: skip
+    p.add_argument(
+        "--inventory", type=Path, metavar="TOML",
+        help="module counts, rules and tools over --module-db (replaces --modules)",
+    )  # fmt: skip
+
+
+def load_inventory(args: argparse.Namespace, ee: str | None) -> ModuleSet:
+    """The module set of ``--modules`` or of ``--module-db PATH --inventory TOML``.
+
+    Raises:
+        ModuleError: ``--module-db`` without ``--inventory``, or the set is invalid.
+    """
+    from flexauto.errors import ModuleError
+    from flexauto.modules.sets import ModuleSet
+
+    if args.inventory is not None:
+        return ModuleSet.load(args.inventory, ee=ee, module_db=args.module_db)
+    if args.module_db is not None:
+        raise ModuleError(
+            f"--module-db {args.module_db} goes with --inventory counts.toml (the module "
+            "counts, rules and tools over that database)"
+        )
+    return ModuleSet.load(args.modules, ee=ee)
 
 
 def _load_task(args: argparse.Namespace) -> SynthesisTask:
@@ -88,7 +134,6 @@ def _synthesize(args: argparse.Namespace) -> int:
 
 
 def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
-    from flexauto.modules.sets import ModuleSet
     from flexauto.synthesis.executor import make_executor
     from flexauto.synthesis.pipeline import synthesize
     from flexauto.synthesis.progress import StageProgress
@@ -102,18 +147,33 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
         cfg = (scenes_dir() / args.scene / "task.toml") if args.scene else args.task_config
         if cfg is not None and Path(cfg).is_file():
             ee = read_task_toml(cfg).get("task", {}).get("tool")
-    module_set = ModuleSet.load(args.modules, ee=ee)
+    module_set = load_inventory(args, ee)
+    for line in module_set.library.repairs:
+        print(f"repaired inertia: {line}", file=sys.stderr)
     task = _load_task(args)
     executor = make_executor(args.executor, args.workers, args.address)
+    journal = Path(f"{args.out}.partial.jsonl")
     with StageProgress(enabled=not args.quiet) as progress:
         result = synthesize(
             task, module_set, args.objective, executor, progress.update,
             closed_loop=args.closed_loop, tolerance=args.tolerance * 1e-3,
+            journal=journal, resume=args.resume,
         )  # fmt: skip
     write_outputs(result, task, module_set, out.path)
     counts = " -> ".join(str(f.survived) for f in result.funnel)
+    st = result.search
+    cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items())
+    print(f"search: {st.explored:,} nodes explored, {st.complete:,} of {st.total:,} rule "
+          f"candidates complete; cuts: {cuts}; resumed {result.resumed:,}")  # fmt: skip
+    for stage, (n, sec) in result.stage_times.items():
+        each = f"{1e3 * sec / n:.3f} ms each" if n else "-"
+        print(f"  {stage:>18}: {n:>10,} x, {sec:8.2f} s, {each}")
     print(f"funnel {result.raw_orderings} -> {counts}; best: {result.best or 'none'} "
           f"({result.elapsed:.2f} s); wrote {args.out}/synthesis.json, report.md")  # fmt: skip
+    if result.best is None:
+        last = next((f.stage for f in reversed(result.funnel) if f.entered and not f.survived), "")
+        print(f"no feasible assembly: the {last or 'rules'} stage eliminated the last candidates")
+    journal.unlink(missing_ok=True)  # the run finished: nothing to resume
     return 0 if result.best is not None else EXIT_INFEASIBLE
 
 
@@ -121,7 +181,14 @@ def _check(args: argparse.Namespace) -> int:
     from flexauto.assembly.robot_dir import load_robot
     from flexauto.synthesis.feasibility import check_assembly
 
-    assembly, library = load_robot(args.robot)
+    if args.robot is not None:
+        assembly, library = load_robot(args.robot)
+    else:
+        from flexauto.assembly.assembly import Assembly
+
+        module_set = load_inventory(args, None)
+        library = module_set.library
+        assembly = Assembly.from_string(args.sequence, library)
     task = _load_task(args)
     rep = check_assembly(assembly, library, task)
     if args.json:
