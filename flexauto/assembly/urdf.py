@@ -66,8 +66,38 @@ def _shape(
         )
 
 
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # ixx ixy ixz iyy iyz izz
+
+
+def _inertial(link: ET.Element, inertia: pin.Inertia) -> None:
+    if inertia.mass <= 0:
+        return
+    el = ET.SubElement(link, "inertial")
+    ET.SubElement(el, "origin", xyz=_fmt(inertia.lever), rpy="0 0 0")
+    ET.SubElement(el, "mass", value=f"{inertia.mass:.17g}")
+    I = inertia.inertia  # noqa: E741 (the inertia tensor)
+    entries = {f"i{'xyz'[a]}{'xyz'[b]}": f"{I[a, b]:.17g}" for a, b in _UPPER}
+    ET.SubElement(el, "inertia", **entries)
+
+
+def _joint(root: ET.Element, robot: RobotModel, j: int, link_of: dict[int, str]) -> None:
+    model = robot.model
+    info = {i.name: i for i in robot.assembly.joints}[model.names[j]]
+    kind = "revolute" if info.joint.kind == "revolute" else "prismatic"
+    el = ET.SubElement(root, "joint", name=model.names[j], type=kind)
+    _origin(el, model.jointPlacements[j])
+    ET.SubElement(el, "parent", link=link_of[model.parents[j]])
+    ET.SubElement(el, "child", link=link_of[j])
+    ET.SubElement(el, "axis", xyz="0 0 1")
+    limits = {"lower": info.joint.lower, "upper": info.joint.upper,
+              "effort": info.joint.peak_torque, "velocity": info.joint.velocity}  # fmt: skip
+    ET.SubElement(el, "limit", **{k: _limit(v) for k, v in limits.items()})
+    ET.SubElement(el, "dynamics", damping=f"{info.joint.friction_viscous:.17g}",
+                  friction=f"{info.joint.friction_coulomb:.17g}")  # fmt: skip
+
+
 def urdf_string(robot: RobotModel, meshes: dict[Path, str] | None = None) -> str:
-    """The URDF of ``robot``.
+    """The URDF of ``robot`` (every number with 17 significant digits: exact doubles).
 
     Args:
         robot: The pinocchio model with its module data.
@@ -76,27 +106,10 @@ def urdf_string(robot: RobotModel, meshes: dict[Path, str] | None = None) -> str
     meshes = meshes or {}
     model, assembly = robot.model, robot.assembly
     root = ET.Element("robot", name=assembly.sequence.replace(",", "-"))
-    link_of = {0: "base_link"}
-    for j in range(1, model.njoints):
-        link_of[j] = f"{model.names[j]}_link"
+    link_of = {0: "base_link"} | {j: f"{model.names[j]}_link" for j in range(1, model.njoints)}
     links = {j: ET.SubElement(root, "link", name=name) for j, name in link_of.items()}
     for j, link in links.items():
-        inertia = model.inertias[j]
-        if inertia.mass > 0:
-            el = ET.SubElement(link, "inertial")
-            ET.SubElement(el, "origin", xyz=_fmt(inertia.lever), rpy="0 0 0")
-            ET.SubElement(el, "mass", value=f"{inertia.mass:.17g}")
-            I = inertia.inertia  # noqa: E741 (the inertia tensor)
-            ET.SubElement(
-                el,
-                "inertia",
-                ixx=f"{I[0, 0]:.17g}",
-                ixy=f"{I[0, 1]:.17g}",
-                ixz=f"{I[0, 2]:.17g}",
-                iyy=f"{I[1, 1]:.17g}",
-                iyz=f"{I[1, 2]:.17g}",
-                izz=f"{I[2, 2]:.17g}",
-            )
+        _inertial(link, model.inertias[j])
     # Shapes of each module body, placed by the body frames of the pinocchio model.
     for k, module in enumerate(assembly.modules):
         for body in module.bodies:
@@ -107,29 +120,8 @@ def urdf_string(robot: RobotModel, meshes: dict[Path, str] | None = None) -> str
             for geom in body.geoms:
                 tag = "collision" if geom.collision else "visual"
                 _shape(links[frame.parentJoint], tag, geom, placement, meshes)
-    infos = {info.name: info for info in assembly.joints}
     for j in range(1, model.njoints):
-        info = infos[model.names[j]]
-        kind = "revolute" if info.joint.kind == "revolute" else "prismatic"
-        el = ET.SubElement(root, "joint", name=model.names[j], type=kind)
-        _origin(el, model.jointPlacements[j])
-        ET.SubElement(el, "parent", link=link_of[model.parents[j]])
-        ET.SubElement(el, "child", link=link_of[j])
-        ET.SubElement(el, "axis", xyz="0 0 1")
-        ET.SubElement(
-            el,
-            "limit",
-            lower=_limit(info.joint.lower),
-            upper=_limit(info.joint.upper),
-            effort=_limit(info.joint.peak_torque),
-            velocity=_limit(info.joint.velocity),
-        )
-        ET.SubElement(
-            el,
-            "dynamics",
-            damping=f"{info.joint.friction_viscous:.17g}",
-            friction=f"{info.joint.friction_coulomb:.17g}",
-        )
+        _joint(root, robot, j, link_of)
     tcp = model.frames[robot.tcp_frame]
     ET.SubElement(root, "link", name="tcp")
     el = ET.SubElement(root, "joint", name="tcp_joint", type="fixed")
