@@ -35,7 +35,10 @@ from flexauto.assembly.pinocchio_model import RobotModel, build_pinocchio
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3
 
-__all__ = ["TORQUE_FRACTION", "VELOCITY_FRACTION", "ArmModel", "arm_joint_mask", "press_depth"]
+__all__ = [
+    "TORQUE_FRACTION", "VELOCITY_FRACTION", "ArmModel", "arm_joint_mask", "press_depth",
+    "unloaded_tool",
+]  # fmt: skip
 
 VELOCITY_FRACTION = 0.85  # of each joint's velocity limit the task may use (run and ranking)
 TORQUE_FRACTION = 0.9  # of each peak torque the task may use (run and ranking)
@@ -50,6 +53,21 @@ def arm_joint_mask(assembly: Assembly) -> np.ndarray:
         ],
         dtype=bool,
     )
+
+
+def unloaded_tool(assembly: Assembly, closed: bool = False) -> np.ndarray:
+    """Full ``q`` with the tool joints unloaded (the convention of this module: passive
+    slides at their upper limit, fingers open at the lower limit or closed at the upper);
+    arm entries 0.  # (nq,)"""
+    mask = arm_joint_mask(assembly)
+    q = np.zeros(len(assembly.joints))
+    for i, info in enumerate(assembly.joints):
+        j = info.joint
+        if j.passive:
+            q[i] = j.upper
+        elif not mask[i]:
+            q[i] = j.upper if closed else j.lower
+    return q
 
 
 def press_depth(assembly: Assembly, force: float, clamp: bool = False) -> float:
@@ -159,9 +177,7 @@ class ArmModel:
             return np.array([getattr(j.joint, name) for j in infos], dtype=float)
 
         lower, upper = joint_field("lower"), joint_field("upper")
-        q_open, q_closed = np.zeros(len(infos)), np.zeros(len(infos))
-        q_open[passive] = q_closed[passive] = upper[passive]
-        q_open[grippers], q_closed[grippers] = lower[grippers], upper[grippers]
+        q_open, q_closed = unloaded_tool(assembly), unloaded_tool(assembly, closed=True)
         model = cls(
             assembly=assembly,
             robot=build_pinocchio(assembly, base_pose),

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from flexauto.assembly.arm import unloaded_tool
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import JointState, Plant
 from flexauto.backends.disturbance import ForcePulse
@@ -65,8 +66,8 @@ class MujocoPlant(Plant):
         model: Compiled model holding the assembly's joints (``m<k>_<joint>``) and ``tcp``.
         assembly: The assembly (joint order and the tool's bodies).
         options: Realism options.
-        q0: Initial robot joint positions, model order (default: zero, the pen's slide at its
-            spring-loaded rest).  # (nv,)
+        q0: Initial robot joint positions, model order (default: arm at zero, the tool
+            unloaded as the arm model has it: the pen's slide extended, fingers open).  # (nv,)
     """
 
     def __init__(
@@ -122,12 +123,8 @@ class MujocoPlant(Plant):
         self._rng = np.random.default_rng(self.options.seed)
         self.task_start: float | None = None
         self._f6 = np.zeros(6)
-        if q0 is not None:
-            self.data.qpos[self._qadr] = np.asarray(q0, dtype=float)
-        else:
-            for i, info in enumerate(assembly.joints):
-                if info.joint.passive:
-                    self.data.qpos[self._qadr[i]] = info.joint.upper
+        q_init = unloaded_tool(assembly) if q0 is None else np.asarray(q0, dtype=float)
+        self.data.qpos[self._qadr] = q_init
         mujoco.mj_forward(model, self.data)
         self._last = self._measure()
 

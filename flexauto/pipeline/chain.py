@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from flexauto.assembly.arm import arm_joint_mask
 from flexauto.assembly.assembly import Assembly
 from flexauto.control.reference import load_traj
 from flexauto.control.run import RunOptions, run_task
@@ -120,17 +121,13 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
         outcome.seconds = time.perf_counter() - t0
         return outcome
     assembly = Assembly.from_string(result.best, module_set.library)
-    # Start the controller on the IK branch that synthesis verified along the whole task.
-    joint_path = np.load(out / "synthesis" / "best" / "joint_trajectory.npz")
-    arm = [
-        i
-        for i, info in enumerate(assembly.joints)
-        if not info.joint.passive and assembly.modules[info.module_index].kind != "eef"
-    ]
-    seeds = (tuple(float(v) for v in joint_path["q"][0][arm]),)
-    # ... and on the schedule it was ranked with (what synthesis ranks is what runs)
+    # Run on the schedule synthesis ranked, from its start (what synthesis ranks is what runs);
+    # the new combinations start on the IK branch that synthesis verified for the shipped one.
     arrays = load_traj(traj_path)
     law, _ = ranked_time_law(out / "synthesis" / "best", arrays["t"], arrays["position"])
+    arm = arm_joint_mask(assembly)
+    q_start = law.q_start if law is not None and law.q_start is not None else None
+    seeds = () if q_start is None else (tuple(float(v) for v in q_start[arm]),)
     run = run_task(assembly, traj_path, scene=scene, options=RunOptions(time_law=law))
     save_run(run, out / "run")
     outcome.runs["shipped"] = _run_summary(run.metrics)
