@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from flexauto.errors import PbdError
+from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.frames import TaskFrame
 from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.tpgmm import TPGMM
@@ -68,3 +69,26 @@ def test_fit_errors() -> None:
         TPGMM.fit(np.zeros((1, 10, 3)), M, 0)
     with pytest.raises(PbdError, match="data has 4 columns, the manifold needs 3"):
         TPGMM.fit(np.zeros((1, 10, 4)), M, 2)
+
+
+def test_leave_one_out_not_worse_than_plain_em(calinon) -> None:
+    """Calinon's set, each demonstration left out: the default estimator is no worse than EM.
+
+    Measured: plain EM 0.365, shrinkage + floor 0.265 (RMS over the four folds, K=3).
+    """
+    data, frames, demos = calinon
+    n = len(demos)
+    per = data.shape[1] // n
+
+    def loo(estimator: CovarianceEstimator | None) -> float:
+        errs = []
+        for i in range(n):
+            keep = np.concatenate([np.arange(j * per, (j + 1) * per) for j in range(n) if j != i])
+            ids = np.repeat(np.arange(n - 1), per)
+            m = TPGMM.fit(data[:, keep], M, 3, estimator=estimator, demo_ids=ids)
+            mu = m.reproduce(frames[i], demos[i][:, 0])[0]
+            errs.append(np.mean(np.sum((mu - demos[i][:, 1:]) ** 2, axis=1)))
+        return float(np.sqrt(np.mean(errs)))
+
+    plain, ours = loo(None), loo(CovarianceEstimator())
+    assert ours <= 1.1 * plain and 0.2 < ours < 0.3 and 0.3 < plain < 0.45

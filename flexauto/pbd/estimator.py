@@ -9,24 +9,37 @@ the motion with it (the 184 mm miss of issue 10). Samples of one demonstration a
 correlated, so the number of independent samples behind a covariance is the number of
 demonstrations a component covers, not its number of points.
 
-:class:`CovarianceEstimator` applies three measures after every M-step:
+:class:`CovarianceEstimator` works on the *residual* covariance of a component, the spread
+about its time-varying mean (``C = Σ_oo - Σ_ot Σ_to / σ_tt``), so the regression on time (the
+shape of the motion) is left as estimated, and applies after every M-step:
 
-1. *Blocks*: position and orientation (and the extra dimensions) are estimated as separate
-   blocks, each coupled to time but not to the others. The coupling between where the tool is
-   and how it is turned, seen from a frame, comes from how the demonstrations happened to turn
-   the frames relative to each other, and few demonstrations cannot estimate it.
-2. *Shrinkage by demonstrations*: every block is shrunk toward its own diagonal,
-   ``Σ = (n Σ̂ + ν diag Σ̂) / (n + ν)`` with ``n`` the effective number of demonstrations of the
-   component (``(Σ_d r_d)² / Σ_d r_d²`` of its responsibility mass ``r_d`` per demonstration)
-   and ``ν = prior_demos``.
-3. *Floor*: the sensor noise, added to every position and orientation variance, so no frame
-   claims to be more certain than the tracker can measure.
+1. *Shrinkage by demonstrations*: ``C = (n Ĉ + ν diag Ĉ) / (n + ν)`` with ``n`` the effective
+   number of demonstrations of the component (``(Σ_d r_d)² / Σ_d r_d²`` of its
+   responsibility mass ``r_d`` per demonstration) and ``ν = prior_demos``. A coupling between
+   directions (e.g. where the tool is and how it is turned, seen from a frame) must be shown by
+   many demonstrations before the product may trust it.
+2. *Floor*: the sensor noise (1 mm, 1 deg) added to every position and orientation variance, so
+   no frame claims to be more certain than the tracker can measure.
+3. *Blocks* (optional, off by default): position, orientation and extras as separate blocks.
 
-Chosen by measurement on the generated task family (``tests/test_pbd_generalize.py``,
-``flexauto.demos.taskfamily``): with 6 demonstrations of the reach/arc/press/place tasks,
-frames turned by up to 60 deg, full covariances miss new-context start/end poses by 30-120 mm;
-blocks alone bring that to a few mm; shrinkage and the floor make the reported tube calibrated
-on held-out demonstrations. ``CovarianceEstimator.full()`` is plain EM (pbdlib, riepybdlib).
+Chosen by measurement on the generated task family (``flexauto.demos.taskfamily``; 6
+demonstrations each of reach/arc/press/place, 3 seeds, 8 new situations each, 14 Gaussians;
+worst new-situation start/end error over all 12 tasks, mean of the per-task worst):
+
+=========================  ==========  ==========  =========
+estimator                  worst [mm]  mean [mm]   worst deg
+=========================  ==========  ==========  =========
+plain EM (``full()``)      209         70          44
+blocks + ν=2 + floor       8.1         3.4         2.4
+full + ν=1 + floor         5.9         2.6         3.5
+full + ν=2, no floor       7.6         3.2         1.2
+full + ν=2 + floor         3.1         2.1         2.7
+full + ν=4 + floor         2.3         1.9         2.1
+=========================  ==========  ==========  =========
+
+(plain EM: 2 seeds, 17-209 mm per task.) The default is the last row. Its tube holds 96-99 % of
+left-out demonstrations' points. ``CovarianceEstimator.full()`` is plain EM (pbdlib,
+riepybdlib, the paper).
 """
 
 from __future__ import annotations
