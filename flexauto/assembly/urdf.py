@@ -77,7 +77,7 @@ def _inertial(link: ET.Element, inertia: pin.Inertia) -> None:
     ET.SubElement(el, "mass", value=f"{inertia.mass:.17g}")
     I = inertia.inertia  # noqa: E741 (the inertia tensor)
     entries = {f"i{'xyz'[a]}{'xyz'[b]}": f"{I[a, b]:.17g}" for a, b in _UPPER}
-    ET.SubElement(el, "inertia", **entries)
+    ET.SubElement(el, "inertia", entries)
 
 
 def _joint(root: ET.Element, robot: RobotModel, j: int, link_of: dict[int, str]) -> None:
@@ -91,7 +91,7 @@ def _joint(root: ET.Element, robot: RobotModel, j: int, link_of: dict[int, str])
     ET.SubElement(el, "axis", xyz="0 0 1")
     limits = {"lower": info.joint.lower, "upper": info.joint.upper,
               "effort": info.joint.peak_torque, "velocity": info.joint.velocity}  # fmt: skip
-    ET.SubElement(el, "limit", **{k: _limit(v) for k, v in limits.items()})
+    ET.SubElement(el, "limit", {k: _limit(v) for k, v in limits.items()})
     ET.SubElement(el, "dynamics", damping=f"{info.joint.friction_viscous:.17g}",
                   friction=f"{info.joint.friction_coulomb:.17g}")  # fmt: skip
 
