@@ -191,3 +191,25 @@ def test_run_refuses_fault_options_before_any_bus_traffic(
 def test_twin_needs_a_robot_or_a_sequence(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["twin", "--config", str(POWERBALL)]) == 2
     assert "--robot" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_run_with_a_node_timeout_exits_4_at_rest_and_keeps_run_json_and_log(
+    robot: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import numpy as np
+
+    out = tmp_path / "nt"
+    code = _run(robot, out, "--backend", "can-twin", "--config", str(POWERBALL),
+                "--inject", "node-timeout:5@1.0s")  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 4 and "node-timeout" in err and "node 5" in err
+    doc = json.loads((out / "run.json").read_text())
+    stop = doc["can"]["stop"]
+    assert doc["backend"] == "can-twin" and doc["can"]["drive_mode"] == 7
+    assert stop["at_rest"] and stop["time_to_rest_s"] <= 0.3
+    assert len(stop["drift"]) == 6 and max(map(abs, stop["drift"])) < 0.05  # [rad]
+    with np.load(out / "log.npz") as z:
+        t, qd = z["t"], z["qd"]
+    assert t[-1] > stop["fault_t_s"]  # logged past the fault, until rest
+    assert np.max(np.abs(qd[-1, :6])) < 0.01

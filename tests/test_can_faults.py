@@ -20,6 +20,7 @@ Q = ds402.State.QUICK_STOP_ACTIVE
     ("inject", "kind", "node", "words"),
     [
         ("fault:3@0.2s", "drive-fault", 3, "EMCY error code 0x2310"),
+        ("emcy:8@0.2s", "emcy", 8, "EMCY error code 0x4310 (the drive reports an error)"),
         ("node-timeout:5@0.2s", "node-timeout", 5, "no transmit PDO for 11 consecutive"),
         ("node-timeout:4@0.2s", "heartbeat", 4, "no heartbeat for"),
         ("heartbeat:6@0.2s", "heartbeat", 6, "limit 3 x 50 ms"),
@@ -103,3 +104,57 @@ def test_a_stopped_plant_keeps_reporting_its_fault() -> None:
         with pytest.raises(CanFault) as again:
             p.advance()
     assert again.value is first.value and first.value.kind == "drive-fault"
+
+
+POWERBALL = Path(__file__).resolve().parents[1] / "configs" / "lwa4p_powerball.toml"
+
+
+def _powerball() -> object:
+    import uuid
+
+    from flexauto.backends.can import CanConfig
+
+    return CanConfig.load(POWERBALL).with_(channel=f"pbf-{uuid.uuid4().hex[:8]}")
+
+
+def _hold_and_wave(plant: object, seconds: float) -> list[np.ndarray]:
+    """Stream a slow wave as the joint reference (mode 7) and log the exact state."""
+    q0 = plant.read().q.copy()  # type: ignore[attr-defined]
+    log = []
+    for k in range(round(seconds / 0.002)):
+        ref = q0.copy()
+        ref[:6] += 0.3 * np.sin(2.0 * k * 0.002)
+        plant.follow_reference(ref)  # type: ignore[attr-defined]
+        plant.apply(np.zeros_like(q0))  # type: ignore[attr-defined]
+        plant.advance()  # type: ignore[attr-defined]
+        log.append(plant.true_state().qd.copy())  # type: ignore[attr-defined]
+    return log
+
+
+@pytest.mark.parametrize(
+    ("inject", "kind"),
+    [
+        ("node-timeout:5@0.3s", "node-timeout"),
+        ("master-silent@0.3s", "master-silent"),
+        ("heartbeat:7@0.3s", "heartbeat"),
+        ("fault:4@0.3s", "drive-fault"),
+    ],
+)
+def test_powerball_arm_comes_to_rest_after_each_fault(inject: str, kind: str) -> None:
+    with make_can_plant(DOOR, _powerball(), twin_plant=twin_plant(DOOR), inject=inject) as plant:  # type: ignore[arg-type]
+        with pytest.raises(CanFault) as err:
+            _hold_and_wave(plant, 1.5)
+        twin = plant.twin
+        assert twin is not None
+        qd = twin.plant.true_state().qd
+        losses = dict(twin.comm_losses)
+    fault = err.value
+    assert fault.kind == kind and fault.exit_code == 4
+    stop = fault.stop
+    assert stop is not None and stop["at_rest"] and stop["time_to_rest_s"] <= 0.3
+    assert np.max(np.abs(qd[:6])) < 0.01  # no axis moving
+    if kind == "node-timeout":
+        assert 5 in losses  # the node cut off the bus lost its master and faulted (0x1016)
+    if kind == "master-silent":
+        assert set(losses) == {3, 4, 5, 6, 7, 8}  # every drive reacted on its own
+        assert max(losses.values()) - 0.3 <= 3 * 0.020 + 0.01  # consumer time 60 ms

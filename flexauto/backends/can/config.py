@@ -162,11 +162,11 @@ class CanConfig:
                 f"CAN config {source}: unknown key(s) {unknown}; known: {sorted(names)}"
             )
         kw: dict[str, Any] = dict(values)
-        if "node_ids" in kw:
-            kw["node_ids"] = tuple(int(n) for n in kw["node_ids"])
         try:
+            if "node_ids" in kw:
+                kw["node_ids"] = tuple(int(n) for n in kw["node_ids"])
             return cls(**kw, source=source)
-        except TypeError as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise BackendError(f"CAN config {source}: {exc}") from None
 
     @classmethod

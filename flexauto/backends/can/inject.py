@@ -3,7 +3,8 @@
 ========================  ===========================================================
 ``drop:0.01``             every PDO frame (both directions) is lost with probability 0.01
 ``fault:3@1.5s``          node 3 enters FAULT at 1.5 s (statusword fault bit + EMCY 0x2310)
-``node-timeout:5@2.0s``   node 5 stops answering at 2.0 s (no PDOs, no heartbeat)
+``emcy:3@1.5s``           node 3 sends an EMCY (0x4310, drive temperature) at 1.5 s, no fault bit
+``node-timeout:5@2.0s``   node 5 is cut off the bus at 2.0 s (sends and hears nothing)
 ``heartbeat:5@2.0s``      node 5 stops its heartbeat at 2.0 s (PDOs continue)
 ``bus-error@1.0s``        one error frame appears on the bus at 1.0 s (counted, not fatal)
 ``error-burst@1.0s``      a burst of error frames (twice the config's ``error_burst``) at 1.0 s
@@ -29,6 +30,7 @@ __all__ = ["Injection", "parse_injections"]
 Kind = Literal[
     "drop",
     "fault",
+    "emcy",
     "node-timeout",
     "heartbeat",
     "bus-error",
@@ -38,7 +40,7 @@ Kind = Literal[
     "boot-fault",
 ]
 _BUS_KINDS = ("bus-error", "error-burst", "master-silent", "overrun")
-_NODE_KINDS = ("fault", "node-timeout", "heartbeat")
+_NODE_KINDS = ("fault", "emcy", "node-timeout", "heartbeat")
 _TIMED = re.compile(r"^(?P<kind>[a-z-]+)(?::(?P<node>\d+))?@(?P<t>[0-9.]+)s?$")
 
 
@@ -67,7 +69,7 @@ class Injection:
         """
         s = text.strip().lower()
         forms = (
-            "drop:P, fault:N@Ts, node-timeout:N@Ts, heartbeat:N@Ts, bus-error@Ts, "
+            "drop:P, fault:N@Ts, emcy:N@Ts, node-timeout:N@Ts, heartbeat:N@Ts, bus-error@Ts, "
             "error-burst@Ts, master-silent@Ts, overrun@Ts, boot-fault"
         )
         if s == "boot-fault":

@@ -39,7 +39,9 @@ def first_fault(c: Cyclic) -> tuple[FaultKind, int, str] | None:
             f"{len(c.error_times)} in all)",
         )
     for node_id, code in c.emcy:
-        return "drive-fault", node_id, f"EMCY error code 0x{code:04X} (drive fault)"
+        if c.sw.get(node_id, 0) & ds402.SW_FAULT:  # the same cycle's statusword
+            return "drive-fault", node_id, f"EMCY error code 0x{code:04X} (drive fault)"
+        return "emcy", node_id, f"EMCY error code 0x{code:04X} (the drive reports an error)"
     found: tuple[FaultKind, int, str] | None = None
     for nid in c.node_ids:
         if c.rx_k[nid] == c.k:

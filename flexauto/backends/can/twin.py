@@ -49,6 +49,7 @@ from flexauto.errors import BackendError
 __all__ = ["EMCY_DRIVE_FAULT", "CanTwin"]
 
 EMCY_DRIVE_FAULT = 0x2310  # continuous over-current (device output side)
+EMCY_TEMPERATURE = 0x4310  # drive temperature
 TX_QUEUE = 8  # frames the drives' transmit buffers hold before the oldest is lost
 
 
@@ -81,7 +82,7 @@ class CanTwin:
         self.nodes, self.plant, self.config = nodes, plant, config
         self.drop = max((i.probability for i in inject if i.kind == "drop"), default=0.0)
         self.boot_fault = any(i.kind == "boot-fault" for i in inject)
-        timed = ("fault", "node-timeout", "heartbeat", "bus-error", "error-burst")
+        timed = ("fault", "emcy", "node-timeout", "heartbeat", "bus-error", "error-burst")
         self._events = sorted((i for i in inject if i.kind in timed), key=lambda i: i.t)
         self._rng = np.random.default_rng(seed)
         self.bus = bus or can.Bus(
@@ -301,6 +302,8 @@ class CanTwin:
         drive = self.drive(event.node)
         if event.kind == "fault":
             drive.set_fault(EMCY_DRIVE_FAULT)
+        elif event.kind == "emcy" and drive.alive:
+            drive.local.emcy.send(EMCY_TEMPERATURE, 0x08)  # a warning: no fault state
         elif event.kind == "node-timeout":
             drive.go_silent()
         elif event.kind == "heartbeat":
