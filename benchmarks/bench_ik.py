@@ -96,6 +96,37 @@ def peer_python(arg: str | None) -> str | None:
     return python
 
 
+def fk_line(arm: CandidateArm, runs: int) -> str:
+    """``RobotModel.tcp_pose`` against the bare pinocchio calls it needs, same configurations."""
+    import pinocchio as pin
+
+    robot = arm.robot
+    m, d, fid = robot.model, robot.model.createData(), robot.tcp_frame
+    Q = arm.full_path(np.random.default_rng(0).uniform(arm.lower, arm.upper, (2000, arm.n)))
+    api, raw, frames = [], [], []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        for q in Q:
+            robot.tcp_pose(q)
+        t1 = time.perf_counter()
+        for q in Q:
+            pin.forwardKinematics(m, d, q)
+            pin.updateFramePlacement(m, d, fid)
+        t2 = time.perf_counter()
+        for q in Q:
+            pin.framesForwardKinematics(m, d, q)
+            d.oMf[fid]
+        t3 = time.perf_counter()
+        api.append((t1 - t0) / len(Q))
+        raw.append((t2 - t1) / len(Q))
+        frames.append((t3 - t2) / len(Q))
+    a, r, f = np.median(api) * 1e6, np.median(raw) * 1e6, np.median(frames) * 1e6
+    return (f"FK tcp_pose {arm.assembly.sequence} (median of {runs} runs of 2000): {a:.2f} us | "
+            f"raw pinocchio forwardKinematics + updateFramePlacement {r:.2f} us | ratio "
+            f"{a / r:.2f}x (target <= 3x) | framesForwardKinematics + oMf {f:.2f} us "
+            f"({a / f:.2f}x) | load {os.getloadavg()[0]:.2f}")  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--peer-python", default=None)
@@ -143,6 +174,7 @@ def main() -> None:
                      f"p90 {np.median(tp90) / np.median(p90):.1f}x")  # fmt: skip
         line += f" | table {args.table} built in {build * 1e3:.0f} ms | load {load[0]:.2f}"
         print(line, flush=True)
+        print(fk_line(arm, args.runs), flush=True)
     sys.stdout.flush()
 
 

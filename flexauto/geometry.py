@@ -192,6 +192,16 @@ class SE3:
         object.__setattr__(self, "translation", p)
 
     @classmethod
+    def from_owned(cls, rotation: np.ndarray, translation: np.ndarray) -> SE3:
+        """From float arrays the caller hands over, neither copied, reshaped nor checked:
+        the fast path of forward kinematics. The caller guarantees float64 of shapes (3, 3)
+        and (3,) that nothing else references. Unlike the checked constructor the arrays are
+        not flagged read-only (in a loop that flag costs several times the rest)."""
+        T = object.__new__(cls)
+        T.__dict__.update(rotation=rotation, translation=translation)  # (frozen: no setattr)
+        return T
+
+    @classmethod
     def identity(cls) -> SE3:
         """The identity transform."""
         return cls(np.eye(3), np.zeros(3))

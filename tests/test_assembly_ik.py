@@ -122,3 +122,21 @@ def test_seed_table_returns_nearest_first(arm, solver) -> None:
     np.testing.assert_array_equal(near[0], q)
     np.testing.assert_array_equal(table.nearest(target, 1)[0], q)
     assert len(table) == 4096 and "4096" in repr(table)
+
+
+def test_tcp_pose_fast_path_equals_pinocchio_with_arrays_of_its_own(arm) -> None:
+    import pinocchio as pin
+
+    robot = arm.robot
+    data = robot.model.createData()
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        q = arm.full(rng.uniform(arm.arm_lower, arm.arm_upper))
+        pin.framesForwardKinematics(robot.model, data, q)
+        want = data.oMf[robot.tcp_frame].homogeneous
+        for T in (robot.tcp_pose(q), robot.tcp_pose(q, robot.data())):
+            np.testing.assert_array_equal(T.as_matrix(), want)
+            assert T.rotation.shape == (3, 3) and T.translation.shape == (3,)
+    a, b = robot.tcp_pose(np.zeros(robot.model.nq)), robot.tcp_pose(np.ones(robot.model.nq))
+    assert not np.shares_memory(a.rotation, b.rotation)  # no shared scratch arrays
+    assert not np.array_equal(a.translation, b.translation)

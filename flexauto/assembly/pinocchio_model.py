@@ -22,6 +22,8 @@ from flexauto.geometry import SE3
 
 __all__ = ["RobotModel", "build_pinocchio"]
 
+_fk, _place = pin.forwardKinematics, pin.updateFramePlacement  # (tcp_pose's hot path)
+
 
 def _pin(T: SE3) -> pin.SE3:
     return pin.SE3(np.array(T.rotation), np.array(T.translation))
@@ -49,16 +51,28 @@ class RobotModel:
     stiffness: np.ndarray
     spring_ref: np.ndarray
 
+    def __post_init__(self) -> None:
+        # scratch data of tcp_pose when the caller gives none (one per model, not thread-safe)
+        object.__setattr__(self, "_scratch", self.model.createData())
+
     def data(self) -> pin.Data:
         """A fresh pinocchio data."""
         return self.model.createData()
 
     def tcp_pose(self, q: npt.ArrayLike, data: pin.Data | None = None) -> SE3:
-        """Pose of the tcp in the base's world frame at ``q``."""
-        data = data or self.data()
-        pin.framesForwardKinematics(self.model, data, np.asarray(q, dtype=float))
-        M = data.oMf[self.tcp_frame]
-        return SE3(M.rotation, M.translation)
+        """Pose of the tcp in the base's world frame at ``q``.
+
+        Only the joints and the tcp frame are placed (not every frame), and the pose is
+        built on views of pinocchio's fresh homogeneous matrix (no copies, no checks; its
+        arrays belong to this pose alone and are not flagged read-only).
+        """
+        d = self._scratch if data is None else data  # type: ignore[attr-defined]
+        m = self.model
+        if type(q) is not np.ndarray or q.dtype != np.float64:
+            q = np.asarray(q, dtype=float)
+        _fk(m, d, q)
+        H = _place(m, d, self.tcp_frame).homogeneous
+        return SE3.from_owned(H[:3, :3], H[:3, 3])
 
     def friction(self, qd: npt.ArrayLike, smoothing: float = 1e-3) -> np.ndarray:
         """Friction torque opposing motion [N m]: viscous + Coulomb (tanh-smoothed).  # (nv,)"""
