@@ -1,103 +1,136 @@
-"""CAN backend speed on the 6-DOF door task (``base,pb145,link350,pb145,link350,pb115,pen``).
+"""CAN backend speed and bus budget on the 6-DOF door task (``base,pb145,link350,pb145,
+link350,pb115,pen``, ``tests/fixtures/control/door_traj.npz``, the generated controller).
 
-The door task of ``tests/fixtures/control/door_traj.npz`` is run with the generated
-controller (``flexauto.control.run_task``) on
+1. The MuJoCo plant (the reference, measured in the same run).
+2. The lock-step CAN twin with the shipped drive profiles: PowerBall (SCHUNK's DCF,
+   interpolated position, mode 7) and Elmo Gold (Elmo's EDS, cyclic synchronous torque,
+   mode 10); the target is >= 3x real time for the control loop.
+3. The lock-step twin with the built-in dictionaries (``configs/can_twin.toml``).
+4. The worst-case bus load of the shipped PowerBall configuration at 500 Hz and its limit.
+5. Optionally (``--realtime``) the built-in twin with wall-clock SYNC: deadline misses.
 
-1. the MuJoCo plant (baseline),
-2. the CAN twin in lock-step (every frame through python-can's virtual bus and canopen),
-3. the CAN twin in real time (SYNC paced from the monotonic clock, the twin on its own
-   thread): the fraction of 2 ms cycles that miss their deadline and the p99 SYNC period.
+Each figure is the median of ``--runs`` runs; "x real time" is simulated time over the wall
+time of the control loop (set-up excluded; the wall time with set-up is printed beside it).
+The host is shared: the load average is printed with every figure.
 
-The host is shared: the load average is printed with the figures.
-
-Usage: ``python benchmarks/bench_can.py [--no-realtime]``
+Usage: ``python benchmarks/bench_can.py [--runs 3] [--realtime]``
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import time
 import uuid
 from pathlib import Path
 
-import mujoco
-import numpy as np
-
 from flexauto.assembly.assembly import Assembly
-from flexauto.backends.base import Plant
-from flexauto.backends.can import CanConfig, CanFault, CanPlant, can_plant_factory
-from flexauto.backends.mujoco_plant import PlantOptions
+from flexauto.backends.can import CanConfig, can_plant_factory
+from flexauto.backends.can.busload import LOAD_LIMIT
+from flexauto.backends.can.factory import twin_layout
+from flexauto.backends.can.layout import best_mode, layout_busload
 from flexauto.control import RunOptions, run_task
 
 REPO = Path(__file__).resolve().parents[1]
 TRAJ = REPO / "tests" / "fixtures" / "control" / "door_traj.npz"
 DOOR = "base,pb145,link350,pb145,link350,pb115,pen"
+TARGET = 3.0  # x real time, lock-step twin
 
 
 def _load() -> str:
-    return f"load average {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} CPUs"
+    return f"load {os.getloadavg()[0]:.2f} (1 min avg, {os.cpu_count()} CPUs)"
 
 
-def _run(assembly: Assembly, factory=None) -> tuple[dict, float]:  # type: ignore[no-untyped-def]
-    t0 = time.perf_counter()
-    result = run_task(assembly, TRAJ, scene="door", options=RunOptions(plant_factory=factory))
-    return result.metrics, time.perf_counter() - t0
-
-
-def _capturing(factory, plants: list[CanPlant]):  # type: ignore[no-untyped-def]
-    def make(world: mujoco.MjModel, a: Assembly, o: PlantOptions, q0: np.ndarray) -> Plant:
-        plant = factory(world, a, o, q0)
-        plants.append(plant)
-        return plant
-
-    return make
+def _runs(assembly: Assembly, runs: int, config: str | None, **kw: object) -> dict[str, float]:
+    """Median loop speed [x real time], wall time with set-up [s] and tracking RMS [mm]."""
+    rtf, wall, rms = [], [], []
+    for _ in range(runs):
+        factory = None
+        if config is not None:
+            cfg = CanConfig.load(REPO / "configs" / config)
+            factory = can_plant_factory(cfg.with_(channel=f"bench-{uuid.uuid4().hex[:6]}"), **kw)  # type: ignore[arg-type]
+        t0 = time.perf_counter()
+        m = run_task(
+            assembly, TRAJ, scene="door", options=RunOptions(plant_factory=factory)
+        ).metrics
+        wall.append(time.perf_counter() - t0)
+        rtf.append(m["timing"]["real_time_factor"])
+        rms.append(m["tracking"]["position_error_mm"]["rms"])
+    return {
+        "rtf": statistics.median(rtf),
+        "wall": statistics.median(wall),
+        "rms": statistics.median(rms),
+        "sim": m["sim_time_s"],
+    }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--no-realtime", action="store_true", help="skip the real-time run")
+    ap.add_argument("--runs", type=int, default=3, help="runs per figure (median)")
+    ap.add_argument("--realtime", action="store_true", help="also the wall-clock SYNC run")
     args = ap.parse_args()
     assembly = Assembly.from_string(DOOR)
-    cfg = CanConfig.load(REPO / "configs" / "can_twin.toml")
-    print(f"host: {_load()}")
-    m, wall = _run(assembly)
-    sim = m["sim_time_s"]
+
+    pb = CanConfig.load(REPO / "configs" / "lwa4p_powerball.toml")
+    nodes = twin_layout(assembly, pb)
+    load = layout_busload(nodes, pb, best_mode(nodes))
+    verdict = "within" if load.load <= LOAD_LIMIT else "OVER"
     print(
-        f"MuJoCo plant       : door task {sim:.2f} s in {wall:.2f} s wall (setup included); "
-        f"loop {m['timing']['real_time_factor']:.2f} x real time; tracking RMS "
-        f"{m['tracking']['position_error_mm']['rms']:.4f} mm"
+        f"bus load, configs/lwa4p_powerball.toml at {pb.rate:g} Hz: {100 * load.load:.1f} % of "
+        f"{pb.bitrate // 1000} kbit/s ({load.bits_per_cycle} bit/cycle worst case) -- {verdict} "
+        f"the {100 * LOAD_LIMIT:.0f} % limit; highest rate within it {load.max_rate():.0f} Hz"
     )
-    plants: list[CanPlant] = []
-    factory = can_plant_factory(cfg.with_(channel=f"bench-{uuid.uuid4().hex[:6]}"))
-    m, wall = _run(assembly, _capturing(factory, plants))
-    st = plants[-1].info()["stats"]
+
+    print(f"[{_load()}] MuJoCo reference, {args.runs} runs ...", flush=True)
+    ref = _runs(assembly, args.runs, None)
     print(
-        f"CAN twin lock-step : door task {sim:.2f} s in {wall:.2f} s wall (setup included); "
-        f"loop {m['timing']['real_time_factor']:.2f} x real time; tracking RMS "
-        f"{m['tracking']['position_error_mm']['rms']:.4f} mm; {st['cycles']} cycles, "  # type: ignore[index]
-        f"{st['missed_pdos']} missed PDOs"
-    )  # type: ignore[index]
-    print(f"  {plants[-1].busload.summary()}")
-    if not args.no_realtime:
-        factory = can_plant_factory(
-            cfg.with_(channel=f"bench-{uuid.uuid4().hex[:6]}"), realtime=True
-        )
-        print(f"host: {_load()} before the real-time run")
-        try:
-            m, wall = _run(assembly, _capturing(factory, plants))
-        except CanFault as fault:
-            m, wall = {"fault": str(fault)}, float("nan")
-        st = plants[-1].cyclic.stats()
-        cycles = st["cycles"]  # type: ignore[index]
+        f"MuJoCo plant: loop {ref['rtf']:.2f} x real time (median of {args.runs}), "
+        f"{ref['wall']:.1f} s wall with set-up for {ref['sim']:.2f} s; tracking RMS "
+        f"{ref['rms']:.4f} mm; {_load()}"
+    )
+    for name, config in (
+        ("PowerBall profile, mode 7 (ip)", "lwa4p_powerball.toml"),
+        ("Elmo profile, mode 10 (cst)", "lwa4p_elmo.toml"),
+        ("built-in dictionaries, mode 10", "can_twin.toml"),
+    ):
+        got = _runs(assembly, args.runs, config)
+        ok = "meets" if got["rtf"] >= TARGET else "MISSES"
         print(
-            f"CAN twin --realtime: door task {sim:.2f} s in {wall:.2f} s wall; {cycles} cycles, "
-            f"deadline missed in {st['deadline_misses']} = "  # type: ignore[index]
-            f"{100 * st['deadline_misses'] / cycles:.2f} %; SYNC period mean "  # type: ignore[index]
-            f"{1000 * st['mean_period_s']:.3f} ms, p99 {1000 * st['p99_period_s']:.3f} ms; "  # type: ignore[index]
-            f"{st['missed_pdos']} missed PDOs; fault {m['fault']!r}"
-        )  # type: ignore[index]
-        print(f"host: {_load()} after")
+            f"CAN twin lock-step, {name}: loop {got['rtf']:.2f} x real time (median of "
+            f"{args.runs}; {ok} the {TARGET:g}x target), MuJoCo {ref['rtf']:.2f} x, ratio "
+            f"{got['rtf'] / ref['rtf']:.2f}; {got['wall']:.1f} s wall with set-up; tracking RMS "
+            f"{got['rms']:.4f} mm (MuJoCo {ref['rms']:.4f}); {_load()}",
+            flush=True,
+        )
+    if args.realtime:
+        from flexauto.backends.can import CanFault, CanPlant
+        from flexauto.backends.mujoco_plant import PlantOptions
+
+        plants: list[CanPlant] = []
+        cfg = CanConfig.load(REPO / "configs" / "can_twin.toml")
+        inner = can_plant_factory(cfg.with_(channel=f"bench-{uuid.uuid4().hex[:6]}"), realtime=True)
+
+        def factory(world, a: Assembly, o: PlantOptions, q0):  # type: ignore[no-untyped-def]
+            plant = inner(world, a, o, q0)
+            plants.append(plant)  # type: ignore[arg-type]
+            return plant
+
+        try:
+            run_task(assembly, TRAJ, scene="door", options=RunOptions(plant_factory=factory))
+            fault = ""
+        except CanFault as exc:
+            fault = str(exc)
+        st = plants[-1].cyclic.stats()
+        cycles = int(st["cycles"])  # type: ignore[call-overload]
+        misses = int(st["deadline_misses"])  # type: ignore[call-overload]
+        jitter = st["sync_jitter_s"]
+        print(
+            f"CAN twin --realtime (built-in): {cycles} cycles, deadline missed in {misses} = "
+            f"{100 * misses / max(cycles, 1):.2f} %; SYNC jitter p99 "
+            f"{1000 * jitter['p99']:.3f} ms (max {1000 * jitter['max']:.3f}); "  # type: ignore[index]
+            f"fault {fault!r}; {_load()}"
+        )
 
 
 if __name__ == "__main__":

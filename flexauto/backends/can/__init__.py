@@ -2,7 +2,9 @@
 
 ``make_can_plant(assembly, config, backend="can-twin")`` gives a
 :class:`~flexauto.backends.base.Plant` that a controller drives exactly like the MuJoCo
-plant; faults during a run raise :class:`CanFault` (exit code 4) after a safe stop.
+plant; faults during a run raise :class:`CanFault` (exit code 4) once every axis is at rest.
+Real drives are described by :class:`DriveProfile` (their EDS/DCF + a small TOML);
+:func:`serve_twin` (``flexauto twin``) serves the twin to any master on any python-can bus.
 """
 
 from __future__ import annotations
@@ -25,8 +27,17 @@ if TYPE_CHECKING:
     )
     from flexauto.backends.can.faults import EXIT_FAULT, CanFault
     from flexauto.backends.can.inject import Injection, parse_injections
-    from flexauto.backends.can.layout import AxisLimits, BusNode, bus_layout, layout_busload
+    from flexauto.backends.can.layout import (
+        AxisLimits,
+        BusNode,
+        best_mode,
+        bus_layout,
+        layout_busload,
+    )
+    from flexauto.backends.can.objects import DrivePlan, check_objects
     from flexauto.backends.can.plant import CanPlant
+    from flexauto.backends.can.profile import DriveProfile, load_profiles
+    from flexauto.backends.can.serve import serve_twin
     from flexauto.backends.can.twin import CanTwin
     from flexauto.backends.can.units import AxisUnits
 
@@ -43,18 +54,24 @@ __all__ = [
     "CanFault",
     "CanPlant",
     "CanTwin",
+    "DrivePlan",
+    "DriveProfile",
     "Injection",
+    "best_mode",
     "bus_layout",
     "can_plant_factory",
     "check_busload",
+    "check_objects",
     "check_plan",
     "discover",
     "discover_bus",
     "frame_bits",
     "layout_busload",
+    "load_profiles",
     "make_can_plant",
     "make_twin",
     "parse_injections",
+    "serve_twin",
 ]
 
 __getattr__, __dir__ = lazy_exports(__name__, __file__)
