@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.mjcf import build_mjmodel
+from flexauto.assembly.mjcf import BOUND_MASS, build_mjmodel
 
 REL = 1e-12  # relative tolerance: written file vs in-memory model vs module data
 
@@ -62,6 +62,9 @@ def assert_exact_mjcf(path: Path | str, assembly: Assembly) -> None:
             i = mujoco.mj_name2id(written, mujoco.mjtObj.mjOBJ_BODY, assembly.prefix(k) + body.name)
             assert i >= 0, body.name
             inertial = body.inertial
+            if inertial.mass == 0 and written.body_mass[i] > 0:  # a bounded massless body
+                assert written.body_mass[i] == BOUND_MASS, body.name
+                continue
             assert relative_error(written.body_mass[i], inertial.mass) <= REL
             if inertial.mass > 0:
                 R = np.empty(9)

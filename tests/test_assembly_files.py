@@ -15,7 +15,7 @@ from model_files import REL, assert_exact_mjcf, assert_portable_mjcf, relative_e
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.enumerate import iter_assemblies
 from flexauto.assembly.export import write_robot_dir
-from flexauto.assembly.mjcf import assembly_spec, build_mjmodel
+from flexauto.assembly.mjcf import BOUND_MASS, assembly_spec, build_mjmodel
 from flexauto.assembly.mjcf_xml import format_numbers, portable_xml
 from flexauto.assembly.pinocchio_model import build_pinocchio
 from flexauto.errors import ModelError
@@ -126,3 +126,21 @@ def test_unwritable_spec_is_a_model_error() -> None:
 def test_shipped_scene_files_are_portable(repo_root: Path, scene: str) -> None:
     model = assert_portable_mjcf(repo_root / "scenes" / scene / "scene.xml")
     assert model.nbody > 1
+
+
+def test_massless_moving_bodies_get_the_documented_bound(
+    improv: ModuleLibrary, tmp_path: Path
+) -> None:
+    # PB21 then PB22: the massless output body of the first carries only the massless input
+    # body of the second, which MuJoCo refuses as it is (mjMINVAL)
+    assembly = Assembly.from_string("1,21,22,14,23,15,101", improv)
+    model = build_mjmodel(assembly)
+    bounded = [
+        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i)
+        for i in range(model.nbody)
+        if model.body_mass[i] == BOUND_MASS
+    ]
+    assert bounded == ["m1_21_body_3"]
+    assert model.body_mass.sum() == pytest.approx(assembly.mass + BOUND_MASS, abs=1e-12)
+    files = write_robot_dir(assembly, improv, tmp_path)
+    assert_exact_mjcf(files["mjcf"], assembly)

@@ -9,6 +9,12 @@ construction and names the end-effector's site ``tcp``.
 Conventions of the generated model: radians (``compiler.degree = False`` on every spec, see
 mujoco #2480); physics at 2 kHz; collision geoms in group 3, visual meshes in group 2 with
 collisions off; a torque (motor) actuator per active joint with ``ctrlrange`` = peak torque.
+
+MuJoCo refuses a moving body whose rigidly attached group has no mass (mjMINVAL, mujoco
+#1086), which happens where two timor joint modules with massless output bodies meet (IMPROV
+``21,22``). Such a body, and only such a body, gets ``BOUND_MASS`` and ``BOUND_INERTIA``: far
+below any module's data, so the dynamics do not change measurably, and models MuJoCo accepts
+as they are keep their module data unchanged.
 """
 
 from __future__ import annotations
@@ -26,6 +32,8 @@ from flexauto.geometry import SE3
 from flexauto.modules.data import Geom, Inertial, Joint, ModuleData
 
 __all__ = [
+    "BOUND_INERTIA",
+    "BOUND_MASS",
     "PHYSICS_TIMESTEP",
     "assembly_spec",
     "build_mjmodel",
@@ -36,6 +44,8 @@ __all__ = [
 ]
 
 PHYSICS_TIMESTEP = 0.0005  # [s], 2 kHz
+BOUND_MASS = 1e-9  # [kg]: mass of a moving body whose rigid group has none (see module doc)
+BOUND_INERTIA = 1e-15  # [kg m^2]: its principal moments
 _GEOM_TYPES = {
     "box": mujoco.mjtGeom.mjGEOM_BOX,
     "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -222,7 +232,21 @@ def assembly_spec(
     for a, b in sorted(pairs):
         exclude = spec.add_exclude()
         exclude.bodyname1, exclude.bodyname2 = a, b
+    _bound_massless_moving(spec.worldbody)
     return spec
+
+
+def _welded_mass(body: mujoco.MjsBody) -> float:
+    """Mass of ``body`` and of the bodies rigidly attached to it (no joint between) [kg]."""
+    return body.mass + sum(_welded_mass(c) for c in body.bodies if not c.joints)
+
+
+def _bound_massless_moving(body: mujoco.MjsBody) -> None:
+    for child in body.bodies:
+        if child.joints and _welded_mass(child) <= 0.0:
+            child.mass = BOUND_MASS
+            child.inertia = np.full(3, BOUND_INERTIA)
+        _bound_massless_moving(child)
 
 
 def build_mjmodel(assembly: Assembly, base_pose: SE3 | None = None) -> mujoco.MjModel:
