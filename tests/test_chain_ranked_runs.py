@@ -112,3 +112,18 @@ def test_check_and_run_agree_and_the_ranked_timing_runs(
     assert run["retime"]["factor"] == 1.0 and run["retime"]["limit"] == ""
     assert run["time_law"]["from_ranked_start"]
     assert run["tracking"]["position_error_mm"]["max"] < 2.0
+
+
+def test_a_run_that_must_go_slower_says_which_limit_and_by_how_much() -> None:
+    from flexauto.control.time_law import TimeLaw
+
+    fixture = Path(__file__).parent / "fixtures" / "control" / "door_traj.npz"
+    assembly = Assembly.from_string(ARM + "pen")
+    fast = TimeLaw.uniform(2.5)  # the door path in 2.5 s: beyond the joints' speed
+    result = run_task(assembly, fixture, scene="door", options=RunOptions(time_law=fast))
+    m = result.metrics
+    retime = m["retime"]
+    assert retime["factor"] > 1.05
+    assert retime["limit"].startswith("velocity of joint m") and "slower" in retime["limit"]
+    assert m["task_duration_s"] == pytest.approx(2.5 * retime["factor"], rel=1e-3)
+    assert m["start_plan"]["speed_ratio"] <= 0.85 + 1e-6

@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from flexauto.cli.outputs import StagedOutput
 from flexauto.errors import ControlError
@@ -149,7 +149,7 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     if not args.task.is_file():
         raise ControlError(f"{args.task}: no such trajectory file")
     load_traj(args.task)  # every input is read (and refused) before anything is written
-    assembly, _ = load_robot(args.robot)
+    assembly, library = load_robot(args.robot)
     if getattr(args, "dry_run", False) and args.backend in ("can-twin", "can"):
         from flexauto.cli.can_cmds import dry_run
 
@@ -163,14 +163,11 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     if args.frames is not None:
         frames = read_frames_json(args.frames)
     factory = _plant_factory(args)
-    law, why = None, "--timing task"
-    if args.timing == "ranked":
-        from flexauto.control.time_law import ranked_time_law
-
-        traj = load_traj(args.task)
-        law, why = ranked_time_law(args.robot, traj["t"], traj["position"])
-    if law is None and not args.quiet:
-        print(f"timing: the task's own ({why})")
+    law, why = (
+        _time_law(args, assembly, library) if args.timing == "ranked" else (None, "--timing task")
+    )
+    if not args.quiet and why:
+        print(f"timing: {why}")
     options = RunOptions(
         gains=gains,
         plant=plant,
@@ -229,6 +226,39 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
         print(f"flexauto run: {m['fault']}", file=sys.stderr)
         return int(getattr(result.error, "exit_code", 4))
     return 0 if result.ok else 3
+
+
+def _time_law(args: argparse.Namespace, assembly: Any, library: Any) -> tuple[Any, str]:
+    """The time law to run: the one synthesis ranked for the robot folder (its
+    ``joint_trajectory.npz``) when the task is the one it was ranked for; else the synthesis
+    stages rank this robot on this task now (with the scene's ``task.toml``); else none.
+    Returns ``(TimeLaw | None, what was decided)``."""
+    from flexauto.backends.scene import find_scene
+    from flexauto.control.reference import load_traj
+    from flexauto.control.time_law import ranked_time_law
+    from flexauto.synthesis.candidate import Elimination
+    from flexauto.synthesis.closed_loop import ranked_law
+    from flexauto.synthesis.pipeline import EvalContext, evaluate
+    from flexauto.synthesis.task import SynthesisTask
+
+    traj = load_traj(args.task)
+    law, why = ranked_time_law(args.robot, traj["t"], traj["position"])
+    if law is not None or args.scene is None:
+        return law, "" if law is not None else f"the task's own ({why})"
+    config = find_scene(args.scene) / "task.toml"
+    if not config.is_file():
+        return None, f"the task's own ({why}; {config} missing: cannot rank it now)"
+    task = SynthesisTask.from_files(args.task, config)
+    ctx = EvalContext(task, str(library.root), bool(library.repairs))
+    ranked = evaluate(ctx, assembly.names)
+    if isinstance(ranked, Elimination):
+        return None, (
+            f"the task's own (ranked now: the {ranked.stage} stage eliminates this robot on "
+            f"this task: {ranked.reason})"
+        )
+    assert ranked.trajectory is not None
+    law = ranked_law(ranked.trajectory, task)
+    return law, f"ranked now for this task ({law.duration:.2f} s; {why})"
 
 
 def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:

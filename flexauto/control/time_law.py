@@ -20,6 +20,7 @@ import numpy.typing as npt
 from scipy.interpolate import CubicSpline
 
 from flexauto.errors import ControlError
+from flexauto.files import float_array, increasing_time, load_npz
 
 __all__ = ["MATCH_TOLERANCE", "TimeLaw", "ranked_time_law"]
 
@@ -62,23 +63,21 @@ class TimeLaw:
             ControlError: Unreadable file or no ``task_time`` (written by an older synthesis).
         """
         where = str(source) if isinstance(source, str | Path) else "joint trajectory"
-        try:
-            if isinstance(source, str | Path):
-                with np.load(source, allow_pickle=False) as z:
-                    data = {k: np.asarray(z[k]) for k in z.files}
-            else:
-                data = {k: np.asarray(v) for k, v in source.items()}
-        except (OSError, ValueError) as exc:
-            raise ControlError(f"{where}: not a readable joint_trajectory.npz ({exc})") from None
+        if isinstance(source, str | Path):
+            data = load_npz(source, ControlError)
+        else:
+            data = {k: np.asarray(v) for k, v in source.items()}
         missing = [k for k in ("t", "task_time", "task_span", "q") if k not in data]
         if missing:
             raise ControlError(
                 f"{where}: no {missing}; re-run `flexauto synthesize` to write the time law"
             )
-        t, tt = data["t"].astype(float), data["task_time"].astype(float)
-        t0, t1 = (float(x) for x in data["task_span"])
-        if t.ndim != 1 or tt.shape != t.shape or t.size < 2 or not t1 > t0:
-            raise ControlError(f"{where}: t {t.shape} / task_time {tt.shape} / span do not match")
+        t = increasing_time(data["t"], f"{where}: t", ControlError)
+        tt = float_array(data["task_time"], f"{where}: task_time", ControlError, shape=t.shape)
+        t0, t1 = float_array(data["task_span"], f"{where}: task_span", ControlError, shape=(2,))
+        float_array(data["q"], f"{where}: q", ControlError, shape=(t.size, None))
+        if not t1 > t0:
+            raise ControlError(f"{where}: task_span [{t0}, {t1}] must increase")
         phase = np.clip((np.maximum.accumulate(tt) - t0) / (t1 - t0), 0.0, 1.0)
         sp = sx = None
         if "sample_time" in data and "sample_position" in data:
@@ -164,6 +163,6 @@ def ranked_time_law(
     if off > MATCH_TOLERANCE:
         return None, (
             f"the task differs from the one synthesised for {robot_dir} by {off * 1e3:.1f} mm "
-            f"(> {MATCH_TOLERANCE * 1e3:g} mm): the task's own timing is used"
+            f"(> {MATCH_TOLERANCE * 1e3:g} mm)"
         )
     return law, ""
