@@ -62,37 +62,39 @@ def door_setup() -> tuple[Controller, MujocoPlant]:
 def closed_loop() -> dict[str, object]:
     """One door run: tick times while tracking, the states seen, plant and wall time."""
     ctl, plant = door_setup()
-    ticks, states = [], []
-    wall0 = time.perf_counter()
+    ticks, cpu, states = [], [], []
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     while True:
         s = plant.read()
-        c0 = time.perf_counter()
+        c0, u0 = time.perf_counter(), time.thread_time()
         cmd = ctl.step(s.q, s.qd)
-        c1 = time.perf_counter()
+        c1, u1 = time.perf_counter(), time.thread_time()
         if cmd.phase == 2:
             ticks.append(c1 - c0)
+            cpu.append(u1 - u0)
             states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
         plant.apply(cmd.tau)
         plant.advance()
         if cmd.ref_index >= len(ctl.reference) - 1:
             break
-    wall = time.perf_counter() - wall0
-    return {"ticks": np.array(ticks), "states": states, "sim": plant.time, "wall": wall,
-            "ctl": ctl}  # fmt: skip
+    wall, cpu_all = time.perf_counter() - wall0, time.process_time() - cpu0
+    return {"ticks": np.array(ticks), "cpu": np.array(cpu), "states": states,
+            "sim": plant.time, "wall": wall, "cpu_all": cpu_all, "ctl": ctl}  # fmt: skip
 
 
-def floor(ctl: Controller, states: list) -> np.ndarray:
-    """Per tick [s]: the bare library calls of the law on the recorded states."""
+def floor(ctl: Controller, states: list) -> tuple[np.ndarray, np.ndarray]:
+    """Per tick, wall and thread CPU time [s]: the bare library calls of the law on the
+    recorded states."""
     arm = ctl.arm
     m, fid, idx = arm.model, arm.robot.tcp_frame, arm.arm
     d1, d2, d3 = m.createData(), m.createData(), m.createData()
     zero = np.zeros(arm.nv)
     qc, vc = arm.q_tool_nominal.copy(), np.zeros(arm.nv)
     lwa = pin.LOCAL_WORLD_ALIGNED
-    out = np.zeros(len(states))
+    out, cpu = np.zeros(len(states)), np.zeros(len(states))
     for k, (q, qd, q_d, qd_d) in enumerate(states):
         qc[idx], vc[idx] = q_d, qd_d
-        t0 = time.perf_counter()
+        t0, u0 = time.perf_counter(), time.thread_time()
         pin.forwardKinematics(m, d1, qc, vc, zero)
         pin.computeJointJacobians(m, d1)
         pin.updateFramePlacement(m, d1, fid)
@@ -103,23 +105,27 @@ def floor(ctl: Controller, states: list) -> np.ndarray:
         pin.computeCoriolisMatrix(m, d2, q, qd)
         pin.computeGeneralizedGravity(m, d2, q)
         pin.computeFrameJacobian(m, d3, q, fid, lwa)
-        out[k] = time.perf_counter() - t0
-    return out
+        out[k], cpu[k] = time.perf_counter() - t0, time.thread_time() - u0
+    return out, cpu
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args()
-    med, p99, flo, rtf, logged = [], [], [], [], []
+    med, p99, flo, rtf, logged, cmed, cflo, crtf = [], [], [], [], [], [], [], []
     for _ in range(args.runs):
         r = closed_loop()
-        ticks = r["ticks"]
-        assert isinstance(ticks, np.ndarray)
+        ticks, cpu = r["ticks"], r["cpu"]
+        assert isinstance(ticks, np.ndarray) and isinstance(cpu, np.ndarray)
         med.append(np.median(ticks))
+        cmed.append(np.median(cpu))
         p99.append(np.percentile(ticks, 99))
-        flo.append(np.median(floor(r["ctl"], r["states"])))  # type: ignore[arg-type]
+        fw, fc = floor(r["ctl"], r["states"])  # type: ignore[arg-type]
+        flo.append(np.median(fw))
+        cflo.append(np.median(fc))
         rtf.append(float(r["sim"]) / float(r["wall"]))  # type: ignore[arg-type]
+        crtf.append(float(r["sim"]) / float(r["cpu_all"]))  # type: ignore[arg-type]
     for _ in range(args.runs):
         res = run_task(Assembly.from_string(SEQ), TRAJ, scene="door", options=RunOptions())
         logged.append(res.metrics["timing"]["real_time_factor"])
@@ -130,10 +136,14 @@ def main() -> None:
         f"controller tick (door, tracking, median of {n} runs): median {tick:.1f} us | "
         f"library floor {f:.1f} us | ratio {tick / f:.2f}x (target <= 3x) | load {load:.2f}"
     )
+    ct, cf = np.median(cmed) * 1e6, np.median(cflo) * 1e6
+    print(f"controller tick, thread CPU time (excludes waiting for a core): median {ct:.1f} us "
+          f"| library floor {cf:.1f} us | ratio {ct / cf:.2f}x | load {load:.2f}")  # fmt: skip
     print(f"controller tick p99 {p:.1f} us | median {tick:.1f} us | ratio {p / tick:.2f}x "
           f"(target <= 2x) | load {load:.2f}")  # fmt: skip
     print(f"closed loop door (controller + MuJoCo plant, whole run): {np.median(rtf):.1f}x real "
-          f"time | reference 1x | target >= 25x | load {load:.2f}")  # fmt: skip
+          f"time | reference 1x | target >= 25x | on process CPU time {np.median(crtf):.1f}x "
+          f"| load {load:.2f}")  # fmt: skip
     print(f"run_task door, logged loop: {np.median(logged):.1f}x real time | reference 1x | "
           f"load {load:.2f}")  # fmt: skip
 

@@ -100,6 +100,8 @@ class MujocoPlant(Plant):
         self._dadr = np.array([model.jnt_dofadr[j] for j in jids])
         names = [model.actuator(i).name for i in range(model.nu)]
         self._act = np.array([names.index(n) if n in names else -1 for n in self.joint_names])
+        self._actuated = np.flatnonzero(self._act >= 0)  # model joints with an actuator
+        self._ctrl_index = self._act[self._actuated]
         self._revolute = np.array([info.joint.kind == "revolute" for info in assembly.joints])
         last = len(assembly.modules) - 1
         prefix = assembly.prefix(last)
@@ -165,21 +167,20 @@ class MujocoPlant(Plant):
     def apply(self, tau: npt.ArrayLike) -> None:
         """Set actuator controls from model-order torques (clipped by MuJoCo's ctrlrange)."""
         tau = np.asarray(tau, dtype=float)
-        mask = self._act >= 0
-        self.data.ctrl[self._act[mask]] = tau[mask]
+        self.data.ctrl[self._ctrl_index] = tau[self._actuated]
 
     def advance(self) -> None:
         """Hold the controls for one control period of physics steps."""
         if self.options.delay:
             self._last = self._measure()
-        force = np.zeros(3)
-        if self.task_start is not None:
-            t_task = self.data.time - self.task_start
-            for pulse in self.options.pulses:
-                force = force + pulse.force_at(t_task)
-        self.data.xfrc_applied[self._tool_root, :3] = force
-        for _ in range(self.substeps):
-            mujoco.mj_step(self.model, self.data)
+        if self.options.pulses:  # (without pulses the applied force stays zero)
+            force = np.zeros(3)
+            if self.task_start is not None:
+                t_task = self.data.time - self.task_start
+                for pulse in self.options.pulses:
+                    force = force + pulse.force_at(t_task)
+            self.data.xfrc_applied[self._tool_root, :3] = force
+        mujoco.mj_step(self.model, self.data, self.substeps)  # one call, the same C loop
 
     def external_force(self) -> np.ndarray:
         """The pulse force applied now [N], world axes.  # (3,)"""
