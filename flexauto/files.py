@@ -278,8 +278,18 @@ def float_array(
         error: Not numeric (e.g. strings, booleans, objects), the wrong shape, NaN/inf
             (``finite``) or a magnitude above ``max_abs``; naming ``where`` and the value.
     """
-    arr = np.asarray(value) if not isinstance(value, np.ndarray) else value
-    want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+    try:
+        arr = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    except (ValueError, TypeError, OverflowError):  # ragged lists, huge integers
+        raise _fail(
+            error, f"{where}: expected numbers of shape {shape}, got {_short(value)}"
+        ) from None
+    want = (
+        "("
+        + ", ".join("N" if s is None else str(s) for s in shape)
+        + ("," if len(shape) == 1 else "")
+        + ")"
+    )
     if arr.dtype.kind not in "iuf":
         raise _fail(error, f"{where}: expected numbers of shape {want}, got dtype {arr.dtype} "
                     f"{_short(arr.tolist() if arr.size < 8 else arr.shape)}")  # fmt: skip
@@ -356,8 +366,8 @@ def increasing_time(
     bad = np.flatnonzero(np.diff(arr) <= 0)
     if bad.size:
         k = int(bad[0])
-        raise _fail(error, f"{where}: time {arr[k + 1]!r} at step {k + 1} does not increase "
-                    f"(previous {arr[k]!r}); expected strictly increasing time")  # fmt: skip
+        raise _fail(error, f"{where}: time {float(arr[k + 1])!r} at step {k + 1} does not increase "
+                    f"(previous {float(arr[k])!r}); expected strictly increasing time")  # fmt: skip
     return arr
 
 

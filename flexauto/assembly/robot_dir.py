@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.errors import AssemblyError
+from flexauto.errors import AssemblyError, FlexautoError
 from flexauto.files import read_json, table
 from flexauto.modules.library import ModuleLibrary
 
@@ -84,8 +84,11 @@ def load_robot(folder: Path | str) -> tuple[Assembly, ModuleLibrary]:
                 f"{path}: '{key}' = {str(raw[key])[:60]!r} must be a {kind.__name__}"
             )
     sequence, lib_path = raw["sequence"], raw["library"]
-    library = ModuleLibrary.load(lib_path, repair=bool(raw.get("repair_inertia", False)))
-    return Assembly.from_string(sequence, library), library
+    try:
+        library = ModuleLibrary.load(lib_path, repair=bool(raw.get("repair_inertia", False)))
+        return Assembly.from_string(sequence, library), library
+    except FlexautoError as exc:  # name the robot folder's file the library came from
+        raise type(exc)(f"{path}: {exc}") from None
 
 
 def copy_meshes(assembly: Assembly, out: Path) -> dict[Path, str]:

@@ -81,8 +81,11 @@ class TimeLaw:
         phase = np.clip((np.maximum.accumulate(tt) - t0) / (t1 - t0), 0.0, 1.0)
         sp = sx = None
         if "sample_time" in data and "sample_position" in data:
-            sp = (data["sample_time"].astype(float) - t0) / (t1 - t0)
-            sx = data["sample_position"].astype(float)
+            st = float_array(data["sample_time"], f"{where}: sample_time", ControlError,
+                             shape=(None,))  # fmt: skip
+            sp = (st - t0) / (t1 - t0)
+            sx = float_array(data["sample_position"], f"{where}: sample_position", ControlError,
+                             shape=(st.size, 3))  # fmt: skip
         q = data["q"].astype(float)
         return cls(t - t[0], phase, q[0], where, sp, sx, q)
 

@@ -348,8 +348,20 @@ def load_fragment(path: Path, library_root: Path) -> ModuleData:
     """Read ``path`` (MJCF) and ``path.with_suffix('.toml')`` into module data.
 
     Raises:
-        ModuleError: The files are missing, malformed or hold an invalid value.
+        ModuleError: The files are missing, malformed or hold an invalid value (a value of
+            the wrong type that a specific check does not name is reported with both files).
     """
+    try:
+        return _load_fragment(path, library_root)
+    except (ValueError, TypeError, OverflowError, ZeroDivisionError, KeyError, AttributeError,
+            IndexError) as exc:  # fmt: skip
+        raise ModuleError(
+            f"{path} (+ {path.with_suffix('.toml').name}): malformed value "
+            f"({type(exc).__name__}: {str(exc)[:120]})"
+        ) from None
+
+
+def _load_fragment(path: Path, library_root: Path) -> ModuleData:
     sidecar_path = path.with_suffix(".toml")
     if not sidecar_path.is_file():
         raise ModuleError(f"{path}: sidecar file '{sidecar_path.name}' is missing")

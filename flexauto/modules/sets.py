@@ -43,14 +43,15 @@ class AssemblyRules:
             vals = raw.get(key)
             if vals is None:
                 return default
-            bad = [v for v in vals if v not in _KINDS]
-            if bad or not isinstance(vals, list):
+            if not isinstance(vals, list) or [v for v in vals if v not in _KINDS]:
                 raise ModuleError(f"{where}: rules.{key} = {vals!r}; kinds must be in {_KINDS}")
             return frozenset(vals)
 
         pairs = raw.get("no_adjacent", [])
+        if not isinstance(pairs, list):
+            raise ModuleError(f"{where}: rules.no_adjacent = {pairs!r} must be a list of pairs")
         for pair in pairs:
-            if len(pair) != 2 or any(k not in _KINDS for k in pair):
+            if not isinstance(pair, list) or len(pair) != 2 or any(k not in _KINDS for k in pair):
                 raise ModuleError(f"{where}: rules.no_adjacent entry {pair!r} must be two kinds")
         unknown = set(raw) - {"first", "last", "after_base", "before_eef", "no_adjacent"}
         if unknown:
@@ -125,6 +126,10 @@ class ModuleSet:
         if "library" in raw or module_db is not None:
             library = inventory_library(path, module_db)
         counts: dict[str, int] = {}
+        if not isinstance(raw.get("modules", {}), dict) or not isinstance(
+            raw.get("rules", {}), dict
+        ):
+            raise ModuleError(f"{path}: [modules] and [rules] must be tables")
         for mname, count in raw.get("modules", {}).items():
             if (
                 not isinstance(count, int)
@@ -139,7 +144,10 @@ class ModuleSet:
             if key in counts:
                 raise ModuleError(f"{path}: modules.{mname} names module {key!r} a second time")
             counts[key] = count
-        ees = [library.resolve(str(e)) for e in raw.get("end_effectors", [])]
+        ees_raw = raw.get("end_effectors", [])
+        if not isinstance(ees_raw, list) or not all(isinstance(e, str) for e in ees_raw):
+            raise ModuleError(f"{path}: end_effectors = {ees_raw!r} must be a list of names")
+        ees = [library.resolve(e) for e in ees_raw]
         if ee is not None:
             ee = library.resolve(ee)
         if ee is not None and ee not in ees and ee not in counts:

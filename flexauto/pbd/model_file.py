@@ -78,6 +78,10 @@ def _meta(arrays: dict[str, np.ndarray], src: str) -> tuple[dict[str, Any], Mani
     _number(meta, "n_iter", src, integer=True)
     _number(meta, "n_samples", src, integer=True)
     _names(meta, "frame_names", src)
+    if "n_demos" in meta:
+        _number(meta, "n_demos", src, integer=True)
+    if not isinstance(meta.get("converged", True), bool):
+        raise PbdError(f"{src}: meta converged = {meta['converged']!r}: expected true/false")
     if not isinstance(meta["demo_names"], list):
         raise PbdError(f"{src}: meta demo_names = {meta['demo_names']!r}: expected a list")
     return meta, want
