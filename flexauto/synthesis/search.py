@@ -179,12 +179,14 @@ class PrunedSearch:
             return "reach"
         return ""
 
-    def _why(self, stage: str, dof: int, reach: float) -> str:
+    def _why(self, stage: str, dof: int, reach: float, rem: tuple[int, ...]) -> str:
+        """Why ``stage`` cuts: the exact value at a complete node, the bound of a subtree."""
+        whole = "" if rem == self._none else "at most "
         if stage == "dof":
-            return f"{dof} DOF < {self.required} required by the task"
+            return f"{whole}{dof + self._max_dof(rem)} DOF < {self.required} required by the task"
         return (
-            f"reach {reach:.3f} m < {self.distance:.3f} m from the base to the pose at "
-            f"t={self.time:.3f} s (step {self.step})"
+            f"reach {whole}{reach + self._longest(rem):.3f} m < {self.distance:.3f} m from the "
+            f"base to the pose at t={self.time:.3f} s (step {self.step})"
         )
 
     # -- the walk ----------------------------------------------------------------------------
@@ -213,8 +215,7 @@ class PrunedSearch:
         self,
         stage: str,
         seq: list[int],
-        dof: int,
-        reach: float,
+        why: str,
         lost: int,
         on_eliminated: Callable[[str, str, str], None] | None,
     ) -> None:
@@ -222,7 +223,6 @@ class PrunedSearch:
         st = self.stats
         st.cuts[stage] += 1
         st.eliminated[stage] += lost
-        why = self._why(stage, dof, reach)
         st.reasons.setdefault(stage, why)
         if on_eliminated is not None:
             on_eliminated(",".join(self.names[k] for k in seq), stage, why)
@@ -263,18 +263,18 @@ class PrunedSearch:
             if not cut and here:
                 cut = self._bound(dof, reach, self._none)  # the node itself
                 if cut and ext:  # only the node goes; its extensions may still pass
-                    self._drop(cut, seq, dof, reach, 1, on_eliminated)
+                    self._drop(cut, seq, self._why(cut, dof, reach, self._none), 1, on_eliminated)
                     cut = ""
                 elif not cut:
                     st.complete += 1
                     yield tuple(self.names[k] for k in seq)
             if cut:
                 lost = here + (self._completions(rem, prev, depth) if ext else 0)
-                self._drop(cut, seq, dof, reach, lost, None)
+                why = self._why(cut, dof, reach, rem if ext else self._none)
+                self._drop(cut, seq, why, lost, None)
                 if on_eliminated is not None and lost <= self.name_limit:
                     # Name the cut candidates while that is cheap (small sets list them all).
                     self.name_limit -= lost
-                    why = self._why(cut, dof, reach)
                     for names in self._subtree(seq, remaining, here):
                         on_eliminated(",".join(names), cut, why)
                 return
