@@ -16,12 +16,11 @@ which frame the motion follows, and a new situation that varies it is extrapolat
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.spatial.transform import Rotation
-from scipy.stats import chi2
 
 from flexauto.demos.demoset import Demonstration, DemoSet
 from flexauto.pbd.selection import path_rms
@@ -39,7 +38,19 @@ __all__ = [
     "tube_fraction",
 ]
 
-TUBE_QUANTILE = float(chi2.ppf(0.9545, 3))  # 3-D Mahalanobis² of the "2σ" tube
+
+def _chi2_3dof_quantile(p: float) -> float:
+    """Quantile of the chi-square distribution with 3 degrees of freedom (bisection on its
+    closed-form CDF ``erf(sqrt(x/2)) - sqrt(2x/pi) exp(-x/2)``; no scipy at import time)."""
+    lo, hi = 0.0, 100.0
+    for _ in range(200):
+        x = 0.5 * (lo + hi)
+        cdf = math.erf(math.sqrt(x / 2)) - math.sqrt(2 * x / math.pi) * math.exp(-x / 2)
+        lo, hi = (x, hi) if cdf < p else (lo, x)
+    return 0.5 * (lo + hi)
+
+
+TUBE_QUANTILE = _chi2_3dof_quantile(0.9545)  # 3-D Mahalanobis² of the "2σ" tube
 MOVE_MIN = 0.01  # a frame "moved" along a direction with at least this std [m]
 TURN_MIN = float(np.deg2rad(3.0))  # ... "turned" about an axis with at least this std [rad]
 
@@ -208,6 +219,8 @@ class FrameCoverage:
 
 def frame_coverage(demos: DemoSet) -> list[FrameCoverage]:
     """Relative motion of every pair of frames (later frame relative to earlier)."""
+    from scipy.spatial.transform import Rotation  # here: `flexauto --help` loads no scipy
+
     out = []
     names = demos.frame_names
     for a in range(len(names)):
