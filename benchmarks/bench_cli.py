@@ -16,6 +16,7 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 RUNS = 10
 TARGET_HELP = 0.3  # [s]
@@ -47,7 +48,10 @@ def _loaded(args: list[str]) -> tuple[int, list[str]]:
 
 def main() -> None:
     reference = _median_wall([sys.executable, "-c", "pass"])
-    script = shutil.which("flexauto")
+    # the console script of this interpreter (a version manager's shim on PATH, e.g. pyenv's
+    # bash wrapper, would add its own start-up time); PATH's ``flexauto`` is timed as well
+    script = Path(sys.executable).parent / "flexauto"
+    on_path = shutil.which("flexauto")
     cases = [
         ("import flexauto", [sys.executable, "-c", "import flexauto"], ["-c", "import flexauto"]),
         (
@@ -56,8 +60,10 @@ def main() -> None:
             ["-m", "flexauto.cli", "--help"],
         ),
     ]
-    if script is not None:
-        cases.append(("flexauto --help", [script, "--help"], ["-m", "flexauto.cli", "--help"]))
+    if script.is_file():
+        cases.append(("flexauto --help", [str(script), "--help"], ["-m", "flexauto.cli", "--help"]))
+    if on_path is not None and Path(on_path) != script:
+        cases.append((f"{on_path} --help", [on_path, "--help"], ["-m", "flexauto.cli", "--help"]))
     for label, cmd, args in cases:
         wall = _median_wall(cmd)
         n, heavy = _loaded(args)
