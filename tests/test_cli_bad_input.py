@@ -1,0 +1,458 @@
+"""Every command on corrupted inputs: exit 2, one stderr line, ``--out`` as it was.
+
+One case per item of issue 12 (undecodable files, deep nesting, truncated or malformed
+``.npz``, bad ``--out``, NaN/zero-quaternion/backwards trajectories, unknown ``task.toml``
+keys, bounds on samples, durations, workers, contexts and module counts, mesh paths that
+climb out of their database).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexauto.cli import main
+from flexauto.demos.demoset import DemoSet
+from flexauto.paths import data_dir
+from flexauto.pbd.model import TaskModel
+
+SCENES = data_dir("scenes")
+MODULES = data_dir("modules_xml")
+TRAJ = Path(__file__).parent / "fixtures" / "control" / "door_traj.npz"
+PAPER = "base,pb145,link350,pb145,link350,pb115,pen"
+DEEP = "[" * 100_000 + "]" * 100_000
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (hidden staging folders included) and its content."""
+    if not folder.exists():
+        return {}
+    return {str(p.relative_to(folder)): p.read_bytes() if p.is_file() else b"<dir>"
+            for p in sorted(folder.rglob("*"))}  # fmt: skip
+
+
+def refused(argv: list[str], watch: Path, capsys: pytest.CaptureFixture[str]) -> str:
+    """Run ``flexauto ARGV``: exit 2, one stderr line naming the command, ``watch`` unchanged."""
+    before = snapshot(watch)
+    code = main(argv)
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith(f"flexauto {argv[0]}: error: "), err
+    assert snapshot(watch) == before, "the command changed its output folder"
+    return lines[0]
+
+
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("model") / "model.npz"
+    TaskModel.fit(DemoSet.from_folder(SCENES / "door" / "demos"), components=3).save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("robot") / "robot"
+    assert (
+        main(["assemble", "--modules", "lwa4p_paper", "--sequence", PAPER, "--out", str(out)]) == 0
+    )
+    return out
+
+
+@pytest.fixture
+def ws(tmp_path: Path) -> Path:
+    """A workspace whose ``out/`` holds a previous result that must survive a failure."""
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "previous.txt").write_text("a result of an earlier run\n")
+    (tmp_path / "a_file").write_text("not a folder\n")
+    return tmp_path
+
+
+def _traj(ws: Path, edit: Callable[[dict[str, np.ndarray]], None]) -> Path:
+    arrays = _arrays(TRAJ)
+    edit(arrays)
+    path = ws / "traj.npz"
+    np.savez(path, **arrays)  # type: ignore[arg-type]
+    return path
+
+
+def _truncated(ws: Path, src: Path) -> Path:
+    path = ws / src.name
+    data = src.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    return path
+
+
+def _random_bytes(path: Path) -> Path:
+    path.write_bytes(np.random.default_rng(1).integers(0, 256, 4000, dtype=np.uint8).tobytes())
+    return path
+
+
+# --- learn -----------------------------------------------------------------------------------
+
+
+def _demos(ws: Path) -> Path:
+    demos = ws / "demos"
+    shutil.copytree(SCENES / "door" / "demos", demos)
+    return demos
+
+
+def test_learn_undecodable_csv(ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    demos = _demos(ws)
+    bad = _random_bytes(sorted(demos.glob("*.csv"))[0])
+    line = refused(
+        ["learn", str(demos), "--out", str(ws / "out" / "model.npz")], ws / "out", capsys
+    )
+    assert str(bad) in line and "not UTF-8" in line
+
+
+@pytest.mark.parametrize("scale", ["cell", "all"])
+def test_learn_1e300_is_refused_before_anything_is_written(
+    ws: Path, scale: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    demos = _demos(ws)
+    csv = sorted(demos.glob("*.csv"))[0]
+    rows = csv.read_text().splitlines()
+    if scale == "cell":
+        cells = rows[5].split(",")
+        cells[1] = "1e300"
+        rows[5] = ",".join(cells)
+    else:  # the whole demonstration scaled by 1e300 (the issue's half-written model.npz)
+        scaled = []
+        for r in rows[1:]:
+            cells = r.split(",")
+            cells[1:4] = [f"{float(c) * 1e300:g}" for c in cells[1:4]]
+            scaled.append(",".join(cells))
+        rows = [rows[0], *scaled]
+    csv.write_text("\n".join(rows) + "\n")
+    line = refused(
+        ["learn", str(demos), "--out", str(ws / "out" / "model.npz")], ws / "out", capsys
+    )
+    assert str(csv) in line and "column 'x'" in line and "out of range" in line
+    assert "accepted finite numbers with |value| <= 1e+06" in line
+
+
+@pytest.mark.parametrize("where", ["a_file/model.npz", "/proc/x/model.npz"])
+def test_learn_out_not_writable(ws: Path, where: str, capsys: pytest.CaptureFixture[str]) -> None:
+    out = where if where.startswith("/") else str(ws / where)
+    line = refused(["learn", str(SCENES / "door" / "demos"), "--out", out], ws, capsys)
+    assert "--out" in line
+
+
+# --- reproduce -------------------------------------------------------------------------------
+
+
+def _model(ws: Path, model_file: Path, edit: Callable[[dict[str, np.ndarray]], None]) -> Path:
+    arrays = _arrays(model_file)
+    edit(arrays)
+    path = ws / "model.npz"
+    np.savez(path, **arrays)  # type: ignore[arg-type]
+    return path
+
+
+def _set_meta(key: str, value: object) -> Callable[[dict[str, np.ndarray]], None]:
+    def edit(a: dict[str, np.ndarray]) -> None:
+        meta = json.loads(str(a["meta"]))
+        meta[key] = value
+        a["meta"] = np.array(json.dumps(meta))
+
+    return edit
+
+
+def _nan_cov(a: dict[str, np.ndarray]) -> None:
+    a["covariances"] = np.full_like(a["covariances"], np.nan)
+
+
+MODEL_EDITS: dict[str, Callable[[dict[str, np.ndarray]], None]] = {
+    "means[..., :3]": lambda a: a.update(means=a["means"][..., :3]),
+    "priors[:2]": lambda a: a.update(priors=a["priors"][:2]),
+    "frame_names = 5": _set_meta("frame_names", 5),
+    "nan covariances": _nan_cov,
+    "text priors": lambda a: a.update(priors=np.array(["a", "b", "c"])),
+}
+
+
+@pytest.mark.parametrize("name", list(MODEL_EDITS))
+def test_reproduce_malformed_model(
+    ws: Path, model_file: Path, name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    model = _model(ws, model_file, MODEL_EDITS[name])
+    argv = ["reproduce", str(model), "--frames", str(SCENES / "door" / "frames.json"),
+            "--out", str(ws / "out" / "traj.npz")]  # fmt: skip
+    assert str(model) in refused(argv, ws / "out", capsys)
+
+
+def test_reproduce_truncated_model(
+    ws: Path, model_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    model = _truncated(ws, model_file)
+    argv = ["reproduce", str(model), "--frames", str(SCENES / "door" / "frames.json"),
+            "--out", str(ws / "out" / "traj.npz")]  # fmt: skip
+    line = refused(argv, ws / "out", capsys)
+    assert str(model) in line and "BadZipFile" in line
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "accepted"),
+    [("--samples", "1000000000", "2..100000"), ("--samples", "1", "2..100000"),
+     ("--duration", "inf", "(0, 100000]"), ("--duration", "0", "(0, 100000]"),
+     ("--duration", "nan", "(0, 100000]")],
+)  # fmt: skip
+def test_reproduce_bounds(
+    ws: Path, model_file: Path, option: str, value: str, accepted: str,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    argv = ["reproduce", str(model_file), "--frames", str(SCENES / "door" / "frames.json"),
+            "--out", str(ws / "out" / "traj.npz"), option, value]  # fmt: skip
+    assert accepted in refused(argv, ws / "out", capsys)
+
+
+@pytest.mark.parametrize("content", [DEEP, '{"frames": {"hood": {"position": [0, 0, 0], '
+                                     '"quaternion": [1, 0, 0, 0]}}}'])  # fmt: skip
+def test_reproduce_bad_frames_name_the_file(
+    ws: Path, model_file: Path, content: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    frames = ws / "frames.json"
+    frames.write_text(content)
+    argv = ["reproduce", str(model_file), "--frames", str(frames),
+            "--out", str(ws / "out" / "traj.npz")]  # fmt: skip
+    assert str(frames) in refused(argv, ws / "out", capsys)
+
+
+# --- assemble / assemblies -------------------------------------------------------------------
+
+
+def _timor(ws: Path, improv_db: Path) -> Path:
+    db = ws / "db" / "modules.json"
+    db.parent.mkdir()
+    shutil.copytree(improv_db.parent / "STLfiles", db.parent / "STLfiles")
+    db.write_text(improv_db.read_text())
+    return db
+
+
+IMPROV = "1,21,14,22,6,23,15,101"
+
+
+@pytest.mark.parametrize("kind", ["bytes", "deep", "climbs_out", "symlink_out"])
+def test_assemble_bad_timor_database(
+    ws: Path, improv_db: Path, kind: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    db = _timor(ws, improv_db)
+    if kind == "bytes":
+        _random_bytes(db)
+    elif kind == "deep":
+        db.write_text(DEEP)
+    else:
+        doc = json.loads(db.read_text())
+        outside = ws / "outside.stl"
+        shutil.copy(db.parent / "STLfiles" / "L11.stl", outside)
+        for body in doc["modules"][1]["bodies"]:  # module 101 (L11)
+            for g in body.get("visual", []) + body.get("collision", []):
+                if "file" in g.get("parameters", {}):
+                    if kind == "climbs_out":
+                        g["parameters"]["file"] = "../outside.stl"
+                    else:
+                        (db.parent / "STLfiles" / "link.stl").unlink(missing_ok=True)
+                        os.symlink(outside, db.parent / "STLfiles" / "link.stl")
+                        g["parameters"]["file"] = "STLfiles/link.stl"
+        db.write_text(json.dumps(doc))
+    out = ws / "out" / "improv"
+    line = refused(["assemble", "--module-db", str(db), "--sequence", IMPROV, "--out", str(out)],
+                   ws / "out", capsys)  # fmt: skip
+    assert str(db) in line
+    if kind in ("climbs_out", "symlink_out"):
+        assert ("module '101'" in line and "outside" in line) or "leaves the library" in line
+
+
+@pytest.mark.parametrize("where", ["a_file", "a_file/robot", "/proc/x"])
+def test_assemble_out_not_writable(
+    ws: Path, where: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = where if where.startswith("/") else str(ws / where)
+    argv = ["assemble", "--modules", "lwa4p_paper", "--sequence", PAPER, "--out", out]
+    assert "--out" in refused(argv, ws, capsys)
+
+
+def test_assemblies_count_is_bounded(ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    text = (MODULES / "sets" / "lwa4p_paper.toml").read_text()
+    path = ws / "big.toml"
+    path.write_text(text.replace("link350 = 5", "link350 = 1000000000"))
+    line = refused(["assemblies", "--modules", str(path), "--count"], ws / "out", capsys)
+    assert str(path) in line and "0..32" in line
+
+
+# --- check / synthesize / run: trajectories and robot folders --------------------------------
+
+BAD_TRAJS: dict[str, Callable[[dict[str, np.ndarray]], None]] = {
+    "time backwards": lambda a: a.update(t=a["t"][::-1].copy()),
+    "time all zero": lambda a: a.update(t=np.zeros_like(a["t"])),
+    "t[-1] = inf": lambda a: a["t"].__setitem__(-1, np.inf),
+    "nan position": lambda a: a["position"].__setitem__((5, 1), np.nan),
+    "zero quaternion": lambda a: a["quaternion"].__setitem__(7, 0.0),
+    "deep frames_json": lambda a: a.update(frames_json=np.array(DEEP)),
+    "position of 2 columns": lambda a: a.update(position=a["position"][:, :2]),
+}
+
+
+@pytest.mark.parametrize("name", list(BAD_TRAJS))
+def test_check_refuses_bad_trajectories(
+    ws: Path, robot: Path, name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    traj = _traj(ws, BAD_TRAJS[name])
+    assert str(traj) in refused(["check", "--robot", str(robot), "--task", str(traj), "--json"],
+                                ws / "out", capsys)  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["time backwards", "time all zero", "t[-1] = inf"])
+def test_synthesize_refuses_bad_trajectories(
+    ws: Path, name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    traj = _traj(ws, BAD_TRAJS[name])
+    argv = ["synthesize", "--task", str(traj), "--modules", "lwa4p_paper", "--ee", "pen",
+            "--out", str(ws / "out"), "--quiet"]  # fmt: skip
+    assert str(traj) in refused(argv, ws / "out", capsys)
+
+
+@pytest.mark.parametrize("name", ["nan position", "zero quaternion", "time backwards"])
+def test_run_refuses_bad_trajectories(
+    ws: Path, robot: Path, name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    traj = _traj(ws, BAD_TRAJS[name])
+    argv = ["run", "--robot", str(robot), "--task", str(traj), "--out", str(ws / "out")]
+    assert str(traj) in refused(argv, ws / "out", capsys)
+
+
+@pytest.mark.parametrize("command", ["check", "synthesize", "run"])
+def test_truncated_traj(
+    ws: Path, robot: Path, command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    traj = _truncated(ws, TRAJ)
+    argv = {
+        "check": ["check", "--robot", str(robot), "--task", str(traj)],
+        "synthesize": ["synthesize", "--task", str(traj), "--ee", "pen", "--out", str(ws / "out")],
+        "run": ["run", "--robot", str(robot), "--task", str(traj), "--out", str(ws / "out")],
+    }[command]
+    line = refused(argv, ws / "out", capsys)
+    assert str(traj) in line and "BadZipFile" in line
+
+
+@pytest.mark.parametrize("content", ['{"sequence": ["base", "pen"], "library": "x"}', DEEP])
+def test_bad_assembly_json(
+    ws: Path, robot: Path, content: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = ws / "robot"
+    shutil.copytree(robot, folder)
+    (folder / "assembly.json").write_text(content)
+    line = refused(["check", "--robot", str(folder), "--task", str(TRAJ)], ws / "out", capsys)
+    assert str(folder / "assembly.json") in line
+
+
+@pytest.mark.parametrize("where", ["a_file", "a_file/run", "/proc/x"])
+def test_run_out_not_writable(
+    ws: Path, robot: Path, where: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = where if where.startswith("/") else str(ws / where)
+    argv = ["run", "--robot", str(robot), "--task", str(TRAJ), "--out", out]
+    assert "--out" in refused(argv, ws, capsys)
+
+
+# --- task.toml -------------------------------------------------------------------------------
+
+
+def _task_toml(ws: Path, edit: Callable[[str], str]) -> Path:
+    scene = ws / "scene"
+    shutil.copytree(SCENES / "door", scene, ignore=shutil.ignore_patterns("demos"))
+    path = scene / "task.toml"
+    path.write_text(edit(path.read_text()))
+    return path
+
+
+TOML_EDITS: dict[str, tuple[Callable[[str], str], str]] = {
+    "required_dofs": (lambda s: s.replace("required_dof =", "required_dofs ="),
+                      "unknown key 'required_dofs'; accepted keys: name, tool, required_dof"),
+    "[robott]": (lambda s: s.replace("[robot]", "[robott]"),
+                 "unknown key 'robott'; accepted keys: task, robot, scene, frames"),
+    "zero base quaternion": (lambda s: s.replace("base_quaternion = [1.0, 0.0, 0.0, 0.0]",
+                                                 "base_quaternion = [0, 0, 0, 0]"),
+                             "has norm 0"),
+    "undecodable": (lambda s: s + "# \udcff", "not UTF-8"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(TOML_EDITS))
+def test_synthesize_bad_task_toml(ws: Path, name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    edit, needle = TOML_EDITS[name]
+    if name == "undecodable":
+        path = _task_toml(ws, lambda s: s)
+        path.write_bytes(path.read_bytes() + b"\n# \xff\xfe\n")
+    else:
+        path = _task_toml(ws, edit)
+    argv = ["synthesize", "--task", str(TRAJ), "--task-config", str(path),
+            "--out", str(ws / "out"), "--quiet"]  # fmt: skip
+    line = refused(argv, ws / "out", capsys)
+    assert str(path) in line and needle in line
+
+
+# --- workers, contexts, demo -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("workers", ["0", "-1"])
+def test_workers_zero_and_minus_one_alike(
+    ws: Path, workers: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["synthesize", "--scene", "door", "--out", str(ws / "out"), f"--workers={workers}"]
+    line = refused(argv, ws / "out", capsys)
+    assert f"--workers {workers}: out of range; accepted 1..1024" in line
+    line = refused(["demo", f"--workers={workers}", "--out", str(ws / "out")], ws / "out", capsys)
+    assert f"--workers {workers}: out of range" in line
+
+
+def test_demo_out_is_a_file(ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert "is a file" in refused(["demo", "--out", str(ws / "a_file")], ws, capsys)
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--contexts", "0"], "--contexts = 0: out of range; accepted 1..10000"),
+    (["--contexts", "100000000"], "accepted 1..10000"),
+    (["--workers", "0"], "--workers 0: out of range"),
+])  # fmt: skip
+def test_validate_bounds(
+    ws: Path, argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    line = refused(["validate", "--scene", "door", "--out", str(ws / "out"), *argv], ws / "out",
+                   capsys)  # fmt: skip
+    assert needle in line
+
+
+# --- can.toml --------------------------------------------------------------------------------
+
+
+def test_discover_undecodable_can_toml(ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _random_bytes(ws / "can.toml")
+    line = refused(["discover", "--config", str(cfg), "--sequence", PAPER], ws / "out", capsys)
+    assert str(cfg) in line
+
+
+def test_successful_command_replaces_only_its_outputs(
+    ws: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The committed side: results land in --out, earlier files stay, no staging is left."""
+    out = ws / "out"
+    argv = ["assemble", "--modules", "lwa4p_paper", "--sequence", PAPER, "--out", str(out)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    names = {p.name for p in out.iterdir()}
+    assert {"previous.txt", "robot.xml", "assembly.json", "meshes"} <= names
+    assert not [p for p in ws.rglob("*") if ".staging-" in p.name]
+    assert ".staging-" not in (out / "robot.xml").read_text()
