@@ -272,7 +272,8 @@ def test_assemble_bad_timor_database(
                    ws / "out", capsys)  # fmt: skip
     assert str(db) in line
     if kind in ("climbs_out", "symlink_out"):
-        assert ("module '101'" in line and "outside" in line) or "leaves the library" in line
+        assert "module '101'" in line
+        assert "leaves the library folder" in line or "outside the library folder" in line
 
 
 @pytest.mark.parametrize("where", ["a_file", "a_file/robot", "/proc/x"])
