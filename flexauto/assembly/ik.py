@@ -169,28 +169,38 @@ class PoseIK:
         return e, Jw, 0.5 * float(e @ e), dM
 
     def _residual_axis(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, object]:
-        """Tool-axis residual ``[p − p_d; −w θ (z × z_d)/|z × z_d|]`` (world axes) and its
-        Jacobian (angular rows projected orthogonally to ``z``)."""
-        J = pin.computeFrameJacobian(self._model, self._data, q, self._fid, _WORLD)
-        H = self._data.oMf[self._fid].homogeneous
-        e = np.empty(6)
-        np.subtract(H[:3, 3], self._p_d, out=e[:3])
-        J = J[:, self._cols]
-        z = H[:3, 2]
-        x0, x1, x2 = z.tolist()
-        y0, y1, y2 = self._z_d
-        c0, c1, c2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0  # z × z_d
-        s = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        co = x0 * y0 + x1 * y1 + x2 * y2
-        ang = math.atan2(s, co)
+        """Tool-axis residual in tcp axes: ``[Rᵀ(p − p_d); −w θ (e_z × z_d')/|e_z × z_d'|]``
+        with ``z_d' = Rᵀ z_d`` (its z component is 0) and the LOCAL Jacobian whose angular z
+        row (rotation about the tool axis) is dropped."""
+        m, d, fid = self._model, self._data, self._fid
+        pin.computeJointJacobians(m, d, q)
+        M = pin.updateFramePlacement(m, d, fid)
+        J = pin.getFrameJacobian(m, d, fid, _LOCAL)[:, self._cols]
+        (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = M.homogeneous.tolist()
+        d0, d1, d2 = p0 - self._p_d[0], p1 - self._p_d[1], p2 - self._p_d[2]
+        z0, z1, z2 = self._z_d
+        y0 = r00 * z0 + r10 * z1 + r20 * z2  # z_d in tcp axes
+        y1 = r01 * z0 + r11 * z1 + r21 * z2
+        y2 = r02 * z0 + r12 * z1 + r22 * z2
+        s = math.sqrt(y0 * y0 + y1 * y1)  # |e_z × z_d'|
+        ang = math.atan2(s, y2)
         if s > 1e-12:
             k = -ROT_WEIGHT * ang / s
-            e[3], e[4], e[5] = c0 * k, c1 * k, c2 * k
-        else:
-            e[3:] = 0.0 if co > 0 else -ROT_WEIGHT * np.pi * np.cross(z, H[:3, 0])
-        Jw = J[3:]
-        Jw -= np.outer(z, z @ Jw)
-        Jw *= ROT_WEIGHT
+            e3, e4 = -y1 * k, y0 * k
+        else:  # aligned (0) or opposite (π: any axis normal to z will do)
+            e3, e4 = (0.0, 0.0) if y2 > 0 else (-ROT_WEIGHT * np.pi, 0.0)
+        e = np.array(
+            [
+                r00 * d0 + r10 * d1 + r20 * d2,
+                r01 * d0 + r11 * d1 + r21 * d2,
+                r02 * d0 + r12 * d1 + r22 * d2,
+                e3,
+                e4,
+                0.0,
+            ]
+        )
+        J[5] = 0.0
+        J[3:5] *= ROT_WEIGHT
         return e, J, 0.5 * float(e @ e), ang
 
     def _errors(self, e: np.ndarray, aux: object) -> tuple[float, float]:
@@ -221,7 +231,7 @@ class PoseIK:
             rotation_tol: Orientation (or tool-axis) tolerance [rad].
         """
         R = target.rotation
-        self._p_d = target.translation
+        self._p_d = target.translation.tolist()
         self._z_d = R[:, 2].tolist()
         self._Md_inv = pin.SE3(R.T, -R.T @ target.translation)
         lo, hi, cols, diag = self.lower, self.upper, self._cols, self.n + 1

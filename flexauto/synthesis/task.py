@@ -9,6 +9,7 @@ use. It is a plain picklable value, so worker processes receive it once.
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -19,7 +20,7 @@ import numpy.typing as npt
 
 from flexauto.errors import FlexautoError, SynthesisError
 from flexauto.files import unit_quaternions
-from flexauto.geometry import SE3
+from flexauto.geometry import SE3, qmatrix
 from flexauto.paths import data_dir
 from flexauto.pbd.traj_file import read_traj
 from flexauto.task_toml import read_task_toml as _read_task_toml
@@ -274,9 +275,16 @@ class SynthesisTask:
         """Trajectory steps ``T``."""
         return int(self.t.size)
 
+    @functools.cached_property
+    def _rotations(self) -> np.ndarray:
+        """Rotation matrices of every step, computed once (``pose`` is called per IK solve).
+        # (T, 3, 3)"""
+        q = np.asarray(self.quaternion, dtype=float)
+        return qmatrix(q / np.linalg.norm(q, axis=1, keepdims=True))
+
     def pose(self, k: int) -> SE3:
         """The tcp pose at step ``k``."""
-        return SE3.from_pos_quat(self.position[k], self.quaternion[k])
+        return SE3.from_owned(self._rotations[k].copy(), np.array(self.position[k], dtype=float))
 
     def world_wrench(self, k: int, rotation: npt.ArrayLike | None = None) -> np.ndarray:
         """The wrench the tool exerts at step ``k``, world axes ``(f, m)`` [N, N m].  # (6,)
