@@ -3,18 +3,27 @@
 Both users of the file -- the synthesis task (:mod:`flexauto.synthesis.task`) and the twin's
 scene setup (:mod:`flexauto.backends.scene`) -- read it here, so a typo such as
 ``required_dofs`` or ``[robott]`` is an error naming the key and the accepted ones (as in
-``can.toml``), and the poses in it are finite with unit quaternions.
+``can.toml``), the poses in it are finite with unit quaternions, and the files it names (the
+scene MJCF and what that includes or loads, demonstrations, frames) stay inside its folder.
 """
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
 from flexauto.errors import FlexautoError, SceneError
-from flexauto.files import check_keys, float_array, read_toml, table, unit_quaternions
+from flexauto.files import (
+    check_keys,
+    float_array,
+    read_text,
+    read_toml,
+    table,
+    unit_quaternions,
+)
 
-__all__ = ["TASK_KEYS", "read_task_toml"]
+__all__ = ["TASK_KEYS", "check_scene_xml", "read_task_toml"]
 
 TOP_KEYS = ("task", "robot", "scene", "frames")
 TASK_KEYS = ("name", "tool", "required_dof", "free_tool_axis_rotation", "wrench",
@@ -32,6 +41,47 @@ def _pose(raw: dict[str, Any], pos: str, quat: str, where: str, error: type[Flex
     if quat in raw:
         q = float_array(raw[quat], f"{where}: {quat}", error, shape=(4,))
         unit_quaternions(q, f"{where}: {quat}", error)
+
+
+def _inside(folder: Path, value: object, where: str, error: type[FlexautoError]) -> Path:
+    """``folder / value``, refused unless it stays inside ``folder`` (links resolved)."""
+    if not isinstance(value, str) or not value:
+        raise error(f"{where} = {value!r}: expected a file name relative to {folder}")
+    target = folder / value
+    if Path(value).is_absolute() or not target.resolve().is_relative_to(folder.resolve()):
+        raise error(
+            f"{where} = {value!r}: leaves the scene folder {folder}; paths must stay inside it"
+        )
+    return target
+
+
+def check_scene_xml(path: Path, error: type[FlexautoError]) -> None:
+    """Refuse a scene MJCF whose ``<include>`` or asset ``file`` reads outside its folder.
+
+    Raises:
+        error: Not UTF-8, not XML, a DOCTYPE/ENTITY, or a file path leaving the folder.
+    """
+    text = read_text(path, error)
+    if "<!DOCTYPE" in text or "<!ENTITY" in text:
+        raise error(f"{path}: DOCTYPE/ENTITY declarations are not accepted in MJCF")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise error(f"{path}: not valid XML: {exc}") from None
+    folder = path.parent
+    dirs = {"mesh": "", "texture": "", "hfield": "", "skin": ""}
+    for comp in root.iter("compiler"):
+        asset = comp.get("assetdir", "")
+        dirs = {"mesh": comp.get("meshdir", asset), "texture": comp.get("texturedir", asset),
+                "hfield": asset, "skin": asset}  # fmt: skip
+        for d in {asset, *dirs.values()} - {""}:
+            _inside(folder, d, f"{path}: <compiler> directory", error)
+    for el in root.iter():
+        file = el.get("file")
+        if file is not None:
+            base = dirs.get(el.tag, "")
+            _inside(folder, str(Path(base) / file) if base else file, f"{path}: <{el.tag}> file",
+                    error)  # fmt: skip
 
 
 def read_task_toml(path: Path | str, error: type[FlexautoError] = SceneError) -> dict[str, Any]:
@@ -69,6 +119,14 @@ def read_task_toml(path: Path | str, error: type[FlexautoError] = SceneError) ->
     _pose(robot, "base_position", "base_quaternion", f"{src}: robot", error)
     scene = table(raw.get("scene", {}), f"{src}: [scene]", error)
     check_keys(scene, SCENE_KEYS, f"{src}: [scene]", error)
+    folder = path.parent
+    for key in ("demos", "frames", "ground_truth"):
+        if key in task:
+            _inside(folder, task[key], f"{src}: task.{key}", error)
+    if "mjcf" in scene:
+        xml = _inside(folder, scene["mjcf"], f"{src}: scene.mjcf", error)
+        if xml.is_file():
+            check_scene_xml(xml, error)
     frames = table(raw.get("frames", {}), f"{src}: [frames]", error)
     for name, spec in frames.items():
         where = f"{src}: frames.{name}"

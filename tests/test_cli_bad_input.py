@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -457,3 +458,31 @@ def test_successful_command_replaces_only_its_outputs(
     assert {"previous.txt", "robot.xml", "assembly.json", "meshes"} <= names
     assert not [p for p in ws.rglob("*") if ".staging-" in p.name]
     assert ".staging-" not in (out / "robot.xml").read_text()
+
+
+@pytest.mark.parametrize(
+    ("name", "needle"),
+    [("mjcf", "scene.mjcf = '../scene.xml': leaves the scene folder"),
+     ("include", "<include> file = '../../elsewhere.xml': leaves the scene folder"),
+     ("mesh", "<mesh> file = 'meshes/../../door.stl': leaves the scene folder"),
+     ("demos", "task.demos = '/tmp': expected|task.demos = '/tmp': leaves")],
+)  # fmt: skip
+def test_scene_files_stay_inside_the_scene_folder(
+    ws: Path, name: str, needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _task_toml(ws, lambda s: s)
+    xml = path.parent / "scene.xml"
+    if name == "mjcf":
+        shutil.copy(xml, ws / "scene.xml")
+        path.write_text(path.read_text().replace('mjcf = "scene.xml"', 'mjcf = "../scene.xml"'))
+    elif name == "include":
+        xml.write_text(xml.read_text().replace("<worldbody>",
+                       '<include file="../../elsewhere.xml"/><worldbody>', 1))  # fmt: skip
+    elif name == "mesh":
+        xml.write_text(xml.read_text().replace('file="door.stl"', 'file="../../door.stl"'))
+    else:
+        path.write_text(path.read_text().replace('demos = "demos"', 'demos = "/tmp"'))
+    argv = ["synthesize", "--task", str(TRAJ), "--task-config", str(path),
+            "--out", str(ws / "out"), "--quiet"]  # fmt: skip
+    line = refused(argv, ws / "out", capsys)
+    assert re.search(needle.replace("(", r"\(").replace(")", r"\)"), line), line
