@@ -29,7 +29,7 @@ def sniffed() -> Iterator[tuple[CanPlant, can.BusABC]]:
     cfg = config()
     sniffer = can.Bus(interface="virtual", channel=cfg.channel, receive_own_messages=False)
     plant = MujocoPlant(build_mjmodel(DOOR), DOOR, q0=q_start(DOOR))
-    with make_can_plant(DOOR, cfg, twin_plant=plant) as p:
+    with make_can_plant(DOOR, cfg, twin_plant=plant, in_process=False) as p:
         yield p, sniffer
     sniffer.shutdown()
 
@@ -94,7 +94,7 @@ def test_position_mode_frames_are_clamped_and_hold_the_pose() -> None:
         build_mjmodel(DOOR), DOOR, PlantOptions(control_period=0.0025), q0=q_start(DOOR)
     )
     try:
-        with make_can_plant(DOOR, cfg, twin_plant=twin) as plant:
+        with make_can_plant(DOOR, cfg, twin_plant=twin, in_process=False) as plant:
             q0 = plant.read().q
             plant.set_position_target(np.full(N, 100.0))  # far outside every limit
             for _ in range(3):

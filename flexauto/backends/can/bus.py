@@ -1,17 +1,25 @@
-"""A canopen ``Network`` whose frames cost nothing to copy.
+"""A canopen ``Network`` whose frames cost nothing to copy, and an in-process bus pair.
 
 python-can's virtual bus deep-copies every frame for every receiver, which is most of the
 cost of a lock-step cycle. Frames sent here are never modified after sending and the
 virtual bus only sets ``timestamp``, ``channel`` and ``is_rx`` on the copy (the same values
 for every receiver), so a frame may safely be its own copy.
+
+:func:`bus_pair` goes further for a lock-step twin and its master in one process: two
+python-can buses where a frame sent on one end is received, as the same object, on the
+other (a deque under a condition variable: no queue, no copy, no broadcast to others).
 """
 
 from __future__ import annotations
 
+import collections
+import threading
+import time
+
 import can
 import canopen
 
-__all__ = ["FastNetwork"]
+__all__ = ["FastNetwork", "PairBus", "bus_pair"]
 
 
 class _Frame(can.Message):
@@ -39,3 +47,46 @@ class FastNetwork(canopen.Network):
         )
         with self.send_lock:
             self.bus.send(msg)
+
+
+class PairBus(can.BusABC):
+    """One end of an in-process bus pair (see :func:`bus_pair`)."""
+
+    def __init__(self, channel: str = "pair", **kwargs: object) -> None:
+        self._inbox: collections.deque[can.Message] = collections.deque()
+        self._cv = threading.Condition()
+        self.peer: PairBus | None = None
+        self.channel_info = f"in-process pair {channel}"
+        super().__init__(channel=channel)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Deliver ``msg`` to the other end."""
+        peer = self.peer
+        if peer is None:
+            raise can.CanOperationError("the other end of the pair is closed")
+        msg.timestamp = time.time()
+        with peer._cv:
+            peer._inbox.append(msg)
+            peer._cv.notify()
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        with self._cv:
+            if not self._inbox and timeout != 0.0:
+                self._cv.wait(timeout)
+            if self._inbox:
+                return self._inbox.popleft(), False
+        return None, False
+
+    def shutdown(self) -> None:
+        """Close this end (the other end's sends fail from now on)."""
+        if self.peer is not None:
+            self.peer.peer = None
+        self.peer = None
+        super().shutdown()
+
+
+def bus_pair(channel: str = "pair") -> tuple[PairBus, PairBus]:
+    """Two connected in-process buses ``(twin end, master end)``."""
+    a, b = PairBus(channel), PairBus(channel)
+    a.peer, b.peer = b, a
+    return a, b

@@ -11,7 +11,7 @@ import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import Plant
-from flexauto.backends.can.bus import FastNetwork
+from flexauto.backends.can.bus import FastNetwork, bus_pair
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.discovery import (
     discover,
@@ -54,8 +54,14 @@ def make_twin(
     plant: Plant | None = None,
     inject: Iterable[str | Injection] | str | None = (),
     seed: int = 0,
+    *,
+    in_process: bool = False,
 ) -> CanTwin:
-    """The CAN twin of ``assembly`` (``plant`` default: a fresh ``MujocoPlant`` of it)."""
+    """The CAN twin of ``assembly`` (``plant`` default: a fresh ``MujocoPlant`` of it).
+
+    ``in_process``: on an in-process bus pair instead of the virtual channel; its master
+    (a :class:`CanPlant` given this twin) takes the other end, ``twin.peer_bus``.
+    """
     if plant is None:
         from flexauto.assembly.mjcf import build_mjmodel
         from flexauto.backends.mujoco_plant import MujocoPlant
@@ -66,7 +72,13 @@ def make_twin(
             f"twin plant period {plant.control_period} s differs from the CAN rate "
             f"{config.rate:g} Hz"
         )
-    return CanTwin(twin_layout(assembly, config), plant, config, parse_injections(inject), seed)
+    nodes = twin_layout(assembly, config)
+    if not in_process:
+        return CanTwin(nodes, plant, config, parse_injections(inject), seed)
+    ends = bus_pair(config.channel)
+    twin = CanTwin(nodes, plant, config, parse_injections(inject), seed, bus=ends[0])
+    twin.peer_bus = ends[1]
+    return twin
 
 
 def twin_layout(assembly: Assembly, config: CanConfig) -> tuple[BusNode, ...]:
@@ -129,6 +141,7 @@ def make_can_plant(
     library: ModuleLibrary | None = None,
     seed: int = 0,
     speed_scale: float | None = None,
+    in_process: bool = True,
 ) -> CanPlant:
     """A ready (discovered, configured, enabled) :class:`CanPlant` for ``assembly``.
 
@@ -148,6 +161,8 @@ def make_can_plant(
         library: Module library for discovery.
         seed: Frame-loss seed of the twin.
         speed_scale: Factor on the velocity limits (default 0.25 on hardware, 1 on the twin).
+        in_process: Twin and master on an in-process bus pair (fast); False: on the
+            config's virtual channel, where other python-can clients can listen.
 
     Raises:
         BackendError: Refused (hardware flag, bus load, discovery mismatch, setup failure).
@@ -178,6 +193,7 @@ def make_can_plant(
         twin_plant,
         [i for i in injections if i.kind not in _MASTER_SIDE],
         seed,
+        in_process=in_process,
     )
     try:
         return CanPlant(

@@ -94,6 +94,7 @@ class PdoLayout:
         self.__post_init__()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "_size", sum(_BITS[c] for c in self.codes) // 8)
         if self.size > 8:
             raise BackendError(f"PDO {self} has {self.size} bytes; a CAN frame holds 8")
         object.__setattr__(self, "_struct", struct.Struct("<" + self.codes))
@@ -122,7 +123,7 @@ class PdoLayout:
     @property
     def size(self) -> int:
         """Data bytes."""
-        return sum(_BITS[c] for c in self.codes) // 8
+        return self._size  # type: ignore[attr-defined, no-any-return]
 
     @property
     def entries(self) -> tuple[int, ...]:
@@ -135,6 +136,10 @@ class PdoLayout:
         """Values in mapping order -> frame data (each saturated to its data type)."""
         packer: struct.Struct = self._struct  # type: ignore[attr-defined]
         ranges: tuple[tuple[int, int], ...] = self._ranges  # type: ignore[attr-defined]
+        try:
+            return packer.pack(*values)  # in range (the usual case)
+        except struct.error:
+            pass
         return packer.pack(
             *(min(max(v, lo), hi) for v, (lo, hi) in zip(values, ranges, strict=True))
         )

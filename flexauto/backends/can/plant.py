@@ -132,6 +132,8 @@ class CanPlant(Plant):
         self.bus_errors = _BusErrors()
         self.network = FastNetwork()
         self.network.listeners.append(self.bus_errors)  # type: ignore[arg-type]
+        if twin is not None and twin.peer_bus is not None:
+            self.network.bus = twin.peer_bus  # in-process pair: connect() starts the notifier
         try:
             self.network.connect(
                 interface=config.interface,

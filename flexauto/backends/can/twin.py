@@ -89,6 +89,7 @@ class CanTwin:
             interface="virtual", channel=config.channel, receive_own_messages=False
         )
         self.network = FastNetwork(self.bus)
+        self.peer_bus: can.BusABC | None = None  # the master's end of an in-process pair
         self.lock = threading.RLock()
         self.clocked = False  # serving: the twin's own clock steps physics, not SYNC
         self._t0 = time.monotonic()
@@ -329,6 +330,9 @@ class CanTwin:
         if self.bus is not None:
             self.bus.shutdown()
             self.bus = None  # type: ignore[assignment]
+        if self.peer_bus is not None:  # the master's end, if it never took it
+            self.peer_bus.shutdown()
+            self.peer_bus = None
         self.plant.close()
 
     def __repr__(self) -> str:
