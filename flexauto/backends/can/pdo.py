@@ -123,7 +123,7 @@ class PdoLayout:
     @property
     def size(self) -> int:
         """Data bytes."""
-        return self._size  # type: ignore[attr-defined, no-any-return]
+        return self._size  # type: ignore[attr-defined]
 
     @property
     def entries(self) -> tuple[int, ...]:
