@@ -3,13 +3,15 @@
 Run from the repository root: ``python benchmarks/bench_pbd.py [--repeat N]``. Prints
 medians of wall-clock times on this machine; the targets are ``learn`` <= 1 s on the
 pick-and-place set (9 demonstrations, 2 frames, 7-D pose + grip), ``reproduce`` with 200 steps
-<= 20 ms, and a fit no more than 2x slower than the ``gmr`` package fitting the same number of
+<= 20 ms, ``learn`` with leave-one-demonstration-out (the per-demonstration errors it prints)
+<= 10 s on 2 cores (issue 10), and a fit no more than 2x slower than the ``gmr`` package fitting the same number of
 Gaussians to the same data treated as Euclidean in a single frame.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -59,6 +61,18 @@ def main() -> None:
     t_auto = median_time(lambda: TaskModel.fit(demos, components="auto"), max(1, n // 2))
     auto = TaskModel.fit(demos, components="auto")
     print(f"learn --components auto: {t_auto:.3f} s (chose {auto.n_components})")
+    t_loo = median_time(lambda: TaskModel.fit(demos, components=K).validate(demos), max(1, n // 2))
+    print(f"learn + leave-one-out ({len(demos)} folds), K={K}: {t_loo:.3f} s "
+          f"(target <= 10 s on 2 cores; load {os.getloadavg()[0]:.2f})")  # fmt: skip
+
+    def learn_auto_loo() -> TaskModel:
+        return TaskModel.fit(DemoSet.from_folder(PP / "demos"), components="auto").validate(demos)
+
+    t_all = median_time(learn_auto_loo, max(1, n // 2))
+    chosen = learn_auto_loo()
+    print(f"learn --components auto + leave-one-out: {t_all:.3f} s (chose {chosen.n_components};"
+          f" target <= 10 s on 2 cores; load {os.getloadavg()[0]:.2f}); ratio to target "
+          f"{t_all / 10.0:.2f}")  # fmt: skip
     t_rep = median_time(lambda: model.reproduce(frames, samples=200), 10 * n)
     print(f"reproduce: 200 steps {1e3 * t_rep:.2f} ms (target <= 20 ms)")
 

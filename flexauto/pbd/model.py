@@ -33,9 +33,17 @@ from flexauto.pbd.validation import (
     thin,
 )
 
-__all__ = ["DEFAULT_CANDIDATES", "TaskModel", "canonical_sign", "demo_ids", "project_demos"]
+__all__ = [
+    "DEFAULT_CANDIDATES",
+    "FIT_SAMPLES",
+    "TaskModel",
+    "canonical_sign",
+    "demo_ids",
+    "project_demos",
+]
 
 DEFAULT_CANDIDATES = (4, 8, 12, 16)
+FIT_SAMPLES = 200  # most samples per demonstration the EM sees
 _FORMAT = "flexauto.pbd.TaskModel/1"
 
 
@@ -150,6 +158,11 @@ class TaskModel:
 
     @classmethod
     def _fit_k(cls, demos: DemoSet, k: int, reg: float, est: CovarianceEstimator) -> TaskModel:
+        # Samples of one demonstration are strongly correlated: beyond FIT_SAMPLES per
+        # demonstration they add EM time more than information. 100 would cut EM on the
+        # pick-and-place set from 186 to 60 iterations at K=24, but moves a grip event of the
+        # leave-one-out test (pp_33, K=12) by 7.6 mm: kept at the CLI default, 200.
+        demos = thin(demos, -(-max(len(d.s) for d in demos.demos) // FIT_SAMPLES))
         manifold = Manifold.pose(n_extra=len(demos.extra_names))
         data = project_demos(demos, manifold)
         gmm = TPGMM.fit(data, manifold, k, reg=reg, estimator=est, demo_ids=demo_ids(demos))

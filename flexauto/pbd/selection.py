@@ -5,7 +5,7 @@ Samples within one demonstration are strongly correlated, so a criterion that co
 Gaussians. Here every candidate count is fitted without one demonstration and asked for that
 demonstration's frames, over a few held-out folds spread over the set; the score is the mean
 path error plus the mean start/end error [m] (:mod:`flexauto.pbd.validation`). The smallest
-count whose score is within ``margin`` of the best wins (parsimony). When the best count is the
+count whose score is within ``margin`` of the best wins (parsimony). When that count is the
 largest one tried, the search extends by factors of 1.5 up to ``limit``; if it still ends
 there, :attr:`Selection.at_range_end` says so and :attr:`Selection.note` explains it in words.
 With fewer than 3 demonstrations no fold is possible: the BIC with the demonstration count as
@@ -112,14 +112,16 @@ def select_components(
             progress(k, s)
         return s
 
+    def choice() -> int:
+        best_score = min(scores.values())
+        return min(k for k, s in scores.items() if s <= (1.0 + margin) * best_score)
+
     for k in cands:
         score(k)
-    while min(scores, key=scores.__getitem__) == max(scores) and max(scores) < limit:
+    while choice() == max(scores) and max(scores) < limit:
         score(min(max(max(scores) + 2, round(1.5 * max(scores))), limit))
-    best_score = min(scores.values())
-    chosen = min(k for k, s in scores.items() if s <= (1.0 + margin) * best_score)
-    top = max(scores)
-    end = min(scores, key=scores.__getitem__) == top and chosen == top
+    chosen = choice()
+    end = chosen == max(scores)
     note = ""
     if end:
         note = (
