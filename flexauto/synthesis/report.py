@@ -6,7 +6,7 @@
 value, duration}``), ``best`` (assembly string or null), ``objective``, ``task``,
 ``module_set``, ``closed_loop`` (assembly -> ``{max_position_error_mm,
 rms_position_error_mm, eliminated}`` for the best few run in the twin), ``notes``. Its content
-depends only on the inputs, apart from ``timings`` (below),
+depends only on the inputs (no timings, no executor),
 so runs with different executors give identical files. ``DIR/best/`` holds ``robot.xml``,
 ``robot.urdf``, ``dh.json``, ``assembly.json`` and ``joint_trajectory.npz`` (``t (N,)``
 [s], ``q, qd, qdd (N, nq)`` in model joint order, ``tau (N, nq)`` from ``mj_inverse`` [N m]
@@ -89,7 +89,6 @@ def result_json(
             {"rank": i, "assembly": e.assembly, "value": round(e.value, 9)}
             for i, e in enumerate(result.ranking[:10], 1)
         ],
-        "timings": timings_json(result),
     }
 
 
@@ -103,16 +102,19 @@ def search_json(result: SynthesisResult) -> dict[str, Any]:
         "cuts": dict(st.cuts),
         "eliminated_by_stage": dict(st.eliminated),
         "example_reasons": dict(sorted(st.reasons.items())),
-        "resumed": result.resumed,
     }
 
 
 def timings_json(result: SynthesisResult) -> dict[str, Any]:
     """Per stage: candidates (tree nodes for ``search``), wall time [s] and per item [ms].
 
-    The only part of ``synthesis.json`` that depends on the machine and the executor.
+    Written to ``timings.json`` beside ``synthesis.json``, which stays free of anything
+    that depends on the machine or the executor.
     """
-    out: dict[str, Any] = {"elapsed_s": round(result.elapsed, 3), "executor": result.executor}
+    out: dict[str, Any] = {
+        "elapsed_s": round(result.elapsed, 3), "executor": result.executor,
+        "resumed": result.resumed,
+    }  # fmt: skip
     for stage, (n, sec) in result.stage_times.items():
         out[stage] = {
             "n": n, "seconds": round(sec, 4), "ms_each": round(1e3 * sec / n, 4) if n else None,
@@ -217,6 +219,8 @@ def write_outputs(
     out = Path(out)
     files = {"json": out / "synthesis.json", "report": out / "report.md"}
     write_atomic(files["json"], json.dumps(result_json(result, task, module_set), indent=2))
+    files["timings"] = out / "timings.json"
+    write_atomic(files["timings"], json.dumps(timings_json(result), indent=2))
     files["funnel"] = funnel_figure(result, out / "funnel.png")
     write_atomic(files["report"], report_markdown(result, task, module_set))
     if result.best is not None:

@@ -1,0 +1,174 @@
+"""Synthesis over a real module database (a reduced IMPROV inventory, the door task):
+pruned search vs brute force through every stage, check and run on the best, pool vs Ray,
+and an interrupted run resumed from its partial results."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from flexauto.assembly.enumerate import iter_assemblies
+from flexauto.cli import main
+from flexauto.errors import SynthesisError
+from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis.candidate import Candidate, Elimination
+from flexauto.synthesis.executor import LocalExecutor
+from flexauto.synthesis.journal import Journal, read_journal
+from flexauto.synthesis.pipeline import EvalContext, evaluate, synthesize
+from flexauto.synthesis.report import result_json
+from flexauto.synthesis.search import PrunedSearch
+from flexauto.synthesis.task import SynthesisTask, scenes_dir
+
+pytestmark = pytest.mark.slow
+FIX = Path(__file__).resolve().parent / "fixtures" / "control"
+TRAJ = FIX / "door_traj.npz"
+TASK = scenes_dir() / "door" / "task.toml"
+MODULES = ["PB21", "PB22", "PB23", "L1", "L4", "L2", "L3"]  # 3 joints, 3 links, 1 flange
+# Rules: the paper's no two joints in a row, and no two links in a row (57 candidates).
+
+
+@pytest.fixture(scope="module")
+def inventory(improv_db: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("inv") / "improv_reduced.toml"
+    path.write_text(
+        f'name = "improv_reduced"\nlibrary = "{improv_db}"\nrepair_inertia = true\n'
+        'end_effectors = ["pen", "gripper"]\n[tools]\nmount = "eef"\nsize = 1\n'
+        "[modules]\nbase = 1\n" + "".join(f"{m} = 1\n" for m in MODULES) + "[rules]\nfirst = "
+        '["base"]\nlast = ["eef"]\nafter_base = ["joint"]\nbefore_eef = ["link"]\n'
+        'no_adjacent = [["joint", "joint"], ["link", "link"]]\n'
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def task() -> SynthesisTask:
+    return SynthesisTask.from_files(TRAJ, TASK)
+
+
+@pytest.fixture(scope="module")
+def pool_run(inventory: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("synth") / "out"
+    code = main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK),
+                 "--modules", str(inventory), "--out", str(out), "--workers", "2",
+                 "--closed-loop", "0", "--quiet"])  # fmt: skip
+    assert code == 0
+    assert not Path(f"{out}.partial.jsonl").exists()  # finished: nothing to resume
+    return out
+
+
+def test_outputs_report_the_search(pool_run: Path) -> None:
+    doc = json.loads((pool_run / "synthesis.json").read_text())
+    search = doc["search"]
+    assert search["rule_candidates"] == doc["candidates"] == 57
+    assert search["complete"] == 36 and search["explored"] > search["complete"]
+    assert search["cuts"]["dof"] > 0 and search["cuts"]["connector"] > 0
+    assert search["eliminated_by_stage"]["dof"] == 57 - 36
+    funnel = {f["stage"]: f for f in doc["funnel"]}
+    assert funnel["kinematic+static"]["entered"] == 36
+    assert doc["top10"][0]["assembly"] == doc["best"] == doc["ranking"][0]["assembly"]
+    assert len(doc["top10"]) == min(10, len(doc["ranking"]))
+    timings = json.loads((pool_run / "timings.json").read_text())
+    assert timings["kinematic+static"]["n"] == 36 and timings["search"]["n"] > 0
+    report = (pool_run / "report.md").read_text()
+    assert "![funnel](funnel.png)" in report and "| cut | branches |" in report
+    assert (pool_run / "funnel.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_pruned_equals_brute_force_through_every_stage(
+    pool_run: Path, inventory: Path, task: SynthesisTask
+) -> None:
+    """Brute force runs the expensive stages on every candidate the rules allow; those the
+    search cut must all fail, so both find the same feasible set and the same best."""
+    doc = json.loads((pool_run / "synthesis.json").read_text())
+    kit = ModuleSet.load(inventory, ee="pen")
+    streamed = {",".join(n) for n in PrunedSearch(kit, task).stream()}
+    cut = [n for n in iter_assemblies(kit) if ",".join(n) not in streamed]
+    assert len(cut) == 57 - 36
+    ctx = EvalContext(task, str(kit.library.root), True)
+    outcomes = list(LocalExecutor(2).map(evaluate, ctx, cut))
+    assert all(isinstance(o, Elimination) for o in outcomes)
+    assert {o.stage for o in outcomes} == {"kinematic+static"}
+    feasible = {r["assembly"] for r in doc["ranking"]}
+    assert feasible and doc["best"] in feasible
+
+
+def test_check_and_run_the_best(pool_run: Path, tmp_path: Path, capsys) -> None:
+    best = pool_run / "best"
+    assert json.loads((best / "assembly.json").read_text())["library"].endswith(".toml")
+    code = main(["check", "--robot", str(best), "--task", str(TRAJ), "--task-config", str(TASK)])
+    assert code == 0, capsys.readouterr().out
+    out = tmp_path / "run"
+    code = main(["run", "--robot", str(best), "--task", str(TRAJ), "--scene", "door",
+                 "--backend", "sim", "--out", str(out)])  # fmt: skip
+    text = capsys.readouterr().out
+    # The run executes on the IMPROV arm and writes its results; how well it tracks is the
+    # closed-loop stage's verdict (not run here). Today the ranked time law saturates these
+    # drives and a velocity guard stops the run (exit 3, a result): see BOARD / issue 14 notes.
+    assert code in (0, 3), text
+    run = json.loads((out / "run.json").read_text())
+    err = run["tracking"]["position_error_mm"]
+    assert 0.0 <= err["rms"] <= err["max"] < 1e3
+    assert (out / "log.npz").stat().st_size > 0
+
+
+def test_ray_then_an_interrupted_run_resumed(
+    pool_run: Path, inventory: Path, task: SynthesisTask, tmp_path: Path
+) -> None:
+    ray = pytest.importorskip("ray", reason="ray is in the dev extra")
+    from flexauto.synthesis.executor import RayExecutor
+
+    kit = ModuleSet.load(inventory, ee="pen")
+    expected = (pool_run / "synthesis.json").read_text()
+    journal = tmp_path / "partial.jsonl"
+    try:
+        result = synthesize(task, kit, executor=RayExecutor(workers=2), journal=journal)
+    finally:
+        ray.shutdown()
+    assert json.dumps(result_json(result, task, kit), indent=2) == expected
+    lines = journal.read_text().splitlines()
+    assert len(lines) == 1 + 36
+    # Interrupted after 15 outcomes, the last line cut short.
+    journal.write_text("\n".join(lines[:16]) + "\n" + lines[16][:20])
+    resumed = synthesize(task, kit, executor=LocalExecutor(2), journal=journal, resume=True)
+    assert resumed.resumed == 15
+    assert resumed.stage_times["kinematic+static"][0] == 36 - 15
+    assert json.dumps(result_json(resumed, task, kit), indent=2) == expected
+    assert resumed.feasible[resumed.best or ""].trajectory is not None  # evaluated again
+
+
+def test_journal_of_another_run_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "p.jsonl"
+    log = Journal(path, {"task": "door", "module_set": "a"}, append=False)
+    log.record(Elimination("1,21,12,pen", "kinematic+static", "pose not reached"))
+    log.record(Candidate(("1", "21", "12", "pen"), metrics={"duration": 2.5, "x": [1]}))
+    log.close()
+    got = read_journal(path, {"task": "door", "module_set": "a"})
+    assert isinstance(got["1,21,12,pen"], Candidate)  # the later line wins
+    assert got["1,21,12,pen"].metrics == {"duration": 2.5}
+    with pytest.raises(SynthesisError, match="partial results of another run"):
+        read_journal(path, {"task": "door", "module_set": "b"})
+    assert read_journal(tmp_path / "none.jsonl", {}) == {}
+
+
+def test_module_db_with_inventory_none_feasible(
+    improv_db: Path, inventory: Path, tmp_path: Path, capsys
+) -> None:
+    counts = tmp_path / "counts.toml"
+    text = inventory.read_text().replace(f'library = "{improv_db}"\n', "")
+    counts.write_text(text.replace("PB23 = 1\n", ""))  # 2 joint modules: at most 4 DOF
+    out = tmp_path / "o"
+    code = main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK),
+                 "--module-db", str(improv_db), "--inventory", str(counts),
+                 "--out", str(out), "--closed-loop", "0", "--quiet"])  # fmt: skip
+    text = capsys.readouterr().out
+    assert code == 3, text
+    assert "no feasible assembly: the dof stage eliminated the last candidates" in text
+    doc = json.loads((out / "synthesis.json").read_text())
+    assert doc["best"] is None and doc["search"]["complete"] == 0
+    assert doc["search"]["example_reasons"]["dof"].endswith("DOF < 5 required by the task")
+    args = ["--module-db", str(improv_db), "--out", str(tmp_path / "p"), "--quiet"]
+    code = main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK), *args])
+    assert code == 2
+    assert "goes with --inventory" in capsys.readouterr().err
