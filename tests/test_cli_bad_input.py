@@ -486,3 +486,19 @@ def test_scene_files_stay_inside_the_scene_folder(
             "--out", str(ws / "out"), "--quiet"]  # fmt: skip
     line = refused(argv, ws / "out", capsys)
     assert re.search(needle.replace("(", r"\(").replace(")", r"\)"), line), line
+
+
+@pytest.mark.parametrize(("option", "needle"), [
+    (["--settle", "nan"], "--settle = nan: out of range; accepted [0, 60]"),
+    (["--payload-error", "inf"], "--payload-error = inf: out of range; accepted (-1, 10]"),
+    (["--payload", "-1"], "--payload = -1: out of range; accepted [0, 100]"),
+    (["--press-force", "nan"], "--press-force = nan: out of range"),
+    (["--disturb", "nan@1"], "cannot read force pulse 'nan@1'"),
+    (["--disturb", "5@1:0"], "D > 0"),
+    (["--gain", "k_v=inf"], "finite VALUE"),
+])  # fmt: skip
+def test_run_numbers_have_ranges(
+    ws: Path, robot: Path, option: list[str], needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["run", "--robot", str(robot), "--task", str(TRAJ), "--out", str(ws / "out"), *option]
+    assert needle in refused(argv, ws / "out", capsys)

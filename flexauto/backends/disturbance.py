@@ -50,7 +50,7 @@ class ForcePulse:
         A leading ``pulse:`` is accepted, e.g. ``pulse:20@4.0:0.1:y``.
 
         Raises:
-            BackendError: Unparseable text.
+            BackendError: Unparseable text, a NaN/inf, |F| above 1e4 N or D <= 0.
         """
         body = text.removeprefix("pulse:")
         try:
@@ -67,11 +67,15 @@ class ForcePulse:
                 axis = sign * np.array([float(v) for v in name.split(",")])
                 if axis.shape != (3,) or not np.linalg.norm(axis) > 0:
                     raise ValueError(axis_text)
+            values = [float(magnitude), start, duration, *axis]
+            if not all(np.isfinite(values)) or duration <= 0 or abs(float(magnitude)) > 1e4:
+                raise ValueError(text)
             return cls.along(float(magnitude), start, duration, axis)
         except (ValueError, IndexError):
             raise BackendError(
                 f"cannot read force pulse {text!r}; write F@T[:D[:AXIS]], e.g. 20@4.0:0.1:y "
-                "(20 N at task time 4.0 s for 0.1 s along world y)"
+                "(20 N at task time 4.0 s for 0.1 s along world y; finite numbers, "
+                "|F| <= 1e4 N, D > 0)"
             ) from None
 
     def force_at(self, t: float) -> np.ndarray:

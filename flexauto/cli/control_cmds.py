@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 from flexauto.cli.outputs import StagedOutput
 from flexauto.errors import ControlError
-from flexauto.files import int_in_range
+from flexauto.files import float_in_range, int_in_range
 
 if TYPE_CHECKING:
     from flexauto.backends.base import Plant
@@ -27,10 +27,13 @@ def _gain(text: str) -> tuple[str, float]:
     try:
         if not sep:
             raise ValueError
-        return name.strip(), float(value)
+        number = float(value)
+        if not abs(number) <= 1e9:  # NaN, inf and absurd values
+            raise ValueError
+        return name.strip(), number
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"expected NAME=VALUE, e.g. k_v=40, got {text!r}"
+            f"expected NAME=VALUE with a finite VALUE (|VALUE| <= 1e9), e.g. k_v=40, got {text!r}"
         ) from None
 
 
@@ -133,7 +136,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.set_defaults(func=_validate)
 
 
+def _check_run_options(args: argparse.Namespace) -> None:
+    """The numbers ``run`` takes, each within its accepted range (before anything runs)."""
+    float_in_range(args.settle, "--settle", 0.0, 60.0, ControlError)
+    float_in_range(args.payload, "--payload", 0.0, 100.0, ControlError)
+    float_in_range(args.payload_error, "--payload-error", -1.0, 10.0, ControlError, open_low=True)
+    float_in_range(args.friction_error, "--friction-error", -1.0, 10.0, ControlError,
+                   open_low=True)  # fmt: skip
+    if args.press_force is not None:
+        float_in_range(args.press_force, "--press-force", 0.0, 1e4, ControlError)
+    if getattr(args, "speed_scale", None) is not None:
+        float_in_range(args.speed_scale, "--speed-scale", 0.0, 1.0, ControlError, open_low=True)
+
+
 def _run(args: argparse.Namespace) -> int:
+    _check_run_options(args)
     with StagedOutput.folder(args.out) as out:  # --out is as it was unless the run finishes
         return _run_into(args, out)
 
