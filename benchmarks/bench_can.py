@@ -9,9 +9,10 @@ link350,pb115,pen``, ``tests/fixtures/control/door_traj.npz``, the generated con
 4. The worst-case bus load of the shipped PowerBall configuration at 500 Hz and its limit.
 5. Optionally (``--realtime``) the built-in twin with wall-clock SYNC: deadline misses.
 
-Each figure is the median of ``--runs`` runs; "x real time" is simulated time over the wall
-time of the control loop (set-up excluded; the wall time with set-up is printed beside it).
-The host is shared: the load average is printed with every figure.
+Each figure is the median of ``--runs`` runs; "x real time" is simulated time over the time
+of the control loop (set-up excluded), on the wall clock and on this process's CPU time (the
+controller, the twin and the master all run in it: what one unshared core would take). The
+host is shared: the load average is printed with every figure.
 
 Usage: ``python benchmarks/bench_can.py [--runs 3] [--realtime]``
 """
@@ -30,6 +31,7 @@ from flexauto.backends.can import CanConfig, can_plant_factory
 from flexauto.backends.can.busload import LOAD_LIMIT
 from flexauto.backends.can.factory import twin_layout
 from flexauto.backends.can.layout import best_mode, layout_busload
+from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
 from flexauto.control import RunOptions, run_task
 
 REPO = Path(__file__).resolve().parents[1]
@@ -42,23 +44,47 @@ def _load() -> str:
     return f"load {os.getloadavg()[0]:.2f} (1 min avg, {os.cpu_count()} CPUs)"
 
 
+def _timed(inner):  # type: ignore[no-untyped-def]
+    """A plant factory that also measures the loop's CPU time (first to last advance)."""
+    clock: dict[str, float] = {}
+
+    def make(world, a: Assembly, o: PlantOptions, q0):  # type: ignore[no-untyped-def]
+        plant = (inner or MujocoPlant)(world, a, o, q0)
+        advance = plant.advance
+
+        def timed() -> None:
+            clock.setdefault("t0", time.process_time())
+            advance()
+            clock["t1"] = time.process_time()
+
+        plant.advance = timed
+        return plant
+
+    return make, clock
+
+
 def _runs(assembly: Assembly, runs: int, config: str | None, **kw: object) -> dict[str, float]:
-    """Median loop speed [x real time], wall time with set-up [s] and tracking RMS [mm]."""
-    rtf, wall, rms = [], [], []
+    """Medians: loop speed [x real time] on the wall clock and on this process's CPU time
+    (controller + twin + master: what one unshared core would do), wall time with set-up
+    [s], tracking RMS [mm]."""
+    rtf, cpu, wall, rms = [], [], [], []
     for _ in range(runs):
-        factory = None
+        inner = None
         if config is not None:
             cfg = CanConfig.load(REPO / "configs" / config)
-            factory = can_plant_factory(cfg.with_(channel=f"bench-{uuid.uuid4().hex[:6]}"), **kw)  # type: ignore[arg-type]
+            channel = f"bench-{uuid.uuid4().hex[:6]}"
+            inner = can_plant_factory(cfg.with_(channel=channel), **kw)  # type: ignore[arg-type]
+        factory, clock = _timed(inner)
         t0 = time.perf_counter()
-        m = run_task(
-            assembly, TRAJ, scene="door", options=RunOptions(plant_factory=factory)
-        ).metrics
+        result = run_task(assembly, TRAJ, scene="door", options=RunOptions(plant_factory=factory))
+        m = result.metrics
         wall.append(time.perf_counter() - t0)
         rtf.append(m["timing"]["real_time_factor"])
+        cpu.append(m["sim_time_s"] / (clock["t1"] - clock["t0"]))
         rms.append(m["tracking"]["position_error_mm"]["rms"])
     return {
         "rtf": statistics.median(rtf),
+        "cpu": statistics.median(cpu),
         "wall": statistics.median(wall),
         "rms": statistics.median(rms),
         "sim": m["sim_time_s"],
@@ -85,9 +111,9 @@ def main() -> None:
     print(f"[{_load()}] MuJoCo reference, {args.runs} runs ...", flush=True)
     ref = _runs(assembly, args.runs, None)
     print(
-        f"MuJoCo plant: loop {ref['rtf']:.2f} x real time (median of {args.runs}), "
-        f"{ref['wall']:.1f} s wall with set-up for {ref['sim']:.2f} s; tracking RMS "
-        f"{ref['rms']:.4f} mm; {_load()}"
+        f"MuJoCo plant: loop {ref['rtf']:.2f} x real time on the wall clock, {ref['cpu']:.2f} x "
+        f"on CPU time (medians of {args.runs}), {ref['wall']:.1f} s wall with set-up for "
+        f"{ref['sim']:.2f} s; tracking RMS {ref['rms']:.4f} mm; {_load()}"
     )
     for name, config in (
         ("PowerBall profile, mode 7 (ip)", "lwa4p_powerball.toml"),
@@ -95,17 +121,19 @@ def main() -> None:
         ("built-in dictionaries, mode 10", "can_twin.toml"),
     ):
         got = _runs(assembly, args.runs, config)
-        ok = "meets" if got["rtf"] >= TARGET else "MISSES"
+        wall_ok = "meets" if got["rtf"] >= TARGET else "MISSES"
+        cpu_ok = "meets" if got["cpu"] >= TARGET else "MISSES"
         print(
-            f"CAN twin lock-step, {name}: loop {got['rtf']:.2f} x real time (median of "
-            f"{args.runs}; {ok} the {TARGET:g}x target), MuJoCo {ref['rtf']:.2f} x, ratio "
-            f"{got['rtf'] / ref['rtf']:.2f}; {got['wall']:.1f} s wall with set-up; tracking RMS "
-            f"{got['rms']:.4f} mm (MuJoCo {ref['rms']:.4f}); {_load()}",
+            f"CAN twin lock-step, {name}: loop {got['rtf']:.2f} x real time on the wall clock "
+            f"({wall_ok} the {TARGET:g}x target; MuJoCo {ref['rtf']:.2f} x, ratio "
+            f"{got['rtf'] / ref['rtf']:.2f}), {got['cpu']:.2f} x on CPU time ({cpu_ok}; MuJoCo "
+            f"{ref['cpu']:.2f} x, ratio {got['cpu'] / ref['cpu']:.2f}); medians of {args.runs}; "
+            f"{got['wall']:.1f} s wall with set-up; tracking RMS {got['rms']:.4f} mm (MuJoCo "
+            f"{ref['rms']:.4f}); {_load()}",
             flush=True,
         )
     if args.realtime:
         from flexauto.backends.can import CanFault, CanPlant
-        from flexauto.backends.mujoco_plant import PlantOptions
 
         plants: list[CanPlant] = []
         cfg = CanConfig.load(REPO / "configs" / "can_twin.toml")

@@ -202,8 +202,12 @@ def test_run_with_a_node_timeout_exits_4_at_rest_and_keeps_run_json_and_log(
     out = tmp_path / "nt"
     code = _run(robot, out, "--backend", "can-twin", "--config", str(POWERBALL),
                 "--inject", "node-timeout:5@1.0s")  # fmt: skip
-    err = capsys.readouterr().err
+    captured = capsys.readouterr()
+    err = captured.err
     assert code == 4 and "node-timeout" in err and "node 5" in err
+    assert "in mode 7 (interpolated position): the controller's joint reference is streamed" in (
+        captured.out
+    )
     doc = json.loads((out / "run.json").read_text())
     stop = doc["can"]["stop"]
     assert doc["backend"] == "can-twin" and doc["can"]["drive_mode"] == 7
@@ -213,3 +217,15 @@ def test_run_with_a_node_timeout_exits_4_at_rest_and_keeps_run_json_and_log(
         t, qd = z["t"], z["qd"]
     assert t[-1] > stop["fault_t_s"]  # logged past the fault, until rest
     assert np.max(np.abs(qd[-1, :6])) < 0.01
+
+
+def test_discover_a_real_lwa4p_from_cia301_identities(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["discover", "--config", str(POWERBALL), "--sequence", DOOR, "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert f"discovered {DOOR}" in out and "6 nodes" in out
+    assert "modules without a CAN node (from the config): base, link350, link350, pen" in out
+    assert "nothing was configured or enabled" in out
+    assert main(["discover", "--config", str(POWERBALL), "--sequence", DOOR, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["modules"][0] == {"module": "base", "nodes": []}
+    assert data["modules"][1] == {"module": "pb145", "nodes": [3, 4]}

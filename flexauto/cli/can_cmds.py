@@ -151,7 +151,7 @@ def run_plant_factory(args: argparse.Namespace) -> object:
     check_injections(config, getattr(args, "inject", ()))
     if args.backend == "can":
         probe_interface(config)
-    return can_plant_factory(
+    inner = can_plant_factory(
         config,
         backend=args.backend,
         realtime=getattr(args, "realtime", False),
@@ -159,6 +159,26 @@ def run_plant_factory(args: argparse.Namespace) -> object:
         hardware=getattr(args, "hardware", False),
         speed_scale=getattr(args, "speed_scale", None),
     )
+
+    def factory(*a: Any) -> Any:
+        plant = inner(*a)
+        _print_mode(plant)
+        return plant
+
+    return factory
+
+
+def _print_mode(plant: CanPlant) -> None:
+    """What the run does with the drives (and which optional objects they lack), once."""
+    how = (
+        "the controller's joint reference is streamed, the drives close the position loop"
+        if plant.position_mode
+        else "the passivity-based controller's joint torques are sent"
+    )
+    nodes = [d.node_id for d in plant.drives]
+    print(f"CAN: drives {nodes} in mode {plant.mode} ({plant.mode_name}): {how}")
+    for line in plant.skipped:
+        print(f"CAN: skipped: {line}")
 
 
 def dry_run(args: argparse.Namespace, assembly: Assembly) -> int:

@@ -236,7 +236,7 @@ class CanPlant(Plant):
         cfg = self.config
         remotes = self.remotes
         for line in self.skipped:
-            _log.warning("%s", line)
+            _log.info("%s", line)  # the CLI prints them once; run.json lists them
         for n in self.nodes:
             if not n.is_drive:
                 remotes[n.node_id].sdo[0x1017].raw = cfg.heartbeat_ms
