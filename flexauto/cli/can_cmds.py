@@ -162,7 +162,7 @@ def run_plant_factory(args: argparse.Namespace) -> object:
 
     def factory(*a: Any) -> Any:
         plant = inner(*a)
-        _print_mode(plant)
+        _print_mode(plant)  # type: ignore[arg-type]  # a CanPlant
         return plant
 
     return factory
