@@ -23,6 +23,7 @@ def test_shipped_configs_load() -> None:
     twin = CanConfig.load(REPO / "configs" / "can_twin.toml")
     hw = CanConfig.load(REPO / "configs" / "can_hw.toml")
     assert twin.interface == "virtual" and hw.interface == "socketcan"
+    assert hw.uses_profiles and hw.node_ids == (3, 4, 5, 6, 7, 8)  # real PowerBalls
     assert twin.rate == 500.0 and twin.period == pytest.approx(0.002)
     assert twin.node_ids == tuple(range(1, 11))
     assert "1000 kbit/s" in repr(twin)
