@@ -100,6 +100,9 @@ def check_joint_limits(
         raise ModuleError(
             f"{where}: field 'velocity' = {velocity!r} must be > 0 for an actuated joint"
         )
+    for name, value in (("peak_torque", peak_torque), ("velocity", velocity)):
+        if not value >= 0:  # a passive joint may have none (0), never a negative one or NaN
+            raise ModuleError(f"{where}: field '{name}' = {value!r} must be >= 0")
 
 
 def check_mesh_path(path: Path, root: Path, where: str) -> Path:

@@ -34,6 +34,7 @@ drive modules' nodes are what their device files describe and passive modules ha
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -47,6 +48,9 @@ __all__ = ["CanConfig"]
 _MODES = ("auto", "ip", "csp", "cst", "torque", "position")
 MODE_NUMBERS = {"ip": 7, "csp": 8, "cst": 10, "torque": 10, "position": 8}
 ModeName = Literal["auto", "ip", "csp", "cst", "torque", "position"]
+
+_VALUE_TYPES: dict[str, tuple[type, ...]] = {"int": (int,), "float": (int, float),
+                                            "bool": (bool,), "str": (str,)}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -105,6 +109,18 @@ class CanConfig:
 
     def __post_init__(self) -> None:
         where = f"CAN config {self.source}"
+        for f in fields(self):  # the value types first: a list or text where a number goes
+            kinds = _VALUE_TYPES.get(str(f.type))
+            v = getattr(self, f.name)
+            wrong = kinds is not None and (
+                not isinstance(v, kinds)
+                or (f.type != "bool" and isinstance(v, bool))
+                or (isinstance(v, float) and not math.isfinite(v))
+            )
+            if wrong:
+                raise BackendError(f"{where}: {f.name} = {v!r} must be a finite {f.type}")
+        if not 0.0 < self.sdo_timeout <= 60.0:
+            raise BackendError(f"{where}: sdo_timeout {self.sdo_timeout} s is outside (0, 60] s")
         if self.mode not in _MODES:
             raise BackendError(f"{where}: mode {self.mode!r} is not one of {_MODES}")
         if not 10_000 <= self.bitrate <= 1_000_000:
@@ -164,7 +180,14 @@ class CanConfig:
         kw: dict[str, Any] = dict(values)
         try:
             if "node_ids" in kw:
-                kw["node_ids"] = tuple(int(n) for n in kw["node_ids"])
+                ids = kw["node_ids"]
+                if not isinstance(ids, list) or not all(
+                    isinstance(n, int) and not isinstance(n, bool) for n in ids
+                ):
+                    raise BackendError(
+                        f"CAN config {source}: node_ids = {ids!r} must be a list of node ids"
+                    )
+                kw["node_ids"] = tuple(ids)
             return cls(**kw, source=source)
         except (TypeError, ValueError, OverflowError) as exc:
             raise BackendError(f"CAN config {source}: {exc}") from None
