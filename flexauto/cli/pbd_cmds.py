@@ -12,10 +12,9 @@ import numpy as np
 from flexauto.cli.outputs import StagedOutput
 from flexauto.demos.demoset import DemoSet, parse_trim
 from flexauto.demos.io import read_frames_json
-from flexauto.errors import PbdError
+from flexauto.errors import DemoError, PbdError
 from flexauto.files import float_in_range, int_in_range
 from flexauto.pbd.model import DEFAULT_CANDIDATES, TaskModel
-from flexauto.pbd.tpgmm import TPGMM
 from flexauto.pbd.trajectory import TaskTrajectory
 
 __all__ = ["MAX_DURATION", "MAX_SAMPLES", "register"]
@@ -52,8 +51,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--components",
         type=_components,
         default="auto",
-        help=f"number of Gaussians, or 'auto' (default): BIC over {DEFAULT_CANDIDATES[0]}.."
-        f"{DEFAULT_CANDIDATES[-1]}, checked against larger counts on held-out demonstrations",
+        help="number of Gaussians, or 'auto' (default): the count of "
+        f"{', '.join(map(str, DEFAULT_CANDIDATES))} that best reproduces held-out "
+        "demonstrations, extended past the largest while it keeps improving (and said when "
+        "the search ends at its limit)",
     )
     p.add_argument(
         "--trim",
@@ -70,7 +71,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="automatic trimming: speed threshold as a fraction of the peak (default 0.05)",
     )
     p.add_argument("--rerun", type=Path, metavar="FILE.rrd", help="also write a rerun recording")
+    p.add_argument(
+        "--no-validate",
+        action="store_true",
+        help="skip the leave-one-demonstration-out check (per-demonstration errors)",
+    )
     p.set_defaults(func=_learn)
+
+    c = sub.add_parser(
+        "import-demos",
+        help="read motion-capture recordings (C3D, OptiTrack Motive CSV) into demonstrations",
+        description="Fit the rigid bodies of LAYOUT (tool markers -> tcp, task-object markers "
+        "-> task frames at the first valid sample) in every RECORDING and write "
+        "<name>.csv + <name>.frames.json per recording into DEMOS_DIR.",
+    )
+    c.add_argument("recordings", type=Path, nargs="+", metavar="RECORDING",
+                   help=".c3d file or Motive .csv rigid-body export")  # fmt: skip
+    c.add_argument("--layout", type=Path, required=True, help="layout.toml (markers per body)")
+    c.add_argument("--out", type=Path, required=True, metavar="DEMOS_DIR", help="output folder")
+    c.set_defaults(func=_import_demos)
 
     r = sub.add_parser(
         "reproduce",
@@ -116,14 +135,20 @@ def _learn_into(args: argparse.Namespace, stage: StagedOutput) -> None:
         print(f"  {d.name}: kept {d.bounds[0]:.2f}..{d.bounds[1]:.2f} s ({how})")
     print(f"fitting (components={args.components}) ...", flush=True)
 
-    def progress(g: TPGMM) -> None:
-        print(f"  K={g.n_components:>2}: log-likelihood {g.log_likelihood:.6g}, BIC {g.bic:.6g}",
-              flush=True)  # fmt: skip
+    def progress(k: int, score: float) -> None:
+        print(f"  K={k:>2}: held-out error {1e3 * score:.2f} mm (path + start/end, "
+              "demonstrations left out)", flush=True)  # fmt: skip
 
     model = TaskModel.fit(demos, components=args.components, progress=progress)
     g = model.gmm
     print(f"components: {model.n_components}  log-likelihood: {g.log_likelihood:.6g}  "
-          f"BIC: {g.bic:.6g}  EM iterations: {g.n_iter}")  # fmt: skip
+          f"BIC ({g.n_demos} demonstrations): {g.bic:.6g}  EM iterations: {g.n_iter}"
+          f"{'' if g.converged else ' (cap reached)'}")  # fmt: skip
+    if not args.no_validate and len(demos) >= 2:
+        model = model.validate(demos)
+        _print_heldout(model)
+    for note in model.notes:
+        print(f"warning: {note}")
     imp = model.importance()
     pos, rot = model.spread()
     print("importance per component and frame (1 = motion fixed in that frame; "
@@ -146,6 +171,45 @@ def _learn_into(args: argparse.Namespace, stage: StagedOutput) -> None:
 
         record(stage.file(args.rerun), model)
         print(f"wrote {args.rerun}")
+
+
+def _import_demos(args: argparse.Namespace) -> int:
+    from flexauto.demos.capture import Layout, import_recording
+    from flexauto.demos.io import write_csv, write_frames_json
+
+    layout = Layout.load(args.layout)
+    stems = [p.stem for p in args.recordings]
+    dup = sorted({s for s in stems if stems.count(s) > 1})
+    if dup:
+        raise DemoError(f"recordings {dup} would write the same demonstration name twice")
+    done = []
+    for path in args.recordings:  # read everything before writing anything
+        cols, frames, repairs = import_recording(path, layout)
+        done.append((path, cols, frames, repairs))
+    args.out.mkdir(parents=True, exist_ok=True)
+    for path, cols, frames, repairs in done:
+        write_csv(args.out / f"{path.stem}.csv", cols)
+        write_frames_json(args.out / f"{path.stem}.frames.json", frames)
+        t = cols["t"]
+        print(f"{path}: {t.size} samples over {t[-1]:.2f} s, frames {list(frames)} -> "
+              f"{args.out / path.stem}.csv")  # fmt: skip
+        for line in repairs:
+            print(f"  repaired: {line}")
+    return 0
+
+
+def _print_heldout(model: TaskModel) -> None:
+    rows = model.report["heldout"]
+    print("generalization, each demonstration left out and reproduced for its own frames:")
+    print("  demonstration      start mm  deg     end mm  deg    path mm   in 2σ tube")
+    for r in rows:
+        print(f"  {r['name']:<16} {r['start_mm']:>8.1f} {r['start_deg']:>4.1f} "
+              f"{r['end_mm']:>10.1f} {r['end_deg']:>4.1f} {r['path_mm']:>10.1f} "
+              f"{100 * r['tube']:>10.0f} %")  # fmt: skip
+    worst = max(max(r["start_mm"], r["end_mm"]) for r in rows)
+    print(f"  worst start/end {worst:.1f} mm; held-out points inside the 2σ tube: "
+          f"{100 * model.report['tube']:.1f} % (target 90-99 %); tube covariance scale "
+          f"{model.tube_scale:.3g} (1: kept as estimated)")  # fmt: skip
 
 
 def _reproduce(args: argparse.Namespace) -> int:

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from flexauto._lazy import lazy_exports
 
 if TYPE_CHECKING:
+    from flexauto.demos.capture import Layout, import_recording
     from flexauto.demos.demoset import Demonstration, DemoSet, parse_trim
     from flexauto.demos.io import (
         frames_to_json,
@@ -20,13 +21,17 @@ if TYPE_CHECKING:
     )
     from flexauto.demos.preprocess import motion_bounds, sign_continuous
     from flexauto.demos.synthetic import HumanVariation, demonstrate
+    from flexauto.demos.taskfamily import TaskFamily
 
 __all__ = [
     "DemoSet",
     "Demonstration",
     "HumanVariation",
+    "Layout",
+    "TaskFamily",
     "demonstrate",
     "frames_to_json",
+    "import_recording",
     "motion_bounds",
     "parse_trim",
     "read_csv",

@@ -13,6 +13,7 @@ from flexauto._lazy import lazy_exports
 
 if TYPE_CHECKING:
     from flexauto.geometry import qconj, qexp, qlog, qmul
+    from flexauto.pbd.estimator import CovarianceEstimator
     from flexauto.pbd.frames import TaskFrame, frames_from_poses
     from flexauto.pbd.gmr import gmr
     from flexauto.pbd.manifold import Manifold
@@ -21,17 +22,22 @@ if TYPE_CHECKING:
     from flexauto.pbd.selection import Selection, select_components
     from flexauto.pbd.tpgmm import TPGMM
     from flexauto.pbd.trajectory import TaskTrajectory
+    from flexauto.pbd.validation import HeldOut, frame_coverage, leave_one_out
 
 __all__ = [
     "TPGMM",
+    "CovarianceEstimator",
+    "HeldOut",
     "Manifold",
     "Selection",
     "TaskFrame",
     "TaskModel",
     "TaskTrajectory",
+    "frame_coverage",
     "frames_from_poses",
     "gaussian_product",
     "gmr",
+    "leave_one_out",
     "qconj",
     "qexp",
     "qlog",

@@ -1,0 +1,360 @@
+"""Motion-capture recordings into demonstrations: C3D marker files and OptiTrack Motive CSV.
+
+``layout.toml`` defines each rigid body by its markers' positions in the body's own frame, in
+metres, as capture software does::
+
+    [tool.markers]            # the hand-held tool; its frame is the tcp
+    T1 = [0.0, 0.0, 0.12]
+    T2 = [0.05, 0.0, 0.10]
+    T3 = [0.0, 0.04, 0.10]
+    [frames.box.markers]      # a task object: its pose at the first valid sample is the frame
+    B1 = [0.0, 0.0, 0.0]
+    ...
+    [limits]                  # optional
+    max_gap = 0.1             # longest occlusion that is interpolated [s]
+    max_residual = 0.002      # largest RMS marker residual of a rigid fit [m]
+
+C3D (read with the maintained ``c3d`` package): markers by label, ``POINT:UNITS`` honoured
+(mm, cm, m), a sample with a negative residual is an occlusion. Poses are least-squares rigid
+fits of the layout's markers (scipy's ``Rotation.align_vectors`` on centred points). Occlusions
+up to ``max_gap`` are interpolated linearly per marker; longer ones, a layout marker the file
+lacks, or a fit residual above ``max_residual`` are a :class:`DemoError` naming the file, the
+marker and the time. *Swapped labels* (two markers of one body exchanged by the capture
+software's labeller, the common failure) are repaired where exchanging two labels brings the
+residual under the limit; the repair is reported (file, markers, time span).
+
+Motive CSV rigid-body exports: the header names each rigid body and its columns (rotation
+quaternion X, Y, Z, W and position X, Y, Z), ``Length Units`` gives the unit; the layout's tool
+and frame names are the rigid-body names (markers are not needed). Empty cells are occlusions
+and follow the same gap rule (position linear, rotation slerp).
+"""
+
+from __future__ import annotations
+
+import csv
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from flexauto.errors import DemoError
+from flexauto.files import check_keys, read_text, read_toml, table
+from flexauto.geometry import SE3
+
+__all__ = ["Layout", "Recording", "fit_rigid", "import_recording", "read_c3d", "read_motive_csv"]
+
+_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "millimeters": 1e-3, "centimeters": 1e-2,
+          "meters": 1.0}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Rigid bodies of a capture setup.
+
+    Attributes:
+        tool: Marker positions in the tool (tcp) frame [m], by label.  # each (3,)
+        frames: Per task frame, marker positions in that frame [m], by label.
+        max_gap: Longest occlusion interpolated [s].
+        max_residual: Largest RMS residual of a rigid fit [m].
+        source: Where it was read from.
+    """
+
+    tool: dict[str, np.ndarray]
+    frames: dict[str, dict[str, np.ndarray]]
+    max_gap: float = 0.1
+    max_residual: float = 0.002
+    source: str = "layout"
+
+    @classmethod
+    def load(cls, path: str | Path) -> Layout:
+        """Read ``layout.toml``.
+
+        Raises:
+            DemoError: Unknown keys, a body with fewer than 3 markers, a marker that is not 3
+                numbers, a label used twice, non-positive limits.
+        """
+        src = str(path)
+        doc = read_toml(path, DemoError)
+        check_keys(doc, ("tool", "frames", "limits"), src, DemoError)
+        tool = cls._markers(table(doc.get("tool"), f"{src}: [tool]", DemoError), f"{src}: [tool]")
+        frames = {}
+        for name, body in table(doc.get("frames", {}), f"{src}: [frames]", DemoError).items():
+            where = f"{src}: [frames.{name}]"
+            frames[name] = cls._markers(table(body, where, DemoError), where)
+        if not frames:
+            raise DemoError(f"{src}: no [frames.<name>.markers]; at least one task frame needed")
+        labels = [m for b in (tool, *frames.values()) for m in b]
+        dup = sorted({m for m in labels if labels.count(m) > 1})
+        if dup:
+            raise DemoError(f"{src}: marker label(s) {dup} used by more than one body")
+        lim = table(doc.get("limits", {}), f"{src}: [limits]", DemoError)
+        check_keys(lim, ("max_gap", "max_residual"), f"{src}: [limits]", DemoError)
+        vals = {}
+        for key, default in (("max_gap", 0.1), ("max_residual", 0.002)):
+            v = lim.get(key, default)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+                raise DemoError(f"{src}: [limits] {key} = {v!r}: expected a positive number")
+            vals[key] = float(v)
+        return cls(tool, frames, vals["max_gap"], vals["max_residual"], src)
+
+    @staticmethod
+    def _markers(body: dict, where: str) -> dict[str, np.ndarray]:
+        check_keys(body, ("markers",), where, DemoError)
+        marks = table(body.get("markers"), f"{where}.markers", DemoError)
+        out = {}
+        for label, xyz in marks.items():
+            ok = isinstance(xyz, list) and len(xyz) == 3
+            if not ok or not all(
+                isinstance(c, int | float) and not isinstance(c, bool) for c in xyz
+            ):
+                raise DemoError(f"{where}.markers {label} = {xyz!r}: expected [x, y, z] in metres")
+            out[label] = np.asarray(xyz, dtype=float)
+        if len(out) < 3:
+            raise DemoError(f"{where}.markers has {len(out)} marker(s); a rigid fit needs 3")
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """Marker trajectories of one capture, in metres, NaN where occluded.
+
+    Attributes:
+        path: The file.
+        t: Sample times [s].  # (T,)
+        markers: Positions by label [m].  # each (T, 3)
+    """
+
+    path: Path
+    t: np.ndarray
+    markers: dict[str, np.ndarray]
+
+
+def read_c3d(path: str | Path) -> Recording:
+    """Read a C3D file's labelled markers (``POINT:UNITS`` honoured, occlusions as NaN)."""
+    import c3d
+
+    path = Path(path)
+    try:
+        with path.open("rb") as fh, warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "No analog data found in file."
+            reader = c3d.Reader(fh)
+            labels = [str(s).strip() for s in reader.point_labels]
+            units = (reader.get_string("POINT:UNITS") or "mm").strip().lower()
+            rate = float(reader.point_rate)
+            first = int(reader.first_frame)
+            frames = [(i, p[:, :3].copy(), p[:, 3].copy()) for i, p, _ in reader.read_frames()]
+    except (OSError, ValueError, KeyError, AssertionError, EOFError) as exc:
+        raise DemoError(f"{path}: not a readable C3D file ({exc})") from None
+    if units not in _UNITS:
+        raise DemoError(f"{path}: POINT:UNITS {units!r}; accepted {sorted(_UNITS)}")
+    if not frames:
+        raise DemoError(f"{path}: no frames")
+    idx = np.array([f[0] for f in frames], dtype=float)
+    xyz = np.stack([f[1] for f in frames]) * _UNITS[units]  # (T, M, 3)
+    res = np.stack([f[2] for f in frames])  # (T, M)
+    xyz[res < 0] = np.nan
+    t = (idx - first) / rate
+    return Recording(path, t, {lab: xyz[:, i] for i, lab in enumerate(labels)})
+
+
+def fit_rigid(model: np.ndarray, observed: np.ndarray) -> tuple[SE3, float]:
+    """Least-squares rigid transform with ``observed ≈ R @ model + t``, and the RMS residual [m].
+
+    Args:
+        model: Marker positions in the body frame.  # (M, 3)
+        observed: The same markers in the world.  # (M, 3)
+    """
+    mc, oc = model.mean(axis=0), observed.mean(axis=0)
+    rot, _ = Rotation.align_vectors(observed - oc, model - mc)
+    R = rot.as_matrix()
+    t = oc - R @ mc
+    res = observed - (model @ R.T + t)
+    return SE3(R, t), float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
+
+
+def _fill_gaps(rec: Recording, labels: list[str], max_gap: float) -> dict[str, np.ndarray]:
+    out = {}
+    for lab in labels:
+        if lab not in rec.markers:
+            known = sorted(rec.markers)
+            raise DemoError(f"{rec.path}: marker {lab!r} of the layout is not in the file "
+                            f"(markers: {known})")  # fmt: skip
+        x = np.array(rec.markers[lab])
+        bad = np.isnan(x).any(axis=1)
+        if bad.all():
+            raise DemoError(f"{rec.path}: marker {lab!r} is never visible")
+        edges = np.flatnonzero(np.diff(np.r_[0, bad.astype(int), 0]))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):  # occluded samples a..b-1
+            inner = a > 0 and b < len(x)
+            span = float(rec.t[b] - rec.t[a - 1]) if inner else np.inf
+            if span > max_gap:
+                how = (
+                    f"a {span:.3f} s gap"
+                    if inner
+                    else "at the start of the recording"
+                    if a == 0
+                    else "at the end of the recording"
+                )
+                raise DemoError(
+                    f"{rec.path}: marker {lab!r} occluded t = {rec.t[a]:.3f}..{rec.t[b - 1]:.3f} "
+                    f"s ({how}); gaps up to max_gap = {max_gap} s between visible samples are "
+                    "interpolated"
+                )
+            w = (rec.t[a:b] - rec.t[a - 1]) / (rec.t[b] - rec.t[a - 1])
+            x[a:b] = x[a - 1] + w[:, None] * (x[b] - x[a - 1])
+        out[lab] = x
+    return out
+
+
+def _track(
+    rec: Recording, body: str, model: dict[str, np.ndarray], layout: Layout, repairs: list[str]
+) -> list[SE3]:
+    labels = list(model)
+    obs = np.stack([_fill_gaps(rec, labels, layout.max_gap)[lab] for lab in labels], axis=1)
+    M = np.stack([model[lab] for lab in labels])
+    poses = []
+    swapped: dict[tuple[str, str], list[float]] = {}
+    for k in range(len(rec.t)):
+        pose, r = fit_rigid(M, obs[k])
+        if r > layout.max_residual:
+            best = None
+            for i in range(len(labels)):
+                for j in range(i + 1, len(labels)):
+                    o = obs[k].copy()
+                    o[[i, j]] = o[[j, i]]
+                    p2, r2 = fit_rigid(M, o)
+                    if r2 <= layout.max_residual and (best is None or r2 < best[1]):
+                        best = (p2, r2, labels[i], labels[j])
+            if best is None:
+                worst = labels[int(np.argmax(np.linalg.norm(obs[k] - (M @ pose.rotation.T
+                                                                       + pose.translation),
+                                                            axis=1)))]  # fmt: skip
+                raise DemoError(
+                    f"{rec.path}: {body} fit residual {1e3 * r:.1f} mm at t = {rec.t[k]:.3f} s "
+                    f"(limit {1e3 * layout.max_residual:.1f} mm), worst marker {worst!r}; no "
+                    "exchange of two labels repairs it"
+                )
+            pose = best[0]
+            swapped.setdefault((best[2], best[3]), []).append(float(rec.t[k]))
+        poses.append(pose)
+    for (a, b), ts in swapped.items():
+        repairs.append(
+            f"{rec.path.name}: markers {a!r} and {b!r} of {body} were swapped in {len(ts)} "
+            f"sample(s), t = {min(ts):.3f}..{max(ts):.3f} s; exchanged back"
+        )
+    return poses
+
+
+def _columns(t: np.ndarray, tool: list[SE3]) -> dict[str, np.ndarray]:
+    pos = np.array([p.translation for p in tool])
+    q = np.array([p.quaternion for p in tool])
+    for i in range(1, len(q)):
+        if np.dot(q[i], q[i - 1]) < 0:
+            q[i] = -q[i]
+    cols = {"t": t, "x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2]}
+    cols.update({"qw": q[:, 0], "qx": q[:, 1], "qy": q[:, 2], "qz": q[:, 3]})
+    return cols
+
+
+def read_motive_csv(path: str | Path, layout: Layout) -> tuple[np.ndarray, dict[str, list[SE3]]]:
+    """Rigid-body poses of a Motive CSV export for the layout's bodies (``tool`` + frames).
+
+    Returns:
+        Times [s] ``(T,)`` and the poses per body name (``"tool"`` and each frame).
+    """
+    path = Path(path)
+    rows = list(csv.reader(read_text(path, DemoError).splitlines()))
+    if not rows or not rows[0] or rows[0][0].strip() != "Format Version":
+        raise DemoError(f"{path}: not a Motive CSV export (first cell 'Format Version')")
+    meta = dict(zip(rows[0][::2], rows[0][1::2], strict=False))
+    unit = meta.get("Length Units", "Meters").strip().lower()
+    if unit not in _UNITS:
+        raise DemoError(f"{path}: Length Units {unit!r}; accepted Meters, Centimeters, Millimeters")
+    scale = _UNITS[unit]
+    kind_row = next(
+        (i for i, r in enumerate(rows[:8]) if len(r) > 1 and r[1].strip() == "Type"), -1
+    )
+    if kind_row < 0 or len(rows) < kind_row + 6 or rows[kind_row + 1][1:2] != ["Name"]:
+        raise DemoError(f"{path}: header rows 'Type' and 'Name' missing (a Motive CSV export)")
+    kinds, names = rows[kind_row], rows[kind_row + 1]
+    group_row, axis_row = rows[kind_row + 3], rows[kind_row + 4]
+    data = [r for r in rows[kind_row + 5 :] if len(r) > 1 and r[1].strip()]
+    bodies = ["tool", *layout.frames]
+    try:
+        t = np.array([float(r[1]) for r in data])
+    except ValueError as exc:
+        raise DemoError(f"{path}: a time cell is not a number ({exc})") from None
+    out = {}
+    for body in bodies:
+        cols = {}
+        for c, (k, n) in enumerate(zip(kinds, names, strict=False)):
+            if k.strip() == "Rigid Body" and n.strip() == body:
+                cols[(group_row[c].strip(), axis_row[c].strip())] = c
+        need = [("Rotation", a) for a in "XYZW"] + [("Position", a) for a in "XYZ"]
+        if any(key not in cols for key in need):
+            found = sorted({n.strip() for k, n in zip(kinds, names, strict=False)
+                            if k.strip() == "Rigid Body"})  # fmt: skip
+            raise DemoError(f"{path}: rigid body {body!r} of the layout not exported (rigid "
+                            f"bodies: {found})")  # fmt: skip
+        vals = np.full((len(t), 7), np.nan)
+        for r_i, r in enumerate(data):
+            for j, key in enumerate(need):
+                cell = r[cols[key]].strip() if cols[key] < len(r) else ""
+                if cell:
+                    try:
+                        vals[r_i, j] = float(cell)
+                    except ValueError:
+                        where = f"{path}: row {kind_row + 6 + r_i}: {body} {key[0]} {key[1]}"
+                        raise DemoError(f"{where} = {cell!r} is not a number") from None
+        out[body] = _fill_poses(path, body, t, vals, scale, layout.max_gap)
+    return t, out
+
+
+def _fill_poses(path: Path, body: str, t: np.ndarray, vals: np.ndarray, scale: float,
+                max_gap: float) -> list[SE3]:  # fmt: skip
+    bad = np.isnan(vals).any(axis=1)
+    rec = Recording(path, t, {body: np.where(bad[:, None], np.nan, vals[:, 4:7] * scale)})
+    pos = _fill_gaps(rec, [body], max_gap)[body]
+    good = np.flatnonzero(~bad)
+    rots = Rotation.from_quat(vals[good, :4])  # Motive: X, Y, Z, W
+    rot = Slerp(t[good], rots)(np.clip(t, t[good[0]], t[good[-1]]))
+    return [SE3(R, p) for R, p in zip(rot.as_matrix(), pos, strict=True)]
+
+
+def import_recording(path: str | Path, layout: Layout) -> tuple[dict, dict[str, SE3], list[str]]:
+    """Read one recording (``.c3d`` or Motive ``.csv``) into demonstration columns and frames.
+
+    Returns:
+        The CSV columns (``t, x, y, z, qw, qx, qy, qz``), the task frames (their poses at the
+        first sample) and the repairs made (sentences).
+    """
+    path = Path(path)
+    repairs: list[str] = []
+    if path.suffix.lower() == ".c3d":
+        rec = read_c3d(path)
+        t = rec.t
+        tool = _track(rec, "tool", layout.tool, layout, repairs)
+        frames = {}
+        for name, model in layout.frames.items():
+            missing = [m for m in model if m not in rec.markers]
+            if missing:
+                raise DemoError(f"{path}: marker {missing[0]!r} of frame {name} is not in the "
+                                f"file (markers: {sorted(rec.markers)})")  # fmt: skip
+            seen = np.all([~np.isnan(rec.markers[m]).any(axis=1) for m in model], axis=0)
+            if not seen.any():
+                raise DemoError(f"{path}: frame {name}: its markers are never all visible")
+            k = int(np.argmax(seen))  # the first valid sample
+            sub = Recording(rec.path, rec.t[k : k + 1], {m: rec.markers[m][k : k + 1]
+                                                          for m in model})  # fmt: skip
+            frames[name] = _track(sub, f"frame {name}", model, layout, repairs)[0]
+    elif path.suffix.lower() == ".csv":
+        t, bodies = read_motive_csv(path, layout)
+        tool = bodies["tool"]
+        frames = {n: bodies[n][0] for n in layout.frames}
+    else:
+        raise DemoError(f"{path}: unknown recording type {path.suffix!r}; accepted .c3d, .csv")
+    if len(t) < 2 or np.any(np.diff(t) <= 0):
+        raise DemoError(f"{path}: sample times are not increasing")
+    return _columns(t - t[0], tool), frames, repairs
