@@ -71,7 +71,7 @@ def _check_against_flat(module_set: ModuleSet, task: SynthesisTask) -> PrunedSea
     assert set(named) == set(dropped)  # every cut candidate is one the flat stages drop
     stats = search.stats
     assert stats.total == count_assemblies(module_set) == len(passed) + len(dropped)
-    assert stats.complete == len(passed)
+    assert stats.complete == len(passed) == PrunedSearch(module_set, task).count_complete()
     assert sum(stats.eliminated.values()) == len(dropped)
     # A subtree is charged to the first bound that cuts it (the flat stages may charge some
     # of its candidates to DOF): each stage's charge is at most what the flat stages drop.

@@ -2,8 +2,10 @@
 
 Stages, in order: rules (the enumerator) -> DOF -> reach -> kinematic + static (seeded
 adaptive-LM IK along the path, static torques) -> collision (MuJoCo contacts) -> time scaling
-(toppra) -> dynamics (``mj_inverse`` replay) -> rank. Entry points: :class:`SynthesisTask`,
-:func:`synthesize`, :func:`write_outputs`, :func:`check_assembly`, :class:`IKSolver`.
+(toppra) -> dynamics (``mj_inverse`` replay) -> rank; the rules, DOF and reach stages are one
+pruned tree search (:class:`PrunedSearch`) that cuts partial assemblies early. Entry points:
+:class:`SynthesisTask`, :func:`synthesize`, :func:`write_outputs`, :func:`check_assembly`,
+:class:`IKSolver`.
 """
 
 from __future__ import annotations
@@ -30,10 +32,12 @@ if TYPE_CHECKING:
     )
     from flexauto.synthesis.feasibility import FeasibilityReport, PoseCheck, check_assembly
     from flexauto.synthesis.ik import IKResult, IKSolver, fk_batch
+    from flexauto.synthesis.journal import Journal, read_journal
     from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
     from flexauto.synthesis.pipeline import FunnelRow, SynthesisResult, evaluate, synthesize
     from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank
     from flexauto.synthesis.report import result_json, write_outputs
+    from flexauto.synthesis.search import PrunedSearch, SearchStats
     from flexauto.synthesis.task import SynthesisTask
     from flexauto.synthesis.timing import TimeScalingStage, joint_torques
 
@@ -51,15 +55,18 @@ __all__ = [
     "FunnelRow",
     "IKResult",
     "IKSolver",
+    "Journal",
     "KinematicStaticStage",
     "LocalExecutor",
     "ModuleTable",
     "PoseCheck",
+    "PrunedSearch",
     "RankEntry",
     "RayExecutor",
     "ReachStage",
     "RulesStage",
     "SceneModel",
+    "SearchStats",
     "SerialExecutor",
     "StageOutcome",
     "SynthesisResult",
@@ -73,6 +80,7 @@ __all__ = [
     "make_executor",
     "mujoco_torques",
     "rank",
+    "read_journal",
     "result_json",
     "static_torques",
     "synthesize",
