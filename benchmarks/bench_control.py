@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -59,16 +60,29 @@ def door_setup() -> tuple[Controller, MujocoPlant]:
     return ctl, MujocoPlant(world, assembly, PlantOptions())
 
 
-def closed_loop() -> dict[str, object]:
-    """One door run: tick times while tracking, the states seen, plant and wall time."""
+def closed_loop(plain: bool = False) -> dict[str, object]:
+    """One door run: tick times while tracking, the states seen, plant and wall time; with
+    ``plain`` also the tick of the plain transcription of the law (tests/reference_law.py)
+    stepped on the same measurements."""
     ctl, plant = door_setup()
-    ticks, cpu, states = [], [], []
+    law = None
+    if plain:
+        sys.path.insert(0, str(ROOT / "tests"))
+        from reference_law import ReferenceController
+
+        law = ReferenceController(ctl.arm, ctl.reference, ctl.gains, ctl.wrench_tcp, ctl.ik_seed)
+    ticks, cpu, states, plain_ticks = [], [], [], []
     wall0, cpu0 = time.perf_counter(), time.process_time()
     while True:
         s = plant.read()
         c0, u0 = time.perf_counter(), time.thread_time()
         cmd = ctl.step(s.q, s.qd)
         c1, u1 = time.perf_counter(), time.thread_time()
+        if law is not None:
+            c2 = time.perf_counter()
+            law.step(np.array(s.q), np.array(s.qd))
+            if cmd.phase == 2:
+                plain_ticks.append(time.perf_counter() - c2)
         if cmd.phase == 2:
             ticks.append(c1 - c0)
             cpu.append(u1 - u0)
@@ -79,6 +93,7 @@ def closed_loop() -> dict[str, object]:
             break
     wall, cpu_all = time.perf_counter() - wall0, time.process_time() - cpu0
     return {"ticks": np.array(ticks), "cpu": np.array(cpu), "states": states,
+            "plain": np.array(plain_ticks),
             "sim": plant.time, "wall": wall, "cpu_all": cpu_all, "ctl": ctl}  # fmt: skip
 
 
@@ -114,6 +129,8 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args()
     med, p99, flo, rtf, logged, cmed, cflo, crtf = [], [], [], [], [], [], [], []
+    plain = closed_loop(plain=True)["plain"]
+    assert isinstance(plain, np.ndarray)
     for _ in range(args.runs):
         r = closed_loop()
         ticks, cpu = r["ticks"], r["cpu"]
@@ -139,6 +156,10 @@ def main() -> None:
     ct, cf = np.median(cmed) * 1e6, np.median(cflo) * 1e6
     print(f"controller tick, thread CPU time (excludes waiting for a core): median {ct:.1f} us "
           f"| library floor {cf:.1f} us | ratio {ct / cf:.2f}x | load {load:.2f}")  # fmt: skip
+    pl = np.median(plain) * 1e6
+    print(f"controller tick {tick:.1f} us | the plain transcription of the same law "
+          f"(tests/reference_law.py, one run) {pl:.1f} us | {pl / tick:.2f}x faster | "
+          f"load {load:.2f}")  # fmt: skip
     print(f"controller tick p99 {p:.1f} us | median {tick:.1f} us | ratio {p / tick:.2f}x "
           f"(target <= 2x) | load {load:.2f}")  # fmt: skip
     print(f"closed loop door (controller + MuJoCo plant, whole run): {np.median(rtf):.1f}x real "
