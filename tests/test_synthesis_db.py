@@ -172,3 +172,22 @@ def test_module_db_with_inventory_none_feasible(
     code = main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK), *args])
     assert code == 2
     assert "goes with --inventory" in capsys.readouterr().err
+
+
+def test_time_limit_stops_and_keeps_the_partial_results(
+    inventory: Path, tmp_path: Path, capsys
+) -> None:
+    out = tmp_path / "o"
+    code = main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK),
+                 "--modules", str(inventory), "--out", str(out), "--closed-loop", "0",
+                 "--quiet", "--workers", "1", "--time-limit", "1e-6"])  # fmt: skip
+    text = capsys.readouterr().out
+    assert code == 3, text  # nothing evaluated yet: no best
+    assert "stopped at the time limit" in text and "--resume" in text
+    doc = json.loads((out / "synthesis.json").read_text())
+    assert doc["complete"] is False and doc["best"] is None
+    assert any("stopped at the time limit (1e-06 s)" in n for n in doc["notes"])
+    assert Path(f"{out}.partial.jsonl").is_file()  # kept for --resume
+    assert main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK),
+                 "--modules", str(inventory), "--out", str(out), "--quiet",
+                 "--time-limit", "0"]) == 2  # fmt: skip

@@ -42,6 +42,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--ee", help="end-effector of the set (default: the scene's tool)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument(
+        "--time-limit", type=float, metavar="S",
+        help="stop evaluating after S seconds and report the best so far; the partial "
+        "results stay in OUT.partial.jsonl for --resume",
+    )  # fmt: skip
+    p.add_argument(
         "--resume", action="store_true",
         help="take the outcomes an interrupted run left in OUT.partial.jsonl instead of "
         "evaluating those candidates again",
@@ -129,6 +134,8 @@ def _synthesize(args: argparse.Namespace) -> int:
     check_workers(args.workers)
     int_in_range(args.closed_loop, "--closed-loop", 0, 1000, SynthesisError)
     float_in_range(args.tolerance, "--tolerance", 0.0, 1000.0, SynthesisError, open_low=True)
+    if args.time_limit is not None:
+        float_in_range(args.time_limit, "--time-limit", 0.0, 1e7, SynthesisError, open_low=True)
     with StagedOutput.folder(args.out) as out:  # --out is as it was unless synthesis finishes
         return _synthesize_into(args, out)
 
@@ -157,7 +164,7 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
         result = synthesize(
             task, module_set, args.objective, executor, progress.update,
             closed_loop=args.closed_loop, tolerance=args.tolerance * 1e-3,
-            journal=journal, resume=args.resume,
+            journal=journal, resume=args.resume, time_limit=args.time_limit,
         )  # fmt: skip
     write_outputs(result, task, module_set, out.path)
     counts = " -> ".join(str(f.survived) for f in result.funnel)
@@ -170,10 +177,14 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
         print(f"  {stage:>18}: {n:>10,} x, {sec:8.2f} s, {each}")
     print(f"funnel {result.raw_orderings} -> {counts}; best: {result.best or 'none'} "
           f"({result.elapsed:.2f} s); wrote {args.out}/synthesis.json, report.md")  # fmt: skip
-    if result.best is None:
+    if result.best is None and not result.stopped:
         last = next((f.stage for f in reversed(result.funnel) if f.entered and not f.survived), "")
         print(f"no feasible assembly: the {last or 'rules'} stage eliminated the last candidates")
-    journal.unlink(missing_ok=True)  # the run finished: nothing to resume
+    if result.stopped:
+        print(f"stopped at the time limit: {result.notes[-1]}; continue with --resume "
+              f"(partial results in {journal})")  # fmt: skip
+    else:
+        journal.unlink(missing_ok=True)  # the run finished: nothing to resume
     return 0 if result.best is not None else EXIT_INFEASIBLE
 
 

@@ -133,6 +133,7 @@ class SynthesisResult:
             eliminated per stage.
         stage_times: Stage -> (candidates it ran on, wall time [s]) in this run.
         resumed: Candidates whose outcome came from the partial results of an earlier run.
+        stopped: Whether the run stopped at its time limit before every candidate was settled.
     """
 
     raw_orderings: int
@@ -150,6 +151,7 @@ class SynthesisResult:
     search: SearchStats = field(default_factory=SearchStats)
     stage_times: dict[str, tuple[int, float]] = field(default_factory=dict)
     resumed: int = 0
+    stopped: bool = False
 
     @property
     def best(self) -> str | None:
@@ -171,6 +173,7 @@ def synthesize(
     tolerance: float = DEFAULT_TOLERANCE,
     journal: Path | None = None,
     resume: bool = False,
+    time_limit: float | None = None,
 ) -> SynthesisResult:
     """Find every assembly of ``module_set`` that can do ``task`` and rank them.
 
@@ -187,6 +190,9 @@ def synthesize(
         journal: File the expensive stages' outcomes are appended to as they come back
             (see :mod:`flexauto.synthesis.journal`); None: none.
         resume: Take the outcomes already in ``journal`` instead of evaluating them again.
+        time_limit: Stop feeding candidates to the expensive stages after this many seconds
+            [s] (None: run to the end). A stopped result ranks what was evaluated
+            (``stopped``); ``resume`` with the same ``journal`` continues it.
 
     Raises:
         SynthesisError: Unknown objective, a stage rejects the task configuration, or the
@@ -214,6 +220,7 @@ def synthesize(
     done = read_journal(journal, run_id) if journal is not None and resume else {}
     log = Journal(journal, run_id, append=resume) if journal is not None else None
     resumed = 0
+    stopped = False
 
     def drop(e: Elimination) -> None:
         nonlocal truncated
@@ -246,9 +253,12 @@ def synthesize(
     search.name_limit = max_listed
 
     def stream() -> Iterator[tuple[str, ...]]:
-        nonlocal resumed
+        nonlocal resumed, stopped
         walk = search.stream(named)
         while True:
+            if time_limit is not None and time.perf_counter() - start > time_limit:
+                stopped = True
+                break
             t0 = time.perf_counter()
             names_ = next(walk, None)
             times["search"][1] += time.perf_counter() - t0
@@ -345,6 +355,13 @@ def synthesize(
                 )
     elif closed_loop == 0:
         notes.append("simulation in the loop not run (--closed-loop 0)")
+    if stopped:
+        settled = st.done + entered[EXPENSIVE_STAGES[0]] - st.complete
+        notes.append(
+            f"stopped at the time limit ({time_limit:g} s) after {settled:,} of {st.total:,} "
+            "candidates: the ranking and best are of the candidates evaluated so far, the "
+            "funnel counts are partial; resume from the partial results to continue"
+        )
     return SynthesisResult(
         raw_orderings=raw,
         candidates=candidates,
@@ -361,6 +378,7 @@ def synthesize(
         search=search.stats,
         stage_times={k: (int(n), float(sec)) for k, (n, sec) in times.items()},
         resumed=resumed,
+        stopped=stopped,
     )
 
 

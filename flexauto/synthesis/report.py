@@ -84,6 +84,7 @@ def result_json(
             for seq, r in sorted(result.closed_loop.items())
         },
         "notes": result.notes,
+        "complete": not result.stopped,
         "search": search_json(result),
         "top10": [
             {"rank": i, "assembly": e.assembly, "value": round(e.value, 9)}
