@@ -10,7 +10,7 @@ import random
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import canopen
@@ -49,6 +49,16 @@ def served(request: pytest.FixtureRequest) -> Iterator[tuple[canopen.Network, st
         proc.terminate()
         proc.wait(10)
         assert proc.returncode == 0  # SIGTERM ends it cleanly
+
+
+def _within(seconds: float, cond: Callable[[], bool]) -> bool:
+    """Poll ``cond`` until it holds or ``seconds`` passed (the host may be loaded)."""
+    deadline = time.monotonic() + seconds
+    while not cond():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
 
 
 def _node(net: canopen.Network, node_id: int, dcf: str) -> canopen.BaseNode402:
@@ -101,12 +111,14 @@ def _exercise(net: canopen.Network, node: canopen.BaseNode402, mode: str, target
     # a commanded move, followed by the drive's own loop (torque: the axis moves)
     sp.raw = target if setpoint == (0x6071, 0) else start + target
     rp[0x6040].raw = 0x1F if mode == "INTERPOLATED POSITION" else 0x0F
-    time.sleep(0.8)
-    moved = position.raw - start
-    if setpoint == (0x6071, 0):
-        assert abs(moved) > 100
-    else:
-        assert abs(moved - target) < 0.05 * abs(target), (moved, target)
+
+    def done() -> bool:
+        moved = position.raw - start
+        if setpoint == (0x6071, 0):
+            return abs(moved) > 100
+        return abs(moved - target) < 0.05 * abs(target)
+
+    assert _within(3.0, done), (position.raw - start, target)
     # quick stop
     node.state = "QUICK STOP ACTIVE"
     assert node.state == "QUICK STOP ACTIVE"
@@ -116,8 +128,7 @@ def _exercise(net: canopen.Network, node: canopen.BaseNode402, mode: str, target
     hb = net.send_periodic(0x77F, b"\x05", 0.02)
     time.sleep(0.2)
     hb.stop()
-    time.sleep(0.3)
-    assert node.state == "FAULT"
+    assert _within(3.0, lambda: node.state == "FAULT")
     hb = net.send_periodic(0x77F, b"\x05", 0.02)  # the master is back: the cause is gone
     time.sleep(0.1)
     node.reset_from_fault()

@@ -89,6 +89,7 @@ class TwinDrive:
         )
         self.setpoint: float | None = None  # [rad] latest position setpoint (modes 7, 8)
         self._setpoint_prev: float | None = None
+        self._ip: tuple[float, float, float, float] | None = None  # from, to, t0, period
         self.integral = [0.0] * n
         self.consumer: dict[int, float] = {}  # producer node id -> timeout [s] (0x1016)
         self.seen: dict[int, float] = {}  # producer node id -> time of its last heartbeat
@@ -222,7 +223,7 @@ class TwinDrive:
         if mode and mode not in self.modes and self.node.is_drive:
             raise SdoAbortedError(0x06090030)
         if mode != self.mode:
-            self.setpoint = self._setpoint_prev = None
+            self.setpoint = self._setpoint_prev = self._ip = None
         self.mode = mode
 
     def _set_consumer(self, sub: int, value: int) -> None:
@@ -252,9 +253,38 @@ class TwinDrive:
             self.clear_cause()  # the master is back: a fault reset may clear the fault
 
     def _set_setpoint(self, ticks: int) -> None:
+        """A new setpoint: the drive interpolates linearly to it over the interpolation
+        period (0x60C2, else the SYNC period), from where its target is now."""
         u = self.node.units
-        if u is not None:
-            self.setpoint = u.ticks_to_position(ticks)
+        if u is None:
+            return
+        sp = u.ticks_to_position(ticks)
+        if sp == self.setpoint:
+            return
+        start = self._interpolated(self.twin.now())
+        self._ip = (start if start is not None else sp, sp, self.twin.now(), self._ip_period())
+        self.setpoint = sp
+
+    def _ip_period(self) -> float:
+        """Interpolation period [s]: 0x60C2 value x 10^index where present, else SYNC's."""
+        od = self.local.object_dictionary
+        if has_object(od, 0x60C2, 2):
+            try:
+                value = self.local.get_data(0x60C2, 1)[0]
+                index = int.from_bytes(self.local.get_data(0x60C2, 2), "little", signed=True)
+            except SdoAbortedError:
+                value = 0
+            if value:
+                return float(value * 10.0**index)
+        return self.twin.config.period
+
+    def _interpolated(self, t: float) -> float | None:
+        """The interpolated target at twin time ``t`` (None before the first setpoint)."""
+        if self._ip is None:
+            return None
+        start, end, t0, period = self._ip
+        frac = min(1.0, max(0.0, (t - t0) / period)) if period > 0 else 1.0
+        return start + (end - start) * frac
 
     def comm_loss_action(self) -> str:
         """What the drive does when it loses the master (0x6007, else its profile)."""
@@ -330,7 +360,7 @@ class TwinDrive:
         if new is ds402.State.OPERATION_ENABLED and self.state is not new:
             self.hold_q = [None] * len(self.axes)
             self.position_cmd = None
-            self.setpoint = self._setpoint_prev = None
+            self.setpoint = self._setpoint_prev = self._ip = None
             self.integral = [0.0] * len(self.axes)
         self.state = new
 
@@ -374,9 +404,11 @@ class TwinDrive:
         hold = self.hold_q[slot]
         if hold is None:
             hold = self.hold_q[slot] = q
-        target = self.setpoint if self.following() and self.setpoint is not None else hold
-        prev = self._setpoint_prev if self._setpoint_prev is not None else target
         dt = self.twin.config.period
+        # the target at the end of this physics step, interpolated between setpoints
+        ip = self._interpolated(self.twin.now() + dt) if self.following() else None
+        target = ip if ip is not None else hold
+        prev = self._setpoint_prev if self._setpoint_prev is not None else target
         v_ff = (target - prev) / dt
         self._setpoint_prev = target
         self.hold_q[slot] = target
