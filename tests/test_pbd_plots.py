@@ -39,3 +39,14 @@ def test_rerun_recording(model: TaskModel, tmp_path: Path) -> None:
     for entity in ("/gmm/pick", "/gmm/place", "/world/reproduction", "/world/tube",
                    "/series/position/x", "/series/grip", "/demos/pick/pp_11"):  # fmt: skip
         assert f"Entity path: {entity}\n" in schema
+
+
+def test_model_figure_from_a_saved_model_has_the_world_panel(model: TaskModel, tmp_path) -> None:
+    loaded = TaskModel.load(model.save(tmp_path / "m.npz"))
+    assert set(loaded.report["demo_frames"]) == set(model.demo_names)
+    assert set(loaded.report["demo_frames"]["pp_11"]) == {"pick", "place"}
+    import matplotlib.image
+
+    png = plot_model(loaded, tmp_path / "m.png")
+    img = matplotlib.image.imread(png)
+    assert img.shape[1] > 1.4 * img.shape[0]  # three panels side by side (2 frames + world)

@@ -127,7 +127,16 @@ class TaskModel:
         """
         est = CovarianceEstimator() if estimator is None else estimator
         notes: list[str] = []
-        report: dict = {"estimator": dataclasses.asdict(est)}
+        report: dict = {
+            "estimator": dataclasses.asdict(est),
+            "demo_frames": {
+                d.name: {
+                    n: [*map(float, f.translation), *map(float, f.quaternion)]
+                    for n, f in d.frames.items()
+                }
+                for d in demos.demos
+            },
+        }
         if components == "auto":
             n_max = max(1, len(demos.demos[0].s) * len(demos) // 10)
             sel = select_components(
