@@ -39,7 +39,7 @@ def _pose(raw: dict[str, Any], pos: str, quat: str, where: str, error: type[Flex
     if pos in raw:
         float_array(raw[pos], f"{where}: {pos}", error, shape=(3,), max_abs=1e6)
     if quat in raw:
-        q = float_array(raw[quat], f"{where}: {quat}", error, shape=(4,))
+        q = float_array(raw[quat], f"{where}: {quat}", error, shape=(4,), max_abs=1e6)
         unit_quaternions(q, f"{where}: {quat}", error)
 
 

@@ -138,7 +138,9 @@ def frames_from_doc(
             if key not in spec:
                 raise error(f"{where}: missing '{key}'")
         p = float_array(spec["position"], f"{where}: 'position'", error, shape=(3,), max_abs=1e6)
-        q = float_array(spec["quaternion"], f"{where}: 'quaternion'", error, shape=(4,))
+        q = float_array(
+            spec["quaternion"], f"{where}: 'quaternion'", error, shape=(4,), max_abs=1e6
+        )
         q = unit_quaternions(q, f"{where}: 'quaternion'", error, tol=QUAT_TOL)
         out[str(name)] = SE3.from_pos_quat(p, q)
     return out

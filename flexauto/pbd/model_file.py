@@ -116,7 +116,8 @@ def read_model(path: str | Path) -> ModelFile:
     if np.any(np.abs(norms - 1.0) > 1e-3):
         j, k = np.argwhere(np.abs(norms - 1.0) > 1e-3)[0]
         raise PbdError(f"{src}: means[{j}, {k}] quaternion has norm {norms[j, k]:.6g}, expected 1")
-    cov = float_array(arrays["covariances"], f"{src}: covariances", PbdError, shape=(P, K, d, d))
+    cov = float_array(arrays["covariances"], f"{src}: covariances", PbdError, shape=(P, K, d, d),
+                      max_abs=1e6)  # fmt: skip
     if np.abs(cov - np.swapaxes(cov, -1, -2)).max() > 1e-8 * max(1.0, np.abs(cov).max()):
         raise PbdError(f"{src}: covariances are not symmetric")
     try:

@@ -32,9 +32,7 @@ MAX_POSITION = 1e3  # largest accepted |coordinate| of the tool position [m]
 QUAT_TOL = 1e-2  # accepted deviation of a stored quaternion norm from 1 (renormalised)
 
 
-def _extras(
-    data: dict[str, np.ndarray], src: str, T: int, error: type[FlexautoError]
-) -> list[str]:
+def _extras(data: dict[str, np.ndarray], src: str, T: int, error: type[FlexautoError]) -> list[str]:
     if "extra_names" not in data:
         return []
     names = parse_json(string_scalar(data["extra_names"], f"{src}: extra_names", error),
@@ -76,10 +74,11 @@ def read_traj(path: str | Path, error: type[FlexautoError] = PbdError) -> dict[s
     out["position"] = float_array(
         data["position"], f"{src}: position", error, shape=(T, 3), max_abs=MAX_POSITION
     )
-    q = float_array(data["quaternion"], f"{src}: quaternion", error, shape=(T, 4))
+    q = float_array(data["quaternion"], f"{src}: quaternion", error, shape=(T, 4), max_abs=1e6)
     out["quaternion"] = unit_quaternions(q, f"{src}: quaternion", error, tol=QUAT_TOL)
     if "covariance" in data:
-        cov = float_array(data["covariance"], f"{src}: covariance", error, shape=(T, 6, 6))
+        cov = float_array(data["covariance"], f"{src}: covariance", error, shape=(T, 6, 6),
+                          max_abs=1e6)  # fmt: skip
         asym = np.abs(cov - np.swapaxes(cov, 1, 2)).max(initial=0.0)
         scale = max(1.0, float(np.abs(cov).max(initial=0.0)))
         if asym > 1e-6 * scale:
