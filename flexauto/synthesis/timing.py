@@ -106,6 +106,7 @@ class _Problem:
         self.viscous = arm.robot.viscous[arm.arm]
         self.coulomb = arm.robot.coulomb[arm.arm]
         self.sd_prev: tuple[np.ndarray, np.ndarray] | None = None
+        self._custom_cache: tuple[dict[float, int], np.ndarray, np.ndarray] | None = None
 
     def step_at(self, s: np.ndarray) -> np.ndarray:
         """Task step nearest to path positions ``s``."""
@@ -118,7 +119,41 @@ class _Problem:
         tau = pin.rnea(self.model, self.data, arm.full(q), _pad(arm, qd), _pad(arm, qdd))
         return np.asarray(tau[arm.arm])
 
+    def _custom_table(self) -> tuple[dict[float, int], np.ndarray, np.ndarray]:
+        """The ``ṡ``-independent part of :meth:`custom` at every grid point, computed once
+        per path (toppra asks for it at the grid points, each solve again).  # (G, n)"""
+        if self._custom_cache is None:
+            grid = self.grid
+            q_all, qs_all = self.path(grid), self.path(grid, 1)  # (G, n) each
+            base = np.array([self._custom_base(q_all[i], qs_all[i], float(s))
+                             for i, s in enumerate(grid)])  # fmt: skip
+            self._custom_cache = ({float(s): i for i, s in enumerate(grid)}, base, qs_all)
+        return self._custom_cache
+
+    def _custom_base(self, q_arm: np.ndarray, qs: np.ndarray, s: float) -> np.ndarray:
+        """Dry friction and the task wrench at path position ``s`` (``q``, ``q'`` given)."""
+        arm = self.arm
+        q = arm.full(q_arm)
+        J = pin.computeFrameJacobian(self.model, self.data, q, arm.robot.tcp_frame,
+                                     pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
+        F = self.task.world_wrench(int(self.step_at(np.array([s]))[0]),
+                                   self.data.oMf[arm.robot.tcp_frame].rotation)  # fmt: skip
+        return self.coulomb * np.sign(qs) + (J.T @ F)[arm.arm]
+
     def custom(self, path: Any, s: float) -> np.ndarray:
+        index, base, qs_all = self._custom_table()
+        i = index.get(float(s))
+        if i is None:  # not a grid point (toppra asks at grid points only)
+            qs = path(s, 1)
+            c = self._custom_base(path(s), qs, s)
+        else:
+            c, qs = base[i], qs_all[i]
+        if self.sd_prev is not None:
+            c = c + self.viscous * qs * np.interp(s, *self.sd_prev)
+        return c
+
+    def _custom_uncached(self, path: Any, s: float) -> np.ndarray:
+        """:meth:`custom` computed directly (the test compares the two)."""
         arm = self.arm
         q, qs = arm.full(path(s)), path(s, 1)
         J = pin.computeFrameJacobian(self.model, self.data, q, arm.robot.tcp_frame,
@@ -135,12 +170,13 @@ class _Problem:
         arm = self.arm
         v, a, t = (margin * x for x in enforced_limits(arm))
         n = arm.n
+        F_lin = np.vstack([np.eye(n), -np.eye(n)])  # constant: built once, not per grid point
+        g_lin = np.concatenate([t, t])
         cons = [
             toppra.constraint.JointVelocityConstraint(np.column_stack([-v, v])),
             toppra.constraint.JointAccelerationConstraint(np.column_stack([-a, a])),
             toppra.constraint.SecondOrderConstraint(
-                self.inv_dyn, lambda q: np.vstack([np.eye(n), -np.eye(n)]),
-                lambda q: np.concatenate([t, t]), n, custom_term=self.custom,
+                self.inv_dyn, lambda q: F_lin, lambda q: g_lin, n, custom_term=self.custom,
                 discretization_scheme=toppra.constraint.DiscretizationType.Interpolation,
             ),
         ]  # fmt: skip
