@@ -225,7 +225,23 @@ def test_discover_a_real_lwa4p_from_cia301_identities(capsys: pytest.CaptureFixt
     assert f"discovered {DOOR}" in out and "6 nodes" in out
     assert "modules without a CAN node (from the config): base, link350, link350, pen" in out
     assert "nothing was configured or enabled" in out
+    assert "would enable drives [3, 4, 5, 6, 7, 8] in mode 7 (interpolated position)" in out
     assert main(["discover", "--config", str(POWERBALL), "--sequence", DOOR, "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["modules"][0] == {"module": "base", "nodes": []}
     assert data["modules"][1] == {"module": "pb145", "nodes": [3, 4]}
+
+
+def test_run_against_a_dictionary_without_a_required_object_exits_2_naming_it(
+    robot: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = (REPO / "configs" / "devices" / "Schunk_0_63.dcf").read_text(encoding="latin-1")
+    (tmp_path / "no_ip.dcf").write_text(text[: text.index("[60C1]")] + text[text.index("[60C2]") :])
+    (tmp_path / "pb.toml").write_text('[profile]\nfile = "no_ip.dcf"\nsupported_modes = [7]\n')
+    body = POWERBALL.read_text().replace("profiles/powerball.toml", "pb.toml")
+    (tmp_path / "can.toml").write_text(body)
+    cfg = str(tmp_path / "can.toml")
+    code = _run(robot, tmp_path / "x", "--backend", "can-twin", "--config", cfg, "--dry-run")
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "node 3" in err and "0x60C1:1" in err and "no_ip.dcf" in err

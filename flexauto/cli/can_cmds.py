@@ -315,6 +315,14 @@ def _discover(args: argparse.Namespace) -> int:
     if passive:
         console.print(f"modules without a CAN node (from the config): {', '.join(passive)}")
     if args.dry_run:
+        drives = [n for n in layout if n.is_drive]
+        if drives:
+            from flexauto.backends.can.layout import best_mode
+            from flexauto.backends.can.profile import MODE_NAMES
+
+            mode = config.mode_number or best_mode(drives)
+            ids = sorted({n.node_id for n in drives})
+            console.print(f"would enable drives {ids} in mode {mode} ({MODE_NAMES[mode]})")
         console.print("dry run: nothing was configured or enabled")
     verdict = "fits" if load.load <= LOAD_LIMIT else "over the 80 % limit"
     console.print(f"cyclic {load.summary()} ({verdict})")
