@@ -4,8 +4,8 @@ Run from the repository root: ``python benchmarks/bench_pbd.py [--repeat N]``. P
 medians of wall-clock times on this machine; the targets are ``learn`` <= 1 s on the
 pick-and-place set (9 demonstrations, 2 frames, 7-D pose + grip), ``reproduce`` with 200 steps
 <= 20 ms, ``learn`` with leave-one-demonstration-out (the per-demonstration errors it prints)
-<= 10 s on 2 cores (issue 10), and a fit no more than 2x slower than the ``gmr`` package fitting the same number of
-Gaussians to the same data treated as Euclidean in a single frame.
+<= 10 s on 2 cores (issue 10), and a fit no more than 2x slower than the ``gmr`` package
+fitting the same number of Gaussians to the same data treated as Euclidean in a single frame.
 """
 
 from __future__ import annotations

@@ -37,6 +37,12 @@ def test_learn_and_reproduce(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "generalization, each demonstration left out" in out and "door_2" in out
     assert "inside the 2σ tube" in out
     assert model.is_file() and model.with_suffix(".png").stat().st_size > 10_000
+    from flexauto.pbd.model import TaskModel
+
+    saved = TaskModel.load(model)  # the leave-one-out errors are in the model's metadata
+    assert [h["name"] for h in saved.report["heldout"]] == ["door_1", "door_2", "door_3"]
+    assert all(h["end_mm"] < 20 and 0 <= h["tube"] <= 1 for h in saved.report["heldout"])
+    assert 0.5 < saved.report["tube"] <= 1.0
     traj = tmp_path / "traj.npz"
     rrd = tmp_path / "traj.rrd"
     argv = ["reproduce", str(model), "--frames", str(SCENES / "door" / "frames.json"),

@@ -133,3 +133,26 @@ def test_family_draws_and_errors(tmp_path: Path) -> None:
     assert len(DemoSet.from_folder(tmp_path)) == 2 and set(frames[0]) == {"A", "B", "C"}
     with pytest.raises(DemoError, match="task shape 'wave' is unknown"):
         TaskFamily("wave")
+
+
+def test_em_cap_and_unexplored_directions_are_said(tmp_path: Path) -> None:
+    """Frames that only slide along one axis: the model says which directions to show."""
+    fam = TaskFamily("reach", offset=(0.05, 0.0, 0.0), yaw=0.0, tilt=0.0)
+    fam.write_demos(tmp_path, 4, np.random.default_rng(3))
+    demos = DemoSet.from_folder(tmp_path)
+    model = TaskModel.fit(demos, components=6, max_iter=3)
+    assert not model.gmm.converged and model.gmm.n_iter == 3
+    notes = " | ".join(model.notes)
+    assert "EM stopped at its iteration cap (3 iterations)" in notes
+    assert (
+        "frame B moved relative to frame A in only 1 of 6 directions (1 of 3 shifts, 0 of 3 "
+        in notes
+    )
+    assert "show the task again with B shifted along" in notes and "B turned about" in notes
+    full = TaskFamily("reach")
+    folder = tmp_path / "full"
+    full.write_demos(folder, 8, np.random.default_rng(4))
+    assert not any(
+        "moved relative" in n
+        for n in TaskModel.fit(DemoSet.from_folder(folder), components=4).notes
+    )

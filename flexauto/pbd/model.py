@@ -111,6 +111,7 @@ class TaskModel:
         reg: float = 1e-5,
         progress: Callable[[int, float], None] | None = None,
         estimator: CovarianceEstimator | None = None,
+        max_iter: int = 200,
     ) -> TaskModel:
         """Fit a TP-GMM with ``components`` Gaussians, or choose the count on held-out demos.
 
@@ -124,6 +125,7 @@ class TaskModel:
             progress: Called with ``(count, held-out score [m])`` for every count tried.
             estimator: How local covariances are estimated (default
                 :class:`CovarianceEstimator`: shrinkage by demonstrations and a sensor floor).
+            max_iter: Most EM iterations of the final fit (reaching it is noted).
         """
         est = CovarianceEstimator() if estimator is None else estimator
         notes: list[str] = []
@@ -155,7 +157,7 @@ class TaskModel:
             k = components
         else:
             raise PbdError(f"components must be a positive integer or 'auto', got {components!r}")
-        model = cls._fit_k(demos, k, reg, est)
+        model = cls._fit_k(demos, k, reg, est, max_iter)
         g = model.gmm
         if not g.converged:
             notes.append(
@@ -166,7 +168,9 @@ class TaskModel:
         return dataclasses.replace(model, notes=tuple(notes), report=report)
 
     @classmethod
-    def _fit_k(cls, demos: DemoSet, k: int, reg: float, est: CovarianceEstimator) -> TaskModel:
+    def _fit_k(
+        cls, demos: DemoSet, k: int, reg: float, est: CovarianceEstimator, max_iter: int = 200
+    ) -> TaskModel:
         # Samples of one demonstration are strongly correlated: beyond FIT_SAMPLES per
         # demonstration they add EM time more than information. 100 would cut EM on the
         # pick-and-place set from 186 to 60 iterations at K=24, but moves a grip event of the
@@ -174,7 +178,9 @@ class TaskModel:
         demos = thin(demos, -(-max(len(d.s) for d in demos.demos) // FIT_SAMPLES))
         manifold = Manifold.pose(n_extra=len(demos.extra_names))
         data = project_demos(demos, manifold)
-        gmm = TPGMM.fit(data, manifold, k, reg=reg, estimator=est, demo_ids=demo_ids(demos))
+        gmm = TPGMM.fit(
+            data, manifold, k, reg=reg, max_iter=max_iter, estimator=est, demo_ids=demo_ids(demos)
+        )
         return cls(
             gmm, demos.frame_names, demos.extra_names, demos.mean_duration, data,
             tuple(d.name for d in demos.demos),
