@@ -94,11 +94,16 @@ def test_pruned_equals_brute_force_through_every_stage(
     assert feasible and doc["best"] in feasible
 
 
-def test_check_and_run_the_best(pool_run: Path, tmp_path: Path, capsys) -> None:
+def test_check_and_run_the_best(pool_run: Path, inventory: Path, tmp_path: Path, capsys) -> None:
     best = pool_run / "best"
     assert json.loads((best / "assembly.json").read_text())["library"].endswith(".toml")
     code = main(["check", "--robot", str(best), "--task", str(TRAJ), "--task-config", str(TASK)])
-    assert code == 0, capsys.readouterr().out
+    by_robot = capsys.readouterr().out
+    assert code == 0, by_robot
+    seq = json.loads((best / "assembly.json").read_text())["sequence"]
+    code = main(["check", "--sequence", seq, "--modules", str(inventory), "--task", str(TRAJ),
+                 "--task-config", str(TASK)])  # fmt: skip
+    assert code == 0 and capsys.readouterr().out == by_robot
     out = tmp_path / "run"
     code = main(["run", "--robot", str(best), "--task", str(TRAJ), "--scene", "door",
                  "--backend", "sim", "--out", str(out)])  # fmt: skip

@@ -72,17 +72,17 @@ def _assemblies(args: argparse.Namespace) -> int:
     for line in module_set.library.repairs:
         print(f"repaired inertia: {line}", file=sys.stderr)
     raw = raw_orderings(module_set)
-    if args.count:
-        n = count_assemblies(module_set)
-        listing = None
-    else:
-        listing = [",".join(a) for a in iter_assemblies(module_set)]
-        n = len(listing)
+    n = count_assemblies(module_set)  # memoised: the listing below streams (constant memory)
+    listing = None if args.count else (",".join(a) for a in iter_assemblies(module_set))
     if args.json:
-        out: dict[str, object] = {"raw_orderings": raw, "assemblies": n}
-        if listing is not None:
-            out["list"] = listing
-        print(json.dumps(out))
+        head = json.dumps({"raw_orderings": raw, "assemblies": n})
+        if listing is None:
+            print(head)
+            return 0
+        sys.stdout.write(head[:-1] + ', "list": [')
+        for i, line in enumerate(listing):
+            sys.stdout.write(("" if i == 0 else ", ") + json.dumps(line))
+        sys.stdout.write("]}\n")
         return 0
     print(
         f"module set {module_set.name} ({module_set.size} physical modules, "
@@ -90,7 +90,7 @@ def _assemblies(args: argparse.Namespace) -> int:
     )
     print(f"raw orderings: {raw:,}")
     print(f"assemblies:    {n:,}")
-    for line in listing or []:
+    for line in listing or ():
         print(f"  {line}")
     return 0
 
