@@ -12,10 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from flexauto.demos import DemoSet
 from flexauto.demos.taskfamily import SHAPES, TaskFamily
 from flexauto.errors import DemoError
+from flexauto.geometry import SE3
 from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.model import TaskModel
 from flexauto.pbd.validation import tube_fraction
@@ -156,3 +158,18 @@ def test_em_cap_and_unexplored_directions_are_said(tmp_path: Path) -> None:
         "moved relative" in n
         for n in TaskModel.fit(DemoSet.from_folder(folder), components=4).notes
     )
+
+
+def test_turning_b_leaves_the_start_fixed_to_a(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Issue 10: turning frame B by 20 deg about its origin moved the A-fixed start by 47 mm."""
+    fam, demos, rng = _task("reach", tmp_path_factory)
+    model = TaskModel.fit(demos, components=16)
+    frames = fam.context(rng)
+    turn = SE3(Rotation.from_euler("z", np.deg2rad(20.0)).as_matrix(), np.zeros(3))
+    b = frames["B"]
+    turned = dict(frames, B=SE3(b.rotation @ turn.rotation, b.translation))
+    p0 = model.reproduce(frames, samples=50).position
+    p1 = model.reproduce(turned, samples=50).position
+    assert np.linalg.norm(p1[0] - p0[0]) < 0.002  # the start follows A only
+    gt = fam.ground_truth(turned)(np.array([1.0]))["position"][0]
+    assert np.linalg.norm(p1[-1] - gt) < 0.005  # the end follows B
