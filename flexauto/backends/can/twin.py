@@ -279,10 +279,10 @@ class CanTwin:
 
     def _step(self) -> None:
         """Injections due, every axis's torque, one physics period."""
-        t = self.now()
+        state = self.plant.read()
+        t = time.monotonic() - self._t0 if self.clocked else state.t
         while self._events and self._events[0].t <= t + 1e-9:
             self._trigger(self._events.pop(0))
-        state = self.plant.read()
         tau = self._tau
         tau[:] = 0.0
         for drive in self.drives:
