@@ -30,6 +30,8 @@ def _reference(
     roots = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in listed}
 
     def is_scene(b: int) -> bool:
+        if b == 0:
+            return True  # the world's own geoms (the floor)
         while b != 0:
             if b in robot:
                 return False

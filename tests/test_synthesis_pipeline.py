@@ -157,9 +157,13 @@ def test_ray_gives_the_same_result(door_run: Path, tmp_path: Path) -> None:
 def test_check_fixed_robot(
     door_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    # the task the robot was ranked for (the generator's ground-truth path differs from the
+    # reproduced one by millimetres: with this robot it brushes the floor by ~1 mm, which the
+    # one collision rule set counts, in check and in the run alike)
     gt = np.load(DOOR / "ground_truth.npz")
+    ranked = SynthesisTask.from_scene("door")
     traj = tmp_path / "traj.npz"
-    np.savez(traj, t=gt["t"], position=gt["position"], quaternion=gt["quaternion"])
+    np.savez(traj, t=ranked.t, position=ranked.position, quaternion=ranked.quaternion)
     code = main(["check", "--robot", str(door_run / "best"), "--task", str(traj),
                  "--task-config", str(DOOR / "task.toml"), "--json"])  # fmt: skip
     doc = json.loads(capsys.readouterr().out)

@@ -10,10 +10,10 @@ contacts; the rules decide which of them are collisions:
   robot body against a scene collision body: collision. Bodies welded to the world (the base,
   mounted on the scene) are not checked against the scene. Everything else (scene against
   scene, the manipulated object) is not a collision.
-- **Scene collision bodies.** The task's ``[scene] collision_bodies`` and the bodies below
-  them (the list is the task author's word: the shipped door lists ``door`` and
-  ``door_stand``, not the floor); without a list, every body that is not the robot's or the
-  manipulated object's, the world's own geoms (the floor) included.
+- **Scene collision bodies.** The world's own geoms (the floor: the twin has it, and a
+  start-up branch through it wrecks the run) and the task's ``[scene] collision_bodies``
+  with the bodies below them; without a list, every body that is not the robot's or the
+  manipulated object's.
 - **Tolerances.** A contact is a collision when the bodies penetrate deeper than
   ``TOUCH_TOLERANCE`` (1 mm: touching is not colliding). The tool's tip touching the workpiece
   is the task itself: it may penetrate as deep as the tool's spring slide can still travel at
@@ -226,6 +226,7 @@ def _scene_bodies(
         out[robot_body] = False
         return out
     out = np.zeros(model.nbody, dtype=bool)
+    out[0] = True  # the world's own geoms: the floor
     for name in names:
         out[_body_id(model, name, "scene collision body")] = True
     for b in range(1, model.nbody):  # bodies below a collision body count as it
