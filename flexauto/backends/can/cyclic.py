@@ -294,6 +294,16 @@ class Cyclic:
         CanFault once every axis is at rest (or the stop timed out)."""
         if self.fault is not None:
             raise self.fault  # stopped: every later cycle reports the fault that stopped it
+        late = 0.0
+        if self.p.realtime and self.k == 0:  # the clock starts with the first cycle
+            self._t0 = self._deadline = time.monotonic()
+            self.hb = dict.fromkeys(self.hb, 0.0)
+        if self.p.realtime and not self.silent:  # paced, the stop's cycles too
+            self._expect = 0
+            self._pump(until=self._deadline)  # heartbeats, EMCY, late PDOs while waiting
+            late = max(0.0, time.monotonic() - self._deadline)
+            self._deadline += self.period
+            self._missed_deadline = late > self.period / 2
         if self.pending is not None:
             self._exchange(stop=True)
             self._watch_stop()
@@ -302,16 +312,6 @@ class Cyclic:
             self.silent = True
             self._fault("master-silent", 0, "the master stopped sending (SYNC, PDOs, heartbeat)")
             return
-        late = 0.0
-        if self.p.realtime and self.k == 0:  # the clock starts with the first cycle
-            self._t0 = self._deadline = time.monotonic()
-            self.hb = dict.fromkeys(self.hb, 0.0)
-        if self.p.realtime:
-            self._expect = 0
-            self._pump(until=self._deadline)  # heartbeats, EMCY, late PDOs while waiting
-            late = max(0.0, time.monotonic() - self._deadline)
-            self._deadline += self.period
-            self._missed_deadline = late > self.period / 2
         if self.overruns and self.t + 1e-9 >= self.overruns[0]:
             self.overruns.pop(0)
             late = INJECTED_OVERRUN * self.period
@@ -323,8 +323,10 @@ class Cyclic:
                 f"cycle {self.k + 1} started {1000 * late:.1f} ms after its deadline (limit "
                 f"{limit:g} periods of {1000 * self.period:g} ms)",
             )
+            return
         self._exchange()
-        self._supervise()
+        if self.pending is None:
+            self._supervise()
 
     def _supervise(self) -> None:
         found = first_fault(self)
