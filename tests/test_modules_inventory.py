@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import shutil
 from pathlib import Path
 
@@ -43,15 +44,15 @@ def test_improv_kit_ships_the_whole_kit(improv_db: Path) -> None:
     kit = ModuleSet.load("improv_kit", ee="pen")
     assert kit.library.root.name == "improv_kit.toml"
     kinds = [kit.library[n].kind for n in kit.counts]
-    # 1 base, 4 joints, 7 links + 3 flanges of size 1 (links now: the pen sits on them),
-    # L7 (flange of size 3: stays an end-effector of its own) and the pen
+    # 1 base, 4 joints, 7 links + 4 flanges (links now: the pen sits on L3, L10, L11; L7's
+    # size-3 flange takes no tool and ends nothing) and the pen
     assert kinds.count("base") == 1 and kinds.count("joint") == 4
-    assert kinds.count("link") == 10 and kinds.count("eef") == 2
+    assert kinds.count("link") == 11 and kinds.count("eef") == 1
     assert kit.end_effector == "pen" and kit.size == 17
     assert kit.library.repairs and "L5" in kit.library.repairs[0]  # repaired on purpose
     # The counts in the set file are by header name; assemblies use the database's IDs.
     assert {"21", "22", "23", "29"} <= set(kit.counts)
-    assert count_assemblies(kit) == 48_662_920
+    assert count_assemblies(kit) == 40_442_820
 
 
 def test_tools_mount_only_on_flanges_of_their_size(improv_db: Path) -> None:
@@ -62,7 +63,9 @@ def test_tools_mount_only_on_flanges_of_their_size(improv_db: Path) -> None:
         out = lib[flange].connector("distal")
         assert out is not None and out.mates_with(pen) and lib[flange].tcp is None
     l7 = lib["13"].connector("distal")  # L7's flange has size 3: takes no tool
-    assert lib["13"].kind == "eef" and l7 is None
+    assert lib["13"].kind == "link" and l7 is None and lib["13"].tcp is None
+    kit = ModuleSet.load("improv_kit", ee="pen")
+    assert all(a[-1] == "pen" for a in itertools.islice(iter_assemblies(kit), 5000))
     with pytest.raises(AssemblyError, match=r"no distal connector|does not mate|tcp"):
         Assembly.from_string("1,21,4,22,6,23,13,pen", lib)
     a = Assembly.from_string("1,21,4,22,6,23,12,pen", lib)
@@ -165,7 +168,7 @@ def test_cli_assemblies_over_an_inventory(improv_db: Path, tmp_path: Path, capsy
     assert main(args) == 0
     assert "assemblies:    10" in capsys.readouterr().out
     assert main(["assemblies", "--modules", "improv_kit", "--count"]) == 0
-    assert "48,662,920" in capsys.readouterr().out
+    assert "40,442,820" in capsys.readouterr().out
     robot = tmp_path / "robot"
     seq = "1,21,4,22,12,pen"
     assert main(["assemble", "--modules", str(path), "--sequence", seq, "--out", str(robot)]) == 0

@@ -15,8 +15,9 @@ Paths are relative to the TOML file (``$VARS`` and ``~`` are expanded). The modu
 database keep their connectors (type, gender, size), which decide what mates with what. When
 ``[tools]`` is given, every database module whose ``eef`` connector has that type and size
 becomes a flange link (its ``eef`` connector a distal connector, ``tcp`` removed), and every
-tool gets a proximal connector of that type and size: only flanges take tools, and an ``eef``
-connector of another size (IMPROV's L7, size 3) takes none.
+tool gets a proximal connector of that type and size: only flanges take tools, and a flange
+whose ``eef`` connector has another size (IMPROV's L7, size 3) takes none: it becomes a link
+without a distal connector, so no assembly uses it (the tools close every chain).
 
 The combined library's ``root`` is the set file itself, so :meth:`ModuleLibrary.load` of the
 TOML path rebuilds it in worker processes and from a robot folder's ``assembly.json``. With
@@ -147,8 +148,11 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
     modules: dict[str, ModuleData] = {}
     for name, module in base.modules.items():
         gender, csize = eefs.get(name, ("m", float(size)))
-        if module.kind == "eef" and module.tcp is not None and csize == float(size):
-            module = _flange(module, mount, gender, csize)
+        if module.kind == "eef" and module.tcp is not None:
+            if csize == float(size):
+                module = _flange(module, mount, gender, csize)
+            else:  # a flange no tool fits: it can neither close the chain nor be followed
+                module = replace(module, kind="link", tcp=None)
         modules[name] = module
     names = raw.get("end_effectors", [])
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):

@@ -42,7 +42,9 @@ class ModuleTable:
         for name in module_set.counts:
             m = module_set.library[name]
             dof[name] = 0 if m.kind == "eef" else sum(1 for j in m.joints if not j.passive)
-            if m.connector("proximal") is not None:
+            if m.connector("proximal") is not None and (
+                m.connector("distal") is not None or m.tcp is not None
+            ):
                 length[name] = module_length(m, first=False)
             if m.connector("distal") is not None:
                 first[name] = module_length(m, first=True)

@@ -241,7 +241,8 @@ def synthesize(
         progress("search", st.explored, st.complete)
         for why, n in st.cuts.items():
             progress(f"cut {why}", n, 0)
-        progress("settled", st.done + sum(out[s] for s in EXPENSIVE_STAGES), st.total)
+        settled = sum(st.eliminated.values()) + entered[EXPENSIVE_STAGES[0]]
+        progress("settled", settled, st.total)
 
     def named(seq: str, stage: str, why: str) -> None:
         nonlocal truncated
@@ -356,7 +357,7 @@ def synthesize(
     elif closed_loop == 0:
         notes.append("simulation in the loop not run (--closed-loop 0)")
     if stopped:
-        settled = st.done + entered[EXPENSIVE_STAGES[0]] - st.complete
+        settled = sum(st.eliminated.values()) + entered[EXPENSIVE_STAGES[0]]
         notes.append(
             f"stopped at the time limit ({time_limit:g} s) after {settled:,} of {st.total:,} "
             "candidates: the ranking and best are of the candidates evaluated so far, the "

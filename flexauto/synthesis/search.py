@@ -102,8 +102,11 @@ class PrunedSearch:
                 self.mates[i][j] = out is not None and into is not None and out.mates_with(into)
                 self.kinds_ok[i][j] = (self.kinds[i], self.kinds[j]) not in rules.no_adjacent
         self.dof = [0 if m.kind == "eef" else sum(not j.passive for j in m.joints) for m in mods]
-        self.length = [
-            module_length(m, first=False) if m.connector("proximal") is not None else 0.0
+        self.length = [  # a module that ends nothing (no distal connector, no tcp) spans 0
+            module_length(m, first=False)
+            if m.connector("proximal") is not None
+            and (m.connector("distal") is not None or m.tcp is not None)
+            else 0.0
             for m in mods
         ]
         self.length_first = [
