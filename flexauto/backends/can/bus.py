@@ -63,7 +63,7 @@ class PairBus(can.BusABC):
         """Deliver ``msg`` to the other end."""
         peer = self.peer
         if peer is None:
-            raise can.CanOperationError("the other end of the pair is closed")
+            return  # the other end closed (shutting down): nobody is listening
         msg.timestamp = time.time()
         with peer._cv:
             peer._inbox.append(msg)
@@ -78,7 +78,7 @@ class PairBus(can.BusABC):
         return None, False
 
     def shutdown(self) -> None:
-        """Close this end (the other end's sends fail from now on)."""
+        """Close this end (what the other end sends from now on goes nowhere)."""
         if self.peer is not None:
             self.peer.peer = None
         self.peer = None

@@ -67,7 +67,7 @@ class Cyclic:
         self.missed = {d.node_id: 0 for d in self.drives}
         self.missed_total = 0
         self.hb = {n.node_id: 0.0 for n in plant.nodes}
-        self.emcy: list[tuple[int, int]] = []
+        self.emcy: list[tuple[int, int, int]] = []  # (node id, error code, cycle received)
         self.overruns = sorted(i.t for i in inject if i.kind == "overrun")
         self.silent_at = min((i.t for i in inject if i.kind == "master-silent"), default=None)
         self.silent = False
@@ -138,7 +138,7 @@ class Cyclic:
     def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
         code = int.from_bytes(bytes(data[:2]), "little")
         if code:
-            self.emcy.append((can_id - 0x80, code))
+            self.emcy.append((can_id - 0x80, code, self.k))
 
     def _pump(self, until: float | None = None) -> None:
         """Handle received frames: those waiting (``until`` None), or, in real time, every

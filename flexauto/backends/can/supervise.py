@@ -19,7 +19,9 @@ from flexauto.backends.can.faults import FaultKind
 if TYPE_CHECKING:
     from flexauto.backends.can.cyclic import Cyclic
 
-__all__ = ["first_fault"]
+__all__ = ["EMCY_WAIT", "first_fault"]
+
+EMCY_WAIT = 3  # cycles an EMCY waits for its node's statusword (fault bit or not)
 
 
 def first_fault(c: Cyclic) -> tuple[FaultKind, int, str] | None:
@@ -38,8 +40,11 @@ def first_fault(c: Cyclic) -> tuple[FaultKind, int, str] | None:
             f"{recent} error frames within {cfg.error_window_ms} ms (limit {cfg.error_burst}; "
             f"{len(c.error_times)} in all)",
         )
-    for node_id, code in c.emcy:
-        if c.sw.get(node_id, 0) & ds402.SW_FAULT:  # the same cycle's statusword
+    for node_id, code, k in c.emcy:
+        fresh = c.rx_k.get(node_id, 0) >= k  # a statusword of the EMCY's cycle or later
+        if not (fresh or c.sw.get(node_id, 0) & ds402.SW_FAULT) and c.k - k < EMCY_WAIT:
+            continue  # its statusword may still be on its way (a late transmit PDO)
+        if c.sw.get(node_id, 0) & ds402.SW_FAULT:
             return "drive-fault", node_id, f"EMCY error code 0x{code:04X} (drive fault)"
         return "emcy", node_id, f"EMCY error code 0x{code:04X} (the drive reports an error)"
     found: tuple[FaultKind, int, str] | None = None
