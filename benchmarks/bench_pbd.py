@@ -69,10 +69,13 @@ def main() -> None:
         return TaskModel.fit(DemoSet.from_folder(PP / "demos"), components="auto").validate(demos)
 
     t_all = median_time(learn_auto_loo, max(1, n // 2))
+    c0 = time.process_time()
     chosen = learn_auto_loo()
+    cpu = time.process_time() - c0
     print(f"learn --components auto + leave-one-out: {t_all:.3f} s (chose {chosen.n_components};"
           f" target <= 10 s on 2 cores; load {os.getloadavg()[0]:.2f}); ratio to target "
-          f"{t_all / 10.0:.2f}")  # fmt: skip
+          f"{t_all / 10.0:.2f}; CPU time of one run {cpu:.3f} s (what a wall clock shows on an "
+          "idle machine)")  # fmt: skip
     t_rep = median_time(lambda: model.reproduce(frames, samples=200), 10 * n)
     print(f"reproduce: 200 steps {1e3 * t_rep:.2f} ms (target <= 20 ms)")
 
