@@ -25,8 +25,9 @@ residual under the limit; the repair is reported (file, markers, time span).
 
 Motive CSV rigid-body exports: the header names each rigid body and its columns (rotation
 quaternion X, Y, Z, W and position X, Y, Z), ``Length Units`` gives the unit; the layout's tool
-and frame names are the rigid-body names (markers are not needed). Empty cells are occlusions
-and follow the same gap rule (position linear, rotation slerp).
+and frame names are the rigid-body names (``tool`` and each ``[frames.<name>]``; their markers
+are not used): Motive has already fitted the bodies, so set the tool body's pivot at the tcp.
+Empty cells are occlusions and follow the same gap rule (position linear, rotation slerp).
 """
 
 from __future__ import annotations
