@@ -26,7 +26,7 @@ FIX = Path(__file__).resolve().parent / "fixtures" / "control"
 TRAJ = FIX / "door_traj.npz"
 TASK = scenes_dir() / "door" / "task.toml"
 MODULES = ["PB21", "PB22", "PB23", "L1", "L4", "L2", "L3"]  # 3 joints, 3 links, 1 flange
-# Rules: the paper's no two joints in a row, and no two links in a row (57 candidates).
+# Rules: the paper's no two joints in a row (390 candidates, 144 after pruning).
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +37,7 @@ def inventory(improv_db: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
         'end_effectors = ["pen", "gripper"]\n[tools]\nmount = "eef"\nsize = 1\n'
         "[modules]\nbase = 1\n" + "".join(f"{m} = 1\n" for m in MODULES) + "[rules]\nfirst = "
         '["base"]\nlast = ["eef"]\nafter_base = ["joint"]\nbefore_eef = ["link"]\n'
-        'no_adjacent = [["joint", "joint"], ["link", "link"]]\n'
+        'no_adjacent = [["joint", "joint"]]\n'
     )
     return path
 
@@ -61,16 +61,16 @@ def pool_run(inventory: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_outputs_report_the_search(pool_run: Path) -> None:
     doc = json.loads((pool_run / "synthesis.json").read_text())
     search = doc["search"]
-    assert search["rule_candidates"] == doc["candidates"] == 57
-    assert search["complete"] == 36 and search["explored"] > search["complete"]
+    assert search["rule_candidates"] == doc["candidates"] == 390
+    assert search["complete"] == 144 and search["explored"] > search["complete"]
     assert search["cuts"]["dof"] > 0 and search["cuts"]["connector"] > 0
-    assert search["eliminated_by_stage"]["dof"] == 57 - 36
+    assert search["eliminated_by_stage"]["dof"] == 390 - 144
     funnel = {f["stage"]: f for f in doc["funnel"]}
-    assert funnel["kinematic+static"]["entered"] == 36
+    assert funnel["kinematic+static"]["entered"] == 144
     assert doc["top10"][0]["assembly"] == doc["best"] == doc["ranking"][0]["assembly"]
     assert len(doc["top10"]) == min(10, len(doc["ranking"]))
     timings = json.loads((pool_run / "timings.json").read_text())
-    assert timings["kinematic+static"]["n"] == 36 and timings["search"]["n"] > 0
+    assert timings["kinematic+static"]["n"] == 144 and timings["search"]["n"] > 0
     report = (pool_run / "report.md").read_text()
     assert "![funnel](funnel.png)" in report and "| cut | branches |" in report
     assert (pool_run / "funnel.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -85,7 +85,7 @@ def test_pruned_equals_brute_force_through_every_stage(
     kit = ModuleSet.load(inventory, ee="pen")
     streamed = {",".join(n) for n in PrunedSearch(kit, task).stream()}
     cut = [n for n in iter_assemblies(kit) if ",".join(n) not in streamed]
-    assert len(cut) == 57 - 36
+    assert len(cut) == 390 - 144
     ctx = EvalContext(task, str(kit.library.root), True)
     outcomes = list(LocalExecutor(2).map(evaluate, ctx, cut))
     assert all(isinstance(o, Elimination) for o in outcomes)
@@ -113,9 +113,12 @@ def test_check_and_run_the_best(pool_run: Path, inventory: Path, tmp_path: Path,
     # drives and a velocity guard stops the run (exit 3, a result): see BOARD / issue 14 notes.
     assert code in (0, 3), text
     run = json.loads((out / "run.json").read_text())
-    err = run["tracking"]["position_error_mm"]
-    assert 0.0 <= err["rms"] <= err["max"] < 1e3
-    assert (out / "log.npz").stat().st_size > 0
+    assert run["sequence"] == seq and (out / "log.npz").stat().st_size > 0
+    if code == 3:  # stopped safely by a guard: the run says which and where
+        assert run["fault"] and "guard" in run["fault"]
+    else:
+        err = run["tracking"]["position_error_mm"]
+        assert 0.0 <= err["rms"] <= err["max"] < 1e3
 
 
 def test_ray_then_an_interrupted_run_resumed(
@@ -133,12 +136,12 @@ def test_ray_then_an_interrupted_run_resumed(
         ray.shutdown()
     assert json.dumps(result_json(result, task, kit), indent=2) == expected
     lines = journal.read_text().splitlines()
-    assert len(lines) == 1 + 36
-    # Interrupted after 15 outcomes, the last line cut short.
-    journal.write_text("\n".join(lines[:16]) + "\n" + lines[16][:20])
+    assert len(lines) == 1 + 144
+    # Interrupted after 40 outcomes, the last line cut short.
+    journal.write_text("\n".join(lines[:41]) + "\n" + lines[41][:20])
     resumed = synthesize(task, kit, executor=LocalExecutor(2), journal=journal, resume=True)
-    assert resumed.resumed == 15
-    assert resumed.stage_times["kinematic+static"][0] == 36 - 15
+    assert resumed.resumed == 40
+    assert resumed.stage_times["kinematic+static"][0] == 144 - 40
     assert json.dumps(result_json(resumed, task, kit), indent=2) == expected
     assert resumed.feasible[resumed.best or ""].trajectory is not None  # evaluated again
 
