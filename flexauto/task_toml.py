@@ -4,7 +4,8 @@ Both users of the file -- the synthesis task (:mod:`flexauto.synthesis.task`) an
 scene setup (:mod:`flexauto.backends.scene`) -- read it here, so a typo such as
 ``required_dofs`` or ``[robott]`` is an error naming the key and the accepted ones (as in
 ``can.toml``), the poses in it are finite with unit quaternions, and the files it names (the
-scene MJCF and what that includes or loads, demonstrations, frames) stay inside its folder.
+scene MJCF, demonstrations, frames) stay inside its folder unless given as absolute paths, and
+what the scene MJCF includes or loads stays inside the scene's folder.
 """
 
 from __future__ import annotations
@@ -43,12 +44,21 @@ def _pose(raw: dict[str, Any], pos: str, quat: str, where: str, error: type[Flex
         unit_quaternions(q, f"{where}: {quat}", error)
 
 
-def _inside(folder: Path, value: object, where: str, error: type[FlexautoError]) -> Path:
-    """``folder / value``, refused unless it stays inside ``folder`` (links resolved)."""
+def _inside(
+    folder: Path, value: object, where: str, error: type[FlexautoError], *, absolute: bool = False
+) -> Path:
+    """``folder / value``, refused if a relative ``value`` climbs out of ``folder`` (``..`` or a
+    link). An absolute path is the author's explicit choice: accepted where ``absolute``."""
     if not isinstance(value, str) or not value:
         raise error(f"{where} = {value!r}: expected a file name relative to {folder}")
+    if Path(value).is_absolute():
+        if absolute:
+            return Path(value)
+        raise error(
+            f"{where} = {value!r}: leaves the scene folder {folder}; paths must stay inside it"
+        )
     target = folder / value
-    if Path(value).is_absolute() or not target.resolve().is_relative_to(folder.resolve()):
+    if not target.resolve().is_relative_to(folder.resolve()):
         raise error(
             f"{where} = {value!r}: leaves the scene folder {folder}; paths must stay inside it"
         )
@@ -122,9 +132,9 @@ def read_task_toml(path: Path | str, error: type[FlexautoError] = SceneError) ->
     folder = path.parent
     for key in ("demos", "frames", "ground_truth"):
         if key in task:
-            _inside(folder, task[key], f"{src}: task.{key}", error)
+            _inside(folder, task[key], f"{src}: task.{key}", error, absolute=True)
     if "mjcf" in scene:
-        xml = _inside(folder, scene["mjcf"], f"{src}: scene.mjcf", error)
+        xml = _inside(folder, scene["mjcf"], f"{src}: scene.mjcf", error, absolute=True)
         if xml.is_file():
             check_scene_xml(xml, error)
     frames = table(raw.get("frames", {}), f"{src}: [frames]", error)

@@ -465,7 +465,7 @@ def test_successful_command_replaces_only_its_outputs(
     [("mjcf", "scene.mjcf = '../scene.xml': leaves the scene folder"),
      ("include", "<include> file = '../../elsewhere.xml': leaves the scene folder"),
      ("mesh", "<mesh> file = 'meshes/../../door.stl': leaves the scene folder"),
-     ("demos", "task.demos = '/tmp': expected|task.demos = '/tmp': leaves")],
+     ("demos", "task.demos = '../../demos': leaves the scene folder")],
 )  # fmt: skip
 def test_scene_files_stay_inside_the_scene_folder(
     ws: Path, name: str, needle: str, capsys: pytest.CaptureFixture[str]
@@ -481,7 +481,7 @@ def test_scene_files_stay_inside_the_scene_folder(
     elif name == "mesh":
         xml.write_text(xml.read_text().replace('file="door.stl"', 'file="../../door.stl"'))
     else:
-        path.write_text(path.read_text().replace('demos = "demos"', 'demos = "/tmp"'))
+        path.write_text(path.read_text().replace('demos = "demos"', 'demos = "../../demos"'))
     argv = ["synthesize", "--task", str(TRAJ), "--task-config", str(path),
             "--out", str(ws / "out"), "--quiet"]  # fmt: skip
     line = refused(argv, ws / "out", capsys)
