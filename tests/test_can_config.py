@@ -73,8 +73,10 @@ def test_layout_gives_every_module_a_node_in_bus_order() -> None:
     assert [n.joint_index for n in drives] == [0, 1, 2, 3, 4, 5]
     assert all(n.brake and not n.is_tool for n in drives)
     assert nodes[1].identity.serial == nodes[2].identity.serial != nodes[4].identity.serial
-    with pytest.raises(BackendError, match="only 3 node ids"):
+    with pytest.raises(BackendError, match=r"node_ids lists 3 ids \[1, 2, 3\], but assembly"):
         bus_layout(DOOR, [1, 2, 3])
+    with pytest.raises(BackendError, match=r"^can\.toml: node_ids lists 3 ids .* at least 10"):
+        bus_layout(DOOR, [1, 2, 3], source="can.toml")
     grip = bus_layout(Assembly.from_string("base,pb145,link350,pb145,link350,pb115,gripper"))
     fingers = [n for n in grip if n.module == "gripper"]
     assert [(n.node_id, n.slot, n.is_tool) for n in fingers] == [(10, 0, True), (10, 1, True)]

@@ -502,3 +502,13 @@ def test_run_numbers_have_ranges(
 ) -> None:
     argv = ["run", "--robot", str(robot), "--task", str(TRAJ), "--out", str(ws / "out"), *option]
     assert needle in refused(argv, ws / "out", capsys)
+
+
+def test_discover_too_few_node_ids_names_the_file(
+    ws: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = ws / "can.toml"
+    text = (data_dir("configs") / "can_twin.toml").read_text()
+    cfg.write_text(re.sub(r"(?m)^node_ids = .*$", "node_ids = [1, 2, 3]", text))
+    line = refused(["discover", "--config", str(cfg), "--sequence", PAPER], ws / "out", capsys)
+    assert str(cfg) in line and "node_ids lists 3 ids" in line

@@ -250,7 +250,7 @@ def _discover(args: argparse.Namespace) -> int:
     layout = (
         twin_layout(assembly, config)
         if config.uses_profiles
-        else bus_layout(assembly, config.node_ids)
+        else bus_layout(assembly, config.node_ids, source=config.source)
     )
     load = layout_busload(layout, config)
     axis_of = {n.node_id: f"{n.identity.axis + 1}/{n.identity.axes}" for n in layout}

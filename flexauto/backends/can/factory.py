@@ -84,7 +84,7 @@ def make_twin(
 def twin_layout(assembly: Assembly, config: CanConfig) -> tuple[BusNode, ...]:
     """The bus nodes of ``assembly`` under ``config`` (drive profiles where it names them)."""
     profiles = load_profiles(config.profiles) if config.uses_profiles else None
-    return bus_layout(assembly, config.node_ids, profiles)
+    return bus_layout(assembly, config.node_ids, profiles, source=config.source)
 
 
 def probe_interface(config: CanConfig) -> None:

@@ -115,12 +115,14 @@ def bus_layout(
     assembly: Assembly,
     node_ids: Sequence[int] = (),
     profiles: Mapping[str, DriveProfile] | None = None,
+    source: str = "",
 ) -> tuple[BusNode, ...]:
     """The nodes of ``assembly`` in bus order (base first).
 
     Args:
         assembly: The module sequence.
         node_ids: Node ids in bus order; empty: 1, 2, 3, ...
+        source: The configuration file the node ids came from (for messages).
         profiles: Module name -> drive profile (``[drives]``): then each actuated joint of
             those modules is one node as its device file describes it, and modules without
             actuated joints have no node (as on a real LWA-4P).
@@ -147,8 +149,9 @@ def bus_layout(
     ids = list(node_ids) or list(range(1, len(plan) + 1))
     if len(ids) < len(plan):
         raise BackendError(
-            f"assembly {assembly.sequence!r} has {len(plan)} CAN nodes but the config lists "
-            f"only {len(ids)} node ids {ids}"
+            f"{source or 'CAN config'}: node_ids lists {len(ids)} ids {ids}, but assembly "
+            f"{assembly.sequence!r} has {len(plan)} CAN nodes; accepted: at least {len(plan)} "
+            "distinct ids (or none: 1, 2, 3, ...)"
         )
     out = []
     for node_id, (k, axis, count, served) in zip(ids, plan, strict=False):

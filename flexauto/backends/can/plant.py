@@ -118,7 +118,7 @@ class CanPlant(Plant):
         self.assembly, self.config, self.twin = assembly, config, twin
         self.realtime = realtime or twin is None
         profiles = load_profiles(config.profiles) if config.uses_profiles else None
-        self.nodes = bus_layout(assembly, config.node_ids, profiles)
+        self.nodes = bus_layout(assembly, config.node_ids, profiles, source=config.source)
         self.drives = tuple(n for n in self.nodes if n.is_drive)
         self.mode = config.mode_number or best_mode(self.drives)
         self.plans = self._check_objects(self.mode)  # before any bus traffic
