@@ -29,6 +29,7 @@ from flexauto.assembly.robot_dir import write_atomic
 from flexauto.backends.scene import SceneSetup
 from flexauto.control.run import RunOptions, run_task
 from flexauto.demos.demoset import DemoSet
+from flexauto.demos.io import read_frames_json
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.library import ModuleLibrary
@@ -125,10 +126,7 @@ def sample_contexts(setup: SceneSetup, n: int, seed: int = 0) -> list[dict[str, 
     assert setup.folder is not None
     demo_frames = []
     for path in sorted((setup.folder / "demos").glob("*.frames.json")):
-        doc = json.loads(path.read_text())["frames"]
-        demo_frames.append(
-            {k: SE3.from_pos_quat(v["position"], v["quaternion"]) for k, v in doc.items()}
-        )
+        demo_frames.append(read_frames_json(path))
     names = sorted(setup.frames)
     out = []
     for _ in range(n):
