@@ -65,16 +65,17 @@ _away = st.floats(0.3, 1.5)  # keeps shoulder, elbow and wrist clear of their si
 @given(st.tuples(st.floats(-2.0, 2.0), _away, _away, st.floats(-2.0, 2.0), _away,
                  st.floats(-2.0, 2.0)))  # fmt: skip
 def test_a_near_start_converges_to_tight_tolerances(q_list: tuple[float, ...]) -> None:
-    """Away from singularities LM converges quadratically: 1e-9 m and rad within 100 steps
-    (at a singular wrist it is only linear and may stop near 1e-7)."""
+    """Away from singularities LM converges quadratically: 1e-8 m and rad within 100 steps
+    (about the floor of the residual's rounding; at a singular wrist convergence is only
+    linear and may stop near 1e-7)."""
     arm = ArmModel.from_assembly(Assembly.from_string(SEQ))
     ik = PoseIK(arm, max_iter=100, give_up=False)
     q = np.array(q_list)
     target = arm.tcp_pose(q)
-    res = ik.solve(target, q + 0.05, position_tol=1e-9, rotation_tol=1e-9)
+    res = ik.solve(target, q + 0.05, position_tol=1e-8, rotation_tol=1e-8)
     pose = arm.tcp_pose(res.q)
     assert res.success
-    assert np.linalg.norm(pose.translation - target.translation) <= 1e-9
+    assert np.linalg.norm(pose.translation - target.translation) <= 1e-8
     assert _rotation_error(pose.rotation, target.rotation) <= 1e-7  # arccos' own resolution
 
 

@@ -39,6 +39,7 @@ ROTATION_TOL = float(np.deg2rad(0.1))  # [rad], 0.1 deg
 ROT_WEIGHT = 0.3  # [m/rad]: orientation error counts like this length in the residual
 _STALL_ITER = 8  # after this many iterations ...
 _STALL_COST = 1e-6  # ... a start whose ½|e|² is still above this (about 1.4 mm) is given up
+_max = np.maximum.reduce  # the ufunc reduction itself (ndarray.any/max add a Python wrapper)
 _LOCAL = pin.LOCAL
 _WORLD = pin.LOCAL_WORLD_ALIGNED
 
@@ -261,7 +262,7 @@ class PoseIK:
             A.ravel()[::diag] += lam  # the diagonal (A is contiguous: ravel is a view)
             _, dq, info = lapack.dposv(A, Jt @ e)
             step = qa - dq
-            if info != 0 or (np.abs(step - mid) > half).any():
+            if info != 0 or _max(np.abs(step - mid) - half) > 0.0:  # a limit left
                 step = self._held_step(J, e, qa, step, lam)
             q_trial[cols] = step
             e2, J2, cost2, aux2 = self._residual(q_trial)
