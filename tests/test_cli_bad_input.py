@@ -512,3 +512,18 @@ def test_discover_too_few_node_ids_names_the_file(
     cfg.write_text(re.sub(r"(?m)^node_ids = .*$", "node_ids = [1, 2, 3]", text))
     line = refused(["discover", "--config", str(cfg), "--sequence", PAPER], ws / "out", capsys)
     assert str(cfg) in line and "node_ids lists 3 ids" in line
+
+
+def test_run_scene_include_outside_is_refused(
+    ws: Path, robot: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scene = ws / "scene"
+    shutil.copytree(SCENES / "door", scene, ignore=shutil.ignore_patterns("demos"))
+    xml = scene / "scene.xml"
+    xml.write_text(
+        xml.read_text().replace("<worldbody>", '<include file="/etc/hosts"/><worldbody>', 1)
+    )
+    argv = ["run", "--robot", str(robot), "--task", str(TRAJ), "--scene", str(scene),
+            "--out", str(ws / "out")]  # fmt: skip
+    line = refused(argv, ws / "out", capsys)
+    assert str(xml) in line and "<include> file = '/etc/hosts': leaves the scene folder" in line

@@ -19,7 +19,7 @@ from flexauto.assembly.mjcf import assembly_spec, compile_spec, place_in_scene
 from flexauto.errors import BackendError, ModelError
 from flexauto.geometry import SE3
 from flexauto.paths import data_dir
-from flexauto.task_toml import read_task_toml
+from flexauto.task_toml import check_scene_xml, read_task_toml
 
 __all__ = ["SCENES_ROOT", "SceneSetup", "build_world", "find_scene"]
 
@@ -80,6 +80,7 @@ class SceneSetup:
         raw: dict[str, Any] = {}
         if toml_path.is_file():
             raw = read_task_toml(toml_path, BackendError)
+        check_scene_xml(folder / "scene.xml", BackendError)  # includes/assets stay inside
         task, robot = raw.get("task", {}), raw.get("robot", {})
         wrench = np.array(task.get("wrench", [0.0] * 6), dtype=float)
         if wrench.shape != (6,):
