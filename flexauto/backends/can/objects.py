@@ -16,7 +16,7 @@ from canopen import objectdictionary as odm
 from flexauto.backends.can.profile import MODE_NAMES, has_object
 from flexauto.errors import BackendError
 
-__all__ = ["OPTIONAL", "REQUIRED", "DrivePlan", "check_objects"]
+__all__ = ["OPTIONAL", "REQUIRED", "DrivePlan", "check_objects", "skipped_lines"]
 
 Key = tuple[int, int]
 
