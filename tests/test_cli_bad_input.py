@@ -527,3 +527,14 @@ def test_run_scene_include_outside_is_refused(
             "--out", str(ws / "out")]  # fmt: skip
     line = refused(argv, ws / "out", capsys)
     assert str(xml) in line and "<include> file = '/etc/hosts': leaves the scene folder" in line
+
+
+def test_import_demos_out_checked_first_and_kept(
+    ws: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = _random_bytes(ws / "take1.c3d")
+    layout = ws / "layout.toml"
+    layout.write_text("# nothing\n")
+    argv = ["import-demos", str(rec), "--layout", str(layout), "--out"]
+    assert "is a file" in refused([*argv, str(ws / "a_file")], ws, capsys)
+    refused([*argv, str(ws / "out")], ws / "out", capsys)

@@ -174,6 +174,11 @@ def _learn_into(args: argparse.Namespace, stage: StagedOutput) -> None:
 
 
 def _import_demos(args: argparse.Namespace) -> int:
+    with StagedOutput.folder(args.out) as staged:  # --out is as it was unless all are read
+        return _import_demos_into(args, staged.path)
+
+
+def _import_demos_into(args: argparse.Namespace, out: Path) -> int:
     from flexauto.demos.capture import Layout, import_recording
     from flexauto.demos.io import write_csv, write_frames_json
 
@@ -186,10 +191,9 @@ def _import_demos(args: argparse.Namespace) -> int:
     for path in args.recordings:  # read everything before writing anything
         cols, frames, repairs = import_recording(path, layout)
         done.append((path, cols, frames, repairs))
-    args.out.mkdir(parents=True, exist_ok=True)
     for path, cols, frames, repairs in done:
-        write_csv(args.out / f"{path.stem}.csv", cols)
-        write_frames_json(args.out / f"{path.stem}.frames.json", frames)
+        write_csv(out / f"{path.stem}.csv", cols)
+        write_frames_json(out / f"{path.stem}.frames.json", frames)
         t = cols["t"]
         print(f"{path}: {t.size} samples over {t[-1]:.2f} s, frames {list(frames)} -> "
               f"{args.out / path.stem}.csv")  # fmt: skip
