@@ -44,8 +44,8 @@ def test_select_components_scores_held_out_demos(door: DemoSet) -> None:
     assert [k for k, _ in seen][:3] == [2, 4, 6]
     assert set(sel.scores) == {k for k, _ in seen}
     best = min(sel.scores.values())
-    assert sel.scores[sel.components] <= 1.1 * best  # within the parsimony margin
-    assert sel.components == min(k for k, v in sel.scores.items() if v <= 1.1 * best)
+    assert sel.scores[sel.components] <= 1.05 * best  # within the parsimony margin
+    assert sel.components == min(k for k, v in sel.scores.items() if v <= 1.05 * best)
     assert all(0 < v < 0.2 for v in sel.scores.values()) and best < 0.01  # mm at the best
     assert sel.folds == (0, 1, 2) and len(sel.heldout[sel.components]) == 3
     # a best at the largest candidate is extended, never returned silently

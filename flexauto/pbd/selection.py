@@ -67,7 +67,7 @@ def select_components(
     candidates: Sequence[int],
     limit: int,
     folds: int = 3,
-    margin: float = 0.1,
+    margin: float = 0.05,
     progress: Callable[[int, float], None] | None = None,
     every: int = 4,
 ) -> Selection:
