@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import functools
 import math
-import tomllib
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +31,7 @@ import canopen
 from canopen import objectdictionary as odm
 
 from flexauto.errors import BackendError
+from flexauto.files import read_toml
 
 __all__ = [
     "MODE_BITS",
@@ -183,12 +183,9 @@ class DriveProfile:
     def load(cls, path: Path | str, kind: str = "revolute") -> DriveProfile:
         """Read a profile TOML (a ``[profile]`` table)."""
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise BackendError(f"drive profile {path} does not exist") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise BackendError(f"drive profile {path}: {exc}") from None
+        if not path.exists():
+            raise BackendError(f"drive profile {path} does not exist")
+        data = read_toml(path, BackendError)
         if "profile" not in data:
             raise BackendError(f"drive profile {path} has no [profile] table")
         return cls.from_mapping(data["profile"], str(path), path.parent, kind)
