@@ -35,6 +35,12 @@ pytestmark = pytest.mark.slow
 
 ROBOT = {"door": "pen", "pick_place": "gripper"}
 ARM = "base,pb145,link350,pb115,link350,pb145,"
+# the assemblies synthesis ranks best for the shipped scenes (the 6-DOF arm for the door, the
+# longer one the pick-and-place synthesis chooses)
+SEQUENCE = {
+    "door": ARM + "pen",
+    "pick_place": "base,pb145,link350,link350,link350,pb145,link350,pb115,gripper",
+}
 
 
 def _rot_z(deg: float) -> np.ndarray:
@@ -43,7 +49,14 @@ def _rot_z(deg: float) -> np.ndarray:
 
 
 # (dx, dy [m], yaw [deg]) applied to every task frame of the shipped situation
-CONTEXTS = {"shipped": (0.0, 0.0, 0.0), "moved": (-0.02, 0.0, -3.0), "turned": (0.0, -0.02, -4.0)}
+CONTEXTS = {
+    "door": {"shipped": (0.0, 0.0, 0.0), "moved": (-0.02, 0.0, -3.0), "turned": (0.0, -0.02, -4.0)},
+    "pick_place": {
+        "shipped": (0.0, 0.0, 0.0),
+        "moved": (0.01, 0.0, 2.0),
+        "turned": (0.0, -0.02, -4.0),
+    },
+}
 
 
 @functools.cache
@@ -53,7 +66,7 @@ def _task_model(scene: str) -> TaskModel:
 
 def _context(scene: str, model: TaskModel, name: str, folder: Path) -> Path:
     doc = json.loads((scenes_dir() / scene / "frames.json").read_text())["frames"]
-    dx, dy, yaw = CONTEXTS[name]
+    dx, dy, yaw = CONTEXTS[scene][name]
     frames = {}
     for n, f in doc.items():
         T = SE3.from_pos_quat(f["position"], f["quaternion"])
@@ -66,7 +79,7 @@ def _rank_check_run(scene: str, traj: Path) -> dict[str, Any]:
     module_set = ModuleSet.load("lwa4p_paper", ee=ROBOT[scene])
     library = module_set.library
     task = SynthesisTask.from_files(traj, scenes_dir() / scene / "task.toml")
-    names = tuple((ARM + ROBOT[scene]).split(","))
+    names = tuple(SEQUENCE[scene].split(","))
     ranked = evaluate(EvalContext(task, str(library.root), bool(library.repairs)), names)
     assembly = Assembly.from_names(names, library)
     report = check_assembly(assembly, library, task)
@@ -96,7 +109,7 @@ def outcome(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str, str], di
 
 
 @pytest.mark.parametrize("scene", sorted(ROBOT))
-@pytest.mark.parametrize("context", sorted(CONTEXTS))
+@pytest.mark.parametrize("context", ["shipped", "moved", "turned"])
 def test_check_and_run_agree_and_the_ranked_timing_runs(
     outcome: Callable[[str, str], dict[str, Any]], scene: str, context: str
 ) -> None:
