@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -33,43 +34,53 @@ BIG = {"base": 1, "pb145": 5, "pb115": 5, "link350": 9, "pen": 1}
 TARGETS = {"door": 3.0, "pick_place": 5.0}  # [s] end to end on 2 cores (issue 13)
 
 
+def _children_cpu() -> float:
+    """CPU time [s] (user + system) of every finished child process so far, workers included
+    (the wall time on a loaded machine says little; this does not depend on the load)."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def end_to_end(scene: str, runs: int, workers: int) -> None:
     """``flexauto synthesize --scene SCENE`` as a fresh process, ``runs`` times: prints the
     stage and per-candidate times of the last run and one line with the median wall time."""
-    walls, out_text, code = [], "", 0
+    walls, cpus, out_text, code = [], [], "", 0
     for _ in range(runs):
         with tempfile.TemporaryDirectory() as out:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), _children_cpu()
             proc = subprocess.run(
                 [sys.executable, "-m", "flexauto.cli", "synthesize", "--scene", scene,
                  "--out", out, "--workers", str(workers)],
                 capture_output=True, text=True, check=False,
             )  # fmt: skip
             walls.append(time.perf_counter() - t)
+            cpus.append(_children_cpu() - c)
         out_text, code = proc.stdout.strip(), proc.returncode
     timing = [ln for ln in out_text.splitlines() if " x, " in ln or ln.startswith("funnel")]
     print("\n".join(timing))
     wall, target = float(np.median(walls)), TARGETS.get(scene, float("nan"))
     print(f"synthesis {scene} end to end ({workers} workers, median of {runs}): {wall:.2f} s | "
-          f"target {target:.1f} s | ratio {wall / target:.2f}x | exit code {code} | "
-          f"load {os.getloadavg()[0]:.2f}")  # fmt: skip
+          f"target {target:.1f} s | ratio {wall / target:.2f}x | CPU {np.median(cpus):.2f} s "
+          f"(all processes) | exit code {code} | load {os.getloadavg()[0]:.2f}")  # fmt: skip
 
 
 def demo(runs: int) -> None:
     """``flexauto demo --scene all`` (the whole chain on both scenes), median wall time."""
-    walls = []
+    walls, cpus = [], []
     for _ in range(runs):
         with tempfile.TemporaryDirectory() as out:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), _children_cpu()
             proc = subprocess.run(
                 [sys.executable, "-m", "flexauto.cli", "demo", "--scene", "all", "--out", out],
                 capture_output=True, text=True, check=False,
             )  # fmt: skip
             walls.append(time.perf_counter() - t)
+            cpus.append(_children_cpu() - c)
     wall = float(np.median(walls))
     print(
         f"flexauto demo --scene all (median of {runs}): {wall:.2f} s | target 30 s | ratio "
-        f"{wall / 30.0:.2f}x | exit code {proc.returncode} | load {os.getloadavg()[0]:.2f}"
+        f"{wall / 30.0:.2f}x | CPU {np.median(cpus):.2f} s (all processes) | exit code "
+        f"{proc.returncode} | load {os.getloadavg()[0]:.2f}"
     )
 
 

@@ -86,12 +86,19 @@ class StartPlan:
     Attributes:
         seed: Seed for the controller's start-up IK.  # (n,)
         chosen: Rating of the chosen branch.
-        ratings: All distinct branches rated.
+        ratings: The branches rated (all distinct branches, or only those near the
+            preferred start when one of them was feasible).
+        branches: Distinct branches the start-up IK found (0: ``len(ratings)``).
     """
 
     seed: np.ndarray
     chosen: BranchRating
     ratings: tuple[BranchRating, ...]
+    branches: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.branches:
+            object.__setattr__(self, "branches", len(self.ratings))
 
     def __repr__(self) -> str:
         c = self.chosen
@@ -162,17 +169,25 @@ def plan_start(
             f"the start-up IK found no solution for the first pose {np.round(s0.p, 4)} m "
             f"of the task with assembly {arm.robot.assembly.sequence!r}"
         )
-    ratings = [
-        _rate(arm, clik, reference, q_rest, seed, q, gains, wrench_tcp, collides, dry_dt)
-        for seed, q in starts
-    ]
-    best = min(ratings, key=lambda r: r.score(gains.dls_sigma))
+
+    def rate(i: int) -> BranchRating:
+        seed, q = starts[i]
+        return _rate(arm, clik, reference, q_rest, seed, q, gains, wrench_tcp, collides, dry_dt)
+
+    rated: dict[int, BranchRating] = {}
     if preferred is not None:
+        # The preferred branch wins whenever it is feasible, whatever the others rate: rate
+        # the branches near it first (in order) and stop at the first feasible one.
         pref = np.asarray(preferred, dtype=float)
-        same = [r for r in ratings if np.abs(r.q_start - pref).max() < 1e-2 and r.feasible]
-        if same:
-            best = same[0]
-    return StartPlan(best.seed, best, tuple(ratings))
+        for i, (_, q) in enumerate(starts):
+            if np.abs(q - pref).max() < 1e-2:
+                rated[i] = rate(i)
+                if rated[i].feasible:
+                    chosen = rated[i]
+                    return StartPlan(chosen.seed, chosen, tuple(rated.values()), len(starts))
+    ratings = [rated[i] if i in rated else rate(i) for i in range(len(starts))]
+    best = min(ratings, key=lambda r: r.score(gains.dls_sigma))
+    return StartPlan(best.seed, best, tuple(ratings), len(starts))
 
 
 def _rate(

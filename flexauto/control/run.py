@@ -229,7 +229,7 @@ def run_task(
             "real_time_factor": sim_time / wall,
         },
         start_plan={
-            "branches": len(start.ratings),
+            "branches": start.branches,
             "q_start": start.chosen.q_start.round(5).tolist(),
             "torque_ratio": start.chosen.torque_ratio,
             "feasible": start.chosen.feasible,

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -123,10 +124,16 @@ def timings_json(result: SynthesisResult) -> dict[str, Any]:
     return out
 
 
+def _count_label(v: float, _pos: object = None) -> str:
+    """A log-axis tick label in plain text: ``1``, ``1,000``, ``1e6``."""
+    return f"{v:,.0f}" if 1 <= v < 1e4 else f"1e{round(math.log10(v))}" if v > 0 else f"{v:g}"
+
+
 def funnel_figure(result: SynthesisResult, path: Path) -> Path:
     """``funnel.png``: candidates left after each stage (log scale) with the eliminations."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter, NullFormatter
 
     rows = result.funnel
     labels = ["orderings"] + [f.stage for f in rows]
@@ -144,6 +151,9 @@ def funnel_figure(result: SynthesisResult, path: Path) -> Path:
     cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items() if v)
     ax.set_title(f"funnel: {st.explored:,} tree nodes explored; cuts: {cuts or 'none'}", fontsize=9)
     ax.set_xlim(0.5, max([*left, 1]) * 30)
+    # plain-text tick labels: the default log labels are mathtext, whose parser costs ~1 s
+    ax.xaxis.set_major_formatter(FuncFormatter(_count_label))
+    ax.xaxis.set_minor_formatter(NullFormatter())
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)

@@ -23,6 +23,7 @@ from flexauto.files import unit_quaternions
 from flexauto.geometry import SE3, qmatrix
 from flexauto.paths import data_dir
 from flexauto.pbd.traj_file import read_traj
+from flexauto.synthesis import scene_cache
 from flexauto.task_toml import read_task_toml as _read_task_toml
 
 __all__ = ["DEFAULT_WAYPOINTS", "SynthesisTask", "scenes_dir"]
@@ -252,22 +253,22 @@ class SynthesisTask:
             return cls.from_files(root / "traj.npz", cfg_path)
         raw = read_task_toml(cfg_path)
         task = raw.get("task", {})
-        from flexauto.demos.demoset import DemoSet
-        from flexauto.pbd import TaskModel
-
-        try:
-            demos = DemoSet.from_folder(root / str(task.get("demos", "demos")))
-            model = TaskModel.fit(demos)
-            traj = model.reproduce(
-                root / str(task.get("frames", "frames.json")),
-                samples=200,
-                duration=task.get("duration"),
+        demos_dir = root / str(task.get("demos", "demos"))
+        frames = root / str(task.get("frames", "frames.json"))
+        try:  # the same inputs and generator code reproduce the same arrays: reuse them
+            key: str | None = scene_cache.scene_key(
+                demos_dir, frames, f"samples=200; duration={task.get('duration')!r}"
             )
-        except FlexautoError as exc:
-            raise SynthesisError(f"scene {name!r}: cannot reproduce its trajectory: {exc}") from exc
+        except OSError:
+            key = None
+        got = None if key is None else scene_cache.load(key)
+        if got is None:
+            got = _reproduce_scene(name, demos_dir, frames, task.get("duration"))
+            if key is not None:
+                scene_cache.store(key, got)
         return cls.from_arrays(
-            traj.t, traj.position, traj.quaternion, raw, grip=traj.extras.get("grip"),
-            root=root, source=f"scenes/{name} (reproduced from {len(demos)} demonstrations)",
+            got.t, got.position, got.quaternion, raw, grip=got.grip,
+            root=root, source=f"scenes/{name} (reproduced from {got.n_demos} demonstrations)",
         )  # fmt: skip
 
     @property
@@ -314,3 +315,23 @@ def read_task_toml(path: Path | str) -> dict[str, Any]:
         SynthesisError: Missing, not valid TOML, an unknown key, a bad pose or quaternion.
     """
     return _read_task_toml(path, SynthesisError)
+
+
+def _reproduce_scene(
+    name: str, demos_dir: Path, frames: Path, duration: Any
+) -> scene_cache.Reproduced:
+    """Learn the scene's TP-GMM and reproduce its trajectory for ``frames`` (200 samples)."""
+    from flexauto.demos.demoset import DemoSet
+    from flexauto.pbd import TaskModel
+
+    try:
+        demos = DemoSet.from_folder(demos_dir)
+        traj = TaskModel.fit(demos).reproduce(frames, samples=200, duration=duration)
+    except FlexautoError as exc:
+        raise SynthesisError(f"scene {name!r}: cannot reproduce its trajectory: {exc}") from exc
+    grip = traj.extras.get("grip")
+    return scene_cache.Reproduced(
+        np.asarray(traj.t, dtype=float), np.asarray(traj.position, dtype=float),
+        np.asarray(traj.quaternion, dtype=float),
+        None if grip is None else np.asarray(grip, dtype=float), len(demos),
+    )  # fmt: skip

@@ -1,0 +1,115 @@
+"""A content-addressed cache of the trajectories reproduced for shipped scenes.
+
+:meth:`SynthesisTask.from_scene <flexauto.synthesis.task.SynthesisTask.from_scene>` learns a
+TP-GMM from a scene's demonstrations and reproduces the trajectory for its ``frames.json``
+(seconds of CPU time on pick-and-place, most of ``flexauto synthesize --scene``). The
+result depends only on those files and on the trajectory generator's code, so it is stored
+under a key hashed from exactly these: every file of the demonstrations folder, the frames
+file, the reproduction's settings, the source of ``flexauto/pbd``, ``flexauto/demos``,
+``geometry.py`` and ``files.py``, and the numpy version. A changed byte in any of them is a
+new key; a missing, unreadable or malformed entry is recomputed. The arrays round-trip
+bit-exactly through ``.npz``.
+
+Location: ``$FLEXAUTO_CACHE`` if set (``off`` disables the cache), else
+``$XDG_CACHE_HOME/flexauto`` or ``~/.cache/flexauto``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+FORMAT = 1  # bump when the stored arrays change meaning
+_CODE = ("pbd", "demos", "geometry.py", "files.py", "task_toml.py")
+
+
+class Reproduced(NamedTuple):
+    """A reproduced scene trajectory: times [s], positions [m], unit quaternions (w, x, y, z),
+    optional gripper command, and how many demonstrations it was learned from."""
+
+    t: np.ndarray  # (T,)
+    position: np.ndarray  # (T, 3)
+    quaternion: np.ndarray  # (T, 4)
+    grip: np.ndarray | None  # (T,)
+    n_demos: int
+
+
+def cache_dir() -> Path | None:
+    """The cache folder, or ``None`` when ``FLEXAUTO_CACHE=off``."""
+    env = os.environ.get("FLEXAUTO_CACHE")
+    if env is not None:
+        return None if env.strip().lower() in ("off", "0", "") else Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "flexauto"
+
+
+def _hash_tree(h: hashlib._Hash, root: Path, label: str) -> None:
+    files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
+    for p in files:
+        if p.suffix == ".pyc" or "__pycache__" in p.parts:
+            continue
+        h.update(f"{label}/{p.relative_to(root) if root.is_dir() else p.name}\0".encode())
+        h.update(p.read_bytes())
+        h.update(b"\0")
+
+
+def scene_key(demos: Path, frames: Path, settings: str) -> str:
+    """The cache key of one reproduction (hex digest of its inputs and the generator code).
+
+    Raises:
+        OSError: An input file cannot be read (the caller then skips the cache).
+    """
+    h = hashlib.sha256(f"format {FORMAT}; numpy {np.__version__}; {settings}\0".encode())
+    _hash_tree(h, demos, "demos")
+    _hash_tree(h, frames, "frames")
+    package = Path(__file__).resolve().parent.parent  # flexauto/
+    for name in _CODE:
+        _hash_tree(h, package / name, name)
+    return h.hexdigest()
+
+
+def load(key: str) -> Reproduced | None:
+    """The stored reproduction of ``key``, or ``None`` (absent, unreadable or malformed)."""
+    folder = cache_dir()
+    if folder is None:
+        return None
+    try:
+        with np.load(folder / f"scene-{key}.npz", allow_pickle=False) as z:
+            t, p, q = (np.array(z[k], dtype=float) for k in ("t", "position", "quaternion"))
+            grip = np.array(z["grip"], dtype=float) if "grip" in z.files else None
+            n = int(z["n_demos"])
+    except (OSError, KeyError, ValueError, TypeError):
+        return None
+    n_steps = t.shape[0] if t.ndim == 1 else -1
+    if (
+        p.shape != (n_steps, 3)
+        or q.shape != (n_steps, 4)
+        or (grip is not None and grip.shape != (n_steps,))
+    ):
+        return None
+    return Reproduced(t, p, q, grip, n)
+
+
+def store(key: str, value: Reproduced) -> None:
+    """Store ``value`` under ``key`` (atomically; a read-only cache is silently skipped)."""
+    folder = cache_dir()
+    if folder is None:
+        return
+    arrays = {"t": value.t, "position": value.position, "quaternion": value.quaternion,
+              "n_demos": np.array(value.n_demos)}  # fmt: skip
+    if value.grip is not None:
+        arrays["grip"] = np.asarray(value.grip, dtype=float)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f".scene-{key}.{os.getpid()}.tmp"
+        tmp.write_bytes(buf.getvalue())
+        os.replace(tmp, folder / f"scene-{key}.npz")
+    except OSError:
+        return
