@@ -133,7 +133,7 @@ def funnel_figure(result: SynthesisResult, path: Path) -> Path:
     """``funnel.png``: candidates left after each stage (log scale) with the eliminations."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.ticker import FuncFormatter, NullFormatter
+    from matplotlib.ticker import FuncFormatter, NullLocator
 
     rows = result.funnel
     labels = ["orderings"] + [f.stage for f in rows]
@@ -151,9 +151,10 @@ def funnel_figure(result: SynthesisResult, path: Path) -> Path:
     cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items() if v)
     ax.set_title(f"funnel: {st.explored:,} tree nodes explored; cuts: {cuts or 'none'}", fontsize=9)
     ax.set_xlim(0.5, max([*left, 1]) * 30)
-    # plain-text tick labels: the default log labels are mathtext, whose parser costs ~1 s
+    # plain-text tick labels: the default log labels are mathtext, whose parser costs ~1 s;
+    # no minor ticks
     ax.xaxis.set_major_formatter(FuncFormatter(_count_label))
-    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.xaxis.set_minor_locator(NullLocator())  # ~10 tick artists per decade otherwise
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
