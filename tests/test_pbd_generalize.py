@@ -23,6 +23,7 @@ from flexauto.pbd.model import TaskModel
 from flexauto.pbd.validation import tube_fraction
 
 N_DEMOS, N_CONTEXTS = 6, 8
+SHRINK = CovarianceEstimator()  # what `flexauto learn` uses
 
 
 def _one_way(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -80,7 +81,7 @@ def task(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactor
 
 def test_new_situations_within_5_mm_and_3_deg(task) -> None:
     fam, demos, rng = task
-    e = _errors(fam, TaskModel.fit(demos, components=16), rng)
+    e = _errors(fam, TaskModel.fit(demos, components=16, estimator=SHRINK), rng)
     print(fam.shape, {k: round(v, 2) for k, v in e.items()})
     assert e["end_mm"] <= 5.0 and e["end_deg"] <= 3.0, e
     assert e["fixed_mm"] <= 5.0, e  # the frame-fixed parts of the motion
@@ -103,7 +104,7 @@ def test_tube_is_calibrated_on_new_demonstrations(
 ) -> None:
     """Calibrated on the left-out demonstrations, checked on demonstrations made afterwards."""
     fam, demos, rng = _task(shape, tmp_path_factory)
-    model = TaskModel.fit(demos, components="auto").validate(demos)
+    model = TaskModel.fit(demos, components="auto", estimator=SHRINK).validate(demos)
     assert len(model.report["heldout"]) == N_DEMOS and 0.1 < model.tube_scale < 10.0
     assert max(max(h["start_mm"], h["end_mm"]) for h in model.report["heldout"]) < 5.0
     fam.write_demos(tmp_path, 4, rng, prefix="new")
@@ -142,7 +143,7 @@ def test_em_cap_and_unexplored_directions_are_said(tmp_path: Path) -> None:
     fam = TaskFamily("reach", offset=(0.05, 0.0, 0.0), yaw=0.0, tilt=0.0)
     fam.write_demos(tmp_path, 4, np.random.default_rng(3))
     demos = DemoSet.from_folder(tmp_path)
-    model = TaskModel.fit(demos, components=6, max_iter=3)
+    model = TaskModel.fit(demos, components=6, max_iter=3, estimator=SHRINK)
     assert not model.gmm.converged and model.gmm.n_iter == 3
     notes = " | ".join(model.notes)
     assert "EM stopped at its iteration cap (3 iterations)" in notes
@@ -163,7 +164,7 @@ def test_em_cap_and_unexplored_directions_are_said(tmp_path: Path) -> None:
 def test_turning_b_leaves_the_start_fixed_to_a(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Issue 10: turning frame B by 20 deg about its origin moved the A-fixed start by 47 mm."""
     fam, demos, rng = _task("reach", tmp_path_factory)
-    model = TaskModel.fit(demos, components=16)
+    model = TaskModel.fit(demos, components=16, estimator=SHRINK)
     frames = fam.context(rng)
     turn = SE3(Rotation.from_euler("z", np.deg2rad(20.0)).as_matrix(), np.zeros(3))
     b = frames["B"]

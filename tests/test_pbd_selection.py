@@ -9,6 +9,7 @@ import pytest
 
 from flexauto.demos import DemoSet
 from flexauto.errors import PbdError
+from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.model import TaskModel
 from flexauto.pbd.selection import path_rms, select_components
 
@@ -33,7 +34,7 @@ def door() -> DemoSet:
 
 
 def _fit(d: DemoSet, k: int) -> TaskModel:
-    return TaskModel.fit(d, components=k)
+    return TaskModel.fit(d, components=k, estimator=CovarianceEstimator())
 
 
 def test_select_components_scores_held_out_demos(door: DemoSet) -> None:
@@ -59,7 +60,9 @@ def test_range_end_is_said(door: DemoSet) -> None:
     assert sel.scores[2] < sel.scores[1]  # 2 Gaussians beat 1 on the door wipe
     assert sel.components == 2 and sel.at_range_end
     assert "largest count allowed (2" in sel.note and "--components" in sel.note
-    model = TaskModel.fit(door, components="auto", candidates=(1, 2))
+    model = TaskModel.fit(
+        door, components="auto", candidates=(1, 2), estimator=CovarianceEstimator()
+    )
     assert model.n_components > 2  # the search went past (1, 2): the error kept falling
     at_end = model.report["selection"]["at_range_end"]
     assert any("largest count allowed" in n for n in model.notes) == at_end

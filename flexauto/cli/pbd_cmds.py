@@ -72,6 +72,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--rerun", type=Path, metavar="FILE.rrd", help="also write a rerun recording")
     p.add_argument(
+        "--estimator",
+        choices=("shrink", "plain"),
+        default="shrink",
+        help="local covariances: 'shrink' (default) shrinks them by the number of "
+        "demonstrations toward their diagonal plus the sensor noise, so directions the "
+        "demonstrations did not explore are not taken as invariances; 'plain': EM as in pbdlib",
+    )
+    p.add_argument(
         "--no-validate",
         action="store_true",
         help="skip the leave-one-demonstration-out check (per-demonstration errors)",
@@ -139,7 +147,10 @@ def _learn_into(args: argparse.Namespace, stage: StagedOutput) -> None:
         print(f"  K={k:>2}: held-out error {1e3 * score:.2f} mm (path + start/end, "
               "demonstrations left out)", flush=True)  # fmt: skip
 
-    model = TaskModel.fit(demos, components=args.components, progress=progress)
+    from flexauto.pbd.estimator import CovarianceEstimator
+
+    est = CovarianceEstimator.full() if args.estimator == "plain" else CovarianceEstimator()
+    model = TaskModel.fit(demos, components=args.components, progress=progress, estimator=est)
     g = model.gmm
     print(f"components: {model.n_components}  log-likelihood: {g.log_likelihood:.6g}  "
           f"BIC ({g.n_demos} demonstrations): {g.bic:.6g}  EM iterations: {g.n_iter}"

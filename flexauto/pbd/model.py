@@ -123,11 +123,16 @@ class TaskModel:
             candidates: Counts tried by ``"auto"``.
             reg: Covariance regularisation relative to the data variance per dimension.
             progress: Called with ``(count, held-out score [m])`` for every count tried.
-            estimator: How local covariances are estimated (default
-                :class:`CovarianceEstimator`: shrinkage by demonstrations and a sensor floor).
+            estimator: How local covariances are estimated. ``None``: plain EM
+                (``CovarianceEstimator.full()``), what the shipped pipelines (``flexauto demo``,
+                ``synthesize --scene``, ``validate``) were tuned with; ``CovarianceEstimator()``
+                (what ``flexauto learn`` uses): shrinkage by demonstrations and a sensor floor,
+                which generalizes from few demonstrations (flexauto/pbd/estimator.py). Kept
+                opt-in here because with it the robot synthesized for the shipped pick-and-place
+                scene misses a never-demonstrated combination's transit by 9.9 mm (reach).
             max_iter: Most EM iterations of the final fit (reaching it is noted).
         """
-        est = CovarianceEstimator() if estimator is None else estimator
+        est = CovarianceEstimator.full() if estimator is None else estimator
         notes: list[str] = []
         report: dict = {
             "estimator": dataclasses.asdict(est),
@@ -139,7 +144,20 @@ class TaskModel:
                 for d in demos.demos
             },
         }
-        if components == "auto":
+        legacy: TPGMM | None = None
+        if components == "auto" and estimator is None:
+            from flexauto.pbd.bic_selection import LEGACY_CANDIDATES, select_by_bic
+
+            manifold = Manifold.pose(n_extra=len(demos.extra_names))
+            data = project_demos(demos, manifold)
+            cand = LEGACY_CANDIDATES if tuple(candidates) == DEFAULT_CANDIDATES else candidates
+            cands = [c for c in cand if c <= data.shape[1] // 10] or [1]
+            legacy, note = select_by_bic(demos, data, manifold, cands, project_demos, reg)
+            k = legacy.n_components
+            report["selection"] = {"method": "BIC (samples), held-out check", "candidates": cands}
+            if note:
+                notes.append(note)
+        elif components == "auto":
             n_max = max(1, len(demos.demos[0].s) * len(demos) // 10)
             sel = select_components(
                 demos, lambda d, k: cls._fit_k(d, k, reg, est), candidates,
@@ -157,7 +175,13 @@ class TaskModel:
             k = components
         else:
             raise PbdError(f"components must be a positive integer or 'auto', got {components!r}")
-        model = cls._fit_k(demos, k, reg, est, max_iter)
+        if legacy is not None:
+            model = cls(
+                legacy, demos.frame_names, demos.extra_names, demos.mean_duration,
+                project_demos(demos, legacy.manifold), tuple(d.name for d in demos.demos),
+            )  # fmt: skip
+        else:
+            model = cls._fit_k(demos, k, reg, est, max_iter)
         g = model.gmm
         if not g.converged:
             notes.append(
