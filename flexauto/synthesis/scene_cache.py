@@ -6,9 +6,9 @@ TP-GMM from a scene's demonstrations and reproduces the trajectory for its ``fra
 result depends only on those files and on the trajectory generator's code, so it is stored
 under a key hashed from exactly these: every file of the demonstrations folder, the frames
 file, the reproduction's settings, the source of ``flexauto/pbd``, ``flexauto/demos``,
-``geometry.py`` and ``files.py``, and the numpy version. A changed byte in any of them is a
-new key; a missing, unreadable or malformed entry is recomputed. The arrays round-trip
-bit-exactly through ``.npz``.
+``geometry.py``, ``files.py`` and ``task_toml.py``, and the numpy and scipy versions. A
+changed byte in any of them is a new key; a missing, unreadable or malformed entry is
+recomputed. The arrays round-trip bit-exactly through ``.npz``.
 
 Location: ``$FLEXAUTO_CACHE`` if set (``off`` disables the cache), else
 ``$XDG_CACHE_HOME/flexauto`` or ``~/.cache/flexauto``.
@@ -64,7 +64,10 @@ def scene_key(demos: Path, frames: Path, settings: str) -> str:
     Raises:
         OSError: An input file cannot be read (the caller then skips the cache).
     """
-    h = hashlib.sha256(f"format {FORMAT}; numpy {np.__version__}; {settings}\0".encode())
+    import scipy
+
+    versions = f"numpy {np.__version__}; scipy {scipy.__version__}"
+    h = hashlib.sha256(f"format {FORMAT}; {versions}; {settings}\0".encode())
     _hash_tree(h, demos, "demos")
     _hash_tree(h, frames, "frames")
     package = Path(__file__).resolve().parent.parent  # flexauto/
