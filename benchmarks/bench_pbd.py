@@ -22,6 +22,7 @@ import numpy as np
 
 from flexauto.demos import DemoSet, read_frames_json
 from flexauto.pbd import TaskModel
+from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.model import project_demos
 from flexauto.pbd.tpgmm import TPGMM
@@ -61,18 +62,23 @@ def main() -> None:
     t_auto = median_time(lambda: TaskModel.fit(demos, components="auto"), max(1, n // 2))
     auto = TaskModel.fit(demos, components="auto")
     print(f"learn --components auto: {t_auto:.3f} s (chose {auto.n_components})")
-    t_loo = median_time(lambda: TaskModel.fit(demos, components=K).validate(demos), max(1, n // 2))
+    shrink = CovarianceEstimator()  # what `flexauto learn` uses
+    t_loo = median_time(
+        lambda: TaskModel.fit(demos, components=K, estimator=shrink).validate(demos), max(1, n // 2)
+    )
     print(f"learn + leave-one-out ({len(demos)} folds), K={K}: {t_loo:.3f} s "
           f"(target <= 10 s on 2 cores; load {os.getloadavg()[0]:.2f})")  # fmt: skip
 
     def learn_auto_loo() -> TaskModel:
-        return TaskModel.fit(DemoSet.from_folder(PP / "demos"), components="auto").validate(demos)
+        folder = DemoSet.from_folder(PP / "demos")
+        return TaskModel.fit(folder, components="auto", estimator=shrink).validate(folder)
 
     t_all = median_time(learn_auto_loo, max(1, n // 2))
     c0 = time.process_time()
     chosen = learn_auto_loo()
     cpu = time.process_time() - c0
-    print(f"learn --components auto + leave-one-out: {t_all:.3f} s (chose {chosen.n_components};"
+    print(f"learn (as `flexauto learn`: --estimator shrink, --components auto, leave-one-out): "
+          f"{t_all:.3f} s (chose {chosen.n_components};"
           f" target <= 10 s on 2 cores; load {os.getloadavg()[0]:.2f}); ratio to target "
           f"{t_all / 10.0:.2f}; CPU time of one run {cpu:.3f} s (what a wall clock shows on an "
           "idle machine)")  # fmt: skip
