@@ -68,15 +68,15 @@ def _check_against_flat(module_set: ModuleSet, task: SynthesisTask) -> PrunedSea
     streamed = [",".join(n) for n in search.stream(lambda s, st_, _: named.setdefault(s, st_))]
     passed, dropped = _flat(module_set, task)
     assert set(streamed) == passed and len(streamed) == len(passed)  # no loss, no duplicate
-    assert set(named) == set(dropped)  # every cut candidate is one the flat stages drop
+    assert named == dropped  # every cut candidate is one the flat stages drop, at that stage
     stats = search.stats
     assert stats.total == count_assemblies(module_set) == len(passed) + len(dropped)
     assert stats.complete == len(passed) == PrunedSearch(module_set, task).count_complete()
     assert sum(stats.eliminated.values()) == len(dropped)
-    # A subtree is charged to the first bound that cuts it (the flat stages may charge some
-    # of its candidates to DOF): each stage's charge is at most what the flat stages drop.
-    flat_dof = sum(1 for s in dropped.values() if s == "dof")
-    assert stats.eliminated["dof"] <= flat_dof
+    # A subtree cut by reach charges its candidates that also lack DOF to DOF, as the flat
+    # stages do (DOF is tested first): the funnel rows equal the flat stages' counts.
+    for stage in ("dof", "reach"):
+        assert stats.eliminated[stage] == sum(1 for s in dropped.values() if s == stage), stage
     return search
 
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cache
+from itertools import islice
 
 import numpy as np
 
@@ -129,6 +130,7 @@ class PrunedSearch:
         self.name_limit = 0  # cut candidates still to be named through ``on_eliminated``
         self.stats = SearchStats()
         self._completions = cache(self._count)
+        self._short = cache(self._count_short)
         self.stats.total = self.total()
 
     # -- counting ----------------------------------------------------------------------------
@@ -201,6 +203,35 @@ class PrunedSearch:
                 rest = tuple(c - (k == s) for k, c in enumerate(self.counts))
                 out += below(s, rest, s, 1)
         return out
+
+    def _count_short(self, remaining: tuple[int, ...], prev: int, depth: int, need: int) -> int:
+        """Rule-allowed complete extensions of a prefix that add fewer than ``need`` DOF."""
+        if need <= 0 or not self.extendable[prev]:
+            return 0
+        total = 0
+        for j, left in enumerate(remaining):
+            if left and self._allowed(prev, j, depth):
+                rest = (*remaining[:j], left - 1, *remaining[j + 1 :])
+                total += (self._is_complete(prev, j) and self.dof[j] < need) + self._short(
+                    rest, j, depth + 1, need - self.dof[j]
+                )
+        return total
+
+    def _short_of_dof(
+        self, cut: str, dof: int, remaining: tuple[int, ...], prev: int, depth: int, here: bool
+    ) -> int:
+        """Of a subtree cut by reach, the complete candidates that also lack DOF."""
+        if cut != "reach":
+            return 0
+        need = self.required - dof
+        return int(here and need > 0) + self._short(remaining, prev, depth, need)
+
+    def _stage_of(self, names: tuple[str, ...], cut: str, why: str) -> tuple[str, str]:
+        """The flat stage that eliminates one cut candidate: DOF before reach."""
+        dof = sum(self.dof[self.names.index(n)] for n in names)
+        if cut == "reach" and dof < self.required:
+            return "dof", f"{dof} DOF < {self.required} required by the task"
+        return cut, why
 
     # -- bounds ------------------------------------------------------------------------------
 
@@ -317,12 +348,19 @@ class PrunedSearch:
             if cut:
                 lost = here + (self._completions(rem, prev, depth) if ext else 0)
                 why = self._why(cut, dof, reach, rem if ext else self._none)
-                self._drop(cut, seq, why, lost, None)
-                if on_eliminated is not None and lost <= self.name_limit:
-                    # Name the cut candidates while that is cheap (small sets list them all).
-                    self.name_limit -= lost
-                    for names in self._subtree(seq, remaining, here):
-                        on_eliminated(",".join(names), cut, why)
+                short = self._short_of_dof(cut, dof, rem if ext else self._none, prev, depth, here)
+                if short:  # the flat stages test DOF before reach: those are DOF's
+                    self.stats.eliminated["dof"] += short
+                    fewer = f"fewer than {self.required} DOF, required by the task"
+                    self.stats.reasons.setdefault("dof", fewer)
+                self._drop(cut, seq, why, lost - short, None)
+                if on_eliminated is not None and self.name_limit > 0:
+                    # Name cut candidates while the limit allows (small sets list them all).
+                    # copies: an abandoned walk would leave its in-place edits behind
+                    walk = self._subtree(list(seq), list(remaining), here)
+                    for names in islice(walk, self.name_limit):
+                        self.name_limit -= 1
+                        on_eliminated(",".join(names), *self._stage_of(names, cut, why))
                 return
         if not self.extendable[prev]:
             return
