@@ -75,7 +75,9 @@ class ClosedLoopStage:
         err = result.metrics["tracking"]["position_error_mm"]
         worst, rms = float(err["max"]) * 1e-3, float(err["rms"]) * 1e-3
         why = ""
-        if worst > self.tolerance:
+        if not np.isfinite(worst):  # a diverged or guard-stopped run is not a pass
+            why = "closed-loop tracking error not finite (the run diverged or a guard stopped it)"
+        elif worst > self.tolerance:
             why = (
                 f"closed-loop tracking error {worst * 1e3:.3f} mm > {self.tolerance * 1e3:.3f} mm "
                 "(MuJoCo twin, generated controller)"

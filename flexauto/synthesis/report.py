@@ -37,6 +37,11 @@ from flexauto.synthesis.task import SynthesisTask
 __all__ = ["funnel_figure", "result_json", "search_json", "timings_json", "write_outputs"]
 
 
+def _mm_or_none(metres: float) -> float | None:
+    """An error [m] in mm for JSON; ``None`` (null) when the run gave no finite value."""
+    return round(metres * 1e3, 6) if math.isfinite(metres) else None
+
+
 def result_json(
     result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet
 ) -> dict[str, Any]:
@@ -78,8 +83,8 @@ def result_json(
         "module_set": {"name": module_set.name, "end_effector": module_set.end_effector},
         "closed_loop": {
             seq: {
-                "max_position_error_mm": round(r.max_error * 1e3, 6),
-                "rms_position_error_mm": round(r.rms_error * 1e3, 6),
+                "max_position_error_mm": _mm_or_none(r.max_error),
+                "rms_position_error_mm": _mm_or_none(r.rms_error),
                 "eliminated": bool(r.reason),
             }
             for seq, r in sorted(result.closed_loop.items())
