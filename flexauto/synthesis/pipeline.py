@@ -160,6 +160,253 @@ class SynthesisResult:
 
 
 Progress = Callable[[str, int, int], None]  # (stage, entered, survived)
+FUNNEL_STAGES = ("rules", "dof", "reach", *EXPENSIVE_STAGES)
+
+
+@dataclass
+class _SynthesisRun:
+    """The running state of one synthesis: counts, listed eliminations, feasible candidates.
+
+    Attributes:
+        task: The task.
+        library: The module library.
+        search: The pruned tree search that streams the candidates.
+        objective: The ranking objective.
+        max_listed: Eliminations kept by name.
+        keep: Feasible candidates whose arrays are kept (the best ones).
+        progress: Called with (stage, entered, survived) as counts change (None: silent).
+        done: Outcomes of an earlier run by assembly string (resumed, not evaluated again).
+        start: ``time.perf_counter()`` when the synthesis started [s].
+        time_limit: Stop streaming candidates after this many seconds [s] (None: no limit).
+        entered: Stage -> candidates that entered it.
+        out: Stage -> candidates it eliminated.
+        eliminated: Assembly -> (stage, reason), for up to ``max_listed`` assemblies.
+        truncated: Whether more eliminations happened than are listed.
+        feasible: Feasible candidates by assembly string.
+        times: Stage -> [candidates it ran on, wall time [s]].
+        resumed: Candidates settled from ``done``.
+        stopped: Whether the stream stopped at the time limit.
+    """
+
+    task: SynthesisTask
+    library: ModuleLibrary
+    search: PrunedSearch
+    objective: str
+    max_listed: int
+    keep: int
+    progress: Progress | None
+    done: dict[str, Candidate | Elimination]
+    start: float
+    time_limit: float | None
+    entered: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FUNNEL_STAGES, 0))
+    out: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FUNNEL_STAGES, 0))
+    eliminated: dict[str, tuple[str, str]] = field(default_factory=dict)
+    truncated: bool = False
+    feasible: dict[str, Candidate] = field(default_factory=dict)
+    times: dict[str, list[float]] = field(
+        default_factory=lambda: {s: [0, 0.0] for s in ("search", *EXPENSIVE_STAGES)}
+    )
+    resumed: int = 0
+    stopped: bool = False
+
+    def name(self, seq: str, stage: str, why: str) -> None:
+        """List an elimination by name while fewer than ``max_listed`` are listed."""
+        if len(self.eliminated) < self.max_listed:
+            self.eliminated[seq] = (stage, why)
+        else:
+            self.truncated = True
+
+    def drop(self, e: Elimination) -> None:
+        """Count an elimination at its stage and list it by name."""
+        self.out[e.stage] = self.out.get(e.stage, 0) + 1
+        self.name(e.sequence, e.stage, e.reason)
+
+    def settle(self, res: Candidate | Elimination) -> None:
+        """Count the outcome of the expensive stages for one candidate."""
+        self.entered[EXPENSIVE_STAGES[0]] += 1
+        if isinstance(res, Elimination):
+            self.drop(res)
+            k = EXPENSIVE_STAGES.index(res.stage)
+        else:
+            self.feasible[res.sequence] = res
+            _keep_best(self.feasible, self.keep, self.objective, self.library)
+            k = len(EXPENSIVE_STAGES)
+        for s in EXPENSIVE_STAGES[1 : k + 1]:
+            self.entered[s] += 1
+
+    def settled(self) -> int:
+        """Candidates settled so far (eliminated by the search or through the expensive stages)."""
+        return sum(self.search.stats.eliminated.values()) + self.entered[EXPENSIVE_STAGES[0]]
+
+    def report_stage(self, stage: str) -> None:
+        """Report one stage's counts to ``progress``."""
+        if self.progress is not None:
+            self.progress(stage, self.entered[stage], self.entered[stage] - self.out[stage])
+
+    def report_search(self) -> None:
+        """Report the search's counts (explored, cuts, settled) to ``progress``."""
+        if self.progress is None:
+            return
+        st = self.search.stats
+        self.progress("search", st.explored, st.complete)
+        for why, n in st.cuts.items():
+            self.progress(f"cut {why}", n, 0)
+        self.progress("settled", self.settled(), st.total)
+
+    def stream(self) -> Iterator[tuple[str, ...]]:
+        """The candidates to evaluate, until the search ends or the time limit passes.
+
+        Candidates with an outcome in ``done`` are settled from it instead of yielded.
+        """
+        walk = self.search.stream(self.name)
+        while True:
+            if self.time_limit is not None and time.perf_counter() - self.start > self.time_limit:
+                self.stopped = True
+                break
+            t0 = time.perf_counter()
+            names_ = next(walk, None)
+            self.times["search"][1] += time.perf_counter() - t0
+            if names_ is None:
+                break
+            seq = ",".join(names_)
+            if seq in self.done:  # evaluated by the run being resumed
+                self.resumed += 1
+                self.settle(self.done[seq])
+                continue
+            yield names_
+            if self.progress is not None and self.search.stats.explored % 4096 == 0:
+                self.report_search()
+
+    def evaluate_stream(
+        self,
+        executor: SerialExecutor | LocalExecutor | RayExecutor,
+        ctx: EvalContext,
+        log: Journal | None,
+    ) -> None:
+        """Run the expensive stages on the streamed candidates and settle each outcome."""
+        try:
+            for res, spent in executor.map(evaluate_timed, ctx, self.stream()):
+                self.settle(res)
+                if log is not None:
+                    log.record(res)
+                for s, sec in spent.items():
+                    self.times[s][0] += 1
+                    self.times[s][1] += sec
+                if self.progress is not None:
+                    self.report_search()
+                    for s in EXPENSIVE_STAGES:
+                        self.report_stage(s)
+        finally:
+            if log is not None:
+                log.close()
+
+    def count_search_stages(self) -> None:
+        """Take the rules, DOF and reach counts from the search once it has ended."""
+        st = self.search.stats
+        entered, out = self.entered, self.out
+        self.times["search"][0] = st.explored
+        entered["rules"] = st.total
+        entered["dof"] = st.total
+        out["dof"] = st.eliminated["dof"]
+        entered["reach"] = st.total - out["dof"]
+        out["reach"] = st.eliminated["reach"]
+        listed = sum(1 for stage, _ in self.eliminated.values() if stage in ("dof", "reach"))
+        self.truncated = self.truncated or listed < out["dof"] + out["reach"]
+
+    def funnel(self, raw: int) -> list[FunnelRow]:
+        """One row per stage up to dynamics, from ``raw`` orderings to the feasible ones."""
+        candidates = self.entered["rules"]
+        rows = [FunnelRow("rules", raw, raw - candidates, candidates)]
+        entered, out = self.entered, self.out
+        rows += [FunnelRow(s, entered[s], out[s], entered[s] - out[s]) for s in FUNNEL_STAGES[1:]]
+        return rows
+
+    def restore_best_arrays(self, ctx: EvalContext, ranking: list[RankEntry]) -> None:
+        """Evaluate again the best ``keep`` candidates whose arrays a resumed run lacks."""
+        for entry in ranking[: self.keep]:
+            if self.feasible[entry.assembly].trajectory is None:
+                again = evaluate(ctx, tuple(entry.assembly.split(",")))
+                assert isinstance(again, Candidate), "stages are deterministic"
+                self.feasible[entry.assembly] = again
+
+    def run_closed_loop(
+        self,
+        ranking: list[RankEntry],
+        closed_loop: int,
+        tolerance: float,
+        funnel: list[FunnelRow],
+        notes: list[str],
+    ) -> tuple[list[RankEntry], dict[str, ClosedLoopOutcome]]:
+        """Run the best assemblies closed loop until one tracks within ``tolerance``.
+
+        Appends the closed-loop funnel row and notes; returns the ranking without the
+        assemblies that failed closed loop, and the outcomes by assembly string.
+        """
+        closed: dict[str, ClosedLoopOutcome] = {}
+        stage = closed_loop_stage(self.task, tolerance)
+        if isinstance(stage, str):
+            notes.append(stage)
+            return ranking, closed
+        # Best first, until one tracks within the tolerance or ``closed_loop`` have run.
+        for entry in ranking[:closed_loop]:
+            ranked = self.feasible[entry.assembly].trajectory
+            res = stage.run(tuple(entry.assembly.split(",")), self.task, self.library, ranked)
+            closed[res.sequence] = res
+            if self.progress is not None:
+                ran = len(closed)
+                self.progress(stage.name, ran, ran - sum(1 for r in closed.values() if r.reason))
+            if not res.reason:
+                break
+            self.drop(Elimination(res.sequence, stage.name, res.reason))
+            del self.feasible[res.sequence]
+        k = sum(1 for r in closed.values() if r.reason)
+        n_before = len(ranking)
+        funnel.append(FunnelRow(stage.name, n_before, k, n_before - k))
+        ranking = [e for e in ranking if e.assembly in self.feasible]
+        if n_before > len(closed):
+            notes.append(
+                f"closed loop run for the best {len(closed)} of {n_before} feasible "
+                "assemblies (best first, until one tracks); the others are kept untested"
+            )
+        return ranking, closed
+
+    def stopped_note(self) -> str:
+        """The report's note for a run stopped at its time limit."""
+        return (
+            f"stopped at the time limit ({self.time_limit:g} s) after {self.settled():,} of "
+            f"{self.search.stats.total:,} candidates: the ranking and best are of the "
+            "candidates evaluated so far, the funnel counts are partial; resume from the "
+            "partial results to continue"
+        )
+
+    def result(
+        self,
+        raw: int,
+        funnel: list[FunnelRow],
+        ranking: list[RankEntry],
+        closed: dict[str, ClosedLoopOutcome],
+        notes: list[str],
+        executor: str,
+    ) -> SynthesisResult:
+        """The synthesis result, with the wall time since ``start``."""
+        return SynthesisResult(
+            raw_orderings=raw,
+            candidates=self.entered["rules"],
+            funnel=funnel,
+            eliminated=self.eliminated,
+            eliminated_truncated=self.truncated,
+            ranking=ranking,
+            objective=self.objective,
+            feasible=self.feasible,
+            elapsed=time.perf_counter() - self.start,
+            executor=executor,
+            notes=notes,
+            closed_loop=closed,
+            search=self.search.stats,
+            stage_times={k: (int(n), float(sec)) for k, (n, sec) in self.times.items()},
+            resumed=self.resumed,
+            stopped=self.stopped,
+        )
 
 
 def synthesize(
@@ -207,180 +454,34 @@ def synthesize(
     library = module_set.library
     rules = RulesStage(module_set)
     search = PrunedSearch(module_set, task)
-    names = ["rules", "dof", "reach", *EXPENSIVE_STAGES]
-    entered = dict.fromkeys(names, 0)
-    out = dict.fromkeys(names, 0)
-    eliminated: dict[str, tuple[str, str]] = {}
-    truncated = False
-    times: dict[str, list[float]] = {s: [0, 0.0] for s in ("search", *EXPENSIVE_STAGES)}
     run_id = {
         "task": task.name, "module_set": module_set.name,
         "end_effector": module_set.end_effector, "objective": objective,
     }  # fmt: skip
     done = read_journal(journal, run_id) if journal is not None and resume else {}
     log = Journal(journal, run_id, append=resume) if journal is not None else None
-    resumed = 0
-    stopped = False
-
-    def drop(e: Elimination) -> None:
-        nonlocal truncated
-        out[e.stage] = out.get(e.stage, 0) + 1
-        if len(eliminated) < max_listed:
-            eliminated[e.sequence] = (e.stage, e.reason)
-        else:
-            truncated = True
-
-    def report(stage: str) -> None:
-        if progress is not None:
-            progress(stage, entered[stage], entered[stage] - out[stage])
-
-    def show_search() -> None:
-        if progress is None:
-            return
-        st = search.stats
-        progress("search", st.explored, st.complete)
-        for why, n in st.cuts.items():
-            progress(f"cut {why}", n, 0)
-        settled = sum(st.eliminated.values()) + entered[EXPENSIVE_STAGES[0]]
-        progress("settled", settled, st.total)
-
-    def named(seq: str, stage: str, why: str) -> None:
-        nonlocal truncated
-        if len(eliminated) < max_listed:
-            eliminated[seq] = (stage, why)
-        else:
-            truncated = True
-
     search.name_limit = max_listed
-
-    def stream() -> Iterator[tuple[str, ...]]:
-        nonlocal resumed, stopped
-        walk = search.stream(named)
-        while True:
-            if time_limit is not None and time.perf_counter() - start > time_limit:
-                stopped = True
-                break
-            t0 = time.perf_counter()
-            names_ = next(walk, None)
-            times["search"][1] += time.perf_counter() - t0
-            if names_ is None:
-                break
-            seq = ",".join(names_)
-            if seq in done:  # evaluated by the run being resumed
-                resumed += 1
-                settle(done[seq])
-                continue
-            yield names_
-            if progress is not None and search.stats.explored % 4096 == 0:
-                show_search()
-
-    ctx = EvalContext(task, str(Path(library.root)), bool(library.repairs))
-    feasible: dict[str, Candidate] = {}
     keep = max(closed_loop, 0) + 1  # candidates whose arrays are kept (the best ones)
-
-    def settle(res: Candidate | Elimination) -> None:
-        entered[EXPENSIVE_STAGES[0]] += 1
-        if isinstance(res, Elimination):
-            drop(res)
-            k = EXPENSIVE_STAGES.index(res.stage)
-        else:
-            feasible[res.sequence] = res
-            _keep_best(feasible, keep, objective, library)
-            k = len(EXPENSIVE_STAGES)
-        for s in EXPENSIVE_STAGES[1 : k + 1]:
-            entered[s] += 1
-
-    try:
-        for res, spent in executor.map(evaluate_timed, ctx, stream()):
-            settle(res)
-            if log is not None:
-                log.record(res)
-            for s, sec in spent.items():
-                times[s][0] += 1
-                times[s][1] += sec
-            if progress is not None:
-                show_search()
-                for s in EXPENSIVE_STAGES:
-                    report(s)
-    finally:
-        if log is not None:
-            log.close()
-    st = search.stats
-    times["search"][0] = st.explored
-    entered["rules"] = st.total
-    entered["dof"] = st.total
-    out["dof"] = st.eliminated["dof"]
-    entered["reach"] = st.total - out["dof"]
-    out["reach"] = st.eliminated["reach"]
-    listed = sum(1 for stage, _ in eliminated.values() if stage in ("dof", "reach"))
-    truncated = truncated or listed < out["dof"] + out["reach"]
-    if progress is not None:
-        show_search()
-    candidates = entered["rules"]
+    run = _SynthesisRun(
+        task, library, search, objective, max_listed, keep, progress, done, start, time_limit
+    )
+    ctx = EvalContext(task, str(Path(library.root)), bool(library.repairs))
+    run.evaluate_stream(executor, ctx, log)
+    run.count_search_stages()
+    run.report_search()
     raw = rules.raw_orderings
-    funnel = [FunnelRow("rules", raw, raw - candidates, candidates)]
-    funnel += [FunnelRow(s, entered[s], out[s], entered[s] - out[s]) for s in names[1:]]
+    funnel = run.funnel(raw)
     notes: list[str] = []
-    ranking = rank(list(feasible.values()), objective, library)
-    for entry in ranking[:keep]:  # arrays of the best few, when a resumed run lacks them
-        if feasible[entry.assembly].trajectory is None:
-            again = evaluate(ctx, tuple(entry.assembly.split(",")))
-            assert isinstance(again, Candidate), "stages are deterministic"
-            feasible[entry.assembly] = again
+    ranking = rank(list(run.feasible.values()), objective, library)
+    run.restore_best_arrays(ctx, ranking)  # arrays of the best few, when resumed runs lack them
     closed: dict[str, ClosedLoopOutcome] = {}
     if closed_loop > 0 and ranking:
-        stage = closed_loop_stage(task, tolerance)
-        if isinstance(stage, str):
-            notes.append(stage)
-        else:
-            # Best first, until one tracks within the tolerance or ``closed_loop`` have run.
-            for entry in ranking[:closed_loop]:
-                ranked = feasible[entry.assembly].trajectory
-                res = stage.run(tuple(entry.assembly.split(",")), task, library, ranked)
-                closed[res.sequence] = res
-                if progress is not None:
-                    ran = len(closed)
-                    progress(stage.name, ran, ran - sum(1 for r in closed.values() if r.reason))
-                if not res.reason:
-                    break
-                drop(Elimination(res.sequence, stage.name, res.reason))
-                del feasible[res.sequence]
-            k = sum(1 for r in closed.values() if r.reason)
-            n_before = len(ranking)
-            funnel.append(FunnelRow(stage.name, n_before, k, n_before - k))
-            ranking = [e for e in ranking if e.assembly in feasible]
-            if n_before > len(closed):
-                notes.append(
-                    f"closed loop run for the best {len(closed)} of {n_before} feasible "
-                    "assemblies (best first, until one tracks); the others are kept untested"
-                )
+        ranking, closed = run.run_closed_loop(ranking, closed_loop, tolerance, funnel, notes)
     elif closed_loop == 0:
         notes.append("simulation in the loop not run (--closed-loop 0)")
-    if stopped:
-        settled = sum(st.eliminated.values()) + entered[EXPENSIVE_STAGES[0]]
-        notes.append(
-            f"stopped at the time limit ({time_limit:g} s) after {settled:,} of {st.total:,} "
-            "candidates: the ranking and best are of the candidates evaluated so far, the "
-            "funnel counts are partial; resume from the partial results to continue"
-        )
-    return SynthesisResult(
-        raw_orderings=raw,
-        candidates=candidates,
-        funnel=funnel,
-        eliminated=eliminated,
-        eliminated_truncated=truncated,
-        ranking=ranking,
-        objective=objective,
-        feasible=feasible,
-        elapsed=time.perf_counter() - start,
-        executor=repr(executor),
-        notes=notes,
-        closed_loop=closed,
-        search=search.stats,
-        stage_times={k: (int(n), float(sec)) for k, (n, sec) in times.items()},
-        resumed=resumed,
-        stopped=stopped,
-    )
+    if run.stopped:
+        notes.append(run.stopped_note())
+    return run.result(raw, funnel, ranking, closed, notes, repr(executor))
 
 
 def _keep_best(
