@@ -96,3 +96,28 @@ def test_a_plant_fault_stops_the_run_with_its_exit_code_and_the_log(robot: Path,
     assert doc["backend"] == "can-twin" and doc["can"]["stop"]["at_rest"]
     with np.load(out / "log.npz") as z:
         assert 1.5 <= z["t"][-1] <= 1.8
+
+
+def test_run_refuses_a_task_check_rejects(robot: Path, tmp_path: Path, capsys) -> None:
+    """One verdict for a task: what `check` rejects, `run` (ranked timing) does not run."""
+    from flexauto.synthesis.task import scenes_dir
+
+    door = scenes_dir() / "door"
+    gt = np.load(door / "ground_truth.npz")
+    traj = tmp_path / "far.npz"
+    far = gt["position"] + np.array([3.0, 0.0, 0.0])  # out of this robot's reach
+    np.savez(traj, t=gt["t"], position=far, quaternion=gt["quaternion"])
+    code = main(["check", "--robot", str(robot), "--task", str(traj),
+                 "--task-config", str(door / "task.toml")])  # fmt: skip
+    checked = capsys.readouterr().out
+    assert code == 3 and "NOT feasible" in checked
+    out = tmp_path / "run"
+    code = main(["run", "--robot", str(robot), "--task", str(traj), "--scene", "door",
+                 "--backend", "sim", "--out", str(out)])  # fmt: skip
+    text = capsys.readouterr().out
+    assert code == 3, text
+    assert text.startswith("not run: the kinematic+static stage eliminates this robot")
+    reason = text.split("on this task: ", 1)[1].split(" (the verdict of flexauto check", 1)[0]
+    assert reason.startswith("pose at t=0.000 s (step 0) not reached")
+    assert reason in checked  # word for word what check printed
+    assert not (out / "run.json").exists()

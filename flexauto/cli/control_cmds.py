@@ -180,9 +180,15 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     if args.frames is not None:
         frames = read_frames_json(args.frames)
     factory = _plant_factory(args)
-    law, why = (
-        _time_law(args, assembly, library) if args.timing == "ranked" else (None, "--timing task")
+    law, why, eliminated = (
+        _time_law(args, assembly, library)
+        if args.timing == "ranked"
+        else (None, "--timing task", "")
     )
+    if eliminated:  # the verdict `flexauto check` gives: one truth for the task
+        print(f"not run: {eliminated} (the verdict of flexauto check; --timing task runs the "
+              "trajectory's own timing anyway)")  # fmt: skip
+        return 3
     if not args.quiet and why:
         print(f"timing: {why}")
     options = RunOptions(
@@ -245,11 +251,11 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     return 0 if result.ok else 3
 
 
-def _time_law(args: argparse.Namespace, assembly: Any, library: Any) -> tuple[Any, str]:
+def _time_law(args: argparse.Namespace, assembly: Any, library: Any) -> tuple[Any, str, str]:
     """The time law to run: the one synthesis ranked for the robot folder (its
     ``joint_trajectory.npz``) when the task is the one it was ranked for; else the synthesis
     stages rank this robot on this task now (with the scene's ``task.toml``); else none.
-    Returns ``(TimeLaw | None, what was decided)``."""
+    Returns ``(TimeLaw | None, what was decided, why the stages eliminate the robot or "")``."""
     from flexauto.backends.scene import find_scene
     from flexauto.control.reference import load_traj
     from flexauto.control.time_law import ranked_time_law
@@ -261,21 +267,22 @@ def _time_law(args: argparse.Namespace, assembly: Any, library: Any) -> tuple[An
     traj = load_traj(args.task)
     law, why = ranked_time_law(args.robot, traj["t"], traj["position"])
     if law is not None or args.scene is None:
-        return law, "" if law is not None else f"the task's own ({why})"
+        return law, "" if law is not None else f"the task's own ({why})", ""
     config = find_scene(args.scene) / "task.toml"
     if not config.is_file():
-        return None, f"the task's own ({why}; {config} missing: cannot rank it now)"
+        return None, f"the task's own ({why}; {config} missing: cannot rank it now)", ""
     task = SynthesisTask.from_files(args.task, config)
     ctx = EvalContext(task, str(library.root), bool(library.repairs))
     ranked = evaluate(ctx, assembly.names)
     if isinstance(ranked, Elimination):
-        return None, (
-            f"the task's own (ranked now: the {ranked.stage} stage eliminates this robot on "
-            f"this task: {ranked.reason})"
+        return (
+            None,
+            "",
+            f"the {ranked.stage} stage eliminates this robot on this task: {ranked.reason}",
         )
     assert ranked.trajectory is not None
     law = ranked_law(ranked.trajectory, task)
-    return law, f"ranked now for this task ({law.duration:.2f} s; {why})"
+    return law, f"ranked now for this task ({law.duration:.2f} s; {why})", ""
 
 
 def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:
