@@ -107,29 +107,7 @@ class DemoSet:
                 frame names or extra columns, an unknown name in ``trim``, bad file content.
         """
         folder = Path(path)
-        if samples < 10:
-            raise DemoError(f"samples={samples}: resample to at least 10 points per demonstration")
-        if not 0.0 < rel_threshold < 1.0:
-            raise DemoError(f"motion threshold {rel_threshold}: must be between 0 and 1 (of peak)")
-        if not folder.is_dir():
-            raise DemoError(f"{folder}: not a folder of demonstrations")
-        csvs = sorted(folder.glob("*.csv"))
-        if not csvs:
-            raise DemoError(f"{folder}: empty, no <name>.csv + <name>.frames.json demonstration")
-        stems = {p.stem for p in csvs}
-        orphans = sorted(
-            p.name
-            for p in folder.glob("*.frames.json")
-            if p.name[: -len(".frames.json")] not in stems
-        )
-        if orphans:
-            raise DemoError(f"{folder}: frames file(s) {orphans} without a matching <name>.csv")
-        trim = dict(trim or {})
-        unknown = sorted(set(trim) - {p.stem for p in csvs})
-        if unknown:
-            raise DemoError(
-                f"--trim names unknown demonstration(s) {unknown}; known: {[p.stem for p in csvs]}"
-            )
+        csvs, trim = _demo_csvs(folder, trim, samples, rel_threshold)
         demos: list[Demonstration] = []
         frame_names: tuple[str, ...] = ()
         extra_names: tuple[str, ...] = ()
@@ -143,43 +121,17 @@ class DemoSet:
             extras = tuple(c for c in header if c not in REQUIRED_COLUMNS)
             if not demos:
                 frame_names, extra_names = tuple(frames), extras
-            elif set(frames) != set(frame_names):
-                raise DemoError(
-                    f"{fj}: frame names {sorted(frames)} differ from {sorted(frame_names)} "
-                    f"in {demos[0].name}.frames.json"
-                )
-            elif set(extras) != set(extra_names):
-                raise DemoError(
-                    f"{csv_path}: extra columns {list(extras)} differ from {list(extra_names)} "
-                    f"in {demos[0].name}.csv"
-                )
+            else:
+                _check_same_names(csv_path, fj, frames, extras, frame_names, extra_names, demos[0])
             col = {c: data[:, header.index(c)] for c in header}
-            t = col["t"]
-            pos = np.column_stack([col["x"], col["y"], col["z"]])
             q = sign_continuous(np.column_stack([col[c] for c in ("qw", "qx", "qy", "qz")]))
             if ref_q is None:
                 ref_q = q[0] if q[0][np.flatnonzero(q[0])[0]] > 0 else -q[0]
             q = align_sign(q, ref_q)
-            ext = (
-                np.column_stack([col[c] for c in extra_names])
-                if extra_names
-                else np.zeros((t.size, 0))
-            )
-            auto = csv_path.stem not in trim
-            bounds = motion_bounds(t, pos, q, rel_threshold) if auto else trim[csv_path.stem]
-            s, p2, q2, e2 = resample(t, pos, q, ext, bounds, samples, source=str(csv_path))
-            demos.append(
-                Demonstration(
-                    name=csv_path.stem,
-                    s=s,
-                    position=p2,
-                    quaternion=q2,
-                    extras={n: e2[:, i] for i, n in enumerate(extra_names)},
-                    frames={n: frames[n] for n in frame_names},
-                    bounds=(float(bounds[0]), float(bounds[1])),
-                    auto_trimmed=auto,
-                )
-            )
+            names = (frame_names, extra_names)
+            bounds = trim.get(csv_path.stem)
+            demo = _preprocess(csv_path, col, q, frames, *names, bounds, samples, rel_threshold)
+            demos.append(demo)
         return cls(tuple(demos), frame_names, extra_names, folder)
 
     @property
@@ -196,3 +148,108 @@ class DemoSet:
             f"{list(self.frame_names)}, extras={list(self.extra_names)}, "
             f"mean duration {self.mean_duration:.2f} s)"
         )
+
+
+def _demo_csvs(
+    folder: Path,
+    trim: Mapping[str, tuple[float, float]] | None,
+    samples: int,
+    rel_threshold: float,
+) -> tuple[list[Path], dict[str, tuple[float, float]]]:
+    """The demonstration CSVs of ``folder`` (sorted) and ``trim`` as a dict, checked.
+
+    Raises:
+        DemoError: ``samples`` < 10, ``rel_threshold`` not in (0, 1), not a folder, no CSV,
+            a frames file without CSV, an unknown name in ``trim``.
+    """
+    if samples < 10:
+        raise DemoError(f"samples={samples}: resample to at least 10 points per demonstration")
+    if not 0.0 < rel_threshold < 1.0:
+        raise DemoError(f"motion threshold {rel_threshold}: must be between 0 and 1 (of peak)")
+    if not folder.is_dir():
+        raise DemoError(f"{folder}: not a folder of demonstrations")
+    csvs = sorted(folder.glob("*.csv"))
+    if not csvs:
+        raise DemoError(f"{folder}: empty, no <name>.csv + <name>.frames.json demonstration")
+    stems = {p.stem for p in csvs}
+    orphans = sorted(
+        p.name for p in folder.glob("*.frames.json") if p.name[: -len(".frames.json")] not in stems
+    )
+    if orphans:
+        raise DemoError(f"{folder}: frames file(s) {orphans} without a matching <name>.csv")
+    trim = dict(trim or {})
+    unknown = sorted(set(trim) - {p.stem for p in csvs})
+    if unknown:
+        raise DemoError(
+            f"--trim names unknown demonstration(s) {unknown}; known: {[p.stem for p in csvs]}"
+        )
+    return csvs, trim
+
+
+def _check_same_names(
+    csv_path: Path,
+    fj: Path,
+    frames: Mapping[str, SE3],
+    extras: tuple[str, ...],
+    frame_names: tuple[str, ...],
+    extra_names: tuple[str, ...],
+    first: Demonstration,
+) -> None:
+    """Check that a demonstration has the frame names and extra columns of the first one.
+
+    Raises:
+        DemoError: They differ (naming both files).
+    """
+    if set(frames) != set(frame_names):
+        raise DemoError(
+            f"{fj}: frame names {sorted(frames)} differ from {sorted(frame_names)} "
+            f"in {first.name}.frames.json"
+        )
+    if set(extras) != set(extra_names):
+        raise DemoError(
+            f"{csv_path}: extra columns {list(extras)} differ from {list(extra_names)} "
+            f"in {first.name}.csv"
+        )
+
+
+def _preprocess(
+    csv_path: Path,
+    col: dict[str, np.ndarray],
+    q: np.ndarray,
+    frames: Mapping[str, SE3],
+    frame_names: tuple[str, ...],
+    extra_names: tuple[str, ...],
+    bounds: tuple[float, float] | None,
+    samples: int,
+    rel_threshold: float,
+) -> Demonstration:
+    """Trim (``bounds`` [s], or the motion threshold when None) and resample one recording.
+
+    Args:
+        csv_path: The CSV (its stem names the demonstration).
+        col: The CSV columns by name.  # each (T,)
+        q: Sign-aligned tcp quaternions ``(w, x, y, z)``.  # (T, 4)
+        frames: Task frame poses (world) of this demonstration.
+        frame_names: Frame names to keep, in order.
+        extra_names: Extra columns to keep, in order.
+        bounds: Explicit kept interval [s], or None for the motion threshold.
+        samples: Points after resampling.
+        rel_threshold: Motion threshold as a fraction of the peak speed.
+    """
+    t = col["t"]
+    pos = np.column_stack([col["x"], col["y"], col["z"]])
+    ext = np.column_stack([col[c] for c in extra_names]) if extra_names else np.zeros((t.size, 0))
+    auto = bounds is None
+    if bounds is None:
+        bounds = motion_bounds(t, pos, q, rel_threshold)
+    s, p2, q2, e2 = resample(t, pos, q, ext, bounds, samples, source=str(csv_path))
+    return Demonstration(
+        name=csv_path.stem,
+        s=s,
+        position=p2,
+        quaternion=q2,
+        extras={n: e2[:, i] for i, n in enumerate(extra_names)},
+        frames={n: frames[n] for n in frame_names},
+        bounds=(float(bounds[0]), float(bounds[1])),
+        auto_trimmed=auto,
+    )
