@@ -136,45 +136,15 @@ class TaskModel:
         notes: list[str] = []
         report: dict = {
             "estimator": dataclasses.asdict(est),
-            "demo_frames": {
-                d.name: {
-                    n: [*map(float, f.translation), *map(float, f.quaternion)]
-                    for n, f in d.frames.items()
-                }
-                for d in demos.demos
-            },
+            "demo_frames": _demo_frames(demos),
         }
-        legacy: TPGMM | None = None
-        if components == "auto" and estimator is None:
-            from flexauto.pbd.bic_selection import LEGACY_CANDIDATES, select_by_bic
-
-            manifold = Manifold.pose(n_extra=len(demos.extra_names))
-            data = project_demos(demos, manifold)
-            cand = LEGACY_CANDIDATES if tuple(candidates) == DEFAULT_CANDIDATES else candidates
-            cands = [c for c in cand if c <= data.shape[1] // 10] or [1]
-            legacy, note = select_by_bic(demos, data, manifold, cands, project_demos, reg)
-            k = legacy.n_components
-            report["selection"] = {"method": "BIC (samples), held-out check", "candidates": cands}
-            if note:
-                notes.append(note)
-        elif components == "auto":
-            n_max = max(1, len(demos.demos[0].s) * len(demos) // 10)
-            sel = select_components(
-                demos, lambda d, k: cls._fit_k(d, k, reg, est), candidates,
-                limit=n_max, progress=progress,
-            )  # fmt: skip
-            k = sel.components
-            report["selection"] = {
-                "scores_mm": {str(c): round(1e3 * v, 3) for c, v in sel.scores.items()},
-                "folds": [demos.demos[i].name for i in sel.folds],
-                "at_range_end": sel.at_range_end,
-            }
-            if sel.note:
-                notes.append(sel.note)
-        elif isinstance(components, int) and not isinstance(components, bool):
-            k = components
-        else:
-            raise PbdError(f"components must be a positive integer or 'auto', got {components!r}")
+        k, legacy, selection, note = cls._choose_components(
+            demos, components, candidates, reg, progress, est, legacy_bic=estimator is None
+        )
+        if selection is not None:
+            report["selection"] = selection
+        if note:
+            notes.append(note)
         if legacy is not None:
             model = cls(
                 legacy, demos.frame_names, demos.extra_names, demos.mean_duration,
@@ -190,6 +160,55 @@ class TaskModel:
             )
         notes += [c.advice() for c in frame_coverage(demos) if c.advice()]
         return dataclasses.replace(model, notes=tuple(notes), report=report)
+
+    @classmethod
+    def _choose_components(
+        cls,
+        demos: DemoSet,
+        components: int | str,
+        candidates: Sequence[int],
+        reg: float,
+        progress: Callable[[int, float], None] | None,
+        est: CovarianceEstimator,
+        legacy_bic: bool,
+    ) -> tuple[int, TPGMM | None, dict | None, str]:
+        """The component count for :meth:`fit`.
+
+        ``"auto"`` with ``legacy_bic`` (no estimator given): BIC on the samples, returning its
+        fitted model too; ``"auto"`` otherwise: the held-out selection; an integer: itself.
+
+        Returns:
+            (count, the BIC-selected model or None, the report's ``selection`` entry or None,
+            a note for the engineer or "").
+
+        Raises:
+            PbdError: ``components`` is neither a positive integer nor ``"auto"``.
+        """
+        if components == "auto" and legacy_bic:
+            from flexauto.pbd.bic_selection import LEGACY_CANDIDATES, select_by_bic
+
+            manifold = Manifold.pose(n_extra=len(demos.extra_names))
+            data = project_demos(demos, manifold)
+            cand = LEGACY_CANDIDATES if tuple(candidates) == DEFAULT_CANDIDATES else candidates
+            cands = [c for c in cand if c <= data.shape[1] // 10] or [1]
+            legacy, note = select_by_bic(demos, data, manifold, cands, project_demos, reg)
+            selection = {"method": "BIC (samples), held-out check", "candidates": cands}
+            return legacy.n_components, legacy, selection, note or ""
+        if components == "auto":
+            n_max = max(1, len(demos.demos[0].s) * len(demos) // 10)
+            sel = select_components(
+                demos, lambda d, k: cls._fit_k(d, k, reg, est), candidates,
+                limit=n_max, progress=progress,
+            )  # fmt: skip
+            scores: dict = {
+                "scores_mm": {str(c): round(1e3 * v, 3) for c, v in sel.scores.items()},
+                "folds": [demos.demos[i].name for i in sel.folds],
+                "at_range_end": sel.at_range_end,
+            }
+            return sel.components, None, scores, sel.note or ""
+        if isinstance(components, int) and not isinstance(components, bool):
+            return components, None, None, ""
+        raise PbdError(f"components must be a positive integer or 'auto', got {components!r}")
 
     @classmethod
     def _fit_k(
@@ -365,3 +384,13 @@ class TaskModel:
             f"extras={list(self.extra_names)}, demos={len(self.demo_names)}, "
             f"duration={self.duration:.2f} s, log_likelihood={self.gmm.log_likelihood:.6g})"
         )
+
+
+def _demo_frames(demos: DemoSet) -> dict[str, dict[str, list[float]]]:
+    """Each demonstration's task frame poses: name -> frame -> [x, y, z, qw, qx, qy, qz]."""
+    return {
+        d.name: {
+            n: [*map(float, f.translation), *map(float, f.quaternion)] for n, f in d.frames.items()
+        }
+        for d in demos.demos
+    }
