@@ -103,6 +103,7 @@ class MujocoPlant(Plant):
         self._actuated = np.flatnonzero(self._act >= 0)  # model joints with an actuator
         self._ctrl_index = self._act[self._actuated]
         self._revolute = np.array([info.joint.kind == "revolute" for info in assembly.joints])
+        self._rev_index = np.flatnonzero(self._revolute)  # the same rows as the mask, as indices
         last = len(assembly.modules) - 1
         prefix = assembly.prefix(last)
         tool_bodies = {model.body(prefix + b.name).id for b in assembly.modules[last].bodies}
@@ -128,6 +129,10 @@ class MujocoPlant(Plant):
         q_init = unloaded_tool(assembly) if q0 is None else np.asarray(q0, dtype=float)
         self.data.qpos[self._qadr] = q_init
         mujoco.mj_forward(model, self.data)
+        # views into the MjData buffers (they stay valid: MjData never reallocates them)
+        d = self.data
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._site_xpos, self._site_xmat, self._xfrc = d.site_xpos, d.site_xmat, d.xfrc_applied
         self._last = self._measure()
 
     @property
@@ -137,15 +142,16 @@ class MujocoPlant(Plant):
 
     def _measure(self) -> JointState:
         o = self.options
-        q = self.data.qpos[self._qadr].copy()
-        qd = self.data.qvel[self._dadr].copy()
+        q = self._qpos[self._qadr]  # fancy indexing: already a copy
+        qd = self._qvel[self._dadr]
         if o.noise_q > 0:
             q += self._rng.normal(0.0, o.noise_q, q.shape)
         if o.noise_qd > 0:
             qd += self._rng.normal(0.0, o.noise_qd, qd.shape)
         if o.quantization > 0:
-            r = self._revolute
-            q[r] = np.round(q[r] / o.quantization) * o.quantization
+            r = self._rev_index
+            # np.rint is what np.round does for decimals=0 (same values, no Python wrapper)
+            q[r] = np.rint(q[r] / o.quantization) * o.quantization
         return JointState(float(self.data.time), q, qd)
 
     def read(self) -> JointState:
@@ -154,11 +160,7 @@ class MujocoPlant(Plant):
 
     def true_state(self) -> JointState:
         """The simulator's exact joint state (for logs and tests)."""
-        return JointState(
-            float(self.data.time),
-            self.data.qpos[self._qadr].copy(),
-            self.data.qvel[self._dadr].copy(),
-        )
+        return JointState(float(self.data.time), self._qpos[self._qadr], self._qvel[self._dadr])
 
     def mark_task_start(self) -> None:
         """Task time 0 is now: force pulses are scheduled from here."""
@@ -167,7 +169,7 @@ class MujocoPlant(Plant):
     def apply(self, tau: npt.ArrayLike) -> None:
         """Set actuator controls from model-order torques (clipped by MuJoCo's ctrlrange)."""
         tau = np.asarray(tau, dtype=float)
-        self.data.ctrl[self._ctrl_index] = tau[self._actuated]
+        self._ctrl[self._ctrl_index] = tau[self._actuated]
 
     def advance(self) -> None:
         """Hold the controls for one control period of physics steps."""
@@ -179,12 +181,12 @@ class MujocoPlant(Plant):
                 t_task = self.data.time - self.task_start
                 for pulse in self.options.pulses:
                     force = force + pulse.force_at(t_task)
-            self.data.xfrc_applied[self._tool_root, :3] = force
+            self._xfrc[self._tool_root, :3] = force
         mujoco.mj_step(self.model, self.data, self.substeps)  # one call, the same C loop
 
     def external_force(self) -> np.ndarray:
         """The pulse force applied now [N], world axes.  # (3,)"""
-        return self.data.xfrc_applied[self._tool_root, :3].copy()
+        return self._xfrc[self._tool_root, :3].copy()
 
     def contact_force(self) -> float:
         """Total normal contact force between the tool and anything outside the robot [N]."""
@@ -194,16 +196,17 @@ class MujocoPlant(Plant):
         """Tool contact force [N] and the number of other contacts of robot geoms (arm
         against the scene or itself: collisions)."""
         d, m = self.data, self.model
-        total, collisions = 0.0, 0
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = c.geom1, c.geom2
-            r1, r2 = self._robot_geoms[g1], self._robot_geoms[g2]
-            if (self._tool_geoms[g1] and not r2) or (self._tool_geoms[g2] and not r1):
-                mujoco.mj_contactForce(m, d, i, self._f6)
-                total += float(self._f6[0])
-            elif r1 or r2:
-                collisions += 1
+        total = 0.0
+        if d.ncon == 0:
+            return total, 0
+        g = d.contact.geom  # (ncon, 2): the contact arrays, no per-contact objects
+        r, t = self._robot_geoms[g], self._tool_geoms[g]
+        tool = (t[:, 0] & ~r[:, 1]) | (t[:, 1] & ~r[:, 0])  # the tool against the outside
+        collisions = int(np.count_nonzero(~tool & (r[:, 0] | r[:, 1])))
+        f6 = self._f6
+        for i in np.flatnonzero(tool).tolist():  # summed in contact order, as one loop did
+            mujoco.mj_contactForce(m, d, i, f6)
+            total += float(f6[0])
         return total, collisions
 
     def observe(self) -> dict[str, np.ndarray]:
@@ -212,14 +215,14 @@ class MujocoPlant(Plant):
         ``pulse (3,)`` [N] and ``object_pose (7,)`` when present."""
         d = self.data
         quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
+        mujoco.mju_mat2Quat(quat, self._site_xmat[self._tcp])
         force, collisions = self._contacts()
         out = {
-            "tcp_position": d.site_xpos[self._tcp].copy(),
+            "tcp_position": self._site_xpos[self._tcp].copy(),
             "tcp_quaternion": quat,
             "force": np.array(force),
             "collisions": np.array(collisions),
-            "pulse": self.external_force(),
+            "pulse": self._xfrc[self._tool_root, :3].copy(),
         }
         if self._object >= 0:
             out["object_pose"] = np.concatenate([d.xpos[self._object], d.xquat[self._object]])

@@ -193,7 +193,7 @@ def run_task(
         log, wall, ticks, error = _loop(plant, ctl, reference, opts)
     finally:
         plant.close()
-    if error is not None and not log["t"]:
+    if error is not None and "t" not in log:
         raise error
     result_log = _finish_log(log, arm, reference)
     # the one collision rule set on every measured configuration (the plant's own contact
@@ -275,91 +275,105 @@ def run_task(
 
 
 _NAN3, _NAN4, _ZERO3 = np.full(3, np.nan), np.full(4, np.nan), np.zeros(3)
+_STOPPED = PHASES.index("stopped")
+_COLUMNS = ("t", "q", "qd", "tau", "q_d", "qd_d", "phase", "ref_index", "force", "collisions",
+            "tip_position", "tip_quaternion", "pulse", "object_pose")  # fmt: skip
+
+
+class _Log:
+    """The loop's log: one preallocated column per key, written row by row.
+
+    A column is allocated at its first value with that value's shape and dtype (what
+    ``np.array`` of the row list would give) for ``capacity`` rows; :meth:`arrays` returns the
+    filled rows of the columns that got values.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.n = 0  # rows written
+        self.ticks = 0  # controller steps timed (a plant fault can come between step and row)
+        self.columns: dict[str, np.ndarray] = {}
+
+    def allocate(self, key: str, value: Any) -> np.ndarray:
+        v = np.asarray(value)
+        col = self.columns[key] = np.empty((self.capacity, *v.shape), dtype=v.dtype)
+        return col
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: c[: self.n].copy() for k, c in self.columns.items() if self.n}
 
 
 def _loop(
     plant: Plant, ctl: Controller, reference: TaskReference, opts: RunOptions
-) -> tuple[dict[str, list[Any]], float, np.ndarray, Exception | None]:
-    log: dict[str, list[Any]] = {
-        k: []
-        for k in (
-            "t",
-            "q",
-            "qd",
-            "tau",
-            "q_d",
-            "qd_d",
-            "phase",
-            "ref_index",
-            "force",
-            "collisions",
-            "tip_position",
-            "tip_quaternion",
-            "pulse",
-            "object_pose",
-        )
-    }
-    ticks: list[float] = []
+) -> tuple[dict[str, np.ndarray], float, np.ndarray, Exception | None]:
     end_tick = len(reference) + round(opts.settle / reference.dt)
     max_ticks = round(opts.max_time / reference.dt)
+    log = _Log(max_ticks)
+    ticks = np.empty(max_ticks)
     wall0 = time.perf_counter()
     try:
-        _ticks(plant, ctl, opts, log, ticks, end_tick, max_ticks, reference.dt)
+        _ticks(plant, ctl, opts, log, ticks, end_tick, reference.dt)
         error = None
     except Exception as exc:  # a plant fault (e.g. a CAN drive): keep the log up to here
         error = exc
     wall = time.perf_counter() - wall0
-    return log, wall, np.array(ticks), error
+    return log.arrays(), wall, ticks[: log.ticks].copy(), error
 
 
 def _ticks(
     plant: Plant,
     ctl: Controller,
     opts: RunOptions,
-    log: dict[str, list[Any]],
-    ticks: list[float],
+    log: _Log,
+    ticks: np.ndarray,
     end_tick: int,
-    max_ticks: int,
     dt: float,
 ) -> None:
+    """Run the loop: each tick's row goes into ``log``, each controller step's time [s] into
+    ``ticks``."""
     follow = getattr(plant, "follow_reference", None)
-    for _ in range(max_ticks):
-        state = plant.read()
-        c0 = time.perf_counter()
-        cmd = ctl.step(state.q, state.qd)
-        ticks.append(time.perf_counter() - c0)
+    read, apply, advance = plant.read, plant.apply, plant.advance
+    true_state, observe = plant.true_state, plant.observe
+    step, full_q, clock = ctl.step, ctl.arm.full_q, time.perf_counter
+    cols = log.columns
+    for n in range(log.capacity):
+        state = read()
+        c0 = clock()
+        cmd = step(state.q, state.qd)
+        ticks[n] = clock() - c0
+        log.ticks = n + 1
         if cmd.ref_index == 0:
             plant.mark_task_start()
-        plant.apply(cmd.tau)
+        apply(cmd.tau)
         if follow is not None:  # a position-mode plant (CAN drives in mode 7/8) follows q_d
-            follow(ctl.arm.full_q(cmd.q_d))
-        true = plant.true_state()
-        obs = plant.observe()
-        log["t"].append(true.t)
-        log["q"].append(true.q)
-        log["qd"].append(true.qd)
-        log["tau"].append(cmd.tau)
-        log["q_d"].append(cmd.q_d)
-        log["qd_d"].append(cmd.qd_d)
-        log["phase"].append(cmd.phase)
-        log["ref_index"].append(cmd.ref_index)
-        log["force"].append(obs.get("force", 0.0))
-        log["collisions"].append(obs.get("collisions", 0))
-        log["tip_position"].append(obs.get("tcp_position", _NAN3))
-        log["tip_quaternion"].append(obs.get("tcp_quaternion", _NAN4))
-        log["pulse"].append(obs.get("pulse", _ZERO3))
-        if "object_pose" in obs:
-            log["object_pose"].append(obs["object_pose"])
-        plant.advance()
-        if cmd.ref_index >= end_tick or (PHASES[cmd.phase] == "stopped" and len(ticks) > 1):
-            if PHASES[cmd.phase] == "stopped":
+            follow(full_q(cmd.q_d))
+        true = true_state()
+        obs = observe()
+        row = (true.t, true.q, true.qd, cmd.tau, cmd.q_d, cmd.qd_d, cmd.phase, cmd.ref_index,
+               obs.get("force", 0.0), obs.get("collisions", 0), obs.get("tcp_position", _NAN3),
+               obs.get("tcp_quaternion", _NAN4), obs.get("pulse", _ZERO3))  # fmt: skip
+        pose = obs.get("object_pose")
+        if n == 0:
+            for key, value in zip(_COLUMNS, row, strict=False):
+                log.allocate(key, value)
+            if pose is not None:
+                log.allocate("object_pose", pose)
+        for col, value in zip(cols.values(), row, strict=False):
+            col[n] = value
+        if pose is not None:
+            cols["object_pose"][n] = pose
+        log.n = n + 1
+        advance()
+        stopped = cmd.phase == _STOPPED
+        if cmd.ref_index >= end_tick or (stopped and n > 0):
+            if stopped:
                 for _ in range(round(opts.settle / dt)):
-                    s = plant.read()
-                    c = ctl.step(s.q, s.qd)
-                    plant.apply(c.tau)
+                    s = read()
+                    c = step(s.q, s.qd)
+                    apply(c.tau)
                     if follow is not None:
-                        follow(ctl.arm.full_q(c.q_d))
-                    plant.advance()
+                        follow(full_q(c.q_d))
+                    advance()
             break
 
 
@@ -402,9 +416,9 @@ def _first_collision(log: dict[str, np.ndarray], collides: CollisionCheck) -> st
 
 
 def _finish_log(
-    log: dict[str, list[Any]], arm: ControlModel, reference: TaskReference
+    log: dict[str, np.ndarray], arm: ControlModel, reference: TaskReference
 ) -> dict[str, np.ndarray]:
-    out = {k: np.array(v) for k, v in log.items() if v}
+    out = dict(log)
     idx = np.clip(out["ref_index"], 0, len(reference) - 1)
     out["ref_position"] = reference.p[idx]
     out["ref_quaternion"] = reference.quat[idx]

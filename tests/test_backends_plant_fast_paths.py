@@ -1,0 +1,72 @@
+"""The MuJoCo plant's fast paths against the straightforward code they replaced (issue 13):
+contact classification from the contact arrays vs one loop over ``data.contact[i]``, and the
+encoder quantisation with ``np.rint`` on index arrays vs ``np.round`` on the boolean mask."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends import MujocoPlant, PlantOptions, SceneSetup, build_world
+
+SEQ = "base,pb145,link350,pb145,link350,pb115,gripper"
+
+
+@pytest.fixture(scope="module")
+def plant() -> MujocoPlant:
+    a = Assembly.from_string(SEQ)
+    p = MujocoPlant(build_world(a, SceneSetup.load("pick_place")), a, PlantOptions.realistic())
+    for _ in range(50):  # the object settles on its pad: contacts
+        p.advance()
+    assert p.data.ncon > 0
+    return p
+
+
+def _contacts_plain(p: MujocoPlant) -> tuple[float, int]:
+    d, m, f6 = p.data, p.model, np.zeros(6)
+    total, collisions = 0.0, 0
+    for i in range(d.ncon):
+        c = d.contact[i]
+        g1, g2 = c.geom1, c.geom2
+        r1, r2 = p._robot_geoms[g1], p._robot_geoms[g2]
+        if (p._tool_geoms[g1] and not r2) or (p._tool_geoms[g2] and not r1):
+            mujoco.mj_contactForce(m, d, i, f6)
+            total += float(f6[0])
+        elif r1 or r2:
+            collisions += 1
+    return total, collisions
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_contacts_equal_the_plain_loop_for_any_geom_roles(plant: MujocoPlant, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    robot, tool = plant._robot_geoms, plant._tool_geoms
+    try:  # the scene's contacts, classified under random robot / tool roles of the geoms
+        plant._robot_geoms = rng.random(robot.size) < 0.5
+        plant._tool_geoms = plant._robot_geoms & (rng.random(robot.size) < 0.5)
+        plant._tool_geoms |= rng.random(robot.size) < 0.2
+        assert plant._contacts() == _contacts_plain(plant)
+    finally:
+        plant._robot_geoms, plant._tool_geoms = robot, tool
+
+
+def test_contacts_with_the_real_roles(plant: MujocoPlant) -> None:
+    assert plant._contacts() == _contacts_plain(plant)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-7.0, 7.0), min_size=9, max_size=9))
+def test_quantisation_equals_round_on_the_mask(plant: MujocoPlant, q: list[float]) -> None:
+    n = len(plant._qadr)
+    plant.data.qpos[plant._qadr] = q[:n]
+    quant = plant.options.quantization
+    plain = plant.data.qpos[plant._qadr].copy()
+    r = plant._revolute
+    plain[r] = np.round(plain[r] / quant) * quant
+    state = MujocoPlant(plant.model, plant.assembly, PlantOptions(), q[:n]).read()
+    np.testing.assert_array_equal(state.q, plain)
