@@ -113,61 +113,15 @@ class ModuleSet:
                 twice), or ``ee`` is not one of the set's end-effectors.
         """
         library = library or ModuleLibrary.from_folder()
-        path = Path(name_or_path)
-        if path.suffix != ".toml":
-            folder = library.root if library.root.is_dir() else default_library_dir()
-            path = folder / "sets" / f"{name_or_path}.toml"
-        if not path.is_file():
-            sets = sorted(p.stem for p in (library.root / "sets").glob("*.toml"))
-            raise ModuleError(
-                f"module set {str(name_or_path)!r} not found at {path}; known: {sets}"
-            )
+        path = _set_file(name_or_path, library)
         raw = read_set_toml(path)
         if "library" in raw or module_db is not None:
             library = inventory_library(path, module_db)
-        counts: dict[str, int] = {}
-        if not isinstance(raw.get("modules", {}), dict) or not isinstance(
-            raw.get("rules", {}), dict
-        ):
-            raise ModuleError(f"{path}: [modules] and [rules] must be tables")
-        for mname, count in raw.get("modules", {}).items():
-            if (
-                not isinstance(count, int)
-                or isinstance(count, bool)
-                or not 0 <= count <= MAX_SET_SIZE
-            ):
-                raise ModuleError(
-                    f"{path}: modules.{mname} = {count!r}: out of range; accepted a count "
-                    f"0..{MAX_SET_SIZE}"
-                )
-            key = library.resolve(str(mname))
-            if key in counts:
-                raise ModuleError(f"{path}: modules.{mname} names module {key!r} a second time")
-            counts[key] = count
-        ees_raw = raw.get("end_effectors", [])
-        if not isinstance(ees_raw, list) or not all(isinstance(e, str) for e in ees_raw):
-            raise ModuleError(f"{path}: end_effectors = {ees_raw!r} must be a list of names")
-        ees = [library.resolve(e) for e in ees_raw]
-        if ee is not None:
-            ee = library.resolve(ee)
-        if ee is not None and ee not in ees and ee not in counts:
-            raise ModuleError(f"{path}: end-effector {ee!r} is not in this set; choose from {ees}")
-        chosen = ee if ee is not None else (ees[0] if ees else None)
+        counts = _module_counts(raw, path, library)
+        chosen = _chosen_end_effector(raw, path, library, ee, counts)
         if chosen is not None and chosen not in counts:
             counts[chosen] = 1
-        for mname, count in counts.items():
-            if mname not in library and mname not in library.defects:
-                raise ModuleError(
-                    f"{path}: unknown module {mname!r}; the library {library.root} has "
-                    f"{', '.join(sorted(library))}"
-                )
-            if count:
-                library[mname]  # raises for a defective module in use
-        if sum(counts.values()) > MAX_SET_SIZE:
-            raise ModuleError(
-                f"{path}: {sum(counts.values())} physical modules in all; accepted at most "
-                f"{MAX_SET_SIZE} (their orderings are counted and enumerated)"
-            )
+        _check_counts(counts, path, library)
         rules = AssemblyRules.from_dict(raw.get("rules", {}), str(path))
         return cls(str(raw.get("name", path.stem)), counts, library, rules, chosen, path)
 
@@ -179,3 +133,83 @@ class ModuleSet:
     def __repr__(self) -> str:
         parts = ", ".join(f"{n} x{c}" for n, c in self.counts.items() if c)
         return f"ModuleSet({self.name!r}: {parts})"
+
+
+def _set_file(name_or_path: str | Path, library: ModuleLibrary) -> Path:
+    """The set TOML: ``name_or_path`` itself, or ``sets/<name>.toml`` of the library.
+
+    Raises:
+        ModuleError: No such file (naming the known sets).
+    """
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        folder = library.root if library.root.is_dir() else default_library_dir()
+        path = folder / "sets" / f"{name_or_path}.toml"
+    if not path.is_file():
+        sets = sorted(p.stem for p in (library.root / "sets").glob("*.toml"))
+        raise ModuleError(f"module set {str(name_or_path)!r} not found at {path}; known: {sets}")
+    return path
+
+
+def _module_counts(raw: dict[str, Any], path: Path, library: ModuleLibrary) -> dict[str, int]:
+    """The set's ``[modules]`` table: module key -> count (0..``MAX_SET_SIZE``).
+
+    Raises:
+        ModuleError: ``[modules]`` or ``[rules]`` is not a table, a count is out of range,
+            a module is unknown to the library or named twice.
+    """
+    counts: dict[str, int] = {}
+    if not isinstance(raw.get("modules", {}), dict) or not isinstance(raw.get("rules", {}), dict):
+        raise ModuleError(f"{path}: [modules] and [rules] must be tables")
+    for mname, count in raw.get("modules", {}).items():
+        if not isinstance(count, int) or isinstance(count, bool) or not 0 <= count <= MAX_SET_SIZE:
+            raise ModuleError(
+                f"{path}: modules.{mname} = {count!r}: out of range; accepted a count "
+                f"0..{MAX_SET_SIZE}"
+            )
+        key = library.resolve(str(mname))
+        if key in counts:
+            raise ModuleError(f"{path}: modules.{mname} names module {key!r} a second time")
+        counts[key] = count
+    return counts
+
+
+def _chosen_end_effector(
+    raw: dict[str, Any], path: Path, library: ModuleLibrary, ee: str | None, counts: dict[str, int]
+) -> str | None:
+    """``ee`` (resolved), else the set's first ``end_effectors`` entry, else None.
+
+    Raises:
+        ModuleError: ``end_effectors`` is not a list of names, or ``ee`` is not in the set.
+    """
+    ees_raw = raw.get("end_effectors", [])
+    if not isinstance(ees_raw, list) or not all(isinstance(e, str) for e in ees_raw):
+        raise ModuleError(f"{path}: end_effectors = {ees_raw!r} must be a list of names")
+    ees = [library.resolve(e) for e in ees_raw]
+    if ee is not None:
+        ee = library.resolve(ee)
+    if ee is not None and ee not in ees and ee not in counts:
+        raise ModuleError(f"{path}: end-effector {ee!r} is not in this set; choose from {ees}")
+    return ee if ee is not None else (ees[0] if ees else None)
+
+
+def _check_counts(counts: dict[str, int], path: Path, library: ModuleLibrary) -> None:
+    """Check that every counted module is in the library and the set is small enough.
+
+    Raises:
+        ModuleError: An unknown module, a defective module in use, or more than
+            ``MAX_SET_SIZE`` physical modules.
+    """
+    for mname, count in counts.items():
+        if mname not in library and mname not in library.defects:
+            raise ModuleError(
+                f"{path}: unknown module {mname!r}; the library {library.root} has "
+                f"{', '.join(sorted(library))}"
+            )
+        if count:
+            library[mname]  # raises for a defective module in use
+    if sum(counts.values()) > MAX_SET_SIZE:
+        raise ModuleError(
+            f"{path}: {sum(counts.values())} physical modules in all; accepted at most "
+            f"{MAX_SET_SIZE} (their orderings are counted and enumerated)"
+        )
