@@ -22,6 +22,52 @@ from flexauto.pbd.product import gaussian_product
 __all__ = ["TPGMM"]
 
 
+def _kbins_responsibilities(X: np.ndarray, K: int) -> np.ndarray:
+    """k-bins: equal-count slices of the points sorted by time, as responsibilities.
+
+    Args:
+        X: The points seen from each frame (block 0, column 0 is time).  # (P, N, A)
+        K: Number of Gaussians.
+
+    Returns:
+        One-hot responsibilities.  # (N, K)
+    """
+    N = X.shape[1]
+    order = np.argsort(X[0, :, 0], kind="stable")
+    gamma = np.zeros((N, K))
+    for k, idx in enumerate(np.array_split(order, K)):
+        gamma[idx, k] = 1.0
+    return gamma
+
+
+def _regularisation(X: np.ndarray, manifold: Manifold, reg: float, reg_abs: float) -> np.ndarray:
+    """Diagonal added to every covariance: ``reg`` times each tangent dimension's variance
+    (floored at 1e-6 of the largest) plus ``reg_abs``, per frame.  # (P, d)
+    """
+    P, N, _ = X.shape
+    regs = np.empty((P, manifold.tangent_dim))
+    for j in range(P):
+        g = manifold.mean(X[j], np.full((1, N), 1.0 / N), X[j, :1], iters=20)
+        var = np.var(manifold.log(g, X[j]), axis=0)
+        regs[j] = reg * np.maximum(var, 1e-6 * var.max()) + reg_abs
+    return regs
+
+
+def _e_step(priors: np.ndarray, L: np.ndarray, covs: np.ndarray) -> tuple[np.ndarray, float]:
+    """Responsibilities (N, K) and the log-likelihood [nats] of the points.
+
+    Args:
+        priors: Component priors.  # (K,)
+        L: Logs of the points at the means, per frame.  # (P, K, N, d)
+        covs: Covariances per frame.  # (P, K, d, d)
+    """
+    P = L.shape[0]
+    logp = np.log(priors)[None, :] + sum(_log_gauss(L[j], covs[j]).T for j in range(P))
+    top = logp.max(axis=1, keepdims=True)
+    lse = top[:, 0] + np.log(np.exp(logp - top).sum(axis=1))
+    return np.exp(logp - lse[:, None]), float(lse.sum())
+
+
 def _log_gauss(L: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """Log densities of tangent vectors ``L (K, N, d)`` under ``N(0, cov (K, d, d))``."""
     try:
@@ -126,17 +172,9 @@ class TPGMM:
         ids = None if demo_ids is None else np.asarray(demo_ids, dtype=int).reshape(-1)
         if ids is not None and (ids.size != N or ids.min() < 0):
             raise PbdError(f"demo_ids has {ids.size} entries, need {N} non-negative indices")
-        # k-bins: equal-count slices of the points sorted by time
-        order = np.argsort(X[0, :, 0], kind="stable")
-        gamma = np.zeros((N, K))
-        for k, idx in enumerate(np.array_split(order, K)):
-            gamma[idx, k] = 1.0
+        gamma = _kbins_responsibilities(X, K)
         means = np.repeat(X[:, :1, :], K, axis=1)  # (P, K, A) starting points
-        regs = np.empty((P, d))
-        for j in range(P):
-            g = manifold.mean(X[j], np.full((1, N), 1.0 / N), X[j, :1], iters=20)
-            var = np.var(manifold.log(g, X[j]), axis=0)
-            regs[j] = reg * np.maximum(var, 1e-6 * var.max()) + reg_abs
+        regs = _regularisation(X, manifold, reg, reg_abs)
         covs = np.empty((P, K, d, d))
         priors = np.full(K, 1.0 / K)
         L = np.empty((P, K, N, d))  # logs of the data at the current means
@@ -157,12 +195,7 @@ class TPGMM:
                 if estimator is not None:
                     covs[j] = estimator.apply(covs[j], n_eff, manifold)
                 covs[j] += np.diag(regs[j])[None]
-            # E-step
-            logp = np.log(priors)[None, :] + sum(_log_gauss(L[j], covs[j]).T for j in range(P))
-            top = logp.max(axis=1, keepdims=True)
-            lse = top[:, 0] + np.log(np.exp(logp - top).sum(axis=1))
-            gamma = np.exp(logp - lse[:, None])
-            ll = float(lse.sum())
+            gamma, ll = _e_step(priors, L, covs)
             if abs(ll - ll_prev) < tol * N:
                 converged = True
                 break
