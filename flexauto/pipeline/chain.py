@@ -90,19 +90,7 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
     tool = config.get("task", {}).get("tool")
     out.mkdir(parents=True, exist_ok=True)
 
-    demos = DemoSet.from_folder(folder / config.get("task", {}).get("demos", "demos"))
-    model = TaskModel.fit(demos)
-    model.save(out / "model.npz")
-    plot_model(model, out / "model.png")
-    say(
-        f"  [{scene}] learned {model.n_components} Gaussians from {len(demos.demos)} demonstrations"
-    )
-    frames_file = folder / config.get("task", {}).get("frames", "frames.json")
-    duration = config.get("task", {}).get("duration")
-    traj = model.reproduce(frames_file, duration=duration)
-    traj_path = traj.save(out / "traj.npz")
-    plot_trajectory(model, traj, out / "traj.png")
-
+    demos, model, traj_path = _learn_and_reproduce(scene, folder, config, out, say)
     module_set = ModuleSet.load("lwa4p_paper", ee=tool)
     task = SynthesisTask.from_files(traj_path, folder / "task.toml")
     result = synthesize(task, module_set, "time", make_executor("local", workers), closed_loop=1)
@@ -136,27 +124,72 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
         f"{_describe(outcome.runs['shipped'])}"
     )
     if scene == "pick_place":
-        for i, frames in enumerate(NEW_PICK_PLACE, 1):
-            name = f"new_{i}"
-            new = model.reproduce(frames, duration=duration)
-            path = new.save(out / name / "traj.npz")
-            report = check_assembly(
-                assembly, module_set.library, SynthesisTask.from_files(path, folder / "task.toml")
-            )
-            outcome.checks[name] = report.feasible
-            if not report.feasible:
-                say(f"  [{scene}] {name}: checked in advance, NOT feasible; not run")
-                continue
-            options = RunOptions(frames=frames, start_seeds=seeds)
-            res = run_task(assembly, path, scene=scene, options=options)
-            save_run(res, out / name / "run")
-            outcome.runs[name] = _run_summary(res.metrics)
-            say(
-                f"  [{scene}] {name} (never demonstrated): checked, ran: "
-                f"{_describe(outcome.runs[name])}"
-            )
+        duration = config.get("task", {}).get("duration")
+        _run_new_pick_place(
+            scene, folder, model, duration, assembly, module_set, seeds, outcome, out, say
+        )
     outcome.seconds = time.perf_counter() - t0
     return outcome
+
+
+def _learn_and_reproduce(
+    scene: str, folder: Path, config: dict[str, Any], out: Path, say: Say
+) -> tuple[DemoSet, TaskModel, Path]:
+    """Learn the scene's task model from its demonstrations and reproduce its task.
+
+    Writes ``model.npz``, ``model.png``, ``traj.npz`` and ``traj.png`` into ``out``; returns
+    the demonstrations, the model and the written trajectory file.
+    """
+    demos = DemoSet.from_folder(folder / config.get("task", {}).get("demos", "demos"))
+    model = TaskModel.fit(demos)
+    model.save(out / "model.npz")
+    plot_model(model, out / "model.png")
+    say(
+        f"  [{scene}] learned {model.n_components} Gaussians from {len(demos.demos)} demonstrations"
+    )
+    frames_file = folder / config.get("task", {}).get("frames", "frames.json")
+    duration = config.get("task", {}).get("duration")
+    traj = model.reproduce(frames_file, duration=duration)
+    traj_path = traj.save(out / "traj.npz")
+    plot_trajectory(model, traj, out / "traj.png")
+    return demos, model, traj_path
+
+
+def _run_new_pick_place(
+    scene: str,
+    folder: Path,
+    model: TaskModel,
+    duration: float | None,
+    assembly: Assembly,
+    module_set: ModuleSet,
+    seeds: tuple[tuple[float, ...], ...],
+    outcome: SceneOutcome,
+    out: Path,
+    say: Say,
+) -> None:
+    """Check, then run, the never-demonstrated pick-and-place combinations (``new_<i>/``).
+
+    Records each check in ``outcome.checks`` and each run in ``outcome.runs``.
+    """
+    for i, frames in enumerate(NEW_PICK_PLACE, 1):
+        name = f"new_{i}"
+        new = model.reproduce(frames, duration=duration)
+        path = new.save(out / name / "traj.npz")
+        report = check_assembly(
+            assembly, module_set.library, SynthesisTask.from_files(path, folder / "task.toml")
+        )
+        outcome.checks[name] = report.feasible
+        if not report.feasible:
+            say(f"  [{scene}] {name}: checked in advance, NOT feasible; not run")
+            continue
+        options = RunOptions(frames=frames, start_seeds=seeds)
+        res = run_task(assembly, path, scene=scene, options=options)
+        save_run(res, out / name / "run")
+        outcome.runs[name] = _run_summary(res.metrics)
+        say(
+            f"  [{scene}] {name} (never demonstrated): checked, ran: "
+            f"{_describe(outcome.runs[name])}"
+        )
 
 
 def _describe(run: dict[str, Any]) -> str:
