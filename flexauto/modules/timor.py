@@ -103,6 +103,82 @@ def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: 
     return out
 
 
+def _body(b: dict[str, Any], db_path: Path, bwhere: str) -> Body:
+    """One body of a timor module: inertial, visual and collision geometry.
+
+    A body whose collision meshes cannot be read collides with its visual geometry.
+    """
+    inertial = Inertial(
+        float(b.get("mass", 0.0)),
+        np.asarray(b.get("r_com", [0, 0, 0]), dtype=float),
+        np.asarray(b.get("inertia", np.zeros((3, 3))), dtype=float),
+    )
+    visual = _geoms(b.get("visual", []), False, db_path.parent, bwhere)
+    collision = _geoms(b.get("collision", []), True, db_path.parent, bwhere)
+    if not collision and any(c.get("type") == "mesh" for c in b.get("collision", [])):
+        collision = [Geom(g.kind, g.size, g.pose, True, g.mesh, g.scale) for g in visual]
+    return Body(str(b["ID"]), inertial, tuple(visual + collision))
+
+
+def _connectors(
+    b: dict[str, Any], bwhere: str
+) -> tuple[list[Connector], str | None, tuple[str, SE3] | None]:
+    """The connectors of one body, the module kind they imply and the tcp they define.
+
+    Returns:
+        (connectors, ``"base"`` or ``"eef"`` from the last such connector or None,
+        (body, pose) of the last ``eef`` connector or None).
+    """
+    connectors: list[Connector] = []
+    kind: str | None = None
+    tcp: tuple[str, SE3] | None = None
+    for c in b.get("connectors", []):
+        pose = _pose(c["pose"], f"{bwhere}, connector '{c.get('ID')}'")
+        ctype, gender = str(c.get("type", "default")), str(c.get("gender", "h"))
+        size = float(np.prod(c.get("size") or [0.0]))
+        if ctype == "base":
+            kind = "base"
+            connectors.append(Connector("base", str(b["ID"]), pose, ctype, gender, size))
+        elif ctype == "eef":
+            kind = "eef"
+            tcp = (str(b["ID"]), pose)
+        else:
+            name = "proximal" if gender == "f" else "distal"
+            connectors.append(Connector(name, str(b["ID"]), pose, ctype, gender, size))
+    return connectors, kind, tcp
+
+
+def _joint(j: dict[str, Any], where: str) -> Joint:
+    """One joint of a timor module (limits default to +-pi rad and no torque/speed limit).
+
+    Raises:
+        ModuleError: The joint type is not revolute or prismatic.
+    """
+    jwhere = f"{where}, joint '{j.get('ID')}'"
+    jtype = j.get("type", "revolute")
+    if jtype not in ("revolute", "prismatic"):
+        raise ModuleError(f"{jwhere}: field 'type' = {jtype!r}; accepted: revolute, prismatic")
+    lim = j.get("limits", {})
+    return Joint(
+        name=str(j["ID"]),
+        kind=jtype,
+        parent=str(j["parent"]),
+        child=str(j["child"]),
+        pose_parent=_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
+        pose_child=_pose(j.get("poseChild", np.eye(4).tolist()), jwhere),
+        lower=float(lim.get("positionLower", -np.pi)),
+        upper=float(lim.get("positionUpper", np.pi)),
+        peak_torque=float(lim.get("peakTorque", 0.0)),
+        velocity=float(lim.get("velocity", 0.0)),
+        acceleration=float(lim.get("acceleration", 0.0)),
+        gear_ratio=float(j.get("gearRatio", 1.0) or 1.0),
+        motor_inertia=float(j.get("motorInertia", 0.0)),
+        friction_coulomb=float(j.get("frictionCoulomb", 0.0)),
+        friction_viscous=float(j.get("frictionViscous", 0.0)),
+        passive=bool(j.get("passive", False)),
+    )
+
+
 def _module(raw: dict[str, Any], db_path: Path) -> ModuleData:
     header = raw.get("header", {})
     mid = str(header.get("ID", ""))
@@ -113,56 +189,12 @@ def _module(raw: dict[str, Any], db_path: Path) -> ModuleData:
     kind = "link"
     for b in raw.get("bodies", []):
         bwhere = f"{where}, body '{b.get('ID')}'"
-        inertial = Inertial(
-            float(b.get("mass", 0.0)),
-            np.asarray(b.get("r_com", [0, 0, 0]), dtype=float),
-            np.asarray(b.get("inertia", np.zeros((3, 3))), dtype=float),
-        )
-        visual = _geoms(b.get("visual", []), False, db_path.parent, bwhere)
-        collision = _geoms(b.get("collision", []), True, db_path.parent, bwhere)
-        if not collision and any(c.get("type") == "mesh" for c in b.get("collision", [])):
-            collision = [Geom(g.kind, g.size, g.pose, True, g.mesh, g.scale) for g in visual]
-        bodies.append(Body(str(b["ID"]), inertial, tuple(visual + collision)))
-        for c in b.get("connectors", []):
-            pose = _pose(c["pose"], f"{bwhere}, connector '{c.get('ID')}'")
-            ctype, gender = str(c.get("type", "default")), str(c.get("gender", "h"))
-            size = float(np.prod(c.get("size") or [0.0]))
-            if ctype == "base":
-                kind = "base"
-                connectors.append(Connector("base", str(b["ID"]), pose, ctype, gender, size))
-            elif ctype == "eef":
-                kind = "eef"
-                tcp = (str(b["ID"]), pose)
-            else:
-                name = "proximal" if gender == "f" else "distal"
-                connectors.append(Connector(name, str(b["ID"]), pose, ctype, gender, size))
-    joints = []
-    for j in raw.get("joints", []):
-        jwhere = f"{where}, joint '{j.get('ID')}'"
-        jtype = j.get("type", "revolute")
-        if jtype not in ("revolute", "prismatic"):
-            raise ModuleError(f"{jwhere}: field 'type' = {jtype!r}; accepted: revolute, prismatic")
-        lim = j.get("limits", {})
-        joints.append(
-            Joint(
-                name=str(j["ID"]),
-                kind=jtype,
-                parent=str(j["parent"]),
-                child=str(j["child"]),
-                pose_parent=_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
-                pose_child=_pose(j.get("poseChild", np.eye(4).tolist()), jwhere),
-                lower=float(lim.get("positionLower", -np.pi)),
-                upper=float(lim.get("positionUpper", np.pi)),
-                peak_torque=float(lim.get("peakTorque", 0.0)),
-                velocity=float(lim.get("velocity", 0.0)),
-                acceleration=float(lim.get("acceleration", 0.0)),
-                gear_ratio=float(j.get("gearRatio", 1.0) or 1.0),
-                motor_inertia=float(j.get("motorInertia", 0.0)),
-                friction_coulomb=float(j.get("frictionCoulomb", 0.0)),
-                friction_viscous=float(j.get("frictionViscous", 0.0)),
-                passive=bool(j.get("passive", False)),
-            )
-        )
+        bodies.append(_body(b, db_path, bwhere))
+        body_connectors, body_kind, body_tcp = _connectors(b, bwhere)
+        connectors += body_connectors
+        kind = body_kind or kind
+        tcp = body_tcp or tcp
+    joints = [_joint(j, where) for j in raw.get("joints", [])]
     if joints:
         kind = "joint" if kind == "link" else kind
     # Order bodies so that the root (the one no joint moves) comes first.
