@@ -19,6 +19,7 @@ import pinocchio as pin
 
 from flexauto.assembly.assembly import Assembly, mating, module_tree
 from flexauto.geometry import SE3
+from flexauto.modules.data import Body, Joint, ModuleData
 
 __all__ = ["RobotModel", "build_pinocchio"]
 
@@ -87,6 +88,57 @@ class RobotModel:
         return f"RobotModel({self.assembly.sequence!r}, nq={self.model.nq})"
 
 
+def _add_joint(
+    model: pin.Model, joint: Joint, parent: tuple[int, int, SE3], prefix: str
+) -> tuple[int, int]:
+    """Add a module joint (limits included) below ``parent`` = (joint id, frame id, placement).
+
+    Returns:
+        (the new joint's id, the id of its joint frame).
+    """
+    pj, pframe, ppose = parent
+    jmodel = pin.JointModelRZ() if joint.kind == "revolute" else pin.JointModelPZ()
+    jid = model.addJoint(
+        pj,
+        jmodel,
+        _pin(ppose @ joint.pose_parent),
+        prefix + joint.name,
+        np.array([joint.peak_torque]),
+        np.array([joint.velocity]),
+        np.array([joint.lower]),
+        np.array([joint.upper]),
+    )
+    return jid, model.addJointFrame(jid, pframe)
+
+
+def _add_body(
+    model: pin.Model, body: Body, jid: int, placement: SE3, parent_frame: int, prefix: str
+) -> int:
+    """Attach a module body's inertia (when it has mass) to joint ``jid``; return its frame id."""
+    inertial = body.inertial
+    if inertial.mass > 0:
+        inertia = pin.Inertia(inertial.mass, np.array(inertial.com), np.array(inertial.inertia))
+        model.appendBodyToJoint(jid, inertia, _pin(placement))
+    return model.addBodyFrame(prefix + body.name, jid, _pin(placement), parent_frame)
+
+
+def _add_connector_frames(
+    model: pin.Model, module: ModuleData, where: dict[str, tuple[int, int, SE3]], prefix: str
+) -> None:
+    """Add an operational frame for every connector of ``module``."""
+    for conn in module.connectors:
+        jid, fid, placement = where[conn.body]
+        model.addFrame(
+            pin.Frame(
+                prefix + conn.name,
+                jid,
+                fid,
+                _pin(placement @ conn.pose),
+                pin.FrameType.OP_FRAME,
+            )
+        )
+
+
 def build_pinocchio(assembly: Assembly, base_pose: SE3 | None = None) -> RobotModel:
     """Build the pinocchio model of ``assembly`` from its module data.
 
@@ -111,44 +163,16 @@ def build_pinocchio(assembly: Assembly, base_pose: SE3 | None = None) -> RobotMo
                     attach_pose @ mating(module),
                 )
             else:
-                pj, pframe, ppose = where[joint.parent]
-                jmodel = pin.JointModelRZ() if joint.kind == "revolute" else pin.JointModelPZ()
-                jid = model.addJoint(
-                    pj,
-                    jmodel,
-                    _pin(ppose @ joint.pose_parent),
-                    prefix + joint.name,
-                    np.array([joint.peak_torque]),
-                    np.array([joint.velocity]),
-                    np.array([joint.lower]),
-                    np.array([joint.upper]),
-                )
-                parent_frame = model.addJointFrame(jid, pframe)
+                jid, parent_frame = _add_joint(model, joint, where[joint.parent], prefix)
                 placement = joint.pose_child
                 coulomb.append(joint.friction_coulomb)
                 viscous.append(joint.friction_viscous)
                 stiffness.append(joint.stiffness)
                 spring_ref.append(joint.spring_ref)
                 armature.append(joint.armature)
-            inertial = body.inertial
-            if inertial.mass > 0:
-                inertia = pin.Inertia(
-                    inertial.mass, np.array(inertial.com), np.array(inertial.inertia)
-                )
-                model.appendBodyToJoint(jid, inertia, _pin(placement))
-            fid = model.addBodyFrame(prefix + body.name, jid, _pin(placement), parent_frame)
+            fid = _add_body(model, body, jid, placement, parent_frame, prefix)
             where[body.name] = (jid, fid, placement)
-        for conn in module.connectors:
-            jid, fid, placement = where[conn.body]
-            model.addFrame(
-                pin.Frame(
-                    prefix + conn.name,
-                    jid,
-                    fid,
-                    _pin(placement @ conn.pose),
-                    pin.FrameType.OP_FRAME,
-                )
-            )
+        _add_connector_frames(model, module, where, prefix)
         if module.tcp is not None and k == len(assembly.modules) - 1:
             jid, fid, placement = where[module.tcp[0]]
             tcp_frame = model.addFrame(
