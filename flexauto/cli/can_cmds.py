@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -211,7 +212,6 @@ def _print_plan(plant: CanPlant) -> None:
 
 def _discover(args: argparse.Namespace) -> int:
     from rich.console import Console
-    from rich.table import Table
 
     from flexauto.assembly.assembly import Assembly
     from flexauto.assembly.dh import dh_table
@@ -272,6 +272,27 @@ def _discover(args: argparse.Namespace) -> int:
         f"[bold]discovered[/] {assembly.sequence}  ({assembly.dof} DOF, "
         f"{len(idents)} nodes on {config.interface}:{config.channel})"
     )
+    console.print(_nodes_table(idents, modules, axis_of, config.uses_profiles))
+    passive = [name for name, ids in modules if not ids]
+    if passive:
+        console.print(f"modules without a CAN node (from the config): {', '.join(passive)}")
+    if args.dry_run:
+        _print_dry_run(console, layout, config)
+    verdict = "fits" if load.load <= LOAD_LIMIT else "over the 80 % limit"
+    console.print(f"cyclic {load.summary()} ({verdict})")
+    print_dh(console, table)
+    return 0
+
+
+def _nodes_table(
+    idents: Sequence[Any],
+    modules: Sequence[tuple[str, Sequence[int]]],
+    axis_of: dict[int, str],
+    uses_profiles: bool,
+) -> Any:
+    """The ``discover`` table of the nodes in bus order (a ``rich`` table)."""
+    from rich.table import Table
+
     nodes = Table(
         "node",
         "module",
@@ -284,7 +305,7 @@ def _discover(args: argparse.Namespace) -> int:
     )
     by_node = {nid: name for name, ids in modules for nid in ids}
     for i in idents:
-        if config.uses_profiles:  # CiA 301 identity only: no vendor objects were read
+        if uses_profiles:  # CiA 301 identity only: no vendor objects were read
             nodes.add_row(
                 str(i.node_id),
                 by_node[i.node_id],
@@ -310,24 +331,20 @@ def _discover(args: argparse.Namespace) -> int:
             if i.is_drive
             else "-",
         )
-    console.print(nodes)
-    passive = [name for name, ids in modules if not ids]
-    if passive:
-        console.print(f"modules without a CAN node (from the config): {', '.join(passive)}")
-    if args.dry_run:
-        drives = [n for n in layout if n.is_drive]
-        if drives:
-            from flexauto.backends.can.layout import best_mode
-            from flexauto.backends.can.profile import MODE_NAMES
+    return nodes
 
-            mode = config.mode_number or best_mode(drives)
-            ids = sorted({n.node_id for n in drives})
-            console.print(f"would enable drives {ids} in mode {mode} ({MODE_NAMES[mode]})")
-        console.print("dry run: nothing was configured or enabled")
-    verdict = "fits" if load.load <= LOAD_LIMIT else "over the 80 % limit"
-    console.print(f"cyclic {load.summary()} ({verdict})")
-    print_dh(console, table)
-    return 0
+
+def _print_dry_run(console: Any, layout: Sequence[Any], config: Any) -> None:
+    """Print which drives ``discover --dry-run`` would enable, and in which mode."""
+    drives = [n for n in layout if n.is_drive]
+    if drives:
+        from flexauto.backends.can.layout import best_mode
+        from flexauto.backends.can.profile import MODE_NAMES
+
+        mode = config.mode_number or best_mode(drives)
+        ids = sorted({n.node_id for n in drives})
+        console.print(f"would enable drives {ids} in mode {mode} ({MODE_NAMES[mode]})")
+    console.print("dry run: nothing was configured or enabled")
 
 
 def _twin(args: argparse.Namespace) -> int:
