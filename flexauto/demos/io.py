@@ -58,6 +58,20 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
         rows = list(csv.reader(io.StringIO(read_text(path, DemoError), newline="")))
     except csv.Error as exc:
         raise DemoError(f"{path}: not a CSV file ({exc})") from None
+    header = _header(rows, path)
+    data = _numbers(rows[1:], header, path)
+    _check_time(data[:, header.index("t")], path)
+    qi = [header.index(c) for c in ("qw", "qx", "qy", "qz")]
+    data[:, qi] /= _quaternion_norms(data[:, qi], path)[:, None]
+    return header, data
+
+
+def _header(rows: list[list[str]], path: Path) -> list[str]:
+    """The stripped column names of the CSV's first row.
+
+    Raises:
+        DemoError: No rows, a required column missing, a duplicate or empty name.
+    """
     if not rows:
         raise DemoError(f"{path}: empty file, expected a header {','.join(REQUIRED_COLUMNS)}")
     header = [h.strip() for h in rows[0]]
@@ -67,8 +81,18 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
     dup = sorted({c for c in header if header.count(c) > 1})
     if dup or "" in header:
         raise DemoError(f"{path}: duplicate or empty column name(s) {dup or ['']} in header")
-    data = np.empty((len(rows) - 1, len(header)))
-    for i, row in enumerate(rows[1:]):
+    return header
+
+
+def _numbers(rows: list[list[str]], header: list[str], path: Path) -> np.ndarray:
+    """The data rows (after the header) as numbers.  # (N, C)
+
+    Raises:
+        DemoError: A row with another number of values than the header, a non-numeric cell,
+            or one that is not finite or larger than ``MAX_ABS`` (naming row and column).
+    """
+    data = np.empty((len(rows), len(header)))
+    for i, row in enumerate(rows):
         line = i + 2
         if len(row) != len(header):
             raise DemoError(
@@ -89,7 +113,15 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
             data[i, c] = v
     if data.shape[0] < MIN_SAMPLES:
         raise DemoError(f"{path}: {data.shape[0]} samples, at least {MIN_SAMPLES} are needed")
-    t = data[:, header.index("t")]
+    return data
+
+
+def _check_time(t: np.ndarray, path: Path) -> None:
+    """Check that time [s] (N,) strictly increases.
+
+    Raises:
+        DemoError: It does not (naming the file line).
+    """
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         r = int(bad[0])
@@ -97,16 +129,22 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
             f"{path}: row {r + 3}: time {float(t[r + 1])!r} does not increase "
             f"(previous {float(t[r])!r})"
         )
-    qi = [header.index(c) for c in ("qw", "qx", "qy", "qz")]
-    norm = np.linalg.norm(data[:, qi], axis=1)
+
+
+def _quaternion_norms(q: np.ndarray, path: Path) -> np.ndarray:
+    """The norms (N,) of the quaternions (N, 4), each within ``QUAT_TOL`` of 1.
+
+    Raises:
+        DemoError: A norm is off by more (naming the file line).
+    """
+    norm = np.linalg.norm(q, axis=1)
     bad = np.flatnonzero(np.abs(norm - 1.0) > QUAT_TOL)
     if bad.size:
         r = int(bad[0])
         raise DemoError(
             f"{path}: row {r + 2}: quaternion norm {norm[r]:.6g} is off by more than {QUAT_TOL}"
         )
-    data[:, qi] /= norm[:, None]
-    return header, data
+    return norm
 
 
 def frames_from_doc(
