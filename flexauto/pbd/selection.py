@@ -92,13 +92,7 @@ def select_components(
         raise PbdError(f"no candidate component count in {list(candidates)} is within 1..{limit}")
     n = len(demos)
     if n < 3:
-        bic = {k: float(fit(demos, k).gmm.bic) for k in cands}  # type: ignore[attr-defined]
-        best = min(bic, key=bic.__getitem__)
-        end = best == cands[-1]
-        note = f"only {n} demonstration(s): no held-out check possible, K={best} chosen by BIC" + (
-            f", the largest count tried ({best})" if end else ""
-        )
-        return Selection(best, {}, bic, end, (), note)
+        return _select_by_bic(demos, fit, cands)
     held = tuple(sorted({round(i) for i in np.linspace(0, n - 1, min(folds, n))}))
     scores: dict[int, float] = {}
     results: dict[int, list] = {}
@@ -122,11 +116,28 @@ def select_components(
         score(min(max(max(scores) + 2, round(1.5 * max(scores))), limit))
     chosen = choice()
     end = chosen == max(scores)
-    note = ""
-    if end:
-        note = (
-            f"K={chosen} is the largest count allowed ({limit}: a tenth of the points per "
-            "frame) and the held-out error was still falling; resample the demonstrations "
-            "with more points (--resample) or give the count (--components)"
-        )
+    note = _range_end_note(chosen, limit) if end else ""
     return Selection(chosen, scores, {}, end, held, note, results)
+
+
+def _select_by_bic(
+    demos: DemoSet, fit: Callable[[DemoSet, int], object], cands: list[int]
+) -> Selection:
+    """The count of ``cands`` with the lowest BIC, for sets too small for a held-out check."""
+    n = len(demos)
+    bic = {k: float(fit(demos, k).gmm.bic) for k in cands}  # type: ignore[attr-defined]
+    best = min(bic, key=bic.__getitem__)
+    end = best == cands[-1]
+    note = f"only {n} demonstration(s): no held-out check possible, K={best} chosen by BIC" + (
+        f", the largest count tried ({best})" if end else ""
+    )
+    return Selection(best, {}, bic, end, (), note)
+
+
+def _range_end_note(chosen: int, limit: int) -> str:
+    """The note for a held-out selection that stopped at the largest count allowed."""
+    return (
+        f"K={chosen} is the largest count allowed ({limit}: a tenth of the points per "
+        "frame) and the held-out error was still falling; resample the demonstrations "
+        "with more points (--resample) or give the count (--components)"
+    )
