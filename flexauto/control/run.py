@@ -281,26 +281,19 @@ _COLUMNS = ("t", "q", "qd", "tau", "q_d", "qd_d", "phase", "ref_index", "force",
 
 
 class _Log:
-    """The loop's log: one preallocated column per key, written row by row.
+    """The loop's log: one list per key, appended row by row (bound ``append`` methods: in a
+    500 Hz Python loop an append is cheaper than writing into a preallocated row).
 
-    A column is allocated at its first value with that value's shape and dtype (what
-    ``np.array`` of the row list would give) for ``capacity`` rows; :meth:`arrays` returns the
-    filled rows of the columns that got values.
+    :meth:`arrays` stacks the columns that got values.
     """
 
     def __init__(self, capacity: int) -> None:
-        self.capacity = capacity
-        self.n = 0  # rows written
+        self.capacity = capacity  # rows at most
         self.ticks = 0  # controller steps timed (a plant fault can come between step and row)
-        self.columns: dict[str, np.ndarray] = {}
-
-    def allocate(self, key: str, value: Any) -> np.ndarray:
-        v = np.asarray(value)
-        col = self.columns[key] = np.empty((self.capacity, *v.shape), dtype=v.dtype)
-        return col
+        self.columns: dict[str, list[Any]] = {k: [] for k in _COLUMNS}
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: c[: self.n].copy() for k, c in self.columns.items() if self.n}
+        return {k: np.array(v) for k, v in self.columns.items() if v}
 
 
 def _loop(
@@ -335,7 +328,8 @@ def _ticks(
     read, apply, advance = plant.read, plant.apply, plant.advance
     true_state, observe = plant.true_state, plant.observe
     step, full_q, clock = ctl.step, ctl.arm.full_q, time.perf_counter
-    cols = log.columns
+    (t, q, qd, tau, q_d, qd_d, phase, ref_index, force, collisions, tip_p, tip_q, pulse,
+     pose) = (log.columns[k].append for k in _COLUMNS)  # fmt: skip
     for n in range(log.capacity):
         state = read()
         c0 = clock()
@@ -349,20 +343,21 @@ def _ticks(
             follow(full_q(cmd.q_d))
         true = true_state()
         obs = observe()
-        row = (true.t, true.q, true.qd, cmd.tau, cmd.q_d, cmd.qd_d, cmd.phase, cmd.ref_index,
-               obs.get("force", 0.0), obs.get("collisions", 0), obs.get("tcp_position", _NAN3),
-               obs.get("tcp_quaternion", _NAN4), obs.get("pulse", _ZERO3))  # fmt: skip
-        pose = obs.get("object_pose")
-        if n == 0:
-            for key, value in zip(_COLUMNS, row, strict=False):
-                log.allocate(key, value)
-            if pose is not None:
-                log.allocate("object_pose", pose)
-        for col, value in zip(cols.values(), row, strict=False):
-            col[n] = value
-        if pose is not None:
-            cols["object_pose"][n] = pose
-        log.n = n + 1
+        t(true.t)
+        q(true.q)
+        qd(true.qd)
+        tau(cmd.tau)
+        q_d(cmd.q_d)
+        qd_d(cmd.qd_d)
+        phase(cmd.phase)
+        ref_index(cmd.ref_index)
+        force(obs.get("force", 0.0))
+        collisions(obs.get("collisions", 0))
+        tip_p(obs.get("tcp_position", _NAN3))
+        tip_q(obs.get("tcp_quaternion", _NAN4))
+        pulse(obs.get("pulse", _ZERO3))
+        if "object_pose" in obs:
+            pose(obs["object_pose"])
         advance()
         stopped = cmd.phase == _STOPPED
         if cmd.ref_index >= end_tick or (stopped and n > 0):
