@@ -99,6 +99,44 @@ def _tool(module: ModuleData, mount: str, size: float, where: str) -> ModuleData
     return replace(module, connectors=(new, *others))
 
 
+def _library_path(raw: dict[str, Any], path: Path, module_db: Path | str | None) -> Path:
+    """The module library of a set file: ``module_db``, else the file's ``library``.
+
+    Raises:
+        ModuleError: Neither is given, or the library does not exist.
+    """
+    if module_db is not None:
+        db = Path(module_db).resolve()
+    elif "library" in raw:
+        db = resolve_path(raw["library"], path.parent, f"{path}: library")
+    else:
+        raise ModuleError(
+            f'{path}: names no module library; add library = "<modules.json or folder>" '
+            "or give --module-db PATH"
+        )
+    if not db.exists():
+        raise ModuleError(f"{path}: library {db} not found")
+    return db
+
+
+def _with_flanges(base: ModuleLibrary, db: Path, mount: str, size: float) -> dict[str, ModuleData]:
+    """The modules of ``base`` with every end-effector turned into a tool flange.
+
+    A flange whose connector size is not ``size`` (no tool fits it) becomes a plain link.
+    """
+    eefs = _eef_connectors(db) if db.suffix == ".json" else {}
+    modules: dict[str, ModuleData] = {}
+    for name, module in base.modules.items():
+        gender, csize = eefs.get(name, ("m", size))
+        if module.kind == "eef" and module.tcp is not None:
+            if csize == size:
+                module = _flange(module, mount, gender, csize)
+            else:  # a flange no tool fits: it can neither close the chain nor be followed
+                module = replace(module, kind="link", tcp=None)
+        modules[name] = module
+    return modules
+
+
 def inventory_library(path: Path | str, module_db: Path | str | None = None) -> ModuleLibrary:
     """The library a set file names (with its tools mounted), or None when it names none.
 
@@ -112,17 +150,7 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
     """
     path = Path(path).resolve()
     raw = read_set_toml(path)
-    if module_db is not None:
-        db = Path(module_db).resolve()
-    elif "library" in raw:
-        db = resolve_path(raw["library"], path.parent, f"{path}: library")
-    else:
-        raise ModuleError(
-            f'{path}: names no module library; add library = "<modules.json or folder>" '
-            "or give --module-db PATH"
-        )
-    if not db.exists():
-        raise ModuleError(f"{path}: library {db} not found")
+    db = _library_path(raw, path, module_db)
     repair = raw.get("repair_inertia", False)
     if not isinstance(repair, bool):
         raise ModuleError(f"{path}: repair_inertia = {repair!r} must be true or false")
@@ -144,16 +172,7 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
         else resolve_path(lib_value, path.parent, f"{path}: tools.library")
     )
     tool_lib = ModuleLibrary.load(folder)
-    eefs = _eef_connectors(db) if db.suffix == ".json" else {}
-    modules: dict[str, ModuleData] = {}
-    for name, module in base.modules.items():
-        gender, csize = eefs.get(name, ("m", float(size)))
-        if module.kind == "eef" and module.tcp is not None:
-            if csize == float(size):
-                module = _flange(module, mount, gender, csize)
-            else:  # a flange no tool fits: it can neither close the chain nor be followed
-                module = replace(module, kind="link", tcp=None)
-        modules[name] = module
+    modules = _with_flanges(base, db, mount, float(size))
     names = raw.get("end_effectors", [])
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise ModuleError(f"{path}: end_effectors = {names!r} must be a list of tool names")
