@@ -38,7 +38,14 @@ def _components(text: str) -> int | str:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``learn`` and ``reproduce`` subcommands."""
+    """Add the ``learn``, ``import-demos`` and ``reproduce`` subcommands."""
+    _add_learn(sub)
+    _add_import_demos(sub)
+    _add_reproduce(sub)
+
+
+def _add_learn(sub: argparse._SubParsersAction) -> None:
+    """Add ``flexauto learn``."""
     p = sub.add_parser(
         "learn",
         help="learn a task model (Riemannian TP-GMM) from a folder of demonstrations",
@@ -86,6 +93,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.set_defaults(func=_learn)
 
+
+def _add_import_demos(sub: argparse._SubParsersAction) -> None:
+    """Add ``flexauto import-demos``."""
     c = sub.add_parser(
         "import-demos",
         help="read motion-capture recordings (C3D, OptiTrack Motive CSV) into demonstrations",
@@ -99,6 +109,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", type=Path, required=True, metavar="DEMOS_DIR", help="output folder")
     c.set_defaults(func=_import_demos)
 
+
+def _add_reproduce(sub: argparse._SubParsersAction) -> None:
+    """Add ``flexauto reproduce``."""
     r = sub.add_parser(
         "reproduce",
         help="generate the task trajectory for new frame poses",
