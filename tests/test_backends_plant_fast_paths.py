@@ -45,14 +45,15 @@ def _contacts_plain(p: MujocoPlant) -> tuple[float, int]:
 @given(st.integers(0, 2**32 - 1))
 def test_contacts_equal_the_plain_loop_for_any_geom_roles(plant: MujocoPlant, seed: int) -> None:
     rng = np.random.default_rng(seed)
-    robot, tool = plant._robot_geoms, plant._tool_geoms
+    saved = plant._robot_geoms, plant._tool_geoms, plant._robot_list, plant._tool_list
     try:  # the scene's contacts, classified under random robot / tool roles of the geoms
-        plant._robot_geoms = rng.random(robot.size) < 0.5
-        plant._tool_geoms = plant._robot_geoms & (rng.random(robot.size) < 0.5)
-        plant._tool_geoms |= rng.random(robot.size) < 0.2
+        robot = rng.random(saved[0].size) < 0.5
+        tool = (robot & (rng.random(robot.size) < 0.5)) | (rng.random(robot.size) < 0.2)
+        plant._robot_geoms, plant._tool_geoms = robot, tool
+        plant._robot_list, plant._tool_list = robot.tolist(), tool.tolist()
         assert plant._contacts() == _contacts_plain(plant)
     finally:
-        plant._robot_geoms, plant._tool_geoms = robot, tool
+        plant._robot_geoms, plant._tool_geoms, plant._robot_list, plant._tool_list = saved
 
 
 def test_contacts_with_the_real_roles(plant: MujocoPlant) -> None:

@@ -118,6 +118,7 @@ class MujocoPlant(Plant):
         }
         self._tool_geoms = np.isin(model.geom_bodyid, list(tool_bodies))
         self._robot_geoms = np.isin(model.geom_bodyid, list(robot_bodies))
+        self._robot_list, self._tool_list = self._robot_geoms.tolist(), self._tool_geoms.tolist()
         self._tcp = model.site("tcp").id
         try:
             self._object = model.body("object").id
@@ -195,18 +196,20 @@ class MujocoPlant(Plant):
     def _contacts(self) -> tuple[float, int]:
         """Tool contact force [N] and the number of other contacts of robot geoms (arm
         against the scene or itself: collisions)."""
-        d, m = self.data, self.model
-        total = 0.0
+        d = self.data
+        total, collisions = 0.0, 0
         if d.ncon == 0:
-            return total, 0
-        g = d.contact.geom  # (ncon, 2): the contact arrays, no per-contact objects
-        r, t = self._robot_geoms[g], self._tool_geoms[g]
-        tool = (t[:, 0] & ~r[:, 1]) | (t[:, 1] & ~r[:, 0])  # the tool against the outside
-        collisions = int(np.count_nonzero(~tool & (r[:, 0] | r[:, 1])))
-        f6 = self._f6
-        for i in np.flatnonzero(tool).tolist():  # summed in contact order, as one loop did
-            mujoco.mj_contactForce(m, d, i, f6)
-            total += float(f6[0])
+            return total, collisions
+        robot, tool, f6 = self._robot_list, self._tool_list, self._f6
+        # the contact arrays as plain lists (no per-contact objects; with a handful of
+        # contacts a scalar loop beats numpy's per-call cost)
+        for i, (g1, g2) in enumerate(d.contact.geom.tolist()):
+            r1, r2 = robot[g1], robot[g2]
+            if (tool[g1] and not r2) or (tool[g2] and not r1):
+                mujoco.mj_contactForce(self.model, d, i, f6)
+                total += float(f6[0])
+            elif r1 or r2:
+                collisions += 1
         return total, collisions
 
     def observe(self) -> dict[str, np.ndarray]:
