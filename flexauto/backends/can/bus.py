@@ -15,11 +15,37 @@ from __future__ import annotations
 import collections
 import threading
 import time
+from typing import TYPE_CHECKING
 
 import can
 import canopen
 
-__all__ = ["FastNetwork", "PairBus", "bus_pair"]
+from flexauto.errors import BackendError
+
+if TYPE_CHECKING:
+    from flexauto.backends.can.config import CanConfig
+
+__all__ = ["FastNetwork", "PairBus", "bus_pair", "connect_network"]
+
+
+def connect_network(network: canopen.Network, config: CanConfig, note: str = "") -> None:
+    """Connect ``network`` to the bus ``config`` names.
+
+    Raises:
+        BackendError: The interface cannot be opened (naming it, the config and ``note``).
+    """
+    try:
+        network.connect(
+            interface=config.interface,
+            channel=config.channel,
+            bitrate=config.bitrate,
+            receive_own_messages=False,
+        )
+    except Exception as exc:  # python-can: CanError, OSError, ImportError, ValueError
+        raise BackendError(
+            f"cannot open CAN interface {config.interface}:{config.channel} (config "
+            f"{config.source}): {type(exc).__name__}: {exc}{note}"
+        ) from None
 
 
 class _Frame(can.Message):

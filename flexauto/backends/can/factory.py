@@ -11,7 +11,7 @@ import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import Plant
-from flexauto.backends.can.bus import FastNetwork, bus_pair
+from flexauto.backends.can.bus import FastNetwork, bus_pair, connect_network
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.discovery import (
     discover,
@@ -242,18 +242,7 @@ def discover_bus(
     lib = library or ModuleLibrary.from_folder()
     network = FastNetwork()
     try:
-        try:
-            network.connect(
-                interface=config.interface,
-                channel=config.channel,
-                bitrate=config.bitrate,
-                receive_own_messages=False,
-            )
-        except Exception as exc:  # python-can: CanError, OSError, ImportError, ValueError
-            raise BackendError(
-                f"cannot open CAN {config.interface}:{config.channel} (config {config.source}): "
-                f"{type(exc).__name__}: {exc}"
-            ) from None
+        connect_network(network, config)
         if config.uses_profiles:
             declared = config.sequence or (twin_assembly.sequence if twin_assembly else "")
             if not declared:

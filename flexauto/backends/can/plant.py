@@ -38,7 +38,7 @@ import numpy.typing as npt
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import JointState, Plant
 from flexauto.backends.can import ds402
-from flexauto.backends.can.bus import FastNetwork
+from flexauto.backends.can.bus import FastNetwork, connect_network
 from flexauto.backends.can.busload import check_busload
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.cyclic import Cyclic
@@ -134,18 +134,7 @@ class CanPlant(Plant):
         self.network.listeners.append(self.bus_errors)  # type: ignore[arg-type]
         if twin is not None and twin.peer_bus is not None:
             self.network.bus = twin.peer_bus  # in-process pair: connect() starts the notifier
-        try:
-            self.network.connect(
-                interface=config.interface,
-                channel=config.channel,
-                bitrate=config.bitrate,
-                receive_own_messages=False,
-            )
-        except Exception as exc:  # python-can: CanError, OSError, ImportError, ValueError
-            raise BackendError(
-                f"cannot open CAN interface {config.interface}:{config.channel} (config "
-                f"{config.source}): {type(exc).__name__}: {exc}; no drive was enabled"
-            ) from None
+        connect_network(self.network, config, "; no drive was enabled")
         try:
             if twin is not None:
                 twin.start_thread()
