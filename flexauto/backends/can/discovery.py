@@ -75,17 +75,26 @@ def read_identity(network: canopen.Network, node_id: int, timeout: float) -> Nod
         raise BackendError(f"node {node_id} did not report its identity: {exc}") from None
 
 
+def _scan(network: canopen.Network, timeout: float) -> list[int]:
+    """Node ids 1..127 that answer a scan, sorted.
+
+    Raises:
+        BackendError: None answered.
+    """
+    network.scanner.reset()
+    network.scanner.search()
+    time.sleep(max(0.2, timeout))
+    found = sorted(network.scanner.nodes)
+    if not found:
+        raise BackendError("no node answered the scan of node ids 1..127")
+    return found
+
+
 def discover(
     network: canopen.Network, node_ids: Sequence[int], timeout: float = 0.3
 ) -> tuple[NodeIdentity, ...]:
     """Identities of ``node_ids`` in bus order (empty: scan 1..127 and take who answers)."""
-    if not node_ids:
-        network.scanner.reset()
-        network.scanner.search()
-        time.sleep(max(0.2, timeout))
-        node_ids = sorted(network.scanner.nodes)
-        if not node_ids:
-            raise BackendError("no node answered the scan of node ids 1..127")
+    node_ids = node_ids or _scan(network, timeout)
     return tuple(read_identity(network, n, timeout) for n in node_ids)
 
 
@@ -160,13 +169,7 @@ def discover_drives(
 ) -> tuple[NodeIdentity, ...]:
     """CiA 301 identities (0x1000, 0x1018) of ``node_ids`` (empty: scan); nothing else is
     read (vendor-specific objects are not assumed to mean anything)."""
-    if not node_ids:
-        network.scanner.reset()
-        network.scanner.search()
-        time.sleep(max(0.2, timeout))
-        node_ids = sorted(network.scanner.nodes)
-        if not node_ids:
-            raise BackendError("no node answered the scan of node ids 1..127")
+    node_ids = node_ids or _scan(network, timeout)
     out = []
     for nid in node_ids:
         node = network.nodes.get(nid)

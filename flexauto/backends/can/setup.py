@@ -10,6 +10,7 @@ enable operation; after a fault reset the statusword is read back to confirm.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import canopen
 
@@ -69,6 +70,20 @@ def read_position(node: canopen.RemoteNode, bus_node: BusNode) -> float:
     return u.ticks_to_position(_up(node, 0x6064, signed=True))
 
 
+def _map_pdo(
+    sdo: canopen.sdo.SdoClient, com: int, mapping: int, cob: int, entries: Sequence[int]
+) -> None:
+    """Remap one PDO: disable it, clear sub-index 0, write the entries, set the count, make it
+    synchronous (every SYNC) and enable it on ``cob``."""
+    sdo.download(com, 1, (cob | 0x8000_0000).to_bytes(4, "little"))
+    sdo.download(mapping, 0, b"\x00")
+    for sub, entry in enumerate(entries, start=1):
+        sdo.download(mapping, sub, entry.to_bytes(4, "little"))
+    sdo.download(mapping, 0, bytes([len(entries)]))
+    sdo.download(com, 2, b"\x01")
+    sdo.download(com, 1, cob.to_bytes(4, "little"))
+
+
 def configure_drive(
     node: canopen.RemoteNode, rpdo: PdoLayout, tpdo: PdoLayout, mode: int, heartbeat_ms: int
 ) -> None:
@@ -86,15 +101,7 @@ def configure_drive(
         (0x1400, 0x1600, rpdo, 0x200),
         (0x1800, 0x1A00, tpdo, 0x180),
     ):
-        cob = base + nid
-        # disable, clear sub-index 0, write the entries, set the count, enable
-        sdo.download(com, 1, (cob | 0x8000_0000).to_bytes(4, "little"))
-        sdo.download(mapping, 0, b"\x00")
-        for sub, entry in enumerate(layout.entries, start=1):
-            sdo.download(mapping, sub, entry.to_bytes(4, "little"))
-        sdo.download(mapping, 0, bytes([len(layout.entries)]))
-        sdo.download(com, 2, b"\x01")  # synchronous, every SYNC
-        sdo.download(com, 1, cob.to_bytes(4, "little"))
+        _map_pdo(sdo, com, mapping, base + nid, layout.entries)
         for k in (1, 2, 3):
             other = (base + 0x100 * k + nid) | 0x8000_0000
             sdo.download(com + k, 1, other.to_bytes(4, "little"))
@@ -209,14 +216,7 @@ def configure_profile_drive(
     for (com, mapping, base), layout, count in zip(
         ((0x1400, 0x1600, 0x200), (0x1800, 0x1A00, 0x180)), pdos, n_pdo, strict=True
     ):
-        cob = base + nid
-        sdo.download(com, 1, (cob | 0x8000_0000).to_bytes(4, "little"))
-        sdo.download(mapping, 0, b"\x00")
-        for sub, entry in enumerate(layout.entries, start=1):
-            sdo.download(mapping, sub, entry.to_bytes(4, "little"))
-        sdo.download(mapping, 0, bytes([len(layout.entries)]))
-        sdo.download(com, 2, b"\x01")  # synchronous, every SYNC
-        sdo.download(com, 1, cob.to_bytes(4, "little"))
+        _map_pdo(sdo, com, mapping, base + nid, layout.entries)
         for k in range(1, count):
             current = int.from_bytes(sdo.upload(com + k, 1), "little")
             sdo.download(com + k, 1, (current | 0x8000_0000).to_bytes(4, "little"))
