@@ -64,11 +64,15 @@ def run_flexauto(ik: IKSolver, T: np.ndarray, starts: int) -> tuple[np.ndarray, 
     return q, sec
 
 
-def run_timor(python: str, seq: str, T: np.ndarray, q_check: np.ndarray, seed: int) -> dict:
+def run_timor(
+    python: str, seq: str, T: np.ndarray, q_check: np.ndarray, seed: int, **extra: np.ndarray
+) -> dict:
+    """Run ``peer_timor.py`` in timor's interpreter; ``extra`` arrays go into its input
+    (``q_collide``: configurations whose self-collision timor checks and times)."""
     with tempfile.TemporaryDirectory() as tmp:
         src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
         np.savez(src, modules_json=str(DB), sequence=np.array(seq.split(",")), targets=T,
-                 q_check=q_check, seed=seed)  # fmt: skip
+                 q_check=q_check, seed=seed, **extra)  # fmt: skip
         proc = subprocess.run(
             [python, str(ROOT / "benchmarks" / "peer_timor.py"), str(src), str(dst)],
             capture_output=True,

@@ -9,9 +9,12 @@ library.
     python peer_timor.py IN.npz OUT.npz
 
 ``IN.npz``: ``modules_json`` (path), ``sequence`` (module ids), ``targets (N, 4, 4)``,
-``q_check (nq,)``, ``seed``. ``OUT.npz``: ``q (N, nq)`` solutions, ``success (N,)`` timor's
-own flag, ``seconds (N,)`` wall time per solve, ``tcp_check (4, 4)`` timor's FK at ``q_check``
-(to confirm both libraries model the same robot), ``version``.
+``q_check (nq,)``, ``seed``, optionally ``q_collide (M, nq)``. ``OUT.npz``: ``q (N, nq)``
+solutions, ``success (N,)`` timor's own flag, ``seconds (N,)`` wall time per solve,
+``tcp_check (4, 4)`` timor's FK at ``q_check`` (to confirm both libraries model the same
+robot), ``version``; with ``q_collide`` also ``collide (M,)`` timor's self-collision verdicts
+(``has_self_collision``, hpp-fcl) and ``collide_s`` the median seconds per configuration of
+7 passes (used by ``bench_collision.py``).
 
 Offline (../shared/PITFALLS.md): HOME points to a temporary folder (timor and cobra write
 config and cache files there), cobra's module-database listing is replaced by an empty set
@@ -54,6 +57,7 @@ def main() -> None:
         targets = np.array(z["targets"])
         q_check = np.array(z["q_check"])
         seed = int(z["seed"])
+        q_collide = np.array(z["q_collide"]) if "q_collide" in z.files else None
     with tempfile.TemporaryDirectory() as home:
         _offline(Path(home))
         import timor
@@ -78,14 +82,27 @@ def main() -> None:
             )  # fmt: skip
             seconds[k] = time.perf_counter() - t0
             q_out[k], ok[k] = q, success
+        extra = {} if q_collide is None else _collisions(robot, q_collide)
     np.savez(
         dst,
+        **extra,
         q=q_out,
         success=ok,
         seconds=seconds,
         tcp_check=tcp_check,
         version=np.array(getattr(timor, "__version__", "1.1.1")),
     )
+
+
+def _collisions(robot, qs: np.ndarray) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-def]
+    verdicts = np.array([robot.has_self_collision(q) for q in qs], dtype=bool)
+    passes = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        for q in qs:
+            robot.has_self_collision(q)
+        passes.append((time.perf_counter() - t0) / len(qs))
+    return {"collide": verdicts, "collide_s": np.array(np.median(passes))}
 
 
 if __name__ == "__main__":
