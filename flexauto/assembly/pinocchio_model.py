@@ -24,6 +24,7 @@ from flexauto.modules.data import Body, Joint, ModuleData
 __all__ = ["RobotModel", "build_pinocchio"]
 
 _fk, _place = pin.forwardKinematics, pin.updateFramePlacement  # (tcp_pose's hot path)
+_owned = SE3.from_owned
 
 
 def _pin(T: SE3) -> pin.SE3:
@@ -64,16 +65,16 @@ class RobotModel:
         """Pose of the tcp in the base's world frame at ``q``.
 
         Only the joints and the tcp frame are placed (not every frame), and the pose is
-        built on views of pinocchio's fresh homogeneous matrix (no copies, no checks; its
-        arrays belong to this pose alone and are not flagged read-only).
+        built on the fresh rotation and translation arrays pinocchio returns (no further
+        copies, no checks; they belong to this pose alone and are not flagged read-only).
         """
         d = self._scratch if data is None else data  # type: ignore[attr-defined]
         m = self.model
         if type(q) is not np.ndarray or q.dtype != np.float64:
             q = np.asarray(q, dtype=float)
         _fk(m, d, q)
-        H = _place(m, d, self.tcp_frame).homogeneous
-        return SE3.from_owned(H[:3, :3], H[:3, 3])
+        pose = _place(m, d, self.tcp_frame)
+        return _owned(pose.rotation, pose.translation)
 
     def friction(self, qd: npt.ArrayLike, smoothing: float = 1e-3) -> np.ndarray:
         """Friction torque opposing motion [N m]: viscous + Coulomb (tanh-smoothed).  # (nv,)"""
