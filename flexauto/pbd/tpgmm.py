@@ -81,6 +81,22 @@ def _log_gauss(L: np.ndarray, cov: np.ndarray) -> np.ndarray:
     return -0.5 * (np.sum(z * z, axis=-1) + logdet[:, None] + d * np.log(2.0 * np.pi))
 
 
+def _fit_inputs(
+    data: np.ndarray, manifold: Manifold, components: int, demo_ids: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """``TPGMM.fit``'s inputs checked: the points ``(P, N, A)`` and the demo ids ``(N,)``."""
+    X = np.asarray(data, dtype=float)
+    _, N, A = X.shape
+    if manifold.ambient_dim != A:
+        raise PbdError(f"data has {A} columns, the manifold needs {manifold.ambient_dim}")
+    if not 1 <= components <= N // 2:
+        raise PbdError(f"components={components} must be between 1 and {N // 2} for N={N}")
+    ids = None if demo_ids is None else np.asarray(demo_ids, dtype=int).reshape(-1)
+    if ids is not None and (ids.size != N or ids.min() < 0):
+        raise PbdError(f"demo_ids has {ids.size} entries, need {N} non-negative indices")
+    return X, ids
+
+
 @dataclass(frozen=True, eq=False)
 class TPGMM:
     """A fitted TP-GMM.
@@ -162,16 +178,9 @@ class TPGMM:
             demo_ids: Demonstration index of every point (``(N,)`` ints), for the effective
                 number of demonstrations per component and the BIC penalty.
         """
-        X = np.asarray(data, dtype=float)
-        P, N, A = X.shape
-        if manifold.ambient_dim != A:
-            raise PbdError(f"data has {A} columns, the manifold needs {manifold.ambient_dim}")
-        if not 1 <= components <= N // 2:
-            raise PbdError(f"components={components} must be between 1 and {N // 2} for N={N}")
+        X, ids = _fit_inputs(data, manifold, components, demo_ids)
+        P, N, _ = X.shape
         K, d = components, manifold.tangent_dim
-        ids = None if demo_ids is None else np.asarray(demo_ids, dtype=int).reshape(-1)
-        if ids is not None and (ids.size != N or ids.min() < 0):
-            raise PbdError(f"demo_ids has {ids.size} entries, need {N} non-negative indices")
         gamma = _kbins_responsibilities(X, K)
         means = np.repeat(X[:, :1, :], K, axis=1)  # (P, K, A) starting points
         regs = _regularisation(X, manifold, reg, reg_abs)
