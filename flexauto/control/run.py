@@ -18,6 +18,7 @@ rule set (:mod:`flexauto.backends.collision`) on every measured configuration.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -32,7 +33,7 @@ from flexauto.assembly.arm import VELOCITY_FRACTION
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import Plant
 from flexauto.backends.collision import CollisionCheck
-from flexauto.backends.contact import plan_contact, press_depth
+from flexauto.backends.contact import ContactPlan, plan_contact, press_depth
 from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
 from flexauto.backends.scene import SceneSetup, build_world
 from flexauto.control.calibrate import press_correction
@@ -118,6 +119,90 @@ def run_task(
         BackendError: Bad scene or plant options.
     """
     opts = options or RunOptions()
+    task, law, reference = _set_up(assembly, trajectory, scene, opts)
+    schedule = _schedule(task, law, reference, opts)
+    schedule, press = _calibrated(task, assembly, schedule, opts)
+    ctl = Controller(task.arm, schedule.reference, opts.gains, task.wrench,
+                     ik_seed=schedule.start.seed,
+                     startup_via=schedule.start.chosen.via)  # fmt: skip
+    factory = opts.plant_factory or MujocoPlant
+    plant = factory(task.world, assembly, opts.plant, task.arm.full_q(task.q_rest))
+    try:
+        log, wall, ticks, error = _loop(plant, ctl, schedule.reference, opts)
+    finally:
+        plant.close()
+    if error is not None and "t" not in log:
+        raise error
+    result_log = _finish_log(log, task.arm, schedule.reference)
+    # the one collision rule set on every measured configuration (the plant's own contact
+    # count stays in the log as ``robot_contacts``)
+    result_log["robot_contacts"] = result_log["collisions"]
+    result_log["collisions"] = np.array([task.collides(q) for q in result_log["q"]], dtype=bool)
+    metrics = run_metrics(
+        result_log, task.arm.peak_torque, task.force, free_tool_axis=ctl.clik.free_tool_axis
+    )
+    sim_time = float(result_log["t"][-1])
+    metrics.update(_outcome(task, assembly, result_log, ctl, error))
+    metrics.update(_timing(task, schedule, opts))
+    metrics.update(press=press, sim_time_s=sim_time, phases_s=_phases(result_log, task.dt))
+    metrics.update(timing=_tick_timing(ticks, sim_time, wall))
+    metrics.update(start_plan=_start_plan(schedule.start, ctl), **_settings(opts, task.frames))
+    backend_info = getattr(plant, "run_info", None)  # a CAN plant: backend, mode, bus stats
+    if callable(backend_info):
+        metrics.update(backend_info())
+    _add_task_outcome(task, result_log, metrics)
+    result = RunResult(result_log, metrics, task.world, error)
+    if error is not None:
+        # the plant's fault propagates (callers that stop on it keep working); the run up to
+        # the fault rides along as ``error.result`` so the log can still be saved
+        with contextlib.suppress(AttributeError):  # exceptions with __slots__ cannot carry it
+            error.result = result  # type: ignore[attr-defined]
+        raise error
+    return result
+
+
+@dataclass(frozen=True)
+class _Task:
+    """What :func:`run_task`'s set-up decides from the data, before the timing is planned."""
+
+    setup: SceneSetup
+    data: Mapping[str, Any]  # the trajectory's arrays
+    frames: dict[str, SE3]  # the task frames the scene was moved to
+    world: mujoco.MjModel
+    t: np.ndarray  # (T,) the trajectory's times [s]
+    position: np.ndarray  # (T, 3) positions [m], the pressing offset into the surface in
+    signals: dict[str, Any]  # "grip", "contact": (T,) each
+    force: float  # pressing force [N] (0: no pressing)
+    contact: ContactPlan | None
+    arm: ControlModel
+    q_rest: np.ndarray  # (n,) initial arm configuration [rad]
+    wrench: np.ndarray | None  # the scene's task wrench while pressing, else None
+    collides: CollisionCheck
+    dt: float  # control period [s]
+
+    def reference(self, law: TimeLaw) -> TaskReference:
+        """The task reference timed by ``law``."""
+        return _reference(law, self.t, self.position, self.data["quaternion"], self.dt,
+                          self.signals, self.arm)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Schedule:
+    """The timing that runs: the time law, its reference, the start-up plan and the re-timing
+    (``{"factor", "limit"}``); ``preferred`` is the ranked start configuration, if any."""
+
+    law: TimeLaw
+    reference: TaskReference
+    start: StartPlan
+    retime: dict[str, Any]
+    preferred: np.ndarray | None
+
+
+def _set_up(
+    assembly: Assembly, trajectory: Any, scene: str | Path | SceneSetup | None, opts: RunOptions
+) -> tuple[_Task, TimeLaw, TaskReference]:
+    """The scene moved to the task frames, the pressing planned, the arm model and the
+    reference on the law that was asked for (the trajectory's own timing by default)."""
     setup = scene if isinstance(scene, SceneSetup) else SceneSetup.load(scene)
     data = trajectory_arrays(trajectory)
     frames = (
@@ -125,18 +210,7 @@ def run_task(
     )
     world = build_world(assembly, setup, frames)
     dt = opts.plant.control_period
-    position = np.asarray(data["position"], dtype=float)
-    signals: dict[str, Any] = {}
-    if "grip" in data:
-        signals["grip"] = np.asarray(data["grip"], dtype=float)
-    force = opts.press_force if opts.press_force is not None else float(setup.wrench[2])
-    depth = press_depth(assembly, force) if force > 0 else 0.0
-    contact = None
-    if depth > 0 and setup.folder is not None:
-        contact = plan_contact(world, position, data["quaternion"], depth)
-        position, signals["contact"] = contact.position, contact.weight
-    else:
-        force = 0.0
+    position, signals, force, contact = _pressing(assembly, setup, world, data, opts)
     t = np.asarray(data["t"], dtype=float)
     law = opts.time_law or TimeLaw.uniform(float(t[-1] - t[0]))
     arm = ControlModel.from_assembly(
@@ -150,12 +224,45 @@ def run_task(
     bodies = setup.raw.get("scene", {}).get("collision_bodies")
     exclude = (setup.object_name,) if setup.object_name else ()
     collides = CollisionCheck(world, assembly, bodies, exclude)
-    seeds = opts.start_seeds
+    task = _Task(setup, data, frames, world, t, position, signals, force, contact, arm, q_rest,
+                 wrench, collides, dt)  # fmt: skip
+    return task, law, reference
+
+
+def _pressing(
+    assembly: Assembly,
+    setup: SceneSetup,
+    world: mujoco.MjModel,
+    data: Mapping[str, Any],
+    opts: RunOptions,
+) -> tuple[np.ndarray, dict[str, Any], float, ContactPlan | None]:
+    """The reference positions ``(T, 3)`` [m] and signals with the pressing part offset into
+    the surface, the pressing force [N] (0: none) and the contact plan (None: no pressing)."""
+    position = np.asarray(data["position"], dtype=float)
+    signals: dict[str, Any] = {}
+    if "grip" in data:
+        signals["grip"] = np.asarray(data["grip"], dtype=float)
+    force = opts.press_force if opts.press_force is not None else float(setup.wrench[2])
+    depth = press_depth(assembly, force) if force > 0 else 0.0
+    contact = None
+    if depth > 0 and setup.folder is not None:
+        contact = plan_contact(world, position, data["quaternion"], depth)
+        position, signals["contact"] = contact.position, contact.weight
+    else:
+        force = 0.0
+    return position, signals, force, contact
+
+
+def _schedule(task: _Task, law: TimeLaw, reference: TaskReference, opts: RunOptions) -> _Schedule:
+    """The start-up plan for ``reference``; when it needs more than ``SPEED_MARGIN`` of a
+    joint's velocity limit (and ``opts.retime``), the task stretched uniformly and planned
+    again."""
+    arm = task.arm
     preferred = None if law.q_start is None else law.q_start[arm.arm]
 
     def plan(ref: TaskReference) -> StartPlan:
-        return plan_start(arm, ref, q_rest, opts.gains, wrench, collides, extra_seeds=seeds,
-                          preferred=preferred)  # fmt: skip
+        return plan_start(arm, ref, task.q_rest, opts.gains, task.wrench, task.collides,
+                          extra_seeds=opts.start_seeds, preferred=preferred)  # fmt: skip
 
     start = plan(reference)
     retime: dict[str, Any] = {"factor": 1.0, "limit": ""}
@@ -170,108 +277,133 @@ def run_task(
             f"task {factor:.3f}x slower",
         }
         law = law.stretched(factor)
-        reference = _reference(law, t, position, data["quaternion"], dt, signals, arm)
+        reference = task.reference(law)
         start = plan(reference)
+    return _Schedule(law, reference, start, retime, preferred)
+
+
+def _calibrated(
+    task: _Task, assembly: Assembly, schedule: _Schedule, opts: RunOptions
+) -> tuple[_Schedule, dict[str, float]]:
+    """With ``opts.calibrate_press``, the press depth corrected for the contact's softness
+    (one static hold at the planned start) and the reference moved by the correction; and
+    ``run.json``'s ``press`` (depth and correction [mm], held force [N])."""
     press = {"depth_mm": 0.0, "correction_mm": 0.0, "held_force_n": float("nan")}
-    if contact is not None and wrench is not None:
-        press["depth_mm"] = contact.depth * 1e3
-        if opts.calibrate_press:
-            extra, held = press_correction(world, assembly, arm, opts.gains, contact,
-                                           data["quaternion"], force, wrench,
-                                           start.chosen.q_start)  # fmt: skip
-            press.update(correction_mm=extra * 1e3, held_force_n=held)
-            if extra != 0.0:
-                depth = contact.depth + extra
-                contact = plan_contact(world, data["position"], data["quaternion"], depth)
-                reference = _reference(law, t, contact.position, data["quaternion"], dt,
-                                       {**signals, "contact": contact.weight}, arm,
-                                       extra)  # fmt: skip
-    ctl = Controller(arm, reference, opts.gains, wrench, ik_seed=start.seed)
-    factory = opts.plant_factory or MujocoPlant
-    plant = factory(world, assembly, opts.plant, arm.full_q(q_rest))
-    try:
-        log, wall, ticks, error = _loop(plant, ctl, reference, opts)
-    finally:
-        plant.close()
-    if error is not None and "t" not in log:
-        raise error
-    result_log = _finish_log(log, arm, reference)
-    # the one collision rule set on every measured configuration (the plant's own contact
-    # count stays in the log as ``robot_contacts``)
-    result_log["robot_contacts"] = result_log["collisions"]
-    result_log["collisions"] = np.array([collides(q) for q in result_log["q"]], dtype=bool)
-    metrics = run_metrics(
-        result_log, arm.peak_torque, force, free_tool_axis=ctl.clik.free_tool_axis
-    )
-    sim_time = float(result_log["t"][-1])
-    metrics.update(
-        sequence=assembly.sequence,
-        scene=setup.name,
-        backend="sim",
-        fault=ctl.fault or ("" if error is None else f"{type(error).__name__}: {error}"),
-        collision_ticks=int(np.count_nonzero(result_log["collisions"])),
-        collision=_first_collision(result_log, collides),
-        task_duration_s=reference.duration,
-        time_scale=reference.duration / float(t[-1] - t[0]),
-        time_law={
-            "source": law.source,
+    contact, wrench, quaternion = task.contact, task.wrench, task.data["quaternion"]
+    if contact is None or wrench is None:
+        return schedule, press
+    press["depth_mm"] = contact.depth * 1e3
+    if not opts.calibrate_press:
+        return schedule, press
+    extra, held = press_correction(task.world, assembly, task.arm, opts.gains, contact,
+                                   quaternion, task.force, wrench,
+                                   schedule.start.chosen.q_start)  # fmt: skip
+    press.update(correction_mm=extra * 1e3, held_force_n=held)
+    if extra != 0.0:
+        moved = plan_contact(task.world, task.data["position"], quaternion, contact.depth + extra)
+        reference = _reference(schedule.law, task.t, moved.position, quaternion, task.dt,
+                               {**task.signals, "contact": moved.weight}, task.arm,
+                               extra)  # fmt: skip
+        schedule = dataclasses.replace(schedule, reference=reference)
+    return schedule, press
+
+
+def _outcome(
+    task: _Task,
+    assembly: Assembly,
+    log: dict[str, np.ndarray],
+    ctl: Controller,
+    error: Exception | None,
+) -> dict[str, Any]:
+    """``run.json``'s robot, scene, fault and collision entries."""
+    return {
+        "sequence": assembly.sequence,
+        "scene": task.setup.name,
+        "backend": "sim",
+        "fault": ctl.fault or ("" if error is None else f"{type(error).__name__}: {error}"),
+        "collision_ticks": int(np.count_nonzero(log["collisions"])),
+        "collision": _first_collision(log, task.collides),
+    }
+
+
+def _timing(task: _Task, schedule: _Schedule, opts: RunOptions) -> dict[str, Any]:
+    """``run.json``'s task duration, time scale, time law and re-timing entries."""
+    reference, start, preferred = schedule.reference, schedule.start, schedule.preferred
+    return {
+        "task_duration_s": reference.duration,
+        "time_scale": reference.duration / float(task.t[-1] - task.t[0]),
+        "time_law": {
+            "source": schedule.law.source,
             "ranked_duration_s": None if opts.time_law is None else opts.time_law.duration,
             "from_ranked_start": preferred is not None
             and bool(np.abs(start.chosen.q_start - preferred).max() < 1e-2),
         },
-        retime=retime,
-        press=press,
-        sim_time_s=sim_time,
-        phases_s={p: float(np.sum(result_log["phase"] == i) * dt) for i, p in enumerate(PHASES)},
-        timing={
-            "tick_us_median": float(np.median(ticks) * 1e6),
-            "tick_us_p99": float(np.percentile(ticks, 99) * 1e6),
-            "real_time_factor": sim_time / wall,
-        },
-        start_plan={
-            "branches": start.branches,
-            "q_start": start.chosen.q_start.round(5).tolist(),
-            "torque_ratio": start.chosen.torque_ratio,
-            "feasible": start.chosen.feasible,
-            "speed_ratio": start.chosen.speed_ratio,
-            "ik_steps": ctl.ik_steps,
-            "p2p_s": None if ctl.p2p is None else ctl.p2p.duration,
-        },
-        gains=opts.gains.as_dict(),
-        model_error={
+        "retime": schedule.retime,
+    }
+
+
+def _phases(log: dict[str, np.ndarray], dt: float) -> dict[str, float]:
+    """Time spent in each controller phase [s]."""
+    return {p: float(np.sum(log["phase"] == i) * dt) for i, p in enumerate(PHASES)}
+
+
+def _tick_timing(ticks: np.ndarray, sim_time: float, wall: float) -> dict[str, float]:
+    """Controller step time median and 99th percentile [us], and the real-time factor."""
+    return {
+        "tick_us_median": float(np.median(ticks) * 1e6),
+        "tick_us_p99": float(np.percentile(ticks, 99) * 1e6),
+        "real_time_factor": sim_time / wall,
+    }
+
+
+def _start_plan(start: StartPlan, ctl: Controller) -> dict[str, Any]:
+    """``run.json``'s ``start_plan``: the branches rated and the one chosen."""
+    return {
+        "branches": start.branches,
+        "q_start": start.chosen.q_start.round(5).tolist(),
+        "torque_ratio": start.chosen.torque_ratio,
+        "feasible": start.chosen.feasible,
+        "speed_ratio": start.chosen.speed_ratio,
+        "ik_steps": ctl.ik_steps,
+        "p2p_s": None if ctl.p2p is None else ctl.p2p.duration,
+        "via": [w.round(5).tolist() for w in start.chosen.via],
+    }
+
+
+def _settings(opts: RunOptions, frames: Mapping[str, SE3]) -> dict[str, Any]:
+    """``run.json``'s gains, model error, plant options and task frames."""
+    plant = opts.plant
+    return {
+        "gains": opts.gains.as_dict(),
+        "model_error": {
             "payload": opts.payload_error,
             "friction": opts.friction_error,
-            "payload_mass_kg": opts.plant.payload_mass,
+            "payload_mass_kg": plant.payload_mass,
         },
-        plant={
-            "quantization_rad": opts.plant.quantization,
-            "noise_q": opts.plant.noise_q,
-            "noise_qd": opts.plant.noise_qd,
-            "delay": opts.plant.delay,
-            "pulses": [repr(p) for p in opts.plant.pulses],
+        "plant": {
+            "quantization_rad": plant.quantization,
+            "noise_q": plant.noise_q,
+            "noise_qd": plant.noise_qd,
+            "delay": plant.delay,
+            "pulses": [repr(p) for p in plant.pulses],
         },
-        frames={
+        "frames": {
             n: {"position": f.translation.tolist(), "quaternion": f.quaternion.tolist()}
             for n, f in frames.items()
         },
-    )
-    backend_info = getattr(plant, "run_info", None)  # a CAN plant: backend, mode, bus stats
-    if callable(backend_info):
-        metrics.update(backend_info())
-    if "object_pose" in result_log and setup.object_name and {"pick", "place"} <= set(frames):
-        target = object_target(result_log["object_pose"][0], frames["pick"], frames["place"])
-        metrics["placement"] = placement_error(result_log["object_pose"][-1], target)
+    }
+
+
+def _add_task_outcome(task: _Task, log: dict[str, np.ndarray], metrics: dict[str, Any]) -> None:
+    """The placement error of a pick-and-place into ``metrics``; the task's covariance tube
+    into ``log``, when the trajectory has one."""
+    frames, setup, data = task.frames, task.setup, task.data
+    if "object_pose" in log and setup.object_name and {"pick", "place"} <= set(frames):
+        target = object_target(log["object_pose"][0], frames["pick"], frames["place"])
+        metrics["placement"] = placement_error(log["object_pose"][-1], target)
     if "covariance" in data:
-        result_log["task_position"] = np.asarray(data["position"], dtype=float)
-        result_log["task_covariance"] = np.asarray(data["covariance"], dtype=float)
-    result = RunResult(result_log, metrics, world, error)
-    if error is not None:
-        # the plant's fault propagates (callers that stop on it keep working); the run up to
-        # the fault rides along as ``error.result`` so the log can still be saved
-        with contextlib.suppress(AttributeError):  # exceptions with __slots__ cannot carry it
-            error.result = result  # type: ignore[attr-defined]
-        raise error
-    return result
+        log["task_position"] = np.asarray(data["position"], dtype=float)
+        log["task_covariance"] = np.asarray(data["covariance"], dtype=float)
 
 
 _NAN3, _NAN4, _ZERO3 = np.full(3, np.nan), np.full(4, np.nan), np.zeros(3)
