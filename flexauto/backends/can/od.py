@@ -147,10 +147,23 @@ def build_od(
         max_velocity_ticks: 0x607F, velocity limit [velocity ticks] (drives).
         heartbeat_ms: 0x1017 default [ms].
     """
-    i8, i16, i32 = datatypes.INTEGER8, datatypes.INTEGER16, datatypes.INTEGER32
-    u8, u16, u32 = datatypes.UNSIGNED8, datatypes.UNSIGNED16, datatypes.UNSIGNED32
     od = odm.ObjectDictionary()
     od.node_id = ident.node_id
+    _identity_objects(od, ident, heartbeat_ms)
+    if not ident.is_drive:
+        return od
+    _drive_objects(od, rated_torque_od, max_torque, limits_ticks, max_velocity_ticks)
+    if ident.node_axes > 1:
+        _tool_node_objects(od, ident.node_axes)
+    _pdo_objects(od, ident.node_id)
+    _mark_mappable(od)
+    return od
+
+
+def _identity_objects(od: odm.ObjectDictionary, ident: NodeIdentity, heartbeat_ms: int) -> None:
+    """What every node holds: CiA 301 communication objects, the identity 0x1018 and the
+    manufacturer objects 0x2000..0x2003."""
+    u8, u16, u32 = datatypes.UNSIGNED8, datatypes.UNSIGNED16, datatypes.UNSIGNED32
     _add(
         od,
         _var("device type", 0x1000, 0, u32, "ro", ident.device_type),
@@ -174,8 +187,19 @@ def build_od(
             _var("serial number", 0x1018, 4, u32, "ro", ident.serial),
         ],
     )
-    if not ident.is_drive:
-        return od
+
+
+def _drive_objects(
+    od: odm.ObjectDictionary,
+    rated_torque_od: int,
+    max_torque: int,
+    limits_ticks: tuple[int, int],
+    max_velocity_ticks: int,
+) -> None:
+    """The CiA 402 objects of a drive, its heartbeat consumer 0x1016 and position limits
+    0x607D (arguments as in :func:`build_od`)."""
+    i8, i16, i32 = datatypes.INTEGER8, datatypes.INTEGER16, datatypes.INTEGER32
+    u8, u16, u32 = datatypes.UNSIGNED8, datatypes.UNSIGNED16, datatypes.UNSIGNED32
     _add(
         od,
         _var("controlword", 0x6040, 0, u16, "rw", 0),
@@ -207,23 +231,28 @@ def build_od(
             _var("max position limit", 0x607D, 2, i32, "rw", limits_ticks[1]),
         ],
     )
-    if ident.node_axes > 1:
-        for index, name, access in (
-            (0x2100, "finger force target", "rw"),
-            (0x2110, "finger position", "ro"),
-        ):
-            arr = ODArray(f"{name}s", index)
-            arr.add_member(_var(f"{name} count", index, 0, u8, "ro", ident.node_axes))
-            for sub in range(1, ident.node_axes + 1):
-                arr.add_member(_var(f"{name} {sub}", index, sub, i16, access, 0))
-            od.add_object(arr)
-    _pdo_objects(od, ident.node_id)
+
+
+def _tool_node_objects(od: odm.ObjectDictionary, node_axes: int) -> None:
+    """The tool node's per-finger arrays: force targets 0x2100, positions 0x2110."""
+    for index, name, access in (
+        (0x2100, "finger force target", "rw"),
+        (0x2110, "finger position", "ro"),
+    ):
+        arr = ODArray(f"{name}s", index)
+        arr.add_member(_var(f"{name} count", index, 0, datatypes.UNSIGNED8, "ro", node_axes))
+        for sub in range(1, node_axes + 1):
+            arr.add_member(_var(f"{name} {sub}", index, sub, datatypes.INTEGER16, access, 0))
+        od.add_object(arr)
+
+
+def _mark_mappable(od: odm.ObjectDictionary) -> None:
+    """Mark the objects of ``_MAPPABLE`` PDO-mappable (an array's entries, not its count)."""
     for index in _MAPPABLE:
         if index in od:
             obj = od[index]
             for v in obj.subindices.values() if hasattr(obj, "subindices") else [obj]:
                 v.pdo_mappable = v.subindex != 0 or not hasattr(obj, "subindices")
-    return od
 
 
 _MAPPABLE = (0x6040, 0x6041, 0x6060, 0x6061, 0x6064, 0x606C, 0x6071, 0x6077, 0x607A, 0x60B2,
