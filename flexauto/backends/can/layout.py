@@ -132,7 +132,29 @@ def bus_layout(
             module with drives has no profile.
     """
     joint_index = {info.name: i for i, info in enumerate(assembly.joints)}
-    plan: list[tuple[int, int, int, int]] = []  # (module, first axis, axis count, node axes)
+    plan = _node_plan(assembly, profiles)
+    ids = list(node_ids) or list(range(1, len(plan) + 1))
+    if len(ids) < len(plan):
+        raise BackendError(
+            f"{source or 'CAN config'}: node_ids lists {len(ids)} ids {ids}, but assembly "
+            f"{assembly.sequence!r} has {len(plan)} CAN nodes; accepted: at least {len(plan)} "
+            "distinct ids (or none: 1, 2, 3, ...)"
+        )
+    out: list[BusNode] = []
+    for node_id, planned in zip(ids, plan, strict=False):
+        k = planned[0]
+        profile = profiles.get(assembly.modules[k].name) if profiles is not None else None
+        out += _node_axes(assembly, node_id, planned, profile, joint_index)
+    return tuple(out)
+
+
+_Planned = tuple[int, int, int, int]  # (module, first axis, axis count, node axes)
+
+
+def _node_plan(assembly: Assembly, profiles: Mapping[str, DriveProfile] | None) -> list[_Planned]:
+    """One entry per CAN node in bus order: ``(module, first axis, axis count, node axes)``
+    (see :func:`bus_layout` for what a module carries, with and without profiles)."""
+    plan: list[_Planned] = []
     for k, module in enumerate(assembly.modules):
         n = len(module.active_joints)
         if profiles is not None:
@@ -146,55 +168,57 @@ def bus_layout(
             plan.append((k, 0, n, n))
         else:
             plan += [(k, a, n, min(n, 1)) for a in range(max(1, n))]
-    ids = list(node_ids) or list(range(1, len(plan) + 1))
-    if len(ids) < len(plan):
-        raise BackendError(
-            f"{source or 'CAN config'}: node_ids lists {len(ids)} ids {ids}, but assembly "
-            f"{assembly.sequence!r} has {len(plan)} CAN nodes; accepted: at least {len(plan)} "
-            "distinct ids (or none: 1, 2, 3, ...)"
-        )
+    return plan
+
+
+def _node_axes(
+    assembly: Assembly,
+    node_id: int,
+    planned: _Planned,
+    profile: DriveProfile | None,
+    joint_index: Mapping[str, int],
+) -> list[BusNode]:
+    """The BusNodes of one planned node: one per axis it serves, one if identity-only."""
+    k, axis, count, served = planned
+    module = assembly.modules[k]
+    ident = module.identity
+    nid = NodeIdentity(
+        node_id=node_id,
+        device_type=DEVICE_TYPE_DRIVE if count else 0,
+        vendor_id=ident.vendor_id,
+        product_code=ident.product_code,
+        revision=1,
+        serial=SERIAL_BASE + (k if profile is None else 0x100 * k + axis),
+        type_id=ident.type_id,
+        axis=axis,
+        axes=count,
+        node_axes=served,
+    )
+    if not count:
+        return [BusNode(nid, k, module.name)]
     out = []
-    for node_id, (k, axis, count, served) in zip(ids, plan, strict=False):
-        module = assembly.modules[k]
-        ident = module.identity
-        profile = profiles.get(module.name) if profiles is not None else None
-        nid = NodeIdentity(
-            node_id=node_id,
-            device_type=DEVICE_TYPE_DRIVE if count else 0,
-            vendor_id=ident.vendor_id,
-            product_code=ident.product_code,
-            revision=1,
-            serial=SERIAL_BASE + (k if profile is None else 0x100 * k + axis),
-            type_id=ident.type_id,
-            axis=axis,
-            axes=count,
-            node_axes=served,
-        )
-        if not count:
-            out.append(BusNode(nid, k, module.name))
-            continue
-        for slot in range(served):
-            joint = module.active_joints[axis + slot]
-            limits = AxisLimits(joint.lower, joint.upper, joint.velocity, joint.peak_torque)
-            units = AxisUnits.for_joint(joint, ident, axis + slot)
-            if profile is not None:
-                units = AxisUnits(
-                    units.kind, profile.position_unit, profile.velocity_unit, units.rated_torque
-                )
-            out.append(
-                BusNode(
-                    nid,
-                    k,
-                    module.name,
-                    joint_index[assembly.prefix(k) + joint.name],
-                    units,
-                    limits,
-                    bool(ident.can.get("brake", False)),
-                    slot,
-                    profile,
-                )
+    for slot in range(served):
+        joint = module.active_joints[axis + slot]
+        limits = AxisLimits(joint.lower, joint.upper, joint.velocity, joint.peak_torque)
+        units = AxisUnits.for_joint(joint, ident, axis + slot)
+        if profile is not None:
+            units = AxisUnits(
+                units.kind, profile.position_unit, profile.velocity_unit, units.rated_torque
             )
-    return tuple(out)
+        out.append(
+            BusNode(
+                nid,
+                k,
+                module.name,
+                joint_index[assembly.prefix(k) + joint.name],
+                units,
+                limits,
+                bool(ident.can.get("brake", False)),
+                slot,
+                profile,
+            )
+        )
+    return out
 
 
 def node_pdos(
