@@ -34,7 +34,7 @@ import canopen
 import numpy as np
 from canopen import objectdictionary as odm
 
-from flexauto.backends.base import Plant
+from flexauto.backends.base import JointState, Plant
 from flexauto.backends.can import ds402
 from flexauto.backends.can.bus import FastNetwork
 from flexauto.backends.can.busload import frame_bits
@@ -104,28 +104,7 @@ class CanTwin:
         for node in nodes:
             by_id.setdefault(node.node_id, []).append(node)
         for axes in by_id.values():
-            node = axes[0]
-            max_velocity = (
-                node.units.velocity_to_ticks(node.limits.velocity)
-                if node.units and node.limits
-                else 0
-            )
-            if node.profile is None:
-                od = build_od(
-                    node.identity,
-                    rated_torque_od=node.units.rated_torque_od if node.units else 1000,
-                    max_torque=_max_torque_permille(node),
-                    limits_ticks=_limit_ticks(node),
-                    max_velocity_ticks=max_velocity,
-                )
-            else:
-                od = node.profile.od_for(node.node_id)
-            local = canopen.LocalNode(node.node_id, od)
-            if node.profile is not None:
-                _commission(local, node, max_velocity)
-            self.network[node.node_id] = local
-            self._locals[node.node_id] = local
-            self.drives.append(TwinDrive(axes, local, self))
+            self._add_node(axes)
         self.network.subscribe(0x80, self._on_sync)
         self._tau = np.zeros(len(plant.joint_names))
         self._backlog: list[tuple[int, bytes]] = []  # frames waiting for bus time
@@ -136,7 +115,20 @@ class CanTwin:
         self.frames_late = 0
         self.sdo_during_cyclic = 0  # SDO requests after the first SYNC (should stay 0)
         self.remap_refusals = 0  # mapping writes refused (PDO enabled or count not cleared)
-        state = plant.read()
+        self._boot(plant.read())
+
+    def _add_node(self, axes: list[BusNode]) -> None:
+        """One simulated node serving ``axes`` (its BusNodes; the first names the node)."""
+        node = axes[0]
+        local = canopen.LocalNode(node.node_id, _node_od(node))
+        if node.profile is not None:
+            _commission(local, node, _max_velocity_ticks(node))
+        self.network[node.node_id] = local
+        self._locals[node.node_id] = local
+        self.drives.append(TwinDrive(axes, local, self))
+
+    def _boot(self, state: JointState) -> None:
+        """Every node starts at the plant's positions and boots."""
         for drive in self.drives:
             for slot, axis in enumerate(drive.axes):
                 if axis.joint_index is not None:
@@ -341,6 +333,25 @@ class CanTwin:
             f"CanTwin({len(self.nodes)} nodes, {drives} drives, channel {self.config.channel!r}, "
             f"drop={self.drop:g})"
         )
+
+
+def _node_od(node: BusNode) -> odm.ObjectDictionary:
+    """The node's dictionary: built in code, or its profile's EDS/DCF for its node id."""
+    if node.profile is not None:
+        return node.profile.od_for(node.node_id)
+    return build_od(
+        node.identity,
+        rated_torque_od=node.units.rated_torque_od if node.units else 1000,
+        max_torque=_max_torque_permille(node),
+        limits_ticks=_limit_ticks(node),
+        max_velocity_ticks=_max_velocity_ticks(node),
+    )
+
+
+def _max_velocity_ticks(node: BusNode) -> int:
+    if node.units is None or node.limits is None:
+        return 0
+    return node.units.velocity_to_ticks(node.limits.velocity)
 
 
 def _max_torque_permille(node: BusNode) -> int:
