@@ -169,22 +169,7 @@ def make_can_plant(
     """
     injections = check_injections(config, inject, assembly)
     if backend == "can":
-        if not hardware:
-            raise BackendError(HARDWARE_REFUSAL)
-        if any(i.kind not in _MASTER_SIDE for i in injections):
-            raise BackendError(
-                "faults other than overrun@T and master-silent@T can only be injected into the twin"
-            )
-        scale = HARDWARE_SPEED_SCALE if speed_scale is None else speed_scale
-        return CanPlant(
-            assembly,
-            config,
-            realtime=True,
-            inject=injections,
-            library=library,
-            enable=enable,
-            speed_scale=scale,
-        )
+        return _hardware_plant(assembly, config, injections, hardware, enable, library, speed_scale)
     if backend != "can-twin":
         raise BackendError(f"CAN backend {backend!r} is not one of 'can-twin', 'can'")
     twin = make_twin(
@@ -195,6 +180,22 @@ def make_can_plant(
         seed,
         in_process=in_process,
     )
+    scale = 1.0 if speed_scale is None else speed_scale
+    return _twin_master(twin, assembly, config, injections, realtime, library, enable, scale)
+
+
+def _twin_master(
+    twin: CanTwin,
+    assembly: Assembly,
+    config: CanConfig,
+    injections: tuple[Injection, ...],
+    realtime: bool,
+    library: ModuleLibrary | None,
+    enable: bool,
+    speed_scale: float,
+) -> CanPlant:
+    """:func:`make_can_plant` on the twin: the master of ``twin`` with the master's own
+    injections; the twin is closed when the master cannot be set up."""
     try:
         return CanPlant(
             assembly,
@@ -204,11 +205,40 @@ def make_can_plant(
             inject=tuple(i for i in injections if i.kind in _MASTER_SIDE),
             library=library,
             enable=enable,
-            speed_scale=1.0 if speed_scale is None else speed_scale,
+            speed_scale=speed_scale,
         )
     except BaseException:
         twin.close()
         raise
+
+
+def _hardware_plant(
+    assembly: Assembly,
+    config: CanConfig,
+    injections: tuple[Injection, ...],
+    hardware: bool,
+    enable: bool,
+    library: ModuleLibrary | None,
+    speed_scale: float | None,
+) -> CanPlant:
+    """:func:`make_can_plant` on a real bus: always real time, only the master's own
+    injections, a quarter of the velocity limits unless ``speed_scale`` says otherwise."""
+    if not hardware:
+        raise BackendError(HARDWARE_REFUSAL)
+    if any(i.kind not in _MASTER_SIDE for i in injections):
+        raise BackendError(
+            "faults other than overrun@T and master-silent@T can only be injected into the twin"
+        )
+    scale = HARDWARE_SPEED_SCALE if speed_scale is None else speed_scale
+    return CanPlant(
+        assembly,
+        config,
+        realtime=True,
+        inject=injections,
+        library=library,
+        enable=enable,
+        speed_scale=scale,
+    )
 
 
 def discover_bus(
