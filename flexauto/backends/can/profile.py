@@ -127,38 +127,9 @@ class DriveProfile:
         unknown = sorted(set(values) - _KEYS)
         if unknown:
             raise BackendError(f"{where}: unknown key(s) {unknown}; known: {sorted(_KEYS)}")
-        if "file" not in values:
-            raise BackendError(f"{where}: no 'file' (the drive's EDS/DCF)")
-        path = (base / str(values["file"])).resolve()
-        if not path.is_file():
-            raise BackendError(f"{where}: device file {path} does not exist")
-        try:
-            od = canopen.import_od(str(path), 1)
-        except Exception as exc:  # canopen raises plain exceptions on bad files
-            raise BackendError(f"{where}: canopen cannot read {path}: {exc}") from None
-        gear = float(values.get("gear", 1.0))
-        if kind == "revolute":
-            pos = float(values.get("position_unit_deg", 0.001)) * _DEG
-            vel = float(values.get("velocity_unit_deg_s", 0.001)) * _DEG
-        else:
-            pos = float(values.get("position_unit_m", 1e-6))
-            vel = float(values.get("velocity_unit_m_s", 1e-6))
-        if min(gear, pos, vel) <= 0:
-            raise BackendError(f"{where}: gear and units must be positive (gear {gear})")
-        bits = _default_int(od, 0x6502)
-        if "supported_modes" in values:
-            modes = [int(m) for m in values["supported_modes"]]
-            bad = [m for m in modes if m not in MODE_BITS]
-            if bad:
-                raise BackendError(
-                    f"{where}: supported_modes {bad} are not CiA 402 modes {sorted(MODE_BITS)}"
-                )
-            bits = sum(1 << MODE_BITS[m] for m in modes)
-        if bits is None:
-            raise BackendError(
-                f"{where}: {path.name} leaves 0x6502 (supported drive modes) without a value; "
-                "say supported_modes = [...] in the profile"
-            )
+        path, od = _device_file(values, where, base)
+        gear, pos, vel = _units(values, where, kind)
+        bits = _supported_bits(values, where, od, path)
         comm = str(values.get("comm_loss", "fault"))
         if comm not in ("fault", "quick-stop", "none"):
             raise BackendError(f"{where}: comm_loss {comm!r} is not one of fault, quick-stop, none")
@@ -217,6 +188,58 @@ class DriveProfile:
             f"DriveProfile({self.name!r}, {self.file.name}, modes {list(self.modes)}, "
             f"{self.n_rpdo} RPDO / {self.n_tpdo} TPDO, gear {self.gear:g})"
         )
+
+
+def _device_file(
+    values: dict[str, Any], where: str, base: Path
+) -> tuple[Path, odm.ObjectDictionary]:
+    """The profile's EDS/DCF (``file``, relative to ``base``) and its dictionary (node 1)."""
+    if "file" not in values:
+        raise BackendError(f"{where}: no 'file' (the drive's EDS/DCF)")
+    path = (base / str(values["file"])).resolve()
+    if not path.is_file():
+        raise BackendError(f"{where}: device file {path} does not exist")
+    try:
+        od = canopen.import_od(str(path), 1)
+    except Exception as exc:  # canopen raises plain exceptions on bad files
+        raise BackendError(f"{where}: canopen cannot read {path}: {exc}") from None
+    return path, od
+
+
+def _units(values: dict[str, Any], where: str, kind: str) -> tuple[float, float, float]:
+    """``(gear, position tick, velocity tick)``, drive side, [rad] and [rad/s] for a
+    revolute joint, [m] and [m/s] otherwise."""
+    gear = float(values.get("gear", 1.0))
+    if kind == "revolute":
+        pos = float(values.get("position_unit_deg", 0.001)) * _DEG
+        vel = float(values.get("velocity_unit_deg_s", 0.001)) * _DEG
+    else:
+        pos = float(values.get("position_unit_m", 1e-6))
+        vel = float(values.get("velocity_unit_m_s", 1e-6))
+    if min(gear, pos, vel) <= 0:
+        raise BackendError(f"{where}: gear and units must be positive (gear {gear})")
+    return gear, pos, vel
+
+
+def _supported_bits(
+    values: dict[str, Any], where: str, od: odm.ObjectDictionary, path: Path
+) -> int:
+    """The 0x6502 value: ``supported_modes`` where given, else the file's."""
+    bits = _default_int(od, 0x6502)
+    if "supported_modes" in values:
+        modes = [int(m) for m in values["supported_modes"]]
+        bad = [m for m in modes if m not in MODE_BITS]
+        if bad:
+            raise BackendError(
+                f"{where}: supported_modes {bad} are not CiA 402 modes {sorted(MODE_BITS)}"
+            )
+        bits = sum(1 << MODE_BITS[m] for m in modes)
+    if bits is None:
+        raise BackendError(
+            f"{where}: {path.name} leaves 0x6502 (supported drive modes) without a value; "
+            "say supported_modes = [...] in the profile"
+        )
+    return bits
 
 
 def _default_int(od: odm.ObjectDictionary, index: int) -> int | None:
