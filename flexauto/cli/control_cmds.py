@@ -15,6 +15,7 @@ from flexauto.files import float_in_range, int_in_range
 
 if TYPE_CHECKING:
     from flexauto.backends.base import Plant
+    from flexauto.control import RunOptions
 
 __all__ = ["BACKENDS", "register"]
 
@@ -38,7 +39,7 @@ def _gain(text: str) -> tuple[str, float]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``run``."""
+    """Add ``run`` and ``validate``."""
     p = sub.add_parser(
         "run",
         help="run a task trajectory with the generated controller on the MuJoCo twin",
@@ -46,6 +47,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the task trajectory at 500 Hz on the plant. Writes run.json, log.npz, tracking.png "
         "(and run.rrd with --rerun) into --out.",
     )
+    _add_task_arguments(p)
+    _add_plant_arguments(p)
+    _add_controller_arguments(p)
+    # the CAN backend adds its options (--config, --hardware, --inject, ...); python-can and
+    # canopen are dependencies, and can_cmds imports them only inside its handlers
+    from flexauto.cli.can_cmds import add_can_arguments
+
+    add_can_arguments(p, run=True)
+    p.set_defaults(func=_run)
+    _add_validate(sub)
+
+
+def _add_task_arguments(p: argparse.ArgumentParser) -> None:
+    """``run``'s robot, task, scene, backend and output options."""
     p.add_argument("--robot", type=Path, required=True, help="robot folder (flexauto assemble)")
     p.add_argument("--task", type=Path, required=True, help="traj.npz (flexauto reproduce)")
     p.add_argument("--scene", help="scene name (door, pick_place) or folder; default: none")
@@ -59,6 +74,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--rerun", action="store_true", help="also write run.rrd")
+
+
+def _add_plant_arguments(p: argparse.ArgumentParser) -> None:
+    """``run``'s disturbances, payload, model errors and measurement realism."""
     p.add_argument(
         "--disturb",
         action="append",
@@ -87,6 +106,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="measurement noise and one period of delay (quantisation is always on)",
     )
+
+
+def _add_controller_arguments(p: argparse.ArgumentParser) -> None:
+    """``run``'s gains, pressing force, settling, timing and output verbosity."""
     p.add_argument(
         "--gain",
         type=_gain,
@@ -111,13 +134,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the one it was ranked for); task: the trajectory's own timing",
     )
     p.add_argument("--quiet", action="store_true", help="print only the summary line")
-    # the CAN backend adds its options (--config, --hardware, --inject, ...); python-can and
-    # canopen are dependencies, and can_cmds imports them only inside its handlers
-    from flexauto.cli.can_cmds import add_can_arguments
 
-    add_can_arguments(p, run=True)
-    p.set_defaults(func=_run)
 
+def _add_validate(sub: argparse._SubParsersAction) -> None:
+    """Add ``validate``."""
     v = sub.add_parser(
         "validate",
         help="run N random new task contexts through reproduce -> check -> run",
@@ -157,10 +177,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     from flexauto.assembly.robot_dir import load_robot
-    from flexauto.backends import ForcePulse, PlantOptions
-    from flexauto.control import Gains, RunOptions, run_task
+    from flexauto.control import run_task
     from flexauto.control.reference import load_traj
-    from flexauto.demos.io import read_frames_json
     from flexauto.viz import save_run
 
     if not args.task.is_file():
@@ -171,15 +189,7 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
         from flexauto.cli.can_cmds import dry_run
 
         return dry_run(args, assembly)  # discovers and checks; enables no drive
-    pulses = tuple(ForcePulse.parse(text) for text in args.disturb)
-    plant = PlantOptions.realistic(pulses) if args.realistic else PlantOptions(pulses=pulses)
-    if args.payload:
-        plant = dataclasses.replace(plant, payload_mass=args.payload)
-    gains = Gains.from_mapping(dict(args.gain)) if args.gain else Gains()
-    frames = None
-    if args.frames is not None:
-        frames = read_frames_json(args.frames)
-    factory = _plant_factory(args)
+    options = _run_options(args)
     law, why, eliminated = (
         _time_law(args, assembly, library)
         if args.timing == "ranked"
@@ -191,17 +201,7 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
         return 3
     if not args.quiet and why:
         print(f"timing: {why}")
-    options = RunOptions(
-        gains=gains,
-        plant=plant,
-        payload_error=args.payload_error,
-        friction_error=args.friction_error,
-        settle=args.settle,
-        frames=frames,
-        press_force=args.press_force,
-        plant_factory=factory,
-        time_law=law,
-    )
+    options = dataclasses.replace(options, time_law=law)
     try:
         result = run_task(assembly, args.task, scene=args.scene, options=options)
     except Exception as exc:  # a plant fault mid-run carries the run up to it
@@ -212,36 +212,7 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     save_run(result, out.path, plots=True, rerun=args.rerun)
     m = result.metrics
     if not args.quiet:
-        tr = m["tracking"]
-        print(
-            f"robot {m['sequence']} in scene {m['scene']}: task {m['task_duration_s']:.2f} s "
-            f"(time scale {m['time_scale']:.2f}), start-up {m['phases_s']['p2p']:.2f} s"
-        )
-        tl = m["time_law"]
-        if tl["ranked_duration_s"] is not None:
-            start = (
-                "from the ranked start" if tl["from_ranked_start"] else "NOT from the ranked start"
-            )
-            print(f"timing: the ranked time law ({tl['ranked_duration_s']:.2f} s), {start}")
-        if m["retime"]["limit"]:
-            print(f"slower than ranked/planned: {m['retime']['limit']}")
-        if m["collision"]:
-            print(f"collision: {m['collision']}")
-        print(f"tracking: position RMS {tr['position_error_mm']['rms']:.3f} mm, max "
-              f"{tr['position_error_mm']['max']:.3f} mm; orientation RMS "
-              f"{tr['orientation_error_deg']['rms']:.3f} deg")  # fmt: skip
-        if "contact_force" in m:
-            cf = m["contact_force"]
-            print(f"pressing: force {cf['mean_n']:.1f} N (min {cf['min_n']:.1f}, max "
-                  f"{cf['max_n']:.1f}), {100 * cf['fraction_within']:.1f} % within "
-                  f"{cf['target_n']:g} +- {cf['tolerance_n']:g} N")  # fmt: skip
-        if "placement" in m:
-            pl = m["placement"]
-            print(f"placement: {pl['position_error_mm']:.2f} mm, {pl['angle_error_deg']:.2f} deg")
-        ratio = max(m["torque"]["peak_over_limit"])
-        print(f"peak torque {100 * ratio:.0f} % of limit; tick median "
-              f"{m['timing']['tick_us_median']:.0f} us, p99 {m['timing']['tick_us_p99']:.0f} us; "
-              f"{m['timing']['real_time_factor']:.1f}x real time")  # fmt: skip
+        _print_run(m)
     status = "ok" if result.ok else f"FAILED ({m['fault'] or 'torque above limit or collision'})"
     print(f"run {status}; wrote {args.out}/run.json, log.npz, tracking.png"
           + (", run.rrd" if args.rerun else ""))  # fmt: skip
@@ -249,6 +220,66 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
         print(f"flexauto run: {m['fault']}", file=sys.stderr)
         return int(getattr(result.error, "exit_code", 4))
     return 0 if result.ok else 3
+
+
+def _run_options(args: argparse.Namespace) -> RunOptions:
+    """``RunOptions`` from the command line, without the time law (every option read and
+    checked before the task is ranked)."""
+    from flexauto.backends import ForcePulse, PlantOptions
+    from flexauto.control import Gains, RunOptions
+    from flexauto.demos.io import read_frames_json
+
+    pulses = tuple(ForcePulse.parse(text) for text in args.disturb)
+    plant = PlantOptions.realistic(pulses) if args.realistic else PlantOptions(pulses=pulses)
+    if args.payload:
+        plant = dataclasses.replace(plant, payload_mass=args.payload)
+    gains = Gains.from_mapping(dict(args.gain)) if args.gain else Gains()
+    frames = None
+    if args.frames is not None:
+        frames = read_frames_json(args.frames)
+    factory = _plant_factory(args)
+    return RunOptions(
+        gains=gains,
+        plant=plant,
+        payload_error=args.payload_error,
+        friction_error=args.friction_error,
+        settle=args.settle,
+        frames=frames,
+        press_force=args.press_force,
+        plant_factory=factory,
+    )
+
+
+def _print_run(m: dict[str, Any]) -> None:
+    """The run's figures from ``run.json``'s metrics ``m``, a line each."""
+    tr = m["tracking"]
+    print(
+        f"robot {m['sequence']} in scene {m['scene']}: task {m['task_duration_s']:.2f} s "
+        f"(time scale {m['time_scale']:.2f}), start-up {m['phases_s']['p2p']:.2f} s"
+    )
+    tl = m["time_law"]
+    if tl["ranked_duration_s"] is not None:
+        start = "from the ranked start" if tl["from_ranked_start"] else "NOT from the ranked start"
+        print(f"timing: the ranked time law ({tl['ranked_duration_s']:.2f} s), {start}")
+    if m["retime"]["limit"]:
+        print(f"slower than ranked/planned: {m['retime']['limit']}")
+    if m["collision"]:
+        print(f"collision: {m['collision']}")
+    print(f"tracking: position RMS {tr['position_error_mm']['rms']:.3f} mm, max "
+          f"{tr['position_error_mm']['max']:.3f} mm; orientation RMS "
+          f"{tr['orientation_error_deg']['rms']:.3f} deg")  # fmt: skip
+    if "contact_force" in m:
+        cf = m["contact_force"]
+        print(f"pressing: force {cf['mean_n']:.1f} N (min {cf['min_n']:.1f}, max "
+              f"{cf['max_n']:.1f}), {100 * cf['fraction_within']:.1f} % within "
+              f"{cf['target_n']:g} +- {cf['tolerance_n']:g} N")  # fmt: skip
+    if "placement" in m:
+        pl = m["placement"]
+        print(f"placement: {pl['position_error_mm']:.2f} mm, {pl['angle_error_deg']:.2f} deg")
+    ratio = max(m["torque"]["peak_over_limit"])
+    print(f"peak torque {100 * ratio:.0f} % of limit; tick median "
+          f"{m['timing']['tick_us_median']:.0f} us, p99 {m['timing']['tick_us_p99']:.0f} us; "
+          f"{m['timing']['real_time_factor']:.1f}x real time")  # fmt: skip
 
 
 def _time_law(args: argparse.Namespace, assembly: Any, library: Any) -> tuple[Any, str, str]:
