@@ -46,6 +46,25 @@ def improv_db(shared_data: Path) -> Path:
     return shared_data / "timor_improv" / "modules.json"
 
 
+# A reduced IMPROV kit: 3 joint modules, 3 links, 1 flange, the paper's rules (390 candidates).
+IMPROV_REDUCED = ["PB21", "PB22", "PB23", "L1", "L4", "L2", "L3"]
+
+
+@pytest.fixture(scope="session")
+def improv_inventory(improv_db: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A module-set TOML over the IMPROV database: base, ``IMPROV_REDUCED`` one of each, the
+    pen and the gripper on its flange, the paper's rules (no two joints in a row)."""
+    path = tmp_path_factory.mktemp("inv") / "improv_reduced.toml"
+    path.write_text(
+        f'name = "improv_reduced"\nlibrary = "{improv_db}"\nrepair_inertia = true\n'
+        'end_effectors = ["pen", "gripper"]\n[tools]\nmount = "eef"\nsize = 1\n'
+        "[modules]\nbase = 1\n" + "".join(f"{m} = 1\n" for m in IMPROV_REDUCED)
+        + '[rules]\nfirst = ["base"]\nlast = ["eef"]\nafter_base = ["joint"]\n'
+        'before_eef = ["link"]\nno_adjacent = [["joint", "joint"]]\n'
+    )  # fmt: skip
+    return path
+
+
 @pytest.fixture(scope="session")
 def improv(improv_db: Path) -> ModuleLibrary:
     """The IMPROV database as a module library (L5 stays defective)."""

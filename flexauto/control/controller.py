@@ -2,9 +2,10 @@
 
 Phases (the paper's start-up, footnote 1): ``ik`` holds the rest pose while eq. (1) runs at
 the first reference pose until it converges; ``p2p`` moves in joint space from rest to that
-solution; ``track`` runs the online CLIK on the reference and the passivity-based law on its
-output; after the reference ends the last pose is held. A tripped position or velocity guard
-switches to ``stopped``: the arm holds where it was (no further motion commanded).
+solution (through the planner's waypoints when the direct move would collide); ``track``
+runs the online CLIK on the reference and the passivity-based law on its output; after the
+reference ends the last pose is held. A tripped position or velocity guard switches to
+``stopped``: the arm holds where it was (no further motion commanded).
 
 The controller only sees joint positions and velocities, so the same object drives the
 MuJoCo plant or CAN drives (:class:`flexauto.backends.Plant`).
@@ -12,6 +13,7 @@ MuJoCo plant or CAN drives (:class:`flexauto.backends.Plant`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -22,7 +24,7 @@ from flexauto.control.clik import Clik, ClikState
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
-from flexauto.control.startup import PointToPoint
+from flexauto.control.startup import StartupMove
 from flexauto.control.tracker import GripperLaw, PassivityTracker
 from flexauto.geometry import SE3, quat_to_matrix
 
@@ -65,6 +67,8 @@ class Controller:
         guard_velocity: Stop when a speed exceeds this factor times its limit.
         ik_seed: Where the start-up IK starts (default: the measured rest pose); a
             :class:`~flexauto.control.planner.StartPlan` picks it.  # (n,)
+        startup_via: Waypoints the start-up move passes between rest and the IK solution
+            (the planned route around the scene, ``StartPlan.chosen.via``).  # each (n,)
     """
 
     def __init__(
@@ -77,6 +81,7 @@ class Controller:
         guard_margin: float = 0.05,
         guard_velocity: float = 1.5,
         ik_seed: npt.ArrayLike | None = None,
+        startup_via: Sequence[npt.ArrayLike] = (),
     ) -> None:
         self.arm = arm
         self.reference = reference
@@ -110,7 +115,8 @@ class Controller:
         self.fault = ""
         self.ik_steps = 0
         self.ik_error = float("nan")
-        self.p2p: PointToPoint | None = None
+        self.p2p: StartupMove | None = None
+        self.startup_via = tuple(np.asarray(w, dtype=float) for w in startup_via)
         self.ik_max_steps = 20000
         self.ik_seed = None if ik_seed is None else np.asarray(ik_seed, dtype=float)
         self._tick = 0
@@ -228,9 +234,8 @@ class Controller:
                 self.ik_error = self.clik.task_error(self._ik.q, s.p, s.quat)
                 if self.ik_error < tol and float(np.abs(self._ik.qd).max()) < 1e-4:
                     g = self.gains
-                    self.p2p = PointToPoint.within_limits(
-                        self._q_rest,
-                        self._ik.q,
+                    self.p2p = StartupMove.within_limits(
+                        [self._q_rest, *self.startup_via, self._ik.q],
                         self.arm.velocity[self.arm.arm],
                         self.arm.acceleration[self.arm.arm],
                         g.p2p_speed_scale,

@@ -6,8 +6,9 @@ the CLIK kinematically along the whole reference (at a coarser period) and rates
 branch: it must stay inside the position limits, keep ``σ_min`` above zero, and need no more
 than the peak torques (inverse dynamics along the dry run and the start-up motion, gravity,
 friction and the expected contact wrench). An optional collision callback vetoes branches
-whose start-up motion or task path collides. The branch with the smallest peak torque ratio
-wins; ties go to the one nearer the rest pose.
+whose task path collides, or whose start-up move collides however it is routed
+(:func:`~flexauto.control.startup.collision_free_via`; the rating keeps the route). The
+branch with the smallest peak torque ratio wins; ties go to the one nearer the rest pose.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from flexauto.control.clik import Clik, ClikState
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
-from flexauto.control.startup import PointToPoint
+from flexauto.control.startup import StartupMove, collision_free_via
 from flexauto.errors import ControlError
 
 __all__ = ["BranchRating", "StartPlan", "plan_start"]
@@ -46,6 +47,9 @@ class BranchRating:
         distance: Joint-space distance from the rest pose [rad].
         speed_ratio: Largest ``|q̇_d| / q̇_max`` the unclipped dry run needed.
         speed_joint: Arm joint (index into the arm joints) where it was needed.
+        via: Waypoints of the collision-free start-up move between rest and ``q_start``
+            (:func:`~flexauto.control.startup.collision_free_via`; empty: the direct move).
+            # each (n,)
     """
 
     seed: np.ndarray
@@ -57,6 +61,7 @@ class BranchRating:
     distance: float
     speed_ratio: float = 0.0
     speed_joint: int = 0
+    via: tuple[np.ndarray, ...] = ()
 
     @property
     def feasible(self) -> bool:
@@ -230,14 +235,18 @@ def _rate(
                 tau = tau + J[:, idx].T @ np.concatenate([R @ w[:3], R @ w[3:]])
         return float(np.max(np.abs(tau) / peak))
 
-    p2p = PointToPoint.within_limits(
-        q_rest, q_start, arm.velocity[idx], arm.acceleration[idx], gains.p2p_speed_scale
+    via: tuple[np.ndarray, ...] = ()
+    if collides is not None:  # the start-up move: direct, or around what the rules flag
+        veto = collides
+        found, _ = collision_free_via(arm, q_rest, q_start, lambda q: "hit" if veto(q) else "")
+        hit, via = found is None, found or ()
+    move = StartupMove.within_limits(
+        [q_rest, *via, q_start], arm.velocity[idx], arm.acceleration[idx], gains.p2p_speed_scale
     )
-    for t in np.linspace(0.0, p2p.duration, 25):
-        q, qd, qdd = p2p(float(t))
-        ratio = max(ratio, torque(q, qd, qdd, -1))
-        if collides is not None and not hit and collides(arm.full_q(q)):
-            hit = True
+    for p2p in move.segments:
+        for t in np.linspace(0.0, p2p.duration, 25):
+            q, qd, qdd = p2p(float(t))
+            ratio = max(ratio, torque(q, qd, qdd, -1))
     state = ClikState.at_rest(q_start)
     for k in range(0, len(reference), stride):
         state = clik.step(state, dt, *reference.sample(k), guard=False)
@@ -251,4 +260,6 @@ def _rate(
             if collides is not None and not hit and collides(arm.full_q(state.q)):
                 hit = True
     distance = float(np.linalg.norm(q_start - q_rest))
-    return BranchRating(seed, q_start, ratio, limited, hit, smin, distance, speed, speed_joint)
+    return BranchRating(
+        seed, q_start, ratio, limited, hit, smin, distance, speed, speed_joint, via
+    )  # fmt: skip
