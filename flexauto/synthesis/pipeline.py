@@ -12,7 +12,7 @@ counts every one).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -41,6 +41,7 @@ __all__ = [
 ]  # fmt: skip
 
 EXPENSIVE_STAGES = ("kinematic+static", "collision", "time scaling", "dynamics")
+CONTEXT_STAGES = ("kinematic+static", "collision")  # also run on every other context
 MAX_LISTED = 100_000
 _libraries: dict[tuple[str, bool], ModuleLibrary] = {}
 
@@ -63,11 +64,15 @@ class EvalContext:
         task: The task.
         library_root: Module library folder or database (reloaded in each process).
         repair: Whether the library repairs inertias.
+        contexts: Other situations of the same task the robot will also be run in, by name
+            (e.g. never-demonstrated frame poses, reproduced): each must pass the stages in
+            ``CONTEXT_STAGES`` too. The ranking is on ``task``.
     """
 
     task: SynthesisTask
     library_root: str
     repair: bool
+    contexts: tuple[tuple[str, SynthesisTask], ...] = ()
 
     def library(self) -> ModuleLibrary:
         """The module library, loaded once per process."""
@@ -79,37 +84,56 @@ class EvalContext:
 
 def evaluate(ctx: EvalContext, names: tuple[str, ...]) -> Candidate | Elimination:
     """Run the expensive stages on one candidate; a pure function of (candidate, task)."""
-    library = ctx.library()
-    stages: list[Any] = [
-        KinematicStaticStage(), CollisionStage(), TimeScalingStage(), DynamicReplayStage(),
-    ]  # fmt: skip
-    cand = Candidate(names)
-    for stage in stages:
-        out = stage.apply([cand], ctx.task, library)
-        if out.eliminated:
-            return out.eliminated[0]
-        cand = out.survivors[0]
-    return cand
+    return evaluate_timed(ctx, names)[0]
 
 
 def evaluate_timed(
     ctx: EvalContext, names: tuple[str, ...]
 ) -> tuple[Candidate | Elimination, dict[str, float]]:
-    """:func:`evaluate` with the wall time each stage took [s] (the stage results are the same)."""
+    """:func:`evaluate` with the wall time each stage took [s] (the stage results are the same).
+
+    The stages in ``CONTEXT_STAGES`` also run on every one of ``ctx.contexts`` after the task
+    itself; the first context that fails eliminates the candidate at that stage.
+    """
     library = ctx.library()
     stages: list[Any] = [
         KinematicStaticStage(), CollisionStage(), TimeScalingStage(), DynamicReplayStage(),
     ]  # fmt: skip
     cand = Candidate(names)
+    others = [Candidate(names) for _ in ctx.contexts]
     times: dict[str, float] = {}
     for stage in stages:
         t0 = time.perf_counter()
-        out = stage.apply([cand], ctx.task, library)
+        res, others = _apply(stage, cand, others, ctx, library)
         times[stage.name] = time.perf_counter() - t0
-        if out.eliminated:
-            return out.eliminated[0], times
-        cand = out.survivors[0]
+        if isinstance(res, Elimination):
+            return res, times
+        cand = res
     return cand, times
+
+
+def _apply(
+    stage: Any, cand: Candidate, others: list[Candidate], ctx: EvalContext, library: ModuleLibrary
+) -> tuple[Candidate | Elimination, list[Candidate]]:
+    """``stage`` on the task, then (a ``CONTEXT_STAGES`` stage) on each of ``ctx.contexts``.
+
+    Returns:
+        The candidate after the stage, or the elimination (a context's reason starts with
+        ``context <name>:``), and the candidates of the contexts after it.
+    """
+    out = stage.apply([cand], ctx.task, library)
+    if out.eliminated:
+        return out.eliminated[0], others
+    if stage.name not in CONTEXT_STAGES:
+        return out.survivors[0], others
+    after = []
+    for (label, task), other in zip(ctx.contexts, others, strict=True):
+        res = stage.apply([other], task, library)
+        if res.eliminated:
+            e = res.eliminated[0]
+            return replace(e, reason=f"context {label}: {e.reason}"), others
+        after.append(res.survivors[0])
+    return out.survivors[0], after
 
 
 @dataclass
@@ -421,6 +445,7 @@ def synthesize(
     journal: Path | None = None,
     resume: bool = False,
     time_limit: float | None = None,
+    contexts: Mapping[str, SynthesisTask] | None = None,
 ) -> SynthesisResult:
     """Find every assembly of ``module_set`` that can do ``task`` and rank them.
 
@@ -440,6 +465,12 @@ def synthesize(
         time_limit: Stop feeding candidates to the expensive stages after this many seconds
             [s] (None: run to the end). A stopped result ranks what was evaluated
             (``stopped``); ``resume`` with the same ``journal`` continues it.
+        contexts: Other situations the robot will be run in, by name (the same task
+            reproduced for other frame poses): a feasible assembly must also pass the
+            kinematic + static and collision stages on each (an elimination there names the
+            context). A robot ranked on one situation alone can sit at the edge of its
+            workspace there and miss the next one by millimetres. The ranking (time scaling,
+            dynamics, closed loop) is on ``task``.
 
     Raises:
         SynthesisError: Unknown objective, a stage rejects the task configuration, or the
@@ -458,6 +489,9 @@ def synthesize(
         "task": task.name, "module_set": module_set.name,
         "end_effector": module_set.end_effector, "objective": objective,
     }  # fmt: skip
+    others = tuple((contexts or {}).items())
+    if others:
+        run_id["contexts"] = ",".join(name for name, _ in others)
     done = read_journal(journal, run_id) if journal is not None and resume else {}
     log = Journal(journal, run_id, append=resume) if journal is not None else None
     search.name_limit = max_listed
@@ -465,13 +499,18 @@ def synthesize(
     run = _SynthesisRun(
         task, library, search, objective, max_listed, keep, progress, done, start, time_limit
     )
-    ctx = EvalContext(task, str(Path(library.root)), bool(library.repairs))
+    ctx = EvalContext(task, str(Path(library.root)), bool(library.repairs), others)
     run.evaluate_stream(executor, ctx, log)
     run.count_search_stages()
     run.report_search()
     raw = rules.raw_orderings
     funnel = run.funnel(raw)
     notes: list[str] = []
+    if others:
+        notes.append(
+            f"{' and '.join(CONTEXT_STAGES)} also checked on the contexts "
+            f"{', '.join(name for name, _ in others)}; ranked on the task itself"
+        )
     ranking = rank(list(run.feasible.values()), objective, library)
     run.restore_best_arrays(ctx, ranking)  # arrays of the best few, when resumed runs lack them
     closed: dict[str, ClosedLoopOutcome] = {}
