@@ -7,6 +7,11 @@ between checks) is checked configuration by configuration with
 :class:`~flexauto.backends.collision.CollisionRules` -- the same rules ``check``, the
 start-up planner and the run's collision metric apply (pairs, scene bodies, tolerances: see
 there).
+
+The run also has to get there: its start-up move from the rest configuration (every arm joint
+at 0, where ``flexauto run`` starts) to the path's first configuration must be routed free of
+collisions by :func:`~flexauto.control.startup.collision_free_via`, the function the run's
+start-up planner routes it with (direct, or via an approach pose or staged joints).
 """
 
 from __future__ import annotations
@@ -18,9 +23,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from flexauto.assembly.arm import ArmModel
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import build_mjmodel, compile_spec, place_in_scene
 from flexauto.backends.collision import TOUCH_TOLERANCE, CollisionRules
+from flexauto.control.startup import collision_free_via
 from flexauto.errors import BackendError, SynthesisError
 from flexauto.geometry import SE3
 from flexauto.synthesis.candidate import Candidate, StageOutcome
@@ -112,7 +119,8 @@ class CollisionStage:
         return StageOutcome.by_reason(candidates, self.name, lambda c: self.check(c, task, library))
 
     def check(self, cand: Candidate, task: SynthesisTask, library: object) -> str:
-        """Empty if ``cand``'s joint path is collision free, else the first collision."""
+        """Empty if ``cand``'s joint path and a start-up move from rest to it are collision
+        free, else the first collision."""
         assert cand.q_path is not None, "the kinematic stage runs first"
         assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
         sm = SceneModel.build(
@@ -125,4 +133,10 @@ class CollisionStage:
             if why:
                 step = int(task.waypoint_indices[w])
                 return f"{why} on the joint path near t={task.t[step]:.3f} s (step {step})"
+        arm = ArmModel.from_assembly(assembly, task.base_pose)
+        via, why = collision_free_via(
+            arm, np.zeros(arm.n), cand.q_path[0][arm.arm], lambda q: find_collision(sm, q, data)
+        )
+        if via is None:
+            return f"{why} on the start-up move from rest (no route around it found)"
         return ""
