@@ -59,6 +59,22 @@ class PlantOptions:
         return cls(noise_q=np.deg2rad(0.0005), noise_qd=0.002, delay=1, pulses=tuple(pulses))
 
 
+def _substeps(control_period: float, timestep: float) -> int:
+    """Physics steps per control period.
+
+    Raises:
+        BackendError: The period is not a whole multiple of the timestep.
+    """
+    ratio = control_period / timestep
+    substeps = round(ratio)
+    if substeps < 1 or abs(ratio - substeps) > 1e-6:
+        raise BackendError(
+            f"control period {control_period} s is not a multiple of the physics "
+            f"timestep {timestep} s"
+        )
+    return substeps
+
+
 class MujocoPlant(Plant):
     """The assembly in a compiled MuJoCo model (robot alone or placed in a scene).
 
@@ -85,13 +101,23 @@ class MujocoPlant(Plant):
         self.assembly = assembly
         self.joint_names = tuple(info.name for info in assembly.joints)
         self.control_period = self.options.control_period
-        ratio = self.control_period / model.opt.timestep
-        self.substeps = round(ratio)
-        if self.substeps < 1 or abs(ratio - self.substeps) > 1e-6:
-            raise BackendError(
-                f"control period {self.control_period} s is not a multiple of the physics "
-                f"timestep {model.opt.timestep} s"
-            )
+        self.substeps = _substeps(self.control_period, model.opt.timestep)
+        self._index_joints(model, assembly)
+        self._index_bodies(model, assembly)
+        self._rng = np.random.default_rng(self.options.seed)
+        self.task_start: float | None = None
+        self._f6 = np.zeros(6)
+        q_init = unloaded_tool(assembly) if q0 is None else np.asarray(q0, dtype=float)
+        self.data.qpos[self._qadr] = q_init
+        mujoco.mj_forward(model, self.data)
+        # views into the MjData buffers (they stay valid: MjData never reallocates them)
+        d = self.data
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._site_xpos, self._site_xmat, self._xfrc = d.site_xpos, d.site_xmat, d.xfrc_applied
+        self._last = self._measure()
+
+    def _index_joints(self, model: mujoco.MjModel, assembly: Assembly) -> None:
+        """The robot joints' qpos/dof addresses, actuators and revolute rows in ``model``."""
         try:
             jids = [model.joint(n).id for n in self.joint_names]
         except KeyError as exc:
@@ -104,6 +130,10 @@ class MujocoPlant(Plant):
         self._ctrl_index = self._act[self._actuated]
         self._revolute = np.array([info.joint.kind == "revolute" for info in assembly.joints])
         self._rev_index = np.flatnonzero(self._revolute)  # the same rows as the mask, as indices
+
+    def _index_bodies(self, model: mujoco.MjModel, assembly: Assembly) -> None:
+        """The tool's root body (the payload's mass added to it), the tool's and the robot's
+        geoms, the ``tcp`` site and the task object (-1: none) in ``model``."""
         last = len(assembly.modules) - 1
         prefix = assembly.prefix(last)
         tool_bodies = {model.body(prefix + b.name).id for b in assembly.modules[last].bodies}
@@ -124,17 +154,6 @@ class MujocoPlant(Plant):
             self._object = model.body("object").id
         except KeyError:
             self._object = -1
-        self._rng = np.random.default_rng(self.options.seed)
-        self.task_start: float | None = None
-        self._f6 = np.zeros(6)
-        q_init = unloaded_tool(assembly) if q0 is None else np.asarray(q0, dtype=float)
-        self.data.qpos[self._qadr] = q_init
-        mujoco.mj_forward(model, self.data)
-        # views into the MjData buffers (they stay valid: MjData never reallocates them)
-        d = self.data
-        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
-        self._site_xpos, self._site_xmat, self._xfrc = d.site_xpos, d.site_xmat, d.xfrc_applied
-        self._last = self._measure()
 
     @property
     def time(self) -> float:
