@@ -72,9 +72,27 @@ def press_correction(
     info = assembly.joints[j].joint
     q0 = arm.full_q(q)
     q0[j] = info.upper - contact.depth  # the tip just touches the surface
+    R = quat_to_matrix(Q[k])
+    measured = _held_force(world, assembly, arm, gains, q0, q, R, wrench_tcp, hold)
+    return (force - measured) / info.stiffness, measured
+
+
+def _held_force(
+    world: mujoco.MjModel,
+    assembly: Assembly,
+    arm: ControlModel,
+    gains: Gains,
+    q0: np.ndarray,
+    q: np.ndarray,
+    R: np.ndarray,
+    wrench_tcp: npt.ArrayLike,
+    hold: float,
+) -> float:
+    """Mean contact force [N] over the second half of a static hold of ``hold`` [s]: the
+    passivity-based law holds the arm at ``q`` (n,) [rad] from ``q0`` (nv,) in a private copy
+    of ``world``, the expected wrench fed forward in the tcp orientation ``R`` (3, 3)."""
     plant = MujocoPlant(copy.deepcopy(world), assembly, PlantOptions(quantization=0.0), q0)
     tracker = PassivityTracker(arm, gains)
-    R = quat_to_matrix(Q[k])
     w = np.asarray(wrench_tcp, dtype=float)
     wrench = np.concatenate([R @ w[:3], R @ w[3:]])
     zero = np.zeros(arm.n)
@@ -88,5 +106,4 @@ def press_correction(
         plant.advance()
         if i >= ticks // 2:
             forces.append(plant.contact_force())
-    measured = float(np.mean(forces))
-    return (force - measured) / info.stiffness, measured
+    return float(np.mean(forces))
