@@ -91,67 +91,86 @@ def plot_model(model: TaskModel, path: str | Path) -> Path:
     P = len(model.frame_names)
     fig = Figure(figsize=(4.6 * (P + 1), 5.0), layout="constrained")
     axes = fig.subplots(1, P + 1, squeeze=False)[0]
-    n_demo = len(model.demo_names)
-    imp = model.importance()
     frames_by_demo = _demo_poses(model)
     s = np.linspace(0.0, 1.0, 120)
     repro: dict[str, np.ndarray] = {}  # world positions per demonstration  (T, 3)
     for name, poses in frames_by_demo.items():
         mu = model.gmm.reproduce(frames_from_poses(poses, model.frame_names), s)[0]
         repro[name] = mu[:, :3]
-    world_pts = []
-    for j, name in enumerate(model.frame_names):
-        X = model.data[j]  # (N, A) local points
-        i0, i1 = _plane(X[:, 1:4])
-        ax = axes[j]
-        for i, d in enumerate(np.array_split(np.arange(X.shape[0]), n_demo)):
-            ax.plot(X[d, 1 + i0], X[d, 1 + i1], color="tab:red", lw=0.8, alpha=0.6,
-                    label="demonstrations" if i == 0 else None)  # fmt: skip
-        for k in range(model.n_components):
-            mu = model.gmm.means[j, k, [1 + i0, 1 + i1]]
-            cov = model.gmm.covariances[j, k][np.ix_([1 + i0, 1 + i1], [1 + i0, 1 + i1])]
-            _ellipse(ax, mu, cov, "tab:green", 0.1 + 0.6 * float(imp[k, j]))
-        ax.plot([], [], color="tab:green", lw=6, alpha=0.5, label="Gaussians (2σ)")
-        for i, (dname, poses) in enumerate(frames_by_demo.items()):
-            loc = poses[name].inverse().apply(repro[dname])
-            ax.plot(loc[:, i0], loc[:, i1], "k--", lw=1.0,
-                    label="reproduction (demonstrated frames)" if i == 0 else None)  # fmt: skip
-        ax.plot(0, 0, marker="s", color="k", ms=6)
-        ax.set_title(f"frame '{name}'")
-        ax.set_xlabel(f"{_AX[i0]} in '{name}' [m]")
-        ax.set_ylabel(f"{_AX[i1]} in '{name}' [m]")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.legend(loc="best", fontsize=7)
-    ax = axes[P]
-    if frames_by_demo:
-        pts = np.concatenate([v for v in repro.values()])
-        i0, i1 = _plane(pts)
-        for i, (dname, poses) in enumerate(frames_by_demo.items()):
-            j0 = model.demo_names.index(dname) if dname in model.demo_names else i
-            X = model.data[0, np.array_split(np.arange(model.data.shape[1]), n_demo)[j0]]
-            w = poses[model.frame_names[0]].apply(X[:, 1:4])
-            world_pts.append(w)
-            ax.plot(w[:, i0], w[:, i1], color="tab:red", lw=0.8, alpha=0.6,
-                    label="demonstrations" if i == 0 else None)  # fmt: skip
-            ax.plot(repro[dname][:, i0], repro[dname][:, i1], "k--", lw=1.0,
-                    label="reproductions" if i == 0 else None)  # fmt: skip
-            for jf, fname in enumerate(model.frame_names):
-                _frame_axes(ax, poses[fname], i0, i1, _COLORS[(jf + 1) % len(_COLORS)], 0.03)
-        for jf, fname in enumerate(model.frame_names):
-            ax.plot([], [], marker="s", ls="", color=_COLORS[(jf + 1) % len(_COLORS)],
-                    label=f"frame '{fname}' (x solid, y dotted)")  # fmt: skip
-        ax.set_xlabel(f"world {_AX[i0]} [m]")
-        ax.set_ylabel(f"world {_AX[i1]} [m]")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.legend(loc="best", fontsize=7)
-    else:
-        ax.text(0.5, 0.5, "no demonstration frames in this model", ha="center", va="center")
-    ax.set_title("world")
+    imp = model.importance()
+    for j in range(P):
+        _frame_panel(axes[j], model, j, imp, frames_by_demo, repro)
+    _world_panel(axes[P], model, frames_by_demo, repro)
     fig.suptitle(
-        f"Task model: {model.n_components} Gaussians, {n_demo} demonstrations, "
+        f"Task model: {model.n_components} Gaussians, {len(model.demo_names)} demonstrations, "
         f"frames {list(model.frame_names)}"
     )
     return _save(fig, path)
+
+
+def _frame_panel(
+    ax: Axes,
+    model: TaskModel,
+    j: int,
+    imp: np.ndarray,
+    frames_by_demo: dict[str, dict[str, SE3]],
+    repro: dict[str, np.ndarray],
+) -> None:
+    """Frame ``j``'s panel: the demonstrations seen from it, the Gaussians shaded by the
+    frame's importance ``imp (K, P)`` and the reproductions ``repro`` (world, (T, 3) each)."""
+    name = model.frame_names[j]
+    X = model.data[j]  # (N, A) local points
+    i0, i1 = _plane(X[:, 1:4])
+    for i, d in enumerate(np.array_split(np.arange(X.shape[0]), len(model.demo_names))):
+        ax.plot(X[d, 1 + i0], X[d, 1 + i1], color="tab:red", lw=0.8, alpha=0.6,
+                label="demonstrations" if i == 0 else None)  # fmt: skip
+    for k in range(model.n_components):
+        mu = model.gmm.means[j, k, [1 + i0, 1 + i1]]
+        cov = model.gmm.covariances[j, k][np.ix_([1 + i0, 1 + i1], [1 + i0, 1 + i1])]
+        _ellipse(ax, mu, cov, "tab:green", 0.1 + 0.6 * float(imp[k, j]))
+    ax.plot([], [], color="tab:green", lw=6, alpha=0.5, label="Gaussians (2σ)")
+    for i, (dname, poses) in enumerate(frames_by_demo.items()):
+        loc = poses[name].inverse().apply(repro[dname])
+        ax.plot(loc[:, i0], loc[:, i1], "k--", lw=1.0,
+                label="reproduction (demonstrated frames)" if i == 0 else None)  # fmt: skip
+    ax.plot(0, 0, marker="s", color="k", ms=6)
+    ax.set_title(f"frame '{name}'")
+    ax.set_xlabel(f"{_AX[i0]} in '{name}' [m]")
+    ax.set_ylabel(f"{_AX[i1]} in '{name}' [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(loc="best", fontsize=7)
+
+
+def _world_panel(
+    ax: Axes,
+    model: TaskModel,
+    frames_by_demo: dict[str, dict[str, SE3]],
+    repro: dict[str, np.ndarray],
+) -> None:
+    """The world panel: each demonstration, its reproduction ``repro`` (T, 3) and its frames."""
+    ax.set_title("world")
+    if not frames_by_demo:
+        ax.text(0.5, 0.5, "no demonstration frames in this model", ha="center", va="center")
+        return
+    n_demo = len(model.demo_names)
+    i0, i1 = _plane(np.concatenate([v for v in repro.values()]))
+    for i, (dname, poses) in enumerate(frames_by_demo.items()):
+        j0 = model.demo_names.index(dname) if dname in model.demo_names else i
+        X = model.data[0, np.array_split(np.arange(model.data.shape[1]), n_demo)[j0]]
+        w = poses[model.frame_names[0]].apply(X[:, 1:4])
+        ax.plot(w[:, i0], w[:, i1], color="tab:red", lw=0.8, alpha=0.6,
+                label="demonstrations" if i == 0 else None)  # fmt: skip
+        ax.plot(repro[dname][:, i0], repro[dname][:, i1], "k--", lw=1.0,
+                label="reproductions" if i == 0 else None)  # fmt: skip
+        for jf, fname in enumerate(model.frame_names):
+            _frame_axes(ax, poses[fname], i0, i1, _COLORS[(jf + 1) % len(_COLORS)], 0.03)
+    for jf, fname in enumerate(model.frame_names):
+        ax.plot([], [], marker="s", ls="", color=_COLORS[(jf + 1) % len(_COLORS)],
+                label=f"frame '{fname}' (x solid, y dotted)")  # fmt: skip
+    ax.set_xlabel(f"world {_AX[i0]} [m]")
+    ax.set_ylabel(f"world {_AX[i1]} [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(loc="best", fontsize=7)
 
 
 def plot_trajectory(model: TaskModel, traj: TaskTrajectory, path: str | Path) -> Path:
