@@ -50,7 +50,14 @@ from flexauto.backends.can.discovery import (
     modules_from_nodes,
 )
 from flexauto.backends.can.inject import Injection
-from flexauto.backends.can.layout import best_mode, bus_layout, layout_busload, node_pdos
+from flexauto.backends.can.layout import (
+    AxisLimits,
+    BusNode,
+    best_mode,
+    bus_layout,
+    layout_busload,
+    node_pdos,
+)
 from flexauto.backends.can.objects import DrivePlan, check_objects, skipped_lines
 from flexauto.backends.can.od import build_od
 from flexauto.backends.can.profile import MODE_NAMES, load_profiles
@@ -222,6 +229,7 @@ class CanPlant(Plant):
         return self.mode != ds402.MODE_CST
 
     def _bring_up(self, inject: tuple[Injection, ...]) -> None:
+        """Configure every node, start and enable the drives, enter cyclic operation."""
         cfg = self.config
         remotes = self.remotes
         for line in self.skipped:
@@ -229,13 +237,25 @@ class CanPlant(Plant):
         for n in self.nodes:
             if not n.is_drive:
                 remotes[n.node_id].sdo[0x1017].raw = cfg.heartbeat_ms
+        limits, q0 = self._configure_drives()
+        start_all(self.network, list(remotes), 10 * cfg.sdo_timeout)
+        for d in self.drives:
+            if d.slot == 0:
+                enable_drive(remotes[d.node_id], d.node_id, 10 * cfg.sdo_timeout)
+        self.cyclic = Cyclic(self, limits, q0, inject)
+        self._enter_cyclic()
+        self.enabled = True
+
+    def _configure_drives(self) -> tuple[list[AxisLimits], np.ndarray]:
+        """Per drive axis, in bus order: read its limits and position, configure its node
+        (PDOs, heartbeat, mode) once. Returns the limits (drive order) and the start
+        position (model order; passive joints at their upper limit)."""
         limits, q0 = [], np.zeros(len(self.joint_names))
         for i, info in enumerate(self.assembly.joints):
             if info.joint.passive:
                 q0[i] = info.joint.upper
-        mode = self.mode
         for d in self.drives:
-            node = remotes[d.node_id]
+            node = self.remotes[d.node_id]
             plan = self.plans.get(d.node_id)
             if d.profile is not None and plan is not None:
                 limits.append(read_profile_limits(node, d, plan))
@@ -243,28 +263,34 @@ class CanPlant(Plant):
                 limits.append(read_limits(node, d))
             assert d.joint_index is not None
             q0[d.joint_index] = read_position(node, d)
-            if d.slot == 0 and d.profile is not None and plan is not None:
-                configure_profile_drive(
-                    node,
-                    d,
-                    plan,
-                    node_pdos(d, cfg, mode),
-                    heartbeat_ms=cfg.heartbeat_ms,
-                    master_id=cfg.master_id,
-                    consumer_ms=cfg.consumer_ms,
-                    period=cfg.period,
-                )
-            elif d.slot == 0:
-                configure_drive(node, *node_pdos(d, cfg, mode), mode, cfg.heartbeat_ms)
-                if not d.is_tool:
-                    node.sdo.download(
-                        0x1016, 1, (cfg.master_id << 16 | cfg.consumer_ms).to_bytes(4, "little")
-                    )
-        start_all(self.network, list(remotes), 10 * cfg.sdo_timeout)
-        for d in self.drives:
             if d.slot == 0:
-                enable_drive(remotes[d.node_id], d.node_id, 10 * cfg.sdo_timeout)
-        self.cyclic = Cyclic(self, limits, q0, inject)
+                self._configure_node(node, d, plan)
+        return limits, q0
+
+    def _configure_node(self, node: canopen.RemoteNode, d: BusNode, plan: DrivePlan | None) -> None:
+        """PDO mapping, heartbeats and mode of one drive or tool node."""
+        cfg, mode = self.config, self.mode
+        if d.profile is not None and plan is not None:
+            configure_profile_drive(
+                node,
+                d,
+                plan,
+                node_pdos(d, cfg, mode),
+                heartbeat_ms=cfg.heartbeat_ms,
+                master_id=cfg.master_id,
+                consumer_ms=cfg.consumer_ms,
+                period=cfg.period,
+            )
+        else:
+            configure_drive(node, *node_pdos(d, cfg, mode), mode, cfg.heartbeat_ms)
+            if not d.is_tool:
+                node.sdo.download(
+                    0x1016, 1, (cfg.master_id << 16 | cfg.consumer_ms).to_bytes(4, "little")
+                )
+
+    def _enter_cyclic(self) -> None:
+        """Real time: no GIL switches or collector pauses to speak of; lock-step: the twin
+        back to pumping; the cyclic loop receives on the calling thread."""
         if self.realtime:
             if self.twin is not None:  # twin thread and control loop share a GIL
                 self._switch_interval = sys.getswitchinterval()
@@ -278,7 +304,6 @@ class CanPlant(Plant):
         if self.network.notifier is not None:  # the cyclic loop receives on its own thread
             self.network.notifier.stop(2.0)
             self.network.notifier = None
-        self.enabled = True
 
     # -- the Plant interface ----------------------------------------------------------------
     def read(self) -> JointState:
