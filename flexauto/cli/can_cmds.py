@@ -211,17 +211,45 @@ def _print_plan(plant: CanPlant) -> None:
 
 
 def _discover(args: argparse.Namespace) -> int:
-    from rich.console import Console
-
-    from flexauto.assembly.assembly import Assembly
+    """``flexauto discover``: scan the bus, print the assembly, nodes, bus load, D-H table."""
     from flexauto.assembly.dh import dh_table
     from flexauto.assembly.pinocchio_model import build_pinocchio
-    from flexauto.backends.can.busload import LOAD_LIMIT
+    from flexauto.backends.can.factory import twin_layout
+    from flexauto.backends.can.layout import bus_layout, layout_busload
+
+    config, assembly, idents, modules = _scan_bus(args)
+    table = dh_table(build_pinocchio(assembly))
+    layout = (
+        twin_layout(assembly, config)
+        if config.uses_profiles
+        else bus_layout(assembly, config.node_ids, source=config.source)
+    )
+    load = layout_busload(layout, config)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "assembly": assembly.sequence,
+                    "modules": [{"module": m, "nodes": list(ids)} for m, ids in modules],
+                    "nodes": [vars(i) for i in idents],
+                    "dh": table.to_dict(),
+                    "busload": load.to_dict(),
+                }
+            )
+        )
+        return 0
+    _print_discovery(args, config, assembly, idents, modules, layout, load, table)
+    return 0
+
+
+def _scan_bus(args: argparse.Namespace) -> tuple[Any, Assembly, Any, Any]:
+    """``(config, discovered assembly, identities, module grouping)`` for ``discover``;
+    refuses ``--backend can`` without ``--hardware``, the twin without ``--sequence`` and a
+    bus that differs from ``--plan``."""
+    from flexauto.assembly.assembly import Assembly
     from flexauto.backends.can.config import CanConfig
     from flexauto.backends.can.discovery import check_plan
     from flexauto.backends.can.factory import HARDWARE_REFUSAL, discover_bus
-    from flexauto.backends.can.layout import bus_layout, layout_busload
-    from flexauto.cli.tables import print_dh
     from flexauto.modules.library import ModuleLibrary
 
     if args.backend == "can" and not args.hardware:
@@ -244,29 +272,27 @@ def _discover(args: argparse.Namespace) -> int:
     )
     if args.plan:
         check_plan(Assembly.from_string(args.plan, library), assembly.names)
-    table = dh_table(build_pinocchio(assembly))
-    from flexauto.backends.can.factory import twin_layout
+    return config, assembly, idents, modules
 
-    layout = (
-        twin_layout(assembly, config)
-        if config.uses_profiles
-        else bus_layout(assembly, config.node_ids, source=config.source)
-    )
-    load = layout_busload(layout, config)
+
+def _print_discovery(
+    args: argparse.Namespace,
+    config: Any,
+    assembly: Assembly,
+    idents: Sequence[Any],
+    modules: Sequence[tuple[str, Sequence[int]]],
+    layout: Sequence[Any],
+    load: Any,
+    table: Any,
+) -> None:
+    """The ``discover`` report: assembly, node table, passive modules, what a dry run would
+    enable, the cyclic bus load and the D-H table."""
+    from rich.console import Console
+
+    from flexauto.backends.can.busload import LOAD_LIMIT
+    from flexauto.cli.tables import print_dh
+
     axis_of = {n.node_id: f"{n.identity.axis + 1}/{n.identity.axes}" for n in layout}
-    if args.json:
-        print(
-            json.dumps(
-                {
-                    "assembly": assembly.sequence,
-                    "modules": [{"module": m, "nodes": list(ids)} for m, ids in modules],
-                    "nodes": [vars(i) for i in idents],
-                    "dh": table.to_dict(),
-                    "busload": load.to_dict(),
-                }
-            )
-        )
-        return 0
     console = Console(width=120)
     console.print(
         f"[bold]discovered[/] {assembly.sequence}  ({assembly.dof} DOF, "
@@ -281,7 +307,6 @@ def _discover(args: argparse.Namespace) -> int:
     verdict = "fits" if load.load <= LOAD_LIMIT else "over the 80 % limit"
     console.print(f"cyclic {load.summary()} ({verdict})")
     print_dh(console, table)
-    return 0
 
 
 def _nodes_table(
