@@ -1,6 +1,7 @@
 """Synthesis over a real module database (a reduced IMPROV inventory, the door task):
-pruned search vs brute force through every stage, check and run on the best, pool vs Ray,
-and an interrupted run resumed from its partial results."""
+pruned search vs brute force through every stage, check, run and the closed loop on the best
+(what synthesis calls feasible runs), pool vs Ray, and an interrupted run resumed from its
+partial results."""
 
 from __future__ import annotations
 
@@ -25,21 +26,13 @@ pytestmark = pytest.mark.slow
 FIX = Path(__file__).resolve().parent / "fixtures" / "control"
 TRAJ = FIX / "door_traj.npz"
 TASK = scenes_dir() / "door" / "task.toml"
-MODULES = ["PB21", "PB22", "PB23", "L1", "L4", "L2", "L3"]  # 3 joints, 3 links, 1 flange
-# Rules: the paper's no two joints in a row (390 candidates, 144 after pruning).
+# conftest's improv_inventory: PB21-23, L1, L4, L2, L3 (3 joints, 3 links, 1 flange), the
+# paper's rule of no two joints in a row (390 candidates, 144 after pruning, 2 feasible).
 
 
 @pytest.fixture(scope="module")
-def inventory(improv_db: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("inv") / "improv_reduced.toml"
-    path.write_text(
-        f'name = "improv_reduced"\nlibrary = "{improv_db}"\nrepair_inertia = true\n'
-        'end_effectors = ["pen", "gripper"]\n[tools]\nmount = "eef"\nsize = 1\n'
-        "[modules]\nbase = 1\n" + "".join(f"{m} = 1\n" for m in MODULES) + "[rules]\nfirst = "
-        '["base"]\nlast = ["eef"]\nafter_base = ["joint"]\nbefore_eef = ["link"]\n'
-        'no_adjacent = [["joint", "joint"]]\n'
-    )
-    return path
+def inventory(improv_inventory: Path) -> Path:
+    return improv_inventory
 
 
 @pytest.fixture(scope="module")
@@ -53,11 +46,12 @@ def pool_run(inventory: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     code = main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK),
                  "--modules", str(inventory), "--out", str(out), "--workers", "2",
                  "--closed-loop", "0", "--quiet"])  # fmt: skip
-    # A feasible best (exit 0) or a proof that none is feasible (exit 3, naming the stage):
-    # which one depends on the expensive stages (2 feasible of 144 on 2026-12-15).
-    assert code in (0, 3)
+    # A feasible best: 2 of the 144 complete candidates pass every stage (a kit with none
+    # feasible names the stage instead: test_module_db_with_inventory_none_feasible).
+    assert code == 0
     doc = json.loads((out / "synthesis.json").read_text())
-    assert (doc["best"] is not None) == (code == 0) == (out / "best").is_dir()
+    assert doc["best"] is not None and (out / "best").is_dir()
+    assert len(doc["ranking"]) == doc["funnel"][-1]["survived"] == 2
     assert not Path(f"{out}.partial.jsonl").exists()  # finished: nothing to resume
     return out
 
@@ -75,8 +69,10 @@ def test_outputs_report_the_search(pool_run: Path) -> None:
     assert len(doc["top10"]) == min(10, len(doc["ranking"]))
     timings = json.loads((pool_run / "timings.json").read_text())
     assert timings["kinematic+static"]["n"] == 144 and timings["search"]["n"] > 0
+    assert doc["ranking_truncated"] is False
     report = (pool_run / "report.md").read_text()
     assert "![funnel](funnel.png)" in report and "| cut | branches |" in report
+    assert f"Best: `{doc['best']}`" in report and "No feasible assembly" not in report
     assert (pool_run / "funnel.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -99,40 +95,54 @@ def test_pruned_equals_brute_force_through_every_stage(
 
 
 def test_check_and_run_the_best(pool_run: Path, inventory: Path, tmp_path: Path, capsys) -> None:
-    """``check`` and ``run`` on the best (or, when none is feasible, on an assembly the
-    kinematic stage passed, built with ``assemble``)."""
+    """``check`` and ``run`` on the best agree with synthesis: feasible, and it runs (exit 0:
+    no guard, no collision, torques within the limits) on the ranked time law, tracking
+    within millimetres. Its direct start-up move from rest would sweep the pen through the
+    door; the run takes the route the planner found around it (the one synthesis checked)."""
     doc = json.loads((pool_run / "synthesis.json").read_text())
     best = pool_run / "best"
-    if doc["best"] is None:
-        passed = [a for a, e in doc["eliminated"].items() if e["stage"] != "kinematic+static"]
-        seq = sorted(passed)[0]
-        best = tmp_path / "robot"
-        assert main(["assemble", "--modules", str(inventory), "--sequence", seq,
-                     "--out", str(best)]) == 0  # fmt: skip
-        capsys.readouterr()
     assert json.loads((best / "assembly.json").read_text())["library"].endswith(".toml")
     code = main(["check", "--robot", str(best), "--task", str(TRAJ), "--task-config", str(TASK)])
     by_robot = capsys.readouterr().out
-    assert code == (0 if doc["best"] is not None else code) and code in (0, 3), by_robot
+    assert code == 0 and by_robot.startswith(f"{doc['best']}: feasible"), by_robot
     seq = json.loads((best / "assembly.json").read_text())["sequence"]
     code = main(["check", "--sequence", seq, "--modules", str(inventory), "--task", str(TRAJ),
                  "--task-config", str(TASK)])  # fmt: skip
-    assert code in (0, 3) and capsys.readouterr().out == by_robot
+    assert code == 0 and capsys.readouterr().out == by_robot
     out = tmp_path / "run"
     code = main(["run", "--robot", str(best), "--task", str(TRAJ), "--scene", "door",
                  "--backend", "sim", "--out", str(out)])  # fmt: skip
     text = capsys.readouterr().out
-    # The run executes on the IMPROV arm and writes its results; how well it tracks is the
-    # closed-loop stage's verdict (not run here). Today the ranked time law saturates these
-    # drives and a velocity guard stops the run (exit 3, a result): see BOARD / issue 14 notes.
-    assert code in (0, 3), text
+    assert code == 0, text
     run = json.loads((out / "run.json").read_text())
-    assert run["sequence"] == seq and (out / "log.npz").stat().st_size > 0
-    if code == 3:  # stopped safely by a guard: the run says which and where
-        assert run["fault"] and "guard" in run["fault"]
-    else:
-        err = run["tracking"]["position_error_mm"]
-        assert 0.0 <= err["rms"] <= err["max"] < 1e3
+    assert run["sequence"] == seq == doc["best"] and (out / "log.npz").stat().st_size > 0
+    assert run["fault"] == "" and run["collision"] == "" and not run["torque"]["above_limit"]
+    assert run["start_plan"]["feasible"] and run["start_plan"]["via"]  # routed around the door
+    assert run["time_law"]["from_ranked_start"] and run["retime"]["factor"] == 1.0
+    ranked = doc["ranking"][0]["duration"]
+    assert run["task_duration_s"] == pytest.approx(ranked, rel=0.02)
+    err = run["tracking"]["position_error_mm"]
+    assert 0.0 < err["rms"] <= err["max"] < 3.0, err  # 0.79 / 1.53 mm on 2026-12-15
+
+
+def test_the_closed_loop_passes_the_best_it_returns(
+    pool_run: Path, inventory: Path, tmp_path: Path
+) -> None:
+    """``--closed-loop 2`` runs the best in the twin and keeps it (2 mm tolerance: this arm
+    tracks the pressing part at about 1.5 mm at worst)."""
+    doc = json.loads((pool_run / "synthesis.json").read_text())
+    out = tmp_path / "cl"
+    code = main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK),
+                 "--modules", str(inventory), "--out", str(out), "--workers", "2",
+                 "--closed-loop", "2", "--tolerance", "2", "--quiet"])  # fmt: skip
+    assert code == 0
+    got = json.loads((out / "synthesis.json").read_text())
+    assert got["best"] == doc["best"]
+    closed = got["closed_loop"][got["best"]]
+    assert not closed["eliminated"]
+    assert 0.0 < closed["rms_position_error_mm"] <= closed["max_position_error_mm"] <= 2.0
+    funnel = got["funnel"][-1]
+    assert (funnel["stage"], funnel["entered"], funnel["eliminated"]) == ("closed loop", 2, 0)
 
 
 def test_ray_then_an_interrupted_run_resumed(

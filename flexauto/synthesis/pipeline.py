@@ -4,13 +4,15 @@ The rules stage (the enumerator) streams candidates; the cheap stages (DOF, reac
 in this process; the survivors go to the executor, where each candidate runs the expensive
 stages in order (kinematic + static, collision, time scaling, dynamics) until one eliminates it.
 Funnel counts and eliminations are collected as results come back (in input order), feasible
-candidates are ranked. Memory stays bounded: candidates are never listed, at most a few per
-worker are in flight, and at most ``max_listed`` eliminations are kept by name (the funnel
-counts every one).
+candidates are ranked as they come back. Memory stays bounded: candidates are never listed,
+at most a few per worker are in flight, at most ``max_listed`` eliminations and ``max_listed``
+ranking entries are kept by name (the funnel counts every one), and only the best few feasible
+candidates (those the closed loop and ``best/`` need) are kept, with their arrays.
 """
 
 from __future__ import annotations
 
+import bisect
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
@@ -146,9 +148,10 @@ class SynthesisResult:
         funnel: One row per stage, in order.
         eliminated: Assembly -> (stage, reason), for up to ``MAX_LISTED`` assemblies.
         eliminated_truncated: Whether more eliminations happened than are listed.
-        ranking: Feasible assemblies, best first.
+        ranking: Feasible assemblies, best first (the best ``max_listed``).
         objective: The ranking objective.
-        feasible: Feasible candidates by assembly string (arrays kept for the best few).
+        feasible: The best few feasible candidates by assembly string, with their arrays
+            (the best, and those the closed loop ran).
         elapsed: Wall time of the synthesis [s].
         executor: Description of the executor.
         notes: Remarks for the report (e.g. stages not run).
@@ -158,6 +161,7 @@ class SynthesisResult:
         stage_times: Stage -> (candidates it ran on, wall time [s]) in this run.
         resumed: Candidates whose outcome came from the partial results of an earlier run.
         stopped: Whether the run stopped at its time limit before every candidate was settled.
+        ranking_truncated: Whether more assemblies were feasible than ``ranking`` lists.
     """
 
     raw_orderings: int
@@ -176,6 +180,7 @@ class SynthesisResult:
     stage_times: dict[str, tuple[int, float]] = field(default_factory=dict)
     resumed: int = 0
     stopped: bool = False
+    ranking_truncated: bool = False
 
     @property
     def best(self) -> str | None:
@@ -196,8 +201,8 @@ class _SynthesisRun:
         library: The module library.
         search: The pruned tree search that streams the candidates.
         objective: The ranking objective.
-        max_listed: Eliminations kept by name.
-        keep: Feasible candidates whose arrays are kept (the best ones).
+        max_listed: Eliminations, and ranking entries, kept by name.
+        keep: Feasible candidates kept with their arrays (the best ones).
         progress: Called with (stage, entered, survived) as counts change (None: silent).
         done: Outcomes of an earlier run by assembly string (resumed, not evaluated again).
         start: ``time.perf_counter()`` when the synthesis started [s].
@@ -206,7 +211,9 @@ class _SynthesisRun:
         out: Stage -> candidates it eliminated.
         eliminated: Assembly -> (stage, reason), for up to ``max_listed`` assemblies.
         truncated: Whether more eliminations happened than are listed.
-        feasible: Feasible candidates by assembly string.
+        feasible: The best ``keep`` feasible candidates by assembly string.
+        ranking: The best ``max(max_listed, keep)`` feasible assemblies, best first.
+        ranking_truncated: Whether a feasible assembly fell off the end of ``ranking``.
         times: Stage -> [candidates it ran on, wall time [s]].
         resumed: Candidates settled from ``done``.
         stopped: Whether the stream stopped at the time limit.
@@ -227,6 +234,8 @@ class _SynthesisRun:
     eliminated: dict[str, tuple[str, str]] = field(default_factory=dict)
     truncated: bool = False
     feasible: dict[str, Candidate] = field(default_factory=dict)
+    ranking: list[RankEntry] = field(default_factory=list)
+    ranking_truncated: bool = False
     times: dict[str, list[float]] = field(
         default_factory=lambda: {s: [0, 0.0] for s in ("search", *EXPENSIVE_STAGES)}
     )
@@ -252,11 +261,24 @@ class _SynthesisRun:
             self.drop(res)
             k = EXPENSIVE_STAGES.index(res.stage)
         else:
-            self.feasible[res.sequence] = res
-            _keep_best(self.feasible, self.keep, self.objective, self.library)
+            self.rank_in(res)
             k = len(EXPENSIVE_STAGES)
         for s in EXPENSIVE_STAGES[1 : k + 1]:
             self.entered[s] += 1
+
+    def rank_in(self, cand: Candidate) -> None:
+        """Insert a feasible candidate into the ranking; keep it (with its arrays) while it is
+        among the best ``keep``, and the ranking at most ``max(max_listed, keep)`` long."""
+        entry = rank([cand], self.objective, self.library)[0]
+        at = bisect.bisect(self.ranking, _rank_key(entry), key=_rank_key)
+        self.ranking.insert(at, entry)
+        if at < self.keep:
+            self.feasible[cand.sequence] = cand
+            if len(self.ranking) > self.keep:  # the one pushed out of the best few
+                self.feasible.pop(self.ranking[self.keep].assembly, None)
+        if len(self.ranking) > max(self.max_listed, self.keep):
+            self.ranking.pop()
+            self.ranking_truncated = True
 
     def settled(self) -> int:
         """Candidates settled so far (eliminated by the search or through the expensive stages)."""
@@ -348,7 +370,8 @@ class _SynthesisRun:
     def restore_best_arrays(self, ctx: EvalContext, ranking: list[RankEntry]) -> None:
         """Evaluate again the best ``keep`` candidates whose arrays a resumed run lacks."""
         for entry in ranking[: self.keep]:
-            if self.feasible[entry.assembly].trajectory is None:
+            kept = self.feasible.get(entry.assembly)
+            if kept is None or kept.trajectory is None:
                 again = evaluate(ctx, tuple(entry.assembly.split(",")))
                 assert isinstance(again, Candidate), "stages are deterministic"
                 self.feasible[entry.assembly] = again
@@ -367,6 +390,7 @@ class _SynthesisRun:
         assemblies that failed closed loop, and the outcomes by assembly string.
         """
         closed: dict[str, ClosedLoopOutcome] = {}
+        n_before = funnel[-1].survived  # every feasible assembly (the ranking may list fewer)
         stage = closed_loop_stage(self.task, tolerance)
         if isinstance(stage, str):
             notes.append(stage)
@@ -384,9 +408,8 @@ class _SynthesisRun:
             self.drop(Elimination(res.sequence, stage.name, res.reason))
             del self.feasible[res.sequence]
         k = sum(1 for r in closed.values() if r.reason)
-        n_before = len(ranking)
         funnel.append(FunnelRow(stage.name, n_before, k, n_before - k))
-        ranking = [e for e in ranking if e.assembly in self.feasible]
+        ranking = [e for e in ranking if not (e.assembly in closed and closed[e.assembly].reason)]
         if n_before > len(closed):
             notes.append(
                 f"closed loop run for the best {len(closed)} of {n_before} feasible "
@@ -430,6 +453,7 @@ class _SynthesisRun:
             stage_times={k: (int(n), float(sec)) for k, (n, sec) in self.times.items()},
             resumed=self.resumed,
             stopped=self.stopped,
+            ranking_truncated=self.ranking_truncated,
         )
 
 
@@ -511,7 +535,7 @@ def synthesize(
             f"{' and '.join(CONTEXT_STAGES)} also checked on the contexts "
             f"{', '.join(name for name, _ in others)}; ranked on the task itself"
         )
-    ranking = rank(list(run.feasible.values()), objective, library)
+    ranking = list(run.ranking)
     run.restore_best_arrays(ctx, ranking)  # arrays of the best few, when resumed runs lack them
     closed: dict[str, ClosedLoopOutcome] = {}
     if closed_loop > 0 and ranking:
@@ -523,13 +547,6 @@ def synthesize(
     return run.result(raw, funnel, ranking, closed, notes, repr(executor))
 
 
-def _keep_best(
-    feasible: dict[str, Candidate], keep: int, objective: str, library: ModuleLibrary
-) -> None:
-    """Drop the arrays of all but the ``keep`` best feasible candidates (bounded memory)."""
-    with_arrays = [c for c in feasible.values() if c.trajectory is not None]
-    if len(with_arrays) <= keep:
-        return
-    for entry in rank(with_arrays, objective, library)[keep:]:
-        c = feasible[entry.assembly]
-        feasible[entry.assembly] = replace(c, q_samples=None, q_path=None, trajectory=None)
+def _rank_key(e: RankEntry) -> tuple[float, float, str]:
+    """The ranking's order (:func:`~flexauto.synthesis.rank.rank`): objective, duration, name."""
+    return (e.value, e.duration, e.assembly)

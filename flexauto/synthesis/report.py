@@ -3,11 +3,11 @@
 ``DIR/synthesis.json`` keys: ``raw_orderings``, ``candidates`` (after rules), ``funnel``
 (list of ``{stage, entered, eliminated, survived}``), ``eliminated`` (assembly ->
 ``{stage, reason}``), ``eliminated_truncated``, ``ranking`` (list of ``{assembly, objective,
-value, duration}``), ``best`` (assembly string or null), ``objective``, ``task``,
-``module_set``, ``closed_loop`` (assembly -> ``{max_position_error_mm,
-rms_position_error_mm, eliminated}`` for the best few run in the twin), ``notes``. Its content
-depends only on the inputs (no timings, no executor),
-so runs with different executors give identical files. ``DIR/best/`` holds ``robot.xml``,
+value, duration}``, best first; at most ``max_listed``), ``ranking_truncated``, ``best``
+(assembly string or null), ``objective``, ``task``, ``module_set``, ``closed_loop`` (assembly
+-> ``{max_position_error_mm, rms_position_error_mm, eliminated}`` for the best few run in the
+twin), ``notes``. Its content depends only on the inputs (no timings, no executor), so runs
+with different executors give identical files. ``DIR/best/`` holds ``robot.xml``,
 ``robot.urdf``, ``dh.json``, ``assembly.json`` and ``joint_trajectory.npz`` (``t (N,)``
 [s], ``q, qd, qdd (N, nq)`` in model joint order, ``tau (N, nq)`` from ``mj_inverse`` [N m]
 / [N], ``joint_names``, ``step (N,)`` (task step of each sample), ``task_time (N,)`` (the
@@ -72,6 +72,7 @@ def result_json(
             }
             for e in result.ranking
         ],
+        "ranking_truncated": result.ranking_truncated,
         "best": result.best,
         "objective": result.objective,
         "task": {
@@ -202,7 +203,12 @@ def report_markdown(result: SynthesisResult, task: SynthesisTask, module_set: Mo
         w("|---:|---|---:|---:|\n")
         for i, e in enumerate(result.ranking, 1):
             w(f"| {i} | `{e.assembly}` | {e.value:.4g} | {e.duration:.3f} |\n")
+        if result.ranking_truncated:
+            w(f"\n(the best {len(result.ranking):,}; the funnel counts every feasible one)\n")
         w(f"\nBest: `{result.best}`.\n\n")
+    else:
+        w("**No feasible assembly.** Every candidate was eliminated; the stage and reason of "
+          "each are listed below.\n\n")  # fmt: skip
     if result.closed_loop:
         w("## Closed loop (MuJoCo twin, generated controller)\n\n")
         w("| assembly | max tcp error [mm] | RMS [mm] | result |\n|---|---:|---:|---|\n")
@@ -210,9 +216,6 @@ def report_markdown(result: SynthesisResult, task: SynthesisTask, module_set: Mo
             verdict = "eliminated" if r.reason else "tracks"
             w(f"| `{seq}` | {r.max_error * 1e3:.3f} | {r.rms_error * 1e3:.3f} | {verdict} |\n")
         w("\n")
-    else:
-        w("**No feasible assembly.** Every candidate was eliminated; the stage and reason of "
-          "each are listed below.\n\n")  # fmt: skip
     w("## Eliminated\n\n")
     order = {f.stage: i for i, f in enumerate(result.funnel)}
     rows = sorted(result.eliminated.items(), key=lambda kv: (order.get(kv[1][0], 99), kv[0]))

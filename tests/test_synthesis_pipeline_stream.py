@@ -1,0 +1,59 @@
+"""Feasible candidates stream into a bounded ranking: the same ranking and best as sorting
+them all, while only the best few are kept with their arrays (memory does not grow with the
+feasible set beyond ``max_listed`` small entries)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from flexauto.synthesis.candidate import Candidate
+from flexauto.synthesis.pipeline import _SynthesisRun
+from flexauto.synthesis.rank import rank
+
+
+def _run(keep: int, max_listed: int) -> _SynthesisRun:
+    return _SynthesisRun(
+        task=None, library=None, search=None, objective="time",  # type: ignore[arg-type]
+        max_listed=max_listed, keep=keep, progress=None, done={}, start=0.0, time_limit=None,
+    )  # fmt: skip
+
+
+def _candidate(i: int, duration: float) -> Candidate:
+    arrays = {"t": np.array([0.0, duration]), "q": np.zeros((2, 3))}
+    return Candidate(("base", f"j{i}", "pen"), np.zeros((2, 3)), np.zeros((2, 3)), arrays,
+                     {"duration": duration})  # fmt: skip
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.sampled_from([4.0, 4.5, 5.0, 5.25, 6.0, 7.5]), max_size=40),
+    st.integers(1, 4),
+    st.integers(1, 12),
+)
+def test_streamed_ranking_is_the_sorted_one(durations: list[float], keep: int, listed: int) -> None:
+    """Ties included (the order breaks them by name, as :func:`rank` does)."""
+    run = _run(keep, listed)
+    cands = [_candidate(i, d) for i, d in enumerate(durations)]
+    for c in cands:
+        run.settle(c)
+    full = rank(cands, "time", None)  # type: ignore[arg-type]
+    limit = max(listed, keep)
+    assert run.ranking == full[:limit]
+    assert run.ranking_truncated is (len(full) > limit)
+    best = {e.assembly for e in full[:keep]}
+    assert set(run.feasible) == best  # only the best few are kept, with their arrays
+    by_name = {c.sequence: c for c in cands}
+    for seq, kept in run.feasible.items():
+        assert kept is by_name[seq] and kept.trajectory is not None
+    assert run.entered["dynamics"] == len(cands)  # the funnel still counts every one
+
+
+def test_memory_held_is_bounded_by_max_listed() -> None:
+    run = _run(keep=2, max_listed=50)
+    for i in range(5000):
+        run.settle(_candidate(i, 10.0 - i * 1e-3))  # each new one is the best so far
+    assert len(run.ranking) == 50 and run.ranking_truncated
+    assert set(run.feasible) == {"base,j4999,pen", "base,j4998,pen"}
+    assert run.ranking[0].assembly == "base,j4999,pen"
