@@ -11,7 +11,10 @@ cuts a branch as soon as no completion of it can pass a stage:
 * ``dof``: the prefix's DOF plus the DOF of every remaining module is below the task's need;
 * ``reach``: the prefix's reach bound plus the longest completion the remaining modules allow
   (all remaining non-tool modules plus the longest remaining tool) is shorter than the
-  distance from the base to the farthest sampled pose.
+  distance from the base to the farthest sampled pose;
+* ``rest collision`` (``rest=True``): the newest module of the prefix collides at rest;
+* ``wrist reach`` (``wrist=True``, complete candidates): the chain of joint centres cannot
+  put the wrist where some waypoint needs it.
 
 Every bound is an upper bound of what any completion achieves, so a cut never loses an
 assembly the flat stages would pass (the tests compare with brute force). A static-torque
@@ -23,6 +26,57 @@ Cut subtrees are counted, not listed: :func:`completions` counts the rule-allowe
 assemblies below a node by a memoised recursion, so the funnel still says how many
 candidates each stage eliminated. A subtree cut by a bound is charged to that stage (DOF is
 tested before reach), which is how the funnel rows for ``dof`` and ``reach`` are counted.
+
+Why the two further cuts never lose an assembly the expensive stages would pass
+-------------------------------------------------------------------------------
+**Rest collision.** The collision stage accepts a candidate only if the start-up move from
+rest (every arm joint 0, the tool unloaded) to the path's first configuration is routed
+free; every route it tries starts by checking the rest configuration itself
+(:func:`flexauto.control.startup.first_collision`). So a candidate whose rest configuration
+the rules reject is eliminated there (or earlier). At rest each module's pose depends only
+on the modules before it. Appending modules changes none of those poses, no rigid group of an
+earlier body (groups are delimited by joints before them), and removes no checked pair (the
+assembler excludes only pairs within a module and between neighbours): a collision of a prefix
+at rest is a collision of every completion. :class:`~flexauto.synthesis.rest.RestScene` reports
+a collision only for a pair the assembled model checks, measured by MuJoCo's narrow phase on
+the same geoms, deeper than the rules' tolerance plus a margin (details there). The tests
+compare it with every candidate's own model.
+
+**Wrist reach.** Take the arm's revolute joints in chain order and on each axis the points
+nearest the neighbouring axes (:mod:`flexauto.synthesis.wrist`): ``P_0 ... P_m``. A point on
+the axis of joint ``i`` is fixed in both bodies that joint connects (a rotation keeps its
+axis). Consecutive points therefore sit in one rigid body (the child of one joint, which is
+the parent of the next, or both on one axis), so ``d_i = |P_i - P_{i-1}|`` is the same in
+every configuration. ``P_0`` lies in the world's rigid group (no joint before the first),
+``P_m`` in the tcp's (no arm joint after the last; the tool's held joints move it by at most
+their half travel about the mid value used, ``slack``). For a waypoint ``T`` the kinematic
+stage accepts a tcp pose within ``POSITION_TOL`` and ``ROTATION_TOL`` of it (with a free tool
+axis, any turn about the tool axis), so the wrist ``P_m = T' w`` lies within
+``e = POSITION_TOL + (|w| + slack) ROTATION_TOL + slack`` of the ideal point ``T w`` (chord
+at most arc), or of the circle the free turn sweeps. The triangle inequality on the polygon
+``P_0 ... P_m`` gives ``|P_m - P_0| <= sum d`` and, for the longest segment ``d_j``,
+``d_j <= |P_m - P_0| + (sum d - d_j)``: if at some waypoint every possible wrist distance from
+``P_0`` lies outside ``[max(0, 2 max d - sum d), sum d]``, no configuration reaches that
+waypoint (joint limits only shrink the reachable set).
+
+The cone: when the last joint module has two axes meeting at its centre ``c`` (a PowerBall),
+the previous point ``P`` is fixed in its input body, at the fixed angle ``alpha`` from the first
+axis ``a1``. Turning about ``a1`` (through ``c``) keeps that angle; the second axis ``a2`` is
+fixed in the body between the two joints at the angle ``beta`` from ``a1``, so the angle of
+``P - c`` with ``a2`` lies in ``[|alpha - beta|, min(alpha + beta, 2 pi - alpha - beta)]``
+(spherical triangle inequality), and turning about ``a2`` keeps that. ``a2`` is fixed in the
+tcp frame: at a waypoint it is ``R a2`` within ``ROTATION_TOL`` (with a free tool axis: on the
+cone about the tool axis, widened by its angle to it). So ``P`` lies on a known zone of the
+sphere of radius ``d`` about the wrist, and must be at a distance from ``P_0`` the rest of the
+polygon spans; the zone's distance range from ``P_0`` is exact
+(:func:`flexauto.synthesis.wrist._zone_distances`), widened by ``e``. Modules with a prismatic
+arm joint or a held revolute joint on the chain claim no invariant: no cut.
+
+Funnel accounting: a cut subtree is charged to the cut that removed it in the walk (the
+bounds first, then rest collision for the subtree, then wrist reach for the node itself);
+each charged candidate really fails that stage (the tests check it candidate by candidate).
+With ``rest`` or ``wrist`` the counts depend on the module order, so :meth:`count_complete`
+walks the tree instead of the memoised count.
 """
 
 from __future__ import annotations
@@ -35,12 +89,16 @@ from itertools import islice
 import numpy as np
 
 from flexauto.assembly.assembly import module_length
+from flexauto.geometry import SE3
 from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis.rest import RestModule, RestScene
 from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.wrist import WristReach
 
-__all__ = ["CUT_REASONS", "PrunedSearch", "SearchStats"]
+__all__ = ["CUT_REASONS", "SEARCH_STAGES", "PrunedSearch", "SearchStats"]
 
-CUT_REASONS = ("connector", "rules", "dof", "reach")
+CUT_REASONS = ("connector", "rules", "dof", "reach", "rest collision", "wrist reach")
+SEARCH_STAGES = ("dof", "reach", "rest collision", "wrist reach")  # stages the search settles
 
 
 @dataclass
@@ -59,7 +117,7 @@ class SearchStats:
     explored: int = 0
     complete: int = 0
     cuts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CUT_REASONS, 0))
-    eliminated: dict[str, int] = field(default_factory=lambda: {"dof": 0, "reach": 0})
+    eliminated: dict[str, int] = field(default_factory=lambda: dict.fromkeys(SEARCH_STAGES, 0))
     reasons: dict[str, str] = field(default_factory=dict)
     total: int = 0
 
@@ -76,9 +134,18 @@ class PrunedSearch:
         module_set: Modules, counts and rules.
         task: The task (required DOF, sampled poses, base pose); None: no bounds, only the
             rules and connectors (the rules stage alone).
+        rest: Cut prefixes that collide at rest (``rest collision``; needs ``task``).
+        wrist: Drop complete candidates the chain of joint centres cannot fit to the task
+            (``wrist reach``; needs ``task``).
     """
 
-    def __init__(self, module_set: ModuleSet, task: SynthesisTask | None) -> None:
+    def __init__(
+        self,
+        module_set: ModuleSet,
+        task: SynthesisTask | None,
+        rest: bool = False,
+        wrist: bool = False,
+    ) -> None:
         lib, rules = module_set.library, module_set.rules
         self.names = [n for n, c in module_set.counts.items() if c > 0]
         mods = [lib[n] for n in self.names]
@@ -127,6 +194,10 @@ class PrunedSearch:
             self.step = int(task.sample_indices[k])
             self.time = float(task.t[self.step])
         self._none = (0,) * n
+        self.rest = RestScene(mods, self.counts, task) if task is not None and rest else None
+        self.wrist = WristReach(mods, task) if task is not None and wrist else None
+        self.base_pose = task.base_pose if task is not None else SE3.identity()
+        self._at_rest = [RestModule.of(m) for m in mods] if self.rest is not None else []
         self.name_limit = 0  # cut candidates still to be named through ``on_eliminated``
         self.stats = SearchStats()
         self._completions = cache(self._count)
@@ -167,8 +238,17 @@ class PrunedSearch:
         The DOF and the reach bound of a prefix depend only on which modules it uses and
         which came first, so a memoised recursion over (first, remaining, last module) counts
         them (the reach sums add in type order, not sequence order: a bound within rounding
-        of the task distance could count differently).
+        of the task distance could count differently). With the ``rest collision`` or
+        ``wrist reach`` cut, which depend on the order of the modules, it walks the tree
+        (not while a :meth:`stream` of this search is running).
         """
+        if self.rest is not None or self.wrist is not None:
+            saved, limit = self.stats, self.name_limit
+            self.stats, self.name_limit = SearchStats(total=saved.total), 0
+            try:
+                return sum(1 for _ in self.stream())
+            finally:
+                self.stats, self.name_limit = saved, limit
 
         def values(first: int, rem: tuple[int, ...]) -> tuple[int, float]:
             used = [c - r for c, r in zip(self.counts, rem, strict=True)]
@@ -285,7 +365,10 @@ class PrunedSearch:
                 st.cuts["rules"] += 1
                 continue
             remaining[s] -= 1
-            yield from self._walk([s], remaining, self.dof[s], self.length_first[s], on_eliminated)
+            yield from self._walk(
+                [s], remaining, self.dof[s], self.length_first[s], self.base_pose, 0,
+                on_eliminated,
+            )  # fmt: skip
             remaining[s] += 1
 
     def _drop(
@@ -327,6 +410,59 @@ class PrunedSearch:
         remaining: list[int],
         dof: int,
         reach: float,
+        entry: SE3,
+        joints: int,
+        on_eliminated: Callable[[str, str, str], None] | None,
+    ) -> Iterator[tuple[str, ...]]:
+        """The node ``seq`` and below; ``entry`` and ``joints``: the frame the newest module
+        is mounted on at rest (world) and the joints on the chain before it."""
+        prev = seq[-1]
+        copy = self.counts[prev] - remaining[prev] - 1
+        if self.rest is not None:
+            self.rest.place(prev, copy, len(seq) - 1, entry, joints)
+        try:
+            yield from self._node(seq, remaining, dof, reach, entry, joints, copy, on_eliminated)
+        finally:
+            if self.rest is not None:
+                self.rest.park(prev, copy)
+
+    def _node_cut(
+        self, seq: list[int], rem: tuple[int, ...], dof: int, reach: float, copy: int
+    ) -> tuple[str, str]:
+        """The cut of the node's whole subtree (itself included) and why, or ("", "")."""
+        prev = seq[-1]
+        if not self.extendable[prev]:
+            cut = ""
+        else:
+            cut = self._bound(dof, reach, rem)
+            if cut:
+                return cut, self._why(cut, dof, reach, rem)
+        if self.rest is not None:
+            why = self.rest.collision(prev, copy)
+            if why:
+                return "rest collision", why
+        return "", ""
+
+    def _leaf_cut(self, seq: list[int], dof: int, reach: float) -> tuple[str, str]:
+        """The stage that eliminates the complete node itself and why, or ("", "")."""
+        cut = self._bound(dof, reach, self._none)
+        if cut:
+            return cut, self._why(cut, dof, reach, self._none)
+        if self.wrist is not None:
+            why = self.wrist.reason(seq)
+            if why:
+                return "wrist reach", why
+        return "", ""
+
+    def _node(
+        self,
+        seq: list[int],
+        remaining: list[int],
+        dof: int,
+        reach: float,
+        entry: SE3,
+        joints: int,
+        copy: int,
         on_eliminated: Callable[[str, str, str], None] | None,
     ) -> Iterator[tuple[str, ...]]:
         st = self.stats
@@ -336,34 +472,23 @@ class PrunedSearch:
         ext = self.extendable[prev]
         if depth > 1:
             here = self._is_complete(seq[-2], prev)
-            cut = self._bound(dof, reach, rem) if ext else ""  # the node and its extensions
+            cut, why = self._node_cut(seq, rem, dof, reach, copy)
             if not cut and here:
-                cut = self._bound(dof, reach, self._none)  # the node itself
+                cut, why = self._leaf_cut(seq, dof, reach)  # the node itself
                 if cut and ext:  # only the node goes; its extensions may still pass
-                    self._drop(cut, seq, self._why(cut, dof, reach, self._none), 1, on_eliminated)
+                    self._drop(cut, seq, why, 1, on_eliminated)
                     cut = ""
                 elif not cut:
                     st.complete += 1
                     yield tuple(self.names[k] for k in seq)
             if cut:
-                lost = here + (self._completions(rem, prev, depth) if ext else 0)
-                why = self._why(cut, dof, reach, rem if ext else self._none)
-                short = self._short_of_dof(cut, dof, rem if ext else self._none, prev, depth, here)
-                if short:  # the flat stages test DOF before reach: those are DOF's
-                    self.stats.eliminated["dof"] += short
-                    fewer = f"fewer than {self.required} DOF, required by the task"
-                    self.stats.reasons.setdefault("dof", fewer)
-                self._drop(cut, seq, why, lost - short, None)
-                if on_eliminated is not None and self.name_limit > 0:
-                    # Name cut candidates while the limit allows (small sets list them all).
-                    # copies: an abandoned walk would leave its in-place edits behind
-                    walk = self._subtree(list(seq), list(remaining), here)
-                    for names in islice(walk, self.name_limit):
-                        self.name_limit -= 1
-                        on_eliminated(",".join(names), *self._stage_of(names, cut, why))
+                self._cut(cut, why, seq, remaining, dof, here, on_eliminated)
                 return
-        if not self.extendable[prev]:
+        if not ext:
             return
+        if self.rest is not None:
+            info = self._at_rest[prev]
+            entry, joints = entry @ info.through, joints + info.joints
         for j, left in enumerate(remaining):
             if not left:
                 continue
@@ -376,7 +501,38 @@ class PrunedSearch:
             remaining[j] -= 1
             seq.append(j)
             yield from self._walk(
-                seq, remaining, dof + self.dof[j], reach + self.length[j], on_eliminated
-            )
+                seq, remaining, dof + self.dof[j], reach + self.length[j], entry, joints,
+                on_eliminated,
+            )  # fmt: skip
             seq.pop()
             remaining[j] += 1
+
+    def _cut(
+        self,
+        cut: str,
+        why: str,
+        seq: list[int],
+        remaining: list[int],
+        dof: int,
+        here: bool,
+        on_eliminated: Callable[[str, str, str], None] | None,
+    ) -> None:
+        """Charge a cut subtree (the node itself when it is complete, and every rule-allowed
+        completion) to ``cut``, its DOF-short candidates to DOF when ``cut`` is reach."""
+        prev, depth = seq[-1], len(seq)
+        ext = self.extendable[prev]
+        rem = tuple(remaining) if ext else self._none
+        lost = here + (self._completions(rem, prev, depth) if ext else 0)
+        short = self._short_of_dof(cut, dof, rem, prev, depth, here)
+        if short:  # the flat stages test DOF before reach: those are DOF's
+            self.stats.eliminated["dof"] += short
+            fewer = f"fewer than {self.required} DOF, required by the task"
+            self.stats.reasons.setdefault("dof", fewer)
+        self._drop(cut, seq, why, lost - short, None)
+        if on_eliminated is not None and self.name_limit > 0:
+            # Name cut candidates while the limit allows (small sets list them all).
+            # copies: an abandoned walk would leave its in-place edits behind
+            walk = self._subtree(list(seq), list(remaining), here)
+            for names in islice(walk, self.name_limit):
+                self.name_limit -= 1
+                on_eliminated(",".join(names), *self._stage_of(names, cut, why))

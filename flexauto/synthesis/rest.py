@@ -1,0 +1,288 @@
+"""Partial assemblies at rest in the task's scene: the ``rest collision`` cut of the search.
+
+Every run starts at rest (every arm joint at 0, the tool unloaded) and every start-up route
+the collision stage tries begins with that configuration
+(:func:`flexauto.control.startup.first_collision` checks it first), so an assembly whose rest
+configuration collides under :class:`~flexauto.backends.collision.CollisionRules` can never
+pass the collision stage. At rest a module's pose depends only on the modules before it,
+and adding modules distal to it moves nothing and removes no checked pair, so a prefix that
+collides at rest condemns its whole subtree.
+
+:class:`RestScene` is one MuJoCo model holding the task's scene and every module of the set
+(each copy on a free joint, built from the same fragments as the assembler's models, so the
+geoms are identical). The search places the modules of the prefix at their rest poses and asks
+whether the newest one collides. MuJoCo's own narrow phase measures the depth; which pairs
+count is decided here exactly as the assembled model and the rules decide it:
+
+* robot against robot: not within one module or between neighbours (the assembler's
+  exclusions), not within one rigid group and not between consecutive rigid groups when
+  neither is the world's (MuJoCo's ``filterparent``), both on the chain to the tcp (a tool's
+  fingers are left out: a cut only has to be sure);
+* robot against scene: the robot body moves (a joint lies between it and the world), the
+  scene body is a collision body of the task (the same ``_scene_bodies`` rule), the tool's tip
+  may press as deep as its slide can travel at rest;
+* deeper than ``TOUCH_TOLERANCE`` plus ``REST_MARGIN`` (rounding of the poses; MuJoCo's
+  convex solvers are accurate far below it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from flexauto.assembly.assembly import mating, module_tree
+from flexauto.assembly.mjcf import module_spec, move_frames
+from flexauto.backends.collision import TOUCH_TOLERANCE, _scene_bodies
+from flexauto.geometry import SE3
+from flexauto.modules.data import Joint, ModuleData
+from flexauto.synthesis.task import SynthesisTask
+
+__all__ = ["REST_MARGIN", "RestModule", "RestScene"]
+
+REST_MARGIN = 1e-5  # [m]: a contact must be this much deeper than the tolerance to count
+_PARK = 50.0  # [m]: spacing of the parked (unused) module copies, far from everything
+
+
+def _rest_value(module: ModuleData, joint: Joint) -> float:
+    """A joint's value at rest: arm joints 0, passive slides at their upper limit, tool
+    joints (fingers) at the lower limit (open) -- ``ArmModel``'s unloaded tool."""
+    if joint.passive:
+        return joint.upper
+    if module.kind == "eef":
+        return joint.lower
+    return 0.0
+
+
+def _motion(joint: Joint, value: float) -> SE3:
+    if joint.kind == "revolute":
+        c, s = np.cos(value), np.sin(value)
+        return SE3.from_rotation(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
+    return SE3.from_translation([0.0, 0.0, value])
+
+
+def _give_mass(body: mujoco.MjsBody) -> None:
+    """Mass for moving bodies MuJoCo would refuse as massless (masses play no part here)."""
+    for child in body.bodies:
+        if child.joints and child.mass <= 0.0:
+            child.mass, child.inertia = 1e-3, [1e-6, 1e-6, 1e-6]
+        _give_mass(child)
+
+
+@dataclass(frozen=True, eq=False)
+class RestModule:
+    """One module at rest.
+
+    Attributes:
+        through: Its exit frame (distal connector) in its entry frame, at rest.
+        joints: Joints on the chain to the exit (or tcp): the rigid groups it adds.
+        group: Per body name, the joints between the module's root and that body on the way
+            to the exit; None for bodies off that chain (fingers).
+        rest_q: Per joint name, its value at rest.
+        tip: The body carrying the tcp (tools), else "".
+        tip_travel: How deep the tip may press at rest: the passive slide's travel [m].
+    """
+
+    through: SE3
+    joints: int
+    group: dict[str, int | None]
+    rest_q: dict[str, float]
+    tip: str
+    tip_travel: float
+
+    @classmethod
+    def of(cls, module: ModuleData) -> RestModule:
+        """The rest data of ``module``."""
+        frame = {module.root.name: mating(module)}
+        rest_q = {j.name: _rest_value(module, j) for j in module.joints}
+        for body, joint in module_tree(module):
+            if joint is not None:
+                move = _motion(joint, rest_q[joint.name])
+                frame[body.name] = frame[joint.parent] @ joint.pose_parent @ move @ joint.pose_child
+        conn = module.connector("distal")
+        end = (conn.body, conn.pose) if conn is not None else module.tcp
+        through = frame[end[0]] @ end[1] if end is not None else SE3.identity()
+        parent_joint = {j.child: j for j in module.joints}
+        chain: list[str] = []  # bodies from the exit back to the root
+        name = end[0] if end is not None else module.root.name
+        while True:
+            chain.append(name)
+            if name not in parent_joint:
+                break
+            name = parent_joint[name].parent
+        chain.reverse()
+        group: dict[str, int | None] = {b.name: None for b in module.bodies}
+        for k, b in enumerate(chain):
+            group[b] = k  # joints between the root and this body (serial chain)
+        tip = module.tcp[0] if module.tcp is not None else ""
+        travel = sum(
+            j.upper - j.lower for j in module.joints if j.passive and j.kind == "prismatic"
+        )
+        return cls(through, len(chain) - 1, group, rest_q, tip, float(travel))
+
+
+class RestScene:
+    """The task's scene with every module copy of a set on a free joint (see the module doc).
+
+    Args:
+        modules: The set's module types, in search order.
+        counts: Copies of each type.
+        task: The task (scene file, frames, collision bodies, base pose).
+    """
+
+    def __init__(
+        self, modules: Sequence[ModuleData], counts: Sequence[int], task: SynthesisTask
+    ) -> None:
+        if task.scene_xml is not None:
+            spec = mujoco.MjSpec.from_file(str(task.scene_xml))
+            if task.frames:
+                move_frames(spec, task.frames, None, str(task.scene_xml))
+        else:
+            spec = mujoco.MjSpec()
+            spec.compiler.degree = False
+        self.base_pose = task.base_pose
+        self.info = [RestModule.of(m) for m in modules]
+        self._copies: list[list[str]] = []  # per type, the body prefix of each copy
+        k = 0
+        for i, (module, count) in enumerate(zip(modules, counts, strict=True)):
+            prefixes = []
+            for c in range(count):
+                prefix = f"rest{i}_{c}_"
+                holder = spec.worldbody.add_body()
+                holder.name = prefix + "holder"
+                holder.pos = [_PARK * (k + 1), _PARK, _PARK]
+                holder.add_freejoint()
+                holder.mass, holder.inertia = 1.0, [1.0, 1.0, 1.0]  # (no effect on contacts)
+                root = module_spec(module).worldbody.first_body()
+                holder.add_frame().attach_body(root, prefix, "")
+                prefixes.append(prefix)
+                k += 1
+            self._copies.append(prefixes)
+        _give_mass(spec.worldbody)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        robot = np.zeros(m.nbody, dtype=bool)
+        # per body: (type, copy, module body name); per copy: qpos of its free joint
+        self._owner: dict[int, tuple[int, int, str]] = {}
+        self._free: dict[tuple[int, int], int] = {}
+        self._inner: dict[tuple[int, int], list[tuple[int, float]]] = {}
+        for i, (module, prefixes) in enumerate(zip(modules, self._copies, strict=True)):
+            for c, prefix in enumerate(prefixes):
+                hid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, prefix + "holder")
+                robot[hid] = True
+                self._free[i, c] = int(m.jnt_qposadr[m.body_jntadr[hid]])
+                for b in module.bodies:
+                    bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, prefix + b.name)
+                    robot[bid] = True
+                    self._owner[bid] = (i, c, b.name)
+                inner = []
+                for j in module.joints:
+                    jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, prefix + j.name)
+                    inner.append((int(m.jnt_qposadr[jid]), self.info[i].rest_q[j.name]))
+                self._inner[i, c] = inner
+        self._scene = _scene_bodies(m, robot, task.collision_bodies, ())
+        colliding = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        gb = m.geom_bodyid
+        self._geoms = {  # per copy: its collision geoms
+            key: np.flatnonzero(colliding & np.isin(gb, [b for b, o in self._owner.items()
+                                                          if o[:2] == key]))
+            for key in self._free
+        }  # fmt: skip
+        self._scene_geoms = np.flatnonzero(colliding & self._scene[gb])
+        self._placed: dict[tuple[int, int], tuple[int, int]] = {}  # copy -> (position, joints)
+        self._park_all()
+
+    def _park_all(self) -> None:
+        for (i, c), adr in self._free.items():
+            self.data.qpos[adr : adr + 7] = [_PARK * (1 + i + 0.01 * c), _PARK, _PARK, 1, 0, 0, 0]
+            for qadr, value in self._inner[i, c]:
+                self.data.qpos[qadr] = value
+        self._placed.clear()
+
+    def place(self, kind: int, copy: int, position: int, frame: SE3, joints: int) -> None:
+        """Put copy ``copy`` of module type ``kind`` at ``position`` in the sequence.
+
+        Args:
+            frame: Its entry frame in the world (the previous exit, or the base pose).
+            joints: Joints on the chain before it (0: it hangs on the world rigidly).
+        """
+        adr = self._free[kind, copy]
+        self.data.qpos[adr : adr + 3] = frame.translation
+        self.data.qpos[adr + 3 : adr + 7] = frame.quaternion
+        self._placed[kind, copy] = (position, joints)
+
+    def park(self, kind: int, copy: int) -> None:
+        """Take a copy out of the sequence again."""
+        adr = self._free[kind, copy]
+        self.data.qpos[adr : adr + 7] = [_PARK * (1 + kind + 0.01 * copy), _PARK, _PARK, 1, 0, 0, 0]
+        self._placed.pop((kind, copy), None)
+
+    def collision(self, kind: int, copy: int) -> str:
+        """Empty if the placed copy touches nothing the rules count at rest, else the
+        collision (named as in the assembled model: ``m<position>_<body>``).
+
+        Only pairs MuJoCo's collision filter (``contype`` / ``conaffinity``) lets through and
+        whose bounding spheres overlap by more than the limit are measured, each with
+        MuJoCo's narrow phase (``mj_geomDistance``).
+        """
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mine = self._geoms[kind, copy]
+        others = [self._scene_geoms]
+        pos = self._placed[kind, copy][0]
+        others += [self._geoms[key] for key, (p, _) in self._placed.items() if abs(p - pos) >= 2]
+        theirs = np.concatenate(others)
+        if mine.size == 0 or theirs.size == 0:
+            return ""
+        limit = TOUCH_TOLERANCE + REST_MARGIN
+        x, r = d.geom_xpos, m.geom_rbound
+        gap = np.linalg.norm(x[mine][:, None] - x[theirs][None], axis=-1)
+        gap -= r[mine][:, None] + r[theirs][None]
+        plane = m.geom_type[theirs] == mujoco.mjtGeom.mjGEOM_PLANE  # rbound 0: unbounded
+        near = (gap < -limit) | plane[None]
+        ct, ca, gb = m.geom_contype, m.geom_conaffinity, m.geom_bodyid
+        for a, b in zip(*np.nonzero(near), strict=True):
+            g1, g2 = int(mine[a]), int(theirs[b])
+            if not (ct[g1] & ca[g2] or ct[g2] & ca[g1]):
+                continue
+            depth = -mujoco.mj_geomDistance(m, d, g1, g2, 0.0, None)
+            if depth <= limit:
+                continue
+            why = self._counts(self._owner[int(gb[g1])], int(gb[g2]), depth)
+            if why:
+                return why
+        return ""
+
+    def _counts(self, own: tuple[int, int, str], other: int, depth: float) -> str:
+        """Why a contact of the new copy's body ``own`` with body ``other`` is a collision."""
+        i, c, body = own
+        pos, before = self._placed[i, c]
+        inner = self.info[i].group[body]
+        me = f"m{pos}_{body}"
+        mm = f"({depth * 1e3:.1f} mm)"
+        if self._scene[other]:
+            if before + (inner or 0) == 0:  # no joint between it and the world
+                return ""  # welded to the world: not checked against the scene
+            if body == self.info[i].tip and depth <= max(self.info[i].tip_travel, TOUCH_TOLERANCE):
+                return ""
+            name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, other) or "world"
+            return f"at rest (every arm joint 0) {me} hits scene body {name} {mm}"
+        them = self._owner.get(other)
+        if them is None or (them[0], them[1]) not in self._placed or inner is None:
+            return ""
+        j, k, body2 = them
+        pos2, before2 = self._placed[j, k]
+        inner2 = self.info[j].group[body2]
+        if inner2 is None or abs(pos - pos2) < 2:
+            return ""  # fingers, or the assembler's exclusions (one module, neighbours)
+        g1, g2 = before + inner, before2 + inner2
+        if g1 == g2 or (g1 and g2 and abs(g1 - g2) == 1):
+            return ""  # MuJoCo never checks one rigid group or consecutive ones
+        first, second = sorted(((pos, me), (pos2, f"m{pos2}_{body2}")))
+        return f"at rest (every arm joint 0) self-collision between {first[1]} and {second[1]} {mm}"
+
+    def __repr__(self) -> str:
+        return f"RestScene(bodies={self.model.nbody}, geoms={self.model.ngeom})"

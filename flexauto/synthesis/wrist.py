@@ -1,0 +1,401 @@
+"""The chain of joint centres: lengths that no joint motion changes (the wrist-reach cut).
+
+A serial arm of revolute joints is a chain of rigid bodies. Pick on every joint axis the
+points nearest to the neighbouring axes (where two axes intersect, as the two axes of a
+PowerBall module do, both are the intersection: the module's *centre*). Walking from the base
+to the tool, these points ``P_0, P_1, ..., P_m`` have three invariants under every joint
+motion (proof in :mod:`flexauto.synthesis.search`):
+
+* ``P_0`` (on the first axis) is fixed in the world: nothing before the first joint moves;
+* ``d_i = |P_i - P_{i-1}|`` is constant: both points are fixed in the same rigid body (the
+  child of one joint and the parent of the next; or both on one axis, which the joint keeps);
+* ``P_m`` (on the last axis) is fixed in the tcp frame, ``P_m = T · w``: nothing after the
+  last joint moves, except the tool's own held joints (a prismatic slide moves ``w`` by at
+  most half its travel about the mid value used here).
+
+This module computes those invariants from module data (:class:`ModuleGeometry` per module,
+:class:`CentreChain` per assembly) and, for a task, the distances from ``P_0`` at which the
+wrist must be (:class:`WristPoses`). The search turns them into a cut.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from itertools import pairwise
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from flexauto.assembly.assembly import mating, module_tree
+from flexauto.assembly.ik import POSITION_TOL, ROTATION_TOL
+from flexauto.geometry import SE3
+from flexauto.modules.data import Joint, ModuleData
+from flexauto.synthesis.task import SynthesisTask
+
+__all__ = ["CentreChain", "ModuleGeometry", "WristPoses", "WristReach"]
+
+FLOAT_SLACK = 1e-9  # [m], rounding of the transforms compared (far below any tolerance)
+
+PieceKind = Literal["rigid", "joint", "tool", "unsupported"]
+
+
+def _closest(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Points of the lines ``p + s u`` and ``q + t v`` (unit ``u``, ``v``) nearest to each
+    other (for parallel lines: ``p`` and its foot on the other line)."""
+    w = p - q
+    b = float(u @ v)
+    den = 1.0 - b * b
+    if den < 1e-12:
+        return p, q + float(w @ v) * v
+    d, e = float(u @ w), float(v @ w)
+    s = (b * e - d) / den
+    t = (e - b * d) / den
+    return p + s * u, q + t * v
+
+
+@dataclass(frozen=True, eq=False)
+class ModuleGeometry:
+    """One module's share of the chain of centres, in its connector frames (at q = 0).
+
+    Attributes:
+        kind: ``rigid`` (no joint moves its exit), ``joint`` (revolute arm joints on the way to
+            the exit), ``tool`` (an end-effector: the tcp, held tool joints) or ``unsupported``
+            (a prismatic arm joint or a revolute held joint: no invariant is claimed).
+        through: Exit frame in the entry frame (the distal connector, or the tcp of a tool;
+            for a joint module at q = 0). The entry frame is the frame of the connector the
+            module is mounted on (the base frame for a base).
+        entry_point: First centre in the entry frame [m] (joint modules).  # (3,)
+        inner: Lengths between the module's consecutive centres [m] (0 where axes meet).
+        exit_point: Last centre in the exit frame [m] (joint modules).  # (3,)
+        slack: Largest move of the tcp by held tool joints about ``through`` [m] (tools).
+        wrist: For a module of exactly two revolute axes that meet (a spherical wrist of two
+            axes, like a PowerBall): the first axis in the entry frame, the second in the exit
+            frame (unit vectors) and the angle between them [rad]; else None.
+    """
+
+    kind: PieceKind
+    through: SE3
+    entry_point: np.ndarray
+    inner: tuple[float, ...]
+    exit_point: np.ndarray
+    slack: float
+    wrist: tuple[np.ndarray, np.ndarray, float] | None = None
+
+    @classmethod
+    def of(cls, module: ModuleData) -> ModuleGeometry:
+        """The geometry of ``module`` (its tool joints held at mid travel)."""
+        exit_conn = module.connector("distal")
+        tool = module.kind == "eef"
+        if exit_conn is not None and not tool:
+            exit_body, exit_pose = exit_conn.body, exit_conn.pose
+        elif module.tcp is not None:
+            exit_body, exit_pose = module.tcp
+        else:  # ends nothing (no distal connector, no tcp): never inside a chain
+            return cls("unsupported", SE3.identity(), np.zeros(3), (), np.zeros(3), 0.0)
+        parent_joint = {j.child: j for j in module.joints}
+        chain: list[Joint] = []
+        name = exit_body
+        while name in parent_joint:
+            chain.append(parent_joint[name])
+            name = parent_joint[name].parent
+        chain.reverse()
+        mid = {j.name: 0.5 * (j.lower + j.upper) if tool or j.passive else 0.0 for j in chain}
+        frame: dict[str, SE3] = {module.root.name: mating(module)}  # body frames, entry axes
+        axes: list[tuple[np.ndarray, np.ndarray]] = []
+        slack, kind = 0.0, "tool" if tool else "rigid"
+        for body, joint in module_tree(module):
+            if joint is None:
+                continue
+            jf = frame[joint.parent] @ joint.pose_parent
+            held = tool or joint.passive
+            on_chain = joint in chain
+            move = mid.get(joint.name, 0.0)
+            if joint.kind == "revolute":
+                rot = np.array([[np.cos(move), -np.sin(move), 0], [np.sin(move), np.cos(move), 0],
+                                [0, 0, 1.0]])  # fmt: skip
+                motion = SE3.from_rotation(rot)
+            else:
+                motion = SE3.from_translation([0.0, 0.0, move])
+            frame[body.name] = jf @ motion @ joint.pose_child
+            if not on_chain:
+                continue
+            if joint.kind == "prismatic" and held:
+                slack += 0.5 * (joint.upper - joint.lower)
+            elif joint.kind == "prismatic" or held:
+                kind = "unsupported"
+            else:
+                axes.append((jf.translation, jf.rotation[:, 2]))
+                kind = "joint" if kind != "unsupported" else kind
+        through = frame[exit_body] @ exit_pose
+        if kind != "joint":
+            return cls(kind, through, np.zeros(3), (), np.zeros(3), slack)  # type: ignore[arg-type]
+        # Two points per axis: nearest the previous axis (in) and the next one (out); a
+        # single axis, or the first / last one, uses one point for both.
+        near = [_closest(p, u, q, v) for (p, u), (q, v) in pairwise(axes)]
+        ins = [near[0][0] if near else axes[0][0]] + [b for _, b in near]
+        outs = [a for a, _ in near] + [ins[-1]]
+        points = [x for pair in zip(ins, outs, strict=True) for x in pair]
+        inner = tuple(float(np.linalg.norm(b - a)) for a, b in pairwise(points))
+        exit_point = through.inverse().apply(points[-1])
+        wrist = None
+        if len(axes) == 2 and max(inner) < 1e-12:
+            u, v = axes[0][1], axes[1][1]
+            beta = float(np.arccos(np.clip(u @ v, -1.0, 1.0)))
+            wrist = (u, through.rotation.T @ v, beta)
+        return cls("joint", through, points[0], inner, exit_point, 0.0, wrist)
+
+    def __repr__(self) -> str:
+        return f"ModuleGeometry({self.kind}, inner={np.round(self.inner, 4).tolist()})"
+
+
+@dataclass(frozen=True)
+class CentreChain:
+    """The invariants of one assembly's chain of centres.
+
+    Attributes:
+        supported: Whether the invariants hold (False: a module claims none).
+        first: First centre in the world [m] (the base pose applied).  # (3,)
+        lengths: Distances between consecutive centres [m].
+        wrist: Last centre in the tcp frame, ``w`` [m].  # (3,)
+        slack: How far held tool joints can move ``w`` [m].
+        zone: When the last joint module is a two-axis wrist after another joint module:
+            ``(index, lo, hi, axis)``: ``lengths[index]`` is the segment into the wrist, the
+            angle between it (wrist to previous centre) and the wrist's second axis lies in
+            ``[lo, hi]`` [rad] at every configuration, and ``axis`` is that second axis in
+            the tcp frame.  # axis: (3,)
+    """
+
+    supported: bool
+    first: np.ndarray
+    lengths: tuple[float, ...]
+    wrist: np.ndarray
+    slack: float
+    zone: tuple[int, float, float, np.ndarray] | None = None
+
+    @classmethod
+    def of(cls, pieces: Sequence[ModuleGeometry], base_pose: SE3) -> CentreChain:
+        """The chain of an assembly from its modules' geometry, base first, tool last."""
+        none = cls(False, np.zeros(3), (), np.zeros(3), 0.0)
+        frame = base_pose  # the entry frame of the next module, in the world
+        first: np.ndarray | None = None
+        lengths: list[float] = []
+        last = np.zeros(3)  # the last centre, in the current frame
+        slack = 0.0
+        zone: tuple[int, float, float, np.ndarray] | None = None
+        for piece in pieces:
+            if piece.kind == "unsupported":
+                return none
+            if piece.kind == "joint":
+                zone = None
+                if first is None:
+                    first = frame.apply(piece.entry_point)
+                else:
+                    into = last - piece.entry_point
+                    lengths.append(float(np.linalg.norm(into)))
+                    zone = _zone(piece, into, len(lengths) - 1)
+                lengths += piece.inner
+                frame, last = SE3.identity(), piece.exit_point
+                continue
+            slack += piece.slack
+            frame = frame @ piece.through
+            last = piece.through.inverse().apply(last)
+            if zone is not None:
+                zone = (*zone[:3], piece.through.rotation.T @ zone[3])
+        if first is None:
+            return none
+        return cls(True, first, tuple(lengths), last, slack, zone)
+
+
+def _zone(
+    piece: ModuleGeometry, into: np.ndarray, index: int
+) -> tuple[int, float, float, np.ndarray] | None:
+    """The wrist's cone: the vector to the previous centre makes the fixed angle ``alpha``
+    with the first axis (both fixed in the input body); turning about the first axis keeps
+    that angle, so against the second axis (at ``beta`` from the first) the angle lies in
+    ``[|alpha - beta|, min(alpha + beta, 2 pi - alpha - beta)]``; the second joint turns about
+    the second axis and keeps it."""
+    if piece.wrist is None:
+        return None
+    d = float(np.linalg.norm(into))
+    if d < 1e-9:
+        return None
+    a1, a2, beta = piece.wrist
+    alpha = float(np.arccos(np.clip(into @ a1 / d, -1.0, 1.0)))
+    return index, abs(alpha - beta), min(alpha + beta, 2 * np.pi - alpha - beta), a2
+
+
+@dataclass(frozen=True, eq=False)
+class WristPoses:
+    """The task poses the wrist must follow, with the IK's acceptance tolerances.
+
+    Every waypoint must be reached within ``POSITION_TOL`` / ``ROTATION_TOL`` (the kinematic
+    stage's acceptance); with a free tool axis only the tool axis counts, so the wrist may be
+    anywhere on a circle about it.
+
+    Attributes:
+        position: Waypoint tcp positions [m].  # (N, 3)
+        rotation: Waypoint tcp orientations.  # (N, 3, 3)
+        free_axis: Rotation about the tcp z axis left free.
+        steps: The waypoints' trajectory steps.  # (N,)
+        times: Their times [s].  # (N,)
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    free_axis: bool
+    steps: np.ndarray
+    times: np.ndarray
+
+    @classmethod
+    def of(cls, task: SynthesisTask) -> WristPoses:
+        """The waypoints of ``task`` (the poses the kinematic stage must reach)."""
+        steps = np.asarray(task.waypoint_indices, dtype=int)
+        poses = [task.pose(int(k)) for k in steps]
+        pos = np.array([p.translation for p in poses])
+        rot = np.array([p.rotation for p in poses])
+        return cls(pos, rot, bool(task.free_tool_axis), steps, np.asarray(task.t)[steps])
+
+    def distances(self, first: npt.ArrayLike, wrist: npt.ArrayLike) -> tuple[np.ndarray, ...]:
+        """Range of the wrist's distance from ``first`` at each waypoint, tolerances included.
+
+        Args:
+            first: First centre in the world [m].  # (3,)
+            wrist: Last centres in their tcp frames, several at once [m].  # (K, 3)
+
+        Returns:
+            ``lo, hi``, the nearest and farthest distance per wrist and waypoint, widened by
+            what the tolerances allow (see ``slack``).  # (K, N) each
+        """
+        c = np.asarray(first, dtype=float)
+        w = np.atleast_2d(np.asarray(wrist, dtype=float))
+        R, p = self.rotation, self.position
+        if self.free_axis:
+            z = R[:, :, 2]  # (N, 3)
+            rho = np.hypot(w[:, 0], w[:, 1])[:, None]  # (K, 1)
+            centre = p[None] + w[:, 2, None, None] * z[None]  # (K, N, 3)
+            v = c - centre
+            h = np.einsum("knj,nj->kn", v, z)
+            s = np.linalg.norm(v - h[..., None] * z[None], axis=-1)
+            lo = np.hypot(h, s - rho)
+            hi = np.hypot(h, s + rho)
+        else:
+            pts = p[None] + np.einsum("nij,kj->kni", R, w)
+            lo = hi = np.linalg.norm(pts - c, axis=-1)
+        return lo, hi
+
+    @staticmethod
+    def slack(wrist_norm: npt.ArrayLike, tool_slack: float) -> np.ndarray:
+        """How far the real wrist can be from the ideal one [m]: the position tolerance, the
+        rotation tolerance's arc at the wrist's distance, the held tool joints, rounding."""
+        r = np.asarray(wrist_norm, dtype=float) + tool_slack
+        return POSITION_TOL + r * ROTATION_TOL + tool_slack + FLOAT_SLACK
+
+    def verdict(self, chain: CentreChain) -> str:
+        """Why no configuration of an arm with this chain reaches every waypoint ("" when
+        the bounds allow it): the polygon inequality on the chain of centres, and the
+        wrist's cone (see :mod:`flexauto.synthesis.search` for the proof)."""
+        if not chain.supported:
+            return ""
+        w = chain.wrist
+        e = float(self.slack(float(np.linalg.norm(w)), chain.slack))
+        lo, hi = (x[0] for x in self.distances(chain.first, w))
+        span = _spans(chain.lengths)
+        bad = (lo - e > span[1]) | (hi + e < span[0])
+        if bad.any():
+            k = int(np.argmax(bad))
+            near, far = (lo[k], hi[k]) if self.free_axis else (lo[k], lo[k])
+            where = f"{near:.3f} m" if near == far else f"{near:.3f}-{far:.3f} m"
+            return (
+                f"wrist centre {where} from the first joint centre at t={self.times[k]:.3f} s "
+                f"(step {self.steps[k]}); the joint centres between them span only "
+                f"{span[0]:.3f}-{span[1]:.3f} m"
+            )
+        if chain.zone is None:
+            return ""
+        i, band_lo, band_hi, axis = chain.zone
+        d = chain.lengths[i]
+        R, P = self.rotation, self.position
+        if self.free_axis:  # the wrist on a circle about the tool axis, its axis on a cone
+            p = P + w[2] * R[:, :, 2]
+            n = R[:, :, 2]
+            psi = ROTATION_TOL + float(np.arccos(np.clip(axis[2], -1.0, 1.0)))
+            e += float(np.hypot(w[0], w[1]))
+        else:
+            p = P + R @ w
+            n = R @ axis
+            psi = ROTATION_TOL
+        psi += ANGLE_SLACK
+        zlo, zhi = _zone_distances(
+            chain.first, p, n, d, max(0.0, band_lo - psi), min(np.pi, band_hi + psi)
+        )
+        rest = _spans(chain.lengths[:i] + chain.lengths[i + 1 :])
+        bad = (zlo - e > rest[1]) | (zhi + e < rest[0])
+        if bad.any():
+            k = int(np.argmax(bad))
+            return (
+                f"wrist cone: at t={self.times[k]:.3f} s (step {self.steps[k]}) the centre "
+                f"before the wrist ({d:.3f} m from it, at "
+                f"{np.degrees(band_lo):.1f}-{np.degrees(band_hi):.1f} deg from its second "
+                f"axis) is {zlo[k]:.3f}-{zhi[k]:.3f} m from the first joint centre; the joint "
+                f"centres between them span {rest[0]:.3f}-{rest[1]:.3f} m"
+            )
+        return ""
+
+
+ANGLE_SLACK = 1e-7  # [rad]: rounding of the arccos of unit-vector products
+
+
+def _spans(lengths: Sequence[float]) -> tuple[float, float]:
+    """Distances a chain of segments can span: ``[max(0, 2 max - sum), sum]`` [m], widened
+    by ``FLOAT_SLACK``."""
+    total = float(sum(lengths))
+    low = max(0.0, 2.0 * max(lengths, default=0.0) - total)
+    return low - FLOAT_SLACK, total + FLOAT_SLACK
+
+
+def _zone_distances(
+    c: np.ndarray, p: np.ndarray, n: np.ndarray, d: float, lo: float, hi: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest and farthest distance from ``c`` to the zone ``{p + d u : angle(u, n) in
+    [lo, hi]}`` of the sphere of radius ``d`` about each ``p`` [m].  # p, n: (N, 3)
+
+    ``|p + d u - c|^2 = d^2 + |v|^2 - 2 d |v| cos angle(u, v)`` with ``v = c - p``; over the
+    zone ``angle(u, v)`` ranges from the distance of ``phi = angle(v, n)`` to ``[lo, hi]`` up
+    to ``pi`` (when ``pi - phi`` lies in ``[lo, hi]``) or ``hi + phi`` / ``2 pi - lo - phi``.
+    """
+    v = c - p
+    vn = np.linalg.norm(v, axis=-1)
+    cos_phi = np.einsum("ij,ij->i", v, n) / np.maximum(vn, 1e-300)
+    phi = np.arccos(np.clip(cos_phi, -1.0, 1.0))
+    near = np.maximum(0.0, np.maximum(lo - phi, phi - hi))
+    turn = np.pi - phi
+    far = np.where(
+        (lo <= turn) & (turn <= hi), np.pi, np.where(turn > hi, hi + phi, 2 * np.pi - lo - phi)
+    )
+    zlo = np.sqrt(np.maximum(d * d + vn * vn - 2 * d * vn * np.cos(near), 0.0))
+    zhi = np.sqrt(np.maximum(d * d + vn * vn - 2 * d * vn * np.cos(far), 0.0))
+    return zlo, zhi
+
+
+class WristReach:
+    """The wrist-reach test of assemblies of one module set for one task.
+
+    Args:
+        modules: The set's module types (indexed by the search).
+        task: The task.
+    """
+
+    def __init__(self, modules: Sequence[ModuleData], task: SynthesisTask) -> None:
+        self.geometry = [ModuleGeometry.of(m) for m in modules]
+        self.poses = WristPoses.of(task)
+        self.base_pose = task.base_pose
+
+    def chain(self, kinds: Sequence[int]) -> CentreChain:
+        """The chain of centres of the assembly of these module types, base first."""
+        return CentreChain.of([self.geometry[k] for k in kinds], self.base_pose)
+
+    def reason(self, kinds: Sequence[int]) -> str:
+        """Why the assembly cannot follow the task ("" when the bounds allow it)."""
+        return self.poses.verdict(self.chain(kinds))
