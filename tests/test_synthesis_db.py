@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flexauto.assembly.enumerate import iter_assemblies
@@ -123,6 +124,33 @@ def test_check_and_run_the_best(pool_run: Path, inventory: Path, tmp_path: Path,
     assert run["task_duration_s"] == pytest.approx(ranked, rel=0.02)
     err = run["tracking"]["position_error_mm"]
     assert 0.0 < err["rms"] <= err["max"] < 3.0, err  # 0.79 / 1.53 mm on 2026-12-15
+
+
+def test_ranking_and_run_use_the_limits_of_modules_json(pool_run: Path, improv_db: Path) -> None:
+    """The limits the ranked time law was scaled within, and that the run guards, are the
+    database's own per joint (rad/s, rad/s^2, N m), with the shared margins."""
+    from flexauto.assembly.arm import TORQUE_FRACTION, VELOCITY_FRACTION
+    from flexauto.assembly.robot_dir import load_robot
+    from flexauto.control.model import ControlModel
+    from flexauto.synthesis.candidate import CandidateArm
+    from flexauto.synthesis.timing import enforced_limits
+
+    db = {j["ID"]: j["limits"] for m in json.loads(improv_db.read_text())["modules"]
+          for j in m.get("joints", [])}  # fmt: skip
+    assembly, _ = load_robot(pool_run / "best")
+    arm = ControlModel.from_assembly(assembly)  # what the run's controller and guards use
+    ids = [name.split("_", 1)[1] for name in arm.names]  # m<k>_<joint ID>
+    v, a, tau = (np.array([db[i][k] for i in ids]) for k in ("velocity", "acceleration",
+                                                              "peakTorque"))  # fmt: skip
+    assert np.array_equal(arm.arm_velocity, v) and np.array_equal(arm.arm_acceleration, a)
+    assert np.array_equal(arm.arm_peak_torque, tau)
+    ranked = enforced_limits(CandidateArm.build(assembly))
+    assert np.allclose(ranked[0], VELOCITY_FRACTION * v) and np.allclose(ranked[1], a)
+    assert np.allclose(ranked[2], TORQUE_FRACTION * tau)
+    law = np.load(pool_run / "best" / "joint_trajectory.npz")
+    cols = [list(law["joint_names"]).index(n) for n in arm.names]
+    assert np.all(np.abs(law["qd"][:, cols]) <= VELOCITY_FRACTION * v * (1 + 1e-6))
+    assert np.all(np.abs(law["tau"][:, cols]) <= TORQUE_FRACTION * tau * (1 + 1e-3))
 
 
 def test_the_closed_loop_passes_the_best_it_returns(
