@@ -11,7 +11,7 @@ from flexauto.errors import ControlError
 
 def test_gains_defaults_and_overrides() -> None:
     g = Gains.default()
-    assert g.kp > 0 and g.k_v == 60.0 and g.tracker_bandwidth == 150.0
+    assert g.kp > 0 and g.k_v == 100.0 and g.tracker_bandwidth == 150.0
     assert g.with_(k_v=20.0).k_v == 20.0
     assert Gains.from_mapping({"kp": 400}).kp == 400
     with pytest.raises(ControlError, match="unknown gain"):

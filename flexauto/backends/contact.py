@@ -52,6 +52,7 @@ class ContactPlan(NamedTuple):
         offset: Offset along the tool axis [m].  # (T,)
         position: Offset reference positions [m].  # (T, 3)
         depth: Compression beyond first touch [m].
+        touch: Distances up to this count as touching (``w = 1``) [m].
     """
 
     distance: np.ndarray
@@ -59,6 +60,14 @@ class ContactPlan(NamedTuple):
     offset: np.ndarray
     position: np.ndarray
     depth: float
+    touch: float = 1e-3
+
+    def pressed_offset(self) -> np.ndarray:
+        """The offset with the distance clipped at ``touch``: ``w (min(s, touch) + depth)``
+        [m]. Equal to :attr:`offset` where the tool is fully in contact (``w = 1``); in the
+        fades it adds at most ``touch`` to the depth.  # (T,)"""
+        s = np.where(np.isfinite(self.distance), np.minimum(self.distance, self.touch), 0.0)
+        return np.where(self.weight > 0, self.weight * (s + self.depth), 0.0)
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -107,4 +116,4 @@ def plan_contact(
     fade = (dist - touch) / (window - touch)
     weight = np.where(np.isfinite(dist), 1.0 - _smoothstep(fade), 0.0)
     offset = np.where(weight > 0, weight * (np.where(np.isfinite(dist), dist, 0.0) + depth), 0.0)
-    return ContactPlan(dist, weight, offset, P + offset[:, None] * axes, depth)
+    return ContactPlan(dist, weight, offset, P + offset[:, None] * axes, depth, touch)

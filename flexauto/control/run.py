@@ -182,8 +182,9 @@ class _Task:
 
     def reference(self, law: TimeLaw) -> TaskReference:
         """The task reference timed by ``law``."""
+        offset = None if self.contact is None else self.contact.pressed_offset()
         return _reference(law, self.t, self.position, self.data["quaternion"], self.dt,
-                          self.signals, self.arm)  # fmt: skip
+                          self.signals, self.arm, offset)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -216,7 +217,8 @@ def _set_up(
     arm = ControlModel.from_assembly(
         assembly, setup.base_pose, opts.payload_error, opts.friction_error, opts.plant.payload_mass
     )
-    reference = _reference(law, t, position, data["quaternion"], dt, signals, arm)
+    offset = None if contact is None else contact.pressed_offset()
+    reference = _reference(law, t, position, data["quaternion"], dt, signals, arm, offset)
     q_rest = np.zeros(arm.n) if opts.q_rest is None else np.asarray(opts.q_rest, dtype=float)
     if q_rest.shape != (arm.n,):
         raise ControlError(f"q_rest has {q_rest.size} entries; the arm has {arm.n} joints")
@@ -303,7 +305,7 @@ def _calibrated(
         moved = plan_contact(task.world, task.data["position"], quaternion, contact.depth + extra)
         reference = _reference(schedule.law, task.t, moved.position, quaternion, task.dt,
                                {**task.signals, "contact": moved.weight}, task.arm,
-                               extra)  # fmt: skip
+                               moved.pressed_offset())  # fmt: skip
         schedule = dataclasses.replace(schedule, reference=reference)
     return schedule, press
 
@@ -506,20 +508,28 @@ def _ticks(
 
 def _reference(
     law: TimeLaw, t: np.ndarray, position: Any, quaternion: Any, dt: float,
-    signals: dict[str, Any], arm: ControlModel, press_extra: float = 0.0,
+    signals: dict[str, Any], arm: ControlModel, offset: np.ndarray | None = None,
 ) -> TaskReference:  # fmt: skip
     """The task reference on the control grid, timed by ``law``.
 
-    A ranked law (one with a joint path) is followed exactly: the reference is the forward
-    kinematics of the ranked joint path (the tool unloaded; where synthesis held the spring
-    tool pressed, this is the pressing offset of :mod:`flexauto.backends.contact`), moved a
-    further ``press_extra`` [m] along the tool axis where the ``contact`` signal is on.
+    A ranked law (one with a joint path) is followed exactly in free space: the reference is
+    the forward kinematics of the ranked joint path (the tool unloaded). Where the
+    ``contact`` signal ``w`` is on, the pressing depth along the tool axis is the contact
+    plan's (``offset`` (T,) [m], :meth:`ContactPlan.pressed_offset`: in full contact it
+    follows the measured surface and holds the calibrated depth) instead of the compression
+    ``c`` synthesis held the spring tool at: the reference moves by ``offset − w c`` along the
+    tool axis. ``w`` and ``offset`` are re-timed by PCHIP (C1: linear interpolation between
+    the trajectory's samples put kinks, and torque spikes, into the press transitions).
     """
     if law.t.size == 2:  # uniform: the trajectory's own samples, stretched
         scale = law.duration / float(t[-1] - t[0])
         return TaskReference.from_arrays(t[0] + (t - t[0]) * scale, position, quaternion, dt,
                                          signals)  # fmt: skip
-    grid, pos, quat, sig = law.apply(t, position, quaternion, signals)
+    press = "contact" in signals and offset is not None
+    extra = {**signals, _OFFSET: offset} if press else signals
+    smooth = ("contact", _OFFSET) if press else ()
+    grid, pos, quat, sig = law.apply(t, position, quaternion, extra, smooth=smooth)
+    plan_offset = sig.pop(_OFFSET, None)
     q = law.joint_path(grid)
     if q is not None:
         poses = [arm.tcp_pose(qk[arm.arm]) for qk in q]
@@ -527,10 +537,28 @@ def _reference(
         ranked = np.array([T.quaternion for T in poses])
         ranked[np.sum(ranked * quat, axis=1) < 0] *= -1
         quat = ranked
-        if press_extra and "contact" in sig:
-            axis = np.array([T.rotation[:, 2] for T in poses])
-            pos = pos + (press_extra * sig["contact"])[:, None] * axis
+        if plan_offset is not None:
+            axis = np.array([T.rotation[:, 2] for T in poses])  # (N, 3)
+            held = _held_compression(arm, q, pos, axis)  # (N,)
+            pos = pos + (plan_offset - sig["contact"] * held)[:, None] * axis
     return TaskReference.from_arrays(grid, pos, quat, dt, sig)
+
+
+_OFFSET = "_press_offset"  # the contact plan's offset, re-timed beside the signals
+
+
+def _held_compression(
+    arm: ControlModel, q: np.ndarray, tcp: np.ndarray, axis: np.ndarray
+) -> np.ndarray:
+    """How far the ranked joint path ``q (N, nq)`` holds the tool compressed: the unloaded
+    tcp ``tcp (N, 3)`` minus the tcp with the ranked tool joints, along ``axis (N, 3)`` [m]
+    (the pen pressing with 20 N: 10 mm; 0 for a rigid tool).  # (N,)"""
+    model, data, fid = arm.model, arm.model.createData(), arm.robot.tcp_frame
+    out = np.empty(len(q))
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(model, data, np.asarray(qk, dtype=float))
+        out[k] = (tcp[k] - data.oMf[fid].translation) @ axis[k]
+    return out
 
 
 def _first_collision(log: dict[str, np.ndarray], collides: CollisionCheck) -> str:

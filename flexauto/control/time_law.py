@@ -10,14 +10,14 @@ trajectory of another duration for the same task is mapped through its phase
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from flexauto.errors import ControlError
 from flexauto.files import float_array, increasing_time, load_npz
@@ -122,9 +122,11 @@ class TimeLaw:
         quaternion: npt.ArrayLike,
         signals: Mapping[str, npt.ArrayLike] | None = None,
         dt: float = 0.004,
+        smooth: Collection[str] = (),
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Re-time task samples ``t (T,), position (T, 3), quaternion (T, 4)`` (and signals
-        ``(T,)``) with this law, sampled every ``dt`` [s] of run time.
+        ``(T,)``: linearly, those named in ``smooth`` shape-preserving and C1 by PCHIP) with
+        this law, sampled every ``dt`` [s] of run time.
 
         Returns:
             Run time ``(N,)``, positions ``(N, 3)``, unit quaternions ``(N, 4)`` and signals.
@@ -141,7 +143,12 @@ class TimeLaw:
         pos = CubicSpline(t, P, axis=0)(tau)
         quat = CubicSpline(t, Q, axis=0)(tau)
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-        sig = {n: np.interp(tau, t, np.asarray(v, dtype=float)) for n, v in (signals or {}).items()}
+        sig = {}
+        for n, v in (signals or {}).items():
+            v = np.asarray(v, dtype=float)
+            # PCHIP is shape-preserving and C1: a press depth linear between samples has kinks
+            # that become acceleration spikes in the reference
+            sig[n] = PchipInterpolator(t, v)(tau) if n in smooth else np.interp(tau, t, v)
         return grid, pos, quat, sig
 
     def __repr__(self) -> str:
