@@ -126,6 +126,26 @@ def test_check_and_run_the_best(pool_run: Path, inventory: Path, tmp_path: Path,
     assert 0.0 < err["rms"] <= err["max"] < 3.0, err  # 0.79 / 1.53 mm on 2026-12-15
 
 
+def test_synthesis_routes_the_start_up_move_as_the_run_does(
+    pool_run: Path, inventory: Path, task: SynthesisTask, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The best's direct move from rest collides with the door: synthesis' collision stage
+    passes it only because the run's router finds a way around; without one it names it."""
+    from flexauto.control import startup
+    from flexauto.synthesis.collision import CollisionStage
+    from flexauto.synthesis.kinematic import KinematicStaticStage
+
+    doc = json.loads((pool_run / "synthesis.json").read_text())
+    kit = ModuleSet.load(inventory, ee="pen")
+    cand = Candidate(tuple(doc["best"].split(",")))
+    (cand,) = KinematicStaticStage().apply([cand], task, kit.library).survivors
+    assert CollisionStage().check(cand, task, kit.library) == ""
+    monkeypatch.setattr(startup, "_candidate_vias", lambda *args: iter(()))
+    why = CollisionStage().check(cand, task, kit.library)
+    assert "hits scene body door" in why
+    assert why.endswith("on the start-up move from rest (no route around it found)")
+
+
 def test_ranking_and_run_use_the_limits_of_modules_json(pool_run: Path, improv_db: Path) -> None:
     """The limits the ranked time law was scaled within, and that the run guards, are the
     database's own per joint (rad/s, rad/s^2, N m), with the shared margins."""
