@@ -80,39 +80,50 @@ def run_metrics(
     pos_err = np.linalg.norm(log["tcp_position"] - log["ref_position"], axis=1)
     ori_err = orientation_errors(log["ref_quaternion"], log["tcp_quaternion"], free_tool_axis)
     pressing = track & (np.asarray(log["contact"]) >= 0.999)
-    peak = np.asarray(peak_torque, dtype=float)
-    active = peak > 0
-    tau_peak = np.max(np.abs(log["tau"]), axis=0)
     out: dict[str, Any] = {
         "tracking": {
             "ticks": int(track.sum()),
             "position_error_mm": stats(pos_err[track], 1e3),
             "orientation_error_deg": stats(ori_err[track], np.rad2deg(1.0)),
         },
-        "torque": {
-            "peak_nm": tau_peak.round(4).tolist(),
-            "limit_nm": peak.tolist(),
-            "peak_over_limit": np.where(active, tau_peak / np.where(active, peak, 1.0), 0.0)
-            .round(4)
-            .tolist(),
-            "above_limit": bool(np.any(tau_peak[active] > peak[active] * (1 + 1e-9))),
-        },
+        "torque": _torque(log["tau"], peak_torque),
     }
     if pressing.any():
-        f = np.asarray(log["force"])[pressing]
-        within = np.abs(f - target_force) <= force_tolerance
         out["pressing"] = {
             "ticks": int(pressing.sum()),
             "position_error_mm": stats(pos_err[pressing], 1e3),
             "orientation_error_deg": stats(ori_err[pressing], np.rad2deg(1.0)),
         }
-        out["contact_force"] = {
-            "target_n": target_force,
-            "tolerance_n": force_tolerance,
-            "mean_n": float(f.mean()),
-            "min_n": float(f.min()),
-            "max_n": float(f.max()),
-            "std_n": float(f.std()),
-            "fraction_within": float(within.mean()),
-        }
+        f = np.asarray(log["force"])[pressing]
+        out["contact_force"] = _contact_force(f, target_force, force_tolerance)
     return out
+
+
+def _torque(tau: np.ndarray, peak_torque: npt.ArrayLike) -> dict[str, Any]:
+    """Peak torque per joint ``tau (T, nv)`` [N m] against its limit (0: passive joint)."""
+    peak = np.asarray(peak_torque, dtype=float)
+    active = peak > 0
+    tau_peak = np.max(np.abs(tau), axis=0)
+    return {
+        "peak_nm": tau_peak.round(4).tolist(),
+        "limit_nm": peak.tolist(),
+        "peak_over_limit": np.where(active, tau_peak / np.where(active, peak, 1.0), 0.0)
+        .round(4)
+        .tolist(),
+        "above_limit": bool(np.any(tau_peak[active] > peak[active] * (1 + 1e-9))),
+    }
+
+
+def _contact_force(f: np.ndarray, target: float, tolerance: float) -> dict[str, float]:
+    """Statistics of the pressing ticks' contact forces ``f`` [N] and the share within
+    ``target`` +- ``tolerance`` [N]."""
+    within = np.abs(f - target) <= tolerance
+    return {
+        "target_n": target,
+        "tolerance_n": tolerance,
+        "mean_n": float(f.mean()),
+        "min_n": float(f.min()),
+        "max_n": float(f.max()),
+        "std_n": float(f.std()),
+        "fraction_within": float(within.mean()),
+    }
