@@ -104,6 +104,15 @@ def test_contact_plan_offsets_only_where_the_path_touches(assembly: Assembly) ->
     )
     assert np.all(plan.weight[plan.distance > 0.01] == 0.0)
     assert np.all(plan.offset[plan.distance > 0.01] == 0.0)
+    # the depth the ranked reference presses with: the plan's in full contact, and in the
+    # fades the distance counts up to ``touch`` only
+    pressed = plan.pressed_offset()
+    full = plan.weight == 1.0
+    np.testing.assert_array_equal(pressed[full], plan.offset[full])
+    fade = hit & ~full
+    assert fade.any()
+    np.testing.assert_allclose(pressed[fade], plan.weight[fade] * (plan.touch + 0.01), atol=1e-15)
+    assert np.all(pressed[~hit] == 0.0)
 
 
 def test_collision_check_sees_the_floor(assembly: Assembly) -> None:

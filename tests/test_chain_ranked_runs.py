@@ -125,6 +125,15 @@ def test_check_and_run_agree_and_the_ranked_timing_runs(
     assert run["retime"]["factor"] == 1.0 and run["retime"]["limit"] == ""
     assert run["time_law"]["from_ranked_start"]
     assert run["tracking"]["position_error_mm"]["max"] < 2.0
+    # no joint torque clipped (the ranking keeps 90 % of each peak torque)
+    assert max(run["torque"]["peak_over_limit"]) < 0.95
+    if scene == "door":
+        # on the ranked (fast) timing as well as the old stretched one: the pen's sliding
+        # friction, held by the joint loop (k_v), and the contact plan's depth while pressing
+        assert run["tracking"]["position_error_mm"]["rms"] <= 0.22
+        force = run["contact_force"]
+        assert abs(force["mean_n"] - 20.0) < 0.5 and force["fraction_within"] == 1.0
+        assert force["min_n"] >= 19.0 and force["max_n"] <= 22.2
 
 
 def test_a_run_that_must_go_slower_says_which_limit_and_by_how_much() -> None:

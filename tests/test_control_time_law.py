@@ -51,6 +51,34 @@ def test_the_law_retimes_the_task_through_its_phase() -> None:
     assert TimeLaw.uniform(3.0).joint_path(np.zeros(1)) is None
 
 
+def test_smooth_signals_are_re_timed_by_pchip_the_others_linearly() -> None:
+    """A contact weight rising over a few coarse samples: linear interpolation has a kink at
+    every sample (an acceleration spike once it moves the reference); PCHIP is C1 and keeps
+    the samples' range and monotony."""
+    t, p, q = _task()
+    law = TimeLaw.from_joint_trajectory(_law_arrays(t, p))
+    w = np.clip((t - 3.0) / 0.4, 0.0, 1.0)  # 0 -> 1 over 4 samples (0.1 s apart)
+    signals = {"contact": w, "grip": w}
+
+    def kinks(dt: float) -> tuple[float, float]:
+        """Largest change of slope between grid steps [1/s], smoothed and linear."""
+        grid, _, _, sig = law.apply(t, p, q, signals, dt=dt, smooth=("contact",))
+        tau = 8.0 * np.interp(grid, law.t, law.phase)  # the task time at each grid point
+        np.testing.assert_allclose(sig["grip"], np.interp(tau, t, w), atol=1e-9)
+        smooth = sig["contact"]
+        assert smooth.min() >= 0.0 and smooth.max() <= 1.0
+        assert np.all(np.diff(smooth[(tau > 3.0) & (tau < 3.4)]) >= 0.0)
+        return tuple(float(np.abs(np.diff(np.diff(v) / np.diff(tau))).max())
+                     for v in (smooth, sig["grip"]))  # type: ignore[return-value]  # fmt: skip
+
+    coarse, fine = kinks(0.004), kinks(0.001)
+    # C1: the change of slope per step shrinks with the step; a kink's does not
+    assert fine[0] < 0.35 * coarse[0]
+    assert fine[1] > 1.0 and fine[0] < 0.25 * fine[1]  # the ramp slope 2.5/s: a jump
+    _, _, _, same = law.apply(t, p, q, signals)
+    np.testing.assert_array_equal(same["contact"], same["grip"])  # default: all linear
+
+
 def test_ranked_time_law_of_a_robot_folder(tmp_path: Path) -> None:
     t, p, _ = _task()
     law, why = ranked_time_law(tmp_path, t, p)
