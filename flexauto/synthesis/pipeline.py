@@ -34,7 +34,7 @@ from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecut
 from flexauto.synthesis.journal import Journal, read_journal
 from flexauto.synthesis.kinematic import KinematicStaticStage
 from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank
-from flexauto.synthesis.search import PrunedSearch, SearchStats
+from flexauto.synthesis.search import SEARCH_STAGES, PrunedSearch, SearchStats
 from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.timing import TimeScalingStage
 
@@ -189,7 +189,7 @@ class SynthesisResult:
 
 
 Progress = Callable[[str, int, int], None]  # (stage, entered, survived)
-FUNNEL_STAGES = ("rules", "dof", "reach", *EXPENSIVE_STAGES)
+FUNNEL_STAGES = ("rules", *SEARCH_STAGES, *EXPENSIVE_STAGES)
 
 
 @dataclass
@@ -347,17 +347,17 @@ class _SynthesisRun:
                 log.close()
 
     def count_search_stages(self) -> None:
-        """Take the rules, DOF and reach counts from the search once it has ended."""
+        """Take the rules and the search's stage counts (DOF, reach, rest collision, wrist
+        reach) from the search once it has ended."""
         st = self.search.stats
         entered, out = self.entered, self.out
         self.times["search"][0] = st.explored
-        entered["rules"] = st.total
-        entered["dof"] = st.total
-        out["dof"] = st.eliminated["dof"]
-        entered["reach"] = st.total - out["dof"]
-        out["reach"] = st.eliminated["reach"]
-        listed = sum(1 for stage, _ in self.eliminated.values() if stage in ("dof", "reach"))
-        self.truncated = self.truncated or listed < out["dof"] + out["reach"]
+        entered["rules"] = left = st.total
+        for stage in SEARCH_STAGES:
+            entered[stage], out[stage] = left, st.eliminated[stage]
+            left -= out[stage]
+        listed = sum(1 for stage, _ in self.eliminated.values() if stage in SEARCH_STAGES)
+        self.truncated = self.truncated or listed < sum(out[s] for s in SEARCH_STAGES)
 
     def funnel(self, raw: int) -> list[FunnelRow]:
         """One row per stage up to dynamics, from ``raw`` orderings to the feasible ones."""
@@ -508,7 +508,7 @@ def synthesize(
     executor = executor or SerialExecutor()
     library = module_set.library
     rules = RulesStage(module_set)
-    search = PrunedSearch(module_set, task)
+    search = PrunedSearch(module_set, task, rest=True, wrist=True)
     run_id = {
         "task": task.name, "module_set": module_set.name,
         "end_effector": module_set.end_effector, "objective": objective,
