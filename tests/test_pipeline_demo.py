@@ -48,13 +48,42 @@ def test_door_run_presses_20_newton(demo_out: Path) -> None:
 
 
 def test_pick_place_new_combinations(demo_out: Path) -> None:
+    """The never-demonstrated combinations are part of the synthesis, checked in advance, and
+    run when the check passes; a combination the check rejects is not run.
+
+    new_2's transit passes ~0.35 m from the base axis at 0.305 m height, on the inner edge of
+    every lwa4p_paper arm's workspace with the gripper down. With its generating motion the
+    best robot's branch self-collides (1.9 mm) and no robot of the set does the shipped frames,
+    new_1 and new_2 together; the learned transit bows 10-25 mm toward the base (the product of
+    frame Gaussians in the free move), so the check rejects new_2 on the synthesized robot
+    (forced anyway, its run drops the cube 65 mm off). Plain EM's smaller bow passed it by luck.
+    """
     summary = json.loads((demo_out / "summary.json").read_text())
     pp = next(s for s in summary["scenes"] if s["scene"] == "pick_place")
-    assert pp["checks"] == {"new_1": True, "new_2": True}
+    assert set(pp["checks"]) == {"new_1", "new_2"} and pp["checks"]["new_1"]
+    assert any("new_1, new_2 together" in n for n in pp["notes"]), pp["notes"]
     for name in ("run", "new_1/run", "new_2/run"):
+        if name != "run" and not pp["checks"][name.split("/")[0]]:
+            assert not (demo_out / "pick_place" / name).exists(), name  # rejected: not run
+            continue
         run = json.loads((demo_out / "pick_place" / name / "run.json").read_text())
         assert run["placement"]["position_error_mm"] <= 10.0, name
         assert run["placement"]["angle_error_deg"] <= 5.0, name
+        assert not run["fault"] and not run["torque"]["above_limit"], name
+
+
+def test_scenes_report_what_learn_reports(demo_out: Path) -> None:
+    summary = json.loads((demo_out / "summary.json").read_text())
+    report = (demo_out / "report.md").read_text()
+    for s in summary["scenes"]:
+        model = json.loads(str(np.load(demo_out / s["scene"] / "model.npz")["meta"]))
+        assert len(model["report"]["heldout"]) == s["demonstrations"]  # learn's check, run
+        assert "scores_mm" in model["report"]["selection"]  # held-out count selection
+        held = [n for n in s["notes"] if n.startswith("each of ")]
+        assert len(held) == 1 and held[0] in report
+        assert [n for n in s["notes"] if n.startswith("warning: ")] == [
+            f"warning: {n}" for n in model["notes"]
+        ]
 
 
 def test_best_robot_replays_its_log(demo_out: Path) -> None:

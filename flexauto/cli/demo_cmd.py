@@ -39,6 +39,7 @@ def _report(outcomes: list[SceneOutcome], seconds: float) -> str:
             lines.append(f"- run `{name}`: {json.dumps(run, default=float)}")
         for name, ok in o.checks.items():
             lines.append(f"- checked in advance `{name}`: {'feasible' if ok else 'NOT feasible'}")
+        lines += [f"- {note}" for note in o.notes]  # learn's report, how the robot was chosen
         lines += [
             "",
             f"![task model]({o.scene}/model.png) ![trajectory]({o.scene}/traj.png) "

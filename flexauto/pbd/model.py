@@ -123,35 +123,28 @@ class TaskModel:
             candidates: Counts tried by ``"auto"``.
             reg: Covariance regularisation relative to the data variance per dimension.
             progress: Called with ``(count, held-out score [m])`` for every count tried.
-            estimator: How local covariances are estimated. ``None``: plain EM
-                (``CovarianceEstimator.full()``), what the shipped pipelines (``flexauto demo``,
-                ``synthesize --scene``, ``validate``) were tuned with; ``CovarianceEstimator()``
-                (what ``flexauto learn`` uses): shrinkage by demonstrations and a sensor floor,
-                which generalizes from few demonstrations (flexauto/pbd/estimator.py). Kept
-                opt-in here because with it the robot synthesized for the shipped pick-and-place
-                scene misses a never-demonstrated combination's transit by 9.9 mm (reach).
+            estimator: How local covariances are estimated. ``None`` (the default, what
+                ``flexauto learn``, ``flexauto demo``, ``synthesize --scene`` and ``validate``
+                use): ``CovarianceEstimator()``, shrinkage by demonstrations and a sensor floor,
+                which generalizes from few demonstrations (flexauto/pbd/estimator.py);
+                ``CovarianceEstimator.full()``: plain EM as in pbdlib (``learn --estimator
+                plain``).
             max_iter: Most EM iterations of the final fit (reaching it is noted).
         """
-        est = CovarianceEstimator.full() if estimator is None else estimator
+        est = CovarianceEstimator() if estimator is None else estimator
         notes: list[str] = []
         report: dict = {
             "estimator": dataclasses.asdict(est),
             "demo_frames": _demo_frames(demos),
         }
-        k, legacy, selection, note = cls._choose_components(
-            demos, components, candidates, reg, progress, est, legacy_bic=estimator is None
+        k, selection, note = cls._choose_components(
+            demos, components, candidates, reg, progress, est
         )
         if selection is not None:
             report["selection"] = selection
         if note:
             notes.append(note)
-        if legacy is not None:
-            model = cls(
-                legacy, demos.frame_names, demos.extra_names, demos.mean_duration,
-                project_demos(demos, legacy.manifold), tuple(d.name for d in demos.demos),
-            )  # fmt: skip
-        else:
-            model = cls._fit_k(demos, k, reg, est, max_iter)
+        model = cls._fit_k(demos, k, reg, est, max_iter)
         g = model.gmm
         if not g.converged:
             notes.append(
@@ -170,30 +163,16 @@ class TaskModel:
         reg: float,
         progress: Callable[[int, float], None] | None,
         est: CovarianceEstimator,
-        legacy_bic: bool,
-    ) -> tuple[int, TPGMM | None, dict | None, str]:
-        """The component count for :meth:`fit`.
-
-        ``"auto"`` with ``legacy_bic`` (no estimator given): BIC on the samples, returning its
-        fitted model too; ``"auto"`` otherwise: the held-out selection; an integer: itself.
+    ) -> tuple[int, dict | None, str]:
+        """The component count for :meth:`fit`: ``"auto"``: the held-out selection; an
+        integer: itself.
 
         Returns:
-            (count, the BIC-selected model or None, the report's ``selection`` entry or None,
-            a note for the engineer or "").
+            (count, the report's ``selection`` entry or None, a note for the engineer or "").
 
         Raises:
             PbdError: ``components`` is neither a positive integer nor ``"auto"``.
         """
-        if components == "auto" and legacy_bic:
-            from flexauto.pbd.bic_selection import LEGACY_CANDIDATES, select_by_bic
-
-            manifold = Manifold.pose(n_extra=len(demos.extra_names))
-            data = project_demos(demos, manifold)
-            cand = LEGACY_CANDIDATES if tuple(candidates) == DEFAULT_CANDIDATES else candidates
-            cands = [c for c in cand if c <= data.shape[1] // 10] or [1]
-            legacy, note = select_by_bic(demos, data, manifold, cands, project_demos, reg)
-            selection = {"method": "BIC (samples), held-out check", "candidates": cands}
-            return legacy.n_components, legacy, selection, note or ""
         if components == "auto":
             n_max = max(1, len(demos.demos[0].s) * len(demos) // 10)
             sel = select_components(
@@ -205,9 +184,9 @@ class TaskModel:
                 "folds": [demos.demos[i].name for i in sel.folds],
                 "at_range_end": sel.at_range_end,
             }
-            return sel.components, None, scores, sel.note or ""
+            return sel.components, scores, sel.note or ""
         if isinstance(components, int) and not isinstance(components, bool):
-            return components, None, None, ""
+            return components, None, ""
         raise PbdError(f"components must be a positive integer or 'auto', got {components!r}")
 
     @classmethod

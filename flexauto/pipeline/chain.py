@@ -24,9 +24,10 @@ from flexauto.errors import SceneError
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.sets import ModuleSet
 from flexauto.pbd.model import TaskModel
+from flexauto.pipeline.learning import learn_scene, learning_notes
 from flexauto.synthesis.executor import make_executor
 from flexauto.synthesis.feasibility import check_assembly
-from flexauto.synthesis.pipeline import synthesize
+from flexauto.synthesis.pipeline import SynthesisResult, synthesize
 from flexauto.synthesis.report import write_outputs
 from flexauto.synthesis.task import SynthesisTask, read_task_toml, scenes_dir
 from flexauto.viz.pbd_plots import plot_model, plot_trajectory
@@ -50,7 +51,12 @@ NEW_PICK_PLACE: tuple[dict[str, SE3], ...] = (
 
 @dataclass
 class SceneOutcome:
-    """What the chain produced for one scene (also written as files)."""
+    """What the chain produced for one scene (also written as files).
+
+    ``notes``: what ``flexauto learn`` would report about the task model (its warnings and the
+    leave-one-demonstration-out figures), and how the robot was chosen when not every
+    situation it runs in could be included in the synthesis.
+    """
 
     scene: str
     demonstrations: int
@@ -62,6 +68,7 @@ class SceneOutcome:
     runs: dict[str, dict[str, Any]] = field(default_factory=dict)
     checks: dict[str, bool] = field(default_factory=dict)
     seconds: float = 0.0
+    notes: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -93,7 +100,10 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
     demos, model, traj_path = _learn_and_reproduce(scene, folder, config, out, say)
     module_set = ModuleSet.load("lwa4p_paper", ee=tool)
     task = SynthesisTask.from_files(traj_path, folder / "task.toml")
-    result = synthesize(task, module_set, "time", make_executor("local", workers), closed_loop=1)
+    others = _reproduce_new(scene, model, config, out)
+    result, how = _synthesize(scene, folder, task, others, module_set, workers)
+    if how:
+        say(f"  [{scene}] {how}")
     write_outputs(result, task, module_set, out / "synthesis")
     funnel = [result.raw_orderings, *[f.survived for f in result.funnel]]
     say(
@@ -104,6 +114,7 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
         scene, len(demos.demos), model.n_components, float(model.gmm.log_likelihood),
         funnel, result.best,
         result.ranking[0].duration if result.ranking else None,
+        notes=[*learning_notes(model), *([how] if how else [])],
     )  # fmt: skip
     if result.best is None:
         outcome.seconds = time.perf_counter() - t0
@@ -123,11 +134,8 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
         f"  [{scene}] ran the generated controller in the twin: "
         f"{_describe(outcome.runs['shipped'])}"
     )
-    if scene == "pick_place":
-        duration = config.get("task", {}).get("duration")
-        _run_new_pick_place(
-            scene, folder, model, duration, assembly, module_set, seeds, outcome, out, say
-        )
+    if others:
+        _run_new_pick_place(scene, folder, others, assembly, module_set, seeds, outcome, out, say)
     outcome.seconds = time.perf_counter() - t0
     return outcome
 
@@ -140,13 +148,14 @@ def _learn_and_reproduce(
     Writes ``model.npz``, ``model.png``, ``traj.npz`` and ``traj.png`` into ``out``; returns
     the demonstrations, the model and the written trajectory file.
     """
-    demos = DemoSet.from_folder(folder / config.get("task", {}).get("demos", "demos"))
-    model = TaskModel.fit(demos)
+    demos, model = learn_scene(folder / config.get("task", {}).get("demos", "demos"))
     model.save(out / "model.npz")
     plot_model(model, out / "model.png")
     say(
         f"  [{scene}] learned {model.n_components} Gaussians from {len(demos.demos)} demonstrations"
     )
+    for line in learning_notes(model):
+        say(f"  [{scene}] {line}")
     frames_file = folder / config.get("task", {}).get("frames", "frames.json")
     duration = config.get("task", {}).get("duration")
     traj = model.reproduce(frames_file, duration=duration)
@@ -155,11 +164,63 @@ def _learn_and_reproduce(
     return demos, model, traj_path
 
 
+def _synthesize(
+    scene: str,
+    folder: Path,
+    task: SynthesisTask,
+    others: dict[str, tuple[dict[str, SE3], Path]],
+    module_set: ModuleSet,
+    workers: int | None,
+) -> tuple[SynthesisResult, str]:
+    """The synthesis for ``task`` that also checks the other situations the robot will run.
+
+    A robot ranked on the shipped frames alone can sit at the edge of its workspace there and
+    miss the next situation by millimetres, so every assembly must also pass the kinematic +
+    static and collision stages on each of ``others`` (the paper chooses the assembly "on the
+    desired pick and place locations"). When none does, the module set cannot do them all
+    with one robot: the ranking is on ``task`` alone and the others are checked in advance.
+
+    Returns:
+        The result, and a line saying how the robot was chosen ("" when no ``others``).
+    """
+    contexts = {
+        n: SynthesisTask.from_files(p, folder / "task.toml") for n, (_, p) in others.items()
+    }
+    executor = make_executor("local", workers)
+    result = synthesize(task, module_set, "time", executor, closed_loop=1, contexts=contexts)
+    if not contexts:
+        return result, ""
+    names = ", ".join(contexts)
+    if result.best is not None:
+        return result, f"synthesized for the shipped frames and {names} together"
+    why = sorted(r for _, r in result.eliminated.values() if r.startswith("context "))
+    how = (
+        f"no assembly of {module_set.name} does the shipped frames and {names} together "
+        f"({len(why)} passed a stage on the shipped frames but not on another, e.g. "
+        f"{why[0] if why else '-'}); synthesized for the shipped frames alone"
+    )
+    return synthesize(task, module_set, "time", executor, closed_loop=1), how
+
+
+def _reproduce_new(
+    scene: str, model: TaskModel, config: dict[str, Any], out: Path
+) -> dict[str, tuple[dict[str, SE3], Path]]:
+    """The never-demonstrated pick-and-place combinations, reproduced into ``new_<i>/traj.npz``
+    (none for other scenes): name -> (frames, trajectory file)."""
+    if scene != "pick_place":
+        return {}
+    duration = config.get("task", {}).get("duration")
+    return {
+        f"new_{i}": (frames, model.reproduce(frames, duration=duration).save(
+            out / f"new_{i}" / "traj.npz"))
+        for i, frames in enumerate(NEW_PICK_PLACE, 1)
+    }  # fmt: skip
+
+
 def _run_new_pick_place(
     scene: str,
     folder: Path,
-    model: TaskModel,
-    duration: float | None,
+    others: dict[str, tuple[dict[str, SE3], Path]],
     assembly: Assembly,
     module_set: ModuleSet,
     seeds: tuple[tuple[float, ...], ...],
@@ -171,10 +232,7 @@ def _run_new_pick_place(
 
     Records each check in ``outcome.checks`` and each run in ``outcome.runs``.
     """
-    for i, frames in enumerate(NEW_PICK_PLACE, 1):
-        name = f"new_{i}"
-        new = model.reproduce(frames, duration=duration)
-        path = new.save(out / name / "traj.npz")
+    for name, (frames, path) in others.items():
         report = check_assembly(
             assembly, module_set.library, SynthesisTask.from_files(path, folder / "task.toml")
         )

@@ -1,9 +1,11 @@
 """Validation runs: N random new task contexts through reproduce -> check -> run.
 
-The task model is learned once from the scene's demonstrations; each context moves the task
-frames to a random pose inside the demonstrated region (the door: its shipped pose ± 2 cm and
-± 5° of yaw; pick and place: pick and place pads anywhere in the box spanned by the
-demonstrated pads, yaw within the demonstrated range), reproduces the trajectory, checks it
+The task model is learned once from the scene's demonstrations, as ``flexauto learn`` does
+(:mod:`flexauto.pipeline.learning`; its warnings and held-out figures are the report's
+``notes``); each context moves the task frames to a random pose inside the demonstrated
+region (the door: its shipped pose ± 2 cm and ± 5° of yaw; pick and place: pick and place
+pads anywhere in the box spanned by the demonstrated pads, yaw within the demonstrated
+range), reproduces the trajectory, checks it
 on the fixed assembly (kinematics, statics, collisions: :func:`flexauto.synthesis.check_assembly`)
 and runs it on the twin. A context succeeds when its run meets the task's bar: pressing RMS
 <= 1 mm with >= 90 % of the force within 20 ± 5 N (door), or the object placed within 10 mm
@@ -28,12 +30,12 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.robot_dir import write_atomic
 from flexauto.backends.scene import SceneSetup
 from flexauto.control.run import RunOptions, run_task
-from flexauto.demos.demoset import DemoSet
 from flexauto.demos.io import read_frames_json
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.library import ModuleLibrary
 from flexauto.pbd.model import TaskModel
+from flexauto.pipeline.learning import learn_scene, learning_notes
 from flexauto.synthesis.feasibility import check_assembly
 from flexauto.synthesis.task import SynthesisTask
 
@@ -73,6 +75,7 @@ class ValidationReport:
     scene: str
     sequence: str
     results: tuple[ContextResult, ...]
+    notes: tuple[str, ...] = ()  # what `flexauto learn` reports about the task model
 
     @property
     def success_rate(self) -> float:
@@ -98,6 +101,7 @@ class ValidationReport:
             "successes": int(sum(r.success for r in self.results)),
             "success_rate": self.success_rate,
             "distribution": dist,
+            "notes": list(self.notes),
             "results": [asdict(r) for r in self.results],
         }
 
@@ -253,7 +257,7 @@ def validate_scene(
     setup = SceneSetup.load(scene)
     assert setup.folder is not None
     sequence = sequence or DEFAULT_ROBOTS.get(setup.tool, DEFAULT_ROBOTS["pen"])
-    model = TaskModel.fit(DemoSet.from_folder(setup.folder / "demos"))
+    _, model = learn_scene(setup.folder / "demos")  # as `flexauto learn` does
     jobs = [
         _job(i, frames, model, sequence, setup.folder)
         for i, frames in enumerate(sample_contexts(setup, contexts, seed))
@@ -263,4 +267,4 @@ def validate_scene(
         results.append(res)
         if progress:
             progress(res)
-    return ValidationReport(setup.name, sequence, tuple(results))
+    return ValidationReport(setup.name, sequence, tuple(results), tuple(learning_notes(model)))
