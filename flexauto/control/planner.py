@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -157,6 +158,39 @@ def plan_start(
     gains = gains or Gains()
     clik = Clik(arm, gains)
     q_rest = np.asarray(q_rest, dtype=float)
+    starts = _start_branches(arm, clik, reference, q_rest, n_seeds, extra_seeds, preferred)
+
+    def rate(i: int) -> BranchRating:
+        seed, q = starts[i]
+        return _rate(arm, clik, reference, q_rest, seed, q, gains, wrench_tcp, collides, dry_dt)
+
+    rated: dict[int, BranchRating] = {}
+    if preferred is not None:
+        # The preferred branch wins whenever it is feasible, whatever the others rate: rate
+        # the branches near it first (in order) and stop at the first feasible one.
+        chosen = _first_feasible_near(starts, np.asarray(preferred, dtype=float), rate, rated)
+        if chosen is not None:
+            return StartPlan(chosen.seed, chosen, tuple(rated.values()), len(starts))
+    ratings = [rated[i] if i in rated else rate(i) for i in range(len(starts))]
+    best = min(ratings, key=lambda r: r.score(gains.dls_sigma))
+    return StartPlan(best.seed, best, tuple(ratings), len(starts))
+
+
+def _start_branches(
+    arm: ControlModel,
+    clik: Clik,
+    reference: TaskReference,
+    q_rest: np.ndarray,
+    n_seeds: int,
+    extra_seeds: Sequence[npt.ArrayLike],
+    preferred: npt.ArrayLike | None,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The distinct IK solutions of the first pose, as ``(seed, q)`` pairs (n,) each [rad],
+    from ``preferred``, ``extra_seeds`` and ``n_seeds`` deterministic seeds, in that order.
+
+    Raises:
+        ControlError: No seed converged.
+    """
     s0 = reference.sample(0)
     starts: list[tuple[np.ndarray, np.ndarray]] = []
     seeds = [np.asarray(s, dtype=float) for s in extra_seeds]
@@ -174,25 +208,23 @@ def plan_start(
             f"the start-up IK found no solution for the first pose {np.round(s0.p, 4)} m "
             f"of the task with assembly {arm.robot.assembly.sequence!r}"
         )
+    return starts
 
-    def rate(i: int) -> BranchRating:
-        seed, q = starts[i]
-        return _rate(arm, clik, reference, q_rest, seed, q, gains, wrench_tcp, collides, dry_dt)
 
-    rated: dict[int, BranchRating] = {}
-    if preferred is not None:
-        # The preferred branch wins whenever it is feasible, whatever the others rate: rate
-        # the branches near it first (in order) and stop at the first feasible one.
-        pref = np.asarray(preferred, dtype=float)
-        for i, (_, q) in enumerate(starts):
-            if np.abs(q - pref).max() < 1e-2:
-                rated[i] = rate(i)
-                if rated[i].feasible:
-                    chosen = rated[i]
-                    return StartPlan(chosen.seed, chosen, tuple(rated.values()), len(starts))
-    ratings = [rated[i] if i in rated else rate(i) for i in range(len(starts))]
-    best = min(ratings, key=lambda r: r.score(gains.dls_sigma))
-    return StartPlan(best.seed, best, tuple(ratings), len(starts))
+def _first_feasible_near(
+    starts: list[tuple[np.ndarray, np.ndarray]],
+    preferred: np.ndarray,
+    rate: Callable[[int], BranchRating],
+    rated: dict[int, BranchRating],
+) -> BranchRating | None:
+    """Rate the branches within 0.01 rad of ``preferred`` (n,) in order, into ``rated`` by
+    index; the first feasible one (None: none is)."""
+    for i, (_, q) in enumerate(starts):
+        if np.abs(q - preferred).max() < 1e-2:
+            rated[i] = rate(i)
+            if rated[i].feasible:
+                return rated[i]
+    return None
 
 
 def _rate(
@@ -207,16 +239,44 @@ def _rate(
     collides: CollisionCheck | None,
     dry_dt: float,
 ) -> BranchRating:
+    """The branch that starts at ``q_start`` rated: its start-up move from ``q_rest``
+    (routed around what ``collides`` flags) and a kinematic dry run along ``reference``."""
+    torque = _torque_ratio(arm, reference, wrench_tcp)
+    idx = arm.arm
+    hit = False
+    via: tuple[np.ndarray, ...] = ()
+    if collides is not None:  # the start-up move: direct, or around what the rules flag
+        veto = collides
+        found, _ = collision_free_via(arm, q_rest, q_start, lambda q: "hit" if veto(q) else "")
+        hit, via = found is None, found or ()
+    move = StartupMove.within_limits(
+        [q_rest, *via, q_start], arm.velocity[idx], arm.acceleration[idx], gains.p2p_speed_scale
+    )
+    ratio = 0.0
+    for p2p in move.segments:
+        for t in np.linspace(0.0, p2p.duration, 25):
+            q, qd, qdd = p2p(float(t))
+            ratio = max(ratio, torque(q, qd, qdd, -1))
+    dry = _dry_run(arm, clik, reference, q_start, torque, None if hit else collides, dry_dt,
+                   ratio)  # fmt: skip
+    distance = float(np.linalg.norm(q_start - q_rest))
+    return BranchRating(seed, q_start, dry.ratio, dry.limited, hit or dry.hit, dry.sigma_min,
+                        distance, dry.speed, dry.speed_joint, via)  # fmt: skip
+
+
+_Torque = Callable[[np.ndarray, np.ndarray, np.ndarray, int], float]
+
+
+def _torque_ratio(
+    arm: ControlModel, reference: TaskReference, wrench_tcp: npt.ArrayLike | None
+) -> _Torque:
+    """``torque(q, qd, qdd, k)``: the largest ``|τ| / τ_peak`` over the arm joints for the arm
+    state ``q, qd, qdd`` (n,) each [rad, rad/s, rad/s²]: inverse dynamics, friction and, at a
+    reference sample ``k >= 0``, the expected tool wrench weighted by the ``contact`` signal."""
     model, data = arm.model, arm.model.createData()
     idx, peak = arm.arm, arm.peak_torque[arm.arm]
     wrench = None if wrench_tcp is None else np.asarray(wrench_tcp, dtype=float)
     fric = arm.robot
-    stride = max(1, round(dry_dt / reference.dt))
-    dt = stride * reference.dt
-    ratio, limited, hit, smin, speed, speed_joint = 0.0, False, False, np.inf, 0.0, 0
-    # The guarded run clips at the limits minus the CLIK's margin: a branch that needs that
-    # margin loses tracking there, so it counts as limited.
-    (lo, hi), vmax = clik.limits, arm.velocity[idx]
 
     def torque(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, k: int) -> float:
         qf = arm.full_q(q)
@@ -235,18 +295,39 @@ def _rate(
                 tau = tau + J[:, idx].T @ np.concatenate([R @ w[:3], R @ w[3:]])
         return float(np.max(np.abs(tau) / peak))
 
-    via: tuple[np.ndarray, ...] = ()
-    if collides is not None:  # the start-up move: direct, or around what the rules flag
-        veto = collides
-        found, _ = collision_free_via(arm, q_rest, q_start, lambda q: "hit" if veto(q) else "")
-        hit, via = found is None, found or ()
-    move = StartupMove.within_limits(
-        [q_rest, *via, q_start], arm.velocity[idx], arm.acceleration[idx], gains.p2p_speed_scale
-    )
-    for p2p in move.segments:
-        for t in np.linspace(0.0, p2p.duration, 25):
-            q, qd, qdd = p2p(float(t))
-            ratio = max(ratio, torque(q, qd, qdd, -1))
+    return torque
+
+
+class _DryRun(NamedTuple):
+    """What the kinematic dry run of one branch needed."""
+
+    ratio: float  # peak torque ratio, the start-up move's included
+    limited: bool  # left the CLIK's position limits
+    hit: bool  # collided on the task path
+    sigma_min: float  # smallest singular value met
+    speed: float  # largest |q̇_d| / q̇_max
+    speed_joint: int  # arm joint where it was needed
+
+
+def _dry_run(
+    arm: ControlModel,
+    clik: Clik,
+    reference: TaskReference,
+    q_start: np.ndarray,
+    torque: _Torque,
+    collides: CollisionCheck | None,
+    dry_dt: float,
+    ratio: float,
+) -> _DryRun:
+    """The CLIK run kinematically along ``reference`` from ``q_start`` every ``dry_dt`` [s]
+    (unguarded); the torque ratio (from ``ratio`` on) and ``collides`` checked every 5th
+    step."""
+    stride = max(1, round(dry_dt / reference.dt))
+    dt = stride * reference.dt
+    limited, hit, smin, speed, speed_joint = False, False, np.inf, 0.0, 0
+    # The guarded run clips at the limits minus the CLIK's margin: a branch that needs that
+    # margin loses tracking there, so it counts as limited.
+    (lo, hi), vmax = clik.limits, arm.velocity[arm.arm]
     state = ClikState.at_rest(q_start)
     for k in range(0, len(reference), stride):
         state = clik.step(state, dt, *reference.sample(k), guard=False)
@@ -259,7 +340,4 @@ def _rate(
             ratio = max(ratio, torque(state.q, state.qd, state.qdd, k))
             if collides is not None and not hit and collides(arm.full_q(state.q)):
                 hit = True
-    distance = float(np.linalg.norm(q_start - q_rest))
-    return BranchRating(
-        seed, q_start, ratio, limited, hit, smin, distance, speed, speed_joint, via
-    )  # fmt: skip
+    return _DryRun(ratio, limited, hit, smin, speed, speed_joint)
