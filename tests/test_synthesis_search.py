@@ -228,6 +228,7 @@ def test_chain_of_centres_is_invariant(kit_library: ModuleLibrary) -> None:
         assembly = Assembly.from_string(text, kit_library)
         chain = CentreChain.of([ModuleGeometry.of(m) for m in assembly.modules], base)
         assert chain.supported and chain.zone is not None
+        assert len(chain.elbows) == sum(m.kind == "joint" for m in assembly.modules) - 2
         arm = ArmModel.from_assembly(assembly, base)
         lengths = [d for d in chain.lengths if d > 0]
         i, lo, hi, _ = chain.zone
@@ -244,6 +245,14 @@ def test_chain_of_centres_is_invariant(kit_library: ModuleLibrary) -> None:
             angle = np.arccos(back @ centres[-1][1] / np.linalg.norm(back))
             assert lo - 1e-9 <= angle <= hi + 1e-9
             assert chain.lengths[i] == pytest.approx(np.linalg.norm(back), abs=1e-12)
+            for k, (_, _, near, far) in enumerate(chain.elbows, start=1):  # middle centres
+                elbow = np.arccos(
+                    (pts[k - 1] - pts[k])
+                    @ (pts[k + 1] - pts[k])
+                    / np.linalg.norm(pts[k - 1] - pts[k])
+                    / np.linalg.norm(pts[k + 1] - pts[k])
+                )
+                assert near - 1e-9 <= elbow <= far + 1e-9
 
 
 def _poses_of(tcps: list[SE3], free: bool) -> WristPoses:

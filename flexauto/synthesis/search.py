@@ -59,6 +59,18 @@ at most arc), or of the circle the free turn sweeps. The triangle inequality on 
 ``P_0`` lies outside ``[max(0, 2 max d - sum d), sum d]``, no configuration reaches that
 waypoint (joint limits only shrink the reachable set).
 
+The elbow: at a joint module of two axes meeting at its centre ``c`` between two others, the
+segment in (to the previous centre) is fixed in its input body at ``alpha`` from the first
+axis, the segment out fixed in its output body at ``gamma`` from the second. Turning about the
+first axis puts the segment in at some ``psi`` in ``[|alpha - beta|, min(alpha + beta, 2 pi -
+alpha - beta)]`` from the second axis; turning about the second puts the segment out anywhere
+on its cone about it, at ``|psi - gamma|`` to ``min(psi + gamma, 2 pi - psi - gamma)`` from
+the segment in. So the distance between the previous and the next centre lies in
+``[sqrt(a^2 + b^2 - 2 a b cos lo), sqrt(a^2 + b^2 - 2 a b cos hi)]``, and the polygon test
+holds with that pair as one segment of a range of lengths (``l_i <= s_i <= h_i``: the span is
+at most ``sum h`` and at least ``max_i(l_i - sum_(j != i) h_j)``, triangle inequality again).
+With straight links on both sides of a PowerBall the angle is exactly 90 degrees.
+
 The cone: when the last joint module has two axes meeting at its centre ``c`` (a PowerBall),
 the previous point ``P`` is fixed in its input body, at the fixed angle ``alpha`` from the first
 axis ``a1``. Turning about ``a1`` (through ``c``) keeps that angle; the second axis ``a2`` is

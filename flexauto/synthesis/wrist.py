@@ -20,7 +20,7 @@ wrist must be (:class:`WristPoses`). The search turns them into a cut.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 from typing import Literal
@@ -165,6 +165,9 @@ class CentreChain:
             angle between it (wrist to previous centre) and the wrist's second axis lies in
             ``[lo, hi]`` [rad] at every configuration, and ``axis`` is that second axis in
             the tcp frame.  # axis: (3,)
+        elbows: For each two-axis joint module between two others: ``(before, after, lo,
+            hi)``: the angle at its centre between the segments ``lengths[before]`` (to the
+            previous centre) and ``lengths[after]`` (to the next) lies in ``[lo, hi]`` [rad].
     """
 
     supported: bool
@@ -173,6 +176,7 @@ class CentreChain:
     wrist: np.ndarray
     slack: float
     zone: tuple[int, float, float, np.ndarray] | None = None
+    elbows: tuple[tuple[int, int, float, float], ...] = ()
 
     @classmethod
     def of(cls, pieces: Sequence[ModuleGeometry], base_pose: SE3) -> CentreChain:
@@ -184,28 +188,77 @@ class CentreChain:
         last = np.zeros(3)  # the last centre, in the current frame
         slack = 0.0
         zone: tuple[int, float, float, np.ndarray] | None = None
+        elbows: list[tuple[int, int, float, float]] = []
+        # the previous joint module, the angle (and index) of its segment in, and the
+        # current frame's axes in its exit frame
+        before: tuple[ModuleGeometry, float, int] | None = None
+        turn = np.eye(3)
         for piece in pieces:
             if piece.kind == "unsupported":
                 return none
             if piece.kind == "joint":
                 zone = None
+                alpha = np.nan
                 if first is None:
                     first = frame.apply(piece.entry_point)
                 else:
                     into = last - piece.entry_point
                     lengths.append(float(np.linalg.norm(into)))
                     zone = _zone(piece, into, len(lengths) - 1)
+                    if before is not None:
+                        elbow = _elbow(before, turn @ -into, len(lengths) - 1)
+                        elbows += [elbow] if elbow is not None else []
+                    alpha = _angle(into, piece.wrist[0]) if piece.wrist is not None else np.nan
+                before = (piece, alpha, len(lengths) - 1)
+                turn = np.eye(3)
                 lengths += piece.inner
                 frame, last = SE3.identity(), piece.exit_point
                 continue
             slack += piece.slack
             frame = frame @ piece.through
             last = piece.through.inverse().apply(last)
+            turn = turn @ piece.through.rotation
             if zone is not None:
                 zone = (*zone[:3], piece.through.rotation.T @ zone[3])
         if first is None:
             return none
-        return cls(True, first, tuple(lengths), last, slack, zone)
+        return cls(True, first, tuple(lengths), last, slack, zone, tuple(elbows))
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> float:
+    """The angle between two vectors [rad] (nan for a zero vector)."""
+    n = float(np.linalg.norm(u) * np.linalg.norm(v))
+    return float(np.arccos(np.clip(u @ v / n, -1.0, 1.0))) if n > 1e-12 else np.nan
+
+
+def _band(alpha: float, beta: float) -> tuple[float, float]:
+    """Angles a vector at ``alpha`` from one axis makes with a second axis at ``beta`` from
+    the first, as it turns about the first: ``[|alpha - beta|, min(alpha + beta, 2 pi -
+    alpha - beta)]`` (the spherical triangle inequality, every value attained)."""
+    return abs(alpha - beta), min(alpha + beta, 2 * np.pi - alpha - beta)
+
+
+def _elbow(
+    before: tuple[ModuleGeometry, float, int], out: np.ndarray, after: int
+) -> tuple[int, int, float, float] | None:
+    """The angle range at a two-axis joint module's centre between the segment in (``alpha``
+    from its first axis, fixed in its input body) and the segment out (``out``, fixed in its
+    output body at ``gamma`` from the second axis). Turning about the first axis puts the
+    segment in at an angle ``psi`` in ``_band(alpha, beta)`` from the second axis; turning
+    about the second puts the segment out anywhere on its cone of half angle ``gamma``
+    about it: the angle between the two is ``|psi - gamma|`` to ``min(psi + gamma, 2 pi -
+    psi - gamma)``; the union over ``psi`` is one interval."""
+    piece, alpha, into = before
+    if piece.wrist is None or np.isnan(alpha):
+        return None
+    gamma = _angle(out, piece.wrist[1])
+    if np.isnan(gamma):
+        return None
+    lo, hi = _band(alpha, piece.wrist[2])
+    near = max(0.0, lo - gamma, gamma - hi)
+    far = np.pi if lo <= np.pi - gamma <= hi else max(min(p + gamma, 2 * np.pi - p - gamma)
+                                                      for p in (lo, hi))  # fmt: skip
+    return into, after, near, float(far)
 
 
 def _zone(
@@ -294,24 +347,26 @@ class WristPoses:
 
     def verdict(self, chain: CentreChain) -> str:
         """Why no configuration of an arm with this chain reaches every waypoint ("" when
-        the bounds allow it): the polygon inequality on the chain of centres, and the
-        wrist's cone (see :mod:`flexauto.synthesis.search` for the proof)."""
+        the bounds allow it): the polygon inequality on the chain of centres (with each
+        elbow's range of angles, if any), and the wrist's cone (see
+        :mod:`flexauto.synthesis.search` for the proof)."""
         if not chain.supported:
             return ""
         w = chain.wrist
         e = float(self.slack(float(np.linalg.norm(w)), chain.slack))
         lo, hi = (x[0] for x in self.distances(chain.first, w))
-        span = _spans(chain.lengths)
-        bad = (lo - e > span[1]) | (hi + e < span[0])
-        if bad.any():
-            k = int(np.argmax(bad))
-            near, far = (lo[k], hi[k]) if self.free_axis else (lo[k], lo[k])
-            where = f"{near:.3f} m" if near == far else f"{near:.3f}-{far:.3f} m"
-            return (
-                f"wrist centre {where} from the first joint centre at t={self.times[k]:.3f} s "
-                f"(step {self.steps[k]}); the joint centres between them span only "
-                f"{span[0]:.3f}-{span[1]:.3f} m"
-            )
+        whole = range(len(chain.lengths))
+        for span, how in _chains(chain, whole):
+            bad = (lo - e > span[1]) | (hi + e < span[0])
+            if bad.any():
+                k = int(np.argmax(bad))
+                near, far = (lo[k], hi[k]) if self.free_axis else (lo[k], lo[k])
+                where = f"{near:.3f} m" if near == far else f"{near:.3f}-{far:.3f} m"
+                return (
+                    f"wrist centre {where} from the first joint centre at t={self.times[k]:.3f}"
+                    f" s (step {self.steps[k]}); the joint centres between them span only "
+                    f"{max(span[0], 0.0):.3f}-{span[1]:.3f} m{how}"
+                )
         if chain.zone is None:
             return ""
         i, band_lo, band_hi, axis = chain.zone
@@ -330,29 +385,51 @@ class WristPoses:
         zlo, zhi = _zone_distances(
             chain.first, p, n, d, max(0.0, band_lo - psi), min(np.pi, band_hi + psi)
         )
-        rest = _spans(chain.lengths[:i] + chain.lengths[i + 1 :])
-        bad = (zlo - e > rest[1]) | (zhi + e < rest[0])
-        if bad.any():
-            k = int(np.argmax(bad))
-            return (
-                f"wrist cone: at t={self.times[k]:.3f} s (step {self.steps[k]}) the centre "
-                f"before the wrist ({d:.3f} m from it, at "
-                f"{np.degrees(band_lo):.1f}-{np.degrees(band_hi):.1f} deg from its second "
-                f"axis) is {zlo[k]:.3f}-{zhi[k]:.3f} m from the first joint centre; the joint "
-                f"centres between them span {rest[0]:.3f}-{rest[1]:.3f} m"
-            )
+        for rest, how in _chains(chain, range(i)):
+            bad = (zlo - e > rest[1]) | (zhi + e < rest[0])
+            if bad.any():
+                k = int(np.argmax(bad))
+                return (
+                    f"wrist cone: at t={self.times[k]:.3f} s (step {self.steps[k]}) the centre "
+                    f"before the wrist ({d:.3f} m from it, at "
+                    f"{np.degrees(band_lo):.1f}-{np.degrees(band_hi):.1f} deg from its second "
+                    f"axis) is {zlo[k]:.3f}-{zhi[k]:.3f} m from the first joint centre; the "
+                    f"joint centres between them span {max(rest[0], 0.0):.3f}-{rest[1]:.3f} m"
+                    f"{how}"
+                )
         return ""
 
 
-ANGLE_SLACK = 1e-7  # [rad]: rounding of the arccos of unit-vector products
+def _chains(chain: CentreChain, part: range) -> Iterator[tuple[tuple[float, float], str]]:
+    """Spans of the segments ``part`` of the chain: exact lengths, then with each elbow
+    inside ``part`` as one segment of a range of lengths (``|prev - next|`` at the elbow's
+    angles: ``a^2 + b^2 - 2 a b cos(angle)``)."""
+    segments = [(chain.lengths[j], chain.lengths[j]) for j in part]
+    yield _interval_span(segments), ""
+    for before, after, near, far in chain.elbows:
+        if before not in part or after not in part:
+            continue
+        a, b = chain.lengths[before], chain.lengths[after]
+        near, far = max(0.0, near - ANGLE_SLACK), min(np.pi, far + ANGLE_SLACK)
+        low = np.sqrt(max(a * a + b * b - 2 * a * b * np.cos(near), 0.0))
+        high = np.sqrt(max(a * a + b * b - 2 * a * b * np.cos(far), 0.0))
+        rest = [(chain.lengths[j],) * 2 for j in part if j not in (before, after)]
+        yield (
+            _interval_span([*rest, (low, high)]),
+            f" (with the elbow's angle {np.degrees(near):.1f}-{np.degrees(far):.1f} deg)",
+        )
 
 
-def _spans(lengths: Sequence[float]) -> tuple[float, float]:
-    """Distances a chain of segments can span: ``[max(0, 2 max - sum), sum]`` [m], widened
-    by ``FLOAT_SLACK``."""
-    total = float(sum(lengths))
-    low = max(0.0, 2.0 * max(lengths, default=0.0) - total)
+def _interval_span(segments: Sequence[tuple[float, float]]) -> tuple[float, float]:
+    """Distances a chain of segments of lengths in ``[lo, hi]`` can span: at most the sum of
+    the ``hi``, at least ``max(0, max_i(lo_i - sum_(j != i) hi_j))`` (triangle inequality),
+    widened by ``FLOAT_SLACK`` [m]."""
+    total = float(sum(h for _, h in segments))
+    low = max([0.0, *(lo - (total - h) for lo, h in segments)])
     return low - FLOAT_SLACK, total + FLOAT_SLACK
+
+
+ANGLE_SLACK = 1e-7  # [rad]: rounding of the arccos of unit-vector products
 
 
 def _zone_distances(
