@@ -104,15 +104,20 @@ def test_contact_plan_offsets_only_where_the_path_touches(assembly: Assembly) ->
     )
     assert np.all(plan.weight[plan.distance > 0.01] == 0.0)
     assert np.all(plan.offset[plan.distance > 0.01] == 0.0)
-    # the depth the ranked reference presses with: the plan's in full contact, and in the
-    # fades the distance counts up to ``touch`` only
-    pressed = plan.pressed_offset()
+    # the depth the ranked reference presses with: the plan's in full contact; ramped in
+    # over twice the window, the distance counting up to ``touch`` only
+    depth, ramp = plan.pressed()
     full = plan.weight == 1.0
-    np.testing.assert_array_equal(pressed[full], plan.offset[full])
+    np.testing.assert_array_equal(ramp[full], 1.0)
+    np.testing.assert_array_equal(depth[full], plan.offset[full])
     fade = hit & ~full
-    assert fade.any()
-    np.testing.assert_allclose(pressed[fade], plan.weight[fade] * (plan.touch + 0.01), atol=1e-15)
-    assert np.all(pressed[~hit] == 0.0)
+    assert np.all(ramp[fade] >= plan.weight[fade]) and np.all(ramp[fade] < 1.0)
+    assert np.any((plan.weight == 0.0) & (ramp > 0.0))  # starts before the contact weight
+    assert np.all(ramp[plan.distance >= 0.02] == 0.0) and np.all(ramp[~hit] == 0.0)
+    np.testing.assert_allclose(depth[fade], ramp[fade] * (plan.touch + 0.01), atol=1e-15)
+    same, w = plan.pressed(ramp=0.01)  # over the contact window: the contact weight
+    np.testing.assert_allclose(w, plan.weight, atol=1e-15)
+    np.testing.assert_array_equal(same[full], plan.offset[full])
 
 
 def test_collision_check_sees_the_floor(assembly: Assembly) -> None:

@@ -62,12 +62,19 @@ class ContactPlan(NamedTuple):
     depth: float
     touch: float = 1e-3
 
-    def pressed_offset(self) -> np.ndarray:
-        """The offset with the distance clipped at ``touch``: ``w (min(s, touch) + depth)``
-        [m]. Equal to :attr:`offset` where the tool is fully in contact (``w = 1``); in the
-        fades it adds at most ``touch`` to the depth.  # (T,)"""
-        s = np.where(np.isfinite(self.distance), np.minimum(self.distance, self.touch), 0.0)
-        return np.where(self.weight > 0, self.weight * (s + self.depth), 0.0)
+    def pressed(self, ramp: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+        """The depth a pressing reference holds and its weight: ``(v (min(s, touch) + depth),
+        v)`` [m], [-], each (T,).
+
+        ``v`` rises like the contact weight (smoothstep) but over ``ramp`` [m] instead of the
+        contact window (the default, twice the window, halves the acceleration of an
+        approach that reaches for the depth at speed); where the tool is fully in contact
+        ``v = w = 1`` and the depth is :attr:`offset`.
+        """
+        hit = np.isfinite(self.distance)
+        s = np.where(hit, self.distance, 0.0)
+        v = np.where(hit, 1.0 - _smoothstep((s - self.touch) / (ramp - self.touch)), 0.0)
+        return np.where(v > 0, v * (np.minimum(s, self.touch) + self.depth), 0.0), v
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:

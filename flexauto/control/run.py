@@ -182,9 +182,9 @@ class _Task:
 
     def reference(self, law: TimeLaw) -> TaskReference:
         """The task reference timed by ``law``."""
-        offset = None if self.contact is None else self.contact.pressed_offset()
+        press = None if self.contact is None else self.contact.pressed()
         return _reference(law, self.t, self.position, self.data["quaternion"], self.dt,
-                          self.signals, self.arm, offset)  # fmt: skip
+                          self.signals, self.arm, press)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -217,8 +217,8 @@ def _set_up(
     arm = ControlModel.from_assembly(
         assembly, setup.base_pose, opts.payload_error, opts.friction_error, opts.plant.payload_mass
     )
-    offset = None if contact is None else contact.pressed_offset()
-    reference = _reference(law, t, position, data["quaternion"], dt, signals, arm, offset)
+    press = None if contact is None else contact.pressed()
+    reference = _reference(law, t, position, data["quaternion"], dt, signals, arm, press)
     q_rest = np.zeros(arm.n) if opts.q_rest is None else np.asarray(opts.q_rest, dtype=float)
     if q_rest.shape != (arm.n,):
         raise ControlError(f"q_rest has {q_rest.size} entries; the arm has {arm.n} joints")
@@ -297,15 +297,15 @@ def _calibrated(
     press["depth_mm"] = contact.depth * 1e3
     if not opts.calibrate_press:
         return schedule, press
-    extra, held = press_correction(task.world, assembly, task.arm, opts.gains, contact,
-                                   quaternion, task.force, wrench,
+    extra, held = press_correction(task.world, assembly, task.arm, opts.gains,
+                                   schedule.reference, contact.depth, task.force, wrench,
                                    schedule.start.chosen.q_start)  # fmt: skip
     press.update(correction_mm=extra * 1e3, held_force_n=held)
     if extra != 0.0:
         moved = plan_contact(task.world, task.data["position"], quaternion, contact.depth + extra)
         reference = _reference(schedule.law, task.t, moved.position, quaternion, task.dt,
                                {**task.signals, "contact": moved.weight}, task.arm,
-                               moved.pressed_offset())  # fmt: skip
+                               moved.pressed())  # fmt: skip
         schedule = dataclasses.replace(schedule, reference=reference)
     return schedule, press
 
@@ -508,28 +508,31 @@ def _ticks(
 
 def _reference(
     law: TimeLaw, t: np.ndarray, position: Any, quaternion: Any, dt: float,
-    signals: dict[str, Any], arm: ControlModel, offset: np.ndarray | None = None,
+    signals: dict[str, Any], arm: ControlModel,
+    press: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> TaskReference:  # fmt: skip
     """The task reference on the control grid, timed by ``law``.
 
     A ranked law (one with a joint path) is followed exactly in free space: the reference is
     the forward kinematics of the ranked joint path (the tool unloaded). Where the
-    ``contact`` signal ``w`` is on, the pressing depth along the tool axis is the contact
-    plan's (``offset`` (T,) [m], :meth:`ContactPlan.pressed_offset`: in full contact it
-    follows the measured surface and holds the calibrated depth) instead of the compression
-    ``c`` synthesis held the spring tool at: the reference moves by ``offset − w c`` along the
-    tool axis. ``w`` and ``offset`` are re-timed by PCHIP (C1: linear interpolation between
-    the trajectory's samples put kinks, and torque spikes, into the press transitions).
+    tool presses, the depth along the tool axis is the contact plan's (``press = (d, v)``,
+    (T,) each, :meth:`ContactPlan.pressed`: in full contact ``d`` follows the measured
+    surface and holds the calibrated depth, ``v`` ramps it in and out) instead of the
+    compression ``c`` synthesis held the spring tool at: the reference moves by ``d − v c``
+    along the tool axis. ``d``, ``v`` and the contact weight are re-timed by PCHIP (C1:
+    linear interpolation between the trajectory's samples put kinks, and torque spikes, into
+    the press transitions).
     """
     if law.t.size == 2:  # uniform: the trajectory's own samples, stretched
         scale = law.duration / float(t[-1] - t[0])
         return TaskReference.from_arrays(t[0] + (t - t[0]) * scale, position, quaternion, dt,
                                          signals)  # fmt: skip
-    press = "contact" in signals and offset is not None
-    extra = {**signals, _OFFSET: offset} if press else signals
-    smooth = ("contact", _OFFSET) if press else ()
+    extra = dict(signals)
+    if press is not None and "contact" in signals:
+        extra.update({_DEPTH: press[0], _RAMP: press[1]})
+    smooth = ("contact", _DEPTH, _RAMP) if _DEPTH in extra else ()
     grid, pos, quat, sig = law.apply(t, position, quaternion, extra, smooth=smooth)
-    plan_offset = sig.pop(_OFFSET, None)
+    depth, ramp = sig.pop(_DEPTH, None), sig.pop(_RAMP, None)
     q = law.joint_path(grid)
     if q is not None:
         poses = [arm.tcp_pose(qk[arm.arm]) for qk in q]
@@ -537,14 +540,14 @@ def _reference(
         ranked = np.array([T.quaternion for T in poses])
         ranked[np.sum(ranked * quat, axis=1) < 0] *= -1
         quat = ranked
-        if plan_offset is not None:
+        if depth is not None and ramp is not None:
             axis = np.array([T.rotation[:, 2] for T in poses])  # (N, 3)
             held = _held_compression(arm, q, pos, axis)  # (N,)
-            pos = pos + (plan_offset - sig["contact"] * held)[:, None] * axis
+            pos = pos + (depth - ramp * held)[:, None] * axis
     return TaskReference.from_arrays(grid, pos, quat, dt, sig)
 
 
-_OFFSET = "_press_offset"  # the contact plan's offset, re-timed beside the signals
+_DEPTH, _RAMP = "_press_depth", "_press_ramp"  # ContactPlan.pressed, re-timed as signals
 
 
 def _held_compression(
