@@ -20,6 +20,7 @@ from flexauto.demos.io import frames_to_json, read_frames_json
 from flexauto.demos.preprocess import sign_continuous
 from flexauto.errors import PbdError
 from flexauto.geometry import SE3, qmatrix
+from flexauto.pbd.context import FrameContext
 from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.frames import TaskFrame, frames_from_poses
 from flexauto.pbd.manifold import Manifold
@@ -91,6 +92,8 @@ class TaskModel:
             the demonstrations did not move relative to each other).
         report: JSON-ready facts about the fit: estimator, component scores, leave-one-out
             errors per demonstration (after :meth:`validate`).
+        context: Each frame's local mean conditioned on where the other frames are
+            (:class:`~flexauto.pbd.context.FrameContext`), or ``None``: the plain TP-GMM.
     """
 
     gmm: TPGMM
@@ -101,6 +104,7 @@ class TaskModel:
     demo_names: tuple[str, ...]
     notes: tuple[str, ...] = ()
     report: dict = field(default_factory=dict)
+    context: FrameContext | None = None
 
     @classmethod
     def fit(
@@ -112,6 +116,7 @@ class TaskModel:
         progress: Callable[[int, float], None] | None = None,
         estimator: CovarianceEstimator | None = None,
         max_iter: int = 200,
+        context: bool = False,
     ) -> TaskModel:
         """Fit a TP-GMM with ``components`` Gaussians, or choose the count on held-out demos.
 
@@ -130,21 +135,26 @@ class TaskModel:
                 ``CovarianceEstimator.full()``: plain EM as in pbdlib (``learn --estimator
                 plain``).
             max_iter: Most EM iterations of the final fit (reaching it is noted).
+            context: Condition each frame's local mean on where the other frames are
+                (flexauto/pbd/context.py); ``False`` (the default): the plain TP-GMM product.
         """
         est = CovarianceEstimator() if estimator is None else estimator
         notes: list[str] = []
         report: dict = {
             "estimator": dataclasses.asdict(est),
             "demo_frames": _demo_frames(demos),
+            "context": bool(context),
         }
         k, selection, note = cls._choose_components(
-            demos, components, candidates, reg, progress, est
+            demos, components, candidates, reg, progress, est, context
         )
         if selection is not None:
             report["selection"] = selection
         if note:
             notes.append(note)
-        model = cls._fit_k(demos, k, reg, est, max_iter)
+        model = cls._fit_k(demos, k, reg, est, max_iter, context)
+        if model.context is not None:
+            report["context_explained"] = model.context.summary(model.frame_names)
         g = model.gmm
         if not g.converged:
             notes.append(
@@ -163,6 +173,7 @@ class TaskModel:
         reg: float,
         progress: Callable[[int, float], None] | None,
         est: CovarianceEstimator,
+        context: bool = False,
     ) -> tuple[int, dict | None, str]:
         """The component count for :meth:`fit`: ``"auto"``: the held-out selection; an
         integer: itself.
@@ -176,7 +187,7 @@ class TaskModel:
         if components == "auto":
             n_max = max(1, len(demos.demos[0].s) * len(demos) // 10)
             sel = select_components(
-                demos, lambda d, k: cls._fit_k(d, k, reg, est), candidates,
+                demos, lambda d, k: cls._fit_k(d, k, reg, est, context=context), candidates,
                 limit=n_max, progress=progress,
             )  # fmt: skip
             scores: dict = {
@@ -191,7 +202,13 @@ class TaskModel:
 
     @classmethod
     def _fit_k(
-        cls, demos: DemoSet, k: int, reg: float, est: CovarianceEstimator, max_iter: int = 200
+        cls,
+        demos: DemoSet,
+        k: int,
+        reg: float,
+        est: CovarianceEstimator,
+        max_iter: int = 200,
+        context: bool = False,
     ) -> TaskModel:
         # Samples of one demonstration are strongly correlated: beyond FIT_SAMPLES per
         # demonstration they add EM time more than information. 100 would cut EM on the
@@ -200,12 +217,13 @@ class TaskModel:
         demos = thin(demos, -(-max(len(d.s) for d in demos.demos) // FIT_SAMPLES))
         manifold = Manifold.pose(n_extra=len(demos.extra_names))
         data = project_demos(demos, manifold)
-        gmm = TPGMM.fit(
-            data, manifold, k, reg=reg, max_iter=max_iter, estimator=est, demo_ids=demo_ids(demos)
-        )
+        ids = demo_ids(demos)
+        gmm = TPGMM.fit(data, manifold, k, reg=reg, max_iter=max_iter, estimator=est, demo_ids=ids)
+        frames = [frames_from_poses(d.frames, demos.frame_names) for d in demos.demos]
+        ctx = FrameContext.fit(data, ids, frames) if context else None
         return cls(
             gmm, demos.frame_names, demos.extra_names, demos.mean_duration, data,
-            tuple(d.name for d in demos.demos),
+            tuple(d.name for d in demos.demos), context=ctx,
         )  # fmt: skip
 
     def validate(self, demos: DemoSet, every: int = 4) -> TaskModel:
@@ -229,7 +247,10 @@ class TaskModel:
         est = CovarianceEstimator(**est_d) if est_d else CovarianceEstimator()
         k = self.n_components
         small = thin(demos, every)
-        res = leave_one_out(demos, lambda d: self._fit_k(d, k, 1e-5, est), fit_on=small)
+        ctx = bool(self.report.get("context", self.context is not None))
+        res = leave_one_out(
+            demos, lambda d: self._fit_k(d, k, 1e-5, est, context=ctx), fit_on=small
+        )
         report = dict(self.report)
         report["heldout"] = [r.as_dict() for r in res]
         report["tube"] = round(float(np.mean([r.tube for r in res])), 4)
@@ -290,7 +311,10 @@ class TaskModel:
         if not dur > 0:
             raise PbdError(f"duration={duration}: must be positive [s]")
         s = np.linspace(0.0, 1.0, samples)
-        mu, sigma, _, _ = self.gmm.reproduce(frames_from_poses(poses, self.frame_names), s)
+        tf = frames_from_poses(poses, self.frame_names)
+        ctx = self.context
+        cond = None if ctx is None else (lambda j, mu: ctx.condition(tf, j, s, mu))
+        mu, sigma, _, _ = self.gmm.reproduce(tf, s, condition=cond)
         q = canonical_sign(mu[:, 3:7] / np.linalg.norm(mu[:, 3:7], axis=1, keepdims=True))
         J = np.zeros((samples, 6, sigma.shape[-1]))
         J[:, :3, :3] = np.eye(3)
@@ -327,9 +351,14 @@ class TaskModel:
             "notes": list(self.notes),
             "report": self.report,
         }
+        ctx = self.context
+        extra = {} if ctx is None else {
+            "context_phase": ctx.phase, "context_anchor_mean": ctx.anchor_mean,
+            "context_gains": ctx.gains, "context_explained": ctx.explained,
+        }  # fmt: skip
         return atomic_savez(
             path, meta=np.array(json.dumps(meta)), priors=g.priors, means=g.means,
-            covariances=g.covariances, data=self.data,
+            covariances=g.covariances, data=self.data, **extra,
         )  # fmt: skip
 
     @classmethod
@@ -355,6 +384,7 @@ class TaskModel:
             float(meta["duration"]), f.data, tuple(str(n) for n in meta["demo_names"]),
             tuple(str(n) for n in notes) if isinstance(notes, list) else (),
             report if isinstance(report, dict) else {},
+            None if f.context is None else FrameContext(*f.context),
         )  # fmt: skip
 
     def __repr__(self) -> str:

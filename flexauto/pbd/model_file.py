@@ -35,6 +35,8 @@ class ModelFile(NamedTuple):
     means: np.ndarray  # (P, K, A)
     covariances: np.ndarray  # (P, K, d, d)
     data: np.ndarray  # (P, N, A)
+    # phase (S,), anchor_mean (P, 3, m), gains (P, S, 4, m), explained (P, S, 2), or None
+    context: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def _names(meta: dict[str, Any], key: str, src: str) -> tuple[str, ...]:
@@ -125,4 +127,28 @@ def read_model(path: str | Path) -> ModelFile:
     except np.linalg.LinAlgError:
         raise PbdError(f"{src}: covariances are not positive definite") from None
     data = float_array(arrays["data"], f"{src}: data", PbdError, shape=(P, None, A), max_abs=1e6)
-    return ModelFile(meta, manifold, priors, means, cov, data)
+    return ModelFile(meta, manifold, priors, means, cov, data, _context(arrays, src, P))
+
+
+def _context(arrays: dict[str, np.ndarray], src: str, P: int):
+    """The optional ``context_*`` arrays (a :class:`~flexauto.pbd.context.FrameContext`)."""
+    names = ("context_phase", "context_anchor_mean", "context_gains", "context_explained")
+    present = [n for n in names if n in arrays]
+    if not present:
+        return None
+    if len(present) != len(names):
+        missing = [n for n in names if n not in arrays]
+        raise PbdError(f"{src}: has {present} but lacks {missing}; a context needs all four")
+    phase = float_array(arrays[names[0]], f"{src}: {names[0]}", PbdError, shape=(None,))
+    S = phase.size
+    if S < 2 or np.any(np.diff(phase) <= 0):
+        raise PbdError(f"{src}: {names[0]} must be at least 2 increasing phases")
+    am = float_array(arrays[names[1]], f"{src}: {names[1]}", PbdError, shape=(P, 3, None),
+                     max_abs=1e6)  # fmt: skip
+    m = am.shape[2]
+    if m != 4 * (P - 1):
+        raise PbdError(f"{src}: {names[1]} has {m} anchors; {P} frames have {4 * (P - 1)}")
+    gains = float_array(arrays[names[2]], f"{src}: {names[2]}", PbdError, shape=(P, S, 4, m),
+                        max_abs=1e6)  # fmt: skip
+    expl = float_array(arrays[names[3]], f"{src}: {names[3]}", PbdError, shape=(P, S, 2))
+    return phase, am, gains, expl

@@ -248,13 +248,19 @@ class TPGMM:
         return np.stack([r[0] for r in res]), np.stack([r[1] for r in res])
 
     def reproduce(
-        self, frames: Sequence[TaskFrame], t: np.ndarray
+        self,
+        frames: Sequence[TaskFrame],
+        t: np.ndarray,
+        condition: Callable[[int, np.ndarray], np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Trajectory for new frames.
 
         Args:
             frames: One frame per model frame, in order.
             t: Query times (same scale as training, e.g. [0, 1]).  # (T,)
+            condition: ``condition(j, mu)`` moves frame ``j``'s local GMR means ``(T, A_out)``
+                to this situation before the product (e.g.
+                :meth:`~flexauto.pbd.context.FrameContext.condition`); ``None``: as regressed.
 
         Returns:
             Fused mean ``(T, A_out)`` and covariance ``(T, d, d)``, and the per-frame world
@@ -264,6 +270,8 @@ class TPGMM:
             raise PbdError(f"model has {self.n_frames} frames, got {len(frames)}")
         _, out = self.manifold.split(1)
         mu_l, sig_l = self.regress(np.asarray(t, dtype=float))
+        if condition is not None:
+            mu_l = np.stack([condition(j, mu_l[j]) for j in range(self.n_frames)])
         world = [f.to_world(out, mu_l[j], sig_l[j]) for j, f in enumerate(frames)]
         mu_w = np.stack([w[0] for w in world])
         sig_w = np.stack([w[1] for w in world])
