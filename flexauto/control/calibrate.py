@@ -3,9 +3,12 @@
 :func:`~flexauto.backends.press_depth` assumes a rigid surface. MuJoCo's contacts are soft:
 at 20 N the pen tip sinks about 2 mm into the door, so the spring is compressed less and
 pushes less (about 17.6 N). Before the run, one static hold in a private copy of the world
-measures it: the arm is put at the IK solution of a mid-contact reference pose (the slide
-compressed so that the tip just touches), the passivity-based law holds it for
-``hold`` seconds, and the force deficit divided by the spring rate is added to the depth.
+measures it: the arm is put at the IK solution of a mid-contact pose of the reference the run
+tracks (for a ranked time law the ranked path's, whose orientation about the tool axis and
+position can differ from the raw task's), with the slide compressed so that the tip just
+touches; the IK is solved by continuation along that reference from the planned start, so on
+the branch the run follows. The passivity-based law holds it for ``hold`` seconds, and the
+force deficit divided by the spring rate is added to the depth.
 """
 
 from __future__ import annotations
@@ -17,15 +20,17 @@ import numpy as np
 import numpy.typing as npt
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.backends.contact import ContactPlan
 from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
 from flexauto.control.clik import Clik
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
+from flexauto.control.reference import TaskReference
 from flexauto.control.tracker import PassivityTracker
 from flexauto.geometry import quat_to_matrix
 
-__all__ = ["press_correction"]
+__all__ = ["CONTINUATION_STEPS", "press_correction"]
+
+CONTINUATION_STEPS = 40  # IK solves from the planned start to the held pose (at most)
 
 
 def press_correction(
@@ -33,8 +38,8 @@ def press_correction(
     assembly: Assembly,
     arm: ControlModel,
     gains: Gains,
-    contact: ContactPlan,
-    quaternion: npt.ArrayLike,
+    reference: TaskReference,
+    depth: float,
     force: float,
     wrench_tcp: npt.ArrayLike,
     seed: npt.ArrayLike,
@@ -47,8 +52,9 @@ def press_correction(
         assembly: The assembly.
         arm: The controller's model.
         gains: Controller gains.
-        contact: The contact plan (rigid-surface depth).
-        quaternion: Reference orientations.  # (T, 4)
+        reference: What the run tracks: its poses, pressed ``depth`` into the surface where
+            its ``contact`` signal is 1 (for a ranked time law the ranked path's poses).
+        depth: The rigid-surface compression the reference presses with [m].
         force: Target pressing force [N].
         wrench_tcp: Expected tool wrench, tcp axes (fed forward as in the run).  # (6,)
         seed: Arm configuration near the task (the planned start) [rad].  # (n,)
@@ -56,22 +62,28 @@ def press_correction(
 
     Returns:
         ``(extra_depth, measured_force)``; ``(0, nan)`` when the tool has no spring, no
-        reference pose is fully in contact or the IK of that pose fails.
+        reference pose is fully in contact or the IK on the way to that pose fails.
     """
     slide = [i for i in arm.passive if assembly.joints[i].joint.stiffness > 0]
-    touching = np.flatnonzero(contact.weight >= 1.0)
+    weight = reference.signals.get("contact", np.zeros(len(reference)))
+    touching = np.flatnonzero(np.asarray(weight) >= 1.0)
     if not slide or touching.size == 0:
         return 0.0, float("nan")
     k = int(touching[touching.size // 2])
-    Q = np.asarray(quaternion, dtype=float)
+    P, Q = reference.p, reference.quat
     clik = Clik(arm, gains)
-    q, err = clik.pose_ik(seed, contact.position[k], Q[k], iterations=200)
-    if err > 1e-5:
-        return 0.0, float("nan")
+    # the IK branch the run follows: by continuation along the reference from the planned
+    # start (one solve from the start can land on another branch of a redundant arm, one that
+    # collides, and the hold then measures nothing)
+    q = np.asarray(seed, dtype=float)
+    for i in np.unique(np.linspace(0, k, min(k, CONTINUATION_STEPS) + 1).round().astype(int)):
+        q, err = clik.pose_ik(q, P[i], Q[i], iterations=200)
+        if err > 1e-5:
+            return 0.0, float("nan")
     j = slide[0]
     info = assembly.joints[j].joint
     q0 = arm.full_q(q)
-    q0[j] = info.upper - contact.depth  # the tip just touches the surface
+    q0[j] = info.upper - depth  # the tip just touches the surface
     R = quat_to_matrix(Q[k])
     measured = _held_force(world, assembly, arm, gains, q0, q, R, wrench_tcp, hold)
     return (force - measured) / info.stiffness, measured
