@@ -199,6 +199,27 @@ def test_the_closed_loop_passes_the_best_it_returns(
     assert (funnel["stage"], funnel["entered"], funnel["eliminated"]) == ("closed loop", 2, 0)
 
 
+def test_a_redundant_kit_arm_presses_on_the_branch_it_runs(tmp_path: Path, capsys) -> None:
+    """The best a 90 s synthesis over the whole improv_kit found (8 joints, ranked at 0.42 of
+    the task's time) runs: the press calibration holds the pen on the branch the run follows
+    (one IK from the start to the raw task's pose landed on another branch, in collision: it
+    measured 0 N, the depth was clamped 20 mm deeper and the pen hit the door at 611 N)."""
+    robot, out = tmp_path / "robot", tmp_path / "run"
+    seq = "1,21,4,22,5,23,6,29,15,7,101,pen"
+    assert main(["assemble", "--modules", "improv_kit", "--sequence", seq, "--out",
+                 str(robot)]) == 0  # fmt: skip
+    code = main(["run", "--robot", str(robot), "--task", str(TRAJ), "--scene", "door",
+                 "--backend", "sim", "--out", str(out)])  # fmt: skip
+    text = capsys.readouterr().out
+    assert code == 0 and "ranked now for this task" in text, text
+    run = json.loads((out / "run.json").read_text())
+    assert run["fault"] == "" and run["collision"] == ""
+    assert 15.0 < run["press"]["held_force_n"] < 20.0 and run["press"]["correction_mm"] < 5.0
+    assert 18.0 < run["contact_force"]["mean_n"] < 22.0
+    err = run["tracking"]["position_error_mm"]
+    assert err["max"] < 2.0, err  # 0.22 mm RMS / 0.53 mm max on 2026-12-15
+
+
 def test_ray_then_an_interrupted_run_resumed(
     pool_run: Path, inventory: Path, task: SynthesisTask, tmp_path: Path
 ) -> None:
