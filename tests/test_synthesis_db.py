@@ -182,19 +182,19 @@ def test_ranking_and_run_use_the_limits_of_modules_json(pool_run: Path, improv_d
 def test_the_closed_loop_passes_the_best_it_returns(
     pool_run: Path, inventory: Path, tmp_path: Path
 ) -> None:
-    """``--closed-loop 2`` runs the best in the twin and keeps it (2 mm tolerance: this arm
-    tracks the pressing part at about 1.5 mm at worst)."""
+    """``--closed-loop 2`` (default tolerance, 1 mm) runs the best in the twin and keeps it
+    (0.45 mm RMS / 0.86 mm max on 2026-12-15)."""
     doc = json.loads((pool_run / "synthesis.json").read_text())
     out = tmp_path / "cl"
     code = main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK),
                  "--modules", str(inventory), "--out", str(out), "--workers", "2",
-                 "--closed-loop", "2", "--tolerance", "2", "--quiet"])  # fmt: skip
+                 "--closed-loop", "2", "--quiet"])  # fmt: skip
     assert code == 0
     got = json.loads((out / "synthesis.json").read_text())
     assert got["best"] == doc["best"]
     closed = got["closed_loop"][got["best"]]
     assert not closed["eliminated"]
-    assert 0.0 < closed["rms_position_error_mm"] <= closed["max_position_error_mm"] <= 2.0
+    assert 0.0 < closed["rms_position_error_mm"] <= closed["max_position_error_mm"] <= 1.0
     funnel = got["funnel"][-1]
     assert (funnel["stage"], funnel["entered"], funnel["eliminated"]) == ("closed loop", 2, 0)
 
