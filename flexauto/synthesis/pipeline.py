@@ -484,17 +484,16 @@ def synthesize(
             twin, best first, until one tracks within ``tolerance`` (0: skip the stage).
         tolerance: Largest closed-loop tcp position error [m].
         journal: File the expensive stages' outcomes are appended to as they come back
-            (see :mod:`flexauto.synthesis.journal`); None: none.
+            (:mod:`flexauto.synthesis.journal`; None: none).
         resume: Take the outcomes already in ``journal`` instead of evaluating them again.
-        time_limit: Stop feeding candidates to the expensive stages after this many seconds
-            [s] (None: run to the end). A stopped result ranks what was evaluated
-            (``stopped``); ``resume`` with the same ``journal`` continues it.
-        contexts: Other situations the robot will be run in, by name (the same task
-            reproduced for other frame poses): a feasible assembly must also pass the
-            kinematic + static and collision stages on each (an elimination there names the
-            context). A robot ranked on one situation alone can sit at the edge of its
-            workspace there and miss the next one by millimetres. The ranking (time scaling,
-            dynamics, closed loop) is on ``task``.
+        time_limit: Stop feeding the expensive stages after this many seconds [s] (None: no
+            limit); the stopped result (``stopped``) ranks what was evaluated, ``resume``
+            with the same ``journal`` continues it.
+        contexts: Other situations the robot will run in, by name (the task reproduced for
+            other frame poses): a feasible assembly must also pass the kinematic + static
+            and collision stages on each (an elimination there names the context), so that
+            a robot at the edge of its workspace on ``task`` alone is not ranked. The
+            ranking (time scaling, dynamics, closed loop) is on ``task``.
 
     Raises:
         SynthesisError: Unknown objective, a stage rejects the task configuration, or the
@@ -509,13 +508,8 @@ def synthesize(
     library = module_set.library
     rules = RulesStage(module_set)
     search = PrunedSearch(module_set, task, rest=True, wrist=True)
-    run_id = {
-        "task": task.name, "module_set": module_set.name,
-        "end_effector": module_set.end_effector, "objective": objective,
-    }  # fmt: skip
     others = tuple((contexts or {}).items())
-    if others:
-        run_id["contexts"] = ",".join(name for name, _ in others)
+    run_id = _run_id(task, module_set, objective, others)
     done = read_journal(journal, run_id) if journal is not None and resume else {}
     log = Journal(journal, run_id, append=resume) if journal is not None else None
     search.name_limit = max_listed
@@ -529,12 +523,47 @@ def synthesize(
     run.report_search()
     raw = rules.raw_orderings
     funnel = run.funnel(raw)
-    notes: list[str] = []
+    notes = _context_notes(others)
+    ranking, closed = _rank_and_close(run, ctx, funnel, notes, closed_loop, tolerance)
+    return run.result(raw, funnel, ranking, closed, notes, repr(executor))
+
+
+def _run_id(
+    task: SynthesisTask,
+    module_set: ModuleSet,
+    objective: str,
+    others: tuple[tuple[str, SynthesisTask], ...],
+) -> dict[str, Any]:
+    """What a journal belongs to: task, module set, end effector, objective (and contexts)."""
+    run_id = {
+        "task": task.name, "module_set": module_set.name,
+        "end_effector": module_set.end_effector, "objective": objective,
+    }  # fmt: skip
     if others:
-        notes.append(
-            f"{' and '.join(CONTEXT_STAGES)} also checked on the contexts "
-            f"{', '.join(name for name, _ in others)}; ranked on the task itself"
-        )
+        run_id["contexts"] = ",".join(name for name, _ in others)
+    return run_id
+
+
+def _context_notes(others: tuple[tuple[str, SynthesisTask], ...]) -> list[str]:
+    """The result's first notes: which stages also checked the other contexts."""
+    if not others:
+        return []
+    return [
+        f"{' and '.join(CONTEXT_STAGES)} also checked on the contexts "
+        f"{', '.join(name for name, _ in others)}; ranked on the task itself"
+    ]
+
+
+def _rank_and_close(
+    run: _SynthesisRun,
+    ctx: EvalContext,
+    funnel: list[FunnelRow],
+    notes: list[str],
+    closed_loop: int,
+    tolerance: float,
+) -> tuple[list[RankEntry], dict[str, ClosedLoopOutcome]]:
+    """The ranking (the best few with their arrays) after the closed-loop stage, which
+    updates ``funnel``; what was skipped or stopped is appended to ``notes``."""
     ranking = list(run.ranking)
     run.restore_best_arrays(ctx, ranking)  # arrays of the best few, when resumed runs lack them
     closed: dict[str, ClosedLoopOutcome] = {}
@@ -544,7 +573,7 @@ def synthesize(
         notes.append("simulation in the loop not run (--closed-loop 0)")
     if run.stopped:
         notes.append(run.stopped_note())
-    return run.result(raw, funnel, ranking, closed, notes, repr(executor))
+    return ranking, closed
 
 
 def _rank_key(e: RankEntry) -> tuple[float, float, str]:
