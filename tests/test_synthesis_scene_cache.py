@@ -69,3 +69,15 @@ def test_off_disables_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Non
     got = scene_cache.load("k")
     assert got is not None and got.n_demos == 1 and got.grip is None
     assert np.array_equal(got.quaternion, value.quaternion)
+
+
+def test_learns_warnings_round_trip(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("FLEXAUTO_CACHE", str(tmp_path))
+    notes = ("frame place moved relative to frame pick in only 3 of 6 directions", "EM capped")
+    value = scene_cache.Reproduced(np.zeros(2), np.zeros((2, 3)), np.ones((2, 4)), None, 9, notes)
+    scene_cache.store("k", value)
+    got = scene_cache.load("k")
+    assert got is not None and got.notes == notes
+    scene_cache.store("bare", value._replace(notes=()))
+    bare = scene_cache.load("bare")
+    assert bare is not None and bare.notes == ()

@@ -24,19 +24,22 @@ from typing import NamedTuple
 
 import numpy as np
 
-FORMAT = 1  # bump when the stored arrays change meaning
+FORMAT = 2  # bump when the stored arrays change meaning (2: the model's notes)
 _CODE = ("pbd", "demos", "geometry.py", "files.py", "task_toml.py")
 
 
 class Reproduced(NamedTuple):
     """A reproduced scene trajectory: times [s], positions [m], unit quaternions (w, x, y, z),
-    optional gripper command, and how many demonstrations it was learned from."""
+    optional gripper command, how many demonstrations it was learned from, and the warnings
+    ``flexauto learn`` gives about that model (:attr:`TaskModel.notes
+    <flexauto.pbd.model.TaskModel.notes>`)."""
 
     t: np.ndarray  # (T,)
     position: np.ndarray  # (T, 3)
     quaternion: np.ndarray  # (T, 4)
     grip: np.ndarray | None  # (T,)
     n_demos: int
+    notes: tuple[str, ...] = ()
 
 
 def cache_dir() -> Path | None:
@@ -86,6 +89,7 @@ def load(key: str) -> Reproduced | None:
             t, p, q = (np.array(z[k], dtype=float) for k in ("t", "position", "quaternion"))
             grip = np.array(z["grip"], dtype=float) if "grip" in z.files else None
             n = int(z["n_demos"])
+            notes = tuple(str(x) for x in z["notes"].tolist()) if "notes" in z.files else ()
     except (OSError, KeyError, ValueError, TypeError):
         return None
     n_steps = t.shape[0] if t.ndim == 1 else -1
@@ -95,7 +99,7 @@ def load(key: str) -> Reproduced | None:
         or (grip is not None and grip.shape != (n_steps,))
     ):
         return None
-    return Reproduced(t, p, q, grip, n)
+    return Reproduced(t, p, q, grip, n, notes)
 
 
 def store(key: str, value: Reproduced) -> None:
@@ -107,6 +111,8 @@ def store(key: str, value: Reproduced) -> None:
               "n_demos": np.array(value.n_demos)}  # fmt: skip
     if value.grip is not None:
         arrays["grip"] = np.asarray(value.grip, dtype=float)
+    if value.notes:
+        arrays["notes"] = np.array(value.notes, dtype=str)
     buf = io.BytesIO()
     np.savez(buf, **arrays)  # type: ignore[arg-type]
     try:

@@ -327,9 +327,10 @@ class SynthesisTask:
             got = _reproduce_scene(name, demos_dir, frames, task.get("duration"))
             if key is not None:
                 scene_cache.store(key, got)
+        learned = "".join(f"; learn's warning: {n}" for n in got.notes)
         return cls.from_arrays(
-            got.t, got.position, got.quaternion, raw, grip=got.grip,
-            root=root, source=f"scenes/{name} (reproduced from {got.n_demos} demonstrations)",
+            got.t, got.position, got.quaternion, raw, grip=got.grip, root=root,
+            source=f"scenes/{name} (reproduced from {got.n_demos} demonstrations{learned})",
         )  # fmt: skip
 
     @property
@@ -387,12 +388,13 @@ def _reproduce_scene(
 
     try:
         demos = DemoSet.from_folder(demos_dir)
-        traj = TaskModel.fit(demos).reproduce(frames, samples=200, duration=duration)
+        model = TaskModel.fit(demos)  # `flexauto learn`'s estimator and component count
+        traj = model.reproduce(frames, samples=200, duration=duration)
     except FlexautoError as exc:
         raise SynthesisError(f"scene {name!r}: cannot reproduce its trajectory: {exc}") from exc
     grip = traj.extras.get("grip")
     return scene_cache.Reproduced(
         np.asarray(traj.t, dtype=float), np.asarray(traj.position, dtype=float),
         np.asarray(traj.quaternion, dtype=float),
-        None if grip is None else np.asarray(grip, dtype=float), len(demos),
+        None if grip is None else np.asarray(grip, dtype=float), len(demos), model.notes,
     )  # fmt: skip
