@@ -170,66 +170,89 @@ def funnel_figure(result: SynthesisResult, path: Path) -> Path:
 
 def report_markdown(result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet) -> str:
     """The content of ``report.md``: funnel, ranking, and what stopped each candidate."""
-    out = io.StringIO()
-    w = out.write
-    w(f"# Synthesis: task `{task.name}`, module set `{module_set.name}`\n\n")
-    w(f"Task: {task.source}. Objective: {result.objective} [{OBJECTIVES[result.objective]}].\n\n")
-    w("## Funnel\n\n| stage | entered | eliminated | survived |\n|---|---:|---:|---:|\n")
+    head = (
+        f"# Synthesis: task `{task.name}`, module set `{module_set.name}`\n\n"
+        f"Task: {task.source}. Objective: {result.objective} [{OBJECTIVES[result.objective]}].\n\n"
+    )
+    parts = (_funnel_md(result), _search_md(result), _ranking_md(result),
+             _closed_loop_md(result), _eliminated_md(result))  # fmt: skip
+    return head + "".join(parts) + "".join(f"\nNote: {note}\n" for note in result.notes)
+
+
+def _funnel_md(result: SynthesisResult) -> str:
+    """``report.md``'s funnel table and line."""
+    w = ["## Funnel\n\n| stage | entered | eliminated | survived |\n|---|---:|---:|---:|\n"]
     for f in result.funnel:
-        w(f"| {f.stage} | {f.entered:,} | {f.eliminated:,} | {f.survived:,} |\n")
+        w.append(f"| {f.stage} | {f.entered:,} | {f.eliminated:,} | {f.survived:,} |\n")
     counts = [result.funnel[0].entered] + [f.survived for f in result.funnel]
-    w("\nFunnel: " + " -> ".join(f"{n:,}" for n in counts) + "\n\n")
-    w("![funnel](funnel.png)\n\n")
+    w.append("\nFunnel: " + " -> ".join(f"{n:,}" for n in counts) + "\n\n")
+    w.append("![funnel](funnel.png)\n\n")
+    return "".join(w)
+
+
+def _search_md(result: SynthesisResult) -> str:
+    """``report.md``'s search section: the tree's cuts and each stage's time."""
     tree = result.search
-    w(f"## Search\n\nPruned tree: {tree.explored:,} nodes explored, {tree.complete:,} "
-      f"complete candidates reached the expensive stages, of {tree.total:,} the rules "
-      "allow.\n\n")  # fmt: skip
-    w("| cut | branches |\n|---|---:|\n")
+    w = [f"## Search\n\nPruned tree: {tree.explored:,} nodes explored, {tree.complete:,} "
+         f"complete candidates reached the expensive stages, of {tree.total:,} the rules "
+         "allow.\n\n"]  # fmt: skip
+    w.append("| cut | branches |\n|---|---:|\n")
     for why, n in tree.cuts.items():
-        w(f"| {why} | {n:,} |\n")
-    w("\n| stage | candidates | seconds | ms each |\n|---|---:|---:|---:|\n")
+        w.append(f"| {why} | {n:,} |\n")
+    w.append("\n| stage | candidates | seconds | ms each |\n|---|---:|---:|---:|\n")
     for stage, (n, sec) in result.stage_times.items():
         each = f"{1e3 * sec / n:.3f}" if n else "-"
-        w(f"| {stage} | {n:,} | {sec:.2f} | {each} |\n")
+        w.append(f"| {stage} | {n:,} | {sec:.2f} | {each} |\n")
     if result.resumed:
-        w(f"\n{result.resumed:,} outcomes were taken from the partial results of an earlier run.\n")
-    w("\n")
-    w("## Ranking\n\n")
-    if result.ranking:
-        w(
-            f"| # | assembly | {result.objective} [{OBJECTIVES[result.objective]}] "
-            "| duration [s] |\n"
-        )
-        w("|---:|---|---:|---:|\n")
-        for i, e in enumerate(result.ranking, 1):
-            w(f"| {i} | `{e.assembly}` | {e.value:.4g} | {e.duration:.3f} |\n")
-        if result.ranking_truncated:
-            w(f"\n(the best {len(result.ranking):,}; the funnel counts every feasible one)\n")
-        w(f"\nBest: `{result.best}`.\n\n")
-    else:
-        w("**No feasible assembly.** Every candidate was eliminated; the stage and reason of "
-          "each are listed below.\n\n")  # fmt: skip
-    if result.closed_loop:
-        w("## Closed loop (MuJoCo twin, generated controller)\n\n")
-        w("| assembly | max tcp error [mm] | RMS [mm] | result |\n|---|---:|---:|---|\n")
-        for seq, r in sorted(result.closed_loop.items()):
-            verdict = "eliminated" if r.reason else "tracks"
-            w(f"| `{seq}` | {r.max_error * 1e3:.3f} | {r.rms_error * 1e3:.3f} | {verdict} |\n")
-        w("\n")
-    w("## Eliminated\n\n")
+        w.append(f"\n{result.resumed:,} outcomes were taken from the partial results of an "
+                 "earlier run.\n")  # fmt: skip
+    w.append("\n")
+    return "".join(w)
+
+
+def _ranking_md(result: SynthesisResult) -> str:
+    """``report.md``'s ranking table and best assembly (or that none is feasible)."""
+    if not result.ranking:
+        return ("## Ranking\n\n**No feasible assembly.** Every candidate was eliminated; the "
+                "stage and reason of each are listed below.\n\n")  # fmt: skip
+    unit = OBJECTIVES[result.objective]
+    w = [f"## Ranking\n\n| # | assembly | {result.objective} [{unit}] | duration [s] |\n"]
+    w.append("|---:|---|---:|---:|\n")
+    for i, e in enumerate(result.ranking, 1):
+        w.append(f"| {i} | `{e.assembly}` | {e.value:.4g} | {e.duration:.3f} |\n")
+    if result.ranking_truncated:
+        w.append(f"\n(the best {len(result.ranking):,}; the funnel counts every feasible one)\n")
+    w.append(f"\nBest: `{result.best}`.\n\n")
+    return "".join(w)
+
+
+def _closed_loop_md(result: SynthesisResult) -> str:
+    """``report.md``'s closed-loop table (empty when the stage did not run)."""
+    if not result.closed_loop:
+        return ""
+    w = ["## Closed loop (MuJoCo twin, generated controller)\n\n"]
+    w.append("| assembly | max tcp error [mm] | RMS [mm] | result |\n|---|---:|---:|---|\n")
+    for seq, r in sorted(result.closed_loop.items()):
+        verdict = "eliminated" if r.reason else "tracks"
+        w.append(f"| `{seq}` | {r.max_error * 1e3:.3f} | {r.rms_error * 1e3:.3f} | {verdict} |\n")
+    w.append("\n")
+    return "".join(w)
+
+
+def _eliminated_md(result: SynthesisResult) -> str:
+    """``report.md``'s eliminations: counts per stage, then up to 500 by name."""
+    w = ["## Eliminated\n\n"]
     order = {f.stage: i for i, f in enumerate(result.funnel)}
     rows = sorted(result.eliminated.items(), key=lambda kv: (order.get(kv[1][0], 99), kv[0]))
     for f in result.funnel[1:]:
         if f.eliminated:
-            w(f"- {f.stage}: {f.eliminated:,}\n")
-    w("\n| assembly | stage | reason |\n|---|---|---|\n")
+            w.append(f"- {f.stage}: {f.eliminated:,}\n")
+    w.append("\n| assembly | stage | reason |\n|---|---|---|\n")
     for seq, (st, why) in rows[:500]:
-        w(f"| `{seq}` | {st} | {why} |\n")
+        w.append(f"| `{seq}` | {st} | {why} |\n")
     if len(result.eliminated) > 500 or result.eliminated_truncated:
-        w("\n(more eliminations in synthesis.json / the funnel counts)\n")
-    for note in result.notes:
-        w(f"\nNote: {note}\n")
-    return out.getvalue()
+        w.append("\n(more eliminations in synthesis.json / the funnel counts)\n")
+    return "".join(w)
 
 
 def write_outputs(
