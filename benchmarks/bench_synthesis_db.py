@@ -1,11 +1,15 @@
 """Synthesis over a real module database: the IMPROV kit (``--modules improv_kit``).
 
 1. Enumeration: complete candidates the rules alone allow (memoised count) against those the
-   pruned tree search passes to the expensive stages (memoised count of the same walk), for
-   the door (pen) and pick-and-place (gripper) tasks over the full kit; both counts and the
-   ratio on one line (target: >= 10x fewer with pruning).
-2. Tree walk throughput: pruned search nodes/s against the plain rules enumerator
-   (candidates/s), each for ``--walk`` seconds, on the full kit.
+   pruned tree search passes to the expensive stages, for the door (pen) and pick-and-place
+   (gripper) tasks over the full kit (target: >= 10x fewer with pruning). With the flat
+   bounds only (DOF, reach) the count is exact (memoised); with every cut (rest collision,
+   wrist reach too) the walk depends on the module order and the whole kit takes hours to
+   walk, so the fraction that survives is measured on ``--samples`` candidates drawn
+   uniformly from the rule-allowed ones, each judged by the search's own cuts (95 % Wilson
+   interval). On the reduced inventory of 4. the count with every cut is exact (walked).
+2. Tree walk throughput with every cut: nodes/s and candidates settled/s over ``--walk``
+   seconds on the full kit, and the plain rules enumerator (candidates/s) beside it.
 3. Door over the full kit "end to end" within ``--budget`` seconds on ``--workers`` cores:
    the pruned stream through the expensive stages (the same ``evaluate_timed`` the pipeline
    runs), stopped at the budget: candidates explored per second, cuts per reason, time per
@@ -14,7 +18,7 @@
    or two links in a row): ``synthesize`` end to end, median of ``--runs``.
 
 Run: ``python benchmarks/bench_synthesis_db.py [--budget 120] [--workers 2] [--runs 3]
-[--walk 10]``.
+[--walk 10] [--samples 2000]``.
 """
 
 from __future__ import annotations
@@ -43,42 +47,123 @@ def _load() -> str:
     return f"load {os.getloadavg()[0]:.2f}"
 
 
-def enumeration() -> None:
+def _sample(search: PrunedSearch, rng: np.random.Generator) -> list[int]:
+    """One complete candidate drawn uniformly from the rule-allowed ones (type indices)."""
+    remaining = list(search.counts)
+    start = [k for k, ok in enumerate(search.first) if ok]
+    weights = [search._completions(tuple(c - (k == s) for k, c in enumerate(search.counts)),
+                                   s, 1) for s in start]  # fmt: skip
+    s = start[rng.choice(len(start), p=np.array(weights) / sum(weights))]
+    remaining[s] -= 1
+    seq = [s]
+    while True:
+        prev, depth = seq[-1], len(seq)
+        options, weights = [], []
+        for j, left in enumerate(remaining):
+            if left and search._allowed(prev, j, depth):
+                rest = tuple(c - (k == j) for k, c in enumerate(remaining))
+                if search._is_complete(prev, j):
+                    options.append((j, True))
+                    weights.append(1)
+                below = search._completions(rest, j, depth + 1)
+                if below:
+                    options.append((j, False))
+                    weights.append(below)
+        j, stop = options[rng.choice(len(options), p=np.array(weights) / sum(weights))]
+        remaining[j] -= 1
+        seq.append(j)
+        if stop:
+            return seq
+
+
+def _judge(search: PrunedSearch, seq: list[int]) -> str:
+    """The first of the search's cuts that eliminates the complete candidate ``seq``."""
+    dof = sum(search.dof[k] for k in seq)
+    reach = search.length_first[seq[0]] + sum(search.length[k] for k in seq[1:])
+    cut = search._bound(dof, reach, search._none)
+    if cut:
+        return cut
+    assert search.rest is not None and search.wrist is not None
+    frame, joints, why = search.base_pose, 0, ""
+    for pos, k in enumerate(seq):  # one copy of each type in the kit
+        search.rest.place(k, 0, pos, frame, joints)
+        why = why or (search.rest.collision(k, 0) if pos else "")
+        frame, joints = frame @ search._at_rest[k].through, joints + search._at_rest[k].joints
+    for k in seq:
+        search.rest.park(k, 0)
+    if why:
+        return "rest collision"
+    return "wrist reach" if search.wrist.reason(seq) else ""
+
+
+def _wilson(k: int, n: int) -> tuple[float, float]:
+    z = 1.96
+    p = k / n
+    mid = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return mid - half, mid + half
+
+
+def enumeration(samples: int, runs: int) -> None:
     for name, files, ee in (("door", DOOR, "pen"), ("pick_place", PICK, "gripper")):
         task = SynthesisTask.from_files(*files)
         kit = ModuleSet.load("improv_kit", ee=ee)
-        t = time.perf_counter()
-        search = PrunedSearch(kit, task)
-        rules, pruned = search.stats.total, search.count_complete()
-        dt = time.perf_counter() - t
+        walls = []
+        for _ in range(runs):
+            t = time.perf_counter()
+            flat = PrunedSearch(kit, task)
+            rules, bounded = flat.stats.total, flat.count_complete()
+            walls.append(time.perf_counter() - t)
         print(f"enumeration {name} over improv_kit: rules alone {rules:,} complete candidates | "
-              f"pruned {pruned:,} | ratio {rules / pruned:.2f}x fewer (target >= 10x) | "
-              f"counted in {dt:.2f} s | {_load()}")  # fmt: skip
+              f"DOF + reach bounds {bounded:,} (exact) | ratio {rules / bounded:.2f}x | "
+              f"counted in {np.median(walls):.2f} s median of {runs} | {_load()}")  # fmt: skip
+        search = PrunedSearch(kit, task, rest=True, wrist=True)
+        rng = np.random.default_rng(14)
+        t = time.perf_counter()
+        verdicts: dict[str, int] = {}
+        for _ in range(samples):
+            why = _judge(search, _sample(search, rng)) or "survives"
+            verdicts[why] = verdicts.get(why, 0) + 1
+        dt = time.perf_counter() - t
+        k = verdicts.get("survives", 0)
+        lo, hi = _wilson(k, samples)
+        print(f"  every cut (DOF, reach, rest collision, wrist reach), {samples:,} uniform "
+              f"samples: " + ", ".join(f"{v} {n:,}" for v, n in sorted(verdicts.items()))
+              + f" | surviving {k / samples:.3f} (95 % {lo:.3f}-{hi:.3f}), about "
+              f"{rules * k / samples:,.0f} complete candidates | ratio {samples / max(k, 1):.1f}x "
+              f"fewer (95 % {1 / hi:.1f}-{1 / max(lo, 1e-12):.1f}x; target >= 10x) | "
+              f"{1e3 * dt / samples:.2f} ms per sample | {_load()}")  # fmt: skip
 
 
 def walk(seconds: float) -> None:
     task = SynthesisTask.from_files(*DOOR)
     kit = ModuleSet.load("improv_kit", ee="pen")
-    search = PrunedSearch(kit, task)
+    search = PrunedSearch(kit, task, rest=True, wrist=True)
     t = time.perf_counter()
-    for n, _ in enumerate(search.stream(), 1):
-        if n % 1024 == 0 and time.perf_counter() - t > seconds:
+    for _ in search.stream():
+        if time.perf_counter() - t > seconds:
             break
-    tree = search.stats.explored / (time.perf_counter() - t)
+    wall = time.perf_counter() - t
+    st = search.stats
+    settled = st.done
     t, m = time.perf_counter(), 0
     for m, _ in enumerate(iter_assemblies(kit), 1):
         if m % 1024 == 0 and time.perf_counter() - t > seconds:
             break
     flat = m / (time.perf_counter() - t)
-    print(f"tree walk: {tree:,.0f} nodes/s ({search.stats.complete:,} complete in "
-          f"{seconds:.0f} s) | reference rules enumerator {flat:,.0f} candidates/s | "
-          f"ratio {tree / flat:.2f} | {_load()}")  # fmt: skip
+    hours = st.total / max(settled, 1) * wall / 3600
+    print(f"tree walk with every cut: {st.explored / wall:,.0f} nodes/s, {settled / wall:,.0f} "
+          f"candidates settled/s ({st.complete:,} streamed, cuts "
+          + ", ".join(f"{k} {v:,}" for k, v in st.cuts.items())
+          + f"); the whole kit ({st.total:,}) at that rate: {hours:.1f} h "
+          f"(walk order: the first subtrees are not typical) | reference rules enumerator "
+          f"{flat:,.0f} candidates/s | {_load()}")  # fmt: skip
 
 
 def full_kit(budget: float, workers: int) -> None:
     task = SynthesisTask.from_files(*DOOR)
     kit = ModuleSet.load("improv_kit", ee="pen")
-    search = PrunedSearch(kit, task)
+    search = PrunedSearch(kit, task, rest=True, wrist=True)
     ctx = EvalContext(task, str(kit.library.root), bool(kit.library.repairs))
     times: dict[str, list[float]] = {}
     outcomes: dict[str, int] = {}
@@ -129,21 +214,27 @@ def reduced(runs: int, workers: int) -> None:
         )
         kit = ModuleSet.load(inv, ee="pen")
         task = SynthesisTask.from_files(*DOOR)
-        walls, res = [], None
+        walls, res, per_stage = [], None, {}
         for _ in range(runs):
             t = time.perf_counter()
             res = synthesize(task, kit, executor=LocalExecutor(workers))
             walls.append(time.perf_counter() - t)
+            for stage, (n, sec) in res.stage_times.items():
+                per_stage.setdefault(stage, (n, []))[1].append(sec)
         assert res is not None
-        for s, (n, sec) in res.stage_times.items():
+        for stage, (n, secs) in per_stage.items():
+            sec = float(np.median(secs))
             each = f"{1e3 * sec / n:.2f} ms each" if n else "-"
-            print(f"  {s:>18}: {n:>6,} x, {sec:8.2f} s, {each}")
+            print(f"  {stage:>18}: {n:>6,} x, {sec:8.2f} s median of {runs}, {each}")
         st = res.search
+        bounded = PrunedSearch(kit, task).count_complete()
         wall = float(np.median(walls))
-        print(f"door over reduced IMPROV ({st.total} rule candidates, {st.complete} complete "
-              f"after pruning, best {res.best}): {wall:.2f} s median of {runs} | "
-              f"{st.explored / wall:,.0f} nodes/s | target 120 s | ratio {wall / 120:.2f} | "
-              f"{_load()}")  # fmt: skip
+        print(f"door over reduced IMPROV: {st.total} rule candidates, {bounded} after DOF + "
+              f"reach, {st.complete} after every cut (exact, walked) | ratio "
+              f"{st.total / max(st.complete, 1):.1f}x fewer | cuts "
+              + ", ".join(f"{k} {v:,}" for k, v in st.eliminated.items())
+              + f" | best {res.best}: {wall:.2f} s median of {runs} | target 120 s | "
+              f"ratio {wall / 120:.2f} | {_load()}")  # fmt: skip
 
 
 def main() -> None:
@@ -152,9 +243,10 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--walk", type=float, default=10.0)
+    ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--skip-full", action="store_true")
     args = ap.parse_args()
-    enumeration()
+    enumeration(args.samples, args.runs)
     walk(args.walk)
     reduced(args.runs, args.workers)
     if not args.skip_full:
