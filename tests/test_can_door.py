@@ -82,9 +82,12 @@ def test_pick_and_place_through_the_can_twin_places_the_object() -> None:
     assert result.metrics["placement"]["angle_error_deg"] <= 5.0
 
 
+# mode 7: each drive closes its own position loop on the streamed q_d (0.565 mm), so the
+# ratio to the generated controller's MuJoCo run (0.123 mm since k_v = 100; 0.220 mm before)
+# grows when that controller gets stiffer
 @pytest.mark.parametrize(
     ("config", "mode", "ratio"),
-    [("lwa4p_powerball.toml", 7, 4.0), ("lwa4p_elmo.toml", 10, 1.5)],
+    [("lwa4p_powerball.toml", 7, 5.0), ("lwa4p_elmo.toml", 10, 1.5)],
 )
 def test_door_task_with_drive_profiles_completes_beside_mujoco(  # type: ignore[no-untyped-def]
     mujoco_run, tmp_path: Path, config: str, mode: int, ratio: float
