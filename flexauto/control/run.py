@@ -9,9 +9,10 @@ reference has ended and ``settle`` seconds have passed (or a guard tripped).
 Timing: with ``RunOptions.time_law`` the ranked time law of synthesis
 (:mod:`flexauto.control.time_law`) is executed from its start configuration: the reference
 is the ranked joint path's tcp, so the CLIK closes the task-space loop around exactly what
-was ranked. When the planner's dry run needs more than ``SPEED_MARGIN`` of a joint's
-velocity limit (the same fraction the ranking used), the task is stretched uniformly and
-``run.json`` ``retime`` names the joint and the factor. Collisions are judged by the one
+was ranked (while a spring tool presses, at the contact plan's depth: see ``_reference``).
+When the planner's dry run needs more than ``SPEED_MARGIN`` of a joint's velocity limit (the
+same fraction the ranking used), the task is stretched uniformly and ``run.json``
+``retime`` names the joint and the factor. Collisions are judged by the one
 rule set (:mod:`flexauto.backends.collision`) on every measured configuration.
 """
 
