@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from flexauto.control.planner import StartPlan, plan_start
     from flexauto.control.reference import TaskReference, load_traj
     from flexauto.control.run import RunOptions, RunResult, run_task
-    from flexauto.control.startup import PointToPoint
+    from flexauto.control.startup import PointToPoint, StartupMove, collision_free_via
     from flexauto.control.tracker import GripperLaw, PassivityTracker
 
 __all__ = [
@@ -42,8 +42,10 @@ __all__ = [
     "RunOptions",
     "RunResult",
     "StartPlan",
+    "StartupMove",
     "TaskReference",
     "arm_joint_mask",
+    "collision_free_via",
     "dls_inverse",
     "load_traj",
     "orientation_error",

@@ -31,6 +31,7 @@ from flexauto.geometry import SE3
 
 __all__ = [
     "APPROACH_DISTANCES", "START_RESOLUTION", "PointToPoint", "StartupMove", "collision_free_via",
+    "first_collision",
 ]  # fmt: skip
 
 APPROACH_DISTANCES = (0.05, 0.1, 0.2, 0.3)  # [m]: first pose backed off along the tool axis
