@@ -315,9 +315,10 @@ class _SynthesisRun:
             if names_ is None:
                 break
             seq = ",".join(names_)
-            if seq in self.done:  # evaluated by the run being resumed
+            earlier = self.done.pop(seq, None)  # settled once: the journal's copy is let go
+            if earlier is not None:  # evaluated by the run being resumed
                 self.resumed += 1
-                self.settle(self.done[seq])
+                self.settle(earlier)
                 continue
             yield names_
             if self.progress is not None and self.search.stats.explored % 4096 == 0:
