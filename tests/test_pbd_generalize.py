@@ -3,7 +3,9 @@
 Six demonstrations of each task shape with frames moving and turning independently (up to
 60 deg about the vertical, 10 deg about the horizontal axes, 1 mm / 1 deg noise); the model is
 asked for new situations from the same distribution and compared with the motion that
-generated them.
+generated them. The issue's thresholds: start and end within 5 mm / 3 deg, whole-path RMS
+within 5 mm, the 2σ tube holding 90-99 % of held-out demonstrations' points. Figures over more
+seeds: ``python tools/measure_family.py`` (table in flexauto/pbd/context.py).
 """
 
 from __future__ import annotations
@@ -20,18 +22,11 @@ from flexauto.errors import DemoError
 from flexauto.geometry import SE3
 from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.model import TaskModel
+from flexauto.pbd.selection import one_way_distances
 from flexauto.pbd.validation import tube_fraction
 
 N_DEMOS, N_CONTEXTS = 6, 8
-SHRINK = CovarianceEstimator()  # what `flexauto learn` uses
-
-
-def _one_way(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Distance of every point ``(N, 3)`` to the polyline ``(M, 3)``."""
-    s, ab = poly[:-1], np.diff(poly, axis=0)
-    den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-    u = np.clip(np.einsum("nmi,mi->nm", p[:, None] - s, ab) / den, 0.0, 1.0)
-    return np.min(np.linalg.norm(s + u[..., None] * ab - p[:, None], axis=2), axis=1)
+SHRINK = CovarianceEstimator()  # the default of TaskModel.fit
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:
@@ -49,7 +44,7 @@ def _errors(fam: TaskFamily, model: TaskModel, rng: np.random.Generator) -> dict
         for i, j in ((0, 0), (-1, -1)):
             ends.append(np.linalg.norm(traj.position[i] - gt["position"][j]))
             angles.append(_angle(traj.quaternion[i], gt["quaternion"][j]))
-        d = _one_way(gt["position"], traj.position)
+        d = one_way_distances(gt["position"], traj.position)
         fixed.append(np.sqrt(np.mean(d[fam.fixed(s)] ** 2)))
         full.append(np.sqrt(np.mean(d**2)))
     return {
@@ -80,22 +75,31 @@ def task(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactor
 
 
 def test_new_situations_within_5_mm_and_3_deg(task) -> None:
+    """The default model (shrinkage, each frame conditioned on the others): the issue's
+    thresholds on the whole path, not only on its frame-fixed parts."""
     fam, demos, rng = task
-    e = _errors(fam, TaskModel.fit(demos, components=16, estimator=SHRINK), rng)
+    model = TaskModel.fit(demos, components=16)
+    assert model.context is not None and model.report["context"] is True
+    e = _errors(fam, model, rng)
     print(fam.shape, {k: round(v, 2) for k, v in e.items()})
     assert e["end_mm"] <= 5.0 and e["end_deg"] <= 3.0, e
     assert e["fixed_mm"] <= 5.0, e  # the frame-fixed parts of the motion
-    # the free transit between two independently moving frames: a product of Gaussians
-    # bends the straight line (documented in flexauto/pbd/estimator.py)
-    assert e["path_mm"] <= 20.0, e
+    assert e["path_mm"] <= 5.0, e  # the whole path, the free moves between frames included
 
 
-def test_plain_em_misses_the_same_situations(task) -> None:
-    """The failure of issue 10, reproduced: full covariances read unexplored directions as
-    invariances."""
+def test_standard_tp_gmm_misses_the_same_situations(task) -> None:
+    """The failures of issue 10, reproduced with the product of independently estimated frame
+    Gaussians: plain EM reads unexplored directions as invariances (start/end), and even with
+    shrinkage the free move between two frames bends (each frame's mean there averages over
+    demonstrations in which the other frame sat elsewhere)."""
     fam, demos, rng = task
-    plain = TaskModel.fit(demos, components=16, estimator=CovarianceEstimator.full())
+    plain = TaskModel.fit(demos, components=16, estimator=CovarianceEstimator.full(), context=False)
+    assert plain.context is None
     assert _errors(fam, plain, rng)["end_mm"] > 15.0
+    shrink = TaskModel.fit(demos, components=16, context=False)
+    e = _errors(fam, shrink, rng)
+    print(fam.shape, "without context", {k: round(v, 2) for k, v in e.items()})
+    assert e["end_mm"] <= 5.0 and e["path_mm"] > 5.0, e
 
 
 @pytest.mark.parametrize("shape", ["reach", "place"])

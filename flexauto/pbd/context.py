@@ -55,6 +55,8 @@ __all__ = ["GRID", "RADIUS", "FrameContext", "anchors"]
 
 RADIUS = 0.1  # [m] axis tips of frames and tool: makes the gains of axes and origins alike
 GRID = 101  # phases at which the gains are estimated (interpolated between)
+PARSIMONY = 0.2  # a frame more must lower the leave-one-out error by more than 20 %
+SLOW = 0.05  # [m per unit phase] below this speed timing does not matter (see _across_path)
 _STRENGTHS = np.r_[np.logspace(-6.0, 2.0, 17), np.inf]  # ridge, relative to the mean eigenvalue
 
 
@@ -83,33 +85,78 @@ def tool_vectors(x: np.ndarray) -> np.ndarray:
     return np.concatenate([x[:, None, :3], RADIUS * np.swapaxes(qmatrix(q), 1, 2)], axis=1)
 
 
-def _ridge_loo(C: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Gains ``(S, m)`` of ``Y[n, s] ≈ C[n] @ β[s]`` with the ridge strength chosen per phase by
+def _ridge_fit(
+    C: np.ndarray, Y: np.ndarray, W: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge gains ``(S, c)`` of ``Y[n, s] ≈ C[n] @ β[s]`` with the strength chosen per phase by
     leave-one-demonstration-out error, and that error ``(S,)``.
+
+    Args:
+        C: Centred anchors per demonstration.  # (D, 3, c)
+        Y: Centred vectors per demonstration and phase.  # (D, S, 3)
+        W: Weight matrices of the residuals per demonstration and phase (``None``: identity).
+            # (D, S, 3, 3)
+    """
+    D, S, _ = Y.shape
+    c = C.shape[2]
+    if W is None:
+        W = np.broadcast_to(np.eye(3), (D, S, 3, 3))
+    WC = np.einsum("nsrq,nqi->nsri", W, C)  # (D, S, 3, c)
+    A_n = np.einsum("nri,nsrk->nsik", C, WC)  # (D, S, c, c)
+    b_n = np.einsum("nsri,nsr->nsi", WC, Y)  # (D, S, c)
+    A, b = A_n.sum(axis=0), b_n.sum(axis=0)
+    unit = np.maximum(np.trace(A, axis1=1, axis2=2) / c, 1e-300)[:, None, None]  # (S, 1, 1)
+    best = np.zeros((S, c))
+    best_err = np.full(S, np.inf)
+    for lam in _STRENGTHS[:-1]:
+        reg = lam * unit * np.eye(c)
+        err = np.zeros(S)
+        for n in range(D):
+            g = np.linalg.solve(A - A_n[n] + reg, (b - b_n[n])[..., None])[..., 0]  # (S, c)
+            r = Y[n] - np.einsum("ri,si->sr", C[n], g)
+            err += np.einsum("sr,srq,sq->s", r, W[n], r)
+        better = err < best_err
+        if np.any(better):
+            best[better] = np.linalg.solve((A + reg)[better], b[better][..., None])[..., 0]
+            best_err = np.where(better, err, best_err)
+    return best, best_err
+
+
+def _ridge_loo(
+    C: np.ndarray, Y: np.ndarray, W: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gains ``(S, m)`` of ``Y[n, s] ≈ C[n] @ β[s]``, and their leave-one-out error ``(S,)``.
+
+    Per phase the other frames (groups of 4 anchors) the vector follows are chosen: every subset
+    is fitted (:func:`_ridge_fit`), and the subset with the fewest frames whose
+    leave-one-demonstration-out error is within ``PARSIMONY`` of the best wins (no frame at
+    all, no gain, is a candidate). With few demonstrations a frame that happened to move with
+    the one that matters would otherwise be taken as well.
 
     Args:
         C: Centred anchors per demonstration.  # (D, 3, m)
         Y: Centred vectors per demonstration and phase.  # (D, S, 3)
+        W: Residual weights as in :func:`_ridge_fit`.  # (D, S, 3, 3)
     """
-    D, _, m = C.shape
-    A = np.einsum("nri,nrk->ik", C, C)  # (m, m)
-    b = np.einsum("nri,nsr->si", C, Y)  # (S, m)
-    A_n = np.einsum("nri,nrk->nik", C, C)
-    b_n = np.einsum("nri,nsr->nsi", C, Y)
-    unit = max(float(np.trace(A)) / m, 1e-300)
-    best = np.zeros((Y.shape[1], m))
-    best_err = np.sum(Y**2, axis=(0, 2))  # the infinite strength: no gain
-    for lam in _STRENGTHS[:-1] * unit:
-        reg = lam * np.eye(m)
-        err = np.zeros(Y.shape[1])
-        for n in range(D):
-            g = np.linalg.solve(A - A_n[n] + reg, (b - b_n[n]).T).T  # (S, m)
-            err += np.sum((Y[n] - np.einsum("ri,si->sr", C[n], g)) ** 2, axis=1)
-        better = err < best_err
-        if np.any(better):
-            best[better] = np.linalg.solve(A + reg, b[better].T).T
-            best_err = np.where(better, err, best_err)
-    return best, best_err
+    m, S = C.shape[2], Y.shape[1]
+    groups = m // 4
+    masks = sorted(range(2**groups), key=lambda k: bin(k).count("1"))
+    gains, errs = [], []
+    for mask in masks:
+        cols = [c for g in range(groups) if mask >> g & 1 for c in range(4 * g, 4 * g + 4)]
+        full = np.zeros((S, m))
+        if cols:
+            full[:, cols], err = _ridge_fit(C[:, :, cols], Y, W)
+        else:
+            err = np.sum(Y**2, axis=(0, 2)) if W is None else np.einsum("nsr,nsrq,nsq->s", Y, W, Y)
+        gains.append(full)
+        errs.append(err)
+    E = np.stack(errs)  # (masks, S)
+    limit = (1.0 + PARSIMONY) * E.min(axis=0)
+    ok = limit[None] >= E
+    pick = np.argmax(ok, axis=0)  # the first (fewest frames) within the margin
+    s = np.arange(S)
+    return np.stack(gains)[pick, s], E[pick, s]
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,18 +167,27 @@ class FrameContext:
         phase: Phases of the gains.  # (S,)
         anchor_mean: Mean anchors of the demonstrations, per frame.  # (P, 3, m)
         gains: ``β`` per frame, phase, tool vector (position, 3 axes) and anchor.  # (P, S, 4, m)
-        explained: Share of the across-demonstration spread of the tool position and axes
-            that the gains predict for a left-out demonstration, per frame and phase.  # (P, S, 2)
+        explained: Share of the across-demonstration spread (across the path) of the tool
+            position and axes that the gains predict for a left-out demonstration, per frame
+            and phase.  # (P, S, 2)
+        offset: The demonstrations' mean tool vectors at each phase minus those of the GMR
+            mean, per frame: the conditioned mean starts from the phase-aligned mean of the
+            demonstrations.  # (P, S, 4, 3)
     """
 
     phase: np.ndarray
     anchor_mean: np.ndarray
     gains: np.ndarray
     explained: np.ndarray
+    offset: np.ndarray
 
     @classmethod
     def fit(
-        cls, data: np.ndarray, demo_ids: np.ndarray, frames: Sequence[Sequence[TaskFrame]]
+        cls,
+        data: np.ndarray,
+        demo_ids: np.ndarray,
+        frames: Sequence[Sequence[TaskFrame]],
+        regressed: np.ndarray | None = None,
     ) -> FrameContext | None:
         """Estimate the gains from the training data.
 
@@ -150,21 +206,29 @@ class FrameContext:
         if P < 2 or D < 3:
             return None
         s = np.linspace(0.0, 1.0, GRID)
-        means, gains, explained = [], [], []
+        means, gains, explained, offsets = [], [], [], []
         for j in range(P):
             V = np.stack([tool_vectors(_at_phases(X[j, ids == n], s)) for n in range(D)])
-            V -= V.mean(axis=0)  # (D, S, 4, 3)
+            W = _across_path(np.gradient(V, s, axis=1))  # (D, S, 4, 3, 3)
+            Vbar = V.mean(axis=0)
+            V -= Vbar  # (D, S, 4, 3)
+            offsets.append(
+                np.zeros_like(Vbar) if regressed is None else Vbar - tool_vectors(regressed[j])
+            )
             C = np.stack([anchors(f, j) for f in frames])  # (D, 3, m)
             means.append(C.mean(axis=0))
             C = C - means[-1]
-            fits = [_ridge_loo(C, V[:, :, v]) for v in range(4)]
+            fits = [_ridge_loo(C, V[:, :, v], W[:, :, v]) for v in range(4)]
             gains.append(np.stack([g for g, _ in fits], axis=1))
             err = np.stack([e for _, e in fits], axis=1)  # (S, 4)
-            tot = np.maximum(np.sum(V**2, axis=(0, 3)), 1e-300)
+            tot = np.maximum(np.einsum("nsvr,nsvrq,nsvq->sv", V, W, V), 1e-300)  # (S, 4)
             explained.append(
                 np.stack([1 - err[:, 0] / tot[:, 0], 1 - err[:, 1:].sum(1) / tot[:, 1:].sum(1)], 1)
             )
-        return cls(s, np.stack(means), np.stack(gains), np.clip(np.stack(explained), 0.0, 1.0))
+        return cls(
+            s, np.stack(means), np.stack(gains), np.clip(np.stack(explained), 0.0, 1.0),
+            np.stack(offsets),
+        )  # fmt: skip
 
     def condition(
         self, frames: Sequence[TaskFrame], j: int, t: np.ndarray, mu: np.ndarray
@@ -186,6 +250,8 @@ class FrameContext:
         g = self.gains[j].reshape(self.phase.size, -1)
         beta = np.stack([np.interp(t, self.phase, c) for c in g.T], axis=1)
         dv = np.einsum("ri,tvi->tvr", dc, beta.reshape(t.size, 4, -1))  # (T, 4, 3)
+        off = self.offset[j].reshape(self.phase.size, -1)
+        dv += np.stack([np.interp(t, self.phase, c) for c in off.T], axis=1).reshape(t.size, 4, 3)
         out = np.array(mu, dtype=float)
         out[:, :3] += dv[:, 0]
         q = out[:, 3:7] / np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
@@ -215,6 +281,20 @@ class FrameContext:
     def __repr__(self) -> str:
         P, S, _, m = self.gains.shape
         return f"FrameContext(frames={P}, phases={S}, anchors={m})"
+
+
+def _across_path(dV: np.ndarray) -> np.ndarray:
+    """Weights that ignore a residual's part along the motion: ``I - v vᵀ / (|v|² + ε²)``.
+
+    Demonstrations differ in timing: at one phase one demonstration is a little ahead of
+    another along the path, by up to a few centimetres in a fast transit. That part of the
+    spread is timing, not situation, so the gains are fitted to the deviations across the
+    path. ``ε`` (:data:`SLOW` [m per unit phase]) keeps slow parts fully weighted.
+
+    Shapes: ``(..., 3) -> (..., 3, 3)``.
+    """
+    outer = dV[..., :, None] * dV[..., None, :]
+    return np.eye(3) - outer / (np.sum(dV * dV, axis=-1)[..., None, None] + SLOW**2)
 
 
 def _at_phases(x: np.ndarray, s: np.ndarray) -> np.ndarray:

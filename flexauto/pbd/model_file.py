@@ -35,8 +35,9 @@ class ModelFile(NamedTuple):
     means: np.ndarray  # (P, K, A)
     covariances: np.ndarray  # (P, K, d, d)
     data: np.ndarray  # (P, N, A)
-    # phase (S,), anchor_mean (P, 3, m), gains (P, S, 4, m), explained (P, S, 2), or None
-    context: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    # phase (S,), anchor_mean (P, 3, m), gains (P, S, 4, m), explained (P, S, 2),
+    # offset (P, S, 4, 3), or None
+    context: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def _names(meta: dict[str, Any], key: str, src: str) -> tuple[str, ...]:
@@ -132,13 +133,14 @@ def read_model(path: str | Path) -> ModelFile:
 
 def _context(arrays: dict[str, np.ndarray], src: str, P: int):
     """The optional ``context_*`` arrays (a :class:`~flexauto.pbd.context.FrameContext`)."""
-    names = ("context_phase", "context_anchor_mean", "context_gains", "context_explained")
+    names = ("context_phase", "context_anchor_mean", "context_gains", "context_explained",
+             "context_offset")  # fmt: skip
     present = [n for n in names if n in arrays]
     if not present:
         return None
     if len(present) != len(names):
         missing = [n for n in names if n not in arrays]
-        raise PbdError(f"{src}: has {present} but lacks {missing}; a context needs all four")
+        raise PbdError(f"{src}: has {present} but lacks {missing}; a context needs all five")
     phase = float_array(arrays[names[0]], f"{src}: {names[0]}", PbdError, shape=(None,))
     S = phase.size
     if S < 2 or np.any(np.diff(phase) <= 0):
@@ -151,4 +153,6 @@ def _context(arrays: dict[str, np.ndarray], src: str, P: int):
     gains = float_array(arrays[names[2]], f"{src}: {names[2]}", PbdError, shape=(P, S, 4, m),
                         max_abs=1e6)  # fmt: skip
     expl = float_array(arrays[names[3]], f"{src}: {names[3]}", PbdError, shape=(P, S, 2))
-    return phase, am, gains, expl
+    off = float_array(arrays[names[4]], f"{src}: {names[4]}", PbdError, shape=(P, S, 4, 3),
+                      max_abs=1e6)  # fmt: skip
+    return phase, am, gains, expl, off

@@ -22,19 +22,20 @@ import numpy as np
 from flexauto.demos.demoset import DemoSet
 from flexauto.errors import PbdError
 
-__all__ = ["Selection", "path_rms", "select_components"]
+__all__ = ["Selection", "one_way_distances", "path_rms", "select_components"]
+
+
+def one_way_distances(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance [m] of every point ``p (N, 3)`` to the polyline ``poly (M, 3)``.  # (N,)"""
+    s, ab = poly[:-1], np.diff(poly, axis=0)
+    den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    u = np.clip(np.einsum("nmi,mi->nm", p[:, None] - s, ab) / den, 0.0, 1.0)
+    return np.min(np.linalg.norm(s + u[..., None] * ab - p[:, None], axis=2), axis=1)
 
 
 def path_rms(a: np.ndarray, b: np.ndarray) -> float:
     """Symmetric RMS distance [m] between two polylines ``(N, 3)`` and ``(M, 3)``."""
-
-    def one_way(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
-        s, ab = poly[:-1], np.diff(poly, axis=0)
-        den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-        u = np.clip(np.einsum("nmi,mi->nm", p[:, None] - s, ab) / den, 0.0, 1.0)
-        return np.min(np.linalg.norm(s + u[..., None] * ab - p[:, None], axis=2), axis=1)
-
-    d = np.concatenate([one_way(a, b), one_way(b, a)])
+    d = np.concatenate([one_way_distances(a, b), one_way_distances(b, a)])
     return float(np.sqrt(np.mean(d**2)))
 
 

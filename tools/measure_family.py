@@ -1,0 +1,87 @@
+"""How well task models generalize on the generated task family (issue 10); prints a table.
+
+For every shape and seed: 6 demonstrations in random situations, a model per variant, 8 new
+situations from the same distribution, compared with the motion that generated them. Columns:
+worst start/end position [mm] and orientation [deg] over all situations, and the whole-path RMS
+distance of the generating motion to the reproduced path [mm]: the median over situations (then
+the median over seeds) and the worst. Run from the repository root:
+``python tools/measure_family.py [--seeds 0 1 2] [--components 16]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from flexauto.demos import DemoSet
+from flexauto.demos.taskfamily import SHAPES, TaskFamily
+from flexauto.pbd.estimator import CovarianceEstimator
+from flexauto.pbd.model import TaskModel
+from flexauto.pbd.selection import one_way_distances
+
+VARIANTS = {
+    "TP-GMM, plain EM": dict(estimator=CovarianceEstimator.full(), context=False),
+    "TP-GMM, shrinkage": dict(estimator=CovarianceEstimator(), context=False),
+    "conditioned, plain EM": dict(estimator=CovarianceEstimator.full(), context=True),
+    "conditioned, shrinkage (default)": dict(estimator=CovarianceEstimator(), context=True),
+}
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(2 * np.arccos(np.clip(abs(np.dot(a, b)), 0.0, 1.0))))
+
+
+def errors(fam: TaskFamily, model: TaskModel, rng: np.random.Generator, n: int = 8):
+    """Worst start/end [mm, deg], median and worst whole-path RMS [mm] over ``n`` situations."""
+    s = np.linspace(0.0, 1.0, 400)
+    ends, angles, paths = [], [], []
+    for _ in range(n):
+        frames = fam.context(rng)
+        gt = fam.ground_truth(frames)(s)
+        traj = model.reproduce(frames, samples=300)
+        for i in (0, -1):
+            ends.append(np.linalg.norm(traj.position[i] - gt["position"][i]))
+            angles.append(_angle(traj.quaternion[i], gt["quaternion"][i]))
+        d = one_way_distances(gt["position"], traj.position)
+        paths.append(np.sqrt(np.mean(d**2)))
+    return 1e3 * max(ends), max(angles), 1e3 * float(np.median(paths)), 1e3 * max(paths)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--components", type=int, default=16)
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    args = parser.parse_args()
+    rows: dict[str, dict[str, list]] = {v: {s: [] for s in SHAPES} for v in args.variants}
+    t0 = time.perf_counter()
+    for shape in SHAPES:
+        for seed in args.seeds:
+            fam = TaskFamily(shape)
+            rng = np.random.default_rng(100 * seed + SHAPES.index(shape))
+            with tempfile.TemporaryDirectory() as tmp:
+                fam.write_demos(Path(tmp), 6, rng)
+                demos = DemoSet.from_folder(tmp)
+            for v in args.variants:
+                model = TaskModel.fit(demos, components=args.components, **VARIANTS[v])
+                rows[v][shape].append(errors(fam, model, np.random.default_rng(999 + seed)))
+    print(f"{len(args.seeds)} seeds x 8 new situations, 6 demonstrations, K={args.components}; "
+          f"{time.perf_counter() - t0:.0f} s, load {os.getloadavg()[0]:.2f}")  # fmt: skip
+    print(f"{'model':34s} " + "  ".join(f"{s:>13s}" for s in SHAPES) + "  worst start/end")
+    for v in args.variants:
+        cells, worst_mm, worst_deg = [], 0.0, 0.0
+        for shape in SHAPES:
+            r = np.array(rows[v][shape])
+            cells.append(f"{np.median(r[:, 2]):5.1f} ({r[:, 3].max():5.1f})")
+            worst_mm, worst_deg = max(worst_mm, r[:, 0].max()), max(worst_deg, r[:, 1].max())
+        print(f"{v:34s} " + "  ".join(cells) + f"  {worst_mm:.1f} mm / {worst_deg:.1f} deg")
+    print("cells: whole-path RMS [mm], median (worst)")
+
+
+if __name__ == "__main__":
+    main()
