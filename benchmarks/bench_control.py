@@ -1,6 +1,6 @@
 """Controller tick against its library floor, and the closed loop's real-time factor (issue 13).
 
-    python benchmarks/bench_control.py [--runs 3]
+    python benchmarks/bench_control.py [--runs 5]
 
 The door task (pen, contact feedforward) on base,pb145,link350,pb145,link350,pb115,pen with
 the MuJoCo plant, headless. Per run:
@@ -9,14 +9,17 @@ the MuJoCo plant, headless. Per run:
 - **floor**: the library calls the law needs, called bare from Python on the same recorded
   states (forward kinematics with velocities, joint Jacobians, the tcp placement, Jacobian and
   classical acceleration, one LAPACK SVD of the 6x6 task Jacobian, CRBA, the Coriolis matrix,
-  gravity, and the tcp Jacobian at the measured joints for the contact feedforward);
+  gravity, and the tcp Jacobian at the measured joints for the contact feedforward), each
+  called bare: the SVD gets the Jacobian's arm columns as a view (LAPACK's wrapper copies
+  them into its own Fortran buffer), no copy or index of ours in the timed span;
 - **closed loop**: simulated time / wall time of the whole loop (start-up IK, point-to-point,
   tracking), controller + plant;
 - **run_task**: the logged loop's real-time factor of ``run_task`` (set-up and planning apart).
 
 Prints one line per figure with the median over the runs, the reference measured in the same
-run, the ratio and the load average. Targets: tick median <= 3x floor, p99 <= 2x median,
-closed loop >= 25x real time.
+run, the ratio and the load average (1-minute, at the start and at the end). Targets: tick
+median <= 3x floor, p99 <= 2x median, closed loop >= 25x real time. On a shared, loaded host
+the wall-clock p99 mostly measures waiting for a core; the thread-CPU p99 is printed beside it.
 """
 
 from __future__ import annotations
@@ -102,6 +105,8 @@ def floor(ctl: Controller, states: list) -> tuple[np.ndarray, np.ndarray]:
     recorded states."""
     arm = ctl.arm
     m, fid, idx = arm.model, arm.robot.tcp_frame, arm.arm
+    contiguous = bool(np.all(np.diff(idx) == 1))
+    cols = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
     d1, d2, d3 = m.createData(), m.createData(), m.createData()
     zero = np.zeros(arm.nv)
     qc, vc = arm.q_tool_nominal.copy(), np.zeros(arm.nv)
@@ -115,7 +120,7 @@ def floor(ctl: Controller, states: list) -> tuple[np.ndarray, np.ndarray]:
         pin.updateFramePlacement(m, d1, fid)
         J = pin.getFrameJacobian(m, d1, fid, lwa)
         pin.getFrameClassicalAcceleration(m, d1, fid, lwa)
-        dgesdd(J[:, idx], full_matrices=0)
+        dgesdd(J[:, cols], full_matrices=0)
         pin.crba(m, d2, q)
         pin.computeCoriolisMatrix(m, d2, q, qd)
         pin.computeGeneralizedGravity(m, d2, q)
@@ -126,9 +131,10 @@ def floor(ctl: Controller, states: list) -> tuple[np.ndarray, np.ndarray]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=5)
     args = ap.parse_args()
-    med, p99, flo, rtf, logged, cmed, cflo, crtf = [], [], [], [], [], [], [], []
+    load0 = os.getloadavg()[0]
+    med, p99, flo, rtf, logged, cmed, cflo, crtf, cp99 = [], [], [], [], [], [], [], [], []
     plain = closed_loop(plain=True)["plain"]
     assert isinstance(plain, np.ndarray)
     for _ in range(args.runs):
@@ -138,6 +144,7 @@ def main() -> None:
         med.append(np.median(ticks))
         cmed.append(np.median(cpu))
         p99.append(np.percentile(ticks, 99))
+        cp99.append(np.percentile(cpu, 99))
         fw, fc = floor(r["ctl"], r["states"])  # type: ignore[arg-type]
         flo.append(np.median(fw))
         cflo.append(np.median(fc))
@@ -146,27 +153,32 @@ def main() -> None:
     for _ in range(args.runs):
         res = run_task(Assembly.from_string(SEQ), TRAJ, scene="door", options=RunOptions())
         logged.append(res.metrics["timing"]["real_time_factor"])
-    load = os.getloadavg()[0]
+    load = f"load {load0:.2f}-{os.getloadavg()[0]:.2f}"
     tick, p, f = np.median(med) * 1e6, np.median(p99) * 1e6, np.median(flo) * 1e6
     n = args.runs
+    per_run = " ".join(f"{a / b:.2f}" for a, b in zip(med, flo, strict=True))
     print(
         f"controller tick (door, tracking, median of {n} runs): median {tick:.1f} us | "
-        f"library floor {f:.1f} us | ratio {tick / f:.2f}x (target <= 3x) | load {load:.2f}"
+        f"library floor {f:.1f} us | ratio {tick / f:.2f}x (target <= 3x; per run {per_run}) "
+        f"| {load}"
     )
     ct, cf = np.median(cmed) * 1e6, np.median(cflo) * 1e6
     print(f"controller tick, thread CPU time (excludes waiting for a core): median {ct:.1f} us "
-          f"| library floor {cf:.1f} us | ratio {ct / cf:.2f}x | load {load:.2f}")  # fmt: skip
+          f"| library floor {cf:.1f} us | ratio {ct / cf:.2f}x | {load}")  # fmt: skip
     pl = np.median(plain) * 1e6
     print(f"controller tick {tick:.1f} us | the plain transcription of the same law "
           f"(tests/reference_law.py, one run) {pl:.1f} us | {pl / tick:.2f}x faster | "
-          f"load {load:.2f}")  # fmt: skip
+          f"{load}")  # fmt: skip
     print(f"controller tick p99 {p:.1f} us | median {tick:.1f} us | ratio {p / tick:.2f}x "
-          f"(target <= 2x) | load {load:.2f}")  # fmt: skip
+          f"(target <= 2x) | {load}")  # fmt: skip
+    cp = np.median(cp99) * 1e6
+    print(f"controller tick p99, thread CPU time {cp:.1f} us | median {ct:.1f} us | ratio "
+          f"{cp / ct:.2f}x | {load}")  # fmt: skip
     print(f"closed loop door (controller + MuJoCo plant, whole run): {np.median(rtf):.1f}x real "
           f"time | reference 1x | target >= 25x | on process CPU time {np.median(crtf):.1f}x "
-          f"| load {load:.2f}")  # fmt: skip
+          f"| {load}")  # fmt: skip
     print(f"run_task door, logged loop: {np.median(logged):.1f}x real time | reference 1x | "
-          f"load {load:.2f}")  # fmt: skip
+          f"{load}")  # fmt: skip
 
 
 if __name__ == "__main__":

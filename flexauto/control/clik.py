@@ -61,6 +61,13 @@ def dls_inverse(J: npt.ArrayLike, sigma0: float, lambda_max: float) -> tuple[np.
 
 
 _max = np.maximum.reduce  # the ufunc reduction itself (ndarray.max adds a Python wrapper)
+# the library calls of one tick, bound once
+_fk = pin.forwardKinematics
+_joint_jacobians = pin.computeJointJacobians
+_frame_placement = pin.updateFramePlacement
+_frame_jacobian = pin.getFrameJacobian
+_classical_acc = pin.getFrameClassicalAcceleration
+_LWA = pin.LOCAL_WORLD_ALIGNED
 
 
 def _quaternion(
@@ -153,11 +160,19 @@ class Clik:
         idx = arm.arm
         contiguous = bool(np.all(np.diff(idx) == 1))
         self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
+        # views of the arm columns of the kinematics' inputs (None: the columns are no slice)
+        self._qc = self._q[self._cols] if contiguous else None
+        self._vc = self._v[self._cols] if contiguous else None
         self._lo = arm.lower[idx] + limit_margin
         self._hi = arm.upper[idx] - limit_margin
         self._mid = 0.5 * (self._lo + self._hi)
         self._half = 0.5 * (self._hi - self._lo)
         self._vmax = arm.velocity[idx]
+        self._vmax_f = self._vmax.tolist()
+        self._mid_f = self._mid.tolist()
+        self._half_f = self._half.tolist()
+        self._lo_f, self._hi_f = self._lo.tolist(), self._hi.tolist()
+        self._dt, self._dtv = 0.0, np.zeros(arm.n)  # the step's dt, as a vector
         g = gains
         self._kv6 = np.array([g.kv, g.kv, g.kv, g.kw, g.kw, g.kw])  # (6,)
         self._kp6 = np.array([g.kp, g.kp, g.kp, g.ko, g.ko, g.ko])  # (6,)
@@ -222,45 +237,92 @@ class Clik:
         quat_r: np.ndarray,
     ) -> tuple[np.ndarray, float, np.ndarray]:
         """Eq. (1) with the reference stacked: ``acc_r = [p̈_r; ω̇_r]``, ``vel_r = [ṗ_r; ω_r]``"""
+        qdd, smin, err = self._eq1(
+            q, qd, p_r.tolist(), acc_r.tolist(), vel_r.tolist(), quat_r.tolist()
+        )
+        return qdd, smin, np.array(err)
+
+    def _eq1(
+        self,
+        q: np.ndarray | list[float],
+        qd: np.ndarray | list[float],
+        p_r: list[float],
+        acc_r: list[float],
+        vel_r: list[float],
+        quat_r: list[float],
+    ) -> tuple[np.ndarray, float, tuple[float, ...]]:
+        """Eq. (1) at arm ``q, q̇`` (float arrays or lists) for the reference given as floats
+        (``p_r`` 3, ``acc_r = [p̈_r; ω̇_r]`` 6, ``vel_r = [ṗ_r; ω_r]`` 6, ``quat_r`` 4):
+        ``(q̈_d (n,), σ_min, the task error [p_r − p; e_o] as 6 floats)``.
+
+        The 6-vectors of ``ν`` are Python floats (one numpy call on a 6-vector costs as much
+        as the whole row in floats); the matrix products and the SVD stay with BLAS/LAPACK
+        on the same operands as always, so every operation is the one of the plain law.
+        """
         g = self.gains
-        M, J = self._forward(q, qd)
         m, d, fid = self._model, self._data, self._fid
-        Jdqd = pin.getFrameClassicalAcceleration(m, d, fid, pin.LOCAL_WORLD_ALIGNED).vector
+        qc, vc = self._qc, self._vc
+        if qc is None or vc is None:
+            self._q[self._cols] = q
+            self._v[self._cols] = qd
+        else:  # the arm columns are one slice: write through views
+            qc[...] = q
+            vc[...] = qd
+        _fk(m, d, self._q, self._v, self._zero)
+        _joint_jacobians(m, d)
+        M = _frame_placement(m, d, fid)
+        # the arm columns in the layout the column index gives (Fortran order): BLAS then
+        # sums J q̇ and the SVD sees J exactly as the law always has, bit for bit
+        J = np.array(_frame_jacobian(m, d, fid, _LWA)[:, self._cols], order="F")
+        j0, j1, j2, j3, j4, j5 = _classical_acc(m, d, fid, _LWA).vector.tolist()
         row0, row1, row2, _ = M.homogeneous.tolist()
         x, y, z, w = _quaternion(row0, row1, row2)
-        px, py, pz = p_r.tolist()
-        rw, rx, ry, rz = quat_r.tolist()
+        px, py, pz = p_r
+        rw, rx, ry, rz = quat_r
         if rw * w + rx * x + ry * y + rz * z < 0.0:  # the shorter rotation
             rw, rx, ry, rz = -rw, -rx, -ry, -rz
-        err = np.array(
-            [
-                px - row0[3],
-                py - row1[3],
-                pz - row2[3],
-                # e_o = η_fk ε_r − η_r ε_fk − ε_r × ε_fk
-                w * rx - rw * x - (ry * z - rz * y),
-                w * ry - rw * y - (rz * x - rx * z),
-                w * rz - rw * z - (rx * y - ry * x),
-            ]
-        )
-        twist = J @ qd
-        rhs = acc_r + self._kv6 * (vel_r - twist) + self._kp6 * err - Jdqd
+        e0, e1, e2 = px - row0[3], py - row1[3], pz - row2[3]
+        # e_o = η_fk ε_r − η_r ε_fk − ε_r × ε_fk
+        e3 = w * rx - rw * x - (ry * z - rz * y)
+        e4 = w * ry - rw * y - (rz * x - rx * z)
+        e5 = w * rz - rw * z - (rx * y - ry * x)
+        # q̇_d as an array (n,): the one given, else the view just written, else a new one
+        vq = qd if isinstance(qd, np.ndarray) else vc if vc is not None else np.array(qd)
+        t0, t1, t2, t3, t4, t5 = J.dot(vq).tolist()  # the tcp twist J q̇_d
+        a0, a1, a2, a3, a4, a5 = acc_r
+        v0, v1, v2, v3, v4, v5 = vel_r
+        kv, kw, kp, ko = g.kv, g.kw, g.kp, g.ko
+        # ν − J̇ q̇_d, row by row
+        rhs = [
+            a0 + kv * (v0 - t0) + kp * e0 - j0,
+            a1 + kv * (v1 - t1) + kp * e1 - j1,
+            a2 + kv * (v2 - t2) + kp * e2 - j2,
+            a3 + kw * (v3 - t3) + ko * e3 - j3,
+            a4 + kw * (v4 - t4) + ko * e4 - j4,
+            a5 + kw * (v5 - t5) + ko * e5 - j5,
+        ]
+        err = (e0, e1, e2, e3, e4, e5)
         if self.free_tool_axis:
             zax = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
             basis = np.linalg.svd(np.eye(3) - np.outer(zax, zax))[0][:, :2]  # (3, 2)
             P = np.zeros((5, 6))
             P[:3, :3] = np.eye(3)
             P[3:, 3:] = basis.T
-            J, rhs = P @ J, P @ rhs
+            J, b = P @ J, P @ np.array(rhs)
+        else:
+            b = np.array(rhs)
         U, s, Vt, info = _gesdd(J, full_matrices=0)
         if info != 0:  # LAPACK did not converge (never seen on finite input): numpy's path
             U, s, Vt = np.linalg.svd(J, full_matrices=False)
-        smin = float(s[-1])
-        lam2 = 0.0 if smin >= g.dls_sigma else (1.0 - (smin / g.dls_sigma) ** 2) * g.dls_lambda**2
-        Jinv = (Vt.T * (s / (s * s + lam2))) @ U.T  # (n, m)
-        qdd = Jinv @ rhs
+        sv = s.tolist()
+        smin = sv[-1]
+        sigma0 = g.dls_sigma
+        lam2 = 0.0 if smin >= sigma0 else (1.0 - (smin / sigma0) ** 2) * g.dls_lambda**2
+        # J⁺ = V diag(σ / (σ² + λ²)) Uᵀ  (n, m)
+        Jinv = (Vt.T * np.array([si / (si * si + lam2) for si in sv])).dot(U.T)
+        qdd = Jinv.dot(b)
         if J.shape[0] < J.shape[1]:
-            qdd -= g.kappa * (qd - Jinv @ (J @ qd))
+            qdd -= g.kappa * (vq - Jinv.dot(J.dot(vq)))
         return qdd, smin, err
 
     @staticmethod
@@ -304,21 +366,75 @@ class Clik:
     ) -> ClikState:
         """:meth:`step` with the reference stacked: ``acc_r = [p̈_r; ω̇_r]`` (6,),
         ``vel_r = [ṗ_r; ω_r]`` (6,) (what the controller keeps per reference tick)."""
-        qdd, smin, _ = self._acceleration(state.q, state.qd, p_r, acc_r, vel_r, quat_r)
-        qd = state.qd + dt * qdd
+        qdd, smin, _ = self._eq1(
+            state.q, state.qd, p_r.tolist(), acc_r.tolist(), vel_r.tolist(), quat_r.tolist()
+        )
+        return self._integrate(state.q, state.qd, qdd, smin, dt, guard)
+
+    def _integrate(
+        self,
+        q0: np.ndarray,
+        qd0: np.ndarray,
+        qdd: np.ndarray,
+        smin: float,
+        dt: float,
+        guard: bool = True,
+    ) -> ClikState:
+        """Semi-implicit Euler from ``q0, q̇0`` with ``q̈_d``, the limits guarded."""
+        if dt != self._dt:  # dt as a vector: array × array skips numpy's scalar conversion
+            self._dt, self._dtv = dt, np.full(self.arm.n, dt)
+        dtv = self._dtv
+        qd = qd0 + dtv * qdd
         if not guard:
-            return ClikState(state.q + dt * qd, qd, qdd, smin, False)
+            return ClikState(q0 + dtv * qd, qd, qdd, smin, False)
         limited = False
-        # (a > b).any() as one reduction: the sign of a − b is exact in floating point
-        if _max(np.abs(qd) - self._vmax) > 0.0:
-            qd = qd.clip(-self._vmax, self._vmax)
-            limited = True
-        q = state.q + dt * qd
-        if _max(np.abs(q - self._mid) - self._half) > 0.0:
-            clipped = q.clip(self._lo, self._hi)
-            qd = np.where(clipped != q, 0.0, qd)
-            q, limited = clipped, True
-        return ClikState(q, qd, (qd - state.qd) / dt, smin, limited)
+        # the tests in floats, on the same differences as always (their sign is exact)
+        for v, vmax in zip(qd.tolist(), self._vmax_f, strict=True):
+            if abs(v) - vmax > 0.0:
+                qd = qd.clip(-self._vmax, self._vmax)
+                limited = True
+                break
+        q = q0 + dtv * qd
+        for x, mid, half in zip(q.tolist(), self._mid_f, self._half_f, strict=True):
+            if abs(x - mid) - half > 0.0:
+                clipped = q.clip(self._lo, self._hi)
+                qd = np.where(clipped != q, 0.0, qd)
+                q, limited = clipped, True
+                break
+        return ClikState(q, qd, (qd - qd0) / dtv, smin, limited)
+
+    def step_floats(
+        self,
+        q0: list[float],
+        qd0: list[float],
+        dt: float,
+        p_r: list[float],
+        acc_r: list[float],
+        vel_r: list[float],
+        quat_r: list[float],
+    ) -> tuple[list[float], list[float], list[float], float, bool]:
+        """:meth:`step_stacked` (guarded) with the state and the reference as floats, for the
+        controller's tick: ``(q, q̇, q̈_d, σ_min, limited)``, the vectors as n floats. The
+        same operations as :meth:`_integrate`, element by element."""
+        qdd, smin, _ = self._eq1(q0, qd0, p_r, acc_r, vel_r, quat_r)
+        qd = [v + dt * a for v, a in zip(qd0, qdd.tolist(), strict=True)]
+        limited = False
+        vmax = self._vmax_f
+        for v, vm in zip(qd, vmax, strict=True):
+            if abs(v) - vm > 0.0:  # then clip every joint, as q̇.clip(−v_max, v_max)
+                qd = [min(max(v, -vm), vm) for v, vm in zip(qd, vmax, strict=True)]
+                limited = True
+                break
+        q = [x + dt * v for x, v in zip(q0, qd, strict=True)]
+        for x, mid, half in zip(q, self._mid_f, self._half_f, strict=True):
+            if abs(x - mid) - half > 0.0:  # clip every joint; a clipped joint stops
+                clipped = [
+                    min(max(x, lo), hi) for x, lo, hi in zip(q, self._lo_f, self._hi_f, strict=True)
+                ]
+                qd = [0.0 if c != x else v for c, x, v in zip(clipped, q, qd, strict=True)]
+                q, limited = clipped, True
+                break
+        return q, qd, [(v - w) / dt for v, w in zip(qd, qd0, strict=True)], smin, limited
 
     def pose_ik(
         self, q0: npt.ArrayLike, p_r: npt.ArrayLike, quat_r: npt.ArrayLike, iterations: int = 100

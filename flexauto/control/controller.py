@@ -97,17 +97,23 @@ class Controller:
         self._vmax = guard_velocity * arm.velocity
         self._guarded = np.zeros(arm.nv, dtype=bool)
         self._guarded[idx] = True
-        # the guard in one comparison each: |q − mid| > half, |q̇| > vmax (unguarded: never)
-        big = 1e300
-        self._gmid = np.where(self._guarded, 0.5 * (self._lo + self._hi), 0.0)
-        self._ghalf = np.where(self._guarded, 0.5 * (self._hi - self._lo), big)
-        self._gvmax = np.where(self._guarded, self._vmax, big)
+        # the guard on floats, joint by joint: index, low, high, speed (unguarded: never)
+        inf = float("inf")
+        self._guard_f = list(range(arm.nv))
+        self._guard_limits_f = (
+            np.where(self._guarded, self._lo, -inf).tolist(),
+            np.where(self._guarded, self._hi, inf).tolist(),
+            np.where(self._guarded, self._vmax, inf).tolist(),
+        )
         contiguous = bool(np.all(np.diff(idx) == 1))
         self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
+        self._nv = arm.nv
+        self._has_grippers = bool(arm.grippers.size)
         # the reference stacked once for eq. (1): [p̈; ω̇], [ṗ; ω] per tick (zero when held)
         self._acc6 = np.hstack([reference.a, reference.wd])  # (K, 6)
         self._vel6 = np.hstack([reference.v, reference.w])  # (K, 6)
-        self._zero6 = np.zeros(6)
+        self._zero6_f = [0.0] * 6
+        self._last = len(reference) - 1
         self._world_wrench = self._wrench_table()  # (K, 6) or None
         grip = reference.signals.get("grip")
         self._grip = None if grip is None else np.asarray(grip, dtype=float)
@@ -124,6 +130,11 @@ class Controller:
         self._q_rest = np.zeros(arm.n)
         self._ik = ClikState.at_rest(np.zeros(arm.n))
         self._state = self._ik
+        # the tracking CLIK's state as floats (q_d, q̇_d), and its last σ_min / limit flag
+        self._track_q: list[float] = [0.0] * arm.n
+        self._track_qd: list[float] = [0.0] * arm.n
+        self.sigma_min = float("inf")
+        self.limited = False
 
     @classmethod
     def from_assembly(
@@ -159,57 +170,65 @@ class Controller:
         qd = np.asarray(qd, dtype=float)
         if self._tick == 0 and self.ik_steps == 0 and self.phase == 0:
             self.reset(q)
+        q_f, qd_f = q.tolist(), qd.tolist()  # the tick works on floats where vectors are small
         if self.phase < 4:
-            self._check_guards(q, qd)
+            self._check_guards(q_f, qd_f)
         ref_index = -1
-        name = PHASES[self.phase]
-        if name == "ik":
-            self._advance_ik(ik_iterations)
-            state = ClikState.at_rest(self._q_rest)
-        elif name == "p2p":
-            assert self.p2p is not None
-            t = (self._tick - self._phase_start + 1) * self.dt
-            state = ClikState(*self.p2p(t))
-            if t >= self.p2p.duration:
-                self._enter(2)
-                self._state = ClikState.at_rest(self.p2p.q1)
-        elif name in ("track", "hold"):
+        phase = self.phase
+        if phase == 2 or phase == 3:  # track, hold
             ref_index = self._tick - self._phase_start
-            state = self._track(ref_index)
-        else:  # stopped: hold the configuration where the guard tripped
-            state = self._state
+            q_d, qd_d, qdd_d = self._track(ref_index)
+        else:
+            if phase == 0:  # ik
+                self._advance_ik(ik_iterations)
+                state = ClikState.at_rest(self._q_rest)
+            elif phase == 1:  # p2p
+                assert self.p2p is not None
+                t = (self._tick - self._phase_start + 1) * self.dt
+                state = ClikState(*self.p2p(t))
+                if t >= self.p2p.duration:
+                    self._enter(2)
+                    self._state = ClikState.at_rest(self.p2p.q1)
+                    self._track_q, self._track_qd = self.p2p.q1.tolist(), [0.0] * self.arm.n
+            else:  # stopped: hold the configuration where the guard tripped
+                state = self._state
+            q_d, qd_d, qdd_d = state.q.tolist(), state.qd.tolist(), state.qdd.tolist()
         wrench = self._wrench(ref_index) if ref_index >= 0 else None
-        tau_arm, tau_raw, _ = self.tracker.torque(q, qd, state.q, state.qd, state.qdd, wrench)
-        tau = np.zeros(self.arm.nv)
+        tau_arm, saturated = self.tracker.torque_floats(q, qd, q_f, qd_f, q_d, qd_d, qdd_d, wrench)
+        tau = np.zeros(self._nv)
         tau[self._cols] = tau_arm
-        if self.arm.grippers.size:
+        if self._has_grippers:
             grip = self.reference.signal("grip", max(ref_index, 0))
             tau[self.arm.grippers] = self.gripper(q, qd, grip)
         self._tick += 1
-        saturated = bool((tau_arm != tau_raw).any())
-        return Command(tau, state.q, state.qd, state.qdd, self.phase, ref_index, saturated)
+        return Command(
+            tau, np.array(q_d), np.array(qd_d), np.array(qdd_d), self.phase, ref_index, saturated
+        )
 
-    def _track(self, k: int) -> ClikState:
-        """Eq. (1) at reference tick ``k``; the state handed to the tracker (ZOH-shifted)."""
-        ref, last = self.reference, len(self.reference) - 1
+    def _track(self, k: int) -> tuple[list[float], list[float], list[float]]:
+        """Eq. (1) at reference tick ``k``; the state handed to the tracker (ZOH-shifted),
+        ``(q_d, q̇_d, q̈_d)`` as n floats each."""
+        ref, last = self.reference, self._last
         if k >= last:
-            kk, acc, vel = last, self._zero6, self._zero6
+            kk, acc, vel = last, self._zero6_f, self._zero6_f
             self.phase = 3
         else:
-            kk, acc, vel = k, self._acc6[k], self._vel6[k]
+            kk, acc, vel = k, self._acc6[k].tolist(), self._vel6[k].tolist()
         # the CLIK state is aligned with reference tick k; eq. (1) at k gives q̈_d(t_k)
         # and integrates to the state of tick k + 1. The torque is held for the whole
         # period, so the tracker gets the reference half a period ahead (ZOH delay).
-        old = self._state
-        new = self.clik.step_stacked(old, self.dt, ref.p[kk], acc, vel, ref.quat[kk])
+        q0, qd0 = self._track_q, self._track_qd
+        q1, qd1, qdd1, smin, limited = self.clik.step_floats(
+            q0, qd0, self.dt, ref.p[kk].tolist(), acc, vel, ref.quat[kk].tolist()
+        )
+        self._track_q, self._track_qd = q1, qd1
+        self.sigma_min, self.limited = smin, limited
         h = 0.5 * self.dt
-        self._state = new
-        return ClikState(
-            old.q + h * old.qd + 0.5 * h * h * new.qdd,
-            old.qd + h * new.qdd,
-            new.qdd,
-            new.sigma_min,
-            new.limited,
+        c = 0.5 * h * h
+        return (
+            [x + h * v + c * a for x, v, a in zip(q0, qd0, qdd1, strict=True)],
+            [v + h * a for v, a in zip(qd0, qdd1, strict=True)],
+            qdd1,
         )
 
     def _enter(self, phase: int) -> None:
@@ -265,26 +284,23 @@ class Controller:
         row = table[min(k, len(table) - 1)]
         return None if row[0] != row[0] else row  # NaN: no contact at this tick
 
-    def _check_guards(self, q: np.ndarray, qd: np.ndarray) -> None:
-        # (a > b).any() as one ufunc reduction each: the sign of a − b is exact
-        if (
-            np.maximum.reduce(np.abs(q - self._gmid) - self._ghalf) <= 0.0
-            and np.maximum.reduce(np.abs(qd) - self._gvmax) <= 0.0
-        ):
-            return
-        g = self._guarded
-        bad_q = g & ((q < self._lo) | (q > self._hi))
-        bad_v = g & (np.abs(qd) > self._vmax)
-        if bad_q.any() or bad_v.any():
-            names = [info.name for info in self.arm.robot.assembly.joints]
-            j = int(np.flatnonzero(bad_q | bad_v)[0])
-            what = "position" if bad_q[j] else "velocity"
-            value = q[j] if bad_q[j] else qd[j]
-            self.fault = (
-                f"{what} guard on joint {names[j]} ({value:.4f}) in phase {self.phase_name}"
-            )
-            self._state = ClikState.at_rest(q[self.arm.arm])
-            self.phase = 4
+    def _check_guards(self, q: list[float], qd: list[float]) -> None:
+        """Stop when a guarded joint is beyond its limit by the margin or too fast."""
+        bad = ""
+        for j, x, v, lo, hi, vmax in zip(self._guard_f, q, qd, *self._guard_limits_f, strict=True):
+            if x < lo or x > hi:
+                bad = "position"
+            elif abs(v) > vmax:
+                bad = "velocity"
+            if bad:
+                names = [info.name for info in self.arm.robot.assembly.joints]
+                value = x if bad == "position" else v
+                self.fault = (
+                    f"{bad} guard on joint {names[j]} ({value:.4f}) in phase {self.phase_name}"
+                )
+                self._state = ClikState.at_rest(np.array(q)[self.arm.arm])
+                self.phase = 4
+                return
 
     def __repr__(self) -> str:
         return f"Controller({self.arm!r}, phase={self.phase_name}, dt={self.dt:g} s)"

@@ -64,6 +64,11 @@ class PassivityTracker:
         idx = arm.arm
         contiguous = bool(np.all(np.diff(idx) == 1))
         self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
+        # the same, as floats for the tick (K_V is one gain for every joint)
+        self._k_v = float(gains.k_v)
+        self._cols_f = [int(i) for i in idx]
+        self._K_f = self.K.tolist()
+        self._limit_f = self.limit.tolist()
 
     def torque(
         self,
@@ -93,6 +98,48 @@ class PassivityTracker:
             tau += self._jacobian(q).T @ wrench
         sat = np.minimum(np.maximum(tau, -self.limit), self.limit)  # (n,)
         return sat, tau, r
+
+    def torque_floats(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        q_f: list[float],
+        qd_f: list[float],
+        q_d: list[float],
+        qd_d: list[float],
+        qdd_d: list[float],
+        wrench: np.ndarray | None = None,
+    ) -> tuple[list[float], bool]:
+        """The law in the controller's tick: ``(tau, saturated)``, ``tau`` as n floats.
+
+        ``q, q̇`` are the measured arrays (nv,) and ``q_f, qd_f`` the same as floats; the arm
+        references are floats (n). The same operations as :meth:`torque`, in the same order:
+        element by element on floats, the matrix products by BLAS.
+        """
+        k_v = self._k_v
+        qd_a = list(qd_f)  # tool entries: the measured speeds
+        qdd_a = [0.0] * len(qd_f)  # tool entries: 0
+        r = []
+        for j, i in enumerate(self._cols_f):
+            e = q_d[j] - q_f[i]
+            ed = qd_d[j] - qd_f[i]
+            ke = k_v * e
+            r.append(ed + ke)
+            qd_a[i] = qd_d[j] + ke
+            qdd_a[i] = qdd_d[j] + k_v * ed
+        ne = self.ne.tau_floats(q, qd, qd_a, qdd_a)
+        jw = None if wrench is None else self._jacobian(q).T.dot(wrench).tolist()
+        tau, saturated = [], False
+        for j, i in enumerate(self._cols_f):
+            t = ne[i] + self._K_f[j] * r[j]
+            if jw is not None:
+                t += jw[j]
+            lim = self._limit_f[j]
+            u = min(max(t, -lim), lim)
+            if u != t:
+                saturated = True
+            tau.append(u)
+        return tau, saturated
 
     def __call__(
         self,
@@ -128,7 +175,9 @@ class PassivityTracker:
         qn[c] = q[c]
         m, fid = self.arm.model, self.arm.robot.tcp_frame
         J = pin.computeFrameJacobian(m, self._data, qn, fid, pin.LOCAL_WORLD_ALIGNED)
-        return J[:, self.arm.arm]  # (a copy: BLAS then sums as it always has, bit for bit)
+        # a copy in the layout the column index gives (Fortran order): BLAS then sums as it
+        # always has, bit for bit
+        return np.array(J[:, c], order="F")
 
     def lyapunov(self, q: npt.ArrayLike, r: npt.ArrayLike) -> float:
         """``V = ½ rᵀ M_arm(q) r`` [J] for the passivity check (full-model ``q``)."""
