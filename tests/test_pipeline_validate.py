@@ -44,7 +44,10 @@ def test_validate_door_contexts(tmp_path: Path, capsys) -> None:
     assert doc["contexts"] == 2 and doc["successes"] == 2
     for r in doc["results"]:
         assert r["metrics"]["pressing_rms_mm"] <= 1.0 and r["metrics"]["force_within"] >= 0.9
-    assert "2/2 contexts succeeded" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "2/2 contexts succeeded" in out
+    assert "  model: each of 3 demonstrations left out and reproduced: worst start/end" in out
+    assert doc["notes"] and all(f"  model: {n}" in out for n in doc["notes"])
 
 
 def test_validate_rejects_bad_arguments(tmp_path: Path, capsys) -> None:

@@ -351,6 +351,8 @@ def _validate_into(args: argparse.Namespace, out: StagedOutput) -> int:
     report = validate_scene(args.scene, args.contexts, sequence, args.executor, args.workers,
                       args.seed, progress)  # fmt: skip
     path = out.final(report.save(out.path))
+    for note in report.notes:  # what `flexauto learn` says about the task model
+        print(f"  model: {note}")
     doc = report.as_dict()
     print(f"{doc['successes']}/{doc['contexts']} contexts succeeded "
           f"({100 * report.success_rate:.0f} %) with {report.sequence} in {report.scene}; "
