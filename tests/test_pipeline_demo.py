@@ -52,11 +52,12 @@ def test_pick_place_new_combinations(demo_out: Path) -> None:
     run when the check passes; a combination the check rejects is not run.
 
     new_2's transit passes ~0.35 m from the base axis at 0.305 m height, on the inner edge of
-    every lwa4p_paper arm's workspace with the gripper down. With its generating motion the
+    every lwa4p_paper arm's workspace with the gripper down: with its generating motion the
     best robot's branch self-collides (1.9 mm) and no robot of the set does the shipped frames,
-    new_1 and new_2 together; the learned transit bows 10-25 mm toward the base (the product of
-    frame Gaussians in the free move), so the check rejects new_2 on the synthesized robot
-    (forced anyway, its run drops the cube 65 mm off). Plain EM's smaller bow passed it by luck.
+    new_1 and new_2 together. Whether the check accepts new_2 on the synthesized robot then
+    depends on millimetres of the learned transit (benchmarks/bench_pbd_transit.py prints its
+    bow toward the base); plain EM passed it, the shrinkage estimator without frame context
+    (bow 17 mm at step 96) did not, and forced, that run dropped the cube 65 mm off.
     """
     summary = json.loads((demo_out / "summary.json").read_text())
     pp = next(s for s in summary["scenes"] if s["scene"] == "pick_place")

@@ -62,8 +62,9 @@ def test_validate_pick_and_place_contexts(tmp_path: Path) -> None:
 
     Context 0 (pick 0.376/-0.169, place 0.324/0.192) passes ~0.35 m from the base axis in
     transit, the inner edge of the paper arm's workspace with the gripper down: its generating
-    motion misses by 0.4 mm there, the learned transit bows 24 mm toward the base (plain EM:
-    15 mm, which the run still tolerated) and the cube is dropped.
+    motion misses by 0.4 mm there, so its run depends on millimetres of the learned transit
+    (plain EM bowed 15 mm toward the base and the run coped; the shrinkage estimator without
+    frame context bowed 24 mm and the cube was dropped).
     """
     code = main(["validate", "--scene", "pick_place", "--contexts", "2", "--workers", "2",
                  "--seed", "5", "--out", str(tmp_path)])  # fmt: skip
