@@ -194,10 +194,12 @@ def _synthesize(
     if result.best is not None:
         return result, f"synthesized for the shipped frames and {names} together"
     why = sorted(r for _, r in result.eliminated.values() if r.startswith("context "))
+    if not why:  # the shipped frames alone eliminated every assembly: nothing to fall back to
+        return result, f"no assembly of {module_set.name} does the shipped frames"
     how = (
         f"no assembly of {module_set.name} does the shipped frames and {names} together "
         f"({len(why)} passed a stage on the shipped frames but not on another, e.g. "
-        f"{why[0] if why else '-'}); synthesized for the shipped frames alone"
+        f"{why[0]}); synthesized for the shipped frames alone"
     )
     return synthesize(task, module_set, "time", executor, closed_loop=1), how
 
