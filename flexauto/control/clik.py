@@ -26,6 +26,9 @@ The start-up IK (the branches of the first pose) is the one IK core,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from operator import gt as _gt
+from operator import sub as _sub
 from typing import NamedTuple
 
 import numpy as np
@@ -237,22 +240,15 @@ class Clik:
         quat_r: np.ndarray,
     ) -> tuple[np.ndarray, float, np.ndarray]:
         """Eq. (1) with the reference stacked: ``acc_r = [p̈_r; ω̇_r]``, ``vel_r = [ṗ_r; ω_r]``"""
-        qdd, smin, err = self._eq1(
-            q, qd, p_r.tolist(), acc_r.tolist(), vel_r.tolist(), quat_r.tolist()
-        )
+        row = p_r.tolist() + acc_r.tolist() + vel_r.tolist() + quat_r.tolist()
+        qdd, smin, err = self._eq1(q, qd, row)
         return qdd, smin, np.array(err)
 
     def _eq1(
-        self,
-        q: np.ndarray | list[float],
-        qd: np.ndarray | list[float],
-        p_r: list[float],
-        acc_r: list[float],
-        vel_r: list[float],
-        quat_r: list[float],
+        self, q: np.ndarray | list[float], qd: np.ndarray | list[float], ref: Sequence[float]
     ) -> tuple[np.ndarray, float, tuple[float, ...]]:
-        """Eq. (1) at arm ``q, q̇`` (float arrays or lists) for the reference given as floats
-        (``p_r`` 3, ``acc_r = [p̈_r; ω̇_r]`` 6, ``vel_r = [ṗ_r; ω_r]`` 6, ``quat_r`` 4):
+        """Eq. (1) at arm ``q, q̇`` (float arrays or lists) for the reference given as one row
+        of 19 floats ``[p_r (3); p̈_r, ω̇_r (6); ṗ_r, ω_r (6); quat_r (4)]``:
         ``(q̈_d (n,), σ_min, the task error [p_r − p; e_o] as 6 floats)``.
 
         The 6-vectors of ``ν`` are Python floats (one numpy call on a 6-vector costs as much
@@ -277,8 +273,7 @@ class Clik:
         j0, j1, j2, j3, j4, j5 = _classical_acc(m, d, fid, _LWA).vector.tolist()
         row0, row1, row2, _ = M.homogeneous.tolist()
         x, y, z, w = _quaternion(row0, row1, row2)
-        px, py, pz = p_r
-        rw, rx, ry, rz = quat_r
+        px, py, pz, a0, a1, a2, a3, a4, a5, v0, v1, v2, v3, v4, v5, rw, rx, ry, rz = ref
         if rw * w + rx * x + ry * y + rz * z < 0.0:  # the shorter rotation
             rw, rx, ry, rz = -rw, -rx, -ry, -rz
         e0, e1, e2 = px - row0[3], py - row1[3], pz - row2[3]
@@ -289,8 +284,6 @@ class Clik:
         # q̇_d as an array (n,): the one given, else the view just written, else a new one
         vq = qd if isinstance(qd, np.ndarray) else vc if vc is not None else np.array(qd)
         t0, t1, t2, t3, t4, t5 = J.dot(vq).tolist()  # the tcp twist J q̇_d
-        a0, a1, a2, a3, a4, a5 = acc_r
-        v0, v1, v2, v3, v4, v5 = vel_r
         kv, kw, kp, ko = g.kv, g.kw, g.kp, g.ko
         # ν − J̇ q̇_d, row by row
         rhs = [
@@ -366,9 +359,8 @@ class Clik:
     ) -> ClikState:
         """:meth:`step` with the reference stacked: ``acc_r = [p̈_r; ω̇_r]`` (6,),
         ``vel_r = [ṗ_r; ω_r]`` (6,) (what the controller keeps per reference tick)."""
-        qdd, smin, _ = self._eq1(
-            state.q, state.qd, p_r.tolist(), acc_r.tolist(), vel_r.tolist(), quat_r.tolist()
-        )
+        row = p_r.tolist() + acc_r.tolist() + vel_r.tolist() + quat_r.tolist()
+        qdd, smin, _ = self._eq1(state.q, state.qd, row)
         return self._integrate(state.q, state.qd, qdd, smin, dt, guard)
 
     def _integrate(
@@ -388,19 +380,15 @@ class Clik:
         if not guard:
             return ClikState(q0 + dtv * qd, qd, qdd, smin, False)
         limited = False
-        # the tests in floats, on the same differences as always (their sign is exact)
-        for v, vmax in zip(qd.tolist(), self._vmax_f, strict=True):
-            if abs(v) - vmax > 0.0:
-                qd = qd.clip(-self._vmax, self._vmax)
-                limited = True
-                break
+        # the tests on floats: a > b exactly when a − b > 0 (the sign of a difference is exact)
+        if any(map(_gt, map(abs, qd.tolist()), self._vmax_f)):  # |q̇| > v_max anywhere
+            qd = qd.clip(-self._vmax, self._vmax)
+            limited = True
         q = q0 + dtv * qd
-        for x, mid, half in zip(q.tolist(), self._mid_f, self._half_f, strict=True):
-            if abs(x - mid) - half > 0.0:
-                clipped = q.clip(self._lo, self._hi)
-                qd = np.where(clipped != q, 0.0, qd)
-                q, limited = clipped, True
-                break
+        if any(map(_gt, map(abs, map(_sub, q.tolist(), self._mid_f)), self._half_f)):
+            clipped = q.clip(self._lo, self._hi)
+            qd = np.where(clipped != q, 0.0, qd)
+            q, limited = clipped, True
         return ClikState(q, qd, (qd - qd0) / dtv, smin, limited)
 
     def step_floats(
@@ -408,33 +396,34 @@ class Clik:
         q0: list[float],
         qd0: list[float],
         dt: float,
-        p_r: list[float],
-        acc_r: list[float],
-        vel_r: list[float],
-        quat_r: list[float],
+        ref: Sequence[float],
     ) -> tuple[list[float], list[float], list[float], float, bool]:
         """:meth:`step_stacked` (guarded) with the state and the reference as floats, for the
-        controller's tick: ``(q, q̇, q̈_d, σ_min, limited)``, the vectors as n floats. The
-        same operations as :meth:`_integrate`, element by element."""
-        qdd, smin, _ = self._eq1(q0, qd0, p_r, acc_r, vel_r, quat_r)
-        qd = [v + dt * a for v, a in zip(qd0, qdd.tolist(), strict=True)]
-        limited = False
-        vmax = self._vmax_f
-        for v, vm in zip(qd, vmax, strict=True):
-            if abs(v) - vm > 0.0:  # then clip every joint, as q̇.clip(−v_max, v_max)
-                qd = [min(max(v, -vm), vm) for v, vm in zip(qd, vmax, strict=True)]
-                limited = True
-                break
-        q = [x + dt * v for x, v in zip(q0, qd, strict=True)]
-        for x, mid, half in zip(q, self._mid_f, self._half_f, strict=True):
-            if abs(x - mid) - half > 0.0:  # clip every joint; a clipped joint stops
-                clipped = [
-                    min(max(x, lo), hi) for x, lo, hi in zip(q, self._lo_f, self._hi_f, strict=True)
-                ]
-                qd = [0.0 if c != x else v for c, x, v in zip(clipped, q, qd, strict=True)]
-                q, limited = clipped, True
-                break
-        return q, qd, [(v - w) / dt for v, w in zip(qd, qd0, strict=True)], smin, limited
+        controller's tick (``ref`` the 19 floats of :meth:`_eq1`): ``(q, q̇, q̈_d, σ_min,
+        limited)``, the vectors as n floats. The same operations as :meth:`_integrate`,
+        element by element (the vectors have n entries by construction: zip unchecked, its
+        ``strict`` keyword costs as much as a short loop)."""
+        qdd, smin, _ = self._eq1(q0, qd0, ref)
+        vmax, too_fast = self._vmax_f, False
+        qd: list[float] = []
+        for v, a, vm in zip(qd0, qdd.tolist(), vmax):  # noqa: B905
+            v = v + dt * a
+            too_fast = too_fast or abs(v) > vm
+            qd.append(v)
+        if too_fast:  # clip every joint, as q̇.clip(−v_max, v_max)
+            qd = [min(max(v, -vm), vm) for v, vm in zip(qd, vmax)]  # noqa: B905
+        q: list[float] = []
+        outside = False
+        for x, v, mid, half in zip(q0, qd, self._mid_f, self._half_f):  # noqa: B905
+            x = x + dt * v
+            outside = outside or abs(x - mid) > half
+            q.append(x)
+        if outside:  # clip every joint, as q.clip(lo, hi); a clipped joint stops
+            clipped = list(map(min, map(max, q, self._lo_f), self._hi_f))
+            qd = [0.0 if c != x else v for c, x, v in zip(clipped, q, qd)]  # noqa: B905
+            q = clipped
+        qdd_f = [(v - w) / dt for v, w in zip(qd, qd0)]  # noqa: B905
+        return q, qd, qdd_f, smin, too_fast or outside
 
     def pose_ik(
         self, q0: npt.ArrayLike, p_r: npt.ArrayLike, quat_r: npt.ArrayLike, iterations: int = 100

@@ -14,6 +14,8 @@ MuJoCo plant or CAN drives (:class:`flexauto.backends.Plant`).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from operator import gt as _gt
+from operator import lt as _lt
 from typing import NamedTuple
 
 import numpy as np
@@ -109,11 +111,13 @@ class Controller:
         self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
         self._nv = arm.nv
         self._has_grippers = bool(arm.grippers.size)
-        # the reference stacked once for eq. (1): [p̈; ω̇], [ṗ; ω] per tick (zero when held)
-        self._acc6 = np.hstack([reference.a, reference.wd])  # (K, 6)
-        self._vel6 = np.hstack([reference.v, reference.w])  # (K, 6)
-        self._zero6_f = [0.0] * 6
+        # the reference stacked once for eq. (1), as floats per tick: [p; p̈; ω̇; ṗ; ω; quat]
+        # (Clik.step_floats' row); held after the end: the last pose at rest
+        ref = reference
+        rows = np.hstack([ref.p, ref.a, ref.wd, ref.v, ref.w, ref.quat])  # (K, 19)
+        self._rows: list[list[float]] = rows.tolist()
         self._last = len(reference) - 1
+        self._hold_row = self._rows[-1][:3] + [0.0] * 12 + self._rows[-1][15:]
         self._world_wrench = self._wrench_table()  # (K, 6) or None
         grip = reference.signals.get("grip")
         self._grip = None if grip is None else np.asarray(grip, dtype=float)
@@ -208,28 +212,26 @@ class Controller:
     def _track(self, k: int) -> tuple[list[float], list[float], list[float]]:
         """Eq. (1) at reference tick ``k``; the state handed to the tracker (ZOH-shifted),
         ``(q_d, q̇_d, q̈_d)`` as n floats each."""
-        ref, last = self.reference, self._last
-        if k >= last:
-            kk, acc, vel = last, self._zero6_f, self._zero6_f
+        if k >= self._last:
+            row = self._hold_row
             self.phase = 3
         else:
-            kk, acc, vel = k, self._acc6[k].tolist(), self._vel6[k].tolist()
+            row = self._rows[k]
         # the CLIK state is aligned with reference tick k; eq. (1) at k gives q̈_d(t_k)
         # and integrates to the state of tick k + 1. The torque is held for the whole
         # period, so the tracker gets the reference half a period ahead (ZOH delay).
         q0, qd0 = self._track_q, self._track_qd
-        q1, qd1, qdd1, smin, limited = self.clik.step_floats(
-            q0, qd0, self.dt, ref.p[kk].tolist(), acc, vel, ref.quat[kk].tolist()
-        )
+        q1, qd1, qdd1, smin, limited = self.clik.step_floats(q0, qd0, self.dt, row)
         self._track_q, self._track_qd = q1, qd1
         self.sigma_min, self.limited = smin, limited
         h = 0.5 * self.dt
         c = 0.5 * h * h
-        return (
-            [x + h * v + c * a for x, v, a in zip(q0, qd0, qdd1, strict=True)],
-            [v + h * a for v, a in zip(qd0, qdd1, strict=True)],
-            qdd1,
-        )
+        q_d: list[float] = []
+        qd_d: list[float] = []
+        for x, v, a in zip(q0, qd0, qdd1):  # noqa: B905 (n each, by construction)
+            q_d.append(x + h * v + c * a)
+            qd_d.append(v + h * a)
+        return q_d, qd_d, qdd1
 
     def _enter(self, phase: int) -> None:
         self.phase = phase
@@ -286,8 +288,13 @@ class Controller:
 
     def _check_guards(self, q: list[float], qd: list[float]) -> None:
         """Stop when a guarded joint is beyond its limit by the margin or too fast."""
-        bad = ""
-        for j, x, v, lo, hi, vmax in zip(self._guard_f, q, qd, *self._guard_limits_f, strict=True):
+        lows, highs, vmaxs = self._guard_limits_f
+        if not (
+            any(map(_lt, q, lows)) or any(map(_gt, q, highs)) or any(map(_gt, map(abs, qd), vmaxs))
+        ):
+            return
+        bad = ""  # the first joint that trips, and what
+        for j, x, v, lo, hi, vmax in zip(self._guard_f, q, qd, lows, highs, vmaxs, strict=True):
             if x < lo or x > hi:
                 bad = "position"
             elif abs(v) > vmax:
