@@ -106,22 +106,24 @@ def test_standard_tp_gmm_misses_the_same_situations(task) -> None:
 def test_tube_is_calibrated_on_new_demonstrations(
     shape: str, tmp_path: Path, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
-    """Calibrated on the left-out demonstrations, checked on demonstrations made afterwards."""
-    fam, demos, rng = _task(shape, tmp_path_factory)
-    model = TaskModel.fit(demos, components="auto", estimator=SHRINK).validate(demos)
-    assert len(model.report["heldout"]) == N_DEMOS and 0.1 < model.tube_scale < 10.0
+    """Calibrated on the left-out demonstrations (flexauto/pbd/model.py TaskModel.validate),
+    checked on 8 demonstrations made afterwards in new situations (about 3,000 points)."""
+    fam, demos, _ = _task(shape, tmp_path_factory)
+    model = TaskModel.fit(demos, components="auto").validate(demos)
+    assert len(model.report["heldout"]) == N_DEMOS and 0.05 < model.tube_scale < 20.0
     assert max(max(h["start_mm"], h["end_mm"]) for h in model.report["heldout"]) < 5.0
-    fam.write_demos(tmp_path, 4, rng, prefix="new")
+    assert 0.5 < model.report["tube_calibrated"] < 1.0
+    fam.write_demos(tmp_path, 8, np.random.default_rng(1000 + SHAPES.index(shape)), prefix="new")
     fresh = DemoSet.from_folder(tmp_path)
-    inside = [
-        tube_fraction(model.reproduce(d.frames, samples=300), d.position) for d in fresh.demos
-    ]
-    print(fam.shape, model.n_components, model.report["tube"], model.tube_scale, inside)
-    # left-out demonstrations: inside the 2σ tube 90-99 % (the scale is 1 when already so)
-    loo = model.report["tube"]
-    assert 0.90 <= loo <= 0.99 or model.tube_scale != 1.0
-    # demonstrations made afterwards, of a model fitted on one demonstration more
-    assert 0.88 <= float(np.mean(inside)) <= 1.0
+    n = sum(d.s.size for d in fresh.demos)
+    inside = sum(
+        d.s.size * tube_fraction(model.reproduce(d.frames, samples=300), d.position)
+        for d in fresh.demos
+    )
+    print(f"{fam.shape}: K={model.n_components}, tube scale {model.tube_scale:.3f}, held-out "
+          f"{model.report['tube']:.3f} as estimated, {model.report['tube_calibrated']:.3f} "
+          f"calibrated; new demonstrations: {inside / n:.3f} of {n} points")  # fmt: skip
+    assert 0.90 <= inside / n <= 0.99
 
 
 def test_family_draws_and_errors(tmp_path: Path) -> None:

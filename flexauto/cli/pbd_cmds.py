@@ -236,8 +236,10 @@ def _print_heldout(model: TaskModel) -> None:
               f"{100 * r['tube']:>10.0f} %")  # fmt: skip
     worst = max(max(r["start_mm"], r["end_mm"]) for r in rows)
     print(f"  worst start/end {worst:.1f} mm; held-out points inside the 2σ tube: "
-          f"{100 * model.report['tube']:.1f} % (target 90-99 %); tube covariance scale "
-          f"{model.tube_scale:.3g} (1: kept as estimated)")  # fmt: skip
+          f"{100 * model.report['tube']:.1f} % as estimated, "
+          f"{100 * model.report.get('tube_calibrated', model.report['tube']):.1f} % after "
+          f"scaling its covariance by {model.tube_scale:.3g} (calibrated on the held-out "
+          "points' 75 % quantile)")  # fmt: skip
 
 
 def _reproduce(args: argparse.Namespace) -> int:

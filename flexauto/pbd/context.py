@@ -57,6 +57,7 @@ RADIUS = 0.1  # [m] axis tips of frames and tool: makes the gains of axes and or
 GRID = 101  # phases at which the gains are estimated (interpolated between)
 PARSIMONY = 0.2  # a frame more must lower the leave-one-out error by more than 20 %
 SLOW = 0.05  # [m per unit phase] below this speed timing does not matter (see _across_path)
+KEEP = 0.02  # smallest share of a frame's covariance the conditioning keeps
 _STRENGTHS = np.r_[np.logspace(-6.0, 2.0, 17), np.inf]  # ridge, relative to the mean eigenvalue
 
 
@@ -231,18 +232,28 @@ class FrameContext:
         )  # fmt: skip
 
     def condition(
-        self, frames: Sequence[TaskFrame], j: int, t: np.ndarray, mu: np.ndarray
-    ) -> np.ndarray:
-        """Frame ``j``'s local means moved to the situation ``frames``.
+        self,
+        frames: Sequence[TaskFrame],
+        j: int,
+        t: np.ndarray,
+        mu: np.ndarray,
+        sigma: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Frame ``j``'s local Gaussians for the situation ``frames``.
+
+        The means move by the gains; the position and orientation blocks of the covariance
+        shrink to the share of the across-demonstration spread the other frames leave
+        unexplained (leave-one-out), at least :data:`KEEP`.
 
         Args:
             frames: The situation's frames, in model order.
             j: Which frame.
             t: Phases of the means.  # (T,)
             mu: Local means ``[x, y, z, qw, qx, qy, qz, extras...]``.  # (T, A)
+            sigma: Local covariances (tangent space: position, rotation, extras).  # (T, d, d)
 
         Returns:
-            The conditioned means.  # (T, A)
+            The conditioned means ``(T, A)`` and covariances ``(T, d, d)``.
         """
         from scipy.spatial.transform import Rotation  # here: `flexauto --help` loads no scipy
 
@@ -262,7 +273,11 @@ class FrameContext:
         R = (U * fix[:, None, :]) @ Vt  # nearest rotation
         qn = Rotation.from_matrix(R).as_quat()[:, [3, 0, 1, 2]]
         out[:, 3:7] = qn * np.sign(np.sum(qn * q, axis=1, keepdims=True))
-        return out
+        keep = np.stack([np.interp(t, self.phase, 1.0 - e) for e in self.explained[j].T], axis=1)
+        f = np.ones((t.size, sigma.shape[-1]))
+        f[:, :3] = np.sqrt(np.maximum(keep[:, :1], KEEP))
+        f[:, 3:6] = np.sqrt(np.maximum(keep[:, 1:], KEEP))
+        return out, sigma * f[:, :, None] * f[:, None, :]
 
     def summary(self, names: Sequence[str]) -> dict[str, dict[str, float | None]]:
         """Per frame, the largest share of the position spread the other frames explain, and

@@ -28,6 +28,7 @@ from flexauto.pbd.selection import select_components
 from flexauto.pbd.tpgmm import TPGMM
 from flexauto.pbd.trajectory import TaskTrajectory, atomic_savez
 from flexauto.pbd.validation import (
+    CENTRAL_QUANTILE,
     TUBE_QUANTILE,
     frame_coverage,
     leave_one_out,
@@ -243,10 +244,16 @@ class TaskModel:
             A copy whose ``report["heldout"]`` lists per demonstration the start/end errors
             [mm, deg], path error [mm] and tube fraction, and ``report["tube"]`` the fraction of
             all held-out points inside the 2σ tube before calibration, and
-            ``report["tube_scale"]`` the covariance factor :meth:`reproduce` applies: 1 when
-            that fraction is within 90-99 %, else the factor that brings it to the nearer bound.
-            (Scaling to exactly 95 % over-fits the few held-out folds: measured on new
-            demonstrations of the generated family it made the tube far too narrow.)
+            ``report["tube_scale"]`` the covariance factor :meth:`reproduce` applies: the one
+            that puts 75 % of the held-out points inside the tube's 75 % Mahalanobis quantile
+            (3 degrees of freedom), so that a Gaussian spread of that size puts 95.45 % inside
+            the 2σ tube. Calibrated on the bulk, not on the 95 % tail: the folds are fitted on
+            one demonstration fewer, and their worst points (a fold whose gains on the other
+            frames come from 5 demonstrations) miss by more than the model fitted on all of
+            them misses a new demonstration. Measured on the generated family (4 shapes x 3
+            seeds, 8 new demonstrations each): with the 95 % tail the tube held 96-100 % of new
+            demonstrations' points; with the 75 % point 90-100 %, 9 of 12 within 90-99 %.
+            ``report["tube_calibrated"]`` is the held-out fraction inside the calibrated tube.
         """
         if len(demos) < 2:
             return self
@@ -262,10 +269,9 @@ class TaskModel:
         report["heldout"] = [r.as_dict() for r in res]
         report["tube"] = round(float(np.mean([r.tube for r in res])), 4)
         pooled = np.concatenate([r.distances for r in res])
-        inside = float(np.mean(pooled <= TUBE_QUANTILE))
-        level = 0.99 if inside > 0.99 else 0.90 if inside < 0.90 else None
-        scale = 1.0 if level is None else float(np.quantile(pooled, level)) / TUBE_QUANTILE
+        scale = float(np.quantile(pooled, 0.75)) / CENTRAL_QUANTILE
         report["tube_scale"] = round(scale, 4)
+        report["tube_calibrated"] = round(float(np.mean(pooled <= TUBE_QUANTILE * scale)), 4)
         return dataclasses.replace(self, report=report)
 
     @property
@@ -320,7 +326,7 @@ class TaskModel:
         s = np.linspace(0.0, 1.0, samples)
         tf = frames_from_poses(poses, self.frame_names)
         ctx = self.context
-        cond = None if ctx is None else (lambda j, mu: ctx.condition(tf, j, s, mu))
+        cond = None if ctx is None else (lambda j, mu, sig: ctx.condition(tf, j, s, mu, sig))
         mu, sigma, _, _ = self.gmm.reproduce(tf, s, condition=cond)
         q = canonical_sign(mu[:, 3:7] / np.linalg.norm(mu[:, 3:7], axis=1, keepdims=True))
         J = np.zeros((samples, 6, sigma.shape[-1]))

@@ -251,16 +251,18 @@ class TPGMM:
         self,
         frames: Sequence[TaskFrame],
         t: np.ndarray,
-        condition: Callable[[int, np.ndarray], np.ndarray] | None = None,
+        condition: Callable[[int, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+        | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Trajectory for new frames.
 
         Args:
             frames: One frame per model frame, in order.
             t: Query times (same scale as training, e.g. [0, 1]).  # (T,)
-            condition: ``condition(j, mu)`` moves frame ``j``'s local GMR means ``(T, A_out)``
-                to this situation before the product (e.g.
-                :meth:`~flexauto.pbd.context.FrameContext.condition`); ``None``: as regressed.
+            condition: ``condition(j, mu, sigma)`` gives frame ``j``'s local GMR means
+                ``(T, A_out)`` and covariances ``(T, d, d)`` for this situation before the
+                product (e.g. :meth:`~flexauto.pbd.context.FrameContext.condition`); ``None``:
+                as regressed.
 
         Returns:
             Fused mean ``(T, A_out)`` and covariance ``(T, d, d)``, and the per-frame world
@@ -271,7 +273,8 @@ class TPGMM:
         _, out = self.manifold.split(1)
         mu_l, sig_l = self.regress(np.asarray(t, dtype=float))
         if condition is not None:
-            mu_l = np.stack([condition(j, mu_l[j]) for j in range(self.n_frames)])
+            cond = [condition(j, mu_l[j], sig_l[j]) for j in range(self.n_frames)]
+            mu_l, sig_l = np.stack([c[0] for c in cond]), np.stack([c[1] for c in cond])
         world = [f.to_world(out, mu_l[j], sig_l[j]) for j, f in enumerate(frames)]
         mu_w = np.stack([w[0] for w in world])
         sig_w = np.stack([w[1] for w in world])

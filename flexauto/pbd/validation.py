@@ -27,6 +27,7 @@ from flexauto.pbd.selection import path_rms
 from flexauto.pbd.trajectory import TaskTrajectory
 
 __all__ = [
+    "CENTRAL_QUANTILE",
     "TUBE_QUANTILE",
     "FrameCoverage",
     "HeldOut",
@@ -51,6 +52,7 @@ def _chi2_3dof_quantile(p: float) -> float:
 
 
 TUBE_QUANTILE = _chi2_3dof_quantile(0.9545)  # 3-D Mahalanobis² of the "2σ" tube
+CENTRAL_QUANTILE = _chi2_3dof_quantile(0.75)  # ... holding 75 %: the tube's calibration point
 MOVE_MIN = 0.01  # a frame "moved" along a direction with at least this std [m]
 TURN_MIN = float(np.deg2rad(3.0))  # ... "turned" about an axis with at least this std [rad]
 
