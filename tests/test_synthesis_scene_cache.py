@@ -81,3 +81,70 @@ def test_learns_warnings_round_trip(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     scene_cache.store("bare", value._replace(notes=()))
     bare = scene_cache.load("bare")
     assert bare is not None and bare.notes == ()
+
+
+# -- the task models `flexauto demo` learns (pipeline.learning.learn_scene(cache=True)) --------
+
+
+def _saved(model, path: Path) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-def]
+    with np.load(model.save(path), allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def test_a_cached_model_equals_a_fresh_fit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from flexauto.pbd.model import TaskModel
+    from flexauto.pipeline.learning import learn_scene
+
+    demos_dir = scenes_dir() / "door" / "demos"
+    monkeypatch.setenv("FLEXAUTO_CACHE", "off")
+    _, fresh = learn_scene(demos_dir, cache=True)
+    monkeypatch.setenv("FLEXAUTO_CACHE", str(tmp_path / "cache"))
+    _, uncached = learn_scene(demos_dir)  # cache=False: nothing stored
+    assert not (tmp_path / "cache").exists()
+    _, cold = learn_scene(demos_dir, cache=True)
+    assert len(list((tmp_path / "cache").glob("model-*.npz"))) == 1
+
+    def no_fit(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a hit must not fit")
+
+    monkeypatch.setattr(TaskModel, "fit", no_fit)
+    demos, warm = learn_scene(demos_dir, cache=True)
+    assert len(demos) == 3
+    want = _saved(fresh, tmp_path / "fresh.npz")
+    for model in (uncached, cold, warm):
+        got = _saved(model, tmp_path / "m.npz")
+        assert set(got) == set(want)
+        for k, v in want.items():
+            assert np.array_equal(got[k], v), k  # meta (notes, report) as JSON text too
+    assert warm.notes == fresh.notes and warm.report == fresh.report
+    frames = scenes_dir() / "door" / "frames.json"
+    a, b = fresh.reproduce(frames), warm.reproduce(frames)
+    for name in ("t", "position", "quaternion", "covariance"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_a_damaged_model_entry_is_learned_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from flexauto.pipeline.learning import learn_scene
+
+    monkeypatch.setenv("FLEXAUTO_CACHE", str(tmp_path))
+    demos_dir = scenes_dir() / "door" / "demos"
+    _, first = learn_scene(demos_dir, cache=True)
+    (entry,) = tmp_path.glob("model-*.npz")
+    entry.write_bytes(b"not an npz")
+    _, again = learn_scene(demos_dir, cache=True)
+    assert np.array_equal(again.gmm.means, first.gmm.means)
+    assert entry.read_bytes()[:2] == b"PK"  # rewritten as an npz
+
+
+def test_model_key_follows_the_demonstrations_and_settings(tmp_path: Path) -> None:
+    folder = tmp_path / "demos"
+    shutil.copytree(scenes_dir() / "door" / "demos", folder)
+    key = scene_cache.model_key(folder, "a")
+    assert key == scene_cache.model_key(folder, "a")
+    assert key != scene_cache.model_key(folder, "b")
+    assert key != scene_cache.scene_key(folder, folder, "a")  # not a reproduction's key
+    demo = sorted(folder.iterdir())[0]
+    demo.write_bytes(demo.read_bytes() + b"\n")
+    assert key != scene_cache.model_key(folder, "a")

@@ -148,7 +148,8 @@ def _learn_and_reproduce(
     Writes ``model.npz``, ``model.png``, ``traj.npz`` and ``traj.png`` into ``out``; returns
     the demonstrations, the model and the written trajectory file.
     """
-    demos, model = learn_scene(folder / config.get("task", {}).get("demos", "demos"))
+    # the scene's files: the model learned from them by this code is cached (scene_cache)
+    demos, model = learn_scene(folder / config.get("task", {}).get("demos", "demos"), cache=True)
     model.save(out / "model.npz")
     plot_model(model, out / "model.png")
     say(

@@ -13,23 +13,54 @@ lines for the pipeline's output and summary.
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 from flexauto.demos.demoset import DemoSet
+from flexauto.errors import PbdError
 from flexauto.pbd.model import TaskModel
 
 __all__ = ["heldout_line", "learn_scene", "learning_notes"]
 
 
-def learn_scene(demos_dir: Path) -> tuple[DemoSet, TaskModel]:
+_SETTINGS = "TaskModel.fit(demos) defaults, then validate(demos) (every 4th sample)"
+
+
+def learn_scene(demos_dir: Path, cache: bool = False) -> tuple[DemoSet, TaskModel]:
     """The demonstrations in ``demos_dir`` and the task model ``flexauto learn`` would fit.
+
+    Args:
+        demos_dir: The demonstrations folder.
+        cache: Reuse the model learned from the same files by the same code (and store it
+            when there is none): :func:`flexauto.synthesis.scene_cache.model_key`. The
+            stored ``model.npz`` holds every array, the notes and the report, so the model
+            reproduces, saves and reports exactly as the freshly learned one.
 
     Raises:
         DemoError: A demonstration is missing or malformed (the message names the file).
         PbdError: The fit fails.
     """
     demos = DemoSet.from_folder(demos_dir)
-    return demos, TaskModel.fit(demos).validate(demos)
+    path = _cache_path(demos_dir) if cache else None
+    if path is not None and path.is_file():
+        with contextlib.suppress(PbdError):
+            return demos, TaskModel.load(path)
+    model = TaskModel.fit(demos).validate(demos)
+    if path is not None:
+        with contextlib.suppress(OSError):  # a read-only cache is skipped
+            model.save(path)
+    return demos, model
+
+
+def _cache_path(demos_dir: Path) -> Path | None:
+    """The cache file of the model learned from ``demos_dir``, None when the cache is off or
+    a file cannot be read."""
+    from flexauto.synthesis import scene_cache
+
+    try:
+        return scene_cache.model_path(scene_cache.model_key(Path(demos_dir), _SETTINGS))
+    except OSError:
+        return None
 
 
 def heldout_line(model: TaskModel) -> str:

@@ -10,6 +10,12 @@ file, the reproduction's settings, the source of ``flexauto/pbd``, ``flexauto/de
 changed byte in any of them is a new key; a missing, unreadable or malformed entry is
 recomputed. The arrays round-trip bit-exactly through ``.npz``.
 
+The task models ``flexauto demo`` learns from a scene's demonstrations (fit and
+leave-one-out check, :func:`flexauto.pipeline.learning.learn_scene`) are stored the same way
+(:func:`model_key`, ``model-<key>.npz`` as :meth:`TaskModel.save
+<flexauto.pbd.model.TaskModel.save>` writes it), keyed by the demonstrations folder, the
+learning settings and code (``pipeline/learning.py`` too) and the versions.
+
 Location: ``$FLEXAUTO_CACHE`` if set (``off`` disables the cache), else
 ``$XDG_CACHE_HOME/flexauto`` or ``~/.cache/flexauto``.
 """
@@ -61,8 +67,8 @@ def _hash_tree(h: hashlib._Hash, root: Path, label: str) -> None:
         h.update(b"\0")
 
 
-def scene_key(demos: Path, frames: Path, settings: str) -> str:
-    """The cache key of one reproduction (hex digest of its inputs and the generator code).
+def _key(inputs: tuple[tuple[Path, str], ...], settings: str, code: tuple[str, ...]) -> str:
+    """Hex digest of the input files, the settings, the code files and the versions.
 
     Raises:
         OSError: An input file cannot be read (the caller then skips the cache).
@@ -71,12 +77,39 @@ def scene_key(demos: Path, frames: Path, settings: str) -> str:
 
     versions = f"numpy {np.__version__}; scipy {scipy.__version__}"
     h = hashlib.sha256(f"format {FORMAT}; {versions}; {settings}\0".encode())
-    _hash_tree(h, demos, "demos")
-    _hash_tree(h, frames, "frames")
+    for path, label in inputs:
+        _hash_tree(h, path, label)
     package = Path(__file__).resolve().parent.parent  # flexauto/
-    for name in _CODE:
+    for name in code:
         _hash_tree(h, package / name, name)
     return h.hexdigest()
+
+
+def scene_key(demos: Path, frames: Path, settings: str) -> str:
+    """The cache key of one reproduction (hex digest of its inputs and the generator code).
+
+    Raises:
+        OSError: An input file cannot be read (the caller then skips the cache).
+    """
+    return _key(((demos, "demos"), (frames, "frames")), settings, _CODE)
+
+
+def model_key(demos: Path, settings: str) -> str:
+    """The cache key of a task model learned from the demonstrations folder ``demos`` (hex
+    digest of its files, ``settings`` and the learning code, the pipeline's included).
+
+    Raises:
+        OSError: An input file cannot be read (the caller then skips the cache).
+    """
+    return _key(((demos, "demos"),), f"model; {settings}", (*_CODE, "pipeline/learning.py"))
+
+
+def model_path(key: str) -> Path | None:
+    """Where the task model of ``key`` is stored (``model-<key>.npz``, written by
+    :meth:`TaskModel.save <flexauto.pbd.model.TaskModel.save>`), or ``None`` when the cache
+    is off. The caller reads it (a missing or malformed file is a miss) and writes it."""
+    folder = cache_dir()
+    return None if folder is None else folder / f"model-{key}.npz"
 
 
 def load(key: str) -> Reproduced | None:
