@@ -74,7 +74,7 @@ def anchors(frames: Sequence[TaskFrame], j: int) -> np.ndarray:
             continue
         cols.append(np.linalg.solve(fj.A, fk.b - fj.b)[:, None])
         cols.append(RADIUS * np.linalg.solve(fj.A, fk.A))
-    return np.hstack(cols)
+    return np.hstack(cols) if cols else np.zeros((fj.b.size, 0))
 
 
 def tool_vectors(x: np.ndarray) -> np.ndarray:
