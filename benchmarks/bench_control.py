@@ -7,9 +7,11 @@ the MuJoCo plant, headless. Per run:
 
 - **tick**: the controller's ``step`` while tracking, median and p99 [us];
 - **floor**: the library calls the law needs, called bare from Python on the same recorded
-  states (forward kinematics with velocities, joint Jacobians, the tcp placement, Jacobian and
-  classical acceleration, one LAPACK SVD of the 6x6 task Jacobian, CRBA, the Coriolis matrix,
-  gravity, and the tcp Jacobian at the measured joints for the contact feedforward), each
+  states after the run, in a hot loop (the target's reference), and in other runs also
+  inside the loop right after each tick (the same cache conditions as the tick): forward
+  kinematics with velocities, joint Jacobians, the tcp placement, Jacobian and classical
+  acceleration, one LAPACK SVD of the 6x6 task Jacobian, CRBA, the Coriolis matrix,
+  gravity, and the tcp Jacobian at the measured joints for the contact feedforward, each
   called bare: the SVD gets the Jacobian's arm columns as a view (LAPACK's wrapper copies
   them into its own Fortran buffer), no copy or index of ours in the timed span;
 - **closed loop**: simulated time / wall time of the whole loop (start-up IK, point-to-point,
@@ -63,10 +65,12 @@ def door_setup() -> tuple[Controller, MujocoPlant]:
     return ctl, MujocoPlant(world, assembly, PlantOptions())
 
 
-def closed_loop(plain: bool = False) -> dict[str, object]:
+def closed_loop(plain: bool = False, inline_floor: bool = False) -> dict[str, object]:
     """One door run: tick times while tracking, the states seen, plant and wall time; with
     ``plain`` also the tick of the plain transcription of the law (tests/reference_law.py)
-    stepped on the same measurements."""
+    stepped on the same measurements; with ``inline_floor`` also the library floor timed on
+    each tracking tick's state right after the tick, inside the loop (so under the same cache
+    conditions as the tick, MuJoCo's steps in between; this run's wall time then includes it)."""
     ctl, plant = door_setup()
     law = None
     if plain:
@@ -74,7 +78,8 @@ def closed_loop(plain: bool = False) -> dict[str, object]:
         from reference_law import ReferenceController
 
         law = ReferenceController(ctl.arm, ctl.reference, ctl.gains, ctl.wrench_tcp, ctl.ik_seed)
-    ticks, cpu, states, plain_ticks = [], [], [], []
+    bare = Floor(ctl) if inline_floor else None
+    ticks, cpu, states, plain_ticks, inline = [], [], [], [], []
     wall0, cpu0 = time.perf_counter(), time.process_time()
     while True:
         s = plant.read()
@@ -90,32 +95,38 @@ def closed_loop(plain: bool = False) -> dict[str, object]:
             ticks.append(c1 - c0)
             cpu.append(u1 - u0)
             states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
+            if bare is not None:
+                inline.append(bare(*states[-1])[0])
         plant.apply(cmd.tau)
         plant.advance()
         if cmd.ref_index >= len(ctl.reference) - 1:
             break
     wall, cpu_all = time.perf_counter() - wall0, time.process_time() - cpu0
     return {"ticks": np.array(ticks), "cpu": np.array(cpu), "states": states,
-            "plain": np.array(plain_ticks),
+            "plain": np.array(plain_ticks), "inline_floor": np.array(inline),
             "sim": plant.time, "wall": wall, "cpu_all": cpu_all, "ctl": ctl}  # fmt: skip
 
 
-def floor(ctl: Controller, states: list) -> tuple[np.ndarray, np.ndarray]:
-    """Per tick, wall and thread CPU time [s]: the bare library calls of the law on the
-    recorded states."""
-    arm = ctl.arm
-    m, fid, idx = arm.model, arm.robot.tcp_frame, arm.arm
-    contiguous = bool(np.all(np.diff(idx) == 1))
-    cols = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
-    d1, d2, d3 = m.createData(), m.createData(), m.createData()
-    zero = np.zeros(arm.nv)
-    qc, vc = arm.q_tool_nominal.copy(), np.zeros(arm.nv)
-    lwa = pin.LOCAL_WORLD_ALIGNED
-    out, cpu = np.zeros(len(states)), np.zeros(len(states))
-    for k, (q, qd, q_d, qd_d) in enumerate(states):
-        qc[idx], vc[idx] = q_d, qd_d
+class Floor:
+    """The bare library calls of the law on one state: ``(wall, thread CPU)`` time [s]."""
+
+    def __init__(self, ctl: Controller) -> None:
+        arm = self.arm = ctl.arm
+        self.m, self.fid, self.idx = arm.model, arm.robot.tcp_frame, arm.arm
+        contiguous = bool(np.all(np.diff(self.idx) == 1))
+        self.cols = slice(int(self.idx[0]), int(self.idx[-1]) + 1) if contiguous else self.idx
+        self.d1, self.d2, self.d3 = (self.m.createData() for _ in range(3))
+        self.zero = np.zeros(arm.nv)
+        self.qc, self.vc = arm.q_tool_nominal.copy(), np.zeros(arm.nv)
+
+    def __call__(
+        self, q: np.ndarray, qd: np.ndarray, q_d: np.ndarray, qd_d: np.ndarray
+    ) -> tuple[float, float]:
+        m, fid, cols, lwa = self.m, self.fid, self.cols, pin.LOCAL_WORLD_ALIGNED
+        d1, d2, d3, qc, vc = self.d1, self.d2, self.d3, self.qc, self.vc
+        qc[self.idx], vc[self.idx] = q_d, qd_d
         t0, u0 = time.perf_counter(), time.thread_time()
-        pin.forwardKinematics(m, d1, qc, vc, zero)
+        pin.forwardKinematics(m, d1, qc, vc, self.zero)
         pin.computeJointJacobians(m, d1)
         pin.updateFramePlacement(m, d1, fid)
         J = pin.getFrameJacobian(m, d1, fid, lwa)
@@ -125,7 +136,16 @@ def floor(ctl: Controller, states: list) -> tuple[np.ndarray, np.ndarray]:
         pin.computeCoriolisMatrix(m, d2, q, qd)
         pin.computeGeneralizedGravity(m, d2, q)
         pin.computeFrameJacobian(m, d3, q, fid, lwa)
-        out[k], cpu[k] = time.perf_counter() - t0, time.thread_time() - u0
+        return time.perf_counter() - t0, time.thread_time() - u0
+
+
+def floor(ctl: Controller, states: list) -> tuple[np.ndarray, np.ndarray]:
+    """Per tick, wall and thread CPU time [s]: the bare library calls of the law on the
+    recorded states, one after the other after the run (a hot loop)."""
+    bare = Floor(ctl)
+    out, cpu = np.zeros(len(states)), np.zeros(len(states))
+    for k, state in enumerate(states):
+        out[k], cpu[k] = bare(*state)
     return out, cpu
 
 
@@ -150,6 +170,11 @@ def main() -> None:
         cflo.append(np.median(fc))
         rtf.append(float(r["sim"]) / float(r["wall"]))  # type: ignore[arg-type]
         crtf.append(float(r["sim"]) / float(r["cpu_all"]))  # type: ignore[arg-type]
+    imed, iflo = [], []
+    for _ in range(args.runs):
+        r = closed_loop(inline_floor=True)
+        imed.append(np.median(r["ticks"]))  # type: ignore[arg-type]
+        iflo.append(np.median(r["inline_floor"]))  # type: ignore[arg-type]
     for _ in range(args.runs):
         res = run_task(Assembly.from_string(SEQ), TRAJ, scene="door", options=RunOptions())
         logged.append(res.metrics["timing"]["real_time_factor"])
@@ -161,6 +186,12 @@ def main() -> None:
         f"controller tick (door, tracking, median of {n} runs): median {tick:.1f} us | "
         f"library floor {f:.1f} us | ratio {tick / f:.2f}x (target <= 3x; per run {per_run}) "
         f"| {load}"
+    )
+    it, fi = np.median(imed) * 1e6, np.median(iflo) * 1e6
+    per_run = " ".join(f"{a / b:.2f}" for a, b in zip(imed, iflo, strict=True))
+    print(
+        f"controller tick (other {n} runs) median {it:.1f} us | library floor timed inside the "
+        f"loop after each tick {fi:.1f} us | ratio {it / fi:.2f}x (per run {per_run}) | {load}"
     )
     ct, cf = np.median(cmed) * 1e6, np.median(cflo) * 1e6
     print(f"controller tick, thread CPU time (excludes waiting for a core): median {ct:.1f} us "

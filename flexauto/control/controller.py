@@ -119,6 +119,13 @@ class Controller:
         self._last = len(reference) - 1
         self._hold_row = self._rows[-1][:3] + [0.0] * 12 + self._rows[-1][15:]
         self._world_wrench = self._wrench_table()  # (K, 6) or None
+        # per tick the row fed forward, or None (no contact): one list index in the tick
+        table = self._world_wrench
+        self._wrench_rows: list[np.ndarray | None] = (
+            [None] * len(reference)
+            if table is None
+            else [None if row[0] != row[0] else row for row in table]  # NaN: no contact
+        )
         grip = reference.signals.get("grip")
         self._grip = None if grip is None else np.asarray(grip, dtype=float)
         self.phase = 0
@@ -197,7 +204,7 @@ class Controller:
             else:  # stopped: hold the configuration where the guard tripped
                 state = self._state
             q_d, qd_d, qdd_d = state.q.tolist(), state.qd.tolist(), state.qdd.tolist()
-        wrench = self._wrench(ref_index) if ref_index >= 0 else None
+        wrench = self._wrench_rows[min(ref_index, self._last)] if ref_index >= 0 else None
         tau_arm, saturated = self.tracker.torque_floats(q, qd, q_f, qd_f, q_d, qd_d, qdd_d, wrench)
         tau = np.zeros(self._nv)
         tau[self._cols] = tau_arm
@@ -280,11 +287,9 @@ class Controller:
         return table
 
     def _wrench(self, k: int) -> np.ndarray | None:
-        table = self._world_wrench
-        if table is None:
-            return None
-        row = table[min(k, len(table) - 1)]
-        return None if row[0] != row[0] else row  # NaN: no contact at this tick
+        """The world wrench fed forward at reference tick ``k`` (None: no contact)."""
+        rows = self._wrench_rows
+        return rows[k] if k < len(rows) else rows[-1]
 
     def _check_guards(self, q: list[float], qd: list[float]) -> None:
         """Stop when a guarded joint is beyond its limit by the margin or too fast."""

@@ -128,17 +128,22 @@ class PassivityTracker:
             qd_a[i] = qd_d[j] + ke
             qdd_a[i] = qdd_d[j] + k_v * ed
         ne = self.ne.tau_floats(q, qd, qd_a, qdd_a)
-        jw = None if wrench is None else self._jacobian(q).T.dot(wrench).tolist()
-        tau, saturated = [], False
-        for j, i in enumerate(self._cols_f):
-            t = ne[i] + self._K_f[j] * r[j]
-            if jw is not None:
-                t += jw[j]
-            lim = self._limit_f[j]
-            u = min(max(t, -lim), lim)
-            if u != t:
-                saturated = True
-            tau.append(u)
+        ne_arm = [ne[i] for i in self._cols_f]
+        tau: list[float] = []
+        saturated = False
+        if wrench is None:
+            for t, k, rj, lim in zip(ne_arm, self._K_f, r, self._limit_f):  # noqa: B905 (n each)
+                t = t + k * rj
+                u = lim if t > lim else -lim if t < -lim else t  # clip at ±lim
+                saturated = saturated or u != t
+                tau.append(u)
+        else:  # + Jᵀ w
+            jw = self._jacobian(q).T.dot(wrench).tolist()
+            for t, k, rj, w, lim in zip(ne_arm, self._K_f, r, jw, self._limit_f):  # noqa: B905
+                t = t + k * rj + w
+                u = lim if t > lim else -lim if t < -lim else t
+                saturated = saturated or u != t
+                tau.append(u)
         return tau, saturated
 
     def __call__(
