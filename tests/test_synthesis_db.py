@@ -28,8 +28,9 @@ FIX = Path(__file__).resolve().parent / "fixtures" / "control"
 TRAJ = FIX / "door_traj.npz"
 TASK = scenes_dir() / "door" / "task.toml"
 # conftest's improv_inventory: PB21-23, L1, L4, L2, L3 (3 joints, 3 links, 1 flange), the
-# paper's rule of no two joints in a row (390 candidates; 144 pass DOF, 46 also the rest
-# collision and wrist reach cuts; 2 feasible).
+# paper's rule of no two joints in a row (390 candidates; 144 pass DOF, COMPLETE also the
+# rest collision and wrist reach cuts, elbows included; 2 feasible).
+COMPLETE = 40
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +49,7 @@ def pool_run(inventory: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     code = main(["synthesize", "--task", str(TRAJ), "--task-config", str(TASK),
                  "--modules", str(inventory), "--out", str(out), "--workers", "2",
                  "--closed-loop", "0", "--quiet"])  # fmt: skip
-    # A feasible best: 2 of the 46 complete candidates pass every stage (a kit with none
+    # A feasible best: 2 of the COMPLETE candidates pass every stage (a kit with none
     # feasible names the stage instead: test_module_db_with_inventory_none_feasible).
     assert code == 0
     doc = json.loads((out / "synthesis.json").read_text())
@@ -62,19 +63,21 @@ def test_outputs_report_the_search(pool_run: Path) -> None:
     doc = json.loads((pool_run / "synthesis.json").read_text())
     search = doc["search"]
     assert search["rule_candidates"] == doc["candidates"] == 390
-    assert search["complete"] == 46 and search["explored"] > search["complete"]
+    assert search["complete"] == COMPLETE and search["explored"] > search["complete"]
     assert search["cuts"]["dof"] > 0 and search["cuts"]["connector"] > 0
     # Each cut candidate is charged to the cut that removed it in the walk (DOF-short ones
-    # below a prefix that collides at rest go to rest collision): 105 + 239 = 390 - 46.
+    # below a prefix that collides at rest go to rest collision; the elbow test of the wrist
+    # reach cut takes 6 whose chain of joint centres cannot bend to the waypoints).
     cut = search["eliminated_by_stage"]
-    assert cut["dof"] == 105 and cut["rest collision"] == 239 and cut["wrist reach"] == 0
+    assert cut["dof"] == 105 and cut["rest collision"] == 239 and cut["wrist reach"] == 6
+    assert sum(cut.values()) == 390 - search["complete"]
     funnel = {f["stage"]: f for f in doc["funnel"]}
     assert funnel["rest collision"]["entered"] == 390 - 105
-    assert funnel["kinematic+static"]["entered"] == 46
+    assert funnel["kinematic+static"]["entered"] == COMPLETE
     assert doc["top10"][0]["assembly"] == doc["best"] == doc["ranking"][0]["assembly"]
     assert len(doc["top10"]) == min(10, len(doc["ranking"]))
     timings = json.loads((pool_run / "timings.json").read_text())
-    assert timings["kinematic+static"]["n"] == 46 and timings["search"]["n"] > 0
+    assert timings["kinematic+static"]["n"] == COMPLETE and timings["search"]["n"] > 0
     assert doc["ranking_truncated"] is False
     report = (pool_run / "report.md").read_text()
     assert "![funnel](funnel.png)" in report and "| cut | branches |" in report
@@ -91,7 +94,7 @@ def test_pruned_equals_brute_force_through_every_stage(
     kit = ModuleSet.load(inventory, ee="pen")
     streamed = {",".join(n) for n in PrunedSearch(kit, task, rest=True, wrist=True).stream()}
     cut = [n for n in iter_assemblies(kit) if ",".join(n) not in streamed]
-    assert len(cut) == 390 - 46
+    assert len(cut) == 390 - COMPLETE
     ctx = EvalContext(task, str(kit.library.root), True)
     outcomes = list(LocalExecutor(2).map(evaluate, ctx, cut))
     assert all(isinstance(o, Elimination) for o in outcomes)
@@ -235,12 +238,12 @@ def test_ray_then_an_interrupted_run_resumed(
         ray.shutdown()
     assert json.dumps(result_json(result, task, kit), indent=2) == expected
     lines = journal.read_text().splitlines()
-    assert len(lines) == 1 + 46
-    # Interrupted after 40 outcomes, the last line cut short.
-    journal.write_text("\n".join(lines[:41]) + "\n" + lines[41][:20])
+    assert len(lines) == 1 + COMPLETE
+    # Interrupted after 30 outcomes, the last line cut short.
+    journal.write_text("\n".join(lines[:31]) + "\n" + lines[31][:20])
     resumed = synthesize(task, kit, executor=LocalExecutor(2), journal=journal, resume=True)
-    assert resumed.resumed == 40
-    assert resumed.stage_times["kinematic+static"][0] == 46 - 40
+    assert resumed.resumed == 30
+    assert resumed.stage_times["kinematic+static"][0] == COMPLETE - 30
     assert json.dumps(result_json(resumed, task, kit), indent=2) == expected
     if resumed.best is not None:  # its arrays were not in the journal: evaluated again
         assert resumed.feasible[resumed.best].trajectory is not None
