@@ -17,28 +17,53 @@ the other frames' origins and axis tips (:func:`anchors`) seen from that frame, 
 are scalars (the same for the three coordinates: a rigid attachment). With ``m = 4`` anchors per
 other frame this is ``m`` unknowns per vector and phase, from three equations per demonstration.
 The gains are ridge estimates whose strength is chosen per phase by leave-one-demonstration-out
-error (a strength that zeroes the gains is a candidate, so a frame-fixed piece, where the other
-frames explain nothing, keeps the TP-GMM's mean). At reproduction each frame's GMR mean is moved
-by the gains times the new situation's anchors; orientation from the moved axes by the nearest
-rotation (polar decomposition). Covariances, the product, the tube are the TP-GMM's.
+error, as is the subset of other frames a vector follows (none, no gain, is a candidate, so a
+frame-fixed piece, where the other frames explain nothing, is left alone). The residuals count
+only across the path (:func:`_across_path`): timing differences between demonstrations are not
+the situation's doing. At reproduction each frame's mean is the demonstrations' phase-aligned
+mean (``offset`` from the GMR mean) moved by the gains times the new situation's anchors;
+orientation from the moved axes by the nearest rotation (polar decomposition); the frame's
+position and orientation covariances shrink to the share of the spread the other frames leave
+unexplained (leave-one-out, at least :data:`KEEP`). The product and GMR are the TP-GMM's; the
+tube is calibrated afterwards (:meth:`flexauto.pbd.model.TaskModel.validate`).
 
-Measured on the family (4 shapes x 3 seeds, 6 demonstrations, 16 Gaussians, shrinkage
-estimator, 8 new situations each; whole-path RMS distance of the generating motion to the
-reproduced path, median over situations then over seeds; worst start/end over all):
+Measured on the family (``python tools/measure_family.py``: 4 shapes x 3 seeds, 6
+demonstrations, 16 Gaussians, 8 new situations each, load 3.5): whole-path RMS distance of the
+generating motion to the reproduced path [mm], median over situations and seeds (worst), and
+the worst start/end:
 
-========================================  ======  =====  =====  =====  ==================
-model                                     reach   arc    press  place  worst start/end
-========================================  ======  =====  =====  =====  ==================
-TP-GMM (product of frame Gaussians)       see     table  in     tests
-conditioned on other frames (this)
-========================================  ======  =====  =====  =====  ==================
+================================  ===========  ===========  ===========  ===========  ============
+model                             reach        arc          place        press        start/end
+================================  ===========  ===========  ===========  ===========  ============
+TP-GMM, plain EM                  19.4 (51.1)  14.4 (39.5)  23.5 (69.7)  21.5 (40.2)  144 mm, 47°
+TP-GMM, shrinkage                 13.2 (32.8)   9.1 (28.9)  10.5 (25.2)  13.9 (28.0)  8.8 mm, 2.8°
+conditioned, plain EM              1.7 (3.3)    0.6 (3.5)    3.3 (8.7)    1.6 (5.3)   2.6 mm, 1.8°
+conditioned, shrinkage (default)   1.1 (2.6)    0.7 (2.9)    2.7 (8.7)    1.3 (6.2)   1.4 mm, 1.7°
+================================  ===========  ===========  ===========  ===========  ============
+
+Steps of the design, each measured the same way on 2 seeds (median whole-path RMS, reach / arc /
+place / press): gains fitted at equal phases, on the full residual: 3.7 / 2.6 / 8.3 / 5.2;
+fitted to the deviations across the path only (demonstrations differ in timing: at one phase
+a fast transit puts one demonstration centimetres ahead of another along the path, which is
+not the situation's doing): 4.1 / 2.2 / 3.0 / 3.6; starting from the phase-aligned mean of the
+demonstrations instead of the GMR mean: 1.6 / 1.6 / 2.8 / 1.3; the covariances shrunk to the
+unexplained share: 1.0 / 1.0 / 2.2 / 2.0. With 24 demonstrations instead of 6 (gains on the
+full residual) the paths are within 1.0-1.8 mm: what remains is estimation from few
+demonstrations. On the shipped pick-and-place scene (leave-one-out, 9 demonstrations) the path
+error went from 4.88 mm median (7.53 worst) to 1.80 (2.30); the door scene has one frame and is
+unchanged.
 
 Tried and rejected (same measurement, 2 seeds): conditioning each Gaussian of the mixture on the
 other frames' origins, relative rotations or axes in the joint Gaussian (GMR on time and
 context): 6 demonstrations cannot determine a full gain matrix, start/end errors grew to
 16-700 mm; the same inside EM: EM then splits the transit into one Gaussian per demonstration
 and does not converge; per-phase full-matrix gains on the relative rotation for orientation:
-orientation ends 10-80 deg; scaling the covariances by the unexplained share: no better.
+orientation ends 10-80 deg.
+
+Explainable: :meth:`FrameContext.summary` (``model.report["context_explained"]``) says per
+frame how much of its spread the other frames explain and over which phases; the leave-one-out
+choice of the frames followed is made with a parsimony margin (:data:`PARSIMONY`). Cost: one
+pass over the demonstrations after EM (a few ms per frame).
 """
 
 from __future__ import annotations
@@ -258,11 +283,8 @@ class FrameContext:
         from scipy.spatial.transform import Rotation  # here: `flexauto --help` loads no scipy
 
         dc = anchors(frames, j) - self.anchor_mean[j]  # (3, m)
-        g = self.gains[j].reshape(self.phase.size, -1)
-        beta = np.stack([np.interp(t, self.phase, c) for c in g.T], axis=1)
-        dv = np.einsum("ri,tvi->tvr", dc, beta.reshape(t.size, 4, -1))  # (T, 4, 3)
-        off = self.offset[j].reshape(self.phase.size, -1)
-        dv += np.stack([np.interp(t, self.phase, c) for c in off.T], axis=1).reshape(t.size, 4, 3)
+        lerp = _lerp(self.phase, np.asarray(t, dtype=float))
+        dv = np.einsum("ri,tvi->tvr", dc, lerp(self.gains[j])) + lerp(self.offset[j])  # (T, 4, 3)
         out = np.array(mu, dtype=float)
         out[:, :3] += dv[:, 0]
         q = out[:, 3:7] / np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
@@ -273,7 +295,7 @@ class FrameContext:
         R = (U * fix[:, None, :]) @ Vt  # nearest rotation
         qn = Rotation.from_matrix(R).as_quat()[:, [3, 0, 1, 2]]
         out[:, 3:7] = qn * np.sign(np.sum(qn * q, axis=1, keepdims=True))
-        keep = np.stack([np.interp(t, self.phase, 1.0 - e) for e in self.explained[j].T], axis=1)
+        keep = 1.0 - lerp(self.explained[j])  # (T, 2)
         f = np.ones((t.size, sigma.shape[-1]))
         f[:, :3] = np.sqrt(np.maximum(keep[:, :1], KEEP))
         f[:, 3:6] = np.sqrt(np.maximum(keep[:, 1:], KEEP))
@@ -296,6 +318,19 @@ class FrameContext:
     def __repr__(self) -> str:
         P, S, _, m = self.gains.shape
         return f"FrameContext(frames={P}, phases={S}, anchors={m})"
+
+
+def _lerp(phase: np.ndarray, t: np.ndarray):
+    """Linear interpolation of tables ``(S, ...)`` over ``phase (S,)`` at ``t (T,)`` (clamped):
+    returns a function ``table -> (T, ...)``."""
+    i = np.clip(np.searchsorted(phase, t, side="right") - 1, 0, phase.size - 2)
+    w = np.clip((t - phase[i]) / (phase[i + 1] - phase[i]), 0.0, 1.0)
+
+    def at(table: np.ndarray) -> np.ndarray:
+        ww = w.reshape(-1, *([1] * (table.ndim - 1)))
+        return (1.0 - ww) * table[i] + ww * table[i + 1]
+
+    return at
 
 
 def _across_path(dV: np.ndarray) -> np.ndarray:
