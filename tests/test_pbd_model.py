@@ -163,3 +163,30 @@ def test_importance_and_covariance(door_model: TaskModel) -> None:
     assert np.all(np.linalg.eigvalsh(traj.covariance) > 0)
     assert np.allclose(np.linalg.norm(traj.quaternion, axis=1), 1)
     assert np.all(np.sum(traj.quaternion[1:] * traj.quaternion[:-1], axis=1) > 0)
+
+
+def test_validate_reuses_the_selections_fold_fits(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The held-out selection fitted the chosen count without each of its folds; validate
+    leaves out the same (thinned) sets and takes those fits: the same report as fitting them
+    again, and no fit at all when every demonstration was a fold (3 door demonstrations)."""
+    import dataclasses
+
+    demos = DemoSet.from_folder(DOOR / "demos")
+    model = TaskModel.fit(demos)
+    assert len(model.heldout_fits) == 3
+    again = dataclasses.replace(model, heldout_fits={}).validate(demos)  # fits every fold
+    calls: list[int] = []
+    fit_k = TaskModel._fit_k.__func__  # type: ignore[attr-defined]
+
+    def counted(cls, *args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return fit_k(cls, *args, **kwargs)
+
+    monkeypatch.setattr(TaskModel, "_fit_k", classmethod(counted))
+    reused = model.validate(demos)
+    assert calls == []
+    assert json.dumps(reused.report) == json.dumps(again.report)
+    last = dataclasses.replace(demos.demos[2], position=demos.demos[2].position + 1e-6)
+    moved = dataclasses.replace(demos, demos=(*demos.demos[:2], last))
+    model.validate(moved)  # the two folds that fit on the moved demonstration: fitted again
+    assert len(calls) == 2  # (leaving the moved one out gives the selection's set: reused)

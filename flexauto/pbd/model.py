@@ -8,6 +8,7 @@ demonstration is seen from every task frame (``p_local = R_fᵀ (p - b_f)``,
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -95,6 +96,10 @@ class TaskModel:
             errors per demonstration (after :meth:`validate`).
         context: Each frame's local mean conditioned on where the other frames are
             (:class:`~flexauto.pbd.context.FrameContext`), or ``None``: the plain TP-GMM.
+        heldout_fits: The held-out selection's fits of the chosen count, by :func:`_fold_key`
+            of the set they were fitted on: :meth:`validate` reuses them for the same
+            left-out sets instead of fitting again (EM is deterministic: the same model).
+            Not saved.
     """
 
     gmm: TPGMM
@@ -106,6 +111,7 @@ class TaskModel:
     notes: tuple[str, ...] = ()
     report: dict = field(default_factory=dict)
     context: FrameContext | None = None
+    heldout_fits: Mapping[str, TaskModel] = field(default_factory=dict, repr=False)
 
     @classmethod
     def fit(
@@ -148,7 +154,7 @@ class TaskModel:
             "demo_frames": _demo_frames(demos),
             "context": bool(context),
         }
-        k, selection, note = cls._choose_components(
+        k, selection, note, fits = cls._choose_components(
             demos, components, candidates, reg, progress, est, context
         )
         if selection is not None:
@@ -165,7 +171,7 @@ class TaskModel:
                 "log-likelihood settled; the model may be under-fitted"
             )
         notes += [c.advice() for c in frame_coverage(demos) if c.advice()]
-        return dataclasses.replace(model, notes=tuple(notes), report=report)
+        return dataclasses.replace(model, notes=tuple(notes), report=report, heldout_fits=fits)
 
     @classmethod
     def _choose_components(
@@ -177,30 +183,37 @@ class TaskModel:
         progress: Callable[[int, float], None] | None,
         est: CovarianceEstimator,
         context: bool = True,
-    ) -> tuple[int, dict | None, str]:
+    ) -> tuple[int, dict | None, str, dict[str, TaskModel]]:
         """The component count for :meth:`fit`: ``"auto"``: the held-out selection; an
         integer: itself.
 
         Returns:
-            (count, the report's ``selection`` entry or None, a note for the engineer or "").
+            (count, the report's ``selection`` entry or None, a note for the engineer or "",
+            the selection's fits of that count by :func:`_fold_key`).
 
         Raises:
             PbdError: ``components`` is neither a positive integer nor ``"auto"``.
         """
         if components == "auto":
             n_max = max(1, len(demos.demos[0].s) * len(demos) // 10)
-            sel = select_components(
-                demos, lambda d, k: cls._fit_k(d, k, reg, est, context=context), candidates,
-                limit=n_max, progress=progress,
-            )  # fmt: skip
+            fits: dict[tuple[int, str], TaskModel] = {}
+
+            def fit_fold(d: DemoSet, k: int) -> TaskModel:
+                fits[k, _fold_key(d, k, reg, est, context)] = m = cls._fit_k(
+                    d, k, reg, est, context=context
+                )
+                return m
+
+            sel = select_components(demos, fit_fold, candidates, limit=n_max, progress=progress)
             scores: dict = {
                 "scores_mm": {str(c): round(1e3 * v, 3) for c, v in sel.scores.items()},
                 "folds": [demos.demos[i].name for i in sel.folds],
                 "at_range_end": sel.at_range_end,
             }
-            return sel.components, scores, sel.note or ""
+            kept = {key: m for (k, key), m in fits.items() if k == sel.components}
+            return sel.components, scores, sel.note or "", kept
         if isinstance(components, int) and not isinstance(components, bool):
-            return components, None, ""
+            return components, None, "", {}
         raise PbdError(f"components must be a positive integer or 'auto', got {components!r}")
 
     @classmethod
@@ -262,9 +275,16 @@ class TaskModel:
         k = self.n_components
         small = thin(demos, every)
         ctx = bool(self.report.get("context", self.context is not None))
-        res = leave_one_out(
-            demos, lambda d: self._fit_k(d, k, 1e-5, est, context=ctx), fit_on=small
-        )
+
+        def fit(d: DemoSet) -> TaskModel:
+            done = (
+                self.heldout_fits.get(_fold_key(d, k, 1e-5, est, ctx))
+                if self.heldout_fits
+                else None
+            )
+            return done if done is not None else self._fit_k(d, k, 1e-5, est, context=ctx)
+
+        res = leave_one_out(demos, fit, fit_on=small)
         report = dict(self.report)
         report["heldout"] = [r.as_dict() for r in res]
         report["tube"] = round(float(np.mean([r.tube for r in res])), 4)
@@ -407,6 +427,20 @@ class TaskModel:
             f"extras={list(self.extra_names)}, demos={len(self.demo_names)}, "
             f"duration={self.duration:.2f} s, log_likelihood={self.gmm.log_likelihood:.6g})"
         )
+
+
+def _fold_key(demos: DemoSet, k: int, reg: float, est: CovarianceEstimator, context: bool) -> str:
+    """Digest of everything :meth:`TaskModel._fit_k` fits on: the settings and every array,
+    name and frame pose of the demonstrations."""
+    h = hashlib.sha256(repr((k, reg, dataclasses.asdict(est), context, demos.frame_names,
+                             demos.extra_names)).encode())  # fmt: skip
+    for d in demos.demos:
+        h.update(repr((d.name, d.bounds, sorted(d.extras), sorted(d.frames))).encode())
+        for a in (d.s, d.position, d.quaternion, *(d.extras[n] for n in sorted(d.extras))):
+            h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+        for n in sorted(d.frames):
+            h.update(np.ascontiguousarray(d.frames[n].as_matrix(), dtype=float).tobytes())
+    return h.hexdigest()
 
 
 def _demo_frames(demos: DemoSet) -> dict[str, dict[str, list[float]]]:
