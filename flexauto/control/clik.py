@@ -304,8 +304,13 @@ class Clik:
             J, b = P @ J, P @ np.array(rhs)
         else:
             b = np.array(rhs)
-        U, s, Vt, info = _gesdd(J, full_matrices=0)
+        square = J.shape[0] >= J.shape[1]  # no null space: J is not needed after the SVD,
+        # so LAPACK may work in it (it is our Fortran-ordered copy; same result, no copy)
+        U, s, Vt, info = _gesdd(J, full_matrices=0, overwrite_a=int(square))
         if info != 0:  # LAPACK did not converge (never seen on finite input): numpy's path
+            J = np.array(_frame_jacobian(m, d, fid, _LWA)[:, self._cols], order="F")
+            if self.free_tool_axis:
+                J = P @ J
             U, s, Vt = np.linalg.svd(J, full_matrices=False)
         sv = s.tolist()
         smin = sv[-1]
@@ -314,7 +319,7 @@ class Clik:
         # J⁺ = V diag(σ / (σ² + λ²)) Uᵀ  (n, m)
         Jinv = (Vt.T * np.array([si / (si * si + lam2) for si in sv])).dot(U.T)
         qdd = Jinv.dot(b)
-        if J.shape[0] < J.shape[1]:
+        if not square:
             qdd -= g.kappa * (vq - Jinv.dot(J.dot(vq)))
         return qdd, smin, err
 
