@@ -82,6 +82,7 @@ RADIUS = 0.1  # [m] axis tips of frames and tool: makes the gains of axes and or
 GRID = 101  # phases at which the gains are estimated (interpolated between)
 PARSIMONY = 0.2  # a frame more must lower the leave-one-out error by more than 20 %
 SLOW = 0.05  # [m per unit phase] below this speed timing does not matter (see _across_path)
+SMOOTH = 0.02  # [phase] standard deviation of the smoothing of gains along the phase
 KEEP = 0.02  # smallest share of a frame's covariance the conditioning keeps
 _STRENGTHS = np.r_[np.logspace(-6.0, 2.0, 17), np.inf]  # ridge, relative to the mean eigenvalue
 
@@ -251,9 +252,10 @@ class FrameContext:
             explained.append(
                 np.stack([1 - err[:, 0] / tot[:, 0], 1 - err[:, 1:].sum(1) / tot[:, 1:].sum(1)], 1)
             )
+        smooth = _smoother(s)
         return cls(
-            s, np.stack(means), np.stack(gains), np.clip(np.stack(explained), 0.0, 1.0),
-            np.stack(offsets),
+            s, np.stack(means), smooth(np.stack(gains)),
+            smooth(np.clip(np.stack(explained), 0.0, 1.0)), np.stack(offsets),
         )  # fmt: skip
 
     def condition(
@@ -318,6 +320,28 @@ class FrameContext:
     def __repr__(self) -> str:
         P, S, _, m = self.gains.shape
         return f"FrameContext(frames={P}, phases={S}, anchors={m})"
+
+
+def _smoother(phase: np.ndarray):
+    """Gaussian smoothing along axis 1 (the phases) with a standard deviation of :data:`SMOOTH`
+    (edges held): returns a function ``(P, S, ...) -> (P, S, ...)``.
+
+    The leave-one-out choice of strength and frames is made phase by phase; where it switches,
+    the gains would step, and the tool's axes with them (a 4-5 deg turn within one of 200 steps
+    on the shipped pick-and-place, where the demonstrations turn at most 0.9 deg a step).
+    """
+    step = float(phase[1] - phase[0])
+    half = max(1, int(np.ceil(3.0 * SMOOTH / step)))
+    k = np.exp(-0.5 * (np.arange(-half, half + 1) * step / SMOOTH) ** 2)
+    k /= k.sum()
+
+    def run(x: np.ndarray) -> np.ndarray:
+        pad = np.concatenate([np.repeat(x[:, :1], half, 1), x, np.repeat(x[:, -1:], half, 1)], 1)
+        width = 2 * half + 1
+        win = [np.tensordot(k, pad[:, i : i + width], axes=(0, 1)) for i in range(x.shape[1])]
+        return np.stack(win, axis=1)
+
+    return run
 
 
 def _lerp(phase: np.ndarray, t: np.ndarray):
