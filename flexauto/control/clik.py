@@ -15,9 +15,13 @@ rows are projected onto the plane normal to the tool axis.
 
 Speed (issue 13): one tick is the library calls the law needs (forward kinematics with
 velocities, joint Jacobians, the tcp placement, Jacobian and classical acceleration, one
-LAPACK SVD) plus a few fused numpy operations on preallocated buffers; the reference-only
-terms of ``ν`` are stacked once per reference. The arithmetic is the same, operation by
-operation, as the plain transcription kept in ``tests/reference_law.py`` (equal to 1e-12).
+LAPACK SVD) around Python-float arithmetic: the 6-vectors of ``ν`` and the n-vectors of the
+guarded Euler step are floats (one numpy call on a 6-vector costs as much as the whole row
+in floats), the matrix products stay with BLAS on the operands of the plain law, in the
+same memory layout; the reference is stacked once per reference (:meth:`step_floats`' row).
+The arithmetic is the same, operation by operation, as the plain transcription kept in
+``tests/reference_law.py`` (tested equal to 1e-12; over the recorded door run the torques
+are bit-identical).
 
 The start-up IK (the branches of the first pose) is the one IK core,
 :class:`~flexauto.assembly.ik.PoseIK`, on the CLIK's guarded limits: :attr:`Clik.ik`.
