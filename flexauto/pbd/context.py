@@ -137,11 +137,9 @@ def _ridge_fit(
     best_err = np.full(S, np.inf)
     for lam in _STRENGTHS[:-1]:
         reg = lam * unit * np.eye(c)
-        err = np.zeros(S)
-        for n in range(D):
-            g = np.linalg.solve(A - A_n[n] + reg, (b - b_n[n])[..., None])[..., 0]  # (S, c)
-            r = Y[n] - np.einsum("ri,si->sr", C[n], g)
-            err += np.einsum("sr,srq,sq->s", r, W[n], r)
+        g = np.linalg.solve(A[None] - A_n + reg, (b[None] - b_n)[..., None])[..., 0]  # (D, S, c)
+        r = Y - np.einsum("nri,nsi->nsr", C, g)  # each demonstration left out in turn
+        err = np.einsum("nsr,nsrq,nsq->s", r, W, r)
         better = err < best_err
         if np.any(better):
             best[better] = np.linalg.solve((A + reg)[better], b[better][..., None])[..., 0]
