@@ -37,7 +37,10 @@ full + ν=2 + floor         3.1         2.1         2.7
 full + ν=4 + floor         2.3         1.9         2.1
 =========================  ==========  ==========  =========
 
-(plain EM: 2 seeds, 17-209 mm per task.) The default is the last row. Its tube holds 96-99 % of
+(plain EM: 2 seeds, 17-209 mm per task.) The default is the last row. This table is the plain
+product of frame Gaussians; the free moves between frames are the business of
+:mod:`flexauto.pbd.context` (each frame's mean conditioned on the other frames, the default of
+``TaskModel.fit``), whose table measures the whole path. Its tube holds 96-99 % of
 left-out demonstrations' points. ``CovarianceEstimator.full()`` is plain EM (pbdlib,
 riepybdlib, the paper).
 """
