@@ -128,7 +128,8 @@ class PassivityTracker:
             qd_a[i] = qd_d[j] + ke
             qdd_a[i] = qdd_d[j] + k_v * ed
         ne = self.ne.tau_floats(q, qd, qd_a, qdd_a)
-        ne_arm = [ne[i] for i in self._cols_f]
+        c = self._cols
+        ne_arm = ne[c] if isinstance(c, slice) else [ne[i] for i in self._cols_f]
         tau: list[float] = []
         saturated = False
         if wrench is None:
