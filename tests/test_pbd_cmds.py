@@ -64,6 +64,10 @@ def test_learn_with_trim_and_grip(tmp_path: Path, capsys: pytest.CaptureFixture[
             "--trim", f"pp_11={t0 + 0.5}:{t0 + 7.0}"]  # fmt: skip
     assert run(argv) == 0
     assert "pp_11: kept" in (out := capsys.readouterr().out) and "(--trim)" in out
+    # which frame's view the other frame explains, and where (pbd/context.py)
+    assert "conditioned on where the other frames are" in out
+    assert "frame pick: up to" in out and "frame place: up to" in out and "over phases" in out
+    assert "after scaling its covariance by" in out
     assert run(["reproduce", str(tmp_path / "m.npz"), "--frames",
                 str(SCENES / "pick_place" / "frames.json"),
                 "--out", str(tmp_path / "t.npz")]) == 0  # fmt: skip

@@ -173,6 +173,7 @@ def _learn_into(args: argparse.Namespace, stage: StagedOutput) -> None:
         _print_heldout(model)
     for note in model.notes:
         print(f"warning: {note}")
+    _print_context(model)
     imp = model.importance()
     pos, rot = model.spread()
     print("importance per component and frame (1 = motion fixed in that frame; "
@@ -224,6 +225,21 @@ def _import_demos_into(args: argparse.Namespace, out: Path) -> int:
         for line in repairs:
             print(f"  repaired: {line}")
     return 0
+
+
+def _print_context(model: TaskModel) -> None:
+    """Per frame, where the other frames' poses explain its view of the motion."""
+    spans = model.report.get("context_explained")
+    if not spans:
+        return
+    print("each frame's view of the motion conditioned on where the other frames are "
+          "(share of the spread across demonstrations they explain, held out):")  # fmt: skip
+    for name, e in spans.items():
+        if e["from_phase"] is None:
+            where = "nowhere above 50 %"
+        else:
+            where = f"above 50 % over phases {e['from_phase']:.2f}-{e['to_phase']:.2f}"
+        print(f"  frame {name}: up to {100 * e['max_explained']:.0f} %, {where}")
 
 
 def _print_heldout(model: TaskModel) -> None:
