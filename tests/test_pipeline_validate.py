@@ -57,20 +57,21 @@ def test_validate_rejects_bad_arguments(tmp_path: Path, capsys) -> None:
 
 @pytest.mark.slow
 def test_validate_pick_and_place_contexts(tmp_path: Path) -> None:
-    """Every context the check accepts is placed within 10 mm / 5 deg; a failed one was
-    rejected by the check in advance (its reason names the pose).
+    """Both contexts are placed within 10 mm / 5 deg, and a context could only fail where the
+    check rejected it in advance (its reason names the pose).
 
     Context 0 (pick 0.376/-0.169, place 0.324/0.192) passes ~0.35 m from the base axis in
     transit, the inner edge of the paper arm's workspace with the gripper down: its generating
     motion misses by 0.4 mm there, so its run depends on millimetres of the learned transit
     (plain EM bowed 15 mm toward the base and the run coped; the shrinkage estimator without
-    frame context bowed 24 mm and the cube was dropped).
+    frame context bowed 24 mm and dropped the cube; the default, conditioned on the frames,
+    places it within 0.4 mm).
     """
     code = main(["validate", "--scene", "pick_place", "--contexts", "2", "--workers", "2",
                  "--seed", "5", "--out", str(tmp_path)])  # fmt: skip
     assert code == 0
     doc = json.loads((tmp_path / "validation.json").read_text())
-    assert doc["successes"] >= 1 and any("2σ tube" in n for n in doc["notes"])
+    assert doc["successes"] == 2 and any("2σ tube" in n for n in doc["notes"])
     for r in doc["results"]:
         if r["success"]:
             assert r["metrics"]["placement_mm"] <= 10.0 and r["metrics"]["placement_deg"] <= 5.0
