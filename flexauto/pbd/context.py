@@ -28,7 +28,7 @@ unexplained (leave-one-out, at least :data:`KEEP`). The product and GMR are the 
 tube is calibrated afterwards (:meth:`flexauto.pbd.model.TaskModel.validate`).
 
 Measured on the family (``python tools/measure_family.py``: 4 shapes x 3 seeds, 6
-demonstrations, 16 Gaussians, 8 new situations each, load 3.5): whole-path RMS distance of the
+demonstrations, 16 Gaussians, 8 new situations each, load 3.6): whole-path RMS distance of the
 generating motion to the reproduced path [mm], median over situations and seeds (worst), and
 the worst start/end:
 
@@ -37,8 +37,8 @@ model                             reach        arc          place        press  
 ================================  ===========  ===========  ===========  ===========  ============
 TP-GMM, plain EM                  19.4 (51.1)  14.4 (39.5)  23.5 (69.7)  21.5 (40.2)  144 mm, 47°
 TP-GMM, shrinkage                 13.2 (32.8)   9.1 (28.9)  10.5 (25.2)  13.9 (28.0)  8.8 mm, 2.8°
-conditioned, plain EM              1.7 (3.3)    0.6 (3.5)    3.3 (8.7)    1.6 (5.3)   2.6 mm, 1.8°
-conditioned, shrinkage (default)   1.1 (2.6)    0.7 (2.9)    2.7 (8.7)    1.3 (6.2)   1.4 mm, 1.7°
+conditioned, plain EM              1.9 (3.3)    1.2 (3.6)    3.7 (8.2)    1.9 (5.0)   2.7 mm, 1.9°
+conditioned, shrinkage (default)   1.2 (2.7)    1.0 (2.8)    2.8 (8.5)    1.5 (6.1)   1.4 mm, 1.7°
 ================================  ===========  ===========  ===========  ===========  ============
 
 Steps of the design, each measured the same way on 2 seeds (median whole-path RMS, reach / arc /
@@ -47,7 +47,9 @@ fitted to the deviations across the path only (demonstrations differ in timing: 
 a fast transit puts one demonstration centimetres ahead of another along the path, which is
 not the situation's doing): 4.1 / 2.2 / 3.0 / 3.6; starting from the phase-aligned mean of the
 demonstrations instead of the GMR mean: 1.6 / 1.6 / 2.8 / 1.3; the covariances shrunk to the
-unexplained share: 1.0 / 1.0 / 2.2 / 2.0. With 24 demonstrations instead of 6 (gains on the
+unexplained share: 1.0 / 1.0 / 2.2 / 2.0; the gains smoothed along the phase (:data:`SMOOTH`;
+without it the shipped pick-and-place turned the tool 4.9 deg within one of 200 steps):
+1.1 / 1.1 / 2.4 / 2.0. With 24 demonstrations instead of 6 (gains on the
 full residual) the paths are within 1.0-1.8 mm: what remains is estimation from few
 demonstrations. On the shipped pick-and-place scene (leave-one-out, 9 demonstrations) the path
 error went from 4.88 mm median (7.53 worst) to 1.80 (2.30); the door scene has one frame and is
