@@ -5,7 +5,9 @@ situations from the same distribution, compared with the motion that generated t
 worst start/end position [mm] and orientation [deg] over all situations, and the whole-path RMS
 distance of the generating motion to the reproduced path [mm]: the median over situations (then
 the median over seeds) and the worst. Run from the repository root:
-``python tools/measure_family.py [--seeds 0 1 2] [--components 16]``.
+``python tools/measure_family.py [--seeds 0 1 2] [--components 16]``. With ``--tube``: the
+default model, calibrated by :meth:`TaskModel.validate`, and the share of 8 new
+demonstrations' points inside its 2σ tube, per task.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from flexauto.demos.taskfamily import SHAPES, TaskFamily
 from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.model import TaskModel
 from flexauto.pbd.selection import one_way_distances
+from flexauto.pbd.validation import tube_distances
 
 VARIANTS = {
     "TP-GMM, plain EM": dict(estimator=CovarianceEstimator.full(), context=False),
@@ -52,12 +55,47 @@ def errors(fam: TaskFamily, model: TaskModel, rng: np.random.Generator, n: int =
     return 1e3 * max(ends), max(angles), 1e3 * float(np.median(paths)), 1e3 * max(paths)
 
 
+def tube(seeds: list[int], components: int) -> None:
+    """Print, per task, the calibrated tube's share of new demonstrations' points."""
+    from flexauto.pbd.validation import TUBE_QUANTILE
+
+    inside_all = []
+    for shape in SHAPES:
+        for seed in seeds:
+            fam = TaskFamily(shape)
+            rng = np.random.default_rng(100 * seed + SHAPES.index(shape))
+            with tempfile.TemporaryDirectory() as tmp:
+                fam.write_demos(Path(tmp), 6, rng)
+                demos = DemoSet.from_folder(tmp)
+                model = TaskModel.fit(demos, components=components).validate(demos)
+                fam.write_demos(Path(tmp) / "new", 8, rng, prefix="new")
+                fresh = DemoSet.from_folder(Path(tmp) / "new")
+            d = np.concatenate(
+                [tube_distances(model.reproduce(x.frames, samples=300), x.position)
+                 for x in fresh.demos]
+            )  # fmt: skip
+            inside = float(np.mean(d <= TUBE_QUANTILE))
+            inside_all.append(inside)
+            print(f"{shape:6s} seed {seed}: tube scale {model.tube_scale:.3f}, held-out "
+                  f"{model.report['tube_calibrated']:.3f}, new demonstrations {inside:.3f} of "
+                  f"{d.size} points")  # fmt: skip
+    within = sum(0.90 <= v <= 0.99 for v in inside_all)
+    print(
+        f"new demonstrations inside the 2σ tube: {min(inside_all):.3f}-{max(inside_all):.3f}; "
+        f"{within} of {len(inside_all)} tasks within 90-99 % (load {os.getloadavg()[0]:.2f})"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--components", type=int, default=16)
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--tube", action="store_true", help="measure the calibrated tube instead")
     args = parser.parse_args()
+    if args.tube:
+        tube(args.seeds, args.components)
+        return
     rows: dict[str, dict[str, list]] = {v: {s: [] for s in SHAPES} for v in args.variants}
     t0 = time.perf_counter()
     for shape in SHAPES:

@@ -264,8 +264,10 @@ class TaskModel:
             one demonstration fewer, and their worst points (a fold whose gains on the other
             frames come from 5 demonstrations) miss by more than the model fitted on all of
             them misses a new demonstration. Measured on the generated family (4 shapes x 3
-            seeds, 8 new demonstrations each): with the 95 % tail the tube held 96-100 % of new
-            demonstrations' points; with the 75 % point 90-100 %, 9 of 12 within 90-99 %.
+            seeds, K=12, 8 new demonstrations each; ``python tools/measure_family.py --tube
+            --components 12``): with the 95 % tail the tube held 98-100 % of new
+            demonstrations' points; with the 75 % point 90.3-100 %, 10 of 12 tasks within
+            90-99 % (one reach task 99.6 %, one place task 100 % outside).
             ``report["tube_calibrated"]`` is the held-out fraction inside the calibrated tube.
         """
         if len(demos) < 2:
