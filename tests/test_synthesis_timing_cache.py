@@ -34,3 +34,42 @@ def test_cached_custom_term_equals_the_direct_one() -> None:
                                       prob._custom_uncached(prob.path, off))  # fmt: skip
     assert checked > 300
     assert np.abs(prob._custom_table()[1]).max() > 0.1  # the wrench and friction are there
+
+
+def test_remembered_inverse_dynamics_equals_rnea(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """``_Problem.inv_dyn`` computes each (q, q', q'') once per path and returns the very
+    values ``pin.rnea`` gives (a fresh copy each time), so two solves give the same scaling."""
+    import pinocchio as pin
+
+    from flexauto.synthesis import timing
+
+    task = SynthesisTask.from_scene("door")
+    s = ModuleSet.load("lwa4p_paper", ee="pen")
+    names = ("base", "pb145", "link350", "pb115", "link350", "pb145", "pen")
+    cand = KinematicStaticStage()._one(Candidate(names), task, s.library)
+    assert isinstance(cand, Candidate) and cand.q_path is not None
+    arm = CandidateArm.for_task(Assembly.from_names(names, s.library), task)
+    prob = _Problem(arm, task, cand.q_path, 0.0)
+    g = prob.grid[::40]
+    q, qs, qss = prob.path(g), prob.path(g, 1), prob.path(g, 2)
+    data = prob.model.createData()
+    calls: list[int] = []
+    rnea = pin.rnea
+
+    def counted(*args):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return rnea(*args)
+
+    monkeypatch.setattr(timing.pin, "rnea", counted)
+    for _ in range(2):
+        for i in range(g.size):
+            got = prob.inv_dyn(q[i], qs[i], qss[i])
+            full = rnea(prob.model, data, arm.full(q[i]), timing._pad(arm, qs[i]),
+                        timing._pad(arm, qss[i]))  # fmt: skip
+            np.testing.assert_array_equal(got, full[arm.arm])
+            got[:] = np.nan  # the caller owns its copy
+    assert len(calls) == g.size  # the second pass was remembered
+    first = prob.solve(0.9)
+    second = prob.solve(0.9)
+    assert first is not None and second is not None
+    np.testing.assert_array_equal(first[1], second[1])

@@ -107,6 +107,7 @@ class _Problem:
         self.coulomb = arm.robot.coulomb[arm.arm]
         self.sd_prev: tuple[np.ndarray, np.ndarray] | None = None
         self._custom_cache: tuple[dict[float, int], np.ndarray, np.ndarray] | None = None
+        self._rnea: dict[bytes, np.ndarray] = {}  # see inv_dyn
 
     def step_at(self, s: np.ndarray) -> np.ndarray:
         """Task step nearest to path positions ``s``."""
@@ -115,9 +116,16 @@ class _Problem:
         return np.where(left, self.steps[i - 1], self.steps[i])
 
     def inv_dyn(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        arm = self.arm
-        tau = pin.rnea(self.model, self.data, arm.full(q), _pad(arm, qd), _pad(arm, qdd))
-        return np.asarray(tau[arm.arm])
+        """Arm joint torques of ``(q, q', q'')`` [N m]; toppra asks for the same three at
+        every grid point on every solve (two per margin attempt), so each is computed once
+        per path (``pin.rnea`` is a pure function of them: the same values).  # (n,)"""
+        key = b"".join(np.ascontiguousarray(x, dtype=float).tobytes() for x in (q, qd, qdd))
+        tau = self._rnea.get(key)
+        if tau is None:
+            arm = self.arm
+            full = pin.rnea(self.model, self.data, arm.full(q), _pad(arm, qd), _pad(arm, qdd))
+            tau = self._rnea[key] = np.array(full[arm.arm])
+        return tau.copy()
 
     def _custom_table(self) -> tuple[dict[float, int], np.ndarray, np.ndarray]:
         """The ``ṡ``-independent part of :meth:`custom` at every grid point, computed once
