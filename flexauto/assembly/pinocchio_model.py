@@ -24,7 +24,8 @@ from flexauto.modules.data import Body, Joint, ModuleData
 __all__ = ["RobotModel", "build_pinocchio"]
 
 _fk, _place = pin.forwardKinematics, pin.updateFramePlacement  # (tcp_pose's hot path)
-_owned = SE3.from_owned
+_new = object.__new__
+_F64 = np.dtype(np.float64)
 
 
 def _pin(T: SE3) -> pin.SE3:
@@ -70,11 +71,13 @@ class RobotModel:
         """
         d = self._scratch if data is None else data  # type: ignore[attr-defined]
         m = self.model
-        if type(q) is not np.ndarray or q.dtype != np.float64:
+        if type(q) is not np.ndarray or q.dtype is not _F64:  # (identity: a cheap test)
             q = np.asarray(q, dtype=float)
         _fk(m, d, q)
         pose = _place(m, d, self.tcp_frame)
-        return _owned(pose.rotation, pose.translation)
+        T = _new(SE3)  # SE3.from_owned, inlined: this is the FK hot path
+        T.__dict__.update(rotation=pose.rotation, translation=pose.translation)
+        return T
 
     def friction(self, qd: npt.ArrayLike, smoothing: float = 1e-3) -> np.ndarray:
         """Friction torque opposing motion [N m]: viscous + Coulomb (tanh-smoothed).  # (nv,)"""
