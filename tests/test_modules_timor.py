@@ -89,3 +89,14 @@ def test_negative_mass_is_named(improv_db: Path, tmp_path: Path) -> None:
     with pytest.raises(ModuleError, match=r"'mass' = -1\.62"):
         library[bad[0]]
     assert np.isclose(library["21"].mass, 3.9)
+
+
+def test_vrml_pieces_with_the_cache_off(
+    shared_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("FLEXAUTO_CACHE", "off")
+    wrl = shared_data / "timor_improv" / "STLfiles" / "convexDecompose" / "L3.stl.wrl"
+    pieces = vrml_convex_pieces(wrl)
+    assert len(pieces) == 4 and all(p.is_file() for p in pieces)
+    assert not (tmp_path / "off").exists()  # not a folder named after the switch

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +38,12 @@ _VRML_POINTS = re.compile(r"point\s*\[([^\]]*)\]")
 
 
 def _cache_dir() -> Path:
+    """``$FLEXAUTO_CACHE``, else ``~/.cache/flexauto``; with the cache off (``off``, ``0``,
+    as for the scene cache) a temporary folder of this process: the pieces must be files
+    for MuJoCo, and a folder named ``off`` in the working directory is no place for them."""
     env = os.environ.get("FLEXAUTO_CACHE")
+    if env is not None and env.strip().lower() in ("off", "0", ""):
+        return Path(tempfile.gettempdir()) / f"flexauto-nocache-{os.getpid()}"
     return Path(env) if env else Path.home() / ".cache" / "flexauto"
 
 
