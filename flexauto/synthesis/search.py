@@ -93,7 +93,7 @@ walks the tree instead of the memoised count.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from itertools import islice
@@ -102,6 +102,7 @@ import numpy as np
 
 from flexauto.assembly.assembly import module_length
 from flexauto.geometry import SE3
+from flexauto.modules.data import ModuleData
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.rest import RestModule, RestScene
 from flexauto.synthesis.task import SynthesisTask
@@ -111,6 +112,35 @@ __all__ = ["CUT_REASONS", "SEARCH_STAGES", "PrunedSearch", "SearchStats"]
 
 CUT_REASONS = ("connector", "rules", "dof", "reach", "rest collision", "wrist reach")
 SEARCH_STAGES = ("dof", "reach", "rest collision", "wrist reach")  # stages the search settles
+
+
+def _adjacency(
+    mods: Sequence[ModuleData], kinds: Sequence[str], no_adjacent: Collection[tuple[str, str]]
+) -> tuple[list[list[bool]], list[list[bool]]]:
+    """Which module may follow which: ``mates[i][j]``, the connectors allow ``j`` after
+    ``i``; ``kinds_ok[i][j]``, the ``no_adjacent`` rule allows it."""
+    n = len(mods)
+    mates = [[False] * n for _ in range(n)]
+    kinds_ok = [[True] * n for _ in range(n)]
+    for i, a in enumerate(mods):
+        out = a.connector("distal")
+        for j, b in enumerate(mods):
+            into = b.connector("proximal")
+            mates[i][j] = out is not None and into is not None and out.mates_with(into)
+            kinds_ok[i][j] = (kinds[i], kinds[j]) not in no_adjacent
+    return mates, kinds_ok
+
+
+def _farthest_sample(task: SynthesisTask | None) -> tuple[float, int, float]:
+    """The sampled task position farthest from the base: its distance [m], step and time
+    [s] (zeros without a task)."""
+    if task is None:
+        return 0.0, 0, 0.0
+    p = task.position[task.sample_indices] - task.base_pose.translation
+    d = np.linalg.norm(p, axis=1)
+    k = int(np.argmax(d))
+    step = int(task.sample_indices[k])
+    return float(d[k]), step, float(task.t[step])
 
 
 @dataclass
@@ -172,15 +202,7 @@ class PrunedSearch:
         self.after_base = [k in rules.after_base for k in self.kinds]
         self.before_eef = [k in rules.before_eef for k in self.kinds]
         self.extendable = [m.connector("distal") is not None for m in mods]
-        # mates[i][j]: connectors allow j after i; kinds_ok[i][j]: no_adjacent allows it.
-        self.mates = [[False] * n for _ in range(n)]
-        self.kinds_ok = [[True] * n for _ in range(n)]
-        for i, a in enumerate(mods):
-            out = a.connector("distal")
-            for j, b in enumerate(mods):
-                into = b.connector("proximal")
-                self.mates[i][j] = out is not None and into is not None and out.mates_with(into)
-                self.kinds_ok[i][j] = (self.kinds[i], self.kinds[j]) not in rules.no_adjacent
+        self.mates, self.kinds_ok = _adjacency(mods, self.kinds, rules.no_adjacent)
         self.dof = [0 if m.kind == "eef" else sum(not j.passive for j in m.joints) for m in mods]
         self.length = [  # a module that ends nothing (no distal connector, no tcp) spans 0
             module_length(m, first=False)
@@ -197,14 +219,7 @@ class PrunedSearch:
         ]
         self.bounds = task is not None
         self.required = task.required_dof if task is not None else 0
-        self.distance, self.step, self.time = 0.0, 0, 0.0
-        if task is not None:
-            p = task.position[task.sample_indices] - task.base_pose.translation
-            d = np.linalg.norm(p, axis=1)
-            k = int(np.argmax(d))
-            self.distance = float(d[k])
-            self.step = int(task.sample_indices[k])
-            self.time = float(task.t[self.step])
+        self.distance, self.step, self.time = _farthest_sample(task)
         self._none = (0,) * n
         self.rest = RestScene(mods, self.counts, task) if task is not None and rest else None
         self.wrist = WristReach(mods, task) if task is not None and wrist else None
