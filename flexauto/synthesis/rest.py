@@ -71,6 +71,42 @@ def _give_mass(body: mujoco.MjsBody) -> None:
         _give_mass(child)
 
 
+def _scene_spec(task: SynthesisTask) -> mujoco.MjSpec:
+    """The task's scene (its frames moved to the task's poses), or an empty world."""
+    if task.scene_xml is not None:
+        spec = mujoco.MjSpec.from_file(str(task.scene_xml))
+        if task.frames:
+            move_frames(spec, task.frames, None, str(task.scene_xml))
+    else:
+        spec = mujoco.MjSpec()
+        spec.compiler.degree = False
+    return spec
+
+
+def _add_copies(
+    spec: mujoco.MjSpec, modules: Sequence[ModuleData], counts: Sequence[int]
+) -> list[list[str]]:
+    """Add ``counts[i]`` copies of every module, each on a free joint of its own holder
+    body, parked apart; per type, the body prefix of each copy."""
+    copies: list[list[str]] = []
+    k = 0
+    for i, (module, count) in enumerate(zip(modules, counts, strict=True)):
+        prefixes = []
+        for c in range(count):
+            prefix = f"rest{i}_{c}_"
+            holder = spec.worldbody.add_body()
+            holder.name = prefix + "holder"
+            holder.pos = [_PARK * (k + 1), _PARK, _PARK]
+            holder.add_freejoint()
+            holder.mass, holder.inertia = 1.0, [1.0, 1.0, 1.0]  # (no effect on contacts)
+            root = module_spec(module).worldbody.first_body()
+            holder.add_frame().attach_body(root, prefix, "")
+            prefixes.append(prefix)
+            k += 1
+        copies.append(prefixes)
+    return copies
+
+
 @dataclass(frozen=True, eq=False)
 class RestModule:
     """One module at rest.
@@ -135,31 +171,10 @@ class RestScene:
     def __init__(
         self, modules: Sequence[ModuleData], counts: Sequence[int], task: SynthesisTask
     ) -> None:
-        if task.scene_xml is not None:
-            spec = mujoco.MjSpec.from_file(str(task.scene_xml))
-            if task.frames:
-                move_frames(spec, task.frames, None, str(task.scene_xml))
-        else:
-            spec = mujoco.MjSpec()
-            spec.compiler.degree = False
+        spec = _scene_spec(task)
         self.base_pose = task.base_pose
         self.info = [RestModule.of(m) for m in modules]
-        self._copies: list[list[str]] = []  # per type, the body prefix of each copy
-        k = 0
-        for i, (module, count) in enumerate(zip(modules, counts, strict=True)):
-            prefixes = []
-            for c in range(count):
-                prefix = f"rest{i}_{c}_"
-                holder = spec.worldbody.add_body()
-                holder.name = prefix + "holder"
-                holder.pos = [_PARK * (k + 1), _PARK, _PARK]
-                holder.add_freejoint()
-                holder.mass, holder.inertia = 1.0, [1.0, 1.0, 1.0]  # (no effect on contacts)
-                root = module_spec(module).worldbody.first_body()
-                holder.add_frame().attach_body(root, prefix, "")
-                prefixes.append(prefix)
-                k += 1
-            self._copies.append(prefixes)
+        self._copies = _add_copies(spec, modules, counts)  # per type, each copy's body prefix
         _give_mass(spec.worldbody)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
