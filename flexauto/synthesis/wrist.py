@@ -55,6 +55,27 @@ def _closest(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> tupl
     return p + s * u, q + t * v
 
 
+def _chain_to(module: ModuleData, body: str) -> list[Joint]:
+    """The joints from the module's root to ``body``, root first."""
+    parent_joint = {j.child: j for j in module.joints}
+    chain: list[Joint] = []
+    name = body
+    while name in parent_joint:
+        chain.append(parent_joint[name])
+        name = parent_joint[name].parent
+    chain.reverse()
+    return chain
+
+
+def _joint_motion(joint: Joint, move: float) -> SE3:
+    """The joint's motion at value ``move`` ([rad] about, or [m] along, its z axis)."""
+    if joint.kind == "revolute":
+        rot = np.array([[np.cos(move), -np.sin(move), 0], [np.sin(move), np.cos(move), 0],
+                        [0, 0, 1.0]])  # fmt: skip
+        return SE3.from_rotation(rot)
+    return SE3.from_translation([0.0, 0.0, move])
+
+
 @dataclass(frozen=True, eq=False)
 class ModuleGeometry:
     """One module's share of the chain of centres, in its connector frames (at q = 0).
@@ -94,13 +115,7 @@ class ModuleGeometry:
             exit_body, exit_pose = module.tcp
         else:  # ends nothing (no distal connector, no tcp): never inside a chain
             return cls("unsupported", SE3.identity(), np.zeros(3), (), np.zeros(3), 0.0)
-        parent_joint = {j.child: j for j in module.joints}
-        chain: list[Joint] = []
-        name = exit_body
-        while name in parent_joint:
-            chain.append(parent_joint[name])
-            name = parent_joint[name].parent
-        chain.reverse()
+        chain = _chain_to(module, exit_body)
         mid = {j.name: 0.5 * (j.lower + j.upper) if tool or j.passive else 0.0 for j in chain}
         frame: dict[str, SE3] = {module.root.name: mating(module)}  # body frames, entry axes
         axes: list[tuple[np.ndarray, np.ndarray]] = []
@@ -111,13 +126,7 @@ class ModuleGeometry:
             jf = frame[joint.parent] @ joint.pose_parent
             held = tool or joint.passive
             on_chain = joint in chain
-            move = mid.get(joint.name, 0.0)
-            if joint.kind == "revolute":
-                rot = np.array([[np.cos(move), -np.sin(move), 0], [np.sin(move), np.cos(move), 0],
-                                [0, 0, 1.0]])  # fmt: skip
-                motion = SE3.from_rotation(rot)
-            else:
-                motion = SE3.from_translation([0.0, 0.0, move])
+            motion = _joint_motion(joint, mid.get(joint.name, 0.0))
             frame[body.name] = jf @ motion @ joint.pose_child
             if not on_chain:
                 continue
