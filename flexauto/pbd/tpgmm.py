@@ -53,6 +53,49 @@ def _regularisation(X: np.ndarray, manifold: Manifold, reg: float, reg_abs: floa
     return regs
 
 
+def _m_step(
+    X: np.ndarray,
+    manifold: Manifold,
+    gamma: np.ndarray,
+    ids: np.ndarray | None,
+    estimator: CovarianceEstimator | None,
+    regs: np.ndarray,
+    means: np.ndarray,
+    L: np.ndarray,
+    covs: np.ndarray,
+    first: bool,
+) -> np.ndarray:
+    """One M-step: updates ``means``, ``L`` and ``covs`` in place, returns the priors (K,).
+
+    Args:
+        X: The points seen from each frame.  # (P, N, A)
+        gamma: Responsibilities.  # (N, K)
+        ids: Demonstration index of every point (for the estimator), or None.  # (N,)
+        estimator: Local covariance estimator; None: plain EM.
+        regs: Diagonal added to every covariance, per frame.  # (P, d)
+        means: Component means per frame, updated.  # (P, K, A)
+        L: Logs of the points at the means, recomputed at the new means.  # (P, K, N, d)
+        covs: Covariances per frame, recomputed.  # (P, K, d, d)
+        first: The first pass: a full weighted Karcher mean from ``means`` (else one
+            Gauss-Newton step of it from the current ``L``).
+    """
+    nk = gamma.sum(axis=0) + 1e-300
+    priors = nk / X.shape[1]
+    W = (gamma / nk).T  # (K, N)
+    n_eff = effective_demos(gamma, ids) if estimator is not None else nk
+    for j in range(X.shape[0]):
+        if first:
+            means[j] = manifold.mean(X[j], W, means[j], iters=30)
+        else:  # one Gauss-Newton step of the weighted Karcher mean per EM iteration
+            means[j] = manifold.exp(means[j], np.einsum("kn,knd->kd", W, L[j]))
+        L[j] = manifold.log_all(means[j], X[j])
+        covs[j] = np.swapaxes(L[j] * W[:, :, None], 1, 2) @ L[j]
+        if estimator is not None:
+            covs[j] = estimator.apply(covs[j], n_eff, manifold)
+        covs[j] += np.diag(regs[j])[None]
+    return priors
+
+
 def _e_step(priors: np.ndarray, L: np.ndarray, covs: np.ndarray) -> tuple[np.ndarray, float]:
     """Responsibilities (N, K) and the log-likelihood [nats] of the points.
 
@@ -190,20 +233,7 @@ class TPGMM:
         ll_prev, ll, it, converged = -np.inf, -np.inf, 0, False
         for it in range(1, max_iter + 1):
             # M-step (the first pass uses the k-bins responsibilities)
-            nk = gamma.sum(axis=0) + 1e-300
-            priors = nk / N
-            W = (gamma / nk).T  # (K, N)
-            n_eff = effective_demos(gamma, ids) if estimator is not None else nk
-            for j in range(P):
-                if it == 1:
-                    means[j] = manifold.mean(X[j], W, means[j], iters=30)
-                else:  # one Gauss-Newton step of the weighted Karcher mean per EM iteration
-                    means[j] = manifold.exp(means[j], np.einsum("kn,knd->kd", W, L[j]))
-                L[j] = manifold.log_all(means[j], X[j])
-                covs[j] = np.swapaxes(L[j] * W[:, :, None], 1, 2) @ L[j]
-                if estimator is not None:
-                    covs[j] = estimator.apply(covs[j], n_eff, manifold)
-                covs[j] += np.diag(regs[j])[None]
+            priors = _m_step(X, manifold, gamma, ids, estimator, regs, means, L, covs, it == 1)
             gamma, ll = _e_step(priors, L, covs)
             if abs(ll - ll_prev) < tol * N:
                 converged = True
