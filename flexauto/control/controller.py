@@ -93,39 +93,13 @@ class Controller:
         self.tracker = PassivityTracker(arm, self.gains)
         self.gripper = GripperLaw(arm, self.gains)
         self.wrench_tcp = None if wrench_tcp is None else np.asarray(wrench_tcp, dtype=float)
+        self._set_guards(guard_margin, guard_velocity)
         idx = arm.arm
-        self._lo = arm.lower - guard_margin
-        self._hi = arm.upper + guard_margin
-        self._vmax = guard_velocity * arm.velocity
-        self._guarded = np.zeros(arm.nv, dtype=bool)
-        self._guarded[idx] = True
-        # the guard on floats, joint by joint: index, low, high, speed (unguarded: never)
-        inf = float("inf")
-        self._guard_f = list(range(arm.nv))
-        self._guard_limits_f = (
-            np.where(self._guarded, self._lo, -inf).tolist(),
-            np.where(self._guarded, self._hi, inf).tolist(),
-            np.where(self._guarded, self._vmax, inf).tolist(),
-        )
         contiguous = bool(np.all(np.diff(idx) == 1))
         self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
         self._nv = arm.nv
         self._has_grippers = bool(arm.grippers.size)
-        # the reference stacked once for eq. (1), as floats per tick: [p; p̈; ω̇; ṗ; ω; quat]
-        # (Clik.step_floats' row); held after the end: the last pose at rest
-        ref = reference
-        rows = np.hstack([ref.p, ref.a, ref.wd, ref.v, ref.w, ref.quat])  # (K, 19)
-        self._rows: list[list[float]] = rows.tolist()
-        self._last = len(reference) - 1
-        self._hold_row = self._rows[-1][:3] + [0.0] * 12 + self._rows[-1][15:]
-        self._world_wrench = self._wrench_table()  # (K, 6) or None
-        # per tick the row fed forward, or None (no contact): one list index in the tick
-        table = self._world_wrench
-        self._wrench_rows: list[np.ndarray | None] = (
-            [None] * len(reference)
-            if table is None
-            else [None if row[0] != row[0] else row for row in table]  # NaN: no contact
-        )
+        self._set_reference_rows()
         grip = reference.signals.get("grip")
         self._grip = None if grip is None else np.asarray(grip, dtype=float)
         self.phase = 0
@@ -146,6 +120,40 @@ class Controller:
         self._track_qd: list[float] = [0.0] * arm.n
         self.sigma_min = float("inf")
         self.limited = False
+
+    def _set_guards(self, margin: float, velocity: float) -> None:
+        """The joint-limit and speed guards of the arm joints, as arrays and as floats."""
+        arm = self.arm
+        self._lo = arm.lower - margin
+        self._hi = arm.upper + margin
+        self._vmax = velocity * arm.velocity
+        self._guarded = np.zeros(arm.nv, dtype=bool)
+        self._guarded[arm.arm] = True
+        # the guard on floats, joint by joint: index, low, high, speed (unguarded: never)
+        inf = float("inf")
+        self._guard_f = list(range(arm.nv))
+        self._guard_limits_f = (
+            np.where(self._guarded, self._lo, -inf).tolist(),
+            np.where(self._guarded, self._hi, inf).tolist(),
+            np.where(self._guarded, self._vmax, inf).tolist(),
+        )
+
+    def _set_reference_rows(self) -> None:
+        """The reference stacked once for eq. (1), as floats per tick: [p; p̈; ω̇; ṗ; ω; quat]
+        (Clik.step_floats' row), held after the end at the last pose at rest; and per tick
+        the wrench row fed forward, or None (no contact): one list index in the tick."""
+        ref = self.reference
+        rows = np.hstack([ref.p, ref.a, ref.wd, ref.v, ref.w, ref.quat])  # (K, 19)
+        self._rows: list[list[float]] = rows.tolist()
+        self._last = len(ref) - 1
+        self._hold_row = self._rows[-1][:3] + [0.0] * 12 + self._rows[-1][15:]
+        self._world_wrench = self._wrench_table()  # (K, 6) or None
+        table = self._world_wrench
+        self._wrench_rows: list[np.ndarray | None] = (
+            [None] * len(ref)
+            if table is None
+            else [None if row[0] != row[0] else row for row in table]  # NaN: no contact
+        )
 
     @classmethod
     def from_assembly(
