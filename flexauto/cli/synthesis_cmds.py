@@ -175,8 +175,11 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
     for stage, (n, sec) in result.stage_times.items():
         each = f"{1e3 * sec / n:.3f} ms each" if n else "-"
         print(f"  {stage:>18}: {n:>10,} x, {sec:8.2f} s, {each}")
-    print(f"funnel {result.raw_orderings} -> {counts}; best: {result.best or 'none'} "
-          f"({result.elapsed:.2f} s); wrote {args.out}/synthesis.json, report.md")  # fmt: skip
+    top = next((r for r in result.ranking if r.assembly == result.best), None)
+    ranked = "" if top is None else f" (task {top.duration:.2f} s)"
+    print(f"funnel {result.raw_orderings} -> {counts}; best: {result.best or 'none'}{ranked}; "
+          f"synthesis took {result.elapsed:.2f} s; wrote {args.out}/synthesis.json, "
+          "report.md")  # fmt: skip
     if result.best is None and not result.stopped:
         last = next((f.stage for f in reversed(result.funnel) if f.entered and not f.survived), "")
         print(f"no feasible assembly: the {last or 'rules'} stage eliminated the last candidates")
