@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 
 import can
+import numpy as np
 
 from flexauto.backends.can import ds402
 from flexauto.backends.can.clamp import clamp_position_target
@@ -82,18 +83,7 @@ class CyclicIO(FaultStop):
     def _frames(self, stop: bool) -> list[tuple[int, bytes]]:
         if self.profiled:
             return self._profile_frames(stop)
-        pos = None
-        if self.mode != ds402.MODE_CST:
-            want = self.position_target[self.idx] if self.position_target is not None else None
-            pos = clamp_position_target(
-                self.q[self.idx] if want is None else want,
-                self._pos_prev,
-                self.lower,
-                self.upper,
-                self.vmax,
-                self.period,
-            )
-            self._pos_prev = pos
+        pos = self._position_setpoint(self.q[self.idx])
         out = []
         for nid, slots in self._slots.items():
             rp = self._pdos[nid][0]
@@ -113,21 +103,28 @@ class CyclicIO(FaultStop):
                 out.append((0x200 + nid, rp.pack(cw, ticks, trq[0])))
         return out
 
+    def _position_setpoint(self, hold: np.ndarray) -> np.ndarray | None:
+        """This cycle's position setpoints of the drives (None in torque mode): the target,
+        or ``hold`` without one, clamped to the limits and to what the speed limit allows
+        from the last setpoint."""
+        if self.mode == ds402.MODE_CST:
+            return None
+        want = self.position_target[self.idx] if self.position_target is not None else None
+        pos = clamp_position_target(
+            hold if want is None else want,
+            self._pos_prev,
+            self.lower,
+            self.upper,
+            self.vmax,
+            self.period,
+        )
+        self._pos_prev = pos
+        return pos
+
     def _profile_frames(self, stop: bool) -> list[tuple[int, bytes]]:
         """Receive PDOs of profile drives: controlword + torque (10) or position (7, 8)."""
         out = []
-        pos = None
-        if self.mode != ds402.MODE_CST:
-            want = self.position_target[self.idx] if self.position_target is not None else None
-            pos = clamp_position_target(
-                self._pos_prev if want is None else want,
-                self._pos_prev,
-                self.lower,
-                self.upper,
-                self.vmax,
-                self.period,
-            )
-            self._pos_prev = pos
+        pos = self._position_setpoint(self._pos_prev)
         cw_run = ds402.CW_ENABLE_OPERATION | (0x10 if self.mode == ds402.MODE_IP else 0)
         for nid, slots in self._slots.items():
             i = slots[0]
