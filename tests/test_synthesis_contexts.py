@@ -47,3 +47,46 @@ def test_a_context_equal_to_the_task_changes_nothing(
     assert np.array_equal(alone.q_path, both.q_path)  # ranked on the task itself
     assert alone.trajectory is not None and both.trajectory is not None
     assert alone.metrics["duration"] == both.metrics["duration"]
+
+
+def _moved_copy(src: Path, dst: Path, shift: tuple[float, float, float]) -> Path:
+    with np.load(src, allow_pickle=False) as z:
+        arrays = {k: np.array(z[k]) for k in z.files}
+    arrays["position"] = arrays["position"] + np.asarray(shift)
+    np.savez(dst, **arrays)
+    return dst
+
+
+DOOR_TRAJ = Path(__file__).resolve().parent / "fixtures" / "control" / "door_traj.npz"
+
+
+def test_cli_also_checks_another_situation_and_names_it(tmp_path: Path, capsys) -> None:
+    from flexauto.cli import main
+    from flexauto.synthesis.task import scenes_dir
+
+    far = _moved_copy(DOOR_TRAJ, tmp_path / "far.npz", (2.0, 0.0, 0.0))
+    out = tmp_path / "syn"
+    code = main(["synthesize", "--task", str(DOOR_TRAJ),
+                 "--task-config", str(scenes_dir() / "door" / "task.toml"), "--also", str(far),
+                 "--out", str(out), "--workers", "1", "--closed-loop", "0", "--quiet"])  # fmt: skip
+    assert code == 3  # two meters away: no assembly reaches it
+    doc = __import__("json").loads((out / "synthesis.json").read_text())
+    assert doc["best"] is None and any("contexts far" in n for n in doc["notes"])
+    reasons = [e["reason"] for e in doc["eliminated"].values() if e["stage"] == "kinematic+static"]
+    assert reasons and all(r.startswith("context far: ") for r in reasons if "context" in r)
+    assert any(r.startswith("context far: pose at t=") for r in reasons)
+    capsys.readouterr()
+
+
+def test_cli_also_refuses_two_files_of_one_name(tmp_path: Path, capsys) -> None:
+    from flexauto.cli import main
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    one = _moved_copy(DOOR_TRAJ, tmp_path / "a" / "x.npz", (0.0, 0.0, 0.0))
+    two = _moved_copy(DOOR_TRAJ, tmp_path / "b" / "x.npz", (0.01, 0.0, 0.0))
+    out = tmp_path / "syn"
+    code = main(["synthesize", "--scene", "door", "--also", str(one), "--also", str(two),
+                 "--out", str(out), "--quiet"])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "also named 'x'" in err[0] and not out.exists()

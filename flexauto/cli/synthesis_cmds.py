@@ -38,6 +38,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     src.add_argument("--scene", help="a shipped scene under scenes/ (door, pick_place)")
     src.add_argument("--task", type=Path, help="traj.npz written by `flexauto reproduce`")
     p.add_argument("--task-config", type=Path, help="task.toml to go with --task")
+    p.add_argument(
+        "--also", type=Path, action="append", default=[], metavar="TRAJ",
+        help="another situation the robot will run: the task reproduced for other frames "
+        "(traj.npz of `flexauto reproduce --frames`), read with the same task.toml; every "
+        "assembly must also pass kinematic+static and collision there (repeatable)",
+    )  # fmt: skip
     _inventory_args(p)
     p.add_argument("--ee", help="end-effector of the set (default: the scene's tool)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -128,6 +134,24 @@ def _load_task(args: argparse.Namespace) -> SynthesisTask:
     return SynthesisTask.from_files(args.task, args.task_config)
 
 
+def _other_situations(args: argparse.Namespace) -> dict[str, SynthesisTask]:
+    """``--also`` trajectories by name (the file's stem; a repeated stem is refused), each
+    read with the task's ``task.toml``."""
+    from flexauto.synthesis.task import SynthesisTask, scenes_dir
+
+    config = scenes_dir() / args.scene / "task.toml" if args.scene else args.task_config
+    out: dict[str, SynthesisTask] = {}
+    for path in args.also:
+        name = Path(path).stem
+        if name in out:
+            raise SynthesisError(
+                f"--also {path}: another --also file is also named {name!r}; situations are "
+                "named after their file, so give each a file name of its own"
+            )
+        out[name] = SynthesisTask.from_files(path, config)
+    return out
+
+
 def _synthesize(args: argparse.Namespace) -> int:
     from flexauto.synthesis.executor import check_workers
 
@@ -157,6 +181,7 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
     module_set = load_inventory(args, ee)
     for line in module_set.library.repairs:
         print(f"repaired inertia: {line}", file=sys.stderr)
+    others = _other_situations(args)  # (cheap, and its errors come before any learning)
     task = _load_task(args)
     executor = make_executor(args.executor, args.workers, args.address)
     journal = Path(f"{args.out}.partial.jsonl")
@@ -165,6 +190,7 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
             task, module_set, args.objective, executor, progress.update,
             closed_loop=args.closed_loop, tolerance=args.tolerance * 1e-3,
             journal=journal, resume=args.resume, time_limit=args.time_limit,
+            contexts=others,
         )  # fmt: skip
     write_outputs(result, task, module_set, out.path)
     counts = " -> ".join(str(f.survived) for f in result.funnel)
