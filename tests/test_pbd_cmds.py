@@ -94,3 +94,26 @@ def test_bad_input_raises_flexauto_errors(tmp_path: Path) -> None:
         run(["learn", str(tmp_path), "--components", "zero"])
     with pytest.raises(FlexautoError, match=r"--trim 'x': expected NAME=T0:T1"):
         run(["learn", str(SCENES / "door" / "demos"), "--trim", "x"])
+
+
+def test_learn_no_context_is_standard_tp_gmm(tmp_path: Path) -> None:
+    """Two frames: the default conditions each frame's mean on the other (context_* arrays
+    in model.npz, and a reproduction that differs); --no-context writes none."""
+    demos = SCENES / "pick_place" / "demos"
+    paths = {}
+    for name, extra in (("ctx", []), ("plain", ["--no-context"])):
+        paths[name] = tmp_path / f"{name}.npz"
+        argv = ["learn", str(demos), "--out", str(paths[name]), "--components", "4",
+                "--no-validate", *extra]  # fmt: skip
+        assert run(argv) == 0
+    with np.load(paths["ctx"]) as z, np.load(paths["plain"]) as y:
+        assert {"context_gains", "context_phase"} <= set(z.files)
+        assert not any(k.startswith("context_") for k in y.files)
+    frames = SCENES / "pick_place" / "frames.json"
+    p = {}
+    for name, path in paths.items():
+        out = tmp_path / f"{name}_traj.npz"
+        assert run(["reproduce", str(path), "--frames", str(frames), "--out", str(out)]) == 0
+        with np.load(out) as z:
+            p[name] = np.array(z["position"])
+    assert p["ctx"].shape == p["plain"].shape and not np.allclose(p["ctx"], p["plain"])

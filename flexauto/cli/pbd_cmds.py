@@ -87,6 +87,12 @@ def _add_learn(sub: argparse._SubParsersAction) -> None:
         "demonstrations did not explore are not taken as invariances; 'plain': EM as in pbdlib",
     )
     p.add_argument(
+        "--no-context",
+        action="store_true",
+        help="standard TP-GMM: do not condition each frame's local mean on where the other "
+        "frames are (the default conditions it, flexauto/pbd/context.py)",
+    )
+    p.add_argument(
         "--no-validate",
         action="store_true",
         help="skip the leave-one-demonstration-out check (per-demonstration errors)",
@@ -163,7 +169,10 @@ def _learn_into(args: argparse.Namespace, stage: StagedOutput) -> None:
     from flexauto.pbd.estimator import CovarianceEstimator
 
     est = CovarianceEstimator.full() if args.estimator == "plain" else CovarianceEstimator()
-    model = TaskModel.fit(demos, components=args.components, progress=progress, estimator=est)
+    model = TaskModel.fit(
+        demos, components=args.components, progress=progress, estimator=est,
+        context=not args.no_context,
+    )  # fmt: skip
     g = model.gmm
     print(f"components: {model.n_components}  log-likelihood: {g.log_likelihood:.6g}  "
           f"BIC ({g.n_demos} demonstrations): {g.bic:.6g}  EM iterations: {g.n_iter}"
