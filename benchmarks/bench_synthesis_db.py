@@ -88,7 +88,7 @@ def _judge(search: PrunedSearch, seq: list[int]) -> str:
     for pos, k in enumerate(seq):  # one copy of each type in the kit
         search.rest.place(k, 0, pos, frame, joints)
         why = why or (search.rest.collision(k, 0) if pos else "")
-        frame, joints = frame @ search._at_rest[k].through, joints + search._at_rest[k].joints
+        frame, joints = frame @ search.rest.info[k].through, joints + search.rest.info[k].joints
     for k in seq:
         search.rest.park(k, 0)
     if why:

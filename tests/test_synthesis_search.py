@@ -365,7 +365,7 @@ def _brute_all(module_set: ModuleSet, task: SynthesisTask) -> dict[str, str]:
             c = used[k] = used.get(k, -1) + 1
             ref.rest.place(k, c, pos, frame, joints)
             why = why or (ref.rest.collision(k, c) if pos else "")
-            frame, joints = frame @ ref._at_rest[k].through, joints + ref._at_rest[k].joints
+            frame, joints = frame @ ref.rest.info[k].through, joints + ref.rest.info[k].joints
         for k, c in list(ref.rest._placed):
             ref.rest.park(k, c)
         out[key] = "rest collision" if why else ("wrist reach" if ref.wrist.reason(seq) else "")

@@ -104,7 +104,7 @@ from flexauto.assembly.assembly import module_length
 from flexauto.geometry import SE3
 from flexauto.modules.data import ModuleData
 from flexauto.modules.sets import ModuleSet
-from flexauto.synthesis.rest import RestModule, RestScene
+from flexauto.synthesis.rest import RestScene
 from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.wrist import WristReach
 
@@ -224,7 +224,6 @@ class PrunedSearch:
         self.rest = RestScene(mods, self.counts, task) if task is not None and rest else None
         self.wrist = WristReach(mods, task) if task is not None and wrist else None
         self.base_pose = task.base_pose if task is not None else SE3.identity()
-        self._at_rest = [RestModule.of(m) for m in mods] if self.rest is not None else []
         self.name_limit = 0  # cut candidates still to be named through ``on_eliminated``
         self.stats = SearchStats()
         self._completions = cache(self._count)
@@ -514,7 +513,7 @@ class PrunedSearch:
         if not ext:
             return
         if self.rest is not None:
-            info = self._at_rest[prev]
+            info = self.rest.info[prev]
             entry, joints = entry @ info.through, joints + info.joints
         for j, left in enumerate(remaining):
             if not left:
