@@ -114,22 +114,16 @@ def tool_vectors(x: np.ndarray) -> np.ndarray:
     return np.concatenate([x[:, None, :3], RADIUS * np.swapaxes(qmatrix(q), 1, 2)], axis=1)
 
 
-def _ridge_fit(
-    C: np.ndarray, Y: np.ndarray, W: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+def _ridge_fit(C: np.ndarray, Y: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ridge gains ``(S, c)`` of ``Y[n, s] ≈ C[n] @ β[s]`` with the strength chosen per phase by
     leave-one-demonstration-out error, and that error ``(S,)``.
 
     Args:
         C: Centred anchors per demonstration.  # (D, 3, c)
         Y: Centred vectors per demonstration and phase.  # (D, S, 3)
-        W: Weight matrices of the residuals per demonstration and phase (``None``: identity).
-            # (D, S, 3, 3)
+        W: Weight matrices of the residuals per demonstration and phase.  # (D, S, 3, 3)
     """
-    D, S, _ = Y.shape
-    c = C.shape[2]
-    if W is None:
-        W = np.broadcast_to(np.eye(3), (D, S, 3, 3))
+    S, c = Y.shape[1], C.shape[2]
     WC = np.einsum("nsrq,nqi->nsri", W, C)  # (D, S, 3, c)
     A_n = np.einsum("nri,nsrk->nsik", C, WC)  # (D, S, c, c)
     b_n = np.einsum("nsri,nsr->nsi", WC, Y)  # (D, S, c)
@@ -149,9 +143,7 @@ def _ridge_fit(
     return best, best_err
 
 
-def _ridge_loo(
-    C: np.ndarray, Y: np.ndarray, W: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+def _ridge_loo(C: np.ndarray, Y: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gains ``(S, m)`` of ``Y[n, s] ≈ C[n] @ β[s]``, and their leave-one-out error ``(S,)``.
 
     Per phase the other frames (groups of 4 anchors) the vector follows are chosen: every subset
@@ -175,7 +167,7 @@ def _ridge_loo(
         if cols:
             full[:, cols], err = _ridge_fit(C[:, :, cols], Y, W)
         else:
-            err = np.sum(Y**2, axis=(0, 2)) if W is None else np.einsum("nsr,nsrq,nsq->s", Y, W, Y)
+            err = np.einsum("nsr,nsrq,nsq->s", Y, W, Y)
         gains.append(full)
         errs.append(err)
     E = np.stack(errs)  # (masks, S)
@@ -222,6 +214,8 @@ class FrameContext:
             data: Training points seen from each frame, time first, pose next.  # (P, N, A)
             demo_ids: Demonstration index of every point.  # (N,)
             frames: Every demonstration's frames, in model order.
+            regressed: The GMR mean at the phases ``linspace(0, 1, GRID)`` per frame
+                (``offset`` is taken from it); ``None``: no offset.  # (P, GRID, A)
 
         Returns:
             The context, or ``None`` with one frame or fewer than 3 demonstrations (nothing to
