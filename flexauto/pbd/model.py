@@ -21,7 +21,7 @@ from flexauto.demos.io import frames_to_json, read_frames_json
 from flexauto.demos.preprocess import sign_continuous
 from flexauto.errors import PbdError
 from flexauto.geometry import SE3, qmatrix
-from flexauto.pbd.context import FrameContext
+from flexauto.pbd.context import GRID, FrameContext
 from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.frames import TaskFrame, frames_from_poses
 from flexauto.pbd.manifold import Manifold
@@ -235,13 +235,11 @@ class TaskModel:
         data = project_demos(demos, manifold)
         ids = demo_ids(demos)
         gmm = TPGMM.fit(data, manifold, k, reg=reg, max_iter=max_iter, estimator=est, demo_ids=ids)
-        frames = [frames_from_poses(d.frames, demos.frame_names) for d in demos.demos]
         ctx = None
         if context:
-            from flexauto.pbd.context import GRID
-
-            grid = np.linspace(0.0, 1.0, GRID)
-            ctx = FrameContext.fit(data, ids, frames, gmm.regress(grid)[0])
+            frames = [frames_from_poses(d.frames, demos.frame_names) for d in demos.demos]
+            regressed = gmm.regress(np.linspace(0.0, 1.0, GRID))[0]
+            ctx = FrameContext.fit(data, ids, frames, regressed)
         return cls(
             gmm, demos.frame_names, demos.extra_names, demos.mean_duration, data,
             tuple(d.name for d in demos.demos), context=ctx,
@@ -279,12 +277,8 @@ class TaskModel:
         ctx = bool(self.report.get("context", self.context is not None))
 
         def fit(d: DemoSet) -> TaskModel:
-            done = (
-                self.heldout_fits.get(_fold_key(d, k, 1e-5, est, ctx))
-                if self.heldout_fits
-                else None
-            )
-            return done if done is not None else self._fit_k(d, k, 1e-5, est, context=ctx)
+            done = self.heldout_fits and self.heldout_fits.get(_fold_key(d, k, 1e-5, est, ctx))
+            return done or self._fit_k(d, k, 1e-5, est, context=ctx)
 
         res = leave_one_out(demos, fit, fit_on=small)
         report = dict(self.report)
