@@ -148,3 +148,53 @@ def test_model_key_follows_the_demonstrations_and_settings(tmp_path: Path) -> No
     demo = sorted(folder.iterdir())[0]
     demo.write_bytes(demo.read_bytes() + b"\n")
     assert key != scene_cache.model_key(folder, "a")
+
+
+def _package_copy(dest: Path) -> Path:
+    """The code the keys read (flexauto/pbd, demos, ... ) copied to ``dest``."""
+    src = Path(scene_cache.__file__).resolve().parent.parent
+    for name in (*scene_cache._CODE, "pipeline/learning.py", "synthesis/task.py"):
+        if (src / name).is_dir():
+            shutil.copytree(src / name, dest / name, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(src / name, dest / name)
+    return dest
+
+
+@pytest.mark.parametrize(
+    ("edited", "changes_scene", "changes_model"),
+    [
+        ("pbd/context.py", True, True),  # the frame conditioning of every learned model
+        ("pipeline/learning.py", False, True),  # the pipelines' fit and check
+    ],
+)
+def test_the_code_is_in_the_keys(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    edited: str,
+    changes_scene: bool,
+    changes_model: bool,
+) -> None:
+    demos = scenes_dir() / "door" / "demos"
+    frames = scenes_dir() / "door" / "frames.json"
+    keys = []
+    for name in ("same", "edited"):
+        package = _package_copy(tmp_path / name)
+        if name == "edited":
+            (package / edited).write_text((package / edited).read_text() + "\n# edited\n")
+        monkeypatch.setattr(scene_cache, "_PACKAGE", package)
+        keys.append((scene_cache.scene_key(demos, frames, "s"), scene_cache.model_key(demos, "s")))
+    (scene_a, model_a), (scene_b, model_b) = keys
+    assert (scene_a != scene_b) == changes_scene
+    assert (model_a != model_b) == changes_model
+
+
+def test_the_code_is_read_once_per_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # a file edited while a run goes on must not key the old code's result under its new bytes
+    package = _package_copy(tmp_path / "flexauto")
+    monkeypatch.setattr(scene_cache, "_PACKAGE", package)
+    demos = scenes_dir() / "door" / "demos"
+    key = scene_cache.model_key(demos, "s")
+    (package / "pbd" / "context.py").write_text("# edited while the process runs\n")
+    assert scene_cache.model_key(demos, "s") == key

@@ -8,7 +8,9 @@ under a key hashed from exactly these: every file of the demonstrations folder, 
 file, the reproduction's settings, the source of ``flexauto/pbd``, ``flexauto/demos``,
 ``geometry.py``, ``files.py`` and ``task_toml.py``, and the numpy and scipy versions. A
 changed byte in any of them is a new key; a missing, unreadable or malformed entry is
-recomputed. The arrays round-trip bit-exactly through ``.npz``.
+recomputed. The arrays round-trip bit-exactly through ``.npz``. The code is read once per
+process (:func:`_code_digest`): a result is keyed by the code that computed it even when a
+file is edited while the process runs.
 
 The task models ``flexauto demo`` learns from a scene's demonstrations (fit and
 leave-one-out check, :func:`flexauto.pipeline.learning.learn_scene`) are stored the same way
@@ -22,6 +24,7 @@ Location: ``$FLEXAUTO_CACHE`` if set (``off`` disables the cache), else
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import os
@@ -32,6 +35,7 @@ import numpy as np
 
 FORMAT = 2  # bump when the stored arrays change meaning (2: the model's notes)
 _CODE = ("pbd", "demos", "geometry.py", "files.py", "task_toml.py")
+_PACKAGE = Path(__file__).resolve().parent.parent  # flexauto/
 
 
 class Reproduced(NamedTuple):
@@ -79,7 +83,24 @@ def _key(inputs: tuple[tuple[Path, str], ...], settings: str, code: tuple[str, .
     h = hashlib.sha256(f"format {FORMAT}; {versions}; {settings}\0".encode())
     for path, label in inputs:
         _hash_tree(h, path, label)
-    package = Path(__file__).resolve().parent.parent  # flexauto/
+    h.update(_code_digest(_PACKAGE, code).encode())
+    return h.hexdigest()
+
+
+@functools.cache
+def _code_digest(package: Path, code: tuple[str, ...]) -> str:
+    """Hex digest of the files and folders ``code`` under ``package``, read at the first call
+    of the process and remembered.
+
+    The code that computes a result is the code the process imported when it started. Read
+    anew for every key, a file edited while a long run goes on (``flexauto demo`` learns one
+    scene after another; a shared checkout, an upgrade) would key a result of the old code
+    under the new code's bytes, and every later run would load that stale result.
+
+    Raises:
+        OSError: A code file cannot be read (not remembered: the next call reads again).
+    """
+    h = hashlib.sha256()
     for name in code:
         _hash_tree(h, package / name, name)
     return h.hexdigest()
