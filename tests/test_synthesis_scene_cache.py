@@ -166,6 +166,7 @@ def _package_copy(dest: Path) -> Path:
     ("edited", "changes_scene", "changes_model"),
     [
         ("pbd/context.py", True, True),  # the frame conditioning of every learned model
+        ("synthesis/task.py", True, False),  # the reproduction's call
         ("pipeline/learning.py", False, True),  # the pipelines' fit and check
     ],
 )

@@ -6,11 +6,11 @@ TP-GMM from a scene's demonstrations and reproduces the trajectory for its ``fra
 result depends only on those files and on the trajectory generator's code, so it is stored
 under a key hashed from exactly these: every file of the demonstrations folder, the frames
 file, the reproduction's settings, the source of ``flexauto/pbd``, ``flexauto/demos``,
-``geometry.py``, ``files.py`` and ``task_toml.py``, and the numpy and scipy versions. A
-changed byte in any of them is a new key; a missing, unreadable or malformed entry is
-recomputed. The arrays round-trip bit-exactly through ``.npz``. The code is read once per
-process (:func:`_code_digest`): a result is keyed by the code that computed it even when a
-file is edited while the process runs.
+``geometry.py``, ``files.py``, ``task_toml.py`` and ``synthesis/task.py`` (the reproduction's
+call), and the numpy and scipy versions. A changed byte in any of them is a new key; a
+missing, unreadable or malformed entry is recomputed. The arrays round-trip bit-exactly
+through ``.npz``. The code is read once per process (:func:`_code_digest`): a result is keyed
+by the code that computed it even when a file is edited while the process runs.
 
 The task models ``flexauto demo`` learns from a scene's demonstrations (fit and
 leave-one-out check, :func:`flexauto.pipeline.learning.learn_scene`) are stored the same way
@@ -112,7 +112,7 @@ def scene_key(demos: Path, frames: Path, settings: str) -> str:
     Raises:
         OSError: An input file cannot be read (the caller then skips the cache).
     """
-    return _key(((demos, "demos"), (frames, "frames")), settings, _CODE)
+    return _key(((demos, "demos"), (frames, "frames")), settings, (*_CODE, "synthesis/task.py"))
 
 
 def model_key(demos: Path, settings: str) -> str:
