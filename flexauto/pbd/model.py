@@ -381,11 +381,8 @@ class TaskModel:
             "report": self.report,
         }
         ctx = self.context
-        extra = {} if ctx is None else {
-            "context_phase": ctx.phase, "context_anchor_mean": ctx.anchor_mean,
-            "context_gains": ctx.gains, "context_explained": ctx.explained,
-            "context_offset": ctx.offset,
-        }  # fmt: skip
+        fields = () if ctx is None else dataclasses.fields(ctx)  # as pbd.model_file reads them
+        extra = {f"context_{f.name}": getattr(ctx, f.name) for f in fields}
         return atomic_savez(
             path, meta=np.array(json.dumps(meta)), priors=g.priors, means=g.means,
             covariances=g.covariances, data=self.data, **extra,

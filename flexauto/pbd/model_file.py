@@ -9,6 +9,7 @@ definite covariances.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -16,6 +17,7 @@ import numpy as np
 
 from flexauto.errors import PbdError
 from flexauto.files import float_array, load_npz, parse_json, string_scalar
+from flexauto.pbd.context import FrameContext
 from flexauto.pbd.manifold import Manifold
 
 __all__ = ["FORMAT", "ModelFile", "read_model"]
@@ -133,8 +135,8 @@ def read_model(path: str | Path) -> ModelFile:
 
 def _context(arrays: dict[str, np.ndarray], src: str, P: int):
     """The optional ``context_*`` arrays (a :class:`~flexauto.pbd.context.FrameContext`)."""
-    names = ("context_phase", "context_anchor_mean", "context_gains", "context_explained",
-             "context_offset")  # fmt: skip
+    # context_phase, _anchor_mean, _gains, _explained, _offset: as TaskModel.save writes them
+    names = tuple(f"context_{f.name}" for f in dataclasses.fields(FrameContext))
     present = [n for n in names if n in arrays]
     if not present:
         return None
