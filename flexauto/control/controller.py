@@ -114,7 +114,7 @@ class Controller:
         self._phase_start = 0
         self._q_rest = np.zeros(arm.n)
         self._ik = ClikState.at_rest(np.zeros(arm.n))
-        self._state = self._ik
+        self._state = self._ik  # held when stopped: rest (start-up IK failed), else the guard's
         # the tracking CLIK's state as floats (q_d, q̇_d), and its last σ_min / limit flag
         self._track_q: list[float] = [0.0] * arm.n
         self._track_qd: list[float] = [0.0] * arm.n
@@ -147,8 +147,7 @@ class Controller:
         self._rows: list[list[float]] = rows.tolist()
         self._last = len(ref) - 1
         self._hold_row = self._rows[-1][:3] + [0.0] * 12 + self._rows[-1][15:]
-        self._world_wrench = self._wrench_table()  # (K, 6) or None
-        table = self._world_wrench
+        table = self._wrench_table()  # (K, 6) or None
         self._wrench_rows: list[np.ndarray | None] = (
             [None] * len(ref)
             if table is None
@@ -207,7 +206,6 @@ class Controller:
                 state = ClikState(*self.p2p(t))
                 if t >= self.p2p.duration:
                     self._enter(2)
-                    self._state = ClikState.at_rest(self.p2p.q1)
                     self._track_q, self._track_qd = self.p2p.q1.tolist(), [0.0] * self.arm.n
             else:  # stopped: hold the configuration where the guard tripped
                 state = self._state
@@ -293,11 +291,6 @@ class Controller:
             table[k, :3] = R @ w[:3]
             table[k, 3:] = R @ w[3:]
         return table
-
-    def _wrench(self, k: int) -> np.ndarray | None:
-        """The world wrench fed forward at reference tick ``k`` (None: no contact)."""
-        rows = self._wrench_rows
-        return rows[k] if k < len(rows) else rows[-1]
 
     def _check_guards(self, q: list[float], qd: list[float]) -> None:
         """Stop when a guarded joint is beyond its limit by the margin or too fast."""
