@@ -218,8 +218,6 @@ def _set_up(
     arm = ControlModel.from_assembly(
         assembly, setup.base_pose, opts.payload_error, opts.friction_error, opts.plant.payload_mass
     )
-    press = None if contact is None else contact.pressed()
-    reference = _reference(law, t, position, data["quaternion"], dt, signals, arm, press)
     q_rest = np.zeros(arm.n) if opts.q_rest is None else np.asarray(opts.q_rest, dtype=float)
     if q_rest.shape != (arm.n,):
         raise ControlError(f"q_rest has {q_rest.size} entries; the arm has {arm.n} joints")
@@ -229,7 +227,7 @@ def _set_up(
     collides = CollisionCheck(world, assembly, bodies, exclude)
     task = _Task(setup, data, frames, world, t, position, signals, force, contact, arm, q_rest,
                  wrench, collides, dt)  # fmt: skip
-    return task, law, reference
+    return task, law, task.reference(law)
 
 
 def _pressing(
