@@ -17,6 +17,7 @@ from flexauto.assembly.arm import ArmModel
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.enumerate import count_assemblies, iter_assemblies
 from flexauto.assembly.ik import POSITION_TOL, ROTATION_TOL
+from flexauto.errors import SynthesisError
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
@@ -442,3 +443,13 @@ def test_wrist_cut_candidates_fail_the_kinematic_stage(
                       kit.library)  # fmt: skip
     assert not out.survivors
     assert all("static torque" not in e.reason for e in out.eliminated)
+
+
+def test_rest_cut_names_a_collision_body_missing_from_the_scene(
+    library: ModuleLibrary, door: SynthesisTask
+) -> None:
+    """The rest-collision scene refuses an unknown collision body as the collision stage's
+    scene model does: the name and the scene file."""
+    paper = ModuleSet.load("lwa4p_paper", library, ee="pen")
+    with pytest.raises(SynthesisError, match=r"scene\.collision_bodies of .*door.*'nope'"):
+        PrunedSearch(paper, replace(door, collision_bodies=("nope",)), rest=True)

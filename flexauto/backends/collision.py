@@ -37,7 +37,7 @@ import numpy.typing as npt
 from flexauto.assembly.assembly import Assembly
 from flexauto.errors import BackendError
 
-__all__ = ["TOUCH_TOLERANCE", "CollisionCheck", "CollisionRules"]
+__all__ = ["TOUCH_TOLERANCE", "CollisionCheck", "CollisionRules", "scene_body_mask"]
 
 TOUCH_TOLERANCE = 1e-3  # [m]: contacts shallower than this are touching, not colliding
 
@@ -91,7 +91,7 @@ class CollisionRules:
         for k, module in enumerate(assembly.modules):
             for b in module.bodies:
                 robot_body[_body_id(model, assembly.prefix(k) + b.name, "robot body")] = True
-        scene = _scene_bodies(model, robot_body, scene_bodies, exclude)
+        scene = scene_body_mask(model, robot_body, scene_bodies, exclude)
         gb = model.geom_bodyid
         role = np.full(model.ngeom, IGNORED, dtype=np.int8)
         role[scene[gb]] = SCENE
@@ -205,13 +205,27 @@ class CollisionCheck:
         return bool(self.verdict(q))
 
 
-def _scene_bodies(
+def scene_body_mask(
     model: mujoco.MjModel,
     robot_body: np.ndarray,
     names: Iterable[str] | None,
     exclude: Iterable[str],
 ) -> np.ndarray:
-    """Which bodies are scene collision bodies.  # (nbody,) bool"""
+    """Which bodies of ``model`` are scene collision bodies (the rule of the module doc).
+
+    Args:
+        model: The compiled world.
+        robot_body: Which bodies are the robot's.  # (nbody,) bool
+        names: The scene's collision bodies (``[scene] collision_bodies``); None: every body
+            that is neither the robot's nor in ``exclude`` (nor below one of those).
+        exclude: Bodies never counted when ``names`` is None (the task's object).
+
+    Returns:
+        Per body, whether it is a scene collision body.  # (nbody,) bool
+
+    Raises:
+        BackendError: A name in ``names`` is not a body of ``model``.
+    """
     parent = model.body_parentid
     if names is None:
         out = ~robot_body

@@ -19,7 +19,7 @@ count is decided here exactly as the assembled model and the rules decide it:
   neither is the world's (MuJoCo's ``filterparent``), both on the chain to the tcp (a tool's
   fingers are left out: a cut only has to be sure);
 * robot against scene: the robot body moves (a joint lies between it and the world), the
-  scene body is a collision body of the task (the same ``_scene_bodies`` rule), the tool's tip
+  scene body is a collision body of the task (the same ``scene_body_mask`` rule), the tool's tip
   may press as deep as its slide can travel at rest;
 * deeper than ``TOUCH_TOLERANCE`` plus ``REST_MARGIN`` (rounding of the poses; MuJoCo's
   convex solvers are accurate far below it).
@@ -35,7 +35,8 @@ import numpy as np
 
 from flexauto.assembly.assembly import mating, module_tree
 from flexauto.assembly.mjcf import module_spec, move_frames
-from flexauto.backends.collision import TOUCH_TOLERANCE, _scene_bodies
+from flexauto.backends.collision import TOUCH_TOLERANCE, scene_body_mask
+from flexauto.errors import BackendError, SynthesisError
 from flexauto.geometry import SE3
 from flexauto.modules.data import Joint, ModuleData
 from flexauto.synthesis.task import SynthesisTask
@@ -166,6 +167,9 @@ class RestScene:
         modules: The set's module types, in search order.
         counts: Copies of each type.
         task: The task (scene file, frames, collision bodies, base pose).
+
+    Raises:
+        SynthesisError: A collision body of the task is not in the scene.
     """
 
     def __init__(
@@ -198,7 +202,10 @@ class RestScene:
                     jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, prefix + j.name)
                     inner.append((int(m.jnt_qposadr[jid]), self.info[i].rest_q[j.name]))
                 self._inner[i, c] = inner
-        self._scene = _scene_bodies(m, robot, task.collision_bodies, ())
+        try:
+            self._scene = scene_body_mask(m, robot, task.collision_bodies, ())
+        except BackendError as exc:  # as SceneModel.build says it
+            raise SynthesisError(f"scene.collision_bodies of {task.scene_xml}: {exc}") from None
         colliding = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         gb = m.geom_bodyid
         self._geoms = {  # per copy: its collision geoms
@@ -211,11 +218,11 @@ class RestScene:
         self._park_all()
 
     def _park_all(self) -> None:
-        for (i, c), adr in self._free.items():
-            self.data.qpos[adr : adr + 7] = [_PARK * (1 + i + 0.01 * c), _PARK, _PARK, 1, 0, 0, 0]
+        """Every copy parked, its joints at their rest values."""
+        for i, c in self._free:
+            self.park(i, c)
             for qadr, value in self._inner[i, c]:
                 self.data.qpos[qadr] = value
-        self._placed.clear()
 
     def place(self, kind: int, copy: int, position: int, frame: SE3, joints: int) -> None:
         """Put copy ``copy`` of module type ``kind`` at ``position`` in the sequence.
