@@ -40,6 +40,7 @@ from flexauto.errors import BackendError, SynthesisError
 from flexauto.geometry import SE3
 from flexauto.modules.data import Joint, ModuleData
 from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.wrist import chain_to, joint_motion
 
 __all__ = ["REST_MARGIN", "RestModule", "RestScene"]
 
@@ -55,13 +56,6 @@ def _rest_value(module: ModuleData, joint: Joint) -> float:
     if module.kind == "eef":
         return joint.lower
     return 0.0
-
-
-def _motion(joint: Joint, value: float) -> SE3:
-    if joint.kind == "revolute":
-        c, s = np.cos(value), np.sin(value)
-        return SE3.from_rotation(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
-    return SE3.from_translation([0.0, 0.0, value])
 
 
 def _give_mass(body: mujoco.MjsBody) -> None:
@@ -136,28 +130,22 @@ class RestModule:
         rest_q = {j.name: _rest_value(module, j) for j in module.joints}
         for body, joint in module_tree(module):
             if joint is not None:
-                move = _motion(joint, rest_q[joint.name])
+                move = joint_motion(joint, rest_q[joint.name])
                 frame[body.name] = frame[joint.parent] @ joint.pose_parent @ move @ joint.pose_child
         conn = module.connector("distal")
         end = (conn.body, conn.pose) if conn is not None else module.tcp
         through = frame[end[0]] @ end[1] if end is not None else SE3.identity()
-        parent_joint = {j.child: j for j in module.joints}
-        chain: list[str] = []  # bodies from the exit back to the root
-        name = end[0] if end is not None else module.root.name
-        while True:
-            chain.append(name)
-            if name not in parent_joint:
-                break
-            name = parent_joint[name].parent
-        chain.reverse()
+        end_body = end[0] if end is not None else module.root.name
+        chain = chain_to(module, end_body)  # the joints from the root to the exit
         group: dict[str, int | None] = {b.name: None for b in module.bodies}
-        for k, b in enumerate(chain):
-            group[b] = k  # joints between the root and this body (serial chain)
+        group[chain[0].parent if chain else end_body] = 0
+        for k, joint in enumerate(chain, 1):
+            group[joint.child] = k  # joints between the root and this body (serial chain)
         tip = module.tcp[0] if module.tcp is not None else ""
         travel = sum(
             j.upper - j.lower for j in module.joints if j.passive and j.kind == "prismatic"
         )
-        return cls(through, len(chain) - 1, group, rest_q, tip, float(travel))
+        return cls(through, len(chain), group, rest_q, tip, float(travel))
 
 
 class RestScene:

@@ -34,7 +34,7 @@ from flexauto.geometry import SE3
 from flexauto.modules.data import Joint, ModuleData
 from flexauto.synthesis.task import SynthesisTask
 
-__all__ = ["CentreChain", "ModuleGeometry", "WristPoses", "WristReach"]
+__all__ = ["CentreChain", "ModuleGeometry", "WristPoses", "WristReach", "chain_to", "joint_motion"]
 
 FLOAT_SLACK = 1e-9  # [m], rounding of the transforms compared (far below any tolerance)
 
@@ -55,7 +55,7 @@ def _closest(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> tupl
     return p + s * u, q + t * v
 
 
-def _chain_to(module: ModuleData, body: str) -> list[Joint]:
+def chain_to(module: ModuleData, body: str) -> list[Joint]:
     """The joints from the module's root to ``body``, root first."""
     parent_joint = {j.child: j for j in module.joints}
     chain: list[Joint] = []
@@ -67,7 +67,7 @@ def _chain_to(module: ModuleData, body: str) -> list[Joint]:
     return chain
 
 
-def _joint_motion(joint: Joint, move: float) -> SE3:
+def joint_motion(joint: Joint, move: float) -> SE3:
     """The joint's motion at value ``move`` ([rad] about, or [m] along, its z axis)."""
     if joint.kind == "revolute":
         rot = np.array([[np.cos(move), -np.sin(move), 0], [np.sin(move), np.cos(move), 0],
@@ -115,7 +115,7 @@ class ModuleGeometry:
             exit_body, exit_pose = module.tcp
         else:  # ends nothing (no distal connector, no tcp): never inside a chain
             return cls("unsupported", SE3.identity(), np.zeros(3), (), np.zeros(3), 0.0)
-        chain = _chain_to(module, exit_body)
+        chain = chain_to(module, exit_body)
         mid = {j.name: 0.5 * (j.lower + j.upper) if tool or j.passive else 0.0 for j in chain}
         frame: dict[str, SE3] = {module.root.name: mating(module)}  # body frames, entry axes
         axes: list[tuple[np.ndarray, np.ndarray]] = []
@@ -126,7 +126,7 @@ class ModuleGeometry:
             jf = frame[joint.parent] @ joint.pose_parent
             held = tool or joint.passive
             on_chain = joint in chain
-            motion = _joint_motion(joint, mid.get(joint.name, 0.0))
+            motion = joint_motion(joint, mid.get(joint.name, 0.0))
             frame[body.name] = jf @ motion @ joint.pose_child
             if not on_chain:
                 continue
