@@ -457,9 +457,7 @@ class PrunedSearch:
     ) -> tuple[str, str]:
         """The cut of the node's whole subtree (itself included) and why, or ("", "")."""
         prev = seq[-1]
-        if not self.extendable[prev]:
-            cut = ""
-        else:
+        if self.extendable[prev]:
             cut = self._bound(dof, reach, rem)
             if cut:
                 return cut, self._why(cut, dof, reach, rem)
