@@ -31,7 +31,7 @@ from flexauto.geometry import SE3
 
 __all__ = [
     "APPROACH_DISTANCES", "START_RESOLUTION", "PointToPoint", "StartupMove", "collision_free_via",
-    "first_collision",
+    "dense_path", "first_collision",
 ]  # fmt: skip
 
 APPROACH_DISTANCES = (0.05, 0.1, 0.2, 0.3)  # [m]: first pose backed off along the tool axis
@@ -165,16 +165,26 @@ def first_collision(
 ) -> str:  # fmt: skip
     """The first collision on the straight joint-space segments through arm ``waypoints``
     [rad] (checked every ``resolution`` [rad] of the largest joint motion), or ``""``."""
-    why = verdict(arm.full_q(waypoints[0]))
-    if why:
-        return why
-    for a, b in pairwise(waypoints):
-        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / resolution)))
-        for s in np.linspace(0.0, 1.0, n + 1)[1:]:
-            why = verdict(arm.full_q(a + s * (b - a)))
-            if why:
-                return why
+    for q in dense_path(np.asarray(waypoints, dtype=float), resolution)[0]:
+        why = verdict(arm.full_q(q))
+        if why:
+            return why
     return ""
+
+
+def dense_path(q_path: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+    """The waypoints and interpolated configurations between them.
+
+    Returns:
+        Configurations ``(M, nq)`` and, for each, the index of the waypoint it ends at.
+    """
+    out, seg = [q_path[:1]], [np.zeros(1, dtype=int)]
+    for k, (a, b) in enumerate(pairwise(q_path)):
+        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / resolution)))
+        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        out.append(a + s * (b - a))
+        seg.append(np.full(n, k + 1))
+    return np.concatenate(out), np.concatenate(seg)
 
 
 def collision_free_via(

@@ -17,7 +17,6 @@ start-up planner routes it with (direct, or via an approach pose or staged joint
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import pairwise
 from pathlib import Path
 
 import mujoco
@@ -27,7 +26,7 @@ from flexauto.assembly.arm import ArmModel
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import build_mjmodel, compile_spec, place_in_scene
 from flexauto.backends.collision import TOUCH_TOLERANCE, CollisionRules
-from flexauto.control.startup import collision_free_via
+from flexauto.control.startup import collision_free_via, dense_path
 from flexauto.errors import BackendError, SynthesisError
 from flexauto.geometry import SE3
 from flexauto.synthesis.candidate import Candidate, StageOutcome
@@ -78,21 +77,6 @@ class SceneModel:
             model, np.array([model.jnt_qposadr[j] for j in jid]),
             np.array([model.jnt_dofadr[j] for j in jid]), rules,
         )  # fmt: skip
-
-
-def dense_path(q_path: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray]:
-    """The waypoints and interpolated configurations between them.
-
-    Returns:
-        Configurations ``(M, nq)`` and, for each, the index of the waypoint it ends at.
-    """
-    out, seg = [q_path[:1]], [np.zeros(1, dtype=int)]
-    for k, (a, b) in enumerate(pairwise(q_path)):
-        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / resolution)))
-        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        out.append(a + s * (b - a))
-        seg.append(np.full(n, k + 1))
-    return np.concatenate(out), np.concatenate(seg)
 
 
 def find_collision(sm: SceneModel, q: np.ndarray, data: mujoco.MjData) -> str:
