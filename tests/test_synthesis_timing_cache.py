@@ -13,14 +13,19 @@ from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.timing import _Problem
 
 
-def test_cached_custom_term_equals_the_direct_one() -> None:
+def _door_problem() -> _Problem:
+    """A fresh time-scaling problem (nothing remembered yet) of the door's ranked arm."""
     task = SynthesisTask.from_scene("door")
     s = ModuleSet.load("lwa4p_paper", ee="pen")
     names = ("base", "pb145", "link350", "pb115", "link350", "pb145", "pen")
     cand = KinematicStaticStage()._one(Candidate(names), task, s.library)
     assert isinstance(cand, Candidate) and cand.q_path is not None
     arm = CandidateArm.for_task(Assembly.from_names(names, s.library), task)
-    prob = _Problem(arm, task, cand.q_path, 0.0)
+    return _Problem(arm, task, cand.q_path, 0.0)
+
+
+def test_cached_custom_term_equals_the_direct_one() -> None:
+    prob = _door_problem()
     sd = (prob.grid, np.linspace(0.1, 1.0, prob.grid.size))
     checked = 0
     for sd_prev in (None, sd):
@@ -43,13 +48,8 @@ def test_remembered_inverse_dynamics_equals_rnea(monkeypatch) -> None:  # type: 
 
     from flexauto.synthesis import timing
 
-    task = SynthesisTask.from_scene("door")
-    s = ModuleSet.load("lwa4p_paper", ee="pen")
-    names = ("base", "pb145", "link350", "pb115", "link350", "pb145", "pen")
-    cand = KinematicStaticStage()._one(Candidate(names), task, s.library)
-    assert isinstance(cand, Candidate) and cand.q_path is not None
-    arm = CandidateArm.for_task(Assembly.from_names(names, s.library), task)
-    prob = _Problem(arm, task, cand.q_path, 0.0)
+    prob = _door_problem()
+    arm = prob.arm
     g = prob.grid[::40]
     q, qs, qss = prob.path(g), prob.path(g, 1), prob.path(g, 2)
     data = prob.model.createData()
