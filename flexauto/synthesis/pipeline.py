@@ -33,7 +33,7 @@ from flexauto.synthesis.dynamics import DynamicReplayStage
 from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor
 from flexauto.synthesis.journal import Journal, read_journal
 from flexauto.synthesis.kinematic import KinematicStaticStage
-from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank
+from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank, rank_key
 from flexauto.synthesis.search import SEARCH_STAGES, PrunedSearch, SearchStats
 from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.timing import TimeScalingStage
@@ -270,7 +270,7 @@ class _SynthesisRun:
         """Insert a feasible candidate into the ranking; keep it (with its arrays) while it is
         among the best ``keep``, and the ranking at most ``max(max_listed, keep)`` long."""
         entry = rank([cand], self.objective, self.library)[0]
-        at = bisect.bisect(self.ranking, _rank_key(entry), key=_rank_key)
+        at = bisect.bisect(self.ranking, rank_key(entry), key=rank_key)
         self.ranking.insert(at, entry)
         if at < self.keep:
             self.feasible[cand.sequence] = cand
@@ -575,8 +575,3 @@ def _rank_and_close(
     if run.stopped:
         notes.append(run.stopped_note())
     return ranking, closed
-
-
-def _rank_key(e: RankEntry) -> tuple[float, float, str]:
-    """The ranking's order (:func:`~flexauto.synthesis.rank.rank`): objective, duration, name."""
-    return (e.value, e.duration, e.assembly)

@@ -14,7 +14,7 @@ from flexauto.errors import SynthesisError
 from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.candidate import Candidate
 
-__all__ = ["OBJECTIVES", "RankEntry", "objective_value", "rank"]
+__all__ = ["OBJECTIVES", "RankEntry", "objective_value", "rank", "rank_key"]
 
 OBJECTIVES = {"time": "s", "energy": "J", "modules": "modules", "mass": "kg"}
 
@@ -56,4 +56,9 @@ def rank(candidates: list[Candidate], objective: str, library: ModuleLibrary) ->
         RankEntry(c.sequence, objective_value(c, objective, library), float(c.metrics["duration"]))
         for c in candidates
     ]
-    return sorted(entries, key=lambda e: (e.value, e.duration, e.assembly))
+    return sorted(entries, key=rank_key)
+
+
+def rank_key(e: RankEntry) -> tuple[float, float, str]:
+    """The ranking's order: objective value, then duration, then the assembly string."""
+    return (e.value, e.duration, e.assembly)
