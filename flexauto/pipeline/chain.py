@@ -101,7 +101,10 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
     module_set = ModuleSet.load("lwa4p_paper", ee=tool)
     task = SynthesisTask.from_files(traj_path, folder / "task.toml")
     others = _reproduce_new(scene, model, config, out)
-    result, how = _synthesize(scene, folder, task, others, module_set, workers)
+    contexts = {
+        n: SynthesisTask.from_files(p, folder / "task.toml") for n, (_, p) in others.items()
+    }
+    result, how = _synthesize(task, contexts, module_set, workers)
     if how:
         say(f"  [{scene}] {how}")
     write_outputs(result, task, module_set, out / "synthesis")
@@ -135,7 +138,7 @@ def run_chain(scene: str, out: Path, say: Say = print, workers: int | None = Non
         f"{_describe(outcome.runs['shipped'])}"
     )
     if others:
-        _run_new_pick_place(scene, folder, others, assembly, module_set, seeds, outcome, out, say)
+        _run_new_pick_place(scene, others, contexts, assembly, module_set, seeds, outcome, out, say)
     outcome.seconds = time.perf_counter() - t0
     return outcome
 
@@ -166,10 +169,8 @@ def _learn_and_reproduce(
 
 
 def _synthesize(
-    scene: str,
-    folder: Path,
     task: SynthesisTask,
-    others: dict[str, tuple[dict[str, SE3], Path]],
+    contexts: dict[str, SynthesisTask],
     module_set: ModuleSet,
     workers: int | None,
 ) -> tuple[SynthesisResult, str]:
@@ -177,16 +178,13 @@ def _synthesize(
 
     A robot ranked on the shipped frames alone can sit at the edge of its workspace there and
     miss the next situation by millimetres, so every assembly must also pass the kinematic +
-    static and collision stages on each of ``others`` (the paper chooses the assembly "on the
+    static and collision stages on each of ``contexts`` (the paper chooses the assembly "on the
     desired pick and place locations"). When none does, the module set cannot do them all
     with one robot: the ranking is on ``task`` alone and the others are checked in advance.
 
     Returns:
-        The result, and a line saying how the robot was chosen ("" when no ``others``).
+        The result, and a line saying how the robot was chosen ("" when no ``contexts``).
     """
-    contexts = {
-        n: SynthesisTask.from_files(p, folder / "task.toml") for n, (_, p) in others.items()
-    }
     executor = make_executor("local", workers)
     result = synthesize(task, module_set, "time", executor, closed_loop=1, contexts=contexts)
     if not contexts:
@@ -222,8 +220,8 @@ def _reproduce_new(
 
 def _run_new_pick_place(
     scene: str,
-    folder: Path,
     others: dict[str, tuple[dict[str, SE3], Path]],
+    contexts: dict[str, SynthesisTask],
     assembly: Assembly,
     module_set: ModuleSet,
     seeds: tuple[tuple[float, ...], ...],
@@ -233,12 +231,11 @@ def _run_new_pick_place(
 ) -> None:
     """Check, then run, the never-demonstrated pick-and-place combinations (``new_<i>/``).
 
-    Records each check in ``outcome.checks`` and each run in ``outcome.runs``.
+    ``others``: name -> (frames, trajectory file); ``contexts``: name -> its task. Records each
+    check in ``outcome.checks`` and each run in ``outcome.runs``.
     """
     for name, (frames, path) in others.items():
-        report = check_assembly(
-            assembly, module_set.library, SynthesisTask.from_files(path, folder / "task.toml")
-        )
+        report = check_assembly(assembly, module_set.library, contexts[name])
         outcome.checks[name] = report.feasible
         if not report.feasible:
             say(f"  [{scene}] {name}: checked in advance, NOT feasible; not run")
