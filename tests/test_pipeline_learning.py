@@ -42,6 +42,9 @@ def test_notes_carry_learns_warnings_and_heldout_figures(door_model: TaskModel) 
     assert notes[-1].startswith(f"each of 3 demonstrations left out and reproduced: worst "
                                 f"start/end {worst:.1f} mm")  # fmt: skip
     assert "% of held-out points inside the 2σ tube" in notes[-1]
+    calibrated = 100 * door_model.report["tube_calibrated"]
+    assert notes[-1].endswith(f"{calibrated:.1f} % after scaling its covariance by "
+                              f"{door_model.tube_scale:.3g}")  # fmt: skip
 
 
 def test_no_heldout_line_without_the_check(door_model: TaskModel) -> None:

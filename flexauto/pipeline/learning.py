@@ -70,10 +70,13 @@ def heldout_line(model: TaskModel) -> str:
         return ""
     worst = max(max(r["start_mm"], r["end_mm"]) for r in rows)
     path = max(r["path_mm"] for r in rows)
+    report = model.report
+    calibrated = report.get("tube_calibrated", report["tube"])
     return (
         f"each of {len(rows)} demonstrations left out and reproduced: worst start/end "
-        f"{worst:.1f} mm, worst path {path:.1f} mm; {100 * model.report['tube']:.1f} % of "
-        f"held-out points inside the 2σ tube (tube scale {model.tube_scale:.3g})"
+        f"{worst:.1f} mm, worst path {path:.1f} mm; {100 * report['tube']:.1f} % of "
+        f"held-out points inside the 2σ tube as estimated, {100 * calibrated:.1f} % after "
+        f"scaling its covariance by {model.tube_scale:.3g}"
     )
 
 
