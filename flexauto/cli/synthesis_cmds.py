@@ -134,12 +134,19 @@ def _load_task(args: argparse.Namespace) -> SynthesisTask:
     return SynthesisTask.from_files(args.task, args.task_config)
 
 
+def _task_config(args: argparse.Namespace) -> Path | None:
+    """The task's ``task.toml``: the scene's, or ``--task-config`` (None without one)."""
+    from flexauto.synthesis.task import scenes_dir
+
+    return scenes_dir() / args.scene / "task.toml" if args.scene else args.task_config
+
+
 def _other_situations(args: argparse.Namespace) -> dict[str, SynthesisTask]:
     """``--also`` trajectories by name (the file's stem; a repeated stem is refused), each
     read with the task's ``task.toml``."""
-    from flexauto.synthesis.task import SynthesisTask, scenes_dir
+    from flexauto.synthesis.task import SynthesisTask
 
-    config = scenes_dir() / args.scene / "task.toml" if args.scene else args.task_config
+    config = _task_config(args)
     out: dict[str, SynthesisTask] = {}
     for path in args.also:
         name = Path(path).stem
@@ -169,13 +176,13 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
     from flexauto.synthesis.pipeline import synthesize
     from flexauto.synthesis.progress import StageProgress
     from flexauto.synthesis.report import write_outputs
-    from flexauto.synthesis.task import read_task_toml, scenes_dir
+    from flexauto.synthesis.task import read_task_toml
 
     if args.task_config is not None and args.task is None:
         raise SynthesisError("--task-config goes with --task traj.npz")
     ee = args.ee
     if ee is None:
-        cfg = (scenes_dir() / args.scene / "task.toml") if args.scene else args.task_config
+        cfg = _task_config(args)
         if cfg is not None and Path(cfg).is_file():
             ee = read_task_toml(cfg).get("task", {}).get("tool")
     module_set = load_inventory(args, ee)
