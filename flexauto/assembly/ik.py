@@ -3,19 +3,22 @@
 Used by synthesis (every pose of a task, warm-started along a path or from a table of
 forward-kinematics samples) and by the controller's start-up planner (the IK branches of the
 first reference pose). One :class:`PoseIK` per arm model; :meth:`PoseIK.solve` iterates damped
-least squares on the weighted residual ``[p_d − p; w · log(R_d Rᵀ)]`` (world axes, ``w`` m/rad)
-with the damping adapted to the error (Sugihara's rule ``λ = μ · ½ eᵀe + λ₀``; ``μ`` shrinks on
-an accepted step and grows on a rejected one). A step that would leave a joint range holds
-that joint at its limit and re-solves for the others. :class:`SeedTable` gives starts: the
-table samples nearest to a target (a k-d tree over position and scaled orientation).
+least squares on the weighted residual ``W log6(M_d⁻¹ M(q))`` (tcp axes, ``W = diag(1, 1, 1,
+w, w, w)``, ``w`` m/rad) with the damping adapted to the error (Sugihara's rule
+``λ = μ · ½ eᵀW²e + λ₀``; ``μ`` shrinks on an accepted step and grows on a rejected one). A step
+that would leave a joint range holds that joint at its limit and re-solves for the others.
+:class:`SeedTable` gives starts: the table samples nearest to a target (a k-d tree over
+position and scaled orientation).
 
 With ``free_axis`` (an axially symmetric tool) only the tcp position and the direction of the
 tcp z axis are constrained: the orientation residual is ``z × z_d`` scaled to the angle and
-the Jacobian's angular rows are projected orthogonally to ``z``.
+the Jacobian's angular z row (rotation about the tool axis) is dropped.
 
-Speed: one pinocchio call per iteration (``computeFrameJacobian``, which also places the tcp
-frame), a 6x6 (n x n) Cholesky solve, and no per-iteration allocations beyond the Jacobian
-pinocchio returns.
+Speed (a Python loop whose cost is the number of library calls): per iteration three pinocchio
+calls place the tcp and give its LOCAL Jacobian, then ``log6``/``Jlog6``, one matrix product
+``H = GᵀG`` of ``G = [W Jlog6 J | W e]`` gives the normal equations, their right-hand side and
+the squared residual at once, and LAPACK's ``dposv`` solves; the buffers are preallocated and
+the limit test runs on Python floats.
 """
 
 from __future__ import annotations
@@ -39,9 +42,7 @@ ROTATION_TOL = float(np.deg2rad(0.1))  # [rad], 0.1 deg
 ROT_WEIGHT = 0.3  # [m/rad]: orientation error counts like this length in the residual
 _STALL_ITER = 8  # after this many iterations ...
 _STALL_COST = 1e-6  # ... a start whose ½|e|² is still above this (about 1.4 mm) is given up
-_max = np.maximum.reduce  # the ufunc reduction itself (ndarray.any/max add a Python wrapper)
 _LOCAL = pin.LOCAL
-_WORLD = pin.LOCAL_WORLD_ALIGNED
 
 
 class IKResult(NamedTuple):
@@ -60,6 +61,27 @@ class IKResult(NamedTuple):
     position_error: float
     rotation_error: float
     iterations: int
+
+
+class _Lin:
+    """One linearisation in preallocated buffers: ``G = [W J | W e]`` and ``H = Gᵀ G``.
+
+    ``H`` holds the normal equations ``A = JᵀW²J`` (its top-left block), ``b = JᵀW²e`` (its
+    last column) and ``eᵀW²e`` (its corner): one matrix product for the three.
+    """
+
+    __slots__ = ("A", "G", "GJ", "GT", "Ge", "H", "aux", "b", "diag")
+
+    def __init__(self, n: int) -> None:
+        self.G = np.zeros((6, n + 1))  # (6, n+1)
+        self.GT = self.G.T
+        self.GJ = self.G[:, :n]  # W J  # (6, n)
+        self.Ge = self.G[:, n]  # W e  # (6,)
+        self.H = np.zeros((n + 1, n + 1))  # (n+1, n+1)
+        self.A = self.H[:n, :n]
+        self.b = self.H[:n, n]
+        self.diag = self.H.ravel()[: n * (n + 2) : n + 2]  # A's diagonal (a view)  # (n,)
+        self.aux: object = None  # the pose error (full pose) or the tool-axis angle
 
 
 def _homogeneous(M: pin.SE3) -> np.ndarray:
@@ -126,8 +148,6 @@ class PoseIK:
         self._stall_iter = _STALL_ITER if give_up else 1 << 30
         self.lower = arm.arm_lower + margin  # (n,)
         self.upper = arm.arm_upper - margin  # (n,)
-        self._mid = 0.5 * (self.lower + self.upper)  # (n,)
-        self._half = 0.5 * (self.upper - self.lower)  # (n,)
         self.q_tool = np.array(arm.q_open if q_tool is None else q_tool, dtype=float)
         self._model = arm.robot.model
         self._data = self._model.createData()
@@ -136,7 +156,14 @@ class PoseIK:
         contiguous = a.size > 0 and bool(np.all(np.diff(a) == 1))
         # a slice (a view, no copy) when the arm joints come first, as they do before a tool
         self._cols: slice | np.ndarray = slice(int(a[0]), int(a[-1]) + 1) if contiguous else a
-        self._w = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])  # (6,)
+        self._all_cols = contiguous and int(a[0]) == 0 and a.size == self._model.nv
+        # no tool joints: the arm vector is the full joint vector, passed to pinocchio as is
+        self._direct = self._all_cols and self._model.nq == a.size
+        self._tool_cols = not self._direct
+        self._qc, self._qt = self.q_tool.copy(), self.q_tool.copy()  # (nq,) work vectors
+        self._lower_l, self._upper_l = self.lower.tolist(), self.upper.tolist()
+        self._wcol = np.array([[1.0], [1.0], [1.0], [ROT_WEIGHT], [ROT_WEIGHT], [ROT_WEIGHT]])
+        self._lin = (_Lin(arm.n), _Lin(arm.n))  # current and trial linearisation  # (6, 1)
 
     @property
     def n(self) -> int:
@@ -149,34 +176,35 @@ class PoseIK:
         q[self.arm.arm] = np.asarray(q_arm, dtype=float)
         return self.arm.robot.tcp_pose(q, self._data)
 
-    def _residual(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, object]:
-        """Weighted residual (6,), its Jacobian in the arm columns (6, n), ``½ eᵀe`` and what
-        :meth:`_errors` needs (the pose error, or the tool-axis angle).
+    def _linearise(self, q: np.ndarray, L: _Lin) -> float:
+        """Weighted residual and Jacobian at ``q`` into ``L``; returns ``½ eᵀW²e``.
 
-        Full pose: ``e = W log6(M_d⁻¹ M(q))`` (tcp axes) with the exact Jacobian
-        ``W Jlog6 J_local``; the step is ``−(JᵀJ + λI)⁻¹ Jᵀ e``. Free tool axis: see
-        :meth:`_residual_axis`.
+        Full pose: ``e = log6(M_d⁻¹ M(q))`` (tcp axes) with the exact Jacobian
+        ``Jlog6 J_local``; the step is ``−(JᵀW²J + λI)⁻¹ JᵀW²e``. Free tool axis: see
+        :meth:`_linearise_axis`.
         """
         if self.free_axis:
-            return self._residual_axis(q)
+            return self._linearise_axis(q, L)
         m, d, fid = self._model, self._data, self._fid
         pin.computeJointJacobians(m, d, q)  # (computeFrameJacobian in LOCAL axes places nothing)
-        dM = self._Md_inv * pin.updateFramePlacement(m, d, fid)
+        dM = self._Md.actInv(pin.updateFramePlacement(m, d, fid))  # M_d⁻¹ M
         J = pin.getFrameJacobian(m, d, fid, _LOCAL)
-        e = pin.log6(dM).vector
-        e *= self._w
-        Jw = pin.Jlog6(dM) @ J[:, self._cols]
-        Jw[3:] *= ROT_WEIGHT  # (a row slice: a broadcast multiply costs several times more)
-        return e, Jw, 0.5 * float(e @ e), dM
+        np.matmul(pin.Jlog6(dM), J if self._all_cols else J[:, self._cols], out=L.GJ)
+        L.Ge[:] = pin.log6(dM).vector
+        L.G *= self._wcol
+        np.matmul(L.GT, L.G, out=L.H)
+        L.aux = dM
+        return 0.5 * L.H.item(-1)
 
-    def _residual_axis(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, object]:
+    def _linearise_axis(self, q: np.ndarray, L: _Lin) -> float:
         """Tool-axis residual in tcp axes: ``[Rᵀ(p − p_d); −w θ (e_z × z_d')/|e_z × z_d'|]``
         with ``z_d' = Rᵀ z_d`` (its z component is 0) and the LOCAL Jacobian whose angular z
         row (rotation about the tool axis) is dropped."""
         m, d, fid = self._model, self._data, self._fid
         pin.computeJointJacobians(m, d, q)
         M = pin.updateFramePlacement(m, d, fid)
-        J = pin.getFrameJacobian(m, d, fid, _LOCAL)[:, self._cols]
+        GJ = L.GJ
+        GJ[:] = pin.getFrameJacobian(m, d, fid, _LOCAL)[:, self._cols]
         (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = M.homogeneous.tolist()
         d0, d1, d2 = p0 - self._p_d[0], p1 - self._p_d[1], p2 - self._p_d[2]
         z0, z1, z2 = self._z_d
@@ -190,27 +218,29 @@ class PoseIK:
             e3, e4 = -y1 * k, y0 * k
         else:  # aligned (0) or opposite (π: any axis normal to z will do)
             e3, e4 = (0.0, 0.0) if y2 > 0 else (-ROT_WEIGHT * np.pi, 0.0)
-        e = np.array(
-            [
-                r00 * d0 + r10 * d1 + r20 * d2,
-                r01 * d0 + r11 * d1 + r21 * d2,
-                r02 * d0 + r12 * d1 + r22 * d2,
-                e3,
-                e4,
-                0.0,
-            ]
+        L.Ge[:] = (
+            r00 * d0 + r10 * d1 + r20 * d2,
+            r01 * d0 + r11 * d1 + r21 * d2,
+            r02 * d0 + r12 * d1 + r22 * d2,
+            e3,
+            e4,
+            0.0,
         )
-        J[5] = 0.0
-        J[3:5] *= ROT_WEIGHT
-        return e, J, 0.5 * float(e @ e), ang
+        GJ[5] = 0.0
+        GJ[3:5] *= ROT_WEIGHT
+        np.matmul(L.GT, L.G, out=L.H)
+        L.aux = ang
+        return 0.5 * L.H.item(-1)
 
-    def _errors(self, e: np.ndarray, aux: object) -> tuple[float, float]:
-        """Position [m] and rotation [rad] errors of a residual ``e`` and its ``aux``."""
-        if isinstance(aux, float):
-            return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), aux
-        t = aux.translation  # type: ignore[attr-defined]
-        w = e[3:]
-        return math.sqrt(float(t @ t)), math.sqrt(float(w @ w)) / ROT_WEIGHT
+    def _errors(self, L: _Lin) -> tuple[float, float]:
+        """Position [m] and rotation [rad] errors of the linearisation ``L``."""
+        _, _, _, w0, w1, w2 = L.Ge.tolist()
+        if self.free_axis:
+            e0, e1, e2 = L.Ge[:3].tolist()
+            return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), L.aux  # type: ignore[return-value]
+        t0, t1, t2 = L.aux.translation.tolist()  # type: ignore[attr-defined]
+        rot = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) / ROT_WEIGHT
+        return math.sqrt(t0 * t0 + t1 * t1 + t2 * t2), rot
 
     def solve(
         self,
@@ -231,58 +261,75 @@ class PoseIK:
             position_tol: Position tolerance [m].
             rotation_tol: Orientation (or tool-axis) tolerance [rad].
         """
-        R = target.rotation
-        self._p_d = target.translation.tolist()
-        self._z_d = R[:, 2].tolist()
-        self._Md_inv = pin.SE3(R.T, -R.T @ target.translation)
-        lo, hi, cols, diag = self.lower, self.upper, self._cols, self.n + 1
-        mid, half = self._mid, self._half
-        q = np.array(self.q_tool if q_tool is None else q_tool, dtype=float)
-        q_trial = q.copy()
-        qa = np.minimum(np.maximum(np.asarray(q0, dtype=float), lo), hi)
-        q[cols] = qa
-        e, J, cost, aux = self._residual(q)
+        R, p = target.rotation, target.translation
+        if self.free_axis:
+            self._p_d = p.tolist()
+            self._z_d = R[:, 2].tolist()
+        else:
+            self._Md = pin.SE3(R, p)
+        lo, hi, cols = self.lower, self.upper, self._cols
+        lo_l, hi_l = self._lower_l, self._upper_l
+        qc, qt = self._qc, self._qt  # full joint vectors: current, trial  # (nq,)
+        if self._tool_cols:
+            tool = self.q_tool if q_tool is None else q_tool
+            qc[:] = tool
+            qt[:] = tool
+        qa = np.minimum(np.maximum(np.asarray(q0, dtype=float), lo), hi)  # (n,)
+        if self._direct:
+            qc = qa
+        else:
+            qc[cols] = qa
+        Lc, Lt = self._lin
+        linearise = self._linearise
+        cost = linearise(qc, Lc)
         # below this cost both tolerances may hold: only then are the errors computed
-        near = 0.5 * (position_tol**2 + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0
+        near = 0.5 * (position_tol * position_tol + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0
         pos = ang = math.inf
         mu = 1.0
+        lam_in = 0.0  # the damping now on Lc's diagonal
         limit = self.max_iter if max_iter is None else max_iter
         it = 0
         while it < limit:
             if cost < near:
-                pos, ang = self._errors(e, aux)
+                pos, ang = self._errors(Lc)
                 if pos <= position_tol and ang <= rotation_tol:
                     return IKResult(qa, True, pos, ang, it)
             if it >= self._stall_iter and cost > _STALL_COST:
                 break  # still far away after many steps: a poor start, let the next one try
             it += 1
             lam = mu * cost + 1e-9
-            Jt = J.T
-            A = Jt @ J
-            A.ravel()[::diag] += lam  # the diagonal (A is contiguous: ravel is a view)
-            _, dq, info = lapack.dposv(A, Jt @ e)
+            Lc.diag += lam - lam_in
+            lam_in = lam
+            _, dq, info = lapack.dposv(Lc.A, Lc.b)
             step = qa - dq
-            if info != 0 or _max(np.abs(step - mid) - half) > 0.0:  # a limit left
-                step = self._held_step(J, e, qa, step, lam)
-            q_trial[cols] = step
-            e2, J2, cost2, aux2 = self._residual(q_trial)
+            if info == 0:
+                for x, a, b in zip(step.tolist(), lo_l, hi_l, strict=True):
+                    if x < a or x > b:  # a limit left
+                        step = self._held_step(Lc, qa, step, lam)
+                        break
+            else:
+                step = self._held_step(Lc, qa, step, lam)
+            if self._direct:
+                qt = step
+            else:
+                qt[cols] = step
+            cost2 = linearise(qt, Lt)
             if cost2 < cost:
-                q, q_trial = q_trial, q
-                e, J, cost, aux, qa = e2, J2, cost2, aux2, step
+                qc, qt, Lc, Lt = qt, qc, Lt, Lc
+                cost, qa, lam_in = cost2, step, 0.0
                 mu = max(mu * 0.3, 1e-3)
             else:
                 mu *= 6.0
                 if mu > 1e6:
                     break
-        pos, ang = self._errors(e, aux)
+        pos, ang = self._errors(Lc)
         ok = pos <= position_tol and ang <= rotation_tol
-        return IKResult(qa.copy(), ok, pos, ang, it)
+        return IKResult(qa, ok, pos, ang, it)
 
-    def _held_step(
-        self, J: np.ndarray, e: np.ndarray, qa: np.ndarray, step: np.ndarray, lam: float
-    ) -> np.ndarray:
+    def _held_step(self, L: _Lin, qa: np.ndarray, step: np.ndarray, lam: float) -> np.ndarray:
         """Re-solve with the joints that would leave their range held at the limit."""
         lo, hi = self.lower, self.upper
+        J, e = L.GJ, L.Ge
         out = (step < lo) | (step > hi)
         held = np.minimum(np.maximum(step, lo), hi) - qa  # the held joints' move
         Jf = J.copy()
