@@ -4,10 +4,11 @@
    pruned tree search passes to the expensive stages, for the door (pen) and pick-and-place
    (gripper) tasks over the full kit (target: >= 10x fewer with pruning). With the flat
    bounds only (DOF, reach) the count is exact (memoised); with every cut (rest collision,
-   wrist reach too) the walk depends on the module order and the whole kit takes hours to
-   walk, so the fraction that survives is measured on ``--samples`` candidates drawn
-   uniformly from the rule-allowed ones, each judged by the search's own cuts (95 % Wilson
-   interval). On the reduced inventory of 4. the count with every cut is exact (walked).
+   wrist reach, tcp collision too) the walk depends on the module order and the whole kit
+   takes hours to walk, so the fraction that survives is measured on ``--samples`` candidates
+   drawn uniformly from the rule-allowed ones, each judged by the search's own cuts (95 %
+   Wilson interval), with and without the tcp-collision cut (the same samples). On the
+   reduced inventory of 4. the count with every cut is exact (walked).
 2. Tree walk throughput with every cut: nodes/s and candidates settled/s over ``--walk``
    seconds on the full kit, and the plain rules enumerator (candidates/s) beside it.
 3. Door over the full kit "end to end" within ``--budget`` seconds on ``--workers`` cores:
@@ -83,7 +84,7 @@ def _judge(search: PrunedSearch, seq: list[int]) -> str:
     cut = search._bound(dof, reach, search._none)
     if cut:
         return cut
-    assert search.rest is not None and search.wrist is not None
+    assert search.rest is not None and search.wrist is not None and search.tcp is not None
     frame, joints, why = search.base_pose, 0, ""
     for pos, k in enumerate(seq):  # one copy of each type in the kit
         search.rest.place(k, 0, pos, frame, joints)
@@ -93,7 +94,9 @@ def _judge(search: PrunedSearch, seq: list[int]) -> str:
         search.rest.park(k, 0)
     if why:
         return "rest collision"
-    return "wrist reach" if search.wrist.reason(seq) else ""
+    if search.wrist.reason(seq):
+        return "wrist reach"
+    return "tcp collision" if search.tcp.reason(seq) else ""
 
 
 def _wilson(k: int, n: int) -> tuple[float, float]:
@@ -117,7 +120,7 @@ def enumeration(samples: int, runs: int) -> None:
         print(f"enumeration {name} over improv_kit: rules alone {rules:,} complete candidates | "
               f"DOF + reach bounds {bounded:,} (exact) | ratio {rules / bounded:.2f}x | "
               f"counted in {np.median(walls):.2f} s median of {runs} | {_load()}")  # fmt: skip
-        search = PrunedSearch(kit, task, rest=True, wrist=True)
+        search = PrunedSearch(kit, task, rest=True, wrist=True, tcp=True)
         rng = np.random.default_rng(14)
         t = time.perf_counter()
         verdicts: dict[str, int] = {}
@@ -126,19 +129,24 @@ def enumeration(samples: int, runs: int) -> None:
             verdicts[why] = verdicts.get(why, 0) + 1
         dt = time.perf_counter() - t
         k = verdicts.get("survives", 0)
+        before = k + verdicts.get("tcp collision", 0)  # survivors of the earlier cuts
         lo, hi = _wilson(k, samples)
-        print(f"  every cut (DOF, reach, rest collision, wrist reach), {samples:,} uniform "
-              f"samples: " + ", ".join(f"{v} {n:,}" for v, n in sorted(verdicts.items()))
+        blo, bhi = _wilson(before, samples)
+        assert search.tcp is not None
+        print(f"  every cut (DOF, reach, rest collision, wrist reach, tcp collision), {samples:,} "
+              f"uniform samples: " + ", ".join(f"{v} {n:,}" for v, n in sorted(verdicts.items()))
               + f" | surviving {k / samples:.3f} (95 % {lo:.3f}-{hi:.3f}), about "
               f"{rules * k / samples:,.0f} complete candidates | ratio {samples / max(k, 1):.1f}x "
-              f"fewer (95 % {1 / hi:.1f}-{1 / max(lo, 1e-12):.1f}x; target >= 10x) | "
-              f"{1e3 * dt / samples:.2f} ms per sample | {_load()}")  # fmt: skip
+              f"fewer (95 % {1 / hi:.1f}-{1 / max(lo, 1e-12):.1f}x; target >= 10x) | without "
+              f"the tcp-collision cut {samples / max(before, 1):.1f}x (95 % {1 / bhi:.1f}-"
+              f"{1 / max(blo, 1e-12):.1f}x) | {1e3 * dt / samples:.2f} ms per sample, "
+              f"{search.tcp.checks:,} tcp-group checks | {_load()}")  # fmt: skip
 
 
 def walk(seconds: float) -> None:
     task = SynthesisTask.from_files(*DOOR)
     kit = ModuleSet.load("improv_kit", ee="pen")
-    search = PrunedSearch(kit, task, rest=True, wrist=True)
+    search = PrunedSearch(kit, task, rest=True, wrist=True, tcp=True)
     t = time.perf_counter()
     for _ in search.stream():
         if time.perf_counter() - t > seconds:
@@ -163,7 +171,7 @@ def walk(seconds: float) -> None:
 def full_kit(budget: float, workers: int) -> None:
     task = SynthesisTask.from_files(*DOOR)
     kit = ModuleSet.load("improv_kit", ee="pen")
-    search = PrunedSearch(kit, task, rest=True, wrist=True)
+    search = PrunedSearch(kit, task, rest=True, wrist=True, tcp=True)
     ctx = EvalContext(task, str(kit.library.root), bool(kit.library.repairs))
     times: dict[str, list[float]] = {}
     outcomes: dict[str, int] = {}

@@ -70,6 +70,7 @@ def test_outputs_report_the_search(pool_run: Path) -> None:
     # reach cut takes 6 whose chain of joint centres cannot bend to the waypoints).
     cut = search["eliminated_by_stage"]
     assert cut["dof"] == 105 and cut["rest collision"] == 239 and cut["wrist reach"] == 6
+    assert cut["tcp collision"] == 0  # nothing the tcp carries is in the door at every turn
     assert sum(cut.values()) == 390 - search["complete"]
     funnel = {f["stage"]: f for f in doc["funnel"]}
     assert funnel["rest collision"]["entered"] == 390 - 105
@@ -92,7 +93,9 @@ def test_pruned_equals_brute_force_through_every_stage(
     search cut must all fail, so both find the same feasible set and the same best."""
     doc = json.loads((pool_run / "synthesis.json").read_text())
     kit = ModuleSet.load(inventory, ee="pen")
-    streamed = {",".join(n) for n in PrunedSearch(kit, task, rest=True, wrist=True).stream()}
+    streamed = {
+        ",".join(n) for n in PrunedSearch(kit, task, rest=True, wrist=True, tcp=True).stream()
+    }
     cut = [n for n in iter_assemblies(kit) if ",".join(n) not in streamed]
     assert len(cut) == 390 - COMPLETE
     ctx = EvalContext(task, str(kit.library.root), True)

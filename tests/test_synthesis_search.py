@@ -349,9 +349,10 @@ def test_rest_cut_equals_the_assembled_models(
 
 def _brute_all(module_set: ModuleSet, task: SynthesisTask) -> dict[str, str]:
     """Brute force through every cut, each candidate alone: flat DOF and reach, then its
-    modules placed one by one at rest, then the wrist reach; the first that fails, or ""."""
+    modules placed one by one at rest, then the wrist reach, then the tcp group at the
+    waypoints (not memoised); the first that fails, or ""."""
     passed, dropped = _flat(module_set, task)
-    ref = PrunedSearch(module_set, task, rest=True, wrist=True)
+    ref = PrunedSearch(module_set, task, rest=True, wrist=True, tcp=True)
     kinds = {n: k for k, n in enumerate(ref.names)}
     out = {}
     for names in iter_assemblies(module_set):
@@ -369,12 +370,16 @@ def _brute_all(module_set: ModuleSet, task: SynthesisTask) -> dict[str, str]:
             frame, joints = frame @ ref.rest.info[k].through, joints + ref.rest.info[k].joints
         for k, c in list(ref.rest._placed):
             ref.rest.park(k, c)
-        out[key] = "rest collision" if why else ("wrist reach" if ref.wrist.reason(seq) else "")
+        assert ref.tcp is not None
+        out[key] = (
+            "rest collision" if why else "wrist reach" if ref.wrist.reason(seq)
+            else "tcp collision" if ref.tcp.check(seq) else ""
+        )  # fmt: skip
     return out
 
 
 def _check_all_cuts(module_set: ModuleSet, task: SynthesisTask) -> PrunedSearch:
-    search = PrunedSearch(module_set, task, rest=True, wrist=True)
+    search = PrunedSearch(module_set, task, rest=True, wrist=True, tcp=True)
     search.name_limit = 10**9
     named: dict[str, str] = {}
     streamed = [",".join(n) for n in search.stream(lambda a, s, _: named.setdefault(a, s))]
@@ -389,11 +394,13 @@ def _check_all_cuts(module_set: ModuleSet, task: SynthesisTask) -> PrunedSearch:
         elif stage == "rest collision":
             assert brute[a] in ("dof", "reach", "rest collision"), a
         else:
-            assert brute[a] == "wrist reach", a
+            assert brute[a] == stage, a  # wrist reach, tcp collision: the node itself
     stats = search.stats
     assert stats.complete + sum(stats.eliminated.values()) == stats.total == len(brute)
-    assert sum(1 for s in named.values() if s == "wrist reach") == stats.eliminated["wrist reach"]
-    assert PrunedSearch(module_set, task, rest=True, wrist=True).count_complete() == len(streamed)
+    for stage in ("wrist reach", "tcp collision"):
+        assert sum(1 for s in named.values() if s == stage) == stats.eliminated[stage]
+    again = PrunedSearch(module_set, task, rest=True, wrist=True, tcp=True)
+    assert again.count_complete() == len(streamed)
     return search
 
 

@@ -349,7 +349,7 @@ class _SynthesisRun:
 
     def count_search_stages(self) -> None:
         """Take the rules and the search's stage counts (DOF, reach, rest collision, wrist
-        reach) from the search once it has ended."""
+        reach, tcp collision) from the search once it has ended."""
         st = self.search.stats
         entered, out = self.entered, self.out
         self.times["search"][0] = st.explored
@@ -508,7 +508,7 @@ def synthesize(
     executor = executor or SerialExecutor()
     library = module_set.library
     rules = RulesStage(module_set)
-    search = PrunedSearch(module_set, task, rest=True, wrist=True)
+    search = PrunedSearch(module_set, task, rest=True, wrist=True, tcp=True)
     others = tuple((contexts or {}).items())
     run_id = _run_id(task, module_set, objective, others)
     done = read_journal(journal, run_id) if journal is not None and resume else {}

@@ -176,6 +176,8 @@ class RestScene:
         self._owner: dict[int, tuple[int, int, str]] = {}
         self._free: dict[tuple[int, int], int] = {}
         self._inner: dict[tuple[int, int], list[tuple[int, float]]] = {}
+        self._joint_adr: dict[tuple[int, int, str], int] = {}  # (type, copy, joint) -> qpos
+        self._body_id: dict[tuple[int, int, str], int] = {}  # (type, copy, body) -> body id
         for i, (module, prefixes) in enumerate(zip(modules, self._copies, strict=True)):
             for c, prefix in enumerate(prefixes):
                 hid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, prefix + "holder")
@@ -185,10 +187,12 @@ class RestScene:
                     bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, prefix + b.name)
                     robot[bid] = True
                     self._owner[bid] = (i, c, b.name)
+                    self._body_id[i, c, b.name] = bid
                 inner = []
                 for j in module.joints:
                     jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, prefix + j.name)
                     inner.append((int(m.jnt_qposadr[jid]), self.info[i].rest_q[j.name]))
+                    self._joint_adr[i, c, j.name] = int(m.jnt_qposadr[jid])
                 self._inner[i, c] = inner
         try:
             self._scene = scene_body_mask(m, robot, task.collision_bodies, ())
@@ -229,6 +233,31 @@ class RestScene:
         adr = self._free[kind, copy]
         self.data.qpos[adr : adr + 7] = [_PARK * (1 + kind + 0.01 * copy), _PARK, _PARK, 1, 0, 0, 0]
         self._placed.pop((kind, copy), None)
+
+    def set_joint(self, kind: int, copy: int, joint: str, value: float) -> None:
+        """Set one joint of a copy (its value at rest until set otherwise) [rad] or [m]."""
+        self.data.qpos[self._joint_adr[kind, copy, joint]] = value
+
+    def body_id(self, kind: int, copy: int, body: str) -> int:
+        """The MuJoCo body id of a copy's body."""
+        return self._body_id[kind, copy, body]
+
+    def geoms(self, kind: int, copy: int) -> np.ndarray:
+        """The collision geoms of a copy (MuJoCo ids).  # (k,)"""
+        return self._geoms[kind, copy]
+
+    def owner(self, body: int) -> str:
+        """The module body name of a copy's MuJoCo body."""
+        return self._owner[body][2]
+
+    @property
+    def scene_geoms(self) -> np.ndarray:
+        """The collision geoms of the task's collision bodies (the floor included).  # (k,)"""
+        return self._scene_geoms
+
+    def is_scene(self, body: int) -> bool:
+        """Whether a MuJoCo body is a collision body of the task's scene."""
+        return bool(self._scene[body])
 
     def collision(self, kind: int, copy: int) -> str:
         """Empty if the placed copy touches nothing the rules count at rest, else the

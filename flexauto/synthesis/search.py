@@ -14,7 +14,9 @@ cuts a branch as soon as no completion of it can pass a stage:
   distance from the base to the farthest sampled pose;
 * ``rest collision`` (``rest=True``): the newest module of the prefix collides at rest;
 * ``wrist reach`` (``wrist=True``, complete candidates): the chain of joint centres cannot
-  put the wrist where some waypoint needs it.
+  put the wrist where some waypoint needs it;
+* ``tcp collision`` (``tcp=True``, complete candidates): what the tcp carries (everything
+  after the last arm joint) collides at some waypoint at every pose the IK may return.
 
 Every bound is an upper bound of what any completion achieves, so a cut never loses an
 assembly the flat stages would pass (the tests compare with brute force). A static-torque
@@ -27,7 +29,7 @@ assemblies below a node by a memoised recursion, so the funnel still says how ma
 candidates each stage eliminated. A subtree cut by a bound is charged to that stage (DOF is
 tested before reach), which is how the funnel rows for ``dof`` and ``reach`` are counted.
 
-Why the two further cuts never lose an assembly the expensive stages would pass
+Why the three further cuts never lose an assembly the expensive stages would pass
 -------------------------------------------------------------------------------
 **Rest collision.** The collision stage accepts a candidate only if the start-up move from
 rest (every arm joint 0, the tool unloaded) to the path's first configuration is routed
@@ -84,10 +86,43 @@ polygon spans; the zone's distance range from ``P_0`` is exact
 (:func:`flexauto.synthesis.wrist._zone_distances`), widened by ``e``. Modules with a prismatic
 arm joint or a held revolute joint on the chain claim no invariant: no cut.
 
+**Tcp collision.** Let ``J`` be the last module with arm joints and ``F`` the first. A body of
+the tool whose path from the tool's root holds only the tool's held joints on the way to the
+tcp, every body of the links after ``J``, and the bodies of ``J`` after all of its joints on
+the chain to its exit (the *tcp group*) have one fixed pose ``X_b`` in the tcp frame: no arm
+joint lies between them and the tcp, and the held tool joints sit at the value the kinematic
+stage holds them at (the spring slide compressed by the task's press force,
+``CandidateArm``), which the collision stage's path keeps. Likewise the base side (the modules
+before ``F`` and ``F``'s bodies before its first joint: the *world group*) has one pose in the
+world. The kinematic stage returns, for waypoint ``T = (p, R)``, a configuration whose tcp is
+``T' = (p', R')`` with ``|p' - p| <= POSITION_TOL`` and the rotation ``R' R^T`` (with a free
+tool axis: the one taking the tool axis ``R z`` to ``R' z``, the rest a turn ``theta`` about
+the tool axis, ``R' = C R R_z(theta)``) of angle at most ``ROTATION_TOL``; the collision stage
+checks that configuration (the dense path holds every waypoint's configuration). A point ``x``
+of the tcp group (in the tcp frame) is then at ``p' + C R R_z(theta) x``, at most
+``POSITION_TOL + |x| ROTATION_TOL + rho(x) |theta - theta_k|`` from where it is at
+``T R_z(theta_k)`` (``rho``: its distance from the tool axis; chord at most arc). Penetration
+depth of convex shapes changes by at most the largest displacement of a point (push the moved
+shape on along the normal of the plane that separates the translated original). So if a pair
+of a tcp group geom and a scene collision geom (or a world group geom of a module neither the
+same nor a neighbour: the assembler's exclusions; never one rigid group or a parent's, joints
+lie between) measures, at ``T R_z(theta_k)``, deeper than its limit under the rules
+(``TOUCH_TOLERANCE``; for the tip against the scene the slide's remaining travel ``q - lower``)
+plus ``POSITION_TOL + r ROTATION_TOL + TCP_MARGIN`` (``r``: the geom's bounding sphere's
+farthest point from the tcp), it is a collision at every turn within ``s / rho`` of
+``theta_k`` (``s`` what is left over). Intervals that cover the whole circle (without a free
+axis: the one pose) make the waypoint a collision for every configuration the kinematic stage
+can return, so the candidate fails the collision stage there or fails the kinematic stage
+(:mod:`flexauto.synthesis.tcp_group`). The verdict depends on the world group's modules, the
+modules from ``J`` on and whether ``J`` and ``F`` are neighbours, which is what it is
+memoised on. The tests check every candidate it charges through the stages, and the contacts
+it predicts on random configurations of cut assemblies in their own MuJoCo models.
+
 Funnel accounting: a cut subtree is charged to the cut that removed it in the walk (the
-bounds first, then rest collision for the subtree, then wrist reach for the node itself);
+bounds first, then rest collision for the subtree, then wrist reach and tcp collision for
+the node itself);
 each charged candidate really fails that stage (the tests check it candidate by candidate).
-With ``rest`` or ``wrist`` the counts depend on the module order, so :meth:`count_complete`
+With ``rest``, ``wrist`` or ``tcp`` the counts depend on the module order, so :meth:`count_complete`
 walks the tree instead of the memoised count.
 """
 
@@ -106,12 +141,15 @@ from flexauto.modules.data import ModuleData
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.rest import RestScene
 from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.tcp_group import TcpGroup
 from flexauto.synthesis.wrist import WristReach
 
 __all__ = ["CUT_REASONS", "SEARCH_STAGES", "PrunedSearch", "SearchStats"]
 
-CUT_REASONS = ("connector", "rules", "dof", "reach", "rest collision", "wrist reach")
-SEARCH_STAGES = ("dof", "reach", "rest collision", "wrist reach")  # stages the search settles
+CUT_REASONS = (
+    "connector", "rules", "dof", "reach", "rest collision", "wrist reach", "tcp collision",
+)  # fmt: skip
+SEARCH_STAGES = ("dof", "reach", "rest collision", "wrist reach", "tcp collision")  # settled
 
 
 def _adjacency(
@@ -179,6 +217,8 @@ class PrunedSearch:
         rest: Cut prefixes that collide at rest (``rest collision``; needs ``task``).
         wrist: Drop complete candidates the chain of joint centres cannot fit to the task
             (``wrist reach``; needs ``task``).
+        tcp: Drop complete candidates whose tcp group collides at some waypoint at every
+            pose the kinematic stage accepts (``tcp collision``; needs ``task``).
     """
 
     def __init__(
@@ -187,6 +227,7 @@ class PrunedSearch:
         task: SynthesisTask | None,
         rest: bool = False,
         wrist: bool = False,
+        tcp: bool = False,
     ) -> None:
         lib, rules = module_set.library, module_set.rules
         self.names = [n for n, c in module_set.counts.items() if c > 0]
@@ -223,6 +264,7 @@ class PrunedSearch:
         self._none = (0,) * n
         self.rest = RestScene(mods, self.counts, task) if task is not None and rest else None
         self.wrist = WristReach(mods, task) if task is not None and wrist else None
+        self.tcp = TcpGroup(mods, self.counts, task) if task is not None and tcp else None
         self.base_pose = task.base_pose if task is not None else SE3.identity()
         self.name_limit = 0  # cut candidates still to be named through ``on_eliminated``
         self.stats = SearchStats()
@@ -268,7 +310,7 @@ class PrunedSearch:
         ``wrist reach`` cut, which depend on the order of the modules, it walks the tree
         (not while a :meth:`stream` of this search is running).
         """
-        if self.rest is not None or self.wrist is not None:
+        if self.rest is not None or self.wrist is not None or self.tcp is not None:
             saved, limit = self.stats, self.name_limit
             self.stats, self.name_limit = SearchStats(total=saved.total), 0
             try:
@@ -476,6 +518,10 @@ class PrunedSearch:
             why = self.wrist.reason(seq)
             if why:
                 return "wrist reach", why
+        if self.tcp is not None:
+            why = self.tcp.reason(seq)
+            if why:
+                return "tcp collision", why
         return "", ""
 
     def _node(
