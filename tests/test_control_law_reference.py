@@ -23,8 +23,9 @@ SEED = np.array([0.0, 0.6, -1.2, 0.0, -0.9, 0.0])  # a start near the door's fir
 
 @pytest.fixture(scope="module")
 def door_run() -> dict[str, np.ndarray]:
-    """A recorded closed-loop door run: the measurements, the library's torques and the
-    reference law's torques on the same measurements, tick by tick."""
+    """A recorded closed-loop door run: the measurements, the library's torques, those of the
+    same controller on its general path only (no fused tracking tick) and the reference law's
+    torques on the same measurements, tick by tick; and on which ticks the fused tick ran."""
     assembly = Assembly.from_string(SEQ)
     scene = SceneSetup.load("door")
     world = build_world(assembly, scene)
@@ -36,16 +37,31 @@ def door_run() -> dict[str, np.ndarray]:
     )
     arm = ControlModel.from_assembly(assembly, scene.base_pose)
     ctl = Controller(arm, ref, Gains(), scene.wrench, ik_seed=SEED)
+    general = Controller(arm, ref, Gains(), scene.wrench, ik_seed=SEED)
+    general._fused = None
+    fused, ran = ctl._fused, []
+    assert fused is not None  # a 6-DOF task on an arm whose joints come first
+
+    def counted(*args):  # type: ignore[no-untyped-def]
+        out = fused(*args)
+        ran[-1] = out is not None
+        return out
+
+    ctl._fused = counted
     law = ReferenceController(arm, ref, Gains(), scene.wrench, SEED)
     plant = MujocoPlant(world, assembly, PlantOptions())
-    qs, taus, ref_taus, phases = [], [], [], []
+    qs, taus, general_taus, ref_taus, phases, commands, limited = [], [], [], [], [], [], []
     while True:
         s = plant.read()
+        ran.append(False)
         cmd = ctl.step(s.q, s.qd)
+        commands.append((cmd, general.step(s.q, s.qd)))
         qs.append(np.concatenate([s.q, s.qd]))
         taus.append(cmd.tau)
+        general_taus.append(commands[-1][1].tau)
         ref_taus.append(law.step(np.array(s.q), np.array(s.qd)))
         phases.append(cmd.phase)
+        limited.append(ctl.limited)
         plant.apply(cmd.tau)
         plant.advance()
         if cmd.ref_index >= len(ref) + 50:
@@ -54,7 +70,11 @@ def door_run() -> dict[str, np.ndarray]:
         "x": np.array(qs),
         "tau": np.array(taus),
         "tau_ref": np.array(ref_taus),
+        "tau_general": np.array(general_taus),
         "phase": np.array(phases),
+        "fused": np.array(ran),
+        "limited": np.array(limited),
+        "commands": commands,  # type: ignore[dict-item]
     }
 
 
@@ -63,6 +83,21 @@ def test_torques_equal_the_reference_law_over_a_recorded_run(door_run) -> None:
     assert set(np.unique(door_run["phase"])) == {0, 1, 2, 3}  # every phase ran
     assert np.abs(tau).max() > 1.0  # a real run, not all zeros
     np.testing.assert_allclose(tau, tau_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(door_run["tau_general"], tau_ref, rtol=0, atol=1e-12)
+
+
+def test_the_fused_tracking_tick_is_the_general_path_bit_for_bit(door_run) -> None:
+    """Every field of every command equals the general path's exactly. The fused tick ran on
+    every tracking tick but those where a speed or position limit clipped the CLIK step
+    (this faster run has some: there it hands the tick back to the general path)."""
+    fused, limited = door_run["fused"], door_run["limited"]
+    tracking = np.array([cmd.ref_index >= 0 for cmd, _ in door_run["commands"]])
+    assert not fused[~tracking].any()
+    assert np.array_equal(fused[tracking], ~limited[tracking])
+    assert fused.sum() > 1000 and limited[tracking].sum() > 10  # both paths ran
+    for (cmd, general), ran in zip(door_run["commands"], fused, strict=True):
+        for a, b in zip(cmd, general, strict=True):
+            assert np.array_equal(a, b), (ran, cmd, general)
 
 
 def test_the_clik_equals_the_reference_in_both_inverse_branches() -> None:

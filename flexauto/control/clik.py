@@ -13,15 +13,15 @@ singular value ``σ_min ≥ σ_0`` and the damped least-squares inverse with
 continuous at the switch. When the tool axis rotation is free (a 5-DOF task), the angular
 rows are projected onto the plane normal to the tool axis.
 
-Speed (issue 13): one tick is the library calls the law needs (forward kinematics with
+Speed (issue 13): eq. (1) here is the library calls the law needs (forward kinematics with
 velocities, joint Jacobians, the tcp placement, Jacobian and classical acceleration, one
-LAPACK SVD) around Python-float arithmetic: the 6-vectors of ``ν`` and the n-vectors of the
-guarded Euler step are floats (one numpy call on a 6-vector costs as much as the whole row
-in floats), the matrix products stay with BLAS on the operands of the plain law, in the
-same memory layout; the reference is stacked once per reference (:meth:`step_floats`' row).
-The arithmetic is the same, operation by operation, as the plain transcription kept in
-``tests/reference_law.py`` (tested equal to 1e-12; over the recorded door run the torques
-are bit-identical).
+LAPACK SVD) around Python-float arithmetic for the 6-vectors of ``ν`` (one numpy call on a
+6-vector costs as much as the whole row in floats); the matrix products stay with BLAS on
+the operands of the plain law, in the same memory layout; the reference is stacked once per
+reference (:meth:`step_row`'s row). The arithmetic is the same, operation by operation, as
+the plain transcription kept in ``tests/reference_law.py`` (tested equal to 1e-12; over the
+recorded door run the torques are bit-identical). The controller's tracking tick runs the
+same operations fused with the tracker's (:mod:`flexauto.control.fused_tick`).
 
 The start-up IK (the branches of the first pose) is the one IK core,
 :class:`~flexauto.assembly.ik.PoseIK`, on the CLIK's guarded limits: :attr:`Clik.ik`.
@@ -29,7 +29,6 @@ The start-up IK (the branches of the first pose) is the one IK core,
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from operator import gt as _gt
 from operator import sub as _sub
@@ -74,39 +73,8 @@ _joint_jacobians = pin.computeJointJacobians
 _frame_placement = pin.updateFramePlacement
 _frame_jacobian = pin.getFrameJacobian
 _classical_acc = pin.getFrameClassicalAcceleration
+_xyz_quat = pin.SE3ToXYZQUAT  # [p; x, y, z, w]: Eigen's quaternion of the rotation
 _LWA = pin.LOCAL_WORLD_ALIGNED
-
-
-def _quaternion(
-    row0: list[float], row1: list[float], row2: list[float]
-) -> tuple[float, float, float, float]:
-    """``(x, y, z, w)`` of a rotation matrix given by rows, bit for bit what
-    ``pin.Quaternion(R)`` (Eigen's trace-first Shepperd method) returns, on Python floats."""
-    r00, r01, r02 = row0[0], row0[1], row0[2]
-    r10, r11, r12 = row1[0], row1[1], row1[2]
-    r20, r21, r22 = row2[0], row2[1], row2[2]
-    t = r00 + (r11 + r22)
-    if t > 0.0:
-        t = math.sqrt(t + 1.0)
-        w = 0.5 * t
-        t = 0.5 / t
-        return (r21 - r12) * t, (r02 - r20) * t, (r10 - r01) * t, w
-    m = (row0, row1, row2)
-    i = 0
-    if r11 > r00:
-        i = 1
-    if r22 > m[i][i]:
-        i = 2
-    j = (i + 1) % 3
-    k = (j + 1) % 3
-    t = math.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
-    c = [0.0, 0.0, 0.0]
-    c[i] = 0.5 * t
-    t = 0.5 / t
-    w = (m[k][j] - m[j][k]) * t
-    c[j] = (m[j][i] + m[i][j]) * t
-    c[k] = (m[k][i] + m[i][k]) * t
-    return c[0], c[1], c[2], w
 
 
 class ClikState(NamedTuple):
@@ -270,17 +238,15 @@ class Clik:
             vc[...] = qd
         _fk(m, d, self._q, self._v, self._zero)
         _joint_jacobians(m, d)
-        M = _frame_placement(m, d, fid)
+        px_, py_, pz_, x, y, z, w = _xyz_quat(_frame_placement(m, d, fid)).tolist()
         # the arm columns in the layout the column index gives (Fortran order): BLAS then
         # sums J q̇ and the SVD sees J exactly as the law always has, bit for bit
         J = np.array(_frame_jacobian(m, d, fid, _LWA)[:, self._cols], order="F")
         j0, j1, j2, j3, j4, j5 = _classical_acc(m, d, fid, _LWA).vector.tolist()
-        row0, row1, row2, _ = M.homogeneous.tolist()
-        x, y, z, w = _quaternion(row0, row1, row2)
         px, py, pz, a0, a1, a2, a3, a4, a5, v0, v1, v2, v3, v4, v5, rw, rx, ry, rz = ref
         if rw * w + rx * x + ry * y + rz * z < 0.0:  # the shorter rotation
             rw, rx, ry, rz = -rw, -rx, -ry, -rz
-        e0, e1, e2 = px - row0[3], py - row1[3], pz - row2[3]
+        e0, e1, e2 = px - px_, py - py_, pz - pz_
         # e_o = η_fk ε_r − η_r ε_fk − ε_r × ε_fk
         e3 = w * rx - rw * x - (ry * z - rz * y)
         e4 = w * ry - rw * y - (rz * x - rx * z)
@@ -400,39 +366,13 @@ class Clik:
             q, limited = clipped, True
         return ClikState(q, qd, (qd - qd0) / dtv, smin, limited)
 
-    def step_floats(
-        self,
-        q0: list[float],
-        qd0: list[float],
-        dt: float,
-        ref: Sequence[float],
-    ) -> tuple[list[float], list[float], list[float], float, bool]:
-        """:meth:`step_stacked` (guarded) with the state and the reference as floats, for the
-        controller's tick (``ref`` the 19 floats of :meth:`_eq1`): ``(q, q̇, q̈_d, σ_min,
-        limited)``, the vectors as n floats. The same operations as :meth:`_integrate`,
-        element by element (the vectors have n entries by construction: zip unchecked, its
-        ``strict`` keyword costs as much as a short loop)."""
+    def step_row(
+        self, q0: np.ndarray, qd0: np.ndarray, dt: float, ref: Sequence[float]
+    ) -> ClikState:
+        """:meth:`step_stacked` (guarded) with the reference as the 19 floats of :meth:`_eq1`
+        (the controller keeps one such row per reference tick)."""
         qdd, smin, _ = self._eq1(q0, qd0, ref)
-        vmax, too_fast = self._vmax_f, False
-        qd: list[float] = []
-        for v, a, vm in zip(qd0, qdd.tolist(), vmax):  # noqa: B905
-            v = v + dt * a
-            too_fast = too_fast or abs(v) > vm
-            qd.append(v)
-        if too_fast:  # clip every joint, as q̇.clip(−v_max, v_max)
-            qd = [min(max(v, -vm), vm) for v, vm in zip(qd, vmax)]  # noqa: B905
-        q: list[float] = []
-        outside = False
-        for x, v, mid, half in zip(q0, qd, self._mid_f, self._half_f):  # noqa: B905
-            x = x + dt * v
-            outside = outside or abs(x - mid) > half
-            q.append(x)
-        if outside:  # clip every joint, as q.clip(lo, hi); a clipped joint stops
-            clipped = list(map(min, map(max, q, self._lo_f), self._hi_f))
-            qd = [0.0 if c != x else v for c, x, v in zip(clipped, q, qd)]  # noqa: B905
-            q = clipped
-        qdd_f = [(v - w) / dt for v, w in zip(qd, qd0)]  # noqa: B905
-        return q, qd, qdd_f, smin, too_fast or outside
+        return self._integrate(q0, qd0, qdd, smin, dt)
 
     def pose_ik(
         self, q0: npt.ArrayLike, p_r: npt.ArrayLike, quat_r: npt.ArrayLike, iterations: int = 100

@@ -23,6 +23,7 @@ import numpy.typing as npt
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.control.clik import Clik, ClikState
+from flexauto.control.fused_tick import fused_tracking_tick
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
@@ -120,6 +121,7 @@ class Controller:
         self._track_qd: list[float] = [0.0] * arm.n
         self.sigma_min = float("inf")
         self.limited = False
+        self._fused = fused_tracking_tick(self)  # the tracking tick's fast path, or None
 
     def _set_guards(self, margin: float, velocity: float) -> None:
         """The joint-limit and speed guards of the arm joints, as arrays and as floats."""
@@ -140,7 +142,7 @@ class Controller:
 
     def _set_reference_rows(self) -> None:
         """The reference stacked once for eq. (1), as floats per tick: [p; p̈; ω̇; ṗ; ω; quat]
-        (Clik.step_floats' row), held after the end at the last pose at rest; and per tick
+        (Clik._eq1's row), held after the end at the last pose at rest; and per tick
         the wrench row fed forward, or None (no contact): one list index in the tick."""
         ref = self.reference
         rows = np.hstack([ref.p, ref.a, ref.wd, ref.v, ref.w, ref.quat])  # (K, 19)
@@ -184,13 +186,27 @@ class Controller:
 
     def step(self, q: npt.ArrayLike, qd: npt.ArrayLike, ik_iterations: int = 200) -> Command:
         """One control period from measured full-model ``q`` [rad], ``q̇`` [rad/s]."""
-        q = np.asarray(q, dtype=float)
-        qd = np.asarray(qd, dtype=float)
+        phase = self.phase
+        if (phase == 2 or phase == 3) and self._fused is not None:  # track, hold: fast path
+            k = self._tick - self._phase_start
+            row, phase = (self._hold_row, 3) if k >= self._last else (self._rows[k], phase)
+            out = self._fused(q, qd, k, row, phase, self._track_q, self._track_qd)  # type: ignore[arg-type]
+            if out is not None:
+                cmd, self._track_q, self._track_qd, self.sigma_min = out
+                self.phase, self.limited = phase, False
+                if self._has_grippers:
+                    grip = self.reference.signal("grip", k)
+                    cmd.tau[self.arm.grippers] = self.gripper(q, qd, grip)
+                self._tick += 1
+                return cmd
+        return self._step(np.asarray(q, dtype=float), np.asarray(qd, dtype=float), ik_iterations)
+
+    def _step(self, q: np.ndarray, qd: np.ndarray, ik_iterations: int) -> Command:
+        """:meth:`step` on the general path (every phase; arrays)."""
         if self._tick == 0 and self.ik_steps == 0 and self.phase == 0:
             self.reset(q)
-        q_f, qd_f = q.tolist(), qd.tolist()  # the tick works on floats where vectors are small
         if self.phase < 4:
-            self._check_guards(q_f, qd_f)
+            self._check_guards(q.tolist(), qd.tolist())
         ref_index = -1
         phase = self.phase
         if phase == 2 or phase == 3:  # track, hold
@@ -209,22 +225,21 @@ class Controller:
                     self._track_q, self._track_qd = self.p2p.q1.tolist(), [0.0] * self.arm.n
             else:  # stopped: hold the configuration where the guard tripped
                 state = self._state
-            q_d, qd_d, qdd_d = state.q.tolist(), state.qd.tolist(), state.qdd.tolist()
+            q_d, qd_d, qdd_d = np.array(state.q), np.array(state.qd), np.array(state.qdd)
         wrench = self._wrench_rows[min(ref_index, self._last)] if ref_index >= 0 else None
-        tau_arm, saturated = self.tracker.torque_floats(q, qd, q_f, qd_f, q_d, qd_d, qdd_d, wrench)
+        sat, raw, _ = self.tracker.torque(q, qd, q_d, qd_d, qdd_d, wrench)
         tau = np.zeros(self._nv)
-        tau[self._cols] = tau_arm
+        tau[self._cols] = sat
         if self._has_grippers:
             grip = self.reference.signal("grip", max(ref_index, 0))
             tau[self.arm.grippers] = self.gripper(q, qd, grip)
         self._tick += 1
-        return Command(
-            tau, np.array(q_d), np.array(qd_d), np.array(qdd_d), self.phase, ref_index, saturated
-        )
+        saturated = bool((sat != raw).any())
+        return Command(tau, q_d, qd_d, qdd_d, self.phase, ref_index, saturated)
 
-    def _track(self, k: int) -> tuple[list[float], list[float], list[float]]:
+    def _track(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Eq. (1) at reference tick ``k``; the state handed to the tracker (ZOH-shifted),
-        ``(q_d, q̇_d, q̈_d)`` as n floats each."""
+        ``(q_d, q̇_d, q̈_d)`` (n,) each."""
         if k >= self._last:
             row = self._hold_row
             self.phase = 3
@@ -233,18 +248,12 @@ class Controller:
         # the CLIK state is aligned with reference tick k; eq. (1) at k gives q̈_d(t_k)
         # and integrates to the state of tick k + 1. The torque is held for the whole
         # period, so the tracker gets the reference half a period ahead (ZOH delay).
-        q0, qd0 = self._track_q, self._track_qd
-        q1, qd1, qdd1, smin, limited = self.clik.step_floats(q0, qd0, self.dt, row)
-        self._track_q, self._track_qd = q1, qd1
-        self.sigma_min, self.limited = smin, limited
+        q0, qd0 = np.array(self._track_q), np.array(self._track_qd)
+        new = self.clik.step_row(q0, qd0, self.dt, row)
+        self._track_q, self._track_qd = new.q.tolist(), new.qd.tolist()
+        self.sigma_min, self.limited = new.sigma_min, new.limited
         h = 0.5 * self.dt
-        c = 0.5 * h * h
-        q_d: list[float] = []
-        qd_d: list[float] = []
-        for x, v, a in zip(q0, qd0, qdd1):  # noqa: B905 (n each, by construction)
-            q_d.append(x + h * v + c * a)
-            qd_d.append(v + h * a)
-        return q_d, qd_d, qdd1
+        return q0 + h * qd0 + (0.5 * h * h) * new.qdd, qd0 + h * new.qdd, new.qdd
 
     def _enter(self, phase: int) -> None:
         self.phase = phase

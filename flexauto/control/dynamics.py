@@ -58,6 +58,7 @@ class ModifiedNewtonEuler:
         self._coulomb = arm.robot.coulomb
         self._viscous = arm.robot.viscous
         self._lower = np.tril_indices(arm.nv, -1)
+        # as floats for the controller's fused tick (flexauto.control.fused_tick)
         self._coulomb_f = np.asarray(self._coulomb, dtype=float).tolist()
         self._viscous_f = np.asarray(self._viscous, dtype=float).tolist()
 
@@ -101,36 +102,6 @@ class ModifiedNewtonEuler:
         g = pin.computeGeneralizedGravity(m, d, q)
         f = self._viscous * qd_a + self._coulomb * np.tanh(qd_a / self.smoothing)
         return M @ qdd_a + C @ qd_a + g + f
-
-    def tau_floats(
-        self, q: np.ndarray, qd: np.ndarray, qd_a: list[float], qdd_a: list[float]
-    ) -> list[float]:
-        """``NE*`` with ``q̇_a, q̈_a`` given as floats (the controller's tick).  # nv floats
-
-        The same operations as :meth:`terms` in the same order: the library calls, the two
-        matrix products by BLAS, ``tanh`` by numpy (its vector ``tanh`` is not libm's), the
-        sums and the friction element by element on floats.
-        """
-        m, d = self.arm.model, self._data
-        M = pin.crba(m, d, q)
-        C = pin.computeCoriolisMatrix(m, d, q, qd)
-        g = pin.computeGeneralizedGravity(m, d, q)
-        s = self.smoothing
-        X = np.array([qd_a, qdd_a, [v / s for v in qd_a]])  # (3, nv)
-        th = np.tanh(X[2]).tolist()
-        return [
-            mq + cq + gj + (vis * v + cou * t)
-            for mq, cq, gj, vis, v, cou, t in zip(
-                M.dot(X[1]).tolist(),
-                C.dot(X[0]).tolist(),
-                g.tolist(),
-                self._viscous_f,
-                qd_a,
-                self._coulomb_f,
-                th,
-                strict=True,
-            )
-        ]
 
     def __call__(
         self, q: npt.ArrayLike, qd: npt.ArrayLike, qd_a: npt.ArrayLike, qdd_a: npt.ArrayLike

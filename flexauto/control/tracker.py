@@ -64,9 +64,8 @@ class PassivityTracker:
         idx = arm.arm
         contiguous = bool(np.all(np.diff(idx) == 1))
         self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
-        # the same, as floats for the tick (K_V is one gain for every joint)
+        # the same, as floats for the fused tick (K_V is one gain for every joint)
         self._k_v = float(gains.k_v)
-        self._cols_f = [int(i) for i in idx]
         self._K_f = self.K.tolist()
         self._limit_f = self.limit.tolist()
 
@@ -98,54 +97,6 @@ class PassivityTracker:
             tau += self._jacobian(q).T @ wrench
         sat = np.minimum(np.maximum(tau, -self.limit), self.limit)  # (n,)
         return sat, tau, r
-
-    def torque_floats(
-        self,
-        q: np.ndarray,
-        qd: np.ndarray,
-        q_f: list[float],
-        qd_f: list[float],
-        q_d: list[float],
-        qd_d: list[float],
-        qdd_d: list[float],
-        wrench: np.ndarray | None = None,
-    ) -> tuple[list[float], bool]:
-        """The law in the controller's tick: ``(tau, saturated)``, ``tau`` as n floats.
-
-        ``q, q̇`` are the measured arrays (nv,) and ``q_f, qd_f`` the same as floats; the arm
-        references are floats (n). The same operations as :meth:`torque`, in the same order:
-        element by element on floats, the matrix products by BLAS.
-        """
-        k_v = self._k_v
-        qd_a = list(qd_f)  # tool entries: the measured speeds
-        qdd_a = [0.0] * len(qd_f)  # tool entries: 0
-        r = []
-        for j, i in enumerate(self._cols_f):
-            e = q_d[j] - q_f[i]
-            ed = qd_d[j] - qd_f[i]
-            ke = k_v * e
-            r.append(ed + ke)
-            qd_a[i] = qd_d[j] + ke
-            qdd_a[i] = qdd_d[j] + k_v * ed
-        ne = self.ne.tau_floats(q, qd, qd_a, qdd_a)
-        c = self._cols
-        ne_arm = ne[c] if isinstance(c, slice) else [ne[i] for i in self._cols_f]
-        tau: list[float] = []
-        saturated = False
-        if wrench is None:
-            for t, k, rj, lim in zip(ne_arm, self._K_f, r, self._limit_f):  # noqa: B905 (n each)
-                t = t + k * rj
-                u = lim if t > lim else -lim if t < -lim else t  # clip at ±lim
-                saturated = saturated or u != t
-                tau.append(u)
-        else:  # + Jᵀ w
-            jw = self._jacobian(q).T.dot(wrench).tolist()
-            for t, k, rj, w, lim in zip(ne_arm, self._K_f, r, jw, self._limit_f):  # noqa: B905
-                t = t + k * rj + w
-                u = lim if t > lim else -lim if t < -lim else t
-                saturated = saturated or u != t
-                tau.append(u)
-        return tau, saturated
 
     def __call__(
         self,

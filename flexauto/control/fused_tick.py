@@ -1,0 +1,220 @@
+"""The tracking tick fused into one pass (issue 13): the controller's fast path.
+
+One control period while tracking is, in this order: eq. (1) at the CLIK state (the
+library calls: forward kinematics with velocities, joint Jacobians, the tcp placement,
+Jacobian and classical acceleration, one LAPACK SVD), the guarded semi-implicit Euler step,
+the half-period ZOH shift, the position and speed guards on the measurement, and the
+passivity-based law ``u = NE*(q, q̇, q̇_a, q̈_a) + K r (+ Jᵀ w)`` with its saturation (CRBA,
+the Coriolis matrix, gravity, the tcp Jacobian at the measured joints). The laws, their
+gains and their proofs are the ones of :class:`~flexauto.control.clik.Clik`,
+:class:`~flexauto.control.tracker.PassivityTracker` and
+:class:`~flexauto.control.dynamics.ModifiedNewtonEuler`, which stay the readable, general
+code; here the same operations run in the same order on Python floats (a numpy call on a
+6-vector costs as much as the whole row in floats), the matrix products and the SVD with
+BLAS/LAPACK on the same operands in the same memory layout, so the tick is bit-identical to
+the general path (``tests/test_control_law_reference.py`` checks both against the plain
+transcription in ``tests/reference_law.py``). The joints' vectors go through one loop, the
+library functions and every constant are bound once in a closure, and nothing per tick is
+built that the :class:`~flexauto.control.controller.Command` does not return.
+
+The fast path covers the common case: a 6-DOF task (no free tool axis) on an arm whose
+joints come first in the model. A tick where a limit would clip the Euler step, a guard
+would trip or LAPACK does not converge returns ``None`` before any state is written, and
+the controller runs the general path for it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dgesdd
+
+if TYPE_CHECKING:
+    from flexauto.control.controller import Command, Controller
+
+__all__ = ["FusedTick", "fused_tracking_tick"]
+
+FusedTick = Callable[
+    [np.ndarray, np.ndarray, int, Sequence[float], int, list[float], list[float]],
+    "tuple[Command, list[float], list[float], float] | None",
+]
+"""``tick(q, q̇, k, row, phase, q0, q̇0)``: measured full-model ``q, q̇`` (nv,), reference
+tick ``k`` and its row (19 floats, :meth:`Clik._eq1`), the phase to report, the CLIK state
+as n floats each; returns ``(command, q1, q̇1, σ_min)`` (the CLIK state of tick ``k + 1``) or
+``None`` (the general path must run this tick)."""
+
+
+def fused_tracking_tick(ctl: Controller) -> FusedTick | None:
+    """The fused tracking tick of ``ctl``, or ``None`` where it does not apply (a free tool
+    axis, or arm joints that are not the model's first ``n``)."""
+    clik, n = ctl.clik, ctl.arm.n
+    if clik.free_tool_axis or not np.array_equal(ctl.arm.arm, np.arange(n)) or clik._qc is None:
+        return None
+    reference = _reference_step(ctl)
+    torque = _torque(ctl)
+    asarray = np.asarray
+
+    def tick(
+        q: np.ndarray,
+        qd: np.ndarray,
+        k: int,
+        row: Sequence[float],
+        phase: int,
+        q0: list[float],
+        qd0: list[float],
+    ) -> tuple[Command, list[float], list[float], float] | None:
+        q = asarray(q, dtype=float)
+        qd = asarray(qd, dtype=float)
+        qd_f = qd.tolist()
+        step = reference(q.tolist(), qd_f, row, q0, qd0)
+        if step is None:
+            return None
+        q1, qd1, smin, q_d, qd_d, qdd_d, r, qd_a, qdd_a = step
+        return torque(q, qd, qd_f, k, phase, q_d, qd_d, qdd_d, r, qd_a, qdd_a), q1, qd1, smin
+
+    return tick
+
+
+_Step = tuple[
+    list[float], list[float], float, list[float], list[float], list[float], list[float],
+    list[float], list[float],
+]  # fmt: skip
+
+
+def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
+    """Eq. (1) at the CLIK state, then per joint the guarded Euler step, the ZOH-shifted
+    reference, the guards on the measurement and the tracker's ``r, q̇_a, q̈_a`` (arm
+    entries); ``None`` where a limit clips, a guard trips or LAPACK does not converge."""
+    clik = ctl.clik
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    fk, jac, place = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacement
+    frame_jac, frame_acc = pin.getFrameJacobian, pin.getFrameClassicalAcceleration
+    xyzquat, array, gesdd = pin.SE3ToXYZQUAT, np.array, dgesdd
+    m, d, fid, cols = clik._model, clik._data, clik._fid, slice(0, ctl.arm.n)
+    q_full, v_full, zero, qc, vc = clik._q, clik._v, clik._zero, clik._qc, clik._vc
+    assert qc is not None and vc is not None  # the arm columns are a slice
+    g = clik.gains
+    kv, kw, kp, ko, sigma0, lambda2 = g.kv, g.kw, g.kp, g.ko, g.dls_sigma, g.dls_lambda**2
+    limits = (clik._vmax_f, clik._mid_f, clik._half_f)
+    guards = tuple(lim[: ctl.arm.n] for lim in ctl._guard_limits_f)  # arm joints: the others ±inf
+    k_v, dt = ctl.tracker._k_v, ctl.dt
+    h = 0.5 * dt  # the ZOH shift: the torque is held for the whole period
+    c = 0.5 * h * h
+
+    def step(
+        q_f: list[float], qd_f: list[float], row: Sequence[float], q0: list[float],
+        qd0: list[float],
+    ) -> _Step | None:  # fmt: skip
+        qc[...] = q0
+        vc[...] = qd0
+        fk(m, d, q_full, v_full, zero)
+        jac(m, d)
+        px_, py_, pz_, x, y, z, w = xyzquat(place(m, d, fid)).tolist()
+        J = array(frame_jac(m, d, fid, lwa)[:, cols], order="F")  # (6, n)
+        j0, j1, j2, j3, j4, j5 = frame_acc(m, d, fid, lwa).vector.tolist()  # J̇ q̇_d
+        px, py, pz, a0, a1, a2, a3, a4, a5, v0, v1, v2, v3, v4, v5, rw, rx, ry, rz = row
+        if rw * w + rx * x + ry * y + rz * z < 0.0:  # the shorter rotation
+            rw, rx, ry, rz = -rw, -rx, -ry, -rz
+        t0, t1, t2, t3, t4, t5 = J.dot(vc).tolist()  # the tcp twist J q̇_d
+        b = array(  # ν − J̇ q̇_d, with e_o = η_fk ε_r − η_r ε_fk − ε_r × ε_fk
+            [
+                a0 + kv * (v0 - t0) + kp * (px - px_) - j0,
+                a1 + kv * (v1 - t1) + kp * (py - py_) - j1,
+                a2 + kv * (v2 - t2) + kp * (pz - pz_) - j2,
+                a3 + kw * (v3 - t3) + ko * (w * rx - rw * x - (ry * z - rz * y)) - j3,
+                a4 + kw * (v4 - t4) + ko * (w * ry - rw * y - (rz * x - rx * z)) - j4,
+                a5 + kw * (v5 - t5) + ko * (w * rz - rw * z - (rx * y - ry * x)) - j5,
+            ]
+        )
+        U, s, Vt, info = gesdd(J, 1, 0, overwrite_a=1)
+        sv = s.tolist()
+        smin = sv[-1]
+        lam2 = 0.0 if smin >= sigma0 else (1.0 - (smin / sigma0) ** 2) * lambda2
+        # q̈_d = J⁺ (ν − J̇ q̇_d), J⁺ = V diag(σ / (σ² + λ²)) Uᵀ
+        qdd = (Vt.T * array([si / (si * si + lam2) for si in sv])).dot(U.T).dot(b).tolist()
+        out: _Step = ([], [], smin, [], [], [], [], [], [])
+        q1, qd1, _, q_d, qd_d, qdd_d, r, qd_a, qdd_a = out
+        for x0, v, a, vm, mi, ha, xm, vm_, lo, hi, gv in zip(  # noqa: B905 (n each)
+            q0, qd0, qdd, *limits, q_f, qd_f, *guards
+        ):
+            u = v + dt * a
+            y1 = x0 + dt * u
+            if abs(u) > vm or abs(y1 - mi) > ha or xm < lo or xm > hi or abs(vm_) > gv:
+                return None  # a limit clips or a guard trips: the general path
+            a1 = (u - v) / dt
+            q1.append(y1)
+            qd1.append(u)
+            xs = x0 + h * v + c * a1
+            us = v + h * a1
+            q_d.append(xs)
+            qd_d.append(us)
+            qdd_d.append(a1)
+            e = xs - xm
+            ed = us - vm_
+            ke = k_v * e
+            r.append(ed + ke)
+            qd_a.append(us + ke)
+            qdd_a.append(a1 + k_v * ed)
+        return out if info == 0 else None
+
+    return step
+
+
+def _torque(ctl: Controller) -> Callable[..., Command]:
+    """``u = NE*(q, q̇, q̇_a, q̈_a) + K r (+ Jᵀ w)``, saturated, and the command."""
+    from flexauto.control.controller import Command  # (controller imports this module)
+
+    tr, n, nv = ctl.tracker, ctl.arm.n, ctl.arm.nv
+    lwa, fid = pin.LOCAL_WORLD_ALIGNED, ctl.clik._fid
+    crba, coriolis = pin.crba, pin.computeCoriolisMatrix
+    gravity, jac_at = pin.computeGeneralizedGravity, pin.computeFrameJacobian
+    tanh, array, m, cols = np.tanh, np.array, ctl.arm.model, slice(0, n)
+    d_ne, d_jac, q_nom = tr.ne._data, tr._data, tr._qn
+    gain, limit = tr._K_f, tr._limit_f
+    viscous, coulomb, smooth = tr.ne._viscous_f, tr.ne._coulomb_f, tr.ne.smoothing
+    tail = [0.0] * (nv - n)  # tool entries of the torque and of q̈_a
+    wrench_rows, last = ctl._wrench_rows, ctl._last
+
+    def torque(
+        q: np.ndarray, qd: np.ndarray, qd_f: list[float], k: int, phase: int,
+        q_d: list[float], qd_d: list[float], qdd_d: list[float], r: list[float],
+        qd_a: list[float], qdd_a: list[float],
+    ) -> Command:  # fmt: skip
+        qd_a += qd_f[n:]  # tool entries: the measured speeds
+        qdd_a += tail
+        # NE* = M q̈_a + C q̇_a + g + f(q̇_a) at the measurement (ModifiedNewtonEuler)
+        M = crba(m, d_ne, q)
+        C = coriolis(m, d_ne, q, qd)
+        grav = gravity(m, d_ne, q).tolist()
+        X = array([qd_a, qdd_a, [va / smooth for va in qd_a]])  # (3, nv)
+        th = tanh(X[2]).tolist()
+        mq, cq = M.dot(X[1]).tolist(), C.dot(X[0]).tolist()
+        tau: list[float] = []
+        saturated = False
+        wrench = wrench_rows[k if k < last else last]
+        if wrench is None:
+            for t, ct, gj, vi, va, co, tj, kj, rj, lim in zip(  # noqa: B905 (n: r)
+                mq, cq, grav, viscous, qd_a, coulomb, th, gain, r, limit
+            ):
+                t = t + ct + gj + (vi * va + co * tj) + kj * rj
+                u = lim if t > lim else -lim if t < -lim else t  # clip at ±lim
+                saturated = saturated or u != t
+                tau.append(u)
+        else:  # + Jᵀ w, the tcp Jacobian at the measured arm joints, tool nominal
+            q_nom[cols] = q[cols]
+            jw = array(jac_at(m, d_jac, q_nom, fid, lwa)[:, cols], order="F").T.dot(wrench)
+            for t, ct, gj, vi, va, co, tj, kj, rj, wj, lim in zip(  # noqa: B905 (n: r)
+                mq, cq, grav, viscous, qd_a, coulomb, th, gain, r, jw.tolist(), limit
+            ):
+                t = t + ct + gj + (vi * va + co * tj) + kj * rj + wj
+                u = lim if t > lim else -lim if t < -lim else t
+                saturated = saturated or u != t
+                tau.append(u)
+        return Command(
+            array(tau + tail), array(q_d), array(qd_d), array(qdd_d), phase, k, saturated
+        )
+
+    return torque
