@@ -43,6 +43,12 @@ ROT_WEIGHT = 0.3  # [m/rad]: orientation error counts like this length in the re
 _STALL_ITER = 8  # after this many iterations ...
 _STALL_COST = 1e-6  # ... a start whose ½|e|² is still above this (about 1.4 mm) is given up
 _LOCAL = pin.LOCAL
+_joint_jacobians, _place, _frame_jacobian = (
+    pin.computeJointJacobians,
+    pin.updateFramePlacement,
+    pin.getFrameJacobian,
+)
+_log6, _jlog6, _matmul, _dposv = pin.log6, pin.Jlog6, np.matmul, lapack.dposv
 
 
 class IKResult(NamedTuple):
@@ -176,30 +182,11 @@ class PoseIK:
         q[self.arm.arm] = np.asarray(q_arm, dtype=float)
         return self.arm.robot.tcp_pose(q, self._data)
 
-    def _linearise(self, q: np.ndarray, L: _Lin) -> float:
-        """Weighted residual and Jacobian at ``q`` into ``L``; returns ``½ eᵀW²e``.
-
-        Full pose: ``e = log6(M_d⁻¹ M(q))`` (tcp axes) with the exact Jacobian
-        ``Jlog6 J_local``; the step is ``−(JᵀW²J + λI)⁻¹ JᵀW²e``. Free tool axis: see
-        :meth:`_linearise_axis`.
-        """
-        if self.free_axis:
-            return self._linearise_axis(q, L)
-        m, d, fid = self._model, self._data, self._fid
-        pin.computeJointJacobians(m, d, q)  # (computeFrameJacobian in LOCAL axes places nothing)
-        dM = self._Md.actInv(pin.updateFramePlacement(m, d, fid))  # M_d⁻¹ M
-        J = pin.getFrameJacobian(m, d, fid, _LOCAL)
-        np.matmul(pin.Jlog6(dM), J if self._all_cols else J[:, self._cols], out=L.GJ)
-        L.Ge[:] = pin.log6(dM).vector
-        L.G *= self._wcol
-        np.matmul(L.GT, L.G, out=L.H)
-        L.aux = dM
-        return 0.5 * L.H.item(-1)
-
     def _linearise_axis(self, q: np.ndarray, L: _Lin) -> float:
-        """Tool-axis residual in tcp axes: ``[Rᵀ(p − p_d); −w θ (e_z × z_d')/|e_z × z_d'|]``
-        with ``z_d' = Rᵀ z_d`` (its z component is 0) and the LOCAL Jacobian whose angular z
-        row (rotation about the tool axis) is dropped."""
+        """Linearise at ``q`` into ``L``, returns ``½ eᵀW²e``. The tool-axis residual in tcp
+        axes, ``[Rᵀ(p − p_d); −w θ (e_z × z_d')/|e_z × z_d'|]`` with ``z_d' = Rᵀ z_d`` (its z
+        component is 0), and the LOCAL Jacobian whose angular z row (rotation about the tool
+        axis) is dropped."""
         m, d, fid = self._model, self._data, self._fid
         pin.computeJointJacobians(m, d, q)
         M = pin.updateFramePlacement(m, d, fid)
@@ -261,88 +248,102 @@ class PoseIK:
             position_tol: Position tolerance [m].
             rotation_tol: Orientation (or tool-axis) tolerance [rad].
         """
+        free_axis = self.free_axis
         R, p = target.rotation, target.translation
-        if self.free_axis:
+        if free_axis:
             self._p_d = p.tolist()
             self._z_d = R[:, 2].tolist()
-        else:
-            self._Md = pin.SE3(R, p)
-        lo, hi, cols = self.lower, self.upper, self._cols
+        Md = pin.SE3(R, p)
+        m, d, fid, wcol = self._model, self._data, self._fid, self._wcol
+        lo, hi, cols, direct = self.lower, self.upper, self._cols, self._direct
+        jcols = None if self._all_cols else cols
         lo_l, hi_l = self._lower_l, self._upper_l
         qc, qt = self._qc, self._qt  # full joint vectors: current, trial  # (nq,)
         if self._tool_cols:
             tool = self.q_tool if q_tool is None else q_tool
             qc[:] = tool
             qt[:] = tool
-        qa = np.minimum(np.maximum(np.asarray(q0, dtype=float), lo), hi)  # (n,)
-        if self._direct:
-            qc = qa
-        else:
-            qc[cols] = qa
+        q = np.minimum(np.maximum(np.asarray(q0, dtype=float), lo), hi)  # (n,) the trial
+        qa = q
         Lc, Lt = self._lin
-        linearise = self._linearise
-        cost = linearise(qc, Lc)
         # below this cost both tolerances may hold: only then are the errors computed
         near = 0.5 * (position_tol * position_tol + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0
-        pos = ang = math.inf
-        mu = 1.0
-        lam_in = 0.0  # the damping now on Lc's diagonal
+        mu, lam_in, cost = 1.0, 0.0, math.inf  # lam_in: the damping now on Lc's diagonal
         limit = self.max_iter if max_iter is None else max_iter
+        stall_iter = self._stall_iter
         it = 0
-        while it < limit:
+        while True:
+            # the trial q: linearise (the start is the first trial, always taken)
+            if direct:
+                qt = q
+            else:
+                qt[cols] = q
+            if free_axis:
+                cost2 = self._linearise_axis(qt, Lt)
+            else:  # e = log6(M_d⁻¹ M(q)) in tcp axes, its exact Jacobian Jlog6 J_local (inline:
+                # a method call and its attribute look-ups cost a tenth of an iteration)
+                _joint_jacobians(m, d, qt)  # (computeFrameJacobian in LOCAL places nothing)
+                dM = Md.actInv(_place(m, d, fid))  # M_d⁻¹ M
+                J = _frame_jacobian(m, d, fid, _LOCAL)
+                _matmul(_jlog6(dM), J if jcols is None else J[:, jcols], out=Lt.GJ)
+                Lt.Ge[:] = _log6(dM).vector
+                Lt.G *= wcol
+                _matmul(Lt.GT, Lt.G, out=Lt.H)
+                Lt.aux = dM
+                cost2 = 0.5 * Lt.H.item(-1)
+            if cost2 < cost:
+                qc, qt, Lc, Lt = qt, qc, Lt, Lc
+                cost, qa, lam_in = cost2, q, 0.0
+                if it:
+                    mu = max(mu * 0.3, 1e-3)
+            else:
+                mu *= 6.0
+                if mu > 1e6:
+                    break
+            if it >= limit:
+                break
             if cost < near:
                 pos, ang = self._errors(Lc)
                 if pos <= position_tol and ang <= rotation_tol:
                     return IKResult(qa, True, pos, ang, it)
-            if it >= self._stall_iter and cost > _STALL_COST:
+            if it >= stall_iter and cost > _STALL_COST:
                 break  # still far away after many steps: a poor start, let the next one try
             it += 1
             lam = mu * cost + 1e-9
             Lc.diag += lam - lam_in
             lam_in = lam
-            _, dq, info = lapack.dposv(Lc.A, Lc.b)
-            step = qa - dq
+            _, dq, info = _dposv(Lc.A, Lc.b)
+            q = qa - dq
             if info == 0:
-                for x, a, b in zip(step.tolist(), lo_l, hi_l, strict=True):
+                for x, a, b in zip(q.tolist(), lo_l, hi_l, strict=True):
                     if x < a or x > b:  # a limit left
-                        step = self._held_step(Lc, qa, step, lam)
+                        q = self._held_step(Lc, qa, q, lam)
                         break
             else:
-                step = self._held_step(Lc, qa, step, lam)
-            if self._direct:
-                qt = step
-            else:
-                qt[cols] = step
-            cost2 = linearise(qt, Lt)
-            if cost2 < cost:
-                qc, qt, Lc, Lt = qt, qc, Lt, Lc
-                cost, qa, lam_in = cost2, step, 0.0
-                mu = max(mu * 0.3, 1e-3)
-            else:
-                mu *= 6.0
-                if mu > 1e6:
-                    break
+                q = self._held_step(Lc, qa, q, lam)
         pos, ang = self._errors(Lc)
         ok = pos <= position_tol and ang <= rotation_tol
         return IKResult(qa, ok, pos, ang, it)
 
     def _held_step(self, L: _Lin, qa: np.ndarray, step: np.ndarray, lam: float) -> np.ndarray:
-        """Re-solve with the joints that would leave their range held at the limit."""
+        """Re-solve with the joints that would leave their range held at the limit.
+
+        From the damped normal equations in ``L`` (damping ``lam`` on their diagonal): the
+        free joints' block, their right-hand side plus the coupling to the held joints' move;
+        the held rows and columns are replaced by the identity (their solved move is 0).
+        """
         lo, hi = self.lower, self.upper
-        J, e = L.GJ, L.Ge
-        out = (step < lo) | (step > hi)
-        held = np.minimum(np.maximum(step, lo), hi) - qa  # the held joints' move
-        Jf = J.copy()
-        Jf[:, out] = 0.0
-        A = Jf.T @ Jf
-        A.ravel()[:: self.n + 1] += lam
-        b = Jf.T @ (e + J[:, out] @ held[out])
-        _, dq, info = lapack.dposv(A, b)
+        held = np.minimum(np.maximum(step, lo), hi)
+        free = held == step  # (n,) the joints the step keeps inside their range
+        h = held - qa  # (n,) the held joints' move
+        h[free] = 0.0
+        A = L.A * np.multiply.outer(free, free)  # (n, n)
+        A.ravel()[:: self.n + 1] += ~free
+        rhs = (L.b + L.A @ h) * free  # (n,)
+        _, dq, info = lapack.dposv(A, rhs)
         if info != 0:
-            dq = np.linalg.lstsq(A, b, rcond=None)[0]
-        dq = -dq
-        dq[out] = held[out]
-        return np.minimum(np.maximum(qa + dq, lo), hi)
+            dq = np.linalg.lstsq(A, rhs, rcond=None)[0]
+        return np.minimum(np.maximum(qa - dq + h, lo), hi)
 
     def solve_from(
         self,
