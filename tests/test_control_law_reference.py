@@ -122,3 +122,48 @@ def test_the_clik_equals_the_reference_in_both_inverse_branches() -> None:
         np.testing.assert_allclose(new.qdd, qdd1, rtol=0, atol=1e-9)  # (qd1 - qd) / dt
         assert new.sigma_min == pytest.approx(smin, abs=1e-12)
     assert branches == {True, False}
+
+
+def test_the_fused_tick_equals_the_general_path_on_random_states() -> None:
+    """Tracking ticks from random CLIK states near a smooth reference whose wrist passes
+    through alignment (so both the pseudo-inverse and the damped branch run), random
+    measurements, contact on every other tick: the fused tick's command and next CLIK state
+    equal the general path's bit for bit."""
+    scene = SceneSetup.load("door")
+    arm = ControlModel.from_assembly(Assembly.from_string(SEQ), scene.base_pose)
+    t = np.arange(0.0, 2.0, 0.002)
+    path = SEED + np.outer(np.sin(0.5 * np.pi * t), [0.3, -0.2, 0.25, 0.4, 0.0, 0.5])  # (T, 6)
+    path[:, 4] = 0.05 * np.cos(0.5 * np.pi * t)  # the wrist aligns around t = 1 s
+    poses = [arm.tcp_pose(qk) for qk in path]
+    contact = np.where(np.arange(t.size) % 2 == 0, 1.0, 0.0)
+    ref = TaskReference.from_arrays(
+        t,
+        np.array([T.translation for T in poses]),
+        np.array([T.quaternion for T in poses]),
+        0.002,
+        {"contact": contact},
+    )
+    fast = Controller(arm, ref, Gains(), scene.wrench)
+    general = Controller(arm, ref, Gains(), scene.wrench)
+    general._fused = None
+    rng = np.random.default_rng(5)
+    branches, ran = set(), 0
+    velocity = np.gradient(path, t, axis=0)
+    for _ in range(300):
+        k = int(rng.integers(0, len(ref) - 1))
+        q0 = path[k] + 1e-5 * rng.normal(size=6)
+        qd0 = velocity[k] + 1e-4 * rng.normal(size=6)
+        q = arm.full_q(q0 + 1e-2 * rng.normal(size=6))
+        qd = np.append(qd0 + 0.05 * rng.normal(size=6), 0.0)
+        for ctl in (fast, general):
+            ctl.phase, ctl._phase_start, ctl._tick, ctl.ik_steps = 2, 0, k, 1
+            ctl._track_q, ctl._track_qd = q0.tolist(), qd0.tolist()
+        a, b = fast.step(q, qd), general.step(q, qd)
+        if not fast.limited:  # (a clipped step ran the general path in both)
+            ran += 1
+            branches.add(fast.sigma_min < Gains().dls_sigma)
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y), (k, a, b)
+        assert fast._track_q == general._track_q and fast._track_qd == general._track_qd
+        assert fast.sigma_min == general.sigma_min
+    assert branches == {True, False} and ran > 250, (branches, ran)

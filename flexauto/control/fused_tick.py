@@ -132,9 +132,12 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
         U, s, Vt, info = gesdd(J, 1, 0, overwrite_a=1)
         sv = s.tolist()
         smin = sv[-1]
-        lam2 = 0.0 if smin >= sigma0 else (1.0 - (smin / sigma0) ** 2) * lambda2
-        # q̈_d = J⁺ (ν − J̇ q̇_d), J⁺ = V diag(σ / (σ² + λ²)) Uᵀ
-        qdd = (Vt.T * array([si / (si * si + lam2) for si in sv])).dot(U.T).dot(b).tolist()
+        # q̈_d = J⁺ (ν − J̇ q̇_d), J⁺ = V diag(σ / (σ² + λ²)) Uᵀ (λ² = 0 above σ_0: σ² + 0 is σ²)
+        if smin >= sigma0:
+            w_s = s / (s * s)
+        else:
+            w_s = s / (s * s + (1.0 - (smin / sigma0) ** 2) * lambda2)
+        qdd = (Vt.T * w_s).dot(U.T).dot(b).tolist()
         out: _Step = ([], [], smin, [], [], [], [], [], [])
         q1, qd1, _, q_d, qd_d, qdd_d, r, qd_a, qdd_a = out
         for x0, v, a, vm, mi, ha, xm, vm_, lo, hi, gv in zip(  # noqa: B905 (n each)
@@ -189,9 +192,10 @@ def _torque(ctl: Controller) -> Callable[..., Command]:
         M = crba(m, d_ne, q)
         C = coriolis(m, d_ne, q, qd)
         grav = gravity(m, d_ne, q).tolist()
-        X = array([qd_a, qdd_a, [va / smooth for va in qd_a]])  # (3, nv)
-        th = tanh(X[2]).tolist()
-        mq, cq = M.dot(X[1]).tolist(), C.dot(X[0]).tolist()
+        X = array([qd_a, qdd_a])  # (2, nv)
+        qd_arr = X[0]
+        th = tanh(qd_arr / smooth).tolist()
+        mq, cq = M.dot(X[1]).tolist(), C.dot(qd_arr).tolist()
         tau: list[float] = []
         saturated = False
         wrench = wrench_rows[k if k < last else last]
@@ -205,7 +209,7 @@ def _torque(ctl: Controller) -> Callable[..., Command]:
                 tau.append(u)
         else:  # + Jᵀ w, the tcp Jacobian at the measured arm joints, tool nominal
             q_nom[cols] = q[cols]
-            jw = array(jac_at(m, d_jac, q_nom, fid, lwa)[:, cols], order="F").T.dot(wrench)
+            jw = jac_at(m, d_jac, q_nom, fid, lwa)[:, cols].T.dot(wrench)  # (numpy: a C copy)
             for t, ct, gj, vi, va, co, tj, kj, rj, wj, lim in zip(  # noqa: B905 (n: r)
                 mq, cq, grav, viscous, qd_a, coulomb, th, gain, r, jw.tolist(), limit
             ):
