@@ -48,7 +48,7 @@ _joint_jacobians, _place, _frame_jacobian = (
     pin.updateFramePlacement,
     pin.getFrameJacobian,
 )
-_log6, _jlog6, _matmul, _dposv = pin.log6, pin.Jlog6, np.matmul, lapack.dposv
+_log6, _jlog6, _dot, _dposv = pin.log6, pin.Jlog6, np.dot, lapack.dposv
 
 
 class IKResult(NamedTuple):
@@ -76,13 +76,14 @@ class _Lin:
     last column) and ``eᵀW²e`` (its corner): one matrix product for the three.
     """
 
-    __slots__ = ("A", "G", "GJ", "GT", "Ge", "H", "aux", "b", "diag")
+    __slots__ = ("A", "G", "GJ", "Ge", "Gt", "GtJ", "H", "aux", "b", "diag")
 
     def __init__(self, n: int) -> None:
-        self.G = np.zeros((6, n + 1))  # (6, n+1)
-        self.GT = self.G.T
+        self.Gt = np.zeros((n + 1, 6))  # Gᵀ in C order (np.dot writes its row blocks)  # (n+1, 6)
+        self.G = self.Gt.T  # (6, n+1)
+        self.GtJ = self.Gt[:n]  # (W J)ᵀ  # (n, 6)
         self.GJ = self.G[:, :n]  # W J  # (6, n)
-        self.Ge = self.G[:, n]  # W e  # (6,)
+        self.Ge = self.Gt[n]  # W e  # (6,)
         self.H = np.zeros((n + 1, n + 1))  # (n+1, n+1)
         self.A = self.H[:n, :n]
         self.b = self.H[:n, n]
@@ -168,7 +169,7 @@ class PoseIK:
         self._tool_cols = not self._direct
         self._qc, self._qt = self.q_tool.copy(), self.q_tool.copy()  # (nq,) work vectors
         self._lower_l, self._upper_l = self.lower.tolist(), self.upper.tolist()
-        self._wcol = np.array([[1.0], [1.0], [1.0], [ROT_WEIGHT], [ROT_WEIGHT], [ROT_WEIGHT]])
+        self._wrow = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])  # (6,)
         self._lin = (_Lin(arm.n), _Lin(arm.n))  # current and trial linearisation  # (6, 1)
 
     @property
@@ -215,7 +216,7 @@ class PoseIK:
         )
         GJ[5] = 0.0
         GJ[3:5] *= ROT_WEIGHT
-        np.matmul(L.GT, L.G, out=L.H)
+        np.dot(L.Gt, L.G, out=L.H)
         L.aux = ang
         return 0.5 * L.H.item(-1)
 
@@ -254,7 +255,7 @@ class PoseIK:
             self._p_d = p.tolist()
             self._z_d = R[:, 2].tolist()
         Md = pin.SE3(R, p)
-        m, d, fid, wcol = self._model, self._data, self._fid, self._wcol
+        m, d, fid, wrow = self._model, self._data, self._fid, self._wrow
         lo, hi, cols, direct = self.lower, self.upper, self._cols, self._direct
         jcols = None if self._all_cols else cols
         lo_l, hi_l = self._lower_l, self._upper_l
@@ -285,10 +286,11 @@ class PoseIK:
                 _joint_jacobians(m, d, qt)  # (computeFrameJacobian in LOCAL places nothing)
                 dM = Md.actInv(_place(m, d, fid))  # M_d⁻¹ M
                 J = _frame_jacobian(m, d, fid, _LOCAL)
-                _matmul(_jlog6(dM), J if jcols is None else J[:, jcols], out=Lt.GJ)
+                Jt = J.T if jcols is None else J[:, jcols].T
+                _dot(Jt, _jlog6(dM).T, out=Lt.GtJ)  # (Jlog6 J)ᵀ
                 Lt.Ge[:] = _log6(dM).vector
-                Lt.G *= wcol
-                _matmul(Lt.GT, Lt.G, out=Lt.H)
+                Lt.Gt *= wrow
+                _dot(Lt.Gt, Lt.G, out=Lt.H)
                 Lt.aux = dM
                 cost2 = 0.5 * Lt.H.item(-1)
             if cost2 < cost:
