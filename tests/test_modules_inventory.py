@@ -123,17 +123,26 @@ def test_inventory_errors(improv_db: Path, tmp_path: Path) -> None:
     bad.write_text(f'library = "{improv_db}"\nend_effectors = ["pen"]\n[tools]\nscrew = 1\n')
     with pytest.raises(ModuleError, match=r"\[tools\] has \['screw'\]"):
         ModuleSet.load(bad)
-    bad.write_text(f'library = "{improv_db}"\nend_effectors = ["pb145"]\n[tools]\n')
+    bad.write_text(f'library = "{improv_db}"\nend_effectors = ["pb145"]\n[tools]\nsize = 1\n')
     with pytest.raises(ModuleError, match="tools must be end-effectors"):
         ModuleSet.load(bad)
-    bad.write_text(f'library = "{improv_db}"\nend_effectors = ["base"]\n[tools]\n')
+    bad.write_text(f'library = "{improv_db}"\nend_effectors = ["base"]\n[tools]\nsize = 1\n')
     with pytest.raises(ModuleError, match="tools must be end-effectors"):
         ModuleSet.load(bad)
-    bad.write_text(f'library = "{improv_db}"\nend_effectors = "pen"\n[tools]\n')
+    bad.write_text(f'library = "{improv_db}"\nend_effectors = "pen"\n[tools]\nsize = 1\n')
     with pytest.raises(ModuleError, match="list of tool names"):
         ModuleSet.load(bad)
     bad.write_text(f'library = "{improv_db}"\nend_effectors = ["pen"]\n[tools]\nsize = "1"\n')
     with pytest.raises(ModuleError, match=r"tools\.size"):
+        ModuleSet.load(bad)
+    # IMPROV's flanges have sizes 1 (L3, L10, L11) and 3 (L7): the tools' size must be said ...
+    bad.write_text(f'library = "{improv_db}"\nend_effectors = ["pen"]\n[tools]\n')
+    sizes = r"differ \(size 1: 101 \(L11\), 12 \(L3\), 16 \(L10\); size 3: 13 \(L7\)\)"
+    with pytest.raises(ModuleError, match=sizes + "; say which"):
+        ModuleSet.load(bad)
+    # ... and be one of them.
+    bad.write_text(f'library = "{improv_db}"\nend_effectors = ["pen"]\n[tools]\nsize = 2\n')
+    with pytest.raises(ModuleError, match=r"tools\.size = 2 fits no flange of the database \("):
         ModuleSet.load(bad)
     # A defective module in use is an error naming it (L5 without the repair).
     bad.write_text(f'library = "{improv_db}"\n[modules]\n7 = 1\n')

@@ -12,9 +12,11 @@ import pytest
 from test_models_agree import _check_agreement  # tests/ is on sys.path (rootdir)
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.enumerate import iter_assemblies
 from flexauto.assembly.mjcf import build_mjmodel
 from flexauto.assembly.pinocchio_model import build_pinocchio
 from flexauto.modules.library import ModuleLibrary
+from flexauto.modules.sets import ModuleSet
 
 FLIP = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]]
 
@@ -81,3 +83,19 @@ def test_imports_builds_and_agrees(db: Path) -> None:
     assert not model.actuator_ctrllimited[pri] and model.actuator_ctrllimited[0]
     assert model.jnt_type[2] == mujoco.mjtJoint.mjJNT_SLIDE
     _check_agreement(assembly, build_pinocchio(assembly), configs=5, seed=3)
+
+
+def test_tools_fit_the_flanges_one_size_by_default(db: Path, tmp_path: Path) -> None:
+    # Every flange of this database has size 0.08 (geometric primitive modules: []), not
+    # IMPROV's 1: without [tools] size the tools take the flanges' own size.
+    kit = tmp_path / "kit.toml"
+    kit.write_text(
+        f'library = "{db}"\nend_effectors = ["pen"]\n[tools]\n'
+        "[modules]\nbase = 1\nrev = 2\ntube = 1\ntip = 1\n"
+    )
+    s = ModuleSet.load(kit)
+    pen = s.library["pen"].connector("proximal")
+    assert pen is not None and (pen.type, pen.size) == ("eef", 0.08)
+    a = Assembly.from_string("base,rev,tube,rev,tip,pen", s.library)
+    assert a.dof == 2 and a.modules[-1].tcp is not None
+    assert ("base", "rev", "tube", "rev", "tip", "pen") in set(iter_assemblies(s))

@@ -9,7 +9,7 @@ A set file may say where its modules come from::
     [tools]                    # tools from another library, mounted on the database's flange
     library = "modules_xml"    # the shipped fragments (default), or a folder path
     mount = "eef"              # connector type of the flange the tools sit on
-    size = 1                   # connector size the tools fit
+    size = 1                   # connector size the tools fit (default: the flanges' size)
 
 Paths are relative to the TOML file (``$VARS`` and ``~`` are expanded). The modules of the
 database keep their connectors (type, gender, size), which decide what mates with what. When
@@ -17,7 +17,10 @@ database keep their connectors (type, gender, size), which decide what mates wit
 becomes a flange link (its ``eef`` connector a distal connector, ``tcp`` removed), and every
 tool gets a proximal connector of that type and size: only flanges take tools, and a flange
 whose ``eef`` connector has another size (IMPROV's L7, size 3) takes none: it becomes a link
-without a distal connector, so no assembly uses it (the tools close every chain).
+without a distal connector, so no assembly uses it (the tools close every chain). Without
+``size`` the tools fit the database's flanges when they all have one size (timor's geometric
+primitive modules: size ``[]``, i.e. 0); when the flanges differ, or no flange has the size
+given, the set is refused with the sizes found (a silent "no assembly" would hide it).
 
 The combined library's ``root`` is the set file itself, so :meth:`ModuleLibrary.load` of the
 TOML path rebuilds it in worker processes and from a robot folder's ``assembly.json``. With
@@ -119,12 +122,43 @@ def _library_path(raw: dict[str, Any], path: Path, module_db: Path | str | None)
     return db
 
 
-def _with_flanges(base: ModuleLibrary, db: Path, mount: str, size: float) -> dict[str, ModuleData]:
+def _tool_size(
+    base: ModuleLibrary, eefs: dict[str, tuple[str, float]], size: object, where: str
+) -> float:
+    """The connector size the tools fit: ``[tools] size``, else the flanges' one size.
+
+    Raises:
+        ModuleError: ``size`` is not a number; no flange of the database has that size; or
+            ``size`` is not given and the flanges have several sizes.
+    """
+    if size is not None and (not isinstance(size, int | float) or isinstance(size, bool)):
+        raise ModuleError(f"{where}: tools.size = {size!r} must be a number")
+    flanges: dict[float, list[str]] = {}
+    for name, module in base.modules.items():
+        if module.kind == "eef" and module.tcp is not None and name in eefs:
+            flanges.setdefault(eefs[name][1], []).append(module.label)
+    found = "; ".join(f"size {s:g}: {', '.join(sorted(n))}" for s, n in sorted(flanges.items()))
+    if size is None:
+        if len(flanges) > 1:
+            raise ModuleError(
+                f"{where}: the database's flanges (eef connectors) differ ({found}); "
+                "say which the tools fit: [tools] size = <one of those sizes>"
+            )
+        return next(iter(flanges), 1.0)  # a fragment folder has no eef sizes: 1 as before
+    if flanges and float(size) not in flanges:
+        raise ModuleError(
+            f"{where}: tools.size = {size!r} fits no flange of the database ({found})"
+        )
+    return float(size)
+
+
+def _with_flanges(
+    base: ModuleLibrary, eefs: dict[str, tuple[str, float]], mount: str, size: float
+) -> dict[str, ModuleData]:
     """The modules of ``base`` with every end-effector turned into a tool flange.
 
     A flange whose connector size is not ``size`` (no tool fits it) becomes a plain link.
     """
-    eefs = _eef_connectors(db) if db.suffix == ".json" else {}
     modules: dict[str, ModuleData] = {}
     for name, module in base.modules.items():
         gender, csize = eefs.get(name, ("m", size))
@@ -162,9 +196,8 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
         bad = sorted(set(tools) - _TOOL_KEYS) if isinstance(tools, dict) else tools
         raise ModuleError(f"{path}: [tools] has {bad!r}; accepted keys: {sorted(_TOOL_KEYS)}")
     mount = str(tools.get("mount", "eef"))
-    size = tools.get("size", 1)
-    if not isinstance(size, int | float) or isinstance(size, bool):
-        raise ModuleError(f"{path}: tools.size = {size!r} must be a number")
+    eefs = _eef_connectors(db) if db.suffix == ".json" else {}
+    size = _tool_size(base, eefs, tools.get("size"), str(path))
     lib_value = tools.get("library", "modules_xml")
     folder = (
         default_library_dir()
@@ -172,7 +205,7 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
         else resolve_path(lib_value, path.parent, f"{path}: tools.library")
     )
     tool_lib = ModuleLibrary.load(folder)
-    modules = _with_flanges(base, db, mount, float(size))
+    modules = _with_flanges(base, eefs, mount, size)
     names = raw.get("end_effectors", [])
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise ModuleError(f"{path}: end_effectors = {names!r} must be a list of tool names")
@@ -182,6 +215,6 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
             raise ModuleError(
                 f"{path}: tool {name!r} of {tool_lib.root} has the name of a module of {db}"
             )
-        modules[key] = _tool(tool_lib[name], mount, float(size), str(path))
+        modules[key] = _tool(tool_lib[name], mount, size, str(path))
     root = Path(f"{db}{SEPARATOR}{path}") if module_db is not None else path
     return ModuleLibrary(root, modules, dict(base.defects), base.repairs)

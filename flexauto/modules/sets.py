@@ -36,8 +36,17 @@ class AssemblyRules:
     no_adjacent: frozenset[tuple[str, str]] = frozenset()
 
     @classmethod
-    def from_dict(cls, raw: dict[str, Any], where: str) -> AssemblyRules:
-        """From the ``[rules]`` table of a set file."""
+    def from_dict(cls, raw: dict[str, Any], where: str, database: bool = False) -> AssemblyRules:
+        """From the ``[rules]`` table of a set file.
+
+        Args:
+            raw: The table.
+            where: The file, for messages.
+            database: The set is an inventory over a module database: there the connectors
+                decide what may carry the tool (a flange link, or a joint whose distal
+                connector mates with it), so ``before_eef`` defaults to joints and links,
+                where the paper's kit puts a joint before the tool.
+        """
 
         def kinds(key: str, default: frozenset[str]) -> frozenset[str]:
             vals = raw.get(key)
@@ -61,7 +70,7 @@ class AssemblyRules:
             kinds("first", d.first),
             kinds("last", d.last),
             kinds("after_base", d.after_base),
-            kinds("before_eef", d.before_eef),
+            kinds("before_eef", frozenset({"joint", "link"}) if database else d.before_eef),
             frozenset((a, b) for a, b in pairs) | frozenset((b, a) for a, b in pairs),
         )
 
@@ -115,14 +124,15 @@ class ModuleSet:
         library = library or ModuleLibrary.from_folder()
         path = _set_file(name_or_path, library)
         raw = read_set_toml(path)
-        if "library" in raw or module_db is not None:
+        if "library" in raw or module_db is not None:  # an inventory over a database
             library = inventory_library(path, module_db)
         counts = _module_counts(raw, path, library)
         chosen = _chosen_end_effector(raw, path, library, ee, counts)
         if chosen is not None and chosen not in counts:
             counts[chosen] = 1
         _check_counts(counts, path, library)
-        rules = AssemblyRules.from_dict(raw.get("rules", {}), str(path))
+        database = "library" in raw or module_db is not None
+        rules = AssemblyRules.from_dict(raw.get("rules", {}), str(path), database)
         return cls(str(raw.get("name", path.stem)), counts, library, rules, chosen, path)
 
     @property
