@@ -9,7 +9,14 @@ from hypothesis import strategies as st
 
 from flexauto.assembly.arm import ArmModel
 from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.ik import POSITION_TOL, ROTATION_TOL, PoseIK, SeedTable, fk_batch
+from flexauto.assembly.ik import (
+    POSITION_TOL,
+    ROT_WEIGHT,
+    ROTATION_TOL,
+    PoseIK,
+    SeedTable,
+    fk_batch,
+)
 from flexauto.geometry import SE3
 
 SEQ = "base,pb145,link350,pb145,link350,pb115,pen"
@@ -141,3 +148,88 @@ def test_tcp_pose_fast_path_equals_pinocchio_with_arrays_of_its_own(arm) -> None
     a, b = robot.tcp_pose(np.zeros(robot.model.nq)), robot.tcp_pose(np.ones(robot.model.nq))
     assert not np.shares_memory(a.rotation, b.rotation)  # no shared scratch arrays
     assert not np.array_equal(a.translation, b.translation)
+
+
+def _reference_lm(arm: ArmModel, target: SE3, q0: np.ndarray, max_iter: int = 80):
+    """The LM of flexauto/assembly/ik.py written plainly (no buffers, no fused products):
+    residual ``W log6(M_d⁻¹ M)``, Jacobian ``W Jlog6 J_local``, damping ``μ ½|e|² + 1e-9``
+    (μ × 0.3 on an accepted step, × 6 on a rejected one, give up beyond 1e6), joints that
+    would leave their range held at the limit while the others are re-solved, and a start
+    abandoned when still above 1e-6 after 8 steps. Returns (q, success, steps, held steps)."""
+    import pinocchio as pin
+
+    model, fid = arm.robot.model, arm.robot.tcp_frame
+    data = model.createData()
+    W = np.diag([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])
+    Md_inv = pin.SE3(target.rotation, target.translation).inverse()
+    lo, hi = arm.arm_lower, arm.arm_upper
+
+    def residual(qa: np.ndarray):
+        q = arm.full(qa)
+        pin.framesForwardKinematics(model, data, q)
+        dM = Md_inv * data.oMf[fid]
+        J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)[:, arm.arm]
+        e = W @ pin.log6(dM).vector
+        return e, W @ pin.Jlog6(dM) @ J, 0.5 * float(e @ e), dM
+
+    def converged(e: np.ndarray, dM) -> bool:
+        pos = float(np.linalg.norm(dM.translation))
+        return pos <= POSITION_TOL and float(np.linalg.norm(e[3:])) / ROT_WEIGHT <= ROTATION_TOL
+
+    qa = np.clip(q0, lo, hi)
+    e, J, cost, dM = residual(qa)
+    mu, held_steps = 1.0, 0
+    for it in range(max_iter + 1):
+        if converged(e, dM):
+            return qa, True, it, held_steps
+        if it == max_iter or (it >= 8 and cost > 1e-6):
+            break
+        lam = mu * cost + 1e-9
+        step = qa - np.linalg.solve(J.T @ J + lam * np.eye(arm.n), J.T @ e)
+        out = (step < lo) | (step > hi)
+        if out.any():
+            held_steps += 1
+            move = np.clip(step, lo, hi) - qa
+            Jf = J[:, ~out]
+            rhs = Jf.T @ (e + J[:, out] @ move[out])
+            step = qa + move
+            step[~out] = qa[~out] - np.linalg.solve(Jf.T @ Jf + lam * np.eye(len(rhs)), rhs)
+            step = np.clip(step, lo, hi)
+        e2, J2, cost2, dM2 = residual(step)
+        if cost2 < cost:
+            qa, e, J, cost, dM = step, e2, J2, cost2, dM2
+            mu = max(mu * 0.3, 1e-3)
+        else:
+            mu *= 6.0
+            if mu > 1e6:
+                break
+    return qa, converged(e, dM), it, held_steps
+
+
+@pytest.mark.parametrize("sequence", [SEQ, "improv:1,21,14,22,6,23,15,101"])
+def test_tuned_loop_takes_the_steps_of_the_plain_reference(sequence: str, improv) -> None:
+    """The tuned loop (fused normal equations, preallocated buffers, held joints from H, the
+    arm vector passed to pinocchio as is when there is no tool joint) against the plain
+    reference above: the same steps, so the same success and solution (and step count)."""
+    if sequence.startswith("improv:"):
+        arm = ArmModel.from_assembly(Assembly.from_string(sequence[7:], improv))
+    else:
+        arm = ArmModel.from_assembly(Assembly.from_string(sequence))
+    ik = PoseIK(arm, max_iter=80)
+    table = SeedTable(ik, 2048, seed=5)
+    rng = np.random.default_rng(8)
+    held = successes = 0
+    for q in rng.uniform(arm.arm_lower, arm.arm_upper, size=(30, arm.n)):
+        target = arm.tcp_pose(q)
+        for start in table.nearest(target, 2):  # the nearest sample and the next one
+            res = ik.solve(target, start)
+            q_ref, ok_ref, steps_ref, held_ref = _reference_lm(arm, target, start)
+            assert res.success == ok_ref
+            np.testing.assert_allclose(res.q, q_ref, rtol=0, atol=1e-9)
+            if ok_ref:  # (a start stuck at a limit stops when μ passes 1e6: how many
+                # rejected steps that takes hangs on rounding of costs equal to 1e-16)
+                assert res.iterations == steps_ref
+            held += held_ref
+            successes += ok_ref
+    assert held > 0  # the held-joint re-solve was exercised
+    assert successes >= 20  # of 60 single starts (35 and 40 today)
