@@ -108,3 +108,66 @@ def test_check_is_the_rules_as_a_callable_and_unknown_bodies_are_named() -> None
     assert check(folded) and check.last.startswith("self-collision between m2_link and m4_link")
     with pytest.raises(BackendError, match="'wall'"):
         CollisionRules.build(world, assembly, ["wall"])
+
+
+def _improv_world(improv_db, sequence: str):  # type: ignore[no-untyped-def]
+    from flexauto.modules.library import ModuleLibrary
+
+    assembly = Assembly.from_string(sequence, ModuleLibrary.load(improv_db, repair=True))
+    return assembly, SceneSetup.load(None), []
+
+
+@pytest.mark.parametrize(
+    "world", ["door", "pick_place", "1,21,14,22,6,23,15,101", "1,21,4,21,5,23,7,12"]
+)
+def test_the_collision_only_model_gives_the_reference_verdicts_on_1000_configurations(
+    world: str, request: pytest.FixtureRequest
+) -> None:
+    """``CollisionRules.compile`` (visual geoms dropped, only the counted pairs, as explicit
+    pairs) against the reference on the full world: the same verdict string every time."""
+    from flexauto.backends.scene import world_spec
+
+    if world in WORLDS:
+        assembly, scene = Assembly.from_string(WORLDS[world]), SceneSetup.load(world)
+        listed = list(scene.raw["scene"]["collision_bodies"])
+    else:  # an IMPROV robot alone (the timor comparison of bench_collision)
+        assembly, scene, listed = _improv_world(request.getfixturevalue("improv_db"), world)
+    frames = scene.frames if scene.xml is not None else None
+    full = build_world(assembly, scene, frames)
+    rules = CollisionRules.compile(world_spec(assembly, scene, frames), assembly, listed)
+    m = rules.model
+    assert m.ngeom < full.ngeom and m.npair > 0  # the visual geoms are gone, pairs explicit
+    assert not m.geom_contype.any() and not m.geom_conaffinity.any()
+    arm = ArmModel.from_assembly(assembly)
+    rng = np.random.default_rng(12)
+    qs = arm.full_path(rng.uniform(arm.arm_lower, arm.arm_upper, size=(1000, arm.n)))
+    tool = [*arm.passive, *arm.grippers]
+    if tool:
+        qs[:, tool] = rng.uniform(arm.lower[tool], arm.upper[tool], size=(1000, len(tool)))
+    d1, d2 = mujoco.MjData(m), mujoco.MjData(full)
+    kinds = {"free": 0, "self": 0, "scene": 0}
+    for q in qs:
+        got = rules.verdict(q, d1)
+        d2.qpos[rules.qpos] = q
+        mujoco.mj_kinematics(full, d2)
+        mujoco.mj_collision(full, d2)
+        assert got == _reference(full, d2, assembly, listed, q), q
+        kinds["free" if not got else "self" if got.startswith("self") else "scene"] += 1
+    if not listed:
+        del kinds["scene"]  # a robot alone: nothing to hit
+    assert min(kinds.values()) >= 20, kinds
+
+
+def test_a_spec_with_explicit_pairs_of_its_own_is_compiled_whole() -> None:
+    from flexauto.backends.scene import world_spec
+
+    assembly = Assembly.from_string(WORLDS["door"])
+    scene = SceneSetup.load("door")
+    spec = world_spec(assembly, scene, scene.frames)
+    geoms = [g for g in spec.geoms if g.contype or g.conaffinity]
+    pair = spec.add_pair()
+    pair.geomname1, pair.geomname2 = geoms[0].name, geoms[-1].name
+    rules = CollisionRules.compile(spec, assembly, ["door", "door_stand"])
+    full = build_world(assembly, scene, scene.frames)
+    assert rules.model.ngeom == full.ngeom and rules.model.npair == 1
+    assert rules.model.geom_contype.any()  # the dynamic collision as compiled

@@ -21,7 +21,11 @@ contacts; the rules decide which of them are collisions:
 
 A check costs one ``mj_kinematics`` + ``mj_collision`` and a few array look-ups: contacts are
 read from MuJoCo's contact arrays (``data.contact.geom`` / ``dist``), never by iterating
-``data.contact`` objects (about 180 µs even when empty in mujoco 4.0.1).
+``data.contact`` objects (about 180 µs even when empty in mujoco 4.0.1). Where many
+configurations are checked, :meth:`CollisionRules.compile` builds the rules on a
+collision-only model instead (``flexauto/backends/collision_pairs.py``: no visual geoms, only
+the pairs counted here as explicit pairs, no broad phase): the same verdicts, about a fifth
+fewer instructions per check on the IMPROV robots.
 """
 
 from __future__ import annotations
@@ -35,6 +39,8 @@ import numpy as np
 import numpy.typing as npt
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.mjcf import compile_spec
+from flexauto.backends.collision_pairs import collision_spec, counted_pairs, pairs_only
 from flexauto.errors import BackendError
 
 __all__ = ["TOUCH_TOLERANCE", "CollisionCheck", "CollisionRules", "scene_body_mask"]
@@ -49,7 +55,8 @@ class CollisionRules:
     """The collision verdict of robot configurations in one compiled world.
 
     Attributes:
-        model: The compiled world (robot in scene).
+        model: The compiled world (robot in scene), or its collision-only model
+            (:meth:`compile`).
         qpos: qpos address of each robot joint, model order.  # (nq_robot,)
         role: Role of each geom: 0 ignored, 1 moving robot, 2 robot welded to the world,
             3 scene collision body.  # (ngeom,)
@@ -107,6 +114,45 @@ class CollisionRules:
         jid = [_joint_id(model, info.name) for info in assembly.joints]
         qpos = np.array([model.jnt_qposadr[j] for j in jid], dtype=int)
         return cls(model, qpos, role, tip, spring, lower)
+
+    @classmethod
+    def compile(
+        cls,
+        spec: mujoco.MjSpec,
+        assembly: Assembly,
+        scene_bodies: Iterable[str] | None = None,
+        exclude: Iterable[str] = (),
+        what: str = "world",
+    ) -> CollisionRules:
+        """The rules for ``assembly`` in a collision-only model compiled from the world's
+        ``spec`` (consumed): the same verdicts as :meth:`build` on the full world, from the
+        collision geoms alone and only the pairs the rules count (``collision_pairs``).
+
+        ``model`` is then that collision-only model (make the scratch ``MjData`` from it);
+        it is not for simulation. A spec with explicit pairs of its own is compiled whole.
+
+        Args:
+            spec: The world's spec (robot in scene), not compiled yet.
+            assembly: The assembly in it.
+            scene_bodies: As for :meth:`build`.
+            exclude: As for :meth:`build`.
+            what: What the spec is, for the compiler's error message.
+
+        Raises:
+            ModelError: MuJoCo rejected the model.
+            BackendError: A named body is not in the model.
+        """
+        if not collision_spec(spec):
+            return cls.build(compile_spec(spec, what), assembly, scene_bodies, exclude)
+        dynamic = compile_spec(spec, what)
+        rules = cls.build(dynamic, assembly, scene_bodies, exclude)
+        pairs_only(spec, dynamic, counted_pairs(dynamic, rules.role))
+        model = compile_spec(spec, what)
+        if model.ngeom != dynamic.ngeom or not np.array_equal(
+            model.jnt_qposadr, dynamic.jnt_qposadr
+        ):  # SHOULD NOT OCCUR: the same spec, only pairs added
+            raise BackendError(f"{what}: the collision-only model lost geoms or joints")
+        return cls(model, rules.qpos, rules.role, rules.tip, rules.spring, rules.spring_lower)
 
     def tip_tolerance(self, q: np.ndarray) -> float:
         """How deep the tool's tip may press into the scene at robot configuration ``q`` [m]."""

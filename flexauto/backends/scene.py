@@ -21,7 +21,7 @@ from flexauto.geometry import SE3
 from flexauto.paths import data_dir
 from flexauto.task_toml import check_scene_xml, read_task_toml
 
-__all__ = ["SCENES_ROOT", "SceneSetup", "build_world", "find_scene"]
+__all__ = ["SCENES_ROOT", "SceneSetup", "build_world", "find_scene", "world_name", "world_spec"]
 
 SCENES_ROOT = data_dir("scenes")
 
@@ -118,11 +118,27 @@ def build_world(
     Raises:
         BackendError: A frame matches no body or site of the scene.
     """
+    return compile_spec(world_spec(assembly, scene, frames), world_name(assembly, scene))
+
+
+def world_spec(
+    assembly: Assembly, scene: SceneSetup, frames: dict[str, SE3] | None = None
+) -> mujoco.MjSpec:
+    """The spec :func:`build_world` compiles (e.g. for ``CollisionRules.compile``).
+
+    Raises:
+        BackendError: A frame matches no body or site of the scene.
+    """
     if scene.xml is None:
-        spec = assembly_spec(assembly, scene.base_pose)
-        return compile_spec(spec, f"assembly {assembly.sequence!r}")
+        return assembly_spec(assembly, scene.base_pose)
     try:
-        spec = place_in_scene(assembly, scene.xml, scene.base_pose, frames, scene.object_name)
+        return place_in_scene(assembly, scene.xml, scene.base_pose, frames, scene.object_name)
     except ModelError as exc:
         raise BackendError(str(exc)) from None
-    return compile_spec(spec, f"assembly {assembly.sequence!r} in scene {scene.name!r}")
+
+
+def world_name(assembly: Assembly, scene: SceneSetup) -> str:
+    """How compiler errors name the world of ``assembly`` in ``scene``."""
+    if scene.xml is None:
+        return f"assembly {assembly.sequence!r}"
+    return f"assembly {assembly.sequence!r} in scene {scene.name!r}"
