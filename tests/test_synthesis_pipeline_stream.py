@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flexauto.synthesis.candidate import Candidate
-from flexauto.synthesis.pipeline import _SynthesisRun
+from flexauto.synthesis.pipeline import FUNNEL_STAGES, _SynthesisRun
 from flexauto.synthesis.rank import rank
 
 
@@ -57,3 +57,24 @@ def test_memory_held_is_bounded_by_max_listed() -> None:
     assert len(run.ranking) == 50 and run.ranking_truncated
     assert set(run.feasible) == {"base,j4999,pen", "base,j4998,pen"}
     assert run.ranking[0].assembly == "base,j4999,pen"
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.sampled_from(FUNNEL_STAGES), max_size=300), st.integers(0, 60))
+def test_eliminations_listed_are_bounded_and_every_stage_keeps_its_share(
+    stages: list[str], max_listed: int
+) -> None:
+    """Millions of cheap cuts must not crowd the expensive stages' reasons out of the list."""
+    run = _run(keep=1, max_listed=max_listed)
+    for i, stage in enumerate(stages):
+        run.name(f"a{i}", stage, f"why {i}")
+    share = max_listed // len(FUNNEL_STAGES)
+    assert len(run.eliminated) == min(len(stages), max_listed)
+    assert run.truncated is (len(stages) > max_listed)
+    for stage in FUNNEL_STAGES:
+        seen = [f"a{i}" for i, s in enumerate(stages) if s == stage]
+        kept = [seq for seq, (s, _) in run.eliminated.items() if s == stage]
+        assert set(kept) <= set(seen) and len(kept) >= min(len(seen), share)
+        assert sorted(run.listed.get(stage, [])) == sorted(kept)
+    for seq, (stage, why) in run.eliminated.items():
+        assert why == f"why {seq[1:]}" and stages[int(seq[1:])] == stage

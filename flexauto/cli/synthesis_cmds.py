@@ -217,8 +217,7 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
         last = next((f.stage for f in reversed(result.funnel) if f.entered and not f.survived), "")
         print(f"no feasible assembly: the {last or 'rules'} stage eliminated the last candidates")
     if result.stopped:
-        print(f"stopped at the time limit: {result.notes[-1]}; continue with --resume "
-              f"(partial results in {journal})")  # fmt: skip
+        print(f"{result.notes[-1]}: run it again with --resume (partial results in {journal})")
     else:
         journal.unlink(missing_ok=True)  # the run finished: nothing to resume
     return 0 if result.best is not None else EXIT_INFEASIBLE

@@ -210,6 +210,7 @@ class _SynthesisRun:
         entered: Stage -> candidates that entered it.
         out: Stage -> candidates it eliminated.
         eliminated: Assembly -> (stage, reason), for up to ``max_listed`` assemblies.
+        listed: Stage -> the assemblies of ``eliminated`` it eliminated, in listing order.
         truncated: Whether more eliminations happened than are listed.
         feasible: The best ``keep`` feasible candidates by assembly string.
         ranking: The best ``max(max_listed, keep)`` feasible assemblies, best first.
@@ -232,6 +233,7 @@ class _SynthesisRun:
     entered: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FUNNEL_STAGES, 0))
     out: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FUNNEL_STAGES, 0))
     eliminated: dict[str, tuple[str, str]] = field(default_factory=dict)
+    listed: dict[str, list[str]] = field(default_factory=dict)
     truncated: bool = False
     feasible: dict[str, Candidate] = field(default_factory=dict)
     ranking: list[RankEntry] = field(default_factory=list)
@@ -243,11 +245,22 @@ class _SynthesisRun:
     stopped: bool = False
 
     def name(self, seq: str, stage: str, why: str) -> None:
-        """List an elimination by name while fewer than ``max_listed`` are listed."""
-        if len(self.eliminated) < self.max_listed:
-            self.eliminated[seq] = (stage, why)
-        else:
+        """List an elimination by name, at most ``max_listed`` in all.
+
+        When the list is full, a stage with fewer than its share (``max_listed`` over the
+        funnel's stages) takes the place of the newest entry of the stage listed most: on a
+        large kit the millions of cheap cuts would otherwise leave no room for the reasons
+        the expensive stages give.
+        """
+        mine = self.listed.setdefault(stage, [])
+        if len(self.eliminated) >= self.max_listed:
             self.truncated = True
+            if len(mine) >= self.max_listed // len(FUNNEL_STAGES):
+                return
+            most = max(self.listed.values(), key=len)
+            del self.eliminated[most.pop()]
+        mine.append(seq)
+        self.eliminated[seq] = (stage, why)
 
     def drop(self, e: Elimination) -> None:
         """Count an elimination at its stage and list it by name."""
