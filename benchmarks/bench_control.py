@@ -16,7 +16,11 @@ the MuJoCo plant, headless. Per run:
   them into its own Fortran buffer), no copy or index of ours in the timed span;
 - **closed loop**: simulated time / wall time of the whole loop (start-up IK, point-to-point,
   tracking), controller + plant;
-- **run_task**: the logged loop's real-time factor of ``run_task`` (set-up and planning apart).
+- **run_task**: ``run_task``'s own ``run.json`` timing: the logged loop's real-time factor
+  (start-up, task and settling; wall and loop-thread CPU) beside this benchmark's unlogged
+  loop, the whole call's (set-up, start-up planning and press calibration before the loop,
+  the collision rules on every measured configuration after it), and the controller's and
+  the plant's (MuJoCo's physics steps) median time per tick.
 
 Prints one line per figure with the median over the runs, the reference measured in the same
 run, the ratio and the load average (1-minute, at the start and at the end). Targets: tick
@@ -175,8 +179,10 @@ def main() -> None:
         r = closed_loop(inline_floor=True)
         imed.append(np.median(r["ticks"]))  # type: ignore[arg-type]
         iflo.append(np.median(r["inline_floor"]))  # type: ignore[arg-type]
+    runs = []  # run_task's run.json timing per run
     for _ in range(args.runs):
         res = run_task(Assembly.from_string(SEQ), TRAJ, scene="door", options=RunOptions())
+        runs.append(res.metrics["timing"])
         logged.append(res.metrics["timing"]["real_time_factor"])
     load = f"load {load0:.2f}-{os.getloadavg()[0]:.2f}"
     tick, p, f = np.median(med) * 1e6, np.median(p99) * 1e6, np.median(flo) * 1e6
@@ -208,8 +214,32 @@ def main() -> None:
     print(f"closed loop door (controller + MuJoCo plant, whole run): {np.median(rtf):.1f}x real "
           f"time | reference 1x | target >= 25x | on process CPU time {np.median(crtf):.1f}x "
           f"| {load}")  # fmt: skip
-    print(f"run_task door, logged loop: {np.median(logged):.1f}x real time | reference 1x | "
-          f"{load}")  # fmt: skip
+    print_run_task(runs, float(np.median(rtf)), load)
+
+
+def print_run_task(runs: list[dict[str, float]], bench_rtf: float, load: str) -> None:
+    """``run_task``'s own figures (its ``run.json`` ``timing``, median over the runs): the
+    logged loop (start-up, task and settling) beside this benchmark's unlogged loop, the
+    whole call (set-up and planning before the loop, the collision rules and forward
+    kinematics of the log after it), and where a 2 ms tick goes."""
+
+    def med(key: str) -> float:
+        return float(np.median([r[key] for r in runs]))
+
+    rtf, tick, plant = med("real_time_factor"), med("tick_us_median"), med("plant_us_median")
+    per_tick = 2000.0 / rtf  # [us] wall per control period of the loop
+    print(f"run_task door, logged loop (start-up, task, settling): {rtf:.1f}x real time "
+          f"({med('real_time_factor_cpu'):.1f}x on the loop thread's CPU time) | this "
+          f"benchmark's loop without logging {bench_rtf:.1f}x | ratio {rtf / bench_rtf:.2f} "
+          f"| target >= 25x | {load}")  # fmt: skip
+    print(f"run_task door, whole call: {med('run_real_time_factor'):.1f}x real time "
+          f"({med('run_s'):.2f} s: set-up and start-up planning {med('setup_s'):.2f} s, "
+          f"loop {med('loop_s'):.2f} s, checks after the loop {med('checks_s'):.2f} s) "
+          f"| {load}")  # fmt: skip
+    print(f"run_task door, per 2 ms tick: controller {tick:.1f} us + plant (MuJoCo's steps) "
+          f"{plant:.1f} us = {tick + plant:.1f} us (medians); wall per tick {per_tick:.1f} us "
+          f"(mean: also reads, logging, waiting for a core) | budget for 25x 80.0 us "
+          f"| {load}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -71,3 +71,34 @@ def test_quantisation_equals_round_on_the_mask(plant: MujocoPlant, q: list[float
     plain[r] = np.round(plain[r] / quant) * quant
     state = MujocoPlant(plant.model, plant.assembly, PlantOptions(), q[:n]).read()
     np.testing.assert_array_equal(state.q, plain)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-7.0, 7.0) | st.sampled_from([-0.0, 0.0, -4e-6, 4e-6]), min_size=9,
+                max_size=9), st.booleans())  # fmt: skip
+def test_read_is_the_fancy_index_code_bit_for_bit(
+    plant: MujocoPlant, q: list[float], as_slice: bool
+) -> None:
+    """``read`` (slices, in-place ufuncs on the revolute rows, or the index path) equals the
+    code it replaced byte for byte: the sign of a zero rounded from a small negative angle
+    too."""
+    fresh = MujocoPlant(plant.model, plant.assembly, PlantOptions(), q[: len(plant._qadr)])
+    if not as_slice:  # the path for revolute rows that are not one contiguous run
+        fresh._rev_sel = fresh._rev_index
+    quant = fresh.options.quantization
+    plain = fresh.data.qpos[fresh._qadr]
+    r = fresh._rev_index
+    plain[r] = np.rint(plain[r] / quant) * quant
+    state = fresh.read()
+    assert state.q.tobytes() == plain.tobytes()
+    assert state.qd.tobytes() == fresh.data.qvel[fresh._dadr].tobytes()
+    assert fresh.true_state().q.tobytes() == fresh.data.qpos[fresh._qadr].tobytes()
+
+
+def test_as_slice_only_for_contiguous_runs() -> None:
+    from flexauto.backends.mujoco_plant import _as_slice
+
+    assert _as_slice(np.array([2, 3, 4])) == slice(2, 5)
+    index = np.array([0, 2, 3])
+    assert _as_slice(index) is index
+    assert isinstance(_as_slice(np.array([], dtype=int)), np.ndarray)

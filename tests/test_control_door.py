@@ -80,6 +80,18 @@ def test_log_has_the_documented_arrays(nominal) -> None:
         assert key in metrics
 
 
+def test_timing_gives_the_loop_and_the_whole_call(nominal) -> None:
+    log, metrics, _ = nominal
+    t = metrics["timing"]
+    simulated = len(log["t"]) * 0.002  # every logged tick advanced one period (no guard stop)
+    assert t["real_time_factor"] == pytest.approx(simulated / t["loop_s"])
+    assert t["run_real_time_factor"] == pytest.approx(simulated / t["run_s"])
+    assert t["run_s"] == pytest.approx(t["setup_s"] + t["loop_s"] + t["checks_s"])
+    assert t["setup_s"] > 0 and t["checks_s"] > 0
+    assert t["run_real_time_factor"] < t["real_time_factor"] < t["real_time_factor_cpu"] * 1.5
+    assert np.isfinite(t["plant_us_median"]) and t["plant_us_median"] > 0
+
+
 def test_door_nominal_tracking_and_force(nominal) -> None:
     log, metrics, assembly = nominal
     e_p, e_o = _errors(log, assembly)

@@ -59,6 +59,14 @@ class PlantOptions:
         return cls(noise_q=np.deg2rad(0.0005), noise_qd=0.002, delay=1, pulses=tuple(pulses))
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a contiguous ascending run (a slice copies and views
+    without numpy's fancy-indexing path), else unchanged.  # index: (k,) ints"""
+    if index.size > 0 and bool(np.all(np.diff(index) == 1)):
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index
+
+
 def _substeps(control_period: float, timestep: float) -> int:
     """Physics steps per control period.
 
@@ -113,7 +121,10 @@ class MujocoPlant(Plant):
         # views into the MjData buffers (they stay valid: MjData never reallocates them)
         d = self.data
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
-        self._site_xpos, self._site_xmat, self._xfrc = d.site_xpos, d.site_xmat, d.xfrc_applied
+        self._tcp_xpos, self._tcp_xmat = d.site_xpos[self._tcp], d.site_xmat[self._tcp]  # (3,) (9,)
+        self._pulse = d.xfrc_applied[self._tool_root, :3]  # (3,)
+        if self._object >= 0:
+            self._object_xpos, self._object_xquat = d.xpos[self._object], d.xquat[self._object]
         self._last = self._measure()
 
     def _index_joints(self, model: mujoco.MjModel, assembly: Assembly) -> None:
@@ -124,12 +135,16 @@ class MujocoPlant(Plant):
             raise BackendError(f"model lacks robot joint {exc}") from None
         self._qadr = np.array([model.jnt_qposadr[j] for j in jids])
         self._dadr = np.array([model.jnt_dofadr[j] for j in jids])
+        # the same addresses as slices where contiguous (the robot's joints usually are)
+        self._qsel, self._dsel = _as_slice(self._qadr), _as_slice(self._dadr)
         names = [model.actuator(i).name for i in range(model.nu)]
         self._act = np.array([names.index(n) if n in names else -1 for n in self.joint_names])
         self._actuated = np.flatnonzero(self._act >= 0)  # model joints with an actuator
         self._ctrl_index = self._act[self._actuated]
+        self._act_sel, self._ctrl_sel = _as_slice(self._actuated), _as_slice(self._ctrl_index)
         self._revolute = np.array([info.joint.kind == "revolute" for info in assembly.joints])
         self._rev_index = np.flatnonzero(self._revolute)  # the same rows as the mask, as indices
+        self._rev_sel = _as_slice(self._rev_index)  # a slice where contiguous
 
     def _index_bodies(self, model: mujoco.MjModel, assembly: Assembly) -> None:
         """The tool's root body (the payload's mass added to it), the tool's and the robot's
@@ -162,16 +177,23 @@ class MujocoPlant(Plant):
 
     def _measure(self) -> JointState:
         o = self.options
-        q = self._qpos[self._qadr]  # fancy indexing: already a copy
-        qd = self._qvel[self._dadr]
+        q = self._qpos[self._qsel].copy()  # (nv,)
+        qd = self._qvel[self._dsel].copy()
         if o.noise_q > 0:
             q += self._rng.normal(0.0, o.noise_q, q.shape)
         if o.noise_qd > 0:
             qd += self._rng.normal(0.0, o.noise_qd, qd.shape)
         if o.quantization > 0:
-            r = self._rev_index
-            # np.rint is what np.round does for decimals=0 (same values, no Python wrapper)
-            q[r] = np.rint(q[r] / o.quantization) * o.quantization
+            r, res = self._rev_sel, o.quantization
+            # np.rint is what np.round does for decimals=0; the same three ufuncs in place on
+            # the revolute rows (a view where they are contiguous) give the same values
+            if isinstance(r, slice):
+                v = q[r]
+                np.divide(v, res, out=v)
+                np.rint(v, out=v)
+                np.multiply(v, res, out=v)
+            else:
+                q[r] = np.rint(q[r] / res) * res
         return JointState(float(self.data.time), q, qd)
 
     def read(self) -> JointState:
@@ -180,7 +202,9 @@ class MujocoPlant(Plant):
 
     def true_state(self) -> JointState:
         """The simulator's exact joint state (for logs and tests)."""
-        return JointState(float(self.data.time), self._qpos[self._qadr], self._qvel[self._dadr])
+        return JointState(
+            float(self.data.time), self._qpos[self._qsel].copy(), self._qvel[self._dsel].copy()
+        )
 
     def mark_task_start(self) -> None:
         """Task time 0 is now: force pulses are scheduled from here."""
@@ -189,7 +213,7 @@ class MujocoPlant(Plant):
     def apply(self, tau: npt.ArrayLike) -> None:
         """Set actuator controls from model-order torques (clipped by MuJoCo's ctrlrange)."""
         tau = np.asarray(tau, dtype=float)
-        self._ctrl[self._ctrl_index] = tau[self._actuated]
+        self._ctrl[self._ctrl_sel] = tau[self._act_sel]
 
     def advance(self) -> None:
         """Hold the controls for one control period of physics steps."""
@@ -201,12 +225,12 @@ class MujocoPlant(Plant):
                 t_task = self.data.time - self.task_start
                 for pulse in self.options.pulses:
                     force = force + pulse.force_at(t_task)
-            self._xfrc[self._tool_root, :3] = force
+            self._pulse[:] = force
         mujoco.mj_step(self.model, self.data, self.substeps)  # one call, the same C loop
 
     def external_force(self) -> np.ndarray:
         """The pulse force applied now [N], world axes.  # (3,)"""
-        return self._xfrc[self._tool_root, :3].copy()
+        return self._pulse.copy()
 
     def contact_force(self) -> float:
         """Total normal contact force between the tool and anything outside the robot [N]."""
@@ -235,19 +259,18 @@ class MujocoPlant(Plant):
         """``tcp_position (3,)``, ``tcp_quaternion (4,)`` of the real tool, ``force ()`` on
         the environment [N], ``collisions ()`` (robot contacts other than the tool's),
         ``pulse (3,)`` [N] and ``object_pose (7,)`` when present."""
-        d = self.data
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, self._site_xmat[self._tcp])
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, self._tcp_xmat)
         force, collisions = self._contacts()
         out = {
-            "tcp_position": self._site_xpos[self._tcp].copy(),
+            "tcp_position": self._tcp_xpos.copy(),
             "tcp_quaternion": quat,
             "force": np.array(force),
             "collisions": np.array(collisions),
-            "pulse": self._xfrc[self._tool_root, :3].copy(),
+            "pulse": self._pulse.copy(),
         }
         if self._object >= 0:
-            out["object_pose"] = np.concatenate([d.xpos[self._object], d.xquat[self._object]])
+            out["object_pose"] = np.concatenate((self._object_xpos, self._object_xquat))
         return out
 
     def __repr__(self) -> str:

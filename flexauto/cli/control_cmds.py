@@ -279,7 +279,8 @@ def _print_run(m: dict[str, Any]) -> None:
     ratio = max(m["torque"]["peak_over_limit"])
     print(f"peak torque {100 * ratio:.0f} % of limit; tick median "
           f"{m['timing']['tick_us_median']:.0f} us, p99 {m['timing']['tick_us_p99']:.0f} us; "
-          f"{m['timing']['real_time_factor']:.1f}x real time")  # fmt: skip
+          f"loop {m['timing']['real_time_factor']:.1f}x real time, whole run "
+          f"{m['timing']['run_real_time_factor']:.1f}x")  # fmt: skip
 
 
 def _time_law(args: argparse.Namespace, assembly: Any, library: Any) -> tuple[Any, str, str]:

@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -119,6 +119,7 @@ def run_task(
         ControlError: Bad trajectory or no start-up solution.
         BackendError: Bad scene or plant options.
     """
+    wall0 = time.perf_counter()
     opts = options or RunOptions()
     task, law, reference = _set_up(assembly, trajectory, scene, opts)
     schedule = _schedule(task, law, reference, opts)
@@ -128,8 +129,9 @@ def run_task(
                      startup_via=schedule.start.chosen.via)  # fmt: skip
     factory = opts.plant_factory or MujocoPlant
     plant = factory(task.world, assembly, opts.plant, task.arm.full_q(task.q_rest))
+    setup_s = time.perf_counter() - wall0
     try:
-        log, wall, ticks, error = _loop(plant, ctl, schedule.reference, opts)
+        log, loop, error = _loop(plant, ctl, schedule.reference, opts)
     finally:
         plant.close()
     if error is not None and "t" not in log:
@@ -146,12 +148,12 @@ def run_task(
     metrics.update(_outcome(task, assembly, result_log, ctl, error))
     metrics.update(_timing(task, schedule, opts))
     metrics.update(press=press, sim_time_s=sim_time, phases_s=_phases(result_log, task.dt))
-    metrics.update(timing=_tick_timing(ticks, sim_time, wall))
     metrics.update(start_plan=_start_plan(schedule.start, ctl), **_settings(opts, task.frames))
     backend_info = getattr(plant, "run_info", None)  # a CAN plant: backend, mode, bus stats
     if callable(backend_info):
         metrics.update(backend_info())
     _add_task_outcome(task, result_log, metrics)
+    metrics.update(timing=_tick_timing(loop, task.dt, setup_s, time.perf_counter() - wall0))
     result = RunResult(result_log, metrics, task.world, error)
     if error is not None:
         # the plant's fault propagates (callers that stop on it keep working); the run up to
@@ -348,12 +350,39 @@ def _phases(log: dict[str, np.ndarray], dt: float) -> dict[str, float]:
     return {p: float(np.sum(log["phase"] == i) * dt) for i, p in enumerate(PHASES)}
 
 
-def _tick_timing(ticks: np.ndarray, sim_time: float, wall: float) -> dict[str, float]:
-    """Controller step time median and 99th percentile [us], and the real-time factor."""
+class _LoopTime(NamedTuple):
+    """What the loop's clock saw: wall and thread CPU time of the whole loop [s], the
+    controller's and the plant's time per logged tick [s] (``(K,)`` each) and the control
+    periods simulated (the logged ticks and any settling after a guard stopped the run)."""
+
+    wall: float
+    cpu: float
+    controller: np.ndarray
+    plant: np.ndarray
+    periods: int
+
+
+def _tick_timing(loop: _LoopTime, dt: float, setup_s: float, run_s: float) -> dict[str, float]:
+    """``run.json``'s ``timing``: the controller step median and 99th percentile [us], the
+    plant's ``advance`` median [us] (physics, for the MuJoCo twin), and the real-time factor
+    (simulated time over wall time) of the loop (start-up, task and settling:
+    ``real_time_factor``; on the loop thread's CPU time: ``real_time_factor_cpu``) and of
+    the whole :func:`run_task` call (``run_real_time_factor``: also the set-up before the
+    loop, ``setup_s`` — scene, reference, start-up planning, press calibration, controller
+    — and the checks after it, ``checks_s`` — the collision rules on every measured
+    configuration, forward kinematics of the log, metrics)."""
+    sim = loop.periods * dt
     return {
-        "tick_us_median": float(np.median(ticks) * 1e6),
-        "tick_us_p99": float(np.percentile(ticks, 99) * 1e6),
-        "real_time_factor": sim_time / wall,
+        "tick_us_median": float(np.median(loop.controller) * 1e6),
+        "tick_us_p99": float(np.percentile(loop.controller, 99) * 1e6),
+        "plant_us_median": float(np.median(loop.plant) * 1e6) if loop.plant.size else _NAN,
+        "real_time_factor": sim / loop.wall,
+        "real_time_factor_cpu": sim / loop.cpu if loop.cpu > 0 else float("inf"),
+        "run_real_time_factor": sim / run_s,
+        "loop_s": loop.wall,
+        "setup_s": setup_s,
+        "checks_s": max(run_s - setup_s - loop.wall, 0.0),
+        "run_s": run_s,
     }
 
 
@@ -407,43 +436,68 @@ def _add_task_outcome(task: _Task, log: dict[str, np.ndarray], metrics: dict[str
         log["task_covariance"] = np.asarray(data["covariance"], dtype=float)
 
 
-_NAN3, _NAN4, _ZERO3 = np.full(3, np.nan), np.full(4, np.nan), np.zeros(3)
+_NAN, _NAN3, _NAN4, _ZERO3 = float("nan"), np.full(3, np.nan), np.full(4, np.nan), np.zeros(3)
 _STOPPED = PHASES.index("stopped")
-_COLUMNS = ("t", "q", "qd", "tau", "q_d", "qd_d", "phase", "ref_index", "force", "collisions",
-            "tip_position", "tip_quaternion", "pulse", "object_pose")  # fmt: skip
+# the log's columns from each tick's Command, true JointState and plant observation
+_COMMANDED = ("tau", "q_d", "qd_d", "phase", "ref_index")
+_OBSERVED = (("force", "force", 0.0), ("collisions", "collisions", 0),
+             ("tip_position", "tcp_position", _NAN3), ("tip_quaternion", "tcp_quaternion", _NAN4),
+             ("pulse", "pulse", _ZERO3))  # fmt: skip
 
 
 class _Log:
-    """The loop's log: one list per key, appended row by row (bound ``append`` methods: in a
-    500 Hz Python loop an append is cheaper than writing into a preallocated row).
+    """The loop's log: per tick the controller's command, the plant's true state and its
+    observation, kept as they came (three list appends a tick: in a 500 Hz Python loop that
+    is cheaper than splitting them into columns, or writing preallocated rows, as it runs).
 
-    :meth:`arrays` stacks the columns that got values.
+    :meth:`arrays` builds the columns (``t, q, qd, tau, q_d, qd_d, phase, ref_index, force,
+    collisions, tip_position, tip_quaternion, pulse`` and ``object_pose`` where observed).
     """
 
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity  # rows at most
         self.ticks = 0  # controller steps timed (a plant fault can come between step and row)
-        self.columns: dict[str, list[Any]] = {k: [] for k in _COLUMNS}
+        self.commands: list[Any] = []  # Command per row
+        self.states: list[Any] = []  # JointState per row
+        self.observations: list[Mapping[str, Any]] = []  # Plant.observe() per row
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.array(v) for k, v in self.columns.items() if v}
+        if not self.states:
+            return {}
+        out = {
+            "t": np.array([s.t for s in self.states]),
+            "q": np.array([s.q for s in self.states]),
+            "qd": np.array([s.qd for s in self.states]),
+        }
+        for key in _COMMANDED:
+            out[key] = np.array([getattr(c, key) for c in self.commands])
+        obs = self.observations
+        for key, name, default in _OBSERVED:
+            out[key] = np.array([o.get(name, default) for o in obs])
+        pose = [o["object_pose"] for o in obs if "object_pose" in o]
+        if pose:
+            out["object_pose"] = np.array(pose)
+        return out
 
 
 def _loop(
     plant: Plant, ctl: Controller, reference: TaskReference, opts: RunOptions
-) -> tuple[dict[str, np.ndarray], float, np.ndarray, Exception | None]:
+) -> tuple[dict[str, np.ndarray], _LoopTime, Exception | None]:
     end_tick = len(reference) + round(opts.settle / reference.dt)
     max_ticks = round(opts.max_time / reference.dt)
     log = _Log(max_ticks)
-    ticks = np.empty(max_ticks)
-    wall0 = time.perf_counter()
+    ticks, physics = np.empty(max_ticks), np.empty(max_ticks)
+    periods = [0]
+    wall0, cpu0 = time.perf_counter(), time.thread_time()
     try:
-        _ticks(plant, ctl, opts, log, ticks, end_tick, reference.dt)
+        _ticks(plant, ctl, opts, log, ticks, physics, periods, end_tick, reference.dt)
         error = None
     except Exception as exc:  # a plant fault (e.g. a CAN drive): keep the log up to here
         error = exc
-    wall = time.perf_counter() - wall0
-    return log.arrays(), wall, ticks[: log.ticks].copy(), error
+    wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
+    advanced = min(periods[0], len(log.states))  # logged ticks whose advance returned
+    timed = _LoopTime(wall, cpu, ticks[: log.ticks].copy(), physics[:advanced].copy(), periods[0])
+    return log.arrays(), timed, error
 
 
 def _ticks(
@@ -452,21 +506,23 @@ def _ticks(
     opts: RunOptions,
     log: _Log,
     ticks: np.ndarray,
+    physics: np.ndarray,
+    periods: list[int],
     end_tick: int,
     dt: float,
 ) -> None:
     """Run the loop: each tick's row goes into ``log``, each controller step's time [s] into
-    ``ticks``."""
+    ``ticks``, each logged tick's ``advance`` time [s] into ``physics``; ``periods[0]``
+    counts the control periods simulated."""
     follow = getattr(plant, "follow_reference", None)
     read, apply, advance = plant.read, plant.apply, plant.advance
     true_state, observe = plant.true_state, plant.observe
     step, full_q, clock = ctl.step, ctl.arm.full_q, time.perf_counter
-    (t, q, qd, tau, q_d, qd_d, phase, ref_index, force, collisions, tip_p, tip_q, pulse,
-     pose) = (log.columns[k].append for k in _COLUMNS)  # fmt: skip
+    commanded, state, observed = log.commands.append, log.states.append, log.observations.append
     for n in range(log.capacity):
-        state = read()
+        s = read()
         c0 = clock()
-        cmd = step(state.q, state.qd)
+        cmd = step(s.q, s.qd)
         ticks[n] = clock() - c0
         log.ticks = n + 1
         if cmd.ref_index == 0:
@@ -476,22 +532,13 @@ def _ticks(
             follow(full_q(cmd.q_d))
         true = true_state()
         obs = observe()
-        t(true.t)
-        q(true.q)
-        qd(true.qd)
-        tau(cmd.tau)
-        q_d(cmd.q_d)
-        qd_d(cmd.qd_d)
-        phase(cmd.phase)
-        ref_index(cmd.ref_index)
-        force(obs.get("force", 0.0))
-        collisions(obs.get("collisions", 0))
-        tip_p(obs.get("tcp_position", _NAN3))
-        tip_q(obs.get("tcp_quaternion", _NAN4))
-        pulse(obs.get("pulse", _ZERO3))
-        if "object_pose" in obs:
-            pose(obs["object_pose"])
+        commanded(cmd)
+        state(true)
+        observed(obs)
+        a0 = clock()
         advance()
+        physics[n] = clock() - a0
+        periods[0] = n + 1
         stopped = cmd.phase == _STOPPED
         if cmd.ref_index >= end_tick or (stopped and n > 0):
             if stopped:
@@ -502,6 +549,7 @@ def _ticks(
                     if follow is not None:
                         follow(full_q(c.q_d))
                     advance()
+                    periods[0] += 1
             break
 
 
