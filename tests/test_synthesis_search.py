@@ -18,7 +18,7 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.enumerate import count_assemblies, iter_assemblies
 from flexauto.assembly.ik import POSITION_TOL, ROTATION_TOL
 from flexauto.errors import SynthesisError
-from flexauto.geometry import SE3, rot_z
+from flexauto.geometry import SE3, quat_to_matrix, rot_z
 from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.candidate import Candidate
@@ -432,6 +432,19 @@ def test_all_cuts_against_brute_force_random(
     )
     base = task.base_pose.translation
     _check_all_cuts(kit, replace(task, position=base + (task.position - base) * scale))
+
+
+def test_all_cuts_against_brute_force_where_the_tcp_cut_acts(
+    improv_db: Path, tmp_path: Path, door: SynthesisTask
+) -> None:
+    """The door with its waypoints 8 mm into it: the tcp-collision cut charges the 42 that
+    pass the other cuts (the stages fail them too: tests/test_synthesis_tcp_group.py), and
+    the walk's accounting matches per-candidate brute force."""
+    R = np.array([quat_to_matrix(q) for q in door.quaternion])
+    into = replace(door, position=door.position + 8e-3 * R[:, :, 2])
+    kit = ModuleSet.load(_inventory(tmp_path, improv_db, REDUCED), ee="pen")
+    search = _check_all_cuts(kit, into)
+    assert search.stats.eliminated["tcp collision"] == 42 and search.stats.complete == 0
 
 
 def test_wrist_cut_candidates_fail_the_kinematic_stage(

@@ -28,11 +28,11 @@ from flexauto.synthesis.wrist import WristPoses
 
 FIX = Path(__file__).resolve().parent / "fixtures" / "control"
 # Full-kit candidates the cut charges (sampled survivors of every other cut) that the IK
-# reaches: PB23's distal body in the door at the first waypoint (free pen axis), PB22's in the
-# pick shelf (gripper, full pose).
+# reaches: PB23's distal body in the door at the first waypoint (free pen axis), the core ball
+# of PB22's middle body in the pick shelf (gripper, full pose).
 CASES = {
     "door": ("1,21,4,6,22,7,5,23,8,14,15,16,pen", "m7_23_body_3 hits door"),
-    "pick": ("1,23,14,29,8,21,5,7,6,22,4,15,101,gripper", "m9_22_body_3 hits pick_shelf"),
+    "pick": ("1,23,14,29,8,21,5,7,6,22,4,15,101,gripper", "m9_22_body_2 hits pick_shelf"),
 }
 
 
@@ -121,30 +121,44 @@ def test_predicted_contacts_are_in_the_assembled_model(
     mine_bodies = set(shape.names)
     assert any(b.startswith(f"m{len(seq) - 1}_") for b in mine_bodies)  # the tool
     rng = np.random.default_rng(14)
-    fired = 0
+    fired = named = 0
+    role, m = sm.rules.role, sm.model
     for _ in range(150):
         q = arm.full(rng.uniform(arm.lower, arm.upper))
         tcp = arm.robot.tcp_pose(q)
         p = tcp.translation + rng.uniform(0.0, 0.999 * POSITION_TOL) * _unit(rng)
         R = _tilt(rng, rng.uniform(0.0, 0.999 * ROTATION_TOL)) @ tcp.rotation
-        if task.free_tool_axis:
-            R = R @ rot_z(rng.uniform(-np.pi, np.pi))
-        poses = WristPoses(p[None], R[None], task.free_tool_axis, np.zeros(1, int), np.zeros(1))
-        if not group.check(seq, poses):
-            continue
-        fired += 1
-        assert sm.rules.verdict(q, data), q
-        tip = sm.rules.tip_tolerance(q)
-        role, m = sm.rules.role, sm.model
-        found = False
-        for (g1, g2), dist in zip(data.contact.geom, data.contact.dist, strict=True):
-            for a, b in ((g1, g2), (g2, g1)):
-                if role[a] != ROBOT or _body(m, a) not in mine_bodies:
-                    continue
-                limit = tip if role[b] == SCENE and sm.rules.tip[a] else TOUCH_TOLERANCE
-                found |= role[b] in (SCENE, WELDED) and -dist > limit
-        assert found, (q, group.check(seq, poses))
-    assert fired >= 5, fired  # the test is not vacuous (door 80, pick 62 of 150)
+        turn = rot_z(rng.uniform(-np.pi, np.pi)) if task.free_tool_axis else np.eye(3)
+        poses = WristPoses(p[None], (R @ turn)[None], task.free_tool_axis, np.zeros(1, int),
+                           np.zeros(1))  # fmt: skip
+        sm.rules.verdict(q, data)
+        contacts = [(_body(m, g1), _body(m, g2), g1, g2, -dist) for (g1, g2), dist
+                    in zip(data.contact.geom, data.contact.dist, strict=True)]  # fmt: skip
+        if group.check(seq, poses):
+            fired += 1
+            tip = sm.rules.tip_tolerance(q)
+            found = False
+            for b1, b2, g1, g2, depth in contacts:
+                for a, b, body in ((g1, g2, b1), (g2, g1, b2)):
+                    if role[a] != ROBOT or body not in mine_bodies:
+                        continue
+                    limit = tip if role[b] == SCENE and sm.rules.tip[a] else TOUCH_TOLERANCE
+                    found |= role[b] in (SCENE, WELDED) and depth > limit
+            assert found, (q, group.check(seq, poses))
+        # Without the turn, the pair the cut names at the waypoint is in contact at ``q``
+        # about as deep (within what the tolerances move it) as the cut measured.
+        poses = replace(poses, rotation=R[None])
+        why = group.check(seq, poses)
+        if why:
+            named += 1
+            body, rest = why.split(": ", 1)[1].split(" hits ")
+            other, claimed = (
+                rest.split(" (the base's rigid group)")[0].split(" (")[0],
+                float(rest.rsplit("(", 1)[1].split(" mm")[0]),
+            )
+            depth = max(d for b1, b2, *_, d in contacts if {b1, b2} == {body, other})
+            assert depth * 1e3 > claimed - 1.2, (why, depth)
+    assert fired >= 5 and named >= 5, (fired, named)  # not vacuous (door 80, pick 62 of 150)
 
 
 def _unit(rng: np.random.Generator) -> np.ndarray:
@@ -156,8 +170,9 @@ def test_every_charged_candidate_fails_through_the_stages(
     improv_inventory: Path, tasks: dict[str, SynthesisTask]
 ) -> None:
     """The door with every waypoint 8 mm into it (the pen's tip 10.5 mm deep where the path
-    bends, its slide leaves 10 mm): the cut charges every candidate that passes the other
-    cuts, and each one fails the expensive stages (the kinematic stage reaches the poses; the
+    bends, its slide leaves 10 mm; for 4 the last PowerBall's core ball in the floor first):
+    the cut charges every candidate that passes the other cuts, and each one fails the
+    expensive stages (the kinematic stage reaches the poses; the
     collision stage finds the tip in the door). Without the cut the same ones stream. At 6 mm
     the tip presses less deep than its slide travels: nothing is charged."""
     door = tasks["door"]
@@ -175,7 +190,9 @@ def test_every_charged_candidate_fails_through_the_stages(
     assert not streamed and len(charged) == search.stats.eliminated["tcp collision"] == 42
     without = {",".join(n) for n in PrunedSearch(kit, into, rest=True, wrist=True).stream()}
     assert without == set(charged)
-    assert all("_tip hits door" in named[a][1] for a in charged)
+    tip = [a for a in charged if "_tip hits door" in named[a][1]]
+    floor = [a for a in charged if "_body_2 hits world" in named[a][1]]  # a core ball
+    assert len(tip) == 38 and len(floor) == 4
     ctx = EvalContext(into, str(kit.library.root), True)
     outcomes = list(LocalExecutor(2).map(evaluate, ctx, [tuple(a.split(",")) for a in charged]))
     assert all(isinstance(o, Elimination) for o in outcomes)

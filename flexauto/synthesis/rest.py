@@ -246,6 +246,10 @@ class RestScene:
         """The collision geoms of a copy (MuJoCo ids).  # (k,)"""
         return self._geoms[kind, copy]
 
+    def prefix(self, kind: int, copy: int) -> str:
+        """The name prefix of a copy's bodies and joints in :attr:`model`."""
+        return self._copies[kind][copy]
+
     def owner(self, body: int) -> str:
         """The module body name of a copy's MuJoCo body."""
         return self._owner[body][2]

@@ -92,7 +92,13 @@ tcp, every body of the links after ``J``, and the bodies of ``J`` after all of i
 the chain to its exit (the *tcp group*) have one fixed pose ``X_b`` in the tcp frame: no arm
 joint lies between them and the tcp, and the held tool joints sit at the value the kinematic
 stage holds them at (the spring slide compressed by the task's press force,
-``CandidateArm``), which the collision stage's path keeps. Likewise the base side (the modules
+``CandidateArm``), which the collision stage's path keeps. The bodies of ``J`` that carry its
+last joint turn against the tcp only about that joint's axis, which is fixed in the tcp frame:
+a ball centred on the axis that lies inside one of their geoms lies inside it at every turn
+(a sphere of radius ``r`` whose centre is ``e`` from the axis holds the ball of radius
+``r - e`` about the centre's foot on the axis), so that *core ball* belongs to the tcp group
+too, and a collision of the ball is one of the geom (penetration depth only grows with the
+shape). Likewise the base side (the modules
 before ``F`` and ``F``'s bodies before its first joint: the *world group*) has one pose in the
 world. The kinematic stage returns, for waypoint ``T = (p, R)``, a configuration whose tcp is
 ``T' = (p', R')`` with ``|p' - p| <= POSITION_TOL`` and the rotation ``R' R^T`` (with a free

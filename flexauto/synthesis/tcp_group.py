@@ -2,7 +2,9 @@
 
 Everything after an arm's last joint (the distal body of the last joint module, the links
 after it, the flange and the tool) is rigid with the tcp: its world pose at a waypoint is the
-tcp pose times a fixed transform. The kinematic stage reaches each waypoint's tcp pose within
+tcp pose times a fixed transform. So is the *core ball* of a sphere on the body the last joint
+turns against (a PowerBall's middle body): the ball about the foot of the sphere's centre on
+that joint's axis, as large as stays inside the sphere at every turn. The kinematic stage reaches each waypoint's tcp pose within
 ``POSITION_TOL`` and ``ROTATION_TOL`` (with a free tool axis: at any turn about the tool
 axis), and the collision stage checks the configuration at every waypoint under
 :class:`~flexauto.backends.collision.CollisionRules`. So when, at some waypoint, this *tcp
@@ -35,6 +37,7 @@ joint outside the tool, or an actuated tool joint on the tcp chain, claims nothi
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -90,6 +93,15 @@ class GroupShape:
     fixed: tuple[np.ndarray, np.ndarray, np.ndarray]
     names: tuple[str, ...]
 
+    @functools.cached_property
+    def need(self) -> np.ndarray:
+        """Per pair, the depth at a tcp pose beyond which the pair collides at every pose
+        within the IK's tolerances of it: the limit, plus the farthest a point of the tcp
+        group's geom can move (``POSITION_TOL + reach ROTATION_TOL``), ``TCP_MARGIN`` and
+        rounding [m].  # (P,)"""
+        move = POSITION_TOL + self.reach * ROTATION_TOL + FLOAT_SLACK + TCP_MARGIN  # (K,)
+        return self.limit + move[self.first]
+
     def __repr__(self) -> str:
         return f"GroupShape(geoms={len(self.geoms)}, pairs={len(self.first)})"
 
@@ -126,6 +138,7 @@ class TcpGroup:
         self, modules: Sequence[ModuleData], counts: Sequence[int], task: SynthesisTask
     ) -> None:
         self.modules = list(modules)
+        self.counts = tuple(counts)
         self.scene = RestScene(modules, counts, task)
         self.poses = WristPoses.of(task)
         self.base_pose = task.base_pose
@@ -136,6 +149,49 @@ class TcpGroup:
         self._ct, self._ca = m.geom_contype, m.geom_conaffinity
         self._plane = m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
         self.checks = 0  # shapes built and checked (memo misses)
+        self._core = self._cores()  # sphere geom -> centre of its core ball in its body [m]
+
+    def _cores(self) -> dict[int, np.ndarray]:
+        """The core balls of the bodies a joint module's last arm joint turns against.
+
+        A sphere geom (centre ``c``, radius ``r``) on the body that carries the module's last
+        joint contains the ball about the foot ``f`` of ``c`` on that joint's axis of radius
+        ``r - |c - f|``, and a turn about the axis keeps it there: once the joint is an
+        arm's last, that ball is fixed in the tcp frame. The geom's size and bounding radius
+        in this group's own model become the ball's (the model serves nothing else); returns
+        each one's ``f`` in its body frame."""
+        rs, m, d = self.scene, self.scene.model, self.scene.data
+        out: dict[int, np.ndarray] = {}
+        for t, module in enumerate(self.modules):
+            conn = module.connector("distal")
+            chain = chain_to(module, conn.body) if conn is not None else []
+            if module.kind == "eef" or not chain or chain[-1].kind != "revolute":
+                continue
+            last = chain[-1]
+            carrier = [b.name for b in module.bodies if chain_to(module, b.name) == chain[:-1]]
+            for c in range(self.counts[t]):
+                rs.place(t, c, 0, SE3.identity(), 0)
+                mujoco.mj_kinematics(m, d)
+                jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, rs.prefix(t, c) + last.name)
+                anchor, axis = d.xanchor[jid].copy(), d.xaxis[jid].copy()
+                for name in carrier:
+                    bid = rs.body_id(t, c, name)
+                    for g in rs.geoms(t, c).tolist():
+                        if (
+                            m.geom_bodyid[g] != bid
+                            or m.geom_type[g] != mujoco.mjtGeom.mjGEOM_SPHERE
+                        ):
+                            continue
+                        x = d.geom_xpos[g]
+                        f = anchor + float((x - anchor) @ axis) * axis
+                        r = float(m.geom_size[g, 0]) - float(np.linalg.norm(x - f))
+                        if r <= 0.0:
+                            continue
+                        m.geom_size[g, 0] = m.geom_rbound[g] = r
+                        R = d.xmat[bid].reshape(3, 3)
+                        out[g] = R.T @ (f - d.xpos[bid])
+                rs.park(t, c)
+        return out
 
     # -- the group of one assembly -----------------------------------------------------------
 
@@ -217,8 +273,8 @@ class TcpGroup:
                 chain = chain_to(module, b.name)
                 if k == n - 1:  # the tool: rigid with the tcp but for its held joints
                     side: bool | None = True if chain == tcp_chain[: len(chain)] else None
-                elif k == last_joint:  # the distal side of the last joint module
-                    side = True if chain and chain == exit_chain else None
+                elif k == last_joint:  # the distal side of the last joint module, the core
+                    side = True if chain and chain in (exit_chain, exit_chain[:-1]) else None
                 elif k < first_joint or (k == first_joint and not chain):
                     side = False  # before the first joint: welded to the world
                 else:
@@ -244,11 +300,22 @@ class TcpGroup:
         gb = m.geom_bodyid
         every = np.concatenate([rs.geoms(t, copies[k]) for k, t in enumerate(seq)
                                 if k <= first_joint or k >= last_joint])  # fmt: skip
-        mine = np.array([g for g in every if group.get(int(gb[g])) is True], dtype=int)
+        last_t, last_c = seq[last_joint], copies[last_joint]
+        conn = self.modules[last_t].connector("distal")
+        exit_body = rs.body_id(last_t, last_c, conn.body) if conn is not None else -1
+        # the last joint module's bodies carrying its last joint: only their core balls
+        mine = np.array([g for g in every if group.get(int(gb[g])) is True
+                         and (pos_of[int(gb[g])] != last_joint or gb[g] == exit_body
+                              or g in self._core)], dtype=int)  # fmt: skip
         fixed = np.array([g for g in every if group.get(int(gb[g])) is False], dtype=int)
         inv = tcp.inverse()
         R0 = inv.rotation
-        position = (R0 @ d.geom_xpos[mine].T).T + inv.translation
+        centre = d.geom_xpos[mine].copy()
+        for i, g in enumerate(mine.tolist()):
+            if g in self._core and gb[g] != exit_body:
+                b = int(gb[g])
+                centre[i] = d.xpos[b] + d.xmat[b].reshape(3, 3) @ self._core[g]
+        position = (R0 @ centre.T).T + inv.translation
         rotation = np.einsum("ij,kjl->kil", R0, d.geom_xmat[mine].reshape(-1, 3, 3))
         rb = m.geom_rbound[mine]
         reach = np.linalg.norm(position, axis=1) + rb
@@ -284,8 +351,7 @@ class TcpGroup:
         # x: (..., K, 3) -> (..., P) bool"""
         m, d = self.scene.model, self.scene.data
         a, h = shape.first, shape.second
-        slack = POSITION_TOL + shape.reach * ROTATION_TOL + FLOAT_SLACK + TCP_MARGIN  # (K,)
-        need = shape.limit + slack[a]
+        need = shape.need
         rb = m.geom_rbound[shape.geoms][a]
         xa = x[..., a, :]
         gap = np.linalg.norm(xa - d.geom_xpos[h], axis=-1) - rb - m.geom_rbound[h]
@@ -309,11 +375,10 @@ class TcpGroup:
         d.geom_xpos[g] = x
         d.geom_xmat[g] = np.einsum("ij,kjl->kil", R, shape.rotation).reshape(-1, 9)
         a, h = shape.first, shape.second
-        slack = POSITION_TOL + shape.reach * ROTATION_TOL + FLOAT_SLACK + TCP_MARGIN
         best, why = 0.0, ""
         for i in near.tolist():
             depth = -mujoco.mj_geomDistance(m, d, int(g[a[i]]), int(h[i]), 0.0, None)
-            s = depth - shape.limit[i] - slack[a[i]]
+            s = depth - shape.need[i]
             if s <= 0.0:
                 continue
             turn = s / shape.radius[a[i]] if shape.radius[a[i]] > 0 else np.inf
@@ -359,8 +424,7 @@ class TcpGroup:
         g, a, h = shape.geoms, shape.first, shape.second
         x = poses.position[:, None] + np.einsum("nij,kj->nki", poses.rotation, shape.position)
         near = self._near(shape, x)  # at turn 0 (where every cover starts)  # (N, P)
-        slack = POSITION_TOL + shape.reach * ROTATION_TOL + FLOAT_SLACK + TCP_MARGIN
-        need = (shape.limit + slack[a]).tolist()
+        need = shape.need.tolist()
         fixed, xpos, xmat = shape.fixed
         d.geom_xpos[fixed], d.geom_xmat[fixed] = xpos, xmat
         first, second = g[a].tolist(), h.tolist()
