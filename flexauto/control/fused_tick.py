@@ -53,29 +53,7 @@ def fused_tracking_tick(ctl: Controller) -> FusedTick | None:
     clik, n = ctl.clik, ctl.arm.n
     if clik.free_tool_axis or not np.array_equal(ctl.arm.arm, np.arange(n)) or clik._qc is None:
         return None
-    reference = _reference_step(ctl)
-    torque = _torque(ctl)
-    asarray = np.asarray
-
-    def tick(
-        q: np.ndarray,
-        qd: np.ndarray,
-        k: int,
-        row: Sequence[float],
-        phase: int,
-        q0: list[float],
-        qd0: list[float],
-    ) -> tuple[Command, list[float], list[float], float] | None:
-        q = asarray(q, dtype=float)
-        qd = asarray(qd, dtype=float)
-        qd_f = qd.tolist()
-        step = reference(q.tolist(), qd_f, row, q0, qd0)
-        if step is None:
-            return None
-        q1, qd1, smin, q_d, qd_d, qdd_d, r, qd_a, qdd_a = step
-        return torque(q, qd, qd_f, k, phase, q_d, qd_d, qdd_d, r, qd_a, qdd_a), q1, qd1, smin
-
-    return tick
+    return _with_torque(ctl, _reference_step(ctl))
 
 
 _Step = tuple[
@@ -166,36 +144,42 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     return step
 
 
-def _torque(ctl: Controller) -> Callable[..., Command]:
-    """``u = NE*(q, q̇, q̇_a, q̈_a) + K r (+ Jᵀ w)``, saturated, and the command."""
+def _with_torque(ctl: Controller, reference: Callable[..., _Step | None]) -> FusedTick:
+    """The tick: ``reference`` (eq. (1) and the joint loop), then
+    ``u = NE*(q, q̇, q̇_a, q̈_a) + K r (+ Jᵀ w)``, saturated, and the command."""
     from flexauto.control.controller import Command  # (controller imports this module)
 
     tr, n, nv = ctl.tracker, ctl.arm.n, ctl.arm.nv
     lwa, fid = pin.LOCAL_WORLD_ALIGNED, ctl.clik._fid
     crba, coriolis = pin.crba, pin.computeCoriolisMatrix
     gravity, jac_at = pin.computeGeneralizedGravity, pin.computeFrameJacobian
-    tanh, array, m, cols = np.tanh, np.array, ctl.arm.model, slice(0, n)
-    d_ne, d_jac, q_nom = tr.ne._data, tr._data, tr._qn
+    tanh, array, asarray, m = np.tanh, np.array, np.asarray, ctl.arm.model
+    d_ne, d_jac, tool_nominal = tr.ne._data, tr._data, tr._qn[n:].tolist()
     gain, limit = tr._K_f, tr._limit_f
     viscous, coulomb, smooth = tr.ne._viscous_f, tr.ne._coulomb_f, tr.ne.smoothing
     tail = [0.0] * (nv - n)  # tool entries of the torque and of q̈_a
     wrench_rows, last = ctl._wrench_rows, ctl._last
+    new = tuple.__new__  # Command(...) without its Python-level __new__
 
-    def torque(
-        q: np.ndarray, qd: np.ndarray, qd_f: list[float], k: int, phase: int,
-        q_d: list[float], qd_d: list[float], qdd_d: list[float], r: list[float],
-        qd_a: list[float], qdd_a: list[float],
-    ) -> Command:  # fmt: skip
+    def tick(
+        q: np.ndarray, qd: np.ndarray, k: int, row: Sequence[float], phase: int,
+        q0: list[float], qd0: list[float],
+    ) -> tuple[Command, list[float], list[float], float] | None:  # fmt: skip
+        q = asarray(q, dtype=float)
+        qd = asarray(qd, dtype=float)
+        q_f, qd_f = q.tolist(), qd.tolist()
+        step = reference(q_f, qd_f, row, q0, qd0)
+        if step is None:
+            return None
+        q1, qd1, smin, q_d, qd_d, qdd_d, r, qd_a, qdd_a = step
         qd_a += qd_f[n:]  # tool entries: the measured speeds
-        qdd_a += tail
         # NE* = M q̈_a + C q̇_a + g + f(q̇_a) at the measurement (ModifiedNewtonEuler)
         M = crba(m, d_ne, q)
         C = coriolis(m, d_ne, q, qd)
         grav = gravity(m, d_ne, q).tolist()
-        X = array([qd_a, qdd_a])  # (2, nv)
-        qd_arr = X[0]
+        qd_arr = array(qd_a)
         th = tanh(qd_arr / smooth).tolist()
-        mq, cq = M.dot(X[1]).tolist(), C.dot(qd_arr).tolist()
+        mq, cq = M.dot(array(qdd_a + tail)).tolist(), C.dot(qd_arr).tolist()
         tau: list[float] = []
         saturated = False
         wrench = wrench_rows[k if k < last else last]
@@ -208,17 +192,16 @@ def _torque(ctl: Controller) -> Callable[..., Command]:
                 saturated = saturated or u != t
                 tau.append(u)
         else:  # + Jᵀ w, the tcp Jacobian at the measured arm joints, tool nominal
-            q_nom[cols] = q[cols]
-            jw = jac_at(m, d_jac, q_nom, fid, lwa)[:, cols].T.dot(wrench)  # (numpy: a C copy)
+            J = jac_at(m, d_jac, array(q_f[:n] + tool_nominal), fid, lwa)
+            jw = J[:, :n].T.dot(wrench).tolist()  # (numpy: a contiguous copy, then BLAS)
             for t, ct, gj, vi, va, co, tj, kj, rj, wj, lim in zip(  # noqa: B905 (n: r)
-                mq, cq, grav, viscous, qd_a, coulomb, th, gain, r, jw.tolist(), limit
+                mq, cq, grav, viscous, qd_a, coulomb, th, gain, r, jw, limit
             ):
                 t = t + ct + gj + (vi * va + co * tj) + kj * rj + wj
                 u = lim if t > lim else -lim if t < -lim else t
                 saturated = saturated or u != t
                 tau.append(u)
-        return Command(
-            array(tau + tail), array(q_d), array(qd_d), array(qdd_d), phase, k, saturated
-        )
+        fields = (array(tau + tail), array(q_d), array(qd_d), array(qdd_d), phase, k, saturated)
+        return new(Command, fields), q1, qd1, smin
 
-    return torque
+    return tick
