@@ -150,7 +150,7 @@ def test_tcp_pose_fast_path_equals_pinocchio_with_arrays_of_its_own(arm) -> None
     assert not np.array_equal(a.translation, b.translation)
 
 
-def _reference_lm(arm: ArmModel, target: SE3, q0: np.ndarray, max_iter: int = 80):
+def _reference_lm(arm: ArmModel, target: SE3, q0: np.ndarray, tool: np.ndarray, max_iter: int = 80):
     """The LM of flexauto/assembly/ik.py written plainly (no buffers, no fused products):
     residual ``W log6(M_d⁻¹ M)``, Jacobian ``W Jlog6 J_local``, damping ``μ ½|e|² + 1e-9``
     (μ × 0.3 on an accepted step, × 6 on a rejected one, give up beyond 1e6), joints that
@@ -165,7 +165,8 @@ def _reference_lm(arm: ArmModel, target: SE3, q0: np.ndarray, max_iter: int = 80
     lo, hi = arm.arm_lower, arm.arm_upper
 
     def residual(qa: np.ndarray):
-        q = arm.full(qa)
+        q = tool.copy()
+        q[arm.arm] = qa
         pin.framesForwardKinematics(model, data, q)
         dM = Md_inv * data.oMf[fid]
         J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)[:, arm.arm]
@@ -206,24 +207,31 @@ def _reference_lm(arm: ArmModel, target: SE3, q0: np.ndarray, max_iter: int = 80
     return qa, converged(e, dM), it, held_steps
 
 
-@pytest.mark.parametrize("sequence", [SEQ, "improv:1,21,14,22,6,23,15,101"])
-def test_tuned_loop_takes_the_steps_of_the_plain_reference(sequence: str, improv) -> None:
+@pytest.mark.parametrize(
+    ("sequence", "press"), [(SEQ, 0.0), (SEQ, 30.0), ("improv:1,21,14,22,6,23,15,101", 0.0)]
+)
+def test_tuned_loop_takes_the_steps_of_the_plain_reference(
+    sequence: str, press: float, improv
+) -> None:
     """The tuned loop (fused normal equations, preallocated buffers, held joints from H, the
     arm vector passed to pinocchio as is when there is no tool joint) against the plain
-    reference above: the same steps, so the same success and solution (and step count)."""
+    reference above: the same steps, so the same success and solution (and step count).
+    The pen pressed by 30 N slides its tool joint 2 cm: tool values in the loop's model units."""
     if sequence.startswith("improv:"):
         arm = ArmModel.from_assembly(Assembly.from_string(sequence[7:], improv))
     else:
         arm = ArmModel.from_assembly(Assembly.from_string(sequence))
-    ik = PoseIK(arm, max_iter=80)
+    tool = arm.tool_q(False, press)
+    assert press == 0.0 or np.abs(tool).max() > 0.01
+    ik = PoseIK(arm, max_iter=80, q_tool=tool)
     table = SeedTable(ik, 2048, seed=5)
     rng = np.random.default_rng(8)
     held = successes = 0
     for q in rng.uniform(arm.arm_lower, arm.arm_upper, size=(30, arm.n)):
-        target = arm.tcp_pose(q)
+        target = ik.tcp(q)
         for start in table.nearest(target, 2):  # the nearest sample and the next one
             res = ik.solve(target, start)
-            q_ref, ok_ref, steps_ref, held_ref = _reference_lm(arm, target, start)
+            q_ref, ok_ref, steps_ref, held_ref = _reference_lm(arm, target, start, tool)
             assert res.success == ok_ref
             np.testing.assert_allclose(res.q, q_ref, rtol=0, atol=1e-9)
             if ok_ref:  # (a start stuck at a limit stops when μ passes 1e6: how many

@@ -159,6 +159,7 @@ class PoseIK:
         self._model = arm.robot.model
         self._data = self._model.createData()
         self._fid = arm.robot.tcp_frame
+        self._scaled_model(arm)
         a = arm.arm
         contiguous = a.size > 0 and bool(np.all(np.diff(a) == 1))
         # a slice (a view, no copy) when the arm joints come first, as they do before a tool
@@ -167,10 +168,42 @@ class PoseIK:
         # no tool joints: the arm vector is the full joint vector, passed to pinocchio as is
         self._direct = self._all_cols and self._model.nq == a.size
         self._tool_cols = not self._direct
-        self._qc, self._qt = self.q_tool.copy(), self.q_tool.copy()  # (nq,) work vectors
+        self._qc = self.q_tool * self._q_scale  # (nq,) work vectors, the full pose's model units
+        self._qt = self._qc.copy()
         self._lower_l, self._upper_l = self.lower.tolist(), self.upper.tolist()
-        self._wrow = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])  # (6,)
+        w = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])  # (6,)
+        self._wrow = None if self._len_scale != 1.0 else w  # the weights the model lacks
         self._lin = (_Lin(arm.n), _Lin(arm.n))  # current and trial linearisation  # (6, 1)
+
+    def _scaled_model(self, arm: ArmModel) -> None:
+        """The model the full-pose loop runs on: every length divided by ``w``.
+
+        Its residual ``log6(M_d⁻¹ M)`` is then ``W e / w`` (log6's linear part scales with the
+        lengths, its angular part does not) and its Jacobian ``W J / w``: the LM step is the
+        weighted one (the damping's constant and the thresholds on ``½|e|²`` divided by
+        ``w²``) without weighting each linearisation. A prismatic arm joint would change the
+        step's metric: such an arm (and the tool-axis residual) keeps the weighted form.
+        """
+        model = self._model
+        kinds = [model.joints[j].shortname() for j in range(1, model.njoints)]  # model order
+        prismatic = np.array([k == "JointModelPZ" for k in kinds])  # (nq,) one DOF each
+        if self.free_axis or prismatic[arm.arm].any():
+            self._kin_model, self._kin_data = model, self._data
+            self._len_scale, self._q_scale = 1.0, np.ones(model.nq)
+        else:
+            s = 1.0 / ROT_WEIGHT
+            scaled = pin.Model(model)
+            for i in range(scaled.njoints):
+                P = scaled.jointPlacements[i]
+                scaled.jointPlacements[i] = pin.SE3(P.rotation, P.translation * s)
+            for i in range(len(scaled.frames)):
+                f = scaled.frames[i]
+                f.placement = pin.SE3(f.placement.rotation, f.placement.translation * s)
+                scaled.frames[i] = f
+            self._kin_model, self._kin_data = scaled, scaled.createData()
+            self._len_scale, self._q_scale = s, np.where(prismatic, s, 1.0)  # (a tool's slide)
+        self._cost_scale = self._len_scale**2  # ½|e|² in the loop's units per weighted one
+        self._tool_scaled = bool((self._q_scale != 1.0).any())
 
     @property
     def n(self) -> int:
@@ -227,6 +260,9 @@ class PoseIK:
             e0, e1, e2 = L.Ge[:3].tolist()
             return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), L.aux  # type: ignore[return-value]
         t0, t1, t2 = L.aux.translation.tolist()  # type: ignore[attr-defined]
+        if self._wrow is None:  # the scaled model: lengths × w, the rotation as it is
+            pos = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2) * ROT_WEIGHT
+            return pos, math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
         rot = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) / ROT_WEIGHT
         return math.sqrt(t0 * t0 + t1 * t1 + t2 * t2), rot
 
@@ -254,21 +290,25 @@ class PoseIK:
         if free_axis:
             self._p_d = p.tolist()
             self._z_d = R[:, 2].tolist()
-        Md = pin.SE3(R, p)
-        m, d, fid, wrow = self._model, self._data, self._fid, self._wrow
+        Md = pin.SE3(R, p * self._len_scale)
+        m, d, fid, wrow = self._kin_model, self._kin_data, self._fid, self._wrow
         lo, hi, cols, direct = self.lower, self.upper, self._cols, self._direct
         jcols = None if self._all_cols else cols
         lo_l, hi_l = self._lower_l, self._upper_l
         qc, qt = self._qc, self._qt  # full joint vectors: current, trial  # (nq,)
         if self._tool_cols:
             tool = self.q_tool if q_tool is None else q_tool
+            if self._tool_scaled:
+                tool = np.multiply(tool, self._q_scale)
             qc[:] = tool
             qt[:] = tool
         q = np.minimum(np.maximum(np.asarray(q0, dtype=float), lo), hi)  # (n,) the trial
         qa = q
         Lc, Lt = self._lin
         # below this cost both tolerances may hold: only then are the errors computed
-        near = 0.5 * (position_tol * position_tol + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0
+        cs = self._cost_scale
+        near = 0.5 * (position_tol * position_tol + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0 * cs
+        stall_cost, lam0 = _STALL_COST * cs, 1e-9 * cs
         mu, lam_in, cost = 1.0, 0.0, math.inf  # lam_in: the damping now on Lc's diagonal
         limit = self.max_iter if max_iter is None else max_iter
         stall_iter = self._stall_iter
@@ -289,7 +329,8 @@ class PoseIK:
                 Jt = J.T if jcols is None else J[:, jcols].T
                 _dot(Jt, _jlog6(dM).T, out=Lt.GtJ)  # (Jlog6 J)ᵀ
                 Lt.Ge[:] = _log6(dM).vector
-                Lt.Gt *= wrow
+                if wrow is not None:
+                    Lt.Gt *= wrow
                 _dot(Lt.Gt, Lt.G, out=Lt.H)
                 Lt.aux = dM
                 cost2 = 0.5 * Lt.H.item(-1)
@@ -308,10 +349,10 @@ class PoseIK:
                 pos, ang = self._errors(Lc)
                 if pos <= position_tol and ang <= rotation_tol:
                     return IKResult(qa, True, pos, ang, it)
-            if it >= stall_iter and cost > _STALL_COST:
+            if it >= stall_iter and cost > stall_cost:
                 break  # still far away after many steps: a poor start, let the next one try
             it += 1
-            lam = mu * cost + 1e-9
+            lam = mu * cost + lam0
             Lc.diag += lam - lam_in
             lam_in = lam
             _, dq, info = _dposv(Lc.A, Lc.b)
@@ -401,6 +442,7 @@ class SeedTable:
         self.q = qa
         self._tree = cKDTree(self._features(T[:, :3, :3], T[:, :3, 3]))
         self._feat = np.empty(6 if self.free_axis else 12)
+        self._feat_p, self._feat_r = self._feat[:3], self._feat[3:]  # (views made once)
 
     def _features(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
         if self.free_axis:
@@ -411,10 +453,11 @@ class SeedTable:
         """Arm positions of the ``k`` samples nearest to ``target``, nearest first.  # (k, n)"""
         R = target.rotation
         feat = self._feat
-        feat[:3] = target.translation
-        np.multiply(R[:, 2] if self.free_axis else R.ravel(), ROT_WEIGHT, out=feat[3:])
+        self._feat_p[:] = target.translation
+        np.multiply(R[:, 2] if self.free_axis else R.ravel(), ROT_WEIGHT, out=self._feat_r)
         if k == 1:
-            return self.q[self._tree.query(feat)[1]][None, :]
+            i = self._tree.query(feat)[1]
+            return self.q[i : i + 1]
         _, idx = self._tree.query(feat, k=min(k, len(self.q)))
         return self.q[idx]
 
