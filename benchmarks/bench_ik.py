@@ -10,6 +10,10 @@ solution of both is checked by flexauto's FK (position < 1e-4 m, rotation < 1e-3
 two models are first checked to agree. Prints per assembly one line: flexauto median and p90
 per solve, timor's, the ratios, success rates, and the load average.
 
+``--baseline REV`` also times the IK core of git revision ``REV`` (its ``flexauto/assembly/ik.py``
+loaded beside today's, same table size and seed, same restarts as ``IKSolver.solve_seeded``),
+alternating with today's in each run: the before/after of a change on one line.
+
 timor needs pinocchio 2.x and cannot share flexauto's environment: it runs in its own
 interpreter (``--peer-python``, default ``$FLEXAUTO_PEER_PYTHON``), set up with
 ``python -m venv /tmp/timorenv``, then ``/tmp/timorenv/bin/pip install -r
@@ -26,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +38,7 @@ import numpy as np
 from flexauto.assembly.assembly import Assembly
 from flexauto.geometry import SE3
 from flexauto.modules.library import ModuleLibrary
-from flexauto.synthesis.candidate import CandidateArm
+from flexauto.synthesis.candidate import CandidateArm, candidate_seed
 from flexauto.synthesis.ik import IKSolver, fk_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,6 +64,36 @@ def run_flexauto(ik: IKSolver, T: np.ndarray, starts: int) -> tuple[np.ndarray, 
     for k, target in enumerate(targets):
         t0 = time.perf_counter()
         r = ik.solve_seeded(target, starts=starts)
+        sec[k] = time.perf_counter() - t0
+        q[k] = r.q
+    return q, sec
+
+
+def baseline_core(rev: str) -> types.ModuleType:
+    """``flexauto/assembly/ik.py`` of git revision ``rev``, loaded as a module of its own."""
+    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:flexauto/assembly/ik.py"],
+                         capture_output=True, text=True, check=True).stdout  # fmt: skip
+    mod = types.ModuleType(f"ik_{rev}")
+    exec(compile(src, f"{rev}:flexauto/assembly/ik.py", "exec"), mod.__dict__)
+    return mod
+
+
+def run_baseline(
+    mod: types.ModuleType, arm: CandidateArm, T: np.ndarray, table: int, starts: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`run_flexauto` with the core of another revision (``IKSolver.solve_seeded``'s
+    restarts: the nearest sample, then the next ``starts - 1``)."""
+    core = mod.PoseIK(arm.model, False, 80, q_tool=arm.q_open)
+    seeds = mod.SeedTable(core, table, candidate_seed(arm.assembly.sequence))
+    q = np.zeros((len(T), arm.n))
+    sec = np.zeros(len(T))
+    tool = arm.q_open
+    for k, target in enumerate([SE3.from_matrix(t) for t in T]):
+        t0 = time.perf_counter()
+        r = core.solve(target, seeds.nearest(target, 1)[0], tool)
+        if not r.success:
+            rest = core.solve_from(target, seeds.nearest(target, starts)[1:], tool)
+            r = rest if rest.success or rest.position_error < r.position_error else r
         sec[k] = time.perf_counter() - t0
         q[k] = r.q
     return q, sec
@@ -139,8 +174,10 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=16)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--baseline", default=None, help="git revision whose IK core to time beside")
     args = ap.parse_args()
     python = peer_python(args.peer_python)
+    base = baseline_core(args.baseline) if args.baseline else None
     library = ModuleLibrary.load(DB, repair=True)
     for seq in ASSEMBLIES:
         arm = CandidateArm.build(Assembly.from_string(seq, library))
@@ -150,13 +187,19 @@ def main() -> None:
         rng = np.random.default_rng(args.seed)
         qs = rng.uniform(arm.lower, arm.upper, size=(args.poses, arm.n))
         T = fk_batch(arm, arm.full_path(qs))
-        med, p90, succ, tmed, tp90, tsucc = [], [], [], [], [], []
+        med, p90, succ, tmed, tp90, tsucc, bmed, bp90, bsucc = ([] for _ in range(9))
         for run in range(args.runs):
             q, sec = run_flexauto(ik, T, args.starts)
             pos, ang = fk_errors(arm, q, T)
             med.append(np.median(sec))
             p90.append(np.percentile(sec, 90))
             succ.append(np.mean((pos < POS_TOL) & (ang < ROT_TOL)))
+            if base is not None:
+                bq, bsec = run_baseline(base, arm, T, args.table, args.starts)
+                bpos, bang = fk_errors(arm, bq, T)
+                bmed.append(np.median(bsec))
+                bp90.append(np.percentile(bsec, 90))
+                bsucc.append(np.mean((bpos < POS_TOL) & (bang < ROT_TOL)))
             if python is None:
                 continue
             peer = run_timor(python, seq, T, arm.full(qs[0]), args.seed + run)
@@ -176,6 +219,11 @@ def main() -> None:
                      f"{np.median(tp90) * 1e3:.3f} ms success {100 * np.median(tsucc):.1f} % | "
                      f"ratio median {np.median(tmed) / np.median(med):.1f}x faster, "
                      f"p90 {np.median(tp90) / np.median(p90):.1f}x")  # fmt: skip
+        if bmed:
+            line += (f" | baseline {args.baseline} median {np.median(bmed) * 1e3:.3f} ms p90 "
+                     f"{np.median(bp90) * 1e3:.3f} ms success {100 * np.median(bsucc):.1f} %, "
+                     f"today {np.median(bmed) / np.median(med):.2f}x / "
+                     f"{np.median(bp90) / np.median(p90):.2f}x faster")  # fmt: skip
         line += f" | table {args.table} built in {build * 1e3:.0f} ms | load {load[0]:.2f}"
         print(line, flush=True)
         print(fk_line(arm, args.runs), flush=True)

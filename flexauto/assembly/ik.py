@@ -17,8 +17,11 @@ the Jacobian's angular z row (rotation about the tool axis) is dropped.
 Speed (a Python loop whose cost is the number of library calls): per iteration three pinocchio
 calls place the tcp and give its LOCAL Jacobian, then ``log6``/``Jlog6``, one matrix product
 ``H = GᵀG`` of ``G = [W Jlog6 J | W e]`` gives the normal equations, their right-hand side and
-the squared residual at once, and LAPACK's ``dposv`` solves; the buffers are preallocated and
-the limit test runs on Python floats.
+the squared residual at once, and LAPACK's ``dposv`` solves. The full-pose loop runs on a copy
+of the model with its lengths divided by ``w``, whose plain residual is the weighted one
+(divided by ``w``): no weighting per iteration. Buffers are preallocated and the limit test runs
+on Python floats. ``tests/test_assembly_ik.py`` checks the loop step for step against a plain
+reference implementation.
 """
 
 from __future__ import annotations
