@@ -20,22 +20,29 @@ the MuJoCo plant, headless. Per run:
   (start-up, task and settling; wall and loop-thread CPU) beside this benchmark's unlogged
   loop, the whole call's (set-up, start-up planning and press calibration before the loop,
   the collision rules on every measured configuration after it), and the controller's and
-  the plant's (MuJoCo's physics steps) median time per tick.
+  the plant's (MuJoCo's physics steps) median time per tick;
+- **plant alone**: MuJoCo's physics steps replaying one run's controls, nothing else: per
+  tick with the pen free and in contact, and the ceiling of the closed loop with this plant
+  and the controller at its library floor.
 
 Prints one line per figure with the median over the runs, the reference measured in the same
 run, the ratio and the load average (1-minute, at the start and at the end). Targets: tick
 median <= 3x floor, p99 <= 2x median, closed loop >= 25x real time. On a shared, loaded host
-the wall-clock p99 mostly measures waiting for a core; the thread-CPU p99 is printed beside it.
+the wall-clock p99 mostly measures waiting for a core; the thread-CPU p99 is printed beside it,
+and where the slow ticks fall: the garbage collections started inside a tick, and the slow
+ticks' start times modulo 4 ms (a 250 Hz kernel timer: on this VM they bunch in one phase).
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesdd
@@ -83,10 +90,17 @@ def closed_loop(plain: bool = False, inline_floor: bool = False) -> dict[str, ob
 
         law = ReferenceController(ctl.arm, ctl.reference, ctl.gains, ctl.wrench_tcp, ctl.ik_seed)
     bare = Floor(ctl) if inline_floor else None
-    ticks, cpu, states, plain_ticks, inline = [], [], [], [], []
+    ticks, cpu, states, plain_ticks, inline, starts, gcs = [], [], [], [], [], [], []
+    collections = [0]  # garbage collections started so far (a callback counts them)
+
+    def count(phase: str, _: dict) -> None:
+        collections[0] += phase == "start"
+
+    gc.callbacks.append(count)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     while True:
         s = plant.read()
+        n_gc = collections[0]
         c0, u0 = time.perf_counter(), time.thread_time()
         cmd = ctl.step(s.q, s.qd)
         c1, u1 = time.perf_counter(), time.thread_time()
@@ -98,6 +112,8 @@ def closed_loop(plain: bool = False, inline_floor: bool = False) -> dict[str, ob
         if cmd.phase == 2:
             ticks.append(c1 - c0)
             cpu.append(u1 - u0)
+            starts.append(c0 - wall0)
+            gcs.append(collections[0] - n_gc)
             states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
             if bare is not None:
                 inline.append(bare(*states[-1])[0])
@@ -106,7 +122,9 @@ def closed_loop(plain: bool = False, inline_floor: bool = False) -> dict[str, ob
         if cmd.ref_index >= len(ctl.reference) - 1:
             break
     wall, cpu_all = time.perf_counter() - wall0, time.process_time() - cpu0
+    gc.callbacks.remove(count)
     return {"ticks": np.array(ticks), "cpu": np.array(cpu), "states": states,
+            "starts": np.array(starts), "gc": np.array(gcs),
             "plain": np.array(plain_ticks), "inline_floor": np.array(inline),
             "sim": plant.time, "wall": wall, "cpu_all": cpu_all, "ctl": ctl}  # fmt: skip
 
@@ -159,6 +177,7 @@ def main() -> None:
     args = ap.parse_args()
     load0 = os.getloadavg()[0]
     med, p99, flo, rtf, logged, cmed, cflo, crtf, cp99 = [], [], [], [], [], [], [], [], []
+    spikes = []  # per run: thread CPU per tick, tick start times, collections inside each
     plain = closed_loop(plain=True)["plain"]
     assert isinstance(plain, np.ndarray)
     for _ in range(args.runs):
@@ -169,6 +188,7 @@ def main() -> None:
         cmed.append(np.median(cpu))
         p99.append(np.percentile(ticks, 99))
         cp99.append(np.percentile(cpu, 99))
+        spikes.append((cpu, r["starts"], r["gc"]))
         fw, fc = floor(r["ctl"], r["states"])  # type: ignore[arg-type]
         flo.append(np.median(fw))
         cflo.append(np.median(fc))
@@ -211,10 +231,79 @@ def main() -> None:
     cp = np.median(cp99) * 1e6
     print(f"controller tick p99, thread CPU time {cp:.1f} us | median {ct:.1f} us | ratio "
           f"{cp / ct:.2f}x | {load}")  # fmt: skip
+    print_spikes(spikes, load)
     print(f"closed loop door (controller + MuJoCo plant, whole run): {np.median(rtf):.1f}x real "
           f"time | reference 1x | target >= 25x | on process CPU time {np.median(crtf):.1f}x "
           f"| {load}")  # fmt: skip
     print_run_task(runs, float(np.median(rtf)), load)
+    alone = plant_alone(args.runs)
+    ceiling = 2000.0 / (alone["us"] + f)
+    print(f"MuJoCo plant alone (door, the run's controls replayed, {alone['substeps']} physics "
+          f"steps per tick in one mj_step call): median {alone['us']:.1f} us per tick (pen "
+          f"free {alone['free_us']:.1f} us, in contact {alone['contact_us']:.1f} us), "
+          f"{alone['rtf']:.1f}x real time | the 25x budget 80.0 us | plant + the controller's "
+          f"library floor {alone['us'] + f:.1f} us: at most {ceiling:.1f}x closed loop | "
+          f"load {load0:.2f}-{os.getloadavg()[0]:.2f}")  # fmt: skip
+
+
+def plant_alone(runs: int) -> dict[str, float]:
+    """MuJoCo's share of a tick: one door run's controls (recorded per tick) replayed on a
+    fresh ``MjData`` from the same initial state, ``mj_step(m, d, substeps)`` per tick and
+    nothing else, ``runs`` times. Per-tick median [us] over all ticks, the ticks with the pen
+    in contact and those without, and the physics-only real-time factor (medians over the
+    replays)."""
+    ctl, plant = door_setup()
+    m, d, spec = plant.model, plant.data, mujoco.mjtState.mjSTATE_INTEGRATION
+    start = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, start, spec)
+    controls = []
+    while True:
+        s = plant.read()
+        cmd = ctl.step(s.q, s.qd)
+        plant.apply(cmd.tau)
+        controls.append(d.ctrl.copy())
+        plant.advance()
+        if cmd.ref_index >= len(ctl.reference) - 1:
+            break
+    med, free, touch, rtf = [], [], [], []
+    for _ in range(runs):
+        data = mujoco.MjData(m)
+        mujoco.mj_setState(m, data, start, spec)
+        mujoco.mj_forward(m, data)
+        times, contact = np.empty(len(controls)), np.empty(len(controls), dtype=bool)
+        wall0 = time.perf_counter()
+        for k, u in enumerate(controls):
+            data.ctrl[:] = u
+            c0 = time.perf_counter()
+            mujoco.mj_step(m, data, plant.substeps)
+            times[k] = time.perf_counter() - c0
+            contact[k] = data.ncon > 0
+        rtf.append(len(controls) * plant.control_period / (time.perf_counter() - wall0))
+        med.append(np.median(times))
+        free.append(np.median(times[~contact]) if (~contact).any() else np.nan)
+        touch.append(np.median(times[contact]) if contact.any() else np.nan)
+    return {"us": float(np.median(med)) * 1e6, "free_us": float(np.median(free)) * 1e6,
+            "contact_us": float(np.median(touch)) * 1e6, "rtf": float(np.median(rtf)),
+            "substeps": plant.substeps}  # fmt: skip
+
+
+def print_spikes(runs: list[tuple], load: str) -> None:
+    """Where the slow ticks come from: the share of tracking ticks over 2x the run's thread-CPU
+    median, the garbage collections that started inside a tick, and the slow ticks' start
+    times modulo 4 ms (one period of a 250 Hz kernel timer) in 8 bins beside all ticks'."""
+    slow_phase, all_phase, n_slow, n, n_gc = [], [], 0, 0, 0
+    for cpu, starts, gcs in runs:
+        slow = cpu > 2.0 * np.median(cpu)
+        phase = (starts * 1e3) % 4.0  # [ms]
+        slow_phase.append(phase[slow])
+        all_phase.append(phase)
+        n_slow, n, n_gc = n_slow + int(slow.sum()), n + cpu.size, n_gc + int(gcs.sum())
+    hist = np.histogram(np.concatenate(slow_phase), bins=8, range=(0.0, 4.0))[0]
+    every = np.histogram(np.concatenate(all_phase), bins=8, range=(0.0, 4.0))[0]
+    print(f"controller tick spikes: {n_slow} of {n} ticks ({100 * n_slow / n:.1f} %) over 2x the "
+          f"thread-CPU median; garbage collections started inside a tick: {n_gc} | slow ticks' "
+          f"start modulo 4 ms, 8 bins: {hist.tolist()} (all ticks: {every.tolist()}) "
+          f"| {load}")  # fmt: skip
 
 
 def print_run_task(runs: list[dict[str, float]], bench_rtf: float, load: str) -> None:
