@@ -2,17 +2,30 @@
 
     python benchmarks/bench_collision.py [--peer-python TIMOR_ENV/bin/python]
 
-Prints, on one line per world: the verdict's median time per configuration, the reference
-(bare ``mj_kinematics`` + ``mj_collision`` on the same configurations, measured in the same
-run), their ratio (target <= 2) and the machine's load. Configurations are random within the
-joint limits (a share of them collide, so the contact-reading path is timed too).
+Prints, on one line per world: the verdict's median time per configuration on the world as
+assembled (``CollisionRules.build``) and on its collision-only model
+(``CollisionRules.compile``: no visual geoms, only the counted pairs, as explicit pairs), the
+reference (bare ``mj_kinematics`` + ``mj_collision`` on the world as assembled, the same
+configurations, measured in the same run), their ratios (target <= 2) and the machine's load.
+Configurations are random within the joint limits (a share of them collide, so the
+contact-reading path is timed too); the two verdicts are checked equal on every one.
 
 Then, per IMPROV assembly of ``bench_ik.py``, the robot alone: flexauto's verdict (self
-collisions) against timor-python's ``has_self_collision`` (hpp-fcl on the database's meshes)
-on the same configurations in the same run, their ratio (target: flexauto >= 2x faster) and
-how often the two verdicts agree (MuJoCo collides meshes by their convex hulls, hpp-fcl by
-the meshes, so a share of near-touching configurations differ). timor runs in its own
-environment (see ``bench_ik.py``). Not a test.
+collisions, collision-only model) against timor-python's ``has_self_collision`` (hpp-fcl on
+the database's meshes) on the same configurations in the same run, their ratio (target:
+flexauto >= 2x faster) and how often the two verdicts agree. timor is timed twice:
+
+- with its default pairs (``ignore_collisions="via_joint"``): they flag a joint module's
+  sphere against the next link in every configuration away from home, so all 500 collide and
+  its check returns at the first pair it tests -- the check is real but answers a different
+  question, and stopping early favours its time;
+- with ``rigid_via_joint``, the pair set that matches flexauto's (no pair within a module or
+  between neighbours): like for like; it still returns at the first colliding pair, as a yes/no
+  verdict may (flexauto's MuJoCo call tests every pair).
+
+MuJoCo collides meshes by their convex hulls (and the database's convex pieces), hpp-fcl by
+the meshes, so near-touching configurations differ. timor runs in its own environment (see
+``bench_ik.py``). Not a test.
 """
 
 from __future__ import annotations
@@ -29,7 +42,7 @@ import numpy as np
 from flexauto.assembly.arm import ArmModel
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.collision import CollisionRules
-from flexauto.backends.scene import SceneSetup, build_world
+from flexauto.backends.scene import SceneSetup, build_world, world_spec
 from flexauto.modules.library import ModuleLibrary
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -71,25 +84,25 @@ def _bare(world: mujoco.MjModel, data: mujoco.MjData, rules: CollisionRules, q: 
 
 
 def _bench_improv(assembly: Assembly, python: str | None) -> None:
-    world = build_world(assembly, SceneSetup.load(None))
-    rules = CollisionRules.build(world, assembly)
+    scene = SceneSetup.load(None)
+    world = build_world(assembly, scene)
+    rules = CollisionRules.compile(world_spec(assembly, scene), assembly)
     arm = ArmModel.from_assembly(assembly)
     qs = arm.full_path(np.random.default_rng(0).uniform(arm.arm_lower, arm.arm_upper, (500, arm.n)))
-    data = mujoco.MjData(world)
+    data, bare = mujoco.MjData(rules.model), mujoco.MjData(world)
     ours = np.array([bool(rules.verdict(q, data)) for q in qs])
     fig = _median_us(lambda q: rules.verdict(q, data), qs)
-    ref = _median_us(lambda q: _bare(world, data, rules, q), qs)
+    ref = _median_us(lambda q: _bare(world, bare, rules, q), qs)
     line = (f"self-collision {assembly.sequence}: flexauto {fig:.1f} us/config "
-            f"({ours.sum()}/{len(qs)} collide; bare MuJoCo {ref:.1f} us, "
-            f"{fig / ref:.2f}x)")  # fmt: skip
+            f"({ours.sum()}/{len(qs)} collide; bare MuJoCo on the world as assembled "
+            f"{ref:.1f} us, {fig / ref:.2f}x)")  # fmt: skip
     if python is not None:
         peer = run_timor(python, assembly.sequence, np.eye(4)[None], qs[0], 0, q_collide=qs)
-        theirs, t_us = peer["collide"], float(peer["collide_s"]) * 1e6
-        # timor's default pair set flags touching neighbours too (it said 500/500 collide on
-        # 2026-12-15), and it returns at the first colliding pair, which favours timor's time.
-        line += (f" | timor has_self_collision {t_us:.1f} us ({theirs.sum()} collide) | "
-                 f"flexauto {t_us / fig:.2f}x faster (target >= 2x) | verdicts agree on "
-                 f"{np.mean(ours == theirs):.1%}")  # fmt: skip
+        for tag, what in (("", "default pairs"), ("_rvj", "rigid_via_joint pairs")):
+            theirs, t_us = peer[f"collide{tag}"], float(peer[f"collide_s{tag}"]) * 1e6
+            line += (f" | timor has_self_collision, {what}: {t_us:.1f} us ({theirs.sum()} "
+                     f"collide), flexauto {t_us / fig:.2f}x faster (target >= 2x), verdicts "
+                     f"agree on {np.mean(ours == theirs):.1%}")  # fmt: skip
     print(f"{line} | load {os.getloadavg()[0]:.2f}")
 
 
@@ -99,24 +112,24 @@ def _bench_world(scene_name: str, sequence: str) -> None:
     world = build_world(assembly, scene, scene.frames)
     bodies = scene.raw.get("scene", {}).get("collision_bodies")
     rules = CollisionRules.build(world, assembly, bodies)
+    only = CollisionRules.compile(world_spec(assembly, scene, scene.frames), assembly, bodies)
     arm = ArmModel.from_assembly(assembly)
     rng = np.random.default_rng(0)
     qa = rng.uniform(arm.arm_lower, arm.arm_upper, size=(500, arm.n))
     qs = arm.full_path(qa)
-    data = mujoco.MjData(world)
-
-    def verdict(q: np.ndarray) -> None:
-        rules.verdict(q, data)
-
-    verdict(qs[0])
-    colliding = sum(bool(rules.verdict(q, data)) for q in qs)
+    data, data_only = mujoco.MjData(world), mujoco.MjData(only.model)
+    verdicts = [rules.verdict(q, data) for q in qs]
+    assert verdicts == [only.verdict(q, data_only) for q in qs], "the two models disagree"
+    colliding = sum(map(bool, verdicts))
     ref = _median_us(lambda q: _bare(world, data, rules, q), qs)
-    fig = _median_us(verdict, qs)
+    fig = _median_us(lambda q: rules.verdict(q, data), qs)
+    fig_only = _median_us(lambda q: only.verdict(q, data_only), qs)
     load = os.getloadavg()[0]
     print(
-        f"collision verdict {scene_name}: {fig:.1f} us/config; reference mj_kinematics + "
-        f"mj_collision {ref:.1f} us; ratio {fig / ref:.2f} (target <= 2); "
-        f"{colliding}/{len(qs)} configs collide; load {load:.2f}"
+        f"collision verdict {scene_name}: world as assembled {fig:.1f} us/config, "
+        f"collision-only model {fig_only:.1f} us; reference mj_kinematics + mj_collision on "
+        f"the world {ref:.1f} us; ratio {fig / ref:.2f} / {fig_only / ref:.2f} (target <= 2); "
+        f"{colliding}/{len(qs)} configs collide, same verdicts; load {load:.2f}"
     )
 
 

@@ -14,7 +14,9 @@ solutions, ``success (N,)`` timor's own flag, ``seconds (N,)`` wall time per sol
 ``tcp_check (4, 4)`` timor's FK at ``q_check`` (to confirm both libraries model the same
 robot), ``version``; with ``q_collide`` also ``collide (M,)`` timor's self-collision verdicts
 (``has_self_collision``, hpp-fcl) and ``collide_s`` the median seconds per configuration of
-7 passes (used by ``bench_collision.py``).
+7 passes (used by ``bench_collision.py``), and the same as ``collide_rvj`` / ``collide_s_rvj``
+for timor's ``rigid_via_joint`` pair set (no pair within a module or between neighbouring
+modules, as flexauto's).
 
 Offline (../shared/PITFALLS.md): HOME points to a temporary folder (timor and cobra write
 config and cache files there), cobra's module-database listing is replaced by an empty set
@@ -82,7 +84,13 @@ def main() -> None:
             )  # fmt: skip
             seconds[k] = time.perf_counter() - t0
             q_out[k], ok[k] = q, success
-        extra = {} if q_collide is None else _collisions(robot, q_collide)
+        extra = {}
+        if q_collide is not None:
+            extra = _collisions(robot, q_collide)
+            # like for like: timor's pairs that match flexauto's (no pair within a module or
+            # between neighbours: ../shared/PITFALLS.md), on the same configurations
+            same = assembly.to_pin_robot(ignore_collisions="rigid_via_joint")
+            extra.update({f"{k}_rvj": v for k, v in _collisions(same, q_collide).items()})
     np.savez(
         dst,
         **extra,

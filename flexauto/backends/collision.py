@@ -173,19 +173,21 @@ class CollisionRules:
         mujoco.mj_collision(m, data)
         if data.ncon == 0:
             return ""
+        contact = data.contact  # (each access builds a view: once)
+        dists = contact.dist.tolist()
+        if min(dists) >= -TOUCH_TOLERANCE:  # only touching
+            return ""
         role, tip = self._role, self._tip
         tip_tol = -1.0
         # plain lists: with a handful of contacts a scalar loop beats numpy's per-call cost
-        for i, ((g1, g2), dist) in enumerate(
-            zip(data.contact.geom.tolist(), data.contact.dist.tolist(), strict=True)
-        ):
+        for (g1, g2), dist in zip(contact.geom.tolist(), dists, strict=True):
             depth = -dist
             if depth <= TOUCH_TOLERANCE:
                 continue
             r1, r2 = role[g1], role[g2]
             if r1 != SCENE and r2 != SCENE:
                 if r1 != IGNORED and r2 != IGNORED:
-                    return self._say(i, data, "self")
+                    return self._say(g1, g2, depth, "self")
                 continue
             if r1 == ROBOT or r2 == ROBOT:  # the other is a scene body
                 if tip[g1] or tip[g2]:
@@ -193,14 +195,13 @@ class CollisionRules:
                         tip_tol = self.tip_tolerance(qv)
                     if depth <= tip_tol:
                         continue
-                return self._say(i, data, "scene")
+                return self._say(g1, g2, depth, "scene")
         return ""
 
-    def _say(self, i: int, data: mujoco.MjData, kind: str) -> str:
+    def _say(self, g1: int, g2: int, depth: float, kind: str) -> str:
         m = self.model
-        g1, g2 = (int(g) for g in data.contact.geom[i])
         b1, b2 = int(m.geom_bodyid[g1]), int(m.geom_bodyid[g2])
-        mm = f"({-float(data.contact.dist[i]) * 1e3:.1f} mm)"
+        mm = f"({depth * 1e3:.1f} mm)"
         if kind == "self":
             return f"self-collision between {_name(m, b1)} and {_name(m, b2)} {mm}"
         robot, other = (b1, b2) if self.role[g1] == ROBOT else (b2, b1)
