@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -126,10 +127,16 @@ def load_inventory(args: argparse.Namespace, ee: str | None) -> ModuleSet:
     return ModuleSet.load(args.modules, ee=ee)
 
 
-def _load_task(args: argparse.Namespace) -> SynthesisTask:
+def _load_task(
+    args: argparse.Namespace, learning: Callable[[], None] | None = None
+) -> SynthesisTask:
+    """The task of ``--scene`` or ``--task``; ``learning`` waits for the scene's task being
+    learned in the background (``scene_prefetch``) first."""
     from flexauto.synthesis.task import SynthesisTask
 
     if getattr(args, "scene", None):
+        if learning is not None:
+            learning()
         return SynthesisTask.from_scene(args.scene)
     return SynthesisTask.from_files(args.task, args.task_config)
 
@@ -167,11 +174,18 @@ def _synthesize(args: argparse.Namespace) -> int:
     float_in_range(args.tolerance, "--tolerance", 0.0, 1000.0, SynthesisError, open_low=True)
     if args.time_limit is not None:
         float_in_range(args.time_limit, "--time-limit", 0.0, 1e7, SynthesisError, open_low=True)
+    learning = None
+    if args.scene and args.task_config is None:  # learn the scene's task while we import
+        from flexauto.synthesis.scene_prefetch import prefetch_scene
+
+        learning = prefetch_scene(args.scene)
     with StagedOutput.folder(args.out) as out:  # --out is as it was unless synthesis finishes
-        return _synthesize_into(args, out)
+        return _synthesize_into(args, out, learning)
 
 
-def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
+def _synthesize_into(
+    args: argparse.Namespace, out: StagedOutput, learning: Callable[[], None] | None = None
+) -> int:
     from flexauto.synthesis.executor import make_executor
     from flexauto.synthesis.pipeline import synthesize
     from flexauto.synthesis.progress import StageProgress
@@ -189,7 +203,7 @@ def _synthesize_into(args: argparse.Namespace, out: StagedOutput) -> int:
     for line in module_set.library.repairs:
         print(f"repaired inertia: {line}", file=sys.stderr)
     others = _other_situations(args)  # (cheap, and its errors come before any learning)
-    task = _load_task(args)
+    task = _load_task(args, learning)
     executor = make_executor(args.executor, args.workers, args.address)
     journal = Path(f"{args.out}.partial.jsonl")
     with StageProgress(enabled=not args.quiet) as progress:

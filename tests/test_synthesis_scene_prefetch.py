@@ -1,0 +1,64 @@
+"""Learning a scene's task in a forked child while the command imports: the parent then reads
+the very arrays learning in-process gives; with no cache (or an unknown scene) nothing is
+started and the parent does the work (and reports its errors) itself."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexauto.errors import SynthesisError
+from flexauto.synthesis import SynthesisTask, task
+from flexauto.synthesis.scene_prefetch import _nothing, prefetch_scene
+
+
+def test_the_parent_reads_what_the_child_learned(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("FLEXAUTO_CACHE", "off")
+    fresh = SynthesisTask.from_scene("door")
+    monkeypatch.setenv("FLEXAUTO_CACHE", str(tmp_path))
+    wait = prefetch_scene("door")
+    assert wait is not _nothing
+    wait()
+    assert len(list(tmp_path.glob("scene-*.npz"))) == 1
+
+    def no_learning(*args: object) -> None:
+        raise AssertionError("the parent learned again")
+
+    monkeypatch.setattr(task, "_reproduce_scene", no_learning)
+    got = SynthesisTask.from_scene("door")
+    for name in ("t", "position", "quaternion"):
+        assert np.array_equal(getattr(got, name), getattr(fresh, name)), name
+    assert got.source == fresh.source
+
+
+def test_nothing_starts_without_a_cache_or_for_an_unknown_scene(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("FLEXAUTO_CACHE", "off")
+    assert prefetch_scene("door") is _nothing
+    monkeypatch.setenv("FLEXAUTO_CACHE", str(tmp_path))
+    assert prefetch_scene("no_such_scene") is _nothing
+    with pytest.raises(SynthesisError, match="no_such_scene"):  # the parent's own error
+        SynthesisTask.from_scene("no_such_scene")
+
+
+def test_a_failing_child_leaves_the_work_to_the_parent(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("FLEXAUTO_CACHE", str(tmp_path))
+    real = task._reproduce_scene
+
+    def broken(*args: object) -> None:
+        raise SynthesisError("scene 'door': cannot reproduce its trajectory: broken")
+
+    monkeypatch.setattr(task, "_reproduce_scene", broken)
+    prefetch_scene("door")()  # the forked child sees the broken function and fails
+    assert not list(tmp_path.glob("scene-*.npz"))
+    with pytest.raises(SynthesisError, match="broken"):  # the parent reports it itself
+        SynthesisTask.from_scene("door")
+    monkeypatch.setattr(task, "_reproduce_scene", real)
+    assert SynthesisTask.from_scene("door").n_steps == 200
