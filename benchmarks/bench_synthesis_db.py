@@ -146,26 +146,28 @@ def enumeration(samples: int, runs: int) -> None:
 def walk(seconds: float) -> None:
     task = SynthesisTask.from_files(*DOOR)
     kit = ModuleSet.load("improv_kit", ee="pen")
-    search = PrunedSearch(kit, task, rest=True, wrist=True, tcp=True)
-    t = time.perf_counter()
-    for _ in search.stream():
-        if time.perf_counter() - t > seconds:
-            break
-    wall = time.perf_counter() - t
-    st = search.stats
-    settled = st.done
     t, m = time.perf_counter(), 0
     for m, _ in enumerate(iter_assemblies(kit), 1):
         if m % 1024 == 0 and time.perf_counter() - t > seconds:
             break
     flat = m / (time.perf_counter() - t)
-    hours = st.total / max(settled, 1) * wall / 3600
-    print(f"tree walk with every cut: {st.explored / wall:,.0f} nodes/s, {settled / wall:,.0f} "
-          f"candidates settled/s ({st.complete:,} streamed, cuts "
-          + ", ".join(f"{k} {v:,}" for k, v in st.cuts.items())
-          + f"); the whole kit ({st.total:,}) at that rate: {hours:.1f} h "
-          f"(walk order: the first subtrees are not typical) | reference rules enumerator "
-          f"{flat:,.0f} candidates/s | {_load()}")  # fmt: skip
+    for tcp in (True, False):
+        search = PrunedSearch(kit, task, rest=True, wrist=True, tcp=tcp)
+        t = time.perf_counter()
+        for _ in search.stream():
+            if time.perf_counter() - t > seconds:
+                break
+        wall = time.perf_counter() - t
+        st = search.stats
+        settled = st.done
+        hours = st.total / max(settled, 1) * wall / 3600
+        which = "every cut" if tcp else "every cut but tcp collision"
+        print(f"tree walk with {which}: {st.explored / wall:,.0f} nodes/s, {settled / wall:,.0f} "
+              f"candidates settled/s ({st.complete:,} streamed, cuts "
+              + ", ".join(f"{k} {v:,}" for k, v in st.cuts.items())
+              + f"); the whole kit ({st.total:,}) at that rate: {hours:.1f} h "
+              f"(walk order: the first subtrees are not typical) | reference rules enumerator "
+              f"{flat:,.0f} candidates/s | {_load()}")  # fmt: skip
 
 
 def full_kit(budget: float, workers: int) -> None:

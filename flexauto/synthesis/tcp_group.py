@@ -4,13 +4,14 @@ Everything after an arm's last joint (the distal body of the last joint module, 
 after it, the flange and the tool) is rigid with the tcp: its world pose at a waypoint is the
 tcp pose times a fixed transform. So is the *core ball* of a sphere on the body the last joint
 turns against (a PowerBall's middle body): the ball about the foot of the sphere's centre on
-that joint's axis, as large as stays inside the sphere at every turn. The kinematic stage reaches each waypoint's tcp pose within
-``POSITION_TOL`` and ``ROTATION_TOL`` (with a free tool axis: at any turn about the tool
-axis), and the collision stage checks the configuration at every waypoint under
-:class:`~flexauto.backends.collision.CollisionRules`. So when, at some waypoint, this *tcp
-group* penetrates a scene collision body, or the *world group* (the base and what precedes the
-first joint: fixed), deeper than the rules allow at every pose the kinematic stage could
-return, no configuration passes, whatever branch the IK takes (proof in
+that joint's axis, as large as stays inside the sphere at every turn. The kinematic stage
+reaches each waypoint's tcp pose within ``POSITION_TOL`` and ``ROTATION_TOL`` (with a free
+tool axis: at any turn about the tool axis), and the collision stage checks the
+configuration at every waypoint under :class:`~flexauto.backends.collision.CollisionRules`.
+So when, at some waypoint, this *tcp group* penetrates a scene collision body, or the *world
+group* (the base and what precedes the first joint: fixed), deeper than the rules allow at
+every pose the kinematic stage could return, no configuration passes, whatever branch the IK
+takes (proof in
 :mod:`flexauto.synthesis.search`).
 
 :class:`TcpGroup` holds a :class:`~flexauto.synthesis.rest.RestScene` of its own (the scene and
@@ -60,8 +61,9 @@ from flexauto.synthesis.wrist import FLOAT_SLACK, WristPoses, chain_to
 __all__ = ["TCP_MARGIN", "GroupShape", "TcpGroup"]
 
 TCP_MARGIN = REST_MARGIN  # [m]: a contact must be this much deeper than its limit to count
-MAX_TURNS = 4000  # coverage intervals tried per waypoint before the circle counts as free
-MIN_TURN = 1e-5  # [rad]: an interval narrower than this ends the attempt (no cut)
+MAX_TURNS = 512  # coverage intervals tried per waypoint before giving up (no cut)
+MIN_TURN = 1e-4  # [rad]: an interval narrower than this ends the attempt (no cut)
+PROBES = (np.pi, 0.5 * np.pi, 1.5 * np.pi)  # [rad]: turns tried before covering the circle
 MEMO = 1 << 16  # verdicts kept (distinct world group and tcp group pairs)
 
 
@@ -391,16 +393,22 @@ class TcpGroup:
                 why = f"{shape.names[a[i]]} hits {name} ({depth * 1e3:.1f} mm"
         return best, why
 
-    def waypoint(self, shape: GroupShape, p: npt.ArrayLike, R: npt.ArrayLike) -> str:
+    def waypoint(
+        self, shape: GroupShape, p: npt.ArrayLike, R: npt.ArrayLike, free_axis: bool
+    ) -> str:
         """Why every tcp pose the kinematic stage accepts for the waypoint ``(p, R)`` collides
-        ("" when the test cannot tell): turns about the tool axis covered by intervals."""
+        ("" when the test cannot tell): with a free tool axis, turns covered by intervals
+        (after a few probe turns, which most waypoints already fail)."""
         fixed, xpos, xmat = shape.fixed
         d = self.scene.data
         d.geom_xpos[fixed], d.geom_xmat[fixed] = xpos, xmat
         p, R = np.asarray(p, dtype=float), np.asarray(R, dtype=float)
-        if not self.poses.free_axis:
+        if not free_axis:
             turn, why = self._cover(shape, p, R)
             return why + ")" if turn > 0 else ""
+        for theta in PROBES:  # a necessary condition, cheaply
+            if self._cover(shape, p, R @ _rotation_z(theta))[0] < MIN_TURN:
+                return ""
         theta, first, what = 0.0, 0.0, ""
         for _ in range(MAX_TURNS):
             turn, why = self._cover(shape, p, R @ _rotation_z(theta))
@@ -438,7 +446,7 @@ class TcpGroup:
                 for i in np.flatnonzero(near[n]).tolist()
             ):
                 continue  # nothing deep enough at turn 0: no cover starts
-            why = self.waypoint(shape, poses.position[n], poses.rotation[n])
+            why = self.waypoint(shape, poses.position[n], poses.rotation[n], poses.free_axis)
             if why:
                 return (
                     f"tcp group at the pose of t={poses.times[n]:.3f} s (step {poses.steps[n]}): "
