@@ -289,21 +289,19 @@ def plant_alone(runs: int) -> dict[str, float]:
 
 def print_spikes(runs: list[tuple], load: str) -> None:
     """Where the slow ticks come from: the share of tracking ticks over 2x the run's thread-CPU
-    median, the garbage collections that started inside a tick, and the slow ticks' start
-    times modulo 4 ms (one period of a 250 Hz kernel timer) in 8 bins beside all ticks'."""
-    slow_phase, all_phase, n_slow, n, n_gc = [], [], 0, 0, 0
+    median, the garbage collections that started inside a tick, and how the slow ticks' start
+    times bunch modulo 4 ms (one period of a 250 Hz kernel timer): the share in each run's
+    densest 1 ms of the period (2 of 8 bins, cyclic; 25 % if they were spread evenly)."""
+    n_slow, n, n_gc, dense = 0, 0, 0, 0
     for cpu, starts, gcs in runs:
         slow = cpu > 2.0 * np.median(cpu)
-        phase = (starts * 1e3) % 4.0  # [ms]
-        slow_phase.append(phase[slow])
-        all_phase.append(phase)
+        hist = np.histogram((starts[slow] * 1e3) % 4.0, bins=8, range=(0.0, 4.0))[0]
+        dense += int((hist + np.roll(hist, -1)).max())
         n_slow, n, n_gc = n_slow + int(slow.sum()), n + cpu.size, n_gc + int(gcs.sum())
-    hist = np.histogram(np.concatenate(slow_phase), bins=8, range=(0.0, 4.0))[0]
-    every = np.histogram(np.concatenate(all_phase), bins=8, range=(0.0, 4.0))[0]
     print(f"controller tick spikes: {n_slow} of {n} ticks ({100 * n_slow / n:.1f} %) over 2x the "
-          f"thread-CPU median; garbage collections started inside a tick: {n_gc} | slow ticks' "
-          f"start modulo 4 ms, 8 bins: {hist.tolist()} (all ticks: {every.tolist()}) "
-          f"| {load}")  # fmt: skip
+          f"thread-CPU median; {100 * dense / max(n_slow, 1):.0f} % of them start in their run's "
+          f"densest 1 ms of the 4 ms kernel-timer period (25 % if spread evenly); garbage "
+          f"collections started inside a tick: {n_gc} | {load}")  # fmt: skip
 
 
 def print_run_task(runs: list[dict[str, float]], bench_rtf: float, load: str) -> None:
