@@ -24,6 +24,8 @@ def test_the_parent_reads_what_the_child_learned(
     assert wait is not _nothing
     wait()
     assert len(list(tmp_path.glob("scene-*.npz"))) == 1
+    assert task.scene_task_cached("door")
+    assert prefetch_scene("door") is _nothing  # warm: nothing to learn, no child
 
     def no_learning(*args: object) -> None:
         raise AssertionError("the parent learned again")
@@ -41,6 +43,7 @@ def test_nothing_starts_without_a_cache_or_for_an_unknown_scene(
     monkeypatch.setenv("FLEXAUTO_CACHE", "off")
     assert prefetch_scene("door") is _nothing
     monkeypatch.setenv("FLEXAUTO_CACHE", str(tmp_path))
+    assert not task.scene_task_cached("door")
     assert prefetch_scene("no_such_scene") is _nothing
     with pytest.raises(SynthesisError, match="no_such_scene"):  # the parent's own error
         SynthesisTask.from_scene("no_such_scene")

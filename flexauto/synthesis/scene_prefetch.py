@@ -30,15 +30,14 @@ def prefetch_scene(name: str) -> Callable[[], None]:
 
     Returns:
         A function that waits for the child (call it before ``SynthesisTask.from_scene``);
-        a no-op where nothing was started (no cache, no ``fork``, the scene ships its
-        ``traj.npz``).
+        a no-op where nothing was started (no cache, no ``fork``, the task is ready already:
+        cached, or the scene ships its ``traj.npz``).
     """
-    from flexauto.synthesis.task import scenes_dir
+    from flexauto.synthesis.task import scene_task_cached, scenes_dir
 
     if scene_cache.cache_dir() is None or "fork" not in multiprocessing.get_all_start_methods():
         return _nothing
-    root = scenes_dir() / name
-    if not (root / "task.toml").is_file() or (root / "traj.npz").is_file():
+    if not (scenes_dir() / name / "task.toml").is_file() or scene_task_cached(name):
         return _nothing  # an unknown scene's error comes from the parent, in order
     try:
         child = multiprocessing.get_context("fork").Process(

@@ -314,14 +314,7 @@ class SynthesisTask:
             return cls.from_files(root / "traj.npz", cfg_path)
         raw = read_task_toml(cfg_path)
         task = raw.get("task", {})
-        demos_dir = root / str(task.get("demos", "demos"))
-        frames = root / str(task.get("frames", "frames.json"))
-        try:  # the same inputs and generator code reproduce the same arrays: reuse them
-            key: str | None = scene_cache.scene_key(
-                demos_dir, frames, f"samples=200; duration={task.get('duration')!r}"
-            )
-        except OSError:
-            key = None
+        demos_dir, frames, key = _reproduction_inputs(root, raw)
         got = None if key is None else scene_cache.load(key)
         if got is None:
             got = _reproduce_scene(name, demos_dir, frames, task.get("duration"))
@@ -377,6 +370,35 @@ def read_task_toml(path: Path | str) -> dict[str, Any]:
         SynthesisError: Missing, not valid TOML, an unknown key, a bad pose or quaternion.
     """
     return _read_task_toml(path, SynthesisError)
+
+
+def _reproduction_inputs(root: Path, raw: dict[str, Any]) -> tuple[Path, Path, str | None]:
+    """The demonstrations folder and ``frames.json`` a scene's task is reproduced from, and
+    the scene cache key of that reproduction (None when the inputs cannot be read)."""
+    task = raw.get("task", {})
+    demos_dir = root / str(task.get("demos", "demos"))
+    frames = root / str(task.get("frames", "frames.json"))
+    try:  # the same inputs and generator code reproduce the same arrays: reuse them
+        key: str | None = scene_cache.scene_key(
+            demos_dir, frames, f"samples=200; duration={task.get('duration')!r}"
+        )
+    except OSError:
+        key = None
+    return demos_dir, frames, key
+
+
+def scene_task_cached(name: str, folder: Path | None = None) -> bool:
+    """Whether scene ``name``'s task is ready without learning: it ships its ``traj.npz``, or
+    its reproduction is in the scene cache. False for an unknown or unreadable scene too."""
+    root = (folder or scenes_dir()) / name
+    if (root / "traj.npz").is_file():
+        return True
+    try:
+        raw = read_task_toml(root / "task.toml")
+    except (OSError, FlexautoError):
+        return False
+    key = _reproduction_inputs(root, raw)[2]
+    return key is not None and scene_cache.load(key) is not None
 
 
 def _reproduce_scene(
