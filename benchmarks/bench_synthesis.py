@@ -10,15 +10,20 @@
    the others are printed, each with the CPU time of all its processes (user + system,
    workers included: on a loaded machine the wall time says little) and the load.
    ``--stage-cpu`` runs each synthesis once more as a fresh process with ``--workers 1``
-   (everything in one process) and prints the CPU time [s] of each part -- imports, the
+   (everything in one process, the scene task learned in it too: no ``scene_prefetch``
+   child) and prints the CPU time [s] of each part -- imports, the
    scene task (learned on an empty cache, then cached), every expensive stage (per
    candidate too), the closed loop, the outputs, the rest (search, ranking, command line)
    -- beside its wall time and the load.
 2. Cheap-filter throughput (rules = streaming enumerator, DOF, reach) on an enlarged module
    set with more than 10 million candidates.
 
+``--cold N`` adds N interleaved cold pairs per scene: a new empty cache (the scene task learned
+in the background, ``flexauto/synthesis/scene_prefetch.py``) against ``FLEXAUTO_CACHE=off``
+(learned first, in the command's process): medians and their ratio, in the same run.
+
 Run: ``python benchmarks/bench_synthesis.py [--skip-e2e] [--skip-cheap] [--demo] [--runs N]
-[--limit N]``.
+[--cold N] [--limit N]``.
 """
 
 from __future__ import annotations
@@ -82,6 +87,28 @@ def _summary(walls: list[float], cpus: list[float], loads: list[float]) -> str:
         f"{first}; warm (median of {len(walls) - 1}) {np.median(walls[1:]):.2f} s, CPU "
         f"{np.median(cpus[1:]):.2f} s, load {min(loads[1:]):.2f}-{max(loads[1:]):.2f}"
     )
+
+
+def cold_pairs(scene: str, pairs: int, workers: int) -> None:
+    """Cold runs, ``pairs`` times interleaved: on a new empty cache (the scene task learned by
+    the ``scene_prefetch`` child while the command imports) and with ``FLEXAUTO_CACHE=off``
+    (learned in the command's own process first, as before the child): medians, same run."""
+    args = ["synthesize", "--scene", scene, "--workers", str(workers)]
+    child, off, loads = [], [], []
+    for _ in range(pairs):
+        loads.append(os.getloadavg()[0])
+        child.append(_timed_runs(args, 1)[0][0])
+        with tempfile.TemporaryDirectory() as out:
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "flexauto.cli", *args, "--out", out],
+                           capture_output=True, check=False,
+                           env=dict(os.environ, FLEXAUTO_CACHE="off"))  # fmt: skip
+            off.append(time.perf_counter() - t)
+    a, b = float(np.median(child)), float(np.median(off))
+    target = TARGETS.get(scene, float("nan"))
+    print(f"synthesis {scene} cold ({workers} workers, median of {pairs}): new empty cache "
+          f"{a:.2f} s (target {target:.1f} s, {a / target:.2f}x) | reference FLEXAUTO_CACHE=off "
+          f"{b:.2f} s | {b / a:.2f}x | load {min(loads):.2f}-{max(loads):.2f}")  # fmt: skip
 
 
 def end_to_end(scene: str, runs: int, workers: int) -> None:
@@ -149,6 +176,11 @@ def _stage_cpu_child(scene: str) -> None:
 
         return wrapper
 
+    # everything in this process: no background learning of the scene task (scene_prefetch),
+    # so the scene task's CPU is counted where it is spent
+    import flexauto.synthesis.scene_prefetch as prefetch
+
+    prefetch.prefetch_scene = lambda name: prefetch._nothing  # type: ignore[assignment]
     for name, module, cls, attr in _PARTS:
         owner = importlib.import_module(module)
         owner = getattr(owner, cls) if cls else owner
@@ -226,6 +258,7 @@ def main() -> None:
     )
     ap.add_argument("--_stage-cpu-child", dest="child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--cold", type=int, default=0, help="also N interleaved cold run pairs")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--limit", type=int, default=None, help="stop the stream after N candidates")
     args = ap.parse_args()
@@ -235,6 +268,8 @@ def main() -> None:
     if not args.skip_e2e:
         for scene in ("door", "pick_place"):
             end_to_end(scene, args.runs, args.workers)
+            if args.cold:
+                cold_pairs(scene, args.cold, args.workers)
     if args.stage_cpu:
         for scene in ("door", "pick_place"):
             stage_cpu(scene)
