@@ -199,13 +199,19 @@ class CollisionRules:
         return ""
 
     def _say(self, g1: int, g2: int, depth: float, kind: str) -> str:
-        m = self.model
-        b1, b2 = int(m.geom_bodyid[g1]), int(m.geom_bodyid[g2])
+        body, name = self._names
+        n1, n2 = name[body[g1]], name[body[g2]]
         mm = f"({depth * 1e3:.1f} mm)"
         if kind == "self":
-            return f"self-collision between {_name(m, b1)} and {_name(m, b2)} {mm}"
-        robot, other = (b1, b2) if self.role[g1] == ROBOT else (b2, b1)
-        return f"{_name(m, robot)} hits scene body {_name(m, other)} {mm}"
+            return f"self-collision between {n1} and {n2} {mm}"
+        robot, other = (n1, n2) if self._role[g1] == ROBOT else (n2, n1)
+        return f"{robot} hits scene body {other} {mm}"
+
+    @functools.cached_property
+    def _names(self) -> tuple[list[int], list[str]]:
+        """Each geom's body and each body's name (as the messages give them)."""
+        m = self.model
+        return m.geom_bodyid.tolist(), [_name(m, b) for b in range(m.nbody)]
 
     @property
     def _role(self) -> list[int]:
