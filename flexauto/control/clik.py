@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from operator import gt as _gt
-from operator import sub as _sub
+from operator import lt as _lt
 from typing import NamedTuple
 
 import numpy as np
@@ -140,12 +140,8 @@ class Clik:
         self._vc = self._v[self._cols] if contiguous else None
         self._lo = arm.lower[idx] + limit_margin
         self._hi = arm.upper[idx] - limit_margin
-        self._mid = 0.5 * (self._lo + self._hi)
-        self._half = 0.5 * (self._hi - self._lo)
         self._vmax = arm.velocity[idx]
         self._vmax_f = self._vmax.tolist()
-        self._mid_f = self._mid.tolist()
-        self._half_f = self._half.tolist()
         self._lo_f, self._hi_f = self._lo.tolist(), self._hi.tolist()
         self._dt, self._dtv = 0.0, np.zeros(arm.n)  # the step's dt, as a vector
         g = gains
@@ -355,12 +351,13 @@ class Clik:
         if not guard:
             return ClikState(q0 + dtv * qd, qd, qdd, smin, False)
         limited = False
-        # the tests on floats: a > b exactly when a − b > 0 (the sign of a difference is exact)
+        # the tests on floats, exactly where clip changes a value
         if any(map(_gt, map(abs, qd.tolist()), self._vmax_f)):  # |q̇| > v_max anywhere
             qd = qd.clip(-self._vmax, self._vmax)
             limited = True
         q = q0 + dtv * qd
-        if any(map(_gt, map(abs, map(_sub, q.tolist(), self._mid_f)), self._half_f)):
+        q_f = q.tolist()
+        if any(map(_lt, q_f, self._lo_f)) or any(map(_gt, q_f, self._hi_f)):
             clipped = q.clip(self._lo, self._hi)
             qd = np.where(clipped != q, 0.0, qd)
             q, limited = clipped, True

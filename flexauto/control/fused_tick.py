@@ -66,8 +66,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     """Eq. (1) at the CLIK state, then per joint the guarded Euler step, the ZOH-shifted
     reference, the guards on the measurement and the tracker's ``r, q̇_a, q̈_a`` (arm
     entries); ``None`` where a limit clips, a guard trips or LAPACK does not converge."""
-    clik = ctl.clik
-    lwa = pin.LOCAL_WORLD_ALIGNED
+    clik, lwa = ctl.clik, pin.LOCAL_WORLD_ALIGNED
     fk, jac, place = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacement
     frame_jac, frame_acc = pin.getFrameJacobian, pin.getFrameClassicalAcceleration
     xyzquat, array, gesdd = pin.SE3ToXYZQUAT, np.array, dgesdd
@@ -76,10 +75,8 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     assert qc is not None and vc is not None  # the arm columns are a slice
     g = clik.gains
     kv, kw, kp, ko, sigma0, lambda2 = g.kv, g.kw, g.kp, g.ko, g.dls_sigma, g.dls_lambda**2
-    limits = (clik._vmax_f, clik._mid_f, clik._half_f)
-    guards = tuple(lim[: ctl.arm.n] for lim in ctl._guard_limits_f)  # arm joints: the others ±inf
-    k_v, dt = ctl.tracker._k_v, ctl.dt
-    h = 0.5 * dt  # the ZOH shift: the torque is held for the whole period
+    limits, guards = _bounds(ctl)
+    k_v, dt, h = ctl.tracker._k_v, ctl.dt, 0.5 * ctl.dt  # h: the ZOH shift (torque held)
     c = 0.5 * h * h
 
     def step(
@@ -118,13 +115,15 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
         qdd = (Vt.T * w_s).dot(U.T).dot(b).tolist()
         out: _Step = ([], [], smin, [], [], [], [], [], [])
         q1, qd1, _, q_d, qd_d, qdd_d, r, qd_a, qdd_a = out
-        for x0, v, a, vm, mi, ha, xm, vm_, lo, hi, gv in zip(  # noqa: B905 (n each)
+        for x0, v, a, v_lo, v_hi, q_lo, q_hi, xm, vm, lo, hi, gv_lo, gv_hi in zip(  # noqa: B905
             q0, qd0, qdd, *limits, q_f, qd_f, *guards
         ):
             u = v + dt * a
             y1 = x0 + dt * u
-            if abs(u) > vm or abs(y1 - mi) > ha or xm < lo or xm > hi or abs(vm_) > gv:
-                return None  # a limit clips or a guard trips: the general path
+            if not (
+                v_lo <= u <= v_hi and q_lo <= y1 <= q_hi and lo <= xm <= hi and gv_lo <= vm <= gv_hi
+            ):
+                return None  # a limit clips or a guard trips (or NaN): the general path
             a1 = (u - v) / dt
             q1.append(y1)
             qd1.append(u)
@@ -134,7 +133,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
             qd_d.append(us)
             qdd_d.append(a1)
             e = xs - xm
-            ed = us - vm_
+            ed = us - vm
             ke = k_v * e
             r.append(ed + ke)
             qd_a.append(us + ke)
@@ -142,6 +141,16 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
         return out if info == 0 else None
 
     return step
+
+
+def _bounds(ctl: Controller) -> tuple[tuple[list[float], ...], tuple[list[float], ...]]:
+    """The CLIK's speed and position limits and the guards on the measured position and speed
+    (arm joints; the others' are ±inf) as (lower, upper) pairs of n floats: ``lo <= x <= hi``
+    exactly where clip leaves ``x`` as it is (and a guard does not trip)."""
+    clik, n = ctl.clik, ctl.arm.n
+    g_lo, g_hi, g_v = (limits[:n] for limits in ctl._guard_limits_f)
+    limits = ([-v for v in clik._vmax_f], clik._vmax_f, clik._lo_f, clik._hi_f)
+    return limits, (g_lo, g_hi, [-v for v in g_v], g_v)
 
 
 def _with_torque(ctl: Controller, reference: Callable[..., _Step | None]) -> FusedTick:
@@ -160,13 +169,16 @@ def _with_torque(ctl: Controller, reference: Callable[..., _Step | None]) -> Fus
     tail = [0.0] * (nv - n)  # tool entries of the torque and of q̈_a
     wrench_rows, last = ctl._wrench_rows, ctl._last
     new = tuple.__new__  # Command(...) without its Python-level __new__
+    ndarray, f64 = np.ndarray, np.dtype(np.float64)
 
     def tick(
         q: np.ndarray, qd: np.ndarray, k: int, row: Sequence[float], phase: int,
         q0: list[float], qd0: list[float],
     ) -> tuple[Command, list[float], list[float], float] | None:  # fmt: skip
-        q = asarray(q, dtype=float)
-        qd = asarray(qd, dtype=float)
+        if q.__class__ is not ndarray or q.dtype is not f64:  # (asarray costs more)
+            q = asarray(q, dtype=float)
+        if qd.__class__ is not ndarray or qd.dtype is not f64:
+            qd = asarray(qd, dtype=float)
         q_f, qd_f = q.tolist(), qd.tolist()
         step = reference(q_f, qd_f, row, q0, qd0)
         if step is None:
