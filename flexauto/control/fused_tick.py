@@ -13,9 +13,10 @@ code; here the same operations run in the same order on Python floats (a numpy c
 6-vector costs as much as the whole row in floats), the matrix products and the SVD with
 BLAS/LAPACK on the same operands in the same memory layout, so the tick is bit-identical to
 the general path (``tests/test_control_law_reference.py`` checks both against the plain
-transcription in ``tests/reference_law.py``). The joints' vectors go through one loop, the
-library functions and every constant are bound once in a closure, and nothing per tick is
-built that the :class:`~flexauto.control.controller.Command` does not return.
+transcription in ``tests/reference_law.py``). The joints' vectors go through one loop as
+floats, and the library functions and every constant (gains, limits, the reference's
+wrench rows) are bound once, in closures, when the controller is built: like the rest of
+the controller's set-up, they are not re-read if its parts are swapped afterwards.
 
 The fast path covers the common case: a 6-DOF task (no free tool axis) on an arm whose
 joints come first in the model. A tick where a limit would clip the Euler step, a guard
