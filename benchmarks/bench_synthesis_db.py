@@ -218,7 +218,8 @@ def reduced(runs: int, workers: int) -> None:
         inv = Path(tmp) / "improv_reduced.toml"
         mods = ["PB21", "PB22", "PB23", "L1", "L4", "L2", "L3"]
         inv.write_text(
-            f'library = "{db}"\nrepair_inertia = true\nend_effectors = ["pen"]\n[tools]\n'
+            f'library = "{db}"\nrepair_inertia = true\nend_effectors = ["pen"]\n'
+            '[tools]\nmount = "eef"\nsize = 1\n'  # the pen fits the size-1 flanges
             "[modules]\nbase = 1\n" + "".join(f"{m} = 1\n" for m in mods) + "[rules]\n"
             'before_eef = ["link"]\nno_adjacent = [["joint", "joint"], ["link", "link"]]\n'
         )

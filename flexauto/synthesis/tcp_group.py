@@ -347,20 +347,35 @@ class TcpGroup:
 
     # -- the verdict -------------------------------------------------------------------------
 
-    def _near(self, shape: GroupShape, x: np.ndarray) -> np.ndarray:
+    def _near(self, shape: GroupShape, x: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Which pairs may be deeper than their limit with the tcp group's geoms centred at
-        ``x``: their bounding spheres (a plane: its half space) overlap by more than it.
-        # x: (..., K, 3) -> (..., P) bool"""
+        ``x`` and turned by ``rot``: their bounding spheres overlap by more than it, and so do
+        the sphere and the other geom's bounding box (MuJoCo's ``geom_aabb``, in its frame)
+        along each of the box's axes; against a plane, the lowest corner of the geom's own
+        box lies deeper than it. Each bounds the penetration depth from above (the depth of
+        shapes is at most that of shapes holding them, at most their overlap along any axis).
+        # x: (..., K, 3), rot: (..., K, 3, 3) -> (..., P) bool"""
         m, d = self.scene.model, self.scene.data
         a, h = shape.first, shape.second
         need = shape.need
         rb = m.geom_rbound[shape.geoms][a]
         xa = x[..., a, :]
         gap = np.linalg.norm(xa - d.geom_xpos[h], axis=-1) - rb - m.geom_rbound[h]
+        # the other's bounding box: the overlap along each of its axes bounds the depth too
+        other = m.geom_aabb[h]  # (P, 6)
+        frame = d.geom_xmat[h].reshape(-1, 3, 3)  # (P, 3, 3): its axes as columns
+        s = np.einsum("...pj,pji->...pi", xa - d.geom_xpos[h], frame)  # centre in its axes
+        lo, hi = other[:, :3] - other[:, 3:], other[:, :3] + other[:, 3:]
+        overlap = np.minimum(s + rb[..., None] - lo, hi - (s - rb[..., None])).min(axis=-1)
+        gap = np.maximum(gap, -overlap)
         plane = self._plane[h]
-        if plane.any():  # a plane's rbound is 0: the signed height of the sphere over it
-            up = d.geom_xmat[h].reshape(-1, 3, 3)[:, :, 2]
-            height = np.einsum("...pj,pj->...p", xa - d.geom_xpos[h], up) - rb
+        if plane.any():  # a plane's rbound is 0: the height of the box's lowest corner
+            up = d.geom_xmat[h].reshape(-1, 3, 3)[:, :, 2]  # (P, 3)
+            box = m.geom_aabb[shape.geoms][a]  # (P, 6): centre, half sizes
+            axes = np.einsum("...pji,pj->...pi", rot[..., a, :, :], up)  # up in geom axes
+            centre = xa + np.einsum("...pij,pj->...pi", rot[..., a, :, :], box[:, :3])
+            height = np.einsum("...pj,pj->...p", centre - d.geom_xpos[h], up)
+            height -= np.einsum("...pi,pi->...p", np.abs(axes), box[:, 3:])
             gap = np.where(plane, height, gap)
         return gap < -need
 
@@ -371,11 +386,12 @@ class TcpGroup:
         m, d = self.scene.model, self.scene.data
         g = shape.geoms
         x = p + shape.position @ R.T  # (K, 3)
-        near = np.flatnonzero(self._near(shape, x))
+        rot = np.einsum("ij,kjl->kil", R, shape.rotation)  # (K, 3, 3)
+        near = np.flatnonzero(self._near(shape, x, rot))
         if not near.size:
             return 0.0, ""
         d.geom_xpos[g] = x
-        d.geom_xmat[g] = np.einsum("ij,kjl->kil", R, shape.rotation).reshape(-1, 9)
+        d.geom_xmat[g] = rot.reshape(-1, 9)
         a, h = shape.first, shape.second
         best, why = 0.0, ""
         for i in near.tolist():
@@ -431,16 +447,15 @@ class TcpGroup:
         m, d = self.scene.model, self.scene.data
         g, a, h = shape.geoms, shape.first, shape.second
         x = poses.position[:, None] + np.einsum("nij,kj->nki", poses.rotation, shape.position)
-        near = self._near(shape, x)  # at turn 0 (where every cover starts)  # (N, P)
+        rot = np.einsum("nij,kjl->nkil", poses.rotation, shape.rotation)  # (N, K, 3, 3)
+        near = self._near(shape, x, rot)  # at turn 0 (where every cover starts)  # (N, P)
         need = shape.need.tolist()
         fixed, xpos, xmat = shape.fixed
         d.geom_xpos[fixed], d.geom_xmat[fixed] = xpos, xmat
         first, second = g[a].tolist(), h.tolist()
         for n in np.flatnonzero(near.any(axis=1)).tolist():
             d.geom_xpos[g] = x[n]
-            d.geom_xmat[g] = np.einsum("ij,kjl->kil", poses.rotation[n], shape.rotation).reshape(
-                -1, 9
-            )
+            d.geom_xmat[g] = rot[n].reshape(-1, 9)
             if not any(
                 -mujoco.mj_geomDistance(m, d, first[i], second[i], 0.0, None) > need[i]
                 for i in np.flatnonzero(near[n]).tolist()
