@@ -7,8 +7,10 @@ the MuJoCo plant, headless. Per run:
 
 - **tick**: the controller's ``step`` while tracking, median and p99 [us];
 - **floor**: the library calls the law needs, called bare from Python on the same recorded
-  states after the run, in a hot loop (the target's reference), and in other runs also
-  inside the loop right after each tick (the same cache conditions as the tick): forward
+  states in a hot loop (the target's reference), in bursts during the run: after each 64
+  tracking ticks, over their 64 states (so at the load of the same moment; the bursts' time
+  is left out of the run's wall and CPU time), and in other runs also inside the loop right
+  after each tick (the same cache conditions as the tick): forward
   kinematics with velocities, joint Jacobians, the tcp placement, Jacobian and classical
   acceleration, one LAPACK SVD of the 6x6 task Jacobian, CRBA, the Coriolis matrix,
   gravity, and the tcp Jacobian at the measured joints for the contact feedforward, each
@@ -76,12 +78,17 @@ def door_setup() -> tuple[Controller, MujocoPlant]:
     return ctl, MujocoPlant(world, assembly, PlantOptions())
 
 
-def closed_loop(plain: bool = False, inline_floor: bool = False) -> dict[str, object]:
+def closed_loop(
+    plain: bool = False, inline_floor: bool = False, floor_every: int = 0
+) -> dict[str, object]:
     """One door run: tick times while tracking, the states seen, plant and wall time; with
     ``plain`` also the tick of the plain transcription of the law (tests/reference_law.py)
     stepped on the same measurements; with ``inline_floor`` also the library floor timed on
     each tracking tick's state right after the tick, inside the loop (so under the same cache
-    conditions as the tick, MuJoCo's steps in between; this run's wall time then includes it)."""
+    conditions as the tick, MuJoCo's steps in between; this run's wall time then includes it);
+    with ``floor_every`` also the library floor in a hot loop over each ``floor_every``
+    tracking ticks' states right after them (so at the same moment's load as those ticks;
+    these bursts' time is taken out of the run's wall and CPU time)."""
     ctl, plant = door_setup()
     law = None
     if plain:
@@ -89,8 +96,10 @@ def closed_loop(plain: bool = False, inline_floor: bool = False) -> dict[str, ob
         from reference_law import ReferenceController
 
         law = ReferenceController(ctl.arm, ctl.reference, ctl.gains, ctl.wrench_tcp, ctl.ik_seed)
-    bare = Floor(ctl) if inline_floor else None
+    bare = Floor(ctl) if inline_floor or floor_every else None
     ticks, cpu, states, plain_ticks, inline, starts, gcs = [], [], [], [], [], [], []
+    hot: list[tuple[float, float]] = []  # the floor's bursts: (wall, thread CPU) per state
+    left_out = [0.0, 0.0]  # the bursts' wall and process CPU time [s]
     collections = [0]  # garbage collections started so far (a callback counts them)
 
     def count(phase: str, _: dict) -> None:
@@ -115,16 +124,22 @@ def closed_loop(plain: bool = False, inline_floor: bool = False) -> dict[str, ob
             starts.append(c0 - wall0)
             gcs.append(collections[0] - n_gc)
             states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
-            if bare is not None:
+            if bare is not None and inline_floor:
                 inline.append(bare(*states[-1])[0])
+            if bare is not None and floor_every and len(states) % floor_every == 0:
+                b0, p0 = time.perf_counter(), time.process_time()
+                hot.extend(bare(*state) for state in states[-floor_every:])
+                left_out[0] += time.perf_counter() - b0
+                left_out[1] += time.process_time() - p0
         plant.apply(cmd.tau)
         plant.advance()
         if cmd.ref_index >= len(ctl.reference) - 1:
             break
-    wall, cpu_all = time.perf_counter() - wall0, time.process_time() - cpu0
+    wall = time.perf_counter() - wall0 - left_out[0]
+    cpu_all = time.process_time() - cpu0 - left_out[1]
     gc.callbacks.remove(count)
     return {"ticks": np.array(ticks), "cpu": np.array(cpu), "states": states,
-            "starts": np.array(starts), "gc": np.array(gcs),
+            "starts": np.array(starts), "gc": np.array(gcs), "hot_floor": np.array(hot),
             "plain": np.array(plain_ticks), "inline_floor": np.array(inline),
             "sim": plant.time, "wall": wall, "cpu_all": cpu_all, "ctl": ctl}  # fmt: skip
 
@@ -161,16 +176,6 @@ class Floor:
         return time.perf_counter() - t0, time.thread_time() - u0
 
 
-def floor(ctl: Controller, states: list) -> tuple[np.ndarray, np.ndarray]:
-    """Per tick, wall and thread CPU time [s]: the bare library calls of the law on the
-    recorded states, one after the other after the run (a hot loop)."""
-    bare = Floor(ctl)
-    out, cpu = np.zeros(len(states)), np.zeros(len(states))
-    for k, state in enumerate(states):
-        out[k], cpu[k] = bare(*state)
-    return out, cpu
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=5)
@@ -181,7 +186,7 @@ def main() -> None:
     plain = closed_loop(plain=True)["plain"]
     assert isinstance(plain, np.ndarray)
     for _ in range(args.runs):
-        r = closed_loop()
+        r = closed_loop(floor_every=64)
         ticks, cpu = r["ticks"], r["cpu"]
         assert isinstance(ticks, np.ndarray) and isinstance(cpu, np.ndarray)
         med.append(np.median(ticks))
@@ -189,9 +194,10 @@ def main() -> None:
         p99.append(np.percentile(ticks, 99))
         cp99.append(np.percentile(cpu, 99))
         spikes.append((cpu, r["starts"], r["gc"]))
-        fw, fc = floor(r["ctl"], r["states"])  # type: ignore[arg-type]
-        flo.append(np.median(fw))
-        cflo.append(np.median(fc))
+        hot = r["hot_floor"]  # (ticks, 2): wall, thread CPU [s]
+        assert isinstance(hot, np.ndarray)
+        flo.append(np.median(hot[:, 0]))
+        cflo.append(np.median(hot[:, 1]))
         rtf.append(float(r["sim"]) / float(r["wall"]))  # type: ignore[arg-type]
         crtf.append(float(r["sim"]) / float(r["cpu_all"]))  # type: ignore[arg-type]
     imed, iflo = [], []
@@ -210,7 +216,8 @@ def main() -> None:
     per_run = " ".join(f"{a / b:.2f}" for a, b in zip(med, flo, strict=True))
     print(
         f"controller tick (door, tracking, median of {n} runs): median {tick:.1f} us | "
-        f"library floor {f:.1f} us | ratio {tick / f:.2f}x (target <= 3x; per run {per_run}) "
+        f"library floor (hot loop, in bursts during the run) {f:.1f} us | ratio {tick / f:.2f}x "
+        f"(target <= 3x; per run {per_run}) "
         f"| {load}"
     )
     it, fi = np.median(imed) * 1e6, np.median(iflo) * 1e6
