@@ -62,16 +62,19 @@ def _group(kit: ModuleSet, task: SynthesisTask, sequence: str) -> tuple[TcpGroup
 def test_a_cut_candidate_fails_the_collision_stage_where_the_cut_says(
     name: str, tasks: dict[str, SynthesisTask]
 ) -> None:
-    """The cut names the waypoint and the pair; the IK reaches every waypoint, and the
-    configuration it returns there collides with that pair (so the collision stage fails)."""
+    """The cut names the waypoint and the pair; the IK reaches every waypoint (if another
+    IK stops reaching it, pick another sampled case), and at the configuration it returns
+    for that waypoint the tcp group collides (so the collision stage fails): in the named
+    pair for the full pose; with the free pen axis, at the IK's own turn, some pair."""
     sequence, pair = CASES[name]
     task, kit = tasks[name], _kit(name)
     group, seq = _group(kit, task, sequence)
     why = group.reason(seq)
     assert why.startswith("tcp group at the pose of t=0.000 s (step 0)") and pair in why, why
     assert group.reason(seq) == why and group.checks == 1  # memoised
-    (cand,) = KinematicStaticStage().apply([Candidate(tuple(sequence.split(",")))], task,
-                                           kit.library).survivors  # fmt: skip
+    out = KinematicStaticStage().apply([Candidate(tuple(sequence.split(",")))], task, kit.library)
+    assert out.survivors, out.eliminated
+    cand = out.survivors[0]
     assert cand.q_path is not None
     assert CollisionStage().check(cand, task, kit.library)
     assembly = Assembly.from_names(cand.names, kit.library)
@@ -80,10 +83,17 @@ def test_a_cut_candidate_fails_the_collision_stage_where_the_cut_says(
     )
     data = mujoco.MjData(sm.model)
     assert sm.rules.verdict(cand.q_path[0], data)
+    shape = group.shape(seq)
+    assert shape is not None
     body, other = pair.split(" hits ")
-    depths = [-dist for (g1, g2), dist in zip(data.contact.geom, data.contact.dist, strict=True)
-              if {_body(sm.model, g1), _body(sm.model, g2)} == {body, other}]  # fmt: skip
-    assert max(depths) > TOUCH_TOLERANCE
+    mine = {body} if not task.free_tool_axis else set(shape.names)
+    tip = sm.rules.tip_tolerance(cand.q_path[0])
+    over = [-dist - (tip if sm.rules.tip[a] and sm.rules.role[b] == SCENE else TOUCH_TOLERANCE)
+            for (g1, g2), dist in zip(data.contact.geom, data.contact.dist, strict=True)
+            for a, b in ((g1, g2), (g2, g1))
+            if _body(sm.model, a) in mine and sm.rules.role[b] in (SCENE, WELDED)
+            and (task.free_tool_axis or _body(sm.model, b) == other)]  # fmt: skip
+    assert max(over) > 0.0  # deeper than the rules allow
 
 
 def _body(model: mujoco.MjModel, geom: int) -> str:
