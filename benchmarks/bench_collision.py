@@ -54,14 +54,19 @@ WORLDS = (
 )
 
 
-def _median_us(fn, qs: np.ndarray, repeat: int = 7) -> float:  # type: ignore[no-untyped-def]
+def _passes_us(fn, qs: np.ndarray, repeat: int = 7) -> list[float]:  # type: ignore[no-untyped-def]
+    """``repeat`` passes over ``qs``: the time per configuration of each [us]."""
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         for q in qs:
             fn(q)
-        times.append((time.perf_counter() - t0) / len(qs))
-    return float(np.median(times) * 1e6)
+        times.append((time.perf_counter() - t0) / len(qs) * 1e6)
+    return times
+
+
+def _median_us(fn, qs: np.ndarray, repeat: int = 7) -> float:  # type: ignore[no-untyped-def]
+    return float(np.median(_passes_us(fn, qs, repeat)))
 
 
 def main() -> None:
@@ -90,19 +95,25 @@ def _bench_improv(assembly: Assembly, python: str | None) -> None:
     arm = ArmModel.from_assembly(assembly)
     qs = arm.full_path(np.random.default_rng(0).uniform(arm.arm_lower, arm.arm_upper, (500, arm.n)))
     data, bare = mujoco.MjData(rules.model), mujoco.MjData(world)
-    ours = np.array([bool(rules.verdict(q, data)) for q in qs])
-    fig = _median_us(lambda q: rules.verdict(q, data), qs)
+    verdicts = np.array([bool(rules.verdict(q, data)) for q in qs])
+    ours = _passes_us(lambda q: rules.verdict(q, data), qs)
     ref = _median_us(lambda q: _bare(world, bare, rules, q), qs)
-    line = (f"self-collision {assembly.sequence}: flexauto {fig:.1f} us/config "
-            f"({ours.sum()}/{len(qs)} collide; bare MuJoCo on the world as assembled "
-            f"{ref:.1f} us, {fig / ref:.2f}x)")  # fmt: skip
+    peer = None
     if python is not None:
         peer = run_timor(python, assembly.sequence, np.eye(4)[None], qs[0], 0, q_collide=qs)
-        for tag, what in (("", "default pairs"), ("_rvj", "rigid_via_joint pairs")):
-            theirs, t_us = peer[f"collide{tag}"], float(peer[f"collide_s{tag}"]) * 1e6
-            line += (f" | timor has_self_collision, {what}: {t_us:.1f} us ({theirs.sum()} "
-                     f"collide), flexauto {t_us / fig:.2f}x faster (target >= 2x), verdicts "
-                     f"agree on {np.mean(ours == theirs):.1%}")  # fmt: skip
+        # flexauto's passes before and after timor's: a load that drifts favours neither
+        ours += _passes_us(lambda q: rules.verdict(q, data), qs)
+    fig = float(np.median(ours))
+    line = (f"self-collision {assembly.sequence}: flexauto {fig:.1f} us/config, median of "
+            f"{len(ours)} passes ({verdicts.sum()}/{len(qs)} collide; bare MuJoCo on the world "
+            f"as assembled {ref:.1f} us, {fig / ref:.2f}x)")  # fmt: skip
+    for tag, what in (("", "default pairs"), ("_rvj", "rigid_via_joint pairs")):
+        if peer is None:
+            break
+        theirs, t_us = peer[f"collide{tag}"], float(peer[f"collide_s{tag}"]) * 1e6
+        line += (f" | timor has_self_collision, {what}: {t_us:.1f} us ({theirs.sum()} "
+                 f"collide), flexauto {t_us / fig:.2f}x faster (target >= 2x), verdicts "
+                 f"agree on {np.mean(verdicts == theirs):.1%}")  # fmt: skip
     print(f"{line} | load {os.getloadavg()[0]:.2f}")
 
 
