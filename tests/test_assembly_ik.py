@@ -241,3 +241,25 @@ def test_tuned_loop_takes_the_steps_of_the_plain_reference(
             successes += ok_ref
     assert held > 0  # the held-joint re-solve was exercised
     assert successes >= 20  # of 60 single starts (35 and 40 today)
+
+
+@pytest.mark.parametrize("press", [0.0, 30.0])
+def test_scaled_model_and_weighted_form_take_the_same_steps(arm: ArmModel, press: float) -> None:
+    """The full-pose loop on the length-scaled model copy (the default) and on the model
+    itself with the weights applied each iteration (an arm with a prismatic arm joint):
+    the same successes, step counts and solutions; the tool slide pressed or not."""
+    tool = arm.tool_q(False, press)
+    scaled = PoseIK(arm, max_iter=80, q_tool=tool)
+    weighted = PoseIK(arm, max_iter=80, q_tool=tool, scale_lengths=False)
+    table = SeedTable(scaled, 2048, seed=9)
+    rng = np.random.default_rng(10)
+    for q in rng.uniform(arm.arm_lower, arm.arm_upper, size=(30, arm.n)):
+        target = scaled.tcp(q)
+        start = table.nearest(target, 1)[0]
+        a, b = scaled.solve(target, start), weighted.solve(target, start)
+        assert a.success == b.success
+        np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-9)
+        if a.success:
+            assert a.iterations == b.iterations
+            assert a.position_error == pytest.approx(b.position_error, abs=1e-12)
+            assert a.rotation_error == pytest.approx(b.rotation_error, abs=1e-9)

@@ -141,6 +141,9 @@ class PoseIK:
             use, where the next start is cheaper; off: use all ``max_iter``).
         q_tool: Tool joint values the tcp is computed with (default: the arm model's
             unloaded tool, ``arm.q_open``).  # (nq,)
+        scale_lengths: Run the full-pose loop on a copy of the model with its lengths
+            divided by ``w`` (no weighting per iteration, the same steps); off, or for an arm
+            with a prismatic arm joint, the model itself with the weights applied each time.
     """
 
     def __init__(
@@ -151,6 +154,7 @@ class PoseIK:
         margin: float = 0.0,
         q_tool: npt.ArrayLike | None = None,
         give_up: bool = True,
+        scale_lengths: bool = True,
     ) -> None:
         self.arm = arm
         self.free_axis = bool(free_axis)
@@ -162,7 +166,7 @@ class PoseIK:
         self._model = arm.robot.model
         self._data = self._model.createData()
         self._fid = arm.robot.tcp_frame
-        self._scaled_model(arm)
+        self._scaled_model(arm, scale_lengths)
         a = arm.arm
         contiguous = a.size > 0 and bool(np.all(np.diff(a) == 1))
         # a slice (a view, no copy) when the arm joints come first, as they do before a tool
@@ -176,9 +180,9 @@ class PoseIK:
         self._lower_l, self._upper_l = self.lower.tolist(), self.upper.tolist()
         w = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])  # (6,)
         self._wrow = None if self._len_scale != 1.0 else w  # the weights the model lacks
-        self._lin = (_Lin(arm.n), _Lin(arm.n))  # current and trial linearisation  # (6, 1)
+        self._lin = (_Lin(arm.n), _Lin(arm.n))  # current and trial linearisation
 
-    def _scaled_model(self, arm: ArmModel) -> None:
+    def _scaled_model(self, arm: ArmModel, scale: bool) -> None:
         """The model the full-pose loop runs on: every length divided by ``w``.
 
         Its residual ``log6(M_d⁻¹ M)`` is then ``W e / w`` (log6's linear part scales with the
@@ -190,7 +194,7 @@ class PoseIK:
         model = self._model
         kinds = [model.joints[j].shortname() for j in range(1, model.njoints)]  # model order
         prismatic = np.array([k == "JointModelPZ" for k in kinds])  # (nq,) one DOF each
-        if self.free_axis or prismatic[arm.arm].any():
+        if not scale or self.free_axis or prismatic[arm.arm].any():
             self._kin_model, self._kin_data = model, self._data
             self._len_scale, self._q_scale = 1.0, np.ones(model.nq)
         else:
