@@ -63,7 +63,7 @@ __all__ = ["TCP_MARGIN", "GroupShape", "TcpGroup"]
 TCP_MARGIN = REST_MARGIN  # [m]: a contact must be this much deeper than its limit to count
 MAX_TURNS = 512  # coverage intervals tried per waypoint before giving up (no cut)
 MIN_TURN = 1e-4  # [rad]: an interval narrower than this ends the attempt (no cut)
-PROBES = (np.pi, 0.5 * np.pi, 1.5 * np.pi)  # [rad]: turns tried before covering the circle
+PROBES = tuple(np.pi * k / 4 for k in (4, 2, 6, 1, 3, 5, 7))  # [rad]: tried before covering
 MEMO = 1 << 16  # verdicts kept (distinct world group and tcp group pairs)
 
 
@@ -409,6 +409,29 @@ class TcpGroup:
                 why = f"{shape.names[a[i]]} hits {name} ({depth * 1e3:.1f} mm"
         return best, why
 
+    def _deep_at(
+        self, shape: GroupShape, p: np.ndarray, R: np.ndarray, thetas: Sequence[float]
+    ) -> bool:
+        """Whether at every one of these turns about the tool axis [rad] some pair is deeper
+        than its need (what every cover needs), the turns' bounds in one batch."""
+        m, d = self.scene.model, self.scene.data
+        g, a, h = shape.geoms, shape.first, shape.second
+        turned = np.array([R @ _rotation_z(t) for t in thetas])  # (T, 3, 3)
+        x = p + np.einsum("tij,kj->tki", turned, shape.position)  # (T, K, 3)
+        rot = np.einsum("tij,kjl->tkil", turned, shape.rotation)  # (T, K, 3, 3)
+        near = self._near(shape, x, rot)  # (T, P)
+        need = shape.need
+        for t in range(len(thetas)):
+            pairs = np.flatnonzero(near[t]).tolist()
+            if not pairs:
+                return False
+            d.geom_xpos[g] = x[t]
+            d.geom_xmat[g] = rot[t].reshape(-1, 9)
+            if not any(-mujoco.mj_geomDistance(m, d, int(g[a[i]]), int(h[i]), 0.0, None)
+                       > need[i] for i in pairs):  # fmt: skip
+                return False
+        return True
+
     def waypoint(
         self, shape: GroupShape, p: npt.ArrayLike, R: npt.ArrayLike, free_axis: bool
     ) -> str:
@@ -422,9 +445,8 @@ class TcpGroup:
         if not free_axis:
             turn, why = self._cover(shape, p, R)
             return why + ")" if turn > 0 else ""
-        for theta in PROBES:  # a necessary condition, cheaply
-            if self._cover(shape, p, R @ _rotation_z(theta))[0] < MIN_TURN:
-                return ""
+        if not self._deep_at(shape, p, R, PROBES):  # a necessary condition, cheaply
+            return ""
         theta, first, what = 0.0, 0.0, ""
         for _ in range(MAX_TURNS):
             turn, why = self._cover(shape, p, R @ _rotation_z(theta))
