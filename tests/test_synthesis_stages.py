@@ -198,6 +198,33 @@ def test_collision_detection_self_and_scene() -> None:
         SceneModel.build(a, DOOR / "scene.xml", SE3.identity(), ("wall",))
 
 
+def test_the_collision_stage_model_gives_the_full_worlds_verdicts() -> None:
+    """``SceneModel.build(collision_only=True)`` (what the collision stage checks on: no
+    visual geoms, explicit pairs) names the same first collision as the full world."""
+    import mujoco
+
+    from flexauto.synthesis.collision import SceneModel, find_collision
+
+    s = ModuleSet.load("lwa4p_paper", ee="pen")
+    a = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen", s.library)
+    bodies = ("door", "door_stand")
+    full = SceneModel.build(a, DOOR / "scene.xml", SE3.identity(), bodies)
+    only = SceneModel.build(a, DOOR / "scene.xml", SE3.identity(), bodies, collision_only=True)
+    assert only.model.ngeom < full.model.ngeom and not only.model.geom_contype.any()
+    assert np.array_equal(only.qpos, full.qpos)
+    with pytest.raises(SynthesisError, match="'wall'"):
+        SceneModel.build(a, DOOR / "scene.xml", SE3.identity(), ("wall",), collision_only=True)
+    d1, d2 = mujoco.MjData(full.model), mujoco.MjData(only.model)
+    rng = np.random.default_rng(3)
+    lo, hi = full.model.jnt_range[:6].T
+    said = set()
+    for q6 in rng.uniform(lo, hi, size=(300, 6)):
+        q = np.append(q6, -0.01)
+        said.add(got := find_collision(only, q, d2))
+        assert got == find_collision(full, q, d1), q
+    assert "" in said and len(said) > 10  # free and many different collisions
+
+
 def test_bounded_elimination_list_keeps_the_counts(tmp_path: Path) -> None:
     from flexauto.synthesis import synthesize
 

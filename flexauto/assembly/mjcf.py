@@ -53,7 +53,7 @@ _GEOM_TYPES = {
     "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
     "mesh": mujoco.mjtGeom.mjGEOM_MESH,
 }
-_fragment_cache: dict[int, tuple[ModuleData, mujoco.MjSpec]] = {}
+_fragment_cache: dict[tuple[int, bool], tuple[ModuleData, mujoco.MjSpec]] = {}
 
 
 def _new_spec() -> mujoco.MjSpec:
@@ -151,7 +151,7 @@ def _set_inertial(mj_body: mujoco.MjsBody, inertial: Inertial) -> None:
         mj_body.inertia = np.zeros(3)
 
 
-def _build_fragment(module: ModuleData) -> mujoco.MjSpec:
+def _build_fragment(module: ModuleData, visual: bool = True) -> mujoco.MjSpec:
     spec = _new_spec()
     bodies: dict[str, mujoco.MjsBody] = {}
     for body, joint in module_tree(module):
@@ -165,7 +165,8 @@ def _build_fragment(module: ModuleData) -> mujoco.MjSpec:
         mj_body.name = body.name
         _set_inertial(mj_body, body.inertial)
         for i, geom in enumerate(body.geoms):
-            _add_geom(spec, mj_body, geom, f"{body.name}_g{i}")
+            if visual or geom.collision:  # (names keep the module data's geom index)
+                _add_geom(spec, mj_body, geom, f"{body.name}_g{i}")
         bodies[body.name] = mj_body
     sites = [(conn.body, conn.name, conn.pose) for conn in module.connectors]
     if module.tcp is not None:
@@ -177,17 +178,24 @@ def _build_fragment(module: ModuleData) -> mujoco.MjSpec:
     return spec
 
 
-def module_spec(module: ModuleData) -> mujoco.MjSpec:
-    """The fragment spec of one module (cached per module object; returns a copy)."""
-    cached = _fragment_cache.get(id(module))
+def module_spec(module: ModuleData, visual: bool = True) -> mujoco.MjSpec:
+    """The fragment spec of one module (cached per module object; returns a copy).
+
+    ``visual=False``: without the visual geoms (and their meshes), for a collision-only model
+    (``CollisionRules.compile``).
+    """
+    cached = _fragment_cache.get((id(module), visual))
     if cached is None or cached[0] is not module:
-        cached = (module, _build_fragment(module))
-        _fragment_cache[id(module)] = cached
+        cached = (module, _build_fragment(module, visual))
+        _fragment_cache[id(module), visual] = cached
     return cached[1].copy()
 
 
 def assembly_spec(
-    assembly: Assembly, base_pose: SE3 | None = None, into: mujoco.MjSpec | None = None
+    assembly: Assembly,
+    base_pose: SE3 | None = None,
+    into: mujoco.MjSpec | None = None,
+    visual: bool = True,
 ) -> mujoco.MjSpec:
     """Attach the fragments of ``assembly`` into one spec (not compiled).
 
@@ -195,6 +203,7 @@ def assembly_spec(
         assembly: The module sequence.
         base_pose: Pose of the base module's mounting frame in the world (default: origin).
         into: A spec to build the robot into (a scene, in radians); default: a new spec.
+        visual: False: the modules without their visual geoms (a collision-only model).
     """
     spec = into if into is not None else _new_spec()
     if into is None:
@@ -207,7 +216,7 @@ def assembly_spec(
     module_bodies: list[list[str]] = []
     for k, module in enumerate(assembly.modules):
         prefix = assembly.prefix(k)
-        child = module_spec(module)
+        child = module_spec(module, visual)
         root = child.worldbody.first_body()
         try:
             if parent_site is None:
@@ -304,6 +313,7 @@ def place_in_scene(
     base_pose: SE3 | None = None,
     frames: Mapping[str, SE3] | None = None,
     follower: str | None = None,
+    visual: bool = True,
 ) -> mujoco.MjSpec:
     """The scene's spec with the robot built into it at ``base_pose``.
 
@@ -317,6 +327,7 @@ def place_in_scene(
         base_pose: Pose of the robot's mounting frame (default: world origin).
         frames: Task frame poses that move the scene's bodies (see :func:`move_frames`).
         follower: Body that follows the ``pick`` frame (the object to pick).
+        visual: False: the robot's modules without their visual geoms.
 
     Raises:
         ModelError: The scene cannot be read, is not in radians, or a frame matches nothing.
@@ -331,4 +342,4 @@ def place_in_scene(
         )
     if frames:
         move_frames(scene, frames, follower, str(scene_xml))
-    return assembly_spec(assembly, base_pose, into=scene)
+    return assembly_spec(assembly, base_pose, into=scene, visual=visual)

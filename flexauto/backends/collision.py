@@ -25,7 +25,7 @@ read from MuJoCo's contact arrays (``data.contact.geom`` / ``dist``), never by i
 configurations are checked, :meth:`CollisionRules.compile` builds the rules on a
 collision-only model instead (``flexauto/backends/collision_pairs.py``: no visual geoms, only
 the pairs counted here as explicit pairs, no broad phase): the same verdicts, about a fifth
-fewer instructions per check on the IMPROV robots.
+fewer instructions per check on the IMPROV robots. Synthesis' collision stage checks on it.
 """
 
 from __future__ import annotations
@@ -130,6 +130,10 @@ class CollisionRules:
 
         ``model`` is then that collision-only model (make the scratch ``MjData`` from it);
         it is not for simulation. A spec with explicit pairs of its own is compiled whole.
+        Build the spec without the modules' visual geoms (``world_spec(..., visual=False)``,
+        ``assembly_spec(..., visual=False)``): deleting them from a spec costs more than
+        compiling (about 0.15 ms each); the two compiles then cost about what the full
+        world's one does.
 
         Args:
             spec: The world's spec (robot in scene), not compiled yet.

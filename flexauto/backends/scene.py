@@ -122,17 +122,23 @@ def build_world(
 
 
 def world_spec(
-    assembly: Assembly, scene: SceneSetup, frames: dict[str, SE3] | None = None
+    assembly: Assembly,
+    scene: SceneSetup,
+    frames: dict[str, SE3] | None = None,
+    visual: bool = True,
 ) -> mujoco.MjSpec:
-    """The spec :func:`build_world` compiles (e.g. for ``CollisionRules.compile``).
+    """The spec :func:`build_world` compiles; ``visual=False``: without the modules' visual
+    geoms (for ``CollisionRules.compile``).
 
     Raises:
         BackendError: A frame matches no body or site of the scene.
     """
     if scene.xml is None:
-        return assembly_spec(assembly, scene.base_pose)
+        return assembly_spec(assembly, scene.base_pose, visual=visual)
     try:
-        return place_in_scene(assembly, scene.xml, scene.base_pose, frames, scene.object_name)
+        return place_in_scene(
+            assembly, scene.xml, scene.base_pose, frames, scene.object_name, visual=visual
+        )
     except ModelError as exc:
         raise BackendError(str(exc)) from None
 

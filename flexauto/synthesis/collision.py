@@ -24,7 +24,7 @@ import numpy as np
 
 from flexauto.assembly.arm import ArmModel
 from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.mjcf import build_mjmodel, compile_spec, place_in_scene
+from flexauto.assembly.mjcf import assembly_spec, compile_spec, place_in_scene
 from flexauto.backends.collision import TOUCH_TOLERANCE, CollisionRules
 from flexauto.control.startup import collision_free_via, dense_path
 from flexauto.errors import BackendError, SynthesisError
@@ -55,20 +55,32 @@ class SceneModel:
     def build(
         cls, assembly: Assembly, scene_xml: Path | None, base_pose: SE3,
         collision_bodies: tuple[str, ...] = (), frames: dict[str, SE3] | None = None,
+        collision_only: bool = False,
     ) -> SceneModel:  # fmt: skip
         """Compile ``assembly`` into ``scene_xml`` (or an empty world) at ``base_pose``, the
         scene's bodies moved to the task ``frames``.
 
+        ``collision_only``: the collision-only model instead (no visual geoms, only the
+        pairs the rules count: :meth:`CollisionRules.compile`): the same verdicts, cheaper
+        checks; not for dynamics.
+
         Raises:
             SynthesisError: A collision body is not in the scene.
         """
+        visual = not collision_only
         if scene_xml is None:
-            model = build_mjmodel(assembly, base_pose)
+            spec = assembly_spec(assembly, base_pose, visual=visual)
+            what = f"assembly {assembly.sequence!r}"
         else:
-            spec = place_in_scene(assembly, scene_xml, base_pose, frames)
-            model = compile_spec(spec, f"assembly {assembly.sequence!r} in {scene_xml}")
+            spec = place_in_scene(assembly, scene_xml, base_pose, frames, visual=visual)
+            what = f"assembly {assembly.sequence!r} in {scene_xml}"
         try:
-            rules = CollisionRules.build(model, assembly, collision_bodies)
+            if collision_only:
+                rules = CollisionRules.compile(spec, assembly, collision_bodies, what=what)
+                model = rules.model
+            else:
+                model = compile_spec(spec, what)
+                rules = CollisionRules.build(model, assembly, collision_bodies)
         except BackendError as exc:
             raise SynthesisError(f"scene.collision_bodies of {scene_xml}: {exc}") from None
         names = [info.name for info in assembly.joints]
@@ -108,8 +120,9 @@ class CollisionStage:
         assert cand.q_path is not None, "the kinematic stage runs first"
         assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
         sm = SceneModel.build(
-            assembly, task.scene_xml, task.base_pose, task.collision_bodies, task.frames
-        )
+            assembly, task.scene_xml, task.base_pose, task.collision_bodies, task.frames,
+            collision_only=True,  # the same verdicts, cheaper to compile and to check
+        )  # fmt: skip
         data = mujoco.MjData(sm.model)
         configs, segment = dense_path(cand.q_path, self.resolution)
         for q, w in zip(configs, segment, strict=True):
