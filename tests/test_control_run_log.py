@@ -5,14 +5,18 @@ timing splits the whole call into set-up, loop and checks."""
 
 from __future__ import annotations
 
+import gc
+from types import SimpleNamespace
+
 import numpy as np
+import numpy.typing as npt
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flexauto.backends.base import JointState
+from flexauto.backends.base import JointState, Plant
 from flexauto.control.controller import Command
-from flexauto.control.run import _COMMANDED, _Log, _LoopTime, _tick_timing
+from flexauto.control.run import _COMMANDED, RunOptions, _Log, _loop, _LoopTime, _tick_timing
 
 _NAN3, _NAN4, _ZERO3 = np.full(3, np.nan), np.full(4, np.nan), np.zeros(3)
 
@@ -95,3 +99,45 @@ def test_timing_splits_the_whole_call() -> None:
 def test_timing_without_a_completed_advance_has_no_plant_time() -> None:
     loop = _LoopTime(0.01, 0.01, np.full(1, 50e-6), np.empty(0), 0)
     assert np.isnan(_tick_timing(loop, 0.002, 0.1, 0.2)["plant_us_median"])
+
+
+class _FaultyPlant(Plant):
+    """Three good periods, then the drive faults in ``advance``."""
+
+    def __init__(self) -> None:
+        self.periods = 0
+
+    def read(self) -> JointState:
+        return JointState(0.002 * self.periods, np.zeros(2), np.zeros(2))
+
+    def apply(self, tau: npt.ArrayLike) -> None:
+        pass
+
+    def advance(self) -> None:
+        if self.periods == 3:
+            raise RuntimeError("drive fault at period 3")
+        self.periods += 1
+
+
+def _controller() -> SimpleNamespace:
+    def step(q: np.ndarray, qd: np.ndarray) -> Command:
+        return Command(np.ones(2), np.zeros(2), np.zeros(2), np.zeros(2), 2, 5, False)
+
+    return SimpleNamespace(step=step, arm=SimpleNamespace(full_q=lambda q: q))
+
+
+@pytest.mark.parametrize("collecting", [True, False])
+def test_loop_keeps_the_rows_before_a_fault_and_the_collector_as_it_was(collecting: bool) -> None:
+    reference = type("Reference", (), {"dt": 0.002, "__len__": lambda self: 100})()
+    was = gc.isenabled()
+    (gc.enable if collecting else gc.disable)()
+    try:
+        columns, timed, error = _loop(_FaultyPlant(), _controller(), reference,  # type: ignore[arg-type]
+                                      RunOptions(settle=0.0))  # fmt: skip
+        assert gc.isenabled() is collecting
+    finally:
+        (gc.enable if was else gc.disable)()
+    assert isinstance(error, RuntimeError)
+    assert len(columns["t"]) == 4  # the fourth row was logged before its advance faulted
+    assert timed.periods == 3 and timed.plant.size == 3 and timed.controller.size == 4
+    assert np.array_equal(columns["force"], np.zeros(4))  # a plant that observes nothing

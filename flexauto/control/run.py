@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -479,6 +480,12 @@ class _Log:
             out["object_pose"] = np.array(pose)
         return out
 
+    def clear(self) -> None:
+        """Drop the rows (after :meth:`arrays`); ``ticks`` stays."""
+        self.commands.clear()
+        self.states.clear()
+        self.observations.clear()
+
 
 def _loop(
     plant: Plant, ctl: Controller, reference: TaskReference, opts: RunOptions
@@ -488,16 +495,29 @@ def _loop(
     log = _Log(max_ticks)
     ticks, physics = np.empty(max_ticks), np.empty(max_ticks)
     periods = [0]
-    wall0, cpu0 = time.perf_counter(), time.thread_time()
+    # the log keeps two new tuples a tick (the Command, the JointState): with the collector
+    # on, that starts a collection inside a tick every ~250 ticks (door run: young passes of
+    # ~0.1 ms, every tenth one ~3 ms). The loop makes no reference cycles:
+    # it runs without the collector, and the rows are freed (by reference counting, nothing
+    # left for the collector to scan) once the columns are built
+    collecting = gc.isenabled()
+    gc.disable()
     try:
-        _ticks(plant, ctl, opts, log, ticks, physics, periods, end_tick, reference.dt)
-        error = None
-    except Exception as exc:  # a plant fault (e.g. a CAN drive): keep the log up to here
-        error = exc
-    wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
-    advanced = min(periods[0], len(log.states))  # logged ticks whose advance returned
+        wall0, cpu0 = time.perf_counter(), time.thread_time()
+        try:
+            _ticks(plant, ctl, opts, log, ticks, physics, periods, end_tick, reference.dt)
+            error = None
+        except Exception as exc:  # a plant fault (e.g. a CAN drive): keep the log up to here
+            error = exc
+        wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
+        columns, rows = log.arrays(), len(log.states)
+        log.clear()
+    finally:
+        if collecting:
+            gc.enable()
+    advanced = min(periods[0], rows)  # logged ticks whose advance returned
     timed = _LoopTime(wall, cpu, ticks[: log.ticks].copy(), physics[:advanced].copy(), periods[0])
-    return log.arrays(), timed, error
+    return columns, timed, error
 
 
 def _ticks(
