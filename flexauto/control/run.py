@@ -626,8 +626,10 @@ def _held_compression(
     model, data, fid = arm.model, arm.model.createData(), arm.robot.tcp_frame
     out = np.empty(len(q))
     for k, qk in enumerate(q):
-        pin.framesForwardKinematics(model, data, np.asarray(qk, dtype=float))
-        out[k] = (tcp[k] - data.oMf[fid].translation) @ axis[k]
+        # the joints' placements and the tcp frame's only (the same products as
+        # framesForwardKinematics gives that frame, without the other frames)
+        pin.forwardKinematics(model, data, np.asarray(qk, dtype=float))
+        out[k] = (tcp[k] - pin.updateFramePlacement(model, data, fid).translation) @ axis[k]
     return out
 
 
@@ -652,8 +654,8 @@ def _finish_log(
     model, data, fid = arm.model, arm.model.createData(), arm.robot.tcp_frame
     pos, quat = np.empty((len(out["q"]), 3)), np.empty((len(out["q"]), 4))
     for k, q in enumerate(out["q"]):
-        pin.framesForwardKinematics(model, data, arm.full_q(q[arm.arm]))
-        M = data.oMf[fid]
+        pin.forwardKinematics(model, data, arm.full_q(q[arm.arm]))
+        M = pin.updateFramePlacement(model, data, fid)  # the tcp frame only
         pos[k] = M.translation
         h = pin.Quaternion(M.rotation)
         quat[k] = (h.w, h.x, h.y, h.z)
