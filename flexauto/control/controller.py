@@ -9,6 +9,10 @@ reference ends the last pose is held. A tripped position or velocity guard switc
 
 The controller only sees joint positions and velocities, so the same object drives the
 MuJoCo plant or CAN drives (:class:`flexauto.backends.Plant`).
+
+Tracking and hold ticks run the fused tick of :mod:`flexauto.control.fused_tick` (the same
+operations in one pass, bit for bit) when the arm allows it; every other tick, and a
+tracking tick where a limit clips or a guard trips, runs the general path (:meth:`_step`).
 """
 
 from __future__ import annotations
