@@ -21,6 +21,7 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.synthesis.candidate import Candidate, Elimination, StageOutcome
 from flexauto.synthesis.collision import SceneModel
 from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.timing import moving_sign
 
 __all__ = ["DynamicReplayStage", "mujoco_torques"]
 
@@ -62,7 +63,7 @@ def mujoco_torques(
             mujoco.mj_jacSite(m, d, jacp, jacr, site)
             F = task.world_wrench(int(traj["step"][i]), d.site_xmat[site].reshape(3, 3))
             tau = d.qfrc_inverse + jacp.T @ F[:3] + jacr.T @ F[3:]
-            out[i] = tau[sm.dof] + coulomb * np.sign(qd[i])
+            out[i] = tau[sm.dof] + coulomb * moving_sign(qd[i])
         return out
     finally:
         m.opt.disableflags = saved

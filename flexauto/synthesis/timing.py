@@ -34,7 +34,14 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.task import SynthesisTask
 
-__all__ = ["TimeScalingStage", "enforced_limits", "joint_torques", "limit_ratio"]
+__all__ = [
+    "REST_SPEED",
+    "TimeScalingStage",
+    "enforced_limits",
+    "joint_torques",
+    "limit_ratio",
+    "moving_sign",
+]
 
 # An infeasible scaling is a result reported per candidate; toppra's own warnings are noise here.
 logging.getLogger("toppra").setLevel(logging.ERROR)
@@ -48,6 +55,18 @@ _PARAMETERS = (0.0, 0.05)
 # of the limits (margin 0.81), 800 points 9 % (margin 0.91, 7 % shorter trajectories) for about
 # twice the solve time (0.7 s of CPU for three candidates). Every result is checked afterwards.
 GRID_POINTS = 800
+
+
+# Below this speed [rad/s, m/s] (or path slope q'(s)) a joint is at rest: dry friction then
+# takes its sign from nothing. Without it the rest samples at the ends, where the splines give
+# q' = +-1e-31 or -0.0 by rounding, flipped the friction term by 2 tau_c between two runs whose
+# IK solutions differed by 1e-13 rad (7 N m on the door best's last sample).
+REST_SPEED = 1e-9
+
+
+def moving_sign(v: np.ndarray) -> np.ndarray:
+    """``sign(v)``, 0 where ``|v| <= REST_SPEED`` (the direction of dry friction)."""
+    return np.where(np.abs(v) > REST_SPEED, np.sign(v), 0.0)
 
 
 def joint_torques(
@@ -78,7 +97,7 @@ def joint_torques(
         tau = pin.rnea(model, data, q[i], qd[i], qdd[i]).copy()
         J = pin.computeFrameJacobian(model, data, q[i], r.tcp_frame, pin.LOCAL_WORLD_ALIGNED)
         F = task.world_wrench(int(steps[i]), data.oMf[r.tcp_frame].rotation)
-        out[i] = tau - r.spring(q[i]) + r.viscous * qd[i] + r.coulomb * np.sign(qd[i]) + J.T @ F
+        out[i] = tau - r.spring(q[i]) + r.viscous * qd[i] + r.coulomb * moving_sign(qd[i]) + J.T @ F
     return out
 
 
@@ -146,7 +165,7 @@ class _Problem:
                                      pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
         F = self.task.world_wrench(int(self.step_at(np.array([s]))[0]),
                                    self.data.oMf[arm.robot.tcp_frame].rotation)  # fmt: skip
-        return self.coulomb * np.sign(qs) + (J.T @ F)[arm.arm]
+        return self.coulomb * moving_sign(qs) + (J.T @ F)[arm.arm]
 
     def custom(self, path: Any, s: float) -> np.ndarray:
         index, base, qs_all = self._custom_table()
@@ -168,7 +187,7 @@ class _Problem:
                                      pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
         F = self.task.world_wrench(int(self.step_at(np.array([s]))[0]),
                                    self.data.oMf[arm.robot.tcp_frame].rotation)  # fmt: skip
-        c = self.coulomb * np.sign(qs) + (J.T @ F)[arm.arm]
+        c = self.coulomb * moving_sign(qs) + (J.T @ F)[arm.arm]
         if self.sd_prev is not None:
             c = c + self.viscous * qs * np.interp(s, *self.sd_prev)
         return c
