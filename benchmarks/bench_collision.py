@@ -54,14 +54,17 @@ WORLDS = (
 )
 
 
-def _passes_us(fn, qs: np.ndarray, repeat: int = 7) -> list[float]:  # type: ignore[no-untyped-def]
-    """``repeat`` passes over ``qs``: the time per configuration of each [us]."""
+def _passes_us(fn, qs: np.ndarray, repeat: int = 7, cpu: list[float] | None = None) -> list[float]:  # type: ignore[no-untyped-def]
+    """``repeat`` passes over ``qs``: the wall time per configuration of each [us]; the
+    thread's CPU time per configuration of each is appended to ``cpu``."""
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         for q in qs:
             fn(q)
         times.append((time.perf_counter() - t0) / len(qs) * 1e6)
+        if cpu is not None:
+            cpu.append((time.thread_time() - c0) / len(qs) * 1e6)
     return times
 
 
@@ -96,14 +99,15 @@ def _bench_improv(assembly: Assembly, python: str | None) -> None:
     qs = arm.full_path(np.random.default_rng(0).uniform(arm.arm_lower, arm.arm_upper, (500, arm.n)))
     data, bare = mujoco.MjData(rules.model), mujoco.MjData(world)
     verdicts = np.array([bool(rules.verdict(q, data)) for q in qs])
-    ours = _passes_us(lambda q: rules.verdict(q, data), qs)
+    cpu: list[float] = []
+    ours = _passes_us(lambda q: rules.verdict(q, data), qs, cpu=cpu)
     ref = _median_us(lambda q: _bare(world, bare, rules, q), qs)
     peer = None
     if python is not None:
         peer = run_timor(python, assembly.sequence, np.eye(4)[None], qs[0], 0, q_collide=qs)
         # flexauto's passes before and after timor's: a load that drifts favours neither
-        ours += _passes_us(lambda q: rules.verdict(q, data), qs)
-    fig = float(np.median(ours))
+        ours += _passes_us(lambda q: rules.verdict(q, data), qs, cpu=cpu)
+    fig, fig_cpu = float(np.median(ours)), float(np.median(cpu))
     line = (f"self-collision {assembly.sequence}: flexauto {fig:.1f} us/config, median of "
             f"{len(ours)} passes ({verdicts.sum()}/{len(qs)} collide; bare MuJoCo on the world "
             f"as assembled {ref:.1f} us, {fig / ref:.2f}x)")  # fmt: skip
@@ -111,9 +115,11 @@ def _bench_improv(assembly: Assembly, python: str | None) -> None:
         if peer is None:
             break
         theirs, t_us = peer[f"collide{tag}"], float(peer[f"collide_s{tag}"]) * 1e6
+        t_cpu = float(peer[f"collide_cpu_s{tag}"]) * 1e6
         line += (f" | timor has_self_collision, {what}: {t_us:.1f} us ({theirs.sum()} "
-                 f"collide), flexauto {t_us / fig:.2f}x faster (target >= 2x), verdicts "
-                 f"agree on {np.mean(verdicts == theirs):.1%}")  # fmt: skip
+                 f"collide), flexauto {t_us / fig:.2f}x faster (target >= 2x; thread CPU "
+                 f"{fig_cpu:.1f} vs {t_cpu:.1f} us: {t_cpu / fig_cpu:.2f}x), verdicts agree on "
+                 f"{np.mean(verdicts == theirs):.1%}")  # fmt: skip
     print(f"{line} | load {os.getloadavg()[0]:.2f}")
 
 

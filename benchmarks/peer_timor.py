@@ -14,7 +14,8 @@ solutions, ``success (N,)`` timor's own flag, ``seconds (N,)`` wall time per sol
 ``tcp_check (4, 4)`` timor's FK at ``q_check`` (to confirm both libraries model the same
 robot), ``version``; with ``q_collide`` also ``collide (M,)`` timor's self-collision verdicts
 (``has_self_collision``, hpp-fcl) and ``collide_s`` the median seconds per configuration of
-7 passes (used by ``bench_collision.py``), and the same as ``collide_rvj`` / ``collide_s_rvj``
+7 passes (``collide_cpu_s``: the thread's CPU time, which a loaded machine inflates less;
+used by ``bench_collision.py``), and the same as ``collide_rvj`` / ``collide_s_rvj``
 for timor's ``rigid_via_joint`` pair set (no pair within a module or between neighbouring
 modules, as flexauto's).
 
@@ -104,13 +105,15 @@ def main() -> None:
 
 def _collisions(robot, qs: np.ndarray) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-def]
     verdicts = np.array([robot.has_self_collision(q) for q in qs], dtype=bool)
-    passes = []
+    passes, cpu = [], []
     for _ in range(7):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         for q in qs:
             robot.has_self_collision(q)
         passes.append((time.perf_counter() - t0) / len(qs))
-    return {"collide": verdicts, "collide_s": np.array(np.median(passes))}
+        cpu.append((time.thread_time() - c0) / len(qs))
+    return {"collide": verdicts, "collide_s": np.array(np.median(passes)),
+            "collide_cpu_s": np.array(np.median(cpu))}  # fmt: skip
 
 
 if __name__ == "__main__":
