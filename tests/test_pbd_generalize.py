@@ -34,7 +34,8 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _errors(fam: TaskFamily, model: TaskModel, rng: np.random.Generator) -> dict[str, float]:
-    """Worst start/end [mm, deg], fixed-part path RMS [mm] and full path RMS [mm]."""
+    """Worst start/end [mm, deg], median fixed-part path RMS [mm], median and worst full path
+    RMS [mm] over the situations."""
     s = np.linspace(0.0, 1.0, 400)
     ends, angles, fixed, full = [], [], [], []
     for _ in range(N_CONTEXTS):
@@ -52,6 +53,7 @@ def _errors(fam: TaskFamily, model: TaskModel, rng: np.random.Generator) -> dict
         "end_deg": max(angles),
         "fixed_mm": 1e3 * float(np.median(fixed)),
         "path_mm": 1e3 * float(np.median(full)),
+        "worst_path_mm": 1e3 * max(full),
     }
 
 
@@ -76,7 +78,8 @@ def task(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactor
 
 def test_new_situations_within_5_mm_and_3_deg(task) -> None:
     """The default model (shrinkage, each frame conditioned on the others): the issue's
-    thresholds on the whole path, not only on its frame-fixed parts."""
+    thresholds on the whole path, not only on its frame-fixed parts, in every situation (the
+    worst of 8; over 15 seeds x 8 situations the worst is 3.1 mm, tools/measure_family.py)."""
     fam, demos, rng = task
     model = TaskModel.fit(demos, components=16)
     assert model.context is not None and model.report["context"] is True
@@ -84,7 +87,7 @@ def test_new_situations_within_5_mm_and_3_deg(task) -> None:
     print(fam.shape, {k: round(v, 2) for k, v in e.items()})
     assert e["end_mm"] <= 5.0 and e["end_deg"] <= 3.0, e
     assert e["fixed_mm"] <= 5.0, e  # the frame-fixed parts of the motion
-    assert e["path_mm"] <= 5.0, e  # the whole path, the free moves between frames included
+    assert e["worst_path_mm"] <= 5.0, e  # the whole path, free moves between frames included
 
 
 def test_standard_tp_gmm_misses_the_same_situations(task) -> None:

@@ -7,7 +7,9 @@ distance of the generating motion to the reproduced path [mm]: the median over s
 the median over seeds) and the worst. Run from the repository root:
 ``python tools/measure_family.py [--seeds 0 1 2] [--components 16]``. With ``--tube``: the
 default model, calibrated by :meth:`TaskModel.validate`, and the share of 8 new
-demonstrations' points inside its 2σ tube, per task.
+demonstrations' points inside its 2σ tube, per task. With ``--per-context``: every situation's
+whole-path RMS, its largest miss and the phase where it lies (``transit``: between two
+frame-fixed pieces), and the RMS per tenth of the phase.
 """
 
 from __future__ import annotations
@@ -39,8 +41,11 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(2 * np.arccos(np.clip(abs(np.dot(a, b)), 0.0, 1.0))))
 
 
-def errors(fam: TaskFamily, model: TaskModel, rng: np.random.Generator, n: int = 8):
-    """Worst start/end [mm, deg], median and worst whole-path RMS [mm] over ``n`` situations."""
+def errors(
+    fam: TaskFamily, model: TaskModel, rng: np.random.Generator, n: int = 8, label: str = ""
+):
+    """Worst start/end [mm, deg], median and worst whole-path RMS [mm] over ``n`` situations;
+    with a ``label``, one line per situation is printed."""
     s = np.linspace(0.0, 1.0, 400)
     ends, angles, paths = [], [], []
     for _ in range(n):
@@ -52,6 +57,13 @@ def errors(fam: TaskFamily, model: TaskModel, rng: np.random.Generator, n: int =
             angles.append(_angle(traj.quaternion[i], gt["quaternion"][i]))
         d = one_way_distances(gt["position"], traj.position)
         paths.append(np.sqrt(np.mean(d**2)))
+        if label:
+            at = s[np.argmax(d)]
+            where = "fixed" if fam.fixed(np.array([at]))[0] else "transit"
+            tenths = [np.sqrt(np.mean(d[(s >= a) & (s < a + 0.1)] ** 2)) for a in s[::40]]
+            print(f"{label} situation {len(paths) - 1}: RMS {1e3 * paths[-1]:5.2f} mm, largest "
+                  f"{1e3 * d.max():5.1f} mm at phase {at:.2f} ({where}); per tenth "
+                  + " ".join(f"{1e3 * v:.1f}" for v in tenths))  # fmt: skip
     return 1e3 * max(ends), max(angles), 1e3 * float(np.median(paths)), 1e3 * max(paths)
 
 
@@ -92,6 +104,7 @@ def main() -> None:
     parser.add_argument("--components", type=int, default=16)
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--tube", action="store_true", help="measure the calibrated tube instead")
+    parser.add_argument("--per-context", action="store_true", help="print every situation")
     args = parser.parse_args()
     if args.tube:
         tube(args.seeds, args.components)
@@ -107,7 +120,9 @@ def main() -> None:
                 demos = DemoSet.from_folder(tmp)
             for v in args.variants:
                 model = TaskModel.fit(demos, components=args.components, **VARIANTS[v])
-                rows[v][shape].append(errors(fam, model, np.random.default_rng(999 + seed)))
+                label = f"{v} | {shape} seed {seed}" if args.per_context else ""
+                rng_new = np.random.default_rng(999 + seed)
+                rows[v][shape].append(errors(fam, model, rng_new, 8, label))
     print(f"{len(args.seeds)} seeds x 8 new situations, 6 demonstrations, K={args.components}; "
           f"{time.perf_counter() - t0:.0f} s, load {os.getloadavg()[0]:.2f}")  # fmt: skip
     print(f"{'model':34s} " + "  ".join(f"{s:>13s}" for s in SHAPES) + "  worst start/end")

@@ -20,15 +20,24 @@ The gains are ridge estimates whose strength is chosen per phase by leave-one-de
 error, as is the subset of other frames a vector follows (none, no gain, is a candidate, so a
 frame-fixed piece, where the other frames explain nothing, is left alone). The residuals count
 only across the path (:func:`_across_path`): timing differences between demonstrations are not
-the situation's doing. At reproduction each frame's mean is the demonstrations' phase-aligned
-mean (``offset`` from the GMR mean) moved by the gains times the new situation's anchors;
+the situation's doing. Each fit has an intercept too (a correction ``c0(s)`` of the
+demonstrations' mean, see :func:`_ridge_fit`), because the plain mean is not the centre of a
+fit that ignores the along-path part: at a phase where demonstration ``n`` is ``δ_n`` ahead in a
+transit toward ``d_n``, the mean carries ``mean(δ_n d_n)``, which points across every new path
+``d`` and is no gain's doing; without the intercept, leave-one-out preferred a spurious frame
+that soaked it up (frame C in ``place``'s A-to-B transit: 9 mm leave-one-out error following B
+only, 6 mm following B and C, and 37 mm off in a new situation with C). Along the mean motion
+the intercept is held at zero (:data:`ALONG_REG`): there it would trade with the
+demonstrations' average timing, which stays the nominal one. At reproduction each frame's mean
+is the demonstrations' phase-aligned mean plus the intercept (``offset`` from the GMR mean)
+moved by the gains times the new situation's anchors;
 orientation from the moved axes by the nearest rotation (polar decomposition); the frame's
 position and orientation covariances shrink to the share of the spread the other frames leave
 unexplained (leave-one-out, at least :data:`KEEP`). The product and GMR are the TP-GMM's; the
 tube is calibrated afterwards (:meth:`flexauto.pbd.model.TaskModel.validate`).
 
 Measured on the family (``python tools/measure_family.py``: 4 shapes x 3 seeds, 6
-demonstrations, 16 Gaussians, 8 new situations each, load 3.6): whole-path RMS distance of the
+demonstrations, 16 Gaussians, 8 new situations each, load 9.6): whole-path RMS distance of the
 generating motion to the reproduced path [mm], median over situations and seeds (worst), and
 the worst start/end:
 
@@ -37,9 +46,17 @@ model                             reach        arc          place        press  
 ================================  ===========  ===========  ===========  ===========  ============
 TP-GMM, plain EM                  19.4 (51.1)  14.4 (39.5)  23.5 (69.7)  21.5 (40.2)  144 mm, 47°
 TP-GMM, shrinkage                 13.2 (32.8)   9.1 (28.9)  10.5 (25.2)  13.9 (28.0)  8.8 mm, 2.8°
-conditioned, plain EM              1.9 (3.3)    1.2 (3.6)    3.7 (8.2)    1.9 (5.0)   2.7 mm, 1.9°
-conditioned, shrinkage (default)   1.2 (2.7)    1.0 (2.8)    2.8 (8.5)    1.5 (6.1)   1.4 mm, 1.7°
+conditioned, plain EM              1.6 (2.7)    1.2 (1.8)    2.0 (3.0)    1.9 (3.8)   3.0 mm, 1.5°
+conditioned, shrinkage (default)   1.2 (2.3)    0.9 (1.4)    1.3 (2.5)    1.4 (2.4)   1.4 mm, 1.0°
 ================================  ===========  ===========  ===========  ===========  ============
+
+The intercept, measured alone (default model, ``--per-context`` shows where each situation
+misses): without it the worst situations were 8.5 mm (place) and 6.1 mm (press) on seeds 0-2,
+all in the A-to-B transit (phase 0.2-0.45); with it, 2.5 mm on seeds 0-8, and on seeds 9-14,
+which were not looked at while choosing, 3.1 mm worst against 5.6 mm without. The choice is
+insensitive: :data:`INTERCEPT_REG` 0.001-0.1 and :data:`ALONG_REG` 10-100 give the same worst
+cases within 0.1 mm; an intercept penalised only isotropically (no :data:`ALONG_REG`) is not:
+11.6 mm at 0.01, 2.5 mm at 0.1, 5.4 mm at 1.
 
 Steps of the design, each measured the same way on 2 seeds (median whole-path RMS, reach / arc /
 place / press): gains fitted at equal phases, on the full residual: 3.7 / 2.6 / 8.3 / 5.2;
@@ -86,6 +103,8 @@ PARSIMONY = 0.2  # a frame more must lower the leave-one-out error by more than 
 SLOW = 0.05  # [m per unit phase] below this speed timing does not matter (see _across_path)
 SMOOTH = 0.02  # [phase] standard deviation of the smoothing of gains along the phase
 KEEP = 0.02  # smallest share of a frame's covariance the conditioning keeps
+INTERCEPT_REG = 0.01  # ridge on the fits' intercept, relative to one demonstration's weight
+ALONG_REG = 100.0  # ... plus this along the mean motion, where it would move the timing
 _STRENGTHS = np.r_[np.logspace(-6.0, 2.0, 17), np.inf]  # ridge, relative to the mean eigenvalue
 
 
@@ -114,27 +133,39 @@ def tool_vectors(x: np.ndarray) -> np.ndarray:
     return np.concatenate([x[:, None, :3], RADIUS * np.swapaxes(qmatrix(q), 1, 2)], axis=1)
 
 
-def _ridge_fit(C: np.ndarray, Y: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Ridge gains ``(S, c)`` of ``Y[n, s] ≈ C[n] @ β[s]`` with the strength chosen per phase by
-    leave-one-demonstration-out error, and that error ``(S,)``.
+def _ridge_fit(
+    C: np.ndarray, Y: np.ndarray, W: np.ndarray, R0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge gains and an intercept, ``(S, c + 3)``, of ``Y[n, s] ≈ C[n] @ β[s] + c0[s]`` with
+    the strength chosen per phase by leave-one-demonstration-out error, and that error ``(S,)``.
+
+    The intercept ``c0`` is the weighted (across-path) mean the centring alone does not give:
+    see :data:`INTERCEPT_REG`. It is penalised by ``R0`` (the mean motion's direction, where it
+    would trade with the demonstrations' average timing) plus :data:`INTERCEPT_REG`; the gains
+    by the ridge strength.
 
     Args:
         C: Centred anchors per demonstration.  # (D, 3, c)
         Y: Centred vectors per demonstration and phase.  # (D, S, 3)
         W: Weight matrices of the residuals per demonstration and phase.  # (D, S, 3, 3)
+        R0: Penalty on the intercept per phase.  # (S, 3, 3)
     """
-    S, c = Y.shape[1], C.shape[2]
-    WC = np.einsum("nsrq,nqi->nsri", W, C)  # (D, S, 3, c)
-    A_n = np.einsum("nri,nsrk->nsik", C, WC)  # (D, S, c, c)
-    b_n = np.einsum("nsri,nsr->nsi", WC, Y)  # (D, S, c)
+    D, S, c = Y.shape[0], Y.shape[1], C.shape[2]
+    Ca = np.concatenate([C, np.broadcast_to(np.eye(3), (D, 3, 3))], axis=2)  # (D, 3, c + 3)
+    WC = np.einsum("nsrq,nqi->nsri", W, Ca)  # (D, S, 3, c + 3)
+    A_n = np.einsum("nri,nsrk->nsik", Ca, WC)  # (D, S, c + 3, c + 3)
+    b_n = np.einsum("nsri,nsr->nsi", WC, Y)  # (D, S, c + 3)
     A, b = A_n.sum(axis=0), b_n.sum(axis=0)
-    unit = np.maximum(np.trace(A, axis1=1, axis2=2) / c, 1e-300)[:, None, None]  # (S, 1, 1)
-    best = np.zeros((S, c))
+    unit = np.trace(A[:, :c, :c], axis1=1, axis2=2) / max(c, 1)  # (S,)
+    base = np.zeros((S, c + 3, c + 3))
+    base[:, c:, c:] = R0 + INTERCEPT_REG * np.eye(3)
+    best = np.zeros((S, c + 3))
     best_err = np.full(S, np.inf)
-    for lam in _STRENGTHS[:-1]:
-        reg = lam * unit * np.eye(c)
-        g = np.linalg.solve(A[None] - A_n + reg, (b[None] - b_n)[..., None])[..., 0]  # (D, S, c)
-        r = Y - np.einsum("nri,nsi->nsr", C, g)  # each demonstration left out in turn
+    for lam in _STRENGTHS[:-1] if c else [0.0]:
+        reg = base.copy()
+        reg[:, :c, :c] += (lam * np.maximum(unit, 1e-300))[:, None, None] * np.eye(c)
+        g = np.linalg.solve(A[None] - A_n + reg, (b[None] - b_n)[..., None])[..., 0]  # (D, S, ·)
+        r = Y - np.einsum("nri,nsi->nsr", Ca, g)  # each demonstration left out in turn
         err = np.einsum("nsr,nsrq,nsq->s", r, W, r)
         better = err < best_err
         if np.any(better):
@@ -143,19 +174,23 @@ def _ridge_fit(C: np.ndarray, Y: np.ndarray, W: np.ndarray) -> tuple[np.ndarray,
     return best, best_err
 
 
-def _ridge_loo(C: np.ndarray, Y: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Gains ``(S, m)`` of ``Y[n, s] ≈ C[n] @ β[s]``, and their leave-one-out error ``(S,)``.
+def _ridge_loo(
+    C: np.ndarray, Y: np.ndarray, W: np.ndarray, R0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gains and intercept ``(S, m + 3)`` of ``Y[n, s] ≈ C[n] @ β[s] + c0[s]``, and their
+    leave-one-out error ``(S,)``.
 
     Per phase the other frames (groups of 4 anchors) the vector follows are chosen: every subset
     is fitted (:func:`_ridge_fit`), and the subset with the fewest frames whose
     leave-one-demonstration-out error is within ``PARSIMONY`` of the best wins (no frame at
-    all, no gain, is a candidate). With few demonstrations a frame that happened to move with
-    the one that matters would otherwise be taken as well.
+    all, the intercept alone, is a candidate). With few demonstrations a frame that happened
+    to move with the one that matters would otherwise be taken as well.
 
     Args:
         C: Centred anchors per demonstration.  # (D, 3, m)
         Y: Centred vectors per demonstration and phase.  # (D, S, 3)
         W: Residual weights as in :func:`_ridge_fit`.  # (D, S, 3, 3)
+        R0: Intercept penalty as in :func:`_ridge_fit`.  # (S, 3, 3)
     """
     m, S = C.shape[2], Y.shape[1]
     groups = m // 4
@@ -163,11 +198,9 @@ def _ridge_loo(C: np.ndarray, Y: np.ndarray, W: np.ndarray) -> tuple[np.ndarray,
     gains, errs = [], []
     for mask in masks:
         cols = [c for g in range(groups) if mask >> g & 1 for c in range(4 * g, 4 * g + 4)]
-        full = np.zeros((S, m))
-        if cols:
-            full[:, cols], err = _ridge_fit(C[:, :, cols], Y, W)
-        else:
-            err = np.einsum("nsr,nsrq,nsq->s", Y, W, Y)
+        full = np.zeros((S, m + 3))
+        g, err = _ridge_fit(C[:, :, cols], Y, W, R0)
+        full[:, cols], full[:, m:] = g[:, :-3], g[:, -3:]
         gains.append(full)
         errs.append(err)
     E = np.stack(errs)  # (masks, S)
@@ -189,9 +222,10 @@ class FrameContext:
         explained: Share of the across-demonstration spread (across the path) of the tool
             position and axes that the gains predict for a left-out demonstration, per frame
             and phase.  # (P, S, 2)
-        offset: The demonstrations' mean tool vectors at each phase minus those of the GMR
-            mean, per frame: the conditioned mean starts from the phase-aligned mean of the
-            demonstrations.  # (P, S, 4, 3)
+        offset: The demonstrations' mean tool vectors at each phase, plus the fits'
+            intercepts (smoothed as the gains), minus those of the GMR mean, per frame: the
+            conditioned mean starts from the phase-aligned mean of the demonstrations.
+            # (P, S, 4, 3)
     """
 
     phase: np.ndarray
@@ -227,10 +261,12 @@ class FrameContext:
         if P < 2 or D < 3:
             return None
         s = np.linspace(0.0, 1.0, GRID)
-        means, gains, explained, offsets = [], [], [], []
+        means, gains, explained, offsets, intercepts = [], [], [], [], []
         for j in range(P):
             V = np.stack([tool_vectors(_at_phases(X[j, ids == n], s)) for n in range(D)])
-            W = _across_path(np.gradient(V, s, axis=1))  # (D, S, 4, 3, 3)
+            dV = np.gradient(V, s, axis=1)  # (D, S, 4, 3)
+            W = _across_path(dV)  # (D, S, 4, 3, 3)
+            R0 = ALONG_REG * (np.eye(3) - _across_path(dV.mean(axis=0)))  # (S, 4, 3, 3)
             Vbar = V.mean(axis=0)
             V -= Vbar  # (D, S, 4, 3)
             offsets.append(
@@ -239,8 +275,10 @@ class FrameContext:
             C = np.stack([anchors(f, j) for f in frames])  # (D, 3, m)
             means.append(C.mean(axis=0))
             C = C - means[-1]
-            fits = [_ridge_loo(C, V[:, :, v], W[:, :, v]) for v in range(4)]
-            gains.append(np.stack([g for g, _ in fits], axis=1))
+            fits = [_ridge_loo(C, V[:, :, v], W[:, :, v], R0[:, v]) for v in range(4)]
+            g = np.stack([g for g, _ in fits], axis=1)  # (S, 4, m + 3)
+            gains.append(g[..., :-3])
+            intercepts.append(g[..., -3:])
             err = np.stack([e for _, e in fits], axis=1)  # (S, 4)
             tot = np.maximum(np.einsum("nsvr,nsvrq,nsvq->sv", V, W, V), 1e-300)  # (S, 4)
             explained.append(
@@ -249,7 +287,8 @@ class FrameContext:
         smooth = _smoother(s)
         return cls(
             s, np.stack(means), smooth(np.stack(gains)),
-            smooth(np.clip(np.stack(explained), 0.0, 1.0)), np.stack(offsets),
+            smooth(np.clip(np.stack(explained), 0.0, 1.0)),
+            np.stack(offsets) + smooth(np.stack(intercepts)),
         )  # fmt: skip
 
     def condition(
