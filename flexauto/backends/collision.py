@@ -48,6 +48,7 @@ __all__ = ["TOUCH_TOLERANCE", "CollisionCheck", "CollisionRules", "scene_body_ma
 TOUCH_TOLERANCE = 1e-3  # [m]: contacts shallower than this are touching, not colliding
 
 IGNORED, ROBOT, WELDED, SCENE = 0, 1, 2, 3  # geom roles
+_kinematics, _collision = mujoco.mj_kinematics, mujoco.mj_collision  # (one look-up, not two)
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,11 +171,10 @@ class CollisionRules:
 
         ``data`` is a scratch ``MjData`` of :attr:`model` (its ``qpos`` is overwritten).
         """
-        qv = np.asarray(q, dtype=float)
         m = self.model
-        data.qpos[self.qpos] = qv
-        mujoco.mj_kinematics(m, data)
-        mujoco.mj_collision(m, data)
+        data.qpos[self.qpos] = q  # (numpy converts any array-like; no copy made first)
+        _kinematics(m, data)
+        _collision(m, data)
         if data.ncon == 0:
             return ""
         contact = data.contact  # (each access builds a view: once)
@@ -196,7 +196,7 @@ class CollisionRules:
             if r1 == ROBOT or r2 == ROBOT:  # the other is a scene body
                 if tip[g1] or tip[g2]:
                     if tip_tol < 0:
-                        tip_tol = self.tip_tolerance(qv)
+                        tip_tol = self.tip_tolerance(np.asarray(q, dtype=float))
                     if depth <= tip_tol:
                         continue
                 return self._say(g1, g2, depth, "scene")
