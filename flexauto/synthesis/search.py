@@ -91,45 +91,46 @@ the tool whose path from the tool's root holds only the tool's held joints on th
 tcp, every body of the links after ``J``, and the bodies of ``J`` after all of its joints on
 the chain to its exit (the *tcp group*) have one fixed pose ``X_b`` in the tcp frame: no arm
 joint lies between them and the tcp, and the held tool joints sit at the value the kinematic
-stage holds them at (the spring slide compressed by the task's press force,
-``CandidateArm``), which the collision stage's path keeps. The bodies of ``J`` that carry its
-last joint turn against the tcp only about that joint's axis, which is fixed in the tcp frame:
-a ball centred on the axis that lies inside one of their geoms lies inside it at every turn
-(a sphere of radius ``r`` whose centre is ``e`` from the axis holds the ball of radius
-``r - e`` about the centre's foot on the axis), so that *core ball* belongs to the tcp group
-too, and a collision of the ball is one of the geom (penetration depth only grows with the
-shape). Likewise the base side (the modules
-before ``F`` and ``F``'s bodies before its first joint: the *world group*) has one pose in the
-world. The kinematic stage returns, for waypoint ``T = (p, R)``, a configuration whose tcp is
-``T' = (p', R')`` with ``|p' - p| <= POSITION_TOL`` and the rotation ``R' R^T`` (with a free
-tool axis: the one taking the tool axis ``R z`` to ``R' z``, the rest a turn ``theta`` about
-the tool axis, ``R' = C R R_z(theta)``) of angle at most ``ROTATION_TOL``; the collision stage
-checks that configuration (the dense path holds every waypoint's configuration). A point ``x``
-of the tcp group (in the tcp frame) is then at ``p' + C R R_z(theta) x``, at most
+stage holds them at (the spring slide compressed by the task's press force, ``CandidateArm``),
+which the collision stage's path keeps. The bodies of ``J`` that carry its last joint turn
+against the tcp only about that joint's axis, which is fixed in the tcp frame: a ball centred
+on the axis that lies inside one of their geoms lies inside it at every turn (a sphere of
+radius ``r`` whose centre is ``e`` from the axis holds the ball of radius ``r - e`` about the
+centre's foot on the axis), so that *core ball* belongs to the tcp group too, and a collision
+of the ball is one of the geom (penetration depth only grows with the shape). Likewise the base
+side (the modules before ``F`` and ``F``'s bodies before its first joint: the *world group*)
+has one pose in the world. The kinematic stage returns, for waypoint ``T = (p, R)``, a
+configuration whose tcp is ``T' = (p', R')`` with ``|p' - p| <= POSITION_TOL`` and the rotation
+``R' R^T`` (with a free tool axis: the one taking the tool axis ``R z`` to ``R' z``, the rest a
+turn ``theta`` about the tool axis, ``R' = C R R_z(theta)``) of angle at most ``ROTATION_TOL``;
+the collision stage checks that configuration (the dense path holds every waypoint's
+configuration). A point ``x`` of the tcp group (in the tcp frame) is then at
+``p' + C R R_z(theta) x``, at most
 ``POSITION_TOL + |x| ROTATION_TOL + rho(x) |theta - theta_k|`` from where it is at
 ``T R_z(theta_k)`` (``rho``: its distance from the tool axis; chord at most arc). Penetration
 depth of convex shapes changes by at most the largest displacement of a point (push the moved
-shape on along the normal of the plane that separates the translated original). So if a pair
-of a tcp group geom and a scene collision geom (or a world group geom of a module neither the
-same nor a neighbour: the assembler's exclusions; never one rigid group or a parent's, joints
-lie between) measures, at ``T R_z(theta_k)``, deeper than its limit under the rules
+shape on along the normal of the plane that separates the translated original). So if a pair of
+a tcp group geom and a scene collision geom (or a world group geom of a module neither the same
+nor a neighbour: the assembler's exclusions; never one rigid group or a parent's, joints lie
+between) measures, at ``T R_z(theta_k)``, deeper than its limit under the rules
 (``TOUCH_TOLERANCE``; for the tip against the scene the slide's remaining travel ``q - lower``)
 plus ``POSITION_TOL + r ROTATION_TOL + TCP_MARGIN`` (``r``: the geom's bounding sphere's
-farthest point from the tcp), it is a collision at every turn within ``s / rho`` of
-``theta_k`` (``s`` what is left over). Intervals that cover the whole circle (without a free
-axis: the one pose) make the waypoint a collision for every configuration the kinematic stage
-can return, so the candidate fails the collision stage there or fails the kinematic stage
+farthest point from the tcp), it is a collision at every turn within ``s / rho`` of ``theta_k``
+(``s`` what is left over). Intervals that cover the whole circle (without a free axis: the one
+pose) make the waypoint a collision for every configuration the kinematic stage can return, so
+the candidate fails the collision stage there or fails the kinematic stage
 (:mod:`flexauto.synthesis.tcp_group`). The verdict depends on the world group's modules, the
-modules from ``J`` on and whether ``J`` and ``F`` are neighbours, which is what it is
-memoised on. The tests check every candidate it charges through the stages, and the contacts
-it predicts on random configurations of cut assemblies in their own MuJoCo models.
+modules from ``J`` on and whether ``J`` and ``F`` are neighbours, which is what it is memoised
+on. Which pairs are measured is decided by upper bounds of the depth (bounding spheres and
+boxes): an error there could only lose cuts. The tests check every candidate it charges through
+the stages, and the contacts it predicts on random configurations of cut assemblies in their
+own MuJoCo models.
 
 Funnel accounting: a cut subtree is charged to the cut that removed it in the walk (the
 bounds first, then rest collision for the subtree, then wrist reach and tcp collision for
-the node itself);
-each charged candidate really fails that stage (the tests check it candidate by candidate).
-With ``rest``, ``wrist`` or ``tcp`` the counts depend on the module order, so :meth:`count_complete`
-walks the tree instead of the memoised count.
+the node itself); each charged candidate really fails that stage (the tests check it
+candidate by candidate). With ``rest``, ``wrist`` or ``tcp`` the counts depend on the module
+order, so :meth:`count_complete` walks the tree instead of the memoised count.
 """
 
 from __future__ import annotations
