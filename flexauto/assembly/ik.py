@@ -292,24 +292,12 @@ class PoseIK:
             position_tol: Position tolerance [m].
             rotation_tol: Orientation (or tool-axis) tolerance [rad].
         """
+        Md, q = self._begin(target, q0, q_tool)
         free_axis = self.free_axis
-        R, p = target.rotation, target.translation
-        if free_axis:
-            self._p_d = p.tolist()
-            self._z_d = R[:, 2].tolist()
-        Md = pin.SE3(R, p * self._len_scale)
         m, d, fid, wrow = self._kin_model, self._kin_data, self._fid, self._wrow
-        lo, hi, cols, direct = self.lower, self.upper, self._cols, self._direct
+        lo_l, hi_l, cols, direct = self._lower_l, self._upper_l, self._cols, self._direct
         jcols = None if self._all_cols else cols
-        lo_l, hi_l = self._lower_l, self._upper_l
         qc, qt = self._qc, self._qt  # full joint vectors: current, trial  # (nq,)
-        if self._tool_cols:
-            tool = self.q_tool if q_tool is None else q_tool
-            if self._tool_scaled:
-                tool = np.multiply(tool, self._q_scale)
-            qc[:] = tool
-            qt[:] = tool
-        q = np.minimum(np.maximum(np.asarray(q0, dtype=float), lo), hi)  # (n,) the trial
         qa = q
         Lc, Lt = self._lin
         # below this cost both tolerances may hold: only then are the errors computed
@@ -374,6 +362,24 @@ class PoseIK:
         pos, ang = self._errors(Lc)
         ok = pos <= position_tol and ang <= rotation_tol
         return IKResult(qa, ok, pos, ang, it)
+
+    def _begin(
+        self, target: SE3, q0: npt.ArrayLike, q_tool: npt.ArrayLike | None
+    ) -> tuple[pin.SE3, np.ndarray]:
+        """The start of a solve: the target in the kinematic model's units, the tool joints
+        set in both joint buffers, and ``q0`` clipped into the limits.  # (n,)"""
+        R, p = target.rotation, target.translation
+        if self.free_axis:
+            self._p_d = p.tolist()
+            self._z_d = R[:, 2].tolist()
+        if self._tool_cols:
+            tool = self.q_tool if q_tool is None else q_tool
+            if self._tool_scaled:
+                tool = np.multiply(tool, self._q_scale)
+            self._qc[:] = tool
+            self._qt[:] = tool
+        q = np.minimum(np.maximum(np.asarray(q0, dtype=float), self.lower), self.upper)
+        return pin.SE3(R, p * self._len_scale), q
 
     def _held_step(self, L: _Lin, qa: np.ndarray, step: np.ndarray, lam: float) -> np.ndarray:
         """Re-solve with the joints that would leave their range held at the limit.
