@@ -33,6 +33,7 @@ __all__ = [
     "float_in_range",
     "increasing_time",
     "int_in_range",
+    "json_text",
     "load_npz",
     "parse_json",
     "read_json",
@@ -160,6 +161,31 @@ def parse_json(
     if depth > max_depth:
         raise _fail(error, f"{source}: JSON nested {depth} levels deep, at most {max_depth}")
     return doc
+
+
+def _strict(value: Any) -> Any:
+    """``value`` with numpy values as Python ones and every non-finite float as ``None``."""
+    if isinstance(value, Mapping):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | np.ndarray):
+        return [_strict(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def json_text(doc: Any, *, indent: int | None = 2) -> str:
+    """``doc`` as strict JSON text (RFC 8259): an infinite or NaN number -- a module with no
+    torque limit, a metric over no samples -- is written ``null``, never the ``Infinity`` /
+    ``NaN`` literals that standard JSON readers (and :func:`parse_json`) refuse; numpy arrays
+    and scalars become lists and numbers.
+
+    Raises:
+        TypeError: A value JSON cannot hold (a bug of the caller, not bad input).
+    """
+    return json.dumps(_strict(doc), indent=indent, allow_nan=False)
 
 
 def read_json(

@@ -19,6 +19,7 @@ from flexauto.files import (
     float_in_range,
     increasing_time,
     int_in_range,
+    json_text,
     load_npz,
     parse_json,
     read_json,
@@ -185,3 +186,17 @@ def test_json_values_parse_or_name_the_source(doc: object) -> None:
         parse_json(text, "src.json", ModuleError)
     except ModuleError as exc:
         assert str(exc).startswith("src.json: ")
+
+
+def test_json_text_is_strict_json() -> None:
+    # run.json / assembly.json / synthesis.json held Infinity and NaN (a drive without a
+    # torque limit, a metric over no samples): not JSON to any strict reader, ours included
+    doc = {"inf": float("inf"), "arr": np.array([1.5, np.nan, -np.inf]), "f32": np.float32(2),
+           "i": np.int64(3), "b": np.bool_(True), "t": (1, "x", None), "nest": [{"n": np.nan}]}  # fmt: skip
+    text = json_text(doc)
+    back = parse_json(text, "src", ModuleError)  # refuses NaN/Infinity literals
+    assert back == {"inf": None, "arr": [1.5, None, None], "f32": 2.0, "i": 3, "b": True,
+                    "t": [1, "x", None], "nest": [{"n": None}]}  # fmt: skip
+    assert json_text({"a": 1}, indent=None) == '{"a": 1}'
+    with pytest.raises(TypeError):
+        json_text({"p": Path("x")})

@@ -99,3 +99,44 @@ def test_tools_fit_the_flanges_one_size_by_default(db: Path, tmp_path: Path) -> 
     a = Assembly.from_string("base,rev,tube,rev,tip,pen", s.library)
     assert a.dof == 2 and a.modules[-1].tcp is not None
     assert ("base", "rev", "tube", "rev", "tip", "pen") in set(iter_assemblies(s))
+
+
+def test_robot_folder_of_unlimited_drives_is_strict_json(db: Path, tmp_path: Path) -> None:
+    # The prismatic drive has no velocity, acceleration or torque limit (inf): assembly.json
+    # says null there (json.dumps wrote the Infinity literal, which `describe --robot`,
+    # `check --robot` and `run` then refused as invalid JSON).
+    from flexauto.assembly.export import write_robot_dir
+    from flexauto.assembly.robot_dir import load_robot
+    from flexauto.errors import AssemblyError
+    from flexauto.files import parse_json
+
+    library = ModuleLibrary.from_timor_json(db)
+    files = write_robot_dir(Assembly.from_string("base,rev,tube,pri,tip", library), library,
+                            tmp_path / "robot")  # fmt: skip
+    for kind in ("assembly", "dh"):
+        parse_json(files[kind].read_text(), str(files[kind]), AssemblyError)  # strict
+    joints = {j["name"]: j for j in json.loads(files["assembly"].read_text())["joints"]}
+    pri, rev = joints["m3_pz"], joints["m1_rz"]
+    assert (pri["velocity"], pri["acceleration"], pri["peak_torque"]) == (None, None, None)
+    assert (pri["lower"], pri["upper"]) == (0.0, 0.1) and rev["peak_torque"] == 60.0
+    again, _ = load_robot(tmp_path / "robot")
+    assert again.sequence == "base,rev,tube,pri,tip"
+
+
+def test_dynamics_stage_has_no_limit_for_an_unlimited_drive(db: Path) -> None:
+    # An actuator without ctrlrange (peak torque inf) is never "above its limit": the stage
+    # compared its torque with a range of 0 and eliminated every robot holding one
+    # ("actuator m3_pz needs 193.21 > 0.00").
+    from types import SimpleNamespace
+
+    from flexauto.synthesis.dynamics import actuator_violation
+
+    library = ModuleLibrary.from_timor_json(db)
+    model = build_mjmodel(Assembly.from_string("base,rev,tube,pri,tip", library))
+    sm = SimpleNamespace(model=model, dof=np.arange(model.nv))
+    traj = {"t": np.array([0.0, 0.1])}
+    tau = np.array([[10.0, 500.0], [-20.0, -900.0]])  # rev within 60 N m, pri unlimited
+    assert actuator_violation(sm, tau, traj) == ""  # type: ignore[arg-type]
+    tau[1, 0] = -61.0
+    why = actuator_violation(sm, tau, traj)  # type: ignore[arg-type]
+    assert why.startswith("actuator m1_rz needs 61.00 > 60.00") and "t=0.100 s" in why

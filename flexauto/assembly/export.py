@@ -7,7 +7,6 @@ pose at full double precision, so it compiles to the in-memory model.
 
 from __future__ import annotations
 
-import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from flexauto.assembly.mjcf_xml import portable_xml
 from flexauto.assembly.pinocchio_model import build_pinocchio
 from flexauto.assembly.robot_dir import assembly_summary, copy_meshes, write_atomic
 from flexauto.assembly.urdf import urdf_string
+from flexauto.files import json_text
 from flexauto.modules.library import ModuleLibrary
 
 __all__ = ["write_robot_dir"]
@@ -61,6 +61,6 @@ def write_robot_dir(assembly: Assembly, library: ModuleLibrary, out: Path | str)
     }
     write_atomic(files["mjcf"], _relocate_meshes(portable_xml(spec, what), meshes))
     write_atomic(files["urdf"], urdf_string(robot, meshes))
-    write_atomic(files["dh"], json.dumps(dh_table(robot).to_dict(), indent=2))
-    write_atomic(files["assembly"], json.dumps(assembly_summary(assembly, library), indent=2))
+    write_atomic(files["dh"], json_text(dh_table(robot).to_dict()))
+    write_atomic(files["assembly"], json_text(assembly_summary(assembly, library)))
     return files

@@ -63,6 +63,7 @@ def _demo(args: argparse.Namespace) -> int:
 def _demo_into(args: argparse.Namespace, staged: StagedOutput) -> int:
     from flexauto.assembly.enumerate import raw_orderings
     from flexauto.assembly.robot_dir import write_atomic
+    from flexauto.files import json_text
     from flexauto.modules.sets import ModuleSet
     from flexauto.pipeline.chain import run_chain
 
@@ -80,7 +81,7 @@ def _demo_into(args: argparse.Namespace, staged: StagedOutput) -> int:
         outcomes.append(run_chain(scene, out / scene, workers=args.workers))
     seconds = time.perf_counter() - t0
     summary: dict[str, Any] = {"seconds": seconds, "scenes": [o.as_dict() for o in outcomes]}
-    write_atomic(out / "summary.json", json.dumps(summary, indent=2, default=float))
+    write_atomic(out / "summary.json", json_text(summary))
     write_atomic(out / "report.md", _report(outcomes, seconds))
     print(f"done in {seconds:.1f} s: {args.out / 'report.md'}, {args.out / 'summary.json'}")
     return 0 if all(o.best is not None for o in outcomes) else 3

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,7 @@ import mujoco
 import numpy as np
 
 from flexauto.assembly.robot_dir import write_atomic
+from flexauto.files import json_text
 
 __all__ = ["RunResult"]
 
@@ -52,7 +52,7 @@ class RunResult:
         buffer = io.BytesIO()
         np.savez(buffer, **self.log)  # type: ignore[arg-type]
         write_atomic(out / "log.npz", buffer.getvalue())
-        write_atomic(out / "run.json", json.dumps(self.metrics, indent=2, default=_json) + "\n")
+        write_atomic(out / "run.json", json_text(self.metrics) + "\n")
         for name in ("log.npz", "run.json"):
             (out / name).chmod(0o644)
         return out
@@ -63,11 +63,3 @@ class RunResult:
             f"RunResult({self.metrics['sequence']!r}, ticks={self.log['t'].size}, "
             f"rms={tr['rms']:.3f} mm, max={tr['max']:.3f} mm, fault={self.metrics['fault']!r})"
         )
-
-
-def _json(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(type(value).__name__)

@@ -16,7 +16,6 @@ loader does not move the scene to a trajectory's frames), so it does not gate th
 
 from __future__ import annotations
 
-import json
 import tempfile
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -32,6 +31,7 @@ from flexauto.backends.scene import SceneSetup
 from flexauto.control.run import RunOptions, run_task
 from flexauto.demos.io import read_frames_json
 from flexauto.errors import ControlError
+from flexauto.files import json_text
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.library import ModuleLibrary
 from flexauto.pbd.model import TaskModel
@@ -108,7 +108,7 @@ class ValidationReport:
     def save(self, out: Path | str) -> Path:
         """Write ``validation.json`` into ``out``."""
         path = Path(out) / "validation.json"
-        write_atomic(path, json.dumps(self.as_dict(), indent=2) + "\n")
+        write_atomic(path, json_text(self.as_dict()) + "\n")
         path.chmod(0o644)
         return path
 

@@ -20,7 +20,6 @@ task's own time at each sample: the time law ``flexauto run`` executes), ``task_
 from __future__ import annotations
 
 import io
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.robot_dir import write_atomic
+from flexauto.files import json_text
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.pipeline import SynthesisResult
 from flexauto.synthesis.rank import OBJECTIVES
@@ -261,9 +261,9 @@ def write_outputs(
     """Write ``synthesis.json``, ``report.md`` and, when there is one, ``best/``."""
     out = Path(out)
     files = {"json": out / "synthesis.json", "report": out / "report.md"}
-    write_atomic(files["json"], json.dumps(result_json(result, task, module_set), indent=2))
+    write_atomic(files["json"], json_text(result_json(result, task, module_set)))
     files["timings"] = out / "timings.json"
-    write_atomic(files["timings"], json.dumps(timings_json(result), indent=2))
+    write_atomic(files["timings"], json_text(timings_json(result)))
     files["funnel"] = funnel_figure(result, out / "funnel.png")
     write_atomic(files["report"], report_markdown(result, task, module_set))
     if result.best is not None:
