@@ -70,7 +70,10 @@ def mujoco_torques(
 
 
 def actuator_violation(sm: SceneModel, tau: np.ndarray, traj: dict[str, np.ndarray]) -> str:
-    """Empty if every actuator's torque stays in its ``ctrlrange``, else the worst one."""
+    """Empty if every actuator's torque stays in its ``ctrlrange``, else the worst one.
+
+    An actuator without a ``ctrlrange`` (``ctrllimited`` off: module data with an infinite
+    peak torque, e.g. timor's prismatic ``J1``) has no limit to exceed."""
     m = sm.model
     dof_index = {int(a): k for k, a in enumerate(sm.dof)}
     worst, why = 1.0 + 1e-6, ""
@@ -80,6 +83,8 @@ def actuator_violation(sm: SceneModel, tau: np.ndarray, traj: dict[str, np.ndarr
         if k is None:
             continue
         lo, hi = m.actuator_ctrlrange[a]
+        if not m.actuator_ctrllimited[a] or not lo < hi:  # an unlimited drive (peak inf)
+            continue
         limit = max(abs(lo), abs(hi))
         i = int(np.argmax(np.abs(tau[:, k])))
         ratio = abs(tau[i, k]) / limit
