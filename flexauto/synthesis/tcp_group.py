@@ -42,6 +42,7 @@ import functools
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -67,6 +68,48 @@ PROBES = tuple(np.pi * k / 4 for k in (4, 2, 6, 1, 3, 5, 7))  # [rad]: tried bef
 MEMO = 1 << 16  # verdicts kept (distinct world group and tcp group pairs)
 
 
+class PairBounds(NamedTuple):
+    """The other geoms of the pairs, for the depth bounds (world axes, fixed while checked).
+
+    Attributes:
+        solid: Pairs whose other geom is not a plane.  # (S,)
+        centre: Their other geom's centre [m].  # (S, 3)
+        frame: Its axes (columns).  # (S, 3, 3)
+        lo: Its bounding box's low corner in those axes, about the centre [m].  # (S, 3)
+        hi: The high corner [m].  # (S, 3)
+        flat: Pairs whose other geom is a plane.  # (F,)
+        point: A point of the plane [m].  # (F, 3)
+        up: Its normal.  # (F, 3)
+        box: The tcp group geom's bounding box in its own frame (centre, half sizes).  # (F, 6)
+    """
+
+    solid: np.ndarray
+    centre: np.ndarray
+    frame: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    flat: np.ndarray
+    point: np.ndarray
+    up: np.ndarray
+    box: np.ndarray
+
+    @classmethod
+    def of(
+        cls, m: mujoco.MjModel, d: mujoco.MjData, mine: np.ndarray, first: np.ndarray,
+        second: np.ndarray,
+    ) -> PairBounds:  # fmt: skip
+        """The bounds of the pairs ``(mine[first], second)`` with ``d`` as placed."""
+        plane = m.geom_type[second] == mujoco.mjtGeom.mjGEOM_PLANE
+        solid, flat = np.flatnonzero(~plane), np.flatnonzero(plane)
+        h, f = second[solid], second[flat]
+        box = m.geom_aabb[h]
+        return cls(
+            solid, d.geom_xpos[h].copy(), d.geom_xmat[h].reshape(-1, 3, 3).copy(),
+            box[:, :3] - box[:, 3:], box[:, :3] + box[:, 3:], flat, d.geom_xpos[f].copy(),
+            d.geom_xmat[f].reshape(-1, 3, 3)[:, :, 2].copy(), m.geom_aabb[mine[first[flat]]],
+        )  # fmt: skip
+
+
 @dataclass(frozen=True, eq=False)
 class GroupShape:
     """The geoms rigid with the tcp of one assembly and the geoms they may hit.
@@ -82,6 +125,7 @@ class GroupShape:
         limit: Per pair, how deep a contact may be without being a collision [m].  # (P,)
         fixed: The world group's geoms and their world poses (centre, 3x3 orientation).
         names: Per tcp group geom, its body as the assembled model names it (``m<k>_<body>``).
+        bounds: What the depth bounds of the pairs need of the other geoms (they do not move).
     """
 
     geoms: np.ndarray
@@ -94,6 +138,7 @@ class GroupShape:
     limit: np.ndarray
     fixed: tuple[np.ndarray, np.ndarray, np.ndarray]
     names: tuple[str, ...]
+    bounds: PairBounds
 
     @functools.cached_property
     def need(self) -> np.ndarray:
@@ -149,7 +194,6 @@ class TcpGroup:
         self._memo: dict[tuple[tuple[int, ...], tuple[int, ...], int], tuple[str, int]] = {}
         m = self.scene.model
         self._ct, self._ca = m.geom_contype, m.geom_conaffinity
-        self._plane = m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
         self.checks = 0  # shapes built and checked (memo misses)
         self._core = self._cores()  # sphere geom -> centre of its core ball in its body [m]
 
@@ -339,10 +383,11 @@ class TcpGroup:
                     second.append(int(h))
                     limit.append(TOUCH_TOLERANCE)
         names = tuple(f"m{pos_of[int(gb[g])]}_{rs.owner(int(gb[g]))}" for g in mine)
+        pair_a, pair_h = np.array(first, dtype=int), np.array(second, dtype=int)
         return GroupShape(
-            mine, position, rotation, reach, radius,
-            np.array(first, dtype=int), np.array(second, dtype=int), np.array(limit),
+            mine, position, rotation, reach, radius, pair_a, pair_h, np.array(limit),
             (fixed, d.geom_xpos[fixed].copy(), d.geom_xmat[fixed].copy()), names,
+            PairBounds.of(m, d, mine, pair_a, pair_h),
         )  # fmt: skip
 
     # -- the verdict -------------------------------------------------------------------------
@@ -355,29 +400,27 @@ class TcpGroup:
         box lies deeper than it. Each bounds the penetration depth from above (the depth of
         shapes is at most that of shapes holding them, at most their overlap along any axis).
         # x: (..., K, 3), rot: (..., K, 3, 3) -> (..., P) bool"""
-        m, d = self.scene.model, self.scene.data
-        a, h = shape.first, shape.second
-        need = shape.need
-        rb = m.geom_rbound[shape.geoms][a]
-        xa = x[..., a, :]
-        gap = np.linalg.norm(xa - d.geom_xpos[h], axis=-1) - rb - m.geom_rbound[h]
-        # the other's bounding box: the overlap along each of its axes bounds the depth too
-        other = m.geom_aabb[h]  # (P, 6)
-        frame = d.geom_xmat[h].reshape(-1, 3, 3)  # (P, 3, 3): its axes as columns
-        s = np.einsum("...pj,pji->...pi", xa - d.geom_xpos[h], frame)  # centre in its axes
-        lo, hi = other[:, :3] - other[:, 3:], other[:, :3] + other[:, 3:]
-        overlap = np.minimum(s + rb[..., None] - lo, hi - (s - rb[..., None])).min(axis=-1)
-        gap = np.maximum(gap, -overlap)
-        plane = self._plane[h]
-        if plane.any():  # a plane's rbound is 0: the height of the box's lowest corner
-            up = d.geom_xmat[h].reshape(-1, 3, 3)[:, :, 2]  # (P, 3)
-            box = m.geom_aabb[shape.geoms][a]  # (P, 6): centre, half sizes
-            axes = np.einsum("...pji,pj->...pi", rot[..., a, :, :], up)  # up in geom axes
-            centre = xa + np.einsum("...pij,pj->...pi", rot[..., a, :, :], box[:, :3])
-            height = np.einsum("...pj,pj->...p", centre - d.geom_xpos[h], up)
-            height -= np.einsum("...pi,pi->...p", np.abs(axes), box[:, 3:])
-            gap = np.where(plane, height, gap)
-        return gap < -need
+        m, b = self.scene.model, shape.bounds
+        a, need = shape.first, shape.need
+        rb = m.geom_rbound[shape.geoms][a]  # (P,)
+        near = np.zeros((*x.shape[:-2], len(a)), dtype=bool)
+        if b.solid.size:
+            i = b.solid
+            xa = x[..., a[i], :] - b.centre  # (..., S, 3)
+            r = rb[i]
+            ball = r + m.geom_rbound[shape.second[i]] - np.linalg.norm(xa, axis=-1)
+            s = np.einsum("...pj,pji->...pi", xa, b.frame)  # the centre in the box's axes
+            box = np.minimum(s + r[:, None] - b.lo, b.hi - (s - r[:, None])).min(axis=-1)
+            near[..., i] = np.minimum(ball, box) > need[i]
+        if b.flat.size:  # a plane's rbound is 0: the height of the box's lowest corner
+            i = b.flat
+            turn = rot[..., a[i], :, :]  # (..., F, 3, 3)
+            axes = np.einsum("...pji,pj->...pi", turn, b.up)  # the normal in the geom's axes
+            centre = x[..., a[i], :] + np.einsum("...pij,pj->...pi", turn, b.box[:, :3])
+            height = np.einsum("...pj,pj->...p", centre - b.point, b.up)
+            height -= np.einsum("...pi,pi->...p", np.abs(axes), b.box[:, 3:])
+            near[..., i] = height < -need[i]
+        return near
 
     def _cover(self, shape: GroupShape, p: np.ndarray, R: np.ndarray) -> tuple[float, str]:
         """At tcp pose ``(p, R)`` exactly: the widest turn about the tool axis [rad] over
