@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends import MujocoPlant, PlantOptions, SceneSetup, build_world
+from flexauto.backends.base import JointState
 
 SEQ = "base,pb145,link350,pb145,link350,pb115,gripper"
 
@@ -75,24 +76,34 @@ def test_quantisation_equals_round_on_the_mask(plant: MujocoPlant, q: list[float
 
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.floats(-7.0, 7.0) | st.sampled_from([-0.0, 0.0, -4e-6, 4e-6]), min_size=9,
-                max_size=9), st.booleans())  # fmt: skip
+                max_size=9), st.sampled_from(["exact", "noisy slice", "noisy index"]))  # fmt: skip
 def test_read_is_the_fancy_index_code_bit_for_bit(
-    plant: MujocoPlant, q: list[float], as_slice: bool
+    plant: MujocoPlant, q: list[float], path: str
 ) -> None:
-    """``read`` (slices, in-place ufuncs on the revolute rows, or the index path) equals the
-    code it replaced byte for byte: the sign of a zero rounded from a small negative angle
-    too."""
-    fresh = MujocoPlant(plant.model, plant.assembly, PlantOptions(), q[: len(plant._qadr)])
-    if not as_slice:  # the path for revolute rows that are not one contiguous run
+    """``read`` (without position noise: every row scaled at once, the prismatic rows put
+    back; with noise: in-place ufuncs on the revolute rows' slice, or the index path) equals
+    the code it replaced byte for byte: the sign of a zero rounded from a small negative
+    angle too."""
+    noise = 0.0 if path == "exact" else 1e-4
+    options = PlantOptions(noise_q=noise, seed=7)
+    fresh = MujocoPlant(plant.model, plant.assembly, options, q[: len(plant._qadr)])
+    if path == "noisy index":  # the path for revolute rows that are not one contiguous run
         fresh._rev_sel = fresh._rev_index
     quant = fresh.options.quantization
     plain = fresh.data.qpos[fresh._qadr]
+    if noise:  # the plant drew once when it was built (its delayed reading), then for read()
+        rng = np.random.default_rng(7)
+        rng.normal(0.0, noise, plain.shape)
+        plain += rng.normal(0.0, noise, plain.shape)
     r = fresh._rev_index
     plain[r] = np.rint(plain[r] / quant) * quant
     state = fresh.read()
+    assert type(state) is JointState
     assert state.q.tobytes() == plain.tobytes()
     assert state.qd.tobytes() == fresh.data.qvel[fresh._dadr].tobytes()
-    assert fresh.true_state().q.tobytes() == fresh.data.qpos[fresh._qadr].tobytes()
+    true = fresh.true_state()
+    assert type(true) is JointState and true.t == state.t == fresh.data.time
+    assert true.q.tobytes() == fresh.data.qpos[fresh._qadr].tobytes()
 
 
 def test_as_slice_only_for_contiguous_runs() -> None:

@@ -26,6 +26,7 @@ from flexauto.errors import BackendError
 __all__ = ["ENCODER_RESOLUTION", "MujocoPlant", "PlantOptions"]
 
 ENCODER_RESOLUTION = np.deg2rad(0.001)  # [rad] per tick
+_new_state = tuple.__new__  # a JointState without its Python-level __new__ (twice a tick)
 
 
 @dataclass(frozen=True)
@@ -145,6 +146,8 @@ class MujocoPlant(Plant):
         self._revolute = np.array([info.joint.kind == "revolute" for info in assembly.joints])
         self._rev_index = np.flatnonzero(self._revolute)  # the same rows as the mask, as indices
         self._rev_sel = _as_slice(self._rev_index)  # a slice where contiguous
+        # (row, qpos address) of the joints that are not revolute (prismatic: not quantised)
+        self._exact_rows = [(i, int(a)) for i, a in enumerate(self._qadr) if not self._revolute[i]]
 
     def _index_bodies(self, model: mujoco.MjModel, assembly: Assembly) -> None:
         """The tool's root body (the payload's mass added to it), the tool's and the robot's
@@ -177,6 +180,8 @@ class MujocoPlant(Plant):
 
     def _measure(self) -> JointState:
         o = self.options
+        if o.noise_q == 0 and o.quantization > 0:
+            return self._quantized(o.quantization, o.noise_qd)
         q = self._qpos[self._qsel].copy()  # (nv,)
         qd = self._qvel[self._dsel].copy()
         if o.noise_q > 0:
@@ -196,15 +201,29 @@ class MujocoPlant(Plant):
                 q[r] = np.rint(q[r] / res) * res
         return JointState(float(self.data.time), q, qd)
 
+    def _quantized(self, res: float, noise_qd: float) -> JointState:
+        """:meth:`_measure` without position noise: ``x / res`` of every row at once (the
+        copy), ``rint`` and the scale in place, then the rows that are not revolute put back
+        from ``qpos`` exactly: the same values as quantising the revolute rows alone."""
+        qpos = self._qpos
+        q = qpos[self._qsel] / res  # (nv,)
+        np.rint(q, q)
+        q *= res
+        for row, adr in self._exact_rows:
+            q[row] = qpos[adr]
+        qd = self._qvel[self._dsel].copy()
+        if noise_qd > 0:
+            qd += self._rng.normal(0.0, noise_qd, qd.shape)
+        return _new_state(JointState, (float(self.data.time), q, qd))
+
     def read(self) -> JointState:
         """Measured joint state (one period old when ``delay = 1``)."""
         return self._last if self.options.delay else self._measure()
 
     def true_state(self) -> JointState:
         """The simulator's exact joint state (for logs and tests)."""
-        return JointState(
-            float(self.data.time), self._qpos[self._qsel].copy(), self._qvel[self._dsel].copy()
-        )
+        q, qd = self._qpos[self._qsel].copy(), self._qvel[self._dsel].copy()
+        return _new_state(JointState, (float(self.data.time), q, qd))
 
     def mark_task_start(self) -> None:
         """Task time 0 is now: force pulses are scheduled from here."""
