@@ -140,3 +140,18 @@ def test_dynamics_stage_has_no_limit_for_an_unlimited_drive(db: Path) -> None:
     tau[1, 0] = -61.0
     why = actuator_violation(sm, tau, traj)  # type: ignore[arg-type]
     assert why.startswith("actuator m1_rz needs 61.00 > 60.00") and "t=0.100 s" in why
+
+
+def test_missing_drive_limits_are_unlimited_as_in_timor(db: Path, tmp_path: Path) -> None:
+    # timor's Joint defaults a missing peakTorque / velocity / acceleration to inf (no limit);
+    # our reader took 0: 'velocity = 0.0 must be > 0', and an acceleration of 0 made every
+    # time scaling infeasible
+    modules = json.loads(db.read_text())
+    lim = modules[1]["joints"][0]["limits"]
+    for key in ("peakTorque", "velocity", "acceleration"):
+        del lim[key]
+    path = tmp_path / "nolimits.json"
+    path.write_text(json.dumps(modules))
+    j = ModuleLibrary.from_timor_json(path)["rev"].joints[0]
+    assert (j.peak_torque, j.velocity, j.acceleration) == (np.inf, np.inf, np.inf)
+    assert (j.lower, j.upper) == (-2.5, 2.5) and not j.passive

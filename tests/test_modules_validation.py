@@ -74,6 +74,39 @@ CASES = [
         ["link350", "outside.stl", "leaves the library folder"],
     ),
     ("gripper.xml", '<site name="tcp" pos="0 0 0.09"/>', "", ["gripper", "'tcp'"]),
+    # a joint without a torque range was silently passive: pb115 lost both DOF
+    (
+        "pb115.xml",
+        ' actuatorfrcrange="-40.0 40.0"',
+        "",
+        [
+            "pb115.xml",
+            "joint 'j1'",
+            "'actuatorfrcrange' is missing",
+            "passive = true",
+            "pb115.toml",
+        ],
+    ),
+    # a missing speed limit read as 0 (named no file) and a missing acceleration was kept as
+    # 0: every time scaling of an assembly with the module was infeasible
+    (
+        "pb145.toml",
+        "acceleration = 2.618     # [rad/s^2]\n",
+        "",
+        ["pb145.xml", "joint 'j1'", "'acceleration' is missing", "[joints.j1] of pb145.toml"],
+    ),
+    (
+        "pb145.toml",
+        "velocity = 1.2566        # [rad/s]\n",
+        "",
+        ["joint 'j1'", "'velocity' is missing", "[joints.j1] of pb145.toml"],
+    ),
+    (
+        "pb145.toml",
+        "acceleration = 2.618     # [rad/s^2]",
+        "acceleration = 0.0",
+        ["joint 'j1'", "'acceleration' = 0.0 must be > 0"],
+    ),
 ]
 
 

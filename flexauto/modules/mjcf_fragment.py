@@ -261,7 +261,20 @@ class _Reader:
         scale = np.pi / 180 if (self.degree and jtype == "hinge") else 1.0
         frc = _floats(el, "actuatorfrcrange", 2, where)
         extra = dict(self.joint_data.get(jname, {}))
-        passive = bool(extra.pop("passive", frc is None))
+        passive = bool(extra.pop("passive", False))
+        if frc is None and not passive:  # not silently unactuated: the module loses its DOF
+            raise ModuleError(
+                f"{where}: field 'actuatorfrcrange' is missing; an actuated joint needs its "
+                f"torque limit (a passive joint says passive = true in [joints.{jname}] of "
+                f"{self.path.with_suffix('.toml').name})"
+            )
+        for key in ("velocity", "acceleration"):
+            if not passive and key not in extra:  # (read as 0: "must be > 0" named no file)
+                raise ModuleError(
+                    f"{where}: field '{key}' is missing; an actuated joint needs it in "
+                    f"[joints.{jname}] of {self.path.with_suffix('.toml').name} "
+                    "(a positive number, inf: no limit)"
+                )
         gear = float(extra.pop("gear_ratio", 1.0))
         armature = float(el.get("armature", "0"))
         to_joint = SE3(_frame_with_z(axis), _floats(el, "pos", 3, where, (0.0, 0.0, 0.0)))

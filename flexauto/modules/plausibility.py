@@ -84,8 +84,10 @@ def check_joint_limits(
     where: str,
     *,
     passive: bool,
+    acceleration: float = float("inf"),
 ) -> None:
-    """Reject an inverted range and, for actuated joints, non-positive torque / velocity."""
+    """Reject an inverted range and, for actuated joints, non-positive torque / velocity /
+    acceleration (a drive that cannot accelerate makes every time scaling infeasible)."""
     # NaN fails every comparison below; +-inf means "no limit" (timor databases use it).
     if not lower < upper:
         raise ModuleError(
@@ -100,7 +102,13 @@ def check_joint_limits(
         raise ModuleError(
             f"{where}: field 'velocity' = {velocity!r} must be > 0 for an actuated joint"
         )
-    for name, value in (("peak_torque", peak_torque), ("velocity", velocity)):
+    if not passive and not acceleration > 0:
+        raise ModuleError(
+            f"{where}: field 'acceleration' = {acceleration!r} must be > 0 for an actuated "
+            "joint (inf: no limit)"
+        )
+    for name, value in (("peak_torque", peak_torque), ("velocity", velocity),
+                        ("acceleration", acceleration)):  # fmt: skip
         if not value >= 0:  # a passive joint may have none (0), never a negative one or NaN
             raise ModuleError(f"{where}: field '{name}' = {value!r} must be >= 0")
 
@@ -172,6 +180,7 @@ def check_module(module: ModuleData, *, allow_massless_bodies: bool = False) -> 
             joint.velocity,
             jwhere,
             passive=joint.passive,
+            acceleration=joint.acceleration,
         )
         if joint.gear_ratio <= 0:
             raise ModuleError(f"{jwhere}: field 'gear_ratio' = {joint.gear_ratio} must be > 0")
