@@ -90,3 +90,13 @@ def test_cli_also_refuses_two_files_of_one_name(tmp_path: Path, capsys) -> None:
                  "--out", str(out), "--quiet"])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "also named 'x'" in err[0] and not out.exists()
+
+
+def test_cli_also_takes_several_files_after_one_flag() -> None:
+    # the README writes `--also TRAJ.npz ...`: 'unrecognized arguments' for the second file
+    from flexauto.cli import build_parser
+
+    args = build_parser().parse_args(["synthesize", "--scene", "door", "--also", "a.npz",
+                                      "b.npz", "--also", "c.npz", "--out", "o"])  # fmt: skip
+    assert args.also == [Path("a.npz"), Path("b.npz"), Path("c.npz")]
+    assert build_parser().parse_args(["synthesize", "--scene", "door", "--out", "o"]).also == []

@@ -40,10 +40,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     src.add_argument("--task", type=Path, help="traj.npz written by `flexauto reproduce`")
     p.add_argument("--task-config", type=Path, help="task.toml to go with --task")
     p.add_argument(
-        "--also", type=Path, action="append", default=[], metavar="TRAJ",
+        "--also", type=Path, action="extend", nargs="+", default=[], metavar="TRAJ",
         help="another situation the robot will run: the task reproduced for other frames "
         "(traj.npz of `flexauto reproduce --frames`), read with the same task.toml; every "
-        "assembly must also pass kinematic+static and collision there (repeatable)",
+        "assembly must also pass kinematic+static and collision there (one or more; repeatable)",
     )  # fmt: skip
     _inventory_args(p)
     p.add_argument("--ee", help="end-effector of the set (default: the scene's tool)")
