@@ -190,3 +190,22 @@ def test_validate_reuses_the_selections_fold_fits(monkeypatch: pytest.MonkeyPatc
     moved = dataclasses.replace(demos, demos=(*demos.demos[:2], last))
     model.validate(moved)  # the two folds that fit on the moved demonstration: fitted again
     assert len(calls) == 2  # (leaving the moved one out gives the selection's set: reused)
+
+
+def test_tube_share_is_measured_on_points_it_was_not_calibrated_on() -> None:
+    """TaskModel.validate's ``tube_calibrated``: each left-out demonstration is judged by the
+    scale the other demonstrations calibrate. Two folds, one tight and one wide: each is
+    judged by the other's scale, so the tight one is all inside and the wide one all outside
+    (measured on the points it was calibrated on, the share would read about 90 %)."""
+    from flexauto.pbd.model import _cross_fitted_share, _tube_scale
+    from flexauto.pbd.validation import CENTRAL_QUANTILE, TUBE_QUANTILE
+
+    rng = np.random.default_rng(0)
+    chi2 = np.sum(rng.standard_normal((20000, 3)) ** 2, axis=1)
+    tight, wide = 0.01 * chi2[:10000], 100.0 * chi2[10000:]
+    assert _tube_scale([chi2]) == pytest.approx(np.quantile(chi2, 0.75) / CENTRAL_QUANTILE)
+    assert _cross_fitted_share([tight, wide]) == pytest.approx(0.5, abs=1e-3)
+    same = [chi2[i::4] for i in range(4)]  # four folds from one spread: ~95.45 % inside
+    assert _cross_fitted_share(same) == pytest.approx(0.9545, abs=0.01)
+    pooled = np.concatenate([tight, wide])
+    assert np.mean(pooled <= TUBE_QUANTILE * _tube_scale([tight, wide])) > 0.7

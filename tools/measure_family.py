@@ -67,7 +67,7 @@ def errors(
     return 1e3 * max(ends), max(angles), 1e3 * float(np.median(paths)), 1e3 * max(paths)
 
 
-def tube(seeds: list[int], components: int) -> None:
+def tube(seeds: list[int], components: int | str) -> None:
     """Print, per task, the calibrated tube's share of new demonstrations' points."""
     from flexauto.pbd.validation import TUBE_QUANTILE
 
@@ -88,7 +88,8 @@ def tube(seeds: list[int], components: int) -> None:
             )  # fmt: skip
             inside = float(np.mean(d <= TUBE_QUANTILE))
             inside_all.append(inside)
-            print(f"{shape:6s} seed {seed}: tube scale {model.tube_scale:.3f}, held-out "
+            print(f"{shape:6s} seed {seed}: K={model.n_components}, tube scale "
+                  f"{model.tube_scale:.3f}, held-out (cross-fitted) "
                   f"{model.report['tube_calibrated']:.3f}, new demonstrations {inside:.3f} of "
                   f"{d.size} points")  # fmt: skip
     within = sum(0.90 <= v <= 0.99 for v in inside_all)
@@ -101,7 +102,10 @@ def tube(seeds: list[int], components: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--components", type=int, default=16)
+    parser.add_argument(
+        "--components", type=lambda v: v if v == "auto" else int(v), default=16,
+        help="Gaussians, or auto (held-out choice, as learn does; --tube only)",
+    )  # fmt: skip
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--tube", action="store_true", help="measure the calibrated tube instead")
     parser.add_argument("--per-context", action="store_true", help="print every situation")

@@ -261,12 +261,22 @@ class TaskModel:
             the 2σ tube. Calibrated on the bulk, not on the 95 % tail: the folds are fitted on
             one demonstration fewer, and their worst points (a fold whose gains on the other
             frames come from 5 demonstrations) miss by more than the model fitted on all of
-            them misses a new demonstration. Measured on the generated family (4 shapes x 3
-            seeds, K=12, 8 new demonstrations each; ``python tools/measure_family.py --tube
-            --components 12``): with the 95 % tail the tube held 98-100 % of new
-            demonstrations' points; with the 75 % point 90.3-100 %, 10 of 12 tasks within
-            90-99 % (one reach task 99.6 %, one place task 100 % outside).
-            ``report["tube_calibrated"]`` is the held-out fraction inside the calibrated tube.
+            them misses a new demonstration. Measured on the generated family with the
+            conditioned model (``python tools/measure_family.py --tube``; 8 new
+            demonstrations per task, 1,600 points): K=12, 4 shapes x 6 seeds: with the 75 %
+            point 81.1-99.6 % of the new points inside, 21 of 24 tasks within 90-99 %; with the
+            pooled 90 % point 87.9-100 % (18 of 24), with the 95.45 % tail 91.4-100 % (15 of
+            24, none below). No factor on any one quantile of the folds puts all 24 within
+            90-99 %: one place task's new situations are harder than its folds (it needs at
+            least 1.7x the 75 %-point factor), while in one reach task the folds miss by much
+            more than the full model does (it needs at most 0.86x). Adding the conditioned
+            mean's estimation variance (ridge covariance times the new situation's anchors)
+            to each frame's covariance narrowed that gap (22 of 24 at K=12) but not with
+            ``components="auto"`` (reach: 86 % against 90 % without), so it is not used.
+            ``report["tube_calibrated"]`` is the held-out fraction inside the calibrated tube,
+            each demonstration judged by the scale calibrated on the others
+            (:func:`_cross_fitted_share`): a share measured on the points the scale was
+            calibrated on would flatter it.
         """
         if len(demos) < 2:
             return self
@@ -284,10 +294,9 @@ class TaskModel:
         report = dict(self.report)
         report["heldout"] = [r.as_dict() for r in res]
         report["tube"] = round(float(np.mean([r.tube for r in res])), 4)
-        pooled = np.concatenate([r.distances for r in res])
-        scale = float(np.quantile(pooled, 0.75)) / CENTRAL_QUANTILE
-        report["tube_scale"] = round(scale, 4)
-        report["tube_calibrated"] = round(float(np.mean(pooled <= TUBE_QUANTILE * scale)), 4)
+        dist = [np.asarray(r.distances) for r in res]
+        report["tube_scale"] = round(_tube_scale(dist), 4)
+        report["tube_calibrated"] = round(_cross_fitted_share(dist), 4)
         return dataclasses.replace(self, report=report)
 
     @property
@@ -420,6 +429,22 @@ class TaskModel:
             f"extras={list(self.extra_names)}, demos={len(self.demo_names)}, "
             f"duration={self.duration:.2f} s, log_likelihood={self.gmm.log_likelihood:.6g})"
         )
+
+
+def _tube_scale(distances: Sequence[np.ndarray]) -> float:
+    """The tube's covariance factor from held-out squared Mahalanobis distances (one array per
+    left-out demonstration): their pooled 75 % quantile over the 3-D chi-square's."""
+    return float(np.quantile(np.concatenate(distances), 0.75)) / CENTRAL_QUANTILE
+
+
+def _cross_fitted_share(distances: Sequence[np.ndarray]) -> float:
+    """Share of all held-out points inside the 2σ tube when each demonstration's points are
+    judged by the scale :func:`_tube_scale` calibrates on the other demonstrations."""
+    inside = [
+        d <= TUBE_QUANTILE * _tube_scale([e for j, e in enumerate(distances) if j != i])
+        for i, d in enumerate(distances)
+    ]
+    return float(np.mean(np.concatenate(inside)))
 
 
 def _fold_key(demos: DemoSet, k: int, reg: float, est: CovarianceEstimator, context: bool) -> str:
