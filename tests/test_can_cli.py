@@ -245,3 +245,26 @@ def test_run_against_a_dictionary_without_a_required_object_exits_2_naming_it(
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1, err
     assert "node 3" in err and "0x60C1:1" in err and "no_ip.dcf" in err
+
+
+def test_discover_dry_run_refuses_what_run_refuses(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # `discover --dry-run` printed "would enable drives [3..8]" over a device file without
+    # the controlword, which `run` (and `run --dry-run`) then refused
+    text = (REPO / "configs" / "devices" / "Schunk_0_63.dcf").read_text(encoding="latin-1")
+    (tmp_path / "no_cw.dcf").write_text(text[: text.index("[6040]")] + text[text.index("[6041]") :])
+    (tmp_path / "pb.toml").write_text('[profile]\nfile = "no_cw.dcf"\nsupported_modes = [7]\n')
+    body = POWERBALL.read_text().replace("profiles/powerball.toml", "pb.toml")
+    (tmp_path / "can.toml").write_text(body)
+    code = main(["discover", "--config", str(tmp_path / "can.toml"), "--sequence", DOOR,
+                 "--dry-run"])  # fmt: skip
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "node 3" in err and "0x6040" in err and "controlword" in err and "no_cw.dcf" in err
+    assert "would enable" not in captured.out
+    # the shipped file: the optional objects it lacks are said, as `run --dry-run` says them
+    assert main(["discover", "--config", str(POWERBALL), "--sequence", DOOR, "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "skipped: nodes [3, 4, 5, 6, 7, 8]: 0x6076 rated torque missing" in out

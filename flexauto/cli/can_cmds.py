@@ -364,11 +364,18 @@ def _print_dry_run(console: Any, layout: Sequence[Any], config: Any) -> None:
     drives = [n for n in layout if n.is_drive]
     if drives:
         from flexauto.backends.can.layout import best_mode
+        from flexauto.backends.can.objects import check_objects, skipped_lines
         from flexauto.backends.can.profile import MODE_NAMES
 
         mode = config.mode_number or best_mode(drives)
+        # the master's own refusals (a required object missing from a device file), so the
+        # dry run never promises to enable a drive `run` would refuse
+        own = [n for n in drives if n.profile is not None and not n.slot and not n.is_tool]
+        plans = [check_objects(n.profile.od, n.node_id, n.profile.file.name, mode) for n in own]
         ids = sorted({n.node_id for n in drives})
         console.print(f"would enable drives {ids} in mode {mode} ({MODE_NAMES[mode]})")
+        for line in skipped_lines(plans):
+            console.print(f"  skipped: {line}")
     console.print("dry run: nothing was configured or enabled")
 
 
