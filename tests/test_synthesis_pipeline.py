@@ -15,6 +15,7 @@ from flexauto.assembly.robot_dir import load_robot
 from flexauto.cli import main
 from flexauto.geometry import quat_to_matrix
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
+from flexauto.synthesis.timing import REST_SPEED
 
 DOOR = scenes_dir() / "door"
 pytestmark = pytest.mark.slow
@@ -115,9 +116,9 @@ def _verify_best(out: Path, task: SynthesisTask) -> None:
         mujoco.mj_inverse(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, site)
         F = task.world_wrench(int(tr["step"][i]), d.site_xmat[site].reshape(3, 3))
-        tau = (d.qfrc_inverse + jacp.T @ F[:3] + jacr.T @ F[3:])[dof] + coulomb * np.sign(
-            tr["qd"][i]
-        )
+        qd = tr["qd"][i]  # dry friction: none at rest (|q̇| <= REST_SPEED, rounding residue)
+        friction = coulomb * np.sign(qd) * (np.abs(qd) > REST_SPEED)
+        tau = (d.qfrc_inverse + jacp.T @ F[:3] + jacr.T @ F[3:])[dof] + friction
         np.testing.assert_allclose(tr["tau"][i], tau, atol=1e-6)
         for k, n in enumerate(names):
             j = joints[n]
