@@ -220,3 +220,26 @@ def test_import_demos_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert header == ["t", "x", "y", "z", "qw", "qx", "qy", "qz"] and data.shape == (150, 8)
     assert set(read_frames_json(out / "motive.frames.json")) == {"box"}
     assert len(DemoSet.from_folder(out)) == 4
+
+
+@pytest.mark.parametrize("keep", [0, 100, 512, 600, 1024])
+def test_c3d_cut_short_in_its_header_is_a_named_error(tmp_path: Path, keep: int) -> None:
+    # an empty or short file was an internal error (struct.error from the c3d package)
+    good = tmp_path / "good.c3d"
+    _write_c3d(good)
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(good.read_bytes()[:keep])
+    with pytest.raises(DemoError, match=r"cut\.c3d: not a readable C3D file"):
+        read_c3d(cut)
+
+
+def test_c3d_truncated_frames_are_refused(tmp_path: Path) -> None:
+    # half the frame data read as a shorter recording (66 of 150 frames), silently
+    good = tmp_path / "good.c3d"
+    _write_c3d(good)
+    data = good.read_bytes()
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(DemoError, match=r"cut\.c3d: truncated: \d+ frames of the 150 its header"):
+        read_c3d(cut)
+    assert read_c3d(good).t.shape == (150,)

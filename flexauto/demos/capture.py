@@ -33,6 +33,7 @@ Empty cells are occlusions and follow the same gap rule (position linear, rotati
 from __future__ import annotations
 
 import csv
+import struct
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -140,14 +141,23 @@ def read_c3d(path: str | Path) -> Recording:
     try:
         with path.open("rb") as fh, warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "No analog data found in file."
+            warnings.simplefilter("ignore", RuntimeWarning)  # its casts of corrupt samples
             reader = c3d.Reader(fh)
             labels = [str(s).strip() for s in reader.point_labels]
             units = (reader.get_string("POINT:UNITS") or "mm").strip().lower()
             rate = float(reader.point_rate)
-            first = int(reader.first_frame)
+            first, last = int(reader.first_frame), int(reader.last_frame)
             frames = [(i, p[:, :3].copy(), p[:, 3].copy()) for i, p, _ in reader.read_frames()]
-    except (OSError, ValueError, KeyError, AssertionError, EOFError) as exc:
+    # the c3d package's own failures on a short or corrupt file: a header or parameter block
+    # cut short (struct.error), a parameter group it lacks (AttributeError on None)
+    except (OSError, ValueError, KeyError, AssertionError, EOFError, struct.error,
+            AttributeError, IndexError, TypeError) as exc:  # fmt: skip
         raise DemoError(f"{path}: not a readable C3D file ({exc})") from None
+    if frames and len(frames) != last - first + 1:
+        raise DemoError(
+            f"{path}: truncated: {len(frames)} frames of the {last - first + 1} its header "
+            f"declares (frames {first}..{last})"
+        )
     if units not in _UNITS:
         raise DemoError(f"{path}: POINT:UNITS {units!r}; accepted {sorted(_UNITS)}")
     if not frames:
