@@ -94,7 +94,7 @@ def _bare(world: mujoco.MjModel, data: mujoco.MjData, rules: CollisionRules, q: 
 def _bench_improv(assembly: Assembly, python: str | None) -> None:
     scene = SceneSetup.load(None)
     world = build_world(assembly, scene)
-    rules = CollisionRules.compile(world_spec(assembly, scene), assembly)
+    rules = CollisionRules.compile(world_spec(assembly, scene, visual=False), assembly)
     arm = ArmModel.from_assembly(assembly)
     qs = arm.full_path(np.random.default_rng(0).uniform(arm.arm_lower, arm.arm_upper, (500, arm.n)))
     data, bare = mujoco.MjData(rules.model), mujoco.MjData(world)
@@ -129,7 +129,8 @@ def _bench_world(scene_name: str, sequence: str) -> None:
     world = build_world(assembly, scene, scene.frames)
     bodies = scene.raw.get("scene", {}).get("collision_bodies")
     rules = CollisionRules.build(world, assembly, bodies)
-    only = CollisionRules.compile(world_spec(assembly, scene, scene.frames), assembly, bodies)
+    spec = world_spec(assembly, scene, scene.frames, visual=False)
+    only = CollisionRules.compile(spec, assembly, bodies)
     arm = ArmModel.from_assembly(assembly)
     rng = np.random.default_rng(0)
     qa = rng.uniform(arm.arm_lower, arm.arm_upper, size=(500, arm.n))
