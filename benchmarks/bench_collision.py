@@ -108,9 +108,10 @@ def _bench_improv(assembly: Assembly, python: str | None) -> None:
         # flexauto's passes before and after timor's: a load that drifts favours neither
         ours += _passes_us(lambda q: rules.verdict(q, data), qs, cpu=cpu)
     fig, fig_cpu = float(np.median(ours)), float(np.median(cpu))
-    line = (f"self-collision {assembly.sequence}: flexauto {fig:.1f} us/config, median of "
-            f"{len(ours)} passes ({verdicts.sum()}/{len(qs)} collide; bare MuJoCo on the world "
-            f"as assembled {ref:.1f} us, {fig / ref:.2f}x)")  # fmt: skip
+    line = (f"self-collision {assembly.sequence}: flexauto {fig:.1f} us/config (thread CPU "
+            f"{fig_cpu:.1f} us), median of {len(ours)} passes ({verdicts.sum()}/{len(qs)} "
+            f"collide; bare MuJoCo on the world as assembled {ref:.1f} us, "
+            f"{fig / ref:.2f}x)")  # fmt: skip
     for tag, what in (("", "default pairs"), ("_rvj", "rigid_via_joint pairs")):
         if peer is None:
             break
@@ -139,14 +140,20 @@ def _bench_world(scene_name: str, sequence: str) -> None:
     verdicts = [rules.verdict(q, data) for q in qs]
     assert verdicts == [only.verdict(q, data_only) for q in qs], "the two models disagree"
     colliding = sum(map(bool, verdicts))
-    ref = _median_us(lambda q: _bare(world, data, rules, q), qs)
-    fig = _median_us(lambda q: rules.verdict(q, data), qs)
-    fig_only = _median_us(lambda q: only.verdict(q, data_only), qs)
+    cpu: dict[str, list[float]] = {"ref": [], "fig": [], "only": []}
+    ref = float(np.median(_passes_us(lambda q: _bare(world, data, rules, q), qs, cpu=cpu["ref"])))
+    fig = float(np.median(_passes_us(lambda q: rules.verdict(q, data), qs, cpu=cpu["fig"])))
+    fig_only = float(
+        np.median(_passes_us(lambda q: only.verdict(q, data_only), qs, cpu=cpu["only"]))
+    )
+    c_ref, c_fig, c_only = (float(np.median(cpu[k])) for k in ("ref", "fig", "only"))
     load = os.getloadavg()[0]
     print(
         f"collision verdict {scene_name}: world as assembled {fig:.1f} us/config, "
         f"collision-only model {fig_only:.1f} us; reference mj_kinematics + mj_collision on "
         f"the world {ref:.1f} us; ratio {fig / ref:.2f} / {fig_only / ref:.2f} (target <= 2); "
+        f"thread CPU {c_fig:.1f} / {c_only:.1f} vs {c_ref:.1f} us: {c_fig / c_ref:.2f} / "
+        f"{c_only / c_ref:.2f}; "
         f"{colliding}/{len(qs)} configs collide, same verdicts; load {load:.2f}"
     )
 
