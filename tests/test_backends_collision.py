@@ -171,3 +171,50 @@ def test_a_spec_with_explicit_pairs_of_its_own_is_compiled_whole() -> None:
     full = build_world(assembly, scene, scene.frames)
     assert rules.model.ngeom == full.ngeom and rules.model.npair == 1
     assert rules.model.geom_contype.any()  # the dynamic collision as compiled
+
+
+@pytest.mark.parametrize("world", ["door", "1,21,4,21,5,23,7,12"])
+def test_the_collision_only_model_has_every_counted_contact_of_the_full_world(
+    world: str, request: pytest.FixtureRequest
+) -> None:
+    """Not only the first collision: every contact between a pair the rules count (robot and
+    robot, moving robot and scene body), at any depth, is in the collision-only model with
+    the same distance, and it has no other contact."""
+    from flexauto.backends.collision import ROBOT, SCENE, WELDED
+    from flexauto.backends.scene import world_spec
+
+    if world in WORLDS:
+        assembly, scene = Assembly.from_string(WORLDS[world]), SceneSetup.load(world)
+        listed = list(scene.raw["scene"]["collision_bodies"])
+    else:
+        assembly, scene, listed = _improv_world(request.getfixturevalue("improv_db"), world)
+    frames = scene.frames if scene.xml is not None else None
+    full = build_world(assembly, scene, frames)
+    rules = CollisionRules.build(full, assembly, listed)
+    only = CollisionRules.compile(world_spec(assembly, scene, frames, False), assembly, listed)
+    robot = {ROBOT, WELDED}
+
+    def counted(g1: int, g2: int) -> bool:
+        r = {int(rules.role[g1]), int(rules.role[g2])}
+        return r <= robot or r == {ROBOT, SCENE}
+
+    def contacts(m: mujoco.MjModel, d: mujoco.MjData, keep: bool) -> list[tuple]:
+        out = []
+        for (g1, g2), dist in zip(d.contact.geom.tolist(), d.contact.dist.tolist(), strict=True):
+            if not keep or counted(g1, g2):
+                out.append((m.geom(g1).name, m.geom(g2).name, round(dist, 12)))
+        return out
+
+    arm = ArmModel.from_assembly(assembly)
+    qs = arm.full_path(np.random.default_rng(4).uniform(arm.arm_lower, arm.arm_upper, (300, arm.n)))
+    d1, d2 = mujoco.MjData(full), mujoco.MjData(only.model)
+    seen = 0
+    for q in qs:
+        for m, d in ((full, d1), (only.model, d2)):
+            d.qpos[rules.qpos] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+        want = contacts(full, d1, keep=True)
+        assert contacts(only.model, d2, keep=False) == want, q
+        seen += len(want)
+    assert seen > 100  # contacts were compared, not only empty lists
