@@ -243,3 +243,38 @@ def test_c3d_truncated_frames_are_refused(tmp_path: Path) -> None:
     with pytest.raises(DemoError, match=r"cut\.c3d: truncated: \d+ frames of the 150 its header"):
         read_c3d(cut)
     assert read_c3d(good).t.shape == (150,)
+
+
+def _motive_lines(tmp_path: Path) -> list[str]:
+    _write_motive(tmp_path / "m.csv")
+    return (tmp_path / "m.csv").read_text().splitlines()
+
+
+@pytest.mark.parametrize("case", ["time", "zero_quat", "inf", "one_row", "short_header"])
+def test_motive_csv_defects_are_named_errors(tmp_path: Path, case: str) -> None:
+    # each was an internal error (exit 1) from scipy's Slerp / Rotation or an IndexError
+    layout = Layout.load(_layout(tmp_path))
+    lines = _motive_lines(tmp_path)
+    first = 7  # index of the first data row (file row 8)
+    cells = lines[first + 3].split(",")
+    if case == "time":  # Slerp: "Times must be in strictly increasing order"
+        cells[1] = lines[first + 2].split(",")[1]
+        needle = r"Time \(Seconds\): time .* at step 3 does not increase"
+    elif case == "zero_quat":  # Rotation: "Found zero norm quaternions"
+        cells[2:6] = ["0"] * 4
+        needle = r"row 11: tool Rotation \[0\.0, 0\.0, 0\.0, 0\.0\] has norm 0; expected a unit"
+    elif case == "inf":
+        cells[6] = "inf"
+        needle = r"row 11: tool Position X = 'inf': expected a finite number"
+    elif case == "one_row":  # Slerp: "must be a sequence of at least 2 rotations"
+        lines = lines[: first + 1]
+        needle = r"Time \(Seconds\): 1 time steps, at least 2 are needed"
+    else:  # the Rotation/Position row cut after the tool's columns
+        lines[5] = ",".join(lines[5].split(",")[:10])
+        needle = r"header column \d+ of rigid body 'box' has no group / axis cell"
+    if case in ("time", "zero_quat", "inf"):
+        lines[first + 3] = ",".join(cells)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DemoError, match=needle):
+        import_recording(bad, layout)

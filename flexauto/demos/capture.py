@@ -42,7 +42,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from flexauto.errors import DemoError
-from flexauto.files import check_keys, read_text, read_toml, table
+from flexauto.files import QUAT_TOL, check_keys, increasing_time, read_text, read_toml, table
 from flexauto.geometry import SE3
 
 __all__ = ["Layout", "Recording", "fit_rigid", "import_recording", "read_c3d", "read_motive_csv"]
@@ -178,7 +178,9 @@ def fit_rigid(model: np.ndarray, observed: np.ndarray) -> tuple[SE3, float]:
         observed: The same markers in the world.  # (M, 3)
     """
     mc, oc = model.mean(axis=0), observed.mean(axis=0)
-    rot, _ = Rotation.align_vectors(observed - oc, model - mc)
+    with warnings.catch_warnings():  # a degenerate fit ("not uniquely defined") shows in the
+        warnings.simplefilter("ignore", UserWarning)  # residual, which the caller checks
+        rot, _ = Rotation.align_vectors(observed - oc, model - mc)
     R = rot.as_matrix()
     t = oc - R @ mc
     res = observed - (model @ R.T + t)
@@ -297,11 +299,17 @@ def read_motive_csv(path: str | Path, layout: Layout) -> tuple[np.ndarray, dict[
         t = np.array([float(r[1]) for r in data])
     except ValueError as exc:
         raise DemoError(f"{path}: a time cell is not a number ({exc})") from None
+    t = increasing_time(t, f"{path}: Time (Seconds)", DemoError)  # (a Slerp needs it)
     out = {}
     for body in bodies:
         cols = {}
         for c, (k, n) in enumerate(zip(kinds, names, strict=False)):
             if k.strip() == "Rigid Body" and n.strip() == body:
+                if c >= min(len(group_row), len(axis_row)):  # a header row cut short
+                    raise DemoError(
+                        f"{path}: header column {c + 1} of rigid body {body!r} has no "
+                        "group / axis cell (rows 'Rotation'/'Position' and 'X'...)"
+                    )
                 cols[(group_row[c].strip(), axis_row[c].strip())] = c
         need = [("Rotation", a) for a in "XYZW"] + [("Position", a) for a in "XYZ"]
         if any(key not in cols for key in need):
@@ -314,11 +322,21 @@ def read_motive_csv(path: str | Path, layout: Layout) -> tuple[np.ndarray, dict[
             for j, key in enumerate(need):
                 cell = r[cols[key]].strip() if cols[key] < len(r) else ""
                 if cell:
+                    where = f"{path}: row {kind_row + 6 + r_i}: {body} {key[0]} {key[1]}"
                     try:
                         vals[r_i, j] = float(cell)
                     except ValueError:
-                        where = f"{path}: row {kind_row + 6 + r_i}: {body} {key[0]} {key[1]}"
                         raise DemoError(f"{where} = {cell!r} is not a number") from None
+                    if np.isinf(vals[r_i, j]):
+                        raise DemoError(f"{where} = {cell!r}: expected a finite number")
+        norms = np.linalg.norm(vals[:, :4], axis=1)  # NaN where occluded
+        off = np.flatnonzero(np.abs(norms - 1.0) > QUAT_TOL)
+        if off.size:
+            r_i = int(off[0])
+            raise DemoError(
+                f"{path}: row {kind_row + 6 + r_i}: {body} Rotation {vals[r_i, :4].tolist()} "
+                f"has norm {norms[r_i]:.6g}; expected a unit quaternion (norm 1 +- {QUAT_TOL})"
+            )
         out[body] = _fill_poses(path, body, t, vals, scale, layout.max_gap)
     return t, out
 
@@ -329,6 +347,11 @@ def _fill_poses(path: Path, body: str, t: np.ndarray, vals: np.ndarray, scale: f
     rec = Recording(path, t, {body: np.where(bad[:, None], np.nan, vals[:, 4:7] * scale)})
     pos = _fill_gaps(rec, [body], max_gap)[body]
     good = np.flatnonzero(~bad)
+    if good.size < 2:
+        raise DemoError(
+            f"{path}: rigid body {body!r} is tracked in {good.size} of {t.size} samples; "
+            "at least 2 are needed"
+        )
     rots = Rotation.from_quat(vals[good, :4])  # Motive: X, Y, Z, W
     rot = Slerp(t[good], rots)(np.clip(t, t[good[0]], t[good[-1]]))
     return [SE3(R, p) for R, p in zip(rot.as_matrix(), pos, strict=True)]
