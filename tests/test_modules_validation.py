@@ -241,3 +241,15 @@ def test_improv_l5_defect_named_and_repaired(
     assert code == 0
     assert "repaired inertia: module '7 (L5)'" in capsys.readouterr().err
     assert (tmp_path / "b" / "robot.xml").is_file()
+
+
+def test_renamed_fragment_file_is_named(repo_root: Path, tmp_path: Path) -> None:
+    # the module keeps its <mujoco model> name: "unknown module 'pb99'" named no file
+    lib = _library_copy(repo_root, tmp_path)
+    (lib / "pb115.xml").rename(lib / "pb99.xml")
+    (lib / "pb115.toml").rename(lib / "pb99.toml")
+    library = ModuleLibrary.from_folder(lib)
+    assert library["pb115"].joints[0].peak_torque == 40.0
+    with pytest.raises(ModuleError, match=r"unknown module 'pb99'; known: .*; pb99\.xml names "
+                       r"its module 'pb115' \(<mujoco model>\)"):  # fmt: skip
+        library["pb99"]

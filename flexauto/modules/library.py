@@ -123,8 +123,15 @@ class ModuleLibrary:
         if key in self.defects:
             raise self.defects[key]
         if key not in self.modules:
+            # a fragment renamed on disk keeps its <mujoco model="..."> name: say which
+            hint = "".join(
+                f"; {m.source.name} names its module {k!r} (<mujoco model>)"
+                for k, m in self.modules.items()
+                if m.source.suffix == ".xml" and m.source.stem == name
+            )
             raise ModuleError(
-                f"{self.root}: unknown module {name!r}; known: {', '.join(sorted(self.modules))}"
+                f"{self.root}: unknown module {name!r}; known: "
+                f"{', '.join(sorted(self.modules))}{hint}"
             )
         return self.modules[key]
 
