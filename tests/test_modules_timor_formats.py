@@ -155,3 +155,23 @@ def test_missing_drive_limits_are_unlimited_as_in_timor(db: Path, tmp_path: Path
     j = ModuleLibrary.from_timor_json(path)["rev"].joints[0]
     assert (j.peak_torque, j.velocity, j.acceleration) == (np.inf, np.inf, np.inf)
     assert (j.lower, j.upper) == (-2.5, 2.5) and not j.passive
+
+
+@pytest.mark.parametrize("case", ["branch", "hermaphroditic"])
+def test_connectors_outside_a_serial_chain_are_named(db: Path, tmp_path: Path, case: str) -> None:
+    # a second distal connector was an internal error (MuJoCo: "repeated name 'distal' in
+    # site"); an 'h' connector became a distal one ("connector site 'proximal' is missing")
+    from flexauto.errors import ModuleError
+
+    modules = json.loads(db.read_text())
+    tube = modules[3]["bodies"][0]
+    if case == "branch":
+        tube["connectors"].append(_conn("out2", _at(0.2), "m"))
+        needle = r"module 'tube' \(TUBE\): 2 distal \(m\) connectors .* one 'f' and one 'm'"
+    else:
+        tube["connectors"][0]["gender"] = "h"
+        needle = r"body 'tube', connector 'in': gender 'h'; accepted 'f' .* hermaphroditic"
+    path = tmp_path / "modules.json"
+    path.write_text(json.dumps(modules))
+    with pytest.raises(ModuleError, match=needle):
+        ModuleLibrary.from_timor_json(path)

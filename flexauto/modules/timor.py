@@ -149,6 +149,12 @@ def _connectors(
             kind = "eef"
             tcp = (str(b["ID"]), pose)
         else:
+            if gender not in ("f", "m"):  # which end is proximal would be a guess
+                raise ModuleError(
+                    f"{bwhere}, connector '{c.get('ID')}': gender {gender!r}; accepted 'f' "
+                    "(the proximal side) and 'm' (the distal side) -- hermaphroditic "
+                    "connectors are not supported"
+                )
             name = "proximal" if gender == "f" else "distal"
             connectors.append(Connector(name, str(b["ID"]), pose, ctype, gender, size))
     return connectors, kind, tcp
@@ -200,6 +206,13 @@ def _module(raw: dict[str, Any], db_path: Path) -> ModuleData:
         connectors += body_connectors
         kind = body_kind or kind
         tcp = body_tcp or tcp
+    for side, gender in (("proximal", "f"), ("distal", "m")):
+        ends = [c.body for c in connectors if c.name == side]
+        if len(ends) > 1:  # a branching module: the assembler builds serial chains
+            raise ModuleError(
+                f"{where}: {len(ends)} {side} ({gender}) connectors (bodies {ends}); a module "
+                "of a serial chain has one 'f' and one 'm' connector besides base / eef"
+            )
     joints = [_joint(j, where) for j in raw.get("joints", [])]
     if joints:
         kind = "joint" if kind == "link" else kind
