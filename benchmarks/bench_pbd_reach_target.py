@@ -1,8 +1,11 @@
 """pbdlib-python's ``reach_target`` demonstrations, each left out in turn (issue 10).
 
 The must-hold of issue 10: the leave-one-out RMSE on this set stays within 1.1x of the 6.51
-measured before the issue's changes. The data is not shipped with this project (and CI has no
-network): it is ``pbdlib/data/gui/reach_target.npy`` of pbdlib-python (e.g. the GitHub copy
+the issue quotes (how that figure was computed is not recorded in the project: the model, K
+and error definition below are this script's, so the ratio compares like with like only
+approximately; the 2-D TP-GMM rows are the closest to what pbdlib fits). The data is not
+shipped with this project (and CI has no network): it is
+``pbdlib/data/gui/reach_target.npy`` of pbdlib-python (e.g. the GitHub copy
 ``itohdak/pbdlib-python``); pass its path with ``--data``. The file is a NumPy pickle of a
 dict (``x``: 9 demonstrations of 2-D positions ``(T_n, 2)``, ``A``/``b``: two frames per time
 step ``(T_n, 2, 2, 2)``/``(T_n, 2, 2)``, constant over time; ``dx``, ``obj_x`` unused); it is
@@ -38,7 +41,7 @@ from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.model import TaskModel
 from flexauto.pbd.tpgmm import TPGMM
 
-REFERENCE = 6.51  # the issue's leave-one-out RMSE before its changes
+REFERENCE = 6.51  # the issue's leave-one-out RMSE before its changes (definition not recorded)
 M2 = Manifold.euclidean(1, 2)
 
 

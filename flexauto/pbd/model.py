@@ -270,9 +270,10 @@ class TaskModel:
             90-99 %: one place task's new situations are harder than its folds (it needs at
             least 1.7x the 75 %-point factor), while in one reach task the folds miss by much
             more than the full model does (it needs at most 0.86x). Adding the conditioned
-            mean's estimation variance (ridge covariance times the new situation's anchors)
-            to each frame's covariance narrowed that gap (22 of 24 at K=12) but not with
-            ``components="auto"`` (reach: 86 % against 90 % without), so it is not used.
+            mean's estimation variance (ridge covariance times the new situation's anchors,
+            x1 or x4) to each frame's covariance narrowed that gap (22 of 24 at K=12) but not
+            with ``components="auto"`` (x4, the reach task of tests/test_pbd_generalize.py:
+            86 % against 90 % without), so it is not used.
             ``report["tube_calibrated"]`` is the held-out fraction inside the calibrated tube,
             each demonstration judged by the scale calibrated on the others
             (:func:`_cross_fitted_share`): a share measured on the points the scale was
