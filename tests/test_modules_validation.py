@@ -74,6 +74,14 @@ CASES = [
         ["link350", "outside.stl", "leaves the library folder"],
     ),
     ("gripper.xml", '<site name="tcp" pos="0 0 0.09"/>', "", ["gripper", "'tcp'"]),
+    # a repeated site was silently one of the two; a repeated joint name an internal error
+    (
+        "link350.xml",
+        '<site name="distal"',
+        '<site name="distal" pos="0 0 0.01"/><site name="distal"',
+        ["link350.xml", "site 'distal' is defined twice"],
+    ),
+    ("pb115.xml", '<joint name="j2"', '<joint name="j1"', ["pb115", "joint names repeat"]),
     # a joint without a torque range was silently passive: pb115 lost both DOF
     (
         "pb115.xml",

@@ -319,6 +319,8 @@ class _Reader:
             self._merge(owner, el, bname, offset)
         for site in el.findall("site"):
             sname = site.get("name", "")
+            if sname and sname in self.sites:  # MuJoCo refuses it; which one was meant?
+                raise ModuleError(self.where(f"site '{sname}' is defined twice; names are unique"))
             self.sites[sname] = (owner, offset @ self.pose(site, self.where(f"site '{sname}'")))
         for child in el.findall("body"):
             pose = offset @ self.pose(child, self.where(f"body '{child.get('name')}'"))

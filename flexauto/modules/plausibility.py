@@ -162,6 +162,9 @@ def check_module(module: ModuleData, *, allow_massless_bodies: bool = False) -> 
     names = [b.name for b in module.bodies]
     if len(set(names)) != len(names):
         raise ModuleError(f"{where}: body names repeat: {names}")
+    jnames = [j.name for j in module.joints]
+    if len(set(jnames)) != len(jnames):  # MuJoCo: "repeated name ... in joint"
+        raise ModuleError(f"{where}: joint names repeat: {jnames}")
     for body in module.bodies:
         bwhere = f"{where}, body '{body.name}'"
         check_mass(body.inertial.mass, bwhere, allow_zero=allow_massless_bodies)
