@@ -175,3 +175,27 @@ def test_connectors_outside_a_serial_chain_are_named(db: Path, tmp_path: Path, c
     path.write_text(json.dumps(modules))
     with pytest.raises(ModuleError, match=needle):
         ModuleLibrary.from_timor_json(path)
+
+
+@pytest.mark.parametrize("case", ["r_com", "inertia", "no_joint"])
+def test_malformed_body_data_is_named(db: Path, tmp_path: Path, case: str) -> None:
+    # each loaded and then failed inside pinocchio (TypeError) or the assembler (KeyError:
+    # a body no joint holds): internal errors, exit 1
+    from flexauto.errors import ModuleError
+
+    modules = json.loads(db.read_text())
+    rev = modules[1]
+    if case == "r_com":
+        rev["bodies"][0]["r_com"] = -1
+        needle = r"module 'rev' \(REV\), body 'rev_p': r_com: .*shape"
+    elif case == "inertia":
+        rev["bodies"][1]["inertia"] = [1.0, 2.0, 3.0]
+        needle = r"body 'rev_d': inertia: .*shape"
+    else:
+        rev["joints"] = []
+        needle = r"module 'rev \(REV\)': 2 bodies and 0 joints; every body but the root"
+    path = tmp_path / "modules.json"
+    path.write_text(json.dumps(modules))
+    with pytest.raises(ModuleError, match=needle):
+        lib = ModuleLibrary.from_timor_json(path)
+        build_pinocchio(Assembly.from_string("base,rev,tube,tip", lib))

@@ -194,5 +194,10 @@ def check_module(module: ModuleData, *, allow_massless_bodies: bool = False) -> 
                 f"rotor {joint.motor_inertia})"
             )
     children = [j.child for j in module.joints]
+    if len(module.bodies) != len(module.joints) + 1:  # a body no joint holds floats free
+        raise ModuleError(
+            f"{where}: {len(module.bodies)} bodies and {len(module.joints)} joints; every "
+            f"body but the root '{module.root.name}' hangs on one joint"
+        )
     if len(set(children)) != len(children) or module.root.name in children:
         raise ModuleError(f"{where}: the bodies do not form a tree rooted at '{module.root.name}'")

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from flexauto.errors import ModuleError
-from flexauto.files import read_json
+from flexauto.files import float_array, read_json
 from flexauto.geometry import SE3
 from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
 from flexauto.modules.plausibility import check_mesh_path, triangle_violation
@@ -114,10 +114,12 @@ def _body(b: dict[str, Any], db_path: Path, bwhere: str) -> Body:
 
     A body whose collision meshes cannot be read collides with its visual geometry.
     """
+    com = float_array(b.get("r_com", [0, 0, 0]), f"{bwhere}: r_com", ModuleError, shape=(3,))
+    inertia = b.get("inertia", np.zeros((3, 3)))
     inertial = Inertial(
         float(b.get("mass", 0.0)),
-        np.asarray(b.get("r_com", [0, 0, 0]), dtype=float),
-        np.asarray(b.get("inertia", np.zeros((3, 3))), dtype=float),
+        com,
+        float_array(inertia, f"{bwhere}: inertia", ModuleError, shape=(3, 3)),
     )
     visual = _geoms(b.get("visual", []), False, db_path.parent, bwhere)
     collision = _geoms(b.get("collision", []), True, db_path.parent, bwhere)
