@@ -199,3 +199,18 @@ def test_malformed_body_data_is_named(db: Path, tmp_path: Path, case: str) -> No
     with pytest.raises(ModuleError, match=needle):
         lib = ModuleLibrary.from_timor_json(path)
         build_pinocchio(Assembly.from_string("base,rev,tube,tip", lib))
+
+
+@pytest.mark.parametrize("value", [{}, -0.04, 0, "0.04", None, float("nan")])
+def test_primitive_geometry_sizes_are_checked(db: Path, tmp_path: Path, value: object) -> None:
+    # a dict radius loaded and failed inside the assembler (TypeError: internal error); a
+    # negative or zero one went on to MuJoCo
+    from flexauto.errors import ModuleError
+
+    modules = json.loads(db.read_text())
+    modules[3]["bodies"][0]["collision"][0]["parameters"]["r"] = value
+    path = tmp_path / "modules.json"
+    path.write_text(json.dumps(modules))
+    with pytest.raises(ModuleError, match=r"body 'tube': geometry parameter 'r' = .*; expected a "
+                       "positive length"):  # fmt: skip
+        ModuleLibrary.from_timor_json(path)

@@ -76,7 +76,17 @@ def _pose(raw: Any, where: str) -> SE3:
     T = np.asarray(raw, dtype=float)
     if T.shape != (4, 4):
         raise ModuleError(f"{where}: pose must be a 4x4 matrix, got shape {T.shape}")
-    return SE3.from_matrix(T)
+    return SE3.from_matrix(float_array(T, f"{where}: pose", ModuleError, shape=(4, 4)))
+
+
+def _size(p: Any, key: str, where: str) -> float:
+    """Geometry parameter ``key`` of ``p``: a positive finite length [m]."""
+    value = p.get(key) if isinstance(p, dict) else None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 1e6:
+        raise ModuleError(
+            f"{where}: geometry parameter {key!r} = {value!r}; expected a positive length [m]"
+        )
+    return float(value)
 
 
 def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: str) -> list[Geom]:
@@ -85,11 +95,13 @@ def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: 
         kind, p = g.get("type"), g.get("parameters", {})
         pose = _pose(g.get("pose", np.eye(4).tolist()), where)
         if kind == "box":
-            out.append(Geom("box", (p["x"] / 2, p["y"] / 2, p["z"] / 2), pose, collision))
+            x, y, z = (_size(p, k, where) for k in "xyz")
+            out.append(Geom("box", (x / 2, y / 2, z / 2), pose, collision))
         elif kind == "cylinder":
-            out.append(Geom("cylinder", (p["r"], p["z"] / 2), pose, collision))
+            r, z = _size(p, "r", where), _size(p, "z", where)
+            out.append(Geom("cylinder", (r, z / 2), pose, collision))
         elif kind == "sphere":
-            out.append(Geom("sphere", (p["r"],), pose, collision))
+            out.append(Geom("sphere", (_size(p, "r", where),), pose, collision))
         elif kind == "mesh":
             path = db_dir / p["file"]
             scale = tuple(float(s) for s in p.get("scale", (1.0, 1.0, 1.0)))
