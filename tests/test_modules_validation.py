@@ -74,6 +74,11 @@ CASES = [
         ["link350", "outside.stl", "leaves the library folder"],
     ),
     ("gripper.xml", '<site name="tcp" pos="0 0 0.09"/>', "", ["gripper", "'tcp'"]),
+    # geom sizes and numbers MuJoCo cannot take (5 sizes was an internal error)
+    ("link350.xml", 'size="0.045 0.175"', 'size="1 2 3 4 5"', ["geom 'link_collision'", "'size'"]),
+    ("link350.xml", 'size="0.045 0.175"', 'size="0.045 -0.1"', ["a capsule needs 2 positive"]),
+    ("link350.xml", 'pos="0 -0.175 0.03"', 'pos="0 nan 0.03"', ["'pos'", "expected finite"]),
+    ("link350.xml", 'group="3"', 'group="3" contype="x"', ["'contype' = 'x' is not an integer"]),
     # a repeated site was silently one of the two; a repeated joint name an internal error
     (
         "link350.xml",

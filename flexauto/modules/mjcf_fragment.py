@@ -44,6 +44,7 @@ __all__ = ["load_fragment"]
 
 _KINDS = ("base", "joint", "link", "eef")
 _GEOM_KINDS = ("box", "cylinder", "sphere", "capsule", "mesh")
+_GEOM_SIZES = {"box": 3, "cylinder": 2, "sphere": 1, "capsule": 2, "mesh": 0}  # numbers used
 _ALT_ORIENTATION = ("axisangle", "euler", "xyaxes", "zaxis")
 
 
@@ -57,7 +58,17 @@ def _floats(el: ET.Element, attr: str, n: int | None, where: str, default: Any =
         raise ModuleError(f"{where}: field '{attr}' = {raw!r} is not a list of numbers") from None
     if n is not None and len(vals) != n:
         raise ModuleError(f"{where}: field '{attr}' = {raw!r} needs {n} numbers")
+    if not all(np.isfinite(vals)):
+        raise ModuleError(f"{where}: field '{attr}' = {raw!r}; expected finite numbers")
     return vals
+
+
+def _int(el: ET.Element, attr: str, where: str, default: str = "1") -> int:
+    raw = el.get(attr, default)
+    try:
+        return int(raw)
+    except ValueError:
+        raise ModuleError(f"{where}: field '{attr}' = {raw!r} is not an integer") from None
 
 
 def _pose(el: ET.Element, where: str, degree: bool = False, eulerseq: str = "xyz") -> SE3:
@@ -227,8 +238,13 @@ class _Reader:
                 raise ModuleError(f"{where}: mesh {mesh_name!r} is not declared in <asset>")
             mesh, scale = self.meshes[mesh_name]
         size = _floats(el, "size", None, where, ())
-        contype = int(el.get("contype", "1"))
-        conaffinity = int(el.get("conaffinity", "1"))
+        need = _GEOM_SIZES[kind]
+        if len(size) > 3 or len(size) < need or not all(0 < v < 1e6 for v in size[:need]):
+            raise ModuleError(
+                f"{where}: field 'size' = {list(size)}; a {kind} needs {need} positive "
+                "length(s) [m] (at most 3 numbers)"
+            )
+        contype, conaffinity = (_int(el, key, where) for key in ("contype", "conaffinity"))
         rgba = _floats(el, "rgba", 4, where, (0.7, 0.7, 0.75, 1.0))
         friction = _floats(el, "friction", None, where)
         solref = _floats(el, "solref", 2, where)
