@@ -198,12 +198,13 @@ def test_tube_share_is_measured_on_points_it_was_not_calibrated_on() -> None:
     judged by the other's scale, so the tight one is all inside and the wide one all outside
     (measured on the points it was calibrated on, the share would read about 90 %)."""
     from flexauto.pbd.model import _cross_fitted_share, _tube_scale
-    from flexauto.pbd.validation import CENTRAL_QUANTILE, TUBE_QUANTILE
+    from flexauto.pbd.validation import CALIBRATION_LEVEL, CENTRAL_QUANTILE, TUBE_QUANTILE
 
     rng = np.random.default_rng(0)
     chi2 = np.sum(rng.standard_normal((20000, 3)) ** 2, axis=1)
     tight, wide = 0.01 * chi2[:10000], 100.0 * chi2[10000:]
-    assert _tube_scale([chi2]) == pytest.approx(np.quantile(chi2, 0.75) / CENTRAL_QUANTILE)
+    expected = np.quantile(chi2, CALIBRATION_LEVEL) / CENTRAL_QUANTILE
+    assert _tube_scale([chi2]) == pytest.approx(expected)
     assert _cross_fitted_share([tight, wide]) == pytest.approx(0.5, abs=1e-3)
     same = [chi2[i::4] for i in range(4)]  # four folds from one spread: ~95.45 % inside
     assert _cross_fitted_share(same) == pytest.approx(0.9545, abs=0.01)

@@ -264,7 +264,7 @@ def _print_heldout(model: TaskModel) -> None:
           f"{100 * model.report['tube']:.1f} % as estimated, "
           f"{100 * model.report.get('tube_calibrated', model.report['tube']):.1f} % after "
           f"scaling its covariance by {model.tube_scale:.3g} (calibrated on the held-out "
-          "points' 75 % quantile)")  # fmt: skip
+          "points' 80 % quantile)")  # fmt: skip
 
 
 def _reproduce(args: argparse.Namespace) -> int:

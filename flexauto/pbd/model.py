@@ -29,6 +29,7 @@ from flexauto.pbd.selection import select_components
 from flexauto.pbd.tpgmm import TPGMM
 from flexauto.pbd.trajectory import TaskTrajectory, atomic_savez
 from flexauto.pbd.validation import (
+    CALIBRATION_LEVEL,
     CENTRAL_QUANTILE,
     TUBE_QUANTILE,
     frame_coverage,
@@ -256,24 +257,34 @@ class TaskModel:
             [mm, deg], path error [mm] and tube fraction, and ``report["tube"]`` the fraction of
             all held-out points inside the 2σ tube before calibration, and
             ``report["tube_scale"]`` the covariance factor :meth:`reproduce` applies: the one
-            that puts 75 % of the held-out points inside the tube's 75 % Mahalanobis quantile
-            (3 degrees of freedom), so that a Gaussian spread of that size puts 95.45 % inside
-            the 2σ tube. Calibrated on the bulk, not on the 95 % tail: the folds are fitted on
-            one demonstration fewer, and their worst points (a fold whose gains on the other
-            frames come from 5 demonstrations) miss by more than the model fitted on all of
-            them misses a new demonstration. Measured on the generated family with the
-            conditioned model (``python tools/measure_family.py --tube``; 8 new
-            demonstrations per task, 1,600 points): K=12, 4 shapes x 6 seeds: with the 75 %
-            point 81.1-99.6 % of the new points inside, 21 of 24 tasks within 90-99 %; with the
-            pooled 90 % point 87.9-100 % (18 of 24), with the 95.45 % tail 91.4-100 % (15 of
-            24, none below). No factor on any one quantile of the folds puts all 24 within
-            90-99 %: one place task's new situations are harder than its folds (it needs at
-            least 1.7x the 75 %-point factor), while in one reach task the folds miss by much
-            more than the full model does (it needs at most 0.86x). Adding the conditioned
-            mean's estimation variance (ridge covariance times the new situation's anchors,
-            x1 or x4) to each frame's covariance narrowed that gap (22 of 24 at K=12) but not
-            with ``components="auto"`` (x4, the reach task of tests/test_pbd_generalize.py:
-            86 % against 90 % without), so it is not used.
+            that puts 80 % (:data:`CALIBRATION_LEVEL`) of the held-out points inside the
+            tube's 80 % Mahalanobis quantile (3 degrees of freedom), so that a Gaussian spread
+            of that size puts 95.45 % inside the 2σ tube. Calibrated on the bulk, not on the
+            95 % tail: the folds are fitted on one demonstration fewer, and their worst points
+            (a fold whose gains on the other frames come from 5 demonstrations) miss by more
+            than the model fitted on all of them misses a new demonstration. The level is
+            chosen by measurement on the generated family with the conditioned model (8 new
+            demonstrations per task, 1,600 points; ``python tools/measure_family.py --tube``),
+            share of the new points inside, tasks within 90-99 %:
+
+            ==================================  ======================  ===========  =========
+            level (of the pooled folds)         auto, seeds 0-5         auto, 6-8    K=12, 0-5
+            ==================================  ======================  ===========  =========
+            75 %                                84.9-99.4 %, 18 of 24   12 of 12     21 of 24
+            80 % (default)                      85.9-99.5 %, 22 of 24   11 of 12     21 of 24
+            90 %                                88.1-100 %, 17 of 24    9 of 12      18 of 24
+            95.45 % (the 2σ tail itself)        90.5-100 %, 13 of 24    8 of 12      15 of 24
+            ==================================  ======================  ===========  =========
+
+            No factor on any one quantile of the folds puts every task within 90-99 %: at
+            K=12 one place task's new situations are harder than its folds (it needs at least
+            1.7x the 75 %-point factor), while in one reach task the folds miss by much more
+            than the full model does (it needs at most 0.86x). Adding the conditioned mean's
+            estimation variance (ridge covariance times the new situation's anchors, x1 or
+            x4) to each frame's covariance narrowed that gap (22 of 24 at K=12) but not with
+            ``components="auto"`` (x4, the reach task of tests/test_pbd_generalize.py: 86 %
+            against 90 % without), so it is not used. Per-phase scales (5-20 bins) did not
+            help either (21-22 of 24 at K=12, shipped door lower).
             ``report["tube_calibrated"]`` is the held-out fraction inside the calibrated tube,
             each demonstration judged by the scale calibrated on the others
             (:func:`_cross_fitted_share`): a share measured on the points the scale was
@@ -434,8 +445,9 @@ class TaskModel:
 
 def _tube_scale(distances: Sequence[np.ndarray]) -> float:
     """The tube's covariance factor from held-out squared Mahalanobis distances (one array per
-    left-out demonstration): their pooled 75 % quantile over the 3-D chi-square's."""
-    return float(np.quantile(np.concatenate(distances), 0.75)) / CENTRAL_QUANTILE
+    left-out demonstration): their pooled :data:`CALIBRATION_LEVEL` quantile over the 3-D
+    chi-square's."""
+    return float(np.quantile(np.concatenate(distances), CALIBRATION_LEVEL)) / CENTRAL_QUANTILE
 
 
 def _cross_fitted_share(distances: Sequence[np.ndarray]) -> float:

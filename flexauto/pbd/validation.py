@@ -27,6 +27,7 @@ from flexauto.pbd.selection import path_rms
 from flexauto.pbd.trajectory import TaskTrajectory
 
 __all__ = [
+    "CALIBRATION_LEVEL",
     "CENTRAL_QUANTILE",
     "TUBE_QUANTILE",
     "FrameCoverage",
@@ -52,7 +53,8 @@ def _chi2_3dof_quantile(p: float) -> float:
 
 
 TUBE_QUANTILE = _chi2_3dof_quantile(0.9545)  # 3-D Mahalanobis² of the "2σ" tube
-CENTRAL_QUANTILE = _chi2_3dof_quantile(0.75)  # ... holding 75 %: the tube's calibration point
+CALIBRATION_LEVEL = 0.8  # share of held-out points the tube scale is fitted to (model.validate)
+CENTRAL_QUANTILE = _chi2_3dof_quantile(CALIBRATION_LEVEL)  # ... its 3-D Mahalanobis² quantile
 MOVE_MIN = 0.01  # a frame "moved" along a direction with at least this std [m]
 TURN_MIN = float(np.deg2rad(3.0))  # ... "turned" about an axis with at least this std [rad]
 
