@@ -3,7 +3,9 @@
 One JSON line per candidate the expensive stages finished, appended and flushed as results
 come back: ``{"sequence", "stage", "reason"}`` for an elimination, ``{"sequence",
 "feasible": true, "metrics"}`` for a feasible candidate. The first line names the run (task,
-module set, end-effector, objective); ``--resume`` refuses a journal of another run. A line cut
+module set, end-effector, objective, and a digest of what they hold: the trajectory, the task
+settings, the scene file, the module counts, rules and module files), so ``--resume`` refuses a
+journal of another run, also one of the same task name reproduced for other frames. A line cut
 short by the interruption is ignored. On resume, the candidates in the journal are not
 evaluated again; feasible ones whose arrays are needed (the best, the closed-loop runs) are
 evaluated again (every stage is deterministic, so the result is the same).
@@ -11,20 +13,68 @@ evaluated again (every stage is deterministic, so the result is the same).
 
 from __future__ import annotations
 
+import hashlib
 import json
+from collections.abc import Iterable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
+
+import numpy as np
 
 from flexauto.errors import SynthesisError
 from flexauto.synthesis.candidate import Candidate, Elimination
 
-__all__ = ["Journal", "read_journal"]
+if TYPE_CHECKING:
+    from flexauto.modules.sets import ModuleSet
+    from flexauto.synthesis.task import SynthesisTask
+
+__all__ = ["Journal", "inputs_digest", "read_journal"]
 
 Record = Candidate | Elimination
 
 
+def _file_bytes(path: Path | None) -> bytes:
+    return path.read_bytes() if path is not None and path.is_file() else b""
+
+
+def inputs_digest(module_set: ModuleSet, tasks: Iterable[SynthesisTask]) -> str:
+    """SHA-256 of what decides the outcomes: each task's arrays, settings and scene file, and
+    the set's counts, rules, end-effector and module files (fragments with their sidecars, or
+    the database). Names alone do not: ``door`` reproduced for new frames is another task."""
+    h = hashlib.sha256()
+    for task in tasks:
+        for arr in (task.t, task.position, task.quaternion, task.grip, task.wrench,
+                    task.wrench_active, task.sample_indices, task.waypoint_indices,
+                    task.base_pose.as_matrix()):  # fmt: skip
+            a = np.ascontiguousarray(np.zeros(0) if arr is None else arr)
+            h.update(repr((a.dtype.str, a.shape)).encode() + a.tobytes())
+        h.update(repr((task.required_dof, task.free_tool_axis, task.collision_bodies,
+                       sorted((task.frames or {}).items()))).encode())  # fmt: skip
+        h.update(_file_bytes(task.scene_xml))
+    rules = {k: sorted(map(repr, v)) for k, v in vars(module_set.rules).items()}  # (sets:
+    h.update(repr((sorted(module_set.counts.items()), sorted(rules.items()),  # no hash order)
+                   module_set.end_effector)).encode())  # fmt: skip
+    library = module_set.library
+    sources = sorted({library[name].source for name in module_set.counts if name in library})
+    for src in sources:
+        h.update(str(src).encode() + _file_bytes(src) + _file_bytes(src.with_suffix(".toml")))
+    return h.hexdigest()
+
+
 def _header(run: dict[str, Any]) -> dict[str, Any]:
     return {"journal": 1, **run}
+
+
+def _differs(head: Any, now: dict[str, Any]) -> str:
+    """Which of the run's keys the journal's first line has otherwise."""
+    if not isinstance(head, dict):
+        return f"its first line is {str(head)[:60]!r}"
+    keys = [k for k in now if head.get(k) != now[k]] or [k for k in head if k not in now]
+    what = {"inputs": "the trajectory, task settings, scene or module data"}
+    return "; ".join(
+        f"{k}: {what[k]} differ" if k in what else f"{k} {head.get(k)!r}, this run {now.get(k)!r}"
+        for k in keys
+    )
 
 
 def read_journal(path: Path, run: dict[str, Any]) -> dict[str, Record]:
@@ -45,7 +95,7 @@ def read_journal(path: Path, run: dict[str, Any]) -> dict[str, Record]:
         head = None
     if head != _header(run):
         raise SynthesisError(
-            f"{path}: partial results of another run ({head!r}); this run is {_header(run)!r}. "
+            f"{path}: partial results of another run ({_differs(head, _header(run))}). "
             "Use another --out or drop --resume"
         )
     for line in lines[1:]:

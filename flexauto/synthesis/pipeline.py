@@ -31,7 +31,7 @@ from flexauto.synthesis.closed_loop import (
 from flexauto.synthesis.collision import CollisionStage
 from flexauto.synthesis.dynamics import DynamicReplayStage
 from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor
-from flexauto.synthesis.journal import Journal, read_journal
+from flexauto.synthesis.journal import Journal, inputs_digest, read_journal
 from flexauto.synthesis.kinematic import KinematicStaticStage
 from flexauto.synthesis.rank import OBJECTIVES, RankEntry, rank, rank_key
 from flexauto.synthesis.search import SEARCH_STAGES, PrunedSearch, SearchStats
@@ -548,13 +548,15 @@ def _run_id(
     objective: str,
     others: tuple[tuple[str, SynthesisTask], ...],
 ) -> dict[str, Any]:
-    """What a journal belongs to: task, module set, end effector, objective (and contexts)."""
+    """What a journal belongs to: task, module set, end effector, objective (and contexts),
+    and the digest of their content (:func:`~flexauto.synthesis.journal.inputs_digest`)."""
     run_id = {
         "task": task.name, "module_set": module_set.name,
         "end_effector": module_set.end_effector, "objective": objective,
     }  # fmt: skip
     if others:
         run_id["contexts"] = ",".join(name for name, _ in others)
+    run_id["inputs"] = inputs_digest(module_set, [task, *(t for _, t in others)])
     return run_id
 
 
