@@ -70,3 +70,20 @@ def test_units_from_module_data() -> None:
 def test_units_must_be_positive() -> None:
     with pytest.raises(ValueError, match="positive"):
         AxisUnits("revolute", 0.0, 1.0, 1.0)
+
+
+def test_a_drive_without_a_torque_limit_has_no_rated_torque() -> None:
+    # timor module data may give no peak torque (inf, e.g. the geometric-primitive J1): the
+    # twin then failed building 0x6076 (OverflowError: an internal error, exit 1)
+    from dataclasses import replace
+
+    from flexauto.errors import BackendError
+
+    m = Assembly.from_string("base,pb145,link350,pb115,gripper").modules[4]
+    finger = replace(m.joints[0], peak_torque=math.inf)
+    unrated = replace(m.identity, rated_torque=())
+    assert AxisUnits.for_joint(finger, m.identity, 0).rated_torque == 40.0  # rated given
+    assert AxisUnits.for_joint(m.joints[0], unrated, 0).rated_torque == 40.0  # the peak
+    with pytest.raises(BackendError, match=r"joint 'finger_l': the CAN drive needs a rated "
+                       r"torque, and the module data give inf"):  # fmt: skip
+        AxisUnits.for_joint(finger, unrated, 0)

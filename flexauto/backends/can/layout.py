@@ -200,7 +200,10 @@ def _node_axes(
     for slot in range(served):
         joint = module.active_joints[axis + slot]
         limits = AxisLimits(joint.lower, joint.upper, joint.velocity, joint.peak_torque)
-        units = AxisUnits.for_joint(joint, ident, axis + slot)
+        try:
+            units = AxisUnits.for_joint(joint, ident, axis + slot)
+        except BackendError as exc:  # name the module
+            raise BackendError(f"module {k} {module.name!r}, {exc}") from None
         if profile is not None:
             units = AxisUnits(
                 units.kind, profile.position_unit, profile.velocity_unit, units.rated_torque

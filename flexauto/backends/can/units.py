@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from flexauto.errors import BackendError
 from flexauto.modules.data import Identity, Joint
 
 __all__ = ["INT16", "INT32", "AxisUnits"]
@@ -70,6 +71,12 @@ class AxisUnits:
             if axis < len(identity.rated_torque)
             else joint.peak_torque or 1.0
         )
+        if not 0 < rated < math.inf:  # the drive's torque unit is per mille of it
+            raise BackendError(
+                f"joint {joint.name!r}: the CAN drive needs a rated torque, and the module data "
+                f"give {rated!r} (no peak torque, no identity rated_torque); accepted: a "
+                "finite positive peak torque or rated_torque of the module"
+            )
         if joint.kind == "revolute":
             return cls(
                 "revolute",
