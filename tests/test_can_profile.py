@@ -199,3 +199,16 @@ def test_the_twin_refuses_what_the_device_would(tmp_path: Path) -> None:
         assert code(0x1600, 1, 0x6071_0010) == 0x06020000  # a missing object
         assert code(0x6060, 0, 10, 1) == 0x06090030  # CST: not in 0x6502
         assert code(0x1402, 1, 0x8000_0403) == 0x06020000  # only 2 RPDOs
+
+
+@pytest.mark.parametrize("text", ["", "[DeviceInfo]\nVendorName=x\n", "not an eds at all\n"])
+def test_device_file_without_objects_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str
+) -> None:
+    # an empty DCF printed canopen's "eds file does not have a DeviceInfo section" on stderr
+    # and was then reported as "leaves 0x6502 (supported drive modes) without a value"
+    (tmp_path / "x.dcf").write_text(text)
+    (tmp_path / "p.toml").write_text('[profile]\nfile = "x.dcf"\nsupported_modes = [7]\n')
+    with pytest.raises(BackendError, match=r"x\.dcf holds no objects|cannot read .*x\.dcf"):
+        DriveProfile.load(tmp_path / "p.toml")
+    assert capsys.readouterr().err == ""

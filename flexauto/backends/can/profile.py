@@ -21,6 +21,7 @@ comes from the module data, so the gear cancels for torques.
 from __future__ import annotations
 
 import functools
+import logging
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -199,10 +200,20 @@ def _device_file(
     path = (base / str(values["file"])).resolve()
     if not path.is_file():
         raise BackendError(f"{where}: device file {path} does not exist")
+    eds_log = logging.getLogger("canopen.objectdictionary.eds")
+    level = eds_log.level
+    eds_log.setLevel(logging.ERROR)  # its warnings went to stderr as extra lines
     try:
         od = canopen.import_od(str(path), 1)
     except Exception as exc:  # canopen raises plain exceptions on bad files
         raise BackendError(f"{where}: canopen cannot read {path}: {exc}") from None
+    finally:
+        eds_log.setLevel(level)
+    if not len(od):
+        raise BackendError(
+            f"{where}: device file {path} holds no objects (empty, or not an EDS/DCF: "
+            "expected [DeviceInfo] and object sections such as [1000])"
+        )
     return path, od
 
 
