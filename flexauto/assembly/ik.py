@@ -136,7 +136,8 @@ class PoseIK:
         arm: The arm model (its pinocchio model placed at the base pose).
         free_axis: Leave rotation about the tcp z axis free.
         max_iter: LM iterations per solve (default of :meth:`solve`).
-        margin: Kept from each position limit [rad] (the CLIK's guard margin).
+        margin: Kept from each position limit [rad] or [m], one for all joints or one each
+            (the CLIK's margin).  # (n,)
         give_up: Abandon a start still about 1.4 mm away after 8 iterations (for multi-start
             use, where the next start is cheaper; off: use all ``max_iter``).
         q_tool: Tool joint values the tcp is computed with (default: the arm model's
@@ -151,7 +152,7 @@ class PoseIK:
         arm: ArmModel,
         free_axis: bool = False,
         max_iter: int = 40,
-        margin: float = 0.0,
+        margin: float | npt.ArrayLike = 0.0,
         q_tool: npt.ArrayLike | None = None,
         give_up: bool = True,
         scale_lengths: bool = True,
@@ -160,8 +161,8 @@ class PoseIK:
         self.free_axis = bool(free_axis)
         self.max_iter = int(max_iter)
         self._stall_iter = _STALL_ITER if give_up else 1 << 30
-        self.lower = arm.arm_lower + margin  # (n,)
-        self.upper = arm.arm_upper - margin  # (n,)
+        self.lower = arm.arm_lower + np.asarray(margin, dtype=float)  # (n,)
+        self.upper = arm.arm_upper - np.asarray(margin, dtype=float)  # (n,)
         self.q_tool = np.array(arm.q_open if q_tool is None else q_tool, dtype=float)
         self._model = arm.robot.model
         self._data = self._model.createData()

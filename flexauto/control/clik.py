@@ -40,6 +40,8 @@ import pinocchio as pin
 from scipy.linalg.lapack import dgesdd as _gesdd  # numpy's svd wrapper costs twice the SVD
 
 from flexauto.assembly.ik import PoseIK
+from flexauto.assembly.limit_margin import CLIK_MARGIN
+from flexauto.assembly.limit_margin import limit_margin as margin_rule
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
 from flexauto.geometry import SE3, orientation_error
@@ -109,10 +111,14 @@ class Clik:
         gains: ``kp, kv, ko, kw, kappa, dls_sigma, dls_lambda`` are used.
         free_tool_axis: Ignore rotation about the tool (tcp z) axis (default: only when the
             arm has fewer than six joints).
-        limit_margin: Margin kept from position limits [rad].
+        limit_margin: Margin kept from position limits, per joint or one for all [rad] or
+            [m] (default: :func:`~flexauto.assembly.limit_margin.limit_margin` with
+            :data:`~flexauto.assembly.limit_margin.CLIK_MARGIN`: 0.02 rad on every revolute
+            joint of a range over 0.4 rad, 5 % of a shorter range or stroke).  # (n,)
 
     Attributes:
         ik: The start-up IK (the one IK core) within the guarded limits.
+        margin: The margin kept from each arm joint's limits [rad] or [m].  # (n,)
     """
 
     def __init__(
@@ -120,11 +126,16 @@ class Clik:
         arm: ControlModel,
         gains: Gains,
         free_tool_axis: bool | None = None,
-        limit_margin: float = 0.02,
+        limit_margin: float | npt.ArrayLike | None = None,
     ) -> None:
         self.arm = arm
         self.gains = gains
         self.free_tool_axis = arm.n < 6 if free_tool_axis is None else bool(free_tool_axis)
+        idx = arm.arm
+        if limit_margin is None:
+            limit_margin = margin_rule(arm.lower[idx], arm.upper[idx], *CLIK_MARGIN)
+        limit_margin = np.broadcast_to(np.asarray(limit_margin, dtype=float), (arm.n,))
+        self.margin = limit_margin  # (n,)
         self.ik = PoseIK(arm, self.free_tool_axis, 100, limit_margin, give_up=False)
         self._model = arm.model
         self._data = arm.model.createData()
@@ -132,7 +143,6 @@ class Clik:
         self._q = arm.q_tool_nominal.copy()
         self._v = np.zeros(arm.nv)
         self._zero = np.zeros(arm.nv)
-        idx = arm.arm
         contiguous = bool(np.all(np.diff(idx) == 1))
         self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
         # views of the arm columns of the kinematics' inputs (None: the columns are no slice)

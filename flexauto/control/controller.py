@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.limit_margin import GUARD_MARGIN, limit_margin
 from flexauto.control.clik import Clik, ClikState
 from flexauto.control.fused_tick import fused_tracking_tick
 from flexauto.control.gains import Gains
@@ -70,7 +71,10 @@ class Controller:
         wrench_tcp: Wrench the tool exerts on the environment, tcp axes, weighted by the
             reference's ``contact`` signal and fed forward through ``Jᵀ``.  # (6,)
         free_tool_axis: See :class:`Clik`.
-        guard_margin: Allowed excursion beyond a position limit [rad] before stopping.
+        guard_margin: Largest excursion beyond a position limit before stopping [rad] or
+            [m]: each joint allows ``min(guard_margin, 12.5 % of its range)`` (the cap of
+            :data:`~flexauto.assembly.limit_margin.GUARD_MARGIN`; 0.05 rad on every revolute
+            joint of a range over 0.4 rad, 7.5 mm beyond a 0.06 m stroke).
         guard_velocity: Stop when a speed exceeds this factor times its limit.
         ik_seed: Where the start-up IK starts (default: the measured rest pose); a
             :class:`~flexauto.control.planner.StartPlan` picks it.  # (n,)
@@ -95,7 +99,7 @@ class Controller:
         self.gains = gains or Gains()
         self.dt = reference.dt
         self.clik = Clik(arm, self.gains, free_tool_axis)
-        self.tracker = PassivityTracker(arm, self.gains)
+        self.tracker = PassivityTracker(arm, self.gains, dt=self.dt)
         self.gripper = GripperLaw(arm, self.gains)
         self.wrench_tcp = None if wrench_tcp is None else np.asarray(wrench_tcp, dtype=float)
         self._set_guards(guard_margin, guard_velocity)
@@ -130,8 +134,9 @@ class Controller:
     def _set_guards(self, margin: float, velocity: float) -> None:
         """The joint-limit and speed guards of the arm joints, as arrays and as floats."""
         arm = self.arm
-        self._lo = arm.lower - margin
-        self._hi = arm.upper + margin
+        margins = limit_margin(arm.lower, arm.upper, margin, GUARD_MARGIN[1])  # (nv,)
+        self._lo = arm.lower - margins
+        self._hi = arm.upper + margins
         self._vmax = velocity * arm.velocity
         self._guarded = np.zeros(arm.nv, dtype=bool)
         self._guarded[arm.arm] = True

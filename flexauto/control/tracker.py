@@ -5,6 +5,16 @@
 model the closed loop is ``M ṙ + C r + K r = 0``, so ``V = ½ rᵀ M r`` has
 ``V̇ = −rᵀ K r ≤ 0`` (``Ṁ − 2C`` skew-symmetric) and ``q → q_d`` (Slotine-Li).
 Torques saturate at each joint's peak torque.
+
+Sampled at the control period ``dt`` with the torque held, the fast (velocity) mode of that
+loop is ``ė_{k+1} = (I − dt (M⁻¹K + K_V)) ė_k``: it diverges once
+``g = dt (λ_max(M⁻¹K) + K_V)`` passes 2. ``K = bandwidth · diag(M)`` keeps ``g`` near 1 where
+``M`` is diagonal-dominant (reflected rotor inertia: every LWA-4P arm measured has
+``g <= 1.13`` at 500 Hz), but an arm without armature has a far-from-diagonal ``M`` whose
+effective inertias ``1/(M⁻¹)_ii`` are a fraction of ``M_ii`` (timor's geometric-primitive
+arm ``base,J2,J2,J2,J1,J2,i_30,J2,eef,pen``: ``g = 8.1``, ``ė`` × −7 per tick). With ``dt``
+given, ``K`` is scaled down (all joints by one factor, its shape kept) to ``g =``
+:data:`STABILITY_BUDGET` when it would exceed it; below, ``K`` is the bandwidth one, bit for bit.
 """
 
 from __future__ import annotations
@@ -18,8 +28,13 @@ import pinocchio as pin
 from flexauto.control.dynamics import ModifiedNewtonEuler
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
+from flexauto.errors import ControlError
 
-__all__ = ["GripperLaw", "PassivityTracker", "TrackerOutput"]
+__all__ = ["STABILITY_BUDGET", "GripperLaw", "PassivityTracker", "TrackerOutput", "sampled_gain"]
+
+STABILITY_BUDGET = 1.5
+"""Largest ``dt (λ_max(M⁻¹K) + K_V)`` the tracker's gains are given: the ZOH bound is 2; 1.5
+keeps the fast mode's pole within 0.5 and 25 % for ``M``'s change along the path."""
 
 
 class TrackerOutput(NamedTuple):
@@ -46,15 +61,32 @@ class PassivityTracker:
         gains: ``tracker_bandwidth``, ``k_v`` and ``coulomb_smoothing`` are used.
         q_rest: Full-model configuration at which ``K = bandwidth · diag(M)`` is taken
             (default: tool nominal, arm zero).  # (nv,)
+        dt: Control period [s]: ``K`` is capped by the sampled-data bound at that period
+            (see the module docstring); None: no cap.
+
+    Attributes:
+        K: The gain ``K`` [N m s/rad].  # (n,)
+        stability: ``dt (λ_max(M⁻¹K) + K_V)`` with the bandwidth ``K`` (NaN without ``dt``).
+        capped: Whether ``K`` was scaled down to :data:`STABILITY_BUDGET`.
     """
 
     def __init__(
-        self, arm: ControlModel, gains: Gains, q_rest: npt.ArrayLike | None = None
+        self,
+        arm: ControlModel,
+        gains: Gains,
+        q_rest: npt.ArrayLike | None = None,
+        dt: float | None = None,
     ) -> None:
         self.arm = arm
         self.ne = ModifiedNewtonEuler(arm, gains.coulomb_smoothing)
         q0 = arm.q_tool_nominal if q_rest is None else np.asarray(q_rest, dtype=float)
-        self.K = gains.tracker_bandwidth * np.diag(self.ne.mass_matrix(q0))[arm.arm]  # (n,)
+        M = self.ne.mass_matrix(q0)
+        self.K = gains.tracker_bandwidth * np.diag(M)[arm.arm]  # (n,)
+        self.stability, self.capped = float("nan"), False
+        if dt is not None:
+            M_arm = M[np.ix_(arm.arm, arm.arm)]
+            self.K, self.stability = sampled_gain(M_arm, self.K, gains.k_v, dt)
+            self.capped = self.stability > STABILITY_BUDGET
         self.K_V = np.full(arm.n, gains.k_v)  # (n,)
         self.limit = arm.peak_torque[arm.arm]  # (n,)
         self._data = arm.model.createData()
@@ -142,6 +174,39 @@ class PassivityTracker:
         M = self.ne.mass_matrix(q)[np.ix_(idx, idx)]
         r = np.asarray(r, dtype=float)
         return float(0.5 * r @ M @ r)
+
+
+def sampled_gain(
+    M: npt.ArrayLike, K: npt.ArrayLike, k_v: float, dt: float
+) -> tuple[np.ndarray, float]:
+    """``K`` capped by the sampled-data bound: ``(K', g)`` with ``g = dt (λ_max(M⁻¹K) + k_v)``
+    for the given ``K``; ``K' = K`` (the same array) when ``g <= STABILITY_BUDGET``, else
+    ``K`` scaled so that ``dt (λ_max(M⁻¹K') + k_v) = STABILITY_BUDGET``.
+
+    Args:
+        M: Arm mass matrix [kg m²] (symmetric positive definite).  # (n, n)
+        K: Diagonal of the tracker's ``K`` [N m s/rad] (positive).  # (n,)
+        k_v: ``K_V`` [1/s].
+        dt: Control period [s].
+
+    Raises:
+        ControlError: ``dt`` is not positive, or ``k_v · dt`` alone exceeds the budget.
+    """
+    K = np.asarray(K, dtype=float)
+    if not dt > 0:
+        raise ControlError(f"control period dt={dt!r} s must be positive")
+    floor = STABILITY_BUDGET / dt - k_v  # the largest λ_max(M⁻¹K) the budget leaves
+    if not floor > 0:
+        raise ControlError(
+            f"k_v={k_v} 1/s at dt={dt} s leaves no stable tracker gain: dt·k_v must be below "
+            f"{STABILITY_BUDGET}"
+        )
+    s = np.sqrt(K)  # λ(M⁻¹K) = λ(K^½ M⁻¹ K^½), symmetric
+    lam = float(np.linalg.eigvalsh(s[:, None] * np.linalg.inv(np.asarray(M, dtype=float)) * s)[-1])
+    g = dt * (lam + k_v)
+    if g <= STABILITY_BUDGET:
+        return K, g
+    return K * (floor / lam), g
 
 
 class GripperLaw:

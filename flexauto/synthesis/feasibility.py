@@ -4,6 +4,10 @@ The paper checks new pick/place combinations this way before executing them. Unl
 synthesis, which stops at a candidate's first failure, this reports every sampled pose: whether
 IK reaches it (on the continuous branch when there is one, else from seeded starts), its static
 torques, and the first collision along the joint path.
+
+A reached pose whose joints lie within the run's limit margin
+(:mod:`flexauto.assembly.limit_margin`) is a problem too: the run's start-up IK and CLIK keep
+that margin, so ``flexauto run`` could neither start there nor track through it.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.limit_margin import CLIK_MARGIN, limit_margin
 from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.candidate import Candidate, CandidateArm
 from flexauto.synthesis.collision import CollisionStage
@@ -80,6 +85,8 @@ def check_assembly(
     arm = CandidateArm.for_task(assembly, task)
     ik = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size)
     data = arm.robot.model.createData()
+    margin = limit_margin(arm.lower, arm.upper, *CLIK_MARGIN)  # (n,)
+    lo, hi = arm.lower + margin, arm.upper - margin  # what the run keeps to  # (n,)
     closed = task.grip > 0.5 if task.grip is not None else np.zeros(task.n_steps, dtype=bool)
     poses = []
     for i, step in enumerate(task.sample_indices):
@@ -96,6 +103,12 @@ def check_assembly(
         if not r.success:
             problem = (f"not reached: {r.position_error * 1e3:.2f} mm / "
                        f"{np.rad2deg(r.rotation_error):.3f} deg left")  # fmt: skip
+        elif np.any(r.q < lo) or np.any(r.q > hi):
+            j = int(np.argmax(np.maximum(lo - r.q, r.q - hi)))
+            problem = (
+                f"{arm.names[j]} at {r.q[j]:.4g} is within the run's limit margin "
+                f"{margin[j]:.3g} of its range [{arm.lower[j]:.4g}, {arm.upper[j]:.4g}]"
+            )
         elif ratio > 1.0:
             j = int(np.argmax(np.abs(tau) / arm.peak_torque))
             problem = (
