@@ -192,7 +192,8 @@ def test_json_text_is_strict_json() -> None:
     # run.json / assembly.json / synthesis.json held Infinity and NaN (a drive without a
     # torque limit, a metric over no samples): not JSON to any strict reader, ours included
     doc = {"inf": float("inf"), "arr": np.array([1.5, np.nan, -np.inf]), "f32": np.float32(2),
-           "i": np.int64(3), "b": np.bool_(True), "t": (1, "x", None), "nest": [{"n": np.nan}]}  # fmt: skip
+           "i": np.int64(3), "b": np.bool_(True), "t": (1, "x", None),
+           "nest": [{"n": np.nan}]}  # fmt: skip
     text = json_text(doc)
     back = parse_json(text, "src", ModuleError)  # refuses NaN/Infinity literals
     assert back == {"inf": None, "arr": [1.5, None, None], "f32": 2.0, "i": 3, "b": True,
