@@ -62,6 +62,29 @@ def _reference(
     return ""
 
 
+def _verdicts_equal_the_reference(
+    rules: CollisionRules, full: mujoco.MjModel, assembly: Assembly, listed: list[str], seed: int
+) -> dict[str, int]:
+    """Asserts ``rules``' verdict equals :func:`_reference` on the ``full`` world at 1000
+    random configurations (tool joints drawn too); returns how many of each kind it saw."""
+    arm = ArmModel.from_assembly(assembly)
+    rng = np.random.default_rng(seed)
+    qs = arm.full_path(rng.uniform(arm.arm_lower, arm.arm_upper, size=(1000, arm.n)))
+    tool = [*arm.passive, *arm.grippers]
+    if tool:
+        qs[:, tool] = rng.uniform(arm.lower[tool], arm.upper[tool], size=(1000, len(tool)))
+    d1, d2 = mujoco.MjData(rules.model), mujoco.MjData(full)
+    kinds = {"free": 0, "self": 0, "scene": 0}
+    for q in qs:
+        got = rules.verdict(q, d1)
+        d2.qpos[rules.qpos] = q
+        mujoco.mj_kinematics(full, d2)
+        mujoco.mj_collision(full, d2)
+        assert got == _reference(full, d2, assembly, listed, q), q
+        kinds["free" if not got else "self" if got.startswith("self") else "scene"] += 1
+    return kinds
+
+
 @pytest.mark.parametrize("scene_name", sorted(WORLDS))
 def test_verdicts_equal_the_reference_on_1000_configurations(scene_name: str) -> None:
     assembly = Assembly.from_string(WORLDS[scene_name])
@@ -69,20 +92,7 @@ def test_verdicts_equal_the_reference_on_1000_configurations(scene_name: str) ->
     world = build_world(assembly, scene, scene.frames)
     listed = list(scene.raw["scene"]["collision_bodies"])
     rules = CollisionRules.build(world, assembly, listed)
-    arm = ArmModel.from_assembly(assembly)
-    rng = np.random.default_rng(11)
-    qs = arm.full_path(rng.uniform(arm.arm_lower, arm.arm_upper, size=(1000, arm.n)))
-    tool = [*arm.passive, *arm.grippers]
-    qs[:, tool] = rng.uniform(arm.lower[tool], arm.upper[tool], size=(1000, len(tool)))
-    d1, d2 = mujoco.MjData(world), mujoco.MjData(world)
-    kinds = {"free": 0, "self": 0, "scene": 0}
-    for q in qs:
-        got = rules.verdict(q, d1)
-        d2.qpos[rules.qpos] = q
-        mujoco.mj_kinematics(world, d2)
-        mujoco.mj_collision(world, d2)
-        assert got == _reference(world, d2, assembly, listed, q), q
-        kinds["free" if not got else "self" if got.startswith("self") else "scene"] += 1
+    kinds = _verdicts_equal_the_reference(rules, world, assembly, listed, seed=11)
     assert min(kinds.values()) >= 20, kinds  # every kind of verdict is exercised
 
 
@@ -138,21 +148,7 @@ def test_the_collision_only_model_gives_the_reference_verdicts_on_1000_configura
     m = rules.model
     assert m.ngeom < full.ngeom and m.npair > 0  # the visual geoms are gone, pairs explicit
     assert not m.geom_contype.any() and not m.geom_conaffinity.any()
-    arm = ArmModel.from_assembly(assembly)
-    rng = np.random.default_rng(12)
-    qs = arm.full_path(rng.uniform(arm.arm_lower, arm.arm_upper, size=(1000, arm.n)))
-    tool = [*arm.passive, *arm.grippers]
-    if tool:
-        qs[:, tool] = rng.uniform(arm.lower[tool], arm.upper[tool], size=(1000, len(tool)))
-    d1, d2 = mujoco.MjData(m), mujoco.MjData(full)
-    kinds = {"free": 0, "self": 0, "scene": 0}
-    for q in qs:
-        got = rules.verdict(q, d1)
-        d2.qpos[rules.qpos] = q
-        mujoco.mj_kinematics(full, d2)
-        mujoco.mj_collision(full, d2)
-        assert got == _reference(full, d2, assembly, listed, q), q
-        kinds["free" if not got else "self" if got.startswith("self") else "scene"] += 1
+    kinds = _verdicts_equal_the_reference(rules, full, assembly, listed, seed=12)
     if not listed:
         del kinds["scene"]  # a robot alone: nothing to hit
     assert min(kinds.values()) >= 20, kinds
