@@ -156,7 +156,11 @@ class CollisionRules:
         if model.ngeom != dynamic.ngeom or not np.array_equal(
             model.jnt_qposadr, dynamic.jnt_qposadr
         ):  # SHOULD NOT OCCUR: the same spec, only pairs added
-            raise BackendError(f"{what}: the collision-only model lost geoms or joints")
+            raise BackendError(
+                f"{what}: the collision-only model has {model.ngeom} geoms and qpos addresses "
+                f"{model.jnt_qposadr.tolist()}, the compiled world {dynamic.ngeom} and "
+                f"{dynamic.jnt_qposadr.tolist()} (adding pairs must keep both)"
+            )
         return cls(model, rules.qpos, rules.role, rules.tip, rules.spring, rules.spring_lower)
 
     def tip_tolerance(self, q: np.ndarray) -> float:
