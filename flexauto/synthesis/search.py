@@ -313,9 +313,9 @@ class PrunedSearch:
         The DOF and the reach bound of a prefix depend only on which modules it uses and
         which came first, so a memoised recursion over (first, remaining, last module) counts
         them (the reach sums add in type order, not sequence order: a bound within rounding
-        of the task distance could count differently). With the ``rest collision`` or
-        ``wrist reach`` cut, which depend on the order of the modules, it walks the tree
-        (not while a :meth:`stream` of this search is running).
+        of the task distance could count differently). With the ``rest collision``,
+        ``wrist reach`` or ``tcp collision`` cut, which depend on the order of the modules, it
+        walks the tree (not while a :meth:`stream` of this search is running).
         """
         if self.rest is not None or self.wrist is not None or self.tcp is not None:
             saved, limit = self.stats, self.name_limit
