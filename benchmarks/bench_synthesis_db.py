@@ -84,7 +84,7 @@ def _judge(search: PrunedSearch, seq: list[int]) -> str:
     cut = search._bound(dof, reach, search._none)
     if cut:
         return cut
-    assert search.rest is not None and search.wrist is not None and search.tcp is not None
+    assert search.rest is not None
     frame, joints, why = search.base_pose, 0, ""
     for pos, k in enumerate(seq):  # one copy of each type in the kit
         search.rest.place(k, 0, pos, frame, joints)
@@ -94,9 +94,7 @@ def _judge(search: PrunedSearch, seq: list[int]) -> str:
         search.rest.park(k, 0)
     if why:
         return "rest collision"
-    if search.wrist.reason(seq):
-        return "wrist reach"
-    return "tcp collision" if search.tcp.reason(seq) else ""
+    return search._leaf_cut(seq, dof, reach)[0]  # then wrist reach, tcp collision, as the walk
 
 
 def _wilson(k: int, n: int) -> tuple[float, float]:
