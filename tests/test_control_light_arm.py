@@ -5,6 +5,7 @@ the per-joint limit margin that check and run share."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -154,6 +155,8 @@ def test_check_and_run_agree_on_the_slide_near_its_limit(light) -> None:
             res = run_task(assembly, traj, None, RunOptions(q_rest=Q_REST, retime=False))
             assert res.metrics["fault"] == ""
         else:
-            assert "m4_pz at 0.001 is within the run's limit margin 0.003" in rep.poses[0].problem
+            why = rep.poses[0].problem  # the slide's solution, 1 mm from its lower limit
+            assert re.match(r"reached only with m4_pz at 0\.001\b, within the run's limit "
+                            r"margin 0\.003 of its range \[0, 0\.06\]", why), why  # fmt: skip
             with pytest.raises(ControlError, match="start-up IK found no solution"):
                 run_task(assembly, traj, None, RunOptions(q_rest=Q_REST, retime=False))

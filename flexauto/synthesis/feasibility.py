@@ -5,9 +5,10 @@ synthesis, which stops at a candidate's first failure, this reports every sample
 IK reaches it (on the continuous branch when there is one, else from seeded starts), its static
 torques, and the first collision along the joint path.
 
-A reached pose whose joints lie within the run's limit margin
-(:mod:`flexauto.assembly.limit_margin`) is a problem too: the run's start-up IK and CLIK keep
-that margin, so ``flexauto run`` could neither start there nor track through it.
+A pose reached only with a joint inside the run's limit margin
+(:mod:`flexauto.assembly.limit_margin`: the branch's solution is, and no solution of
+:data:`RUN_SEEDS` starts within the margin is found) is a problem too: the run's start-up IK
+and CLIK keep that margin, so ``flexauto run`` could neither start there nor track through it.
 """
 
 from __future__ import annotations
@@ -25,7 +26,11 @@ from flexauto.synthesis.ik import IKSolver
 from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
 from flexauto.synthesis.task import SynthesisTask
 
-__all__ = ["FeasibilityReport", "PoseCheck", "check_assembly"]
+__all__ = ["RUN_SEEDS", "FeasibilityReport", "PoseCheck", "check_assembly"]
+
+RUN_SEEDS = 24
+"""Starts tried for a pose whose branch solution lies inside the run's limit margin (the run's
+start planner tries as many seeds)."""
 
 
 @dataclass(frozen=True)
@@ -83,10 +88,10 @@ def check_assembly(
     cand = res.survivors[0] if res.survivors else None
     branch = "" if cand is not None else res.eliminated[0].reason
     arm = CandidateArm.for_task(assembly, task)
-    ik = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size)
-    data = arm.robot.model.createData()
     margin = limit_margin(arm.lower, arm.upper, *CLIK_MARGIN)  # (n,)
-    lo, hi = arm.lower + margin, arm.upper - margin  # what the run keeps to  # (n,)
+    ik = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size)
+    inner = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size, margin=margin)
+    data = arm.robot.model.createData()
     closed = task.grip > 0.5 if task.grip is not None else np.zeros(task.n_steps, dtype=bool)
     poses = []
     for i, step in enumerate(task.sample_indices):
@@ -103,12 +108,9 @@ def check_assembly(
         if not r.success:
             problem = (f"not reached: {r.position_error * 1e3:.2f} mm / "
                        f"{np.rad2deg(r.rotation_error):.3f} deg left")  # fmt: skip
-        elif np.any(r.q < lo) or np.any(r.q > hi):
-            j = int(np.argmax(np.maximum(lo - r.q, r.q - hi)))
-            problem = (
-                f"{arm.names[j]} at {r.q[j]:.4g} is within the run's limit margin "
-                f"{margin[j]:.3g} of its range [{arm.lower[j]:.4g}, {arm.upper[j]:.4g}]"
-            )
+        elif _in_margin(arm, r.q, margin).max() > 0:  # the run's limits: another solution?
+            if not inner.solve_seeded(task.pose(step), RUN_SEEDS, bool(closed[step])).success:
+                problem = _margin_problem(arm, r.q, margin)
         elif ratio > 1.0:
             j = int(np.argmax(np.abs(tau) / arm.peak_torque))
             problem = (
@@ -119,3 +121,17 @@ def check_assembly(
                                r.rotation_error, ratio, problem))  # fmt: skip
     collision = CollisionStage().check(cand, task, library) if cand is not None else ""
     return FeasibilityReport(assembly.sequence, poses, branch, collision)
+
+
+def _in_margin(arm: CandidateArm, q: np.ndarray, margin: np.ndarray) -> np.ndarray:
+    """How far each arm joint of ``q`` lies inside the run's limit margin (> 0: inside)."""
+    return np.maximum(arm.lower + margin - q, q - (arm.upper - margin))  # (n,)
+
+
+def _margin_problem(arm: CandidateArm, q: np.ndarray, margin: np.ndarray) -> str:
+    """A pose reached only with a joint inside the run's limit margin, named."""
+    j = int(np.argmax(_in_margin(arm, q, margin)))
+    return (
+        f"reached only with {arm.names[j]} at {q[j]:.4g}, within the run's limit margin "
+        f"{margin[j]:.3g} of its range [{arm.lower[j]:.4g}, {arm.upper[j]:.4g}]"
+    )

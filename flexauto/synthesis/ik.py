@@ -39,6 +39,8 @@ class IKSolver:
         table_size: Forward-kinematics samples in the seed table.
         max_iter: LM iterations per start.
         seed: Seed of the table (default: from the assembly string).
+        margin: Kept from each position limit [rad] or [m], one or one per joint (the
+            table is drawn inside too).  # (n,)
     """
 
     def __init__(
@@ -48,10 +50,11 @@ class IKSolver:
         table_size: int = 4096,
         max_iter: int = 40,
         seed: int | None = None,
+        margin: float | npt.ArrayLike = 0.0,
     ) -> None:
         self.arm = arm
         self.free_axis = free_axis
-        self.core = PoseIK(arm.model, free_axis, max_iter, q_tool=arm.q_open)
+        self.core = PoseIK(arm.model, free_axis, max_iter, margin, q_tool=arm.q_open)
         table_seed = candidate_seed(arm.assembly.sequence) if seed is None else seed
         self.table = SeedTable(self.core, table_size, table_seed)
 
