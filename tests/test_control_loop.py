@@ -1,11 +1,10 @@
-"""The run loop's log and timing (issue 13): ``TickLog`` keeps each tick's command, true state
-and observation as they came and builds the columns after the loop; they must equal the
-columns appended one by one as the loop used to (the reference kept here). ``run.json``'s
+"""The run loop's log and timing (issue 13): ``TickLog`` writes each tick's command, true
+state and observation into preallocated columns; they must equal the columns appended one by
+one and stacked, as the loop once did (the reference kept here). ``run.json``'s
 timing splits the whole call into set-up, loop and checks."""
 
 from __future__ import annotations
 
-import gc
 from types import SimpleNamespace
 
 import numpy as np
@@ -69,9 +68,7 @@ def test_log_columns_equal_the_plain_appends(seed: int, n: int, observed: str) -
     rows = _rows(seed, n, observed)
     log = TickLog(n)
     for cmd, true, obs in rows:
-        log.commands.append(cmd)
-        log.states.append(true)
-        log.observations.append(obs)
+        log.add(cmd, true, obs)
     got, want = log.arrays(), _plain_columns(rows)
     assert set(got) == set(want)
     for key, value in want.items():
@@ -82,6 +79,7 @@ def test_log_columns_equal_the_plain_appends(seed: int, n: int, observed: str) -
 
 def test_empty_log_has_no_columns() -> None:
     assert TickLog(10).arrays() == {}
+    assert repr(TickLog(10)) == "TickLog(0 rows, capacity 10)"
 
 
 def test_timing_splits_the_whole_call() -> None:
@@ -126,18 +124,12 @@ def _controller() -> SimpleNamespace:
     return SimpleNamespace(step=step, arm=SimpleNamespace(full_q=lambda q: q))
 
 
-@pytest.mark.parametrize("collecting", [True, False])
-def test_loop_keeps_the_rows_before_a_fault_and_the_collector_as_it_was(collecting: bool) -> None:
+def test_loop_keeps_the_rows_before_a_fault() -> None:
     reference = type("Reference", (), {"dt": 0.002, "__len__": lambda self: 100})()
-    was = gc.isenabled()
-    (gc.enable if collecting else gc.disable)()
-    try:
-        columns, timed, error = run_loop(_FaultyPlant(), _controller(), reference,  # type: ignore[arg-type]
-                                         settle=0.0, max_time=120.0)  # fmt: skip
-        assert gc.isenabled() is collecting
-    finally:
-        (gc.enable if was else gc.disable)()
+    columns, timed, error = run_loop(_FaultyPlant(), _controller(), reference,  # type: ignore[arg-type]
+                                     settle=0.0, max_time=120.0)  # fmt: skip
     assert isinstance(error, RuntimeError)
     assert len(columns["t"]) == 4  # the fourth row was logged before its advance faulted
     assert timed.periods == 3 and timed.plant.size == 3 and timed.controller.size == 4
     assert np.array_equal(columns["force"], np.zeros(4))  # a plant that observes nothing
+    assert columns["collisions"].dtype == np.int64 and "object_pose" not in columns
