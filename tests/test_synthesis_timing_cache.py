@@ -3,14 +3,17 @@ directly at every grid point, with and without the viscous re-solve's ``ṡ``.""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+import pinocchio as pin
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.candidate import Candidate, CandidateArm
 from flexauto.synthesis.kinematic import KinematicStaticStage
 from flexauto.synthesis.task import SynthesisTask
-from flexauto.synthesis.timing import _Problem
+from flexauto.synthesis.timing import _Problem, moving_sign
 
 
 def _door_problem() -> _Problem:
@@ -24,6 +27,21 @@ def _door_problem() -> _Problem:
     return _Problem(arm, task, cand.q_path, 0.0)
 
 
+def _custom_uncached(prob: _Problem, path: Any, s: float) -> np.ndarray:
+    """``prob.custom`` computed directly: dry friction and the task wrench through the tcp
+    Jacobian at ``path(s)``, plus viscous friction at the previous solve's ``ṡ``."""
+    arm = prob.arm
+    q, qs = arm.full(path(s)), path(s, 1)
+    J = pin.computeFrameJacobian(prob.model, prob.data, q, arm.robot.tcp_frame,
+                                 pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
+    F = prob.task.world_wrench(int(prob.step_at(np.array([s]))[0]),
+                               prob.data.oMf[arm.robot.tcp_frame].rotation)  # fmt: skip
+    c = prob.coulomb * moving_sign(qs) + (J.T @ F)[arm.arm]
+    if prob.sd_prev is not None:
+        c = c + prob.viscous * qs * np.interp(s, *prob.sd_prev)
+    return c
+
+
 def test_cached_custom_term_equals_the_direct_one() -> None:
     prob = _door_problem()
     sd = (prob.grid, np.linspace(0.1, 1.0, prob.grid.size))
@@ -32,11 +50,11 @@ def test_cached_custom_term_equals_the_direct_one() -> None:
         prob.sd_prev = sd_prev
         for g in prob.grid[::5]:
             np.testing.assert_array_equal(prob.custom(prob.path, g),
-                                          prob._custom_uncached(prob.path, g))  # fmt: skip
+                                          _custom_uncached(prob, prob.path, g))  # fmt: skip
             checked += 1
         off = 0.5 * (prob.grid[1] + prob.grid[2])  # not a grid point: computed directly
         np.testing.assert_array_equal(prob.custom(prob.path, off),
-                                      prob._custom_uncached(prob.path, off))  # fmt: skip
+                                      _custom_uncached(prob, prob.path, off))  # fmt: skip
     assert checked > 300
     assert np.abs(prob._custom_table()[1]).max() > 0.1  # the wrench and friction are there
 

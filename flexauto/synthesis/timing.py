@@ -179,19 +179,6 @@ class _Problem:
             c = c + self.viscous * qs * np.interp(s, *self.sd_prev)
         return c
 
-    def _custom_uncached(self, path: Any, s: float) -> np.ndarray:
-        """:meth:`custom` computed directly (the test compares the two)."""
-        arm = self.arm
-        q, qs = arm.full(path(s)), path(s, 1)
-        J = pin.computeFrameJacobian(self.model, self.data, q, arm.robot.tcp_frame,
-                                     pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
-        F = self.task.world_wrench(int(self.step_at(np.array([s]))[0]),
-                                   self.data.oMf[arm.robot.tcp_frame].rotation)  # fmt: skip
-        c = self.coulomb * moving_sign(qs) + (J.T @ F)[arm.arm]
-        if self.sd_prev is not None:
-            c = c + self.viscous * qs * np.interp(s, *self.sd_prev)
-        return c
-
     def solve(self, margin: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Grid points and ``ṡ`` at them, or None when infeasible."""
         arm = self.arm
