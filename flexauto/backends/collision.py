@@ -40,14 +40,21 @@ import numpy.typing as npt
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import compile_spec
-from flexauto.backends.collision_pairs import collision_spec, counted_pairs, pairs_only
+from flexauto.backends.collision_pairs import (
+    IGNORED,
+    ROBOT,
+    SCENE,
+    WELDED,
+    collision_spec,
+    counted_pairs,
+    pairs_only,
+)
 from flexauto.errors import BackendError
 
 __all__ = ["TOUCH_TOLERANCE", "CollisionCheck", "CollisionRules", "scene_body_mask"]
 
 TOUCH_TOLERANCE = 1e-3  # [m]: contacts shallower than this are touching, not colliding
 
-IGNORED, ROBOT, WELDED, SCENE = 0, 1, 2, 3  # geom roles
 _kinematics, _collision = mujoco.mj_kinematics, mujoco.mj_collision  # (one look-up, not two)
 
 

@@ -24,7 +24,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-__all__ = ["collision_spec", "counted_pairs", "pairs_only"]
+__all__ = ["IGNORED", "ROBOT", "SCENE", "WELDED", "collision_spec", "counted_pairs", "pairs_only"]
+
+IGNORED, ROBOT, WELDED, SCENE = 0, 1, 2, 3  # geom roles under the collision rules
 
 
 def collision_spec(spec: mujoco.MjSpec) -> bool:
@@ -59,7 +61,7 @@ def counted_pairs(model: mujoco.MjModel, role: np.ndarray) -> list[tuple[int, in
 
     Args:
         model: A compiled world without explicit pairs.
-        role: Each geom's role (``collision.IGNORED``, ``ROBOT``, ``WELDED``, ``SCENE``).
+        role: Each geom's role (``IGNORED``, ``ROBOT``, ``WELDED``, ``SCENE``).
             # (ngeom,)
 
     Returns:
@@ -68,7 +70,7 @@ def counted_pairs(model: mujoco.MjModel, role: np.ndarray) -> list[tuple[int, in
     ct, ca = model.geom_contype, model.geom_conaffinity
     body, weld, parent = model.geom_bodyid, model.body_weldid, model.body_parentid
     excluded = {int(s) & 0xFFFFFFFF for s in model.exclude_signature}
-    robot = (role == 1) | (role == 2)  # ROBOT, WELDED
+    robot = (role == ROBOT) | (role == WELDED)
     live = np.flatnonzero((ct != 0) | (ca != 0))
     out = []
     for i, g1 in enumerate(live):
@@ -77,7 +79,7 @@ def counted_pairs(model: mujoco.MjModel, role: np.ndarray) -> list[tuple[int, in
             if b1 == b2 or not (ct[g1] & ca[g2] or ct[g2] & ca[g1]):
                 continue
             counted = (robot[g1] and robot[g2]) or (
-                {int(role[g1]), int(role[g2])} == {1, 3}  # moving robot, scene body
+                {int(role[g1]), int(role[g2])} == {ROBOT, SCENE}  # moving robot, scene body
             )
             if not counted or ((min(b1, b2) << 16) + max(b1, b2)) in excluded:
                 continue
