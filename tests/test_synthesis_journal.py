@@ -58,3 +58,13 @@ def test_resume_refuses_the_journal_of_other_inputs(
         read_journal(path, _run_id(moved, paper, "time", ()))
     with pytest.raises(SynthesisError, match=r"objective 'time', this run 'energy'"):
         read_journal(path, _run_id(door, paper, "energy", ()))
+
+
+def test_a_journal_without_an_inputs_digest_is_refused_as_such(
+    door: SynthesisTask, paper: ModuleSet, tmp_path: Path
+) -> None:
+    path = tmp_path / "old.partial.jsonl"
+    old = {k: v for k, v in _run_id(door, paper, "time", ()).items() if k != "inputs"}
+    Journal(path, old, append=False).close()
+    with pytest.raises(SynthesisError, match="written before journals held a digest"):
+        read_journal(path, _run_id(door, paper, "time", ()))

@@ -70,6 +70,8 @@ def _differs(head: Any, now: dict[str, Any]) -> str:
     if not isinstance(head, dict):
         return f"its first line is {str(head)[:60]!r}"
     keys = [k for k in now if head.get(k) != now[k]] or [k for k in head if k not in now]
+    if "inputs" not in head:
+        return "it was written before journals held a digest of their inputs"
     what = {"inputs": "the trajectory, task settings, scene or module data"}
     return "; ".join(
         f"{k}: {what[k]} differ" if k in what else f"{k} {head.get(k)!r}, this run {now.get(k)!r}"
