@@ -160,3 +160,17 @@ def test_check_and_run_agree_on_the_slide_near_its_limit(light) -> None:
                             r"margin 0\.003 of its range \[0, 0\.06\]", why), why  # fmt: skip
             with pytest.raises(ControlError, match="start-up IK found no solution"):
                 run_task(assembly, traj, None, RunOptions(q_rest=Q_REST, retime=False))
+
+
+def test_dry_run_of_a_short_task_steps_at_least_dry_steps_times(light) -> None:
+    # A 0.04 s task: the 10 ms dry run would step 4 times and rate the speeds on those steps
+    from flexauto.control.planner import plan_start
+
+    arm = ControlModel.from_assembly(light[0])
+    traj = _task(arm, 0.01)
+    ref = TaskReference.from_arrays(traj["t"] * 0.02, traj["position"], traj["quaternion"])
+    assert len(ref) == 21  # 10 ms steps: 5, fewer than planner.DRY_STEPS (20)
+    q_rest = np.array(Q_REST)
+    coarse = plan_start(arm, ref, q_rest, n_seeds=2, dry_dt=0.01).chosen
+    fine = plan_start(arm, ref, q_rest, n_seeds=2, dry_dt=ref.dt).chosen
+    assert coarse.speed_ratio == fine.speed_ratio > 0

@@ -29,7 +29,13 @@ from flexauto.control.reference import TaskReference
 from flexauto.control.startup import StartupMove, collision_free_via
 from flexauto.errors import ControlError
 
-__all__ = ["BranchRating", "StartPlan", "plan_start"]
+__all__ = ["DRY_STEPS", "BranchRating", "StartPlan", "plan_start"]
+
+DRY_STEPS = 20
+"""Fewest dry-run steps across a task: the CLIK stepped 3 times at 10 ms over a 34 ms task
+(timor's geometric-primitive arm, unlimited acceleration) rated a joint at 1.88x its velocity
+limit and the run was re-timed x2.21; stepped at the 2 ms period the dry run says 0.77x and the
+run's reference peaks at 0.34x (it tracks the ranked 34 ms law, 1.4 mm RMS)."""
 
 CollisionCheck = Callable[[np.ndarray], bool]  # full-model q (nv,) -> collides?
 
@@ -320,9 +326,10 @@ def _dry_run(
     ratio: float,
 ) -> _DryRun:
     """The CLIK run kinematically along ``reference`` from ``q_start`` every ``dry_dt`` [s]
-    (unguarded); the torque ratio (from ``ratio`` on) and ``collides`` checked every 5th
-    step."""
-    stride = max(1, round(dry_dt / reference.dt))
+    (unguarded; shorter on a task of fewer than :data:`DRY_STEPS` such steps, down to the
+    reference's own period); the torque ratio (from ``ratio`` on) and ``collides`` checked
+    every 5th step."""
+    stride = max(1, min(round(dry_dt / reference.dt), len(reference) // DRY_STEPS))
     dt = stride * reference.dt
     limited, hit, smin, speed, speed_joint = False, False, np.inf, 0.0, 0
     # The guarded run clips at the limits minus the CLIK's margin: a branch that needs that
