@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import shutil
 from pathlib import Path
 
 import mujoco
@@ -176,6 +177,15 @@ def test_check_fixed_robot(
                  "--task-config", str(DOOR / "task.toml")])  # fmt: skip
     text = capsys.readouterr().out
     assert code == 3 and "NOT feasible" in text and "not reached" in text
+    # a task for another tool: refused, not judged with the pen
+    shutil.copytree(DOOR, tmp_path / "door")  # the scene files the task file names
+    gripper = tmp_path / "door" / "task.toml"
+    gripper.write_text(gripper.read_text().replace('tool = "pen"', 'tool = "gripper"'))
+    assert 'tool = "gripper"' in gripper.read_text()
+    code = main(["check", "--robot", str(door_run / "best"), "--task", str(traj),
+                 "--task-config", str(gripper)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "tool = 'gripper', but the robot ends in 'pen'" in err, err
 
 
 def test_pick_and_place_with_gripper(tmp_path: Path) -> None:

@@ -145,7 +145,8 @@ def _task_config(args: argparse.Namespace) -> Path | None:
     """The task's ``task.toml``: the scene's, or ``--task-config`` (None without one)."""
     from flexauto.synthesis.task import scenes_dir
 
-    return scenes_dir() / args.scene / "task.toml" if args.scene else args.task_config
+    scene = getattr(args, "scene", None)
+    return scenes_dir() / scene / "task.toml" if scene else args.task_config
 
 
 def _other_situations(args: argparse.Namespace) -> dict[str, SynthesisTask]:
@@ -237,6 +238,22 @@ def _synthesize_into(
     return 0 if result.best is not None else EXIT_INFEASIBLE
 
 
+def _check_tool(last: str, resolve: Callable[[str], str], config: Path | None) -> None:
+    """The robot ends in the tool its task names (``[task] tool`` of ``task.toml``, if any).
+
+    Raises:
+        SynthesisError: It ends in another module.
+    """
+    from flexauto.synthesis.task import read_task_toml
+
+    tool = read_task_toml(config).get("task", {}).get("tool") if config is not None else None
+    if tool and resolve(str(tool)) != last:
+        raise SynthesisError(
+            f"{config}: [task] tool = {tool!r}, but the robot ends in {last!r}; check a robot "
+            f"with that tool, or name its tool ({last!r}) in the task file"
+        )
+
+
 def _check(args: argparse.Namespace) -> int:
     from flexauto.assembly.robot_dir import load_robot
     from flexauto.synthesis.feasibility import check_assembly
@@ -250,6 +267,7 @@ def _check(args: argparse.Namespace) -> int:
         library = module_set.library
         assembly = Assembly.from_string(args.sequence, library)
     task = _load_task(args)
+    _check_tool(assembly.names[-1], library.resolve, _task_config(args))
     rep = check_assembly(assembly, library, task)
     if args.json:
         doc = {
