@@ -1,0 +1,107 @@
+"""The expensive stages on one candidate: what a worker evaluates.
+
+Each candidate runs the expensive stages in order (kinematic + static, collision, time scaling,
+dynamics) until one eliminates it; the stages in ``CONTEXT_STAGES`` also run on every other
+context of the task. :func:`evaluate` is a pure function of (candidate, task), so that any
+executor (:mod:`flexauto.synthesis.executor`) can run it in any process.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+from flexauto.modules.library import ModuleLibrary
+from flexauto.synthesis.candidate import Candidate, Elimination
+from flexauto.synthesis.collision import CollisionStage
+from flexauto.synthesis.dynamics import DynamicReplayStage
+from flexauto.synthesis.kinematic import KinematicStaticStage
+from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.timing import TimeScalingStage
+
+__all__ = ["CONTEXT_STAGES", "EXPENSIVE_STAGES", "EvalContext", "evaluate", "evaluate_timed"]
+
+EXPENSIVE_STAGES = ("kinematic+static", "collision", "time scaling", "dynamics")
+CONTEXT_STAGES = ("kinematic+static", "collision")  # also run on every other context
+_libraries: dict[tuple[str, bool], ModuleLibrary] = {}
+
+
+@dataclass(frozen=True)
+class EvalContext:
+    """What a worker needs to evaluate candidates (sent once per worker).
+
+    Attributes:
+        task: The task.
+        library_root: Module library folder or database (reloaded in each process).
+        repair: Whether the library repairs inertias.
+        contexts: Other situations of the same task the robot will also be run in, by name
+            (e.g. never-demonstrated frame poses, reproduced): each must pass the stages in
+            ``CONTEXT_STAGES`` too. The ranking is on ``task``.
+    """
+
+    task: SynthesisTask
+    library_root: str
+    repair: bool
+    contexts: tuple[tuple[str, SynthesisTask], ...] = ()
+
+    def library(self) -> ModuleLibrary:
+        """The module library, loaded once per process."""
+        key = (self.library_root, self.repair)
+        if key not in _libraries:
+            _libraries[key] = ModuleLibrary.load(self.library_root, repair=self.repair)
+        return _libraries[key]
+
+
+def evaluate(ctx: EvalContext, names: tuple[str, ...]) -> Candidate | Elimination:
+    """Run the expensive stages on one candidate; a pure function of (candidate, task)."""
+    return evaluate_timed(ctx, names)[0]
+
+
+def evaluate_timed(
+    ctx: EvalContext, names: tuple[str, ...]
+) -> tuple[Candidate | Elimination, dict[str, float]]:
+    """:func:`evaluate` with the wall time each stage took [s] (the stage results are the same).
+
+    The stages in ``CONTEXT_STAGES`` also run on every one of ``ctx.contexts`` after the task
+    itself; the first context that fails eliminates the candidate at that stage.
+    """
+    library = ctx.library()
+    stages: list[Any] = [
+        KinematicStaticStage(), CollisionStage(), TimeScalingStage(), DynamicReplayStage(),
+    ]  # fmt: skip
+    cand = Candidate(names)
+    others = [Candidate(names) for _ in ctx.contexts]
+    times: dict[str, float] = {}
+    for stage in stages:
+        t0 = time.perf_counter()
+        res, others = _apply(stage, cand, others, ctx, library)
+        times[stage.name] = time.perf_counter() - t0
+        if isinstance(res, Elimination):
+            return res, times
+        cand = res
+    return cand, times
+
+
+def _apply(
+    stage: Any, cand: Candidate, others: list[Candidate], ctx: EvalContext, library: ModuleLibrary
+) -> tuple[Candidate | Elimination, list[Candidate]]:
+    """``stage`` on the task, then (a ``CONTEXT_STAGES`` stage) on each of ``ctx.contexts``.
+
+    Returns:
+        The candidate after the stage, or the elimination (a context's reason starts with
+        ``context <name>:``), and the candidates of the contexts after it.
+    """
+    out = stage.apply([cand], ctx.task, library)
+    if out.eliminated:
+        return out.eliminated[0], others
+    if stage.name not in CONTEXT_STAGES:
+        return out.survivors[0], others
+    after = []
+    for (label, task), other in zip(ctx.contexts, others, strict=True):
+        res = stage.apply([other], task, library)
+        if res.eliminated:
+            e = res.eliminated[0]
+            return replace(e, reason=f"context {label}: {e.reason}"), others
+        after.append(res.survivors[0])
+    return out.survivors[0], after
