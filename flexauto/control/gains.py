@@ -2,7 +2,9 @@
 
 The defaults are generated, not tuned per assembly: the tracker's ``K`` is a bandwidth times
 the diagonal of the mass matrix at the rest pose, so the same numbers fit a 40 N m wrist and
-a 75 N m shoulder module (reflected rotor inertia included).
+a 75 N m shoulder module (reflected rotor inertia included). On an arm without rotor inertia
+that ``K`` can exceed what the control period holds stable; the tracker then caps it
+(:data:`~flexauto.control.tracker.STABILITY_BUDGET`).
 """
 
 from __future__ import annotations
@@ -31,7 +33,9 @@ class Gains:
             to damped least squares.
         dls_lambda: Largest damping factor ``λ`` of the damped least squares (reached at
             ``σ_min = 0``).
-        tracker_bandwidth: ``K = tracker_bandwidth · diag(M(q_rest))`` [1/s].
+        tracker_bandwidth: ``K = tracker_bandwidth · diag(M(q_rest))`` [1/s], scaled down
+            where the control period could not hold it stable (an arm without rotor inertia:
+            :func:`~flexauto.control.tracker.sampled_gain`).
         k_v: Joint-space gain ``K_V`` of ``q̇_a`` and ``r`` [1/s]. A steady disturbance
             torque ``d`` leaves ``e = d / (K K_V)``: 100 (was 60) holds the door's sliding
             friction at the ranked speed (10-15 N at the pen tip) to a 0.21 mm RMS error.
