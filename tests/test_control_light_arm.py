@@ -21,7 +21,7 @@ from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
 from flexauto.control.run import RunOptions, run_task
 from flexauto.control.tracker import STABILITY_BUDGET, PassivityTracker, sampled_gain
-from flexauto.errors import ControlError, FlexautoError
+from flexauto.errors import AssemblyError, ControlError
 from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.feasibility import check_assembly
 from flexauto.synthesis.task import SynthesisTask
@@ -123,10 +123,12 @@ def test_light_arm_tracks_in_the_twin_only_with_the_cap(light, monkeypatch) -> N
 def test_limit_margin_rule() -> None:
     m = limit_margin([-3.0, 0.0, -0.1], [3.0, 0.06, 0.1])
     assert m.tolist() == [0.02, 0.05 * 0.06, 0.05 * 0.2]
-    with pytest.raises(FlexautoError, match=r"fraction=0\.5"):
+    with pytest.raises(AssemblyError, match=r"fraction=0\.5"):
         limit_margin([0.0], [1.0], 0.02, 0.5)
-    with pytest.raises(FlexautoError, match="cap=-1"):
+    with pytest.raises(AssemblyError, match="cap=-1"):
         limit_margin([0.0], [1.0], -1.0)
+    with pytest.raises(AssemblyError, match=r"joint 1: upper limit -0\.1 below lower 0\.1"):
+        limit_margin([0.0, 0.1], [1.0, -0.1])
 
 
 def test_margin_is_per_joint_in_its_unit(light) -> None:

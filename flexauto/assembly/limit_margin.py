@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from flexauto.errors import FlexautoError
+from flexauto.errors import AssemblyError
 
 __all__ = ["CLIK_MARGIN", "GUARD_MARGIN", "limit_margin"]
 
@@ -40,12 +40,20 @@ def limit_margin(
         The margins, each in its joint's unit.  # (n,)
 
     Raises:
-        FlexautoError: ``cap`` or ``fraction`` is negative or not finite, or ``fraction``
-            is 0.5 or more (nothing of the range would be left).
+        AssemblyError: ``cap`` or ``fraction`` is negative or not finite, ``fraction`` is
+            0.5 or more (nothing of the range would be left), or a joint's upper limit is
+            below its lower one.
     """
     if not (np.isfinite(cap) and cap >= 0):
-        raise FlexautoError(f"limit margin cap={cap!r} must be finite and >= 0")
+        raise AssemblyError(f"limit margin cap={cap!r} must be finite and >= 0")
     if not (np.isfinite(fraction) and 0 <= fraction < 0.5):
-        raise FlexautoError(f"limit margin fraction={fraction!r} must be in [0, 0.5)")
+        raise AssemblyError(f"limit margin fraction={fraction!r} must be in [0, 0.5)")
     span = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)  # (n,)
+    if np.any(span < 0):
+        j = int(np.argmax(span < 0))
+        raise AssemblyError(
+            f"joint {j}: upper limit {float(np.ravel(upper)[j])!r} below lower "
+            f"{float(np.ravel(lower)[j])!r}; "
+            "limits must satisfy lower <= upper"
+        )
     return np.minimum(cap, fraction * span)

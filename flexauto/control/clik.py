@@ -154,9 +154,6 @@ class Clik:
         self._vmax_f = self._vmax.tolist()
         self._lo_f, self._hi_f = self._lo.tolist(), self._hi.tolist()
         self._dt, self._dtv = 0.0, np.zeros(arm.n)  # the step's dt, as a vector
-        g = gains
-        self._kv6 = np.array([g.kv, g.kv, g.kv, g.kw, g.kw, g.kw])  # (6,)
-        self._kp6 = np.array([g.kp, g.kp, g.kp, g.ko, g.ko, g.ko])  # (6,)
 
     @property
     def limits(self) -> tuple[np.ndarray, np.ndarray]:

@@ -109,8 +109,6 @@ class Controller:
         self._nv = arm.nv
         self._has_grippers = bool(arm.grippers.size)
         self._set_reference_rows()
-        grip = reference.signals.get("grip")
-        self._grip = None if grip is None else np.asarray(grip, dtype=float)
         self.phase = 0
         self.fault = ""
         self.ik_steps = 0
