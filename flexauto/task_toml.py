@@ -18,6 +18,7 @@ from flexauto.errors import FlexautoError, SceneError
 from flexauto.files import (
     check_keys,
     float_array,
+    read_json,
     read_text,
     read_toml,
     table,
@@ -142,4 +143,34 @@ def read_task_toml(path: Path | str, error: type[FlexautoError] = SceneError) ->
         where = f"{src}: frames.{name}"
         check_keys(table(spec, where, error), POSE_KEYS, where, error)
         _pose(spec, "position", "quaternion", where, error)
+    _check_events(events, set(frames) | _frames_file_names(folder, task, error), src, error)
     return raw
+
+
+def _frames_file_names(folder: Path, task: dict[str, Any], error: type[FlexautoError]) -> set[str]:
+    """The frame names of the ``task.frames`` file (none without one)."""
+    if "frames" not in task:
+        return set()
+    path = _inside(folder, task["frames"], f"{folder}: task.frames", error, absolute=True)
+    if not path.is_file():
+        return set()
+    doc = read_json(path, error)
+    named = doc.get("frames", {}) if isinstance(doc, dict) else {}
+    return set(named) if isinstance(named, dict) else set()
+
+
+def _check_events(events: list[Any], known: set[str], src: str, error: type[FlexautoError]) -> None:
+    """Each ``[[task.events]]`` names a known frame and a ``grip`` of ``rise`` or ``fall``.
+
+    Raises:
+        error: An event names a frame neither ``[frames]`` nor the frames file defines, or
+            another ``grip``.
+    """
+    for i, ev in enumerate(events):
+        where = f"{src}: task.events[{i}]"
+        frame = ev.get("frame")
+        if frame is not None and known and frame not in known:
+            raise error(f"{where}: frame = {frame!r} is not a task frame; known: {sorted(known)}")
+        grip = ev.get("grip")
+        if grip is not None and grip not in ("rise", "fall"):
+            raise error(f"{where}: grip = {grip!r}; expected 'rise' or 'fall'")

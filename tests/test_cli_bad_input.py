@@ -406,6 +406,25 @@ def test_synthesize_bad_task_toml(ws: Path, name: str, capsys: pytest.CaptureFix
     assert str(path) in line and needle in line
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [('frame = "pick"', 'frame = "pik"', "frame = 'pik' is not a task frame; known: ['pick', "),
+     ('grip = "fall"', 'grip = "down"', "grip = 'down'; expected 'rise' or 'fall'")],
+)  # fmt: skip
+def test_task_events_name_known_frames(
+    ws: Path, old: str, new: str, needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scene = ws / "pp"
+    shutil.copytree(SCENES / "pick_place", scene, ignore=shutil.ignore_patterns("demos"))
+    path = scene / "task.toml"
+    assert old in path.read_text()
+    path.write_text(path.read_text().replace(old, new))
+    argv = ["synthesize", "--task", str(TRAJ), "--task-config", str(path),
+            "--out", str(ws / "out"), "--quiet"]  # fmt: skip
+    line = refused(argv, ws / "out", capsys)
+    assert str(path) in line and "task.events[" in line and needle in line
+
+
 # --- workers, contexts, demo -----------------------------------------------------------------
 
 
