@@ -90,8 +90,6 @@ class TcpGroup:
     def __init__(
         self, modules: Sequence[ModuleData], counts: Sequence[int], task: SynthesisTask
     ) -> None:
-        self.modules = list(modules)
-        self.counts = tuple(counts)
         self.shapes = TcpShapes(modules, counts, task)  # the groups' geometry
         self.scene = self.shapes.scene
         self.poses = WristPoses.of(task)
