@@ -191,15 +191,10 @@ def _synthesize_into(
     from flexauto.synthesis.pipeline import synthesize
     from flexauto.synthesis.progress import StageProgress
     from flexauto.synthesis.report import write_outputs
-    from flexauto.synthesis.task import read_task_toml
 
     if args.task_config is not None and args.task is None:
         raise SynthesisError("--task-config goes with --task traj.npz")
-    ee = args.ee
-    if ee is None:
-        cfg = _task_config(args)
-        if cfg is not None and Path(cfg).is_file():
-            ee = read_task_toml(cfg).get("task", {}).get("tool")
+    ee = args.ee if args.ee is not None else _task_tool(_task_config(args))
     module_set = load_inventory(args, ee)
     for line in module_set.library.repairs:
         print(f"repaired inertia: {line}", file=sys.stderr)
@@ -238,15 +233,22 @@ def _synthesize_into(
     return 0 if result.best is not None else EXIT_INFEASIBLE
 
 
+def _task_tool(config: Path | None) -> str | None:
+    """The tool ``[task] tool`` of the task's ``task.toml`` names (None without either)."""
+    from flexauto.synthesis.task import read_task_toml
+
+    if config is None or not Path(config).is_file():
+        return None
+    return read_task_toml(config).get("task", {}).get("tool")
+
+
 def _check_tool(last: str, resolve: Callable[[str], str], config: Path | None) -> None:
     """The robot ends in the tool its task names (``[task] tool`` of ``task.toml``, if any).
 
     Raises:
         SynthesisError: It ends in another module.
     """
-    from flexauto.synthesis.task import read_task_toml
-
-    tool = read_task_toml(config).get("task", {}).get("tool") if config is not None else None
+    tool = _task_tool(config)
     if tool and resolve(str(tool)) != last:
         raise SynthesisError(
             f"{config}: [task] tool = {tool!r}, but the robot ends in {last!r}; check a robot "
