@@ -131,9 +131,11 @@ def read_task_toml(path: Path | str, error: type[FlexautoError] = SceneError) ->
     scene = table(raw.get("scene", {}), f"{src}: [scene]", error)
     check_keys(scene, SCENE_KEYS, f"{src}: [scene]", error)
     folder = path.parent
-    for key in ("demos", "frames", "ground_truth"):
-        if key in task:
-            _inside(folder, task[key], f"{src}: task.{key}", error, absolute=True)
+    paths = {
+        key: _inside(folder, task[key], f"{src}: task.{key}", error, absolute=True)
+        for key in ("demos", "frames", "ground_truth")
+        if key in task
+    }
     if "mjcf" in scene:
         xml = _inside(folder, scene["mjcf"], f"{src}: scene.mjcf", error, absolute=True)
         if xml.is_file():
@@ -143,16 +145,13 @@ def read_task_toml(path: Path | str, error: type[FlexautoError] = SceneError) ->
         where = f"{src}: frames.{name}"
         check_keys(table(spec, where, error), POSE_KEYS, where, error)
         _pose(spec, "position", "quaternion", where, error)
-    _check_events(events, set(frames) | _frames_file_names(folder, task, error), src, error)
+    _check_events(events, set(frames) | _frame_names(paths.get("frames"), error), src, error)
     return raw
 
 
-def _frames_file_names(folder: Path, task: dict[str, Any], error: type[FlexautoError]) -> set[str]:
+def _frame_names(path: Path | None, error: type[FlexautoError]) -> set[str]:
     """The frame names of the ``task.frames`` file (none without one)."""
-    if "frames" not in task:
-        return set()
-    path = _inside(folder, task["frames"], f"{folder}: task.frames", error, absolute=True)
-    if not path.is_file():
+    if path is None or not path.is_file():
         return set()
     doc = read_json(path, error)
     named = doc.get("frames", {}) if isinstance(doc, dict) else {}
