@@ -25,7 +25,7 @@ from flexauto.files import (
     unit_quaternions,
 )
 
-__all__ = ["TASK_KEYS", "check_scene_xml", "read_task_toml"]
+__all__ = ["TASK_KEYS", "check_scene_xml", "check_task_values", "read_task_toml"]
 
 TOP_KEYS = ("task", "robot", "scene", "frames")
 TASK_KEYS = ("name", "tool", "required_dof", "free_tool_axis_rotation", "wrench",
@@ -125,6 +125,7 @@ def read_task_toml(path: Path | str, error: type[FlexautoError] = SceneError) ->
         d = task["duration"]
         if isinstance(d, bool) or not isinstance(d, int | float) or not 0 < d <= 1e5:
             raise error(f"{src}: task.duration = {d!r}: expected seconds in (0, 1e5]")
+    check_task_values(task, src, error)
     robot = table(raw.get("robot", {}), f"{src}: [robot]", error)
     check_keys(robot, ROBOT_KEYS, f"{src}: [robot]", error)
     _pose(robot, "base_position", "base_quaternion", f"{src}: robot", error)
@@ -147,6 +148,41 @@ def read_task_toml(path: Path | str, error: type[FlexautoError] = SceneError) ->
         _pose(spec, "position", "quaternion", where, error)
     _check_events(events, set(frames) | _frame_names(paths.get("frames"), error), src, error)
     return raw
+
+
+def _integer(task: dict[str, Any], key: str, low: int, high: int | None) -> bool:
+    v = task[key]
+    return isinstance(v, int) and not isinstance(v, bool) and low <= v <= (high or v)
+
+
+def check_task_values(task: dict[str, Any], src: str, error: type[FlexautoError]) -> None:
+    """The ``[task]`` values every command reads have their type and range, so ``run`` and
+    ``describe`` refuse what ``synthesize`` and ``check`` refuse (one reader for all).
+
+    Raises:
+        error: A name, tool or object that is not a string, ``required_dof`` not an integer
+            1..6, ``samples`` not an integer >= 2, ``free_tool_axis_rotation`` not a boolean,
+            ``wrench`` not 6 finite numbers, ``wrench_while`` other than ``'grip'``,
+            ``object_mass`` not a finite number >= 0.
+    """
+    for key in ("name", "tool", "object"):
+        if key in task and (not isinstance(task[key], str) or not task[key]):
+            raise error(f"{src}: task.{key} = {task[key]!r}: expected a non-empty string")
+    if "required_dof" in task and not _integer(task, "required_dof", 1, 6):
+        raise error(f"{src}: task.required_dof = {task['required_dof']!r} must be an integer 1..6")
+    if "samples" in task and not _integer(task, "samples", 2, None):
+        raise error(f"{src}: task.samples = {task['samples']!r} must be an integer >= 2")
+    free = task.get("free_tool_axis_rotation", False)
+    if not isinstance(free, bool):
+        raise error(f"{src}: task.free_tool_axis_rotation = {free!r}: expected true or false")
+    if "wrench" in task:
+        float_array(task["wrench"], f"{src}: task.wrench [N, N m]", error, shape=(6,),
+                    max_abs=1e6)  # fmt: skip
+    if task.get("wrench_while", "grip") != "grip":
+        raise error(f"{src}: task.wrench_while = {task['wrench_while']!r}; only 'grip'")
+    mass = task.get("object_mass", 0.0)
+    if isinstance(mass, bool) or not isinstance(mass, int | float) or not 0 <= mass < 1e6:
+        raise error(f"{src}: task.object_mass = {mass!r}: expected kilograms >= 0")
 
 
 def _frame_names(path: Path | None, error: type[FlexautoError]) -> set[str]:

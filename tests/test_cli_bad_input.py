@@ -425,6 +425,36 @@ def test_task_events_name_known_frames(
     assert str(path) in line and "task.events[" in line and needle in line
 
 
+TASK_VALUES = {  # [task] line of the door's task.toml -> a malformed value, the message
+    "wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]": (
+        'wrench = ["a", 0, 20, 0, 0, 0]', "task.wrench [N, N m]: expected numbers"),
+    "samples = 20": ('samples = "20"', "task.samples = '20' must be an integer >= 2"),
+    "required_dof = 5": ("required_dof = 5.5", "task.required_dof = 5.5 must be an integer"),
+    "free_tool_axis_rotation = true": (
+        'free_tool_axis_rotation = "yes"', "free_tool_axis_rotation = 'yes': expected true or"),
+    'tool = "pen"': ("tool = 3", "task.tool = 3: expected a non-empty string"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("line", list(TASK_VALUES))
+def test_task_values_refused_alike_by_every_command(
+    ws: Path, robot: Path, line: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A malformed [task] value is one exit-2 message from synthesize, check and run (run
+    accepted a string wrench with a traceback, and string samples or dof silently)."""
+    bad, needle = TASK_VALUES[line]
+    path = _task_toml(ws, lambda s: s.replace(line, bad, 1))
+    out = str(ws / "out")
+    for argv in (
+        ["synthesize", "--task", str(TRAJ), "--task-config", str(path), "--out", out, "--quiet"],
+        ["check", "--robot", str(robot), "--task", str(TRAJ), "--task-config", str(path)],
+        ["run", "--robot", str(robot), "--task", str(TRAJ), "--scene", str(path.parent),
+         "--timing", "task", "--out", out],
+    ):  # fmt: skip
+        got = refused(argv, ws / "out", capsys)
+        assert str(path) in got and needle in got, got
+
+
 # --- workers, contexts, demo -----------------------------------------------------------------
 
 
