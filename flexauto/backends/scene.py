@@ -21,7 +21,10 @@ from flexauto.geometry import SE3
 from flexauto.paths import data_dir
 from flexauto.task_toml import check_scene_xml, read_task_toml
 
-__all__ = ["SCENES_ROOT", "SceneSetup", "build_world", "find_scene", "world_name", "world_spec"]
+__all__ = [
+    "SCENES_ROOT", "SceneSetup", "build_world", "find_scene", "scene_mjcf", "world_name",
+    "world_spec",
+]  # fmt: skip
 
 SCENES_ROOT = data_dir("scenes")
 
@@ -34,12 +37,23 @@ def find_scene(name: str | Path) -> Path:
     """
     path = Path(name)
     for candidate in (path, SCENES_ROOT / str(name)):
-        if (candidate / "scene.xml").is_file():
+        if (candidate / "scene.xml").is_file() or (candidate / "task.toml").is_file():
             return candidate
     shipped = sorted(p.name for p in SCENES_ROOT.glob("*") if (p / "scene.xml").is_file())
     raise BackendError(
-        f"unknown scene {str(name)!r}; shipped scenes: {shipped} (or a folder with scene.xml)"
+        f"unknown scene {str(name)!r}; shipped scenes: {shipped} (or a folder with scene.xml "
+        "or task.toml)"
     )
+
+
+def scene_mjcf(folder: Path, raw: dict[str, Any]) -> Path | None:
+    """The scene MJCF of a scene folder, as synthesis reads it: its ``task.toml``'s
+    ``scene.mjcf`` (relative to the folder), else ``scene.xml`` where there is one, else None
+    (the robot alone)."""
+    mjcf = raw.get("scene", {}).get("mjcf")
+    if mjcf is not None:
+        return folder / str(mjcf)
+    return folder / "scene.xml" if (folder / "scene.xml").is_file() else None
 
 
 def _pose(table: dict[str, Any], pos: str, quat: str) -> SE3:
@@ -80,7 +94,11 @@ class SceneSetup:
         raw: dict[str, Any] = {}
         if toml_path.is_file():
             raw = read_task_toml(toml_path, BackendError)
-        check_scene_xml(folder / "scene.xml", BackendError)  # includes/assets stay inside
+        xml = scene_mjcf(folder, raw)
+        if xml is not None and not xml.is_file():
+            raise BackendError(f"{toml_path}: scene.mjcf = {str(xml.name)!r}: no file {xml}")
+        if xml is not None:
+            check_scene_xml(xml, BackendError)  # includes/assets stay inside
         task, robot = raw.get("task", {}), raw.get("robot", {})
         wrench = np.array(task.get("wrench", [0.0] * 6), dtype=float)
         if wrench.shape != (6,):
@@ -102,7 +120,7 @@ class SceneSetup:
     @property
     def xml(self) -> Path | None:
         """The scene MJCF."""
-        return None if self.folder is None else self.folder / "scene.xml"
+        return None if self.folder is None else scene_mjcf(self.folder, self.raw)
 
     def __repr__(self) -> str:
         return f"SceneSetup({self.name!r}, tool={self.tool!r}, frames={list(self.frames)})"

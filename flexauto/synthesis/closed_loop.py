@@ -103,9 +103,9 @@ def ranked_law(trajectory: dict[str, np.ndarray], task: Any) -> TimeLaw:
 def closed_loop_stage(task: Any, tolerance: float = DEFAULT_TOLERANCE) -> ClosedLoopStage | str:
     """The stage for ``task``, or why it cannot run."""
     folder = getattr(task, "folder", None)
-    if folder is None or not (folder / "scene.xml").is_file():
+    if folder is None or getattr(task, "scene_xml", None) is None:
         return (
             "simulation in the loop not run: the task has no scene folder "
-            "(scene.xml next to task.toml) for the twin"
+            "(task.toml with a scene.mjcf) for the twin"
         )
     return ClosedLoopStage(tolerance)

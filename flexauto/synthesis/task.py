@@ -143,13 +143,15 @@ def _base_pose(robot: dict[str, Any], where: str) -> SE3:
 
 
 def _scene_file(scene: dict[str, Any], root: Path | None, where: str) -> Path | None:
-    """The scene MJCF of ``scene.mjcf`` (relative to ``root``), or None without one.
+    """The scene MJCF of ``scene.mjcf`` (relative to ``root``); without one the folder's
+    ``scene.xml`` where there is one (as ``run`` reads the scene folder), else None.
 
     Raises:
         SynthesisError: The file does not exist.
     """
     if "mjcf" not in scene:
-        return None
+        default = None if root is None else root / "scene.xml"
+        return default if default is not None and default.is_file() else None
     scene_xml = Path(scene["mjcf"])
     if not scene_xml.is_absolute() and root is not None:
         scene_xml = root / scene_xml

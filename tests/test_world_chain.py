@@ -1,0 +1,94 @@
+"""A task world nobody shipped (``tests/worlds.py``), through every stage: the stages agree.
+
+The wipe world (a pen pressing a stroke across a tilted plate) is written through the public
+file formats only; these tests learn, reproduce, synthesize, check and run it through the CLI
+and compare what the stages say about one robot, and read variants of its files that the
+shipped scenes never exercise (a scene MJCF under another name, a force at or below the
+pen spring's preload).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from worlds import make_wipe
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.scene import SceneSetup, build_world, find_scene
+from flexauto.cli import main
+from flexauto.modules.library import ModuleLibrary
+from flexauto.synthesis.closed_loop import ClosedLoopStage, closed_loop_stage
+from flexauto.synthesis.task import SynthesisTask
+
+pytestmark = pytest.mark.slow
+
+ROBOT = "base,pb145,link350,pb115,link350,pb145,pen"  # the paper kit's best on this world
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The wipe world (pressing 10 N: the pen spring's preload) and its reproduced task."""
+    root = tmp_path_factory.mktemp("wipe")
+    scene = make_wipe(root / "wipe", plate=(0.45, 0.1, 0.08, 20.0, 20.0), demos=(
+        (0.43, 0.08, 0.07, 15.0, 15.0), (0.47, 0.13, 0.09, 25.0, 25.0),
+        (0.46, 0.06, 0.08, 18.0, 10.0), (0.42, 0.12, 0.10, 23.0, 28.0),
+    ))  # fmt: skip
+    assert main(["learn", str(scene / "demos"), "--out", str(root / "model.npz")]) == 0
+    assert main(["reproduce", str(root / "model.npz"), "--frames", str(scene / "frames.json"),
+                 "--out", str(root / "traj.npz")]) == 0  # fmt: skip
+    return scene
+
+
+def _traj(world: Path) -> Path:
+    return world.parent / "traj.npz"
+
+
+def _moved_plate(folder: Path, dz: float) -> None:
+    """Write ``folder/scene.xml`` with the plate ``dz`` higher than in the world's file."""
+    text = (folder / "scene.xml").read_text()
+    pos = text.split('<body name="plate" pos="')[1].split('"')[0]
+    x, y, z = (float(v) for v in pos.split())
+    (folder / "scene.xml").write_text(text.replace(pos, f"{x} {y} {z + dz}"))
+
+
+def test_scene_mjcf_named_in_task_toml_is_the_run_world(world: Path, tmp_path: Path) -> None:
+    """``scene.mjcf = "world.xml"``: synthesis, the closed-loop stage and the run read that
+    file (the run looked for ``scene.xml`` only: 'unknown scene' without one, the other
+    world beside a stale one; the closed-loop stage was skipped)."""
+    folder = tmp_path / "renamed"
+    shutil.copytree(world, folder, ignore=shutil.ignore_patterns("demos"))
+    (folder / "scene.xml").rename(folder / "world.xml")
+    toml = folder / "task.toml"
+    toml.write_text(toml.read_text().replace('mjcf = "scene.xml"', 'mjcf = "world.xml"'))
+    assert find_scene(folder) == folder
+    setup = SceneSetup.load(folder)
+    assert setup.xml == folder / "world.xml"
+    task = SynthesisTask.from_files(_traj(world), toml)
+    assert task.scene_xml == folder / "world.xml"
+    assert isinstance(closed_loop_stage(task), ClosedLoopStage)
+    # a stale scene.xml beside it (the plate 10 cm higher) is not read by anyone
+    shutil.copy(folder / "world.xml", folder / "scene.xml")
+    _moved_plate(folder, 0.1)
+    robot = Assembly.from_string(ROBOT, ModuleLibrary.from_folder())
+    model = build_world(robot, SceneSetup.load(folder), {})
+    plate = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "plate")
+    want = SceneSetup.load(world).raw["frames"]["plate"]["position"]
+    assert np.allclose(model.body_pos[plate], want, atol=1e-9)
+
+
+def test_scene_xml_without_mjcf_key_is_read_by_synthesis_too(world: Path, tmp_path: Path) -> None:
+    """A ``task.toml`` without ``scene.mjcf`` beside a ``scene.xml``: the run reads the
+    ``scene.xml``, and so does synthesis (it planned in an empty world)."""
+    folder = tmp_path / "nokey"
+    shutil.copytree(world, folder, ignore=shutil.ignore_patterns("demos"))
+    toml = folder / "task.toml"
+    toml.write_text(toml.read_text().replace('mjcf = "scene.xml"\n', ""))
+    assert SceneSetup.load(folder).xml == folder / "scene.xml"
+    assert SynthesisTask.from_files(_traj(world), toml).scene_xml == folder / "scene.xml"
+    (folder / "scene.xml").unlink()  # neither: the robot alone for both
+    assert SceneSetup.load(folder).xml is None
+    assert SynthesisTask.from_files(_traj(world), toml).scene_xml is None

@@ -1,0 +1,170 @@
+"""Generated task worlds nobody shipped, written through the public file formats only.
+
+``make_wipe(root, ...)`` writes a scene folder a user could have written: ``task.toml``,
+``scene.xml`` (a tilted plate on a post at a new pose), ``frames.json`` (the production
+situation) and ``demos/`` (seeded synthetic demonstrations, :func:`flexauto.demos.synthetic.
+demonstrate`, of a straight pressing stroke across the plate, each with the plate somewhere
+else). The pen presses ``force`` newtons along its axis, rotation about it free. Keywords vary
+the world: the plate's pose, tilt, stroke length, force, number of demonstrations and what the
+files say, so tests can build a harder or a broken one.
+
+Used by ``tests/test_world_chain.py`` (learn -> reproduce -> synthesize -> check -> run through
+the CLI) and by hand (``python tests/worlds.py OUT``).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from flexauto.demos.io import frames_to_json, write_csv
+from flexauto.demos.synthetic import demonstrate
+from flexauto.geometry import SE3
+
+__all__ = ["PLATE", "make_wipe", "plate_pose"]
+
+PLATE = (0.40, 0.12, 0.20, 35.0, 20.0)  # shipped situation: x, y, z [m], tilt, yaw [deg]
+DEMO_PLATES = (  # the demonstrated situations (x, y, z, tilt, yaw) around it
+    (0.38, 0.10, 0.19, 30.0, 15.0),
+    (0.42, 0.15, 0.21, 40.0, 25.0),
+    (0.41, 0.08, 0.20, 33.0, 10.0),
+    (0.37, 0.14, 0.22, 38.0, 28.0),
+)
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) of rotation matrices (M, 3, 3), sign-continuous with w >= 0 first."""
+    from scipy.spatial.transform import Rotation
+
+    xyzw = Rotation.from_matrix(R).as_quat()
+    q = xyzw[..., [3, 0, 1, 2]]
+    return q * np.where(q[..., :1] < 0, -1.0, 1.0)
+
+
+def plate_pose(x: float, y: float, z: float, tilt_deg: float, yaw_deg: float) -> SE3:
+    """Plate frame: z out of the plate surface, tilted ``tilt`` towards the robot (about the
+    plate's y), then turned ``yaw`` about the world z; origin at the surface centre."""
+    t, w = np.deg2rad(tilt_deg), np.deg2rad(yaw_deg)
+    Ry = np.array([[np.cos(t), 0, -np.sin(t)], [0, 1, 0], [np.sin(t), 0, np.cos(t)]])
+    Rz = np.array([[np.cos(w), -np.sin(w), 0], [np.sin(w), np.cos(w), 0], [0, 0, 1]])
+    return SE3(Rz @ Ry, [x, y, z])
+
+
+def _minjerk(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x**3 * (10 - 15 * x + 6 * x**2)
+
+
+def wipe_motion(pose: SE3, stroke: float) -> Callable[[np.ndarray], dict[str, np.ndarray]]:
+    """Approach from 6 cm above the plate, press a stroke along plate y, retreat (world)."""
+
+    def motion(s: np.ndarray) -> dict[str, np.ndarray]:
+        u = _minjerk((s - 0.15) / 0.7)
+        y = stroke * (u - 0.5)
+        x = 0.01 * np.sin(np.pi * u)
+        lift = 0.06 * (1 - _minjerk(s / 0.15)) + 0.06 * _minjerk((s - 0.85) / 0.15)
+        local = np.column_stack([x, y, lift])
+        # tool z into the plate (-plate z), tool x along the stroke
+        Rl = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # columns x, y, z
+        R = pose.rotation @ Rl
+        contact = _minjerk((s - 0.1) / 0.05) * (1 - _minjerk((s - 0.85) / 0.05))
+        n = np.outer(contact, R[:, 2])
+        pos = pose.apply(local)
+        return {"position": pos, "quaternion": _quat(np.repeat(R[None], len(s), 0)), "normal": n}
+
+    return motion
+
+
+def _f(v: np.ndarray | list[float]) -> str:
+    return " ".join(f"{float(x):.9g}" for x in v)
+
+
+def _toml_vec(v: np.ndarray | list[float]) -> str:
+    return "[" + ", ".join(f"{float(x):.9g}" for x in v) + "]"
+
+
+SCENE_XML = """<mujoco model="wipe_scene">
+  <compiler angle="radian"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="2 2 0.1"/>
+    <body name="plate" pos="{pos}" quat="{quat}">
+      <geom name="plate" type="box" pos="0 0 -0.006" size="0.09 0.14 0.006"/>
+      <body name="plate_post" pos="0 0 -0.05">
+        <geom name="plate_post" type="box" size="0.02 0.02 0.03"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def make_wipe(
+    root: Path,
+    *,
+    seed: int = 7,
+    plate: tuple[float, float, float, float, float] = PLATE,
+    demos: tuple[tuple[float, float, float, float, float], ...] = DEMO_PLATES,
+    stroke: float = 0.16,
+    force: float = 10.0,
+    duration: float = 4.0,
+    required_dof: int = 5,
+    samples: int = 12,
+    extra_task: str = "",
+) -> Path:
+    """Write a wipe world into ``root`` (created); returns ``root``.
+
+    Args:
+        root: Scene folder to write.
+        seed: Seed of the synthetic demonstrator.
+        plate: The production situation (x, y, z [m], tilt, yaw [deg]).
+        demos: The demonstrated situations, one demonstration each.
+        stroke: Stroke length along the plate [m].
+        force: Pressing force along the pen axis [N].
+        duration: Nominal duration of a demonstration [s].
+        required_dof: ``[task] required_dof``.
+        samples: ``[task] samples``.
+        extra_task: TOML lines appended to ``[task]`` verbatim.
+    """
+    rng = np.random.default_rng(seed)
+    root = Path(root)
+    (root / "demos").mkdir(parents=True, exist_ok=True)
+    for k, spec in enumerate(demos, start=1):
+        pose = plate_pose(*spec)
+        cols = demonstrate(wipe_motion(pose, stroke), duration, rng)
+        write_csv(root / "demos" / f"wipe_{k}.csv", cols)
+        (root / "demos" / f"wipe_{k}.frames.json").write_text(frames_to_json({"plate": pose}))
+    shipped = plate_pose(*plate)
+    (root / "frames.json").write_text(frames_to_json({"plate": shipped}))
+    (root / "scene.xml").write_text(
+        SCENE_XML.format(pos=_f(shipped.translation), quat=_f(shipped.quaternion))
+    )
+    (root / "task.toml").write_text(
+        "[task]\n"
+        'name = "wipe"\n'
+        'tool = "pen"\n'
+        f"required_dof = {required_dof}\n"
+        "free_tool_axis_rotation = true\n"
+        f"wrench = [0.0, 0.0, {force}, 0.0, 0.0, 0.0]\n"
+        f"samples = {samples}\n"
+        f"duration = {duration}\n"
+        'demos = "demos"\n'
+        'frames = "frames.json"\n'
+        f"{extra_task}"
+        "\n[robot]\n"
+        "base_position = [0.0, 0.0, 0.0]\n"
+        "base_quaternion = [1.0, 0.0, 0.0, 0.0]\n"
+        "\n[scene]\n"
+        'mjcf = "scene.xml"\n'
+        'collision_bodies = ["plate", "plate_post"]\n'
+        "\n[frames.plate]\n"
+        f"position = {_toml_vec(shipped.translation)}\n"
+        f"quaternion = {_toml_vec(shipped.quaternion)}\n"
+    )
+    return root
+
+
+if __name__ == "__main__":
+    print(make_wipe(Path(sys.argv[1])))
