@@ -17,27 +17,49 @@
    stage, candidates settled, and the projected time for the whole kit (target 120 s).
 4. Door over a reduced IMPROV inventory (base, PB21-PB23, L1, L2, L4, L3, pen; no two joints
    or two links in a row): ``synthesize`` end to end, median of ``--runs``.
+5. Why the door's survivors survive (``--survivors N``): up to N of the sampled door
+   candidates that pass every cut go through the expensive stages (``evaluate_timed``, one
+   process): outcomes per stage, collisions split by the arm's DOF and by waypoint 0 / later,
+   kinematic misses at waypoint 0 / later, CPU per stage and the projected CPU for the
+   whole kit; which modules are *friction twins* (module data equal but for names and joint
+   friction: the kinematic, static and collision stages get the same inputs, and would give
+   the same outcome if the IK's seed table were drawn from a seed the twins share; today it
+   is drawn from the assembly string) and what sharing those stages between twins would
+   save (an estimate: CPU of the shared stages divided by the class size, the rest
+   unchanged; not implemented); and two lower bounds of the task time
+   against the durations found: the tcp's path over the largest tcp speed the joint velocity
+   limits allow (before IK), and the velocity-only bound of each feasible candidate's own
+   IK path (after IK).
 
 Run: ``python benchmarks/bench_synthesis_db.py [--budget 120] [--workers 2] [--runs 3]
-[--walk 10] [--samples 2000]``.
+[--walk 10] [--samples 2000] [--survivors 300]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import re
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.enumerate import iter_assemblies
+from flexauto.geometry import SE3
+from flexauto.modules.data import ModuleData
 from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis.candidate import CandidateArm, Elimination
 from flexauto.synthesis.executor import LocalExecutor
+from flexauto.synthesis.expensive import CONTEXT_STAGES
 from flexauto.synthesis.pipeline import EvalContext, evaluate_timed, synthesize
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
+from flexauto.synthesis.timing import enforced_limits
+from flexauto.synthesis.wrist import WristPoses
 
 FIX = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "control"
 DOOR = (FIX / "door_traj.npz", scenes_dir() / "door" / "task.toml")
@@ -105,7 +127,9 @@ def _wilson(k: int, n: int) -> tuple[float, float]:
     return mid - half, mid + half
 
 
-def enumeration(samples: int, runs: int) -> None:
+def enumeration(samples: int, runs: int) -> list[tuple[str, ...]]:
+    """Print the enumeration figures; return the door's sampled survivors (names)."""
+    kept: list[tuple[str, ...]] = []
     for name, files, ee in (("door", DOOR, "pen"), ("pick_place", PICK, "gripper")):
         task = SynthesisTask.from_files(*files)
         kit = ModuleSet.load("improv_kit", ee=ee)
@@ -123,8 +147,11 @@ def enumeration(samples: int, runs: int) -> None:
         t = time.perf_counter()
         verdicts: dict[str, int] = {}
         for _ in range(samples):
-            why = _judge(search, _sample(search, rng)) or "survives"
+            seq = _sample(search, rng)
+            why = _judge(search, seq) or "survives"
             verdicts[why] = verdicts.get(why, 0) + 1
+            if why == "survives" and name == "door":
+                kept.append(tuple(search.names[k] for k in seq))
         dt = time.perf_counter() - t
         k = verdicts.get("survives", 0)
         before = k + verdicts.get("tcp collision", 0)  # survivors of the earlier cuts
@@ -139,6 +166,120 @@ def enumeration(samples: int, runs: int) -> None:
               f"the tcp-collision cut {samples / max(before, 1):.1f}x (95 % {1 / bhi:.1f}-"
               f"{1 / max(blo, 1e-12):.1f}x) | {1e3 * dt / samples:.2f} ms per sample, "
               f"{search.tcp.checks:,} tcp-group checks | {_load()}")  # fmt: skip
+    return kept
+
+
+def _twin_key(module: ModuleData) -> tuple[object, ...]:
+    """Everything of a module but its names and its joints' friction (exact floats)."""
+    bodies = {b.name: i for i, b in enumerate(module.bodies)}
+
+    def pose(x: SE3) -> bytes:
+        return np.hstack([x.rotation.ravel(), x.translation]).tobytes()
+
+    return (
+        module.kind,
+        tuple((b.inertial.mass, b.inertial.com.tobytes(), b.inertial.inertia.tobytes(),
+               tuple((g.kind, g.size, pose(g.pose), g.collision, g.mesh, g.scale)
+                     for g in b.geoms)) for b in module.bodies),
+        tuple((j.kind, bodies[j.parent], bodies[j.child], pose(j.pose_parent),
+               pose(j.pose_child), j.lower, j.upper, j.peak_torque, j.velocity, j.acceleration,
+               j.gear_ratio, j.motor_inertia, j.stiffness, j.spring_ref, j.passive)
+              for j in module.joints),
+        tuple((bodies[c.body], pose(c.pose), c.type, c.gender, c.size, c.name)
+              for c in module.connectors),
+        None if module.tcp is None else (bodies[module.tcp[0]], pose(module.tcp[1])),
+    )  # fmt: skip
+
+
+def _step(reason: str) -> str:
+    m = re.search(r"\(step (\d+)\)", reason)
+    return "-" if m is None else ("waypoint 0" if m.group(1) == "0" else "later")
+
+
+def survivors(kept: list[tuple[str, ...]], samples: int) -> None:
+    """Why the sampled door survivors survive the cuts and where they fail after them."""
+    task = SynthesisTask.from_files(*DOOR)
+    kit = ModuleSet.load("improv_kit", ee="pen")
+    lib = kit.library
+    search = PrunedSearch(kit, task)
+    ctx = EvalContext(task, str(lib.root), bool(lib.repairs))
+    groups: dict[tuple[object, ...], list[str]] = {}
+    for name in search.names:
+        groups.setdefault(_twin_key(lib[name]), []).append(name)
+    twins = [g for g in groups.values() if len(g) > 1]
+    dof_of = dict(zip(search.names, search.dof, strict=True))
+    outcomes: dict[tuple[str, ...], int] = {}
+    cpu: dict[str, float] = {}
+    feasible: list[tuple[str, float, float]] = []
+    share = 0.0  # sum over survivors of 1 / (its twins, itself included)
+    t = time.perf_counter()
+    for names in kept:
+        res, spent = evaluate_timed(ctx, names)
+        for stage, sec in spent.items():
+            cpu[stage] = cpu.get(stage, 0.0) + sec
+        size = 1
+        for g in twins:
+            size *= math.perm(len(g), sum(n in g for n in names))
+        share += 1.0 / size
+        if isinstance(res, Elimination):
+            kind = res.reason.split(":")[0].split(" (")[0]
+            kind = re.sub(r"[-\d.]+", "#", kind)
+            kind = re.sub(r"m#_\w+", "<body>", kind)
+            dof = sum(dof_of[n] for n in names)
+            key = (res.stage, _step(res.reason), f"{dof} DOF", kind[:48])
+        else:
+            arm = CandidateArm.for_task(Assembly.from_names(names, lib), task)
+            assert res.q_path is not None and res.trajectory is not None
+            v = enforced_limits(arm)[0]  # the ranking's velocity limits
+            dq = np.abs(np.diff(res.q_path[:, arm.arm], axis=0)) / v  # time per waypoint gap
+            feasible.append((",".join(names), float(res.trajectory["t"][-1]),
+                             float(dq.max(axis=1).sum())))  # fmt: skip
+            key = ("feasible",)
+        outcomes[key] = outcomes.get(key, 0) + 1
+    wall = time.perf_counter() - t
+    n = max(len(kept), 1)
+    print(f"door survivors of every cut ({len(kept)} of {samples:,} samples) through the "
+          f"expensive stages in one process, {wall:.1f} s | {_load()}")  # fmt: skip
+    for key, k in sorted(outcomes.items(), key=lambda x: -x[1]):
+        print(f"  {k:>4} {' | '.join(key)}")
+    per = {s: sec / n for s, sec in cpu.items()}
+    total = sum(per.values())
+    surv_kit = PrunedSearch(kit, task).stats.total * len(kept) / samples
+    print("  CPU per survivor: " + ", ".join(f"{s} {1e3 * v:.1f} ms" for s, v in per.items())
+          + f" | {1e3 * total:.1f} ms; about {surv_kit:,.0f} survivors in the whole kit: "
+          f"{surv_kit * total / 3600:,.1f} h of CPU (half that on 2 cores); 120 s on 2 cores "
+          f"leaves {240 / surv_kit * 1e6:.0f} us of CPU per survivor")  # fmt: skip
+    shared = sum(per.get(s, 0.0) for s in CONTEXT_STAGES)
+    twin_total = shared * share / n + (total - shared)
+    print(
+        f"  friction twins (module data equal but names and joint friction): "
+        f"{', '.join('/'.join(g) for g in twins) or 'none'}; survivors per twin class "
+        f"{n / max(share, 1e-12):.2f} on average: sharing {' and '.join(CONTEXT_STAGES)} "
+        f"between twins would give {1e3 * twin_total:.1f} ms per survivor "
+        f"({total / twin_total:.2f}x), {surv_kit * twin_total / 3600:,.1f} h of CPU"
+    )
+    wp = WristPoses.of(task)
+    path = float(np.linalg.norm(np.diff(wp.position, axis=0), axis=1).sum())
+    z = wp.rotation[:, :, 2]
+    turn = float(np.arccos(np.clip(np.einsum("ij,ij->i", z[1:], z[:-1]), -1, 1)).sum())
+    pre = 0.0
+    for names in kept:
+        arm = CandidateArm.for_task(Assembly.from_names(names, lib), task)
+        v = enforced_limits(arm)[0]
+        reach = search.length_first[search.names.index(names[0])] + sum(
+            search.length[search.names.index(m)] for m in names[1:]
+        )  # no joint axis is farther from the tcp than the chain is long
+        pre = max(pre, path / (float(v.sum()) * reach), turn / float(v.sum()))
+    best = min((d for _, d, _ in feasible), default=float("nan"))
+    print(f"  time lower bounds: before IK (tcp path {path:.3f} m, tool axis turns "
+          f"{np.degrees(turn):.1f} deg, over the largest tcp speeds the velocity limits allow) "
+          f"at most {pre:.3f} s over these survivors, against the fastest found here "
+          f"{best:.3f} s ({pre / best:.0%})")  # fmt: skip
+    for seq, dur, low in sorted(feasible, key=lambda x: x[1]):
+        print(
+            f"    feasible {seq}: {dur:.3f} s; velocity-only bound of its own IK path "
+            f"{low:.3f} s ({low / dur:.0%})"
+        )
 
 
 def walk(seconds: float) -> None:
@@ -254,8 +395,11 @@ def main() -> None:
     ap.add_argument("--walk", type=float, default=10.0)
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--skip-full", action="store_true")
+    ap.add_argument("--survivors", type=int, default=300)
     args = ap.parse_args()
-    enumeration(args.samples, args.runs)
+    kept = enumeration(args.samples, args.runs)
+    if args.survivors > 0:
+        survivors(kept[: args.survivors], args.samples)
     walk(args.walk)
     reduced(args.runs, args.workers)
     if not args.skip_full:
