@@ -34,7 +34,7 @@ from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
 from flexauto.control.startup import StartupMove
 from flexauto.control.tracker import GripperLaw, PassivityTracker
-from flexauto.geometry import SE3, quat_to_matrix
+from flexauto.geometry import SE3, qmatrix
 
 __all__ = ["PHASES", "Command", "Controller"]
 
@@ -300,12 +300,18 @@ class Controller:
         weight = self.reference.signals.get("contact")
         if weight is None:
             return None
+        weight = np.asarray(weight, dtype=float)
         table = np.full((len(self.reference), 6), np.nan)
-        for k in np.flatnonzero(np.asarray(weight) != 0.0):
-            R = quat_to_matrix(self.reference.quat[k])
-            w = self.wrench_tcp * float(weight[k])
-            table[k, :3] = R @ w[:3]
-            table[k, 3:] = R @ w[3:]
+        rows = np.flatnonzero(weight != 0.0)
+        # quat_to_matrix and R @ w row by row, stacked: each quaternion over its own norm
+        # (the same 1-D norm), the same elementwise formula (qmatrix), the same products
+        # (tests/test_control_controller_tables.py: bit for bit)
+        quat = np.asarray(self.reference.quat, dtype=float)[rows]  # (m, 4)
+        norms = np.array([np.linalg.norm(q) for q in quat]).reshape(-1, 1)  # (m, 1)
+        R = qmatrix(quat / norms)  # (m, 3, 3)
+        w = self.wrench_tcp * weight[rows, None]  # (m, 6)
+        table[rows, :3] = np.matmul(R, w[:, :3, None])[..., 0]
+        table[rows, 3:] = np.matmul(R, w[:, 3:, None])[..., 0]
         return table
 
     def _check_guards(self, q: list[float], qd: list[float]) -> None:
