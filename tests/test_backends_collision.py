@@ -214,3 +214,28 @@ def test_the_collision_only_model_has_every_counted_contact_of_the_full_world(
         assert contacts(only.model, d2, keep=False) == want, q
         seen += len(want)
     assert seen > 100  # contacts were compared, not only empty lists
+
+
+def test_contacts_read_through_the_arena_views_equal_the_contact_fields(
+    improv_db, monkeypatch: pytest.MonkeyPatch
+) -> None:  # type: ignore[no-untyped-def]
+    """The verdict reads contacts through strided views of each scratch data's arena, made
+    once per data: the same verdicts as reading ``data.contact`` every call (the fallback
+    where the views do not match), with two scratch datas of one model used in turn."""
+    import flexauto.backends.collision as collision
+    from flexauto.backends.scene import world_spec
+
+    assembly, scene, _ = _improv_world(improv_db, "1,21,4,21,5,23,7,12")
+    views = CollisionRules.compile(world_spec(assembly, scene, visual=False), assembly)
+    plain = CollisionRules.compile(world_spec(assembly, scene, visual=False), assembly)
+    arm = ArmModel.from_assembly(assembly)
+    qs = arm.full_path(np.random.default_rng(5).uniform(arm.arm_lower, arm.arm_upper, (300, arm.n)))
+    datas = [mujoco.MjData(views.model), mujoco.MjData(views.model)]
+    got = [views.verdict(q, datas[k % 2]) for k, q in enumerate(qs)]
+    monkeypatch.setattr(collision, "_arena_views", lambda data: (None, None))
+    d_plain = mujoco.MjData(plain.model)
+    want = [plain.verdict(q, d_plain) for q in qs]
+    assert got == want
+    assert sum(map(bool, want)) > 30  # colliding configurations were compared
+    assert all(views._views[id(d)][1] is not None for d in datas)  # read through the views
+    assert plain._views[id(d_plain)][1] is None  # read field by field

@@ -186,19 +186,21 @@ class CollisionRules:
         data.qpos[self.qpos] = q  # (numpy converts any array-like; no copy made first)
         _kinematics(m, data)
         _collision(m, data)
-        if data.ncon == 0:
+        n = data.ncon
+        if n == 0:
             return ""
-        contact = data.contact  # (each access builds a view: once)
-        dists = contact.dist.tolist()
+        dist, geom = self._contacts(data)
+        dists = dist[:n].tolist()
         if min(dists) >= -TOUCH_TOLERANCE:  # only touching
             return ""
         role, tip = self._role, self._tip
         tip_tol = -1.0
         # plain lists: with a handful of contacts a scalar loop beats numpy's per-call cost
-        for (g1, g2), dist in zip(contact.geom.tolist(), dists, strict=True):
-            depth = -dist
+        for i, dist_i in enumerate(dists):
+            depth = -dist_i
             if depth <= TOUCH_TOLERANCE:
                 continue
+            g1, g2 = geom[i].tolist()
             r1, r2 = role[g1], role[g2]
             if r1 != SCENE and r2 != SCENE:
                 if r1 != IGNORED and r2 != IGNORED:
@@ -213,14 +215,50 @@ class CollisionRules:
                 return self._say(g1, g2, depth, "scene")
         return ""
 
+    def _contacts(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The distance and the geom pair of ``data``'s contacts, ``ncon >= 1`` of them (read
+        the first ``ncon`` rows).  # (>= ncon,), (>= ncon, 2)
+
+        Each ``data.contact`` field read builds a new view (about 0.5-1 us each); MuJoCo keeps
+        the contacts at the start of ``data``'s arena (``d->contact = d->arena``), so two
+        strided views over the whole arena, made once per ``data`` and checked against
+        ``data.contact`` then, serve every later call. Where the check fails (another
+        layout), the fields are read each call.
+        """
+        views = self._views
+        entry = views.get(id(data))
+        if entry is None or entry[0] is not data:
+            entry = (data, *_arena_views(data))
+            if len(views) >= 8:  # scratch datas of one model: a handful; never grow
+                views.clear()
+            views[id(data)] = entry
+        if entry[1] is None or entry[2] is None:
+            contact = data.contact
+            return contact.dist, contact.geom
+        return entry[1], entry[2]
+
     def _say(self, g1: int, g2: int, depth: float, kind: str) -> str:
-        body, name = self._names
-        n1, n2 = name[body[g1]], name[body[g2]]
-        mm = f"({depth * 1e3:.1f} mm)"
-        if kind == "self":
-            return f"self-collision between {n1} and {n2} {mm}"
-        robot, other = (n1, n2) if self._role[g1] == ROBOT else (n2, n1)
-        return f"{robot} hits scene body {other} {mm}"
+        text = self._said.get((g1, g2, kind))
+        if text is None:
+            body, name = self._names
+            n1, n2 = name[body[g1]], name[body[g2]]
+            if kind == "self":
+                text = f"self-collision between {n1} and {n2}"
+            else:
+                robot, other = (n1, n2) if self._role[g1] == ROBOT else (n2, n1)
+                text = f"{robot} hits scene body {other}"
+            self._said[(g1, g2, kind)] = text
+        return f"{text} ({depth * 1e3:.1f} mm)"
+
+    @functools.cached_property
+    def _views(self) -> dict[int, tuple[mujoco.MjData, np.ndarray | None, np.ndarray | None]]:
+        """Per scratch ``MjData`` (by id, the data kept beside): its arena views."""
+        return {}
+
+    @functools.cached_property
+    def _said(self) -> dict[tuple[int, int, str], str]:
+        """The message of each colliding geom pair, up to its depth."""
+        return {}
 
     @functools.cached_property
     def _names(self) -> tuple[list[int], list[str]]:
@@ -271,6 +309,24 @@ class CollisionCheck:
     def __call__(self, q: npt.ArrayLike) -> bool:
         """Whether robot configuration ``q`` collides.  # (nq_robot,)"""
         return bool(self.verdict(q))
+
+
+def _arena_views(data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Views of every contact's ``dist`` and ``geom`` that fit in ``data``'s arena, or
+    ``(None, None)`` where they do not match ``data.contact`` (needs ``ncon >= 1``)."""
+    contact = data.contact
+    dist, geom = contact.dist, contact.geom  # (ncon,), (ncon, 2): strided over mjContact
+    stride = dist.strides[0]
+    if stride <= 0 or geom.strides[0] != stride:
+        return None, None
+    rows = int(data.narena) // stride
+    strided = np.lib.stride_tricks.as_strided
+    all_dist = strided(dist, shape=(rows,), strides=(stride,), writeable=False)
+    all_geom = strided(geom, shape=(rows, 2), strides=geom.strides, writeable=False)
+    n = data.ncon
+    if not (np.array_equal(all_dist[:n], dist) and np.array_equal(all_geom[:n], geom)):
+        return None, None
+    return all_dist, all_geom
 
 
 def scene_body_mask(
