@@ -64,7 +64,8 @@ def test_out_of_reach_is_a_result_naming_reach(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_too_large_wrench_names_the_static_stage(tmp_path: Path) -> None:
     traj = _door_traj(tmp_path)
-    cfg = _config(tmp_path, wrench=[0.0, 0.0, 2000.0, 0.0, 0.0, 0.0])
+    # 2000 N sideways (along the pen axis the pen's spring refuses it first: 10..30 N)
+    cfg = _config(tmp_path, wrench=[2000.0, 0.0, 20.0, 0.0, 0.0, 0.0])
     out = tmp_path / "out"
     code = main(["synthesize", "--task", str(traj), "--task-config", str(cfg), "--out", str(out),
                  "--workers", "1", "--quiet"])  # fmt: skip

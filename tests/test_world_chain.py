@@ -9,6 +9,7 @@ pen spring's preload).
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -92,3 +93,65 @@ def test_scene_xml_without_mjcf_key_is_read_by_synthesis_too(world: Path, tmp_pa
     (folder / "scene.xml").unlink()  # neither: the robot alone for both
     assert SceneSetup.load(folder).xml is None
     assert SynthesisTask.from_files(_traj(world), toml).scene_xml is None
+
+
+def _json(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+def test_chain_at_the_spring_preload(world: Path, tmp_path: Path) -> None:
+    """learn -> reproduce -> synthesize -> check -> run on the new world: the run presses the
+    task's 10 N (the pen's preload: compression 0; the run planned no contact at all, no force
+    feed-forward and no contact_force in run.json, while synthesis ranked the 10 N load), runs
+    the ranked time and tracks as the closed-loop stage said."""
+    traj, synth, out = _traj(world), tmp_path / "synth", tmp_path / "run"
+    assert main(["synthesize", "--task", str(traj), "--task-config", str(world / "task.toml"),
+                 "--modules", "lwa4p_paper", "--out", str(synth), "--workers", "1",
+                 "--quiet"]) == 0  # fmt: skip
+    best = _json(synth / "synthesis.json")
+    ranked = best["ranking"][0]
+    assert main(["check", "--robot", str(synth / "best"), "--task", str(traj),
+                 "--task-config", str(world / "task.toml")]) == 0  # fmt: skip
+    assert main(["run", "--robot", str(synth / "best"), "--task", str(traj), "--scene",
+                 str(world), "--backend", "sim", "--out", str(out)]) == 0  # fmt: skip
+    run = _json(out / "run.json")
+    assert run["time_law"]["from_ranked_start"] and run["retime"]["factor"] == 1.0
+    assert run["task_duration_s"] == pytest.approx(ranked["duration"], abs=1e-3)
+    force = run["contact_force"]
+    assert force["target_n"] == 10.0 and force["fraction_within"] > 0.9, force
+    closed = best["closed_loop"][ranked["assembly"]]
+    assert not closed["eliminated"]
+    assert run["tracking"]["position_error_mm"]["rms"] == pytest.approx(
+        closed["rms_position_error_mm"], rel=0.05
+    )
+    assert run["collision_ticks"] == 0
+
+
+def test_force_below_the_spring_preload_is_one_verdict(world: Path, tmp_path: Path) -> None:
+    """5 N with a pen whose spring gives 10..30 N: synthesis' kinematic+static stage, check and
+    run give one verdict naming the spring (check said feasible; synthesis spent the stages
+    up to the closed loop; run failed at its set-up)."""
+    folder = tmp_path / "soft"
+    shutil.copytree(world, folder, ignore=shutil.ignore_patterns("demos"))
+    toml = folder / "task.toml"
+    toml.write_text(
+        toml.read_text().replace("wrench = [0.0, 0.0, 10.0,", "wrench = [0.0, 0.0, 5.0,")
+    )
+    traj, robot = _traj(world), tmp_path / "robot"
+    why = "5 N needs -5.0 mm of compression; its spring gives 10..30 N"
+    synth = tmp_path / "synth"
+    code = main(["synthesize", "--task", str(traj), "--task-config", str(toml), "--modules",
+                 "lwa4p_paper", "--out", str(synth), "--workers", "1", "--quiet"])  # fmt: skip
+    assert code == 3
+    out = _json(synth / "synthesis.json")
+    expensive = {k: v for k, v in out["eliminated"].items() if v["stage"] == "kinematic+static"}
+    assert expensive and all(why in v["reason"] for v in expensive.values()), expensive
+    assert all(v["stage"] not in ("collision", "closed loop") for v in out["eliminated"].values())
+    assert main(["assemble", "--modules", "lwa4p_paper", "--sequence", ROBOT,
+                 "--out", str(robot)]) == 0  # fmt: skip
+    assert main(["check", "--robot", str(robot), "--task", str(traj),
+                 "--task-config", str(toml)]) == 3  # fmt: skip
+    argv = ["run", "--robot", str(robot), "--task", str(traj), "--scene", str(folder),
+            "--out", str(tmp_path / "run")]  # fmt: skip
+    assert main(argv) == 3  # the stages eliminate it: not run
+    assert main([*argv, "--timing", "task"]) == 2  # forced: refused, naming the task file

@@ -30,14 +30,14 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.assembly import Assembly, JointInfo
 from flexauto.assembly.pinocchio_model import RobotModel, build_pinocchio
 from flexauto.errors import ControlError
 from flexauto.geometry import SE3
 
 __all__ = [
     "TORQUE_FRACTION", "VELOCITY_FRACTION", "ArmModel", "arm_joint_mask", "press_depth",
-    "unloaded_tool",
+    "spring_slide", "unloaded_tool",
 ]  # fmt: skip
 
 VELOCITY_FRACTION = 0.85  # of each joint's velocity limit the task may use (run and ranking)
@@ -82,25 +82,32 @@ def press_depth(assembly: Assembly, force: float, clamp: bool = False) -> float:
         ControlError: The force is outside what the spring gives over its travel (and not
             ``clamp``).
     """
-    if force <= 0:
+    info = spring_slide(assembly)
+    if force <= 0 or info is None:
         return 0.0
+    j = info.joint
+    preload = j.stiffness * (j.spring_ref - j.upper)
+    depth = (force - preload) / j.stiffness
+    travel = j.upper - j.lower
+    if clamp:
+        return float(min(max(depth, 0.0), travel))
+    if not 0.0 <= depth <= travel:
+        raise ControlError(
+            f"tool {assembly.modules[-1].name!r}: {force:g} N needs "
+            f"{depth * 1e3:.1f} mm of compression; its spring gives "
+            f"{preload:g}..{preload + j.stiffness * travel:g} N"
+        )
+    return float(depth)
+
+
+def spring_slide(assembly: Assembly) -> JointInfo | None:
+    """The tool's passive spring slide (the pen's), or None for a rigid tool."""
     last = len(assembly.modules) - 1
     for info in assembly.joints:
         j = info.joint
         if info.module_index == last and j.passive and j.kind == "prismatic" and j.stiffness > 0:
-            preload = j.stiffness * (j.spring_ref - j.upper)
-            depth = (force - preload) / j.stiffness
-            travel = j.upper - j.lower
-            if clamp:
-                return float(min(max(depth, 0.0), travel))
-            if not 0.0 <= depth <= travel:
-                raise ControlError(
-                    f"tool {assembly.modules[last].name!r}: {force:g} N needs "
-                    f"{depth * 1e3:.1f} mm of compression; its spring gives "
-                    f"{preload:g}..{preload + j.stiffness * travel:g} N"
-                )
-            return float(depth)
-    return 0.0
+            return info
+    return None
 
 
 @dataclass(frozen=True, eq=False)

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from flexauto.assembly.arm import VELOCITY_FRACTION
+from flexauto.assembly.arm import VELOCITY_FRACTION, spring_slide
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import Plant
 from flexauto.backends.collision import CollisionCheck
@@ -49,7 +49,7 @@ from flexauto.control.planner import StartPlan, plan_start
 from flexauto.control.reference import TaskReference, trajectory_arrays, trajectory_frames
 from flexauto.control.result import RunResult
 from flexauto.control.time_law import TimeLaw
-from flexauto.errors import ControlError
+from flexauto.errors import BackendError, ControlError
 from flexauto.geometry import SE3
 
 __all__ = ["SPEED_MARGIN", "RunOptions", "RunResult", "run_task"]
@@ -248,9 +248,15 @@ def _pressing(
     if "grip" in data:
         signals["grip"] = np.asarray(data["grip"], dtype=float)
     force = opts.press_force if opts.press_force is not None else float(setup.wrench[2])
-    depth = press_depth(assembly, force) if force > 0 else 0.0
+    try:
+        depth = press_depth(assembly, force) if force > 0 else 0.0
+    except BackendError as exc:
+        where = ("--press-force" if opts.press_force is not None
+                 else f"{setup.folder}/task.toml: task.wrench[2]")  # fmt: skip
+        raise BackendError(f"{where} = {force:g} N: {exc}") from None
     contact = None
-    if depth > 0 and setup.folder is not None:
+    # a spring tool presses whenever the task asks for a force, at its preload too (depth 0)
+    if force > 0 and spring_slide(assembly) is not None and setup.folder is not None:
         contact = plan_contact(world, position, data["quaternion"], depth)
         position, signals["contact"] = contact.position, contact.weight
     else:

@@ -17,7 +17,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
+from flexauto.assembly.arm import press_depth
 from flexauto.assembly.assembly import Assembly
+from flexauto.errors import ControlError
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.ik import IKResult, IKSolver
 from flexauto.synthesis.task import SynthesisTask
@@ -135,6 +137,10 @@ class KinematicStaticStage:
     ) -> Candidate | Elimination:
         assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
         arm = CandidateArm.for_task(assembly, task)
+        try:  # a spring tool must give the task's force within its travel (as the run needs)
+            press_depth(assembly, arm.press)
+        except ControlError as exc:
+            return Elimination(cand.sequence, self.name, f"static: {exc}")
         ik = IKSolver(arm, task.free_tool_axis, table_size=self.table_size)
         first = task.pose(int(task.waypoint_indices[0]))
         closed = _closed(task)
