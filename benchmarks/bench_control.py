@@ -33,6 +33,9 @@ median <= 3x floor, p99 <= 2x median, closed loop >= 25x real time. On a shared,
 the wall-clock p99 mostly measures waiting for a core; the thread-CPU p99 is printed beside it,
 and where the slow ticks fall: the garbage collections started inside a tick, and the slow
 ticks' start times modulo 4 ms (a 250 Hz kernel timer: on this VM they bunch in one phase).
+The p99's reference: a fixed pure-Python workload sized to the tick's thread-CPU median,
+timed in the same loop after each tick (the inline runs): its own p99 / median is what the
+host alone does to a fixed ~40 us of work there.
 """
 
 from __future__ import annotations
@@ -78,8 +81,26 @@ def door_setup() -> tuple[Controller, MujocoPlant]:
     return ctl, MujocoPlant(world, assembly, PlantOptions())
 
 
+def busy(n: int) -> float:
+    """A fixed pure-Python workload: ``n`` float additions (no allocation, no library)."""
+    s = 0.0
+    for i in range(n):
+        s += i * 0.5
+    return s
+
+
+def busy_size(target: float) -> int:
+    """The ``busy`` size whose thread-CPU median is about ``target`` [s] (hot loop)."""
+    times = []
+    for _ in range(200):
+        u0 = time.thread_time()
+        busy(1000)
+        times.append(time.thread_time() - u0)
+    return max(1, round(1000 * target / float(np.median(times))))
+
+
 def closed_loop(
-    plain: bool = False, inline_floor: bool = False, floor_every: int = 0
+    plain: bool = False, inline_floor: bool = False, floor_every: int = 0, work: int = 0
 ) -> dict[str, object]:
     """One door run: tick times while tracking, the states seen, plant and wall time; with
     ``plain`` also the tick of the plain transcription of the law (tests/reference_law.py)
@@ -88,7 +109,9 @@ def closed_loop(
     conditions as the tick, MuJoCo's steps in between; this run's wall time then includes it);
     with ``floor_every`` also the library floor in a hot loop over each ``floor_every``
     tracking ticks' states right after them (so at the same moment's load as those ticks;
-    these bursts' time is taken out of the run's wall and CPU time)."""
+    these bursts' time is taken out of the run's wall and CPU time). With ``inline_floor``
+    a fixed workload (``busy(work)``) is timed after the floor too: the reference for the
+    tick's spread (what the host does to any fixed work in the same loop)."""
     ctl, plant = door_setup()
     law = None
     if plain:
@@ -98,6 +121,7 @@ def closed_loop(
         law = ReferenceController(ctl.arm, ctl.reference, ctl.gains, ctl.wrench_tcp, ctl.ik_seed)
     bare = Floor(ctl) if inline_floor or floor_every else None
     ticks, cpu, states, plain_ticks, inline, starts, gcs = [], [], [], [], [], [], []
+    fixed: list[float] = []  # busy(work) per tracking tick, thread CPU [s] (inline runs)
     hot: list[tuple[float, float]] = []  # the floor's bursts: (wall, thread CPU) per state
     left_out = [0.0, 0.0]  # the bursts' wall and process CPU time [s]
     collections = [0]  # garbage collections started so far (a callback counts them)
@@ -126,6 +150,9 @@ def closed_loop(
             states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
             if bare is not None and inline_floor:
                 inline.append(bare(*states[-1])[0])
+                w0 = time.thread_time()
+                busy(work)
+                fixed.append(time.thread_time() - w0)
             if bare is not None and floor_every and len(states) % floor_every == 0:
                 b0, p0 = time.perf_counter(), time.process_time()
                 hot.extend(bare(*state) for state in states[-floor_every:])
@@ -141,6 +168,7 @@ def closed_loop(
     return {"ticks": np.array(ticks), "cpu": np.array(cpu), "states": states,
             "starts": np.array(starts), "gc": np.array(gcs), "hot_floor": np.array(hot),
             "plain": np.array(plain_ticks), "inline_floor": np.array(inline),
+            "fixed": np.array(fixed),
             "sim": plant.time, "wall": wall, "cpu_all": cpu_all, "ctl": ctl}  # fmt: skip
 
 
@@ -200,11 +228,15 @@ def main() -> None:
         cflo.append(np.median(hot[:, 1]))
         rtf.append(float(r["sim"]) / float(r["wall"]))  # type: ignore[arg-type]
         crtf.append(float(r["sim"]) / float(r["cpu_all"]))  # type: ignore[arg-type]
-    imed, iflo = [], []
+    imed, iflo, fixed = [], [], []  # fixed: per run, (p99 / median, median) of busy(work)
+    work = busy_size(float(np.median(cmed)))
     for _ in range(args.runs):
-        r = closed_loop(inline_floor=True)
+        r = closed_loop(inline_floor=True, work=work)
         imed.append(np.median(r["ticks"]))  # type: ignore[arg-type]
         iflo.append(np.median(r["inline_floor"]))  # type: ignore[arg-type]
+        fx = r["fixed"]
+        assert isinstance(fx, np.ndarray)
+        fixed.append((np.percentile(fx, 99) / np.median(fx), np.median(fx)))
     runs = []  # run_task's run.json timing per run
     for _ in range(args.runs):
         res = run_task(Assembly.from_string(SEQ), TRAJ, scene="door", options=RunOptions())
@@ -238,6 +270,11 @@ def main() -> None:
     cp = np.median(cp99) * 1e6
     print(f"controller tick p99, thread CPU time {cp:.1f} us | median {ct:.1f} us | ratio "
           f"{cp / ct:.2f}x | {load}")  # fmt: skip
+    fr, fm = np.median([f[0] for f in fixed]), np.median([f[1] for f in fixed]) * 1e6
+    print(f"controller tick p99 / median, thread CPU {cp / ct:.2f}x | reference: a fixed "
+          f"pure-Python workload ({fm:.1f} us median) timed in the same loop after each "
+          f"tick, other {n} runs: p99 / median {fr:.2f}x (per run "
+          f"{' '.join(f'{f[0]:.2f}' for f in fixed)}): the host's share | {load}")  # fmt: skip
     print_spikes(spikes, load)
     print(f"closed loop door (controller + MuJoCo plant, whole run): {np.median(rtf):.1f}x real "
           f"time | reference 1x | target >= 25x | on process CPU time {np.median(crtf):.1f}x "
