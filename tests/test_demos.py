@@ -247,3 +247,22 @@ def test_synthetic_demonstrator_statistics() -> None:
     s = np.clip(np.linspace(-0.2, 1.2, 10), 0, 1)
     assert set(np.unique(cols["grip"])) <= {0.0, 1.0} and _motion(s)["grip"].max() == 1.0
     json.dumps({k: v.tolist() for k, v in cols.items()})  # plain numbers
+
+
+def test_a_demonstration_that_never_moves_is_refused(folder: Path) -> None:
+    """A recording of the tool at rest (a zero-length demonstration) was kept whole by the
+    motion threshold and learnt as a task."""
+    rows = [r + ",0" for r in _rows(300)]
+    (folder / "d1.csv").write_text("\n".join([HEADER + ",grip", *rows]) + "\n")
+    with pytest.raises(DemoError, match=r"d1\.csv: the tool never moves \(0 mm, 0 deg"):
+        DemoSet.from_folder(folder)
+
+
+def test_positions_in_millimetres_are_refused(folder: Path) -> None:
+    """Positions written in millimetres (frames in metres) were learnt, 450 m from the task."""
+    header, data = read_csv(folder / "d2.csv")
+    for axis in "xyz":
+        data[:, header.index(axis)] *= 1000.0
+    write_csv(folder / "d2.csv", dict(zip(header, data.T, strict=True)))
+    with pytest.raises(DemoError, match=r"d2\.csv: the tool is \d{3}\.?\d* m \(median\) from the"):
+        DemoSet.from_folder(folder)

@@ -212,6 +212,42 @@ def _check_same_names(
         )
 
 
+MIN_MOTION = (1e-3, np.deg2rad(0.5))  # a demonstration moves the tool at least [m], [rad]
+MAX_FRAME_DISTANCE = 10.0  # the tool stays this near some task frame [m] (units check)
+
+
+def _check_moves_near_frames(
+    csv_path: Path, pos: np.ndarray, q: np.ndarray, frames: Mapping[str, SE3]
+) -> None:
+    """A demonstration moves the tool (``MIN_MOTION``) and, with task frames, stays within
+    ``MAX_FRAME_DISTANCE`` of one of them for most of it (positions in metres).
+
+    Raises:
+        DemoError: The tool never moves, or its median distance to the nearest frame origin is
+            above ``MAX_FRAME_DISTANCE`` (positions in millimetres, or frames of another
+            situation), naming the file and the figures.
+    """
+    moved = float(np.max(np.linalg.norm(pos - pos[0], axis=1)))
+    turned = float(np.max(2.0 * np.arccos(np.clip(np.abs(q @ q[0]), 0.0, 1.0))))
+    if moved < MIN_MOTION[0] and turned < MIN_MOTION[1]:
+        raise DemoError(
+            f"{csv_path}: the tool never moves ({moved * 1e3:.3g} mm, "
+            f"{np.rad2deg(turned):.3g} deg from its first pose); a demonstration must move it "
+            f"at least {MIN_MOTION[0] * 1e3:g} mm or {np.rad2deg(MIN_MOTION[1]):g} deg"
+        )
+    if not frames:
+        return
+    origins = np.array([f.translation for f in frames.values()])  # (F, 3)
+    near = np.min(np.linalg.norm(pos[:, None, :] - origins[None], axis=2), axis=1)  # (T,)
+    median = float(np.median(near))
+    if median > MAX_FRAME_DISTANCE:
+        raise DemoError(
+            f"{csv_path}: the tool is {median:.4g} m (median) from the nearest task frame "
+            f"origin of {csv_path.name[: -len('.csv')]}.frames.json; positions and frames are "
+            f"in metres and must lie within {MAX_FRAME_DISTANCE:g} m (millimetres?)"
+        )
+
+
 def _preprocess(
     csv_path: Path,
     col: dict[str, np.ndarray],
@@ -239,6 +275,7 @@ def _preprocess(
     t = col["t"]
     pos = np.column_stack([col["x"], col["y"], col["z"]])
     ext = np.column_stack([col[c] for c in extra_names]) if extra_names else np.zeros((t.size, 0))
+    _check_moves_near_frames(csv_path, pos, q, frames)
     auto = bounds is None
     if bounds is None:
         bounds = motion_bounds(t, pos, q, rel_threshold)
