@@ -193,7 +193,7 @@ class CollisionRules:
         dists = dist[:n].tolist()
         if min(dists) >= -TOUCH_TOLERANCE:  # only touching
             return ""
-        role, tip = self._role, self._tip
+        role, tip = self._lists
         tip_tol = -1.0
         # plain lists: with a handful of contacts a scalar loop beats numpy's per-call cost
         for i, dist_i in enumerate(dists):
