@@ -27,6 +27,7 @@ __all__ = ["ENCODER_RESOLUTION", "MujocoPlant", "PlantOptions"]
 
 ENCODER_RESOLUTION = np.deg2rad(0.001)  # [rad] per tick
 _new_state = tuple.__new__  # a JointState without its Python-level __new__ (twice a tick)
+_divide, _rint, _multiply = np.divide, np.rint, np.multiply
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,12 @@ class MujocoPlant(Plant):
         self.substeps = _substeps(self.control_period, model.opt.timestep)
         self._index_joints(model, assembly)
         self._index_bodies(model, assembly)
+        o = self.options
+        self._res_row = np.full(len(self._qadr), o.quantization)  # (nv,) the resolution per row
+        # read() is _quantized(0) (what _measure calls for these options) without the checks
+        self._exact_quantized = (
+            o.quantization > 0 and o.noise_q == 0 and o.noise_qd == 0 and not o.delay
+        )
         self._rng = np.random.default_rng(self.options.seed)
         self.task_start: float | None = None
         self._f6 = np.zeros(6)
@@ -181,7 +188,7 @@ class MujocoPlant(Plant):
     def _measure(self) -> JointState:
         o = self.options
         if o.noise_q == 0 and o.quantization > 0:
-            return self._quantized(o.quantization, o.noise_qd)
+            return self._quantized(o.noise_qd)
         q = self._qpos[self._qsel].copy()  # (nv,)
         qd = self._qvel[self._dsel].copy()
         if o.noise_q > 0:
@@ -201,14 +208,16 @@ class MujocoPlant(Plant):
                 q[r] = np.rint(q[r] / res) * res
         return JointState(float(self.data.time), q, qd)
 
-    def _quantized(self, res: float, noise_qd: float) -> JointState:
+    def _quantized(self, noise_qd: float) -> JointState:
         """:meth:`_measure` without position noise: ``x / res`` of every row at once (the
         copy), ``rint`` and the scale in place, then the rows that are not revolute put back
-        from ``qpos`` exactly: the same values as quantising the revolute rows alone."""
-        qpos = self._qpos
-        q = qpos[self._qsel] / res  # (nv,)
-        np.rint(q, q)
-        q *= res
+        from ``qpos`` exactly: the same values as quantising the revolute rows alone. The
+        resolution is divided and multiplied as a row of ``res`` (``_res_row``, the same IEEE
+        quotient and product per element as the scalar, without numpy's scalar handling)."""
+        qpos, res_row = self._qpos, self._res_row
+        q = _divide(qpos[self._qsel], res_row)  # (nv,)
+        _rint(q, q)
+        _multiply(q, res_row, q)
         for row, adr in self._exact_rows:
             q[row] = qpos[adr]
         qd = self._qvel[self._dsel].copy()
@@ -218,6 +227,8 @@ class MujocoPlant(Plant):
 
     def read(self) -> JointState:
         """Measured joint state (one period old when ``delay = 1``)."""
+        if self._exact_quantized:  # (the shipped twin: no noise, no delay)
+            return self._quantized(0.0)
         return self._last if self.options.delay else self._measure()
 
     def true_state(self) -> JointState:
