@@ -263,3 +263,26 @@ def test_scaled_model_and_weighted_form_take_the_same_steps(arm: ArmModel, press
             assert a.iterations == b.iterations
             assert a.position_error == pytest.approx(b.position_error, abs=1e-12)
             assert a.rotation_error == pytest.approx(b.rotation_error, abs=1e-9)
+
+
+def test_seed_look_up_equals_scipy_ckdtree(arm, solver) -> None:
+    """The table's pykdtree look-up (one thread) gives cKDTree's neighbours, in its order."""
+    from scipy.spatial import cKDTree
+
+    from flexauto.assembly.kdtree import NearestTree
+
+    ik, table = solver
+    feats = table._tree.data
+    ref = cKDTree(feats)
+    rng = np.random.default_rng(12)
+    for q in rng.uniform(arm.arm_lower, arm.arm_upper, size=(50, arm.n)):
+        T = ik.tcp(q)
+        f = np.concatenate([T.translation, ROT_WEIGHT * T.rotation.ravel()])
+        want1 = ref.query(f)[1]
+        want16 = ref.query(f, k=16)[1]
+        np.testing.assert_array_equal(table.nearest(T, 1)[0], table.q[want1])
+        np.testing.assert_array_equal(table.nearest(T, 16), table.q[want16])
+    tree = NearestTree(feats[:5])
+    tree.point[:] = feats[3]
+    assert tree.nearest() == 3 and len(tree) == 5 and "samples=5" in repr(tree)
+    np.testing.assert_array_equal(np.sort(tree.nearest_k(9)), np.arange(5))  # k capped at N

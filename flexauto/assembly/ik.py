@@ -8,20 +8,22 @@ w, w, w)``, ``w`` m/rad) with the damping adapted to the error (Sugihara's rule
 ``λ = μ · ½ eᵀW²e + λ₀``; ``μ`` shrinks on an accepted step and grows on a rejected one). A step
 that would leave a joint range holds that joint at its limit and re-solves for the others.
 :class:`SeedTable` gives starts: the table samples nearest to a target (a k-d tree over
-position and scaled orientation).
+position and scaled orientation, :mod:`flexauto.assembly.kdtree`).
 
 With ``free_axis`` (an axially symmetric tool) only the tcp position and the direction of the
 tcp z axis are constrained: the orientation residual is ``z × z_d`` scaled to the angle and
 the Jacobian's angular z row (rotation about the tool axis) is dropped.
 
-Speed (a Python loop whose cost is the number of library calls): per iteration three pinocchio
-calls place the tcp and give its LOCAL Jacobian, then ``log6``/``Jlog6``, one matrix product
-``H = GᵀG`` of ``G = [W Jlog6 J | W e]`` gives the normal equations, their right-hand side and
-the squared residual at once, and LAPACK's ``dposv`` solves. The full-pose loop runs on a copy
-of the model with its lengths divided by ``w``, whose plain residual is the weighted one
-(divided by ``w``): no weighting per iteration. Buffers are preallocated and the limit test runs
-on Python floats. ``tests/test_assembly_ik.py`` checks the loop step for step against a plain
-reference implementation.
+Speed (a Python loop whose cost is the number of library calls): a trial point costs two
+pinocchio calls (the kinematics with the joint Jacobians in one pass, the tcp placement), the
+pose error and ``log6``; only an accepted point that has not yet converged also takes its
+LOCAL Jacobian and ``Jlog6``, and one matrix product ``H = GᵀG`` of ``G = [W Jlog6 J | W e]``
+gives the normal equations and their right-hand side at once; LAPACK's ``dposv`` solves (a
+rejected or the final, converged point forms no normal equations). The full-pose loop runs on
+a copy of the model with its lengths divided by ``w``, whose plain residual is the weighted
+one (divided by ``w``): no weighting per iteration. Buffers are preallocated and the limit
+test runs on Python floats. ``tests/test_assembly_ik.py`` checks the loop step for step
+against a plain reference implementation.
 """
 
 from __future__ import annotations
@@ -33,9 +35,9 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 from scipy.linalg import lapack
-from scipy.spatial import cKDTree
 
 from flexauto.assembly.arm import ArmModel
+from flexauto.assembly.kdtree import NearestTree
 from flexauto.geometry import SE3
 
 __all__ = ["POSITION_TOL", "ROTATION_TOL", "IKResult", "PoseIK", "SeedTable", "fk_batch"]
@@ -46,7 +48,8 @@ ROT_WEIGHT = 0.3  # [m/rad]: orientation error counts like this length in the re
 _STALL_ITER = 8  # after this many iterations ...
 _STALL_COST = 1e-6  # ... a start whose ½|e|² is still above this (about 1.4 mm) is given up
 _LOCAL = pin.LOCAL
-_joint_jacobians, _place, _frame_jacobian = (
+_fk, _joint_jacobians, _place, _frame_jacobian = (
+    pin.forwardKinematics,
     pin.computeJointJacobians,
     pin.updateFramePlacement,
     pin.getFrameJacobian,
@@ -176,12 +179,11 @@ class PoseIK:
         # no tool joints: the arm vector is the full joint vector, passed to pinocchio as is
         self._direct = self._all_cols and self._model.nq == a.size
         self._tool_cols = not self._direct
-        self._qc = self.q_tool * self._q_scale  # (nq,) work vectors, the full pose's model units
-        self._qt = self._qc.copy()
+        self._qt = self.q_tool * self._q_scale  # (nq,) work vector, the full pose's model units
         self._lower_l, self._upper_l = self.lower.tolist(), self.upper.tolist()
         w = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])  # (6,)
         self._wrow = None if self._len_scale != 1.0 else w  # the weights the model lacks
-        self._lin = (_Lin(arm.n), _Lin(arm.n))  # current and trial linearisation
+        self._lin = _Lin(arm.n)  # the accepted point's normal equations
 
     def _scaled_model(self, arm: ArmModel, scale: bool) -> None:
         """The model the full-pose loop runs on: every length divided by ``w``.
@@ -224,17 +226,15 @@ class PoseIK:
         q[self.arm.arm] = np.asarray(q_arm, dtype=float)
         return self.arm.robot.tcp_pose(q, self._data)
 
-    def _linearise_axis(self, q: np.ndarray, L: _Lin) -> float:
-        """Linearise at ``q`` into ``L``, returns ``½ eᵀW²e``. The tool-axis residual in tcp
-        axes, ``[Rᵀ(p − p_d); −w θ (e_z × z_d')/|e_z × z_d'|]`` with ``z_d' = Rᵀ z_d`` (its z
-        component is 0), and the LOCAL Jacobian whose angular z row (rotation about the tool
-        axis) is dropped."""
-        m, d, fid = self._model, self._data, self._fid
-        pin.computeJointJacobians(m, d, q)
-        M = pin.updateFramePlacement(m, d, fid)
-        GJ = L.GJ
-        GJ[:] = pin.getFrameJacobian(m, d, fid, _LOCAL)[:, self._cols]
-        (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = M.homogeneous.tolist()
+    def _residual_axis(self, q: np.ndarray) -> tuple[float, np.ndarray, float]:
+        """Place the tcp at ``q``: ``(½ eᵀW²e, W e, θ)``. The tool-axis residual in tcp axes,
+        ``[Rᵀ(p − p_d); −w θ (e_z × z_d')/|e_z × z_d'|; 0]`` with ``z_d' = Rᵀ z_d`` (its z
+        component is 0) and ``θ`` the angle between the tcp z axis and ``z_d``.  # (6,)"""
+        m, d = self._model, self._data
+        _fk(m, d, q)
+        (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = _place(
+            m, d, self._fid
+        ).homogeneous.tolist()
         d0, d1, d2 = p0 - self._p_d[0], p1 - self._p_d[1], p2 - self._p_d[2]
         z0, z1, z2 = self._z_d
         y0 = r00 * z0 + r10 * z1 + r20 * z2  # z_d in tcp axes
@@ -247,27 +247,32 @@ class PoseIK:
             e3, e4 = -y1 * k, y0 * k
         else:  # aligned (0) or opposite (π: any axis normal to z will do)
             e3, e4 = (0.0, 0.0) if y2 > 0 else (-ROT_WEIGHT * np.pi, 0.0)
-        L.Ge[:] = (
-            r00 * d0 + r10 * d1 + r20 * d2,
-            r01 * d0 + r11 * d1 + r21 * d2,
-            r02 * d0 + r12 * d1 + r22 * d2,
-            e3,
-            e4,
-            0.0,
-        )
+        e0 = r00 * d0 + r10 * d1 + r20 * d2
+        e1 = r01 * d0 + r11 * d1 + r21 * d2
+        e2 = r02 * d0 + r12 * d1 + r22 * d2
+        cost = 0.5 * (e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3 + e4 * e4)
+        return cost, np.array((e0, e1, e2, e3, e4, 0.0)), ang
+
+    def _linearise_axis(self, L: _Lin, e: np.ndarray) -> None:
+        """The normal equations into ``L`` at the configuration just placed (by
+        :meth:`_residual_axis`, whose residual is ``e``): the LOCAL Jacobian whose angular z
+        row (rotation about the tool axis) is dropped."""
+        m, d = self._model, self._data
+        _joint_jacobians(m, d)  # (the placement of the residual: no second kinematics pass)
+        GJ = L.GJ
+        GJ[:] = _frame_jacobian(m, d, self._fid, _LOCAL)[:, self._cols]
         GJ[5] = 0.0
         GJ[3:5] *= ROT_WEIGHT
-        np.dot(L.Gt, L.G, out=L.H)
-        L.aux = ang
-        return 0.5 * L.H.item(-1)
+        L.Ge[:] = e
+        _dot(L.Gt, L.G, out=L.H)
 
-    def _errors(self, L: _Lin) -> tuple[float, float]:
-        """Position [m] and rotation [rad] errors of the linearisation ``L``."""
-        _, _, _, w0, w1, w2 = L.Ge.tolist()
+    def _errors(self, e: np.ndarray, aux: object) -> tuple[float, float]:
+        """Position [m] and rotation [rad] errors of the residual ``e`` (in the loop's units)
+        and ``aux``: the pose error (full pose) or the tool-axis angle."""
+        e0, e1, e2, w0, w1, w2 = e.tolist()
         if self.free_axis:
-            e0, e1, e2 = L.Ge[:3].tolist()
-            return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), L.aux  # type: ignore[return-value]
-        t0, t1, t2 = L.aux.translation.tolist()  # type: ignore[attr-defined]
+            return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), aux  # type: ignore[return-value]
+        t0, t1, t2 = aux.translation.tolist()  # type: ignore[attr-defined]
         if self._wrow is None:  # the scaled model: lengths × w, the rotation as it is
             pos = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2) * ROT_WEIGHT
             return pos, math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
@@ -298,69 +303,77 @@ class PoseIK:
         m, d, fid, wrow = self._kin_model, self._kin_data, self._fid, self._wrow
         lo_l, hi_l, cols, direct = self._lower_l, self._upper_l, self._cols, self._direct
         jcols = None if self._all_cols else cols
-        qc, qt = self._qc, self._qt  # full joint vectors: current, trial  # (nq,)
-        qa = q
-        Lc, Lt = self._lin
+        qt = self._qt  # the full joint vector, the model's units  # (nq,)
+        L = self._lin
+        GtJ, Ge, Gt, G, H, A, b, diag = L.GtJ, L.Ge, L.Gt, L.G, L.H, L.A, L.b, L.diag
         # below this cost both tolerances may hold: only then are the errors computed
         cs = self._cost_scale
         near = 0.5 * (position_tol * position_tol + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0 * cs
         stall_cost, lam0 = _STALL_COST * cs, 1e-9 * cs
-        mu, lam_in, cost = 1.0, 0.0, math.inf  # lam_in: the damping now on Lc's diagonal
+        mu, lam_in, cost = 1.0, 0.0, math.inf  # lam_in: the damping now on A's diagonal
         limit = self.max_iter if max_iter is None else max_iter
         stall_iter = self._stall_iter
-        it = 0
+        it, fresh = 0, False  # fresh: the accepted point is placed, its G not yet formed
+        qa, e, aux = q, q, None  # the accepted point, its residual and pose error (or angle)
+        aux2: object
         while True:
-            # the trial q: linearise (the start is the first trial, always taken)
+            # the trial q: place the tcp and take the residual (the start is always taken)
             if direct:
                 qt = q
             else:
                 qt[cols] = q
             if free_axis:
-                cost2 = self._linearise_axis(qt, Lt)
-            else:  # e = log6(M_d⁻¹ M(q)) in tcp axes, its exact Jacobian Jlog6 J_local (inline:
-                # a method call and its attribute look-ups cost a tenth of an iteration)
-                _joint_jacobians(m, d, qt)  # (computeFrameJacobian in LOCAL places nothing)
-                dM = Md.actInv(_place(m, d, fid))  # M_d⁻¹ M
-                J = _frame_jacobian(m, d, fid, _LOCAL)
-                Jt = J.T if jcols is None else J[:, jcols].T
-                _dot(Jt, _jlog6(dM).T, out=Lt.GtJ)  # (Jlog6 J)ᵀ
-                Lt.Ge[:] = _log6(dM).vector
+                cost2, e2, aux2 = self._residual_axis(qt)
+            else:  # e = log6(M_d⁻¹ M(q)) in tcp axes; the joint Jacobians in the same pass
+                # (inline: a method call and its attribute look-ups cost a tenth of a step)
+                _joint_jacobians(m, d, qt)
+                aux2 = Md.actInv(_place(m, d, fid))  # M_d⁻¹ M
+                e2 = _log6(aux2).vector
                 if wrow is not None:
-                    Lt.Gt *= wrow
-                _dot(Lt.Gt, Lt.G, out=Lt.H)
-                Lt.aux = dM
-                cost2 = 0.5 * Lt.H.item(-1)
+                    e2 *= wrow
+                cost2 = 0.5 * e2.dot(e2)
             if cost2 < cost:
-                qc, qt, Lc, Lt = qt, qc, Lt, Lc
-                cost, qa, lam_in = cost2, q, 0.0
+                cost, qa, e, aux, fresh = cost2, q, e2, aux2, True
                 if it:
                     mu = max(mu * 0.3, 1e-3)
-            else:
+            else:  # rejected: the point needs no normal equations
                 mu *= 6.0
                 if mu > 1e6:
                     break
             if it >= limit:
                 break
-            if cost < near:
-                pos, ang = self._errors(Lc)
+            if fresh and cost < near:
+                pos, ang = self._errors(e, aux)
                 if pos <= position_tol and ang <= rotation_tol:
                     return IKResult(qa, True, pos, ang, it)
             if it >= stall_iter and cost > stall_cost:
                 break  # still far away after many steps: a poor start, let the next one try
             it += 1
             lam = mu * cost + lam0
-            Lc.diag += lam - lam_in
+            if fresh:  # G = [W Jlog6 J | W e], H = GᵀG at the accepted point, still in the data
+                if free_axis:
+                    self._linearise_axis(L, e)
+                else:
+                    J = _frame_jacobian(m, d, fid, _LOCAL)
+                    Jt = J.T if jcols is None else J[:, jcols].T
+                    _dot(Jt, _jlog6(aux).T, out=GtJ)  # (Jlog6 J)ᵀ
+                    if wrow is not None:
+                        GtJ *= wrow
+                    Ge[:] = e
+                    _dot(Gt, G, out=H)
+                fresh, lam_in = False, 0.0
+            diag += lam - lam_in
             lam_in = lam
-            _, dq, info = _dposv(Lc.A, Lc.b)
+            _, dq, info = _dposv(A, b)
             q = qa - dq
             if info == 0:
-                for x, a, b in zip(q.tolist(), lo_l, hi_l, strict=True):
-                    if x < a or x > b:  # a limit left
-                        q = self._held_step(Lc, qa, q, lam)
+                for x, lo, hi in zip(q.tolist(), lo_l, hi_l, strict=True):
+                    if x < lo or x > hi:  # a limit left
+                        q = self._held_step(L, qa, q, lam)
                         break
             else:
-                q = self._held_step(Lc, qa, q, lam)
-        pos, ang = self._errors(Lc)
+                q = self._held_step(L, qa, q, lam)
+        pos, ang = self._errors(e, aux)
         ok = pos <= position_tol and ang <= rotation_tol
         return IKResult(qa, ok, pos, ang, it)
 
@@ -368,7 +381,7 @@ class PoseIK:
         self, target: SE3, q0: npt.ArrayLike, q_tool: npt.ArrayLike | None
     ) -> tuple[pin.SE3, np.ndarray]:
         """The start of a solve: the target in the kinematic model's units, the tool joints
-        set in both joint buffers, and ``q0`` clipped into the limits.  # (n,)"""
+        set in the joint buffer, and ``q0`` clipped into the limits.  # (n,)"""
         R, p = target.rotation, target.translation
         if self.free_axis:
             self._p_d = p.tolist()
@@ -377,7 +390,6 @@ class PoseIK:
             tool = self.q_tool if q_tool is None else q_tool
             if self._tool_scaled:
                 tool = np.multiply(tool, self._q_scale)
-            self._qc[:] = tool
             self._qt[:] = tool
         q = np.minimum(np.maximum(np.asarray(q0, dtype=float), self.lower), self.upper)
         return pin.SE3(R, p * self._len_scale), q
@@ -454,8 +466,8 @@ class SeedTable:
         Q[:, ik.arm.arm] = qa
         T = fk_batch(ik.arm.robot.model, ik.arm.robot.tcp_frame, Q)
         self.q = qa
-        self._tree = cKDTree(self._features(T[:, :3, :3], T[:, :3, 3]))
-        self._feat = np.empty(6 if self.free_axis else 12)
+        self._tree = NearestTree(self._features(T[:, :3, :3], T[:, :3, 3]))
+        self._feat = self._tree.point  # the query's features are written here
         self._feat_p, self._feat_r = self._feat[:3], self._feat[3:]  # (views made once)
 
     def _features(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -466,14 +478,12 @@ class SeedTable:
     def nearest(self, target: SE3, k: int) -> np.ndarray:
         """Arm positions of the ``k`` samples nearest to ``target``, nearest first.  # (k, n)"""
         R = target.rotation
-        feat = self._feat
         self._feat_p[:] = target.translation
         np.multiply(R[:, 2] if self.free_axis else R.ravel(), ROT_WEIGHT, out=self._feat_r)
         if k == 1:
-            i = self._tree.query(feat)[1]
+            i = self._tree.nearest()
             return self.q[i : i + 1]
-        _, idx = self._tree.query(feat, k=min(k, len(self.q)))
-        return self.q[idx]
+        return self.q[self._tree.nearest_k(k)]
 
     def __len__(self) -> int:
         return len(self.q)

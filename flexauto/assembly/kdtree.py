@@ -1,0 +1,70 @@
+"""Exact nearest-neighbour look-up for the IK seed table: pykdtree's KDTree, one thread.
+
+A seed look-up asks for the nearest samples of ONE point. scipy's ``cKDTree.query`` spends
+about 11 µs in its Python-level argument handling before it searches (measured on a 2-point
+tree), as much as the search of a 16,384-sample table; pykdtree's query costs about 2 µs
+around the same exact search (squared Euclidean distances in float64: the same neighbours, in
+the same order, as ``cKDTree``; ``tests/test_assembly_ik.py`` checks it on a seed table).
+
+pykdtree runs every query in an OpenMP parallel region. For one point that only wakes idle
+threads: on a loaded 2-core machine a query took 73 µs with the default team and 3.5 µs with
+one thread. Its OpenMP runtime (bundled with the wheel) reads ``OMP_NUM_THREADS`` once, when
+it is loaded: the import below sets it to 1 for that moment and restores it, so no other
+library's runtime is changed. (Had pykdtree been imported before this module, its runtime
+keeps the team it started with: slower, the same answers.)
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import numpy.typing as npt
+
+
+def _import_single_threaded() -> type:
+    before = os.environ.get("OMP_NUM_THREADS")
+    os.environ["OMP_NUM_THREADS"] = "1"
+    try:
+        from pykdtree.kdtree import KDTree
+    finally:
+        if before is None:
+            del os.environ["OMP_NUM_THREADS"]
+        else:
+            os.environ["OMP_NUM_THREADS"] = before
+    return KDTree
+
+
+_KDTree = _import_single_threaded()
+
+__all__ = ["NearestTree"]
+
+
+class NearestTree:
+    """The samples nearest to one query point, nearest first (exact, Euclidean).
+
+    Args:
+        points: The samples.  # (N, d)
+    """
+
+    def __init__(self, points: npt.ArrayLike) -> None:
+        self.data = np.ascontiguousarray(points, dtype=float)  # (N, d)
+        self._tree = _KDTree(self.data)
+        self._x = np.empty((1, self.data.shape[1]))  # the query, as pykdtree takes it  # (1, d)
+        self.point = self._x[0]  # write the query here, then call one of the look-ups  # (d,)
+
+    def nearest(self) -> int:
+        """Index of the sample nearest to :attr:`point`."""
+        return int(self._tree.query(self._x)[1][0])
+
+    def nearest_k(self, k: int) -> np.ndarray:
+        """Indices of the ``k`` samples nearest to :attr:`point`, nearest first.  # (k,)"""
+        k = min(k, len(self.data))
+        idx = self._tree.query(self._x, k=k)[1]
+        return idx.reshape(k).astype(np.intp)
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def __repr__(self) -> str:
+        return f"NearestTree(samples={len(self.data)}, dims={self.data.shape[1]})"
