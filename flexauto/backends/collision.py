@@ -189,7 +189,11 @@ class CollisionRules:
         n = data.ncon
         if n == 0:
             return ""
-        dist, geom = self._contacts(data)
+        views = self._views.get(id(data))  # (inline: the common case costs one look-up)
+        if views is None or views[1] is None or views[2] is None:
+            dist, geom = self._contacts(data)
+        else:
+            dist, geom = views[1], views[2]
         dists = dist[:n].tolist()
         if min(dists) >= -TOUCH_TOLERANCE:  # only touching
             return ""
@@ -197,22 +201,21 @@ class CollisionRules:
         tip_tol = -1.0
         # plain lists: with a handful of contacts a scalar loop beats numpy's per-call cost
         for i, dist_i in enumerate(dists):
-            depth = -dist_i
-            if depth <= TOUCH_TOLERANCE:
+            if dist_i >= -TOUCH_TOLERANCE:
                 continue
             g1, g2 = geom[i].tolist()
             r1, r2 = role[g1], role[g2]
             if r1 != SCENE and r2 != SCENE:
                 if r1 != IGNORED and r2 != IGNORED:
-                    return self._say(g1, g2, depth, "self")
+                    return self._say(g1, g2, -dist_i, "self")
                 continue
             if r1 == ROBOT or r2 == ROBOT:  # the other is a scene body
                 if tip[g1] or tip[g2]:
                     if tip_tol < 0:
                         tip_tol = self.tip_tolerance(np.asarray(q, dtype=float))
-                    if depth <= tip_tol:
+                    if -dist_i <= tip_tol:
                         continue
-                return self._say(g1, g2, depth, "scene")
+                return self._say(g1, g2, -dist_i, "scene")
         return ""
 
     def _contacts(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:

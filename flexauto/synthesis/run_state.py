@@ -173,7 +173,7 @@ class _SynthesisRun:
                 self.settle(earlier)
                 continue
             yield names_
-            if self.progress is not None and self.search.stats.explored % 4096 == 0:
+            if self.progress is not None and self.search.stats.visited % 4096 == 0:
                 self.report_search()
 
     def evaluate_stream(
@@ -204,7 +204,7 @@ class _SynthesisRun:
         reach, tcp collision) from the search once it has ended."""
         st = self.search.stats
         entered, out = self.entered, self.out
-        self.times["search"][0] = st.explored
+        self.times["search"][0] = st.visited  # the walk's cost per node it visits
         entered["rules"] = left = st.total
         for stage in SEARCH_STAGES:
             entered[stage], out[stage] = left, st.eliminated[stage]
