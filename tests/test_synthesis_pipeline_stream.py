@@ -5,6 +5,7 @@ feasible set beyond ``max_listed`` small entries)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -78,3 +79,49 @@ def test_eliminations_listed_are_bounded_and_every_stage_keeps_its_share(
         assert sorted(run.listed.get(stage, [])) == sorted(kept)
     for seq, (stage, why) in run.eliminated.items():
         assert why == f"why {seq[1:]}" and stages[int(seq[1:])] == stage
+
+
+class _StubStage:
+    """A closed-loop stage whose runs re-time (factor > 1) or fail (reason) as told."""
+
+    name = "closed loop"
+
+    def __init__(self, outcomes: dict[str, tuple[float, str]]) -> None:
+        self.outcomes, self.ran = outcomes, []
+
+    def run(self, names, task, library, trajectory):
+        from flexauto.synthesis.closed_loop import ClosedLoopOutcome
+
+        seq = ",".join(names)
+        self.ran.append(seq)
+        factor, reason = self.outcomes.get(seq, (1.0, ""))
+        why = f"velocity needs {factor:.3f}x" if factor > 1 else ""
+        return ClosedLoopOutcome(seq, 1e-4, 1e-4, reason, 0.0, factor, why)
+
+
+def test_a_closed_loop_run_that_re_times_is_ranked_at_the_time_it_ran(monkeypatch) -> None:
+    """The best's closed-loop run needed the task 1.031x slower (the CLIK on a redundant
+    IMPROV arm: 2.018 s ranked, 2.081 s run): synthesis ranked it at 2.018 s, best, while the
+    run took 2.081 s. It is now ranked at the time it ran and the new best is run too."""
+    import flexauto.synthesis.run_state as run_state
+    from flexauto.synthesis.result import FunnelRow
+
+    run = _run(keep=4, max_listed=10)
+    for i, d in enumerate([2.018, 2.034, 2.101]):
+        run.settle(_candidate(i, d))
+    first, second, third = (e.assembly for e in run.ranking)
+    stage = _StubStage({first: (1.031, "")})
+    monkeypatch.setattr(run_state, "closed_loop_stage", lambda task, tol: stage)
+    notes: list[str] = []
+    funnel = [FunnelRow("dynamics", 3, 0, 3)]
+    ranking, closed = run.run_closed_loop(list(run.ranking), 3, 1e-3, funnel, notes)
+    assert [e.assembly for e in ranking] == [second, first, third]
+    assert ranking[1].duration == ranking[1].value == pytest.approx(2.018 * 1.031)
+    assert stage.ran == [first, second] and set(closed) == {first, second}
+    assert any(first in n and "ranked at the 2.081 s it ran instead of 2.018 s" in n for n in notes)
+    # a failure is dropped as before; the budget (closed_loop) bounds the runs
+    stage = _StubStage({second: (1.0, "tracking error"), first: (1.5, "")})
+    monkeypatch.setattr(run_state, "closed_loop_stage", lambda task, tol: stage)
+    ranking, closed = run.run_closed_loop(list(run.ranking), 2, 1e-3, funnel, [])
+    assert stage.ran == [first, second]
+    assert [e.assembly for e in ranking] == [third, first]

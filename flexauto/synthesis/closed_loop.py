@@ -35,12 +35,19 @@ class ClosedLoopOutcome:
         max_error: Largest tcp position error while tracking [m] (nan if it did not run).
         rms_error: RMS tcp position error while tracking [m].
         reason: Empty if it tracks within the tolerance, else why not.
+        duration: The run's task duration [s] on its reference grid (nan if it did not
+            run): the ranked one, or longer where the run had to re-time the task.
+        retime_factor: How much slower the run ran the ranked law (1: as ranked).
+        retime: Why the run re-timed the task ("" when it ran the ranked law as ranked).
     """
 
     sequence: str
     max_error: float
     rms_error: float
     reason: str
+    duration: float = float("nan")
+    retime_factor: float = 1.0
+    retime: str = ""
 
 
 class ClosedLoopStage:
@@ -87,7 +94,10 @@ class ClosedLoopStage:
                 f"closed-loop tracking error {worst * 1e3:.3f} mm > {self.tolerance * 1e3:.3f} mm "
                 "(MuJoCo twin, generated controller)"
             )
-        return ClosedLoopOutcome(seq, worst, rms, why)
+        retime = m.get("retime", {"factor": 1.0, "limit": ""})
+        factor, duration = float(retime["factor"]), float(m.get("task_duration_s", "nan"))
+        limit = retime["limit"] if factor > 1.0 else ""
+        return ClosedLoopOutcome(seq, worst, rms, why, duration, factor, limit)
 
 
 def ranked_law(trajectory: dict[str, np.ndarray], task: Any) -> TimeLaw:

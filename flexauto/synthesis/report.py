@@ -86,6 +86,7 @@ def result_json(
             seq: {
                 "max_position_error_mm": _mm_or_none(r.max_error),
                 "rms_position_error_mm": _mm_or_none(r.rms_error),
+                "duration_s": round(r.duration, 9) if math.isfinite(r.duration) else None,
                 "eliminated": bool(r.reason),
             }
             for seq, r in sorted(result.closed_loop.items())

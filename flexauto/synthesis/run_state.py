@@ -248,18 +248,26 @@ class _SynthesisRun:
         if isinstance(stage, str):
             notes.append(stage)
             return ranking, closed
-        # Best first, until one tracks within the tolerance or ``closed_loop`` have run.
-        for entry in ranking[:closed_loop]:
+        # Best first, until the best tracks within the tolerance or ``closed_loop`` have run.
+        # A run that had to re-time the task (the CLIK's joint speeds on a redundant arm are
+        # not the ranked path's) is ranked at the duration it ran: what is ranked is what runs.
+        ranking = list(ranking)
+        while len(closed) < closed_loop:
+            entry = next((e for e in ranking if e.assembly not in closed), None)
+            if entry is None or (closed and ranking[0].assembly in closed):
+                break
             ranked = self.feasible[entry.assembly].trajectory
             res = stage.run(tuple(entry.assembly.split(",")), self.task, self.library, ranked)
             closed[res.sequence] = res
             if self.progress is not None:
                 ran = len(closed)
                 self.progress(stage.name, ran, ran - sum(1 for r in closed.values() if r.reason))
-            if not res.reason:
-                break
-            self.drop(Elimination(res.sequence, stage.name, res.reason))
-            del self.feasible[res.sequence]
+            if res.reason:
+                self.drop(Elimination(res.sequence, stage.name, res.reason))
+                del self.feasible[res.sequence]
+                ranking.remove(entry)
+            elif res.retime:
+                ranking = self._ran_at(ranking, entry, res, notes)
         k = sum(1 for r in closed.values() if r.reason)
         funnel.append(FunnelRow(stage.name, n_before, k, n_before - k))
         ranking = [e for e in ranking if not (e.assembly in closed and closed[e.assembly].reason)]
@@ -269,6 +277,21 @@ class _SynthesisRun:
                 "assemblies (best first, until one tracks); the others are kept untested"
             )
         return ranking, closed
+
+    def _ran_at(
+        self, ranking: list[RankEntry], entry: RankEntry, res: ClosedLoopOutcome,
+        notes: list[str],
+    ) -> list[RankEntry]:  # fmt: skip
+        """``ranking`` with ``entry`` at the duration its closed-loop run took (the value too
+        for the time objective), re-sorted; the note says why."""
+        ran = entry.duration * res.retime_factor  # the ranked law stretched as the run did
+        moved = entry._replace(value=ran if self.objective == "time" else entry.value,
+                               duration=ran)  # fmt: skip
+        notes.append(
+            f"{entry.assembly}: the closed-loop run re-timed the task ({res.retime}); ranked at "
+            f"the {ran:.3f} s it ran instead of {entry.duration:.3f} s"
+        )
+        return sorted([moved if e is entry else e for e in ranking], key=rank_key)
 
     def stopped_note(self) -> str:
         """The report's note for a run stopped at its time limit."""
