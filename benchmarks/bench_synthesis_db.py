@@ -30,9 +30,17 @@
    against the durations found: the tcp's path over the largest tcp speed the joint velocity
    limits allow (before IK), and the velocity-only bound of each feasible candidate's own
    IK path (after IK).
+6. The whole door walk with every cut, estimated without walking it (``--probes N``): N
+   random descents of the pruned tree (Knuth's estimator: each node on the path has all its
+   children judged by the walk's own cuts), averaged: the nodes the walk would visit, the
+   complete candidates it would stream (the uniform samples of 1. estimate the same number:
+   a check) and its time judging nodes, with standard errors; with the CPU of 5. this gives
+   the whole run's duration on 2 cores (the walk is serial in the parent process). The
+   ``--budget`` run of 3. projects from the first subtrees of a depth-first walk, which are
+   not typical.
 
 Run: ``python benchmarks/bench_synthesis_db.py [--budget 120] [--workers 2] [--runs 3]
-[--walk 10] [--samples 2000] [--survivors 300]``.
+[--walk 10] [--samples 2000] [--survivors 300] [--probes 20000]``.
 """
 
 from __future__ import annotations
@@ -59,6 +67,7 @@ from flexauto.synthesis.pipeline import EvalContext, evaluate_timed, synthesize
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
 from flexauto.synthesis.timing import enforced_limits
+from flexauto.synthesis.twins import TwinClasses
 from flexauto.synthesis.wrist import WristPoses
 
 FIX = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "control"
@@ -196,8 +205,13 @@ def _step(reason: str) -> str:
     return "-" if m is None else ("waypoint 0" if m.group(1) == "0" else "later")
 
 
-def survivors(kept: list[tuple[str, ...]], samples: int) -> None:
-    """Why the sampled door survivors survive the cuts and where they fail after them."""
+def survivors(kept: list[tuple[str, ...]], samples: int) -> tuple[float, float]:
+    """Why the sampled door survivors survive the cuts and where they fail after them.
+
+    Returns:
+        The whole kit's expensive stages in CPU hours: as they run, and with kinematic+static
+        and collision shared between friction twins (an estimate).
+    """
     task = SynthesisTask.from_files(*DOOR)
     kit = ModuleSet.load("improv_kit", ee="pen")
     lib = kit.library
@@ -245,7 +259,8 @@ def survivors(kept: list[tuple[str, ...]], samples: int) -> None:
     per = {s: sec / n for s, sec in cpu.items()}
     total = sum(per.values())
     surv_kit = PrunedSearch(kit, task).stats.total * len(kept) / samples
-    print("  CPU per survivor: " + ", ".join(f"{s} {1e3 * v:.1f} ms" for s, v in per.items())
+    each = ", ".join(f"{s} {1e3 * v:.1f} ms" for s, v in per.items())
+    print(f"  wall per survivor (one process): {each}"
           + f" | {1e3 * total:.1f} ms; about {surv_kit:,.0f} survivors in the whole kit: "
           f"{surv_kit * total / 3600:,.1f} h of CPU (half that on 2 cores); 120 s on 2 cores "
           f"leaves {240 / surv_kit * 1e6:.0f} us of CPU per survivor")  # fmt: skip
@@ -280,6 +295,110 @@ def survivors(kept: list[tuple[str, ...]], samples: int) -> None:
             f"    feasible {seq}: {dur:.3f} s; velocity-only bound of its own IK path "
             f"{low:.3f} s ({low / dur:.0%})"
         )
+    return surv_kit * total / 3600, surv_kit * twin_total / 3600
+
+
+class _NoRest:
+    """Stands in for a search's rest scene when it has none (placing does nothing)."""
+
+    def __init__(self, n: int) -> None:
+        info = type("Info", (), {"through": SE3.identity(), "joints": 0})()
+        self.info = [info] * n
+
+    def place(self, *_: object) -> None:
+        pass
+
+    def park(self, *_: object) -> None:
+        pass
+
+
+def _probe(search: PrunedSearch, rng: np.random.Generator) -> tuple[float, float, float]:
+    """One random descent of the pruned tree (Knuth's estimator, every child of a node on the
+    path judged as the walk judges it): unbiased estimates of the nodes the whole walk visits,
+    the complete candidates it streams and the seconds it spends judging nodes."""
+    rest = search.rest if search.rest is not None else _NoRest(len(search.names))
+    remaining = list(search.counts)
+    starts = [k for k, ok in enumerate(search.first) if ok and remaining[k]]
+    weight = float(len(starts))
+    nodes, streamed, seconds = weight, 0.0, 0.0
+    s = starts[rng.integers(len(starts))]
+    remaining[s] -= 1
+    seq, dof, reach = [s], search.dof[s], search.length_first[s]
+    rest.place(s, 0, 0, search.base_pose, 0)
+    entry, joints = search.base_pose, 0
+    placed = [(s, 0)]
+    while search.extendable[seq[-1]]:
+        prev, depth = seq[-1], len(seq)
+        entry, joints = entry @ rest.info[prev].through, joints + rest.info[prev].joints
+        go, here_n, t0 = [], 0, time.perf_counter()
+        for j, left in enumerate(remaining):
+            if not left or search.twins.skip(j, remaining) or not search._allowed(prev, j, depth):
+                continue  # (a twin left to an earlier one is not visited: the walk's rule)
+            copy = search.counts[j] - left
+            remaining[j] -= 1
+            seq.append(j)
+            rest.place(j, copy, depth, entry, joints)
+            rem, d, r = tuple(remaining), dof + search.dof[j], reach + search.length[j]
+            cut = search._node_cut(seq, rem, d, r, copy)[0]
+            if not cut and search._is_complete(prev, j):
+                leaf = search._leaf_cut(seq, d, r)[0]
+                here_n += 0 if leaf else search._weight(seq)  # streamed with its twins
+                cut = "" if leaf and search.extendable[j] else leaf
+            if not cut and search.extendable[j]:
+                go.append(j)
+            rest.park(j, copy)
+            seq.pop()
+            remaining[j] += 1
+        seconds += weight * (time.perf_counter() - t0)
+        nodes += weight * sum(
+            1 for j, left in enumerate(remaining)
+            if left and not search.twins.skip(j, remaining) and search._allowed(prev, j, depth)
+        )  # fmt: skip
+        streamed += weight * here_n
+        if not go:
+            break
+        j = go[rng.integers(len(go))]
+        weight *= len(go)
+        copy = search.counts[j] - remaining[j]
+        remaining[j] -= 1
+        rest.place(j, copy, depth, entry, joints)
+        placed.append((j, copy))
+        seq.append(j)
+        dof, reach = dof + search.dof[j], reach + search.length[j]
+    for k, copy in placed:
+        rest.park(k, copy)
+    return nodes, streamed, seconds
+
+
+def whole_walk(probes: int) -> float:
+    """The whole door walk with every cut, estimated from random descents (not walked), as
+    it runs (each twin branch walked once) and without merging twins, probes alternating.
+
+    Returns:
+        The estimated time of the walk as it runs, judging nodes [h] (one process).
+    """
+    task = SynthesisTask.from_files(*DOOR)
+    kit = ModuleSet.load("improv_kit", ee="pen")
+    merged = PrunedSearch(kit, task, rest=True, wrist=True, tcp=True)
+    whole = PrunedSearch(kit, task, rest=True, wrist=True, tcp=True)
+    whole.twins = TwinClasses([], [])
+    rng = np.random.default_rng(14)
+    t = time.perf_counter()
+    est = np.array([[_probe(s, rng) for s in (merged, whole)] for _ in range(probes)])
+    wall = time.perf_counter() - t  # est: (probes, 2, 3)
+    mean = est.mean(axis=0)
+    err = est.std(axis=0, ddof=1) / np.sqrt(probes)
+    for k, how in enumerate(("as it runs (a twin branch walked once)", "without merging twins")):
+        print(
+            f"whole door walk over improv_kit with every cut, {how}, estimated from {probes} "
+            f"random descents: {mean[k, 0]:,.0f} nodes visited (+- {err[k, 0]:,.0f}), "
+            f"{mean[k, 1]:,.0f} complete candidates streamed (+- {err[k, 1]:,.0f}; the "
+            f"uniform samples above estimate the same number), {mean[k, 2] / 3600:.1f} h "
+            f"judging nodes (+- {err[k, 2] / 3600:.1f} h; one process, the walk is serial)"
+        )
+    print(f"  ratio {mean[1, 2] / mean[0, 2]:.2f}x less walk time, {mean[1, 0] / mean[0, 0]:.2f}x "
+          f"fewer nodes visited | {wall:.1f} s | {_load()}")  # fmt: skip
+    return float(mean[0, 2] / 3600)
 
 
 def walk(seconds: float) -> None:
@@ -290,8 +409,10 @@ def walk(seconds: float) -> None:
         if m % 1024 == 0 and time.perf_counter() - t > seconds:
             break
     flat = m / (time.perf_counter() - t)
-    for tcp in (True, False):
+    for tcp, merge in ((True, True), (True, False), (False, True)):
         search = PrunedSearch(kit, task, rest=True, wrist=True, tcp=tcp)
+        if not merge:
+            search.twins = TwinClasses([], [])
         t = time.perf_counter()
         for _ in search.stream():
             if time.perf_counter() - t > seconds:
@@ -300,8 +421,11 @@ def walk(seconds: float) -> None:
         st = search.stats
         settled = st.done
         hours = st.total / max(settled, 1) * wall / 3600
-        which = "every cut" if tcp else "every cut but tcp collision"
-        print(f"tree walk with {which}: {st.explored / wall:,.0f} nodes/s, {settled / wall:,.0f} "
+        which = ("every cut" if tcp else "every cut but tcp collision") + (
+            "" if merge else ", twins not merged"
+        )
+        print(f"tree walk with {which}: {st.visited / wall:,.0f} nodes visited/s "
+              f"({st.explored / wall:,.0f} settled with their twins), {settled / wall:,.0f} "
               f"candidates settled/s ({st.complete:,} streamed, cuts "
               + ", ".join(f"{k} {v:,}" for k, v in st.cuts.items())
               + f"); the whole kit ({st.total:,}) at that rate: {hours:.1f} h "
@@ -396,10 +520,22 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--skip-full", action="store_true")
     ap.add_argument("--survivors", type=int, default=300)
+    ap.add_argument("--probes", type=int, default=20000)
     args = ap.parse_args()
     kept = enumeration(args.samples, args.runs)
-    if args.survivors > 0:
-        survivors(kept[: args.survivors], args.samples)
+    if args.survivors > 0 and args.probes > 0:
+        stages, twinned = survivors(kept[: args.survivors], args.samples)
+        tree = whole_walk(args.probes)
+        # the walk runs in the parent, the stages in the workers: on 2 cores the wall is at
+        # least the walk and at least half of all the CPU
+        low, twin_low = max(tree, (tree + stages) / 2), max(tree, (tree + twinned) / 2)
+        ratio = f"{low * 3600 / 120:,.0f}x ({twin_low * 3600 / 120:,.0f}x)"
+        print(
+            f"door over the whole improv_kit, from the samples and descents above: walk "
+            f"{tree:.1f} h + expensive stages {stages:.1f} h of CPU: at least {low:.1f} h on "
+            f"2 cores (with twins sharing stages: at least {twin_low:.1f} h) | target 120 s "
+            f"| ratio {ratio} | {_load()}"
+        )
     walk(args.walk)
     reduced(args.runs, args.workers)
     if not args.skip_full:

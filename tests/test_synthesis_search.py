@@ -28,6 +28,7 @@ from flexauto.synthesis.kinematic import KinematicStaticStage
 from flexauto.synthesis.progress import StageProgress, eta_seconds
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
+from flexauto.synthesis.twins import TwinClasses
 from flexauto.synthesis.wrist import CentreChain, ModuleGeometry, WristPoses, _closest
 
 FIX = Path(__file__).resolve().parent / "fixtures" / "control"
@@ -100,9 +101,12 @@ def test_without_bounds_it_is_the_enumerator(library, improv_db: Path, tmp_path:
         assert list(search.stream()) == list(iter_assemblies(paper))
         assert search.stats.total == 83 and search.stats.cuts["dof"] == 0
     kit = ModuleSet.load(_inventory(tmp_path, improv_db, [*KIT[:3], *KIT[4:7], "L3"]), ee="pen")
-    search = PrunedSearch(kit, None)
-    assert list(search.stream()) == list(iter_assemblies(kit))
+    search = PrunedSearch(kit, None)  # PB21 and PB22 are twins: relabellings come together
+    assert sorted(search.stream()) == sorted(iter_assemblies(kit))
     assert search.stats.cuts["connector"] > 0 and search.stats.cuts["rules"] > 0
+    search = PrunedSearch(kit, None)
+    search.twins = TwinClasses([], [])  # without merging: the enumerator's order
+    assert list(search.stream()) == list(iter_assemblies(kit))
 
 
 @pytest.mark.parametrize(

@@ -126,6 +126,15 @@ boxes): an error there could only lose cuts. The tests check every candidate it 
 the stages, and the contacts it predicts on random configurations of cut assemblies in their
 own MuJoCo models.
 
+**Twins** (:mod:`flexauto.synthesis.twins`). Module types whose data differ only in names and
+joint friction read the same in every cut above, so relabelling them maps the tree onto itself
+cut for cut. Of the twins still unused at a node the walk visits only the first; every count
+at a visited node (explored, cuts, the candidates a cut charges, the complete candidates
+streamed) is taken once for each relabelling of the node's twins, and a streamed candidate's
+relabellings are streamed with it, its eliminations named for each (their reasons with the
+twins' body names). Streamed set, counts and names equal those of the walk over every
+relabelling (tested); only the order differs: relabellings come together.
+
 Funnel accounting: a cut subtree is charged to the cut that removed it in the walk (the
 bounds first, then rest collision for the subtree, then wrist reach and tcp collision for
 the node itself); each charged candidate really fails that stage (the tests check it
@@ -146,6 +155,7 @@ from flexauto.synthesis.rest import RestScene
 from flexauto.synthesis.search_tree import SearchTree
 from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.tcp_group import TcpGroup
+from flexauto.synthesis.twins import TwinClasses
 from flexauto.synthesis.wrist import WristReach
 
 __all__ = ["CUT_REASONS", "SEARCH_STAGES", "PrunedSearch", "SearchStats"]
@@ -161,7 +171,9 @@ class SearchStats:
     """What the search did so far.
 
     Attributes:
-        explored: Tree nodes (prefixes) visited.
+        explored: Tree nodes (prefixes) settled: visited, or stood for by a visited twin
+            relabelling (:mod:`flexauto.synthesis.twins`).
+        visited: Tree nodes the walk visited (``explored`` without twins).
         complete: Complete candidates that passed every bound (streamed to the stages).
         cuts: Branches cut, by reason.
         eliminated: Rule-allowed complete candidates removed, by stage (``dof``, ``reach``).
@@ -170,6 +182,7 @@ class SearchStats:
     """
 
     explored: int = 0
+    visited: int = 0
     complete: int = 0
     cuts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CUT_REASONS, 0))
     eliminated: dict[str, int] = field(default_factory=lambda: dict.fromkeys(SEARCH_STAGES, 0))
@@ -212,6 +225,7 @@ class PrunedSearch(SearchTree):
         self.rest = RestScene(mods, self.counts, task) if task is not None and rest else None
         self.wrist = WristReach(mods, task) if task is not None and wrist else None
         self.tcp = TcpGroup(mods, self.counts, task) if task is not None and tcp else None
+        self.twins = TwinClasses(mods, self.counts)  # walked once, counted for each relabelling
         self.name_limit = 0  # cut candidates still to be named through ``on_eliminated``
         self.stats = SearchStats()
         self.stats.total = self.total()
@@ -283,8 +297,10 @@ class PrunedSearch(SearchTree):
         st = self.stats
         remaining = list(self.counts)
         for s, ok in enumerate(self.first):
+            if self.twins.skip(s, remaining):
+                continue
             if not ok:
-                st.cuts["rules"] += 1
+                st.cuts["rules"] += self._weight([s])
                 continue
             remaining[s] -= 1
             yield from self._walk(
@@ -301,20 +317,40 @@ class PrunedSearch(SearchTree):
         lost: int,
         on_eliminated: Callable[[str, str, str], None] | None,
     ) -> None:
-        """Charge ``lost`` complete candidates to ``stage``; name the node if it is one."""
+        """Charge ``lost`` complete candidates to ``stage`` for the node and each of its twin
+        relabellings; name the node (and its relabellings) if it is one."""
         st = self.stats
-        st.cuts[stage] += 1
-        st.eliminated[stage] += lost
+        w = self._weight(seq)
+        st.cuts[stage] += w
+        st.eliminated[stage] += lost * w
         st.reasons.setdefault(stage, why)
         if on_eliminated is not None:
-            on_eliminated(",".join(self.names[k] for k in seq), stage, why)
+            for other in self._relabel(seq, len(seq)):
+                named = ",".join(self.names[k] for k in other)
+                on_eliminated(named, stage, self._rename(why, seq, other))
+
+    def _weight(self, seq: list[int]) -> int:
+        """Tree nodes the node ``seq`` stands for (1 without twins)."""
+        return self.twins.weight(seq) if self.twins else 1
+
+    def _relabel(self, seq: list[int], prefix: int) -> Iterator[tuple[int, ...]]:
+        """``seq`` and its twin relabellings in its first ``prefix`` positions."""
+        if self.twins:
+            yield from self.twins.relabel(seq, prefix)
+        else:
+            yield tuple(seq)
+
+    def _rename(self, why: str, seq: list[int] | tuple[int, ...], other: tuple[int, ...]) -> str:
+        """``why`` as it reads for ``other``, a twin relabelling of ``seq``."""
+        return why if tuple(seq) == other else self.twins.rename(why, seq, other)
 
     def _subtree(
         self, seq: list[int], remaining: list[int], here: bool
-    ) -> Iterator[tuple[str, ...]]:
-        """Every rule-allowed complete candidate of the node ``seq`` (itself included)."""
+    ) -> Iterator[tuple[int, ...]]:
+        """Every rule-allowed complete candidate of the node ``seq`` (itself included), as
+        type indices."""
         if here:
-            yield tuple(self.names[k] for k in seq)
+            yield tuple(seq)
         prev, depth = seq[-1], len(seq)
         if not self.extendable[prev]:
             return
@@ -390,7 +426,8 @@ class PrunedSearch(SearchTree):
         on_eliminated: Callable[[str, str, str], None] | None,
     ) -> Iterator[tuple[str, ...]]:
         st = self.stats
-        st.explored += 1
+        st.explored += self._weight(seq)
+        st.visited += 1
         prev, depth = seq[-1], len(seq)
         rem = tuple(remaining)
         ext = self.extendable[prev]
@@ -403,8 +440,9 @@ class PrunedSearch(SearchTree):
                     self._drop(cut, seq, why, 1, on_eliminated)
                     cut = ""
                 elif not cut:
-                    st.complete += 1
-                    yield tuple(self.names[k] for k in seq)
+                    for other in self._relabel(seq, depth):  # the node and its twins
+                        st.complete += 1
+                        yield tuple(self.names[k] for k in other)
             if cut:
                 self._cut(cut, why, seq, remaining, dof, here, on_eliminated)
                 return
@@ -414,13 +452,13 @@ class PrunedSearch(SearchTree):
             info = self.rest.info[prev]
             entry, joints = entry @ info.through, joints + info.joints
         for j, left in enumerate(remaining):
-            if not left:
+            if not left or self.twins.skip(j, remaining):  # a twin's branch is walked once
                 continue
             if not self.mates[prev][j]:
-                st.cuts["connector"] += 1
+                st.cuts["connector"] += self._weight([*seq, j])
                 continue
             if not (self.kinds_ok[prev][j] and (depth != 1 or self.after_base[j])):
-                st.cuts["rules"] += 1
+                st.cuts["rules"] += self._weight([*seq, j])
                 continue
             remaining[j] -= 1
             seq.append(j)
@@ -449,7 +487,7 @@ class PrunedSearch(SearchTree):
         lost = here + (self._completions(rem, prev, depth) if ext else 0)
         short = self._short_of_dof(cut, dof, rem, prev, depth, here)
         if short:  # the flat stages test DOF before reach: those are DOF's
-            self.stats.eliminated["dof"] += short
+            self.stats.eliminated["dof"] += short * self._weight(seq)
             fewer = f"fewer than {self.required} DOF, required by the task"
             self.stats.reasons.setdefault("dof", fewer)
         self._drop(cut, seq, why, lost - short, None)
@@ -457,6 +495,11 @@ class PrunedSearch(SearchTree):
             # Name cut candidates while the limit allows (small sets list them all).
             # copies: an abandoned walk would leave its in-place edits behind
             walk = self._subtree(list(seq), list(remaining), here)
-            for names in islice(walk, self.name_limit):
-                self.name_limit -= 1
-                on_eliminated(",".join(names), *self._stage_of(names, cut, why))
+            for kinds in islice(walk, self.name_limit):
+                for other in self._relabel(list(kinds), depth):  # and the twin subtrees' copies
+                    if self.name_limit <= 0:
+                        break
+                    self.name_limit -= 1
+                    named = tuple(self.names[k] for k in other)
+                    stage, reason = self._stage_of(named, cut, why)
+                    on_eliminated(",".join(named), stage, self._rename(reason, kinds, other))

@@ -1,0 +1,142 @@
+"""Friction twins: the walk that visits one twin per branch against the walk that visits all."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis.search import PrunedSearch
+from flexauto.synthesis.task import SynthesisTask, scenes_dir
+from flexauto.synthesis.twins import TwinClasses, twin_key
+
+FIX = Path(__file__).resolve().parent / "fixtures" / "control"
+TASKS = {
+    "pen": (FIX / "door_traj.npz", scenes_dir() / "door" / "task.toml"),
+    "gripper": (FIX / "pp_shipped.npz", scenes_dir() / "pick_place" / "task.toml"),
+}
+
+
+def _inventory(folder: Path, db: Path, counts: dict[str, int]) -> Path:
+    path = folder / f"inv_{abs(hash(tuple(counts.items())))}.toml"
+    path.write_text(
+        f'library = "{db}"\nrepair_inertia = true\nend_effectors = ["pen", "gripper"]\n'
+        '[tools]\nmount = "eef"\nsize = 1\n[modules]\nbase = 1\n'
+        + "".join(f"{m} = {c}\n" for m, c in counts.items())
+        + '[rules]\nfirst = ["base"]\nlast = ["eef"]\nafter_base = ["joint"]\n'
+        'before_eef = ["link"]\nno_adjacent = [["joint", "joint"]]\n'
+    )
+    return path
+
+
+def test_twin_classes_of_the_shipped_kits(library) -> None:
+    kit = ModuleSet.load("improv_kit", ee="pen")
+    search = PrunedSearch(kit, None)
+    assert [[search.names[k] for k in g] for g in search.twins.classes] == [["21", "22", "29"]]
+    lib = kit.library
+    assert twin_key(lib["21"]) == twin_key(lib["22"]) != twin_key(lib["23"])
+    assert lib["21"].joints[0].friction_coulomb != lib["22"].joints[0].friction_coulomb
+    paper = ModuleSet.load("lwa4p_paper", library, ee="pen")
+    assert not PrunedSearch(paper, None).twins  # no twins: the walk is the old one
+
+
+def test_types_held_more_than_once_are_not_merged(improv_db: Path, tmp_path: Path) -> None:
+    kit = ModuleSet.load(_inventory(tmp_path, improv_db, {"PB21": 2, "PB22": 1, "L4": 1,
+                                                          "L3": 1}), ee="pen")  # fmt: skip
+    assert not PrunedSearch(kit, None).twins
+
+
+def _walk(kit: ModuleSet, task: SynthesisTask | None, merge: bool) -> tuple[PrunedSearch, ...]:
+    search = PrunedSearch(kit, task, rest=task is not None, wrist=task is not None,
+                          tcp=task is not None)  # fmt: skip
+    if not merge:
+        search.twins = TwinClasses([], [])
+    search.name_limit = 10**6
+    named: list[tuple[str, str, str]] = []
+    streamed = list(search.stream(lambda a, s, r: named.append((a, s, r))))
+    return search, Counter(streamed), Counter(named)  # type: ignore[return-value]
+
+
+@pytest.mark.parametrize(
+    "modules",
+    [
+        ["PB21", "PB22", "PB23", "L1", "L4", "L2", "L3"],  # 390 candidates, 40 / 2 streamed
+        ["PB21", "PB22", "PB24", "L1", "L4", "L8", "L2", "L3", "L10"],  # 5,478; 750 / 84
+    ],
+)
+@pytest.mark.parametrize("ee", ["pen", "gripper"])
+def test_merged_walk_equals_the_whole_walk(
+    modules: list[str], ee: str, improv_db: Path, tmp_path: Path
+) -> None:
+    """Every cut on: the same candidates streamed, the same eliminations named (each once),
+    the same counts per stage and per cut; fewer nodes visited."""
+    kit = ModuleSet.load(_inventory(tmp_path, improv_db, dict.fromkeys(modules, 1)), ee=ee)
+    task = SynthesisTask.from_files(*TASKS[ee])
+    merged, m_stream, m_named = _walk(kit, task, True)
+    whole, w_stream, w_named = _walk(kit, task, False)
+    assert merged.twins and not whole.twins
+    assert m_stream == w_stream and set(m_stream.values()) == {1}
+    assert m_named == w_named and set(m_named.values()) == {1}
+    a, b = merged.stats, whole.stats
+    assert (a.explored, a.complete, a.total, a.cuts, a.eliminated) == (
+        b.explored, b.complete, b.total, b.cuts, b.eliminated,
+    )  # fmt: skip
+    assert b.visited == b.explored and a.visited < b.visited
+    assert a.complete + sum(a.eliminated.values()) == a.total
+
+
+def test_merged_walk_without_a_task_is_the_enumerators_set(improv_db: Path, tmp_path: Path) -> None:
+    kit = ModuleSet.load(
+        _inventory(tmp_path, improv_db, dict.fromkeys(["PB21", "PB22", "PB24", "L4", "L6",
+                                                       "L3", "L10"], 1)), ee="pen",
+    )  # fmt: skip
+    merged, m_stream, _ = _walk(kit, None, True)
+    whole, w_stream, _ = _walk(kit, None, False)
+    assert m_stream == w_stream and merged.stats.cuts == whole.stats.cuts
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    sizes=st.lists(st.integers(2, 4), min_size=1, max_size=2),
+    seq=st.lists(st.integers(0, 9), min_size=1, max_size=8),
+    cut=st.integers(0, 8),
+)
+def test_relabellings_are_distinct_and_counted_by_weight(
+    sizes: list[int], seq: list[int], cut: int
+) -> None:
+    """Build classes over types 0..9, put the sequence's twins in walk order (the first
+    unused of each class), then: ``relabel`` gives ``weight`` distinct sequences for the
+    whole sequence, itself first, each a relabelling within the classes."""
+    twins = TwinClasses.__new__(TwinClasses)
+    twins.classes, start = [], 0
+    for n in sizes:
+        twins.classes.append(list(range(start, start + n)))
+        start += n
+    twins.of = [-1] * 10
+    for i, g in enumerate(twins.classes):
+        for k in g:
+            twins.of[k] = i
+    used: dict[int, int] = {}
+    walk: list[int] = []
+    for k in seq:  # a twin becomes the next unused of its class (skipped once all are used)
+        c = twins.of[k]
+        if c < 0:
+            walk.append(k)
+        elif used.get(c, 0) < len(twins.classes[c]):
+            walk.append(twins.classes[c][used.get(c, 0)])
+            used[c] = used.get(c, 0) + 1
+    out = list(twins.relabel(walk, len(walk)))
+    assert out[0] == tuple(walk)
+    assert len(out) == len(set(out)) == twins.weight(walk)
+    for other in out:
+        assert [twins.of[k] for k in other] == [twins.of[k] for k in walk]
+        for i in range(len(twins.classes)):
+            mine = [k for k in other if twins.of[k] == i]
+            assert len(mine) == len(set(mine))
+    prefix = min(cut, len(walk))
+    part = list(twins.relabel(walk, prefix))
+    assert len(set(part)) == len(part) == twins.weight(walk[:prefix])
