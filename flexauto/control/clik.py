@@ -371,12 +371,13 @@ class Clik:
         return ClikState(q, qd, (qd - qd0) / dtv, smin, limited)
 
     def step_row(
-        self, q0: np.ndarray, qd0: np.ndarray, dt: float, ref: Sequence[float]
+        self, q0: np.ndarray, qd0: np.ndarray, dt: float, ref: Sequence[float], guard: bool = True
     ) -> ClikState:
-        """:meth:`step_stacked` (guarded) with the reference as the 19 floats of :meth:`_eq1`
-        (the controller keeps one such row per reference tick)."""
+        """:meth:`step_stacked` with the reference as the 19 floats of :meth:`_eq1` (the
+        controller keeps one such row per reference tick; the planner's dry run, unguarded,
+        one per dry-run step)."""
         qdd, smin, _ = self._eq1(q0, qd0, ref)
-        return self._integrate(q0, qd0, qdd, smin, dt)
+        return self._integrate(q0, qd0, qdd, smin, dt, guard)
 
     def pose_ik(
         self, q0: npt.ArrayLike, p_r: npt.ArrayLike, quat_r: npt.ArrayLike, iterations: int = 100

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from operator import gt as _gt
+from operator import lt as _lt
 from typing import NamedTuple
 
 import numpy as np
@@ -335,13 +337,22 @@ def _dry_run(
     # The guarded run clips at the limits minus the CLIK's margin: a branch that needs that
     # margin loses tracking there, so it counts as limited.
     (lo, hi), vmax = clik.limits, arm.velocity[arm.arm]
+    lo_f, hi_f = lo.tolist(), hi.tolist()
     state = ClikState.at_rest(q_start)
-    for k in range(0, len(reference), stride):
-        state = clik.step(state, dt, *reference.sample(k), guard=False)
-        limited = limited or bool(np.any(state.q < lo) or np.any(state.q > hi))
+    # the reference of every dry-run step as eq. (1)'s rows (what Clik.step stacks from
+    # reference.sample(k): [p; p̈, ω̇; ṗ, ω; quat]), stacked once
+    ref = reference
+    rows = np.hstack([ref.p, ref.a, ref.wd, ref.v, ref.w, ref.quat])[::stride].tolist()
+    for i, row in enumerate(rows):
+        k = i * stride
+        state = clik.step_row(state.q, state.qd, dt, row, guard=False)
+        if not limited:
+            q_f = state.q.tolist()
+            limited = any(map(_lt, q_f, lo_f)) or any(map(_gt, q_f, hi_f))
         need = np.abs(state.qd) / vmax
-        if need.max() > speed:
-            speed, speed_joint = float(need.max()), int(np.argmax(need))
+        worst = need.max()
+        if worst > speed:
+            speed, speed_joint = float(worst), int(np.argmax(need))
         smin = min(smin, state.sigma_min)
         if (k // stride) % 5 == 0:
             ratio = max(ratio, torque(state.q, state.qd, state.qdd, k))
