@@ -187,3 +187,20 @@ def test_cli_assemblies_over_an_inventory(improv_db: Path, tmp_path: Path, capsy
     too_many = "1,21,4,21,12,pen"
     code = main(["assemble", "--modules", str(path), "--sequence", too_many, "--out", str(robot)])
     assert code == 2
+
+
+def test_tools_fit_the_size_of_the_flanges_the_set_counts(improv_db: Path, tmp_path: Path) -> None:
+    """An inventory whose only flange is L3 (size 1) needs no [tools] size: IMPROV's L7 (size
+    3), which it does not count, made every command refuse it ('the database's flanges
+    differ'); counting L3 and L7 still needs the size said."""
+    path = tmp_path / "small.toml"
+    text = (f'library = "{improv_db}"\nend_effectors = ["pen"]\n[tools]\n'
+            "[modules]\nbase = 1\nPB21 = 1\nPB22 = 1\nL1 = 1\nL3 = 1\n"
+            '[rules]\nfirst = ["base"]\nlast = ["eef"]\n')  # fmt: skip
+    path.write_text(text)
+    s = ModuleSet.load(path, ee="pen")
+    assert count_assemblies(s) > 0
+    assert Assembly.from_string("1,21,4,22,12,pen", s.library).sequence == "1,21,4,22,12,pen"
+    path.write_text(text.replace("L3 = 1\n", "L3 = 1\nL7 = 1\n"))
+    with pytest.raises(ModuleError, match=r"flanges \(eef connectors\) differ"):
+        ModuleSet.load(path, ee="pen")

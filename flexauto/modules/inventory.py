@@ -123,9 +123,14 @@ def _library_path(raw: dict[str, Any], path: Path, module_db: Path | str | None)
 
 
 def _tool_size(
-    base: ModuleLibrary, eefs: dict[str, tuple[str, float]], size: object, where: str
+    base: ModuleLibrary,
+    eefs: dict[str, tuple[str, float]],
+    size: object,
+    where: str,
+    counted: set[str] | None = None,
 ) -> float:
-    """The connector size the tools fit: ``[tools] size``, else the flanges' one size.
+    """The connector size the tools fit: ``[tools] size``, else the flanges' one size (of
+    the flanges the set counts, ``counted``, when it counts any; else of the database's).
 
     Raises:
         ModuleError: ``size`` is not a number; no flange of the database has that size; or
@@ -139,6 +144,9 @@ def _tool_size(
             flanges.setdefault(eefs[name][1], []).append(module.label)
     found = "; ".join(f"size {s:g}: {', '.join(sorted(n))}" for s, n in sorted(flanges.items()))
     if size is None:
+        mine = {eefs[n][1] for n in counted or () if n in eefs and base.modules[n].kind == "eef"}
+        if len(mine) == 1:  # the set's own flanges agree: the database's others do not matter
+            return next(iter(mine))
         if len(flanges) > 1:
             raise ModuleError(
                 f"{where}: the database's flanges (eef connectors) differ ({found}); "
@@ -197,7 +205,13 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
         raise ModuleError(f"{path}: [tools] has {bad!r}; accepted keys: {sorted(_TOOL_KEYS)}")
     mount = str(tools.get("mount", "eef"))
     eefs = _eef_connectors(db) if db.suffix == ".json" else {}
-    size = _tool_size(base, eefs, tools.get("size"), str(path))
+    counts = raw.get("modules", {})
+    counted = (
+        {base.resolve(str(k)) for k, v in counts.items() if v}
+        if isinstance(counts, dict)
+        else set()
+    )
+    size = _tool_size(base, eefs, tools.get("size"), str(path), counted & set(base.modules))
     lib_value = tools.get("library", "modules_xml")
     folder = (
         default_library_dir()
