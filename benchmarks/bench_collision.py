@@ -10,10 +10,13 @@ configurations, measured in the same run), their ratios (target <= 2) and the ma
 Configurations are random within the joint limits (a share of them collide, so the
 contact-reading path is timed too); the two verdicts are checked equal on every one.
 
-Then, per IMPROV assembly of ``bench_ik.py``, the robot alone: flexauto's verdict (self
-collisions, collision-only model) against timor-python's ``has_self_collision`` (hpp-fcl on
-the database's meshes) on the same configurations in the same run, their ratio (target:
-flexauto >= 2x faster) and how often the two verdicts agree. timor is timed twice:
+Then, per IMPROV assembly of ``bench_ik.py``, the robot alone: flexauto's check (self
+collisions, collision-only model), as the named verdict (``CollisionRules.verdict``) and as a
+yes/no (``collides``, the form timor answers in), against timor-python's
+``has_self_collision`` (hpp-fcl on the database's meshes) on the same configurations in the
+same run, their ratios (target: flexauto >= 2x faster) and how often the verdicts agree; then
+where flexauto's time goes (qpos, + ``mj_kinematics``, + ``mj_collision``, the verdict) on the
+free and the colliding configurations. timor is timed twice:
 
 - with its default pairs (``ignore_collisions="via_joint"``): they flag a joint module's
   sphere against the next link in every configuration away from home, so all 500 collide and
@@ -99,29 +102,67 @@ def _bench_improv(assembly: Assembly, python: str | None) -> None:
     qs = arm.full_path(np.random.default_rng(0).uniform(arm.arm_lower, arm.arm_upper, (500, arm.n)))
     data, bare = mujoco.MjData(rules.model), mujoco.MjData(world)
     verdicts = np.array([bool(rules.verdict(q, data)) for q in qs])
+    assert [rules.collides(q, data) for q in qs] == verdicts.tolist(), "yes/no differs"
     cpu: list[float] = []
+    cpu_yn: list[float] = []
     ours = _passes_us(lambda q: rules.verdict(q, data), qs, cpu=cpu)
+    ours_yn = _passes_us(lambda q: rules.collides(q, data), qs, cpu=cpu_yn)
     ref = _median_us(lambda q: _bare(world, bare, rules, q), qs)
     peer = None
     if python is not None:
         peer = run_timor(python, assembly.sequence, np.eye(4)[None], qs[0], 0, q_collide=qs)
         # flexauto's passes before and after timor's: a load that drifts favours neither
         ours += _passes_us(lambda q: rules.verdict(q, data), qs, cpu=cpu)
+        ours_yn += _passes_us(lambda q: rules.collides(q, data), qs, cpu=cpu_yn)
     fig, fig_cpu = float(np.median(ours)), float(np.median(cpu))
-    line = (f"self-collision {assembly.sequence}: flexauto {fig:.1f} us/config (thread CPU "
-            f"{fig_cpu:.1f} us), median of {len(ours)} passes ({verdicts.sum()}/{len(qs)} "
-            f"collide; bare MuJoCo on the world as assembled {ref:.1f} us, "
-            f"{fig / ref:.2f}x)")  # fmt: skip
+    yn, yn_cpu = float(np.median(ours_yn)), float(np.median(cpu_yn))
+    line = (f"self-collision {assembly.sequence}: flexauto named verdict {fig:.1f} us/config "
+            f"(thread CPU {fig_cpu:.1f} us), yes/no (collides) {yn:.1f} us ({yn_cpu:.1f} us), "
+            f"medians of {len(ours)} passes ({verdicts.sum()}/{len(qs)} collide; bare MuJoCo "
+            f"on the world as assembled {ref:.1f} us, {fig / ref:.2f}x)")  # fmt: skip
     for tag, what in (("", "default pairs"), ("_rvj", "rigid_via_joint pairs")):
         if peer is None:
             break
         theirs, t_us = peer[f"collide{tag}"], float(peer[f"collide_s{tag}"]) * 1e6
         t_cpu = float(peer[f"collide_cpu_s{tag}"]) * 1e6
-        line += (f" | timor has_self_collision, {what}: {t_us:.1f} us ({theirs.sum()} "
-                 f"collide), flexauto {t_us / fig:.2f}x faster (target >= 2x; thread CPU "
-                 f"{fig_cpu:.1f} vs {t_cpu:.1f} us: {t_cpu / fig_cpu:.2f}x), verdicts agree on "
+        line += (f" | timor has_self_collision (a yes/no), {what}: {t_us:.1f} us ({theirs.sum()} "
+                 f"collide, thread CPU {t_cpu:.1f} us): flexauto named {t_us / fig:.2f}x / "
+                 f"yes/no {t_us / yn:.2f}x faster (target >= 2x; thread CPU {t_cpu / fig_cpu:.2f}x"
+                 f" / {t_cpu / yn_cpu:.2f}x), verdicts agree on "
                  f"{np.mean(verdicts == theirs):.1%}")  # fmt: skip
     print(f"{line} | load {os.getloadavg()[0]:.2f}")
+    _breakdown(rules, data, qs, verdicts)
+
+
+def _breakdown(rules: CollisionRules, data: mujoco.MjData, qs: np.ndarray, hit: np.ndarray) -> None:
+    """Where one verdict's time goes on the collision-only model: thread-CPU medians of
+    alternating passes over the free and the colliding configurations."""
+    m, idx = rules.model, rules.qpos
+
+    def setq(q: np.ndarray) -> None:
+        data.qpos[idx] = q
+
+    def kin(q: np.ndarray) -> None:
+        data.qpos[idx] = q
+        mujoco.mj_kinematics(m, data)
+
+    def both(q: np.ndarray) -> None:
+        data.qpos[idx] = q
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_collision(m, data)
+
+    steps = {"qpos": setq, "+ mj_kinematics": kin, "+ mj_collision": both}
+    steps["verdict"] = lambda q: rules.verdict(q, data)  # type: ignore[assignment]
+    parts = []
+    for name, sub in (("free", qs[~hit]), ("colliding", qs[hit])):
+        cpu: dict[str, list[float]] = {k: [] for k in steps}
+        for _ in range(7):
+            for k, fn in steps.items():
+                _passes_us(fn, sub, repeat=1, cpu=cpu[k])
+        parts.append(f"{name} ({len(sub)}): " + ", ".join(
+            f"{k} {np.median(v):.2f}" for k, v in cpu.items()))  # fmt: skip
+    print(f"  where the time goes, {rules.model.npair} pairs, thread CPU us per config, "
+          f"cumulative: {'; '.join(parts)} | load {os.getloadavg()[0]:.2f}")  # fmt: skip
 
 
 def _bench_world(scene_name: str, sequence: str) -> None:

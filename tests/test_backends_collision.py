@@ -113,9 +113,11 @@ def test_check_is_the_rules_as_a_callable_and_unknown_bodies_are_named() -> None
     assembly = Assembly.from_string(WORLDS["door"])
     world = build_world(assembly, SceneSetup.load("door"))
     check = CollisionCheck(world, assembly, ["door", "door_stand"])
-    assert not check(np.zeros(7)) and check.last == ""
+    assert not check(np.zeros(7)) and check.verdict(np.zeros(7)) == check.last == ""
     folded = np.array([0.813, -1.366, -2.724, -2.869, 1.859, 2.449, -0.01])
-    assert check(folded) and check.last.startswith("self-collision between m2_link and m4_link")
+    assert check(folded) and check.last == ""  # a yes/no: verdict() names it
+    assert check.verdict(folded).startswith("self-collision between m2_link and m4_link")
+    assert check.last.startswith("self-collision between m2_link and m4_link")
     with pytest.raises(BackendError, match="'wall'"):
         CollisionRules.build(world, assembly, ["wall"])
 
@@ -223,7 +225,7 @@ def test_contacts_read_through_the_arena_views_equal_the_contact_fields(
     """The verdict reads contacts through strided views of each scratch data's arena, made
     once per data: the same verdicts as reading ``data.contact`` every call (the fallback
     where the views do not match), with two scratch datas of one model used in turn."""
-    import flexauto.backends.collision as collision
+    import flexauto.backends.contact_arrays as contact_arrays
     from flexauto.backends.scene import world_spec
 
     assembly, scene, _ = _improv_world(improv_db, "1,21,4,21,5,23,7,12")
@@ -233,10 +235,48 @@ def test_contacts_read_through_the_arena_views_equal_the_contact_fields(
     qs = arm.full_path(np.random.default_rng(5).uniform(arm.arm_lower, arm.arm_upper, (300, arm.n)))
     datas = [mujoco.MjData(views.model), mujoco.MjData(views.model)]
     got = [views.verdict(q, datas[k % 2]) for k, q in enumerate(qs)]
-    monkeypatch.setattr(collision, "_arena_views", lambda data: (None, None))
+    monkeypatch.setattr(contact_arrays, "arena_views", lambda data: (None, None))
     d_plain = mujoco.MjData(plain.model)
     want = [plain.verdict(q, d_plain) for q in qs]
     assert got == want
     assert sum(map(bool, want)) > 30  # colliding configurations were compared
     assert all(views._views[id(d)][1] is not None for d in datas)  # read through the views
     assert plain._views[id(d_plain)][1] is None  # read field by field
+
+
+@pytest.mark.parametrize(
+    "world", ["door", "pick_place", "1,21,14,22,6,23,15,101", "1,21,4,21,5,23,7,12"]
+)
+def test_the_yes_no_check_is_the_verdict_as_a_bool_on_1000_configurations(
+    world: str, request: pytest.FixtureRequest
+) -> None:
+    """``collides`` answers ``bool(verdict)`` on the collision-only model (where every
+    contact counts, or the pen tip's allowance needs the geoms) and on the world as
+    assembled (dynamic collision: the contacts' roles decide)."""
+    from flexauto.backends.scene import world_spec
+
+    if world in WORLDS:
+        assembly, scene = Assembly.from_string(WORLDS[world]), SceneSetup.load(world)
+        listed = list(scene.raw["scene"]["collision_bodies"])
+    else:
+        assembly, scene, listed = _improv_world(request.getfixturevalue("improv_db"), world)
+    frames = scene.frames if scene.xml is not None else None
+    full = build_world(assembly, scene, frames)
+    only = CollisionRules.compile(world_spec(assembly, scene, frames, False), assembly, listed)
+    whole = CollisionRules.build(full, assembly, listed)
+    assert only.every_contact_counts == (world != "door")  # the pen tip presses the door
+    assert not whole.every_contact_counts
+    arm = ArmModel.from_assembly(assembly)
+    rng = np.random.default_rng(13)
+    qs = arm.full_path(rng.uniform(arm.arm_lower, arm.arm_upper, size=(1000, arm.n)))
+    tool = [*arm.passive, *arm.grippers]
+    if tool:
+        qs[:, tool] = rng.uniform(arm.lower[tool], arm.upper[tool], size=(1000, len(tool)))
+    hits = 0
+    for rules in (only, whole):
+        d = mujoco.MjData(rules.model)
+        for q in qs:
+            yes = rules.collides(q, d)
+            assert yes == bool(rules.verdict(q, d)), q
+            hits += yes
+    assert 100 < hits < 2 * len(qs) - 100  # both answers were given

@@ -20,8 +20,10 @@ contacts; the rules decide which of them are collisions:
   that configuration (``q_slide − lower``).
 
 A check costs one ``mj_kinematics`` + ``mj_collision`` and a few array look-ups: contacts are
-read from MuJoCo's contact arrays (``data.contact.geom`` / ``dist``), never by iterating
-``data.contact`` objects (about 180 µs even when empty in mujoco 4.0.1). Where many
+read through views of MuJoCo's contact arrays made once per scratch data
+(``flexauto/backends/contact_arrays.py``), never by iterating ``data.contact`` objects (about
+180 µs even when empty in mujoco 4.0.1). :meth:`CollisionRules.collides` is the same rule as
+a yes/no (what the start-up planner's veto asks), without naming the collision. Where many
 configurations are checked, :meth:`CollisionRules.compile` builds the rules on a
 collision-only model instead (``flexauto/backends/collision_pairs.py``: no visual geoms, only
 the pairs counted here as explicit pairs, no broad phase): the same verdicts, about a fifth
@@ -49,6 +51,7 @@ from flexauto.backends.collision_pairs import (
     counted_pairs,
     pairs_only,
 )
+from flexauto.backends.contact_arrays import ContactViews, contact_arrays
 from flexauto.errors import BackendError
 
 __all__ = ["TOUCH_TOLERANCE", "CollisionCheck", "CollisionRules", "scene_body_mask"]
@@ -191,76 +194,104 @@ class CollisionRules:
             return ""
         views = self._views.get(id(data))  # (inline: the common case costs one look-up)
         if views is None or views[1] is None or views[2] is None:
-            dist, geom = self._contacts(data)
+            dist, geom = contact_arrays(self._views, data)
         else:
             dist, geom = views[1], views[2]
         dists = dist[:n].tolist()
         if min(dists) >= -TOUCH_TOLERANCE:  # only touching
             return ""
-        role, tip = self._lists
+        return self._first(q, dists, geom)
+
+    def collides(self, q: npt.ArrayLike, data: mujoco.MjData) -> bool:
+        """Whether robot configuration ``q`` collides: ``bool(verdict(q, data))`` without
+        naming the collision, a yes/no check (as the start-up planner's veto asks). Where
+        every contact counts (:attr:`every_contact_counts`), any contact deeper than
+        ``TOUCH_TOLERANCE`` answers it without reading its geoms.  # q: (nq_robot,)
+        """
+        m = self.model
+        data.qpos[self.qpos] = q
+        _kinematics(m, data)
+        _collision(m, data)
+        n = data.ncon
+        if n == 0:
+            return False
+        views = self._views.get(id(data))
+        if views is None or views[1] is None or views[2] is None:
+            dist, geom = contact_arrays(self._views, data)
+        else:
+            dist, geom = views[1], views[2]
+        dists = dist[:n].tolist()
+        if min(dists) >= -TOUCH_TOLERANCE:
+            return False
+        return self.every_contact_counts or bool(self._first(q, dists, geom))
+
+    def _first(self, q: npt.ArrayLike, dists: list[float], geom: np.ndarray) -> str:
+        """The first contact of ``dists`` (with geom pairs ``geom``) that is a collision,
+        named, or empty."""
+        rules = self._pair_rules
         tip_tol = -1.0
         # plain lists: with a handful of contacts a scalar loop beats numpy's per-call cost
         for i, dist_i in enumerate(dists):
             if dist_i >= -TOUCH_TOLERANCE:
                 continue
             g1, g2 = geom[i].tolist()
-            r1, r2 = role[g1], role[g2]
-            if r1 != SCENE and r2 != SCENE:
-                if r1 != IGNORED and r2 != IGNORED:
-                    return self._say(g1, g2, -dist_i, "self")
-                continue
-            if r1 == ROBOT or r2 == ROBOT:  # the other is a scene body
-                if tip[g1] or tip[g2]:
-                    if tip_tol < 0:
-                        tip_tol = self.tip_tolerance(np.asarray(q, dtype=float))
-                    if -dist_i <= tip_tol:
-                        continue
-                return self._say(g1, g2, -dist_i, "scene")
+            rule = rules.get((g1, g2))
+            if rule is None:
+                rule = rules[(g1, g2)] = self._pair_rule(g1, g2)
+            text, at_tip = rule
+            if not text:
+                continue  # not a pair the rules count
+            if at_tip:
+                if tip_tol < 0:
+                    tip_tol = self.tip_tolerance(np.asarray(q, dtype=float))
+                if -dist_i <= tip_tol:
+                    continue
+            return f"{text} ({-dist_i * 1e3:.1f} mm)"
         return ""
 
-    def _contacts(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """The distance and the geom pair of ``data``'s contacts, ``ncon >= 1`` of them (read
-        the first ``ncon`` rows).  # (>= ncon,), (>= ncon, 2)
-
-        Each ``data.contact`` field read builds a new view (about 0.5-1 us each); MuJoCo keeps
-        the contacts at the start of ``data``'s arena (``d->contact = d->arena``), so two
-        strided views over the whole arena, made once per ``data`` and checked against
-        ``data.contact`` then, serve every later call. Where the check fails (another
-        layout), the fields are read each call.
-        """
-        views = self._views
-        entry = views.get(id(data))
-        if entry is None or entry[0] is not data:
-            entry = (data, *_arena_views(data))
-            if len(views) >= 8:  # scratch datas of one model: a handful; never grow
-                views.clear()
-            views[id(data)] = entry
-        if entry[1] is None or entry[2] is None:
-            contact = data.contact
-            return contact.dist, contact.geom
-        return entry[1], entry[2]
-
-    def _say(self, g1: int, g2: int, depth: float, kind: str) -> str:
-        text = self._said.get((g1, g2, kind))
-        if text is None:
-            body, name = self._names
-            n1, n2 = name[body[g1]], name[body[g2]]
-            if kind == "self":
-                text = f"self-collision between {n1} and {n2}"
-            else:
-                robot, other = (n1, n2) if self._role[g1] == ROBOT else (n2, n1)
-                text = f"{robot} hits scene body {other}"
-            self._said[(g1, g2, kind)] = text
-        return f"{text} ({depth * 1e3:.1f} mm)"
+    def _pair_rule(self, g1: int, g2: int) -> tuple[str, bool]:
+        """How a contact between geoms ``g1`` and ``g2`` counts (the rules of the module doc):
+        its message up to the depth (empty: never a collision) and whether the tool tip's
+        allowance applies to it."""
+        role, tip = self._lists
+        body, name = self._names
+        r1, r2 = role[g1], role[g2]
+        n1, n2 = name[body[g1]], name[body[g2]]
+        if r1 != SCENE and r2 != SCENE:
+            if r1 != IGNORED and r2 != IGNORED:
+                return f"self-collision between {n1} and {n2}", False
+            return "", False
+        if r1 == ROBOT or r2 == ROBOT:  # the other is a scene body
+            robot, other = (n1, n2) if r1 == ROBOT else (n2, n1)
+            return f"{robot} hits scene body {other}", tip[g1] or tip[g2]
+        return "", False
 
     @functools.cached_property
-    def _views(self) -> dict[int, tuple[mujoco.MjData, np.ndarray | None, np.ndarray | None]]:
-        """Per scratch ``MjData`` (by id, the data kept beside): its arena views."""
+    def every_contact_counts(self) -> bool:
+        """Whether every contact :attr:`model` can report is a collision once deeper than
+        ``TOUCH_TOLERANCE``: explicit pairs only (no dynamic collision), each robot against
+        robot or a moving robot body against a scene body, none with a sprung tool's tip in
+        it (whose allowance depends on the spring's travel) -- as :meth:`compile` builds
+        them for a task without a sprung tip."""
+        m = self.model
+        if m.geom_contype.any() or m.geom_conaffinity.any():
+            return False
+        robot, sprung = {ROBOT, WELDED}, self.spring >= 0  # (a rigid tip: no allowance)
+        for g1, g2 in zip(m.pair_geom1.tolist(), m.pair_geom2.tolist(), strict=True):
+            roles = {int(self.role[g1]), int(self.role[g2])}
+            tip = sprung and bool(self.tip[g1] or self.tip[g2])
+            if not (roles <= robot or (roles == {ROBOT, SCENE} and not tip)):
+                return False
+        return True
+
+    @functools.cached_property
+    def _views(self) -> ContactViews:
+        """Per scratch ``MjData``: its contact views (``contact_arrays``)."""
         return {}
 
     @functools.cached_property
-    def _said(self) -> dict[tuple[int, int, str], str]:
-        """The message of each colliding geom pair, up to its depth."""
+    def _pair_rules(self) -> dict[tuple[int, int], tuple[str, bool]]:
+        """``_pair_rule`` of each geom pair met so far."""
         return {}
 
     @functools.cached_property
@@ -269,16 +300,9 @@ class CollisionRules:
         m = self.model
         return m.geom_bodyid.tolist(), [_name(m, b) for b in range(m.nbody)]
 
-    @property
-    def _role(self) -> list[int]:
-        return self._lists[0]
-
-    @property
-    def _tip(self) -> list[bool]:
-        return self._lists[1]
-
     @functools.cached_property
     def _lists(self) -> tuple[list[int], list[bool]]:
+        """:attr:`role` and :attr:`tip` as lists (scalar look-ups)."""
         return self.role.tolist(), self.tip.tolist()
 
 
@@ -310,26 +334,9 @@ class CollisionCheck:
         return self.last
 
     def __call__(self, q: npt.ArrayLike) -> bool:
-        """Whether robot configuration ``q`` collides.  # (nq_robot,)"""
-        return bool(self.verdict(q))
-
-
-def _arena_views(data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Views of every contact's ``dist`` and ``geom`` that fit in ``data``'s arena, or
-    ``(None, None)`` where they do not match ``data.contact`` (needs ``ncon >= 1``)."""
-    contact = data.contact
-    dist, geom = contact.dist, contact.geom  # (ncon,), (ncon, 2): strided over mjContact
-    stride = dist.strides[0]
-    if stride <= 0 or geom.strides[0] != stride:
-        return None, None
-    rows = int(data.narena) // stride
-    strided = np.lib.stride_tricks.as_strided
-    all_dist = strided(dist, shape=(rows,), strides=(stride,), writeable=False)
-    all_geom = strided(geom, shape=(rows, 2), strides=geom.strides, writeable=False)
-    n = data.ncon
-    if not (np.array_equal(all_dist[:n], dist) and np.array_equal(all_geom[:n], geom)):
-        return None, None
-    return all_dist, all_geom
+        """Whether robot configuration ``q`` collides (not named: :attr:`last` is what
+        :meth:`verdict` said last).  # (nq_robot,)"""
+        return self.rules.collides(q, self.data)
 
 
 def scene_body_mask(
