@@ -38,7 +38,8 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
         (0.43, 0.08, 0.07, 15.0, 15.0), (0.47, 0.13, 0.09, 25.0, 25.0),
         (0.46, 0.06, 0.08, 18.0, 10.0), (0.42, 0.12, 0.10, 23.0, 28.0),
     ))  # fmt: skip
-    assert main(["learn", str(scene / "demos"), "--out", str(root / "model.npz")]) == 0
+    learn = ["learn", str(scene / "demos"), "--out", str(root / "model.npz"), "--components", "8"]
+    assert main(learn) == 0
     assert main(["reproduce", str(root / "model.npz"), "--frames", str(scene / "frames.json"),
                  "--out", str(root / "traj.npz")]) == 0  # fmt: skip
     return scene
@@ -99,15 +100,22 @@ def _json(path: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def test_chain_at_the_spring_preload(world: Path, tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def best(world: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The paper kit's best robot folder for the world (synthesized once)."""
+    synth = tmp_path_factory.mktemp("synth") / "synth"
+    assert main(["synthesize", "--task", str(_traj(world)), "--task-config",
+                 str(world / "task.toml"), "--modules", "lwa4p_paper", "--out", str(synth),
+                 "--workers", "1", "--quiet"]) == 0  # fmt: skip
+    return synth / "best"
+
+
+def test_chain_at_the_spring_preload(world: Path, best: Path, tmp_path: Path) -> None:
     """learn -> reproduce -> synthesize -> check -> run on the new world: the run presses the
     task's 10 N (the pen's preload: compression 0; the run planned no contact at all, no force
     feed-forward and no contact_force in run.json, while synthesis ranked the 10 N load), runs
     the ranked time and tracks as the closed-loop stage said."""
-    traj, synth, out = _traj(world), tmp_path / "synth", tmp_path / "run"
-    assert main(["synthesize", "--task", str(traj), "--task-config", str(world / "task.toml"),
-                 "--modules", "lwa4p_paper", "--out", str(synth), "--workers", "1",
-                 "--quiet"]) == 0  # fmt: skip
+    traj, synth, out = _traj(world), best.parent, tmp_path / "run"
     best = _json(synth / "synthesis.json")
     ranked = best["ranking"][0]
     assert main(["check", "--robot", str(synth / "best"), "--task", str(traj),
@@ -155,3 +163,53 @@ def test_force_below_the_spring_preload_is_one_verdict(world: Path, tmp_path: Pa
             "--out", str(tmp_path / "run")]  # fmt: skip
     assert main(argv) == 3  # the stages eliminate it: not run
     assert main([*argv, "--timing", "task"]) == 2  # forced: refused, naming the task file
+
+
+def _changed(world: Path, folder: Path, old: str, new: str, xml: str = "") -> Path:
+    shutil.copytree(world, folder, ignore=shutil.ignore_patterns("demos"))
+    toml = folder / "task.toml"
+    assert old in toml.read_text()
+    toml.write_text(toml.read_text().replace(old, new))
+    if xml:
+        scene = folder / "scene.xml"
+        scene.write_text(scene.read_text().replace("  </worldbody>", xml + "  </worldbody>"))
+    return folder
+
+
+def test_the_best_on_another_scene_runs_what_the_stages_rank_there(
+    world: Path, best: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The same trajectory in a scene whose task.toml moves the base or adds an obstacle:
+    run took the folder's ranked joint path anyway (it matched the trajectory only), so with
+    the base 8 cm away and turned it tracked a reference 385 mm from the task and said 'run
+    ok' while check said collision; with a post in the arm's way it ran into it (0 N, 491 mm)
+    and said 'run ok'. Now the stages rank the robot in the scene first, as check does."""
+    traj = str(_traj(world))
+    geom = '<geom name="post" type="box" size="0.03 0.03 0.12"/>'
+    post = f'    <body name="post" pos="0.25 0.05 0.25">\n      {geom}\n    </body>\n'
+    blocked = _changed(world, tmp_path / "post", '"plate_post"]', '"plate_post", "post"]', post)
+    turned = _changed(world, tmp_path / "turned", "base_position = [0.0, 0.0, 0.0]\n"
+                      "base_quaternion = [1.0, 0.0, 0.0, 0.0]",
+                      "base_position = [0.05, -0.08, 0.03]\n"
+                      "base_quaternion = [0.819152, 0.0, 0.0, 0.573576]")  # fmt: skip
+    for scene in (blocked, turned):
+        check = ["check", "--robot", str(best), "--task", traj,
+                 "--task-config", str(scene / "task.toml")]  # fmt: skip
+        assert main(check) == 3
+        verdict = capsys.readouterr().out.splitlines()[-1].split("collision: ")[1]
+        run = ["run", "--robot", str(best), "--task", traj, "--scene", str(scene),
+               "--out", str(tmp_path / "run")]  # fmt: skip
+        assert main(run) == 3
+        out = capsys.readouterr().out
+        assert "not run: the collision stage eliminates" in out and verdict in out, out
+    # the base 1 cm away: feasible there; the run follows the task, on the law ranked now
+    moved = _changed(world, tmp_path / "moved", "base_position = [0.0, 0.0, 0.0]",
+                     "base_position = [0.01, 0.0, 0.0]")  # fmt: skip
+    out = tmp_path / "moved_run"
+    assert main(["run", "--robot", str(best), "--task", traj, "--scene", str(moved),
+                 "--out", str(out)]) == 0  # fmt: skip
+    assert "was ranked for another scene or base" in capsys.readouterr().out
+    with np.load(out / "log.npz") as log, np.load(_traj(world)) as task:
+        ref = log["ref_position"][log["phase"] == 2]
+        gap = np.linalg.norm(ref[:, None, :] - task["position"][None], axis=2).min(axis=1)
+    assert np.median(gap) < 0.005, np.median(gap)  # the pressing offset and the path's grid

@@ -284,10 +284,12 @@ def _print_run(m: dict[str, Any]) -> None:
 
 
 def _time_law(args: argparse.Namespace, assembly: Any, library: Any) -> tuple[Any, str, str]:
-    """The time law to run: the one synthesis ranked for the robot folder (its
-    ``joint_trajectory.npz``) when the task is the one it was ranked for; else the synthesis
-    stages rank this robot on this task now (with the scene's ``task.toml``); else none.
-    Returns ``(TimeLaw | None, what was decided, why the stages eliminate the robot or "")``."""
+    """The time law to run: with a scene, the synthesis stages rank this robot on this task
+    now (with the scene's ``task.toml``: the verdict ``check`` gives) and the robot folder's
+    law (its ``joint_trajectory.npz``) runs when it is the law they rank (the same task,
+    scene and base); without a scene the folder's law when the trajectory is the one it was
+    ranked for; else none. Returns ``(TimeLaw | None, what was decided, why the stages
+    eliminate the robot or "")``."""
     from flexauto.backends.scene import find_scene
     from flexauto.control.reference import load_traj
     from flexauto.control.time_law import ranked_time_law
@@ -298,11 +300,12 @@ def _time_law(args: argparse.Namespace, assembly: Any, library: Any) -> tuple[An
 
     traj = load_traj(args.task)
     law, why = ranked_time_law(args.robot, traj["t"], traj["position"])
-    if law is not None or args.scene is None:
-        return law, "" if law is not None else f"the task's own ({why})", ""
-    config = find_scene(args.scene) / "task.toml"
-    if not config.is_file():
-        return None, f"the task's own ({why}; {config} missing: cannot rank it now)", ""
+    config = None if args.scene is None else find_scene(args.scene) / "task.toml"
+    if config is None or not config.is_file():
+        if law is not None:
+            return law, "", ""
+        missing = "" if config is None else f"; {config} missing: cannot rank it now"
+        return None, f"the task's own ({why}{missing})", ""
     task = SynthesisTask.from_files(args.task, config)
     ctx = EvalContext(task, str(library.root), bool(library.repairs))
     ranked = evaluate(ctx, assembly.names)
@@ -313,8 +316,21 @@ def _time_law(args: argparse.Namespace, assembly: Any, library: Any) -> tuple[An
             f"the {ranked.stage} stage eliminates this robot on this task: {ranked.reason}",
         )
     assert ranked.trajectory is not None
-    law = ranked_law(ranked.trajectory, task)
-    return law, f"ranked now for this task ({law.duration:.2f} s; {why})", ""
+    now = ranked_law(ranked.trajectory, task)
+    if law is not None and _same_law(law, now):
+        return law, "", ""
+    if law is not None:  # the folder's law was ranked for another scene or base
+        why = f"{args.robot}'s joint_trajectory.npz was ranked for another scene or base"
+    return now, f"ranked now for this task ({now.duration:.2f} s; {why})", ""
+
+
+def _same_law(a: Any, b: Any, tol: float = 1e-6) -> bool:
+    """Whether two time laws run the same joint path on the same times (``tol`` [s, rad])."""
+    import numpy as np
+
+    if a.q is None or b.q is None or a.q.shape != b.q.shape or a.t.shape != b.t.shape:
+        return False
+    return bool(np.abs(a.t - b.t).max() <= tol and np.abs(a.q - b.q).max() <= tol)
 
 
 def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:
