@@ -152,10 +152,13 @@ def test_tcp_pose_fast_path_equals_pinocchio_with_arrays_of_its_own(arm) -> None
 
 def _reference_lm(arm: ArmModel, target: SE3, q0: np.ndarray, tool: np.ndarray, max_iter: int = 80):
     """The LM of flexauto/assembly/ik.py written plainly (no buffers, no fused products):
-    residual ``W log6(M_d⁻¹ M)``, Jacobian ``W Jlog6 J_local``, damping ``μ ½|e|² + 1e-9``
-    (μ × 0.3 on an accepted step, × 6 on a rejected one, give up beyond 1e6), joints that
-    would leave their range held at the limit while the others are re-solved, and a start
-    abandoned when still above 1e-6 after 8 steps. Returns (q, success, steps, held steps)."""
+    residual ``W log6(M_d⁻¹ M)``, Jacobian ``W J_local`` (``W Jlog6 J_local`` for fewer than 6
+    arm joints: ``Jlog6(e) e = e`` makes the Gauss-Newton steps of the two equal for a J of
+    full row rank, see test_jlog6_leaves_the_gauss_newton_step_unchanged), damping
+    ``μ ½|e|² + 1e-9`` (μ × 0.3 on an accepted step, × 6 on a rejected one, give up beyond
+    1e6), joints that would leave their range held at the limit while the others are
+    re-solved, and a start abandoned when still above 1e-6 after 8 steps. Returns (q,
+    success, steps, held steps)."""
     import pinocchio as pin
 
     model, fid = arm.robot.model, arm.robot.tcp_frame
@@ -171,7 +174,8 @@ def _reference_lm(arm: ArmModel, target: SE3, q0: np.ndarray, tool: np.ndarray, 
         dM = Md_inv * data.oMf[fid]
         J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)[:, arm.arm]
         e = W @ pin.log6(dM).vector
-        return e, W @ pin.Jlog6(dM) @ J, 0.5 * float(e @ e), dM
+        Jp = pin.Jlog6(dM) @ J if arm.n < 6 else J
+        return e, W @ Jp, 0.5 * float(e @ e), dM
 
     def converged(e: np.ndarray, dM) -> bool:
         pos = float(np.linalg.norm(dM.translation))
@@ -286,3 +290,30 @@ def test_seed_look_up_equals_scipy_ckdtree(arm, solver) -> None:
     tree.point[:] = feats[3]
     assert tree.nearest() == 3 and len(tree) == 5 and "samples=5" in repr(tree)
     np.testing.assert_array_equal(np.sort(tree.nearest_k(9)), np.arange(5))  # k capped at N
+
+
+def test_jlog6_leaves_the_gauss_newton_step_unchanged(arm: ArmModel) -> None:
+    """Why the loop drops Jlog6 for 6 or more joints: ``Jlog6(e) e = e`` (``ad(e) e = 0``),
+    so ``(Jlog6 J)⁺ e = J⁺ Jlog6⁻¹ e = J⁺ e`` for a J of full row rank, weighted or not; the
+    damped steps differ only by O(λ)."""
+    import pinocchio as pin
+
+    model, fid = arm.robot.model, arm.robot.tcp_frame
+    data = model.createData()
+    rng = np.random.default_rng(11)
+    W = np.diag([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])
+    for _ in range(20):
+        q = arm.full(rng.uniform(arm.arm_lower, arm.arm_upper))
+        T = arm.robot.tcp_pose(q)
+        target = pin.SE3(T.rotation, T.translation)
+        q2 = q.copy()
+        q2[arm.arm] += rng.normal(0.0, 0.3, arm.n)
+        pin.framesForwardKinematics(model, data, q2)
+        dM = target.actInv(data.oMf[fid])
+        e = pin.log6(dM).vector
+        Jl = pin.Jlog6(dM)
+        np.testing.assert_allclose(Jl @ e, e, atol=1e-12)
+        J = pin.computeFrameJacobian(model, data, q2, fid, pin.LOCAL)[:, arm.arm]
+        exact = np.linalg.solve(W @ Jl @ J, W @ e)
+        plain = np.linalg.solve(W @ J, W @ e)
+        np.testing.assert_allclose(plain, exact, atol=1e-9 * (1 + np.abs(exact).max()))

@@ -7,6 +7,12 @@ least squares on the weighted residual ``W log6(M_d⁻¹ M(q))`` (tcp axes, ``W 
 w, w, w)``, ``w`` m/rad) with the damping adapted to the error (Sugihara's rule
 ``λ = μ · ½ eᵀW²e + λ₀``; ``μ`` shrinks on an accepted step and grows on a rejected one). A step
 that would leave a joint range holds that joint at its limit and re-solves for the others.
+For an arm of 6 or more joints the Jacobian is the tcp's LOCAL one, ``J``, not the exact
+``Jlog6(e) J`` of the residual: ``Jlog6(e) e = e`` (``ad(e) e = 0``), so for a ``J`` of full
+row rank ``(W Jlog6 J)⁺ W e = J⁺ Jlog6⁻¹ e = J⁺ e = (W J)⁺ W e`` — the Gauss–Newton step is the
+same, the damped one differs by O(λ), and a ``Jlog6`` and a matrix product per step are
+saved. Below 6 joints the two least-squares problems differ (their minima too): there the
+loop keeps ``Jlog6 J``.
 :class:`SeedTable` gives starts: the table samples nearest to a target (a k-d tree over
 position and scaled orientation, :mod:`flexauto.assembly.kdtree`).
 
@@ -17,8 +23,8 @@ the Jacobian's angular z row (rotation about the tool axis) is dropped.
 Speed (a Python loop whose cost is the number of library calls): a trial point costs two
 pinocchio calls (the kinematics with the joint Jacobians in one pass, the tcp placement), the
 pose error and ``log6``; only an accepted point that has not yet converged also takes its
-LOCAL Jacobian and ``Jlog6``, and one matrix product ``H = GᵀG`` of ``G = [W Jlog6 J | W e]``
-gives the normal equations and their right-hand side at once; LAPACK's ``dposv`` solves (a
+LOCAL Jacobian, and one matrix product ``H = GᵀG`` of ``G = [W J | W e]`` gives the normal
+equations and their right-hand side at once; LAPACK's ``dposv`` solves (a
 rejected or the final, converged point forms no normal equations). The full-pose loop runs on
 a copy of the model with its lengths divided by ``w``, whose plain residual is the weighted
 one (divided by ``w``): no weighting per iteration. Buffers are preallocated and the limit
@@ -184,6 +190,9 @@ class PoseIK:
         w = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])  # (6,)
         self._wrow = None if self._len_scale != 1.0 else w  # the weights the model lacks
         self._lin = _Lin(arm.n)  # the accepted point's normal equations
+        # Jlog6(e) e = e: with 6 or more arm joints (J of full row rank) the Gauss-Newton
+        # step of J_local is that of Jlog6 J_local; below 6 the least-squares metrics differ
+        self._jlog = arm.n < 6
 
     def _scaled_model(self, arm: ArmModel, scale: bool) -> None:
         """The model the full-pose loop runs on: every length divided by ``w``.
@@ -299,7 +308,7 @@ class PoseIK:
             rotation_tol: Orientation (or tool-axis) tolerance [rad].
         """
         Md, q = self._begin(target, q0, q_tool)
-        free_axis = self.free_axis
+        free_axis, jlog = self.free_axis, self._jlog
         m, d, fid, wrow = self._kin_model, self._kin_data, self._fid, self._wrow
         lo_l, hi_l, cols, direct = self._lower_l, self._upper_l, self._cols, self._direct
         jcols = None if self._all_cols else cols
@@ -350,13 +359,16 @@ class PoseIK:
                 break  # still far away after many steps: a poor start, let the next one try
             it += 1
             lam = mu * cost + lam0
-            if fresh:  # G = [W Jlog6 J | W e], H = GᵀG at the accepted point, still in the data
+            if fresh:  # G = [W J' | W e], H = GᵀG at the accepted point, still in the data
                 if free_axis:
                     self._linearise_axis(L, e)
-                else:
+                else:  # J' = J_local, or Jlog6 J_local for an arm of fewer than 6 joints
                     J = _frame_jacobian(m, d, fid, _LOCAL)
                     Jt = J.T if jcols is None else J[:, jcols].T
-                    _dot(Jt, _jlog6(aux).T, out=GtJ)  # (Jlog6 J)ᵀ
+                    if jlog:
+                        _dot(Jt, _jlog6(aux).T, out=GtJ)  # (Jlog6 J)ᵀ
+                    else:
+                        GtJ[:] = Jt
                     if wrow is not None:
                         GtJ *= wrow
                     Ge[:] = e
