@@ -78,7 +78,9 @@ def test_outputs_report_the_search(pool_run: Path) -> None:
     assert doc["top10"][0]["assembly"] == doc["best"] == doc["ranking"][0]["assembly"]
     assert len(doc["top10"]) == min(10, len(doc["ranking"]))
     timings = json.loads((pool_run / "timings.json").read_text())
-    assert timings["kinematic+static"]["n"] == COMPLETE and timings["search"]["n"] > 0
+    # PB21 and PB22 are twins: a twin evaluated in the same worker after the other takes its
+    # kinematic+static and collision outcome (synthesis/twins.py), untimed
+    assert 0 < timings["kinematic+static"]["n"] <= COMPLETE and timings["search"]["n"] > 0
     assert doc["ranking_truncated"] is False
     report = (pool_run / "report.md").read_text()
     assert "![funnel](funnel.png)" in report and "| cut | branches |" in report

@@ -1,18 +1,23 @@
-"""Friction twins: the walk that visits one twin per branch against the walk that visits all."""
+"""Friction twins: the walk that visits one twin per branch against the walk that visits all;
+twins' shared seed and shared outcome of kinematic+static and collision."""
 
 from __future__ import annotations
 
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis import expensive
+from flexauto.synthesis.candidate import Candidate, Elimination, candidate_seed
+from flexauto.synthesis.expensive import EvalContext, evaluate_timed
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
-from flexauto.synthesis.twins import TwinClasses, twin_key
+from flexauto.synthesis.twins import TwinClasses, twin_key, twin_seed
 
 FIX = Path(__file__).resolve().parent / "fixtures" / "control"
 TASKS = {
@@ -140,3 +145,59 @@ def test_relabellings_are_distinct_and_counted_by_weight(
     prefix = min(cut, len(walk))
     part = list(twins.relabel(walk, prefix))
     assert len(set(part)) == len(part) == twins.weight(walk[:prefix])
+
+
+def test_twin_seed_is_the_strings_without_twins(library) -> None:
+    paper = ModuleSet.load("lwa4p_paper", library, ee="pen")
+    seq = ("base", "pb145", "link350", "pb145", "link350", "pb115", "pen")
+    assert twin_seed(seq, paper.library) == candidate_seed(",".join(seq))
+    lib = ModuleSet.load("improv_kit", ee="pen").library
+    a = ("1", "21", "4", "22", "5", "23", "12", "pen")
+    b = ("1", "22", "4", "29", "5", "23", "12", "pen")
+    assert twin_seed(a, lib) == twin_seed(b, lib) == candidate_seed(",".join(a))  # a: first
+    assert twin_seed(("1", "23", "4", "29", "12", "pen"), lib) == candidate_seed(
+        "1,23,4,21,12,pen"
+    )  # fmt: skip
+    assert twin_seed(("1", "23", "4", "21", "12", "pen"), lib) != twin_seed(a, lib)
+
+
+def _same(x: Candidate | Elimination, y: Candidate | Elimination) -> None:
+    assert type(x) is type(y)
+    if isinstance(x, Elimination):
+        assert isinstance(y, Elimination)
+        assert (x.sequence, x.stage, x.reason) == (y.sequence, y.stage, y.reason)
+        return
+    assert isinstance(y, Candidate) and x.names == y.names and x.metrics == y.metrics
+    assert x.q_samples is not None and y.q_samples is not None
+    np.testing.assert_array_equal(x.q_samples, y.q_samples)
+    assert x.trajectory is not None and y.trajectory is not None
+    for k, v in x.trajectory.items():
+        np.testing.assert_array_equal(v, y.trajectory[k])
+
+
+@pytest.mark.parametrize(
+    ("first", "other", "stage"),
+    [  # door survivors of every cut: fails collision, fails kinematic+static, feasible
+        ("1,21,6,14,22,4,29,15,23,101,pen", "1,29,6,14,21,4,22,15,23,101,pen", "collision"),
+        ("1,21,4,6,23,7,8,22,5,15,29,101,pen", "1,22,4,6,23,7,8,21,5,15,29,101,pen",
+         "kinematic+static"),
+        ("1,29,14,8,23,15,5,21,6,16,pen", "1,22,14,8,23,15,5,29,6,16,pen", ""),
+    ],
+)  # fmt: skip
+def test_a_twins_shared_outcome_is_its_own(first: str, other: str, stage: str) -> None:
+    """Evaluated after its twin (kinematic+static and collision taken from the twin's outcome,
+    reasons renamed), a candidate gets what it gets evaluated alone."""
+    kit = ModuleSet.load("improv_kit", ee="pen")
+    task = SynthesisTask.from_files(*TASKS["pen"])
+    ctx = EvalContext(task, str(kit.library.root), bool(kit.library.repairs))
+    a, b = tuple(first.split(",")), tuple(other.split(","))
+    expensive._shared.clear()
+    alone, spent = evaluate_timed(ctx, b)
+    assert "kinematic+static" in spent
+    assert getattr(alone, "stage", "") == stage
+    expensive._shared.clear()
+    evaluate_timed(ctx, a)
+    after, spent = evaluate_timed(ctx, b)
+    assert "kinematic+static" not in spent and "collision" not in spent  # shared
+    _same(alone, after)
+    expensive._shared.clear()

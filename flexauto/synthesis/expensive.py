@@ -9,6 +9,7 @@ executor (:mod:`flexauto.synthesis.executor`) can run it in any process.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -19,12 +20,20 @@ from flexauto.synthesis.dynamics import DynamicReplayStage
 from flexauto.synthesis.kinematic import KinematicStaticStage
 from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.timing import TimeScalingStage
+from flexauto.synthesis.twins import library_twins
 
 __all__ = ["CONTEXT_STAGES", "EXPENSIVE_STAGES", "EvalContext", "evaluate", "evaluate_timed"]
 
 EXPENSIVE_STAGES = ("kinematic+static", "collision", "time scaling", "dynamics")
 CONTEXT_STAGES = ("kinematic+static", "collision")  # also run on every other context
 _libraries: dict[tuple[str, bool], ModuleLibrary] = {}
+# Outcomes of the stages up to collision, by the assembly string with twins named alike
+# (:mod:`flexauto.synthesis.twins`): twins get the same outcome there, and the search streams
+# them together, so a few are enough. Per process; used only with the same context object.
+SHARED_KEPT = 64
+_shared: OrderedDict[str, tuple[EvalContext, tuple[str, ...], Candidate | Elimination]] = (
+    OrderedDict()
+)
 
 
 @dataclass(frozen=True)
@@ -64,7 +73,10 @@ def evaluate_timed(
     """:func:`evaluate` with the wall time each stage took [s] (the stage results are the same).
 
     The stages in ``CONTEXT_STAGES`` also run on every one of ``ctx.contexts`` after the task
-    itself; the first context that fails eliminates the candidate at that stage.
+    itself; the first context that fails eliminates the candidate at that stage. A candidate
+    with twins (:mod:`flexauto.synthesis.twins`) whose twin was evaluated here with the same
+    ``ctx`` takes that twin's outcome of those stages (renamed) instead of running them: they
+    are not timed then.
     """
     library = ctx.library()
     stages: list[Any] = [
@@ -73,14 +85,37 @@ def evaluate_timed(
     cand = Candidate(names)
     others = [Candidate(names) for _ in ctx.contexts]
     times: dict[str, float] = {}
+    twins = library_twins(library)
+    key = twins.sequence(names) if any(n in twins.first for n in names) else ""
+    held = _shared.get(key) if key else None
+    if held is not None and held[0] is ctx:  # a twin's outcome of the shared stages
+        _shared.move_to_end(key)
+        _, seen, outcome = held
+        if isinstance(outcome, Elimination):
+            why = twins.rename(outcome.reason, seen, names)
+            return Elimination(cand.sequence, outcome.stage, why), times
+        cand, stages = replace(outcome, names=names), stages[len(CONTEXT_STAGES) :]
+        key = ""  # nothing more to keep
     for stage in stages:
         t0 = time.perf_counter()
         res, others = _apply(stage, cand, others, ctx, library)
         times[stage.name] = time.perf_counter() - t0
+        last = stage.name == CONTEXT_STAGES[-1]
+        if key and stage.name in CONTEXT_STAGES and (last or isinstance(res, Elimination)):
+            _remember(key, ctx, names, res)
         if isinstance(res, Elimination):
             return res, times
         cand = res
     return cand, times
+
+
+def _remember(
+    key: str, ctx: EvalContext, names: tuple[str, ...], outcome: Candidate | Elimination
+) -> None:
+    """Keep the outcome of the stages twins share (the newest ``SHARED_KEPT``)."""
+    _shared[key] = (ctx, names, outcome)
+    if len(_shared) > SHARED_KEPT:
+        _shared.popitem(last=False)
 
 
 def _apply(

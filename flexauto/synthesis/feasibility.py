@@ -25,6 +25,7 @@ from flexauto.synthesis.collision import CollisionStage
 from flexauto.synthesis.ik import IKSolver
 from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
 from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.twins import twin_seed
 
 __all__ = ["RUN_SEEDS", "FeasibilityReport", "PoseCheck", "check_assembly"]
 
@@ -89,8 +90,11 @@ def check_assembly(
     branch = "" if cand is not None else res.eliminated[0].reason
     arm = CandidateArm.for_task(assembly, task)
     margin = limit_margin(arm.lower, arm.upper, *CLIK_MARGIN)  # (n,)
-    ik = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size)
-    inner = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size, margin=margin)
+    seed = twin_seed(assembly.names, library)  # the kinematic stage's seed
+    ik = IKSolver(arm, task.free_tool_axis, table_size=stage.table_size, seed=seed)
+    inner = IKSolver(
+        arm, task.free_tool_axis, table_size=stage.table_size, seed=seed, margin=margin
+    )
     data = arm.robot.model.createData()
     closed = task.grip > 0.5 if task.grip is not None else np.zeros(task.n_steps, dtype=bool)
     poses = []

@@ -23,6 +23,7 @@ from flexauto.errors import ControlError
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.ik import IKResult, IKSolver
 from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.twins import twin_seed
 
 __all__ = ["BranchResult", "KinematicStaticStage", "static_torques", "track_path"]
 
@@ -141,7 +142,8 @@ class KinematicStaticStage:
             press_depth(assembly, arm.press)
         except ControlError as exc:
             return Elimination(cand.sequence, self.name, f"static: {exc}")
-        ik = IKSolver(arm, task.free_tool_axis, table_size=self.table_size)
+        seed = twin_seed(cand.names, library)  # type: ignore[arg-type]  # twins share it
+        ik = IKSolver(arm, task.free_tool_axis, table_size=self.table_size, seed=seed)
         first = task.pose(int(task.waypoint_indices[0]))
         closed = _closed(task)
         data = arm.robot.model.createData()

@@ -18,6 +18,14 @@ visits once for every such relabelling of its prefix (:meth:`TwinClasses.weight`
 candidate it streams stands for all its relabellings (:meth:`TwinClasses.relabel`), which are
 streamed with it. Only types with a count of 1 in the set are merged (a relabelling is then a
 permutation of the class).
+
+The expensive stages up to collision (kinematic + static, collision) read nothing twins do not
+share either, once the IK's seed table is drawn from a seed twins share: :func:`twin_seed` is
+the seed of the first relabelling's string (twins in library order; an assembly without twins,
+or the first relabelling itself, keeps the seed of its own string). So twins' outcomes of those
+stages are one outcome, with the twins' body and joint names in the reasons
+(:meth:`LibraryTwins.rename`); :mod:`flexauto.synthesis.expensive` shares it between the
+relabellings the search streams together.
 """
 
 from __future__ import annotations
@@ -31,8 +39,10 @@ import numpy as np
 
 from flexauto.geometry import SE3
 from flexauto.modules.data import ModuleData
+from flexauto.modules.library import ModuleLibrary
+from flexauto.synthesis.candidate import candidate_seed
 
-__all__ = ["TwinClasses", "twin_key"]
+__all__ = ["LibraryTwins", "TwinClasses", "library_twins", "twin_key", "twin_seed"]
 
 
 def _pose(x: SE3) -> bytes:
@@ -153,3 +163,70 @@ def _apply(
         return
     for m in per_class[0]:
         yield from _apply(seq, per_class[1:], {**sigma, **m})
+
+
+class LibraryTwins:
+    """The twin classes of a whole module library (every module counted once).
+
+    Args:
+        library: The library (its order decides each class's first module).
+
+    Attributes:
+        first: For each module that has twins, the name of the first of its class (which
+            modules have twins).
+    """
+
+    def __init__(self, library: ModuleLibrary) -> None:
+        self.names = list(library.modules)
+        self.index = {n: k for k, n in enumerate(self.names)}
+        self.classes = TwinClasses([library.modules[n] for n in self.names], [1] * len(self.names))
+        self.first = {
+            self.names[k]: self.names[g[0]] for g in self.classes.classes for k in g
+        }  # fmt: skip
+
+    def sequence(self, names: Sequence[str]) -> str:
+        """The assembly string of the first relabelling of ``names``: each class's twins
+        named, in the order they appear, by the class's modules in library order (the last
+        of them repeated when the assembly holds more). Assemblies that differ only in which
+        twins they hold share it; one whose twins come in library order keeps its own."""
+        classes, members = self.classes, self.classes.classes
+        used = [0] * len(members)
+        out = []
+        for n in names:
+            c = classes.of[self.index[n]] if n in self.first else -1
+            if c < 0:
+                out.append(n)
+                continue
+            out.append(self.names[members[c][min(used[c], len(members[c]) - 1)]])
+            used[c] += 1
+        return ",".join(out)
+
+    def rename(self, reason: str, names: Sequence[str], other: Sequence[str]) -> str:
+        """``reason``, given for the assembly ``names``, as it reads for ``other`` (the same
+        assembly with twins exchanged)."""
+        idx = self.index
+        return self.classes.rename(reason, [idx[n] for n in names], [idx[n] for n in other])
+
+    def __repr__(self) -> str:
+        return f"LibraryTwins({[[self.names[k] for k in g] for g in self.classes.classes]})"
+
+
+_LIBRARIES: dict[int, tuple[ModuleLibrary, LibraryTwins]] = {}
+
+
+def library_twins(library: ModuleLibrary) -> LibraryTwins:
+    """The library's twins, computed once per library object."""
+    held = _LIBRARIES.get(id(library))
+    if held is None or held[0] is not library:
+        held = (library, LibraryTwins(library))
+        _LIBRARIES[id(library)] = held
+        while len(_LIBRARIES) > 8:  # the oldest go (a process rarely holds more)
+            del _LIBRARIES[next(iter(_LIBRARIES))]
+    return held[1]
+
+
+def twin_seed(names: Sequence[str], library: ModuleLibrary) -> int:
+    """The IK seed-table seed of an assembly: that of the string of its first relabelling
+    (:meth:`LibraryTwins.sequence`): twins share it; an assembly without twins, or whose twins
+    come in library order, keeps the seed of its own string."""
+    return candidate_seed(library_twins(library).sequence(names))
