@@ -85,3 +85,35 @@ def test_unknown_executor_is_refused_before_any_work() -> None:
 
     with pytest.raises(ControlError, match=r"--executor 'dask': choose local or ray"):
         validate_scene("door", 1, executor="dask")
+
+
+@pytest.mark.parametrize("robot", ["paper", "improv"])
+def test_a_context_the_robot_cannot_start_is_a_failed_context(robot: str, tmp_path: Path) -> None:
+    """A context whose first pose no start-up IK reaches ended the whole validation with an
+    exit-2 error (found on a generated wipe world: 1 of 3 contexts); it is one failure. The
+    context's robot is rebuilt from its own module library (validate --robot with an IMPROV
+    robot folder: 'unknown module 1' in the shipped fragments)."""
+    from flexauto.assembly.robot_dir import load_robot
+    from flexauto.pipeline.validate import DEFAULT_ROBOTS, _frames_doc, _run_context
+    from flexauto.synthesis.task import scenes_dir
+
+    sequence, library = DEFAULT_ROBOTS["pen"], None
+    if robot == "improv":
+        sequence = "1,21,4,22,5,23,12,pen"
+        out = tmp_path / "robot"
+        assert main(["assemble", "--modules", "improv_kit", "--sequence", sequence,
+                     "--out", str(out)]) == 0  # fmt: skip
+        modules = load_robot(out)[1]
+        library = (str(modules.root), bool(modules.repairs))
+
+    fixture = Path(__file__).parent / "fixtures" / "control" / "door_traj.npz"
+    with np.load(fixture) as z:
+        traj = {k: z[k] for k in z.files}
+    traj["position"] = traj["position"] + np.array([1.5, 0.0, 0.0])  # beyond the arm's reach
+    folder = scenes_dir() / "door"
+    job = {"index": 0, "frames": _frames_doc(SceneSetup.load(folder).frames), "traj": traj,
+           "sequence": sequence, "scene_folder": str(folder), "library": library}  # fmt: skip
+    result = _run_context(job)
+    assert not result.success and not result.feasible and result.metrics == {}
+    assert result.reason.startswith("run: the start-up IK found no solution"), result.reason
+    assert "; check: " in result.reason

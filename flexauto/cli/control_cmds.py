@@ -353,11 +353,12 @@ def _validate(args: argparse.Namespace) -> int:
 def _validate_into(args: argparse.Namespace, out: StagedOutput) -> int:
     from flexauto.pipeline.validate import ContextResult, validate_scene
 
-    sequence = None
+    sequence, library = None, None
     if args.robot is not None:
         from flexauto.assembly.robot_dir import load_robot
 
-        sequence = load_robot(args.robot)[0].sequence
+        robot, modules = load_robot(args.robot)
+        sequence, library = robot.sequence, (str(modules.root), bool(modules.repairs))
 
     def progress(r: ContextResult) -> None:
         status = "ok  " if r.success else "FAIL"
@@ -366,7 +367,7 @@ def _validate_into(args: argparse.Namespace, out: StagedOutput) -> int:
         print(f"  context {r.index:3d}: {status} {figs}{note}", flush=True)
 
     report = validate_scene(args.scene, args.contexts, sequence, args.executor, args.workers,
-                      args.seed, progress)  # fmt: skip
+                            args.seed, progress, library)  # fmt: skip
     path = out.final(report.save(out.path))
     for note in report.notes:  # what `flexauto learn` says about the task model
         print(f"  model: {note}")

@@ -8,10 +8,11 @@ pads anywhere in the box spanned by the demonstrated pads, yaw within the demons
 range), reproduces the trajectory, checks it
 on the fixed assembly (kinematics, statics, collisions: :func:`flexauto.synthesis.check_assembly`)
 and runs it on the twin. A context succeeds when its run meets the task's bar: pressing RMS
-<= 1 mm with >= 90 % of the force within 20 ± 5 N (door), or the object placed within 10 mm
-and 5° (pick and place), with no guard trip, torque above its limit or arm collision. The
-check's verdict is recorded alongside; it judges the scene as shipped (the synthesis task
-loader does not move the scene to a trajectory's frames), so it does not gate the run.
+<= 1 mm with >= 90 % of the force within the task's ± 5 N (door: 20 N), or the object placed
+within 10 mm and 5° (pick and place), with no guard trip, torque above its limit or arm
+collision. The check's verdict is recorded alongside; it judges the scene as shipped (the
+synthesis task loader does not move the scene to a trajectory's frames), so it does not gate
+the run; a context the run cannot start (no start-up IK) is a failed context.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from flexauto.assembly.robot_dir import write_atomic
 from flexauto.backends.scene import SceneSetup
 from flexauto.control.run import RunOptions, run_task
 from flexauto.demos.io import read_frames_json
-from flexauto.errors import ControlError
+from flexauto.errors import ControlError, FlexautoError
 from flexauto.files import json_text
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.library import ModuleLibrary
@@ -154,7 +155,8 @@ def sample_contexts(setup: SceneSetup, n: int, seed: int = 0) -> list[dict[str, 
 
 def _run_context(job: dict[str, Any]) -> ContextResult:
     """Check and run one context (a process-pool / ray task; plain data in, plain data out)."""
-    library = ModuleLibrary.from_folder()
+    root, repair = job.get("library") or (None, False)
+    library = ModuleLibrary.load(root, repair=repair) if root else ModuleLibrary.from_folder()
     assembly = Assembly.from_string(job["sequence"], library)
     frames = {
         n: SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in job["frames"].items()
@@ -170,8 +172,12 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
         # so its verdict is recorded and the twin decides
         bad = [p.problem for p in report.poses if p.problem]
         check_note = "check: " + (report.branch or report.collision or (bad[0] if bad else "no"))
-    result = run_task(assembly, job["traj"], scene=job["scene_folder"],
-                      options=RunOptions(frames=frames, settle=1.0))  # fmt: skip
+    try:
+        result = run_task(assembly, job["traj"], scene=job["scene_folder"],
+                          options=RunOptions(frames=frames, settle=1.0))  # fmt: skip
+    except FlexautoError as exc:  # e.g. no start-up IK for a context's first pose
+        reason = f"run: {exc}" + (f"; {check_note}" if check_note else "")
+        return ContextResult(job["index"], job["frames"], report.feasible, False, reason, {})
     m = result.metrics
     figures = {
         "rms_mm": m["tracking"]["position_error_mm"]["rms"],
@@ -183,7 +189,9 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
         figures["pressing_rms_mm"] = m["pressing"]["position_error_mm"]["rms"]
         figures["force_within"] = m["contact_force"]["fraction_within"]
         if figures["pressing_rms_mm"] > 1.0 or figures["force_within"] < 0.9:
-            ok, reason = False, reason or "pressing outside 1 mm / 20 +- 5 N"
+            force = m["contact_force"]
+            bar = f"{force['target_n']:g} +- {force['tolerance_n']:g} N"
+            ok, reason = False, reason or f"pressing outside 1 mm / {bar}"
     if "placement" in m:
         figures["placement_mm"] = m["placement"]["position_error_mm"]
         figures["placement_deg"] = m["placement"]["angle_error_deg"]
@@ -195,7 +203,12 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
 
 
 def _job(
-    index: int, frames: dict[str, SE3], model: TaskModel, sequence: str, folder: Path
+    index: int,
+    frames: dict[str, SE3],
+    model: TaskModel,
+    sequence: str,
+    folder: Path,
+    library: tuple[str, bool] | None = None,
 ) -> dict[str, Any]:
     """One context as plain data: its frames and reproduced trajectory (picklable)."""
     traj = model.reproduce(frames)
@@ -204,7 +217,7 @@ def _job(
                               "frames_json": np.array(traj.frames_json)}  # fmt: skip
     arrays.update(traj.extras)
     return {"index": index, "frames": _frames_doc(frames), "traj": arrays,
-            "sequence": sequence, "scene_folder": str(folder)}  # fmt: skip
+            "sequence": sequence, "scene_folder": str(folder), "library": library}  # fmt: skip
 
 
 def _map_contexts(
@@ -235,6 +248,7 @@ def validate_scene(
     workers: int = 2,
     seed: int = 0,
     progress: Callable[[ContextResult], None] | None = None,
+    library: tuple[str, bool] | None = None,
 ) -> ValidationReport:
     """Validate one assembly on ``contexts`` random new situations of ``scene``.
 
@@ -246,6 +260,8 @@ def validate_scene(
         workers: Processes of the local pool (1: in this process).
         seed: Seed of the context sampler.
         progress: Called with each finished context.
+        library: The module library of ``sequence`` as (root, repair inertia), as a robot
+            folder names it (default: the shipped fragments).
 
     Raises:
         ControlError: Bad arguments, or ray requested but not installed.
@@ -259,7 +275,7 @@ def validate_scene(
     sequence = sequence or DEFAULT_ROBOTS.get(setup.tool, DEFAULT_ROBOTS["pen"])
     _, model = learn_scene(setup.folder / "demos")  # as `flexauto learn` does
     jobs = [
-        _job(i, frames, model, sequence, setup.folder)
+        _job(i, frames, model, sequence, setup.folder, library)
         for i, frames in enumerate(sample_contexts(setup, contexts, seed))
     ]
     results: list[ContextResult] = []
