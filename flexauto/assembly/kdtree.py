@@ -6,6 +6,13 @@ tree), as much as the search of a 16,384-sample table; pykdtree's query costs ab
 around the same exact search (squared Euclidean distances in float64: the same neighbours, in
 the same order, as ``cKDTree``; ``tests/test_assembly_ik.py`` checks it on a seed table).
 
+The tree holds the samples sorted by a coarse grid cell of their first three coordinates (the
+tcp position: 8 cells a side over the samples' box, ~50 µs for 2,048 samples): the samples of a
+leaf tend to lie next to each other in memory. Between two look-ups the IK's steps (and, on a
+shared machine, other processes) push the table out of the caches; in the same-run A/B of the
+IK benchmark this layout made a solve 1.03-1.12x faster than the samples in their drawn order.
+The answers are the same samples (the look-up maps back to the caller's indices).
+
 pykdtree runs every query in an OpenMP parallel region. For one point that only wakes idle
 threads: on a loaded 2-core machine a query took 73 µs with the default team and 3.5 µs with
 one thread. Its OpenMP runtime (bundled with the wheel) reads ``OMP_NUM_THREADS`` once, when
@@ -36,6 +43,21 @@ def _import_single_threaded() -> type:
 
 
 _KDTree = _import_single_threaded()
+_CELLS = 8  # grid cells a side of the memory layout
+
+
+def _cell_order(points: np.ndarray) -> np.ndarray:
+    """Rows of ``points (N, d)`` sorted by their cell of an 8 x 8 x 8 grid over the box of
+    the first three coordinates (row-major cells; any order inside a cell).  # (N,)"""
+    P = points[:, : min(3, points.shape[1])].T.copy()  # (3, N): contiguous rows, fast reductions
+    lo = P.min(axis=1)
+    scale = (_CELLS - 1e-3) / np.maximum(P.max(axis=1) - lo, 1e-12)
+    cell = ((P - lo[:, None]) * scale[:, None]).astype(np.intp)  # (3, N)
+    key = cell[0]
+    for row in cell[1:]:
+        key = key * _CELLS + row
+    return np.argsort(key)
+
 
 __all__ = ["NearestTree"]
 
@@ -48,20 +70,20 @@ class NearestTree:
     """
 
     def __init__(self, points: npt.ArrayLike) -> None:
-        self.data = np.ascontiguousarray(points, dtype=float)  # (N, d)
-        self._tree = _KDTree(self.data)
+        self.data = np.ascontiguousarray(points, dtype=float)  # (N, d) the caller's order
+        self._order = _cell_order(self.data)  # (N,) the tree's row i is the caller's order[i]
+        self._tree = _KDTree(np.ascontiguousarray(self.data[self._order]))
         self._x = np.empty((1, self.data.shape[1]))  # the query, as pykdtree takes it  # (1, d)
         self.point = self._x[0]  # write the query here, then call one of the look-ups  # (d,)
 
     def nearest(self) -> int:
         """Index of the sample nearest to :attr:`point`."""
-        return int(self._tree.query(self._x)[1][0])
+        return int(self._order[self._tree.query(self._x)[1][0]])
 
     def nearest_k(self, k: int) -> np.ndarray:
         """Indices of the ``k`` samples nearest to :attr:`point`, nearest first.  # (k,)"""
         k = min(k, len(self.data))
-        idx = self._tree.query(self._x, k=k)[1]
-        return idx.reshape(k).astype(np.intp)
+        return self._order[self._tree.query(self._x, k=k)[1].reshape(k)]
 
     def __len__(self) -> int:
         return len(self.data)
