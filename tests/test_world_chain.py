@@ -213,3 +213,26 @@ def test_the_best_on_another_scene_runs_what_the_stages_rank_there(
         ref = log["ref_position"][log["phase"] == 2]
         gap = np.linalg.norm(ref[:, None, :] - task["position"][None], axis=2).min(axis=1)
     assert np.median(gap) < 0.005, np.median(gap)  # the pressing offset and the path's grid
+
+
+def test_the_transfer_world_reads_as_a_gripper_task(tmp_path: Path) -> None:
+    """The generator's gripper world (tests/worlds.py make_transfer): its files are what
+    every command reads (task.toml with events on its frames, demonstrations with a grip
+    column, the scene's frames on bodies). By hand it ran learn -> synthesize -> check -> run:
+    ranked 6.2947 s, run 6.294 s, 0.147 mm RMS on both, placed 2.47 mm (2026-12-15)."""
+    from worlds import make_transfer
+
+    from flexauto.demos.demoset import DemoSet
+
+    folder = make_transfer(tmp_path / "tr", pick=(0.42, -0.12, 0.08, 10.0),
+                           place=(0.40, 0.16, 0.16, -15.0))  # fmt: skip
+    demos = DemoSet.from_folder(folder / "demos")
+    assert len(demos) == 4 and demos.frame_names == ("pick", "place")
+    assert demos.extra_names == ("grip",)
+    setup = SceneSetup.load(folder)
+    assert setup.tool == "gripper" and setup.object_name == "object"
+    robot = Assembly.from_string("base,pb145,link350,pb115,link350,pb145,gripper",
+                                 ModuleLibrary.from_folder())  # fmt: skip
+    model = build_world(robot, setup, setup.frames)
+    obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
+    assert np.allclose(model.body_pos[obj][:2], setup.frames["pick"].translation[:2], atol=1e-9)

@@ -24,7 +24,7 @@ from flexauto.demos.io import frames_to_json, write_csv
 from flexauto.demos.synthetic import demonstrate
 from flexauto.geometry import SE3
 
-__all__ = ["PLATE", "make_wipe", "plate_pose"]
+__all__ = ["PLATE", "make_transfer", "make_wipe", "plate_pose"]
 
 PLATE = (0.40, 0.12, 0.20, 35.0, 20.0)  # shipped situation: x, y, z [m], tilt, yaw [deg]
 DEMO_PLATES = (  # the demonstrated situations (x, y, z, tilt, yaw) around it
@@ -168,3 +168,124 @@ def make_wipe(
 
 if __name__ == "__main__":
     print(make_wipe(Path(sys.argv[1])))
+
+
+# ---------------------------------------------------------------- transfer (gripper)
+
+GRASP = np.array([0.0, 0.0, 0.025])  # tcp 5 mm above the centre of a 40 mm cube [m]
+GRASP_Q = np.array([0.0, 1.0, 0.0, 0.0])  # tcp z down
+
+
+def _pad(x: float, y: float, z: float, yaw_deg: float) -> SE3:
+    w = np.deg2rad(yaw_deg)
+    return SE3(np.array([[np.cos(w), -np.sin(w), 0], [np.sin(w), np.cos(w), 0], [0, 0, 1]]),
+               [x, y, z])  # fmt: skip
+
+
+def transfer_motion(pick: SE3, place: SE3, above: float = 0.1) -> Callable[..., dict]:
+    """Above pick -> grasp (grip rises at s = 0.22) -> lift -> transit -> place (grip falls at
+    s = 0.78) -> lift, as the shipped pick-and-place but between pads at other heights."""
+    gp, gq = pick.apply(GRASP[None]), _quat(pick.rotation[None] @ _rx_pi())
+    lp, lq = place.apply(GRASP[None]), _quat(place.rotation[None] @ _rx_pi())
+    from flexauto.geometry import qconj, qexp, qlog, qmul
+
+    def motion(s: np.ndarray) -> dict[str, np.ndarray]:
+        up = np.array([0.0, 0.0, 1.0])
+        h = above * (1 - _minjerk(s / 0.14)) + above * _minjerk((s - 0.30) / 0.12)
+        h2 = above * (1 - _minjerk((s - 0.58) / 0.12)) + above * _minjerk((s - 0.86) / 0.14)
+        a = _minjerk((s - 0.42) / 0.16)[:, None]
+        pos = (1 - a) * (gp + h[:, None] * up) + a * (lp + h2[:, None] * up)
+        rel = qlog(qmul(qconj(gq), lq))
+        q = qmul(gq, qexp(a * rel))
+        grip = ((s >= 0.22) & (s < 0.78)).astype(float)
+        return {"position": pos, "quaternion": q, "grip": grip}
+
+    return motion
+
+
+def _rx_pi() -> np.ndarray:
+    return np.diag([1.0, -1.0, -1.0])
+
+
+TRANSFER_XML = """<mujoco model="transfer_scene">
+  <compiler angle="radian"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="2 2 0.1"/>
+    <body name="pick_shelf" pos="{ps_pos}">
+      <geom name="pick_shelf" type="box" size="0.08 0.08 {ps_h}"/>
+    </body>
+    <body name="place_shelf" pos="{qs_pos}">
+      <geom name="place_shelf" type="box" size="0.08 0.08 {qs_h}"/>
+    </body>
+    <body name="pick_pad" pos="{pick_pos}" quat="{pick_quat}">
+      <geom type="box" size="0.03 0.03 0.001" pos="0 0 0.001" contype="0" conaffinity="0"/>
+      <site name="pick" size="0.005"/>
+    </body>
+    <body name="place_pad" pos="{place_pos}" quat="{place_quat}">
+      <geom type="box" size="0.03 0.03 0.001" pos="0 0 0.001" contype="0" conaffinity="0"/>
+      <site name="place" size="0.005"/>
+    </body>
+    <body name="object" pos="{obj_pos}" quat="{pick_quat}">
+      <freejoint name="object"/>
+      <geom name="object" type="box" size="0.02 0.02 0.02" mass="{mass}"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def make_transfer(
+    root: Path,
+    *,
+    seed: int = 11,
+    pick: tuple[float, float, float, float] = (0.34, -0.18, 0.10, 15.0),
+    place: tuple[float, float, float, float] = (0.30, 0.22, 0.22, -20.0),
+    spread: float = 0.03,
+    mass: float = 0.1,
+    duration: float = 6.0,
+) -> Path:
+    """Write a gripper transfer world into ``root``: a 40 mm cube from a low pick shelf to a
+    high place shelf (heights, poses and yaw unlike the shipped pick-and-place); 4
+    demonstrations (2 pick x 2 place pads ``spread`` apart), the shipped frames between."""
+    rng = np.random.default_rng(seed)
+    root = Path(root)
+    (root / "demos").mkdir(parents=True, exist_ok=True)
+    offsets = ((-spread, -spread / 2, -8.0), (spread, spread / 2, 8.0))
+    k = 0
+    for dx, dy, dw in offsets:
+        for ex, ey, ew in offsets:
+            k += 1
+            p = _pad(pick[0] + dx, pick[1] + dy, pick[2], pick[3] + dw)
+            q = _pad(place[0] + ex, place[1] - ey, place[2], place[3] - ew)
+            cols = demonstrate(transfer_motion(p, q), duration, rng)
+            write_csv(root / "demos" / f"tr_{k}.csv", cols)
+            (root / "demos" / f"tr_{k}.frames.json").write_text(
+                frames_to_json({"pick": p, "place": q})
+            )
+    p, q = _pad(*pick), _pad(*place)
+    (root / "frames.json").write_text(frames_to_json({"pick": p, "place": q}))
+    (root / "scene.xml").write_text(TRANSFER_XML.format(
+        ps_pos=_f([pick[0], pick[1], pick[2] / 2]), ps_h=f"{pick[2] / 2:.9g}",
+        qs_pos=_f([place[0], place[1], place[2] / 2]), qs_h=f"{place[2] / 2:.9g}",
+        pick_pos=_f(p.translation), pick_quat=_f(p.quaternion),
+        place_pos=_f(q.translation), place_quat=_f(q.quaternion),
+        obj_pos=_f(p.apply(np.array([0.0, 0.0, 0.02]))), mass=mass,
+    ))  # fmt: skip
+    event = "tcp_position = [0, 0, 0.025]\ntcp_quaternion = [0, 1, 0, 0]\n"
+    (root / "task.toml").write_text(
+        '[task]\nname = "transfer"\ntool = "gripper"\nrequired_dof = 6\n'
+        "free_tool_axis_rotation = false\n"
+        f"wrench = [0, 0, {-mass * 9.81:.6g}, 0, 0, 0]\n"
+        'wrench_while = "grip"\nsamples = 16\n'
+        f'duration = {duration}\ndemos = "demos"\nframes = "frames.json"\nobject = "object"\n'
+        f"object_mass = {mass}\n"
+        f'\n[[task.events]]\nname = "pick"\nframe = "pick"\ngrip = "rise"\n{event}'
+        f'\n[[task.events]]\nname = "place"\nframe = "place"\ngrip = "fall"\n{event}'
+        "\n[robot]\nbase_position = [0.0, 0.0, 0.0]\nbase_quaternion = [1.0, 0.0, 0.0, 0.0]\n"
+        '\n[scene]\nmjcf = "scene.xml"\ncollision_bodies = ["pick_shelf", "place_shelf"]\n'
+        f"\n[frames.pick]\nposition = {_toml_vec(p.translation)}\n"
+        f"quaternion = {_toml_vec(p.quaternion)}\n"
+        f"\n[frames.place]\nposition = {_toml_vec(q.translation)}\n"
+        f"quaternion = {_toml_vec(q.quaternion)}\n"
+    )
+    return root
