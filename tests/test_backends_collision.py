@@ -150,7 +150,6 @@ def test_the_collision_only_model_gives_the_reference_verdicts_on_1000_configura
     m = rules.model
     assert m.ngeom < full.ngeom and m.npair > 0  # the visual geoms are gone, pairs explicit
     assert not m.geom_contype.any() and not m.geom_conaffinity.any()
-    assert m.nsite == 0 < full.nsite  # nothing refers to the sites: gone
     kinds = _verdicts_equal_the_reference(rules, full, assembly, listed, seed=12)
     if not listed:
         del kinds["scene"]  # a robot alone: nothing to hit

@@ -254,8 +254,15 @@ def test_a_demonstration_that_never_moves_is_refused(folder: Path) -> None:
     motion threshold and learnt as a task."""
     rows = [r + ",0" for r in _rows(300)]
     (folder / "d1.csv").write_text("\n".join([HEADER + ",grip", *rows]) + "\n")
-    with pytest.raises(DemoError, match=r"d1\.csv: the tool never moves \(0 mm, 0 deg"):
+    with pytest.raises(DemoError, match=r"d1\.csv: the tool never moves in 0\.\.2\.99 s \(0 mm"):
         DemoSet.from_folder(folder)
+
+
+def test_a_trim_that_keeps_no_motion_is_refused(folder: Path) -> None:
+    """--trim keeping only the idle start of a recording passed (a point learnt as a task)."""
+    t0 = float(read_csv(folder / "d1.csv")[1][0, 0])
+    with pytest.raises(DemoError, match=r"d1\.csv: the tool never moves in "):
+        DemoSet.from_folder(folder, trim={"d1": (t0, t0 + 0.2)})
 
 
 def test_positions_in_millimetres_are_refused(folder: Path) -> None:

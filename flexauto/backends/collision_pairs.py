@@ -95,8 +95,7 @@ def counted_pairs(model: mujoco.MjModel, role: np.ndarray) -> list[tuple[int, in
 def pairs_only(spec: mujoco.MjSpec, model: mujoco.MjModel, pairs: list[tuple[int, int]]) -> None:
     """Make ``spec`` (the one ``model`` was compiled from) test exactly ``pairs``: every
     geom's bitmasks set to 0, one explicit ``<pair>`` per entry, with the geoms' larger margin
-    and gap (as the dynamic path takes them). Its sites go too (about 10 ns each per
-    ``mj_kinematics``), unless a sensor, tendon, equality or actuator may refer to one."""
+    and gap (as the dynamic path takes them)."""
     for geom in spec.geoms:
         geom.contype, geom.conaffinity = 0, 0
     for g1, g2 in pairs:
@@ -104,7 +103,3 @@ def pairs_only(spec: mujoco.MjSpec, model: mujoco.MjModel, pairs: list[tuple[int
         pair.geomname1, pair.geomname2 = model.geom(g1).name, model.geom(g2).name
         pair.margin = float(max(model.geom_margin[g1], model.geom_margin[g2]))
         pair.gap = float(max(model.geom_gap[g1], model.geom_gap[g2]))
-    site = mujoco.mjtTrn.mjTRN_SITE
-    if not (model.nsensor or model.ntendon or model.neq or (model.actuator_trntype == site).any()):
-        for s in list(spec.sites):  # nothing refers to them: MuJoCo would place each per call
-            spec.delete(s)

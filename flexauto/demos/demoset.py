@@ -212,15 +212,20 @@ def _check_same_names(
         )
 
 
-MIN_MOTION = (1e-3, np.deg2rad(0.5))  # a demonstration moves the tool at least [m], [rad]
+MIN_MOTION = (5e-3, np.deg2rad(2.0))  # the kept part moves the tool at least [m], [rad]
 MAX_FRAME_DISTANCE = 10.0  # the tool stays this near some task frame [m] (units check)
 
 
 def _check_moves_near_frames(
-    csv_path: Path, pos: np.ndarray, q: np.ndarray, frames: Mapping[str, SE3]
+    csv_path: Path,
+    pos: np.ndarray,
+    q: np.ndarray,
+    frames: Mapping[str, SE3],
+    bounds: tuple[float, float],
 ) -> None:
-    """A demonstration moves the tool (``MIN_MOTION``) and, with task frames, stays within
-    ``MAX_FRAME_DISTANCE`` of one of them for most of it (positions in metres).
+    """The kept part of a demonstration (``bounds`` [s]; positions ``pos`` (M, 3) [m],
+    quaternions ``q`` (M, 4)) moves the tool (``MIN_MOTION``) and, with task frames, stays
+    within ``MAX_FRAME_DISTANCE`` of one of them for most of it (positions in metres).
 
     Raises:
         DemoError: The tool never moves, or its median distance to the nearest frame origin is
@@ -231,9 +236,10 @@ def _check_moves_near_frames(
     turned = float(np.max(2.0 * np.arccos(np.clip(np.abs(q @ q[0]), 0.0, 1.0))))
     if moved < MIN_MOTION[0] and turned < MIN_MOTION[1]:
         raise DemoError(
-            f"{csv_path}: the tool never moves ({moved * 1e3:.3g} mm, "
-            f"{np.rad2deg(turned):.3g} deg from its first pose); a demonstration must move it "
-            f"at least {MIN_MOTION[0] * 1e3:g} mm or {np.rad2deg(MIN_MOTION[1]):g} deg"
+            f"{csv_path}: the tool never moves in {bounds[0]:g}..{bounds[1]:g} s "
+            f"({moved * 1e3:.3g} mm, {np.rad2deg(turned):.3g} deg from its first pose); a "
+            f"demonstration must move it at least {MIN_MOTION[0] * 1e3:g} mm or "
+            f"{np.rad2deg(MIN_MOTION[1]):g} deg"
         )
     if not frames:
         return
@@ -275,11 +281,11 @@ def _preprocess(
     t = col["t"]
     pos = np.column_stack([col["x"], col["y"], col["z"]])
     ext = np.column_stack([col[c] for c in extra_names]) if extra_names else np.zeros((t.size, 0))
-    _check_moves_near_frames(csv_path, pos, q, frames)
     auto = bounds is None
     if bounds is None:
         bounds = motion_bounds(t, pos, q, rel_threshold)
     s, p2, q2, e2 = resample(t, pos, q, ext, bounds, samples, source=str(csv_path))
+    _check_moves_near_frames(csv_path, p2, q2, frames, bounds)
     return Demonstration(
         name=csv_path.stem,
         s=s,
