@@ -305,7 +305,7 @@ class Controller:
         rows = np.flatnonzero(weight != 0.0)
         # quat_to_matrix and R @ w row by row, stacked: each quaternion over its own norm
         # (the same 1-D norm), the same elementwise formula (qmatrix), the same products
-        # (tests/test_control_controller_tables.py: bit for bit)
+        # (tests/test_control_wrench_table.py: bit for bit)
         quat = np.asarray(self.reference.quat, dtype=float)[rows]  # (m, 4)
         norms = np.array([np.linalg.norm(q) for q in quat]).reshape(-1, 1)  # (m, 1)
         R = qmatrix(quat / norms)  # (m, 3, 3)
