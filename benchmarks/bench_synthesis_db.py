@@ -22,11 +22,11 @@
    process): outcomes per stage, collisions split by the arm's DOF and by waypoint 0 / later,
    kinematic misses at waypoint 0 / later, CPU per stage and the projected CPU for the
    whole kit; which modules are *friction twins* (module data equal but for names and joint
-   friction: the kinematic, static and collision stages get the same inputs, and would give
-   the same outcome if the IK's seed table were drawn from a seed the twins share; today it
-   is drawn from the assembly string) and what sharing those stages between twins would
-   save (an estimate: CPU of the shared stages divided by the class size, the rest
-   unchanged; not implemented); and two lower bounds of the task time
+   friction: ``flexauto.synthesis.twins``; they share the IK seed, so the kinematic, static
+   and collision stages give them one outcome) and what sharing those stages saves (the
+   shared stages' time divided by the class size, the rest unchanged: what one worker that
+   gets a whole class achieves; ``evaluate_timed`` shares within a worker, so with W workers
+   a class is computed at most W times); and two lower bounds of the task time
    against the durations found: the tcp's path over the largest tcp speed the joint velocity
    limits allow (before IK), and the velocity-only bound of each feasible candidate's own
    IK path (after IK).
@@ -269,8 +269,8 @@ def survivors(kept: list[tuple[str, ...]], samples: int) -> tuple[float, float]:
     print(
         f"  friction twins (module data equal but names and joint friction): "
         f"{', '.join('/'.join(g) for g in twins) or 'none'}; survivors per twin class "
-        f"{n / max(share, 1e-12):.2f} on average: sharing {' and '.join(CONTEXT_STAGES)} "
-        f"between twins would give {1e3 * twin_total:.1f} ms per survivor "
+        f"{n / max(share, 1e-12):.2f} on average: {' and '.join(CONTEXT_STAGES)} once per "
+        f"class gives {1e3 * twin_total:.1f} ms per survivor "
         f"({total / twin_total:.2f}x), {surv_kit * twin_total / 3600:,.1f} h of CPU"
     )
     wp = WristPoses.of(task)
@@ -464,13 +464,15 @@ def full_kit(budget: float, workers: int) -> None:
     st = search.stats
     settled = done + sum(st.eliminated.values())
     projected = wall * st.total / max(settled, 1)
-    print(f"door over improv_kit, {workers} workers, stopped at {wall:.1f} s: explored "
-          f"{st.explored:,} nodes ({st.explored / wall:,.0f}/s), {done:,} complete candidates "
-          f"evaluated ({done / wall:.2f}/s), settled {settled:,} of {st.total:,}")  # fmt: skip
+    print(f"door over improv_kit, {workers} workers, stopped at {wall:.1f} s: visited "
+          f"{st.visited:,} nodes ({st.visited / wall:,.0f}/s; {st.explored:,} with their twins), "
+          f"{done:,} complete candidates evaluated ({done / wall:.2f}/s; kinematic+static and "
+          f"collision shared by twins in a worker are not timed below), settled {settled:,} of "
+          f"{st.total:,}")  # fmt: skip
     print("  cuts: " + ", ".join(f"{k} {v:,}" for k, v in st.cuts.items()))
     print("  outcomes: " + ", ".join(f"{k} {v:,}" for k, v in sorted(outcomes.items())))
     for s, (n, sec) in times.items():
-        print(f"  {s:>18}: {int(n):>6,} x, {sec:8.2f} s CPU, {1e3 * sec / n:9.2f} ms each")
+        print(f"  {s:>18}: {int(n):>6,} x, {sec:8.2f} s, {1e3 * sec / n:9.2f} ms each")
     print(f"door over improv_kit end to end: projected {projected / 3600:.1f} h for the whole "
           f"kit | target 120 s | ratio {projected / 120:.0f}x | {_load()}")  # fmt: skip
 

@@ -248,7 +248,8 @@ def test_ray_then_an_interrupted_run_resumed(
     journal.write_text("\n".join(lines[:31]) + "\n" + lines[31][:20])
     resumed = synthesize(task, kit, executor=LocalExecutor(2), journal=journal, resume=True)
     assert resumed.resumed == 30
-    assert resumed.stage_times["kinematic+static"][0] == COMPLETE - 30
+    # the 10 left are evaluated (twins sent together share kinematic+static: not timed)
+    assert 0 < resumed.stage_times["kinematic+static"][0] <= COMPLETE - 30
     assert json.dumps(result_json(resumed, task, kit), indent=2) == expected
     if resumed.best is not None:  # its arrays were not in the journal: evaluated again
         assert resumed.feasible[resumed.best].trajectory is not None

@@ -22,7 +22,10 @@ from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.timing import TimeScalingStage
 from flexauto.synthesis.twins import library_twins
 
-__all__ = ["CONTEXT_STAGES", "EXPENSIVE_STAGES", "EvalContext", "evaluate", "evaluate_timed"]
+__all__ = [
+    "CONTEXT_STAGES", "EXPENSIVE_STAGES", "EvalContext", "evaluate", "evaluate_group_timed",
+    "evaluate_timed",
+]  # fmt: skip
 
 EXPENSIVE_STAGES = ("kinematic+static", "collision", "time scaling", "dynamics")
 CONTEXT_STAGES = ("kinematic+static", "collision")  # also run on every other context
@@ -107,6 +110,15 @@ def evaluate_timed(
             return res, times
         cand = res
     return cand, times
+
+
+def evaluate_group_timed(
+    ctx: EvalContext, group: tuple[tuple[str, ...], ...]
+) -> list[tuple[Candidate | Elimination, dict[str, float]]]:
+    """:func:`evaluate_timed` on each candidate of ``group`` in turn, in one process: twins
+    sent together (the search streams them one after the other) share the stages up to
+    collision there."""
+    return [evaluate_timed(ctx, names) for names in group]
 
 
 def _remember(

@@ -18,12 +18,14 @@ from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.candidate import Candidate, Elimination
 from flexauto.synthesis.closed_loop import ClosedLoopOutcome, closed_loop_stage
 from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor
-from flexauto.synthesis.expensive import EXPENSIVE_STAGES, EvalContext, evaluate, evaluate_timed
+from flexauto.synthesis.expensive import EXPENSIVE_STAGES, EvalContext, evaluate
+from flexauto.synthesis.expensive import evaluate_group_timed as evaluate_group
 from flexauto.synthesis.journal import Journal
 from flexauto.synthesis.rank import RankEntry, rank, rank_key
 from flexauto.synthesis.result import FunnelRow, SynthesisResult
 from flexauto.synthesis.search import SEARCH_STAGES, PrunedSearch
 from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.twins import library_twins
 
 __all__ = ["FUNNEL_STAGES", "Progress"]
 
@@ -176,6 +178,23 @@ class _SynthesisRun:
             if self.progress is not None and self.search.stats.visited % 4096 == 0:
                 self.report_search()
 
+    def groups(self) -> Iterator[tuple[tuple[str, ...], ...]]:
+        """:meth:`stream` with consecutive twins (:mod:`flexauto.synthesis.twins`: the same
+        first relabelling) in one group: one worker evaluates them, sharing the stages up to
+        collision. Without twins every group holds one candidate."""
+        twins = library_twins(self.library)
+        group: list[tuple[str, ...]] = []
+        key = ""
+        for names in self.stream():
+            k = twins.sequence(names)
+            if group and k != key:
+                yield tuple(group)
+                group = []
+            group.append(names)
+            key = k
+        if group:
+            yield tuple(group)
+
     def evaluate_stream(
         self,
         executor: SerialExecutor | LocalExecutor | RayExecutor,
@@ -184,17 +203,18 @@ class _SynthesisRun:
     ) -> None:
         """Run the expensive stages on the streamed candidates and settle each outcome."""
         try:
-            for res, spent in executor.map(evaluate_timed, ctx, self.stream()):
-                self.settle(res)
-                if log is not None:
-                    log.record(res)
-                for s, sec in spent.items():
-                    self.times[s][0] += 1
-                    self.times[s][1] += sec
-                if self.progress is not None:
-                    self.report_search()
-                    for s in EXPENSIVE_STAGES:
-                        self.report_stage(s)
+            for outcomes in executor.map(evaluate_group, ctx, self.groups()):
+                for res, spent in outcomes:
+                    self.settle(res)
+                    if log is not None:
+                        log.record(res)
+                    for s, sec in spent.items():
+                        self.times[s][0] += 1
+                        self.times[s][1] += sec
+                    if self.progress is not None:
+                        self.report_search()
+                        for s in EXPENSIVE_STAGES:
+                            self.report_stage(s)
         finally:
             if log is not None:
                 log.close()
