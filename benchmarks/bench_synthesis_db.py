@@ -58,7 +58,6 @@ import numpy as np
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.enumerate import iter_assemblies
 from flexauto.geometry import SE3
-from flexauto.modules.data import ModuleData
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.candidate import CandidateArm, Elimination
 from flexauto.synthesis.executor import LocalExecutor
@@ -67,7 +66,7 @@ from flexauto.synthesis.pipeline import EvalContext, evaluate_timed, synthesize
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
 from flexauto.synthesis.timing import enforced_limits
-from flexauto.synthesis.twins import TwinClasses
+from flexauto.synthesis.twins import TwinClasses, twin_key
 from flexauto.synthesis.wrist import WristPoses
 
 FIX = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "control"
@@ -178,28 +177,6 @@ def enumeration(samples: int, runs: int) -> list[tuple[str, ...]]:
     return kept
 
 
-def _twin_key(module: ModuleData) -> tuple[object, ...]:
-    """Everything of a module but its names and its joints' friction (exact floats)."""
-    bodies = {b.name: i for i, b in enumerate(module.bodies)}
-
-    def pose(x: SE3) -> bytes:
-        return np.hstack([x.rotation.ravel(), x.translation]).tobytes()
-
-    return (
-        module.kind,
-        tuple((b.inertial.mass, b.inertial.com.tobytes(), b.inertial.inertia.tobytes(),
-               tuple((g.kind, g.size, pose(g.pose), g.collision, g.mesh, g.scale)
-                     for g in b.geoms)) for b in module.bodies),
-        tuple((j.kind, bodies[j.parent], bodies[j.child], pose(j.pose_parent),
-               pose(j.pose_child), j.lower, j.upper, j.peak_torque, j.velocity, j.acceleration,
-               j.gear_ratio, j.motor_inertia, j.stiffness, j.spring_ref, j.passive)
-              for j in module.joints),
-        tuple((bodies[c.body], pose(c.pose), c.type, c.gender, c.size, c.name)
-              for c in module.connectors),
-        None if module.tcp is None else (bodies[module.tcp[0]], pose(module.tcp[1])),
-    )  # fmt: skip
-
-
 def _step(reason: str) -> str:
     m = re.search(r"\(step (\d+)\)", reason)
     return "-" if m is None else ("waypoint 0" if m.group(1) == "0" else "later")
@@ -219,7 +196,7 @@ def survivors(kept: list[tuple[str, ...]], samples: int) -> tuple[float, float]:
     ctx = EvalContext(task, str(lib.root), bool(lib.repairs))
     groups: dict[tuple[object, ...], list[str]] = {}
     for name in search.names:
-        groups.setdefault(_twin_key(lib[name]), []).append(name)
+        groups.setdefault(twin_key(lib[name]), []).append(name)
     twins = [g for g in groups.values() if len(g) > 1]
     dof_of = dict(zip(search.names, search.dof, strict=True))
     outcomes: dict[tuple[str, ...], int] = {}

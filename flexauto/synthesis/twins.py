@@ -144,7 +144,7 @@ class TwinClasses:
             pairs += [(ma.name, mb.name)]
             table = {f"m{p}_{x}": f"m{p}_{y}" for x, y in pairs}
             keys = "|".join(re.escape(k) for k in sorted(table, key=len, reverse=True))
-            reason = re.sub(f"(?:{keys})(?![A-Za-z0-9])", _lookup(table), reason)
+            reason = re.sub(f"(?<![A-Za-z0-9_])(?:{keys})(?![A-Za-z0-9])", _lookup(table), reason)
         return reason
 
     def __repr__(self) -> str:
