@@ -129,6 +129,18 @@ def _improv_world(improv_db, sequence: str):  # type: ignore[no-untyped-def]
     return assembly, SceneSetup.load(None), []
 
 
+def _world(world: str, request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
+    """A shipped scene's robot in its scene (``door``, ``pick_place``) or an IMPROV robot
+    alone: ``(assembly, scene, collision bodies, frames, the world as assembled)``."""
+    if world in WORLDS:
+        assembly, scene = Assembly.from_string(WORLDS[world]), SceneSetup.load(world)
+        listed = list(scene.raw["scene"]["collision_bodies"])
+    else:  # an IMPROV robot alone (the timor comparison of bench_collision)
+        assembly, scene, listed = _improv_world(request.getfixturevalue("improv_db"), world)
+    frames = scene.frames if scene.xml is not None else None
+    return assembly, scene, listed, frames, build_world(assembly, scene, frames)
+
+
 @pytest.mark.parametrize(
     "world", ["door", "pick_place", "1,21,14,22,6,23,15,101", "1,21,4,21,5,23,7,12"]
 )
@@ -139,13 +151,7 @@ def test_the_collision_only_model_gives_the_reference_verdicts_on_1000_configura
     pairs) against the reference on the full world: the same verdict string every time."""
     from flexauto.backends.scene import world_spec
 
-    if world in WORLDS:
-        assembly, scene = Assembly.from_string(WORLDS[world]), SceneSetup.load(world)
-        listed = list(scene.raw["scene"]["collision_bodies"])
-    else:  # an IMPROV robot alone (the timor comparison of bench_collision)
-        assembly, scene, listed = _improv_world(request.getfixturevalue("improv_db"), world)
-    frames = scene.frames if scene.xml is not None else None
-    full = build_world(assembly, scene, frames)
+    assembly, scene, listed, frames, full = _world(world, request)
     rules = CollisionRules.compile(world_spec(assembly, scene, frames), assembly, listed)
     m = rules.model
     assert m.ngeom < full.ngeom and m.npair > 0  # the visual geoms are gone, pairs explicit
@@ -181,13 +187,7 @@ def test_the_collision_only_model_has_every_counted_contact_of_the_full_world(
     from flexauto.backends.collision import ROBOT, SCENE, WELDED
     from flexauto.backends.scene import world_spec
 
-    if world in WORLDS:
-        assembly, scene = Assembly.from_string(WORLDS[world]), SceneSetup.load(world)
-        listed = list(scene.raw["scene"]["collision_bodies"])
-    else:
-        assembly, scene, listed = _improv_world(request.getfixturevalue("improv_db"), world)
-    frames = scene.frames if scene.xml is not None else None
-    full = build_world(assembly, scene, frames)
+    assembly, scene, listed, frames, full = _world(world, request)
     rules = CollisionRules.build(full, assembly, listed)
     only = CollisionRules.compile(world_spec(assembly, scene, frames, False), assembly, listed)
     robot = {ROBOT, WELDED}
@@ -254,13 +254,7 @@ def test_the_yes_no_check_is_the_verdict_as_a_bool_on_1000_configurations(
     assembled (dynamic collision: the contacts' roles decide)."""
     from flexauto.backends.scene import world_spec
 
-    if world in WORLDS:
-        assembly, scene = Assembly.from_string(WORLDS[world]), SceneSetup.load(world)
-        listed = list(scene.raw["scene"]["collision_bodies"])
-    else:
-        assembly, scene, listed = _improv_world(request.getfixturevalue("improv_db"), world)
-    frames = scene.frames if scene.xml is not None else None
-    full = build_world(assembly, scene, frames)
+    assembly, scene, listed, frames, full = _world(world, request)
     only = CollisionRules.compile(world_spec(assembly, scene, frames, False), assembly, listed)
     whole = CollisionRules.build(full, assembly, listed)
     assert only.every_contact_counts == (world != "door")  # the pen tip presses the door
