@@ -12,8 +12,8 @@
 2. Tree walk throughput with every cut: nodes/s and candidates settled/s over ``--walk``
    seconds on the full kit, and the plain rules enumerator (candidates/s) beside it.
 3. Door over the full kit "end to end" within ``--budget`` seconds on ``--workers`` cores:
-   the pruned stream through the expensive stages (the same ``evaluate_timed`` the pipeline
-   runs), stopped at the budget: candidates explored per second, cuts per reason, time per
+   the pruned stream through the expensive stages (``evaluate_group_timed`` on consecutive
+   twins, as the pipeline runs them), stopped at the budget: nodes per second, cuts, time per
    stage, candidates settled, and the projected time for the whole kit (target 120 s).
 4. Door over a reduced IMPROV inventory (base, PB21-PB23, L1, L2, L4, L3, pen; no two joints
    or two links in a row): ``synthesize`` end to end, median of ``--runs``.
@@ -25,8 +25,8 @@
    friction: ``flexauto.synthesis.twins``; they share the IK seed, so the kinematic, static
    and collision stages give them one outcome) and what sharing those stages saves (the
    shared stages' time divided by the class size, the rest unchanged: what one worker that
-   gets a whole class achieves; ``evaluate_timed`` shares within a worker, so with W workers
-   a class is computed at most W times); and two lower bounds of the task time
+   gets a whole class achieves, as the pipeline's workers do: it sends consecutive twins to
+   one worker together); and two lower bounds of the task time
    against the durations found: the tcp's path over the largest tcp speed the joint velocity
    limits allow (before IK), and the velocity-only bound of each feasible candidate's own
    IK path (after IK).
@@ -61,12 +61,12 @@ from flexauto.geometry import SE3
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.candidate import CandidateArm, Elimination
 from flexauto.synthesis.executor import LocalExecutor
-from flexauto.synthesis.expensive import CONTEXT_STAGES
+from flexauto.synthesis.expensive import CONTEXT_STAGES, evaluate_group_timed
 from flexauto.synthesis.pipeline import EvalContext, evaluate_timed, synthesize
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
 from flexauto.synthesis.timing import enforced_limits
-from flexauto.synthesis.twins import TwinClasses, twin_key
+from flexauto.synthesis.twins import TwinClasses, library_twins, twin_key
 from flexauto.synthesis.wrist import WristPoses
 
 FIX = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "control"
@@ -420,21 +420,31 @@ def full_kit(budget: float, workers: int) -> None:
     t0 = time.perf_counter()
     stop = False
 
-    def stream():  # type: ignore[no-untyped-def]
+    twins = library_twins(kit.library)
+
+    def groups():  # type: ignore[no-untyped-def]
+        """Consecutive twins together, as the pipeline sends them (run_state.groups)."""
+        group: list[tuple[str, ...]] = []
         for names in search.stream():
             if stop:
-                return
-            yield names
+                break
+            if group and twins.sequence(names) != twins.sequence(group[0]):
+                yield tuple(group)
+                group = []
+            group.append(names)
+        if group:
+            yield tuple(group)
 
     done = 0
-    for res, spent in LocalExecutor(workers).map(evaluate_timed, ctx, stream()):
-        done += 1
-        key = getattr(res, "stage", "feasible")
-        outcomes[key] = outcomes.get(key, 0) + 1
-        for s, sec in spent.items():
-            times.setdefault(s, [0, 0.0])
-            times[s][0] += 1
-            times[s][1] += sec
+    for results in LocalExecutor(workers).map(evaluate_group_timed, ctx, groups()):
+        for res, spent in results:
+            done += 1
+            key = getattr(res, "stage", "feasible")
+            outcomes[key] = outcomes.get(key, 0) + 1
+            for s, sec in spent.items():
+                times.setdefault(s, [0, 0.0])
+                times[s][0] += 1
+                times[s][1] += sec
         if time.perf_counter() - t0 > budget:
             stop = True
     wall = time.perf_counter() - t0
