@@ -236,3 +236,10 @@ def test_the_transfer_world_reads_as_a_gripper_task(tmp_path: Path) -> None:
     model = build_world(robot, setup, setup.frames)
     obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
     assert np.allclose(model.body_pos[obj][:2], setup.frames["pick"].translation[:2], atol=1e-9)
+
+
+def test_a_scene_folder_task_names_its_folder(world: Path, monkeypatch) -> None:
+    """synthesize --scene FOLDER: the task's source named 'scenes//abs/folder'."""
+    monkeypatch.setenv("FLEXAUTO_CACHE", "off")
+    task = SynthesisTask.from_scene(str(world))
+    assert task.source.startswith(f"{world} (reproduced from 4 demonstrations"), task.source

@@ -323,9 +323,10 @@ class SynthesisTask:
             if key is not None:
                 scene_cache.store(key, got)
         learned = "".join(f"; learn's warning: {n}" for n in got.notes)
+        label = f"scenes/{name}" if folder is None and len(Path(name).parts) == 1 else str(root)
         return cls.from_arrays(
             got.t, got.position, got.quaternion, raw, grip=got.grip, root=root,
-            source=f"scenes/{name} (reproduced from {got.n_demos} demonstrations{learned})",
+            source=f"{label} (reproduced from {got.n_demos} demonstrations{learned})",
         )  # fmt: skip
 
     @property
