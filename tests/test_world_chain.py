@@ -243,3 +243,25 @@ def test_a_scene_folder_task_names_its_folder(world: Path, monkeypatch) -> None:
     monkeypatch.setenv("FLEXAUTO_CACHE", "off")
     task = SynthesisTask.from_scene(str(world))
     assert task.source.startswith(f"{world} (reproduced from 4 demonstrations"), task.source
+
+
+def test_a_pressing_run_that_reaches_no_surface_says_so(
+    world: Path, best: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--frames moving the plate 0.5 m up: the pen presses nothing and the run printed no
+    pressing line at all (run.json had no contact_force), as if the task did not press."""
+    from flexauto.demos.io import frames_to_json
+    from flexauto.geometry import SE3
+
+    plate = SceneSetup.load(world).frames["plate"]
+    frames = tmp_path / "away.json"
+    up = SE3(plate.rotation, plate.translation + np.array([0.0, 0.0, 0.5]))
+    frames.write_text(frames_to_json({"plate": up}))
+    out = tmp_path / "run"
+    assert main(["run", "--robot", str(best), "--task", str(_traj(world)), "--scene", str(world),
+                 "--frames", str(frames), "--out", str(out)]) == 0  # fmt: skip
+    assert "pressing: none: the task presses 10 N, but its path never reaches a surface" in (
+        capsys.readouterr().out
+    )
+    press = json.loads((out / "run.json").read_text())["press"]
+    assert press["touches"] is False and press["target_n"] == 10.0

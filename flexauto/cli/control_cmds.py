@@ -273,6 +273,11 @@ def _print_run(m: dict[str, Any]) -> None:
         print(f"pressing: force {cf['mean_n']:.1f} N (min {cf['min_n']:.1f}, max "
               f"{cf['max_n']:.1f}), {100 * cf['fraction_within']:.1f} % within "
               f"{cf['target_n']:g} +- {cf['tolerance_n']:g} N")  # fmt: skip
+    elif m.get("press", {}).get("touches") is False:
+        print(
+            f"pressing: none: the task presses {m['press']['target_n']:g} N, but its path "
+            "never reaches a surface along the tool axis (is the workpiece elsewhere?)"
+        )
     if "placement" in m:
         pl = m["placement"]
         print(f"placement: {pl['position_error_mm']:.2f} mm, {pl['angle_error_deg']:.2f} deg")

@@ -299,11 +299,13 @@ def _calibrated(
     """With ``opts.calibrate_press``, the press depth corrected for the contact's softness
     (one static hold at the planned start) and the reference moved by the correction; and
     ``run.json``'s ``press`` (depth and correction [mm], held force [N])."""
-    press = {"depth_mm": 0.0, "correction_mm": 0.0, "held_force_n": float("nan")}
+    press: dict[str, Any] = {"depth_mm": 0.0, "correction_mm": 0.0, "held_force_n": float("nan")}
     contact, wrench, quaternion = task.contact, task.wrench, task.data["quaternion"]
     if contact is None or wrench is None:
         return schedule, press
     press["depth_mm"] = contact.depth * 1e3
+    # whether the pressing path reaches a surface at all (the workpiece may be elsewhere)
+    press.update(target_n=task.force, touches=bool(np.max(contact.weight, initial=0.0) >= 0.999))
     if not opts.calibrate_press:
         return schedule, press
     extra, held = press_correction(task.world, assembly, task.arm, opts.gains,
