@@ -24,6 +24,7 @@ from flexauto.cli import main
 from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.closed_loop import ClosedLoopStage, closed_loop_stage
 from flexauto.synthesis.task import SynthesisTask
+from flexauto.task_toml import read_task_toml
 
 pytestmark = pytest.mark.slow
 
@@ -265,3 +266,23 @@ def test_a_pressing_run_that_reaches_no_surface_says_so(
     )
     press = json.loads((out / "run.json").read_text())["press"]
     assert press["touches"] is False and press["target_n"] == 10.0
+
+
+def test_object_mass_is_the_mass_the_twin_simulates(tmp_path: Path) -> None:
+    """task.object_mass was read by nothing: 2 kg in task.toml with a 0.1 kg cube in the
+    scene passed every command (the twin simulated 0.1 kg). Now every reader refuses it."""
+    from worlds import make_transfer
+
+    from flexauto.errors import BackendError, SynthesisError
+
+    folder = make_transfer(tmp_path / "tr", mass=0.1)
+    SceneSetup.load(folder)  # as written: they agree
+    toml = folder / "task.toml"
+    toml.write_text(toml.read_text().replace("object_mass = 0.1", "object_mass = 2.0"))
+    with pytest.raises(BackendError, match=r"object_mass = 2 kg, but scene.xml gives the object"):
+        SceneSetup.load(folder)
+    t = np.linspace(0.0, 1.0, 5)
+    arrays = (t, np.tile([0.4, 0.0, 0.3], (5, 1)), np.tile([0.0, 1.0, 0.0, 0.0], (5, 1)))
+    config = read_task_toml(toml)
+    with pytest.raises(SynthesisError, match=r"'object' 0.1 kg \(the mass the twin simulates\)"):
+        SynthesisTask.from_arrays(*arrays, config, grip=np.zeros(5), root=folder)

@@ -16,14 +16,14 @@ import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import assembly_spec, compile_spec, place_in_scene
-from flexauto.errors import BackendError, ModelError
+from flexauto.errors import BackendError, FlexautoError, ModelError
 from flexauto.geometry import SE3
 from flexauto.paths import data_dir
 from flexauto.task_toml import check_scene_xml, read_task_toml
 
 __all__ = [
-    "SCENES_ROOT", "SceneSetup", "build_world", "find_scene", "scene_mjcf", "world_name",
-    "world_spec",
+    "SCENES_ROOT", "SceneSetup", "build_world", "check_object_mass", "find_scene", "scene_mjcf",
+    "world_name", "world_spec",
 ]  # fmt: skip
 
 SCENES_ROOT = data_dir("scenes")
@@ -54,6 +54,34 @@ def scene_mjcf(folder: Path, raw: dict[str, Any]) -> Path | None:
     if mjcf is not None:
         return folder / str(mjcf)
     return folder / "scene.xml" if (folder / "scene.xml").is_file() else None
+
+
+def check_object_mass(
+    xml: Path, raw: dict[str, Any], where: Path | str, error: type[FlexautoError]
+) -> None:
+    """``task.object_mass`` is the mass the scene MJCF gives the task's ``object`` body (and
+    what it carries), the mass the twin simulates; neither is read from the other.
+
+    Raises:
+        error: The two differ (by more than 1e-6 relative), or the object is no body of the
+            scene, naming both.
+    """
+    task = raw.get("task", {})
+    if "object_mass" not in task or "object" not in task:
+        return
+    try:
+        model = mujoco.MjModel.from_xml_path(str(xml))
+    except ValueError:  # the scene's own errors are reported where it is built
+        return
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, str(task["object"]))
+    if body < 0:
+        raise error(f"{where}: task.object = {task['object']!r} is no body of {xml}")
+    mass, want = float(model.body_subtreemass[body]), float(task["object_mass"])
+    if abs(mass - want) > 1e-6 * max(mass, want, 1e-3):
+        raise error(
+            f"{where}: task.object_mass = {want:g} kg, but {xml.name} gives the object "
+            f"{task['object']!r} {mass:g} kg (the mass the twin simulates); make them agree"
+        )
 
 
 def _pose(table: dict[str, Any], pos: str, quat: str) -> SE3:
@@ -99,6 +127,7 @@ class SceneSetup:
             raise BackendError(f"{toml_path}: scene.mjcf = {str(xml.name)!r}: no file {xml}")
         if xml is not None:
             check_scene_xml(xml, BackendError)  # includes/assets stay inside
+            check_object_mass(xml, raw, toml_path, BackendError)
         task, robot = raw.get("task", {}), raw.get("robot", {})
         wrench = np.array(task.get("wrench", [0.0] * 6), dtype=float)
         if wrench.shape != (6,):

@@ -253,6 +253,10 @@ class SynthesisTask:
         g, active = _grip_and_wrench_active(task, grip, T, where)
         base = _base_pose(robot, where)
         scene_xml = _scene_file(scene, root, where)
+        if scene_xml is not None:
+            from flexauto.backends.scene import check_object_mass  # loads MuJoCo: only here
+
+            check_object_mass(scene_xml, config, where, SynthesisError)
         bodies = scene.get("collision_bodies", [])
         if not isinstance(bodies, list) or not all(isinstance(b, str) for b in bodies):
             raise SynthesisError(f"{where}: scene.collision_bodies = {bodies!r} must be names")
