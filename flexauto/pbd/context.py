@@ -58,6 +58,18 @@ insensitive: :data:`INTERCEPT_REG` 0.001-0.1 and :data:`ALONG_REG` 10-100 give t
 cases within 0.1 mm; an intercept penalised only isotropically (no :data:`ALONG_REG`) is not:
 11.6 mm at 0.01, 2.5 mm at 0.1, 5.4 mm at 1.
 
+The intercept costs the shipped pick-and-place 0.05 mm: fitted at every phase it moves the mean
+by those nine demonstrations' timing where nothing needs it, and ``flexauto demo`` places the
+cube to 0.27 mm in a 5.87 s ranked task, against 0.22 mm and 5.74 s without an intercept.
+Taking it only where the held-out error needs it (a candidate of :func:`_ridge_loo` beside the
+frames, counted as two frames in the parsimony order) gave 0.21 mm and 5.66 s, the family
+with 6 demonstrations within 3.2 mm worst (seeds 3-14; 3.1 mm with the intercept everywhere),
+but was rejected: with 5 demonstrations of ``place`` (4 Gaussians, seeds 0-5, 8 new situations
+each) the worst path was 8.2 mm and the worst start/end 6.3 mm, against 3.7 mm and 2.0 mm with
+the intercept everywhere, and the held-out folds (fitted on 5 of 6) then misjudge the tube.
+Counted as half a frame the pick-and-place held-out choice of Gaussians flips from 4 to 8
+(scores within 6 %) and the demo places to 0.32 mm in 5.96 s.
+
 Steps of the design, each measured the same way on 2 seeds (median whole-path RMS, reach / arc /
 place / press): gains fitted at equal phases, on the full residual: 3.7 / 2.6 / 8.3 / 5.2;
 fitted to the deviations across the path only (demonstrations differ in timing: at one phase
