@@ -64,6 +64,7 @@ def test_outputs_report_the_search(pool_run: Path) -> None:
     search = doc["search"]
     assert search["rule_candidates"] == doc["candidates"] == 390
     assert search["complete"] == COMPLETE and search["explored"] > search["complete"]
+    assert 0 < search["visited"] < search["explored"]  # PB21 and PB22 are twins: walked once
     assert search["cuts"]["dof"] > 0 and search["cuts"]["connector"] > 0
     # Each cut candidate is charged to the cut that removed it in the walk (DOF-short ones
     # below a prefix that collides at rest go to rest collision; the elbow test of the wrist

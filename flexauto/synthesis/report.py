@@ -102,10 +102,12 @@ def result_json(
 
 
 def search_json(result: SynthesisResult) -> dict[str, Any]:
-    """The tree search: nodes explored, cuts per reason, candidates eliminated per stage."""
+    """The tree search: nodes explored (and visited: twins walk once), cuts per reason,
+    candidates eliminated per stage."""
     st = result.search
     return {
         "explored": st.explored,
+        "visited": st.visited,
         "complete": st.complete,
         "rule_candidates": st.total,
         "cuts": dict(st.cuts),
