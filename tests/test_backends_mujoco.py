@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -131,6 +133,23 @@ def test_collision_check_sees_the_floor(assembly: Assembly) -> None:
 def test_unknown_scene_is_a_backend_error() -> None:
     with pytest.raises(BackendError, match="unknown scene"):
         find_scene("moon_base")
+
+
+def test_a_scene_mjcf_that_is_not_there_is_a_backend_error(tmp_path: Path) -> None:
+    """task.toml's ``scene.mjcf`` names the scene's MJCF for every command (5dfb69b); a name
+    with no file is refused naming the key, the value and the path looked for."""
+    import shutil
+
+    folder = tmp_path / "door"
+    shutil.copytree(find_scene("door"), folder)
+    toml = folder / "task.toml"
+    text = toml.read_text()
+    assert 'mjcf = "scene.xml"' in text
+    toml.write_text(text.replace('mjcf = "scene.xml"', 'mjcf = "world.xml"'))
+    with pytest.raises(
+        BackendError, match=r"task\.toml: scene\.mjcf = 'world\.xml': no file .*world\.xml$"
+    ):
+        SceneSetup.load(folder)
 
 
 def test_payload_is_carried_by_the_tool(assembly: Assembly) -> None:
