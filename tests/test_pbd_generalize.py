@@ -105,18 +105,21 @@ def test_standard_tp_gmm_misses_the_same_situations(task) -> None:
     assert e["end_mm"] <= 5.0 and e["path_mm"] > 5.0, e
 
 
-@pytest.mark.parametrize("shape", ["reach", "place"])
+@pytest.mark.parametrize("shape", SHAPES)
 def test_tube_is_calibrated_on_new_demonstrations(
     shape: str, tmp_path: Path, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
     """Calibrated on the left-out demonstrations (flexauto/pbd/model.py TaskModel.validate),
-    checked on 8 demonstrations made afterwards in new situations (about 3,000 points)."""
+    checked on 24 demonstrations made afterwards in new situations (about 4,800 points; 8
+    would scatter by about +-3 %, as much as the band's half width). Over 36 tasks with 48
+    new demonstrations each, 35 are within 90-99 % (tools/measure_family.py --tube)."""
     fam, demos, _ = _task(shape, tmp_path_factory)
     model = TaskModel.fit(demos, components="auto").validate(demos)
     assert len(model.report["heldout"]) == N_DEMOS and 0.05 < model.tube_scale < 20.0
     assert max(max(h["start_mm"], h["end_mm"]) for h in model.report["heldout"]) < 5.0
     assert 0.5 < model.report["tube_calibrated"] < 1.0
-    fam.write_demos(tmp_path, 8, np.random.default_rng(1000 + SHAPES.index(shape)), prefix="new")
+    assert not any("tube is calibrated on models" in n for n in model.notes)
+    fam.write_demos(tmp_path, 24, np.random.default_rng(1000 + SHAPES.index(shape)), prefix="new")
     fresh = DemoSet.from_folder(tmp_path)
     n = sum(d.s.size for d in fresh.demos)
     inside = sum(
@@ -127,6 +130,19 @@ def test_tube_is_calibrated_on_new_demonstrations(
           f"{model.report['tube']:.3f} as estimated, {model.report['tube_calibrated']:.3f} "
           f"calibrated; new demonstrations: {inside / n:.3f} of {n} points")  # fmt: skip
     assert 0.90 <= inside / n <= 0.99
+
+
+def test_few_demonstrations_say_the_tube_is_not_calibrated(tmp_path: Path) -> None:
+    """With 4 demonstrations the folds (3 each) cannot calibrate the tube: the model says so."""
+    fam = TaskFamily("reach")
+    fam.write_demos(tmp_path, 4, np.random.default_rng(2))
+    demos = DemoSet.from_folder(tmp_path)
+    model = TaskModel.fit(demos, components=4).validate(demos)
+    assert any(
+        "with 4 demonstrations the tube is calibrated on models fitted on 3" in n
+        and "show the task at least 5 times" in n
+        for n in model.notes
+    ), model.notes
 
 
 def test_family_draws_and_errors(tmp_path: Path) -> None:

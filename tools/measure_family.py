@@ -6,8 +6,11 @@ worst start/end position [mm] and orientation [deg] over all situations, and the
 distance of the generating motion to the reproduced path [mm]: the median over situations (then
 the median over seeds) and the worst. Run from the repository root:
 ``python tools/measure_family.py [--seeds 0 1 2] [--components 16]``. With ``--tube``: the
-default model, calibrated by :meth:`TaskModel.validate`, and the share of 8 new
-demonstrations' points inside its 2σ tube, per task. With ``--per-context``: every situation's
+default model, calibrated by :meth:`TaskModel.validate`, and the share of ``--fresh`` (32) new
+demonstrations' points inside its 2σ tube, per task (``--demos``: demonstrations fitted, 6).
+Fewer new demonstrations measure the tube less precisely: the share of 8 of them scatters by
+about +-3 % around the share of many (one task: 86.1 % with the first 8, 89.9 % with 48, and
+86-93 % as the 5-95 % range of random sets of 8). With ``--per-context``: every situation's
 whole-path RMS, its largest miss and the phase where it lies (``transit``: between two
 frame-fixed pieces), and the RMS per tenth of the phase.
 """
@@ -67,7 +70,7 @@ def errors(
     return 1e3 * max(ends), max(angles), 1e3 * float(np.median(paths)), 1e3 * max(paths)
 
 
-def tube(seeds: list[int], components: int | str) -> None:
+def tube(seeds: list[int], components: int | str, n_demos: int = 6, n_fresh: int = 32) -> None:
     """Print, per task, the calibrated tube's share of new demonstrations' points."""
     from flexauto.pbd.validation import TUBE_QUANTILE
 
@@ -77,10 +80,10 @@ def tube(seeds: list[int], components: int | str) -> None:
             fam = TaskFamily(shape)
             rng = np.random.default_rng(100 * seed + SHAPES.index(shape))
             with tempfile.TemporaryDirectory() as tmp:
-                fam.write_demos(Path(tmp), 6, rng)
+                fam.write_demos(Path(tmp), n_demos, rng)
                 demos = DemoSet.from_folder(tmp)
                 model = TaskModel.fit(demos, components=components).validate(demos)
-                fam.write_demos(Path(tmp) / "new", 8, rng, prefix="new")
+                fam.write_demos(Path(tmp) / "new", n_fresh, rng, prefix="new")
                 fresh = DemoSet.from_folder(Path(tmp) / "new")
             d = np.concatenate(
                 [tube_distances(model.reproduce(x.frames, samples=300), x.position)
@@ -94,7 +97,8 @@ def tube(seeds: list[int], components: int | str) -> None:
                   f"{d.size} points")  # fmt: skip
     within = sum(0.90 <= v <= 0.99 for v in inside_all)
     print(
-        f"new demonstrations inside the 2σ tube: {min(inside_all):.3f}-{max(inside_all):.3f}; "
+        f"{n_fresh} new demonstrations per task ({n_demos} fitted) inside the 2σ tube: "
+        f"{min(inside_all):.3f}-{max(inside_all):.3f}, median {np.median(inside_all):.3f}; "
         f"{within} of {len(inside_all)} tasks within 90-99 % (load {os.getloadavg()[0]:.2f})"
     )
 
@@ -108,10 +112,12 @@ def main() -> None:
     )  # fmt: skip
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--tube", action="store_true", help="measure the calibrated tube instead")
+    parser.add_argument("--fresh", type=int, default=32, help="new demonstrations (--tube)")
+    parser.add_argument("--demos", type=int, default=6, help="demonstrations fitted (--tube)")
     parser.add_argument("--per-context", action="store_true", help="print every situation")
     args = parser.parse_args()
     if args.tube:
-        tube(args.seeds, args.components)
+        tube(args.seeds, args.components, args.demos, args.fresh)
         return
     rows: dict[str, dict[str, list]] = {v: {s: [] for s in SHAPES} for v in args.variants}
     t0 = time.perf_counter()

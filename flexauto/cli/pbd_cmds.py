@@ -252,6 +252,8 @@ def _print_context(model: TaskModel) -> None:
 
 
 def _print_heldout(model: TaskModel) -> None:
+    from flexauto.pbd.validation import CALIBRATION_LEVEL
+
     rows = model.report["heldout"]
     print("generalization, each demonstration left out and reproduced for its own frames:")
     print("  demonstration      start mm  deg     end mm  deg    path mm   in 2σ tube")
@@ -264,7 +266,9 @@ def _print_heldout(model: TaskModel) -> None:
           f"{100 * model.report['tube']:.1f} % as estimated, "
           f"{100 * model.report.get('tube_calibrated', model.report['tube']):.1f} % after "
           f"scaling its covariance by {model.tube_scale:.3g} (calibrated on the held-out "
-          "points' 80 % quantile)")  # fmt: skip
+          f"points' {100 * CALIBRATION_LEVEL:g} % quantile; each left-out demonstration judged "
+          "by the others' scale, on models fitted on one demonstration fewer: new "
+          "demonstrations fall inside more often)")  # fmt: skip
 
 
 def _reproduce(args: argparse.Namespace) -> int:

@@ -31,6 +31,7 @@ from flexauto.pbd.trajectory import TaskTrajectory, atomic_savez
 from flexauto.pbd.validation import (
     CALIBRATION_LEVEL,
     CENTRAL_QUANTILE,
+    FEW_FOR_TUBE,
     TUBE_QUANTILE,
     frame_coverage,
     leave_one_out,
@@ -257,38 +258,21 @@ class TaskModel:
             [mm, deg], path error [mm] and tube fraction, and ``report["tube"]`` the fraction of
             all held-out points inside the 2σ tube before calibration, and
             ``report["tube_scale"]`` the covariance factor :meth:`reproduce` applies: the one
-            that puts 80 % (:data:`CALIBRATION_LEVEL`) of the held-out points inside the
-            tube's 80 % Mahalanobis quantile (3 degrees of freedom), so that a Gaussian spread
-            of that size puts 95.45 % inside the 2σ tube. Calibrated on the bulk, not on the
-            95 % tail: the folds are fitted on one demonstration fewer, and their worst points
-            (a fold whose gains on the other frames come from 5 demonstrations) miss by more
-            than the model fitted on all of them misses a new demonstration. The level is
-            chosen by measurement on the generated family with the conditioned model (8 new
-            demonstrations per task, 1,600 points; ``python tools/measure_family.py --tube``),
-            share of the new points inside, tasks within 90-99 %:
+            that puts 82.5 % (:data:`CALIBRATION_LEVEL`) of the held-out points inside the
+            tube's 82.5 % Mahalanobis quantile (3 degrees of freedom), so that a Gaussian
+            spread of that size puts 95.45 % inside the 2σ tube. Calibrated on the bulk, not
+            on the 95 % tail: the folds are fitted on one demonstration fewer, and their worst
+            points (a fold whose gains on the other frames come from 5 demonstrations) miss by
+            more than the model fitted on all of them misses a new demonstration.
 
-            ==================================  ======================  ===========  =========
-            level (of the pooled folds)         auto, seeds 0-5         auto, 6-8    K=12, 0-5
-            ==================================  ======================  ===========  =========
-            75 %                                84.9-99.4 %, 18 of 24   12 of 12     21 of 24
-            80 % (default)                      85.9-99.5 %, 22 of 24   11 of 12     21 of 24
-            90 %                                88.1-100 %, 17 of 24    9 of 12      18 of 24
-            95.45 % (the 2σ tail itself)        90.5-100 %, 13 of 24    8 of 12      15 of 24
-            ==================================  ======================  ===========  =========
-
-            No factor on any one quantile of the folds puts every task within 90-99 %: at
-            K=12 one place task's new situations are harder than its folds (it needs at least
-            1.7x the 75 %-point factor), while in one reach task the folds miss by much more
-            than the full model does (it needs at most 0.86x). Adding the conditioned mean's
-            estimation variance (ridge covariance times the new situation's anchors, x1 or
-            x4) to each frame's covariance narrowed that gap (22 of 24 at K=12) but not with
-            ``components="auto"`` (x4, the reach task of tests/test_pbd_generalize.py: 86 %
-            against 90 % without), so it is not used. Per-phase scales (5-20 bins) did not
-            help either (21-22 of 24 at K=12, shipped door lower).
+            How the level was chosen, the table and what was tried and rejected: the module
+            docstring of :mod:`flexauto.pbd.validation` (tube calibration).
             ``report["tube_calibrated"]`` is the held-out fraction inside the calibrated tube,
             each demonstration judged by the scale calibrated on the others
-            (:func:`_cross_fitted_share`): a share measured on the points the scale was
-            calibrated on would flatter it.
+            (:func:`_cross_fitted_share`): the folds' own consistency, which is what ``learn``
+            can measure without new demonstrations. It reads below the new demonstrations'
+            share (the folds are fitted and calibrated on one demonstration fewer): door
+            88.0 %, pick and place 90.6 %, family seeds 0-2 89.6-93.0 %.
         """
         if len(demos) < 2:
             return self
@@ -309,7 +293,16 @@ class TaskModel:
         dist = [np.asarray(r.distances) for r in res]
         report["tube_scale"] = round(_tube_scale(dist), 4)
         report["tube_calibrated"] = round(_cross_fitted_share(dist), 4)
-        return dataclasses.replace(self, report=report)
+        notes = self.notes
+        if len(demos) < FEW_FOR_TUBE:
+            notes += (
+                f"with {len(demos)} demonstrations the tube is calibrated on models fitted on "
+                f"{len(demos) - 1}, which miss by much more than the model of all {len(demos)}: "
+                f"its width is unreliable (with 4 demonstrations most generated tasks' tubes "
+                f"came out too wide); show the task at least {FEW_FOR_TUBE} times for a "
+                "calibrated tube",
+            )
+        return dataclasses.replace(self, report=report, notes=notes)
 
     @property
     def tube_scale(self) -> float:

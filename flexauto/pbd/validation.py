@@ -12,6 +12,45 @@ factor on the covariance that would make it hold 95.45 % of that demonstration.
 :func:`frame_coverage` says, per pair of frames, in how many of the 6 pose directions one frame
 moved relative to the other across the demonstrations: a direction nobody varied cannot tell
 which frame the motion follows, and a new situation that varies it is extrapolation.
+
+Tube calibration (:meth:`flexauto.pbd.model.TaskModel.validate`): the tube's covariance factor
+puts :data:`CALIBRATION_LEVEL` of the held-out points inside the tube's quantile of that level.
+The level is chosen by measurement on the generated family: per task (shape x seed) the share of
+the points of 48 new demonstrations (every second point), in new situations, inside the
+calibrated tube of the model fitted on the task's demonstrations, and how many tasks fall within
+90-99 % (range over the tasks in brackets; ``python tools/measure_family.py --tube --fresh 48``
+measures the same on every point, 32 new demonstrations by default). Chosen on seeds 0-2 with 6
+demonstrations: 82.5 % and 85 % both put all 12 inside, 82.5 % nearer 95 % on average; confirmed
+on seeds 3-8, on 9 demonstrations and on the shipped scenes (``python
+tools/measure_scene_tube.py``, 32 new demonstrations from the scenes' generator: door, 3
+demonstrations, 90.8 %; pick and place, 9, 97.5 %):
+
+======  =====================  =====================  =====================
+level   6 demos, seeds 0-2     6 demos, seeds 3-8     9 demos, seeds 0-5
+======  =====================  =====================  =====================
+75 %    10 of 12 (89.1-98.0)   20 of 24 (88.1-99.1)   21 of 24 (88.1-97.5)
+80 %    11 of 12 (89.9-98.6)   22 of 24 (89.6-99.3)   24 of 24 (90.0-98.3)
+82.5 %  12 of 12 (90.8-98.8)   23 of 24 (90.6-99.5)   24 of 24 (90.1-98.4)
+85 %    12 of 12 (91.2-98.9)   22 of 24 (91.4-99.7)   24 of 24 (91.8-98.8)
+90 %    9 of 12 (92.2-99.3)    19 of 24 (93.8-99.8)   21 of 24 (92.6-99.4)
+95.45 % 6 of 12 (94.6-99.9)    16 of 24 (94.3-100)    21 of 24 (93.9-99.8)
+======  =====================  =====================  =====================
+
+Measured with 48 new demonstrations because fewer measure the tube less precisely than the band
+is wide: a task's share over 8 new demonstrations scatters by about +-3 % (the task that read
+85.9 % with 8, at the 80 % level, holds 89.9 % of 48; random sets of 8 of those 48 read 86-93 %
+as their 5-95 % range). With 4 demonstrations no level works (8-11 of 24 tasks, most tubes too
+wide): folds of 3 demonstrations miss far more than the model of 4 does, by a factor that varies
+from task to task (its logarithm's standard deviation 1.7, against 0.3 with 6 and 0.2 with 9
+demonstrations); the model says so (:data:`FEW_FOR_TUBE`). No level puts all 36
+six-demonstration tasks inside (35 at best; place seed 5 reads 99.5 %): the fold models are
+fitted on one demonstration fewer, and how much worse that makes them differs between tasks.
+Tried and rejected: adding the conditioned mean's estimation variance (ridge covariance times
+the new situation's anchors) to each frame's covariance; per-phase scales (5-20 bins); a
+covariance floor (the scale and a floor fitted to the folds' 50 % and 90 % quantiles; 8 new
+demonstrations: 19 of 24 and 10 of 12 tasks against 21 and 11 at the 80 % level); the median or
+mean over folds of each fold's own scale (31-34 of 36 with 6 demonstrations, no better than the
+pooled quantile).
 """
 
 from __future__ import annotations
@@ -29,6 +68,7 @@ from flexauto.pbd.trajectory import TaskTrajectory
 __all__ = [
     "CALIBRATION_LEVEL",
     "CENTRAL_QUANTILE",
+    "FEW_FOR_TUBE",
     "TUBE_QUANTILE",
     "FrameCoverage",
     "HeldOut",
@@ -53,8 +93,9 @@ def _chi2_3dof_quantile(p: float) -> float:
 
 
 TUBE_QUANTILE = _chi2_3dof_quantile(0.9545)  # 3-D Mahalanobis² of the "2σ" tube
-CALIBRATION_LEVEL = 0.8  # share of held-out points the tube scale is fitted to (model.validate)
+CALIBRATION_LEVEL = 0.825  # share of held-out points the tube scale is fitted to (model.validate)
 CENTRAL_QUANTILE = _chi2_3dof_quantile(CALIBRATION_LEVEL)  # ... its 3-D Mahalanobis² quantile
+FEW_FOR_TUBE = 5  # fewer demonstrations: the folds cannot calibrate the tube (model.validate)
 MOVE_MIN = 0.01  # a frame "moved" along a direction with at least this std [m]
 TURN_MIN = float(np.deg2rad(3.0))  # ... "turned" about an axis with at least this std [rad]
 
