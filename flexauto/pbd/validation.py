@@ -39,9 +39,12 @@ level   6 demos, seeds 0-2     6 demos, seeds 3-8     9 demos, seeds 0-5
 Measured with 48 new demonstrations because fewer measure the tube less precisely than the band
 is wide: a task's share over 8 new demonstrations scatters by about +-3 % (the task that read
 85.9 % with 8, at the 80 % level, holds 89.9 % of 48; random sets of 8 of those 48 read 86-93 %
-as their 5-95 % range). With 4 demonstrations no level works (8-11 of 24 tasks, most tubes too
-wide): folds of 3 demonstrations miss far more than the model of 4 does, by a factor that varies
-from task to task (its logarithm's standard deviation 1.7, against 0.3 with 6 and 0.2 with 9
+as their 5-95 % range). Measured with 8 (``--fresh 8``, seeds 0-2) the 82.5 % level reads 9 of
+12 (86.7-99.4 %: place seed 1 99.1 %, place seed 2 86.7 %, press seed 0 99.4 %), the 80 % level
+11 of 12: with 8 new demonstrations a task near either edge of the band lands on one side or the
+other by chance. With 4 demonstrations no level works (8-11 of 24 tasks, most tubes too wide):
+folds of 3 demonstrations miss far more than the model of 4 does, by a factor that varies from
+task to task (its logarithm's standard deviation 1.7, against 0.3 with 6 and 0.2 with 9
 demonstrations); the model says so (:data:`FEW_FOR_TUBE`). No level puts all 36
 six-demonstration tasks inside (35 at best; place seed 5 reads 99.5 %): the fold models are
 fitted on one demonstration fewer, and how much worse that makes them differs between tasks.
