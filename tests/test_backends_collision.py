@@ -273,3 +273,92 @@ def test_the_yes_no_check_is_the_verdict_as_a_bool_on_1000_configurations(
             assert yes == bool(rules.verdict(q, d)), q
             hits += yes
     assert 100 < hits < 2 * len(qs) - 100  # both answers were given
+
+
+def _reference_deepest(
+    m: mujoco.MjModel, d: mujoco.MjData, assembly: Assembly, listed: list[str], q: np.ndarray
+) -> float:
+    """The deepest contact the rules count, at any depth, written out contact by contact
+    (the tip within its spring's travel does not count)."""
+    robot = {
+        mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, assembly.prefix(k) + b.name)
+        for k, mod in enumerate(assembly.modules)
+        for b in mod.bodies
+    }
+    roots = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in listed}
+
+    def is_scene(b: int) -> bool:
+        if b == 0:
+            return True  # the world's own geoms (the floor)
+        while b != 0:
+            if b in robot:
+                return False
+            if b in roots:
+                return True
+            b = int(m.body_parentid[b])
+        return False
+
+    tip_body = int(m.site_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp")])
+    travel = TOUCH_TOLERANCE
+    for i, info in enumerate(assembly.joints):
+        if info.joint.passive and info.joint.kind == "prismatic" and info.on_tcp_chain:
+            travel = max(float(q[i]) - info.joint.lower, TOUCH_TOLERANCE)
+    deepest = 0.0
+    for i in range(d.ncon):
+        c = d.contact[i]
+        b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+        depth = -float(c.dist)
+        if b1 in robot and b2 in robot:
+            deepest = max(deepest, depth)
+            continue
+        for r, o in ((b1, b2), (b2, b1)):
+            counted = r in robot and is_scene(o) and m.body_weldid[r] != 0
+            if counted and (r != tip_body or depth > travel):
+                deepest = max(deepest, depth)
+    return deepest
+
+
+@pytest.mark.parametrize("scene_name", sorted(WORLDS))
+def test_the_deepest_touch_is_the_rules_at_any_depth(scene_name: str) -> None:
+    """``deepest``: the rules' pairs at any depth (what a run judges on every measured
+    configuration), deeper than ``TOUCH_TOLERANCE`` exactly where ``verdict`` names a
+    collision; shallow touches (0 to 1 mm), which the verdict calls free, are found too."""
+    assembly = Assembly.from_string(WORLDS[scene_name])
+    scene = SceneSetup.load(scene_name)
+    world = build_world(assembly, scene, scene.frames)
+    listed = list(scene.raw["scene"]["collision_bodies"])
+    check = CollisionCheck(world, assembly, listed)
+    arm = ArmModel.from_assembly(assembly)
+    rng = np.random.default_rng(17)
+    qs = arm.full_path(rng.uniform(arm.arm_lower, arm.arm_upper, size=(400, arm.n)))
+    tool = [*arm.passive, *arm.grippers]
+    qs[:, tool] = rng.uniform(arm.lower[tool], arm.upper[tool], size=(400, len(tool)))
+    d = mujoco.MjData(world)
+    hits = []
+    for q in qs:
+        depth, what = check.deepest(q)
+        d.qpos[check.rules.qpos] = q
+        mujoco.mj_kinematics(world, d)
+        mujoco.mj_collision(world, d)
+        assert depth == _reference_deepest(world, d, assembly, listed, q), q
+        assert (depth > TOUCH_TOLERANCE) == bool(check.verdict(q)), q
+        assert bool(what) == (depth > 0.0), (depth, what)
+        if depth > TOUCH_TOLERANCE:
+            hits.append(q)
+    assert len(hits) > 40  # deep ones were met
+    # shallow: bisect from the zero configuration (free) towards a colliding one until the
+    # deepest touch lies between 0 and TOUCH_TOLERANCE: the verdict says free, deepest not
+    free = arm.full_path(np.zeros((1, arm.n)))[0]
+    assert check.deepest(free) == (0.0, "")
+    shallow = 0
+    for q_hit in hits[:10]:
+        lo, hi = 0.0, 1.0
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            depth, what = check.deepest(free + mid * (q_hit - free))
+            if 0.0 < depth <= TOUCH_TOLERANCE:
+                assert not check.verdict(free + mid * (q_hit - free)) and what, (depth, what)
+                shallow += 1
+                break
+            lo, hi = (mid, hi) if depth == 0.0 else (lo, mid)
+    assert shallow >= 5, shallow

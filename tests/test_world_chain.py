@@ -29,16 +29,16 @@ from flexauto.task_toml import read_task_toml
 pytestmark = pytest.mark.slow
 
 ROBOT = "base,pb145,link350,pb115,link350,pb145,pen"  # the paper kit's best on this world
+PLATE = (0.45, 0.1, 0.08, 20.0, 20.0)  # the world's plate and its demonstrated plates
+DEMOS = ((0.43, 0.08, 0.07, 15.0, 15.0), (0.47, 0.13, 0.09, 25.0, 25.0),
+         (0.46, 0.06, 0.08, 18.0, 10.0), (0.42, 0.12, 0.10, 23.0, 28.0))  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The wipe world (pressing 10 N: the pen spring's preload) and its reproduced task."""
     root = tmp_path_factory.mktemp("wipe")
-    scene = make_wipe(root / "wipe", plate=(0.45, 0.1, 0.08, 20.0, 20.0), demos=(
-        (0.43, 0.08, 0.07, 15.0, 15.0), (0.47, 0.13, 0.09, 25.0, 25.0),
-        (0.46, 0.06, 0.08, 18.0, 10.0), (0.42, 0.12, 0.10, 23.0, 28.0),
-    ))  # fmt: skip
+    scene = make_wipe(root / "wipe", plate=PLATE, demos=DEMOS)
     learn = ["learn", str(scene / "demos"), "--out", str(root / "model.npz"), "--components", "8"]
     assert main(learn) == 0
     assert main(["reproduce", str(root / "model.npz"), "--frames", str(scene / "frames.json"),
@@ -286,3 +286,61 @@ def test_object_mass_is_the_mass_the_twin_simulates(tmp_path: Path) -> None:
     config = read_task_toml(toml)
     with pytest.raises(SynthesisError, match=r"'object' 0.1 kg \(the mass the twin simulates\)"):
         SynthesisTask.from_arrays(*arrays, config, grip=np.zeros(5), root=folder)
+
+
+@pytest.fixture(scope="module")
+def paper_robot(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The world's robot assembled from the paper kit (no ranked law in its folder)."""
+    folder = tmp_path_factory.mktemp("paper") / "robot"
+    assert main(["assemble", "--modules", "lwa4p_paper", "--sequence", ROBOT,
+                 "--out", str(folder)]) == 0  # fmt: skip
+    return folder
+
+
+def test_an_arm_blocked_by_a_scene_body_is_a_failed_run(
+    world: Path, paper_robot: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A box in the arm's way, run on the task's own timing: the forearm pushes on it for
+    seconds, every torque at its limit, 127 mm RMS off the task, pressing nothing; MuJoCo's
+    soft contact held it 0.48 mm deep, below the rule set's 1 mm, so no collision counted and
+    the run said 'run ok' (exit 0). Now exit 3, saying what touched what, when, how deep."""
+    blocked = make_wipe(tmp_path / "blocked", plate=PLATE, demos=DEMOS,
+                        obstacle=(0.40, 0.10, 0.30, 0.03))  # fmt: skip
+    out = tmp_path / "run"
+    argv = ["run", "--robot", str(paper_robot), "--task", str(_traj(world)), "--scene",
+            str(blocked), "--timing", "task", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 3
+    text = capsys.readouterr().out
+    run = _json(out / "run.json")
+    touch = run["touch"]
+    assert run["collision_ticks"] == 0 and touch["deepest_mm"] < 1.0, touch  # the old verdict
+    assert touch["first"] == "m5_ball hits scene body post", touch
+    line = f"run FAILED (touch: {touch['text']})"
+    assert line in text and run["failure"] == f"touch: {touch['text']}", text
+    assert f"from t={touch['from_s']:.3f} s" in line
+    assert f"{touch['deepest_mm']:.2f} mm deep" in line
+    # what the blocked arm also shows: held at its torque limits, off the task
+    assert run["torque"]["held_at_limit"]["longest_s"] > 1.0
+    assert run["tracking"]["position_error_mm"]["rms"] > 50.0
+    with np.load(out / "log.npz") as log:
+        assert log["robot_contacts"].any() and log["touch_depth"].max() * 1e3 == pytest.approx(
+            touch["deepest_mm"]
+        )
+
+
+def test_the_pen_pressing_the_plate_is_no_touch(
+    world: Path, paper_robot: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The same run without the box: the pen's tip presses the plate (a contact of a pair the
+    rules count, within the spring's travel) and the run is ok."""
+    out = tmp_path / "run"
+    argv = ["run", "--robot", str(paper_robot), "--task", str(_traj(world)), "--scene",
+            str(world), "--timing", "task", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    assert "run ok" in capsys.readouterr().out
+    run = _json(out / "run.json")
+    assert run["failure"] == "" and run["touch"]["ticks"] == 0
+    assert run["contact_force"]["fraction_within"] > 0.9, run["contact_force"]
+    with np.load(out / "log.npz") as log:
+        pressed = log["force"] > 5.0
+        assert pressed.sum() > 500 and not log["touch_depth"].any()

@@ -113,6 +113,7 @@ def make_wipe(
     required_dof: int = 5,
     samples: int = 12,
     extra_task: str = "",
+    obstacle: tuple[float, float, float, float] | None = None,
 ) -> Path:
     """Write a wipe world into ``root`` (created); returns ``root``.
 
@@ -127,6 +128,8 @@ def make_wipe(
         required_dof: ``[task] required_dof``.
         samples: ``[task] samples``.
         extra_task: TOML lines appended to ``[task]`` verbatim.
+        obstacle: A box ``post`` standing in the world (x, y, z of its centre, half size
+            [m]), listed among the scene's collision bodies (None: none).
     """
     rng = np.random.default_rng(seed)
     root = Path(root)
@@ -138,9 +141,14 @@ def make_wipe(
         (root / "demos" / f"wipe_{k}.frames.json").write_text(frames_to_json({"plate": pose}))
     shipped = plate_pose(*plate)
     (root / "frames.json").write_text(frames_to_json({"plate": shipped}))
-    (root / "scene.xml").write_text(
-        SCENE_XML.format(pos=_f(shipped.translation), quat=_f(shipped.quaternion))
-    )
+    xml = SCENE_XML.format(pos=_f(shipped.translation), quat=_f(shipped.quaternion))
+    bodies = '"plate", "plate_post"'
+    if obstacle is not None:
+        *centre, half = obstacle
+        box = f'<geom name="post" type="box" size="{half} {half} {half}"/>'
+        post = f'    <body name="post" pos="{_f(centre)}">\n      {box}\n    </body>\n'
+        xml, bodies = xml.replace("  </worldbody>", post + "  </worldbody>"), bodies + ', "post"'
+    (root / "scene.xml").write_text(xml)
     (root / "task.toml").write_text(
         "[task]\n"
         'name = "wipe"\n'
@@ -158,7 +166,7 @@ def make_wipe(
         "base_quaternion = [1.0, 0.0, 0.0, 0.0]\n"
         "\n[scene]\n"
         'mjcf = "scene.xml"\n'
-        'collision_bodies = ["plate", "plate_post"]\n'
+        f"collision_bodies = [{bodies}]\n"
         "\n[frames.plate]\n"
         f"position = {_toml_vec(shipped.translation)}\n"
         f"quaternion = {_toml_vec(shipped.quaternion)}\n"

@@ -225,6 +225,45 @@ class CollisionRules:
             return False
         return self.every_contact_counts or bool(self._first(q, dists, geom))
 
+    def deepest(self, q: npt.ArrayLike, data: mujoco.MjData) -> tuple[float, str]:
+        """The deepest contact at robot configuration ``q`` of a pair the rules count, at
+        any depth: how far it penetrates [m] and what touches what (``(0.0, "")`` when no
+        counted pair overlaps). The tool tip within its allowance does not count, as in
+        :meth:`verdict`, so ``deepest(q)[0] > TOUCH_TOLERANCE`` exactly when ``verdict(q)``
+        names a collision. A run asks this of every measured configuration: its soft
+        contacts hold a blocked arm about 0.5 mm deep, touching by the planning tolerance.
+        # q: (nq_robot,)"""
+        m = self.model
+        data.qpos[self.qpos] = q
+        _kinematics(m, data)
+        _collision(m, data)
+        n = data.ncon
+        if n == 0:
+            return 0.0, ""
+        dist, geom = contact_arrays(self._views, data)
+        dists = dist[:n].tolist()
+        if min(dists) >= 0.0:
+            return 0.0, ""
+        rules, tip_tol = self._pair_rules, -1.0
+        depth, what = 0.0, ""
+        for i, dist_i in enumerate(dists):
+            if -dist_i <= depth:
+                continue
+            g1, g2 = geom[i].tolist()
+            rule = rules.get((g1, g2))
+            if rule is None:
+                rule = rules[(g1, g2)] = self._pair_rule(g1, g2)
+            text, at_tip = rule
+            if not text:
+                continue
+            if at_tip:
+                if tip_tol < 0:
+                    tip_tol = self.tip_tolerance(np.asarray(q, dtype=float))
+                if -dist_i <= tip_tol:
+                    continue
+            depth, what = -dist_i, text
+        return depth, what
+
     def _first(self, q: npt.ArrayLike, dists: list[float], geom: np.ndarray) -> str:
         """The first contact of ``dists`` (with geom pairs ``geom``) that is a collision,
         named, or empty."""
@@ -332,6 +371,11 @@ class CollisionCheck:
         """Empty if robot configuration ``q`` is free, else the collision.  # (nq_robot,)"""
         self.last = self.rules.verdict(q, self.data)
         return self.last
+
+    def deepest(self, q: npt.ArrayLike) -> tuple[float, str]:
+        """:meth:`CollisionRules.deepest` at robot configuration ``q``: depth [m] and what
+        touches what.  # (nq_robot,)"""
+        return self.rules.deepest(q, self.data)
 
     def __call__(self, q: npt.ArrayLike) -> bool:
         """Whether robot configuration ``q`` collides (not named: :attr:`last` is what

@@ -213,7 +213,7 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     m = result.metrics
     if not args.quiet:
         _print_run(m)
-    status = "ok" if result.ok else f"FAILED ({m['fault'] or 'torque above limit or collision'})"
+    status = "ok" if result.ok else f"FAILED ({result.failure})"
     print(f"run {status}; wrote {args.out}/run.json, log.npz, tracking.png"
           + (", run.rrd" if args.rerun else ""))  # fmt: skip
     if result.error is not None:  # a plant fault stopped the run; the log up to it is saved
@@ -265,6 +265,8 @@ def _print_run(m: dict[str, Any]) -> None:
         print(f"slower than ranked/planned: {m['retime']['limit']}")
     if m["collision"]:
         print(f"collision: {m['collision']}")
+    if m.get("touch", {}).get("ticks"):
+        print(f"touch: {m['touch']['text']}")
     print(f"tracking: position RMS {tr['position_error_mm']['rms']:.3f} mm, max "
           f"{tr['position_error_mm']['max']:.3f} mm; orientation RMS "
           f"{tr['orientation_error_deg']['rms']:.3f} deg")  # fmt: skip

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["angle_between", "orientation_errors", "run_metrics", "stats"]
+__all__ = ["angle_between", "held_at_limit", "orientation_errors", "run_metrics", "stats"]
 
 
 def orientation_errors(
@@ -85,9 +85,14 @@ def run_metrics(
             "ticks": int(track.sum()),
             "position_error_mm": stats(pos_err[track], 1e3),
             "orientation_error_deg": stats(ori_err[track], np.rad2deg(1.0)),
+            # where the run ended: the last tracking tick (the last pose held) [mm]
+            "final_position_error_mm": float(pos_err[track][-1] * 1e3) if track.any() else None,
         },
         "torque": _torque(log["tau"], peak_torque),
     }
+    out["torque"]["held_at_limit"] = held_at_limit(
+        log["t"], log["tau"], peak_torque, track, log.get("joint_names")
+    )
     if pressing.any():
         out["pressing"] = {
             "ticks": int(pressing.sum()),
@@ -112,6 +117,46 @@ def _torque(tau: np.ndarray, peak_torque: npt.ArrayLike) -> dict[str, Any]:
         .tolist(),
         "above_limit": bool(np.any(tau_peak[active] > peak[active] * (1 + 1e-9))),
     }
+
+
+def held_at_limit(
+    t: npt.ArrayLike,
+    tau: npt.ArrayLike,
+    peak_torque: npt.ArrayLike,
+    tracking: npt.ArrayLike,
+    names: npt.ArrayLike | None = None,
+) -> dict[str, Any]:
+    """The longest stretch of tracking ticks a joint's torque sat at its limit (the
+    controller clips its command there: the joint no longer gets what the control law asks).
+
+    Args:
+        t: Tick times [s].  # (T,)
+        tau: Commanded torques [N m].  # (T, nv)
+        peak_torque: Limit per model joint [N m] (0: passive, never counted).  # (nv,)
+        tracking: Whether each tick tracks the task reference.  # (T,) bool
+        names: Joint names (default ``joint <index>``).  # (nv,)
+
+    Returns:
+        ``{"longest_s", "joint", "from_s"}``: its duration [s] (ticks x the tick period;
+        0 when no joint sat at its limit while tracking), the joint and when it began [s].
+    """
+    t = np.asarray(t, dtype=float)
+    peak = np.asarray(peak_torque, dtype=float)  # (nv,)
+    size = np.abs(np.asarray(tau, dtype=float))  # (T, nv)
+    at = (size >= peak * (1 - 1e-9)) & (peak > 0) & np.asarray(tracking, dtype=bool)[:, None]
+    out: dict[str, Any] = {"longest_s": 0.0, "joint": "", "from_s": float("nan")}
+    if t.size < 2 or not at.any():
+        return out
+    dt = float(np.median(np.diff(t)))
+    # per joint, the starts and ends of its runs of ticks at the limit
+    edges = np.diff(np.pad(at.astype(np.int8), ((1, 1), (0, 0))), axis=0)  # (T+1, nv)
+    start_j, start_k = np.nonzero(edges.T == 1)  # (joint, tick) of each run's first tick
+    _, end_k = np.nonzero(edges.T == -1)  # in the same order: its tick after the last
+    i = int(np.argmax(end_k - start_k))
+    j, k = int(start_j[i]), int(end_k[i])
+    label = f"joint {j}" if names is None else str(np.asarray(names)[j])
+    longest, begun = (k - int(start_k[i])) * dt, float(t[start_k[i]])
+    return {"longest_s": round(longest, 6), "joint": label, "from_s": round(begun, 6)}
 
 
 def _contact_force(f: np.ndarray, target: float, tolerance: float) -> dict[str, float]:

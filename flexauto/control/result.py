@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 
 from flexauto.assembly.robot_dir import write_atomic
+from flexauto.control.verdict import run_failure
 from flexauto.files import json_text
 
 __all__ = ["RunResult"]
@@ -37,9 +38,15 @@ class RunResult:
 
     @property
     def ok(self) -> bool:
-        """No guard tripped, no torque above its limit and no arm collision."""
-        m = self.metrics
-        return not m["fault"] and not m["torque"]["above_limit"] and not m["collision_ticks"]
+        """Whether the run did its task (:func:`~flexauto.control.verdict.run_failure`: no
+        guard tripped, no collision or touch of the arm, no torque above or held at its
+        limit, the task's last pose reached)."""
+        return not self.failure
+
+    @property
+    def failure(self) -> str:
+        """Why the run did not do its task, in one line (empty: it did)."""
+        return run_failure(self.metrics)
 
     def save(self, out: Path | str) -> Path:
         """Write ``log.npz`` and then ``run.json`` into ``out`` (created).

@@ -14,7 +14,9 @@ was ranked (while a spring tool presses, at the contact plan's depth: see ``_ref
 When the planner's dry run needs more than ``SPEED_MARGIN`` of a joint's velocity limit (the
 same fraction the ranking used), the task is stretched uniformly and ``run.json``
 ``retime`` names the joint and the factor. Collisions are judged by the one
-rule set (:mod:`flexauto.backends.collision`) on every measured configuration.
+rule set (:mod:`flexauto.backends.collision`) on every measured configuration, and so are
+touches at any depth (``run.json`` ``touch``); whether the run did its task is
+:func:`flexauto.control.verdict.run_failure` (``run.json`` ``failure``, empty when it did).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import pinocchio as pin
 from flexauto.assembly.arm import VELOCITY_FRACTION, spring_slide
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import Plant
-from flexauto.backends.collision import CollisionCheck
+from flexauto.backends.collision import TOUCH_TOLERANCE, CollisionCheck
 from flexauto.backends.contact import ContactPlan, plan_contact, press_depth
 from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
 from flexauto.backends.scene import SceneSetup, build_world
@@ -49,6 +51,7 @@ from flexauto.control.planner import StartPlan, plan_start
 from flexauto.control.reference import TaskReference, trajectory_arrays, trajectory_frames
 from flexauto.control.result import RunResult
 from flexauto.control.time_law import TimeLaw
+from flexauto.control.verdict import run_failure, touch_summary
 from flexauto.errors import BackendError, ControlError
 from flexauto.geometry import SE3
 
@@ -139,15 +142,19 @@ def run_task(
     if error is not None and "t" not in log:
         raise error
     result_log = _finish_log(log, task.arm, schedule.reference)
-    # the one collision rule set on every measured configuration (the plant's own contact
-    # count stays in the log as ``robot_contacts``)
+    # the one collision rule set on every measured configuration, at any depth (the plant's
+    # own contact count stays in the log as ``robot_contacts``)
     result_log["robot_contacts"] = result_log["collisions"]
-    result_log["collisions"] = np.array([task.collides(q) for q in result_log["q"]], dtype=bool)
+    touched = [task.collides.deepest(q) for q in result_log["q"]]
+    result_log["touch_depth"] = np.array([d for d, _ in touched])  # (T,) [m]
+    result_log["collisions"] = result_log["touch_depth"] > TOUCH_TOLERANCE
     metrics = run_metrics(
         result_log, task.arm.peak_torque, task.force, free_tool_axis=ctl.clik.free_tool_axis
     )
     sim_time = float(result_log["t"][-1])
     metrics.update(_outcome(task, assembly, result_log, ctl, error))
+    metrics["touch"] = touch_summary(result_log["t"], result_log["touch_depth"],
+                                     [w for _, w in touched])  # fmt: skip
     metrics.update(_timing(task, schedule, opts))
     metrics.update(press=press, sim_time_s=sim_time, phases_s=_phases(result_log, task.dt))
     metrics.update(start_plan=_start_plan(schedule.start, ctl), **_settings(opts, task.frames))
@@ -156,6 +163,7 @@ def run_task(
         metrics.update(backend_info())
     _add_task_outcome(task, result_log, metrics)
     metrics.update(timing=tick_timing(loop, task.dt, setup_s, time.perf_counter() - wall0))
+    metrics["failure"] = run_failure(metrics)  # (RunResult.failure: the same, from metrics)
     result = RunResult(result_log, metrics, task.world, error)
     if error is not None:
         # the plant's fault propagates (callers that stop on it keep working); the run up to

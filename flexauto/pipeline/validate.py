@@ -9,8 +9,9 @@ range), reproduces the trajectory, checks it
 on the fixed assembly (kinematics, statics, collisions: :func:`flexauto.synthesis.check_assembly`)
 and runs it on the twin. A context succeeds when its run meets the task's bar: pressing RMS
 <= 1 mm with >= 90 % of the force within the task's ± 5 N (door: 20 N), or the object placed
-within 10 mm and 5° (pick and place), with no guard trip, torque above its limit or arm
-collision. The check's verdict is recorded alongside; it judges the scene as shipped (the
+within 10 mm and 5° (pick and place), and the run is ok (:func:`flexauto.control.verdict.
+run_failure`: no guard trip, arm collision or touch, torque above or held at its limit, the
+last pose reached). The check's verdict is recorded alongside; it judges the scene as shipped (the
 synthesis task loader does not move the scene to a trajectory's frames), so it does not gate
 the run; a context the run cannot start (no start-up IK) is a failed context.
 """
@@ -184,7 +185,7 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
         "max_mm": m["tracking"]["position_error_mm"]["max"],
         "orientation_rms_deg": m["tracking"]["orientation_error_deg"]["rms"],
     }
-    ok, reason = result.ok, m["fault"] or ("" if result.ok else "torque above limit")
+    ok, reason = result.ok, result.failure
     if "pressing" in m:
         figures["pressing_rms_mm"] = m["pressing"]["position_error_mm"]["rms"]
         figures["force_within"] = m["contact_force"]["fraction_within"]

@@ -3,10 +3,11 @@
 Each of the best few feasible assemblies runs the task with the controller generated for it
 (:func:`flexauto.control.run_task`: CLIK + passivity-based tracking at 500 Hz, start-up move,
 the pen pressing on the door) in the task's scene; an assembly whose run fails as ``flexauto
-run`` judges it (a guard stopped it, a collision, a torque above its limit), or whose largest
-tcp position error while tracking exceeds the tolerance, is eliminated with the reason. When
-the task has no scene folder (``scene.xml`` + ``task.toml``) the stage is skipped and the
-report says so.
+run`` judges it (:func:`flexauto.control.verdict.run_failure`: a guard stopped it, the arm
+collided or touched the scene, a torque above or held at its limit, the task's last pose
+not reached by 10 mm), or whose largest tcp position error while tracking exceeds the
+tolerance (1 mm), is eliminated with the reason. When the task has no scene folder
+(``scene.xml`` + ``task.toml``) the stage is skipped and the report says so.
 """
 
 from __future__ import annotations
@@ -84,9 +85,8 @@ class ClosedLoopStage:
         err = m["tracking"]["position_error_mm"]
         worst, rms = float(err["max"]) * 1e-3, float(err["rms"]) * 1e-3
         why = ""
-        if not result.ok:  # what `flexauto run` reports as a failed run (exit 3)
-            what = m["fault"] or m["collision"] or "torque above its limit"
-            why = f"closed-loop run failed: {what} (MuJoCo twin, generated controller)"
+        if result.failure:  # what `flexauto run` reports as a failed run (exit 3)
+            why = f"closed-loop run failed: {result.failure} (MuJoCo twin, generated controller)"
         elif not np.isfinite(worst):  # a diverged or guard-stopped run is not a pass
             why = "closed-loop tracking error not finite (the run diverged or a guard stopped it)"
         elif worst > self.tolerance:

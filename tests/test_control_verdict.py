@@ -1,0 +1,107 @@
+"""Whether a run did its task (flexauto.control.verdict) and the figures it reads: the longest
+hold at a torque limit while tracking (metrics.held_at_limit) and the touches (touch_summary)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from flexauto.control.metrics import held_at_limit
+from flexauto.control.result import RunResult
+from flexauto.control.verdict import SATURATION_TIME, TRACKING_LIMIT, run_failure, touch_summary
+
+T = np.arange(200) * 0.002  # (200,) ticks of 2 ms [s]
+
+
+def test_the_longest_hold_at_a_limit_counts_tracking_ticks_of_active_joints() -> None:
+    tau = np.zeros((200, 3))  # (T, nv): joint 2 is passive (limit 0), never counted
+    tau[10:30, 0] = -5.0  # 20 ticks at -limit
+    tau[50:120, 1] = 2.0  # 70 ticks at +limit, of which 60 while tracking
+    tau[:, 2] = 1.0
+    tau[130:190, 0] = 4.999  # just below the limit: not clipped
+    tracking = np.ones(200, dtype=bool)
+    tracking[110:] = False
+    held = held_at_limit(T, tau, [5.0, 2.0, 0.0], tracking, ["a", "b", "pen"])
+    assert held == {"longest_s": 0.12, "joint": "b", "from_s": 0.1}
+    assert held_at_limit(T, tau, [5.0, 2.0, 0.0], np.zeros(200, dtype=bool))["longest_s"] == 0.0
+    assert held_at_limit(T, tau[:, :1], [5.0], tracking)["joint"] == "joint 0"
+
+
+def test_a_touch_says_what_touched_what_when_and_how_deep() -> None:
+    depth = np.zeros(200)  # (T,) [m]
+    what = [""] * 200
+    depth[40:60], what[40:60] = 0.2e-3, ["m4_link hits scene body post"] * 20
+    depth[55], what[55] = 0.48e-3, "m5_ball hits scene body post"
+    touch = touch_summary(T, depth, what)
+    assert touch["ticks"] == 20 and touch["first"] == "m4_link hits scene body post"
+    assert touch["text"] == (
+        "m4_link hits scene body post from t=0.080 s, 0.04 s in contact, up to 0.48 mm deep "
+        "(m5_ball hits scene body post at t=0.110 s)"
+    )
+    assert touch_summary(T, np.zeros(200), [""] * 200) == {"ticks": 0, "text": ""}
+
+
+def _metrics(**entries: Any) -> dict[str, Any]:
+    """A passing run's metrics with ``entries`` replaced."""
+    out: dict[str, Any] = {
+        "fault": "",
+        "collision_ticks": 0,
+        "collision": "",
+        "touch": {"ticks": 0, "text": ""},
+        "torque": {"above_limit": False,
+                   "held_at_limit": {"longest_s": 0.032, "joint": "m1_j2", "from_s": 9.7}},
+        "tracking": {"position_error_mm": {"rms": 0.1, "max": 0.85},
+                     "final_position_error_mm": 0.001},
+    }  # fmt: skip
+    out.update(entries)
+    return out
+
+
+HELD = {"longest_s": SATURATION_TIME, "joint": "m1_j1", "from_s": 9.272}
+
+
+@pytest.mark.parametrize(
+    ("entries", "failure"),
+    [
+        ({}, ""),
+        ({"fault": "velocity guard on joint m1_j2 (1.9) in phase p2p"},
+         "velocity guard on joint m1_j2 (1.9) in phase p2p"),
+        ({"collision_ticks": 4, "collision": "m3_ball hits scene body post (1.0 mm) at t=6.1 s",
+          "touch": {"ticks": 9, "text": "m4_link ..."}},
+         "m3_ball hits scene body post (1.0 mm) at t=6.1 s"),
+        ({"touch": {"ticks": 9, "text": "m4_link hits scene body post from t=3.746 s"}},
+         "touch: m4_link hits scene body post from t=3.746 s"),
+        ({"torque": {"above_limit": True}}, "a torque above its limit"),
+        ({"torque": {"above_limit": False, "held_at_limit": HELD}},
+         "torque saturated: m1_j1 at its limit for 0.20 s from t=9.272 s while tracking "
+         "(>= 0.2 s: the arm does not follow the task)"),
+        ({"torque": {"above_limit": False, "held_at_limit": {**HELD, "longest_s": 0.198}}}, ""),
+        # a transit that strays 24.5 mm and ends on the last pose did its task
+        ({"tracking": {"position_error_mm": {"rms": 3.9, "max": 24.5},
+                       "final_position_error_mm": 0.004}}, ""),
+        ({"tracking": {"position_error_mm": {"rms": 4.0, "max": 12.0},
+                       "final_position_error_mm": 10.0}}, ""),
+        ({"tracking": {"position_error_mm": {"rms": 127.0, "max": 532.0},
+                       "final_position_error_mm": 437.07}},
+         "unfinished: the tcp ended 437.1 mm from the task's last pose (> 10 mm)"),
+        ({"tracking": {"position_error_mm": {"rms": None, "max": None},
+                       "final_position_error_mm": None}}, ""),
+    ],
+)  # fmt: skip
+def test_the_verdict_names_the_first_reason(entries: dict[str, Any], failure: str) -> None:
+    m = _metrics(**entries)
+    assert run_failure(m) == failure
+    result = RunResult({"t": T}, m)
+    assert result.failure == failure and result.ok is (failure == "")
+
+
+def test_a_fault_comes_first_and_an_older_run_json_passes_what_it_lacks() -> None:
+    m = _metrics(fault="drive fault", touch={"ticks": 3, "text": "x"},
+                 torque={"above_limit": True})  # fmt: skip
+    assert run_failure(m) == "drive fault"
+    old = {"fault": "", "torque": {"above_limit": False}, "collision_ticks": 0,
+           "tracking": {"position_error_mm": {"rms": 0.1, "max": 0.3}}}  # fmt: skip
+    assert run_failure(old) == ""
+    assert pytest.approx(10e-3) == TRACKING_LIMIT
