@@ -19,8 +19,11 @@ import pytest
 from worlds import make_wipe
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.robot_dir import load_robot
 from flexauto.backends.scene import SceneSetup, build_world, find_scene
 from flexauto.cli import main
+from flexauto.control.run import RunOptions, run_task
+from flexauto.control.time_law import ranked_time_law
 from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.closed_loop import ClosedLoopStage, closed_loop_stage
 from flexauto.synthesis.task import SynthesisTask
@@ -203,6 +206,16 @@ def test_the_best_on_another_scene_runs_what_the_stages_rank_there(
         assert main(run) == 3
         out = capsys.readouterr().out
         assert "not run: the collision stage eliminates" in out and verdict in out, out
+    # the ranked law run in the blocked scene anyway (run_task, as the CLI ran it before
+    # 61c7aa2): the arm pushes on the post, touching it under the 1 mm tolerance: not ok
+    with np.load(traj) as z:
+        law, _ = ranked_time_law(best, z["t"], z["position"])
+    assert law is not None
+    pushed = run_task(load_robot(best)[0], traj, blocked, RunOptions(time_law=law))
+    assert not pushed.ok, pushed.metrics["tracking"]
+    touch = pushed.metrics["touch"]
+    assert pushed.failure == f"touch: {touch['text']}", pushed.failure
+    assert pushed.metrics["collision_ticks"] == 0 and 0.0 < touch["deepest_mm"] < 1.0, touch
     # the base 1 cm away: feasible there; the run follows the task, on the law ranked now
     moved = _changed(world, tmp_path / "moved", "base_position = [0.0, 0.0, 0.0]",
                      "base_position = [0.01, 0.0, 0.0]")  # fmt: skip
