@@ -54,6 +54,9 @@ def test_object_placed_within_10_mm_and_5_deg(case: str, tmp_path: Path) -> None
     assert obj[mid, 2] > obj[0, 2] + 0.08
     assert grip_force[mid] > 10.0
     assert not result.metrics["fault"] and not result.metrics["torque"]["above_limit"]
+    # the fingers squeezing the object are no touch of the scene (the object is not a scene
+    # collision body): the run did its task by flexauto run's verdict
+    assert result.ok and result.metrics["touch"]["ticks"] == 0, result.failure
 
 
 def test_scene_moves_to_the_task_frames() -> None:
