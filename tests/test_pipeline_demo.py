@@ -45,6 +45,20 @@ def test_door_run_presses_20_newton(demo_out: Path) -> None:
     assert run["pressing"]["position_error_mm"]["max"] <= 3.0
     assert run["contact_force"]["fraction_within"] >= 0.9
     assert not run["torque"]["above_limit"] and not run["fault"]
+    assert run["failure"] == "" and run["touch"]["ticks"] == 0  # flexauto run's verdict: ok
+
+
+def test_a_failed_run_is_described_as_failed() -> None:
+    """The demo's line for a run says what ``flexauto run`` would say of it (a run whose arm
+    was blocked printed its figures as if it had done the task)."""
+    from flexauto.pipeline.chain import _describe, _run_summary
+
+    why = "touch: m5_ball hits scene body post from t=8.908 s"
+    metrics = {"tracking": {"position_error_mm": {"rms": 127.0, "max": 532.0},
+                            "orientation_error_deg": {"rms": 9.0, "max": 20.0}},
+               "fault": "", "failure": why}  # fmt: skip
+    assert _describe(_run_summary(metrics)).startswith(f"run FAILED ({why}), tracking error")
+    assert not _describe(_run_summary({**metrics, "failure": ""})).startswith("run FAILED")
 
 
 def test_pick_place_new_combinations(demo_out: Path) -> None:

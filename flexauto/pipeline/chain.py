@@ -76,7 +76,8 @@ class SceneOutcome:
 
 
 def _run_summary(metrics: dict[str, Any]) -> dict[str, Any]:
-    keep = ("tracking", "pressing", "contact_force", "placement", "fault", "task_duration_s")
+    keep = ("tracking", "pressing", "contact_force", "placement", "fault", "failure",
+            "task_duration_s")  # fmt: skip
     out = {k: metrics[k] for k in keep if k in metrics}
     out["real_time_factor"] = metrics.get("timing", {}).get("real_time_factor")
     out["torque_above_limit"] = metrics.get("torque", {}).get("above_limit")
@@ -271,4 +272,6 @@ def _describe(run: dict[str, Any]) -> str:
             f"object placed within {pl['position_error_mm']:.1f} mm / "
             f"{pl['angle_error_deg']:.1f} deg"
         )
+    if run.get("failure"):  # flexauto run's verdict: the run did not do its task
+        parts.insert(0, f"run FAILED ({run['failure']})")
     return ", ".join(parts) or "done"
