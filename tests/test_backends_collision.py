@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import NamedTuple
+
 import mujoco
 import numpy as np
 import pytest
@@ -18,10 +21,16 @@ WORLDS = {
 }
 
 
-def _reference(
-    m: mujoco.MjModel, d: mujoco.MjData, assembly: Assembly, listed: list[str], q: np.ndarray
-) -> str:
-    """The rules of flexauto.backends.collision, written out contact by contact."""
+class _Roles(NamedTuple):
+    """Who is who in a contact, as the rules of flexauto.backends.collision see it."""
+
+    robot: set[int]  # the assembly's bodies
+    is_scene: Callable[[int], bool]  # a body of the world or under a listed collision body
+    tip_body: int  # the body of the tcp site
+    travel: float  # [m] the tip's allowance: its spring's compression, at least the tolerance
+
+
+def _roles(m: mujoco.MjModel, assembly: Assembly, listed: list[str], q: np.ndarray) -> _Roles:
     robot = {
         mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, assembly.prefix(k) + b.name)
         for k, mod in enumerate(assembly.modules)
@@ -45,6 +54,14 @@ def _reference(
     for i, info in enumerate(assembly.joints):
         if info.joint.passive and info.joint.kind == "prismatic" and info.on_tcp_chain:
             travel = max(float(q[i]) - info.joint.lower, TOUCH_TOLERANCE)
+    return _Roles(robot, is_scene, tip_body, travel)
+
+
+def _reference(
+    m: mujoco.MjModel, d: mujoco.MjData, assembly: Assembly, listed: list[str], q: np.ndarray
+) -> str:
+    """The rules of flexauto.backends.collision, written out contact by contact."""
+    robot, is_scene, tip_body, travel = _roles(m, assembly, listed, q)
     for i in range(d.ncon):
         c = d.contact[i]
         b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
@@ -280,29 +297,7 @@ def _reference_deepest(
 ) -> float:
     """The deepest contact the rules count, at any depth, written out contact by contact
     (the tip within its spring's travel does not count)."""
-    robot = {
-        mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, assembly.prefix(k) + b.name)
-        for k, mod in enumerate(assembly.modules)
-        for b in mod.bodies
-    }
-    roots = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in listed}
-
-    def is_scene(b: int) -> bool:
-        if b == 0:
-            return True  # the world's own geoms (the floor)
-        while b != 0:
-            if b in robot:
-                return False
-            if b in roots:
-                return True
-            b = int(m.body_parentid[b])
-        return False
-
-    tip_body = int(m.site_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp")])
-    travel = TOUCH_TOLERANCE
-    for i, info in enumerate(assembly.joints):
-        if info.joint.passive and info.joint.kind == "prismatic" and info.on_tcp_chain:
-            travel = max(float(q[i]) - info.joint.lower, TOUCH_TOLERANCE)
+    robot, is_scene, tip_body, travel = _roles(m, assembly, listed, q)
     deepest = 0.0
     for i in range(d.ncon):
         c = d.contact[i]
