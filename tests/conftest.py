@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -69,6 +71,24 @@ def improv_inventory(improv_db: Path, tmp_path_factory: pytest.TempPathFactory) 
 def improv(improv_db: Path) -> ModuleLibrary:
     """The IMPROV database as a module library (L5 stays defective)."""
     return ModuleLibrary.from_timor_json(improv_db)
+
+
+@pytest.fixture
+def door_with(tmp_path: Path) -> Callable[[str, str], Path]:
+    """``door_with(old, new)``: a copy of the shipped door scene in ``tmp_path`` whose
+    ``task.toml`` has ``old`` (which must be there) replaced by ``new``; returns the folder."""
+    from flexauto.backends.scene import find_scene
+
+    def copy(old: str, new: str) -> Path:
+        folder = tmp_path / "door"
+        shutil.copytree(find_scene("door"), folder)
+        toml = folder / "task.toml"
+        text = toml.read_text()
+        assert old in text
+        toml.write_text(text.replace(old, new))
+        return folder
+
+    return copy
 
 
 @pytest.fixture(scope="session")

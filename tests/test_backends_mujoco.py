@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -135,17 +133,10 @@ def test_unknown_scene_is_a_backend_error() -> None:
         find_scene("moon_base")
 
 
-def test_a_scene_mjcf_that_is_not_there_is_a_backend_error(tmp_path: Path) -> None:
+def test_a_scene_mjcf_that_is_not_there_is_a_backend_error(door_with) -> None:
     """task.toml's ``scene.mjcf`` names the scene's MJCF for every command (5dfb69b); a name
     with no file is refused naming the key, the value and the path looked for."""
-    import shutil
-
-    folder = tmp_path / "door"
-    shutil.copytree(find_scene("door"), folder)
-    toml = folder / "task.toml"
-    text = toml.read_text()
-    assert 'mjcf = "scene.xml"' in text
-    toml.write_text(text.replace('mjcf = "scene.xml"', 'mjcf = "world.xml"'))
+    folder = door_with('mjcf = "scene.xml"', 'mjcf = "world.xml"')
     with pytest.raises(
         BackendError, match=r"task\.toml: scene\.mjcf = 'world\.xml': no file .*world\.xml$"
     ):

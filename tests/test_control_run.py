@@ -4,13 +4,11 @@ backends.contact.press_depth raises it."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import pytest
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.backends.scene import find_scene
 from flexauto.control.reference import load_traj
 from flexauto.control.run import RunOptions, run_task
 from flexauto.errors import BackendError
@@ -26,14 +24,9 @@ def test_a_press_force_the_spring_cannot_give_names_the_option() -> None:
         run_task(Assembly.from_string(SEQ), traj, "door", RunOptions(press_force=5.0))
 
 
-def test_a_task_wrench_the_spring_cannot_give_names_the_task_file(tmp_path: Path) -> None:
+def test_a_task_wrench_the_spring_cannot_give_names_the_task_file(door_with) -> None:
     """(test_world_chain checks only the exit code of this case.)"""
-    folder = tmp_path / "door"
-    shutil.copytree(find_scene("door"), folder)
-    toml = folder / "task.toml"
-    text = toml.read_text()
-    assert "wrench = [0.0, 0.0, 20.0," in text
-    toml.write_text(text.replace("wrench = [0.0, 0.0, 20.0,", "wrench = [0.0, 0.0, 5.0,"))
+    folder = door_with("wrench = [0.0, 0.0, 20.0,", "wrench = [0.0, 0.0, 5.0,")
     traj = load_traj(FIX / "door_traj.npz")
     with pytest.raises(BackendError, match=rf"task\.toml: task\.wrench\[2\] = 5 N: {SPRING}$"):
         run_task(Assembly.from_string(SEQ), traj, folder)
