@@ -20,6 +20,7 @@ from flexauto.files import float_in_range, int_in_range
 
 if TYPE_CHECKING:
     from flexauto.modules.sets import ModuleSet
+    from flexauto.synthesis.funnel_png import FunnelPainter
     from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["EXIT_INFEASIBLE", "load_inventory", "register"]
@@ -180,12 +181,18 @@ def _synthesize(args: argparse.Namespace) -> int:
         from flexauto.synthesis.scene_prefetch import prefetch_scene
 
         learning = prefetch_scene(args.scene)
-    with StagedOutput.folder(args.out) as out:  # --out is as it was unless synthesis finishes
-        return _synthesize_into(args, out, learning)
+    from flexauto.synthesis.funnel_png import FunnelPainter
+
+    # --out is as it was unless synthesis finishes; funnel.png is drawn in a child meanwhile
+    with StagedOutput.folder(args.out) as out, FunnelPainter() as painter:
+        return _synthesize_into(args, out, learning, painter)
 
 
 def _synthesize_into(
-    args: argparse.Namespace, out: StagedOutput, learning: Callable[[], None] | None = None
+    args: argparse.Namespace,
+    out: StagedOutput,
+    learning: Callable[[], None] | None = None,
+    painter: FunnelPainter | None = None,
 ) -> int:
     from flexauto.synthesis.executor import make_executor
     from flexauto.synthesis.pipeline import synthesize
@@ -203,13 +210,19 @@ def _synthesize_into(
     executor = make_executor(args.executor, args.workers, args.address)
     journal = Path(f"{args.out}.partial.jsonl")
     with StageProgress(enabled=not args.quiet) as progress:
+
+        def update(stage: str, entered: int, survived: int) -> None:
+            progress.update(stage, entered, survived)
+            if painter is not None and stage == "settled" and entered >= survived:
+                painter.prepare()  # every candidate settled: matplotlib now, on the idle core
+
         result = synthesize(
-            task, module_set, args.objective, executor, progress.update,
+            task, module_set, args.objective, executor, update,
             closed_loop=args.closed_loop, tolerance=args.tolerance * 1e-3,
             journal=journal, resume=args.resume, time_limit=args.time_limit,
             contexts=others,
         )  # fmt: skip
-    write_outputs(result, task, module_set, out.path)
+    write_outputs(result, task, module_set, out.path, painter)
     counts = " -> ".join(str(f.survived) for f in result.funnel)
     st = result.search
     cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items())

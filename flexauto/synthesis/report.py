@@ -30,11 +30,14 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.robot_dir import write_atomic
 from flexauto.files import json_text
 from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis.funnel_png import FunnelFigure, FunnelPainter, png
 from flexauto.synthesis.pipeline import SynthesisResult
 from flexauto.synthesis.rank import OBJECTIVES
 from flexauto.synthesis.task import SynthesisTask
 
-__all__ = ["funnel_figure", "result_json", "search_json", "timings_json", "write_outputs"]
+__all__ = [
+    "funnel_figure", "funnel_inputs", "result_json", "search_json", "timings_json", "write_outputs",
+]  # fmt: skip
 
 
 def _mm_or_none(metres: float) -> float | None:
@@ -133,41 +136,21 @@ def timings_json(result: SynthesisResult) -> dict[str, Any]:
     return out
 
 
-def _count_label(v: float, _pos: object = None) -> str:
-    """A log-axis tick label in plain text: ``1``, ``1,000``, ``1e6``."""
-    return f"{v:,.0f}" if 1 <= v < 1e4 else f"1e{round(math.log10(v))}" if v > 0 else f"{v:g}"
+def funnel_inputs(result: SynthesisResult) -> FunnelFigure:
+    """What ``funnel.png`` shows: candidates left after each stage, tree nodes and cuts."""
+    rows = result.funnel
+    st = result.search
+    cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items() if v)
+    return FunnelFigure(
+        labels=("orderings", *(f.stage for f in rows)),
+        left=(rows[0].entered, *(f.survived for f in rows)),
+        title=f"funnel: {st.explored:,} tree nodes explored; cuts: {cuts or 'none'}",
+    )
 
 
 def funnel_figure(result: SynthesisResult, path: Path) -> Path:
     """``funnel.png``: candidates left after each stage (log scale) with the eliminations."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import FuncFormatter, NullLocator
-
-    rows = result.funnel
-    labels = ["orderings"] + [f.stage for f in rows]
-    left = [rows[0].entered] + [f.survived for f in rows]
-    fig = Figure(figsize=(7.5, 0.45 * len(labels) + 1.2))
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    y = list(range(len(labels)))[::-1]
-    ax.barh(y, [max(n, 0.8) for n in left], color="#4c72b0", log=True)
-    for yi, n in zip(y, left, strict=True):
-        ax.text(max(n, 1), yi, f" {n:,}", va="center", fontsize=8)
-    ax.set_yticks(y, labels, fontsize=8)
-    ax.set_xlabel("candidates left (log scale)")
-    st = result.search
-    cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items() if v)
-    ax.set_title(f"funnel: {st.explored:,} tree nodes explored; cuts: {cuts or 'none'}", fontsize=9)
-    ax.set_xlim(0.5, max([*left, 1]) * 30)
-    # plain-text tick labels: the default log labels are mathtext, whose parser costs ~1 s;
-    # no minor ticks
-    ax.xaxis.set_major_formatter(FuncFormatter(_count_label))
-    ax.xaxis.set_minor_locator(NullLocator())  # ~10 tick artists per decade otherwise
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    write_atomic(path, buf.getvalue())
+    write_atomic(path, png(funnel_inputs(result)))
     return path
 
 
@@ -259,15 +242,22 @@ def _eliminated_md(result: SynthesisResult) -> str:
 
 
 def write_outputs(
-    result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet, out: Path | str
+    result: SynthesisResult,
+    task: SynthesisTask,
+    module_set: ModuleSet,
+    out: Path | str,
+    painter: FunnelPainter | None = None,
 ) -> dict[str, Path]:
-    """Write ``synthesis.json``, ``report.md`` and, when there is one, ``best/``."""
+    """Write ``synthesis.json``, ``report.md``, ``funnel.png`` and, when there is one,
+    ``best/``; ``painter``: a child that draws ``funnel.png`` meanwhile (None: drawn here)."""
     out = Path(out)
     files = {"json": out / "synthesis.json", "report": out / "report.md"}
+    figure = funnel_inputs(result)
+    if painter is not None:
+        painter.ask(figure)
     write_atomic(files["json"], json_text(result_json(result, task, module_set)))
     files["timings"] = out / "timings.json"
     write_atomic(files["timings"], json_text(timings_json(result)))
-    files["funnel"] = funnel_figure(result, out / "funnel.png")
     write_atomic(files["report"], report_markdown(result, task, module_set))
     if result.best is not None:
         cand = result.feasible[result.best]
@@ -290,4 +280,6 @@ def write_outputs(
         )  # fmt: skip
         files["trajectory"] = out / "best" / "joint_trajectory.npz"
         write_atomic(files["trajectory"], buf.getvalue())
+    files["funnel"] = out / "funnel.png"
+    write_atomic(files["funnel"], png(figure) if painter is None else painter.result())
     return files

@@ -25,10 +25,8 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-import toppra
-import toppra.algorithm
-import toppra.constraint
 
+from flexauto._toppra import toppra  # toppra, without matplotlib's 0.3 s import
 from flexauto.assembly.arm import TORQUE_FRACTION, VELOCITY_FRACTION
 from flexauto.assembly.assembly import Assembly
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
