@@ -60,6 +60,9 @@ def _metrics(**entries: Any) -> dict[str, Any]:
 
 
 HELD = {"longest_s": SATURATION_TIME, "joint": "m1_j1", "from_s": 9.272}
+# one tick 1 um deep: a closed-loop candidate grazing a body check let pass (check: <= 1 mm)
+GRAZE = touch_summary(T, np.where(np.arange(200) == 50, 1e-6, 0.0),
+                      ["m4_link hits scene body post"] * 200)  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -71,8 +74,16 @@ HELD = {"longest_s": SATURATION_TIME, "joint": "m1_j1", "from_s": 9.272}
         ({"collision_ticks": 4, "collision": "m3_ball hits scene body post (1.0 mm) at t=6.1 s",
           "touch": {"ticks": 9, "text": "m4_link ..."}},
          "m3_ball hits scene body post (1.0 mm) at t=6.1 s"),
-        ({"touch": {"ticks": 9, "text": "m4_link hits scene body post from t=3.746 s"}},
-         "touch: m4_link hits scene body post from t=3.746 s"),
+        # touching below the 1 mm rule is no failure (check allows it too), even one tick
+        # of 1 um; a failure for another reason names it
+        ({"touch": GRAZE}, ""),
+        ({"touch": GRAZE, "torque": {"above_limit": False, "held_at_limit": HELD}},
+         "torque saturated: m1_j1 at its limit for 0.20 s from t=9.272 s while tracking "
+         f"(>= 0.2 s: the arm does not follow the task); touching: {GRAZE['text']}"),
+        ({"touch": GRAZE, "tracking": {"position_error_mm": {"rms": 127.0, "max": 532.0},
+                                       "final_position_error_mm": 159.3}},
+         "unfinished: the tcp ended 159.3 mm from the task's last pose (> 10 mm); "
+         f"touching: {GRAZE['text']}"),
         ({"torque": {"above_limit": True}}, "a torque above its limit"),
         ({"torque": {"above_limit": False, "held_at_limit": HELD}},
          "torque saturated: m1_j1 at its limit for 0.20 s from t=9.272 s while tracking "

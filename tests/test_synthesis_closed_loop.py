@@ -56,7 +56,8 @@ _HELD = {"longest_s": 4.39, "joint": "m1_j1", "from_s": 9.272}
         ({"collision": "m8_housing hits scene body door (1.2 mm) at t=3.272 s",
           "collision_ticks": 3}, "m8_housing hits"),
         ({"torque": {"above_limit": True}}, "torque above its limit"),
-        ({"touch": _TOUCH}, "touch: m5_ball hits scene body post from t=8.908 s"),
+        ({"touch": _TOUCH, "torque": {"above_limit": False, "held_at_limit": _HELD}},
+         "touching: m5_ball hits scene body post from t=8.908 s"),
         ({"torque": {"above_limit": False, "held_at_limit": _HELD}},
          "torque saturated: m1_j1 at its limit for 4.39 s"),
     ],
@@ -75,6 +76,20 @@ def test_a_run_that_fails_is_eliminated_whatever_it_tracked(
     out = ClosedLoopStage(tolerance=1e-3).run(("base", "pen"), _task(), library=None)
     assert out.reason.startswith("closed-loop run failed: ") and said in out.reason
     assert out.max_error == pytest.approx(0.2e-3)
+
+
+def test_a_run_that_only_touches_passes_as_check_would(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A touch shallower than the rule set's 1 mm (one tick, 1 um) is no collision for
+    ``check``, so the stage passes a run whose only blemish it is (it eliminated it)."""
+    graze = {"ticks": 1, "deepest_mm": 1e-3, "text": "m4_link hits scene body post from "
+             "t=7.620 s, 0.00 s in contact, up to 0.00 mm deep"}  # fmt: skip
+    metrics = {"tracking": {"position_error_mm": {"max": 0.6, "rms": 0.2}}, "touch": graze}
+    run = RunResult({"t": np.zeros(3)}, metrics)
+    assert run.ok, run.failure
+    monkeypatch.setattr(closed_loop, "run_task", lambda *a, **k: run)
+    monkeypatch.setattr(closed_loop.Assembly, "from_names", staticmethod(lambda *a: None))
+    out = ClosedLoopStage(tolerance=1e-3).run(("base", "pen"), _task(), library=None)
+    assert out.reason == "" and out.max_error == pytest.approx(0.6e-3)
 
 
 @pytest.mark.parametrize("final_mm", [0.002, 12.0])

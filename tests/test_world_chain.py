@@ -20,6 +20,7 @@ from worlds import make_wipe
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.robot_dir import load_robot
+from flexauto.backends.collision import CollisionCheck
 from flexauto.backends.scene import SceneSetup, build_world, find_scene
 from flexauto.cli import main
 from flexauto.control.run import RunOptions, run_task
@@ -207,14 +208,16 @@ def test_the_best_on_another_scene_runs_what_the_stages_rank_there(
         out = capsys.readouterr().out
         assert "not run: the collision stage eliminates" in out and verdict in out, out
     # the ranked law run in the blocked scene anyway (run_task, as the CLI ran it before
-    # 61c7aa2): the arm pushes on the post, touching it under the 1 mm tolerance: not ok
+    # 61c7aa2): the arm pushes on the post, touching it under the 1 mm tolerance: not ok, by
+    # what the pushing does (a torque held at its limit), the touch named beside it
     with np.load(traj) as z:
         law, _ = ranked_time_law(best, z["t"], z["position"])
     assert law is not None
     pushed = run_task(load_robot(best)[0], traj, blocked, RunOptions(time_law=law))
     assert not pushed.ok, pushed.metrics["tracking"]
     touch = pushed.metrics["touch"]
-    assert pushed.failure == f"touch: {touch['text']}", pushed.failure
+    assert pushed.failure.startswith("torque saturated: "), pushed.failure
+    assert pushed.failure.endswith(f"; touching: {touch['text']}"), pushed.failure
     assert pushed.metrics["collision_ticks"] == 0 and 0.0 < touch["deepest_mm"] < 1.0, touch
     # the base 1 cm away: feasible there; the run follows the task, on the law ranked now
     moved = _changed(world, tmp_path / "moved", "base_position = [0.0, 0.0, 0.0]",
@@ -316,7 +319,8 @@ def test_an_arm_blocked_by_a_scene_body_is_a_failed_run(
     """A box in the arm's way, run on the task's own timing: the forearm pushes on it for
     seconds, every torque at its limit, 127 mm RMS off the task, pressing nothing; MuJoCo's
     soft contact held it 0.48 mm deep, below the rule set's 1 mm, so no collision counted and
-    the run said 'run ok' (exit 0). Now exit 3, saying what touched what, when, how deep."""
+    the run said 'run ok' (exit 0). Now exit 3: its torques held at their limits, saying
+    what touched what, when, how deep."""
     blocked = make_wipe(tmp_path / "blocked", plate=PLATE, demos=DEMOS,
                         obstacle=(0.40, 0.10, 0.30, 0.03))  # fmt: skip
     out = tmp_path / "run"
@@ -328,12 +332,14 @@ def test_an_arm_blocked_by_a_scene_body_is_a_failed_run(
     touch = run["touch"]
     assert run["collision_ticks"] == 0 and touch["deepest_mm"] < 1.0, touch  # the old verdict
     assert touch["first"] == "m5_ball hits scene body post", touch
-    line = f"run FAILED (touch: {touch['text']})"
-    assert line in text and run["failure"] == f"touch: {touch['text']}", text
+    held = run["torque"]["held_at_limit"]
+    assert held["longest_s"] > 1.0, held  # what the pushing does: the torques clip
+    assert run["failure"].startswith(f"torque saturated: {held['joint']} at its limit"), run
+    line = f"run FAILED ({run['failure']})"
+    assert line in text and line.endswith(f"; touching: {touch['text']})"), text
     assert f"from t={touch['from_s']:.3f} s" in line
     assert f"{touch['deepest_mm']:.2f} mm deep" in line
-    # what the blocked arm also shows: held at its torque limits, off the task
-    assert run["torque"]["held_at_limit"]["longest_s"] > 1.0
+    # what the blocked arm also shows: off the task
     assert run["tracking"]["position_error_mm"]["rms"] > 50.0
     with np.load(out / "log.npz") as log:
         assert log["robot_contacts"].any() and log["touch_depth"].max() * 1e3 == pytest.approx(
@@ -357,3 +363,63 @@ def test_the_pen_pressing_the_plate_is_no_touch(
     with np.load(out / "log.npz") as log:
         pressed = log["force"] > 5.0
         assert pressed.sum() > 500 and not log["touch_depth"].any()
+
+
+def _beside_the_path(best: Path, world: Path, root: Path, overlap: float) -> tuple[float, ...]:
+    """A 6 cm box (centre, half size) beside ``best``'s ranked run in ``world``: moved along
+    y from the forearm's way until the run's configurations (without the box) overlap it
+    ``overlap`` deep at most [m], the touch ``check`` allows (bisected; the run's own path,
+    so the box follows whatever the stages rank)."""
+    far = make_wipe(root / "far", plate=PLATE, demos=DEMOS, obstacle=(0.40, 0.10, 2.0, 0.03))
+    traj = _traj(world)
+    with np.load(traj) as z:
+        law, _ = ranked_time_law(best, z["t"], z["position"])
+    robot = load_robot(best)[0]
+    free = run_task(robot, traj, far, RunOptions(time_law=law))
+    assert free.ok and free.metrics["touch"]["ticks"] == 0, free.failure
+    rules = CollisionCheck(free.world, robot, ["plate", "plate_post", "post"])
+    post = mujoco.mj_name2id(free.world, mujoco.mjtObj.mjOBJ_BODY, "post")
+    qs = free.log["q"][::2]  # (T/2, nq) every 4 ms
+
+    def deepest(y: float) -> float:
+        free.world.body_pos[post] = (0.40, y, 0.30)
+        return max(rules.deepest(q)[0] for q in qs)
+
+    lo, hi = 0.10, 0.40  # y [m]: in the forearm's way / clear of it
+    assert deepest(lo) > 1e-3 and deepest(hi) == 0.0
+    for _ in range(24):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if deepest(mid) > overlap else (lo, mid)
+    assert 0.5 * overlap < deepest(hi) <= overlap
+    return (0.40, hi, 0.30, 0.03)
+
+
+def test_a_graze_check_allows_is_no_failed_run(
+    world: Path, best: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A box beside the best's path so that it passes 0.4 mm inside it: check passes it (a
+    touch, within the rule set's 1 mm), synthesis' closed-loop stage ranks it and the run
+    grazes the box for a tenth of a second, tracking as without it. The run failed it
+    ('touch: m4_link hits scene body post ..., 0.10 s in contact, up to 0.08 mm deep', exit
+    3) and so did the closed-loop stage: one depth rule now, for planned and measured
+    configurations."""
+    box = _beside_the_path(best, world, tmp_path, 0.4e-3)
+    graze = make_wipe(tmp_path / "graze", plate=PLATE, demos=DEMOS, obstacle=box)
+    traj = str(_traj(world))
+    assert main(["check", "--robot", str(best), "--task", traj,
+                 "--task-config", str(graze / "task.toml")]) == 0  # fmt: skip
+    out = tmp_path / "run"
+    assert main(["run", "--robot", str(best), "--task", traj, "--scene", str(graze),
+                 "--out", str(out)]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    run = _json(out / "run.json")
+    touch = run["touch"]
+    assert touch["ticks"] > 0 and touch["first"] == "m4_link hits scene body post", touch
+    assert 0.0 < touch["deepest_mm"] < 1.0 and run["collision_ticks"] == 0, touch
+    assert run["failure"] == "" and "run ok" in text and f"touch: {touch['text']}" in text
+    synth = tmp_path / "synth"
+    assert main(["synthesize", "--task", traj, "--task-config", str(graze / "task.toml"),
+                 "--modules", "lwa4p_paper", "--out", str(synth), "--workers", "1",
+                 "--quiet"]) == 0  # fmt: skip
+    ranked = _json(synth / "synthesis.json")
+    assert ranked["best"] == ROBOT and not ranked["closed_loop"][ROBOT]["eliminated"], ranked

@@ -17,7 +17,9 @@ contacts; the rules decide which of them are collisions:
 - **Tolerances.** A contact is a collision when the bodies penetrate deeper than
   ``TOUCH_TOLERANCE`` (1 mm: touching is not colliding). The tool's tip touching the workpiece
   is the task itself: it may penetrate as deep as the tool's spring slide can still travel at
-  that configuration (``q_slide − lower``).
+  that configuration (``q_slide − lower``). The one tolerance for planned and measured
+  configurations alike: a run's touch shallower than it is recorded, not failed
+  (``flexauto/control/verdict.py`` says why, measured).
 
 A check costs one ``mj_kinematics`` + ``mj_collision`` and a few array look-ups: contacts are
 read through views of MuJoCo's contact arrays made once per scratch data

@@ -5,14 +5,12 @@ A run fails when, in this order:
 
 - **fault**: a guard stopped the controller, or the plant faulted;
 - **collision**: a measured configuration collides by the one rule set
-  (:mod:`flexauto.backends.collision`: deeper than ``TOUCH_TOLERANCE``, 1 mm), the verdict
-  ``flexauto check`` gives a planned one;
-- **touch**: the arm touches a scene collision body or itself at any depth. The planning
-  tolerance is for configurations nobody simulated; a run's physics has soft contacts, which
-  hold an arm pushing against a body about 0.5 mm deep, so in a run a contact of a pair the
-  rules count is the arm pressing on something. The pairs are the rule set's: the tool's tip
-  on the workpiece within its spring's travel is the task, and the task's manipulated object
-  is not a scene body (the gripper holds it);
+  (:mod:`flexauto.backends.collision`: a pair the rules count deeper than
+  ``TOUCH_TOLERANCE``, 1 mm), the verdict ``flexauto check`` gives a planned one. Touching
+  (a counted pair overlapping less deeply) is not a failure, in the run as in ``check``: one
+  depth rule, one constant, for planned and measured configurations. The run still records
+  and prints every touch (``run.json`` ``touch``), and a failure for another reason names
+  the touch beside it (what pressed on what, when, how deep);
 - **torque**: a commanded torque above its limit;
 - **saturation**: a joint's torque held at its limit for ``SATURATION_TIME`` or longer
   while tracking: the controller's command is clipped, so the arm is not following the task
@@ -30,9 +28,23 @@ A run fails when, in this order:
 
 Measured (``flexauto run``, MuJoCo twin): the shipped door and pick-and-place runs and the
 generated wipe world touch nothing (no counted pair overlaps at any tick), hold a torque
-limit for at most 44 ms while tracking and end within 0.01 mm of the last pose; a wipe run
-with a box in its forearm's way touches it 0.48 mm deep for 4.7 s and holds its torque
-limits for 4.4 s.
+limit for at most 44 ms while tracking and end within 0.01 mm of the last pose.
+
+Why touching is no failure (the rule until 2026-12-15 failed a counted touch at any depth,
+for one tick, so a candidate ``check`` passed could fail its run by grazing): in the
+generated wipe world (``tests/worlds.py``) with a 6 cm box set beside the best's ranked path
+so that the planned path overlaps it 0.30 mm for 0.12 s (``check``: ok), the run grazes it
+0.05 mm deep for 0.09 s and tracks as without the box (0.17 vs 0.15 mm RMS, no torque
+held); with the box at ``check``'s limit (0.95 mm planned, 0.19 s) the run touches 0.19 mm
+for 0.15 s, holds a torque for 14 ms, and its 1.55 mm largest error is what the closed-loop
+stage eliminates it for. An arm that presses on a body is caught by what the pressing does:
+the blocked wipe arm (the box in its forearm's way, 0.48 mm deep for 4.7 s) holds its
+torque limits for 4.4 s and ends 159 mm off; the best run on its ranked law into a post
+the ranking avoids (0.41 mm, 1.5 s) holds one for 1.8 s and ends 42 mm off. A time
+allowance for touching was rejected: a graze's duration scales with the timing (the same
+overlap lasts twice as long at half the speed), which ``check`` (joint path, no time)
+cannot apply, and soft contacts make a run's depth a force, not the overlap ``check`` sees
+(0.30 mm planned, 0.05 mm run).
 """
 
 from __future__ import annotations
@@ -57,9 +69,11 @@ def run_failure(metrics: Mapping[str, Any]) -> str:
         return str(m["fault"])
     if m.get("collision_ticks"):
         return str(m.get("collision") or "the arm collides")
-    touch = m.get("touch") or {}
-    if touch.get("ticks"):
-        return f"touch: {touch['text']}"
+    return _with_touch(_failure(m), m.get("touch") or {})
+
+
+def _failure(m: Mapping[str, Any]) -> str:
+    """:func:`run_failure` past faults and collisions, without the touch."""
     torque = m.get("torque", {})
     if torque.get("above_limit"):
         return "a torque above its limit"
@@ -79,8 +93,16 @@ def run_failure(metrics: Mapping[str, Any]) -> str:
     return ""
 
 
+def _with_touch(failure: str, touch: Mapping[str, Any]) -> str:
+    """``failure`` with the run's touch beside it (what pressed on what); empty stays empty."""
+    if not failure or not touch.get("ticks"):
+        return failure
+    return f"{failure}; touching: {touch['text']}"
+
+
 def touch_summary(t: npt.ArrayLike, depth: npt.ArrayLike, what: list[str]) -> dict[str, Any]:
-    """``run.json``'s ``touch``: the ticks where a counted pair overlaps at any depth.
+    """``run.json``'s ``touch``: the ticks where a counted pair overlaps at any depth (a
+    record: only deeper than ``TOUCH_TOLERANCE`` is it a collision).
 
     Args:
         t: Tick times [s].  # (T,)

@@ -10,7 +10,7 @@ on the fixed assembly (kinematics, statics, collisions: :func:`flexauto.synthesi
 and runs it on the twin. A context succeeds when its run meets the task's bar: pressing RMS
 <= 1 mm with >= 90 % of the force within the task's ± 5 N (door: 20 N), or the object placed
 within 10 mm and 5° (pick and place), and the run is ok (:func:`flexauto.control.verdict.
-run_failure`: no guard trip, arm collision or touch, torque above or held at its limit, the
+run_failure`: no guard trip, arm collision, torque above or held at its limit, the
 last pose reached). The check's verdict is recorded alongside; it judges the scene as shipped (the
 synthesis task loader does not move the scene to a trajectory's frames), so it does not gate
 the run; a context the run cannot start (no start-up IK) is a failed context.

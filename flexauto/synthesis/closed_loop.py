@@ -4,9 +4,9 @@ Each of the best few feasible assemblies runs the task with the controller gener
 (:func:`flexauto.control.run_task`: CLIK + passivity-based tracking at 500 Hz, start-up move,
 the pen pressing on the door) in the task's scene; an assembly whose run fails as ``flexauto
 run`` judges it (:func:`flexauto.control.verdict.run_failure`: a guard stopped it, the arm
-collided or touched the scene, a torque above or held at its limit, the task's last pose
-not reached by 10 mm), or whose largest tcp position error while tracking exceeds the
-tolerance (1 mm), is eliminated with the reason. When the task has no scene folder
+collided (deeper than 1 mm, ``check``'s rule), a torque above or held at its limit, the
+task's last pose not reached by 10 mm), or whose largest tcp position error while tracking
+exceeds the tolerance (1 mm), is eliminated with the reason. When the task has no scene folder
 (``scene.xml`` + ``task.toml``) the stage is skipped and the report says so.
 """
 
