@@ -38,30 +38,42 @@
    the whole run's duration on 2 cores (the walk is serial in the parent process). The
    ``--budget`` run of 3. projects from the first subtrees of a depth-first walk, which are
    not typical.
+7. The ceiling of pose-wise cuts (``--oracle TRIES``, off by default: about 5 min at 64):
+   the door survivors of 1. that have, at every waypoint, a configuration reaching the pose
+   free of collision within the static torque limits (multi-start IK); no sound cut that
+   judges the poses one at a time can remove those, so the ratio of 1. cannot pass
+   ``samples / that number`` by such cuts.
 
 Run: ``python benchmarks/bench_synthesis_db.py [--budget 120] [--workers 2] [--runs 3]
-[--walk 10] [--samples 2000] [--survivors 300] [--probes 20000]``.
+[--walk 10] [--samples 2000] [--survivors 300] [--probes 20000] [--oracle 64]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import heapq
 import math
 import os
 import re
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.enumerate import iter_assemblies
 from flexauto.geometry import SE3
+from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
-from flexauto.synthesis.candidate import CandidateArm, Elimination
+from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination
+from flexauto.synthesis.collision import SceneModel, find_collision
 from flexauto.synthesis.executor import LocalExecutor
 from flexauto.synthesis.expensive import CONTEXT_STAGES, evaluate_group_timed
+from flexauto.synthesis.ik import IKSolver
+from flexauto.synthesis.kinematic import static_torques
 from flexauto.synthesis.pipeline import EvalContext, evaluate_timed, synthesize
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
@@ -217,14 +229,11 @@ def survivors(kept: list[tuple[str, ...]], samples: int) -> tuple[float, float]:
             kind = re.sub(r"[-\d.]+", "#", kind)
             kind = re.sub(r"m#_\w+", "<body>", kind)
             dof = sum(dof_of[n] for n in names)
-            key = (res.stage, _step(res.reason), f"{dof} DOF", kind[:48])
+            key: tuple[str, ...] = (res.stage, _step(res.reason), f"{dof} DOF", kind[:48])
         else:
-            arm = CandidateArm.for_task(Assembly.from_names(names, lib), task)
-            assert res.q_path is not None and res.trajectory is not None
-            v = enforced_limits(arm)[0]  # the ranking's velocity limits
-            dq = np.abs(np.diff(res.q_path[:, arm.arm], axis=0)) / v  # time per waypoint gap
-            feasible.append((",".join(names), float(res.trajectory["t"][-1]),
-                             float(dq.max(axis=1).sum())))  # fmt: skip
+            assert res.trajectory is not None
+            duration = float(res.trajectory["t"][-1])
+            feasible.append((",".join(names), duration, _velocity_bound(res, lib, task)))
             key = ("feasible",)
         outcomes[key] = outcomes.get(key, 0) + 1
     wall = time.perf_counter() - t
@@ -273,6 +282,68 @@ def survivors(kept: list[tuple[str, ...]], samples: int) -> tuple[float, float]:
             f"{low:.3f} s ({low / dur:.0%})"
         )
     return surv_kit * total / 3600, surv_kit * twin_total / 3600
+
+
+def pose_oracle(kept: list[tuple[str, ...]], samples: int, tries: int) -> None:
+    """The ceiling of every sound cut that judges the task's poses one at a time.
+
+    The cuts of :mod:`flexauto.synthesis.search` (reach, wrist reach, tcp collision) and the
+    ones proposed beside them (static torque lower bounds, orientation rank, collisions that
+    hold for every joint value) all show that at some waypoint *no* configuration reaches the
+    pose free of collision within the static torque limits. A survivor that has such a
+    configuration at every waypoint can be removed by none of them, whatever its own IK branch
+    does later (most survivors fail because the one branch the kinematic stage follows collides
+    or loses the path). For each survivor and waypoint this tries multi-start IK (the last
+    waypoint's free configuration, the ``tries`` nearest seed-table samples and ``tries``
+    uniform draws inside the joint limits) until a reaching configuration passes the collision
+    rules and the static torques; the survivors where every waypoint has one bound the ratio
+    any pose-wise cut can reach from above (finding fewer only for want of IK starts).
+    """
+    task = SynthesisTask.from_files(*DOOR)
+    lib = ModuleSet.load("improv_kit", ee="pen").library
+    t = time.perf_counter()
+    free, stuck = 0, {"unreached": 0, "collides": 0, "static": 0}
+    for names in kept:
+        asm = Assembly.from_names(names, lib)
+        arm = CandidateArm.for_task(asm, task)
+        ik = IKSolver(arm, task.free_tool_axis, table_size=4096, seed=1)
+        sm = SceneModel.build(asm, task.scene_xml, task.base_pose, task.collision_bodies,
+                              task.frames, collision_only=True)  # fmt: skip
+        data, pdata = mujoco.MjData(sm.model), arm.robot.model.createData()
+        rng = np.random.default_rng(1)
+        lo = arm.robot.model.lowerPositionLimit[arm.arm]
+        hi = arm.robot.model.upperPositionLimit[arm.arm]
+        last: list[np.ndarray] = []
+        for step in (int(s) for s in task.waypoint_indices):
+            target, why = task.pose(step), "unreached"
+            starts = [*last, *ik.seeds(target, tries), *rng.uniform(lo, hi, (tries, lo.size))]
+            last = []
+            for q0 in starts:
+                res = ik.solve(target, q0, max_iter=200)
+                if not res.success:
+                    continue
+                q = arm.full_path(res.q[None], np.zeros(1, dtype=bool))[0]
+                if find_collision(sm, q, data):
+                    why = "collides" if why == "unreached" else why
+                    continue
+                if np.any(np.abs(static_torques(arm, task, q, step, pdata)) > arm.peak_torque):
+                    why = "static"
+                    continue
+                last = [res.q]
+                break
+            if not last:
+                stuck[why] += 1
+                break
+        free += bool(last)
+    n = max(len(kept), 1)
+    print(f"pose-wise ceiling: {free} of {len(kept)} door survivors have, at every one of the "
+          f"{len(task.waypoint_indices)} waypoints, a configuration that reaches the pose free "
+          f"of collision within the static torque limits ({tries} table + {tries} random IK "
+          f"starts per waypoint); of the rest, the first waypoint without one: "
+          + ", ".join(f"{k} {v}" for k, v in stuck.items())
+          + f" | no sound cut that judges poses one at a time removes those {free}: at best "
+          f"{samples / max(free, 1):.1f}x fewer (today's cuts {samples / n:.1f}x; target >= "
+          f"10x) | {time.perf_counter() - t:.0f} s | {_load()}")  # fmt: skip
 
 
 class _NoRest:
@@ -422,7 +493,7 @@ def full_kit(budget: float, workers: int) -> None:
 
     twins = library_twins(kit.library)
 
-    def groups():  # type: ignore[no-untyped-def]
+    def groups() -> Iterator[tuple[tuple[str, ...], ...]]:
         """Consecutive twins together, as the pipeline sends them (run_state.groups)."""
         group: list[tuple[str, ...]] = []
         for names in search.stream():
@@ -436,11 +507,22 @@ def full_kit(budget: float, workers: int) -> None:
             yield tuple(group)
 
     done = 0
+    top: list[float] = []  # the 10 best durations so far, negated (a max-heap)
+    skip = [0, 0.0]  # feasible candidates the dominance bound would skip, their seconds
     for results in LocalExecutor(workers).map(evaluate_group_timed, ctx, groups()):
         for res, spent in results:
             done += 1
             key = getattr(res, "stage", "feasible")
             outcomes[key] = outcomes.get(key, 0) + 1
+            if isinstance(res, Candidate):
+                low = _velocity_bound(res, kit.library, task)
+                if len(top) == 10 and low > -top[0]:
+                    skip[0] += 1
+                    skip[1] += spent.get("time scaling", 0.0) + spent.get("dynamics", 0.0)
+                else:
+                    heapq.heappush(top, -float(res.metrics["duration"]))
+                    if len(top) > 10:
+                        heapq.heappop(top)
             for s, sec in spent.items():
                 times.setdefault(s, [0, 0.0])
                 times[s][0] += 1
@@ -460,8 +542,24 @@ def full_kit(budget: float, workers: int) -> None:
     print("  outcomes: " + ", ".join(f"{k} {v:,}" for k, v in sorted(outcomes.items())))
     for s, (n, sec) in times.items():
         print(f"  {s:>18}: {int(n):>6,} x, {sec:8.2f} s, {1e3 * sec / n:9.2f} ms each")
+    spent = sum(sec for _, sec in times.values())
+    print(f"  dominance after IK (the velocity-only bound of a candidate's IK path above the "
+          f"10th best duration so far: time scaling and dynamics could be skipped with the top "
+          f"10 exact): {skip[0]} of {outcomes.get('feasible', 0)} feasible candidates, "
+          f"{skip[1]:.1f} s of the {spent:.1f} s the stages took (time-scaling failures not "
+          f"counted: {outcomes.get('time scaling', 0)})")  # fmt: skip
     print(f"door over improv_kit end to end: projected {projected / 3600:.1f} h for the whole "
           f"kit | target 120 s | ratio {projected / 120:.0f}x | {_load()}")  # fmt: skip
+
+
+def _velocity_bound(cand: Candidate, library: ModuleLibrary, task: SynthesisTask) -> float:
+    """A lower bound of the time scaling's duration from the candidate's IK path [s]: the
+    trajectory passes the waypoints in order within the enforced velocity limits, so the gap
+    between two waypoints takes at least its largest joint change over that joint's limit."""
+    assert cand.q_path is not None
+    arm = CandidateArm.for_task(Assembly.from_names(cand.names, library), task)
+    step = np.abs(np.diff(cand.q_path[:, arm.arm], axis=0)) / enforced_limits(arm)[0]
+    return float(step.max(axis=1).sum())
 
 
 def reduced(runs: int, workers: int) -> None:
@@ -477,7 +575,9 @@ def reduced(runs: int, workers: int) -> None:
         )
         kit = ModuleSet.load(inv, ee="pen")
         task = SynthesisTask.from_files(*DOOR)
-        walls, res, per_stage = [], None, {}
+        walls: list[float] = []
+        res = None
+        per_stage: dict[str, tuple[int, list[float]]] = {}
         for _ in range(runs):
             t = time.perf_counter()
             res = synthesize(task, kit, executor=LocalExecutor(workers))
@@ -486,9 +586,9 @@ def reduced(runs: int, workers: int) -> None:
                 per_stage.setdefault(stage, (n, []))[1].append(sec)
         assert res is not None
         for stage, (n, secs) in per_stage.items():
-            sec = float(np.median(secs))
-            each = f"{1e3 * sec / n:.2f} ms each" if n else "-"
-            print(f"  {stage:>18}: {n:>6,} x, {sec:8.2f} s median of {runs}, {each}")
+            med = float(np.median(secs))
+            each = f"{1e3 * med / n:.2f} ms each" if n else "-"
+            print(f"  {stage:>18}: {n:>6,} x, {med:8.2f} s median of {runs}, {each}")
         st = res.search
         bounded = PrunedSearch(kit, task).count_complete()
         wall = float(np.median(walls))
@@ -510,8 +610,11 @@ def main() -> None:
     ap.add_argument("--skip-full", action="store_true")
     ap.add_argument("--survivors", type=int, default=300)
     ap.add_argument("--probes", type=int, default=20000)
+    ap.add_argument("--oracle", type=int, default=0, help="IK starts per waypoint (0: skip)")
     args = ap.parse_args()
     kept = enumeration(args.samples, args.runs)
+    if args.oracle > 0:
+        pose_oracle(kept[: args.survivors], args.samples, args.oracle)
     if args.survivors > 0 and args.probes > 0:
         stages, twinned = survivors(kept[: args.survivors], args.samples)
         tree = whole_walk(args.probes)
