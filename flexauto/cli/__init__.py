@@ -86,6 +86,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     command and asking for a report, exit 1, with the traceback only under ``--debug``
     (accepted anywhere on the command line, or ``FLEXAUTO_DEBUG=1``).
     """
+    # No command renders with MuJoCo: its import then skips loading glfw (~0.06 s of every
+    # start); an MUJOCO_GL the user set is kept.
+    os.environ.setdefault("MUJOCO_GL", "disable")
     args_list = list(sys.argv[1:] if argv is None else argv)
     cut = args_list.index("--") if "--" in args_list else len(args_list)
     debug = "--debug" in args_list[:cut] or os.environ.get("FLEXAUTO_DEBUG", "") not in ("", "0")
