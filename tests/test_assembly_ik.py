@@ -212,22 +212,31 @@ def _reference_lm(arm: ArmModel, target: SE3, q0: np.ndarray, tool: np.ndarray, 
 
 
 @pytest.mark.parametrize(
-    ("sequence", "press"), [(SEQ, 0.0), (SEQ, 30.0), ("improv:1,21,14,22,6,23,15,101", 0.0)]
+    ("sequence", "press", "scaled"),
+    [
+        (SEQ, 0.0, True),
+        (SEQ, 30.0, True),
+        (SEQ, 0.0, False),
+        ("improv:1,21,14,22,6,23,15,101", 0.0, True),
+    ],
 )
 def test_tuned_loop_takes_the_steps_of_the_plain_reference(
-    sequence: str, press: float, improv
+    sequence: str, press: float, scaled: bool, improv
 ) -> None:
-    """The tuned loop (fused normal equations, preallocated buffers, held joints from H, the
+    """The tuned loops (fused normal equations, preallocated buffers, held joints from H, the
     arm vector passed to pinocchio as is when there is no tool joint) against the plain
     reference above: the same steps, so the same success and solution (and step count).
-    The pen pressed by 30 N slides its tool joint 2 cm: tool values in the loop's model units."""
+    The pen pressed by 30 N slides its tool joint 2 cm: tool values in the loop's model units.
+    ``scaled``: the common case's own loop (``PoseIK._solve_pose``); off, the general loop
+    with the weights applied each iteration."""
     if sequence.startswith("improv:"):
         arm = ArmModel.from_assembly(Assembly.from_string(sequence[7:], improv))
     else:
         arm = ArmModel.from_assembly(Assembly.from_string(sequence))
     tool = arm.tool_q(False, press)
     assert press == 0.0 or np.abs(tool).max() > 0.01
-    ik = PoseIK(arm, max_iter=80, q_tool=tool)
+    ik = PoseIK(arm, max_iter=80, q_tool=tool, scale_lengths=scaled)
+    assert ik._plain == scaled  # the loop under test
     table = SeedTable(ik, 2048, seed=5)
     rng = np.random.default_rng(8)
     held = successes = 0

@@ -28,8 +28,10 @@ equations and their right-hand side at once; LAPACK's ``dposv`` solves (a
 rejected or the final, converged point forms no normal equations). The full-pose loop runs on
 a copy of the model with its lengths divided by ``w``, whose plain residual is the weighted
 one (divided by ``w``): no weighting per iteration. Buffers are preallocated and the limit
-test runs on Python floats. ``tests/test_assembly_ik.py`` checks the loop step for step
-against a plain reference implementation.
+test runs on Python floats. That common case (the full pose, 6 or more arm joints, no
+prismatic arm joint) runs in a loop of its own, without the branches of the others (the
+tool axis, ``Jlog6``, per-iteration weights): the same steps. ``tests/test_assembly_ik.py``
+checks both loops step for step against a plain reference implementation.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ _fk, _joint_jacobians, _place, _frame_jacobian = (
     pin.updateFramePlacement,
     pin.getFrameJacobian,
 )
-_log6, _jlog6, _dot, _dposv = pin.log6, pin.Jlog6, np.dot, lapack.dposv
+_log6, _jlog6, _dot, _dposv, _subtract = pin.log6, pin.Jlog6, np.dot, lapack.dposv, np.subtract
 
 
 class IKResult(NamedTuple):
@@ -193,6 +195,8 @@ class PoseIK:
         # Jlog6(e) e = e: with 6 or more arm joints (J of full row rank) the Gauss-Newton
         # step of J_local is that of Jlog6 J_local; below 6 the least-squares metrics differ
         self._jlog = arm.n < 6
+        # the common case, in a loop of its own: full pose, scaled model, LOCAL J
+        self._plain = not (self.free_axis or self._jlog or self._wrow is not None)
 
     def _scaled_model(self, arm: ArmModel, scale: bool) -> None:
         """The model the full-pose loop runs on: every length divided by ``w``.
@@ -308,6 +312,8 @@ class PoseIK:
             rotation_tol: Orientation (or tool-axis) tolerance [rad].
         """
         Md, q = self._begin(target, q0, q_tool)
+        if self._plain:
+            return self._solve_pose(Md, q, max_iter, position_tol, rotation_tol)
         free_axis, jlog = self.free_axis, self._jlog
         m, d, fid, wrow = self._kin_model, self._kin_data, self._fid, self._wrow
         lo_l, hi_l, cols, direct = self._lower_l, self._upper_l, self._cols, self._direct
@@ -377,9 +383,10 @@ class PoseIK:
             diag += lam - lam_in
             lam_in = lam
             _, dq, info = _dposv(A, b)
-            q = qa - dq
+            q = _subtract(qa, dq, out=dq)  # (dq's buffer is new each time: q is the next trial)
             if info == 0:
-                for x, lo, hi in zip(q.tolist(), lo_l, hi_l, strict=True):
+                # equal lengths: zip's strict keyword alone costs a twentieth of a step
+                for x, lo, hi in zip(q.tolist(), lo_l, hi_l):  # noqa: B905
                     if x < lo or x > hi:  # a limit left
                         q = self._held_step(L, qa, q, lam)
                         break
@@ -388,6 +395,91 @@ class PoseIK:
         pos, ang = self._errors(e, aux)
         ok = pos <= position_tol and ang <= rotation_tol
         return IKResult(qa, ok, pos, ang, it)
+
+    def _solve_pose(
+        self,
+        Md: pin.SE3,
+        q: np.ndarray,
+        max_iter: int | None,
+        position_tol: float,
+        rotation_tol: float,
+    ) -> IKResult:
+        """:meth:`solve`'s loop for the common case (``_plain``: the full pose on the scaled
+        model with 6 or more arm joints): the same steps as the general loop, bit for bit,
+        with its branches for the other cases taken out and an accepted and a rejected trial
+        on paths of their own (about 1.07-1.10x a solve; ``tests/test_assembly_ik.py`` runs
+        both loops against the plain reference). ``Md`` is the target in the model's units,
+        ``q`` the clipped start.  # (n,)"""
+        m, d, fid = self._kin_model, self._kin_data, self._fid
+        lo_l, hi_l, cols, direct, qt = (
+            self._lower_l,
+            self._upper_l,
+            self._cols,
+            self._direct,
+            self._qt,
+        )
+        jcols = None if self._all_cols else cols
+        L = self._lin
+        GJ, Ge, Gt, G, H, A, b, diag = L.GJ, L.Ge, L.Gt, L.G, L.H, L.A, L.b, L.diag
+        cs = self._cost_scale
+        near = 0.5 * (position_tol * position_tol + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0 * cs
+        stall_cost, lam0 = _STALL_COST * cs, 1e-9 * cs
+        mu, cost = 1.0, math.inf
+        limit = self.max_iter if max_iter is None else max_iter
+        stall_iter = self._stall_iter
+        it, lam = 0, 0.0  # lam: the damping now on A's diagonal
+        qa, e, aux = q, q, None  # the accepted point, its residual and pose error
+        while True:
+            if direct:
+                _joint_jacobians(m, d, q)
+            else:
+                qt[cols] = q
+                _joint_jacobians(m, d, qt)
+            aux2 = Md.actInv(_place(m, d, fid))  # M_d⁻¹ M
+            e2 = _log6(aux2).vector
+            cost2 = 0.5 * float(e2.dot(e2))  # (a Python float: cheaper arithmetic below)
+            if cost2 < cost:  # accepted: converged, given up, or its normal equations formed
+                cost, qa, e, aux = cost2, q, e2, aux2
+                if it:
+                    mu *= 0.3
+                    if mu < 1e-3:
+                        mu = 1e-3
+                if it >= limit:
+                    break
+                if cost < near:
+                    pos, ang = self._errors(e, aux)
+                    if pos <= position_tol and ang <= rotation_tol:
+                        return IKResult(qa, True, pos, ang, it)
+                if it >= stall_iter and cost > stall_cost:
+                    break
+                it += 1
+                lam = mu * cost + lam0
+                J = _frame_jacobian(m, d, fid, _LOCAL)
+                GJ[:] = J if jcols is None else J[:, jcols]
+                Ge[:] = e
+                _dot(Gt, G, out=H)  # H = GᵀG, G = [J | e]: A, b and eᵀe at once
+                diag += lam
+            else:  # rejected: the accepted point's normal equations with more damping
+                mu *= 6.0
+                if mu > 1e6 or it >= limit:
+                    break
+                if it >= stall_iter and cost > stall_cost:
+                    break
+                it += 1
+                lam2 = mu * cost + lam0
+                diag += lam2 - lam
+                lam = lam2
+            _, dq, info = _dposv(A, b)
+            q = _subtract(qa, dq, out=dq)  # the next trial (in dq's buffer, new each time)
+            if info == 0:
+                for x, lo, hi in zip(q.tolist(), lo_l, hi_l):  # noqa: B905 (equal lengths)
+                    if x < lo or x > hi:  # a limit left
+                        q = self._held_step(L, qa, q, lam)
+                        break
+            else:
+                q = self._held_step(L, qa, q, lam)
+        pos, ang = self._errors(e, aux)
+        return IKResult(qa, pos <= position_tol and ang <= rotation_tol, pos, ang, it)
 
     def _begin(
         self, target: SE3, q0: npt.ArrayLike, q_tool: npt.ArrayLike | None

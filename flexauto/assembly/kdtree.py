@@ -78,12 +78,12 @@ class NearestTree:
 
     def nearest(self) -> int:
         """Index of the sample nearest to :attr:`point`."""
-        return int(self._order[self._tree.query(self._x)[1][0]])
+        return int(self._order[self._tree.query(self._x, sqr_dists=True)[1][0]])
 
     def nearest_k(self, k: int) -> np.ndarray:
         """Indices of the ``k`` samples nearest to :attr:`point`, nearest first.  # (k,)"""
         k = min(k, len(self.data))
-        return self._order[self._tree.query(self._x, k=k)[1].reshape(k)]
+        return self._order[self._tree.query(self._x, k=k, sqr_dists=True)[1].reshape(k)]
 
     def __len__(self) -> int:
         return len(self.data)
