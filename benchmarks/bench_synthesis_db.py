@@ -38,7 +38,7 @@
    the whole run's duration on 2 cores (the walk is serial in the parent process). The
    ``--budget`` run of 3. projects from the first subtrees of a depth-first walk, which are
    not typical.
-7. The ceiling of pose-wise cuts (``--oracle TRIES``, off by default: about 5 min at 64):
+7. The ceiling of pose-wise cuts (``--oracle TRIES``, default 64: about 30 s; 0 skips it):
    the door survivors of 1. that have, at every waypoint, a configuration reaching the pose
    free of collision within the static torque limits (multi-start IK); no sound cut that
    judges the poses one at a time can remove those, so the ratio of 1. cannot pass
@@ -336,13 +336,15 @@ def pose_oracle(kept: list[tuple[str, ...]], samples: int, tries: int) -> None:
                 break
         free += bool(last)
     n = max(len(kept), 1)
+    lo, hi = _wilson(free, samples)
     print(f"pose-wise ceiling: {free} of {len(kept)} door survivors have, at every one of the "
           f"{len(task.waypoint_indices)} waypoints, a configuration that reaches the pose free "
           f"of collision within the static torque limits ({tries} table + {tries} random IK "
           f"starts per waypoint); of the rest, the first waypoint without one: "
           + ", ".join(f"{k} {v}" for k, v in stuck.items())
           + f" | no sound cut that judges poses one at a time removes those {free}: at best "
-          f"{samples / max(free, 1):.1f}x fewer (today's cuts {samples / n:.1f}x; target >= "
+          f"{samples / max(free, 1):.1f}x fewer (95 % {1 / hi:.1f}-{1 / max(lo, 1e-12):.1f}x; "
+          f"today's cuts {samples / n:.1f}x; target >= "
           f"10x) | {time.perf_counter() - t:.0f} s | {_load()}")  # fmt: skip
 
 
@@ -610,7 +612,7 @@ def main() -> None:
     ap.add_argument("--skip-full", action="store_true")
     ap.add_argument("--survivors", type=int, default=300)
     ap.add_argument("--probes", type=int, default=20000)
-    ap.add_argument("--oracle", type=int, default=0, help="IK starts per waypoint (0: skip)")
+    ap.add_argument("--oracle", type=int, default=64, help="IK starts per waypoint (0: skip)")
     args = ap.parse_args()
     kept = enumeration(args.samples, args.runs)
     if args.oracle > 0:

@@ -135,6 +135,15 @@ relabellings are streamed with it, its eliminations named for each (their reason
 twins' body names). Streamed set, counts and names equal those of the walk over every
 relabelling (tested); only the order differs: relabellings come together.
 
+**What no further cut of this kind can do** (``benchmarks/bench_synthesis_db.py --oracle``).
+Each cut above shows that at some waypoint no configuration reaches the pose free of
+collision within the limits; so does any cut judged pose by pose (a static-torque lower
+bound, an orientation-rank argument, a collision that holds for every joint value). On the
+IMPROV door, 185 of the 232 survivors of 2,000 uniform samples have such a configuration at
+every one of the 108 waypoints (multi-start IK found one), so no such cut removes them: the
+ratio to the rules alone cannot pass about 10.8x that way (today 8.6x). They fail later
+because the one branch the kinematic stage keeps collides or loses the path.
+
 Funnel accounting: a cut subtree is charged to the cut that removed it in the walk (the
 bounds first, then rest collision for the subtree, then wrist reach and tcp collision for
 the node itself); each charged candidate really fails that stage (the tests check it
