@@ -39,6 +39,23 @@ def test_child_gives_the_parents_bytes(prepare: bool) -> None:
     assert data == png(FIGURE)
 
 
+@pytest.mark.parametrize("right", [True, False])
+def test_the_guess_drawn_ahead_is_sent_only_when_right(right: bool) -> None:
+    final = FIGURE if right else FIGURE._replace(left=(9_864_100, 83, 76, 5, 4))
+    with FunnelPainter() as painter:
+        painter.prepare(FIGURE)
+        painter.ask(final)
+        assert painter.result() == png(final)
+
+
+def test_a_guess_that_cannot_be_drawn_is_left_alone() -> None:
+    bad = FunnelFigure(labels=("orderings", "rules"), left=(10,), title="mismatched rows")
+    with FunnelPainter() as painter:
+        painter.prepare(bad)
+        painter.ask(FIGURE)
+        assert painter.result() == png(FIGURE)
+
+
 def test_without_a_child_the_parent_draws() -> None:
     with FunnelPainter(fork=False) as painter:
         assert painter._child is None

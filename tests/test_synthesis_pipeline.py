@@ -6,6 +6,7 @@ import itertools
 import json
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import mujoco
 import numpy as np
@@ -15,6 +16,7 @@ from flexauto.assembly.mjcf import compile_spec, place_in_scene
 from flexauto.assembly.robot_dir import load_robot
 from flexauto.cli import main
 from flexauto.geometry import quat_to_matrix
+from flexauto.synthesis.funnel_png import FunnelFigure, png
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
 from flexauto.synthesis.timing import REST_SPEED
 
@@ -272,3 +274,9 @@ def test_closed_loop_stage_in_the_twin(door_run: Path, tmp_path: Path) -> None:
     assert "closed-loop tracking error" in tight["eliminated"][first]["reason"]
     assert tight["best"] != first
     assert code == (0 if tight["best"] else 3)
+    # funnel.png is drawn by a child that guessed the best tracks: right for door_run, wrong
+    # for the tight run; either way the bytes are those of the final funnel drawn here
+    for run, doc_ in ((door_run, doc), (out, tight)):
+        rows = [SimpleNamespace(**f) for f in doc_["funnel"]]
+        figure = FunnelFigure.of(rows, SimpleNamespace(**doc_["search"]))  # type: ignore[arg-type]
+        assert (run / "funnel.png").read_bytes() == png(figure)

@@ -21,6 +21,8 @@ from flexauto.files import float_in_range, int_in_range
 if TYPE_CHECKING:
     from flexauto.modules.sets import ModuleSet
     from flexauto.synthesis.funnel_png import FunnelPainter
+    from flexauto.synthesis.result import FunnelRow
+    from flexauto.synthesis.search import SearchStats
     from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["EXIT_INFEASIBLE", "load_inventory", "register"]
@@ -210,17 +212,11 @@ def _synthesize_into(
     executor = make_executor(args.executor, args.workers, args.address)
     journal = Path(f"{args.out}.partial.jsonl")
     with StageProgress(enabled=not args.quiet) as progress:
-
-        def update(stage: str, entered: int, survived: int) -> None:
-            progress.update(stage, entered, survived)
-            if painter is not None and stage == "settled" and entered >= survived:
-                painter.prepare()  # every candidate settled: matplotlib now, on the idle core
-
         result = synthesize(
-            task, module_set, args.objective, executor, update,
+            task, module_set, args.objective, executor, progress.update,
             closed_loop=args.closed_loop, tolerance=args.tolerance * 1e-3,
             journal=journal, resume=args.resume, time_limit=args.time_limit,
-            contexts=others,
+            contexts=others, before_closed_loop=_funnel_guess(painter, args.closed_loop),
         )  # fmt: skip
     write_outputs(result, task, module_set, out.path, painter)
     counts = " -> ".join(str(f.survived) for f in result.funnel)
@@ -244,6 +240,26 @@ def _synthesize_into(
     else:
         journal.unlink(missing_ok=True)  # the run finished: nothing to resume
     return 0 if result.best is not None else EXIT_INFEASIBLE
+
+
+def _funnel_guess(
+    painter: FunnelPainter | None, closed_loop: int
+) -> Callable[[list[FunnelRow], SearchStats], None] | None:
+    """What synthesis calls before its closed-loop stage: ``painter`` imports matplotlib and
+    draws the funnel as it is, plus the closed-loop row when the best tracks (the usual
+    outcome; any other is drawn when asked), while the parent runs the closed loop."""
+    if painter is None:
+        return None
+    from flexauto.synthesis.closed_loop import ClosedLoopStage
+    from flexauto.synthesis.funnel_png import FunnelFigure
+    from flexauto.synthesis.result import FunnelRow
+
+    def guess(funnel: list[FunnelRow], search: SearchStats) -> None:
+        n = funnel[-1].survived
+        rows = [*funnel, FunnelRow(ClosedLoopStage.name, n, 0, n)] if closed_loop and n else funnel
+        painter.prepare(FunnelFigure.of(rows, search))
+
+    return guess
 
 
 def _task_tool(config: Path | None) -> str | None:

@@ -5,8 +5,10 @@ and 0.14 s to draw, at the very end of ``flexauto synthesize``, when the other c
 :class:`FunnelPainter` forks a small child when the command starts (before the heavy
 imports, so the fork is cheap); told to :meth:`~FunnelPainter.prepare` -- when the last
 candidate is settled, before the closed-loop stage, which runs in the parent -- the child
-imports matplotlib on the other core; sent the figure's :class:`FunnelFigure` it draws the
-PNG and sends its bytes back while the parent writes the other outputs. The bytes are those
+imports matplotlib on the other core and draws the figure as it will probably be (the funnel
+so far, the best assembly tracking in the closed loop); sent the final :class:`FunnelFigure`
+it sends that PNG's bytes back at once when the guess was right, or draws it, while the
+parent writes the other outputs. The bytes are those
 :func:`png` gives in the parent (same function, same library); when the child cannot be
 forked or fails, the parent draws the figure itself.
 """
@@ -19,9 +21,14 @@ import math
 import multiprocessing
 import os
 import sys
+from collections.abc import Sequence
 from multiprocessing.connection import Connection
 from types import TracebackType
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+if TYPE_CHECKING:
+    from flexauto.synthesis.result import FunnelRow
+    from flexauto.synthesis.search import SearchStats
 
 __all__ = ["FunnelFigure", "FunnelPainter", "png"]
 
@@ -40,6 +47,16 @@ class FunnelFigure(NamedTuple):
     labels: tuple[str, ...]
     left: tuple[int, ...]
     title: str
+
+    @classmethod
+    def of(cls, rows: Sequence[FunnelRow], search: SearchStats) -> FunnelFigure:
+        """The figure of the funnel ``rows`` and the tree search's counts."""
+        cuts = ", ".join(f"{k} {v:,}" for k, v in search.cuts.items() if v)
+        return cls(
+            labels=("orderings", *(f.stage for f in rows)),
+            left=(rows[0].entered, *(f.survived for f in rows)),
+            title=f"funnel: {search.explored:,} tree nodes explored; cuts: {cuts or 'none'}",
+        )
 
 
 def _count_label(v: float, _pos: object = None) -> str:
@@ -110,11 +127,13 @@ class FunnelPainter:
             theirs.close()
         self._conn, self._child = ours, child
 
-    def prepare(self) -> None:
-        """Let the child import matplotlib now (once; later calls do nothing)."""
+    def prepare(self, guess: FunnelFigure | None = None) -> None:
+        """Let the child import matplotlib now and draw ``guess``, the figure as it will
+        probably be (once; later calls do nothing): asked that same figure, the child
+        answers at once."""
         if not self._prepared:
             self._prepared = True
-            self._send(_PREPARE)
+            self._send((_PREPARE, guess))
 
     def ask(self, figure: FunnelFigure) -> None:
         """Have the child draw ``figure``; :meth:`result` gives the PNG."""
@@ -170,18 +189,22 @@ def _serve(conn: Connection, parents: Connection) -> None:
     (an error is sent as a string: the parent then draws); ``None`` or a closed pipe: stop."""
     parents.close()  # the parent's end: EOF here once the parent closes its end or exits
     sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (the child exits next)
+    drawn: tuple[FunnelFigure, bytes] | None = None  # the guess and its PNG
     while True:
         try:
             message = conn.recv()
         except (EOFError, OSError):
             return
-        if message == _PREPARE:
+        if isinstance(message, tuple) and message[:1] == (_PREPARE,):
             _prepare()
+            guess = message[1]
+            with contextlib.suppress(Exception):  # a bad guess is drawn again when asked
+                drawn = None if guess is None else (guess, png(guess))
             continue
         if not isinstance(message, FunnelFigure):  # None: stop
             return
         try:
-            conn.send(png(message))
+            conn.send(drawn[1] if drawn is not None and drawn[0] == message else png(message))
         except Exception as exc:  # the parent draws it then
             conn.send(f"{type(exc).__name__}: {exc}")
         return

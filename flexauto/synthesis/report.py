@@ -138,14 +138,7 @@ def timings_json(result: SynthesisResult) -> dict[str, Any]:
 
 def funnel_inputs(result: SynthesisResult) -> FunnelFigure:
     """What ``funnel.png`` shows: candidates left after each stage, tree nodes and cuts."""
-    rows = result.funnel
-    st = result.search
-    cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items() if v)
-    return FunnelFigure(
-        labels=("orderings", *(f.stage for f in rows)),
-        left=(rows[0].entered, *(f.survived for f in rows)),
-        title=f"funnel: {st.explored:,} tree nodes explored; cuts: {cuts or 'none'}",
-    )
+    return FunnelFigure.of(result.funnel, result.search)
 
 
 def funnel_figure(result: SynthesisResult, path: Path) -> Path:
