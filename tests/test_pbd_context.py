@@ -15,8 +15,9 @@ from flexauto.demos import DemoSet
 from flexauto.demos.taskfamily import TaskFamily
 from flexauto.errors import PbdError
 from flexauto.geometry import qmul
-from flexauto.pbd.context import RADIUS, FrameContext, anchors, tool_vectors
-from flexauto.pbd.frames import TaskFrame
+from flexauto.pbd import context
+from flexauto.pbd.context import GRID, RADIUS, FrameContext, anchors, tool_vectors
+from flexauto.pbd.frames import TaskFrame, frames_from_poses
 from flexauto.pbd.model import TaskModel
 
 
@@ -87,6 +88,38 @@ def test_nothing_to_condition_on() -> None:
     X2 = rng.normal(size=(2, 20, 8))
     two = [[_frame(rng), _frame(rng)]] * 2
     assert FrameContext.fit(X2, np.repeat(np.arange(2), 10), two) is None  # nobody to leave out
+
+
+def test_remembered_estimate_gives_the_same_context(reach, monkeypatch) -> None:
+    """The data-only part is remembered (context._MEMO): a second fit on the same data, with
+    another GMR mean, is the fresh fit's arrays bit for bit, with only the offset moved;
+    editing one context's arrays leaves the remembered estimate alone; other data or another
+    setting of the module is estimated afresh."""
+    _, demos, model = reach
+    X, frames = model.data, [frames_from_poses(d.frames, demos.frame_names) for d in demos.demos]
+    ids = np.repeat(np.arange(len(demos)), X.shape[1] // len(demos))
+    gmr = model.gmm.regress(np.linspace(0.0, 1.0, GRID))[0]
+    context._MEMO.clear()
+    fresh = FrameContext.fit(X, ids, frames, gmr)
+    assert fresh is not None and len(context._MEMO) == 1
+    fresh.gains[:] = 0.0  # a caller's edit
+    again = FrameContext.fit(X, ids, frames, gmr)
+    moved = FrameContext.fit(X, ids, frames, gmr + 0.01)
+    context._MEMO.clear()
+    ref = FrameContext.fit(X, ids, frames, gmr)
+    assert again is not None and moved is not None and ref is not None
+    for f in ("phase", "anchor_mean", "gains", "explained", "offset"):
+        assert np.array_equal(getattr(again, f), getattr(ref, f)), f
+    assert np.abs(ref.gains).max() > 0.1  # the edit did not reach the remembered gains
+    assert np.array_equal(moved.gains, ref.gains)
+    assert np.abs(moved.offset[..., 0, :] - ref.offset[..., 0, :] + 0.01).max() < 1e-9
+    other = FrameContext.fit(X[:, ids < 4], ids[ids < 4], frames[:4], gmr)  # 4 of 5: new
+    assert other is not None and not np.array_equal(other.gains, ref.gains)
+    assert len(context._MEMO) == 2
+    monkeypatch.setattr(context, "INTERCEPT_REG", 1e12)  # no intercept: another estimate
+    flat = FrameContext.fit(X, ids, frames, gmr)
+    assert flat is not None and len(context._MEMO) == 3
+    assert not np.array_equal(flat.offset, ref.offset)
 
 
 @pytest.fixture(scope="module")

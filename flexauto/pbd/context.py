@@ -58,17 +58,29 @@ insensitive: :data:`INTERCEPT_REG` 0.001-0.1 and :data:`ALONG_REG` 10-100 give t
 cases within 0.1 mm; an intercept penalised only isotropically (no :data:`ALONG_REG`) is not:
 11.6 mm at 0.01, 2.5 mm at 0.1, 5.4 mm at 1.
 
-The intercept costs the shipped pick-and-place 0.05 mm: fitted at every phase it moves the mean
-by those nine demonstrations' timing where nothing needs it, and ``flexauto demo`` places the
-cube to 0.27 mm in a 5.87 s ranked task, against 0.22 mm and 5.74 s without an intercept.
-Taking it only where the held-out error needs it (a candidate of :func:`_ridge_loo` beside the
-frames, counted as two frames in the parsimony order) gave 0.21 mm and 5.66 s, the family
-with 6 demonstrations within 3.2 mm worst (seeds 3-14; 3.1 mm with the intercept everywhere),
-but was rejected: with 5 demonstrations of ``place`` (4 Gaussians, seeds 0-5, 8 new situations
-each) the worst path was 8.2 mm and the worst start/end 6.3 mm, against 3.7 mm and 2.0 mm with
-the intercept everywhere, and the held-out folds (fitted on 5 of 6) then misjudge the tube.
-Counted as half a frame the pick-and-place held-out choice of Gaussians flips from 4 to 8
-(scores within 6 %) and the demo places to 0.32 mm in 5.96 s.
+The intercept and the shipped pick-and-place placement: ``flexauto demo``'s figure (where the
+twin sets the cube down, 0.26 mm in a 5.82 s ranked task today) does not measure the
+intercept, nor the task model's accuracy (``python tools/measure_placement.py
+--no-intercept``). The intercept moves the reproduced tcp at the grip edges by 0.02 mm
+(against ``task.toml``'s event poses: grasp 1.16 / 1.14 mm, release 0.61 / 0.60 mm, path to
+the generating motion 1.01 / 0.99 mm, with / without; over 24 new situations of the scene's
+generator the median path is 1.06 / 1.12 mm). The placement follows the trajectory one to one
+(the release moved 0.5 mm along x or y moves it 0.50 mm; the grasp moved 0.5 mm along y, 0.40
+mm), but the cube also slides about 0.6 mm in the gripper during the transit, by an amount
+that depends on the robot and the time law: on today's best robot the trajectory with and
+without the intercept place 0.26 / 0.27 mm (ranked timing; 0.29 / 0.25 mm at the
+trajectory's own), on the robot synthesis ranks first without the intercept (6.06 s) 0.57 /
+0.63 mm (0.88 / 0.91 mm), and a trajectory corrected to pass exactly through both event
+poses places 0.69 mm. So the 0.22 mm measured before the
+intercept (0.217 mm / 5.742 s, against 0.2695 mm / 5.867 s with it, before the IK step
+change of 2cdd3d6) was which robot the ranking happened to pick and how its slip cancelled the
+demonstrations' noise, not the intercept's doing; the 0.108 mm of z in every placement is
+the twin's resting contact depth. Taking the intercept only where the held-out error needs
+it (a candidate of :func:`_ridge_loo` beside the frames, counted as two frames in the
+parsimony order) was rejected on the family: with 5 demonstrations of ``place`` (4
+Gaussians, seeds 0-5, 8 new situations each) the worst path was 8.2 mm and the worst
+start/end 6.3 mm, against 3.7 mm and 2.0 mm with the intercept everywhere, and the held-out
+folds (fitted on 5 of 6) then misjudge the tube.
 
 Steps of the design, each measured the same way on 2 seeds (median whole-path RMS, reach / arc /
 place / press): gains fitted at equal phases, on the full residual: 3.7 / 2.6 / 8.3 / 5.2;
@@ -94,13 +106,20 @@ orientation ends 10-80 deg.
 Explainable: :meth:`FrameContext.summary` (``model.report["context_explained"]``) says per
 frame how much of its spread the other frames explain and over which phases; the leave-one-out
 choice of the frames followed is made with a parsimony margin (:data:`PARSIMONY`). Cost: one
-pass over the demonstrations after EM (a few ms per frame).
+pass over the demonstrations after EM, tens to hundreds of ms per frame; all but the offset
+depends on the demonstrations only, so it is remembered (:func:`_estimate`) and the held-out
+choice of the Gaussian count, which fits every fold for every count, estimates each fold once
+(a 6-demonstration ``place`` task: fit and validate 7.7 -> 4.0 s CPU; the pick-and-place
+set 3.0 -> 2.0 s; the models are the same bit for bit).
 """
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -272,35 +291,14 @@ class FrameContext:
         P, D = X.shape[0], len(frames)
         if P < 2 or D < 3:
             return None
-        s = np.linspace(0.0, 1.0, GRID)
-        means, gains, explained, offsets, intercepts = [], [], [], [], []
-        for j in range(P):
-            V = np.stack([tool_vectors(_at_phases(X[j, ids == n], s)) for n in range(D)])
-            dV = np.gradient(V, s, axis=1)  # (D, S, 4, 3)
-            W = _across_path(dV)  # (D, S, 4, 3, 3)
-            R0 = ALONG_REG * (np.eye(3) - _across_path(dV.mean(axis=0)))  # (S, 4, 3, 3)
-            Vbar = V.mean(axis=0)
-            V -= Vbar  # (D, S, 4, 3)
-            offsets.append(
-                np.zeros_like(Vbar) if regressed is None else Vbar - tool_vectors(regressed[j])
-            )
-            C = np.stack([anchors(f, j) for f in frames])  # (D, 3, m)
-            means.append(C.mean(axis=0))
-            C = C - means[-1]
-            fits = [_ridge_loo(C, V[:, :, v], W[:, :, v], R0[:, v]) for v in range(4)]
-            g = np.stack([g for g, _ in fits], axis=1)  # (S, 4, m + 3)
-            gains.append(g[..., :-3])
-            intercepts.append(g[..., -3:])
-            err = np.stack([e for _, e in fits], axis=1)  # (S, 4)
-            tot = np.maximum(np.einsum("nsvr,nsvrq,nsvq->sv", V, W, V), 1e-300)  # (S, 4)
-            explained.append(
-                np.stack([1 - err[:, 0] / tot[:, 0], 1 - err[:, 1:].sum(1) / tot[:, 1:].sum(1)], 1)
-            )
-        smooth = _smoother(s)
+        est = _estimate(X, ids, frames)
+        offsets = [
+            np.zeros_like(v) if regressed is None else v - tool_vectors(regressed[j])
+            for j, v in enumerate(est.vbar)
+        ]
         return cls(
-            s, np.stack(means), smooth(np.stack(gains)),
-            smooth(np.clip(np.stack(explained), 0.0, 1.0)),
-            np.stack(offsets) + smooth(np.stack(intercepts)),
+            est.phase.copy(), est.anchor_mean.copy(), est.gains.copy(), est.explained.copy(),
+            np.stack(offsets) + est.intercepts,
         )  # fmt: skip
 
     def condition(
@@ -365,6 +363,82 @@ class FrameContext:
     def __repr__(self) -> str:
         P, S, _, m = self.gains.shape
         return f"FrameContext(frames={P}, phases={S}, anchors={m})"
+
+
+class _Estimate(NamedTuple):
+    """What :meth:`FrameContext.fit` estimates from the demonstrations alone (not from the GMR
+    mean): the same for every Gaussian count fitted on one set of demonstrations."""
+
+    phase: np.ndarray  # (S,)
+    anchor_mean: np.ndarray  # (P, 3, m)
+    gains: np.ndarray  # smoothed  # (P, S, 4, m)
+    explained: np.ndarray  # smoothed  # (P, S, 2)
+    vbar: np.ndarray  # the demonstrations' phase-aligned mean tool vectors  # (P, S, 4, 3)
+    intercepts: np.ndarray  # smoothed  # (P, S, 4, 3)
+
+
+_MEMO: OrderedDict[bytes, _Estimate] = OrderedDict()
+MEMO_SIZE = 64  # estimates remembered (tens of kB each)
+
+
+def _estimate(X: np.ndarray, ids: np.ndarray, frames: Sequence[Sequence[TaskFrame]]) -> _Estimate:
+    """The gains, explained shares, mean vectors and intercepts of :meth:`FrameContext.fit`,
+    remembered by a digest of the data, ids, frames and this module's settings (read-only
+    arrays).
+
+    The held-out choice of the Gaussian count fits every fold for every count, and this part
+    does not depend on the count: the pick-and-place set's ``learn`` makes 5 distinct estimates
+    for 19 context fits, a 6-demonstration ``place`` task 4 for 13.
+    """
+    h = hashlib.blake2b(digest_size=20)
+    settings = (RADIUS, GRID, PARSIMONY, SLOW, SMOOTH, INTERCEPT_REG, ALONG_REG)
+    for a in (
+        np.array(settings),
+        _STRENGTHS,
+        X,
+        ids,
+        *(np.r_[f.A.ravel(), f.b] for fs in frames for f in fs),
+    ):
+        h.update(str(a.shape).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    key = h.digest()
+    if key in _MEMO:
+        _MEMO.move_to_end(key)
+        return _MEMO[key]
+    P, D = X.shape[0], len(frames)
+    s = np.linspace(0.0, 1.0, GRID)
+    means, gains, explained, vbars, intercepts = [], [], [], [], []
+    for j in range(P):
+        V = np.stack([tool_vectors(_at_phases(X[j, ids == n], s)) for n in range(D)])
+        dV = np.gradient(V, s, axis=1)  # (D, S, 4, 3)
+        W = _across_path(dV)  # (D, S, 4, 3, 3)
+        R0 = ALONG_REG * (np.eye(3) - _across_path(dV.mean(axis=0)))  # (S, 4, 3, 3)
+        vbars.append(V.mean(axis=0))
+        V -= vbars[-1]  # (D, S, 4, 3)
+        C = np.stack([anchors(f, j) for f in frames])  # (D, 3, m)
+        means.append(C.mean(axis=0))
+        C = C - means[-1]
+        fits = [_ridge_loo(C, V[:, :, v], W[:, :, v], R0[:, v]) for v in range(4)]
+        g = np.stack([g for g, _ in fits], axis=1)  # (S, 4, m + 3)
+        gains.append(g[..., :-3])
+        intercepts.append(g[..., -3:])
+        err = np.stack([e for _, e in fits], axis=1)  # (S, 4)
+        tot = np.maximum(np.einsum("nsvr,nsvrq,nsvq->sv", V, W, V), 1e-300)  # (S, 4)
+        explained.append(
+            np.stack([1 - err[:, 0] / tot[:, 0], 1 - err[:, 1:].sum(1) / tot[:, 1:].sum(1)], 1)
+        )
+    smooth = _smoother(s)
+    est = _Estimate(
+        s, np.stack(means), smooth(np.stack(gains)),
+        smooth(np.clip(np.stack(explained), 0.0, 1.0)), np.stack(vbars),
+        smooth(np.stack(intercepts)),
+    )  # fmt: skip
+    for a in est:
+        a.setflags(write=False)
+    _MEMO[key] = est
+    while len(_MEMO) > MEMO_SIZE:
+        _MEMO.popitem(last=False)
+    return est
 
 
 def _smoother(phase: np.ndarray):
