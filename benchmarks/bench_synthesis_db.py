@@ -42,7 +42,9 @@
    the door survivors of 1. that have, at every waypoint, a configuration reaching the pose
    free of collision within the static torque limits (multi-start IK); no sound cut that
    judges the poses one at a time can remove those, so the ratio of 1. cannot pass
-   ``samples / that number`` by such cuts.
+   ``samples / that number`` by such cuts. Then how many survivors another branch of the
+   kinematic stage's starts would carry through the collision stage (it judges the first
+   complete one only).
 
 Run: ``python benchmarks/bench_synthesis_db.py [--budget 120] [--workers 2] [--runs 3]
 [--walk 10] [--samples 2000] [--survivors 300] [--probes 20000] [--oracle 64]``.
@@ -69,16 +71,16 @@ from flexauto.geometry import SE3
 from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination
-from flexauto.synthesis.collision import SceneModel, find_collision
+from flexauto.synthesis.collision import CollisionStage, SceneModel, find_collision
 from flexauto.synthesis.executor import LocalExecutor
 from flexauto.synthesis.expensive import CONTEXT_STAGES, evaluate_group_timed
 from flexauto.synthesis.ik import IKSolver
-from flexauto.synthesis.kinematic import static_torques
+from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques, track_path
 from flexauto.synthesis.pipeline import EvalContext, evaluate_timed, synthesize
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
 from flexauto.synthesis.timing import enforced_limits
-from flexauto.synthesis.twins import TwinClasses, library_twins, twin_key
+from flexauto.synthesis.twins import TwinClasses, library_twins, twin_key, twin_seed
 from flexauto.synthesis.wrist import WristPoses
 
 FIX = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "control"
@@ -346,6 +348,45 @@ def pose_oracle(kept: list[tuple[str, ...]], samples: int, tries: int) -> None:
           f"{samples / max(free, 1):.1f}x fewer (95 % {1 / hi:.1f}-{1 / max(lo, 1e-12):.1f}x; "
           f"today's cuts {samples / n:.1f}x; target >= "
           f"10x) | {time.perf_counter() - t:.0f} s | {_load()}")  # fmt: skip
+
+
+def other_branches(kept: list[tuple[str, ...]]) -> None:
+    """How many door survivors another of the kinematic stage's branches would carry through
+    the collision stage: the stage keeps the first of its starts whose branch is complete and
+    within the static torques, and the collision stage judges that branch only."""
+    task = SynthesisTask.from_files(*DOOR)
+    lib = ModuleSet.load("improv_kit", ee="pen").library
+    stage, collision = KinematicStaticStage(), CollisionStage()
+    closed = np.zeros(task.n_steps, dtype=bool) if task.grip is None else task.grip > 0.5
+    where = np.searchsorted(task.waypoint_indices, task.sample_indices)
+    first = task.pose(int(task.waypoint_indices[0]))
+    t = time.perf_counter()
+    tally: dict[str, int] = {}
+    for names in kept:
+        arm = CandidateArm.for_task(Assembly.from_names(names, lib), task)
+        ik = IKSolver(arm, task.free_tool_axis, stage.table_size, seed=twin_seed(names, lib))
+        data = arm.robot.model.createData()
+        verdicts = []  # collision verdicts of the complete, static-ok branches, in start order
+        for q0 in ik.seeds(first, stage.starts):
+            branch = track_path(ik, task, q0, stage.max_jump)
+            if not branch.complete:
+                continue
+            q_path = arm.full_path(branch.q, closed[task.waypoint_indices])
+            tau = [static_torques(arm, task, q_path[k], int(step), data)
+                   for k, step in zip(where, task.sample_indices, strict=True)]  # fmt: skip
+            if np.any(np.abs(tau) > arm.peak_torque):
+                continue
+            cand = Candidate(names, q_samples=q_path[where], q_path=q_path)
+            verdicts.append(not collision.check(cand, task, lib))
+        key = "every branch collides" if verdicts else "no branch"
+        if any(verdicts):
+            key = "kept branch free" if verdicts[0] else "another branch free"
+        tally[key] = tally.get(key, 0) + 1
+    print(f"door survivors' branches ({stage.starts} starts, complete and within the static "
+          f"torques, each through the collision stage): "
+          + ", ".join(f"{k} {v}" for k, v in sorted(tally.items()))
+          + f" | the stages keep the first branch only | {time.perf_counter() - t:.0f} s | "
+          f"{_load()}")  # fmt: skip
 
 
 class _NoRest:
@@ -617,6 +658,7 @@ def main() -> None:
     kept = enumeration(args.samples, args.runs)
     if args.oracle > 0:
         pose_oracle(kept[: args.survivors], args.samples, args.oracle)
+        other_branches(kept[: args.survivors])
     if args.survivors > 0 and args.probes > 0:
         stages, twinned = survivors(kept[: args.survivors], args.samples)
         tree = whole_walk(args.probes)
