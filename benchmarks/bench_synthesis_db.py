@@ -305,6 +305,7 @@ def pose_oracle(kept: list[tuple[str, ...]], samples: int, tries: int) -> None:
     lib = ModuleSet.load("improv_kit", ee="pen").library
     t = time.perf_counter()
     free, stuck = 0, {"unreached": 0, "collides": 0, "static": 0}
+    solve: list[float] = []
     for names in kept:
         asm = Assembly.from_names(names, lib)
         arm = CandidateArm.for_task(asm, task)
@@ -316,6 +317,10 @@ def pose_oracle(kept: list[tuple[str, ...]], samples: int, tries: int) -> None:
         lo = arm.robot.model.lowerPositionLimit[arm.arm]
         hi = arm.robot.model.upperPositionLimit[arm.arm]
         last: list[np.ndarray] = []
+        first = task.pose(int(task.waypoint_indices[0]))
+        t0 = time.perf_counter()  # the kinematic stage's first solve, as it runs it
+        ik.solve(first, ik.seeds(first, 1)[0], max_iter=100, precision=0.01)
+        solve.append(time.perf_counter() - t0)
         for step in (int(s) for s in task.waypoint_indices):
             target, why = task.pose(step), "unreached"
             starts = [*last, *ik.seeds(target, tries), *rng.uniform(lo, hi, (tries, lo.size))]
@@ -348,6 +353,12 @@ def pose_oracle(kept: list[tuple[str, ...]], samples: int, tries: int) -> None:
           f"{samples / max(free, 1):.1f}x fewer (95 % {1 / hi:.1f}-{1 / max(lo, 1e-12):.1f}x; "
           f"today's cuts {samples / n:.1f}x; target >= "
           f"10x) | {time.perf_counter() - t:.0f} s | {_load()}")  # fmt: skip
+    total = PrunedSearch(ModuleSet.load("improv_kit", ee="pen"), task).stats.total
+    left, each = total * free / samples, float(np.median(solve))
+    print(f"  so the whole kit leaves about {left:,.0f} candidates no pose-wise cut removes; "
+          f"one IK solve each (the kinematic stage's first, {1e3 * each:.2f} ms median) is "
+          f"{left * each:,.0f} s of CPU, {left * each / 2:,.0f} s on 2 cores (target 120 s "
+          f"end to end) | {_load()}")  # fmt: skip
 
 
 def other_branches(kept: list[tuple[str, ...]]) -> None:
