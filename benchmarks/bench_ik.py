@@ -8,7 +8,9 @@ solved by flexauto's IK core (seed table + adaptive LM, :mod:`flexauto.assembly.
 timor's C++ Jacobian IK (random restarts, self-collision checks off: IK alone). Every
 solution of both is checked by flexauto's FK (position < 1e-4 m, rotation < 1e-3 rad); the
 two models are first checked to agree. Prints per assembly one line: flexauto median and p90
-per solve, timor's, the ratios, success rates, and the load average.
+per solve, timor's, the ratios, success rates, and the load average; then where a first
+start's time goes (the seed look-up and the LM solve, timed apart, the solve by its number
+of LM trials) and the FK line.
 
 ``--baseline REV`` also times the IK core of git revision ``REV`` (its ``flexauto/assembly/ik.py``
 loaded beside today's, same table size and seed, same restarts as ``IKSolver.solve_seeded``),
@@ -67,6 +69,35 @@ def run_flexauto(ik: IKSolver, T: np.ndarray, starts: int) -> tuple[np.ndarray, 
         sec[k] = time.perf_counter() - t0
         q[k] = r.q
     return q, sec
+
+
+def breakdown_line(ik: IKSolver, T: np.ndarray, runs: int) -> str:
+    """Where a first start's time goes: the seed look-up and the LM solve from it, timed apart
+    (alternating in each run, as ``solve_seeded`` calls them), medians over the targets whose
+    first start succeeds, by its number of LM trials (start + steps)."""
+    targets = [SE3.from_matrix(t) for t in T]
+    look, solve = np.zeros((runs, len(T))), np.zeros((runs, len(T)))
+    trials, ok = np.zeros(len(T), dtype=int), np.zeros(len(T), dtype=bool)
+    tool = ik.arm.q_open
+    for run in range(runs):
+        for k, target in enumerate(targets):
+            t0 = time.perf_counter()
+            q0 = ik.seeds(target, 1)[0]
+            t1 = time.perf_counter()
+            r = ik.core.solve(target, q0, tool)
+            t2 = time.perf_counter()
+            look[run, k], solve[run, k] = t1 - t0, t2 - t1
+            trials[k], ok[k] = r.iterations + 1, r.success
+    lk, sv = np.median(look, axis=0) * 1e6, np.median(solve, axis=0) * 1e6  # [us] per target
+    groups = [
+        f"{n} trials ({int(np.sum(sel))}): {np.median(sv[sel]):.1f} us"
+        for n in range(2, 9)
+        if np.sum(sel := ok & (trials == n)) >= 10
+    ]
+    return (f"IK breakdown {ik.arm.assembly.sequence}: first start succeeds on {int(ok.sum())} "
+            f"of {len(T)}; seed look-up median {np.median(lk):.1f} us; its LM solve median "
+            f"{np.median(sv[ok]):.1f} us, by trials: {', '.join(groups)} | load "
+            f"{os.getloadavg()[0]:.2f}")  # fmt: skip
 
 
 def baseline_core(rev: str) -> types.ModuleType:
@@ -226,6 +257,7 @@ def main() -> None:
                      f"{np.median(bp90) / np.median(p90):.2f}x faster")  # fmt: skip
         line += f" | table {args.table} built in {build * 1e3:.0f} ms | load {load[0]:.2f}"
         print(line, flush=True)
+        print(breakdown_line(ik, T, args.runs), flush=True)
         print(fk_line(arm, args.runs), flush=True)
     sys.stdout.flush()
 
