@@ -83,3 +83,23 @@ def test_two_demonstrations_use_bic_and_say_so() -> None:
 def test_no_candidate_in_range(door: DemoSet) -> None:
     with pytest.raises(PbdError, match=r"no candidate component count in \[50\]"):
         select_components(door, _fit, (50,), limit=12)
+
+
+def test_folds_mapped_elsewhere_choose_and_score_the_same(door: DemoSet) -> None:
+    from flexauto.pbd.selection import folds_mapped_by
+    from flexauto.synthesis.scene_prefetch import fork_map
+
+    plain = select_components(door, _fit, (2, 3), limit=40)
+    given: list[list[int]] = []
+
+    def recording(fn, folds):  # type: ignore[no-untyped-def]
+        given.append(list(folds))
+        return fork_map(fn, folds)
+
+    with folds_mapped_by(recording):
+        mapped = select_components(door, _fit, (2, 3), limit=40)
+    assert given and all(f == list(plain.folds) for f in given)  # every fold, in order
+    assert mapped.scores == plain.scores and mapped.components == plain.components
+    assert mapped.heldout == plain.heldout  # every held-out figure, bit for bit
+    select_components(door, _fit, (2,), limit=2)  # outside the block: no map
+    assert len(given) == len(plain.scores) - 1  # (2, 3) in one call, then one per extension

@@ -65,3 +65,24 @@ def test_a_failing_child_leaves_the_work_to_the_parent(
         SynthesisTask.from_scene("door")
     monkeypatch.setattr(task, "_reproduce_scene", real)
     assert SynthesisTask.from_scene("door").n_steps == 200
+
+
+def test_fork_map_computes_in_children_and_falls_back_here() -> None:
+    import os
+
+    from flexauto.synthesis.scene_prefetch import fork_map
+
+    parent = os.getpid()
+    assert fork_map(lambda x: (x * x, os.getpid() == parent), [1, 2, 3]) == [
+        (1, True), (4, False), (9, False),
+    ]  # fmt: skip
+
+    def only_here(x: int) -> int:
+        if os.getpid() != parent:
+            raise RuntimeError("fails in a child")
+        return -x
+
+    assert fork_map(only_here, [1, 2, 3]) == [-1, -2, -3]  # the children's items, redone here
+    with pytest.raises(ZeroDivisionError):  # an error of the work itself comes from here
+        fork_map(lambda x: 1 // x, [1, 0])
+    assert fork_map(str, []) == [] and fork_map(str, [5]) == ["5"]

@@ -10,19 +10,43 @@ largest one tried, the search extends by factors of 1.5 up to ``limit``; if it s
 there, :attr:`Selection.at_range_end` says so and :attr:`Selection.note` explains it in words.
 With fewer than 3 demonstrations no fold is possible: the BIC with the demonstration count as
 sample size decides, and the note says that.
+
+Within :func:`folds_mapped_by` the held-out folds are computed by a given map, e.g. each in a
+forked process (``synthesize --scene`` learning the scene's task on an empty cache): every
+fold fits and reproduces the same way, and the scores are summed in the same order, so the
+choice and the scores are the same.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from flexauto.demos.demoset import DemoSet
 from flexauto.errors import PbdError
 
-__all__ = ["Selection", "one_way_distances", "path_rms", "select_components"]
+__all__ = ["FoldMap", "Selection", "folds_mapped_by", "one_way_distances", "path_rms",
+           "select_components"]  # fmt: skip
+
+FoldMap = Callable[[Callable[[int], Any], Sequence[int]], Sequence[Any]]
+"""``fold_map(fn, folds)`` returns ``[fn(f) for f in folds]``, computed where it likes."""
+
+_FOLD_MAP: ContextVar[FoldMap | None] = ContextVar("flexauto_pbd_fold_map", default=None)
+
+
+@contextmanager
+def folds_mapped_by(fold_map: FoldMap) -> Iterator[None]:
+    """Within: :func:`select_components` computes its held-out folds with ``fold_map``."""
+    token = _FOLD_MAP.set(fold_map)
+    try:
+        yield
+    finally:
+        _FOLD_MAP.reset(token)
 
 
 def one_way_distances(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -97,22 +121,35 @@ def select_components(
     held = tuple(sorted({round(i) for i in np.linspace(0, n - 1, min(folds, n))}))
     scores: dict[int, float] = {}
     results: dict[int, list] = {}
+    thinned = thin(demos, every)
+    fold_map = _FOLD_MAP.get()
 
-    def score(k: int) -> float:
-        res = leave_one_out(thin(demos, every), lambda d: fit(d, k), list(held))
+    def held_out(k: int, folds: list[int]) -> list:
+        """The held-out results of count ``k`` on ``folds``."""
+        return leave_one_out(thinned, lambda d: fit(d, k), folds)
+
+    def record(k: int, res: list) -> None:
         results[k] = res
         s = float(np.mean([r.path_mm + 0.5 * (r.start_mm + r.end_mm) for r in res])) / 1e3
         scores[k] = s
         if progress is not None:
             progress(k, s)
-        return s
+
+    def score(*ks: int) -> None:
+        if fold_map is None:
+            for k in ks:
+                record(k, held_out(k, list(held)))
+            return
+        # each fold's counts together, computed where fold_map puts them
+        per_fold = fold_map(lambda f: [held_out(k, [f])[0] for k in ks], list(held))
+        for i, k in enumerate(ks):
+            record(k, [fold[i] for fold in per_fold])
 
     def choice() -> int:
         best_score = min(scores.values())
         return min(k for k, s in scores.items() if s <= (1.0 + margin) * best_score)
 
-    for k in cands:
-        score(k)
+    score(*cands)
     while choice() == max(scores) and max(scores) < limit:
         score(min(max(max(scores) + 2, round(1.5 * max(scores))), limit))
     chosen = choice()
