@@ -4,6 +4,7 @@ twins' shared seed and shared outcome of kinematic+static and collision."""
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -11,13 +12,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from flexauto.assembly.assembly import Assembly
+from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis import expensive
 from flexauto.synthesis.candidate import Candidate, Elimination, candidate_seed
 from flexauto.synthesis.expensive import EvalContext, evaluate_timed
+from flexauto.synthesis.feasibility import check_assembly
+from flexauto.synthesis.kinematic import KinematicStaticStage
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
-from flexauto.synthesis.twins import TwinClasses, twin_key, twin_seed
+from flexauto.synthesis.twins import TwinClasses, content_name, twin_key, twin_seed
 
 FIX = Path(__file__).resolve().parent / "fixtures" / "control"
 TASKS = {
@@ -159,6 +164,54 @@ def test_twin_seed_is_the_strings_without_twins(library) -> None:
         "1,23,4,21,12,pen"
     )  # fmt: skip
     assert twin_seed(("1", "23", "4", "21", "12", "pen"), lib) != twin_seed(a, lib)
+
+
+def _slower(library: ModuleLibrary, name: str, velocity: float) -> ModuleLibrary:
+    """``library`` with module ``name``'s joints limited to ``velocity`` [rad/s]: no longer
+    a twin of the modules it was a twin of (the database a user edits)."""
+    m = library[name]
+    joints = tuple(replace(j, velocity=velocity) for j in m.joints)
+    return replace(library, modules={**library.modules, name: replace(m, joints=joints)})
+
+
+def test_the_seed_reads_only_the_assemblys_modules() -> None:
+    """PB21 slower in a database: assemblies without PB21 keep their seed, their kinematic
+    verdict and check's verdict. Before, the seed was the first relabelling's among the
+    database's twins (this assembly's '1,23,4,21,5,22' while PB21 was a twin, '1,23,4,22,5,
+    29' once it was not), so 1,23,4,22,5,29,101,pen on the door was 'not reached' at step
+    101 over the shipped database and feasible over the edited one, for check as for
+    synthesis."""
+    shipped = ModuleSet.load("improv_kit", ee="pen").library
+    edited = _slower(shipped, "21", 1.0)
+    assert twin_key(edited["21"]) != twin_key(shipped["21"]) == twin_key(shipped["22"])
+    names = ("1", "23", "4", "22", "5", "29", "101", "pen")
+    assert twin_seed(names, edited) == twin_seed(names, shipped) == candidate_seed(
+        "1,23,4,21,5,22,101,pen"
+    )  # fmt: skip
+    with_21 = ("1", "23", "4", "21", "5", "22", "101", "pen")
+    assert twin_seed(with_21, edited) != twin_seed(with_21, shipped)  # its own data changed
+    traj, toml = TASKS["pen"]
+    task = SynthesisTask.from_files(traj, toml)
+    stage = [KinematicStaticStage().apply([Candidate(names)], task, x) for x in (shipped, edited)]
+    why = [r.eliminated[0].reason if r.eliminated else "feasible" for r in stage]
+    assert why[0] == why[1] and "(step 101) not reached" in why[0], why
+    check = check_assembly(Assembly.from_names(names, edited), edited, task)  # flexauto check
+    assert check.branch == why[0]
+
+
+def test_a_content_the_shipped_libraries_lack_is_named_by_a_digest() -> None:
+    """Twins nobody shipped (PB23 slower, and a copy of it under another name) still share a
+    seed, whatever else the database holds; a content the shipped data hold keeps its name."""
+    shipped = ModuleSet.load("improv_kit", ee="pen").library
+    slow = _slower(shipped, "23", 0.5)
+    edited = replace(slow, modules={**slow.modules, "23b": replace(slow["23"], name="23b")})
+    a, b = ("1", "21", "4", "23", "12", "pen"), ("1", "21", "4", "23b", "12", "pen")
+    alone = replace(edited, modules={k: v for k, v in edited.modules.items() if k != "23"})
+    assert twin_seed(a, edited) == twin_seed(b, edited) == twin_seed(b, alone)
+    assert twin_seed(a, edited) != twin_seed(a, shipped)
+    assert content_name(edited["23b"]).startswith("~")
+    assert content_name(shipped["22"], 1) == "22"
+    assert content_name(shipped["22"], 5) == "29"  # the class's last, repeated
 
 
 def _same(x: Candidate | Elimination, y: Candidate | Elimination) -> None:
