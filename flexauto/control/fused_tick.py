@@ -22,6 +22,12 @@ The fast path covers the common case: a 6-DOF task (no free tool axis) on an arm
 joints come first in the model. A tick where a limit would clip the Euler step, a guard
 would trip or LAPACK does not converge returns ``None`` before any state is written, and
 the controller runs the general path for it.
+
+The CLIK's part (eq. (1) at the CLIK state, the Euler step, the ZOH shift: :func:`clik_step`)
+reads no measurement, so a loop whose plant steps without holding Python's GIL can have it
+computed for the next tick while the plant steps (:class:`~flexauto.control.ahead.ClikAhead`);
+the tick then starts at the guards on the measurement. The same operations on the same
+operands: the commands are the same bit for bit.
 """
 
 from __future__ import annotations
@@ -36,54 +42,68 @@ from scipy.linalg.lapack import dgesdd
 if TYPE_CHECKING:
     from flexauto.control.controller import Command, Controller
 
-__all__ = ["FusedTick", "fused_tracking_tick"]
+__all__ = ["ClikStep", "FusedTick", "clik_step", "fused_applies", "fused_tracking_tick"]
 
 FusedTick = Callable[
-    [np.ndarray, np.ndarray, int, Sequence[float], int, list[float], list[float]],
+    [np.ndarray, np.ndarray, int, Sequence[float], int, list[float], list[float],
+     "ClikStep | None"],
     "tuple[Command, list[float], list[float], float] | None",
-]
-"""``tick(q, q̇, k, row, phase, q0, q̇0)``: measured full-model ``q, q̇`` (nv,), reference
-tick ``k`` and its row (19 floats, :meth:`Clik._eq1`), the phase to report, the CLIK state
-as n floats each; returns ``(command, q1, q̇1, σ_min)`` (the CLIK state of tick ``k + 1``) or
-``None`` (the general path must run this tick)."""
+]  # fmt: skip
+"""``tick(q, q̇, k, row, phase, q0, q̇0, ahead)``: measured full-model ``q, q̇`` (nv,),
+reference tick ``k`` and its row (19 floats, :meth:`Clik._eq1`), the phase to report, the
+CLIK state as n floats each, and the CLIK's step from that state if it was computed ahead
+(:func:`clik_step`'s result on the same row and state; None: the tick computes it); returns
+``(command, q1, q̇1, σ_min)`` (the CLIK state of tick ``k + 1``) or ``None`` (the general
+path must run this tick)."""
+
+ClikStep = tuple[list[float], list[float], float, list[float], list[float], list[float]]
+"""The CLIK's step from its state, which needs no measurement: ``(q1, q̇1, σ_min, q_d, q̇_d,
+q̈_d)``, the next CLIK state and the ZOH-shifted reference for the tracker (n floats each)."""
 
 
 def fused_tracking_tick(ctl: Controller) -> FusedTick | None:
     """The fused tracking tick of ``ctl``, or ``None`` where it does not apply (a free tool
     axis, or arm joints that are not the model's first ``n``)."""
-    clik, n = ctl.clik, ctl.arm.n
-    if clik.free_tool_axis or not np.array_equal(ctl.arm.arm, np.arange(n)) or clik._qc is None:
+    if not fused_applies(ctl):
         return None
-    return _with_torque(ctl, _reference_step(ctl))
+    return _with_torque(ctl, clik_step(ctl))
 
 
-_Step = tuple[
-    list[float], list[float], float, list[float], list[float], list[float], list[float],
-    list[float], list[float],
-]  # fmt: skip
+def fused_applies(ctl: Controller) -> bool:
+    """Whether ``ctl``'s tracking ticks can take the fused path (no free tool axis, arm
+    joints first in the model)."""
+    clik, n = ctl.clik, ctl.arm.n
+    return bool(
+        not clik.free_tool_axis
+        and np.array_equal(ctl.arm.arm, np.arange(n))
+        and clik._qc is not None
+    )
 
 
-def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
-    """Eq. (1) at the CLIK state, then per joint the guarded Euler step, the ZOH-shifted
-    reference, the guards on the measurement and the tracker's ``r, q̇_a, q̈_a`` (arm
-    entries); ``None`` where a limit clips, a guard trips or LAPACK does not converge."""
+def clik_step(ctl: Controller, own_data: bool = False) -> Callable[..., ClikStep | None]:
+    """``step(row, q0, q̇0)``: eq. (1) at the CLIK state, then per joint the guarded Euler
+    step and the ZOH-shifted reference; ``None`` where a limit clips or LAPACK does not
+    converge. It reads no measurement, so it can run before the tick's measurement exists
+    (:class:`~flexauto.control.ahead.ClikAhead`). ``own_data``: on a pinocchio ``Data`` and
+    configuration buffers of its own (for another thread; the results are the same: the
+    kinematics overwrite every field they read), else on the CLIK's."""
     clik, lwa = ctl.clik, pin.LOCAL_WORLD_ALIGNED
     fk, jac, place = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacement
     frame_jac, frame_acc = pin.getFrameJacobian, pin.getFrameClassicalAcceleration
     xyzquat, array, gesdd = pin.SE3ToXYZQUAT, np.array, dgesdd
-    m, d, fid, cols = clik._model, clik._data, clik._fid, slice(0, ctl.arm.n)
-    q_full, v_full, zero, qc, vc = clik._q, clik._v, clik._zero, clik._qc, clik._vc
-    assert qc is not None and vc is not None  # the arm columns are a slice
+    m, fid, n = clik._model, clik._fid, ctl.arm.n
+    d, q_full, v_full, zero = clik._data, clik._q, clik._v, clik._zero
+    if own_data:
+        d, q_full, v_full, zero = m.createData(), q_full.copy(), v_full.copy(), zero.copy()
+    cols = slice(0, n)
+    qc, vc = q_full[cols], v_full[cols]  # (the arm columns: views)
     g = clik.gains
     kv, kw, kp, ko, sigma0, lambda2 = g.kv, g.kw, g.kp, g.ko, g.dls_sigma, g.dls_lambda**2
-    limits, guards = _bounds(ctl)
-    k_v, dt, h = ctl.tracker._k_v, ctl.dt, 0.5 * ctl.dt  # h: the ZOH shift (torque held)
+    limits, _ = _bounds(ctl)
+    dt, h = ctl.dt, 0.5 * ctl.dt  # h: the ZOH shift (torque held)
     c = 0.5 * h * h
 
-    def step(
-        q_f: list[float], qd_f: list[float], row: Sequence[float], q0: list[float],
-        qd0: list[float],
-    ) -> _Step | None:  # fmt: skip
+    def step(row: Sequence[float], q0: list[float], qd0: list[float]) -> ClikStep | None:
         qc[...] = q0
         vc[...] = qd0
         fk(m, d, q_full, v_full, zero)
@@ -106,40 +126,29 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
             ]
         )
         U, s, Vt, info = gesdd(J, 1, 0, overwrite_a=1)
-        sv = s.tolist()
-        smin = sv[-1]
+        if info != 0:
+            return None  # LAPACK did not converge: the general path
+        smin = s.tolist()[-1]
         # q̈_d = J⁺ (ν − J̇ q̇_d), J⁺ = V diag(σ / (σ² + λ²)) Uᵀ (λ² = 0 above σ_0: σ² + 0 is σ²)
         if smin >= sigma0:
             w_s = s / (s * s)
         else:
             w_s = s / (s * s + (1.0 - (smin / sigma0) ** 2) * lambda2)
         qdd = (Vt.T * w_s).dot(U.T).dot(b).tolist()
-        out: _Step = ([], [], smin, [], [], [], [], [], [])
-        q1, qd1, _, q_d, qd_d, qdd_d, r, qd_a, qdd_a = out
-        for x0, v, a, v_lo, v_hi, q_lo, q_hi, xm, vm, lo, hi, gv_lo, gv_hi in zip(  # noqa: B905
-            q0, qd0, qdd, *limits, q_f, qd_f, *guards
-        ):
+        out: ClikStep = ([], [], smin, [], [], [])
+        q1, qd1, _, q_d, qd_d, qdd_d = out
+        for x0, v, a, v_lo, v_hi, q_lo, q_hi in zip(q0, qd0, qdd, *limits):  # noqa: B905
             u = v + dt * a
             y1 = x0 + dt * u
-            if not (
-                v_lo <= u <= v_hi and q_lo <= y1 <= q_hi and lo <= xm <= hi and gv_lo <= vm <= gv_hi
-            ):
-                return None  # a limit clips or a guard trips (or NaN): the general path
+            if not (v_lo <= u <= v_hi and q_lo <= y1 <= q_hi):
+                return None  # a limit clips (or NaN): the general path
             a1 = (u - v) / dt
             q1.append(y1)
             qd1.append(u)
-            xs = x0 + h * v + c * a1
-            us = v + h * a1
-            q_d.append(xs)
-            qd_d.append(us)
+            q_d.append(x0 + h * v + c * a1)
+            qd_d.append(v + h * a1)
             qdd_d.append(a1)
-            e = xs - xm
-            ed = us - vm
-            ke = k_v * e
-            r.append(ed + ke)
-            qd_a.append(us + ke)
-            qdd_a.append(a1 + k_v * ed)
-        return out if info == 0 else None
+        return out
 
     return step
 
@@ -154,8 +163,9 @@ def _bounds(ctl: Controller) -> tuple[tuple[list[float], ...], tuple[list[float]
     return limits, (g_lo, g_hi, [-v for v in g_v], g_v)
 
 
-def _with_torque(ctl: Controller, reference: Callable[..., _Step | None]) -> FusedTick:
-    """The tick: ``reference`` (eq. (1) and the joint loop), then
+def _with_torque(ctl: Controller, clik: Callable[..., ClikStep | None]) -> FusedTick:
+    """The tick: ``clik`` (eq. (1), the Euler step, the ZOH shift) unless it was computed
+    ahead, the guards on the measurement and the tracker's ``r, q̇_a, q̈_a``, then
     ``u = NE*(q, q̇, q̇_a, q̈_a) + K r (+ Jᵀ w)``, saturated, and the command."""
     from flexauto.control.controller import Command  # (controller imports this module)
 
@@ -165,8 +175,9 @@ def _with_torque(ctl: Controller, reference: Callable[..., _Step | None]) -> Fus
     gravity, jac_at = pin.computeGeneralizedGravity, pin.computeFrameJacobian
     tanh, array, asarray, m = np.tanh, np.array, np.asarray, ctl.arm.model
     d_ne, d_jac, tool_nominal = tr.ne._data, tr._data, tr._qn[n:].tolist()
-    gain, limit = tr._K_f, tr._limit_f
+    gain, limit, k_v = tr._K_f, tr._limit_f, tr._k_v
     viscous, coulomb, smooth = tr.ne._viscous_f, tr.ne._coulomb_f, tr.ne.smoothing
+    _, guards = _bounds(ctl)
     tail = [0.0] * (nv - n)  # tool entries of the torque and of q̈_a
     wrench_rows, last = ctl._wrench_rows, ctl._last
     new = tuple.__new__  # Command(...) without its Python-level __new__
@@ -174,17 +185,31 @@ def _with_torque(ctl: Controller, reference: Callable[..., _Step | None]) -> Fus
 
     def tick(
         q: np.ndarray, qd: np.ndarray, k: int, row: Sequence[float], phase: int,
-        q0: list[float], qd0: list[float],
+        q0: list[float], qd0: list[float], ahead: ClikStep | None = None,
     ) -> tuple[Command, list[float], list[float], float] | None:  # fmt: skip
         if q.__class__ is not ndarray or q.dtype is not f64:  # (asarray costs more)
             q = asarray(q, dtype=float)
         if qd.__class__ is not ndarray or qd.dtype is not f64:
             qd = asarray(qd, dtype=float)
-        q_f, qd_f = q.tolist(), qd.tolist()
-        step = reference(q_f, qd_f, row, q0, qd0)
+        step = clik(row, q0, qd0) if ahead is None else ahead
         if step is None:
             return None
-        q1, qd1, smin, q_d, qd_d, qdd_d, r, qd_a, qdd_a = step
+        q1, qd1, smin, q_d, qd_d, qdd_d = step
+        q_f, qd_f = q.tolist(), qd.tolist()
+        r: list[float] = []
+        qd_a: list[float] = []
+        qdd_a: list[float] = []
+        for xs, us, a1, xm, vm, lo, hi, gv_lo, gv_hi in zip(  # noqa: B905 (n: q_d)
+            q_d, qd_d, qdd_d, q_f, qd_f, *guards
+        ):
+            if not (lo <= xm <= hi and gv_lo <= vm <= gv_hi):
+                return None  # a guard trips (or NaN): the general path
+            e = xs - xm
+            ed = us - vm
+            ke = k_v * e
+            r.append(ed + ke)
+            qd_a.append(us + ke)
+            qdd_a.append(a1 + k_v * ed)
         qd_a += qd_f[n:]  # tool entries: the measured speeds
         # NE* = M q̈_a + C q̇_a + g + f(q̇_a) at the measurement (ModifiedNewtonEuler)
         M = crba(m, d_ne, q)
