@@ -235,6 +235,47 @@ def test_the_collision_only_model_has_every_counted_contact_of_the_full_world(
     assert seen > 100  # contacts were compared, not only empty lists
 
 
+_CONTACT_FIELDS = (
+    "dist", "pos", "frame", "geom", "dim", "includemargin", "friction", "solref",
+    "solreffriction", "solimp", "mu", "H", "adhesion", "exclude", "flex", "elem", "vert",
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("world", ["door", "1,21,14,22,6,23,15,101"])
+def test_the_narrow_phase_model_reports_the_contacts_of_the_model(
+    world: str, request: pytest.FixtureRequest
+) -> None:
+    """``mj_collision`` on ``narrow_phase_model`` of a collision-only model (every geom on
+    the world body: no broad phase set-up), with the kinematics of the model, gives every
+    contact field of ``mj_collision`` on the model itself; a world that collides dynamically
+    is its own narrow phase model (its broad phase finds the pairs)."""
+    from flexauto.backends.collision_pairs import narrow_phase_model
+    from flexauto.backends.scene import world_spec
+
+    assembly, scene, listed, frames, full = _world(world, request)
+    assert narrow_phase_model(full) is full
+    rules = CollisionRules.compile(world_spec(assembly, scene, frames, False), assembly, listed)
+    m = rules.model
+    narrow = narrow_phase_model(m)
+    assert narrow is not m and not narrow.geom_bodyid.any() and m.geom_bodyid.any()
+    assert rules._collider is not m and not rules._collider.geom_bodyid.any()  # what it runs
+    arm = ArmModel.from_assembly(assembly)
+    qs = arm.full_path(np.random.default_rng(6).uniform(arm.arm_lower, arm.arm_upper, (500, arm.n)))
+    d = mujoco.MjData(m)
+    seen = 0
+    for q in qs:
+        d.qpos[rules.qpos] = q
+        mujoco.mj_kinematics(m, d)
+        got = []
+        for model in (m, narrow):
+            mujoco.mj_collision(model, d)
+            got.append([getattr(d.contact, f).copy() for f in _CONTACT_FIELDS])
+        for field, a, b in zip(_CONTACT_FIELDS, *got, strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=f"{field} at {q}")
+        seen += d.ncon
+    assert seen > 200  # contacts were compared, not only empty arrays
+
+
 def test_contacts_read_through_the_arena_views_equal_the_contact_fields(
     improv_db, monkeypatch: pytest.MonkeyPatch
 ) -> None:  # type: ignore[no-untyped-def]

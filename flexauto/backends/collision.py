@@ -28,8 +28,10 @@ read through views of MuJoCo's contact arrays made once per scratch data
 a yes/no (what the start-up planner's veto asks), without naming the collision. Where many
 configurations are checked, :meth:`CollisionRules.compile` builds the rules on a
 collision-only model instead (``flexauto/backends/collision_pairs.py``: no visual geoms, only
-the pairs counted here as explicit pairs, no broad phase): the same verdicts, about a fifth
-fewer instructions per check on the IMPROV robots. Synthesis' collision stage checks on it.
+the pairs counted here as explicit pairs, no broad phase: ``mj_collision`` runs on a copy of
+it whose geoms all sit on the world body, ``narrow_phase_model``): the same verdicts, about a
+fifth fewer instructions per check on the IMPROV robots. Synthesis' collision stage checks on
+it.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ from flexauto.backends.collision_pairs import (
     WELDED,
     collision_spec,
     counted_pairs,
+    narrow_phase_model,
     pairs_only,
 )
 from flexauto.backends.contact_arrays import ContactViews, contact_arrays
@@ -187,10 +190,9 @@ class CollisionRules:
 
         ``data`` is a scratch ``MjData`` of :attr:`model` (its ``qpos`` is overwritten).
         """
-        m = self.model
         data.qpos[self.qpos] = q  # (numpy converts any array-like; no copy made first)
-        _kinematics(m, data)
-        _collision(m, data)
+        _kinematics(self.model, data)
+        _collision(self._collider, data)
         n = data.ncon
         if n == 0:
             return ""
@@ -210,10 +212,9 @@ class CollisionRules:
         every contact counts (:attr:`every_contact_counts`), any contact deeper than
         ``TOUCH_TOLERANCE`` answers it without reading its geoms.  # q: (nq_robot,)
         """
-        m = self.model
         data.qpos[self.qpos] = q
-        _kinematics(m, data)
-        _collision(m, data)
+        _kinematics(self.model, data)
+        _collision(self._collider, data)
         n = data.ncon
         if n == 0:
             return False
@@ -235,10 +236,9 @@ class CollisionRules:
         names a collision. A run asks this of every measured configuration: its soft
         contacts hold a blocked arm about 0.5 mm deep, touching by the planning tolerance.
         # q: (nq_robot,)"""
-        m = self.model
         data.qpos[self.qpos] = q
-        _kinematics(m, data)
-        _collision(m, data)
+        _kinematics(self.model, data)
+        _collision(self._collider, data)
         n = data.ncon
         if n == 0:
             return 0.0, ""
@@ -251,7 +251,7 @@ class CollisionRules:
         for i, dist_i in enumerate(dists):
             if -dist_i <= depth:
                 continue
-            g1, g2 = geom[i].tolist()
+            g1, g2 = geom.item(i, 0), geom.item(i, 1)
             rule = rules.get((g1, g2))
             if rule is None:
                 rule = rules[(g1, g2)] = self._pair_rule(g1, g2)
@@ -275,7 +275,7 @@ class CollisionRules:
         for i, dist_i in enumerate(dists):
             if dist_i >= -TOUCH_TOLERANCE:
                 continue
-            g1, g2 = geom[i].tolist()
+            g1, g2 = geom.item(i, 0), geom.item(i, 1)
             rule = rules.get((g1, g2))
             if rule is None:
                 rule = rules[(g1, g2)] = self._pair_rule(g1, g2)
@@ -329,6 +329,12 @@ class CollisionRules:
     def _views(self) -> ContactViews:
         """Per scratch ``MjData``: its contact views (``contact_arrays``)."""
         return {}
+
+    @functools.cached_property
+    def _collider(self) -> mujoco.MjModel:
+        """What ``mj_collision`` runs on: :attr:`model`, or where it collides explicit pairs
+        only, its copy that skips the broad phase (``narrow_phase_model``)."""
+        return narrow_phase_model(self.model)
 
     @functools.cached_property
     def _pair_rules(self) -> dict[tuple[int, int], tuple[str, bool]]:

@@ -10,10 +10,11 @@ from that spec compiled once, the geom pairs MuJoCo would test dynamically (bitm
 assembler's ``<exclude>`` pairs, MuJoCo's weld and ``filterparent`` filters) and the rules
 count (robot against robot, moving robot against a scene collision body). Written back as
 explicit ``<pair>`` elements with every geom's ``contype``/``conaffinity`` set to 0
-(:func:`pairs_only`), the compiled model skips the broad and mid phase and runs the narrow
-phase on exactly those pairs, in the order the dynamic path would (body-pair signature, then
-geom ids), so contacts, depths and the first collision named are the same
+(:func:`pairs_only`), the compiled model leaves the broad and mid phase nothing to find and
+runs the narrow phase on exactly those pairs, in the order the dynamic path would (body-pair
+signature, then geom ids), so contacts, depths and the first collision named are the same
 (``tests/test_backends_collision.py`` compares verdicts with the full world's).
+:func:`narrow_phase_model` then spares ``mj_collision`` the broad phase's set-up too.
 
 Not for simulation: the contact parameters of explicit pairs are the pair's defaults, not the
 geoms' mix, and the scene's own contacts are gone.
@@ -21,10 +22,21 @@ geoms' mix, and the scene's own contacts are gone.
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 
-__all__ = ["IGNORED", "ROBOT", "SCENE", "WELDED", "collision_spec", "counted_pairs", "pairs_only"]
+__all__ = [
+    "IGNORED",
+    "ROBOT",
+    "SCENE",
+    "WELDED",
+    "collision_spec",
+    "counted_pairs",
+    "narrow_phase_model",
+    "pairs_only",
+]
 
 IGNORED, ROBOT, WELDED, SCENE = 0, 1, 2, 3  # geom roles under the collision rules
 
@@ -103,3 +115,26 @@ def pairs_only(spec: mujoco.MjSpec, model: mujoco.MjModel, pairs: list[tuple[int
         pair.geomname1, pair.geomname2 = model.geom(g1).name, model.geom(g2).name
         pair.margin = float(max(model.geom_margin[g1], model.geom_margin[g2]))
         pair.gap = float(max(model.geom_gap[g1], model.geom_gap[g2]))
+
+
+def narrow_phase_model(model: mujoco.MjModel) -> mujoco.MjModel:
+    """The model to run ``mj_collision`` with on data whose kinematics ran on ``model``: where
+    ``model`` collides explicit pairs only, a copy of it with every geom on the world body;
+    else ``model`` itself.
+
+    With no geom that collides dynamically (every ``contype`` and ``conaffinity`` 0, no
+    flex), MuJoCo's broad phase finds no pair, but only after it has computed the principal
+    axes of the geoms' positions (a 3x3 eigen-decomposition: about 0.4 us of a 3 us check on
+    the IMPROV robots); it returns before that when no geom is on a moving body. The narrow
+    phase of explicit pairs reads the geoms' poses from the data, not their bodies (only the
+    sleep filter reads ``geom_bodyid``, so sleeping must be off), so the copy reports the same
+    contacts (``tests/test_backends_collision.py`` compares every field of them). It has the
+    same sizes as ``model``, so the scratch data made from ``model`` serves it. Not for
+    kinematics: its geoms would follow the world.
+    """
+    sleep = model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP
+    if model.geom_contype.any() or model.geom_conaffinity.any() or model.nflex or sleep:
+        return model
+    out = copy.copy(model)  # (mj_copyModel: its own arrays)
+    out.geom_bodyid[:] = 0
+    return out
