@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from flexauto.demos import DemoSet, read_frames_json
-from flexauto.pbd import TaskModel
+from flexauto.pbd import TaskModel, context
 from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.model import project_demos
@@ -32,10 +32,14 @@ PP = ROOT / "scenes" / "pick_place"
 
 
 def median_time(fn: Callable[[], object], repeat: int) -> float:
-    """Median wall-clock time [s] of ``repeat`` calls (after one warm-up call)."""
+    """Median wall-clock time [s] of ``repeat`` calls (after one warm-up call), each starting
+    with the context fit's memory empty (flexauto/pbd/context.py ``_MEMO``), as a new
+    ``flexauto learn`` process does."""
+    context._MEMO.clear()
     fn()
     times = []
     for _ in range(repeat):
+        context._MEMO.clear()
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
@@ -74,6 +78,7 @@ def main() -> None:
         return TaskModel.fit(folder, components="auto", estimator=shrink).validate(folder)
 
     t_all = median_time(learn_auto_loo, max(1, n // 2))
+    context._MEMO.clear()
     c0 = time.process_time()
     chosen = learn_auto_loo()
     cpu = time.process_time() - c0
