@@ -38,22 +38,28 @@ def door_run() -> dict[str, np.ndarray]:
     arm = ControlModel.from_assembly(assembly, scene.base_pose)
     ctl = Controller(arm, ref, Gains(), scene.wrench, ik_seed=SEED)
     general = Controller(arm, ref, Gains(), scene.wrench, ik_seed=SEED)
-    general._fused = None
-    fused, ran = ctl._fused, []
-    assert fused is not None  # a 6-DOF task on an arm whose joints come first
+    general._fused = general._fused_move = None
+    fused, move, ran, moved = ctl._fused, ctl._fused_move, [], []
+    assert fused is not None and move is not None  # a 6-DOF task, the arm's joints first
 
     def counted(*args):  # type: ignore[no-untyped-def]
         out = fused(*args)
         ran[-1] = out is not None
         return out
 
-    ctl._fused = counted
+    def counted_move(*args):  # type: ignore[no-untyped-def]
+        out = move(*args)
+        moved[-1] = out is not None
+        return out
+
+    ctl._fused, ctl._fused_move = counted, counted_move
     law = ReferenceController(arm, ref, Gains(), scene.wrench, SEED)
     plant = MujocoPlant(world, assembly, PlantOptions())
     qs, taus, general_taus, ref_taus, phases, commands, limited = [], [], [], [], [], [], []
     while True:
         s = plant.read()
         ran.append(False)
+        moved.append(False)
         cmd = ctl.step(s.q, s.qd)
         commands.append((cmd, general.step(s.q, s.qd)))
         qs.append(np.concatenate([s.q, s.qd]))
@@ -73,6 +79,7 @@ def door_run() -> dict[str, np.ndarray]:
         "tau_general": np.array(general_taus),
         "phase": np.array(phases),
         "fused": np.array(ran),
+        "moved": np.array(moved),
         "limited": np.array(limited),
         "commands": commands,  # type: ignore[dict-item]
     }
@@ -89,12 +96,15 @@ def test_torques_equal_the_reference_law_over_a_recorded_run(door_run) -> None:
 def test_the_fused_tracking_tick_is_the_general_path_bit_for_bit(door_run) -> None:
     """Every field of every command equals the general path's exactly. The fused tick ran on
     every tracking tick but those where a speed or position limit clipped the CLIK step
-    (this faster run has some: there it hands the tick back to the general path)."""
-    fused, limited = door_run["fused"], door_run["limited"]
+    (this faster run has some: there it hands the tick back to the general path), and the
+    fused move on every start-up move tick but the last."""
+    fused, limited, moved = door_run["fused"], door_run["limited"], door_run["moved"]
     tracking = np.array([cmd.ref_index >= 0 for cmd, _ in door_run["commands"]])
     assert not fused[~tracking].any()
     assert np.array_equal(fused[tracking], ~limited[tracking])
     assert fused.sum() > 1000 and limited[tracking].sum() > 10  # both paths ran
+    p2p = door_run["phase"] == 1
+    assert not moved[~p2p].any() and moved.sum() == p2p.sum() - 1 > 500
     for (cmd, general), ran in zip(door_run["commands"], fused, strict=True):
         for a, b in zip(cmd, general, strict=True):
             assert np.array_equal(a, b), (ran, cmd, general)
@@ -145,7 +155,7 @@ def test_the_fused_tick_equals_the_general_path_on_random_states() -> None:
     )
     fast = Controller(arm, ref, Gains(), scene.wrench)
     general = Controller(arm, ref, Gains(), scene.wrench)
-    general._fused = None
+    general._fused = general._fused_move = None
     rng = np.random.default_rng(5)
     branches, ran = set(), 0
     velocity = np.gradient(path, t, axis=0)

@@ -11,8 +11,9 @@ The controller only sees joint positions and velocities, so the same object driv
 MuJoCo plant or CAN drives (:class:`flexauto.backends.Plant`).
 
 Tracking and hold ticks run the fused tick of :mod:`flexauto.control.fused_tick` (the same
-operations in one pass, bit for bit) when the arm allows it; every other tick, and a
-tracking tick where a limit clips or a guard trips, runs the general path (:meth:`_step`).
+operations in one pass, bit for bit) when the arm allows it, and so do the start-up move's
+ticks but its last (the fused law on the move's reference); every other tick, and a tick
+where a limit clips or a guard trips, runs the general path (:meth:`_step`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.limit_margin import GUARD_MARGIN, limit_margin
 from flexauto.control.ahead import ClikAhead
 from flexauto.control.clik import Clik, ClikState
-from flexauto.control.fused_tick import clik_step, fused_tracking_tick
+from flexauto.control.fused_tick import clik_step, fused_move_tick, fused_tracking_tick
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
@@ -130,6 +131,7 @@ class Controller:
         self.sigma_min = float("inf")
         self.limited = False
         self._fused = fused_tracking_tick(self)  # the tracking tick's fast path, or None
+        self._fused_move = fused_move_tick(self)  # the start-up move's, or None
         self._ahead: ClikAhead | None = None  # the next tick's CLIK step on a worker thread
 
     def _set_guards(self, margin: float, velocity: float) -> None:
@@ -223,6 +225,18 @@ class Controller:
                         self._track_qd,
                     )
                 return cmd
+        elif phase == 1 and self._fused_move is not None:  # p2p (not its last tick): fast path
+            assert self.p2p is not None
+            t = (self._tick - self._phase_start + 1) * self.dt
+            if t < self.p2p.duration:
+                moved = self._fused_move(q, qd, *self.p2p(t))  # type: ignore[arg-type]
+                if moved is not None:
+                    if self._has_grippers:
+                        moved.tau[self.arm.grippers] = self.gripper(
+                            q, qd, self.reference.signal("grip", 0)
+                        )
+                    self._tick += 1
+                    return moved
         return self._step(np.asarray(q, dtype=float), np.asarray(qd, dtype=float), ik_iterations)
 
     @contextmanager

@@ -42,7 +42,15 @@ from scipy.linalg.lapack import dgesdd
 if TYPE_CHECKING:
     from flexauto.control.controller import Command, Controller
 
-__all__ = ["ClikStep", "FusedTick", "clik_step", "fused_applies", "fused_tracking_tick"]
+__all__ = [
+    "ClikStep",
+    "FusedMove",
+    "FusedTick",
+    "clik_step",
+    "fused_applies",
+    "fused_move_tick",
+    "fused_tracking_tick",
+]
 
 FusedTick = Callable[
     [np.ndarray, np.ndarray, int, Sequence[float], int, list[float], list[float],
@@ -165,10 +173,69 @@ def _bounds(ctl: Controller) -> tuple[tuple[list[float], ...], tuple[list[float]
 
 def _with_torque(ctl: Controller, clik: Callable[..., ClikStep | None]) -> FusedTick:
     """The tick: ``clik`` (eq. (1), the Euler step, the ZOH shift) unless it was computed
-    ahead, the guards on the measurement and the tracker's ``r, q̇_a, q̈_a``, then
-    ``u = NE*(q, q̇, q̇_a, q̈_a) + K r (+ Jᵀ w)``, saturated, and the command."""
+    ahead, then the law on the measurement (:func:`_law`) and the command."""
     from flexauto.control.controller import Command  # (controller imports this module)
 
+    law = _law(ctl)
+    new = tuple.__new__  # Command(...) without its Python-level __new__
+    array, wrench_rows, last = np.array, ctl._wrench_rows, ctl._last
+
+    def tick(
+        q: np.ndarray, qd: np.ndarray, k: int, row: Sequence[float], phase: int,
+        q0: list[float], qd0: list[float], ahead: ClikStep | None = None,
+    ) -> tuple[Command, list[float], list[float], float] | None:  # fmt: skip
+        step = clik(row, q0, qd0) if ahead is None else ahead
+        if step is None:
+            return None
+        q1, qd1, smin, q_d, qd_d, qdd_d = step
+        torque = law(q, qd, q_d, qd_d, qdd_d, wrench_rows[k if k < last else last])
+        if torque is None:
+            return None
+        tau, saturated = torque
+        fields = (tau, array(q_d), array(qd_d), array(qdd_d), phase, k, saturated)
+        return new(Command, fields), q1, qd1, smin
+
+    return tick
+
+
+FusedMove = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], "Command | None"]
+"""``move(q, q̇, q_d, q̇_d, q̈_d)``: the point-to-point tick's command (phase ``p2p``, no
+reference tick, no wrench) for the joint reference (n,) each, or ``None`` (a guard trips:
+the general path)."""
+
+
+def fused_move_tick(ctl: Controller) -> FusedMove | None:
+    """The start-up move's tick of ``ctl`` on the fused law (the general path's
+    ``tracker.torque`` on the same reference, bit for bit), or ``None`` where the fused path
+    does not apply."""
+    if not fused_applies(ctl):
+        return None
+    from flexauto.control.controller import PHASES, Command
+
+    law, new, p2p = _law(ctl), tuple.__new__, PHASES.index("p2p")
+
+    def move(
+        q: np.ndarray, qd: np.ndarray, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray
+    ) -> Command | None:
+        torque = law(q, qd, q_d.tolist(), qd_d.tolist(), qdd_d.tolist(), None)
+        if torque is None:
+            return None
+        return new(Command, (torque[0], q_d, qd_d, qdd_d, p2p, -1, torque[1]))
+
+    return move
+
+
+_Law = Callable[
+    [np.ndarray, np.ndarray, list[float], list[float], list[float], "np.ndarray | None"],
+    "tuple[np.ndarray, bool] | None",
+]
+
+
+def _law(ctl: Controller) -> _Law:
+    """``law(q, q̇, q_d, q̇_d, q̈_d, w)``: the guards on the measured full-model ``q, q̇``
+    (nv,), the tracker's ``r, q̇_a, q̈_a`` for the joint reference (n floats each), then
+    ``u = NE*(q, q̇, q̇_a, q̈_a) + K r (+ Jᵀ w)``, saturated: ``(τ (nv,), saturated)``, or
+    ``None`` where a guard trips."""
     tr, n, nv = ctl.tracker, ctl.arm.n, ctl.arm.nv
     lwa, fid = pin.LOCAL_WORLD_ALIGNED, ctl.clik._fid
     crba, coriolis = pin.crba, pin.computeCoriolisMatrix
@@ -179,22 +246,16 @@ def _with_torque(ctl: Controller, clik: Callable[..., ClikStep | None]) -> Fused
     viscous, coulomb, smooth = tr.ne._viscous_f, tr.ne._coulomb_f, tr.ne.smoothing
     _, guards = _bounds(ctl)
     tail = [0.0] * (nv - n)  # tool entries of the torque and of q̈_a
-    wrench_rows, last = ctl._wrench_rows, ctl._last
-    new = tuple.__new__  # Command(...) without its Python-level __new__
     ndarray, f64 = np.ndarray, np.dtype(np.float64)
 
-    def tick(
-        q: np.ndarray, qd: np.ndarray, k: int, row: Sequence[float], phase: int,
-        q0: list[float], qd0: list[float], ahead: ClikStep | None = None,
-    ) -> tuple[Command, list[float], list[float], float] | None:  # fmt: skip
+    def law(
+        q: np.ndarray, qd: np.ndarray, q_d: list[float], qd_d: list[float],
+        qdd_d: list[float], wrench: np.ndarray | None,
+    ) -> tuple[np.ndarray, bool] | None:  # fmt: skip
         if q.__class__ is not ndarray or q.dtype is not f64:  # (asarray costs more)
             q = asarray(q, dtype=float)
         if qd.__class__ is not ndarray or qd.dtype is not f64:
             qd = asarray(qd, dtype=float)
-        step = clik(row, q0, qd0) if ahead is None else ahead
-        if step is None:
-            return None
-        q1, qd1, smin, q_d, qd_d, qdd_d = step
         q_f, qd_f = q.tolist(), qd.tolist()
         r: list[float] = []
         qd_a: list[float] = []
@@ -220,7 +281,6 @@ def _with_torque(ctl: Controller, clik: Callable[..., ClikStep | None]) -> Fused
         mq, cq = M.dot(array(qdd_a + tail)).tolist(), C.dot(qd_arr).tolist()
         tau: list[float] = []
         saturated = False
-        wrench = wrench_rows[k if k < last else last]
         if wrench is None:
             for t, ct, gj, vi, va, co, tj, kj, rj, lim in zip(  # noqa: B905 (n: r)
                 mq, cq, grav, viscous, qd_a, coulomb, th, gain, r, limit
@@ -239,7 +299,6 @@ def _with_torque(ctl: Controller, clik: Callable[..., ClikStep | None]) -> Fused
                 u = lim if t > lim else -lim if t < -lim else t
                 saturated = saturated or u != t
                 tau.append(u)
-        fields = (array(tau + tail), array(q_d), array(qd_d), array(qdd_d), phase, k, saturated)
-        return new(Command, fields), q1, qd1, smin
+        return array(tau + tail), saturated
 
-    return tick
+    return law
