@@ -22,8 +22,15 @@
 in the background, ``flexauto/synthesis/scene_prefetch.py``) against ``FLEXAUTO_CACHE=off``
 (learned first, in the command's process): medians and their ratio, in the same run.
 
+Bytecode: the first line says how many of flexauto's modules have no up-to-date ``.pyc``. With
+``PYTHONDONTWRITEBYTECODE=1`` (set in this project's shells) the editable checkout never gets
+any, so every fresh process compiles the ~115 modules ``synthesize`` imports from source
+(about 0.2 s of CPU in the command's process); a regular ``pip install`` writes them.
+``--bytecode`` compiles them first (``python -m compileall flexauto``, into the ignored
+``__pycache__`` folders), as such an install would.
+
 Run: ``python benchmarks/bench_synthesis.py [--skip-e2e] [--skip-cheap] [--demo] [--runs N]
-[--cold N] [--limit N]``.
+[--cold N] [--limit N] [--bytecode]``.
 """
 
 from __future__ import annotations
@@ -246,6 +253,31 @@ def cheap_filters(limit: int | None) -> None:
           f"{n / dt:,.0f} candidates/s, {passed:,} survive")  # fmt: skip
 
 
+def bytecode(compile_first: bool) -> None:
+    """Print how many of flexauto's modules lack an up-to-date ``.pyc``; ``compile_first``:
+    compile them first (``compileall``, as a regular install does)."""
+    import compileall
+    import importlib.util
+    from pathlib import Path
+
+    import flexauto
+
+    root = Path(flexauto.__file__).parent
+    if compile_first:
+        compileall.compile_dir(str(root), quiet=1)
+    files = sorted(root.rglob("*.py"))
+
+    def stale(src: Path) -> bool:
+        pyc = Path(importlib.util.cache_from_source(str(src)))
+        return not pyc.is_file() or pyc.stat().st_mtime < src.stat().st_mtime
+
+    n = sum(stale(f) for f in files)
+    how = "compiled first: --bytecode" if compile_first else "each process compiles them"
+    flag = os.environ.get("PYTHONDONTWRITEBYTECODE", "")
+    print(f"bytecode: {n} of {len(files)} flexauto modules without an up-to-date .pyc ({how}); "
+          f"PYTHONDONTWRITEBYTECODE={flag!r}")  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--skip-e2e", action="store_true")
@@ -261,10 +293,15 @@ def main() -> None:
     ap.add_argument("--cold", type=int, default=0, help="also N interleaved cold run pairs")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--limit", type=int, default=None, help="stop the stream after N candidates")
+    ap.add_argument(
+        "--bytecode", action="store_true",
+        help="compile flexauto's .pyc first, as a regular pip install does (see the docstring)",
+    )  # fmt: skip
     args = ap.parse_args()
     if args.child:
         _stage_cpu_child(args.child)
         return
+    bytecode(args.bytecode)
     if not args.skip_e2e:
         for scene in ("door", "pick_place"):
             end_to_end(scene, args.runs, args.workers)
