@@ -416,7 +416,9 @@ def test_a_graze_check_allows_is_no_failed_run(
     touch = run["touch"]
     assert touch["ticks"] > 0 and touch["first"] == "m4_link hits scene body post", touch
     assert 0.0 < touch["deepest_mm"] < 1.0 and run["collision_ticks"] == 0, touch
-    assert run["failure"] == "" and "run ok" in text and f"touch: {touch['text']}" in text
+    assert run["failure"] == "" and "run ok" in text
+    said = f"touch: {touch['text']} (touching: under the rule set's 1 mm, no collision)"
+    assert said in text, text
     synth = tmp_path / "synth"
     assert main(["synthesize", "--task", traj, "--task-config", str(graze / "task.toml"),
                  "--modules", "lwa4p_paper", "--out", str(synth), "--workers", "1",

@@ -265,8 +265,13 @@ def _print_run(m: dict[str, Any]) -> None:
         print(f"slower than ranked/planned: {m['retime']['limit']}")
     if m["collision"]:
         print(f"collision: {m['collision']}")
-    if m.get("touch", {}).get("ticks"):
-        print(f"touch: {m['touch']['text']}")
+    if m.get("touch", {}).get("ticks"):  # a record: only deeper than 1 mm is a collision
+        from flexauto.backends.collision import TOUCH_TOLERANCE
+
+        within = "" if m["collision"] else (
+            f" (touching: under the rule set's {TOUCH_TOLERANCE * 1e3:g} mm, no collision)"
+        )  # fmt: skip
+        print(f"touch: {m['touch']['text']}{within}")
     print(f"tracking: position RMS {tr['position_error_mm']['rms']:.3f} mm, max "
           f"{tr['position_error_mm']['max']:.3f} mm; orientation RMS "
           f"{tr['orientation_error_deg']['rms']:.3f} deg")  # fmt: skip
