@@ -15,8 +15,9 @@ collisions, collision-only model), as the named verdict (``CollisionRules.verdic
 yes/no (``collides``, the form timor answers in), against timor-python's
 ``has_self_collision`` (hpp-fcl on the database's meshes) on the same configurations in the
 same run, their ratios (target: flexauto >= 2x faster) and how often the verdicts agree; then
-where flexauto's time goes (qpos, + ``mj_kinematics``, + ``mj_collision``, the verdict) on the
-free and the colliding configurations. timor is timed twice:
+where flexauto's time goes (qpos, + ``mj_kinematics``, + ``mj_collision`` on the model or on
+the narrow-phase copy the verdict runs it on, the verdict) on the free and the colliding
+configurations. timor is timed twice:
 
 - with its default pairs (``ignore_collisions="via_joint"``): they flag a joint module's
   sphere against the next link in every configuration away from home, so all 500 collide and
@@ -136,7 +137,8 @@ def _bench_improv(assembly: Assembly, python: str | None) -> None:
 
 def _breakdown(rules: CollisionRules, data: mujoco.MjData, qs: np.ndarray, hit: np.ndarray) -> None:
     """Where one verdict's time goes on the collision-only model: thread-CPU medians of
-    alternating passes over the free and the colliding configurations."""
+    alternating passes over the free and the colliding configurations (``mj_collision`` on
+    the model, and on the copy the verdict runs it on, ``CollisionRules.collider``)."""
     m, idx = rules.model, rules.qpos
 
     def setq(q: np.ndarray) -> None:
@@ -151,7 +153,13 @@ def _breakdown(rules: CollisionRules, data: mujoco.MjData, qs: np.ndarray, hit: 
         mujoco.mj_kinematics(m, data)
         mujoco.mj_collision(m, data)
 
+    def narrow(q: np.ndarray) -> None:
+        data.qpos[idx] = q
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_collision(rules.collider, data)
+
     steps = {"qpos": setq, "+ mj_kinematics": kin, "+ mj_collision": both}
+    steps["(mj_collision on the narrow-phase copy instead)"] = narrow
     steps["verdict"] = lambda q: rules.verdict(q, data)  # type: ignore[assignment]
     parts = []
     for name, sub in (("free", qs[~hit]), ("colliding", qs[hit])):

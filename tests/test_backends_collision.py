@@ -258,7 +258,7 @@ def test_the_narrow_phase_model_reports_the_contacts_of_the_model(
     m = rules.model
     narrow = narrow_phase_model(m)
     assert narrow is not m and not narrow.geom_bodyid.any() and m.geom_bodyid.any()
-    assert rules._collider is not m and not rules._collider.geom_bodyid.any()  # what it runs
+    assert rules.collider is not m and not rules.collider.geom_bodyid.any()  # what it runs
     arm = ArmModel.from_assembly(assembly)
     qs = arm.full_path(np.random.default_rng(6).uniform(arm.arm_lower, arm.arm_upper, (500, arm.n)))
     d = mujoco.MjData(m)

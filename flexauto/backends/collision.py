@@ -192,7 +192,7 @@ class CollisionRules:
         """
         data.qpos[self.qpos] = q  # (numpy converts any array-like; no copy made first)
         _kinematics(self.model, data)
-        _collision(self._collider, data)
+        _collision(self.collider, data)
         n = data.ncon
         if n == 0:
             return ""
@@ -201,10 +201,7 @@ class CollisionRules:
             dist, geom = contact_arrays(self._views, data)
         else:
             dist, geom = views[1], views[2]
-        dists = dist[:n].tolist()
-        if min(dists) >= -TOUCH_TOLERANCE:  # only touching
-            return ""
-        return self._first(q, dists, geom)
+        return self._first(q, dist[:n].tolist(), geom)  # (no min() first: contacts mostly collide)
 
     def collides(self, q: npt.ArrayLike, data: mujoco.MjData) -> bool:
         """Whether robot configuration ``q`` collides: ``bool(verdict(q, data))`` without
@@ -214,7 +211,7 @@ class CollisionRules:
         """
         data.qpos[self.qpos] = q
         _kinematics(self.model, data)
-        _collision(self._collider, data)
+        _collision(self.collider, data)
         n = data.ncon
         if n == 0:
             return False
@@ -238,7 +235,7 @@ class CollisionRules:
         # q: (nq_robot,)"""
         data.qpos[self.qpos] = q
         _kinematics(self.model, data)
-        _collision(self._collider, data)
+        _collision(self.collider, data)
         n = data.ncon
         if n == 0:
             return 0.0, ""
@@ -326,15 +323,16 @@ class CollisionRules:
         return True
 
     @functools.cached_property
+    def collider(self) -> mujoco.MjModel:
+        """What the checks run ``mj_collision`` on (after ``mj_kinematics`` on :attr:`model`):
+        :attr:`model`, or where it collides explicit pairs only, its copy that skips the
+        broad phase (``narrow_phase_model``)."""
+        return narrow_phase_model(self.model)
+
+    @functools.cached_property
     def _views(self) -> ContactViews:
         """Per scratch ``MjData``: its contact views (``contact_arrays``)."""
         return {}
-
-    @functools.cached_property
-    def _collider(self) -> mujoco.MjModel:
-        """What ``mj_collision`` runs on: :attr:`model`, or where it collides explicit pairs
-        only, its copy that skips the broad phase (``narrow_phase_model``)."""
-        return narrow_phase_model(self.model)
 
     @functools.cached_property
     def _pair_rules(self) -> dict[tuple[int, int], tuple[str, bool]]:
