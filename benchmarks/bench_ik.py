@@ -13,8 +13,9 @@ start's time goes (the seed look-up and the LM solve, timed apart, the solve by 
 of LM trials) and the FK line.
 
 ``--baseline REV`` also times the IK core of git revision ``REV`` (its ``flexauto/assembly/ik.py``
-loaded beside today's, same table size and seed, same restarts as ``IKSolver.solve_seeded``),
-alternating with today's in each run: the before/after of a change on one line.
+loaded beside today's, same table size and seed, built once as today's, same restarts as
+``IKSolver.solve_seeded``), today's and the baseline's taking turns to go first in each run:
+the before/after of a change on one line.
 
 timor needs pinocchio 2.x and cannot share flexauto's environment: it runs in its own
 interpreter (``--peer-python``, default ``$FLEXAUTO_PEER_PYTHON``), set up with
@@ -109,13 +110,18 @@ def baseline_core(rev: str) -> types.ModuleType:
     return mod
 
 
+def baseline_solver(mod: types.ModuleType, arm: CandidateArm, table: int) -> tuple:
+    """The core and seed table of another revision for ``arm`` (built once, as today's)."""
+    core = mod.PoseIK(arm.model, False, 80, q_tool=arm.q_open)
+    return core, mod.SeedTable(core, table, candidate_seed(arm.assembly.sequence))
+
+
 def run_baseline(
-    mod: types.ModuleType, arm: CandidateArm, T: np.ndarray, table: int, starts: int
+    solver: tuple, arm: CandidateArm, T: np.ndarray, starts: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """As :func:`run_flexauto` with the core of another revision (``IKSolver.solve_seeded``'s
     restarts: the nearest sample, then the next ``starts - 1``)."""
-    core = mod.PoseIK(arm.model, False, 80, q_tool=arm.q_open)
-    seeds = mod.SeedTable(core, table, candidate_seed(arm.assembly.sequence))
+    core, seeds = solver
     q = np.zeros((len(T), arm.n))
     sec = np.zeros(len(T))
     tool = arm.q_open
@@ -219,18 +225,23 @@ def main() -> None:
         qs = rng.uniform(arm.lower, arm.upper, size=(args.poses, arm.n))
         T = fk_batch(arm, arm.full_path(qs))
         med, p90, succ, tmed, tp90, tsucc, bmed, bp90, bsucc = ([] for _ in range(9))
+        bsolver = baseline_solver(base, arm, args.table) if base is not None else None
         for run in range(args.runs):
-            q, sec = run_flexauto(ik, T, args.starts)
-            pos, ang = fk_errors(arm, q, T)
-            med.append(np.median(sec))
-            p90.append(np.percentile(sec, 90))
-            succ.append(np.mean((pos < POS_TOL) & (ang < ROT_TOL)))
-            if base is not None:
-                bq, bsec = run_baseline(base, arm, T, args.table, args.starts)
-                bpos, bang = fk_errors(arm, bq, T)
-                bmed.append(np.median(bsec))
-                bp90.append(np.percentile(bsec, 90))
-                bsucc.append(np.mean((bpos < POS_TOL) & (bang < ROT_TOL)))
+            # today's and the baseline's in turns first (the first after timor's process
+            # meets cold caches)
+            for which in ("today", "base") if run % 2 == 0 else ("base", "today"):
+                if which == "today":
+                    q, sec = run_flexauto(ik, T, args.starts)
+                    pos, ang = fk_errors(arm, q, T)
+                    med.append(np.median(sec))
+                    p90.append(np.percentile(sec, 90))
+                    succ.append(np.mean((pos < POS_TOL) & (ang < ROT_TOL)))
+                elif bsolver is not None:
+                    bq, bsec = run_baseline(bsolver, arm, T, args.starts)
+                    bpos, bang = fk_errors(arm, bq, T)
+                    bmed.append(np.median(bsec))
+                    bp90.append(np.percentile(bsec, 90))
+                    bsucc.append(np.mean((bpos < POS_TOL) & (bang < ROT_TOL)))
             if python is None:
                 continue
             peer = run_timor(python, seq, T, arm.full(qs[0]), args.seed + run)
