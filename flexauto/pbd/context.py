@@ -58,30 +58,36 @@ insensitive: :data:`INTERCEPT_REG` 0.001-0.1 and :data:`ALONG_REG` 10-100 give t
 cases within 0.1 mm; an intercept penalised only isotropically (no :data:`ALONG_REG`) is not:
 11.6 mm at 0.01, 2.5 mm at 0.1, 5.4 mm at 1.
 
-The intercept and the shipped pick-and-place placement: ``flexauto demo``'s figure (where the
-twin sets the cube down, 0.26 mm in a 5.82 s ranked task today) measures neither the
-intercept nor the task model's accuracy (``python tools/measure_placement.py --models``, and
-``--no-intercept`` for the twin runs). The intercept moves the reproduced tcp at the grip edges
-by 0.02 mm (against ``task.toml``'s event poses, with / without: grasp 1.16 / 1.14 mm, release
-0.61 / 0.60 mm, path to the generating motion 1.01 / 0.99 mm; over 24 new situations of the
-scene's generator the median path is 1.06 / 1.12 mm). The placement follows the trajectory
-one to one (the release moved 0.5 mm along x or y moves it 0.50 mm; the grasp moved 0.5 mm
-along y moves it 0.40 mm the other way: the cube is held where it was gripped), but the cube
-also slides about 0.6 mm in the gripper during the transit, by an amount that depends on the
-robot and its time law. On today's best robot the trajectories with and without the
-intercept place 0.26 / 0.27 mm (ranked timing; 0.29 / 0.25 mm at the trajectory's own); on the
-robot synthesis ranks first without the intercept (6.06 s), 0.57 / 0.63 mm (0.88 / 0.91 mm);
-a trajectory corrected to pass exactly through both event poses places 0.69 mm; the 0.108 mm
-of z in every placement is the twin's resting contact depth. So the 0.05 mm between 0.217 mm
-(5.742 s) without and 0.2695 mm (5.867 s) with the intercept, measured before the IK step
-change of 2cdd3d6, is within what the ranked robot and its slip change, and no estimator of
-the intercept (shrunk by its standard error, or used only where the timing residual needs it)
-can be chosen by that figure. Taking the intercept only where the held-out error needs it (a
-candidate of :func:`_ridge_loo` beside the frames, counted as two frames in the parsimony
-order) was rejected on the family: with 5 demonstrations of ``place`` (4 Gaussians, seeds 0-5,
-8 new situations each) the worst path was 8.2 mm and the worst start/end 6.3 mm, against 3.7 mm
-and 2.0 mm with the intercept everywhere, and the held-out folds (fitted on 5 of 6) then
-misjudge the tube.
+The intercept and the shipped pick-and-place placement: ``flexauto demo``'s figure (where the twin
+sets the cube down, 0.26 mm in a 5.82 s ranked task today) measures neither the intercept nor the
+task model's accuracy (``python tools/measure_placement.py --models``, and ``--no-intercept`` for
+the twin runs). The intercept moves the reproduced tcp at the grip edges by 0.02 mm (against
+``task.toml``'s event poses, with / without: grasp 1.16 / 1.14 mm, release 0.61 / 0.60 mm, path to
+the generating motion 1.01 / 0.99 mm; over 24 new situations of the scene's generator the median
+path is 1.06 / 1.12 mm). The placement follows the trajectory one to one (the release moved 0.5 mm
+along x or y moves it 0.50 mm; the grasp moved 0.5 mm along y moves it 0.40 mm the other way: the
+cube is held where it was gripped), but the cube also slides about 0.6 mm in the gripper during the
+transit, by an amount that depends on the robot and its time law. On today's best robot the
+trajectories with and without the intercept place 0.26 / 0.27 mm (ranked timing; 0.29 / 0.25 mm at
+the trajectory's own); on the robot synthesis ranks first without the intercept (6.06 s), 0.57 /
+0.63 mm (0.88 / 0.91 mm); a trajectory corrected to pass exactly through both event poses places
+0.69 mm; the 0.108 mm of z in every placement is the twin's resting contact depth. So the 0.05 mm
+between 0.217 mm (5.742 s) without and 0.2695 mm (5.867 s) with the intercept, measured before the
+IK step change of 2cdd3d6, is within what the ranked robot and its slip change, and no estimator of
+the intercept (shrunk by its standard error, or used only where the timing residual needs it) can
+be chosen by that figure. Measured anyway: the intercept shrunk toward zero by positive-part
+James-Stein with its jackknife variance over the left-out fits (the held-out choice of frames and
+strength unchanged) zeroes 85 % of the phases' intercepts and leaves the family as it was (6
+demonstrations, seeds 0-2, 16 Gaussians: every shape's median and worst path within 0.02 mm of the
+full intercept's, worst start/end 1.3 mm; 5 demonstrations of ``place``, seeds 0-5: 3.66 mm worst
+against 3.68), and the scene's trajectory too (grasp 1.14, release 0.59, path 1.02 mm), but the
+demo then ranks the other robot first (6.06 s) and places 0.59 mm: that 0.02 mm change of the
+trajectory moves today's best robot's ranked time from 5.82 to 6.15 s. The shipped figures pick a
+robot, not an estimator; not adopted. Taking the intercept only where the held-out error needs it
+(a candidate of :func:`_ridge_loo` beside the frames, counted as two frames in the parsimony order)
+was rejected on the family: with 5 demonstrations of ``place`` (4 Gaussians, seeds 0-5, 8 new
+situations each) the worst path was 8.2 mm and the worst start/end 6.3 mm, against 3.7 mm and 2.0
+mm with the intercept everywhere, and the held-out folds (fitted on 5 of 6) then misjudge the tube.
 
 Steps of the design, each measured the same way on 2 seeds (median whole-path RMS, reach / arc /
 place / press): gains fitted at equal phases, on the full residual: 3.7 / 2.6 / 8.3 / 5.2;
