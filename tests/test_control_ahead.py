@@ -5,6 +5,7 @@ the inputs it was computed from, and the worker stops."""
 from __future__ import annotations
 
 import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -60,6 +61,7 @@ def test_commands_computed_ahead_equal_the_plain_ticks_bit_for_bit() -> None:
                 assert np.array_equal(a, b), (cmd, expected)
             phases.add(cmd.phase)
             plant.apply(cmd.tau)
+            worker.start()
             plant.advance()
             if cmd.ref_index >= len(ref) + 20:
                 break
@@ -75,21 +77,28 @@ def test_a_step_is_used_only_for_the_inputs_it_was_computed_from() -> None:
     step = clik_step(ctl, own_data=True)
     worker = ClikAhead(step)
     row = ctl._rows[10]
-    q0, qd0 = SEED.tolist(), [0.01] * 6
+    q0, qd0, qd1 = SEED.tolist(), [0.01] * 6, [0.02] * 6
     assert worker.take(row, q0, qd0) is None  # nothing submitted
     worker.submit(row, q0, qd0)
-    got = worker.take(row, q0, qd0)
-    if got is not None:  # (None: the worker had not picked it up, the tick computes it)
-        assert got == (step(row, q0, qd0),)
+    assert worker.take(row, q0, qd0) is None  # not started: taken back, the tick computes it
+    assert (worker.hits, worker.misses) == (0, 1)
+    hits = 0
+    for _ in range(50):
+        worker.submit(row, q0, qd0)
+        worker.start()
+        time.sleep(0.002)  # (the worker's turn: the loop steps the plant here)
+        got = worker.take(row, q0, qd0)
+        if got is not None:  # (None: the worker had not picked it up yet)
+            assert got == (step(row, q0, qd0),)
+            hits += 1
+    assert hits == worker.hits > 0
     worker.submit(row, q0, qd0)
+    worker.start()
     assert worker.take(row, list(q0), qd0) is None  # equal values, another state: not used
     worker.submit(row, q0, qd0)
-    qd1 = [0.02] * 6
     worker.submit(row, q0, qd1)  # the first, not taken, is dropped
+    worker.start()
     assert worker.take(row, q0, qd0) is None
-    worker.submit(row, q0, qd1)
-    got = worker.take(row, q0, qd1)
-    assert got is None or got == (step(row, q0, qd1),)
     worker.close()
     worker.close()  # (twice: nothing more)
     assert not worker._thread.is_alive()
@@ -103,6 +112,7 @@ def test_a_worker_whose_step_raises_hands_the_tick_back() -> None:
     for _ in range(20):
         q0: list[float] = [0.0]
         worker.submit((), q0, q0)
+        worker.start()
         assert worker.take((), q0, q0) is None  # the tick computes (and raises) it itself
     worker.close()
     assert worker.misses == 20 and worker.hits == 0

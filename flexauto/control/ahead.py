@@ -9,8 +9,10 @@ tracker's law). It is the same computation on the same operands in a ``Data`` of
 so the commands are the same bit for bit (``tests/test_control_ahead.py``); only where it
 runs changes.
 
-The hand-off is two locks (no polling): :meth:`ClikAhead.submit` posts the inputs and wakes
-the worker; :meth:`ClikAhead.take` waits for the result of those inputs. A job the worker has
+The hand-off is two locks (no polling): :meth:`ClikAhead.submit` posts the inputs (the
+controller, after a tick), :meth:`ClikAhead.start` wakes the worker (the loop, right before
+it steps the plant), :meth:`ClikAhead.take` waits for the result of those inputs (the next
+tick). A job the worker has
 not picked up by then is taken back and the tick computes it itself (a busy machine that
 has not scheduled the worker costs no wait), and a result for other inputs (the controller
 left the fast path) is never used. On one core, or on a loaded machine where the worker
@@ -77,11 +79,17 @@ class ClikAhead:
             self._done.release()
 
     def submit(self, row: Sequence[float], q0: list[float], qd0: list[float]) -> None:
-        """Compute ``step(row, q0, q̇0)`` now, on the worker (the caller then steps the plant)."""
+        """The next job: ``step(row, q0, q̇0)``, computed on the worker once :meth:`start`
+        wakes it (the loop does so right before it steps the plant: woken earlier, the
+        worker would take Python's GIL whenever the loop calls into MuJoCo, and hold it for
+        the whole step while the loop waits)."""
         if self._pending:  # (not taken: drop it)
             self.take((), [], [])
         self._jobs.append((row, q0, qd0))
         self._pending = True
+
+    def start(self) -> None:
+        """Wake the worker for the submitted job (none: it finds nothing and sleeps again)."""
         if self._go.locked():  # (unlocked: the worker has not woken for the last one yet)
             self._go.release()
 

@@ -245,8 +245,10 @@ class Controller:
         needs no measurement) to a worker thread, which computes it while the caller steps
         the plant; the next tick uses it if nothing changed (the same commands bit for bit,
         :mod:`flexauto.control.ahead`). For loops whose plant steps outside Python's GIL
-        (MuJoCo). Yields the worker (its ``hits`` count the ticks that used it), or None:
-        ``enabled=False`` or an arm without the fast path, the plain ticks."""
+        (MuJoCo). Yields the worker, or None (``enabled=False`` or an arm without the fast
+        path: the plain ticks): the loop calls its ``start()`` right before it steps the
+        plant (a step not started is computed by the next tick itself); its ``hits`` count
+        the ticks that used a step computed ahead."""
         if not enabled or self._fused is None or self._ahead is not None:
             yield None
             return

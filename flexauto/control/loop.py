@@ -10,7 +10,7 @@ The log writes each tick's :class:`~flexauto.control.controller.Command`, the pl
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from contextlib import nullcontext
 from typing import Any, NamedTuple
 
@@ -117,7 +117,8 @@ def run_loop(
     worker = None
     try:
         with ctl.computing_ahead() if ahead else nullcontext() as worker:
-            _ticks(plant, ctl, settle, log, ticks, physics, periods, end_tick, reference.dt)
+            _ticks(plant, ctl, settle, log, ticks, physics, periods, end_tick, reference.dt,
+                   None if worker is None else worker.start)  # fmt: skip
         error = None
     except Exception as exc:  # a plant fault (e.g. a CAN drive): keep the log up to here
         error = exc
@@ -140,10 +141,12 @@ def _ticks(
     periods: list[int],
     end_tick: int,
     dt: float,
+    start_ahead: Callable[[], None] | None = None,
 ) -> None:
     """Run the loop: each tick's row goes into ``log``, each controller step's time [s] into
     ``ticks``, each logged tick's ``advance`` time [s] into ``physics``; ``periods[0]``
-    counts the control periods simulated."""
+    counts the control periods simulated. ``start_ahead``: called right before each
+    ``advance`` (the controller's worker then computes the next CLIK step)."""
     follow = getattr(plant, "follow_reference", None)
     read, apply, advance = plant.read, plant.apply, plant.advance
     true_state, observe = plant.true_state, plant.observe
@@ -163,6 +166,8 @@ def _ticks(
         true = true_state()
         obs = observe()
         record(cmd, true, obs)
+        if start_ahead is not None:
+            start_ahead()
         a0 = clock()
         advance()
         physics[n] = clock() - a0
