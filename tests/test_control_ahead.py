@@ -76,8 +76,11 @@ def test_a_step_is_used_only_for_the_inputs_it_was_computed_from() -> None:
     ctl = Controller(arm, ref, Gains(), wrench)
     step = clik_step(ctl, own_data=True)
     worker = ClikAhead(step)
-    row = ctl._rows[10]
+    pose = arm.tcp_pose(SEED)  # a reference row at the state's own pose: no limit clips
+    row = [*pose.translation, *[0.0] * 12, *pose.quaternion]  # [p; p̈; ω̇; ṗ; ω; quat]
     q0, qd0, qd1 = SEED.tolist(), [0.01] * 6, [0.02] * 6
+    expected = step(row, q0, qd0)
+    assert expected is not None
     assert worker.take(row, q0, qd0) is None  # nothing submitted
     worker.submit(row, q0, qd0)
     assert worker.take(row, q0, qd0) is None  # not started: taken back, the tick computes it
@@ -89,7 +92,9 @@ def test_a_step_is_used_only_for_the_inputs_it_was_computed_from() -> None:
         time.sleep(0.002)  # (the worker's turn: the loop steps the plant here)
         got = worker.take(row, q0, qd0)
         if got is not None:  # (None: the worker had not picked it up yet)
-            assert got == (step(row, q0, qd0),)
+            assert got[0] is not None and len(got[0]) == len(expected)
+            for a, b in zip(got[0], expected, strict=True):
+                assert np.array_equal(a, b)
             hits += 1
     assert hits == worker.hits > 0
     worker.submit(row, q0, qd0)

@@ -64,9 +64,13 @@ CLIK state as n floats each, and the CLIK's step from that state if it was compu
 ``(command, q1, q̇1, σ_min)`` (the CLIK state of tick ``k + 1``) or ``None`` (the general
 path must run this tick)."""
 
-ClikStep = tuple[list[float], list[float], float, list[float], list[float], list[float]]
+ClikStep = tuple[
+    list[float], list[float], float, list[float], list[float], list[float],
+    np.ndarray, np.ndarray, np.ndarray,
+]  # fmt: skip
 """The CLIK's step from its state, which needs no measurement: ``(q1, q̇1, σ_min, q_d, q̇_d,
-q̈_d)``, the next CLIK state and the ZOH-shifted reference for the tracker (n floats each)."""
+q̈_d, q_d, q̇_d, q̈_d)``, the next CLIK state and the ZOH-shifted reference for the tracker
+(n floats each), the reference again as arrays (the command's fields)."""
 
 
 def fused_tracking_tick(ctl: Controller) -> FusedTick | None:
@@ -143,8 +147,11 @@ def clik_step(ctl: Controller, own_data: bool = False) -> Callable[..., ClikStep
         else:
             w_s = s / (s * s + (1.0 - (smin / sigma0) ** 2) * lambda2)
         qdd = (Vt.T * w_s).dot(U.T).dot(b).tolist()
-        out: ClikStep = ([], [], smin, [], [], [])
-        q1, qd1, _, q_d, qd_d, qdd_d = out
+        q1: list[float] = []
+        qd1: list[float] = []
+        q_d: list[float] = []
+        qd_d: list[float] = []
+        qdd_d: list[float] = []
         for x0, v, a, v_lo, v_hi, q_lo, q_hi in zip(q0, qd0, qdd, *limits):  # noqa: B905
             u = v + dt * a
             y1 = x0 + dt * u
@@ -156,7 +163,7 @@ def clik_step(ctl: Controller, own_data: bool = False) -> Callable[..., ClikStep
             q_d.append(x0 + h * v + c * a1)
             qd_d.append(v + h * a1)
             qdd_d.append(a1)
-        return out
+        return q1, qd1, smin, q_d, qd_d, qdd_d, array(q_d), array(qd_d), array(qdd_d)
 
     return step
 
@@ -178,7 +185,7 @@ def _with_torque(ctl: Controller, clik: Callable[..., ClikStep | None]) -> Fused
 
     law = _law(ctl)
     new = tuple.__new__  # Command(...) without its Python-level __new__
-    array, wrench_rows, last = np.array, ctl._wrench_rows, ctl._last
+    wrench_rows, last = ctl._wrench_rows, ctl._last
 
     def tick(
         q: np.ndarray, qd: np.ndarray, k: int, row: Sequence[float], phase: int,
@@ -187,12 +194,11 @@ def _with_torque(ctl: Controller, clik: Callable[..., ClikStep | None]) -> Fused
         step = clik(row, q0, qd0) if ahead is None else ahead
         if step is None:
             return None
-        q1, qd1, smin, q_d, qd_d, qdd_d = step
+        q1, qd1, smin, q_d, qd_d, qdd_d, q_d_a, qd_d_a, qdd_d_a = step
         torque = law(q, qd, q_d, qd_d, qdd_d, wrench_rows[k if k < last else last])
         if torque is None:
             return None
-        tau, saturated = torque
-        fields = (tau, array(q_d), array(qd_d), array(qdd_d), phase, k, saturated)
+        fields = (torque[0], q_d_a, qd_d_a, qdd_d_a, phase, k, torque[1])
         return new(Command, fields), q1, qd1, smin
 
     return tick
