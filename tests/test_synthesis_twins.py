@@ -3,6 +3,9 @@ twins' shared seed and shared outcome of kinematic+static and collision."""
 
 from __future__ import annotations
 
+import json
+import re
+import shutil
 from collections import Counter
 from dataclasses import replace
 from pathlib import Path
@@ -13,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.cli import main
 from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis import expensive
@@ -197,6 +201,37 @@ def test_the_seed_reads_only_the_assemblys_modules() -> None:
     assert why[0] == why[1] and "(step 101) not reached" in why[0], why
     check = check_assembly(Assembly.from_names(names, edited), edited, task)  # flexauto check
     assert check.branch == why[0]
+
+
+def test_check_over_an_edited_database_gives_synthesis_verdict(
+    improv_db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``flexauto check`` through the CLI over a copy of the IMPROV database with PB21's
+    speed limits lowered says of 1,23,4,22,5,29,101,pen (no PB21) what it says over the
+    shipped kit, the verdict synthesis gives it (over the copy it passed the kinematic stage
+    on another IK seed and said 'collision: m2_4 hits scene body world (102.9 mm) ... (step
+    0)')."""
+    db = tmp_path / "db"
+    shutil.copytree(improv_db.parent / "STLfiles", db / "STLfiles")
+    raw = json.loads(improv_db.read_text())
+    for module in raw["modules"]:
+        if str(module["header"]["ID"]) == "21":
+            for joint in module["joints"]:
+                joint["limits"]["velocity"] = 1.0
+    (db / "modules.json").write_text(json.dumps(raw))
+    kit = (scenes_dir().parent / "modules_xml" / "sets" / "improv_kit.toml").read_text()
+    edited = tmp_path / "kit.toml"
+    edited.write_text(re.sub(r'(?m)^library = "[^"]*"', f'library = "{db / "modules.json"}"',
+                             kit, count=1))  # fmt: skip
+    traj, toml = TASKS["pen"]
+    said = []
+    for modules in ("improv_kit", str(edited)):
+        argv = ["check", "--sequence", "1,23,4,22,5,29,101,pen", "--modules", modules,
+                "--task", str(traj), "--task-config", str(toml)]  # fmt: skip
+        code = main(argv)
+        said.append((code, capsys.readouterr().out.strip().splitlines()[-1]))
+    assert said[0] == said[1], said
+    assert said[0][0] == 3 and "(step 101) not reached" in said[0][1], said
 
 
 def test_a_content_the_shipped_libraries_lack_is_named_by_a_digest() -> None:
