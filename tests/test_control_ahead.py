@@ -124,6 +124,10 @@ def test_a_worker_whose_step_raises_hands_the_tick_back() -> None:
 
 
 def _in_a_pool_worker() -> bool:
+    import flexauto.control.ahead as ahead
+
+    ahead.os.getloadavg = lambda: (0.0, 0.0, 0.0)  # (this child's module: an idle machine
+    ahead.os.sched_getaffinity = lambda pid: {0, 1}  # with two cores)
     return worth_computing_ahead()
 
 
@@ -143,3 +147,16 @@ def test_the_loop_computes_ahead_on_the_mujoco_twin_where_asked() -> None:
     ctl = Controller(arm, ref, Gains(), wrench, ik_seed=SEED)
     _, timed, _ = run_loop(plant, ctl, ref, settle=0.0, max_time=8.0, ahead=False)
     assert timed.ahead == 0
+
+
+def test_computing_ahead_needs_a_free_core(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import flexauto.control.ahead as ahead
+
+    monkeypatch.setattr(ahead.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    monkeypatch.setattr(ahead.os, "getloadavg", lambda: (0.7, 0.7, 0.7))
+    assert worth_computing_ahead()
+    monkeypatch.setattr(ahead.os, "getloadavg", lambda: (1.6, 0.7, 0.7))  # the other core busy
+    assert not worth_computing_ahead()
+    monkeypatch.setattr(ahead.os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    monkeypatch.setattr(ahead.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert not worth_computing_ahead()  # one core

@@ -16,8 +16,8 @@ tick). A job the worker has
 not picked up by then is taken back and the tick computes it itself (a busy machine that
 has not scheduled the worker costs no wait), and a result for other inputs (the controller
 left the fast path) is never used. On one core, or on a loaded machine where the worker
-waits for a core, this costs more than it saves: the loop turns it on only where it can help
-(:func:`worth_computing_ahead`).
+waits for a core, this costs more than it saves: the loop turns it on only where a core is
+free (:func:`worth_computing_ahead`).
 """
 
 from __future__ import annotations
@@ -132,9 +132,19 @@ class ClikAhead:
 
 def worth_computing_ahead() -> bool:
     """Whether a second thread can help here: at least two cores this process may run on,
-    and not a pool's worker process (pool workers already use the cores)."""
+    one of them free by the 1-minute load average (below ``cores - 0.5``: this process
+    counts one), and not a pool's worker process (pool workers already use the cores).
+
+    On a busy machine the worker waits for a core, and once it runs it holds the GIL the
+    loop needs when the plant's step returns: the door loop ran 10-30 % slower with it at
+    load 5-10 on 2 cores (``benchmarks/bench_control.py`` measures both)."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # (no sched_getaffinity on this platform)
         cores = os.cpu_count() or 1
-    return cores >= 2 and multiprocessing.parent_process() is None
+    if cores < 2 or multiprocessing.parent_process() is not None:
+        return False
+    try:
+        return os.getloadavg()[0] < cores - 0.5
+    except OSError:  # (no load average here)
+        return True
