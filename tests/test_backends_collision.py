@@ -162,18 +162,23 @@ def _world(world: str, request: pytest.FixtureRequest):  # type: ignore[no-untyp
     "world", ["door", "pick_place", "1,21,14,22,6,23,15,101", "1,21,4,21,5,23,7,12"]
 )
 def test_the_collision_only_model_gives_the_reference_verdicts_on_1000_configurations(
-    world: str, request: pytest.FixtureRequest
+    world: str, request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """``CollisionRules.compile`` (visual geoms dropped, only the counted pairs, as explicit
-    pairs) against the reference on the full world: the same verdict string every time."""
+    pairs) against the reference on the full world: the same verdict string every time,
+    before and after the check moves to the narrow-phase copy (here after 500 checks)."""
+    import flexauto.backends.collision as collision
     from flexauto.backends.scene import world_spec
 
+    monkeypatch.setattr(collision, "NARROW_AFTER", 500)
     assembly, scene, listed, frames, full = _world(world, request)
     rules = CollisionRules.compile(world_spec(assembly, scene, frames), assembly, listed)
     m = rules.model
     assert m.ngeom < full.ngeom and m.npair > 0  # the visual geoms are gone, pairs explicit
     assert not m.geom_contype.any() and not m.geom_conaffinity.any()
+    assert rules.collider is m
     kinds = _verdicts_equal_the_reference(rules, full, assembly, listed, seed=12)
+    assert rules.collider is not m and not rules.collider.geom_bodyid.any()  # moved
     if not listed:
         del kinds["scene"]  # a robot alone: nothing to hit
     assert min(kinds.values()) >= 20, kinds
@@ -258,7 +263,6 @@ def test_the_narrow_phase_model_reports_the_contacts_of_the_model(
     m = rules.model
     narrow = narrow_phase_model(m)
     assert narrow is not m and not narrow.geom_bodyid.any() and m.geom_bodyid.any()
-    assert rules.collider is not m and not rules.collider.geom_bodyid.any()  # what it runs
     arm = ArmModel.from_assembly(assembly)
     qs = arm.full_path(np.random.default_rng(6).uniform(arm.arm_lower, arm.arm_upper, (500, arm.n)))
     d = mujoco.MjData(m)

@@ -28,10 +28,10 @@ read through views of MuJoCo's contact arrays made once per scratch data
 a yes/no (what the start-up planner's veto asks), without naming the collision. Where many
 configurations are checked, :meth:`CollisionRules.compile` builds the rules on a
 collision-only model instead (``flexauto/backends/collision_pairs.py``: no visual geoms, only
-the pairs counted here as explicit pairs, no broad phase: ``mj_collision`` runs on a copy of
-it whose geoms all sit on the world body, ``narrow_phase_model``): the same verdicts, about a
-fifth fewer instructions per check on the IMPROV robots. Synthesis' collision stage checks on
-it.
+the pairs counted here as explicit pairs, no broad phase; after ``NARROW_AFTER`` checks
+``mj_collision`` runs on a copy of it whose geoms all sit on the world body,
+``narrow_phase_model``): the same verdicts, about a fifth fewer instructions per check on the
+IMPROV robots. Synthesis' collision stage checks on it.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -62,6 +63,11 @@ from flexauto.errors import BackendError
 __all__ = ["TOUCH_TOLERANCE", "CollisionCheck", "CollisionRules", "scene_body_mask"]
 
 TOUCH_TOLERANCE = 1e-3  # [m]: contacts shallower than this are touching, not colliding
+
+# checks of one CollisionRules after which mj_collision moves to the narrow-phase copy
+# (copying a synthesis candidate's model costs about 0.55 ms, a check then about 0.45 us less;
+# synthesis' collision stage checks about 80 configurations per candidate, and never copies)
+NARROW_AFTER = 1000
 
 _kinematics, _collision = mujoco.mj_kinematics, mujoco.mj_collision  # (one look-up, not two)
 
@@ -192,7 +198,11 @@ class CollisionRules:
         """
         data.qpos[self.qpos] = q  # (numpy converts any array-like; no copy made first)
         _kinematics(self.model, data)
-        _collision(self.collider, data)
+        runs = self._runs  # (inline: a method call would cost what the copy saves)
+        runs[0] -= 1
+        if runs[0] == 0:
+            runs[1] = narrow_phase_model(self.model)
+        _collision(runs[1], data)
         n = data.ncon
         if n == 0:
             return ""
@@ -211,7 +221,11 @@ class CollisionRules:
         """
         data.qpos[self.qpos] = q
         _kinematics(self.model, data)
-        _collision(self.collider, data)
+        runs = self._runs  # (inline: a method call would cost what the copy saves)
+        runs[0] -= 1
+        if runs[0] == 0:
+            runs[1] = narrow_phase_model(self.model)
+        _collision(runs[1], data)
         n = data.ncon
         if n == 0:
             return False
@@ -235,7 +249,7 @@ class CollisionRules:
         # q: (nq_robot,)"""
         data.qpos[self.qpos] = q
         _kinematics(self.model, data)
-        _collision(self.collider, data)
+        _collision(self.collider, data)  # (as it is now: only verdict and collides count)
         n = data.ncon
         if n == 0:
             return 0.0, ""
@@ -322,12 +336,18 @@ class CollisionRules:
                 return False
         return True
 
-    @functools.cached_property
+    @property
     def collider(self) -> mujoco.MjModel:
-        """What the checks run ``mj_collision`` on (after ``mj_kinematics`` on :attr:`model`):
-        :attr:`model`, or where it collides explicit pairs only, its copy that skips the
-        broad phase (``narrow_phase_model``)."""
-        return narrow_phase_model(self.model)
+        """What the checks run ``mj_collision`` on now (after ``mj_kinematics`` on
+        :attr:`model`): :attr:`model`; after ``NARROW_AFTER`` checks, where it collides
+        explicit pairs only, its copy that skips the broad phase (``narrow_phase_model``)."""
+        return self._runs[1]
+
+    @functools.cached_property
+    def _runs(self) -> list[Any]:
+        """``[checks left before the narrow-phase copy, collider]`` (``verdict`` and
+        ``collides`` count down)."""
+        return [NARROW_AFTER, self.model]
 
     @functools.cached_property
     def _views(self) -> ContactViews:
