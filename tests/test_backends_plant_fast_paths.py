@@ -113,3 +113,35 @@ def test_as_slice_only_for_contiguous_runs() -> None:
     index = np.array([0, 2, 3])
     assert _as_slice(index) is index
     assert isinstance(_as_slice(np.array([], dtype=int)), np.ndarray)
+
+
+def test_a_one_tree_world_steps_the_same_without_the_island_search() -> None:
+    """The plant turns MuJoCo's constraint islands off for a world of one kinematic tree
+    (the robot in a static scene: at most one island, all its dofs), on its own copy of the
+    model; the states equal those of the caller's model with islands, bit for bit, through
+    joint limits, friction loss and the pen pressing the door. A world with a free object
+    (two trees) keeps them."""
+    a = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen")
+    world = build_world(a, SceneSetup.load("door"))
+    plant = MujocoPlant(world, a, PlantOptions())
+    island = int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
+    assert plant.model.opt.disableflags & island and not world.opt.disableflags & island
+    d = mujoco.MjData(world)
+    d.qpos[:] = plant.data.qpos
+    mujoco.mj_forward(world, d)
+    rng = np.random.default_rng(2)
+    tau = np.array([0.0, 40.0, 25.0, 0.0, 8.0, 0.0])  # towards the door, then pressing
+    contacts = 0
+    for k in range(600):
+        u = tau + rng.normal(0.0, 2.0, 6) if k > 100 else rng.normal(0.0, 5.0, 6)
+        plant.apply(np.append(u, 0.0))
+        d.ctrl[:] = plant.data.ctrl
+        plant.advance()
+        mujoco.mj_step(world, d, plant.substeps)
+        contacts += plant.data.ncon > 0
+        for field in ("qpos", "qvel", "qacc", "qfrc_constraint"):
+            assert np.array_equal(getattr(plant.data, field), getattr(d, field)), (k, field)
+    assert contacts > 0 and plant.data.nefc > 0
+    b = Assembly.from_string(SEQ)
+    kept = MujocoPlant(build_world(b, SceneSetup.load("pick_place")), b, PlantOptions())
+    assert kept.model.ntree == 2 and not kept.model.opt.disableflags & island

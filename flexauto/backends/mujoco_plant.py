@@ -28,6 +28,7 @@ __all__ = ["ENCODER_RESOLUTION", "MujocoPlant", "PlantOptions"]
 ENCODER_RESOLUTION = np.deg2rad(0.001)  # [rad] per tick
 _new_state = tuple.__new__  # a JointState without its Python-level __new__ (twice a tick)
 _divide, _rint, _multiply = np.divide, np.rint, np.multiply
+_NO_ISLANDS = int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
 
 
 @dataclass(frozen=True)
@@ -106,8 +107,15 @@ class MujocoPlant(Plant):
         q0: npt.ArrayLike | None = None,
     ) -> None:
         self.options = options or PlantOptions()
-        if self.options.payload_mass > 0:  # the payload changes the model: use a private copy
+        one_island = model.ntree == 1 and not model.opt.disableflags & _NO_ISLANDS
+        if self.options.payload_mass > 0 or one_island:  # a changed model: a private copy
             model = copy.deepcopy(model)
+        if one_island:
+            # one kinematic tree (the robot in a static scene) has at most one constraint
+            # island: all its dofs. MuJoCo's island search and the island-indexed solve then
+            # give the full solve's result; they cost 1.8 us of the door's 48 us per period
+            # (tests/test_backends_mujoco_plant.py: the same states bit for bit)
+            model.opt.disableflags |= _NO_ISLANDS
         self.model = model
         self.data = mujoco.MjData(model)
         self.assembly = assembly
