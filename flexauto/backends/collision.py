@@ -196,9 +196,11 @@ class CollisionRules:
 
         ``data`` is a scratch ``MjData`` of :attr:`model` (its ``qpos`` is overwritten).
         """
-        data.qpos[self.qpos] = q  # (numpy converts any array-like; no copy made first)
+        runs = self._runs  # (inline: a method call would cost what it saves)
+        if runs[2] is not data:
+            runs[2:] = data, data.qpos
+        runs[3][self.qpos] = q  # (numpy converts any array-like; no copy made first)
         _kinematics(self.model, data)
-        runs = self._runs  # (inline: a method call would cost what the copy saves)
         runs[0] -= 1
         if runs[0] == 0:
             runs[1] = narrow_phase_model(self.model)
@@ -219,9 +221,11 @@ class CollisionRules:
         every contact counts (:attr:`every_contact_counts`), any contact deeper than
         ``TOUCH_TOLERANCE`` answers it without reading its geoms.  # q: (nq_robot,)
         """
-        data.qpos[self.qpos] = q
+        runs = self._runs  # (inline: a method call would cost what it saves)
+        if runs[2] is not data:
+            runs[2:] = data, data.qpos
+        runs[3][self.qpos] = q
         _kinematics(self.model, data)
-        runs = self._runs  # (inline: a method call would cost what the copy saves)
         runs[0] -= 1
         if runs[0] == 0:
             runs[1] = narrow_phase_model(self.model)
@@ -345,9 +349,10 @@ class CollisionRules:
 
     @functools.cached_property
     def _runs(self) -> list[Any]:
-        """``[checks left before the narrow-phase copy, collider]`` (``verdict`` and
-        ``collides`` count down)."""
-        return [NARROW_AFTER, self.model]
+        """``[checks left before the narrow-phase copy, collider, the scratch data checked
+        last, its qpos]`` (``verdict`` and ``collides`` count down; ``data.qpos`` builds a
+        view each read)."""
+        return [NARROW_AFTER, self.model, None, None]
 
     @functools.cached_property
     def _views(self) -> ContactViews:
