@@ -10,7 +10,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+import flexauto.control.ahead as ahead_module
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends import MujocoPlant, PlantOptions, SceneSetup, build_world, plan_contact
 from flexauto.control import Controller, ControlModel, Gains, TaskReference
@@ -43,6 +45,14 @@ def _door() -> tuple[ControlModel, TaskReference, np.ndarray, MujocoPlant]:
     return arm, ref, scene.wrench, MujocoPlant(world, assembly, PlantOptions())
 
 
+@pytest.fixture
+def patient(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Workers that use a step however late they wake (a loaded machine is slow): the tests
+    then see steps computed ahead whatever the load."""
+    monkeypatch.setattr(ahead_module, "LATE", 1.0)
+
+
+@pytest.mark.usefixtures("patient")
 def test_commands_computed_ahead_equal_the_plain_ticks_bit_for_bit() -> None:
     """Two controllers step on the same measurements, one computing each next CLIK step on
     its worker while the other runs its own tick on the main thread (so the worker runs
@@ -75,7 +85,7 @@ def test_a_step_is_used_only_for_the_inputs_it_was_computed_from() -> None:
     arm, ref, wrench, _ = _door()
     ctl = Controller(arm, ref, Gains(), wrench)
     step = clik_step(ctl, own_data=True)
-    worker = ClikAhead(step)
+    worker = ClikAhead(step, late=1.0)  # (however late it wakes)
     pose = arm.tcp_pose(SEED)  # a reference row at the state's own pose: no limit clips
     row = [*pose.translation, *[0.0] * 12, *pose.quaternion]  # [p; p̈; ω̇; ṗ; ω; quat]
     q0, qd0, qd1 = SEED.tolist(), [0.01] * 6, [0.02] * 6
@@ -136,6 +146,7 @@ def test_pool_workers_do_not_compute_ahead() -> None:
         assert pool.submit(_in_a_pool_worker).result() is False
 
 
+@pytest.mark.usefixtures("patient")
 def test_the_loop_computes_ahead_on_the_mujoco_twin_where_asked() -> None:
     arm, ref, wrench, plant = _door()
     ctl = Controller(arm, ref, Gains(), wrench, ik_seed=SEED)
@@ -150,13 +161,29 @@ def test_the_loop_computes_ahead_on_the_mujoco_twin_where_asked() -> None:
 
 
 def test_computing_ahead_needs_a_free_core(monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    import flexauto.control.ahead as ahead
-
-    monkeypatch.setattr(ahead.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
-    monkeypatch.setattr(ahead.os, "getloadavg", lambda: (0.7, 0.7, 0.7))
+    os = ahead_module.os
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.7, 0.7, 0.7))
     assert worth_computing_ahead()
-    monkeypatch.setattr(ahead.os, "getloadavg", lambda: (1.6, 0.7, 0.7))  # the other core busy
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.6, 0.7, 0.7))  # the other core busy
     assert not worth_computing_ahead()
-    monkeypatch.setattr(ahead.os, "sched_getaffinity", lambda pid: {0}, raising=False)
-    monkeypatch.setattr(ahead.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
     assert not worth_computing_ahead()  # one core
+
+
+def test_a_worker_woken_late_leaves_the_step_to_the_tick() -> None:
+    calls: list[int] = []
+
+    def step(row, q0, qd0):  # type: ignore[no-untyped-def]
+        calls.append(1)
+
+    worker = ClikAhead(step, late=0.0)  # every wake-up is late
+    for _ in range(10):
+        q0: list[float] = [0.0]
+        worker.submit((), q0, q0)
+        worker.start()
+        time.sleep(0.002)
+        assert worker.take((), q0, q0) is None
+    worker.close()
+    assert not calls and worker.misses == 10

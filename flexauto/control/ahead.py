@@ -14,8 +14,10 @@ controller, after a tick), :meth:`ClikAhead.start` wakes the worker (the loop, r
 it steps the plant), :meth:`ClikAhead.take` waits for the result of those inputs (the next
 tick). A job the worker has
 not picked up by then is taken back and the tick computes it itself (a busy machine that
-has not scheduled the worker costs no wait), and a result for other inputs (the controller
-left the fast path) is never used. On one core, or on a loaded machine where the worker
+has not scheduled the worker costs no wait), and so is one the worker was woken for too
+late (``LATE``, 25 us: its ~16 us step would end after the plant's step, ~30-55 us for the
+door, and the loop would wait for the GIL); a result for other inputs (the controller left
+the fast path) is never used. On one core, or on a loaded machine where the worker
 waits for a core, this costs more than it saves: the loop turns it on only where a core is
 free (:func:`worth_computing_ahead`).
 """
@@ -25,6 +27,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import threading
+import time
 from collections.abc import Callable, Sequence
 
 from flexauto.control.fused_tick import ClikStep
@@ -32,6 +35,7 @@ from flexauto.control.fused_tick import ClikStep
 __all__ = ["ClikAhead", "worth_computing_ahead"]
 
 _Job = tuple[Sequence[float], list[float], list[float]]  # (row, q0, q̇0)
+LATE = 25e-6  # [s] a worker woken later than this after start() leaves the job to the tick
 _FAILED: _Job = ((), [], [])  # a failed job's inputs: no tick asks for these (lists are new)
 
 
@@ -44,9 +48,13 @@ class ClikAhead:
     """
 
     def __init__(
-        self, step: Callable[[Sequence[float], list[float], list[float]], ClikStep | None]
+        self,
+        step: Callable[[Sequence[float], list[float], list[float]], ClikStep | None],
+        late: float | None = None,
     ) -> None:
         self._step = step
+        self.late = LATE if late is None else late  # [s]
+        self._started = 0.0  # perf_counter() at the last start()
         self._jobs: list[_Job] = []  # at most one; list.pop is the atomic claim
         self._result: tuple[_Job, ClikStep | None] | None = None
         self._go, self._done = threading.Lock(), threading.Lock()
@@ -63,10 +71,13 @@ class ClikAhead:
         return f"ClikAhead(hits={self.hits}, misses={self.misses}, closed={self._closed})"
 
     def _run(self) -> None:
+        clock = time.perf_counter
         while True:
             self._go.acquire()
             if self._closed:
                 return
+            if clock() - self._started > self.late:  # woken late: leave it to the tick
+                continue
             try:
                 job = self._jobs.pop()
             except IndexError:  # the tick took it back
@@ -89,7 +100,10 @@ class ClikAhead:
         self._pending = True
 
     def start(self) -> None:
-        """Wake the worker for the submitted job (none: it finds nothing and sleeps again)."""
+        """Wake the worker for the submitted job (none: it finds nothing and sleeps again).
+        A worker that wakes more than ``late`` [s] after this leaves the job to the tick: it
+        would still hold the GIL when the plant's step returns, and the loop would wait."""
+        self._started = time.perf_counter()
         if self._go.locked():  # (unlocked: the worker has not woken for the last one yet)
             self._go.release()
 
