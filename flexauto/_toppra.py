@@ -2,9 +2,9 @@
 
 ``toppra.algorithm`` and ``toppra.parametrizer`` import ``matplotlib.pyplot`` at module level
 for their debugging plots (``compute_feasible_sets`` / ``plot_parametrization`` helpers that
-synthesis never calls). That import is about 0.3 s of the command's start (matplotlib's
-figure, text and font machinery), on the critical path of ``flexauto synthesize``: the
-command draws ``funnel.png`` in another process (:mod:`flexauto.synthesis.funnel_png`).
+synthesis never calls). That import is about 0.3 s of CPU (matplotlib's figure, text and
+font machinery) in every process that imports the time-scaling stage, ``flexauto
+synthesize`` first, which draws no matplotlib figure (:mod:`flexauto.synthesis.funnel_png`).
 
 :func:`load` imports toppra with two stand-in modules in ``sys.modules`` for ``matplotlib``
 and ``matplotlib.pyplot`` while toppra's modules execute, and removes them again afterwards,

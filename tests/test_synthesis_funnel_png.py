@@ -1,92 +1,65 @@
-"""funnel.png drawn by a forked child (flexauto/synthesis/funnel_png.py) and toppra imported
+"""funnel.png drawn with Pillow (flexauto/synthesis/funnel_png.py) and toppra imported
 without matplotlib (flexauto/_toppra.py)."""
 
 from __future__ import annotations
 
+import io
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+from PIL import Image
 
-from flexauto.synthesis.funnel_png import FunnelFigure, FunnelPainter, png
+from flexauto.synthesis.funnel_png import FunnelFigure, count_label, png
 
 FIGURE = FunnelFigure(
     labels=("orderings", "rules", "dof", "kinematic+static", "closed loop"),
     left=(9_864_100, 83, 76, 5, 0),
     title="funnel: 160 tree nodes explored; cuts: rules 6, dof 7",
 )
+BAR = (0x4C, 0x72, 0xB0)
 
 
-def _is_png(data: bytes) -> bool:
-    return data[:8] == b"\x89PNG\r\n\x1a\n"
+def _pixels(data: bytes) -> np.ndarray:
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
 
 
-def test_png_draws_the_figure() -> None:
+def _bar_lengths(img: np.ndarray) -> list[int]:
+    """Bar pixels along each bar row's middle, top to bottom."""
+    bar = np.all(img == BAR, axis=2)
+    rows = np.flatnonzero(bar.any(axis=1))
+    groups = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1)
+    return [int(bar[g[len(g) // 2]].sum()) for g in groups]
+
+
+def test_png_is_the_funnel_at_90_dpi() -> None:
+    img = _pixels(png(FIGURE))
+    assert img.shape == (round((0.45 * 5 + 1.2) * 90), 675, 3)
+    lengths = _bar_lengths(img)
+    assert len(lengths) == 5  # one bar per row, the empty closed-loop row too (0.8 on the axis)
+    # log axis: the lengths' differences are the decades between the counts
+    px_per_decade = (lengths[0] - lengths[1]) / np.log10(9_864_100 / 83)
+    assert px_per_decade > 40
+    for n, m, a, b in ((83, 76, 1, 2), (76, 5, 2, 3), (5, 0.8, 3, 4)):
+        assert lengths[a] - lengths[b] == pytest.approx(px_per_decade * np.log10(n / m), abs=2)
+
+
+def test_png_is_deterministic_and_follows_the_counts() -> None:
     a, b = png(FIGURE), png(FIGURE._replace(left=(9_864_100, 83, 76, 5, 1)))
-    assert _is_png(a) and _is_png(b) and a != b
+    assert a == png(FIGURE) and a != b
 
 
-@pytest.mark.parametrize("prepare", [True, False])
-def test_child_gives_the_parents_bytes(prepare: bool) -> None:
-    with FunnelPainter() as painter:
-        assert painter._child is not None and painter._child.is_alive()
-        if prepare:
-            painter.prepare()
-            painter.prepare()  # once only: a second call sends nothing
-        painter.ask(FIGURE)
-        data = painter.result()
-        assert painter._child is None  # ended once it answered
-    assert data == png(FIGURE)
+def test_png_refuses_rows_without_counts() -> None:
+    with pytest.raises(ValueError, match="5 labels but 4 counts"):
+        png(FIGURE._replace(left=(9_864_100, 83, 76, 5)))
 
 
-@pytest.mark.parametrize("right", [True, False])
-def test_the_guess_drawn_ahead_is_sent_only_when_right(right: bool) -> None:
-    final = FIGURE if right else FIGURE._replace(left=(9_864_100, 83, 76, 5, 4))
-    with FunnelPainter() as painter:
-        painter.prepare(FIGURE)
-        painter.ask(final)
-        assert painter.result() == png(final)
-
-
-def test_a_guess_that_cannot_be_drawn_is_left_alone() -> None:
-    bad = FunnelFigure(labels=("orderings", "rules"), left=(10,), title="mismatched rows")
-    with FunnelPainter() as painter:
-        painter.prepare(bad)
-        painter.ask(FIGURE)
-        assert painter.result() == png(FIGURE)
-
-
-def test_without_a_child_the_parent_draws() -> None:
-    with FunnelPainter(fork=False) as painter:
-        assert painter._child is None
-        painter.prepare()
-        painter.ask(FIGURE)
-        assert painter.result() == png(FIGURE)
-
-
-def test_a_dead_child_leaves_the_drawing_to_the_parent() -> None:
-    painter = FunnelPainter()
-    painter._child.kill()
-    painter._child.join()
-    painter.prepare()  # the pipe may or may not report the dead child yet
-    painter.ask(FIGURE)
-    assert painter.result() == png(FIGURE)
-    assert painter._child is None
-
-
-def test_a_child_that_fails_to_draw_leaves_it_to_the_parent() -> None:
-    bad = FunnelFigure(labels=("orderings", "rules"), left=(10,), title="mismatched rows")
-    with FunnelPainter() as painter:
-        painter.ask(bad)
-        with pytest.raises(ValueError, match="zip"):  # the child's error, drawn here again
-            painter.result()
-
-
-def test_an_unused_child_ends_on_close() -> None:
-    painter = FunnelPainter()
-    child = painter._child
-    painter.close()
-    assert not child.is_alive() and child.exitcode == 0
+def test_tick_labels_are_plain_text() -> None:
+    assert [count_label(10.0**k) for k in range(0, 7)] == [
+        "1", "10", "100", "1,000", "1e4", "1e5", "1e6",
+    ]  # fmt: skip
 
 
 def test_toppra_loads_without_matplotlib_whose_pyplot_it_gets_on_use() -> None:

@@ -274,8 +274,7 @@ def test_closed_loop_stage_in_the_twin(door_run: Path, tmp_path: Path) -> None:
     assert "closed-loop tracking error" in tight["eliminated"][first]["reason"]
     assert tight["best"] != first
     assert code == (0 if tight["best"] else 3)
-    # funnel.png is drawn by a child that guessed the best tracks: right for door_run, wrong
-    # for the tight run; either way the bytes are those of the final funnel drawn here
+    # funnel.png shows the final funnel (door_run: the best tracks; tight: it was eliminated)
     for run, doc_ in ((door_run, doc), (out, tight)):
         rows = [SimpleNamespace(**f) for f in doc_["funnel"]]
         figure = FunnelFigure.of(rows, SimpleNamespace(**doc_["search"]))  # type: ignore[arg-type]

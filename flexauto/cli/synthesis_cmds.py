@@ -20,9 +20,6 @@ from flexauto.files import float_in_range, int_in_range
 
 if TYPE_CHECKING:
     from flexauto.modules.sets import ModuleSet
-    from flexauto.synthesis.funnel_png import FunnelPainter
-    from flexauto.synthesis.result import FunnelRow
-    from flexauto.synthesis.search import SearchStats
     from flexauto.synthesis.task import SynthesisTask
 
 __all__ = ["EXIT_INFEASIBLE", "load_inventory", "register"]
@@ -97,9 +94,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def _inventory_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--modules", default="lwa4p_paper",
-        help="module set name (lwa4p_paper, improv_kit) or TOML path; a set may name its "
-        "own library (a timor modules.json or a fragment folder)",
+        "--modules",
+        help="module set name (lwa4p_paper, improv_kit; default lwa4p_paper) or TOML path; a "
+        "set may name its own library (a timor modules.json or a fragment folder)",
     )  # fmt: skip
     p.add_argument(
         "--module-db", type=Path, metavar="PATH",
@@ -115,19 +112,40 @@ def load_inventory(args: argparse.Namespace, ee: str | None) -> ModuleSet:
     """The module set of ``--modules`` or of ``--module-db PATH --inventory TOML``.
 
     Raises:
-        ModuleError: ``--module-db`` without ``--inventory``, or the set is invalid.
+        ModuleError: ``--module-db`` without ``--inventory``, ``--modules`` beside
+            ``--inventory``, or the set is invalid.
     """
-    from flexauto.errors import ModuleError
     from flexauto.modules.sets import ModuleSet
 
-    if args.inventory is not None:
+    if inventory_flags(args):
         return ModuleSet.load(args.inventory, ee=ee, module_db=args.module_db)
-    if args.module_db is not None:
+    return ModuleSet.load(args.modules or DEFAULT_SET, ee=ee)
+
+
+DEFAULT_SET = "lwa4p_paper"
+
+
+def inventory_flags(args: argparse.Namespace) -> bool:
+    """Whether ``--inventory`` names the module set (else ``--modules``, default
+    ``DEFAULT_SET``).
+
+    Raises:
+        ModuleError: ``--modules`` beside ``--inventory``, or ``--module-db`` without it.
+    """
+    from flexauto.errors import ModuleError
+
+    inventory, modules = getattr(args, "inventory", None), getattr(args, "modules", None)
+    if inventory is not None and modules is not None:
+        raise ModuleError(
+            f"--modules {modules} and --inventory {inventory} both name the module set; "
+            "give one (--modules SET, or --module-db PATH --inventory counts.toml)"
+        )
+    if inventory is None and getattr(args, "module_db", None) is not None:
         raise ModuleError(
             f"--module-db {args.module_db} goes with --inventory counts.toml (the module "
             "counts, rules and tools over that database)"
         )
-    return ModuleSet.load(args.modules, ee=ee)
+    return inventory is not None
 
 
 def _load_task(
@@ -183,18 +201,12 @@ def _synthesize(args: argparse.Namespace) -> int:
         from flexauto.synthesis.scene_prefetch import prefetch_scene
 
         learning = prefetch_scene(args.scene)
-    from flexauto.synthesis.funnel_png import FunnelPainter
-
-    # --out is as it was unless synthesis finishes; funnel.png is drawn in a child meanwhile
-    with StagedOutput.folder(args.out) as out, FunnelPainter() as painter:
-        return _synthesize_into(args, out, learning, painter)
+    with StagedOutput.folder(args.out) as out:  # --out is as it was unless synthesis finishes
+        return _synthesize_into(args, out, learning)
 
 
 def _synthesize_into(
-    args: argparse.Namespace,
-    out: StagedOutput,
-    learning: Callable[[], None] | None = None,
-    painter: FunnelPainter | None = None,
+    args: argparse.Namespace, out: StagedOutput, learning: Callable[[], None] | None = None
 ) -> int:
     from flexauto.synthesis.executor import make_executor
     from flexauto.synthesis.pipeline import synthesize
@@ -216,9 +228,9 @@ def _synthesize_into(
             task, module_set, args.objective, executor, progress.update,
             closed_loop=args.closed_loop, tolerance=args.tolerance * 1e-3,
             journal=journal, resume=args.resume, time_limit=args.time_limit,
-            contexts=others, before_closed_loop=_funnel_guess(painter, args.closed_loop),
+            contexts=others,
         )  # fmt: skip
-    write_outputs(result, task, module_set, out.path, painter)
+    write_outputs(result, task, module_set, out.path)
     counts = " -> ".join(str(f.survived) for f in result.funnel)
     st = result.search
     cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items())
@@ -240,26 +252,6 @@ def _synthesize_into(
     else:
         journal.unlink(missing_ok=True)  # the run finished: nothing to resume
     return 0 if result.best is not None else EXIT_INFEASIBLE
-
-
-def _funnel_guess(
-    painter: FunnelPainter | None, closed_loop: int
-) -> Callable[[list[FunnelRow], SearchStats], None] | None:
-    """What synthesis calls before its closed-loop stage: ``painter`` imports matplotlib and
-    draws the funnel as it is, plus the closed-loop row when the best tracks (the usual
-    outcome; any other is drawn when asked), while the parent runs the closed loop."""
-    if painter is None:
-        return None
-    from flexauto.synthesis.closed_loop import ClosedLoopStage
-    from flexauto.synthesis.funnel_png import FunnelFigure
-    from flexauto.synthesis.result import FunnelRow
-
-    def guess(funnel: list[FunnelRow], search: SearchStats) -> None:
-        n = funnel[-1].survived
-        rows = [*funnel, FunnelRow(ClosedLoopStage.name, n, 0, n)] if closed_loop and n else funnel
-        painter.prepare(FunnelFigure.of(rows, search))
-
-    return guess
 
 
 def _task_tool(config: Path | None) -> str | None:

@@ -16,7 +16,7 @@ importable from here.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +35,7 @@ from flexauto.synthesis.journal import Journal, inputs_digest, read_journal
 from flexauto.synthesis.rank import OBJECTIVES, RankEntry
 from flexauto.synthesis.result import FunnelRow, SynthesisResult
 from flexauto.synthesis.run_state import FUNNEL_STAGES, Progress, _SynthesisRun
-from flexauto.synthesis.search import PrunedSearch, SearchStats
+from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask
 
 __all__ = [
@@ -59,7 +59,6 @@ def synthesize(
     resume: bool = False,
     time_limit: float | None = None,
     contexts: Mapping[str, SynthesisTask] | None = None,
-    before_closed_loop: Callable[[list[FunnelRow], SearchStats], None] | None = None,
 ) -> SynthesisResult:
     """Find every assembly of ``module_set`` that can do ``task`` and rank them.
 
@@ -84,9 +83,6 @@ def synthesize(
             and collision stages on each (an elimination there names the context), so that
             a robot at the edge of its workspace on ``task`` alone is not ranked. The
             ranking (time scaling, dynamics, closed loop) is on ``task``.
-        before_closed_loop: Called with the funnel up to dynamics and the tree search's
-            counts once every candidate is settled, before the closed-loop stage (the
-            command has ``funnel.png`` drawn meanwhile).
 
     Raises:
         SynthesisError: Unknown objective, a stage rejects the task configuration, or the
@@ -116,8 +112,6 @@ def synthesize(
     run.report_search()
     raw = rules.raw_orderings
     funnel = run.funnel(raw)
-    if before_closed_loop is not None:
-        before_closed_loop(list(funnel), run.search.stats)
     notes = _context_notes(others)
     ranking, closed = _rank_and_close(run, ctx, funnel, notes, closed_loop, tolerance)
     return run.result(raw, funnel, ranking, closed, notes, repr(executor))

@@ -30,7 +30,7 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.robot_dir import write_atomic
 from flexauto.files import json_text
 from flexauto.modules.sets import ModuleSet
-from flexauto.synthesis.funnel_png import FunnelFigure, FunnelPainter, png
+from flexauto.synthesis.funnel_png import FunnelFigure, png
 from flexauto.synthesis.pipeline import SynthesisResult
 from flexauto.synthesis.rank import OBJECTIVES
 from flexauto.synthesis.task import SynthesisTask
@@ -235,22 +235,16 @@ def _eliminated_md(result: SynthesisResult) -> str:
 
 
 def write_outputs(
-    result: SynthesisResult,
-    task: SynthesisTask,
-    module_set: ModuleSet,
-    out: Path | str,
-    painter: FunnelPainter | None = None,
+    result: SynthesisResult, task: SynthesisTask, module_set: ModuleSet, out: Path | str
 ) -> dict[str, Path]:
     """Write ``synthesis.json``, ``report.md``, ``funnel.png`` and, when there is one,
-    ``best/``; ``painter``: a child that draws ``funnel.png`` meanwhile (None: drawn here)."""
+    ``best/``."""
     out = Path(out)
     files = {"json": out / "synthesis.json", "report": out / "report.md"}
-    figure = funnel_inputs(result)
-    if painter is not None:
-        painter.ask(figure)
     write_atomic(files["json"], json_text(result_json(result, task, module_set)))
     files["timings"] = out / "timings.json"
     write_atomic(files["timings"], json_text(timings_json(result)))
+    files["funnel"] = funnel_figure(result, out / "funnel.png")
     write_atomic(files["report"], report_markdown(result, task, module_set))
     if result.best is not None:
         cand = result.feasible[result.best]
@@ -273,6 +267,4 @@ def write_outputs(
         )  # fmt: skip
         files["trajectory"] = out / "best" / "joint_trajectory.npz"
         write_atomic(files["trajectory"], buf.getvalue())
-    files["funnel"] = out / "funnel.png"
-    write_atomic(files["funnel"], png(figure) if painter is None else painter.result())
     return files
