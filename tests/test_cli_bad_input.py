@@ -294,6 +294,34 @@ def test_assemblies_count_is_bounded(ws: Path, capsys: pytest.CaptureFixture[str
     assert str(path) in line and "0..32" in line
 
 
+@pytest.mark.parametrize(
+    ("argv", "said"),
+    [
+        (["assemblies", "--module-db", "{db}", "--count"], "goes with --inventory counts.toml"),
+        (["assemblies", "--modules", "improv_kit", "--inventory", "{inv}", "--count"],
+         "--modules improv_kit and --inventory {inv} both name the module set"),
+        (["synthesize", "--scene", "door", "--modules", "improv_kit", "--inventory", "{inv}",
+          "--out", "{out}"], "--modules improv_kit and --inventory {inv} both name"),
+        (["check", "--sequence", "1,21,4,22,12,pen", "--modules", "lwa4p_paper",
+          "--inventory", "{inv}", "--task", str(TRAJ)], "--modules lwa4p_paper and --inventory"),
+    ],
+)  # fmt: skip
+def test_module_set_flags_that_conflict_or_lack_their_inventory(
+    ws: Path,
+    improv_db: Path,
+    improv_inventory: Path,
+    argv: list[str],
+    said: str,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``assemblies --module-db DB`` alone counted the paper set over DB ('unknown module
+    'pb145'' naming lwa4p_paper.toml, a file the user never named) where synthesize says what
+    --module-db needs; --modules beside --inventory was silently dropped (the inventory won)."""
+    fill = {"db": str(improv_db), "inv": str(improv_inventory), "out": str(ws / "out")}
+    line = refused([a.format(**fill) for a in argv], ws / "out", capsys)
+    assert said.format(**fill) in line, line
+
+
 # --- check / synthesize / run: trajectories and robot folders --------------------------------
 
 BAD_TRAJS: dict[str, Callable[[dict[str, np.ndarray]], None]] = {

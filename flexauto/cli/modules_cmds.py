@@ -98,12 +98,14 @@ def _assemblies(args: argparse.Namespace) -> int:
 def _module_set(args: argparse.Namespace, ee: str | None) -> ModuleSet:
     """The set of ``--modules`` (over its own library, if it names one, else over
     ``--module-db`` / ``modules_xml/``) or of ``--module-db PATH --inventory TOML``."""
+    from flexauto.cli.synthesis_cmds import DEFAULT_SET, inventory_flags
     from flexauto.modules.sets import ModuleSet
 
-    inventory = getattr(args, "inventory", None)
-    if inventory is not None:
-        return ModuleSet.load(inventory, ee=ee, module_db=args.module_db)
-    return ModuleSet.load(args.modules, _library(args), ee=ee)
+    if (args.modules is None or getattr(args, "inventory", None) is not None) and (
+        inventory_flags(args)  # refuses --modules beside it, --module-db without it
+    ):
+        return ModuleSet.load(args.inventory, ee=ee, module_db=args.module_db)
+    return ModuleSet.load(args.modules or DEFAULT_SET, _library(args), ee=ee)
 
 
 def _build(args: argparse.Namespace) -> tuple[Assembly, ModuleLibrary]:
@@ -193,7 +195,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("assemblies", help="count and list the assemblies of a module set")
     _library_args(p)
     _inventory_arg(p)
-    p.set_defaults(modules="lwa4p_paper")
     p.add_argument("--ee", help="end-effector that closes the chain (default: the set's first)")
     p.add_argument("--count", action="store_true", help="only count, do not list")
     p.add_argument("--json", action="store_true", help="print JSON")
