@@ -297,6 +297,11 @@ def main() -> None:
           f"tick, other {n} runs: p99 / median {fr:.2f}x (per run "
           f"{' '.join(f'{f[0]:.2f}' for f in fixed)}): the host's share | {load}")  # fmt: skip
     print_spikes(spikes, load)
+    rep = tick_replay(max(args.runs, 3))
+    print(f"controller tick p99 / median, the same {max(args.runs, 3)} times replayed tracking "
+          f"ticks (median {rep['median_us']:.1f} us, MuJoCo steps between): each replay "
+          f"{rep['each']:.2f}x | each tick's fastest replay {rep['fastest']:.2f}x: the ticks' own "
+          f"spread; the rest is the host | {load}")  # fmt: skip
     print_ahead(loops, load)
     print(f"closed loop door, the tick runs above (floor bursts left out): {np.median(rtf):.1f}x "
           f"real time | reference 1x | target >= 25x | on process CPU time {np.median(crtf):.1f}x "
@@ -351,6 +356,44 @@ def plant_alone(runs: int) -> dict[str, float]:
     return {"us": float(np.median(med)) * 1e6, "free_us": float(np.median(free)) * 1e6,
             "contact_us": float(np.median(touch)) * 1e6, "rtf": float(np.median(rtf)),
             "substeps": plant.substeps}  # fmt: skip
+
+
+def tick_replay(replays: int) -> dict[str, float]:
+    """The tick's own spread: one door run's fused tracking ticks recorded (their inputs),
+    then replayed ``replays`` times in the same order, MuJoCo's steps of a replayed plant in
+    between as in the loop. Each replay's p99 / median (what the host and the caches do to
+    the same work), and the p99 / median of each tick's fastest replay (what the ticks'
+    inputs do: contact or not, which branches run; the host's waits mostly drop out)."""
+    ctl, plant = door_setup()
+    fused, inputs = ctl._fused, []
+    assert fused is not None
+
+    def recorded(*args):
+        inputs.append(args)
+        return fused(*args)
+
+    ctl._fused = recorded
+    while True:
+        s = plant.read()
+        cmd = ctl.step(s.q, s.qd)
+        plant.apply(cmd.tau)
+        plant.advance()
+        if cmd.ref_index >= len(ctl.reference) - 1:
+            break
+    m, d = plant.model, mujoco.MjData(plant.model)
+    mujoco.mj_forward(m, d)
+    times = np.empty((replays, len(inputs)))
+    clock, step = time.perf_counter, mujoco.mj_step
+    for r in range(replays):
+        for i, args in enumerate(inputs):
+            step(m, d, plant.substeps)
+            c0 = clock()
+            fused(*args)
+            times[r, i] = clock() - c0
+    each = [float(np.percentile(t, 99) / np.median(t)) for t in times]
+    fastest = times.min(axis=0)
+    return {"each": float(np.median(each)), "fastest": float(np.percentile(fastest, 99)
+            / np.median(fastest)), "median_us": float(np.median(times)) * 1e6}  # fmt: skip
 
 
 def print_spikes(runs: list[tuple], load: str) -> None:
