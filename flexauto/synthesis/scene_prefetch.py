@@ -3,7 +3,7 @@
 On an empty cache ``synthesize --scene NAME`` first learns the scene's TP-GMM from its
 demonstrations and reproduces the task (:meth:`SynthesisTask.from_scene`: for the door about
 0.6 s of CPU, most of it the held-out choice of the component count), and only then needs
-the heavy libraries of the stages (MuJoCo, pinocchio, toppra, matplotlib: about 1 s of CPU to
+the heavy libraries of the stages (MuJoCo, pinocchio, toppra, scipy: about 0.7 s of CPU to
 import). Neither needs the other, so :func:`prefetch_scene` forks a child that runs
 ``from_scene`` -- which stores the reproduced task in the scene cache
 (:mod:`flexauto.synthesis.scene_cache`) -- while the parent imports; the parent then waits
