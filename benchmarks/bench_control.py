@@ -249,15 +249,17 @@ def main() -> None:
         fx = r["fixed"]
         assert isinstance(fx, np.ndarray)
         fixed.append((np.percentile(fx, 99) / np.median(fx), np.median(fx)))
-    loops: dict[bool, list[tuple[float, float, float]]] = {False: [], True: []}
-    for _ in range(args.runs):  # plain and ahead alternating: (real-time factor, tick, hits)
+    loops: dict[bool, list[tuple[float, ...]]] = {False: [], True: []}
+    for _ in range(args.runs):  # plain and ahead alternating: (real-time factor, tick, hits,
+        # p99 / median)
         for ahead in (False, True):
             r = closed_loop(ahead=ahead)
             ticks = r["ticks"]
             assert isinstance(ticks, np.ndarray)
             share = float(r["ahead_hits"]) / ticks.size  # type: ignore[arg-type]
             rtf_run = float(r["sim"]) / float(r["wall"])  # type: ignore[arg-type]
-            loops[ahead].append((rtf_run, float(np.median(ticks)), share))
+            spread = float(np.percentile(ticks, 99) / np.median(ticks))
+            loops[ahead].append((rtf_run, float(np.median(ticks)), share, spread))
     runs = []  # run_task's run.json timing per run
     for _ in range(args.runs):
         res = run_task(Assembly.from_string(SEQ), TRAJ, scene="door", options=RunOptions())
@@ -413,7 +415,7 @@ def print_spikes(runs: list[tuple], load: str) -> None:
           f"collections started inside a tick: {n_gc} | {load}")  # fmt: skip
 
 
-def print_ahead(loops: dict[bool, list[tuple[float, float, float]]], load: str) -> None:
+def print_ahead(loops: dict[bool, list[tuple[float, ...]]], load: str) -> None:
     """The closed loop (controller + MuJoCo plant, whole run) with plain ticks and with each
     next tracking tick's CLIK step computed on a second thread while MuJoCo steps, the runs
     alternating: real-time factors, the tracking tick the loop waits for, and the share of
@@ -433,6 +435,9 @@ def print_ahead(loops: dict[bool, list[tuple[float, float, float]]], load: str) 
           f"of them used the step computed ahead) | plain ticks {plain:.1f}x (tick "
           f"{med(False, 1) * 1e6:.1f} us) | ratio {ahead / plain:.2f} | target >= 25x | per run "
           f"(plain ahead) {per_run} | {load}")  # fmt: skip
+    print(f"tracking tick the loop waits for, p99 / median: CLIK computed ahead "
+          f"{med(True, 3):.2f}x | plain ticks {med(False, 3):.2f}x (information: the target "
+          f"line above is the whole tick's) | {load}")  # fmt: skip
 
 
 def print_run_task(runs: list[dict[str, float]], bench_rtf: float, load: str) -> None:
