@@ -27,6 +27,10 @@ configurations. timor is timed twice:
   between neighbours): like for like; it still returns at the first colliding pair, as a yes/no
   verdict may (flexauto's MuJoCo call tests every pair).
 
+The IMPROV checks are timed past ``NARROW_AFTER`` (1,000 checks of one rule set: the two
+equality passes), so on the narrow-phase copy (``CollisionRules.collider``), as a long run of
+checks is; the copy (about 0.2 ms here) is made once, before the timed passes.
+
 MuJoCo collides meshes by their convex hulls (and the database's convex pieces), hpp-fcl by
 the meshes, so near-touching configurations differ. timor runs in its own environment (see
 ``bench_ik.py``). Not a test.
