@@ -116,15 +116,16 @@ class ClikAhead:
         if not self._pending:
             return None
         self._pending = False
-        try:
-            self._jobs.pop()  # not picked up yet: taken back
-            self.misses += 1
-            return None
-        except IndexError:
-            pass
+        jobs = self._jobs
+        if jobs:  # (the usual case, the worker has it, raises nothing)
+            try:
+                jobs.pop()  # not picked up yet: taken back
+                self.misses += 1
+                return None
+            except IndexError:  # (picked up in between)
+                pass
         self._done.acquire()  # the worker has it: wait for it
-        assert self._result is not None
-        (row_, q0_, qd0_), result = self._result
+        (row_, q0_, qd0_), result = self._result  # type: ignore[misc]
         self._result = None
         if row_ is row and q0_ is q0 and qd0_ is qd0:
             self.hits += 1
