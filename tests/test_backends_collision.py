@@ -305,6 +305,31 @@ def test_contacts_read_through_the_arena_views_equal_the_contact_fields(
     assert plain._views[id(d_plain)][1] is None  # read field by field
 
 
+def test_rules_copied_or_pickled_with_their_data_after_use_keep_their_verdicts(
+    improv_db,
+) -> None:  # type: ignore[no-untyped-def]
+    """A rule set that has checked (past the narrow-phase copy, its views made) copied or
+    pickled together with its scratch data: the copy's verdicts on the copied data are the
+    original's (its caches are made anew, not carried as arrays detached from the data)."""
+    import copy
+    import pickle
+
+    from flexauto.backends.collision import NARROW_AFTER
+    from flexauto.backends.scene import world_spec
+
+    assembly, scene, _ = _improv_world(improv_db, "1,21,14,22,6,23,15,101")
+    rules = CollisionRules.compile(world_spec(assembly, scene, visual=False), assembly)
+    arm = ArmModel.from_assembly(assembly)
+    qs = arm.full_path(np.random.default_rng(7).uniform(arm.arm_lower, arm.arm_upper, (300, arm.n)))
+    data = mujoco.MjData(rules.model)
+    for _ in range(NARROW_AFTER // len(qs) + 1):
+        want = [rules.verdict(q, data) for q in qs]
+    assert rules.collider is not rules.model and sum(map(bool, want)) > 30
+    for r, d in (pickle.loads(pickle.dumps((rules, data))), copy.deepcopy((rules, data))):
+        assert [r.verdict(q, d) for q in qs] == want
+        assert [r.collides(q, d) for q in qs] == [bool(w) for w in want]
+
+
 @pytest.mark.parametrize(
     "world", ["door", "pick_place", "1,21,14,22,6,23,15,101", "1,21,4,21,5,23,7,12"]
 )

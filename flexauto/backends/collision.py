@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import mujoco
@@ -183,6 +183,12 @@ class CollisionRules:
                 f"{dynamic.jnt_qposadr.tolist()} (adding pairs must keep both)"
             )
         return cls(model, rules.qpos, rules.role, rules.tip, rules.spring, rules.spring_lower)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The fields alone, for copies and pickles: the caches (the check count, the views
+        of scratch datas) are made anew, since a copied data's views would be arrays of
+        their own, no longer the data's."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def tip_tolerance(self, q: np.ndarray) -> float:
         """How deep the tool's tip may press into the scene at robot configuration ``q`` [m]."""
