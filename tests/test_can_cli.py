@@ -268,3 +268,26 @@ def test_discover_dry_run_refuses_what_run_refuses(
     assert main(["discover", "--config", str(POWERBALL), "--sequence", DOOR, "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "skipped: nodes [3, 4, 5, 6, 7, 8]: 0x6076 rated torque missing" in out
+
+
+@pytest.mark.parametrize(("mode", "number"), [("csp", 8), ("cst", 10)])
+def test_a_mode_the_device_file_does_not_offer_is_refused_by_discover_and_run(
+    robot: Path, tmp_path: Path, mode: str, number: int, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """SCHUNK's DCF gives 0x6502 = 0x62 (velocity, homing, interpolated position).
+    ``discover --dry-run --mode csp`` printed 'would enable drives [3..8] in mode 8' (exit 0)
+    where ``run --dry-run --mode csp`` refused it; with ``--mode cst`` both named a missing
+    target-torque object instead of the mode the drives do not offer."""
+    said = f"mode {number} ("
+    offered = "is not supported by every drive; 0x6502 gives {3: [2, 6, 7]"
+    for argv in (
+        ["discover", "--config", str(POWERBALL), "--sequence", DOOR, "--dry-run"],
+        ["run", "--robot", str(robot), "--task", str(TRAJ), "--scene", "door", "--out",
+         str(tmp_path / "run"), "--backend", "can-twin", "--config", str(POWERBALL),
+         "--dry-run"],
+    ):  # fmt: skip
+        code = main([*argv, "--mode", mode])
+        captured = capsys.readouterr()
+        err = captured.err.strip()
+        assert code == 2 and len(err.splitlines()) == 1, err
+        assert said in err and offered in err and "would enable" not in captured.out, err

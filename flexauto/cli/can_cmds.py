@@ -363,11 +363,11 @@ def _print_dry_run(console: Any, layout: Sequence[Any], config: Any) -> None:
     """Print which drives ``discover --dry-run`` would enable, and in which mode."""
     drives = [n for n in layout if n.is_drive]
     if drives:
-        from flexauto.backends.can.layout import best_mode
+        from flexauto.backends.can.layout import chosen_mode
         from flexauto.backends.can.objects import check_objects, skipped_lines
         from flexauto.backends.can.profile import MODE_NAMES
 
-        mode = config.mode_number or best_mode(drives)
+        mode = chosen_mode(drives, config.mode_number, config.source)
         # the master's own refusals (a required object missing from a device file), so the
         # dry run never promises to enable a drive `run` would refuse
         own = [n for n in drives if n.profile is not None and not n.slot and not n.is_tool]

@@ -30,7 +30,7 @@ from flexauto.backends.can.pdo import (
     TPDO_STATE,
     PdoLayout,
 )
-from flexauto.backends.can.profile import DriveProfile
+from flexauto.backends.can.profile import MODE_NAMES, DriveProfile
 from flexauto.backends.can.units import AxisUnits
 from flexauto.errors import BackendError
 
@@ -263,6 +263,20 @@ def best_mode(
     Raises:
         BackendError: No cyclic mode is common to all drives; names each drive's modes.
     """
+    modes = _drive_modes(nodes, supported)
+    for m in CYCLIC_MODES:
+        if all(m in ms for ms in modes.values()):
+            return m
+    raise BackendError(
+        "no cyclic mode (ip 7, csp 8, cst 10) is supported by every drive: "
+        + ", ".join(f"node {nid}: {list(ms)}" for nid, ms in modes.items())
+    )
+
+
+def _drive_modes(
+    nodes: Sequence[BusNode], supported: Mapping[int, Sequence[int]] | None
+) -> dict[int, tuple[int, ...]]:
+    """Node id -> the modes each drive supports (``supported``, else its profile's)."""
     modes = {}
     for n in nodes:
         if not n.is_drive:
@@ -271,13 +285,37 @@ def best_mode(
             modes[n.node_id] = tuple(supported[n.node_id])
         else:
             modes[n.node_id] = n.profile.modes if n.profile is not None else (8, 10)
-    for m in CYCLIC_MODES:
-        if all(m in ms for ms in modes.values()):
-            return m
-    raise BackendError(
-        "no cyclic mode (ip 7, csp 8, cst 10) is supported by every drive: "
-        + ", ".join(f"node {nid}: {list(ms)}" for nid, ms in modes.items())
-    )
+    return modes
+
+
+def chosen_mode(
+    nodes: Sequence[BusNode],
+    wanted: int | None,
+    source: str,
+    supported: Mapping[int, Sequence[int]] | None = None,
+) -> int:
+    """The cyclic mode: ``wanted`` (a config's or ``--mode``'s) where every drive supports
+    it, else (None) the best they all support (:func:`best_mode`).
+
+    Args:
+        nodes: Drive axes.
+        wanted: Mode of operation asked for, or None (auto).
+        source: Where it was asked for (the config file), for the message.
+        supported: As in :func:`best_mode`.
+
+    Raises:
+        BackendError: A drive does not support ``wanted``; names what each drive gives.
+    """
+    if wanted is None:
+        return best_mode(nodes, supported)
+    modes = _drive_modes(nodes, supported)
+    bad = {nid: list(m) for nid, m in modes.items() if wanted not in m}
+    if bad:
+        raise BackendError(
+            f"mode {wanted} ({MODE_NAMES[wanted]}, config {source}) is not supported by every "
+            f"drive; 0x6502 gives {bad}"
+        )
+    return wanted
 
 
 def layout_busload(nodes: Sequence[BusNode], config: CanConfig, mode: int | None = None) -> BusLoad:

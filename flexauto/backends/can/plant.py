@@ -53,8 +53,8 @@ from flexauto.backends.can.inject import Injection
 from flexauto.backends.can.layout import (
     AxisLimits,
     BusNode,
-    best_mode,
     bus_layout,
+    chosen_mode,
     layout_busload,
     node_pdos,
 )
@@ -127,7 +127,7 @@ class CanPlant(Plant):
         profiles = load_profiles(config.profiles) if config.uses_profiles else None
         self.nodes = bus_layout(assembly, config.node_ids, profiles, source=config.source)
         self.drives = tuple(n for n in self.nodes if n.is_drive)
-        self.mode = config.mode_number or best_mode(self.drives)
+        self.mode = chosen_mode(self.drives, config.mode_number, config.source)
         self.plans = self._check_objects(self.mode)  # before any bus traffic
         self.busload = check_busload(layout_busload(self.nodes, config, self.mode))
         _log.info("%s", self.busload.summary())
@@ -196,17 +196,7 @@ class CanPlant(Plant):
             d.node_id: read_modes(self.remotes[d.node_id], d, self.plans[d.node_id])
             for d in self.drives
         }
-        wanted = self.config.mode_number
-        if wanted is None:
-            mode = best_mode(self.drives, reported)
-        else:
-            bad = {nid: list(m) for nid, m in reported.items() if wanted not in m}
-            if bad:
-                raise BackendError(
-                    f"mode {wanted} ({MODE_NAMES[wanted]}, config {self.config.source}) is not "
-                    f"supported by every drive; 0x6502 reports {bad}"
-                )
-            mode = wanted
+        mode = chosen_mode(self.drives, self.config.mode_number, self.config.source, reported)
         if mode != self.mode:
             self.mode = mode
             self.plans = self._check_objects(mode)
