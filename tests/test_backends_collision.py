@@ -240,12 +240,6 @@ def test_the_collision_only_model_has_every_counted_contact_of_the_full_world(
     assert seen > 100  # contacts were compared, not only empty lists
 
 
-_CONTACT_FIELDS = (
-    "dist", "pos", "frame", "geom", "dim", "includemargin", "friction", "solref",
-    "solreffriction", "solimp", "mu", "H", "adhesion", "exclude", "flex", "elem", "vert",
-)  # fmt: skip
-
-
 @pytest.mark.parametrize("world", ["door", "1,21,14,22,6,23,15,101"])
 def test_the_narrow_phase_model_reports_the_contacts_of_the_model(
     world: str, request: pytest.FixtureRequest
@@ -266,6 +260,8 @@ def test_the_narrow_phase_model_reports_the_contacts_of_the_model(
     arm = ArmModel.from_assembly(assembly)
     qs = arm.full_path(np.random.default_rng(6).uniform(arm.arm_lower, arm.arm_upper, (500, arm.n)))
     d = mujoco.MjData(m)
+    fields = [f for f in dir(d.contact) if not f.startswith("_")]  # every field MuJoCo has
+    assert {"dist", "pos", "frame", "geom"} <= set(fields)
     seen = 0
     for q in qs:
         d.qpos[rules.qpos] = q
@@ -273,8 +269,8 @@ def test_the_narrow_phase_model_reports_the_contacts_of_the_model(
         got = []
         for model in (m, narrow):
             mujoco.mj_collision(model, d)
-            got.append([getattr(d.contact, f).copy() for f in _CONTACT_FIELDS])
-        for field, a, b in zip(_CONTACT_FIELDS, *got, strict=True):
+            got.append([np.array(getattr(d.contact, f)) for f in fields])
+        for field, a, b in zip(fields, *got, strict=True):
             np.testing.assert_array_equal(a, b, err_msg=f"{field} at {q}")
         seen += d.ncon
     assert seen > 200  # contacts were compared, not only empty arrays
