@@ -404,20 +404,12 @@ class PoseIK:
         position_tol: float,
         rotation_tol: float,
     ) -> IKResult:
-        """:meth:`solve`'s loop for the common case (``_plain``: the full pose on the scaled
-        model with 6 or more arm joints): the same steps as the general loop, bit for bit,
-        with its branches for the other cases taken out and an accepted and a rejected trial
-        on paths of their own (about 1.07-1.10x a solve; ``tests/test_assembly_ik.py`` runs
-        both loops against the plain reference). ``Md`` is the target in the model's units,
-        ``q`` the clipped start.  # (n,)"""
+        """:meth:`solve`'s loop for ``_plain`` (full pose, scaled model, >= 6 arm joints): the
+        general loop's steps bit for bit, without its other cases' branches (1.06-1.10x; both
+        loops are tested against the reference). ``Md``: target in model units; ``q`` (n,)."""
         m, d, fid = self._kin_model, self._kin_data, self._fid
-        lo_l, hi_l, cols, direct, qt = (
-            self._lower_l,
-            self._upper_l,
-            self._cols,
-            self._direct,
-            self._qt,
-        )
+        lo_l, hi_l, qt = self._lower_l, self._upper_l, self._qt
+        cols, direct = self._cols, self._direct
         jcols = None if self._all_cols else cols
         L = self._lin
         GJ, Ge, Gt, G, H, A, b, diag = L.GJ, L.Ge, L.Gt, L.G, L.H, L.A, L.b, L.diag
