@@ -66,7 +66,8 @@ TOUCH_TOLERANCE = 1e-3  # [m]: contacts shallower than this are touching, not co
 
 # checks of one CollisionRules after which mj_collision moves to the narrow-phase copy
 # (copying a synthesis candidate's model costs about 0.55 ms, a check then about 0.45 us less;
-# synthesis' collision stage checks about 80 configurations per candidate, and never copies)
+# synthesis' collision stage checks about 80 configurations per IMPROV door survivor, so it
+# copies only for the rare candidate with a long collision-free path)
 NARROW_AFTER = 1000
 
 _kinematics, _collision = mujoco.mj_kinematics, mujoco.mj_collision  # (one look-up, not two)
