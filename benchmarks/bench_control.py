@@ -104,7 +104,6 @@ def closed_loop(
     inline_floor: bool = False,
     floor_every: int = 0,
     work: int = 0,
-    ahead: bool = False,
 ) -> dict[str, object]:
     """One door run: tick times while tracking, the states seen, plant and wall time; with
     ``plain`` also the tick of the plain transcription of the law (tests/reference_law.py)
@@ -115,10 +114,7 @@ def closed_loop(
     tracking ticks' states right after them (so at the same moment's load as those ticks;
     these bursts' time is taken out of the run's wall and CPU time). With ``inline_floor``
     a fixed workload (``busy(work)``) is timed after the floor too: the reference for the
-    tick's spread (what the host does to any fixed work in the same loop). With ``ahead``
-    the controller computes each next tracking tick's CLIK step on its worker thread while
-    MuJoCo steps (``Controller.computing_ahead``, as ``run_task``'s loop does on a machine
-    with two cores): the tick times are then what the loop waits for."""
+    tick's spread (what the host does to any fixed work in the same loop)."""
     ctl, plant = door_setup()
     law = None
     if plain:
@@ -137,51 +133,46 @@ def closed_loop(
         collections[0] += phase == "start"
 
     gc.callbacks.append(count)
-    with ctl.computing_ahead(ahead) as worker:
-        start = None if worker is None else worker.start
-        wall0, cpu0 = time.perf_counter(), time.process_time()
-        while True:
-            s = plant.read()
-            n_gc = collections[0]
-            c0, u0 = time.perf_counter(), time.thread_time()
-            cmd = ctl.step(s.q, s.qd)
-            c1, u1 = time.perf_counter(), time.thread_time()
-            if law is not None:
-                c2 = time.perf_counter()
-                law.step(np.array(s.q), np.array(s.qd))
-                if cmd.phase == 2:
-                    plain_ticks.append(time.perf_counter() - c2)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    while True:
+        s = plant.read()
+        n_gc = collections[0]
+        c0, u0 = time.perf_counter(), time.thread_time()
+        cmd = ctl.step(s.q, s.qd)
+        c1, u1 = time.perf_counter(), time.thread_time()
+        if law is not None:
+            c2 = time.perf_counter()
+            law.step(np.array(s.q), np.array(s.qd))
             if cmd.phase == 2:
-                ticks.append(c1 - c0)
-                cpu.append(u1 - u0)
-                starts.append(c0 - wall0)
-                gcs.append(collections[0] - n_gc)
-                states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
-                if bare is not None and inline_floor:
-                    inline.append(bare(*states[-1])[0])
-                    w0 = time.thread_time()
-                    busy(work)
-                    fixed.append(time.thread_time() - w0)
-                if bare is not None and floor_every and len(states) % floor_every == 0:
-                    b0, p0 = time.perf_counter(), time.process_time()
-                    hot.extend(bare(*state) for state in states[-floor_every:])
-                    left_out[0] += time.perf_counter() - b0
-                    left_out[1] += time.process_time() - p0
-            plant.apply(cmd.tau)
-            if start is not None:
-                start()
-            plant.advance()
-            if cmd.ref_index >= len(ctl.reference) - 1:
-                break
-        wall = time.perf_counter() - wall0 - left_out[0]
-        cpu_all = time.process_time() - cpu0 - left_out[1]
+                plain_ticks.append(time.perf_counter() - c2)
+        if cmd.phase == 2:
+            ticks.append(c1 - c0)
+            cpu.append(u1 - u0)
+            starts.append(c0 - wall0)
+            gcs.append(collections[0] - n_gc)
+            states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
+            if bare is not None and inline_floor:
+                inline.append(bare(*states[-1])[0])
+                w0 = time.thread_time()
+                busy(work)
+                fixed.append(time.thread_time() - w0)
+            if bare is not None and floor_every and len(states) % floor_every == 0:
+                b0, p0 = time.perf_counter(), time.process_time()
+                hot.extend(bare(*state) for state in states[-floor_every:])
+                left_out[0] += time.perf_counter() - b0
+                left_out[1] += time.process_time() - p0
+        plant.apply(cmd.tau)
+        plant.advance()
+        if cmd.ref_index >= len(ctl.reference) - 1:
+            break
+    wall = time.perf_counter() - wall0 - left_out[0]
+    cpu_all = time.process_time() - cpu0 - left_out[1]
     gc.callbacks.remove(count)
     return {"ticks": np.array(ticks), "cpu": np.array(cpu), "states": states,
             "starts": np.array(starts), "gc": np.array(gcs), "hot_floor": np.array(hot),
             "plain": np.array(plain_ticks), "inline_floor": np.array(inline),
             "fixed": np.array(fixed),
-            "sim": plant.time, "wall": wall, "cpu_all": cpu_all, "ctl": ctl,
-            "ahead_hits": 0 if worker is None else worker.hits}  # fmt: skip
+            "sim": plant.time, "wall": wall, "cpu_all": cpu_all, "ctl": ctl}  # fmt: skip
 
 
 class Floor:
@@ -249,17 +240,6 @@ def main() -> None:
         fx = r["fixed"]
         assert isinstance(fx, np.ndarray)
         fixed.append((np.percentile(fx, 99) / np.median(fx), np.median(fx)))
-    loops: dict[bool, list[tuple[float, ...]]] = {False: [], True: []}
-    for _ in range(args.runs):  # plain and ahead alternating: (real-time factor, tick, hits,
-        # p99 / median)
-        for ahead in (False, True):
-            r = closed_loop(ahead=ahead)
-            ticks = r["ticks"]
-            assert isinstance(ticks, np.ndarray)
-            share = float(r["ahead_hits"]) / ticks.size  # type: ignore[arg-type]
-            rtf_run = float(r["sim"]) / float(r["wall"])  # type: ignore[arg-type]
-            spread = float(np.percentile(ticks, 99) / np.median(ticks))
-            loops[ahead].append((rtf_run, float(np.median(ticks)), share, spread))
     runs = []  # run_task's run.json timing per run
     for _ in range(args.runs):
         res = run_task(Assembly.from_string(SEQ), TRAJ, scene="door", options=RunOptions())
@@ -304,9 +284,9 @@ def main() -> None:
           f"ticks (median {rep['median_us']:.1f} us, MuJoCo steps between): each replay "
           f"{rep['each']:.2f}x | each tick's fastest replay {rep['fastest']:.2f}x: the ticks' own "
           f"spread; the rest is the host | {load}")  # fmt: skip
-    print_ahead(loops, load)
-    print(f"closed loop door, the tick runs above (floor bursts left out): {np.median(rtf):.1f}x "
-          f"real time | reference 1x | target >= 25x | on process CPU time {np.median(crtf):.1f}x "
+    print(f"closed loop door (controller + MuJoCo plant, whole run, floor bursts left out): "
+          f"{np.median(rtf):.1f}x real time | reference 1x | target >= 25x | on process CPU time "
+          f"{np.median(crtf):.1f}x "
           f"| {load}")  # fmt: skip
     print_run_task(runs, float(np.median(rtf)), load)
     alone = plant_alone(args.runs)
@@ -415,31 +395,6 @@ def print_spikes(runs: list[tuple], load: str) -> None:
           f"collections started inside a tick: {n_gc} | {load}")  # fmt: skip
 
 
-def print_ahead(loops: dict[bool, list[tuple[float, ...]]], load: str) -> None:
-    """The closed loop (controller + MuJoCo plant, whole run) with plain ticks and with each
-    next tracking tick's CLIK step computed on a second thread while MuJoCo steps, the runs
-    alternating: real-time factors, the tracking tick the loop waits for, and the share of
-    tracking ticks that used a step computed ahead (the rest computed it themselves: the
-    worker had not been given a core in time)."""
-
-    def med(ahead: bool, i: int) -> float:
-        return float(np.median([run[i] for run in loops[ahead]]))
-
-    plain, ahead = med(False, 0), med(True, 0)
-    per_run = " / ".join(
-        f"{a[0]:.1f} {b[0]:.1f}" for a, b in zip(loops[False], loops[True], strict=True)
-    )
-    print(f"closed loop door (controller + MuJoCo plant, whole run, {len(loops[True])} + "
-          f"{len(loops[False])} runs alternating): CLIK computed ahead {ahead:.1f}x real time "
-          f"(tracking tick waited for {med(True, 1) * 1e6:.1f} us, {100 * med(True, 2):.0f} % "
-          f"of them used the step computed ahead) | plain ticks {plain:.1f}x (tick "
-          f"{med(False, 1) * 1e6:.1f} us) | ratio {ahead / plain:.2f} | target >= 25x | per run "
-          f"(plain ahead) {per_run} | {load}")  # fmt: skip
-    print(f"tracking tick the loop waits for, p99 / median: CLIK computed ahead "
-          f"{med(True, 3):.2f}x | plain ticks {med(False, 3):.2f}x (information: the target "
-          f"line above is the whole tick's) | {load}")  # fmt: skip
-
-
 def print_run_task(runs: list[dict[str, float]], bench_rtf: float, load: str) -> None:
     """``run_task``'s own figures (its ``run.json`` ``timing``, median over the runs): the
     logged loop (start-up, task and settling) beside this benchmark's unlogged loop, the
@@ -452,8 +407,7 @@ def print_run_task(runs: list[dict[str, float]], bench_rtf: float, load: str) ->
     rtf, tick, plant = med("real_time_factor"), med("tick_us_median"), med("plant_us_median")
     per_tick = 2000.0 / rtf  # [us] wall per control period of the loop
     print(f"run_task door, logged loop (start-up, task, settling): {rtf:.1f}x real time "
-          f"({med('real_time_factor_cpu'):.1f}x on the process's CPU time; CLIK computed "
-          f"ahead on {med('ticks_clik_ahead'):.0f} ticks) | this "
+          f"({med('real_time_factor_cpu'):.1f}x on the loop thread's CPU time) | this "
           f"benchmark's loop without logging {bench_rtf:.1f}x | ratio {rtf / bench_rtf:.2f} "
           f"| target >= 25x | {load}")  # fmt: skip
     print(f"run_task door, whole call: {med('run_real_time_factor'):.1f}x real time "

@@ -9,7 +9,7 @@ alternating, ``--runs`` times, in one process (the whole twin at the other times
 press calibration's hold too), and prints per case the run figures side by side (tracking
 RMS / max, pressing force, placement, peak torque; deterministic, so one run gives them) and
 the timing medians (the plant's ``advance`` per tick, the loop's real-time factor on wall
-and on the process's CPU) with the ratio and the load. Nothing here changes the shipped
+and on the loop thread's CPU) with the ratio and the load. Nothing here changes the shipped
 timestep: it measures whether changing it would keep the run figures. ``--robot DIR`` (a
 robot folder, e.g. ``best/`` of ``flexauto synthesize --scene door --modules improv_kit``) adds
 that robot on the door scene's task at the timing synthesis ranked for it (its
@@ -65,7 +65,7 @@ def ranked_door(folder: Path) -> tuple[dict[str, np.ndarray], str, RunOptions]:
 TIMING = (
     ("plant_us_median", "plant advance per tick [us]"),
     ("real_time_factor", "loop real-time factor"),
-    ("real_time_factor_cpu", "loop real-time factor, process CPU"),
+    ("real_time_factor_cpu", "loop real-time factor, thread CPU"),
 )
 
 

@@ -97,8 +97,6 @@ class MujocoPlant(Plant):
             unloaded as the arm model has it: the pen's slide extended, fingers open).  # (nv,)
     """
 
-    steps_outside_gil = True  # mj_step releases Python's GIL: a loop may compute meanwhile
-
     def __init__(
         self,
         model: mujoco.MjModel,

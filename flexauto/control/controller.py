@@ -18,8 +18,7 @@ where a limit clips or a guard trips, runs the general path (:meth:`_step`).
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from operator import gt as _gt
 from operator import lt as _lt
 from typing import NamedTuple
@@ -29,9 +28,8 @@ import numpy.typing as npt
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.limit_margin import GUARD_MARGIN, limit_margin
-from flexauto.control.ahead import ClikAhead
 from flexauto.control.clik import Clik, ClikState
-from flexauto.control.fused_tick import clik_step, fused_move_tick, fused_tracking_tick
+from flexauto.control.fused_tick import fused_move_tick, fused_tracking_tick
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
@@ -132,7 +130,6 @@ class Controller:
         self.limited = False
         self._fused = fused_tracking_tick(self)  # the tracking tick's fast path, or None
         self._fused_move = fused_move_tick(self)  # the start-up move's, or None
-        self._ahead: ClikAhead | None = None  # the next tick's CLIK step on a worker thread
 
     def _set_guards(self, margin: float, velocity: float) -> None:
         """The joint-limit and speed guards of the arm joints, as arrays and as floats."""
@@ -202,14 +199,7 @@ class Controller:
         if (phase == 2 or phase == 3) and self._fused is not None:  # track, hold: fast path
             k = self._tick - self._phase_start
             row, phase = (self._hold_row, 3) if k >= self._last else (self._rows[k], phase)
-            q0, qd0, ahead = self._track_q, self._track_qd, self._ahead
-            got = None if ahead is None else ahead.take(row, q0, qd0)  # (step,) or None
-            if got is None:  # the tick computes the CLIK step
-                out = self._fused(q, qd, k, row, phase, q0, qd0, None)  # type: ignore[arg-type]
-            elif got[0] is None:  # computed ahead: a limit clips, the general path
-                out = None
-            else:
-                out = self._fused(q, qd, k, row, phase, q0, qd0, got[0])  # type: ignore[arg-type]
+            out = self._fused(q, qd, k, row, phase, self._track_q, self._track_qd)  # type: ignore[arg-type]
             if out is not None:
                 cmd, self._track_q, self._track_qd, self.sigma_min = out
                 self.phase, self.limited = phase, False
@@ -217,13 +207,6 @@ class Controller:
                     grip = self.reference.signal("grip", k)
                     cmd.tau[self.arm.grippers] = self.gripper(q, qd, grip)
                 self._tick += 1
-                if ahead is not None:  # the next tick's CLIK step, while the plant steps
-                    k += 1
-                    ahead.submit(
-                        self._hold_row if k >= self._last else self._rows[k],
-                        self._track_q,
-                        self._track_qd,
-                    )
                 return cmd
         elif phase == 1 and self._fused_move is not None:  # p2p (not its last tick): fast path
             assert self.p2p is not None
@@ -238,26 +221,6 @@ class Controller:
                     self._tick += 1
                     return moved
         return self._step(np.asarray(q, dtype=float), np.asarray(qd, dtype=float), ik_iterations)
-
-    @contextmanager
-    def computing_ahead(self, enabled: bool = True) -> Iterator[ClikAhead | None]:
-        """Within the block, each fast tracking tick hands the next tick's CLIK step (it
-        needs no measurement) to a worker thread, which computes it while the caller steps
-        the plant; the next tick uses it if nothing changed (the same commands bit for bit,
-        :mod:`flexauto.control.ahead`). For loops whose plant steps outside Python's GIL
-        (MuJoCo). Yields the worker, or None (``enabled=False`` or an arm without the fast
-        path: the plain ticks): the loop calls its ``start()`` right before it steps the
-        plant (a step not started is computed by the next tick itself); its ``hits`` count
-        the ticks that used a step computed ahead."""
-        if not enabled or self._fused is None or self._ahead is not None:
-            yield None
-            return
-        ahead = self._ahead = ClikAhead(clik_step(self, own_data=True))
-        try:
-            yield ahead
-        finally:
-            self._ahead = None
-            ahead.close()
 
     def _step(self, q: np.ndarray, qd: np.ndarray, ik_iterations: int) -> Command:
         """:meth:`step` on the general path (every phase; arrays)."""

@@ -10,14 +10,12 @@ The log writes each tick's :class:`~flexauto.control.controller.Command`, the pl
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
-from contextlib import nullcontext
+from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from flexauto.backends.base import Plant
-from flexauto.control.ahead import worth_computing_ahead
 from flexauto.control.controller import PHASES, Controller
 from flexauto.control.reference import TaskReference
 
@@ -87,20 +85,10 @@ class TickLog:
 
 
 def run_loop(
-    plant: Plant,
-    ctl: Controller,
-    reference: TaskReference,
-    settle: float,
-    max_time: float,
-    ahead: bool | None = None,
+    plant: Plant, ctl: Controller, reference: TaskReference, settle: float, max_time: float
 ) -> tuple[dict[str, np.ndarray], LoopTime, Exception | None]:
     """Run the loop on ``plant`` until ``settle`` [s] after the reference's end (or a
     guard's stop, then ``settle`` more), at most ``max_time`` [s] of plant time.
-
-    ``ahead``: compute each tracking tick's CLIK step while the plant steps
-    (:meth:`Controller.computing_ahead`: the same commands); None: where the plant steps
-    outside Python's GIL (``steps_outside_gil``, the MuJoCo twin) and a second core is there
-    (:func:`~flexauto.control.ahead.worth_computing_ahead`).
 
     Returns:
         The log's columns (empty when no tick was logged), the loop's timing, and the
@@ -111,23 +99,15 @@ def run_loop(
     log = TickLog(max_ticks)
     ticks, physics = np.empty(max_ticks), np.empty(max_ticks)
     periods = [0]
-    if ahead is None:
-        ahead = bool(getattr(plant, "steps_outside_gil", False)) and worth_computing_ahead()
-    wall0, cpu0 = time.perf_counter(), time.process_time()
-    worker = None
+    wall0, cpu0 = time.perf_counter(), time.thread_time()
     try:
-        with ctl.computing_ahead() if ahead else nullcontext() as worker:
-            _ticks(plant, ctl, settle, log, ticks, physics, periods, end_tick, reference.dt,
-                   None if worker is None else worker.start)  # fmt: skip
+        _ticks(plant, ctl, settle, log, ticks, physics, periods, end_tick, reference.dt)
         error = None
     except Exception as exc:  # a plant fault (e.g. a CAN drive): keep the log up to here
         error = exc
-    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
     advanced = min(periods[0], log.rows)  # logged ticks whose advance returned
-    hits = 0 if worker is None else worker.hits
-    timed = LoopTime(
-        wall, cpu, ticks[: log.ticks].copy(), physics[:advanced].copy(), periods[0], hits
-    )
+    timed = LoopTime(wall, cpu, ticks[: log.ticks].copy(), physics[:advanced].copy(), periods[0])
     return log.arrays(), timed, error
 
 
@@ -141,12 +121,10 @@ def _ticks(
     periods: list[int],
     end_tick: int,
     dt: float,
-    start_ahead: Callable[[], None] | None = None,
 ) -> None:
     """Run the loop: each tick's row goes into ``log``, each controller step's time [s] into
     ``ticks``, each logged tick's ``advance`` time [s] into ``physics``; ``periods[0]``
-    counts the control periods simulated. ``start_ahead``: called right before each
-    ``advance`` (the controller's worker then computes the next CLIK step)."""
+    counts the control periods simulated."""
     follow = getattr(plant, "follow_reference", None)
     read, apply, advance = plant.read, plant.apply, plant.advance
     true_state, observe = plant.true_state, plant.observe
@@ -166,8 +144,6 @@ def _ticks(
         true = true_state()
         obs = observe()
         record(cmd, true, obs)
-        if start_ahead is not None:
-            start_ahead()
         a0 = clock()
         advance()
         physics[n] = clock() - a0
@@ -187,28 +163,22 @@ def _ticks(
 
 
 class LoopTime(NamedTuple):
-    """What the loop's clock saw: wall and process CPU time of the whole loop [s] (the
-    process's: also the thread that computes the CLIK ahead), the controller's time per
-    logged tick on the loop (its ``step``: with the CLIK computed ahead, the part the tick
-    waits for) and the plant's [s] (``(K,)`` each) and the control periods simulated (the
-    logged ticks and any settling after a guard stopped the run), and the ticks whose CLIK
-    step was computed ahead."""
+    """What the loop's clock saw: wall and thread CPU time of the whole loop [s], the
+    controller's and the plant's time per logged tick [s] (``(K,)`` each) and the control
+    periods simulated (the logged ticks and any settling after a guard stopped the run)."""
 
     wall: float
     cpu: float
     controller: np.ndarray
     plant: np.ndarray
     periods: int
-    ahead: int = 0
 
 
 def tick_timing(loop: LoopTime, dt: float, setup_s: float, run_s: float) -> dict[str, float]:
-    """``run.json``'s ``timing``: the controller step median and 99th percentile [us] (the
-    time the loop waits for ``step``: on the ``ticks_clik_ahead`` ticks whose CLIK step a
-    second thread computed while the plant stepped, the rest of the tick), the
+    """``run.json``'s ``timing``: the controller step median and 99th percentile [us], the
     plant's ``advance`` median [us] (physics, for the MuJoCo twin), and the real-time factor
     (simulated time over wall time) of the loop (start-up, task and settling:
-    ``real_time_factor``; on the process's CPU time, both threads: ``real_time_factor_cpu``) and of
+    ``real_time_factor``; on the loop thread's CPU time: ``real_time_factor_cpu``) and of
     the whole :func:`~flexauto.control.run.run_task` call (``run_real_time_factor``: also
     the set-up before the loop, ``setup_s`` — scene, reference, start-up planning, press
     calibration, controller — and the checks after it, ``checks_s`` — the collision rules
@@ -218,7 +188,6 @@ def tick_timing(loop: LoopTime, dt: float, setup_s: float, run_s: float) -> dict
         "tick_us_median": float(np.median(loop.controller) * 1e6),
         "tick_us_p99": float(np.percentile(loop.controller, 99) * 1e6),
         "plant_us_median": float(np.median(loop.plant) * 1e6) if loop.plant.size else _NAN,
-        "ticks_clik_ahead": float(loop.ahead),
         "real_time_factor": sim / loop.wall,
         "real_time_factor_cpu": sim / loop.cpu if loop.cpu > 0 else float("inf"),
         "run_real_time_factor": sim / run_s,
