@@ -144,6 +144,13 @@ def test_inventory_errors(improv_db: Path, tmp_path: Path) -> None:
     bad.write_text(f'library = "{improv_db}"\nend_effectors = ["pen"]\n[tools]\nsize = 2\n')
     with pytest.raises(ModuleError, match=r"tools\.size = 2 fits no flange of the database \("):
         ModuleSet.load(bad)
+    # A mount type no flange has: refused like a size (it was ignored: every IMPROV flange
+    # took the tools as if it said "eef", 40,442,820 assemblies over mount = "bayonet").
+    bad.write_text(f'library = "{improv_db}"\nend_effectors = ["pen"]\n[tools]\nsize = 1\n'
+                   'mount = "bayonet"\n')  # fmt: skip
+    with pytest.raises(ModuleError, match=r"tools\.mount = 'bayonet' is no flange connector "
+                       r"type of the database \(eef: 101 \(L11\), 12 \(L3\)"):  # fmt: skip
+        ModuleSet.load(bad)
     # A defective module in use is an error naming it (L5 without the repair).
     bad.write_text(f'library = "{improv_db}"\n[modules]\n7 = 1\n')
     with pytest.raises(ModuleError, match=r"module '7 \(L5\)'.*triangle"):

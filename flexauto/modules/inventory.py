@@ -8,7 +8,8 @@ A set file may say where its modules come from::
 
     [tools]                    # tools from another library, mounted on the database's flange
     library = "modules_xml"    # the shipped fragments (default), or a folder path
-    mount = "eef"              # connector type of the flange the tools sit on
+    mount = "eef"              # connector type of the flange the tools sit on (a timor
+                               # database's flanges: eef, the one type accepted there)
     size = 1                   # connector size the tools fit (default: the flanges' size)
 
 Paths are relative to the TOML file (``$VARS`` and ``~`` are expanded). The modules of the
@@ -205,6 +206,12 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
         raise ModuleError(f"{path}: [tools] has {bad!r}; accepted keys: {sorted(_TOOL_KEYS)}")
     mount = str(tools.get("mount", "eef"))
     eefs = _eef_connectors(db) if db.suffix == ".json" else {}
+    if eefs and mount != "eef":  # a timor database marks its flanges by connector type eef
+        flanges = ", ".join(sorted(base.modules[n].label for n in eefs if n in base.modules))
+        raise ModuleError(
+            f"{path}: tools.mount = {mount!r} is no flange connector type of the database "
+            f'(eef: {flanges}); accepted: mount = "eef"'
+        )
     counts = raw.get("modules", {})
     counted = (
         {base.resolve(str(k)) for k, v in counts.items() if v}
