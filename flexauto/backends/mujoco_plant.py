@@ -112,7 +112,7 @@ class MujocoPlant(Plant):
             # one kinematic tree (the robot in a static scene) has at most one constraint
             # island: all its dofs. MuJoCo's island search and the island-indexed solve then
             # give the full solve's result; they cost 1.8 us of the door's 48 us per period
-            # (tests/test_backends_mujoco_plant.py: the same states bit for bit)
+            # (tests/test_backends_plant_fast_paths.py: the same states bit for bit)
             model.opt.disableflags |= _NO_ISLANDS
         self.model = model
         self.data = mujoco.MjData(model)
