@@ -86,3 +86,43 @@ def test_fork_map_computes_in_children_and_falls_back_here() -> None:
     with pytest.raises(ZeroDivisionError):  # an error of the work itself comes from here
         fork_map(lambda x: 1 // x, [1, 0])
     assert fork_map(str, []) == [] and fork_map(str, [5]) == ["5"]
+
+
+def test_fork_map_leaves_no_child_when_an_item_fails_here(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """An item that raises in the calling process: the children still running are killed
+    and waited for before the error leaves (no zombie, no open pipe)."""
+    import os
+    import time
+
+    import flexauto.synthesis.scene_prefetch as prefetch
+
+    parent = os.getpid()
+    pids: list[int] = []
+    fork = os.fork
+
+    def recorded_fork() -> int:
+        pid = fork()
+        if pid:
+            pids.append(pid)
+        return pid
+
+    monkeypatch.setattr(prefetch.os, "fork", recorded_fork)
+
+    def slow_there(x: int) -> int:
+        if os.getpid() == parent:
+            raise ValueError(f"item {x} fails here")
+        time.sleep(30.0)  # (a child still running when the parent's item fails)
+        return x
+
+    fds = len(os.listdir("/proc/self/fd")) if os.path.isdir("/proc/self/fd") else None
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="item 0 fails here"):
+        prefetch.fork_map(slow_there, [0, 1, 2])
+    assert time.monotonic() - t0 < 10.0 and len(pids) == 2  # killed, not waited out
+    for pid in pids:
+        with pytest.raises(ChildProcessError):  # waited for already: not even a zombie
+            os.waitpid(pid, os.WNOHANG)
+    if fds is not None:
+        assert len(os.listdir("/proc/self/fd")) == fds  # the pipes are closed

@@ -21,9 +21,11 @@ fitted as it would be in one process, so the task is the same.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import pickle
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
@@ -84,17 +86,25 @@ def fork_map(fn: Callable[[Any], T], items: Sequence[Any]) -> list[T]:
     A child sends its result back pickled; where forking fails or a child fails, that item
     is computed here (an error then comes from here). Used in processes that
     :mod:`multiprocessing` does not let have children (its daemonic ones), hence ``os.fork``.
+    When an item raises here, the children still running are killed and every child is
+    waited for before the error leaves (no zombie, no open pipe).
     """
     if len(items) < 2 or not hasattr(os, "fork"):
         return [fn(x) for x in items]
     jobs: list[tuple[int, int] | None] = []
-    for x in items[1:]:
-        jobs.append(_fork(fn, x))
-    out = [fn(items[0])]
-    for x, job in zip(items[1:], jobs, strict=True):
-        got = _collect(job)
-        out.append(fn(x) if got is None else got[0])
-    return out
+    try:
+        for x in items[1:]:
+            jobs.append(_fork(fn, x))
+        out = [fn(items[0])]
+        for i, x in enumerate(items[1:]):
+            job, jobs[i] = jobs[i], None  # (_collect waits for it, whatever happens)
+            got = _collect(job)
+            out.append(fn(x) if got is None else got[0])
+        return out
+    finally:
+        for job in jobs:
+            if job is not None:
+                _abandon(job)
 
 
 def _fork(fn: Callable[[Any], Any], x: Any) -> tuple[int, int] | None:
@@ -123,14 +133,26 @@ def _fork(fn: Callable[[Any], Any], x: Any) -> tuple[int, int] | None:
     return pid, r
 
 
+def _abandon(job: tuple[int, int]) -> None:
+    """Kill the child of ``job`` (if it still runs), close its pipe and wait for it."""
+    pid, r = job
+    with contextlib.suppress(OSError):  # (it has ended already)
+        os.kill(pid, signal.SIGKILL)
+    os.close(r)
+    with contextlib.suppress(ChildProcessError):  # (waited for elsewhere)
+        os.waitpid(pid, 0)
+
+
 def _collect(job: tuple[int, int] | None) -> tuple[Any] | None:
     """The child's result as a 1-tuple, or None when it failed."""
     if job is None:
         return None
     pid, r = job
-    with os.fdopen(r, "rb") as fh:
-        data = fh.read()
-    _, status = os.waitpid(pid, 0)
+    try:
+        with os.fdopen(r, "rb") as fh:
+            data = fh.read()
+    finally:  # (a read cut short closes the pipe: the child then ends)
+        _, status = os.waitpid(pid, 0)
     if status != 0 or not data:
         return None
     try:
