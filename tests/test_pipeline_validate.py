@@ -35,6 +35,31 @@ def test_contexts_stay_in_the_demonstrated_region() -> None:
     assert len({tuple(f["door"].translation) for f in door}) == 5
 
 
+def test_contexts_keep_the_tilt_of_a_tilted_frame(tmp_path: Path) -> None:
+    """A frame that is not a pad on a shelf (the wipe world's plate, tilted 30-40 deg in its
+    demonstrations): every context had the plate flat (rot_z(yaw) only), outside the
+    demonstrated region, and validate failed contexts the robot reaches (0 of 4 on a
+    generated world whose production plate its synthesized best ran). The tilt is the
+    production frame's; yaw and position as before."""
+    from worlds import DEMO_PLATES, make_wipe
+
+    folder = make_wipe(tmp_path / "wipe")
+    setup = SceneSetup.load(folder)
+    shipped = setup.frames["plate"]
+    tilts = [t for _, _, _, t, _ in DEMO_PLATES]
+
+    def tilt(R: np.ndarray) -> float:
+        return float(np.degrees(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
+
+    for frames in sample_contexts(setup, 10, seed=2):
+        R = frames["plate"].rotation
+        assert min(tilts) <= tilt(R) <= max(tilts), tilt(R)
+        assert tilt(R) == pytest.approx(tilt(shipped.rotation), abs=1e-9)
+    # pads (yaw only) are unchanged: still pure turns about the vertical
+    for frames in sample_contexts(SceneSetup.load("pick_place"), 5, seed=3):
+        assert all(abs(f.rotation[2, 2] - 1.0) < 1e-12 for f in frames.values())
+
+
 @pytest.mark.slow
 def test_validate_door_contexts(tmp_path: Path, capsys) -> None:
     code = main(["validate", "--scene", "door", "--contexts", "2", "--workers", "2",

@@ -127,7 +127,10 @@ def _yaw(R: np.ndarray) -> float:
 
 
 def sample_contexts(setup: SceneSetup, n: int, seed: int = 0) -> list[dict[str, SE3]]:
-    """``n`` random frame sets inside the demonstrated region of ``setup``'s task."""
+    """``n`` random frame sets inside the demonstrated region of ``setup``'s task: each
+    frame's position in the box of its demonstrated positions (height: the production
+    frame's, pads stay on their shelf) and its yaw in the demonstrated range, turned about
+    the vertical from the production frame's own tilt (a tilted plate keeps its tilt)."""
     rng = np.random.default_rng(seed)
     assert setup.folder is not None
     demo_frames = []
@@ -149,7 +152,9 @@ def sample_contexts(setup: SceneSetup, n: int, seed: int = 0) -> list[dict[str, 
                 p = rng.uniform(pos.min(0), pos.max(0))
                 p[2] = base.translation[2]  # pads stay on their shelf
                 yaw = rng.uniform(yaws.min(), yaws.max())
-            frames[name] = SE3(rot_z(yaw), p)
+            # the production frame's tilt: its rotation with its own yaw turned away
+            tilt = rot_z(-_yaw(base.rotation)) @ base.rotation
+            frames[name] = SE3(rot_z(yaw) @ tilt, p)
         out.append(frames)
     return out
 
