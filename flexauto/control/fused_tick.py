@@ -2,7 +2,8 @@
 
 One control period while tracking is, in this order: eq. (1) at the CLIK state (the
 library calls: forward kinematics with velocities, joint Jacobians, the tcp placement,
-Jacobian and classical acceleration, one LAPACK SVD), the guarded semi-implicit Euler step,
+Jacobian and classical acceleration, one LAPACK SVD; on a redundant arm, J is 6 x n with
+n > 6, also eq. (1)'s null-space damping), the guarded semi-implicit Euler step,
 the half-period ZOH shift, the position and speed guards on the measurement, and the
 passivity-based law ``u = NE*(q, q̇, q̇_a, q̈_a) + K r (+ Jᵀ w)`` with its saturation (CRBA,
 the Coriolis matrix, gravity, the tcp Jacobian at the measured joints). The laws, their
@@ -85,6 +86,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     assert qc is not None and vc is not None  # the arm columns are a slice
     g = clik.gains
     kv, kw, kp, ko, sigma0, lambda2 = g.kv, g.kw, g.kp, g.ko, g.dls_sigma, g.dls_lambda**2
+    kappa, square = g.kappa, int(ctl.arm.n <= 6)  # J is (6, n): a null space when n > 6
     limits, guards = _bounds(ctl)
     k_v, dt, h = ctl.tracker._k_v, ctl.dt, 0.5 * ctl.dt  # h: the ZOH shift (torque held)
     c = 0.5 * h * h
@@ -114,7 +116,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
                 a5 + kw * (v5 - t5) + ko * (w * rz - rw * z - (rx * y - ry * x)) - j5,
             ]
         )
-        U, s, Vt, info = gesdd(J, 1, 0, overwrite_a=1)
+        U, s, Vt, info = gesdd(J, 1, 0, overwrite_a=square)  # (J kept for a null space)
         sv = s.tolist()
         smin = sv[-1]
         # q̈_d = J⁺ (ν − J̇ q̇_d), J⁺ = V diag(σ / (σ² + λ²)) Uᵀ (λ² = 0 above σ_0: σ² + 0 is σ²)
@@ -122,7 +124,12 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
             w_s = s / (s * s)
         else:
             w_s = s / (s * s + (1.0 - (smin / sigma0) ** 2) * lambda2)
-        qdd = (Vt.T * w_s).dot(U.T).dot(b).tolist()
+        if square:
+            qdd = (Vt.T * w_s).dot(U.T).dot(b).tolist()
+        else:  # a redundant arm: eq. (1)'s null-space damping − κ (I − J⁺J) q̇_d, as the CLIK
+            Jinv = (Vt.T * w_s).dot(U.T)
+            vq = array(qd0)
+            qdd = (Jinv.dot(b) - kappa * (vq - Jinv.dot(J.dot(vq)))).tolist()
         out: _Step = ([], [], smin, [], [], [], [], [], [])
         q1, qd1, _, q_d, qd_d, qdd_d, r, qd_a, qdd_a = out
         for x0, v, a, v_lo, v_hi, q_lo, q_hi, xm, vm, lo, hi, gv_lo, gv_hi in zip(  # noqa: B905
