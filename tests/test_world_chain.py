@@ -425,3 +425,49 @@ def test_a_graze_check_allows_is_no_failed_run(
                  "--quiet"]) == 0  # fmt: skip
     ranked = _json(synth / "synthesis.json")
     assert ranked["best"] == ROBOT and not ranked["closed_loop"][ROBOT]["eliminated"], ranked
+
+
+def test_three_independent_frames_generalize_to_new_pads(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A task through three frames nobody shipped (tests/worlds.py make_relay: the pen over
+    pad a, via pad b, to pad c, each pad shifted and turned on its own): learned from 6
+    demonstrations through the CLI, reproduced for 4 new pad layouts from the same
+    distribution, start, via and end stay within 5 mm of their pad-fixed targets (measured
+    over 8 layouts: worst 0.9 / 4.9 / 2.5 mm; 12 demonstrations: 0.9 / 1.1 / 1.4 mm); the
+    demonstrations' pads never rose or tilted, and learn says so for each pair."""
+    from worlds import make_relay, relay_frames, relay_motion
+
+    from flexauto.pbd.model import TaskModel
+
+    folder = make_relay(tmp_path / "relay", n_demos=6)
+    model = tmp_path / "model.npz"
+    argv = ["learn", str(folder / "demos"), "--out", str(model), "--components", "8",
+            "--no-validate"]  # fmt: skip
+    assert main(argv) == 0
+    said = capsys.readouterr().out
+    for pair in ("frame b moved relative to frame a", "frame c moved relative to frame a",
+                 "frame c moved relative to frame b"):  # fmt: skip
+        assert f"warning: {pair} in only 3 of 6 directions (2 of 3 shifts, 1 of 3 turns)" in said
+    learned = TaskModel.load(model)
+    rng = np.random.default_rng(99)
+    for _ in range(4):
+        frames = relay_frames(rng)
+        got = learned.reproduce(frames, samples=200).position
+        want = relay_motion(frames)(np.linspace(0.0, 1.0, 200))["position"]
+        start, end = (np.linalg.norm(got[k] - want[k]) for k in (0, -1))
+        via = np.linalg.norm(got - want[100], axis=1).min()
+        assert max(start, via, end) < 5e-3, (start, via, end)
+
+
+def test_three_frame_demonstrations_in_millimetres_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The same world written as a capture system in millimetres writes it (make_relay
+    scale=1000): one stderr line naming the file and the unit, exit 2."""
+    from worlds import make_relay
+
+    folder = make_relay(tmp_path / "mm", n_demos=3, scale=1000.0)
+    assert main(["learn", str(folder / "demos"), "--out", str(tmp_path / "m.npz")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "relay_1.csv" in err and "(millimetres?)" in err, err

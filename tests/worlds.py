@@ -8,6 +8,10 @@ else). The pen presses ``force`` newtons along its axis, rotation about it free.
 the world: the plate's pose, tilt, stroke length, force, number of demonstrations and what the
 files say, so tests can build a harder or a broken one.
 
+``make_transfer`` writes a gripper world (a cube between shelves) and ``make_relay`` a task
+through three independently moving frames (the pen over three pads, in metres or, with
+``scale``, a capture system's millimetres).
+
 Used by ``tests/test_world_chain.py`` (learn -> reproduce -> synthesize -> check -> run through
 the CLI) and by hand (``python tests/worlds.py OUT``).
 """
@@ -24,7 +28,7 @@ from flexauto.demos.io import frames_to_json, write_csv
 from flexauto.demos.synthetic import demonstrate
 from flexauto.geometry import SE3
 
-__all__ = ["PLATE", "make_transfer", "make_wipe", "plate_pose"]
+__all__ = ["PLATE", "make_relay", "make_transfer", "make_wipe", "plate_pose"]
 
 PLATE = (0.40, 0.12, 0.20, 35.0, 20.0)  # shipped situation: x, y, z [m], tilt, yaw [deg]
 DEMO_PLATES = (  # the demonstrated situations (x, y, z, tilt, yaw) around it
@@ -295,5 +299,83 @@ def make_transfer(
         f"quaternion = {_toml_vec(p.quaternion)}\n"
         f"\n[frames.place]\nposition = {_toml_vec(q.translation)}\n"
         f"quaternion = {_toml_vec(q.quaternion)}\n"
+    )
+    return root
+
+
+# ---------------------------------------------------------------- relay (three frames)
+
+RELAY = {
+    "a": (0.38, -0.20, 0.12, 0.0),
+    "b": (0.50, 0.0, 0.22, 30.0),
+    "c": (0.36, 0.22, 0.10, -20.0),
+}
+
+
+def relay_motion(frames: dict[str, SE3], rise: float = 0.05) -> Callable[..., dict]:
+    """Tool z down: from 3 cm above pad ``a`` through 3 cm above pad ``b`` to 3 cm above pad
+    ``c`` (each pose fixed to its pad, turned with it about the pad's z), the path lifted
+    ``rise`` between pads: a curved path through three frames that move independently."""
+    from flexauto.geometry import qconj, qexp, qlog, qmul
+
+    keys = ("a", "b", "c")
+    pts = [frames[k].apply(np.array([[0.0, 0.0, 0.03]]))[0] for k in keys]
+    qs = [_quat(frames[k].rotation[None] @ _rx_pi())[0] for k in keys]
+
+    def motion(s: np.ndarray) -> dict[str, np.ndarray]:
+        u = 2.0 * np.clip(s, 0.0, 1.0)  # 0..1 a -> b, 1..2 b -> c
+        seg = np.minimum(u.astype(int), 1)
+        w = _minjerk(u - seg)[:, None]
+        p0, p1 = np.array(pts)[seg], np.array(pts)[seg + 1]
+        lift = rise * np.sin(np.pi * (u - seg))[:, None] * np.array([0.0, 0.0, 1.0])
+        q0, q1 = np.array(qs)[seg], np.array(qs)[seg + 1]
+        rel = qlog(qmul(qconj(q0), q1))
+        return {"position": (1 - w) * p0 + w * p1 + lift, "quaternion": qmul(q0, qexp(w * rel))}
+
+    return motion
+
+
+def relay_frames(rng: np.random.Generator, spread: float = 0.04, turn: float = 25.0) -> dict:
+    """Pads ``a``, ``b``, ``c`` near ``RELAY``, each shifted up to ``spread`` [m] in x, y and
+    turned up to ``turn`` [deg] about z, independently."""
+    out = {}
+    for k, (x, y, z, w) in RELAY.items():
+        dx, dy = rng.uniform(-spread, spread, 2)
+        out[k] = _pad(x + dx, y + dy, z, w + rng.uniform(-turn, turn))
+    return out
+
+
+def make_relay(root: Path, *, seed: int = 5, n_demos: int = 6, scale: float = 1.0) -> Path:
+    """Write a three-frame world into ``root``: the pen carried over three pads (no contact,
+    ``relay_motion``), ``n_demos`` demonstrations for independent pad poses
+    (``relay_frames``), the production pads drawn from the same distribution. ``scale``
+    multiplies every position written to the demonstration CSVs and frames files (1000: a
+    capture system's millimetres)."""
+    rng = np.random.default_rng(seed)
+    root = Path(root)
+    (root / "demos").mkdir(parents=True, exist_ok=True)
+
+    def scaled(frames: dict[str, SE3]) -> dict[str, SE3]:
+        return {k: SE3(f.rotation, f.translation * scale) for k, f in frames.items()}
+
+    for k in range(1, n_demos + 1):
+        frames = relay_frames(rng)
+        cols = demonstrate(relay_motion(frames), 4.0, rng)
+        cols = {c: v * scale if c in ("x", "y", "z") else v for c, v in cols.items()}
+        write_csv(root / "demos" / f"relay_{k}.csv", cols)
+        (root / "demos" / f"relay_{k}.frames.json").write_text(frames_to_json(scaled(frames)))
+    shipped = relay_frames(rng)
+    (root / "frames.json").write_text(frames_to_json(shipped))
+    frames_toml = "".join(
+        f"\n[frames.{k}]\nposition = {_toml_vec(f.translation)}\n"
+        f"quaternion = {_toml_vec(f.quaternion)}\n"
+        for k, f in shipped.items()
+    )
+    (root / "task.toml").write_text(
+        '[task]\nname = "relay"\ntool = "pen"\nrequired_dof = 5\n'
+        "free_tool_axis_rotation = true\nwrench = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]\n"
+        'samples = 12\nduration = 4.0\ndemos = "demos"\nframes = "frames.json"\n'
+        "\n[robot]\nbase_position = [0.0, 0.0, 0.0]\nbase_quaternion = [1.0, 0.0, 0.0, 0.0]\n"
+        + frames_toml
     )
     return root
