@@ -151,6 +151,15 @@ def test_inventory_errors(improv_db: Path, tmp_path: Path) -> None:
     with pytest.raises(ModuleError, match=r"tools\.mount = 'bayonet' is no flange connector "
                        r"type of the database \(eef: 101 \(L11\), 12 \(L3\)"):  # fmt: skip
         ModuleSet.load(bad)
+    # An unknown module: the accepted names are the database's, by ID and by name (the
+    # message called the set file itself 'the library' and listed IDs only, where the user
+    # typed a name).
+    path = _inventory(tmp_path, improv_db, {"base": 1, "PB99": 1})
+    with pytest.raises(ModuleError) as err:
+        ModuleSet.load(path)
+    msg = str(err.value)
+    assert f"{path}: unknown module 'PB99'; its library ({improv_db} with the tools) has " in msg
+    assert "21 (PB21)" in msg and "101 (L11)" in msg and ", pen" in msg, msg
     # A defective module in use is an error naming it (L5 without the repair).
     bad.write_text(f'library = "{improv_db}"\n[modules]\n7 = 1\n')
     with pytest.raises(ModuleError, match=r"module '7 \(L5\)'.*triangle"):

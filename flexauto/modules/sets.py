@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from flexauto.errors import ModuleError
-from flexauto.modules.inventory import inventory_library, read_set_toml
+from flexauto.modules.inventory import _library_path, inventory_library, read_set_toml
 from flexauto.modules.library import ModuleLibrary, default_library_dir
 
 __all__ = ["AssemblyRules", "ModuleSet"]
@@ -124,13 +124,16 @@ class ModuleSet:
         library = library or ModuleLibrary.from_folder()
         path = _set_file(name_or_path, library)
         raw = read_set_toml(path)
+        where = f"the library {library.root}"
         if "library" in raw or module_db is not None:  # an inventory over a database
             library = inventory_library(path, module_db)
+            tools = " with the tools" if "tools" in raw else ""
+            where = f"its library ({_library_path(raw, path, module_db)}{tools})"
         counts = _module_counts(raw, path, library)
         chosen = _chosen_end_effector(raw, path, library, ee, counts)
         if chosen is not None and chosen not in counts:
             counts[chosen] = 1
-        _check_counts(counts, path, library)
+        _check_counts(counts, path, library, where)
         database = "library" in raw or module_db is not None
         rules = AssemblyRules.from_dict(raw.get("rules", {}), str(path), database)
         return cls(str(raw.get("name", path.stem)), counts, library, rules, chosen, path)
@@ -203,8 +206,9 @@ def _chosen_end_effector(
     return ee if ee is not None else (ees[0] if ees else None)
 
 
-def _check_counts(counts: dict[str, int], path: Path, library: ModuleLibrary) -> None:
-    """Check that every counted module is in the library and the set is small enough.
+def _check_counts(counts: dict[str, int], path: Path, library: ModuleLibrary, where: str) -> None:
+    """Check that every counted module is in the library (``where``, for the message) and
+    the set is small enough.
 
     Raises:
         ModuleError: An unknown module, a defective module in use, or more than
@@ -213,8 +217,8 @@ def _check_counts(counts: dict[str, int], path: Path, library: ModuleLibrary) ->
     for mname, count in counts.items():
         if mname not in library and mname not in library.defects:
             raise ModuleError(
-                f"{path}: unknown module {mname!r}; the library {library.root} has "
-                f"{', '.join(sorted(library))}"
+                f"{path}: unknown module {mname!r}; {where} has "
+                f"{', '.join(sorted(library.modules[n].label for n in library))}"
             )
         if count:
             library[mname]  # raises for a defective module in use
