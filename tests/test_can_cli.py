@@ -291,3 +291,23 @@ def test_a_mode_the_device_file_does_not_offer_is_refused_by_discover_and_run(
         err = captured.err.strip()
         assert code == 2 and len(err.splitlines()) == 1, err
         assert said in err and offered in err and "would enable" not in captured.out, err
+
+
+def test_a_module_without_a_drive_profile_names_the_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An IMPROV arm (PowerBall modules PB21..PB23, IDs 21..23) on the LWA-4P PowerBall
+    config: the error named no file (the config whose [drives] lacks the module) and not
+    what to add."""
+    robot = tmp_path / "improv"
+    assert main(["assemble", "--modules", "improv_kit", "--sequence", "1,21,4,22,5,23,12,pen",
+                 "--out", str(robot)]) == 0  # fmt: skip
+    capsys.readouterr()
+    argv = ["run", "--robot", str(robot), "--task", str(TRAJ), "--scene", "door", "--out",
+            str(tmp_path / "run"), "--backend", "can-twin", "--config", str(POWERBALL),
+            "--dry-run", "--timing", "task"]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"{POWERBALL}: module 21 (PB21) (position 1 of '1,21,4,22,5,23,12,pen')" in err, err
+    assert 'add 21 = "<profile TOML>" to [drives] (given for pb115, pb145)' in err, err

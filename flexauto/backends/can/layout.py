@@ -132,7 +132,7 @@ def bus_layout(
             module with drives has no profile.
     """
     joint_index = {info.name: i for i, info in enumerate(assembly.joints)}
-    plan = _node_plan(assembly, profiles)
+    plan = _node_plan(assembly, profiles, source)
     ids = list(node_ids) or list(range(1, len(plan) + 1))
     if len(ids) < len(plan):
         raise BackendError(
@@ -151,17 +151,22 @@ def bus_layout(
 _Planned = tuple[int, int, int, int]  # (module, first axis, axis count, node axes)
 
 
-def _node_plan(assembly: Assembly, profiles: Mapping[str, DriveProfile] | None) -> list[_Planned]:
+def _node_plan(
+    assembly: Assembly, profiles: Mapping[str, DriveProfile] | None, source: str = ""
+) -> list[_Planned]:
     """One entry per CAN node in bus order: ``(module, first axis, axis count, node axes)``
-    (see :func:`bus_layout` for what a module carries, with and without profiles)."""
+    (see :func:`bus_layout` for what a module carries, with and without profiles);
+    ``source``: the config file, for messages."""
     plan: list[_Planned] = []
     for k, module in enumerate(assembly.modules):
         n = len(module.active_joints)
         if profiles is not None:
             if n and module.name not in profiles:
                 raise BackendError(
-                    f"module {module.name} (position {k} of {assembly.sequence!r}) has drives "
-                    f"but no drive profile in [drives]; profiles are given for {sorted(profiles)}"
+                    f"{source or 'CAN config'}: module {module.label} (position {k} of "
+                    f"{assembly.sequence!r}) has drives but no drive profile; add "
+                    f'{module.name} = "<profile TOML>" to [drives] (given for '
+                    f"{', '.join(sorted(profiles))})"
                 )
             plan += [(k, a, n, 1) for a in range(n)]
         elif n > 1 and module.kind == "eef":
