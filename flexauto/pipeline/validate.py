@@ -174,8 +174,8 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
         report = check_assembly(assembly, library, task)
     check_note = ""
     if not report.feasible:
-        # the check loads the scene as shipped (it does not move it to the context's frames),
-        # so its verdict is recorded and the twin decides
+        # the check's verdict (its collision stage moves the scene to the context's frames,
+        # the trajectory's frames_json) is recorded; the twin decides
         bad = [p.problem for p in report.poses if p.problem]
         check_note = "check: " + (report.branch or report.collision or (bad[0] if bad else "no"))
     try:
