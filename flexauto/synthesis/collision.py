@@ -118,22 +118,56 @@ class CollisionStage:
         """Empty if ``cand``'s joint path and a start-up move from rest to it are collision
         free, else the first collision."""
         assert cand.q_path is not None, "the kinematic stage runs first"
-        assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
-        sm = SceneModel.build(
-            assembly, task.scene_xml, task.base_pose, task.collision_bodies, task.frames,
-            collision_only=True,  # the same verdicts, cheaper to compile and to check
-        )  # fmt: skip
-        data = mujoco.MjData(sm.model)
+        built = _scene(cand, task, library)
+        sm, data = built.sm, built.data
         configs, segment = dense_path(cand.q_path, self.resolution)
         for q, w in zip(configs, segment, strict=True):
             why = find_collision(sm, q, data)
             if why:
                 step = int(task.waypoint_indices[w])
                 return f"{why} on the joint path near t={task.t[step]:.3f} s (step {step})"
-        arm = ArmModel.from_assembly(assembly, task.base_pose)
+        arm = ArmModel.from_assembly(built.assembly, task.base_pose)
         via, why = collision_free_via(
             arm, np.zeros(arm.n), cand.q_path[0][arm.arm], lambda q: find_collision(sm, q, data)
         )
         if via is None:
             return f"{why} on the start-up move from rest (no route around it found)"
         return ""
+
+    def waypoints_collide(self, cand: Candidate, task: SynthesisTask, library: object) -> bool:
+        """Whether a configuration of ``cand``'s joint path at a waypoint collides: a yes/no
+        answer that :meth:`check` would give too (the dense path holds every waypoint's
+        configuration), for ruling out another branch cheaply."""
+        assert cand.q_path is not None, "the kinematic stage runs first"
+        built = _scene(cand, task, library)
+        return any(built.sm.rules.collides(q, built.data) for q in cand.q_path)
+
+
+@dataclass(frozen=True, eq=False)
+class _Built:
+    """The candidate's scene model, kept while its branches are judged (one candidate)."""
+
+    key: tuple[str, SynthesisTask, object]
+    assembly: Assembly
+    sm: SceneModel
+    data: mujoco.MjData
+
+
+_last: list[_Built] = []
+
+
+def _scene(cand: Candidate, task: SynthesisTask, library: object) -> _Built:
+    """``cand``'s assembly compiled into the task's scene; the last one is kept, so the
+    branches of one candidate (and the collision stage after the kinematic stage) compile it
+    once. The same assembly, task and library give the same model."""
+    held = _last[0] if _last else None
+    same = held is not None and held.key[1] is task and held.key[2] is library
+    if held is not None and same and held.key[0] == cand.sequence:
+        return held
+    assembly = Assembly.from_names(cand.names, library)  # type: ignore[arg-type]
+    sm = SceneModel.build(
+        assembly, task.scene_xml, task.base_pose, task.collision_bodies, task.frames,
+        collision_only=True,  # the same verdicts, cheaper to compile and to check
+    )  # fmt: skip
+    _last[:] = [_Built((cand.sequence, task, library), assembly, sm, mujoco.MjData(sm.model))]
+    return _last[0]

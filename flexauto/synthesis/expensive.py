@@ -82,8 +82,10 @@ def evaluate_timed(
     are not timed then.
     """
     library = ctx.library()
+    collision = _JudgedOnce()  # also judges the kinematic stage's branches
     stages: list[Any] = [
-        KinematicStaticStage(), CollisionStage(), TimeScalingStage(), DynamicReplayStage(),
+        KinematicStaticStage(collision=collision), collision, TimeScalingStage(),
+        DynamicReplayStage(),
     ]  # fmt: skip
     cand = Candidate(names)
     others = [Candidate(names) for _ in ctx.contexts]
@@ -110,6 +112,24 @@ def evaluate_timed(
             return res, times
         cand = res
     return cand, times
+
+
+class _JudgedOnce(CollisionStage):
+    """The collision stage of one evaluation, which the kinematic stage also asks about its
+    branches: the joint path it found free there (the very array the kept candidate carries,
+    for the task and each context) is not checked again when the stage itself runs."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._free: list[object] = []
+
+    def check(self, cand: Candidate, task: SynthesisTask, library: object) -> str:
+        if any(cand.q_path is q for q in self._free):
+            return ""
+        why = super().check(cand, task, library)
+        if not why:
+            self._free.append(cand.q_path)
+        return why
 
 
 def evaluate_group_timed(

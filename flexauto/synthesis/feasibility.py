@@ -84,10 +84,12 @@ def check_assembly(
     assembly: Assembly, library: ModuleLibrary, task: SynthesisTask
 ) -> FeasibilityReport:
     """Run the kinematic, static and collision tests of ``assembly`` on ``task``."""
-    stage = KinematicStaticStage()
+    collision_stage = CollisionStage()  # the branch kept must pass it too, as in synthesis
+    stage = KinematicStaticStage(collision=collision_stage)
     res = stage.apply([Candidate(assembly.names)], task, library)
     cand = res.survivors[0] if res.survivors else None
-    branch = "" if cand is not None else res.eliminated[0].reason
+    lost = res.eliminated[0] if res.eliminated else None
+    branch = lost.reason if lost is not None and lost.stage == stage.name else ""
     arm = CandidateArm.for_task(assembly, task)
     margin = limit_margin(arm.lower, arm.upper, *CLIK_MARGIN)  # (n,)
     seed = twin_seed(assembly.names, library)  # the kinematic stage's seed
@@ -123,7 +125,7 @@ def check_assembly(
             )
         poses.append(PoseCheck(step, float(task.t[step]), r.success, r.position_error,
                                r.rotation_error, ratio, problem))  # fmt: skip
-    collision = CollisionStage().check(cand, task, library) if cand is not None else ""
+    collision = lost.reason if lost is not None and lost.stage == collision_stage.name else ""
     return FeasibilityReport(assembly.sequence, poses, branch, collision)
 
 

@@ -7,7 +7,9 @@ previous solution — the velocity-level inverse kinematics of the paper's Secti
 damped least squares, iterated to convergence at every waypoint; a minimal-norm step keeps
 the branch. A branch is lost when a waypoint is not reached within 0.1 mm / 0.1 deg or a joint
 jumps by more than ``max_jump`` between neighbouring waypoints. The first branch that passes
-both the kinematic and the static test is kept.
+both the kinematic and the static test is kept; with the collision stage given (synthesis and
+``check``), the first that passes it too: a candidate whose first branch collides while
+another start's branch is free is not eliminated.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from flexauto.assembly.arm import press_depth
 from flexauto.assembly.assembly import Assembly
 from flexauto.errors import ControlError
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
+from flexauto.synthesis.collision import CollisionStage
 from flexauto.synthesis.ik import IKResult, IKSolver
 from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.twins import twin_seed
@@ -118,14 +121,27 @@ class KinematicStaticStage:
         starts: Seeds tried at the first waypoint.
         table_size: Forward-kinematics samples in each candidate's seed table.
         max_jump: Largest joint change between neighbouring waypoints [rad].
+        collision: The collision stage, or None. Given, a branch is kept only if it passes
+            that stage too: when the first complete branch within the static torques collides,
+            the later ones are judged (a waypoint's configuration that collides rules one
+            out at once, else the full verdict); when every one collides, the candidate is
+            eliminated at ``collision`` with the first one's reason (what the collision stage
+            says without this test).
     """
 
     name = "kinematic+static"
 
-    def __init__(self, starts: int = 12, table_size: int = 2048, max_jump: float = 0.35) -> None:
+    def __init__(
+        self,
+        starts: int = 12,
+        table_size: int = 2048,
+        max_jump: float = 0.35,
+        collision: CollisionStage | None = None,
+    ) -> None:
         self.starts = starts
         self.table_size = table_size
         self.max_jump = max_jump
+        self.collision = collision
 
     def apply(
         self, candidates: list[Candidate], task: SynthesisTask, library: object
@@ -148,7 +164,7 @@ class KinematicStaticStage:
         closed = _closed(task)
         data = arm.robot.model.createData()
         best_kin: BranchResult | None = None
-        static_fail = ""
+        static_fail = collides = ""
         for q0 in ik.seeds(first, self.starts):
             branch = track_path(ik, task, q0, self.max_jump)
             if not branch.complete:
@@ -162,7 +178,17 @@ class KinematicStaticStage:
             if bad:
                 static_fail = static_fail or bad
                 continue
-            return replace(cand, q_samples=q_samples, q_path=q_path)
+            kept = replace(cand, q_samples=q_samples, q_path=q_path)
+            if self.collision is None:
+                return kept
+            if collides and self.collision.waypoints_collide(kept, task, library):
+                continue  # another branch that collides: its reason is not needed
+            hit = self.collision.check(kept, task, library)
+            if not hit:
+                return kept
+            collides = collides or hit
+        if collides:
+            return Elimination(cand.sequence, "collision", collides)
         if static_fail:
             return Elimination(cand.sequence, self.name, static_fail)
         reason = best_kin.failure if best_kin is not None else "no seed"
