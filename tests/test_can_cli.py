@@ -173,6 +173,8 @@ def test_run_hardware_without_a_usable_interface_is_one_line_exit_2(
         (["--backend", "can-twin", "--inject", "fault:42@1s"], "node 42 is not on the bus"),
         (["--backend", "sim", "--inject", "fault:3@1s"], "--inject: CAN options"),
         (["--backend", "mujoco", "--hardware"], "--hardware: CAN options"),
+        # a CAN config with the MuJoCo plant ran without it, silently (exit 0)
+        (["--backend", "sim"], "--config: CAN options, but --backend is sim"),
         (["--backend", "can-twin", "--inject", "melt:3@1s"], "is not one of"),
     ],
 )

@@ -39,7 +39,7 @@ def add_can_arguments(p: argparse.ArgumentParser, *, run: bool = False) -> None:
     ``run=True`` leaves ``--backend`` (mujoco|can-twin|can) to the run command and adds
     ``--realtime``, ``--inject`` (repeatable) and ``--speed-scale``.
     """
-    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="CAN config (TOML)")
+    p.add_argument("--config", type=Path, help="CAN config (TOML; default: configs/can_twin.toml)")
     if not run:
         p.add_argument(
             "--backend",
@@ -109,12 +109,12 @@ def plant_from_args(
 
 def _config(args: argparse.Namespace, cls: Any) -> Any:
     """The CAN config of ``--config`` with ``--mode`` applied (``cls``: CanConfig)."""
-    cfg = cls.load(args.config)
+    cfg = cls.load(args.config or DEFAULT_CONFIG)
     mode = getattr(args, "mode", None)
     return cfg.with_(mode=mode) if mode else cfg
 
 
-_CAN_ONLY = ("inject", "hardware", "dry_run", "realtime", "speed_scale", "mode")
+_CAN_ONLY = ("config", "inject", "hardware", "dry_run", "realtime", "speed_scale", "mode")
 
 
 def run_plant_factory(args: argparse.Namespace) -> object:
