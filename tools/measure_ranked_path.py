@@ -14,12 +14,15 @@ pressing release shows as the weight ramping to 0). Run from the repository root
     python tools/measure_ranked_path.py --sequence 1,21,4,22,5,23,6,29,15,7,101,pen \\
         --modules improv_kit --scene door --task tests/fixtures/control/door_traj.npz
 
-(or ``--robot DIR`` for a robot folder). Measured 2026-12-15 (load 5-8): that door arm
-strays up to 19.9 deg from the ranked path (m3_22_joint_2; RMS 6.7 deg), its m5_23_joint_1
-needs 0.52 of its speed limit where the ranked path needs 0.29, and its torques clip for up
-to 52 ms at the pressing release (ranked <= 0.87 of the peak); the paper kit's 6-joint door
-best (``--robot`` of ``flexauto synthesize --scene door``) strays at most 2.4 deg, its
-tool-axis joint m5_j2 turning at 0.30 of its limit where the ranked path holds it.
+(or ``--robot DIR`` for a robot folder). Measured 2026-12-15 (load 4-8): that door arm
+strayed up to 19.9 deg from the ranked path (m3_22_joint_2; RMS 6.7 deg; m5_23_joint_1 at 0.52
+of its speed limit where the ranked path needs 0.29) because the fused tracking tick dropped
+eq. (1)'s null-space damping; with it (c736f36) at most 1.28 deg (RMS 0.64), every joint's
+speed within 0.02 of the ranked ratio. Its torques still clip for 16-26 ticks at the pressing
+release (the contact weight ramps 1 -> 0 while the measured force is 20 -> 10 N; ranked <=
+0.87 of the peak). The paper kit's 6-joint door best (``--robot`` of ``flexauto synthesize
+--scene door``) strays at most 2.4 deg, its tool-axis joint m5_j2 turning at 0.30 of its
+limit where the ranked path holds it.
 """
 
 from __future__ import annotations
