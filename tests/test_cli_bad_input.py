@@ -572,6 +572,7 @@ def test_scene_files_stay_inside_the_scene_folder(
     (["--press-force", "nan"], "--press-force = nan: out of range"),
     (["--disturb", "nan@1"], "cannot read force pulse 'nan@1'"),
     (["--disturb", "5@1:0"], "D > 0"),
+    (["--disturb", "5@-1"], "T >= 0"),  # before the task: never applied, 'run ok' (exit 0)
     (["--gain", "k_v=inf"], "finite VALUE"),
 ])  # fmt: skip
 def test_run_numbers_have_ranges(

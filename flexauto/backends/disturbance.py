@@ -50,7 +50,8 @@ class ForcePulse:
         A leading ``pulse:`` is accepted, e.g. ``pulse:20@4.0:0.1:y``.
 
         Raises:
-            BackendError: Unparseable text, a NaN/inf, |F| above 1e4 N or D <= 0.
+            BackendError: Unparseable text, a NaN/inf, |F| above 1e4 N, T < 0 (before the
+                task: never applied) or D <= 0.
         """
         body = text.removeprefix("pulse:")
         try:
@@ -68,14 +69,19 @@ class ForcePulse:
                 if axis.shape != (3,) or not np.linalg.norm(axis) > 0:
                     raise ValueError(axis_text)
             values = [float(magnitude), start, duration, *axis]
-            if not all(np.isfinite(values)) or duration <= 0 or abs(float(magnitude)) > 1e4:
+            if (
+                not all(np.isfinite(values))
+                or duration <= 0
+                or start < 0
+                or abs(float(magnitude)) > 1e4
+            ):
                 raise ValueError(text)
             return cls.along(float(magnitude), start, duration, axis)
         except (ValueError, IndexError):
             raise BackendError(
                 f"cannot read force pulse {text!r}; write F@T[:D[:AXIS]], e.g. 20@4.0:0.1:y "
                 "(20 N at task time 4.0 s for 0.1 s along world y; finite numbers, "
-                "|F| <= 1e4 N, D > 0)"
+                "|F| <= 1e4 N, T >= 0 (0: the first tracking tick), D > 0)"
             ) from None
 
     def force_at(self, t: float) -> np.ndarray:
