@@ -32,10 +32,14 @@ def test_run_writes_every_output(robot: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
     code = main(["run", "--robot", str(robot), "--task", str(FIX / "door_traj.npz"),
                  "--scene", "door", "--backend", "sim", "--out", str(out), "--rerun",
-                 "--disturb", "20@3.0:0.1:y", "--payload-error", "0.3"])  # fmt: skip
+                 "--disturb", "20@3.0:0.1:y", "--payload-error", "0.3",
+                 "--disturb", "5@100"])  # fmt: skip
     text = capsys.readouterr().out
     assert code == 0, text
     assert "tracking: position RMS" in text and "pressing: force" in text
+    # a pulse after the run's end was listed in run.json as if applied, and nothing said so
+    assert "warning: --disturb 5@100 starts at task time 100 s, after the run's end (" in text
+    assert "--disturb 20@3.0:0.1:y starts" not in text
     for name in ("run.json", "log.npz", "tracking.png", "run.rrd"):
         assert (out / name).stat().st_size > 0
     doc = json.loads((out / "run.json").read_text())

@@ -213,6 +213,7 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     m = result.metrics
     if not args.quiet:
         _print_run(m)
+    _say_unapplied_pulses(args.disturb, options.plant.pulses, m)
     status = "ok" if result.ok else f"FAILED ({result.failure})"
     print(f"run {status}; wrote {args.out}/run.json, log.npz, tracking.png"
           + (", run.rrd" if args.rerun else ""))  # fmt: skip
@@ -220,6 +221,19 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
         print(f"flexauto run: {m['fault']}", file=sys.stderr)
         return int(getattr(result.error, "exit_code", 4))
     return 0 if result.ok else 3
+
+
+def _say_unapplied_pulses(texts: list[str], pulses: Any, m: dict[str, Any]) -> None:
+    """A ``--disturb`` pulse that starts after the run's last tracking or holding tick was
+    never applied (its time is known only once the time law is): said, not hidden."""
+    phases = m.get("phases_s") or {}
+    end = float(phases.get("track", 0.0)) + float(phases.get("hold", 0.0))
+    for text, pulse in zip(texts, pulses, strict=True):
+        if pulse.start >= end:
+            print(
+                f"warning: --disturb {text} starts at task time {pulse.start:g} s, after the "
+                f"run's end ({end:.3f} s of task and hold): it was never applied"
+            )
 
 
 def _run_options(args: argparse.Namespace) -> RunOptions:
