@@ -188,7 +188,9 @@ def test_the_best_on_another_scene_runs_what_the_stages_rank_there(
     run took the folder's ranked joint path anyway (it matched the trajectory only), so with
     the base 8 cm away and turned it tracked a reference 385 mm from the task and said 'run
     ok' while check said collision; with a post in the arm's way it ran into it (0 N, 491 mm)
-    and said 'run ok'. Now the stages rank the robot in the scene first, as check does."""
+    and said 'run ok'. Now the stages rank the robot in the scene first, as check does (since
+    5494576 the kinematic stage keeps a branch the collision stage passes, so the turned base
+    is feasible: the run follows the task there on the law ranked now)."""
     traj = str(_traj(world))
     geom = '<geom name="post" type="box" size="0.03 0.03 0.12"/>'
     post = f'    <body name="post" pos="0.25 0.05 0.25">\n      {geom}\n    </body>\n'
@@ -197,16 +199,15 @@ def test_the_best_on_another_scene_runs_what_the_stages_rank_there(
                       "base_quaternion = [1.0, 0.0, 0.0, 0.0]",
                       "base_position = [0.05, -0.08, 0.03]\n"
                       "base_quaternion = [0.819152, 0.0, 0.0, 0.573576]")  # fmt: skip
-    for scene in (blocked, turned):
-        check = ["check", "--robot", str(best), "--task", traj,
-                 "--task-config", str(scene / "task.toml")]  # fmt: skip
-        assert main(check) == 3
-        verdict = capsys.readouterr().out.splitlines()[-1].split("collision: ")[1]
-        run = ["run", "--robot", str(best), "--task", traj, "--scene", str(scene),
-               "--out", str(tmp_path / "run")]  # fmt: skip
-        assert main(run) == 3
-        out = capsys.readouterr().out
-        assert "not run: the collision stage eliminates" in out and verdict in out, out
+    check = ["check", "--robot", str(best), "--task", traj,
+             "--task-config", str(blocked / "task.toml")]  # fmt: skip
+    assert main(check) == 3
+    verdict = capsys.readouterr().out.splitlines()[-1].split("collision: ")[1]
+    run = ["run", "--robot", str(best), "--task", traj, "--scene", str(blocked),
+           "--out", str(tmp_path / "run")]  # fmt: skip
+    assert main(run) == 3
+    out = capsys.readouterr().out
+    assert "not run: the collision stage eliminates" in out and verdict in out, out
     # the ranked law run in the blocked scene anyway (run_task, as the CLI ran it before
     # 61c7aa2): the arm pushes on the post, touching it under the 1 mm tolerance: not ok, by
     # what the pushing does (a torque held at its limit), the touch named beside it
@@ -219,17 +220,22 @@ def test_the_best_on_another_scene_runs_what_the_stages_rank_there(
     assert pushed.failure.startswith("torque saturated: "), pushed.failure
     assert pushed.failure.endswith(f"; touching: {touch['text']}"), pushed.failure
     assert pushed.metrics["collision_ticks"] == 0 and 0.0 < touch["deepest_mm"] < 1.0, touch
-    # the base 1 cm away: feasible there; the run follows the task, on the law ranked now
+    # the base 1 cm away, or 8 cm away and turned: feasible there (check: exit 0); the run
+    # follows the task, on the law ranked now
     moved = _changed(world, tmp_path / "moved", "base_position = [0.0, 0.0, 0.0]",
                      "base_position = [0.01, 0.0, 0.0]")  # fmt: skip
-    out = tmp_path / "moved_run"
-    assert main(["run", "--robot", str(best), "--task", traj, "--scene", str(moved),
-                 "--out", str(out)]) == 0  # fmt: skip
-    assert "was ranked for another scene or base" in capsys.readouterr().out
-    with np.load(out / "log.npz") as log, np.load(_traj(world)) as task:
-        ref = log["ref_position"][log["phase"] == 2]
-        gap = np.linalg.norm(ref[:, None, :] - task["position"][None], axis=2).min(axis=1)
-    assert np.median(gap) < 0.005, np.median(gap)  # the pressing offset and the path's grid
+    for scene in (moved, turned):
+        check = ["check", "--robot", str(best), "--task", traj,
+                 "--task-config", str(scene / "task.toml")]  # fmt: skip
+        assert main(check) == 0, capsys.readouterr().out
+        out = tmp_path / f"{scene.name}_run"
+        assert main(["run", "--robot", str(best), "--task", traj, "--scene", str(scene),
+                     "--out", str(out)]) == 0  # fmt: skip
+        assert "was ranked for another scene or base" in capsys.readouterr().out
+        with np.load(out / "log.npz") as log, np.load(_traj(world)) as task:
+            ref = log["ref_position"][log["phase"] == 2]
+            gap = np.linalg.norm(ref[:, None, :] - task["position"][None], axis=2).min(axis=1)
+        assert np.median(gap) < 0.005, (scene.name, np.median(gap))  # pressing offset, grid
 
 
 def test_the_transfer_world_reads_as_a_gripper_task(tmp_path: Path) -> None:
