@@ -175,6 +175,8 @@ def test_run_hardware_without_a_usable_interface_is_one_line_exit_2(
         (["--backend", "mujoco", "--hardware"], "--hardware: CAN options"),
         # a CAN config with the MuJoCo plant ran without it, silently (exit 0)
         (["--backend", "sim"], "--config: CAN options, but --backend is sim"),
+        # --hardware on the twin ran the twin (exit 0) as if it confirmed something
+        (["--backend", "can-twin", "--hardware"], "--hardware confirms real drives, but"),
         (["--backend", "can-twin", "--inject", "melt:3@1s"], "is not one of"),
     ],
 )

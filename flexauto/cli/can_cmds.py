@@ -90,10 +90,9 @@ def plant_from_args(
             a bad config, the bus-load budget, or a discovered assembly that differs.
     """
     from flexauto.backends.can.config import CanConfig
-    from flexauto.backends.can.factory import HARDWARE_REFUSAL, make_can_plant
+    from flexauto.backends.can.factory import make_can_plant
 
-    if args.backend == "can" and not args.hardware:
-        raise BackendError(HARDWARE_REFUSAL)
+    _check_hardware_flag(args)
     return make_can_plant(
         assembly,
         _config(args, CanConfig),
@@ -105,6 +104,23 @@ def plant_from_args(
         enable=not args.dry_run,
         speed_scale=getattr(args, "speed_scale", None),
     )
+
+
+def _check_hardware_flag(args: argparse.Namespace) -> None:
+    """``--hardware`` goes with ``--backend can`` and only with it.
+
+    Raises:
+        BackendError: ``--backend can`` without it, or it with the simulated drives.
+    """
+    from flexauto.backends.can.factory import HARDWARE_REFUSAL
+
+    if args.backend == "can" and not args.hardware:
+        raise BackendError(HARDWARE_REFUSAL)
+    if args.backend == "can-twin" and args.hardware:
+        raise BackendError(
+            "--hardware confirms real drives, but --backend is can-twin (the simulated "
+            "drives); use --backend can --hardware for a real bus, or drop --hardware"
+        )
 
 
 def _config(args: argparse.Namespace, cls: Any) -> Any:
@@ -127,7 +143,6 @@ def run_plant_factory(args: argparse.Namespace) -> object:
     """
     from flexauto.backends.can.config import CanConfig
     from flexauto.backends.can.factory import (
-        HARDWARE_REFUSAL,
         can_plant_factory,
         check_injections,
         probe_interface,
@@ -145,8 +160,7 @@ def run_plant_factory(args: argparse.Namespace) -> object:
                 "--backend can-twin or can"
             )
         return None
-    if args.backend == "can" and not args.hardware:
-        raise BackendError(HARDWARE_REFUSAL)
+    _check_hardware_flag(args)
     config = _config(args, CanConfig)
     assert isinstance(config, CanConfig)
     check_injections(config, getattr(args, "inject", ()))
@@ -249,11 +263,10 @@ def _scan_bus(args: argparse.Namespace) -> tuple[Any, Assembly, Any, Any]:
     from flexauto.assembly.assembly import Assembly
     from flexauto.backends.can.config import CanConfig
     from flexauto.backends.can.discovery import check_plan
-    from flexauto.backends.can.factory import HARDWARE_REFUSAL, discover_bus
+    from flexauto.backends.can.factory import discover_bus
     from flexauto.modules.library import ModuleLibrary
 
-    if args.backend == "can" and not args.hardware:
-        raise BackendError(HARDWARE_REFUSAL)  # before any config is read or bus opened
+    _check_hardware_flag(args)  # before any config is read or bus opened
     config = _config(args, CanConfig)
     assert isinstance(config, CanConfig)
     library = ModuleLibrary.load(args.module_db)
