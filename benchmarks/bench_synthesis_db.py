@@ -42,9 +42,9 @@
    the door survivors of 1. that have, at every waypoint, a configuration reaching the pose
    free of collision within the static torque limits (multi-start IK); no sound cut that
    judges the poses one at a time can remove those, so the ratio of 1. cannot pass
-   ``samples / that number`` by such cuts. Then how many survivors another branch of the
-   kinematic stage's starts would carry through the collision stage (it judges the first
-   complete one only).
+   ``samples / that number`` by such cuts. Then the survivors' branches: how many have a
+   free one only after a colliding first one (before 5494576 the stages kept the first and
+   eliminated them; the kinematic stage now keeps a branch the collision stage passes).
 
 Run: ``python benchmarks/bench_synthesis_db.py [--budget 120] [--workers 2] [--runs 3]
 [--walk 10] [--samples 2000] [--survivors 300] [--probes 20000] [--oracle 64]``.
@@ -362,9 +362,9 @@ def pose_oracle(kept: list[tuple[str, ...]], samples: int, tries: int) -> None:
 
 
 def other_branches(kept: list[tuple[str, ...]]) -> None:
-    """How many door survivors another of the kinematic stage's branches would carry through
-    the collision stage: the stage keeps the first of its starts whose branch is complete and
-    within the static torques, and the collision stage judges that branch only."""
+    """The door survivors' branches: of the kinematic stage's starts, the complete ones within
+    the static torques, each through the collision stage. Before 5494576 the stages kept the
+    first and eliminated the survivor when it collided; a free later one is now kept."""
     task = SynthesisTask.from_files(*DOOR)
     lib = ModuleSet.load("improv_kit", ee="pen").library
     stage, collision = KinematicStaticStage(), CollisionStage()
@@ -396,7 +396,8 @@ def other_branches(kept: list[tuple[str, ...]]) -> None:
     print(f"door survivors' branches ({stage.starts} starts, complete and within the static "
           f"torques, each through the collision stage): "
           + ", ".join(f"{k} {v}" for k, v in sorted(tally.items()))
-          + f" | the stages keep the first branch only | {time.perf_counter() - t:.0f} s | "
+          + f" | 'another branch free': feasible through collision since 5494576, eliminated "
+          f"before | {time.perf_counter() - t:.0f} s | "
           f"{_load()}")  # fmt: skip
 
 

@@ -142,7 +142,8 @@ bound, an orientation-rank argument, a collision that holds for every joint valu
 IMPROV door, 185 of the 232 survivors of 2,000 uniform samples have such a configuration at
 every one of the 108 waypoints (multi-start IK found one), so no such cut removes them: the
 ratio to the rules alone cannot pass about 10.8x that way (today 8.6x). They fail later
-because the one branch the kinematic stage keeps collides or loses the path.
+because no branch of the kinematic stage's starts is both continuous and free (the branch
+followed loses the path, or every complete one collides between or at its waypoints).
 
 Funnel accounting: a cut subtree is charged to the cut that removed it in the walk (the
 bounds first, then rest collision for the subtree, then wrist reach and tcp collision for
