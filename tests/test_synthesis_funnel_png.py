@@ -1,5 +1,5 @@
 """funnel.png drawn with Pillow (flexauto/synthesis/funnel_png.py) and toppra imported
-without matplotlib (flexauto/_toppra.py)."""
+without matplotlib (flexauto/synthesis/_toppra.py)."""
 
 from __future__ import annotations
 

@@ -14,9 +14,9 @@ and the axis label. 90 dpi, 7.5 in wide, 0.45 in per row plus 1.2 in.
 from __future__ import annotations
 
 import functools
-import importlib.util
 import io
 import math
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -69,9 +69,8 @@ def _font(points: float) -> Any:
     from PIL import ImageFont
 
     px = round(points * _DPI / 72)
-    spec = importlib.util.find_spec("matplotlib")  # its data, without importing it
-    for folder in (spec.submodule_search_locations or []) if spec else []:
-        ttf = Path(folder) / "mpl-data" / "fonts" / "ttf" / "DejaVuSans.ttf"
+    for folder in sys.path:  # matplotlib's package data, without importing matplotlib
+        ttf = Path(folder or ".") / "matplotlib" / "mpl-data" / "fonts" / "ttf" / "DejaVuSans.ttf"
         if ttf.is_file():
             return ImageFont.truetype(str(ttf), px)
     return ImageFont.load_default(size=px)

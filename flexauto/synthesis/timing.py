@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from flexauto._toppra import toppra  # toppra, without matplotlib's 0.3 s import
 from flexauto.assembly.arm import TORQUE_FRACTION, VELOCITY_FRACTION
 from flexauto.assembly.assembly import Assembly
+from flexauto.synthesis._toppra import toppra  # toppra, without matplotlib's 0.3 s import
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.task import SynthesisTask
 

@@ -16,7 +16,6 @@ toppra is imported as usual.
 
 from __future__ import annotations
 
-import importlib
 import sys
 from types import ModuleType
 from typing import Any
@@ -28,7 +27,9 @@ class _Pyplot(ModuleType):
     """Stands for ``matplotlib.pyplot`` in toppra's modules; imports it on first use."""
 
     def __getattr__(self, name: str) -> Any:
-        return getattr(importlib.import_module("matplotlib.pyplot"), name)
+        import matplotlib.pyplot as plt  # (the real one: the stand-ins are gone by then)
+
+        return getattr(plt, name)
 
 
 def load() -> ModuleType:
@@ -36,7 +37,9 @@ def load() -> ModuleType:
     matplotlib (unless it is imported already)."""
     if "toppra" in sys.modules or "matplotlib" in sys.modules:
         return _import()
-    package = ModuleType("matplotlib", "stand-in while toppra is imported (flexauto._toppra)")
+    package = ModuleType(
+        "matplotlib", "stand-in while toppra is imported (flexauto.synthesis._toppra)"
+    )
     pyplot = _Pyplot("matplotlib.pyplot", "imports matplotlib.pyplot on first use")
     package.pyplot = pyplot  # type: ignore[attr-defined]  # ``import matplotlib.pyplot as plt``
     sys.modules["matplotlib"], sys.modules["matplotlib.pyplot"] = package, pyplot
@@ -49,10 +52,11 @@ def load() -> ModuleType:
 
 
 def _import() -> ModuleType:
-    module = importlib.import_module("toppra")
-    importlib.import_module("toppra.algorithm")
-    importlib.import_module("toppra.constraint")
-    return module
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    return toppra
 
 
 toppra = load()
