@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -100,3 +101,25 @@ def test_vrml_pieces_with_the_cache_off(
     pieces = vrml_convex_pieces(wrl)
     assert len(pieces) == 4 and all(p.is_file() for p in pieces)
     assert not (tmp_path / "off").exists()  # not a folder named after the switch
+
+
+def test_values_in_degrees_or_millimetres_are_named(improv_db: Path, tmp_path: Path) -> None:
+    """A database written in degrees and millimetres loaded as radians and metres: PB21's
+    joint range +-170 'rad' (27 turns), L11's flange 68 m from its body; every stage then
+    ran on it (describe printed a 68 m tool). Each such module is now a defect naming the
+    field, the value and the unit expected."""
+    raw = json.loads(improv_db.read_text())
+    mods = {m["header"]["ID"]: m for m in raw["modules"]}
+    limits = mods["21"]["joints"][0]["limits"]
+    limits["positionLower"], limits["positionUpper"] = -170.0, 170.0
+    flange = mods["101"]["bodies"][0]["connectors"][0]
+    flange["pose"][2][3] = 68.0
+    db = tmp_path / "modules.json"
+    db.write_text(json.dumps(raw))
+    shutil.copytree(improv_db.parent / "STLfiles", tmp_path / "STLfiles")
+    library = ModuleLibrary.from_timor_json(db)
+    with pytest.raises(ModuleError, match=r"joint '21_joint_1'.*\[-170.0, 170.0\] rad.*degrees\?"):
+        library["21"]
+    with pytest.raises(ModuleError, match=r"module '101 \(L11\)', tcp: .* 68 m .*millimetres\?"):
+        library["101"]
+    assert np.isclose(library["22"].mass, 3.9)  # the others load as before

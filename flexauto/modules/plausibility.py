@@ -27,6 +27,37 @@ __all__ = [
 ]
 
 _TOL = 1e-12
+MAX_OFFSET = 10.0  # a module's frames lie this near its body frames [m] (units check)
+MAX_TURN = 4 * np.pi  # a finite revolute limit within 2 turns either way [rad] (units check)
+
+
+def _check_units(module: ModuleData, where: str) -> None:
+    """Refuse poses farther than ``MAX_OFFSET`` from their frame (millimetres?) and finite
+    revolute limits beyond ``MAX_TURN`` (degrees?): the file's units are metres and radians."""
+    poses = [(f"connector '{c.name}'", c.pose) for c in module.connectors]
+    poses += [
+        (f"joint '{j.name}'", p) for j in module.joints for p in (j.pose_parent, j.pose_child)
+    ]
+    poses += [(f"body '{b.name}', geom {k}", g.pose) for b in module.bodies
+              for k, g in enumerate(b.geoms)]  # fmt: skip
+    if module.tcp is not None:
+        poses.append(("tcp", module.tcp[1]))
+    for what, pose in poses:
+        far = float(np.linalg.norm(pose.translation))
+        if far > MAX_OFFSET:
+            raise ModuleError(
+                f"{where}, {what}: pose translation {np.round(pose.translation, 6).tolist()} "
+                f"is {far:.4g} m from its frame; module data are in metres and lie within "
+                f"{MAX_OFFSET:g} m (millimetres?)"
+            )
+    for j in module.joints:
+        limits = (j.lower, j.upper)
+        if j.kind == "revolute" and any(np.isfinite(v) and abs(v) > MAX_TURN for v in limits):
+            raise ModuleError(
+                f"{where}, joint '{j.name}': field 'range' = [{j.lower!r}, {j.upper!r}] rad is "
+                "more than 2 turns either way; revolute limits are in radians (degrees?); "
+                "accepted |limit| <= 4 pi, or +-inf for none"
+            )
 
 
 def check_mass(mass: float, where: str, *, allow_zero: bool = False) -> None:
@@ -159,6 +190,7 @@ def check_module(module: ModuleData, *, allow_massless_bodies: bool = False) -> 
             )
     if module.kind == "eef" and module.tcp is None:
         raise ModuleError(f"{where}: site 'tcp' is missing (an end-effector needs one)")
+    _check_units(module, where)
     names = [b.name for b in module.bodies]
     if len(set(names)) != len(names):
         raise ModuleError(f"{where}: body names repeat: {names}")
