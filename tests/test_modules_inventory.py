@@ -164,6 +164,10 @@ def test_inventory_errors(improv_db: Path, tmp_path: Path) -> None:
     bad.write_text(f'library = "{improv_db}"\n[modules]\n7 = 1\n')
     with pytest.raises(ModuleError, match=r"module '7 \(L5\)'.*triangle"):
         ModuleSet.load(bad)
+    # ... also when the set names it by its database name (was: "unknown module 'L5'")
+    bad.write_text(f'library = "{improv_db}"\n[modules]\nL5 = 1\n')
+    with pytest.raises(ModuleError, match=r"module '7 \(L5\)'.*triangle"):
+        ModuleSet.load(bad)
     bad.write_text(f'library = "{improv_db}"\n[modules]\n7 = 0\nL1 = 1\n')
     assert ModuleSet.load(bad).counts["7"] == 0  # not in use: fine
 

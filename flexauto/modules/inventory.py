@@ -238,4 +238,4 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
             )
         modules[key] = _tool(tool_lib[name], mount, size, str(path))
     root = Path(f"{db}{SEPARATOR}{path}") if module_db is not None else path
-    return ModuleLibrary(root, modules, dict(base.defects), base.repairs)
+    return ModuleLibrary(root, modules, dict(base.defects), base.repairs, dict(base.defect_aliases))

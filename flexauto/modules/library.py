@@ -35,12 +35,15 @@ class ModuleLibrary:
         modules: Valid modules by name.
         defects: Errors of the defective modules by name.
         repairs: What ``repair_inertia`` changed, one line per body.
+        defect_aliases: A defective timor module's header name -> its ID (so a set naming
+            it by name gets its error, not "unknown module").
     """
 
     root: Path
     modules: dict[str, ModuleData]
     defects: dict[str, ModuleError] = field(default_factory=dict)
     repairs: tuple[str, ...] = ()
+    defect_aliases: dict[str, str] = field(default_factory=dict)
 
     @classmethod
     def from_folder(cls, folder: Path | str | None = None) -> ModuleLibrary:
@@ -80,6 +83,7 @@ class ModuleLibrary:
         path = Path(path)
         modules: dict[str, ModuleData] = {}
         defects: dict[str, ModuleError] = {}
+        aliases: dict[str, str] = {}
         repairs: list[str] = []
         for module in read_timor_json(path):
             if module.name in modules or module.name in defects:
@@ -91,9 +95,11 @@ class ModuleLibrary:
                 check_module(module, allow_massless_bodies=True)
             except ModuleError as exc:
                 defects[module.name] = exc
+                if module.alias:
+                    aliases[module.alias] = module.name
                 continue
             modules[module.name] = module
-        return cls(path, modules, defects, tuple(repairs))
+        return cls(path, modules, defects, tuple(repairs), aliases)
 
     @classmethod
     def load(cls, module_db: Path | str | None = None, *, repair: bool = False) -> ModuleLibrary:
@@ -116,7 +122,7 @@ class ModuleLibrary:
         for key, module in self.modules.items():
             if module.alias == name:
                 return key
-        return name
+        return self.defect_aliases.get(name, name)
 
     def __getitem__(self, name: str) -> ModuleData:
         key = self.resolve(name)
