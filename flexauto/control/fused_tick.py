@@ -84,16 +84,14 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     m, d, fid, cols = clik._model, clik._data, clik._fid, slice(0, ctl.arm.n)
     q_full, v_full, zero, qc, vc = clik._q, clik._v, clik._zero, clik._qc, clik._vc
     assert qc is not None and vc is not None  # the arm columns are a slice
-    g = clik.gains
+    g, square = clik.gains, int(ctl.arm.n <= 6)  # J is (6, n): a null space when n > 6
     kv, kw, kp, ko, sigma0, lambda2 = g.kv, g.kw, g.kp, g.ko, g.dls_sigma, g.dls_lambda**2
-    kappa, square = g.kappa, int(ctl.arm.n <= 6)  # J is (6, n): a null space when n > 6
     limits, guards = _bounds(ctl)
     k_v, dt, h = ctl.tracker._k_v, ctl.dt, 0.5 * ctl.dt  # h: the ZOH shift (torque held)
     c = 0.5 * h * h
 
     def step(
-        q_f: list[float], qd_f: list[float], row: Sequence[float], q0: list[float],
-        qd0: list[float],
+        q_f: list[float], qd_f: list[float], row: Sequence[float], q0: list[float], qd0: list[float]
     ) -> _Step | None:  # fmt: skip
         qc[...] = q0
         vc[...] = qd0
@@ -117,8 +115,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
             ]
         )
         U, s, Vt, info = gesdd(J, 1, 0, overwrite_a=square)  # (J kept for a null space)
-        sv = s.tolist()
-        smin = sv[-1]
+        smin = s.tolist()[-1]
         # q̈_d = J⁺ (ν − J̇ q̇_d), J⁺ = V diag(σ / (σ² + λ²)) Uᵀ (λ² = 0 above σ_0: σ² + 0 is σ²)
         if smin >= sigma0:
             w_s = s / (s * s)
@@ -126,10 +123,8 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
             w_s = s / (s * s + (1.0 - (smin / sigma0) ** 2) * lambda2)
         if square:
             qdd = (Vt.T * w_s).dot(U.T).dot(b).tolist()
-        else:  # a redundant arm: eq. (1)'s null-space damping − κ (I − J⁺J) q̇_d, as the CLIK
-            Jinv = (Vt.T * w_s).dot(U.T)
-            vq = array(qd0)
-            qdd = (Jinv.dot(b) - kappa * (vq - Jinv.dot(J.dot(vq)))).tolist()
+        else:  # a redundant arm: with eq. (1)'s null-space damping
+            qdd = _null_space_damped(J, b, U, Vt, w_s, qd0, g.kappa)
         out: _Step = ([], [], smin, [], [], [], [], [], [])
         q1, qd1, _, q_d, qd_d, qdd_d, r, qd_a, qdd_a = out
         for x0, v, a, v_lo, v_hi, q_lo, q_hi, xm, vm, lo, hi, gv_lo, gv_hi in zip(  # noqa: B905
@@ -158,6 +153,17 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
         return out if info == 0 else None
 
     return step
+
+
+def _null_space_damped(
+    J: np.ndarray, b: np.ndarray, U: np.ndarray, Vt: np.ndarray, w_s: np.ndarray,
+    qd0: list[float], kappa: float,
+) -> list[float]:  # fmt: skip
+    """``q̈_d = J⁺ b − κ (I − J⁺J) q̇_d`` with ``J⁺ = V diag(w_s) Uᵀ``: eq. (1) on a redundant
+    arm (J (6, n), n > 6), the same products as :meth:`Clik._eq1`.  # (n,) floats"""
+    Jinv = (Vt.T * w_s).dot(U.T)  # (n, 6)
+    vq = np.array(qd0)
+    return (Jinv.dot(b) - kappa * (vq - Jinv.dot(J.dot(vq)))).tolist()
 
 
 def _bounds(ctl: Controller) -> tuple[tuple[list[float], ...], tuple[list[float], ...]]:
