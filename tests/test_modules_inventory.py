@@ -164,6 +164,12 @@ def test_inventory_errors(improv_db: Path, tmp_path: Path) -> None:
     bad.write_text(f'library = "{improv_db}"\n[modules]\n7 = 1\n')
     with pytest.raises(ModuleError, match=r"module '7 \(L5\)'.*triangle"):
         ModuleSet.load(bad)
+    # An unknown tool names the set file's key and the tools there are (it said only
+    # "<modules_xml>: unknown module 'drill'; known: base, gripper, link350, ...").
+    bad.write_text(f'library = "{improv_db}"\nend_effectors = ["drill"]\n[tools]\nsize = 1\n')
+    with pytest.raises(ModuleError, match=rf"{bad}: end_effectors: unknown tool 'drill' in .*"
+                       r"modules_xml; its end-effectors: gripper, pen"):  # fmt: skip
+        ModuleSet.load(bad)
     # ... also when the set names it by its database name (was: "unknown module 'L5'")
     bad.write_text(f'library = "{improv_db}"\n[modules]\nL5 = 1\n')
     with pytest.raises(ModuleError, match=r"module '7 \(L5\)'.*triangle"):

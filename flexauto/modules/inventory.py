@@ -231,6 +231,12 @@ def inventory_library(path: Path | str, module_db: Path | str | None = None) -> 
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise ModuleError(f"{path}: end_effectors = {names!r} must be a list of tool names")
     for name in names:
+        if name not in tool_lib:
+            tools_there = sorted(k for k, m in tool_lib.modules.items() if m.kind == "eef")
+            raise ModuleError(
+                f"{path}: end_effectors: unknown tool {name!r} in {tool_lib.root}; its "
+                f"end-effectors: {', '.join(tools_there)}"
+            )
         key = tool_lib.resolve(name)
         if key in modules:
             raise ModuleError(
