@@ -77,7 +77,11 @@ def test_two_demonstrations_use_bic_and_say_so() -> None:
     two = DemoSet.from_folder(DOOR, samples=60)
     two = type(two)(two.demos[:2], two.frame_names, two.extra_names, two.folder)
     sel = select_components(two, _fit, (2, 3), limit=12)
-    assert sel.scores == {} and set(sel.bic) == {2, 3} and "no held-out check" in sel.note
+    assert (
+        sel.scores == {}
+        and set(sel.bic) == {2, 3}
+        and "too few to choose the number of Gaussians on held-out" in sel.note
+    )
 
 
 def test_no_candidate_in_range(door: DemoSet) -> None:

@@ -166,9 +166,10 @@ def _select_by_bic(
     bic = {k: float(fit(demos, k).gmm.bic) for k in cands}  # type: ignore[attr-defined]
     best = min(bic, key=bic.__getitem__)
     end = best == cands[-1]
-    note = f"only {n} demonstration(s): no held-out check possible, K={best} chosen by BIC" + (
-        f", the largest count tried ({best})" if end else ""
-    )
+    note = (
+        f"only {n} demonstration(s): too few to choose the number of Gaussians on held-out "
+        f"demonstrations, K={best} chosen by BIC"
+    ) + (f", the largest count tried ({best})" if end else "")
     return Selection(best, {}, bic, end, (), note)
 
 
