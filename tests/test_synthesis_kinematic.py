@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.limit_margin import CLIK_MARGIN, limit_margin
 from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
-from flexauto.synthesis.candidate import Candidate, Elimination
+from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination
 from flexauto.synthesis.collision import CollisionStage
 from flexauto.synthesis.feasibility import check_assembly
 from flexauto.synthesis.kinematic import KinematicStaticStage
@@ -64,3 +66,27 @@ def test_when_every_branch_collides_the_first_ones_reason_eliminates(door: tuple
     assert (out.stage, out.reason) == ("collision", why)  # what the collision stage said
     report = check_assembly(Assembly.from_names(ALL_COLLIDE, library), library, task)
     assert report.collision == why and report.branch == "" and not report.feasible
+
+
+def test_a_branch_inside_the_runs_limit_margin_is_passed_over(door: tuple) -> None:
+    """A kept branch keeps out of the CLIK's limit margin (the run clips its reference there):
+    with a margin that puts the default branch's nearest joint inside, the stage keeps another
+    branch that keeps out, or eliminates the candidate naming the margin."""
+    task, library = door
+    arm = CandidateArm.for_task(Assembly.from_names(FREE_LATER, library), task)
+    kept = _kept(KinematicStaticStage(), FREE_LATER, door)
+    assert isinstance(kept, Candidate)
+    q = kept.q_path[:, arm.arm]  # (k, n)
+    room = np.minimum(q - arm.lower, arm.upper - q)  # (k, n)
+    margin = limit_margin(arm.lower, arm.upper, *CLIK_MARGIN)
+    assert (room >= margin).all()  # the shipped margin: the kept branch keeps out of it
+    cap = float(room.min()) + 0.01  # a margin the kept branch's nearest joint lies inside
+    out = _kept(KinematicStaticStage(margin=(cap, 0.49)), FREE_LATER, door)
+    wide = limit_margin(arm.lower, arm.upper, cap, 0.49)
+    if isinstance(out, Candidate):
+        q2 = out.q_path[:, arm.arm]
+        assert (np.minimum(q2 - arm.lower, arm.upper - q2) >= wide).all()
+        assert (q2 != q).any()
+    else:
+        assert out.stage == "kinematic+static"
+        assert out.reason.startswith("branch within the run's limit margin"), out.reason

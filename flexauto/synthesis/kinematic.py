@@ -6,8 +6,12 @@ the first waypoint and then follows the task along all waypoints, warm-started f
 previous solution — the velocity-level inverse kinematics of the paper's Section II-C with
 damped least squares, iterated to convergence at every waypoint; a minimal-norm step keeps
 the branch. A branch is lost when a waypoint is not reached within 0.1 mm / 0.1 deg or a joint
-jumps by more than ``max_jump`` between neighbouring waypoints. The first branch that passes
-both the kinematic and the static test is kept; with the collision stage given (synthesis and
+jumps by more than ``max_jump`` between neighbouring waypoints. A complete branch with a
+joint inside the run's limit margin at a waypoint (``assembly.limit_margin.CLIK_MARGIN``: the
+controller's CLIK clips its reference there and its start-up IK solves inside it, so the run
+could not follow that branch) is passed over, as one over the static torques is: what the
+stage keeps, the run can track. The first branch that passes the kinematic, margin and
+static tests is kept; with the collision stage given (synthesis and
 ``check``), the first that passes it too: a candidate whose first branch collides while
 another start's branch is free is not eliminated.
 """
@@ -21,6 +25,7 @@ import pinocchio as pin
 
 from flexauto.assembly.arm import press_depth
 from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.limit_margin import CLIK_MARGIN, limit_margin
 from flexauto.errors import ControlError
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.collision import CollisionStage
@@ -121,6 +126,8 @@ class KinematicStaticStage:
         starts: Seeds tried at the first waypoint.
         table_size: Forward-kinematics samples in each candidate's seed table.
         max_jump: Largest joint change between neighbouring waypoints [rad].
+        margin: ``(cap, fraction)`` of the limit margin a kept branch stays out of
+            (:func:`~flexauto.assembly.limit_margin.limit_margin`; the run's CLIK margin).
         collision: The collision stage, or None. Given, a branch is kept only if it passes
             that stage too: when the first complete branch within the static torques collides,
             the later ones are judged (a waypoint's configuration that collides rules one
@@ -137,10 +144,12 @@ class KinematicStaticStage:
         table_size: int = 2048,
         max_jump: float = 0.35,
         collision: CollisionStage | None = None,
+        margin: tuple[float, float] = CLIK_MARGIN,
     ) -> None:
         self.starts = starts
         self.table_size = table_size
         self.max_jump = max_jump
+        self.margin = margin
         self.collision = collision
 
     def apply(
@@ -164,12 +173,17 @@ class KinematicStaticStage:
         closed = _closed(task)
         data = arm.robot.model.createData()
         best_kin: BranchResult | None = None
-        static_fail = collides = ""
+        static_fail = collides = inside = ""
+        margin = limit_margin(arm.lower, arm.upper, *self.margin)  # (n,)
         for q0 in ik.seeds(first, self.starts):
             branch = track_path(ik, task, q0, self.max_jump)
             if not branch.complete:
                 if best_kin is None or branch.q.shape[0] > best_kin.q.shape[0]:
                     best_kin = branch
+                continue
+            bad = _in_margin(arm, task, branch.q, margin)
+            if bad:
+                inside = inside or bad
                 continue
             q_path = arm.full_path(branch.q, closed[task.waypoint_indices])
             where = np.searchsorted(task.waypoint_indices, task.sample_indices)
@@ -191,6 +205,8 @@ class KinematicStaticStage:
             return Elimination(cand.sequence, "collision", collides)
         if static_fail:
             return Elimination(cand.sequence, self.name, static_fail)
+        if inside:
+            return Elimination(cand.sequence, self.name, inside)
         reason = best_kin.failure if best_kin is not None else "no seed"
         return Elimination(cand.sequence, self.name, f"{reason} (best of {self.starts} starts)")
 
@@ -207,3 +223,18 @@ class KinematicStaticStage:
                     f"{abs(tau[j]):.2f} N m > peak {arm.peak_torque[j]:.2f} N m"
                 )
         return ""
+
+
+def _in_margin(arm: CandidateArm, task: SynthesisTask, q: np.ndarray, margin: np.ndarray) -> str:
+    """Where branch ``q`` (arm positions at the waypoints, (k, n)) first has a joint inside the
+    limit ``margin`` (n,), named; empty when it keeps out of it everywhere."""
+    depth = np.maximum(arm.lower + margin - q, q - (arm.upper - margin))  # (k, n); > 0: inside
+    if not (depth > 0).any():
+        return ""
+    i, j = np.unravel_index(int(np.argmax(depth > 0)), depth.shape)
+    step = int(task.waypoint_indices[i])
+    return (
+        f"branch within the run's limit margin at t={task.t[step]:.3f} s (step {step}): joint "
+        f"{arm.names[j]} at {q[i, j]:.4g}, inside the margin {margin[j]:.3g} of its range "
+        f"[{arm.lower[j]:.4g}, {arm.upper[j]:.4g}] that the controller keeps out of"
+    )
