@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from flexauto.errors import SynthesisError
 from flexauto.synthesis.funnel_png import FunnelFigure, count_label, png
 
 FIGURE = FunnelFigure(
@@ -52,7 +53,9 @@ def test_png_is_deterministic_and_follows_the_counts() -> None:
 
 
 def test_png_refuses_rows_without_counts() -> None:
-    with pytest.raises(ValueError, match="5 labels but 4 counts"):
+    with pytest.raises(
+        SynthesisError, match=r"5 labels \['orderings', .* but 4 counts \[9864100, 83, 76, 5\]"
+    ):
         png(FIGURE._replace(left=(9_864_100, 83, 76, 5)))
 
 

@@ -21,6 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+from flexauto.errors import SynthesisError
+
 if TYPE_CHECKING:
     from flexauto.synthesis.result import FunnelRow
     from flexauto.synthesis.search import SearchStats
@@ -82,7 +84,10 @@ def png(figure: FunnelFigure) -> bytes:
 
     labels, left = figure.labels, figure.left
     if len(labels) != len(left):
-        raise ValueError(f"funnel figure: {len(labels)} labels but {len(left)} counts")
+        raise SynthesisError(
+            f"funnel figure: {len(labels)} labels {list(labels)} but {len(left)} counts "
+            f"{list(left)} (funnel_png.png); accepted: one count per label"
+        )
     width, height = round(7.5 * _DPI), round((0.45 * len(labels) + 1.2) * _DPI)
     image = Image.new("RGB", (width, height), _PAPER)
     draw = ImageDraw.Draw(image)
