@@ -23,6 +23,19 @@ from flexauto.control.startup import PointToPoint
 from flexauto.geometry import quat_to_matrix
 
 
+def path_reference(arm: ControlModel, t: np.ndarray, path: np.ndarray) -> TaskReference:
+    """The reference along joint path ``path`` (T, n) at times ``t`` [s] (T,): the arm's tcp
+    poses, 2 ms period, contact on every other tick (the fused-tick equality tests' input)."""
+    poses = [arm.tcp_pose(qk) for qk in path]
+    return TaskReference.from_arrays(
+        t,
+        np.array([T.translation for T in poses]),
+        np.array([T.quaternion for T in poses]),
+        0.002,
+        {"contact": np.where(np.arange(t.size) % 2 == 0, 1.0, 0.0)},
+    )
+
+
 def orientation_error(qr: np.ndarray, qf: np.ndarray) -> np.ndarray:
     """``e_o = η_fk ε_r − η_r ε_fk − S(ε_r) ε_fk`` (shorter rotation)."""
     if float(qr @ qf) < 0.0:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from reference_law import ReferenceClik, ReferenceController
+from reference_law import ReferenceClik, ReferenceController, path_reference
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends import MujocoPlant, PlantOptions, SceneSetup, build_world, plan_contact
@@ -144,15 +144,7 @@ def test_the_fused_tick_equals_the_general_path_on_random_states() -> None:
     t = np.arange(0.0, 2.0, 0.002)
     path = SEED + np.outer(np.sin(0.5 * np.pi * t), [0.3, -0.2, 0.25, 0.4, 0.0, 0.5])  # (T, 6)
     path[:, 4] = 0.05 * np.cos(0.5 * np.pi * t)  # the wrist aligns around t = 1 s
-    poses = [arm.tcp_pose(qk) for qk in path]
-    contact = np.where(np.arange(t.size) % 2 == 0, 1.0, 0.0)
-    ref = TaskReference.from_arrays(
-        t,
-        np.array([T.translation for T in poses]),
-        np.array([T.quaternion for T in poses]),
-        0.002,
-        {"contact": contact},
-    )
+    ref = path_reference(arm, t, path)
     fast = Controller(arm, ref, Gains(), scene.wrench)
     general = Controller(arm, ref, Gains(), scene.wrench)
     general._fused = general._fused_move = None

@@ -5,10 +5,11 @@ self-motion the ranked joint path has instead of drifting along it."""
 from __future__ import annotations
 
 import numpy as np
+from reference_law import path_reference
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends import SceneSetup
-from flexauto.control import Controller, ControlModel, Gains, TaskReference
+from flexauto.control import Controller, ControlModel, Gains
 from flexauto.modules.sets import ModuleSet
 
 SEQ = "1,21,4,22,5,23,6,29,15,7,101,pen"  # IMPROV: 8 arm joints (the door's best of 60 s)
@@ -29,15 +30,7 @@ def test_the_fused_tick_keeps_the_null_space_damping_on_a_redundant_arm() -> Non
     t = np.arange(0.0, 2.0, 0.002)
     swing = np.sin(0.5 * np.pi * t)
     path = START + np.outer(swing, [0.2, -0.15, 0.2, 0.25, -0.2, 0.1, 0.3, -0.2])  # (T, 8)
-    poses = [arm.tcp_pose(qk) for qk in path]
-    contact = np.where(np.arange(t.size) % 2 == 0, 1.0, 0.0)
-    ref = TaskReference.from_arrays(
-        t,
-        np.array([T.translation for T in poses]),
-        np.array([T.quaternion for T in poses]),
-        0.002,
-        {"contact": contact},
-    )
+    ref = path_reference(arm, t, path)
     built = Controller(arm, ref, Gains(), scene.wrench)
     general = Controller(arm, ref, Gains(), scene.wrench)
     general._fused = general._fused_move = None
