@@ -212,13 +212,19 @@ def test_run_with_a_node_timeout_exits_4_at_rest_and_keeps_run_json_and_log(
     assert "in mode 7 (interpolated position): the controller's joint reference is streamed" in (
         captured.out
     )
+    assert "CAN: the torque rules judge the torque the drives apply, not the controller's" in (
+        captured.out
+    )
     doc = json.loads((out / "run.json").read_text())
     stop = doc["can"]["stop"]
     assert doc["backend"] == "can-twin" and doc["can"]["drive_mode"] == 7
+    assert doc["torque"]["judged"] == "applied" and "commanded" in doc["torque"]
     assert stop["at_rest"] and stop["time_to_rest_s"] <= 0.3
     assert len(stop["drift"]) == 6 and max(map(abs, stop["drift"])) < 0.05  # [rad]
     with np.load(out / "log.npz") as z:
         t, qd = z["t"], z["qd"]
+        applied = z["tau_applied"]  # what the drives applied, up to rest after the fault
+    assert applied.shape == (len(t), 7) and np.isfinite(applied).all()
     assert t[-1] > stop["fault_t_s"]  # logged past the fault, until rest
     assert np.max(np.abs(qd[-1, :6])) < 0.01
 

@@ -14,7 +14,11 @@ import pytest
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.can import CanConfig, CanFault, can_plant_factory
+from flexauto.backends.disturbance import ForcePulse
+from flexauto.backends.mujoco_plant import PlantOptions
 from flexauto.control import RunOptions, RunResult, run_task
+from flexauto.control.metrics import run_metrics
+from flexauto.control.verdict import SATURATION_TIME, run_failure
 
 REPO = Path(__file__).resolve().parents[1]
 TRAJ = REPO / "tests" / "fixtures" / "control" / "door_traj.npz"
@@ -102,6 +106,15 @@ def test_door_task_with_drive_profiles_completes_beside_mujoco(  # type: ignore[
         f"door task, {config} (mode {mode}): tracking RMS {rms_can:.4f} mm; MuJoCo {rms_sim:.4f} mm"
     )
     assert not can["fault"] and rms_can <= ratio * rms_sim
+    # the run did its task: in mode 7 the torque rules judge what the drives applied (the
+    # controller's unsent torques sat at m1_j2's limit for 0.24 s: 'run FAILED' before)
+    assert can["failure"] == ""
+    if mode == 10:
+        assert "judged" not in can["torque"]  # the commanded torques are what is applied
+    else:
+        assert can["torque"]["judged"] == "applied"
+        assert can["torque"]["source"].startswith("the twin's drive model")
+        assert max(can["torque"]["peak_over_limit"]) < 1.0
     assert can["backend"] == "can-twin" and can["can"]["drive_mode"] == mode
     assert ("streamed" in can["can"]["control"]) is (mode != 10)
     stats = can["can"]["stats"]
@@ -112,3 +125,49 @@ def test_door_task_with_drive_profiles_completes_beside_mujoco(  # type: ignore[
     )
     assert {"p50", "p99", "max"} <= set(stats["sync_jitter_s"])
     assert 0.5 < can["can"]["busload"]["load"] < 0.8
+
+
+def test_position_mode_drives_that_saturate_fail_the_run(tmp_path: Path) -> None:
+    """Mode 7 with 0x6077 in the transmit PDOs (as real drives report it): a 250 N push on
+    the tool for 0.5 s holds m3_j2's drive at its torque limit for ~0.49 s: the run fails."""
+    cfg = CanConfig.load(REPO / "configs" / "lwa4p_powerball.toml")
+    cfg = cfg.with_(channel=f"s-{uuid.uuid4().hex[:8]}", torque_actual=True)
+    pulse = ForcePulse.parse("250@1:0.5:z")
+    options = RunOptions(plant=PlantOptions(pulses=(pulse,)), plant_factory=can_plant_factory(cfg))
+    can, log = _saved(run_task(DOOR, TRAJ, scene="door", options=options), tmp_path)
+    torque = can["torque"]
+    assert torque["judged"] == "applied" and torque["source"].startswith("0x6077")
+    assert can["failure"].startswith("torque saturated: m3_j2 at its limit")
+    assert torque["held_at_limit"]["longest_s"] >= SATURATION_TIME
+    assert log["tau_applied"].shape == log["tau"].shape
+
+
+def test_position_mode_without_applied_torques_says_the_rules_were_not_applied() -> None:
+    """No applied torque reported (real drives, 0x6077 not mapped): the torque rules are not
+    applied, run.json says so and why, and the commanded figures stay under ``commanded``."""
+    t = np.arange(200) * 0.002
+    tau = np.zeros((200, 2))
+    tau[:, 0] = 5.0  # the controller's command at its limit for the whole run
+    log = {
+        "t": t,
+        "ref_index": np.arange(200),
+        "tcp_position": np.zeros((200, 3)),
+        "ref_position": np.zeros((200, 3)),
+        "tcp_quaternion": np.tile([1.0, 0, 0, 0], (200, 1)),
+        "ref_quaternion": np.tile([1.0, 0, 0, 0], (200, 1)),
+        "tau": tau,
+        "force": np.zeros(200),
+        "contact": np.zeros(200),
+    }
+    peak = [5.0, 5.0]
+    assert run_failure(run_metrics(log, peak)).startswith("torque saturated")
+    why = "the drives close their own position loop (mode 7) and ..."
+    m = run_metrics(log, peak, drive_torque=(None, why, np.zeros(2)))
+    assert m["torque"]["judged"] == "none" and m["torque"]["source"] == why
+    assert m["torque"]["commanded"]["held_at_limit"]["longest_s"] == pytest.approx(0.4)
+    assert "held_at_limit" not in m["torque"] and "above_limit" not in m["torque"]
+    assert run_failure(m) == ""
+    # reported torques (1 N m steps) within half a step of the limit count as at it
+    applied = np.where(tau > 0, 4.6, 0.0)
+    m = run_metrics(log, peak, drive_torque=(applied, "0x6077", np.ones(2)))
+    assert run_failure(m).startswith("torque saturated: joint 0")

@@ -192,6 +192,14 @@ def _print_mode(plant: CanPlant) -> None:
     )
     nodes = [d.node_id for d in plant.drives]
     print(f"CAN: drives {nodes} in mode {plant.mode} ({plant.mode_name}): {how}")
+    if plant.position_mode:
+        unjudged = plant.torque_unjudged
+        print(
+            f"CAN: torque rules NOT applied: {unjudged}"
+            if unjudged
+            else "CAN: the torque rules judge the torque the drives apply, not the "
+            f"controller's unsent torques: {plant.applied_source}"
+        )
     for line in plant.skipped:
         print(f"CAN: skipped: {line}")
 

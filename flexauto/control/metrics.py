@@ -63,6 +63,7 @@ def run_metrics(
     target_force: float = 0.0,
     force_tolerance: float = 5.0,
     free_tool_axis: bool = False,
+    drive_torque: tuple[np.ndarray | None, str, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Tracking, torque and contact metrics of a run log.
 
@@ -74,6 +75,14 @@ def run_metrics(
         target_force: Pressing force [N] (0: no pressing phase).
         force_tolerance: Accepted deviation from ``target_force`` [N].
         free_tool_axis: Orientation error without the rotation about the tool axis.
+        drive_torque: None: the plant applies the logged (commanded) torques ``tau``,
+            which the torque rules judge. Drives that close their own position loop
+            (CAN modes 7, 8) never get ``tau``: ``(applied, source, resolution)``, the
+            torque they report they applied per tick [N m] (``(T, nv)``, NaN: no report),
+            where it comes from, and one reported step per joint [N m] (``(nv,)``); the
+            rules judge ``applied`` (``torque.judged`` ``"applied"``), or, when it is None,
+            nothing (``"none"``, ``source`` says why). ``torque.commanded`` keeps the
+            controller's figures.
     """
     ref_index = np.asarray(log["ref_index"])
     track = ref_index >= 0
@@ -93,6 +102,8 @@ def run_metrics(
     out["torque"]["held_at_limit"] = held_at_limit(
         log["t"], log["tau"], peak_torque, track, log.get("joint_names")
     )
+    if drive_torque is not None:
+        out["torque"] = _drive_torque(log, peak_torque, track, drive_torque, out["torque"])
     if pressing.any():
         out["pressing"] = {
             "ticks": int(pressing.sum()),
@@ -104,9 +115,13 @@ def run_metrics(
     return out
 
 
-def _torque(tau: np.ndarray, peak_torque: npt.ArrayLike) -> dict[str, Any]:
-    """Peak torque per joint ``tau (T, nv)`` [N m] against its limit (0: passive joint)."""
+def _torque(
+    tau: np.ndarray, peak_torque: npt.ArrayLike, resolution: npt.ArrayLike = 0.0
+) -> dict[str, Any]:
+    """Peak torque per joint ``tau (T, nv)`` [N m] against its limit (0: passive joint),
+    above it only by more than half a reported step ``resolution`` [N m]."""
     peak = np.asarray(peak_torque, dtype=float)
+    slack = np.broadcast_to(np.asarray(resolution, dtype=float) / 2, peak.shape)
     active = peak > 0
     tau_peak = np.max(np.abs(tau), axis=0)
     return {
@@ -115,8 +130,30 @@ def _torque(tau: np.ndarray, peak_torque: npt.ArrayLike) -> dict[str, Any]:
         "peak_over_limit": np.where(active, tau_peak / np.where(active, peak, 1.0), 0.0)
         .round(4)
         .tolist(),
-        "above_limit": bool(np.any(tau_peak[active] > peak[active] * (1 + 1e-9))),
+        "above_limit": bool(np.any(tau_peak[active] > peak[active] * (1 + 1e-9) + slack[active])),
     }
+
+
+def _drive_torque(
+    log: Mapping[str, np.ndarray],
+    peak_torque: npt.ArrayLike,
+    track: np.ndarray,
+    drive_torque: tuple[np.ndarray | None, str, np.ndarray],
+    commanded: dict[str, Any],
+) -> dict[str, Any]:
+    """``torque`` of a run whose drives close their own loop: the rules on what they applied
+    (or on nothing), the controller's figures under ``commanded``."""
+    applied, source, resolution = drive_torque
+    kept = {k: commanded[k] for k in ("peak_nm", "peak_over_limit", "held_at_limit")}
+    if applied is None:
+        out = {k: commanded[k] for k in ("peak_nm", "limit_nm", "peak_over_limit")}
+        return {**out, "judged": "none", "source": source, "commanded": kept}
+    tau = np.where(np.isfinite(applied), applied, 0.0)  # (T, nv); a tick without a report: 0
+    out = _torque(tau, peak_torque, resolution)
+    out["held_at_limit"] = held_at_limit(
+        log["t"], tau, peak_torque, track, log.get("joint_names"), resolution
+    )
+    return {**out, "judged": "applied", "source": source, "commanded": kept}
 
 
 def held_at_limit(
@@ -125,6 +162,7 @@ def held_at_limit(
     peak_torque: npt.ArrayLike,
     tracking: npt.ArrayLike,
     names: npt.ArrayLike | None = None,
+    resolution: npt.ArrayLike = 0.0,
 ) -> dict[str, Any]:
     """The longest stretch of tracking ticks a joint's torque sat at its limit (the
     controller clips its command there: the joint no longer gets what the control law asks).
@@ -135,6 +173,8 @@ def held_at_limit(
         peak_torque: Limit per model joint [N m] (0: passive, never counted).  # (nv,)
         tracking: Whether each tick tracks the task reference.  # (T,) bool
         names: Joint names (default ``joint <index>``).  # (nv,)
+        resolution: One reported torque step per joint [N m] (a torque within half a step
+            of the limit is at it; 0: exact values).  # (nv,)
 
     Returns:
         ``{"longest_s", "joint", "from_s"}``: its duration [s] (ticks x the tick period;
@@ -143,7 +183,10 @@ def held_at_limit(
     t = np.asarray(t, dtype=float)
     peak = np.asarray(peak_torque, dtype=float)  # (nv,)
     size = np.abs(np.asarray(tau, dtype=float))  # (T, nv)
-    at = (size >= peak * (1 - 1e-9)) & (peak > 0) & np.asarray(tracking, dtype=bool)[:, None]
+    slack = np.asarray(resolution, dtype=float) / 2
+    at = (
+        (size >= peak * (1 - 1e-9) - slack) & (peak > 0) & np.asarray(tracking, dtype=bool)[:, None]
+    )
     out: dict[str, Any] = {"longest_s": 0.0, "joint": "", "from_s": float("nan")}
     if t.size < 2 or not at.any():
         return out

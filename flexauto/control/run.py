@@ -148,9 +148,13 @@ def run_task(
     touched = [task.collides.deepest(q) for q in result_log["q"]]
     result_log["touch_depth"] = np.array([d for d, _ in touched])  # (T,) [m]
     result_log["collisions"] = result_log["touch_depth"] > TOUCH_TOLERANCE
-    metrics = run_metrics(
-        result_log, task.arm.peak_torque, task.force, free_tool_axis=ctl.clik.free_tool_axis
-    )
+    # drives that close their own loop (CAN modes 7, 8): the torque they applied is judged
+    drive_torque = getattr(plant, "drive_torque", None)
+    applied = drive_torque(len(result_log["t"])) if callable(drive_torque) else None
+    if applied is not None and applied.tau is not None:
+        result_log["tau_applied"] = applied.tau  # (T, nv) [N m]
+    metrics = run_metrics(result_log, task.arm.peak_torque, task.force,
+                          free_tool_axis=ctl.clik.free_tool_axis, drive_torque=applied)  # fmt: skip
     sim_time = float(result_log["t"][-1])
     metrics.update(_outcome(task, assembly, result_log, ctl, error))
     metrics["touch"] = touch_summary(result_log["t"], result_log["touch_depth"],

@@ -11,7 +11,11 @@ A run fails when, in this order:
   depth rule, one constant, for planned and measured configurations. The run still records
   and prints every touch (``run.json`` ``touch``), and a failure for another reason names
   the touch beside it (what pressed on what, when, how deep);
-- **torque**: a commanded torque above its limit;
+- **torque**: a commanded torque above its limit (drives that close their own position
+  loop, CAN modes 7 and 8, never get the controller's torque: there the torque and
+  saturation rules judge the torque the drives report they applied, ``run.json``
+  ``torque.judged`` ``"applied"``, and are not applied where none is reported, ``"none"``,
+  with ``torque.source`` saying why: :func:`~flexauto.control.metrics.run_metrics`);
 - **saturation**: a joint's torque held at its limit for ``SATURATION_TIME`` or longer
   while tracking: the controller's command is clipped, so the arm is not following the task
   (a blocked arm: every joint, for the whole task). Transients clip for a few ticks (the

@@ -32,9 +32,15 @@ class CyclicIO(FaultStop):
         tpdo = self._pdos[nid][1]
         if len(data) != tpdo.size:
             return  # malformed: counts as missed
-        sw, *positions = tpdo.unpack(data)
+        sw, *positions = values = tpdo.unpack(data)
         dk = self.k - self.rx_k[nid]
-        for i, pos in zip(self._slots[nid], positions, strict=False):  # torque actual unused
+        at = self._torque_at[nid]
+        if at is not None:  # torque actual (single-axis drives map it after the position)
+            i = self._slots[nid][0]
+            u = self.units[i]
+            assert u is not None
+            self.tau_actual[self.idx[i]] = u.permille_to_torque(values[at])
+        for i, pos in zip(self._slots[nid], positions, strict=False):  # torque actual skipped
             j = self.idx[i]
             u = self.units[i]
             assert u is not None

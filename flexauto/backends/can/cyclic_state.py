@@ -52,6 +52,7 @@ class CyclicState:
         self.k, self.t = 0, 0.0
         self.q, self.qd = q0.copy(), np.zeros_like(q0)
         self.tau = np.zeros(len(self.drives))
+        self.tau_actual = np.full_like(q0, np.nan)  # 0x6077 where a transmit PDO maps it
         self.position_target: np.ndarray | None = None
         self._pos_prev = self.q[self.idx].copy()
         self._init_reception(plant)
@@ -106,6 +107,11 @@ class CyclicState:
         self._pdos = {
             nid: node_pdos(self.drives[s[0]], plant.config, plant.mode)
             for nid, s in self._slots.items()
+        }
+        # where each node's transmit PDO carries 0x6077 torque actual (None: it does not)
+        self._torque_at = {
+            nid: pdos[1].objects.index((0x6077, 0)) if (0x6077, 0) in pdos[1].objects else None
+            for nid, pdos in self._pdos.items()
         }
         self._got = 0
         self._expect = 0

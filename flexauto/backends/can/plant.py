@@ -38,6 +38,7 @@ import numpy.typing as npt
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import JointState, Plant
 from flexauto.backends.can import ds402
+from flexauto.backends.can.applied import AppliedTorque, DriveTorque
 from flexauto.backends.can.bus import FastNetwork, connect_network
 from flexauto.backends.can.busload import check_busload
 from flexauto.backends.can.config import CanConfig
@@ -134,6 +135,8 @@ class CanPlant(Plant):
         self.joint_names = tuple(info.name for info in assembly.joints)
         self.control_period = config.period
         self._closed = False
+        self._twin_torque = False  # position mode: the applied torques from the twin's model
+        self._applied: AppliedTorque | None = None  # position mode, enabled: their record
         self._switch_interval: float | None = None
         self._gc_was_enabled: bool | None = None
         self.bus_errors = _BusErrors()
@@ -233,8 +236,75 @@ class CanPlant(Plant):
             if d.slot == 0:
                 enable_drive(remotes[d.node_id], d.node_id, 10 * cfg.sdo_timeout)
         self.cyclic = Cyclic(self, limits, q0, inject)
+        self._applied = self._applied_record()
         self._enter_cyclic()
         self.enabled = True
+
+    def _applied_record(self) -> AppliedTorque | None:
+        """Position mode: where the torque each drive applies comes from (None: torque mode,
+        or nowhere: ``torque_unjudged`` says why)."""
+        if not self.position_mode:
+            return None
+        n = len(self.joint_names)
+        axes = [(i, d) for i, d in enumerate(self.drives) if not d.is_tool]
+        step = np.zeros(n)
+        for i, d in axes:
+            assert d.units is not None
+            step[self.cyclic.idx[i]] = d.units.torque_unit
+        if all(self.cyclic._torque_at[d.node_id] is not None for _, d in axes):
+            return AppliedTorque(n, "0x6077 torque actual in each drive's transmit PDO", step)
+        if self.twin is not None:
+            self._twin_torque = True
+            return AppliedTorque(
+                n,
+                "the twin's drive model, what its drives apply to the simulation (the "
+                "transmit PDOs do not map 0x6077 torque actual: on real drives this layout "
+                "leaves the torque rules unapplied)",
+                np.zeros(n),
+            )
+        return None
+
+    @property
+    def torque_unjudged(self) -> str:
+        """Why a run on this plant cannot judge the torques the drives apply (empty: it
+        can, or the commanded torques are what they apply: torque mode)."""
+        if not self.position_mode or self._applied is not None:
+            return ""
+        return (
+            f"the drives close their own position loop (mode {self.mode}) and their transmit "
+            "PDOs do not map 0x6077 torque actual (torque_actual = false, or the dictionary "
+            f"cannot map it; config {self.config.source}), so the torque they apply is not known"
+        )
+
+    @property
+    def applied_source(self) -> str:
+        """Where the applied torques come from (empty: torque mode, or not known)."""
+        return self._applied.source if self._applied is not None else ""
+
+    def drive_torque(self, ticks: int) -> DriveTorque | None:
+        """What a run's torque rules judge: None in torque mode (the controller's torques
+        are what the drives apply); in a position mode the torque each drive reported it
+        applied in each of the first ``ticks`` cycles, or none and why.  # (ticks, nv)"""
+        if not self.position_mode:
+            return None
+        if self._applied is None:
+            return DriveTorque(None, self.torque_unjudged, np.zeros(len(self.joint_names)))
+        return self._applied.rows(ticks)
+
+    def _record_applied(self) -> None:
+        """This cycle's applied torques into the record (position mode)."""
+        rec = self._applied
+        if rec is None:
+            return
+        if self._twin_torque and self.twin is not None:
+            rec.add(self.twin.applied)
+            return
+        row = np.zeros(len(self.joint_names))
+        row[self.cyclic.idx] = self.cyclic.tau  # tool nodes apply the commanded forces
+        for i, d in enumerate(self.drives):
+            if not d.is_tool:
+                row[self.cyclic.idx[i]] = self.cyclic.tau_actual[self.cyclic.idx[i]]
+        rec.add(row)
 
     def _configure_drives(self) -> tuple[list[AxisLimits], np.ndarray]:
         """Per drive axis, in bus order: read its limits and position, configure its node
@@ -337,7 +407,10 @@ class CanPlant(Plant):
         Raises:
             CanFault: A fault was detected; the safe stop is done.
         """
-        self.cyclic.cycle()
+        try:
+            self.cyclic.cycle()
+        finally:
+            self._record_applied()
 
     def info(self) -> dict[str, object]:
         """Summary for ``run.json``: bus load, config, discovered modules, statistics."""

@@ -286,6 +286,12 @@ class CanTwin:
         self.plant.advance()
         self.cycles += 1
 
+    @property
+    def applied(self) -> np.ndarray:
+        """The torques [N m] / forces [N] the drives applied to the plant in the last
+        physics period (model order, 0 for joints without a drive).  # (nv,)"""
+        return self._tau
+
     def _trigger(self, event: Injection) -> None:
         if event.kind in ("bus-error", "error-burst"):
             n = 1 if event.kind == "bus-error" else 2 * self.config.error_burst
