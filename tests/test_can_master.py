@@ -6,6 +6,7 @@ mode via 0x6502 / 0x6060 / 0x6061, enabling, a followed move, quick stop, fault 
 
 from __future__ import annotations
 
+import contextlib
 import random
 import subprocess
 import sys
@@ -14,6 +15,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import canopen
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -152,3 +154,43 @@ def test_elmo_twin_answers_a_canopen_master_in_csp_and_cst(served) -> None:  # t
     _exercise(net, node, "CYCLIC SYNCHRONOUS POSITION", 200_000)  # counts
     other = _node(net, 2, "Elmo.dcf")
     _exercise(net, other, "CYCLIC SYNCHRONOUS TORQUE", 100)  # per mille
+
+
+@pytest.mark.parametrize("torque_actual", [False, True])
+def test_real_drives_in_position_mode_give_applied_torques_only_through_0x6077(
+    torque_actual: bool,
+) -> None:
+    """The master on a bus it has no twin of (``backend="can"``, as on real drives) in mode 7:
+    without 0x6077 in the transmit PDOs the torque the drives apply is not known and the
+    plant says so; with it, every cycle's torque actual is recorded."""
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.backends.can import CanConfig, CanFault, make_can_plant
+
+    channel = f"239.74.{random.randint(1, 250)}.{random.randint(1, 250)}"
+    proc = _serve("lwa4p_powerball.toml", channel)
+    cfg = CanConfig.load(REPO / "configs" / "lwa4p_powerball.toml").with_(
+        interface="udp_multicast", channel=channel, torque_actual=torque_actual
+    )
+    try:
+        plant = make_can_plant(Assembly.from_string(DOOR), cfg, backend="can", hardware=True)
+        try:
+            assert plant.position_mode and plant.twin is None
+            cycles = 0
+            with contextlib.suppress(CanFault):  # a loaded host may miss a deadline
+                for _ in range(50):
+                    plant.advance()
+                    cycles += 1
+            applied = plant.drive_torque(cycles)
+        finally:
+            plant.close()
+    finally:
+        proc.terminate()
+        proc.wait(10)
+    assert applied is not None
+    if torque_actual:
+        assert plant.torque_unjudged == "" and applied.source.startswith("0x6077")
+        assert applied.tau is not None and applied.tau.shape == (cycles, 7) and cycles > 0
+        assert np.isfinite(applied.tau[:, :6]).all() and applied.resolution[:6].min() > 0
+    else:
+        assert applied.tau is None and "do not map 0x6077 torque actual" in applied.source
+        assert applied.source == plant.torque_unjudged

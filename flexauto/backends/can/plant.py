@@ -11,7 +11,10 @@ raises :class:`~flexauto.backends.can.faults.CanFault` (exit code 4).
 
 Velocities are the backward difference of the 0.001 deg positions over the SYNC period (the
 transmit PDO carries statusword, position and, when ``torque_actual`` is set, torque; a
-velocity PDO would not fit the 1 Mbit/s budget of six axes at 500 Hz). Passive joints
+velocity PDO would not fit the 1 Mbit/s budget of six axes at 500 Hz). In a position mode
+the controller's torques are never sent, so the plant records what the drives apply
+(:mod:`~flexauto.backends.can.applied`: 0x6077 where mapped, else the twin's drive model,
+else nothing) for the run's torque rules (:meth:`drive_torque`). Passive joints
 without a drive (the pen's slide) are not measured on the bus and read as their rest
 position. A gripper's fingers are served by one tool node (see ``layout``).
 
