@@ -9,6 +9,16 @@ friction and the expected contact wrench). An optional collision callback vetoes
 whose task path collides, or whose start-up move collides however it is routed
 (:func:`~flexauto.control.startup.collision_free_via`; the rating keeps the route). The
 branch with the smallest peak torque ratio wins; ties go to the one nearer the rest pose.
+
+The branch synthesis ranked (``preferred``, with the ranked time law) is judged by the
+torques of the joint path synthesis verified (the law's ``q, q̇, q̈`` through the same
+inverse dynamics, friction and contact-weighted wrench) as long as its dry run keeps to that
+path (within :data:`RANKED_DRIFT`): the dry run steps the CLIK at ``dry_dt``, so a short
+acceleration spike of the reference is held 5 times its length and its torque overstated.
+On the IMPROV door best (8 arm joints) the dry run said 1.18 of the peaks where the ranked
+path needs 0.87 (the spike: where the pressing reference reaches its depth and leaves it,
+:meth:`~flexauto.backends.contact.ContactPlan.pressed`, 5-8 m/s² for ~10 ms; the CLIK at the
+2 ms period asks 1.06 there on every branch), and the run started on another branch.
 """
 
 from __future__ import annotations
@@ -29,15 +39,21 @@ from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
 from flexauto.control.startup import StartupMove, collision_free_via
+from flexauto.control.time_law import TimeLaw
 from flexauto.errors import ControlError
 
-__all__ = ["DRY_STEPS", "BranchRating", "StartPlan", "plan_start"]
+__all__ = ["DRY_STEPS", "RANKED_DRIFT", "BranchRating", "StartPlan", "plan_start"]
 
 DRY_STEPS = 20
 """Fewest dry-run steps across a task: the CLIK stepped 3 times at 10 ms over a 34 ms task
 (timor's geometric-primitive arm, unlimited acceleration) rated a joint at 1.88x its velocity
 limit and the run was re-timed x2.21; stepped at the 2 ms period the dry run says 0.77x and the
 run's reference peaks at 0.34x (it tracks the ranked 34 ms law, 1.4 mm RMS)."""
+
+RANKED_DRIFT = 0.05
+"""[rad]: largest joint distance between the dry run from the ranked start and the ranked
+joint path at which the branch is still judged by that path's torques (the IMPROV door best's
+8-joint arm: 0.021 rad, its null space damped by eq. (1))."""
 
 CollisionCheck = Callable[[np.ndarray], bool]  # full-model q (nv,) -> collides?
 
@@ -59,6 +75,10 @@ class BranchRating:
         via: Waypoints of the collision-free start-up move between rest and ``q_start``
             (:func:`~flexauto.control.startup.collision_free_via`; empty: the direct move).
             # each (n,)
+        ranked_torque_ratio: On the ranked branch whose dry run keeps to the ranked joint path
+            (:data:`RANKED_DRIFT`), the largest ``|τ| / τ_peak`` of that path and the start-up
+            motion: the torque it is judged by (``torque_ratio`` stays the dry run's); None
+            on the other branches.
     """
 
     seed: np.ndarray
@@ -71,23 +91,34 @@ class BranchRating:
     speed_ratio: float = 0.0
     speed_joint: int = 0
     via: tuple[np.ndarray, ...] = ()
+    ranked_torque_ratio: float | None = None
+
+    @property
+    def judged_torque_ratio(self) -> float:
+        """``ranked_torque_ratio`` where there is one, else the dry run's ``torque_ratio``."""
+        ranked = self.ranked_torque_ratio
+        return self.torque_ratio if ranked is None else ranked
 
     @property
     def feasible(self) -> bool:
-        """Within position limits, the enforced torques (``TORQUE_FRACTION`` of the peaks)
-        and collision-free (speed is fixed by re-timing)."""
-        return not self.limited and not self.collides and self.torque_ratio <= TORQUE_FRACTION
+        """Within position limits, the enforced torques (``TORQUE_FRACTION`` of the peaks,
+        :attr:`judged_torque_ratio`) and collision-free (speed is fixed by re-timing)."""
+        return (
+            not self.limited and not self.collides
+            and self.judged_torque_ratio <= TORQUE_FRACTION
+        )  # fmt: skip
 
     def score(self, sigma0: float = 0.02) -> tuple[int, int, int, float, float, float]:
         """Sort key: feasible first; among infeasible branches those that stay inside the
         position limits and collision-free (a torque excess is recoverable by re-timing, a
         clipped joint loses the task); then clear of singularities (``σ_min ≥ sigma0``: the
-        pseudo-inverse never damps), then torque ratio, speed ratio and distance."""
+        pseudo-inverse never damps), then the dry run's torque ratio (every branch has one),
+        speed ratio and distance."""
         return (
             0 if self.feasible else 1,
             int(self.limited) + int(self.collides),
             0 if self.sigma_min >= sigma0 else 1,
-            round(self.torque_ratio, 1),
+            round(self.torque_ratio, 1),  # the dry run's: like for like on every branch
             round(self.speed_ratio, 1),
             self.distance,
         )
@@ -142,6 +173,7 @@ def plan_start(
     dry_dt: float = 0.01,
     extra_seeds: Sequence[npt.ArrayLike] = (),
     preferred: npt.ArrayLike | None = None,
+    ranked: TimeLaw | None = None,
 ) -> StartPlan:
     """Rate the IK branches of the first pose and pick the best (see the module doc).
 
@@ -159,6 +191,9 @@ def plan_start(
         preferred: The start configuration synthesis ranked the task with [rad]: its branch
             is chosen whenever it is feasible (what synthesis ranks is what runs); the
             others only when it is not.  # (n,)
+        ranked: The time law ``reference`` is timed by, with the ranked joint path and its
+            ``q̇, q̈`` (:meth:`TimeLaw.from_joint_trajectory`): the preferred branch's torques
+            are judged on that path (see the module doc). None: on the dry run.
 
     Raises:
         ControlError: No seed converged at the first pose.
@@ -168,15 +203,20 @@ def plan_start(
     q_rest = np.asarray(q_rest, dtype=float)
     starts = _start_branches(arm, clik, reference, q_rest, n_seeds, extra_seeds, preferred)
 
-    def rate(i: int) -> BranchRating:
+    path = None if preferred is None else _RankedPath.of(arm, reference, ranked)
+
+    def rate(i: int, along: _RankedPath | None = None) -> BranchRating:
         seed, q = starts[i]
-        return _rate(arm, clik, reference, q_rest, seed, q, gains, wrench_tcp, collides, dry_dt)
+        return _rate(arm, clik, reference, q_rest, seed, q, gains, wrench_tcp, collides, dry_dt,
+                     along)  # fmt: skip
 
     rated: dict[int, BranchRating] = {}
     if preferred is not None:
         # The preferred branch wins whenever it is feasible, whatever the others rate: rate
         # the branches near it first (in order) and stop at the first feasible one.
-        chosen = _first_feasible_near(starts, np.asarray(preferred, dtype=float), rate, rated)
+        chosen = _first_feasible_near(
+            starts, np.asarray(preferred, dtype=float), lambda i: rate(i, path), rated
+        )
         if chosen is not None:
             return StartPlan(chosen.seed, chosen, tuple(rated.values()), len(starts))
     ratings = [rated[i] if i in rated else rate(i) for i in range(len(starts))]
@@ -235,6 +275,35 @@ def _first_feasible_near(
     return None
 
 
+class _RankedPath(NamedTuple):
+    """The ranked joint path on the reference's samples (arm joints)."""
+
+    k: np.ndarray  # (N,) the reference sample at each path sample (the contact weight's)
+    q: np.ndarray  # (N, n) [rad]
+    qd: np.ndarray  # (N, n) [rad/s]
+    qdd: np.ndarray  # (N, n) [rad/s²]
+    track: np.ndarray  # (len(reference), n) the path at every reference sample [rad]
+
+    @classmethod
+    def of(
+        cls, arm: ControlModel, reference: TaskReference, law: TimeLaw | None
+    ) -> _RankedPath | None:
+        """``law``'s joint path, or None when it has none (or no ``q̇, q̈``)."""
+        if law is None or law.q is None or law.qd is None or law.qdd is None:
+            return None
+        idx = arm.arm
+        k = np.clip(np.rint((law.t - reference.t[0]) / reference.dt), 0, len(reference) - 1)
+        track = law.joint_path(reference.t - reference.t[0])
+        assert track is not None  # law.q is not None
+        return cls(k.astype(int), law.q[:, idx], law.qd[:, idx], law.qdd[:, idx], track[:, idx])
+
+    def torque_ratio(self, torque: _Torque, ratio: float) -> float:
+        """The largest of ``ratio`` and ``torque`` along the path."""
+        for k, q, qd, qdd in zip(self.k.tolist(), self.q, self.qd, self.qdd, strict=True):
+            ratio = max(ratio, torque(q, qd, qdd, k))
+        return ratio
+
+
 def _rate(
     arm: ControlModel,
     clik: Clik,
@@ -246,9 +315,12 @@ def _rate(
     wrench_tcp: npt.ArrayLike | None,
     collides: CollisionCheck | None,
     dry_dt: float,
+    ranked: _RankedPath | None = None,
 ) -> BranchRating:
     """The branch that starts at ``q_start`` rated: its start-up move from ``q_rest``
-    (routed around what ``collides`` flags) and a kinematic dry run along ``reference``."""
+    (routed around what ``collides`` flags) and a kinematic dry run along ``reference``;
+    with ``ranked`` (the preferred branch), also the ranked path's torques, which judge it
+    when the dry run keeps within :data:`RANKED_DRIFT` of that path."""
     torque = _torque_ratio(arm, reference, wrench_tcp)
     idx = arm.arm
     hit = False
@@ -265,11 +337,15 @@ def _rate(
         for t in np.linspace(0.0, p2p.duration, 25):
             q, qd, qdd = p2p(float(t))
             ratio = max(ratio, torque(q, qd, qdd, -1))
+    track = None if ranked is None else ranked.track
     dry = _dry_run(arm, clik, reference, q_start, torque, None if hit else collides, dry_dt,
-                   ratio)  # fmt: skip
+                   ratio, track)  # fmt: skip
+    judged = None
+    if ranked is not None and dry.drift <= RANKED_DRIFT:
+        judged = ranked.torque_ratio(torque, ratio)
     distance = float(np.linalg.norm(q_start - q_rest))
     return BranchRating(seed, q_start, dry.ratio, dry.limited, hit or dry.hit, dry.sigma_min,
-                        distance, dry.speed, dry.speed_joint, via)  # fmt: skip
+                        distance, dry.speed, dry.speed_joint, via, judged)  # fmt: skip
 
 
 _Torque = Callable[[np.ndarray, np.ndarray, np.ndarray, int], float]
@@ -315,6 +391,7 @@ class _DryRun(NamedTuple):
     sigma_min: float  # smallest singular value met
     speed: float  # largest |q̇_d| / q̇_max
     speed_joint: int  # arm joint where it was needed
+    drift: float = 0.0  # largest joint distance from ``track`` [rad] (0: none given)
 
 
 def _dry_run(
@@ -326,14 +403,16 @@ def _dry_run(
     collides: CollisionCheck | None,
     dry_dt: float,
     ratio: float,
+    track: np.ndarray | None = None,
 ) -> _DryRun:
     """The CLIK run kinematically along ``reference`` from ``q_start`` every ``dry_dt`` [s]
     (unguarded; shorter on a task of fewer than :data:`DRY_STEPS` such steps, down to the
     reference's own period); the torque ratio (from ``ratio`` on) and ``collides`` checked
-    every 5th step."""
+    every 5th step; with ``track`` (a joint path at every reference sample, (T, n) [rad]) how
+    far it strays from it."""
     stride = max(1, min(round(dry_dt / reference.dt), len(reference) // DRY_STEPS))
     dt = stride * reference.dt
-    limited, hit, smin, speed, speed_joint = False, False, np.inf, 0.0, 0
+    limited, hit, smin, speed, speed_joint, drift = False, False, np.inf, 0.0, 0, 0.0
     # The guarded run clips at the limits minus the CLIK's margin: a branch that needs that
     # margin loses tracking there, so it counts as limited.
     (lo, hi), vmax = clik.limits, arm.velocity[arm.arm]
@@ -354,8 +433,10 @@ def _dry_run(
         if worst > speed:
             speed, speed_joint = float(worst), int(np.argmax(need))
         smin = min(smin, state.sigma_min)
+        if track is not None:
+            drift = max(drift, float(np.abs(state.q - track[k]).max()))
         if (k // stride) % 5 == 0:
             ratio = max(ratio, torque(state.q, state.qd, state.qdd, k))
             if collides is not None and not hit and collides(arm.full_q(state.q)):
                 hit = True
-    return _DryRun(ratio, limited, hit, smin, speed, speed_joint)
+    return _DryRun(ratio, limited, hit, smin, speed, speed_joint, drift)

@@ -283,11 +283,12 @@ def _schedule(task: _Task, law: TimeLaw, reference: TaskReference, opts: RunOpti
     arm = task.arm
     preferred = None if law.q_start is None else law.q_start[arm.arm]
 
-    def plan(ref: TaskReference) -> StartPlan:
+    def plan(ref: TaskReference, law: TimeLaw) -> StartPlan:
         return plan_start(arm, ref, task.q_rest, opts.gains, task.wrench, task.collides,
-                          extra_seeds=opts.start_seeds, preferred=preferred)  # fmt: skip
+                          extra_seeds=opts.start_seeds, preferred=preferred,
+                          ranked=law)  # fmt: skip
 
-    start = plan(reference)
+    start = plan(reference, law)
     retime: dict[str, Any] = {"factor": 1.0, "limit": ""}
     if opts.retime and start.chosen.speed_ratio > SPEED_MARGIN:
         # too fast for the joints' velocity limits: stretch the task uniformly in time
@@ -301,7 +302,7 @@ def _schedule(task: _Task, law: TimeLaw, reference: TaskReference, opts: RunOpti
         }
         law = law.stretched(factor)
         reference = task.reference(law)
-        start = plan(reference)
+        start = plan(reference, law)
     return _Schedule(law, reference, start, retime, preferred)
 
 
@@ -378,6 +379,7 @@ def _start_plan(start: StartPlan, ctl: Controller) -> dict[str, Any]:
         "branches": start.branches,
         "q_start": start.chosen.q_start.round(5).tolist(),
         "torque_ratio": start.chosen.torque_ratio,
+        "ranked_torque_ratio": start.chosen.ranked_torque_ratio,
         "feasible": start.chosen.feasible,
         "speed_ratio": start.chosen.speed_ratio,
         "ik_steps": ctl.ik_steps,

@@ -40,6 +40,8 @@ class TimeLaw:
         sample_phase: Phases of the poses synthesis sampled (to recognise its task).  # (S,)
         sample_position: Their tcp positions [m].  # (S, 3)
         q: The ranked joint path at each ``t`` (model order), or None.  # (N, nq)
+        qd: Its joint velocities [rad/s], or None (a file without ``qd``).  # (N, nq)
+        qdd: Its joint accelerations [rad/s²], or None.  # (N, nq)
     """
 
     t: np.ndarray
@@ -49,6 +51,8 @@ class TimeLaw:
     sample_phase: np.ndarray | None = None
     sample_position: np.ndarray | None = None
     q: np.ndarray | None = None
+    qd: np.ndarray | None = None
+    qdd: np.ndarray | None = None
 
     @classmethod
     def uniform(cls, duration: float) -> TimeLaw:
@@ -87,7 +91,11 @@ class TimeLaw:
             sx = float_array(data["sample_position"], f"{where}: sample_position", ControlError,
                              shape=(st.size, 3))  # fmt: skip
         q = data["q"].astype(float)
-        return cls(t - t[0], phase, q[0], where, sp, sx, q)
+        qd = qdd = None
+        if "qd" in data and "qdd" in data:  # what the dynamics stage verified the path with
+            qd = float_array(data["qd"], f"{where}: qd", ControlError, shape=q.shape)
+            qdd = float_array(data["qdd"], f"{where}: qdd", ControlError, shape=q.shape)
+        return cls(t - t[0], phase, q[0], where, sp, sx, q, qd, qdd)
 
     def mismatch(self, t: npt.ArrayLike, position: npt.ArrayLike) -> float:
         """Largest distance between the poses synthesis sampled and a task trajectory's
@@ -105,8 +113,11 @@ class TimeLaw:
         return float(self.t[-1])
 
     def stretched(self, factor: float) -> TimeLaw:
-        """The same law ``factor`` times slower."""
-        return replace(self, t=self.t * factor)
+        """The same law ``factor`` times slower (its joint velocities and accelerations
+        ``factor`` and ``factor²`` times smaller)."""
+        qd = None if self.qd is None else self.qd / factor
+        qdd = None if self.qdd is None else self.qdd / factor**2
+        return replace(self, t=self.t * factor, qd=qd, qdd=qdd)
 
     def joint_path(self, t: npt.ArrayLike) -> np.ndarray | None:
         """The ranked joint path at run times ``t`` [s] (None: the law has none).  # (N, nq)"""

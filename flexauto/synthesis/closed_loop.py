@@ -102,8 +102,13 @@ class ClosedLoopStage:
 
 def ranked_law(trajectory: dict[str, np.ndarray], task: Any) -> TimeLaw:
     """The time law of a candidate's time-scaled ``trajectory`` on ``task``."""
+    # q̇, q̈: what the dynamics stage verified, the ranked branch's torques at start-up
+    derivatives: dict[str, np.ndarray] = {
+        k: trajectory[k] for k in ("qd", "qdd") if k in trajectory
+    }
     return TimeLaw.from_joint_trajectory({
         "t": trajectory["t"], "task_time": trajectory["task_time"], "q": trajectory["q"],
+        **derivatives,
         "task_span": np.array([task.t[0], task.t[-1]]),
         "sample_time": task.t[task.sample_indices],
         "sample_position": task.position[task.sample_indices],
