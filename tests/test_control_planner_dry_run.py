@@ -13,7 +13,8 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.backends import SceneSetup, build_world, plan_contact
 from flexauto.backends.collision import CollisionCheck
 from flexauto.control import Clik, ClikState, ControlModel, Gains, TaskReference
-from flexauto.control.planner import _dry_run, _DryRun, _start_branches, _torque_ratio
+from flexauto.control.branch_torque import torque_ratio as _torque_ratio
+from flexauto.control.planner import _dry_run, _DryRun, _start_branches
 from flexauto.control.reference import load_traj
 
 FIX = Path(__file__).parent / "fixtures" / "control"

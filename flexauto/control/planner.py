@@ -31,9 +31,9 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from flexauto.assembly.arm import TORQUE_FRACTION
+from flexauto.control.branch_torque import RankedPath, Torque, torque_ratio
 from flexauto.control.clik import Clik, ClikState
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
@@ -203,9 +203,9 @@ def plan_start(
     q_rest = np.asarray(q_rest, dtype=float)
     starts = _start_branches(arm, clik, reference, q_rest, n_seeds, extra_seeds, preferred)
 
-    path = None if preferred is None else _RankedPath.of(arm, reference, ranked)
+    path = None if preferred is None else RankedPath.of(arm, reference, ranked)
 
-    def rate(i: int, along: _RankedPath | None = None) -> BranchRating:
+    def rate(i: int, along: RankedPath | None = None) -> BranchRating:
         seed, q = starts[i]
         return _rate(arm, clik, reference, q_rest, seed, q, gains, wrench_tcp, collides, dry_dt,
                      along)  # fmt: skip
@@ -275,35 +275,6 @@ def _first_feasible_near(
     return None
 
 
-class _RankedPath(NamedTuple):
-    """The ranked joint path on the reference's samples (arm joints)."""
-
-    k: np.ndarray  # (N,) the reference sample at each path sample (the contact weight's)
-    q: np.ndarray  # (N, n) [rad]
-    qd: np.ndarray  # (N, n) [rad/s]
-    qdd: np.ndarray  # (N, n) [rad/s²]
-    track: np.ndarray  # (len(reference), n) the path at every reference sample [rad]
-
-    @classmethod
-    def of(
-        cls, arm: ControlModel, reference: TaskReference, law: TimeLaw | None
-    ) -> _RankedPath | None:
-        """``law``'s joint path, or None when it has none (or no ``q̇, q̈``)."""
-        if law is None or law.q is None or law.qd is None or law.qdd is None:
-            return None
-        idx = arm.arm
-        k = np.clip(np.rint((law.t - reference.t[0]) / reference.dt), 0, len(reference) - 1)
-        track = law.joint_path(reference.t - reference.t[0])
-        assert track is not None  # law.q is not None
-        return cls(k.astype(int), law.q[:, idx], law.qd[:, idx], law.qdd[:, idx], track[:, idx])
-
-    def torque_ratio(self, torque: _Torque, ratio: float) -> float:
-        """The largest of ``ratio`` and ``torque`` along the path."""
-        for k, q, qd, qdd in zip(self.k.tolist(), self.q, self.qd, self.qdd, strict=True):
-            ratio = max(ratio, torque(q, qd, qdd, k))
-        return ratio
-
-
 def _rate(
     arm: ControlModel,
     clik: Clik,
@@ -315,13 +286,13 @@ def _rate(
     wrench_tcp: npt.ArrayLike | None,
     collides: CollisionCheck | None,
     dry_dt: float,
-    ranked: _RankedPath | None = None,
+    ranked: RankedPath | None = None,
 ) -> BranchRating:
     """The branch that starts at ``q_start`` rated: its start-up move from ``q_rest``
     (routed around what ``collides`` flags) and a kinematic dry run along ``reference``;
     with ``ranked`` (the preferred branch), also the ranked path's torques, which judge it
     when the dry run keeps within :data:`RANKED_DRIFT` of that path."""
-    torque = _torque_ratio(arm, reference, wrench_tcp)
+    torque = torque_ratio(arm, reference, wrench_tcp)
     idx = arm.arm
     hit = False
     via: tuple[np.ndarray, ...] = ()
@@ -348,40 +319,6 @@ def _rate(
                         distance, dry.speed, dry.speed_joint, via, judged)  # fmt: skip
 
 
-_Torque = Callable[[np.ndarray, np.ndarray, np.ndarray, int], float]
-
-
-def _torque_ratio(
-    arm: ControlModel, reference: TaskReference, wrench_tcp: npt.ArrayLike | None
-) -> _Torque:
-    """``torque(q, qd, qdd, k)``: the largest ``|τ| / τ_peak`` over the arm joints for the arm
-    state ``q, qd, qdd`` (n,) each [rad, rad/s, rad/s²]: inverse dynamics, friction and, at a
-    reference sample ``k >= 0``, the expected tool wrench weighted by the ``contact`` signal."""
-    model, data = arm.model, arm.model.createData()
-    idx, peak = arm.arm, arm.peak_torque[arm.arm]
-    wrench = None if wrench_tcp is None else np.asarray(wrench_tcp, dtype=float)
-    fric = arm.robot
-
-    def torque(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, k: int) -> float:
-        qf = arm.full_q(q)
-        vf, af = np.zeros(arm.nv), np.zeros(arm.nv)
-        vf[idx], af[idx] = qd, qdd
-        tau = pin.rnea(model, data, qf, vf, af)[idx] + fric.friction(vf)[idx]
-        if wrench is not None and k >= 0:
-            weight = reference.signal("contact", k)
-            if weight:
-                J = pin.computeFrameJacobian(
-                    model, data, qf, arm.robot.tcp_frame, pin.LOCAL_WORLD_ALIGNED
-                )
-                pose = arm.robot.tcp_pose(qf, data)
-                R = pose.rotation
-                w = weight * wrench
-                tau = tau + J[:, idx].T @ np.concatenate([R @ w[:3], R @ w[3:]])
-        return float(np.max(np.abs(tau) / peak))
-
-    return torque
-
-
 class _DryRun(NamedTuple):
     """What the kinematic dry run of one branch needed."""
 
@@ -399,7 +336,7 @@ def _dry_run(
     clik: Clik,
     reference: TaskReference,
     q_start: np.ndarray,
-    torque: _Torque,
+    torque: Torque,
     collides: CollisionCheck | None,
     dry_dt: float,
     ratio: float,
