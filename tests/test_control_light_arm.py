@@ -157,9 +157,13 @@ def test_check_and_run_agree_on_the_slide_near_its_limit(light) -> None:
             res = run_task(assembly, traj, None, RunOptions(q_rest=Q_REST, retime=False))
             assert res.metrics["fault"] == ""
         else:
-            why = rep.poses[0].problem  # the slide's solution, 1 mm from its lower limit
-            assert re.match(r"reached only with m4_pz at 0\.001\b, within the run's limit "
+            # the slide's solution, 1 mm from its lower limit (the pose solved afresh: the
+            # kinematic stage keeps no branch inside the margin since 3da59d8, and says so)
+            why = rep.poses[0].problem
+            assert re.match(r"reached only with m4_pz at 0\.001(0\d*)?\b, within the run's limit "
                             r"margin 0\.003 of its range \[0, 0\.06\]", why), why  # fmt: skip
+            assert re.match(r"branch within the run's limit margin at t=0\.000 s \(step 0\): "
+                            r"joint m4_pz at 0\.001", rep.branch), rep.branch  # fmt: skip
             with pytest.raises(ControlError, match="start-up IK found no solution"):
                 run_task(assembly, traj, None, RunOptions(q_rest=Q_REST, retime=False))
 
