@@ -72,7 +72,10 @@ def test_a_cut_candidate_fails_the_collision_stage_where_the_cut_says(
     why = group.reason(seq)
     assert why.startswith("tcp group at the pose of t=0.000 s (step 0)") and pair in why, why
     assert group.reason(seq) == why and group.checks == 1  # memoised
-    out = KinematicStaticStage().apply([Candidate(tuple(sequence.split(",")))], task, kit.library)
+    # no limit margin: the cut judges geometry, the IK's configuration only has to reach the
+    # pose (the pick case's branch sits inside the run's margin, which the stage passes over)
+    stage = KinematicStaticStage(margin=(0.0, 0.0))
+    out = stage.apply([Candidate(tuple(sequence.split(",")))], task, kit.library)
     assert out.survivors, out.eliminated
     cand = out.survivors[0]
     assert cand.q_path is not None
