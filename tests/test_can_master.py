@@ -162,7 +162,8 @@ def test_real_drives_in_position_mode_give_applied_torques_only_through_0x6077(
 ) -> None:
     """The master on a bus it has no twin of (``backend="can"``, as on real drives) in mode 7:
     without 0x6077 in the transmit PDOs the torque the drives apply is not known and the
-    plant says so; with it, every cycle's torque actual is recorded."""
+    plant says so; with it, every cycle's torque actual is recorded once each drive has sent
+    its first TPDO."""
     from flexauto.assembly.assembly import Assembly
     from flexauto.backends.can import CanConfig, CanFault, make_can_plant
 
@@ -190,7 +191,12 @@ def test_real_drives_in_position_mode_give_applied_torques_only_through_0x6077(
     if torque_actual:
         assert plant.torque_unjudged == "" and applied.source.startswith("0x6077")
         assert applied.tau is not None and applied.tau.shape == (cycles, 7) and cycles > 0
-        assert np.isfinite(applied.tau[:, :6]).all() and applied.resolution[:6].min() > 0
+        # a drive's torque is unknown (nan) until its first TPDO has arrived (over UDP the
+        # first cycle's may come after the master reads it); from then on every cycle has it
+        known = np.isfinite(applied.tau[:, :6]).all(axis=1)  # (cycles,)
+        first = int(np.argmax(known))
+        assert known[first] and first < 5, applied.tau[:6]
+        assert known[first:].all() and applied.resolution[:6].min() > 0
     else:
         assert applied.tau is None and "do not map 0x6077 torque actual" in applied.source
         assert applied.source == plant.torque_unjudged
