@@ -320,7 +320,7 @@ class PoseIK:
         jcols = None if self._all_cols else cols
         qt = self._qt  # the full joint vector, the model's units  # (nq,)
         L = self._lin
-        GtJ, Ge, Gt, G, H, A, b, diag = L.GtJ, L.Ge, L.Gt, L.G, L.H, L.A, L.b, L.diag
+        GtJ, Ge, Gt, G, H, diag = L.GtJ, L.Ge, L.Gt, L.G, L.H, L.diag
         # below this cost both tolerances may hold: only then are the errors computed
         cs = self._cost_scale
         near = 0.5 * (position_tol * position_tol + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0 * cs
@@ -382,16 +382,7 @@ class PoseIK:
                 fresh, lam_in = False, 0.0
             diag += lam - lam_in
             lam_in = lam
-            _, dq, info = _dposv(A, b)
-            q = _subtract(qa, dq, out=dq)  # (dq's buffer is new each time: q is the next trial)
-            if info == 0:
-                # equal lengths: zip's strict keyword alone costs a twentieth of a step
-                for x, lo, hi in zip(q.tolist(), lo_l, hi_l):  # noqa: B905
-                    if x < lo or x > hi:  # a limit left
-                        q = self._held_step(L, qa, q, lam)
-                        break
-            else:
-                q = self._held_step(L, qa, q, lam)
+            q = self._next_trial(L, qa, lam, lo_l, hi_l)
         pos, ang = self._errors(e, aux)
         ok = pos <= position_tol and ang <= rotation_tol
         return IKResult(qa, ok, pos, ang, it)
@@ -412,7 +403,7 @@ class PoseIK:
         cols, direct = self._cols, self._direct
         jcols = None if self._all_cols else cols
         L = self._lin
-        GJ, Ge, Gt, G, H, A, b, diag = L.GJ, L.Ge, L.Gt, L.G, L.H, L.A, L.b, L.diag
+        GJ, Ge, Gt, G, H, diag = L.GJ, L.Ge, L.Gt, L.G, L.H, L.diag
         cs = self._cost_scale
         near = 0.5 * (position_tol * position_tol + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0 * cs
         stall_cost, lam0 = _STALL_COST * cs, 1e-9 * cs
@@ -461,17 +452,25 @@ class PoseIK:
                 lam2 = mu * cost + lam0
                 diag += lam2 - lam
                 lam = lam2
-            _, dq, info = _dposv(A, b)
-            q = _subtract(qa, dq, out=dq)  # the next trial (in dq's buffer, new each time)
-            if info == 0:
-                for x, lo, hi in zip(q.tolist(), lo_l, hi_l):  # noqa: B905 (equal lengths)
-                    if x < lo or x > hi:  # a limit left
-                        q = self._held_step(L, qa, q, lam)
-                        break
-            else:
-                q = self._held_step(L, qa, q, lam)
+            q = self._next_trial(L, qa, lam, lo_l, hi_l)
         pos, ang = self._errors(e, aux)
         return IKResult(qa, pos <= position_tol and ang <= rotation_tol, pos, ang, it)
+
+    def _next_trial(
+        self, L: _Lin, qa: np.ndarray, lam: float, lo_l: list[float], hi_l: list[float]
+    ) -> np.ndarray:
+        """Both loops' next trial from the accepted ``qa`` (n,): the damped normal equations
+        ``L.A dq = L.b`` solved (``dq``'s buffer is new each call, so it holds the trial), and
+        held at the limits ``lo_l`` / ``hi_l`` where it leaves one or the solve fails."""
+        _, dq, info = _dposv(L.A, L.b)
+        q = _subtract(qa, dq, out=dq)
+        if info != 0:
+            return self._held_step(L, qa, q, lam)
+        # equal lengths: zip's strict keyword alone costs a twentieth of a step
+        for x, lo, hi in zip(q.tolist(), lo_l, hi_l):  # noqa: B905
+            if x < lo or x > hi:  # a limit left
+                return self._held_step(L, qa, q, lam)
+        return q
 
     def _begin(
         self, target: SE3, q0: npt.ArrayLike, q_tool: npt.ArrayLike | None
