@@ -301,6 +301,7 @@ def test_a_mode_the_device_file_does_not_offer_is_refused_by_discover_and_run(
         err = captured.err.strip()
         assert code == 2 and len(err.splitlines()) == 1, err
         assert said in err and offered in err and "would enable" not in captured.out, err
+        assert f"with --mode {mode})" in err, err  # the flag, not the file, asked for it
 
 
 def test_a_module_without_a_drive_profile_names_the_config(

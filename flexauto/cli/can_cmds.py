@@ -124,10 +124,11 @@ def _check_hardware_flag(args: argparse.Namespace) -> None:
 
 
 def _config(args: argparse.Namespace, cls: Any) -> Any:
-    """The CAN config of ``--config`` with ``--mode`` applied (``cls``: CanConfig)."""
+    """The CAN config of ``--config`` with ``--mode`` applied (``cls``: CanConfig); its
+    source then names the flag too, as messages about the mode come from it."""
     cfg = cls.load(args.config or DEFAULT_CONFIG)
     mode = getattr(args, "mode", None)
-    return cfg.with_(mode=mode) if mode else cfg
+    return cfg.with_(mode=mode, source=f"{cfg.source} with --mode {mode}") if mode else cfg
 
 
 _CAN_ONLY = ("config", "inject", "hardware", "dry_run", "realtime", "speed_scale", "mode")
