@@ -142,3 +142,15 @@ def test_a_context_the_robot_cannot_start_is_a_failed_context(robot: str, tmp_pa
     assert not result.success and not result.feasible and result.metrics == {}
     assert result.reason.startswith("run: the start-up IK found no solution"), result.reason
     assert "; check: " in result.reason
+
+
+@pytest.mark.parametrize("scene", ["door", "pick_place"])
+def test_contexts_of_frames_turned_about_the_vertical_are_exact_turns(scene: str) -> None:
+    """A production frame with no tilt gives contexts turned about z alone, as exact turns
+    (``cos`` on both diagonal entries, ``∓sin`` off it): pick-and-place's pads were turned
+    by ``rot_z(yaw) @ tilt`` with a tilt of I to 1 ulp, so their rotations, and validate's
+    figures, moved in the last digit after 5bebfd7."""
+    for frames in sample_contexts(SceneSetup.load(scene), 8, seed=0):
+        for frame in frames.values():
+            R = frame.rotation
+            assert R[1, 1] == R[0, 0] and R[0, 1] == -R[1, 0] and R[2, 2] == 1.0, R

@@ -152,9 +152,11 @@ def sample_contexts(setup: SceneSetup, n: int, seed: int = 0) -> list[dict[str, 
                 p = rng.uniform(pos.min(0), pos.max(0))
                 p[2] = base.translation[2]  # pads stay on their shelf
                 yaw = rng.uniform(yaws.min(), yaws.max())
-            # the production frame's tilt: its rotation with its own yaw turned away
+            # the production frame's tilt: its rotation with its own yaw turned away; a frame
+            # turned about the vertical only is rot_z(yaw) exactly (the product is I to 1 ulp)
             tilt = rot_z(-_yaw(base.rotation)) @ base.rotation
-            frames[name] = SE3(rot_z(yaw) @ tilt, p)
+            flat = np.allclose(tilt, np.eye(3), rtol=0.0, atol=1e-12)
+            frames[name] = SE3(rot_z(yaw) if flat else rot_z(yaw) @ tilt, p)
         out.append(frames)
     return out
 
