@@ -268,16 +268,12 @@ class CollisionRules:
         dists = dist[:n].tolist()
         if min(dists) >= 0.0:
             return 0.0, ""
-        rules, tip_tol = self._pair_rules, -1.0
+        tip_tol = -1.0
         depth, what = 0.0, ""
         for i, dist_i in enumerate(dists):
             if -dist_i <= depth:
                 continue
-            g1, g2 = geom.item(i, 0), geom.item(i, 1)
-            rule = rules.get((g1, g2))
-            if rule is None:
-                rule = rules[(g1, g2)] = self._pair_rule(g1, g2)
-            text, at_tip = rule
+            text, at_tip = self._rule(geom.item(i, 0), geom.item(i, 1))
             if not text:
                 continue
             if at_tip:
@@ -288,20 +284,23 @@ class CollisionRules:
             depth, what = -dist_i, text
         return depth, what
 
+    def _rule(self, g1: int, g2: int) -> tuple[str, bool]:
+        """What a contact between geoms ``g1`` and ``g2`` is (empty: a pair the rules do not
+        count) and whether it is the tool tip's, looked up once per pair and remembered."""
+        rule = self._pair_rules.get((g1, g2))
+        if rule is None:
+            rule = self._pair_rules[(g1, g2)] = self._pair_rule(g1, g2)
+        return rule
+
     def _first(self, q: npt.ArrayLike, dists: list[float], geom: np.ndarray) -> str:
         """The first contact of ``dists`` (with geom pairs ``geom``) that is a collision,
         named, or empty."""
-        rules = self._pair_rules
         tip_tol = -1.0
         # plain lists: with a handful of contacts a scalar loop beats numpy's per-call cost
         for i, dist_i in enumerate(dists):
             if dist_i >= -TOUCH_TOLERANCE:
                 continue
-            g1, g2 = geom.item(i, 0), geom.item(i, 1)
-            rule = rules.get((g1, g2))
-            if rule is None:
-                rule = rules[(g1, g2)] = self._pair_rule(g1, g2)
-            text, at_tip = rule
+            text, at_tip = self._rule(geom.item(i, 0), geom.item(i, 1))
             if not text:
                 continue  # not a pair the rules count
             if at_tip:
