@@ -13,7 +13,7 @@ from test_modules_timor_formats import FLIP, _at, _conn, _joint, _module
 
 import flexauto.control.tracker as tracker_module
 from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.limit_margin import limit_margin
+from flexauto.assembly.limit_margin import limit_margin, margin_depth
 from flexauto.control.clik import Clik
 from flexauto.control.controller import Controller
 from flexauto.control.gains import Gains
@@ -180,3 +180,13 @@ def test_dry_run_of_a_short_task_steps_at_least_dry_steps_times(light) -> None:
     coarse = plan_start(arm, ref, q_rest, n_seeds=2, dry_dt=0.01).chosen
     fine = plan_start(arm, ref, q_rest, n_seeds=2, dry_dt=ref.dt).chosen
     assert coarse.speed_ratio == fine.speed_ratio > 0
+
+
+def test_margin_depth_is_positive_inside_the_margin_and_beyond_the_limit() -> None:
+    lo, hi, m = np.array([-1.0, 0.0]), np.array([1.0, 0.06]), np.array([0.02, 0.003])
+    q = np.array([[0.0, 0.03], [0.99, 0.001], [-1.01, 0.0599]])  # (3, 2)
+    d = margin_depth(q, lo, hi, m)
+    assert d.shape == (3, 2)
+    assert np.allclose(d, [[-0.98, -0.027], [0.01, 0.002], [0.03, 0.0029]])
+    assert (d[0] < 0).all() and (d[1:] > 0).all()
+    assert margin_depth(q[0], lo, hi, m).shape == (2,)

@@ -16,7 +16,7 @@ import numpy.typing as npt
 
 from flexauto.errors import AssemblyError
 
-__all__ = ["CLIK_MARGIN", "GUARD_MARGIN", "limit_margin"]
+__all__ = ["CLIK_MARGIN", "GUARD_MARGIN", "limit_margin", "margin_depth"]
 
 CLIK_MARGIN = (0.02, 0.05)
 """``(cap, fraction)`` of the margin the CLIK and the start-up IK keep inside the limits."""
@@ -57,3 +57,14 @@ def limit_margin(
             "limits must satisfy lower <= upper"
         )
     return np.minimum(cap, fraction * span)
+
+
+def margin_depth(
+    q: npt.ArrayLike, lower: npt.ArrayLike, upper: npt.ArrayLike, margin: npt.ArrayLike
+) -> np.ndarray:
+    """How far each joint of ``q`` lies inside its limit ``margin`` (> 0: inside, or beyond
+    the limit), in each joint's unit; ``q`` one configuration (n,) or several (k, n)."""
+    q = np.asarray(q, dtype=float)
+    lo = np.asarray(lower, dtype=float) + margin
+    hi = np.asarray(upper, dtype=float) - margin
+    return np.maximum(lo - q, q - hi)  # like q

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.limit_margin import CLIK_MARGIN, limit_margin
+from flexauto.assembly.limit_margin import CLIK_MARGIN, limit_margin, margin_depth
 from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.candidate import Candidate, CandidateArm
 from flexauto.synthesis.collision import CollisionStage
@@ -114,7 +114,7 @@ def check_assembly(
         if not r.success:
             problem = (f"not reached: {r.position_error * 1e3:.2f} mm / "
                        f"{np.rad2deg(r.rotation_error):.3f} deg left")  # fmt: skip
-        elif _in_margin(arm, r.q, margin).max() > 0:  # the run's limits: another solution?
+        elif margin_depth(r.q, arm.lower, arm.upper, margin).max() > 0:  # run margin: others?
             if not inner.solve_seeded(task.pose(step), RUN_SEEDS, bool(closed[step])).success:
                 problem = _margin_problem(arm, r.q, margin)
         elif ratio > 1.0:
@@ -129,14 +129,9 @@ def check_assembly(
     return FeasibilityReport(assembly.sequence, poses, branch, collision)
 
 
-def _in_margin(arm: CandidateArm, q: np.ndarray, margin: np.ndarray) -> np.ndarray:
-    """How far each arm joint of ``q`` lies inside the run's limit margin (> 0: inside)."""
-    return np.maximum(arm.lower + margin - q, q - (arm.upper - margin))  # (n,)
-
-
 def _margin_problem(arm: CandidateArm, q: np.ndarray, margin: np.ndarray) -> str:
     """A pose reached only with a joint inside the run's limit margin, named."""
-    j = int(np.argmax(_in_margin(arm, q, margin)))
+    j = int(np.argmax(margin_depth(q, arm.lower, arm.upper, margin)))
     return (
         f"reached only with {arm.names[j]} at {q[j]:.4g}, within the run's limit margin "
         f"{margin[j]:.3g} of its range [{arm.lower[j]:.4g}, {arm.upper[j]:.4g}]"

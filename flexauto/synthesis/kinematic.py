@@ -25,7 +25,7 @@ import pinocchio as pin
 
 from flexauto.assembly.arm import press_depth
 from flexauto.assembly.assembly import Assembly
-from flexauto.assembly.limit_margin import CLIK_MARGIN, limit_margin
+from flexauto.assembly.limit_margin import CLIK_MARGIN, limit_margin, margin_depth
 from flexauto.errors import ControlError
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
 from flexauto.synthesis.collision import CollisionStage
@@ -181,7 +181,7 @@ class KinematicStaticStage:
                 if best_kin is None or branch.q.shape[0] > best_kin.q.shape[0]:
                     best_kin = branch
                 continue
-            bad = _in_margin(arm, task, branch.q, margin)
+            bad = _margin_reason(arm, task, branch.q, margin)
             if bad:
                 inside = inside or bad
                 continue
@@ -225,10 +225,12 @@ class KinematicStaticStage:
         return ""
 
 
-def _in_margin(arm: CandidateArm, task: SynthesisTask, q: np.ndarray, margin: np.ndarray) -> str:
+def _margin_reason(
+    arm: CandidateArm, task: SynthesisTask, q: np.ndarray, margin: np.ndarray
+) -> str:
     """Where branch ``q`` (arm positions at the waypoints, (k, n)) first has a joint inside the
     limit ``margin`` (n,), named; empty when it keeps out of it everywhere."""
-    depth = np.maximum(arm.lower + margin - q, q - (arm.upper - margin))  # (k, n); > 0: inside
+    depth = margin_depth(q, arm.lower, arm.upper, margin)  # (k, n); > 0: inside
     if not (depth > 0).any():
         return ""
     i, j = np.unravel_index(int(np.argmax(depth > 0)), depth.shape)
