@@ -205,7 +205,12 @@ def test_the_closed_loop_passes_the_best_it_returns(
     assert not closed["eliminated"]
     assert 0.0 < closed["rms_position_error_mm"] <= closed["max_position_error_mm"] <= 1.0
     funnel = got["funnel"][-1]
-    assert (funnel["stage"], funnel["entered"], funnel["eliminated"]) == ("closed loop", 2, 0)
+    # the best tracks, so the other feasible one is not run
+    assert (funnel["stage"], funnel["entered"], funnel["eliminated"]) == ("closed loop", 1, 0)
+    assert (funnel["not_run"], funnel["not_run_reason"]) == (
+        1,
+        "ranked below the best, which tracks",
+    )
 
 
 def test_a_redundant_kit_arm_presses_on_the_branch_it_runs(tmp_path: Path, capsys) -> None:

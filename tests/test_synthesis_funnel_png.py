@@ -79,3 +79,16 @@ def test_toppra_loads_without_matplotlib_whose_pyplot_it_gets_on_use() -> None:
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+
+
+def test_png_writes_the_remarks_beside_the_counts() -> None:
+    remarks = ("", "", "", "", " (ran 1; 2 not run: ranked below the best, which tracks)")
+    with_text = png(FIGURE._replace(remarks=remarks))
+    assert with_text != png(FIGURE)
+    assert _bar_lengths(_pixels(with_text)) == _bar_lengths(_pixels(png(FIGURE)))
+    assert png(FIGURE._replace(remarks=("",) * 5)) == png(FIGURE)
+
+
+def test_png_refuses_remarks_that_are_not_one_per_label() -> None:
+    with pytest.raises(SynthesisError, match=r"5 labels .* but 1 remarks \[' \(ran 1\)'\]"):
+        png(FIGURE._replace(remarks=(" (ran 1)",)))

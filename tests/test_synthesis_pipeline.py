@@ -17,6 +17,7 @@ from flexauto.assembly.robot_dir import load_robot
 from flexauto.cli import main
 from flexauto.geometry import quat_to_matrix
 from flexauto.synthesis.funnel_png import FunnelFigure, png
+from flexauto.synthesis.result import FunnelRow
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
 from flexauto.synthesis.timing import REST_SPEED
 
@@ -41,11 +42,17 @@ def test_door_funnel(door_run: Path) -> None:
     assert [f["stage"] for f in funnel][:3] == ["rules", "dof", "reach"]
     for f in funnel:
         assert f["entered"] == f["eliminated"] + f["survived"]
-    for a, b in itertools.pairwise(funnel):
-        assert b["entered"] == a["survived"]
+    for a, b in itertools.pairwise(funnel):  # the closed loop runs the best first: not all
+        assert b["entered"] + b.get("not_run", 0) == a["survived"]
     assert funnel[0]["survived"] == 83
     assert doc["best"] is not None and doc["ranking"][0]["assembly"] == doc["best"]
-    assert len(doc["eliminated"]) == 83 - funnel[-1]["survived"]
+    assert len(doc["eliminated"]) == 83 - funnel[-1]["survived"] - funnel[-1].get("not_run", 0)
+    # only the best ran closed loop (it tracks); the row says so, not 'entered 3 survived 3'
+    assert funnel[-1] == {
+        "stage": "closed loop", "entered": 1, "eliminated": 0, "survived": 1,
+        "not_run": funnel[-2]["survived"] - 1,
+        "not_run_reason": "ranked below the best, which tracks",
+    }  # fmt: skip
     durations = [r["value"] for r in doc["ranking"]]
     assert durations == sorted(durations)
     report = (door_run / "report.md").read_text()
@@ -273,9 +280,11 @@ def test_closed_loop_stage_in_the_twin(door_run: Path, tmp_path: Path) -> None:
     assert tight["eliminated"][first]["stage"] == "closed loop"
     assert "closed-loop tracking error" in tight["eliminated"][first]["reason"]
     assert tight["best"] != first
+    assert tight["funnel"][-1]["entered"] == 1 and tight["funnel"][-1]["eliminated"] == 1
+    assert tight["funnel"][-1]["not_run_reason"] == "ranked below the 1 that ran (--closed-loop 1)"
     assert code == (0 if tight["best"] else 3)
     # funnel.png shows the final funnel (door_run: the best tracks; tight: it was eliminated)
     for run, doc_ in ((door_run, doc), (out, tight)):
-        rows = [SimpleNamespace(**f) for f in doc_["funnel"]]
+        rows = [FunnelRow(**f) for f in doc_["funnel"]]
         figure = FunnelFigure.of(rows, SimpleNamespace(**doc_["search"]))  # type: ignore[arg-type]
         assert (run / "funnel.png").read_bytes() == png(figure)

@@ -125,3 +125,36 @@ def test_a_closed_loop_run_that_re_times_is_ranked_at_the_time_it_ran(monkeypatc
     ranking, closed = run.run_closed_loop(list(run.ranking), 2, 1e-3, funnel, [])
     assert stage.ran == [first, second]
     assert [e.assembly for e in ranking] == [third, first]
+
+
+def test_the_closed_loop_row_counts_the_runs_and_says_where_the_others_went(
+    monkeypatch,
+) -> None:
+    """Only the best runs closed loop when it tracks: the row said 'entered 3 survived 3'
+    (every feasible one, as if all had run); it counts the 1 run and the 2 not run, and why."""
+    import flexauto.synthesis.run_state as run_state
+    from flexauto.synthesis.result import FunnelRow
+
+    run = _run(keep=4, max_listed=10)
+    for i, d in enumerate([2.0, 2.1, 2.2]):
+        run.settle(_candidate(i, d))
+    first, second, _ = (e.assembly for e in run.ranking)
+    stage = _StubStage({})
+    monkeypatch.setattr(run_state, "closed_loop_stage", lambda task, tol: stage)
+    funnel = [FunnelRow("dynamics", 3, 0, 3)]
+    run.run_closed_loop(list(run.ranking), 3, 1e-3, funnel, [])
+    assert stage.ran == [first]
+    assert funnel[-1] == FunnelRow(
+        "closed loop", 1, 0, 1, not_run=2, not_run_reason="ranked below the best, which tracks"
+    )
+    assert (funnel[-1].reached, funnel[-1].left) == (3, 3)
+    # the budget ends the runs: the best fails, the new best is not run
+    stage = _StubStage({first: (1.0, "tracking error")})
+    monkeypatch.setattr(run_state, "closed_loop_stage", lambda task, tol: stage)
+    funnel = [FunnelRow("dynamics", 3, 0, 3)]
+    ranking, _ = run.run_closed_loop(list(run.ranking), 1, 1e-3, funnel, [])
+    assert stage.ran == [first] and ranking[0].assembly == second
+    assert funnel[-1] == FunnelRow(
+        "closed loop", 1, 1, 0, not_run=2,
+        not_run_reason="ranked below the 1 that ran (--closed-loop 1)",
+    )  # fmt: skip

@@ -231,7 +231,10 @@ def _synthesize_into(
             contexts=others,
         )  # fmt: skip
     write_outputs(result, task, module_set, out.path)
-    counts = " -> ".join(str(f.survived) for f in result.funnel)
+    counts = " -> ".join(
+        f"{f.survived} ({f.not_run} not run)" if f.not_run else str(f.survived)
+        for f in result.funnel
+    )  # fmt: skip
     st = result.search
     cuts = ", ".join(f"{k} {v:,}" for k, v in st.cuts.items())
     print(f"search: {st.explored:,} nodes explored, {st.complete:,} of {st.total:,} rule "

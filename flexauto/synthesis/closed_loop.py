@@ -22,7 +22,9 @@ from flexauto.control.run import RunOptions, run_task
 from flexauto.control.time_law import TimeLaw
 from flexauto.errors import FlexautoError
 
-__all__ = ["ClosedLoopOutcome", "ClosedLoopStage", "closed_loop_stage", "ranked_law"]
+__all__ = [
+    "ClosedLoopOutcome", "ClosedLoopStage", "closed_loop_stage", "not_run_reason", "ranked_law",
+]  # fmt: skip
 
 DEFAULT_TOLERANCE = 1e-3  # [m]: largest tcp position error while tracking
 
@@ -124,3 +126,18 @@ def closed_loop_stage(task: Any, tolerance: float = DEFAULT_TOLERANCE) -> Closed
             "(task.toml with a scene.mjcf) for the twin"
         )
     return ClosedLoopStage(tolerance)
+
+
+def not_run_reason(best: str | None, closed: dict[str, ClosedLoopOutcome], budget: int) -> str:
+    """Why the feasible assemblies the closed loop did not run were left untested.
+
+    Args:
+        best: The best assembly after the runs (None when none is left).
+        closed: The outcomes of the runs, by assembly string.
+        budget: How many runs were allowed (``--closed-loop``).
+    """
+    if best is not None and best in closed and not closed[best].reason:
+        return "ranked below the best, which tracks"
+    if len(closed) >= budget:
+        return f"ranked below the {len(closed):,} that ran (--closed-loop {budget})"
+    return "not in the listed ranking"

@@ -7,7 +7,8 @@ sixth of a warm ``flexauto synthesize`` door run for one small picture.
 
 The picture: a title (tree nodes explored, cuts), one bar per row (``orderings``, then the
 stages) whose length is the count on a log axis from 0.5 to 30 times the largest count,
-the count beside each bar, decade ticks with plain-text labels (``1``, ``1,000``, ``1e6``)
+the count beside each bar (with how many a stage ran and why not the others, where it ran
+only some), decade ticks with plain-text labels (``1``, ``1,000``, ``1e6``)
 and the axis label. 90 dpi, 7.5 in wide, 0.45 in per row plus 1.2 in.
 """
 
@@ -40,22 +41,31 @@ class FunnelFigure(NamedTuple):
 
     Attributes:
         labels: ``orderings`` and the stages, top to bottom.
-        left: Candidates left after each (the first: all orderings).
+        left: Candidates left after each (the first: all orderings; a stage that ran only
+            some of those that reached it: its survivors).
         title: The title line (tree nodes explored, cuts).
+        remarks: Text after each count ("" for none; one per label, or none at all): how
+            many a stage ran and why it did not run the others.
     """
 
     labels: tuple[str, ...]
     left: tuple[int, ...]
     title: str
+    remarks: tuple[str, ...] = ()
 
     @classmethod
     def of(cls, rows: Sequence[FunnelRow], search: SearchStats) -> FunnelFigure:
         """The figure of the funnel ``rows`` and the tree search's counts."""
         cuts = ", ".join(f"{k} {v:,}" for k, v in search.cuts.items() if v)
+        remarks = tuple(
+            f" (ran {f.entered:,}; {f.not_run:,} not run: {f.not_run_reason})" if f.not_run
+            else "" for f in rows
+        )  # fmt: skip
         return cls(
             labels=("orderings", *(f.stage for f in rows)),
             left=(rows[0].entered, *(f.survived for f in rows)),
             title=f"funnel: {search.explored:,} tree nodes explored; cuts: {cuts or 'none'}",
+            remarks=("", *remarks) if any(remarks) else (),
         )
 
 
@@ -88,6 +98,12 @@ def png(figure: FunnelFigure) -> bytes:
             f"funnel figure: {len(labels)} labels {list(labels)} but {len(left)} counts "
             f"{list(left)} (funnel_png.png); accepted: one count per label"
         )
+    remarks = figure.remarks or ("",) * len(labels)
+    if len(remarks) != len(labels):
+        raise SynthesisError(
+            f"funnel figure: {len(labels)} labels {list(labels)} but {len(remarks)} remarks "
+            f"{list(remarks)} (funnel_png.png); accepted: one remark per label, or none"
+        )
     width, height = round(7.5 * _DPI), round((0.45 * len(labels) + 1.2) * _DPI)
     image = Image.new("RGB", (width, height), _PAPER)
     draw = ImageDraw.Draw(image)
@@ -103,12 +119,12 @@ def png(figure: FunnelFigure) -> bytes:
 
     draw.text(((x0 + x1) / 2, y0 - 8), figure.title, fill=_INK, font=title_font, anchor="md")
     row = (y1 - y0) / len(labels)
-    for i, (name, n) in enumerate(zip(labels, left, strict=True)):
+    for i, (name, n, remark) in enumerate(zip(labels, left, remarks, strict=True)):
         yc = y0 + row * (i + 0.5)
         draw.rectangle(
             [x0, yc - 0.4 * row, x_of(max(n, 0.8)), yc + 0.4 * row], fill=_BAR
         )  # fmt: skip
-        draw.text((x_of(max(n, 1)) + 3, yc), f"{n:,}", fill=_INK, font=small, anchor="lm")
+        draw.text((x_of(max(n, 1)) + 3, yc), f"{n:,}{remark}", fill=_INK, font=small, anchor="lm")
         draw.text((x0 - 6, yc), name, fill=_INK, font=small, anchor="rm")
         draw.line([x0 - 4, yc, x0, yc], fill=_INK)
     for k in range(math.ceil(math.log10(lo)), math.floor(math.log10(hi)) + 1):

@@ -1,8 +1,10 @@
 """Synthesis outputs: ``synthesis.json``, ``report.md`` and the best robot's folder.
 
 ``DIR/synthesis.json`` keys: ``raw_orderings``, ``candidates`` (after rules), ``funnel``
-(list of ``{stage, entered, eliminated, survived}``), ``eliminated`` (assembly ->
-``{stage, reason}``), ``eliminated_truncated``, ``ranking`` (list of ``{assembly, objective,
+(list of ``{stage, entered, eliminated, survived}``, with ``not_run`` and ``not_run_reason``
+where a stage ran only some of the candidates that reached it: the closed loop runs the best
+first until one tracks), ``eliminated`` (assembly -> ``{stage, reason}``),
+``eliminated_truncated``, ``ranking`` (list of ``{assembly, objective,
 value, duration}``, best first; at most ``max_listed``), ``ranking_truncated``, ``best``
 (assembly string or null), ``objective``, ``task``, ``module_set``, ``closed_loop`` (assembly
 -> ``{max_position_error_mm, rms_position_error_mm, eliminated}`` for the best few run in the
@@ -31,7 +33,7 @@ from flexauto.assembly.robot_dir import write_atomic
 from flexauto.files import json_text
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.funnel_png import FunnelFigure, png
-from flexauto.synthesis.pipeline import SynthesisResult
+from flexauto.synthesis.pipeline import FunnelRow, SynthesisResult
 from flexauto.synthesis.rank import OBJECTIVES
 from flexauto.synthesis.task import SynthesisTask
 
@@ -52,15 +54,7 @@ def result_json(
     return {
         "raw_orderings": result.raw_orderings,
         "candidates": result.candidates,
-        "funnel": [
-            {
-                "stage": f.stage,
-                "entered": f.entered,
-                "eliminated": f.eliminated,
-                "survived": f.survived,
-            }
-            for f in result.funnel
-        ],
+        "funnel": [_funnel_row(f) for f in result.funnel],
         "eliminated": {
             seq: {"stage": st, "reason": why}
             for seq, (st, why) in sorted(result.eliminated.items())
@@ -102,6 +96,18 @@ def result_json(
             for i, e in enumerate(result.ranking[:10], 1)
         ],
     }
+
+
+def _funnel_row(f: FunnelRow) -> dict[str, Any]:
+    """One ``synthesis.json`` funnel row; ``not_run`` and ``not_run_reason`` only where the
+    stage left some of the candidates that reached it untested (the closed loop)."""
+    row: dict[str, Any] = {
+        "stage": f.stage, "entered": f.entered, "eliminated": f.eliminated,
+        "survived": f.survived,
+    }  # fmt: skip
+    if f.not_run:
+        row.update(not_run=f.not_run, not_run_reason=f.not_run_reason)
+    return row
 
 
 def search_json(result: SynthesisResult) -> dict[str, Any]:
@@ -165,6 +171,10 @@ def _funnel_md(result: SynthesisResult) -> str:
         w.append(f"| {f.stage} | {f.entered:,} | {f.eliminated:,} | {f.survived:,} |\n")
     counts = [result.funnel[0].entered] + [f.survived for f in result.funnel]
     w.append("\nFunnel: " + " -> ".join(f"{n:,}" for n in counts) + "\n\n")
+    for f in result.funnel:
+        if f.not_run:
+            w.append(f"{f.stage}: ran {f.entered:,} of the {f.reached:,} that reached it; "
+                     f"{f.not_run:,} not run: {f.not_run_reason}.\n\n")  # fmt: skip
     w.append("![funnel](funnel.png)\n\n")
     return "".join(w)
 

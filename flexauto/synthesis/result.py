@@ -14,12 +14,29 @@ __all__ = ["FunnelRow", "SynthesisResult"]
 
 @dataclass(frozen=True)
 class FunnelRow:
-    """One stage of the funnel: ``entered = eliminated + survived``."""
+    """One stage of the funnel: ``entered = eliminated + survived``.
+
+    A stage that runs on only some of the candidates the previous stage passed (the closed
+    loop runs best first until one tracks) counts those it ran as ``entered`` and the rest
+    as ``not_run``, with why in ``not_run_reason``: ``entered + not_run`` is what reached it.
+    """
 
     stage: str
     entered: int
     eliminated: int
     survived: int
+    not_run: int = 0
+    not_run_reason: str = ""
+
+    @property
+    def reached(self) -> int:
+        """Candidates the previous stage passed to this one (run or not)."""
+        return self.entered + self.not_run
+
+    @property
+    def left(self) -> int:
+        """Candidates still in after this stage: the survivors and those it did not run."""
+        return self.survived + self.not_run
 
 
 @dataclass

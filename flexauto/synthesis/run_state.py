@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.candidate import Candidate, Elimination
-from flexauto.synthesis.closed_loop import ClosedLoopOutcome, closed_loop_stage
+from flexauto.synthesis.closed_loop import ClosedLoopOutcome, closed_loop_stage, not_run_reason
 from flexauto.synthesis.executor import LocalExecutor, RayExecutor, SerialExecutor
 from flexauto.synthesis.expensive import EXPENSIVE_STAGES, EvalContext, evaluate
 from flexauto.synthesis.expensive import evaluate_group_timed as evaluate_group
@@ -289,7 +289,9 @@ class _SynthesisRun:
             elif res.retime:
                 ranking = self._ran_at(ranking, entry, res, notes)
         k = sum(1 for r in closed.values() if r.reason)
-        funnel.append(FunnelRow(stage.name, n_before, k, n_before - k))
+        ran = len(closed)
+        why = not_run_reason(ranking[0].assembly if ranking else None, closed, closed_loop)
+        funnel.append(FunnelRow(stage.name, ran, k, ran - k, n_before - ran, why))
         ranking = [e for e in ranking if not (e.assembly in closed and closed[e.assembly].reason)]
         if n_before > len(closed):
             notes.append(
