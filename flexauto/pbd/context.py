@@ -11,7 +11,8 @@ generating motion by 8-14 mm (median), 30 mm at worst, while the frame-fixed par
 
 What: a motion made of poses rigidly attached to frames, and blends between them, is *linear* in
 the other frames' origins and axes seen from a frame. So each frame's local tool pose is written
-as four vectors (the tool position and its three axes scaled to :data:`RADIUS`), and each vector
+as four vectors (the tool position and its three axes scaled to :data:`RADIUS`,
+:mod:`flexauto.pbd.anchors`), and each vector
 at phase ``s`` as the across-demonstration mean plus ``Σ_i β_i(s) (a_i - ā_i)``, where ``a_i`` are
 the other frames' origins and axis tips (:func:`anchors`) seen from that frame, and ``β_i(s)``
 are scalars (the same for the three coordinates: a rigid attachment). With ``m = 4`` anchors per
@@ -19,9 +20,10 @@ other frame this is ``m`` unknowns per vector and phase, from three equations pe
 The gains are ridge estimates whose strength is chosen per phase by leave-one-demonstration-out
 error, as is the subset of other frames a vector follows (none, no gain, is a candidate, so a
 frame-fixed piece, where the other frames explain nothing, is left alone). The residuals count
-only across the path (:func:`_across_path`): timing differences between demonstrations are not
-the situation's doing. Each fit has an intercept too (a correction ``c0(s)`` of the
-demonstrations' mean, see :func:`_ridge_fit`), because the plain mean is not the centre of a
+only across the path (:func:`~flexauto.pbd.context_estimate.across_path`): timing
+differences between demonstrations are not the situation's doing. Each fit has an intercept too
+(a correction ``c0(s)`` of the demonstrations' mean, see
+:func:`~flexauto.pbd.ridge_loo.ridge_fit`), because the plain mean is not the centre of a
 fit that ignores the along-path part: at a phase where demonstration ``n`` is ``δ_n`` ahead in a
 transit toward ``d_n``, the mean carries ``mean(δ_n d_n)``, which points across every new path
 ``d`` and is no gain's doing; without the intercept, leave-one-out preferred a spurious frame
@@ -84,10 +86,11 @@ against 3.68), and the scene's trajectory too (grasp 1.14, release 0.59, path 1.
 demo then ranks the other robot first (6.06 s) and places 0.59 mm: that 0.02 mm change of the
 trajectory moves today's best robot's ranked time from 5.82 to 6.15 s. The shipped figures pick a
 robot, not an estimator; not adopted. Taking the intercept only where the held-out error needs it
-(a candidate of :func:`_ridge_loo` beside the frames, counted as two frames in the parsimony order)
-was rejected on the family: with 5 demonstrations of ``place`` (4 Gaussians, seeds 0-5, 8 new
-situations each) the worst path was 8.2 mm and the worst start/end 6.3 mm, against 3.7 mm and 2.0
-mm with the intercept everywhere, and the held-out folds (fitted on 5 of 6) then misjudge the tube.
+(a candidate of :func:`~flexauto.pbd.ridge_loo.ridge_loo` beside the frames, counted as two
+frames in the parsimony order) was rejected on the family: with 5 demonstrations of ``place``
+(4 Gaussians, seeds 0-5, 8 new situations each) the worst path was 8.2 mm and the worst
+start/end 6.3 mm, against 3.7 mm and 2.0 mm with the intercept everywhere, and the held-out
+folds (fitted on 5 of 6) then misjudge the tube.
 
 Steps of the design, each measured the same way on 2 seeds (median whole-path RMS, reach / arc /
 place / press): gains fitted at equal phases, on the full residual: 3.7 / 2.6 / 8.3 / 5.2;
@@ -114,7 +117,8 @@ Explainable: :meth:`FrameContext.summary` (``model.report["context_explained"]``
 frame how much of its spread the other frames explain and over which phases; the leave-one-out
 choice of the frames followed is made with a parsimony margin (:data:`PARSIMONY`). Cost: one
 pass over the demonstrations after EM, tens to hundreds of ms per frame; all but the offset
-depends on the demonstrations only, so it is remembered (:func:`_estimate`) and the held-out
+depends on the demonstrations only, so it is remembered
+(:func:`~flexauto.pbd.context_estimate.estimate`) and the held-out
 choice of the Gaussian count, which fits every fold for every count, estimates each fold once
 (a 6-demonstration ``place`` task: fit and validate 7.7 -> 4.0 s CPU; the pick-and-place
 set 3.0 -> 2.0 s; the models are the same bit for bit).
@@ -122,23 +126,26 @@ set 3.0 -> 2.0 s; the models are the same bit for bit).
 
 from __future__ import annotations
 
-import hashlib
-from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
 from flexauto.geometry import qmatrix
+from flexauto.pbd.anchors import RADIUS, anchors, tool_vectors
+from flexauto.pbd.context_estimate import MEMO as _MEMO  # noqa: F401 (tests clear it here)
+from flexauto.pbd.context_estimate import MEMO_SIZE as MEMO_SIZE
+from flexauto.pbd.context_estimate import EstimateSettings, estimate
 from flexauto.pbd.frames import TaskFrame
 
 __all__ = ["GRID", "RADIUS", "FrameContext", "anchors"]
 
-RADIUS = 0.1  # [m] axis tips of frames and tool: makes the gains of axes and origins alike
+# (RADIUS, anchors and tool_vectors: flexauto/pbd/anchors.py; the data-only estimate, _MEMO
+# and MEMO_SIZE: flexauto/pbd/context_estimate.py; the fits: flexauto/pbd/ridge_loo.py.)
+# The settings below are read at every fit, so setting one on this module takes effect.
 GRID = 101  # phases at which the gains are estimated (interpolated between)
 PARSIMONY = 0.2  # a frame more must lower the leave-one-out error by more than 20 %
-SLOW = 0.05  # [m per unit phase] below this speed timing does not matter (see _across_path)
+SLOW = 0.05  # [m per unit phase] below this speed timing does not matter (see across_path)
 SMOOTH = 0.02  # [phase] standard deviation of the smoothing of gains along the phase
 KEEP = 0.02  # smallest share of a frame's covariance the conditioning keeps
 INTERCEPT_REG = 0.01  # ridge on the fits' intercept, relative to one demonstration's weight
@@ -146,107 +153,9 @@ ALONG_REG = 100.0  # ... plus this along the mean motion, where it would move th
 _STRENGTHS = np.r_[np.logspace(-6.0, 2.0, 17), np.inf]  # ridge, relative to the mean eigenvalue
 
 
-def anchors(frames: Sequence[TaskFrame], j: int) -> np.ndarray:
-    """The other frames' origins and axis tips seen from frame ``j``.  # (3, 4 (P - 1))
-
-    For every other frame ``k``: ``A_j⁻¹ (b_k - b_j)`` and ``RADIUS A_j⁻¹ A_k e_i`` (the axis tips
-    relative to that origin).
-    """
-    fj = frames[j]
-    cols = []
-    for k, fk in enumerate(frames):
-        if k == j:
-            continue
-        cols.append(np.linalg.solve(fj.A, fk.b - fj.b)[:, None])
-        cols.append(RADIUS * np.linalg.solve(fj.A, fk.A))
-    return np.hstack(cols) if cols else np.zeros((fj.b.size, 0))
-
-
-def tool_vectors(x: np.ndarray) -> np.ndarray:
-    """Position and ``RADIUS`` times the axes of local poses ``[x, y, z, qw, qx, qy, qz, ...]``.
-
-    Shapes: ``(T, A) -> (T, 4, 3)``.
-    """
-    q = x[:, 3:7] / np.linalg.norm(x[:, 3:7], axis=1, keepdims=True)
-    return np.concatenate([x[:, None, :3], RADIUS * np.swapaxes(qmatrix(q), 1, 2)], axis=1)
-
-
-def _ridge_fit(
-    C: np.ndarray, Y: np.ndarray, W: np.ndarray, R0: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Ridge gains and an intercept, ``(S, c + 3)``, of ``Y[n, s] ≈ C[n] @ β[s] + c0[s]`` with
-    the strength chosen per phase by leave-one-demonstration-out error, and that error ``(S,)``.
-
-    The intercept ``c0`` is the weighted (across-path) mean the centring alone does not give:
-    see :data:`INTERCEPT_REG`. It is penalised by ``R0`` (the mean motion's direction, where it
-    would trade with the demonstrations' average timing) plus :data:`INTERCEPT_REG`; the gains
-    by the ridge strength.
-
-    Args:
-        C: Centred anchors per demonstration.  # (D, 3, c)
-        Y: Centred vectors per demonstration and phase.  # (D, S, 3)
-        W: Weight matrices of the residuals per demonstration and phase.  # (D, S, 3, 3)
-        R0: Penalty on the intercept per phase.  # (S, 3, 3)
-    """
-    D, S, c = Y.shape[0], Y.shape[1], C.shape[2]
-    Ca = np.concatenate([C, np.broadcast_to(np.eye(3), (D, 3, 3))], axis=2)  # (D, 3, c + 3)
-    WC = np.einsum("nsrq,nqi->nsri", W, Ca)  # (D, S, 3, c + 3)
-    A_n = np.einsum("nri,nsrk->nsik", Ca, WC)  # (D, S, c + 3, c + 3)
-    b_n = np.einsum("nsri,nsr->nsi", WC, Y)  # (D, S, c + 3)
-    A, b = A_n.sum(axis=0), b_n.sum(axis=0)
-    unit = np.trace(A[:, :c, :c], axis1=1, axis2=2) / max(c, 1)  # (S,)
-    base = np.zeros((S, c + 3, c + 3))
-    base[:, c:, c:] = R0 + INTERCEPT_REG * np.eye(3)
-    best = np.zeros((S, c + 3))
-    best_err = np.full(S, np.inf)
-    for lam in _STRENGTHS[:-1] if c else [0.0]:
-        reg = base.copy()
-        reg[:, :c, :c] += (lam * np.maximum(unit, 1e-300))[:, None, None] * np.eye(c)
-        g = np.linalg.solve(A[None] - A_n + reg, (b[None] - b_n)[..., None])[..., 0]  # (D, S, ·)
-        r = Y - np.einsum("nri,nsi->nsr", Ca, g)  # each demonstration left out in turn
-        err = np.einsum("nsr,nsrq,nsq->s", r, W, r)
-        better = err < best_err
-        if np.any(better):
-            best[better] = np.linalg.solve((A + reg)[better], b[better][..., None])[..., 0]
-            best_err = np.where(better, err, best_err)
-    return best, best_err
-
-
-def _ridge_loo(
-    C: np.ndarray, Y: np.ndarray, W: np.ndarray, R0: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Gains and intercept ``(S, m + 3)`` of ``Y[n, s] ≈ C[n] @ β[s] + c0[s]``, and their
-    leave-one-out error ``(S,)``.
-
-    Per phase the other frames (groups of 4 anchors) the vector follows are chosen: every subset
-    is fitted (:func:`_ridge_fit`), and the subset with the fewest frames whose
-    leave-one-demonstration-out error is within ``PARSIMONY`` of the best wins (no frame at
-    all, the intercept alone, is a candidate). With few demonstrations a frame that happened
-    to move with the one that matters would otherwise be taken as well.
-
-    Args:
-        C: Centred anchors per demonstration.  # (D, 3, m)
-        Y: Centred vectors per demonstration and phase.  # (D, S, 3)
-        W: Residual weights as in :func:`_ridge_fit`.  # (D, S, 3, 3)
-        R0: Intercept penalty as in :func:`_ridge_fit`.  # (S, 3, 3)
-    """
-    m, S = C.shape[2], Y.shape[1]
-    groups = m // 4
-    masks = sorted(range(2**groups), key=lambda k: bin(k).count("1"))
-    gains, errs = [], []
-    for mask in masks:
-        cols = [c for g in range(groups) if mask >> g & 1 for c in range(4 * g, 4 * g + 4)]
-        full = np.zeros((S, m + 3))
-        g, err = _ridge_fit(C[:, :, cols], Y, W, R0)
-        full[:, cols], full[:, m:] = g[:, :-3], g[:, -3:]
-        gains.append(full)
-        errs.append(err)
-    E = np.stack(errs)  # (masks, S)
-    limit = (1.0 + PARSIMONY) * E.min(axis=0)
-    ok = limit[None] >= E
-    pick = np.argmax(ok, axis=0)  # the first (fewest frames) within the margin
-    s = np.arange(S)
-    return np.stack(gains)[pick, s], E[pick, s]
+def _settings() -> EstimateSettings:
+    """This module's settings as they are now (for :func:`estimate` and its memo's key)."""
+    return EstimateSettings(GRID, PARSIMONY, SLOW, SMOOTH, INTERCEPT_REG, ALONG_REG, _STRENGTHS)
 
 
 @dataclass(frozen=True, eq=False)
@@ -298,7 +207,7 @@ class FrameContext:
         P, D = X.shape[0], len(frames)
         if P < 2 or D < 3:
             return None
-        est = _estimate(X, ids, frames)
+        est = estimate(X, ids, frames, _settings())
         offsets = [
             np.zeros_like(v) if regressed is None else v - tool_vectors(regressed[j])
             for j, v in enumerate(est.vbar)
@@ -372,105 +281,7 @@ class FrameContext:
         return f"FrameContext(frames={P}, phases={S}, anchors={m})"
 
 
-class _Estimate(NamedTuple):
-    """What :meth:`FrameContext.fit` estimates from the demonstrations alone (not from the GMR
-    mean): the same for every Gaussian count fitted on one set of demonstrations."""
-
-    phase: np.ndarray  # (S,)
-    anchor_mean: np.ndarray  # (P, 3, m)
-    gains: np.ndarray  # smoothed  # (P, S, 4, m)
-    explained: np.ndarray  # smoothed  # (P, S, 2)
-    vbar: np.ndarray  # the demonstrations' phase-aligned mean tool vectors  # (P, S, 4, 3)
-    intercepts: np.ndarray  # smoothed  # (P, S, 4, 3)
-
-
-_MEMO: OrderedDict[bytes, _Estimate] = OrderedDict()
-MEMO_SIZE = 64  # estimates remembered (tens of kB each)
-
-
-def _estimate(X: np.ndarray, ids: np.ndarray, frames: Sequence[Sequence[TaskFrame]]) -> _Estimate:
-    """The gains, explained shares, mean vectors and intercepts of :meth:`FrameContext.fit`,
-    remembered by a digest of the data, ids, frames and this module's settings (read-only
-    arrays).
-
-    The held-out choice of the Gaussian count fits every fold for every count, and this part
-    does not depend on the count: the pick-and-place set's ``learn`` makes 5 distinct estimates
-    for 19 context fits, a 6-demonstration ``place`` task 4 for 13.
-    """
-    h = hashlib.blake2b(digest_size=20)
-    settings = (RADIUS, GRID, PARSIMONY, SLOW, SMOOTH, INTERCEPT_REG, ALONG_REG)
-    for a in (
-        np.array(settings),
-        _STRENGTHS,
-        X,
-        ids,
-        *(np.r_[f.A.ravel(), f.b] for fs in frames for f in fs),
-    ):
-        h.update(str(a.shape).encode())
-        h.update(np.ascontiguousarray(a).tobytes())
-    key = h.digest()
-    if key in _MEMO:
-        _MEMO.move_to_end(key)
-        return _MEMO[key]
-    P, D = X.shape[0], len(frames)
-    s = np.linspace(0.0, 1.0, GRID)
-    means, gains, explained, vbars, intercepts = [], [], [], [], []
-    for j in range(P):
-        V = np.stack([tool_vectors(_at_phases(X[j, ids == n], s)) for n in range(D)])
-        dV = np.gradient(V, s, axis=1)  # (D, S, 4, 3)
-        W = _across_path(dV)  # (D, S, 4, 3, 3)
-        R0 = ALONG_REG * (np.eye(3) - _across_path(dV.mean(axis=0)))  # (S, 4, 3, 3)
-        vbars.append(V.mean(axis=0))
-        V -= vbars[-1]  # (D, S, 4, 3)
-        C = np.stack([anchors(f, j) for f in frames])  # (D, 3, m)
-        means.append(C.mean(axis=0))
-        C = C - means[-1]
-        fits = [_ridge_loo(C, V[:, :, v], W[:, :, v], R0[:, v]) for v in range(4)]
-        g = np.stack([g for g, _ in fits], axis=1)  # (S, 4, m + 3)
-        gains.append(g[..., :-3])
-        intercepts.append(g[..., -3:])
-        err = np.stack([e for _, e in fits], axis=1)  # (S, 4)
-        tot = np.maximum(np.einsum("nsvr,nsvrq,nsvq->sv", V, W, V), 1e-300)  # (S, 4)
-        explained.append(
-            np.stack([1 - err[:, 0] / tot[:, 0], 1 - err[:, 1:].sum(1) / tot[:, 1:].sum(1)], 1)
-        )
-    smooth = _smoother(s)
-    est = _Estimate(
-        s, np.stack(means), smooth(np.stack(gains)),
-        smooth(np.clip(np.stack(explained), 0.0, 1.0)), np.stack(vbars),
-        smooth(np.stack(intercepts)),
-    )  # fmt: skip
-    for a in est:
-        a.setflags(write=False)
-    _MEMO[key] = est
-    while len(_MEMO) > MEMO_SIZE:
-        _MEMO.popitem(last=False)
-    return est
-
-
-def _smoother(phase: np.ndarray):
-    """Gaussian smoothing along axis 1 (the phases) with a standard deviation of :data:`SMOOTH`
-    (edges held): returns a function ``(P, S, ...) -> (P, S, ...)``.
-
-    The leave-one-out choice of strength and frames is made phase by phase; where it switches,
-    the gains would step, and the tool's axes with them (a 4-5 deg turn within one of 200 steps
-    on the shipped pick-and-place, where the demonstrations turn at most 0.9 deg a step).
-    """
-    step = float(phase[1] - phase[0])
-    half = max(1, int(np.ceil(3.0 * SMOOTH / step)))
-    k = np.exp(-0.5 * (np.arange(-half, half + 1) * step / SMOOTH) ** 2)
-    k /= k.sum()
-
-    def run(x: np.ndarray) -> np.ndarray:
-        pad = np.concatenate([np.repeat(x[:, :1], half, 1), x, np.repeat(x[:, -1:], half, 1)], 1)
-        width = 2 * half + 1
-        win = [np.tensordot(k, pad[:, i : i + width], axes=(0, 1)) for i in range(x.shape[1])]
-        return np.stack(win, axis=1)
-
-    return run
-
-
-def _lerp(phase: np.ndarray, t: np.ndarray):
+def _lerp(phase: np.ndarray, t: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     """Linear interpolation of tables ``(S, ...)`` over ``phase (S,)`` at ``t (T,)`` (clamped):
     returns a function ``table -> (T, ...)``."""
     i = np.clip(np.searchsorted(phase, t, side="right") - 1, 0, phase.size - 2)
@@ -481,25 +292,3 @@ def _lerp(phase: np.ndarray, t: np.ndarray):
         return (1.0 - ww) * table[i] + ww * table[i + 1]
 
     return at
-
-
-def _across_path(dV: np.ndarray) -> np.ndarray:
-    """Weights that ignore a residual's part along the motion: ``I - v vᵀ / (|v|² + ε²)``.
-
-    Demonstrations differ in timing: at one phase one demonstration is a little ahead of
-    another along the path, by up to a few centimetres in a fast transit. That part of the
-    spread is timing, not situation, so the gains are fitted to the deviations across the
-    path. ``ε`` (:data:`SLOW` [m per unit phase]) keeps slow parts fully weighted.
-
-    Shapes: ``(..., 3) -> (..., 3, 3)``.
-    """
-    outer = dV[..., :, None] * dV[..., None, :]
-    return np.eye(3) - outer / (np.sum(dV * dV, axis=-1)[..., None, None] + SLOW**2)
-
-
-def _at_phases(x: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """One demonstration's local points ``(N, 1 + A)`` (time first) linearly interpolated at the
-    phases ``s (S,)``, time dropped.  # (S, A)"""
-    order = np.argsort(x[:, 0], kind="stable")
-    x = x[order]
-    return np.stack([np.interp(s, x[:, 0], x[:, c]) for c in range(1, x.shape[1])], axis=1)
