@@ -133,6 +133,8 @@ def closed_loop(
         collections[0] += phase == "start"
 
     gc.callbacks.append(count)
+    running = plant.running()  # as run_loop steps it: MuJoCo's stage timers stopped
+    running.__enter__()
     wall0, cpu0 = time.perf_counter(), time.process_time()
     while True:
         s = plant.read()
@@ -167,6 +169,7 @@ def closed_loop(
             break
     wall = time.perf_counter() - wall0 - left_out[0]
     cpu_all = time.process_time() - cpu0 - left_out[1]
+    running.__exit__(None, None, None)
     gc.callbacks.remove(count)
     return {"ticks": np.array(ticks), "cpu": np.array(cpu), "states": states,
             "starts": np.array(starts), "gc": np.array(gcs), "hot_floor": np.array(hot),
@@ -319,22 +322,23 @@ def plant_alone(runs: int) -> dict[str, float]:
         if cmd.ref_index >= len(ctl.reference) - 1:
             break
     med, free, touch, rtf = [], [], [], []
-    for _ in range(runs):
-        data = mujoco.MjData(m)
-        mujoco.mj_setState(m, data, start, spec)
-        mujoco.mj_forward(m, data)
-        times, contact = np.empty(len(controls)), np.empty(len(controls), dtype=bool)
-        wall0 = time.perf_counter()
-        for k, u in enumerate(controls):
-            data.ctrl[:] = u
-            c0 = time.perf_counter()
-            mujoco.mj_step(m, data, plant.substeps)
-            times[k] = time.perf_counter() - c0
-            contact[k] = data.ncon > 0
-        rtf.append(len(controls) * plant.control_period / (time.perf_counter() - wall0))
-        med.append(np.median(times))
-        free.append(np.median(times[~contact]) if (~contact).any() else np.nan)
-        touch.append(np.median(times[contact]) if contact.any() else np.nan)
+    with plant.running():  # MuJoCo's stage timers stopped, as the loop steps the plant
+        for _ in range(runs):
+            data = mujoco.MjData(m)
+            mujoco.mj_setState(m, data, start, spec)
+            mujoco.mj_forward(m, data)
+            times, contact = np.empty(len(controls)), np.empty(len(controls), dtype=bool)
+            wall0 = time.perf_counter()
+            for k, u in enumerate(controls):
+                data.ctrl[:] = u
+                c0 = time.perf_counter()
+                mujoco.mj_step(m, data, plant.substeps)
+                times[k] = time.perf_counter() - c0
+                contact[k] = data.ncon > 0
+            rtf.append(len(controls) * plant.control_period / (time.perf_counter() - wall0))
+            med.append(np.median(times))
+            free.append(np.median(times[~contact]) if (~contact).any() else np.nan)
+            touch.append(np.median(times[contact]) if contact.any() else np.nan)
     return {"us": float(np.median(med)) * 1e6, "free_us": float(np.median(free)) * 1e6,
             "contact_us": float(np.median(touch)) * 1e6, "rtf": float(np.median(rtf)),
             "substeps": plant.substeps}  # fmt: skip
@@ -366,12 +370,13 @@ def tick_replay(replays: int) -> dict[str, float]:
     mujoco.mj_forward(m, d)
     times = np.empty((replays, len(inputs)))
     clock, step = time.perf_counter, mujoco.mj_step
-    for r in range(replays):
-        for i, args in enumerate(inputs):
-            step(m, d, plant.substeps)
-            c0 = clock()
-            fused(*args)
-            times[r, i] = clock() - c0
+    with plant.running():
+        for r in range(replays):
+            for i, args in enumerate(inputs):
+                step(m, d, plant.substeps)
+                c0 = clock()
+                fused(*args)
+                times[r, i] = clock() - c0
     each = [float(np.percentile(t, 99) / np.median(t)) for t in times]
     fastest = times.min(axis=0)
     return {"each": float(np.median(each)), "fastest": float(np.percentile(fastest, 99)

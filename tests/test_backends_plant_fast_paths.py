@@ -145,3 +145,43 @@ def test_a_one_tree_world_steps_the_same_without_the_island_search() -> None:
     b = Assembly.from_string(SEQ)
     kept = MujocoPlant(build_world(b, SceneSetup.load("pick_place")), b, PlantOptions())
     assert kept.model.ntree == 2 and not kept.model.opt.disableflags & island
+
+
+def test_the_loop_steps_untimed_the_same_and_leaves_other_clocks_alone() -> None:
+    """Inside ``plant.running()`` (the control loop's context) MuJoCo's stage timers stand
+    still: every timer's duration stays 0 while the step counts go on, and the states equal
+    those of timed steps bit for bit through the pen pressing the door. On leaving, MuJoCo
+    times again; a clock someone else installed is neither replaced nor removed."""
+    import ctypes
+
+    from flexauto.backends.mujoco_plant import untimed
+
+    a = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen")
+    world = build_world(a, SceneSetup.load("door"))
+    timed, still = MujocoPlant(world, a, PlantOptions()), MujocoPlant(world, a, PlantOptions())
+    step = int(mujoco.mjtTimer.mjTIMER_STEP)
+    tau = np.array([0.0, 40.0, 25.0, 0.0, 8.0, 0.0, 0.0])  # towards the door, then pressing
+    assert mujoco.get_mjcb_time() is None
+    contacts = 0
+    for _ in range(400):
+        timed.apply(tau)
+        still.apply(tau)
+        timed.advance()
+        with still.running():
+            assert mujoco.get_mjcb_time() is not None
+            still.advance()
+        assert mujoco.get_mjcb_time() is None  # timed again after the loop
+        contacts += still.data.ncon > 0
+        for field in ("qpos", "qvel", "qacc", "qfrc_constraint"):
+            assert np.array_equal(getattr(still.data, field), getattr(timed.data, field))
+    assert contacts > 0
+    assert still.data.timer[step].duration == 0.0 < timed.data.timer[step].duration
+    assert still.data.timer[step].number == timed.data.timer[step].number == 400 * 4
+    ours = ctypes.CFUNCTYPE(ctypes.c_double)(lambda: 1.0)
+    mujoco.set_mjcb_time(ours)
+    try:
+        with untimed():
+            assert mujoco.get_mjcb_time() is ours
+        assert mujoco.get_mjcb_time() is ours
+    finally:
+        mujoco.set_mjcb_time(None)

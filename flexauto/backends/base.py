@@ -8,6 +8,7 @@ one control period. Joint vectors are in model order (``Assembly.joints``), so a
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from contextlib import AbstractContextManager, nullcontext
 from types import TracebackType
 from typing import NamedTuple
 
@@ -63,6 +64,11 @@ class Plant(ABC):
     def observe(self) -> dict[str, np.ndarray]:
         """Signals only a simulation can measure (contact force, object pose); default none."""
         return {}
+
+    def running(self) -> AbstractContextManager[None]:
+        """The context a control loop runs in (entered once around the loop's ticks): a
+        plant may switch off there what the loop does not need; by default nothing."""
+        return nullcontext()
 
     def close(self) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Release the plant (drives to a safe state, files flushed). Idempotent."""

@@ -11,6 +11,9 @@ of measurement delay and external force pulses on the tool.
 from __future__ import annotations
 
 import copy
+import ctypes
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field
 
 import mujoco
@@ -23,12 +26,40 @@ from flexauto.backends.base import JointState, Plant
 from flexauto.backends.disturbance import ForcePulse
 from flexauto.errors import BackendError
 
-__all__ = ["ENCODER_RESOLUTION", "MujocoPlant", "PlantOptions"]
+__all__ = ["ENCODER_RESOLUTION", "MujocoPlant", "PlantOptions", "untimed"]
 
 ENCODER_RESOLUTION = np.deg2rad(0.001)  # [rad] per tick
 _new_state = tuple.__new__  # a JointState without its Python-level __new__ (twice a tick)
 _divide, _rint, _multiply = np.divide, np.rint, np.multiply
 _NO_ISLANDS = int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
+# a clock that stands still: CPython's PyFloat_GetMin, a C function of no arguments that
+# returns a constant (DBL_MIN) and touches no interpreter state (so it needs no GIL), as
+# MuJoCo's mjcb_time callback (a C function pointer: no Python call per use)
+_still = ctypes.cast(ctypes.pythonapi.PyFloat_GetMin, ctypes.c_void_p).value
+assert _still  # (a function of the running interpreter: never a null pointer)
+_STILL_CLOCK = ctypes.CFUNCTYPE(ctypes.c_double)(_still)
+
+
+@contextmanager
+def untimed() -> Iterator[None]:
+    """MuJoCo's stage timers stopped while inside: without an ``mjcb_time`` callback
+    mujoco 4 reads the system clock at the start and end of every stage of every step
+    (``MjData.timer``), ~2.8 us of the door's ~44 us per control period (4 steps); with a
+    callback that returns a constant every stage's duration adds 0 (the counts still add
+    up). Nothing of the physics reads the timers: the states are the same bit for bit
+    (``tests/test_backends_plant_fast_paths.py``). A callback installed by someone else is
+    left as it is; on leaving, the callback is removed only if it is still this one.
+    (``mjcb_time`` is global to the process: another thread's steps meanwhile run untimed.)
+    """
+    if mujoco.get_mjcb_time() is not None:
+        yield
+        return
+    mujoco.set_mjcb_time(_STILL_CLOCK)
+    try:
+        yield
+    finally:
+        if mujoco.get_mjcb_time() is _STILL_CLOCK:
+            mujoco.set_mjcb_time(None)
 
 
 @dataclass(frozen=True)
@@ -252,6 +283,10 @@ class MujocoPlant(Plant):
         """Set actuator controls from model-order torques (clipped by MuJoCo's ctrlrange)."""
         tau = np.asarray(tau, dtype=float)
         self._ctrl[self._ctrl_sel] = tau[self._act_sel]
+
+    def running(self) -> AbstractContextManager[None]:
+        """The control loop's context: MuJoCo's stage timers stopped (:func:`untimed`)."""
+        return untimed()
 
     def advance(self) -> None:
         """Hold the controls for one control period of physics steps."""

@@ -110,12 +110,13 @@ def _held_force(
     zero = np.zeros(arm.n)
     ticks = max(2, round(hold / plant.control_period))
     forces = []
-    for i in range(ticks):
-        s = plant.read()
-        tau = np.zeros(arm.nv)
-        tau[arm.arm] = tracker(s.q, s.qd, q, zero, zero, wrench).tau
-        plant.apply(tau)
-        plant.advance()
-        if i >= ticks // 2:
-            forces.append(plant.contact_force())
+    with plant.running():
+        for i in range(ticks):
+            s = plant.read()
+            tau = np.zeros(arm.nv)
+            tau[arm.arm] = tracker(s.q, s.qd, q, zero, zero, wrench).tau
+            plant.apply(tau)
+            plant.advance()
+            if i >= ticks // 2:
+                forces.append(plant.contact_force())
     return float(np.mean(forces))

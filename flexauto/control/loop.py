@@ -101,7 +101,8 @@ def run_loop(
     periods = [0]
     wall0, cpu0 = time.perf_counter(), time.thread_time()
     try:
-        _ticks(plant, ctl, settle, log, ticks, physics, periods, end_tick, reference.dt)
+        with plant.running():
+            _ticks(plant, ctl, settle, log, ticks, physics, periods, end_tick, reference.dt)
         error = None
     except Exception as exc:  # a plant fault (e.g. a CAN drive): keep the log up to here
         error = exc
