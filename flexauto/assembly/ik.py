@@ -189,6 +189,10 @@ class PoseIK:
         self._tool_cols = not self._direct
         self._qt = self.q_tool * self._q_scale  # (nq,) work vector, the full pose's model units
         self._lower_l, self._upper_l = self.lower.tolist(), self.upper.tolist()
+        # one range for all joints (as on the IMPROV arms): the limit test is a min and a max
+        uniform = len(set(self._lower_l)) == 1 and len(set(self._upper_l)) == 1
+        self._uniform = (self._lower_l[0], self._upper_l[0]) if uniform else None
+        self._held_masks: dict[int, tuple[np.ndarray, np.ndarray, tuple[int, ...]]] = {}
         w = np.array([1.0, 1.0, 1.0, ROT_WEIGHT, ROT_WEIGHT, ROT_WEIGHT])  # (6,)
         self._wrow = None if self._len_scale != 1.0 else w  # the weights the model lacks
         self._lin = _Lin(arm.n)  # the accepted point's normal equations
@@ -197,6 +201,14 @@ class PoseIK:
         self._jlog = arm.n < 6
         # the common case, in a loop of its own: full pose, scaled model, LOCAL J
         self._plain = not (self.free_axis or self._jlog or self._wrow is not None)
+        L, cs = self._lin, self._cost_scale
+        # what every _solve_pose unpacks, in one tuple (a fifth of a microsecond less a solve)
+        self._pose_state = (
+            (self._kin_model, self._kin_data, self._fid, self._lower_l, self._upper_l),
+            (self._qt, self._cols, self._direct, None if self._all_cols else self._cols),
+            (L, L.GJ, L.Ge, L.Gt, L.G, L.H, L.diag),
+            (cs, _STALL_COST * cs, 1e-9 * cs, self._stall_iter),
+        )
 
     def _scaled_model(self, arm: ArmModel, scale: bool) -> None:
         """The model the full-pose loop runs on: every length divided by ``w``.
@@ -398,18 +410,12 @@ class PoseIK:
         """:meth:`solve`'s loop for ``_plain`` (full pose, scaled model, >= 6 arm joints): the
         general loop's steps bit for bit, without its other cases' branches (1.06-1.10x; both
         loops are tested against the reference). ``Md``: target in model units; ``q`` (n,)."""
-        m, d, fid = self._kin_model, self._kin_data, self._fid
-        lo_l, hi_l, qt = self._lower_l, self._upper_l, self._qt
-        cols, direct = self._cols, self._direct
-        jcols = None if self._all_cols else cols
-        L = self._lin
-        GJ, Ge, Gt, G, H, diag = L.GJ, L.Ge, L.Gt, L.G, L.H, L.diag
-        cs = self._cost_scale
+        (m, d, fid, lo_l, hi_l), (qt, cols, direct, jcols), lin, tune = self._pose_state
+        L, GJ, Ge, Gt, G, H, diag = lin
+        cs, stall_cost, lam0, stall_iter = tune
         near = 0.5 * (position_tol * position_tol + (ROT_WEIGHT * rotation_tol) ** 2) * 4.0 * cs
-        stall_cost, lam0 = _STALL_COST * cs, 1e-9 * cs
         mu, cost = 1.0, math.inf
         limit = self.max_iter if max_iter is None else max_iter
-        stall_iter = self._stall_iter
         it, lam = 0, 0.0  # lam: the damping now on A's diagonal
         qa, e, aux = q, q, None  # the accepted point, its residual and pose error
         while True:
@@ -466,10 +472,16 @@ class PoseIK:
         q = _subtract(qa, dq, out=dq)
         if info != 0:
             return self._held_step(L, qa, q, lam)
+        ql = q.tolist()  # finite: the factorisation succeeded
+        lim = self._uniform
+        if lim is not None:
+            if min(ql) < lim[0] or max(ql) > lim[1]:  # a limit left
+                return self._held_fast(L, qa, ql)
+            return q
         # equal lengths: zip's strict keyword alone costs a twentieth of a step
-        for x, lo, hi in zip(q.tolist(), lo_l, hi_l):  # noqa: B905
+        for x, lo, hi in zip(ql, lo_l, hi_l):  # noqa: B905
             if x < lo or x > hi:  # a limit left
-                return self._held_step(L, qa, q, lam)
+                return self._held_fast(L, qa, ql)
         return q
 
     def _begin(
@@ -486,8 +498,8 @@ class PoseIK:
             if self._tool_scaled:
                 tool = np.multiply(tool, self._q_scale)
             self._qt[:] = tool
-        q = np.minimum(np.maximum(np.asarray(q0, dtype=float), self.lower), self.upper)
-        return pin.SE3(R, p * self._len_scale), q
+        q = np.maximum(q0, self.lower)  # (a new float array whatever q0 is)
+        return pin.SE3(R, p * self._len_scale), np.minimum(q, self.upper, out=q)
 
     def _held_step(self, L: _Lin, qa: np.ndarray, step: np.ndarray, lam: float) -> np.ndarray:
         """Re-solve with the joints that would leave their range held at the limit.
@@ -508,6 +520,37 @@ class PoseIK:
         if info != 0:
             dq = np.linalg.lstsq(A, rhs, rcond=None)[0]
         return np.minimum(np.maximum(qa - dq + h, lo), hi)
+
+    def _held_fast(self, L: _Lin, qa: np.ndarray, step: list[float]) -> np.ndarray:
+        """:meth:`_held_step` for a finite ``step`` (the factorisation succeeded), bit for bit:
+        the held joints and their moves found on Python floats, the mask of the free joints'
+        block looked up per set of held joints (the same products, the held diagonal 1)."""
+        lo_l, hi_l = self._lower_l, self._upper_l
+        hl = [0.0] * len(step)  # the held joints' move, 0 for the free ones
+        key = 0
+        for i, (x, a) in enumerate(zip(step, qa.tolist())):  # noqa: B905
+            if x < lo_l[i]:
+                hl[i], key = lo_l[i] - a, key | 1 << i
+            elif x > hi_l[i]:
+                hl[i], key = hi_l[i] - a, key | 1 << i
+        masks = self._held_masks.get(key)
+        if masks is None:
+            free = np.array([0.0 if key >> i & 1 else 1.0 for i in range(len(step))])
+            held = tuple(i for i in range(len(step)) if key >> i & 1)
+            masks = self._held_masks[key] = (np.multiply.outer(free, free), free, held)
+        mask, free, held = masks
+        A = L.A * mask  # (n, n)
+        for j in held:
+            A[j, j] = 1.0
+        h = np.array(hl)  # (n,)
+        rhs = (L.b + L.A @ h) * free  # (n,)
+        _, dq, info = _dposv(A, rhs)
+        if info != 0:
+            dq = np.linalg.lstsq(A, rhs, rcond=None)[0]
+        q = qa - dq
+        q += h
+        np.maximum(q, self.lower, out=q)
+        return np.minimum(q, self.upper, out=q)
 
     def solve_from(
         self,
