@@ -74,7 +74,12 @@ def _exercise(net: canopen.Network, node: canopen.BaseNode402, mode: str, target
     # heartbeat before any SYNC (the twin's own clock), then NMT and SDO
     node.nmt.wait_for_heartbeat(2.0)
     assert node.nmt.state == "PRE-OPERATIONAL"
-    assert node.sdo[0x1018][1].raw == 0xF1E0  # vendor of the module data
+    # the vendor its device file gives (Elmo's EDS: 0x9A), else the module data's (SCHUNK's
+    # DCF leaves 0x1018 blank; pb145's sidecar says 0xF1E0)
+    vendor = (
+        0x9A if "Elmo" in str(node.object_dictionary.device_information.vendor_name) else 0xF1E0
+    )
+    assert node.sdo[0x1018][1].raw == vendor
     assert node.sdo[0x1000].raw & 0xFFFF == 0x0192  # CiA 402
     # PDOs: controlword + mode + setpoint in RPDO 1 (event driven), state in TPDO 1 (SYNC)
     node.rpdo.read()

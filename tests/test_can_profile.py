@@ -175,8 +175,14 @@ def test_dry_run_leaves_every_drive_switch_on_disabled() -> None:
 def test_discovery_refuses_drives_that_are_not_the_declared_arm() -> None:
     door = Assembly.from_string(DOOR)
     other = Assembly.from_string("base,pb145,link350,pb115,link350,pb145,pen")
-    with pytest.raises(AssemblyMismatch, match="expected pb145, found pb115"):
+    with pytest.raises(AssemblyMismatch) as err:
         make_can_plant(door, cfg(), twin_assembly=other)
+    text = str(err.value)  # node 5 is pb115's first axis where the plan has pb145
+    assert "node 5 reports vendor 0xF1E0, product 0x17 (0x1018)" in text
+    assert "axis 1 of module pb145 (position 3)" in text
+    assert "report vendor 0xF1E0, product 0x15 (from module data of pb145" in text
+    assert 'lwa4p_powerball.toml line 24: pb145 = "profiles/powerball.toml"' in text
+    assert "that is what the drives of pb115 report" in text
 
 
 def test_the_twin_refuses_what_the_device_would(tmp_path: Path) -> None:

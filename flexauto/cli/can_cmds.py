@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "add_can_arguments",
+    "config_period",
     "dry_run",
     "plant_from_args",
     "register",
@@ -129,6 +130,14 @@ def _config(args: argparse.Namespace, cls: Any) -> Any:
     cfg = cls.load(args.config or DEFAULT_CONFIG)
     mode = getattr(args, "mode", None)
     return cfg.with_(mode=mode, source=f"{cfg.source} with --mode {mode}") if mode else cfg
+
+
+def config_period(args: argparse.Namespace) -> float:
+    """The control period of ``flexauto run`` on a CAN backend: the config's ``rate`` (the
+    control and SYNC rate; 500 Hz unless a bus needs less, e.g. eight axes) [s]."""
+    from flexauto.backends.can.config import CanConfig
+
+    return float(_config(args, CanConfig).period)
 
 
 _CAN_ONLY = ("config", "inject", "hardware", "dry_run", "realtime", "speed_scale", "mode")
@@ -273,12 +282,11 @@ def _scan_bus(args: argparse.Namespace) -> tuple[Any, Assembly, Any, Any]:
     from flexauto.backends.can.config import CanConfig
     from flexauto.backends.can.discovery import check_plan
     from flexauto.backends.can.factory import discover_bus
-    from flexauto.modules.library import ModuleLibrary
 
     _check_hardware_flag(args)  # before any config is read or bus opened
     config = _config(args, CanConfig)
     assert isinstance(config, CanConfig)
-    library = ModuleLibrary.load(args.module_db)
+    library = _discover_library(args, config)
     twin = Assembly.from_string(args.sequence, library) if args.sequence else None
     if args.backend == "can-twin" and twin is None:
         raise BackendError(
@@ -295,6 +303,26 @@ def _scan_bus(args: argparse.Namespace) -> tuple[Any, Assembly, Any, Any]:
     if args.plan:
         check_plan(Assembly.from_string(args.plan, library), assembly.names)
     return config, assembly, idents, modules
+
+
+def _discover_library(args: argparse.Namespace, config: Any) -> Any:
+    """The module library of ``discover``: ``--modules SET`` (its own library, e.g.
+    ``improv_kit``), ``--module-db PATH``, else the config's ``[assembly] modules``, else
+    ``modules_xml/``."""
+    from flexauto.backends.can.factory import declared_library
+    from flexauto.modules.library import ModuleLibrary
+
+    if args.modules and args.module_db:
+        raise BackendError(
+            f"--modules {args.modules} and --module-db {args.module_db}: give one library"
+        )
+    if args.modules:
+        from flexauto.modules.sets import ModuleSet
+
+        return ModuleSet.load(args.modules).library
+    if args.module_db:
+        return ModuleLibrary.load(args.module_db)
+    return declared_library(config)
 
 
 def _print_discovery(
@@ -324,11 +352,57 @@ def _print_discovery(
     passive = [name for name, ids in modules if not ids]
     if passive:
         console.print(f"modules without a CAN node (from the config): {', '.join(passive)}")
+    if config.uses_profiles:
+        _print_identities(console, assembly, config, idents, modules)
     if args.dry_run:
         _print_dry_run(console, layout, config)
     verdict = "fits" if load.load <= LOAD_LIMIT else "over the 80 % limit"
     console.print(f"cyclic {load.summary()} ({verdict})")
     print_dh(console, table)
+
+
+def _print_identities(
+    console: Any,
+    assembly: Assembly,
+    config: Any,
+    idents: Sequence[Any],
+    modules: Sequence[tuple[str, Sequence[int]]],
+) -> None:
+    """Which joint modules' drives were checked against the identity expected of them, and
+    how to have the others checked."""
+    from flexauto.backends.can.factory import expected_identities
+
+    expected = expected_identities(assembly.modules, config)
+    by_node = {i.node_id: i for i in idents}
+    unchecked = []
+    for name, e in expected.items():
+        if e.known:
+            console.print(
+                f"drives of {e.module}: {e.text()} (from {e.source}), as expected",
+                soft_wrap=True,
+                markup=False,
+            )
+            continue
+        ids = next(ids for m, ids in modules if m == name)
+        got = by_node[ids[0]]
+        where, _, text = e.line.partition(": ")
+        value = text.partition("=")[2].strip() or '"<profile TOML>"'
+        unchecked.append(
+            f"{where}: {name} = {{ profile = {value}, vendor_id = 0x{got.vendor_id:X}, "
+            f"product_code = 0x{got.product_code:X} }}"
+        )
+    if unchecked:
+        names = ", ".join(e.module for e in expected.values() if not e.known)
+        console.print(
+            f"identity NOT checked for {names}: neither [drives], the drive profile nor the "
+            "module data gives the vendor ID / product code their drives report (0x1018); "
+            "modules placed by the declared sequence only. To check them, write what the "
+            "drives report into [drives]:",
+            soft_wrap=True,
+            markup=False,
+        )
+        for line in unchecked:
+            console.print(f"  {line}", soft_wrap=True, markup=False)
 
 
 def _nodes_table(
@@ -358,7 +432,7 @@ def _nodes_table(
                 by_node[i.node_id],
                 "-",
                 f"0x{i.vendor_id:X}",
-                str(i.product_code),
+                f"0x{i.product_code:X}",
                 str(i.serial),
                 axis_of.get(i.node_id, "?"),
             )
@@ -455,6 +529,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_can_arguments(p)
     p.add_argument("--sequence", help="can-twin: the modules the twin simulates")
     p.add_argument("--plan", help="planned assembly; refuse (exit 2) if the bus differs")
+    p.add_argument(
+        "--modules",
+        metavar="SET",
+        help="module set of the sequences (improv_kit, or a set TOML; its own library); "
+        "default: the config's [assembly] modules, else modules_xml/",
+    )
     p.add_argument("--module-db", type=Path, help="module library (default modules_xml/)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_discover)

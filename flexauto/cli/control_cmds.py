@@ -252,6 +252,10 @@ def _run_options(args: argparse.Namespace) -> RunOptions:
     if args.frames is not None:
         frames = read_frames_json(args.frames)
     factory = _plant_factory(args)
+    if factory is not None:  # a CAN backend: the loop runs at the config's control rate
+        from flexauto.cli.can_cmds import config_period
+
+        plant = dataclasses.replace(plant, control_period=config_period(args))
     return RunOptions(
         gains=gains,
         plant=plant,

@@ -22,10 +22,15 @@ Example (``configs/can_twin.toml``)::
 
     [drives]                  # optional: module -> drive profile TOML (EDS/DCF + units)
     pb145 = "profiles/powerball.toml"
-    pb115 = "profiles/powerball.toml"
+    pb115 = { profile = "profiles/powerball.toml", vendor_id = 0xF1E0, product_code = 23 }
 
     [assembly]                # optional: the modules without a CAN node come from here
     sequence = "base,pb145,link350,pb145,link350,pb115,pen"
+    modules = "lwa4p_paper"   # optional: the module set (or library) the names are from
+
+A ``[drives]`` entry may say the identity (0x1018 vendor ID, product code) the module's
+drives report, where its profile's device file and the module data do not (a timor
+database has none); see :mod:`~flexauto.backends.can.drive_identity`.
 
 Without ``[drives]`` every module carries a node with the dictionary built in code
 (:mod:`~flexauto.backends.can.od`, identity-only nodes for passive modules); with it the
@@ -40,6 +45,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
+from flexauto.backends.can.drive_identity import DriveEntry, parse_drives
 from flexauto.errors import BackendError
 from flexauto.files import read_toml
 
@@ -84,6 +90,9 @@ class CanConfig:
         error_window_ms: Window of the error-frame burst rule [ms].
         profiles: ``(module name, profile TOML)`` pairs of ``[drives]`` (paths resolved).
         sequence: ``[assembly] sequence``: the declared modules (passive ones have no node).
+        drives: The ``[drives]`` entries (profile, identity where given, config line).
+        modules: ``[assembly] modules``: the module set or library of ``sequence`` (a set
+            name, or a path resolved against the config's folder; empty: ``modules_xml/``).
         source: File the configuration came from (for messages).
     """
 
@@ -105,6 +114,8 @@ class CanConfig:
     error_window_ms: int = 100
     profiles: tuple[tuple[str, str], ...] = ()
     sequence: str = ""
+    drives: tuple[DriveEntry, ...] = ()
+    modules: str = ""
     source: str = "<defaults>"
 
     def __post_init__(self) -> None:
@@ -171,7 +182,8 @@ class CanConfig:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str = "<mapping>") -> CanConfig:
         """From the ``[can]`` table of a TOML file (unknown keys are refused)."""
-        names = {f.name for f in fields(cls)} - {"source", "profiles", "sequence"}
+        names = {f.name for f in fields(cls)} - {"source", "profiles", "sequence", "drives",
+                                                 "modules"}  # fmt: skip
         unknown = sorted(set(values) - names)
         if unknown:
             raise BackendError(
@@ -207,16 +219,22 @@ class CanConfig:
                 f"CAN config {path}: unknown table(s) {extra}; known: can, drives, assembly"
             )
         cfg = cls.from_mapping(data["can"], str(path))
-        drives = data.get("drives", {})
-        if not isinstance(drives, dict) or not all(isinstance(v, str) for v in drives.values()):
-            raise BackendError(
-                f"CAN config {path}: [drives] maps module names to profile TOML paths"
-            )
-        profiles = tuple((m, str((path.parent / f).resolve())) for m, f in drives.items())
+        drives = parse_drives(data.get("drives", {}), path, path.read_text(encoding="utf-8"))
+        profiles = tuple((d.module, d.profile) for d in drives)
         assembly = data.get("assembly", {})
-        if set(assembly) - {"sequence"}:
-            raise BackendError(f"CAN config {path}: [assembly] knows only 'sequence'")
-        return cfg.with_(profiles=profiles, sequence=str(assembly.get("sequence", "")))
+        if set(assembly) - {"sequence", "modules"}:
+            raise BackendError(
+                f"CAN config {path}: [assembly] has {sorted(assembly)}; known: sequence, modules"
+            )
+        modules = str(assembly.get("modules", ""))
+        if modules and (modules.endswith(".toml") or "/" in modules):
+            modules = str((path.parent / modules).resolve())
+        return cfg.with_(
+            profiles=profiles,
+            sequence=str(assembly.get("sequence", "")),
+            drives=drives,
+            modules=modules,
+        )
 
     def with_(self, **changes: Any) -> CanConfig:
         """A copy with some fields changed."""
@@ -226,7 +244,8 @@ class CanConfig:
         """Machine-readable form (for ``run.json``)."""
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         out["node_ids"] = list(self.node_ids)
-        del out["profiles"], out["sequence"]  # [drives] and [assembly], not [can] keys
+        for key in ("profiles", "sequence", "drives", "modules"):
+            del out[key]  # [drives] and [assembly], not [can] keys
         return out
 
     def __repr__(self) -> str:

@@ -9,15 +9,19 @@ by type ID, vendor ID and product code.
 
 With drive profiles (``[drives]`` of the config, real devices) only CiA 301 objects are read:
 0x1000 and 0x1018 (vendor, product, revision, serial) - the vendor's 0x2000.. objects mean
-something else on a PowerBall. Consecutive nodes whose vendor and product code are a joint
-module's make that module (as many nodes as it has drives); the modules without a node
-(base, links, tools without electronics) come from the declared sequence (``[assembly]``).
+something else on a PowerBall. Drives of one kind report one identity whatever module they
+sit in, and a vendor's module database has none, so the declared sequence (``[assembly]``,
+or the robot being run) places the modules: the drive nodes in bus order are its joint
+modules' axes, and each must report the identity expected for its module
+(:mod:`~flexauto.backends.can.drive_identity`); the modules without a node (base, links,
+tools without electronics) come from the declared sequence.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import canopen
 
@@ -25,6 +29,10 @@ from flexauto.assembly.assembly import Assembly
 from flexauto.backends.can.od import DEVICE_TYPE_DRIVE, NodeIdentity, build_od
 from flexauto.errors import BackendError
 from flexauto.modules.library import ModuleLibrary
+
+if TYPE_CHECKING:
+    from flexauto.backends.can.drive_identity import DriveIdentity
+    from flexauto.modules.data import ModuleData
 
 __all__ = [
     "AssemblyMismatch",
@@ -191,65 +199,69 @@ def discover_drives(
 
 
 def modules_from_drives(
-    idents: Sequence[NodeIdentity], library: ModuleLibrary, declared: Sequence[str]
+    idents: Sequence[NodeIdentity],
+    declared: Sequence[ModuleData],
+    expected: Mapping[str, DriveIdentity],
 ) -> tuple[tuple[str, tuple[int, ...]], ...]:
-    """Joint modules from the drives' identities, passive modules from ``declared``.
+    """The declared modules placed on the drives found: the drive nodes in bus order are the
+    joint modules' axes in ``declared`` order, each checked against ``expected`` (see
+    :mod:`~flexauto.backends.can.drive_identity`); modules without drives get no node.
 
     Returns:
         ``((module name, node ids), ...)`` in assembly order; passive modules have no ids.
 
     Raises:
-        BackendError: A node matches no joint module, a module's drives are incomplete.
-        AssemblyMismatch: The drives found are not the declared sequence's joint modules.
+        AssemblyMismatch: A node reports another identity than its module's drives, or the
+            bus has fewer or more drives than the declared joint modules; drives not enabled.
     """
-    found: list[tuple[str, tuple[int, ...]]] = []
-    k = 0
-    while k < len(idents):
-        ident = idents[k]
-        name = _match_drive(ident, library)
-        n = len(library[name].active_joints)
-        group = idents[k : k + n]
-        if len(group) < n or any(
-            (g.vendor_id, g.product_code) != (ident.vendor_id, ident.product_code) for g in group
-        ):
-            raise BackendError(
-                f"module {name} at node {ident.node_id} has {n} drives but the next nodes are "
-                f"{[g.node_id for g in group]} with other identities"
-            )
-        found.append((name, tuple(g.node_id for g in group)))
-        k += n
+    sequence = ",".join(m.name for m in declared)
+    need = sum(len(m.active_joints) for m in declared)
+    found = ", ".join(str(i.node_id) for i in idents)
     out: list[tuple[str, tuple[int, ...]]] = []
-    drives = iter(found)
-    for name in declared:
-        if not library[name].active_joints:
-            out.append((name, ()))
-            continue
-        got = next(drives, None)
-        if got is None or got[0] != name:
+    k = 0
+    for pos, m in enumerate(declared):
+        n = len(m.active_joints)
+        group = tuple(idents[k : k + n])
+        if len(group) < n:
             raise AssemblyMismatch(
-                f"the drives on the bus ({', '.join(m for m, _ in found)}) are not the joint "
-                f"modules of the declared sequence {','.join(declared)}: expected {name}, found "
-                f"{got[0] if got else '(nothing)'}; drives not enabled"
+                f"the bus has {len(idents)} drive nodes ({found or 'none'}), the declared "
+                f"sequence {sequence} {need} (module {m.label} at position {pos} has no node "
+                f"for axis {len(group) + 1} of {n}); drives not enabled"
             )
-        out.append(got)
-    rest = [m for m, _ in drives]
-    if rest:
+        exp = expected.get(m.name)
+        for axis, ident in enumerate(group):
+            if exp is not None and not exp.matches(ident):
+                raise AssemblyMismatch(_wrong_drive(ident, m, pos, axis, sequence, exp, expected))
+        out.append((m.name, tuple(i.node_id for i in group)))
+        k += n
+    if k < len(idents):
+        rest = ", ".join(str(i.node_id) for i in idents[k:])
         raise AssemblyMismatch(
-            f"more drives on the bus than the declared sequence {','.join(declared)} has: "
-            f"{rest}; drives not enabled"
+            f"the bus has {len(idents)} drive nodes, the declared sequence {sequence} {need}: "
+            f"nodes {rest} belong to no module of it; drives not enabled"
         )
     return tuple(out)
 
 
-def _match_drive(ident: NodeIdentity, library: ModuleLibrary) -> str:
-    for name in library:
-        m = library[name]
-        if m.active_joints and (m.identity.vendor_id, m.identity.product_code) == (
-            ident.vendor_id,
-            ident.product_code,
-        ):
-            return name
-    raise BackendError(
+def _wrong_drive(
+    ident: NodeIdentity,
+    module: ModuleData,
+    pos: int,
+    axis: int,
+    sequence: str,
+    exp: DriveIdentity,
+    expected: Mapping[str, DriveIdentity],
+) -> str:
+    """The message of a drive node whose identity is not its module's."""
+    others = [
+        e.module
+        for name, e in expected.items()
+        if name != module.name and e.known and e.matches(ident)
+    ]
+    hint = f"; that is what the drives of {' and '.join(others)} report" if others else ""
+    return (
         f"node {ident.node_id} reports vendor 0x{ident.vendor_id:X}, product "
-        f"{ident.product_code} (0x1018), which no joint module of the library has"
+        f"0x{ident.product_code:X} (0x1018), but the declared sequence {sequence} puts axis "
+        f"{axis + 1} of module {module.label} (position {pos}) there, whose drives report "
+        f"{exp.text()} (from {exp.source}; {exp.line}){hint}; drives not enabled"
     )

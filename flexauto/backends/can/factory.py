@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 import can
@@ -19,6 +20,7 @@ from flexauto.backends.can.discovery import (
     modules_from_drives,
     modules_from_nodes,
 )
+from flexauto.backends.can.drive_identity import DriveIdentity, drive_identities
 from flexauto.backends.can.inject import Injection, parse_injections
 from flexauto.backends.can.layout import BusNode, bus_layout
 from flexauto.backends.can.od import NodeIdentity
@@ -30,13 +32,16 @@ from flexauto.modules.library import ModuleLibrary
 
 if TYPE_CHECKING:
     from flexauto.backends.mujoco_plant import PlantOptions
+    from flexauto.modules.data import ModuleData
 
 __all__ = [
     "HARDWARE_REFUSAL",
     "HARDWARE_SPEED_SCALE",
     "can_plant_factory",
     "check_injections",
+    "declared_library",
     "discover_bus",
+    "expected_identities",
     "make_can_plant",
     "make_twin",
     "probe_interface",
@@ -64,9 +69,10 @@ def make_twin(
     """
     if plant is None:
         from flexauto.assembly.mjcf import build_mjmodel
-        from flexauto.backends.mujoco_plant import MujocoPlant
+        from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
 
-        plant = MujocoPlant(build_mjmodel(assembly), assembly)
+        options = PlantOptions(control_period=config.period)
+        plant = MujocoPlant(build_mjmodel(assembly), assembly, options)
     if abs(plant.control_period - config.period) > 1e-12:
         raise BackendError(
             f"twin plant period {plant.control_period} s differs from the CAN rate "
@@ -82,9 +88,34 @@ def make_twin(
 
 
 def twin_layout(assembly: Assembly, config: CanConfig) -> tuple[BusNode, ...]:
-    """The bus nodes of ``assembly`` under ``config`` (drive profiles where it names them)."""
-    profiles = load_profiles(config.profiles) if config.uses_profiles else None
-    return bus_layout(assembly, config.node_ids, profiles, source=config.source)
+    """The bus nodes of ``assembly`` under ``config`` (drive profiles where it names them,
+    their drives reporting the identity the config expects of them)."""
+    if not config.uses_profiles:
+        return bus_layout(assembly, config.node_ids, source=config.source)
+    profiles = load_profiles(config.profiles)
+    identities = drive_identities(assembly.modules, profiles, config.drives)
+    return bus_layout(assembly, config.node_ids, profiles, config.source, identities)
+
+
+def expected_identities(
+    modules: Iterable[ModuleData], config: CanConfig
+) -> dict[str, DriveIdentity]:
+    """The identity ``config`` expects of each joint module's drives (empty: no ``[drives]``)."""
+    if not config.uses_profiles:
+        return {}
+    return drive_identities(modules, load_profiles(config.profiles), config.drives)
+
+
+def declared_library(config: CanConfig) -> ModuleLibrary:
+    """The library of the config's declared sequence: ``[assembly] modules`` (a module set
+    name or file, or a library path), else the shipped ``modules_xml/``."""
+    if not config.modules:
+        return ModuleLibrary.from_folder()
+    if config.modules.endswith(".json") or Path(config.modules).is_dir():
+        return ModuleLibrary.load(config.modules)
+    from flexauto.modules.sets import ModuleSet
+
+    return ModuleSet.load(config.modules).library
 
 
 def probe_interface(config: CanConfig) -> None:
@@ -256,7 +287,8 @@ def discover_bus(
         backend: ``can-twin`` (a twin of ``twin_assembly`` answers) or ``can``.
         twin_assembly: The modules the twin simulates (required for ``can-twin``).
         hardware: Required for ``backend="can"``.
-        library: Module library to match identities against.
+        library: Module library of the declared sequence (default: the config's
+            ``[assembly] modules``, else ``modules_xml/``).
 
     Returns:
         The discovered assembly, the identities in bus order and the module grouping.
@@ -269,7 +301,7 @@ def discover_bus(
             raise BackendError("discovery on the twin needs the twin's assembly (--sequence)")
         twin = make_twin(twin_assembly, config)
         twin.start_thread()
-    lib = library or ModuleLibrary.from_folder()
+    lib = library or declared_library(config)
     network = FastNetwork()
     try:
         connect_network(network, config)
@@ -281,7 +313,8 @@ def discover_bus(
                     "modules without a CAN node"
                 )
             idents = discover_drives(network, config.node_ids, config.sdo_timeout)
-            modules = modules_from_drives(idents, lib, declared.split(","))
+            plan = [lib[name] for name in declared.split(",")]
+            modules = modules_from_drives(idents, plan, expected_identities(plan, config))
         else:
             idents = discover(network, config.node_ids, config.sdo_timeout)
             modules = modules_from_nodes(idents, lib)

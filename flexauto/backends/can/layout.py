@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.can.busload import BusLoad
 from flexauto.backends.can.config import CanConfig
+from flexauto.backends.can.drive_identity import DriveIdentity, profile_for
 from flexauto.backends.can.od import DEVICE_TYPE_DRIVE, NodeIdentity
 from flexauto.backends.can.pdo import (
     RPDO_CSP,
@@ -116,6 +117,7 @@ def bus_layout(
     node_ids: Sequence[int] = (),
     profiles: Mapping[str, DriveProfile] | None = None,
     source: str = "",
+    identities: Mapping[str, DriveIdentity] | None = None,
 ) -> tuple[BusNode, ...]:
     """The nodes of ``assembly`` in bus order (base first).
 
@@ -126,6 +128,9 @@ def bus_layout(
         profiles: Module name -> drive profile (``[drives]``): then each actuated joint of
             those modules is one node as its device file describes it, and modules without
             actuated joints have no node (as on a real LWA-4P).
+        identities: Module name -> the identity its drives report (with ``profiles``;
+            :func:`~flexauto.backends.can.drive_identity.drive_identities`); default and
+            other modules: the module data's.
 
     Raises:
         BackendError: ``node_ids`` has fewer entries than the assembly has nodes, or a
@@ -143,8 +148,10 @@ def bus_layout(
     out: list[BusNode] = []
     for node_id, planned in zip(ids, plan, strict=False):
         k = planned[0]
-        profile = profiles.get(assembly.modules[k].name) if profiles is not None else None
-        out += _node_axes(assembly, node_id, planned, profile, joint_index)
+        module = assembly.modules[k]
+        profile = profile_for(module, profiles) if profiles is not None else None
+        expected = (identities or {}).get(module.name) if profile is not None else None
+        out += _node_axes(assembly, node_id, planned, profile, joint_index, expected)
     return tuple(out)
 
 
@@ -161,7 +168,7 @@ def _node_plan(
     for k, module in enumerate(assembly.modules):
         n = len(module.active_joints)
         if profiles is not None:
-            if n and module.name not in profiles:
+            if n and profile_for(module, profiles) is None:
                 raise BackendError(
                     f"{source or 'CAN config'}: module {module.label} (position {k} of "
                     f"{assembly.sequence!r}) has drives but no drive profile; add "
@@ -182,16 +189,21 @@ def _node_axes(
     planned: _Planned,
     profile: DriveProfile | None,
     joint_index: Mapping[str, int],
+    expected: DriveIdentity | None = None,
 ) -> list[BusNode]:
-    """The BusNodes of one planned node: one per axis it serves, one if identity-only."""
+    """The BusNodes of one planned node: one per axis it serves, one if identity-only;
+    ``expected``: the identity its drives report (default: the module data's)."""
     k, axis, count, served = planned
     module = assembly.modules[k]
     ident = module.identity
+    vendor, product = (
+        expected.reported() if expected is not None else (ident.vendor_id, ident.product_code)
+    )
     nid = NodeIdentity(
         node_id=node_id,
         device_type=DEVICE_TYPE_DRIVE if count else 0,
-        vendor_id=ident.vendor_id,
-        product_code=ident.product_code,
+        vendor_id=vendor,
+        product_code=product,
         revision=1,
         serial=SERIAL_BASE + (k if profile is None else 0x100 * k + axis),
         type_id=ident.type_id,

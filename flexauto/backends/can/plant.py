@@ -53,6 +53,7 @@ from flexauto.backends.can.discovery import (
     modules_from_drives,
     modules_from_nodes,
 )
+from flexauto.backends.can.drive_identity import drive_identities
 from flexauto.backends.can.inject import Injection
 from flexauto.backends.can.layout import (
     AxisLimits,
@@ -129,7 +130,10 @@ class CanPlant(Plant):
         self.assembly, self.config, self.twin = assembly, config, twin
         self.realtime = realtime or twin is None
         profiles = load_profiles(config.profiles) if config.uses_profiles else None
-        self.nodes = bus_layout(assembly, config.node_ids, profiles, source=config.source)
+        self.expected = (  # what each joint module's drives must report (0x1018)
+            drive_identities(assembly.modules, profiles, config.drives) if profiles else {}
+        )
+        self.nodes = bus_layout(assembly, config.node_ids, profiles, config.source, self.expected)
         self.drives = tuple(n for n in self.nodes if n.is_drive)
         self.mode = chosen_mode(self.drives, config.mode_number, config.source)
         self.plans = self._check_objects(self.mode)  # before any bus traffic
@@ -158,7 +162,9 @@ class CanPlant(Plant):
                 self.discovered = modules_from_nodes(self.identities, lib)
             else:
                 self.identities = discover_drives(self.network, node_ids, config.sdo_timeout)
-                self.discovered = modules_from_drives(self.identities, lib, assembly.names)
+                self.discovered = modules_from_drives(
+                    self.identities, assembly.modules, self.expected
+                )
             check_plan(assembly, [name for name, _ in self.discovered])
             self.enabled = False
             self.remotes = self._remotes()
@@ -431,6 +437,10 @@ class CanPlant(Plant):
             ),
             "profiles": {str(d.node_id): d.profile.where() for d in self.drives if d.profile},
             "drives": dict(self.config.profiles),
+            "drive_identity": {
+                name: {"expected": e.text(), "from": e.source, "line": e.line}
+                for name, e in self.expected.items()
+            },
             "declared_sequence": self.config.sequence,
             "skipped_objects": self.skipped,
         }

@@ -13,6 +13,12 @@ modes (``0x6502``). The profile TOML says what the file cannot::
     supported_modes = [2, 6, 7]           # only where the file leaves 0x6502 without a value
     comm_loss = "fault"                   # the device's own reaction to a lost master where the
                                           # file has no 0x6007: fault | quick-stop | none
+    # vendor_id = 0x...                   # 0x1018:1 / :2 the device reports, only where the
+    # product_code = 0x...                # file leaves them blank (as this DCF does)
+
+The identity a drive of this kind reports (``vendor_id``, ``product_code``) comes from the
+profile's keys, else the file's ``[DeviceInfo]`` ``VendorNumber`` / ``ProductNumber``, else
+its 0x1018 default values; None where none of them says (SCHUNK's PRL120 DCF gives none).
 
 Torques are per mille of the rated torque (0x6076 where present); the joint's rated torque
 comes from the module data, so the gear cancels for torques.
@@ -68,6 +74,8 @@ _KEYS = {
     "gear",
     "supported_modes",
     "comm_loss",
+    "vendor_id",
+    "product_code",
 }
 
 
@@ -101,6 +109,9 @@ class DriveProfile:
         n_tpdo: Transmit PDOs the device has.
         comm_loss: The device's reaction to a lost master where it has no 0x6007.
         source: The profile TOML (or ``<builtin>``).
+        vendor_id: 0x1018:1 the device reports (None: neither profile nor file says).
+        product_code: 0x1018:2 the device reports (None: neither profile nor file says).
+        identity_from: Where ``vendor_id`` / ``product_code`` came from (for messages).
     """
 
     name: str
@@ -113,6 +124,9 @@ class DriveProfile:
     n_tpdo: int
     comm_loss: CommLoss = "fault"
     source: str = "<mapping>"
+    vendor_id: int | None = None
+    product_code: int | None = None
+    identity_from: str = ""
     _od: odm.ObjectDictionary = field(default=None, repr=False)  # type: ignore[assignment]
 
     @classmethod
@@ -137,6 +151,7 @@ class DriveProfile:
         info = od.device_information
         n_rpdo = info.nr_of_RXPDO or sum(1 for k in range(512) if 0x1400 + k in od)
         n_tpdo = info.nr_of_TXPDO or sum(1 for k in range(512) if 0x1800 + k in od)
+        vendor, product, said = _identity(values, where, od, path)
         return cls(
             str(values.get("name", path.stem)),
             path,
@@ -148,6 +163,9 @@ class DriveProfile:
             int(n_tpdo),
             comm,  # type: ignore[arg-type]
             source,
+            vendor,
+            product,
+            said,
             od,
         )
 
@@ -253,11 +271,44 @@ def _supported_bits(
     return bits
 
 
-def _default_int(od: odm.ObjectDictionary, index: int) -> int | None:
+def _identity(
+    values: dict[str, Any], where: str, od: odm.ObjectDictionary, path: Path
+) -> tuple[int | None, int | None, str]:
+    """``(vendor ID, product code, where they came from)``: the profile's ``vendor_id`` /
+    ``product_code``, else the file's ``[DeviceInfo]``, else its 0x1018:1 / :2 defaults."""
+    info = od.device_information
+    out: list[int | None] = []
+    said: list[str] = []
+    for key, sub, number in (
+        ("vendor_id", 1, info.vendor_number),
+        ("product_code", 2, info.product_number),
+    ):
+        if key in values:
+            v = values[key]
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 0xFFFF_FFFF:
+                raise BackendError(f"{where}: {key} = {v!r} must be an integer in 0..0xFFFFFFFF")
+            out.append(v)
+            said.append(f"{key} of {Path(where.removeprefix('drive profile ')).name}")
+        elif number is not None:
+            out.append(int(number))
+            said.append(f"{'VendorNumber' if sub == 1 else 'ProductNumber'} of {path.name}")
+        else:
+            value = _default_int(od, 0x1018, sub)
+            out.append(value)
+            if value is not None:
+                said.append(f"0x1018:{sub} default of {path.name}")
+    return out[0], out[1], ", ".join(dict.fromkeys(said))
+
+
+def _default_int(od: odm.ObjectDictionary, index: int, sub: int = 0) -> int | None:
     if index not in od:
         return None
     obj = od[index]
     if not isinstance(obj, odm.ODVariable):
+        if sub not in obj:
+            return None
+        obj = obj[sub]
+    elif sub:
         return None
     value = obj.value if obj.value is not None else obj.default
     return None if value is None else int(value)

@@ -1,0 +1,222 @@
+"""Which CAN drive sits in which joint module: the identity (0x1018) a config's [drives],
+the drive profile and the module data expect, the declared sequence placing the modules of
+a vendor's database (the IMPROV kit, which carries no CAN identity) on the drives found, and
+the refusals that name the node, the identity expected and found, and the config line."""
+
+from __future__ import annotations
+
+import uuid
+from pathlib import Path
+
+import pytest
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.backends.can import AssemblyMismatch, CanConfig, make_can_plant
+from flexauto.backends.can.discovery import modules_from_drives
+from flexauto.backends.can.drive_identity import DriveIdentity
+from flexauto.backends.can.factory import discover_bus, expected_identities
+from flexauto.backends.can.od import DEVICE_TYPE_DRIVE, NodeIdentity
+from flexauto.backends.can.profile import DriveProfile
+from flexauto.cli import main
+from flexauto.errors import BackendError
+from flexauto.modules.sets import ModuleSet
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = REPO / "configs"
+IMPROV = CONFIGS / "improv_powerball.toml"
+KIT = "1,21,4,22,5,23,6,8,14,29,15,12,pen"  # the IMPROV door best (PB21, PB22, PB23, PB24)
+SWAPPED = "1,22,4,21,5,23,6,8,14,29,15,12,pen"  # PB22 where the plan has PB21
+# test values: vendor 0x9A is Elmo's (its EDS), the product codes are made up for the test
+WITH_IDS = {
+    "21": '21 = { profile = "profiles/powerball.toml", vendor_id = 0x9A, product_code = 0x21 }',
+    "22": '22 = { profile = "profiles/powerball.toml", vendor_id = 0x9A, product_code = 0x22 }',
+}
+
+
+@pytest.fixture(scope="module")
+def kit() -> ModuleSet:
+    return ModuleSet.load("improv_kit")
+
+
+def _config_file(folder: Path, lines: dict[str, str] | None = None) -> Path:
+    """A copy of the shipped IMPROV config on a channel of its own, [drives] lines replaced."""
+    text = IMPROV.read_text().replace('"flexauto-improv"', f'"id-{uuid.uuid4().hex[:8]}"')
+    out = []
+    for line in text.splitlines():
+        key = line.split("=")[0].strip()
+        out.append((lines or {}).get(key, line) if "profiles/" in line else line)
+    (folder / "profiles").symlink_to(CONFIGS / "profiles")
+    path = folder / "improv.toml"
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def _line(path: Path, key: str) -> str:
+    n, text = next(
+        (n, t) for n, t in enumerate(path.read_text().splitlines(), 1) if t.startswith(f"{key} =")
+    )
+    return f"{path} line {n}: {text.split('#')[0].strip()}"
+
+
+def test_the_device_file_or_the_profile_says_what_identity_a_drive_reports(tmp_path: Path) -> None:
+    elmo = DriveProfile.load(CONFIGS / "profiles" / "elmo_gold.toml")
+    assert (elmo.vendor_id, elmo.product_code) == (0x9A, 0x30923)  # Elmo's [DeviceInfo]
+    assert "VendorNumber of Elmo.dcf" in elmo.identity_from
+    pb = DriveProfile.load(CONFIGS / "profiles" / "powerball.toml")
+    assert (pb.vendor_id, pb.product_code) == (None, None)  # SCHUNK's DCF leaves 0x1018 blank
+    (tmp_path / "devices").symlink_to(CONFIGS / "devices")
+    (tmp_path / "p").mkdir()
+    own = tmp_path / "p" / "own.toml"
+    own.write_text(
+        '[profile]\nfile = "../devices/Schunk_0_63.dcf"\nvendor_id = 0x1234\nproduct_code = 7\n'
+    )
+    p = DriveProfile.load(own)
+    assert (p.vendor_id, p.product_code) == (
+        0x1234,
+        7,
+    ) and "vendor_id of own.toml" in p.identity_from
+    for bad in ("-1", '"0x12"', "true", "0x100000000"):
+        own.write_text(f'[profile]\nfile = "../devices/Schunk_0_63.dcf"\nvendor_id = {bad}\n')
+        with pytest.raises(
+            BackendError, match=r"vendor_id = .* must be an integer in 0\.\.0xFFFFFFFF"
+        ):
+            DriveProfile.load(own)
+
+
+def test_drives_entries_give_identity_and_line(tmp_path: Path, kit: ModuleSet) -> None:
+    path = _config_file(tmp_path, WITH_IDS)
+    cfg = CanConfig.load(path)
+    assert cfg.modules == "improv_kit" and cfg.sequence == KIT
+    entry = next(d for d in cfg.drives if d.module == "21")
+    assert (entry.vendor_id, entry.product_code) == (0x9A, 0x21)
+    assert entry.line == _line(path, "21") and "product_code = 0x21" in entry.line
+    assert dict(cfg.profiles)["21"] == str((CONFIGS / "profiles" / "powerball.toml").resolve())
+    modules = Assembly.from_string(KIT, kit.library).modules
+    expected = expected_identities(modules, cfg)
+    assert set(expected) == {"21", "22", "23", "29"}
+    assert (expected["21"].vendor_id, expected["21"].product_code) == (0x9A, 0x21)
+    assert (
+        expected["21"].source == "[drives]" and expected["21"].text() == "vendor 0x9A, product 0x21"
+    )
+    assert not expected["23"].known and expected["23"].text() == "vendor any, product any"
+
+
+@pytest.mark.parametrize(
+    ("line", "words"),
+    [
+        ("21 = 5", "accepted: a profile TOML path, or { profile ="),
+        ('21 = { profile = "profiles/powerball.toml", colour = 1 }', "unknown key(s) ['colour']"),
+        (
+            '21 = { profile = "profiles/powerball.toml", product_code = -3 }',
+            "accepted: an integer in 0..0xFFFFFFFF",
+        ),
+        ("21 = { vendor_id = 3 }", "accepted: a profile TOML path"),
+    ],
+)
+def test_bad_drives_entries_are_refused_naming_the_line(
+    tmp_path: Path, line: str, words: str
+) -> None:
+    path = _config_file(tmp_path, {"21": line})
+    with pytest.raises(BackendError) as err:
+        CanConfig.load(path)
+    assert words in str(err.value) and f"{path} line 34" in str(err.value), err.value
+
+
+def test_the_improv_best_is_discovered_on_its_twin(kit: ModuleSet, tmp_path: Path) -> None:
+    """The kit carries no CAN identity: the declared sequence places PB21..PB24 on the eight
+    PowerBall nodes in bus order (was: 'vendor 0x0 ... no joint module of the library', or
+    the four modules all found as PB21)."""
+    cfg = CanConfig.load(_config_file(tmp_path))
+    twin = Assembly.from_string(KIT, kit.library)
+    assembly, idents, modules = discover_bus(cfg, twin_assembly=twin)
+    assert assembly.sequence == KIT and [i.node_id for i in idents] == list(range(3, 11))
+    drives = [(m, ids) for m, ids in modules if ids]
+    assert drives == [("21", (3, 4)), ("22", (5, 6)), ("23", (7, 8)), ("29", (9, 10))]
+
+
+def test_a_drive_that_reports_another_identity_is_refused_naming_node_and_line(
+    kit: ModuleSet, tmp_path: Path
+) -> None:
+    path = _config_file(tmp_path, WITH_IDS)
+    cfg = CanConfig.load(path)
+    plan = Assembly.from_string(KIT, kit.library)
+    other = Assembly.from_string(SWAPPED, kit.library)  # the twin's first module is PB22
+    assert cfg.period == pytest.approx(0.0025)  # 8 axes: 400 Hz (75.8 % of 1 Mbit/s)
+    with pytest.raises(AssemblyMismatch) as err:
+        make_can_plant(plan, cfg, twin_assembly=other, library=kit.library)
+    text = str(err.value)
+    assert text.startswith("node 3 reports vendor 0x9A, product 0x22 (0x1018)"), text
+    assert "puts axis 1 of module 21 (PB21) (position 1) there" in text
+    assert f"report vendor 0x9A, product 0x21 (from [drives]; {_line(path, '21')})" in text
+    assert text.endswith("that is what the drives of 22 (PB22) report; drives not enabled")
+
+
+def _ident(node: int, vendor: int = 0, product: int = 0) -> NodeIdentity:
+    return NodeIdentity(node, DEVICE_TYPE_DRIVE, vendor, product, 1, node, 0, 0, 0)
+
+
+def test_the_drive_count_must_be_the_declared_joint_modules(kit: ModuleSet) -> None:
+    modules = Assembly.from_string(KIT, kit.library).modules
+    unknown = {
+        name: DriveIdentity(name, None, None, "nothing gives it", f"[drives] {name}")
+        for name in ("21", "22", "23", "29")
+    }
+    eight = [_ident(n, 7, 9) for n in range(3, 11)]  # any identity: nothing to check it by
+    got = modules_from_drives(eight, modules, unknown)
+    assert [m for m, _ in got] == KIT.split(",") and got[9] == ("29", (9, 10))
+    with pytest.raises(AssemblyMismatch) as err:
+        modules_from_drives(eight[:6], modules, unknown)
+    assert str(err.value) == (
+        f"the bus has 6 drive nodes (3, 4, 5, 6, 7, 8), the declared sequence {KIT} 8 (module "
+        "29 (PB24) at position 9 has no node for axis 1 of 2); drives not enabled"
+    )
+    with pytest.raises(AssemblyMismatch, match=r"nodes 11, 12 belong to no module of it"):
+        modules_from_drives([*eight, _ident(11), _ident(12)], modules, unknown)
+
+
+def test_discover_the_improv_kit_says_what_is_not_checked_and_how(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _config_file(tmp_path)
+    assert main(["discover", "--config", str(path), "--sequence", KIT]) == 0
+    out = capsys.readouterr().out
+    assert f"discovered {KIT}" in out and "(8 DOF, 8 nodes on virtual:" in out
+    assert "identity NOT checked for 21 (PB21), 22 (PB22), 23 (PB23), 29 (PB24)" in out
+    want = _line(path, "21") + ' = { profile = "profiles/powerball.toml", vendor_id = 0x0,'
+    assert want.replace(': 21 = "profiles/powerball.toml" =', ": 21 =") in out, out
+    assert "bus load 75.8 % of 1000 kbit/s: 8 axes at 400 Hz" in out and "(fits)" in out
+
+
+def test_discover_with_identities_checks_them_and_refuses_the_wrong_drive_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _config_file(tmp_path, WITH_IDS)
+    assert main(["discover", "--config", str(path), "--sequence", KIT]) == 0
+    out = capsys.readouterr().out
+    assert "drives of 21 (PB21): vendor 0x9A, product 0x21 (from [drives]), as expected" in out
+    assert "identity NOT checked for 23 (PB23), 29 (PB24)" in out
+    assert main(["discover", "--config", str(path), "--sequence", SWAPPED]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "node 3 reports vendor 0x9A, product 0x22 (0x1018)" in err
+    assert _line(path, "21") in err and "module 21 (PB21)" in err
+
+
+def test_run_dry_run_of_the_improv_best_on_its_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    robot = tmp_path / "kit"
+    assert (
+        main(["assemble", "--modules", "improv_kit", "--sequence", KIT, "--out", str(robot)]) == 0
+    )
+    path = _config_file(tmp_path)
+    traj = REPO / "tests" / "fixtures" / "control" / "door_traj.npz"
+    argv = ["run", "--robot", str(robot), "--task", str(traj), "--scene", "door", "--out",
+            str(tmp_path / "run"), "--backend", "can-twin", "--config", str(path), "--dry-run",
+            "--timing", "task"]  # fmt: skip
+    capsys.readouterr()
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert f"dry run: discovered {KIT}" in out
+    assert "would enable nodes [3, 4, 5, 6, 7, 8, 9, 10] in mode 7 (interpolated position)" in out
+    assert "bus load 75.8 %" in out and "nothing was enabled" in out
