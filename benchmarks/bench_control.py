@@ -17,7 +17,9 @@ the MuJoCo plant, headless. Per run:
   called bare: the SVD gets the Jacobian's arm columns as a view (LAPACK's wrapper copies
   them into its own Fortran buffer), no copy or index of ours in the timed span;
 - **closed loop**: simulated time / wall time of the whole loop (start-up IK, point-to-point,
-  tracking), controller + plant;
+  tracking), controller + plant, in its own run right after each of the runs above, nothing
+  timed per tick (those runs' own figure, with their per-tick clocks and records, is printed
+  beside it); MuJoCo's stage timers stopped as ``run_loop`` stops them (``plant.running()``);
 - **run_task**: ``run_task``'s own ``run.json`` timing: the logged loop's real-time factor
   (start-up, task and settling; wall and loop-thread CPU) beside this benchmark's unlogged
   loop, the whole call's (set-up, start-up planning and press calibration before the loop,
@@ -45,6 +47,7 @@ import gc
 import os
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 import mujoco
@@ -105,7 +108,7 @@ def closed_loop(
     floor_every: int = 0,
     work: int = 0,
 ) -> dict[str, object]:
-    """One door run: tick times while tracking, the states seen, plant and wall time; with
+    """One door run: tick times while tracking, plant and wall time; with
     ``plain`` also the tick of the plain transcription of the law (tests/reference_law.py)
     stepped on the same measurements; with ``inline_floor`` also the library floor timed on
     each tracking tick's state right after the tick, inside the loop (so under the same cache
@@ -114,7 +117,12 @@ def closed_loop(
     tracking ticks' states right after them (so at the same moment's load as those ticks;
     these bursts' time is taken out of the run's wall and CPU time). With ``inline_floor``
     a fixed workload (``busy(work)``) is timed after the floor too: the reference for the
-    tick's spread (what the host does to any fixed work in the same loop)."""
+    tick's spread (what the host does to any fixed work in the same loop).
+
+    The per-tick records go into arrays allocated before the loop and only the last
+    ``floor_every`` states are kept (as ``run_loop`` logs into preallocated columns): a
+    record that grew by every tick's arrays would make the run's memory grow, and the
+    ticks' own arrays then come from fresh memory instead of the free lists."""
     ctl, plant = door_setup()
     law = None
     if plain:
@@ -123,9 +131,12 @@ def closed_loop(
 
         law = ReferenceController(ctl.arm, ctl.reference, ctl.gains, ctl.wrench_tcp, ctl.ik_seed)
     bare = Floor(ctl) if inline_floor or floor_every else None
-    ticks, cpu, states, plain_ticks, inline, starts, gcs = [], [], [], [], [], [], []
-    fixed: list[float] = []  # busy(work) per tracking tick, thread CPU [s] (inline runs)
-    hot: list[tuple[float, float]] = []  # the floor's bursts: (wall, thread CPU) per state
+    cap = len(ctl.reference) + 1  # tracking ticks at most
+    ticks, cpu, starts, gcs = np.empty(cap), np.empty(cap), np.empty(cap), np.empty(cap, int)
+    plain_ticks, inline, fixed = np.empty(cap), np.empty(cap), np.empty(cap)  # fixed: busy(work)
+    states: deque[tuple[np.ndarray, ...]] = deque(maxlen=max(floor_every, 1))
+    hot = np.empty((cap, 2))  # the floor's bursts: (wall, thread CPU) per state
+    n_hot = 0
     left_out = [0.0, 0.0]  # the bursts' wall and process CPU time [s]
     collections = [0]  # garbage collections started so far (a callback counts them)
 
@@ -133,49 +144,69 @@ def closed_loop(
         collections[0] += phase == "start"
 
     gc.callbacks.append(count)
-    running = plant.running()  # as run_loop steps it: MuJoCo's stage timers stopped
-    running.__enter__()
-    wall0, cpu0 = time.perf_counter(), time.process_time()
-    while True:
-        s = plant.read()
-        n_gc = collections[0]
-        c0, u0 = time.perf_counter(), time.thread_time()
-        cmd = ctl.step(s.q, s.qd)
-        c1, u1 = time.perf_counter(), time.thread_time()
-        if law is not None:
-            c2 = time.perf_counter()
-            law.step(np.array(s.q), np.array(s.qd))
+    n = 0  # tracking ticks
+    with plant.running():  # as run_loop steps it: MuJoCo's stage timers stopped
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        while True:
+            s = plant.read()
+            n_gc = collections[0]
+            c0, u0 = time.perf_counter(), time.thread_time()
+            cmd = ctl.step(s.q, s.qd)
+            c1, u1 = time.perf_counter(), time.thread_time()
+            if law is not None:
+                c2 = time.perf_counter()
+                law.step(np.array(s.q), np.array(s.qd))
+                if cmd.phase == 2:
+                    plain_ticks[n] = time.perf_counter() - c2
             if cmd.phase == 2:
-                plain_ticks.append(time.perf_counter() - c2)
-        if cmd.phase == 2:
-            ticks.append(c1 - c0)
-            cpu.append(u1 - u0)
-            starts.append(c0 - wall0)
-            gcs.append(collections[0] - n_gc)
-            states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
-            if bare is not None and inline_floor:
-                inline.append(bare(*states[-1])[0])
-                w0 = time.thread_time()
-                busy(work)
-                fixed.append(time.thread_time() - w0)
-            if bare is not None and floor_every and len(states) % floor_every == 0:
-                b0, p0 = time.perf_counter(), time.process_time()
-                hot.extend(bare(*state) for state in states[-floor_every:])
-                left_out[0] += time.perf_counter() - b0
-                left_out[1] += time.process_time() - p0
-        plant.apply(cmd.tau)
-        plant.advance()
-        if cmd.ref_index >= len(ctl.reference) - 1:
-            break
-    wall = time.perf_counter() - wall0 - left_out[0]
-    cpu_all = time.process_time() - cpu0 - left_out[1]
-    running.__exit__(None, None, None)
+                ticks[n], cpu[n], starts[n] = c1 - c0, u1 - u0, c0 - wall0
+                gcs[n] = collections[0] - n_gc
+                states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
+                if bare is not None and inline_floor:
+                    inline[n] = bare(*states[-1])[0]
+                    w0 = time.thread_time()
+                    busy(work)
+                    fixed[n] = time.thread_time() - w0
+                n += 1
+                if bare is not None and floor_every and n % floor_every == 0:
+                    b0, p0 = time.perf_counter(), time.process_time()
+                    for state in states:
+                        hot[n_hot] = bare(*state)
+                        n_hot += 1
+                    left_out[0] += time.perf_counter() - b0
+                    left_out[1] += time.process_time() - p0
+            plant.apply(cmd.tau)
+            plant.advance()
+            if cmd.ref_index >= len(ctl.reference) - 1:
+                break
+        wall = time.perf_counter() - wall0 - left_out[0]
+        cpu_all = time.process_time() - cpu0 - left_out[1]
     gc.callbacks.remove(count)
-    return {"ticks": np.array(ticks), "cpu": np.array(cpu), "states": states,
-            "starts": np.array(starts), "gc": np.array(gcs), "hot_floor": np.array(hot),
-            "plain": np.array(plain_ticks), "inline_floor": np.array(inline),
-            "fixed": np.array(fixed),
+    return {"ticks": ticks[:n], "cpu": cpu[:n], "starts": starts[:n], "gc": gcs[:n],
+            "hot_floor": hot[:n_hot], "plain": plain_ticks[:n] if law else plain_ticks[:0],
+            "inline_floor": inline[:n] if inline_floor else inline[:0],
+            "fixed": fixed[:n] if inline_floor else fixed[:0],
             "sim": plant.time, "wall": wall, "cpu_all": cpu_all, "ctl": ctl}  # fmt: skip
+
+
+def plain_loop() -> dict[str, float]:
+    """One door run of the loop alone (read, step, apply, advance under ``plant.running()``:
+    what ``run_loop`` does without its log), nothing timed per tick: simulated time over the
+    loop's wall and thread CPU time."""
+    ctl, plant = door_setup()
+    read, step, apply, advance = plant.read, ctl.step, plant.apply, plant.advance
+    last = len(ctl.reference) - 1
+    with plant.running():
+        wall0, cpu0 = time.perf_counter(), time.thread_time()
+        while True:
+            s = read()
+            cmd = step(s.q, s.qd)
+            apply(cmd.tau)
+            advance()
+            if cmd.ref_index >= last:
+                break
+        wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
+    return {"rtf": plant.time / wall, "rtf_cpu": plant.time / cpu}
 
 
 class Floor:
@@ -216,6 +247,7 @@ def main() -> None:
     args = ap.parse_args()
     load0 = os.getloadavg()[0]
     med, p99, flo, rtf, logged, cmed, cflo, crtf, cp99 = [], [], [], [], [], [], [], [], []
+    alone: list[dict[str, float]] = []  # plain_loop() per run
     spikes = []  # per run: thread CPU per tick, tick start times, collections inside each
     plain = closed_loop(plain=True)["plain"]
     assert isinstance(plain, np.ndarray)
@@ -234,6 +266,7 @@ def main() -> None:
         cflo.append(np.median(hot[:, 1]))
         rtf.append(float(r["sim"]) / float(r["wall"]))  # type: ignore[arg-type]
         crtf.append(float(r["sim"]) / float(r["cpu_all"]))  # type: ignore[arg-type]
+        alone.append(plain_loop())  # the loop without the per-tick timing, right after
     imed, iflo, fixed = [], [], []  # fixed: per run, (p99 / median, median) of busy(work)
     work = busy_size(float(np.median(cmed)))
     for _ in range(args.runs):
@@ -287,11 +320,16 @@ def main() -> None:
           f"ticks (median {rep['median_us']:.1f} us, MuJoCo steps between): each replay "
           f"{rep['each']:.2f}x | each tick's fastest replay {rep['fastest']:.2f}x: the ticks' own "
           f"spread; the rest is the host | {load}")  # fmt: skip
-    print(f"closed loop door (controller + MuJoCo plant, whole run, floor bursts left out): "
-          f"{np.median(rtf):.1f}x real time | reference 1x | target >= 25x | on process CPU time "
-          f"{np.median(crtf):.1f}x "
+    lrtf = float(np.median([a["rtf"] for a in alone]))
+    print(f"closed loop door (controller + MuJoCo plant, whole run: read, step, apply, advance, "
+          f"nothing timed per tick; {n} runs, each right after one below): {lrtf:.1f}x real "
+          f"time | reference 1x | target >= 25x | on the loop thread's CPU time "
+          f"{np.median([a['rtf_cpu'] for a in alone]):.1f}x | {load}")  # fmt: skip
+    print(f"closed loop door, the runs above with each tick timed (2 perf_counter + 2 "
+          f"thread_time calls and a few records per tick; floor bursts left out): "
+          f"{np.median(rtf):.1f}x real time | on process CPU time {np.median(crtf):.1f}x "
           f"| {load}")  # fmt: skip
-    print_run_task(runs, float(np.median(rtf)), load)
+    print_run_task(runs, lrtf, load)
     alone = plant_alone(args.runs)
     ceiling = 2000.0 / (alone["us"] + f)
     print(f"MuJoCo plant alone (door, the run's controls replayed, {alone['substeps']} physics "
