@@ -5,9 +5,11 @@ the refusals that name the node, the identity expected and found, and the config
 
 from __future__ import annotations
 
+import json
 import uuid
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flexauto.assembly.assembly import Assembly
@@ -220,3 +222,45 @@ def test_run_dry_run_of_the_improv_best_on_its_config(
     assert f"dry run: discovered {KIT}" in out
     assert "would enable nodes [3, 4, 5, 6, 7, 8, 9, 10] in mode 7 (interpolated position)" in out
     assert "bus load 75.8 %" in out and "nothing was enabled" in out
+
+
+def test_the_improv_best_on_built_in_dictionaries_is_discovered_by_the_run(kit: ModuleSet) -> None:
+    """Without [drives] every module has a node reporting its type ID (timor: its ID, vendor
+    0): the run matched them against the shipped library only ('node 1 reports module type 1
+    (vendor 0x0, product 0), which no module of the library has')."""
+    base = CanConfig.load(CONFIGS / "can_twin.toml")
+    cfg = base.with_(channel=f"id-{uuid.uuid4().hex[:8]}", rate=400.0, node_ids=())
+    plan = Assembly.from_string(KIT, kit.library)
+    with make_can_plant(plan, cfg, enable=False) as plant:
+        assert [name for name, _ in plant.discovered] == KIT.split(",")
+        assert [d.node_id for d in plant.drives] == [2, 3, 5, 6, 8, 9, 13, 14]
+        assert plant.mode == 10 and plant.busload.load == pytest.approx(0.758)
+
+
+@pytest.mark.slow
+def test_the_improv_best_runs_the_door_on_the_powerball_twin(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    robot = tmp_path / "kit"
+    assert (
+        main(["assemble", "--modules", "improv_kit", "--sequence", KIT, "--out", str(robot)]) == 0
+    )
+    path = _config_file(tmp_path)
+    traj = REPO / "tests" / "fixtures" / "control" / "door_traj.npz"
+    argv = ["run", "--robot", str(robot), "--task", str(traj), "--scene", "door", "--out",
+            str(tmp_path / "run"), "--backend", "can-twin", "--config", str(path)]  # fmt: skip
+    capsys.readouterr()
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "CAN: drives [3, 4, 5, 6, 7, 8, 9, 10] in mode 7 (interpolated position)" in out
+    assert "run ok" in out
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["sequence"] == KIT and run["failure"] == "" and not run["fault"]
+    assert run["can"]["discovered"][1] == ["21", [3, 4]]
+    assert run["can"]["drive_identity"]["21"]["expected"] == "vendor any, product any"
+    stats = run["can"]["stats"]
+    assert stats["missed_cycles"] == 0 and run["can"]["config"]["rate"] == 400.0
+    with np.load(tmp_path / "run" / "log.npz") as log:
+        dt = np.diff(log["t"])
+    assert np.allclose(dt, 0.0025)  # the loop ran at the config's 400 Hz
+    assert run["tracking"]["position_error_mm"]["rms"] < 3.0  # 1.93 mm (MuJoCo 500 Hz: 0.15)

@@ -106,7 +106,7 @@ def discover(
     return tuple(read_identity(network, n, timeout) for n in node_ids)
 
 
-def _match(ident: NodeIdentity, library: ModuleLibrary) -> str:
+def _match(ident: NodeIdentity, library: ModuleLibrary | Mapping[str, ModuleData]) -> str:
     for name in library:
         m = library[name].identity
         if (m.type_id, m.vendor_id, m.product_code) == (
@@ -122,9 +122,11 @@ def _match(ident: NodeIdentity, library: ModuleLibrary) -> str:
 
 
 def modules_from_nodes(
-    idents: Iterable[NodeIdentity], library: ModuleLibrary
+    idents: Iterable[NodeIdentity], library: ModuleLibrary | Mapping[str, ModuleData]
 ) -> tuple[tuple[str, tuple[int, ...]], ...]:
-    """Group nodes into modules in bus order: ``((module name, node ids), ...)``."""
+    """Group nodes into modules in bus order: ``((module name, node ids), ...)``; each
+    module is the first of ``library`` (in its order) with the node's type, vendor and
+    product."""
     out: list[tuple[str, list[int]]] = []
     next_axis = 0  # axis the next node must serve while a module is incomplete
     last: NodeIdentity | None = None

@@ -106,7 +106,8 @@ class CanPlant(Plant):
         twin: The CAN twin on the same virtual channel (None: real drives).
         realtime: Pace SYNC from the wall clock (always for hardware); else lock-step.
         inject: Master-side injections (``overrun@T``).
-        library: Module library for discovery (default: the shipped ``modules_xml/``).
+        library: Module library for discovery (default: the planned assembly's modules,
+            then the shipped ``modules_xml/``).
         enable: False: connect, discover and configure only (``--dry-run``).
         speed_scale: Factor (0, 1] on every velocity limit the commands are clamped to
             (hardware starts at 0.25).
@@ -156,7 +157,13 @@ class CanPlant(Plant):
             if twin is not None:
                 twin.start_thread()
             node_ids = list(dict.fromkeys(n.node_id for n in self.nodes))  # bus order, unique
-            lib = library or ModuleLibrary.from_folder()
+            # the planned modules first (a module database's, e.g. the IMPROV kit's, are
+            # not in the shipped library), then the shipped ones a different bus may have
+            shipped = ModuleLibrary.from_folder()
+            lib = library or {
+                **{m.name: m for m in assembly.modules},
+                **{n: shipped[n] for n in shipped if n not in assembly.names},
+            }
             if profiles is None:
                 self.identities = discover(self.network, node_ids, config.sdo_timeout)
                 self.discovered = modules_from_nodes(self.identities, lib)
