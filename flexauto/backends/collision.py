@@ -47,20 +47,29 @@ import numpy.typing as npt
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.mjcf import compile_spec
+from flexauto.backends.collision_check import CollisionCheck as CollisionCheck
+from flexauto.backends.collision_pairs import ROBOT as ROBOT
+from flexauto.backends.collision_pairs import SCENE as SCENE
+from flexauto.backends.collision_pairs import WELDED as WELDED
 from flexauto.backends.collision_pairs import (
-    IGNORED,
-    ROBOT,
-    SCENE,
-    WELDED,
     collision_spec,
-    counted_pairs,
+    counted_pairs_model,
     narrow_phase_model,
-    pairs_only,
+)
+from flexauto.backends.collision_roles import (
+    WorldRoles,
+    body_name,
+    every_contact_counts,
+    pair_rule,
+    scene_body_mask,
 )
 from flexauto.backends.contact_arrays import ContactViews, contact_arrays
-from flexauto.errors import BackendError
 
 __all__ = ["TOUCH_TOLERANCE", "CollisionCheck", "CollisionRules", "scene_body_mask"]
+
+# (who is who in a world, the pair rule and scene_body_mask: flexauto/backends/collision_roles.py;
+# the collision-only model: collision_pairs.py; the planner's veto CollisionCheck:
+# collision_check.py; CollisionCheck, scene_body_mask, ROBOT, SCENE, WELDED importable here.)
 
 TOUCH_TOLERANCE = 1e-3  # [m]: contacts shallower than this are touching, not colliding
 
@@ -117,26 +126,7 @@ class CollisionRules:
         Raises:
             BackendError: A named body is not in the model.
         """
-        robot_body = np.zeros(model.nbody, dtype=bool)
-        for k, module in enumerate(assembly.modules):
-            for b in module.bodies:
-                robot_body[_body_id(model, assembly.prefix(k) + b.name, "robot body")] = True
-        scene = scene_body_mask(model, robot_body, scene_bodies, exclude)
-        gb = model.geom_bodyid
-        role = np.full(model.ngeom, IGNORED, dtype=np.int8)
-        role[scene[gb]] = SCENE
-        role[robot_body[gb]] = ROBOT
-        role[robot_body[gb] & (model.body_weldid[gb] == 0)] = WELDED
-        tcp = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
-        tip = gb == (model.site_bodyid[tcp] if tcp >= 0 else -1)
-        spring, lower = -1, 0.0
-        for i, info in enumerate(assembly.joints):
-            j = info.joint
-            if j.passive and j.kind == "prismatic" and info.on_tcp_chain:
-                spring, lower = i, float(j.lower)
-        jid = [_joint_id(model, info.name) for info in assembly.joints]
-        qpos = np.array([model.jnt_qposadr[j] for j in jid], dtype=int)
-        return cls(model, qpos, role, tip, spring, lower)
+        return cls(model, *WorldRoles.of(model, assembly, scene_bodies, exclude))
 
     @classmethod
     def compile(
@@ -173,16 +163,7 @@ class CollisionRules:
             return cls.build(compile_spec(spec, what), assembly, scene_bodies, exclude)
         dynamic = compile_spec(spec, what)
         rules = cls.build(dynamic, assembly, scene_bodies, exclude)
-        pairs_only(spec, dynamic, counted_pairs(dynamic, rules.role))
-        model = compile_spec(spec, what)
-        if model.ngeom != dynamic.ngeom or not np.array_equal(
-            model.jnt_qposadr, dynamic.jnt_qposadr
-        ):  # SHOULD NOT OCCUR: the same spec, only pairs added
-            raise BackendError(
-                f"{what}: the collision-only model has {model.ngeom} geoms and qpos addresses "
-                f"{model.jnt_qposadr.tolist()}, the compiled world {dynamic.ngeom} and "
-                f"{dynamic.jnt_qposadr.tolist()} (adding pairs must keep both)"
-            )
+        model = counted_pairs_model(spec, dynamic, rules.role, what)
         return cls(model, rules.qpos, rules.role, rules.tip, rules.spring, rules.spring_lower)
 
     def __getstate__(self) -> dict[str, Any]:
@@ -288,8 +269,8 @@ class CollisionRules:
         """What a contact between geoms ``g1`` and ``g2`` is (empty: a pair the rules do not
         count) and whether it is the tool tip's, looked up once per pair and remembered."""
         rule = self._pair_rules.get((g1, g2))
-        if rule is None:
-            rule = self._pair_rules[(g1, g2)] = self._pair_rule(g1, g2)
+        if rule is None:  # (the rules of the module doc: collision_roles.pair_rule)
+            rule = self._pair_rules[(g1, g2)] = pair_rule(*self._lists, *self._names, g1, g2)
         return rule
 
     def _first(self, q: npt.ArrayLike, dists: list[float], geom: np.ndarray) -> str:
@@ -311,23 +292,6 @@ class CollisionRules:
             return f"{text} ({-dist_i * 1e3:.1f} mm)"
         return ""
 
-    def _pair_rule(self, g1: int, g2: int) -> tuple[str, bool]:
-        """How a contact between geoms ``g1`` and ``g2`` counts (the rules of the module doc):
-        its message up to the depth (empty: never a collision) and whether the tool tip's
-        allowance applies to it."""
-        role, tip = self._lists
-        body, name = self._names
-        r1, r2 = role[g1], role[g2]
-        n1, n2 = name[body[g1]], name[body[g2]]
-        if r1 != SCENE and r2 != SCENE:
-            if r1 != IGNORED and r2 != IGNORED:
-                return f"self-collision between {n1} and {n2}", False
-            return "", False
-        if r1 == ROBOT or r2 == ROBOT:  # the other is a scene body
-            robot, other = (n1, n2) if r1 == ROBOT else (n2, n1)
-            return f"{robot} hits scene body {other}", tip[g1] or tip[g2]
-        return "", False
-
     @functools.cached_property
     def every_contact_counts(self) -> bool:
         """Whether every contact :attr:`model` can report is a collision once deeper than
@@ -335,16 +299,7 @@ class CollisionRules:
         robot or a moving robot body against a scene body, none with a sprung tool's tip in
         it (whose allowance depends on the spring's travel) -- as :meth:`compile` builds
         them for a task without a sprung tip."""
-        m = self.model
-        if m.geom_contype.any() or m.geom_conaffinity.any():
-            return False
-        robot, sprung = {ROBOT, WELDED}, self.spring >= 0  # (a rigid tip: no allowance)
-        for g1, g2 in zip(m.pair_geom1.tolist(), m.pair_geom2.tolist(), strict=True):
-            roles = {int(self.role[g1]), int(self.role[g2])}
-            tip = sprung and bool(self.tip[g1] or self.tip[g2])
-            if not (roles <= robot or (roles == {ROBOT, SCENE} and not tip)):
-                return False
-        return True
+        return every_contact_counts(self.model, self.role, self.tip, self.spring >= 0)
 
     @property
     def collider(self) -> mujoco.MjModel:
@@ -374,109 +329,9 @@ class CollisionRules:
     def _names(self) -> tuple[list[int], list[str]]:
         """Each geom's body and each body's name (as the messages give them)."""
         m = self.model
-        return m.geom_bodyid.tolist(), [_name(m, b) for b in range(m.nbody)]
+        return m.geom_bodyid.tolist(), [body_name(m, b) for b in range(m.nbody)]
 
     @functools.cached_property
     def _lists(self) -> tuple[list[int], list[bool]]:
         """:attr:`role` and :attr:`tip` as lists (scalar look-ups)."""
         return self.role.tolist(), self.tip.tolist()
-
-
-class CollisionCheck:
-    """``CollisionRules`` as a callable veto for the start-up planner (its own ``MjData``).
-
-    Args:
-        model: Compiled world (robot in scene).
-        assembly: The assembly in it.
-        scene_bodies: The scene's collision bodies (None: every non-robot body but
-            ``exclude``).
-        exclude: Bodies never counted when no list is given (the task's object).
-    """
-
-    def __init__(
-        self,
-        model: mujoco.MjModel,
-        assembly: Assembly,
-        scene_bodies: Iterable[str] | None = None,
-        exclude: Iterable[str] = (),
-    ) -> None:
-        self.rules = CollisionRules.build(model, assembly, scene_bodies, exclude)
-        self.data = mujoco.MjData(model)
-        self.last: str = ""
-
-    def verdict(self, q: npt.ArrayLike) -> str:
-        """Empty if robot configuration ``q`` is free, else the collision.  # (nq_robot,)"""
-        self.last = self.rules.verdict(q, self.data)
-        return self.last
-
-    def deepest(self, q: npt.ArrayLike) -> tuple[float, str]:
-        """:meth:`CollisionRules.deepest` at robot configuration ``q``: depth [m] and what
-        touches what.  # (nq_robot,)"""
-        return self.rules.deepest(q, self.data)
-
-    def __call__(self, q: npt.ArrayLike) -> bool:
-        """Whether robot configuration ``q`` collides (not named: :attr:`last` is what
-        :meth:`verdict` said last).  # (nq_robot,)"""
-        return self.rules.collides(q, self.data)
-
-
-def scene_body_mask(
-    model: mujoco.MjModel,
-    robot_body: np.ndarray,
-    names: Iterable[str] | None,
-    exclude: Iterable[str],
-) -> np.ndarray:
-    """Which bodies of ``model`` are scene collision bodies (the rule of the module doc).
-
-    Args:
-        model: The compiled world.
-        robot_body: Which bodies are the robot's.  # (nbody,) bool
-        names: The scene's collision bodies (``[scene] collision_bodies``); None: every body
-            that is neither the robot's nor in ``exclude`` (nor below one of those).
-        exclude: Bodies never counted when ``names`` is None (the task's object).
-
-    Returns:
-        Per body, whether it is a scene collision body.  # (nbody,) bool
-
-    Raises:
-        BackendError: A name in ``names`` is not a body of ``model``.
-    """
-    parent = model.body_parentid
-    if names is None:
-        out = ~robot_body
-        out[0] = True
-        for name in exclude:
-            b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
-            if b > 0:
-                out[b] = False
-        for b in range(1, model.nbody):  # below an excluded body: excluded too
-            if not out[parent[b]] and parent[b] != 0 and not robot_body[b]:
-                out[b] = False
-        out[robot_body] = False
-        return out
-    out = np.zeros(model.nbody, dtype=bool)
-    out[0] = True  # the world's own geoms: the floor
-    for name in names:
-        out[_body_id(model, name, "scene collision body")] = True
-    for b in range(1, model.nbody):  # bodies below a collision body count as it
-        out[b] |= out[parent[b]] and parent[b] != 0 and not robot_body[b]
-    out[robot_body] = False
-    return out
-
-
-def _body_id(model: mujoco.MjModel, name: str, what: str) -> int:
-    b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
-    if b < 0:
-        raise BackendError(f"{what} {name!r} is not a body of the compiled world")
-    return int(b)
-
-
-def _joint_id(model: mujoco.MjModel, name: str) -> int:
-    j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-    if j < 0:
-        raise BackendError(f"robot joint {name!r} is not a joint of the compiled world")
-    return int(j)
-
-
-def _name(m: mujoco.MjModel, b: int) -> str:
-    return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body {b}"

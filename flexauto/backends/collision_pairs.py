@@ -10,10 +10,11 @@ from that spec compiled once, the geom pairs MuJoCo would test dynamically (bitm
 assembler's ``<exclude>`` pairs, MuJoCo's weld and ``filterparent`` filters) and the rules
 count (robot against robot, moving robot against a scene collision body). Written back as
 explicit ``<pair>`` elements with every geom's ``contype``/``conaffinity`` set to 0
-(:func:`pairs_only`), the compiled model leaves the broad and mid phase nothing to find and
-runs the narrow phase on exactly those pairs, in the order the dynamic path would (body-pair
-signature, then geom ids), so contacts, depths and the first collision named are the same
-(``tests/test_backends_collision.py`` compares verdicts with the full world's).
+(:func:`pairs_only`; :func:`counted_pairs_model` does both and compiles), the compiled model
+leaves the broad and mid phase nothing to find and runs the narrow phase on exactly those
+pairs, in the order the dynamic path would (body-pair signature, then geom ids), so contacts,
+depths and the first collision named are the same (``tests/test_backends_collision.py``
+compares verdicts with the full world's).
 :func:`narrow_phase_model` then spares ``mj_collision`` the broad phase's set-up too.
 
 Not for simulation: the contact parameters of explicit pairs are the pair's defaults, not the
@@ -27,6 +28,9 @@ import copy
 import mujoco
 import numpy as np
 
+from flexauto.assembly.mjcf import compile_spec
+from flexauto.errors import BackendError
+
 __all__ = [
     "IGNORED",
     "ROBOT",
@@ -34,6 +38,7 @@ __all__ = [
     "WELDED",
     "collision_spec",
     "counted_pairs",
+    "counted_pairs_model",
     "narrow_phase_model",
     "pairs_only",
 ]
@@ -115,6 +120,35 @@ def pairs_only(spec: mujoco.MjSpec, model: mujoco.MjModel, pairs: list[tuple[int
         pair.geomname1, pair.geomname2 = model.geom(g1).name, model.geom(g2).name
         pair.margin = float(max(model.geom_margin[g1], model.geom_margin[g2]))
         pair.gap = float(max(model.geom_gap[g1], model.geom_gap[g2]))
+
+
+def counted_pairs_model(
+    spec: mujoco.MjSpec, dynamic: mujoco.MjModel, role: np.ndarray, what: str
+) -> mujoco.MjModel:
+    """``spec`` (consumed) compiled again to test exactly the pairs the rules count
+    (:func:`counted_pairs` of ``dynamic``, written by :func:`pairs_only`).
+
+    Args:
+        spec: A spec :func:`collision_spec` kept, that ``dynamic`` was compiled from.
+        dynamic: ``spec`` compiled as it was (dynamic collision).
+        role: Each geom's role in ``dynamic``.  # (ngeom,)
+        what: What the spec is, for the compiler's error message.
+
+    Raises:
+        ModelError: MuJoCo rejected the model.
+        BackendError: The compiled model's geoms or qpos addresses are not ``dynamic``'s.
+    """
+    pairs_only(spec, dynamic, counted_pairs(dynamic, role))
+    model = compile_spec(spec, what)
+    if model.ngeom != dynamic.ngeom or not np.array_equal(
+        model.jnt_qposadr, dynamic.jnt_qposadr
+    ):  # SHOULD NOT OCCUR: the same spec, only pairs added
+        raise BackendError(
+            f"{what}: the collision-only model has {model.ngeom} geoms and qpos addresses "
+            f"{model.jnt_qposadr.tolist()}, the compiled world {dynamic.ngeom} and "
+            f"{dynamic.jnt_qposadr.tolist()} (adding pairs must keep both)"
+        )
+    return model
 
 
 def narrow_phase_model(model: mujoco.MjModel) -> mujoco.MjModel:
