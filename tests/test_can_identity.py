@@ -264,3 +264,14 @@ def test_the_improv_best_runs_the_door_on_the_powerball_twin(
         dt = np.diff(log["t"])
     assert np.allclose(dt, 0.0025)  # the loop ran at the config's 400 Hz
     assert run["tracking"]["position_error_mm"]["rms"] < 3.0  # 1.93 mm (MuJoCo 500 Hz: 0.15)
+
+
+def test_the_twin_serves_a_sequence_of_the_configs_module_set(tmp_path: Path) -> None:
+    """``flexauto twin --config configs/improv_powerball.toml --sequence KIT`` read the
+    sequence in the shipped fragments ('unknown module '1'')."""
+    from flexauto.backends.can.serve import serve_twin
+
+    cfg = CanConfig.load(_config_file(tmp_path))
+    with serve_twin(cfg, sequence=KIT) as twin:
+        assert [d.node.node_id for d in twin.drives] == list(range(3, 11))
+        assert [d.node.module for d in twin.drives][::2] == ["21", "22", "23", "29"]

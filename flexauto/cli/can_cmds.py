@@ -3,7 +3,9 @@
 The model is derived from the electronically transmitted module data, as in the paper
 (II-C): every node's identity (0x1018 and the module type object 0x2000) is read over SDO
 before anything is enabled, matched against the module library in bus order, and the D-H
-table is generated from the resulting assembly.
+table is generated from the resulting assembly. With drive profiles (``[drives]``) the
+declared sequence places the modules on the drive nodes and each node's 0x1018 is checked
+against its module's (:mod:`~flexauto.backends.can.drive_identity`).
 """
 
 from __future__ import annotations

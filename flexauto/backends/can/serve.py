@@ -17,7 +17,7 @@ import numpy as np
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.can.config import CanConfig
-from flexauto.backends.can.factory import twin_layout
+from flexauto.backends.can.factory import declared_library, twin_layout
 from flexauto.backends.can.twin import CanTwin
 from flexauto.errors import BackendError
 
@@ -67,8 +67,8 @@ def serve_twin(
 
         assembly, _ = load_robot(robot)
     else:
-        assert sequence is not None
-        assembly = Assembly.from_string(sequence)
+        assert sequence is not None  # in the config's module set ([assembly] modules)
+        assembly = Assembly.from_string(sequence, declared_library(config))
     nodes = twin_layout(assembly, config)
     q0 = np.zeros(len(assembly.joints))
     for i, info in enumerate(assembly.joints):
