@@ -27,17 +27,9 @@ __all__ = ["WorldRoles", "body_name", "every_contact_counts", "pair_rule", "scen
 
 
 class WorldRoles(NamedTuple):
-    """The robot's joints and every geom's part under the collision rules in one world.
-
-    Attributes:
-        qpos: qpos address of each robot joint, model order.  # (nq_robot,)
-        role: Role of each geom: 0 ignored, 1 moving robot, 2 robot welded to the world,
-            3 scene collision body.  # (ngeom,)
-        tip: Whether each geom belongs to the tool's tip body (the body of the ``tcp`` site).
-            # (ngeom,)
-        spring: Index of the tool's spring slide in the robot ``q`` (-1: rigid tool).
-        spring_lower: Its lower limit [m] (the end of its travel).
-    """
+    """The robot's joints and every geom's part under the collision rules in one world: the
+    fields of :class:`~flexauto.backends.collision.CollisionRules` after its ``model``, in its
+    order (its attributes say what each is, with shapes and units)."""
 
     qpos: np.ndarray
     role: np.ndarray
