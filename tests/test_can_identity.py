@@ -275,3 +275,57 @@ def test_the_twin_serves_a_sequence_of_the_configs_module_set(tmp_path: Path) ->
     with serve_twin(cfg, sequence=KIT) as twin:
         assert [d.node.node_id for d in twin.drives] == list(range(3, 11))
         assert [d.node.module for d in twin.drives][::2] == ["21", "22", "23", "29"]
+
+
+def test_discover_on_elmo_drives_checks_the_identity_their_eds_gives(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    text = (CONFIGS / "improv_elmo.toml").read_text()
+    path = tmp_path / "elmo.toml"
+    path.write_text(text.replace('"flexauto-improv-elmo"', f'"e-{uuid.uuid4().hex[:8]}"'))
+    (tmp_path / "profiles").symlink_to(CONFIGS / "profiles")
+    assert main(["discover", "--config", str(path), "--sequence", KIT]) == 0
+    out = capsys.readouterr().out
+    for module in ("21 (PB21)", "22 (PB22)", "23 (PB23)", "29 (PB24)"):
+        assert f"drives of {module}: vendor 0x9A, product 0x30923 (from elmo_gold" in out
+    assert "NOT checked" not in out and "bus load 69.4 %" in out
+
+
+def test_drives_that_are_not_the_ones_the_config_names_are_refused(
+    kit: ModuleSet, tmp_path: Path
+) -> None:
+    """The master expects Elmo Gold drives (their EDS says 0x9A / 0x30923); the bus has
+    PowerBalls, which report what their module data says (the timor kit: nothing, 0)."""
+    elmo = CanConfig.load(CONFIGS / "improv_elmo.toml")
+    powerballs = CanConfig.load(_config_file(tmp_path)).with_(node_ids=elmo.node_ids)
+    plan = Assembly.from_string(KIT, kit.library)
+    with pytest.raises(AssemblyMismatch) as err:
+        make_can_plant(plan, elmo, twin_config=powerballs, enable=False)
+    text = str(err.value)
+    assert text.startswith("node 1 reports vendor 0x0, product 0x0 (0x1018)"), text
+    assert "module 21 (PB21) (position 1) there, whose drives report vendor 0x9A, product " in text
+    assert (
+        "0x30923 (from elmo_gold.toml: VendorNumber of Elmo.dcf, ProductNumber of Elmo.dcf;" in text
+    )
+    assert f'{CONFIGS / "improv_elmo.toml"} line 26: 21 = "profiles/elmo_gold.toml")' in text
+
+
+def test_a_drive_profile_with_another_gear_than_the_module_is_refused(kit: ModuleSet) -> None:
+    """Elmo units are motor counts: the profile's gear must be the joint's. lwa4p_elmo.toml
+    put pb115 (gear 100) on the gear-160 profile, 1.6 x off on real drives."""
+    from flexauto.backends.can.layout import bus_layout
+    from flexauto.backends.can.profile import load_profiles
+
+    profiles = load_profiles(
+        [(m, str(CONFIGS / "profiles" / "elmo_gold.toml")) for m in ("21", "22", "23", "29")]
+    )
+    with pytest.raises(BackendError) as err:
+        bus_layout(Assembly.from_string(KIT, kit.library), (), profiles)
+    assert "elmo_gold.toml: gear 160, but joint 23_joint_1 of module 23 (PB23) has gear 100" in str(
+        err.value
+    )
+    assert "give that module a profile with gear = 100 in [drives]" in str(err.value)
+    door = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen")
+    shipped = CanConfig.load(CONFIGS / "lwa4p_elmo.toml")
+    nodes = bus_layout(door, shipped.node_ids, load_profiles(shipped.profiles))
+    assert [n.profile.gear for n in nodes if n.profile] == [160.0] * 4 + [100.0] * 2

@@ -173,6 +173,7 @@ def make_can_plant(
     seed: int = 0,
     speed_scale: float | None = None,
     in_process: bool = True,
+    twin_config: CanConfig | None = None,
 ) -> CanPlant:
     """A ready (discovered, configured, enabled) :class:`CanPlant` for ``assembly``.
 
@@ -194,6 +195,9 @@ def make_can_plant(
         speed_scale: Factor on the velocity limits (default 0.25 on hardware, 1 on the twin).
         in_process: Twin and master on an in-process bus pair (fast); False: on the
             config's virtual channel, where other python-can clients can listen.
+        twin_config: How the twin's drives really are (default ``config``): another
+            config's drive profiles and identities show the refusal of drives that are not
+            the ones the master's config expects.
 
     Raises:
         BackendError: Refused (hardware flag, bus load, discovery mismatch, setup failure).
@@ -205,7 +209,7 @@ def make_can_plant(
         raise BackendError(f"CAN backend {backend!r} is not one of 'can-twin', 'can'")
     twin = make_twin(
         twin_assembly or assembly,
-        config,
+        twin_config or config,
         twin_plant,
         [i for i in injections if i.kind not in _MASTER_SIDE],
         seed,

@@ -222,6 +222,7 @@ def _node_axes(
         except BackendError as exc:  # name the module
             raise BackendError(f"module {k} {module.name!r}, {exc}") from None
         if profile is not None:
+            _check_gear(profile, module.label, joint.name, joint.gear_ratio)
             units = AxisUnits(
                 units.kind, profile.position_unit, profile.velocity_unit, units.rated_torque
             )
@@ -239,6 +240,23 @@ def _node_axes(
             )
         )
     return out
+
+
+def _check_gear(profile: DriveProfile, module: str, joint: str, gear_ratio: float) -> None:
+    """A profile whose units are drive side (``gear`` other than 1) must have the joint's
+    gear (module data), else every position it converts is off by their ratio.
+
+    Raises:
+        BackendError: Naming the module, the joint, both gears and the profile.
+    """
+    if profile.gear == 1.0 or gear_ratio in (0.0, 1.0) or abs(profile.gear - gear_ratio) < 1e-9:
+        return
+    raise BackendError(
+        f"drive profile {profile.source}: gear {profile.gear:g}, but joint {joint} of module "
+        f"{module} has gear {gear_ratio:g} (module data): its drive-side units would put the "
+        f"joint {profile.gear / gear_ratio:g} x off; give that module a profile with gear = "
+        f"{gear_ratio:g} in [drives]"
+    )
 
 
 def node_pdos(
