@@ -133,7 +133,9 @@ def test_check_and_run_agree_and_the_ranked_timing_runs(
         assert run["tracking"]["position_error_mm"]["rms"] <= 0.22
         force = run["contact_force"]
         assert abs(force["mean_n"] - 20.0) < 0.5 and force["fraction_within"] == 1.0
-        assert force["min_n"] >= 19.0 and force["max_n"] <= 22.2
+        # (where the pen reaches and leaves its depth the reference is rounded up to ~0.9 mm
+        # shallower, control/press_blend.py: the 1 N/mm spring's force then dips ~0.9 N)
+        assert force["min_n"] >= 18.5 and force["max_n"] <= 22.2
 
 
 def test_a_run_that_must_go_slower_says_which_limit_and_by_how_much() -> None:

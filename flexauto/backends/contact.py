@@ -62,19 +62,40 @@ class ContactPlan(NamedTuple):
     depth: float
     touch: float = 1e-3
 
-    def pressed(self, ramp: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    def pressed(
+        self,
+        ramp: float = 0.02,
+        distance: npt.ArrayLike | None = None,
+        touching: npt.ArrayLike | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The depth a pressing reference holds and its weight: ``(v (min(s, touch) + depth),
-        v)`` [m], [-], each (T,).
+        v)`` [m], [-], each (T,) (or like ``distance``).
 
         ``v`` rises like the contact weight (smoothstep) but over ``ramp`` [m] instead of the
         contact window (the default, twice the window, halves the acceleration of an
         approach that reaches for the depth at speed); where the tool is fully in contact
         ``v = w = 1`` and the depth is :attr:`offset`.
+
+        Args:
+            ramp: Distance over which ``v`` fades in [m].
+            distance: The signed distances ``s`` to evaluate (default :attr:`distance`; e.g.
+                :meth:`timing_distance` re-timed onto a run's grid) [m].
+            touching: What counts of the distance instead of ``min(s, touch)`` (like
+                ``distance``; the run rounds the kink where ``s`` crosses ``touch``:
+                :mod:`flexauto.control.press_blend`) [m].
         """
-        hit = np.isfinite(self.distance)
-        s = np.where(hit, self.distance, 0.0)
+        d = self.distance if distance is None else np.asarray(distance, dtype=float)
+        hit = np.isfinite(d)
+        s = np.where(hit, d, 0.0)
         v = np.where(hit, 1.0 - _smoothstep((s - self.touch) / (ramp - self.touch)), 0.0)
-        return np.where(v > 0, v * (np.minimum(s, self.touch) + self.depth), 0.0), v
+        held = np.minimum(s, self.touch) if touching is None else np.asarray(touching, dtype=float)
+        return np.where(v > 0, v * (held + self.depth), 0.0), v
+
+    def timing_distance(self, far: float = 0.02) -> np.ndarray:
+        """:attr:`distance` at most ``far`` [m], a miss counted as ``far``: the same
+        :meth:`pressed` depths for any ramp up to ``far`` (0 from the ramp on), finite, to
+        re-time by interpolation.  # (T,)"""
+        return np.minimum(np.where(np.isfinite(self.distance), self.distance, far), far)
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:

@@ -48,6 +48,7 @@ from flexauto.control.metrics import run_metrics
 from flexauto.control.model import ControlModel
 from flexauto.control.placement import object_target, placement_error
 from flexauto.control.planner import StartPlan, plan_start
+from flexauto.control.press_blend import FAR, pressed_on_grid
 from flexauto.control.reference import TaskReference, trajectory_arrays, trajectory_frames
 from flexauto.control.result import RunResult
 from flexauto.control.time_law import TimeLaw
@@ -199,9 +200,8 @@ class _Task:
 
     def reference(self, law: TimeLaw) -> TaskReference:
         """The task reference timed by ``law``."""
-        press = None if self.contact is None else self.contact.pressed()
         return _reference(law, self.t, self.position, self.data["quaternion"], self.dt,
-                          self.signals, self.arm, press)  # fmt: skip
+                          self.signals, self.arm, self.contact)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -329,7 +329,7 @@ def _calibrated(
         moved = plan_contact(task.world, task.data["position"], quaternion, contact.depth + extra)
         reference = _reference(schedule.law, task.t, moved.position, quaternion, task.dt,
                                {**task.signals, "contact": moved.weight}, task.arm,
-                               moved.pressed())  # fmt: skip
+                               moved)  # fmt: skip
         schedule = dataclasses.replace(schedule, reference=reference)
     return schedule, press
 
@@ -426,20 +426,22 @@ def _add_task_outcome(task: _Task, log: dict[str, np.ndarray], metrics: dict[str
 
 def _reference(
     law: TimeLaw, t: np.ndarray, position: Any, quaternion: Any, dt: float,
-    signals: dict[str, Any], arm: ControlModel,
-    press: tuple[np.ndarray, np.ndarray] | None = None,
+    signals: dict[str, Any], arm: ControlModel, press: ContactPlan | None = None,
 ) -> TaskReference:  # fmt: skip
     """The task reference on the control grid, timed by ``law``.
 
     A ranked law (one with a joint path) is followed exactly in free space: the reference is
     the forward kinematics of the ranked joint path (the tool unloaded). Where the
-    tool presses, the depth along the tool axis is the contact plan's (``press = (d, v)``,
-    (T,) each, :meth:`ContactPlan.pressed`: in full contact ``d`` follows the measured
+    tool presses, the depth along the tool axis is the contact plan's (``(d, v)``,
+    :meth:`ContactPlan.pressed` of ``press``: in full contact ``d`` follows the measured
     surface and holds the calibrated depth, ``v`` ramps it in and out) instead of the
     compression ``c`` synthesis held the spring tool at: the reference moves by ``d − v c``
-    along the tool axis. ``d``, ``v`` and the contact weight are re-timed by PCHIP (C1:
-    linear interpolation between the trajectory's samples put kinks, and torque spikes, into
-    the press transitions).
+    along the tool axis. The surface distance and the contact weight are re-timed by PCHIP
+    (C1: linear interpolation between the trajectory's samples put kinks, and torque spikes,
+    into the press transitions) and ``(d, v)`` computed on the run's grid, with the kink of
+    ``min(s, touch)`` where the path reaches and leaves the depth rounded, and the depth
+    ramped in, over what the joints' acceleration limits need
+    (:mod:`flexauto.control.press_blend`).
     """
     if law.t.size == 2:  # uniform: the trajectory's own samples, stretched
         scale = law.duration / float(t[-1] - t[0])
@@ -447,10 +449,10 @@ def _reference(
                                          signals)  # fmt: skip
     extra = dict(signals)
     if press is not None and "contact" in signals:
-        extra.update({_DEPTH: press[0], _RAMP: press[1]})
-    smooth = ("contact", _DEPTH, _RAMP) if _DEPTH in extra else ()
+        extra[_DISTANCE] = press.timing_distance(FAR)
+    smooth = ("contact", _DISTANCE) if _DISTANCE in extra else ()
     grid, pos, quat, sig = law.apply(t, position, quaternion, extra, smooth=smooth)
-    depth, ramp = sig.pop(_DEPTH, None), sig.pop(_RAMP, None)
+    distance = sig.pop(_DISTANCE, None)
     q = law.joint_path(grid)
     if q is not None:
         poses = [arm.tcp_pose(qk[arm.arm]) for qk in q]
@@ -458,14 +460,15 @@ def _reference(
         ranked = np.array([T.quaternion for T in poses])
         ranked[np.sum(ranked * quat, axis=1) < 0] *= -1
         quat = ranked
-        if depth is not None and ramp is not None:
+        if distance is not None and press is not None:
             axis = np.array([T.rotation[:, 2] for T in poses])  # (N, 3)
             held = _held_compression(arm, q, pos, axis)  # (N,)
+            depth, ramp = pressed_on_grid(arm, press, grid, distance, q, held)
             pos = pos + (depth - ramp * held)[:, None] * axis
     return TaskReference.from_arrays(grid, pos, quat, dt, sig)
 
 
-_DEPTH, _RAMP = "_press_depth", "_press_ramp"  # ContactPlan.pressed, re-timed as signals
+_DISTANCE = "_press_distance"  # the contact plan's surface distance, re-timed as a signal
 
 
 def _held_compression(
