@@ -329,3 +329,14 @@ def test_a_drive_profile_with_another_gear_than_the_module_is_refused(kit: Modul
     shipped = CanConfig.load(CONFIGS / "lwa4p_elmo.toml")
     nodes = bus_layout(door, shipped.node_ids, load_profiles(shipped.profiles))
     assert [n.profile.gear for n in nodes if n.profile] == [160.0] * 4 + [100.0] * 2
+
+
+def test_discover_json_says_which_identities_are_checked(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _config_file(tmp_path, WITH_IDS)
+    assert main(["discover", "--config", str(path), "--sequence", KIT, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)["drive_identity"]
+    assert data["21"] == {"expected": "vendor 0x9A, product 0x21", "checked": True,
+                          "from": "[drives]", "line": _line(path, "21")}  # fmt: skip
+    assert data["29"]["checked"] is False and data["29"]["expected"] == "vendor any, product any"
