@@ -3,7 +3,9 @@
 ``make_can_plant(assembly, config, backend="can-twin")`` gives a
 :class:`~flexauto.backends.base.Plant` that a controller drives exactly like the MuJoCo
 plant; faults during a run raise :class:`CanFault` (exit code 4) once every axis is at rest.
-Real drives are described by :class:`DriveProfile` (their EDS/DCF + a small TOML);
+Real drives are described by :class:`DriveProfile` (their EDS/DCF + a small TOML); which
+drive sits in which joint module, and the identity it must report, by the config's
+``[drives]`` (:class:`DriveEntry`, :class:`DriveIdentity`);
 :func:`serve_twin` (``flexauto twin``) serves the twin to any master on any python-can bus.
 """
 
@@ -17,6 +19,7 @@ if TYPE_CHECKING:
     from flexauto.backends.can.busload import BusLoad, check_busload, frame_bits
     from flexauto.backends.can.config import CanConfig
     from flexauto.backends.can.discovery import AssemblyMismatch, check_plan, discover
+    from flexauto.backends.can.drive_identity import DriveEntry, DriveIdentity, drive_identities
     from flexauto.backends.can.factory import (
         HARDWARE_REFUSAL,
         HARDWARE_SPEED_SCALE,
@@ -54,6 +57,8 @@ __all__ = [
     "CanFault",
     "CanPlant",
     "CanTwin",
+    "DriveEntry",
+    "DriveIdentity",
     "DrivePlan",
     "DriveProfile",
     "Injection",
@@ -65,6 +70,7 @@ __all__ = [
     "check_plan",
     "discover",
     "discover_bus",
+    "drive_identities",
     "frame_bits",
     "layout_busload",
     "load_profiles",
