@@ -72,6 +72,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="largest closed-loop tcp position error [mm] (default 1.0)",
     )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument(
+        "--log-every", type=float, default=None, metavar="S",
+        help="seconds between plain progress lines when stderr is not a terminal (a log file, "
+        "a batch job; default 60; 0: every update)",
+    )  # fmt: skip
     p.set_defaults(func=_synthesize)
 
     c = sub.add_parser(
@@ -196,6 +201,8 @@ def _synthesize(args: argparse.Namespace) -> int:
     float_in_range(args.tolerance, "--tolerance", 0.0, 1000.0, SynthesisError, open_low=True)
     if args.time_limit is not None:
         float_in_range(args.time_limit, "--time-limit", 0.0, 1e7, SynthesisError, open_low=True)
+    if args.log_every is not None:
+        float_in_range(args.log_every, "--log-every", 0.0, 1e7, SynthesisError)
     learning = None
     if args.scene and args.task_config is None:  # learn the scene's task while we import
         from flexauto.synthesis.scene_prefetch import prefetch_scene
@@ -210,7 +217,7 @@ def _synthesize_into(
 ) -> int:
     from flexauto.synthesis.executor import make_executor
     from flexauto.synthesis.pipeline import synthesize
-    from flexauto.synthesis.progress import StageProgress
+    from flexauto.synthesis.progress import LOG_INTERVAL, StageProgress
     from flexauto.synthesis.report import write_outputs
 
     if args.task_config is not None and args.task is None:
@@ -223,7 +230,8 @@ def _synthesize_into(
     task = _load_task(args, learning)
     executor = make_executor(args.executor, args.workers, args.address)
     journal = Path(f"{args.out}.partial.jsonl")
-    with StageProgress(enabled=not args.quiet) as progress:
+    every = LOG_INTERVAL if args.log_every is None else args.log_every
+    with StageProgress(enabled=not args.quiet, interval=every) as progress:
         result = synthesize(
             task, module_set, args.objective, executor, progress.update,
             closed_loop=args.closed_loop, tolerance=args.tolerance * 1e-3,
