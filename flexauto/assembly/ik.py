@@ -105,6 +105,16 @@ class _Lin:
         self.aux: object = None  # the pose error (full pose) or the tool-axis angle
 
 
+def _scaled_errors(e: np.ndarray, aux: pin.SE3) -> tuple[float, float]:
+    """Position [m] and rotation [rad] errors on the length-scaled model: the residual ``e``
+    (its rotation as it is) and the pose error ``aux`` (its lengths divided by ``w``)."""
+    _, _, _, w0, w1, w2 = e.tolist()
+    t0, t1, t2 = aux.translation.tolist()
+    return math.sqrt(t0 * t0 + t1 * t1 + t2 * t2) * ROT_WEIGHT, math.sqrt(
+        w0 * w0 + w1 * w1 + w2 * w2
+    )
+
+
 def _homogeneous(M: pin.SE3) -> np.ndarray:
     return np.array(M.homogeneous)
 
@@ -294,13 +304,12 @@ class PoseIK:
     def _errors(self, e: np.ndarray, aux: object) -> tuple[float, float]:
         """Position [m] and rotation [rad] errors of the residual ``e`` (in the loop's units)
         and ``aux``: the pose error (full pose) or the tool-axis angle."""
+        if self._wrow is None and not self.free_axis:  # the scaled model
+            return _scaled_errors(e, aux)  # type: ignore[arg-type]
         e0, e1, e2, w0, w1, w2 = e.tolist()
         if self.free_axis:
             return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), aux  # type: ignore[return-value]
         t0, t1, t2 = aux.translation.tolist()  # type: ignore[attr-defined]
-        if self._wrow is None:  # the scaled model: lengths × w, the rotation as it is
-            pos = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2) * ROT_WEIGHT
-            return pos, math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
         rot = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) / ROT_WEIGHT
         return math.sqrt(t0 * t0 + t1 * t1 + t2 * t2), rot
 
@@ -436,7 +445,7 @@ class PoseIK:
                 if it >= limit:
                     break
                 if cost < near:
-                    pos, ang = self._errors(e, aux)
+                    pos, ang = _scaled_errors(e, aux)
                     if pos <= position_tol and ang <= rotation_tol:
                         return IKResult(qa, True, pos, ang, it)
                 if it >= stall_iter and cost > stall_cost:
@@ -459,7 +468,7 @@ class PoseIK:
                 diag += lam2 - lam
                 lam = lam2
             q = self._next_trial(L, qa, lam, lo_l, hi_l)
-        pos, ang = self._errors(e, aux)
+        pos, ang = _scaled_errors(e, aux)
         return IKResult(qa, pos <= position_tol and ang <= rotation_tol, pos, ang, it)
 
     def _next_trial(
@@ -607,6 +616,7 @@ class SeedTable:
         self._tree = NearestTree(self._features(T[:, :3, :3], T[:, :3, 3]))
         self._feat = self._tree.point  # the query's features are written here
         self._feat_p, self._feat_r = self._feat[:3], self._feat[3:]  # (views made once)
+        self._feat_R = None if self.free_axis else self._feat_r.reshape(3, 3)  # (3, 3) view
 
     def _features(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
         if self.free_axis:
@@ -615,9 +625,11 @@ class SeedTable:
 
     def nearest(self, target: SE3, k: int) -> np.ndarray:
         """Arm positions of the ``k`` samples nearest to ``target``, nearest first.  # (k, n)"""
-        R = target.rotation
         self._feat_p[:] = target.translation
-        np.multiply(R[:, 2] if self.free_axis else R.ravel(), ROT_WEIGHT, out=self._feat_r)
+        if self._feat_R is None:
+            np.multiply(target.rotation[:, 2], ROT_WEIGHT, out=self._feat_r)
+        else:
+            np.multiply(target.rotation, ROT_WEIGHT, out=self._feat_R)
         if k == 1:
             i = self._tree.nearest()
             return self.q[i : i + 1]
