@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.can import AssemblyMismatch, CanConfig, make_can_plant
@@ -340,3 +342,50 @@ def test_discover_json_says_which_identities_are_checked(
     assert data["21"] == {"expected": "vendor 0x9A, product 0x21", "checked": True,
                           "from": "[drives]", "line": _line(path, "21")}  # fmt: skip
     assert data["29"]["checked"] is False and data["29"]["expected"] == "vendor any, product any"
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.data())
+def test_the_declared_sequence_is_what_its_own_drives_give_back(
+    kit: ModuleSet, data: st.DataObject
+) -> None:
+    """Invariant: nodes reporting what each module's drives are expected to report give the
+    declared modules back, node by node in bus order; change one known field of one node and
+    that node is refused by its id."""
+    lib = kit.library
+    joints = ["21", "22", "23", "29"]
+    names = data.draw(st.lists(st.sampled_from([*joints, "4", "5", "6"]), min_size=1, max_size=8))
+    modules = [lib[n] for n in names]
+    u32 = st.integers(0, 0xFFFF_FFFF)
+    expected = {
+        j: DriveIdentity(j, data.draw(st.none() | u32), data.draw(st.none() | u32), "test", j)
+        for j in joints
+    }
+    idents = []
+    for m in modules:
+        e = expected.get(m.name)
+        for _ in m.active_joints:
+            assert e is not None
+            vendor = e.vendor_id if e.vendor_id is not None else data.draw(u32)
+            product = e.product_code if e.product_code is not None else data.draw(u32)
+            idents.append(_ident(len(idents) + 1, vendor, product))
+    got = modules_from_drives(idents, modules, expected)
+    assert [m for m, _ in got] == names
+    assert [n for _, ids in got for n in ids] == [i.node_id for i in idents]
+    known = [(k, i) for k, i in enumerate(idents) if expected[_module_of(got, i.node_id)].known]
+    if known:
+        k, ident = data.draw(st.sampled_from(known))
+        e = expected[_module_of(got, ident.node_id)]
+        wrong = (
+            _ident(ident.node_id, (ident.vendor_id + 1) % 2**32, ident.product_code)
+            if e.vendor_id is not None
+            else _ident(ident.node_id, ident.vendor_id, (ident.product_code + 1) % 2**32)
+        )
+        with pytest.raises(AssemblyMismatch, match=rf"^node {ident.node_id} reports vendor "):
+            modules_from_drives([*idents[:k], wrong, *idents[k + 1 :]], modules, expected)
+
+
+def _module_of(grouping: tuple[tuple[str, tuple[int, ...]], ...], node: int) -> str:
+    return next(m for m, ids in grouping if node in ids)
