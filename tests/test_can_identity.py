@@ -389,3 +389,28 @@ def test_the_declared_sequence_is_what_its_own_drives_give_back(
 
 def _module_of(grouping: tuple[tuple[str, tuple[int, ...]], ...], node: int) -> str:
     return next(m for m, ids in grouping if node in ids)
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        (
+            'drives = "profiles/powerball.toml"\n',
+            "[drives] maps module names to profile TOML paths",
+        ),
+        (
+            '[assembly]\nsequence = "1,21,pen"\nrobot = "x"\n',
+            "[assembly] has ['robot', 'sequence']; known: sequence, modules",
+        ),
+    ],
+)
+def test_bad_drives_or_assembly_tables_are_refused(tmp_path: Path, text: str, words: str) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text(
+        text + '[can]\nchannel = "x"\n'
+        if text.startswith("drives")
+        else '[can]\nchannel = "x"\n' + text
+    )
+    with pytest.raises(BackendError) as err:
+        CanConfig.load(path)
+    assert words in str(err.value) and str(path) in str(err.value), err.value
