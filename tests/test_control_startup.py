@@ -113,3 +113,27 @@ def test_a_move_through_the_door_is_routed_around_it(
     )
     assert np.allclose(offset / np.linalg.norm(offset), start.rotation[:, 2], atol=1e-3)
     assert np.allclose(back.rotation, start.rotation, atol=1e-3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.lists(st.floats(-3.0, 3.0), min_size=6, max_size=6), min_size=2, max_size=4),
+    st.floats(-0.5, 30.0),
+)
+def test_the_move_as_floats_is_the_arrays_bit_for_bit(
+    waypoints: list[list[float]], t: float
+) -> None:
+    """``blend_at(t)``'s factors (the fused start-up tick's input) give, as float products,
+    the very values ``move(t)`` computes with numpy, in every segment, before the start and
+    after the end."""
+    move = StartupMove.within_limits(waypoints, np.full(6, 2.0), np.full(6, 5.0))
+    h, hd, hdd, q0, delta = move.blend_at(t)
+    assert all(type(v) is float for v in (h, hd, hdd, *q0, *delta))
+    floats = (
+        [a + h * d for a, d in zip(q0, delta, strict=True)],
+        [hd * d for d in delta],
+        [hdd * d for d in delta],
+    )
+    for a, f in zip(move(t), floats, strict=True):
+        assert a.tobytes() == np.array(f).tobytes()
+    assert move.duration == sum(s.duration for s in move.segments)

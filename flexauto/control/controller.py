@@ -212,7 +212,7 @@ class Controller:
             assert self.p2p is not None
             t = (self._tick - self._phase_start + 1) * self.dt
             if t < self.p2p.duration:
-                moved = self._fused_move(q, qd, *self.p2p(t))  # type: ignore[arg-type]
+                moved = self._fused_move(q, qd, *self.p2p.blend_at(t))  # type: ignore[arg-type]
                 if moved is not None:
                     if self._has_grippers:
                         moved.tau[self.arm.grippers] = self.gripper(

@@ -89,6 +89,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     limits, guards = _bounds(ctl)
     k_v, dt, h = ctl.tracker._k_v, ctl.dt, 0.5 * ctl.dt  # h: the ZOH shift (torque held)
     c = 0.5 * h * h
+    b = np.empty(6)  # ν − J̇ q̇_d, written in place each tick (an operand only)
 
     def step(
         q_f: list[float], qd_f: list[float], row: Sequence[float], q0: list[float], qd0: list[float]
@@ -104,15 +105,13 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
         if rw * w + rx * x + ry * y + rz * z < 0.0:  # the shorter rotation
             rw, rx, ry, rz = -rw, -rx, -ry, -rz
         t0, t1, t2, t3, t4, t5 = J.dot(vc).tolist()  # the tcp twist J q̇_d
-        b = array(  # ν − J̇ q̇_d, with e_o = η_fk ε_r − η_r ε_fk − ε_r × ε_fk
-            [
-                a0 + kv * (v0 - t0) + kp * (px - px_) - j0,
-                a1 + kv * (v1 - t1) + kp * (py - py_) - j1,
-                a2 + kv * (v2 - t2) + kp * (pz - pz_) - j2,
-                a3 + kw * (v3 - t3) + ko * (w * rx - rw * x - (ry * z - rz * y)) - j3,
-                a4 + kw * (v4 - t4) + ko * (w * ry - rw * y - (rz * x - rx * z)) - j4,
-                a5 + kw * (v5 - t5) + ko * (w * rz - rw * z - (rx * y - ry * x)) - j5,
-            ]
+        b[:] = (  # ν − J̇ q̇_d, with e_o = η_fk ε_r − η_r ε_fk − ε_r × ε_fk
+            a0 + kv * (v0 - t0) + kp * (px - px_) - j0,
+            a1 + kv * (v1 - t1) + kp * (py - py_) - j1,
+            a2 + kv * (v2 - t2) + kp * (pz - pz_) - j2,
+            a3 + kw * (v3 - t3) + ko * (w * rx - rw * x - (ry * z - rz * y)) - j3,
+            a4 + kw * (v4 - t4) + ko * (w * ry - rw * y - (rz * x - rx * z)) - j4,
+            a5 + kw * (v5 - t5) + ko * (w * rz - rw * z - (rx * y - ry * x)) - j5,
         )
         U, s, Vt, info = gesdd(J, 1, 0, overwrite_a=square)  # (J kept for a null space)
         smin = s.tolist()[-1]
@@ -207,15 +206,19 @@ def _with_torque(ctl: Controller, reference: Callable[..., _Step | None]) -> Fus
     return tick
 
 
-FusedMove = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], "Command | None"]
-"""``move(q, q̇, q_d, q̇_d, q̈_d)``: measured full-model ``q, q̇`` (nv,) and the start-up
-move's joint reference (n,) each; the tick's command (phase ``p2p``, no reference tick, no
-wrench), or ``None`` (a guard trips: the general path)."""
+FusedMove = Callable[
+    [np.ndarray, np.ndarray, float, float, float, list[float], list[float]], "Command | None"
+]
+"""``move(q, q̇, h, ḣ, ḧ, q0, Δ)``: measured full-model ``q, q̇`` (nv,) and the start-up
+move's reference as :meth:`StartupMove.blend_at` gives it (``q_d = q0 + h Δ``,
+``q̇_d = ḣ Δ``, ``q̈_d = ḧ Δ``, n floats each); the tick's command (phase ``p2p``, no
+reference tick, no wrench), or ``None`` (a guard trips: the general path)."""
 
 
 def fused_move_tick(ctl: Controller) -> FusedMove | None:
-    """The start-up move's tick of ``ctl``: the guards on the measurement and the tracker's
-    ``r, q̇_a, q̈_a`` per joint as floats, then the law of the tracking tick
+    """The start-up move's tick of ``ctl``: per joint the reference (the products
+    :meth:`StartupMove.__call__` computes with numpy, as floats), the guards on the
+    measurement and the tracker's ``r, q̇_a, q̈_a``, then the law of the tracking tick
     (:func:`_torque`): bit for bit the general path's ``tracker.torque`` on the same
     reference. ``None`` where the fused path does not apply."""
     if not fused_applies(ctl):
@@ -224,25 +227,33 @@ def fused_move_tick(ctl: Controller) -> FusedMove | None:
 
     torque, n, k_v = _torque(ctl), ctl.arm.n, ctl.tracker._k_v
     _, guards = _bounds(ctl)
-    asarray, new, p2p = np.asarray, tuple.__new__, PHASES.index("p2p")
+    asarray, array, new, p2p = np.asarray, np.array, tuple.__new__, PHASES.index("p2p")
     ndarray, f64 = np.ndarray, np.dtype(np.float64)
 
     def move(
-        q: np.ndarray, qd: np.ndarray, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray
-    ) -> Command | None:
+        q: np.ndarray, qd: np.ndarray, h: float, hd: float, hdd: float, q0: list[float],
+        delta: list[float],
+    ) -> Command | None:  # fmt: skip
         if q.__class__ is not ndarray or q.dtype is not f64:
             q = asarray(q, dtype=float)
         if qd.__class__ is not ndarray or qd.dtype is not f64:
             qd = asarray(qd, dtype=float)
         q_f, qd_f = q.tolist(), qd.tolist()
+        q_d: list[float] = []
+        qd_d: list[float] = []
+        qdd_d: list[float] = []
         r: list[float] = []
         qd_a: list[float] = []
         qdd_a: list[float] = []
-        for xs, us, a1, xm, vm, lo, hi, gv_lo, gv_hi in zip(  # noqa: B905 (n: q_d)
-            q_d.tolist(), qd_d.tolist(), qdd_d.tolist(), q_f, qd_f, *guards
-        ):
+        for x0, dx, xm, vm, lo, hi, gv_lo, gv_hi in zip(q0, delta, q_f, qd_f, *guards):  # noqa: B905 (n: q0)
             if not (lo <= xm <= hi and gv_lo <= vm <= gv_hi):
                 return None  # a guard trips (or NaN): the general path
+            xs = x0 + h * dx  # the move's reference (StartupMove.__call__'s products)
+            us = hd * dx
+            a1 = hdd * dx
+            q_d.append(xs)
+            qd_d.append(us)
+            qdd_d.append(a1)
             e = xs - xm  # (the tracking tick's joint loop, without its CLIK step)
             ed = us - vm
             ke = k_v * e
@@ -251,7 +262,7 @@ def fused_move_tick(ctl: Controller) -> FusedMove | None:
             qdd_a.append(a1 + k_v * ed)
         qd_a += qd_f[n:]  # tool entries: the measured speeds
         tau, saturated = torque(q, qd, q_f, r, qd_a, qdd_a, None)
-        return new(Command, (tau, q_d, qd_d, qdd_d, p2p, -1, saturated))
+        return new(Command, (tau, array(q_d), array(qd_d), array(qdd_d), p2p, -1, saturated))
 
     return move
 
@@ -268,10 +279,14 @@ def _torque(
     crba, coriolis = pin.crba, pin.computeCoriolisMatrix
     gravity, jac_at = pin.computeGeneralizedGravity, pin.computeFrameJacobian
     tanh, array, m = np.tanh, np.array, ctl.arm.model
-    d_ne, d_jac, tool_nominal = tr.ne._data, tr._data, tr._qn[n:].tolist()
+    d_ne, d_jac = tr.ne._data, tr._data
     gain, limit = tr._K_f, tr._limit_f
     viscous, coulomb, smooth = tr.ne._viscous_f, tr.ne._coulomb_f, tr.ne.smoothing
-    tail = [0.0] * (nv - n)  # tool entries of the torque and of q̈_a
+    tail = [0.0] * (nv - n)  # tool entries of the torque
+    # the operands of the products, written in place each tick (q̈_a's tool entries stay 0,
+    # the Jacobian's configuration keeps the tool's nominal entries)
+    qd_buf, th_buf, qdd_buf, q_jac = np.empty(nv), np.empty(nv), np.zeros(nv), tr._qn.copy()
+    divide = np.divide
 
     def torque(
         q: np.ndarray, qd: np.ndarray, q_f: list[float], r: list[float], qd_a: list[float],
@@ -281,9 +296,10 @@ def _torque(
         M = crba(m, d_ne, q)
         C = coriolis(m, d_ne, q, qd)
         grav = gravity(m, d_ne, q).tolist()
-        qd_arr = array(qd_a)
-        th = tanh(qd_arr / smooth).tolist()
-        mq, cq = M.dot(array(qdd_a + tail)).tolist(), C.dot(qd_arr).tolist()
+        qd_buf[:] = qd_a
+        th = tanh(divide(qd_buf, smooth, out=th_buf), out=th_buf).tolist()
+        qdd_buf[:n] = qdd_a
+        mq, cq = M.dot(qdd_buf).tolist(), C.dot(qd_buf).tolist()
         tau: list[float] = []
         saturated = False
         if wrench is None:
@@ -295,7 +311,8 @@ def _torque(
                 saturated = saturated or u != t
                 tau.append(u)
         else:  # + Jᵀ w, the tcp Jacobian at the measured arm joints, tool nominal
-            J = jac_at(m, d_jac, array(q_f[:n] + tool_nominal), fid, lwa)
+            q_jac[:n] = q_f[:n]
+            J = jac_at(m, d_jac, q_jac, fid, lwa)
             jw = J[:, :n].T.dot(wrench).tolist()  # (numpy: a contiguous copy, then BLAS)
             for t, ct, gj, vi, va, co, tj, kj, rj, wj, lim in zip(  # noqa: B905 (n: r)
                 mq, cq, grav, viscous, qd_a, coulomb, th, gain, r, jw, limit

@@ -80,15 +80,34 @@ class PointToPoint:
         )
         return cls(q0, q1, T)
 
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(q, q̇, q̈)`` at time ``t`` [s] (held at the goal after ``T``).  # each (n,)"""
+    def __post_init__(self) -> None:
+        # q0 and q1 - q0 as floats, for floats() (the same IEEE subtraction per element)
+        object.__setattr__(self, "_floats", (self.q0.tolist(), (self.q1 - self.q0).tolist()))
+
+    def _blend(self, t: float) -> tuple[float, float, float]:
+        """The blend ``h(s)`` and its time derivatives ``ḣ``, ``ḧ`` at ``t`` [s]."""
         T = self.duration
         s = min(max(t / T, 0.0), 1.0)
         h = s**3 * (10 - 15 * s + 6 * s * s)
         hd = 30 * s * s * (1 - s) ** 2 / T
         hdd = 60 * s * (1 - s) * (1 - 2 * s) / T**2
+        return h, hd, hdd
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, q̇, q̈)`` at time ``t`` [s] (held at the goal after ``T``).  # each (n,)"""
+        h, hd, hdd = self._blend(t)
         d = self.q1 - self.q0
         return self.q0 + h * d, hd * d, hdd * d
+
+    def blend_at(self, t: float) -> tuple[float, float, float, list[float], list[float]]:
+        """:meth:`__call__`'s factors at ``t`` [s] as floats: ``(h, ḣ, ḧ, q0, Δ)`` with
+        ``q = q0 + h Δ``, ``q̇ = ḣ Δ``, ``q̈ = ḧ Δ`` per joint (``q0``, ``Δ = q1 - q0`` as
+        lists). numpy's elementwise ``+``, ``-``, ``*`` of float64 are the IEEE operations
+        of Python's floats, so these products are :meth:`__call__`'s values bit for bit
+        (the fused start-up tick computes them in its joint loop: no arrays to build)."""
+        h, hd, hdd = self._blend(t)
+        q0, d = self._floats  # type: ignore[attr-defined]
+        return h, hd, hdd, q0, d
 
     def __repr__(self) -> str:
         return f"PointToPoint(joints={self.q0.size}, duration={self.duration:.3f} s)"
@@ -139,18 +158,31 @@ class StartupMove:
         """Goal [rad].  # (n,)"""
         return self.segments[-1].q1
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_duration", float(sum(s.duration for s in self.segments)))
+
     @property
     def duration(self) -> float:
         """Total duration [s]."""
-        return float(sum(s.duration for s in self.segments))
+        return self._duration  # type: ignore[attr-defined]
+
+    def _segment(self, t: float) -> tuple[PointToPoint, float]:
+        """The segment running at ``t`` [s] and the time into it [s]."""
+        for seg in self.segments[:-1]:
+            if t < seg.duration:
+                return seg, t
+            t -= seg.duration
+        return self.segments[-1], t
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q, q̇, q̈)`` at time ``t`` [s] (held at the goal after the end).  # each (n,)"""
-        for seg in self.segments[:-1]:
-            if t < seg.duration:
-                return seg(t)
-            t -= seg.duration
-        return self.segments[-1](t)
+        seg, t = self._segment(t)
+        return seg(t)
+
+    def blend_at(self, t: float) -> tuple[float, float, float, list[float], list[float]]:
+        """The running segment's :meth:`PointToPoint.blend_at` at ``t`` [s]."""
+        seg, t = self._segment(t)
+        return seg.blend_at(t)
 
     def __repr__(self) -> str:
         return (
