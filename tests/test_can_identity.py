@@ -414,3 +414,19 @@ def test_bad_drives_or_assembly_tables_are_refused(tmp_path: Path, text: str, wo
     with pytest.raises(BackendError) as err:
         CanConfig.load(path)
     assert words in str(err.value) and str(path) in str(err.value), err.value
+
+
+def test_a_rate_the_twin_cannot_step_is_refused_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The bus-load refusal of 8 axes at 500 Hz suggests 'at most 422 Hz'; 422 Hz is no whole
+    number of 0.5 ms physics steps (was: 'control period 0.0023696... s is not a multiple of
+    the physics timestep 0.0005 s', naming neither the config nor a rate that works)."""
+    path = _config_file(tmp_path)
+    path.write_text(path.read_text().replace("rate = 400.0", "rate = 422.0"))
+    assert main(["discover", "--config", str(path), "--sequence", KIT]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith(
+        f"CAN config {path}: rate 422 Hz is a period of 2.37 ms, not a whole number of the "
+        "twin's 0.5 ms physics steps; accepted: 2000 / k Hz, e.g. 400 or 500 Hz"
+    ), err

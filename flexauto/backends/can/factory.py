@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -39,6 +40,7 @@ __all__ = [
     "HARDWARE_SPEED_SCALE",
     "can_plant_factory",
     "check_injections",
+    "check_twin_rate",
     "declared_library",
     "discover_bus",
     "expected_identities",
@@ -67,6 +69,7 @@ def make_twin(
     ``in_process``: on an in-process bus pair instead of the virtual channel; its master
     (a :class:`CanPlant` given this twin) takes the other end, ``twin.peer_bus``.
     """
+    check_twin_rate(config)
     if plant is None:
         from flexauto.assembly.mjcf import build_mjmodel
         from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
@@ -85,6 +88,28 @@ def make_twin(
     twin = CanTwin(nodes, plant, config, parse_injections(inject), seed, bus=ends[0])
     twin.peer_bus = ends[1]
     return twin
+
+
+def check_twin_rate(config: CanConfig) -> None:
+    """The twin's physics steps whole periods: the config's rate must be 1 / (k x the
+    physics step), i.e. 2000 / k Hz (500, 400, 333.33, 250 ...).
+
+    Raises:
+        BackendError: Naming the rate, the config and the nearest accepted rates.
+    """
+    from flexauto.assembly.mjcf import PHYSICS_TIMESTEP
+
+    steps = config.period / PHYSICS_TIMESTEP
+    if abs(steps - round(steps)) < 1e-9 and round(steps) >= 1:
+        return
+    lo, hi = max(1, math.ceil(steps)), max(1, math.floor(steps))
+    near = sorted({1.0 / (k * PHYSICS_TIMESTEP) for k in (lo, hi)})
+    raise BackendError(
+        f"CAN config {config.source}: rate {config.rate:g} Hz is a period of "
+        f"{1e3 * config.period:.4g} ms, not a whole number of the twin's "
+        f"{1e3 * PHYSICS_TIMESTEP:g} ms physics steps; accepted: {1 / PHYSICS_TIMESTEP:g} / k "
+        f"Hz, e.g. {' or '.join(f'{r:.6g}' for r in near)} Hz"
+    )
 
 
 def twin_layout(assembly: Assembly, config: CanConfig) -> tuple[BusNode, ...]:
@@ -349,6 +374,8 @@ def can_plant_factory(
     parse_injections(inject)  # refuse bad texts before any run starts
     if backend == "can" and not hardware:
         raise BackendError(HARDWARE_REFUSAL)
+    if backend == "can-twin":
+        check_twin_rate(config)  # before the run plans anything
 
     def factory(
         world: mujoco.MjModel, assembly: Assembly, options: PlantOptions, q0: np.ndarray
