@@ -430,3 +430,19 @@ def test_a_rate_the_twin_cannot_step_is_refused_before_the_run(
         f"CAN config {path}: rate 422 Hz is a period of 2.37 ms, not a whole number of the "
         "twin's 0.5 ms physics steps; accepted: 2000 / k Hz, e.g. 400 or 500 Hz"
     ), err
+
+
+def test_plan_declares_the_modules_where_the_config_has_no_sequence(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A config for any robot of the kit ([drives] and [assembly] modules, no sequence):
+    --plan places the modules on the drives, so the wrong drive is named (it was placed by
+    the twin's own sequence, which a real bus does not have)."""
+    path = _config_file(tmp_path, WITH_IDS)
+    path.write_text(path.read_text().replace(f'sequence = "{KIT}"\n', ""))
+    argv = ["discover", "--config", str(path), "--sequence", SWAPPED, "--plan", KIT]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "node 3 reports vendor 0x9A, product 0x22 (0x1018)" in err, err
+    assert main(["discover", "--config", str(path), "--sequence", KIT, "--plan", KIT]) == 0
+    assert f"discovered {KIT}" in capsys.readouterr().out

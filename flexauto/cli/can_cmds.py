@@ -302,6 +302,7 @@ def _scan_bus(args: argparse.Namespace) -> tuple[Any, Assembly, Any, Any]:
         twin_assembly=twin,
         hardware=args.hardware,
         library=library,
+        plan=args.plan or "",
     )
     if args.plan:
         check_plan(Assembly.from_string(args.plan, library), assembly.names)

@@ -308,6 +308,7 @@ def discover_bus(
     twin_assembly: Assembly | None = None,
     hardware: bool = False,
     library: ModuleLibrary | None = None,
+    plan: str = "",
 ) -> tuple[Assembly, tuple[NodeIdentity, ...], tuple[tuple[str, tuple[int, ...]], ...]]:
     """Connect, read every node's identity and rebuild the assembly; enables nothing.
 
@@ -318,6 +319,8 @@ def discover_bus(
         hardware: Required for ``backend="can"``.
         library: Module library of the declared sequence (default: the config's
             ``[assembly] modules``, else ``modules_xml/``).
+        plan: The planned sequence (``--plan``): with drive profiles it declares the
+            modules where the config has no ``[assembly] sequence``.
 
     Returns:
         The discovered assembly, the identities in bus order and the module grouping.
@@ -335,11 +338,12 @@ def discover_bus(
     try:
         connect_network(network, config)
         if config.uses_profiles:
-            declared = config.sequence or (twin_assembly.sequence if twin_assembly else "")
+            twin_seq = twin_assembly.sequence if twin_assembly else ""
+            declared = config.sequence or plan or twin_seq
             if not declared:
                 raise BackendError(
-                    f"CAN config {config.source}: [assembly] sequence is needed to place the "
-                    "modules without a CAN node"
+                    f"CAN config {config.source}: [assembly] sequence (or --plan) is needed to "
+                    "place the modules on the drives and the modules without a CAN node"
                 )
             idents = discover_drives(network, config.node_ids, config.sdo_timeout)
             plan = [lib[name] for name in declared.split(",")]
