@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.linalg import lapack
 
 from flexauto.assembly.arm import ArmModel
 from flexauto.assembly.assembly import Assembly
@@ -326,3 +327,42 @@ def test_jlog6_leaves_the_gauss_newton_step_unchanged(arm: ArmModel) -> None:
         exact = np.linalg.solve(W @ Jl @ J, W @ e)
         plain = np.linalg.solve(W @ J, W @ e)
         np.testing.assert_allclose(plain, exact, atol=1e-9 * (1 + np.abs(exact).max()))
+
+
+@pytest.mark.parametrize("uniform", [True, False])
+def test_held_fast_equals_the_masked_re_solve_bit_for_bit(uniform: bool) -> None:
+    """JointRange.held_fast (held joints found on Python floats, the free block's mask looked
+    up per set of held joints) returns the masked re-solve of held_step bit for bit, for 1 to
+    4 held joints, one range for all joints or one each; next_trial holds exactly the trials
+    that leave a range."""
+    from flexauto.assembly.ik_step import JointRange, Linearisation
+
+    rng = np.random.default_rng(21)
+    n = 6
+    lo = np.full(n, -2.9) if uniform else rng.uniform(-3.0, -1.0, n)
+    hi = np.full(n, 2.9) if uniform else rng.uniform(1.0, 3.0, n)
+    jr = JointRange(lo, hi)
+    assert (jr._uniform is not None) == uniform
+    L = Linearisation(n)
+    held_seen, passed = set(), 0
+    for _ in range(300):
+        L.G[:] = rng.normal(0.0, 1.0, (6, n + 1))
+        np.dot(L.Gt, L.G, out=L.H)
+        L.diag += 10.0 ** rng.uniform(-6, 0)
+        qa = rng.uniform(lo, hi)
+        step = qa + rng.normal(0.0, 1.5, n)
+        out = (step < lo) | (step > hi)
+        if out.any():
+            fast, ref = jr.held_fast(L, qa, step.tolist()), jr.held_step(L, qa, step)
+            assert fast.tobytes() == ref.tobytes()
+            assert np.all(fast >= lo) and np.all(fast <= hi)
+            held_seen.add(int(out.sum()))
+        _, dq, _ = lapack.dposv(L.A, L.b)
+        trial = qa - dq
+        got = jr.next_trial(L, qa)
+        if ((trial < lo) | (trial > hi)).any():
+            assert got.tobytes() == jr.held_step(L, qa, trial).tobytes()
+        else:
+            assert got.tobytes() == trial.tobytes()
+            passed += 1
+    assert {1, 2, 3, 4} <= held_seen and passed > 0
