@@ -56,15 +56,23 @@ class TickLog:
 
     def add(self, cmd: Any, true: Any, obs: Mapping[str, Any]) -> None:
         """One tick's row: the Command, the true JointState and the observation."""
-        values = (true.t, true.q, true.qd, cmd.tau, cmd.q_d, cmd.qd_d, cmd.phase,
-                  cmd.ref_index, *[obs.get(k, default) for k, default in _OBSERVED])  # fmt: skip
+        n = self.rows
         if not self._columns:
+            values = (true.t, true.q, true.qd, cmd.tau, cmd.q_d, cmd.qd_d, cmd.phase,
+                      cmd.ref_index, *[obs.get(k, v) for k, v in _OBSERVED])  # fmt: skip
             self._columns = tuple(
                 np.empty((self.capacity, *np.shape(v)), dtype=np.asarray(v).dtype) for v in values
             )
-        n = self.rows
-        for column, value in zip(self._columns, values, strict=True):
-            column[n] = value
+        # each column written in turn, unrolled (no tuple of the row's values, no zip: a
+        # tick's row is ~1 us of a ~100 us logged tick); the order of COLUMNS and _OBSERVED
+        t, q, qd, tau, q_d, qd_d, phase, ref, force, collisions, pos, quat, pulse = self._columns
+        get = obs.get
+        t[n], q[n], qd[n] = true.t, true.q, true.qd
+        tau[n], q_d[n], qd_d[n] = cmd.tau, cmd.q_d, cmd.qd_d
+        phase[n], ref[n] = cmd.phase, cmd.ref_index
+        force[n], collisions[n] = get("force", 0.0), get("collisions", 0)
+        pos[n], quat[n] = get("tcp_position", _NAN3), get("tcp_quaternion", _NAN4)
+        pulse[n] = get("pulse", _ZERO3)
         pose = obs.get("object_pose")
         if pose is not None:
             if self._pose is None:
