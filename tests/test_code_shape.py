@@ -17,13 +17,7 @@ ROOT = Path(flexauto.__file__).parent
 MAX_LINES = 80
 
 # "path/inside/flexauto.py:qualified.name" -> why it may be longer than MAX_LINES
-ALLOWED: dict[str, str] = {
-    "assembly/ik.py:PoseIK.solve": (
-        "the LM iteration of the one IK core, 89 lines with its docstring: the full-pose "
-        "linearisation and the step stay inline because a method call with its attribute "
-        "look-ups costs about 1 us of a 9-10 us iteration (bench_ik A/B); the set-up is _begin"
-    ),
-}
+ALLOWED: dict[str, str] = {}
 
 
 def _lengths(source: str, path: str) -> dict[str, int]:

@@ -182,10 +182,20 @@ class PoseIK:
             position_tol: Position tolerance [m].
             rotation_tol: Orientation (or tool-axis) tolerance [rad].
         """
-        Md, q = self._begin(target, q0, q_tool)
+        Md = self._target(target, q_tool)
+        q = np.maximum(q0, self.lower)  # (a new float array whatever q0 is)
+        np.minimum(q, self.upper, out=q)
         limit = self.max_iter if max_iter is None else max_iter
         if self._plain:
             return solve_pose(self._loop, Md, q, limit, position_tol, rotation_tol)
+        return self._solve_general(Md, q, limit, position_tol, rotation_tol)
+
+    def _solve_general(
+        self, Md: pin.SE3, q: np.ndarray, limit: int, position_tol: float, rotation_tol: float
+    ) -> IKResult:
+        """:meth:`solve`'s loop for every case but the common one (:func:`solve_pose`): the
+        tool axis, ``Jlog6`` below 6 arm joints, the weights applied per iteration. ``Md``: the
+        target in model units; ``q``: the clipped start (n,)."""
         free_axis, jlog = self.free_axis, self._jlog
         m, d, fid, wrow = self._kin_model, self._kin_data, self._fid, self._wrow
         cols, direct, next_trial = self._cols, self._direct, self._range.next_trial
@@ -258,11 +268,9 @@ class PoseIK:
         ok = pos <= position_tol and ang <= rotation_tol
         return IKResult(qa, ok, pos, ang, it)
 
-    def _begin(
-        self, target: SE3, q0: npt.ArrayLike, q_tool: npt.ArrayLike | None
-    ) -> tuple[pin.SE3, np.ndarray]:
-        """The start of a solve: the target in the kinematic model's units, the tool joints
-        set in the joint buffer, and ``q0`` clipped into the limits.  # (n,)"""
+    def _target(self, target: SE3, q_tool: npt.ArrayLike | None) -> pin.SE3:
+        """The start of a solve: the target in the kinematic model's units (returned), the
+        tool joints set in the joint buffer (and the tool axis noted for its residual)."""
         R, p = target.rotation, target.translation
         if self.free_axis:
             self._p_d = p.tolist()
@@ -272,8 +280,7 @@ class PoseIK:
             if self._tool_scaled:
                 tool = np.multiply(tool, self._q_scale)
             self._qt[:] = tool
-        q = np.maximum(q0, self.lower)  # (a new float array whatever q0 is)
-        return pin.SE3(R, p * self._len_scale), np.minimum(q, self.upper, out=q)
+        return pin.SE3(R, p * self._len_scale)
 
     def solve_from(
         self,
@@ -293,8 +300,14 @@ class PoseIK:
             The first successful result, else the one with the smallest position error.
         """
         best: IKResult | None = None
+        Md = self._target(target, q_tool)  # once for all starts (as each solve would)
         for q0 in np.atleast_2d(np.asarray(starts, dtype=float)):
-            res = self.solve(target, q0, q_tool, None, position_tol, rotation_tol)
+            q = np.maximum(q0, self.lower)
+            np.minimum(q, self.upper, out=q)
+            if self._plain:
+                res = solve_pose(self._loop, Md, q, self.max_iter, position_tol, rotation_tol)
+            else:
+                res = self._solve_general(Md, q, self.max_iter, position_tol, rotation_tol)
             if res.success:
                 return res
             if best is None or res.position_error < best.position_error:
