@@ -366,3 +366,25 @@ def test_held_fast_equals_the_masked_re_solve_bit_for_bit(uniform: bool) -> None
             assert got.tobytes() == trial.tobytes()
             passed += 1
     assert {1, 2, 3, 4} <= held_seen and passed > 0
+
+
+@pytest.mark.parametrize("free_axis", [False, True])
+def test_a_pickled_solver_takes_the_same_steps(arm: ArmModel, free_axis: bool) -> None:
+    """A PoseIK sent through pickle (a worker process) solves bit for bit as the original:
+    its normal-equation buffers are views of one another, rebuilt on unpickling (copied
+    apart, the loop would form H from a stale Gᵀ: no start gave the same solution)."""
+    import pickle
+
+    ik = PoseIK(arm, free_axis=free_axis, max_iter=80)
+    copy = pickle.loads(pickle.dumps(ik))
+    table = SeedTable(ik, 512, seed=3)
+    rng = np.random.default_rng(14)
+    solved = 0
+    for q in rng.uniform(arm.arm_lower, arm.arm_upper, size=(15, arm.n)):
+        target = ik.tcp(q)
+        starts = table.nearest(target, 3)
+        a, b = ik.solve_from(target, starts), copy.solve_from(target, starts)
+        assert a.q.tobytes() == b.q.tobytes()
+        assert (a.success, a.iterations) == (b.success, b.iterations)
+        solved += a.success
+    assert solved >= 8

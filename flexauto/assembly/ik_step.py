@@ -46,6 +46,12 @@ class Linearisation:
         self.b = self.H[:n, n]
         self.diag = self.H.ravel()[: n * (n + 2) : n + 2]  # A's diagonal (a view)  # (n,)
 
+    def __reduce__(self) -> tuple[type, tuple[int]]:
+        # rebuilt, not copied: pickle copies each view into an array of its own, and a
+        # loop writing G would then form H from a stale Gᵀ (its contents are formed anew
+        # at a solve's first point)
+        return (Linearisation, (len(self.b),))
+
     def __repr__(self) -> str:
         return f"Linearisation(n={len(self.b)})"
 
