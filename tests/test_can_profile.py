@@ -181,7 +181,7 @@ def test_discovery_refuses_drives_that_are_not_the_declared_arm() -> None:
     assert "node 5 reports vendor 0xF1E0, product 0x17 (0x1018)" in text
     assert "axis 1 of module pb145 (position 3)" in text
     assert "report vendor 0xF1E0, product 0x15 (from module data of pb145" in text
-    assert 'lwa4p_powerball.toml line 24: pb145 = "profiles/powerball.toml"' in text
+    assert 'lwa4p_powerball.toml line 29: pb145 = "profiles/powerball.toml"' in text
     assert "that is what the drives of pb115 report" in text
 
 
