@@ -446,3 +446,21 @@ def test_plan_declares_the_modules_where_the_config_has_no_sequence(
     assert "node 3 reports vendor 0x9A, product 0x22 (0x1018)" in err, err
     assert main(["discover", "--config", str(path), "--sequence", KIT, "--plan", KIT]) == 0
     assert f"discovered {KIT}" in capsys.readouterr().out
+
+
+def test_drives_may_name_a_module_by_its_database_name(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kit: ModuleSet
+) -> None:
+    lines = {
+        "21": 'PB21 = "profiles/powerball.toml"',
+        "22": WITH_IDS["22"].replace("22 =", "PB22 =", 1),
+    }
+    path = _config_file(tmp_path, lines)
+    expected = expected_identities(
+        Assembly.from_string(KIT, kit.library).modules, CanConfig.load(path)
+    )
+    assert (expected["22"].vendor_id, expected["22"].product_code) == (0x9A, 0x22)
+    assert main(["discover", "--config", str(path), "--sequence", KIT]) == 0
+    out = capsys.readouterr().out
+    assert f'{path} line 34: PB21 = {{ profile = "profiles/powerball.toml", vendor_id = 0x0,' in out
+    assert "drives of 22 (PB22): vendor 0x9A, product 0x22 (from [drives]), as expected" in out

@@ -86,10 +86,11 @@ def print_identities(
         ids = next(ids for m, ids in modules if m == name)
         got = by_node[ids[0]]
         where, _, text = e.line.partition(": ")
-        value = text.partition("=")[2].strip() or '"<profile TOML>"'
+        key, _, value = text.partition("=")  # the entry's own key (an ID or a database name)
+        profile = value.strip() or '"<profile TOML>"'
         unchecked.append(
-            f"{where}: {name} = {{ profile = {value}, vendor_id = 0x{got.vendor_id:X}, "
-            f"product_code = 0x{got.product_code:X} }}"
+            f"{where}: {key.strip() or name} = {{ profile = {profile}, vendor_id = "
+            f"0x{got.vendor_id:X}, product_code = 0x{got.product_code:X} }}"
         )
     if unchecked:
         names = ", ".join(e.module for e in expected.values() if not e.known)
