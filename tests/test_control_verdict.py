@@ -10,7 +10,15 @@ import pytest
 
 from flexauto.control.metrics import held_at_limit
 from flexauto.control.result import RunResult
-from flexauto.control.verdict import SATURATION_TIME, TRACKING_LIMIT, run_failure, touch_summary
+from flexauto.control.verdict import (
+    PATH_SIGMAS,
+    SATURATION_TIME,
+    TRACKING_LIMIT,
+    path_summary,
+    run_failure,
+    touch_summary,
+    tube_radius,
+)
 
 T = np.arange(200) * 0.002  # (200,) ticks of 2 ms [s]
 
@@ -116,3 +124,58 @@ def test_a_fault_comes_first_and_an_older_run_json_passes_what_it_lacks() -> Non
            "tracking": {"position_error_mm": {"rms": 0.1, "max": 0.3}}}  # fmt: skip
     assert run_failure(old) == ""
     assert pytest.approx(10e-3) == TRACKING_LIMIT
+
+
+def test_the_tube_is_the_widest_axis_of_the_position_covariance() -> None:
+    C = np.zeros((2, 6, 6))
+    C[0, :3, :3] = np.diag([1e-6, 4e-6, 9e-6])  # sigma 3 mm along z
+    C[1, :3, :3] = [[2e-6, 1e-6, 0.0], [1e-6, 2e-6, 0.0], [0.0, 0.0, 0.0]]  # 3e-6 on a diagonal
+    C[:, 3:, 3:] = np.eye(3)  # orientation: not the path's
+    np.testing.assert_allclose(tube_radius(C), [3e-3, np.sqrt(3e-6)], rtol=1e-12)
+
+
+def test_the_path_bar_is_the_end_limit_plus_the_task_models_tube() -> None:
+    err = np.full(200, 1e-3)  # (T,) [m]
+    err[50] = 0.025  # 25 mm where the tube's sigma is 5 mm: bar 10 + 15 mm
+    err[150] = 0.012  # 12 mm where it is 0.5 mm: bar 11.5 mm, the worst
+    tube = np.full(200, 0.5e-3)
+    tube[40:60] = 5e-3
+    tracking = np.ones(200, dtype=bool)
+    path = path_summary(T, err, tube, tracking)
+    assert path["judged"] and path["sigmas"] == PATH_SIGMAS
+    assert path["worst_at_s"] == pytest.approx(0.3) and path["largest_error_mm"] == 25.0
+    assert path["worst_bar_mm"] == pytest.approx(TRACKING_LIMIT * 1e3 + 1.5)
+    assert path["worst_ratio"] == pytest.approx(12.0 / 11.5)
+    failure = run_failure({"path": path})
+    assert failure == (
+        "off the path: the tcp strayed 12.0 mm from its reference at t=0.300 s (> the path "
+        "bar 11.5 mm there: 10 mm + 3 sigma of the task model's tube)"
+    )
+    tracking[150] = False  # a tick that does not track (start-up, hold) is not judged
+    assert run_failure({"path": path_summary(T, err, tube, tracking)}) == ""
+    assert path_summary(T, err, None, tracking) == {
+        "judged": False, "why": "the trajectory has no covariance (task model tube)"
+    }  # fmt: skip
+    assert run_failure({"path": path_summary(T, err, None, tracking)}) == ""
+    assert run_failure({}) == ""  # an older run.json without the entry
+
+
+@pytest.mark.slow
+def test_a_run_that_strays_from_a_path_check_refuses_fails_as_check_does() -> None:
+    """The relay task (tests/fixtures/control/relay12_traj.npz) on an arm that cannot reach
+    all of it: check says poses not reached; the run on the task's own timing ends within
+    0.01 mm of the last pose but strays 67 mm mid-path where the path bar is 22 mm. It said
+    'run ok' (only the end was barred); now it fails off the path, as check refuses it."""
+    from pathlib import Path
+
+    from flexauto.assembly.assembly import Assembly
+    from flexauto.control import RunOptions, run_task
+
+    fixture = Path(__file__).parent / "fixtures" / "control" / "relay12_traj.npz"
+    arm = Assembly.from_string("base,pb145,link350,pb115,link350,pb145,pen")
+    result = run_task(arm, fixture, options=RunOptions())
+    m = result.metrics
+    assert m["tracking"]["final_position_error_mm"] < TRACKING_LIMIT * 1e3
+    assert m["path"]["judged"] and m["path"]["worst_error_mm"] > 50.0
+    assert m["path"]["worst_bar_mm"] < 25.0
+    assert result.failure.startswith("off the path: the tcp strayed"), result.failure

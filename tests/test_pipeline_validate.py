@@ -91,12 +91,17 @@ def test_validate_pick_and_place_contexts(tmp_path: Path) -> None:
     (plain EM bowed 15 mm toward the base and the run coped; the shrinkage estimator without
     frame context bowed 24 mm and dropped the cube; the default, conditioned on the frames,
     places it within 0.4 mm).
+
+    Context 1 strays 24.5 mm in transit where its path bar (10 mm + 3 sigma of the task
+    model's tube) is 21.8 mm: it fails off the path, and check refuses it (a pose 3.6 mm from
+    reach); until the path bar (2026-12-15) it said ok.
     """
     code = main(["validate", "--scene", "pick_place", "--contexts", "2", "--workers", "2",
                  "--seed", "5", "--out", str(tmp_path)])  # fmt: skip
     assert code == 0
     doc = json.loads((tmp_path / "validation.json").read_text())
-    assert doc["successes"] == 2 and any("2σ tube" in n for n in doc["notes"])
+    assert doc["successes"] == 1 and any("2σ tube" in n for n in doc["notes"])
+    assert doc["results"][1]["reason"].startswith("off the path: the tcp strayed 24.5 mm")
     for r in doc["results"]:
         if r["success"]:
             assert r["metrics"]["placement_mm"] <= 10.0 and r["metrics"]["placement_deg"] <= 5.0

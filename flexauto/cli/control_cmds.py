@@ -215,12 +215,25 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
         _print_run(m)
     _say_unapplied_pulses(args.disturb, options.plant.pulses, m)
     status = "ok" if result.ok else f"FAILED ({result.failure})"
-    print(f"run {status}; wrote {args.out}/run.json, log.npz, tracking.png"
+    print(f"run {status}{_path_note(m)}; wrote {args.out}/run.json, log.npz, tracking.png"
           + (", run.rrd" if args.rerun else ""))  # fmt: skip
     if result.error is not None:  # a plant fault stopped the run; the log up to it is saved
         print(f"flexauto run: {m['fault']}", file=sys.stderr)
         return int(getattr(result.error, "exit_code", 4))
     return 0 if result.ok else 3
+
+
+def _path_note(m: dict[str, Any]) -> str:
+    """The verdict line's path figure: the tick nearest its bar, or why none was judged."""
+    path = m.get("path") or {}
+    if str(m.get("failure", "")).startswith("off the path"):
+        return ""  # the failure says it
+    if not path.get("judged"):
+        return f" (path not judged: {path['why']})" if path.get("why") else ""
+    return (
+        f" (path: {path['worst_error_mm']:.2f} mm off at t={path['worst_at_s']:.3f} s, "
+        f"{path['worst_ratio']:.2f} of its bar {path['worst_bar_mm']:.1f} mm)"
+    )
 
 
 def _say_unapplied_pulses(texts: list[str], pulses: Any, m: dict[str, Any]) -> None:

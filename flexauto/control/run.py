@@ -52,7 +52,7 @@ from flexauto.control.press_blend import FAR, pressed_on_grid
 from flexauto.control.reference import TaskReference, trajectory_arrays, trajectory_frames
 from flexauto.control.result import RunResult
 from flexauto.control.time_law import TimeLaw
-from flexauto.control.verdict import run_failure, touch_summary
+from flexauto.control.verdict import path_summary, run_failure, touch_summary, tube_radius
 from flexauto.errors import BackendError, ControlError
 from flexauto.geometry import SE3
 
@@ -160,6 +160,9 @@ def run_task(
     metrics.update(_outcome(task, assembly, result_log, ctl, error))
     metrics["touch"] = touch_summary(result_log["t"], result_log["touch_depth"],
                                      [w for _, w in touched])  # fmt: skip
+    off = np.linalg.norm(result_log["tcp_position"] - result_log["ref_position"], axis=1)
+    metrics["path"] = path_summary(result_log["t"], off, result_log.get(_TUBE),
+                                   result_log["ref_index"] >= 0)  # fmt: skip
     metrics.update(_timing(task, schedule, opts))
     metrics.update(press=press, sim_time_s=sim_time, phases_s=_phases(result_log, task.dt))
     metrics.update(start_plan=_start_plan(schedule.start, ctl), **_settings(opts, task.frames))
@@ -229,6 +232,8 @@ def _set_up(
     world = build_world(assembly, setup, frames)
     dt = opts.plant.control_period
     position, signals, force, contact = _pressing(assembly, setup, world, data, opts)
+    if "covariance" in data:  # the task model's tube, re-timed with the task: the path bar
+        signals[_TUBE] = tube_radius(data["covariance"])
     t = np.asarray(data["t"], dtype=float)
     law = opts.time_law or TimeLaw.uniform(float(t[-1] - t[0]))
     arm = ControlModel.from_assembly(
@@ -469,6 +474,7 @@ def _reference(
 
 
 _DISTANCE = "_press_distance"  # the contact plan's surface distance, re-timed as a signal
+_TUBE = "tube"  # the task model's tube radius [m], a signal re-timed with the task
 
 
 def _held_compression(
@@ -505,6 +511,8 @@ def _finish_log(
     out["ref_quaternion"] = reference.quat[idx]
     out["contact"] = reference.signals.get("contact", np.zeros(len(reference)))[idx]
     out["contact"] = np.where(out["ref_index"] >= 0, out["contact"], 0.0)
+    if _TUBE in reference.signals:
+        out[_TUBE] = reference.signals[_TUBE][idx]  # (T,) [m] the task model's tube
     model, data, fid = arm.model, arm.model.createData(), arm.robot.tcp_frame
     pos, quat = np.empty((len(out["q"]), 3)), np.empty((len(out["q"]), 4))
     for k, q in enumerate(out["q"]):

@@ -20,6 +20,13 @@ A run fails when, in this order:
   while tracking: the controller's command is clipped, so the arm is not following the task
   (a blocked arm: every joint, for the whole task). Transients clip for a few ticks (the
   generated wipe world: up to 44 ms);
+- **off the path**: somewhere along the task the tcp strayed from its reference farther
+  than the task's path bar there (``run.json`` ``path``, :func:`path_summary`): the
+  ``TRACKING_LIMIT`` a run may end off its last pose plus ``PATH_SIGMAS`` standard deviations
+  of the task model's tube there (the reproduced trajectory's position covariance, its
+  largest axis): where the demonstrations agree the bar is near 10 mm, where they spread
+  (a transit) it widens with them. Without a tube (a
+  trajectory written without ``covariance``) the path is not judged, and ``path`` says so;
 - **unfinished**: the tcp farther than ``TRACKING_LIMIT`` from the task's last pose at the
   run's end (after the settling time): the task did not get where it ends. The bar is the
   10 mm ``flexauto validate`` puts on a placed object, ten times the 1 mm largest error
@@ -28,7 +35,16 @@ A run fails when, in this order:
   stage eliminates with this reason. Not the largest error along the way: a transit the
   arm cannot follow exactly near its workspace's edge strays 14-25 mm from its reference and
   still places the cube within 1 mm (``validate --scene pick_place --seed 5``), and a force
-  pulse pushes the tcp off for a moment; a blocked arm is what the rules above catch.
+  pulse pushes the tcp off for a moment; a blocked arm is what the rules above catch. The
+  path bar is where the task model says the task may vary: that transit strays where the
+  demonstrations' spread is wide, while an arm that cannot reach a three-frame relay path
+  (``tests/worlds.py`` ``make_relay``, 12 demonstrations, a robot ``check`` refuses: poses not
+  reached) strayed 67 mm where its bar is 22 mm (3 sigma 12 mm), and said "run ok" until the
+  bar (it ends within 0.01 mm of the last pose). Measured 2026-12-15: ``validate --scene
+  pick_place --seed 5`` contexts 0, 1, 6 stray 14.4, 24.5, 17.4 mm where the bar is 21.4,
+  21.8, 21.4 mm: context 1 now fails, as ``check`` refuses it (a pose 3.6 mm from reach);
+  context 6, which ``check`` also refuses (4.0 mm), still passes. A bar of ``PATH_SIGMAS``
+  sigma alone (at least 10 mm) failed context 0 as well, which ``check`` passes.
 
 Measured (``flexauto run``, MuJoCo twin): the shipped door and pick-and-place runs and the
 generated wipe world touch nothing (no counted pair overlaps at any tick), hold a torque
@@ -59,10 +75,19 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["SATURATION_TIME", "TRACKING_LIMIT", "run_failure", "touch_summary"]
+__all__ = [
+    "PATH_SIGMAS",
+    "SATURATION_TIME",
+    "TRACKING_LIMIT",
+    "path_summary",
+    "run_failure",
+    "touch_summary",
+    "tube_radius",
+]
 
 SATURATION_TIME = 0.2  # [s]: a joint at its torque limit this long while tracking fails
 TRACKING_LIMIT = 10e-3  # [m]: a tcp farther than this from the last pose at the end fails
+PATH_SIGMAS = 3.0  # the path bar: this many standard deviations of the task model's tube
 
 
 def run_failure(metrics: Mapping[str, Any]) -> str:
@@ -94,7 +119,62 @@ def _failure(m: Mapping[str, Any]) -> str:
             f"unfinished: the tcp ended {error:.1f} mm from the task's last pose "
             f"(> {TRACKING_LIMIT * 1e3:g} mm)"
         )
+    path = m.get("path") or {}
+    if path.get("judged") and path["worst_ratio"] > 1.0:
+        return (
+            f"off the path: the tcp strayed {path['worst_error_mm']:.1f} mm from its reference "
+            f"at t={path['worst_at_s']:.3f} s (> the path bar {path['worst_bar_mm']:.1f} mm "
+            f"there: {TRACKING_LIMIT * 1e3:g} mm + {PATH_SIGMAS:g} sigma of the task model's "
+            "tube)"
+        )
     return ""
+
+
+def tube_radius(covariance: npt.ArrayLike) -> np.ndarray:
+    """The task model's tube per trajectory sample: the standard deviation of the position
+    along its widest axis, ``sqrt(max eig Σ[:3, :3])`` [m], from the reproduced
+    trajectory's covariance ``(T, 6, 6)`` (or ``(T, 3, 3)``).  # (T,)"""
+    C = np.asarray(covariance, dtype=float)[:, :3, :3]
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(0.5 * (C + C.transpose(0, 2, 1)))[:, -1], 0.0))
+
+
+def path_summary(
+    t: npt.ArrayLike, error: npt.ArrayLike, tube: npt.ArrayLike | None, tracking: npt.ArrayLike
+) -> dict[str, Any]:
+    """``run.json``'s ``path``: the tracking error against the task's path bar
+    ``TRACKING_LIMIT + PATH_SIGMAS tube`` on every tracking tick.
+
+    Args:
+        t: Tick times [s].  # (T,)
+        error: Distance of the tcp from its reference [m].  # (T,)
+        tube: The tube radius at each tick's reference (:func:`tube_radius`, re-timed with
+            the task) [m], or None (no task model: the path is not judged).  # (T,)
+        tracking: Whether each tick tracks the task reference.  # (T,) bool
+
+    Returns:
+        ``{"judged", "sigmas", "limit_mm", "worst_ratio", "worst_error_mm", "worst_bar_mm",
+        "worst_at_s", "largest_error_mm"}`` (the tick where error / bar is largest); without a
+        tube ``{"judged": False, "why"}``.
+    """
+    if tube is None:
+        return {"judged": False, "why": "the trajectory has no covariance (task model tube)"}
+    t, err = np.asarray(t, dtype=float), np.asarray(error, dtype=float)
+    on = np.asarray(tracking, dtype=bool)
+    if not on.any():
+        return {"judged": False, "why": "no tick tracked the task"}
+    bar = TRACKING_LIMIT + PATH_SIGMAS * np.asarray(tube, dtype=float)  # (T,) [m]
+    ratio = np.where(on, err / bar, -np.inf)
+    k = int(np.argmax(ratio))
+    return {
+        "judged": True,
+        "sigmas": PATH_SIGMAS,
+        "limit_mm": TRACKING_LIMIT * 1e3,
+        "worst_ratio": float(ratio[k]),
+        "worst_error_mm": float(err[k] * 1e3),
+        "worst_bar_mm": float(bar[k] * 1e3),
+        "worst_at_s": float(t[k]),
+        "largest_error_mm": float(np.max(err[on]) * 1e3),
+    }
 
 
 def _with_touch(failure: str, touch: Mapping[str, Any]) -> str:
