@@ -133,6 +133,8 @@ def closed_loop(
     bare = Floor(ctl) if inline_floor or floor_every else None
     cap = len(ctl.reference) + 1  # tracking ticks at most
     ticks, cpu, starts, gcs = np.empty(cap), np.empty(cap), np.empty(cap), np.empty(cap, int)
+    pressing = np.empty(cap, bool)  # the tick fed the contact wrench forward (its branch)
+    wrench_rows, last = ctl._wrench_rows, ctl._last
     plain_ticks, inline, fixed = np.empty(cap), np.empty(cap), np.empty(cap)  # fixed: busy(work)
     states: deque[tuple[np.ndarray, ...]] = deque(maxlen=max(floor_every, 1))
     hot = np.empty((cap, 2))  # the floor's bursts: (wall, thread CPU) per state
@@ -161,6 +163,7 @@ def closed_loop(
             if cmd.phase == 2:
                 ticks[n], cpu[n], starts[n] = c1 - c0, u1 - u0, c0 - wall0
                 gcs[n] = collections[0] - n_gc
+                pressing[n] = wrench_rows[min(cmd.ref_index, last)] is not None
                 states.append((np.array(s.q), np.array(s.qd), cmd.q_d, cmd.qd_d))
                 if bare is not None and inline_floor:
                     inline[n] = bare(*states[-1])[0]
@@ -183,6 +186,7 @@ def closed_loop(
         cpu_all = time.process_time() - cpu0 - left_out[1]
     gc.callbacks.remove(count)
     return {"ticks": ticks[:n], "cpu": cpu[:n], "starts": starts[:n], "gc": gcs[:n],
+            "pressing": pressing[:n],
             "hot_floor": hot[:n_hot], "plain": plain_ticks[:n] if law else plain_ticks[:0],
             "inline_floor": inline[:n] if inline_floor else inline[:0],
             "fixed": fixed[:n] if inline_floor else fixed[:0],
@@ -259,7 +263,7 @@ def main() -> None:
         cmed.append(np.median(cpu))
         p99.append(np.percentile(ticks, 99))
         cp99.append(np.percentile(cpu, 99))
-        spikes.append((cpu, r["starts"], r["gc"]))
+        spikes.append((cpu, r["starts"], r["gc"], r["pressing"]))
         hot = r["hot_floor"]  # (ticks, 2): wall, thread CPU [s]
         assert isinstance(hot, np.ndarray)
         flo.append(np.median(hot[:, 0]))
@@ -425,9 +429,10 @@ def print_spikes(runs: list[tuple], load: str) -> None:
     """Where the slow ticks come from: the share of tracking ticks over 2x the run's thread-CPU
     median, the garbage collections that started inside a tick, and how the slow ticks' start
     times bunch modulo 4 ms (one period of a 250 Hz kernel timer): the share in each run's
-    densest 1 ms of the period (2 of 8 bins, cyclic; 25 % if they were spread evenly)."""
+    densest 1 ms of the period (2 of 8 bins, cyclic; 25 % if they were spread evenly); and
+    the median and p99 / median of the tick's two branches (contact feedforward or not)."""
     n_slow, n, n_gc, dense = 0, 0, 0, 0
-    for cpu, starts, gcs in runs:
+    for cpu, starts, gcs, _ in runs:
         slow = cpu > 2.0 * np.median(cpu)
         hist = np.histogram((starts[slow] * 1e3) % 4.0, bins=8, range=(0.0, 4.0))[0]
         dense += int((hist + np.roll(hist, -1)).max())
@@ -436,6 +441,18 @@ def print_spikes(runs: list[tuple], load: str) -> None:
           f"thread-CPU median; {100 * dense / max(n_slow, 1):.0f} % of them start in their run's "
           f"densest 1 ms of the 4 ms kernel-timer period (25 % if spread evenly); garbage "
           f"collections started inside a tick: {n_gc} | {load}")  # fmt: skip
+    # the tick's two branches: with the contact wrench fed forward (the tcp Jacobian at the
+    # measured joints and J^T w: more work) and without; each one's own spread
+    parts = []
+    for name, want in (("with the contact feedforward", True), ("without", False)):
+        rows = [cpu[press == want] for cpu, _, _, press in runs]
+        rows = [r for r in rows if r.size]
+        if rows:
+            med = float(np.median([np.median(r) for r in rows])) * 1e6
+            ratio = float(np.median([np.percentile(r, 99) / np.median(r) for r in rows]))
+            parts.append(f"{name} {sum(r.size for r in rows)} ticks, median {med:.1f} us, "
+                         f"p99 / median {ratio:.2f}x")  # fmt: skip
+    print(f"controller tick branches, thread CPU: {'; '.join(parts)} | {load}")
 
 
 def print_run_task(runs: list[dict[str, float]], bench_rtf: float, load: str) -> None:
