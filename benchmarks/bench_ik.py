@@ -13,7 +13,8 @@ start's time goes (the seed look-up and the LM solve, timed apart, the solve by 
 of LM trials) and the FK line.
 
 ``--baseline REV`` also times the IK core of git revision ``REV`` (its ``flexauto/assembly/ik.py``
-loaded beside today's, same table size and seed, built once as today's, same restarts as
+and the IK modules that imports, loaded beside today's, same table size and seed, built once
+as today's, same restarts as
 ``IKSolver.solve_seeded``), today's and the baseline's taking turns to go first in each run:
 the before/after of a change on one line.
 
@@ -101,12 +102,35 @@ def breakdown_line(ik: IKSolver, T: np.ndarray, runs: int) -> str:
             f"{os.getloadavg()[0]:.2f}")  # fmt: skip
 
 
+# the IK core's modules, each after those it imports (before the split only kdtree and ik)
+IK_MODULES = ("kdtree", "ik_step", "ik_residual", "ik_loop", "seed_table", "ik")
+
+
 def baseline_core(rev: str) -> types.ModuleType:
-    """``flexauto/assembly/ik.py`` of git revision ``rev``, loaded as a module of its own."""
-    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:flexauto/assembly/ik.py"],
-                         capture_output=True, text=True, check=True).stdout  # fmt: skip
-    mod = types.ModuleType(f"ik_{rev}")
-    exec(compile(src, f"{rev}:flexauto/assembly/ik.py", "exec"), mod.__dict__)
+    """``flexauto/assembly/ik.py`` of git revision ``rev`` with the IK modules it imports of
+    the same revision (:data:`IK_MODULES` that ``rev`` has), loaded beside today's: each is
+    put under its own name while the next ones load, and today's are put back after."""
+    saved = {name: sys.modules.get(f"flexauto.assembly.{name}") for name in IK_MODULES}
+    mod = None
+    try:
+        for name in IK_MODULES:
+            path = f"flexauto/assembly/{name}.py"
+            got = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"],
+                                 capture_output=True, text=True)  # fmt: skip
+            if got.returncode != 0:
+                if name == "ik":
+                    raise RuntimeError(f"--baseline {rev}: no {path} there ({got.stderr.strip()})")
+                continue  # not yet split off at rev
+            mod = types.ModuleType(f"flexauto.assembly.{name}")
+            sys.modules[mod.__name__] = mod  # what the next modules of rev import
+            exec(compile(got.stdout, f"{rev}:{path}", "exec"), mod.__dict__)
+    finally:
+        for name, today in saved.items():
+            if today is None:
+                sys.modules.pop(f"flexauto.assembly.{name}", None)
+            else:
+                sys.modules[f"flexauto.assembly.{name}"] = today
+    assert mod is not None
     return mod
 
 
