@@ -250,7 +250,7 @@ class PoseIK:
                 if free_axis:
                     axis_linearise(m, d, fid, cols, L, e)
                 else:  # J' = J_local, or Jlog6 J_local for an arm of fewer than 6 joints
-                    J = _frame_jacobian(m, d, fid, _LOCAL)
+                    J = _frame_jacobian(m, d, fid, _LOCAL).reshape(6, -1)  # (6,) if nv = 1
                     Jt = J.T if jcols is None else J[:, jcols].T
                     if jlog:
                         _dot(Jt, _jlog6(aux).T, out=GtJ)  # (Jlog6 J)ᵀ
