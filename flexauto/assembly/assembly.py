@@ -10,7 +10,7 @@ import numpy as np
 
 from flexauto.errors import AssemblyError
 from flexauto.geometry import SE3, rot_x
-from flexauto.modules.data import Body, Joint, ModuleData
+from flexauto.modules.data import Body, Joint, ModuleData, size_text
 from flexauto.modules.library import ModuleLibrary
 
 __all__ = ["Assembly", "JointInfo", "mating", "module_length", "module_tree"]
@@ -104,8 +104,8 @@ class Assembly:
             if not out.mates_with(into):
                 raise AssemblyError(
                     f"assembly {self.sequence!r}: connector of module {i} '{a.label}' "
-                    f"({out.type}/{out.gender}/{out.size:g}) does not mate with module "
-                    f"{i + 1} '{b.label}' ({into.type}/{into.gender}/{into.size:g})"
+                    f"({out.type}/{out.gender}/{size_text(out.size)}) does not mate with module "
+                    f"{i + 1} '{b.label}' ({into.type}/{into.gender}/{size_text(into.size)})"
                 )
         if mods[-1].tcp is None:
             raise AssemblyError(

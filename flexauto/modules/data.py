@@ -29,6 +29,8 @@ __all__ = [
     "Joint",
     "ModuleData",
     "ModuleKind",
+    "size_text",
+    "sizes_fit",
 ]
 
 ModuleKind = Literal["base", "joint", "link", "eef"]
@@ -170,7 +172,8 @@ class Connector:
         pose: Connector frame in the body frame; its z axis points out of the module.
         type: Interface type; only equal types mate (e.g. ``schunk``).
         gender: ``m``, ``f`` or ``h`` (hermaphroditic).
-        size: Interface size; only equal sizes mate.
+        size: Interface size: one number (a timor size ``[x]``), 0 where none is given (timor
+            ``[]``) or a tuple of several; :func:`sizes_fit` says which sizes mate.
     """
 
     name: str
@@ -178,12 +181,40 @@ class Connector:
     pose: SE3
     type: str = "default"
     gender: str = "h"
-    size: float = 0.0
+    size: float | tuple[float, ...] = 0.0
 
     def mates_with(self, other: Connector) -> bool:
         """Whether this (distal) connector can take ``other`` (a proximal one)."""
         genders_ok = "h" in (self.gender, other.gender) or self.gender != other.gender
-        return self.type == other.type and self.size == other.size and genders_ok
+        return self.type == other.type and sizes_fit(self.size, other.size) and genders_ok
+
+
+def _size_vector(size: float | tuple[float, ...]) -> tuple[float, ...]:
+    if isinstance(size, tuple):
+        return size
+    return () if size == 0 else (float(size),)
+
+
+def size_text(size: float | tuple[float, ...]) -> str:
+    """``0.08``, or ``[0.05, 0.03]`` for a size of several numbers."""
+    if isinstance(size, tuple):
+        return f"[{', '.join(f'{v:g}' for v in size)}]"
+    return f"{size:g}"
+
+
+def sizes_fit(a: float | tuple[float, ...], b: float | tuple[float, ...]) -> bool:
+    """Whether connector sizes ``a`` and ``b`` mate, by timor's rule (``Connector.connects``
+    compares the size arrays element-wise, numpy broadcasting them): sizes of one length fit
+    when equal; a one-number size fits a longer one whose entries all equal it; a size not
+    given (``[]``, 0) fits a one-number size or none; other lengths do not fit."""
+    A, B = _size_vector(a), _size_vector(b)
+    if len(A) != len(B) and 1 not in (len(A), len(B)):
+        return False
+    if len(A) == 1:
+        A = A * len(B)
+    if len(B) == 1:
+        B = B * len(A)
+    return all(x == y for x, y in zip(A, B, strict=True))
 
 
 @dataclass(frozen=True, eq=False)

@@ -35,14 +35,15 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from flexauto.errors import ModuleError
 from flexauto.files import read_json, read_toml
-from flexauto.modules.data import Connector, ModuleData
+from flexauto.modules.data import Connector, ModuleData, size_text
 from flexauto.modules.library import ModuleLibrary, default_library_dir
+from flexauto.modules.timor import connector_size
 
 __all__ = ["SEPARATOR", "inventory_library", "read_set_toml", "resolve_path"]
+
+Size = float | tuple[float, ...]  # a connector size (see flexauto.modules.data.sizes_fit)
 
 SEPARATOR = "::"  # between a --module-db override and the inventory file in a library root
 _TOOL_KEYS = {"library", "mount", "size"}
@@ -69,20 +70,21 @@ def resolve_path(value: object, base: Path, where: str) -> Path:
     return path if path.is_absolute() else (base / path).resolve()
 
 
-def _eef_connectors(db: Path) -> dict[str, tuple[str, float]]:
+def _eef_connectors(db: Path) -> dict[str, tuple[str, Size]]:
     """Module ID -> (gender, size) of its ``eef`` connector, read from a timor database."""
-    out: dict[str, tuple[str, float]] = {}
+    out: dict[str, tuple[str, Size]] = {}
     raw = read_json(db, ModuleError, max_depth=64, allow_nan=True)
     for entry in raw.get("modules", []) if isinstance(raw, dict) else raw:
         mid = str(entry.get("header", {}).get("ID", ""))
         for body in entry.get("bodies", []):
             for c in body.get("connectors", []):
                 if c.get("type") == "eef":
-                    out[mid] = (str(c.get("gender", "h")), float(np.prod(c.get("size") or [0.0])))
+                    size = connector_size(c.get("size"), f"{db}: module '{mid}', eef connector")
+                    out[mid] = (str(c.get("gender", "h")), size)
     return out
 
 
-def _flange(module: ModuleData, mount: str, gender: str, size: float) -> ModuleData:
+def _flange(module: ModuleData, mount: str, gender: str, size: Size) -> ModuleData:
     """``module`` with its tcp turned into a distal connector tools mate with."""
     assert module.tcp is not None
     body, pose = module.tcp
@@ -90,7 +92,7 @@ def _flange(module: ModuleData, mount: str, gender: str, size: float) -> ModuleD
     return replace(module, kind="link", connectors=(*module.connectors, distal), tcp=None)
 
 
-def _tool(module: ModuleData, mount: str, size: float, where: str) -> ModuleData:
+def _tool(module: ModuleData, mount: str, size: Size, where: str) -> ModuleData:
     """``module`` (an end-effector) with a proximal connector of the flange's type and size."""
     old = module.connector("proximal")
     if module.kind != "eef" or old is None:
@@ -125,11 +127,11 @@ def _library_path(raw: dict[str, Any], path: Path, module_db: Path | str | None)
 
 def _tool_size(
     base: ModuleLibrary,
-    eefs: dict[str, tuple[str, float]],
+    eefs: dict[str, tuple[str, Size]],
     size: object,
     where: str,
     counted: set[str] | None = None,
-) -> float:
+) -> Size:
     """The connector size the tools fit: ``[tools] size``, else the flanges' one size (of
     the flanges the set counts, ``counted``, when it counts any; else of the database's).
 
@@ -139,11 +141,12 @@ def _tool_size(
     """
     if size is not None and (not isinstance(size, int | float) or isinstance(size, bool)):
         raise ModuleError(f"{where}: tools.size = {size!r} must be a number")
-    flanges: dict[float, list[str]] = {}
+    flanges: dict[Size, list[str]] = {}
     for name, module in base.modules.items():
         if module.kind == "eef" and module.tcp is not None and name in eefs:
             flanges.setdefault(eefs[name][1], []).append(module.label)
-    found = "; ".join(f"size {s:g}: {', '.join(sorted(n))}" for s, n in sorted(flanges.items()))
+    found = "; ".join(f"size {size_text(s)}: {', '.join(sorted(n))}"
+                      for s, n in sorted(flanges.items(), key=lambda kv: repr(kv[0])))  # fmt: skip
     if size is None:
         mine = {eefs[n][1] for n in counted or () if n in eefs and base.modules[n].kind == "eef"}
         if len(mine) == 1:  # the set's own flanges agree: the database's others do not matter
@@ -162,7 +165,7 @@ def _tool_size(
 
 
 def _with_flanges(
-    base: ModuleLibrary, eefs: dict[str, tuple[str, float]], mount: str, size: float
+    base: ModuleLibrary, eefs: dict[str, tuple[str, Size]], mount: str, size: Size
 ) -> dict[str, ModuleData]:
     """The modules of ``base`` with every end-effector turned into a tool flange.
 

@@ -56,7 +56,7 @@ def _check_units(module: ModuleData, where: str) -> None:
             raise ModuleError(
                 f"{where}, joint '{j.name}': field 'range' = [{j.lower!r}, {j.upper!r}] rad is "
                 "more than 2 turns either way; revolute limits are in radians (degrees?); "
-                "accepted |limit| <= 4 pi, or +-inf for none"
+                "accepted |limit| <= 4 pi"
             )
 
 
@@ -119,7 +119,14 @@ def check_joint_limits(
 ) -> None:
     """Reject an inverted range and, for actuated joints, non-positive torque / velocity /
     acceleration (a drive that cannot accelerate makes every time scaling infeasible)."""
-    # NaN fails every comparison below; +-inf means "no limit" (timor databases use it).
+    # NaN fails every comparison below; +-inf drive limits mean "no limit" (timor databases
+    # use them). Position limits must be finite: the IK samples its seeds between them, the
+    # run's limit margin and the CAN drives' position range are fractions of them.
+    if not (np.isfinite(lower) and np.isfinite(upper)) and lower < upper:
+        raise ModuleError(
+            f"{where}: field 'range' = [{lower!r}, {upper!r}]: a joint without position limits "
+            "(continuous) is not supported; accepted: finite lower < upper [rad] or [m]"
+        )
     if not lower < upper:
         raise ModuleError(
             f"{where}: field 'range' = [{lower!r}, {upper!r}] is inverted or empty; "

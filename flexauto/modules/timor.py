@@ -20,6 +20,8 @@ import hashlib
 import os
 import re
 import tempfile
+import zlib
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +33,7 @@ from flexauto.geometry import SE3
 from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
 from flexauto.modules.plausibility import check_mesh_path, triangle_violation
 
-__all__ = ["read_timor_json", "repair_inertia", "vrml_convex_pieces"]
+__all__ = ["connector_size", "read_timor_json", "repair_inertia", "vrml_convex_pieces"]
 
 _MESH_FORMATS = (".stl", ".obj", ".msh")
 _VRML_POINTS = re.compile(r"point\s*\[([^\]]*)\]")
@@ -140,6 +142,25 @@ def _body(b: dict[str, Any], db_path: Path, bwhere: str) -> Body:
     return Body(str(b["ID"]), inertial, tuple(visual + collision))
 
 
+def connector_size(raw: Any, where: str) -> float | tuple[float, ...]:
+    """A timor connector ``size``: ``[x]`` or ``x`` -> x, ``[]`` or none -> 0 (not given),
+    ``[x, y, ...]`` -> the tuple (compared as timor compares them, see ``sizes_fit``).
+
+    Raises:
+        ModuleError: An entry is not a finite number >= 0.
+    """
+    values = [] if raw is None else raw if isinstance(raw, list) else [raw]
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < 1e9:
+            raise ModuleError(
+                f"{where}: field 'size' = {raw!r}; accepted: a list of finite numbers >= 0 "
+                "([] when the connector has no size)"
+            )
+    if len(values) > 1:
+        return tuple(float(v) for v in values)
+    return float(values[0]) if values else 0.0
+
+
 def _connectors(
     b: dict[str, Any], bwhere: str
 ) -> tuple[list[Connector], str | None, tuple[str, SE3] | None]:
@@ -155,7 +176,7 @@ def _connectors(
     for c in b.get("connectors", []):
         pose = _pose(c["pose"], f"{bwhere}, connector '{c.get('ID')}'")
         ctype, gender = str(c.get("type", "default")), str(c.get("gender", "h"))
-        size = float(np.prod(c.get("size") or [0.0]))
+        size = connector_size(c.get("size"), f"{bwhere}, connector '{c.get('ID')}'")
         if ctype == "base":
             kind = "base"
             connectors.append(Connector("base", str(b["ID"]), pose, ctype, gender, size))
@@ -175,16 +196,24 @@ def _connectors(
 
 
 def _joint(j: dict[str, Any], where: str) -> Joint:
-    """One joint of a timor module (limits default to +-pi rad and no torque/speed limit).
+    """One joint of a timor module (drive limits default to none, ``inf``, as in timor).
 
     Raises:
-        ModuleError: The joint type is not revolute or prismatic.
+        ModuleError: The joint type is not revolute or prismatic, or a position limit is
+            missing.
     """
     jwhere = f"{where}, joint '{j.get('ID')}'"
     jtype = j.get("type", "revolute")
     if jtype not in ("revolute", "prismatic"):
         raise ModuleError(f"{jwhere}: field 'type' = {jtype!r}; accepted: revolute, prismatic")
     lim = j.get("limits", {})
+    for key in ("positionLower", "positionUpper"):  # timor itself refuses a joint without
+        if key not in lim:
+            raise ModuleError(
+                f"{jwhere}: field 'limits.{key}' is missing; a joint needs positionLower and "
+                "positionUpper (finite, rad or m); the drive limits peakTorque, velocity and "
+                "acceleration default to Infinity (no limit)"
+            )
     return Joint(
         name=str(j["ID"]),
         kind=jtype,
@@ -192,8 +221,8 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
         child=str(j["child"]),
         pose_parent=_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
         pose_child=_pose(j.get("poseChild", np.eye(4).tolist()), jwhere),
-        lower=float(lim.get("positionLower", -np.pi)),
-        upper=float(lim.get("positionUpper", np.pi)),
+        lower=float(lim["positionLower"]),
+        upper=float(lim["positionUpper"]),
         peak_torque=float(lim.get("peakTorque", np.inf)),
         velocity=float(lim.get("velocity", np.inf)),
         acceleration=float(lim.get("acceleration", np.inf)),
@@ -233,22 +262,45 @@ def _module(raw: dict[str, Any], db_path: Path) -> ModuleData:
     # Order bodies so that the root (the one no joint moves) comes first.
     moved = {j.child for j in joints}
     bodies.sort(key=lambda b: b.name in moved)
-    try:
-        type_id = int(mid)
-    except ValueError:
-        type_id = 0
     return ModuleData(
         name=mid,
         kind=kind,  # type: ignore[arg-type]
         bodies=tuple(bodies),
         joints=tuple(joints),
         connectors=tuple(connectors),
-        identity=Identity(type_id=type_id),
+        identity=Identity(type_id=_numeric_id(mid) or 0),
         source=db_path,
         tcp=tcp,
         description=f"timor module {header.get('name', mid)}",
         alias=str(header.get("name", "")),
     )
+
+
+def _numeric_id(mid: str) -> int | None:
+    """A module ID that is a CAN module type ID (0x2000, u32): IMPROV's ``"21"``, else None."""
+    try:
+        value = int(mid)
+    except ValueError:
+        return None
+    return value if 0 < value < 2**32 else None
+
+
+def _type_ids(modules: list[ModuleData]) -> list[ModuleData]:
+    """Give every module a type ID of its own (the CAN twin's drives report it in 0x2000 and
+    discovery names the module by it): numeric IDs are their own; a named ID (``J2``,
+    ``base``) gets a digest of its name, the next free number on a clash. Before, every named
+    module had type 0, so discovery found each node to be the database's first module."""
+    taken = {n for m in modules if (n := _numeric_id(m.name)) is not None}
+    out = []
+    for m in modules:
+        if _numeric_id(m.name) is None:
+            type_id = zlib.crc32(m.name.encode()) | 0x8000_0000  # above any catalogue number
+            while type_id in taken:
+                type_id = 0x8000_0000 | (type_id + 1) & 0xFFFF_FFFF
+            taken.add(type_id)
+            m = replace(m, identity=replace(m.identity, type_id=type_id))
+        out.append(m)
+    return out
 
 
 def read_timor_json(path: Path) -> list[ModuleData]:
@@ -271,7 +323,7 @@ def read_timor_json(path: Path) -> list[ModuleData]:
             header = entry.get("header") if isinstance(entry, dict) else None
             mid = header.get("ID", "?") if isinstance(header, dict) else "?"
             raise ModuleError(f"{path}: module '{mid}' is malformed: {exc!r}") from None
-    return out
+    return _type_ids(out)
 
 
 def repair_inertia(module: ModuleData) -> tuple[ModuleData, list[str]]:

@@ -15,6 +15,15 @@ the viscous torque ``B q'(s) ṡ(s)`` is added to the custom term and the proble
 again. The result is sampled at ``dt`` and checked against the exact limits; on a violation
 (the constraints hold at the grid points only) the limits given to toppra are tightened by the
 ratio of the violation and it is solved again.
+
+A joint whose module data give no velocity limit (``inf``: timor's default, the geometric
+primitive modules' prismatic J1) is bounded through the others (the torques its motion asks of
+them) where they bound it. Where nothing does -- toppra's ``ṡ`` sits at its own cap
+(:data:`SD_CAP`, the path run thousands of times faster than the task) while such a joint
+moves -- the time law would be a jump, so that joint is held to its own peak speed at the
+task's own timing and the path is scaled again (:func:`task_speeds`; the candidate's metrics
+name those joints under ``task_speed_joints``). Arms whose limits are all finite never take this
+branch.
 """
 
 from __future__ import annotations
@@ -53,6 +62,9 @@ _PARAMETERS = (0.0, 0.05)
 # of the limits (margin 0.81), 800 points 9 % (margin 0.91, 7 % shorter trajectories) for about
 # twice the solve time (0.7 s of CPU for three candidates). Every result is checked afterwards.
 GRID_POINTS = 800
+# toppra's own ceiling on the path speed ṡ (its seidel solver caps ṡ² at 1e8): where the
+# solution sits there, no limit of the data bounded it.
+SD_CAP = 1e4
 
 
 # Below this speed [rad/s, m/s] (or path slope q'(s)) a joint is at rest: dry friction then
@@ -103,9 +115,11 @@ class _Problem:
     """The scaling problem of one candidate (its spline and dynamics callbacks)."""
 
     def __init__(
-        self, arm: CandidateArm, task: SynthesisTask, q_path: np.ndarray, blend: float
-    ) -> None:
+        self, arm: CandidateArm, task: SynthesisTask, q_path: np.ndarray, blend: float,
+        velocity: np.ndarray | None = None,
+    ) -> None:  # fmt: skip
         self.arm, self.task = arm, task
+        self.velocity = arm.velocity if velocity is None else velocity  # (n,) [rad/s, m/s]
         qa = q_path[:, arm.arm]
         dt = np.diff(task.t[task.waypoint_indices])
         length = np.linalg.norm(np.diff(qa, axis=0), axis=1)
@@ -180,7 +194,7 @@ class _Problem:
     def solve(self, margin: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Grid points and ``ṡ`` at them, or None when infeasible."""
         arm = self.arm
-        v, a, t = (margin * x for x in enforced_limits(arm))
+        v, a, t = (margin * x for x in enforced_limits(arm, self.velocity))
         n = arm.n
         F_lin = np.vstack([np.eye(n), -np.eye(n)])  # constant: built once, not per grid point
         g_lin = np.concatenate([t, t])
@@ -234,21 +248,43 @@ def _pad(arm: CandidateArm, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def enforced_limits(arm: CandidateArm) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def enforced_limits(
+    arm: CandidateArm, velocity: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The arm's velocity [rad/s], acceleration [rad/s^2] and torque [N m] limits as the run
     enforces them (:data:`~flexauto.assembly.arm.VELOCITY_FRACTION` of each velocity limit,
     :data:`~flexauto.assembly.arm.TORQUE_FRACTION` of each peak torque): the ranking's limits.
-    # each (n,)"""
-    return (
-        VELOCITY_FRACTION * arm.velocity, arm.acceleration, TORQUE_FRACTION * arm.peak_torque
-    )  # fmt: skip
+    ``velocity`` replaces the arm's velocity limits (see :func:`task_speeds`).  # each (n,)"""
+    v = arm.velocity if velocity is None else velocity
+    return (VELOCITY_FRACTION * v, arm.acceleration, TORQUE_FRACTION * arm.peak_torque)
 
 
-def limit_ratio(arm: CandidateArm, traj: dict[str, np.ndarray]) -> tuple[float, str]:
+def task_speeds(arm: CandidateArm, task: SynthesisTask, q_path: np.ndarray) -> np.ndarray:
+    """Each arm joint's peak speed along the joint path at the task's own timing (the clamped
+    spline through the waypoints over task time) [rad/s, m/s].  # (n,)"""
+    prob = _Problem(arm, task, q_path, 0.0)
+    return np.abs(prob.path(prob.grid, 1)).max(axis=0) / VELOCITY_FRACTION
+
+
+def _unbounded(prob: _Problem, grid: np.ndarray, sd: np.ndarray, peak: np.ndarray) -> np.ndarray:
+    """Joints without a velocity limit that the scaling ``(grid, sd)`` moves, at toppra's cap
+    ``SD_CAP`` (nothing of the data bounded it), faster than their peak speed ``peak`` at the
+    task's own timing.  # (n,) bool"""
+    at_cap = sd >= 0.999 * SD_CAP
+    if not at_cap.any():
+        return np.zeros(prob.arm.n, dtype=bool)
+    speed = np.abs(prob.path(grid[at_cap], 1)) * sd[at_cap, None]  # (m, n)
+    fast = (speed > VELOCITY_FRACTION * peak[None, :]) & (speed > REST_SPEED)
+    return fast.any(axis=0) & ~np.isfinite(prob.velocity)
+
+
+def limit_ratio(
+    arm: CandidateArm, traj: dict[str, np.ndarray], velocity: np.ndarray | None = None
+) -> tuple[float, str]:
     """Largest ratio of a velocity, acceleration or arm torque to its enforced limit
-    (:func:`enforced_limits`), and where."""
+    (:func:`enforced_limits`, ``velocity`` as there), and where."""
     worst, why = 0.0, ""
-    v, a, t = enforced_limits(arm)
+    v, a, t = enforced_limits(arm, velocity)
     checks = (
         ("velocity", traj["qd"][:, arm.arm], v, "rad/s"),
         ("acceleration", traj["qdd"][:, arm.arm], a, "rad/s^2"),
@@ -290,22 +326,35 @@ class TimeScalingStage:
         """The time-scaled trajectory of one candidate, or why there is none."""
         assert cand.q_path is not None, "the kinematic stage runs first"
         arm = CandidateArm.for_task(Assembly.from_names(cand.names, library), task)  # type: ignore[arg-type]
-        why = ""
-        for blend in _PARAMETERS:
-            prob = _Problem(arm, task, cand.q_path, blend)
+        why, velocity, peak = "", arm.velocity.copy(), None
+        blends = list(_PARAMETERS)
+        while blends:
+            prob = _Problem(arm, task, cand.q_path, blends[0], velocity)
             result = self._scale(prob, arm)
             if isinstance(result, str):
                 why = why or result
+                blends.pop(0)
                 continue
-            traj, margin = result
+            traj, margin, (grid, sd) = result
+            if peak is None and not np.isfinite(velocity).all():
+                peak = task_speeds(arm, task, cand.q_path)
+            free = np.zeros(arm.n, dtype=bool) if peak is None else _unbounded(prob, grid, sd, peak)
+            if free.any():  # nothing bounds these joints: hold them to the task's own speed
+                velocity = np.where(free, np.maximum(peak, REST_SPEED), velocity)  # type: ignore[arg-type]
+                continue
             metrics = dict(cand.metrics, duration=float(traj["t"][-1]), margin=margin)
+            taken = np.isfinite(velocity) & ~np.isfinite(arm.velocity)
+            held = [name for name, t in zip(arm.names, taken, strict=True) if t]
+            if held:
+                metrics["task_speed_joints"] = held
             return replace(cand, trajectory=traj, metrics=metrics)
         return Elimination(cand.sequence, self.name, why)
 
     def _scale(
         self, prob: _Problem, arm: CandidateArm
-    ) -> tuple[dict[str, np.ndarray], float] | str:
-        """The sampled trajectory and the limit fraction used, or why there is none."""
+    ) -> tuple[dict[str, np.ndarray], float, tuple[np.ndarray, np.ndarray]] | str:
+        """The sampled trajectory, the limit fraction used and toppra's ``(grid, ṡ)``, or
+        why there is none."""
         why, margin = "", _FIRST_MARGIN
         for _ in range(_ATTEMPTS):
             prob.sd_prev = None
@@ -317,8 +366,8 @@ class TimeScalingStage:
             if second is None:
                 return "no time scaling meets the torque limits with viscous friction"
             traj = prob.sample(*second, self.dt)
-            ratio, why = limit_ratio(arm, traj)
+            ratio, why = limit_ratio(arm, traj, prob.velocity)
             if ratio <= 1.0:
-                return traj, margin
+                return traj, margin, second
             margin *= 0.98 / ratio  # between grid points the limits were exceeded: tighten
         return why

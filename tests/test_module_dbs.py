@@ -1,0 +1,216 @@
+"""The chain over a generated timor database unlike IMPROV (``tests/module_dbs.py``): named
+module IDs, primitive collision shapes, a prismatic joint without drive limits (Infinity),
+connector types and sizes of its own, a visual-only link, a link without geometry, a tool
+without a mass. assemble -> assemblies -> synthesize (pruned = brute force) -> check -> run
+through the CLI, and the inputs such a database can hold that the chain refused or broke on."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from module_dbs import INF, primitive_modules, reach_task, write_db, write_kit
+
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.enumerate import iter_assemblies
+from flexauto.cli import main
+from flexauto.errors import AssemblyError, ModuleError
+from flexauto.files import parse_json
+from flexauto.modules.data import sizes_fit
+from flexauto.modules.library import ModuleLibrary
+from flexauto.modules.sets import ModuleSet
+from flexauto.synthesis.candidate import Elimination
+from flexauto.synthesis.executor import LocalExecutor
+from flexauto.synthesis.expensive import EvalContext, evaluate
+from flexauto.synthesis.search import PrunedSearch
+from flexauto.synthesis.task import SynthesisTask
+
+ARM = "plinth,swivel,knee,tube,knee,slide,nib"
+COUNTS = {"plinth": 1, "swivel": 1, "knee": 2, "slide": 1, "tube": 1, "nib": 1}
+Q0, DQ = (0.3, 0.4, 0.5, 0.04), (0.4, 0.3, -0.4, 0.03)  # swivel, knee, knee, slide
+
+
+def _strict(path: Path) -> dict:
+    """The JSON document at ``path``, refusing Infinity / NaN (not JSON)."""
+    return parse_json(path.read_text(), str(path), ModuleError)
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("primitive")
+    db = write_db(root / "modules.json", primitive_modules())
+    kit = write_kit(root / "kit.toml", db, COUNTS)
+    traj, toml = reach_task(root / "task", ARM.split(","), ModuleSet.load(kit).library, Q0, DQ)
+    out = root / "out"
+    code = main(["synthesize", "--task", str(traj), "--task-config", str(toml), "--modules",
+                 str(kit), "--out", str(out), "--workers", "1", "--closed-loop", "0",
+                 "--quiet"])  # fmt: skip
+    assert code == 0
+    return {"root": root, "db": db, "kit": kit, "traj": traj, "toml": toml, "out": out}
+
+
+def test_synthesis_finds_the_arm_the_task_came_from(world: dict[str, Path]) -> None:
+    doc = _strict(world["out"] / "synthesis.json")  # strict JSON: no Infinity from the slide
+    assert doc["best"] == ARM and [r["assembly"] for r in doc["ranking"]] == [ARM]
+    assert 0.05 < doc["ranking"][0]["duration"] < 2.0  # the swivel/knee limits bound it
+    assert not any("no velocity limit" in n for n in doc["notes"])  # bounded: no task speeds
+    rows = {r["stage"]: r for r in doc["funnel"]}
+    assert rows["time scaling"]["survived"] == rows["dynamics"]["survived"] == 1
+    for name in ("assembly.json", "dh.json"):
+        _strict(world["out"] / "best" / name)
+    law = np.load(world["out"] / "best" / "joint_trajectory.npz")
+    assert np.isfinite(law["qd"]).all() and np.isfinite(law["tau"]).all()
+
+
+def test_pruned_equals_brute_force(world: dict[str, Path]) -> None:
+    """Every candidate the rules allow and the search cut fails the expensive stages."""
+    kit = ModuleSet.load(world["kit"])
+    task = SynthesisTask.from_files(world["traj"], world["toml"])
+    every = list(iter_assemblies(kit))
+    streamed = {tuple(n) for n in PrunedSearch(kit, task, rest=True, wrist=True,
+                                               tcp=True).stream()}  # fmt: skip
+    cut = [n for n in every if tuple(n) not in streamed]
+    assert len(every) == 135 and 0 < len(cut) < len(every)
+    ctx = EvalContext(task, str(kit.library.root), False)
+    outcomes = list(LocalExecutor(1).map(evaluate, ctx, cut))
+    assert all(isinstance(o, Elimination) for o in outcomes), [
+        o.sequence for o in outcomes if not isinstance(o, Elimination)
+    ]
+
+
+def test_assemble_assemblies_check_and_run_through_the_cli(
+    world: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["assemblies", "--modules", str(world["kit"]), "--count"]) == 0
+    assert "assemblies:    135" in capsys.readouterr().out
+    robot = tmp_path / "robot"  # visual-only and geometry-free links, a massless tool body
+    seq = "plinth,swivel,stub,knee,ring,tube,knee,slide,nib"
+    assert main(["assemble", "--module-db", str(world["db"]), "--sequence", seq,
+                 "--out", str(robot)]) == 0  # fmt: skip
+    xml = (robot / "robot.xml").read_text()
+    assert "m2_stub" in xml and "m4_ring" in xml
+    task = ["--task", str(world["traj"]), "--task-config", str(world["toml"])]
+    assert main(["check", "--sequence", ARM, "--modules", str(world["kit"]), *task]) == 0
+    assert f"{ARM}: feasible" in capsys.readouterr().out
+    best = world["out"] / "best"
+    assert main(["run", "--robot", str(best), "--task", str(world["traj"]), "--out",
+                 str(tmp_path / "run"), "--quiet"]) == 0  # fmt: skip
+    assert "run ok" in capsys.readouterr().out
+    run = _strict(tmp_path / "run" / "run.json")
+    assert run["fault"] == "" and run["failure"] == "" and run["sequence"] == ARM
+    assert run["tracking"]["position_error_mm"]["max"] < 1.0
+    # the CAN twin needs a rated torque; the slide gives none (inf): refused, named
+    assert main(["run", "--robot", str(best), "--task", str(world["traj"]), "--out",
+                 str(tmp_path / "can"), "--backend", "can-twin", "--quiet"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "module 5 'slide', joint 'stroke': the CAN drive needs a rated torque" in err
+
+
+def test_named_modules_are_told_apart_on_the_can_twin(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Every named (non-numeric) module had CAN type 0, so discovery found each node to be the
+    # database's first module: 'discovered: plinth,plinth,...' and nothing ran.
+    mods = primitive_modules(slide_limits={"positionLower": 0.0, "positionUpper": 0.08,
+                                           "peakTorque": 80.0, "velocity": INF,
+                                           "acceleration": INF})  # fmt: skip
+    mods.append({"header": {"ID": "21", "name": "numbered"}, "bodies": mods[4]["bodies"]})
+    db = write_db(tmp_path / "modules.json", mods)
+    lib = ModuleLibrary.from_timor_json(db)
+    ids = [m.identity.type_id for m in lib.modules.values()]
+    assert len(set(ids)) == len(ids) and 0 not in ids and lib["21"].identity.type_id == 21
+    again = ModuleLibrary.from_timor_json(db)["knee"].identity.type_id
+    assert again == lib["knee"].identity.type_id  # the same on every read
+    robot = tmp_path / "robot"
+    assert main(["assemble", "--module-db", str(db), "--sequence", ARM, "--out", str(robot)]) == 0
+    traj, _ = reach_task(tmp_path / "task", ARM.split(","), lib, Q0, DQ, duration=1.0, steps=20)
+    code = main(["run", "--robot", str(robot), "--task", str(traj), "--out",
+                 str(tmp_path / "run"), "--backend", "can-twin", "--quiet"])  # fmt: skip
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "run ok" in out.out
+
+
+def test_drives_without_any_limit_run_at_the_task_speed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # No joint gives a torque, velocity or acceleration limit (timor's defaults: inf). toppra's
+    # scaling then sat at its own cap: the 2 s task ranked at 0.0003 s in two samples, and
+    # `run` on that best was an internal error (numpy.gradient of 2 samples).
+    mods = primitive_modules()
+    for m in mods:
+        for j in m["joints"]:
+            j["limits"] = {k: j["limits"][k] for k in ("positionLower", "positionUpper")}
+    db = write_db(tmp_path / "modules.json", mods)
+    kit = write_kit(tmp_path / "kit.toml", db, COUNTS)
+    traj, toml = reach_task(tmp_path / "task", ARM.split(","), ModuleSet.load(kit).library,
+                            Q0, DQ)  # fmt: skip
+    out = tmp_path / "out"
+    assert main(["synthesize", "--task", str(traj), "--task-config", str(toml), "--modules",
+                 str(kit), "--out", str(out), "--workers", "1", "--closed-loop", "0",
+                 "--quiet"]) == 0  # fmt: skip
+    doc = _strict(out / "synthesis.json")
+    assert doc["best"] == ARM
+    duration = doc["ranking"][0]["duration"]
+    assert 1.0 < duration <= 2.0  # no joint faster than at its own peak speed of the task
+    note = next(n for n in doc["notes"] if "no velocity limit" in n)
+    assert "m1_axis, m2_axis, m4_axis, m5_stroke" in note, note
+    law = np.load(out / "best" / "joint_trajectory.npz")
+    assert len(law["t"]) > 100
+    assert main(["run", "--robot", str(out / "best"), "--task", str(traj), "--out",
+                 str(tmp_path / "run"), "--quiet"]) == 0  # fmt: skip
+    assert "run ok" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("case", ["missing", "continuous"])
+def test_position_limits_must_be_given_and_finite(tmp_path: Path, case: str) -> None:
+    # missing: read as +-pi (a prismatic stroke of 6.3 m); timor refuses such a joint.
+    # continuous (+-Infinity): an internal error (OverflowError) in the IK's seed table.
+    mods = primitive_modules()
+    limits = mods[3]["joints"][0]["limits"]  # the slide
+    if case == "missing":
+        del limits["positionUpper"]
+        with pytest.raises(ModuleError, match=r"module 'slide' \(Slide\), joint 'stroke': field "
+                           r"'limits.positionUpper' is missing"):  # fmt: skip
+            ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+        return
+    mods[2]["joints"][0]["limits"].update(positionLower=-INF, positionUpper=INF)  # swivel
+    lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+    needle = r"'swivel \(Swivel joint\)', joint 'axis': field 'range' = \[-inf, inf\]: a joint"
+    with pytest.raises(ModuleError, match=needle + " without position limits"):
+        Assembly.from_string(ARM, lib)
+    assert Assembly.from_string("plinth,knee,tube,nib", lib).dof == 1  # the rest is usable
+
+
+def test_connector_sizes_mate_as_timor_compares_them(tmp_path: Path) -> None:
+    # The size was the product of its entries: [0.05, 0.03] mated [0.03, 0.05] (and [0.0015]);
+    # a size not given ([]) mated nothing sized, where timor's element-wise test passes.
+    assert sizes_fit(0.063, 0.063) and not sizes_fit(0.063, 0.05)
+    assert sizes_fit(0.0, 0.063) and sizes_fit(0.0, 0.0)  # [] vs [x], [] vs []
+    assert not sizes_fit((0.05, 0.03), (0.03, 0.05)) and not sizes_fit((0.05, 0.03), 0.0015)
+    assert sizes_fit((0.05, 0.05), 0.05) and not sizes_fit((0.05, 0.03), 0.05)
+    assert not sizes_fit((0.05, 0.03), 0.0) and sizes_fit((0.05, 0.03), (0.05, 0.03))
+    mods = primitive_modules()
+    tube = mods[4]["bodies"][0]["connectors"]
+    tube[1]["size"] = [0.05, 0.03]  # the tube's distal side
+    mods[5]["bodies"][0]["connectors"][0]["size"] = [0.03, 0.05]  # the stub's proximal side
+    mods[6]["bodies"][0]["connectors"][0]["size"] = []  # the ring's: no size given
+    lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+    needle = r"'tube \(Tube 200\)' \(iso/m/\[0.05, 0.03\]\) does not mate with module 3 'stub"
+    with pytest.raises(AssemblyError, match=needle + r".*\(iso/f/\[0.03, 0.05\]\)"):
+        Assembly.from_string("plinth,knee,tube,stub,nib", lib)
+    assert Assembly.from_string("plinth,knee,ring,nib", lib).dof == 1
+    tube[1]["size"] = ["wide"]
+    with pytest.raises(ModuleError, match=r"body 'tube', connector 'out': field 'size' = "
+                       r"\['wide'\]; accepted: a list of finite numbers"):  # fmt: skip
+        ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+
+
+def test_tools_mount_on_a_flange_without_a_size(tmp_path: Path) -> None:
+    # the nib's eef connector has size [] (as the geometric primitive 'eef'): the pen fits it
+    db = write_db(tmp_path / "modules.json", primitive_modules())
+    kit = ModuleSet.load(write_kit(tmp_path / "kit.toml", db, {**COUNTS}, tools=True))
+    pen = kit.library["pen"].connector("proximal")
+    assert pen is not None and (pen.type, pen.size) == ("eef", 0.0)
+    assert Assembly.from_string(f"{ARM},pen", kit.library).modules[-1].tcp is not None
