@@ -297,7 +297,7 @@ def _torque(
         C = coriolis(m, d_ne, q, qd)
         grav = gravity(m, d_ne, q).tolist()
         qd_buf[:] = qd_a
-        th = tanh(divide(qd_buf, smooth, out=th_buf), out=th_buf).tolist()
+        th = tanh(divide(qd_buf, smooth, th_buf), th_buf).tolist()  # (out positional: cheaper)
         qdd_buf[:n] = qdd_a
         mq, cq = M.dot(qdd_buf).tolist(), C.dot(qd_buf).tolist()
         tau: list[float] = []
