@@ -6,6 +6,7 @@ through the CLI, and the inputs such a database can hold that the chain refused 
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -161,6 +162,33 @@ def test_drives_without_any_limit_run_at_the_task_speed(
     assert main(["run", "--robot", str(out / "best"), "--task", str(traj), "--out",
                  str(tmp_path / "run"), "--quiet"]) == 0  # fmt: skip
     assert "run ok" in capsys.readouterr().out
+
+
+def test_a_joint_that_moves_no_mass_is_eliminated(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Bodies without a mass (allowed: timor uses frame-only bodies) everywhere: synthesis
+    # ranked the arm feasible (all torques 0) and `run` on it was an internal error
+    # (LinAlgError: the controller inverts a singular mass matrix).
+    mods = primitive_modules()
+    for m in mods:
+        for body in m["bodies"]:
+            for key in ("mass", "inertia", "r_com"):
+                body.pop(key, None)
+    db = write_db(tmp_path / "modules.json", mods)
+    kit = write_kit(tmp_path / "kit.toml", db, COUNTS)
+    traj, toml = reach_task(tmp_path / "task", ARM.split(","), ModuleSet.load(kit).library,
+                            Q0, DQ)  # fmt: skip
+    out = tmp_path / "out"
+    assert main(["synthesize", "--task", str(traj), "--task-config", str(toml), "--modules",
+                 str(kit), "--out", str(out), "--workers", "1", "--closed-loop", "0",
+                 "--quiet"]) == 3  # fmt: skip
+    assert "the dynamics stage eliminated the last candidates" in capsys.readouterr().out
+    doc = _strict(out / "synthesis.json")
+    why = doc["eliminated"][ARM]
+    assert why["stage"] == "dynamics" and re.match(
+        r"joint m\d_\w+ moves no mass: every body beyond it is massless", why["reason"]
+    ), why
 
 
 @pytest.mark.parametrize("case", ["missing", "continuous"])

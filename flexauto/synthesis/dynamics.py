@@ -8,6 +8,11 @@ must also supply ``Jᵀ F`` (MuJoCo's tcp Jacobian). MuJoCo's soft contacts and 
 constraint are switched off for the inverse (their forces would depend on penetration and on
 the constraint solver); the Coulomb friction ``τ_c sign(q̇)`` is added instead. The resulting
 actuator torques must stay within every actuator's ``ctrlrange``.
+
+A joint that moves no mass (every body beyond it massless, no rotor inertia: a timor database
+may give bodies no mass) leaves the mass matrix singular: MuJoCo warns at every step and the
+controller cannot be designed. Such a candidate is eliminated here first, naming the joint
+(:func:`massless_joint`).
 """
 
 from __future__ import annotations
@@ -23,7 +28,25 @@ from flexauto.synthesis.collision import SceneModel
 from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.timing import moving_sign
 
-__all__ = ["DynamicReplayStage", "mujoco_torques"]
+__all__ = ["MIN_JOINT_INERTIA", "DynamicReplayStage", "massless_joint", "mujoco_torques"]
+
+MIN_JOINT_INERTIA = 1e-12  # [kg m^2] or [kg]: a joint moving less moves nothing
+
+
+def massless_joint(sm: SceneModel) -> str:
+    """Empty if every robot joint moves some inertia, else which does not (MuJoCo's diagonal
+    of the mass matrix at ``qpos0``, ``dof_M0``: the inertia beyond the joint about or along
+    its axis plus the rotor's, positive for any body with mass and inertia)."""
+    m = sm.model
+    for k in sm.dof:
+        if m.dof_M0[k] <= MIN_JOINT_INERTIA:
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.dof_jntid[k]))
+            return (
+                f"joint {name} moves no mass: every body beyond it is massless and its drive "
+                f"has no rotor inertia (mass matrix diagonal {m.dof_M0[k]:.3g}); the module "
+                "data must give the bodies a joint moves a mass and inertia"
+            )
+    return ""
 
 
 def mujoco_torques(
@@ -118,6 +141,9 @@ class DynamicReplayStage:
         sm = SceneModel.build(
             assembly, task.scene_xml, task.base_pose, task.collision_bodies, task.frames
         )
+        massless = massless_joint(sm)
+        if massless:
+            return Elimination(cand.sequence, self.name, massless)
         coulomb = np.array([info.joint.friction_coulomb for info in assembly.joints])
         tau = mujoco_torques(sm, task, cand.trajectory, coulomb)
         why = actuator_violation(sm, tau, cand.trajectory)
