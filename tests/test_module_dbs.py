@@ -242,3 +242,24 @@ def test_tools_mount_on_a_flange_without_a_size(tmp_path: Path) -> None:
     pen = kit.library["pen"].connector("proximal")
     assert pen is not None and (pen.type, pen.size) == ("eef", 0.0)
     assert Assembly.from_string(f"{ARM},pen", kit.library).modules[-1].tcp is not None
+
+
+def test_connector_fields_read_as_timor_reads_them(tmp_path: Path) -> None:
+    # timor's Gender takes 'female' / 'male' (was refused: "gender 'female'; accepted 'f'"),
+    # and a connector without a type has type '' (was 'default', so it mated with 'default'
+    # connectors and not with those whose type is written as '').
+    mods = primitive_modules()
+    for m in mods:
+        for body in m["bodies"]:
+            for c in body["connectors"]:
+                c["gender"] = {"f": "female", "m": "male"}[c["gender"]]
+                if c["type"] == "iso":
+                    c["type"] = ""
+    del mods[4]["bodies"][0]["connectors"][1]["type"]  # the tube's distal side: no type
+    lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+    tube = lib["tube"]
+    assert [(c.name, c.type, c.gender) for c in tube.connectors] == [
+        ("proximal", "", "f"), ("distal", "", "m")]  # fmt: skip
+    assert Assembly.from_string(ARM, lib).dof == 4
+    kit = ModuleSet.load(write_kit(tmp_path / "kit.toml", tmp_path / "m.json", COUNTS))
+    assert sum(1 for _ in iter_assemblies(kit)) == 135  # as with 'iso' / 'f' / 'm'

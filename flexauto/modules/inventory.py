@@ -39,7 +39,7 @@ from flexauto.errors import ModuleError
 from flexauto.files import read_json, read_toml
 from flexauto.modules.data import Connector, ModuleData, size_text
 from flexauto.modules.library import ModuleLibrary, default_library_dir
-from flexauto.modules.timor import connector_size
+from flexauto.modules.timor import connector_gender, connector_size
 
 __all__ = ["SEPARATOR", "inventory_library", "read_set_toml", "resolve_path"]
 
@@ -80,7 +80,7 @@ def _eef_connectors(db: Path) -> dict[str, tuple[str, Size]]:
             for c in body.get("connectors", []):
                 if c.get("type") == "eef":
                     size = connector_size(c.get("size"), f"{db}: module '{mid}', eef connector")
-                    out[mid] = (str(c.get("gender", "h")), size)
+                    out[mid] = (connector_gender(c.get("gender")), size)
     return out
 
 

@@ -33,9 +33,16 @@ from flexauto.geometry import SE3
 from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
 from flexauto.modules.plausibility import check_mesh_path, triangle_violation
 
-__all__ = ["connector_size", "read_timor_json", "repair_inertia", "vrml_convex_pieces"]
+__all__ = [
+    "connector_gender",
+    "connector_size",
+    "read_timor_json",
+    "repair_inertia",
+    "vrml_convex_pieces",
+]
 
 _MESH_FORMATS = (".stl", ".obj", ".msh")
+_GENDERS = {"female": "f", "male": "m", "hermaphroditic": "h"}  # timor's Gender names
 _VRML_POINTS = re.compile(r"point\s*\[([^\]]*)\]")
 
 
@@ -142,6 +149,14 @@ def _body(b: dict[str, Any], db_path: Path, bwhere: str) -> Body:
     return Body(str(b["ID"]), inertial, tuple(visual + collision))
 
 
+def connector_gender(raw: Any) -> str:
+    """A timor connector ``gender``: ``f`` / ``female``, ``m`` / ``male``, ``h`` /
+    ``hermaphroditic`` (timor's default when none is given) as one letter; other values as
+    they are (refused where the gender decides the side)."""
+    text = "h" if raw is None else str(raw)
+    return _GENDERS.get(text, text)
+
+
 def connector_size(raw: Any, where: str) -> float | tuple[float, ...]:
     """A timor connector ``size``: ``[x]`` or ``x`` -> x, ``[]`` or none -> 0 (not given),
     ``[x, y, ...]`` -> the tuple (compared as timor compares them, see ``sizes_fit``).
@@ -175,7 +190,8 @@ def _connectors(
     tcp: tuple[str, SE3] | None = None
     for c in b.get("connectors", []):
         pose = _pose(c["pose"], f"{bwhere}, connector '{c.get('ID')}'")
-        ctype, gender = str(c.get("type", "default")), str(c.get("gender", "h"))
+        # timor's defaults: type '' and gender hermaphroditic; genders may be spelled out
+        ctype, gender = str(c.get("type", "")), connector_gender(c.get("gender"))
         size = connector_size(c.get("size"), f"{bwhere}, connector '{c.get('ID')}'")
         if ctype == "base":
             kind = "base"
