@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from flexauto.errors import ModuleError
+from flexauto.files import check_keys
 from flexauto.modules.inventory import _library_path, inventory_library, read_set_toml
 from flexauto.modules.library import ModuleLibrary, default_library_dir
 
@@ -15,6 +16,10 @@ __all__ = ["AssemblyRules", "ModuleSet"]
 _KINDS = ("base", "joint", "link", "eef")
 
 MAX_SET_SIZE = 32  # most physical modules of a set (and of one module)
+
+# the keys of a set file (an inventory over a database is the same file)
+_SET_KEYS = ("name", "description", "library", "repair_inertia", "end_effectors", "tools",
+             "modules", "rules")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -124,6 +129,7 @@ class ModuleSet:
         library = library or ModuleLibrary.from_folder()
         path = _set_file(name_or_path, library)
         raw = read_set_toml(path)
+        _check_header(raw, path)
         where = f"the library {library.root}"
         if "library" in raw or module_db is not None:  # an inventory over a database
             library = inventory_library(path, module_db)
@@ -164,16 +170,34 @@ def _set_file(name_or_path: str | Path, library: ModuleLibrary) -> Path:
     return path
 
 
+def _check_header(raw: dict[str, Any], path: Path) -> None:
+    """The set file's keys, ``name`` / ``description`` and that it counts some module.
+
+    Raises:
+        ModuleError: An unknown key (a typo such as ``[moduls]`` or ``end_effector``), or a
+            name or description that is not a string.
+    """
+    check_keys(raw, _SET_KEYS, str(path), ModuleError)
+    for key in ("name", "description"):
+        if key in raw and not isinstance(raw[key], str):
+            raise ModuleError(f"{path}: {key} = {raw[key]!r} must be a string")
+
+
 def _module_counts(raw: dict[str, Any], path: Path, library: ModuleLibrary) -> dict[str, int]:
     """The set's ``[modules]`` table: module key -> count (0..``MAX_SET_SIZE``).
 
     Raises:
-        ModuleError: ``[modules]`` or ``[rules]`` is not a table, a count is out of range,
-            a module is unknown to the library or named twice.
+        ModuleError: ``[modules]`` or ``[rules]`` is not a table, is missing or empty, a count
+            is out of range, a module is unknown to the library or named twice.
     """
     counts: dict[str, int] = {}
     if not isinstance(raw.get("modules", {}), dict) or not isinstance(raw.get("rules", {}), dict):
         raise ModuleError(f"{path}: [modules] and [rules] must be tables")
+    if not raw.get("modules"):
+        raise ModuleError(
+            f"{path}: no modules to count; accepted: a [modules] table of module name = count, "
+            "e.g. base = 1"
+        )
     for mname, count in raw.get("modules", {}).items():
         if not isinstance(count, int) or isinstance(count, bool) or not 0 <= count <= MAX_SET_SIZE:
             raise ModuleError(
@@ -199,10 +223,24 @@ def _chosen_end_effector(
     if not isinstance(ees_raw, list) or not all(isinstance(e, str) for e in ees_raw):
         raise ModuleError(f"{path}: end_effectors = {ees_raw!r} must be a list of names")
     ees = [library.resolve(e) for e in ees_raw]
+    tools = sorted(k for k, m in library.modules.items() if m.kind == "eef")
+    for given, key in zip(ees_raw, ees, strict=True):
+        if key not in tools:
+            what = "unknown module" if key not in library.modules else "no end-effector"
+            raise ModuleError(
+                f"{path}: end_effectors: {given!r} is {what} of the library {library.root}; "
+                f"its end-effectors: {', '.join(tools)}"
+            )
+    given = ee
     if ee is not None:
-        ee = library.resolve(ee)
+        ee = library.resolve(ee) if ee else ee
     if ee is not None and ee not in ees and ee not in counts:
-        raise ModuleError(f"{path}: end-effector {ee!r} is not in this set; choose from {ees}")
+        raise ModuleError(f"{path}: end-effector {given!r} is not in this set; choose from {ees}")
+    if ee is not None and ee not in tools:
+        raise ModuleError(
+            f"{path}: end-effector {given!r} is a {library.modules[ee].kind} module, not a "
+            f"tool; choose from {ees}"
+        )
     return ee if ee is not None else (ees[0] if ees else None)
 
 
