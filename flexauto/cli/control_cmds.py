@@ -320,6 +320,15 @@ def _print_run(m: dict[str, Any]) -> None:
         pl = m["placement"]
         print(f"placement: {pl['position_error_mm']:.2f} mm, {pl['angle_error_deg']:.2f} deg")
     ratio = max(m["torque"]["peak_over_limit"])
+    free = sum(v is None or v == float("inf") for v in m["torque"].get("limit_nm", ()))
+    if free:
+        n = len(m["torque"]["limit_nm"])
+        judged = f"peak torque {100 * ratio:.0f} % of limit" if free < n else "peak torque"
+        print(f"{judged} ({free} of {n} joints have no torque limit: not judged); tick median "
+              f"{m['timing']['tick_us_median']:.0f} us, p99 {m['timing']['tick_us_p99']:.0f} "
+              f"us; loop {m['timing']['real_time_factor']:.1f}x real time, whole run "
+              f"{m['timing']['run_real_time_factor']:.1f}x")  # fmt: skip
+        return
     print(f"peak torque {100 * ratio:.0f} % of limit; tick median "
           f"{m['timing']['tick_us_median']:.0f} us, p99 {m['timing']['tick_us_p99']:.0f} us; "
           f"loop {m['timing']['real_time_factor']:.1f}x real time, whole run "
