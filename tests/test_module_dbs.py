@@ -96,8 +96,10 @@ def test_assemble_assemblies_check_and_run_through_the_cli(
     assert f"{ARM}: feasible" in capsys.readouterr().out
     best = world["out"] / "best"
     assert main(["run", "--robot", str(best), "--task", str(world["traj"]), "--out",
-                 str(tmp_path / "run"), "--quiet"]) == 0  # fmt: skip
-    assert "run ok" in capsys.readouterr().out
+                 str(tmp_path / "run")]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "run ok" in out  # and the slide's force is said to be unlimited, not "0 %" of it
+    assert "% of limit (1 of 4 joints have no torque limit: not judged)" in out, out
     run = _strict(tmp_path / "run" / "run.json")
     assert run["fault"] == "" and run["failure"] == "" and run["sequence"] == ARM
     assert run["tracking"]["position_error_mm"]["max"] < 1.0
