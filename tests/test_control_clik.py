@@ -126,3 +126,21 @@ def test_limits_are_guarded(arm: ControlModel) -> None:
         state = clik.step(state, 0.002, far.translation, zero, zero, far.quaternion, zero, zero)
         assert np.all(np.abs(state.qd) <= arm.velocity[arm.arm] + 1e-12)
         assert np.all(state.q <= arm.upper[arm.arm]) and np.all(state.q >= arm.lower[arm.arm])
+
+
+def test_the_explicit_svd_work_size_is_the_wrappers_default_call() -> None:
+    """``svd_work`` (the general path's and the fused tick's LAPACK work size, passed
+    positionally) gives what scipy's ``dgesdd`` wrapper gives by default, bit for bit, on
+    the shapes eq. (1) meets (6 x n, 5 x n with a free tool axis) and others."""
+    from scipy.linalg.lapack import dgesdd
+
+    from flexauto.control.clik import svd_work
+
+    rng = np.random.default_rng(3)
+    for m, n in [(6, 6), (6, 7), (6, 8), (5, 6), (5, 7), (6, 5), (3, 9)]:
+        for _ in range(50):
+            J = np.asfortranarray(rng.normal(size=(m, n)) * rng.uniform(1e-3, 1.0, n))
+            default = dgesdd(J, full_matrices=0)
+            explicit = dgesdd(J, 1, 0, svd_work(m, n), 0)
+            for a, b in zip(default, explicit, strict=True):
+                assert np.array_equal(a, b)

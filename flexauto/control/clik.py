@@ -69,6 +69,17 @@ def dls_inverse(J: npt.ArrayLike, sigma0: float, lambda_max: float) -> tuple[np.
 
 
 _max = np.maximum.reduce  # the ufunc reduction itself (ndarray.max adds a Python wrapper)
+
+
+def svd_work(m: int, n: int) -> int:
+    """The work size scipy's ``dgesdd`` wrapper takes by default for an (m, n) matrix with
+    U and Vᵀ (``4 k² + max(m, n) + 9 k``, ``k = min(m, n)``). Given explicitly, the call is
+    the default one with every argument positional (no keyword parsing per call), and the
+    general path and the fused tick ask LAPACK the same whatever scipy's default."""
+    k = min(m, n)
+    return 4 * k * k + max(m, n) + 9 * k
+
+
 # the library calls of one tick, bound once
 _fk = pin.forwardKinematics
 _joint_jacobians = pin.computeJointJacobians
@@ -279,7 +290,7 @@ class Clik:
             b = np.array(rhs)
         square = J.shape[0] >= J.shape[1]  # no null space: J is not needed after the SVD,
         # so LAPACK may work in it (it is our Fortran-ordered copy; same result, no copy)
-        U, s, Vt, info = _gesdd(J, full_matrices=0, overwrite_a=int(square))
+        U, s, Vt, info = _gesdd(J, 1, 0, svd_work(*J.shape), int(square))
         if info != 0:  # LAPACK did not converge (never seen on finite input): numpy's path
             J = np.array(_frame_jacobian(m, d, fid, _LWA)[:, self._cols], order="F")
             if self.free_tool_axis:

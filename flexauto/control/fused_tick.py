@@ -35,6 +35,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesdd
 
+from flexauto.control.clik import svd_work
+
 if TYPE_CHECKING:
     from flexauto.control.controller import Command, Controller
 
@@ -85,6 +87,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     q_full, v_full, zero, qc, vc = clik._q, clik._v, clik._zero, clik._qc, clik._vc
     assert qc is not None and vc is not None  # the arm columns are a slice
     g, square = clik.gains, int(ctl.arm.n <= 6)  # J is (6, n): a null space when n > 6
+    lwork = svd_work(6, ctl.arm.n)  # the general path's LAPACK call, arguments positional
     kv, kw, kp, ko, sigma0, lambda2 = g.kv, g.kw, g.kp, g.ko, g.dls_sigma, g.dls_lambda**2
     limits, guards = _bounds(ctl)
     k_v, dt, h = ctl.tracker._k_v, ctl.dt, 0.5 * ctl.dt  # h: the ZOH shift (torque held)
@@ -113,7 +116,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
             a4 + kw * (v4 - t4) + ko * (w * ry - rw * y - (rz * x - rx * z)) - j4,
             a5 + kw * (v5 - t5) + ko * (w * rz - rw * z - (rx * y - ry * x)) - j5,
         )
-        U, s, Vt, info = gesdd(J, 1, 0, overwrite_a=square)  # (J kept for a null space)
+        U, s, Vt, info = gesdd(J, 1, 0, lwork, square)  # (J kept for a null space)
         smin = s.tolist()[-1]
         # q̈_d = J⁺ (ν − J̇ q̇_d), J⁺ = V diag(σ / (σ² + λ²)) Uᵀ (λ² = 0 above σ_0: σ² + 0 is σ²)
         if smin >= sigma0:
