@@ -151,6 +151,19 @@ def test_learn_out_not_writable(ws: Path, where: str, capsys: pytest.CaptureFixt
     assert "--out" in line
 
 
+@pytest.mark.parametrize("rrd", ["/proc/x.rrd", "a_file/x.rrd"])
+def test_learn_rerun_not_writable_is_refused_first(
+    ws: Path, rrd: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--rerun /proc/x.rrd`` was an internal error (exit 1) after model.npz had been moved
+    into place: os.access says root may write in /proc, and only the move found out."""
+    rrd = rrd if rrd.startswith("/") else str(ws / rrd)
+    argv = ["learn", str(SCENES / "door" / "demos"), "--out", str(ws / "out" / "model.npz")]
+    line = refused([*argv, "--rerun", rrd], ws, capsys)
+    assert line.startswith(f"flexauto learn: error: --rerun {rrd}: "), line
+    assert not (ws / "out" / "model.npz").exists()
+
+
 # --- reproduce -------------------------------------------------------------------------------
 
 

@@ -66,6 +66,20 @@ def check_target(path: Path | str, kind: Literal["folder", "file"], option: str 
     return _anchor(path, option)
 
 
+def _probe(folder: Path, target: Path, option: str) -> None:
+    """Create and remove a file in ``folder``: ``os.access`` says yes to root in ``/proc``.
+
+    Raises:
+        OutputError: No file can be created there.
+    """
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{target.name}.probe-", dir=folder)
+    except OSError as exc:
+        raise OutputError(f"{option} {target}: cannot write in {folder} ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(name)
+
+
 def _move_into(src: Path, dest: Path, trash: Path) -> None:
     """Move ``src`` to ``dest``, replacing what is there (an old folder goes to ``trash``)."""
     dest.parent.mkdir(parents=True, exist_ok=True)
@@ -84,10 +98,19 @@ def _move_into(src: Path, dest: Path, trash: Path) -> None:
 class StagedOutput:
     """A staging folder for one command's outputs (see the module docstring)."""
 
-    def __init__(self, targets: dict[Path, Literal["folder", "file"]], option: str) -> None:
-        anchors = {t: check_target(t, kind, option) for t, kind in targets.items()}
+    def __init__(
+        self,
+        targets: dict[Path, Literal["folder", "file"]],
+        option: str,
+        options: dict[Path, str] | None = None,
+    ) -> None:
+        named = {t: (options or {}).get(t, option) for t in targets}  # each target's option
+        anchors = {t: check_target(t, kind, named[t]) for t, kind in targets.items()}
         self._targets = targets
         first = next(iter(targets))
+        for t in list(targets)[1:]:  # e.g. --rerun elsewhere: fail now, not after --out moved
+            if anchors[t] != anchors[first]:
+                _probe(anchors[t], t, named[t])
         try:
             self._root = Path(
                 tempfile.mkdtemp(prefix=f".{first.name}.staging-", dir=anchors[first])
@@ -108,9 +131,15 @@ class StagedOutput:
         return cls({Path(path): "folder"}, option)
 
     @classmethod
-    def files(cls, *paths: Path | str | None, option: str = "--out") -> StagedOutput:
-        """Stage output files (``None`` entries are skipped); write to :meth:`file` paths."""
-        return cls({Path(p): "file" for p in paths if p is not None}, option)
+    def files(
+        cls, *paths: Path | str | None, option: str = "--out", options: dict[str, str] | None = None
+    ) -> StagedOutput:
+        """Stage output files (``None`` entries are skipped); write to :meth:`file` paths.
+
+        ``options`` names the option of a path other than ``option`` (``{rrd: "--rerun"}``).
+        """
+        named = {Path(p): o for p, o in (options or {}).items()}
+        return cls({Path(p): "file" for p in paths if p is not None}, option, named)
 
     @property
     def path(self) -> Path:

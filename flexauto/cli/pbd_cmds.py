@@ -140,7 +140,8 @@ def _learn(args: argparse.Namespace) -> int:
     int_in_range(args.resample, "--resample", 2, MAX_SAMPLES, PbdError)
     float_in_range(args.motion_threshold, "--motion-threshold", 0.0, 1.0, PbdError,
                    open_low=True)  # fmt: skip
-    with StagedOutput.files(args.out, args.rerun) as stage:
+    rrd = {str(args.rerun): "--rerun"} if args.rerun else {}
+    with StagedOutput.files(args.out, args.rerun, options=rrd) as stage:
         _learn_into(args, stage)
     print(f"done in {time.perf_counter() - t0:.2f} s")
     return 0
@@ -277,7 +278,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     int_in_range(args.samples, "--samples", 2, MAX_SAMPLES, PbdError)
     if args.duration is not None:
         float_in_range(args.duration, "--duration", 0.0, MAX_DURATION, PbdError, open_low=True)
-    with StagedOutput.files(args.out, args.rerun) as stage:
+    rrd = {str(args.rerun): "--rerun"} if args.rerun else {}
+    with StagedOutput.files(args.out, args.rerun, options=rrd) as stage:
         model = TaskModel.load(args.model)
         poses = read_frames_json(args.frames)
         missing = [n for n in model.frame_names if n not in poses]
