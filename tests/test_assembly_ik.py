@@ -388,3 +388,26 @@ def test_a_pickled_solver_takes_the_same_steps(arm: ArmModel, free_axis: bool) -
         assert (a.success, a.iterations) == (b.success, b.iterations)
         solved += a.success
     assert solved >= 8
+
+
+def test_tool_axis_linearisation_of_a_one_joint_arm() -> None:
+    """pinocchio returns a one-column frame Jacobian as a (6,) vector: the tool-axis
+    linearisation takes it as (6, 1) (indexing its columns raised IndexError) and forms the
+    normal equations ``GᵀG`` of ``G = [W J | W e]`` with the tool-axis row dropped."""
+    import pinocchio as pin
+
+    from flexauto.assembly.ik_residual import axis_linearise, axis_residual
+    from flexauto.assembly.ik_step import Linearisation
+
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j")
+    tcp = pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.1]))
+    fid = model.addFrame(pin.Frame("tcp", j, 0, tcp, pin.FrameType.OP_FRAME))
+    data, L = model.createData(), Linearisation(1)
+    _, e, _ = axis_residual(model, data, fid, np.array([0.2]), [0.1, 0.1, 0.1], [0.0, 0.0, 1.0])
+    axis_linearise(model, data, fid, slice(0, 1), L, e)
+    J = pin.getFrameJacobian(model, data, fid, pin.LOCAL).reshape(6, 1)
+    G = np.hstack(
+        [J * np.array([[1.0], [1.0], [1.0], [ROT_WEIGHT], [ROT_WEIGHT], [0.0]]), e[:, None]]
+    )
+    np.testing.assert_allclose(L.H, G.T @ G, rtol=0, atol=1e-15)

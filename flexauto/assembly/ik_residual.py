@@ -152,7 +152,7 @@ def axis_linearise(
     ``cols`` whose angular z row (rotation about the tool axis) is dropped."""
     _joint_jacobians(m, d)  # (the placement of the residual: no second kinematics pass)
     GJ = L.GJ
-    GJ[:] = _frame_jacobian(m, d, fid, _LOCAL)[:, cols]
+    GJ[:] = _frame_jacobian(m, d, fid, _LOCAL).reshape(6, -1)[:, cols]  # ((6,) if nv = 1)
     GJ[5] = 0.0
     GJ[3:5] *= ROT_WEIGHT
     L.Ge[:] = e
