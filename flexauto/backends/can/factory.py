@@ -346,8 +346,8 @@ def discover_bus(
                     "place the modules on the drives and the modules without a CAN node"
                 )
             idents = discover_drives(network, config.node_ids, config.sdo_timeout)
-            plan = [lib[name] for name in declared.split(",")]
-            modules = modules_from_drives(idents, plan, expected_identities(plan, config))
+            placed = [lib[name] for name in declared.split(",")]
+            modules = modules_from_drives(idents, placed, expected_identities(placed, config))
         else:
             idents = discover(network, config.node_ids, config.sdo_timeout)
             modules = modules_from_nodes(idents, lib)
