@@ -265,3 +265,15 @@ def test_connector_fields_read_as_timor_reads_them(tmp_path: Path) -> None:
     assert Assembly.from_string(ARM, lib).dof == 4
     kit = ModuleSet.load(write_kit(tmp_path / "kit.toml", tmp_path / "m.json", COUNTS))
     assert sum(1 for _ in iter_assemblies(kit)) == 135  # as with 'iso' / 'f' / 'm'
+
+
+def test_a_module_id_with_a_comma_is_named_where_it_is_used(tmp_path: Path) -> None:
+    # 'tube,200' loaded; by its header name the assembly string came out as
+    # '...,tube,200,...', which names two modules that do not exist
+    mods = primitive_modules()
+    mods[4]["header"]["ID"] = "tube,200"
+    lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+    with pytest.raises(ModuleError, match=r"module 'tube,200 \(Tube 200\)': module ID 'tube,200' "
+                       "is not usable in an assembly string"):  # fmt: skip
+        Assembly.from_names(["plinth", "knee", "Tube 200", "nib"], lib)
+    assert Assembly.from_string("plinth,knee,nib", lib).dof == 1  # the others are usable

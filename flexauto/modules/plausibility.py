@@ -189,6 +189,12 @@ def check_module(module: ModuleData, *, allow_massless_bodies: bool = False) -> 
             (timor databases use them as frames, e.g. a frame-only end-effector).
     """
     where = f"{module.source}: module '{module.label}'"
+    if "," in module.name or module.name != module.name.strip() or not module.name:
+        raise ModuleError(  # an assembly string 'a,b,c' could not name it (nor re-read it)
+            f"{where}: module ID {module.name!r} is not usable in an assembly string, whose "
+            "modules are separated by commas; accepted: an ID without ',' and without "
+            "leading or trailing spaces"
+        )
     for name in _REQUIRED[module.kind]:
         if module.connector(name) is None:
             raise ModuleError(
