@@ -119,10 +119,12 @@ def test_named_modules_are_told_apart_on_the_can_twin(
                                            "peakTorque": 80.0, "velocity": INF,
                                            "acceleration": INF})  # fmt: skip
     mods.append({"header": {"ID": "21", "name": "numbered"}, "bodies": mods[4]["bodies"]})
+    mods.append({"header": {"ID": "021", "name": "renumbered"}, "bodies": mods[4]["bodies"]})
     db = write_db(tmp_path / "modules.json", mods)
     lib = ModuleLibrary.from_timor_json(db)
     ids = [m.identity.type_id for m in lib.modules.values()]
     assert len(set(ids)) == len(ids) and 0 not in ids and lib["21"].identity.type_id == 21
+    assert lib["021"].identity.type_id > 2**31  # 21 is taken: a digest
     again = ModuleLibrary.from_timor_json(db)["knee"].identity.type_id
     assert again == lib["knee"].identity.type_id  # the same on every read
     robot = tmp_path / "robot"

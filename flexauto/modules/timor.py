@@ -304,12 +304,18 @@ def _numeric_id(mid: str) -> int | None:
 def _type_ids(modules: list[ModuleData]) -> list[ModuleData]:
     """Give every module a type ID of its own (the CAN twin's drives report it in 0x2000 and
     discovery names the module by it): numeric IDs are their own; a named ID (``J2``,
-    ``base``) gets a digest of its name, the next free number on a clash. Before, every named
-    module had type 0, so discovery found each node to be the database's first module."""
-    taken = {n for m in modules if (n := _numeric_id(m.name)) is not None}
+    ``base``) gets a digest of its name, the next free number on a clash (so does a second
+    numeric ID of the same value, ``007`` after ``7``). Before, every named module had type 0,
+    so discovery found each node to be the database's first module."""
+    own: dict[int, str] = {}  # numeric type -> the first module that has it ('7' before '007')
+    for m in modules:
+        if (n := _numeric_id(m.name)) is not None:
+            own.setdefault(n, m.name)
+    taken = set(own)
     out = []
     for m in modules:
-        if _numeric_id(m.name) is None:
+        n = _numeric_id(m.name)
+        if n is None or own[n] != m.name:
             type_id = zlib.crc32(m.name.encode()) | 0x8000_0000  # above any catalogue number
             while type_id in taken:
                 type_id = 0x8000_0000 | (type_id + 1) & 0xFFFF_FFFF
