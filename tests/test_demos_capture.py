@@ -147,6 +147,28 @@ def test_layout_errors(tmp_path: Path) -> None:
         import_recording(tmp_path / "x.trc", Layout.load(_layout(tmp_path)))
 
 
+@pytest.mark.parametrize(
+    ("markers", "said"),
+    [
+        # NaN was an internal error (LinAlgError: SVD did not converge) at the first fit
+        ("T1 = [nan, 0.0, 0.12]", r"T1 = \[nan, 0.0, 0.12\]: expected finite \[x, y, z\] in metres"),
+        # a layout in millimetres was a 122 km fit residual at t = 0
+        ("T1 = [0.0, 0.0, 120.0]", r"within 10 m of the body's origin \(millimetres\?\)"),
+        # markers on one line (or one point) fit no rotation: was a residual at t = 0
+        ("T1 = [0.0, 0.0, 0.0]\nT2 = [0.1, 0.0, 0.0]\nT3 = [0.2, 0.0, 0.0]",
+         r"\[tool\].markers \['T1', 'T2', 'T3'\] lie on one line or coincide"),
+        ("T1 = [0.0, 0.0, 0.0]\nT2 = [0.0, 0.0, 0.0]\nT3 = [0.0, 0.0, 0.0]", "lie on one line"),
+    ],
+)  # fmt: skip
+def test_layout_marker_values(tmp_path: Path, markers: str, said: str) -> None:
+    box = "".join(f"{k} = {v}\n" for k, v in BOX.items())
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f"[tool.markers]\n{markers}\n[frames.box.markers]\n{box}")
+    with pytest.raises(DemoError, match=said) as err:
+        Layout.load(bad)
+    assert str(err.value).startswith(f"{bad}: [tool].markers "), err.value
+
+
 def _write_motive(path: Path, units: str = "Millimeters", gap: tuple[int, int] | None = None):
     t, tool, box = _motion()
     s = {"Millimeters": 1e3, "Meters": 1.0}[units]

@@ -47,6 +47,8 @@ from flexauto.geometry import SE3
 
 __all__ = ["Layout", "Recording", "fit_rigid", "import_recording", "read_c3d", "read_motive_csv"]
 
+_MAX_MARKER = 10.0  # farthest a layout marker may lie from its body's origin [m]
+_MIN_SPREAD = 1e-3  # least spread of a body's markers off their best line [m]
 _UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "millimeters": 1e-3, "centimeters": 1e-2,
           "meters": 1.0}  # fmt: skip
 
@@ -113,8 +115,21 @@ class Layout:
             ):
                 raise DemoError(f"{where}.markers {label} = {xyz!r}: expected [x, y, z] in metres")
             out[label] = np.asarray(xyz, dtype=float)
+            if not np.all(np.isfinite(out[label])) or np.abs(out[label]).max() > _MAX_MARKER:
+                raise DemoError(
+                    f"{where}.markers {label} = {xyz!r}: expected finite [x, y, z] in metres "
+                    f"within {_MAX_MARKER:g} m of the body's origin (millimetres?)"
+                )
         if len(out) < 3:
             raise DemoError(f"{where}.markers has {len(out)} marker(s); a rigid fit needs 3")
+        pts = np.array(list(out.values()))  # (M, 3)
+        spread = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)[1]
+        if spread < _MIN_SPREAD:
+            raise DemoError(
+                f"{where}.markers {sorted(out)} lie on one line or coincide (spread off the "
+                f"line {spread * 1e3:.3f} mm); a rigid fit needs 3 markers not on one line "
+                f"(at least {_MIN_SPREAD * 1e3:g} mm off it)"
+            )
         return out
 
 
