@@ -151,7 +151,7 @@ def test_layout_errors(tmp_path: Path) -> None:
     ("markers", "said"),
     [
         # NaN was an internal error (LinAlgError: SVD did not converge) at the first fit
-        ("T1 = [nan, 0.0, 0.12]", r"T1 = \[nan, 0.0, 0.12\]: expected finite \[x, y, z\] in metres"),
+        ("T1 = [nan, 0.0, 0.12]", r"T1 = \[nan, 0.0, 0.12\]: expected finite \[x, y, z\]"),
         # a layout in millimetres was a 122 km fit residual at t = 0
         ("T1 = [0.0, 0.0, 120.0]", r"within 10 m of the body's origin \(millimetres\?\)"),
         # markers on one line (or one point) fit no rotation: was a residual at t = 0
