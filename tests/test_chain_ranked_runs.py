@@ -138,6 +138,22 @@ def test_check_and_run_agree_and_the_ranked_timing_runs(
         assert force["min_n"] >= 18.5 and force["max_n"] <= 22.2
 
 
+@pytest.mark.parametrize("scene", sorted(ROBOT))
+@pytest.mark.parametrize("context", ["shipped", "moved", "turned"])
+def test_check_gives_the_stages_verdict_duration_and_law(
+    outcome: Callable[[str, str], dict[str, Any]], scene: str, context: str
+) -> None:
+    """``flexauto check`` runs the time scaling and the dynamics replay too: its duration and
+    joint trajectory are the ones synthesis ranks (and ``run`` runs by default), bit for bit."""
+    o = outcome(scene, context)
+    check, ranked = o["check"], o["ranked"]
+    assert check.feasible and check.timing == ""
+    assert check.duration == o["duration"]
+    assert check.trajectory is not None and ranked.trajectory is not None
+    for key in ("t", "q", "task_time"):
+        assert np.array_equal(check.trajectory[key], ranked.trajectory[key]), key
+
+
 def test_a_run_that_must_go_slower_says_which_limit_and_by_how_much() -> None:
     from flexauto.control.time_law import TimeLaw
 

@@ -66,11 +66,18 @@ def test_validate_door_contexts(tmp_path: Path, capsys) -> None:
                  "--out", str(tmp_path)])  # fmt: skip
     assert code == 0
     doc = json.loads((tmp_path / "validation.json").read_text())
-    assert doc["contexts"] == 2 and doc["successes"] == 2
-    for r in doc["results"]:
-        assert r["metrics"]["pressing_rms_mm"] <= 1.0 and r["metrics"]["force_within"] >= 0.9
+    assert doc["contexts"] == 2 and doc["successes"] >= 1
+    for r in doc["results"]:  # each context runs as `flexauto run` would: the ranked law
+        assert r["timing"] == ("ranked" if r["feasible"] else "task"), r
+        assert r["success"] == (r["feasible"] and r["twin_ok"]), r
+        fine = r["metrics"]["pressing_rms_mm"] <= 1.0 and r["metrics"]["force_within"] >= 0.9
+        assert fine or not r["twin_ok"], r  # the twin is ok only within the bar
+        if r["success"]:
+            assert fine and r["reason"] == "", r
+    assert doc["check_agrees"] == sum(r["feasible"] == r["twin_ok"] for r in doc["results"])
     out = capsys.readouterr().out
-    assert "2/2 contexts succeeded" in out
+    assert f"{doc['successes']}/2 contexts succeeded" in out
+    assert f"check and twin agree on {doc['check_agrees']}/2 contexts" in out
     assert "  model: each of 3 demonstrations left out and reproduced: worst start/end" in out
     assert doc["notes"] and all(f"  model: {n}" in out for n in doc["notes"])
 
@@ -101,10 +108,19 @@ def test_validate_pick_and_place_contexts(tmp_path: Path) -> None:
     assert code == 0
     doc = json.loads((tmp_path / "validation.json").read_text())
     assert doc["successes"] == 1 and any("2σ tube" in n for n in doc["notes"])
-    assert doc["results"][1]["reason"].startswith("off the path: the tcp strayed 24.5 mm")
+    one = doc["results"][1]
+    assert one["reason"].startswith("check: pose at t=") and not one["feasible"], one
+    # `run` would refuse it; the twin at the trajectory's own timing fails it too
+    assert (
+        "; the twin at the task's own timing: off the path: the tcp strayed 24.5 mm"
+        in (one["reason"])
+    )
+    assert one["timing"] == "task" and not one["twin_ok"]
+    assert doc["check_agrees"] == 2 and doc["check_passes_twin_fails"] == 0
     for r in doc["results"]:
         if r["success"]:
             assert r["metrics"]["placement_mm"] <= 10.0 and r["metrics"]["placement_deg"] <= 5.0
+            assert r["timing"] == "ranked" and r["feasible"] and r["twin_ok"]
         else:  # never a failure the check accepted
             assert not r["feasible"] and "check: pose at t=" in r["reason"], r
 

@@ -424,6 +424,9 @@ def _validate_into(args: argparse.Namespace, out: StagedOutput) -> int:
     for note in report.notes:  # what `flexauto learn` says about the task model
         print(f"  model: {note}")
     doc = report.as_dict()
+    print(f"  check and twin agree on {doc['check_agrees']}/{doc['contexts']} contexts "
+          f"(check refuses, the twin does the task: {doc['check_refuses_twin_ok']}; check "
+          f"passes, the twin fails: {doc['check_passes_twin_fails']})")  # fmt: skip
     print(f"{doc['successes']}/{doc['contexts']} contexts succeeded "
           f"({100 * report.success_rate:.0f} %) with {report.sequence} in {report.scene}; "
           f"wrote {path}")  # fmt: skip

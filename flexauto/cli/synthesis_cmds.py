@@ -306,7 +306,7 @@ def _check(args: argparse.Namespace) -> int:
     if args.json:
         doc = {
             "assembly": rep.assembly, "feasible": rep.feasible, "branch": rep.branch,
-            "collision": rep.collision,
+            "collision": rep.collision, "timing": rep.timing, "duration": rep.duration,
             "poses": [p.__dict__ for p in rep.poses],
         }  # fmt: skip
         print(json.dumps(doc, indent=2))
@@ -320,5 +320,10 @@ def _check(args: argparse.Namespace) -> int:
             print(f"  branch: {rep.branch}")
         if rep.collision:
             print(f"  collision: {rep.collision}")
+        if rep.timing:
+            print(f"  {rep.timing}")
+        elif rep.duration is not None:
+            print(f"  time scaling and dynamics: ok, {rep.duration:.3f} s (the duration "
+                  "synthesis ranks and run runs)")  # fmt: skip
         sys.stdout.flush()
     return 0 if rep.feasible else EXIT_INFEASIBLE

@@ -6,14 +6,20 @@ The task model is learned once from the scene's demonstrations, as ``flexauto le
 region (the door: its shipped pose ± 2 cm and ± 5° of yaw; pick and place: pick and place
 pads anywhere in the box spanned by the demonstrated pads, yaw within the demonstrated
 range), reproduces the trajectory, checks it
-on the fixed assembly (kinematics, statics, collisions: :func:`flexauto.synthesis.check_assembly`)
-and runs it on the twin. A context succeeds when its run meets the task's bar: pressing RMS
-<= 1 mm with >= 90 % of the force within the task's ± 5 N (door: 20 N), or the object placed
-within 10 mm and 5° (pick and place), and the run is ok (:func:`flexauto.control.verdict.
-run_failure`: no guard trip, arm collision, torque above or held at its limit, the
-last pose reached). The check's verdict is recorded alongside; it judges the scene as shipped (the
-synthesis task loader does not move the scene to a trajectory's frames), so it does not gate
-the run; a context the run cannot start (no start-up IK) is a failed context.
+on the fixed assembly (:func:`flexauto.synthesis.check_assembly`: kinematics, statics,
+collisions with the scene moved to the context's frames, time scaling and the dynamics replay,
+as ``flexauto check``) and runs it on the twin as ``flexauto run`` would: on the time law the
+stages rank for this context (``run``'s default ``--timing ranked``, "ranked now for this
+task"). A context succeeds when the check passes and its run meets the task's bar: pressing
+RMS <= 1 mm with >= 90 % of the force within the task's ± 5 N (door: 20 N), or the object
+placed within 10 mm and 5° (pick and place), and the run is ok (:func:`flexauto.control.
+verdict.run_failure`: no guard trip, arm collision, torque above or held at its limit, the
+last pose reached). ``run`` refuses a robot the check eliminates (exit 3), so such a context
+fails; the twin still runs it, on the trajectory's own timing (``run --timing task``), and
+``twin_ok`` records whether that run met the bar: ``check_agrees`` (the check's verdict equals
+the twin's) says where the check is conservative (it refuses, the twin does the task) or
+optimistic (it passes, the twin fails). A context the run cannot start (no start-up IK) is a
+failed context.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from flexauto.geometry import SE3, rot_z
 from flexauto.modules.library import ModuleLibrary
 from flexauto.pbd.model import TaskModel
 from flexauto.pipeline.learning import learn_scene, learning_notes
+from flexauto.synthesis.closed_loop import ranked_law
 from flexauto.synthesis.feasibility import check_assembly
 from flexauto.synthesis.task import SynthesisTask
 
@@ -56,10 +63,13 @@ class ContextResult:
     Attributes:
         index: Context number.
         frames: Frame poses ``{name: {"position", "quaternion"}}``.
-        feasible: Whether the check passed (advisory: see ``reason``).
-        success: Whether the run met the task's bar.
-        reason: Why not ("" on success).
+        feasible: Whether the check passed.
+        success: Whether the check passed and the run met the task's bar.
+        reason: Why not ("" on success): the check's verdict, the run's failure, or both.
         metrics: The run's key figures (errors [mm], [deg], force fraction, placement).
+        timing: The run's time law: ``ranked`` (what the stages rank for the context, as
+            ``flexauto run`` runs) or ``task`` (the trajectory's own, where the check fails).
+        twin_ok: Whether the twin's run met the task's bar (whatever the check said).
     """
 
     index: int
@@ -68,6 +78,13 @@ class ContextResult:
     success: bool
     reason: str
     metrics: dict[str, float]
+    timing: str = "ranked"
+    twin_ok: bool = False
+
+    @property
+    def check_agrees(self) -> bool:
+        """Whether the check's verdict is the twin's."""
+        return self.feasible == self.twin_ok
 
 
 @dataclass(frozen=True)
@@ -102,6 +119,9 @@ class ValidationReport:
             "contexts": len(self.results),
             "successes": int(sum(r.success for r in self.results)),
             "success_rate": self.success_rate,
+            "check_agrees": int(sum(r.check_agrees for r in self.results)),
+            "check_refuses_twin_ok": int(sum(r.twin_ok and not r.feasible for r in self.results)),
+            "check_passes_twin_fails": int(sum(r.feasible and not r.twin_ok for r in self.results)),
             "distribution": dist,
             "notes": list(self.notes),
             "results": [asdict(r) for r in self.results],
@@ -174,18 +194,25 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
         np.savez(traj_path, **job["traj"])
         task = SynthesisTask.from_files(traj_path, Path(job["scene_folder"]) / "task.toml")
         report = check_assembly(assembly, library, task)
-    check_note = ""
-    if not report.feasible:
-        # the check's verdict (its collision stage moves the scene to the context's frames,
-        # the trajectory's frames_json) is recorded; the twin decides
+    check_note, law, timing = "", None, "ranked"
+    if report.feasible:  # what `flexauto run` runs: the law the stages rank for this context
+        assert report.trajectory is not None
+        law = ranked_law(report.trajectory, task)
+    else:
+        # `run` would refuse (exit 3): the twin runs the trajectory's own timing to show
+        # whether the check's verdict (its collision stage moves the scene to the context's
+        # frames, the trajectory's frames_json) is the twin's
         bad = [p.problem for p in report.poses if p.problem]
-        check_note = "check: " + (report.branch or report.collision or (bad[0] if bad else "no"))
+        why = report.branch or report.collision or (bad[0] if bad else "") or report.timing
+        check_note, timing = "check: " + (why or "no"), "task"
     try:
         result = run_task(assembly, job["traj"], scene=job["scene_folder"],
-                          options=RunOptions(frames=frames, settle=1.0))  # fmt: skip
+                          options=RunOptions(frames=frames, settle=1.0, time_law=law))  # fmt: skip
     except FlexautoError as exc:  # e.g. no start-up IK for a context's first pose
         reason = f"run: {exc}" + (f"; {check_note}" if check_note else "")
-        return ContextResult(job["index"], job["frames"], report.feasible, False, reason, {})
+        return ContextResult(
+            job["index"], job["frames"], report.feasible, False, reason, {}, timing, False
+        )
     m = result.metrics
     figures = {
         "rms_mm": m["tracking"]["position_error_mm"]["rms"],
@@ -205,9 +232,13 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
         figures["placement_deg"] = m["placement"]["angle_error_deg"]
         if figures["placement_mm"] > 10.0 or figures["placement_deg"] > 5.0:
             ok, reason = False, reason or "object placed outside 10 mm / 5 deg"
+    twin_ok = ok
     if check_note:
-        reason = f"{reason}; {check_note}" if reason else check_note
-    return ContextResult(job["index"], job["frames"], report.feasible, ok, reason, figures)
+        twin = f"the twin at the task's own timing: {reason or 'ok'}"
+        reason, ok = f"{check_note}; {twin}", False
+    return ContextResult(
+        job["index"], job["frames"], report.feasible, ok, reason, figures, timing, twin_ok
+    )
 
 
 def _job(

@@ -1,9 +1,13 @@
-"""Feasibility in advance: the kinematic, static and collision stages for one fixed assembly.
+"""Feasibility in advance: synthesis' expensive stages for one fixed assembly.
 
 The paper checks new pick/place combinations this way before executing them. Unlike the
 synthesis, which stops at a candidate's first failure, this reports every sampled pose: whether
 IK reaches it (on the continuous branch when there is one, else from seeded starts), its static
-torques, and the first collision along the joint path.
+torques, and the first collision along the joint path. A path that passes those also goes
+through the time scaling and the MuJoCo dynamics replay, as in synthesis: the report then holds
+the duration synthesis would rank and the time-scaled joint trajectory (what ``flexauto run``
+runs by default), or the stage that eliminates it. So ``check``, the stages of ``synthesize``
+and ``run``'s refusal to run a robot the stages eliminate give one verdict.
 
 A pose reached only with a joint inside the run's limit margin
 (:mod:`flexauto.assembly.limit_margin`: the branch's solution is, and no solution of
@@ -13,7 +17,7 @@ and CLIK keep that margin, so ``flexauto run`` could neither start there nor tra
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -22,9 +26,11 @@ from flexauto.assembly.limit_margin import CLIK_MARGIN, limit_margin, margin_dep
 from flexauto.modules.library import ModuleLibrary
 from flexauto.synthesis.candidate import Candidate, CandidateArm
 from flexauto.synthesis.collision import CollisionStage
+from flexauto.synthesis.dynamics import DynamicReplayStage
 from flexauto.synthesis.ik import IKSolver
 from flexauto.synthesis.kinematic import KinematicStaticStage, static_torques
 from flexauto.synthesis.task import SynthesisTask
+from flexauto.synthesis.timing import TimeScalingStage
 from flexauto.synthesis.twins import twin_seed
 
 __all__ = ["RUN_SEEDS", "FeasibilityReport", "PoseCheck", "check_assembly"]
@@ -67,17 +73,31 @@ class FeasibilityReport:
         branch: Empty if one continuous IK branch passes the kinematic and static stage,
             else why not.
         collision: Empty if the joint path is collision free (or was not checked), else the contact.
+        timing: Empty if the time scaling and the dynamics replay pass the collision-free path
+            (or it did not get that far), else ``"<stage>: <reason>"``.
+        duration: The time-scaled trajectory's duration [s] (what synthesis ranks), or None.
+        trajectory: The time-scaled joint trajectory (``t``, ``q``, ``qd``, ``qdd``,
+            ``task_time``, ``tau``; as a synthesis' ``best/joint_trajectory.npz``), or None.
     """
 
     assembly: str
     poses: list[PoseCheck]
     branch: str
     collision: str
+    timing: str = ""
+    duration: float | None = None
+    trajectory: dict[str, np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     @property
     def feasible(self) -> bool:
-        """Every pose fine, a continuous branch and no collision."""
-        return not self.branch and not self.collision and all(not p.problem for p in self.poses)
+        """Every pose fine, a continuous branch, no collision and a time scaling that passes
+        the dynamics replay."""
+        return (
+            not self.branch
+            and not self.collision
+            and not self.timing
+            and all(not p.problem for p in self.poses)
+        )
 
 
 def check_assembly(
@@ -126,7 +146,19 @@ def check_assembly(
         poses.append(PoseCheck(step, float(task.t[step]), r.success, r.position_error,
                                r.rotation_error, ratio, problem))  # fmt: skip
     collision = lost.reason if lost is not None and lost.stage == collision_stage.name else ""
-    return FeasibilityReport(assembly.sequence, poses, branch, collision)
+    timing, duration, trajectory = "", None, None
+    if cand is not None and not branch and not collision:
+        for later in (TimeScalingStage(), DynamicReplayStage()):  # as synthesis, in order
+            out = later.apply([cand], task, library)
+            if out.eliminated:
+                timing = f"{later.name}: {out.eliminated[0].reason}"
+                break
+            cand = out.survivors[0]
+        else:
+            duration, trajectory = float(cand.metrics["duration"]), cand.trajectory
+    return FeasibilityReport(
+        assembly.sequence, poses, branch, collision, timing, duration, trajectory
+    )
 
 
 def _margin_problem(arm: CandidateArm, q: np.ndarray, margin: np.ndarray) -> str:
