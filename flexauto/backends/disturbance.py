@@ -57,6 +57,8 @@ class ForcePulse:
         try:
             magnitude, rest = body.split("@", 1)
             parts = rest.split(":")
+            if len(parts) > 3:  # '20@4:0.1:x:y' took x and dropped y
+                raise ValueError(text)
             start = float(parts[0])
             duration = float(parts[1]) if len(parts) > 1 and parts[1] else 0.1
             axis_text = parts[2] if len(parts) > 2 else "y"
