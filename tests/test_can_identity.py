@@ -464,3 +464,20 @@ def test_drives_may_name_a_module_by_its_database_name(
     out = capsys.readouterr().out
     assert f'{path} line 34: PB21 = {{ profile = "profiles/powerball.toml", vendor_id = 0x0,' in out
     assert "drives of 22 (PB22): vendor 0x9A, product 0x22 (from [drives]), as expected" in out
+
+
+def test_a_run_api_plant_at_another_period_than_the_bus_names_the_fix(kit: ModuleSet) -> None:
+    from flexauto.assembly.mjcf import build_mjmodel
+    from flexauto.backends.can import make_twin
+    from flexauto.backends.mujoco_plant import MujocoPlant, PlantOptions
+
+    cfg = CanConfig.load(IMPROV)
+    plan = Assembly.from_string(KIT, kit.library)
+    plant = MujocoPlant(build_mjmodel(plan), plan, PlantOptions())  # 500 Hz
+    try:
+        with pytest.raises(BackendError) as err:
+            make_twin(plan, cfg, plant)
+    finally:
+        plant.close()
+    assert f"differs from the CAN rate 400 Hz (config {IMPROV})" in str(err.value)
+    assert "PlantOptions(control_period=0.0025)" in str(err.value)

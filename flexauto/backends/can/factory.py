@@ -79,7 +79,8 @@ def make_twin(
     if abs(plant.control_period - config.period) > 1e-12:
         raise BackendError(
             f"twin plant period {plant.control_period} s differs from the CAN rate "
-            f"{config.rate:g} Hz"
+            f"{config.rate:g} Hz (config {config.source}); the control loop runs at the bus "
+            f"rate: PlantOptions(control_period={config.period:g}) (flexauto run does this)"
         )
     nodes = twin_layout(assembly, config)
     if not in_process:
