@@ -255,7 +255,7 @@ class Clik:
         px_, py_, pz_, x, y, z, w = _xyz_quat(_frame_placement(m, d, fid)).tolist()
         # the arm columns in the layout the column index gives (Fortran order): BLAS then
         # sums J q̇ and the SVD sees J exactly as the law always has, bit for bit
-        J = np.array(_frame_jacobian(m, d, fid, _LWA)[:, self._cols], order="F")
+        J = np.asfortranarray(_frame_jacobian(m, d, fid, _LWA)[:, self._cols])
         j0, j1, j2, j3, j4, j5 = _classical_acc(m, d, fid, _LWA).vector.tolist()
         px, py, pz, a0, a1, a2, a3, a4, a5, v0, v1, v2, v3, v4, v5, rw, rx, ry, rz = ref
         if rw * w + rx * x + ry * y + rz * z < 0.0:  # the shorter rotation

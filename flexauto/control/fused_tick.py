@@ -82,7 +82,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     clik, lwa = ctl.clik, pin.LOCAL_WORLD_ALIGNED
     fk, jac, place = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacement
     frame_jac, frame_acc = pin.getFrameJacobian, pin.getFrameClassicalAcceleration
-    xyzquat, array, gesdd = pin.SE3ToXYZQUAT, np.array, dgesdd
+    xyzquat, gesdd, fortran = pin.SE3ToXYZQUAT, dgesdd, np.asfortranarray
     m, d, fid, cols = clik._model, clik._data, clik._fid, slice(0, ctl.arm.n)
     q_full, v_full, zero, qc, vc = clik._q, clik._v, clik._zero, clik._qc, clik._vc
     assert qc is not None and vc is not None  # the arm columns are a slice
@@ -102,7 +102,7 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
         fk(m, d, q_full, v_full, zero)
         jac(m, d)
         px_, py_, pz_, x, y, z, w = xyzquat(place(m, d, fid)).tolist()
-        J = array(frame_jac(m, d, fid, lwa)[:, cols], order="F")  # (6, n)
+        J = fortran(frame_jac(m, d, fid, lwa)[:, cols])  # (6, n), a Fortran-ordered copy
         j0, j1, j2, j3, j4, j5 = frame_acc(m, d, fid, lwa).vector.tolist()  # J̇ q̇_d
         px, py, pz, a0, a1, a2, a3, a4, a5, v0, v1, v2, v3, v4, v5, rw, rx, ry, rz = row
         if rw * w + rx * x + ry * y + rz * z < 0.0:  # the shorter rotation
