@@ -11,7 +11,7 @@ geometry at all and a tool body that gives no mass. :func:`write_db` writes a li
 as ``modules.json`` (``{"modules": [...]}`` or a bare list); :func:`write_kit` a module-set
 TOML over it; :func:`reach_task` a ``traj.npz`` + ``task.toml`` that one assembly of the kit
 reaches (its own tcp along a smooth joint move from near rest), for ``check`` / ``synthesize`` /
-``run``.
+``run``, without a scene or with a post (a collision body) in a ``scene.xml`` beside it.
 
 The modules (all joint axes on the module's z; ``knee`` turns the next module's z by 90 deg):
 
@@ -168,12 +168,24 @@ def write_kit(path: Path, db: Path, counts: dict[str, int], *, tools: bool = Fal
     return path
 
 
+SCENE = """<mujoco model="post_scene">
+  <compiler angle="radian"/>
+  <worldbody>
+    <geom name="floor" type="plane" pos="0 0 -0.3" size="2 2 0.1"/>
+    <body name="post" pos="{x} 0 0.1"><geom name="post" type="box" size="0.05 0.05 0.4"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
 def reach_task(root: Path, sequence: Iterable[str], library: Any, q0: Iterable[float],
                dq: Iterable[float], *, duration: float = 2.0, samples: int = 6,
-               steps: int = 30) -> tuple[Path, Path]:  # fmt: skip
+               steps: int = 30, post: float | None = None) -> tuple[Path, Path]:  # fmt: skip
     """``traj.npz`` and ``task.toml`` in ``root``: the tcp of ``sequence`` (over ``library``)
     along the smooth joint move ``q0 -> q0 + dq`` (arm joints) in ``duration`` seconds, the
-    full pose required (as many DOF as the arm has, at most 6), no scene."""
+    full pose required (as many DOF as the arm has, at most 6). No scene, or with ``post``
+    a ``scene.xml`` with a post at x = ``post`` [m] (a collision body) and a floor 0.3 m below
+    the base (not one), for the twin and the closed-loop stage."""
     from flexauto.assembly.arm import ArmModel
     from flexauto.assembly.assembly import Assembly
 
@@ -190,4 +202,8 @@ def reach_task(root: Path, sequence: Iterable[str], library: Any, q0: Iterable[f
     toml.write_text(f'[task]\nname = "reach"\ntool = "{arm.assembly.names[-1]}"\n'
                     f"required_dof = {min(arm.n, 6)}\nsamples = {samples}\n"
                     f"duration = {duration}\n")  # fmt: skip
+    if post is not None:
+        (root / "scene.xml").write_text(SCENE.format(x=post))
+        with toml.open("a") as f:
+            f.write('[scene]\nmjcf = "scene.xml"\ncollision_bodies = ["post"]\n')
     return traj, toml

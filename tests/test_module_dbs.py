@@ -42,10 +42,12 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("primitive")
     db = write_db(root / "modules.json", primitive_modules())
     kit = write_kit(root / "kit.toml", db, COUNTS)
-    traj, toml = reach_task(root / "task", ARM.split(","), ModuleSet.load(kit).library, Q0, DQ)
+    # a post behind the base (a collision body): rest collision, collision stage, closed loop
+    traj, toml = reach_task(root / "task", ARM.split(","), ModuleSet.load(kit).library, Q0, DQ,
+                            post=-0.5)  # fmt: skip
     out = root / "out"
     code = main(["synthesize", "--task", str(traj), "--task-config", str(toml), "--modules",
-                 str(kit), "--out", str(out), "--workers", "1", "--closed-loop", "0",
+                 str(kit), "--out", str(out), "--workers", "1", "--closed-loop", "1",
                  "--quiet"])  # fmt: skip
     assert code == 0
     return {"root": root, "db": db, "kit": kit, "traj": traj, "toml": toml, "out": out}
@@ -58,6 +60,8 @@ def test_synthesis_finds_the_arm_the_task_came_from(world: dict[str, Path]) -> N
     assert not any("no velocity limit" in n for n in doc["notes"])  # bounded: no task speeds
     rows = {r["stage"]: r for r in doc["funnel"]}
     assert rows["time scaling"]["survived"] == rows["dynamics"]["survived"] == 1
+    assert rows["closed loop"]["entered"] == rows["closed loop"]["survived"] == 1  # it ran
+    assert rows["rest collision"]["eliminated"] > 0  # the post
     for name in ("assembly.json", "dh.json"):
         _strict(world["out"] / "best" / name)
     law = np.load(world["out"] / "best" / "joint_trajectory.npz")
@@ -95,8 +99,8 @@ def test_assemble_assemblies_check_and_run_through_the_cli(
     assert main(["check", "--sequence", ARM, "--modules", str(world["kit"]), *task]) == 0
     assert f"{ARM}: feasible" in capsys.readouterr().out
     best = world["out"] / "best"
-    assert main(["run", "--robot", str(best), "--task", str(world["traj"]), "--out",
-                 str(tmp_path / "run")]) == 0  # fmt: skip
+    assert main(["run", "--robot", str(best), "--task", str(world["traj"]), "--scene",
+                 str(world["traj"].parent), "--out", str(tmp_path / "run")]) == 0  # fmt: skip
     out = capsys.readouterr().out
     assert "run ok" in out  # and the slide's force is said to be unlimited, not "0 %" of it
     assert "% of limit (1 of 4 joints have no torque limit: not judged)" in out, out
