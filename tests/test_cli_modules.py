@@ -137,3 +137,25 @@ def test_bad_input_exit_2(
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("extra", "named"),
+    [(["--sequence", "base,pb145,pen"], "--sequence"), (["--modules", "improv_kit"], "--modules")],
+)
+def test_describe_robot_refuses_module_flags_beside_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], named: str
+) -> None:
+    """``describe --robot DIR --sequence S`` described DIR and ignored S (exit 0)."""
+    robot = tmp_path / "robot"
+    assert (
+        main(["assemble", "--modules", "lwa4p_paper", "--sequence", PAPER, "--out", str(robot)])
+        == 0
+    )
+    capsys.readouterr()
+    assert main(["describe", "--robot", str(robot), *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert (
+        f"--robot {robot} is rebuilt from its own assembly.json, so {named} would be ignored" in err
+    )

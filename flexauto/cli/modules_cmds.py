@@ -137,6 +137,26 @@ def _assemble(args: argparse.Namespace) -> int:
     return 0
 
 
+def _robot_alone(args: argparse.Namespace) -> None:
+    """``--robot DIR`` is rebuilt from its own ``assembly.json``: module flags beside it were
+    silently ignored (``describe --robot DIR --sequence a,b`` described DIR).
+
+    Raises:
+        AssemblyError: ``--sequence``, ``--modules``, ``--module-db`` or ``--inventory`` given
+            beside ``--robot``.
+    """
+    given = [
+        f"--{flag.replace('_', '-')}"
+        for flag in ("sequence", "modules", "module_db", "inventory")
+        if getattr(args, flag, None) is not None
+    ]
+    if given:
+        raise AssemblyError(
+            f"--robot {args.robot} is rebuilt from its own assembly.json, so {', '.join(given)} "
+            "would be ignored; give --robot DIR alone, or --sequence with --modules / --module-db"
+        )
+
+
 def _describe(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
@@ -147,6 +167,7 @@ def _describe(args: argparse.Namespace) -> int:
     from flexauto.cli.tables import print_dh
 
     if args.robot is not None:
+        _robot_alone(args)
         assembly, _ = load_robot(args.robot)
     elif args.sequence is not None:
         assembly, _ = _build(args)
