@@ -510,6 +510,30 @@ def test_workers_zero_and_minus_one_alike(
     assert f"--workers {workers}: out of range" in line
 
 
+@pytest.mark.parametrize(("extra", "said"), [
+    # both were silently ignored: a local run (exit 0), and an infeasible result (exit 3)
+    (["--address", "x:1"], "--address x:1 names a Ray cluster, but the executor is 'local'; "
+     "add --executor ray"),
+    (["--ee", "gripper"], "[task] tool = 'pen'; drop --ee (the task's tool is used) or give "
+     "--ee 'pen'"),
+])  # fmt: skip
+def test_synthesize_flags_that_conflict(
+    ws: Path, extra: list[str], said: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["synthesize", "--task", str(TRAJ), "--task-config", str(SCENES / "door" / "task.toml"),
+            "--modules", "lwa4p_paper", "--out", str(ws / "out"), *extra]  # fmt: skip
+    assert said in refused(argv, ws / "out", capsys)
+
+
+def test_check_robot_refuses_a_module_set_beside_it(
+    ws: Path, robot: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``check --robot DIR --modules improv_kit`` checked DIR and ignored the set (exit 0)."""
+    argv = ["check", "--robot", str(robot), "--modules", "improv_kit", "--task", str(TRAJ)]
+    line = refused(argv, ws, capsys)
+    assert f"--robot {robot} is rebuilt from its own assembly.json, so --modules would" in line
+
+
 def test_demo_out_is_a_file(ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "is a file" in refused(["demo", "--out", str(ws / "a_file")], ws, capsys)
 
@@ -518,6 +542,8 @@ def test_demo_out_is_a_file(ws: Path, capsys: pytest.CaptureFixture[str]) -> Non
     (["--contexts", "0"], "--contexts = 0: out of range; accepted 1..10000"),
     (["--contexts", "100000000"], "accepted 1..10000"),
     (["--workers", "0"], "--workers 0: out of range"),
+    # was an internal error (numpy: 'expected non-negative integer')
+    (["--seed", "-1"], "--seed = -1: out of range; accepted 0..4294967295"),
 ])  # fmt: skip
 def test_validate_bounds(
     ws: Path, argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]

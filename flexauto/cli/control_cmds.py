@@ -395,6 +395,7 @@ def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:
 
 def _validate(args: argparse.Namespace) -> int:
     int_in_range(args.contexts, "--contexts", 1, MAX_CONTEXTS, ControlError)
+    int_in_range(args.seed, "--seed", 0, 2**32 - 1, ControlError)  # numpy's seed range
     from flexauto.synthesis.executor import check_workers
 
     check_workers(args.workers)

@@ -137,7 +137,7 @@ def _assemble(args: argparse.Namespace) -> int:
     return 0
 
 
-def _robot_alone(args: argparse.Namespace) -> None:
+def robot_alone(args: argparse.Namespace) -> None:
     """``--robot DIR`` is rebuilt from its own ``assembly.json``: module flags beside it were
     silently ignored (``describe --robot DIR --sequence a,b`` described DIR).
 
@@ -167,7 +167,7 @@ def _describe(args: argparse.Namespace) -> int:
     from flexauto.cli.tables import print_dh
 
     if args.robot is not None:
-        _robot_alone(args)
+        robot_alone(args)
         assembly, _ = load_robot(args.robot)
     elif args.sequence is not None:
         assembly, _ = _build(args)

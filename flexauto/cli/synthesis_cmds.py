@@ -203,6 +203,11 @@ def _synthesize(args: argparse.Namespace) -> int:
         float_in_range(args.time_limit, "--time-limit", 0.0, 1e7, SynthesisError, open_low=True)
     if args.log_every is not None:
         float_in_range(args.log_every, "--log-every", 0.0, 1e7, SynthesisError)
+    if args.address is not None and args.executor != "ray":  # was silently ignored
+        raise SynthesisError(
+            f"--address {args.address} names a Ray cluster, but the executor is "
+            f"{args.executor!r}; add --executor ray, or drop --address"
+        )
     learning = None
     if args.scene and args.task_config is None:  # learn the scene's task while we import
         from flexauto.synthesis.scene_prefetch import prefetch_scene
@@ -222,7 +227,13 @@ def _synthesize_into(
 
     if args.task_config is not None and args.task is None:
         raise SynthesisError("--task-config goes with --task traj.npz")
-    ee = args.ee if args.ee is not None else _task_tool(_task_config(args))
+    tool = _task_tool(_task_config(args))
+    if args.ee is not None and tool is not None and args.ee != tool:  # was exit 3: infeasible
+        raise SynthesisError(
+            f"--ee {args.ee!r}, but {_task_config(args)}: [task] tool = {tool!r}; drop --ee "
+            f"(the task's tool is used) or give --ee {tool!r}"
+        )
+    ee = args.ee if args.ee is not None else tool
     module_set = load_inventory(args, ee)
     for line in module_set.library.repairs:
         print(f"repaired inertia: {line}", file=sys.stderr)
@@ -293,6 +304,9 @@ def _check(args: argparse.Namespace) -> int:
     from flexauto.synthesis.feasibility import check_assembly
 
     if args.robot is not None:
+        from flexauto.cli.modules_cmds import robot_alone
+
+        robot_alone(args)
         assembly, library = load_robot(args.robot)
     else:
         from flexauto.assembly.assembly import Assembly
