@@ -283,3 +283,37 @@ def test_a_module_id_with_a_comma_is_named_where_it_is_used(tmp_path: Path) -> N
                        "is not usable in an assembly string"):  # fmt: skip
         Assembly.from_names(["plinth", "knee", "Tube 200", "nib"], lib)
     assert Assembly.from_string("plinth,knee,nib", lib).dof == 1  # the others are usable
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "needle"),
+    [
+        ("velocity", "fast", r"joint 'axis': field 'limits.velocity' = 'fast'; accepted: a "
+                             r"number \(Infinity: no limit\)"),
+        ("peakTorque", None, r"field 'limits.peakTorque' = None; accepted: a number"),
+        ("mass", "heavy", r"body 'knee_out': field 'mass' = 'heavy'; accepted: a number$"),
+    ],
+)  # fmt: skip
+def test_malformed_numbers_name_their_field(
+    tmp_path: Path, field: str, value: object, needle: str
+) -> None:
+    # were "module 'knee' is malformed: ValueError('could not convert string to float')"
+    mods = primitive_modules()
+    knee = mods[1]
+    if field == "mass":
+        knee["bodies"][1]["mass"] = value
+    else:
+        knee["joints"][0]["limits"][field] = value
+    with pytest.raises(ModuleError, match=needle):
+        ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+
+
+def test_passive_written_as_a_string_is_read_as_timor_reads_it(tmp_path: Path) -> None:
+    # bool("false") is True: the knees became passive joints and the arm lost 2 DOF
+    mods = primitive_modules()
+    mods[1]["joints"][0]["passive"] = "false"
+    lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+    assert Assembly.from_string(ARM, lib).dof == 4
+    mods[1]["joints"][0]["passive"] = "no"
+    with pytest.raises(ModuleError, match=r"field 'passive' = 'no'; accepted: true or false"):
+        ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))

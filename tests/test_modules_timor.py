@@ -64,7 +64,8 @@ def test_malformed_database(tmp_path: Path) -> None:
     with pytest.raises(ModuleError, match="invalid JSON at line 1"):
         ModuleLibrary.from_timor_json(bad)
     bad.write_text('{"modules": [{"header": {"ID": "9"}, "bodies": [{"ID": "b", "mass": "x"}]}]}')
-    with pytest.raises(ModuleError, match="module '9' is malformed"):
+    # the field is named (was: "module '9' is malformed: ValueError(...)")
+    with pytest.raises(ModuleError, match=r"'9' \(\?\), body 'b': field 'mass' = 'x'; accepted"):
         ModuleLibrary.from_timor_json(bad)
     with pytest.raises(ModuleError, match="not found"):
         ModuleLibrary.from_timor_json(tmp_path / "missing.json")

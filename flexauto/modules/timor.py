@@ -138,7 +138,7 @@ def _body(b: dict[str, Any], db_path: Path, bwhere: str) -> Body:
     com = float_array(b.get("r_com", [0, 0, 0]), f"{bwhere}: r_com", ModuleError, shape=(3,))
     inertia = b.get("inertia", np.zeros((3, 3)))
     inertial = Inertial(
-        float(b.get("mass", 0.0)),
+        _number(b, "mass", 0.0, bwhere),
         com,
         float_array(inertia, f"{bwhere}: inertia", ModuleError, shape=(3, 3)),
     )
@@ -230,6 +230,7 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
                 "positionUpper (finite, rad or m); the drive limits peakTorque, velocity and "
                 "acceleration default to Infinity (no limit)"
             )
+    inf = float("inf")
     return Joint(
         name=str(j["ID"]),
         kind=jtype,
@@ -237,17 +238,41 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
         child=str(j["child"]),
         pose_parent=_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
         pose_child=_pose(j.get("poseChild", np.eye(4).tolist()), jwhere),
-        lower=float(lim["positionLower"]),
-        upper=float(lim["positionUpper"]),
-        peak_torque=float(lim.get("peakTorque", np.inf)),
-        velocity=float(lim.get("velocity", np.inf)),
-        acceleration=float(lim.get("acceleration", np.inf)),
-        gear_ratio=float(j.get("gearRatio", 1.0) or 1.0),
-        motor_inertia=float(j.get("motorInertia", 0.0)),
-        friction_coulomb=float(j.get("frictionCoulomb", 0.0)),
-        friction_viscous=float(j.get("frictionViscous", 0.0)),
-        passive=bool(j.get("passive", False)),
+        lower=_number(lim, "positionLower", 0.0, jwhere, "limits."),
+        upper=_number(lim, "positionUpper", 0.0, jwhere, "limits."),
+        peak_torque=_number(lim, "peakTorque", inf, jwhere, "limits."),
+        velocity=_number(lim, "velocity", inf, jwhere, "limits."),
+        acceleration=_number(lim, "acceleration", inf, jwhere, "limits."),
+        gear_ratio=_number(j, "gearRatio", 1.0, jwhere) or 1.0,
+        motor_inertia=_number(j, "motorInertia", 0.0, jwhere),
+        friction_coulomb=_number(j, "frictionCoulomb", 0.0, jwhere),
+        friction_viscous=_number(j, "frictionViscous", 0.0, jwhere),
+        passive=_flag(j, "passive", jwhere),
     )
+
+
+def _number(d: dict[str, Any], key: str, default: float, where: str, prefix: str = "") -> float:
+    """``d[key]`` as a float (``default`` when absent); JSON numbers only, Infinity included.
+
+    Raises:
+        ModuleError: The value is a string, null, a list, ... naming the field.
+    """
+    value = d.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        hint = " (Infinity: no limit)" if key in ("peakTorque", "velocity", "acceleration") else ""
+        raise ModuleError(f"{where}: field '{prefix}{key}' = {value!r}; accepted: a number{hint}")
+    return float(value)
+
+
+def _flag(d: dict[str, Any], key: str, where: str) -> bool:
+    """``d[key]`` as a bool: true / false, or timor's strings 'True' / 'true' / 'False' /
+    'false' (a string "false" is not True, as Python's bool() would make it)."""
+    value = d.get(key, False)
+    if isinstance(value, bool):
+        return value
+    if value in ("True", "true", "False", "false"):
+        return value in ("True", "true")
+    raise ModuleError(f"{where}: field '{key}' = {value!r}; accepted: true or false")
 
 
 def _module(raw: dict[str, Any], db_path: Path) -> ModuleData:
