@@ -39,7 +39,7 @@ from flexauto.errors import ModuleError
 from flexauto.files import read_json, read_toml
 from flexauto.modules.data import Connector, ModuleData, size_text
 from flexauto.modules.library import ModuleLibrary, default_library_dir
-from flexauto.modules.timor import connector_gender, connector_size
+from flexauto.modules.timor_fields import connector_gender, connector_size
 
 __all__ = ["SEPARATOR", "inventory_library", "read_set_toml", "resolve_path"]
 

@@ -32,6 +32,14 @@ from flexauto.files import float_array, read_json
 from flexauto.geometry import SE3
 from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
 from flexauto.modules.plausibility import check_mesh_path, triangle_violation
+from flexauto.modules.timor_fields import (
+    connector_gender,
+    connector_size,
+    flag,
+    length,
+    number,
+)
+from flexauto.modules.timor_fields import pose as read_pose
 
 __all__ = [
     "connector_gender",
@@ -42,7 +50,6 @@ __all__ = [
 ]
 
 _MESH_FORMATS = (".stl", ".obj", ".msh")
-_GENDERS = {"female": "f", "male": "m", "hermaphroditic": "h"}  # timor's Gender names
 _VRML_POINTS = re.compile(r"point\s*\[([^\]]*)\]")
 
 
@@ -81,36 +88,19 @@ def vrml_convex_pieces(path: Path) -> list[Path]:
     return pieces
 
 
-def _pose(raw: Any, where: str) -> SE3:
-    T = np.asarray(raw, dtype=float)
-    if T.shape != (4, 4):
-        raise ModuleError(f"{where}: pose must be a 4x4 matrix, got shape {T.shape}")
-    return SE3.from_matrix(float_array(T, f"{where}: pose", ModuleError, shape=(4, 4)))
-
-
-def _size(p: Any, key: str, where: str) -> float:
-    """Geometry parameter ``key`` of ``p``: a positive finite length [m]."""
-    value = p.get(key) if isinstance(p, dict) else None
-    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 1e6:
-        raise ModuleError(
-            f"{where}: geometry parameter {key!r} = {value!r}; expected a positive length [m]"
-        )
-    return float(value)
-
-
 def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: str) -> list[Geom]:
     out = []
     for g in entries:
         kind, p = g.get("type"), g.get("parameters", {})
-        pose = _pose(g.get("pose", np.eye(4).tolist()), where)
+        pose = read_pose(g.get("pose", np.eye(4).tolist()), where)
         if kind == "box":
-            x, y, z = (_size(p, k, where) for k in "xyz")
+            x, y, z = (length(p, k, where) for k in "xyz")
             out.append(Geom("box", (x / 2, y / 2, z / 2), pose, collision))
         elif kind == "cylinder":
-            r, z = _size(p, "r", where), _size(p, "z", where)
+            r, z = length(p, "r", where), length(p, "z", where)
             out.append(Geom("cylinder", (r, z / 2), pose, collision))
         elif kind == "sphere":
-            out.append(Geom("sphere", (_size(p, "r", where),), pose, collision))
+            out.append(Geom("sphere", (length(p, "r", where),), pose, collision))
         elif kind == "mesh":
             path = db_dir / p["file"]
             scale = tuple(float(s) for s in p.get("scale", (1.0, 1.0, 1.0)))
@@ -138,7 +128,7 @@ def _body(b: dict[str, Any], db_path: Path, bwhere: str) -> Body:
     com = float_array(b.get("r_com", [0, 0, 0]), f"{bwhere}: r_com", ModuleError, shape=(3,))
     inertia = b.get("inertia", np.zeros((3, 3)))
     inertial = Inertial(
-        _number(b, "mass", 0.0, bwhere),
+        number(b, "mass", 0.0, bwhere),
         com,
         float_array(inertia, f"{bwhere}: inertia", ModuleError, shape=(3, 3)),
     )
@@ -147,33 +137,6 @@ def _body(b: dict[str, Any], db_path: Path, bwhere: str) -> Body:
     if not collision and any(c.get("type") == "mesh" for c in b.get("collision", [])):
         collision = [Geom(g.kind, g.size, g.pose, True, g.mesh, g.scale) for g in visual]
     return Body(str(b["ID"]), inertial, tuple(visual + collision))
-
-
-def connector_gender(raw: Any) -> str:
-    """A timor connector ``gender``: ``f`` / ``female``, ``m`` / ``male``, ``h`` /
-    ``hermaphroditic`` (timor's default when none is given) as one letter; other values as
-    they are (refused where the gender decides the side)."""
-    text = "h" if raw is None else str(raw)
-    return _GENDERS.get(text, text)
-
-
-def connector_size(raw: Any, where: str) -> float | tuple[float, ...]:
-    """A timor connector ``size``: ``[x]`` or ``x`` -> x, ``[]`` or none -> 0 (not given),
-    ``[x, y, ...]`` -> the tuple (compared as timor compares them, see ``sizes_fit``).
-
-    Raises:
-        ModuleError: An entry is not a finite number >= 0.
-    """
-    values = [] if raw is None else raw if isinstance(raw, list) else [raw]
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < 1e9:
-            raise ModuleError(
-                f"{where}: field 'size' = {raw!r}; accepted: a list of finite numbers >= 0 "
-                "([] when the connector has no size)"
-            )
-    if len(values) > 1:
-        return tuple(float(v) for v in values)
-    return float(values[0]) if values else 0.0
 
 
 def _connectors(
@@ -189,7 +152,7 @@ def _connectors(
     kind: str | None = None
     tcp: tuple[str, SE3] | None = None
     for c in b.get("connectors", []):
-        pose = _pose(c["pose"], f"{bwhere}, connector '{c.get('ID')}'")
+        pose = read_pose(c["pose"], f"{bwhere}, connector '{c.get('ID')}'")
         # timor's defaults: type '' and gender hermaphroditic; genders may be spelled out
         ctype, gender = str(c.get("type", "")), connector_gender(c.get("gender"))
         size = connector_size(c.get("size"), f"{bwhere}, connector '{c.get('ID')}'")
@@ -236,43 +199,19 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
         kind=jtype,
         parent=str(j["parent"]),
         child=str(j["child"]),
-        pose_parent=_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
-        pose_child=_pose(j.get("poseChild", np.eye(4).tolist()), jwhere),
-        lower=_number(lim, "positionLower", 0.0, jwhere, "limits."),
-        upper=_number(lim, "positionUpper", 0.0, jwhere, "limits."),
-        peak_torque=_number(lim, "peakTorque", inf, jwhere, "limits."),
-        velocity=_number(lim, "velocity", inf, jwhere, "limits."),
-        acceleration=_number(lim, "acceleration", inf, jwhere, "limits."),
-        gear_ratio=_number(j, "gearRatio", 1.0, jwhere) or 1.0,
-        motor_inertia=_number(j, "motorInertia", 0.0, jwhere),
-        friction_coulomb=_number(j, "frictionCoulomb", 0.0, jwhere),
-        friction_viscous=_number(j, "frictionViscous", 0.0, jwhere),
-        passive=_flag(j, "passive", jwhere),
+        pose_parent=read_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
+        pose_child=read_pose(j.get("poseChild", np.eye(4).tolist()), jwhere),
+        lower=number(lim, "positionLower", 0.0, jwhere, "limits."),
+        upper=number(lim, "positionUpper", 0.0, jwhere, "limits."),
+        peak_torque=number(lim, "peakTorque", inf, jwhere, "limits."),
+        velocity=number(lim, "velocity", inf, jwhere, "limits."),
+        acceleration=number(lim, "acceleration", inf, jwhere, "limits."),
+        gear_ratio=number(j, "gearRatio", 1.0, jwhere) or 1.0,
+        motor_inertia=number(j, "motorInertia", 0.0, jwhere),
+        friction_coulomb=number(j, "frictionCoulomb", 0.0, jwhere),
+        friction_viscous=number(j, "frictionViscous", 0.0, jwhere),
+        passive=flag(j, "passive", jwhere),
     )
-
-
-def _number(d: dict[str, Any], key: str, default: float, where: str, prefix: str = "") -> float:
-    """``d[key]`` as a float (``default`` when absent); JSON numbers only, Infinity included.
-
-    Raises:
-        ModuleError: The value is a string, null, a list, ... naming the field.
-    """
-    value = d.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        hint = " (Infinity: no limit)" if key in ("peakTorque", "velocity", "acceleration") else ""
-        raise ModuleError(f"{where}: field '{prefix}{key}' = {value!r}; accepted: a number{hint}")
-    return float(value)
-
-
-def _flag(d: dict[str, Any], key: str, where: str) -> bool:
-    """``d[key]`` as a bool: true / false, or timor's strings 'True' / 'true' / 'False' /
-    'false' (a string "false" is not True, as Python's bool() would make it)."""
-    value = d.get(key, False)
-    if isinstance(value, bool):
-        return value
-    if value in ("True", "true", "False", "false"):
-        return value in ("True", "true")
-    raise ModuleError(f"{where}: field '{key}' = {value!r}; accepted: true or false")
 
 
 def _module(raw: dict[str, Any], db_path: Path) -> ModuleData:

@@ -166,7 +166,7 @@ def _rank_and_close(
         notes.append(run.stopped_note())
     best = run.feasible.get(ranking[0].assembly) if ranking else None
     held = best.metrics.get("task_speed_joints") if best is not None else None
-    if best is not None and held:  # see timing.task_speeds: the module data set no bound the scaling could meet
+    if best is not None and held:  # timing.task_speeds: nothing of the data bounded them
         notes.append(
             f"best {best.sequence}: joints {', '.join(held)} have no velocity limit (inf in the "
             "module data) and no other limit bounds their motion: the time law holds each to "
