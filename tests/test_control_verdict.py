@@ -107,6 +107,25 @@ GRAZE = touch_summary(T, np.where(np.arange(200) == 50, 1e-6, 0.0),
          "unfinished: the tcp ended 437.1 mm from the task's last pose (> 10 mm)"),
         ({"tracking": {"position_error_mm": {"rms": None, "max": None},
                        "final_position_error_mm": None}}, ""),
+        # the task's outcome: the object placed, the pressing (validate's bars until
+        # 2026-12-15: `run --timing task` said "run ok" with a cube 68 mm / 90 deg off)
+        ({"placement": {"position_error_mm": 68.29, "angle_error_deg": 90.08}},
+         "object placed 68.3 mm / 90.1 deg from its target (> 10 mm / 5 deg)"),
+        ({"placement": {"position_error_mm": 0.35, "angle_error_deg": 5.2}},
+         "object placed 0.3 mm / 5.2 deg from its target (> 10 mm / 5 deg)"),
+        ({"placement": {"position_error_mm": 9.9, "angle_error_deg": 4.9}}, ""),
+        ({"pressing": {"position_error_mm": {"rms": 1.48, "max": 5.4}},
+          "contact_force": {"fraction_within": 1.0, "target_n": 20.0, "tolerance_n": 5.0}},
+         "pressing off its path: tcp error RMS 1.48 mm (> 1 mm)"),
+        ({"pressing": {"position_error_mm": {"rms": 0.2, "max": 0.4}},
+          "contact_force": {"fraction_within": 0.85, "target_n": 20.0, "tolerance_n": 5.0}},
+         "pressing force within 20 +- 5 N on only 85 % of the pressing (< 90 %)"),
+        ({"pressing": {"position_error_mm": {"rms": 1.0, "max": 3.0}},
+          "contact_force": {"fraction_within": 0.9, "target_n": 20.0, "tolerance_n": 5.0}}, ""),
+        # a fault still comes first, and the touch rides along
+        ({"touch": GRAZE, "placement": {"position_error_mm": 12.0, "angle_error_deg": 0.1}},
+         "object placed 12.0 mm / 0.1 deg from its target (> 10 mm / 5 deg); touching: "
+         f"{GRAZE['text']}"),
     ],
 )  # fmt: skip
 def test_the_verdict_names_the_first_reason(entries: dict[str, Any], failure: str) -> None:

@@ -27,6 +27,15 @@ A run fails when, in this order:
   largest axis): where the demonstrations agree the bar is near 10 mm, where they spread
   (a transit) it widens with them. Without a tube (a
   trajectory written without ``covariance``) the path is not judged, and ``path`` says so;
+- **task outcome**: what the task was for, measured in the twin, outside its bar: an object
+  placed farther than ``PLACEMENT_LIMIT`` (10 mm) or ``PLACEMENT_ANGLE`` (5 deg) from its
+  target (``run.json`` ``placement``), or a pressing whose tcp error RMS exceeds
+  ``PRESS_LIMIT`` (1 mm) or whose force is within the task's tolerance for less than
+  ``FORCE_WITHIN`` (90 %) of the pressing ticks (``pressing``, ``contact_force``). These were
+  ``flexauto validate``'s own bars until 2026-12-15, applied after this verdict: a pick-and-
+  place run on the trajectory's own timing (``run --timing task``, 6.5x slower than the
+  joints allow) let the cube slide 13 mm down the grip and topple, 68 mm / 90 deg off, and
+  ``run`` said "run ok" where ``validate`` failed the same run;
 - **unfinished**: the tcp farther than ``TRACKING_LIMIT`` from the task's last pose at the
   run's end (after the settling time): the task did not get where it ends. The bar is the
   10 mm ``flexauto validate`` puts on a placed object, ten times the 1 mm largest error
@@ -76,7 +85,11 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "FORCE_WITHIN",
     "PATH_SIGMAS",
+    "PLACEMENT_ANGLE",
+    "PLACEMENT_LIMIT",
+    "PRESS_LIMIT",
     "SATURATION_TIME",
     "TRACKING_LIMIT",
     "path_summary",
@@ -88,6 +101,10 @@ __all__ = [
 SATURATION_TIME = 0.2  # [s]: a joint at its torque limit this long while tracking fails
 TRACKING_LIMIT = 10e-3  # [m]: a tcp farther than this from the last pose at the end fails
 PATH_SIGMAS = 3.0  # the path bar: this many standard deviations of the task model's tube
+PLACEMENT_LIMIT = 10e-3  # [m]: an object placed farther than this from its target fails
+PLACEMENT_ANGLE = 5.0  # [deg]: ... or turned more than this
+PRESS_LIMIT = 1e-3  # [m]: a pressing whose tcp error RMS exceeds this fails
+FORCE_WITHIN = 0.9  # a pressing force within its tolerance on less of the ticks fails
 
 
 def run_failure(metrics: Mapping[str, Any]) -> str:
@@ -119,6 +136,9 @@ def _failure(m: Mapping[str, Any]) -> str:
             f"unfinished: the tcp ended {error:.1f} mm from the task's last pose "
             f"(> {TRACKING_LIMIT * 1e3:g} mm)"
         )
+    outcome = _task_outcome(m)
+    if outcome:
+        return outcome
     path = m.get("path") or {}
     if path.get("judged") and path["worst_ratio"] > 1.0:
         return (
@@ -126,6 +146,28 @@ def _failure(m: Mapping[str, Any]) -> str:
             f"at t={path['worst_at_s']:.3f} s (> the path bar {path['worst_bar_mm']:.1f} mm "
             f"there: {TRACKING_LIMIT * 1e3:g} mm + {PATH_SIGMAS:g} sigma of the task model's "
             "tube)"
+        )
+    return ""
+
+
+def _task_outcome(m: Mapping[str, Any]) -> str:
+    """The placement or pressing outside its bar, in words ("" when within or not measured)."""
+    place = m.get("placement") or {}
+    mm, deg = place.get("position_error_mm"), place.get("angle_error_deg")
+    if mm is not None and (mm > PLACEMENT_LIMIT * 1e3 or deg > PLACEMENT_ANGLE):
+        return (
+            f"object placed {mm:.1f} mm / {deg:.1f} deg from its target (> "
+            f"{PLACEMENT_LIMIT * 1e3:g} mm / {PLACEMENT_ANGLE:g} deg)"
+        )
+    rms = ((m.get("pressing") or {}).get("position_error_mm") or {}).get("rms")
+    if rms is not None and rms > PRESS_LIMIT * 1e3:
+        return f"pressing off its path: tcp error RMS {rms:.2f} mm (> {PRESS_LIMIT * 1e3:g} mm)"
+    force = m.get("contact_force") or {}
+    within = force.get("fraction_within")
+    if within is not None and within < FORCE_WITHIN:
+        return (
+            f"pressing force within {force['target_n']:g} +- {force['tolerance_n']:g} N on only "
+            f"{100 * within:.0f} % of the pressing (< {100 * FORCE_WITHIN:g} %)"
         )
     return ""
 

@@ -5,21 +5,22 @@ The task model is learned once from the scene's demonstrations, as ``flexauto le
 ``notes``); each context moves the task frames to a random pose inside the demonstrated
 region (the door: its shipped pose ± 2 cm and ± 5° of yaw; pick and place: pick and place
 pads anywhere in the box spanned by the demonstrated pads, yaw within the demonstrated
-range), reproduces the trajectory, checks it
-on the fixed assembly (:func:`flexauto.synthesis.check_assembly`: kinematics, statics,
-collisions with the scene moved to the context's frames, time scaling and the dynamics replay,
-as ``flexauto check``) and runs it on the twin as ``flexauto run`` would: on the time law the
-stages rank for this context (``run``'s default ``--timing ranked``, "ranked now for this
-task"). A context succeeds when the check passes and its run meets the task's bar: pressing
-RMS <= 1 mm with >= 90 % of the force within the task's ± 5 N (door: 20 N), or the object
-placed within 10 mm and 5° (pick and place), and the run is ok (:func:`flexauto.control.
-verdict.run_failure`: no guard trip, arm collision, torque above or held at its limit, the
-last pose reached). ``run`` refuses a robot the check eliminates (exit 3), so such a context
-fails; the twin still runs it, on the trajectory's own timing (``run --timing task``), and
-``twin_ok`` records whether that run met the bar: ``check_agrees`` (the check's verdict equals
-the twin's) says where the check is conservative (it refuses, the twin does the task) or
-optimistic (it passes, the twin fails). A context the run cannot start (no start-up IK) is a
-failed context.
+range), reproduces the trajectory, checks it on the fixed assembly
+(:func:`flexauto.synthesis.check_assembly`: kinematics, statics, collisions with the scene
+moved to the context's frames, time scaling and the dynamics replay, as ``flexauto check``)
+and runs it on the twin as ``flexauto run`` would: on the time law the stages rank for this
+context (``run``'s default ``--timing ranked``, "ranked now for this task").
+
+A context succeeds when the check passes and the run is ok by the one verdict of ``run``
+(:func:`flexauto.control.verdict.run_failure`: no guard trip, arm collision, torque above or
+held at its limit, the path within its bar, the last pose reached, and the task's outcome
+within its bar: pressing RMS <= 1 mm with >= 90 % of the force within the task's ± 5 N (door:
+20 N), or the object placed within 10 mm and 5° (pick and place)). ``run`` refuses a robot
+the check eliminates (exit 3), so such a context fails; the twin still runs it, on the
+trajectory's own timing (``run --timing task``), and ``twin_ok`` records whether that run
+was ok: ``check_agrees`` (the check's verdict equals the twin's) says where the check is
+conservative (it refuses, the twin does the task) or optimistic (it passes, the twin fails).
+A context the run cannot start (no start-up IK) is a failed context.
 """
 
 from __future__ import annotations
@@ -219,19 +220,13 @@ def _run_context(job: dict[str, Any]) -> ContextResult:
         "max_mm": m["tracking"]["position_error_mm"]["max"],
         "orientation_rms_deg": m["tracking"]["orientation_error_deg"]["rms"],
     }
-    ok, reason = result.ok, result.failure
+    ok, reason = result.ok, result.failure  # the one verdict: task outcome bars included
     if "pressing" in m:
         figures["pressing_rms_mm"] = m["pressing"]["position_error_mm"]["rms"]
         figures["force_within"] = m["contact_force"]["fraction_within"]
-        if figures["pressing_rms_mm"] > 1.0 or figures["force_within"] < 0.9:
-            force = m["contact_force"]
-            bar = f"{force['target_n']:g} +- {force['tolerance_n']:g} N"
-            ok, reason = False, reason or f"pressing outside 1 mm / {bar}"
     if "placement" in m:
         figures["placement_mm"] = m["placement"]["position_error_mm"]
         figures["placement_deg"] = m["placement"]["angle_error_deg"]
-        if figures["placement_mm"] > 10.0 or figures["placement_deg"] > 5.0:
-            ok, reason = False, reason or "object placed outside 10 mm / 5 deg"
     twin_ok = ok
     if check_note:
         twin = f"the twin at the task's own timing: {reason or 'ok'}"
