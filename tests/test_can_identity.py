@@ -239,33 +239,55 @@ def test_the_improv_best_on_built_in_dictionaries_is_discovered_by_the_run(kit: 
         assert plant.mode == 10 and plant.busload.load == pytest.approx(0.758)
 
 
+# PowerBalls (mode 7): the twin's drive model closes the position loop, 1.9-2.4 mm RMS on the
+# IMPROV best (the paper arm: 0.6-1.0 mm), so a pressing bar of 1 mm RMS (in flight on
+# 2026-12-15) fails it by name; Elmo drives in CST (the generated controller): 0.18 mm, ok.
 @pytest.mark.slow
-def test_the_improv_best_runs_the_door_on_the_powerball_twin(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ("name", "mode", "nodes", "rms", "failures"),
+    [
+        ("improv_powerball.toml", 7, list(range(3, 11)), 3.0, ("", "pressing off its path")),
+        ("improv_elmo.toml", 10, list(range(1, 9)), 0.5, ("",)),
+    ],
+)
+def test_the_improv_best_runs_the_door_on_its_drive_twins(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    name: str,
+    mode: int,
+    nodes: list[int],
+    rms: float,
+    failures: tuple[str, ...],
 ) -> None:
     robot = tmp_path / "kit"
     assert (
         main(["assemble", "--modules", "improv_kit", "--sequence", KIT, "--out", str(robot)]) == 0
     )
-    path = _config_file(tmp_path)
+    path = tmp_path / name
+    path.write_text(
+        (CONFIGS / name).read_text().replace('channel = "', f'channel = "{uuid.uuid4().hex[:6]}-')
+    )
+    (tmp_path / "profiles").symlink_to(CONFIGS / "profiles")
     traj = REPO / "tests" / "fixtures" / "control" / "door_traj.npz"
     argv = ["run", "--robot", str(robot), "--task", str(traj), "--scene", "door", "--out",
             str(tmp_path / "run"), "--backend", "can-twin", "--config", str(path)]  # fmt: skip
     capsys.readouterr()
-    assert main(argv) == 0
+    code = main(argv)
     out = capsys.readouterr().out
-    assert "CAN: drives [3, 4, 5, 6, 7, 8, 9, 10] in mode 7 (interpolated position)" in out
-    assert "run ok" in out
+    assert f"CAN: drives {nodes} in mode {mode}" in out
     run = json.loads((tmp_path / "run" / "run.json").read_text())
-    assert run["sequence"] == KIT and run["failure"] == "" and not run["fault"]
-    assert run["can"]["discovered"][1] == ["21", [3, 4]]
-    assert run["can"]["drive_identity"]["21"]["expected"] == "vendor any, product any"
+    assert code == (0 if run["failure"] == "" else 3), out
+    assert run["failure"] == "" or run["failure"].startswith(failures[1:]), run["failure"]
+    assert run["sequence"] == KIT and not run["fault"]
+    assert run["can"]["discovered"][1] == ["21", nodes[:2]]
+    checked = run["can"]["drive_identity"]["21"]["expected"]
+    assert checked == ("vendor 0x9A, product 0x30923" if mode == 10 else "vendor any, product any")
     stats = run["can"]["stats"]
     assert stats["missed_cycles"] == 0 and run["can"]["config"]["rate"] == 400.0
     with np.load(tmp_path / "run" / "log.npz") as log:
         dt = np.diff(log["t"])
     assert np.allclose(dt, 0.0025)  # the loop ran at the config's 400 Hz
-    assert run["tracking"]["position_error_mm"]["rms"] < 3.0  # 1.93 mm (MuJoCo 500 Hz: 0.15)
+    assert run["tracking"]["position_error_mm"]["rms"] < rms  # PowerBall 1.9-2.3, Elmo 0.18 mm
 
 
 def test_the_twin_serves_a_sequence_of_the_configs_module_set(tmp_path: Path) -> None:
