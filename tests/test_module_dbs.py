@@ -95,6 +95,10 @@ def test_assemble_assemblies_check_and_run_through_the_cli(
                  "--out", str(robot)]) == 0  # fmt: skip
     xml = (robot / "robot.xml").read_text()
     assert "m2_stub" in xml and "m4_ring" in xml
+    capsys.readouterr()
+    assert main(["describe", "--robot", str(robot)]) == 0  # the slide: no limit, not "inf"
+    row = next(r for r in capsys.readouterr().out.splitlines() if "m7_stroke" in r)
+    assert row.split("│")[5:7] == [" none  ", " none     "], row
     task = ["--task", str(world["traj"]), "--task-config", str(world["toml"])]
     assert main(["check", "--sequence", ARM, "--modules", str(world["kit"]), *task]) == 0
     assert f"{ARM}: feasible" in capsys.readouterr().out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections import Counter
 from pathlib import Path
@@ -199,8 +200,8 @@ def _describe(args: argparse.Namespace) -> int:
             j.kind + (" (passive)" if j.passive else ""),
             f"{j.lower:.4f}",
             f"{j.upper:.4f}",
-            f"{j.peak_torque:.2f}",
-            f"{j.velocity:.4f}",
+            f"{j.peak_torque:.2f}" if math.isfinite(j.peak_torque) else "none",  # inf: no limit
+            f"{j.velocity:.4f}" if math.isfinite(j.velocity) else "none",
             f"{j.friction_coulomb:.2f}",
             f"{j.friction_viscous:.2f}",
             f"{j.armature:.4f}",
