@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from flexauto.assembly.mjcf import module_spec
+from flexauto.errors import ModuleError
 from flexauto.modules.library import ModuleLibrary
 
 MODULES = ["base", "pb145", "pb115", "link350", "pen", "gripper"]
@@ -134,3 +135,28 @@ def test_alternative_orientations_match_mujoco(repo_root: Path, tmp_path: Path) 
     assert np.allclose(geom_ref[0].quat, geom_ours[0].quat, atol=1e-12) or np.allclose(
         geom_ref[0].quat, -geom_ours[0].quat, atol=1e-12
     )
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "said"),
+    [
+        # each typo was silently ignored (exit 0), or named as a missing field
+        ("[identity]", 'colour = "red"\n[identity]',
+         "pb115.toml: unknown key 'colour'; accepted keys: kind, description, identity, joints"),
+        ("type_id = 23", "type_ID = 23", "pb115.toml: [identity]: unknown key 'type_ID'"),
+        ("acceleration = 2.618     #", "acceleraton = 2.618     #",
+         "pb115.toml: [joints.j1]: unknown key 'acceleraton'; accepted keys: velocity, accel"),
+        ("[connectors.distal]", "[connectors.dstal]", "[connectors]: unknown key 'dstal'"),
+        ("[joints.j2]\n", "[joints.j3]\nvelocity = 1.0\nacceleration = 1.0\n[joints.j2]\n",
+         "pb115.toml: [joints]: unknown key 'j3'; accepted keys: j1, j2"),
+    ],
+)  # fmt: skip
+def test_sidecar_keys_are_checked(repo_root: Path, tmp_path: Path, old: str, new: str, said: str):
+    lib = tmp_path / "lib"
+    shutil.copytree(repo_root / "modules_xml", lib)
+    sidecar = lib / "pb115.toml"
+    assert old in sidecar.read_text()
+    sidecar.write_text(sidecar.read_text().replace(old, new, 1))
+    with pytest.raises(ModuleError) as err:
+        ModuleLibrary.from_folder(lib)
+    assert said in str(err.value), err.value

@@ -27,7 +27,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from flexauto.errors import ModuleError
-from flexauto.files import read_text, read_toml
+from flexauto.files import check_keys, read_text, read_toml, table
 from flexauto.geometry import SE3
 from flexauto.modules.data import (
     Body,
@@ -392,11 +392,36 @@ def load_fragment(path: Path, library_root: Path) -> ModuleData:
         ) from None
 
 
+_SIDECAR_KEYS = ("kind", "description", "identity", "joints", "connectors")
+_IDENTITY_KEYS = ("type_id", "vendor_id", "product_code", "rated_torque", "can")
+_JOINT_KEYS: tuple[str, ...] = ("velocity", "acceleration", "gear_ratio", "passive")
+_CONNECTOR_KEYS: tuple[str, ...] = ("type", "gender", "size")
+
+
+def _check_sidecar_keys(sidecar: dict[str, Any], where: Path) -> None:
+    """The sidecar's keys (the joint names are checked once the fragment is read): a typo
+    (``acceleraton``, ``colour``) was silently ignored, or named as a missing field.
+
+    Raises:
+        ModuleError: An unknown key or table, naming the file, the table and what is accepted.
+    """
+    check_keys(sidecar, _SIDECAR_KEYS, str(where), ModuleError)
+    for key, accepted in (("identity", _IDENTITY_KEYS), ("connectors", ("proximal", "distal"))):
+        check_keys(table(sidecar.get(key, {}), f"{where}: [{key}]", ModuleError), accepted,
+                   f"{where}: [{key}]", ModuleError)  # fmt: skip
+    table(sidecar.get("joints", {}), f"{where}: [joints]", ModuleError)
+    for group, keys in (("joints", _JOINT_KEYS), ("connectors", _CONNECTOR_KEYS)):
+        for name, entry in sidecar.get(group, {}).items():
+            there = f"{where}: [{group}.{name}]"
+            check_keys(table(entry, there, ModuleError), keys, there, ModuleError)
+
+
 def _load_fragment(path: Path, library_root: Path) -> ModuleData:
     sidecar_path = path.with_suffix(".toml")
     if not sidecar_path.is_file():
         raise ModuleError(f"{path}: sidecar file '{sidecar_path.name}' is missing")
     sidecar = read_toml(sidecar_path, ModuleError)
+    _check_sidecar_keys(sidecar, sidecar_path)
     reader = _Reader(path, library_root)
     reader.read(sidecar)
     kind = sidecar.get("kind")
@@ -416,7 +441,7 @@ def _load_fragment(path: Path, library_root: Path) -> ModuleData:
         rated_torque=tuple(float(t) for t in ident.get("rated_torque", ())),
         can=dict(ident.get("can", {})),
     )
-    return ModuleData(
+    data = ModuleData(
         name=reader.name,
         kind=kind,
         bodies=tuple(reader.bodies),
@@ -427,3 +452,8 @@ def _load_fragment(path: Path, library_root: Path) -> ModuleData:
         tcp=reader.sites.get("tcp"),
         description=str(sidecar.get("description", "")),
     )
+    names = [j.name for j in data.joints]
+    if len(set(names)) == len(names):  # (repeated names: plausibility.check_module names them)
+        there = f"{sidecar_path}: [joints]"  # (a table: checked above)
+        check_keys(sidecar.get("joints", {}), names, there, ModuleError)
+    return data
