@@ -112,6 +112,11 @@ def read_task_toml(path: Path | str, error: type[FlexautoError] = SceneError) ->
     raw = read_toml(path, error)
     src = str(path)
     check_keys(raw, TOP_KEYS, src, error)
+    if "task" not in raw:  # an empty (or cut) file ran on every default, exit 0
+        raise error(
+            f"{src}: no [task] table; a task file has [task] (name, tool, required_dof, ...) "
+            f"and optionally [robot], [scene], [frames]"
+        )
     task = table(raw.get("task", {}), f"{src}: [task]", error)
     check_keys(task, TASK_KEYS, f"{src}: [task]", error)
     events = task.get("events", [])
