@@ -83,6 +83,13 @@ def read_traj(path: str | Path, error: type[FlexautoError] = PbdError) -> dict[s
         scale = max(1.0, float(np.abs(cov).max(initial=0.0)))
         if asym > 1e-6 * scale:
             raise error(f"{src}: covariance is not symmetric (off by {asym:.3g})")
+        var = np.diagonal(cov, axis1=1, axis2=2)  # (T, 6)
+        if var.size and var.min() < 0:  # a variance below zero: no covariance at all
+            step, axis = np.unravel_index(int(np.argmin(var)), var.shape)
+            raise error(
+                f"{src}: covariance[{step}] has variance {var[step, axis]:.3g} < 0 on its "
+                f"diagonal (entry {axis}); accepted: symmetric, variances >= 0"
+            )
         out["covariance"] = cov
     _extras(data, src, T, error)
     if "frames_json" in data:
