@@ -321,3 +321,22 @@ def test_passive_written_as_a_string_is_read_as_timor_reads_it(tmp_path: Path) -
     mods[1]["joints"][0]["passive"] = "no"
     with pytest.raises(ModuleError, match=r"field 'passive' = 'no'; accepted: true or false"):
         ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+
+
+def test_geometry_written_as_timor_allows(tmp_path: Path) -> None:
+    # timor's Geometry.from_json_data takes one geometry object as well as a list, nested
+    # lists (composed), type names in capitals and an 'empty' geometry; a dict was iterated
+    # over its keys ("module 'tube' is malformed: AttributeError"), 'BOX' and 'empty' refused
+    mods = primitive_modules()
+    tube = mods[4]["bodies"][0]
+    cyl = tube["collision"][0]
+    tube["collision"] = dict(cyl, type="CYLINDER")
+    plinth = mods[0]["bodies"][0]
+    plinth["collision"] = [[dict(plinth["collision"][0], type="Box")], {"type": "empty"}]
+    lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+    assert [g.kind for g in lib["tube"].bodies[0].geoms] == ["cylinder"]
+    assert [g.kind for g in lib["plinth"].bodies[0].geoms] == ["box"]
+    mods[4]["bodies"][0]["collision"] = "tube.stl"
+    with pytest.raises(ModuleError, match=r"body 'tube': collision = 'tube.stl'; accepted: a "
+                       "geometry object or a list"):  # fmt: skip
+        ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))

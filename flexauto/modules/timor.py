@@ -36,6 +36,7 @@ from flexauto.modules.timor_fields import (
     connector_gender,
     connector_size,
     flag,
+    geometry_entries,
     length,
     number,
 )
@@ -92,6 +93,9 @@ def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: 
     out = []
     for g in entries:
         kind, p = g.get("type"), g.get("parameters", {})
+        kind = kind.lower() if isinstance(kind, str) else kind  # timor's GeometryType: BOX, box
+        if kind == "empty":  # timor's EmptyGeometry: no shape
+            continue
         pose = read_pose(g.get("pose", np.eye(4).tolist()), where)
         if kind == "box":
             x, y, z = (length(p, k, where) for k in "xyz")
@@ -102,7 +106,7 @@ def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: 
         elif kind == "sphere":
             out.append(Geom("sphere", (length(p, "r", where),), pose, collision))
         elif kind == "mesh":
-            path = db_dir / p["file"]
+            path = db_dir / re.sub("^package://", "", str(p["file"]))  # as timor reads it
             scale = tuple(float(s) for s in p.get("scale", (1.0, 1.0, 1.0)))
             if path.suffix.lower() == ".wrl":
                 check_mesh_path(path, db_dir, where)
@@ -115,7 +119,7 @@ def _geoms(entries: list[dict[str, Any]], collision: bool, db_dir: Path, where: 
             out.append(Geom("mesh", (), pose, collision, mesh, scale))  # type: ignore[arg-type]
         elif kind is not None:
             raise ModuleError(
-                f"{where}: geometry type {kind!r}; accepted: box, cylinder, sphere, mesh"
+                f"{where}: geometry type {kind!r}; accepted: box, cylinder, sphere, mesh, empty"
             )
     return out
 
@@ -132,9 +136,10 @@ def _body(b: dict[str, Any], db_path: Path, bwhere: str) -> Body:
         com,
         float_array(inertia, f"{bwhere}: inertia", ModuleError, shape=(3, 3)),
     )
-    visual = _geoms(b.get("visual", []), False, db_path.parent, bwhere)
-    collision = _geoms(b.get("collision", []), True, db_path.parent, bwhere)
-    if not collision and any(c.get("type") == "mesh" for c in b.get("collision", [])):
+    seen, touch = (geometry_entries(b.get(k), f"{bwhere}: {k}") for k in ("visual", "collision"))
+    visual = _geoms(seen, False, db_path.parent, bwhere)
+    collision = _geoms(touch, True, db_path.parent, bwhere)
+    if not collision and any(c.get("type") == "mesh" for c in touch):
         collision = [Geom(g.kind, g.size, g.pose, True, g.mesh, g.scale) for g in visual]
     return Body(str(b["ID"]), inertial, tuple(visual + collision))
 

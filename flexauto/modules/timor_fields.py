@@ -18,7 +18,9 @@ from flexauto.errors import ModuleError
 from flexauto.files import float_array
 from flexauto.geometry import SE3
 
-__all__ = ["connector_gender", "connector_size", "flag", "length", "number", "pose"]
+__all__ = [
+    "connector_gender", "connector_size", "flag", "geometry_entries", "length", "number", "pose",
+]  # fmt: skip
 
 _GENDERS = {"female": "f", "male": "m", "hermaphroditic": "h"}  # timor's Gender names
 
@@ -90,3 +92,19 @@ def flag(d: dict[str, Any], key: str, where: str) -> bool:
     if value in ("True", "true", "False", "false"):
         return value in ("True", "true")
     raise ModuleError(f"{where}: field '{key}' = {value!r}; accepted: true or false")
+
+
+def geometry_entries(raw: Any, where: str) -> list[dict[str, Any]]:
+    """A body's ``visual`` / ``collision`` as a flat list of geometry entries: timor takes one
+    entry (a dict), a list, or nested lists (a composed geometry), or none.
+
+    Raises:
+        ModuleError: An entry is not a JSON object.
+    """
+    if raw is None:
+        return []
+    if isinstance(raw, dict):
+        return [raw]
+    if not isinstance(raw, list):
+        raise ModuleError(f"{where} = {raw!r}; accepted: a geometry object or a list of them")
+    return [g for item in raw for g in geometry_entries(item, where)]
