@@ -340,3 +340,24 @@ def test_geometry_written_as_timor_allows(tmp_path: Path) -> None:
     with pytest.raises(ModuleError, match=r"body 'tube': collision = 'tube.stl'; accepted: a "
                        "geometry object or a list"):  # fmt: skip
         ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+
+
+def test_single_objects_for_lists_of_one(tmp_path: Path) -> None:
+    # timor nests a lone body / joint / connector object as a list of one; here a dict's
+    # keys were iterated ("module 'knee' is malformed: AttributeError ...")
+    mods = primitive_modules()
+    knee = mods[1]
+    knee["joints"] = knee["joints"][0]
+    for body in knee["bodies"]:
+        body["connectors"] = body["connectors"][0]
+    mods[4]["bodies"] = mods[4]["bodies"][0]  # the tube: one body with two connectors
+    db = write_db(tmp_path / "m.json", mods)
+    lib = ModuleLibrary.from_timor_json(db)
+    assert len(lib["knee"].joints) == 1 and lib["tube"].connector("distal") is not None
+    assert Assembly.from_string(ARM, lib).dof == 4
+    kit = ModuleSet.load(write_kit(tmp_path / "kit.toml", db, COUNTS, tools=True))
+    assert Assembly.from_string(f"{ARM},pen", kit.library).dof == 4
+    knee["joints"] = ["axis"]
+    with pytest.raises(ModuleError, match=r"module 'knee' \(Knee joint\): field 'joints' holds "
+                       "'axis'; accepted: JSON objects"):  # fmt: skip
+        ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))

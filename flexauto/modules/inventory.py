@@ -39,7 +39,7 @@ from flexauto.errors import ModuleError
 from flexauto.files import read_json, read_toml
 from flexauto.modules.data import Connector, ModuleData, size_text
 from flexauto.modules.library import ModuleLibrary, default_library_dir
-from flexauto.modules.timor_fields import connector_gender, connector_size
+from flexauto.modules.timor_fields import connector_gender, connector_size, entries
 
 __all__ = ["SEPARATOR", "inventory_library", "read_set_toml", "resolve_path"]
 
@@ -76,8 +76,9 @@ def _eef_connectors(db: Path) -> dict[str, tuple[str, Size]]:
     raw = read_json(db, ModuleError, max_depth=64, allow_nan=True)
     for entry in raw.get("modules", []) if isinstance(raw, dict) else raw:
         mid = str(entry.get("header", {}).get("ID", ""))
-        for body in entry.get("bodies", []):
-            for c in body.get("connectors", []):
+        where = f"{db}: module '{mid}'"
+        for body in entries(entry, "bodies", where):
+            for c in entries(body, "connectors", where):
                 if c.get("type") == "eef":
                     size = connector_size(c.get("size"), f"{db}: module '{mid}', eef connector")
                     out[mid] = (connector_gender(c.get("gender")), size)

@@ -35,6 +35,7 @@ from flexauto.modules.plausibility import check_mesh_path, triangle_violation
 from flexauto.modules.timor_fields import (
     connector_gender,
     connector_size,
+    entries,
     flag,
     geometry_entries,
     length,
@@ -156,7 +157,7 @@ def _connectors(
     connectors: list[Connector] = []
     kind: str | None = None
     tcp: tuple[str, SE3] | None = None
-    for c in b.get("connectors", []):
+    for c in entries(b, "connectors", bwhere):
         pose = read_pose(c["pose"], f"{bwhere}, connector '{c.get('ID')}'")
         # timor's defaults: type '' and gender hermaphroditic; genders may be spelled out
         ctype, gender = str(c.get("type", "")), connector_gender(c.get("gender"))
@@ -227,7 +228,7 @@ def _module(raw: dict[str, Any], db_path: Path) -> ModuleData:
         raise ModuleError(f"{db_path}: a module has no header.ID")
     bodies, connectors, tcp = [], [], None
     kind = "link"
-    for b in raw.get("bodies", []):
+    for b in entries(raw, "bodies", where):
         bwhere = f"{where}, body '{b.get('ID')}'"
         bodies.append(_body(b, db_path, bwhere))
         body_connectors, body_kind, body_tcp = _connectors(b, bwhere)
@@ -241,7 +242,7 @@ def _module(raw: dict[str, Any], db_path: Path) -> ModuleData:
                 f"{where}: {len(ends)} {side} ({gender}) connectors (bodies {ends}); a module "
                 "of a serial chain has one 'f' and one 'm' connector besides base / eef"
             )
-    joints = [_joint(j, where) for j in raw.get("joints", [])]
+    joints = [_joint(j, where) for j in entries(raw, "joints", where)]
     if joints:
         kind = "joint" if kind == "link" else kind
     # Order bodies so that the root (the one no joint moves) comes first.

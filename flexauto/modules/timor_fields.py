@@ -19,7 +19,8 @@ from flexauto.files import float_array
 from flexauto.geometry import SE3
 
 __all__ = [
-    "connector_gender", "connector_size", "flag", "geometry_entries", "length", "number", "pose",
+    "connector_gender", "connector_size", "entries", "flag", "geometry_entries", "length",
+    "number", "pose",
 ]  # fmt: skip
 
 _GENDERS = {"female": "f", "male": "m", "hermaphroditic": "h"}  # timor's Gender names
@@ -108,3 +109,18 @@ def geometry_entries(raw: Any, where: str) -> list[dict[str, Any]]:
     if not isinstance(raw, list):
         raise ModuleError(f"{where} = {raw!r}; accepted: a geometry object or a list of them")
     return [g for item in raw for g in geometry_entries(item, where)]
+
+
+def entries(raw: dict[str, Any], key: str, where: str) -> list[dict[str, Any]]:
+    """``raw[key]`` (bodies, joints, connectors) as a list of JSON objects: timor's
+    ``possibly_nest_as_list`` takes a single object for a list of one; absent: none.
+
+    Raises:
+        ModuleError: The field or one of its items is not a JSON object.
+    """
+    value = raw.get(key)
+    items = [] if value is None else value if isinstance(value, list) else [value]
+    for item in items:
+        if not isinstance(item, dict):
+            raise ModuleError(f"{where}: field '{key}' holds {item!r}; accepted: JSON objects")
+    return items
