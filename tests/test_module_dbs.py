@@ -361,3 +361,16 @@ def test_single_objects_for_lists_of_one(tmp_path: Path) -> None:
     with pytest.raises(ModuleError, match=r"module 'knee' \(Knee joint\): field 'joints' holds "
                        "'axis'; accepted: JSON objects"):  # fmt: skip
         ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+
+
+def test_joint_type_aliases_of_timor(tmp_path: Path) -> None:
+    # TimorJointType's aliases were refused ("field 'type' = 'revolute_active'")
+    mods = primitive_modules()
+    mods[1]["joints"][0]["type"] = "revolute_active"
+    mods[3]["joints"][0]["type"] = "JointModelPZ"
+    lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+    assert (lib["knee"].joints[0].kind, lib["slide"].joints[0].kind) == ("revolute", "prismatic")
+    mods[1]["joints"][0]["type"] = "fixed"
+    with pytest.raises(ModuleError, match=r"joint 'axis': field 'type' = 'fixed'; accepted: "
+                       r"revolute, prismatic \(and timor's aliases JointModelPZ, "):  # fmt: skip
+        ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))

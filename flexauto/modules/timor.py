@@ -52,6 +52,11 @@ __all__ = [
 ]
 
 _MESH_FORMATS = (".stl", ".obj", ".msh")
+_JOINT_TYPES = {  # timor's TimorJointType names of an actuated joint
+    "revolute": "revolute", "continuous": "revolute", "revolute_active": "revolute",
+    "JointModelRZ": "revolute", "prismatic": "prismatic", "prismatic_active": "prismatic",
+    "JointModelPZ": "prismatic",
+}  # fmt: skip
 _VRML_POINTS = re.compile(r"point\s*\[([^\]]*)\]")
 
 
@@ -188,9 +193,13 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
             missing.
     """
     jwhere = f"{where}, joint '{j.get('ID')}'"
-    jtype = j.get("type", "revolute")
+    jtype = _JOINT_TYPES.get(j.get("type", "revolute"), j.get("type"))
     if jtype not in ("revolute", "prismatic"):
-        raise ModuleError(f"{jwhere}: field 'type' = {jtype!r}; accepted: revolute, prismatic")
+        raise ModuleError(
+            f"{jwhere}: field 'type' = {j.get('type')!r}; accepted: revolute, prismatic (and "
+            f"timor's aliases {', '.join(sorted(_JOINT_TYPES))}); fixed and passive joint "
+            "types are not supported"
+        )
     lim = j.get("limits", {})
     for key in ("positionLower", "positionUpper"):  # timor itself refuses a joint without
         if key not in lim:
