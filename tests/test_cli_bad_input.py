@@ -244,6 +244,25 @@ def test_reproduce_bad_frames_name_the_file(
     assert str(frames) in refused(argv, ws / "out", capsys)
 
 
+def test_reproduce_frames_in_millimetres(
+    ws: Path, model_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The door frame given in mm was reproduced 634 m away (exit 0), where learn refuses
+    demonstrations in mm."""
+    frames = ws / "frames.json"
+    frames.write_text(
+        '{"frames": {"door": {"position": [530, 0, 350], "quaternion": [1, 0, 0, 0]}}}'
+    )
+    argv = ["reproduce", str(model_file), "--frames", str(frames),
+            "--out", str(ws / "out" / "traj.npz")]  # fmt: skip
+    line = refused(argv, ws / "out", capsys)
+    assert (
+        f"{frames}: frame 'door' at [530.0, 0.0, 350.0] is 634.5 m from every demonstrated "
+        "pose of it (nearest [0.545, 0.03, 0.34]); positions are in metres and must lie within "
+        "10 m of one (millimetres?)" in line
+    ), line
+
+
 # --- assemble / assemblies -------------------------------------------------------------------
 
 

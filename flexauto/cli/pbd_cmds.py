@@ -289,9 +289,36 @@ def _reproduce(args: argparse.Namespace) -> int:
                 f"{args.frames}: frames do not match the model {args.model}: missing {missing}, "
                 f"unknown {unknown}; the model needs exactly {list(model.frame_names)}"
             )
+        _check_units(args.frames, poses, model)
         traj = model.reproduce(poses, samples=args.samples, duration=args.duration)
         _reproduce_outputs(args, stage, model, traj, plot_trajectory)
     return 0
+
+
+def _check_units(path: Path, poses: dict, model: TaskModel) -> None:
+    """Each new frame lies within ``MAX_FRAME_DISTANCE`` of where some demonstration put it
+    (the units check ``learn`` applies to the tool): frames in millimetres were reproduced
+    530 m away, exit 0.
+
+    Raises:
+        PbdError: A frame farther from every demonstrated pose of it.
+    """
+    from flexauto.demos.demoset import MAX_FRAME_DISTANCE
+
+    shown = model.report.get("demo_frames", {})  # demonstration -> frame -> [x, y, z, q...]
+    for name, pose in poses.items():
+        seen = np.array([f[name][:3] for f in shown.values() if name in f], dtype=float)
+        if not len(seen):
+            continue
+        gaps = np.linalg.norm(seen - pose.translation, axis=1)
+        if gaps.min() > MAX_FRAME_DISTANCE:
+            near = np.round(seen[int(np.argmin(gaps))], 3).tolist()
+            raise PbdError(
+                f"{path}: frame {name!r} at {np.round(pose.translation, 3).tolist()} is "
+                f"{gaps.min():.1f} m from every demonstrated pose of it (nearest {near}); "
+                f"positions are in metres and must lie within {MAX_FRAME_DISTANCE:g} m of one "
+                "(millimetres?)"
+            )
 
 
 def _reproduce_outputs(
