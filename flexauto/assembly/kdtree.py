@@ -13,6 +13,12 @@ shared machine, other processes) push the table out of the caches; in the same-r
 IK benchmark this layout made a solve 1.03-1.12x faster than the samples in their drawn order.
 The answers are the same samples (the look-up maps back to the caller's indices).
 
+Leaves hold 32 samples, not pykdtree's 16: with the IK's steps between look-ups (as the
+benchmark and synthesis call it) a look-up in the 16,384-sample table of the IMPROV arms took
+9.1 / 9.9 us instead of 9.3 / 11.3 us for the nearest sample and 24.6 / 26.9 us instead of
+25.9 / 32.3 us for the 16 nearest (median of 15 alternating passes over 200 targets, load
+3.8); the same neighbours in the same order (an exact search whatever the leaf size).
+
 pykdtree runs every query in an OpenMP parallel region. For one point that only wakes idle
 threads: on a loaded 2-core machine a query took 73 µs with the default team and 3.5 µs with
 one thread. Its OpenMP runtime (bundled with the wheel) reads ``OMP_NUM_THREADS`` once, when
@@ -44,6 +50,7 @@ def _import_single_threaded() -> type:
 
 _KDTree = _import_single_threaded()
 _CELLS = 8  # grid cells a side of the memory layout
+_LEAF = 32  # samples per leaf (pykdtree's default is 16)
 
 
 def _cell_order(points: np.ndarray) -> np.ndarray:
@@ -72,7 +79,7 @@ class NearestTree:
     def __init__(self, points: npt.ArrayLike) -> None:
         self.data = np.ascontiguousarray(points, dtype=float)  # (N, d) the caller's order
         self._order = _cell_order(self.data)  # (N,) the tree's row i is the caller's order[i]
-        self._tree = _KDTree(np.ascontiguousarray(self.data[self._order]))
+        self._tree = _KDTree(np.ascontiguousarray(self.data[self._order]), leafsize=_LEAF)
         self._x = np.empty((1, self.data.shape[1]))  # the query, as pykdtree takes it  # (1, d)
         self.point = self._x[0]  # write the query here, then call one of the look-ups  # (d,)
 
