@@ -57,3 +57,13 @@ def test_ee_must_be_a_tool(ee: str, kind: str) -> None:
     with pytest.raises(ModuleError, match="end-effector '' is not in this set"):
         ModuleSet.load("lwa4p_paper", ee="")
     assert ModuleSet.load("lwa4p_paper", ee="gripper").end_effector == "gripper"
+
+
+def test_database_names_without_a_library_say_how_to_name_one(tmp_path: Path) -> None:
+    """'--inventory inv.toml' without --module-db said only 'unknown module 'PB21'; the
+    library .../modules_xml has base, ...'."""
+    path = _set(tmp_path, "[modules]\nbase = 1\nPB21 = 1\n")
+    with pytest.raises(ModuleError, match=r"unknown module 'PB21'; the library .*modules_xml "
+                       r"\(the file names no library; a set over a module database names it: "
+                       r"library = PATH, or --module-db PATH\) has base, "):  # fmt: skip
+        ModuleSet.load(path)

@@ -130,7 +130,10 @@ class ModuleSet:
         path = _set_file(name_or_path, library)
         raw = read_set_toml(path)
         _check_header(raw, path)
-        where = f"the library {library.root}"
+        where = (  # a database's modules counted in a file that names none: say how
+            f"the library {library.root} (the file names no library; a set over a module "
+            "database names it: library = PATH, or --module-db PATH)"
+        )
         if "library" in raw or module_db is not None:  # an inventory over a database
             library = inventory_library(path, module_db)
             tools = " with the tools" if "tools" in raw else ""
