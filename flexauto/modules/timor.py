@@ -211,7 +211,7 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
     inf = float("inf")
     return Joint(
         name=str(j["ID"]),
-        kind=jtype,
+        kind=jtype,  # type: ignore[arg-type]  (checked above: revolute or prismatic)
         parent=str(j["parent"]),
         child=str(j["child"]),
         pose_parent=read_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
