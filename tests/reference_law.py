@@ -6,7 +6,7 @@ It is a plain transcription of the equations with numpy temporaries everywhere: 
 (pseudo-inverse with Maciejewski-Klein variable damping, null-space damping, tool-axis
 projection), semi-implicit Euler with the limit guards, the half-period ZOH shift, the
 passivity-based law ``u = M q̈_a + C q̇_a + g + f(q̇_a) + K r`` (+ ``Jᵀ w``), torque
-saturation and the gripper PD law. Only the public model (:class:`ControlModel`), the
+saturation and the synchronised gripper law. Only the public model (:class:`ControlModel`), the
 reference (:class:`TaskReference`) and :class:`PointToPoint` are shared with the library.
 """
 
@@ -231,9 +231,16 @@ class ReferenceController:
             g = self.g
             grip = float(np.clip(self.ref.signal("grip", max(k, 0)), 0.0, 1.0))
             lo, hi = arm.lower[arm.grippers], arm.upper[arm.grippers]
-            limit = np.minimum(g.grip_force, arm.peak_torque[arm.grippers])
-            u = g.grip_kp * (lo + grip * (hi - lo) - q[arm.grippers]) - g.grip_kd * qd[arm.grippers]
-            tau[arm.grippers] = np.clip(u, -limit, limit)
+            # the synchronised parallel gripper (issue 10, H-grip): a squeeze on the fingers'
+            # mean limited at the grip force, plus a centring PD on each finger's offset from
+            # that mean, clipped at the drives' peak force (was one force-limited PD per finger)
+            peak = arm.peak_torque[arm.grippers]
+            limit = np.min(np.minimum(g.grip_force, peak))
+            e = lo + grip * (hi - lo) - q[arm.grippers]
+            v = qd[arm.grippers]
+            squeeze = np.clip(g.grip_kp * np.mean(e) - g.grip_kd * np.mean(v), -limit, limit)
+            centring = g.grip_kp * (e - np.mean(e)) - g.grip_kd * (v - np.mean(v))
+            tau[arm.grippers] = np.clip(squeeze + centring, -peak, peak)
         self.tick += 1
         return tau
 

@@ -41,6 +41,8 @@ def _summary(model: mujoco.MjModel) -> dict[str, object]:
         "frictionloss": {model.joint(i).name: model.dof_frictionloss[i] for i in range(model.njnt)},
         "geom_friction": {i: model.geom_friction[i] for i in range(model.ngeom)},
         "geom_solref": {i: model.geom_solref[i] for i in range(model.ngeom)},
+        "geom_solimp": {i: model.geom_solimp[i] for i in range(model.ngeom)},
+        "geom_priority": {i: model.geom_priority[i] for i in range(model.ngeom)},
         "sites": sites,
     }
 
@@ -53,7 +55,7 @@ def test_fragment_reading_matches_mujoco(
     ours = module_spec(library[name]).compile()
     ref, got = _summary(reference), _summary(ours)
     for key in ("mass", "moments", "range", "armature", "damping", "frictionloss",
-                "geom_friction", "geom_solref"):  # fmt: skip
+                "geom_friction", "geom_solref", "geom_solimp", "geom_priority"):  # fmt: skip
         assert ref[key].keys() == got[key].keys(), key  # type: ignore[attr-defined]
         for k in ref[key]:  # type: ignore[attr-defined]
             assert np.allclose(ref[key][k], got[key][k], atol=1e-12), (key, k)  # type: ignore[index]

@@ -80,6 +80,11 @@ def _add_geom(spec: mujoco.MjSpec, body: mujoco.MjsBody, geom: Geom, name: str) 
         g.friction = friction
     if geom.solref is not None:
         g.solref = geom.solref
+    if geom.solimp is not None:
+        solimp = np.array([0.9, 0.95, 0.001, 0.5, 2.0])  # MuJoCo's defaults fill the rest
+        solimp[: len(geom.solimp)] = geom.solimp
+        g.solimp = solimp
+    g.priority = geom.priority
     if geom.kind == "mesh":
         assert geom.mesh is not None
         mesh_name = f"{name}_mesh"

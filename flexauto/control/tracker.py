@@ -1,4 +1,4 @@
-"""The passivity-based tracking law and the tool (gripper) law.
+"""The passivity-based tracking law (the tool law, :class:`GripperLaw`, is in ``gripper.py``).
 
 ``u = NE*(q, q̇, q̇_a, q̈_a) + K r`` with ``q̇_a = q̇_d + K_V (q_d − q)``,
 ``q̈_a = q̈_d + K_V (q̇_d − q̇)`` and ``r = (q̇_d − q̇) + K_V (q_d − q)``. With an exact
@@ -27,6 +27,7 @@ import pinocchio as pin
 
 from flexauto.control.dynamics import ModifiedNewtonEuler
 from flexauto.control.gains import Gains
+from flexauto.control.gripper import GripperLaw
 from flexauto.control.model import ControlModel
 from flexauto.errors import ControlError
 
@@ -207,28 +208,3 @@ def sampled_gain(
     if g <= STABILITY_BUDGET:
         return K, g
     return K * (floor / lam), g
-
-
-class GripperLaw:
-    """Finger slides follow the task's ``grip`` signal (0 open, 1 closed).
-
-    A PD law towards ``lower + grip · (upper − lower)``, force-limited at ``grip_force``:
-    closing on an object the fingers stall on it and squeeze with that force [N].
-    """
-
-    def __init__(self, arm: ControlModel, gains: Gains) -> None:
-        self.idx = arm.grippers
-        self.lower = arm.lower[self.idx]
-        self.upper = arm.upper[self.idx]
-        self.kp, self.kd = gains.grip_kp, gains.grip_kd
-        self.limit = np.minimum(gains.grip_force, arm.peak_torque[self.idx])
-
-    def __call__(self, q: npt.ArrayLike, qd: npt.ArrayLike, grip: float) -> np.ndarray:
-        """Finger forces [N] for measured full-model ``q, q̇``.  # (g,)"""
-        if self.idx.size == 0:
-            return np.zeros(0)
-        g = float(np.clip(grip, 0.0, 1.0))
-        target = self.lower + g * (self.upper - self.lower)
-        pos = np.asarray(q, dtype=float)[self.idx]
-        vel = np.asarray(qd, dtype=float)[self.idx]
-        return np.clip(self.kp * (target - pos) - self.kd * vel, -self.limit, self.limit)

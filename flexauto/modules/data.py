@@ -76,6 +76,9 @@ class Geom:
         rgba: Colour.
         friction: Contact friction (sliding, torsional, rolling), MuJoCo's default if None.
         solref: Contact stiffness and damping (MuJoCo ``solref``), default if None.
+        solimp: Contact impedance (MuJoCo ``solimp``, 3 or 5 numbers), default if None.
+        priority: MuJoCo contact ``priority``: in a contact with a geom of lower priority this
+            geom's friction, solref and solimp are used unmixed (a gripper's finger pads).
     """
 
     kind: GeomKind
@@ -87,6 +90,8 @@ class Geom:
     rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.75, 1.0)
     friction: tuple[float, ...] | None = None
     solref: tuple[float, ...] | None = None
+    solimp: tuple[float, ...] | None = None
+    priority: int = 0
 
     def __repr__(self) -> str:
         what = self.mesh.name if self.mesh else self.size

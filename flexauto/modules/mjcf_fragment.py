@@ -248,6 +248,15 @@ class _Reader:
         rgba = _floats(el, "rgba", 4, where, (0.7, 0.7, 0.75, 1.0))
         friction = _floats(el, "friction", None, where)
         solref = _floats(el, "solref", 2, where)
+        solimp = _floats(el, "solimp", None, where)
+        if solimp is not None and not (
+            len(solimp) in (3, 5) and 0 < solimp[0] < 1 and 0 < solimp[1] < 1 and solimp[2] > 0
+        ):
+            raise ModuleError(
+                f"{where}: field 'solimp' = {list(solimp)}; accepted: 3 or 5 numbers "
+                "'dmin dmax width [midpoint power]' with 0 < dmin, dmax < 1 and width > 0 [m]"
+            )
+        priority = _int(el, "priority", where, "0")
         return Geom(
             kind,  # type: ignore[arg-type]
             size,
@@ -258,6 +267,8 @@ class _Reader:
             rgba=rgba,
             friction=friction,
             solref=solref,
+            solimp=solimp,
+            priority=priority,
         )
 
     def _joint(self, el: ET.Element, parent: str, child: str, body_pose: SE3) -> Joint:
