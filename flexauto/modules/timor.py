@@ -211,7 +211,7 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
     inf = float("inf")
     return Joint(
         name=str(j["ID"]),
-        kind=jtype,  # type: ignore[arg-type]  (checked above: revolute or prismatic)
+        kind="revolute" if jtype == "revolute" else "prismatic",  # (one of the two, checked)
         parent=str(j["parent"]),
         child=str(j["child"]),
         pose_parent=read_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
