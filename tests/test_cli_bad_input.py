@@ -263,6 +263,21 @@ def test_reproduce_frames_in_millimetres(
     ), line
 
 
+def test_run_frames_in_millimetres(
+    ws: Path, robot: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """'run --scene door --frames mm.json' moved the door 634 m away and said 'run ok'."""
+    frames = ws / "frames.json"
+    frames.write_text(
+        '{"frames": {"door": {"position": [530, 0, 350], "quaternion": [1, 0, 0, 0]}}}'
+    )
+    argv = ["run", "--robot", str(robot), "--task", str(TRAJ), "--scene", "door", "--frames",
+            str(frames), "--out", str(ws / "out")]  # fmt: skip
+    line = refused(argv, ws / "out", capsys)
+    assert f"--frames {frames}: frame 'door' at [530.0, 0.0, 350.0] is 634.5 m from where " in line
+    assert "must lie within 10 m of it (millimetres?)" in line, line
+
+
 # --- assemble / assemblies -------------------------------------------------------------------
 
 

@@ -249,6 +249,38 @@ def _say_unapplied_pulses(texts: list[str], pulses: Any, m: dict[str, Any]) -> N
             )
 
 
+def _frames_in_metres(args: argparse.Namespace, frames: dict[str, Any]) -> None:
+    """``--frames`` lie within ``MAX_FRAME_DISTANCE`` of the frames the trajectory was
+    reproduced for (else the scene's own): the door frame given in mm moved the scene 634 m
+    away and the run pressed on nothing, 'run ok' (exit 0).
+
+    Raises:
+        ControlError: A frame farther, naming the file, the frame and both positions.
+    """
+    import numpy as np
+
+    from flexauto.backends.scene import SceneSetup
+    from flexauto.control.reference import trajectory_frames
+    from flexauto.demos.demoset import MAX_FRAME_DISTANCE
+    from flexauto.pbd.traj_file import read_traj
+
+    known, source = trajectory_frames(read_traj(args.task, ControlError)), str(args.task)
+    if not known and args.scene:
+        setup = SceneSetup.load(args.scene)
+        known, source = setup.frames, f"the scene {setup.name}"
+    for name, pose in frames.items():
+        if name not in known:
+            continue
+        gap = float(np.linalg.norm(pose.translation - known[name].translation))
+        if gap > MAX_FRAME_DISTANCE:
+            raise ControlError(
+                f"--frames {args.frames}: frame {name!r} at "
+                f"{np.round(pose.translation, 3).tolist()} is {gap:.1f} m from where "
+                f"{source} has it ({np.round(known[name].translation, 3).tolist()}); positions "
+                f"are in metres and must lie within {MAX_FRAME_DISTANCE:g} m of it (millimetres?)"
+            )
+
+
 def _run_options(args: argparse.Namespace) -> RunOptions:
     """``RunOptions`` from the command line, without the time law (every option read and
     checked before the task is ranked)."""
@@ -264,6 +296,7 @@ def _run_options(args: argparse.Namespace) -> RunOptions:
     frames = None
     if args.frames is not None:
         frames = read_frames_json(args.frames)
+        _frames_in_metres(args, frames)
     factory = _plant_factory(args)
     if factory is not None:  # a CAN backend: the loop runs at the config's control rate
         from flexauto.cli.can_cmds import config_period
