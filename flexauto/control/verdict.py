@@ -153,8 +153,8 @@ def _failure(m: Mapping[str, Any]) -> str:
 def _task_outcome(m: Mapping[str, Any]) -> str:
     """The placement or pressing outside its bar, in words ("" when within or not measured)."""
     place = m.get("placement") or {}
-    mm, deg = place.get("position_error_mm"), place.get("angle_error_deg")
-    if mm is not None and (mm > PLACEMENT_LIMIT * 1e3 or deg > PLACEMENT_ANGLE):
+    mm, deg = place.get("position_error_mm"), place.get("angle_error_deg", 0.0)
+    if mm is not None and deg is not None and (mm > PLACEMENT_LIMIT * 1e3 or deg > PLACEMENT_ANGLE):
         return (
             f"object placed {mm:.1f} mm / {deg:.1f} deg from its target (> "
             f"{PLACEMENT_LIMIT * 1e3:g} mm / {PLACEMENT_ANGLE:g} deg)"
