@@ -14,19 +14,25 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from reference_law import ReferenceController
 from scipy.spatial.transform import Rotation
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.backends import SceneSetup, build_world
+from flexauto.backends import MujocoPlant, PlantOptions, SceneSetup, build_world
+from flexauto.control import Controller, TaskReference
 from flexauto.control.gains import Gains
 from flexauto.control.gripper import GripperLaw
 from flexauto.control.model import ControlModel
+from flexauto.control.reference import load_traj
 from flexauto.errors import ModuleError
 from flexauto.modules import ModuleLibrary
 
 SEQ = "base,pb145,link350,link350,link350,pb145,link350,pb115,gripper"  # the demo's best
 Q_CARRY = [2.3326, -0.3819, 1.1795, -0.0184, 1.5489, 0.8433]  # its arm mid-transport [rad]
 PERIOD = 0.002  # [s] the controller's
+PP_SEQ = "base,pb145,link350,pb145,link350,pb115,gripper"  # test_control_pick_place's robot
+PP_SEED = np.array([1.63729, -0.63425, 0.94322, 0.16218, 1.73412, -0.09517])  # its start plan
+FIX = Path(__file__).parent / "fixtures" / "control"
 
 
 class _Arm:
@@ -158,3 +164,38 @@ def test_the_shipped_finger_pads_reach_the_model() -> None:
         np.testing.assert_allclose(model.geom_solimp[g], [0.999, 0.9999, 0.001, 0.5, 2.0])
     # the cube (priority 0) keeps MuJoCo's default contact: the pads' parameters are used
     assert model.geom_priority[model.geom("object").id] == 0
+
+
+def test_the_controller_equals_the_reference_law_through_a_grasp() -> None:
+    """tests/reference_law.py's gripper law (updated with this law) and the library's agree to
+    1e-12 on every finger and joint over a closed-loop pick-and-place run of the test robot:
+    closing, squeezing the cube through the transport, opening."""
+    assembly = Assembly.from_string(PP_SEQ)
+    scene = SceneSetup.load("pick_place")
+    world = build_world(assembly, scene)
+    data = load_traj(FIX / "pp_shipped.npz")
+    ref = TaskReference.from_arrays(
+        data["t"], data["position"], data["quaternion"], 0.002, {"grip": data["grip"]}
+    )
+    arm = ControlModel.from_assembly(assembly, scene.base_pose)
+    ctl = Controller(arm, ref, Gains(), None, ik_seed=PP_SEED)
+    law = ReferenceController(arm, ref, Gains(), None, PP_SEED)
+    plant = MujocoPlant(world, assembly, PlantOptions())
+    taus, ref_taus, shift = [], [], []
+    for _ in range(20000):
+        s = plant.read()
+        cmd = ctl.step(s.q, s.qd)
+        taus.append(cmd.tau)
+        ref_taus.append(law.step(np.array(s.q), np.array(s.qd)))
+        shift.append(s.q[arm.grippers[0]] - s.q[arm.grippers[1]])
+        plant.apply(cmd.tau)
+        plant.advance()
+        if cmd.ref_index >= len(ref) + 50:
+            break
+    assert cmd.ref_index >= len(ref) + 50, cmd.phase  # tracked to its end and held
+    tau, tau_ref = np.array(taus), np.array(ref_taus)
+    fingers = tau[:, arm.grippers]
+    assert fingers.mean(axis=1).max() == pytest.approx(20.0)  # the squeeze ran at its limit
+    assert np.abs(fingers).max() > 20.5  # and the centring on top of it
+    assert np.abs(np.array(shift)).max() > 1e-5  # (the fingers' difference it acted on)
+    np.testing.assert_allclose(tau, tau_ref, rtol=0, atol=1e-12)
