@@ -374,3 +374,79 @@ def test_joint_type_aliases_of_timor(tmp_path: Path) -> None:
     with pytest.raises(ModuleError, match=r"joint 'axis': field 'type' = 'fixed'; accepted: "
                        r"revolute, prismatic \(and timor's aliases JointModelPZ, "):  # fmt: skip
         ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+
+
+ONE = "plinth,knee,nib"  # one arm joint and a rigid tool: nv = 1
+
+
+def test_a_one_dof_arm_checks_synthesizes_and_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # pinocchio returns a one-column Jacobian as a (6,) vector: check and synthesize were an
+    # internal error in the time scaling ((J.T @ F)[arm], IndexError), run in the CLIK.
+    db = write_db(tmp_path / "modules.json", primitive_modules())
+    kit = write_kit(tmp_path / "kit.toml", db, {"plinth": 1, "knee": 1, "tube": 1, "nib": 1})
+    traj, toml = reach_task(tmp_path / "task", ONE.split(","), ModuleSet.load(kit).library,
+                            [0.2], [0.6], post=1.5)  # fmt: skip
+    task = ["--task", str(traj), "--task-config", str(toml)]
+    assert main(["check", "--sequence", ONE, "--modules", str(kit), *task]) == 0
+    out = capsys.readouterr().out
+    assert f"{ONE}: feasible" in out and "time scaling and dynamics: ok" in out, out
+    syn = tmp_path / "out"
+    assert main(["synthesize", *task, "--modules", str(kit), "--out", str(syn), "--workers",
+                 "1", "--closed-loop", "1", "--quiet"]) == 0  # fmt: skip
+    doc = _strict(syn / "synthesis.json")
+    assert doc["best"] == ONE and [r["assembly"] for r in doc["ranking"]] == [ONE]
+    rows = {r["stage"]: r for r in doc["funnel"]}
+    assert rows["closed loop"]["entered"] == rows["closed loop"]["survived"] == 1
+    capsys.readouterr()
+    assert main(["run", "--robot", str(syn / "best"), "--task", str(traj), "--scene",
+                 str(traj.parent), "--out", str(tmp_path / "run")]) == 0  # fmt: skip
+    assert "run ok" in capsys.readouterr().out
+    run = _strict(tmp_path / "run" / "run.json")
+    assert run["fault"] == "" and run["failure"] == "" and run["sequence"] == ONE
+    assert run["tracking"]["position_error_mm"]["max"] < 1.0
+
+
+def test_the_one_dof_controller_takes_its_jacobian_as_a_matrix(tmp_path: Path) -> None:
+    """On the nv = 1 arm with a task wrench and the full pose tracked (so the fused tick
+    applies): the fused tick equals the general path bit for bit (contact on every other
+    tick: Jᵀ w in both), and the start-up planner's torque and the press blend's leverage
+    take the (6, 1) Jacobian."""
+    from reference_law import path_reference
+
+    from flexauto.assembly.arm import ArmModel
+    from flexauto.control import Controller, Gains
+    from flexauto.control.branch_torque import torque_ratio
+    from flexauto.control.press_blend import leverage
+
+    lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", primitive_modules()))
+    arm = ArmModel.from_assembly(Assembly.from_names(ONE.split(","), lib))
+    assert (arm.n, arm.nv) == (1, 1)
+    t = np.arange(0.0, 1.0, 0.002)
+    path = (0.2 + 0.6 * np.sin(0.5 * np.pi * t))[:, None]  # (T, 1)
+    ref = path_reference(arm, t, path)
+    wrench = np.array([0.0, 0.0, 5.0, 0.0, 0.0, 0.2])
+    fast = Controller(arm, ref, Gains(), wrench, free_tool_axis=False)
+    general = Controller(arm, ref, Gains(), wrench, free_tool_axis=False)
+    general._fused = general._fused_move = None
+    assert fast._fused is not None
+    rng, ran = np.random.default_rng(7), 0
+    velocity = np.gradient(path, t, axis=0)
+    for _ in range(60):
+        k = int(rng.integers(0, len(ref) - 1))
+        q0, qd0 = path[k] + 1e-5 * rng.normal(size=1), velocity[k] + 1e-4 * rng.normal(size=1)
+        q, qd = q0 + 1e-2 * rng.normal(size=1), qd0 + 0.05 * rng.normal(size=1)
+        for ctl in (fast, general):
+            ctl.phase, ctl._phase_start, ctl._tick, ctl.ik_steps = 2, 0, k, 1
+            ctl._track_q, ctl._track_qd = q0.tolist(), qd0.tolist()
+        a, b = fast.step(q, qd), general.step(q, qd)
+        ran += not fast.limited
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y), (k, a, b)
+        assert np.isfinite(a.tau).all() and a.tau.shape == (1,)
+    assert ran > 40, ran
+    torque = torque_ratio(arm, ref, wrench)(path[10], velocity[10], np.zeros(1), 0)
+    assert 0.0 < torque < np.inf
+    lev = leverage(arm, path[::100])
+    assert lev.shape == (len(path[::100]),) and np.isfinite(lev).all()

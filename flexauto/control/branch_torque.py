@@ -46,7 +46,7 @@ def torque_ratio(
             if weight:
                 J = pin.computeFrameJacobian(
                     model, data, qf, arm.robot.tcp_frame, pin.LOCAL_WORLD_ALIGNED
-                )
+                ).reshape(6, -1)  # (6, nv): pinocchio gives (6,) when nv = 1
                 pose = arm.robot.tcp_pose(qf, data)
                 R = pose.rotation
                 w = weight * wrench

@@ -43,6 +43,7 @@ from flexauto.assembly.ik import PoseIK
 from flexauto.assembly.limit_margin import CLIK_MARGIN
 from flexauto.assembly.limit_margin import limit_margin as margin_rule
 from flexauto.control.gains import Gains
+from flexauto.control.jacobian import six_by_nv
 from flexauto.control.model import ControlModel
 from flexauto.geometry import SE3, orientation_error
 
@@ -151,6 +152,8 @@ class Clik:
         self._model = arm.model
         self._data = arm.model.createData()
         self._fid = arm.robot.tcp_frame
+        # pinocchio's frame Jacobian as (6, nv) also when nv = 1 (its binding gives (6,))
+        self._frame_jacobian = six_by_nv(_frame_jacobian, arm.nv)
         self._q = arm.q_tool_nominal.copy()
         self._v = np.zeros(arm.nv)
         self._zero = np.zeros(arm.nv)
@@ -181,7 +184,7 @@ class Clik:
         M = pin.updateFramePlacement(m, d, fid)
         # a copy of the arm columns (not a strided view): BLAS then sums J q̇ and the SVD
         # sees J exactly as the law always has, bit for bit
-        J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[:, self.arm.arm]
+        J = self._frame_jacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[:, self.arm.arm]
         return M, J
 
     def kinematics(
@@ -255,7 +258,7 @@ class Clik:
         px_, py_, pz_, x, y, z, w = _xyz_quat(_frame_placement(m, d, fid)).tolist()
         # the arm columns in the layout the column index gives (Fortran order): BLAS then
         # sums J q̇ and the SVD sees J exactly as the law always has, bit for bit
-        J = np.asfortranarray(_frame_jacobian(m, d, fid, _LWA)[:, self._cols])
+        J = np.asfortranarray(self._frame_jacobian(m, d, fid, _LWA)[:, self._cols])
         j0, j1, j2, j3, j4, j5 = _classical_acc(m, d, fid, _LWA).vector.tolist()
         px, py, pz, a0, a1, a2, a3, a4, a5, v0, v1, v2, v3, v4, v5, rw, rx, ry, rz = ref
         if rw * w + rx * x + ry * y + rz * z < 0.0:  # the shorter rotation
@@ -292,7 +295,7 @@ class Clik:
         # so LAPACK may work in it (it is our Fortran-ordered copy; same result, no copy)
         U, s, Vt, info = _gesdd(J, 1, 0, svd_work(*J.shape), int(square))
         if info != 0:  # LAPACK did not converge (never seen on finite input): numpy's path
-            J = np.array(_frame_jacobian(m, d, fid, _LWA)[:, self._cols], order="F")
+            J = np.array(self._frame_jacobian(m, d, fid, _LWA)[:, self._cols], order="F")
             if self.free_tool_axis:
                 J = P @ J
             U, s, Vt = np.linalg.svd(J, full_matrices=False)

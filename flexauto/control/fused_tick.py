@@ -36,6 +36,7 @@ import pinocchio as pin
 from scipy.linalg.lapack import dgesdd
 
 from flexauto.control.clik import svd_work
+from flexauto.control.jacobian import six_by_nv
 
 if TYPE_CHECKING:
     from flexauto.control.controller import Command, Controller
@@ -81,9 +82,10 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     entries); ``None`` where a limit clips, a guard trips or LAPACK does not converge."""
     clik, lwa = ctl.clik, pin.LOCAL_WORLD_ALIGNED
     fk, jac, place = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacement
-    frame_jac, frame_acc = pin.getFrameJacobian, pin.getFrameClassicalAcceleration
+    frame_acc = pin.getFrameClassicalAcceleration
     xyzquat, gesdd, fortran = pin.SE3ToXYZQUAT, dgesdd, np.asfortranarray
     m, d, fid, cols = clik._model, clik._data, clik._fid, slice(0, ctl.arm.n)
+    frame_jac = six_by_nv(pin.getFrameJacobian, ctl.arm.nv)  # (6, nv) also when nv = 1
     q_full, v_full, zero, qc, vc = clik._q, clik._v, clik._zero, clik._qc, clik._vc
     assert qc is not None and vc is not None  # the arm columns are a slice
     g, square = clik.gains, int(ctl.arm.n <= 6)  # J is (6, n): a null space when n > 6
@@ -280,7 +282,8 @@ def _torque(
     tr, n, nv = ctl.tracker, ctl.arm.n, ctl.arm.nv
     lwa, fid = pin.LOCAL_WORLD_ALIGNED, ctl.clik._fid
     crba, coriolis = pin.crba, pin.computeCoriolisMatrix
-    gravity, jac_at = pin.computeGeneralizedGravity, pin.computeFrameJacobian
+    gravity = pin.computeGeneralizedGravity
+    jac_at = six_by_nv(pin.computeFrameJacobian, nv)  # (6, nv) also when nv = 1
     tanh, array, m = np.tanh, np.array, ctl.arm.model
     d_ne, d_jac = tr.ne._data, tr._data
     gain, limit = tr._K_f, tr._limit_f

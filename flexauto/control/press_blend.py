@@ -93,7 +93,8 @@ def leverage(arm: ControlModel, q: npt.ArrayLike, fraction: float = BLEND_FRACTI
     out = np.empty(len(Q))
     for c, qc in enumerate(Q):
         qf = arm.full_q(qc[idx])
-        J = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)[:, idx]
+        J = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
+        J = J.reshape(6, -1)[:, idx]  # (6, nv): pinocchio gives (6,) when nv = 1
         z = pin.updateFramePlacement(model, data, fid).rotation[:, 2]
         per_axis = np.linalg.pinv(J) @ np.concatenate([z, np.zeros(3)])  # (n,) [rad/m]
         out[c] = float(np.max(np.abs(per_axis) / limit))

@@ -28,6 +28,7 @@ import pinocchio as pin
 from flexauto.control.dynamics import ModifiedNewtonEuler
 from flexauto.control.gains import Gains
 from flexauto.control.gripper import GripperLaw
+from flexauto.control.jacobian import six_by_nv
 from flexauto.control.model import ControlModel
 from flexauto.errors import ControlError
 
@@ -94,6 +95,7 @@ class PassivityTracker:
         self._qd_a = np.zeros(arm.nv)
         self._qdd_a = np.zeros(arm.nv)  # tool entries stay 0
         self._qn = arm.q_tool_nominal.copy()  # the tcp Jacobian's configuration
+        self._frame_jacobian = six_by_nv(pin.computeFrameJacobian, arm.nv)  # (6, nv)
         idx = arm.arm
         contiguous = bool(np.all(np.diff(idx) == 1))
         self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
@@ -164,7 +166,7 @@ class PassivityTracker:
         qn, c = self._qn, self._cols
         qn[c] = q[c]
         m, fid = self.arm.model, self.arm.robot.tcp_frame
-        J = pin.computeFrameJacobian(m, self._data, qn, fid, pin.LOCAL_WORLD_ALIGNED)
+        J = self._frame_jacobian(m, self._data, qn, fid, pin.LOCAL_WORLD_ALIGNED)
         # a copy in the layout the column index gives (Fortran order): BLAS then sums as it
         # always has, bit for bit
         return np.array(J[:, c], order="F")

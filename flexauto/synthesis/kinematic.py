@@ -115,6 +115,7 @@ def static_torques(
     data = data or model.createData()
     g = pin.computeGeneralizedGravity(model, data, q_full)
     J = pin.computeFrameJacobian(model, data, q_full, arm.robot.tcp_frame, pin.LOCAL_WORLD_ALIGNED)
+    J = J.reshape(6, -1)  # (6, nv): pinocchio gives (6,) when nv = 1
     F = task.world_wrench(step, data.oMf[arm.robot.tcp_frame].rotation)
     return (g + J.T @ F)[arm.arm]
 

@@ -106,6 +106,7 @@ def joint_torques(
     for i in range(q.shape[0]):
         tau = pin.rnea(model, data, q[i], qd[i], qdd[i]).copy()
         J = pin.computeFrameJacobian(model, data, q[i], r.tcp_frame, pin.LOCAL_WORLD_ALIGNED)
+        J = J.reshape(6, -1)  # (6, nv): pinocchio gives (6,) when nv = 1
         F = task.world_wrench(int(steps[i]), data.oMf[r.tcp_frame].rotation)
         out[i] = tau - r.spring(q[i]) + r.viscous * qd[i] + r.coulomb * moving_sign(qd[i]) + J.T @ F
     return out
@@ -174,7 +175,7 @@ class _Problem:
         arm = self.arm
         q = arm.full(q_arm)
         J = pin.computeFrameJacobian(self.model, self.data, q, arm.robot.tcp_frame,
-                                     pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
+                                     pin.LOCAL_WORLD_ALIGNED).reshape(6, -1)  # fmt: skip
         F = self.task.world_wrench(int(self.step_at(np.array([s]))[0]),
                                    self.data.oMf[arm.robot.tcp_frame].rotation)  # fmt: skip
         return self.coulomb * moving_sign(qs) + (J.T @ F)[arm.arm]
