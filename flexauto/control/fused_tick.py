@@ -80,9 +80,8 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     """Eq. (1) at the CLIK state, then per joint the guarded Euler step, the ZOH-shifted
     reference, the guards on the measurement and the tracker's ``r, q̇_a, q̈_a`` (arm
     entries); ``None`` where a limit clips, a guard trips or LAPACK does not converge."""
-    clik, lwa = ctl.clik, pin.LOCAL_WORLD_ALIGNED
+    clik, lwa, frame_acc = ctl.clik, pin.LOCAL_WORLD_ALIGNED, pin.getFrameClassicalAcceleration
     fk, jac, place = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacement
-    frame_acc = pin.getFrameClassicalAcceleration
     xyzquat, gesdd, fortran = pin.SE3ToXYZQUAT, dgesdd, np.asfortranarray
     m, d, fid, cols = clik._model, clik._data, clik._fid, slice(0, ctl.arm.n)
     frame_jac = six_by_nv(pin.getFrameJacobian, ctl.arm.nv)  # (6, nv) also when nv = 1
