@@ -46,17 +46,29 @@ class GripperLaw:
         self.kp, self.kd = gains.grip_kp, gains.grip_kd
         self.peak = arm.peak_torque[self.idx]  # (g,) [N]
         self.limit = np.minimum(gains.grip_force, self.peak)  # (g,) the squeeze limit [N]
+        # plain floats for the per-tick call (a handful of fingers: numpy's per-call cost
+        # would be most of it)
+        self._rows = [
+            (int(i), float(lo), float(hi - lo), float(pk))
+            for i, lo, hi, pk in zip(self.idx, self.lower, self.upper, self.peak, strict=True)
+        ]
         self._squeeze_limit = float(self.limit.min()) if self.idx.size else 0.0
 
     def __call__(self, q: npt.ArrayLike, qd: npt.ArrayLike, grip: float) -> np.ndarray:
         """Finger forces [N] for measured full-model ``q, q̇``.  # (g,)"""
-        if self.idx.size == 0:
+        rows = self._rows
+        if not rows:
             return np.zeros(0)
-        g = float(np.clip(grip, 0.0, 1.0))
-        err = self.lower + g * (self.upper - self.lower) - np.asarray(q, dtype=float)[self.idx]
-        vel = np.asarray(qd, dtype=float)[self.idx]
-        err_mean, vel_mean = float(err.mean()), float(vel.mean())
-        lim = self._squeeze_limit
-        squeeze = min(max(self.kp * err_mean - self.kd * vel_mean, -lim), lim)
-        centring = self.kp * (err - err_mean) - self.kd * (vel - vel_mean)
-        return np.clip(squeeze + centring, -self.peak, self.peak)
+        g = min(max(float(grip), 0.0), 1.0)
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        err = [lo + g * span - float(q[i]) for i, lo, span, _ in rows]
+        vel = [float(qd[i]) for i, _, _, _ in rows]
+        n = len(rows)
+        err_mean, vel_mean = sum(err) / n, sum(vel) / n
+        kp, kd, lim = self.kp, self.kd, self._squeeze_limit
+        squeeze = min(max(kp * err_mean - kd * vel_mean, -lim), lim)
+        out = np.empty(n)
+        for k, (e, v, row) in enumerate(zip(err, vel, rows, strict=True)):
+            u = squeeze + kp * (e - err_mean) - kd * (v - vel_mean)  # + the centring
+            out[k] = min(max(u, -row[3]), row[3])
+        return out
