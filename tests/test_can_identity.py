@@ -503,3 +503,26 @@ def test_a_run_api_plant_at_another_period_than_the_bus_names_the_fix(kit: Modul
         plant.close()
     assert f"differs from the CAN rate 400 Hz (config {IMPROV})" in str(err.value)
     assert "PlantOptions(control_period=0.0025)" in str(err.value)
+
+
+def test_a_drives_entry_for_no_module_of_the_kit_is_named(kit: ModuleSet, tmp_path: Path) -> None:
+    """A misspelt module in [drives] ('PB99' beside PB21..PB24) was silently ignored by
+    discover, twin and run; it is refused naming the entry, its line and the kit's joint
+    modules, on every path that reads the drives."""
+    extra = '21 = "profiles/powerball.toml"\nPB99 = "profiles/powerball.toml"'
+    path = _config_file(tmp_path, {"21": extra})
+    cfg = CanConfig.load(path)
+    robot = Assembly.from_string(KIT, kit.library)
+    words = f"[drives] PB99 ({_line(path, 'PB99')}) names no module of the robot"
+    for call in (
+        lambda: expected_identities(robot.modules, cfg),
+        lambda: make_can_plant(robot, cfg, enable=False),
+    ):
+        with pytest.raises(BackendError) as err:
+            call()
+        assert words in str(err.value) and "29 (PB24)" in str(err.value), err.value
+    code = main(["discover", "--config", str(path), "--dry-run", "--sequence", KIT])
+    assert code == 2
+    # the entries of the shipped config all name modules of its kit
+    (tmp_path / "ok").mkdir()
+    assert expected_identities(robot.modules, CanConfig.load(_config_file(tmp_path / "ok")))

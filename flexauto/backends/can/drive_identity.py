@@ -35,10 +35,12 @@ if TYPE_CHECKING:
     from flexauto.backends.can.od import NodeIdentity
     from flexauto.backends.can.profile import DriveProfile
     from flexauto.modules.data import ModuleData
+    from flexauto.modules.library import ModuleLibrary
 
 __all__ = [
     "DriveEntry",
     "DriveIdentity",
+    "check_entries",
     "drive_identities",
     "parse_drives",
     "profile_for",
@@ -175,6 +177,33 @@ def _line_of(text: str, key: str, path: Path) -> str:
         elif table == "drives" and pattern.match(line):
             return f"{path} line {n}: {line.split('#')[0].strip()}"
     return f"{path} [drives] {key}"
+
+
+def check_entries(
+    entries: Sequence[DriveEntry],
+    modules: Iterable[ModuleData],
+    library: ModuleLibrary,
+    where: str,
+) -> None:
+    """Every ``[drives]`` entry names a module of the robot (``modules``) or of the config's
+    module library (its ID or database name): a misspelt module is named, not ignored.
+
+    Raises:
+        BackendError: The entry, its config line and the library's joint modules.
+    """
+    known: set[str] = set()
+    for m in modules:
+        known.update(n for n in (m.name, m.alias) if n)
+    for e in entries:
+        if e.module in known or e.module in library:
+            continue
+        joints = [library[n].label for n in library if library[n].kind == "joint"]
+        shown = ", ".join(joints[:12]) + (", ..." if len(joints) > 12 else "")
+        raise BackendError(
+            f"{where}: [drives] {e.module} ({e.line}) names no module of the robot or of the "
+            f"config's module library {library.root.name} ([assembly] modules); joint modules "
+            f"there: {shown or 'none'}"
+        )
 
 
 def profile_for(module: ModuleData, profiles: Mapping[str, DriveProfile]) -> DriveProfile | None:

@@ -21,7 +21,7 @@ from flexauto.backends.can.discovery import (
     modules_from_drives,
     modules_from_nodes,
 )
-from flexauto.backends.can.drive_identity import DriveIdentity, drive_identities
+from flexauto.backends.can.drive_identity import DriveIdentity, check_entries, drive_identities
 from flexauto.backends.can.inject import Injection, parse_injections
 from flexauto.backends.can.layout import BusNode, bus_layout
 from flexauto.backends.can.od import NodeIdentity
@@ -39,6 +39,7 @@ __all__ = [
     "HARDWARE_REFUSAL",
     "HARDWARE_SPEED_SCALE",
     "can_plant_factory",
+    "check_drive_entries",
     "check_injections",
     "check_twin_rate",
     "declared_library",
@@ -118,6 +119,7 @@ def twin_layout(assembly: Assembly, config: CanConfig) -> tuple[BusNode, ...]:
     their drives reporting the identity the config expects of them)."""
     if not config.uses_profiles:
         return bus_layout(assembly, config.node_ids, source=config.source)
+    check_drive_entries(config, assembly.modules)
     profiles = load_profiles(config.profiles)
     identities = drive_identities(assembly.modules, profiles, config.drives)
     return bus_layout(assembly, config.node_ids, profiles, config.source, identities)
@@ -129,7 +131,22 @@ def expected_identities(
     """The identity ``config`` expects of each joint module's drives (empty: no ``[drives]``)."""
     if not config.uses_profiles:
         return {}
+    modules = list(modules)
+    check_drive_entries(config, modules)
     return drive_identities(modules, load_profiles(config.profiles), config.drives)
+
+
+def check_drive_entries(config: CanConfig, modules: Iterable[ModuleData]) -> None:
+    """Every ``[drives]`` entry of ``config`` names a module of ``modules`` (the robot) or of
+    the config's declared library (:func:`declared_library`).
+
+    Raises:
+        BackendError: A misspelt or foreign module, named with its config line.
+    """
+    if config.drives:
+        check_entries(
+            config.drives, modules, declared_library(config), f"CAN config {config.source}"
+        )
 
 
 def declared_library(config: CanConfig) -> ModuleLibrary:
@@ -229,6 +246,7 @@ def make_can_plant(
         BackendError: Refused (hardware flag, bus load, discovery mismatch, setup failure).
     """
     injections = check_injections(config, inject, assembly)
+    check_drive_entries(config, assembly.modules)
     if backend == "can":
         return _hardware_plant(assembly, config, injections, hardware, enable, library, speed_scale)
     if backend != "can-twin":
