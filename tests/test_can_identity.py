@@ -115,6 +115,8 @@ def test_drives_entries_give_identity_and_line(tmp_path: Path, kit: ModuleSet) -
             "accepted: an integer in 0..0xFFFFFFFF",
         ),
         ("21 = { vendor_id = 3 }", "accepted: a profile TOML path"),
+        # a misspelt profile path: was 'drive profile ... does not exist', naming no config
+        ('21 = "profiles/powerbal.toml"', "[drives] 21 ("),
     ],
 )
 def test_bad_drives_entries_are_refused_naming_the_line(
@@ -526,3 +528,13 @@ def test_a_drives_entry_for_no_module_of_the_kit_is_named(kit: ModuleSet, tmp_pa
     # the entries of the shipped config all name modules of its kit
     (tmp_path / "ok").mkdir()
     assert expected_identities(robot.modules, CanConfig.load(_config_file(tmp_path / "ok")))
+
+
+def test_the_lock_step_twin_on_another_interface_names_the_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _config_file(tmp_path)
+    path.write_text(path.read_text().replace('interface = "virtual"', 'interface = "virtal"'))
+    assert main(["discover", "--config", str(path), "--dry-run", "--sequence", KIT]) == 2
+    err = capsys.readouterr().err
+    assert f"error: CAN config {path}: interface = 'virtal': the lock-step" in err, err

@@ -150,6 +150,11 @@ def parse_drives(raw: object, path: Path, text: str) -> tuple[DriveEntry, ...]:
             )
         ids = [_u32(value, key, where, module, line) for key in _ENTRY_KEYS[1:]]
         profile = str((path.parent / value["profile"]).resolve())
+        if not Path(profile).is_file():
+            raise BackendError(
+                f"{where}: [drives] {module} ({line}): drive profile {profile} does not exist "
+                "(a path relative to the config file)"
+            )
         out.append(DriveEntry(str(module), profile, ids[0], ids[1], line))
     return tuple(out)
 

@@ -76,8 +76,9 @@ class CanTwin:
     ) -> None:
         if bus is None and config.interface != "virtual":
             raise BackendError(
-                f"the lock-step CAN twin runs on python-can's virtual interface, not "
-                f"{config.interface!r} (flexauto twin serves on any interface)"
+                f"CAN config {config.source}: interface = {config.interface!r}: the lock-step "
+                'CAN twin runs on python-can\'s virtual interface (interface = "virtual"); '
+                "flexauto twin serves on any interface"
             )
         self.nodes, self.plant, self.config = nodes, plant, config
         self.drop = max((i.probability for i in inject if i.kind == "drop"), default=0.0)
