@@ -81,9 +81,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
     c = sub.add_parser(
         "check",
-        help="check a fixed robot against a (new) task: kinematics, statics, collisions",
-        description="Runs the kinematic, static and collision stages for one assembly and "
-        "says which sampled poses fail and why. Exit code 3: infeasible.",
+        help="check a fixed robot against a (new) task: kinematics, statics, collisions, "
+        "time scaling, dynamics",
+        description="Runs synthesis' stages for one assembly: kinematic, static and collision "
+        "pose by pose (which sampled poses fail and why), then the time scaling and the MuJoCo "
+        "dynamics replay (the duration synthesis would rank and run runs). Exit code 3: "
+        "infeasible.",
     )
     what = c.add_mutually_exclusive_group(required=True)
     what.add_argument("--robot", type=Path, help="robot folder (assembly.json)")
