@@ -85,6 +85,10 @@ def test_pick_place_new_combinations(demo_out: Path) -> None:
         assert run["placement"]["position_error_mm"] <= 10.0, name
         assert run["placement"]["angle_error_deg"] <= 5.0, name
         assert not run["fault"] and not run["torque"]["above_limit"], name
+        # a new combination runs as `flexauto run` runs it: on the law the stages rank for it
+        # (it ran on the trajectory's own timing until session 6)
+        assert run["time_law"]["source"] != "task", (name, run["time_law"])
+        assert run["time_law"]["ranked_duration_s"] and run["time_law"]["from_ranked_start"]
 
 
 def test_scenes_report_what_learn_reports(demo_out: Path) -> None:

@@ -25,6 +25,7 @@ from flexauto.geometry import SE3, rot_z
 from flexauto.modules.sets import ModuleSet
 from flexauto.pbd.model import TaskModel
 from flexauto.pipeline.learning import learn_scene, learning_notes
+from flexauto.synthesis.closed_loop import ranked_law
 from flexauto.synthesis.executor import make_executor
 from flexauto.synthesis.feasibility import check_assembly
 from flexauto.synthesis.pipeline import SynthesisResult, synthesize
@@ -241,7 +242,9 @@ def _run_new_pick_place(
         if not report.feasible:
             say(f"  [{scene}] {name}: checked in advance, NOT feasible; not run")
             continue
-        options = RunOptions(frames=frames, start_seeds=seeds)
+        assert report.trajectory is not None  # (feasible: the stages' law, as run runs it)
+        law = ranked_law(report.trajectory, contexts[name])
+        options = RunOptions(frames=frames, start_seeds=seeds, time_law=law)
         res = run_task(assembly, path, scene=scene, options=options)
         save_run(res, out / name / "run")
         outcome.runs[name] = _run_summary(res.metrics)
