@@ -24,7 +24,7 @@ identity (0 where unknown), so the twin of a config is the bus the config descri
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -187,11 +187,13 @@ def _line_of(text: str, key: str, path: Path) -> str:
 def check_entries(
     entries: Sequence[DriveEntry],
     modules: Iterable[ModuleData],
-    library: ModuleLibrary,
+    library: Callable[[], ModuleLibrary],
     where: str,
 ) -> None:
     """Every ``[drives]`` entry names a module of the robot (``modules``) or of the config's
     module library (its ID or database name): a misspelt module is named, not ignored.
+    ``library`` is called only for an entry the robot's modules do not name (loading a kit
+    takes ~60 ms, and every entry of a config for this robot names one of its modules).
 
     Raises:
         BackendError: The entry, its config line and the library's joint modules.
@@ -199,14 +201,18 @@ def check_entries(
     known: set[str] = set()
     for m in modules:
         known.update(n for n in (m.name, m.alias) if n)
-    for e in entries:
-        if e.module in known or e.module in library:
+    others = [e for e in entries if e.module not in known]
+    if not others:
+        return
+    lib = library()
+    for e in others:
+        if e.module in lib:
             continue
-        joints = [library[n].label for n in library if library[n].kind == "joint"]
+        joints = [lib[n].label for n in lib if lib[n].kind == "joint"]
         shown = ", ".join(joints[:12]) + (", ..." if len(joints) > 12 else "")
         raise BackendError(
             f"{where}: [drives] {e.module} ({e.line}) names no module of the robot or of the "
-            f"config's module library {library.root.name} ([assembly] modules); joint modules "
+            f"config's module library {lib.root.name} ([assembly] modules); joint modules "
             f"there: {shown or 'none'}"
         )
 

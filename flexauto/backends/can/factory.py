@@ -145,7 +145,7 @@ def check_drive_entries(config: CanConfig, modules: Iterable[ModuleData]) -> Non
     """
     if config.drives:
         check_entries(
-            config.drives, modules, declared_library(config), f"CAN config {config.source}"
+            config.drives, modules, lambda: declared_library(config), f"CAN config {config.source}"
         )
 
 
