@@ -33,8 +33,13 @@ def test_summary_and_report(demo_out: Path) -> None:
     report = (demo_out / "report.md").read_text()
     assert "9,864,100 -> 83" in report and scenes["door"]["best"] in report
     assert scenes["door"]["demonstrations"] == 3 and scenes["pick_place"]["demonstrations"] == 9
+    assert '{"tracking"' not in report  # runs are a table, not run.json pasted
+    for s in scenes.values():
+        for name, run in s["runs"].items():
+            rms = run["tracking"]["position_error_mm"]["rms"]
+            assert f"| `{name}` | ok | {run['task_duration_s']:.2f} | {rms:.3f} /" in report
     for scene in scenes:
-        for png in ("model.png", "traj.png", "run/tracking.png"):
+        for png in ("model.png", "traj.png", "run/tracking.png", "synthesis/funnel.png"):
             assert (demo_out / scene / png).stat().st_size > 10_000, png
             assert f"{scene}/{png}" in report
 

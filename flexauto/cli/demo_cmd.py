@@ -4,52 +4,13 @@ the MuJoCo twin, on the shipped scenes, headless, with progress and a summary.""
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from flexauto.cli.outputs import StagedOutput
 
-if TYPE_CHECKING:
-    from flexauto.pipeline.chain import SceneOutcome
-
 __all__ = ["register"]
-
-
-def _report(outcomes: list[SceneOutcome], seconds: float) -> str:
-    lines = [
-        "# flexauto demo",
-        "",
-        f"Both stages of the paper's pipeline on the shipped scenes ({seconds:.1f} s in all).",
-        "",
-    ]
-    for o in outcomes:
-        lines += [
-            f"## {o.scene}",
-            "",
-            f"- demonstrations: {o.demonstrations}, Gaussians: {o.components} "
-            f"(log-likelihood {o.log_likelihood:.1f})",
-            f"- synthesis funnel: {' -> '.join(f'{n:,}' for n in o.funnel)}",
-            f"- chosen assembly: `{o.best}`" if o.best else "- no feasible assembly",
-        ]
-        if o.task_time_s is not None:
-            lines.append(f"- time of the task (time-optimal scaling): {o.task_time_s:.2f} s")
-        for name, run in o.runs.items():
-            lines.append(f"- run `{name}`: {json.dumps(run, default=float)}")
-        for name, ok in o.checks.items():
-            lines.append(f"- checked in advance `{name}`: {'feasible' if ok else 'NOT feasible'}")
-        lines += [f"- {note}" for note in o.notes]  # learn's report, how the robot was chosen
-        lines += [
-            "",
-            f"![task model]({o.scene}/model.png) ![trajectory]({o.scene}/traj.png) "
-            f"![tracking]({o.scene}/run/tracking.png)",
-            "",
-            f"Files: `{o.scene}/` (model.npz, traj.npz, synthesis/report.md, "
-            "synthesis/best/, run/run.json, run/log.npz)",
-            "",
-        ]
-    return "\n".join(lines)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -63,6 +24,7 @@ def _demo(args: argparse.Namespace) -> int:
 def _demo_into(args: argparse.Namespace, staged: StagedOutput) -> int:
     from flexauto.assembly.enumerate import raw_orderings
     from flexauto.assembly.robot_dir import write_atomic
+    from flexauto.cli.demo_report import demo_report
     from flexauto.files import json_text
     from flexauto.modules.sets import ModuleSet
     from flexauto.pipeline.chain import run_chain
@@ -82,7 +44,7 @@ def _demo_into(args: argparse.Namespace, staged: StagedOutput) -> int:
     seconds = time.perf_counter() - t0
     summary: dict[str, Any] = {"seconds": seconds, "scenes": [o.as_dict() for o in outcomes]}
     write_atomic(out / "summary.json", json_text(summary))
-    write_atomic(out / "report.md", _report(outcomes, seconds))
+    write_atomic(out / "report.md", demo_report(outcomes, seconds, out))
     print(f"done in {seconds:.1f} s: {args.out / 'report.md'}, {args.out / 'summary.json'}")
     return 0 if all(o.best is not None for o in outcomes) else 3
 
