@@ -230,8 +230,12 @@ def check_module(module: ModuleData, *, allow_massless_bodies: bool = False) -> 
             passive=joint.passive,
             acceleration=joint.acceleration,
         )
-        if joint.gear_ratio <= 0:
-            raise ModuleError(f"{jwhere}: field 'gear_ratio' = {joint.gear_ratio} must be > 0")
+        if not joint.gear_ratio > 0:  # timor's gearRatio w_in / w_out: 0 is no drive
+            key = "gearRatio" if module.source.suffix == ".json" else "gear_ratio"
+            raise ModuleError(
+                f"{jwhere}: field '{key}' = {joint.gear_ratio!r}; accepted: a gear ratio > 0 "
+                "(motor speed / joint speed; 1 for a direct drive)"
+            )
         if min(joint.friction_coulomb, joint.friction_viscous, joint.motor_inertia) < 0:
             raise ModuleError(
                 f"{jwhere}: friction and rotor inertia must be >= 0 (coulomb "

@@ -221,7 +221,7 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
         peak_torque=number(lim, "peakTorque", inf, jwhere, "limits."),
         velocity=number(lim, "velocity", inf, jwhere, "limits."),
         acceleration=number(lim, "acceleration", inf, jwhere, "limits."),
-        gear_ratio=number(j, "gearRatio", 1.0, jwhere) or 1.0,
+        gear_ratio=number(j, "gearRatio", 1.0, jwhere),  # 0 refused by check_module
         motor_inertia=number(j, "motorInertia", 0.0, jwhere),
         friction_coulomb=number(j, "frictionCoulomb", 0.0, jwhere),
         friction_viscous=number(j, "frictionViscous", 0.0, jwhere),
