@@ -24,10 +24,9 @@ lower bound is not used: without the joint configuration the gravity and task to
 joint can be zero (the arm can hold its load over the joint axis), so the only sound bound
 is 0. Complete candidates that pass are streamed; memory stays proportional to the depth.
 
-Cut subtrees are counted, not listed: :func:`completions` counts the rule-allowed complete
-assemblies below a node by a memoised recursion, so the funnel still says how many
-candidates each stage eliminated. A subtree cut by a bound is charged to that stage (DOF is
-tested before reach), which is how the funnel rows for ``dof`` and ``reach`` are counted.
+How cut subtrees are counted and charged to the funnel's stages (and when
+:meth:`PrunedSearch.count_complete` walks the tree instead):
+:mod:`flexauto.synthesis.search_stats`.
 
 Why the three further cuts never lose an assembly the expensive stages would pass
 -------------------------------------------------------------------------------
@@ -144,68 +143,24 @@ every one of the 108 waypoints (multi-start IK found one), so no such cut remove
 ratio to the rules alone cannot pass about 10.8x that way (today 8.6x). They fail later
 because no branch of the kinematic stage's starts is both continuous and free (the branch
 followed loses the path, or every complete one collides between or at its waypoints).
-
-Funnel accounting: a cut subtree is charged to the cut that removed it in the walk (the
-bounds first, then rest collision for the subtree, then wrist reach and tcp collision for
-the node itself); each charged candidate really fails that stage (the tests check it
-candidate by candidate). With ``rest``, ``wrist`` or ``tcp`` the counts depend on the module
-order, so :meth:`count_complete` walks the tree instead of the memoised count.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
-from functools import cache
-from itertools import islice
 
 from flexauto.geometry import SE3
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.rest import RestScene
-from flexauto.synthesis.search_tree import SearchTree
+from flexauto.synthesis.search_stats import CUT_REASONS, SEARCH_STAGES, ChargedTree, SearchStats
 from flexauto.synthesis.task import SynthesisTask
 from flexauto.synthesis.tcp_group import TcpGroup
-from flexauto.synthesis.twins import TwinClasses
 from flexauto.synthesis.wrist import WristReach
 
 __all__ = ["CUT_REASONS", "SEARCH_STAGES", "PrunedSearch", "SearchStats"]
 
-CUT_REASONS = (
-    "connector", "rules", "dof", "reach", "rest collision", "wrist reach", "tcp collision",
-)  # fmt: skip
-SEARCH_STAGES = ("dof", "reach", "rest collision", "wrist reach", "tcp collision")  # settled
 
-
-@dataclass
-class SearchStats:
-    """What the search did so far.
-
-    Attributes:
-        explored: Tree nodes (prefixes) settled: visited, or stood for by a visited twin
-            relabelling (:mod:`flexauto.synthesis.twins`).
-        visited: Tree nodes the walk visited (``explored`` without twins).
-        complete: Complete candidates that passed every bound (streamed to the stages).
-        cuts: Branches cut, by reason.
-        eliminated: Rule-allowed complete candidates removed, by stage (``dof``, ``reach``).
-        reasons: The first elimination reason seen per stage (an example for the report).
-        total: Rule-allowed complete candidates in the whole tree.
-    """
-
-    explored: int = 0
-    visited: int = 0
-    complete: int = 0
-    cuts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CUT_REASONS, 0))
-    eliminated: dict[str, int] = field(default_factory=lambda: dict.fromkeys(SEARCH_STAGES, 0))
-    reasons: dict[str, str] = field(default_factory=dict)
-    total: int = 0
-
-    @property
-    def done(self) -> int:
-        """Rule-allowed candidates settled by the search (streamed or eliminated)."""
-        return self.complete + sum(self.eliminated.values())
-
-
-class PrunedSearch(SearchTree):
+class PrunedSearch(ChargedTree):
     """The pruned tree of one module set for one task.
 
     The tables, the rule counts and the DOF / reach bounds are
@@ -235,20 +190,15 @@ class PrunedSearch(SearchTree):
         self.rest = RestScene(mods, self.counts, task) if task is not None and rest else None
         self.wrist = WristReach(mods, task) if task is not None and wrist else None
         self.tcp = TcpGroup(mods, self.counts, task) if task is not None and tcp else None
-        self.twins = TwinClasses(mods, self.counts)  # walked once, counted for each relabelling
-        self.name_limit = 0  # cut candidates still to be named through ``on_eliminated``
-        self.stats = SearchStats()
-        self.stats.total = self.total()
 
     def count_complete(self) -> int:
         """Complete candidates :meth:`stream` yields, counted without listing them.
 
-        The DOF and the reach bound of a prefix depend only on which modules it uses and
-        which came first, so a memoised recursion over (first, remaining, last module) counts
-        them (the reach sums add in type order, not sequence order: a bound within rounding
-        of the task distance could count differently). With the ``rest collision``,
-        ``wrist reach`` or ``tcp collision`` cut, which depend on the order of the modules, it
-        walks the tree (not while a :meth:`stream` of this search is running).
+        With the DOF and reach bounds alone a memoised recursion counts them
+        (:meth:`~flexauto.synthesis.search_tree.SearchTree._count_bounded`). With the
+        ``rest collision``, ``wrist reach`` or ``tcp collision`` cut, which depend on the order
+        of the modules, it walks the tree (not while a :meth:`stream` of this search is
+        running).
         """
         if self.rest is not None or self.wrist is not None or self.tcp is not None:
             saved, limit = self.stats, self.name_limit
@@ -257,40 +207,7 @@ class PrunedSearch(SearchTree):
                 return sum(1 for _ in self.stream())
             finally:
                 self.stats, self.name_limit = saved, limit
-
-        def values(first: int, rem: tuple[int, ...]) -> tuple[int, float]:
-            used = [c - r for c, r in zip(self.counts, rem, strict=True)]
-            dof = sum(u * d for u, d in zip(used, self.dof, strict=True))
-            used[first] -= 1
-            reach = self.length_first[first] + sum(
-                u * ln for u, ln in zip(used, self.length, strict=True)
-            )
-            return dof, reach
-
-        @cache
-        def below(first: int, remaining: tuple[int, ...], prev: int, depth: int) -> int:
-            total = 0
-            for j, left in enumerate(remaining):
-                if not left or not self._allowed(prev, j, depth):
-                    continue
-                rem = (*remaining[:j], left - 1, *remaining[j + 1 :])
-                dof, reach = values(first, rem)
-                ext, here = self.extendable[j], self._is_complete(prev, j)
-                cut = self._bound(dof, reach, rem) if ext else ""
-                if not cut and here:
-                    exact = self._bound(dof, reach, self._none)
-                    total += not exact
-                    cut = exact if not ext else ""
-                if not cut and ext:
-                    total += below(first, rem, j, depth + 1)
-            return total
-
-        out = 0
-        for s, ok in enumerate(self.first):
-            if ok and self.extendable[s]:
-                rest = tuple(c - (k == s) for k, c in enumerate(self.counts))
-                out += below(s, rest, s, 1)
-        return out
+        return self._count_bounded()
 
     # -- the walk ----------------------------------------------------------------------------
 
@@ -318,59 +235,6 @@ class PrunedSearch(SearchTree):
                 on_eliminated,
             )  # fmt: skip
             remaining[s] += 1
-
-    def _drop(
-        self,
-        stage: str,
-        seq: list[int],
-        why: str,
-        lost: int,
-        on_eliminated: Callable[[str, str, str], None] | None,
-    ) -> None:
-        """Charge ``lost`` complete candidates to ``stage`` for the node and each of its twin
-        relabellings; name the node (and its relabellings) if it is one."""
-        st = self.stats
-        w = self._weight(seq)
-        st.cuts[stage] += w
-        st.eliminated[stage] += lost * w
-        st.reasons.setdefault(stage, why)
-        if on_eliminated is not None:
-            for other in self._relabel(seq, len(seq)):
-                named = ",".join(self.names[k] for k in other)
-                on_eliminated(named, stage, self._rename(why, seq, other))
-
-    def _weight(self, seq: list[int]) -> int:
-        """Tree nodes the node ``seq`` stands for (1 without twins)."""
-        return self.twins.weight(seq) if self.twins else 1
-
-    def _relabel(self, seq: list[int], prefix: int) -> Iterator[tuple[int, ...]]:
-        """``seq`` and its twin relabellings in its first ``prefix`` positions."""
-        if self.twins:
-            yield from self.twins.relabel(seq, prefix)
-        else:
-            yield tuple(seq)
-
-    def _rename(self, why: str, seq: list[int] | tuple[int, ...], other: tuple[int, ...]) -> str:
-        """``why`` as it reads for ``other``, a twin relabelling of ``seq``."""
-        return why if tuple(seq) == other else self.twins.rename(why, seq, other)
-
-    def _subtree(
-        self, seq: list[int], remaining: list[int], here: bool
-    ) -> Iterator[tuple[int, ...]]:
-        """Every rule-allowed complete candidate of the node ``seq`` (itself included), as
-        type indices."""
-        if here:
-            yield tuple(seq)
-        prev, depth = seq[-1], len(seq)
-        if not self.extendable[prev]:
-            return
-        for j, left in enumerate(remaining):
-            if left and self._allowed(prev, j, depth):
-                remaining[j] -= 1
-                seq.append(j)
-                yield from self._subtree(seq, remaining, self._is_complete(prev, j))
-                seq.pop()
-                remaining[j] += 1
 
     def _walk(
         self,
@@ -478,38 +342,3 @@ class PrunedSearch(SearchTree):
             )  # fmt: skip
             seq.pop()
             remaining[j] += 1
-
-    def _cut(
-        self,
-        cut: str,
-        why: str,
-        seq: list[int],
-        remaining: list[int],
-        dof: int,
-        here: bool,
-        on_eliminated: Callable[[str, str, str], None] | None,
-    ) -> None:
-        """Charge a cut subtree (the node itself when it is complete, and every rule-allowed
-        completion) to ``cut``, its DOF-short candidates to DOF when ``cut`` is reach."""
-        prev, depth = seq[-1], len(seq)
-        ext = self.extendable[prev]
-        rem = tuple(remaining) if ext else self._none
-        lost = here + (self._completions(rem, prev, depth) if ext else 0)
-        short = self._short_of_dof(cut, dof, rem, prev, depth, here)
-        if short:  # the flat stages test DOF before reach: those are DOF's
-            self.stats.eliminated["dof"] += short * self._weight(seq)
-            fewer = f"fewer than {self.required} DOF, required by the task"
-            self.stats.reasons.setdefault("dof", fewer)
-        self._drop(cut, seq, why, lost - short, None)
-        if on_eliminated is not None and self.name_limit > 0:
-            # Name cut candidates while the limit allows (small sets list them all).
-            # copies: an abandoned walk would leave its in-place edits behind
-            walk = self._subtree(list(seq), list(remaining), here)
-            for kinds in islice(walk, self.name_limit):
-                for other in self._relabel(list(kinds), depth):  # and the twin subtrees' copies
-                    if self.name_limit <= 0:
-                        break
-                    self.name_limit -= 1
-                    named = tuple(self.names[k] for k in other)
-                    stage, reason = self._stage_of(named, cut, why)
-                    on_eliminated(",".join(named), stage, self._rename(reason, kinds, other))

@@ -128,6 +128,50 @@ class SearchTree:
                 out += self._completions(rest, s, 1)
         return out
 
+    def _count_bounded(self) -> int:
+        """Complete candidates that pass the DOF and reach bounds, counted without listing
+        them.
+
+        The DOF and the reach bound of a prefix depend only on which modules it uses and
+        which came first, so a memoised recursion over (first, remaining, last module) counts
+        them (the reach sums add in type order, not sequence order: a bound within rounding
+        of the task distance could count differently).
+        """
+
+        def values(first: int, rem: tuple[int, ...]) -> tuple[int, float]:
+            used = [c - r for c, r in zip(self.counts, rem, strict=True)]
+            dof = sum(u * d for u, d in zip(used, self.dof, strict=True))
+            used[first] -= 1
+            reach = self.length_first[first] + sum(
+                u * ln for u, ln in zip(used, self.length, strict=True)
+            )
+            return dof, reach
+
+        @cache
+        def below(first: int, remaining: tuple[int, ...], prev: int, depth: int) -> int:
+            total = 0
+            for j, left in enumerate(remaining):
+                if not left or not self._allowed(prev, j, depth):
+                    continue
+                rem = (*remaining[:j], left - 1, *remaining[j + 1 :])
+                dof, reach = values(first, rem)
+                ext, here = self.extendable[j], self._is_complete(prev, j)
+                cut = self._bound(dof, reach, rem) if ext else ""
+                if not cut and here:
+                    exact = self._bound(dof, reach, self._none)
+                    total += not exact
+                    cut = exact if not ext else ""
+                if not cut and ext:
+                    total += below(first, rem, j, depth + 1)
+            return total
+
+        out = 0
+        for s, ok in enumerate(self.first):
+            if ok and self.extendable[s]:
+                rest = tuple(c - (k == s) for k, c in enumerate(self.counts))
+                out += below(s, rest, s, 1)
+        return out
+
     def _count_short(self, remaining: tuple[int, ...], prev: int, depth: int, need: int) -> int:
         """Rule-allowed complete extensions of a prefix that add fewer than ``need`` DOF."""
         if need <= 0 or not self.extendable[prev]:
