@@ -38,6 +38,7 @@ from flexauto.modules.timor_fields import (
     entries,
     flag,
     geometry_entries,
+    joint_fields,
     length,
     number,
 )
@@ -189,8 +190,9 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
     """One joint of a timor module (drive limits default to none, ``inf``, as in timor).
 
     Raises:
-        ModuleError: The joint type is not revolute or prismatic, or a position limit is
-            missing.
+        ModuleError: The joint type is not revolute or prismatic, a position limit is
+            missing, a field is unknown or given twice (``joint_fields``), or a pose is not
+            rigid.
     """
     jwhere = f"{where}, joint '{j.get('ID')}'"
     jtype = _JOINT_TYPES.get(j.get("type", "revolute"), j.get("type"))
@@ -200,7 +202,7 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
             f"timor's aliases {', '.join(sorted(_JOINT_TYPES))}); fixed and passive joint "
             "types are not supported"
         )
-    lim = j.get("limits", {})
+    drive, lim = joint_fields(j, jwhere)
     for key in ("positionLower", "positionUpper"):  # timor itself refuses a joint without
         if key not in lim:
             raise ModuleError(
@@ -214,17 +216,17 @@ def _joint(j: dict[str, Any], where: str) -> Joint:
         kind="revolute" if jtype == "revolute" else "prismatic",  # (one of the two, checked)
         parent=str(j["parent"]),
         child=str(j["child"]),
-        pose_parent=read_pose(j.get("poseParent", np.eye(4).tolist()), jwhere),
-        pose_child=read_pose(j.get("poseChild", np.eye(4).tolist()), jwhere),
+        pose_parent=read_pose(drive.get("poseParent", np.eye(4)), jwhere, "poseParent"),
+        pose_child=read_pose(drive.get("poseChild", np.eye(4)), jwhere, "poseChild"),
         lower=number(lim, "positionLower", 0.0, jwhere, "limits."),
         upper=number(lim, "positionUpper", 0.0, jwhere, "limits."),
-        peak_torque=number(lim, "peakTorque", inf, jwhere, "limits."),
-        velocity=number(lim, "velocity", inf, jwhere, "limits."),
-        acceleration=number(lim, "acceleration", inf, jwhere, "limits."),
-        gear_ratio=number(j, "gearRatio", 1.0, jwhere),  # 0 refused by check_module
-        motor_inertia=number(j, "motorInertia", 0.0, jwhere),
-        friction_coulomb=number(j, "frictionCoulomb", 0.0, jwhere),
-        friction_viscous=number(j, "frictionViscous", 0.0, jwhere),
+        peak_torque=number(drive, "peakTorque", inf, jwhere, "limits."),
+        velocity=number(drive, "velocity", inf, jwhere, "limits."),
+        acceleration=number(drive, "acceleration", inf, jwhere, "limits."),
+        gear_ratio=number(drive, "gearRatio", 1.0, jwhere),  # 0 refused by check_module
+        motor_inertia=number(drive, "motorInertia", 0.0, jwhere),
+        friction_coulomb=number(drive, "frictionCoulomb", 0.0, jwhere),
+        friction_viscous=number(drive, "frictionViscous", 0.0, jwhere),
         passive=flag(j, "passive", jwhere),
     )
 

@@ -10,6 +10,7 @@ compared by :func:`flexauto.modules.data.sizes_fit`).
 
 from __future__ import annotations
 
+import difflib
 from typing import Any
 
 import numpy as np
@@ -19,19 +20,97 @@ from flexauto.files import float_array
 from flexauto.geometry import SE3
 
 __all__ = [
-    "connector_gender", "connector_size", "entries", "flag", "geometry_entries", "length",
-    "number", "pose",
+    "connector_gender", "connector_size", "entries", "flag", "geometry_entries", "joint_fields",
+    "length", "number", "pose",
 ]  # fmt: skip
 
 _GENDERS = {"female": "f", "male": "m", "hermaphroditic": "h"}  # timor's Gender names
+RIGID_TOL = 1e-6  # |R R^T - I| and |det R - 1| of a pose's rotation (6 printed digits: ~1e-6)
+_JOINT_OWN = ("ID", "parent", "child", "type", "passive", "limits")  # read by these names only
+_POSITION = {"positionlower": "positionLower", "lower": "positionLower",
+             "positionupper": "positionUpper", "upper": "positionUpper"}  # fmt: skip
+_DRIVE = {  # timor's spellings (any case) of a drive field -> its JSON name
+    "peaktorque": "peakTorque", "torque_limit": "peakTorque", "velocity": "velocity",
+    "velocity_limit": "velocity", "acceleration": "acceleration",
+    "acceleration_limit": "acceleration", "poseparent": "poseParent",
+    "parent2joint": "poseParent", "posechild": "poseChild", "joint2child": "poseChild",
+    "gearratio": "gearRatio", "gear_ratio": "gearRatio", "motorinertia": "motorInertia",
+    "motor_inertia": "motorInertia", "frictioncoulomb": "frictionCoulomb",
+    "friction_coulomb": "frictionCoulomb", "frictionviscous": "frictionViscous",
+    "friction_viscous": "frictionViscous",
+}  # fmt: skip
 
 
-def pose(raw: Any, where: str) -> SE3:
-    """A 4x4 homogeneous pose, finite."""
+def pose(raw: Any, where: str, key: str = "pose") -> SE3:
+    """A 4x4 homogeneous pose, finite and rigid (within ``RIGID_TOL``).
+
+    Raises:
+        ModuleError: Not 4x4, not finite, a rotation that is not orthonormal with det +1 or
+            a last row other than ``[0, 0, 0, 1]`` (the models would re-orthonormalise it and
+            move whatever it places), naming ``where``, ``key`` and how far off it is.
+    """
     T = np.asarray(raw, dtype=float)
     if T.shape != (4, 4):
-        raise ModuleError(f"{where}: pose must be a 4x4 matrix, got shape {T.shape}")
-    return SE3.from_matrix(float_array(T, f"{where}: pose", ModuleError, shape=(4, 4)))
+        raise ModuleError(f"{where}: {key} must be a 4x4 matrix, got shape {T.shape}")
+    T = float_array(T, f"{where}: {key}", ModuleError, shape=(4, 4))
+    R = T[:3, :3]
+    off = max(float(np.abs(R @ R.T - np.eye(3)).max()), abs(float(np.linalg.det(R)) - 1.0),
+              float(np.abs(T[3] - (0.0, 0.0, 0.0, 1.0)).max()))  # fmt: skip
+    if off > RIGID_TOL:
+        raise ModuleError(
+            f"{where}: field '{key}' is no rigid transform (its rotation rows "
+            f"{np.round(R, 6).tolist()}, last row {np.round(T[3], 6).tolist()}: off by "
+            f"{off:.3g}); accepted: an orthonormal rotation with det +1 and the last row "
+            f"[0, 0, 0, 1], within {RIGID_TOL:g}"
+        )
+    return SE3.from_matrix(T)
+
+
+def joint_fields(j: dict[str, Any], where: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A timor joint's drive fields and position limits by their JSON names.
+
+    As timor's ``Joint.from_json_data`` reads them: a drive field (``gearRatio``,
+    ``peakTorque``, ``poseChild``, ...) in the joint or in its ``limits``, in any case or by
+    timor's parameter name (``gear_ratio``, ``velocity_limit``, ``joint2child``); a position
+    limit in ``limits`` as ``positionLower`` / ``lower``. A key timor would ignore (a typo
+    such as ``gearRatoi``, whose value would silently not count) and a field given twice
+    (``gearRatio`` beside ``gear_ratio``: timor takes one of them) are refused.
+
+    Returns:
+        (drive fields, position limits), each by JSON name.
+
+    Raises:
+        ModuleError: ``limits`` is no JSON object, a key is unknown or a field repeats.
+    """
+    lim = j.get("limits", {})
+    if not isinstance(lim, dict):
+        raise ModuleError(f"{where}: field 'limits' = {lim!r}; accepted: a JSON object")
+    drive: dict[str, Any] = {}
+    position: dict[str, Any] = {}
+    spelt: dict[str, str] = {}
+    items = [(k, v, "") for k, v in j.items() if k not in _JOINT_OWN]
+    for key, value, prefix in items + [(k, v, "limits.") for k, v in lim.items()]:
+        name = _DRIVE.get(str(key).lower()) or (prefix and _POSITION.get(str(key).lower()))
+        if not name:
+            raise ModuleError(f"{where}: unknown field '{prefix}{key}'{_hint(key, prefix)}")
+        if name in spelt:
+            raise ModuleError(
+                f"{where}: fields '{spelt[name]}' and '{prefix}{key}' both give '{name}' "
+                "(timor would take one of them); give it once"
+            )
+        spelt[name] = f"{prefix}{key}"
+        (position if name in _POSITION.values() else drive)[name] = value
+    return drive, position
+
+
+def _hint(key: Any, prefix: str) -> str:
+    """``' (did you mean ...?); accepted: ...'`` for an unknown joint field ``key``."""
+    if not prefix and str(key).lower() in _POSITION:
+        return " (a position limit: timor reads it inside 'limits' only)"
+    known = sorted(set(_DRIVE.values()) | set(_POSITION.values() if prefix else _JOINT_OWN))
+    near = difflib.get_close_matches(str(key).lower(), [k.lower() for k in known], 1, 0.6)
+    guess = next((k for k in known if near and k.lower() == near[0]), None)
+    return (f" (did you mean '{guess}'?)" if guess else "") + f"; accepted: {', '.join(known)}"
 
 
 def length(p: Any, key: str, where: str) -> float:
