@@ -34,7 +34,7 @@ def _force(run: dict[str, Any]) -> str:
         return "-"
     return (
         f"{f['mean_n']:.1f} ({f['min_n']:.1f}-{f['max_n']:.1f}); "
-        f"{100 * f['fraction_within']:.0f} % within {f['target_n']:.0f} ± {f['tolerance_n']:.0f}"
+        f"{100 * f['fraction_within']:.0f} % within {f['target_n']:g} ± {f['tolerance_n']:g}"
     )
 
 
