@@ -22,6 +22,7 @@ from flexauto.geometry import SE3, quat_to_matrix, rot_z
 from flexauto.modules.library import ModuleLibrary
 from flexauto.modules.sets import ModuleSet
 from flexauto.synthesis.candidate import Candidate
+from flexauto.synthesis.centre_chain import CentreChain, ModuleGeometry, _closest
 from flexauto.synthesis.cheap import DofStage, ModuleTable, ReachStage
 from flexauto.synthesis.collision import SceneModel
 from flexauto.synthesis.kinematic import KinematicStaticStage
@@ -29,7 +30,7 @@ from flexauto.synthesis.progress import StageProgress, eta_seconds
 from flexauto.synthesis.search import PrunedSearch
 from flexauto.synthesis.task import SynthesisTask, scenes_dir
 from flexauto.synthesis.twins import TwinClasses
-from flexauto.synthesis.wrist import CentreChain, ModuleGeometry, WristPoses, _closest
+from flexauto.synthesis.wrist import WristPoses
 
 FIX = Path(__file__).resolve().parent / "fixtures" / "control"
 KIT = ["PB21", "PB22", "PB23", "PB24", "L1", "L2", "L4", "L6", "L8", "L9", "L3", "L10", "L7"]

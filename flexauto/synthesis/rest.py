@@ -39,8 +39,8 @@ from flexauto.backends.collision import TOUCH_TOLERANCE, scene_body_mask
 from flexauto.errors import BackendError, SynthesisError
 from flexauto.geometry import SE3
 from flexauto.modules.data import Joint, ModuleData
+from flexauto.synthesis.centre_chain import chain_to, joint_motion
 from flexauto.synthesis.task import SynthesisTask
-from flexauto.synthesis.wrist import chain_to, joint_motion
 
 __all__ = ["REST_MARGIN", "RestModule", "RestScene"]
 

@@ -44,7 +44,7 @@ the same geoms, deeper than the rules' tolerance plus a margin (details there). 
 compare it with every candidate's own model.
 
 **Wrist reach.** Take the arm's revolute joints in chain order and on each axis the points
-nearest the neighbouring axes (:mod:`flexauto.synthesis.wrist`): ``P_0 ... P_m``. A point on
+nearest the neighbouring axes (:mod:`flexauto.synthesis.centre_chain`): ``P_0 ... P_m``. A point on
 the axis of joint ``i`` is fixed in both bodies that joint connects (a rotation keeps its
 axis). Consecutive points therefore sit in one rigid body (the child of one joint, which is
 the parent of the next, or both on one axis), so ``d_i = |P_i - P_{i-1}|`` is the same in

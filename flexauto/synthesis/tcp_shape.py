@@ -26,9 +26,10 @@ from flexauto.backends.collision import TOUCH_TOLERANCE
 from flexauto.geometry import SE3
 from flexauto.modules.data import ModuleData
 from flexauto.synthesis.candidate import task_press_force
+from flexauto.synthesis.centre_chain import chain_to
 from flexauto.synthesis.rest import REST_MARGIN, RestScene
 from flexauto.synthesis.task import SynthesisTask
-from flexauto.synthesis.wrist import FLOAT_SLACK, chain_to
+from flexauto.synthesis.wrist import FLOAT_SLACK
 
 __all__ = ["TCP_MARGIN", "GroupShape", "PairBounds", "TcpShapes"]
 
