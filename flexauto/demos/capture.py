@@ -35,117 +35,18 @@ from __future__ import annotations
 import csv
 import struct
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from flexauto.demos.layout import Layout
+from flexauto.demos.markers import UNITS, Recording, fill_gaps, fit_rigid, track_body
 from flexauto.errors import DemoError
-from flexauto.files import QUAT_TOL, check_keys, increasing_time, read_text, read_toml, table
+from flexauto.files import QUAT_TOL, increasing_time, read_text
 from flexauto.geometry import SE3
 
 __all__ = ["Layout", "Recording", "fit_rigid", "import_recording", "read_c3d", "read_motive_csv"]
-
-_MAX_MARKER = 10.0  # farthest a layout marker may lie from its body's origin [m]
-_MIN_SPREAD = 1e-3  # least spread of a body's markers off their best line [m]
-_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "millimeters": 1e-3, "centimeters": 1e-2,
-          "meters": 1.0}  # fmt: skip
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Rigid bodies of a capture setup.
-
-    Attributes:
-        tool: Marker positions in the tool (tcp) frame [m], by label.  # each (3,)
-        frames: Per task frame, marker positions in that frame [m], by label.
-        max_gap: Longest occlusion interpolated [s].
-        max_residual: Largest RMS residual of a rigid fit [m].
-        source: Where it was read from.
-    """
-
-    tool: dict[str, np.ndarray]
-    frames: dict[str, dict[str, np.ndarray]]
-    max_gap: float = 0.1
-    max_residual: float = 0.002
-    source: str = "layout"
-
-    @classmethod
-    def load(cls, path: str | Path) -> Layout:
-        """Read ``layout.toml``.
-
-        Raises:
-            DemoError: Unknown keys, a body with fewer than 3 markers, a marker that is not 3
-                numbers, a label used twice, non-positive limits.
-        """
-        src = str(path)
-        doc = read_toml(path, DemoError)
-        check_keys(doc, ("tool", "frames", "limits"), src, DemoError)
-        tool = cls._markers(table(doc.get("tool"), f"{src}: [tool]", DemoError), f"{src}: [tool]")
-        frames = {}
-        for name, body in table(doc.get("frames", {}), f"{src}: [frames]", DemoError).items():
-            where = f"{src}: [frames.{name}]"
-            frames[name] = cls._markers(table(body, where, DemoError), where)
-        if not frames:
-            raise DemoError(f"{src}: no [frames.<name>.markers]; at least one task frame needed")
-        labels = [m for b in (tool, *frames.values()) for m in b]
-        dup = sorted({m for m in labels if labels.count(m) > 1})
-        if dup:
-            raise DemoError(f"{src}: marker label(s) {dup} used by more than one body")
-        lim = table(doc.get("limits", {}), f"{src}: [limits]", DemoError)
-        check_keys(lim, ("max_gap", "max_residual"), f"{src}: [limits]", DemoError)
-        vals = {}
-        for key, default in (("max_gap", 0.1), ("max_residual", 0.002)):
-            v = lim.get(key, default)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
-                raise DemoError(f"{src}: [limits] {key} = {v!r}: expected a positive number")
-            vals[key] = float(v)
-        return cls(tool, frames, vals["max_gap"], vals["max_residual"], src)
-
-    @staticmethod
-    def _markers(body: dict, where: str) -> dict[str, np.ndarray]:
-        check_keys(body, ("markers",), where, DemoError)
-        marks = table(body.get("markers"), f"{where}.markers", DemoError)
-        out = {}
-        for label, xyz in marks.items():
-            ok = isinstance(xyz, list) and len(xyz) == 3
-            if not ok or not all(
-                isinstance(c, int | float) and not isinstance(c, bool) for c in xyz
-            ):
-                raise DemoError(f"{where}.markers {label} = {xyz!r}: expected [x, y, z] in metres")
-            out[label] = np.asarray(xyz, dtype=float)
-            if not np.all(np.isfinite(out[label])) or np.abs(out[label]).max() > _MAX_MARKER:
-                raise DemoError(
-                    f"{where}.markers {label} = {xyz!r}: expected finite [x, y, z] in metres "
-                    f"within {_MAX_MARKER:g} m of the body's origin (millimetres?)"
-                )
-        if len(out) < 3:
-            raise DemoError(f"{where}.markers has {len(out)} marker(s); a rigid fit needs 3")
-        pts = np.array(list(out.values()))  # (M, 3)
-        spread = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)[1]
-        if spread < _MIN_SPREAD:
-            raise DemoError(
-                f"{where}.markers {sorted(out)} lie on one line or coincide (spread off the "
-                f"line {spread * 1e3:.3f} mm); a rigid fit needs 3 markers not on one line "
-                f"(at least {_MIN_SPREAD * 1e3:g} mm off it)"
-            )
-        return out
-
-
-@dataclass(frozen=True, eq=False)
-class Recording:
-    """Marker trajectories of one capture, in metres, NaN where occluded.
-
-    Attributes:
-        path: The file.
-        t: Sample times [s].  # (T,)
-        markers: Positions by label [m].  # each (T, 3)
-    """
-
-    path: Path
-    t: np.ndarray
-    markers: dict[str, np.ndarray]
 
 
 def read_c3d(path: str | Path) -> Recording:
@@ -173,106 +74,16 @@ def read_c3d(path: str | Path) -> Recording:
             f"{path}: truncated: {len(frames)} frames of the {last - first + 1} its header "
             f"declares (frames {first}..{last})"
         )
-    if units not in _UNITS:
-        raise DemoError(f"{path}: POINT:UNITS {units!r}; accepted {sorted(_UNITS)}")
+    if units not in UNITS:
+        raise DemoError(f"{path}: POINT:UNITS {units!r}; accepted {sorted(UNITS)}")
     if not frames:
         raise DemoError(f"{path}: no frames")
     idx = np.array([f[0] for f in frames], dtype=float)
-    xyz = np.stack([f[1] for f in frames]) * _UNITS[units]  # (T, M, 3)
+    xyz = np.stack([f[1] for f in frames]) * UNITS[units]  # (T, M, 3)
     res = np.stack([f[2] for f in frames])  # (T, M)
     xyz[res < 0] = np.nan
     t = (idx - first) / rate
     return Recording(path, t, {lab: xyz[:, i] for i, lab in enumerate(labels)})
-
-
-def fit_rigid(model: np.ndarray, observed: np.ndarray) -> tuple[SE3, float]:
-    """Least-squares rigid transform with ``observed ≈ R @ model + t``, and the RMS residual [m].
-
-    Args:
-        model: Marker positions in the body frame.  # (M, 3)
-        observed: The same markers in the world.  # (M, 3)
-    """
-    mc, oc = model.mean(axis=0), observed.mean(axis=0)
-    with warnings.catch_warnings():  # a degenerate fit ("not uniquely defined") shows in the
-        warnings.simplefilter("ignore", UserWarning)  # residual, which the caller checks
-        rot, _ = Rotation.align_vectors(observed - oc, model - mc)
-    R = rot.as_matrix()
-    t = oc - R @ mc
-    res = observed - (model @ R.T + t)
-    return SE3(R, t), float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
-
-
-def _fill_gaps(rec: Recording, labels: list[str], max_gap: float) -> dict[str, np.ndarray]:
-    out = {}
-    for lab in labels:
-        if lab not in rec.markers:
-            known = sorted(rec.markers)
-            raise DemoError(f"{rec.path}: marker {lab!r} of the layout is not in the file "
-                            f"(markers: {known})")  # fmt: skip
-        x = np.array(rec.markers[lab])
-        bad = np.isnan(x).any(axis=1)
-        if bad.all():
-            raise DemoError(f"{rec.path}: marker {lab!r} is never visible")
-        edges = np.flatnonzero(np.diff(np.r_[0, bad.astype(int), 0]))
-        for a, b in zip(edges[::2], edges[1::2], strict=True):  # occluded samples a..b-1
-            inner = a > 0 and b < len(x)
-            span = float(rec.t[b] - rec.t[a - 1]) if inner else np.inf
-            if span > max_gap:
-                how = (
-                    f"a {span:.3f} s gap"
-                    if inner
-                    else "at the start of the recording"
-                    if a == 0
-                    else "at the end of the recording"
-                )
-                raise DemoError(
-                    f"{rec.path}: marker {lab!r} occluded t = {rec.t[a]:.3f}..{rec.t[b - 1]:.3f} "
-                    f"s ({how}); gaps up to max_gap = {max_gap} s between visible samples are "
-                    "interpolated"
-                )
-            w = (rec.t[a:b] - rec.t[a - 1]) / (rec.t[b] - rec.t[a - 1])
-            x[a:b] = x[a - 1] + w[:, None] * (x[b] - x[a - 1])
-        out[lab] = x
-    return out
-
-
-def _track(
-    rec: Recording, body: str, model: dict[str, np.ndarray], layout: Layout, repairs: list[str]
-) -> list[SE3]:
-    labels = list(model)
-    obs = np.stack([_fill_gaps(rec, labels, layout.max_gap)[lab] for lab in labels], axis=1)
-    M = np.stack([model[lab] for lab in labels])
-    poses = []
-    swapped: dict[tuple[str, str], list[float]] = {}
-    for k in range(len(rec.t)):
-        pose, r = fit_rigid(M, obs[k])
-        if r > layout.max_residual:
-            best = None
-            for i in range(len(labels)):
-                for j in range(i + 1, len(labels)):
-                    o = obs[k].copy()
-                    o[[i, j]] = o[[j, i]]
-                    p2, r2 = fit_rigid(M, o)
-                    if r2 <= layout.max_residual and (best is None or r2 < best[1]):
-                        best = (p2, r2, labels[i], labels[j])
-            if best is None:
-                worst = labels[int(np.argmax(np.linalg.norm(obs[k] - (M @ pose.rotation.T
-                                                                       + pose.translation),
-                                                            axis=1)))]  # fmt: skip
-                raise DemoError(
-                    f"{rec.path}: {body} fit residual {1e3 * r:.1f} mm at t = {rec.t[k]:.3f} s "
-                    f"(limit {1e3 * layout.max_residual:.1f} mm), worst marker {worst!r}; no "
-                    "exchange of two labels repairs it"
-                )
-            pose = best[0]
-            swapped.setdefault((best[2], best[3]), []).append(float(rec.t[k]))
-        poses.append(pose)
-    for (a, b), ts in swapped.items():
-        repairs.append(
-            f"{rec.path.name}: markers {a!r} and {b!r} of {body} were swapped in {len(ts)} "
-            f"sample(s), t = {min(ts):.3f}..{max(ts):.3f} s; exchanged back"
-        )
-    return poses
 
 
 def _columns(t: np.ndarray, tool: list[SE3]) -> dict[str, np.ndarray]:
@@ -298,9 +109,9 @@ def read_motive_csv(path: str | Path, layout: Layout) -> tuple[np.ndarray, dict[
         raise DemoError(f"{path}: not a Motive CSV export (first cell 'Format Version')")
     meta = dict(zip(rows[0][::2], rows[0][1::2], strict=False))
     unit = meta.get("Length Units", "Meters").strip().lower()
-    if unit not in _UNITS:
+    if unit not in UNITS:
         raise DemoError(f"{path}: Length Units {unit!r}; accepted Meters, Centimeters, Millimeters")
-    scale = _UNITS[unit]
+    scale = UNITS[unit]
     kind_row = next(
         (i for i, r in enumerate(rows[:8]) if len(r) > 1 and r[1].strip() == "Type"), -1
     )
@@ -360,7 +171,7 @@ def _fill_poses(path: Path, body: str, t: np.ndarray, vals: np.ndarray, scale: f
                 max_gap: float) -> list[SE3]:  # fmt: skip
     bad = np.isnan(vals).any(axis=1)
     rec = Recording(path, t, {body: np.where(bad[:, None], np.nan, vals[:, 4:7] * scale)})
-    pos = _fill_gaps(rec, [body], max_gap)[body]
+    pos = fill_gaps(rec, [body], max_gap)[body]
     good = np.flatnonzero(~bad)
     if good.size < 2:
         raise DemoError(
@@ -384,7 +195,7 @@ def import_recording(path: str | Path, layout: Layout) -> tuple[dict, dict[str, 
     if path.suffix.lower() == ".c3d":
         rec = read_c3d(path)
         t = rec.t
-        tool = _track(rec, "tool", layout.tool, layout, repairs)
+        tool = track_body(rec, "tool", layout.tool, layout, repairs)
         frames = {}
         for name, model in layout.frames.items():
             missing = [m for m in model if m not in rec.markers]
@@ -397,7 +208,7 @@ def import_recording(path: str | Path, layout: Layout) -> tuple[dict, dict[str, 
             k = int(np.argmax(seen))  # the first valid sample
             sub = Recording(rec.path, rec.t[k : k + 1], {m: rec.markers[m][k : k + 1]
                                                           for m in model})  # fmt: skip
-            frames[name] = _track(sub, f"frame {name}", model, layout, repairs)[0]
+            frames[name] = track_body(sub, f"frame {name}", model, layout, repairs)[0]
     elif path.suffix.lower() == ".csv":
         t, bodies = read_motive_csv(path, layout)
         tool = bodies["tool"]
