@@ -4,7 +4,9 @@
 
 For each assembly of the IMPROV database (``1,21,14,22,6,23,15,101`` and the repaired-L5
 ``1,21,4,21,5,23,7,12``): 200 reachable targets (FK of uniform random joint positions, seeded),
-solved by flexauto's IK core (seed table + adaptive LM, :mod:`flexauto.assembly.ik`) and by
+solved by flexauto's IK core (``IKSolver.solve_seeded``: the seed table's samples turned onto
+the target about the first and last joints, :mod:`flexauto.assembly.seed_turns`, then adaptive
+LM, :mod:`flexauto.assembly.ik`; the table time printed includes the turned table) and by
 timor's C++ Jacobian IK (random restarts, self-collision checks off: IK alone). Every
 solution of both is checked by flexauto's FK (position < 1e-4 m, rotation < 1e-3 rad); the
 two models are first checked to agree. Prints per assembly one line: flexauto median and p90
@@ -84,7 +86,7 @@ def breakdown_line(ik: IKSolver, T: np.ndarray, runs: int) -> str:
     for run in range(runs):
         for k, target in enumerate(targets):
             t0 = time.perf_counter()
-            q0 = ik.seeds(target, 1)[0]
+            q0 = ik.table.nearest_turned(target, 1)[0]
             t1 = time.perf_counter()
             r = ik.core.solve(target, q0, tool)
             t2 = time.perf_counter()
@@ -103,7 +105,7 @@ def breakdown_line(ik: IKSolver, T: np.ndarray, runs: int) -> str:
 
 
 # the IK core's modules, each after those it imports (before the split only kdtree and ik)
-IK_MODULES = ("kdtree", "ik_step", "ik_residual", "ik_loop", "seed_table", "ik")
+IK_MODULES = ("kdtree", "ik_step", "ik_residual", "ik_loop", "seed_turns", "seed_table", "ik")
 
 
 def baseline_core(rev: str) -> types.ModuleType:
@@ -137,23 +139,28 @@ def baseline_core(rev: str) -> types.ModuleType:
 def baseline_solver(mod: types.ModuleType, arm: CandidateArm, table: int) -> tuple:
     """The core and seed table of another revision for ``arm`` (built once, as today's)."""
     core = mod.PoseIK(arm.model, False, 80, q_tool=arm.q_open)
-    return core, mod.SeedTable(core, table, candidate_seed(arm.assembly.sequence))
+    seeds = mod.SeedTable(core, table, candidate_seed(arm.assembly.sequence))
+    if hasattr(seeds, "nearest_turned"):
+        seeds.nearest_turned(SE3.identity(), 1)  # built at a first use
+    return core, seeds
 
 
 def run_baseline(
     solver: tuple, arm: CandidateArm, T: np.ndarray, starts: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """As :func:`run_flexauto` with the core of another revision (``IKSolver.solve_seeded``'s
-    restarts: the nearest sample, then the next ``starts - 1``)."""
+    restarts: the nearest sample, then the next ``starts - 1``; turned onto the target where
+    that revision's table turns them)."""
     core, seeds = solver
+    nearest = getattr(seeds, "nearest_turned", seeds.nearest)
     q = np.zeros((len(T), arm.n))
     sec = np.zeros(len(T))
     tool = arm.q_open
     for k, target in enumerate([SE3.from_matrix(t) for t in T]):
         t0 = time.perf_counter()
-        r = core.solve(target, seeds.nearest(target, 1)[0], tool)
+        r = core.solve(target, nearest(target, 1)[0], tool)
         if not r.success:
-            rest = core.solve_from(target, seeds.nearest(target, starts)[1:], tool)
+            rest = core.solve_from(target, nearest(target, starts)[1:], tool)
             r = rest if rest.success or rest.position_error < r.position_error else r
         sec[k] = time.perf_counter() - t0
         q[k] = r.q
@@ -244,6 +251,7 @@ def main() -> None:
         arm = CandidateArm.build(Assembly.from_string(seq, library))
         t0 = time.perf_counter()
         ik = IKSolver(arm, table_size=args.table, max_iter=80)
+        ik.table.nearest_turned(SE3.identity(), 1)  # its turned table, built at a first use
         build = time.perf_counter() - t0
         rng = np.random.default_rng(args.seed)
         qs = rng.uniform(arm.lower, arm.upper, size=(args.poses, arm.n))

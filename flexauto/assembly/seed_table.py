@@ -5,7 +5,8 @@ tcp poses (:func:`fk_batch`, vectorised numpy over the samples) and finds the sa
 to a target: an exact k-d tree (:mod:`flexauto.assembly.kdtree`) over the position [m] and the
 rotation matrix's entries times ``w`` (:data:`~flexauto.assembly.ik_residual.ROT_WEIGHT`;
 with a free tool axis only the tcp z axis's), the metric of the IK's weighted residual to
-first order.
+first order. :meth:`SeedTable.nearest_turned` searches the same samples up to turns of the
+arm's first and last joints (:mod:`flexauto.assembly.seed_turns`): nearer starts.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import pinocchio as pin
 
 from flexauto.assembly.ik_residual import ROT_WEIGHT
 from flexauto.assembly.kdtree import NearestTree
+from flexauto.assembly.seed_turns import TurnedTable
 from flexauto.geometry import SE3
 
 if TYPE_CHECKING:
@@ -72,6 +74,8 @@ class SeedTable:
 
     def __init__(self, ik: PoseIK, size: int, seed: int) -> None:
         self.free_axis = ik.free_axis
+        self._ik = ik
+        self._turned: TurnedTable | None = None  # built at the first nearest_turned
         rng = np.random.default_rng(seed)
         qa = rng.uniform(ik.lower, ik.upper, size=(size, ik.n))  # (size, n)
         Q = np.repeat(ik.q_tool[None, :], size, axis=0)
@@ -99,6 +103,22 @@ class SeedTable:
             i = self._tree.nearest()
             return self.q[i : i + 1]
         return self.q[self._tree.nearest_k(k)]
+
+    def nearest_turned(self, target: SE3, k: int) -> np.ndarray:
+        """Starts from the ``k`` samples nearest to ``target`` up to turns of the first and
+        last arm joints, each turned onto it (:class:`~flexauto.assembly.seed_turns.
+        TurnedTable`), nearest first; :meth:`nearest`'s samples where the first arm joint is
+        not revolute on the world.  # (k, n)"""
+        turned = self._turned
+        if turned is None:
+            if not TurnedTable.usable(self._ik):
+                return self.nearest(target, k)
+            ik = self._ik
+            Q = np.repeat(ik.q_tool[None, :], len(self.q), axis=0)
+            Q[:, ik.arm.arm] = self.q
+            T = fk_batch(ik.arm.robot.model, ik.arm.robot.tcp_frame, Q)  # (N, 4, 4)
+            turned = self._turned = TurnedTable(ik, self.q, T)
+        return turned.nearest(target, k)
 
     def __len__(self) -> int:
         return len(self.q)

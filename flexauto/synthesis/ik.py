@@ -101,16 +101,18 @@ class IKSolver:
         return res._replace(success=ok)
 
     def solve_seeded(self, target: SE3, starts: int = 8, closed: bool = False) -> IKResult:
-        """Solve from the nearest table samples, one after the other, until one succeeds.
+        """Solve from the nearest table samples turned onto the target about the first and
+        last arm joints (:meth:`~flexauto.assembly.ik.SeedTable.nearest_turned`), one after
+        the other, until one succeeds.
 
         Returns:
             The first successful result, else the one with the smallest position error.
         """
         tool = self._tool(closed)
-        first = self.core.solve(target, self.table.nearest(target, 1)[0], tool)
+        first = self.core.solve(target, self.table.nearest_turned(target, 1)[0], tool)
         if first.success or starts <= 1:
             return first
-        rest = self.core.solve_from(target, self.table.nearest(target, starts)[1:], tool)
+        rest = self.core.solve_from(target, self.table.nearest_turned(target, starts)[1:], tool)
         return rest if rest.success or rest.position_error < first.position_error else first
 
     def tcp(self, q_arm: npt.ArrayLike, closed: bool = False) -> SE3:
