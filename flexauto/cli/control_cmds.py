@@ -38,8 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_plant_arguments(p)
     add_controller_arguments(p)
     # the CAN backend adds its options (--config, --hardware, --inject, ...); python-can and
-    # canopen are dependencies, and can_cmds imports them only inside its handlers
-    from flexauto.cli.can_cmds import add_can_arguments
+    # canopen are dependencies, and can_run imports them only inside its functions
+    from flexauto.cli.can_run import add_can_arguments
 
     add_can_arguments(p, run=True)
     p.set_defaults(func=_run)
@@ -83,7 +83,7 @@ def _run_into(args: argparse.Namespace, out: StagedOutput) -> int:
     load_traj(args.task)  # every input is read (and refused) before anything is written
     assembly, library = load_robot(args.robot)
     if getattr(args, "dry_run", False) and args.backend in ("can-twin", "can"):
-        from flexauto.cli.can_cmds import dry_run
+        from flexauto.cli.can_run import dry_run
 
         return dry_run(args, assembly)  # discovers and checks; enables no drive
     options = run_options(args)

@@ -68,7 +68,7 @@ def run_options(args: argparse.Namespace) -> RunOptions:
         _frames_in_metres(args, frames)
     factory = _plant_factory(args)
     if factory is not None:  # a CAN backend: the loop runs at the config's control rate
-        from flexauto.cli.can_cmds import config_period
+        from flexauto.cli.can_run import config_period
 
         plant = dataclasses.replace(plant, control_period=config_period(args))
     return RunOptions(
@@ -136,6 +136,6 @@ def _same_law(a: Any, b: Any, tol: float = 1e-6) -> bool:
 def _plant_factory(args: argparse.Namespace) -> Callable[..., Plant] | None:
     """``RunOptions.plant_factory`` for ``--backend`` (None: the MuJoCo plant); the CAN
     options are checked there (one line, exit 2, before any bus traffic)."""
-    from flexauto.cli.can_cmds import run_plant_factory
+    from flexauto.cli.can_run import run_plant_factory
 
     return run_plant_factory(args)  # type: ignore[return-value]
