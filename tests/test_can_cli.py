@@ -322,3 +322,38 @@ def test_a_module_without_a_drive_profile_names_the_config(
     assert len(err.splitlines()) == 1, err
     assert f"{POWERBALL}: module 21 (PB21) (position 1 of '1,21,4,22,5,23,12,pen')" in err, err
     assert 'add 21 = "<profile TOML>" to [drives] (given for pb115, pb145)' in err, err
+
+
+SHORT = "base,pb145,link350,pb115,pen"  # 7 CAN nodes; configs/can_twin.toml lists 10
+
+
+def test_discover_names_node_ids_the_twins_sequence_has_no_node_for(
+    capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    # canopen's 'Transfer aborted by client with code 0x05040000' and 'node 8 did not report
+    # its identity: No SDO response received': two lines, no cause named
+    cfg = REPO / "configs" / "can_twin.toml"
+    assert main(["discover", "--config", str(cfg), "--sequence", SHORT, "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert (
+        f"CAN config {cfg}: node_ids lists 10 ids [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], but the "
+        f"twin's '{SHORT}' has 7 CAN nodes (nodes [8, 9, 10] would not answer discovery, "
+        "which reads every listed id); accepted: node_ids with exactly 7 ids" in err
+    ), err
+    assert not caplog.records, caplog.records
+    assert main(["discover", "--config", str(cfg), "--sequence", DOOR, "--json"]) == 0
+    # (flexauto run of SHORT on this config still runs: it reads only its layout's first
+    # 7 ids; test_module_dbs runs a 7-node arm so)
+
+
+def test_a_node_that_does_not_answer_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    # canopen logged its own abort ('Transfer aborted by client with code 0x05040000', on
+    # stderr where logging is not set up) before our error naming the node
+    path = _toml(tmp_path, node_ids=(1, 2), sdo_timeout=0.05)
+    assert main(["discover", "--config", str(path), "--backend", "can", "--hardware"]) == 2
+    assert "node 1 did not report its identity" in capsys.readouterr().err
+    aborts = [r for r in caplog.records if "Transfer aborted" in r.getMessage()]
+    assert not aborts, aborts

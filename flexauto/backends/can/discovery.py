@@ -19,8 +19,10 @@ tools without electronics) come from the declared sequence.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import TYPE_CHECKING
 
 import canopen
@@ -51,6 +53,23 @@ class AssemblyMismatch(BackendError):  # noqa: N818
     """The modules on the bus are not the planned assembly; drives stay disabled."""
 
 
+@contextlib.contextmanager
+def _abort_unlogged() -> Iterator[None]:
+    """canopen logs the abort it sends a node that does not answer ("Transfer aborted by
+    client ...", to stderr where logging is not set up) before it raises: the error we raise
+    from it names the node, so that line is dropped while identities are read."""
+    logger = logging.getLogger("canopen.sdo.client")
+
+    def keep(record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Transfer aborted by client")
+
+    logger.addFilter(keep)
+    try:
+        yield
+    finally:
+        logger.removeFilter(keep)
+
+
 def read_identity(network: canopen.Network, node_id: int, timeout: float) -> NodeIdentity:
     """Read one node's identity objects over SDO.
 
@@ -67,18 +86,19 @@ def read_identity(network: canopen.Network, node_id: int, timeout: float) -> Nod
         return int.from_bytes(node.sdo.upload(index, sub), "little")
 
     try:
-        return NodeIdentity(
-            node_id,
-            up(0x1000),
-            up(0x1018, 1),
-            up(0x1018, 2),
-            up(0x1018, 3),
-            up(0x1018, 4),
-            up(0x2000),
-            up(0x2001),
-            up(0x2002),
-            up(0x2003),
-        )
+        with _abort_unlogged():
+            return NodeIdentity(
+                node_id,
+                up(0x1000),
+                up(0x1018, 1),
+                up(0x1018, 2),
+                up(0x1018, 3),
+                up(0x1018, 4),
+                up(0x2000),
+                up(0x2001),
+                up(0x2002),
+                up(0x2003),
+            )
     except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
         raise BackendError(f"node {node_id} did not report its identity: {exc}") from None
 
@@ -192,8 +212,9 @@ def discover_drives(
             return int.from_bytes(node.sdo.upload(index, sub), "little")
 
         try:
-            dtype, vendor, product = up(0x1000), up(0x1018, 1), up(0x1018, 2)
-            revision, serial = up(0x1018, 3), up(0x1018, 4)
+            with _abort_unlogged():
+                dtype, vendor, product = up(0x1000), up(0x1018, 1), up(0x1018, 2)
+                revision, serial = up(0x1018, 3), up(0x1018, 4)
         except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
             raise BackendError(f"node {nid} did not report its identity 0x1018: {exc}") from None
         out.append(NodeIdentity(nid, dtype, vendor, product, revision, serial, 0, 0, 0))

@@ -42,6 +42,7 @@ __all__ = [
     "check_drive_entries",
     "check_injections",
     "check_twin_rate",
+    "check_twin_serves_all",
     "declared_library",
     "discover_bus",
     "expected_identities",
@@ -49,6 +50,7 @@ __all__ = [
     "make_twin",
     "probe_interface",
     "twin_layout",
+    "unserved_ids",
 ]
 
 _MASTER_SIDE = ("overrun", "master-silent")  # injected by the master, not the twin
@@ -123,6 +125,34 @@ def twin_layout(assembly: Assembly, config: CanConfig) -> tuple[BusNode, ...]:
     profiles = load_profiles(config.profiles)
     identities = drive_identities(assembly.modules, profiles, config.drives)
     return bus_layout(assembly, config.node_ids, profiles, config.source, identities)
+
+
+def unserved_ids(config: CanConfig, nodes: Iterable[BusNode]) -> list[int]:
+    """The ids of ``config.node_ids`` no node of ``nodes`` has: a layout takes the first
+    ids in bus order (``flexauto run`` reads only those), while ``discover``, which knows
+    no assembly, reads every listed id."""
+    served = {n.node_id for n in nodes}
+    return [n for n in config.node_ids if n not in served]
+
+
+def check_twin_serves_all(config: CanConfig, nodes: Iterable[BusNode], sequence: str) -> None:
+    """``discover`` on the twin (of ``sequence``, laid out as ``nodes``) reads every id of
+    ``node_ids``.
+
+    Raises:
+        BackendError: ``node_ids`` lists ids the twin's sequence has no node for (they
+            would not answer), naming the config, both counts and the spare ids.
+    """
+    spare = unserved_ids(config, nodes)
+    if spare:
+        served = len(config.node_ids) - len(spare)
+        raise BackendError(
+            f"CAN config {config.source}: node_ids lists {len(config.node_ids)} ids "
+            f"{list(config.node_ids)}, but the twin's {sequence!r} has "
+            f"{served} CAN nodes (nodes {spare} would not answer discovery, which reads every "
+            f"listed id); accepted: node_ids with exactly {served} ids for this sequence, or "
+            "none (scan)"
+        )
 
 
 def expected_identities(
@@ -351,6 +381,11 @@ def discover_bus(
         if twin_assembly is None:
             raise BackendError("discovery on the twin needs the twin's assembly (--sequence)")
         twin = make_twin(twin_assembly, config)
+        try:
+            check_twin_serves_all(config, twin.nodes, twin_assembly.sequence)
+        except BackendError:
+            twin.close()
+            raise
         twin.start_thread()
     lib = library or declared_library(config)
     network = FastNetwork()
