@@ -99,7 +99,7 @@ def _assemblies(args: argparse.Namespace) -> int:
 def _module_set(args: argparse.Namespace, ee: str | None) -> ModuleSet:
     """The set of ``--modules`` (over its own library, if it names one, else over
     ``--module-db`` / ``modules_xml/``) or of ``--module-db PATH --inventory TOML``."""
-    from flexauto.cli.synthesis_cmds import DEFAULT_SET, inventory_flags
+    from flexauto.cli.synthesis_inputs import DEFAULT_SET, inventory_flags
     from flexauto.modules.sets import ModuleSet
 
     if (args.modules is None or getattr(args, "inventory", None) is not None) and (

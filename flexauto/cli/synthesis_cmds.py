@@ -12,17 +12,23 @@ import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from flexauto.cli.outputs import StagedOutput
+from flexauto.cli.synthesis_inputs import (
+    DEFAULT_SET,
+    add_inventory_arguments,
+    check_tool,
+    inventory_flags,
+    load_inventory,
+    load_task,
+    other_situations,
+    task_config,
+    task_tool,
+)
 from flexauto.errors import SynthesisError
 from flexauto.files import float_in_range, int_in_range
 
-if TYPE_CHECKING:
-    from flexauto.modules.sets import ModuleSet
-    from flexauto.synthesis.task import SynthesisTask
-
-__all__ = ["EXIT_INFEASIBLE", "load_inventory", "register"]
+__all__ = ["DEFAULT_SET", "EXIT_INFEASIBLE", "inventory_flags", "load_inventory", "register"]
 
 EXIT_INFEASIBLE = 3
 
@@ -45,7 +51,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "(traj.npz of `flexauto reproduce --frames`), read with the same task.toml; every "
         "assembly must also pass kinematic+static and collision there (one or more; repeatable)",
     )  # fmt: skip
-    _inventory_args(p)
+    add_inventory_arguments(p)
     p.add_argument("--ee", help="end-effector of the set (default: the scene's tool)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument(
@@ -93,107 +99,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     what.add_argument(
         "--sequence", help="assembly string over --modules / --module-db + --inventory"
     )
-    _inventory_args(c)
+    add_inventory_arguments(c)
     c.add_argument("--task", type=Path, required=True, help="traj.npz")
     c.add_argument("--task-config", type=Path, help="task.toml (base pose, wrench, scene)")
     c.add_argument("--json", action="store_true", help="print the result as JSON")
     c.set_defaults(func=_check)
-
-
-def _inventory_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--modules",
-        help="module set name (lwa4p_paper, improv_kit; default lwa4p_paper) or TOML path; a "
-        "set may name its own library (a timor modules.json or a fragment folder)",
-    )  # fmt: skip
-    p.add_argument(
-        "--module-db", type=Path, metavar="PATH",
-        help="timor modules.json or fragment folder the --inventory counts refer to",
-    )  # fmt: skip
-    p.add_argument(
-        "--inventory", type=Path, metavar="TOML",
-        help="module counts, rules and tools over --module-db (replaces --modules)",
-    )  # fmt: skip
-
-
-def load_inventory(args: argparse.Namespace, ee: str | None) -> ModuleSet:
-    """The module set of ``--modules`` or of ``--module-db PATH --inventory TOML``.
-
-    Raises:
-        ModuleError: ``--module-db`` without ``--inventory``, ``--modules`` beside
-            ``--inventory``, or the set is invalid.
-    """
-    from flexauto.modules.sets import ModuleSet
-
-    if inventory_flags(args):
-        return ModuleSet.load(args.inventory, ee=ee, module_db=args.module_db)
-    return ModuleSet.load(args.modules or DEFAULT_SET, ee=ee)
-
-
-DEFAULT_SET = "lwa4p_paper"
-
-
-def inventory_flags(args: argparse.Namespace) -> bool:
-    """Whether ``--inventory`` names the module set (else ``--modules``, default
-    ``DEFAULT_SET``).
-
-    Raises:
-        ModuleError: ``--modules`` beside ``--inventory``, or ``--module-db`` without it.
-    """
-    from flexauto.errors import ModuleError
-
-    inventory, modules = getattr(args, "inventory", None), getattr(args, "modules", None)
-    if inventory is not None and modules is not None:
-        raise ModuleError(
-            f"--modules {modules} and --inventory {inventory} both name the module set; "
-            "give one (--modules SET, or --module-db PATH --inventory counts.toml)"
-        )
-    if inventory is None and getattr(args, "module_db", None) is not None:
-        raise ModuleError(
-            f"--module-db {args.module_db} goes with --inventory counts.toml (the module "
-            "counts, rules and tools over that database)"
-        )
-    return inventory is not None
-
-
-def _load_task(
-    args: argparse.Namespace, learning: Callable[[], None] | None = None
-) -> SynthesisTask:
-    """The task of ``--scene`` or ``--task``; ``learning`` waits for the scene's task being
-    learned in the background (``scene_prefetch``) first."""
-    from flexauto.synthesis.task import SynthesisTask
-
-    if getattr(args, "scene", None):
-        if learning is not None:
-            learning()
-        return SynthesisTask.from_scene(args.scene)
-    return SynthesisTask.from_files(args.task, args.task_config)
-
-
-def _task_config(args: argparse.Namespace) -> Path | None:
-    """The task's ``task.toml``: the scene's, or ``--task-config`` (None without one)."""
-    from flexauto.synthesis.task import scenes_dir
-
-    scene = getattr(args, "scene", None)
-    return scenes_dir() / scene / "task.toml" if scene else args.task_config
-
-
-def _other_situations(args: argparse.Namespace) -> dict[str, SynthesisTask]:
-    """``--also`` trajectories by name (the file's stem; a repeated stem is refused), each
-    read with the task's ``task.toml``."""
-    from flexauto.synthesis.task import SynthesisTask
-
-    config = _task_config(args)
-    out: dict[str, SynthesisTask] = {}
-    for path in args.also:
-        name = Path(path).stem
-        if name in out:
-            raise SynthesisError(
-                f"--also {path}: another --also file is also named {name!r}; situations are "
-                "named after their file, so give each a file name of its own"
-            )
-        out[name] = SynthesisTask.from_files(path, config)
-    return out
 
 
 def _synthesize(args: argparse.Namespace) -> int:
@@ -230,18 +140,18 @@ def _synthesize_into(
 
     if args.task_config is not None and args.task is None:
         raise SynthesisError("--task-config goes with --task traj.npz")
-    tool = _task_tool(_task_config(args))
+    tool = task_tool(task_config(args))
     if args.ee is not None and tool is not None and args.ee != tool:  # was exit 3: infeasible
         raise SynthesisError(
-            f"--ee {args.ee!r}, but {_task_config(args)}: [task] tool = {tool!r}; drop --ee "
+            f"--ee {args.ee!r}, but {task_config(args)}: [task] tool = {tool!r}; drop --ee "
             f"(the task's tool is used) or give --ee {tool!r}"
         )
     ee = args.ee if args.ee is not None else tool
     module_set = load_inventory(args, ee)
     for line in module_set.library.repairs:
         print(f"repaired inertia: {line}", file=sys.stderr)
-    others = _other_situations(args)  # (cheap, and its errors come before any learning)
-    task = _load_task(args, learning)
+    others = other_situations(args)  # (cheap, and its errors come before any learning)
+    task = load_task(args, learning)
     executor = make_executor(args.executor, args.workers, args.address)
     journal = Path(f"{args.out}.partial.jsonl")
     every = LOG_INTERVAL if args.log_every is None else args.log_every
@@ -279,29 +189,6 @@ def _synthesize_into(
     return 0 if result.best is not None else EXIT_INFEASIBLE
 
 
-def _task_tool(config: Path | None) -> str | None:
-    """The tool ``[task] tool`` of the task's ``task.toml`` names (None without either)."""
-    from flexauto.synthesis.task import read_task_toml
-
-    if config is None or not Path(config).is_file():
-        return None
-    return read_task_toml(config).get("task", {}).get("tool")
-
-
-def _check_tool(last: str, resolve: Callable[[str], str], config: Path | None) -> None:
-    """The robot ends in the tool its task names (``[task] tool`` of ``task.toml``, if any).
-
-    Raises:
-        SynthesisError: It ends in another module.
-    """
-    tool = _task_tool(config)
-    if tool and resolve(str(tool)) != last:
-        raise SynthesisError(
-            f"{config}: [task] tool = {tool!r}, but the robot ends in {last!r}; check a robot "
-            f"with that tool, or name its tool ({last!r}) in the task file"
-        )
-
-
 def _check(args: argparse.Namespace) -> int:
     from flexauto.assembly.robot_dir import load_robot
     from flexauto.synthesis.feasibility import check_assembly
@@ -317,8 +204,8 @@ def _check(args: argparse.Namespace) -> int:
         module_set = load_inventory(args, None)
         library = module_set.library
         assembly = Assembly.from_string(args.sequence, library)
-    task = _load_task(args)
-    _check_tool(assembly.names[-1], library.resolve, _task_config(args))
+    task = load_task(args)
+    check_tool(assembly.names[-1], library.resolve, task_config(args))
     rep = check_assembly(assembly, library, task)
     if args.json:
         doc = {
