@@ -2,7 +2,12 @@
 
 ``assembly.json`` records the sequence and where its module data came from, so every later
 command (``check``, ``run``, ``discover``) rebuilds the same :class:`Assembly` from module
-data instead of trusting the exported files.
+data instead of trusting the exported files. A library inside the shipped data (the
+``modules_xml/`` fragments, its ``sets/`` such as ``improv_kit``) is recorded relative to it,
+``shipped:modules_xml/sets/improv_kit.toml``, and found again wherever flexauto is installed
+(:func:`~flexauto.paths.data_dir`); other libraries by their absolute path. An absolute
+path into another checkout's ``modules_xml/`` (what folders made before recorded) that does
+not exist here is read as the shipped one.
 """
 
 from __future__ import annotations
@@ -16,9 +21,43 @@ from typing import Any
 from flexauto.assembly.assembly import Assembly
 from flexauto.errors import AssemblyError, FlexautoError
 from flexauto.files import read_json, table
+from flexauto.modules.inventory import SEPARATOR
 from flexauto.modules.library import ModuleLibrary
+from flexauto.paths import data_dir
 
-__all__ = ["assembly_summary", "load_robot", "write_atomic"]
+__all__ = ["assembly_summary", "library_path", "library_ref", "load_robot", "write_atomic"]
+
+SHIPPED = "shipped:"  # a library path relative to the shipped data root (see the docstring)
+_SHIPPED_DIR = "modules_xml"
+
+
+def library_ref(root: Path | str) -> str:
+    """How ``assembly.json`` records a library root: ``shipped:<path>`` for a part inside
+    the shipped ``modules_xml/``, else its absolute path (parts of a ``DB::set.toml``
+    root each so)."""
+    shipped = data_dir(_SHIPPED_DIR).resolve()
+    parts = []
+    for part in str(root).split(SEPARATOR):
+        path = Path(part).resolve()
+        inside = path == shipped or shipped in path.parents
+        parts.append(f"{SHIPPED}{path.relative_to(shipped.parent).as_posix()}" if inside
+                     else str(path))  # fmt: skip
+    return SEPARATOR.join(parts)
+
+
+def library_path(ref: str) -> str:
+    """The library root ``ref`` (``library_ref``'s form, or an absolute path) names here."""
+    parts = []
+    for part in ref.split(SEPARATOR):
+        path = Path(part.removeprefix(SHIPPED))
+        if part.startswith(SHIPPED):
+            path = data_dir(_SHIPPED_DIR).parent / path
+        elif not path.exists() and _SHIPPED_DIR in path.parts:
+            below = path.parts[len(path.parts) - path.parts[::-1].index(_SHIPPED_DIR) :]
+            moved = data_dir(_SHIPPED_DIR).joinpath(*below)
+            path = moved if moved.exists() else path  # another checkout's shipped data
+        parts.append(str(path))
+    return SEPARATOR.join(parts)
 
 
 def write_atomic(path: Path, data: bytes | str) -> None:
@@ -34,7 +73,7 @@ def assembly_summary(assembly: Assembly, library: ModuleLibrary) -> dict[str, An
     """The content of ``assembly.json``: sequence, DOF, mass [kg], reach [m], joints."""
     return {
         "sequence": assembly.sequence,
-        "library": str(Path(library.root).resolve()),
+        "library": library_ref(library.root),
         "repair_inertia": bool(library.repairs),
         "dof": assembly.dof,
         "n_joints": len(assembly.joints),
@@ -85,7 +124,9 @@ def load_robot(folder: Path | str) -> tuple[Assembly, ModuleLibrary]:
             )
     sequence, lib_path = raw["sequence"], raw["library"]
     try:
-        library = ModuleLibrary.load(lib_path, repair=bool(raw.get("repair_inertia", False)))
+        library = ModuleLibrary.load(
+            library_path(lib_path), repair=bool(raw.get("repair_inertia", False))
+        )
         return Assembly.from_string(sequence, library), library
     except FlexautoError as exc:  # name the robot folder's file the library came from
         raise type(exc)(f"{path}: {exc}") from None
