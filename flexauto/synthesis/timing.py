@@ -24,6 +24,12 @@ moves -- the time law would be a jump, so that joint is held to its own peak spe
 task's own timing and the path is scaled again (:func:`task_speeds`; the candidate's metrics
 name those joints under ``task_speed_joints``). Arms whose limits are all finite never take this
 branch.
+
+A path that presses nearer a singularity of the controller's tcp Jacobian than
+:data:`~flexauto.synthesis.singular_margin.SINGULAR_FLOOR` is refused after the scaling
+(:mod:`flexauto.synthesis.singular_margin`: the run presses millimetres off the ranked path,
+and there that changes the joint motion beyond the limits); the candidate's metrics keep the
+smallest value met while pressing (``pressing_sigma_min``).
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ from flexauto.assembly.arm import TORQUE_FRACTION, VELOCITY_FRACTION
 from flexauto.assembly.assembly import Assembly
 from flexauto.synthesis._toppra import toppra  # toppra, without matplotlib's 0.3 s import
 from flexauto.synthesis.candidate import Candidate, CandidateArm, Elimination, StageOutcome
+from flexauto.synthesis.singular_margin import pressing_sigma, singular_failure
 from flexauto.synthesis.task import SynthesisTask
 
 __all__ = [
@@ -344,6 +351,11 @@ class TimeScalingStage:
                 velocity = np.where(free, np.maximum(peak, REST_SPEED), velocity)  # type: ignore[arg-type]
                 continue
             metrics = dict(cand.metrics, duration=float(traj["t"][-1]), margin=margin)
+            sigma = pressing_sigma(arm, task, traj)
+            if sigma is not None:
+                metrics["pressing_sigma_min"] = sigma[0]
+            if singular_failure(sigma):
+                return Elimination(cand.sequence, self.name, singular_failure(sigma))
             taken = np.isfinite(velocity) & ~np.isfinite(arm.velocity)
             held = [name for name, t in zip(arm.names, taken, strict=True) if t]
             if held:
