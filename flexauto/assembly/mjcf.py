@@ -1,10 +1,10 @@
 """The MJCF assembler: one MuJoCo model per assembly, built with ``MjSpec``.
 
 Each module becomes a fragment spec (cached), generated from its module data, whose root
-body sits at the mating pose of its proximal connector. Fragments are attached connector to
-connector (``site.attach_body`` at the previous module's ``distal`` site) with the prefix
-``m<index>_``. The assembler then adds contact exclusions for bodies that touch by
-construction and names the end-effector's site ``tcp``.
+body sits at the mating pose of its proximal connector (:mod:`flexauto.assembly.mjcf_module`).
+Fragments are attached connector to connector (``site.attach_body`` at the previous module's
+``distal`` site) with the prefix ``m<index>_``. The assembler then adds contact exclusions
+for bodies that touch by construction and names the end-effector's site ``tcp``.
 
 Conventions of the generated model: radians (``compiler.degree = False`` on every spec, see
 mujoco #2480); physics at 2 kHz; collision geoms in group 3, visual meshes in group 2 with
@@ -26,10 +26,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from flexauto.assembly.assembly import Assembly, mating, module_tree
+from flexauto.assembly.assembly import Assembly
+from flexauto.assembly.mjcf_module import module_spec, new_spec, set_pose
 from flexauto.errors import ModelError
 from flexauto.geometry import SE3
-from flexauto.modules.data import Geom, Inertial, Joint, ModuleData
 
 __all__ = [
     "BOUND_INERTIA",
@@ -46,154 +46,6 @@ __all__ = [
 PHYSICS_TIMESTEP = 0.0005  # [s], 2 kHz
 BOUND_MASS = 1e-9  # [kg]: mass of a moving body whose rigid group has none (see module doc)
 BOUND_INERTIA = 1e-15  # [kg m^2]: its principal moments
-_GEOM_TYPES = {
-    "box": mujoco.mjtGeom.mjGEOM_BOX,
-    "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
-    "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
-    "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
-    "mesh": mujoco.mjtGeom.mjGEOM_MESH,
-}
-_fragment_cache: dict[tuple[int, bool], tuple[ModuleData, mujoco.MjSpec]] = {}
-
-
-def _new_spec() -> mujoco.MjSpec:
-    spec = mujoco.MjSpec()
-    spec.compiler.degree = False
-    spec.compiler.autolimits = True
-    return spec
-
-
-def _set_pose(element: object, pose: SE3) -> None:
-    element.pos = pose.translation  # type: ignore[attr-defined]
-    element.quat = pose.quaternion  # type: ignore[attr-defined]
-
-
-def _add_geom(spec: mujoco.MjSpec, body: mujoco.MjsBody, geom: Geom, name: str) -> None:
-    g = body.add_geom()
-    g.name = name
-    g.type = _GEOM_TYPES[geom.kind]
-    _set_pose(g, geom.pose)
-    g.rgba = geom.rgba
-    if geom.friction is not None:
-        friction = np.array([1.0, 0.005, 0.0001])  # MuJoCo's defaults fill missing entries
-        friction[: len(geom.friction)] = geom.friction
-        g.friction = friction
-    if geom.solref is not None:
-        g.solref = geom.solref
-    if geom.solimp is not None:
-        solimp = np.array([0.9, 0.95, 0.001, 0.5, 2.0])  # MuJoCo's defaults fill the rest
-        solimp[: len(geom.solimp)] = geom.solimp
-        g.solimp = solimp
-    g.priority = geom.priority
-    if geom.kind == "mesh":
-        assert geom.mesh is not None
-        mesh_name = f"{name}_mesh"
-        mesh = spec.add_mesh()
-        mesh.name = mesh_name
-        mesh.file = str(geom.mesh)
-        mesh.scale = geom.scale
-        g.meshname = mesh_name
-    else:
-        size = np.zeros(3)
-        size[: len(geom.size)] = geom.size
-        g.size = size
-    if geom.collision:
-        g.group = 3
-    else:
-        g.contype, g.conaffinity, g.group = 0, 0, 2
-        g.mass = 0.0
-        g.density = 0.0
-
-
-def _on(flag: bool) -> mujoco.mjtLimited:
-    return mujoco.mjtLimited.mjLIMITED_TRUE if flag else mujoco.mjtLimited.mjLIMITED_FALSE
-
-
-def _add_joint(spec: mujoco.MjSpec, mj_body: mujoco.MjsBody, joint: Joint) -> None:
-    """The joint into ``mj_body`` (child frame) and, unless passive, its torque actuator."""
-    to_joint = joint.pose_child.inverse()
-    j = mj_body.add_joint()
-    j.name = joint.name
-    revolute = joint.kind == "revolute"
-    j.type = mujoco.mjtJoint.mjJNT_HINGE if revolute else mujoco.mjtJoint.mjJNT_SLIDE
-    j.pos = to_joint.translation
-    j.axis = to_joint.rotation[:, 2]
-    bounded = bool(np.isfinite(joint.lower) and np.isfinite(joint.upper))
-    j.range = (joint.lower, joint.upper) if bounded else (0.0, 0.0)
-    j.limited = _on(bounded)
-    j.damping = (joint.friction_viscous, 0.0, 0.0)  # mujoco 4: polynomial coefficients
-    j.frictionloss = joint.friction_coulomb
-    j.armature = joint.armature
-    j.stiffness = (joint.stiffness, 0.0, 0.0)
-    j.springref = joint.spring_ref
-    if joint.passive:
-        return
-    capped = bool(np.isfinite(joint.peak_torque))  # inf: an unlimited drive
-    if capped:
-        j.actfrcrange = (-joint.peak_torque, joint.peak_torque)
-    j.actfrclimited = _on(capped)
-    act = spec.add_actuator()
-    act.name = joint.name
-    act.target = joint.name
-    act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-    if capped:
-        act.ctrlrange = (-joint.peak_torque, joint.peak_torque)
-    act.ctrllimited = _on(capped)
-
-
-def _set_inertial(mj_body: mujoco.MjsBody, inertial: Inertial) -> None:
-    """Mass, centre of mass and the inertia tensor as principal moments and axes."""
-    mj_body.explicitinertial = True
-    mj_body.mass = inertial.mass
-    mj_body.ipos = inertial.com
-    if inertial.mass > 0:
-        moments, axes = np.linalg.eigh(inertial.inertia)
-        if np.linalg.det(axes) < 0:
-            axes[:, 0] = -axes[:, 0]
-        mj_body.iquat = SE3.from_rotation(axes).quaternion
-        mj_body.inertia = moments
-    else:
-        mj_body.inertia = np.zeros(3)
-
-
-def _build_fragment(module: ModuleData, visual: bool = True) -> mujoco.MjSpec:
-    spec = _new_spec()
-    bodies: dict[str, mujoco.MjsBody] = {}
-    for body, joint in module_tree(module):
-        if joint is None:
-            mj_body = spec.worldbody.add_body()
-            _set_pose(mj_body, mating(module))
-        else:
-            mj_body = bodies[joint.parent].add_body()
-            _set_pose(mj_body, joint.pose_parent @ joint.pose_child)
-            _add_joint(spec, mj_body, joint)
-        mj_body.name = body.name
-        _set_inertial(mj_body, body.inertial)
-        for i, geom in enumerate(body.geoms):
-            if visual or geom.collision:  # (names keep the module data's geom index)
-                _add_geom(spec, mj_body, geom, f"{body.name}_g{i}")
-        bodies[body.name] = mj_body
-    sites = [(conn.body, conn.name, conn.pose) for conn in module.connectors]
-    if module.tcp is not None:
-        sites.append((module.tcp[0], "tcp", module.tcp[1]))
-    for body_name, name, pose in sites:
-        site = bodies[body_name].add_site()
-        site.name = name
-        _set_pose(site, pose)
-    return spec
-
-
-def module_spec(module: ModuleData, visual: bool = True) -> mujoco.MjSpec:
-    """The fragment spec of one module (cached per module object; returns a copy).
-
-    ``visual=False``: without the visual geoms (and their meshes), for a collision-only model
-    (``CollisionRules.compile``).
-    """
-    cached = _fragment_cache.get((id(module), visual))
-    if cached is None or cached[0] is not module:
-        cached = (module, _build_fragment(module, visual))
-        _fragment_cache[id(module), visual] = cached
-    return cached[1].copy()
 
 
 def assembly_spec(
@@ -210,13 +62,13 @@ def assembly_spec(
         into: A spec to build the robot into (a scene, in radians); default: a new spec.
         visual: False: the modules without their visual geoms (a collision-only model).
     """
-    spec = into if into is not None else _new_spec()
+    spec = into if into is not None else new_spec()
     if into is None:
         spec.modelname = assembly.sequence.replace(",", "-")
     spec.option.timestep = PHYSICS_TIMESTEP
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     mount = spec.worldbody.add_frame()
-    _set_pose(mount, base_pose or SE3.identity())
+    set_pose(mount, base_pose or SE3.identity())
     parent_site = None
     module_bodies: list[list[str]] = []
     for k, module in enumerate(assembly.modules):
@@ -306,10 +158,10 @@ def move_frames(
                 )
             body = site.parent
         old = SE3.from_pos_quat(np.array(body.pos), np.array(body.quat))
-        _set_pose(body, pose)
+        set_pose(body, pose)
         if name == "pick" and obj is not None:
             obj_pose = SE3.from_pos_quat(np.array(obj.pos), np.array(obj.quat))
-            _set_pose(obj, pose @ old.inverse() @ obj_pose)
+            set_pose(obj, pose @ old.inverse() @ obj_pose)
 
 
 def place_in_scene(
