@@ -43,8 +43,13 @@ def test_object_placed_within_10_mm_and_5_deg(case: str, tmp_path: Path) -> None
     place = SE3.from_pos_quat(frames["place"]["position"], frames["place"]["quaternion"])
     # the object starts on the pick pad (the scene was moved to this case's frames)
     assert np.linalg.norm(obj[0, :2] - pick.translation[:2]) < 1e-3
-    err = placement_error(obj[-1], object_target(obj[0], pick, place))
+    # the target: where the object rested when the task began, carried to the place frame
+    # (it settles into its shelf's contact in the first milliseconds, as on the place shelf)
+    rest = int(np.argmax(ref_index >= 0))
+    assert 5e-5 < obj[0, 2] - obj[rest, 2] < 5e-4
+    err = placement_error(obj[-1], object_target(obj[rest], pick, place))
     assert err["position_error_mm"] <= 10.0 and err["angle_error_deg"] <= 5.0
+    assert abs(obj[-1, 2] - object_target(obj[rest], pick, place).translation[2]) < 5e-5
     assert result.metrics["placement"]["position_error_mm"] == pytest.approx(
         err["position_error_mm"]
     )

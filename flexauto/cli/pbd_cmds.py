@@ -14,6 +14,7 @@ from flexauto.demos.demoset import DemoSet, parse_trim
 from flexauto.demos.io import read_frames_json
 from flexauto.errors import DemoError, PbdError
 from flexauto.files import float_in_range, int_in_range
+from flexauto.pbd.events import TaskEvent
 from flexauto.pbd.model import DEFAULT_CANDIDATES, TaskModel
 from flexauto.pbd.trajectory import TaskTrajectory
 
@@ -131,6 +132,11 @@ def _add_reproduce(sub: argparse._SubParsersAction) -> None:
     r.add_argument(
         "--duration", type=float, help="duration [s] (default: mean demonstrated duration)"
     )
+    r.add_argument(
+        "--task-config", type=Path, metavar="TOML",
+        help="task.toml whose [[task.events]] the trajectory honours: the tcp stands at each "
+        "event's pose (in its frame) while the grip changes there",
+    )  # fmt: skip
     r.add_argument("--rerun", type=Path, metavar="FILE.rrd", help="also write a rerun recording")
     r.set_defaults(func=_reproduce)
 
@@ -290,7 +296,8 @@ def _reproduce(args: argparse.Namespace) -> int:
                 f"unknown {unknown}; the model needs exactly {list(model.frame_names)}"
             )
         _check_units(args.frames, poses, model)
-        traj = model.reproduce(poses, samples=args.samples, duration=args.duration)
+        events = _task_events(args.task_config)
+        traj = model.reproduce(poses, samples=args.samples, duration=args.duration, events=events)
         _reproduce_outputs(args, stage, model, traj, plot_trajectory)
     return 0
 
@@ -319,6 +326,16 @@ def _check_units(path: Path, poses: dict, model: TaskModel) -> None:
                 f"positions are in metres and must lie within {MAX_FRAME_DISTANCE:g} m of one "
                 "(millimetres?)"
             )
+
+
+def _task_events(config: Path | None) -> tuple[TaskEvent, ...]:
+    """The ``[[task.events]]`` of ``--task-config`` (none without one)."""
+    if config is None:
+        return ()
+    from flexauto.pbd.events import events_from_task
+    from flexauto.task_toml import read_task_toml
+
+    return events_from_task(read_task_toml(config, PbdError).get("task", {}), str(config))
 
 
 def _reproduce_outputs(

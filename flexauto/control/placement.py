@@ -14,7 +14,8 @@ def object_target(initial_pose: npt.ArrayLike, pick: SE3, place: SE3) -> SE3:
     """The object's target: its initial pose carried from the pick to the place frame.
 
     Args:
-        initial_pose: Object pose at the start ``[x, y, z, qw, qx, qy, qz]``.  # (7,)
+        initial_pose: Object pose where it rests before the pick
+            ``[x, y, z, qw, qx, qy, qz]``.  # (7,)
         pick: Pick frame (world).
         place: Place frame (world).
     """

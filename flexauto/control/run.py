@@ -419,10 +419,17 @@ def _settings(opts: RunOptions, frames: Mapping[str, SE3]) -> dict[str, Any]:
 
 def _add_task_outcome(task: _Task, log: dict[str, np.ndarray], metrics: dict[str, Any]) -> None:
     """The placement error of a pick-and-place into ``metrics``; the task's covariance tube
-    into ``log``, when the trajectory has one."""
+    into ``log``, when the trajectory has one.
+
+    The target is where the object rested when the task began (the first tick of the
+    reference), carried from the pick to the place frame: the scene puts it down touching
+    its shelf and it settles into the contact (0.11 mm for the shipped cube) in the first
+    milliseconds, as it settles on the place shelf at the end; its pose at the very first tick
+    made that depth a placement error of every run."""
     frames, setup, data = task.frames, task.setup, task.data
     if "object_pose" in log and setup.object_name and {"pick", "place"} <= set(frames):
-        target = object_target(log["object_pose"][0], frames["pick"], frames["place"])
+        rest = int(np.argmax(log["ref_index"] >= 0))  # 0 when the reference never began
+        target = object_target(log["object_pose"][rest], frames["pick"], frames["place"])
         metrics["placement"] = placement_error(log["object_pose"][-1], target)
     if "covariance" in data:
         log["task_position"] = np.asarray(data["position"], dtype=float)

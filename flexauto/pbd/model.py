@@ -23,6 +23,7 @@ from flexauto.errors import PbdError
 from flexauto.geometry import SE3, qmatrix
 from flexauto.pbd.context import GRID, FrameContext
 from flexauto.pbd.estimator import CovarianceEstimator
+from flexauto.pbd.events import TaskEvent, honour_events
 from flexauto.pbd.frames import TaskFrame, frames_from_poses
 from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.selection import select_components
@@ -339,6 +340,7 @@ class TaskModel:
         frames: Mapping[str, SE3] | str | Path,
         samples: int = 200,
         duration: float | None = None,
+        events: Sequence[TaskEvent] = (),
     ) -> TaskTrajectory:
         """The task trajectory for new frame poses.
 
@@ -346,6 +348,12 @@ class TaskModel:
             frames: Frame poses (world) by name, or a ``frames.json`` path.
             samples: Time steps ``T``.
             duration: Total duration [s]; default the mean demonstrated duration.
+            events: The task's declared events (``task.toml`` ``[[task.events]]``): the tcp
+                stands at each one's pose while the grip changes there
+                (:func:`flexauto.pbd.events.honour_events`).
+
+        Raises:
+            PbdError: Bad ``samples`` / ``duration``, or events the grip does not show.
         """
         poses = read_frames_json(frames) if isinstance(frames, str | Path) else dict(frames)
         if samples < 2:
@@ -365,7 +373,7 @@ class TaskModel:
         cov = self.tube_scale * (J @ sigma @ np.swapaxes(J, -1, -2))
         extras = {n: mu[:, 7 + i] for i, n in enumerate(self.extra_names)}
         ext_var = {n: sigma[:, 6 + i, 6 + i] for i, n in enumerate(self.extra_names)}
-        return TaskTrajectory(
+        traj = TaskTrajectory(
             t=s * dur,
             position=mu[:, :3],
             quaternion=q,
@@ -374,6 +382,7 @@ class TaskModel:
             extras_variance=ext_var,
             frames_json=frames_to_json({n: poses[n] for n in self.frame_names}),
         )
+        return honour_events(traj, events, poses) if events else traj
 
     def save(self, path: str | Path) -> Path:
         """Write the model as ``.npz`` atomically."""

@@ -23,6 +23,7 @@ from flexauto.demos.demoset import DemoSet
 from flexauto.errors import SceneError
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.sets import ModuleSet
+from flexauto.pbd.events import events_from_task
 from flexauto.pbd.model import TaskModel
 from flexauto.pipeline.learning import learn_scene, learning_notes
 from flexauto.synthesis.closed_loop import ranked_law
@@ -164,7 +165,8 @@ def _learn_and_reproduce(
         say(f"  [{scene}] {line}")
     frames_file = folder / config.get("task", {}).get("frames", "frames.json")
     duration = config.get("task", {}).get("duration")
-    traj = model.reproduce(frames_file, duration=duration)
+    events = events_from_task(config.get("task", {}), str(folder / "task.toml"))
+    traj = model.reproduce(frames_file, duration=duration, events=events)
     traj_path = traj.save(out / "traj.npz")
     plot_trajectory(model, traj, out / "traj.png")
     return demos, model, traj_path
@@ -213,8 +215,9 @@ def _reproduce_new(
     if scene != "pick_place":
         return {}
     duration = config.get("task", {}).get("duration")
+    events = events_from_task(config.get("task", {}))
     return {
-        f"new_{i}": (frames, model.reproduce(frames, duration=duration).save(
+        f"new_{i}": (frames, model.reproduce(frames, duration=duration, events=events).save(
             out / f"new_{i}" / "traj.npz"))
         for i, frames in enumerate(NEW_PICK_PLACE, 1)
     }  # fmt: skip

@@ -43,6 +43,7 @@ from flexauto.errors import ControlError, FlexautoError
 from flexauto.files import json_text
 from flexauto.geometry import SE3, rot_z
 from flexauto.modules.library import ModuleLibrary
+from flexauto.pbd.events import TaskEvent, events_from_task
 from flexauto.pbd.model import TaskModel
 from flexauto.pipeline.learning import learn_scene, learning_notes
 from flexauto.synthesis.closed_loop import ranked_law
@@ -243,9 +244,11 @@ def _job(
     sequence: str,
     folder: Path,
     library: tuple[str, bool] | None = None,
+    events: tuple[TaskEvent, ...] = (),
 ) -> dict[str, Any]:
-    """One context as plain data: its frames and reproduced trajectory (picklable)."""
-    traj = model.reproduce(frames)
+    """One context as plain data: its frames and reproduced trajectory (through the task's
+    ``events``; picklable)."""
+    traj = model.reproduce(frames, events=events)
     arrays: dict[str, Any] = {"t": traj.t, "position": traj.position,
                               "quaternion": traj.quaternion, "covariance": traj.covariance,
                               "frames_json": np.array(traj.frames_json)}  # fmt: skip
@@ -308,8 +311,9 @@ def validate_scene(
     assert setup.folder is not None
     sequence = sequence or DEFAULT_ROBOTS.get(setup.tool, DEFAULT_ROBOTS["pen"])
     _, model = learn_scene(setup.folder / "demos")  # as `flexauto learn` does
+    events = events_from_task(setup.raw.get("task", {}), str(setup.folder / "task.toml"))
     jobs = [
-        _job(i, frames, model, sequence, setup.folder, library)
+        _job(i, frames, model, sequence, setup.folder, library, events)
         for i, frames in enumerate(sample_contexts(setup, contexts, seed))
     ]
     results: list[ContextResult] = []

@@ -13,7 +13,7 @@ import functools
 import json
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -25,6 +25,9 @@ from flexauto.paths import data_dir
 from flexauto.pbd.traj_file import read_traj
 from flexauto.synthesis import scene_cache
 from flexauto.task_toml import read_task_toml as _read_task_toml
+
+if TYPE_CHECKING:
+    from flexauto.pbd.events import TaskEvent
 
 __all__ = ["DEFAULT_WAYPOINTS", "SynthesisTask", "scenes_dir"]
 
@@ -323,7 +326,10 @@ class SynthesisTask:
         demos_dir, frames, key = _reproduction_inputs(root, raw)
         got = None if key is None else scene_cache.load(key)
         if got is None:
-            got = _reproduce_scene(name, demos_dir, frames, task.get("duration"))
+            from flexauto.pbd.events import events_from_task
+
+            got = _reproduce_scene(name, demos_dir, frames, task.get("duration"),
+                                   events_from_task(task, str(root / "task.toml")))  # fmt: skip
             if key is not None:
                 scene_cache.store(key, got)
         learned = "".join(f"; learn's warning: {n}" for n in got.notes)
@@ -387,7 +393,9 @@ def _reproduction_inputs(root: Path, raw: dict[str, Any]) -> tuple[Path, Path, s
     frames = root / str(task.get("frames", "frames.json"))
     try:  # the same inputs and generator code reproduce the same arrays: reuse them
         key: str | None = scene_cache.scene_key(
-            demos_dir, frames, f"samples=200; duration={task.get('duration')!r}"
+            demos_dir,
+            frames,
+            f"samples=200; duration={task.get('duration')!r}; events={task.get('events')!r}",
         )
     except OSError:
         key = None
@@ -409,16 +417,17 @@ def scene_task_cached(name: str, folder: Path | None = None) -> bool:
 
 
 def _reproduce_scene(
-    name: str, demos_dir: Path, frames: Path, duration: Any
+    name: str, demos_dir: Path, frames: Path, duration: Any, events: tuple[TaskEvent, ...] = ()
 ) -> scene_cache.Reproduced:
-    """Learn the scene's TP-GMM and reproduce its trajectory for ``frames`` (200 samples)."""
+    """Learn the scene's TP-GMM and reproduce its trajectory for ``frames`` (200 samples),
+    through the task's ``events``."""
     from flexauto.demos.demoset import DemoSet
     from flexauto.pbd import TaskModel
 
     try:
         demos = DemoSet.from_folder(demos_dir)
         model = TaskModel.fit(demos)  # `flexauto learn`'s estimator and component count
-        traj = model.reproduce(frames, samples=200, duration=duration)
+        traj = model.reproduce(frames, samples=200, duration=duration, events=events)
     except FlexautoError as exc:
         raise SynthesisError(f"scene {name!r}: cannot reproduce its trajectory: {exc}") from exc
     grip = traj.extras.get("grip")

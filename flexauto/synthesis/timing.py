@@ -136,7 +136,10 @@ class _Problem:
         keep = np.concatenate([[True], np.diff(d) > 1e-7])
         self.ss = d[keep]
         self.steps = task.waypoint_indices[keep]
-        self.path = toppra.SplineInterpolator(self.ss, qa[keep], bc_type="clamped")
+        # the gripper's fingers ride along as path coordinates after the arm's (see _fingers)
+        self.fingers, fingers = _fingers(arm, task)
+        cols = qa if fingers is None else np.column_stack([qa, fingers[task.waypoint_indices]])
+        self.path = toppra.SplineInterpolator(self.ss, cols[keep], bc_type="clamped")
         self.length = float(self.ss[-1])
         # Uniform in s: the constraints hold at the grid points only, so the grid must be
         # fine enough for sharp turns of the joint path near its stops (checked afterwards).
@@ -148,6 +151,10 @@ class _Problem:
         self._custom_cache: tuple[dict[float, int], np.ndarray, np.ndarray] | None = None
         self._rnea: dict[bytes, np.ndarray] = {}  # see inv_dyn
 
+    def arm_path(self, s: Any, order: int = 0) -> np.ndarray:
+        """The arm joints' path (or its ``order``-th derivative) at ``s``.  # (..., n)"""
+        return self.path(s, order)[..., : self.arm.n]
+
     def step_at(self, s: np.ndarray) -> np.ndarray:
         """Task step nearest to path positions ``s``."""
         i = np.clip(np.searchsorted(self.ss, s), 1, len(self.ss) - 1)
@@ -158,6 +165,8 @@ class _Problem:
         """Arm joint torques of ``(q, q', q'')`` [N m]; toppra asks for the same three at
         every grid point on every solve (two per margin attempt), so each is computed once
         per path (``pin.rnea`` is a pure function of them: the same values).  # (n,)"""
+        n = self.arm.n  # toppra passes the fingers' coordinates too: they take no torque here
+        q, qd, qdd = q[:n], qd[:n], qdd[:n]
         key = b"".join(np.ascontiguousarray(x, dtype=float).tobytes() for x in (q, qd, qdd))
         tau = self._rnea.get(key)
         if tau is None:
@@ -171,7 +180,7 @@ class _Problem:
         per path (toppra asks for it at the grid points, each solve again).  # (G, n)"""
         if self._custom_cache is None:
             grid = self.grid
-            q_all, qs_all = self.path(grid), self.path(grid, 1)  # (G, n) each
+            q_all, qs_all = self.arm_path(grid), self.arm_path(grid, 1)  # (G, n) each
             base = np.array([self._custom_base(q_all[i], qs_all[i], float(s))
                              for i, s in enumerate(grid)])  # fmt: skip
             self._custom_cache = ({float(s): i for i, s in enumerate(grid)}, base, qs_all)
@@ -191,8 +200,9 @@ class _Problem:
         index, base, qs_all = self._custom_table()
         i = index.get(float(s))
         if i is None:  # not a grid point (toppra asks at grid points only)
-            qs = path(s, 1)
-            c = self._custom_base(path(s), qs, s)
+            n = self.arm.n
+            qs = path(s, 1)[:n]
+            c = self._custom_base(path(s)[:n], qs, s)
         else:
             c, qs = base[i], qs_all[i]
         if self.sd_prev is not None:
@@ -203,6 +213,9 @@ class _Problem:
         """Grid points and ``ṡ`` at them, or None when infeasible."""
         arm = self.arm
         v, a, t = (margin * x for x in enforced_limits(arm, self.velocity))
+        if self.fingers is not None:  # the fingers' own speed and acceleration limits
+            v = np.concatenate([v, margin * VELOCITY_FRACTION * self.fingers[0]])
+            a = np.concatenate([a, margin * self.fingers[1]])
         n = arm.n
         F_lin = np.vstack([np.eye(n), -np.eye(n)])  # constant: built once, not per grid point
         g_lin = np.concatenate([t, t])
@@ -210,7 +223,7 @@ class _Problem:
             toppra.constraint.JointVelocityConstraint(np.column_stack([-v, v])),
             toppra.constraint.JointAccelerationConstraint(np.column_stack([-a, a])),
             toppra.constraint.SecondOrderConstraint(
-                self.inv_dyn, lambda q: F_lin, lambda q: g_lin, n, custom_term=self.custom,
+                self.inv_dyn, lambda q: F_lin, lambda q: g_lin, v.size, custom_term=self.custom,
                 discretization_scheme=toppra.constraint.DiscretizationType.Interpolation,
             ),
         ]  # fmt: skip
@@ -234,7 +247,7 @@ class _Problem:
         s = np.minimum(grid[i] + sd[i] * tau + 0.5 * sdd_seg[i] * tau**2, self.length)
         s_dot = sd[i] + sdd_seg[i] * tau
         s_ddot = sdd_seg[i]
-        p, p1, p2 = self.path(s), self.path(s, 1), self.path(s, 2)
+        p, p1, p2 = self.arm_path(s), self.arm_path(s, 1), self.arm_path(s, 2)
         steps = self.step_at(s)
         # the task's own time at each sample: the time law the run executes
         task_time = np.interp(s, self.ss, self.task.t[self.steps])
@@ -248,6 +261,29 @@ class _Problem:
         tau_all = joint_torques(arm, self.task, q, qd, qdd, steps)
         return {"t": t, "q": q, "qd": qd, "qdd": qdd, "tau": tau_all, "s": s, "step": steps,
                 "task_time": task_time}  # fmt: skip
+
+
+def _fingers(
+    arm: CandidateArm, task: SynthesisTask
+) -> tuple[tuple[np.ndarray, np.ndarray] | None, np.ndarray | None]:
+    """The gripper's fingers as path coordinates: their velocity and acceleration limits
+    ``((g,), (g,))`` and their positions along the task ``(T, g)`` (the gripper law's
+    reference ``lower + grip (upper - lower)``, :class:`~flexauto.control.gripper.GripperLaw`),
+    or ``(None, None)`` for a task without a grip or a tool without fingers.
+
+    A gripper takes time to close and to open. Without its fingers in the problem, a path that
+    stands still while the grip changes (the tcp held at the grasp, as a robot program waits for
+    its gripper) has ``q'(s) = 0`` there and toppra finds it uncontrollable, and a path that
+    barely moves there was passed as fast as its joints allowed: the ranked law's grasp then
+    lasted as long as the reproduction's jitter made it. With them, the scaling moves no faster
+    through a grip change than the fingers can follow."""
+    m = arm.model
+    idx = m.grippers[np.isfinite(m.velocity[m.grippers]) & np.isfinite(m.acceleration[m.grippers])]
+    if task.grip is None or idx.size == 0:  # (fingers without limits would not bound it)
+        return None, None
+    g = np.clip(np.asarray(task.grip, dtype=float), 0.0, 1.0)[:, None]
+    positions = m.lower[idx][None, :] + g * (m.upper[idx] - m.lower[idx])[None, :]
+    return (m.velocity[idx], m.acceleration[idx]), positions
 
 
 def _pad(arm: CandidateArm, x: np.ndarray) -> np.ndarray:
@@ -271,7 +307,7 @@ def task_speeds(arm: CandidateArm, task: SynthesisTask, q_path: np.ndarray) -> n
     """Each arm joint's peak speed along the joint path at the task's own timing (the clamped
     spline through the waypoints over task time) [rad/s, m/s].  # (n,)"""
     prob = _Problem(arm, task, q_path, 0.0)
-    return np.abs(prob.path(prob.grid, 1)).max(axis=0) / VELOCITY_FRACTION
+    return np.abs(prob.arm_path(prob.grid, 1)).max(axis=0) / VELOCITY_FRACTION
 
 
 def _unbounded(prob: _Problem, grid: np.ndarray, sd: np.ndarray, peak: np.ndarray) -> np.ndarray:
@@ -281,7 +317,7 @@ def _unbounded(prob: _Problem, grid: np.ndarray, sd: np.ndarray, peak: np.ndarra
     at_cap = sd >= 0.999 * SD_CAP
     if not at_cap.any():
         return np.zeros(prob.arm.n, dtype=bool)
-    speed = np.abs(prob.path(grid[at_cap], 1)) * sd[at_cap, None]  # (m, n)
+    speed = np.abs(prob.arm_path(grid[at_cap], 1)) * sd[at_cap, None]  # (m, n)
     fast = (speed > VELOCITY_FRACTION * peak[None, :]) & (speed > REST_SPEED)
     return fast.any(axis=0) & ~np.isfinite(prob.velocity)
 
