@@ -13,6 +13,7 @@ __all__ = [
     "ControlError",
     "DemoError",
     "FlexautoError",
+    "FlexautoWarning",
     "ModelError",
     "ModuleError",
     "PbdError",
@@ -23,6 +24,12 @@ __all__ = [
 
 class FlexautoError(Exception):
     """Root of all flexauto errors."""
+
+
+class FlexautoWarning(UserWarning):
+    """Input that is read, but not as written (a field ignored as timor ignores it, a pose
+    re-orthonormalised); the message names the file and what. The CLI prints it as one
+    stderr line ``flexauto CMD: warning: ...``."""
 
 
 class ModuleError(FlexautoError):

@@ -4,13 +4,25 @@ and field (``tests/module_dbs.py``'s generated kit)."""
 
 from __future__ import annotations
 
+import dataclasses
+import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 from module_dbs import primitive_modules, write_db
 
-from flexauto.errors import ModuleError
+from flexauto.cli import main
+from flexauto.errors import FlexautoWarning, ModuleError
+from flexauto.geometry import SE3
+from flexauto.modules.data import Joint
 from flexauto.modules.library import ModuleLibrary
+
+
+def _fields(joint: Joint) -> list[object]:
+    """A joint's fields, poses as matrices (SE3 compares by identity)."""
+    values = [getattr(joint, f.name) for f in dataclasses.fields(joint)]
+    return [v.as_matrix().tolist() if isinstance(v, SE3) else v for v in values]
 
 
 @pytest.mark.parametrize("value", [0, -2.0, float("nan")])
@@ -74,6 +86,33 @@ def test_a_joint_field_timor_would_not_read_is_named(
         ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
 
 
+def test_a_key_timor_ignores_loads_with_one_warning_per_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # timor drops keys it does not know (vendor metadata such as 'description'): the file
+    # loads as timor loads it, the same model as without them, and the keys are named once
+    plain = ModuleLibrary.from_timor_json(write_db(tmp_path / "plain.json", primitive_modules()))
+    mods = primitive_modules()
+    for k, extra in enumerate(("description", "manufacturer", "serial", "note")):
+        mods[1 + k % 3]["joints"][0][extra] = "PB-70 rev. 2"
+    mods[2]["joints"][0]["limits"]["comment"] = "datasheet"
+    db = write_db(tmp_path / "extra.json", mods)
+    with pytest.warns(FlexautoWarning) as seen:
+        lib = ModuleLibrary.from_timor_json(db)
+    assert len(seen) == 1, [str(w.message) for w in seen]
+    assert re.match(
+        rf"{db}: 5 joint fields ignored as timor ignores them: module 'knee' \(Knee joint\), "
+        r"joint 'axis': 'description'; .*; and 2 more$",
+        str(seen[0].message),
+    ), seen[0].message
+    for name in ("knee", "swivel", "slide"):
+        assert _fields(lib[name].joints[0]) == _fields(plain[name].joints[0])
+    argv = ["assemble", "--module-db", str(db), "--sequence", "plinth,knee,nib"]
+    assert main([*argv, "--out", str(tmp_path / "robot")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"flexauto assemble: warning: {db}: 5 joint"), err
+
+
 @pytest.mark.parametrize(
     ("field", "scale", "ok"),
     [("poseChild", 1.02, False), ("poseParent", 0.9, False), ("poseChild", 1 + 3e-7, True)],
@@ -82,7 +121,7 @@ def test_a_joint_pose_that_is_not_rigid_is_refused(
     tmp_path: Path, field: str, scale: float, ok: bool
 ) -> None:
     # a scaled rotation was re-orthonormalised by the models: the tool pose moved silently;
-    # a pose printed with 6 digits (off by ~1e-7) stays accepted
+    # a pose printed with 6 digits (off by ~6e-7) is the rotation it stands for
     mods = primitive_modules()
     joint = mods[1]["joints"][0]
     rotated = [[0.6, -0.8, 0.0, 0.0], [0.8, 0.6, 0.0, 0.0], [0.0, 0.0, 1.0, 0.05], [0, 0, 0, 1]]
@@ -90,11 +129,27 @@ def test_a_joint_pose_that_is_not_rigid_is_refused(
                     for r, row in enumerate(rotated)]  # fmt: skip
     db = write_db(tmp_path / "m.json", mods)
     if ok:
-        assert ModuleLibrary.from_timor_json(db)["knee"].joints[0].pose_child.rotation[0, 0] > 0.6
+        R = ModuleLibrary.from_timor_json(db)["knee"].joints[0].pose_child.rotation
+        np.testing.assert_allclose(R, np.array(rotated)[:3, :3], atol=1e-15)
         return
-    needle = rf"joint 'axis': field '{field}' is no rigid transform \(.*off by .*\); accepted"
-    with pytest.raises(ModuleError, match=needle):
+    needle = rf"joint 'axis': field '{field}' is no rigid transform \(.*off orthonormal by "
+    with pytest.raises(ModuleError, match=needle + r".*; accepted: a rotation orthonormal within "
+                       "0.001"):  # fmt: skip
         ModuleLibrary.from_timor_json(db)
+
+
+def test_a_pose_printed_with_four_digits_loads_re_orthonormalised(tmp_path: Path) -> None:
+    # cos 45 deg as 0.7071 is off orthonormal by ~2e-5: timor loads it; so do we, as the
+    # nearest rotation (MuJoCo and pinocchio then use the same one), with a warning
+    mods = primitive_modules()
+    c = 0.7071
+    mods[1]["joints"][0]["poseChild"] = [[c, -c, 0, 0], [c, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+    db = write_db(tmp_path / "m.json", mods)
+    with pytest.warns(FlexautoWarning, match=r"1 poses re-orthonormalised .*: module 'knee' "
+                      r"\(Knee joint\), joint 'axis': 'poseChild' off by 1.9e-05"):  # fmt: skip
+        R = ModuleLibrary.from_timor_json(db)["knee"].joints[0].pose_child.rotation
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(R[0, 0], np.sqrt(0.5), atol=1e-15)
 
 
 def test_a_connector_pose_whose_last_row_is_not_homogeneous_is_refused(tmp_path: Path) -> None:

@@ -13,10 +13,11 @@ import os
 import pkgutil
 import sys
 import traceback
-from collections.abc import Sequence
-from typing import NoReturn
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
 
-from flexauto.errors import FlexautoError
+from flexauto.errors import FlexautoError, FlexautoWarning
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_BUG", "build_parser", "main"]
 
@@ -78,6 +79,19 @@ def _quiet_stdout() -> None:
         pass
 
 
+def _one_line_warnings(command: str, other: Callable[..., None]) -> Callable[..., None]:
+    """``warnings.showwarning`` that prints a :class:`FlexautoWarning` as one stderr line
+    ``flexauto CMD: warning: ...`` and leaves other warnings to ``other``."""
+
+    def show(message: Warning | str, category: type[Warning], *args: Any, **kw: Any) -> None:
+        if issubclass(category, FlexautoWarning):
+            print(f"{command}: warning: {_one_line(str(message))}", file=sys.stderr)
+        else:
+            other(message, category, *args, **kw)
+
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``flexauto`` console script; returns the exit code.
 
@@ -106,7 +120,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return EXIT_BAD_INPUT
     try:
-        code = args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warnings(command, warnings.showwarning)
+            code = args.func(args)
         sys.stdout.flush()
     except FlexautoError as exc:
         if debug:

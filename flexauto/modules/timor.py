@@ -20,6 +20,7 @@ import hashlib
 import os
 import re
 import tempfile
+import warnings
 import zlib
 from dataclasses import replace
 from pathlib import Path
@@ -27,12 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from flexauto.errors import ModuleError
+from flexauto.errors import FlexautoWarning, ModuleError
 from flexauto.files import float_array, read_json
 from flexauto.geometry import SE3
 from flexauto.modules.data import Body, Connector, Geom, Identity, Inertial, Joint, ModuleData
 from flexauto.modules.plausibility import check_mesh_path, triangle_violation
 from flexauto.modules.timor_fields import (
+    IgnoredField,
+    Reorthonormalised,
     connector_gender,
     connector_size,
     entries,
@@ -319,14 +322,37 @@ def read_timor_json(path: Path) -> list[ModuleData]:
     if not isinstance(entries, list):
         raise ModuleError(f"{path}: expected {{'modules': [...]}}")
     out = []
-    for entry in entries:
-        try:
-            out.append(_module(entry, path))
-        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
-            header = entry.get("header") if isinstance(entry, dict) else None
-            mid = header.get("ID", "?") if isinstance(header, dict) else "?"
-            raise ModuleError(f"{path}: module '{mid}' is malformed: {exc!r}") from None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for entry in entries:
+            try:
+                out.append(_module(entry, path))
+            except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+                header = entry.get("header") if isinstance(entry, dict) else None
+                mid = header.get("ID", "?") if isinstance(header, dict) else "?"
+                raise ModuleError(f"{path}: module '{mid}' is malformed: {exc!r}") from None
+    _warn_per_file(path, caught)
     return _type_ids(out)
+
+
+def _warn_per_file(path: Path, caught: list[warnings.WarningMessage]) -> None:
+    """One :class:`FlexautoWarning` per kind for the file's ignored fields and re-
+    orthonormalised poses (the first few named); other warnings are passed on as they were."""
+    kinds = {
+        IgnoredField: "joint fields ignored as timor ignores them",
+        Reorthonormalised: "poses re-orthonormalised (printed with few digits?)",
+    }
+    for kind, what in kinds.items():
+        items = [str(w.message).removeprefix(f"{path}: ") for w in caught if w.category is kind]
+        if items:
+            more = f"; and {len(items) - 3} more" if len(items) > 3 else ""
+            warnings.warn(
+                FlexautoWarning(f"{path}: {len(items)} {what}: {'; '.join(items[:3])}{more}"),
+                stacklevel=3,
+            )
+    for w in caught:
+        if w.category not in kinds:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
 
 
 def repair_inertia(module: ModuleData) -> tuple[ModuleData, list[str]]:

@@ -11,21 +11,24 @@ compared by :func:`flexauto.modules.data.sizes_fit`).
 from __future__ import annotations
 
 import difflib
+import warnings
 from typing import Any
 
 import numpy as np
 
-from flexauto.errors import ModuleError
+from flexauto.errors import FlexautoWarning, ModuleError
 from flexauto.files import float_array
 from flexauto.geometry import SE3
 
 __all__ = [
-    "connector_gender", "connector_size", "entries", "flag", "geometry_entries", "joint_fields",
-    "length", "number", "pose",
+    "IgnoredField", "Reorthonormalised", "connector_gender", "connector_size", "entries",
+    "flag", "geometry_entries", "joint_fields", "length", "number", "pose",
 ]  # fmt: skip
 
 _GENDERS = {"female": "f", "male": "m", "hermaphroditic": "h"}  # timor's Gender names
-RIGID_TOL = 1e-6  # |R R^T - I| and |det R - 1| of a pose's rotation (6 printed digits: ~1e-6)
+RIGID_TOL = 1e-3  # |R R^T - I|, |det R - 1| a pose may be off (re-orthonormalised) at most
+EXACT_TOL = 1e-6  # ... without a warning (a rotation printed with 6 digits is off by ~1e-7)
+TYPO_MATCH = 0.8  # difflib ratio from which an unknown key is taken for a misspelt field
 _JOINT_OWN = ("ID", "parent", "child", "type", "passive", "limits")  # read by these names only
 _POSITION = {"positionlower": "positionLower", "lower": "positionLower",
              "positionupper": "positionUpper", "upper": "positionUpper"}  # fmt: skip
@@ -41,29 +44,46 @@ _DRIVE = {  # timor's spellings (any case) of a drive field -> its JSON name
 }  # fmt: skip
 
 
+class IgnoredField(FlexautoWarning):
+    """A joint field ignored as timor ignores it (``where: 'key'``; gathered per file)."""
+
+
+class Reorthonormalised(FlexautoWarning):
+    """A pose re-orthonormalised (``where: 'key' off by x``; gathered per file)."""
+
+
 def pose(raw: Any, where: str, key: str = "pose") -> SE3:
-    """A 4x4 homogeneous pose, finite and rigid (within ``RIGID_TOL``).
+    """A 4x4 homogeneous pose, finite and rigid; a rotation off orthonormal by up to
+    ``RIGID_TOL`` (printed with few digits: 0.7071 for cos 45 deg is off by ~2e-5) is
+    re-orthonormalised (the nearest rotation, which both models then use; a
+    :class:`FlexautoWarning` above ``EXACT_TOL``).
 
     Raises:
-        ModuleError: Not 4x4, not finite, a rotation that is not orthonormal with det +1 or
-            a last row other than ``[0, 0, 0, 1]`` (the models would re-orthonormalise it and
-            move whatever it places), naming ``where``, ``key`` and how far off it is.
+        ModuleError: Not 4x4, not finite, a rotation off by more than ``RIGID_TOL`` or with
+            det <= 0, or a last row other than ``[0, 0, 0, 1]``, naming ``where``, ``key``
+            and how far off it is.
     """
     T = np.asarray(raw, dtype=float)
     if T.shape != (4, 4):
         raise ModuleError(f"{where}: {key} must be a 4x4 matrix, got shape {T.shape}")
     T = float_array(T, f"{where}: {key}", ModuleError, shape=(4, 4))
     R = T[:3, :3]
-    off = max(float(np.abs(R @ R.T - np.eye(3)).max()), abs(float(np.linalg.det(R)) - 1.0),
-              float(np.abs(T[3] - (0.0, 0.0, 0.0, 1.0)).max()))  # fmt: skip
-    if off > RIGID_TOL:
+    det = float(np.linalg.det(R))
+    off = max(float(np.abs(R @ R.T - np.eye(3)).max()), abs(det - 1.0))
+    row = float(np.abs(T[3] - (0.0, 0.0, 0.0, 1.0)).max())
+    if off > RIGID_TOL or det <= 0 or row > EXACT_TOL:
         raise ModuleError(
             f"{where}: field '{key}' is no rigid transform (its rotation rows "
-            f"{np.round(R, 6).tolist()}, last row {np.round(T[3], 6).tolist()}: off by "
-            f"{off:.3g}); accepted: an orthonormal rotation with det +1 and the last row "
-            f"[0, 0, 0, 1], within {RIGID_TOL:g}"
+            f"{np.round(R, 6).tolist()} off orthonormal by {off:.3g}, last row "
+            f"{np.round(T[3], 6).tolist()}); accepted: a rotation orthonormal within "
+            f"{RIGID_TOL:g} with det +1 and the last row [0, 0, 0, 1]"
         )
-    return SE3.from_matrix(T)
+    if off > 1e-12:  # the nearest rotation (polar factor), so MuJoCo and pinocchio agree
+        U, _, Vt = np.linalg.svd(R)
+        R = U @ Vt
+        if off > EXACT_TOL:
+            warnings.warn(Reorthonormalised(f"{where}: '{key}' off by {off:.2g}"), stacklevel=2)
+    return SE3(R, T[:3, 3])
 
 
 def joint_fields(j: dict[str, Any], where: str) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -72,15 +92,18 @@ def joint_fields(j: dict[str, Any], where: str) -> tuple[dict[str, Any], dict[st
     As timor's ``Joint.from_json_data`` reads them: a drive field (``gearRatio``,
     ``peakTorque``, ``poseChild``, ...) in the joint or in its ``limits``, in any case or by
     timor's parameter name (``gear_ratio``, ``velocity_limit``, ``joint2child``); a position
-    limit in ``limits`` as ``positionLower`` / ``lower``. A key timor would ignore (a typo
-    such as ``gearRatoi``, whose value would silently not count) and a field given twice
-    (``gearRatio`` beside ``gear_ratio``: timor takes one of them) are refused.
+    limit in ``limits`` as ``positionLower`` / ``lower``. Refused: a key that is probably a
+    misspelt field (``gearRatoi``, whose value would silently not count, as in timor) or a
+    position limit outside ``limits``, and a field given twice (``gearRatio`` beside
+    ``gear_ratio``: timor takes one of them). Any other key (``description``) is ignored as
+    timor ignores it, with a :class:`FlexautoWarning` naming it.
 
     Returns:
         (drive fields, position limits), each by JSON name.
 
     Raises:
-        ModuleError: ``limits`` is no JSON object, a key is unknown or a field repeats.
+        ModuleError: ``limits`` is no JSON object, a key is misspelt or misplaced, or a
+            field repeats.
     """
     lim = j.get("limits", {})
     if not isinstance(lim, dict):
@@ -92,7 +115,11 @@ def joint_fields(j: dict[str, Any], where: str) -> tuple[dict[str, Any], dict[st
     for key, value, prefix in items + [(k, v, "limits.") for k, v in lim.items()]:
         name = _DRIVE.get(str(key).lower()) or (prefix and _POSITION.get(str(key).lower()))
         if not name:
-            raise ModuleError(f"{where}: unknown field '{prefix}{key}'{_hint(key, prefix)}")
+            hint = _hint(key, prefix)
+            if hint:  # a misspelt field, or one in the wrong place: its value would not count
+                raise ModuleError(f"{where}: unknown field '{prefix}{key}'{hint}")
+            warnings.warn(IgnoredField(f"{where}: '{prefix}{key}'"), stacklevel=2)
+            continue
         if name in spelt:
             raise ModuleError(
                 f"{where}: fields '{spelt[name]}' and '{prefix}{key}' both give '{name}' "
@@ -104,13 +131,17 @@ def joint_fields(j: dict[str, Any], where: str) -> tuple[dict[str, Any], dict[st
 
 
 def _hint(key: Any, prefix: str) -> str:
-    """``' (did you mean ...?); accepted: ...'`` for an unknown joint field ``key``."""
+    """``' (did you mean ...?); accepted: ...'`` for an unknown joint field ``key`` that is
+    probably a misspelt field (``TYPO_MATCH``) or a position limit outside ``limits``, else
+    ``''`` (a key timor ignores, such as ``description``)."""
     if not prefix and str(key).lower() in _POSITION:
         return " (a position limit: timor reads it inside 'limits' only)"
     known = sorted(set(_DRIVE.values()) | set(_POSITION.values() if prefix else _JOINT_OWN))
-    near = difflib.get_close_matches(str(key).lower(), [k.lower() for k in known], 1, 0.6)
-    guess = next((k for k in known if near and k.lower() == near[0]), None)
-    return (f" (did you mean '{guess}'?)" if guess else "") + f"; accepted: {', '.join(known)}"
+    spellings = {**_DRIVE, **(_POSITION if prefix else {k.lower(): k for k in _JOINT_OWN})}
+    near = difflib.get_close_matches(str(key).lower(), list(spellings), 1, TYPO_MATCH)
+    if not near:
+        return ""
+    return f" (did you mean '{spellings[near[0]]}'?); accepted: {', '.join(known)}"
 
 
 def length(p: Any, key: str, where: str) -> float:
