@@ -19,6 +19,15 @@ With ``--models`` instead: the scene's task model fitted with and without the in
 reproduced tcp at the grip edges against the event poses and the path to the generating motion
 (``tools/make_scenes.py``), for the shipped frames and 24 new situations (no twin runs).
 
+With ``--anatomy RUN_DIR [RUN_DIR ...]`` instead: the placement error of finished runs
+(``run.json`` + ``log.npz`` of ``flexauto run``) split into its terms, in mm: the reference
+against ``task.toml``'s event at the grasp and the release (the first and last tick the fingers
+squeeze, mean finger force > 15 N), the tracking there (measured tcp against the reference),
+the cube in the tcp frame after the grasp against where it rested (the grasp's miss across the
+fingers stays in the grip; along them the fingers centre it), its motion in the grip until the
+release (tcp frame), the cube at the release and what the opening and the drop added (place
+frame), and the final error against the cube's rest pose and against its first pose.
+
 Run from the repository root: ``python tools/measure_placement.py [--demo DIR] [--no-intercept]
 [--models]`` (about 1-3 min on 2 cores). Placement errors in mm, with the world x / y / z
 components.
@@ -152,14 +161,68 @@ def model_figures(n_new: int = 24) -> None:
               f"({E[:, 2].max():.2f}) mm")  # fmt: skip
 
 
+def _pose(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """4x4 pose of a position and a ``(w, x, y, z)`` quaternion."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(np.asarray(q, dtype=float)[[1, 2, 3, 0]]).as_matrix()
+    T[:3, 3] = p
+    return T
+
+
+def anatomy(run_dir: Path) -> dict[str, np.ndarray]:
+    """The placement error's terms of one pick-and-place run (see the module docstring) [mm]."""
+    d = np.load(run_dir / "log.npz")
+    m = json.loads((run_dir / "run.json").read_text())
+    task = tomllib.loads((ROOT / "scenes" / "pick_place" / "task.toml").read_text())["task"]
+    ev = {e["frame"]: _pose(e["tcp_position"], e["tcp_quaternion"]) for e in task["events"]}
+    fr = {n: _pose(f["position"], f["quaternion"]) for n, f in m["frames"].items()}
+    inv = np.linalg.inv
+    tcp = [_pose(p, q) for p, q in zip(d["tcp_position"], d["tcp_quaternion"], strict=True)]
+    ref = [_pose(p, q) for p, q in zip(d["ref_position"], d["ref_quaternion"], strict=True)]
+    cube = [_pose(o[:3], o[3:]) for o in d["object_pose"]]
+    squeeze = d["tau"][:, d["arm_index"].size :].mean(axis=1) > 15.0
+    kg, kr = int(np.argmax(squeeze)), len(squeeze) - 1 - int(np.argmax(squeeze[::-1]))
+    k0 = int(np.argmax(d["ref_index"] >= 0))  # the cube at rest when the task begins
+    kgs = min(kg + 100, kr)  # 0.2 s after the grasp: the fingers have centred it
+    pick, place = fr["pick"], fr["place"]
+
+    def loc(T: np.ndarray, F: np.ndarray) -> np.ndarray:
+        return 1e3 * (inv(F) @ T)[:3, 3]
+
+    rest_in_tcp = inv(ev["pick"]) @ inv(pick) @ cube[k0]
+    target = place @ inv(pick) @ cube[k0]
+    held_g, held_r = inv(tcp[kgs]) @ cube[kgs], inv(tcp[kr]) @ cube[kr]
+    return {
+        "reference at the grasp - event (pick frame)": loc(ref[kg], pick) - 1e3 * ev["pick"][:3, 3],
+        "tracking at the grasp (pick frame)": loc(tcp[kg], pick) - loc(ref[kg], pick),
+        "cube in the tcp after the grasp - rest (tcp frame)": 1e3 * (held_g - rest_in_tcp)[:3, 3],
+        "cube moved in the grip until the release (tcp frame)": 1e3 * (held_r - held_g)[:3, 3],
+        "reference at the release - event (place frame)": loc(ref[kr], place)
+        - 1e3 * ev["place"][:3, 3],
+        "tracking at the release (place frame)": loc(tcp[kr], place) - loc(ref[kr], place),
+        "cube at the release - target (place frame)": loc(cube[kr], place) - loc(target, place),
+        "opening and drop (place frame)": loc(cube[-1], place) - loc(cube[kr], place),
+        "final - target (place frame)": loc(cube[-1], place) - loc(target, place),
+        "final - first pose carried (place frame)": loc(cube[-1], place)
+        - loc(place @ inv(pick) @ cube[0], place),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--demo", type=Path, help="a flexauto demo output folder")
     parser.add_argument("--no-intercept", action="store_true", help="also the cross table")
     parser.add_argument("--models", action="store_true", help="only the models' grip edges")
+    parser.add_argument("--anatomy", type=Path, nargs="+", help="run folders: the error's terms")
     args = parser.parse_args()
     if args.models:
         model_figures()
+        return
+    if args.anatomy:
+        for run_dir in args.anatomy:
+            print(run_dir)
+            for what, v in anatomy(run_dir).items():
+                print(f"  {what:55s} {np.linalg.norm(v):6.3f}  {np.round(v, 3)}")
         return
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
