@@ -24,133 +24,29 @@ path needs 0.87 (the spike: where the pressing reference reaches its depth and l
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from operator import gt as _gt
-from operator import lt as _lt
-from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from flexauto.assembly.arm import TORQUE_FRACTION
-from flexauto.control.branch_torque import RankedPath, Torque, torque_ratio
-from flexauto.control.clik import Clik, ClikState
+from flexauto.control.branch_torque import RankedPath, torque_ratio
+from flexauto.control.clik import Clik
+from flexauto.control.dry_run import DRY_STEPS, CollisionCheck, DryRun, dry_run
 from flexauto.control.gains import Gains
 from flexauto.control.model import ControlModel
 from flexauto.control.reference import TaskReference
+from flexauto.control.start_plan import BranchRating, StartPlan
 from flexauto.control.startup import StartupMove, collision_free_via
 from flexauto.control.time_law import TimeLaw
 from flexauto.errors import ControlError
 
 __all__ = ["DRY_STEPS", "RANKED_DRIFT", "BranchRating", "StartPlan", "plan_start"]
 
-DRY_STEPS = 20
-"""Fewest dry-run steps across a task: the CLIK stepped 3 times at 10 ms over a 34 ms task
-(timor's geometric-primitive arm, unlimited acceleration) rated a joint at 1.88x its velocity
-limit and the run was re-timed x2.21; stepped at the 2 ms period the dry run says 0.77x and the
-run's reference peaks at 0.34x (it tracks the ranked 34 ms law, 1.4 mm RMS)."""
-
 RANKED_DRIFT = 0.05
 """[rad]: largest joint distance between the dry run from the ranked start and the ranked
 joint path at which the branch is still judged by that path's torques (the IMPROV door best's
 8-joint arm: 0.021 rad, its null space damped by eq. (1))."""
 
-CollisionCheck = Callable[[np.ndarray], bool]  # full-model q (nv,) -> collides?
-
-
-@dataclass(frozen=True)
-class BranchRating:
-    """How one IK branch does along the task.
-
-    Attributes:
-        seed: The seed the start-up IK starts from [rad].  # (n,)
-        q_start: The converged first pose [rad].  # (n,)
-        torque_ratio: Largest ``|τ| / τ_peak`` over the dry run and start-up motion.
-        limited: Whether the dry run hit a position or velocity limit.
-        collides: Whether the collision check vetoed it.
-        sigma_min: Smallest singular value met.
-        distance: Joint-space distance from the rest pose [rad].
-        speed_ratio: Largest ``|q̇_d| / q̇_max`` the unclipped dry run needed.
-        speed_joint: Arm joint (index into the arm joints) where it was needed.
-        via: Waypoints of the collision-free start-up move between rest and ``q_start``
-            (:func:`~flexauto.control.startup.collision_free_via`; empty: the direct move).
-            # each (n,)
-        ranked_torque_ratio: On the ranked branch whose dry run keeps to the ranked joint path
-            (:data:`RANKED_DRIFT`), the largest ``|τ| / τ_peak`` of that path and the start-up
-            motion: the torque it is judged by (``torque_ratio`` stays the dry run's); None
-            on the other branches.
-    """
-
-    seed: np.ndarray
-    q_start: np.ndarray
-    torque_ratio: float
-    limited: bool
-    collides: bool
-    sigma_min: float
-    distance: float
-    speed_ratio: float = 0.0
-    speed_joint: int = 0
-    via: tuple[np.ndarray, ...] = ()
-    ranked_torque_ratio: float | None = None
-
-    @property
-    def judged_torque_ratio(self) -> float:
-        """``ranked_torque_ratio`` where there is one, else the dry run's ``torque_ratio``."""
-        ranked = self.ranked_torque_ratio
-        return self.torque_ratio if ranked is None else ranked
-
-    @property
-    def feasible(self) -> bool:
-        """Within position limits, the enforced torques (``TORQUE_FRACTION`` of the peaks,
-        :attr:`judged_torque_ratio`) and collision-free (speed is fixed by re-timing)."""
-        return (
-            not self.limited and not self.collides
-            and self.judged_torque_ratio <= TORQUE_FRACTION
-        )  # fmt: skip
-
-    def score(self, sigma0: float = 0.02) -> tuple[int, int, int, float, float, float]:
-        """Sort key: feasible first; among infeasible branches those that stay inside the
-        position limits and collision-free (a torque excess is recoverable by re-timing, a
-        clipped joint loses the task); then clear of singularities (``σ_min ≥ sigma0``: the
-        pseudo-inverse never damps), then the dry run's torque ratio (every branch has one),
-        speed ratio and distance."""
-        return (
-            0 if self.feasible else 1,
-            int(self.limited) + int(self.collides),
-            0 if self.sigma_min >= sigma0 else 1,
-            round(self.torque_ratio, 1),  # the dry run's: like for like on every branch
-            round(self.speed_ratio, 1),
-            self.distance,
-        )
-
-
-@dataclass(frozen=True)
-class StartPlan:
-    """The chosen start-up branch and every branch rated.
-
-    Attributes:
-        seed: Seed for the controller's start-up IK.  # (n,)
-        chosen: Rating of the chosen branch.
-        ratings: The branches rated (all distinct branches, or only those near the
-            preferred start when one of them was feasible).
-        branches: Distinct branches the start-up IK found (0: ``len(ratings)``).
-    """
-
-    seed: np.ndarray
-    chosen: BranchRating
-    ratings: tuple[BranchRating, ...]
-    branches: int = 0
-
-    def __post_init__(self) -> None:
-        if not self.branches:
-            object.__setattr__(self, "branches", len(self.ratings))
-
-    def __repr__(self) -> str:
-        c = self.chosen
-        return (
-            f"StartPlan(branches={len(self.ratings)}, torque_ratio={c.torque_ratio:.2f}, "
-            f"feasible={c.feasible}, q_start={np.round(c.q_start, 3)})"
-        )
+_DryRun, _dry_run = DryRun, dry_run  # the dry run's old names here (its tests import them)
 
 
 def _seeds(arm: ControlModel, q_rest: np.ndarray, count: int) -> list[np.ndarray]:
@@ -309,7 +205,7 @@ def _rate(
             q, qd, qdd = p2p(float(t))
             ratio = max(ratio, torque(q, qd, qdd, -1))
     track = None if ranked is None else ranked.track
-    dry = _dry_run(arm, clik, reference, q_start, torque, None if hit else collides, dry_dt,
+    dry = dry_run(arm, clik, reference, q_start, torque, None if hit else collides, dry_dt,
                    ratio, track)  # fmt: skip
     judged = None
     if ranked is not None and dry.drift <= RANKED_DRIFT:
@@ -317,63 +213,3 @@ def _rate(
     distance = float(np.linalg.norm(q_start - q_rest))
     return BranchRating(seed, q_start, dry.ratio, dry.limited, hit or dry.hit, dry.sigma_min,
                         distance, dry.speed, dry.speed_joint, via, judged)  # fmt: skip
-
-
-class _DryRun(NamedTuple):
-    """What the kinematic dry run of one branch needed."""
-
-    ratio: float  # peak torque ratio, the start-up move's included
-    limited: bool  # left the CLIK's position limits
-    hit: bool  # collided on the task path
-    sigma_min: float  # smallest singular value met
-    speed: float  # largest |q̇_d| / q̇_max
-    speed_joint: int  # arm joint where it was needed
-    drift: float = 0.0  # largest joint distance from ``track`` [rad] (0: none given)
-
-
-def _dry_run(
-    arm: ControlModel,
-    clik: Clik,
-    reference: TaskReference,
-    q_start: np.ndarray,
-    torque: Torque,
-    collides: CollisionCheck | None,
-    dry_dt: float,
-    ratio: float,
-    track: np.ndarray | None = None,
-) -> _DryRun:
-    """The CLIK run kinematically along ``reference`` from ``q_start`` every ``dry_dt`` [s]
-    (unguarded; shorter on a task of fewer than :data:`DRY_STEPS` such steps, down to the
-    reference's own period); the torque ratio (from ``ratio`` on) and ``collides`` checked
-    every 5th step; with ``track`` (a joint path at every reference sample, (T, n) [rad]) how
-    far it strays from it."""
-    stride = max(1, min(round(dry_dt / reference.dt), len(reference) // DRY_STEPS))
-    dt = stride * reference.dt
-    limited, hit, smin, speed, speed_joint, drift = False, False, np.inf, 0.0, 0, 0.0
-    # The guarded run clips at the limits minus the CLIK's margin: a branch that needs that
-    # margin loses tracking there, so it counts as limited.
-    (lo, hi), vmax = clik.limits, arm.velocity[arm.arm]
-    lo_f, hi_f = lo.tolist(), hi.tolist()
-    state = ClikState.at_rest(q_start)
-    # the reference of every dry-run step as eq. (1)'s rows (what Clik.step stacks from
-    # reference.sample(k): [p; p̈, ω̇; ṗ, ω; quat]), stacked once
-    ref = reference
-    rows = np.hstack([ref.p, ref.a, ref.wd, ref.v, ref.w, ref.quat])[::stride].tolist()
-    for i, row in enumerate(rows):
-        k = i * stride
-        state = clik.step_row(state.q, state.qd, dt, row, guard=False)
-        if not limited:
-            q_f = state.q.tolist()
-            limited = any(map(_lt, q_f, lo_f)) or any(map(_gt, q_f, hi_f))
-        need = np.abs(state.qd) / vmax
-        worst = need.max()
-        if worst > speed:
-            speed, speed_joint = float(worst), int(np.argmax(need))
-        smin = min(smin, state.sigma_min)
-        if track is not None:
-            drift = max(drift, float(np.abs(state.q - track[k]).max()))
-        if (k // stride) % 5 == 0:
-            ratio = max(ratio, torque(state.q, state.qd, state.qdd, k))
-            if collides is not None and not hit and collides(arm.full_q(state.q)):
-                hit = True
-    return _DryRun(ratio, limited, hit, smin, speed, speed_joint, drift)
