@@ -68,7 +68,8 @@ SEQ = "base,pb145,link350,pb145,link350,pb115,pen"
 
 
 def door_setup() -> tuple[Controller, MujocoPlant]:
-    """The door controller and plant as ``run_task`` builds them (planned start)."""
+    """The door controller and plant as ``run_task`` builds them (planned start; the plant on
+    the world compiled without the modules' visual geoms, as ``run_task``'s)."""
     assembly = Assembly.from_string(SEQ)
     scene = SceneSetup.load("door")
     world = build_world(assembly, scene)
@@ -81,7 +82,7 @@ def door_setup() -> tuple[Controller, MujocoPlant]:
     plan = plan_start(arm, ref, np.zeros(arm.n), Gains(), scene.wrench,
                       CollisionCheck(world, assembly))  # fmt: skip
     ctl = Controller(arm, ref, Gains(), scene.wrench, ik_seed=plan.seed)
-    return ctl, MujocoPlant(world, assembly, PlantOptions())
+    return ctl, MujocoPlant(build_world(assembly, scene, visual=False), assembly, PlantOptions())
 
 
 def busy(n: int) -> float:

@@ -98,6 +98,7 @@ def test_read_is_the_fancy_index_code_bit_for_bit(
     r = fresh._rev_index
     plain[r] = np.rint(plain[r] / quant) * quant
     state = fresh.read()
+    assert (fresh._fast_read is not None) == (path == "exact")  # the shipped twin's closure
     assert type(state) is JointState
     assert state.q.tobytes() == plain.tobytes()
     assert state.qd.tobytes() == fresh.data.qvel[fresh._dadr].tobytes()
@@ -145,6 +146,37 @@ def test_a_one_tree_world_steps_the_same_without_the_island_search() -> None:
     b = Assembly.from_string(SEQ)
     kept = MujocoPlant(build_world(b, SceneSetup.load("pick_place")), b, PlantOptions())
     assert kept.model.ntree == 2 and not kept.model.opt.disableflags & island
+
+
+@pytest.mark.parametrize(("scene", "tool"), [("door", "pen"), ("pick_place", "gripper")])
+def test_the_world_without_visual_geoms_steps_the_same(scene: str, tool: str) -> None:
+    """``run_task``'s plant steps the world compiled without the modules' visual geoms: the
+    states, constraint forces, contacts and observations equal those of the full world bit
+    for bit, through the pen pressing the door and the gripper's fingers on the cube; a list
+    of torques applies as its array does."""
+    a = Assembly.from_string(f"base,pb145,link350,pb145,link350,pb115,{tool}")
+    world, physics = (build_world(a, SceneSetup.load(scene), visual=v) for v in (True, False))
+    assert physics.ngeom < world.ngeom
+    full, bare = MujocoPlant(world, a, PlantOptions()), MujocoPlant(physics, a, PlantOptions())
+    rng = np.random.default_rng(3)
+    tau = np.array([0.0, 40.0, 25.0, 0.0, 8.0, 0.0])  # towards the scene, then pushing
+    contacts = 0
+    for k in range(600):
+        u = tau + rng.normal(0.0, 2.0, 6) if k > 100 else rng.normal(0.0, 5.0, 6)
+        u = np.append(u, -np.ones(len(full._qadr) - 6))  # fingers closing (a pen: its slide)
+        full.apply(u)
+        bare.apply(u.tolist())
+        full.advance()
+        bare.advance()
+        contacts += bare.data.ncon > 0
+        for field in ("qpos", "qvel", "qacc", "qfrc_constraint", "efc_force"):
+            assert np.array_equal(getattr(full.data, field), getattr(bare.data, field)), k
+        assert full.data.ncon == bare.data.ncon
+        s, t = full.read(), bare.read()
+        assert s.t == t.t and s.q.tobytes() == t.q.tobytes() and s.qd.tobytes() == t.qd.tobytes()
+        o, p = full.observe(), bare.observe()
+        assert o.keys() == p.keys() and all(np.array_equal(o[key], p[key]) for key in o)
+    assert contacts > 0 and bare.data.nefc > 0
 
 
 def test_the_loop_steps_untimed_the_same_and_leaves_other_clocks_alone() -> None:

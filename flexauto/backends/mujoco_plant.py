@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import copy
 import ctypes
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field
 
@@ -31,6 +31,7 @@ __all__ = ["ENCODER_RESOLUTION", "MujocoPlant", "PlantOptions", "untimed"]
 ENCODER_RESOLUTION = np.deg2rad(0.001)  # [rad] per tick
 _new_state = tuple.__new__  # a JointState without its Python-level __new__ (twice a tick)
 _divide, _rint, _multiply = np.divide, np.rint, np.multiply
+_ndarray, _F64, _mj_step = np.ndarray, np.dtype(np.float64), mujoco.mj_step
 _NO_ISLANDS = int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
 # a clock that stands still: CPython's PyFloat_GetMin, a C function of no arguments that
 # returns a constant (DBL_MIN) and touches no interpreter state (so it needs no GIL), as
@@ -168,6 +169,12 @@ class MujocoPlant(Plant):
         # views into the MjData buffers (they stay valid: MjData never reallocates them)
         d = self.data
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        # the robot's rows of qpos, qvel and ctrl as views (None: not contiguous, indexed)
+        self._q_rows = d.qpos[self._qsel] if isinstance(self._qsel, slice) else None
+        self._qd_rows = d.qvel[self._dsel] if isinstance(self._dsel, slice) else None
+        self._ctrl_rows = d.ctrl[self._ctrl_sel] if isinstance(self._ctrl_sel, slice) else None
+        self._plain_advance = not (o.delay or o.pulses)  # advance is mj_step alone
+        self._fast_read = self._exact_reader()
         self._tcp_xpos, self._tcp_xmat = d.site_xpos[self._tcp], d.site_xmat[self._tcp]  # (3,) (9,)
         self._pulse = d.xfrc_applied[self._tool_root, :3]  # (3,)
         if self._object >= 0:
@@ -253,20 +260,43 @@ class MujocoPlant(Plant):
         from ``qpos`` exactly: the same values as quantising the revolute rows alone. The
         resolution is divided and multiplied as a row of ``res`` (``_res_row``, the same IEEE
         quotient and product per element as the scalar, without numpy's scalar handling)."""
-        qpos, res_row = self._qpos, self._res_row
-        q = _divide(qpos[self._qsel], res_row)  # (nv,)
+        qpos, res_row, rows, qd_rows = self._qpos, self._res_row, self._q_rows, self._qd_rows
+        q = _divide(qpos[self._qsel] if rows is None else rows, res_row)  # (nv,)
         _rint(q, q)
         _multiply(q, res_row, q)
         for row, adr in self._exact_rows:
             q[row] = qpos[adr]
-        qd = self._qvel[self._dsel].copy()
+        qd = self._qvel[self._dsel].copy() if qd_rows is None else qd_rows.copy()
         if noise_qd > 0:
             qd += self._rng.normal(0.0, noise_qd, qd.shape)
-        return _new_state(JointState, (float(self.data.time), q, qd))
+        return _new_state(JointState, (self.data.time, q, qd))  # (MjData.time: a float)
+
+    def _exact_reader(self) -> Callable[[], JointState] | None:
+        """:meth:`_quantized` without velocity noise (what :meth:`read` is for the shipped
+        twin: quantised, no noise, no delay) as a closure over the robot's rows of ``qpos`` and
+        ``qvel`` (views), the same operations on the same operands; None where the options add
+        noise or delay or the rows are not contiguous."""
+        q_rows, qd_rows = self._q_rows, self._qd_rows
+        if not self._exact_quantized or q_rows is None or qd_rows is None:
+            return None
+        qpos, res_row, exact, data = self._qpos, self._res_row, self._exact_rows, self.data
+
+        def read() -> JointState:
+            q = _divide(q_rows, res_row)  # (nv,)
+            _rint(q, q)
+            _multiply(q, res_row, q)
+            for row, adr in exact:
+                q[row] = qpos[adr]
+            return _new_state(JointState, (data.time, q, qd_rows.copy()))
+
+        return read
 
     def read(self) -> JointState:
         """Measured joint state (one period old when ``delay = 1``)."""
-        if self._exact_quantized:  # (the shipped twin: no noise, no delay)
+        fast = self._fast_read
+        if fast is not None:  # (the shipped twin)
+            return fast()
+        if self._exact_quantized:
             return self._quantized(0.0)
         return self._last if self.options.delay else self._measure()
 
@@ -281,8 +311,13 @@ class MujocoPlant(Plant):
 
     def apply(self, tau: npt.ArrayLike) -> None:
         """Set actuator controls from model-order torques (clipped by MuJoCo's ctrlrange)."""
-        tau = np.asarray(tau, dtype=float)
-        self._ctrl[self._ctrl_sel] = tau[self._act_sel]
+        if tau.__class__ is not _ndarray or tau.dtype is not _F64:  # (asarray costs more)
+            tau = np.asarray(tau, dtype=float)
+        rows = self._ctrl_rows
+        if rows is None:
+            self._ctrl[self._ctrl_sel] = tau[self._act_sel]
+        else:
+            rows[...] = tau[self._act_sel]
 
     def running(self) -> AbstractContextManager[None]:
         """The control loop's context: MuJoCo's stage timers stopped (:func:`untimed`)."""
@@ -290,6 +325,9 @@ class MujocoPlant(Plant):
 
     def advance(self) -> None:
         """Hold the controls for one control period of physics steps."""
+        if self._plain_advance:  # (the shipped twin: no delay, no pulses)
+            _mj_step(self.model, self.data, self.substeps)
+            return
         if self.options.delay:
             self._last = self._measure()
         if self.options.pulses:  # (without pulses the applied force stays zero)
@@ -299,7 +337,7 @@ class MujocoPlant(Plant):
                 for pulse in self.options.pulses:
                     force = force + pulse.force_at(t_task)
             self._pulse[:] = force
-        mujoco.mj_step(self.model, self.data, self.substeps)  # one call, the same C loop
+        _mj_step(self.model, self.data, self.substeps)  # one call, the same C loop
 
     def external_force(self) -> np.ndarray:
         """The pulse force applied now [N], world axes.  # (3,)"""

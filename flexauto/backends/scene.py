@@ -156,16 +156,23 @@ class SceneSetup:
 
 
 def build_world(
-    assembly: Assembly, scene: SceneSetup, frames: dict[str, SE3] | None = None
+    assembly: Assembly,
+    scene: SceneSetup,
+    frames: dict[str, SE3] | None = None,
+    visual: bool = True,
 ) -> mujoco.MjModel:
     """Compile the robot placed in ``scene``, moved to ``frames`` (default: the scene's).
 
     Frame poses replace top-level body poses (world axes); the object follows ``pick``.
+    ``visual=False``: without the modules' visual geoms, which take no part in the physics
+    (the bodies' inertias are explicit): the same states step for step, cheaper steps (the
+    headless twin's plant).
 
     Raises:
         BackendError: A frame matches no body or site of the scene.
     """
-    return compile_spec(world_spec(assembly, scene, frames), world_name(assembly, scene))
+    spec = world_spec(assembly, scene, frames, visual=visual)
+    return compile_spec(spec, world_name(assembly, scene))
 
 
 def world_spec(

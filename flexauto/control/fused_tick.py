@@ -90,10 +90,10 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     g, square = clik.gains, int(ctl.arm.n <= 6)  # J is (6, n): a null space when n > 6
     lwork = svd_work(6, ctl.arm.n)  # the general path's LAPACK call, arguments positional
     kv, kw, kp, ko, sigma0, lambda2 = g.kv, g.kw, g.kp, g.ko, g.dls_sigma, g.dls_lambda**2
-    limits, guards = _bounds(ctl)
     k_v, dt, h = ctl.tracker._k_v, ctl.dt, 0.5 * ctl.dt  # h: the ZOH shift (torque held)
-    c = 0.5 * h * h
-    b = np.empty(6)  # ν − J̇ q̇_d, written in place each tick (an operand only)
+    c, bounds = 0.5 * h * h, _bounds(ctl)  # (n bounds' tuples: one zip item per joint)
+    b, s2_buf, ws_buf, vw_buf, pinv_buf, qdd_buf = _operands(ctl.arm.n)
+    multiply, divide = np.multiply, np.divide
 
     def step(
         q_f: list[float], qd_f: list[float], row: Sequence[float], q0: list[float], qd0: list[float]
@@ -121,17 +121,17 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
         smin = s.tolist()[-1]
         # q̈_d = J⁺ (ν − J̇ q̇_d), J⁺ = V diag(σ / (σ² + λ²)) Uᵀ (λ² = 0 above σ_0: σ² + 0 is σ²)
         if smin >= sigma0:
-            w_s = s / (s * s)
+            w_s = divide(s, multiply(s, s, s2_buf), ws_buf)
         else:
             w_s = s / (s * s + (1.0 - (smin / sigma0) ** 2) * lambda2)
-        if square:
-            qdd = (Vt.T * w_s).dot(U.T).dot(b).tolist()
+        if square:  # (V diag(w_s)) Uᵀ b
+            qdd = multiply(Vt.T, w_s, vw_buf).dot(U.T, pinv_buf).dot(b, qdd_buf).tolist()
         else:  # a redundant arm: with eq. (1)'s null-space damping
             qdd = _null_space_damped(J, b, U, Vt, w_s, qd0, g.kappa)
         out: _Step = ([], [], smin, [], [], [], [], [], [])
         q1, qd1, _, q_d, qd_d, qdd_d, r, qd_a, qdd_a = out
-        for x0, v, a, v_lo, v_hi, q_lo, q_hi, xm, vm, lo, hi, gv_lo, gv_hi in zip(  # noqa: B905
-            q0, qd0, qdd, *limits, q_f, qd_f, *guards
+        for x0, v, a, xm, vm, (v_lo, v_hi, q_lo, q_hi, lo, hi, gv_lo, gv_hi) in zip(  # noqa: B905
+            q0, qd0, qdd, q_f, qd_f, bounds
         ):
             u = v + dt * a
             y1 = x0 + dt * u
@@ -158,6 +158,15 @@ def _reference_step(ctl: Controller) -> Callable[..., _Step | None]:
     return step
 
 
+def _operands(n: int) -> tuple[np.ndarray, ...]:
+    """The tick's buffers, written in place each tick: ``ν − J̇ q̇_d`` (6,), and the
+    ``J⁺ b`` products of an arm of ``n <= 6`` joints (the same ufuncs and BLAS calls on the
+    same operands as with new arrays: only the allocations go), with k = n singular values:
+    σ² (k,), σ / σ² (k,), ``V diag(σ / σ²)`` (n, k), that times Uᵀ (n, 6) and ``J⁺ b`` (n,)."""
+    k = min(n, 6)
+    return tuple(np.empty(shape) for shape in (6, k, k, (n, k), (n, 6), n))
+
+
 def _null_space_damped(
     J: np.ndarray, b: np.ndarray, U: np.ndarray, Vt: np.ndarray, w_s: np.ndarray,
     qd0: list[float], kappa: float,
@@ -169,14 +178,16 @@ def _null_space_damped(
     return (Jinv.dot(b) - kappa * (vq - Jinv.dot(J.dot(vq)))).tolist()
 
 
-def _bounds(ctl: Controller) -> tuple[tuple[list[float], ...], tuple[list[float], ...]]:
-    """The CLIK's speed and position limits and the guards on the measured position and speed
-    (arm joints; the others' are ±inf) as (lower, upper) pairs of n floats: ``lo <= x <= hi``
-    exactly where clip leaves ``x`` as it is (and a guard does not trip)."""
+def _bounds(ctl: Controller) -> list[tuple[float, ...]]:
+    """Per arm joint its CLIK speed and position limits and its guards on the measured position
+    and speed (the others' are ±inf), as (lower, upper) pairs of floats: ``lo <= x <= hi``
+    exactly where clip leaves ``x`` as it is (and a guard does not trip). One tuple per joint
+    (``v_lo, v_hi, q_lo, q_hi, x_lo, x_hi, v̇_lo, v̇_hi``): a joint loop zips one item instead
+    of an iterator per bound."""
     clik, n = ctl.clik, ctl.arm.n
     g_lo, g_hi, g_v = (limits[:n] for limits in ctl._guard_limits_f)
     limits = ([-v for v in clik._vmax_f], clik._vmax_f, clik._lo_f, clik._hi_f)
-    return limits, (g_lo, g_hi, [-v for v in g_v], g_v)
+    return list(zip(*limits, g_lo, g_hi, [-v for v in g_v], g_v, strict=False))  # (n each)
 
 
 def _with_torque(ctl: Controller, reference: Callable[..., _Step | None]) -> FusedTick:
@@ -230,7 +241,7 @@ def fused_move_tick(ctl: Controller) -> FusedMove | None:
     from flexauto.control.controller import PHASES, Command
 
     torque, n, k_v = _torque(ctl), ctl.arm.n, ctl.tracker._k_v
-    _, guards = _bounds(ctl)
+    guards = [bounds[4:] for bounds in _bounds(ctl)]  # each joint's 4 guard bounds
     asarray, array, new, p2p = np.asarray, np.array, tuple.__new__, PHASES.index("p2p")
     ndarray, f64 = np.ndarray, np.dtype(np.float64)
 
@@ -249,7 +260,7 @@ def fused_move_tick(ctl: Controller) -> FusedMove | None:
         r: list[float] = []
         qd_a: list[float] = []
         qdd_a: list[float] = []
-        for x0, dx, xm, vm, lo, hi, gv_lo, gv_hi in zip(q0, delta, q_f, qd_f, *guards):  # noqa: B905 (n: q0)
+        for x0, dx, xm, vm, (lo, hi, gv_lo, gv_hi) in zip(q0, delta, q_f, qd_f, guards):  # noqa: B905 (n: q0)
             if not (lo <= xm <= hi and gv_lo <= vm <= gv_hi):
                 return None  # a guard trips (or NaN): the general path
             xs = x0 + h * dx  # the move's reference (StartupMove.__call__'s products)
@@ -285,13 +296,14 @@ def _torque(
     jac_at = six_by_nv(pin.computeFrameJacobian, nv)  # (6, nv) also when nv = 1
     tanh, array, m = np.tanh, np.array, ctl.arm.model
     d_ne, d_jac = tr.ne._data, tr._data
-    gain, limit = tr._K_f, tr._limit_f
     viscous, coulomb, smooth = tr.ne._viscous_f, tr.ne._coulomb_f, tr.ne.smoothing
+    joint = list(zip(viscous, coulomb, tr._K_f, tr._limit_f, strict=False))  # n: per joint
     tail = [0.0] * (nv - n)  # tool entries of the torque
     # the operands of the products, written in place each tick (q̈_a's tool entries stay 0,
     # the Jacobian's configuration keeps the tool's nominal entries)
     qd_buf, th_buf, qdd_buf, q_jac = np.empty(nv), np.empty(nv), np.zeros(nv), tr._qn.copy()
     divide = np.divide
+    smooth_row = np.full(nv, smooth)  # (nv,) the scale per row: the same IEEE quotients
 
     def torque(
         q: np.ndarray, qd: np.ndarray, q_f: list[float], r: list[float], qd_a: list[float],
@@ -302,14 +314,14 @@ def _torque(
         C = coriolis(m, d_ne, q, qd)
         grav = gravity(m, d_ne, q).tolist()
         qd_buf[:] = qd_a
-        th = tanh(divide(qd_buf, smooth, th_buf), th_buf).tolist()  # (out positional: cheaper)
+        th = tanh(divide(qd_buf, smooth_row, th_buf), th_buf).tolist()  # (out positional: cheaper)
         qdd_buf[:n] = qdd_a
         mq, cq = M.dot(qdd_buf).tolist(), C.dot(qd_buf).tolist()
         tau: list[float] = []
         saturated = False
         if wrench is None:
-            for t, ct, gj, vi, va, co, tj, kj, rj, lim in zip(  # noqa: B905 (n: r)
-                mq, cq, grav, viscous, qd_a, coulomb, th, gain, r, limit
+            for t, ct, gj, va, tj, rj, (vi, co, kj, lim) in zip(  # noqa: B905 (n: r)
+                mq, cq, grav, qd_a, th, r, joint
             ):
                 t = t + ct + gj + (vi * va + co * tj) + kj * rj
                 u = lim if t > lim else -lim if t < -lim else t  # clip at ±lim
@@ -319,8 +331,8 @@ def _torque(
             q_jac[:n] = q_f[:n]
             J = jac_at(m, d_jac, q_jac, fid, lwa)
             jw = J[:, :n].T.dot(wrench).tolist()  # (numpy: a contiguous copy, then BLAS)
-            for t, ct, gj, vi, va, co, tj, kj, rj, wj, lim in zip(  # noqa: B905 (n: r)
-                mq, cq, grav, viscous, qd_a, coulomb, th, gain, r, jw, limit
+            for t, ct, gj, va, tj, rj, wj, (vi, co, kj, lim) in zip(  # noqa: B905 (n: r)
+                mq, cq, grav, qd_a, th, r, jw, joint
             ):
                 t = t + ct + gj + (vi * va + co * tj) + kj * rj + wj
                 u = lim if t > lim else -lim if t < -lim else t

@@ -88,7 +88,7 @@ class RunOptions:
             joint path that synthesis verified for this task) [rad].
         plant_factory: ``(world, assembly, plant_options, q0) -> Plant`` (default
             :class:`MujocoPlant`): another backend (the CAN twin) runs the same controller
-            and task code.
+            and task code. Its world is compiled without the modules' visual geoms.
     """
 
     gains: Gains = field(default_factory=Gains)
@@ -134,7 +134,7 @@ def run_task(
                      ik_seed=schedule.start.seed,
                      startup_via=schedule.start.chosen.via)  # fmt: skip
     factory = opts.plant_factory or MujocoPlant
-    plant = factory(task.world, assembly, opts.plant, task.arm.full_q(task.q_rest))
+    plant = factory(task.physics, assembly, opts.plant, task.arm.full_q(task.q_rest))
     setup_s = time.perf_counter() - wall0
     try:
         log, loop, error = run_loop(plant, ctl, schedule.reference, opts.settle, opts.max_time)
@@ -190,6 +190,7 @@ class _Task:
     data: Mapping[str, Any]  # the trajectory's arrays
     frames: dict[str, SE3]  # the task frames the scene was moved to
     world: mujoco.MjModel
+    physics: mujoco.MjModel  # the world without the modules' visual geoms: the plant's
     t: np.ndarray  # (T,) the trajectory's times [s]
     position: np.ndarray  # (T, 3) positions [m], the pressing offset into the surface in
     signals: dict[str, Any]  # "grip", "contact": (T,) each
@@ -230,6 +231,9 @@ def _set_up(
         dict(opts.frames) if opts.frames is not None else (trajectory_frames(data) or setup.frames)
     )
     world = build_world(assembly, setup, frames)
+    # the plant steps the world without its visual geoms: the same states bit for bit (they
+    # take no part in the physics), ~1.7 us less per door control period (4 MuJoCo steps)
+    physics = build_world(assembly, setup, frames, visual=False)
     dt = opts.plant.control_period
     position, signals, force, contact = _pressing(assembly, setup, world, data, opts)
     if "covariance" in data:  # the task model's tube, re-timed with the task: the path bar
@@ -246,8 +250,8 @@ def _set_up(
     bodies = setup.raw.get("scene", {}).get("collision_bodies")
     exclude = (setup.object_name,) if setup.object_name else ()
     collides = CollisionCheck(world, assembly, bodies, exclude)
-    task = _Task(setup, data, frames, world, t, position, signals, force, contact, arm, q_rest,
-                 wrench, collides, dt)  # fmt: skip
+    task = _Task(setup, data, frames, world, physics, t, position, signals, force, contact, arm,
+                 q_rest, wrench, collides, dt)  # fmt: skip
     return task, law, task.reference(law)
 
 
@@ -326,7 +330,7 @@ def _calibrated(
     press.update(target_n=task.force, touches=bool(np.max(contact.weight, initial=0.0) >= 0.999))
     if not opts.calibrate_press:
         return schedule, press
-    extra, held = press_correction(task.world, assembly, task.arm, opts.gains,
+    extra, held = press_correction(task.physics, assembly, task.arm, opts.gains,
                                    schedule.reference, contact.depth, task.force, wrench,
                                    schedule.start.chosen.q_start)  # fmt: skip
     press.update(correction_mm=extra * 1e3, held_force_n=held)
