@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import can
@@ -345,6 +347,26 @@ def test_discover_names_node_ids_the_twins_sequence_has_no_node_for(
     assert main(["discover", "--config", str(cfg), "--sequence", DOOR, "--json"]) == 0
     # (flexauto run of SHORT on this config still runs: it reads only its layout's first
     # 7 ids; test_module_dbs runs a 7-node arm so)
+
+
+def test_the_twin_says_which_node_ids_it_does_not_serve() -> None:
+    # it served nodes 1..7 and said nothing of 8..10, which a master's discover then waited for
+    cfg = REPO / "configs" / "can_twin.toml"
+    cmd = [sys.executable, "-c", "from flexauto.cli import main; raise SystemExit(main())",
+           "twin", "--config", str(cfg), "--sequence", SHORT, "--channel", "hfix"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        lines = [proc.stdout.readline()]  # printed once it is serving, the note right after
+    finally:
+        proc.terminate()  # the twin ends cleanly on SIGTERM ('twin stopped')
+        proc.wait(10)
+    lines += proc.stdout.read().splitlines()  # (communicate would skip what readline buffered)
+    assert "twin serving 7 nodes [1, 2, 3, 4, 5, 6, 7]" in lines[0], lines
+    assert (
+        f"twin: node_ids 8, 9, 10 of {cfg} have no node in '{SHORT}' (7 CAN nodes): flexauto "
+        "run takes the first 7 ids; flexauto discover reads all 10 and fails" in lines[1]
+    ), lines
 
 
 def test_a_node_that_does_not_answer_is_one_line(

@@ -149,10 +149,27 @@ def _twin(args: argparse.Namespace) -> int:
             "SIGINT/SIGTERM stops",
             flush=True,
         )
+        _say_unserved(config, twin)
         while not stop.wait(0.2):
             pass
     print("twin stopped", flush=True)
     return 0
+
+
+def _say_unserved(config: Any, twin: Any) -> None:
+    """The ids of ``node_ids`` the twin has no node for: a master that reads them all
+    (``discover``) waits for them in vain, ``run`` takes only the first ones."""
+    from flexauto.backends.can.factory import unserved_ids
+
+    spare = unserved_ids(config, twin.nodes)
+    if spare:
+        served = len(config.node_ids) - len(spare)
+        print(
+            f"twin: node_ids {', '.join(map(str, spare))} of {config.source} have no node in "
+            f"{twin.plant.assembly.sequence!r} ({served} CAN nodes): flexauto run takes the "
+            f"first {served} ids; flexauto discover reads all {len(config.node_ids)} and fails",
+            flush=True,
+        )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
