@@ -49,7 +49,9 @@ SINGULAR_FLOOR = 0.5 * Gains().dls_sigma
 def controller_sigma(arm: CandidateArm, q: np.ndarray) -> np.ndarray:
     """The smallest singular value of the tcp Jacobian the CLIK inverts at each full
     configuration ``q`` (N, nq): world-aligned, the arm's columns, the angular rows projected
-    normal to the tool axis where an arm of fewer than 6 joints leaves it free. # (N,)"""
+    normal to the tool axis where an arm of fewer than 6 joints leaves it free (the tool joints
+    as given: the CLIK's own model has the pen extended, the ranked path pressed 10 mm, which
+    moves ``σ_min`` by less than 1e-4 on the door paths). # (N,)"""
     r = arm.robot
     model, data = r.model, r.data()
     free = arm.n < 6  # the CLIK's default (Clik(free_tool_axis=None))
