@@ -10,7 +10,6 @@ use. It is a plain picklable value, so worker processes receive it once.
 from __future__ import annotations
 
 import functools
-import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -19,11 +18,20 @@ import numpy as np
 import numpy.typing as npt
 
 from flexauto.errors import FlexautoError, SynthesisError
-from flexauto.files import unit_quaternions
 from flexauto.geometry import SE3, qmatrix
 from flexauto.paths import data_dir
 from flexauto.pbd.traj_file import read_traj
 from flexauto.synthesis import scene_cache
+from flexauto.synthesis.task_fields import (
+    checked_trajectory,
+    config_base_pose,
+    config_scene_file,
+    config_vector,
+    dof_and_samples,
+    frames_from_json,
+    grip_and_wrench_active,
+    sample_and_waypoint_indices,
+)
 from flexauto.task_toml import read_task_toml as _read_task_toml
 
 if TYPE_CHECKING:
@@ -34,144 +42,9 @@ __all__ = ["DEFAULT_WAYPOINTS", "SynthesisTask", "scenes_dir"]
 DEFAULT_WAYPOINTS = 100  # joint-path waypoints along the task (toppra wants about 100)
 
 
-def _frames(text: str, where: str) -> dict[str, SE3]:
-    """The ``frames.json`` content stored in a ``traj.npz`` (``frames_json``)."""
-    try:
-        raw = json.loads(text)
-        frames = raw.get("frames", raw)
-        return {
-            str(n): SE3.from_pos_quat(f["position"], f["quaternion"]) for n, f in frames.items()
-        }
-    except (json.JSONDecodeError, AttributeError, KeyError, TypeError, ValueError) as exc:
-        raise SynthesisError(f"{where}: frames_json is malformed ({exc!r})") from None
-
-
 def scenes_dir() -> Path:
     """The shipped ``scenes/`` folder of the repository."""
     return data_dir("scenes")
-
-
-def _vec(raw: dict[str, Any], key: str, n: int, where: str, default: Any = None) -> np.ndarray:
-    val = raw.get(key, default)
-    try:
-        arr = np.asarray(val, dtype=float).reshape(n)
-    except (TypeError, ValueError):
-        raise SynthesisError(f"{where}: {key} = {val!r} must be {n} numbers") from None
-    if not np.all(np.isfinite(arr)):
-        raise SynthesisError(f"{where}: {key} = {val!r} must be finite")
-    return arr
-
-
-def _checked_trajectory(
-    t: npt.ArrayLike, position: npt.ArrayLike, quaternion: npt.ArrayLike, where: str
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Time [s] (T,), tcp position [m] (T, 3) and unit quaternion (T, 4), checked.
-
-    Raises:
-        SynthesisError: Shapes disagree, fewer than 2 steps, a non-finite value, or a
-            quaternion of norm < 0.5.
-    """
-    t = np.asarray(t, dtype=float).reshape(-1)
-    pos = np.asarray(position, dtype=float)
-    quat = np.asarray(quaternion, dtype=float)
-    T = t.size
-    if T < 2 or pos.shape != (T, 3) or quat.shape != (T, 4):
-        raise SynthesisError(
-            f"{where}: trajectory needs t (T,), position (T, 3), quaternion (T, 4) with "
-            f"T >= 2; got {t.shape}, {pos.shape}, {quat.shape}"
-        )
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
-        raise SynthesisError(f"{where}: trajectory contains NaN or infinite values")
-    norms = np.linalg.norm(quat, axis=1)
-    if np.any(norms < 0.5):
-        k = int(np.argmin(norms))
-        raise SynthesisError(f"{where}: quaternion at step {k} has norm {norms[k]:.3g}")
-    return t, pos, quat / norms[:, None]
-
-
-def _dof_and_samples(task: dict[str, Any], where: str) -> tuple[int, int]:
-    """``task.required_dof`` (1..6, default 6) and ``task.samples`` (>= 2, default 20).
-
-    Raises:
-        SynthesisError: Either is not an integer in its range.
-    """
-    dof = task.get("required_dof", 6)
-    if not isinstance(dof, int) or isinstance(dof, bool) or not 1 <= dof <= 6:
-        raise SynthesisError(f"{where}: task.required_dof = {dof!r} must be an integer 1..6")
-    samples = task.get("samples", 20)
-    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 2:
-        raise SynthesisError(f"{where}: task.samples = {samples!r} must be an integer >= 2")
-    return dof, samples
-
-
-def _grip_and_wrench_active(
-    task: dict[str, Any], grip: npt.ArrayLike | None, T: int, where: str
-) -> tuple[np.ndarray | None, np.ndarray]:
-    """The gripper command (T,) or None, and where the task wrench acts (T,) bool.
-
-    Raises:
-        SynthesisError: ``grip`` has another length than the trajectory, or
-            ``task.wrench_while`` is not ``'grip'`` or needs a grip array that is missing.
-    """
-    g = None if grip is None else np.asarray(grip, dtype=float).reshape(-1)
-    if g is not None and g.size != T:
-        raise SynthesisError(f"{where}: grip has {g.size} steps, the trajectory {T}")
-    active = np.ones(T, dtype=bool)
-    wrench_while = task.get("wrench_while")
-    if wrench_while is not None:
-        if wrench_while != "grip":
-            raise SynthesisError(f"{where}: task.wrench_while = {wrench_while!r}; only 'grip'")
-        if g is None:
-            raise SynthesisError(
-                f"{where}: task.wrench_while = 'grip' but the trajectory has no grip array"
-            )
-        active = g > 0.5
-    return g, active
-
-
-def _base_pose(robot: dict[str, Any], where: str) -> SE3:
-    """The robot base pose (world) from ``robot.base_position`` [m] and ``base_quaternion``.
-
-    Raises:
-        SynthesisError: Either entry is malformed.
-    """
-    return SE3.from_pos_quat(
-        _vec(robot, "base_position", 3, f"{where}: robot", [0.0, 0.0, 0.0]),
-        unit_quaternions(
-            _vec(robot, "base_quaternion", 4, f"{where}: robot", [1.0, 0.0, 0.0, 0.0]),
-            f"{where}: robot.base_quaternion",
-            SynthesisError,
-        ),
-    )
-
-
-def _scene_file(scene: dict[str, Any], root: Path | None, where: str) -> Path | None:
-    """The scene MJCF of ``scene.mjcf`` (relative to ``root``); without one the folder's
-    ``scene.xml`` where there is one (as ``run`` reads the scene folder), else None.
-
-    Raises:
-        SynthesisError: The file does not exist.
-    """
-    if "mjcf" not in scene:
-        default = None if root is None else root / "scene.xml"
-        return default if default is not None and default.is_file() else None
-    scene_xml = Path(scene["mjcf"])
-    if not scene_xml.is_absolute() and root is not None:
-        scene_xml = root / scene_xml
-    if not scene_xml.is_file():
-        raise SynthesisError(f"{where}: scene.mjcf = {scene['mjcf']!r}: no file {scene_xml}")
-    return scene_xml
-
-
-def _sample_and_waypoint_indices(
-    T: int, samples: int, waypoints: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Evenly spread step indices: the samples (S,) and the waypoints with them (W,)."""
-    s_idx = np.unique(np.round(np.linspace(0, T - 1, min(samples, T))).astype(int))
-    w_idx = np.unique(
-        np.concatenate([np.round(np.linspace(0, T - 1, min(waypoints, T))).astype(int), s_idx])
-    )
-    return s_idx, w_idx
 
 
 @dataclass(frozen=True, eq=False)
@@ -246,16 +119,16 @@ class SynthesisTask:
             SynthesisError: A missing or malformed entry, naming it and ``source``.
         """
         where = source or "task configuration"
-        t, pos, quat = _checked_trajectory(t, position, quaternion, where)
+        t, pos, quat = checked_trajectory(t, position, quaternion, where)
         T = t.size
         task = config.get("task", {})
         robot = config.get("robot", {})
         scene = config.get("scene", {})
-        dof, samples = _dof_and_samples(task, where)
-        wrench = _vec(task, "wrench", 6, f"{where}: task", [0.0] * 6)
-        g, active = _grip_and_wrench_active(task, grip, T, where)
-        base = _base_pose(robot, where)
-        scene_xml = _scene_file(scene, root, where)
+        dof, samples = dof_and_samples(task, where)
+        wrench = config_vector(task, "wrench", 6, f"{where}: task", [0.0] * 6)
+        g, active = grip_and_wrench_active(task, grip, T, where)
+        base = config_base_pose(robot, where)
+        scene_xml = config_scene_file(scene, root, where)
         if scene_xml is not None:
             from flexauto.backends.scene import check_object_mass  # loads MuJoCo: only here
 
@@ -263,7 +136,7 @@ class SynthesisTask:
         bodies = scene.get("collision_bodies", [])
         if not isinstance(bodies, list) or not all(isinstance(b, str) for b in bodies):
             raise SynthesisError(f"{where}: scene.collision_bodies = {bodies!r} must be names")
-        s_idx, w_idx = _sample_and_waypoint_indices(T, samples, waypoints)
+        s_idx, w_idx = sample_and_waypoint_indices(T, samples, waypoints)
         return cls(
             name=str(task.get("name", "task")),
             t=t,
@@ -299,7 +172,7 @@ class SynthesisTask:
             grip=data.get("grip"), root=root, source=f"{traj} + {config or 'defaults'}",
         )  # fmt: skip
         if "frames_json" in data:
-            task = replace(task, frames=_frames(str(data["frames_json"]), str(traj)))
+            task = replace(task, frames=frames_from_json(str(data["frames_json"]), str(traj)))
         return task
 
     @classmethod
