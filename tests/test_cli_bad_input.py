@@ -689,3 +689,18 @@ def test_import_demos_out_checked_first_and_kept(
     argv = ["import-demos", str(rec), "--layout", str(layout), "--out"]
     assert "is a file" in refused([*argv, str(ws / "a_file")], ws, capsys)
     refused([*argv, str(ws / "out")], ws / "out", capsys)
+
+
+@pytest.mark.parametrize("command", ["check", "synthesize"])
+def test_an_unknown_collision_body_names_the_task_toml(
+    ws: Path, robot: Path, command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the message named scene.xml ('scene.collision_bodies of .../scene.xml: ...'), not the
+    # task.toml whose [scene] collision_bodies lists the body
+    path = _task_toml(ws, lambda s: s.replace('collision_bodies = ["door", "door_stand"]',
+                                              'collision_bodies = ["dor"]'))  # fmt: skip
+    argv = [command, "--task", str(TRAJ), "--task-config", str(path)]
+    argv += ["--robot", str(robot)] if command == "check" else ["--out", str(ws / "out"), "--quiet"]
+    line = refused(argv, ws / "out", capsys)
+    assert f"{path}: [scene] collision_bodies (scene {path.parent / 'scene.xml'}): " in line, line
+    assert "scene collision body 'dor' is not a body" in line, line

@@ -476,5 +476,5 @@ def test_rest_cut_names_a_collision_body_missing_from_the_scene(
     """The rest-collision scene refuses an unknown collision body as the collision stage's
     scene model does: the name and the scene file."""
     paper = ModuleSet.load("lwa4p_paper", library, ee="pen")
-    with pytest.raises(SynthesisError, match=r"scene\.collision_bodies of .*door.*'nope'"):
+    with pytest.raises(SynthesisError, match=r"\[scene\] collision_bodies \(scene .*door.*'nope'"):
         PrunedSearch(paper, replace(door, collision_bodies=("nope",)), rest=True)

@@ -32,7 +32,21 @@ from flexauto.geometry import SE3
 from flexauto.synthesis.candidate import Candidate, StageOutcome
 from flexauto.synthesis.task import SynthesisTask
 
-__all__ = ["TOUCH_TOLERANCE", "CollisionStage", "SceneModel", "dense_path", "find_collision"]
+__all__ = [
+    "TOUCH_TOLERANCE",
+    "CollisionStage",
+    "SceneModel",
+    "collision_bodies_error",
+    "dense_path",
+    "find_collision",
+]
+
+
+def collision_bodies_error(source: str, scene_xml: Path | None, exc: Exception) -> str:
+    """The message for a ``[scene] collision_bodies`` entry that is no body of the scene:
+    it names the task (``source``: its task.toml) where the entry is, and the scene."""
+    where = f"{source}: " if source else ""
+    return f"{where}[scene] collision_bodies (scene {scene_xml}): {exc}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,14 +69,15 @@ class SceneModel:
     def build(
         cls, assembly: Assembly, scene_xml: Path | None, base_pose: SE3,
         collision_bodies: tuple[str, ...] = (), frames: dict[str, SE3] | None = None,
-        collision_only: bool = False,
+        collision_only: bool = False, source: str = "",
     ) -> SceneModel:  # fmt: skip
         """Compile ``assembly`` into ``scene_xml`` (or an empty world) at ``base_pose``, the
         scene's bodies moved to the task ``frames``.
 
         ``collision_only``: the collision-only model instead (no visual geoms, only the
         pairs the rules count: :meth:`CollisionRules.compile`): the same verdicts, cheaper
-        checks; not for dynamics.
+        checks; not for dynamics. ``source``: where ``collision_bodies`` came from (the
+        task's ``SynthesisTask.source``, naming its task.toml), for the message.
 
         Raises:
             SynthesisError: A collision body is not in the scene.
@@ -82,7 +97,7 @@ class SceneModel:
                 model = compile_spec(spec, what)
                 rules = CollisionRules.build(model, assembly, collision_bodies)
         except BackendError as exc:
-            raise SynthesisError(f"scene.collision_bodies of {scene_xml}: {exc}") from None
+            raise SynthesisError(collision_bodies_error(source, scene_xml, exc)) from None
         names = [info.name for info in assembly.joints]
         jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
         return cls(
@@ -168,6 +183,7 @@ def _scene(cand: Candidate, task: SynthesisTask, library: object) -> _Built:
     sm = SceneModel.build(
         assembly, task.scene_xml, task.base_pose, task.collision_bodies, task.frames,
         collision_only=True,  # the same verdicts, cheaper to compile and to check
+        source=task.source,
     )  # fmt: skip
     _last[:] = [_Built((cand.sequence, task, library), assembly, sm, mujoco.MjData(sm.model))]
     return _last[0]

@@ -36,6 +36,7 @@ from flexauto.backends.collision import TOUCH_TOLERANCE, scene_body_mask
 from flexauto.errors import BackendError, SynthesisError
 from flexauto.geometry import SE3
 from flexauto.modules.data import ModuleData
+from flexauto.synthesis.collision import collision_bodies_error
 from flexauto.synthesis.rest_model import PARK, RestModule, add_copies, give_mass, scene_spec
 from flexauto.synthesis.task import SynthesisTask
 
@@ -93,7 +94,7 @@ class RestScene:
         try:
             self._scene = scene_body_mask(m, robot, task.collision_bodies, ())
         except BackendError as exc:  # as SceneModel.build says it
-            raise SynthesisError(f"scene.collision_bodies of {task.scene_xml}: {exc}") from None
+            raise SynthesisError(collision_bodies_error(task.source, task.scene_xml, exc)) from None
         colliding = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         gb = m.geom_bodyid
         self._geoms = {  # per copy: its collision geoms
