@@ -2,8 +2,8 @@
 
 The order, bottom to top (each layer may import only layers below it, and itself)::
 
-    errors, geometry, paths, files,         plain values and file readers; they import only
-    task_toml, _lazy                        each other
+    errors, geometry, paths, values,        plain values and file readers; they import only
+    files, task_toml, _lazy                 each other
     modules                                 module data and libraries
     assembly                                assemblies, MJCF / pinocchio / URDF models, arm model
     demos                                   demonstration files
@@ -42,7 +42,7 @@ import flexauto
 ROOT = Path(flexauto.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("errors", "geometry", "paths", "files", "task_toml", "_lazy"),
+    ("errors", "geometry", "paths", "values", "files", "task_toml", "_lazy"),
     ("modules",),
     ("assembly",),
     ("demos",),
