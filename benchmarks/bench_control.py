@@ -320,6 +320,7 @@ def main() -> None:
           f"tick, other {n} runs: p99 / median {fr:.2f}x (per run "
           f"{' '.join(f'{f[0]:.2f}' for f in fixed)}): the host's share | {load}")  # fmt: skip
     print_spikes(spikes, load)
+    print_p99_by_size(float(np.median(cmed)), load)
     rep = tick_replay(max(args.runs, 3))
     print(f"controller tick p99 / median, the same {max(args.runs, 3)} times replayed tracking "
           f"ticks (median {rep['median_us']:.1f} us, MuJoCo steps between): each replay "
@@ -454,6 +455,38 @@ def print_spikes(runs: list[tuple], load: str) -> None:
             parts.append(f"{name} {sum(r.size for r in rows)} ticks, median {med:.1f} us, "
                          f"p99 / median {ratio:.2f}x")  # fmt: skip
     print(f"controller tick branches, thread CPU: {'; '.join(parts)} | {load}")
+
+
+def print_p99_by_size(tick: float, load: str, ticks: int = 4000) -> None:
+    """Whether the tail tracks the duration: the fixed pure-Python workload at 0.5x, 0.75x,
+    1x, 1.5x and 2x the tick's thread-CPU median ``tick`` [s], each size timed (wall, as the
+    tick's p99) after 4 MuJoCo steps of the door model, the sizes taking turns ``ticks``
+    times. A host event of a fixed rate (a 250 Hz kernel timer) hits a fraction of the
+    pieces that grows with their duration (1 % at 40 us for 250 Hz): their p99 / median
+    then falls as the work gets shorter."""
+    _, plant = door_setup()
+    m, d = plant.model, mujoco.MjData(plant.model)
+    mujoco.mj_forward(m, d)
+    factors = (0.5, 0.75, 1.0, 1.5, 2.0)
+    sizes = [busy_size(f * tick) for f in factors]
+    times = np.empty((len(sizes), ticks))
+    clock = time.perf_counter
+    with plant.running():
+        for i in range(ticks):
+            for j, n in enumerate(sizes):
+                mujoco.mj_step(m, d, plant.substeps)
+                c0 = clock()
+                busy(n)
+                times[j, i] = clock() - c0
+    parts = []
+    for f, t in zip(factors, times, strict=True):
+        med = float(np.median(t))
+        parts.append(f"{f:g}x: median {med * 1e6:.1f} us, p99 / median "
+                     f"{np.percentile(t, 99) / med:.2f}x, {100 * np.mean(t > 2 * med):.2f} % "
+                     f"over 2x")  # fmt: skip
+    print(f"p99 / median of the fixed workload by its size (x the tick's thread-CPU median "
+          f"{tick * 1e6:.1f} us; wall, after MuJoCo steps): {'; '.join(parts)} "
+          f"| {load}")  # fmt: skip
 
 
 def print_run_task(runs: list[dict[str, float]], bench_rtf: float, load: str) -> None:
