@@ -117,6 +117,8 @@ def test_drives_entries_give_identity_and_line(tmp_path: Path, kit: ModuleSet) -
         ("21 = { vendor_id = 3 }", "accepted: a profile TOML path"),
         # a misspelt profile path: was 'drive profile ... does not exist', naming no config
         ('21 = "profiles/powerbal.toml"', "[drives] 21 ("),
+        # a file that is no TOML: was '/etc/passwd: not valid TOML: ...', naming no config
+        ('21 = "/etc/passwd"', "drive profile /etc/passwd is no TOML file (Expected '='"),
     ],
 )
 def test_bad_drives_entries_are_refused_naming_the_line(
@@ -538,3 +540,23 @@ def test_the_lock_step_twin_on_another_interface_names_the_config(
     assert main(["discover", "--config", str(path), "--dry-run", "--sequence", KIT]) == 2
     err = capsys.readouterr().err
     assert f"error: CAN config {path}: interface = 'virtal': the lock-step" in err, err
+
+
+def test_an_unknown_module_of_the_declared_sequence_names_the_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # was '/work/main/modules_xml: unknown module 'lnk350'; known: ...', naming no config
+    from flexauto.cli import main
+
+    text = (CONFIGS / "lwa4p_powerball.toml").read_text()
+    bad = text.replace('sequence = "base,pb145,link350,', 'sequence = "base,pb145,lnk350,')
+    assert bad != text
+    (tmp_path / "profiles").symlink_to(CONFIGS / "profiles")  # its paths are relative
+    path = tmp_path / "lwa4p.toml"
+    path.write_text(bad)
+    door = "base,pb145,link350,pb145,link350,pb115,pen"
+    assert main(["discover", "--config", str(path), "--sequence", door, "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"CAN config {path}: [assembly] sequence = 'base,pb145,lnk350," in err, err
+    assert "unknown module 'lnk350'; known: base, gripper, link350" in err, err

@@ -24,6 +24,7 @@ identity (0 where unknown), so the twin of a config is the bus the config descri
 from __future__ import annotations
 
 import re
+import tomllib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -155,6 +156,13 @@ def parse_drives(raw: object, path: Path, text: str) -> tuple[DriveEntry, ...]:
                 f"{where}: [drives] {module} ({line}): drive profile {profile} does not exist "
                 "(a path relative to the config file)"
             )
+        try:  # read in full later (load_profiles); here only whether it is a TOML file
+            tomllib.loads(Path(profile).read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
+            raise BackendError(
+                f"{where}: [drives] {module} ({line}): drive profile {profile} is no TOML "
+                f"file ({exc}); accepted: a drive profile TOML (configs/profiles/*.toml)"
+            ) from None
         out.append(DriveEntry(str(module), profile, ids[0], ids[1], line))
     return tuple(out)
 

@@ -28,7 +28,7 @@ from flexauto.backends.can.od import NodeIdentity
 from flexauto.backends.can.plant import CanPlant
 from flexauto.backends.can.profile import load_profiles
 from flexauto.backends.can.twin import CanTwin
-from flexauto.errors import BackendError
+from flexauto.errors import BackendError, ModuleError
 from flexauto.modules.library import ModuleLibrary
 
 if TYPE_CHECKING:
@@ -399,8 +399,8 @@ def discover_bus(
                     f"CAN config {config.source}: [assembly] sequence (or --plan) is needed to "
                     "place the modules on the drives and the modules without a CAN node"
                 )
+            placed = _declared_modules(declared, lib, config, plan)
             idents = discover_drives(network, config.node_ids, config.sdo_timeout)
-            placed = [lib[name] for name in declared.split(",")]
             modules = modules_from_drives(idents, placed, expected_identities(placed, config))
         else:
             idents = discover(network, config.node_ids, config.sdo_timeout)
@@ -412,6 +412,27 @@ def discover_bus(
         if twin is not None:
             twin.close()
     return assembly, idents, modules
+
+
+def _declared_modules(
+    declared: str, lib: ModuleLibrary, config: CanConfig, plan: str
+) -> list[ModuleData]:
+    """The modules of the declared sequence, a module the library lacks named with where
+    the sequence came from (the config's ``[assembly] sequence``, else ``--plan``, else the
+    twin's ``--sequence``, already read).
+
+    Raises:
+        ModuleError: Naming the config file and key (or ``--plan``) and the module.
+    """
+    try:
+        return [lib[name] for name in declared.split(",")]
+    except ModuleError as exc:
+        where = (
+            f"CAN config {config.source}: [assembly] sequence = {config.sequence!r}"
+            if config.sequence
+            else f"--plan {plan!r}"
+        )
+        raise ModuleError(f"{where}: {exc}") from None
 
 
 def can_plant_factory(
