@@ -153,9 +153,13 @@ def closed_loop(
         while True:
             s = plant.read()
             n_gc = collections[0]
-            c0, u0 = time.perf_counter(), time.thread_time()
+            # the wall span holds the step alone (thread_time is a ~0.5-0.7 us syscall here,
+            # perf_counter a vDSO read): each clock read outside the other's span
+            u0 = time.thread_time()
+            c0 = time.perf_counter()
             cmd = ctl.step(s.q, s.qd)
-            c1, u1 = time.perf_counter(), time.thread_time()
+            c1 = time.perf_counter()
+            u1 = time.thread_time()
             if law is not None:
                 c2 = time.perf_counter()
                 law.step(np.array(s.q), np.array(s.qd))
@@ -232,7 +236,8 @@ class Floor:
         m, fid, cols, lwa = self.m, self.fid, self.cols, pin.LOCAL_WORLD_ALIGNED
         d1, d2, d3, qc, vc = self.d1, self.d2, self.d3, self.qc, self.vc
         qc[self.idx], vc[self.idx] = q_d, qd_d
-        t0, u0 = time.perf_counter(), time.thread_time()
+        u0 = time.thread_time()  # (a syscall: outside the wall span, as for the tick)
+        t0 = time.perf_counter()
         pin.forwardKinematics(m, d1, qc, vc, self.zero)
         pin.computeJointJacobians(m, d1)
         pin.updateFramePlacement(m, d1, fid)
@@ -243,7 +248,8 @@ class Floor:
         pin.computeCoriolisMatrix(m, d2, q, qd)
         pin.computeGeneralizedGravity(m, d2, q)
         pin.computeFrameJacobian(m, d3, q, fid, lwa)
-        return time.perf_counter() - t0, time.thread_time() - u0
+        t1 = time.perf_counter()
+        return t1 - t0, time.thread_time() - u0
 
 
 def main() -> None:
