@@ -125,7 +125,7 @@ def test_a_long_hold_does_not_creep_down_the_grip(held: dict[str, np.ndarray]) -
     hold = (t >= 0.5) & (t < 10.5)
     assert np.all(held["fingers"][hold] > 0.002)  # closed on the cube, not past it
     # with MuJoCo's default soft contact pads the cube slid 19 mm in these 10 s down the grip
-    # (along tcp z); with the stiff pads 0.08 mm
+    # (along tcp z); with the stiff pads (solref 4 ms, session 6) 0.08 mm
     drift = cube[hold] - cube[hold][0]
     assert np.abs(drift).max() < 0.3e-3, np.abs(drift).max(axis=0)
 
@@ -160,7 +160,7 @@ def test_the_shipped_finger_pads_reach_the_model() -> None:
     names = sorted(model.geom(g).name for g in pads)
     assert len(names) == 2 and all("finger" in n for n in names), names
     for g in pads:
-        np.testing.assert_allclose(model.geom_solref[g], [0.004, 1.0])
+        np.testing.assert_allclose(model.geom_solref[g], [0.001, 1.0])
         np.testing.assert_allclose(model.geom_solimp[g], [0.999, 0.9999, 0.001, 0.5, 2.0])
     # the cube (priority 0) keeps MuJoCo's default contact: the pads' parameters are used
     assert model.geom_priority[model.geom("object").id] == 0

@@ -27,11 +27,14 @@ the pose the cube had at the first tick): the tcp at the grasp and the release 1
 0.004 / 0.003 mm off the events (tracking only), placed 0.61 -> 0.16 mm (0.11 mm against the
 cube's rest pose, :mod:`flexauto.control.run`), task 5.82 -> 5.55 s;
 ``flexauto validate --scene pick_place --contexts 12 --seed 7`` on that robot: placement median
-0.35 -> 0.13 mm, worst 1.24 -> 0.33 mm (0.074 / 0.31 mm against the rest pose). What is left is the cube creeping about 0.1-0.2 mm in the
-finger pads during the transport (MuJoCo's soft friction). The window :data:`LOW` / :data:`HIGH`:
-with 0.01 / 0.99 the learned grip's long tails started the hold while the reproduction still
-descended 11 mm above the grasp (placed 0.15 mm, but the task 6.14 s); between 0.05 and 0.95 the
-hold covers where the model itself stands within 1.5 mm of the event.
+0.35 -> 0.13 mm, worst 1.24 -> 0.33 mm (0.074 / 0.31 mm against the rest pose). What was left
+then was the cube giving 0.1-0.2 mm in the finger pads during the transport (their 4 ms
+contact; with 1 ms, ``modules_xml/gripper.xml``, placed 0.017 mm).
+
+The window :data:`LOW` / :data:`HIGH`: with 0.01 / 0.99 the learned grip's long tails started
+the hold while the reproduction still descended 11 mm above the grasp (placed 0.15 mm, but the
+task 6.14 s); between 0.05 and 0.95 the hold covers where the model itself stands within
+1.5 mm of the event.
 """
 
 from __future__ import annotations
