@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from flexauto.assembly.arm import ArmModel
 from flexauto.assembly.assembly import Assembly
 from flexauto.assembly.ik import POSITION_TOL, ROTATION_TOL, PoseIK, SeedTable, fk_batch
-from flexauto.assembly.seed_turns import TurnedTable, _turn
+from flexauto.assembly.seed_turns import LOOK, TurnedTable, _turn
 from flexauto.geometry import SE3, rot_x, rot_z
 from flexauto.modules.library import ModuleLibrary
 
@@ -74,32 +74,51 @@ def test_one_targets_features_equal_the_batch_ones(turned) -> None:
         np.testing.assert_allclose(tt._feat, feat[k], atol=1e-12)
 
 
-@pytest.mark.parametrize("k", [1, 5])
+def _fits(ik: PoseIK, q: np.ndarray, d0: float, dn: float) -> bool:
+    """Whether sample ``q`` (n,) turned by ``d0`` / ``dn`` can have both joints in range."""
+    ok = []
+    for x, d, lo, hi in (
+        (q[0], d0, ik.lower[0], ik.upper[0]),
+        (q[-1], dn, ik.lower[-1], ik.upper[-1]),
+    ):
+        y = x + (d + np.pi) % (2 * np.pi) - np.pi
+        ok.append(any(lo <= y + m * 2 * np.pi <= hi for m in (-1, 0, 1)))
+    return all(ok)
+
+
+@pytest.mark.parametrize("k", [1, 5, 16])
 def test_starts_are_the_nearest_canonical_samples_turned_onto_the_target(turned, k) -> None:
-    """The starts are the k samples of canonical features nearest the target's (brute force),
-    each turned into the target's family (same features); where no joint was clipped the
-    start's own tcp pose is as far from the target as the canonical forms (the pen lies on
-    the last axis: exact)."""
+    """The starts are the nearest samples by canonical features (brute force), each turned
+    into the target's family (same features): first the nearest whose turned joints fit their
+    ranges among the LOOK nearest, then the others nearest first; the first start of k is the
+    one start of k = 1. Where no joint was clipped the start's own tcp pose is as far from the
+    target as the canonical forms (the pen lies on the last axis: exact)."""
     ik, table, tt = turned
-    feat, _, _ = tt.features(_poses(ik.arm, table.q))
+    feat, phis, psis = tt.features(_poses(ik.arm, table.q))
     rng = np.random.default_rng(2)
-    checked = 0
-    for q in rng.uniform(ik.lower, ik.upper, size=(20, ik.n)):
+    checked = gaps = 0
+    for q in rng.uniform(ik.lower, ik.upper, size=(40, ik.n)):
         target = ik.tcp(q)
         starts = table.nearest_turned(target, k)
-        f_t, _, _ = tt.features(target.as_matrix()[None])
+        np.testing.assert_array_equal(starts[0], table.nearest_turned(target, 1)[0])
+        f_t, phi, psi = tt.features(target.as_matrix()[None])
         d = np.linalg.norm(feat - f_t, axis=1)
-        want = np.argsort(d)[:k]
+        near = list(np.argsort(d)[: max(k, LOOK)])
+        fits = [_fits(ik, table.q[j], phi[0] - phis[j], psis[j] - psi[0]) for j in near]
+        first = next((r for r in range(LOOK) if fits[r]), 0)
+        gaps += first > 0
+        want = [near[first], *(j for r, j in enumerate(near) if r != first)][:k]
         f_s, _, _ = tt.features(_poses(ik.arm, starts))
         np.testing.assert_allclose(f_s, feat[want], atol=1e-9)
         inside = np.all((starts >= ik.lower) & (starts <= ik.upper), axis=1)
+        assert inside[0] == fits[first]
         for start, dist in zip(starts[inside], d[want][inside], strict=True):
             M = ik.tcp(start)
             pose = np.hstack([M.translation, 0.3 * M.rotation.ravel()])
             goal = np.hstack([target.translation, 0.3 * target.rotation.ravel()])
             assert np.linalg.norm(pose - goal) == pytest.approx(dist, abs=1e-9)
             checked += 1
-    assert checked >= 15 * k
+    assert checked >= 30 * k and gaps >= 1  # (some nearest samples do land in a gap)
 
 
 def test_turned_starts_solve_more_first_tries_than_plain_ones(turned) -> None:
@@ -125,7 +144,7 @@ def test_tool_axis_table_turns_too(arm: ArmModel) -> None:
     """With a free tool axis the features hold the tcp z axis; the turned starts solve."""
     ik = PoseIK(arm, free_axis=True, max_iter=80)
     table, tt = _turned_table(ik, 1024)
-    assert tt.features(_poses(arm, table.q[:3]))[0].shape == (3, 6)
+    assert tt.features(_poses(arm, table.q[:3]))[0].shape == (3, 5)  # r, z, the z axis
     rng = np.random.default_rng(6)
     for q in rng.uniform(ik.lower, ik.upper, size=(20, ik.n)):
         target = ik.tcp(q)

@@ -6,25 +6,27 @@ axis: ``M(q₁ + a) = B Rz(a) B⁻¹ M(q₁)`` (``B``: the joint's placement). T
 (revolute, the tcp downstream of it) by ``b`` turns the tcp about the last axis:
 ``M(q_n + b) = M(q_n) F⁻¹ Rz(b) F`` (``F``: the tcp in the last joint's frame). So each table
 sample stands for a two-parameter family of reachable poses, and the table can be searched
-up to both turns: every pose is brought to a canonical form, the last joint turned until the
-world z axis lies in the x-z plane of that joint's frame (its angle ``ψ``), then the pose
-turned about the first axis until the tcp lies in the x-z plane of the first joint's frame
-(its azimuth ``φ``). A target's nearest canonical sample, with ``q₁ += φ_target - φ_sample``
-and ``q_n += ψ_sample - ψ_target``, reaches the pose of the sample turned onto the target. In
-the seed metric (position [m], rotation entries times
+up to both turns: every pose is brought to a canonical form, the last joint turned until
+the first joint's axis lies in the x-z plane of the last joint's frame (its angle ``ψ``),
+then the pose turned about the first axis until the tcp lies in the x-z plane of the first
+joint's frame (its azimuth ``φ``). A target's nearest canonical sample, with
+``q₁ += φ_target - φ_sample`` and ``q_n += ψ_sample - ψ_target``, reaches the pose of the
+sample turned onto the target. In the seed metric (position [m], rotation entries times
 :data:`~flexauto.assembly.ik_residual.ROT_WEIGHT`; the rotation entries taken in the last
-joint's frame, which keeps Frobenius distances) that pose is as far from the target as the
-two canonical forms are from each other when the tcp lies on the last joint's axis (the
-first turn is a rigid motion of both; the second moves an off-axis tcp by ``ΔR t``, ``t``
-the tcp's offset from the axis: on the first IMPROV arm, 33 mm off the axis, a few mm).
+joint's frame, which keeps Frobenius distances) that pose is as far from the target as the two
+canonical forms are from each other when the tcp lies on the last joint's axis (the first turn
+is a rigid motion of both; the second moves an off-axis tcp by ``ΔR t``, ``t`` the tcp's
+offset from the axis: on the first IMPROV arm, 33 mm off the axis, a few mm).
 A table of N samples of a 6-joint arm then spaces its starts like a plain table of N samples
-of a 4-dimensional space: on the IMPROV arms (16,384 samples, 200 targets of
-``benchmarks/bench_ik.py``) the nearest start succeeded on 185 / 176 targets instead of
-152 / 146, and a target took a median of 3 / 4 LM trials instead of 5 / 6 (mean 4.7 / 6.9
-instead of 9.7 / 10.7, restarts included).
+of a 4-dimensional space.
 
-A turned joint is put back into its range by a full turn where that fits; where it does not
-(the gap of a ±170° joint) :meth:`~flexauto.assembly.ik.PoseIK.solve` clips the start.
+A turned joint is put back into its range by a full turn where that fits. Where it does not
+(the gap of a ±170° joint) the start would be clipped into the range, and from such starts the
+first IMPROV arm's LM failed 8 times in 11 (the second's 6 in 13): the first start is the
+nearest sample whose turned joints fit (:data:`LOOK`). On the IMPROV arms (16,384 samples,
+the 200 targets of ``benchmarks/bench_ik.py``) the first start then succeeds on 192 / 181
+targets instead of the plain nearest sample's 152 / 146, and a target takes a median of 3 / 4
+LM trials instead of 5 / 6 (mean 4.2 / 6.6 instead of 9.7 / 10.7, restarts included).
 """
 
 from __future__ import annotations
@@ -45,6 +47,10 @@ if TYPE_CHECKING:
 __all__ = ["TurnedTable"]
 
 _TWO_PI = 2.0 * math.pi
+_NOT_21 = [0, 1, 2, 3, 4, 5, 6, 8]  # the rotation's entries but R[2, 1]
+LOOK = 8
+"""Samples :meth:`TurnedTable.nearest` looks through for a first start whose turned joints fit
+their ranges."""
 _atan2, _hypot, _dot = math.atan2, math.hypot, np.dot
 
 
@@ -110,13 +116,18 @@ class TurnedTable:
 
     @staticmethod
     def usable(ik: PoseIK) -> bool:
-        """Whether the first arm joint of ``ik``'s arm is revolute on the world (a table
-        can be turned about it)."""
+        """Whether the first arm joint of ``ik``'s arm is revolute on the world and moves the
+        tcp (a table can be turned about it)."""
         model, a = ik.arm.robot.model, ik.arm.arm
         if a.size == 0:
             return False
         j = _joint_of(model, int(a[0]))
-        return model.parents[j] == 0 and model.joints[j].shortname() == "JointModelRZ"
+        tcp_joint = model.frames[ik.arm.robot.tcp_frame].parentJoint
+        return (
+            model.parents[j] == 0
+            and model.joints[j].shortname() == "JointModelRZ"
+            and j in model.supports[tcp_joint].tolist()
+        )
 
     def features(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The canonical features of tcp poses ``T`` (N, 4, 4) (the same for every pose of
@@ -137,30 +148,53 @@ class TurnedTable:
         c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
         Rt = A.copy()  # turned about the first axis too
         Rt[:, 0], Rt[:, 1] = c * A[:, 0] + s * A[:, 1], c * A[:, 1] - s * A[:, 0]
-        P = np.stack([np.hypot(p[:, 0], p[:, 1]), np.zeros(len(T)), p[:, 2]], axis=1)
+        P = np.stack([np.hypot(p[:, 0], p[:, 1]), p[:, 2]], axis=1)  # (y = 0)
         rot = Rt @ np.array(self._zF) if self.free_axis else Rt.reshape(-1, 9)
+        if self._wrist and not self.free_axis:
+            rot = rot[:, _NOT_21]  # (R[2, 1] = 0 after the wrist turn)
         return np.hstack([P, ROT_WEIGHT * rot]), phi, psi
 
     def nearest(self, target: SE3, k: int) -> np.ndarray:
         """Arm starts from the ``k`` samples nearest to ``target`` up to the two turns, each
-        turned onto it, nearest first.  # (k, n)"""
+        turned onto it: first the nearest whose turned joints fit their ranges among the
+        :data:`LOOK` nearest (the nearest if none does), then the others nearest first.
+        # (k, n)"""
         phi, psi = self._query(target)
-        (lo0, lo1), (hi0, hi1) = self._lo, self._hi
-        q0, qn, phis, psis = self._q0, self._qn, self._phis, self._psis
         if k == 1:
             i = self._tree.nearest()
+            (lo0, lo1), (hi0, hi1) = self._lo, self._hi
+            x0 = _turn(self._q0[i], phi - self._phis[i], lo0, hi0)
+            xn = _turn(self._qn[i], self._psis[i] - psi, lo1, hi1) if self._wrist else lo1
+            if not (lo0 <= x0 <= hi0 and lo1 <= xn <= hi1):  # in a range's gap: clipped
+                for j in self._tree.nearest_k(LOOK).tolist()[1:]:
+                    y0, yn, fits = self._turns(j, phi, psi)
+                    if fits:
+                        i, x0, xn = j, y0, yn
+                        break
             q = self.q[i : i + 1].copy()  # (1, n)
-            q[0, 0] = _turn(q0[i], phi - phis[i], lo0, hi0)
+            q[0, 0] = x0
             if self._wrist:
-                q[0, -1] = _turn(qn[i], psis[i] - psi, lo1, hi1)
+                q[0, -1] = xn
             return q
-        idx = self._tree.nearest_k(k)
-        q = self.q[idx]  # (a copy)  # (k, n)
-        for row, i in enumerate(idx.tolist()):
-            q[row, 0] = _turn(q0[i], phi - phis[i], lo0, hi0)
-            if self._wrist:
-                q[row, -1] = _turn(qn[i], psis[i] - psi, lo1, hi1)
+        order = self._tree.nearest_k(max(k, LOOK)).tolist()
+        turns = [self._turns(i, phi, psi) for i in order]
+        first = next((r for r in range(min(LOOK, len(order))) if turns[r][2]), 0)
+        rows = [first, *(r for r in range(len(order)) if r != first)][:k]
+        q = self.q[[order[r] for r in rows]]  # (a copy)  # (k, n)
+        q[:, 0] = [turns[r][0] for r in rows]
+        if self._wrist:
+            q[:, -1] = [turns[r][1] for r in rows]
         return q
+
+    def _turns(self, i: int, phi: float, psi: float) -> tuple[float, float, bool]:
+        """Sample ``i``'s first and last joints turned onto a target of angles ``phi`` and
+        ``psi`` [rad], and whether both are in their ranges."""
+        (lo0, lo1), (hi0, hi1) = self._lo, self._hi
+        x0 = _turn(self._q0[i], phi - self._phis[i], lo0, hi0)
+        if not self._wrist:
+            return x0, 0.0, lo0 <= x0 <= hi0
+        xn = _turn(self._qn[i], self._psis[i] - psi, lo1, hi1)
+        return x0, xn, lo0 <= x0 <= hi0 and lo1 <= xn <= hi1
 
     def _query(self, target: SE3) -> tuple[float, float]:
         """Write the canonical features of ``target`` into the tree's query point; its
@@ -195,11 +229,15 @@ class TurnedTable:
         )
         if self.free_axis:
             z0, z1, z2 = self._zF
-            self._feat[:] = [r, 0.0, p2, *[w * (x * z0 + y * z1 + z * z2) for x, y, z in rows]]
+            self._feat[:] = [r, p2, *[w * (x * z0 + y * z1 + z * z2) for x, y, z in rows]]
+        elif self._wrist:
+            (b0, b1, b2), (b3, b4, b5), (b6, _, b8) = rows
+            self._feat[:] = [r, p2, w * b0, w * b1, w * b2, w * b3, w * b4, w * b5, w * b6,
+                             w * b8]  # fmt: skip
         else:
             (b0, b1, b2), (b3, b4, b5), (b6, b7, b8) = rows
-            self._feat[:] = [r, 0.0, p2, w * b0, w * b1, w * b2, w * b3, w * b4, w * b5,
-                             w * b6, w * b7, w * b8]  # fmt: skip
+            self._feat[:] = [r, p2, w * b0, w * b1, w * b2, w * b3, w * b4, w * b5, w * b6,
+                             w * b7, w * b8]  # fmt: skip
         return phi, psi
 
     def __len__(self) -> int:
