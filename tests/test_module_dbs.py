@@ -217,7 +217,8 @@ def test_position_limits_must_be_given_and_finite(tmp_path: Path, case: str) -> 
         return
     mods[2]["joints"][0]["limits"].update(positionLower=-INF, positionUpper=INF)  # swivel
     lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
-    needle = r"'swivel \(Swivel joint\)', joint 'axis': field 'range' = \[-inf, inf\]: a joint"
+    needle = (r"'swivel \(Swivel joint\)', joint 'axis': field 'limits.positionLower/"
+              r"positionUpper' = \[-inf, inf\]: a joint")  # fmt: skip
     with pytest.raises(ModuleError, match=needle + " without position limits"):
         Assembly.from_string(ARM, lib)
     assert Assembly.from_string("plinth,knee,tube,nib", lib).dof == 1  # the rest is usable

@@ -158,3 +158,19 @@ def test_a_connector_pose_whose_last_row_is_not_homogeneous_is_refused(tmp_path:
     with pytest.raises(ModuleError, match=r"body 'tube', connector 'out': field 'pose' is no "
                        r"rigid transform \(.*last row \[0.0, 0.0, 0.1, 1.0\]"):  # fmt: skip
         ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+
+
+@pytest.mark.parametrize(
+    ("limit", "value", "field"),
+    [("positionLower", 3.5, "limits.positionLower/positionUpper"),
+     ("velocity", -1.0, "limits.velocity"), ("peakTorque", 0.0, "limits.peakTorque")],
+)  # fmt: skip
+def test_bad_limits_are_named_by_the_files_own_fields(
+    tmp_path: Path, limit: str, value: float, field: str
+) -> None:
+    # named the fragment sidecar's fields ('range', 'peak_torque'), which a timor file lacks
+    mods = primitive_modules()
+    mods[1]["joints"][0]["limits"][limit] = value
+    lib = ModuleLibrary.from_timor_json(write_db(tmp_path / "m.json", mods))
+    with pytest.raises(ModuleError, match=rf"joint 'axis': field '{field}' = "):
+        lib["knee"]

@@ -29,6 +29,10 @@ __all__ = [
 _TOL = 1e-12
 MAX_OFFSET = 10.0  # a module's frames lie this near its body frames [m] (units check)
 MAX_TURN = 4 * np.pi  # a finite revolute limit within 2 turns either way [rad] (units check)
+_TIMOR_KEYS = (  # a fragment sidecar's joint field -> a timor modules.json's
+    ("range", "limits.positionLower/positionUpper"), ("peak_torque", "limits.peakTorque"),
+    ("velocity", "limits.velocity"), ("acceleration", "limits.acceleration"),
+)  # fmt: skip
 
 
 def _check_units(module: ModuleData, where: str) -> None:
@@ -50,11 +54,12 @@ def _check_units(module: ModuleData, where: str) -> None:
                 f"is {far:.4g} m from its frame; module data are in metres and lie within "
                 f"{MAX_OFFSET:g} m (millimetres?)"
             )
+    key = dict(_TIMOR_KEYS)["range"] if module.source.suffix == ".json" else "range"
     for j in module.joints:
         limits = (j.lower, j.upper)
         if j.kind == "revolute" and any(np.isfinite(v) and abs(v) > MAX_TURN for v in limits):
             raise ModuleError(
-                f"{where}, joint '{j.name}': field 'range' = [{j.lower!r}, {j.upper!r}] rad is "
+                f"{where}, joint '{j.name}': field '{key}' = [{j.lower!r}, {j.upper!r}] rad is "
                 "more than 2 turns either way; revolute limits are in radians (degrees?); "
                 "accepted |limit| <= 4 pi"
             )
@@ -116,39 +121,46 @@ def check_joint_limits(
     *,
     passive: bool,
     acceleration: float = float("inf"),
+    timor: bool = False,
 ) -> None:
     """Reject an inverted range and, for actuated joints, non-positive torque / velocity /
-    acceleration (a drive that cannot accelerate makes every time scaling infeasible)."""
+    acceleration (a drive that cannot accelerate makes every time scaling infeasible).
+
+    ``timor``: name the fields as a timor ``modules.json`` spells them
+    (``limits.positionLower`` ...), else as a fragment's sidecar does (``range`` ...).
+    """
+    key = dict(_TIMOR_KEYS) if timor else {k: k for k, _ in _TIMOR_KEYS}
     # NaN fails every comparison below; +-inf drive limits mean "no limit" (timor databases
     # use them). Position limits must be finite: the IK samples its seeds between them, the
     # run's limit margin and the CAN drives' position range are fractions of them.
     if not (np.isfinite(lower) and np.isfinite(upper)) and lower < upper:
         raise ModuleError(
-            f"{where}: field 'range' = [{lower!r}, {upper!r}]: a joint without position limits "
-            "(continuous) is not supported; accepted: finite lower < upper [rad] or [m]"
+            f"{where}: field '{key['range']}' = [{lower!r}, {upper!r}]: a joint without position "
+            "limits (continuous) is not supported; accepted: finite lower < upper [rad] or [m]"
         )
     if not lower < upper:
         raise ModuleError(
-            f"{where}: field 'range' = [{lower!r}, {upper!r}] is inverted or empty; "
+            f"{where}: field '{key['range']}' = [{lower!r}, {upper!r}] is inverted or empty; "
             "lower must be < upper"
         )
     if not passive and not peak_torque > 0:
         raise ModuleError(
-            f"{where}: field 'peak_torque' = {peak_torque!r} must be > 0 for an actuated joint"
+            f"{where}: field '{key['peak_torque']}' = {peak_torque!r} must be > 0 for an "
+            "actuated joint"
         )
     if not passive and not velocity > 0:
         raise ModuleError(
-            f"{where}: field 'velocity' = {velocity!r} must be > 0 for an actuated joint"
+            f"{where}: field '{key['velocity']}' = {velocity!r} must be > 0 for an actuated joint"
         )
     if not passive and not acceleration > 0:
         raise ModuleError(
-            f"{where}: field 'acceleration' = {acceleration!r} must be > 0 for an actuated "
-            "joint (inf: no limit)"
+            f"{where}: field '{key['acceleration']}' = {acceleration!r} must be > 0 for an "
+            "actuated joint (inf: no limit)"
         )
     for name, value in (("peak_torque", peak_torque), ("velocity", velocity),
                         ("acceleration", acceleration)):  # fmt: skip
         if not value >= 0:  # a passive joint may have none (0), never a negative one or NaN
-            raise ModuleError(f"{where}: field '{name}' = {value!r} must be >= 0")
+            raise ModuleError(f"{where}: field '{key[name]}' = {value!r} must be >= 0")
 
 
 def check_mesh_path(path: Path, root: Path, where: str) -> Path:
@@ -229,6 +241,7 @@ def check_module(module: ModuleData, *, allow_massless_bodies: bool = False) -> 
             jwhere,
             passive=joint.passive,
             acceleration=joint.acceleration,
+            timor=module.source.suffix == ".json",
         )
         if not joint.gear_ratio > 0:  # timor's gearRatio w_in / w_out: 0 is no drive
             key = "gearRatio" if module.source.suffix == ".json" else "gear_ratio"
