@@ -209,6 +209,8 @@ def _check_events(events: list[Any], known: set[str], src: str, error: type[Flex
     for i, ev in enumerate(events):
         where = f"{src}: task.events[{i}]"
         frame = ev.get("frame")
+        if frame is not None and not isinstance(frame, str):
+            raise error(f"{where}: frame = {frame!r}: expected a task frame's name (a string)")
         if frame is not None and known and frame not in known:
             raise error(f"{where}: frame = {frame!r} is not a task frame; known: {sorted(known)}")
         grip = ev.get("grip")

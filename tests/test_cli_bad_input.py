@@ -484,7 +484,8 @@ def test_synthesize_bad_task_toml(ws: Path, name: str, capsys: pytest.CaptureFix
 @pytest.mark.parametrize(
     ("old", "new", "needle"),
     [('frame = "pick"', 'frame = "pik"', "frame = 'pik' is not a task frame; known: ['pick', "),
-     ('grip = "fall"', 'grip = "down"', "grip = 'down'; expected 'rise' or 'fall'")],
+     ('grip = "fall"', 'grip = "down"', "grip = 'down'; expected 'rise' or 'fall'"),
+     ('frame = "pick"', 'frame = [1, 2]', "frame = [1, 2]: expected a task frame's name")],
 )  # fmt: skip
 def test_task_events_name_known_frames(
     ws: Path, old: str, new: str, needle: str, capsys: pytest.CaptureFixture[str]
