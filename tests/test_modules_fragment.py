@@ -151,6 +151,8 @@ def test_alternative_orientations_match_mujoco(repo_root: Path, tmp_path: Path) 
         ("[connectors.distal]", "[connectors.dstal]", "[connectors]: unknown key 'dstal'"),
         ("[joints.j2]\n", "[joints.j3]\nvelocity = 1.0\nacceleration = 1.0\n[joints.j2]\n",
          "pb115.toml: [joints]: unknown key 'j3'; accepted keys: j1, j2"),
+        # a renamed table: was "joint 'j2': field 'velocity' is missing", naming no j3
+        ("[joints.j2]\n", "[joints.j3]\n", "pb115.toml: [joints]: unknown key 'j3'; accepted"),
     ],
 )  # fmt: skip
 def test_sidecar_keys_are_checked(repo_root: Path, tmp_path: Path, old: str, new: str, said: str):

@@ -95,6 +95,11 @@ def _load_fragment(path: Path, library_root: Path) -> ModuleData:
     sidecar = read_toml(sidecar_path, ModuleError)
     _check_sidecar_keys(sidecar, sidecar_path)
     reader = FragmentReader(path, library_root)
+    world = reader.xml.find("worldbody")
+    names = [str(j.get("name")) for j in (world.iter("joint") if world is not None else ())]
+    if len(set(names)) == len(names):  # (repeated names: plausibility.check_module names them)
+        there = f"{sidecar_path}: [joints]"  # before reading: a [joints.X] for no joint of
+        check_keys(sidecar.get("joints", {}), names, there, ModuleError)  # the XML is named
     reader.read(sidecar)
     kind = sidecar.get("kind")
     if kind not in _KINDS:
@@ -124,8 +129,4 @@ def _load_fragment(path: Path, library_root: Path) -> ModuleData:
         tcp=reader.sites.get("tcp"),
         description=str(sidecar.get("description", "")),
     )
-    names = [j.name for j in data.joints]
-    if len(set(names)) == len(names):  # (repeated names: plausibility.check_module names them)
-        there = f"{sidecar_path}: [joints]"  # (a table: checked above)
-        check_keys(sidecar.get("joints", {}), names, there, ModuleError)
     return data
