@@ -1,8 +1,10 @@
 """What the shipped pick-and-place placement figure depends on (issue 10); prints the anatomy.
 
-``flexauto demo`` reports where the twin set the cube down (``placed 0.26 mm``). This tool asks
-whether that figure measures the task model at all. From a demo folder (``--demo DIR``; default:
-a fresh ``flexauto demo --scene pick_place`` in a temporary folder) it prints:
+``flexauto demo`` reports where the twin set the cube down (``placed 0.26 mm`` in session 5,
+0.61 mm in session 6, 0.017 mm since session 7's reproduction through ``task.toml``'s events,
+:mod:`flexauto.pbd.events`, and stiffer finger pads). This tool asks what that figure measures.
+From a demo folder (``--demo DIR``; default: a fresh ``flexauto demo --scene pick_place`` in a
+temporary folder) it prints:
 
 1. the reproduced trajectory's tcp at the two grip edges (grip rises / falls) against the event
    poses of ``task.toml`` (``[[task.events]]``): how far the task model misses the grasp and

@@ -71,7 +71,9 @@ along x or y moves it 0.50 mm; the grasp moved 0.5 mm along y moves it 0.40 mm t
 cube is held where it was gripped), but the cube also slides about 0.6 mm in the gripper during the
 transit, by an amount that depends on the robot and its time law. (Figures of this paragraph are
 from before session 6's synchronised gripper, ``control/gripper.py``: the cube no longer moves in
-the grip, and the same demo places 0.61 mm, set by the trajectory at the events and the drop.)
+the grip, and the same demo places 0.61 mm, set by the trajectory at the events and the drop;
+since session 7 the reproduction stands at ``task.toml``'s events while the grip changes,
+:mod:`flexauto.pbd.events`, and the demo places 0.017 mm.)
 On today's best robot the
 trajectories with and without the intercept place 0.26 / 0.27 mm (ranked timing; 0.29 / 0.25 mm at
 the trajectory's own); on the robot synthesis ranks first without the intercept (6.06 s), 0.57 /
