@@ -705,3 +705,23 @@ def test_an_unknown_collision_body_names_the_task_toml(
     line = refused(argv, ws / "out", capsys)
     assert f"{path}: [scene] collision_bodies (scene {path.parent / 'scene.xml'}): " in line, line
     assert "scene collision body 'dor' is not a body" in line, line
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [(["run", "--robto", "x"], "unrecognized arguments: --robto; and the following arguments "
+                               "are required: --robot, --task, --out"),
+     (["check", "--task", "t.npz", "--robto=x"],
+      "unrecognized arguments: --robto=x; and one of the arguments --robot --sequence is "
+      "required")],
+)  # fmt: skip
+def test_a_misspelt_option_is_named_beside_the_missing_ones(
+    argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # argparse reports missing required options first: '--robto x' said only that --robot
+    # is required, never naming the typo
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err, err
+    assert main(["run", "--rob", "r", "--task", "t"]) == 2  # a unique prefix is no typo
+    assert "unrecognized" not in capsys.readouterr().err

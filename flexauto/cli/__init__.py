@@ -15,7 +15,7 @@ import sys
 import traceback
 import warnings
 from collections.abc import Callable, Sequence
-from typing import Any, NoReturn
+from typing import Any, ClassVar, NoReturn
 
 from flexauto.errors import FlexautoError, FlexautoWarning
 
@@ -63,11 +63,31 @@ class _Parser(argparse.ArgumentParser):
     reports its usage errors this way too.
     """
 
+    argv: ClassVar[list[str]] = []  # the command line being parsed (set by main)
+
     def error(self, message: str) -> NoReturn:
+        unknown = self._unknown_options()
+        if unknown and "required" in message:  # (the only error argparse puts first)
+            # argparse checks required options before it reports unknown ones: '--robto x'
+            # said only that --robot is required
+            message = f"unrecognized arguments: {' '.join(unknown)}; and {message}"
         self.exit(
             EXIT_BAD_INPUT,
             f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n",
         )
+
+    def _unknown_options(self) -> list[str]:
+        """The ``--options`` after this (sub)command's name that none of its options starts
+        with (argparse accepts unique prefixes)."""
+        words = self.prog.split()[1:]
+        argv = _Parser.argv
+        start = argv.index(words[-1]) + 1 if words and words[-1] in argv else 0
+        known = list(self._option_string_actions)
+        return [
+            a for a in argv[start:]
+            if a.startswith("--") and a != "--"
+            and not any(k.startswith(a.split("=")[0]) for k in known)
+        ]  # fmt: skip
 
 
 def _quiet_stdout() -> None:
@@ -108,6 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = "--debug" in args_list[:cut] or os.environ.get("FLEXAUTO_DEBUG", "") not in ("", "0")
     args_list = [a for i, a in enumerate(args_list) if i >= cut or a != "--debug"]
     parser = build_parser()
+    _Parser.argv = args_list[: args_list.index("--")] if "--" in args_list else args_list
     try:
         args, extra = parser.parse_known_args(args_list)
     except SystemExit as exc:  # usage error (one line, see _Parser) or --help
