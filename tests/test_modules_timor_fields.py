@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +108,11 @@ def test_a_key_timor_ignores_loads_with_one_warning_per_file(
     ), seen[0].message
     for name in ("knee", "swivel", "slide"):
         assert _fields(lib[name].joints[0]) == _fields(plain[name].joints[0])
+    with warnings.catch_warnings(record=True) as again:  # a synthesis worker reads it too
+        warnings.simplefilter("always")
+        ModuleLibrary.from_timor_json(db)
+    assert not again, [str(w.message) for w in again]  # (it said so in every worker)
+    db = write_db(tmp_path / "cli.json", mods)  # (a file this process has not warned of)
     argv = ["assemble", "--module-db", str(db), "--sequence", "plinth,knee,nib"]
     assert main([*argv, "--out", str(tmp_path / "robot")]) == 0
     err = capsys.readouterr().err.strip().splitlines()

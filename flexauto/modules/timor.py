@@ -335,21 +335,24 @@ def read_timor_json(path: Path) -> list[ModuleData]:
     return _type_ids(out)
 
 
+_WARNED: set[str] = set()  # messages given in this process (and its forked workers)
+
+
 def _warn_per_file(path: Path, caught: list[warnings.WarningMessage]) -> None:
     """One :class:`FlexautoWarning` per kind for the file's ignored fields and re-
-    orthonormalised poses (the first few named); other warnings are passed on as they were."""
+    orthonormalised poses (the first few named), once per process: a synthesis worker
+    reading the database again says nothing new; other warnings are passed on as they were."""
     kinds = {
         IgnoredField: "joint fields ignored as timor ignores them",
         Reorthonormalised: "poses re-orthonormalised (printed with few digits?)",
     }
     for kind, what in kinds.items():
         items = [str(w.message).removeprefix(f"{path}: ") for w in caught if w.category is kind]
-        if items:
-            more = f"; and {len(items) - 3} more" if len(items) > 3 else ""
-            warnings.warn(
-                FlexautoWarning(f"{path}: {len(items)} {what}: {'; '.join(items[:3])}{more}"),
-                stacklevel=3,
-            )
+        more = f"; and {len(items) - 3} more" if len(items) > 3 else ""
+        text = f"{path}: {len(items)} {what}: {'; '.join(items[:3])}{more}"
+        if items and text not in _WARNED:
+            _WARNED.add(text)
+            warnings.warn(FlexautoWarning(text), stacklevel=3)
     for w in caught:
         if w.category not in kinds:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
