@@ -67,7 +67,10 @@ class IKSolver:
         return self.arm.q_closed if closed else self.arm.q_open
 
     def seeds(self, target: SE3, k: int) -> np.ndarray:
-        """Arm joint positions of the ``k`` table samples nearest to ``target``.  # (k, n)"""
+        """Arm joint positions of the ``k`` table samples nearest to ``target``, as drawn (not
+        turned onto it as :meth:`solve_seeded`'s: the kinematic stage follows its branches from
+        these, and from turned ones it ranked other assemblies first on the shipped scenes,
+        door best 4.605 s on another arm, pick-and-place 5.82 -> 5.93 s).  # (k, n)"""
         return self.table.nearest(target, k)
 
     def solve(
