@@ -10,12 +10,12 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from contextlib import AbstractContextManager, nullcontext
 from types import TracebackType
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["JointState", "Plant"]
+__all__ = ["JointState", "Plant", "Recorder"]
 
 
 class JointState(NamedTuple):
@@ -30,6 +30,18 @@ class JointState(NamedTuple):
     t: float
     q: np.ndarray
     qd: np.ndarray
+
+
+class Recorder(Protocol):
+    """What :meth:`Plant.recorder` returns: :meth:`record` writes the plant's true state and
+    observation now into the next of ``capacity`` rows; :meth:`arrays` gives the rows
+    written, keyed ``t``, ``q``, ``qd`` and as :meth:`Plant.observe` keys them."""
+
+    rows: int
+
+    def record(self) -> None: ...
+
+    def arrays(self) -> dict[str, np.ndarray]: ...
 
 
 class Plant(ABC):
@@ -64,6 +76,12 @@ class Plant(ABC):
     def observe(self) -> dict[str, np.ndarray]:
         """Signals only a simulation can measure (contact force, object pose); default none."""
         return {}
+
+    def recorder(self, capacity: int) -> Recorder | None:
+        """Log columns the plant writes itself each tick instead of the loop logging
+        :meth:`true_state` and :meth:`observe` (the same values; a simulation writes them
+        faster from its own buffers); None (the default): the loop logs those two."""
+        return None
 
     def running(self) -> AbstractContextManager[None]:
         """The context a control loop runs in (entered once around the loop's ticks): a

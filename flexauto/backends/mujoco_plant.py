@@ -24,6 +24,7 @@ from flexauto.assembly.arm import unloaded_tool
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.base import JointState, Plant
 from flexauto.backends.disturbance import ForcePulse
+from flexauto.backends.mujoco_record import MujocoRecorder
 from flexauto.errors import BackendError
 
 __all__ = ["ENCODER_RESOLUTION", "MujocoPlant", "PlantOptions", "untimed"]
@@ -365,6 +366,11 @@ class MujocoPlant(Plant):
             elif r1 or r2:
                 collisions += 1
         return total, collisions
+
+    def recorder(self, capacity: int) -> MujocoRecorder:
+        """The log columns :meth:`true_state` and :meth:`observe` would fill, written
+        straight from ``MjData`` each tick (:mod:`flexauto.backends.mujoco_record`)."""
+        return MujocoRecorder(self, capacity)
 
     def observe(self) -> dict[str, np.ndarray]:
         """``tcp_position (3,)``, ``tcp_quaternion (4,)`` of the real tool, ``force ()`` on

@@ -4,7 +4,10 @@ reference has ended and the settling time has passed (or a guard stopped the con
 the plant faulted); and ``run.json``'s ``timing`` from what the loop's clock saw.
 
 The log writes each tick's :class:`~flexauto.control.controller.Command`, the plant's true
-:class:`~flexauto.backends.base.JointState` and its observation into preallocated columns.
+:class:`~flexauto.backends.base.JointState` and its observation into preallocated columns;
+a plant with a recorder (:meth:`~flexauto.backends.base.Plant.recorder`: the MuJoCo twin)
+writes its own columns from its buffers instead of building both each tick (the same
+values bit for bit, ~4 us of the door's ~85 us tick less: ``tests/test_backends_mujoco_record.py``).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from flexauto.backends.base import Plant
+from flexauto.backends.base import Plant, Recorder
 from flexauto.control.controller import PHASES, Controller
 from flexauto.control.reference import TaskReference
 
@@ -28,6 +31,7 @@ _STOPPED = PHASES.index("stopped")
 COMMANDED = ("tau", "q_d", "qd_d", "phase", "ref_index")
 COLUMNS = ("t", "q", "qd", *COMMANDED, "force", "collisions", "tip_position",
            "tip_quaternion", "pulse")  # fmt: skip
+_KEYS = {"tip_position": "tcp_position", "tip_quaternion": "tcp_quaternion"}  # log: observe
 _OBSERVED = (("force", 0.0), ("collisions", 0), ("tcp_position", _NAN3),
              ("tcp_quaternion", _NAN4), ("pulse", _ZERO3))  # fmt: skip
 
@@ -43,8 +47,9 @@ class TickLog:
     cost the door loop ~8 % more CPU per tick (same-process A/B, 10 runs, load ~5).
     """
 
-    def __init__(self, capacity: int) -> None:
+    def __init__(self, capacity: int, recorder: Recorder | None = None) -> None:
         self.capacity = capacity  # rows at most
+        self.recorder = recorder  # writes the plant's columns itself (None: add's arguments)
         self.ticks = 0  # controller steps timed (a plant fault can come between step and row)
         self.rows = 0
         self._columns: tuple[np.ndarray, ...] = ()
@@ -81,14 +86,43 @@ class TickLog:
             self._pose_rows += 1
         self.rows = n + 1
 
+    def add_command(self, cmd: Any) -> None:
+        """One tick's row with a :attr:`recorder`: the Command's columns (the recorder's
+        ``record`` writes the plant's true state and observation)."""
+        n = self.rows
+        if not self._columns:
+            self._columns = tuple(
+                np.empty((self.capacity, *np.shape(v)), dtype=np.asarray(v).dtype)
+                for v in (cmd.tau, cmd.q_d, cmd.qd_d, cmd.phase, cmd.ref_index)
+            )
+        tau, q_d, qd_d, phase, ref = self._columns
+        tau[n], q_d[n], qd_d[n] = cmd.tau, cmd.q_d, cmd.qd_d
+        phase[n], ref[n] = cmd.phase, cmd.ref_index
+        self.rows = n + 1
+
     def arrays(self) -> dict[str, np.ndarray]:
         """The columns, ``(K, ...)`` each for the K rows written (empty: none)."""
         if not self.rows:
             return {}
         n = self.rows
+        if self.recorder is not None:
+            return self._recorded()
         out = {k: column[:n].copy() for k, column in zip(COLUMNS, self._columns, strict=True)}
         if self._pose is not None:
             out["object_pose"] = self._pose[: self._pose_rows].copy()
+        return out
+
+    def _recorded(self) -> dict[str, np.ndarray]:
+        """:meth:`arrays` with a recorder: its columns and the Command's, in the same order
+        and under the same keys as :meth:`add` writes them."""
+        assert self.recorder is not None and self.recorder.rows == self.rows
+        plant = self.recorder.arrays()
+        commanded = {
+            k: c[: self.rows].copy() for k, c in zip(COMMANDED, self._columns, strict=True)
+        }
+        out = {k: commanded[k] if k in commanded else plant[_KEYS.get(k, k)] for k in COLUMNS}
+        if "object_pose" in plant:
+            out["object_pose"] = plant["object_pose"]
         return out
 
 
@@ -104,7 +138,7 @@ def run_loop(
     """
     end_tick = len(reference) + round(settle / reference.dt)
     max_ticks = round(max_time / reference.dt)
-    log = TickLog(max_ticks)
+    log = TickLog(max_ticks, plant.recorder(max_ticks))
     ticks, physics = np.empty(max_ticks), np.empty(max_ticks)
     periods = [0]
     wall0, cpu0 = time.perf_counter(), time.thread_time()
@@ -138,7 +172,8 @@ def _ticks(
     read, apply, advance = plant.read, plant.apply, plant.advance
     true_state, observe = plant.true_state, plant.observe
     step, full_q, clock = ctl.step, ctl.arm.full_q, time.perf_counter
-    record = log.add
+    add, add_command = log.add, log.add_command
+    record = log.recorder.record if log.recorder is not None else None
     for n in range(log.capacity):
         s = read()
         c0 = clock()
@@ -150,9 +185,11 @@ def _ticks(
         apply(cmd.tau)
         if follow is not None:  # a position-mode plant (CAN drives in mode 7/8) follows q_d
             follow(full_q(cmd.q_d))
-        true = true_state()
-        obs = observe()
-        record(cmd, true, obs)
+        if record is None:
+            add(cmd, true_state(), observe())
+        else:  # (the plant writes its columns itself: the same values)
+            add_command(cmd)
+            record()
         a0 = clock()
         advance()
         physics[n] = clock() - a0
