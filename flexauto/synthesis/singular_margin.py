@@ -26,9 +26,16 @@ the demo door best on 48 validate contexts (seeds 0-7, 6 each; 43 pass check's o
 presses 0.20-0.39 mm RMS where its ranked path keeps ``σ_min >= 0.0127`` (36 contexts),
 0.43 / 0.65 mm at 0.0110 / 0.0117, 0.73 / 0.86 mm at 0.0095 / 0.0089, and 1.40-2.08 mm
 (failing the 1 mm bar) at 0.0070-0.0077 (3): the floor refuses those 3 and the 2 that press
-at 73-86 % of the bar. Pressing is where the task's wrench acts with a force along the
-tool axis (:func:`~flexauto.synthesis.candidate.task_press_force`); transits and placements
-keep their wider path bars and are not judged.
+at 73-86 % of the bar; the lead's seeds 11-13 add three refusals at 0.0032-0.0055, two of
+which fail on the task's own timing too. Pressing is where the task's wrench acts with a force
+along the tool axis (:func:`~flexauto.synthesis.candidate.task_press_force`); transits and
+placements keep their wider path bars and are not judged.
+
+The millimetres come from the twin: a stiffer pen-tip contact (``solref 0.005``: 0.29 mm
+give) makes every one of those contexts press within the bar on its ranked law, but then the
+generated wipe world, pressing at the pen's 10 N preload, holds its force band on only 87-88 %
+of the ticks (README, "Pressing near a singularity"), so the contact stays and this floor
+guards the ranking.
 """
 
 from __future__ import annotations
