@@ -6,13 +6,28 @@ recorder must equal the log of the same run through ``TickLog.add``."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from flexauto.assembly.assembly import Assembly
-from flexauto.backends import ForcePulse, MujocoPlant, PlantOptions, SceneSetup, build_world
+from flexauto.backends import (
+    ForcePulse,
+    MujocoPlant,
+    PlantOptions,
+    SceneSetup,
+    build_world,
+    plan_contact,  # fmt: skip
+)
 from flexauto.backends.base import JointState, Plant
-from flexauto.control.loop import COLUMNS, TickLog
+from flexauto.control import Controller, ControlModel, Gains, TaskReference
+from flexauto.control.controller import Command
+from flexauto.control.loop import COLUMNS, TickLog, run_loop
+from flexauto.control.reference import load_traj
+
+FIX = Path(__file__).parent / "fixtures" / "control"
+SEED = np.array([0.0, 0.6, -1.2, 0.0, -0.9, 0.0])  # a start near the door's first pose
 
 PULSE = ForcePulse.along(30.0, start=0.1, duration=0.3, axis=(0, 1, 0))
 CASES = [
@@ -103,8 +118,7 @@ def test_loop_log_with_the_recorder_equals_the_logged_observations() -> None:
     rng = np.random.default_rng(2)
     for k in range(600):
         u = _torques(k, rng, len(a._qadr))
-        cmd = type("C", (), {"tau": u, "q_d": u[:6] * 2, "qd_d": u[:6] * 3, "phase": k % 5,
-                             "ref_index": k - 3})()  # fmt: skip
+        cmd = Command(u, u[:6] * 2, u[:6] * 3, u[:6] * 4, k % 5, k - 3, bool(k % 2))
         for plant in (a, b):
             plant.apply(u)
         via_add.add(cmd, a.true_state(), a.observe())
@@ -118,5 +132,39 @@ def test_loop_log_with_the_recorder_equals_the_logged_observations() -> None:
     got, want = via_recorder.arrays(), via_add.arrays()
     assert np.any(want["force"] > 0) and np.any(want["collisions"] > 0)
     assert list(got) == list(want) == [*COLUMNS, "object_pose"]
+    for key, value in want.items():
+        assert got[key].dtype == value.dtype and got[key].tobytes() == value.tobytes(), key
+
+
+class _Observed(MujocoPlant):
+    """The MuJoCo plant without its recorder: the loop logs ``true_state()``, ``observe()``."""
+
+    def recorder(self, capacity: int) -> None:  # type: ignore[override]
+        return None
+
+
+def test_the_door_loop_logs_the_same_with_the_recorder() -> None:
+    """The whole closed loop on the door (start-up, point-to-point, tracking with the pen on
+    the door, the fused tick): the log kept as Commands plus the recorder's columns equals
+    the log of ``TickLog.add`` bit for bit (a controller reusing its output arrays from
+    tick to tick would fail here)."""
+    assembly = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen")
+    scene = SceneSetup.load("door")
+    world = build_world(assembly, scene, visual=False)
+    data = load_traj(FIX / "door_traj.npz")
+    contact = plan_contact(world, data["position"], data["quaternion"], 0.01)
+    ref = TaskReference.from_arrays(data["t"] * 1.5, contact.position, data["quaternion"],
+                                    0.002, {"contact": contact.weight})  # fmt: skip
+    arm = ControlModel.from_assembly(assembly, scene.base_pose)
+    logs = []
+    for kind in (MujocoPlant, _Observed):
+        ctl = Controller(arm, ref, Gains(), scene.wrench, ik_seed=SEED)
+        plant = kind(world, assembly, PlantOptions(), arm.full_q(np.zeros(arm.n)))
+        log, _, error = run_loop(plant, ctl, ref, 0.1, 60.0)
+        assert error is None
+        logs.append(log)
+    got, want = logs
+    assert np.any(want["force"] > 0) and set(np.unique(want["phase"])) >= {0, 1, 2}
+    assert list(got) == list(want)
     for key, value in want.items():
         assert got[key].dtype == value.dtype and got[key].tobytes() == value.tobytes(), key
