@@ -145,9 +145,8 @@ class _Observed(MujocoPlant):
 
 def test_the_door_loop_logs_the_same_with_the_recorder() -> None:
     """The whole closed loop on the door (start-up, point-to-point, tracking with the pen on
-    the door, the fused tick): the log kept as Commands plus the recorder's columns equals
-    the log of ``TickLog.add`` bit for bit (a controller reusing its output arrays from
-    tick to tick would fail here)."""
+    the door, the fused tick): the log of ``TickLog.add_command`` plus the recorder's
+    columns equals the log of ``TickLog.add(cmd, true_state(), observe())`` bit for bit."""
     assembly = Assembly.from_string("base,pb145,link350,pb145,link350,pb115,pen")
     scene = SceneSetup.load("door")
     world = build_world(assembly, scene, visual=False)

@@ -53,7 +53,6 @@ class TickLog:
         self.ticks = 0  # controller steps timed (a plant fault can come between step and row)
         self.rows = 0
         self._columns: tuple[np.ndarray, ...] = ()
-        self._commands: list[Any] = []  # with a recorder: each tick's Command, kept as it is
         self._pose: np.ndarray | None = None
         self._pose_rows = 0
 
@@ -89,14 +88,22 @@ class TickLog:
 
     def add_command(self, cmd: Any) -> None:
         """One tick's row with a :attr:`recorder` (its ``record`` writes the plant's true
-        state and observation): the Command itself, its columns stacked by :meth:`arrays`.
+        state and observation): the Command's columns.
 
-        A Command's arrays are the controller's output of one tick, never written again
-        (``Controller.step`` makes new ones each tick), so keeping the Command keeps its
-        values: 0.2 us a tick instead of five row writes (1.2 us; the run's memory grows by
-        ~0.8 kB a tick, which costs less than the writes: same-process A/B, load 9)."""
-        self._commands.append(cmd)
-        self.rows += 1
+        (Keeping the Commands instead, stacked after the run, writes less per tick but costs
+        more per run: every kept tuple is one more object for each garbage collection to
+        walk, and the stacking comes after the loop: door loop, mean thread CPU per period
+        over whole runs, same-process A/B, load ~7.)"""
+        n = self.rows
+        if not self._columns:
+            self._columns = tuple(
+                np.empty((self.capacity, *np.shape(v)), dtype=np.asarray(v).dtype)
+                for v in (cmd.tau, cmd.q_d, cmd.qd_d, cmd.phase, cmd.ref_index)
+            )
+        tau, q_d, qd_d, phase, ref = self._columns
+        tau[n], q_d[n], qd_d[n] = cmd.tau, cmd.q_d, cmd.qd_d
+        phase[n], ref[n] = cmd.phase, cmd.ref_index
+        self.rows = n + 1
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The columns, ``(K, ...)`` each for the K rows written (empty: none)."""
@@ -115,12 +122,8 @@ class TickLog:
         and under the same keys as :meth:`add` writes them."""
         assert self.recorder is not None and self.recorder.rows == self.rows
         plant = self.recorder.arrays()
-        # the Commands (NamedTuples) transposed in one pass, each field's values stacked and
-        # typed as add types a column: by its first row's value
-        names = type(self._commands[0])._fields
-        fields = dict(zip(names, zip(*self._commands, strict=True), strict=True))
-        commanded = {k: np.array(fields[k], dtype=np.asarray(fields[k][0]).dtype)
-                     for k in COMMANDED}  # fmt: skip
+        n = self.rows
+        commanded = {k: c[:n].copy() for k, c in zip(COMMANDED, self._columns, strict=True)}
         out = {k: commanded[k] if k in commanded else plant[_KEYS.get(k, k)] for k in COLUMNS}
         if "object_pose" in plant:
             out["object_pose"] = plant["object_pose"]
