@@ -2,13 +2,14 @@
 
 Points are ``[s, x, y, z, qw, qx, qy, qz, extras...]`` with ``s`` the normalised time; every
 demonstration is seen from every task frame (``p_local = R_fᵀ (p - b_f)``,
-``q_local = q_f* ⊗ q``).
+``q_local = q_f* ⊗ q``: :mod:`flexauto.pbd.training_data`, whose ``canonical_sign``,
+``demo_ids`` and ``project_demos`` are re-exported here). The tube's covariance factor is
+calibrated by :func:`flexauto.pbd.validation.tube_scale`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -18,26 +19,22 @@ import numpy as np
 
 from flexauto.demos.demoset import DemoSet
 from flexauto.demos.io import frames_to_json, read_frames_json
-from flexauto.demos.preprocess import sign_continuous
 from flexauto.errors import PbdError
 from flexauto.geometry import SE3, qmatrix
 from flexauto.pbd.context import GRID, FrameContext
 from flexauto.pbd.estimator import CovarianceEstimator
 from flexauto.pbd.events import TaskEvent, honour_events
-from flexauto.pbd.frames import TaskFrame, frames_from_poses
+from flexauto.pbd.frames import frames_from_poses
 from flexauto.pbd.manifold import Manifold
 from flexauto.pbd.selection import select_components
 from flexauto.pbd.tpgmm import TPGMM
+from flexauto.pbd.training_data import canonical_sign, demo_ids, project_demos
+from flexauto.pbd.training_data import demo_frames as _demo_frames
+from flexauto.pbd.training_data import fold_key as _fold_key
 from flexauto.pbd.trajectory import TaskTrajectory, atomic_savez
-from flexauto.pbd.validation import (
-    CALIBRATION_LEVEL,
-    CENTRAL_QUANTILE,
-    FEW_FOR_TUBE,
-    TUBE_QUANTILE,
-    frame_coverage,
-    leave_one_out,
-    thin,
-)
+from flexauto.pbd.validation import FEW_FOR_TUBE, frame_coverage, leave_one_out, thin
+from flexauto.pbd.validation import cross_fitted_share as _cross_fitted_share
+from flexauto.pbd.validation import tube_scale as _tube_scale
 
 __all__ = [
     "DEFAULT_CANDIDATES",
@@ -51,35 +48,6 @@ __all__ = [
 DEFAULT_CANDIDATES = (4, 8, 12, 16)
 FIT_SAMPLES = 200  # most samples per demonstration the EM sees
 _FORMAT = "flexauto.pbd.TaskModel/1"
-
-
-def canonical_sign(q: np.ndarray) -> np.ndarray:
-    """A sign-continuous sequence ``(N, 4)`` whose first element's first nonzero entry is > 0."""
-    q = sign_continuous(q)
-    first = q[0][np.flatnonzero(q[0])[0]]
-    return -q if first < 0 else q
-
-
-def demo_ids(demos: DemoSet) -> np.ndarray:
-    """Demonstration index of every training point, in :func:`project_demos` order.  # (N,)"""
-    return np.concatenate([np.full(d.s.size, i) for i, d in enumerate(demos.demos)])
-
-
-def project_demos(demos: DemoSet, manifold: Manifold) -> np.ndarray:
-    """Training data seen from every frame, quaternions sign-aligned per frame.  # (P, N, A)"""
-    out = []
-    for name in demos.frame_names:
-        seqs = []
-        for d in demos.demos:
-            ext = [d.extras[n][:, None] for n in demos.extra_names]
-            X = np.hstack([d.s[:, None], d.position, d.quaternion, *ext])
-            seqs.append(TaskFrame.from_se3(d.frames[name]).to_local(manifold, X))
-        ref = canonical_sign(seqs[0][:, 4:8])
-        for X in seqs:
-            q = sign_continuous(X[:, 4:8])
-            X[:, 4:8] = -q if np.sum(q * ref) < 0 else q
-        out.append(np.concatenate(seqs))
-    return np.stack(out)
 
 
 @dataclass(frozen=True, eq=False)
@@ -443,44 +411,3 @@ class TaskModel:
             f"extras={list(self.extra_names)}, demos={len(self.demo_names)}, "
             f"duration={self.duration:.2f} s, log_likelihood={self.gmm.log_likelihood:.6g})"
         )
-
-
-def _tube_scale(distances: Sequence[np.ndarray]) -> float:
-    """The tube's covariance factor from held-out squared Mahalanobis distances (one array per
-    left-out demonstration): their pooled :data:`CALIBRATION_LEVEL` quantile over the 3-D
-    chi-square's."""
-    return float(np.quantile(np.concatenate(distances), CALIBRATION_LEVEL)) / CENTRAL_QUANTILE
-
-
-def _cross_fitted_share(distances: Sequence[np.ndarray]) -> float:
-    """Share of all held-out points inside the 2σ tube when each demonstration's points are
-    judged by the scale :func:`_tube_scale` calibrates on the other demonstrations."""
-    inside = [
-        d <= TUBE_QUANTILE * _tube_scale([e for j, e in enumerate(distances) if j != i])
-        for i, d in enumerate(distances)
-    ]
-    return float(np.mean(np.concatenate(inside)))
-
-
-def _fold_key(demos: DemoSet, k: int, reg: float, est: CovarianceEstimator, context: bool) -> str:
-    """Digest of everything :meth:`TaskModel._fit_k` fits on: the settings and every array,
-    name and frame pose of the demonstrations."""
-    h = hashlib.sha256(repr((k, reg, dataclasses.asdict(est), context, demos.frame_names,
-                             demos.extra_names)).encode())  # fmt: skip
-    for d in demos.demos:
-        h.update(repr((d.name, d.bounds, sorted(d.extras), sorted(d.frames))).encode())
-        for a in (d.s, d.position, d.quaternion, *(d.extras[n] for n in sorted(d.extras))):
-            h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-        for n in sorted(d.frames):
-            h.update(np.ascontiguousarray(d.frames[n].as_matrix(), dtype=float).tobytes())
-    return h.hexdigest()
-
-
-def _demo_frames(demos: DemoSet) -> dict[str, dict[str, list[float]]]:
-    """Each demonstration's task frame poses: name -> frame -> [x, y, z, qw, qx, qy, qz]."""
-    return {
-        d.name: {
-            n: [*map(float, f.translation), *map(float, f.quaternion)] for n, f in d.frames.items()
-        }
-        for d in demos.demos
-    }

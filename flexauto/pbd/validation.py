@@ -13,8 +13,9 @@ factor on the covariance that would make it hold 95.45 % of that demonstration.
 moved relative to the other across the demonstrations: a direction nobody varied cannot tell
 which frame the motion follows, and a new situation that varies it is extrapolation.
 
-Tube calibration (:meth:`flexauto.pbd.model.TaskModel.validate`): the tube's covariance factor
-puts :data:`CALIBRATION_LEVEL` of the held-out points inside the tube's quantile of that level.
+Tube calibration (:meth:`flexauto.pbd.model.TaskModel.validate`, :func:`tube_scale`): the tube's
+covariance factor puts :data:`CALIBRATION_LEVEL` of the held-out points inside the tube's
+quantile of that level.
 The level is chosen by measurement on the generated family: per task (shape x seed) the share of
 the points of 48 new demonstrations (every second point), in new situations, inside the
 calibrated tube of the model fitted on the task's demonstrations, and how many tasks fall within
@@ -59,7 +60,7 @@ pooled quantile).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -75,12 +76,14 @@ __all__ = [
     "TUBE_QUANTILE",
     "FrameCoverage",
     "HeldOut",
+    "cross_fitted_share",
     "frame_coverage",
     "held_out",
     "leave_one_out",
     "thin",
     "tube_distances",
     "tube_fraction",
+    "tube_scale",
 ]
 
 
@@ -294,3 +297,20 @@ def _spread(x: np.ndarray, threshold: float) -> tuple[int, np.ndarray]:
     std = np.zeros(3)
     std[: sv.size] = sv / np.sqrt(len(x) - 1)
     return int(np.sum(std >= threshold)), vt[-1]
+
+
+def tube_scale(distances: Sequence[np.ndarray]) -> float:
+    """The tube's covariance factor from held-out squared Mahalanobis distances (one array per
+    left-out demonstration): their pooled :data:`CALIBRATION_LEVEL` quantile over the 3-D
+    chi-square's."""
+    return float(np.quantile(np.concatenate(distances), CALIBRATION_LEVEL)) / CENTRAL_QUANTILE
+
+
+def cross_fitted_share(distances: Sequence[np.ndarray]) -> float:
+    """Share of all held-out points inside the 2σ tube when each demonstration's points are
+    judged by the scale :func:`tube_scale` calibrates on the other demonstrations."""
+    inside = [
+        d <= TUBE_QUANTILE * tube_scale([e for j, e in enumerate(distances) if j != i])
+        for i, d in enumerate(distances)
+    ]
+    return float(np.mean(np.concatenate(inside)))
