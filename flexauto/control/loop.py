@@ -6,8 +6,9 @@ the plant faulted); and ``run.json``'s ``timing`` from what the loop's clock saw
 The log writes each tick's :class:`~flexauto.control.controller.Command`, the plant's true
 :class:`~flexauto.backends.base.JointState` and its observation into preallocated columns;
 a plant with a recorder (:meth:`~flexauto.backends.base.Plant.recorder`: the MuJoCo twin)
-writes its own columns from its buffers instead of building both each tick (the same
-values bit for bit, ~4 us of the door's ~85 us tick less: ``tests/test_backends_mujoco_record.py``).
+writes its own columns from its buffers instead of building both each tick: the same
+values bit for bit (``tests/test_backends_mujoco_record.py``); the door loop's mean thread
+CPU per control period ~7-9 us less (fastest of 10-12 runs, same-process A/B, load 2-7).
 """
 
 from __future__ import annotations
