@@ -21,7 +21,8 @@ PDOs, so any master (a PLC, ros2_canopen, a canopen script) can drive it.
 
 Nodes with a drive profile are built from their EDS/DCF (canopen's importer): the file's
 dictionary, PDO counts and default mappings, with the identity (0x1018), rated torque
-(0x6076), limits and supported modes set as the commissioned device would report them.
+(0x6076), limits and supported modes set as the commissioned device would report them
+(:mod:`flexauto.backends.can.twin_od`).
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ import time
 import can
 import canopen
 import numpy as np
-from canopen import objectdictionary as odm
 
 from flexauto.backends.base import JointState, Plant
 from flexauto.backends.can import ds402
@@ -41,9 +41,10 @@ from flexauto.backends.can.busload import frame_bits
 from flexauto.backends.can.config import CanConfig
 from flexauto.backends.can.inject import Injection
 from flexauto.backends.can.layout import BusNode
-from flexauto.backends.can.od import build_od
-from flexauto.backends.can.profile import has_object
 from flexauto.backends.can.twin_drive import TwinDrive
+from flexauto.backends.can.twin_od import commission as _commission
+from flexauto.backends.can.twin_od import max_velocity_ticks as _max_velocity_ticks
+from flexauto.backends.can.twin_od import node_od as _node_od
 from flexauto.errors import BackendError
 
 __all__ = ["EMCY_DRIVE_FAULT", "CanTwin"]
@@ -340,75 +341,3 @@ class CanTwin:
             f"CanTwin({len(self.nodes)} nodes, {drives} drives, channel {self.config.channel!r}, "
             f"drop={self.drop:g})"
         )
-
-
-def _node_od(node: BusNode) -> odm.ObjectDictionary:
-    """The node's dictionary: built in code, or its profile's EDS/DCF for its node id."""
-    if node.profile is not None:
-        return node.profile.od_for(node.node_id)
-    return build_od(
-        node.identity,
-        rated_torque_od=node.units.rated_torque_od if node.units else 1000,
-        max_torque=_max_torque_permille(node),
-        limits_ticks=_limit_ticks(node),
-        max_velocity_ticks=_max_velocity_ticks(node),
-    )
-
-
-def _max_velocity_ticks(node: BusNode) -> int:
-    if node.units is None or node.limits is None:
-        return 0
-    return node.units.velocity_to_ticks(node.limits.velocity)
-
-
-def _max_torque_permille(node: BusNode) -> int:
-    if node.units is None or node.limits is None:
-        return 1000
-    return min(65535, abs(node.units.torque_to_permille(node.limits.torque)))
-
-
-def _limit_ticks(node: BusNode) -> tuple[int, int]:
-    if node.units is None or node.limits is None:
-        return (0, 0)
-    return (
-        node.units.position_to_ticks(node.limits.lower),
-        node.units.position_to_ticks(node.limits.upper),
-    )
-
-
-def _commission(local: canopen.LocalNode, node: BusNode, max_velocity: int) -> None:
-    """What a commissioned device reports beyond its file: identity, rated torque, limits,
-    supported modes (only objects the dictionary has)."""
-    od = local.object_dictionary
-    ident = node.identity
-    values: list[tuple[int, int, int]] = [
-        (0x1018, 1, ident.vendor_id),
-        (0x1018, 2, ident.product_code),
-        (0x1018, 3, ident.revision),
-        (0x1018, 4, ident.serial),
-    ]
-    if _empty(od, 0x1000):
-        values.append((0x1000, 0, ident.device_type))
-    if node.units is not None:
-        gear = node.profile.gear if node.profile is not None else 1.0
-        values.append((0x6076, 0, round(node.units.rated_torque_od / gear)))
-        values.append((0x6072, 0, _max_torque_permille(node)))
-        lo, hi = _limit_ticks(node)
-        values += [(0x607D, 1, lo), (0x607D, 2, hi), (0x607F, 0, max_velocity)]
-    if node.profile is not None and _empty(od, 0x6502):
-        values.append((0x6502, 0, node.profile.supported_bits))
-    for obj in od.values():  # a device answers every object: zero where the file is blank
-        for var in [obj] if isinstance(obj, odm.ODVariable) else list(obj.subindices.values()):
-            if var.value is None and var.default is None and var.data_type in odm.INTEGER_TYPES:
-                zero = min(max(0, var.min or 0), 0 if var.max is None else var.max)
-                local.data_store.setdefault(var.index, {})[var.subindex] = var.encode_raw(zero)
-    for index, sub, value in values:
-        if has_object(od, index, sub):
-            obj = od[index]
-            var = obj if isinstance(obj, odm.ODVariable) else obj[sub]
-            local.data_store.setdefault(index, {})[sub] = var.encode_raw(value)
-
-
-def _empty(od: odm.ObjectDictionary, index: int) -> bool:
-    obj = od.get(index)
-    return isinstance(obj, odm.ODVariable) and obj.value is None and obj.default is None
