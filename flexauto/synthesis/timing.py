@@ -25,6 +25,13 @@ task's own timing and the path is scaled again (:func:`task_speeds`; the candida
 name those joints under ``task_speed_joints``). Arms whose limits are all finite never take this
 branch.
 
+Where the path stands still (a hold: no arm joint or finger moves by more than :data:`STILL`
+between waypoints, as a person's hand waits before a grasp) it carries no path length, so the
+time-optimal law passes it in no time and the task's time jumps over it (``task_time``: the run
+follows the same poses); a coordinate that moves by no more over the whole path (IK noise of a
+joint the task does not move) is held at its value. toppra found both uncontrollable
+(``q'(s) = 0``); paths without either scale as before, bit for bit (:func:`_still`).
+
 A path that presses nearer a singularity of the controller's tcp Jacobian than
 :data:`~flexauto.synthesis.singular_margin.SINGULAR_FLOOR` is refused after the scaling
 (:mod:`flexauto.synthesis.singular_margin`: the run presses millimetres off the ranked path,
@@ -73,6 +80,13 @@ GRID_POINTS = 800
 # solution sits there, no limit of the data bounded it.
 SD_CAP = 1e4
 
+
+# A waypoint step that moves no arm joint or finger more than this [rad, m] is a hold (cut out
+# of the path, see _still); a coordinate that moves no more over the whole path is held fixed.
+# Holds and the unmoving joints' IK noise are ~1e-13..1e-8 rad; the shipped scenes' smallest
+# waypoint step moves 2e-4 rad (pick-and-place), 1e-3 rad (door).
+STILL = 1e-6
+_ROUNDING = 1e-12  # a coordinate spanning no more is at rest already (seidel's zero: 1e-10)
 
 # Below this speed [rad/s, m/s] (or path slope q'(s)) a joint is at rest: dry friction then
 # takes its sign from nothing. Without it the rest samples at the ends, where the splines give
@@ -128,17 +142,22 @@ class _Problem:
     ) -> None:  # fmt: skip
         self.arm, self.task = arm, task
         self.velocity = arm.velocity if velocity is None else velocity  # (n,) [rad/s, m/s]
-        qa = q_path[:, arm.arm]
         dt = np.diff(task.t[task.waypoint_indices])
+        # the gripper's fingers ride along as path coordinates after the arm's (see _fingers)
+        self.fingers, fingers = _fingers(arm, task)
+        qa = q_path[:, arm.arm]
+        cols = qa if fingers is None else np.column_stack([qa, fingers[task.waypoint_indices]])
+        cols, still = _still(cols)  # (W, n + g), (W - 1,): see _still
+        qa = cols[:, : arm.n]
         length = np.linalg.norm(np.diff(qa, axis=0), axis=1)
         step = length + blend * dt if blend > 0 else dt
-        d = np.concatenate([[0.0], np.cumsum(step)])
+        d = np.concatenate([[0.0], np.cumsum(np.where(still, 0.0, step))])
         keep = np.concatenate([[True], np.diff(d) > 1e-7])
         self.ss = d[keep]
         self.steps = task.waypoint_indices[keep]
-        # the gripper's fingers ride along as path coordinates after the arm's (see _fingers)
-        self.fingers, fingers = _fingers(arm, task)
-        cols = qa if fingers is None else np.column_stack([qa, fingers[task.waypoint_indices]])
+        # path position -> task step and time: through every waypoint where a hold was cut
+        # out (the task's time jumps over it at its path position), else the spline's knots
+        self.knots = (d, task.waypoint_indices) if still.any() else (self.ss, self.steps)
         self.path = toppra.SplineInterpolator(self.ss, cols[keep], bc_type="clamped")
         self.length = float(self.ss[-1])
         # Uniform in s: the constraints hold at the grid points only, so the grid must be
@@ -157,9 +176,10 @@ class _Problem:
 
     def step_at(self, s: np.ndarray) -> np.ndarray:
         """Task step nearest to path positions ``s``."""
-        i = np.clip(np.searchsorted(self.ss, s), 1, len(self.ss) - 1)
-        left = np.abs(s - self.ss[i - 1]) <= np.abs(self.ss[i] - s)
-        return np.where(left, self.steps[i - 1], self.steps[i])
+        ss, steps = self.knots  # (K,) non-decreasing: a cut hold's waypoints share one s
+        i = np.clip(np.searchsorted(ss, s), 1, len(ss) - 1)
+        left = np.abs(s - ss[i - 1]) <= np.abs(ss[i] - s)
+        return np.where(left, steps[i - 1], steps[i])
 
     def inv_dyn(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Arm joint torques of ``(q, q', q'')`` [N m]; toppra asks for the same three at
@@ -250,7 +270,7 @@ class _Problem:
         p, p1, p2 = self.arm_path(s), self.arm_path(s, 1), self.arm_path(s, 2)
         steps = self.step_at(s)
         # the task's own time at each sample: the time law the run executes
-        task_time = np.interp(s, self.ss, self.task.t[self.steps])
+        task_time = np.interp(s, self.knots[0], self.task.t[self.knots[1]])
         flags = None if self.task.grip is None else self.task.grip[steps] > 0.5
         arm = self.arm
         q = arm.full_path(p, flags)
@@ -284,6 +304,26 @@ def _fingers(
     g = np.clip(np.asarray(task.grip, dtype=float), 0.0, 1.0)[:, None]
     positions = m.lower[idx][None, :] + g * (m.upper[idx] - m.lower[idx])[None, :]
     return (m.velocity[idx], m.acceleration[idx]), positions
+
+
+def _still(cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The path's waypoints ``(W, c)`` (arm joints, then fingers) with every coordinate that
+    moves no more than :data:`STILL` over the whole path held at its first value (one that
+    moves by rounding only, ``<= 1e-12``, is left: the solver takes its rows as zero), and which
+    waypoint steps ``(W - 1,)`` move no coordinate more than :data:`STILL` (a hold).
+
+    Where the robot stands still, ``q'(s) = 0`` for every coordinate and toppra's seidel
+    solver finds the path uncontrollable (at the hold's end; so it does from the rows of
+    coordinates that move by their IK noise only: a torque row ``2e-10 u + 9e-11 x`` beside
+    its negation gave a NaN bound). A hold is cut out of the path (no path length: the
+    time-optimal law passes it in no time, as nothing there asks anything of the robot) and
+    the task's time jumps over it (:meth:`_Problem.step_at`, the samples' ``task_time``).
+    A path without a hold or an unmoving coordinate is returned as it is."""
+    span = cols.max(axis=0) - cols.min(axis=0)
+    unmoving = (span <= STILL) & (span > _ROUNDING)  # (the door's resting joint: 2e-16)
+    if unmoving.any():
+        cols = np.where(unmoving[None, :], cols[:1], cols)
+    return cols, np.abs(np.diff(cols, axis=0)).max(axis=1, initial=0.0) <= STILL
 
 
 def _pad(arm: CandidateArm, x: np.ndarray) -> np.ndarray:
