@@ -1,5 +1,8 @@
 """Which CAN nodes an assembly has, in bus order, and what each one drives.
 
+The cyclic mode the drives run in (``CYCLIC_MODES``, ``best_mode``, ``chosen_mode``) is
+chosen in :mod:`flexauto.backends.can.cyclic_mode` and re-exported here.
+
 Every module carries at least one node so that discovery sees the whole module sequence:
 a joint module (PowerBall) has one CiA 402 drive node per actuated joint; an end-effector
 with several actuated joints (the gripper's two finger slides) has one *tool node* serving
@@ -18,6 +21,7 @@ from dataclasses import dataclass
 from flexauto.assembly.assembly import Assembly
 from flexauto.backends.can.busload import BusLoad
 from flexauto.backends.can.config import CanConfig
+from flexauto.backends.can.cyclic_mode import CYCLIC_MODES, best_mode, chosen_mode
 from flexauto.backends.can.drive_identity import DriveIdentity, profile_for
 from flexauto.backends.can.od import DEVICE_TYPE_DRIVE, NodeIdentity
 from flexauto.backends.can.pdo import (
@@ -31,7 +35,7 @@ from flexauto.backends.can.pdo import (
     TPDO_STATE,
     PdoLayout,
 )
-from flexauto.backends.can.profile import MODE_NAMES, DriveProfile
+from flexauto.backends.can.profile import DriveProfile
 from flexauto.backends.can.units import AxisUnits
 from flexauto.errors import BackendError
 
@@ -41,6 +45,7 @@ __all__ = [
     "BusNode",
     "best_mode",
     "bus_layout",
+    "chosen_mode",
     "layout_busload",
     "node_pdos",
 ]
@@ -280,77 +285,6 @@ def node_pdos(
     obj = p.od.get(0x6077)
     full = config.torque_actual and bool(getattr(obj, "pdo_mappable", False))
     return rpdo, TPDO_STATE if full else TPDO_COMPACT
-
-
-CYCLIC_MODES = (10, 8, 7)  # best first: torque (the generated controller), CSP, IP
-
-
-def best_mode(
-    nodes: Sequence[BusNode], supported: Mapping[int, Sequence[int]] | None = None
-) -> int:
-    """The best cyclic mode every drive supports (cst > csp > ip).
-
-    Args:
-        nodes: Drive axes.
-        supported: Node id -> modes it reports (0x6502); default: the profiles' (built-in
-            dictionaries support 8 and 10).
-
-    Raises:
-        BackendError: No cyclic mode is common to all drives; names each drive's modes.
-    """
-    modes = _drive_modes(nodes, supported)
-    for m in CYCLIC_MODES:
-        if all(m in ms for ms in modes.values()):
-            return m
-    raise BackendError(
-        "no cyclic mode (ip 7, csp 8, cst 10) is supported by every drive: "
-        + ", ".join(f"node {nid}: {list(ms)}" for nid, ms in modes.items())
-    )
-
-
-def _drive_modes(
-    nodes: Sequence[BusNode], supported: Mapping[int, Sequence[int]] | None
-) -> dict[int, tuple[int, ...]]:
-    """Node id -> the modes each drive supports (``supported``, else its profile's)."""
-    modes = {}
-    for n in nodes:
-        if not n.is_drive:
-            continue
-        if supported is not None and n.node_id in supported:
-            modes[n.node_id] = tuple(supported[n.node_id])
-        else:
-            modes[n.node_id] = n.profile.modes if n.profile is not None else (8, 10)
-    return modes
-
-
-def chosen_mode(
-    nodes: Sequence[BusNode],
-    wanted: int | None,
-    source: str,
-    supported: Mapping[int, Sequence[int]] | None = None,
-) -> int:
-    """The cyclic mode: ``wanted`` (a config's or ``--mode``'s) where every drive supports
-    it, else (None) the best they all support (:func:`best_mode`).
-
-    Args:
-        nodes: Drive axes.
-        wanted: Mode of operation asked for, or None (auto).
-        source: Where it was asked for (the config file), for the message.
-        supported: As in :func:`best_mode`.
-
-    Raises:
-        BackendError: A drive does not support ``wanted``; names what each drive gives.
-    """
-    if wanted is None:
-        return best_mode(nodes, supported)
-    modes = _drive_modes(nodes, supported)
-    bad = {nid: list(m) for nid, m in modes.items() if wanted not in m}
-    if bad:
-        raise BackendError(
-            f"mode {wanted} ({MODE_NAMES[wanted]}, config {source}) is not supported by every "
-            f"drive; 0x6502 gives {bad}"
-        )
-    return wanted
 
 
 def layout_busload(nodes: Sequence[BusNode], config: CanConfig, mode: int | None = None) -> BusLoad:
