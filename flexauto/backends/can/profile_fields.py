@@ -61,23 +61,36 @@ def device_file(
 def profile_units(values: dict[str, Any], where: str, kind: str) -> tuple[float, float, float]:
     """``(gear, position tick, velocity tick)``, drive side, [rad] and [rad/s] for a
     revolute joint, [m] and [m/s] otherwise."""
-    gear = float(values.get("gear", 1.0))
+    gear = _positive(values, "gear", 1.0, where)
     if kind == "revolute":
-        pos = float(values.get("position_unit_deg", 0.001)) * _DEG
-        vel = float(values.get("velocity_unit_deg_s", 0.001)) * _DEG
+        pos = _positive(values, "position_unit_deg", 0.001, where) * _DEG
+        vel = _positive(values, "velocity_unit_deg_s", 0.001, where) * _DEG
     else:
-        pos = float(values.get("position_unit_m", 1e-6))
-        vel = float(values.get("velocity_unit_m_s", 1e-6))
-    if min(gear, pos, vel) <= 0:
-        raise BackendError(f"{where}: gear and units must be positive (gear {gear})")
+        pos = _positive(values, "position_unit_m", 1e-6, where)
+        vel = _positive(values, "velocity_unit_m_s", 1e-6, where)
     return gear, pos, vel
+
+
+def _positive(values: dict[str, Any], key: str, default: float, where: str) -> float:
+    """``values[key]`` (or ``default``): a positive finite number."""
+    v = values.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < math.inf:
+        raise BackendError(f"{where}: {key} = {v!r}; expected a positive number")
+    return float(v)
 
 
 def supported_bits(values: dict[str, Any], where: str, od: odm.ObjectDictionary, path: Path) -> int:
     """The 0x6502 value: ``supported_modes`` where given, else the file's."""
     bits = default_int(od, 0x6502)
     if "supported_modes" in values:
-        modes = [int(m) for m in values["supported_modes"]]
+        modes = values["supported_modes"]
+        if not isinstance(modes, list) or not all(
+            isinstance(m, int) and not isinstance(m, bool) for m in modes
+        ):
+            raise BackendError(
+                f"{where}: supported_modes = {modes!r}; expected a list of CiA 402 modes "
+                f"(integers of {sorted(MODE_BITS)})"
+            )
         bad = [m for m in modes if m not in MODE_BITS]
         if bad:
             raise BackendError(
