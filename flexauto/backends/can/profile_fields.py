@@ -17,6 +17,7 @@ import canopen
 from canopen import objectdictionary as odm
 
 from flexauto.errors import BackendError
+from flexauto.values import float_in_range
 
 __all__ = [
     "MODE_BITS",
@@ -30,6 +31,7 @@ __all__ = [
 # CiA 402 modes of operation (0x6060) -> bit of 0x6502
 MODE_BITS = {1: 0, 2: 1, 3: 2, 4: 3, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9}
 _DEG = math.pi / 180.0
+_MOST = 1e9  # largest gear or unit a profile may give (a drive-side tick or a gear ratio)
 
 
 def device_file(
@@ -72,11 +74,9 @@ def profile_units(values: dict[str, Any], where: str, kind: str) -> tuple[float,
 
 
 def _positive(values: dict[str, Any], key: str, default: float, where: str) -> float:
-    """``values[key]`` (or ``default``): a positive finite number."""
-    v = values.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < math.inf:
-        raise BackendError(f"{where}: {key} = {v!r}; expected a positive number")
-    return float(v)
+    """``values[key]`` (or ``default``): a positive finite number (at most :data:`_MOST`)."""
+    return float_in_range(values.get(key, default), f"{where}: {key}", 0.0, _MOST, BackendError,
+                          open_low=True)  # fmt: skip
 
 
 def supported_bits(values: dict[str, Any], where: str, od: odm.ObjectDictionary, path: Path) -> int:
